@@ -1,0 +1,99 @@
+"""Bit-exact emulator: the IR interpreted in numpy int64, vectorised over test vectors.
+
+It computes exactly what the generated C computes (same node order, same integer
+recipes from :func:`codegen.fixed.plan`), and alongside each value a per-vector bound on
+its distance from the real-valued result (running error analysis).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import fixed as F
+from .ir import Graph, loop_body, prologue_nodes
+from .ranges import payload_q
+
+
+@dataclass
+class StepResult:
+    """Fixed-point results for N vectors (ints in the Q formats of the graph)."""
+    u: np.ndarray
+    d_index: np.ndarray
+    outputs: dict[str, np.ndarray]        # J, i_L_pred, v_C_pred, i_D_avg_pred at payload Q; prologue ones
+    J_all: np.ndarray                     # (N, 2M) int, candidate k = u*M + j, each at its node's Q
+    J_all_q: tuple[int, ...]
+    J_err: np.ndarray                     # (N, 2M) running error bounds (real units)
+    pred_err: dict[str, np.ndarray]       # chosen candidate's bounds for the payloads
+
+
+def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True) -> StepResult:
+    """Evaluate the step for every vector; ``leaves`` maps input/state names to int arrays."""
+    n_vec = len(next(iter(leaves.values())))
+    vals: dict[int, np.ndarray] = {}
+    errs: dict[int, np.ndarray] = {}
+    loopvar = None
+    for i, n in enumerate(g.nodes):
+        if n.op in ("input", "state"):
+            vals[i] = np.asarray(leaves[n.name], dtype=np.int64)
+            errs[i] = np.zeros(n_vec)
+        elif n.op == "loopvar":
+            loopvar = i
+        elif n.op == "const":
+            vals[i] = np.full(n_vec, F.plan(n, [])["int"], dtype=np.int64)
+            errs[i] = np.full(n_vec, n.err)
+
+    def ev(i):
+        n = g.nodes[i]
+        args = [g.nodes[a] for a in n.args]
+        v = F.evaluate(n, args, [vals[a] for a in n.args])
+        vals[i] = np.broadcast_to(v, (n_vec,)).astype(np.int64)
+        if with_errors:
+            errs[i] = np.broadcast_to(F.running_error(n, args, [vals[a] for a in n.args],
+                                                       [errs[a] for a in n.args]), (n_vec,))
+
+    for i in prologue_nodes(g):
+        ev(i)
+
+    M = len(g.duty_set)
+    q_d = g.nodes[loopvar].q
+    d_table = [F.quantise(dv, q_d) for dv in g.duty_set]
+    names = list(next(iter(g.candidate_out.values())))
+    best_q = {k: payload_q(g, k) for k in names}
+    best = {k: np.zeros(n_vec, dtype=np.int64) for k in names}
+    best_err = {k: np.zeros(n_vec) for k in names}
+    best_J = np.full(n_vec, F.INT32_MAX, dtype=np.int64)
+    best_k = np.zeros(n_vec, dtype=np.int64)
+    J_all = np.zeros((n_vec, 2 * M), dtype=np.int64)
+    J_err = np.zeros((n_vec, 2 * M))
+    J_q = []
+    for u_ in sorted(g.candidate_out):
+        body = loop_body(g, u_)
+        out = g.candidate_out[u_]
+        for j in range(M):
+            vals[loopvar] = np.full(n_vec, d_table[j], dtype=np.int64)
+            errs[loopvar] = np.full(n_vec, abs(g.duty_set[j] - d_table[j] * 2.0 ** -q_d))
+            for i in body:
+                ev(i)
+            k = u_ * M + j
+            jn = g.nodes[out["J"]]
+            J_all[:, k] = vals[out["J"]]
+            if with_errors:
+                J_err[:, k] = errs[out["J"]]
+            if j == 0:
+                J_q.append(jn.q)
+            J_c = F.align(vals[out["J"]], jn.q, best_q["J"])
+            better = J_c < best_J
+            best_J = np.where(better, J_c, best_J)
+            best_k = np.where(better, k, best_k)
+            for name in names:
+                node = g.nodes[out[name]]
+                best[name] = np.where(better, F.align(vals[out[name]], node.q, best_q[name]), best[name])
+                if with_errors:
+                    e = errs[out[name]] + F.shift_loss(node.q, best_q[name])
+                    best_err[name] = np.where(better, e, best_err[name])
+    outputs = dict(best)
+    for name, idx in g.prologue_out.items():
+        outputs[name] = vals[idx] if idx in vals else np.full(n_vec, F.plan(g.nodes[idx], [])["int"])
+    return StepResult(u=best_k // M, d_index=best_k % M, outputs=outputs, J_all=J_all,
+                      J_all_q=tuple(J_q), J_err=J_err, pred_err=best_err)

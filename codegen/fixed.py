@@ -1,0 +1,187 @@
+"""Fixed-point semantics of the IR ops, exactly as the generated C computes them.
+
+Values are int32 numbers with ``q`` fractional bits (IQ``q``), held in numpy int64 arrays.
+These functions are the bit-exact emulator's primitives and mirror ``templates/pecgen_iq.h``:
+
+* ``align(x, qf, qt)``: floor shift right (``x >> n``) or exact multiply by 2^n;
+* ``mpy(a, b, s)`` = ``(int32)(((int64)a * b) >> s)``: ``_IQNmpy`` (floor, wrap) for s = N;
+* ``rmpy`` / ``rsmpy``: ``_IQNrmpy`` (round) and ``_IQNrsmpy`` (round, saturate);
+* ``div(n, m, s)`` = C's truncating ``((int64)n << s) / m`` (``s`` may be negative: n >> -s);
+* ``ratio01(n, m)`` = 2^30 if n >= m else ``(n << 30) / m`` (n >= 0, m > 0).
+
+The error-bound rules (``err_*``) bound |fixed - real| given bounds on the operands; the
+same rules serve the static analysis (magnitudes from intervals) and the per-vector
+running analysis (magnitudes from values).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+INT32_MAX = 2 ** 31 - 1
+INT32_MIN = -(2 ** 31)
+Q_MAX = 48          # no node carries more fractional bits
+Q_RATIO = 30        # ratio01 results are IQ30 in [0, 1]
+DIV_SHIFT_MAX = 31  # (int64)n << s stays in int64 for s <= 31
+
+
+def fitq(mag: float, q_max: int = Q_MAX) -> int:
+    """Most fractional bits with which |x| <= mag fits an int32 (with a relative margin)."""
+    if mag <= 0:
+        return q_max
+    q = math.floor(math.log2(INT32_MAX / (mag * (1 + 2.0 ** -20))))
+    return min(q, q_max)
+
+
+def quantise(value: float, q: int) -> int:
+    """Round a real constant to IQq (half away from zero: what a C literal would hold)."""
+    scaled = value * 2.0 ** q
+    r = math.floor(abs(scaled) + 0.5)
+    r = int(math.copysign(r, scaled))
+    if not INT32_MIN <= r <= INT32_MAX:
+        raise OverflowError(f"constant {value} does not fit IQ{q}")
+    return r
+
+
+# --- primitives (numpy int64 arrays holding int32 values) ---------------------------------
+def align(x, qf: int, qt: int):
+    if qf > qt:
+        return x >> (qf - qt)
+    if qf < qt:
+        return x * (1 << (qt - qf))
+    return x
+
+
+def mpy(a, b, s: int):
+    return (np.asarray(a, dtype=np.int64) * b) >> s if s > 0 else np.asarray(a, dtype=np.int64) * b
+
+
+def rmpy(a, b, s: int):
+    p = np.asarray(a, dtype=np.int64) * b
+    return (p + (1 << (s - 1))) >> s
+
+
+def rsmpy(a, b, s: int):
+    return np.clip(rmpy(a, b, s), INT32_MIN, INT32_MAX)
+
+
+def tdiv(n, m):
+    """C99 integer division: truncation toward zero."""
+    n = np.asarray(n, dtype=np.int64)
+    m = np.asarray(m, dtype=np.int64)
+    q = np.abs(n) // np.abs(m)
+    return np.where((n < 0) ^ (m < 0), -q, q)
+
+
+def div(n, m, s: int):
+    n = np.asarray(n, dtype=np.int64)
+    num = n * (1 << s) if s >= 0 else n >> (-s)
+    return tdiv(num, m)
+
+
+def ratio01(n, m):
+    n = np.asarray(n, dtype=np.int64)
+    m = np.asarray(m, dtype=np.int64)
+    one = np.int64(1 << Q_RATIO)
+    safe_m = np.where(n >= m, 1, m)
+    return np.where(n >= m, one, tdiv(n * one, safe_m))
+
+
+def wraps(x) -> bool:
+    x = np.asarray(x)
+    return bool(np.any(x > INT32_MAX) or np.any(x < INT32_MIN))
+
+
+# --- error rules --------------------------------------------------------------------------
+def shift_loss(qf: int, qt: int) -> float:
+    """Most a floor shift from IQqf to IQqt can lose."""
+    return 2.0 ** -qt - 2.0 ** -qf if qf > qt else 0.0
+
+
+def err_mul(ma, mb, ea, eb, qr: int, s: int):
+    """|a_t b_t - fixed| with |a_f| <= ma, |b_f| <= mb."""
+    return ma * eb + mb * ea + ea * eb + (2.0 ** -qr if s > 0 else 0.0)
+
+
+def err_div(mq, den_true_min, en, em, qr: int):
+    """|n_t/m_t - fixed|: (e_n + |n_f/m_f| e_m) / |m_t| plus the truncation LSB."""
+    return (en + mq * em) / den_true_min + 2.0 ** -qr
+
+
+# --- per-node plan: the integer operation a node performs, shared by the C and the emulator -
+def plan(n, args) -> dict:
+    """The integer recipe for node ``n`` (a ``codegen.ir.Node`` with Q formats assigned)."""
+    op, q = n.op, n.q
+    if op in ("add", "sub", "min", "max", "neg"):
+        return {"align": [(a.q, q) for a in args]}
+    if op == "mul":
+        return {"shift": args[0].q + args[1].q - q}
+    if op == "div":
+        return {"shift": q + args[1].q - args[0].q}
+    if op == "ratio01":
+        qc = min(args[0].q, args[1].q)
+        return {"align": [(args[0].q, qc), (args[1].q, qc)]}
+    if op == "sat":
+        # a bound beyond the int32 range cannot bind (the operand fits): clip it to the range
+        return {"lo": max(math.ceil(n.lo * 2.0 ** q), INT32_MIN + 1), "hi": min(math.floor(n.hi * 2.0 ** q), INT32_MAX)}
+    if op == "const":
+        return {"int": quantise(n.value, q)}
+    return {}
+
+
+def evaluate(n, args, vals):
+    """Evaluate node ``n`` on operand values ``vals`` (int64 arrays), as the C does."""
+    p = plan(n, args)
+    op = n.op
+    if op in ("add", "sub", "min", "max", "neg"):
+        xs = [align(v, qf, qt) for v, (qf, qt) in zip(vals, p["align"])]
+        if op == "add":
+            return xs[0] + xs[1]
+        if op == "sub":
+            return xs[0] - xs[1]
+        if op == "neg":
+            return -xs[0]
+        return np.minimum(xs[0], xs[1]) if op == "min" else np.maximum(xs[0], xs[1])
+    if op == "mul":
+        return mpy(vals[0], vals[1], p["shift"])
+    if op == "div":
+        return div(vals[0], vals[1], p["shift"])
+    if op == "ratio01":
+        return ratio01(*(align(v, qf, qt) for v, (qf, qt) in zip(vals, p["align"])))
+    if op == "sat":
+        return np.clip(vals[0], p["lo"], p["hi"])
+    if op == "const":
+        return np.int64(p["int"])
+    raise ValueError(f"cannot evaluate op {op}")
+
+
+def running_error(n, args, vals, errs):
+    """Per-vector bound on |fixed - real| for node ``n`` (running error analysis)."""
+    op, q = n.op, n.q
+    if op == "const":
+        return n.err
+    if op in ("add", "sub"):
+        return errs[0] + errs[1] + shift_loss(args[0].q, q) + shift_loss(args[1].q, q)
+    if op == "neg":
+        return errs[0]
+    if op in ("min", "max"):
+        return np.maximum(errs[0] + shift_loss(args[0].q, q), errs[1] + shift_loss(args[1].q, q))
+    if op == "sat":
+        return errs[0] + 2.0 ** -q
+    ma, mb = (np.abs(v) * 2.0 ** -a.q for v, a in zip(vals, args))
+    if op == "mul":
+        s = args[0].q + args[1].q - q
+        return err_mul(ma, mb, errs[0], errs[1], q, s)
+    if op == "div":
+        s = q + args[1].q - args[0].q
+        en = errs[0] + (shift_loss(args[0].q, args[0].q + s) if s < 0 else 0.0)
+        den = np.maximum(mb - errs[1], 1e-300)
+        return err_div(ma / np.maximum(mb, 1e-300), den, en, errs[1], q)
+    if op == "ratio01":
+        qc = min(args[0].q, args[1].q)
+        en = errs[0] + shift_loss(args[0].q, qc)
+        em = errs[1] + shift_loss(args[1].q, qc)
+        den = np.maximum(mb - em, 1e-300)
+        return np.minimum(1.0, err_div(np.minimum(ma / np.maximum(mb, 1e-300), 1.0), den, en, em, Q_RATIO))
+    raise ValueError(f"no error rule for op {op}")

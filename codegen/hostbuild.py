@@ -1,0 +1,66 @@
+"""Host build of the generated C with gcc (-Werror and the project's warning set), loaded
+back with ctypes, in the habit of CasADi's check_codegen."""
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import emit
+from .errors import PecgenError
+from .pipeline import Compiled
+
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-pedantic", "-Werror", "-O2"]
+
+
+def compile_c(sources: list[Path], out: Path, extra: list[str] | None = None, cc: str = "gcc") -> Path:
+    if shutil.which(cc) is None:
+        raise PecgenError(f"{cc} not found: install it (Debian: apt-get install gcc)")
+    cmd = [cc, *CFLAGS, *(extra or []), "-shared", "-fPIC", "-o", str(out), *map(str, sources)]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise PecgenError(f"generated C failed to compile: {res.stderr.strip().splitlines()[0] if res.stderr else ''}\n"
+                          + res.stderr)
+    return out
+
+
+@dataclass
+class HostController:
+    """The generated step compiled for the host; ``batch`` runs it on many vectors."""
+    lib: ctypes.CDLL
+    name: str
+    n_in: int
+    n_state: int
+    n_out: int
+    in_names: list[str]
+    state_names: list[str]
+    out_names: list[str]
+
+    def batch(self, inputs: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = inputs.shape[0]
+        inp = np.ascontiguousarray(inputs, dtype=np.int32)
+        st = np.ascontiguousarray(state, dtype=np.int32)
+        out = np.zeros((n, self.n_out), dtype=np.int32)
+        st_out = np.zeros((n, self.n_state), dtype=np.int32)
+        p = ctypes.POINTER(ctypes.c_int32)
+        getattr(self.lib, f"{self.name}_batch")(ctypes.c_int32(n), inp.ctypes.data_as(p), st.ctypes.data_as(p),
+                                                out.ctypes.data_as(p), st_out.ctypes.data_as(p))
+        return out, st_out
+
+
+def build_host(comp: Compiled, workdir: Path) -> HostController:
+    """Write the firmware sources and the batch harness to ``workdir``, compile, load."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    for fname, text in comp.files.items():
+        (workdir / fname).write_text(text)
+    name = comp.spec.c_prefix
+    harness = workdir / f"{name}_host_batch.c"
+    harness.write_text(emit.render_host_batch(comp.spec, comp.graph))
+    lib_path = compile_c([workdir / f"{name}.c", harness], workdir / f"lib{name}.so")
+    ins, state, outs = emit.interface(comp.graph)
+    return HostController(ctypes.CDLL(str(lib_path.resolve())), name, len(ins), len(state), len(outs),
+                          [f.name for f in ins], [f.name for f in state], [f.name for f in outs])

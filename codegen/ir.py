@@ -1,0 +1,348 @@
+"""The intermediate representation: one typed expression DAG per generated function.
+
+A :class:`Graph` is a tuple of :class:`Node` s in topological order. Leaves are inputs,
+state, constants and the loop variable ``d`` (the candidate duty). Each candidate program
+(u = 0, 1) names the nodes it yields (``J``, ``i_L_pred``, ...). Passes are functions from
+Graph to Graph:
+
+``lower`` (sympy -> raw graph) -> ``fold_constants`` -> ``cse`` -> ``hoist`` -> ``ranges.analyse``
+
+Node ops: ``input state const loopvar add sub neg mul div ratio01 min max sat``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import sympy as sp
+
+from . import model as M
+from .errors import PecgenError
+
+LEAF_OPS = ("input", "state", "const", "loopvar")
+OPS = LEAF_OPS + ("add", "sub", "neg", "mul", "div", "ratio01", "min", "max", "sat")
+
+
+@dataclass(frozen=True)
+class Node:
+    op: str
+    args: tuple[int, ...] = ()
+    value: float | None = None          # const value; sat bounds use lo/hi
+    name: str | None = None             # leaf name or binding name
+    lo: float | None = None             # sat lower bound (real value)
+    hi: float | None = None             # sat upper bound
+    # filled in by passes
+    variant: bool = False               # depends on the loop variable d (stays in the loop)
+    interval: tuple[float, float] | None = None
+    q: int | None = None                # fractional bits of the int32 value
+    err: float | None = None            # proven bound on |fixed - real|
+
+    def key(self):
+        return (self.op, self.args, self.value, self.lo, self.hi,
+                self.name if self.op in ("input", "state", "loopvar") else None)
+
+
+@dataclass(frozen=True)
+class Graph:
+    nodes: tuple[Node, ...]
+    prologue_out: dict[str, int]                  # named prologue results (d_ss, G_f, ...)
+    candidate_out: dict[int, dict[str, int]]      # u -> payload name -> node
+    duty_set: tuple[float, ...]
+    state_update: dict[str, str]
+    leaf_intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+    def roots(self) -> list[int]:
+        out = list(self.prologue_out.values())
+        for payload in self.candidate_out.values():
+            out.extend(payload.values())
+        return out
+
+    def remap(self, nodes, mapping) -> "Graph":
+        return replace(self, nodes=tuple(nodes),
+                       prologue_out={k: mapping[v] for k, v in self.prologue_out.items()},
+                       candidate_out={u: {k: mapping[v] for k, v in p.items()} for u, p in self.candidate_out.items()})
+
+
+class _Builder:
+    def __init__(self):
+        self.nodes: list[Node] = []
+
+    def add(self, node: Node) -> int:
+        self.nodes.append(node)
+        return len(self.nodes) - 1
+
+
+def lower(prog: M.StepProgram) -> Graph:
+    """Lower the sympy step program to a raw DAG (parameters become constants)."""
+    b = _Builder()
+    env: dict[sp.Symbol, int] = {}
+    for name in prog.inputs:
+        env[sp.Symbol(name, real=True)] = b.add(Node("input", name=name))
+    for name in prog.state:
+        env[sp.Symbol(name, real=True)] = b.add(Node("state", name=name))
+    env[M.d] = b.add(Node("loopvar", name="d"))
+
+    def const(v) -> int:
+        return b.add(Node("const", value=float(v)))
+
+    def low(e, scope) -> int:
+        if e in scope:
+            return scope[e]
+        cv = _const_value(e, prog)
+        if cv is not None:
+            return const(cv)
+        if isinstance(e, sp.Symbol):
+            raise PecgenError(f"internal: unbound symbol {e} in the step program")
+        if isinstance(e, M.ratio01):
+            return b.add(Node("ratio01", (low(e.args[0], scope), low(e.args[1], scope))))
+        if isinstance(e, sp.Min):
+            # clamp(x, lo, hi) = Min(Max(x, lo), hi) with constant bounds -> one `sat` (_IQsat)
+            consts = [a for a in e.args if _const_value(a, prog) is not None]
+            others = [a for a in e.args if _const_value(a, prog) is None]
+            if len(consts) == 1 and len(others) == 1 and isinstance(others[0], sp.Max):
+                inner = others[0]
+                lo_c = [a for a in inner.args if _const_value(a, prog) is not None]
+                lo_o = [a for a in inner.args if _const_value(a, prog) is None]
+                if len(lo_c) == 1 and len(lo_o) == 1:
+                    lo, hi = _const_value(lo_c[0], prog), _const_value(consts[0], prog)
+                    return b.add(Node("sat", (low(lo_o[0], scope),), lo=lo, hi=hi))
+            return _chain(b, "min", [low(a, scope) for a in e.args])
+        if isinstance(e, sp.Max):
+            return _chain(b, "max", [low(a, scope) for a in e.args])
+        if isinstance(e, sp.Add):
+            terms = list(e.args)
+            pos = [t for t in terms if not _is_negated(t)]
+            neg = [t for t in terms if _is_negated(t)]
+            if not pos:
+                return b.add(Node("neg", (low(-e, scope),)))
+            acc = _chain(b, "add", [low(t, scope) for t in pos])
+            for t in neg:
+                acc = b.add(Node("sub", (acc, low(-t, scope))))
+            return acc
+        if isinstance(e, sp.Mul):
+            coeff, rest = e.as_coeff_Mul()
+            if coeff < 0:
+                return b.add(Node("neg", (low(-e, scope),)))
+            # constant folding at lowering: every constant factor (numbers, parameters and
+            # their powers, e.g. C/T_s) becomes one coefficient; the rest is num / den
+            k, num, den = 1.0, [], []
+            for f in sp.Mul.make_args(e):
+                base, exp = (f.base, f.exp) if isinstance(f, sp.Pow) and f.exp.is_Integer else (f, 1)
+                cv = _const_value(base, prog)
+                if cv is not None:
+                    k *= cv ** int(exp)
+                elif exp < 0:
+                    den.append(base ** (-exp))
+                else:
+                    num.append(f)
+            factors = ([const(k)] if k != 1.0 or not num else []) + [low(f, scope) for f in num]
+            n = _chain(b, "mul", factors)
+            if den:
+                return b.add(Node("div", (n, low(sp.Mul(*den), scope))))
+            return n
+        if isinstance(e, sp.Pow) and e.exp.is_Integer:
+            if e.exp > 0:
+                x = low(e.base, scope)
+                return _chain(b, "mul", [x] * int(e.exp))
+            return b.add(Node("div", (const(1), low(e.base ** (-e.exp), scope))))
+        raise PecgenError(f"internal: cannot lower {type(e).__name__} ({e}) to the IR")
+
+    # prologue
+    prologue_out: dict[str, int] = {}
+    for bind in prog.prologue:
+        idx = low(bind.expr, env)
+        env[bind.symbol] = idx
+        prologue_out[bind.name] = idx
+    candidate_out: dict[int, dict[str, int]] = {}
+    for u_, binds in prog.candidates.items():
+        scope = dict(env)
+        names: dict[str, int] = {}
+        for bind in binds:
+            idx = low(bind.expr, scope)
+            scope[bind.symbol] = idx
+            names[bind.name] = idx
+        candidate_out[u_] = {k: names[k] for k in M.PAYLOAD}
+    nodes = list(b.nodes)
+    # attach binding names to the nodes they produced (first name wins)
+    for bind_name, idx in list(prologue_out.items()):
+        if nodes[idx].name is None and nodes[idx].op not in LEAF_OPS:
+            nodes[idx] = replace(nodes[idx], name=bind_name)
+    for u_, binds in prog.candidates.items():
+        for k, idx in candidate_out[u_].items():
+            if nodes[idx].name is None and nodes[idx].op not in LEAF_OPS:
+                nodes[idx] = replace(nodes[idx], name=k)
+    return Graph(tuple(nodes), prologue_out, candidate_out, prog.duty_set, prog.state_update,
+                 dict(prog.intervals))
+
+
+def _const_value(e, prog):
+    """The value of a constant expression (numbers and spec parameters only), else None."""
+    if e.is_Number:
+        return float(e)
+    if e in prog.params:
+        return float(prog.params[e])
+    if isinstance(e, sp.Pow) and e.exp.is_Integer:
+        base = _const_value(e.base, prog)
+        return None if base is None else base ** int(e.exp)
+    if isinstance(e, (sp.Mul, sp.Add)):
+        vals = [_const_value(f, prog) for f in e.args]
+        if any(v is None for v in vals):
+            return None
+        out = 1.0 if isinstance(e, sp.Mul) else 0.0
+        for v in vals:
+            out = out * v if isinstance(e, sp.Mul) else out + v
+        return out
+    return None
+
+
+def _is_negated(t) -> bool:
+    return isinstance(t, sp.Mul) and t.as_coeff_Mul()[0] < 0 or (t.is_Number and t < 0)
+
+
+def _chain(b: _Builder, op: str, items: list[int]) -> int:
+    acc = items[0]
+    for x in items[1:]:
+        acc = b.add(Node(op, (acc, x)))
+    return acc
+
+
+# ---------------------------------------------------------------------------------------
+# Passes
+# ---------------------------------------------------------------------------------------
+_FOLD = {
+    "add": lambda a, b: a + b, "sub": lambda a, b: a - b, "mul": lambda a, b: a * b,
+    "div": lambda a, b: a / b, "min": min, "max": max, "neg": lambda a: -a,
+    "ratio01": lambda n, m: min(1.0, n / m),
+}
+
+
+def _rebuild(g: Graph, transform) -> Graph:
+    """Walk nodes in order; ``transform(node, new_nodes, key_index)`` returns the new index."""
+    new: list[Node] = []
+    mapping: dict[int, int] = {}
+    for i, n in enumerate(g.nodes):
+        n2 = replace(n, args=tuple(mapping[a] for a in n.args))
+        mapping[i] = transform(n2, new)
+    return g.remap(new, mapping)
+
+
+def fold_constants(g: Graph) -> Graph:
+    """Evaluate operations whose operands are all constants; drop x*1, x+0."""
+    def t(n: Node, new: list[Node]) -> int:
+        if n.op in _FOLD and n.args and all(new[a].op == "const" for a in n.args):
+            vals = [new[a].value for a in n.args]
+            new.append(Node("const", value=float(_FOLD[n.op](*vals)), name=n.name))
+            return len(new) - 1
+        if n.op == "sat" and new[n.args[0]].op == "const":
+            new.append(Node("const", value=min(max(new[n.args[0]].value, n.lo), n.hi)))
+            return len(new) - 1
+        if n.op == "mul":
+            a, b_ = (new[x] for x in n.args)
+            if a.op == "const" and a.value == 1.0:
+                return n.args[1]
+            if b_.op == "const" and b_.value == 1.0:
+                return n.args[0]
+        if n.op in ("add", "sub") and new[n.args[1]].op == "const" and new[n.args[1]].value == 0.0:
+            return n.args[0]
+        new.append(n)
+        return len(new) - 1
+    return dead_code(_rebuild(g, t))
+
+
+def cse(g: Graph) -> Graph:
+    """Common-subexpression elimination by hash-consing (commutative ops are normalised)."""
+    seen: dict[tuple, int] = {}
+
+    def t(n: Node, new: list[Node]) -> int:
+        if n.op in ("add", "mul", "min", "max"):
+            n = replace(n, args=tuple(sorted(n.args)))
+        k = n.key()
+        if k in seen:
+            idx = seen[k]
+            if new[idx].name is None and n.name is not None:
+                new[idx] = replace(new[idx], name=n.name)
+            return idx
+        new.append(n)
+        seen[k] = len(new) - 1
+        return len(new) - 1
+    return dead_code(_rebuild(g, t))
+
+
+def dead_code(g: Graph) -> Graph:
+    """Drop nodes no root needs (leaves are kept: they are the function's interface)."""
+    live = set()
+    stack = g.roots() + [i for i, n in enumerate(g.nodes) if n.op in ("input", "state", "loopvar")]
+    while stack:
+        i = stack.pop()
+        if i not in live:
+            live.add(i)
+            stack.extend(g.nodes[i].args)
+    new, mapping = [], {}
+    for i, n in enumerate(g.nodes):
+        if i in live:
+            mapping[i] = len(new)
+            new.append(replace(n, args=tuple(mapping[a] for a in n.args)))
+    return g.remap(new, mapping)
+
+
+def hoist(g: Graph) -> Graph:
+    """Mark the nodes that depend on the candidate duty d; all others move before the loops."""
+    variant: list[bool] = []
+    nodes = []
+    for n in g.nodes:
+        v = n.op == "loopvar" or any(variant[a] for a in n.args)
+        variant.append(v)
+        nodes.append(replace(n, variant=v))
+    return replace(g, nodes=tuple(nodes))
+
+
+def loop_body(g: Graph, u_: int) -> list[int]:
+    """The loop-variant nodes the candidate program for u needs, in order."""
+    need = set()
+    stack = [i for i in g.candidate_out[u_].values()]
+    while stack:
+        i = stack.pop()
+        if i in need or not g.nodes[i].variant:
+            continue
+        need.add(i)
+        stack.extend(g.nodes[i].args)
+    return sorted(i for i in need if g.nodes[i].op != "loopvar")
+
+
+def prologue_nodes(g: Graph) -> list[int]:
+    return [i for i, n in enumerate(g.nodes) if not n.variant and n.op not in LEAF_OPS]
+
+
+def compile_graph(prog: M.StepProgram) -> Graph:
+    """The pass pipeline up to (not including) range analysis."""
+    return hoist(cse(fold_constants(lower(prog))))
+
+
+def dump(g: Graph) -> str:
+    """Human-readable listing: every node with its interval, Q format and error bound."""
+    where: dict[int, str] = {}
+    for u_ in sorted(g.candidate_out):
+        for i in loop_body(g, u_):
+            where[i] = where.get(i, "") + f"loop u={u_} "
+    lines = [f"; {len(g.nodes)} nodes; loop variable d over {len(g.duty_set)} duties; "
+             f"{sum(1 for n in g.nodes if n.variant)} loop-variant"]
+    for i, n in enumerate(g.nodes):
+        if n.op == "const":
+            rhs = f"const {n.value:.10g}"
+        elif n.op in LEAF_OPS:
+            rhs = f"{n.op} {n.name}"
+        elif n.op == "sat":
+            rhs = f"sat %{n.args[0]}, [{n.lo:.6g}, {n.hi:.6g}]"
+        else:
+            rhs = f"{n.op} " + ", ".join(f"%{a}" for a in n.args)
+        ann = []
+        if n.name and n.op not in LEAF_OPS:
+            ann.append(n.name)
+        if n.interval is not None:
+            ann.append(f"[{n.interval[0]:.6g}, {n.interval[1]:.6g}]")
+        if n.q is not None:
+            ann.append(f"Q{n.q}")
+        if n.err is not None:
+            ann.append(f"err<={n.err:.3g}")
+        ann.append(where.get(i, "prologue" if n.op not in LEAF_OPS else "leaf").strip())
+        lines.append(f"%{i:<4} = {rhs:<34} ; " + "  ".join(ann))
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,316 @@
+"""The converter and its FCS-MPC controller, stated once, symbolically (sympy).
+
+Everything downstream (docs, CasADi reference, IR, C, emulator) is derived from the objects
+built here. Equation numbers are the paper's (``../shared/seed``); DESIGN.md §2-3 states
+where we read the paper differently.
+
+The controller step is a straight-line program of named :class:`Binding` s: a *prologue*
+(what does not depend on the candidate), one *candidate* program per switch state u
+(functions of the candidate duty ``d``), and the state update.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from .spec import Spec
+
+# ---------------------------------------------------------------------------------------
+# Symbols. Names follow the paper and DESIGN.md.
+# ---------------------------------------------------------------------------------------
+i_L, v_C, V_in = sp.symbols("i_L v_C V_in", real=True)
+L, C, R, R_L, R_C, T_s = sp.symbols("L C R R_L R_C T_s", positive=True)
+tau, u, d = sp.symbols("tau u d", real=True)
+R_t = R + R_C
+
+
+class ratio01(sp.Function):
+    """``min(1, n/m)`` for ``n >= 0`` and ``m > 0``: the conduction fraction tau (Eq. 20-21).
+
+    A function of its own so that range analysis knows its result lies in [0, 1] and the
+    C computes it with a guarded division (no quotient above 1 is ever formed).
+    """
+
+    nargs = 2
+
+    def _latex(self, printer):
+        n, m = (printer._print(a) for a in self.args)
+        return r"\min\left(1, \frac{%s}{%s}\right)" % (n, m)
+
+
+def clamp(x, lo, hi):
+    """Saturation, ``_IQsat(x, hi, lo)``."""
+    return sp.Min(sp.Max(x, lo), hi)
+
+
+# ---------------------------------------------------------------------------------------
+# Plant (DESIGN §2): the three conduction modes, dx/dt = A x + b V_in, v_o = c x.
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Mode:
+    name: str
+    A: sp.Matrix
+    b: sp.Matrix
+    c_out: sp.Matrix   # v_o = c_out . x
+
+
+def modes(R_=R) -> dict[str, Mode]:
+    """The switched model with parasitics: Q on, Q off with i_L > 0, Q off in DCM."""
+    Rt = R_ + R_C
+    A_on = sp.Matrix([[-R_L / L, 0], [0, -1 / (Rt * C)]])
+    A_off = sp.Matrix([[-(R_L + R_ * R_C / Rt) / L, -(R_ / Rt) / L], [R_ / (Rt * C), -1 / (Rt * C)]])
+    A_dcm = sp.Matrix([[0, 0], [0, -1 / (Rt * C)]])
+    b = sp.Matrix([1 / L, 0])
+    zero = sp.Matrix([0, 0])
+    return {
+        "on": Mode("on", A_on, b, sp.Matrix([[0, R_ / Rt]])),
+        "off": Mode("off", A_off, b, sp.Matrix([[R_ * R_C / Rt, R_ / Rt]])),
+        "dcm": Mode("dcm", A_dcm, zero, sp.Matrix([[0, R_ / Rt]])),
+    }
+
+
+def eq19_matrices(tau_=tau, x=None):
+    """Eq. 19 as the paper writes it: Phi(tau), Gamma(x), Xi(tau), Upsilon(tau), Pi(x)."""
+    i, v = (i_L, v_C) if x is None else x
+    P, Q, Re, S, T = T_s / R_t, R / L, 1 / C, R_C / R_t, R / C
+    Phi = sp.Matrix([[1 - tau_ * T_s * (R_L / L + Q * S), -tau_ * P * Q], [tau_ * T * P, 1 - Re * P]])
+    Gamma = P * sp.Matrix([Q * (R_C * i + v), -T * i])
+    Xi = (tau_ * T_s / L) * sp.Matrix([1, 0])
+    Upsilon = sp.diag(1, 0) + R * sp.Matrix([0, 1]) * sp.Matrix([[tau_ * S, 1 / R_t]])
+    Pi = sp.Matrix([0, -S * R * i])
+    return Phi, Gamma, Xi, Upsilon, Pi
+
+
+def euler_step(mode: Mode, x: sp.Matrix, h) -> sp.Matrix:
+    """Forward Euler over h (Eq. 1)."""
+    return x + h * (mode.A * x + mode.b * V_in)
+
+
+def heun_step(A: sp.Matrix, b: sp.Matrix, x: sp.Matrix, V, h) -> sp.Matrix:
+    """Heun's method (Eq. 3): predictor x_hat = x + h f(x), corrector x_hat + (h/2) A (x_hat - x)."""
+    x_hat = x + h * (A * x + b * V)
+    return x_hat + (h / 2) * A * (x_hat - x)
+
+
+def tau_star_time(x: sp.Matrix, V, h, R_=R):
+    """tau* (Eq. 20-21, re-derived): the time in [0, h] at which the off-mode i_L reaches zero.
+
+    The off-mode rate is di/dt = (A_off x + b V)_0; if it is negative and i_L would cross
+    zero within h, tau* = i_L / (-di/dt), else h. (The paper's Eq. 21 is garbled.)
+    """
+    rate = (modes(R_)["off"].A * x + modes(R_)["off"].b * V)[0]
+    crossing = x[0] / (-rate)
+    return sp.Piecewise((h, sp.Or(rate >= 0, crossing >= h)), (sp.Max(crossing, 0), True))
+
+
+def steady_state_duty(V_in_, V_o, R_):
+    """d_ss(R) (Eq. 26)."""
+    return 1 - (V_in_ / V_o) * (1 + (R_L + R_C) / R_)
+
+
+def ccm_boundary_load(V_in_, V_o, T_s_, L_):
+    """The load above which an ideal boost enters DCM: K = 2L/(R T_s) = D(1-D)^2."""
+    D = 1 - V_in_ / V_o
+    return 2 * L_ / (T_s_ * D * (1 - D) ** 2)
+
+
+# ---------------------------------------------------------------------------------------
+# Controller (DESIGN §3): the straight-line step program.
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Binding:
+    name: str
+    expr: sp.Expr
+    doc: str
+
+    @property
+    def symbol(self) -> sp.Symbol:
+        return sp.Symbol(self.name, real=True)
+
+
+@dataclass
+class StepProgram:
+    """The controller step. ``inputs``/``state`` are leaf symbols; ``params`` maps each
+    parameter symbol to its spec value; ``candidates[u]`` binds the per-candidate quantities
+    (functions of ``d``), which must include the outputs named in ``PAYLOAD``."""
+    inputs: tuple[str, ...]
+    state: tuple[str, ...]
+    params: dict[sp.Symbol, float]
+    prologue: list[Binding]
+    candidates: dict[int, list[Binding]]
+    duty_set: tuple[float, ...]
+    state_update: dict[str, str] = field(default_factory=dict)   # state name -> binding (or payload) name
+    intervals: dict[str, tuple[float, float]] = field(default_factory=dict)   # leaf ranges
+
+    def all_bindings(self):
+        yield from self.prologue
+        for u_ in sorted(self.candidates):
+            yield from self.candidates[u_]
+
+
+PAYLOAD = ("J", "i_L_pred", "v_C_pred", "i_D_avg_pred")
+INPUTS = ("i_L", "v_C", "v_in")
+STATE = ("u_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")
+
+# controller parameters as symbols, so the docs show the equations, not the numbers
+V_o, beta, w_v, w_i, lam_u, lam_d = sp.symbols("V_o beta w_v w_i lambda_u lambda_d", positive=True)
+k_p, k_i, I_int, i_ref_max = sp.symbols("k_p k_i I_int i_Lref_max", positive=True)
+G_min, G_max, d_min, d_max = sp.symbols("G_min G_max d_min d_max", positive=True)
+i_lo, i_hi, vC_lo, vC_hi, Vin_lo, Vin_hi = sp.symbols("i_L_lo i_L_hi v_C_lo v_C_hi V_in_lo V_in_hi", real=True)
+v_floor, eps_tau, dv_max = sp.symbols("v_C_floor epsilon_tau dv_max", positive=True)
+
+EPS_TAU = 2.0 ** -10      # A per period: below it the tau* division uses this floor (DESIGN §3.1)
+V_C_FLOOR_FRACTION = 0.5  # the estimator divides by max(v_C, 0.5 V_in,min)
+
+
+def _S(name: str) -> sp.Symbol:
+    return sp.Symbol(name, real=True)
+
+
+def on_interval(x, h, a_on_ii, a_vv, b_v):
+    """Heun step (Eq. 3) of the Q-on mode over h periods; coefficients already times T_s."""
+    i, v = x
+    f_i = a_on_ii * i + b_v
+    f_v = a_vv * v
+    i1 = i + h * f_i + h ** 2 / 2 * (a_on_ii * f_i)
+    v1 = v + h * f_v + h ** 2 / 2 * (a_vv * f_v)
+    return i1, v1
+
+
+def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str):
+    """Heun step of the Q-off interval over h periods with the DCM indicator tau (Eq. 19-21).
+
+    tau = tau*/h, tau* the time the Euler-predicted i_L reaches zero, clamped to [0, h]:
+    A(tau) = tau A_off + (1 - tau) A_dcm, b(tau) = tau b; the corrector uses A(tau), and
+    the inductor current cannot reverse (diode), so i_L >= 0 at the end.
+    Returns (tau binding, i, v, average diode current over the period).
+    """
+    i, v = x
+    i_pos = sp.Max(i, 0)
+    fall = -(a_ii * i + a_iv * v + b_v)                       # A per period while the diode conducts
+    tau_expr = ratio01(i_pos, sp.Max(fall * h, eps_tau))
+    t = _S(tau_name)
+    f_i = t * (a_ii * i + a_iv * v + b_v)
+    f_v = t * a_vi * i + a_vv * v
+    i2 = sp.Max(i + h * f_i + h ** 2 / 2 * (t * (a_ii * f_i + a_iv * f_v)), 0)
+    v2 = v + h * f_v + h ** 2 / 2 * (t * a_vi * f_i + a_vv * f_v)
+    i_d = t * h * (i_pos + _S("__i_end")) / 2
+    return tau_expr, i2, v2, i_d
+
+
+def build_step(spec: Spec) -> StepProgram:
+    """The controller step of DESIGN §3 for ``spec``, as named bindings."""
+    conv, ctl, env = spec.converter, spec.controller, spec.envelope
+    S = _S
+    x_in = {n: S(n) for n in INPUTS + STATE}
+
+    pro: list[Binding] = []
+
+    def let(name, expr, doc):
+        pro.append(Binding(name, expr, doc))
+        return S(name)
+
+    # 0. input conditioning: saturate every measurement to the envelope (range analysis holds)
+    iL = let("i_L_k", clamp(x_in["i_L"], i_lo, i_hi), "measured i_L, saturated to the envelope")
+    vC = let("v_C_k", clamp(x_in["v_C"], vC_lo, vC_hi), "measured v_C (output voltage), saturated")
+    vin = let("v_in_k", clamp(x_in["v_in"], Vin_lo, Vin_hi), "measured V_in, saturated")
+    # 1. load estimate (Eq. 23-24), as a conductance G = 1/R: the division is by v_C >= v_floor
+    i_node = x_in["i_D_avg"] if ctl.estimator_current == "diode_average" else iL
+    dv = let("dv_C", clamp(vC - x_in["v_C_prev"], -dv_max, dv_max),
+             "v_C^k - v_C^{k-1}, saturated to +-dv_max (one ADC glitch cannot swing the estimate)")
+    i_R = let("i_R", i_node - (C / T_s) * dv,
+              "load current from the output-node balance (Eq. 23); i_D_avg: model's average diode current")
+    G_k = let("G_k", i_R / sp.Max(vC, v_floor), "instantaneous load conductance 1/R^k (Eq. 24)")
+    # 2. recursive filter (Eq. 25, the IIR the text describes), saturated to the envelope's loads
+    G_f = let("G_f", clamp(beta * G_k + (1 - beta) * x_in["G_hat"], G_min, G_max),
+              "filtered conductance 1/R^{k+1} (Eq. 25)")
+    k_R = let("k_R", 1 / (1 + R_C * G_f), "R / R_t")
+    g_t = let("g_t", G_f * k_R, "1 / R_t")
+    # 3. steady-state duty (Eq. 26)
+    d_ss = let("d_ss", clamp(1 - (vin / V_o) * (1 + (R_L + R_C) * G_f), d_min, d_max),
+               "steady-state duty d_ss(R^{k+1}) (Eq. 26), clamped to [d_min, d_max]")
+    # 4. references and the outer voltage loop
+    e_v = let("e_v", V_o - vC, "voltage error v_C,ref - v_C with v_C,ref = V_o,ref")
+    integ = let("integ_next", clamp(x_in["integ"] + k_i * T_s * e_v, -I_int, I_int), "PI integrator, clamped")
+    i_ref = let("i_L_ref", clamp(V_o ** 2 * G_f / vin + k_p * e_v + integ, 0, i_ref_max),
+                "i_L,ref: power balance V_o^2/(R V_in) plus PI correction")
+    # model coefficients, each times T_s (per period)
+    a_on_ii = -T_s * R_L / L
+    a_vv = let("a_vv", -T_s * g_t / C, "T_s A_vv (both modes)")
+    a_ii = let("a_off_ii", -T_s * (R_L + R_C * k_R) / L, "T_s A_off,ii")
+    a_iv = let("a_off_iv", -T_s * k_R / L, "T_s A_off,iv")
+    a_vi = let("a_off_vi", T_s * k_R / C, "T_s A_off,vi")
+    b_v = let("b_v", T_s * vin / L, "T_s V_in / L")
+
+    candidates: dict[int, list[Binding]] = {}
+    for u_ in (0, 1):
+        cb: list[Binding] = []
+
+        def clet(name, expr, doc):
+            cb.append(Binding(name, expr, doc))
+            return S(name)
+
+        def off(x, h):
+            tau_e, i2, v2, i_d = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, "tau")
+            clet("tau", tau_e, "DCM indicator tau = tau*/h_off (Eq. 20-21), in [0, 1]")
+            i_end = clet("i_L_off", i2, "i_L after the off interval (Heun, Eq. 3 with A(tau))")
+            v_end = clet("v_C_off", v2, "v_C after the off interval")
+            return i_end, v_end, i_d.subs(S("__i_end"), i_end)
+
+        def on(x, h):
+            i1, v1 = on_interval(x, h, a_on_ii, a_vv, b_v)
+            return clet("i_L_on", i1, "i_L after the on interval (Heun, Eq. 3)"), \
+                clet("v_C_on", v1, "v_C after the on interval")
+
+        x0 = (iL, vC)
+        if ctl.model == "switched":
+            if u_ == 1:
+                i_p, v_p = on(x0, 1)
+                i_d = sp.Integer(0)
+            else:
+                i_p, v_p, i_d = off(x0, 1)
+        elif u_ == 1:                                    # pwm, on-first
+            x1 = on(x0, d)
+            i_p, v_p, i_d = off(x1, 1 - d)
+        else:                                            # pwm, off-first
+            i1, v1, i_d = off(x0, 1 - d)
+            i_p, v_p = on((i1, v1), d)
+        clet("i_L_pred", i_p, "predicted i_L^{k+1}(u, d) (Eq. 22)")
+        clet("v_C_pred", v_p, "predicted v_C^{k+1}(u, d) (Eq. 22)")
+        clet("i_D_avg_pred", clamp(i_d, 0, i_hi), "average diode current over the period")
+        clet("J", w_v * (V_o - S("v_C_pred")) ** 2 + w_i * (i_ref - S("i_L_pred")) ** 2
+             + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2,
+             "cost J(u, d) (Eq. 27)")
+        candidates[u_] = cb
+
+    G_lo, G_hi = 1.0 / env.R_load[1], 1.0 / env.R_load[0]
+    params = {
+        L: conv.L, C: conv.C, R_L: conv.R_L, R_C: conv.R_C, T_s: spec.T_s, V_o: conv.V_o_ref,
+        beta: ctl.beta, w_v: ctl.w_v, w_i: ctl.w_i, lam_u: ctl.lambda_u, lam_d: ctl.lambda_d,
+        k_p: ctl.k_p, k_i: ctl.k_i, I_int: ctl.integrator_limit, i_ref_max: ctl.i_ref_max,
+        G_min: G_lo, G_max: G_hi, d_min: ctl.d_min, d_max: ctl.d_max,
+        i_lo: env.i_L[0], i_hi: env.i_L[1], vC_lo: env.v_C[0], vC_hi: env.v_C[1],
+        Vin_lo: env.V_in[0], Vin_hi: env.V_in[1],
+        v_floor: V_C_FLOOR_FRACTION * env.V_in[0], eps_tau: EPS_TAU, dv_max: ctl.dv_max,
+    }
+    # ranges of the leaves: raw inputs may lie anywhere their Q format holds (saturated first)
+    margin = 1.25
+    intervals = {
+        "i_L": (env.i_L[0] * margin - 1, env.i_L[1] * margin),
+        "v_C": (-env.v_C[1] * 0.25 - 1, env.v_C[1] * margin),
+        "v_in": (-env.V_in[1] * 0.25 - 1, env.V_in[1] * margin),
+        "u_prev": (0.0, 1.0),
+        "G_hat": (G_lo, G_hi),
+        "v_C_prev": env.v_C,
+        "i_D_avg": (0.0, env.i_L[1]),
+        "integ": (-ctl.integrator_limit, ctl.integrator_limit),
+        "d": (min(ctl.duty_set), max(ctl.duty_set)),
+    }
+    return StepProgram(
+        inputs=INPUTS, state=STATE, params=params, prologue=pro, candidates=candidates,
+        duty_set=ctl.duty_set,
+        state_update={"u_prev": "u", "G_hat": "G_f", "v_C_prev": "v_C_k", "i_D_avg": "i_D_avg_pred",
+                      "integ": "integ_next"},
+        intervals=intervals,
+    )

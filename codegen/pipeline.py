@@ -1,0 +1,39 @@
+"""The compiler's stages joined: spec -> step program -> IR (passes) -> C files."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import emit, ir, model, ranges
+from .spec import Spec
+
+
+@dataclass(frozen=True)
+class Compiled:
+    spec: Spec
+    program: model.StepProgram
+    graph: ir.Graph          # analysed: every node has interval, Q format and error bound
+    files: dict[str, str]    # firmware sources, name -> text
+
+
+def compile_spec(spec: Spec) -> Compiled:
+    prog = model.build_step(spec)
+    graph = ranges.analyse(ir.compile_graph(prog))
+    return Compiled(spec, prog, graph, emit.render(spec, graph))
+
+
+def default_outdir(spec: Spec) -> Path:
+    return Path("generated") / spec.name
+
+
+def write_files(files: dict[str, str], outdir: Path) -> list[Path]:
+    """Write the files; a file whose bytes are unchanged is not touched."""
+    outdir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name in sorted(files):
+        path = outdir / name
+        data = files[name].encode()
+        if not path.exists() or path.read_bytes() != data:
+            path.write_bytes(data)
+        written.append(path)
+    return written

@@ -1,0 +1,321 @@
+"""Load and validate a pecgen spec (YAML) into a typed, immutable :class:`Spec`.
+
+Every failure raises :class:`SpecError` naming the field and the fix; nothing is written
+before validation passes. Values accept SI numbers or strings with units (``"10 uH"``).
+"""
+from __future__ import annotations
+
+import difflib
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from .errors import SpecError
+from .units import parse_quantity
+
+Interval = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Converter:
+    """Nominal circuit (DESIGN §2). R_L: inductor DCR, R_C: capacitor ESR, R_load: nominal load."""
+    V_in: float
+    V_o_ref: float
+    L: float
+    C: float
+    R_load: float
+    R_L: float
+    R_C: float
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Operating envelope for range analysis; inputs are saturated to it in the generated C."""
+    V_in: Interval
+    i_L: Interval
+    v_C: Interval
+    R_load: Interval
+    derived: bool
+
+
+@dataclass(frozen=True)
+class Controller:
+    """FCS-MPC settings (DESIGN §3, Eq. 22-28)."""
+    model: str                  # 'pwm' or 'switched'
+    duty_set: tuple[float, ...]
+    w_v: float                  # 1/V^2
+    w_i: float                  # 1/A^2
+    lambda_u: float
+    lambda_d: float
+    beta: float                 # Eq. 25 IIR factor
+    estimator_current: str      # 'diode_average' (default) or 'inductor' (the paper's literal Eq. 23)
+    dv_max: float               # V: |v_C^k - v_C^{k-1}| is saturated to this in Eq. 23 (ADC glitches)
+    k_p: float                  # A/V, outer voltage loop
+    k_i: float                  # A/(V s)
+    integrator_limit: float     # A
+    i_ref_max: float            # A
+    d_min: float
+    d_max: float
+
+
+@dataclass(frozen=True)
+class Target:
+    name: str
+    chip: str
+    clock_hz: float
+    pwm_clock_hz: float
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    description: str
+    converter: Converter
+    T_s: float
+    controller: Controller
+    envelope: Envelope
+    target: Target
+    source_sha256: str
+
+    @property
+    def f_s(self) -> float:
+        return 1.0 / self.T_s
+
+    @property
+    def c_prefix(self) -> str:
+        return self.name
+
+
+SCHEMA = {
+    "name": None, "description": None,
+    "converter": {"V_in": "V", "V_o_ref": "V", "L": "H", "C": "F", "R_load": "ohm", "R_L": "ohm", "R_C": "ohm"},
+    "sampling": {"f_s": "Hz", "T_s": "s"},
+    "controller": {
+        "model": None, "duty_set": None,
+        "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": ""},
+        "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
+        "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "integrator_limit": "A", "i_ref_max": "A"},
+        "d_min": "", "d_max": "",
+    },
+    "envelope": {"V_in": "V", "i_L": "A", "v_C": "V", "R_load": "ohm"},
+    "target": {"name": None, "chip": None, "clock": "Hz", "pwm_clock": "Hz"},
+}
+
+TARGETS = {"c28x": {"chip": "TMS320F28379D", "clock": 200e6, "pwm_clock": 100e6}}
+MODELS = ("pwm", "switched")
+ESTIMATOR_CURRENTS = ("diode_average", "inductor")
+
+# Margins used when the spec leaves the envelope out (stated in docs/spec.md).
+ENVELOPE_V_IN_MARGIN = 0.2      # V_in nominal +-20 %
+ENVELOPE_R_DECADE = 10.0        # R_load from R/10 to 10 R
+ENVELOPE_V_C_FACTOR = 2.0       # v_C from 0 to 2 V_o_ref (start-up and overshoot)
+ENVELOPE_I_L_FACTOR = 2.0       # i_L up to 2x the worst-case average current plus one period's rise
+
+
+def _check_keys(data: dict, schema: dict, where: str) -> None:
+    for key in data:
+        if key not in schema:
+            close = difflib.get_close_matches(str(key), list(schema), n=1, cutoff=0.5)
+            fix = f"did you mean '{close[0]}'?" if close else f"allowed keys: {', '.join(schema)}"
+            raise SpecError(f"{where}{key}", "unknown key", fix)
+
+
+def _section(data: dict, key: str, where: str, required: bool = True) -> dict:
+    if key not in data:
+        if required:
+            raise SpecError(f"{where}{key}", "missing section", f"add a '{key}:' mapping (see spec/pmlkboostevm.yaml)")
+        return {}
+    value = data[key]
+    if not isinstance(value, dict):
+        raise SpecError(f"{where}{key}", f"expected a mapping, got {type(value).__name__}",
+                        f"write '{key}:' followed by indented 'field: value' lines")
+    _check_keys(value, SCHEMA_AT[where + key], f"{where}{key}.")
+    return value
+
+
+def _walk(schema: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in schema.items():
+        if isinstance(v, dict):
+            out[prefix + k] = v
+            out.update(_walk(v, prefix + k + "."))
+    return out
+
+
+SCHEMA_AT = _walk(SCHEMA)
+
+
+def _quantity(section: dict, key: str, unit: str, where: str, default: float | None = None) -> float:
+    if key not in section:
+        if default is not None:
+            return default
+        raise SpecError(f"{where}{key}", "missing field", f"add '{key}: <value> {unit}'".rstrip())
+    value = parse_quantity(section[key], unit, f"{where}{key}")
+    if not math.isfinite(value):
+        raise SpecError(f"{where}{key}", f"{section[key]!r} is not a finite number", "write a finite value")
+    return value
+
+
+def _positive(value: float, field: str, unit: str) -> float:
+    if value <= 0:
+        raise SpecError(field, f"must be positive, got {value:g}", f"give a positive value in {unit}")
+    return value
+
+
+def _interval(section: dict, key: str, unit: str, where: str) -> Interval:
+    field = f"{where}{key}"
+    value = section[key]
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise SpecError(field, f"expected [low, high], got {value!r}", f"write '{key}: [low, high]' in {unit}")
+    lo, hi = (parse_quantity(v, unit, field) for v in value)
+    if not lo < hi:
+        raise SpecError(field, f"low {lo:g} is not below high {hi:g}", "write [low, high] with low < high")
+    return (lo, hi)
+
+
+def derived_envelope(conv: Converter, T_s: float) -> Envelope:
+    """The envelope a spec gets when it states none: nominal design with the margins above."""
+    v_in = (conv.V_in * (1 - ENVELOPE_V_IN_MARGIN), conv.V_in * (1 + ENVELOPE_V_IN_MARGIN))
+    r = (conv.R_load / ENVELOPE_R_DECADE, conv.R_load * ENVELOPE_R_DECADE)
+    i_avg_max = conv.V_o_ref ** 2 / (r[0] * v_in[0])
+    i_max = ENVELOPE_I_L_FACTOR * i_avg_max + v_in[1] * T_s / conv.L
+    i_max = math.ceil(i_max)
+    return Envelope(V_in=v_in, i_L=(-0.1 * i_max, float(i_max)), v_C=(0.0, ENVELOPE_V_C_FACTOR * conv.V_o_ref),
+                    R_load=r, derived=True)
+
+
+def load_spec(path: str | Path) -> Spec:
+    path = Path(path)
+    if not path.exists():
+        raise SpecError(str(path), "spec file not found", "give the path of a spec YAML, e.g. spec/pmlkboostevm.yaml")
+    raw = path.read_bytes()
+    try:
+        data = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark else "file"
+        raise SpecError(f"{path.name} ({where})", "not valid YAML", "fix the indentation or quoting there") from None
+    return parse_spec(data, default_name=path.stem, source=raw)
+
+
+def parse_spec(data: object, default_name: str = "spec", source: bytes = b"") -> Spec:
+    if not isinstance(data, dict):
+        raise SpecError("spec", "the top level must be a mapping", "start the file with 'name:', 'converter:', ...")
+    _check_keys(data, SCHEMA, "")
+    name = str(data.get("name", default_name))
+    if not name.isidentifier():
+        raise SpecError("name", f"{name!r} is not a valid C identifier", "use letters, digits and '_' only")
+
+    c = _section(data, "converter", "")
+    w = "converter."
+    conv = Converter(
+        V_in=_positive(_quantity(c, "V_in", "V", w), w + "V_in", "V"),
+        V_o_ref=_positive(_quantity(c, "V_o_ref", "V", w), w + "V_o_ref", "V"),
+        L=_positive(_quantity(c, "L", "H", w), w + "L", "H"),
+        C=_positive(_quantity(c, "C", "F", w), w + "C", "F"),
+        R_load=_positive(_quantity(c, "R_load", "ohm", w), w + "R_load", "ohm"),
+        R_L=_quantity(c, "R_L", "ohm", w, default=0.0),
+        R_C=_quantity(c, "R_C", "ohm", w, default=0.0),
+    )
+    for key in ("R_L", "R_C"):
+        if getattr(conv, key) < 0:
+            raise SpecError(w + key, "must not be negative", "give a parasitic resistance >= 0 ohm")
+    if conv.V_o_ref <= conv.V_in:
+        raise SpecError(w + "V_o_ref", f"{conv.V_o_ref:g} V is not above V_in = {conv.V_in:g} V; a boost converter only steps up",
+                        "set V_o_ref above V_in")
+
+    s = _section(data, "sampling", "")
+    if ("f_s" in s) == ("T_s" in s):
+        raise SpecError("sampling", "give exactly one of f_s and T_s", "write e.g. 'f_s: 600 kHz'")
+    if "f_s" in s:
+        T_s = 1.0 / _positive(_quantity(s, "f_s", "Hz", "sampling."), "sampling.f_s", "Hz")
+    else:
+        T_s = _positive(_quantity(s, "T_s", "s", "sampling."), "sampling.T_s", "s")
+
+    ctl = _section(data, "controller", "")
+    ctl_ = "controller."
+    model = ctl.get("model", "pwm")
+    if model not in MODELS:
+        raise SpecError(ctl_ + "model", f"unknown prediction model {model!r}", f"use one of: {', '.join(MODELS)}")
+    if "duty_set" not in ctl:
+        raise SpecError(ctl_ + "duty_set", "missing field", "list the candidate duties, e.g. 'duty_set: [0.2, 0.3, ...]'")
+    duties = ctl["duty_set"]
+    if not isinstance(duties, (list, tuple)) or len(duties) == 0:
+        raise SpecError(ctl_ + "duty_set", "the duty set D is empty", "list at least one duty in [0, 1]")
+    duty_set = tuple(parse_quantity(d, "", f"{ctl_}duty_set[{i}]") for i, d in enumerate(duties))
+    for i, d in enumerate(duty_set):
+        if not 0.0 <= d <= 1.0:
+            raise SpecError(f"{ctl_}duty_set[{i}]", f"duty {d:g} is outside [0, 1]", "give duties between 0 and 1")
+    if len(set(duty_set)) != len(duty_set):
+        raise SpecError(ctl_ + "duty_set", "contains repeated duties", "list each duty once")
+    wt = _section(ctl, "weights", ctl_)
+    wt_ = ctl_ + "weights."
+    weights = {k: _quantity(wt, k, u, wt_) for k, u in SCHEMA["controller"]["weights"].items()}
+    for k, v in weights.items():
+        if v < 0:
+            raise SpecError(wt_ + k, "a cost weight must not be negative", "give a weight >= 0")
+    est = _section(ctl, "load_estimator", ctl_, required=False)
+    est_ = ctl_ + "load_estimator."
+    beta = _quantity(est, "beta", "", est_, default=0.05)
+    if not 0.0 < beta <= 1.0:
+        raise SpecError(est_ + "beta", f"beta = {beta:g} is outside (0, 1]", "choose 0 < beta <= 1 (1: no filtering)")
+    dv_max = _positive(_quantity(est, "dv_max", "V", est_, default=0.5), est_ + "dv_max", "V")
+    current = est.get("current", "diode_average")
+    if current not in ESTIMATOR_CURRENTS:
+        raise SpecError(est_ + "current", f"unknown value {current!r}", f"use one of: {', '.join(ESTIMATOR_CURRENTS)}")
+
+    if "envelope" in data:
+        e = _section(data, "envelope", "")
+        missing = [k for k in SCHEMA["envelope"] if k not in e]
+        if missing:
+            raise SpecError("envelope." + missing[0], "missing field",
+                            "give all of V_in, i_L, v_C, R_load, or leave 'envelope' out to derive it")
+        env = Envelope(**{k: _interval(e, k, u, "envelope.") for k, u in SCHEMA["envelope"].items()}, derived=False)
+        nominal = {"V_in": conv.V_in, "v_C": conv.V_o_ref, "R_load": conv.R_load}
+        for k, v in nominal.items():
+            lo, hi = getattr(env, k)
+            if not lo <= v <= hi:
+                raise SpecError(f"envelope.{k}", f"[{lo:g}, {hi:g}] excludes the nominal value {v:g}",
+                                "widen the interval to include the nominal operating point")
+        if env.R_load[0] <= 0:
+            raise SpecError("envelope.R_load", "the load interval must be positive", "give R_load: [low, high] with low > 0")
+        if env.V_in[0] <= 0:
+            raise SpecError("envelope.V_in", "the input-voltage interval must be positive", "give V_in: [low, high] with low > 0")
+    else:
+        env = derived_envelope(conv, T_s)
+
+    vl = _section(ctl, "voltage_loop", ctl_, required=False)
+    vl_ = ctl_ + "voltage_loop."
+    d_min = _quantity(ctl, "d_min", "", ctl_, default=min(duty_set))
+    d_max = _quantity(ctl, "d_max", "", ctl_, default=max(duty_set))
+    if not 0.0 <= d_min <= d_max <= 1.0:
+        raise SpecError(ctl_ + "d_min", f"need 0 <= d_min <= d_max <= 1, got {d_min:g}, {d_max:g}", "fix d_min/d_max")
+    controller = Controller(
+        model=model, duty_set=duty_set, **weights, beta=beta, estimator_current=current, dv_max=dv_max,
+        k_p=_quantity(vl, "k_p", "A/V", vl_, default=0.0),
+        k_i=_quantity(vl, "k_i", "A/(V*s)", vl_, default=0.0),
+        integrator_limit=_quantity(vl, "integrator_limit", "A", vl_, default=0.25 * env.i_L[1]),
+        i_ref_max=_quantity(vl, "i_ref_max", "A", vl_, default=0.8 * env.i_L[1]),
+        d_min=d_min, d_max=d_max,
+    )
+    if controller.i_ref_max > env.i_L[1]:
+        raise SpecError(vl_ + "i_ref_max", f"{controller.i_ref_max:g} A exceeds the envelope's i_L high {env.i_L[1]:g} A",
+                        "lower i_ref_max or widen envelope.i_L")
+
+    t = _section(data, "target", "")
+    tname = t.get("name", "c28x")
+    if tname not in TARGETS:
+        raise SpecError("target.name", f"unknown target {tname!r}", f"use one of: {', '.join(TARGETS)}")
+    defaults = TARGETS[tname]
+    target = Target(
+        name=tname, chip=str(t.get("chip", defaults["chip"])),
+        clock_hz=_positive(_quantity(t, "clock", "Hz", "target.", default=defaults["clock"]), "target.clock", "Hz"),
+        pwm_clock_hz=_positive(_quantity(t, "pwm_clock", "Hz", "target.", default=defaults["pwm_clock"]),
+                               "target.pwm_clock", "Hz"),
+    )
+    return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
+                controller=controller, envelope=env, target=target,
+                source_sha256=hashlib.sha256(source).hexdigest())

@@ -1,0 +1,195 @@
+"""Equivalence: generated C (gcc + ctypes) vs bit-exact emulator vs CasADi float reference.
+
+* C vs emulator must agree bit for bit on every output and state field.
+* C vs float: the same (u, d) decision, except at *near-ties*: vectors where the float
+  costs of the two decisions differ by no more than the sum of their proven fixed-point
+  error bounds (per-vector running error analysis, :func:`codegen.fixed.running_error`).
+  Every candidate's |J_fixed - J_float| is also checked against its bound.
+"""
+from __future__ import annotations
+
+import csv
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import emit, emulator
+from .hostbuild import build_host
+from .pipeline import Compiled
+from .reference import build_reference
+
+FLOAT_SLACK = 1e-9   # float64 round-off of the reference itself, relative (far below any LSB here)
+
+
+@dataclass
+class Vectors:
+    """N test vectors: integer leaves as the C reads them, and the same values in SI units."""
+    ints: dict[str, np.ndarray]
+    si: dict[str, np.ndarray]
+
+
+def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
+    """Seeded vectors: half near the operating point, half anywhere in the envelope, a few
+    beyond it (the C saturates), and exact edge values (i_L = 0, envelope corners)."""
+    spec, g = comp.spec, comp.graph
+    env, ctl = spec.envelope, spec.controller
+    rng = np.random.default_rng(seed)
+    near = rng.random(n) < 0.5
+    G_lo, G_hi = 1 / env.R_load[1], 1 / env.R_load[0]
+    Vo = spec.converter.V_o_ref
+    si = {
+        "i_L": np.where(near, rng.uniform(-0.5, 8.0, n), rng.uniform(env.i_L[0] - 1, env.i_L[1] + 1, n)),
+        "v_C": np.where(near, Vo + rng.normal(0, 0.5, n), rng.uniform(env.v_C[0] - 1, env.v_C[1] + 2, n)),
+        "v_in": np.where(near, spec.converter.V_in + rng.normal(0, 0.3, n), rng.uniform(env.V_in[0] - 1, env.V_in[1] + 1, n)),
+        "u_prev": rng.integers(0, 2, n).astype(float),
+        "G_hat": np.exp(rng.uniform(np.log(G_lo), np.log(G_hi), n)),
+        "integ": rng.uniform(-ctl.integrator_limit, ctl.integrator_limit, n),
+    }
+    si["v_C_prev"] = np.clip(np.where(rng.random(n) < 0.8, si["v_C"] + rng.normal(0, 0.02, n),
+                                      rng.uniform(*env.v_C, n)), *env.v_C)
+    si["i_D_avg"] = rng.uniform(0, 1, n) * np.clip(si["i_L"], 0, env.i_L[1])
+    zero = rng.random(n) < 0.05                     # DCM: the period starts at i_L = 0
+    si["i_L"][zero] = 0.0
+    if n >= 8:                                      # envelope corners
+        si["i_L"][:4] = [env.i_L[0], env.i_L[1], 0.0, env.i_L[1]]
+        si["v_C"][:4] = [env.v_C[0], env.v_C[1], env.v_C[1], env.v_C[0]]
+        si["v_in"][:4] = [env.V_in[0], env.V_in[1], env.V_in[0], env.V_in[1]]
+    q = {nd.name: nd.q for nd in g.nodes if nd.op in ("input", "state")}
+    ints = {}
+    for k, v in si.items():
+        lim = 2.0 ** 31 - 1
+        ints[k] = np.clip(np.round(v * 2.0 ** q[k]), -lim, lim).astype(np.int64)
+        si[k] = ints[k] * 2.0 ** -q[k]               # the reference sees exactly what the C sees
+    return Vectors(ints, si)
+
+
+def run_c(comp: Compiled, vec: Vectors, workdir: Path | None = None):
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="pecgen-verify-")
+        workdir = Path(tmp.name)
+    host = build_host(comp, workdir)
+    inputs = np.stack([vec.ints[k] for k in host.in_names], axis=1)
+    state = np.stack([vec.ints[k] for k in host.state_names], axis=1)
+    out, st = host.batch(inputs, state)
+    res = {k: out[:, i].astype(np.int64) for i, k in enumerate(host.out_names)}
+    res.update({f"next_{k}": st[:, i].astype(np.int64) for i, k in enumerate(host.state_names)})
+    if tmp is not None:
+        tmp.cleanup()
+    return res
+
+
+def emulate(comp: Compiled, vec: Vectors):
+    r = emulator.run(comp.graph, vec.ints)
+    M = len(comp.graph.duty_set)
+    q_d = next(nd.q for nd in comp.graph.nodes if nd.op == "loopvar")
+    from .fixed import quantise
+    d_tab = np.array([quantise(dv, q_d) for dv in comp.graph.duty_set])
+    period = emit.tbprd(comp.spec) + 1
+    cmpa = np.array([round(dv * period) for dv in comp.graph.duty_set])
+    out = {"u": r.u, "d_index": r.d_index, "d": d_tab[r.d_index], "cmpa": cmpa[r.d_index]}
+    for k in ("J", "i_L_pred", "v_C_pred", "i_D_avg_pred") + emit.DIAGNOSTICS:
+        out[k] = r.outputs[k]
+    _, state_fields, _ = emit.interface(comp.graph)
+    st_q = {f.name: f.q for f in state_fields}
+    g = comp.graph
+    from .fixed import align
+    from .ranges import payload_q
+    for st, src in g.state_update.items():
+        if src == "u":
+            out[f"next_{st}"] = r.u
+        elif src in g.prologue_out:
+            out[f"next_{st}"] = align(r.outputs[src], g.nodes[g.prologue_out[src]].q, st_q[st])
+        else:
+            out[f"next_{st}"] = align(r.outputs[src], payload_q(g, src), st_q[st])
+    return out, r, M
+
+
+def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
+    vec = make_vectors(comp, n, seed)
+    c = run_c(comp, vec)
+    e, r, M = emulate(comp, vec)
+    fields = sorted(c)
+    diff = {k: int(np.count_nonzero(c[k] != e[k])) for k in fields}
+    mismatch_rows = np.zeros(n, dtype=bool)
+    for k in fields:
+        mismatch_rows |= c[k] != e[k]
+
+    ref = build_reference(comp.program).evaluate(vec.si)
+    g = comp.graph
+    J_fix = np.hstack([r.J_all[:, :M] * 2.0 ** -r.J_all_q[0], r.J_all[:, M:] * 2.0 ** -r.J_all_q[1]])
+    J_f = ref["J_all"]
+    J_bound = r.J_err + FLOAT_SLACK * (1 + np.abs(J_f))
+    bound_violations = int(np.count_nonzero(np.abs(J_fix - J_f) > J_bound))
+    k_c = c["u"] * M + c["d_index"]
+    k_f = ref["k_opt"]
+    rows = np.arange(n)
+    differ = k_c != k_f
+    gap = J_f[rows, k_c] - J_f[rows, k_f]
+    near = differ & (gap <= J_bound[rows, k_c] + J_bound[rows, k_f])
+    mismatch_float = differ & ~near
+
+    from .ranges import payload_q
+    errs = {}
+    pred_bound_violations = 0
+    same = ~differ
+    for k in ("i_L_pred", "v_C_pred", "J"):
+        fixed_val = c[k] * 2.0 ** -payload_q(g, k)
+        float_val = ref[f"{k}_all"][rows, k_f]
+        d_abs = np.abs(fixed_val - float_val)[same]
+        errs[k] = float(d_abs.max()) if d_abs.size else 0.0
+        bound = r.pred_err[k][same] + FLOAT_SLACK * (1 + np.abs(float_val[same]))
+        pred_bound_violations += int(np.count_nonzero(d_abs > bound))
+    for k in emit.DIAGNOSTICS:
+        fixed_val = c[k] * 2.0 ** -g.nodes[g.prologue_out[k]].q
+        errs[k] = float(np.max(np.abs(fixed_val - ref[k])))
+    static = {k: float(max(g.nodes[p[k]].err for p in g.candidate_out.values())) for k in ("J", "i_L_pred", "v_C_pred")}
+    return {
+        "spec": comp.spec.name,
+        "vectors": n,
+        "seed": seed,
+        "mismatch_vs_emulator": int(mismatch_rows.sum()),
+        "mismatch_vs_emulator_by_field": diff,
+        "mismatch_vs_float": int(mismatch_float.sum()),
+        "near_ties_vs_float": int(near.sum()),
+        "near_tie_fraction": float(near.sum() / n),
+        "decision_agreement": float(np.mean(~differ)),
+        "max_abs_error": errs,
+        "error_bound_static": static,
+        "error_bound_running_max": {"J": float(r.J_err.max()),
+                                    "i_L_pred": float(r.pred_err["i_L_pred"].max()),
+                                    "v_C_pred": float(r.pred_err["v_C_pred"].max())},
+        "bound_violations": bound_violations + pred_bound_violations,
+        "passed": bool(mismatch_rows.sum() == 0 and mismatch_float.sum() == 0
+                       and bound_violations + pred_bound_violations == 0 and near.sum() <= 0.001 * n),
+    }
+
+
+def write_vectors_csv(comp: Compiled, n: int, path: Path, seed: int = 0) -> Path:
+    """``pecgen vectors``: every input and state the step reads and every output it writes, SI units."""
+    vec = make_vectors(comp, n, seed)
+    e, _, _ = emulate(comp, vec)
+    g = comp.graph
+    ins, state, outs = emit.interface(g)
+    cols: dict[str, np.ndarray] = {}
+    for f in ins + state:
+        cols[f.name] = vec.si[f.name]
+    for f in outs:
+        v = e[f.name]
+        cols[f.name] = v * 2.0 ** -f.q if f.q is not None else v
+    for f in state:
+        v = e[f"next_{f.name}"]
+        cols[f"next_{f.name}"] = v * 2.0 ** -f.q if f.q is not None else v
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(list(cols))
+        for i in range(n):
+            w.writerow([_fmt(cols[k][i]) for k in cols])
+    return path
+
+
+def _fmt(x) -> str:
+    return str(int(x)) if float(x).is_integer() and abs(x) < 2 ** 31 else repr(float(x))
