@@ -13,6 +13,7 @@ import jinja2
 
 from . import __version__
 from . import fixed as F
+from .emulator import table_values
 from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
 from .ranges import payload_q
 from .spec import Spec
@@ -78,6 +79,10 @@ class CPrinter:
 
     def __init__(self, g: Graph):
         self.g = g
+        self.j: int | None = None             # set while printing an unrolled candidate
+        self.tables = table_values(g)
+        q_d = next(n.q for n in g.nodes if n.op == "loopvar")
+        self.d_ints = [F.quantise(dv, q_d) for dv in g.duty_set]
         self.names: dict[int, str] = {}
         used: set[str] = {"d", "j", "s", "in", "out"}
         for i, n in enumerate(g.nodes):
@@ -95,10 +100,17 @@ class CPrinter:
         if n.op == "state":
             return f"(int32_t)s->{n.name}" if n.name == "u_prev" else f"s->{n.name}"
         if n.op == "loopvar":
-            return "d"
+            return "d" if self.j is None else f"INT32_C({self.d_ints[self.j]})"
         if n.op == "const":
             return f"INT32_C({F.plan(n, [])['int']})"
         return self.names[i]
+
+    def operand(self, i: int, qt: int) -> str:
+        """Node i as an operand in IQqt; a constant is shifted here, not in the C."""
+        n = self.g.nodes[i]
+        if n.op == "const":
+            return f"INT32_C({int(F.align(F.plan(n, [])['int'], n.q, qt))})"
+        return self.aligned(self.ref(i), n.q, qt)
 
     @staticmethod
     def aligned(expr: str, qf: int, qt: int) -> str:
@@ -114,7 +126,7 @@ class CPrinter:
         refs = [self.ref(a) for a in n.args]
         p = F.plan(n, args)
         if n.op in ("add", "sub", "min", "max", "neg"):
-            xs = [self.aligned(r, qf, qt) for r, (qf, qt) in zip(refs, p["align"])]
+            xs = [self.operand(a, qt) for a, (_, qt) in zip(n.args, p["align"])]
             if n.op == "add":
                 return f"{xs[0]} + {xs[1]}"
             if n.op == "sub":
@@ -123,26 +135,37 @@ class CPrinter:
                 return f"-{xs[0]}"
             return f"pec_{n.op}({xs[0]}, {xs[1]})"
         if n.op == "mul":
+            if "pow2" in p:        # multiply by 2^e: a shift (x >> (s - e) or x * 2^(e - s))
+                k, e = p["pow2"]
+                return self.aligned(refs[k], p["shift"], e)
             return f"pec_mpy({refs[0]}, {refs[1]}, {p['shift']})"
         if n.op == "div":
             s = p["shift"]
             return f"pec_div_shl({refs[0]}, {refs[1]}, {s})" if s >= 0 else f"pec_div_shr({refs[0]}, {refs[1]}, {-s})"
         if n.op == "ratio01":
-            xs = [self.aligned(r, qf, qt) for r, (qf, qt) in zip(refs, p["align"])]
+            xs = [self.operand(a, qt) for a, (_, qt) in zip(n.args, p["align"])]
             return f"pec_ratio01({xs[0]}, {xs[1]})"
         if n.op == "sat":
             return f"pec_sat({refs[0]}, INT32_C({p['lo']}), INT32_C({p['hi']}))"
         raise ValueError(n.op)
 
+    def table_name(self, i: int) -> str:
+        return f"tab_{self.names[i]}"
+
     def statement(self, i: int) -> str:
         n = self.g.nodes[i]
         lo, hi = n.interval
-        return f"const int32_t {self.names[i]} = {self.expr(i)};   /* [{lo:.6g}, {hi:.6g}] IQ{n.q} */"
+        if n.table:
+            rhs = f"{self.table_name(i)}[j]" if self.j is None else f"INT32_C({int(self.tables[i][0][self.j])})"
+        else:
+            rhs = self.expr(i)
+        return f"const int32_t {self.names[i]} = {rhs};   /* [{lo:.6g}, {hi:.6g}] IQ{n.q} */"
 
 
-def context(spec: Spec, g: Graph) -> dict:
+def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
     """Everything the templates need, computed here (templates stay thin)."""
     pr = CPrinter(g)
+    unroll = spec.target.unroll if unroll is None else unroll
     name = spec.c_prefix
     NAME = name.upper()
     ins, state, outs = interface(g)
@@ -153,6 +176,9 @@ def context(spec: Spec, g: Graph) -> dict:
     best_names = list(next(iter(g.candidate_out.values())))
     bq = {k: payload_q(g, k) for k in best_names}
 
+    tables = [{"name": pr.table_name(i), "entries": ", ".join(f"INT32_C({int(v)})" for v in vals),
+               "doc": f"[{g.nodes[i].interval[0]:.6g}, {g.nodes[i].interval[1]:.6g}] IQ{g.nodes[i].q}"}
+              for i, (vals, _) in sorted(table_values(g).items())]
     best_decl = ["int32_t best_J = INT32_MAX;", "int16_t best_u = 0;", "int16_t best_j = 0;"]
     best_decl += [f"int32_t best_{k} = 0;" for k in best_names if k != "J"]
     loops = []
@@ -162,11 +188,20 @@ def context(spec: Spec, g: Graph) -> dict:
                f"best_u = {u_};", "best_j = j;"]
         upd += [f"best_{k} = {pr.aligned(pr.ref(out[k]), g.nodes[out[k]].q, bq[k])};"
                 for k in best_names if k != "J"]
+        body = loop_body(g, u_)
+        unrolled = []
+        if unroll:
+            for j in range(M):
+                pr.j = j
+                unrolled.append({"j": j, "d": f"{g.duty_set[j]:g}", "body": [pr.statement(i) for i in body],
+                                 "J": pr.aligned(pr.ref(out["J"]), g.nodes[out["J"]].q, bq["J"]),
+                                 "on_better": [ln.replace("best_j = j;", f"best_j = {j};") for ln in upd]})
+            pr.j = None
         loops.append({
             "u": u_, "doc": "on first, then off" if u_ == 1 else "off first, then on",
-            "body": [pr.statement(i) for i in loop_body(g, u_)],
+            "body": [pr.statement(i) for i in body],
             "J": pr.aligned(pr.ref(out["J"]), g.nodes[out["J"]].q, bq["J"]),
-            "on_better": upd,
+            "on_better": upd, "unrolled": unrolled,
         })
     if spec.controller.model == "switched":
         for lp in loops:
@@ -210,18 +245,19 @@ def context(spec: Spec, g: Graph) -> dict:
         "cmpa_table": ", ".join(f"{round(dv * period)}u" for dv in g.duty_set),
         "init_lines": init_lines,
         "prologue": [pr.statement(i) for i in prologue_nodes(g)],
-        "best_decl": best_decl, "loops": loops, "epilogue": epi,
+        "best_decl": best_decl, "loops": loops, "epilogue": epi, "tables": [] if unroll else tables,
+        "unroll": unroll,
     }
 
 
-def _env() -> jinja2.Environment:
+def template_env() -> jinja2.Environment:
     return jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), keep_trailing_newline=True,
                               undefined=jinja2.StrictUndefined, autoescape=False)
 
 
 def render(spec: Spec, g: Graph) -> dict[str, str]:
     """File name -> contents of the firmware sources for ``spec``."""
-    env = _env()
+    env = template_env()
     ctx = context(spec, g)
     return {
         "pecgen_iq.h": env.get_template("pecgen_iq.h.j2").render(version=__version__),
@@ -231,4 +267,4 @@ def render(spec: Spec, g: Graph) -> dict[str, str]:
 
 
 def render_host_batch(spec: Spec, g: Graph) -> str:
-    return _env().get_template("host_batch.c.j2").render(**context(spec, g))
+    return template_env().get_template("host_batch.c.j2").render(**context(spec, g))

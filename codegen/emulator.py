@@ -27,6 +27,29 @@ class StepResult:
     pred_err: dict[str, np.ndarray]       # chosen candidate's bounds for the payloads
 
 
+def table_values(g: Graph) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Compile-time tables: each table node evaluated for every duty in D (index j), with its
+    running error bound; the C reads the same integers from a const array."""
+    loopvar = next(i for i, n in enumerate(g.nodes) if n.op == "loopvar")
+    q_d = g.nodes[loopvar].q
+    d_q = np.array([F.quantise(dv, q_d) for dv in g.duty_set], dtype=np.int64)
+    vals = {loopvar: d_q}
+    errs = {loopvar: np.abs(np.array(g.duty_set) - d_q * 2.0 ** -q_d)}
+    out = {}
+    M = len(d_q)
+    for i, n in enumerate(g.nodes):
+        if n.op == "const":
+            vals[i] = np.full(M, F.plan(n, [])["int"], dtype=np.int64)
+            errs[i] = np.full(M, n.err)
+        elif n.variant and n.op != "loopvar" and all(a in vals for a in n.args):
+            args = [g.nodes[a] for a in n.args]
+            vals[i] = np.broadcast_to(F.evaluate(n, args, [vals[a] for a in n.args]), (M,)).astype(np.int64)
+            errs[i] = np.broadcast_to(F.running_error(n, args, [vals[a] for a in n.args], [errs[a] for a in n.args]), (M,))
+            if n.table:
+                out[i] = (vals[i], errs[i])
+    return out
+
+
 def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True) -> StepResult:
     """Evaluate the step for every vector; ``leaves`` maps input/state names to int arrays."""
     n_vec = len(next(iter(leaves.values())))
@@ -43,8 +66,14 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True) -> St
             vals[i] = np.full(n_vec, F.plan(n, [])["int"], dtype=np.int64)
             errs[i] = np.full(n_vec, n.err)
 
-    def ev(i):
+    tables = table_values(g)
+
+    def ev(i, j=0):
         n = g.nodes[i]
+        if n.table:
+            vals[i] = np.full(n_vec, tables[i][0][j], dtype=np.int64)
+            errs[i] = np.full(n_vec, tables[i][1][j])
+            return
         args = [g.nodes[a] for a in n.args]
         v = F.evaluate(n, args, [vals[a] for a in n.args])
         vals[i] = np.broadcast_to(v, (n_vec,)).astype(np.int64)
@@ -74,7 +103,7 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True) -> St
             vals[loopvar] = np.full(n_vec, d_table[j], dtype=np.int64)
             errs[loopvar] = np.full(n_vec, abs(g.duty_set[j] - d_table[j] * 2.0 ** -q_d))
             for i in body:
-                ev(i)
+                ev(i, j)
             k = u_ * M + j
             jn = g.nodes[out["J"]]
             J_all[:, k] = vals[out["J"]]

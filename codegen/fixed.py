@@ -116,7 +116,13 @@ def plan(n, args) -> dict:
     if op in ("add", "sub", "min", "max", "neg"):
         return {"align": [(a.q, q) for a in args]}
     if op == "mul":
-        return {"shift": args[0].q + args[1].q - q}
+        s = args[0].q + args[1].q - q
+        for k, a in enumerate(args):
+            # strength reduction: x * 2^p >> s == x >> (s - p) (or << (p - s)), bit for bit
+            c = quantise(a.value, a.q) if a.op == "const" else 0
+            if c > 0 and c & (c - 1) == 0:
+                return {"shift": s, "pow2": (1 - k, c.bit_length() - 1)}
+        return {"shift": s}
     if op == "div":
         return {"shift": q + args[1].q - args[0].q}
     if op == "ratio01":
@@ -144,6 +150,9 @@ def evaluate(n, args, vals):
             return -xs[0]
         return np.minimum(xs[0], xs[1]) if op == "min" else np.maximum(xs[0], xs[1])
     if op == "mul":
+        if "pow2" in p:
+            k, e = p["pow2"]
+            return align(np.asarray(vals[k], dtype=np.int64), p["shift"], e)
         return mpy(vals[0], vals[1], p["shift"])
     if op == "div":
         return div(vals[0], vals[1], p["shift"])

@@ -5,7 +5,8 @@ state, constants and the loop variable ``d`` (the candidate duty). Each candidat
 (u = 0, 1) names the nodes it yields (``J``, ``i_L_pred``, ...). Passes are functions from
 Graph to Graph:
 
-``lower`` (sympy -> raw graph) -> ``fold_constants`` -> ``cse`` -> ``hoist`` -> ``ranges.analyse``
+``lower`` (sympy -> raw graph) -> ``fold_constants`` -> ``cse`` -> ``hoist`` -> ``tabulate``
+-> ``ranges.analyse``
 
 Node ops: ``input state const loopvar add sub neg mul div ratio01 min max sat``.
 """
@@ -32,6 +33,7 @@ class Node:
     hi: float | None = None             # sat upper bound
     # filled in by passes
     variant: bool = False               # depends on the loop variable d (stays in the loop)
+    table: bool = False                 # depends on d alone: a compile-time table indexed by j
     interval: tuple[float, float] | None = None
     q: int | None = None                # fractional bits of the int32 value
     err: float | None = None            # proven bound on |fixed - real|
@@ -295,8 +297,25 @@ def hoist(g: Graph) -> Graph:
     return replace(g, nodes=tuple(nodes))
 
 
+def tabulate(g: Graph) -> Graph:
+    """Mark the loop-variant nodes that depend on d and constants alone and are used by
+    other work: they become compile-time tables (M entries) read with the loop index."""
+    pure: list[bool] = []
+    for n in g.nodes:
+        pure.append(n.op in ("const", "loopvar") or (n.op not in LEAF_OPS and all(pure[a] for a in n.args)))
+    used_by_impure = set()
+    for i, n in enumerate(g.nodes):
+        if not pure[i]:
+            used_by_impure.update(n.args)
+    used_by_impure.update(g.roots())
+    nodes = [replace(n, table=pure[i] and n.variant and n.op != "loopvar" and i in used_by_impure)
+             for i, n in enumerate(g.nodes)]
+    return replace(g, nodes=tuple(nodes))
+
+
 def loop_body(g: Graph, u_: int) -> list[int]:
-    """The loop-variant nodes the candidate program for u needs, in order."""
+    """The loop-variant nodes the candidate program for u needs, in order (a table node
+    stands for its whole d-only subgraph)."""
     need = set()
     stack = [i for i in g.candidate_out[u_].values()]
     while stack:
@@ -304,7 +323,8 @@ def loop_body(g: Graph, u_: int) -> list[int]:
         if i in need or not g.nodes[i].variant:
             continue
         need.add(i)
-        stack.extend(g.nodes[i].args)
+        if not g.nodes[i].table:
+            stack.extend(g.nodes[i].args)
     return sorted(i for i in need if g.nodes[i].op != "loopvar")
 
 
@@ -314,7 +334,7 @@ def prologue_nodes(g: Graph) -> list[int]:
 
 def compile_graph(prog: M.StepProgram) -> Graph:
     """The pass pipeline up to (not including) range analysis."""
-    return hoist(cse(fold_constants(lower(prog))))
+    return tabulate(hoist(cse(fold_constants(lower(prog)))))
 
 
 def dump(g: Graph) -> str:
@@ -343,6 +363,8 @@ def dump(g: Graph) -> str:
             ann.append(f"Q{n.q}")
         if n.err is not None:
             ann.append(f"err<={n.err:.3g}")
+        if n.table:
+            ann.append("table[j]")
         ann.append(where.get(i, "prologue" if n.op not in LEAF_OPS else "leaf").strip())
         lines.append(f"%{i:<4} = {rhs:<34} ; " + "  ".join(ann))
     return "\n".join(lines) + "\n"

@@ -34,6 +34,9 @@ class ratio01(sp.Function):
 
     nargs = 2
 
+    def _eval_rewrite_as_Min(self, n, m, **kwargs):
+        return sp.Min(1, n / m)
+
     def _latex(self, printer):
         n, m = (printer._print(a) for a in self.args)
         return r"\min\left(1, \frac{%s}{%s}\right)" % (n, m)
@@ -104,9 +107,9 @@ def tau_star_time(x: sp.Matrix, V, h, R_=R):
     return sp.Piecewise((h, sp.Or(rate >= 0, crossing >= h)), (sp.Max(crossing, 0), True))
 
 
-def steady_state_duty(V_in_, V_o, R_):
+def steady_state_duty(V_in_, V_o_, R_, R_L_=R_L, R_C_=R_C):
     """d_ss(R) (Eq. 26)."""
-    return 1 - (V_in_ / V_o) * (1 + (R_L + R_C) / R_)
+    return 1 - (V_in_ / V_o_) * (1 + (R_L_ + R_C_) / R_)
 
 
 def ccm_boundary_load(V_in_, V_o, T_s_, L_):
@@ -173,8 +176,9 @@ def on_interval(x, h, a_on_ii, a_vv, b_v):
     i, v = x
     f_i = a_on_ii * i + b_v
     f_v = a_vv * v
-    i1 = i + h * f_i + h ** 2 / 2 * (a_on_ii * f_i)
-    v1 = v + h * f_v + h ** 2 / 2 * (a_vv * f_v)
+    # A_on is diagonal: x + h f + (h^2/2) A f = x + (h + h^2/2 A) f, row by row
+    i1 = i + (h + h ** 2 / 2 * a_on_ii) * f_i
+    v1 = v + (h + h ** 2 / 2 * a_vv) * f_v
     return i1, v1
 
 
@@ -193,8 +197,9 @@ def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str):
     t = _S(tau_name)
     f_i = t * (a_ii * i + a_iv * v + b_v)
     f_v = t * a_vi * i + a_vv * v
-    i2 = sp.Max(i + h * f_i + h ** 2 / 2 * (t * (a_ii * f_i + a_iv * f_v)), 0)
-    v2 = v + h * f_v + h ** 2 / 2 * (t * a_vi * f_i + a_vv * f_v)
+    c = h ** 2 / 2 * t
+    i2 = sp.Max(i + (h + c * a_ii) * f_i + c * a_iv * f_v, 0)
+    v2 = v + (h + h ** 2 / 2 * a_vv) * f_v + c * a_vi * f_i
     i_d = t * h * (i_pos + _S("__i_end")) / 2
     return tau_expr, i2, v2, i_d
 
@@ -228,7 +233,7 @@ def build_step(spec: Spec) -> StepProgram:
     k_R = let("k_R", 1 / (1 + R_C * G_f), "R / R_t")
     g_t = let("g_t", G_f * k_R, "1 / R_t")
     # 3. steady-state duty (Eq. 26)
-    d_ss = let("d_ss", clamp(1 - (vin / V_o) * (1 + (R_L + R_C) * G_f), d_min, d_max),
+    d_ss = let("d_ss", clamp(steady_state_duty(vin, V_o, 1 / G_f), d_min, d_max),
                "steady-state duty d_ss(R^{k+1}) (Eq. 26), clamped to [d_min, d_max]")
     # 4. references and the outer voltage loop
     e_v = let("e_v", V_o - vC, "voltage error v_C,ref - v_C with v_C,ref = V_o,ref")

@@ -34,20 +34,41 @@ def state_writer_q(g: Graph, name: str) -> int | None:
 
 def analyse(g: Graph) -> Graph:
     """Range analysis to a fixed point: each state variable is stored in the Q format of the
-    value that updates it, so that a store never rounds."""
+    value that updates it, so that a store never rounds; each product whose every use
+    shifts it right is formed directly in the coarser format (see :func:`mul_demotions`)."""
     leaf_q: dict[str, int] = {"u_prev": 0}
-    for _ in range(8):
-        out = _analyse_once(g, leaf_q)
+    mul_q: dict[int, int] = {}
+    for _ in range(32):
+        out = _analyse_once(g, leaf_q, mul_q)
         want = {k: state_writer_q(out, k) for k in g.state_update}
         want = {k: v for k, v in want.items() if v is not None}
         want["u_prev"] = 0
-        if all(leaf_q.get(k) == v for k, v in want.items()):
+        demote = mul_demotions(out)
+        if all(leaf_q.get(k) == v for k, v in want.items()) and not demote:
             return out
         leaf_q.update(want)
-    raise RangeError("internal: state Q formats did not settle")
+        mul_q.update(demote)
+    raise RangeError("internal: Q formats did not settle")
 
 
-def _analyse_once(g: Graph, leaf_q: dict[str, int]) -> Graph:
+def mul_demotions(g: Graph) -> dict[int, int]:
+    """Products consumed only by additions/min/max that align them to a coarser Q: forming
+    the product at that Q directly is bit-identical (floor(floor(x/2^a)/2^b) = floor(x/2^(a+b)))
+    and saves the shift."""
+    roots = set(g.roots())
+    need: dict[int, int] = {}
+    blocked: set[int] = set()
+    for n in g.nodes:
+        for a in n.args:
+            if n.op in ("add", "sub", "min", "max", "neg"):
+                need[a] = max(need.get(a, -999), n.q)
+            else:
+                blocked.add(a)
+    return {i: need[i] for i, n in enumerate(g.nodes)
+            if n.op == "mul" and i in need and i not in blocked and i not in roots and need[i] < n.q}
+
+
+def _analyse_once(g: Graph, leaf_q: dict[str, int], mul_q: dict[int, int]) -> Graph:
     nodes: list[Node] = []
     for i, n in enumerate(g.nodes):
         a = [nodes[j] for j in n.args]
@@ -66,7 +87,7 @@ def _analyse_once(g: Graph, leaf_q: dict[str, int]) -> Graph:
             else:
                 err = 0.0
         else:
-            iv, q, err = _rule(n, a, i)
+            iv, q, err = _rule(n, a, i, mul_q.get(i))
         fixed_mag = _mag(iv) + err
         if fixed_mag * 2.0 ** q > F.INT32_MAX:
             raise RangeError(f"{_describe(n, i)}: |value| <= {fixed_mag:.6g} does not fit IQ{q}")
@@ -74,7 +95,7 @@ def _analyse_once(g: Graph, leaf_q: dict[str, int]) -> Graph:
     return replace(g, nodes=tuple(nodes))
 
 
-def _rule(n: Node, a: list[Node], i: int):
+def _rule(n: Node, a: list[Node], i: int, q_forced: int | None = None):
     op = n.op
     if op in ("add", "sub"):
         x, y = a
@@ -98,6 +119,8 @@ def _rule(n: Node, a: list[Node], i: int):
             iv = (lo_abs ** 2, _mag(x.interval) ** 2)
         ma, mb = _mag(x.interval) + x.err, _mag(y.interval) + y.err
         q = min(F.fitq(ma * mb), x.q + y.q)
+        if q_forced is not None:
+            q = min(q, q_forced)
         s = x.q + y.q - q
         if not 0 <= s <= 62:
             raise RangeError(f"{_describe(n, i)}: product shift {s} out of range")

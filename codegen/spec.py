@@ -67,6 +67,7 @@ class Target:
     chip: str
     clock_hz: float
     pwm_clock_hz: float
+    unroll: bool = False        # emit the 2M candidates straight-line instead of two loops
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,7 @@ SCHEMA = {
         "d_min": "", "d_max": "",
     },
     "envelope": {"V_in": "V", "i_L": "A", "v_C": "V", "R_load": "ohm"},
-    "target": {"name": None, "chip": None, "clock": "Hz", "pwm_clock": "Hz"},
+    "target": {"name": None, "chip": None, "clock": "Hz", "pwm_clock": "Hz", "unroll": None},
 }
 
 TARGETS = {"c28x": {"chip": "TMS320F28379D", "clock": 200e6, "pwm_clock": 100e6}}
@@ -156,6 +157,13 @@ def _quantity(section: dict, key: str, unit: str, where: str, default: float | N
     value = parse_quantity(section[key], unit, f"{where}{key}")
     if not math.isfinite(value):
         raise SpecError(f"{where}{key}", f"{section[key]!r} is not a finite number", "write a finite value")
+    return value
+
+
+def _flag(section: dict, key: str, where: str, default: bool) -> bool:
+    value = section.get(key, default)
+    if not isinstance(value, bool):
+        raise SpecError(f"{where}{key}", f"expected true or false, got {value!r}", f"write '{key}: true' or '{key}: false'")
     return value
 
 
@@ -315,6 +323,7 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"") ->
         clock_hz=_positive(_quantity(t, "clock", "Hz", "target.", default=defaults["clock"]), "target.clock", "Hz"),
         pwm_clock_hz=_positive(_quantity(t, "pwm_clock", "Hz", "target.", default=defaults["pwm_clock"]),
                                "target.pwm_clock", "Hz"),
+        unroll=_flag(t, "unroll", "target.", default=False),
     )
     return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
                 controller=controller, envelope=env, target=target,

@@ -47,3 +47,6 @@ target:
   name: c28x            # TMS320F28379D, C28x + FPU32 + TMU, 200 MHz
   clock: 200 MHz
   pwm_clock: 100 MHz    # EPWMCLK: 10 ns counter step
+  # Emit the 2M = 20 candidates straight-line (constants inlined) rather than as two
+  # bounded loops: ~18 % fewer instructions, ~4x the code (ISR code runs from RAM).
+  unroll: true

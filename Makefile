@@ -1,0 +1,50 @@
+# pecgen: `make demo` and `make test` each set up everything on a fresh Debian machine.
+SHELL := /bin/bash
+VENV  ?= .venv
+PY    := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+SPEC  ?= spec/pmlkboostevm.yaml
+# Debian packages: the C compiler, the 16-bit-int cross check (avr-gcc + simavr),
+# valgrind for the instruction-count benchmarks, ngspice for the netlist check.
+APT_PACKAGES := gcc make valgrind gcc-avr avr-libc simavr ngspice
+APT_TOOLS    := gcc make valgrind avr-gcc simavr ngspice
+
+.PHONY: all install demo test bench docs regen apt clean
+
+all: test
+
+apt:
+	@missing=""; for t in $(APT_TOOLS); do command -v $$t >/dev/null 2>&1 || missing="$$missing $$t"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages (missing:$$missing)"; \
+	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $(APT_PACKAGES) >/dev/null; \
+	fi
+
+$(STAMP): pyproject.toml
+	@command -v python3 >/dev/null || { echo "python3 is required"; exit 1; }
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+install: apt $(STAMP)
+
+demo: install
+	$(VENV)/bin/pecgen build $(SPEC)
+
+test: install
+	$(PY) -m pytest
+
+bench: install
+	$(PY) bench/bench_step_instructions.py
+	$(PY) bench/bench_generate_time.py
+
+docs: install
+	$(PY) -c "from codegen.docs import write_docs; from codegen.spec import load_spec; write_docs(load_spec('$(SPEC)'))"
+
+regen: install
+	for s in spec/*.yaml; do $(VENV)/bin/pecgen generate $$s; done
+
+clean:
+	rm -rf build .pytest_cache

@@ -1,0 +1,148 @@
+"""``pecgen``: the command line (also ``python -m codegen``).
+
+Every command takes a spec path, exits 2 with a one-line reason on bad input, and prints
+JSON with ``--json``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import PecgenError
+
+
+def _spec(path: str):
+    from .spec import load_spec
+    return load_spec(path)
+
+
+def _emit(obj: dict, as_json: bool, human) -> None:
+    if as_json:
+        print(json.dumps(obj, indent=2, sort_keys=True))
+    else:
+        human(obj)
+
+
+def cmd_check(a) -> int:
+    from .report import derived_figures
+    spec = _spec(a.spec)
+    figs = derived_figures(spec)
+
+    def show(f):
+        print(f"spec '{spec.name}': valid")
+        for k, v in f.items():
+            print(f"  {k:<34} {v}")
+    _emit(figs, a.json, show)
+    return 0
+
+
+def cmd_generate(a) -> int:
+    from .ir import dump
+    from .pipeline import compile_spec, default_outdir, write_files
+    spec = _spec(a.spec)
+    comp = compile_spec(spec)
+    out = Path(a.output) if a.output else default_outdir(spec)
+    paths = write_files(comp.files, out)
+    if a.dump_ir == "file":
+        ir_path = out / f"{spec.name}.ir.txt"
+        ir_path.write_text(dump(comp.graph))
+        paths.append(ir_path)
+    elif a.dump_ir == "stdout":
+        print(dump(comp.graph), end="")
+        return 0
+    info = {"spec": spec.name, "files": [str(p) for p in paths], "nodes": len(comp.graph.nodes)}
+    _emit(info, a.json, lambda i: print("\n".join(f"wrote {p}" for p in i["files"])))
+    return 0
+
+
+def cmd_verify(a) -> int:
+    from .pipeline import compile_spec
+    from .verify import verify
+    comp = compile_spec(_spec(a.spec))
+    res = verify(comp, n=a.vectors, seed=a.seed)
+
+    def show(r):
+        print(f"{r['vectors']} vectors, spec '{r['spec']}'")
+        print(f"  C vs emulator: {r['mismatch_vs_emulator']} mismatching vectors (bit-exact required)")
+        print(f"  C vs float:    {r['mismatch_vs_float']} decision mismatches, {r['near_ties_vs_float']} near-ties "
+              f"({100 * r['near_tie_fraction']:.3f} %; limit 0.1 %)")
+        print(f"  error bounds:  {r['bound_violations']} violations of the proven bound")
+        for k, v in r["max_abs_error"].items():
+            print(f"  max |C - float| {k:<10} {v:.3g}")
+        print("PASS" if r["passed"] else "FAIL")
+    _emit(res, a.json, show)
+    return 0 if res["passed"] else 1
+
+
+def cmd_vectors(a) -> int:
+    from .pipeline import compile_spec
+    from .selftest import write_selftest_header
+    from .verify import write_vectors_csv
+    comp = compile_spec(_spec(a.spec))
+    out = Path(a.output)
+    write_vectors_csv(comp, a.n, out, seed=a.seed)
+    header = write_selftest_header(comp, a.n, out.with_suffix(".h"), seed=a.seed)
+    _emit({"csv": str(out), "header": str(header), "vectors": a.n}, a.json,
+          lambda i: print(f"wrote {i['csv']} and {i['header']} ({i['vectors']} vectors)"))
+    return 0
+
+
+def cmd_build(a) -> int:
+    from .report import build
+    res = build(_spec(a.spec), vectors=a.vectors, outdir=Path(a.output) if a.output else None)
+    _emit(res, a.json, lambda r: print(f"report: {r['report']}\n{'PASS' if r['passed'] else 'FAIL'}"))
+    return 0 if res["passed"] else 1
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="pecgen", description="Compile a boost converter's FCS-MPC spec into "
+                                "verified fixed-point C for the TI C2000 (C28x).")
+    p.add_argument("--version", action="version", version=f"pecgen {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def add(name, fn, help_):
+        sp = sub.add_parser(name, help=help_, description=help_)
+        sp.add_argument("spec", help="spec YAML, e.g. spec/pmlkboostevm.yaml")
+        sp.add_argument("--json", action="store_true", help="print JSON (for CI pipelines)")
+        sp.set_defaults(fn=fn)
+        return sp
+
+    add("check", cmd_check, "validate the spec and print derived figures (d_ss, CCM/DCM boundary load, PWM period)")
+    g = add("generate", cmd_generate, "write the fixed-point C (default generated/<spec name>/)")
+    g.add_argument("-o", "--output", help="output folder")
+    g.add_argument("--dump-ir", nargs="?", const="stdout", choices=["stdout", "file"],
+                   help="print the IR: every node with its interval, Q format and error bound "
+                        "('file': write <name>.ir.txt beside the C)")
+    v = add("verify", cmd_verify, "generated C (gcc, ctypes) vs bit-exact emulator vs CasADi float reference")
+    v.add_argument("--vectors", type=int, default=100_000, help="number of random vectors (default 100000)")
+    v.add_argument("--seed", type=int, default=0)
+    t = add("vectors", cmd_vectors, "write test vectors as CSV (SI units) and as a C header for an on-target self-test")
+    t.add_argument("-n", type=int, default=100, help="number of vectors (default 100)")
+    t.add_argument("-o", "--output", required=True, help="CSV path; the header goes beside it as .h")
+    t.add_argument("--seed", type=int, default=0)
+    b = add("build", cmd_build, "the main job: check, generate, verify; report in build/<spec name>/")
+    b.add_argument("--vectors", type=int, default=100_000)
+    b.add_argument("-o", "--output", help="build folder (default build/<spec name>)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except PecgenError as exc:
+        print(f"pecgen: error: {exc}".splitlines()[0], file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pecgen: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:          # e.g. `pecgen verify ... | head`
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

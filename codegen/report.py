@@ -1,0 +1,82 @@
+"""``pecgen check`` figures and the ``pecgen build`` report (Markdown)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from . import emit, model
+from .ir import LEAF_OPS, dump
+from .pipeline import compile_spec, default_outdir, write_files
+from .spec import Spec
+
+
+def derived_figures(spec: Spec) -> dict:
+    conv, T_s = spec.converter, spec.T_s
+    d_ss = model.steady_state_duty(conv.V_in, conv.V_o_ref, conv.R_load, conv.R_L, conv.R_C)
+    R_crit = model.ccm_boundary_load(conv.V_in, conv.V_o_ref, T_s, conv.L)
+    D = 1 - conv.V_in / conv.V_o_ref
+    K = 2 * conv.L / (conv.R_load * T_s)
+    period = emit.tbprd(spec) + 1
+    return {
+        "T_s_us": round(T_s * 1e6, 6),
+        "d_ss_nominal": round(float(d_ss), 6),
+        "ideal_duty": round(D, 6),
+        "ccm_dcm_boundary_load_ohm": round(float(R_crit), 3),
+        "nominal_mode": "CCM" if K > D * (1 - D) ** 2 else "DCM",
+        "K_nominal": round(K, 6),
+        "K_crit": round(D * (1 - D) ** 2, 6),
+        "inductor_ripple_pp_A": round(conv.V_in * D * T_s / conv.L, 6),
+        "duty_set_size_M": len(spec.controller.duty_set),
+        "candidates_per_period": 2 * len(spec.controller.duty_set),
+        "pwm_tbprd": period - 1,
+        "pwm_frequency_hz": round(spec.target.pwm_clock_hz / period, 3),
+        "pwm_frequency_error_pct": round(100 * (spec.target.pwm_clock_hz / period * T_s - 1), 4),
+        "cycle_budget_per_period": int(spec.target.clock_hz * T_s),
+        "envelope": {"derived": spec.envelope.derived, "V_in": spec.envelope.V_in, "i_L": spec.envelope.i_L,
+                     "v_C": spec.envelope.v_C, "R_load": spec.envelope.R_load},
+    }
+
+
+def q_table(graph) -> list[str]:
+    rows = ["| node | interval | Q | proven error bound |", "|---|---|---|---|"]
+    for n in graph.nodes:
+        if n.name and n.op not in LEAF_OPS or n.op in ("input", "state", "loopvar"):
+            rows.append(f"| `{n.name}` | [{n.interval[0]:.6g}, {n.interval[1]:.6g}] | IQ{n.q} | {n.err:.3g} |")
+    return rows
+
+
+def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None) -> dict:
+    """The main job: check, generate, verify; writes build/<spec>/report.md."""
+    from .verify import verify
+    out = outdir or Path("build") / spec.name
+    out.mkdir(parents=True, exist_ok=True)
+    figs = derived_figures(spec)
+    comp = compile_spec(spec)
+    gen = write_files(comp.files, default_outdir(spec))
+    (out / f"{spec.name}.ir.txt").write_text(dump(comp.graph))
+    ver = verify(comp, n=vectors)
+    (out / "verify.json").write_text(json.dumps(ver, indent=2, sort_keys=True))
+    lines = [
+        f"# pecgen build report: `{spec.name}`", "",
+        f"{spec.description}", "",
+        f"Spec sha256 `{spec.source_sha256[:16]}`; generated files: " + ", ".join(f"`{p}`" for p in gen), "",
+        "## Derived figures", "", "| figure | value |", "|---|---|",
+    ]
+    lines += [f"| {k} | {v} |" for k, v in figs.items()]
+    lines += ["", "## Q formats (range analysis over the envelope)", ""] + q_table(comp.graph)
+    lines += ["", f"Full IR with every node: `{spec.name}.ir.txt`.", "",
+              "## Verification", "",
+              f"- vectors: {ver['vectors']} (seed {ver['seed']})",
+              f"- generated C vs bit-exact emulator: **{ver['mismatch_vs_emulator']}** mismatching vectors",
+              f"- generated C vs CasADi float reference: **{ver['mismatch_vs_float']}** decision mismatches, "
+              f"{ver['near_ties_vs_float']} near-ties ({100 * ver['near_tie_fraction']:.3f} %, limit 0.1 %)",
+              f"- violations of the proven error bound: {ver['bound_violations']}",
+              "", "| quantity | max abs error vs float | static bound | largest running bound |", "|---|---|---|---|"]
+    for k, v in ver["max_abs_error"].items():
+        sb = ver["error_bound_static"].get(k)
+        rb = ver["error_bound_running_max"].get(k)
+        lines.append(f"| {k} | {v:.3g} | {'' if sb is None else f'{sb:.3g}'} | {'' if rb is None else f'{rb:.3g}'} |")
+    lines += ["", f"**{'PASS' if ver['passed'] else 'FAIL'}**", ""]
+    report = out / "report.md"
+    report.write_text("\n".join(lines))
+    return {"report": str(report), "passed": ver["passed"], "verify": ver, "figures": figs}

@@ -1,0 +1,27 @@
+"""The on-target self-test: test vectors as a C header with a checking function."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import __version__, emit
+from .pipeline import Compiled
+from .verify import emulate, make_vectors
+
+
+def write_selftest_header(comp: Compiled, n: int, path: Path, seed: int = 0) -> Path:
+    vec = make_vectors(comp, n, seed)
+    expected, _, _ = emulate(comp, vec)
+    ins, state, outs = emit.interface(comp.graph)
+
+    def rows(fields, source):
+        return [", ".join(f"INT32_C({int(source[f.name][i])})" for f in fields) for i in range(n)]
+    ctx = emit.context(comp.spec, comp.graph)
+    text = emit.template_env().get_template("selftest.h.j2").render(
+        name=ctx["name"], NAME=ctx["NAME"], version=__version__, spec_sha=ctx["spec_sha"], seed=seed, n=n,
+        in_fields=ctx["in_fields"], state_fields=ctx["state_fields"], out_fields=ctx["out_fields"],
+        rows_in=rows(ins, vec.ints), rows_state=rows(state, vec.ints), rows_out=rows(outs, expected),
+        rows_next=rows(state, {f.name: expected[f"next_{f.name}"] for f in state}),
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path

@@ -1,0 +1,61 @@
+"""The CLI as users and CI scripts call it."""
+import csv
+import json
+import subprocess
+import sys
+
+from codegen.cli import main
+
+from .conftest import ROOT, SPEC
+
+
+def _json(capsys, argv):
+    rc = main(argv)
+    return rc, json.loads(capsys.readouterr().out)
+
+
+def test_check_json(capsys):
+    rc, out = _json(capsys, ["check", str(SPEC), "--json"])
+    assert rc == 0
+    assert abs(out["d_ss_nominal"] - 0.499875) < 1e-6
+    assert abs(out["ccm_dcm_boundary_load_ohm"] - 96.0) < 1e-6
+    assert out["cycle_budget_per_period"] == 333
+
+
+def test_verify_json_keys(capsys):
+    rc, out = _json(capsys, ["verify", str(SPEC), "--vectors", "3000", "--json"])
+    assert rc == 0
+    for key in ("vectors", "mismatch_vs_emulator", "mismatch_vs_float", "near_ties_vs_float", "max_abs_error"):
+        assert key in out
+    assert out["vectors"] == 3000
+
+
+def test_vectors_csv_and_header(tmp_path, capsys):
+    out = tmp_path / "v.csv"
+    assert main(["vectors", str(SPEC), "-n", "40", "-o", str(out)]) == 0
+    rows = list(csv.reader(out.open()))
+    assert len(rows) == 41
+    for col in ("i_L", "v_C", "v_in", "u", "d", "i_L_pred", "v_C_pred"):
+        assert col in rows[0]
+    assert (tmp_path / "v.h").read_text().count("INT32_C(") > 40
+
+
+def test_generate_dump_ir(tmp_path, capsys):
+    assert main(["generate", str(SPEC), "-o", str(tmp_path), "--dump-ir"]) == 0
+    text = capsys.readouterr().out
+    assert "loop variable d over 10 duties" in text and "Q" in text
+
+
+def test_build_writes_report(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "codegen", "build", str(SPEC), "--vectors", "2000", "-o",
+                          str(tmp_path), "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    report = (tmp_path / "report.md").read_text()
+    assert out["passed"] and "Q formats" in report and "mismatching vectors" in report
+
+
+def test_help_lists_commands():
+    res = subprocess.run([sys.executable, "-m", "codegen", "--help"], capture_output=True, text=True, cwd=ROOT)
+    for cmd in ("check", "generate", "verify", "vectors", "build"):
+        assert cmd in res.stdout
