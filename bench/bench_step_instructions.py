@@ -37,11 +37,11 @@ FIXED_MAIN = r"""
 int main(int argc, char **argv) {{
     FILE *f = fopen(argv[1], "rb"); int32_t n; int32_t k; int64_t acc = 0;
     if (!f || fread(&n, 4, 1, f) != 1) return 1;
-    int32_t *buf = malloc(sizeof(int32_t) * (size_t)n * 8u);
-    if (fread(buf, 4, (size_t)n * 8u, f) != (size_t)n * 8u) return 1;
+    int32_t *buf = malloc(sizeof(int32_t) * (size_t)n * {K}u);
+    if (fread(buf, 4, (size_t)n * {K}u, f) != (size_t)n * {K}u) return 1;
     for (k = 0; k < n; ++k) {{
-        {name}_in_t x = {{ buf[8*k], buf[8*k+1], buf[8*k+2] }};
-        {name}_state_t s = {{ (int16_t)buf[8*k+3], buf[8*k+4], buf[8*k+5], buf[8*k+6], buf[8*k+7] }};
+        {name}_in_t x = {{ {in_init} }};
+        {name}_state_t s = {{ {state_init} }};
         {name}_out_t o;
         {name}_step(&s, &x, &o);
         acc += o.d_index + o.u;
@@ -52,6 +52,7 @@ int main(int argc, char **argv) {{
 """
 
 FLOAT_MAIN = r"""
+#define K LEAVES
 #include <stdio.h>
 #include <stdlib.h>
 #include "mpc_float.h"
@@ -59,13 +60,13 @@ int main(int argc, char **argv) {
     FILE *f = fopen(argv[1], "rb"); int n; int k; double acc = 0;
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
     if (!f || fread(&n, sizeof(int), 1, f) != 1) return 1;
-    double *buf = malloc(sizeof(double) * (size_t)n * 8u);
-    if (fread(buf, sizeof(double), (size_t)n * 8u, f) != (size_t)n * 8u) return 1;
+    double *buf = malloc(sizeof(double) * (size_t)n * K);
+    if (fread(buf, sizeof(double), (size_t)n * K, f) != (size_t)n * K) return 1;
     mpc_step_float_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
     const casadi_real *arg[8]; casadi_real *res[8]; casadi_int iw[64]; casadi_real *w = malloc(sizeof(double) * (size_t)(sz_w + 1));
     double kopt, Jopt;
     for (k = 0; k < n; ++k) {
-        arg[0] = buf + 8 * k; res[0] = &kopt; res[1] = &Jopt;
+        arg[0] = buf + K * k; res[0] = &kopt; res[1] = &Jopt;
         mpc_step_float(arg, res, iw, w, 0);
         acc += kopt;
     }
@@ -90,7 +91,12 @@ def run(spec_path: str, k: int) -> dict:
     spec = load_spec(spec_path)
     comp = compile_spec(spec)
     vec = make_vectors(comp, k, seed=11)
-    order = ("i_L", "v_C", "v_in", "u_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")
+    ins, state, _ = emit.interface(comp.graph)
+    order = tuple(f.name for f in ins + state)        # the reference's leaf order is the same
+    assert order == comp.program.inputs + comp.program.state
+    K = len(order)
+    in_init = ", ".join(f"buf[{K}*k+{i}]" for i in range(len(ins)))
+    state_init = ", ".join(f"({f.ctype})buf[{K}*k+{len(ins) + i}]" for i, f in enumerate(state))
     with tempfile.TemporaryDirectory(prefix="pecgen-bench-") as tmp:
         d = Path(tmp)
         for name, text in comp.files.items():
@@ -104,7 +110,7 @@ def run(spec_path: str, k: int) -> dict:
         (d / "fixed.bin").write_bytes(np.int32(k).tobytes() + ints.tobytes())
         reals = np.stack([vec.si[o] for o in order], axis=1).astype(np.float64)
         (d / "float.bin").write_bytes(np.intc(k).tobytes() + reals.tobytes())
-        (d / "fixed_main.c").write_text(FIXED_MAIN.format(name=spec.name))
+        (d / "fixed_main.c").write_text(FIXED_MAIN.format(name=spec.name, K=K, in_init=in_init, state_init=state_init))
         subprocess.run(["gcc", "-O2", "-std=c99", "-o", "fixed", "fixed_main.c", f"{spec.name}.c"], cwd=d, check=True)
         subprocess.run(["gcc", "-O2", "-std=c99", "-Iother", "-o", "fixed_other", "fixed_main.c", f"other/{spec.name}.c"],
                        cwd=d, check=True)
@@ -112,7 +118,7 @@ def run(spec_path: str, k: int) -> dict:
         cg = ca.CodeGenerator("mpc_float.c", {"with_header": True, "casadi_int": "long long int"})
         cg.add(ref.step)
         cg.generate(str(d) + "/")
-        (d / "float_main.c").write_text(FLOAT_MAIN)
+        (d / "float_main.c").write_text(FLOAT_MAIN.replace("LEAVES", f"{K}u"))
         subprocess.run(["gcc", "-O2", "-std=c99", "-o", "float", "float_main.c", "mpc_float.c", "-lm"], cwd=d, check=True)
         fixed_ins = callgrind(d / "fixed", ["fixed.bin"], f"{spec.name}_step", d)
         other_ins = callgrind(d / "fixed_other", ["fixed.bin"], f"{spec.name}_step", d)

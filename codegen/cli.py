@@ -92,9 +92,51 @@ def cmd_vectors(a) -> int:
 
 def cmd_build(a) -> int:
     from .report import build
-    res = build(_spec(a.spec), vectors=a.vectors, outdir=Path(a.output) if a.output else None)
+    res = build(_spec(a.spec), vectors=a.vectors, outdir=Path(a.output) if a.output else None,
+                simulate=not a.no_simulate)
     _emit(res, a.json, lambda r: print(f"report: {r['report']}\n{'PASS' if r['passed'] else 'FAIL'}"))
     return 0 if res["passed"] else 1
+
+
+def cmd_simulate(a) -> int:
+    spec = _spec(a.spec)
+    if a.list:
+        rows = [{"name": sc.name, "load": sc.load, "value": sc.value, "steps": sc.steps, "vin_steps": sc.vin_steps,
+                 "duration_s": sc.duration, "start": sc.start, "description": sc.description} for sc in spec.scenarios]
+        _emit({"scenarios": rows}, a.json, lambda r: print("\n".join(
+            f"{x['name']:<22} {x['load']} {x['value']:g}{' steps ' + str(list(x['steps'])) if x['steps'] else ''}"
+            f"{' V_in steps ' + str(list(x['vin_steps'])) if x['vin_steps'] else ''}  {x['duration_s'] * 1e3:g} ms"
+            for x in r["scenarios"])))
+        return 0
+    if not a.scenario:
+        raise PecgenError("give --scenario NAME (or --list to see them)")
+    from sim.simulate import simulate
+    res = simulate(spec, a.scenario, a.controller.split(","), impl=a.impl, duty=a.duty,
+                   plot=Path(a.plot) if a.plot else None)
+
+    def show(r):
+        for m in r["runs"]:
+            st = "not settled" if not m["settled"] else f"{m['settling_time_s'] * 1e6:.1f} us"
+            print(f"{r['scenario']} / {m['controller']}: settling {st} (band +-{m['settling_band_v'] * 1e3:.0f} mV), "
+                  f"peak {m['peak_deviation_v'] * 1e3:.2f} mV, IAE {m['iae_v_s'] * 1e6:.3f} uV s, "
+                  f"ripple {m['ripple_pp_v'] * 1e3:.1f} mV pp, error {m['steady_state_error_v'] * 1e3:.2f} mV, "
+                  f"{m['periods_per_s']:.0f} periods/s")
+        if "plot" in r:
+            print(f"plot: {r['plot']}")
+    _emit(res, a.json, show)
+    return 0
+
+
+def cmd_netlist(a) -> int:
+    from sim.netlist import netlist
+    spec = _spec(a.spec)
+    text = netlist(spec, a.duty, a.load_ohm if a.load_ohm else spec.converter.R_load, periods=a.periods)
+    if a.output:
+        Path(a.output).write_text(text)
+        _emit({"netlist": a.output}, a.json, lambda r: print(f"wrote {r['netlist']}"))
+    else:
+        print(text, end="")
+    return 0
 
 
 def parser() -> argparse.ArgumentParser:
@@ -123,9 +165,25 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("-n", type=int, default=100, help="number of vectors (default 100)")
     t.add_argument("-o", "--output", required=True, help="CSV path; the header goes beside it as .h")
     t.add_argument("--seed", type=int, default=0)
-    b = add("build", cmd_build, "the main job: check, generate, verify; report in build/<spec name>/")
+    sm = add("simulate", cmd_simulate, "closed loop against the switching-level plant (sim/): metrics, plot")
+    sm.add_argument("--scenario", help="scenario name from the spec (see --list)")
+    sm.add_argument("--controller", default="mpc",
+                    help="mpc (generated C in the loop), mpc-nominal, pi, open-loop; several: mpc,pi")
+    sm.add_argument("--impl", choices=["c", "reference"], default="c",
+                    help="MPC implementation: the generated C (SIL) or the CasADi float reference")
+    sm.add_argument("--duty", type=float, help="duty for --controller open-loop")
+    sm.add_argument("--plot", help="write a PNG of v_o, i_L, duty and the switch node")
+    sm.add_argument("--list", action="store_true", help="list the spec's scenarios")
+    nl = add("netlist", cmd_netlist, "write a SPICE netlist of the converter (open loop, fixed duty) for ngspice")
+    nl.add_argument("--duty", type=float, default=0.5)
+    nl.add_argument("--load-ohm", type=float, help="resistive load (default: the spec's R_load)")
+    nl.add_argument("--periods", type=int, default=400)
+    nl.add_argument("-o", "--output", help="netlist path (default: stdout)")
+    b = add("build", cmd_build, "the main job: check, generate, verify, simulate every scenario (MPC and PI); "
+                                "report in build/<spec name>/")
     b.add_argument("--vectors", type=int, default=100_000)
     b.add_argument("-o", "--output", help="build folder (default build/<spec name>)")
+    b.add_argument("--no-simulate", action="store_true", help="skip the closed-loop runs")
     return p
 
 

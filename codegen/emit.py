@@ -22,7 +22,8 @@ TEMPLATES = Path(__file__).resolve().parent.parent / "templates"
 
 IN_DOCS = {"i_L": "inductor current, A", "v_C": "output (capacitor) voltage, V", "v_in": "input voltage, V"}
 STATE_DOCS = {
-    "u_prev": "switch state applied last period (0/1)",
+    "u_prev": "switch state decided last period (0/1)",
+    "d_prev": "duty decided last period",
     "G_hat": "filtered load conductance 1/R, S (Eq. 25)",
     "v_C_prev": "last period's v_C, V (Eq. 23)",
     "i_D_avg": "model's average diode current over the last period, A",
@@ -66,7 +67,7 @@ def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     leaf_q = {n.name: n.q for n in g.nodes if n.op in ("input", "state", "loopvar")}
     ins = [Field(n, "int32_t", leaf_q[n], IN_DOCS[n]) for n in ("i_L", "v_C", "v_in")]
     state = [Field(n, "int16_t" if n == "u_prev" else "int32_t", None if n == "u_prev" else leaf_q[n],
-                   STATE_DOCS[n]) for n in ("u_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")]
+                   STATE_DOCS[n]) for n in ("u_prev", "d_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")]
     outs = [Field("u", "int16_t", None, OUT_DOCS["u"]), Field("d_index", "int16_t", None, OUT_DOCS["d_index"]),
             Field("d", "int32_t", leaf_q["d"], OUT_DOCS["d"]), Field("cmpa", "uint16_t", None, OUT_DOCS["cmpa"])]
     outs += [Field(k, "int32_t", payload_q(g, k), OUT_DOCS[k]) for k in ("J", "i_L_pred", "v_C_pred", "i_D_avg_pred")]
@@ -215,15 +216,17 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
     for st, src in g.state_update.items():
         if src == "u":
             epi.append(f"s->{st} = best_u;")
+        elif src == "d":
+            epi.append(f"s->{st} = {pr.aligned(f'{name}_duty_table[best_j]', q_d, state_q[st])};")
         elif src in g.prologue_out:
             node = g.nodes[g.prologue_out[src]]
             epi.append(f"s->{st} = {pr.aligned(pr.ref(g.prologue_out[src]), node.q, state_q[st])};")
         else:
             epi.append(f"s->{st} = {pr.aligned('best_' + src, bq[src], state_q[st])};")
 
-    init = {"u_prev": "0", "v_C_prev": "v_C_now", "i_D_avg": "0", "integ": "0",
+    init = {"u_prev": "0", "d_prev": f"{name}_duty_table[0]", "v_C_prev": "v_C_now", "i_D_avg": "0", "integ": "0",
             "G_hat": f"INT32_C({F.quantise(1.0 / spec.converter.R_load, state_q['G_hat'])})"}
-    init_lines = [f"s->{k} = {init[k]};" for k in ("u_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")]
+    init_lines = [f"s->{f.name} = {init[f.name]};" for f in state]
 
     def width(fields):
         return max(len(f.name) for f in fields) + 2

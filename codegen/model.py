@@ -154,7 +154,7 @@ class StepProgram:
 
 PAYLOAD = ("J", "i_L_pred", "v_C_pred", "i_D_avg_pred")
 INPUTS = ("i_L", "v_C", "v_in")
-STATE = ("u_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")
+STATE = ("u_prev", "d_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")
 
 # controller parameters as symbols, so the docs show the equations, not the numbers
 V_o, beta, w_v, w_i, lam_u, lam_d = sp.symbols("V_o beta w_v w_i lambda_u lambda_d", positive=True)
@@ -204,6 +204,40 @@ def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str):
     return tau_expr, i2, v2, i_d
 
 
+def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> dict:
+    """One period under (u, d) (DESIGN §3.5), as bindings made with ``let``: the end state
+    ``i_p``, ``v_p``, the average diode current ``i_d`` and the on interval's share of the
+    period-average inductor current ``i_on`` (trapezoid; the off interval's share is i_d)."""
+    a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
+
+    def off(x, h):
+        tau_e, i2, v2, i_d = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, "tau" + suffix)
+        let("tau" + suffix, tau_e, "DCM indicator tau = tau*/h_off (Eq. 20-21), in [0, 1]")
+        i_end = let("i_L_off" + suffix, i2, "i_L after the off interval (Heun, Eq. 3 with A(tau))")
+        v_end = let("v_C_off" + suffix, v2, "v_C after the off interval")
+        return i_end, v_end, i_d.subs(_S("__i_end"), i_end)
+
+    def on(x, h):
+        i1, v1 = on_interval(x, h, a_on_ii, a_vv, b_v)
+        return (let("i_L_on" + suffix, i1, "i_L after the on interval (Heun, Eq. 3)"),
+                let("v_C_on" + suffix, v1, "v_C after the on interval"))
+
+    i0 = sp.Max(x0[0], 0)
+    if model == "switched":
+        if u_ == 1:
+            i_p, v_p = on(x0, 1)
+            return {"i_p": i_p, "v_p": v_p, "i_d": sp.Integer(0), "i_on": (i0 + i_p) / 2}
+        i_p, v_p, i_d = off(x0, 1)
+        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": sp.Integer(0)}
+    if u_ == 1:                                    # pwm, on-first
+        i1, v1 = on(x0, d_)
+        i_p, v_p, i_d = off((i1, v1), 1 - d_)
+        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i0 + i1) / 2}
+    i1, v1, i_d = off(x0, 1 - d_)                 # pwm, off-first
+    i_p, v_p = on((i1, v1), d_)
+    return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i1 + i_p) / 2}
+
+
 def build_step(spec: Spec) -> StepProgram:
     """The controller step of DESIGN §3 for ``spec``, as named bindings."""
     conv, ctl, env = spec.converter, spec.controller, spec.envelope
@@ -248,6 +282,24 @@ def build_step(spec: Spec) -> StepProgram:
     a_vi = let("a_off_vi", T_s * k_R / C, "T_s A_off,vi")
     b_v = let("b_v", T_s * vin / L, "T_s V_in / L")
 
+    coeffs = (a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v)
+
+    # optional delay compensation: the decision (u_prev, d_prev) computed last sample is
+    # being applied now; predict where it takes the state and optimise from there
+    x0 = (iL, vC)
+    if ctl.delay_compensation:
+        preds = {u_: period_prediction(let, f"_dc{u_}", x0, u_, x_in["d_prev"], ctl.model, coeffs) for u_ in (0, 1)}
+        up = x_in["u_prev"]
+
+        def blend(key):
+            return up * preds[1][key] + (1 - up) * preds[0][key]
+        # (u_prev is 0 or 1: the blend selects one prediction exactly; saturating to the
+        # envelope keeps the state the candidates start from inside the analysed ranges)
+        x0 = (let("i_L_dc", clamp(blend("i_p"), i_lo, i_hi),
+                  "i_L^{k+1} under the decision being applied (delay compensation), saturated"),
+              let("v_C_dc", clamp(blend("v_p"), vC_lo, vC_hi), "v_C^{k+1} under the decision being applied, saturated"))
+        let("i_D_avg_dc", clamp(blend("i_d"), 0, i_hi), "average diode current of the period under way")
+
     candidates: dict[int, list[Binding]] = {}
     for u_ in (0, 1):
         cb: list[Binding] = []
@@ -256,35 +308,16 @@ def build_step(spec: Spec) -> StepProgram:
             cb.append(Binding(name, expr, doc))
             return S(name)
 
-        def off(x, h):
-            tau_e, i2, v2, i_d = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, "tau")
-            clet("tau", tau_e, "DCM indicator tau = tau*/h_off (Eq. 20-21), in [0, 1]")
-            i_end = clet("i_L_off", i2, "i_L after the off interval (Heun, Eq. 3 with A(tau))")
-            v_end = clet("v_C_off", v2, "v_C after the off interval")
-            return i_end, v_end, i_d.subs(S("__i_end"), i_end)
-
-        def on(x, h):
-            i1, v1 = on_interval(x, h, a_on_ii, a_vv, b_v)
-            return clet("i_L_on", i1, "i_L after the on interval (Heun, Eq. 3)"), \
-                clet("v_C_on", v1, "v_C after the on interval")
-
-        x0 = (iL, vC)
-        if ctl.model == "switched":
-            if u_ == 1:
-                i_p, v_p = on(x0, 1)
-                i_d = sp.Integer(0)
-            else:
-                i_p, v_p, i_d = off(x0, 1)
-        elif u_ == 1:                                    # pwm, on-first
-            x1 = on(x0, d)
-            i_p, v_p, i_d = off(x1, 1 - d)
-        else:                                            # pwm, off-first
-            i1, v1, i_d = off(x0, 1 - d)
-            i_p, v_p = on((i1, v1), d)
-        clet("i_L_pred", i_p, "predicted i_L^{k+1}(u, d) (Eq. 22)")
-        clet("v_C_pred", v_p, "predicted v_C^{k+1}(u, d) (Eq. 22)")
-        clet("i_D_avg_pred", clamp(i_d, 0, i_hi), "average diode current over the period")
-        clet("J", w_v * (V_o - S("v_C_pred")) ** 2 + w_i * (i_ref - S("i_L_pred")) ** 2
+        pr = period_prediction(clet, "", x0, u_, d, ctl.model, coeffs)
+        clet("i_L_pred", pr["i_p"], "predicted i_L^{k+1}(u, d) (Eq. 22)")
+        clet("v_C_pred", pr["v_p"], "predicted v_C^{k+1}(u, d) (Eq. 22)")
+        i_D = clet("i_D_avg_pred", clamp(pr["i_d"], 0, i_hi), "average diode current over the period")
+        if ctl.current_term == "average":
+            i_track = clet("i_L_avg_pred", pr["i_on"] + i_D,
+                           "predicted period-average i_L: what the power-balance i_L,ref describes")
+        else:
+            i_track = S("i_L_pred")
+        clet("J", w_v * (V_o - S("v_C_pred")) ** 2 + w_i * (i_ref - i_track) ** 2
              + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2,
              "cost J(u, d) (Eq. 27)")
         candidates[u_] = cb
@@ -306,6 +339,7 @@ def build_step(spec: Spec) -> StepProgram:
         "v_C": (-env.v_C[1] * 0.25 - 1, env.v_C[1] * margin),
         "v_in": (-env.V_in[1] * 0.25 - 1, env.V_in[1] * margin),
         "u_prev": (0.0, 1.0),
+        "d_prev": (min(ctl.duty_set), max(ctl.duty_set)),
         "G_hat": (G_lo, G_hi),
         "v_C_prev": env.v_C,
         "i_D_avg": (0.0, env.i_L[1]),
@@ -315,7 +349,8 @@ def build_step(spec: Spec) -> StepProgram:
     return StepProgram(
         inputs=INPUTS, state=STATE, params=params, prologue=pro, candidates=candidates,
         duty_set=ctl.duty_set,
-        state_update={"u_prev": "u", "G_hat": "G_f", "v_C_prev": "v_C_k", "i_D_avg": "i_D_avg_pred",
+        state_update={"u_prev": "u", "d_prev": "d", "G_hat": "G_f", "v_C_prev": "v_C_k",
+                      "i_D_avg": "i_D_avg_dc" if ctl.delay_compensation else "i_D_avg_pred",
                       "integ": "integ_next"},
         intervals=intervals,
     )

@@ -25,6 +25,8 @@ def _describe(n: Node, i: int) -> str:
 def state_writer_q(g: Graph, name: str) -> int | None:
     """Q format of the value a state variable is updated with (None: the decision u)."""
     src = g.state_update[name]
+    if src == "d":
+        return next(n.q for n in g.nodes if n.op == "loopvar")
     if src in g.prologue_out:
         return g.nodes[g.prologue_out[src]].q
     if src in next(iter(g.candidate_out.values())):
@@ -88,11 +90,28 @@ def _analyse_once(g: Graph, leaf_q: dict[str, int], mul_q: dict[int, int]) -> Gr
                 err = 0.0
         else:
             iv, q, err = _rule(n, a, i, mul_q.get(i))
-        fixed_mag = _mag(iv) + err
+            # headroom for the error bound: where it does not fit, give up fractional bits
+            while not _fits(n, iv, q, err) and q > -8 and n.op in ("add", "sub", "mul", "div"):
+                iv, q, err = _rule(n, a, i, q - 1)
+        fixed_mag = _fixed_mag(n, iv, err)
         if fixed_mag * 2.0 ** q > F.INT32_MAX:
             raise RangeError(f"{_describe(n, i)}: |value| <= {fixed_mag:.6g} does not fit IQ{q}")
         nodes.append(replace(n, interval=(float(iv[0]), float(iv[1])), q=int(q), err=float(err)))
     return replace(g, nodes=tuple(nodes))
+
+
+def _fixed_mag(n: Node, iv, err: float) -> float:
+    """Bound on |fixed value|: the real interval widened by the error bound, except where
+    the value is bounded by construction."""
+    if n.op == "ratio01":          # the guarded quotient lies in [0, 1]
+        return 1.0
+    if n.op == "sat":              # a saturated value lies within its bounds
+        return min(_mag(iv) + err, max(abs(n.lo), abs(n.hi)))
+    return _mag(iv) + err
+
+
+def _fits(n: Node, iv, q: int, err: float) -> bool:
+    return _fixed_mag(n, iv, err) * 2.0 ** q <= F.INT32_MAX
 
 
 def _rule(n: Node, a: list[Node], i: int, q_forced: int | None = None):
@@ -104,7 +123,7 @@ def _rule(n: Node, a: list[Node], i: int, q_forced: int | None = None):
         else:
             iv = (x.interval[0] - y.interval[1], x.interval[1] - y.interval[0])
         q = min(F.fitq(_mag(iv) + x.err + y.err), F.fitq(_mag(x.interval) + x.err),
-                F.fitq(_mag(y.interval) + y.err), max(x.q, y.q))
+                F.fitq(_mag(y.interval) + y.err), max(x.q, y.q), 99 if q_forced is None else q_forced)
         err = x.err + y.err + F.shift_loss(x.q, q) + F.shift_loss(y.q, q)
         return iv, q, err
     if op == "neg":
@@ -134,7 +153,7 @@ def _rule(n: Node, a: list[Node], i: int, q_forced: int | None = None):
         iv = (min(qs), max(qs))
         den_min = min(abs(y.interval[0]), abs(y.interval[1]))
         mq = (_mag(x.interval) + x.err) / (den_min - y.err)
-        q = min(F.fitq(mq), x.q - y.q + F.DIV_SHIFT_MAX)
+        q = min(F.fitq(mq), x.q - y.q + F.DIV_SHIFT_MAX, 99 if q_forced is None else q_forced)
         s = q + y.q - x.q
         en = x.err + (F.shift_loss(x.q, x.q + s) if s < 0 else 0.0)
         return iv, q, F.err_div(mq, den_min, en, y.err, q)

@@ -45,7 +45,7 @@ def q_table(graph) -> list[str]:
     return rows
 
 
-def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None) -> dict:
+def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None, simulate: bool = True) -> dict:
     """The main job: check, generate, verify; writes build/<spec>/report.md."""
     from .verify import verify
     out = outdir or Path("build") / spec.name
@@ -76,7 +76,41 @@ def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None) -> dic
         sb = ver["error_bound_static"].get(k)
         rb = ver["error_bound_running_max"].get(k)
         lines.append(f"| {k} | {v:.3g} | {'' if sb is None else f'{sb:.3g}'} | {'' if rb is None else f'{rb:.3g}'} |")
+    sim_results = {}
+    if simulate and spec.scenarios:
+        sim_lines, sim_results = simulation_section(spec, out)
+        lines += sim_lines
     lines += ["", f"**{'PASS' if ver['passed'] else 'FAIL'}**", ""]
     report = out / "report.md"
     report.write_text("\n".join(lines))
-    return {"report": str(report), "passed": ver["passed"], "verify": ver, "figures": figs}
+    return {"report": str(report), "passed": ver["passed"], "verify": ver, "figures": figs, "simulation": sim_results}
+
+
+PAPER_SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500")
+
+
+def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
+    """Closed-loop runs of every scenario, MPC (generated C) and PI overlaid; a table."""
+    from sim.simulate import simulate
+    lines = ["", "## Closed loop (generated C in the loop vs the PI baseline)", "",
+             "| scenario | controller | settling (us) | peak dev (mV) | IAE (uV s) | ripple pp (mV) | error (mV) |",
+             "|---|---|---|---|---|---|---|"]
+    results = {}
+    pics = []
+    for sc in spec.scenarios:
+        png = out / f"sim_{sc.name}.png"
+        res = simulate(spec, sc.name, ["mpc", "pi"], plot=png)
+        results[sc.name] = res["runs"]
+        pics.append(f"![{sc.name}]({png.name})")
+        for m in res["runs"]:
+            ts = "not settled" if not m["settled"] else f"{m['settling_time_s'] * 1e6:.1f}"
+            lines.append(f"| {sc.name} | {m['controller']} | {ts} | {m['peak_deviation_v'] * 1e3:.2f} | "
+                         f"{m['iae_v_s'] * 1e6:.3f} | {m['ripple_pp_v'] * 1e3:.1f} | {m['steady_state_error_v'] * 1e3:.2f} |")
+    lines += ["", "Paper load steps, MPC / PI:", "", "| scenario | settling ratio | IAE ratio |", "|---|---|---|"]
+    for name in PAPER_SCENARIOS:
+        if name in results:
+            m, p = results[name]
+            ts = m["settling_time_s"] / p["settling_time_s"] if p["settling_time_s"] else float("nan")
+            lines.append(f"| {name} | {ts:.2f} | {m['iae_v_s'] / p['iae_v_s']:.2f} |")
+    lines += [""] + pics
+    return lines, results

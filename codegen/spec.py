@@ -45,6 +45,8 @@ class Envelope:
 class Controller:
     """FCS-MPC settings (DESIGN §3, Eq. 22-28)."""
     model: str                  # 'pwm' or 'switched'
+    current_term: str           # 'average' (period-average i_L in Eq. 27) or 'sample' (the paper's literal)
+    delay_compensation: bool    # predict through the period under way before optimising the next
     duty_set: tuple[float, ...]
     w_v: float                  # 1/V^2
     w_i: float                  # 1/A^2
@@ -71,6 +73,55 @@ class Target:
 
 
 @dataclass(frozen=True)
+class ADCSpec:
+    enabled: bool
+    bits: int
+    i_L_range: Interval
+    v_C_range: Interval
+    v_in_range: Interval
+    noise_lsb: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Plant-only non-idealities: the controller's model does not know them (DESIGN §2)."""
+    R_on: float
+    rectifier: str              # 'diode' or 'synchronous'
+    V_F: float
+    R_D: float
+    dead_time: float
+    computation_delay: bool
+    adc: ADCSpec
+
+
+@dataclass(frozen=True)
+class BaselinePI:
+    crossover_hz: float
+    phase_margin_deg: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    load: str                   # 'cr' (ohm) or 'cc' (A)
+    value: float
+    steps: tuple[tuple[float, float], ...]
+    vin_steps: tuple[tuple[float, float], ...]
+    duration: float
+    start: str                  # 'steady': settled at the initial load; 'precharged': i_L = 0,
+                                # v_C = V_in - V_F (charged through the diode); 'zero': i_L = v_C = 0
+    plant_scale: tuple[tuple[str, float], ...]   # e.g. (('L', 0.8), ('C', 0.7)): plant drift
+    description: str
+
+
+@dataclass(frozen=True)
+class Metrics:
+    settling_band_pct: float
+    steady_window: float
+
+
+@dataclass(frozen=True)
 class Spec:
     name: str
     description: str
@@ -80,6 +131,18 @@ class Spec:
     envelope: Envelope
     target: Target
     source_sha256: str
+    plant: PlantSpec | None = None
+    baseline_pi: BaselinePI | None = None
+    metrics: Metrics | None = None
+    scenarios: tuple[Scenario, ...] = ()
+
+    def scenario(self, name: str) -> Scenario:
+        for sc in self.scenarios:
+            if sc.name == name:
+                return sc
+        close = difflib.get_close_matches(name, [sc.name for sc in self.scenarios], n=1)
+        raise SpecError("--scenario", f"no scenario {name!r} in spec '{self.name}'",
+                        f"did you mean '{close[0]}'?" if close else "run `pecgen simulate SPEC --list`")
 
     @property
     def f_s(self) -> float:
@@ -95,7 +158,7 @@ SCHEMA = {
     "converter": {"V_in": "V", "V_o_ref": "V", "L": "H", "C": "F", "R_load": "ohm", "R_L": "ohm", "R_C": "ohm"},
     "sampling": {"f_s": "Hz", "T_s": "s"},
     "controller": {
-        "model": None, "duty_set": None,
+        "model": None, "duty_set": None, "current_term": None, "delay_compensation": None,
         "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": ""},
         "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
         "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "integrator_limit": "A", "i_ref_max": "A"},
@@ -103,7 +166,18 @@ SCHEMA = {
     },
     "envelope": {"V_in": "V", "i_L": "A", "v_C": "V", "R_load": "ohm"},
     "target": {"name": None, "chip": None, "clock": "Hz", "pwm_clock": "Hz", "unroll": None},
+    "plant": {
+        "R_on": "ohm", "rectifier": None, "diode_V_F": "V", "diode_R_D": "ohm", "dead_time": "s",
+        "computation_delay": None,
+        "adc": {"enabled": None, "bits": "", "i_L_range": "A", "v_C_range": "V", "v_in_range": "V",
+                "noise_lsb": "", "seed": ""},
+    },
+    "baseline_pi": {"crossover": "Hz", "phase_margin": "deg"},
+    "metrics": {"settling_band_pct": "", "steady_window": "s"},
+    "scenarios": None,
 }
+SCENARIO_KEYS = {"load": None, "value": None, "steps": None, "vin_steps": None, "duration": "s", "start": None,
+                 "plant_scale": None, "description": None}
 
 TARGETS = {"c28x": {"chip": "TMS320F28379D", "clock": 200e6, "pwm_clock": 100e6}}
 MODELS = ("pwm", "switched")
@@ -301,8 +375,12 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"") ->
     d_max = _quantity(ctl, "d_max", "", ctl_, default=max(duty_set))
     if not 0.0 <= d_min <= d_max <= 1.0:
         raise SpecError(ctl_ + "d_min", f"need 0 <= d_min <= d_max <= 1, got {d_min:g}, {d_max:g}", "fix d_min/d_max")
+    current_term = ctl.get("current_term", "average")
+    if current_term not in ("average", "sample"):
+        raise SpecError(ctl_ + "current_term", f"unknown value {current_term!r}", "use 'average' or 'sample'")
     controller = Controller(
-        model=model, duty_set=duty_set, **weights, beta=beta, estimator_current=current, dv_max=dv_max,
+        model=model, current_term=current_term, duty_set=duty_set,
+        delay_compensation=_flag(ctl, "delay_compensation", ctl_, default=True), **weights, beta=beta, estimator_current=current, dv_max=dv_max,
         k_p=_quantity(vl, "k_p", "A/V", vl_, default=0.0),
         k_i=_quantity(vl, "k_i", "A/(V*s)", vl_, default=0.0),
         integrator_limit=_quantity(vl, "integrator_limit", "A", vl_, default=0.25 * env.i_L[1]),
@@ -327,4 +405,104 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"") ->
     )
     return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
                 controller=controller, envelope=env, target=target,
-                source_sha256=hashlib.sha256(source).hexdigest())
+                source_sha256=hashlib.sha256(source).hexdigest(),
+                plant=_plant(data), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
+                scenarios=_scenarios(data))
+
+
+def _plant(data: dict) -> PlantSpec:
+    p = _section(data, "plant", "", required=False)
+    w = "plant."
+    rect = p.get("rectifier", "diode")
+    if rect not in ("diode", "synchronous"):
+        raise SpecError(w + "rectifier", f"unknown rectifier {rect!r}", "use 'diode' or 'synchronous'")
+    a = _section(p, "adc", w, required=False) if "adc" in p else {}
+    aw = w + "adc."
+    bits = int(_quantity(a, "bits", "", aw, default=12))
+    if not 4 <= bits <= 24:
+        raise SpecError(aw + "bits", f"{bits} bits is not a plausible ADC", "give 4 to 24 bits (F28379D: 12 or 16)")
+    adc = ADCSpec(
+        enabled=_flag(a, "enabled", aw, default=True), bits=bits,
+        i_L_range=_interval(a, "i_L_range", "A", aw) if "i_L_range" in a else (-5.0, 20.0),
+        v_C_range=_interval(a, "v_C_range", "V", aw) if "v_C_range" in a else (0.0, 60.0),
+        v_in_range=_interval(a, "v_in_range", "V", aw) if "v_in_range" in a else (0.0, 30.0),
+        noise_lsb=_quantity(a, "noise_lsb", "", aw, default=0.5),
+        seed=int(_quantity(a, "seed", "", aw, default=1)),
+    )
+    if adc.noise_lsb < 0:
+        raise SpecError(aw + "noise_lsb", "noise must not be negative", "give an rms noise in LSB >= 0")
+    values = {k: _quantity(p, key, u, w, default=dflt) for k, key, u, dflt in
+              (("R_on", "R_on", "ohm", 0.015), ("V_F", "diode_V_F", "V", 0.45), ("R_D", "diode_R_D", "ohm", 0.02),
+               ("dead_time", "dead_time", "s", 0.0))}
+    for k, v in values.items():
+        if v < 0:
+            raise SpecError(w + k, "must not be negative", "give a value >= 0 (0 switches the effect off)")
+    return PlantSpec(rectifier=rect, computation_delay=_flag(p, "computation_delay", w, default=True), adc=adc,
+                     **values)
+
+
+def _baseline_pi(data: dict) -> BaselinePI:
+    b = _section(data, "baseline_pi", "", required=False)
+    fc = _positive(_quantity(b, "crossover", "Hz", "baseline_pi.", default=2000.0), "baseline_pi.crossover", "Hz")
+    pm = _quantity(b, "phase_margin", "deg", "baseline_pi.", default=60.0)
+    if not 10 <= pm < 90:
+        raise SpecError("baseline_pi.phase_margin", f"{pm:g} deg is outside [10, 90)", "choose e.g. 60 deg")
+    return BaselinePI(fc, pm)
+
+
+def _metrics(data: dict) -> Metrics:
+    m = _section(data, "metrics", "", required=False)
+    band = _quantity(m, "settling_band_pct", "", "metrics.", default=1.0)
+    if not 0 < band < 50:
+        raise SpecError("metrics.settling_band_pct", f"{band:g} % is not a usable band", "give e.g. 1 (percent of V_o,ref)")
+    return Metrics(band, _positive(_quantity(m, "steady_window", "s", "metrics.", default=0.5e-3),
+                                   "metrics.steady_window", "s"))
+
+
+def _steps(raw, unit: str, field: str) -> tuple[tuple[float, float], ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, list) or not all(isinstance(x, (list, tuple)) and len(x) == 2 for x in raw):
+        raise SpecError(field, f"expected a list of [time, value] pairs, got {raw!r}", "write e.g. [[1 ms, 0.2 A]]")
+    out = tuple((parse_quantity(t, "s", field), parse_quantity(v, unit, field)) for t, v in raw)
+    if any(b[0] <= a[0] for a, b in zip(out, out[1:])):
+        raise SpecError(field, "step times must increase", "list the steps in time order")
+    return out
+
+
+def _scenarios(data: dict) -> tuple[Scenario, ...]:
+    raw = data.get("scenarios", {}) or {}
+    if not isinstance(raw, dict):
+        raise SpecError("scenarios", "expected a mapping of scenario names", "write 'scenarios:' then 'name: {...}'")
+    out = []
+    for name, sc in raw.items():
+        w = f"scenarios.{name}."
+        if not isinstance(sc, dict):
+            raise SpecError(f"scenarios.{name}", "expected a mapping", "give load, value and duration")
+        _check_keys(sc, SCENARIO_KEYS, w)
+        kind = sc.get("load", "cr")
+        if kind not in ("cr", "cc"):
+            raise SpecError(w + "load", f"unknown load {kind!r}", "use 'cr' (constant resistance) or 'cc' (constant current)")
+        unit = "ohm" if kind == "cr" else "A"
+        if "value" not in sc:
+            raise SpecError(w + "value", "missing field", f"give the initial load in {unit}")
+        value = parse_quantity(sc["value"], unit, w + "value")
+        steps = _steps(sc.get("steps"), unit, w + "steps")
+        if kind == "cr" and (value <= 0 or any(v <= 0 for _, v in steps)):
+            raise SpecError(w + "value", "a resistive load must be positive", "give ohms > 0")
+        if kind == "cc" and (value < 0 or any(v < 0 for _, v in steps)):
+            raise SpecError(w + "value", "a current load must not be negative", "give amperes >= 0")
+        start = sc.get("start", "steady")
+        if start not in ("steady", "precharged", "zero"):
+            raise SpecError(w + "start", f"unknown start {start!r}", "use 'steady', 'precharged' or 'zero'")
+        scale = sc.get("plant_scale", {}) or {}
+        if not isinstance(scale, dict) or any(k not in ("L", "C", "R_L", "R_C") for k in scale):
+            raise SpecError(w + "plant_scale", f"bad plant_scale {scale!r}", "give factors for L, C, R_L or R_C")
+        duration = _positive(_quantity(sc, "duration", "s", w), w + "duration", "s")
+        if any(t >= duration for t, _ in steps):
+            raise SpecError(w + "steps", "a step lies beyond the scenario's duration", "lengthen duration or move the step")
+        out.append(Scenario(name=str(name), load=kind, value=value, steps=steps,
+                            vin_steps=_steps(sc.get("vin_steps"), "V", w + "vin_steps"), duration=duration,
+                            start=start, plant_scale=tuple(sorted((k, float(v)) for k, v in scale.items())),
+                            description=str(sc.get("description", ""))))
+    return tuple(out)

@@ -44,6 +44,7 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
         "v_C": np.where(near, Vo + rng.normal(0, 0.5, n), rng.uniform(env.v_C[0] - 1, env.v_C[1] + 2, n)),
         "v_in": np.where(near, spec.converter.V_in + rng.normal(0, 0.3, n), rng.uniform(env.V_in[0] - 1, env.V_in[1] + 1, n)),
         "u_prev": rng.integers(0, 2, n).astype(float),
+        "d_prev": rng.choice(np.array(ctl.duty_set), n),
         "G_hat": np.exp(rng.uniform(np.log(G_lo), np.log(G_hi), n)),
         "integ": rng.uniform(-ctl.integrator_limit, ctl.integrator_limit, n),
     }
@@ -100,6 +101,8 @@ def emulate(comp: Compiled, vec: Vectors):
     for st, src in g.state_update.items():
         if src == "u":
             out[f"next_{st}"] = r.u
+        elif src == "d":
+            out[f"next_{st}"] = align(d_tab[r.d_index], q_d, st_q[st])
         elif src in g.prologue_out:
             out[f"next_{st}"] = align(r.outputs[src], g.nodes[g.prologue_out[src]].q, st_q[st])
         else:

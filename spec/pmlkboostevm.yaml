@@ -20,19 +20,29 @@ sampling:
 
 controller:
   model: pwm            # DESIGN §3.5: the switch is on for d*T_s within each period
+  # Eq. 27's current term tracks the predicted period-AVERAGE inductor current: the
+  # reference from power balance is an average current, and in DCM the sampled current
+  # is zero whatever d is. 'sample' is the paper's literal form.
+  current_term: average
   # D, |D| = M = 10 (Eq. 28): covers DCM at 500 ohm (d ~ 0.22) to CCM at 12 ohm (d ~ 0.5).
   duty_set: [0.10, 0.18, 0.26, 0.34, 0.42, 0.50, 0.58, 0.66, 0.74, 0.82]
   weights:              # Eq. 27
     w_v: 1.0            # 1/V^2
     w_i: 0.5            # 1/A^2
     lambda_u: 0.001
-    lambda_d: 0.5
+    # Eq. 26's d_ss is the CCM duty; in DCM (here above ~96 ohm) the right duty is far
+    # lower, so a strong lambda_d pulls the converter off regulation: keep it a tie-breaker.
+    lambda_d: 0.02
   load_estimator:       # Eq. 23-25
-    beta: 0.02
+    # C/T_s = 618 A/V: one 15 mV ADC step in dv_C/dt is 9 A of "load current", so the
+    # filter must average over ~1 ms (beta = T_s / 0.83 ms).
+    beta: 0.002
     current: diode_average
   voltage_loop:         # i_L,ref = V_o^2 G / V_in + k_p e_v + integral
-    k_p: 0.5 A/V
-    k_i: 500 A/(V*s)
+    # Outer loop around the (fast) MPC current loop, plant (1-D)/(s C): crossover 4 kHz,
+    # 60 deg: k_p = 2 pi f_c C sin(60)/(1-D) = 45 A/V, k_i = k_p 2 pi f_c tan(30) = 6.5e5.
+    k_p: 45 A/V
+    k_i: 650000 A/(V*s)
     integrator_limit: 4 A
     i_ref_max: 12 A
 
@@ -50,3 +60,53 @@ target:
   # Emit the 2M = 20 candidates straight-line (constants inlined) rather than as two
   # bounded loops: ~18 % fewer instructions, ~4x the code (ISR code runs from RAM).
   unroll: true
+
+# The plant the closed-loop simulations run against (sim/): non-idealities the
+# controller's model does not know. Each is switched off by setting it to 0 / false.
+plant:
+  R_on: 15 mohm           # low-side MOSFET on-resistance
+  rectifier: diode        # TPS55340-style asynchronous stage; 'synchronous' uses dead_time
+  diode_V_F: 0.45 V       # Schottky forward drop
+  diode_R_D: 20 mohm
+  dead_time: 0 ns
+  computation_delay: true # the decision from sample k is applied in period k+1
+  adc:
+    enabled: true
+    bits: 12
+    i_L_range: [-5 A, 20 A]
+    v_C_range: [0 V, 60 V]
+    v_in_range: [0 V, 30 V]
+    noise_lsb: 0.5        # rms, Gaussian, seeded
+    seed: 1
+
+# The paper's baseline: a voltage-mode PI, tuned on the linearised period map of the
+# nominal plant (one-sample delay included) for this crossover and phase margin. A
+# conventional voltage-mode type-II design crosses over well below the CCM output-filter
+# resonance (f0 = (1-D)/(2 pi sqrt(LC)) = 784 Hz at D = 0.5): f_c = f0/3 ~ 250 Hz.
+baseline_pi:
+  crossover: 250 Hz
+  phase_margin: 60 deg
+
+metrics:
+  settling_band_pct: 0.1  # settled: period-averaged v_o within +-0.1 % (24 mV) of V_o,ref for good
+  steady_window: 0.5 ms   # ripple and steady-state error: the last 0.5 ms of a run
+
+# Closed-loop scenarios (`pecgen simulate SPEC --list`). Load values: ohms for 'cr',
+# amperes for 'cc'; steps: [time, new value]. 'steady' starts settled at the first load.
+scenarios:
+  step_cc_1a_to_0a2: {load: cc, value: 1 A, steps: [[1 ms, 0.2 A]], duration: 7 ms,
+                      description: "paper Fig. 3(g)-(h): constant-current step down"}
+  step_cc_0a2_to_1a: {load: cc, value: 0.2 A, steps: [[1 ms, 1 A]], duration: 7 ms,
+                      description: "paper Fig. 3(i)-(j): constant-current step up"}
+  step_cr_200_to_500: {load: cr, value: 200 ohm, steps: [[1 ms, 500 ohm]], duration: 7 ms,
+                       description: "paper Fig. 3(k)-(l): constant-resistance step"}
+  steady_12ohm: {load: cr, value: 12 ohm, duration: 2 ms}
+  steady_200ohm: {load: cr, value: 200 ohm, duration: 2 ms}
+  steady_500ohm: {load: cr, value: 500 ohm, duration: 2 ms}
+  steady_cc_0a6: {load: cc, value: 0.6 A, duration: 2 ms}
+  steady_cc_0a4: {load: cc, value: 0.4 A, duration: 2 ms}
+  steady_cc_0a3: {load: cc, value: 0.3 A, duration: 2 ms}
+  # start-up: the output has charged to V_in - V_F through the diode before the PWM starts
+  # ('zero' would begin with the LC inrush through the diode, ~V_in/sqrt(L/C) = 120 A peak)
+  startup: {load: cr, value: 100 ohm, start: precharged, duration: 8 ms}
+  vin_step_12_to_10: {load: cr, value: 100 ohm, vin_steps: [[1 ms, 10 V]], duration: 7 ms}

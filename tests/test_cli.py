@@ -47,7 +47,7 @@ def test_generate_dump_ir(tmp_path, capsys):
 
 
 def test_build_writes_report(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "codegen", "build", str(SPEC), "--vectors", "2000", "-o",
+    res = subprocess.run([sys.executable, "-m", "codegen", "build", str(SPEC), "--vectors", "2000", "--no-simulate", "-o",
                           str(tmp_path), "--json"], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)

@@ -50,6 +50,10 @@ def test_every_node_has_an_interval_that_fits_its_q(comp):
     for n in comp.graph.nodes:
         assert n.q is not None and n.interval is not None and n.err is not None
         mag = max(abs(n.interval[0]), abs(n.interval[1])) + n.err
+        if n.op == "ratio01":       # guarded quotient: in [0, 1] by construction
+            mag = 1.0
+        elif n.op == "sat":         # clamped: within its bounds by construction
+            mag = min(mag, max(abs(n.lo), abs(n.hi)))
         assert mag * 2 ** n.q <= 2 ** 31 - 1
 
 

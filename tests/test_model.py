@@ -101,12 +101,14 @@ def _spec_with(**controller):
 
 def test_pwm_reduces_to_switched_at_d_0_and_1():
     """DESIGN §3.5: for d in {0, 1} the pwm model is the switched model."""
-    pwm = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0])).program)
-    sw = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], model="switched")).program)
+    # (without delay compensation, whose prologue prediction uses each model's own d_prev)
+    pwm = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], delay_compensation=False)).program)
+    sw = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], model="switched",
+                                                 delay_compensation=False)).program)
     rng = np.random.default_rng(1)
     n = 200
     leaves = {"i_L": rng.uniform(0, 10, n), "v_C": rng.uniform(15, 30, n), "v_in": rng.uniform(10, 14, n),
-              "u_prev": rng.integers(0, 2, n).astype(float), "G_hat": rng.uniform(0.002, 0.08, n),
+              "u_prev": rng.integers(0, 2, n).astype(float), "d_prev": np.full(n, 0.5), "G_hat": rng.uniform(0.002, 0.08, n),
               "v_C_prev": rng.uniform(15, 30, n), "i_D_avg": rng.uniform(0, 5, n), "integ": rng.uniform(-1, 1, n)}
     leaves["i_L"][:20] = 0.0
     a, b = pwm.evaluate(leaves), sw.evaluate(leaves)
@@ -122,7 +124,7 @@ def test_dcm_prediction_never_reverses_current(comp):
     n = 500
     rng = np.random.default_rng(2)
     leaves = {"i_L": rng.uniform(0, 0.5, n), "v_C": rng.uniform(20, 40, n), "v_in": rng.uniform(9, 15, n),
-              "u_prev": np.zeros(n), "G_hat": np.full(n, 0.002), "v_C_prev": rng.uniform(20, 40, n),
+              "u_prev": np.zeros(n), "d_prev": np.full(n, 0.5), "G_hat": np.full(n, 0.002), "v_C_prev": rng.uniform(20, 40, n),
               "i_D_avg": np.zeros(n), "integ": np.zeros(n)}
     out = ref.evaluate(leaves)
     assert np.all(out["i_L_pred_all"] >= 0)

@@ -21,7 +21,7 @@ def ref(comp):
 
 def _leaves(comp, **si):
     """SI scalars -> (int leaves, SI leaves as the C sees them)."""
-    base = {"i_L": 1.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 0.0, "G_hat": 0.01, "v_C_prev": 24.0,
+    base = {"i_L": 1.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 0.0, "d_prev": 0.5, "G_hat": 0.01, "v_C_prev": 24.0,
             "i_D_avg": 0.5, "integ": 0.0}
     base.update(si)
     q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state")}

@@ -1,0 +1,63 @@
+"""Closed-loop SIL throughput: control periods simulated per second of wall time, one core,
+with the generated C in the loop (target >= 20,000), per scenario and overall.
+
+    python bench/bench_sil_throughput.py [SPEC] [--json]
+
+Beside it, the same runs with the plant alone (open loop) and with the PI baseline, so the
+cost of the ctypes call to the generated step shows as a ratio measured in the same run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from codegen.pipeline import compile_spec  # noqa: E402
+from codegen.spec import load_spec  # noqa: E402
+from sim.controllers import GeneratedMPC, OpenLoop  # noqa: E402
+from sim.loop import run  # noqa: E402
+from sim.simulate import make_controller  # noqa: E402
+
+SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500", "steady_12ohm", "steady_500ohm")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("spec", nargs="?", default=str(ROOT / "spec" / "pmlkboostevm.yaml"))
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    spec = load_spec(a.spec)
+    mpc = GeneratedMPC(compile_spec(spec))
+    ctls = {"mpc (generated C)": mpc, "pi": make_controller(spec, "pi"), "open-loop (plant only)": OpenLoop(0.5)}
+    rows = []
+    for name in SCENARIOS:
+        sc = spec.scenario(name)
+        row = {"scenario": name}
+        for label, ctl in ctls.items():
+            t0 = time.perf_counter()
+            r = run(spec, sc, ctl)
+            row[label] = round(r.periods_per_s)
+            row[f"{label} total_s"] = round(time.perf_counter() - t0, 3)
+        rows.append(row)
+    overall = {label: min(row[label] for row in rows) for label in ctls}
+    res = {"rows": rows, "min_periods_per_s": overall, "target_periods_per_s": 20000,
+           "mpc_over_plant_only": round(overall["mpc (generated C)"] / overall["open-loop (plant only)"], 3)}
+    if a.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print("closed-loop periods per second of wall time (one core):")
+        print(f"  {'scenario':<22}" + "".join(f"{label:>24}" for label in ctls))
+        for row in rows:
+            print(f"  {row['scenario']:<22}" + "".join(f"{row[label]:>24,}" for label in ctls))
+        print(f"  {'slowest':<22}" + "".join(f"{overall[label]:>24,}" for label in ctls))
+        print(f"  target >= 20,000 with the generated C; mpc / plant-only = {res['mpc_over_plant_only']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

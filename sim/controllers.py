@@ -1,0 +1,161 @@
+"""Controllers the closed loop can run: the generated C (SIL, through ctypes), the CasADi
+float reference of the same MPC, the paper's voltage-mode PI baseline, and open loop.
+
+Every controller maps one sample (i_L, v_o, v_in in SI units, already through the ADC) to
+(u, d) for the next period.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from codegen import emit
+from codegen.hostbuild import build_host
+from codegen.pipeline import Compiled
+
+
+@dataclass
+class Decision:
+    u: int
+    d: float          # duty as the controller commands it
+    j: int | None     # index into D (MPC only)
+
+
+def _struct(fields) -> type:
+    ctypes_of = {"int16_t": ctypes.c_int16, "int32_t": ctypes.c_int32, "uint16_t": ctypes.c_uint16}
+    return type("S", (ctypes.Structure,), {"_fields_": [(f.name, ctypes_of[f.ctype]) for f in fields]})
+
+
+class GeneratedMPC:
+    """The generated fixed-point C step, compiled for the host and called every period."""
+
+    name = "mpc"
+
+    def __init__(self, comp: Compiled, workdir: Path | None = None):
+        self._tmp = None
+        if workdir is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="pecgen-sil-")
+            workdir = Path(self._tmp.name)
+        host = build_host(comp, workdir)
+        self.lib = host.lib
+        ins, state, outs = emit.interface(comp.graph)
+        self.In, self.State, self.Out = _struct(ins), _struct(state), _struct(outs)
+        self.q_in = {f.name: f.q for f in ins}
+        self.q_out = {f.name: f.q for f in outs}
+        self.q_state = {f.name: f.q for f in state}
+        p = comp.spec.c_prefix
+        self._step = getattr(self.lib, f"{p}_step")
+        self._step.argtypes = [ctypes.POINTER(self.State), ctypes.POINTER(self.In), ctypes.POINTER(self.Out)]
+        self._step.restype = None
+        self._init = getattr(self.lib, f"{p}_init")
+        self._init.argtypes = [ctypes.POINTER(self.State), ctypes.c_int32]
+        self._init.restype = None
+        self.duties = comp.spec.controller.duty_set
+        self.s, self.x, self.o = self.State(), self.In(), self.Out()
+        self._ps, self._px, self._po = ctypes.pointer(self.s), ctypes.pointer(self.x), ctypes.pointer(self.o)
+        self._scale = {k: 2.0 ** q for k, q in self.q_in.items()}
+
+    def reset(self, v_o: float) -> None:
+        self._init(self._ps, int(round(v_o * 2.0 ** self.q_state["v_C_prev"])))
+
+    def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
+        sc = self._scale
+        self.x.i_L = _iq(i_L * sc["i_L"])
+        self.x.v_C = _iq(v_o * sc["v_C"])
+        self.x.v_in = _iq(v_in * sc["v_in"])
+        self._step(self._ps, self._px, self._po)
+        j = self.o.d_index
+        return Decision(self.o.u, self.duties[j], j)
+
+    def diagnostics(self) -> dict:
+        o, q = self.o, self.q_out
+        return {"G_f": o.G_f * 2.0 ** -q["G_f"], "d_ss": o.d_ss * 2.0 ** -q["d_ss"],
+                "i_L_ref": o.i_L_ref * 2.0 ** -q["i_L_ref"], "i_L_pred": o.i_L_pred * 2.0 ** -q["i_L_pred"]}
+
+
+def _iq(x: float) -> int:
+    return max(-2147483647, min(2147483647, int(round(x))))
+
+
+class ReferenceMPC:
+    """The CasADi float reference of the same controller (slow: for comparison runs)."""
+
+    name = "mpc-reference"
+
+    def __init__(self, comp: Compiled):
+        from codegen.reference import build_reference
+        self.ref = build_reference(comp.program)
+        self.duties = comp.spec.controller.duty_set
+        self.comp = comp
+
+    def reset(self, v_o: float) -> None:
+        self.state = {"u_prev": 0.0, "d_prev": self.duties[0], "G_hat": 1.0 / self.comp.spec.converter.R_load,
+                      "v_C_prev": v_o, "i_D_avg": 0.0, "integ": 0.0}
+
+    def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
+        leaves = {"i_L": np.array([i_L]), "v_C": np.array([v_o]), "v_in": np.array([v_in])}
+        leaves.update({k: np.array([v]) for k, v in self.state.items()})
+        out = self.ref.evaluate(leaves)
+        k = int(out["k_opt"][0])
+        M = len(self.duties)
+        u, j = divmod(k, M)
+        src = self.comp.program.state_update["i_D_avg"]
+        i_d = out[src][0] if src in out else out[f"{src}_all"][0, k]
+        self.state = {"u_prev": float(u), "d_prev": self.duties[j], "G_hat": float(out["G_f"][0]),
+                      "v_C_prev": float(out["v_C_k"][0]), "i_D_avg": float(i_d), "integ": float(out["integ_next"][0])}
+        self._diag = {"G_f": float(out["G_f"][0]), "d_ss": float(out["d_ss"][0]), "i_L_ref": float(out["i_L_ref"][0]),
+                      "i_L_pred": float(out["i_L_pred_all"][0, k])}
+        return Decision(u, self.duties[j], j)
+
+    def diagnostics(self) -> dict:
+        return self._diag
+
+
+class VoltagePI:
+    """Voltage-mode PI on v_o (the paper's baseline): d = d_ff + k_p e + k_i T_s sum(e),
+    with anti-windup by clamping; gains from :func:`sim.tuning.tune_pi`."""
+
+    name = "pi"
+
+    def __init__(self, k_p: float, k_i: float, T_s: float, V_ref: float, d_ff: float,
+                 d_min: float = 0.0, d_max: float = 0.9):
+        self.k_p, self.k_i, self.T_s, self.V_ref, self.d_ff = k_p, k_i, T_s, V_ref, d_ff
+        self.d_min, self.d_max = d_min, d_max
+        self.integ = 0.0
+
+    def reset(self, v_o: float) -> None:
+        self.integ = 0.0
+
+    def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
+        e = self.V_ref - v_o
+        integ = self.integ + self.k_i * self.T_s * e
+        d = self.d_ff + self.k_p * e + integ
+        if self.d_min <= d <= self.d_max:
+            self.integ = integ                     # anti-windup: integrate only when unsaturated
+        return Decision(1, min(max(d, self.d_min), self.d_max), None)
+
+    def diagnostics(self) -> dict:
+        return {}
+
+
+class OpenLoop:
+    name = "open-loop"
+
+    def __init__(self, duty: float):
+        if not 0.0 <= duty <= 1.0 or math.isnan(duty):
+            raise ValueError("duty must lie in [0, 1]")
+        self.duty = duty
+
+    def reset(self, v_o: float) -> None:
+        pass
+
+    def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
+        return Decision(1, self.duty, None)
+
+    def diagnostics(self) -> dict:
+        return {}

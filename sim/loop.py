@@ -1,0 +1,150 @@
+"""Closed-loop runs: plant + ADC + (delayed) controller, per PWM period, for a spec scenario.
+
+Sampling: at the start of every PWM period the ADC samples i_L, v_o and V_in (12-bit,
+seeded Gaussian noise); the controller's decision from sample k is applied in period k+1
+when the spec's ``plant.computation_delay`` is on (the ISR runs while period k is under way).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from codegen.spec import ADCSpec, Scenario, Spec
+
+from .plant import Load, Plant
+from .tuning import duty_for_voltage, plant_params
+
+WARMUP_S = 10e-3     # closed-loop settling before a "steady" scenario starts (not recorded)
+
+
+class ADC:
+    """Uniform quantiser with seeded Gaussian noise (in LSB, rms), full scale per channel."""
+
+    def __init__(self, spec: ADCSpec, n_samples: int):
+        self.spec = spec
+        self.levels = 2 ** spec.bits - 1
+        self.ranges = {"i_L": spec.i_L_range, "v_C": spec.v_C_range, "v_in": spec.v_in_range}
+        rng = np.random.default_rng(spec.seed)
+        self.noise = (rng.standard_normal((n_samples + 1, 3)) * spec.noise_lsb).tolist()
+        self.k = 0
+
+    def sample(self, i_L: float, v_o: float, v_in: float) -> tuple[float, float, float]:
+        if not self.spec.enabled:
+            return i_L, v_o, v_in
+        nz = self.noise[min(self.k, len(self.noise) - 1)]
+        self.k += 1
+        out = []
+        for x, (lo, hi), n in zip((i_L, v_o, v_in), self.ranges.values(), nz):
+            lsb = (hi - lo) / self.levels
+            code = min(max(round((x - lo) / lsb + n), 0), self.levels)
+            out.append(lo + code * lsb)
+        return out[0], out[1], out[2]
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    controller: str
+    T: float                              # PWM period, s
+    t: np.ndarray                         # period start times (0 = scenario start)
+    i_L: np.ndarray                       # true inductor current at period start
+    v_C: np.ndarray
+    v_o_avg: np.ndarray                   # period average of v_o
+    v_o_min: np.ndarray                   # extremes of v_o over the period's interval boundaries
+    v_o_max: np.ndarray
+    duty: np.ndarray                      # duty applied in the period
+    u: np.ndarray
+    load: np.ndarray
+    v_in: np.ndarray
+    diag: dict[str, np.ndarray] = field(default_factory=dict)
+    trace: list = field(default_factory=list)   # topology intervals around the first step
+    events: tuple[float, ...] = ()
+    periods_per_s: float = 0.0
+    min_i_L: float = 0.0
+
+
+def _at(schedule, t: float, initial: float) -> float:
+    value = initial
+    for ts, v in schedule:
+        if t >= ts:
+            value = v
+    return value
+
+
+def initial_state(spec: Spec, sc: Scenario) -> tuple[float, float]:
+    if sc.start == "zero":
+        return 0.0, 0.0
+    if sc.start == "precharged":
+        return 0.0, max(0.0, spec.converter.V_in - spec.plant.V_F)
+    p = plant_params(spec, dict(sc.plant_scale))
+    _, x = duty_for_voltage(p, Load(sc.load, sc.value), spec.converter.V_o_ref)
+    return float(x[0]), float(x[1])
+
+
+def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> RunResult:
+    scale = dict(sc.plant_scale)
+    p = plant_params(spec, scale)
+    T = p.period_ticks * p.tick
+    N = p.period_ticks
+    n_rec = int(round(sc.duration / T))
+    n_warm = int(round(WARMUP_S / T)) if sc.start == "steady" else 0
+    i0, v0 = initial_state(spec, sc)
+    plant = Plant(p, Load(sc.load, sc.value), i0, v0)
+    adc = ADC(spec.plant.adc, n_warm + n_rec)
+    delay = spec.plant.computation_delay
+    controller.reset(v0)
+
+    cols = {k: np.zeros(n_rec) for k in ("t", "i_L", "v_C", "v_o_avg", "v_o_min", "v_o_max", "duty", "u", "load", "v_in")}
+    diag: dict[str, list] = {}
+    first_step = min([t for t, _ in sc.steps + sc.vin_steps], default=None)
+    trace_from, trace_to = ((first_step - trace_window, first_step + trace_window) if first_step is not None
+                            else (float("inf"), float("inf")))
+    saved_trace: list = []
+    pending = None
+    v_o_now = v0
+    load_now, vin_now = sc.value, spec.converter.V_in
+    t_start = time.perf_counter()
+    for k in range(-n_warm, n_rec):
+        t = k * T
+        load_k = _at(sc.steps, t, sc.value) if k >= 0 else sc.value
+        vin_k = _at(sc.vin_steps, t, spec.converter.V_in) if k >= 0 else spec.converter.V_in
+        if load_k != load_now or vin_k != vin_now:
+            if vin_k != vin_now:
+                plant.p = plant_params(spec, scale, v_in=vin_k)
+            plant.set_load(Load(sc.load, load_k))
+            load_now, vin_now = load_k, vin_k
+        i_s, v_s = plant.x
+        meas = adc.sample(i_s, v_o_now, vin_k)
+        dec = controller.step(*meas)
+        applied = pending if (delay and pending is not None) else dec
+        pending = dec
+        if trace_from <= t <= trace_to and plant.trace is None:
+            plant.trace = saved_trace                    # record the intervals around the first step
+        elif t > trace_to:
+            plant.trace = None
+        n_on = int(round(applied.d * N))
+        i1, v1, vmin, vmax = plant.period(applied.u, n_on)
+        v_o_now = plant.v_o_now()
+        if k < 0:
+            continue
+        cols["t"][k] = t
+        cols["i_L"][k] = i_s
+        cols["v_C"][k] = v_s
+        # period average of v_o = v_C + R_C i_C, with mean i_C = C dv_C / T
+        cols["v_o_avg"][k] = 0.5 * (v_s + v1) + p.R_C * p.C * (v1 - v_s) / T
+        cols["v_o_min"][k], cols["v_o_max"][k] = vmin, vmax
+        cols["duty"][k] = n_on / N
+        cols["u"][k] = applied.u
+        cols["load"][k] = load_k
+        cols["v_in"][k] = vin_k
+        for name, val in controller.diagnostics().items():
+            diag.setdefault(name, []).append(val)
+    elapsed = time.perf_counter() - t_start
+    t_offset = n_warm * T          # plant time runs from the warm-up's start; scenario time from 0
+    saved_trace = [(t0 - t_offset, t1 - t_offset, *rest) for t0, t1, *rest in saved_trace]
+    return RunResult(scenario=sc.name, controller=controller.name, T=T, diag={k: np.array(v) for k, v in diag.items()},
+                     trace=saved_trace, events=tuple(t - t_offset for t in plant.dcm_events[-200:]),
+                     periods_per_s=(n_warm + n_rec) / elapsed if elapsed > 0 else float("inf"),
+                     min_i_L=float(np.min(cols["i_L"])) if n_rec else 0.0, **cols)

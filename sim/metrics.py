@@ -1,0 +1,53 @@
+"""Closed-loop figures of merit (defined in docs/simulation.md).
+
+All act on the period-averaged output voltage v̄_o (one value per PWM period, the
+switching ripple averaged out) against V_o,ref, except the ripple, which uses the extremes
+of v_o over every interval boundary.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from codegen.spec import Spec
+
+from .loop import RunResult
+
+
+def step_time(spec: Spec, scenario_name: str) -> float:
+    sc = spec.scenario(scenario_name)
+    times = [t for t, _ in sc.steps + sc.vin_steps]
+    return min(times) if times else 0.0
+
+
+def metrics(spec: Spec, r: RunResult) -> dict:
+    V = spec.converter.V_o_ref
+    band = spec.metrics.settling_band_pct / 100 * V
+    t0 = step_time(spec, r.scenario)
+    after = r.t >= t0
+    err = r.v_o_avg - V
+    e_after = err[after]
+    outside = np.nonzero(np.abs(e_after) > band)[0]
+    t_after = r.t[after]
+    if outside.size == 0:
+        settling = 0.0
+    else:
+        last = outside[-1]
+        settling = (t_after[last] + r.T - t0) if last + 1 < len(t_after) else float("nan")
+    window = r.t >= r.t[-1] + r.T - spec.metrics.steady_window
+    avg_window = r.v_o_avg[window]
+    return {
+        "scenario": r.scenario,
+        "controller": r.controller,
+        "step_time_s": t0,
+        "settling_band_v": band,
+        "settling_time_s": settling,
+        "settled": bool(outside.size == 0 or outside[-1] + 1 < len(t_after)),
+        "peak_deviation_v": float(np.max(np.abs(e_after))) if e_after.size else 0.0,
+        "iae_v_s": float(np.sum(np.abs(e_after)) * r.T),
+        "ripple_pp_v": float(np.max(r.v_o_max[window]) - np.min(r.v_o_min[window])),
+        "avg_pp_v": float(np.max(avg_window) - np.min(avg_window)),
+        "steady_state_error_v": float(abs(np.mean(avg_window) - V)),
+        "i_L_min_a": r.min_i_L,
+        "periods": int(len(r.t)),
+        "periods_per_s": round(r.periods_per_s, 1),
+    }

@@ -1,0 +1,61 @@
+"""Scenario pictures: v_o, i_L, duty and the switch-node voltage zoomed at the step, with
+several controllers overlaid."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .loop import RunResult  # noqa: E402
+
+COLOURS = {"mpc": "tab:blue", "mpc-nominal": "tab:cyan", "mpc-reference": "tab:purple", "pi": "tab:orange",
+           "open-loop": "tab:gray"}
+
+
+def switch_node_trace(r: RunResult, p) -> tuple[np.ndarray, np.ndarray]:
+    """Piecewise-constant v_sw from the recorded topology intervals."""
+    ts, vs = [], []
+    for t0, t1, name, i0, i1, v_o in r.trace:
+        v = {"S": p.R_on * 0.5 * (i0 + i1), "D": v_o + p.V_F + p.R_D * 0.5 * (i0 + i1),
+             "H": v_o + p.R_on * 0.5 * (i0 + i1), "Z": np.interp(t0, r.t, r.v_in), "B": -p.V_F}[name]
+        ts += [t0, t1]
+        vs += [v, v]
+    return np.array(ts), np.array(vs)
+
+
+def plot_runs(runs: list[RunResult], plant_params, V_ref: float, t_step: float, path: Path, title: str) -> Path:
+    fig, ax = plt.subplots(4, 1, figsize=(9, 9), constrained_layout=True)
+    for r in runs:
+        c = COLOURS.get(r.controller, None)
+        ms = r.t * 1e3
+        ax[0].plot(ms, r.v_o_avg, color=c, lw=1, label=f"{r.controller}: period-average v_o")
+        ax[1].plot(ms, r.i_L, color=c, lw=0.6, label=r.controller)
+        ax[2].plot(ms, r.duty, color=c, lw=0.6, drawstyle="steps-post", label=r.controller)
+        if r.trace:
+            tt, vv = switch_node_trace(r, plant_params)
+            ax[3].plot(tt * 1e6, vv, color=c, lw=0.8, label=r.controller)
+    ax[0].axhline(V_ref, color="k", lw=0.5, ls="--")
+    ax[0].set_ylabel("v_o (V)")
+    ax[1].set_ylabel("i_L at sample (A)")
+    ax[2].set_ylabel("duty")
+    ax[2].set_xlabel("t (ms)")
+    ax[3].set_ylabel("v_sw (V)")
+    ax[3].set_xlabel(f"t (us), around the step at {t_step * 1e3:g} ms")
+    for a in ax:
+        a.grid(True, lw=0.3)
+        if t_step and a is not ax[3]:
+            a.axvline(t_step * 1e3, color="k", lw=0.5, ls=":")
+    ax[0].legend(fontsize=8)
+    if any(r.trace for r in runs):
+        ax[3].legend(fontsize=8)
+    else:
+        ax[3].text(0.5, 0.5, "no step in this scenario", ha="center", va="center", transform=ax[3].transAxes)
+    fig.suptitle(title)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

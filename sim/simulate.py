@@ -1,0 +1,53 @@
+"""`pecgen simulate`: one scenario, one or more controllers, metrics (+ plot)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from codegen.errors import PecgenError
+from codegen.pipeline import compile_spec
+from codegen.spec import Spec
+
+from .controllers import GeneratedMPC, OpenLoop, ReferenceMPC, VoltagePI
+from .loop import run
+from .metrics import metrics, step_time
+from .plots import plot_runs
+from .tuning import plant_params, tune_pi
+
+CONTROLLERS = ("mpc", "mpc-nominal", "pi", "open-loop")
+
+
+def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None = None, comp=None):
+    if name in ("mpc", "mpc-nominal"):
+        comp = comp or compile_spec(spec)
+        ctl = ReferenceMPC(comp) if impl == "reference" else GeneratedMPC(comp)
+        ctl.name = name if impl == "c" else f"{name}-reference"
+        return ctl
+    if name == "pi":
+        t = tune_pi(spec)
+        return VoltagePI(t.k_p, t.k_i, spec.T_s, spec.converter.V_o_ref, t.d_ff,
+                         d_min=0.0, d_max=max(spec.controller.duty_set))
+    if name == "open-loop":
+        if duty is None:
+            raise PecgenError("--controller open-loop needs --duty D (0 <= D <= 1)")
+        return OpenLoop(duty)
+    raise PecgenError(f"unknown controller {name!r}; use one of {', '.join(CONTROLLERS)}")
+
+
+def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c", duty: float | None = None,
+             plot: Path | None = None) -> dict:
+    sc = spec.scenario(scenario)
+    comp = compile_spec(spec) if any(c.startswith("mpc") for c in controllers) else None
+    runs, out = [], []
+    for name in controllers:
+        r = run(spec, sc, make_controller(spec, name, impl, duty, comp))
+        runs.append(r)
+        out.append(metrics(spec, r))
+    if plot is not None:
+        plot_runs(runs, plant_params(spec, dict(sc.plant_scale)), spec.converter.V_o_ref, step_time(spec, scenario),
+                  plot, f"{spec.name}: {scenario}" + (f" ({sc.description})" if sc.description else ""))
+    result = {"spec": spec.name, "scenario": scenario, "runs": out}
+    if len(out) == 1:
+        result.update(out[0])
+    if plot is not None:
+        result["plot"] = str(plot)
+    return result

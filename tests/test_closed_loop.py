@@ -1,0 +1,82 @@
+"""Software in the loop: the generated C regulates the simulated converter."""
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from codegen.cli import main
+from codegen.spec import Scenario
+from sim.controllers import GeneratedMPC
+from sim.loop import run
+from sim.metrics import metrics
+from sim.simulate import make_controller
+
+from .conftest import SPEC
+
+PAPER = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500")
+
+
+@pytest.fixture(scope="module")
+def mpc(comp):
+    return GeneratedMPC(comp)
+
+
+@pytest.mark.parametrize("name", PAPER + ("startup", "vin_step_12_to_10", "steady_cc_0a3"))
+def test_sil_scenario_completes_within_the_envelope(spec, mpc, name):
+    r = run(spec, spec.scenario(name), mpc)
+    env = spec.envelope
+    assert len(r.t) == round(spec.scenario(name).duration / r.T)
+    assert env.v_C[0] <= r.v_C.min() and r.v_C.max() <= env.v_C[1]
+    assert env.i_L[0] <= r.i_L.min() and r.i_L.max() <= env.i_L[1]
+    m = metrics(spec, r)
+    assert m["steady_state_error_v"] <= 0.005 * spec.converter.V_o_ref
+
+
+@pytest.mark.parametrize("R", [12.0, 24.0, 50.0, 100.0, 200.0, 350.0, 500.0])
+def test_no_limit_cycle_or_drift_from_12_to_500_ohm(spec, mpc, R):
+    sc = Scenario(name=f"sweep_{R:g}", load="cr", value=R, steps=(), vin_steps=(), duration=3e-3, start="steady",
+                  plant_scale=(), description="")
+    spec2 = dataclasses.replace(spec, scenarios=spec.scenarios + (sc,))
+    r = run(spec2, sc, mpc)
+    V = spec.converter.V_o_ref
+    err = r.v_o_avg - V
+    half = len(err) // 2
+    assert abs(err[half:].mean()) <= 0.005 * V                 # steady-state error <= 0.5 %
+    assert np.ptp(r.v_o_avg[half:]) <= 0.0025 * V              # no sustained oscillation of the average
+    assert np.abs(err[half:]).max() <= np.abs(err[:half]).max() + 0.001 * V   # not growing
+
+
+def test_mpc_beats_the_pi_baseline_on_the_paper_steps(spec, mpc):
+    pi = make_controller(spec, "pi")
+    for name in PAPER:
+        m = metrics(spec, run(spec, spec.scenario(name), mpc))
+        p = metrics(spec, run(spec, spec.scenario(name), pi))
+        assert m["iae_v_s"] <= 0.5 * p["iae_v_s"], (name, m["iae_v_s"], p["iae_v_s"])
+        assert m["settled"] and p["settled"]
+        assert m["settling_time_s"] <= 0.5 * p["settling_time_s"], (name, m["settling_time_s"], p["settling_time_s"])
+
+
+def test_simulate_cli_json_and_plot(tmp_path, capsys):
+    png = tmp_path / "s.png"
+    rc = main(["simulate", str(SPEC), "--scenario", "steady_200ohm", "--controller", "mpc", "--plot", str(png), "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("settling_time_s", "peak_deviation_v", "iae_v_s", "ripple_pp_v", "steady_state_error_v", "periods_per_s"):
+        assert key in out
+    assert png.stat().st_size > 10_000
+
+
+def test_simulate_list_and_bad_scenario(capsys):
+    assert main(["simulate", str(SPEC), "--list"]) == 0
+    listed = capsys.readouterr().out
+    for name in PAPER + ("steady_12ohm", "steady_200ohm", "steady_500ohm", "steady_cc_0a6", "steady_cc_0a4",
+                         "steady_cc_0a3", "startup", "vin_step_12_to_10"):
+        assert name in listed
+    assert main(["simulate", str(SPEC), "--scenario", "step_cc_1a_to_0a3"]) == 2
+    assert "did you mean 'step_cc_1a_to_0a2'" in capsys.readouterr().err
+
+
+def test_open_loop_needs_a_duty(capsys):
+    assert main(["simulate", str(SPEC), "--scenario", "steady_12ohm", "--controller", "open-loop"]) == 2
+    assert "--duty" in capsys.readouterr().err

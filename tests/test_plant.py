@@ -1,0 +1,114 @@
+"""The switching-level plant (sim/) against closed forms."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from sim.plant import Affine2, Load, Plant, PlantParams
+from sim.tuning import periodic_steady_state
+
+N = 167
+TICK = 10e-9
+T = N * TICK
+
+
+def ideal(**kw):
+    base = dict(V_in=12.0, L=10e-6, C=1030e-6, R_L=0.0, R_C=0.0, tick=TICK, period_ticks=N)
+    base.update(kw)
+    return PlantParams(**base)
+
+
+def period_average_v_o(p, load, x, n_on, samples=400):
+    """Average of v_o over one period from the exact solution, sampled finely."""
+    acc = 0.0
+    pl = Plant(p, load, *x)
+    dt = T / samples
+    top = pl.top
+    t_on = n_on * TICK
+    for k in range(samples):
+        tm = (k + 0.5) * dt
+        if tm < t_on:
+            ii, vv = top.S.propagate(x[0], x[1], tm)
+            acc += pl.v_o("S", ii, vv)
+        else:
+            i1, v1 = top.S.propagate(x[0], x[1], t_on)
+            ii, vv = top.D.propagate(i1, v1, tm - t_on)
+            acc += pl.v_o("D", ii, vv)
+    return acc / samples
+
+
+def test_ccm_steady_state_matches_the_analytic_conversion_ratio():
+    """CCM with inductor DCR only: M = 1/(1-D) * 1/(1 + R_L/(R (1-D)^2))."""
+    p = ideal(R_L=0.02)
+    R = 12.0
+    n_on = 83
+    D = n_on / N
+    x = periodic_steady_state(p, Load("cr", R), n_on)
+    assert x[0] > 0                                   # CCM: the valley current is positive
+    M = 1 / (1 - D) / (1 + p.R_L / (R * (1 - D) ** 2))
+    v_avg = period_average_v_o(p, Load("cr", R), x, n_on)
+    assert abs(v_avg / (M * p.V_in) - 1) < 0.005
+
+
+def test_ccm_dcm_boundary_load():
+    """K = 2L/(R T_s) = D(1-D)^2 at the boundary: CCM just below R_crit, DCM just above."""
+    p = ideal()
+    n_on = 83
+    D = n_on / N
+    R_crit = 2 * p.L / (T * D * (1 - D) ** 2)
+    below = periodic_steady_state(p, Load("cr", R_crit * 0.995), n_on)
+    above = periodic_steady_state(p, Load("cr", R_crit * 1.005), n_on)
+    assert below[0] > 1e-4
+    assert above[0] == pytest.approx(0.0, abs=1e-9)
+    # and the valley current shrinks linearly to zero as R approaches R_crit
+    near = periodic_steady_state(p, Load("cr", R_crit * 0.99), n_on)
+    assert near[0] < below[0] * 3
+
+
+def test_dcm_zero_crossing_is_exact():
+    """Undamped LC (no load, no parasitics): i(t) = i0 cos(wt) + (V_in - v0)/Z sin(wt)."""
+    p = ideal()
+    i0, v0 = 2.0, 24.0
+    plant = Plant(p, Load("cc", 0.0), i0, v0)
+    plant.period(0, 0)                     # off for the whole period: the diode current falls to zero
+    assert plant.x[0] == 0.0
+    w = 1 / math.sqrt(p.L * p.C)
+    Z = math.sqrt(p.L / p.C)
+    t_exact = math.atan2(i0 * Z, v0 - p.V_in) / w
+    assert len(plant.dcm_events) == 1
+    assert abs(plant.dcm_events[0] - t_exact) < 1e-9
+    assert abs(plant.dcm_events[0] - t_exact) < 1e-12       # in fact to round-off
+
+
+def test_inductor_current_never_negative_in_dcm():
+    p = ideal(R_L=0.02, R_C=0.005)
+    plant = Plant(p, Load("cr", 500.0), 0.0, 24.0)
+    plant.trace = []
+    for k in range(300):
+        plant.period(k % 2, 40 + (k * 7) % 40)
+    assert min(min(i0, i1) for _, _, _, i0, i1, _ in plant.trace) >= 0.0
+    assert any(name == "Z" for _, _, name, *_ in plant.trace)
+
+
+def test_cached_propagation_equals_direct():
+    a = Affine2(-1e3, -1e5, 9.7e2, -10.0, 1.2e6, 0.0)
+    for n in (1, 17, 83, 167):
+        x1 = a.propagate_ticks(1.5, 20.0, n, TICK)
+        x2 = a.propagate(1.5, 20.0, n * TICK)
+        assert np.allclose(x1, x2, rtol=1e-13, atol=1e-13)
+    # the exact solution satisfies the ODE: d/dt x = A x + b (central difference)
+    h = 1e-9
+    xp, xm, x0 = a.propagate(1.5, 20.0, 1e-6 + h), a.propagate(1.5, 20.0, 1e-6 - h), a.propagate(1.5, 20.0, 1e-6)
+    deriv = [(xp[k] - xm[k]) / (2 * h) for k in range(2)]
+    rate = a.rate(*x0)
+    assert np.allclose(deriv, rate, rtol=1e-5)
+
+
+def test_synchronous_rectifier_allows_negative_current():
+    p = dataclasses.replace(ideal(R_L=0.02), synchronous=True, dead_time_ticks=2, R_on=0.015, V_F=0.7)
+    plant = Plant(p, Load("cr", 500.0), 0.0, 24.0)
+    plant.trace = []
+    for _ in range(50):
+        plant.period(1, 83)
+    assert min(i1 for *_, i1, _ in plant.trace) < 0        # forced CCM: the current reverses
