@@ -139,6 +139,25 @@ def cmd_netlist(a) -> int:
     return 0
 
 
+def cmd_train(a) -> int:
+    spec = _spec(a.spec)
+    from pinn.train import train
+    res = train(spec, samples=a.samples, max_epochs=a.epochs, out=Path(a.output) if a.output else None,
+                progress=not a.no_progress)
+
+    def show(r):
+        print(f"trained {r['epochs']} epochs (best {r['best_epoch']}) in {r['train_seconds']:.1f} s "
+              f"(+{r['data_seconds']:.1f} s data), {r['parameters']} parameters")
+        print(f"  validation RMSE of the normalised next state: {r['val_rmse_state']:.4g}")
+        for k, v in r["param_error_pct"].items():
+            print(f"  {k:<4} mean |error| {v:7.2f} % clean, {r['param_error_pct_noisy'].get(k, float('nan')):7.2f} % "
+                  "with 10-LSB ADC noise")
+        print(f"  ONNX: {r['onnx']} (max |onnxruntime - torch| = {r['onnx_max_abs_error_vs_torch']:.2g})")
+        print(f"  plots: {', '.join(r['plots'])}")
+    _emit(res.as_dict(), a.json, show)
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pecgen", description="Compile a boost converter's FCS-MPC spec into "
                                 "verified fixed-point C for the TI C2000 (C28x).")
@@ -179,6 +198,11 @@ def parser() -> argparse.ArgumentParser:
     nl.add_argument("--load-ohm", type=float, help="resistive load (default: the spec's R_load)")
     nl.add_argument("--periods", type=int, default=400)
     nl.add_argument("-o", "--output", help="netlist path (default: stdout)")
+    tr = add("train", cmd_train, "train the PINN on sim/ data (PyTorch), export ONNX, plot the losses and estimates")
+    tr.add_argument("--samples", type=int, help="number of samples (default: the spec's pinn.samples)")
+    tr.add_argument("--epochs", type=int, help="maximum epochs (default: the spec's pinn.max_epochs)")
+    tr.add_argument("-o", "--output", help="folder for the ONNX model and plots (default: beside the spec)")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     b = add("build", cmd_build, "the main job: check, generate, verify, simulate every scenario (MPC and PI); "
                                 "report in build/<spec name>/")
     b.add_argument("--vectors", type=int, default=100_000)

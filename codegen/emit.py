@@ -78,12 +78,13 @@ def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
 class CPrinter:
     """Names nodes and prints each as a C expression."""
 
-    def __init__(self, g: Graph):
+    def __init__(self, g: Graph, inputs: dict[str, str] | None = None):
         self.g = g
+        self.inputs = inputs or {}              # input leaf -> C expression (default in->name)
         self.j: int | None = None             # set while printing an unrolled candidate
-        self.tables = table_values(g)
-        q_d = next(n.q for n in g.nodes if n.op == "loopvar")
-        self.d_ints = [F.quantise(dv, q_d) for dv in g.duty_set]
+        loopvar = [n for n in g.nodes if n.op == "loopvar"]      # none in a straight-line function
+        self.tables = table_values(g) if loopvar else {}
+        self.d_ints = [F.quantise(dv, loopvar[0].q) for dv in g.duty_set] if loopvar else []
         self.names: dict[int, str] = {}
         used: set[str] = {"d", "j", "s", "in", "out"}
         for i, n in enumerate(g.nodes):
@@ -97,7 +98,7 @@ class CPrinter:
     def ref(self, i: int) -> str:
         n = self.g.nodes[i]
         if n.op == "input":
-            return f"in->{n.name}"
+            return self.inputs.get(n.name, f"in->{n.name}")
         if n.op == "state":
             return f"(int32_t)s->{n.name}" if n.name == "u_prev" else f"s->{n.name}"
         if n.op == "loopvar":
@@ -148,6 +149,8 @@ class CPrinter:
             return f"pec_ratio01({xs[0]}, {xs[1]})"
         if n.op == "sat":
             return f"pec_sat({refs[0]}, INT32_C({p['lo']}), INT32_C({p['hi']}))"
+        if n.op == "tanh":
+            return f"pec_tanh({refs[0]}, {p['qx'] - F.TANH_STEP_BITS})"
         raise ValueError(n.op)
 
     def table_name(self, i: int) -> str:

@@ -23,6 +23,16 @@ INT32_MAX = 2 ** 31 - 1
 INT32_MIN = -(2 ** 31)
 Q_MAX = 48          # no node carries more fractional bits
 Q_RATIO = 30        # ratio01 results are IQ30 in [0, 1]
+Q_TANH = 30         # tanh results are IQ30
+TANH_STEP_BITS = 6  # table step h = 2^-6 on |x| in [0, 8]
+TANH_N = 8 << TANH_STEP_BITS
+TANH_FRAC_BITS = 16
+TANH_TABLE = tuple(int(round(math.tanh(k / (1 << TANH_STEP_BITS)) * (1 << Q_TANH))) for k in range(TANH_N + 1))
+# |tanh_fixed(x) - tanh(x)| for an exact input: linear interpolation h^2/8 max|tanh''|
+# (max |tanh''| = 4/(3 sqrt 3)), the 16-bit fraction, the table's and the product's
+# rounding, and 1 - tanh(8) beyond the table
+TANH_ERR = ((2.0 ** -TANH_STEP_BITS) ** 2 / 8 * 4 / (3 * math.sqrt(3)) + 2.0 ** -TANH_FRAC_BITS * 2.0 ** -TANH_STEP_BITS
+            + 3 * 2.0 ** -Q_TANH + (1 - math.tanh(8.0)))
 DIV_SHIFT_MAX = 31  # (int64)n << s stays in int64 for s <= 31
 
 
@@ -88,6 +98,22 @@ def ratio01(n, m):
     return np.where(n >= m, one, tdiv(n * one, safe_m))
 
 
+def tanh(x, qx: int):
+    """Interpolated-table tanh of IQqx values, result IQ30 (see pecgen_tanh.h)."""
+    x = np.asarray(x, dtype=np.int64)
+    s = qx - TANH_STEP_BITS
+    fb = min(s, TANH_FRAC_BITS)
+    a = np.abs(x)
+    idx = a >> s
+    inside = idx < TANH_N
+    idx_c = np.minimum(idx, TANH_N - 1)
+    frac = (a - (idx_c << s)) >> (s - fb)
+    tab = np.array(TANH_TABLE, dtype=np.int64)
+    y = tab[idx_c] + (((tab[idx_c + 1] - tab[idx_c]) * frac) >> fb)
+    y = np.where(inside, y, tab[TANH_N])
+    return np.where(x < 0, -y, y)
+
+
 def wraps(x) -> bool:
     x = np.asarray(x)
     return bool(np.any(x > INT32_MAX) or np.any(x < INT32_MIN))
@@ -133,6 +159,8 @@ def plan(n, args) -> dict:
         return {"lo": max(math.ceil(n.lo * 2.0 ** q), INT32_MIN + 1), "hi": min(math.floor(n.hi * 2.0 ** q), INT32_MAX)}
     if op == "const":
         return {"int": quantise(n.value, q)}
+    if op == "tanh":
+        return {"qx": args[0].q}
     return {}
 
 
@@ -162,6 +190,8 @@ def evaluate(n, args, vals):
         return np.clip(vals[0], p["lo"], p["hi"])
     if op == "const":
         return np.int64(p["int"])
+    if op == "tanh":
+        return tanh(vals[0], p["qx"])
     raise ValueError(f"cannot evaluate op {op}")
 
 
@@ -178,6 +208,8 @@ def running_error(n, args, vals, errs):
         return np.maximum(errs[0] + shift_loss(args[0].q, q), errs[1] + shift_loss(args[1].q, q))
     if op == "sat":
         return errs[0] + 2.0 ** -q
+    if op == "tanh":                    # tanh is 1-Lipschitz
+        return errs[0] + TANH_ERR
     ma, mb = (np.abs(v) * 2.0 ** -a.q for v, a in zip(vals, args))
     if op == "mul":
         s = args[0].q + args[1].q - q

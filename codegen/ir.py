@@ -12,6 +12,7 @@ Node ops: ``input state const loopvar add sub neg mul div ratio01 min max sat``.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import sympy as sp
@@ -20,7 +21,7 @@ from . import model as M
 from .errors import PecgenError
 
 LEAF_OPS = ("input", "state", "const", "loopvar")
-OPS = LEAF_OPS + ("add", "sub", "neg", "mul", "div", "ratio01", "min", "max", "sat")
+OPS = LEAF_OPS + ("add", "sub", "neg", "mul", "div", "ratio01", "min", "max", "sat", "tanh")
 
 
 @dataclass(frozen=True)
@@ -214,6 +215,7 @@ _FOLD = {
     "add": lambda a, b: a + b, "sub": lambda a, b: a - b, "mul": lambda a, b: a * b,
     "div": lambda a, b: a / b, "min": min, "max": max, "neg": lambda a: -a,
     "ratio01": lambda n, m: min(1.0, n / m),
+    "tanh": math.tanh,
 }
 
 

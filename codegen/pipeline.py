@@ -16,10 +16,15 @@ class Compiled:
     files: dict[str, str]    # firmware sources, name -> text
 
 
-def compile_spec(spec: Spec) -> Compiled:
+def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
+    """The controller step, and (``pinn.enabled``) the PINN estimator from its ONNX model."""
     prog = model.build_step(spec)
     graph = ranges.analyse(ir.compile_graph(prog))
-    return Compiled(spec, prog, graph, emit.render(spec, graph))
+    files = emit.render(spec, graph)
+    if with_pinn and spec.pinn is not None and spec.pinn.enabled:
+        from .pinn_codegen import compile_pinn
+        files.update(compile_pinn(spec).files)
+    return Compiled(spec, prog, graph, files)
 
 
 def default_outdir(spec: Spec) -> Path:

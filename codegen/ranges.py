@@ -7,6 +7,7 @@ the fixed-point error) fits an int32, so no intermediate can overflow, and ``err
 """
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 from . import fixed as F
@@ -103,7 +104,7 @@ def _analyse_once(g: Graph, leaf_q: dict[str, int], mul_q: dict[int, int]) -> Gr
 def _fixed_mag(n: Node, iv, err: float) -> float:
     """Bound on |fixed value|: the real interval widened by the error bound, except where
     the value is bounded by construction."""
-    if n.op == "ratio01":          # the guarded quotient lies in [0, 1]
+    if n.op in ("ratio01", "tanh"):    # the guarded quotient and tanh lie in [-1, 1]
         return 1.0
     if n.op == "sat":              # a saturated value lies within its bounds
         return min(_mag(iv) + err, max(abs(n.lo), abs(n.hi)))
@@ -172,6 +173,11 @@ def _rule(n: Node, a: list[Node], i: int, q_forced: int | None = None):
         q = min(x.q, y.q)
         err = max(x.err + F.shift_loss(x.q, q), y.err + F.shift_loss(y.q, q))
         return iv, q, err
+    if op == "tanh":
+        (x,) = a
+        if x.q < F.TANH_STEP_BITS:
+            raise RangeError(f"{_describe(n, i)}: tanh input IQ{x.q} has fewer than {F.TANH_STEP_BITS} fraction bits")
+        return (math.tanh(x.interval[0]), math.tanh(x.interval[1])), F.Q_TANH, x.err + F.TANH_ERR
     if op == "sat":
         (x,) = a
         lo, hi = max(x.interval[0], n.lo), min(x.interval[1], n.hi)

@@ -116,6 +116,39 @@ class Scenario:
 
 
 @dataclass(frozen=True)
+class PinnSpec:
+    """The PINN (DESIGN §4): architecture, training, data envelope, and how the MPC uses it."""
+    enabled: bool
+    model: str                  # ONNX path, relative to the spec file
+    hidden: tuple[int, ...]
+    samples: int
+    seed: int
+    max_epochs: int
+    batch_size: int
+    patience: int
+    learning_rate: float
+    w_d: float                  # Eq. 14 weights: data, physics residual, switch-state output
+    w_f: float
+    w_u: float
+    synthetic_backward: bool    # Eq. 17 bwd step: 2x samples by reverse integration
+    update_every: int           # MPC parameter update period, in control periods
+    L_range: Interval           # drift factors against the nominal values
+    C_range: Interval
+    R_L_range: Interval
+    R_C_range: Interval
+    V_in_range: Interval
+    R_range: Interval
+    I_cc_range: Interval
+    cc_fraction: float
+    spec_dir: str = "."
+
+    @property
+    def model_path(self):
+        from pathlib import Path
+        return Path(self.spec_dir) / self.model
+
+
+@dataclass(frozen=True)
 class Metrics:
     settling_band_pct: float
     steady_window: float
@@ -135,6 +168,7 @@ class Spec:
     baseline_pi: BaselinePI | None = None
     metrics: Metrics | None = None
     scenarios: tuple[Scenario, ...] = ()
+    pinn: PinnSpec | None = None
 
     def scenario(self, name: str) -> Scenario:
         for sc in self.scenarios:
@@ -174,6 +208,12 @@ SCHEMA = {
     },
     "baseline_pi": {"crossover": "Hz", "phase_margin": "deg"},
     "metrics": {"settling_band_pct": "", "steady_window": "s"},
+    "pinn": {
+        "enabled": None, "model": None, "hidden": None, "samples": "", "seed": "", "max_epochs": "",
+        "batch_size": "", "patience": "", "learning_rate": "", "w_d": "", "w_f": "", "w_u": "",
+        "synthetic_backward": None, "update_every": "", "L_range": "", "C_range": "", "R_L_range": "",
+        "R_C_range": "", "V_in_range": "V", "R_range": "ohm", "I_cc_range": "A", "cc_fraction": "",
+    },
     "scenarios": None,
 }
 SCENARIO_KEYS = {"load": None, "value": None, "steps": None, "vin_steps": None, "duration": "s", "start": None,
@@ -280,10 +320,10 @@ def load_spec(path: str | Path) -> Spec:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else "file"
         raise SpecError(f"{path.name} ({where})", "not valid YAML", "fix the indentation or quoting there") from None
-    return parse_spec(data, default_name=path.stem, source=raw)
+    return parse_spec(data, default_name=path.stem, source=raw, spec_dir=str(path.parent))
 
 
-def parse_spec(data: object, default_name: str = "spec", source: bytes = b"") -> Spec:
+def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", spec_dir: str = ".") -> Spec:
     if not isinstance(data, dict):
         raise SpecError("spec", "the top level must be a mapping", "start the file with 'name:', 'converter:', ...")
     _check_keys(data, SCHEMA, "")
@@ -407,7 +447,52 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"") ->
                 controller=controller, envelope=env, target=target,
                 source_sha256=hashlib.sha256(source).hexdigest(),
                 plant=_plant(data), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
-                scenarios=_scenarios(data))
+                scenarios=_scenarios(data), pinn=_pinn(data, name, spec_dir))
+
+
+def _factor_range(section: dict, key: str, where: str, default: Interval) -> Interval:
+    if key not in section:
+        return default
+    lo, hi = _interval(section, key, "", where)
+    if lo <= 0:
+        raise SpecError(where + key, "drift factors must be positive", "give [low, high] with 0 < low < high")
+    return (lo, hi)
+
+
+def _pinn(data: dict, name: str, spec_dir: str) -> PinnSpec:
+    p = _section(data, "pinn", "", required=False)
+    w = "pinn."
+    hidden = p.get("hidden", [32, 32])
+    if not isinstance(hidden, list) or not hidden or not all(isinstance(h, int) and 1 <= h <= 256 for h in hidden):
+        raise SpecError(w + "hidden", f"expected a list of layer widths, got {hidden!r}", "write e.g. 'hidden: [32, 32]'")
+
+    def integer(key, default, lo=1):
+        v = _quantity(p, key, "", w, default=default)
+        if v != int(v) or v < lo:
+            raise SpecError(w + key, f"expected a whole number >= {lo}, got {v:g}", f"give '{key}: {int(default)}'")
+        return int(v)
+    out = PinnSpec(
+        enabled=_flag(p, "enabled", w, default=False), model=str(p.get("model", f"{name}.pinn.onnx")),
+        hidden=tuple(hidden), samples=integer("samples", 3000, 10), seed=integer("seed", 0, 0),
+        max_epochs=integer("max_epochs", 5000), batch_size=integer("batch_size", 64), patience=integer("patience", 200),
+        learning_rate=_positive(_quantity(p, "learning_rate", "", w, default=2e-3), w + "learning_rate", ""),
+        w_d=_quantity(p, "w_d", "", w, default=1.0), w_f=_quantity(p, "w_f", "", w, default=0.1),
+        w_u=_quantity(p, "w_u", "", w, default=0.1),
+        synthetic_backward=_flag(p, "synthetic_backward", w, default=True),
+        update_every=integer("update_every", 100),
+        L_range=_factor_range(p, "L_range", w, (0.8, 1.2)), C_range=_factor_range(p, "C_range", w, (0.7, 1.1)),
+        R_L_range=_factor_range(p, "R_L_range", w, (0.5, 2.0)), R_C_range=_factor_range(p, "R_C_range", w, (0.5, 2.0)),
+        V_in_range=_interval(p, "V_in_range", "V", w) if "V_in_range" in p else (10.0, 14.0),
+        R_range=_interval(p, "R_range", "ohm", w) if "R_range" in p else (12.0, 500.0),
+        I_cc_range=_interval(p, "I_cc_range", "A", w) if "I_cc_range" in p else (0.05, 2.0),
+        cc_fraction=_quantity(p, "cc_fraction", "", w, default=0.3), spec_dir=spec_dir,
+    )
+    for k in ("w_d", "w_f", "w_u"):
+        if getattr(out, k) < 0:
+            raise SpecError(w + k, "a loss weight must not be negative", "give a weight >= 0")
+    if not 0 <= out.cc_fraction <= 1:
+        raise SpecError(w + "cc_fraction", "must lie in [0, 1]", "give the share of constant-current loads")
+    return out
 
 
 def _plant(data: dict) -> PlantSpec:

@@ -110,3 +110,30 @@ scenarios:
   # ('zero' would begin with the LC inrush through the diode, ~V_in/sqrt(L/C) = 120 A peak)
   startup: {load: cr, value: 100 ohm, start: precharged, duration: 8 ms}
   vin_step_12_to_10: {load: cr, value: 100 ohm, vin_steps: [[1 ms, 10 V]], duration: 7 ms}
+
+# The PINN (paper Section III, DESIGN §4): trained by `pecgen train` on sim/ data, its
+# ONNX model committed beside this spec; the MPC takes its parameter estimates every
+# `update_every` control periods.
+pinn:
+  enabled: true
+  model: pmlkboostevm.pinn.onnx
+  hidden: [32, 32]              # tanh hidden layers (Eq. 8), linear output
+  samples: 3000                 # split 70:15:15
+  seed: 0
+  max_epochs: 5000
+  batch_size: 64
+  patience: 300                 # early stopping on the validation loss
+  learning_rate: 0.002
+  w_d: 1.0                      # Eq. 14: data term (Eq. 16)
+  w_f: 0.05                     # Eq. 14: physics residual (Eq. 18)
+  w_u: 0.1                      # weight of the switch-state output in the data term
+  synthetic_backward: true      # Eq. 17 bwd step: 2x samples by reverse integration
+  update_every: 100             # MPC parameter update every 100 periods (167 us)
+  L_range: [0.8, 1.2]           # data envelope: drift factors against the nominal values
+  C_range: [0.7, 1.1]
+  R_L_range: [0.5, 2.0]
+  R_C_range: [0.5, 2.0]
+  V_in_range: [10 V, 14 V]
+  R_range: [12 ohm, 500 ohm]
+  I_cc_range: [0.05 A, 2 A]
+  cc_fraction: 0.3

@@ -1,0 +1,142 @@
+"""ONNX -> layer list -> IR: the PINN compiled into the same fixed-point pipeline.
+
+Reads the model with ``onnx``; accepts Gemm, MatMul, Add, Tanh and Relu (anything else is
+refused with its operator and node name), refuses NaN or infinite weights, and lowers each
+dense layer neuron by neuron to IR multiply-adds (zero weights skipped, unit weights
+folded), tanh to the interpolated-table op (error bound in :mod:`codegen.fixed`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PecgenError
+from .ir import Graph, Node, _Builder, cse, fold_constants
+
+SUPPORTED = ("Gemm", "MatMul", "Add", "Tanh", "Relu")
+
+
+@dataclass(frozen=True)
+class Layer:
+    kind: str                       # 'dense' (y = W x + b), 'add', 'tanh', 'relu'
+    inputs: tuple[str, ...]
+    output: str
+    W: np.ndarray | None = None     # (out, in)
+    b: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Network:
+    input: str
+    n_in: int
+    output: str
+    n_out: int
+    layers: tuple[Layer, ...]
+
+    @property
+    def parameters(self) -> int:
+        return sum((l.W.size if l.W is not None else 0) + (l.b.size if l.b is not None else 0) for l in self.layers)
+
+
+def read_onnx(path: str | Path) -> Network:
+    import onnx
+    from onnx import numpy_helper
+    path = Path(path)
+    if not path.exists():
+        raise PecgenError(f"{path}: ONNX model not found; fix: run `pecgen train SPEC` or set pinn.model")
+    try:
+        model = onnx.load(str(path))
+        onnx.checker.check_model(model)
+    except Exception as exc:  # noqa: BLE001 - any parse failure is the user's file
+        raise PecgenError(f"{path}: not a valid ONNX model ({type(exc).__name__})") from None
+    g = model.graph
+    init = {t.name: numpy_helper.to_array(t).astype(np.float64) for t in g.initializer}
+    for name, arr in init.items():
+        if not np.all(np.isfinite(arr)):
+            raise PecgenError(f"{path}: initializer '{name}' has NaN or infinite weights; fix: retrain or repair the model")
+    if len(g.input) != 1 or len(g.output) != 1:
+        raise PecgenError(f"{path}: expected one input and one output, got {len(g.input)} and {len(g.output)}")
+
+    def width(v):
+        return v.type.tensor_type.shape.dim[-1].dim_value
+    layers = []
+    for node in g.node:
+        op = node.op_type
+        label = node.name or node.output[0]
+        if op not in SUPPORTED:
+            raise PecgenError(f"{path}: node '{label}' uses operator {op}, which pecgen does not compile; "
+                              f"fix: use only {', '.join(SUPPORTED)}")
+        attrs = {a.name: onnx.helper.get_attribute_value(a) for a in node.attribute}
+        if op == "Gemm":
+            x, w_name = node.input[0], node.input[1]
+            if attrs.get("transA", 0):
+                raise PecgenError(f"{path}: node '{label}': Gemm with transA is not supported")
+            W = init[w_name]
+            W = W if attrs.get("transB", 0) else W.T
+            W = W * attrs.get("alpha", 1.0)
+            b = init[node.input[2]] * attrs.get("beta", 1.0) if len(node.input) > 2 and node.input[2] else None
+            layers.append(Layer("dense", (x,), node.output[0], W, b))
+        elif op == "MatMul":
+            x, w_name = node.input
+            if w_name not in init:
+                raise PecgenError(f"{path}: node '{label}': MatMul needs a constant right operand")
+            layers.append(Layer("dense", (x,), node.output[0], init[w_name].T, None))
+        elif op == "Add":
+            a, b_ = node.input
+            if b_ in init:
+                layers.append(Layer("dense", (a,), node.output[0], None, init[b_].ravel()))
+            else:
+                layers.append(Layer("add", (a, b_), node.output[0]))
+        else:
+            layers.append(Layer(op.lower(), (node.input[0],), node.output[0]))
+    return Network(g.input[0].name, width(g.input[0]), g.output[0].name, width(g.output[0]), tuple(layers))
+
+
+def lower_network(net: Network, input_names: list[str], output_names: list[str],
+                  intervals: dict[str, tuple[float, float]]) -> Graph:
+    """The network as a straight-line IR graph (no loops): inputs are leaves, outputs named."""
+    if len(input_names) != net.n_in or len(output_names) != net.n_out:
+        raise PecgenError(f"the ONNX model maps {net.n_in} inputs to {net.n_out} outputs; "
+                          f"pecgen expects {len(input_names)} -> {len(output_names)}")
+    b = _Builder()
+    tensors: dict[str, list[int]] = {net.input: [b.add(Node("input", name=n)) for n in input_names]}
+
+    def const(v):
+        return b.add(Node("const", value=float(v)))
+
+    def need(name, layer):
+        if name not in tensors:
+            raise PecgenError(f"ONNX tensor '{name}' used by '{layer.output}' is not produced earlier")
+        return tensors[name]
+
+    for layer in net.layers:
+        if layer.kind == "dense":
+            x = need(layer.inputs[0], layer)
+            if layer.W is None:                       # Add with a constant vector
+                out = [b.add(Node("add", (xi, const(bi)))) for xi, bi in zip(x, layer.b)]
+            else:
+                if layer.W.shape[1] != len(x):
+                    raise PecgenError(f"ONNX layer '{layer.output}': weight shape {layer.W.shape} "
+                                      f"does not match its input width {len(x)}")
+                out = []
+                for i, row in enumerate(layer.W):
+                    terms = [xi if w == 1.0 else b.add(Node("mul", (const(w), xi))) for w, xi in zip(row, x) if w != 0.0]
+                    if layer.b is not None and layer.b[i] != 0.0:
+                        terms.append(const(layer.b[i]))
+                    acc = terms[0] if terms else const(0.0)
+                    for t in terms[1:]:
+                        acc = b.add(Node("add", (acc, t)))
+                    out.append(acc)
+            tensors[layer.output] = out
+        elif layer.kind == "add":
+            x, y = need(layer.inputs[0], layer), need(layer.inputs[1], layer)
+            tensors[layer.output] = [b.add(Node("add", (p, q))) for p, q in zip(x, y)]
+        elif layer.kind == "tanh":
+            tensors[layer.output] = [b.add(Node("tanh", (xi,))) for xi in need(layer.inputs[0], layer)]
+        elif layer.kind == "relu":
+            tensors[layer.output] = [b.add(Node("max", (xi, const(0.0)))) for xi in need(layer.inputs[0], layer)]
+    outs = need(net.output, Layer("", (), net.output))
+    g = Graph(tuple(b.nodes), {name: idx for name, idx in zip(output_names, outs)}, {}, (), {}, dict(intervals))
+    return cse(fold_constants(g))

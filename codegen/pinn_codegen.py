@@ -1,0 +1,125 @@
+"""The PINN's ONNX model compiled to fixed-point C through the same IR, range analysis,
+printer and emulator as the controller."""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, emit
+from . import fixed as F
+from .ir import Graph, LEAF_OPS, Node, dead_code, hoist
+from .onnx_import import Network, lower_network, read_onnx
+from .ranges import analyse
+from .spec import Spec
+
+FEATURES = ("i_L", "v_C", "u", "d", "v_in")
+WINDOW = 4
+OUTPUTS = ("i_L_next", "v_C_next", "u_next", "L", "C", "R", "R_L", "R_C")
+
+
+@dataclass(frozen=True)
+class CompiledPinn:
+    net: Network
+    graph: Graph
+    files: dict[str, str]
+    input_names: tuple[str, ...]
+
+
+def window_names() -> list[str]:
+    return [f"{f}_{j}" for j in range(WINDOW) for f in FEATURES]
+
+
+def _saturated_inputs(g: Graph, bounds: dict[str, tuple[float, float]]) -> Graph:
+    """Insert a saturation after every input leaf (the envelope holds inside the network)."""
+    from dataclasses import replace
+    nodes = list(g.nodes)
+    mapping = {}
+    new: list[Node] = []
+    for i, n in enumerate(nodes):
+        if n.op == "input":
+            new.append(n)
+            leaf = len(new) - 1
+            lo, hi = bounds[n.name]
+            new.append(Node("sat", (leaf,), lo=lo, hi=hi))
+            mapping[i] = len(new) - 1
+        else:
+            new.append(replace(n, args=tuple(mapping[a] for a in n.args)))
+            mapping[i] = len(new) - 1
+    return dead_code(g.remap(new, mapping))
+
+
+def window_bounds(spec: Spec) -> dict[str, tuple[float, float]]:
+    """The envelope each window element is saturated to before the network sees it."""
+    env, ctl = spec.envelope, spec.controller
+    feat = {"i_L": env.i_L, "v_C": env.v_C, "u": (0.0, 1.0), "d": (min(ctl.duty_set), max(ctl.duty_set)),
+            "v_in": env.V_in}
+    return {n: feat[n.rsplit("_", 1)[0]] for n in window_names()}
+
+
+def compile_pinn(spec: Spec, model_path: Path | None = None) -> CompiledPinn:
+    path = Path(model_path or spec.pinn.model_path)
+    net = read_onnx(path)
+    names = window_names()
+    bounds = window_bounds(spec)
+    raw = {n: (lo - 0.25 * (hi - lo) - 1, hi + 0.25 * (hi - lo) + 1) for n, (lo, hi) in bounds.items()}
+    g = lower_network(net, names, list(OUTPUTS), raw)
+    g = analyse(hoist(_saturated_inputs(g, bounds)))
+    files = render(spec, g, net, path)
+    return CompiledPinn(net, g, files, tuple(names))
+
+
+def render(spec: Spec, g: Graph, net: Network, path: Path) -> dict[str, str]:
+    names = window_names()
+    pr = emit.CPrinter(g, inputs={n: f"window[{k}]" for k, n in enumerate(names)})
+    q_in = {n.name: n.q for n in g.nodes if n.op == "input"}
+    body = [pr.statement(i) for i, n in enumerate(g.nodes) if n.op not in LEAF_OPS]
+    outputs = [f"estimate[{k}] = {pr.ref(g.prologue_out[o])};   /* {o}, IQ{g.nodes[g.prologue_out[o]].q} */"
+               for k, o in enumerate(OUTPUTS)]
+    env = emit.template_env()
+    name = spec.c_prefix
+    ctx = dict(name=name, NAME=name.upper(), version=__version__, spec_sha=spec.source_sha256[:16],
+               model_name=path.name, model_sha=hashlib.sha256(path.read_bytes()).hexdigest()[:16],
+               n_in=len(names), n_out=len(OUTPUTS), n_params=net.parameters,
+               q_in=", ".join(str(q_in[n]) for n in names),
+               q_out=", ".join(str(g.nodes[g.prologue_out[o]].q) for o in OUTPUTS), body=body, outputs=outputs)
+    table = [", ".join(f"INT32_C({v})" for v in F.TANH_TABLE[k:k + 6]) for k in range(0, len(F.TANH_TABLE), 6)]
+    return {
+        f"{name}_pinn.h": env.get_template("pinn.h.j2").render(**ctx),
+        f"{name}_pinn.c": env.get_template("pinn.c.j2").render(**ctx),
+        "pecgen_tanh.h": env.get_template("pecgen_tanh.h.j2").render(
+            version=__version__, n=F.TANH_N, rows=table, frac_bits=F.TANH_FRAC_BITS, tanh_err=f"{F.TANH_ERR:.3g}"),
+    }
+
+
+def run_emulator(cp: CompiledPinn, window_ints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bit-exact evaluation of the compiled network; returns (ints, running error bounds)."""
+    g = cp.graph
+    n = len(window_ints)
+    vals, errs = {}, {}
+    for i, node in enumerate(g.nodes):
+        if node.op == "input":
+            vals[i] = window_ints[:, cp.input_names.index(node.name)].astype(np.int64)
+            errs[i] = np.zeros(n)
+        elif node.op == "const":
+            vals[i] = np.full(n, F.plan(node, [])["int"], dtype=np.int64)
+            errs[i] = np.full(n, node.err)
+        else:
+            args = [g.nodes[a] for a in node.args]
+            vals[i] = np.broadcast_to(F.evaluate(node, args, [vals[a] for a in node.args]), (n,)).astype(np.int64)
+            errs[i] = np.broadcast_to(F.running_error(node, args, [vals[a] for a in node.args],
+                                                      [errs[a] for a in node.args]), (n,))
+    outs = [g.prologue_out[o] for o in OUTPUTS]
+    return np.stack([vals[i] for i in outs], axis=1), np.stack([errs[i] for i in outs], axis=1)
+
+
+def quantise_window(cp: CompiledPinn, window_si: np.ndarray) -> np.ndarray:
+    q = {n.name: n.q for n in cp.graph.nodes if n.op == "input"}
+    qs = np.array([q[n] for n in cp.input_names])
+    return np.clip(np.round(window_si * 2.0 ** qs), -(2 ** 31 - 1), 2 ** 31 - 1).astype(np.int64)
+
+
+def output_q(cp: CompiledPinn) -> np.ndarray:
+    return np.array([cp.graph.nodes[cp.graph.prologue_out[o]].q for o in OUTPUTS])

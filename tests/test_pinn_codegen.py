@@ -1,0 +1,115 @@
+"""The PINN in fixed point: ONNX import, the generated C vs the emulator (bit for bit) and
+vs onnxruntime (within 1e-3 of each output's range), refusals, the tanh kernel."""
+import ctypes
+import subprocess
+
+import numpy as np
+import onnx
+import pytest
+from onnx import TensorProto, helper
+
+from codegen import fixed as F
+from codegen.errors import PecgenError
+from codegen.hostbuild import CFLAGS, compile_c
+from codegen.onnx_import import read_onnx
+from codegen.pinn_codegen import compile_pinn, output_q, quantise_window, run_emulator, window_bounds
+
+from .conftest import ROOT
+
+
+@pytest.fixture(scope="module")
+def compiled(spec):
+    return compile_pinn(spec)
+
+
+@pytest.fixture(scope="module")
+def windows(spec):
+    from pinn.data import generate
+    return generate(spec, 400, seed=99).X
+
+
+@pytest.fixture(scope="module")
+def c_pinn(spec, compiled, tmp_path_factory):
+    d = tmp_path_factory.mktemp("pinn")
+    files = dict(compiled.files)
+    files["pecgen_iq.h"] = (ROOT / "generated" / spec.name / "pecgen_iq.h").read_text()
+    for k, v in files.items():
+        (d / k).write_text(v)
+    lib = ctypes.CDLL(str(compile_c([d / f"{spec.name}_pinn.c"], d / "libpinn.so")))
+    fn = getattr(lib, f"{spec.name}_pinn")
+    fn.argtypes = [ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_int32)]
+
+    def run(w_ints):
+        out = np.zeros((len(w_ints), 8), dtype=np.int32)
+        for k, row in enumerate(w_ints.astype(np.int32)):
+            o = np.zeros(8, dtype=np.int32)
+            fn(row.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)), o.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)))
+            out[k] = o
+        return out.astype(np.int64)
+    return run
+
+
+def test_generated_c_equals_emulator_bit_for_bit(compiled, windows, c_pinn):
+    w = quantise_window(compiled, windows)
+    emu, _ = run_emulator(compiled, w)
+    assert np.array_equal(c_pinn(w), emu)
+
+
+def test_generated_c_within_bound_of_onnxruntime(spec, compiled, windows, c_pinn):
+    import onnxruntime as ort
+    w = quantise_window(compiled, windows)
+    real = w * 2.0 ** -np.array([n.q for name in compiled.input_names
+                                  for n in compiled.graph.nodes if n.op == "input" and n.name == name])
+    bounds = window_bounds(spec)                        # the C saturates its inputs to the envelope
+    real = np.clip(real, [bounds[n][0] for n in compiled.input_names], [bounds[n][1] for n in compiled.input_names])
+    sess = ort.InferenceSession(str(spec.pinn.model_path), providers=["CPUExecutionProvider"])
+    want = sess.run(None, {"window": real})[0]
+    got = c_pinn(w) * 2.0 ** -output_q(compiled)
+    _, bound = run_emulator(compiled, w)
+    err = np.abs(got - want)
+    span = want.max(axis=0) - want.min(axis=0)
+    assert np.all(err <= 1e-3 * span + 1e-300), (err.max(axis=0) / span)
+    assert np.all(err <= bound + 1e-9 * (1 + np.abs(want)))      # the proven bound holds
+
+
+def _tiny_onnx(path, op="Tanh", weight=1.0):
+    W = helper.make_tensor("W", TensorProto.DOUBLE, [20, 8], [weight] * 160)
+    nodes = [helper.make_node("MatMul", ["x", "W"], ["h"], name="mm"), helper.make_node(op, ["h"], ["y"], name="act")]
+    g = helper.make_graph(nodes, "g", [helper.make_tensor_value_info("x", TensorProto.DOUBLE, [1, 20])],
+                          [helper.make_tensor_value_info("y", TensorProto.DOUBLE, [1, 8])], [W])
+    onnx.save(helper.make_model(g, opset_imports=[helper.make_opsetid("", 17)]), str(path))
+    return path
+
+
+def test_unsupported_operator_is_refused_with_its_name(tmp_path):
+    with pytest.raises(PecgenError, match=r"node 'act' uses operator Sigmoid"):
+        read_onnx(_tiny_onnx(tmp_path / "s.onnx", op="Sigmoid"))
+
+
+def test_nan_weights_are_refused(tmp_path):
+    with pytest.raises(PecgenError, match="NaN or infinite"):
+        read_onnx(_tiny_onnx(tmp_path / "n.onnx", weight=float("nan")))
+
+
+def test_missing_model_says_how_to_fix(spec, tmp_path):
+    with pytest.raises(PecgenError, match="pecgen train"):
+        compile_pinn(spec, tmp_path / "absent.onnx")
+
+
+def test_tanh_kernel_in_c_matches_the_emulator_and_its_bound(tmp_path):
+    from codegen import emit
+    (tmp_path / "pecgen_tanh.h").write_text(
+        emit.template_env().get_template("pecgen_tanh.h.j2").render(
+            version="t", n=F.TANH_N, frac_bits=F.TANH_FRAC_BITS, tanh_err="x",
+            rows=[", ".join(f"INT32_C({v})" for v in F.TANH_TABLE[k:k + 6]) for k in range(0, len(F.TANH_TABLE), 6)]))
+    (tmp_path / "t.c").write_text('#include "pecgen_tanh.h"\nint32_t t(int32_t x, int16_t s) { return pec_tanh(x, s); }\n')
+    subprocess.run(["gcc", *CFLAGS, "-shared", "-fPIC", "-o", str(tmp_path / "t.so"), str(tmp_path / "t.c")], check=True)
+    lib = ctypes.CDLL(str(tmp_path / "t.so"))
+    lib.t.argtypes = [ctypes.c_int32, ctypes.c_int16]
+    lib.t.restype = ctypes.c_int32
+    for q in (12, 24, 28):
+        x_max = min(10.0, (2 ** 31 - 1) / 2 ** q)
+        xs = np.round(np.linspace(-x_max, x_max, 4001) * 2 ** q).astype(np.int64)
+        got = np.array([lib.t(int(x), q - F.TANH_STEP_BITS) for x in xs])
+        assert np.array_equal(got, F.tanh(xs, q))
+        assert np.max(np.abs(got * 2.0 ** -30 - np.tanh(xs * 2.0 ** -q))) <= F.TANH_ERR
