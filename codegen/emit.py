@@ -16,6 +16,7 @@ from . import fixed as F
 from .emulator import table_values
 from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
 from .ranges import payload_q
+from .model import nominal_model_params
 from .spec import Spec
 
 TEMPLATES = Path(__file__).resolve().parent.parent / "templates"
@@ -43,6 +44,10 @@ OUT_DOCS = {
     "G_f": "load conductance used this period, S",
 }
 DIAGNOSTICS = ("d_ss", "i_L_ref", "G_f")
+PARAM_DOCS = {
+    "TsL": "T_s / L, A per V per period", "TsC": "T_s / C, V per A per period", "CTs": "C / T_s, A per V",
+    "R_L_hat": "inductor DCR R_L, ohm", "R_C_hat": "capacitor ESR R_C, ohm",
+}
 
 
 @dataclass(frozen=True)
@@ -64,7 +69,7 @@ def tbprd(spec: Spec) -> int:
 
 def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     """The in/state/out struct fields, in order (the ctypes harness uses the same order)."""
-    leaf_q = {n.name: n.q for n in g.nodes if n.op in ("input", "state", "loopvar")}
+    leaf_q = {n.name: n.q for n in g.nodes if n.op in ("input", "state", "param", "loopvar")}
     ins = [Field(n, "int32_t", leaf_q[n], IN_DOCS[n]) for n in ("i_L", "v_C", "v_in")]
     state = [Field(n, "int16_t" if n == "u_prev" else "int32_t", None if n == "u_prev" else leaf_q[n],
                    STATE_DOCS[n]) for n in ("u_prev", "d_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")]
@@ -73,6 +78,11 @@ def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     outs += [Field(k, "int32_t", payload_q(g, k), OUT_DOCS[k]) for k in ("J", "i_L_pred", "v_C_pred", "i_D_avg_pred")]
     outs += [Field(k, "int32_t", g.nodes[g.prologue_out[k]].q, OUT_DOCS[k]) for k in DIAGNOSTICS]
     return ins, state, outs
+
+
+def param_fields(g: Graph) -> list[Field]:
+    """The model coefficients the step reads from its params argument (empty: compiled in)."""
+    return [Field(n.name, "int32_t", n.q, PARAM_DOCS[n.name]) for n in g.nodes if n.op == "param"]
 
 
 class CPrinter:
@@ -101,6 +111,8 @@ class CPrinter:
             return self.inputs.get(n.name, f"in->{n.name}")
         if n.op == "state":
             return f"(int32_t)s->{n.name}" if n.name == "u_prev" else f"s->{n.name}"
+        if n.op == "param":
+            return f"p->{n.name}"
         if n.op == "loopvar":
             return "d" if self.j is None else f"INT32_C({self.d_ints[self.j]})"
         if n.op == "const":
@@ -230,12 +242,17 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
     init = {"u_prev": "0", "d_prev": f"{name}_duty_table[0]", "v_C_prev": "v_C_now", "i_D_avg": "0", "integ": "0",
             "G_hat": f"INT32_C({F.quantise(1.0 / spec.converter.R_load, state_q['G_hat'])})"}
     init_lines = [f"s->{f.name} = {init[f.name]};" for f in state]
+    params = param_fields(g)
+    nominal = nominal_model_params(spec) if params else {}
+    param_init = [f"p->{f.name} = INT32_C({F.quantise(nominal[f.name], f.q)});   /* {nominal[f.name]:.6g} */"
+                  for f in params]
 
     def width(fields):
         return max(len(f.name) for f in fields) + 2
 
     qmacros = [(f"{NAME}_Q_{f.name.upper()}", f.q, f"IQ format of {kind} {f.name}")
-               for kind, fields in (("in", ins), ("state", state), ("out", outs)) for f in fields if f.q is not None]
+               for kind, fields in (("in", ins), ("state", state), ("out", outs), ("param", param_fields(g)))
+               for f in fields if f.q is not None]
     wq = max(len(m[0]) for m in qmacros) + 2
     return {
         "name": name, "NAME": NAME, "guard": f"{NAME}_H", "version": __version__,
@@ -252,6 +269,9 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "init_lines": init_lines,
         "prologue": [pr.statement(i) for i in prologue_nodes(g)],
         "best_decl": best_decl, "loops": loops, "epilogue": epi, "tables": [] if unroll else tables,
+        "param_fields": [f.as_dict(width(params)) for f in params] if params else [], "param_init": param_init,
+        "step_args": (f"{name}_state_t *s, const {name}_params_t *p, const {name}_in_t *in, {name}_out_t *out"
+                      if params else f"{name}_state_t *s, const {name}_in_t *in, {name}_out_t *out"),
         "unroll": unroll,
     }
 

@@ -57,7 +57,7 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True) -> St
     errs: dict[int, np.ndarray] = {}
     loopvar = None
     for i, n in enumerate(g.nodes):
-        if n.op in ("input", "state"):
+        if n.op in ("input", "state", "param"):
             vals[i] = np.asarray(leaves[n.name], dtype=np.int64)
             errs[i] = np.zeros(n_vec)
         elif n.op == "loopvar":

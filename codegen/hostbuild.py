@@ -39,16 +39,18 @@ class HostController:
     in_names: list[str]
     state_names: list[str]
     out_names: list[str]
+    param_names: list[str]
 
-    def batch(self, inputs: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def batch(self, inputs: np.ndarray, state: np.ndarray, params: np.ndarray | None = None):
         n = inputs.shape[0]
         inp = np.ascontiguousarray(inputs, dtype=np.int32)
         st = np.ascontiguousarray(state, dtype=np.int32)
+        par = np.ascontiguousarray(params if params is not None else np.zeros((n, 1)), dtype=np.int32)
         out = np.zeros((n, self.n_out), dtype=np.int32)
         st_out = np.zeros((n, self.n_state), dtype=np.int32)
         p = ctypes.POINTER(ctypes.c_int32)
         getattr(self.lib, f"{self.name}_batch")(ctypes.c_int32(n), inp.ctypes.data_as(p), st.ctypes.data_as(p),
-                                                out.ctypes.data_as(p), st_out.ctypes.data_as(p))
+                                                par.ctypes.data_as(p), out.ctypes.data_as(p), st_out.ctypes.data_as(p))
         return out, st_out
 
 
@@ -60,7 +62,11 @@ def build_host(comp: Compiled, workdir: Path) -> HostController:
     name = comp.spec.c_prefix
     harness = workdir / f"{name}_host_batch.c"
     harness.write_text(emit.render_host_batch(comp.spec, comp.graph))
-    lib_path = compile_c([workdir / f"{name}.c", harness], workdir / f"lib{name}.so")
+    sources = [workdir / f"{name}.c", harness]
+    if (workdir / f"{name}_pinn.c").exists():
+        sources.append(workdir / f"{name}_pinn.c")
+    lib_path = compile_c(sources, workdir / f"lib{name}.so")
     ins, state, outs = emit.interface(comp.graph)
     return HostController(ctypes.CDLL(str(lib_path.resolve())), name, len(ins), len(state), len(outs),
-                          [f.name for f in ins], [f.name for f in state], [f.name for f in outs])
+                          [f.name for f in ins], [f.name for f in state], [f.name for f in outs],
+                          [f.name for f in emit.param_fields(comp.graph)])

@@ -20,7 +20,7 @@ import sympy as sp
 from . import model as M
 from .errors import PecgenError
 
-LEAF_OPS = ("input", "state", "const", "loopvar")
+LEAF_OPS = ("input", "state", "param", "const", "loopvar")
 OPS = LEAF_OPS + ("add", "sub", "neg", "mul", "div", "ratio01", "min", "max", "sat", "tanh")
 
 
@@ -41,7 +41,7 @@ class Node:
 
     def key(self):
         return (self.op, self.args, self.value, self.lo, self.hi,
-                self.name if self.op in ("input", "state", "loopvar") else None)
+                self.name if self.op in ("input", "state", "param", "loopvar") else None)
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,8 @@ def lower(prog: M.StepProgram) -> Graph:
         env[sp.Symbol(name, real=True)] = b.add(Node("input", name=name))
     for name in prog.state:
         env[sp.Symbol(name, real=True)] = b.add(Node("state", name=name))
+    for name in prog.model_params:
+        env[sp.Symbol(name, real=True)] = b.add(Node("param", name=name))
     env[M.d] = b.add(Node("loopvar", name="d"))
 
     def const(v) -> int:
@@ -274,7 +276,7 @@ def cse(g: Graph) -> Graph:
 def dead_code(g: Graph) -> Graph:
     """Drop nodes no root needs (leaves are kept: they are the function's interface)."""
     live = set()
-    stack = g.roots() + [i for i, n in enumerate(g.nodes) if n.op in ("input", "state", "loopvar")]
+    stack = g.roots() + [i for i, n in enumerate(g.nodes) if n.op in ("input", "state", "param", "loopvar")]
     while stack:
         i = stack.pop()
         if i not in live:

@@ -144,6 +144,7 @@ class StepProgram:
     candidates: dict[int, list[Binding]]
     duty_set: tuple[float, ...]
     state_update: dict[str, str] = field(default_factory=dict)   # state name -> binding (or payload) name
+    model_params: tuple[str, ...] = ()      # runtime model coefficients (the PINN updates them)
     intervals: dict[str, tuple[float, float]] = field(default_factory=dict)   # leaf ranges
 
     def all_bindings(self):
@@ -204,6 +205,27 @@ def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str):
     return tau_expr, i2, v2, i_d
 
 
+MODEL_PARAMS = ("TsL", "TsC", "CTs", "R_L_hat", "R_C_hat")
+
+
+def model_param_intervals(spec: Spec) -> dict[str, tuple[float, float]]:
+    """Ranges of the runtime coefficients: the spec's nominal values times the PINN's drift
+    ranges (the estimates are saturated to them before the step sees them)."""
+    c, p, T = spec.converter, spec.pinn, spec.T_s
+    return {
+        "TsL": (T / (c.L * p.L_range[1]), T / (c.L * p.L_range[0])),
+        "TsC": (T / (c.C * p.C_range[1]), T / (c.C * p.C_range[0])),
+        "CTs": (c.C * p.C_range[0] / T, c.C * p.C_range[1] / T),
+        "R_L_hat": (c.R_L * p.R_L_range[0], c.R_L * p.R_L_range[1]),
+        "R_C_hat": (c.R_C * p.R_C_range[0], c.R_C * p.R_C_range[1]),
+    }
+
+
+def nominal_model_params(spec: Spec) -> dict[str, float]:
+    c, T = spec.converter, spec.T_s
+    return {"TsL": T / c.L, "TsC": T / c.C, "CTs": c.C / T, "R_L_hat": c.R_L, "R_C_hat": c.R_C}
+
+
 def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> dict:
     """One period under (u, d) (DESIGN §3.5), as bindings made with ``let``: the end state
     ``i_p``, ``v_p``, the average diode current ``i_d`` and the on interval's share of the
@@ -256,9 +278,11 @@ def build_step(spec: Spec) -> StepProgram:
     vin = let("v_in_k", clamp(x_in["v_in"], Vin_lo, Vin_hi), "measured V_in, saturated")
     # 1. load estimate (Eq. 23-24), as a conductance G = 1/R: the division is by v_C >= v_floor
     i_node = x_in["i_D_avg"] if ctl.estimator_current == "diode_average" else iL
+    adaptive = spec.pinn is not None and spec.pinn.enabled
+    C_over_Ts = _S("CTs") if adaptive else C / T_s
     dv = let("dv_C", clamp(vC - x_in["v_C_prev"], -dv_max, dv_max),
              "v_C^k - v_C^{k-1}, saturated to +-dv_max (one ADC glitch cannot swing the estimate)")
-    i_R = let("i_R", i_node - (C / T_s) * dv,
+    i_R = let("i_R", i_node - C_over_Ts * dv,
               "load current from the output-node balance (Eq. 23); i_D_avg: model's average diode current")
     G_k = let("G_k", i_R / sp.Max(vC, v_floor), "instantaneous load conductance 1/R^k (Eq. 24)")
     # 2. recursive filter (Eq. 25, the IIR the text describes), saturated to the envelope's loads
@@ -346,9 +370,20 @@ def build_step(spec: Spec) -> StepProgram:
         "integ": (-ctl.integrator_limit, ctl.integrator_limit),
         "d": (min(ctl.duty_set), max(ctl.duty_set)),
     }
+    model_params: tuple[str, ...] = ()
+    if adaptive:
+        # the PINN's estimates replace the spec's L, C, R_L, R_C: the step reads them as the
+        # per-period coefficients T_s/L, T_s/C, C/T_s, R_L, R_C (no division in the step)
+        model_params = MODEL_PARAMS
+        sub = {L: T_s / _S("TsL"), C: T_s / _S("TsC"), R_L: _S("R_L_hat"), R_C: _S("R_C_hat")}
+        pro = [Binding(b.name, b.expr.subs(sub), b.doc) for b in pro]
+        candidates = {u_: [Binding(b.name, b.expr.subs(sub), b.doc) for b in bs] for u_, bs in candidates.items()}
+        for sym in (L, C, R_L, R_C):
+            params.pop(sym)
+        intervals.update(model_param_intervals(spec))
     return StepProgram(
         inputs=INPUTS, state=STATE, params=params, prologue=pro, candidates=candidates,
-        duty_set=ctl.duty_set,
+        duty_set=ctl.duty_set, model_params=model_params,
         state_update={"u_prev": "u", "d_prev": "d", "G_hat": "G_f", "v_C_prev": "v_C_k",
                       "i_D_avg": "i_D_avg_dc" if ctl.delay_compensation else "i_D_avg_pred",
                       "integ": "integ_next"},

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import __version__, emit
 from . import fixed as F
-from .ir import Graph, LEAF_OPS, Node, dead_code, hoist
+from .ir import LEAF_OPS, Graph, Node, _Builder, dead_code, hoist
 from .onnx_import import Network, lower_network, read_onnx
 from .ranges import analyse
 from .spec import Spec
@@ -26,6 +26,7 @@ class CompiledPinn:
     graph: Graph
     files: dict[str, str]
     input_names: tuple[str, ...]
+    conversion: Graph | None = None
 
 
 def window_names() -> list[str]:
@@ -59,7 +60,47 @@ def window_bounds(spec: Spec) -> dict[str, tuple[float, float]]:
     return {n: feat[n.rsplit("_", 1)[0]] for n in window_names()}
 
 
-def compile_pinn(spec: Spec, model_path: Path | None = None) -> CompiledPinn:
+PSI = ("L", "C", "R_L", "R_C")
+
+
+def params_graph(spec: Spec, estimate_intervals: dict[str, tuple[float, float]]) -> Graph:
+    """Estimate -> model coefficients (T_s/L, T_s/C, C/T_s, R_L, R_C), each estimate first
+    saturated to the spec's drift range, so the step's range analysis holds. The inputs
+    carry the PINN outputs' intervals (hence their Q formats)."""
+    c, p, T = spec.converter, spec.pinn, spec.T_s
+    b = _Builder()
+    ranges = {"L": (c.L * p.L_range[0], c.L * p.L_range[1]), "C": (c.C * p.C_range[0], c.C * p.C_range[1]),
+              "R_L": (c.R_L * p.R_L_range[0], c.R_L * p.R_L_range[1]),
+              "R_C": (c.R_C * p.R_C_range[0], c.R_C * p.R_C_range[1])}
+    sat = {}
+    for k, (lo, hi) in ranges.items():
+        leaf = b.add(Node("input", name=k))
+        sat[k] = b.add(Node("sat", (leaf,), lo=lo, hi=hi))
+    Ts = b.add(Node("const", value=T))
+    out = {"TsL": b.add(Node("div", (Ts, sat["L"]))), "TsC": b.add(Node("div", (Ts, sat["C"]))),
+           "CTs": b.add(Node("mul", (sat["C"], b.add(Node("const", value=1.0 / T))))),
+           "R_L_hat": sat["R_L"], "R_C_hat": sat["R_C"]}
+    g = Graph(tuple(b.nodes), out, {}, (), {}, dict(estimate_intervals))
+    return analyse(hoist(g))
+
+
+def render_params_from_pinn(spec: Spec, pinn: Graph, conv: Graph, param_q: dict[str, int]) -> list[str]:
+    """C statements of <name>_params_from_pinn(p, estimate)."""
+    pr = emit.CPrinter(conv, inputs={k: f"est_{k}" for k in PSI})
+    lines = []
+    for k in PSI:
+        leaf = next(n for n in conv.nodes if n.op == "input" and n.name == k)
+        src = pinn.nodes[pinn.prologue_out[k]]
+        lines.append(f"const int32_t est_{k} = {pr.aligned(f'estimate[{OUTPUTS.index(k)}]', src.q, leaf.q)};")
+    lines += [pr.statement(i) for i, n in enumerate(conv.nodes) if n.op not in LEAF_OPS]
+    for name, idx in conv.prologue_out.items():
+        lines.append(f"p->{name} = {pr.aligned(pr.ref(idx), conv.nodes[idx].q, param_q[name])};")
+    return lines
+
+
+def compile_pinn(spec: Spec, model_path: Path | None = None, param_q: dict[str, int] | None = None) -> CompiledPinn:
+    """The network's C; with ``param_q`` (the step's coefficient Q formats) also the
+    estimate -> coefficients conversion <name>_params_from_pinn."""
     path = Path(model_path or spec.pinn.model_path)
     net = read_onnx(path)
     names = window_names()
@@ -67,11 +108,15 @@ def compile_pinn(spec: Spec, model_path: Path | None = None) -> CompiledPinn:
     raw = {n: (lo - 0.25 * (hi - lo) - 1, hi + 0.25 * (hi - lo) + 1) for n, (lo, hi) in bounds.items()}
     g = lower_network(net, names, list(OUTPUTS), raw)
     g = analyse(hoist(_saturated_inputs(g, bounds)))
-    files = render(spec, g, net, path)
-    return CompiledPinn(net, g, files, tuple(names))
+    conv = None
+    if param_q:
+        conv = params_graph(spec, {k: g.nodes[g.prologue_out[k]].interval for k in PSI})
+    files = render(spec, g, net, path, conv, param_q)
+    return CompiledPinn(net, g, files, tuple(names), conv)
 
 
-def render(spec: Spec, g: Graph, net: Network, path: Path) -> dict[str, str]:
+def render(spec: Spec, g: Graph, net: Network, path: Path, conv: Graph | None = None,
+           param_q: dict[str, int] | None = None) -> dict[str, str]:
     names = window_names()
     pr = emit.CPrinter(g, inputs={n: f"window[{k}]" for k, n in enumerate(names)})
     q_in = {n.name: n.q for n in g.nodes if n.op == "input"}
@@ -84,7 +129,8 @@ def render(spec: Spec, g: Graph, net: Network, path: Path) -> dict[str, str]:
                model_name=path.name, model_sha=hashlib.sha256(path.read_bytes()).hexdigest()[:16],
                n_in=len(names), n_out=len(OUTPUTS), n_params=net.parameters,
                q_in=", ".join(str(q_in[n]) for n in names),
-               q_out=", ".join(str(g.nodes[g.prologue_out[o]].q) for o in OUTPUTS), body=body, outputs=outputs)
+               q_out=", ".join(str(g.nodes[g.prologue_out[o]].q) for o in OUTPUTS), body=body, outputs=outputs,
+               conversion=render_params_from_pinn(spec, g, conv, param_q) if conv is not None else [])
     table = [", ".join(f"INT32_C({v})" for v in F.TANH_TABLE[k:k + 6]) for k in range(0, len(F.TANH_TABLE), 6)]
     return {
         f"{name}_pinn.h": env.get_template("pinn.h.j2").render(**ctx),

@@ -23,7 +23,8 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
     files = emit.render(spec, graph)
     if with_pinn and spec.pinn is not None and spec.pinn.enabled:
         from .pinn_codegen import compile_pinn
-        files.update(compile_pinn(spec).files)
+        param_q = {n.name: n.q for n in graph.nodes if n.op == "param"}
+        files.update(compile_pinn(spec, param_q=param_q or None).files)
     return Compiled(spec, prog, graph, files)
 
 

@@ -79,7 +79,7 @@ def _analyse_once(g: Graph, leaf_q: dict[str, int], mul_q: dict[int, int]) -> Gr
             iv = (n.value, n.value)
             q = F.fitq(abs(n.value))
             err = abs(n.value - F.quantise(n.value, q) * 2.0 ** -q)
-        elif n.op in ("input", "state", "loopvar"):
+        elif n.op in ("input", "state", "param", "loopvar"):
             if n.name not in g.leaf_intervals:
                 raise RangeError(f"no interval for {n.op} {n.name}")
             iv = g.leaf_intervals[n.name]

@@ -90,7 +90,7 @@ class Reference:
 
 
 def build_reference(prog: M.StepProgram) -> Reference:
-    leaf_names = prog.inputs + prog.state
+    leaf_names = prog.inputs + prog.state + prog.model_params
     X = ca.SX.sym("x", len(leaf_names))
     dsym = ca.SX.sym("d")
     env = {sp.Symbol(n, real=True): X[i] for i, n in enumerate(leaf_names)}

@@ -40,7 +40,7 @@ def derived_figures(spec: Spec) -> dict:
 def q_table(graph) -> list[str]:
     rows = ["| node | interval | Q | proven error bound |", "|---|---|---|---|"]
     for n in graph.nodes:
-        if n.name and n.op not in LEAF_OPS or n.op in ("input", "state", "loopvar"):
+        if n.name and n.op not in LEAF_OPS or n.op in ("input", "state", "param", "loopvar"):
             rows.append(f"| `{n.name}` | [{n.interval[0]:.6g}, {n.interval[1]:.6g}] | IQ{n.q} | {n.err:.3g} |")
     return rows
 

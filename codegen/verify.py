@@ -18,6 +18,7 @@ import numpy as np
 from . import emit, emulator
 from .hostbuild import build_host
 from .pipeline import Compiled
+from .model import model_param_intervals
 from .reference import build_reference
 
 FLOAT_SLACK = 1e-9   # float64 round-off of the reference itself, relative (far below any LSB here)
@@ -48,6 +49,8 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
         "G_hat": np.exp(rng.uniform(np.log(G_lo), np.log(G_hi), n)),
         "integ": rng.uniform(-ctl.integrator_limit, ctl.integrator_limit, n),
     }
+    for k, (lo, hi) in model_param_intervals(spec).items() if comp.program.model_params else ():
+        si[k] = rng.uniform(lo, hi, n)
     si["v_C_prev"] = np.clip(np.where(rng.random(n) < 0.8, si["v_C"] + rng.normal(0, 0.02, n),
                                       rng.uniform(*env.v_C, n)), *env.v_C)
     si["i_D_avg"] = rng.uniform(0, 1, n) * np.clip(si["i_L"], 0, env.i_L[1])
@@ -57,7 +60,7 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
         si["i_L"][:4] = [env.i_L[0], env.i_L[1], 0.0, env.i_L[1]]
         si["v_C"][:4] = [env.v_C[0], env.v_C[1], env.v_C[1], env.v_C[0]]
         si["v_in"][:4] = [env.V_in[0], env.V_in[1], env.V_in[0], env.V_in[1]]
-    q = {nd.name: nd.q for nd in g.nodes if nd.op in ("input", "state")}
+    q = {nd.name: nd.q for nd in g.nodes if nd.op in ("input", "state", "param")}
     ints = {}
     for k, v in si.items():
         lim = 2.0 ** 31 - 1
@@ -74,7 +77,8 @@ def run_c(comp: Compiled, vec: Vectors, workdir: Path | None = None):
     host = build_host(comp, workdir)
     inputs = np.stack([vec.ints[k] for k in host.in_names], axis=1)
     state = np.stack([vec.ints[k] for k in host.state_names], axis=1)
-    out, st = host.batch(inputs, state)
+    params = np.stack([vec.ints[k] for k in host.param_names], axis=1) if host.param_names else None
+    out, st = host.batch(inputs, state, params)
     res = {k: out[:, i].astype(np.int64) for i, k in enumerate(host.out_names)}
     res.update({f"next_{k}": st[:, i].astype(np.int64) for i, k in enumerate(host.state_names)})
     if tmp is not None:
@@ -177,7 +181,7 @@ def write_vectors_csv(comp: Compiled, n: int, path: Path, seed: int = 0) -> Path
     g = comp.graph
     ins, state, outs = emit.interface(g)
     cols: dict[str, np.ndarray] = {}
-    for f in ins + state:
+    for f in ins + state + emit.param_fields(g):
         cols[f.name] = vec.si[f.name]
     for f in outs:
         v = e[f.name]

@@ -32,11 +32,16 @@ def _struct(fields) -> type:
 
 
 class GeneratedMPC:
-    """The generated fixed-point C step, compiled for the host and called every period."""
+    """The generated fixed-point C step, compiled for the host and called every period.
+
+    With the PINN compiled in (``adaptive``), every ``pinn.update_every`` periods the
+    generated network runs on the last four samples and ``<name>_params_from_pinn`` turns
+    its estimate into the step's model coefficients (as the slow task does on the chip);
+    ``adaptive=False`` keeps the spec's nominal coefficients (``mpc-nominal``)."""
 
     name = "mpc"
 
-    def __init__(self, comp: Compiled, workdir: Path | None = None):
+    def __init__(self, comp: Compiled, workdir: Path | None = None, adaptive: bool = True):
         self._tmp = None
         if workdir is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="pecgen-sil-")
@@ -56,26 +61,80 @@ class GeneratedMPC:
         self._init.argtypes = [ctypes.POINTER(self.State), ctypes.c_int32]
         self._init.restype = None
         self.duties = comp.spec.controller.duty_set
+        self.T_s = comp.spec.T_s
         self.s, self.x, self.o = self.State(), self.In(), self.Out()
         self._ps, self._px, self._po = ctypes.pointer(self.s), ctypes.pointer(self.x), ctypes.pointer(self.o)
         self._scale = {k: 2.0 ** q for k, q in self.q_in.items()}
+        params = emit.param_fields(comp.graph)
+        self.has_params = bool(params)
+        self.delay = comp.spec.plant.computation_delay
+        self.adaptive = adaptive and self.has_params
+        if self.has_params:
+            self.Params = _struct(params)
+            self.q_param = {f.name: f.q for f in params}
+            self.P = self.Params()
+            self._pp = ctypes.pointer(self.P)
+            self._step.argtypes = [ctypes.POINTER(self.State), ctypes.POINTER(self.Params), ctypes.POINTER(self.In),
+                                   ctypes.POINTER(self.Out)]
+            self._nominal = getattr(self.lib, f"{p}_params_nominal")
+            self._nominal.argtypes = [ctypes.POINTER(self.Params)]
+        if self.adaptive:
+            from codegen.pinn_codegen import compile_pinn
+            cp = compile_pinn(comp.spec)
+            self.pinn_q_in = np.array([n.q for name in cp.input_names for n in cp.graph.nodes
+                                       if n.op == "input" and n.name == name])
+            self.every = comp.spec.pinn.update_every
+            self._pinn = getattr(self.lib, f"{p}_pinn")
+            self._pinn.argtypes = [ctypes.POINTER(ctypes.c_int32 * 20), ctypes.POINTER(ctypes.c_int32 * 8)]
+            self._from = getattr(self.lib, f"{p}_params_from_pinn")
+            self._from.argtypes = [ctypes.POINTER(self.Params), ctypes.POINTER(ctypes.c_int32 * 8)]
+            self._win_c = (ctypes.c_int32 * 20)()
+            self._est_c = (ctypes.c_int32 * 8)()
 
     def reset(self, v_o: float) -> None:
         self._init(self._ps, int(round(v_o * 2.0 ** self.q_state["v_C_prev"])))
+        if self.has_params:
+            self._nominal(self._pp)
+        self.window: list[tuple] = []
+        self.k = 0
+        self.prev = (0, self.duties[0])
 
     def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
         sc = self._scale
         self.x.i_L = _iq(i_L * sc["i_L"])
         self.x.v_C = _iq(v_o * sc["v_C"])
         self.x.v_in = _iq(v_in * sc["v_in"])
-        self._step(self._ps, self._px, self._po)
+        if self.has_params:
+            self._step(self._ps, self._pp, self._px, self._po)
+        else:
+            self._step(self._ps, self._px, self._po)
         j = self.o.d_index
-        return Decision(self.o.u, self.duties[j], j)
+        dec = Decision(self.o.u, self.duties[j], j)
+        if self.adaptive:
+            applied = self.prev if self.delay else (dec.u, dec.d)
+            self.window = (self.window + [(i_L, v_o, applied[0], applied[1], v_in)])[-4:]
+            self.k += 1
+            if len(self.window) == 4 and self.k % self.every == 0:
+                self.update_params()
+        self.prev = (dec.u, dec.d)
+        return dec
+
+    def update_params(self) -> None:
+        """The slow task: the generated PINN on the window, then the coefficient conversion."""
+        w = np.array(self.window, dtype=float).ravel() * 2.0 ** self.pinn_q_in
+        for k, v in enumerate(w):
+            self._win_c[k] = _iq(v)
+        self._pinn(ctypes.byref(self._win_c), ctypes.byref(self._est_c))
+        self._from(self._pp, ctypes.byref(self._est_c))
 
     def diagnostics(self) -> dict:
         o, q = self.o, self.q_out
-        return {"G_f": o.G_f * 2.0 ** -q["G_f"], "d_ss": o.d_ss * 2.0 ** -q["d_ss"],
-                "i_L_ref": o.i_L_ref * 2.0 ** -q["i_L_ref"], "i_L_pred": o.i_L_pred * 2.0 ** -q["i_L_pred"]}
+        d = {"G_f": o.G_f * 2.0 ** -q["G_f"], "d_ss": o.d_ss * 2.0 ** -q["d_ss"],
+             "i_L_ref": o.i_L_ref * 2.0 ** -q["i_L_ref"], "i_L_pred": o.i_L_pred * 2.0 ** -q["i_L_pred"]}
+        if self.has_params:
+            d["L_hat"] = self.T_s / (self.P.TsL * 2.0 ** -self.q_param["TsL"])
+            d["C_hat"] = self.P.CTs * 2.0 ** -self.q_param["CTs"] * self.T_s
+        return d
 
 
 def _iq(x: float) -> int:
@@ -96,10 +155,16 @@ class ReferenceMPC:
     def reset(self, v_o: float) -> None:
         self.state = {"u_prev": 0.0, "d_prev": self.duties[0], "G_hat": 1.0 / self.comp.spec.converter.R_load,
                       "v_C_prev": v_o, "i_D_avg": 0.0, "integ": 0.0}
+        if self.comp.program.model_params:        # the float reference runs with the nominal model
+            from codegen.model import nominal_model_params
+            self.params = nominal_model_params(self.comp.spec)
+        else:
+            self.params = {}
 
     def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
         leaves = {"i_L": np.array([i_L]), "v_C": np.array([v_o]), "v_in": np.array([v_in])}
         leaves.update({k: np.array([v]) for k, v in self.state.items()})
+        leaves.update({k: np.array([v]) for k, v in self.params.items()})
         out = self.ref.evaluate(leaves)
         k = int(out["k_opt"][0])
         M = len(self.duties)

@@ -19,7 +19,7 @@ CONTROLLERS = ("mpc", "mpc-nominal", "pi", "open-loop")
 def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None = None, comp=None):
     if name in ("mpc", "mpc-nominal"):
         comp = comp or compile_spec(spec)
-        ctl = ReferenceMPC(comp) if impl == "reference" else GeneratedMPC(comp)
+        ctl = ReferenceMPC(comp) if impl == "reference" else GeneratedMPC(comp, adaptive=name == "mpc")
         ctl.name = name if impl == "c" else f"{name}-reference"
         return ctl
     if name == "pi":

@@ -110,6 +110,10 @@ scenarios:
   # ('zero' would begin with the LC inrush through the diode, ~V_in/sqrt(L/C) = 120 A peak)
   startup: {load: cr, value: 100 ohm, start: precharged, duration: 8 ms}
   vin_step_12_to_10: {load: cr, value: 100 ohm, vin_steps: [[1 ms, 10 V]], duration: 7 ms}
+  # an aged converter: the plant's L -20 %, C -30 % against the spec's nominal values,
+  # with a load step; compares --controller mpc (PINN updates) with mpc-nominal
+  drift_l80_c70: {load: cr, value: 24 ohm, steps: [[1 ms, 100 ohm]], duration: 7 ms,
+                  plant_scale: {L: 0.8, C: 0.7}}
 
 # The PINN (paper Section III, DESIGN §4): trained by `pecgen train` on sim/ data, its
 # ONNX model committed beside this spec; the MPC takes its parameter estimates every

@@ -80,3 +80,19 @@ def test_simulate_list_and_bad_scenario(capsys):
 def test_open_loop_needs_a_duty(capsys):
     assert main(["simulate", str(SPEC), "--scenario", "steady_12ohm", "--controller", "open-loop"]) == 2
     assert "--duty" in capsys.readouterr().err
+
+
+def test_pinn_updates_the_mpc_model_in_the_loop(spec, comp):
+    """drift_l80_c70: with `mpc` the generated PINN runs every pinn.update_every periods and its
+    estimate reaches the step's coefficients; `mpc-nominal` keeps the spec's values."""
+    sc = spec.scenario("drift_l80_c70")
+    adaptive = GeneratedMPC(comp, adaptive=True)
+    nominal = GeneratedMPC(comp, adaptive=False)
+    ra, rn = run(spec, sc, adaptive), run(spec, sc, nominal)
+    assert np.ptp(rn.diag["L_hat"]) == 0 and abs(rn.diag["L_hat"][0] / spec.converter.L - 1) < 1e-6
+    assert np.ptp(ra.diag["L_hat"]) > 0                      # the estimates moved the model
+    lo, hi = spec.pinn.L_range
+    assert np.all(ra.diag["L_hat"] >= lo * spec.converter.L * 0.999)   # saturated to the drift range
+    assert np.all(ra.diag["L_hat"] <= hi * spec.converter.L * 1.001)
+    for r in (ra, rn):
+        assert metrics(spec, r)["steady_state_error_v"] <= 0.005 * spec.converter.V_o_ref

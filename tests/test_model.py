@@ -96,21 +96,22 @@ def test_compiled_intervals_match_heun_of_the_modes(spec):
 def _spec_with(**controller):
     data = yaml.safe_load(SPEC.read_text())
     data["controller"].update(copy.deepcopy(controller))
-    return parse_spec(data)
+    return parse_spec(data, spec_dir=str(SPEC.parent))
 
 
 def test_pwm_reduces_to_switched_at_d_0_and_1():
     """DESIGN §3.5: for d in {0, 1} the pwm model is the switched model."""
     # (without delay compensation, whose prologue prediction uses each model's own d_prev)
-    pwm = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], delay_compensation=False)).program)
+    pwm = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], delay_compensation=False), with_pinn=False).program)
     sw = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], model="switched",
-                                                 delay_compensation=False)).program)
+                                                 delay_compensation=False), with_pinn=False).program)
     rng = np.random.default_rng(1)
     n = 200
     leaves = {"i_L": rng.uniform(0, 10, n), "v_C": rng.uniform(15, 30, n), "v_in": rng.uniform(10, 14, n),
               "u_prev": rng.integers(0, 2, n).astype(float), "d_prev": np.full(n, 0.5), "G_hat": rng.uniform(0.002, 0.08, n),
               "v_C_prev": rng.uniform(15, 30, n), "i_D_avg": rng.uniform(0, 5, n), "integ": rng.uniform(-1, 1, n)}
     leaves["i_L"][:20] = 0.0
+    leaves.update({k: np.full(n, v) for k, v in M.nominal_model_params(_spec_with()).items()})
     a, b = pwm.evaluate(leaves), sw.evaluate(leaves)
     # candidate order k = u*M + j with D = (0, 1): pwm(u, d=1) == switched(u=1), pwm(u, d=0) == switched(u=0)
     for name in ("i_L_pred_all", "v_C_pred_all"):
@@ -126,6 +127,7 @@ def test_dcm_prediction_never_reverses_current(comp):
     leaves = {"i_L": rng.uniform(0, 0.5, n), "v_C": rng.uniform(20, 40, n), "v_in": rng.uniform(9, 15, n),
               "u_prev": np.zeros(n), "d_prev": np.full(n, 0.5), "G_hat": np.full(n, 0.002), "v_C_prev": rng.uniform(20, 40, n),
               "i_D_avg": np.zeros(n), "integ": np.zeros(n)}
+    leaves.update({k: np.full(n, v) for k, v in M.nominal_model_params(comp.spec).items()})
     out = ref.evaluate(leaves)
     assert np.all(out["i_L_pred_all"] >= 0)
 

@@ -23,8 +23,10 @@ def _leaves(comp, **si):
     """SI scalars -> (int leaves, SI leaves as the C sees them)."""
     base = {"i_L": 1.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 0.0, "d_prev": 0.5, "G_hat": 0.01, "v_C_prev": 24.0,
             "i_D_avg": 0.5, "integ": 0.0}
+    if comp.program.model_params:
+        base.update(M.nominal_model_params(comp.spec))
     base.update(si)
-    q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state")}
+    q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
     ints = {k: np.array([int(round(v * 2.0 ** q[k]))], dtype=np.int64) for k, v in base.items()}
     return ints, {k: ints[k] * 2.0 ** -q[k] for k in ints}
 
