@@ -43,7 +43,8 @@ int main(int argc, char **argv) {{
         {name}_in_t x = {{ {in_init} }};
         {name}_state_t s = {{ {state_init} }};
         {name}_out_t o;
-        {name}_step(&s, &x, &o);
+        {param_decl}
+        {name}_step(&s, {param_arg}&x, &o);
         acc += o.d_index + o.u;
     }}
     printf("%lld\n", (long long)acc);
@@ -92,25 +93,31 @@ def run(spec_path: str, k: int) -> dict:
     comp = compile_spec(spec)
     vec = make_vectors(comp, k, seed=11)
     ins, state, _ = emit.interface(comp.graph)
-    order = tuple(f.name for f in ins + state)        # the reference's leaf order is the same
-    assert order == comp.program.inputs + comp.program.state
+    params = emit.param_fields(comp.graph)
+    order = tuple(f.name for f in ins + state + params)        # the reference's leaf order is the same
+    assert order == comp.program.inputs + comp.program.state + comp.program.model_params
     K = len(order)
     in_init = ", ".join(f"buf[{K}*k+{i}]" for i in range(len(ins)))
     state_init = ", ".join(f"({f.ctype})buf[{K}*k+{len(ins) + i}]" for i, f in enumerate(state))
+    off = len(ins) + len(state)
+    param_decl = (f"{spec.name}_params_t p = {{ " + ", ".join(f"buf[{K}*k+{off + i}]" for i in range(len(params)))
+                  + " };") if params else ""
+    param_arg = "&p, " if params else ""
     with tempfile.TemporaryDirectory(prefix="pecgen-bench-") as tmp:
         d = Path(tmp)
         for name, text in comp.files.items():
             (d / name).write_text(text)
+        (d / "other").mkdir()
         # the other emission mode too (loops vs unrolled), same IR, for the side-by-side figure
         other = dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=not spec.target.unroll))
-        (d / "other").mkdir()
         for name, text in emit.render(other, comp.graph).items():
             (d / "other" / name).write_text(text)
         ints = np.stack([vec.ints[o] for o in order], axis=1).astype(np.int32)
         (d / "fixed.bin").write_bytes(np.int32(k).tobytes() + ints.tobytes())
         reals = np.stack([vec.si[o] for o in order], axis=1).astype(np.float64)
         (d / "float.bin").write_bytes(np.intc(k).tobytes() + reals.tobytes())
-        (d / "fixed_main.c").write_text(FIXED_MAIN.format(name=spec.name, K=K, in_init=in_init, state_init=state_init))
+        (d / "fixed_main.c").write_text(FIXED_MAIN.format(name=spec.name, K=K, in_init=in_init, state_init=state_init,
+                                                          param_decl=param_decl, param_arg=param_arg))
         subprocess.run(["gcc", "-O2", "-std=c99", "-o", "fixed", "fixed_main.c", f"{spec.name}.c"], cwd=d, check=True)
         subprocess.run(["gcc", "-O2", "-std=c99", "-Iother", "-o", "fixed_other", "fixed_main.c", f"other/{spec.name}.c"],
                        cwd=d, check=True)

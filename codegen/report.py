@@ -76,6 +76,8 @@ def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None, simula
         sb = ver["error_bound_static"].get(k)
         rb = ver["error_bound_running_max"].get(k)
         lines.append(f"| {k} | {v:.3g} | {'' if sb is None else f'{sb:.3g}'} | {'' if rb is None else f'{rb:.3g}'} |")
+    if spec.pinn is not None and spec.pinn.enabled:
+        lines += pinn_section(spec, out)
     sim_results = {}
     if simulate and spec.scenarios:
         sim_lines, sim_results = simulation_section(spec, out)
@@ -114,3 +116,25 @@ def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
             lines.append(f"| {name} | {ts:.2f} | {m['iae_v_s'] / p['iae_v_s']:.2f} |")
     lines += [""] + pics
     return lines, results
+
+
+def pinn_section(spec: Spec, out: Path) -> list[str]:
+    """The shipped PINN: its training figures (written by `pecgen train`) and pictures."""
+    import shutil
+    figures = spec.pinn.model_path.with_suffix(".json")
+    lines = ["", "## PINN parameter estimator", "",
+             f"Model `{spec.pinn.model_path}`, hidden layers {list(spec.pinn.hidden)}, updates the MPC's model "
+             f"every {spec.pinn.update_every} periods."]
+    if figures.exists():
+        f = json.loads(figures.read_text())
+        lines += ["", f"Trained {f['epochs']} epochs (best {f['best_epoch']}) in {f['train_seconds']} s; "
+                  f"validation RMSE of the standardised next state {f['val_rmse_state']:.4g}; "
+                  f"max |onnxruntime - torch| {f['onnx_max_abs_error_vs_torch']:.2g}.", "",
+                  "| parameter | mean abs error, clean | with 10-LSB ADC noise |", "|---|---|---|"]
+        for k, v in f["param_error_pct"].items():
+            lines.append(f"| {k} | {v:.2f} % | {f['param_error_pct_noisy'].get(k, float('nan')):.2f} % |")
+    png = spec.pinn.model_path.with_suffix(".png")
+    if png.exists():
+        shutil.copy(png, out / png.name)
+        lines += ["", f"![training]({png.name})"]
+    return lines

@@ -164,6 +164,8 @@ def train(spec: Spec, samples: int | None = None, max_epochs: int | None = None,
         res.onnx_max_abs_error_vs_torch = export_onnx(net, path, te.X)
         from .plots import plot_training
         res.plots = plot_training(res, net, te, path.with_suffix(".png"))
+        import json
+        path.with_suffix(".json").write_text(json.dumps(res.as_dict(), indent=2, sort_keys=True) + "\n")
     return res
 
 

@@ -55,3 +55,18 @@ def test_physics_residual_comes_from_the_sympy_modes():
     want_v = (-(v / Rt) + (1 - d) * R * i / Rt) / C
     assert abs(fi(i, v, d, vin, L, C, R, RL, RC) / want_i - 1) < 1e-12
     assert abs(fv(i, v, d, vin, L, C, R, RL, RC) / want_v - 1) < 1e-12
+
+
+def test_train_cli_json(tmp_path, capsys):
+    import json
+
+    from codegen.cli import main
+
+    from .conftest import SPEC
+    assert main(["train", str(SPEC), "--samples", "80", "--epochs", "3", "-o", str(tmp_path), "--json",
+                 "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("epochs", "train_seconds", "val_rmse_state", "param_error_pct"):
+        assert key in out
+    assert set(out["param_error_pct"]) == {"L", "C", "R", "R_L", "R_C"}
+    assert (tmp_path / "pmlkboostevm.pinn.onnx").exists() and (tmp_path / "pmlkboostevm.pinn.png").exists()
