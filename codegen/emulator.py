@@ -50,6 +50,26 @@ def table_values(g: Graph) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     return out
 
 
+def run_straight(g: Graph, leaves: dict[str, np.ndarray]) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """A loop-free graph (e.g. the PINN) on N vectors: every node's value and running error bound."""
+    n_vec = len(next(iter(leaves.values())))
+    vals: dict[int, np.ndarray] = {}
+    errs: dict[int, np.ndarray] = {}
+    for i, n in enumerate(g.nodes):
+        if n.op in ("input", "state", "param"):
+            vals[i] = np.asarray(leaves[n.name], dtype=np.int64)
+            errs[i] = np.zeros(n_vec)
+        elif n.op == "const":
+            vals[i] = np.full(n_vec, F.plan(n, [])["int"], dtype=np.int64)
+            errs[i] = np.full(n_vec, n.err)
+        else:
+            args = [g.nodes[a] for a in n.args]
+            vals[i] = np.broadcast_to(F.evaluate(n, args, [vals[a] for a in n.args]), (n_vec,)).astype(np.int64)
+            errs[i] = np.broadcast_to(F.running_error(n, args, [vals[a] for a in n.args], [errs[a] for a in n.args]),
+                                      (n_vec,))
+    return vals, errs
+
+
 def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True) -> StepResult:
     """Evaluate the step for every vector; ``leaves`` maps input/state names to int arrays."""
     n_vec = len(next(iter(leaves.values())))

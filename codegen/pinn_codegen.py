@@ -142,22 +142,9 @@ def render(spec: Spec, g: Graph, net: Network, path: Path, conv: Graph | None = 
 
 def run_emulator(cp: CompiledPinn, window_ints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bit-exact evaluation of the compiled network; returns (ints, running error bounds)."""
-    g = cp.graph
-    n = len(window_ints)
-    vals, errs = {}, {}
-    for i, node in enumerate(g.nodes):
-        if node.op == "input":
-            vals[i] = window_ints[:, cp.input_names.index(node.name)].astype(np.int64)
-            errs[i] = np.zeros(n)
-        elif node.op == "const":
-            vals[i] = np.full(n, F.plan(node, [])["int"], dtype=np.int64)
-            errs[i] = np.full(n, node.err)
-        else:
-            args = [g.nodes[a] for a in node.args]
-            vals[i] = np.broadcast_to(F.evaluate(node, args, [vals[a] for a in node.args]), (n,)).astype(np.int64)
-            errs[i] = np.broadcast_to(F.running_error(node, args, [vals[a] for a in node.args],
-                                                      [errs[a] for a in node.args]), (n,))
-    outs = [g.prologue_out[o] for o in OUTPUTS]
+    from .emulator import run_straight
+    vals, errs = run_straight(cp.graph, {name: window_ints[:, k] for k, name in enumerate(cp.input_names)})
+    outs = [cp.graph.prologue_out[o] for o in OUTPUTS]
     return np.stack([vals[i] for i in outs], axis=1), np.stack([errs[i] for i in outs], axis=1)
 
 

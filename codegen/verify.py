@@ -16,9 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from . import emit, emulator
+from .fixed import align, quantise
 from .hostbuild import build_host
 from .pipeline import Compiled
 from .model import model_param_intervals
+from .ranges import payload_q
 from .reference import build_reference
 
 FLOAT_SLACK = 1e-9   # float64 round-off of the reference itself, relative (far below any LSB here)
@@ -90,7 +92,6 @@ def emulate(comp: Compiled, vec: Vectors):
     r = emulator.run(comp.graph, vec.ints)
     M = len(comp.graph.duty_set)
     q_d = next(nd.q for nd in comp.graph.nodes if nd.op == "loopvar")
-    from .fixed import quantise
     d_tab = np.array([quantise(dv, q_d) for dv in comp.graph.duty_set])
     period = emit.tbprd(comp.spec) + 1
     cmpa = np.array([round(dv * period) for dv in comp.graph.duty_set])
@@ -100,8 +101,6 @@ def emulate(comp: Compiled, vec: Vectors):
     _, state_fields, _ = emit.interface(comp.graph)
     st_q = {f.name: f.q for f in state_fields}
     g = comp.graph
-    from .fixed import align
-    from .ranges import payload_q
     for st, src in g.state_update.items():
         if src == "u":
             out[f"next_{st}"] = r.u
@@ -138,7 +137,6 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
     near = differ & (gap <= J_bound[rows, k_c] + J_bound[rows, k_f])
     mismatch_float = differ & ~near
 
-    from .ranges import payload_q
     errs = {}
     pred_bound_violations = 0
     same = ~differ
