@@ -44,6 +44,15 @@ class Node:
                 self.name if self.op in ("input", "state", "param", "loopvar") else None)
 
 
+def evolve(n: Node, **changes) -> Node:
+    """``dataclasses.replace`` for the hot loops of the passes (a graph has thousands of
+    nodes; replace() re-runs __init__ and costs ten times more)."""
+    new = object.__new__(Node)
+    new.__dict__.update(n.__dict__)
+    new.__dict__.update(changes)
+    return new
+
+
 @dataclass(frozen=True)
 class Graph:
     nodes: tuple[Node, ...]
@@ -226,8 +235,8 @@ def _rebuild(g: Graph, transform) -> Graph:
     new: list[Node] = []
     mapping: dict[int, int] = {}
     for i, n in enumerate(g.nodes):
-        n2 = replace(n, args=tuple(mapping[a] for a in n.args))
-        mapping[i] = transform(n2, new)
+        args = tuple(mapping[a] for a in n.args)
+        mapping[i] = transform(n if args == n.args else evolve(n, args=args), new)
     return g.remap(new, mapping)
 
 
@@ -259,13 +268,13 @@ def cse(g: Graph) -> Graph:
     seen: dict[tuple, int] = {}
 
     def t(n: Node, new: list[Node]) -> int:
-        if n.op in ("add", "mul", "min", "max"):
-            n = replace(n, args=tuple(sorted(n.args)))
+        if n.op in ("add", "mul", "min", "max") and list(n.args) != sorted(n.args):
+            n = evolve(n, args=tuple(sorted(n.args)))
         k = n.key()
         if k in seen:
             idx = seen[k]
             if new[idx].name is None and n.name is not None:
-                new[idx] = replace(new[idx], name=n.name)
+                new[idx] = evolve(new[idx], name=n.name)
             return idx
         new.append(n)
         seen[k] = len(new) - 1
@@ -286,7 +295,8 @@ def dead_code(g: Graph) -> Graph:
     for i, n in enumerate(g.nodes):
         if i in live:
             mapping[i] = len(new)
-            new.append(replace(n, args=tuple(mapping[a] for a in n.args)))
+            args = tuple(mapping[a] for a in n.args)
+            new.append(n if args == n.args else evolve(n, args=args))
     return g.remap(new, mapping)
 
 
@@ -297,7 +307,7 @@ def hoist(g: Graph) -> Graph:
     for n in g.nodes:
         v = n.op == "loopvar" or any(variant[a] for a in n.args)
         variant.append(v)
-        nodes.append(replace(n, variant=v))
+        nodes.append(evolve(n, variant=v))
     return replace(g, nodes=tuple(nodes))
 
 
@@ -312,7 +322,7 @@ def tabulate(g: Graph) -> Graph:
         if not pure[i]:
             used_by_impure.update(n.args)
     used_by_impure.update(g.roots())
-    nodes = [replace(n, table=pure[i] and n.variant and n.op != "loopvar" and i in used_by_impure)
+    nodes = [evolve(n, table=pure[i] and n.variant and n.op != "loopvar" and i in used_by_impure)
              for i, n in enumerate(g.nodes)]
     return replace(g, nodes=tuple(nodes))
 

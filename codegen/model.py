@@ -43,8 +43,9 @@ class ratio01(sp.Function):
 
 
 def clamp(x, lo, hi):
-    """Saturation, ``_IQsat(x, hi, lo)``."""
-    return sp.Min(sp.Max(x, lo), hi)
+    """Saturation, ``_IQsat(x, hi, lo)``. (Unevaluated: sympy would otherwise spend most of
+    the model's build time trying to simplify every Min/Max through its assumptions.)"""
+    return sp.Min(sp.Max(x, lo, evaluate=False), hi, evaluate=False)
 
 
 # ---------------------------------------------------------------------------------------

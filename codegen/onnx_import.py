@@ -1,6 +1,6 @@
 """ONNX -> layer list -> IR: the PINN compiled into the same fixed-point pipeline.
 
-Reads the model with ``onnx``; accepts Gemm, MatMul, Add, Tanh and Relu (anything else is
+Reads the model with ONNX's own protobuf schema; accepts Gemm, MatMul, Add, Tanh and Relu (anything else is
 refused with its operator and node name), refuses NaN or infinite weights, and lowers each
 dense layer neuron by neuron to IR multiply-adds (zero weights skipped, unit weights
 folded), tanh to the interpolated-table op (error bound in :mod:`codegen.fixed`).
@@ -40,19 +40,55 @@ class Network:
         return sum((l.W.size if l.W is not None else 0) + (l.b.size if l.b is not None else 0) for l in self.layers)
 
 
+def _onnx_protos():
+    """ONNX's generated protobuf classes, loaded from the installed onnx package's
+    onnx_ml_pb2.py without running onnx/__init__.py: that import pulls in ml_dtypes and
+    costs 1.4 s, most of `pecgen generate`. Needs only google.protobuf."""
+    import importlib.util
+    import sys
+    name = "pecgen_onnx_ml_pb2"
+    if name not in sys.modules:
+        pkg = importlib.util.find_spec("onnx")
+        if pkg is None or pkg.origin is None:
+            raise PecgenError("the onnx package is not installed; fix: pip install onnx (make test installs it)")
+        spec = importlib.util.spec_from_file_location(name, Path(pkg.origin).parent / "onnx_ml_pb2.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        sys.modules[name] = module
+    return sys.modules[name]
+
+
+_DTYPES = {1: np.float32, 11: np.float64, 6: np.int32, 7: np.int64}
+
+
+def _to_array(t) -> np.ndarray:
+    if t.data_type not in _DTYPES:
+        raise PecgenError(f"ONNX initializer '{t.name}' has data type {t.data_type}; pecgen reads float and double")
+    dtype = _DTYPES[t.data_type]
+    if t.raw_data:
+        a = np.frombuffer(t.raw_data, dtype=np.dtype(dtype).newbyteorder("<"))
+    else:
+        a = np.array({1: t.float_data, 11: t.double_data, 6: t.int32_data, 7: t.int64_data}[t.data_type], dtype=dtype)
+    return a.reshape(tuple(t.dims)).astype(np.float64)
+
+
+def _attributes(node) -> dict:
+    return {a.name: (a.f if a.type == 1 else a.i if a.type == 2 else None) for a in node.attribute}
+
+
 def read_onnx(path: str | Path) -> Network:
-    import onnx
-    from onnx import numpy_helper
     path = Path(path)
     if not path.exists():
         raise PecgenError(f"{path}: ONNX model not found; fix: run `pecgen train SPEC` or set pinn.model")
+    model = _onnx_protos().ModelProto()
     try:
-        model = onnx.load(str(path))
-        onnx.checker.check_model(model)
+        model.ParseFromString(path.read_bytes())
     except Exception as exc:  # noqa: BLE001 - any parse failure is the user's file
         raise PecgenError(f"{path}: not a valid ONNX model ({type(exc).__name__})") from None
     g = model.graph
-    init = {t.name: numpy_helper.to_array(t).astype(np.float64) for t in g.initializer}
+    if not g.node:
+        raise PecgenError(f"{path}: not a valid ONNX model (no graph nodes)")
+    init = {t.name: _to_array(t) for t in g.initializer}
     for name, arr in init.items():
         if not np.all(np.isfinite(arr)):
             raise PecgenError(f"{path}: initializer '{name}' has NaN or infinite weights; fix: retrain or repair the model")
@@ -68,7 +104,7 @@ def read_onnx(path: str | Path) -> Network:
         if op not in SUPPORTED:
             raise PecgenError(f"{path}: node '{label}' uses operator {op}, which pecgen does not compile; "
                               f"fix: use only {', '.join(SUPPORTED)}")
-        attrs = {a.name: onnx.helper.get_attribute_value(a) for a in node.attribute}
+        attrs = _attributes(node)
         if op == "Gemm":
             x, w_name = node.input[0], node.input[1]
             if attrs.get("transA", 0):

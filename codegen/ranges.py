@@ -12,7 +12,7 @@ from dataclasses import replace
 
 from . import fixed as F
 from .errors import RangeError
-from .ir import Graph, Node
+from .ir import Graph, Node, evolve
 
 
 def _mag(iv) -> float:
@@ -97,7 +97,7 @@ def _analyse_once(g: Graph, leaf_q: dict[str, int], mul_q: dict[int, int]) -> Gr
         fixed_mag = _fixed_mag(n, iv, err)
         if fixed_mag * 2.0 ** q > F.INT32_MAX:
             raise RangeError(f"{_describe(n, i)}: |value| <= {fixed_mag:.6g} does not fit IQ{q}")
-        nodes.append(replace(n, interval=(float(iv[0]), float(iv[1])), q=int(q), err=float(err)))
+        nodes.append(evolve(n, interval=(float(iv[0]), float(iv[1])), q=int(q), err=float(err)))
     return replace(g, nodes=tuple(nodes))
 
 
