@@ -41,6 +41,7 @@ bench: install
 	$(PY) bench/bench_generate_time.py
 	$(PY) bench/bench_sil_throughput.py
 	$(PY) bench/bench_pinn.py
+	$(PY) bench/bench_drift.py
 
 docs: install
 	$(PY) -c "from codegen.docs import write_docs; from codegen.spec import load_spec; write_docs(load_spec('$(SPEC)'))"
