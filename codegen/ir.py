@@ -167,6 +167,7 @@ def lower(prog: M.StepProgram) -> Graph:
         env[bind.symbol] = idx
         prologue_out[bind.name] = idx
     candidate_out: dict[int, dict[str, int]] = {}
+    candidate_names: list[tuple[str, int]] = []
     for u_, binds in prog.candidates.items():
         scope = dict(env)
         names: dict[str, int] = {}
@@ -175,15 +176,12 @@ def lower(prog: M.StepProgram) -> Graph:
             scope[bind.symbol] = idx
             names[bind.name] = idx
         candidate_out[u_] = {k: names[k] for k in M.PAYLOAD}
+        candidate_names += list(names.items())
     nodes = list(b.nodes)
-    # attach binding names to the nodes they produced (first name wins)
-    for bind_name, idx in list(prologue_out.items()):
+    # attach binding names (tau, i_L_on, d_ss, ...) to the nodes they produced: first name wins
+    for bind_name, idx in list(prologue_out.items()) + candidate_names:
         if nodes[idx].name is None and nodes[idx].op not in LEAF_OPS:
             nodes[idx] = replace(nodes[idx], name=bind_name)
-    for u_, binds in prog.candidates.items():
-        for k, idx in candidate_out[u_].items():
-            if nodes[idx].name is None and nodes[idx].op not in LEAF_OPS:
-                nodes[idx] = replace(nodes[idx], name=k)
     return Graph(tuple(nodes), prologue_out, candidate_out, prog.duty_set, prog.state_update,
                  dict(prog.intervals))
 

@@ -159,7 +159,7 @@ INPUTS = ("i_L", "v_C", "v_in")
 STATE = ("u_prev", "d_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")
 
 # controller parameters as symbols, so the docs show the equations, not the numbers
-V_o, beta, w_v, w_i, lam_u, lam_d = sp.symbols("V_o beta w_v w_i lambda_u lambda_d", positive=True)
+V_o, beta, w_v, w_i, lam_u, lam_d, lam_dd = sp.symbols("V_o beta w_v w_i lambda_u lambda_d lambda_dd", positive=True)
 k_p, k_i, I_int, i_ref_max = sp.symbols("k_p k_i I_int i_Lref_max", positive=True)
 G_min, G_max, d_min, d_max = sp.symbols("G_min G_max d_min d_max", positive=True)
 i_lo, i_hi, vC_lo, vC_hi, Vin_lo, Vin_hi = sp.symbols("i_L_lo i_L_hi v_C_lo v_C_hi V_in_lo V_in_hi", real=True)
@@ -342,15 +342,17 @@ def build_step(spec: Spec) -> StepProgram:
                            "predicted period-average i_L: what the power-balance i_L,ref describes")
         else:
             i_track = S("i_L_pred")
-        clet("J", w_v * (V_o - S("v_C_pred")) ** 2 + w_i * (i_ref - i_track) ** 2
-             + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2,
-             "cost J(u, d) (Eq. 27)")
+        J = (w_v * (V_o - S("v_C_pred")) ** 2 + w_i * (i_ref - i_track) ** 2
+             + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2)
+        if ctl.lambda_dd:
+            J += lam_dd * (d - x_in["d_prev"]) ** 2        # optional duty-change penalty (not in Eq. 27)
+        clet("J", J, "cost J(u, d) (Eq. 27)")
         candidates[u_] = cb
 
     G_lo, G_hi = 1.0 / env.R_load[1], 1.0 / env.R_load[0]
     params = {
         L: conv.L, C: conv.C, R_L: conv.R_L, R_C: conv.R_C, T_s: spec.T_s, V_o: conv.V_o_ref,
-        beta: ctl.beta, w_v: ctl.w_v, w_i: ctl.w_i, lam_u: ctl.lambda_u, lam_d: ctl.lambda_d,
+        beta: ctl.beta, w_v: ctl.w_v, w_i: ctl.w_i, lam_u: ctl.lambda_u, lam_d: ctl.lambda_d, lam_dd: ctl.lambda_dd,
         k_p: ctl.k_p, k_i: ctl.k_i, I_int: ctl.integrator_limit, i_ref_max: ctl.i_ref_max,
         G_min: G_lo, G_max: G_hi, d_min: ctl.d_min, d_max: ctl.d_max,
         i_lo: env.i_L[0], i_hi: env.i_L[1], vC_lo: env.v_C[0], vC_hi: env.v_C[1],

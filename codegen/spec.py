@@ -52,6 +52,7 @@ class Controller:
     w_i: float                  # 1/A^2
     lambda_u: float
     lambda_d: float
+    lambda_dd: float            # optional (d - d_prev)^2 penalty, not in Eq. 27 (0: the paper's cost)
     beta: float                 # Eq. 25 IIR factor
     estimator_current: str      # 'diode_average' (default) or 'inductor' (the paper's literal Eq. 23)
     dv_max: float               # V: |v_C^k - v_C^{k-1}| is saturated to this in Eq. 23 (ADC glitches)
@@ -193,7 +194,7 @@ SCHEMA = {
     "sampling": {"f_s": "Hz", "T_s": "s"},
     "controller": {
         "model": None, "duty_set": None, "current_term": None, "delay_compensation": None,
-        "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": ""},
+        "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": "", "lambda_dd": ""},
         "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
         "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "integrator_limit": "A", "i_ref_max": "A"},
         "d_min": "", "d_max": "",
@@ -375,7 +376,8 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
         raise SpecError(ctl_ + "duty_set", "contains repeated duties", "list each duty once")
     wt = _section(ctl, "weights", ctl_)
     wt_ = ctl_ + "weights."
-    weights = {k: _quantity(wt, k, u, wt_) for k, u in SCHEMA["controller"]["weights"].items()}
+    weights = {k: _quantity(wt, k, u, wt_, default=0.0 if k == "lambda_dd" else None)
+               for k, u in SCHEMA["controller"]["weights"].items()}
     for k, v in weights.items():
         if v < 0:
             raise SpecError(wt_ + k, "a cost weight must not be negative", "give a weight >= 0")

@@ -83,7 +83,7 @@ def generate(spec: Spec, n: int = 3000, seed: int = 0, noise_lsb: float | None =
                      * adc_spec.noise_lsb).tolist()
         u = int(rng.integers(0, 2))
         rows = []
-        for k in range(periods):
+        for _ in range(periods):
             d = float(rng.choice(duties))
             if rng.random() < 0.2:
                 u = 1 - u

@@ -23,7 +23,7 @@ def netlist(spec: Spec, duty: float, R_load: float, periods: int = 400, i_L0: fl
         f"Vin in 0 DC {p.V_in:.12g}",
         f"RL in nL {max(p.R_L, 1e-9):.12g}",
         f"L1 nL sw {p.L:.12g} IC={i_L0:.12g}",
-        f"S1 sw 0 gate 0 SWQ",
+        "S1 sw 0 gate 0 SWQ",
         f".model SWQ SW(RON={max(p.R_on, 1e-6):.12g} ROFF=1e7 VT=0.5 VH=0.1)",
         f"Vg gate 0 PULSE(0 1 0 1e-10 1e-10 {max(t_on - 2e-10, 1e-10):.12g} {T:.12g})",
         "D1 sw na DIDEAL",

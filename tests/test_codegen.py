@@ -119,3 +119,20 @@ def test_selftest_header_passes_on_host(comp, tmp_path):
 def test_docs_are_rendered_from_the_model(spec):
     from codegen.docs import render_model_md
     assert (ROOT / "docs" / "model.md").read_text() == render_model_md(spec), "run `make docs` and commit"
+
+
+def test_optional_duty_change_penalty_compiles_and_verifies(tmp_path):
+    """controller.weights.lambda_dd (off in the shipped spec) adds lambda_dd (d - d_prev)^2."""
+    import yaml
+
+    from codegen.pipeline import compile_spec
+    from codegen.spec import parse_spec
+    from codegen.verify import verify
+    data = yaml.safe_load(SPEC.read_text())
+    data["controller"]["weights"]["lambda_dd"] = 0.5
+    spec = parse_spec(data, spec_dir=str(SPEC.parent))
+    comp = compile_spec(spec, with_pinn=False)
+    J = next(b.expr for b in comp.program.candidates[1] if b.name == "J")
+    assert any(str(sym) == "lambda_dd" for sym in J.free_symbols)
+    res = verify(comp, n=5000, seed=9)
+    assert res["mismatch_vs_emulator"] == 0 and res["mismatch_vs_float"] == 0 and res["bound_violations"] == 0

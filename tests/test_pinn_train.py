@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from pinn.data import generate
-from pinn.model import Physics, Scaling, averaged_rate
+from pinn.model import averaged_rate
 from pinn.train import ORT_TOLERANCE, train
 
 

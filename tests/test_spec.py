@@ -1,6 +1,5 @@
 """Bad specs fail with one line naming the field and the fix; nothing is written."""
 import copy
-from pathlib import Path
 
 import pytest
 import yaml
