@@ -79,10 +79,8 @@ class GeneratedMPC:
             self._nominal = getattr(self.lib, f"{p}_params_nominal")
             self._nominal.argtypes = [ctypes.POINTER(self.Params)]
         if self.adaptive:
-            from codegen.pinn_codegen import compile_pinn
-            cp = compile_pinn(comp.spec)
-            self.pinn_q_in = np.array([n.q for name in cp.input_names for n in cp.graph.nodes
-                                       if n.op == "input" and n.name == name])
+            # the window's IQ formats, as the generated C exports them
+            self.pinn_q_in = np.array(list((ctypes.c_int16 * 20).in_dll(self.lib, f"{p}_pinn_q_in")))
             self.every = comp.spec.pinn.update_every
             self._pinn = getattr(self.lib, f"{p}_pinn")
             self._pinn.argtypes = [ctypes.POINTER(ctypes.c_int32 * 20), ctypes.POINTER(ctypes.c_int32 * 8)]
