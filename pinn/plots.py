@@ -33,7 +33,7 @@ def plot_training(res, net, test, path: Path) -> list[str]:
         a.plot(truth, pred[:, j], ".", ms=3)
         lo, hi = truth.min(), truth.max()
         a.plot([lo, hi], [lo, hi], "k", lw=0.5)
-        a.set_title(f"{name}: mean |error| {res.param_error_pct[name]:.2f} % (clean)")
+        a.set_title(f"{name}: test split; mean |error| on clean data {res.param_error_pct[name]:.2f} %", fontsize=9)
         a.set_xlabel("truth")
         a.set_ylabel("estimate")
         if name == "R":
