@@ -13,7 +13,7 @@ import jinja2
 
 from . import __version__
 from . import fixed as F
-from .emulator import table_values
+from .emulator import duty_table, table_values
 from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
 from .ranges import payload_q
 from .model import nominal_model_params
@@ -62,6 +62,12 @@ class Field:
         return {"name": self.name, "ctype": self.ctype, "doc": doc, "pad": max(1, width - len(self.name))}
 
 
+def cmpa_table(spec: Spec, duties) -> list[int]:
+    """ePWM compare values round(d * (TBPRD + 1)) for the duties D."""
+    period = tbprd(spec) + 1
+    return [round(dv * period) for dv in duties]
+
+
 def tbprd(spec: Spec) -> int:
     """ePWM up-count period register: f_pwm = EPWMCLK / (TBPRD + 1), nearest to f_s."""
     return max(1, round(spec.target.pwm_clock_hz / spec.f_s) - 1)
@@ -94,7 +100,7 @@ class CPrinter:
         self.j: int | None = None             # set while printing an unrolled candidate
         loopvar = [n for n in g.nodes if n.op == "loopvar"]      # none in a straight-line function
         self.tables = table_values(g) if loopvar else {}
-        self.d_ints = [F.quantise(dv, loopvar[0].q) for dv in g.duty_set] if loopvar else []
+        self.d_ints = duty_table(g) if loopvar else []
         self.names: dict[int, str] = {}
         used: set[str] = {"d", "j", "s", "in", "out"}
         for i, n in enumerate(g.nodes):
@@ -194,7 +200,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
 
     tables = [{"name": pr.table_name(i), "entries": ", ".join(f"INT32_C({int(v)})" for v in vals),
                "doc": f"[{g.nodes[i].interval[0]:.6g}, {g.nodes[i].interval[1]:.6g}] IQ{g.nodes[i].q}"}
-              for i, (vals, _) in sorted(table_values(g).items())]
+              for i, (vals, _) in sorted(pr.tables.items())]
     best_decl = ["int32_t best_J = INT32_MAX;", "int16_t best_u = 0;", "int16_t best_j = 0;"]
     best_decl += [f"int32_t best_{k} = 0;" for k in best_names if k != "J"]
     loops = []
@@ -264,8 +270,8 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "state_fields": [f.as_dict(width(state)) for f in state],
         "out_fields": [f.as_dict(width(outs)) for f in outs],
         "q_v_C_prev": state_q["v_C_prev"], "q_d": q_d,
-        "duty_table": ", ".join(f"INT32_C({F.quantise(dv, q_d)})" for dv in g.duty_set),
-        "cmpa_table": ", ".join(f"{round(dv * period)}u" for dv in g.duty_set),
+        "duty_table": ", ".join(f"INT32_C({v})" for v in pr.d_ints),
+        "cmpa_table": ", ".join(f"{c}u" for c in cmpa_table(spec, g.duty_set)),
         "init_lines": init_lines,
         "prologue": [pr.statement(i) for i in prologue_nodes(g)],
         "best_decl": best_decl, "loops": loops, "epilogue": epi, "tables": [] if unroll else tables,

@@ -27,12 +27,18 @@ class StepResult:
     pred_err: dict[str, np.ndarray]       # chosen candidate's bounds for the payloads
 
 
+def duty_table(g: Graph) -> list[int]:
+    """D in the loop variable's IQ format: the integers the C's duty table holds."""
+    q_d = next(n.q for n in g.nodes if n.op == "loopvar")
+    return [F.quantise(dv, q_d) for dv in g.duty_set]
+
+
 def table_values(g: Graph) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """Compile-time tables: each table node evaluated for every duty in D (index j), with its
     running error bound; the C reads the same integers from a const array."""
     loopvar = next(i for i, n in enumerate(g.nodes) if n.op == "loopvar")
     q_d = g.nodes[loopvar].q
-    d_q = np.array([F.quantise(dv, q_d) for dv in g.duty_set], dtype=np.int64)
+    d_q = np.array(duty_table(g), dtype=np.int64)
     vals = {loopvar: d_q}
     errs = {loopvar: np.abs(np.array(g.duty_set) - d_q * 2.0 ** -q_d)}
     out = {}
@@ -106,7 +112,7 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True) -> St
 
     M = len(g.duty_set)
     q_d = g.nodes[loopvar].q
-    d_table = [F.quantise(dv, q_d) for dv in g.duty_set]
+    d_table = duty_table(g)
     names = list(next(iter(g.candidate_out.values())))
     best_q = {k: payload_q(g, k) for k in names}
     best = {k: np.zeros(n_vec, dtype=np.int64) for k in names}
