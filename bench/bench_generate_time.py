@@ -37,7 +37,7 @@ def main() -> int:
     from codegen.pipeline import compile_spec
     from codegen.spec import load_spec
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "codegen", "generate", a.spec, "-o", tmp]
+        cmd = [sys.executable, "-m", "pecgen", "generate", a.spec, "-o", tmp]
         full = [timed(cmd) for _ in range(a.runs)]
         bare = [timed([sys.executable, "-c", "pass"]) for _ in range(a.runs)]
     inproc = []

@@ -1,5 +1,8 @@
+"""``python -m codegen``: the same command line as ``pecgen`` (DESIGN §6). This entry point
+is the one file under codegen/ that reaches the application layer above it; no module
+imports it."""
 import sys
 
-from .cli import main
+from pecgen.cli import main
 
 sys.exit(main())

@@ -1,7 +1,8 @@
-"""Fixed-point semantics of the IR ops, exactly as the generated C computes them.
+"""Fixed-point primitives, exactly as the generated C computes them.
 
 Values are int32 numbers with ``q`` fractional bits (IQ``q``), held in numpy int64 arrays.
-These functions are the bit-exact emulator's primitives and mirror ``templates/pecgen_iq.h``:
+These functions are the bit-exact emulator's primitives and mirror ``templates/pecgen_iq.h.j2``;
+the operation table (:mod:`codegen.ops`) composes them into each IR operation:
 
 * ``align(x, qf, qt)``: floor shift right (``x >> n``) or exact multiply by 2^n;
 * ``mpy(a, b, s)`` = ``(int32)(((int64)a * b) >> s)``: ``_IQNmpy`` (floor, wrap) for s = N;
@@ -133,96 +134,3 @@ def err_mul(ma, mb, ea, eb, qr: int, s: int):
 def err_div(mq, den_true_min, en, em, qr: int):
     """|n_t/m_t - fixed|: (e_n + |n_f/m_f| e_m) / |m_t| plus the truncation LSB."""
     return (en + mq * em) / den_true_min + 2.0 ** -qr
-
-
-# --- per-node plan: the integer operation a node performs, shared by the C and the emulator -
-def plan(n, args) -> dict:
-    """The integer recipe for node ``n`` (a ``codegen.ir.Node`` with Q formats assigned)."""
-    op, q = n.op, n.q
-    if op in ("add", "sub", "min", "max", "neg"):
-        return {"align": [(a.q, q) for a in args]}
-    if op == "mul":
-        s = args[0].q + args[1].q - q
-        for k, a in enumerate(args):
-            # strength reduction: x * 2^p >> s == x >> (s - p) (or << (p - s)), bit for bit
-            c = quantise(a.value, a.q) if a.op == "const" else 0
-            if c > 0 and c & (c - 1) == 0:
-                return {"shift": s, "pow2": (1 - k, c.bit_length() - 1)}
-        return {"shift": s}
-    if op == "div":
-        return {"shift": q + args[1].q - args[0].q}
-    if op == "ratio01":
-        qc = min(args[0].q, args[1].q)
-        return {"align": [(args[0].q, qc), (args[1].q, qc)]}
-    if op == "sat":
-        # a bound beyond the int32 range cannot bind (the operand fits): clip it to the range
-        return {"lo": max(math.ceil(n.lo * 2.0 ** q), INT32_MIN + 1), "hi": min(math.floor(n.hi * 2.0 ** q), INT32_MAX)}
-    if op == "const":
-        return {"int": quantise(n.value, q)}
-    if op == "tanh":
-        return {"qx": args[0].q}
-    return {}
-
-
-def evaluate(n, args, vals):
-    """Evaluate node ``n`` on operand values ``vals`` (int64 arrays), as the C does."""
-    p = plan(n, args)
-    op = n.op
-    if op in ("add", "sub", "min", "max", "neg"):
-        xs = [align(v, qf, qt) for v, (qf, qt) in zip(vals, p["align"])]
-        if op == "add":
-            return xs[0] + xs[1]
-        if op == "sub":
-            return xs[0] - xs[1]
-        if op == "neg":
-            return -xs[0]
-        return np.minimum(xs[0], xs[1]) if op == "min" else np.maximum(xs[0], xs[1])
-    if op == "mul":
-        if "pow2" in p:
-            k, e = p["pow2"]
-            return align(np.asarray(vals[k], dtype=np.int64), p["shift"], e)
-        return mpy(vals[0], vals[1], p["shift"])
-    if op == "div":
-        return div(vals[0], vals[1], p["shift"])
-    if op == "ratio01":
-        return ratio01(*(align(v, qf, qt) for v, (qf, qt) in zip(vals, p["align"])))
-    if op == "sat":
-        return np.clip(vals[0], p["lo"], p["hi"])
-    if op == "const":
-        return np.int64(p["int"])
-    if op == "tanh":
-        return tanh(vals[0], p["qx"])
-    raise ValueError(f"cannot evaluate op {op}")
-
-
-def running_error(n, args, vals, errs):
-    """Per-vector bound on |fixed - real| for node ``n`` (running error analysis)."""
-    op, q = n.op, n.q
-    if op == "const":
-        return n.err
-    if op in ("add", "sub"):
-        return errs[0] + errs[1] + shift_loss(args[0].q, q) + shift_loss(args[1].q, q)
-    if op == "neg":
-        return errs[0]
-    if op in ("min", "max"):
-        return np.maximum(errs[0] + shift_loss(args[0].q, q), errs[1] + shift_loss(args[1].q, q))
-    if op == "sat":
-        return errs[0] + 2.0 ** -q
-    if op == "tanh":                    # tanh is 1-Lipschitz
-        return errs[0] + TANH_ERR
-    ma, mb = (np.abs(v) * 2.0 ** -a.q for v, a in zip(vals, args))
-    if op == "mul":
-        s = args[0].q + args[1].q - q
-        return err_mul(ma, mb, errs[0], errs[1], q, s)
-    if op == "div":
-        s = q + args[1].q - args[0].q
-        en = errs[0] + (shift_loss(args[0].q, args[0].q + s) if s < 0 else 0.0)
-        den = np.maximum(mb - errs[1], 1e-300)
-        return err_div(ma / np.maximum(mb, 1e-300), den, en, errs[1], q)
-    if op == "ratio01":
-        qc = min(args[0].q, args[1].q)
-        en = errs[0] + shift_loss(args[0].q, qc)
-        em = errs[1] + shift_loss(args[1].q, qc)
-        den = np.maximum(mb - em, 1e-300)
-        return np.minimum(1.0, err_div(np.minimum(ma / np.maximum(mb, 1e-300), 1.0), den, en, em, Q_RATIO))
-    raise ValueError(f"no error rule for op {op}")

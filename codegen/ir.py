@@ -8,20 +8,23 @@ Graph to Graph:
 ``lower`` (sympy -> raw graph) -> ``fold_constants`` -> ``cse`` -> ``hoist`` -> ``tabulate``
 -> ``ranges.analyse``
 
-Node ops: ``input state const loopvar add sub neg mul div ratio01 min max sat``.
+Node ops: the leaves ``input state param const loopvar`` and the operations of the table in
+:mod:`codegen.ops` (``add sub neg mul div ratio01 min max sat tanh``), which also says what
+each one means in folding, range analysis, fixed point, C and CasADi.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
 from . import model as M
+from . import ops
 from .errors import PecgenError
 
-LEAF_OPS = ("input", "state", "param", "const", "loopvar")
-OPS = LEAF_OPS + ("add", "sub", "neg", "mul", "div", "ratio01", "min", "max", "sat", "tanh")
+# the operations and their meaning: codegen/ops.py (one table)
+LEAF_OPS = ops.LEAF_OPS
+OPS = ops.ALL_OPS
 
 
 @dataclass(frozen=True)
@@ -32,6 +35,8 @@ class Node:
     name: str | None = None             # leaf name or binding name
     lo: float | None = None             # sat lower bound (real value)
     hi: float | None = None             # sat upper bound
+    binding: str | None = None          # the model binding whose lowering made the node (C names, comments)
+    label: str | None = None            # a constant's symbolic origin, e.g. "1 - beta" (C comments)
     # filled in by passes
     variant: bool = False               # depends on the loop variable d (stays in the loop)
     table: bool = False                 # depends on d alone: a compile-time table indexed by j
@@ -61,6 +66,7 @@ class Graph:
     duty_set: tuple[float, ...]
     state_update: dict[str, str]
     leaf_intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
+    docs: dict[str, str] = field(default_factory=dict)   # binding -> its doc (paper equation)
 
     def roots(self) -> list[int]:
         out = list(self.prologue_out.values())
@@ -77,113 +83,136 @@ class Graph:
 class _Builder:
     def __init__(self):
         self.nodes: list[Node] = []
+        self.binding: str | None = None     # the binding being lowered: stamped on each new node
 
     def add(self, node: Node) -> int:
+        if node.binding is None and self.binding is not None and node.op not in LEAF_OPS:
+            node = evolve(node, binding=self.binding)
         self.nodes.append(node)
         return len(self.nodes) - 1
 
 
-def lower(prog: M.StepProgram) -> Graph:
-    """Lower the sympy step program to a raw DAG (parameters become constants)."""
-    b = _Builder()
-    env: dict[sp.Symbol, int] = {}
-    for name in prog.inputs:
-        env[sp.Symbol(name, real=True)] = b.add(Node("input", name=name))
-    for name in prog.state:
-        env[sp.Symbol(name, real=True)] = b.add(Node("state", name=name))
-    for name in prog.model_params:
-        env[sp.Symbol(name, real=True)] = b.add(Node("param", name=name))
-    env[M.d] = b.add(Node("loopvar", name="d"))
+class _Lowering:
+    """sympy expression -> nodes, one method per kind of expression. Constant factors (numbers
+    and spec parameters, e.g. C/T_s) fold into one coefficient at lowering."""
 
-    def const(v) -> int:
-        return b.add(Node("const", value=float(v)))
+    def __init__(self, prog: M.StepProgram, b: _Builder):
+        self.prog, self.b = prog, b
 
-    def low(e, scope) -> int:
+    def const(self, v, label=None) -> int:
+        return self.b.add(Node("const", value=float(v), label=None if label is None else sp.sstr(label)))
+
+    def low(self, e, scope) -> int:
         if e in scope:
             return scope[e]
-        cv = _const_value(e, prog)
+        cv = _const_value(e, self.prog)
         if cv is not None:
-            return const(cv)
+            return self.const(cv, e)
         if isinstance(e, sp.Symbol):
             raise PecgenError(f"internal: unbound symbol {e} in the step program")
-        if isinstance(e, M.ratio01):
-            return b.add(Node("ratio01", (low(e.args[0], scope), low(e.args[1], scope))))
-        if isinstance(e, sp.Min):
-            # clamp(x, lo, hi) = Min(Max(x, lo), hi) with constant bounds -> one `sat` (_IQsat)
-            consts = [a for a in e.args if _const_value(a, prog) is not None]
-            others = [a for a in e.args if _const_value(a, prog) is None]
-            if len(consts) == 1 and len(others) == 1 and isinstance(others[0], sp.Max):
-                inner = others[0]
-                lo_c = [a for a in inner.args if _const_value(a, prog) is not None]
-                lo_o = [a for a in inner.args if _const_value(a, prog) is None]
-                if len(lo_c) == 1 and len(lo_o) == 1:
-                    lo, hi = _const_value(lo_c[0], prog), _const_value(consts[0], prog)
-                    return b.add(Node("sat", (low(lo_o[0], scope),), lo=lo, hi=hi))
-            return _chain(b, "min", [low(a, scope) for a in e.args])
-        if isinstance(e, sp.Max):
-            return _chain(b, "max", [low(a, scope) for a in e.args])
-        if isinstance(e, sp.Add):
-            terms = list(e.args)
-            pos = [t for t in terms if not _is_negated(t)]
-            neg = [t for t in terms if _is_negated(t)]
-            if not pos:
-                return b.add(Node("neg", (low(-e, scope),)))
-            acc = _chain(b, "add", [low(t, scope) for t in pos])
-            for t in neg:
-                acc = b.add(Node("sub", (acc, low(-t, scope))))
-            return acc
-        if isinstance(e, sp.Mul):
-            coeff, rest = e.as_coeff_Mul()
-            if coeff < 0:
-                return b.add(Node("neg", (low(-e, scope),)))
-            # constant folding at lowering: every constant factor (numbers, parameters and
-            # their powers, e.g. C/T_s) becomes one coefficient; the rest is num / den
-            k, num, den = 1.0, [], []
-            for f in sp.Mul.make_args(e):
-                base, exp = (f.base, f.exp) if isinstance(f, sp.Pow) and f.exp.is_Integer else (f, 1)
-                cv = _const_value(base, prog)
-                if cv is not None:
-                    k *= cv ** int(exp)
-                elif exp < 0:
-                    den.append(base ** (-exp))
-                else:
-                    num.append(f)
-            factors = ([const(k)] if k != 1.0 or not num else []) + [low(f, scope) for f in num]
-            n = _chain(b, "mul", factors)
-            if den:
-                return b.add(Node("div", (n, low(sp.Mul(*den), scope))))
-            return n
+        for kind, method in ((M.ratio01, self.ratio01), (sp.Min, self.min), (sp.Max, self.max),
+                             (sp.Add, self.add), (sp.Mul, self.mul)):
+            if isinstance(e, kind):
+                return method(e, scope)
         if isinstance(e, sp.Pow) and e.exp.is_Integer:
-            if e.exp > 0:
-                x = low(e.base, scope)
-                return _chain(b, "mul", [x] * int(e.exp))
-            return b.add(Node("div", (const(1), low(e.base ** (-e.exp), scope))))
+            return self.pow(e, scope)
         raise PecgenError(f"internal: cannot lower {type(e).__name__} ({e}) to the IR")
 
-    # prologue
-    prologue_out: dict[str, int] = {}
-    for bind in prog.prologue:
-        idx = low(bind.expr, env)
-        env[bind.symbol] = idx
-        prologue_out[bind.name] = idx
+    def ratio01(self, e, scope) -> int:
+        return self.b.add(Node("ratio01", (self.low(e.args[0], scope), self.low(e.args[1], scope))))
+
+    def min(self, e, scope) -> int:
+        """clamp(x, lo, hi) = Min(Max(x, lo), hi) with constant bounds -> one ``sat`` (_IQsat)."""
+        prog = self.prog
+        consts = [a for a in e.args if _const_value(a, prog) is not None]
+        others = [a for a in e.args if _const_value(a, prog) is None]
+        if len(consts) == 1 and len(others) == 1 and isinstance(others[0], sp.Max):
+            inner = others[0]
+            lo_c = [a for a in inner.args if _const_value(a, prog) is not None]
+            lo_o = [a for a in inner.args if _const_value(a, prog) is None]
+            if len(lo_c) == 1 and len(lo_o) == 1:
+                lo, hi = _const_value(lo_c[0], prog), _const_value(consts[0], prog)
+                return self.b.add(Node("sat", (self.low(lo_o[0], scope),), lo=lo, hi=hi))
+        return _chain(self.b, "min", [self.low(a, scope) for a in e.args])
+
+    def max(self, e, scope) -> int:
+        return _chain(self.b, "max", [self.low(a, scope) for a in e.args])
+
+    def add(self, e, scope) -> int:
+        pos = [t for t in e.args if not _is_negated(t)]
+        neg = [t for t in e.args if _is_negated(t)]
+        if not pos:
+            return self.b.add(Node("neg", (self.low(-e, scope),)))
+        acc = _chain(self.b, "add", [self.low(t, scope) for t in pos])
+        for t in neg:
+            acc = self.b.add(Node("sub", (acc, self.low(-t, scope))))
+        return acc
+
+    def mul(self, e, scope) -> int:
+        coeff, _ = e.as_coeff_Mul()
+        if coeff < 0:
+            return self.b.add(Node("neg", (self.low(-e, scope),)))
+        # every constant factor (numbers, parameters and their powers) becomes one
+        # coefficient; the rest is num / den
+        k, k_factors, num, den = 1.0, [], [], []
+        for f in sp.Mul.make_args(e):
+            base, exp = (f.base, f.exp) if isinstance(f, sp.Pow) and f.exp.is_Integer else (f, 1)
+            cv = _const_value(base, self.prog)
+            if cv is not None:
+                k *= cv ** int(exp)
+                k_factors.append(f)
+            elif exp < 0:
+                den.append(base ** (-exp))
+            else:
+                num.append(f)
+        factors = ([self.const(k, sp.Mul(*k_factors))] if k != 1.0 or not num else [])
+        n = _chain(self.b, "mul", factors + [self.low(f, scope) for f in num])
+        if den:
+            return self.b.add(Node("div", (n, self.low(sp.Mul(*den), scope))))
+        return n
+
+    def pow(self, e, scope) -> int:
+        if e.exp > 0:
+            return _chain(self.b, "mul", [self.low(e.base, scope)] * int(e.exp))
+        return self.b.add(Node("div", (self.const(1), self.low(e.base ** (-e.exp), scope))))
+
+
+def lower(prog: M.StepProgram) -> Graph:
+    """Lower the sympy step program to a raw DAG (spec parameters become constants). Each node
+    is stamped with the binding it was lowered for; candidate bindings carry their switch
+    state (``J_u1``), so every name is unique and stable across spec changes."""
+    b = _Builder()
+    env: dict[sp.Symbol, int] = {}
+    for kind, names in (("input", prog.inputs), ("state", prog.state), ("param", prog.model_params)):
+        for name in names:
+            env[sp.Symbol(name, real=True)] = b.add(Node(kind, name=name))
+    env[M.d] = b.add(Node("loopvar", name="d"))
+    lw = _Lowering(prog, b)
+    docs: dict[str, str] = {}
+    named: list[tuple[str, int]] = []
+
+    def bind(binding, label: str, scope) -> int:
+        b.binding = label
+        idx = lw.low(binding.expr, scope)
+        b.binding = None
+        scope[binding.symbol] = idx
+        docs[label] = binding.doc
+        named.append((label, idx))
+        return idx
+
+    prologue_out = {bd.name: bind(bd, bd.name, env) for bd in prog.prologue}
     candidate_out: dict[int, dict[str, int]] = {}
-    candidate_names: list[tuple[str, int]] = []
     for u_, binds in prog.candidates.items():
         scope = dict(env)
-        names: dict[str, int] = {}
-        for bind in binds:
-            idx = low(bind.expr, scope)
-            scope[bind.symbol] = idx
-            names[bind.name] = idx
+        names = {bd.name: bind(bd, f"{bd.name}_u{u_}", scope) for bd in binds}
         candidate_out[u_] = {k: names[k] for k in M.PAYLOAD}
-        candidate_names += list(names.items())
     nodes = list(b.nodes)
-    # attach binding names (tau, i_L_on, d_ss, ...) to the nodes they produced: first name wins
-    for bind_name, idx in list(prologue_out.items()) + candidate_names:
+    # name each binding's root node (tau_u1, i_L_on_u0, d_ss, ...): the first name wins
+    for label, idx in named:
         if nodes[idx].name is None and nodes[idx].op not in LEAF_OPS:
-            nodes[idx] = replace(nodes[idx], name=bind_name)
+            nodes[idx] = evolve(nodes[idx], name=label)
     return Graph(tuple(nodes), prologue_out, candidate_out, prog.duty_set, prog.state_update,
-                 dict(prog.intervals))
+                 dict(prog.intervals), docs)
 
 
 def _const_value(e, prog):
@@ -220,14 +249,6 @@ def _chain(b: _Builder, op: str, items: list[int]) -> int:
 # ---------------------------------------------------------------------------------------
 # Passes
 # ---------------------------------------------------------------------------------------
-_FOLD = {
-    "add": lambda a, b: a + b, "sub": lambda a, b: a - b, "mul": lambda a, b: a * b,
-    "div": lambda a, b: a / b, "min": min, "max": max, "neg": lambda a: -a,
-    "ratio01": lambda n, m: min(1.0, n / m),
-    "tanh": math.tanh,
-}
-
-
 def _rebuild(g: Graph, transform) -> Graph:
     """Walk nodes in order; ``transform(node, new_nodes, key_index)`` returns the new index."""
     new: list[Node] = []
@@ -241,12 +262,10 @@ def _rebuild(g: Graph, transform) -> Graph:
 def fold_constants(g: Graph) -> Graph:
     """Evaluate operations whose operands are all constants; drop x*1, x+0."""
     def t(n: Node, new: list[Node]) -> int:
-        if n.op in _FOLD and n.args and all(new[a].op == "const" for a in n.args):
-            vals = [new[a].value for a in n.args]
-            new.append(Node("const", value=float(_FOLD[n.op](*vals)), name=n.name))
-            return len(new) - 1
-        if n.op == "sat" and new[n.args[0]].op == "const":
-            new.append(Node("const", value=min(max(new[n.args[0]].value, n.lo), n.hi)))
+        if n.op not in LEAF_OPS and n.args and all(new[a].op == "const" for a in n.args):
+            args = [new[a] for a in n.args]
+            value = float(ops.op(n.op).fold(n, [a.value for a in args]))
+            new.append(Node("const", value=value, name=n.name, label=_folded_label(n, args)))
             return len(new) - 1
         if n.op == "mul":
             a, b_ = (new[x] for x in n.args)
@@ -261,12 +280,23 @@ def fold_constants(g: Graph) -> Graph:
     return dead_code(_rebuild(g, t))
 
 
+def _folded_label(n: Node, args: list[Node]) -> str | None:
+    """The symbolic origin of a folded constant, where its operands have one."""
+    labels = [a.label or f"{a.value:.6g}" for a in args]
+    if n.op == "sat":
+        return f"sat({labels[0]})"
+    sym = {"add": " + ", "sub": " - ", "mul": "*", "div": "/"}.get(n.op)
+    if sym is not None:
+        return sym.join(f"({x})" if " " in x else x for x in labels)
+    return f"{n.op}({', '.join(labels)})"
+
+
 def cse(g: Graph) -> Graph:
     """Common-subexpression elimination by hash-consing (commutative ops are normalised)."""
     seen: dict[tuple, int] = {}
 
     def t(n: Node, new: list[Node]) -> int:
-        if n.op in ("add", "mul", "min", "max") and list(n.args) != sorted(n.args):
+        if n.op not in LEAF_OPS and ops.op(n.op).commutative and list(n.args) != sorted(n.args):
             n = evolve(n, args=tuple(sorted(n.args)))
         k = n.key()
         if k in seen:

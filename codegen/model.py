@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from . import contract
 from .spec import Spec
 
 # ---------------------------------------------------------------------------------------
@@ -113,12 +114,6 @@ def steady_state_duty(V_in_, V_o_, R_, R_L_=R_L, R_C_=R_C):
     return 1 - (V_in_ / V_o_) * (1 + (R_L_ + R_C_) / R_)
 
 
-def ccm_boundary_load(V_in_, V_o, T_s_, L_):
-    """The load above which an ideal boost enters DCM: K = 2L/(R T_s) = D(1-D)^2."""
-    D = 1 - V_in_ / V_o
-    return 2 * L_ / (T_s_ * D * (1 - D) ** 2)
-
-
 # ---------------------------------------------------------------------------------------
 # Controller (DESIGN §3): the straight-line step program.
 # ---------------------------------------------------------------------------------------
@@ -154,9 +149,9 @@ class StepProgram:
             yield from self.candidates[u_]
 
 
-PAYLOAD = ("J", "i_L_pred", "v_C_pred", "i_D_avg_pred")
-INPUTS = ("i_L", "v_C", "v_in")
-STATE = ("u_prev", "d_prev", "G_hat", "v_C_prev", "i_D_avg", "integ")
+PAYLOAD = contract.names(contract.PAYLOAD)
+INPUTS = contract.names(contract.STEP_INPUTS)
+STATE = contract.names(contract.STEP_STATE)
 
 # controller parameters as symbols, so the docs show the equations, not the numbers
 V_o, beta, w_v, w_i, lam_u, lam_d, lam_dd = sp.symbols("V_o beta w_v w_i lambda_u lambda_d lambda_dd", positive=True)
@@ -206,19 +201,19 @@ def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str):
     return tau_expr, i2, v2, i_d
 
 
-MODEL_PARAMS = ("TsL", "TsC", "CTs", "R_L_hat", "R_C_hat")
+MODEL_PARAMS = contract.names(contract.MODEL_PARAMS)
 
 
 def model_param_intervals(spec: Spec) -> dict[str, tuple[float, float]]:
     """Ranges of the runtime coefficients: the spec's nominal values times the PINN's drift
     ranges (the estimates are saturated to them before the step sees them)."""
-    c, p, T = spec.converter, spec.pinn, spec.T_s
+    r, T = contract.drift_ranges(spec), spec.T_s
     return {
-        "TsL": (T / (c.L * p.L_range[1]), T / (c.L * p.L_range[0])),
-        "TsC": (T / (c.C * p.C_range[1]), T / (c.C * p.C_range[0])),
-        "CTs": (c.C * p.C_range[0] / T, c.C * p.C_range[1] / T),
-        "R_L_hat": (c.R_L * p.R_L_range[0], c.R_L * p.R_L_range[1]),
-        "R_C_hat": (c.R_C * p.R_C_range[0], c.R_C * p.R_C_range[1]),
+        "TsL": (T / r["L"][1], T / r["L"][0]),
+        "TsC": (T / r["C"][1], T / r["C"][0]),
+        "CTs": (r["C"][0] / T, r["C"][1] / T),
+        "R_L_hat": r["R_L"],
+        "R_C_hat": r["R_C"],
     }
 
 
@@ -261,96 +256,116 @@ def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> 
     return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i1 + i_p) / 2}
 
 
-def build_step(spec: Spec) -> StepProgram:
-    """The controller step of DESIGN §3 for ``spec``, as named bindings."""
-    conv, ctl, env = spec.converter, spec.controller, spec.envelope
-    S = _S
-    x_in = {n: S(n) for n in INPUTS + STATE}
+class _Prologue:
+    """The prologue being built: ``let`` appends a binding and returns its symbol."""
 
-    pro: list[Binding] = []
+    def __init__(self):
+        self.bindings: list[Binding] = []
 
-    def let(name, expr, doc):
-        pro.append(Binding(name, expr, doc))
-        return S(name)
+    def let(self, name, expr, doc):
+        self.bindings.append(Binding(name, expr, doc))
+        return _S(name)
 
-    # 0. input conditioning: saturate every measurement to the envelope (range analysis holds)
+
+def _conditioning(let, x_in):
+    """0. Input conditioning: every measurement saturated to the envelope (range analysis holds)."""
     iL = let("i_L_k", clamp(x_in["i_L"], i_lo, i_hi), "measured i_L, saturated to the envelope")
     vC = let("v_C_k", clamp(x_in["v_C"], vC_lo, vC_hi), "measured v_C (output voltage), saturated")
     vin = let("v_in_k", clamp(x_in["v_in"], Vin_lo, Vin_hi), "measured V_in, saturated")
-    # 1. load estimate (Eq. 23-24), as a conductance G = 1/R: the division is by v_C >= v_floor
+    return iL, vC, vin
+
+
+def _load_estimator(let, spec: Spec, x_in, iL, vC):
+    """1.-2. Load estimate (Eq. 23-24) as a conductance G = 1/R (the division is by
+    v_C >= v_floor), and its recursive filter (Eq. 25), saturated to the envelope's loads."""
+    ctl = spec.controller
     i_node = x_in["i_D_avg"] if ctl.estimator_current == "diode_average" else iL
-    adaptive = spec.pinn is not None and spec.pinn.enabled
-    C_over_Ts = _S("CTs") if adaptive else C / T_s
+    C_over_Ts = _S("CTs") if _adaptive(spec) else C / T_s
     dv = let("dv_C", clamp(vC - x_in["v_C_prev"], -dv_max, dv_max),
              "v_C^k - v_C^{k-1}, saturated to +-dv_max (one ADC glitch cannot swing the estimate)")
     i_R = let("i_R", i_node - C_over_Ts * dv,
               "load current from the output-node balance (Eq. 23); i_D_avg: model's average diode current")
     G_k = let("G_k", i_R / sp.Max(vC, v_floor), "instantaneous load conductance 1/R^k (Eq. 24)")
-    # 2. recursive filter (Eq. 25, the IIR the text describes), saturated to the envelope's loads
     G_f = let("G_f", clamp(beta * G_k + (1 - beta) * x_in["G_hat"], G_min, G_max),
               "filtered conductance 1/R^{k+1} (Eq. 25)")
-    k_R = let("k_R", 1 / (1 + R_C * G_f), "R / R_t")
-    g_t = let("g_t", G_f * k_R, "1 / R_t")
-    # 3. steady-state duty (Eq. 26)
+    k_R = let("k_R", 1 / (1 + R_C * G_f), "R / R_t (DESIGN §2)")
+    g_t = let("g_t", G_f * k_R, "1 / R_t (DESIGN §2)")
+    return G_f, k_R, g_t
+
+
+def _references(let, x_in, vC, vin, G_f):
+    """3.-4. Steady-state duty (Eq. 26), and the references with the outer voltage loop."""
     d_ss = let("d_ss", clamp(steady_state_duty(vin, V_o, 1 / G_f), d_min, d_max),
                "steady-state duty d_ss(R^{k+1}) (Eq. 26), clamped to [d_min, d_max]")
-    # 4. references and the outer voltage loop
-    e_v = let("e_v", V_o - vC, "voltage error v_C,ref - v_C with v_C,ref = V_o,ref")
+    e_v = let("e_v", V_o - vC, "voltage error v_C,ref - v_C with v_C,ref = V_o,ref (Eq. 27)")
     integ = let("integ_next", clamp(x_in["integ"] + k_i * T_s * e_v, -I_int, I_int), "PI integrator, clamped")
     i_ref = let("i_L_ref", clamp(V_o ** 2 * G_f / vin + k_p * e_v + integ, 0, i_ref_max),
                 "i_L,ref: power balance V_o^2/(R V_in) plus PI correction")
-    # model coefficients, each times T_s (per period)
+    return d_ss, i_ref
+
+
+def _coefficients(let, vin, k_R, g_t):
+    """The switched model's coefficients (Eq. 19), each times T_s (per period)."""
     a_on_ii = -T_s * R_L / L
-    a_vv = let("a_vv", -T_s * g_t / C, "T_s A_vv (both modes)")
-    a_ii = let("a_off_ii", -T_s * (R_L + R_C * k_R) / L, "T_s A_off,ii")
-    a_iv = let("a_off_iv", -T_s * k_R / L, "T_s A_off,iv")
-    a_vi = let("a_off_vi", T_s * k_R / C, "T_s A_off,vi")
-    b_v = let("b_v", T_s * vin / L, "T_s V_in / L")
+    a_vv = let("a_vv", -T_s * g_t / C, "T_s A_vv (both modes, Eq. 19)")
+    a_ii = let("a_off_ii", -T_s * (R_L + R_C * k_R) / L, "T_s A_off,ii (Eq. 19)")
+    a_iv = let("a_off_iv", -T_s * k_R / L, "T_s A_off,iv (Eq. 19)")
+    a_vi = let("a_off_vi", T_s * k_R / C, "T_s A_off,vi (Eq. 19)")
+    b_v = let("b_v", T_s * vin / L, "T_s V_in / L (Eq. 19)")
+    return a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v
 
-    coeffs = (a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v)
 
-    # optional delay compensation: the decision (u_prev, d_prev) computed last sample is
-    # being applied now; predict where it takes the state and optimise from there
-    x0 = (iL, vC)
-    if ctl.delay_compensation:
-        preds = {u_: period_prediction(let, f"_dc{u_}", x0, u_, x_in["d_prev"], ctl.model, coeffs) for u_ in (0, 1)}
-        up = x_in["u_prev"]
+def _delay_compensation(let, ctl, x_in, x0, coeffs):
+    """The decision (u_prev, d_prev) computed last sample is being applied now: predict where
+    it takes the state and optimise from there. (u_prev is 0 or 1: the blend selects one
+    prediction exactly; saturating to the envelope keeps the candidates' start state inside
+    the analysed ranges.)"""
+    preds = {u_: period_prediction(let, f"_dc{u_}", x0, u_, x_in["d_prev"], ctl.model, coeffs) for u_ in (0, 1)}
+    up = x_in["u_prev"]
 
-        def blend(key):
-            return up * preds[1][key] + (1 - up) * preds[0][key]
-        # (u_prev is 0 or 1: the blend selects one prediction exactly; saturating to the
-        # envelope keeps the state the candidates start from inside the analysed ranges)
-        x0 = (let("i_L_dc", clamp(blend("i_p"), i_lo, i_hi),
-                  "i_L^{k+1} under the decision being applied (delay compensation), saturated"),
-              let("v_C_dc", clamp(blend("v_p"), vC_lo, vC_hi), "v_C^{k+1} under the decision being applied, saturated"))
-        let("i_D_avg_dc", clamp(blend("i_d"), 0, i_hi), "average diode current of the period under way")
+    def blend(key):
+        return up * preds[1][key] + (1 - up) * preds[0][key]
+    x_dc = (let("i_L_dc", clamp(blend("i_p"), i_lo, i_hi),
+                "i_L^{k+1} under the decision being applied (delay compensation), saturated"),
+            let("v_C_dc", clamp(blend("v_p"), vC_lo, vC_hi), "v_C^{k+1} under the decision being applied, saturated"))
+    let("i_D_avg_dc", clamp(blend("i_d"), 0, i_hi), "average diode current of the period under way")
+    return x_dc
 
-    candidates: dict[int, list[Binding]] = {}
-    for u_ in (0, 1):
-        cb: list[Binding] = []
 
-        def clet(name, expr, doc):
-            cb.append(Binding(name, expr, doc))
-            return S(name)
+def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref) -> list[Binding]:
+    """5.-6. One switch state's program: the prediction over the period (Eq. 22) and the cost (Eq. 27)."""
+    cb: list[Binding] = []
 
-        pr = period_prediction(clet, "", x0, u_, d, ctl.model, coeffs)
-        clet("i_L_pred", pr["i_p"], "predicted i_L^{k+1}(u, d) (Eq. 22)")
-        clet("v_C_pred", pr["v_p"], "predicted v_C^{k+1}(u, d) (Eq. 22)")
-        i_D = clet("i_D_avg_pred", clamp(pr["i_d"], 0, i_hi), "average diode current over the period")
-        if ctl.current_term == "average":
-            i_track = clet("i_L_avg_pred", pr["i_on"] + i_D,
-                           "predicted period-average i_L: what the power-balance i_L,ref describes")
-        else:
-            i_track = S("i_L_pred")
-        J = (w_v * (V_o - S("v_C_pred")) ** 2 + w_i * (i_ref - i_track) ** 2
-             + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2)
-        if ctl.lambda_dd:
-            J += lam_dd * (d - x_in["d_prev"]) ** 2        # optional duty-change penalty (not in Eq. 27)
-        clet("J", J, "cost J(u, d) (Eq. 27)")
-        candidates[u_] = cb
+    def clet(name, expr, doc):
+        cb.append(Binding(name, expr, doc))
+        return _S(name)
 
+    pr = period_prediction(clet, "", x0, u_, d, ctl.model, coeffs)
+    clet("i_L_pred", pr["i_p"], "predicted i_L^{k+1}(u, d) (Eq. 22)")
+    clet("v_C_pred", pr["v_p"], "predicted v_C^{k+1}(u, d) (Eq. 22)")
+    i_D = clet("i_D_avg_pred", clamp(pr["i_d"], 0, i_hi), "average diode current over the period")
+    if ctl.current_term == "average":
+        i_track = clet("i_L_avg_pred", pr["i_on"] + i_D,
+                       "predicted period-average i_L: what the power-balance i_L,ref describes")
+    else:
+        i_track = _S("i_L_pred")
+    J = (w_v * (V_o - _S("v_C_pred")) ** 2 + w_i * (i_ref - i_track) ** 2
+         + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2)
+    if ctl.lambda_dd:
+        J += lam_dd * (d - x_in["d_prev"]) ** 2        # optional duty-change penalty (not in Eq. 27)
+    clet("J", J, "cost J(u, d) (Eq. 27)")
+    return cb
+
+
+def _adaptive(spec: Spec) -> bool:
+    return spec.pinn is not None and spec.pinn.enabled
+
+
+def _parameter_values(spec: Spec) -> dict[sp.Symbol, float]:
+    """Every controller parameter symbol's value from the spec."""
+    conv, ctl, env = spec.converter, spec.controller, spec.envelope
     G_lo, G_hi = 1.0 / env.R_load[1], 1.0 / env.R_load[0]
-    params = {
+    return {
         L: conv.L, C: conv.C, R_L: conv.R_L, R_C: conv.R_C, T_s: spec.T_s, V_o: conv.V_o_ref,
         beta: ctl.beta, w_v: ctl.w_v, w_i: ctl.w_i, lam_u: ctl.lambda_u, lam_d: ctl.lambda_d, lam_dd: ctl.lambda_dd,
         k_p: ctl.k_p, k_i: ctl.k_i, I_int: ctl.integrator_limit, i_ref_max: ctl.i_ref_max,
@@ -359,36 +374,59 @@ def build_step(spec: Spec) -> StepProgram:
         Vin_lo: env.V_in[0], Vin_hi: env.V_in[1],
         v_floor: V_C_FLOOR_FRACTION * env.V_in[0], eps_tau: EPS_TAU, dv_max: ctl.dv_max,
     }
-    # ranges of the leaves: raw inputs may lie anywhere their Q format holds (saturated first)
+
+
+def leaf_intervals(spec: Spec) -> dict[str, tuple[float, float]]:
+    """Ranges of the step's leaves. Raw measurements may lie beyond the envelope, anywhere
+    their Q format holds (the step saturates them first); the state lies in the envelope."""
+    env, ctl = spec.envelope, spec.controller
     margin = 1.25
-    intervals = {
+    return {
         "i_L": (env.i_L[0] * margin - 1, env.i_L[1] * margin),
         "v_C": (-env.v_C[1] * 0.25 - 1, env.v_C[1] * margin),
         "v_in": (-env.V_in[1] * 0.25 - 1, env.V_in[1] * margin),
         "u_prev": (0.0, 1.0),
         "d_prev": (min(ctl.duty_set), max(ctl.duty_set)),
-        "G_hat": (G_lo, G_hi),
+        "G_hat": (1.0 / env.R_load[1], 1.0 / env.R_load[0]),
         "v_C_prev": env.v_C,
         "i_D_avg": (0.0, env.i_L[1]),
         "integ": (-ctl.integrator_limit, ctl.integrator_limit),
         "d": (min(ctl.duty_set), max(ctl.duty_set)),
     }
-    model_params: tuple[str, ...] = ()
-    if adaptive:
-        # the PINN's estimates replace the spec's L, C, R_L, R_C: the step reads them as the
-        # per-period coefficients T_s/L, T_s/C, C/T_s, R_L, R_C (no division in the step)
-        model_params = MODEL_PARAMS
-        sub = {L: T_s / _S("TsL"), C: T_s / _S("TsC"), R_L: _S("R_L_hat"), R_C: _S("R_C_hat")}
-        pro = [Binding(b.name, b.expr.subs(sub), b.doc) for b in pro]
-        candidates = {u_: [Binding(b.name, b.expr.subs(sub), b.doc) for b in bs] for u_, bs in candidates.items()}
-        for sym in (L, C, R_L, R_C):
-            params.pop(sym)
-        intervals.update(model_param_intervals(spec))
-    return StepProgram(
-        inputs=INPUTS, state=STATE, params=params, prologue=pro, candidates=candidates,
-        duty_set=ctl.duty_set, model_params=model_params,
+
+
+def _with_runtime_coefficients(prog: StepProgram, spec: Spec) -> StepProgram:
+    """The PINN's estimates replace the spec's L, C, R_L, R_C: the step reads them as the
+    per-period coefficients T_s/L, T_s/C, C/T_s, R_L, R_C (no division in the step)."""
+    sub = {L: T_s / _S("TsL"), C: T_s / _S("TsC"), R_L: _S("R_L_hat"), R_C: _S("R_C_hat")}
+    prog.prologue = [Binding(b.name, b.expr.subs(sub), b.doc) for b in prog.prologue]
+    prog.candidates = {u_: [Binding(b.name, b.expr.subs(sub), b.doc) for b in bs] for u_, bs in prog.candidates.items()}
+    for sym in (L, C, R_L, R_C):
+        prog.params.pop(sym)
+    prog.model_params = MODEL_PARAMS
+    prog.intervals.update(model_param_intervals(spec))
+    return prog
+
+
+def build_step(spec: Spec) -> StepProgram:
+    """The controller step of DESIGN §3 for ``spec``, as named bindings."""
+    ctl = spec.controller
+    x_in = {n: _S(n) for n in INPUTS + STATE}
+    pro = _Prologue()
+    iL, vC, vin = _conditioning(pro.let, x_in)
+    G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, iL, vC)
+    d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f)
+    coeffs = _coefficients(pro.let, vin, k_R, g_t)
+    x0 = (iL, vC)
+    if ctl.delay_compensation:
+        x0 = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
+    candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref) for u_ in (0, 1)}
+    prog = StepProgram(
+        inputs=INPUTS, state=STATE, params=_parameter_values(spec), prologue=pro.bindings, candidates=candidates,
+        duty_set=ctl.duty_set,
         state_update={"u_prev": "u", "d_prev": "d", "G_hat": "G_f", "v_C_prev": "v_C_k",
                       "i_D_avg": "i_D_avg_dc" if ctl.delay_compensation else "i_D_avg_pred",
                       "integ": "integ_next"},
-        intervals=intervals,
+        intervals=leaf_intervals(spec),
     )
+    return _with_runtime_coefficients(prog, spec) if _adaptive(spec) else prog

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import PecgenError
-from .ir import Graph, Node, _Builder, cse, fold_constants
+from .ir import Graph, Node, _Builder, cse, evolve, fold_constants
 
 SUPPORTED = ("Gemm", "MatMul", "Add", "Tanh", "Relu")
 
@@ -147,32 +147,47 @@ def lower_network(net: Network, input_names: list[str], output_names: list[str],
             raise PecgenError(f"ONNX tensor '{name}' used by '{layer.output}' is not produced earlier")
         return tensors[name]
 
-    for layer in net.layers:
+    def element(kind: str, k: int, i: int, build) -> int:
+        """One output element of layer k, its nodes stamped with a stable name (dense0_3)."""
+        b.binding = f"{kind}{k}_{i}"
+        idx = build()
+        b.binding = None
+        if b.nodes[idx].op not in ("input", "const") and b.nodes[idx].name is None:
+            b.nodes[idx] = evolve(b.nodes[idx], name=f"{kind}{k}_{i}")
+        return idx
+
+    def dense_row(x, row, bias):
+        terms = [xi if w == 1.0 else b.add(Node("mul", (const(w), xi))) for w, xi in zip(row, x) if w != 0.0]
+        if bias is not None and bias != 0.0:
+            terms.append(const(bias))
+        acc = terms[0] if terms else const(0.0)
+        for t in terms[1:]:
+            acc = b.add(Node("add", (acc, t)))
+        return acc
+
+    for k, layer in enumerate(net.layers):
         if layer.kind == "dense":
             x = need(layer.inputs[0], layer)
             if layer.W is None:                       # Add with a constant vector
-                out = [b.add(Node("add", (xi, const(bi)))) for xi, bi in zip(x, layer.b)]
+                out = [element("bias", k, i, lambda xi=xi, bi=bi: b.add(Node("add", (xi, const(bi)))))
+                       for i, (xi, bi) in enumerate(zip(x, layer.b))]
             else:
                 if layer.W.shape[1] != len(x):
                     raise PecgenError(f"ONNX layer '{layer.output}': weight shape {layer.W.shape} "
                                       f"does not match its input width {len(x)}")
-                out = []
-                for i, row in enumerate(layer.W):
-                    terms = [xi if w == 1.0 else b.add(Node("mul", (const(w), xi))) for w, xi in zip(row, x) if w != 0.0]
-                    if layer.b is not None and layer.b[i] != 0.0:
-                        terms.append(const(layer.b[i]))
-                    acc = terms[0] if terms else const(0.0)
-                    for t in terms[1:]:
-                        acc = b.add(Node("add", (acc, t)))
-                    out.append(acc)
+                out = [element("dense", k, i, lambda row=row, i=i: dense_row(
+                    x, row, None if layer.b is None else layer.b[i])) for i, row in enumerate(layer.W)]
             tensors[layer.output] = out
         elif layer.kind == "add":
             x, y = need(layer.inputs[0], layer), need(layer.inputs[1], layer)
-            tensors[layer.output] = [b.add(Node("add", (p, q))) for p, q in zip(x, y)]
+            tensors[layer.output] = [element("add", k, i, lambda p=p, q=q: b.add(Node("add", (p, q))))
+                                     for i, (p, q) in enumerate(zip(x, y))]
         elif layer.kind == "tanh":
-            tensors[layer.output] = [b.add(Node("tanh", (xi,))) for xi in need(layer.inputs[0], layer)]
+            tensors[layer.output] = [element("tanh", k, i, lambda xi=xi: b.add(Node("tanh", (xi,))))
+                                     for i, xi in enumerate(need(layer.inputs[0], layer))]
         elif layer.kind == "relu":
-            tensors[layer.output] = [b.add(Node("max", (xi, const(0.0)))) for xi in need(layer.inputs[0], layer)]
+            tensors[layer.output] = [element("relu", k, i, lambda xi=xi: b.add(Node("max", (xi, const(0.0)))))
+                                     for i, xi in enumerate(need(layer.inputs[0], layer))]
     outs = need(net.output, Layer("", (), net.output))
     g = Graph(tuple(b.nodes), {name: idx for name, idx in zip(output_names, outs)}, {}, (), {}, dict(intervals))
     return cse(fold_constants(g))

@@ -8,16 +8,16 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, emit
+from . import __version__, contract, emit
 from . import fixed as F
-from .ir import LEAF_OPS, Graph, Node, _Builder, dead_code, hoist
+from .emulator import run_straight
+from .ir import LEAF_OPS, Graph, Node, _Builder, dead_code, evolve, hoist
 from .onnx_import import Network, lower_network, read_onnx
 from .ranges import analyse
 from .spec import Spec
 
-FEATURES = ("i_L", "v_C", "u", "d", "v_in")
-WINDOW = 4
-OUTPUTS = ("i_L_next", "v_C_next", "u_next", "L", "C", "R", "R_L", "R_C")
+OUTPUTS = contract.PINN_OUTPUTS
+PSI = contract.PINN_ESTIMATES_USED
 
 
 @dataclass(frozen=True)
@@ -30,12 +30,11 @@ class CompiledPinn:
 
 
 def window_names() -> list[str]:
-    return [f"{f}_{j}" for j in range(WINDOW) for f in FEATURES]
+    return contract.pinn_window_names()
 
 
 def _saturated_inputs(g: Graph, bounds: dict[str, tuple[float, float]]) -> Graph:
     """Insert a saturation after every input leaf (the envelope holds inside the network)."""
-    from dataclasses import replace
     nodes = list(g.nodes)
     mapping = {}
     new: list[Node] = []
@@ -44,10 +43,10 @@ def _saturated_inputs(g: Graph, bounds: dict[str, tuple[float, float]]) -> Graph
             new.append(n)
             leaf = len(new) - 1
             lo, hi = bounds[n.name]
-            new.append(Node("sat", (leaf,), lo=lo, hi=hi))
+            new.append(Node("sat", (leaf,), lo=lo, hi=hi, name=f"{n.name}_sat"))
             mapping[i] = len(new) - 1
         else:
-            new.append(replace(n, args=tuple(mapping[a] for a in n.args)))
+            new.append(evolve(n, args=tuple(mapping[a] for a in n.args)))
             mapping[i] = len(new) - 1
     return dead_code(g.remap(new, mapping))
 
@@ -60,27 +59,22 @@ def window_bounds(spec: Spec) -> dict[str, tuple[float, float]]:
     return {n: feat[n.rsplit("_", 1)[0]] for n in window_names()}
 
 
-PSI = ("L", "C", "R_L", "R_C")
-
-
 def params_graph(spec: Spec, estimate_intervals: dict[str, tuple[float, float]]) -> Graph:
     """Estimate -> model coefficients (T_s/L, T_s/C, C/T_s, R_L, R_C), each estimate first
     saturated to the spec's drift range, so the step's range analysis holds. The inputs
     carry the PINN outputs' intervals (hence their Q formats)."""
-    c, p, T = spec.converter, spec.pinn, spec.T_s
+    T = spec.T_s
     b = _Builder()
-    ranges = {"L": (c.L * p.L_range[0], c.L * p.L_range[1]), "C": (c.C * p.C_range[0], c.C * p.C_range[1]),
-              "R_L": (c.R_L * p.R_L_range[0], c.R_L * p.R_L_range[1]),
-              "R_C": (c.R_C * p.R_C_range[0], c.R_C * p.R_C_range[1])}
     sat = {}
-    for k, (lo, hi) in ranges.items():
+    for k, (lo, hi) in contract.drift_ranges(spec).items():
         leaf = b.add(Node("input", name=k))
-        sat[k] = b.add(Node("sat", (leaf,), lo=lo, hi=hi))
-    Ts = b.add(Node("const", value=T))
-    out = {"TsL": b.add(Node("div", (Ts, sat["L"]))), "TsC": b.add(Node("div", (Ts, sat["C"]))),
-           "CTs": b.add(Node("mul", (sat["C"], b.add(Node("const", value=1.0 / T))))),
+        sat[k] = b.add(Node("sat", (leaf,), lo=lo, hi=hi, name=f"{k}_sat"))
+    Ts = b.add(Node("const", value=T, label="T_s"))
+    out = {"TsL": b.add(Node("div", (Ts, sat["L"]), name="TsL")), "TsC": b.add(Node("div", (Ts, sat["C"]), name="TsC")),
+           "CTs": b.add(Node("mul", (sat["C"], b.add(Node("const", value=1.0 / T, label="1/T_s"))), name="CTs")),
            "R_L_hat": sat["R_L"], "R_C_hat": sat["R_C"]}
-    g = Graph(tuple(b.nodes), out, {}, (), {}, dict(estimate_intervals))
+    docs = {f"{k}_sat": f"estimate of {k} saturated to the spec's drift range" for k in sat}
+    g = Graph(tuple(b.nodes), out, {}, (), {}, dict(estimate_intervals), docs)
     return analyse(hoist(g))
 
 
@@ -92,7 +86,7 @@ def render_params_from_pinn(spec: Spec, pinn: Graph, conv: Graph, param_q: dict[
         leaf = next(n for n in conv.nodes if n.op == "input" and n.name == k)
         src = pinn.nodes[pinn.prologue_out[k]]
         lines.append(f"const int32_t est_{k} = {pr.aligned(f'estimate[{OUTPUTS.index(k)}]', src.q, leaf.q)};")
-    lines += [pr.statement(i) for i, n in enumerate(conv.nodes) if n.op not in LEAF_OPS]
+    lines += pr.block([i for i, n in enumerate(conv.nodes) if n.op not in LEAF_OPS], header=False)
     for name, idx in conv.prologue_out.items():
         lines.append(f"p->{name} = {pr.aligned(pr.ref(idx), conv.nodes[idx].q, param_q[name])};")
     return lines
@@ -120,7 +114,7 @@ def render(spec: Spec, g: Graph, net: Network, path: Path, conv: Graph | None = 
     names = window_names()
     pr = emit.CPrinter(g, inputs={n: f"window[{k}]" for k, n in enumerate(names)})
     q_in = {n.name: n.q for n in g.nodes if n.op == "input"}
-    body = [pr.statement(i) for i, n in enumerate(g.nodes) if n.op not in LEAF_OPS]
+    body = pr.block([i for i, n in enumerate(g.nodes) if n.op not in LEAF_OPS])
     outputs = [f"estimate[{k}] = {pr.ref(g.prologue_out[o])};   /* {o}, IQ{g.nodes[g.prologue_out[o]].q} */"
                for k, o in enumerate(OUTPUTS)]
     env = emit.template_env()
@@ -142,7 +136,6 @@ def render(spec: Spec, g: Graph, net: Network, path: Path, conv: Graph | None = 
 
 def run_emulator(cp: CompiledPinn, window_ints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bit-exact evaluation of the compiled network; returns (ints, running error bounds)."""
-    from .emulator import run_straight
     vals, errs = run_straight(cp.graph, {name: window_ints[:, k] for k, name in enumerate(cp.input_names)})
     outs = [cp.graph.prologue_out[o] for o in OUTPUTS]
     return np.stack([vals[i] for i in outs], axis=1), np.stack([errs[i] for i in outs], axis=1)

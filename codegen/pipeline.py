@@ -5,6 +5,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import emit, ir, model, ranges
+from .pinn_codegen import compile_pinn
 from .spec import Spec
 
 
@@ -22,10 +23,9 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
     graph = ranges.analyse(ir.compile_graph(prog))
     files = emit.render(spec, graph)
     if with_pinn and spec.pinn is not None and spec.pinn.enabled:
-        from .pinn_codegen import compile_pinn
         param_q = {n.name: n.q for n in graph.nodes if n.op == "param"}
         files.update(compile_pinn(spec, param_q=param_q or None).files)
-    return Compiled(spec, prog, graph, files)
+    return Compiled(spec, prog, graph, emit.with_runtime(files))
 
 
 def default_outdir(spec: Spec) -> Path:

@@ -1,8 +1,10 @@
-"""Float reference: CasADi functions built from the same sympy step program.
+"""Float reference: CasADi functions built from the same step program.
 
-No equation is written here: each binding of :mod:`codegen.model` is translated node by
-node to CasADi SX. The reference evaluates every candidate in float64 and takes the
-arg-min with the same lowest-index tie rule as the C.
+No equation is written here: the step program is lowered to the raw IR (:func:`ir.lower`,
+real-valued: no folding, no Q formats) and each node is translated to CasADi SX by its
+operation's ``casadi`` entry in the operation table (:mod:`codegen.ops`). The reference
+evaluates every candidate in float64 and takes the arg-min with the same lowest-index tie
+rule as the C. (tests/test_model.py checks it against sympy's own evaluation.)
 """
 from __future__ import annotations
 
@@ -10,52 +12,21 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import sympy as sp
 
 from . import model as M
+from . import ops
+from .ir import Graph, lower
 
 
-def to_casadi(expr: sp.Expr, env: dict, params: dict):
-    """Translate a sympy expression to CasADi SX (env: symbol -> SX, params: symbol -> value)."""
-    memo: dict = {}
-
-    def tr(e):
-        if e in memo:
-            return memo[e]
-        if e in env:
-            r = env[e]
-        elif e in params:
-            r = float(params[e])
-        elif e.is_Number:
-            r = float(e)
-        elif isinstance(e, M.ratio01):
-            r = ca.fmin(1.0, tr(e.args[0]) / tr(e.args[1]))
-        elif isinstance(e, sp.Add):
-            r = 0
-            for a in e.args:
-                r = r + tr(a)
-        elif isinstance(e, sp.Mul):
-            r = 1
-            for a in e.args:
-                r = r * tr(a)
-        elif isinstance(e, sp.Pow) and e.exp.is_Integer:
-            base = tr(e.base)
-            k = int(e.exp)
-            r = base ** k if k > 0 else 1 / (base ** (-k))
-        elif isinstance(e, sp.Min):
-            r = tr(e.args[0])
-            for a in e.args[1:]:
-                r = ca.fmin(r, tr(a))
-        elif isinstance(e, sp.Max):
-            r = tr(e.args[0])
-            for a in e.args[1:]:
-                r = ca.fmax(r, tr(a))
+def graph_to_casadi(g: Graph, leaves: dict[str, ca.SX]) -> list:
+    """Every node of ``g`` as CasADi SX, leaves from ``leaves`` (name -> SX)."""
+    sx: list = []
+    for n in g.nodes:
+        if n.op in ("input", "state", "param", "loopvar"):
+            sx.append(leaves[n.name])
         else:
-            raise TypeError(f"no CasADi translation for {type(e).__name__}: {e}")
-        memo[e] = r
-        return r
-
-    return tr(expr)
+            sx.append(ops.op(n.op).casadi(n, [sx[a] for a in n.args]))
+    return [v if isinstance(v, ca.SX) else ca.SX(v) for v in sx]
 
 
 @dataclass
@@ -93,25 +64,14 @@ def build_reference(prog: M.StepProgram) -> Reference:
     leaf_names = prog.inputs + prog.state + prog.model_params
     X = ca.SX.sym("x", len(leaf_names))
     dsym = ca.SX.sym("d")
-    env = {sp.Symbol(n, real=True): X[i] for i, n in enumerate(leaf_names)}
-    env[M.d] = dsym
-    names, exprs = [], []
-    for b in prog.prologue:
-        env[b.symbol] = to_casadi(b.expr, env, prog.params)
-        names.append(b.name)
-        exprs.append(env[b.symbol])
-    prologue = ca.Function("prologue", [X], exprs, ["x"], names)
-    cand = {}
-    step_J = []
-    for u_ in (0, 1):
-        scope = dict(env)
-        for b in prog.candidates[u_]:
-            scope[b.symbol] = to_casadi(b.expr, scope, prog.params)
-        cand[u_] = ca.Function(f"candidate_u{u_}", [X, dsym], [scope[sp.Symbol(k, real=True)] for k in M.PAYLOAD],
-                               ["x", "d"], list(M.PAYLOAD))
-    for u_ in (0, 1):
-        for dv in prog.duty_set:
-            step_J.append(cand[u_](X, dv)[0])
+    leaves = {n: X[i] for i, n in enumerate(leaf_names)}
+    leaves["d"] = dsym
+    g = lower(prog)
+    sx = graph_to_casadi(g, leaves)
+    prologue = ca.Function("prologue", [X], [sx[i] for i in g.prologue_out.values()], ["x"], list(g.prologue_out))
+    cand = {u_: ca.Function(f"candidate_u{u_}", [X, dsym], [sx[g.candidate_out[u_][k]] for k in M.PAYLOAD],
+                            ["x", "d"], list(M.PAYLOAD)) for u_ in (0, 1)}
+    step_J = [cand[u_](X, dv)[0] for u_ in (0, 1) for dv in prog.duty_set]
     # arg-min with lowest-index ties, as a branch-free chain (CasADi has no argmin)
     best_J, best_k = step_J[0], ca.SX(0)
     for k, Jk in enumerate(step_J[1:], start=1):

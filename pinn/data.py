@@ -14,14 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from codegen import contract
 from codegen.spec import Spec
 from sim.loop import ADC
 from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params
 
-FEATURES = ("i_L", "v_C", "u", "d", "v_in")
-WINDOW = 4
-PARAMS = ("L", "C", "R", "R_L", "R_C")
+FEATURES = contract.PINN_FEATURES
+WINDOW = contract.PINN_WINDOW
+PARAMS = contract.PINN_PARAMS
 
 
 @dataclass

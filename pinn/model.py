@@ -15,13 +15,14 @@ import sympy as sp
 import torch
 from torch import nn
 
+from codegen import contract
 from codegen import model as M
 
-from .data import FEATURES, PARAMS, WINDOW
+from .data import FEATURES, WINDOW
 
-N_IN = WINDOW * len(FEATURES)
-OUTPUTS = ("i_L_next", "v_C_next", "u_next") + PARAMS
-N_OUT = len(OUTPUTS)
+N_IN = contract.PINN_N_IN
+OUTPUTS = contract.PINN_OUTPUTS
+N_OUT = contract.PINN_N_OUT
 
 
 def feature_matrix() -> np.ndarray:

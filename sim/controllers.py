@@ -14,9 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import emit
+from codegen import contract, emit
 from codegen.hostbuild import build_host
+from codegen.model import nominal_model_params
 from codegen.pipeline import Compiled
+from codegen.reference import build_reference
+
+N_IN, N_OUT = contract.PINN_N_IN, contract.PINN_N_OUT
 
 
 @dataclass
@@ -80,14 +84,14 @@ class GeneratedMPC:
             self._nominal.argtypes = [ctypes.POINTER(self.Params)]
         if self.adaptive:
             # the window's IQ formats, as the generated C exports them
-            self.pinn_q_in = np.array(list((ctypes.c_int16 * 20).in_dll(self.lib, f"{p}_pinn_q_in")))
+            self.pinn_q_in = np.array(list((ctypes.c_int16 * N_IN).in_dll(self.lib, f"{p}_pinn_q_in")))
             self.every = comp.spec.pinn.update_every
             self._pinn = getattr(self.lib, f"{p}_pinn")
-            self._pinn.argtypes = [ctypes.POINTER(ctypes.c_int32 * 20), ctypes.POINTER(ctypes.c_int32 * 8)]
+            self._pinn.argtypes = [ctypes.POINTER(ctypes.c_int32 * N_IN), ctypes.POINTER(ctypes.c_int32 * N_OUT)]
             self._from = getattr(self.lib, f"{p}_params_from_pinn")
-            self._from.argtypes = [ctypes.POINTER(self.Params), ctypes.POINTER(ctypes.c_int32 * 8)]
-            self._win_c = (ctypes.c_int32 * 20)()
-            self._est_c = (ctypes.c_int32 * 8)()
+            self._from.argtypes = [ctypes.POINTER(self.Params), ctypes.POINTER(ctypes.c_int32 * N_OUT)]
+            self._win_c = (ctypes.c_int32 * N_IN)()
+            self._est_c = (ctypes.c_int32 * N_OUT)()
 
     def reset(self, v_o: float) -> None:
         self._init(self._ps, int(round(v_o * 2.0 ** self.q_state["v_C_prev"])))
@@ -110,9 +114,10 @@ class GeneratedMPC:
         dec = Decision(self.o.u, self.duties[j], j)
         if self.adaptive:
             applied = self.prev if self.delay else (dec.u, dec.d)
-            self.window = (self.window + [(i_L, v_o, applied[0], applied[1], v_in)])[-4:]
+            sample = {"i_L": i_L, "v_C": v_o, "u": applied[0], "d": applied[1], "v_in": v_in}
+            self.window = (self.window + [tuple(sample[f] for f in contract.PINN_FEATURES)])[-contract.PINN_WINDOW:]
             self.k += 1
-            if len(self.window) == 4 and self.k % self.every == 0:
+            if len(self.window) == contract.PINN_WINDOW and self.k % self.every == 0:
                 self.update_params()
         self.prev = (dec.u, dec.d)
         return dec
@@ -145,19 +150,14 @@ class ReferenceMPC:
     name = "mpc-reference"
 
     def __init__(self, comp: Compiled):
-        from codegen.reference import build_reference
         self.ref = build_reference(comp.program)
         self.duties = comp.spec.controller.duty_set
         self.comp = comp
 
     def reset(self, v_o: float) -> None:
-        self.state = {"u_prev": 0.0, "d_prev": self.duties[0], "G_hat": 1.0 / self.comp.spec.converter.R_load,
-                      "v_C_prev": v_o, "i_D_avg": 0.0, "integ": 0.0}
-        if self.comp.program.model_params:        # the float reference runs with the nominal model
-            from codegen.model import nominal_model_params
-            self.params = nominal_model_params(self.comp.spec)
-        else:
-            self.params = {}
+        self.state = contract.initial_state(self.comp.spec, v_o)
+        # the float reference runs with the nominal model
+        self.params = nominal_model_params(self.comp.spec) if self.comp.program.model_params else {}
 
     def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
         leaves = {"i_L": np.array([i_L]), "v_C": np.array([v_o]), "v_in": np.array([v_in])}
@@ -165,12 +165,12 @@ class ReferenceMPC:
         leaves.update({k: np.array([v]) for k, v in self.params.items()})
         out = self.ref.evaluate(leaves)
         k = int(out["k_opt"][0])
-        M = len(self.duties)
-        u, j = divmod(k, M)
-        src = self.comp.program.state_update["i_D_avg"]
-        i_d = out[src][0] if src in out else out[f"{src}_all"][0, k]
-        self.state = {"u_prev": float(u), "d_prev": self.duties[j], "G_hat": float(out["G_f"][0]),
-                      "v_C_prev": float(out["v_C_k"][0]), "i_D_avg": float(i_d), "integ": float(out["integ_next"][0])}
+        u, j = divmod(k, len(self.duties))
+        chosen = {"u": float(u), "d": self.duties[j]}
+
+        def value(src):        # a decision, a prologue value, or the chosen candidate's payload
+            return chosen[src] if src in chosen else float(out[src][0] if src in out else out[f"{src}_all"][0, k])
+        self.state = {st: value(src) for st, src in self.comp.program.state_update.items()}
         self._diag = {"G_f": float(out["G_f"][0]), "d_ss": float(out["d_ss"][0]), "i_L_ref": float(out["i_L_ref"][0]),
                       "i_L_pred": float(out["i_L_pred_all"][0, k])}
         return Decision(u, self.duties[j], j)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from codegen import contract
 from codegen.errors import PecgenError
 from codegen.spec import Spec
 
@@ -20,7 +21,7 @@ def plant_params(spec: Spec, scale: dict[str, float] | None = None, ideal: bool 
     """The simulated plant of a spec; ``ideal`` drops the plant-only non-idealities."""
     c, p = spec.converter, spec.plant
     scale = scale or {}
-    period = round(spec.target.pwm_clock_hz / spec.f_s)
+    period = contract.pwm_period_ticks(spec)
     return PlantParams(
         V_in=c.V_in if v_in is None else v_in, L=c.L * scale.get("L", 1.0), C=c.C * scale.get("C", 1.0),
         R_L=c.R_L * scale.get("R_L", 1.0), R_C=c.R_C * scale.get("R_C", 1.0),

@@ -4,7 +4,7 @@ import json
 import subprocess
 import sys
 
-from codegen.cli import main
+from pecgen.cli import main
 
 from .conftest import ROOT, SPEC
 
@@ -47,7 +47,7 @@ def test_generate_dump_ir(tmp_path, capsys):
 
 
 def test_build_writes_report(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "codegen", "build", str(SPEC), "--vectors", "2000", "--no-simulate", "-o",
+    res = subprocess.run([sys.executable, "-m", "pecgen", "build", str(SPEC), "--vectors", "2000", "--no-simulate", "-o",
                           str(tmp_path), "--json"], capture_output=True, text=True, cwd=ROOT)
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
@@ -56,6 +56,6 @@ def test_build_writes_report(tmp_path):
 
 
 def test_help_lists_commands():
-    res = subprocess.run([sys.executable, "-m", "codegen", "--help"], capture_output=True, text=True, cwd=ROOT)
+    res = subprocess.run([sys.executable, "-m", "pecgen", "--help"], capture_output=True, text=True, cwd=ROOT)
     for cmd in ("check", "generate", "verify", "vectors", "build"):
         assert cmd in res.stdout

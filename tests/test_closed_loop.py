@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from codegen.cli import main
+from pecgen.cli import main
 from codegen.spec import Scenario
 from sim.controllers import GeneratedMPC
 from sim.loop import run

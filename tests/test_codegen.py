@@ -25,7 +25,7 @@ def test_generation_is_deterministic_across_processes(tmp_path):
     for seed in ("1", "12345"):
         out = tmp_path / seed
         env = dict(os.environ, PYTHONHASHSEED=seed)
-        subprocess.run([sys.executable, "-m", "codegen", "generate", str(SPEC), "-o", str(out)],
+        subprocess.run([sys.executable, "-m", "pecgen", "generate", str(SPEC), "-o", str(out)],
                        check=True, env=env, capture_output=True, cwd=ROOT)
         outs.append({p.name: p.read_bytes() for p in out.iterdir()})
     assert outs[0] == outs[1]
@@ -73,7 +73,7 @@ def test_loop_emission_is_warning_free_and_bit_exact(spec, comp, tmp_path):
     from codegen.pipeline import Compiled
     from codegen.verify import verify
     looped = dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=not spec.target.unroll))
-    files = emit.render(looped, comp.graph)
+    files = emit.with_runtime(emit.render(looped, comp.graph))
     c = files["pmlkboostevm.c"]
     loops = re.findall(r"for \(([^)]*)\)", c)
     assert (len(loops) == 2) != looped.target.unroll

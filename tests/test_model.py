@@ -6,6 +6,7 @@ import sympy as sp
 import yaml
 
 from codegen import model as M
+from codegen.contract import ccm_boundary
 from codegen.pipeline import compile_spec
 from codegen.reference import build_reference
 from codegen.spec import parse_spec
@@ -134,6 +135,6 @@ def test_dcm_prediction_never_reverses_current(comp):
 
 def test_boundary_load_formula():
     # K = 2L/(R T_s) = D(1-D)^2 at the boundary
-    R = M.ccm_boundary_load(12.0, 24.0, 1 / 600e3, 10e-6)
+    _, R = ccm_boundary(12.0, 24.0, 1 / 600e3, 10e-6)
     D = 0.5
     assert abs(2 * 10e-6 / (R / 600e3) - D * (1 - D) ** 2) < 1e-12

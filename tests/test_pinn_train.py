@@ -60,7 +60,7 @@ def test_physics_residual_comes_from_the_sympy_modes():
 def test_train_cli_json(tmp_path, capsys):
     import json
 
-    from codegen.cli import main
+    from pecgen.cli import main
 
     from .conftest import SPEC
     assert main(["train", str(SPEC), "--samples", "80", "--epochs", "3", "-o", str(tmp_path), "--json",

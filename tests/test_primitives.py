@@ -5,10 +5,9 @@ import subprocess
 import numpy as np
 import pytest
 
+from codegen import emit
 from codegen import fixed as F
 from codegen.hostbuild import CFLAGS
-
-from .conftest import ROOT
 
 WRAPPERS = r"""
 #include "pecgen_iq.h"
@@ -25,9 +24,9 @@ int32_t t_ratio01(int32_t n, int32_t m) { return pec_ratio01(n, m); }
 def lib(tmp_path_factory):
     d = tmp_path_factory.mktemp("prims")
     (d / "w.c").write_text(WRAPPERS)
+    (d / "pecgen_iq.h").write_text(emit.render_runtime())      # every helper, used or not
     so = d / "libw.so"
-    subprocess.run(["gcc", *CFLAGS, f"-I{ROOT / 'generated' / 'pmlkboostevm'}", "-shared", "-fPIC", "-o", str(so),
-                    str(d / "w.c")], check=True)
+    subprocess.run(["gcc", *CFLAGS, f"-I{d}", "-shared", "-fPIC", "-o", str(so), str(d / "w.c")], check=True)
     lib = ctypes.CDLL(str(so))
     for name in ("t_mpy", "t_rmpy", "t_rsmpy", "t_div_shl"):
         getattr(lib, name).argtypes = [ctypes.c_int32, ctypes.c_int32, ctypes.c_int16]

@@ -4,7 +4,7 @@ import copy
 import pytest
 import yaml
 
-from codegen.cli import main
+from pecgen.cli import main
 from codegen.spec import load_spec
 
 from .conftest import SPEC

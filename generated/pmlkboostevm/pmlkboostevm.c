@@ -6,19 +6,18 @@
 #include "pmlkboostevm.h"
 #include "pecgen_iq.h"
 
-const int32_t pmlkboostevm_duty_table[PMLKBOOSTEVM_M] = { INT32_C(107374182), INT32_C(193273528), INT32_C(279172874), INT32_C(365072220), INT32_C(450971566), INT32_C(536870912), INT32_C(622770258), INT32_C(708669604), INT32_C(794568950), INT32_C(880468296) };   /* D in IQ30 */
+/* D = { 0.1, 0.18, 0.26, 0.34, 0.42, 0.5, 0.58, 0.66, 0.74, 0.82 } in IQ30 */
+const int32_t pmlkboostevm_duty_table[PMLKBOOSTEVM_M] = { INT32_C(107374182), INT32_C(193273528), INT32_C(279172874), INT32_C(365072220), INT32_C(450971566), INT32_C(536870912), INT32_C(622770258), INT32_C(708669604), INT32_C(794568950), INT32_C(880468296) };
 const uint16_t pmlkboostevm_cmpa_table[PMLKBOOSTEVM_M] = { 17u, 30u, 43u, 57u, 70u, 84u, 97u, 110u, 124u, 137u };   /* round(d * (TBPRD + 1)) */
-
-/* Loop-variant values that depend on d alone, evaluated at compile time (index j). */
 
 void pmlkboostevm_init(pmlkboostevm_state_t *s, int32_t v_C_now)
 {
     s->u_prev = 0;
-    s->d_prev = pmlkboostevm_duty_table[0];
-    s->G_hat = INT32_C(42949673);
+    s->d_prev = INT32_C(107374182);   /* 0.1 */
+    s->G_hat = INT32_C(42949673);   /* 0.01 */
     s->v_C_prev = v_C_now;
-    s->i_D_avg = 0;
-    s->integ = 0;
+    s->i_D_avg = INT32_C(0);   /* 0 */
+    s->integ = INT32_C(0);   /* 0 */
 }
 
 void pmlkboostevm_params_nominal(pmlkboostevm_params_t *p)
@@ -33,179 +32,208 @@ void pmlkboostevm_params_nominal(pmlkboostevm_params_t *p)
 void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, const pmlkboostevm_in_t *in, pmlkboostevm_out_t *out)
 {
     /* ---- prologue: everything that does not depend on the candidate (u, d) ---- */
+    /* i_L_k: measured i_L, saturated to the envelope */
     const int32_t i_L_k = pec_sat(in->i_L, INT32_C(-134217728), INT32_C(1073741824));   /* [-2, 16] IQ26 */
+    /* v_C_k: measured v_C (output voltage), saturated */
     const int32_t v_C_k = pec_sat(in->v_C, INT32_C(0), INT32_C(1677721600));   /* [0, 50] IQ25 */
+    /* v_in_k: measured V_in, saturated */
     const int32_t v_in_k = pec_sat(in->v_in, INT32_C(603979776), INT32_C(1006632960));   /* [9, 15] IQ26 */
-    const int32_t t18 = v_C_k - s->v_C_prev;   /* [-50, 50] IQ25 */
-    const int32_t dv_C = pec_sat(t18, INT32_C(-16777216), INT32_C(16777216));   /* [-0.5, 0.5] IQ25 */
-    const int32_t t20 = pec_mpy(p->CTs, dv_C, 24);   /* [-339.9, 339.9] IQ22 */
-    const int32_t i_R = (s->i_D_avg >> 3) - t20;   /* [-339.9, 355.9] IQ22 */
-    const int32_t t23 = pec_max(v_C_k, INT32_C(150994944));   /* [4.5, 50] IQ25 */
-    const int32_t G_k = pec_div_shl(i_R, t23, 27);   /* [-75.5333, 79.0889] IQ24 */
-    const int32_t t26 = pec_mpy(s->G_hat, INT32_C(2143188681), 31);   /* [0.000998, 0.0998] IQ32 */
-    const int32_t t28 = pec_mpy(G_k, INT32_C(1099511628), 31);   /* [-0.151067, 0.158178] IQ32 */
-    const int32_t t29 = t26 + t28;   /* [-0.150069, 0.257978] IQ32 */
-    const int32_t G_f = pec_sat(t29, INT32_C(4294968), INT32_C(429496729));   /* [0.001, 0.1] IQ32 */
-    const int32_t t32 = pec_mpy(p->R_C_hat, G_f, 39);   /* [2.5e-06, 0.001] IQ30 */
-    const int32_t t33 = INT32_C(1073741824) + t32;   /* [1, 1.001] IQ30 */
-    const int32_t k_R = pec_div_shl(INT32_C(1073741824), t33, 31);   /* [0.999001, 0.999998] IQ31 */
+    /* dv_C: v_C^k - v_C^{k-1}, saturated to +-dv_max (one ADC glitch cannot swing the estimate) */
+    const int32_t dv_C_t1 = v_C_k - s->v_C_prev;   /* [-50, 50] IQ25 */
+    const int32_t dv_C = pec_sat(dv_C_t1, INT32_C(-16777216), INT32_C(16777216));   /* [-0.5, 0.5] IQ25 */
+    /* i_R: load current from the output-node balance (Eq. 23); i_D_avg: model's average diode current */
+    const int32_t i_R_t1 = pec_mpy(p->CTs, dv_C, 24);   /* [-339.9, 339.9] IQ22 */
+    const int32_t i_R = (s->i_D_avg >> 3) - i_R_t1;   /* [-339.9, 355.9] IQ22 */
+    /* G_k: instantaneous load conductance 1/R^k (Eq. 24) */
+    const int32_t G_k_t1 = pec_max(v_C_k, INT32_C(150994944));   /* [4.5, 50] IQ25; v_C_floor = 4.5 */
+    const int32_t G_k = pec_div_shl(i_R, G_k_t1, 27);   /* [-75.5333, 79.0889] IQ24 */
+    /* G_f: filtered conductance 1/R^{k+1} (Eq. 25) */
+    const int32_t G_f_t1 = pec_mpy(s->G_hat, INT32_C(2143188681), 31);   /* [0.000998, 0.0998] IQ32; 1 - beta = 0.998 */
+    const int32_t G_f_t2 = pec_mpy(G_k, INT32_C(1099511628), 31);   /* [-0.151067, 0.158178] IQ32; beta = 0.002 */
+    const int32_t G_f_t3 = G_f_t1 + G_f_t2;   /* [-0.150069, 0.257978] IQ32 */
+    const int32_t G_f = pec_sat(G_f_t3, INT32_C(4294968), INT32_C(429496729));   /* [0.001, 0.1] IQ32 */
+    /* k_R: R / R_t (DESIGN §2) */
+    const int32_t k_R_t1 = pec_mpy(p->R_C_hat, G_f, 39);   /* [2.5e-06, 0.001] IQ30 */
+    const int32_t k_R_t2 = INT32_C(1073741824) + k_R_t1;   /* [1, 1.001] IQ30; 1 */
+    const int32_t k_R = pec_div_shl(INT32_C(1073741824), k_R_t2, 31);   /* [0.999001, 0.999998] IQ31; 1 */
+    /* g_t: 1 / R_t (DESIGN §2) */
     const int32_t g_t = pec_mpy(G_f, k_R, 29);   /* [0.000999001, 0.0999998] IQ34 */
-    const int32_t t37 = p->R_L_hat + (p->R_C_hat >> 2);   /* [0.0125, 0.05] IQ35 */
-    const int32_t t38 = pec_mpy(G_f, t37, 37);   /* [1.25e-05, 0.005] IQ30 */
-    const int32_t t39 = INT32_C(1073741824) + t38;   /* [1.00001, 1.005] IQ30 */
-    const int32_t t40 = pec_mpy(v_in_k, INT32_C(1431655765), 30);   /* [0.375, 0.625] IQ31 */
-    const int32_t t41 = pec_mpy(t39, t40, 31);   /* [0.375005, 0.628125] IQ30 */
-    const int32_t t42 = INT32_C(1073741824) - t41;   /* [0.371875, 0.624995] IQ30 */
-    const int32_t d_ss = pec_sat(t42, INT32_C(107374183), INT32_C(880468295));   /* [0.371875, 0.624995] IQ30 */
-    const int32_t e_v = INT32_C(805306368) - v_C_k;   /* [-26, 24] IQ25 */
-    const int32_t t47 = pec_mpy(e_v, INT32_C(1163220309), 30);   /* [-28.1667, 26] IQ25 */
-    const int32_t t48 = s->integ + t47;   /* [-32.1667, 30] IQ25 */
-    const int32_t integ_next = pec_sat(t48, INT32_C(-134217728), INT32_C(134217728));   /* [-4, 4] IQ25 */
-    const int32_t t51 = pec_mpy(e_v, INT32_C(1509949440), 30);   /* [-1170, 1080] IQ20 */
-    const int32_t t53 = pec_mpy(G_f, INT32_C(1207959552), 28);   /* [0.576, 57.6] IQ25 */
-    const int32_t t54 = pec_div_shl(t53, v_in_k, 29);   /* [0.0384, 6.4] IQ28 */
-    const int32_t t55 = (integ_next >> 5) + t51;   /* [-1174, 1084] IQ20 */
-    const int32_t t56 = (t54 >> 8) + t55;   /* [-1173.96, 1090.4] IQ20 */
-    const int32_t i_L_ref = pec_sat(t56, INT32_C(0), INT32_C(12582912));   /* [0, 12] IQ20 */
-    const int32_t t58 = pec_mpy(p->TsC, g_t, 30);   /* [1.46955e-06, 0.00023116] IQ43 */
-    const int32_t a_vv = -t58;   /* [-0.00023116, -1.46955e-06] IQ43 */
-    const int32_t t60 = pec_mpy(p->R_C_hat, k_R, 33);   /* [0.0024975, 0.00999998] IQ35 */
-    const int32_t t61 = p->R_L_hat + t60;   /* [0.0124975, 0.05] IQ35 */
-    const int32_t t62 = pec_mpy(p->TsL, t61, 31);   /* [0.00173576, 0.0104167] IQ37 */
-    const int32_t a_off_ii = -t62;   /* [-0.0104167, -0.00173576] IQ37 */
-    const int32_t t64 = pec_mpy(p->TsL, k_R, 31);   /* [0.13875, 0.208333] IQ33 */
-    const int32_t a_off_iv = -t64;   /* [-0.208333, -0.13875] IQ33 */
+    /* d_ss: steady-state duty d_ss(R^{k+1}) (Eq. 26), clamped to [d_min, d_max] */
+    const int32_t d_ss_t1 = p->R_L_hat + (p->R_C_hat >> 2);   /* [0.0125, 0.05] IQ35 */
+    const int32_t d_ss_t2 = pec_mpy(G_f, d_ss_t1, 37);   /* [1.25e-05, 0.005] IQ30 */
+    const int32_t d_ss_t3 = INT32_C(1073741824) + d_ss_t2;   /* [1.00001, 1.005] IQ30; 1 */
+    const int32_t d_ss_t4 = pec_mpy(v_in_k, INT32_C(1431655765), 30);   /* [0.375, 0.625] IQ31; 1/V_o = 0.0416667 */
+    const int32_t d_ss_t5 = pec_mpy(d_ss_t3, d_ss_t4, 31);   /* [0.375005, 0.628125] IQ30 */
+    const int32_t d_ss_t6 = INT32_C(1073741824) - d_ss_t5;   /* [0.371875, 0.624995] IQ30; 1 */
+    const int32_t d_ss = pec_sat(d_ss_t6, INT32_C(107374183), INT32_C(880468295));   /* [0.371875, 0.624995] IQ30; sat to [0.1, 0.82] */
+    /* e_v: voltage error v_C,ref - v_C with v_C,ref = V_o,ref (Eq. 27) */
+    const int32_t e_v = INT32_C(805306368) - v_C_k;   /* [-26, 24] IQ25; V_o = 24 */
+    /* integ_next: PI integrator, clamped */
+    const int32_t integ_next_t1 = pec_mpy(e_v, INT32_C(1163220309), 30);   /* [-28.1667, 26] IQ25; T_s*k_i = 1.08333 */
+    const int32_t integ_next_t2 = s->integ + integ_next_t1;   /* [-32.1667, 30] IQ25 */
+    const int32_t integ_next = pec_sat(integ_next_t2, INT32_C(-134217728), INT32_C(134217728));   /* [-4, 4] IQ25 */
+    /* i_L_ref: i_L,ref: power balance V_o^2/(R V_in) plus PI correction */
+    const int32_t i_L_ref_t1 = pec_mpy(e_v, INT32_C(1509949440), 30);   /* [-1170, 1080] IQ20; k_p = 45 */
+    const int32_t i_L_ref_t2 = pec_mpy(G_f, INT32_C(1207959552), 28);   /* [0.576, 57.6] IQ25; V_o**2 = 576 */
+    const int32_t i_L_ref_t3 = pec_div_shl(i_L_ref_t2, v_in_k, 29);   /* [0.0384, 6.4] IQ28 */
+    const int32_t i_L_ref_t4 = (integ_next >> 5) + i_L_ref_t1;   /* [-1174, 1084] IQ20 */
+    const int32_t i_L_ref_t5 = (i_L_ref_t3 >> 8) + i_L_ref_t4;   /* [-1173.96, 1090.4] IQ20 */
+    const int32_t i_L_ref = pec_sat(i_L_ref_t5, INT32_C(0), INT32_C(12582912));   /* [0, 12] IQ20 */
+    /* a_vv: T_s A_vv (both modes, Eq. 19) */
+    const int32_t a_vv_t1 = pec_mpy(p->TsC, g_t, 30);   /* [1.46955e-06, 0.00023116] IQ43 */
+    const int32_t a_vv = -a_vv_t1;   /* [-0.00023116, -1.46955e-06] IQ43 */
+    /* a_off_ii: T_s A_off,ii (Eq. 19) */
+    const int32_t a_off_ii_t1 = pec_mpy(p->R_C_hat, k_R, 33);   /* [0.0024975, 0.00999998] IQ35 */
+    const int32_t a_off_ii_t2 = p->R_L_hat + a_off_ii_t1;   /* [0.0124975, 0.05] IQ35 */
+    const int32_t a_off_ii_t3 = pec_mpy(p->TsL, a_off_ii_t2, 31);   /* [0.00173576, 0.0104167] IQ37 */
+    const int32_t a_off_ii = -a_off_ii_t3;   /* [-0.0104167, -0.00173576] IQ37 */
+    /* a_off_iv: T_s A_off,iv (Eq. 19) */
+    const int32_t a_off_iv_t1 = pec_mpy(p->TsL, k_R, 31);   /* [0.13875, 0.208333] IQ33 */
+    const int32_t a_off_iv = -a_off_iv_t1;   /* [-0.208333, -0.13875] IQ33 */
+    /* a_off_vi: T_s A_off,vi (Eq. 19) */
     const int32_t a_off_vi = pec_mpy(p->TsC, k_R, 31);   /* [0.00146955, 0.0023116] IQ39 */
+    /* b_v: T_s V_in / L (Eq. 19) */
     const int32_t b_v = pec_mpy(p->TsL, v_in_k, 30);   /* [1.25, 3.125] IQ29 */
-    const int32_t t69 = pec_max(i_L_k, INT32_C(0));   /* [0, 16] IQ26 */
-    const int32_t t71 = INT32_C(1073741824) - s->d_prev;   /* [0.18, 0.9] IQ30 */
-    const int32_t t72 = pec_mpy(i_L_k, a_off_ii, 34);   /* [-0.166667, 0.0208333] IQ29 */
-    const int32_t t73 = pec_mpy(v_C_k, a_off_iv, 31);   /* [-10.4166, -0] IQ27 */
-    const int32_t t74 = b_v + t72;   /* [1.08333, 3.14583] IQ29 */
-    const int32_t t75 = t73 + (t74 >> 2);   /* [-9.33331, 3.14583] IQ27 */
-    const int32_t t76 = -t75;   /* [-3.14583, 9.33331] IQ27 */
-    const int32_t t77 = pec_mpy(t71, t76, 30);   /* [-2.83125, 8.39998] IQ27 */
-    const int32_t t78 = pec_max(INT32_C(131072), t77);   /* [0.000976562, 8.39998] IQ27 */
-    const int32_t tau_dc0 = pec_ratio01(t69, (t78 >> 1));   /* [0, 1] IQ30 */
-    const int32_t t81 = pec_mpy(t71, t71, 29);   /* [0.0324, 0.81] IQ31 */
-    const int32_t t82 = a_off_ii;   /* [-0.00520833, -0.000867882] IQ38 */
-    const int32_t t83 = pec_mpy(tau_dc0, t82, 30);   /* [-0.00520833, -0] IQ38 */
-    const int32_t t84 = pec_mpy(t81, t83, 39);   /* [-0.00421875, -0] IQ30 */
-    const int32_t t85 = INT32_C(1073741824) + t84;   /* [0.995781, 1] IQ30 */
-    const int32_t t86 = t85 - s->d_prev;   /* [0.175781, 0.9] IQ30 */
-    const int32_t t87 = pec_mpy(tau_dc0, t86, 29);   /* [0, 0.9] IQ31 */
-    const int32_t t88 = pec_mpy(t75, t87, 32);   /* [-8.39998, 2.83125] IQ26 */
-    const int32_t t89 = pec_mpy(v_C_k, a_vv, 31);   /* [-0.011558, -0] IQ37 */
-    const int32_t t90 = pec_mpy(i_L_k, a_off_vi, 30);   /* [-0.0046232, 0.0369856] IQ35 */
-    const int32_t t91 = pec_mpy(tau_dc0, t90, 30);   /* [-0.0046232, 0.0369856] IQ35 */
-    const int32_t t92 = (t89 >> 2) + t91;   /* [-0.0161812, 0.0369856] IQ35 */
-    const int32_t t93 = a_off_iv;   /* [-0.104166, -0.0693751] IQ34 */
-    const int32_t t94 = pec_mpy(tau_dc0, t93, 30);   /* [-0.104166, -0] IQ34 */
-    const int32_t t95 = pec_mpy(t81, t94, 31);   /* [-0.0843748, -0] IQ34 */
-    const int32_t t96 = pec_mpy(t92, t95, 43);   /* [-0.00312065, 0.00136528] IQ26 */
-    const int32_t t97 = i_L_k + t88;   /* [-10.4, 18.8312] IQ26 */
-    const int32_t t98 = t96 + t97;   /* [-10.4031, 18.8326] IQ26 */
-    const int32_t i_L_off_dc0 = pec_max(INT32_C(0), t98);   /* [0, 18.8326] IQ26 */
-    const int32_t t100 = a_vv;   /* [-0.00011558, -7.34776e-07] IQ44 */
-    const int32_t t101 = pec_mpy(t81, t100, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-    const int32_t t102 = INT32_C(1073741824) + t101;   /* [0.999906, 1] IQ30 */
-    const int32_t t103 = t102 - s->d_prev;   /* [0.179906, 0.9] IQ30 */
-    const int32_t t104 = pec_mpy(t92, t103, 40);   /* [-0.0145631, 0.033287] IQ25 */
-    const int32_t t105 = pec_mpy(tau_dc0, tau_dc0, 30);   /* [0, 1] IQ30 */
-    const int32_t t106 = a_off_vi;   /* [0.000734776, 0.0011558] IQ40 */
-    const int32_t t107 = pec_mpy(t105, t106, 30);   /* [0, 0.0011558] IQ40 */
-    const int32_t t108 = pec_mpy(t81, t107, 30);   /* [0, 0.000936197] IQ41 */
-    const int32_t t109 = pec_mpy(t75, t108, 43);   /* [-0.00873782, 0.00294512] IQ25 */
-    const int32_t t110 = v_C_k + t104;   /* [-0.0145631, 50.0333] IQ25 */
-    const int32_t v_C_off_dc0 = t109 + t110;   /* [-0.0233009, 50.0362] IQ25 */
-    const int32_t t112 = pec_mpy(p->TsL, p->R_L_hat, 31);   /* [0.00138889, 0.00833333] IQ37 */
-    const int32_t t113 = pec_mpy(i_L_off_dc0, t112, 34);   /* [0, 0.156938] IQ29 */
-    const int32_t t114 = b_v - t113;   /* [1.09306, 3.125] IQ29 */
-    const int32_t t115 = pec_mpy(s->d_prev, s->d_prev, 29);   /* [0.01, 0.6724] IQ31 */
-    const int32_t t116 = p->R_L_hat;   /* [0.005, 0.02] IQ36 */
-    const int32_t t117 = pec_mpy(p->TsL, t116, 31);   /* [0.000694444, 0.00416667] IQ38 */
-    const int32_t t118 = pec_mpy(t115, t117, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-    const int32_t t119 = pec_shl(s->d_prev, 1) - t118;   /* [0.0971983, 0.819993] IQ31 */
-    const int32_t t120 = pec_mpy(t114, t119, 34);   /* [0.106244, 2.56248] IQ26 */
-    const int32_t i_L_on_dc0 = i_L_off_dc0 + t120;   /* [0.106244, 21.3951] IQ26 */
-    const int32_t t122 = pec_mpy(t100, t115, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-    const int32_t t123 = pec_shl(s->d_prev, 1) + t122;   /* [0.0999223, 0.82] IQ31 */
-    const int32_t t124 = pec_mpy(a_vv, v_C_off_dc0, 31);   /* [-0.0115664, 5.38623e-06] IQ37 */
-    const int32_t t125 = pec_mpy(t123, t124, 43);   /* [-0.00948442, 4.41671e-06] IQ25 */
-    const int32_t v_C_on_dc0 = v_C_off_dc0 + t125;   /* [-0.0327853, 50.0362] IQ25 */
-    const int32_t t127 = pec_mpy(i_L_k, t112, 34);   /* [-0.0166667, 0.133333] IQ29 */
-    const int32_t t128 = b_v - t127;   /* [1.11667, 3.14167] IQ29 */
-    const int32_t t129 = pec_mpy(t119, t128, 34);   /* [0.108538, 2.57614] IQ26 */
-    const int32_t i_L_on_dc1 = i_L_k + t129;   /* [-1.89146, 18.5761] IQ26 */
-    const int32_t t131 = pec_mpy(t89, t123, 43);   /* [-0.00947755, -0] IQ25 */
-    const int32_t v_C_on_dc1 = v_C_k + t131;   /* [-0.00947755, 50] IQ25 */
-    const int32_t t133 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5761] IQ26 */
-    const int32_t t134 = pec_mpy(a_off_ii, i_L_on_dc1, 34);   /* [-0.193501, 0.0197027] IQ29 */
-    const int32_t t135 = pec_mpy(a_off_iv, v_C_on_dc1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-    const int32_t t136 = b_v + t134;   /* [1.0565, 3.1447] IQ29 */
-    const int32_t t137 = t135 + (t136 >> 2);   /* [-9.36014, 3.14668] IQ27 */
-    const int32_t t138 = -t137;   /* [-3.14668, 9.36014] IQ27 */
-    const int32_t t139 = pec_mpy(t71, t138, 30);   /* [-2.83201, 8.42413] IQ27 */
-    const int32_t t140 = pec_max(INT32_C(131072), t139);   /* [0.000976562, 8.42413] IQ27 */
-    const int32_t tau_dc1 = pec_ratio01(t133, (t140 >> 1));   /* [0, 1] IQ30 */
-    const int32_t t142 = pec_mpy(t82, tau_dc1, 30);   /* [-0.00520833, -0] IQ38 */
-    const int32_t t143 = pec_mpy(t81, t142, 39);   /* [-0.00421875, -0] IQ30 */
-    const int32_t t144 = INT32_C(1073741824) + t143;   /* [0.995781, 1] IQ30 */
-    const int32_t t145 = t144 - s->d_prev;   /* [0.175781, 0.9] IQ30 */
-    const int32_t t146 = pec_mpy(tau_dc1, t145, 29);   /* [0, 0.9] IQ31 */
-    const int32_t t147 = pec_mpy(t137, t146, 32);   /* [-8.42413, 2.83201] IQ26 */
-    const int32_t t148 = pec_mpy(a_vv, v_C_on_dc1, 33);   /* [-0.011558, 2.19083e-06] IQ35 */
-    const int32_t t149 = pec_mpy(a_off_vi, i_L_on_dc1, 30);   /* [-0.0043723, 0.0429406] IQ35 */
-    const int32_t t150 = pec_mpy(tau_dc1, t149, 30);   /* [-0.0043723, 0.0429406] IQ35 */
-    const int32_t t151 = t148 + t150;   /* [-0.0159303, 0.0429428] IQ35 */
-    const int32_t t152 = pec_mpy(t93, tau_dc1, 30);   /* [-0.104166, -0] IQ34 */
-    const int32_t t153 = pec_mpy(t81, t152, 31);   /* [-0.0843748, -0] IQ34 */
-    const int32_t t154 = pec_mpy(t151, t153, 43);   /* [-0.00362329, 0.00134412] IQ26 */
-    const int32_t t155 = i_L_on_dc1 + t147;   /* [-10.3156, 21.4082] IQ26 */
-    const int32_t t156 = t154 + t155;   /* [-10.3192, 21.4095] IQ26 */
-    const int32_t i_L_off_dc1 = pec_max(INT32_C(0), t156);   /* [0, 21.4095] IQ26 */
-    const int32_t t158 = pec_mpy(t103, t151, 40);   /* [-0.0143373, 0.0386485] IQ25 */
-    const int32_t t159 = pec_mpy(tau_dc1, tau_dc1, 30);   /* [0, 1] IQ30 */
-    const int32_t t160 = pec_mpy(t106, t159, 30);   /* [0, 0.0011558] IQ40 */
-    const int32_t t161 = pec_mpy(t81, t160, 30);   /* [0, 0.000936197] IQ41 */
-    const int32_t t162 = pec_mpy(t137, t161, 43);   /* [-0.00876294, 0.00294591] IQ25 */
-    const int32_t t163 = v_C_on_dc1 + t158;   /* [-0.0238148, 50.0386] IQ25 */
-    const int32_t v_C_off_dc1 = t162 + t163;   /* [-0.0325778, 50.0416] IQ25 */
-    const int32_t t165 = pec_mpy((int32_t)s->u_prev, i_L_off_dc1, 1);   /* [0, 21.4095] IQ25 */
-    const int32_t t166 = INT32_C(1073741824) - pec_shl((int32_t)s->u_prev, 30);   /* [0, 1] IQ30 */
-    const int32_t t167 = pec_mpy(i_L_on_dc0, t166, 31);   /* [0, 21.3951] IQ25 */
-    const int32_t t168 = t165 + t167;   /* [0, 42.8046] IQ25 */
-    const int32_t i_L_dc = pec_sat(t168, INT32_C(-67108864), INT32_C(536870912));   /* [0, 16] IQ25 */
-    const int32_t t170 = pec_mpy((int32_t)s->u_prev, v_C_off_dc1, 1);   /* [-0.0325778, 50.0416] IQ24 */
-    const int32_t t171 = pec_mpy(v_C_on_dc0, t166, 31);   /* [-0.0327853, 50.0362] IQ24 */
-    const int32_t t172 = t170 + t171;   /* [-0.0653631, 100.078] IQ24 */
-    const int32_t v_C_dc = pec_sat(t172, INT32_C(0), INT32_C(838860800));   /* [0, 50] IQ24 */
-    const int32_t t174 = (t69 >> 1) + (i_L_off_dc0 >> 1);   /* [0, 34.8326] IQ25 */
-    const int32_t t175 = tau_dc0;   /* [0, 0.5] IQ31 */
-    const int32_t t176 = pec_mpy(t71, t175, 29);   /* [0, 0.45] IQ32 */
-    const int32_t t177 = pec_mpy(t166, t176, 30);   /* [0, 0.45] IQ32 */
-    const int32_t t178 = pec_mpy(t174, t177, 32);   /* [0, 15.6747] IQ25 */
-    const int32_t t179 = (t133 >> 1) + (i_L_off_dc1 >> 1);   /* [0, 39.9856] IQ25 */
-    const int32_t t180 = tau_dc1;   /* [0, 0.5] IQ31 */
-    const int32_t t181 = pec_mpy((int32_t)s->u_prev, t180, 0);   /* [0, 0.5] IQ31 */
-    const int32_t t182 = pec_mpy(t71, t181, 29);   /* [0, 0.45] IQ32 */
-    const int32_t t183 = pec_mpy(t179, t182, 32);   /* [0, 17.9935] IQ25 */
-    const int32_t t184 = t178 + t183;   /* [0, 33.6682] IQ25 */
-    const int32_t i_D_avg_dc = pec_sat(t184, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-    const int32_t t186 = pec_max(INT32_C(0), i_L_dc);   /* [0, 16] IQ25 */
-    const int32_t t188 = pec_mpy(a_off_ii, i_L_dc, 33);   /* [-0.166667, -0] IQ29 */
-    const int32_t t189 = pec_mpy(a_off_iv, v_C_dc, 30);   /* [-10.4166, -0] IQ27 */
-    const int32_t t190 = b_v + t188;   /* [1.08333, 3.125] IQ29 */
-    const int32_t t191 = t189 + (t190 >> 2);   /* [-9.33331, 3.125] IQ27 */
-    const int32_t t192 = -t191;   /* [-3.125, 9.33331] IQ27 */
-    const int32_t t203 = pec_mpy(a_vv, v_C_dc, 30);   /* [-0.011558, -0] IQ37 */
-    const int32_t t204 = pec_mpy(a_off_vi, i_L_dc, 29);   /* [0, 0.0369856] IQ35 */
-    const int32_t t249 = pec_mpy((int32_t)s->u_prev, (int32_t)s->u_prev, 0);   /* [0, 1] IQ0 */
-    const int32_t t250 = pec_mpy(INT32_C(1099511628), t249, 2);   /* [0, 0.001] IQ38 */
-    const int32_t t259 = pec_mpy(t112, i_L_dc, 33);   /* [0, 0.133333] IQ29 */
-    const int32_t t260 = b_v - t259;   /* [1.11667, 3.125] IQ29 */
-    const int32_t t305 = pec_mpy(t166, t166, 30);   /* [0, 1] IQ30 */
-    const int32_t t306 = pec_mpy(INT32_C(1099511628), t305, 32);   /* [0, 0.001] IQ38 */
+    /* tau_dc0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+    const int32_t tau_dc0_t1 = pec_max(i_L_k, INT32_C(0));   /* [0, 16] IQ26; 0 */
+    const int32_t tau_dc0_t2 = INT32_C(1073741824) - s->d_prev;   /* [0.18, 0.9] IQ30; 1 */
+    const int32_t tau_dc0_t3 = pec_mpy(i_L_k, a_off_ii, 34);   /* [-0.166667, 0.0208333] IQ29 */
+    const int32_t tau_dc0_t4 = pec_mpy(v_C_k, a_off_iv, 31);   /* [-10.4166, -0] IQ27 */
+    const int32_t tau_dc0_t5 = b_v + tau_dc0_t3;   /* [1.08333, 3.14583] IQ29 */
+    const int32_t tau_dc0_t6 = tau_dc0_t4 + (tau_dc0_t5 >> 2);   /* [-9.33331, 3.14583] IQ27 */
+    const int32_t tau_dc0_t7 = -tau_dc0_t6;   /* [-3.14583, 9.33331] IQ27 */
+    const int32_t tau_dc0_t8 = pec_mpy(tau_dc0_t2, tau_dc0_t7, 30);   /* [-2.83125, 8.39998] IQ27 */
+    const int32_t tau_dc0_t9 = pec_max(INT32_C(131072), tau_dc0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+    const int32_t tau_dc0 = pec_ratio01(tau_dc0_t1, (tau_dc0_t9 >> 1));   /* [0, 1] IQ30 */
+    /* i_L_off_dc0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+    const int32_t i_L_off_dc0_t1 = pec_mpy(tau_dc0_t2, tau_dc0_t2, 29);   /* [0.0324, 0.81] IQ31 */
+    const int32_t i_L_off_dc0_t2 = pec_mpy(tau_dc0, a_off_ii, 30);   /* [-0.00520833, -0] IQ38 */
+    const int32_t i_L_off_dc0_t3 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc0_t2, 39);   /* [-0.00421875, -0] IQ30 */
+    const int32_t i_L_off_dc0_t4 = INT32_C(1073741824) + i_L_off_dc0_t3;   /* [0.995781, 1] IQ30; 1 */
+    const int32_t i_L_off_dc0_t5 = i_L_off_dc0_t4 - s->d_prev;   /* [0.175781, 0.9] IQ30 */
+    const int32_t i_L_off_dc0_t6 = pec_mpy(tau_dc0, i_L_off_dc0_t5, 29);   /* [0, 0.9] IQ31 */
+    const int32_t i_L_off_dc0_t7 = pec_mpy(tau_dc0_t6, i_L_off_dc0_t6, 32);   /* [-8.39998, 2.83125] IQ26 */
+    const int32_t i_L_off_dc0_t8 = pec_mpy(v_C_k, a_vv, 31);   /* [-0.011558, -0] IQ37 */
+    const int32_t i_L_off_dc0_t9 = pec_mpy(i_L_k, a_off_vi, 30);   /* [-0.0046232, 0.0369856] IQ35 */
+    const int32_t i_L_off_dc0_t10 = pec_mpy(tau_dc0, i_L_off_dc0_t9, 30);   /* [-0.0046232, 0.0369856] IQ35 */
+    const int32_t i_L_off_dc0_t11 = (i_L_off_dc0_t8 >> 2) + i_L_off_dc0_t10;   /* [-0.0161812, 0.0369856] IQ35 */
+    const int32_t i_L_off_dc0_t12 = pec_mpy(tau_dc0, a_off_iv, 30);   /* [-0.104166, -0] IQ34 */
+    const int32_t i_L_off_dc0_t13 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc0_t12, 31);   /* [-0.0843748, -0] IQ34 */
+    const int32_t i_L_off_dc0_t14 = pec_mpy(i_L_off_dc0_t11, i_L_off_dc0_t13, 43);   /* [-0.00312065, 0.00136528] IQ26 */
+    const int32_t i_L_off_dc0_t15 = i_L_k + i_L_off_dc0_t7;   /* [-10.4, 18.8312] IQ26 */
+    const int32_t i_L_off_dc0_t16 = i_L_off_dc0_t14 + i_L_off_dc0_t15;   /* [-10.4031, 18.8326] IQ26 */
+    const int32_t i_L_off_dc0 = pec_max(INT32_C(0), i_L_off_dc0_t16);   /* [0, 18.8326] IQ26; 0 */
+    /* v_C_off_dc0: v_C after the off interval */
+    const int32_t v_C_off_dc0_t1 = pec_mpy(i_L_off_dc0_t1, a_vv, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+    const int32_t v_C_off_dc0_t2 = INT32_C(1073741824) + v_C_off_dc0_t1;   /* [0.999906, 1] IQ30; 1 */
+    const int32_t v_C_off_dc0_t3 = v_C_off_dc0_t2 - s->d_prev;   /* [0.179906, 0.9] IQ30 */
+    const int32_t v_C_off_dc0_t4 = pec_mpy(i_L_off_dc0_t11, v_C_off_dc0_t3, 40);   /* [-0.0145631, 0.033287] IQ25 */
+    const int32_t v_C_off_dc0_t5 = pec_mpy(tau_dc0, tau_dc0, 30);   /* [0, 1] IQ30 */
+    const int32_t v_C_off_dc0_t6 = pec_mpy(v_C_off_dc0_t5, a_off_vi, 30);   /* [0, 0.0011558] IQ40 */
+    const int32_t v_C_off_dc0_t7 = pec_mpy(i_L_off_dc0_t1, v_C_off_dc0_t6, 30);   /* [0, 0.000936197] IQ41 */
+    const int32_t v_C_off_dc0_t8 = pec_mpy(tau_dc0_t6, v_C_off_dc0_t7, 43);   /* [-0.00873782, 0.00294512] IQ25 */
+    const int32_t v_C_off_dc0_t9 = v_C_k + v_C_off_dc0_t4;   /* [-0.0145631, 50.0333] IQ25 */
+    const int32_t v_C_off_dc0 = v_C_off_dc0_t8 + v_C_off_dc0_t9;   /* [-0.0233009, 50.0362] IQ25 */
+    /* i_L_on_dc0: i_L after the on interval (Heun, Eq. 3) */
+    const int32_t i_L_on_dc0_t1 = pec_mpy(p->TsL, p->R_L_hat, 31);   /* [0.00138889, 0.00833333] IQ37 */
+    const int32_t i_L_on_dc0_t2 = pec_mpy(i_L_off_dc0, i_L_on_dc0_t1, 34);   /* [0, 0.156938] IQ29 */
+    const int32_t i_L_on_dc0_t3 = b_v - i_L_on_dc0_t2;   /* [1.09306, 3.125] IQ29 */
+    const int32_t i_L_on_dc0_t4 = pec_mpy(s->d_prev, s->d_prev, 29);   /* [0.01, 0.6724] IQ31 */
+    const int32_t i_L_on_dc0_t5 = pec_mpy(p->TsL, p->R_L_hat, 31);   /* [0.000694444, 0.00416667] IQ38 */
+    const int32_t i_L_on_dc0_t6 = pec_mpy(i_L_on_dc0_t4, i_L_on_dc0_t5, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+    const int32_t i_L_on_dc0_t7 = pec_shl(s->d_prev, 1) - i_L_on_dc0_t6;   /* [0.0971983, 0.819993] IQ31 */
+    const int32_t i_L_on_dc0_t8 = pec_mpy(i_L_on_dc0_t3, i_L_on_dc0_t7, 34);   /* [0.106244, 2.56248] IQ26 */
+    const int32_t i_L_on_dc0 = i_L_off_dc0 + i_L_on_dc0_t8;   /* [0.106244, 21.3951] IQ26 */
+    /* v_C_on_dc0: v_C after the on interval */
+    const int32_t v_C_on_dc0_t1 = pec_mpy(a_vv, i_L_on_dc0_t4, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+    const int32_t v_C_on_dc0_t2 = pec_shl(s->d_prev, 1) + v_C_on_dc0_t1;   /* [0.0999223, 0.82] IQ31 */
+    const int32_t v_C_on_dc0_t3 = pec_mpy(a_vv, v_C_off_dc0, 31);   /* [-0.0115664, 5.38623e-06] IQ37 */
+    const int32_t v_C_on_dc0_t4 = pec_mpy(v_C_on_dc0_t2, v_C_on_dc0_t3, 43);   /* [-0.00948442, 4.41671e-06] IQ25 */
+    const int32_t v_C_on_dc0 = v_C_off_dc0 + v_C_on_dc0_t4;   /* [-0.0327853, 50.0362] IQ25 */
+    /* i_L_on_dc1: i_L after the on interval (Heun, Eq. 3) */
+    const int32_t i_L_on_dc1_t1 = pec_mpy(i_L_k, i_L_on_dc0_t1, 34);   /* [-0.0166667, 0.133333] IQ29 */
+    const int32_t i_L_on_dc1_t2 = b_v - i_L_on_dc1_t1;   /* [1.11667, 3.14167] IQ29 */
+    const int32_t i_L_on_dc1_t3 = pec_mpy(i_L_on_dc0_t7, i_L_on_dc1_t2, 34);   /* [0.108538, 2.57614] IQ26 */
+    const int32_t i_L_on_dc1 = i_L_k + i_L_on_dc1_t3;   /* [-1.89146, 18.5761] IQ26 */
+    /* v_C_on_dc1: v_C after the on interval */
+    const int32_t v_C_on_dc1_t1 = pec_mpy(i_L_off_dc0_t8, v_C_on_dc0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+    const int32_t v_C_on_dc1 = v_C_k + v_C_on_dc1_t1;   /* [-0.00947755, 50] IQ25 */
+    /* tau_dc1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+    const int32_t tau_dc1_t1 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5761] IQ26; 0 */
+    const int32_t tau_dc1_t2 = pec_mpy(a_off_ii, i_L_on_dc1, 34);   /* [-0.193501, 0.0197027] IQ29 */
+    const int32_t tau_dc1_t3 = pec_mpy(a_off_iv, v_C_on_dc1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+    const int32_t tau_dc1_t4 = b_v + tau_dc1_t2;   /* [1.0565, 3.1447] IQ29 */
+    const int32_t tau_dc1_t5 = tau_dc1_t3 + (tau_dc1_t4 >> 2);   /* [-9.36014, 3.14668] IQ27 */
+    const int32_t tau_dc1_t6 = -tau_dc1_t5;   /* [-3.14668, 9.36014] IQ27 */
+    const int32_t tau_dc1_t7 = pec_mpy(tau_dc0_t2, tau_dc1_t6, 30);   /* [-2.83201, 8.42413] IQ27 */
+    const int32_t tau_dc1_t8 = pec_max(INT32_C(131072), tau_dc1_t7);   /* [0.000976562, 8.42413] IQ27; epsilon_tau = 0.000976562 */
+    const int32_t tau_dc1 = pec_ratio01(tau_dc1_t1, (tau_dc1_t8 >> 1));   /* [0, 1] IQ30 */
+    /* i_L_off_dc1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+    const int32_t i_L_off_dc1_t1 = pec_mpy(a_off_ii, tau_dc1, 30);   /* [-0.00520833, -0] IQ38 */
+    const int32_t i_L_off_dc1_t2 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc1_t1, 39);   /* [-0.00421875, -0] IQ30 */
+    const int32_t i_L_off_dc1_t3 = INT32_C(1073741824) + i_L_off_dc1_t2;   /* [0.995781, 1] IQ30; 1 */
+    const int32_t i_L_off_dc1_t4 = i_L_off_dc1_t3 - s->d_prev;   /* [0.175781, 0.9] IQ30 */
+    const int32_t i_L_off_dc1_t5 = pec_mpy(tau_dc1, i_L_off_dc1_t4, 29);   /* [0, 0.9] IQ31 */
+    const int32_t i_L_off_dc1_t6 = pec_mpy(tau_dc1_t5, i_L_off_dc1_t5, 32);   /* [-8.42413, 2.83201] IQ26 */
+    const int32_t i_L_off_dc1_t7 = pec_mpy(a_vv, v_C_on_dc1, 33);   /* [-0.011558, 2.19083e-06] IQ35 */
+    const int32_t i_L_off_dc1_t8 = pec_mpy(a_off_vi, i_L_on_dc1, 30);   /* [-0.0043723, 0.0429406] IQ35 */
+    const int32_t i_L_off_dc1_t9 = pec_mpy(tau_dc1, i_L_off_dc1_t8, 30);   /* [-0.0043723, 0.0429406] IQ35 */
+    const int32_t i_L_off_dc1_t10 = i_L_off_dc1_t7 + i_L_off_dc1_t9;   /* [-0.0159303, 0.0429428] IQ35 */
+    const int32_t i_L_off_dc1_t11 = pec_mpy(a_off_iv, tau_dc1, 30);   /* [-0.104166, -0] IQ34 */
+    const int32_t i_L_off_dc1_t12 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc1_t11, 31);   /* [-0.0843748, -0] IQ34 */
+    const int32_t i_L_off_dc1_t13 = pec_mpy(i_L_off_dc1_t10, i_L_off_dc1_t12, 43);   /* [-0.00362329, 0.00134412] IQ26 */
+    const int32_t i_L_off_dc1_t14 = i_L_on_dc1 + i_L_off_dc1_t6;   /* [-10.3156, 21.4082] IQ26 */
+    const int32_t i_L_off_dc1_t15 = i_L_off_dc1_t13 + i_L_off_dc1_t14;   /* [-10.3192, 21.4095] IQ26 */
+    const int32_t i_L_off_dc1 = pec_max(INT32_C(0), i_L_off_dc1_t15);   /* [0, 21.4095] IQ26; 0 */
+    /* v_C_off_dc1: v_C after the off interval */
+    const int32_t v_C_off_dc1_t1 = pec_mpy(v_C_off_dc0_t3, i_L_off_dc1_t10, 40);   /* [-0.0143373, 0.0386485] IQ25 */
+    const int32_t v_C_off_dc1_t2 = pec_mpy(tau_dc1, tau_dc1, 30);   /* [0, 1] IQ30 */
+    const int32_t v_C_off_dc1_t3 = pec_mpy(a_off_vi, v_C_off_dc1_t2, 30);   /* [0, 0.0011558] IQ40 */
+    const int32_t v_C_off_dc1_t4 = pec_mpy(i_L_off_dc0_t1, v_C_off_dc1_t3, 30);   /* [0, 0.000936197] IQ41 */
+    const int32_t v_C_off_dc1_t5 = pec_mpy(tau_dc1_t5, v_C_off_dc1_t4, 43);   /* [-0.00876294, 0.00294591] IQ25 */
+    const int32_t v_C_off_dc1_t6 = v_C_on_dc1 + v_C_off_dc1_t1;   /* [-0.0238148, 50.0386] IQ25 */
+    const int32_t v_C_off_dc1 = v_C_off_dc1_t5 + v_C_off_dc1_t6;   /* [-0.0325778, 50.0416] IQ25 */
+    /* i_L_dc: i_L^{k+1} under the decision being applied (delay compensation), saturated */
+    const int32_t i_L_dc_t1 = pec_mpy((int32_t)s->u_prev, i_L_off_dc1, 1);   /* [0, 21.4095] IQ25 */
+    const int32_t i_L_dc_t2 = INT32_C(1073741824) - pec_shl((int32_t)s->u_prev, 30);   /* [0, 1] IQ30; 1 */
+    const int32_t i_L_dc_t3 = pec_mpy(i_L_on_dc0, i_L_dc_t2, 31);   /* [0, 21.3951] IQ25 */
+    const int32_t i_L_dc_t4 = i_L_dc_t1 + i_L_dc_t3;   /* [0, 42.8046] IQ25 */
+    const int32_t i_L_dc = pec_sat(i_L_dc_t4, INT32_C(-67108864), INT32_C(536870912));   /* [0, 16] IQ25; sat to [-2, 16] */
+    /* v_C_dc: v_C^{k+1} under the decision being applied, saturated */
+    const int32_t v_C_dc_t1 = pec_mpy((int32_t)s->u_prev, v_C_off_dc1, 1);   /* [-0.0325778, 50.0416] IQ24 */
+    const int32_t v_C_dc_t2 = pec_mpy(v_C_on_dc0, i_L_dc_t2, 31);   /* [-0.0327853, 50.0362] IQ24 */
+    const int32_t v_C_dc_t3 = v_C_dc_t1 + v_C_dc_t2;   /* [-0.0653631, 100.078] IQ24 */
+    const int32_t v_C_dc = pec_sat(v_C_dc_t3, INT32_C(0), INT32_C(838860800));   /* [0, 50] IQ24 */
+    /* i_D_avg_dc: average diode current of the period under way */
+    const int32_t i_D_avg_dc_t1 = (tau_dc0_t1 >> 1) + (i_L_off_dc0 >> 1);   /* [0, 34.8326] IQ25 */
+    const int32_t i_D_avg_dc_t2 = pec_mpy(tau_dc0_t2, tau_dc0, 29);   /* [0, 0.45] IQ32 */
+    const int32_t i_D_avg_dc_t3 = pec_mpy(i_L_dc_t2, i_D_avg_dc_t2, 30);   /* [0, 0.45] IQ32 */
+    const int32_t i_D_avg_dc_t4 = pec_mpy(i_D_avg_dc_t1, i_D_avg_dc_t3, 32);   /* [0, 15.6747] IQ25 */
+    const int32_t i_D_avg_dc_t5 = (tau_dc1_t1 >> 1) + (i_L_off_dc1 >> 1);   /* [0, 39.9856] IQ25 */
+    const int32_t i_D_avg_dc_t6 = pec_mpy((int32_t)s->u_prev, tau_dc1, 0);   /* [0, 0.5] IQ31 */
+    const int32_t i_D_avg_dc_t7 = pec_mpy(tau_dc0_t2, i_D_avg_dc_t6, 29);   /* [0, 0.45] IQ32 */
+    const int32_t i_D_avg_dc_t8 = pec_mpy(i_D_avg_dc_t5, i_D_avg_dc_t7, 32);   /* [0, 17.9935] IQ25 */
+    const int32_t i_D_avg_dc_t9 = i_D_avg_dc_t4 + i_D_avg_dc_t8;   /* [0, 33.6682] IQ25 */
+    const int32_t i_D_avg_dc = pec_sat(i_D_avg_dc_t9, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+    /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+    const int32_t tau_u0_t1 = pec_max(INT32_C(0), i_L_dc);   /* [0, 16] IQ25; 0 */
+    const int32_t tau_u0_t3 = pec_mpy(a_off_ii, i_L_dc, 33);   /* [-0.166667, -0] IQ29 */
+    const int32_t tau_u0_t4 = pec_mpy(a_off_iv, v_C_dc, 30);   /* [-10.4166, -0] IQ27 */
+    const int32_t tau_u0_t5 = b_v + tau_u0_t3;   /* [1.08333, 3.125] IQ29 */
+    const int32_t tau_u0_t6 = tau_u0_t4 + (tau_u0_t5 >> 2);   /* [-9.33331, 3.125] IQ27 */
+    const int32_t tau_u0_t7 = -tau_u0_t6;   /* [-3.125, 9.33331] IQ27 */
+    /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+    const int32_t i_L_off_u0_t8 = pec_mpy(a_vv, v_C_dc, 30);   /* [-0.011558, -0] IQ37 */
+    const int32_t i_L_off_u0_t9 = pec_mpy(a_off_vi, i_L_dc, 29);   /* [0, 0.0369856] IQ35 */
+    /* J_u0: cost J(u, d) (Eq. 27) */
+    const int32_t J_u0_t4 = pec_mpy((int32_t)s->u_prev, (int32_t)s->u_prev, 0);   /* [0, 1] IQ0 */
+    const int32_t J_u0_t5 = pec_mpy(INT32_C(1099511628), J_u0_t4, 2);   /* [0, 0.001] IQ38; lambda_u = 0.001 */
+    /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+    const int32_t i_L_on_u1_t1 = pec_mpy(i_L_on_dc0_t1, i_L_dc, 33);   /* [0, 0.133333] IQ29 */
+    const int32_t i_L_on_u1_t2 = b_v - i_L_on_u1_t1;   /* [1.11667, 3.125] IQ29 */
+    /* J_u1: cost J(u, d) (Eq. 27) */
+    const int32_t J_u1_t1 = pec_mpy(i_L_dc_t2, i_L_dc_t2, 30);   /* [0, 1] IQ30 */
+    const int32_t J_u1_t2 = pec_mpy(INT32_C(1099511628), J_u1_t1, 32);   /* [0, 0.001] IQ38; lambda_u = 0.001 */
 
     /* ---- enumeration over u in {0, 1}, d in D (Eq. 28); ties keep the lowest index ---- */
     int32_t best_J = INT32_MAX;
@@ -217,1475 +245,1685 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
 
     /* u = 0: off first, then on */
     {   /* u = 0, d = 0.1 (j = 0) */
-        const int32_t t187 = INT32_C(966367642);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(1739461756);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(107374182);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(107374182);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(21474836);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(107374182), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(107374182), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(214748364);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(107374182) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(966367642);   /* [0.18, 0.9] IQ30; = 0.9 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(1739461756);   /* [0.0324, 0.81] IQ31; = 0.81 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(107374182);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(107374182);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(21474836);   /* [0.01, 0.6724] IQ31; = 0.01 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(214748364) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(214748364) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(214748364);   /* [0.05, 0.41] IQ32; = 0.05 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(107374182) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 0;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
     {   /* u = 0, d = 0.18 (j = 1) */
-        const int32_t t187 = INT32_C(880468296);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(1443968005);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(193273528);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(193273528);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(69578469);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(193273528), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(193273528), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(386547056);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(193273528) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(880468296);   /* [0.18, 0.9] IQ30; = 0.82 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(1443968005);   /* [0.0324, 0.81] IQ31; = 0.6724 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(193273528);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(193273528);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(69578469);   /* [0.01, 0.6724] IQ31; = 0.0324 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(386547056) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(386547056) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(386547056);   /* [0.05, 0.41] IQ32; = 0.09 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(193273528) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 1;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
     {   /* u = 0, d = 0.26 (j = 2) */
-        const int32_t t187 = INT32_C(794568950);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(1175962046);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(279172874);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(279172874);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(145169894);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(279172874), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(279172874), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(558345748);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(279172874) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(794568950);   /* [0.18, 0.9] IQ30; = 0.74 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(1175962046);   /* [0.0324, 0.81] IQ31; = 0.5476 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(279172874);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(279172874);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(145169894);   /* [0.01, 0.6724] IQ31; = 0.0676 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(558345748) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(558345748) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(558345748);   /* [0.05, 0.41] IQ32; = 0.13 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(279172874) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 2;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
     {   /* u = 0, d = 0.34 (j = 3) */
-        const int32_t t187 = INT32_C(708669604);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(935443877);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(365072220);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(365072220);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(248249109);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(365072220), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(365072220), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(730144440);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(365072220) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(708669604);   /* [0.18, 0.9] IQ30; = 0.66 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(935443877);   /* [0.0324, 0.81] IQ31; = 0.4356 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(365072220);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(365072220);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(248249109);   /* [0.01, 0.6724] IQ31; = 0.1156 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(730144440) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(730144440) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(730144440);   /* [0.05, 0.41] IQ32; = 0.17 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(365072220) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 3;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
     {   /* u = 0, d = 0.42 (j = 4) */
-        const int32_t t187 = INT32_C(622770258);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(722413499);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(450971566);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(450971566);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(378816115);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(450971566), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(450971566), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(901943132);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(450971566) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(622770258);   /* [0.18, 0.9] IQ30; = 0.58 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(722413499);   /* [0.0324, 0.81] IQ31; = 0.3364 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(450971566);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(450971566);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(378816115);   /* [0.01, 0.6724] IQ31; = 0.1764 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(901943132) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(901943132) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(901943132);   /* [0.05, 0.41] IQ32; = 0.21 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(450971566) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 4;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
     {   /* u = 0, d = 0.5 (j = 5) */
-        const int32_t t187 = INT32_C(536870912);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(536870912);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(536870912);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(536870912);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(536870912);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(536870912), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(536870912), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(1073741824);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(536870912) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(536870912);   /* [0.18, 0.9] IQ30; = 0.5 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(536870912);   /* [0.0324, 0.81] IQ31; = 0.25 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(536870912);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(536870912);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(536870912);   /* [0.01, 0.6724] IQ31; = 0.25 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1073741824) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1073741824) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1073741824);   /* [0.05, 0.41] IQ32; = 0.25 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(536870912) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 5;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
     {   /* u = 0, d = 0.58 (j = 6) */
-        const int32_t t187 = INT32_C(450971566);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(378816115);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(622770258);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(622770258);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(722413499);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(622770258), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(622770258), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(1245540516);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(622770258) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(450971566);   /* [0.18, 0.9] IQ30; = 0.42 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(378816115);   /* [0.0324, 0.81] IQ31; = 0.1764 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(622770258);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(622770258);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(722413499);   /* [0.01, 0.6724] IQ31; = 0.3364 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1245540516) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1245540516) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1245540516);   /* [0.05, 0.41] IQ32; = 0.29 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(622770258) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 6;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
     {   /* u = 0, d = 0.66 (j = 7) */
-        const int32_t t187 = INT32_C(365072220);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(248249109);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(708669604);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(708669604);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(935443877);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(708669604), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(708669604), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(1417339208);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(708669604) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(365072220);   /* [0.18, 0.9] IQ30; = 0.34 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(248249109);   /* [0.0324, 0.81] IQ31; = 0.1156 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(708669604);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(708669604);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(935443877);   /* [0.01, 0.6724] IQ31; = 0.4356 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1417339208) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1417339208) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1417339208);   /* [0.05, 0.41] IQ32; = 0.33 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(708669604) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 7;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
     {   /* u = 0, d = 0.74 (j = 8) */
-        const int32_t t187 = INT32_C(279172874);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(145169894);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(794568950);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(794568950);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(1175962046);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(794568950), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(794568950), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(1589137900);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(794568950) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(279172874);   /* [0.18, 0.9] IQ30; = 0.26 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(145169894);   /* [0.0324, 0.81] IQ31; = 0.0676 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(794568950);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(794568950);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(1175962046);   /* [0.01, 0.6724] IQ31; = 0.5476 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1589137900) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1589137900) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1589137900);   /* [0.05, 0.41] IQ32; = 0.37 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(794568950) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 8;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
     {   /* u = 0, d = 0.82 (j = 9) */
-        const int32_t t187 = INT32_C(193273528);   /* [0.18, 0.9] IQ30 */
-        const int32_t t193 = pec_mpy(t187, t192, 30);   /* [-2.8125, 8.39998] IQ27 */
-        const int32_t t194 = pec_max(INT32_C(131072), t193);   /* [0.000976562, 8.39998] IQ27 */
-        const int32_t tau = pec_ratio01(t186, (t194 >> 2));   /* [0, 1] IQ30 */
-        const int32_t t196 = INT32_C(69578469);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t197 = pec_mpy(t82, tau, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t198 = pec_mpy(t196, t197, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t199 = INT32_C(1073741824) + t198;   /* [0.995781, 1] IQ30 */
-        const int32_t t200 = t199 - INT32_C(880468296);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t201 = pec_mpy(tau, t200, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t202 = pec_mpy(t191, t201, 31);   /* [-8.39998, 2.8125] IQ26 */
-        const int32_t t205 = pec_mpy(tau, t204, 31);   /* [0, 0.0369856] IQ34 */
-        const int32_t t206 = (t203 >> 3) + t205;   /* [-0.011558, 0.0369856] IQ34 */
-        const int32_t t207 = pec_mpy(t93, tau, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t208 = pec_mpy(t196, t207, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t209 = pec_mpy(t206, t208, 41);   /* [-0.00312065, 0.000975203] IQ26 */
-        const int32_t t210 = pec_shl(i_L_dc, 1) + t202;   /* [-8.39998, 18.8125] IQ26 */
-        const int32_t t211 = t209 + t210;   /* [-8.4031, 18.8135] IQ26 */
-        const int32_t i_L_off = pec_max(INT32_C(0), t211);   /* [0, 18.8135] IQ26 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(880468296);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t216 = pec_mpy(t206, t215, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t t217 = pec_mpy(tau, tau, 32);   /* [0, 1] IQ28 */
-        const int32_t t218 = pec_mpy(t106, t217, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t219 = pec_mpy(t196, t218, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t220 = pec_mpy(t191, t219, 40);   /* [-0.00873782, 0.00292562] IQ25 */
-        const int32_t t221 = pec_shl(v_C_dc, 1) + t216;   /* [-0.0104022, 50.0333] IQ25 */
-        const int32_t v_C_off = t220 + t221;   /* [-0.01914, 50.0362] IQ25 */
-        const int32_t t223 = pec_mpy(t112, i_L_off, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t t224 = b_v - t223;   /* [1.09322, 3.125] IQ29 */
-        const int32_t t225 = INT32_C(1443968005);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(880468296), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t228 = pec_mpy(t224, t227, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on = i_L_off + t228;   /* [0.106259, 21.376] IQ26 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(880468296), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t232 = pec_mpy(a_vv, v_C_off, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t t233 = pec_mpy(t231, t232, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
-        const int32_t v_C_on = v_C_off + t233;   /* [-0.0286244, 50.0362] IQ25 */
-        const int32_t t235 = t186 + (i_L_off >> 1);   /* [0, 34.8135] IQ25 */
-        const int32_t t236 = (tau >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t237 = pec_mpy(t187, t236, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t238 = pec_mpy(t235, t237, 31);   /* [0, 15.6661] IQ25 */
-        const int32_t i_D_avg_pred = pec_sat(t238, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25 */
-        const int32_t t240 = (i_L_off >> 1) + (i_L_on >> 1);   /* [0.106259, 40.1894] IQ25 */
-        const int32_t t241 = INT32_C(1760936592);   /* [0.05, 0.41] IQ32 */
-        const int32_t t242 = pec_mpy(t240, t241, 33);   /* [0.00531296, 16.4777] IQ24 */
-        const int32_t i_L_avg_pred = (i_D_avg_pred >> 1) + t242;   /* [0.00531296, 32.1437] IQ24 */
-        const int32_t t245 = INT32_C(880468296) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t251 = pec_shl(i_L_ref, 4) - i_L_avg_pred;   /* [-32.1437, 11.9947] IQ24 */
-        const int32_t t252 = pec_mpy(t251, t251, 30);   /* [0, 1033.22] IQ18 */
-        const int32_t t253 = t252;   /* [0, 516.61] IQ19 */
-        const int32_t t254 = INT32_C(805306368) - v_C_on;   /* [-26.0362, 24.0286] IQ25 */
-        const int32_t t255 = pec_mpy(t254, t254, 32);   /* [0, 677.885] IQ18 */
-        const int32_t t256 = t247 + t250;   /* [0, 0.0065124] IQ38 */
-        const int32_t t257 = t253 + (t256 >> 19);   /* [0, 516.616] IQ19 */
-        const int32_t J = t255 + (t257 >> 1);   /* [0, 1194.5] IQ18 */
-        if (J < best_J) {
-            best_J = J;
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(193273528);   /* [0.18, 0.9] IQ30; = 0.18 */
+        const int32_t tau_u0_t8 = pec_mpy(tau_u0_t2, tau_u0_t7, 30);   /* [-2.8125, 8.39998] IQ27 */
+        const int32_t tau_u0_t9 = pec_max(INT32_C(131072), tau_u0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u0 = pec_ratio01(tau_u0_t1, (tau_u0_t9 >> 2));   /* [0, 1] IQ30 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(69578469);   /* [0.0324, 0.81] IQ31; = 0.0324 */
+        const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(880468296);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u0_t7 = pec_mpy(tau_u0_t6, i_L_off_u0_t6, 31);   /* [-8.39998, 2.8125] IQ26 */
+        const int32_t i_L_off_u0_t10 = pec_mpy(tau_u0, i_L_off_u0_t9, 31);   /* [0, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
+        const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
+        const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
+        const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(880468296);   /* [0.179906, 0.9] IQ30 */
+        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
+        const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t3 = INT32_C(1443968005);   /* [0.01, 0.6724] IQ31; = 0.6724 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1760936592) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1760936592) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
+        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
+        /* i_D_avg_pred_u0: average diode current over the period */
+        const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
+        const int32_t i_D_avg_pred_u0_t2 = (tau_u0 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u0_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u0_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u0_t4 = pec_mpy(i_D_avg_pred_u0_t1, i_D_avg_pred_u0_t3, 31);   /* [0, 15.6661] IQ25 */
+        const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t4, INT32_C(0), INT32_C(536870912));   /* [0, 15.6661] IQ25; sat to [0, 16] */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1760936592);   /* [0.05, 0.41] IQ32; = 0.41 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(880468296) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
+        const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
+        const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
+        const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
+        if (J_u0 < best_J) {
+            best_J = J_u0;
             best_u = 0;
             best_j = 9;
-            best_i_L_pred = i_L_on;
-            best_v_C_pred = v_C_on;
-            best_i_D_avg_pred = i_D_avg_pred;
+            best_i_L_pred = i_L_on_u0;
+            best_v_C_pred = v_C_on_u0;
+            best_i_D_avg_pred = i_D_avg_pred_u0;
         }
     }
 
     /* u = 1: on first, then off */
     {   /* u = 1, d = 0.1 (j = 0) */
-        const int32_t t187 = INT32_C(966367642);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(1739461756);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(107374182);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(21474836);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(107374182), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(107374182), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(214748364);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(107374182) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(107374182);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(966367642);   /* [0.18, 0.9] IQ30; = 0.9 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(1739461756);   /* [0.0324, 0.81] IQ31; = 0.81 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(107374182);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(21474836);   /* [0.01, 0.6724] IQ31; = 0.01 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(214748364) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(214748364) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(214748364);   /* [0.05, 0.41] IQ32; = 0.05 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(107374182) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(107374182);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 0;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
     {   /* u = 1, d = 0.18 (j = 1) */
-        const int32_t t187 = INT32_C(880468296);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(1443968005);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(193273528);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(69578469);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(193273528), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(193273528), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(386547056);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(193273528) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(193273528);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(880468296);   /* [0.18, 0.9] IQ30; = 0.82 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(1443968005);   /* [0.0324, 0.81] IQ31; = 0.6724 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(193273528);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(69578469);   /* [0.01, 0.6724] IQ31; = 0.0324 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(386547056) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(386547056) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(386547056);   /* [0.05, 0.41] IQ32; = 0.09 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(193273528) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(193273528);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 1;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
     {   /* u = 1, d = 0.26 (j = 2) */
-        const int32_t t187 = INT32_C(794568950);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(1175962046);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(279172874);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(145169894);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(279172874), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(279172874), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(558345748);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(279172874) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(279172874);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(794568950);   /* [0.18, 0.9] IQ30; = 0.74 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(1175962046);   /* [0.0324, 0.81] IQ31; = 0.5476 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(279172874);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(145169894);   /* [0.01, 0.6724] IQ31; = 0.0676 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(558345748) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(558345748) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(558345748);   /* [0.05, 0.41] IQ32; = 0.13 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(279172874) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(279172874);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 2;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
     {   /* u = 1, d = 0.34 (j = 3) */
-        const int32_t t187 = INT32_C(708669604);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(935443877);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(365072220);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(248249109);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(365072220), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(365072220), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(730144440);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(365072220) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(365072220);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(708669604);   /* [0.18, 0.9] IQ30; = 0.66 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(935443877);   /* [0.0324, 0.81] IQ31; = 0.4356 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(365072220);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(248249109);   /* [0.01, 0.6724] IQ31; = 0.1156 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(730144440) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(730144440) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(730144440);   /* [0.05, 0.41] IQ32; = 0.17 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(365072220) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(365072220);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 3;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
     {   /* u = 1, d = 0.42 (j = 4) */
-        const int32_t t187 = INT32_C(622770258);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(722413499);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(450971566);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(378816115);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(450971566), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(450971566), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(901943132);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(450971566) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(450971566);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(622770258);   /* [0.18, 0.9] IQ30; = 0.58 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(722413499);   /* [0.0324, 0.81] IQ31; = 0.3364 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(450971566);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(378816115);   /* [0.01, 0.6724] IQ31; = 0.1764 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(901943132) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(901943132) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(901943132);   /* [0.05, 0.41] IQ32; = 0.21 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(450971566) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(450971566);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 4;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
     {   /* u = 1, d = 0.5 (j = 5) */
-        const int32_t t187 = INT32_C(536870912);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(536870912);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(536870912);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(536870912);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(536870912), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(536870912), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(1073741824);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(536870912) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(536870912);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(536870912);   /* [0.18, 0.9] IQ30; = 0.5 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(536870912);   /* [0.0324, 0.81] IQ31; = 0.25 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(536870912);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(536870912);   /* [0.01, 0.6724] IQ31; = 0.25 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1073741824) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1073741824) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1073741824);   /* [0.05, 0.41] IQ32; = 0.25 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(536870912) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(536870912);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 5;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
     {   /* u = 1, d = 0.58 (j = 6) */
-        const int32_t t187 = INT32_C(450971566);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(378816115);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(622770258);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(722413499);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(622770258), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(622770258), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(1245540516);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(622770258) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(622770258);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(450971566);   /* [0.18, 0.9] IQ30; = 0.42 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(378816115);   /* [0.0324, 0.81] IQ31; = 0.1764 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(622770258);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(722413499);   /* [0.01, 0.6724] IQ31; = 0.3364 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1245540516) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1245540516) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1245540516);   /* [0.05, 0.41] IQ32; = 0.29 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(622770258) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(622770258);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 6;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
     {   /* u = 1, d = 0.66 (j = 7) */
-        const int32_t t187 = INT32_C(365072220);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(248249109);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(708669604);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(935443877);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(708669604), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(708669604), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(1417339208);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(708669604) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(708669604);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(365072220);   /* [0.18, 0.9] IQ30; = 0.34 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(248249109);   /* [0.0324, 0.81] IQ31; = 0.1156 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(708669604);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(935443877);   /* [0.01, 0.6724] IQ31; = 0.4356 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1417339208) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1417339208) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1417339208);   /* [0.05, 0.41] IQ32; = 0.33 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(708669604) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(708669604);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 7;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
     {   /* u = 1, d = 0.74 (j = 8) */
-        const int32_t t187 = INT32_C(279172874);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(145169894);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(794568950);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(1175962046);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(794568950), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(794568950), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(1589137900);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(794568950) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(794568950);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(279172874);   /* [0.18, 0.9] IQ30; = 0.26 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(145169894);   /* [0.0324, 0.81] IQ31; = 0.0676 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(794568950);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(1175962046);   /* [0.01, 0.6724] IQ31; = 0.5476 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1589137900) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1589137900) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1589137900);   /* [0.05, 0.41] IQ32; = 0.37 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(794568950) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(794568950);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 8;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
     {   /* u = 1, d = 0.82 (j = 9) */
-        const int32_t t187 = INT32_C(193273528);   /* [0.18, 0.9] IQ30 */
-        const int32_t t196 = INT32_C(69578469);   /* [0.0324, 0.81] IQ31 */
-        const int32_t t213 = pec_mpy(t100, t196, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
-        const int32_t t214 = INT32_C(1073741824) + t213;   /* [0.999906, 1] IQ30 */
-        const int32_t t215 = t214 - INT32_C(880468296);   /* [0.179906, 0.9] IQ30 */
-        const int32_t t225 = INT32_C(1443968005);   /* [0.01, 0.6724] IQ31 */
-        const int32_t t226 = pec_mpy(t117, t225, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-        const int32_t t227 = pec_shl(INT32_C(880468296), 1) - t226;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t t230 = pec_mpy(t100, t225, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-        const int32_t t231 = pec_shl(INT32_C(880468296), 1) + t230;   /* [0.0999223, 0.82] IQ31 */
-        const int32_t t241 = INT32_C(1760936592);   /* [0.05, 0.41] IQ32 */
-        const int32_t t245 = INT32_C(880468296) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
-        const int32_t t246 = pec_mpy(t245, t245, 28);   /* [0, 0.27562] IQ32 */
-        const int32_t t247 = pec_mpy(INT32_C(1374389535), t246, 30);   /* [0, 0.0055124] IQ38 */
-        const int32_t t261 = pec_mpy(t227, t260, 34);   /* [0.108538, 2.56248] IQ26 */
-        const int32_t i_L_on_262 = pec_shl(i_L_dc, 1) + t261;   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t263 = pec_mpy(t203, t231, 43);   /* [-0.00947755, -0] IQ25 */
-        const int32_t v_C_on_264 = pec_shl(v_C_dc, 1) + t263;   /* [-0.00947755, 50] IQ25 */
-        const int32_t t265 = pec_max(INT32_C(0), i_L_on_262);   /* [0.108538, 18.5625] IQ26 */
-        const int32_t t266 = pec_mpy(a_off_ii, i_L_on_262, 34);   /* [-0.193359, -0.000188397] IQ29 */
-        const int32_t t267 = pec_mpy(a_off_iv, v_C_on_264, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t t268 = b_v + t266;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t t269 = t267 + (t268 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t t270 = -t269;   /* [-3.12679, 9.36] IQ27 */
-        const int32_t t271 = pec_mpy(t187, t270, 30);   /* [-2.81411, 8.424] IQ27 */
-        const int32_t t272 = pec_max(INT32_C(131072), t271);   /* [0.000976562, 8.424] IQ27 */
-        const int32_t tau_273 = pec_ratio01(t265, (t272 >> 1));   /* [0, 1] IQ30 */
-        const int32_t t274 = pec_mpy(t82, tau_273, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t t275 = pec_mpy(t196, t274, 38);   /* [-0.00421875, -0] IQ30 */
-        const int32_t t276 = INT32_C(1073741824) + t275;   /* [0.995781, 1] IQ30 */
-        const int32_t t277 = t276 - INT32_C(880468296);   /* [0.175781, 0.9] IQ30 */
-        const int32_t t278 = pec_mpy(tau_273, t277, 30);   /* [0, 0.9] IQ30 */
-        const int32_t t279 = pec_mpy(t269, t278, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t t280 = pec_mpy(a_vv, v_C_on_264, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
-        const int32_t t281 = pec_mpy(a_off_vi, i_L_on_262, 30);   /* [0.000159502, 0.042909] IQ35 */
-        const int32_t t282 = pec_mpy(tau_273, t281, 31);   /* [0, 0.042909] IQ34 */
-        const int32_t t283 = t280 + t282;   /* [-0.011558, 0.0429112] IQ34 */
-        const int32_t t284 = pec_mpy(t93, tau_273, 31);   /* [-0.104166, -0] IQ33 */
-        const int32_t t285 = pec_mpy(t196, t284, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t t286 = pec_mpy(t283, t285, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t t287 = i_L_on_262 + t279;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t t288 = t286 + t287;   /* [-8.31908, 21.3776] IQ26 */
-        const int32_t i_L_off_289 = pec_max(INT32_C(0), t288);   /* [0, 21.3776] IQ26 */
-        const int32_t t290 = pec_mpy(t215, t283, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t t291 = pec_mpy(tau_273, tau_273, 32);   /* [0, 1] IQ28 */
-        const int32_t t292 = pec_mpy(t106, t291, 30);   /* [0, 0.0011558] IQ38 */
-        const int32_t t293 = pec_mpy(t196, t292, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t t294 = pec_mpy(t269, t293, 40);   /* [-0.00876281, 0.00292729] IQ25 */
-        const int32_t t295 = v_C_on_264 + t290;   /* [-0.0198797, 50.0386] IQ25 */
-        const int32_t v_C_off_296 = t294 + t295;   /* [-0.0286426, 50.0415] IQ25 */
-        const int32_t t297 = (t265 >> 1) + (i_L_off_289 >> 1);   /* [0.108538, 39.94] IQ25 */
-        const int32_t t298 = (tau_273 >> 1);   /* [0, 0.5] IQ30 */
-        const int32_t t299 = pec_mpy(t187, t298, 29);   /* [0, 0.45] IQ31 */
-        const int32_t t300 = pec_mpy(t297, t299, 31);   /* [0, 17.973] IQ25 */
-        const int32_t i_D_avg_pred_301 = pec_sat(t300, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
-        const int32_t t302 = t186 + (i_L_on_262 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t t303 = pec_mpy(t241, t302, 32);   /* [0.00542691, 14.1706] IQ25 */
-        const int32_t i_L_avg_pred_304 = i_D_avg_pred_301 + t303;   /* [0.00542691, 30.1706] IQ25 */
-        const int32_t t307 = pec_shl(i_L_ref, 5) - i_L_avg_pred_304;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t t308 = pec_mpy(t307, t307, 32);   /* [0, 910.266] IQ18 */
-        const int32_t t309 = t308;   /* [0, 455.133] IQ19 */
-        const int32_t t310 = INT32_C(805306368) - v_C_off_296;   /* [-26.0415, 24.0286] IQ25 */
-        const int32_t t311 = pec_mpy(t310, t310, 31);   /* [0, 678.162] IQ19 */
-        const int32_t t312 = t247 + t306;   /* [0, 0.0065124] IQ38 */
-        const int32_t t313 = t309 + (t312 >> 19);   /* [0, 455.14] IQ19 */
-        const int32_t J_314 = t311 + t313;   /* [0, 1133.3] IQ19 */
-        if ((J_314 >> 1) < best_J) {
-            best_J = (J_314 >> 1);
+        /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u0_t2 = INT32_C(193273528);   /* [0.18, 0.9] IQ30; = 0.18 */
+        /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u0_t1 = INT32_C(69578469);   /* [0.0324, 0.81] IQ31; = 0.0324 */
+        /* v_C_off_u0: v_C after the off interval */
+        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
+        const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(880468296);   /* [0.179906, 0.9] IQ30 */
+        /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u0_t3 = INT32_C(1443968005);   /* [0.01, 0.6724] IQ31; = 0.6724 */
+        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t5 = INT32_C(1760936592) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
+        /* v_C_on_u0: v_C after the on interval */
+        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t2 = INT32_C(1760936592) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
+        /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u0_t2 = INT32_C(1760936592);   /* [0.05, 0.41] IQ32; = 0.41 */
+        /* J_u0: cost J(u, d) (Eq. 27) */
+        const int32_t J_u0_t1 = INT32_C(880468296) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
+        const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
+        const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
+        /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
+        /* v_C_on_u1: v_C after the on interval */
+        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
+        const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
+        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
+        const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
+        const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
+        /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
+        const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
+        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
+        const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(880468296);   /* [0.175781, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
+        const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
+        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
+        const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
+        const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
+        const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
+        const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
+        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
+        /* v_C_off_u1: v_C after the off interval */
+        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
+        const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
+        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
+        const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
+        /* i_D_avg_pred_u1: average diode current over the period */
+        const int32_t i_D_avg_pred_u1_t1 = (tau_u1_t1 >> 1) + (i_L_off_u1 >> 1);   /* [0.108538, 39.94] IQ25 */
+        const int32_t i_D_avg_pred_u1_t2 = (tau_u1 >> 1);   /* [0, 0.5] IQ30 */
+        const int32_t i_D_avg_pred_u1_t3 = pec_mpy(tau_u0_t2, i_D_avg_pred_u1_t2, 29);   /* [0, 0.45] IQ31 */
+        const int32_t i_D_avg_pred_u1_t4 = pec_mpy(i_D_avg_pred_u1_t1, i_D_avg_pred_u1_t3, 31);   /* [0, 17.973] IQ25 */
+        const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+        /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
+        const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
+        /* J_u1: cost J(u, d) (Eq. 27) */
+        const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
+        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
+        const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
+        const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 19);   /* [0, 455.14] IQ19 */
+        const int32_t J_u1 = J_u1_t6 + J_u1_t8;   /* [0, 1133.3] IQ19 */
+        if ((J_u1 >> 1) < best_J) {
+            best_J = (J_u1 >> 1);
             best_u = 1;
             best_j = 9;
-            best_i_L_pred = i_L_off_289;
-            best_v_C_pred = v_C_off_296;
-            best_i_D_avg_pred = i_D_avg_pred_301;
+            best_i_L_pred = i_L_off_u1;
+            best_v_C_pred = v_C_off_u1;
+            best_i_D_avg_pred = i_D_avg_pred_u1;
         }
     }
 

@@ -4,13 +4,17 @@
  *
  * Every value is an IQ number: int32_t holding round(x * 2^Q) in SI units, Q as below.
  * Call pmlkboostevm_init() once, then pmlkboostevm_step() once per control period
- * (T_s = 1.667 us). The step has no loops but 20 candidate evaluations
- * in two bounded loops, no division by a value not proven non-zero, no dynamic memory.
+ * (T_s = 1.667 us). The 2M = 20 candidate evaluations are unrolled: straight-line code, no loops.
+ * No division by a value not proven non-zero, no dynamic memory, no floating point.
  */
 #ifndef PMLKBOOSTEVM_H
 #define PMLKBOOSTEVM_H
 
 #include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
 
 #define PMLKBOOSTEVM_M 10                 /* |D|, candidate duties per switch state */
 #define PMLKBOOSTEVM_TBPRD 166u          /* ePWM up-count period: 100 MHz / 167 = 598.80 kHz */
@@ -83,11 +87,15 @@ typedef struct {
 
 void pmlkboostevm_params_nominal(pmlkboostevm_params_t *p);
 
-extern const int32_t pmlkboostevm_duty_table[PMLKBOOSTEVM_M];
+extern const int32_t pmlkboostevm_duty_table[PMLKBOOSTEVM_M];    /* D = { 0.1, 0.18, 0.26, 0.34, 0.42, 0.5, 0.58, 0.66, 0.74, 0.82 }, IQ30 */
 extern const uint16_t pmlkboostevm_cmpa_table[PMLKBOOSTEVM_M];
 
 /* v_C_now: the present output-voltage sample (IQ25), so the first load estimate sees no step. */
 void pmlkboostevm_init(pmlkboostevm_state_t *s, int32_t v_C_now);
 void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, const pmlkboostevm_in_t *in, pmlkboostevm_out_t *out);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* PMLKBOOSTEVM_H */

@@ -11,6 +11,12 @@
 
 #include <stdint.h>
 
+#include "pmlkboostevm.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define PMLKBOOSTEVM_PINN_N_IN 20
 #define PMLKBOOSTEVM_PINN_N_OUT 8
 
@@ -20,11 +26,13 @@ extern const int16_t pmlkboostevm_pinn_q_out[8];
 
 void pmlkboostevm_pinn(const int32_t window[20], int32_t estimate[8]);
 
-#include "pmlkboostevm.h"
-
 /* The step's model coefficients from an estimate: L, C, R_L, R_C saturated to the spec's
  * drift ranges, then T_s/L, T_s/C, C/T_s. Run it in the slow task, into the params buffer
  * the ISR is not using. */
 void pmlkboostevm_params_from_pinn(pmlkboostevm_params_t *p, const int32_t estimate[8]);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* PMLKBOOSTEVM_PINN_H */

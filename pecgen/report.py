@@ -1,40 +1,16 @@
-"""``pecgen check`` figures and the ``pecgen build`` report (Markdown)."""
+"""``pecgen build``: the main job, and its report (Markdown)."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
-from . import emit, model
-from .ir import LEAF_OPS, dump
-from .pipeline import compile_spec, default_outdir, write_files
-from .spec import Spec
-
-
-def derived_figures(spec: Spec) -> dict:
-    conv, T_s = spec.converter, spec.T_s
-    d_ss = model.steady_state_duty(conv.V_in, conv.V_o_ref, conv.R_load, conv.R_L, conv.R_C)
-    R_crit = model.ccm_boundary_load(conv.V_in, conv.V_o_ref, T_s, conv.L)
-    D = 1 - conv.V_in / conv.V_o_ref
-    K = 2 * conv.L / (conv.R_load * T_s)
-    period = emit.tbprd(spec) + 1
-    return {
-        "T_s_us": round(T_s * 1e6, 6),
-        "d_ss_nominal": round(float(d_ss), 6),
-        "ideal_duty": round(D, 6),
-        "ccm_dcm_boundary_load_ohm": round(float(R_crit), 3),
-        "nominal_mode": "CCM" if K > D * (1 - D) ** 2 else "DCM",
-        "K_nominal": round(K, 6),
-        "K_crit": round(D * (1 - D) ** 2, 6),
-        "inductor_ripple_pp_A": round(conv.V_in * D * T_s / conv.L, 6),
-        "duty_set_size_M": len(spec.controller.duty_set),
-        "candidates_per_period": 2 * len(spec.controller.duty_set),
-        "pwm_tbprd": period - 1,
-        "pwm_frequency_hz": round(spec.target.pwm_clock_hz / period, 3),
-        "pwm_frequency_error_pct": round(100 * (spec.target.pwm_clock_hz / period * T_s - 1), 4),
-        "cycle_budget_per_period": int(spec.target.clock_hz * T_s),
-        "envelope": {"derived": spec.envelope.derived, "V_in": spec.envelope.V_in, "i_L": spec.envelope.i_L,
-                     "v_C": spec.envelope.v_C, "R_load": spec.envelope.R_load},
-    }
+from codegen.figures import derived_figures
+from codegen.ir import LEAF_OPS, dump
+from codegen.pipeline import compile_spec, default_outdir, write_files
+from codegen.spec import Spec
+from codegen.verify import verify
+from sim.simulate import simulate
 
 
 def q_table(graph) -> list[str]:
@@ -47,7 +23,6 @@ def q_table(graph) -> list[str]:
 
 def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None, simulate: bool = True) -> dict:
     """The main job: check, generate, verify; writes build/<spec>/report.md."""
-    from .verify import verify
     out = outdir or Path("build") / spec.name
     out.mkdir(parents=True, exist_ok=True)
     figs = derived_figures(spec)
@@ -93,7 +68,6 @@ PAPER_SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500
 
 def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
     """Closed-loop runs of every scenario, MPC (generated C) and PI overlaid; a table."""
-    from sim.simulate import simulate
     lines = ["", "## Closed loop (generated C in the loop vs the PI baseline)", "",
              "| scenario | controller | settling (us) | peak dev (mV) | IAE (uV s) | ripple pp (mV) | error (mV) |",
              "|---|---|---|---|---|---|---|"]
@@ -120,7 +94,6 @@ def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
 
 def pinn_section(spec: Spec, out: Path) -> list[str]:
     """The shipped PINN: its training figures (written by `pecgen train`) and pictures."""
-    import shutil
     figures = spec.pinn.model_path.with_suffix(".json")
     lines = ["", "## PINN parameter estimator", "",
              f"Model `{spec.pinn.model_path}`, hidden layers {list(spec.pinn.hidden)}, updates the MPC's model "

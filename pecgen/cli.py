@@ -1,7 +1,8 @@
-"""``pecgen``: the command line (also ``python -m codegen``).
+"""``pecgen``: the command line (also ``python -m pecgen`` and ``python -m codegen``).
 
 Every command takes a spec path, exits 2 with a one-line reason on bad input, and prints
-JSON with ``--json``.
+JSON with ``--json``. The commands import their stage when they run, so that ``pecgen
+generate`` does not pay for matplotlib (sim/'s plots) or PyTorch (pinn/'s training).
 """
 from __future__ import annotations
 
@@ -10,12 +11,12 @@ import json
 import sys
 from pathlib import Path
 
-from . import __version__
-from .errors import PecgenError
+from codegen import __version__
+from codegen.errors import PecgenError
+from codegen.spec import load_spec
 
 
 def _spec(path: str):
-    from .spec import load_spec
     return load_spec(path)
 
 
@@ -27,7 +28,7 @@ def _emit(obj: dict, as_json: bool, human) -> None:
 
 
 def cmd_check(a) -> int:
-    from .report import derived_figures
+    from codegen.figures import derived_figures
     spec = _spec(a.spec)
     figs = derived_figures(spec)
 
@@ -40,8 +41,8 @@ def cmd_check(a) -> int:
 
 
 def cmd_generate(a) -> int:
-    from .ir import dump
-    from .pipeline import compile_spec, default_outdir, write_files
+    from codegen.ir import dump
+    from codegen.pipeline import compile_spec, default_outdir, write_files
     spec = _spec(a.spec)
     comp = compile_spec(spec)
     out = Path(a.output) if a.output else default_outdir(spec)
@@ -59,8 +60,8 @@ def cmd_generate(a) -> int:
 
 
 def cmd_verify(a) -> int:
-    from .pipeline import compile_spec
-    from .verify import verify
+    from codegen.pipeline import compile_spec
+    from codegen.verify import verify
     comp = compile_spec(_spec(a.spec))
     res = verify(comp, n=a.vectors, seed=a.seed)
 
@@ -78,9 +79,9 @@ def cmd_verify(a) -> int:
 
 
 def cmd_vectors(a) -> int:
-    from .pipeline import compile_spec
-    from .selftest import write_selftest_header
-    from .verify import write_vectors_csv
+    from codegen.pipeline import compile_spec
+    from codegen.selftest import write_selftest_header
+    from codegen.verify import write_vectors_csv
     comp = compile_spec(_spec(a.spec))
     out = Path(a.output)
     write_vectors_csv(comp, a.n, out, seed=a.seed)

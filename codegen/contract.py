@@ -1,0 +1,131 @@
+"""The interfaces the compiler, the emulator, verify, sim/ and pinn/ share: each stated once.
+
+* the step's inputs, state (with its initial value) and outputs, with their C types and docs;
+* the runtime model coefficients the step reads (fed by the PINN);
+* the PINN's window and outputs;
+* the ePWM period (TBPRD) of a spec;
+* the CCM/DCM boundary of the ideal boost;
+* the drift ranges of the estimated parameters.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .spec import Interval, Spec
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One field of a generated struct: its name, its C type, and what it holds."""
+    name: str
+    ctype: str
+    doc: str
+
+
+# --- the step: <spec>_step(state, [params,] in, out) ---------------------------------------
+STEP_INPUTS = (
+    Signal("i_L", "int32_t", "inductor current, A"),
+    Signal("v_C", "int32_t", "output (capacitor) voltage, V"),
+    Signal("v_in", "int32_t", "input voltage, V"),
+)
+STEP_STATE = (
+    Signal("u_prev", "int16_t", "switch state decided last period (0/1)"),
+    Signal("d_prev", "int32_t", "duty decided last period"),
+    Signal("G_hat", "int32_t", "filtered load conductance 1/R, S (Eq. 25)"),
+    Signal("v_C_prev", "int32_t", "last period's v_C, V (Eq. 23)"),
+    Signal("i_D_avg", "int32_t", "model's average diode current over the last period, A"),
+    Signal("integ", "int32_t", "outer voltage-loop integrator, A"),
+)
+# the arg-min's payload: what each candidate yields and the chosen one's values are output
+PAYLOAD = (
+    Signal("J", "int32_t", "cost of the chosen candidate (Eq. 27)"),
+    Signal("i_L_pred", "int32_t", "predicted i_L^{k+1}, A (Eq. 22)"),
+    Signal("v_C_pred", "int32_t", "predicted v_C^{k+1}, V (Eq. 22)"),
+    Signal("i_D_avg_pred", "int32_t", "predicted average diode current, A"),
+)
+DECISION = (
+    Signal("u", "int16_t", "optimal switch state u^{k,opt} (Eq. 28)"),
+    Signal("d_index", "int16_t", "index of d^{k,opt} in D"),
+    Signal("d", "int32_t", "optimal duty d^{k,opt}"),
+    Signal("cmpa", "uint16_t", "ePWM CMPA for d^{k,opt}"),
+)
+# prologue values the step also outputs, for logging and the report
+DIAGNOSTICS = (
+    Signal("d_ss", "int32_t", "steady-state duty d_ss (Eq. 26)"),
+    Signal("i_L_ref", "int32_t", "inductor-current reference, A"),
+    Signal("G_f", "int32_t", "load conductance used this period, S"),
+)
+STEP_OUTPUTS = DECISION + PAYLOAD + DIAGNOSTICS
+# the model coefficients the step reads at run time (the PINN's estimates, converted)
+MODEL_PARAMS = (
+    Signal("TsL", "int32_t", "T_s / L, A per V per period"),
+    Signal("TsC", "int32_t", "T_s / C, V per A per period"),
+    Signal("CTs", "int32_t", "C / T_s, A per V"),
+    Signal("R_L_hat", "int32_t", "inductor DCR R_L, ohm"),
+    Signal("R_C_hat", "int32_t", "capacitor ESR R_C, ohm"),
+)
+
+
+def names(signals) -> tuple[str, ...]:
+    return tuple(s.name for s in signals)
+
+
+def initial_state(spec: Spec, v_C_now: float) -> dict[str, float]:
+    """The step's state after ``<spec>_init(s, v_C_now)``, in SI units: switch off, the
+    smallest duty, the nominal load, and v_C_prev = the present sample (no first-step jump)."""
+    return {"u_prev": 0.0, "d_prev": spec.controller.duty_set[0], "G_hat": 1.0 / spec.converter.R_load,
+            "v_C_prev": v_C_now, "i_D_avg": 0.0, "integ": 0.0}
+
+
+# --- the PINN: <spec>_pinn(window, estimate) --------------------------------------------------
+PINN_FEATURES = ("i_L", "v_C", "u", "d", "v_in")     # one sample of the window
+PINN_WINDOW = 4                                      # samples, oldest first
+PINN_PARAMS = ("L", "C", "R", "R_L", "R_C")          # Psi (Eq. 15)
+PINN_OUTPUTS = ("i_L_next", "v_C_next", "u_next") + PINN_PARAMS
+PINN_N_IN = PINN_WINDOW * len(PINN_FEATURES)
+PINN_N_OUT = len(PINN_OUTPUTS)
+PINN_ESTIMATES_USED = ("L", "C", "R_L", "R_C")      # what params_from_pinn turns into MODEL_PARAMS
+
+
+def pinn_window_names() -> list[str]:
+    """The network's inputs in order: ``i_L_0, v_C_0, ..., v_in_3`` (sample 0 the oldest)."""
+    return [f"{f}_{j}" for j in range(PINN_WINDOW) for f in PINN_FEATURES]
+
+
+def drift_ranges(spec: Spec) -> dict[str, Interval]:
+    """The absolute ranges of L, C, R_L and R_C that estimates are saturated to: the spec's
+    nominal values times its ``pinn.*_range`` drift factors."""
+    c, p = spec.converter, spec.pinn
+    return {"L": (c.L * p.L_range[0], c.L * p.L_range[1]), "C": (c.C * p.C_range[0], c.C * p.C_range[1]),
+            "R_L": (c.R_L * p.R_L_range[0], c.R_L * p.R_L_range[1]),
+            "R_C": (c.R_C * p.R_C_range[0], c.R_C * p.R_C_range[1])}
+
+
+# --- the ePWM -----------------------------------------------------------------------------------
+def pwm_period_ticks(spec: Spec) -> int:
+    """TBPRD + 1 in up-count mode: the EPWMCLK ticks of one period, nearest to T_s."""
+    return max(2, round(spec.target.pwm_clock_hz / spec.f_s))
+
+
+def tbprd(spec: Spec) -> int:
+    """The ePWM period register: f_pwm = EPWMCLK / (TBPRD + 1)."""
+    return pwm_period_ticks(spec) - 1
+
+
+def pwm_frequency_hz(spec: Spec) -> float:
+    return spec.target.pwm_clock_hz / pwm_period_ticks(spec)
+
+
+def cmpa_table(spec: Spec, duties) -> list[int]:
+    """ePWM compare values round(d * (TBPRD + 1)) for the duties D."""
+    period = pwm_period_ticks(spec)
+    return [round(dv * period) for dv in duties]
+
+
+# --- the CCM/DCM boundary ---------------------------------------------------------------------
+def ccm_boundary(V_in: float, V_o: float, T_s: float, L: float) -> tuple[float, float]:
+    """The ideal boost's boundary: K = 2L/(R T_s) against K_crit = D(1-D)^2, D = 1 - V_in/V_o.
+    Returns (K_crit, R_crit): loads above R_crit run in DCM."""
+    D = 1 - V_in / V_o
+    K_crit = D * (1 - D) ** 2
+    return K_crit, 2 * L / (T_s * K_crit)
