@@ -6,13 +6,13 @@ PINN's benefit is read against what is attainable (target: PINN / nominal <= 0.7
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+import common  # noqa: E402  (puts the repository on sys.path)
+
+ROOT = common.ROOT
 
 from codegen import fixed as F  # noqa: E402
 from codegen.model import nominal_model_params  # noqa: E402
@@ -45,9 +45,7 @@ class OracleMPC(GeneratedMPC):
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("spec", nargs="?", default=str(ROOT / "spec" / "pmlkboostevm.yaml"))
-    ap.add_argument("--json", action="store_true")
+    ap = common.parser(__doc__)
     a = ap.parse_args()
     spec = load_spec(a.spec)
     comp = compile_spec(spec)

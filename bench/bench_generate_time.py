@@ -9,7 +9,6 @@ machine is noisy: read the median, and compare it with the ratio it prints to a 
 """
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import subprocess
@@ -18,8 +17,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+import common  # noqa: E402  (puts the repository on sys.path)
+
+ROOT = common.ROOT
 
 
 def timed(cmd: list[str]) -> float:
@@ -29,10 +29,8 @@ def timed(cmd: list[str]) -> float:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("spec", nargs="?", default=str(ROOT / "spec" / "pmlkboostevm.yaml"))
+    ap = common.parser(__doc__)
     ap.add_argument("--runs", type=int, default=5)
-    ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     from codegen.pipeline import compile_spec
     from codegen.spec import load_spec

@@ -6,7 +6,6 @@
 """
 from __future__ import annotations
 
-import argparse
 import json
 import re
 import subprocess
@@ -16,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+import common  # noqa: E402  (puts the repository on sys.path)
+
+ROOT = common.ROOT
 
 from codegen.pinn_codegen import compile_pinn, quantise_window  # noqa: E402
 from codegen.spec import load_spec  # noqa: E402
@@ -60,10 +60,8 @@ def instructions(spec, k: int = 500) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("spec", nargs="?", default=str(ROOT / "spec" / "pmlkboostevm.yaml"))
+    ap = common.parser(__doc__)
     ap.add_argument("--skip-training", action="store_true")
-    ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     spec = load_spec(a.spec)
     res = {"inference": instructions(spec)}

@@ -8,14 +8,14 @@ cost of the ctypes call to the generated step shows as a ratio measured in the s
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+import common  # noqa: E402  (puts the repository on sys.path)
+
+ROOT = common.ROOT
 
 from codegen.pipeline import compile_spec  # noqa: E402
 from codegen.spec import load_spec  # noqa: E402
@@ -27,9 +27,7 @@ SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500", "st
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("spec", nargs="?", default=str(ROOT / "spec" / "pmlkboostevm.yaml"))
-    ap.add_argument("--json", action="store_true")
+    ap = common.parser(__doc__)
     a = ap.parse_args()
     spec = load_spec(a.spec)
     mpc = GeneratedMPC(compile_spec(spec))

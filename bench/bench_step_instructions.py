@@ -8,7 +8,6 @@ builds use gcc -O2. Instruction counts are repeatable on a noisy machine; wall t
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import re
@@ -21,8 +20,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+import common  # noqa: E402  (puts the repository on sys.path)
+
+ROOT = common.ROOT
 
 from codegen import emit  # noqa: E402
 from codegen.pipeline import compile_spec  # noqa: E402
@@ -143,10 +143,8 @@ def run(spec_path: str, k: int) -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("spec", nargs="?", default=str(ROOT / "spec" / "pmlkboostevm.yaml"))
+    ap = common.parser(__doc__)
     ap.add_argument("--vectors", type=int, default=2000)
-    ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     r = run(a.spec, a.vectors)
     if a.json:

@@ -406,6 +406,13 @@ def render_runtime(helpers=RUNTIME_HELPERS) -> str:
     return template_env().get_template("pecgen_iq.h.j2").render(version=__version__, used=set(helpers))
 
 
+def render_tanh() -> str:
+    """``pecgen_tanh.h``: the table kernel of the ``tanh`` operation, emitted where it is used."""
+    table = [", ".join(f"INT32_C({v})" for v in F.TANH_TABLE[k:k + 6]) for k in range(0, len(F.TANH_TABLE), 6)]
+    return template_env().get_template("pecgen_tanh.h.j2").render(
+        version=__version__, n=F.TANH_N, rows=table, frac_bits=F.TANH_FRAC_BITS, tanh_err=f"{F.TANH_ERR:.3g}")
+
+
 def render(spec: Spec, g: Graph) -> dict[str, str]:
     """File name -> contents of the step's sources (``pecgen_iq.h``: :func:`render_runtime`)."""
     env = template_env()

@@ -258,8 +258,7 @@ def _sat_c(pr, i, n, p):
 
 
 def _sat_casadi(n, xs):
-    import casadi as ca
-    return ca.fmin(ca.fmax(xs[0], n.lo), n.hi)
+    return _casadi().fmin(_casadi().fmax(xs[0], n.lo), n.hi)
 
 
 # --- tanh: interpolated table, IQ30 (pecgen_tanh.h) ------------------------------------------
@@ -276,15 +275,19 @@ def _const_rule(n, a, i, q_forced):
     return (n.value, n.value), q, abs(n.value - F.quantise(n.value, q) * 2.0 ** -q)
 
 
+def _casadi():
+    """CasADi, imported on first use: generating C does not need it (it costs 0.2 s)."""
+    import casadi
+    return casadi
+
+
 def _ratio_casadi(n, xs):
-    import casadi as ca
-    return ca.fmin(1.0, xs[0] / xs[1])
+    return _casadi().fmin(1.0, xs[0] / xs[1])
 
 
 def _ca(fn_name: str):
     def lower(n, xs):
-        import casadi as ca
-        return getattr(ca, fn_name)(*xs)
+        return getattr(_casadi(), fn_name)(*xs)
     return lower
 
 
@@ -337,18 +340,13 @@ _register(Op(
     evaluate=lambda n, vals, p: F.ratio01(*_aligned_vals(vals, p)), error=_ratio_error,
     c=_call_c("pec_ratio01"), casadi=_ratio_casadi,
     cost_class=lambda n, p: "ratio01", bounded=lambda n, iv, err: 1.0))
-_register(Op(
-    "min", 2, "min(x, y)",
-    fold=lambda n, v: min(v), rule=_minmax_rule(min), plan=_align_plan,
-    evaluate=lambda n, vals, p: np.minimum(*_aligned_vals(vals, p)), error=_minmax_error,
-    c=_call_c("pec_min"), casadi=_ca("fmin"), cost_class=lambda n, p: "minmax", commutative=True,
-    aligns_operands=True))
-_register(Op(
-    "max", 2, "max(x, y)",
-    fold=lambda n, v: max(v), rule=_minmax_rule(max), plan=_align_plan,
-    evaluate=lambda n, vals, p: np.maximum(*_aligned_vals(vals, p)), error=_minmax_error,
-    c=_call_c("pec_max"), casadi=_ca("fmax"), cost_class=lambda n, p: "minmax", commutative=True,
-    aligns_operands=True))
+for _name, _fn, _np in (("min", min, np.minimum), ("max", max, np.maximum)):
+    _register(Op(
+        _name, 2, f"{_name}(x, y), operands aligned to the result's Q",
+        fold=lambda n, v, fn=_fn: fn(v), rule=_minmax_rule(_fn), plan=_align_plan,
+        evaluate=lambda n, vals, p, f=_np: f(*_aligned_vals(vals, p)), error=_minmax_error,
+        c=_call_c(f"pec_{_name}"), casadi=_ca(f"f{_name}"), cost_class=lambda n, p: "minmax", commutative=True,
+        aligns_operands=True))
 _register(Op(
     "sat", 1, "_IQsat(x, hi, lo): x clamped to constant bounds",
     fold=lambda n, v: min(max(v[0], n.lo), n.hi), rule=_sat_rule, plan=_sat_plan,

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, contract, emit
-from . import fixed as F
 from .emulator import run_straight
 from .ir import LEAF_OPS, Graph, Node, _Builder, dead_code, evolve, hoist
 from .onnx_import import Network, lower_network, read_onnx
@@ -125,12 +124,10 @@ def render(spec: Spec, g: Graph, net: Network, path: Path, conv: Graph | None = 
                q_in=", ".join(str(q_in[n]) for n in names),
                q_out=", ".join(str(g.nodes[g.prologue_out[o]].q) for o in OUTPUTS), body=body, outputs=outputs,
                conversion=render_params_from_pinn(spec, g, conv, param_q) if conv is not None else [])
-    table = [", ".join(f"INT32_C({v})" for v in F.TANH_TABLE[k:k + 6]) for k in range(0, len(F.TANH_TABLE), 6)]
     return {
         f"{name}_pinn.h": env.get_template("pinn.h.j2").render(**ctx),
         f"{name}_pinn.c": env.get_template("pinn.c.j2").render(**ctx),
-        "pecgen_tanh.h": env.get_template("pecgen_tanh.h.j2").render(
-            version=__version__, n=F.TANH_N, rows=table, frac_bits=F.TANH_FRAC_BITS, tanh_err=f"{F.TANH_ERR:.3g}"),
+        "pecgen_tanh.h": emit.render_tanh(),
     }
 
 

@@ -144,8 +144,7 @@ class PinnSpec:
     spec_dir: str = "."
 
     @property
-    def model_path(self):
-        from pathlib import Path
+    def model_path(self) -> Path:
         return Path(self.spec_dir) / self.model
 
 
@@ -325,13 +324,26 @@ def load_spec(path: str | Path) -> Spec:
 
 
 def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", spec_dir: str = ".") -> Spec:
+    """Validate a parsed YAML document into a :class:`Spec`, section by section."""
     if not isinstance(data, dict):
         raise SpecError("spec", "the top level must be a mapping", "start the file with 'name:', 'converter:', ...")
     _check_keys(data, SCHEMA, "")
     name = str(data.get("name", default_name))
     if not name.isidentifier():
         raise SpecError("name", f"{name!r} is not a valid C identifier", "use letters, digits and '_' only")
+    conv = _converter(data)
+    T_s = _sampling(data)
+    ctl = _section(data, "controller", "")
+    duty_set = _duty_set(ctl)
+    env = _envelope(data, conv, T_s)
+    return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
+                controller=_controller(ctl, duty_set, env), envelope=env, target=_target(data),
+                source_sha256=hashlib.sha256(source).hexdigest(),
+                plant=_plant(data), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
+                scenarios=_scenarios(data), pinn=_pinn(data, name, spec_dir))
 
+
+def _converter(data: dict) -> Converter:
     c = _section(data, "converter", "")
     w = "converter."
     conv = Converter(
@@ -349,16 +361,19 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
     if conv.V_o_ref <= conv.V_in:
         raise SpecError(w + "V_o_ref", f"{conv.V_o_ref:g} V is not above V_in = {conv.V_in:g} V; a boost converter only steps up",
                         "set V_o_ref above V_in")
+    return conv
 
+
+def _sampling(data: dict) -> float:
     s = _section(data, "sampling", "")
     if ("f_s" in s) == ("T_s" in s):
         raise SpecError("sampling", "give exactly one of f_s and T_s", "write e.g. 'f_s: 600 kHz'")
     if "f_s" in s:
-        T_s = 1.0 / _positive(_quantity(s, "f_s", "Hz", "sampling."), "sampling.f_s", "Hz")
-    else:
-        T_s = _positive(_quantity(s, "T_s", "s", "sampling."), "sampling.T_s", "s")
+        return 1.0 / _positive(_quantity(s, "f_s", "Hz", "sampling."), "sampling.f_s", "Hz")
+    return _positive(_quantity(s, "T_s", "s", "sampling."), "sampling.T_s", "s")
 
-    ctl = _section(data, "controller", "")
+
+def _duty_set(ctl: dict) -> tuple[float, ...]:
     ctl_ = "controller."
     model = ctl.get("model", "pwm")
     if model not in MODELS:
@@ -374,6 +389,11 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
             raise SpecError(f"{ctl_}duty_set[{i}]", f"duty {d:g} is outside [0, 1]", "give duties between 0 and 1")
     if len(set(duty_set)) != len(duty_set):
         raise SpecError(ctl_ + "duty_set", "contains repeated duties", "list each duty once")
+    return duty_set
+
+
+def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope) -> Controller:
+    ctl_ = "controller."
     wt = _section(ctl, "weights", ctl_)
     wt_ = ctl_ + "weights."
     weights = {k: _quantity(wt, k, u, wt_, default=0.0 if k == "lambda_dd" else None)
@@ -390,27 +410,6 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
     current = est.get("current", "diode_average")
     if current not in ESTIMATOR_CURRENTS:
         raise SpecError(est_ + "current", f"unknown value {current!r}", f"use one of: {', '.join(ESTIMATOR_CURRENTS)}")
-
-    if "envelope" in data:
-        e = _section(data, "envelope", "")
-        missing = [k for k in SCHEMA["envelope"] if k not in e]
-        if missing:
-            raise SpecError("envelope." + missing[0], "missing field",
-                            "give all of V_in, i_L, v_C, R_load, or leave 'envelope' out to derive it")
-        env = Envelope(**{k: _interval(e, k, u, "envelope.") for k, u in SCHEMA["envelope"].items()}, derived=False)
-        nominal = {"V_in": conv.V_in, "v_C": conv.V_o_ref, "R_load": conv.R_load}
-        for k, v in nominal.items():
-            lo, hi = getattr(env, k)
-            if not lo <= v <= hi:
-                raise SpecError(f"envelope.{k}", f"[{lo:g}, {hi:g}] excludes the nominal value {v:g}",
-                                "widen the interval to include the nominal operating point")
-        if env.R_load[0] <= 0:
-            raise SpecError("envelope.R_load", "the load interval must be positive", "give R_load: [low, high] with low > 0")
-        if env.V_in[0] <= 0:
-            raise SpecError("envelope.V_in", "the input-voltage interval must be positive", "give V_in: [low, high] with low > 0")
-    else:
-        env = derived_envelope(conv, T_s)
-
     vl = _section(ctl, "voltage_loop", ctl_, required=False)
     vl_ = ctl_ + "voltage_loop."
     d_min = _quantity(ctl, "d_min", "", ctl_, default=min(duty_set))
@@ -421,8 +420,9 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
     if current_term not in ("average", "sample"):
         raise SpecError(ctl_ + "current_term", f"unknown value {current_term!r}", "use 'average' or 'sample'")
     controller = Controller(
-        model=model, current_term=current_term, duty_set=duty_set,
-        delay_compensation=_flag(ctl, "delay_compensation", ctl_, default=True), **weights, beta=beta, estimator_current=current, dv_max=dv_max,
+        model=ctl.get("model", "pwm"), current_term=current_term, duty_set=duty_set,
+        delay_compensation=_flag(ctl, "delay_compensation", ctl_, default=True), **weights, beta=beta,
+        estimator_current=current, dv_max=dv_max,
         k_p=_quantity(vl, "k_p", "A/V", vl_, default=0.0),
         k_i=_quantity(vl, "k_i", "A/(V*s)", vl_, default=0.0),
         integrator_limit=_quantity(vl, "integrator_limit", "A", vl_, default=0.25 * env.i_L[1]),
@@ -432,24 +432,44 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
     if controller.i_ref_max > env.i_L[1]:
         raise SpecError(vl_ + "i_ref_max", f"{controller.i_ref_max:g} A exceeds the envelope's i_L high {env.i_L[1]:g} A",
                         "lower i_ref_max or widen envelope.i_L")
+    return controller
 
+
+def _envelope(data: dict, conv: Converter, T_s: float) -> Envelope:
+    if "envelope" not in data:
+        return derived_envelope(conv, T_s)
+    e = _section(data, "envelope", "")
+    missing = [k for k in SCHEMA["envelope"] if k not in e]
+    if missing:
+        raise SpecError("envelope." + missing[0], "missing field",
+                        "give all of V_in, i_L, v_C, R_load, or leave 'envelope' out to derive it")
+    env = Envelope(**{k: _interval(e, k, u, "envelope.") for k, u in SCHEMA["envelope"].items()}, derived=False)
+    nominal = {"V_in": conv.V_in, "v_C": conv.V_o_ref, "R_load": conv.R_load}
+    for k, v in nominal.items():
+        lo, hi = getattr(env, k)
+        if not lo <= v <= hi:
+            raise SpecError(f"envelope.{k}", f"[{lo:g}, {hi:g}] excludes the nominal value {v:g}",
+                            "widen the interval to include the nominal operating point")
+    if env.R_load[0] <= 0:
+        raise SpecError("envelope.R_load", "the load interval must be positive", "give R_load: [low, high] with low > 0")
+    if env.V_in[0] <= 0:
+        raise SpecError("envelope.V_in", "the input-voltage interval must be positive", "give V_in: [low, high] with low > 0")
+    return env
+
+
+def _target(data: dict) -> Target:
     t = _section(data, "target", "")
     tname = t.get("name", "c28x")
     if tname not in TARGETS:
         raise SpecError("target.name", f"unknown target {tname!r}", f"use one of: {', '.join(TARGETS)}")
     defaults = TARGETS[tname]
-    target = Target(
+    return Target(
         name=tname, chip=str(t.get("chip", defaults["chip"])),
         clock_hz=_positive(_quantity(t, "clock", "Hz", "target.", default=defaults["clock"]), "target.clock", "Hz"),
         pwm_clock_hz=_positive(_quantity(t, "pwm_clock", "Hz", "target.", default=defaults["pwm_clock"]),
                                "target.pwm_clock", "Hz"),
         unroll=_flag(t, "unroll", "target.", default=False),
     )
-    return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
-                controller=controller, envelope=env, target=target,
-                source_sha256=hashlib.sha256(source).hexdigest(),
-                plant=_plant(data), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
-                scenarios=_scenarios(data), pinn=_pinn(data, name, spec_dir))
 
 
 def _factor_range(section: dict, key: str, where: str, default: Interval) -> Interval:

@@ -10,7 +10,7 @@ The excitation is what the MPC applies: duties from D, sticky switch patterns.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -63,7 +63,6 @@ def generate(spec: Spec, n: int = 3000, seed: int = 0, noise_lsb: float | None =
     env = spec.envelope
     adc_spec = spec.plant.adc
     if noise_lsb is not None:
-        from dataclasses import replace
         adc_spec = replace(adc_spec, enabled=noise_lsb > 0, noise_lsb=noise_lsb)
     s = 0
     while s < n:

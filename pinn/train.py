@@ -7,18 +7,23 @@ Adam, mini-batches, early stopping on the validation loss, deterministic for a s
 """
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import onnx
+import onnxruntime as ort
 import torch
+from tqdm import tqdm
 
 from codegen.spec import Spec
 
 from .data import PARAMS, Dataset, generate
 from .model import F_MATRIX, LAST, MLP, OUTPUTS, Physics, Scaling, folded, targets
+from .plots import plot_training
 
 ORT_TOLERANCE = 1e-5
 
@@ -48,61 +53,86 @@ class TrainResult:
 def _progress(total: int, enabled: bool):
     if not enabled:
         return None
-    try:
-        from tqdm import tqdm
-        return tqdm(total=total, desc="training", unit="epoch", file=sys.stderr, leave=False)
-    except ImportError:      # pragma: no cover
-        return None
+    return tqdm(total=total, desc="training", unit="epoch", file=sys.stderr, leave=False)
 
 
-def train(spec: Spec, samples: int | None = None, max_epochs: int | None = None, out: Path | None = None,
-          progress: bool = True, export: bool = True, evaluate_noisy: bool = True) -> TrainResult:
+def _tensor(a) -> torch.Tensor:
+    return torch.tensor(a, dtype=torch.float64)
+
+
+@dataclass
+class _TrainingSet:
+    """The split data (70:15:15), the standardisation, the physics residual, and the training
+    inputs with the Eq. 17 backward-step samples appended."""
+    train: Dataset
+    val: Dataset
+    test: Dataset
+    scaling: Scaling
+    physics: Physics
+    x_std: np.ndarray
+    X: np.ndarray
+    Y: np.ndarray
+    seconds: float
+
+
+def _training_set(spec: Spec, n: int) -> _TrainingSet:
     cfg = spec.pinn
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    torch.use_deterministic_algorithms(True)
-    n = samples or cfg.samples
     t0 = time.perf_counter()
     data = generate(spec, n, seed=cfg.seed)
     tr, va, te = data.split(seed=cfg.seed)
     t_data = time.perf_counter() - t0
-
-    T = 1.0 / spec.f_s
     Y_tr = targets(tr.X, tr.x_next, tr.u_next, tr.psi)
     sc = Scaling.fit(tr.X @ F_MATRIX.T, Y_tr)
     x_std = tr.x_next.std(axis=0)                  # "normalised state": units of the state's spread
-    phys = Physics(T, sc, data.psi_nominal, x_std)
-    X_train, Y_train = tr.X, Y_tr
+    phys = Physics(1.0 / spec.f_s, sc, data.psi_nominal, x_std)
+    X, Y = tr.X, Y_tr
     if cfg.synthetic_backward:
         X_syn = phys.backward_step(tr.X, tr.psi)
         last = tr.X[:, -5:]
         Y_syn = targets(X_syn, last[:, :2], last[:, 2], tr.psi)
-        X_train, Y_train = np.vstack([tr.X, X_syn]), np.vstack([Y_tr, Y_syn])
+        X, Y = np.vstack([tr.X, X_syn]), np.vstack([Y_tr, Y_syn])
+    return _TrainingSet(tr, va, te, sc, phys, x_std, X, Y, t_data)
 
-    def tens(a):
-        return torch.tensor(a, dtype=torch.float64)
-    in_mean, in_std = tens(sc.in_mean), tens(sc.in_std)
-    out_mean, out_std = tens(sc.out_mean), tens(sc.out_std)
-    w = torch.ones(len(OUTPUTS), dtype=torch.float64)
-    w[2] = cfg.w_u
 
-    Fm = tens(F_MATRIX)
+class _Loss:
+    """L_data (Eq. 16, RMSE over the standardised outputs, w_u on the switch pattern) and
+    L_phys (Eq. 18, the physics residual with the network's own parameters)."""
 
-    def losses(model, X_si, Y_si):
-        z = model((X_si @ Fm.T - in_mean) / in_std)
-        err = z - (Y_si - out_mean) / out_std
-        l_data = torch.sqrt(torch.mean(torch.sum(w * err ** 2, dim=1)))        # Eq. 16
-        pred_si = z * out_std + out_mean
+    def __init__(self, spec: Spec, ts: _TrainingSet):
+        sc = ts.scaling
+        self.in_mean, self.in_std = _tensor(sc.in_mean), _tensor(sc.in_std)
+        self.out_mean, self.out_std = _tensor(sc.out_mean), _tensor(sc.out_std)
+        self.w = torch.ones(len(OUTPUTS), dtype=torch.float64)
+        self.w[2] = spec.pinn.w_u
+        self.Fm = _tensor(F_MATRIX)
+        self.phys = ts.physics
+
+    def __call__(self, model, X_si, Y_si):
+        z = model((X_si @ self.Fm.T - self.in_mean) / self.in_std)
+        err = z - (Y_si - self.out_mean) / self.out_std
+        l_data = torch.sqrt(torch.mean(torch.sum(self.w * err ** 2, dim=1)))        # Eq. 16
+        pred_si = z * self.out_std + self.out_mean
         pred_si = torch.cat([pred_si[:, :2] + X_si[:, LAST:LAST + 2], pred_si[:, 2:]], dim=1)
-        l_phys = torch.mean(torch.sum(phys.residual(X_si, pred_si) ** 2, dim=1))   # Eq. 18
+        l_phys = torch.mean(torch.sum(self.phys.residual(X_si, pred_si) ** 2, dim=1))   # Eq. 18
         return l_data, l_phys
 
-    model = MLP(cfg.hidden).double()
+
+@dataclass
+class _Fit:
+    epochs: int
+    best_epoch: int
+    history: dict[str, list[float]]
+    seconds: float
+
+
+def _fit(model, losses: _Loss, cfg, ts: _TrainingSet, epochs: int, progress: bool) -> _Fit:
+    """Adam on mini-batches, early stopping on the validation loss; the model ends with the
+    best epoch's weights."""
     opt = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate)
-    Xt, Yt = tens(X_train), tens(Y_train)
-    Xv, Yv = tens(va.X), tens(targets(va.X, va.x_next, va.u_next, va.psi))
-    hist = {k: [] for k in ("train_data", "train_phys", "val_data", "val_phys")}
-    epochs = max_epochs or cfg.max_epochs
+    Xt, Yt = _tensor(ts.X), _tensor(ts.Y)
+    va = ts.val
+    Xv, Yv = _tensor(va.X), _tensor(targets(va.X, va.x_next, va.u_next, va.psi))
+    hist: dict[str, list[float]] = {k: [] for k in ("train_data", "train_phys", "val_data", "val_phys")}
     best, best_state, best_epoch, stale = float("inf"), None, 0, 0
     gen = torch.Generator().manual_seed(cfg.seed)
     bar = _progress(epochs, progress)
@@ -124,10 +154,9 @@ def train(spec: Spec, samples: int | None = None, max_epochs: int | None = None,
         model.eval()
         with torch.no_grad():
             v_d, v_p = losses(model, Xv, Yv)
-        hist["train_data"].append(acc_d / len(Xt))
-        hist["train_phys"].append(acc_p / len(Xt))
-        hist["val_data"].append(float(v_d))
-        hist["val_phys"].append(float(v_p))
+        for k, v in (("train_data", acc_d / len(Xt)), ("train_phys", acc_p / len(Xt)),
+                     ("val_data", float(v_d)), ("val_phys", float(v_p))):
+            hist[k].append(v)
         val = cfg.w_d * float(v_d) + cfg.w_f * float(v_p)
         if val < best - 1e-12:
             best, best_epoch, stale = val, epoch, 0
@@ -141,30 +170,42 @@ def train(spec: Spec, samples: int | None = None, max_epochs: int | None = None,
             break
     if bar is not None:
         bar.close()
-    train_s = time.perf_counter() - t1
     model.load_state_dict(best_state)
-    net = folded(model, sc)
+    return _Fit(epoch, best_epoch, hist, time.perf_counter() - t1)
+
+
+def train(spec: Spec, samples: int | None = None, max_epochs: int | None = None, out: Path | None = None,
+          progress: bool = True, export: bool = True, evaluate_noisy: bool = True) -> TrainResult:
+    """Train the PINN for ``spec``; with ``export``, write the ONNX, its figures and plots."""
+    cfg = spec.pinn
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    torch.use_deterministic_algorithms(True)
+    n = samples or cfg.samples
+    ts = _training_set(spec, n)
+    losses = _Loss(spec, ts)
+    model = MLP(cfg.hidden).double()
+    fit = _fit(model, losses, cfg, ts, max_epochs or cfg.max_epochs, progress)
+    net = folded(model, ts.scaling)
 
     def predict(X):
         with torch.no_grad():
-            return net(tens(X)).numpy()
-    pv = predict(va.X)
-    z_err = (pv[:, :2] - va.x_next) / x_std
-    res = TrainResult(epochs=epoch, best_epoch=best_epoch, train_seconds=round(train_s, 2),
-                      data_seconds=round(t_data, 2), val_rmse_state=float(np.sqrt(np.mean(z_err ** 2))),
+            return net(_tensor(X)).numpy()
+    pv = predict(ts.val.X)
+    z_err = (pv[:, :2] - ts.val.x_next) / ts.x_std
+    res = TrainResult(epochs=fit.epochs, best_epoch=fit.best_epoch, train_seconds=round(fit.seconds, 2),
+                      data_seconds=round(ts.seconds, 2), val_rmse_state=float(np.sqrt(np.mean(z_err ** 2))),
                       param_error_pct=param_errors(predict, generate(spec, max(60, n // 5), seed=cfg.seed + 1,
                                                                      noise_lsb=0.0)),
-                      history=hist, parameters=sum(p.numel() for p in model.parameters()))
+                      history=fit.history, parameters=sum(p.numel() for p in model.parameters()))
     if evaluate_noisy:
         res.param_error_pct_noisy = param_errors(predict, generate(spec, max(60, n // 5), seed=cfg.seed + 2,
                                                                    noise_lsb=10.0))
     if export:
         path = out / spec.pinn.model if out else spec.pinn.model_path
         res.onnx = str(path)
-        res.onnx_max_abs_error_vs_torch = export_onnx(net, path, te.X)
-        from .plots import plot_training
-        res.plots = plot_training(res, net, te, path.with_suffix(".png"))
-        import json
+        res.onnx_max_abs_error_vs_torch = export_onnx(net, path, ts.test.X)
+        res.plots = plot_training(res, net, ts.test, path.with_suffix(".png"))
         path.with_suffix(".json").write_text(json.dumps(res.as_dict(), indent=2, sort_keys=True) + "\n")
     return res
 
@@ -178,8 +219,6 @@ def param_errors(predict, ds: Dataset) -> dict[str, float]:
 def export_onnx(net, path: Path, X_check: np.ndarray) -> float:
     """Export in float64 (the outputs span 1e-5 H to 500 ohm: float32 alone would differ by
     more than 1e-5 on R) and return max |onnxruntime - torch| on X_check (<= ORT_TOLERANCE)."""
-    import onnx
-    import onnxruntime as ort
     net = net.double().eval()
     path.parent.mkdir(parents=True, exist_ok=True)
     x = torch.tensor(X_check[:1], dtype=torch.float64)

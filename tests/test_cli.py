@@ -55,7 +55,22 @@ def test_build_writes_report(tmp_path):
     assert out["passed"] and "Q formats" in report and "mismatching vectors" in report
 
 
-def test_help_lists_commands():
+COMMANDS = ("check", "generate", "verify", "vectors", "simulate", "netlist", "train", "build")
+
+
+def test_help_lists_every_command_and_each_has_its_own_help():
+    from pecgen.cli import parser
+    subparsers = next(a for a in parser()._actions if a.dest == "command")
+    assert set(subparsers.choices) == set(COMMANDS)
     res = subprocess.run([sys.executable, "-m", "pecgen", "--help"], capture_output=True, text=True, cwd=ROOT)
-    for cmd in ("check", "generate", "verify", "vectors", "build"):
+    assert res.returncode == 0
+    for cmd in COMMANDS:
         assert cmd in res.stdout
+        sub = subprocess.run([sys.executable, "-m", "pecgen", cmd, "--help"], capture_output=True, text=True, cwd=ROOT)
+        assert sub.returncode == 0 and "--json" in sub.stdout and "spec" in sub.stdout, cmd
+
+
+def test_python_m_codegen_is_the_same_cli():
+    res = subprocess.run([sys.executable, "-m", "codegen", "check", str(SPEC), "--json"], capture_output=True,
+                         text=True, cwd=ROOT)
+    assert res.returncode == 0 and json.loads(res.stdout)["cycle_budget_per_period"] == 333

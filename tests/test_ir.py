@@ -3,7 +3,7 @@ from dataclasses import replace
 
 import pytest
 
-from codegen import ir, ranges
+from codegen import ir, ops, ranges
 from codegen.errors import RangeError
 
 
@@ -25,6 +25,28 @@ def test_cse_merges_duplicates(raw):
     assert len(merged.nodes) < len(folded.nodes)
     keys = [n.key() for n in merged.nodes]
     assert len(keys) == len(set(keys))
+
+
+def test_cse_merges_commutative_operands_and_keeps_the_roots_and_their_values():
+    """(x*y + y*x) - (x*y): CSE makes one product (operands sorted), and the graph means the same."""
+    nodes = (ir.Node("input", name="x"), ir.Node("input", name="y"),
+             ir.Node("mul", (0, 1)), ir.Node("mul", (1, 0)), ir.Node("add", (2, 3)),
+             ir.Node("mul", (0, 1)), ir.Node("sub", (4, 5)))
+    g = ir.Graph(nodes, {"r": 6, "p": 5}, {}, (), {}, {"x": (-2.0, 3.0), "y": (0.5, 4.0)})
+    m = ir.cse(g)
+    assert [n.op for n in m.nodes] == ["input", "input", "mul", "add", "sub"]
+    prod = m.nodes.index(next(n for n in m.nodes if n.op == "mul"))
+    assert m.nodes[prod + 1].args == (prod, prod)            # x*y + y*x became p + p
+    assert m.prologue_out == {"r": 4, "p": prod}              # the roots follow their nodes
+
+    def real(graph, x, y):
+        v = []
+        for n in graph.nodes:
+            v.append({"x": x, "y": y}.get(n.name) if n.op == "input" else
+                     ir.ops.op(n.op).fold(n, [v[a] for a in n.args]))
+        return {k: v[i] for k, i in graph.prologue_out.items()}
+    for x, y in ((1.5, 2.0), (-2.0, 0.5), (3.0, 4.0)):
+        assert real(m, x, y) == real(g, x, y)
 
 
 def test_hoisting_keeps_only_candidate_dependent_work_in_the_loops(comp):
@@ -49,12 +71,16 @@ def test_hoisting_keeps_only_candidate_dependent_work_in_the_loops(comp):
 def test_every_node_has_an_interval_that_fits_its_q(comp):
     for n in comp.graph.nodes:
         assert n.q is not None and n.interval is not None and n.err is not None
-        mag = max(abs(n.interval[0]), abs(n.interval[1])) + n.err
-        if n.op == "ratio01":       # guarded quotient: in [0, 1] by construction
-            mag = 1.0
-        elif n.op == "sat":         # clamped: within its bounds by construction
-            mag = min(mag, max(abs(n.lo), abs(n.hi)))
-        assert mag * 2 ** n.q <= 2 ** 31 - 1
+        assert ops.fixed_magnitude(n, n.interval, n.err) * 2 ** n.q <= 2 ** 31 - 1
+
+
+def test_fixed_magnitude_uses_the_bounds_by_construction():
+    """ratio01 and tanh lie in [0, 1] / [-1, 1]; sat within its bounds; others: |interval| + err."""
+    assert ops.fixed_magnitude(ir.Node("ratio01", (0, 1)), (0.0, 1.0), 0.5) == 1.0
+    assert ops.fixed_magnitude(ir.Node("tanh", (0,)), (-1.0, 1.0), 0.1) == 1.0
+    assert ops.fixed_magnitude(ir.Node("sat", (0,), lo=-2.0, hi=3.0), (-2.0, 3.0), 0.5) == 3.0
+    assert ops.fixed_magnitude(ir.Node("sat", (0,), lo=-20.0, hi=30.0), (-2.0, 3.0), 0.5) == 3.5
+    assert ops.fixed_magnitude(ir.Node("add", (0, 1)), (-4.0, 3.0), 0.25) == 4.25
 
 
 def test_range_analysis_refuses_a_possible_division_by_zero(comp):

@@ -138,3 +138,40 @@ def test_boundary_load_formula():
     _, R = ccm_boundary(12.0, 24.0, 1 / 600e3, 10e-6)
     D = 0.5
     assert abs(2 * 10e-6 / (R / 600e3) - D * (1 - D) ** 2) < 1e-12
+
+
+def test_float_reference_equals_sympys_own_evaluation(comp):
+    """The CasADi reference is built from the lowered IR through the operation table; sympy
+    evaluates the step program's bindings directly. They must agree, so that a lowering
+    mistake cannot hide behind a reference that shares it."""
+    prog = comp.program
+    rng = np.random.default_rng(11)
+    n = 200
+    env, spec = comp.spec.envelope, comp.spec
+    leaves = {"i_L": rng.uniform(-1, 12, n), "v_C": rng.uniform(5, 45, n), "v_in": rng.uniform(9, 15, n),
+              "u_prev": rng.integers(0, 2, n).astype(float), "d_prev": rng.choice(np.array(spec.controller.duty_set), n),
+              "G_hat": rng.uniform(0.002, 0.08, n), "v_C_prev": rng.uniform(5, 45, n),
+              "i_D_avg": rng.uniform(0, 5, n), "integ": rng.uniform(-3, 3, n)}
+    leaves.update({k: np.full(n, v) for k, v in M.nominal_model_params(spec).items()})
+    ref = build_reference(prog).evaluate(leaves)
+    values = {sp.Symbol(k, real=True): np.asarray(v, dtype=float) for k, v in leaves.items()}
+    values.update({k: float(v) for k, v in prog.params.items()})
+
+    def bind(b, scope):
+        expr = b.expr.rewrite(sp.Min)
+        syms = sorted(expr.free_symbols, key=str)
+        scope[b.symbol] = np.broadcast_to(sp.lambdify(syms, expr, "numpy")(*[scope[x] for x in syms]), (n,))
+    for b in prog.prologue:
+        bind(b, values)
+    for name in ("G_f", "d_ss", "i_L_ref", "integ_next"):
+        assert np.allclose(values[sp.Symbol(name, real=True)], ref[name], rtol=1e-9, atol=1e-9), name
+    for u_ in (0, 1):
+        for j, dv in enumerate(prog.duty_set):
+            scope = dict(values)
+            scope[M.d] = dv
+            for b in prog.candidates[u_]:
+                bind(b, scope)
+            k = u_ * len(prog.duty_set) + j
+            for name in ("J", "i_L_pred", "v_C_pred"):
+                want = scope[sp.Symbol(name, real=True)]
+                assert np.allclose(want, ref[f"{name}_all"][:, k], rtol=1e-9, atol=1e-9), (name, u_, j)

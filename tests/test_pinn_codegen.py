@@ -98,10 +98,7 @@ def test_missing_model_says_how_to_fix(spec, tmp_path):
 
 def test_tanh_kernel_in_c_matches_the_emulator_and_its_bound(tmp_path):
     from codegen import emit
-    (tmp_path / "pecgen_tanh.h").write_text(
-        emit.template_env().get_template("pecgen_tanh.h.j2").render(
-            version="t", n=F.TANH_N, frac_bits=F.TANH_FRAC_BITS, tanh_err="x",
-            rows=[", ".join(f"INT32_C({v})" for v in F.TANH_TABLE[k:k + 6]) for k in range(0, len(F.TANH_TABLE), 6)]))
+    (tmp_path / "pecgen_tanh.h").write_text(emit.render_tanh())
     (tmp_path / "t.c").write_text('#include "pecgen_tanh.h"\nint32_t t(int32_t x, int16_t s) { return pec_tanh(x, s); }\n')
     subprocess.run(["gcc", *CFLAGS, "-shared", "-fPIC", "-o", str(tmp_path / "t.so"), str(tmp_path / "t.c")], check=True)
     lib = ctypes.CDLL(str(tmp_path / "t.so"))

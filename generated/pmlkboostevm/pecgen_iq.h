@@ -5,8 +5,6 @@
  * A value in IQn is an int32_t holding round(x * 2^n). These primitives match TI IQmath
  * bit for bit (C2000Ware IQmathLib.h):
  *   pec_mpy(a, b, n)   = _IQNmpy(a, b):   (int32)(((int64)a * b) >> n), floor, wraps
- *   pec_rmpy(a, b, n)  = _IQNrmpy(a, b):  adds 2^(n-1) before the shift, wraps
- *   pec_rsmpy(a, b, n) = _IQNrsmpy(a, b): rounds and saturates to the int32 range
  *   pec_sat(x, lo, hi) = _IQsat(x, hi, lo)
  * Under __TMS320C28XX__ they map to the compiler intrinsics __IQmpy and __IQsat;
  * elsewhere they are portable C99 with no undefined behaviour: products are formed in
