@@ -380,10 +380,13 @@ def template_env() -> jinja2.Environment:
 # ---------------------------------------------------------------------------------------
 # The runtime header: only the helpers the generated functions call (as CasADi's auxiliaries)
 # ---------------------------------------------------------------------------------------
-RUNTIME_HELPERS = ("pec_wrap32", "pec_sat64", "pec_mpy_c", "pec_mpy", "pec_rmpy", "pec_rsmpy", "pec_sat_c",
-                   "pec_sat", "pec_min", "pec_max", "pec_shl", "pec_div_shl", "pec_div_shr", "pec_ratio01")
-HELPER_NEEDS = {"pec_mpy": ("pec_mpy_c",), "pec_mpy_c": ("pec_wrap32",), "pec_rmpy": ("pec_wrap32",),
-                "pec_rsmpy": ("pec_sat64",), "pec_sat": ("pec_sat_c",)}
+RUNTIME_HELPERS = ("pec_wrap32", "pec_sat64", "pec_mpy_c", "pec_mpy", "pec_mpy_hi", "pec_mpy32", "pec_rmpy",
+                   "pec_rsmpy", "pec_sat_c", "pec_sat", "pec_min", "pec_max", "pec_shl", "pec_udiv", "pec_div_shl",
+                   "pec_div_shr", "pec_ratio01")
+HELPER_NEEDS = {"pec_mpy": ("pec_mpy_c",), "pec_mpy_hi": ("pec_mpy_c",), "pec_mpy32": ("pec_mpy_c",),
+                "pec_mpy_c": ("pec_wrap32",), "pec_rmpy": ("pec_wrap32",), "pec_rsmpy": ("pec_sat64",),
+                "pec_sat": ("pec_sat_c",), "pec_div_shl": ("pec_udiv",), "pec_div_shr": ("pec_udiv",),
+                "pec_ratio01": ("pec_udiv",)}
 
 
 def used_helpers(sources) -> tuple[str, ...]:

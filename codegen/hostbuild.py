@@ -54,8 +54,9 @@ class HostController:
         return out, st_out
 
 
-def build_host(comp: Compiled, workdir: Path) -> HostController:
-    """Write the firmware sources and the batch harness to ``workdir``, compile, load."""
+def build_host(comp: Compiled, workdir: Path, extra_cflags: list[str] | None = None) -> HostController:
+    """Write the firmware sources and the batch harness to ``workdir``, compile, load.
+    ``extra_cflags``: e.g. the C28x branch of pecgen_iq.h against the intrinsics' host model."""
     workdir.mkdir(parents=True, exist_ok=True)
     for fname, text in comp.files.items():
         (workdir / fname).write_text(text)
@@ -65,7 +66,7 @@ def build_host(comp: Compiled, workdir: Path) -> HostController:
     sources = [workdir / f"{name}.c", harness]
     if (workdir / f"{name}_pinn.c").exists():
         sources.append(workdir / f"{name}_pinn.c")
-    lib_path = compile_c(sources, workdir / f"lib{name}.so")
+    lib_path = compile_c(sources, workdir / f"lib{name}.so", extra_cflags)
     ins, state, outs = emit.interface(comp.graph)
     return HostController(ctypes.CDLL(str(lib_path.resolve())), name, len(ins), len(state), len(outs),
                           [f.name for f in ins], [f.name for f in state], [f.name for f in outs],

@@ -166,7 +166,12 @@ def _mul_c(pr, i, n, p):
     if "pow2" in p:        # multiply by 2^e: a shift (x >> (s - e) or x * 2^(e - s))
         k, e = p["pow2"]
         return pr.shifted(n.args[k], p["shift"], e)
-    return f"pec_mpy({pr.ref(n.args[0])}, {pr.ref(n.args[1])}, {p['shift']})"
+    a, b, s = pr.ref(n.args[0]), pr.ref(n.args[1]), p["shift"]
+    if s == 0:
+        return f"pec_mpy32({a}, {b})"
+    if s <= 31:
+        return f"pec_mpy({a}, {b}, {s})"            # _IQNmpy
+    return f"pec_mpy_hi({a}, {b}, {s})"             # high word of the product, then a shift
 
 
 def _mul_cost(n, p):

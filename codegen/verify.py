@@ -71,12 +71,12 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
     return Vectors(ints, si)
 
 
-def run_c(comp: Compiled, vec: Vectors, workdir: Path | None = None):
+def run_c(comp: Compiled, vec: Vectors, workdir: Path | None = None, extra_cflags: list[str] | None = None):
     tmp = None
     if workdir is None:
         tmp = tempfile.TemporaryDirectory(prefix="pecgen-verify-")
         workdir = Path(tmp.name)
-    host = build_host(comp, workdir)
+    host = build_host(comp, workdir, extra_cflags)
     inputs = np.stack([vec.ints[k] for k in host.in_names], axis=1)
     state = np.stack([vec.ints[k] for k in host.state_names], axis=1)
     params = np.stack([vec.ints[k] for k in host.param_names], axis=1) if host.param_names else None

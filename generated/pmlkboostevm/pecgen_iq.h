@@ -32,11 +32,31 @@ static inline int32_t pec_wrap32(int64_t x)
 }
 
 #if defined(__TMS320C28XX__)
-#define pec_mpy(a, b, n) (((n) >= 1 && (n) <= 31) ? (int32_t)__IQmpy((a), (b), (n)) : pec_mpy_c((a), (b), (n)))
 #define pec_sat(x, lo, hi) ((int32_t)__IQsat((x), (hi), (lo)))
 #else
-#define pec_mpy(a, b, n) pec_mpy_c((a), (b), (n))
 #define pec_sat(x, lo, hi) pec_sat_c((x), (lo), (hi))
+#endif
+
+/* _IQNmpy(a, b), N = n in 1..31 (the printer never emits another n here) */
+#if defined(__TMS320C28XX__)
+#define pec_mpy(a, b, n) ((int32_t)__IQmpy((a), (b), (n)))
+#else
+#define pec_mpy(a, b, n) pec_mpy_c((a), (b), (n))
+#endif
+
+/* (a * b) >> n for n in 32..62: the high word of the 64-bit product (QMPYL), then an
+ * arithmetic shift by n - 32; floor(floor(p / 2^32) / 2^(n-32)) = floor(p / 2^n) */
+#if defined(__TMS320C28XX__)
+#define pec_mpy_hi(a, b, n) ((int32_t)(__qmpy32((a), (b), 32) >> ((n) - 32)))
+#else
+#define pec_mpy_hi(a, b, n) pec_mpy_c((a), (b), (n))
+#endif
+
+/* a * b where range analysis proves the product fits an int32 (IMPYL) */
+#if defined(__TMS320C28XX__)
+#define pec_mpy32(a, b) ((int32_t)((a) * (b)))
+#else
+#define pec_mpy32(a, b) pec_mpy_c((a), (b), 0)
 #endif
 
 static inline int32_t pec_mpy_c(int32_t a, int32_t b, int16_t n)
@@ -57,16 +77,58 @@ static inline int32_t pec_shl(int32_t x, int16_t n)
     return (int32_t)((int64_t)x * ((int64_t)1 << n));
 }
 
-/* trunc((n * 2^s) / m), C99 division; range analysis proves m != 0 and the fit */
+/* Division without a run-time library call. On the C28x (and with
+ * PEC_SHIFT_SUBTRACT_DIVISION, e.g. for the AVR timing check) trunc(n / m) is formed by
+ * 32 steps of shift-and-subtract on |n| and |m|: RPT #31 || SUBCUL ACC, loc32 on the C28x
+ * (SPRU430), the sequence IQmath's _IQdiv uses. Elsewhere the compiler's 64-bit division,
+ * which gives the same quotient. Precondition (range analysis): the quotient fits 32 bits. */
+#if defined(__TMS320C28XX__) || defined(PEC_SHIFT_SUBTRACT_DIVISION)
+static inline uint32_t pec_udiv(uint64_t num, uint32_t den)
+{
+    uint64_t rem = num >> 32;
+    uint32_t low = (uint32_t)(num & 0xFFFFFFFFu);
+    uint32_t q = 0u;
+    int16_t k;
+    for (k = 0; k < 32; ++k) {
+        rem = (rem << 1) | (uint64_t)(low >> 31);
+        low = low << 1;
+        q = q << 1;
+        if (rem >= (uint64_t)den) {
+            rem -= (uint64_t)den;
+            q |= 1u;
+        }
+    }
+    return q;
+}
+#else
+static inline uint32_t pec_udiv(uint64_t num, uint32_t den)
+{
+    return (uint32_t)(num / (uint64_t)den);
+}
+#endif
+
+static inline uint32_t pec_abs_u32(int32_t x)
+{
+    return (x < 0) ? (uint32_t)(-(int64_t)x) : (uint32_t)x;
+}
+
+/* trunc(num / m) with the sign of (n, m), for num = |n| (shifted): C99 division semantics */
+static inline int32_t pec_div_signed(uint64_t num, int16_t n_negative, int32_t m)
+{
+    const uint32_t q = pec_udiv(num, pec_abs_u32(m));
+    return (n_negative != (int16_t)(m < 0)) ? (int32_t)(-(int64_t)q) : (int32_t)q;
+}
+
+/* trunc((n * 2^s) / m); range analysis proves m != 0 and the fit */
 static inline int32_t pec_div_shl(int32_t n, int32_t m, int16_t s)
 {
-    return (int32_t)(((int64_t)n * ((int64_t)1 << s)) / (int64_t)m);
+    return pec_div_signed((uint64_t)pec_abs_u32(n) << s, (int16_t)(n < 0), m);
 }
 
 /* min(1, n/m) in IQ30 for n >= 0, m > 0: the quotient is formed only when n < m */
 static inline int32_t pec_ratio01(int32_t n, int32_t m)
 {
-    return (n >= m) ? ((int32_t)1 << 30) : (int32_t)(((int64_t)n * ((int64_t)1 << 30)) / (int64_t)m);
+    return (n >= m) ? ((int32_t)1 << 30) : (int32_t)pec_udiv((uint64_t)(uint32_t)n << 30, (uint32_t)m);
 }
 
 #ifdef __cplusplus

@@ -53,14 +53,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t G_f_t3 = G_f_t1 + G_f_t2;   /* [-0.150069, 0.257978] IQ32 */
     const int32_t G_f = pec_sat(G_f_t3, INT32_C(4294968), INT32_C(429496729));   /* [0.001, 0.1] IQ32 */
     /* k_R: R / R_t (DESIGN §2) */
-    const int32_t k_R_t1 = pec_mpy(p->R_C_hat, G_f, 39);   /* [2.5e-06, 0.001] IQ30 */
+    const int32_t k_R_t1 = pec_mpy_hi(p->R_C_hat, G_f, 39);   /* [2.5e-06, 0.001] IQ30 */
     const int32_t k_R_t2 = INT32_C(1073741824) + k_R_t1;   /* [1, 1.001] IQ30; 1 */
     const int32_t k_R = pec_div_shl(INT32_C(1073741824), k_R_t2, 31);   /* [0.999001, 0.999998] IQ31; 1 */
     /* g_t: 1 / R_t (DESIGN §2) */
     const int32_t g_t = pec_mpy(G_f, k_R, 29);   /* [0.000999001, 0.0999998] IQ34 */
     /* d_ss: steady-state duty d_ss(R^{k+1}) (Eq. 26), clamped to [d_min, d_max] */
     const int32_t d_ss_t1 = p->R_L_hat + (p->R_C_hat >> 2);   /* [0.0125, 0.05] IQ35 */
-    const int32_t d_ss_t2 = pec_mpy(G_f, d_ss_t1, 37);   /* [1.25e-05, 0.005] IQ30 */
+    const int32_t d_ss_t2 = pec_mpy_hi(G_f, d_ss_t1, 37);   /* [1.25e-05, 0.005] IQ30 */
     const int32_t d_ss_t3 = INT32_C(1073741824) + d_ss_t2;   /* [1.00001, 1.005] IQ30; 1 */
     const int32_t d_ss_t4 = pec_mpy(v_in_k, INT32_C(1431655765), 30);   /* [0.375, 0.625] IQ31; 1/V_o = 0.0416667 */
     const int32_t d_ss_t5 = pec_mpy(d_ss_t3, d_ss_t4, 31);   /* [0.375005, 0.628125] IQ30 */
@@ -83,7 +83,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t a_vv_t1 = pec_mpy(p->TsC, g_t, 30);   /* [1.46955e-06, 0.00023116] IQ43 */
     const int32_t a_vv = -a_vv_t1;   /* [-0.00023116, -1.46955e-06] IQ43 */
     /* a_off_ii: T_s A_off,ii (Eq. 19) */
-    const int32_t a_off_ii_t1 = pec_mpy(p->R_C_hat, k_R, 33);   /* [0.0024975, 0.00999998] IQ35 */
+    const int32_t a_off_ii_t1 = pec_mpy_hi(p->R_C_hat, k_R, 33);   /* [0.0024975, 0.00999998] IQ35 */
     const int32_t a_off_ii_t2 = p->R_L_hat + a_off_ii_t1;   /* [0.0124975, 0.05] IQ35 */
     const int32_t a_off_ii_t3 = pec_mpy(p->TsL, a_off_ii_t2, 31);   /* [0.00173576, 0.0104167] IQ37 */
     const int32_t a_off_ii = -a_off_ii_t3;   /* [-0.0104167, -0.00173576] IQ37 */
@@ -97,7 +97,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* tau_dc0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
     const int32_t tau_dc0_t1 = pec_max(i_L_k, INT32_C(0));   /* [0, 16] IQ26; 0 */
     const int32_t tau_dc0_t2 = INT32_C(1073741824) - s->d_prev;   /* [0.18, 0.9] IQ30; 1 */
-    const int32_t tau_dc0_t3 = pec_mpy(i_L_k, a_off_ii, 34);   /* [-0.166667, 0.0208333] IQ29 */
+    const int32_t tau_dc0_t3 = pec_mpy_hi(i_L_k, a_off_ii, 34);   /* [-0.166667, 0.0208333] IQ29 */
     const int32_t tau_dc0_t4 = pec_mpy(v_C_k, a_off_iv, 31);   /* [-10.4166, -0] IQ27 */
     const int32_t tau_dc0_t5 = b_v + tau_dc0_t3;   /* [1.08333, 3.14583] IQ29 */
     const int32_t tau_dc0_t6 = tau_dc0_t4 + (tau_dc0_t5 >> 2);   /* [-9.33331, 3.14583] IQ27 */
@@ -108,59 +108,59 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* i_L_off_dc0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
     const int32_t i_L_off_dc0_t1 = pec_mpy(tau_dc0_t2, tau_dc0_t2, 29);   /* [0.0324, 0.81] IQ31 */
     const int32_t i_L_off_dc0_t2 = pec_mpy(tau_dc0, a_off_ii, 30);   /* [-0.00520833, -0] IQ38 */
-    const int32_t i_L_off_dc0_t3 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc0_t2, 39);   /* [-0.00421875, -0] IQ30 */
+    const int32_t i_L_off_dc0_t3 = pec_mpy_hi(i_L_off_dc0_t1, i_L_off_dc0_t2, 39);   /* [-0.00421875, -0] IQ30 */
     const int32_t i_L_off_dc0_t4 = INT32_C(1073741824) + i_L_off_dc0_t3;   /* [0.995781, 1] IQ30; 1 */
     const int32_t i_L_off_dc0_t5 = i_L_off_dc0_t4 - s->d_prev;   /* [0.175781, 0.9] IQ30 */
     const int32_t i_L_off_dc0_t6 = pec_mpy(tau_dc0, i_L_off_dc0_t5, 29);   /* [0, 0.9] IQ31 */
-    const int32_t i_L_off_dc0_t7 = pec_mpy(tau_dc0_t6, i_L_off_dc0_t6, 32);   /* [-8.39998, 2.83125] IQ26 */
+    const int32_t i_L_off_dc0_t7 = pec_mpy_hi(tau_dc0_t6, i_L_off_dc0_t6, 32);   /* [-8.39998, 2.83125] IQ26 */
     const int32_t i_L_off_dc0_t8 = pec_mpy(v_C_k, a_vv, 31);   /* [-0.011558, -0] IQ37 */
     const int32_t i_L_off_dc0_t9 = pec_mpy(i_L_k, a_off_vi, 30);   /* [-0.0046232, 0.0369856] IQ35 */
     const int32_t i_L_off_dc0_t10 = pec_mpy(tau_dc0, i_L_off_dc0_t9, 30);   /* [-0.0046232, 0.0369856] IQ35 */
     const int32_t i_L_off_dc0_t11 = (i_L_off_dc0_t8 >> 2) + i_L_off_dc0_t10;   /* [-0.0161812, 0.0369856] IQ35 */
     const int32_t i_L_off_dc0_t12 = pec_mpy(tau_dc0, a_off_iv, 30);   /* [-0.104166, -0] IQ34 */
     const int32_t i_L_off_dc0_t13 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc0_t12, 31);   /* [-0.0843748, -0] IQ34 */
-    const int32_t i_L_off_dc0_t14 = pec_mpy(i_L_off_dc0_t11, i_L_off_dc0_t13, 43);   /* [-0.00312065, 0.00136528] IQ26 */
+    const int32_t i_L_off_dc0_t14 = pec_mpy_hi(i_L_off_dc0_t11, i_L_off_dc0_t13, 43);   /* [-0.00312065, 0.00136528] IQ26 */
     const int32_t i_L_off_dc0_t15 = i_L_k + i_L_off_dc0_t7;   /* [-10.4, 18.8312] IQ26 */
     const int32_t i_L_off_dc0_t16 = i_L_off_dc0_t14 + i_L_off_dc0_t15;   /* [-10.4031, 18.8326] IQ26 */
     const int32_t i_L_off_dc0 = pec_max(INT32_C(0), i_L_off_dc0_t16);   /* [0, 18.8326] IQ26; 0 */
     /* v_C_off_dc0: v_C after the off interval */
-    const int32_t v_C_off_dc0_t1 = pec_mpy(i_L_off_dc0_t1, a_vv, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+    const int32_t v_C_off_dc0_t1 = pec_mpy_hi(i_L_off_dc0_t1, a_vv, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
     const int32_t v_C_off_dc0_t2 = INT32_C(1073741824) + v_C_off_dc0_t1;   /* [0.999906, 1] IQ30; 1 */
     const int32_t v_C_off_dc0_t3 = v_C_off_dc0_t2 - s->d_prev;   /* [0.179906, 0.9] IQ30 */
-    const int32_t v_C_off_dc0_t4 = pec_mpy(i_L_off_dc0_t11, v_C_off_dc0_t3, 40);   /* [-0.0145631, 0.033287] IQ25 */
+    const int32_t v_C_off_dc0_t4 = pec_mpy_hi(i_L_off_dc0_t11, v_C_off_dc0_t3, 40);   /* [-0.0145631, 0.033287] IQ25 */
     const int32_t v_C_off_dc0_t5 = pec_mpy(tau_dc0, tau_dc0, 30);   /* [0, 1] IQ30 */
     const int32_t v_C_off_dc0_t6 = pec_mpy(v_C_off_dc0_t5, a_off_vi, 30);   /* [0, 0.0011558] IQ40 */
     const int32_t v_C_off_dc0_t7 = pec_mpy(i_L_off_dc0_t1, v_C_off_dc0_t6, 30);   /* [0, 0.000936197] IQ41 */
-    const int32_t v_C_off_dc0_t8 = pec_mpy(tau_dc0_t6, v_C_off_dc0_t7, 43);   /* [-0.00873782, 0.00294512] IQ25 */
+    const int32_t v_C_off_dc0_t8 = pec_mpy_hi(tau_dc0_t6, v_C_off_dc0_t7, 43);   /* [-0.00873782, 0.00294512] IQ25 */
     const int32_t v_C_off_dc0_t9 = v_C_k + v_C_off_dc0_t4;   /* [-0.0145631, 50.0333] IQ25 */
     const int32_t v_C_off_dc0 = v_C_off_dc0_t8 + v_C_off_dc0_t9;   /* [-0.0233009, 50.0362] IQ25 */
     /* i_L_on_dc0: i_L after the on interval (Heun, Eq. 3) */
     const int32_t i_L_on_dc0_t1 = pec_mpy(p->TsL, p->R_L_hat, 31);   /* [0.00138889, 0.00833333] IQ37 */
-    const int32_t i_L_on_dc0_t2 = pec_mpy(i_L_off_dc0, i_L_on_dc0_t1, 34);   /* [0, 0.156938] IQ29 */
+    const int32_t i_L_on_dc0_t2 = pec_mpy_hi(i_L_off_dc0, i_L_on_dc0_t1, 34);   /* [0, 0.156938] IQ29 */
     const int32_t i_L_on_dc0_t3 = b_v - i_L_on_dc0_t2;   /* [1.09306, 3.125] IQ29 */
     const int32_t i_L_on_dc0_t4 = pec_mpy(s->d_prev, s->d_prev, 29);   /* [0.01, 0.6724] IQ31 */
     const int32_t i_L_on_dc0_t5 = pec_mpy(p->TsL, p->R_L_hat, 31);   /* [0.000694444, 0.00416667] IQ38 */
-    const int32_t i_L_on_dc0_t6 = pec_mpy(i_L_on_dc0_t4, i_L_on_dc0_t5, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+    const int32_t i_L_on_dc0_t6 = pec_mpy_hi(i_L_on_dc0_t4, i_L_on_dc0_t5, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
     const int32_t i_L_on_dc0_t7 = pec_shl(s->d_prev, 1) - i_L_on_dc0_t6;   /* [0.0971983, 0.819993] IQ31 */
-    const int32_t i_L_on_dc0_t8 = pec_mpy(i_L_on_dc0_t3, i_L_on_dc0_t7, 34);   /* [0.106244, 2.56248] IQ26 */
+    const int32_t i_L_on_dc0_t8 = pec_mpy_hi(i_L_on_dc0_t3, i_L_on_dc0_t7, 34);   /* [0.106244, 2.56248] IQ26 */
     const int32_t i_L_on_dc0 = i_L_off_dc0 + i_L_on_dc0_t8;   /* [0.106244, 21.3951] IQ26 */
     /* v_C_on_dc0: v_C after the on interval */
-    const int32_t v_C_on_dc0_t1 = pec_mpy(a_vv, i_L_on_dc0_t4, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+    const int32_t v_C_on_dc0_t1 = pec_mpy_hi(a_vv, i_L_on_dc0_t4, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
     const int32_t v_C_on_dc0_t2 = pec_shl(s->d_prev, 1) + v_C_on_dc0_t1;   /* [0.0999223, 0.82] IQ31 */
     const int32_t v_C_on_dc0_t3 = pec_mpy(a_vv, v_C_off_dc0, 31);   /* [-0.0115664, 5.38623e-06] IQ37 */
-    const int32_t v_C_on_dc0_t4 = pec_mpy(v_C_on_dc0_t2, v_C_on_dc0_t3, 43);   /* [-0.00948442, 4.41671e-06] IQ25 */
+    const int32_t v_C_on_dc0_t4 = pec_mpy_hi(v_C_on_dc0_t2, v_C_on_dc0_t3, 43);   /* [-0.00948442, 4.41671e-06] IQ25 */
     const int32_t v_C_on_dc0 = v_C_off_dc0 + v_C_on_dc0_t4;   /* [-0.0327853, 50.0362] IQ25 */
     /* i_L_on_dc1: i_L after the on interval (Heun, Eq. 3) */
-    const int32_t i_L_on_dc1_t1 = pec_mpy(i_L_k, i_L_on_dc0_t1, 34);   /* [-0.0166667, 0.133333] IQ29 */
+    const int32_t i_L_on_dc1_t1 = pec_mpy_hi(i_L_k, i_L_on_dc0_t1, 34);   /* [-0.0166667, 0.133333] IQ29 */
     const int32_t i_L_on_dc1_t2 = b_v - i_L_on_dc1_t1;   /* [1.11667, 3.14167] IQ29 */
-    const int32_t i_L_on_dc1_t3 = pec_mpy(i_L_on_dc0_t7, i_L_on_dc1_t2, 34);   /* [0.108538, 2.57614] IQ26 */
+    const int32_t i_L_on_dc1_t3 = pec_mpy_hi(i_L_on_dc0_t7, i_L_on_dc1_t2, 34);   /* [0.108538, 2.57614] IQ26 */
     const int32_t i_L_on_dc1 = i_L_k + i_L_on_dc1_t3;   /* [-1.89146, 18.5761] IQ26 */
     /* v_C_on_dc1: v_C after the on interval */
-    const int32_t v_C_on_dc1_t1 = pec_mpy(i_L_off_dc0_t8, v_C_on_dc0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+    const int32_t v_C_on_dc1_t1 = pec_mpy_hi(i_L_off_dc0_t8, v_C_on_dc0_t2, 43);   /* [-0.00947755, -0] IQ25 */
     const int32_t v_C_on_dc1 = v_C_k + v_C_on_dc1_t1;   /* [-0.00947755, 50] IQ25 */
     /* tau_dc1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
     const int32_t tau_dc1_t1 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5761] IQ26; 0 */
-    const int32_t tau_dc1_t2 = pec_mpy(a_off_ii, i_L_on_dc1, 34);   /* [-0.193501, 0.0197027] IQ29 */
+    const int32_t tau_dc1_t2 = pec_mpy_hi(a_off_ii, i_L_on_dc1, 34);   /* [-0.193501, 0.0197027] IQ29 */
     const int32_t tau_dc1_t3 = pec_mpy(a_off_iv, v_C_on_dc1, 31);   /* [-10.4166, 0.00197449] IQ27 */
     const int32_t tau_dc1_t4 = b_v + tau_dc1_t2;   /* [1.0565, 3.1447] IQ29 */
     const int32_t tau_dc1_t5 = tau_dc1_t3 + (tau_dc1_t4 >> 2);   /* [-9.36014, 3.14668] IQ27 */
@@ -170,27 +170,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t tau_dc1 = pec_ratio01(tau_dc1_t1, (tau_dc1_t8 >> 1));   /* [0, 1] IQ30 */
     /* i_L_off_dc1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
     const int32_t i_L_off_dc1_t1 = pec_mpy(a_off_ii, tau_dc1, 30);   /* [-0.00520833, -0] IQ38 */
-    const int32_t i_L_off_dc1_t2 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc1_t1, 39);   /* [-0.00421875, -0] IQ30 */
+    const int32_t i_L_off_dc1_t2 = pec_mpy_hi(i_L_off_dc0_t1, i_L_off_dc1_t1, 39);   /* [-0.00421875, -0] IQ30 */
     const int32_t i_L_off_dc1_t3 = INT32_C(1073741824) + i_L_off_dc1_t2;   /* [0.995781, 1] IQ30; 1 */
     const int32_t i_L_off_dc1_t4 = i_L_off_dc1_t3 - s->d_prev;   /* [0.175781, 0.9] IQ30 */
     const int32_t i_L_off_dc1_t5 = pec_mpy(tau_dc1, i_L_off_dc1_t4, 29);   /* [0, 0.9] IQ31 */
-    const int32_t i_L_off_dc1_t6 = pec_mpy(tau_dc1_t5, i_L_off_dc1_t5, 32);   /* [-8.42413, 2.83201] IQ26 */
-    const int32_t i_L_off_dc1_t7 = pec_mpy(a_vv, v_C_on_dc1, 33);   /* [-0.011558, 2.19083e-06] IQ35 */
+    const int32_t i_L_off_dc1_t6 = pec_mpy_hi(tau_dc1_t5, i_L_off_dc1_t5, 32);   /* [-8.42413, 2.83201] IQ26 */
+    const int32_t i_L_off_dc1_t7 = pec_mpy_hi(a_vv, v_C_on_dc1, 33);   /* [-0.011558, 2.19083e-06] IQ35 */
     const int32_t i_L_off_dc1_t8 = pec_mpy(a_off_vi, i_L_on_dc1, 30);   /* [-0.0043723, 0.0429406] IQ35 */
     const int32_t i_L_off_dc1_t9 = pec_mpy(tau_dc1, i_L_off_dc1_t8, 30);   /* [-0.0043723, 0.0429406] IQ35 */
     const int32_t i_L_off_dc1_t10 = i_L_off_dc1_t7 + i_L_off_dc1_t9;   /* [-0.0159303, 0.0429428] IQ35 */
     const int32_t i_L_off_dc1_t11 = pec_mpy(a_off_iv, tau_dc1, 30);   /* [-0.104166, -0] IQ34 */
     const int32_t i_L_off_dc1_t12 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc1_t11, 31);   /* [-0.0843748, -0] IQ34 */
-    const int32_t i_L_off_dc1_t13 = pec_mpy(i_L_off_dc1_t10, i_L_off_dc1_t12, 43);   /* [-0.00362329, 0.00134412] IQ26 */
+    const int32_t i_L_off_dc1_t13 = pec_mpy_hi(i_L_off_dc1_t10, i_L_off_dc1_t12, 43);   /* [-0.00362329, 0.00134412] IQ26 */
     const int32_t i_L_off_dc1_t14 = i_L_on_dc1 + i_L_off_dc1_t6;   /* [-10.3156, 21.4082] IQ26 */
     const int32_t i_L_off_dc1_t15 = i_L_off_dc1_t13 + i_L_off_dc1_t14;   /* [-10.3192, 21.4095] IQ26 */
     const int32_t i_L_off_dc1 = pec_max(INT32_C(0), i_L_off_dc1_t15);   /* [0, 21.4095] IQ26; 0 */
     /* v_C_off_dc1: v_C after the off interval */
-    const int32_t v_C_off_dc1_t1 = pec_mpy(v_C_off_dc0_t3, i_L_off_dc1_t10, 40);   /* [-0.0143373, 0.0386485] IQ25 */
+    const int32_t v_C_off_dc1_t1 = pec_mpy_hi(v_C_off_dc0_t3, i_L_off_dc1_t10, 40);   /* [-0.0143373, 0.0386485] IQ25 */
     const int32_t v_C_off_dc1_t2 = pec_mpy(tau_dc1, tau_dc1, 30);   /* [0, 1] IQ30 */
     const int32_t v_C_off_dc1_t3 = pec_mpy(a_off_vi, v_C_off_dc1_t2, 30);   /* [0, 0.0011558] IQ40 */
     const int32_t v_C_off_dc1_t4 = pec_mpy(i_L_off_dc0_t1, v_C_off_dc1_t3, 30);   /* [0, 0.000936197] IQ41 */
-    const int32_t v_C_off_dc1_t5 = pec_mpy(tau_dc1_t5, v_C_off_dc1_t4, 43);   /* [-0.00876294, 0.00294591] IQ25 */
+    const int32_t v_C_off_dc1_t5 = pec_mpy_hi(tau_dc1_t5, v_C_off_dc1_t4, 43);   /* [-0.00876294, 0.00294591] IQ25 */
     const int32_t v_C_off_dc1_t6 = v_C_on_dc1 + v_C_off_dc1_t1;   /* [-0.0238148, 50.0386] IQ25 */
     const int32_t v_C_off_dc1 = v_C_off_dc1_t5 + v_C_off_dc1_t6;   /* [-0.0325778, 50.0416] IQ25 */
     /* i_L_dc: i_L^{k+1} under the decision being applied (delay compensation), saturated */
@@ -208,16 +208,16 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t i_D_avg_dc_t1 = (tau_dc0_t1 >> 1) + (i_L_off_dc0 >> 1);   /* [0, 34.8326] IQ25 */
     const int32_t i_D_avg_dc_t2 = pec_mpy(tau_dc0_t2, tau_dc0, 29);   /* [0, 0.45] IQ32 */
     const int32_t i_D_avg_dc_t3 = pec_mpy(i_L_dc_t2, i_D_avg_dc_t2, 30);   /* [0, 0.45] IQ32 */
-    const int32_t i_D_avg_dc_t4 = pec_mpy(i_D_avg_dc_t1, i_D_avg_dc_t3, 32);   /* [0, 15.6747] IQ25 */
+    const int32_t i_D_avg_dc_t4 = pec_mpy_hi(i_D_avg_dc_t1, i_D_avg_dc_t3, 32);   /* [0, 15.6747] IQ25 */
     const int32_t i_D_avg_dc_t5 = (tau_dc1_t1 >> 1) + (i_L_off_dc1 >> 1);   /* [0, 39.9856] IQ25 */
-    const int32_t i_D_avg_dc_t6 = pec_mpy((int32_t)s->u_prev, tau_dc1, 0);   /* [0, 0.5] IQ31 */
+    const int32_t i_D_avg_dc_t6 = pec_mpy32((int32_t)s->u_prev, tau_dc1);   /* [0, 0.5] IQ31 */
     const int32_t i_D_avg_dc_t7 = pec_mpy(tau_dc0_t2, i_D_avg_dc_t6, 29);   /* [0, 0.45] IQ32 */
-    const int32_t i_D_avg_dc_t8 = pec_mpy(i_D_avg_dc_t5, i_D_avg_dc_t7, 32);   /* [0, 17.9935] IQ25 */
+    const int32_t i_D_avg_dc_t8 = pec_mpy_hi(i_D_avg_dc_t5, i_D_avg_dc_t7, 32);   /* [0, 17.9935] IQ25 */
     const int32_t i_D_avg_dc_t9 = i_D_avg_dc_t4 + i_D_avg_dc_t8;   /* [0, 33.6682] IQ25 */
     const int32_t i_D_avg_dc = pec_sat(i_D_avg_dc_t9, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
     /* tau_u0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
     const int32_t tau_u0_t1 = pec_max(INT32_C(0), i_L_dc);   /* [0, 16] IQ25; 0 */
-    const int32_t tau_u0_t3 = pec_mpy(a_off_ii, i_L_dc, 33);   /* [-0.166667, -0] IQ29 */
+    const int32_t tau_u0_t3 = pec_mpy_hi(a_off_ii, i_L_dc, 33);   /* [-0.166667, -0] IQ29 */
     const int32_t tau_u0_t4 = pec_mpy(a_off_iv, v_C_dc, 30);   /* [-10.4166, -0] IQ27 */
     const int32_t tau_u0_t5 = b_v + tau_u0_t3;   /* [1.08333, 3.125] IQ29 */
     const int32_t tau_u0_t6 = tau_u0_t4 + (tau_u0_t5 >> 2);   /* [-9.33331, 3.125] IQ27 */
@@ -226,14 +226,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t i_L_off_u0_t8 = pec_mpy(a_vv, v_C_dc, 30);   /* [-0.011558, -0] IQ37 */
     const int32_t i_L_off_u0_t9 = pec_mpy(a_off_vi, i_L_dc, 29);   /* [0, 0.0369856] IQ35 */
     /* J_u0: cost J(u, d) (Eq. 27) */
-    const int32_t J_u0_t4 = pec_mpy((int32_t)s->u_prev, (int32_t)s->u_prev, 0);   /* [0, 1] IQ0 */
+    const int32_t J_u0_t4 = pec_mpy32((int32_t)s->u_prev, (int32_t)s->u_prev);   /* [0, 1] IQ0 */
     const int32_t J_u0_t5 = pec_mpy(INT32_C(1099511628), J_u0_t4, 2);   /* [0, 0.001] IQ38; lambda_u = 0.001 */
     /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-    const int32_t i_L_on_u1_t1 = pec_mpy(i_L_on_dc0_t1, i_L_dc, 33);   /* [0, 0.133333] IQ29 */
+    const int32_t i_L_on_u1_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_dc, 33);   /* [0, 0.133333] IQ29 */
     const int32_t i_L_on_u1_t2 = b_v - i_L_on_u1_t1;   /* [1.11667, 3.125] IQ29 */
     /* J_u1: cost J(u, d) (Eq. 27) */
     const int32_t J_u1_t1 = pec_mpy(i_L_dc_t2, i_L_dc_t2, 30);   /* [0, 1] IQ30 */
-    const int32_t J_u1_t2 = pec_mpy(INT32_C(1099511628), J_u1_t1, 32);   /* [0, 0.001] IQ38; lambda_u = 0.001 */
+    const int32_t J_u1_t2 = pec_mpy_hi(INT32_C(1099511628), J_u1_t1, 32);   /* [0, 0.001] IQ38; lambda_u = 0.001 */
 
     /* ---- enumeration over u in {0, 1}, d in D (Eq. 28); ties keep the lowest index ---- */
     int32_t best_J = INT32_MAX;
@@ -253,7 +253,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(1739461756);   /* [0.0324, 0.81] IQ31; = 0.81 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(107374182);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -262,34 +262,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(107374182);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(21474836);   /* [0.01, 0.6724] IQ31; = 0.01 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(214748364) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(214748364) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -300,7 +300,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(214748364);   /* [0.05, 0.41] IQ32; = 0.05 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(107374182) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -309,7 +309,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -331,7 +331,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(1443968005);   /* [0.0324, 0.81] IQ31; = 0.6724 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(193273528);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -340,34 +340,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(193273528);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(69578469);   /* [0.01, 0.6724] IQ31; = 0.0324 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(386547056) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(386547056) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -378,7 +378,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(386547056);   /* [0.05, 0.41] IQ32; = 0.09 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(193273528) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -387,7 +387,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -409,7 +409,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(1175962046);   /* [0.0324, 0.81] IQ31; = 0.5476 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(279172874);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -418,34 +418,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(279172874);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(145169894);   /* [0.01, 0.6724] IQ31; = 0.0676 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(558345748) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(558345748) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -456,7 +456,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(558345748);   /* [0.05, 0.41] IQ32; = 0.13 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(279172874) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -465,7 +465,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -487,7 +487,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(935443877);   /* [0.0324, 0.81] IQ31; = 0.4356 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(365072220);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -496,34 +496,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(365072220);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(248249109);   /* [0.01, 0.6724] IQ31; = 0.1156 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(730144440) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(730144440) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -534,7 +534,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(730144440);   /* [0.05, 0.41] IQ32; = 0.17 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(365072220) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -543,7 +543,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -565,7 +565,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(722413499);   /* [0.0324, 0.81] IQ31; = 0.3364 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(450971566);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -574,34 +574,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(450971566);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(378816115);   /* [0.01, 0.6724] IQ31; = 0.1764 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(901943132) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(901943132) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -612,7 +612,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(901943132);   /* [0.05, 0.41] IQ32; = 0.21 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(450971566) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -621,7 +621,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -643,7 +643,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(536870912);   /* [0.0324, 0.81] IQ31; = 0.25 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(536870912);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -652,34 +652,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(536870912);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(536870912);   /* [0.01, 0.6724] IQ31; = 0.25 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1073741824) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1073741824) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -690,7 +690,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1073741824);   /* [0.05, 0.41] IQ32; = 0.25 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(536870912) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -699,7 +699,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -721,7 +721,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(378816115);   /* [0.0324, 0.81] IQ31; = 0.1764 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(622770258);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -730,34 +730,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(622770258);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(722413499);   /* [0.01, 0.6724] IQ31; = 0.3364 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1245540516) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1245540516) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -768,7 +768,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1245540516);   /* [0.05, 0.41] IQ32; = 0.29 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(622770258) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -777,7 +777,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -799,7 +799,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(248249109);   /* [0.0324, 0.81] IQ31; = 0.1156 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(708669604);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -808,34 +808,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(708669604);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(935443877);   /* [0.01, 0.6724] IQ31; = 0.4356 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1417339208) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1417339208) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -846,7 +846,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1417339208);   /* [0.05, 0.41] IQ32; = 0.33 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(708669604) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -855,7 +855,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -877,7 +877,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(145169894);   /* [0.0324, 0.81] IQ31; = 0.0676 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(794568950);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -886,34 +886,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(794568950);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(1175962046);   /* [0.01, 0.6724] IQ31; = 0.5476 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1589137900) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1589137900) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -924,7 +924,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1589137900);   /* [0.05, 0.41] IQ32; = 0.37 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(794568950) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -933,7 +933,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -955,7 +955,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(69578469);   /* [0.0324, 0.81] IQ31; = 0.0324 */
         const int32_t i_L_off_u0_t2 = pec_mpy(a_off_ii, tau_u0, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u0_t3 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u0_t3 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u0_t2, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u0_t4 = INT32_C(1073741824) + i_L_off_u0_t3;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u0_t5 = i_L_off_u0_t4 - INT32_C(880468296);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u0_t6 = pec_mpy(tau_u0, i_L_off_u0_t5, 30);   /* [0, 0.9] IQ30 */
@@ -964,34 +964,34 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u0_t11 = (i_L_off_u0_t8 >> 3) + i_L_off_u0_t10;   /* [-0.011558, 0.0369856] IQ34 */
         const int32_t i_L_off_u0_t12 = pec_mpy(a_off_iv, tau_u0, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u0_t13 = pec_mpy(i_L_off_u0_t1, i_L_off_u0_t12, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u0_t14 = pec_mpy(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
+        const int32_t i_L_off_u0_t14 = pec_mpy_hi(i_L_off_u0_t11, i_L_off_u0_t13, 41);   /* [-0.00312065, 0.000975203] IQ26 */
         const int32_t i_L_off_u0_t15 = pec_shl(i_L_dc, 1) + i_L_off_u0_t7;   /* [-8.39998, 18.8125] IQ26 */
         const int32_t i_L_off_u0_t16 = i_L_off_u0_t14 + i_L_off_u0_t15;   /* [-8.4031, 18.8135] IQ26 */
         const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t16);   /* [0, 18.8135] IQ26; 0 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(880468296);   /* [0.179906, 0.9] IQ30 */
-        const int32_t v_C_off_u0_t4 = pec_mpy(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
-        const int32_t v_C_off_u0_t5 = pec_mpy(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u0_t4 = pec_mpy_hi(i_L_off_u0_t11, v_C_off_u0_t3, 39);   /* [-0.0104022, 0.033287] IQ25 */
+        const int32_t v_C_off_u0_t5 = pec_mpy_hi(tau_u0, tau_u0, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u0_t6 = pec_mpy(a_off_vi, v_C_off_u0_t5, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u0_t7 = pec_mpy(i_L_off_u0_t1, v_C_off_u0_t6, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u0_t8 = pec_mpy(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
+        const int32_t v_C_off_u0_t8 = pec_mpy_hi(tau_u0_t6, v_C_off_u0_t7, 40);   /* [-0.00873782, 0.00292562] IQ25 */
         const int32_t v_C_off_u0_t9 = pec_shl(v_C_dc, 1) + v_C_off_u0_t4;   /* [-0.0104022, 50.0333] IQ25 */
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u0_t1 = pec_mpy(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
+        const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
         const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(1443968005);   /* [0.01, 0.6724] IQ31; = 0.6724 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1760936592) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
-        const int32_t i_L_on_u0_t6 = pec_mpy(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
+        const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
         const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1760936592) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         const int32_t v_C_on_u0_t3 = pec_mpy(a_vv, v_C_off_u0, 31);   /* [-0.0115664, 4.4244e-06] IQ37 */
-        const int32_t v_C_on_u0_t4 = pec_mpy(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
+        const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 3.62801e-06] IQ25 */
         const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0286244, 50.0362] IQ25 */
         /* i_D_avg_pred_u0: average diode current over the period */
         const int32_t i_D_avg_pred_u0_t1 = tau_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8135] IQ25 */
@@ -1002,7 +1002,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t1 = (i_L_off_u0 >> 1) + (i_L_on_u0 >> 1);   /* [0.106259, 40.1894] IQ25 */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1760936592);   /* [0.05, 0.41] IQ32; = 0.41 */
-        const int32_t i_L_avg_pred_u0_t3 = pec_mpy(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
+        const int32_t i_L_avg_pred_u0_t3 = pec_mpy_hi(i_L_avg_pred_u0_t1, i_L_avg_pred_u0_t2, 33);   /* [0.00531296, 16.4777] IQ24 */
         const int32_t i_L_avg_pred_u0 = (i_D_avg_pred_u0 >> 1) + i_L_avg_pred_u0_t3;   /* [0.00531296, 32.1437] IQ24 */
         /* J_u0: cost J(u, d) (Eq. 27) */
         const int32_t J_u0_t1 = INT32_C(880468296) - d_ss;   /* [-0.524995, 0.448125] IQ30 */
@@ -1011,7 +1011,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t6 = pec_shl(i_L_ref, 4) - i_L_avg_pred_u0;   /* [-32.1437, 11.9947] IQ24 */
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
-        const int32_t J_u0_t9 = pec_mpy(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
+        const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
         const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
@@ -1032,15 +1032,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(1739461756);   /* [0.0324, 0.81] IQ31; = 0.81 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(107374182);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(21474836);   /* [0.01, 0.6724] IQ31; = 0.01 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(214748364) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(214748364) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(214748364);   /* [0.05, 0.41] IQ32; = 0.05 */
@@ -1049,14 +1049,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1066,27 +1066,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(107374182);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1097,11 +1097,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
@@ -1122,15 +1122,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(1443968005);   /* [0.0324, 0.81] IQ31; = 0.6724 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(193273528);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(69578469);   /* [0.01, 0.6724] IQ31; = 0.0324 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(386547056) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(386547056) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(386547056);   /* [0.05, 0.41] IQ32; = 0.09 */
@@ -1139,14 +1139,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1156,27 +1156,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(193273528);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1187,11 +1187,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
@@ -1212,15 +1212,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(1175962046);   /* [0.0324, 0.81] IQ31; = 0.5476 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(279172874);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(145169894);   /* [0.01, 0.6724] IQ31; = 0.0676 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(558345748) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(558345748) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(558345748);   /* [0.05, 0.41] IQ32; = 0.13 */
@@ -1229,14 +1229,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1246,27 +1246,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(279172874);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1277,11 +1277,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
@@ -1302,15 +1302,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(935443877);   /* [0.0324, 0.81] IQ31; = 0.4356 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(365072220);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(248249109);   /* [0.01, 0.6724] IQ31; = 0.1156 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(730144440) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(730144440) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(730144440);   /* [0.05, 0.41] IQ32; = 0.17 */
@@ -1319,14 +1319,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1336,27 +1336,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(365072220);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1367,11 +1367,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
@@ -1392,15 +1392,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(722413499);   /* [0.0324, 0.81] IQ31; = 0.3364 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(450971566);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(378816115);   /* [0.01, 0.6724] IQ31; = 0.1764 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(901943132) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(901943132) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(901943132);   /* [0.05, 0.41] IQ32; = 0.21 */
@@ -1409,14 +1409,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1426,27 +1426,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(450971566);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1457,11 +1457,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
@@ -1482,15 +1482,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(536870912);   /* [0.0324, 0.81] IQ31; = 0.25 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(536870912);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(536870912);   /* [0.01, 0.6724] IQ31; = 0.25 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1073741824) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1073741824) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1073741824);   /* [0.05, 0.41] IQ32; = 0.25 */
@@ -1499,14 +1499,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1516,27 +1516,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(536870912);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1547,11 +1547,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
@@ -1572,15 +1572,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(378816115);   /* [0.0324, 0.81] IQ31; = 0.1764 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(622770258);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(722413499);   /* [0.01, 0.6724] IQ31; = 0.3364 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1245540516) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1245540516) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1245540516);   /* [0.05, 0.41] IQ32; = 0.29 */
@@ -1589,14 +1589,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1606,27 +1606,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(622770258);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1637,11 +1637,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
@@ -1662,15 +1662,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(248249109);   /* [0.0324, 0.81] IQ31; = 0.1156 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(708669604);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(935443877);   /* [0.01, 0.6724] IQ31; = 0.4356 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1417339208) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1417339208) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1417339208);   /* [0.05, 0.41] IQ32; = 0.33 */
@@ -1679,14 +1679,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1696,27 +1696,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(708669604);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1727,11 +1727,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
@@ -1752,15 +1752,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(145169894);   /* [0.0324, 0.81] IQ31; = 0.0676 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(794568950);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(1175962046);   /* [0.01, 0.6724] IQ31; = 0.5476 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1589137900) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1589137900) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1589137900);   /* [0.05, 0.41] IQ32; = 0.37 */
@@ -1769,14 +1769,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1786,27 +1786,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(794568950);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1817,11 +1817,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
@@ -1842,15 +1842,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u0_t1 = INT32_C(69578469);   /* [0.0324, 0.81] IQ31; = 0.0324 */
         /* v_C_off_u0: v_C after the off interval */
-        const int32_t v_C_off_u0_t1 = pec_mpy(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
+        const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, i_L_off_u0_t1, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
         const int32_t v_C_off_u0_t2 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999906, 1] IQ30; 1 */
         const int32_t v_C_off_u0_t3 = v_C_off_u0_t2 - INT32_C(880468296);   /* [0.179906, 0.9] IQ30 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t3 = INT32_C(1443968005);   /* [0.01, 0.6724] IQ31; = 0.6724 */
-        const int32_t i_L_on_u0_t4 = pec_mpy(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
+        const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1760936592) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         /* v_C_on_u0: v_C after the on interval */
-        const int32_t v_C_on_u0_t1 = pec_mpy(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
+        const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1760936592) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
         /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u0_t2 = INT32_C(1760936592);   /* [0.05, 0.41] IQ32; = 0.41 */
@@ -1859,14 +1859,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t2 = pec_mpy(J_u0_t1, J_u0_t1, 28);   /* [0, 0.27562] IQ32 */
         const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
         /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-        const int32_t i_L_on_u1_t3 = pec_mpy(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
+        const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56248] IQ26 */
         const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.108538, 18.5625] IQ26 */
         /* v_C_on_u1: v_C after the on interval */
-        const int32_t v_C_on_u1_t1 = pec_mpy(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
+        const int32_t v_C_on_u1_t1 = pec_mpy_hi(i_L_off_u0_t8, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
         const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
         /* tau_u1: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
-        const int32_t tau_u1_t2 = pec_mpy(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
+        const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
         const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
         const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
@@ -1876,27 +1876,27 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
         /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
         const int32_t i_L_off_u1_t1 = pec_mpy(a_off_ii, tau_u1, 31);   /* [-0.00520833, -0] IQ37 */
-        const int32_t i_L_off_u1_t2 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
+        const int32_t i_L_off_u1_t2 = pec_mpy_hi(i_L_off_u0_t1, i_L_off_u1_t1, 38);   /* [-0.00421875, -0] IQ30 */
         const int32_t i_L_off_u1_t3 = INT32_C(1073741824) + i_L_off_u1_t2;   /* [0.995781, 1] IQ30; 1 */
         const int32_t i_L_off_u1_t4 = i_L_off_u1_t3 - INT32_C(880468296);   /* [0.175781, 0.9] IQ30 */
         const int32_t i_L_off_u1_t5 = pec_mpy(tau_u1, i_L_off_u1_t4, 30);   /* [0, 0.9] IQ30 */
         const int32_t i_L_off_u1_t6 = pec_mpy(tau_u1_t5, i_L_off_u1_t5, 31);   /* [-8.424, 2.81411] IQ26 */
-        const int32_t i_L_off_u1_t7 = pec_mpy(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
+        const int32_t i_L_off_u1_t7 = pec_mpy_hi(a_vv, v_C_on_u1, 34);   /* [-0.011558, 2.19083e-06] IQ34 */
         const int32_t i_L_off_u1_t8 = pec_mpy(a_off_vi, i_L_on_u1, 30);   /* [0.000159502, 0.042909] IQ35 */
         const int32_t i_L_off_u1_t9 = pec_mpy(tau_u1, i_L_off_u1_t8, 31);   /* [0, 0.042909] IQ34 */
         const int32_t i_L_off_u1_t10 = i_L_off_u1_t7 + i_L_off_u1_t9;   /* [-0.011558, 0.0429112] IQ34 */
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
-        const int32_t i_L_off_u1_t13 = pec_mpy(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
+        const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
         const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
         const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
-        const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
-        const int32_t v_C_off_u1_t2 = pec_mpy(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
+        const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
+        const int32_t v_C_off_u1_t2 = pec_mpy_hi(tau_u1, tau_u1, 32);   /* [0, 1] IQ28 */
         const int32_t v_C_off_u1_t3 = pec_mpy(a_off_vi, v_C_off_u1_t2, 30);   /* [0, 0.0011558] IQ38 */
         const int32_t v_C_off_u1_t4 = pec_mpy(i_L_off_u0_t1, v_C_off_u1_t3, 31);   /* [0, 0.000936197] IQ38 */
-        const int32_t v_C_off_u1_t5 = pec_mpy(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
+        const int32_t v_C_off_u1_t5 = pec_mpy_hi(tau_u1_t5, v_C_off_u1_t4, 40);   /* [-0.00876281, 0.00292729] IQ25 */
         const int32_t v_C_off_u1_t6 = v_C_on_u1 + v_C_off_u1_t1;   /* [-0.0198797, 50.0386] IQ25 */
         const int32_t v_C_off_u1 = v_C_off_u1_t5 + v_C_off_u1_t6;   /* [-0.0286426, 50.0415] IQ25 */
         /* i_D_avg_pred_u1: average diode current over the period */
@@ -1907,11 +1907,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t4, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
         /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
         const int32_t i_L_avg_pred_u1_t1 = tau_u0_t1 + (i_L_on_u1 >> 1);   /* [0.108538, 34.5625] IQ25 */
-        const int32_t i_L_avg_pred_u1_t2 = pec_mpy(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
+        const int32_t i_L_avg_pred_u1_t2 = pec_mpy_hi(i_L_avg_pred_u0_t2, i_L_avg_pred_u1_t1, 32);   /* [0.00542691, 14.1706] IQ25 */
         const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00542691, 30.1706] IQ25 */
         /* J_u1: cost J(u, d) (Eq. 27) */
         const int32_t J_u1_t3 = pec_shl(i_L_ref, 5) - i_L_avg_pred_u1;   /* [-30.1706, 11.9946] IQ25 */
-        const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
+        const int32_t J_u1_t4 = pec_mpy_hi(J_u1_t3, J_u1_t3, 32);   /* [0, 910.266] IQ18 */
         const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 31);   /* [0, 678.162] IQ19 */
         const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
