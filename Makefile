@@ -30,8 +30,10 @@ $(STAMP): pyproject.toml
 
 install: apt $(STAMP)
 
+# `pecgen build` exits 1 on a FAIL verdict (the report says which check failed) and 2 on an
+# error: the demo shows the verdict and fails only on an error.
 demo: install
-	$(VENV)/bin/pecgen build $(SPEC)
+	@rc=0; $(VENV)/bin/pecgen build $(SPEC) || rc=$$?; [ $$rc -le 1 ] || exit $$rc
 
 test: install
 	$(PY) -m pytest
@@ -42,6 +44,7 @@ bench: install
 	$(PY) bench/bench_sil_throughput.py
 	$(PY) bench/bench_pinn.py
 	$(PY) bench/bench_drift.py
+	$(PY) bench/bench_audit.py
 
 docs: install
 	$(PY) -c "from codegen.docs import write_docs; from codegen.spec import load_spec; write_docs(load_spec('$(SPEC)'))"

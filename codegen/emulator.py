@@ -77,8 +77,10 @@ def run_straight(g: Graph, leaves: dict[str, np.ndarray]) -> tuple[dict[int, np.
     return vals, errs
 
 
-def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True) -> StepResult:
-    """Evaluate the step for every vector; ``leaves`` maps input/state names to int arrays."""
+def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True, on_eval=None) -> StepResult:
+    """Evaluate the step for every vector; ``leaves`` maps input/state names to int arrays.
+    ``on_eval(i, node, operand values)``, if given, sees every evaluation (e.g. which branch
+    a ratio01 takes, for the timing check)."""
     n_vec = len(next(iter(leaves.values())))
     vals: dict[int, np.ndarray] = {}
     errs: dict[int, np.ndarray] = {}
@@ -102,6 +104,8 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True) -> St
             errs[i] = np.full(n_vec, tables[i][1][j])
             return
         args = [g.nodes[a] for a in n.args]
+        if on_eval is not None:
+            on_eval(i, n, [vals[a] for a in n.args])
         v = ops.evaluate(n, args, [vals[a] for a in n.args])
         vals[i] = np.broadcast_to(v, (n_vec,)).astype(np.int64)
         if with_errors:

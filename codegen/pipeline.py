@@ -5,7 +5,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import emit, ir, model, ranges
-from .pinn_codegen import compile_pinn
+from .pinn_codegen import CompiledPinn, compile_pinn
 from .spec import Spec
 
 
@@ -15,6 +15,7 @@ class Compiled:
     program: model.StepProgram
     graph: ir.Graph          # analysed: every node has interval, Q format and error bound
     files: dict[str, str]    # firmware sources, name -> text
+    pinn: CompiledPinn | None = None      # the PINN estimator, where the spec enables it
 
 
 def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
@@ -22,10 +23,12 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
     prog = model.build_step(spec)
     graph = ranges.analyse(ir.compile_graph(prog))
     files = emit.render(spec, graph)
+    pinn = None
     if with_pinn and spec.pinn is not None and spec.pinn.enabled:
         param_q = {n.name: n.q for n in graph.nodes if n.op == "param"}
-        files.update(compile_pinn(spec, param_q=param_q or None).files)
-    return Compiled(spec, prog, graph, emit.with_runtime(files))
+        pinn = compile_pinn(spec, param_q=param_q or None)
+        files.update(pinn.files)
+    return Compiled(spec, prog, graph, emit.with_runtime(files), pinn)
 
 
 def default_outdir(spec: Spec) -> Path:

@@ -91,6 +91,15 @@ def cmd_vectors(a) -> int:
     return 0
 
 
+def cmd_audit(a) -> int:
+    from codegen.audit import audit
+    from codegen.pipeline import compile_spec
+    from .report import audit_lines
+    res = audit(compile_spec(_spec(a.spec)), target=a.target)
+    _emit(res, a.json, lambda r: print("\n".join(audit_lines(r, markdown=False))))
+    return 1 if a.fail_over_budget and not res["fits"] else 0
+
+
 def cmd_build(a) -> int:
     from .report import build
     res = build(_spec(a.spec), vectors=a.vectors, outdir=Path(a.output) if a.output else None,
@@ -204,9 +213,15 @@ def parser() -> argparse.ArgumentParser:
     tr.add_argument("--epochs", type=int, help="maximum epochs (default: the spec's pinn.max_epochs)")
     tr.add_argument("-o", "--output", help="folder for the ONNX model and plots (default: beside the spec)")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    au = add("audit", cmd_audit, "static timing and memory audit of the generated functions on the target "
+                                 "(cycles per function against its period, CPU load per core, code/data/stack)")
+    au.add_argument("--target", default="c28x",
+                    help="cost model: c28x (TMS320F28379D, the deployment target) or avr (ATmega2560, measurable "
+                         "in simavr: the check of the method)")
+    au.add_argument("--fail-over-budget", action="store_true", help="exit 1 when anything does not fit (for CI gates)")
     b = add("build", cmd_build, "the main job: check, generate, verify, simulate every scenario (MPC and PI); "
                                 "report in build/<spec name>/")
-    b.add_argument("--vectors", type=int, default=100_000)
+    b.add_argument("--vectors", type=int, default=100_000, help="verification vectors (default 100000)")
     b.add_argument("-o", "--output", help="build folder (default build/<spec name>)")
     b.add_argument("--no-simulate", action="store_true", help="skip the closed-loop runs")
     return p

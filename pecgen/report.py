@@ -5,6 +5,7 @@ import json
 import shutil
 from pathlib import Path
 
+from codegen.audit import audit
 from codegen.figures import derived_figures
 from codegen.ir import LEAF_OPS, dump
 from codegen.pipeline import compile_spec, default_outdir, write_files
@@ -51,16 +52,59 @@ def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None, simula
         sb = ver["error_bound_static"].get(k)
         rb = ver["error_bound_running_max"].get(k)
         lines.append(f"| {k} | {v:.3g} | {'' if sb is None else f'{sb:.3g}'} | {'' if rb is None else f'{rb:.3g}'} |")
+    aud = audit(comp, "c28x")
+    (out / "audit.json").write_text(json.dumps(aud, indent=2, sort_keys=True))
+    lines += ["", "## Timing and memory audit (TMS320F28379D, static)", ""] + audit_lines(aud)
     if spec.pinn is not None and spec.pinn.enabled:
         lines += pinn_section(spec, out)
     sim_results = {}
     if simulate and spec.scenarios:
         sim_lines, sim_results = simulation_section(spec, out)
         lines += sim_lines
-    lines += ["", f"**{'PASS' if ver['passed'] else 'FAIL'}**", ""]
+    checks = {"verification": bool(ver["passed"]), "timing_audit": bool(aud["fits"])}
+    passed = all(checks.values())
+    failing = [k for k, ok in checks.items() if not ok]
+    lines += ["", "## Verdict", "", "| check | result |", "|---|---|"]
+    lines += [f"| {k} | {'pass' if ok else 'FAIL'} |" for k, ok in checks.items()]
+    lines += ["", f"**{'PASS' if passed else 'FAIL: ' + ', '.join(failing)}**", ""]
     report = out / "report.md"
     report.write_text("\n".join(lines))
-    return {"report": str(report), "passed": ver["passed"], "verify": ver, "figures": figs, "simulation": sim_results}
+    return {"report": str(report), "passed": passed, "checks": checks, "failing": failing, "verify": ver,
+            "audit": aud, "figures": figs, "simulation": sim_results}
+
+
+def audit_lines(a: dict, markdown: bool = True) -> list[str]:
+    """The audit as a table (Markdown for the report, plain for the terminal)."""
+    fn = a["functions"]
+    head = (f"target {a['target']} ({a['chip']}, {a['clock_hz'] / 1e6:g} MHz): period {a['period_cycles']} cycles, "
+            f"ADC sampling + conversion {a['adc_latency_cycles']:g}, ISR budget {a['isr_budget_cycles']:g} cycles")
+    rows = [(k, f"{v['cycles']:,.0f}", f"{v['budget_cycles']:,.0f}", f"{v['rate_hz'] / 1e3:.3g} kHz", v["core"],
+             "yes" if v["fits"] else f"NO ({v['cycles'] / v['budget_cycles']:.1f}x)") for k, v in fn.items()]
+    loads = ", ".join(f"{k} {100 * v:.1f} %" for k, v in a["cpu_load"].items())
+    mem = a["memory"]
+    tail = [f"CPU load: {loads}",
+            f"code {a['code_words']:,.0f} words in {mem['code']['block']} ({mem['code']['capacity_words']:,} words): "
+            f"{'fits' if mem['code']['fits'] else 'DOES NOT FIT'}; data {a['data_words']:,} + stack {a['stack_words']:,} "
+            f"words in {mem['data']['block']} ({mem['data']['capacity_words']:,} words): "
+            f"{'fits' if mem['data']['fits'] else 'DOES NOT FIT'}",
+            f"audit: {'FITS' if a['fits'] else 'DOES NOT FIT'}"]
+    step = next(v for k, v in fn.items() if k.endswith("_step"))
+    top = step["breakdown"][:8]
+    if markdown:
+        out = [head, "", "| function | cycles (worst path) | budget | rate | core | fits |", "|---|---|---|---|---|---|"]
+        out += ["| " + " | ".join(r) + " |" for r in rows]
+        out += [""] + [f"- {t}" for t in tail]
+        out += ["", "Where the step's cycles go:", "", "| operation class | count | cycles | basis |", "|---|---|---|---|"]
+        out += [f"| {r['class']} | {r['count']:g} | {r['cycles']:,.0f} | {r['basis']} |" for r in step["breakdown"]]
+        out += ["", "`sourced`: a figure TI documents (IQmath cycle table, datasheet); `modelled`: composed from "
+                "SPRU430's per-instruction cycles. No cycle-accurate C28x simulator exists: the figures are estimates; "
+                "the composition is checked against simavr with the AVR cost model (`bench/bench_audit.py`). "
+                "Full figures: `audit.json`."]
+        return out
+    out = [head] + [f"  {r[0]:<32} {r[1]:>9} cycles / {r[2]:>8}  {r[3]:>9} {r[4]}  fits: {r[5]}" for r in rows]
+    out += [f"  {t}" for t in tail]
+    out += ["  step, where the cycles go: " + ", ".join(f"{r['class']} {r['cycles']:,.0f}" for r in top)]
+    return out
 
 
 PAPER_SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500")

@@ -49,13 +49,17 @@ def test_generate_dump_ir(tmp_path, capsys):
 def test_build_writes_report(tmp_path):
     res = subprocess.run([sys.executable, "-m", "pecgen", "build", str(SPEC), "--vectors", "2000", "--no-simulate", "-o",
                           str(tmp_path), "--json"], capture_output=True, text=True, cwd=ROOT)
-    assert res.returncode == 0, res.stderr
+    assert res.returncode in (0, 1), res.stderr
+    assert (res.returncode == 0) == json.loads(res.stdout)["passed"]
     out = json.loads(res.stdout)
     report = (tmp_path / "report.md").read_text()
-    assert out["passed"] and "Q formats" in report and "mismatching vectors" in report
+    assert out["checks"]["verification"] and "Q formats" in report and "mismatching vectors" in report
+    assert out["passed"] == all(out["checks"].values()) and "timing_audit" in out["checks"]
+    assert "Timing and memory audit" in report and (tmp_path / "audit.json").exists()
+    assert ("**PASS**" in report) == out["passed"]
 
 
-COMMANDS = ("check", "generate", "verify", "vectors", "simulate", "netlist", "train", "build")
+COMMANDS = ("check", "generate", "verify", "vectors", "simulate", "netlist", "train", "audit", "build")
 
 
 def test_help_lists_every_command_and_each_has_its_own_help():

@@ -1,0 +1,273 @@
+"""Timing and memory audit of the generated functions against a target (DESIGN §5, §8).
+
+Static: every IR operation costs what its instruction sequence costs on the target
+(``codegen/targets/<target>.yaml``: cycles and code words per cost class, each with its
+source), along the worst path (every division taken, every arg-min update taken). Functions
+compose their operations the way the printer emits them: the prologue once, the candidate
+body once per candidate (unrolled) or once per loop iteration, the arg-min and the stores.
+The ISR adds its entry, context save, ADC reads, scaling, the CMPA write and the PIE
+acknowledge, and must finish within the period less the ADC's sampling and conversion.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from importlib import resources
+
+import yaml
+
+from . import contract, ops
+from .errors import PecgenError
+from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
+
+TARGETS = ("c28x", "avr")
+
+
+@dataclass(frozen=True)
+class Cost:
+    cycles: float
+    words: float
+    basis: str
+    source: str
+    sequence: str
+    by_param: dict[int, float] = field(default_factory=dict)   # e.g. cycles per shift count (AVR)
+    per_16_bits: bool = False                                  # a shift: one instruction per 16 bits (C28x)
+
+    def cycles_at(self, param: int | None) -> float:
+        if self.by_param and param is not None:
+            if param in self.by_param:
+                return self.by_param[param]
+            return self.by_param[min(self.by_param, key=lambda k: (abs(k - param), k))]
+        if self.per_16_bits and param:
+            return self.cycles * math.ceil(abs(param) / 16)
+        return self.cycles
+
+
+@dataclass(frozen=True)
+class TargetModel:
+    name: str
+    chip: str
+    clock_hz: float
+    ops: dict[str, Cost]
+    isr: dict[str, dict]
+    adc_latency: float
+    placement: dict[str, dict]
+    memory: dict
+    sources: dict[str, str]
+
+
+def load_target(name: str) -> TargetModel:
+    if name not in TARGETS:
+        raise PecgenError(f"--target: unknown target {name!r}; fix: use one of {', '.join(TARGETS)}")
+    text = (resources.files("codegen") / "targets" / f"{name}.yaml").read_text(encoding="utf-8")
+    d = yaml.safe_load(text)
+    costs = {k: Cost(float(v["cycles"]), float(v.get("words", 0)), v.get("basis", "modelled"), v.get("source", ""),
+                     v.get("sequence", ""), {int(p): float(c) for p, c in (v.get("by_param") or {}).items()},
+                     bool(v.get("per_16_bits", False))) for k, v in d["ops"].items()}
+    return TargetModel(d["target"], d["chip"], float(d["clock_hz"]), costs, d.get("isr", {}),
+                       float(d.get("adc_latency", {}).get("cycles", 0)), d.get("placement", {}), d.get("memory", {}),
+                       d.get("sources", {}))
+
+
+@dataclass
+class FunctionCost:
+    """Worst-path cycles and code words of one generated function, with where they go."""
+    name: str
+    cycles: float = 0.0
+    words: float = 0.0
+    classes: Counter = field(default_factory=Counter)      # cost class -> executions on the path
+    stack_words: int = 0
+
+    class_cycles: Counter = field(default_factory=Counter)
+
+    def add(self, model: TargetModel, cls: str, times: float = 1, code_times: float | None = None,
+            param: int | None = None) -> None:
+        c = model.ops[cls]
+        cycles = c.cycles_at(param) * times
+        self.cycles += cycles
+        self.words += c.words * (times if code_times is None else code_times)
+        self.classes[cls] += times
+        self.class_cycles[cls] += cycles
+
+    def breakdown(self, model: TargetModel) -> list[dict]:
+        rows = [{"class": k, "count": v, "cycles": self.class_cycles[k], "basis": model.ops[k].basis}
+                for k, v in self.classes.items() if v]
+        return sorted(rows, key=lambda r: (-r["cycles"], r["class"]))
+
+
+def node_classes(g: Graph, i: int, compile_time: set[int]) -> list[tuple[str, int | None]]:
+    """The cost classes node i executes, each with its parameter (a shift count): its
+    operation's, plus the alignment shifts of its run-time operands (positive: right; the
+    printer folds a compile-time operand's shift)."""
+    n = g.nodes[i]
+    args = [g.nodes[a] for a in n.args]
+    if ops.is_copy(n, args):
+        return [("copy", None)]
+    plan = ops.plan(n, args)
+    if "pow2" in plan:
+        k, e = plan["pow2"]
+        return [("shift", plan["shift"] - e)]
+    cls = ops.op(n.op).cost_class(n, plan)
+    param = plan.get("shift", plan.get("qx", 6) - 6 if n.op == "tanh" else None)
+    out = [(cls, param)]
+    for a, (qf, qt) in zip(n.args, plan.get("align", [])):
+        if a not in compile_time and qf != qt:
+            out.append(("shift", qf - qt))
+    return out
+
+
+def _cost_nodes(fc: FunctionCost, model: TargetModel, g: Graph, nodes, compile_time: set[int], times: float,
+                code_times: float) -> None:
+    for i in nodes:
+        for cls, param in node_classes(g, i, compile_time):
+            fc.add(model, cls, times, code_times, param)
+
+
+def _max_live(g: Graph, order: list[int]) -> int:
+    """Most values live at once along ``order`` (a straight-line statement sequence): a value
+    lives from its statement to its last use (a root: to the end)."""
+    pos = {i: k for k, i in enumerate(order)}
+    last = {i: k for k, i in enumerate(order)}
+    for k, i in enumerate(order):
+        for a in g.nodes[i].args:
+            if a in pos:
+                last[a] = max(last[a], k)
+    for r in g.roots():
+        if r in last:
+            last[r] = len(order)
+    delta = Counter()
+    for i, k in pos.items():
+        delta[k] += 1
+        delta[last[i] + 1] -= 1
+    live = peak = 0
+    for k in range(len(order) + 2):
+        live += delta.get(k, 0)
+        peak = max(peak, live)
+    return peak
+
+
+def _stack_words(model: TargetModel, live: int) -> int:
+    return 2 * max(0, live - int(model.memory.get("registers_int32", 4)))
+
+
+def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> FunctionCost:
+    """``<spec>_step``: prologue, 2M candidates, arg-min, outputs and state update."""
+    fc = FunctionCost(name)
+    M = len(g.duty_set)
+    loopvar = {i for i, n in enumerate(g.nodes) if n.op == "loopvar"}
+    consts = {i for i, n in enumerate(g.nodes) if n.op == "const"}
+    fc.add(model, "call")
+    _cost_nodes(fc, model, g, prologue_nodes(g), consts, 1, 1)
+    order = list(prologue_nodes(g))
+    for u_ in sorted(g.candidate_out):
+        body = loop_body(g, u_)
+        tables = [i for i in body if g.nodes[i].table]
+        computed = [i for i in body if not g.nodes[i].table]
+        compile_time = consts | ((loopvar | set(tables)) if unroll else set())
+        code = M if unroll else 1
+        _cost_nodes(fc, model, g, computed, compile_time, M, code)
+        fc.add(model, "immediate" if unroll else "table_load", M * len(tables), code * len(tables))
+        fc.add(model, "argmin", M, code)
+        if not unroll:
+            fc.add(model, "loop_iteration", M, 1)
+        order += body
+    n_out = len(contract.STEP_OUTPUTS) + len(contract.STEP_STATE)
+    fc.add(model, "store", n_out, n_out)
+    fc.add(model, "table_load", 2, 2)              # out->d, out->cmpa from the duty and CMPA tables
+    fc.stack_words = _stack_words(model, _max_live(g, order))
+    return fc
+
+
+def straight_cost(model: TargetModel, g: Graph, name: str, n_outputs: int) -> FunctionCost:
+    """A loop-free function (the PINN, params_from_pinn): every node once."""
+    fc = FunctionCost(name)
+    consts = {i for i, n in enumerate(g.nodes) if n.op == "const"}
+    fc.add(model, "call")
+    nodes = [i for i, n in enumerate(g.nodes) if n.op not in LEAF_OPS]
+    _cost_nodes(fc, model, g, nodes, consts, 1, 1)
+    fc.add(model, "store", n_outputs, n_outputs)
+    fc.stack_words = _stack_words(model, _max_live(g, nodes))
+    return fc
+
+
+def isr_overhead(model: TargetModel) -> tuple[float, list[dict]]:
+    rows = []
+    for k, v in model.isr.items():
+        count = int(v.get("count", 1))
+        rows.append({"item": k, "cycles": float(v["cycles"]) * count, "count": count, "basis": v.get("basis", ""),
+                     "source": v.get("source", ""), "sequence": v.get("sequence", "")})
+    return sum(r["cycles"] for r in rows), rows
+
+
+def _data_words(comp) -> int:
+    """Constants (one 32-bit literal each, distinct), d-only tables (loops), the duty and CMPA
+    tables, and the state and params structs."""
+    g = comp.graph
+    words = 2 * len({ops.plan(n, [])["int"] for n in g.nodes if n.op == "const"})
+    if not comp.spec.target.unroll:
+        words += 2 * len(g.duty_set) * sum(1 for n in g.nodes if n.table)
+    words += 3 * len(g.duty_set)
+    words += 2 * len(contract.STEP_STATE) + 2 * sum(1 for n in g.nodes if n.op == "param")
+    if comp.pinn is not None:
+        words += 2 * len({ops.plan(n, [])["int"] for n in comp.pinn.graph.nodes if n.op == "const"})
+    return words
+
+
+def audit(comp, target: str = "c28x") -> dict:
+    """The audit of a compiled spec (codegen.pipeline.Compiled) on ``target``."""
+    model = load_target(target)
+    spec, g = comp.spec, comp.graph
+    name = spec.c_prefix
+    period_cycles = math.floor(model.clock_hz * spec.T_s + 1e-9)
+    f_pwm = contract.pwm_frequency_hz(spec)
+    step = step_cost(model, g, f"{name}_step", spec.target.unroll)
+    over, over_rows = isr_overhead(model)
+    isr_budget = period_cycles - model.adc_latency
+    fns = {
+        f"{name}_isr": {"cycles": step.cycles + over, "budget_cycles": isr_budget, "rate_hz": f_pwm, "core": "CPU1",
+                        "overhead_cycles": over},
+        f"{name}_step": {"cycles": step.cycles, "budget_cycles": isr_budget - over, "rate_hz": f_pwm, "core": "CPU1",
+                         "code_words": step.words, "stack_words": step.stack_words,
+                         "breakdown": step.breakdown(model)},
+    }
+    costs = [step]
+    load = {"CPU1": (step.cycles + over) / period_cycles}
+    if comp.pinn is not None:
+        every = spec.pinn.update_every
+        slow_budget = every * period_cycles
+        pinn_fc = straight_cost(model, comp.pinn.graph, f"{name}_pinn", contract.PINN_N_OUT)
+        parts = [pinn_fc]
+        if comp.pinn.conversion is not None:
+            parts.append(straight_cost(model, comp.pinn.conversion, f"{name}_params_from_pinn",
+                                       len(comp.pinn.conversion.prologue_out)))
+        core = model.placement.get("pinn", {}).get("core", "CPU2")
+        for fc in parts:
+            fns[fc.name] = {"cycles": fc.cycles, "budget_cycles": slow_budget, "rate_hz": f_pwm / every, "core": core,
+                            "code_words": fc.words, "stack_words": fc.stack_words, "breakdown": fc.breakdown(model)}
+        costs += parts
+        load[core] = load.get(core, 0.0) + sum(fc.cycles for fc in parts) / slow_budget
+    for v in fns.values():
+        v["fits"] = bool(v["cycles"] <= v["budget_cycles"])
+    code_words = sum(fc.words for fc in costs)
+    data_words = _data_words(comp)
+    stack_words = max(fc.stack_words for fc in costs) + int(model.memory.get("stack_context_words", 0))
+    mem = model.memory
+    memory = {"code": {"words": code_words, "capacity_words": mem.get("code", {}).get("words"),
+                       "block": mem.get("code", {}).get("block")},
+              "data": {"words": data_words + stack_words, "capacity_words": mem.get("data", {}).get("words"),
+                       "block": mem.get("data", {}).get("block")}}
+    for m in memory.values():
+        m["fits"] = m["capacity_words"] is None or m["words"] <= m["capacity_words"]
+    fits = all(v["fits"] for v in fns.values()) and all(x <= 1.0 for x in load.values()) \
+        and all(m["fits"] for m in memory.values())
+    return {
+        "target": model.name, "chip": model.chip, "clock_hz": model.clock_hz, "spec": spec.name,
+        "period_cycles": period_cycles, "adc_latency_cycles": model.adc_latency, "isr_budget_cycles": isr_budget,
+        "functions": fns, "isr_overhead": over_rows, "cpu_load": load,
+        "code_words": code_words, "data_words": data_words, "stack_words": stack_words, "memory": memory,
+        "unroll": spec.target.unroll, "M": len(g.duty_set), "fits": bool(fits),
+        "cost_model": {k: {"cycles": c.cycles, "words": c.words, "basis": c.basis, "source": c.source,
+                           "sequence": c.sequence} for k, c in model.ops.items()},
+        "sources": model.sources,
+    }

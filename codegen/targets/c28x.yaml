@@ -1,0 +1,58 @@
+# Cost model of the generated C on the TMS320F28379D's C28x CPU (200 MHz), per IR operation
+# class (codegen/ops.py: each operation's cost_class) and per fixed cost of the ISR.
+# Each entry: cycles (worst path), words (16-bit code words), the instruction sequence the
+# generated C compiles to, its source, and basis: 'sourced' (a figure TI documents) or
+# 'modelled' (composed by us from TI's per-instruction figures). No cycle-accurate C28x
+# simulator exists: these are estimates; the composition method is checked against simavr
+# with targets/avr.yaml (tests/test_timing.py, bench/bench_audit.py).
+target: c28x
+chip: TMS320F28379D
+clock_hz: 200.0e6
+word_bits: 16
+sources:
+  SPRU430: "TMS320C28x CPU and Instruction Set Reference Guide (SPRU430): cycles per instruction"
+  IQMATH: "C2000Ware IQmath Library quickstart, cycle table (IQ24, call overhead included)"
+  DS: "TMS320F2837xD datasheet (SPRS880): interrupt latency, ADC timings"
+  TRM: "TMS320F2837xD Technical Reference Manual (SPRUHM8): memory map, RAM blocks"
+ops:
+  add:      {cycles: 3, words: 4, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@a ; ADDL ACC,@b (SUBL) ; MOVL @r,ACC"}
+  neg:      {cycles: 3, words: 3, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@a ; NEG ACC ; MOVL @r,ACC"}
+  minmax:   {cycles: 3, words: 4, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@a ; MAXL/MINL ACC,@b ; MOVL @r,ACC"}
+  sat:      {cycles: 7, words: 8, basis: sourced, source: IQMATH, sequence: "_IQsat: MOVL ACC,@x ; MINL ACC,@hi ; MAXL ACC,@lo ; MOVL @r,ACC"}
+  mul.iqmpy: {cycles: 6, words: 6, basis: sourced, source: IQMATH, sequence: "_IQNmpy, N <= 31: MOVL XT,@a ; IMPYL P,XT,@b ; QMPYL ACC,XT,@b ; LSL64 ACC:P,#(32-N) ; MOVL @r,ACC"}
+  mul.wide: {cycles: 5, words: 5, basis: modelled, source: SPRU430, sequence: "N > 31: MOVL XT,@a ; QMPYL ACC,XT,@b (high word) ; SFR ACC,#(N-32) (+1 per 16 bits) ; MOVL @r,ACC"}
+  mul.int32: {cycles: 4, words: 4, basis: modelled, source: SPRU430, sequence: "N = 0: MOVL XT,@a ; IMPYL ACC,XT,@b ; MOVL @r,ACC"}
+  shift:    {cycles: 1, words: 1, per_16_bits: true, basis: modelled, source: SPRU430, sequence: "SFR/LSL ACC,#k, one per 16 bits of k, on an operand aligned to another Q"}
+  copy:     {cycles: 0, words: 0, basis: modelled, source: SPRU430, sequence: "none: the product by 2^e keeps its operand's integer (a name, not an instruction)"}
+  div:      {cycles: 63, words: 30, basis: sourced, source: IQMATH, sequence: "pec_div_shl/shr: ABS, LSL64, RPT #31 || SUBCUL ACC,@m, sign fix: the sequence of _IQdiv (63 cycles)"}
+  ratio01:  {cycles: 71, words: 34, basis: modelled, source: IQMATH, sequence: "CMPL ACC,@m ; SB (4/7) ; the division (63) when n < m: worst path"}
+  ratio01.skip: {cycles: 9, words: 0, basis: modelled, source: SPRU430, sequence: "n >= m: CMPL, SB taken (7), MOVL #2^30: the branch without the division"}
+  tanh:     {cycles: 28, words: 24, basis: modelled, source: SPRU430, sequence: "ABS, index shift, CMP+SB, two table loads *+XAR[idx], SUBL, QMPYL+shift, ADDL, sign fix"}
+  table_load: {cycles: 2, words: 2, basis: modelled, source: SPRU430, sequence: "looped candidates: MOVL ACC,*+XAR4[AR0] from a d-only table"}
+  immediate: {cycles: 1, words: 3, basis: modelled, source: SPRU430, sequence: "unrolled candidates: a d-only value as MOVL ACC,#imm32 (MOV/MOVH pair)"}
+  store:    {cycles: 2, words: 3, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@x ; MOVL *+XAR4[k],ACC: one output or state field"}
+  argmin:   {cycles: 18, words: 20, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@J ; CMPL ACC,@best_J ; SB (4 not taken) ; the update taken (worst): best_J, u, j, 3 payloads"}
+  loop_iteration: {cycles: 11, words: 8, basis: modelled, source: SPRU430, sequence: "d = D[j] (2) ; ADDB AL,#1 ; CMPB AL,#M ; SB taken (7)"}
+  call:     {cycles: 16, words: 8, basis: modelled, source: SPRU430, sequence: "LCR (4) + LRETR (4), frame ADDB/SUBB SP, save/restore XAR1-XAR3"}
+isr:
+  latency:  {cycles: 14, basis: sourced, source: DS, sequence: "interrupt latency, at least 14 SYSCLK cycles (with the automatic context save)"}
+  context:  {cycles: 24, basis: modelled, source: SPRU430, sequence: "compiler ISR prologue/epilogue: PUSH/POP of XAR4-XAR7, XT, RPC, AR1H:AR0H (12+12)"}
+  adc_read: {cycles: 3, count: 3, basis: modelled, source: TRM, sequence: "MOV AL,@AdcxResultRegs.ADCRESULTn per channel (i_L, v_C, v_in)"}
+  scale:    {cycles: 7, count: 3, basis: sourced, source: IQMATH, sequence: "counts -> IQ: _IQmpy(M, X) + B, 7 cycles (documented anchor)"}
+  pwm_write: {cycles: 3, basis: modelled, source: TRM, sequence: "MOV @EPwm1Regs.CMPA.CMPA,AL (shadowed, load at zero)"}
+  adc_flag: {cycles: 2, basis: modelled, source: TRM, sequence: "ADCINTFLGCLR write"}
+  pie_ack:  {cycles: 2, basis: modelled, source: TRM, sequence: "PieCtrlRegs.PIEACK write"}
+  return:   {cycles: 8, basis: sourced, source: SPRU430, sequence: "IRET"}
+# before the ISR can read its results, the ADC samples and converts: S+H window >= 75 ns
+# (15 SYSCLK, 12-bit mode) + conversion 10.5 ADCCLK at ADCCLK = SYSCLK/4 (42 SYSCLK)
+adc_latency: {cycles: 57, basis: sourced, source: DS, sequence: "12-bit: S+H 75 ns (ACQPS 14) + 10.5 ADCCLK conversion"}
+# where the generated functions run (DESIGN §8)
+placement:
+  step: {core: CPU1, rate: every_period}
+  pinn: {core: CPU2, rate: update_every}
+  params_from_pinn: {core: CPU2, rate: update_every}
+memory:
+  code: {block: "LS0-LS5 RAM (.TI.ramfunc, copied from flash at boot)", words: 12288}
+  data: {block: "D0-D1 RAM (locals, stack, constants)", words: 4096}
+  registers_int32: 4      # 32-bit values the compiler keeps in registers (ACC, P, XT, XAR): the rest spill to the stack
+  stack_context_words: 24 # the ISR's saved registers

@@ -1,0 +1,115 @@
+"""The timing and memory audit (pecgen audit): its figures, their cross-check against the
+generated C, and the CLI gate."""
+import dataclasses
+import json
+import re
+
+import numpy as np
+import pytest
+
+from codegen.audit import audit, load_target, node_classes
+from codegen.errors import PecgenError
+from codegen.pipeline import compile_spec
+from codegen.spec import load_spec
+from pecgen.cli import main
+
+from .conftest import SPEC
+
+
+@pytest.fixture(scope="module")
+def c28x(comp):
+    return audit(comp, "c28x")
+
+
+def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x):
+    for key in ("target", "clock_hz", "functions", "cpu_load", "code_words", "data_words", "stack_words", "fits"):
+        assert key in c28x
+    assert c28x["target"] == "c28x" and c28x["clock_hz"] == 200e6 and c28x["period_cycles"] == 333
+    fns = c28x["functions"]
+    assert set(fns) == {"pmlkboostevm_isr", "pmlkboostevm_step", "pmlkboostevm_pinn", "pmlkboostevm_params_from_pinn"}
+    for v in fns.values():
+        assert {"cycles", "budget_cycles", "rate_hz", "core", "fits"} <= set(v)
+        assert v["fits"] == (v["cycles"] <= v["budget_cycles"])
+    isr, step = fns["pmlkboostevm_isr"], fns["pmlkboostevm_step"]
+    assert isr["budget_cycles"] == 333 - c28x["adc_latency_cycles"]
+    assert isr["cycles"] == pytest.approx(step["cycles"] + isr["overhead_cycles"])
+    assert fns["pmlkboostevm_pinn"]["core"] == "CPU2" and fns["pmlkboostevm_pinn"]["budget_cycles"] == 100 * 333
+    assert c28x["cpu_load"]["CPU1"] == pytest.approx(isr["cycles"] / 333)
+    assert c28x["fits"] == (all(v["fits"] for v in fns.values()) and all(x <= 1 for x in c28x["cpu_load"].values())
+                            and all(m["fits"] for m in c28x["memory"].values()))
+
+
+def test_the_step_breakdown_counts_what_the_generated_c_contains(comp, c28x):
+    """Unrolled, every statement of the step runs once: the audit's operation counts must be
+    the generated C's call counts."""
+    assert comp.spec.target.unroll
+    c = comp.files["pmlkboostevm.c"]
+    body = c[c.index("void pmlkboostevm_step("):]
+    counts = {r["class"]: r["count"] for r in c28x["functions"]["pmlkboostevm_step"]["breakdown"]}
+    assert counts["mul.iqmpy"] == body.count("pec_mpy(")
+    assert counts["mul.wide"] == body.count("pec_mpy_hi(")
+    assert counts.get("mul.int32", 0) == body.count("pec_mpy32(")
+    assert counts["div"] == len(re.findall(r"pec_div_sh[lr]\(", body))
+    assert counts["ratio01"] == body.count("pec_ratio01(")
+    assert counts["sat"] == body.count("pec_sat(")
+    assert counts["minmax"] == body.count("pec_min(") + body.count("pec_max(")
+    assert counts["argmin"] == 20
+    # 0.1.0's step: 666 multiplies, 300 of them with shifts > 31, 3 divisions, 22 ratios
+    assert counts["mul.iqmpy"] + counts["mul.wide"] + counts.get("mul.int32", 0) == 666
+    assert counts["mul.wide"] == 300 and counts["div"] == 3 and counts["ratio01"] == 22
+
+
+def test_loops_cost_their_iterations_and_the_unrolled_code_its_size(spec):
+    looped = compile_spec(dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=False)))
+    a_loop = audit(looped, "c28x")["functions"]["pmlkboostevm_step"]
+    a_unr = audit(compile_spec(spec), "c28x")["functions"]["pmlkboostevm_step"]
+    model = load_target("c28x")
+    assert a_loop["cycles"] - a_unr["cycles"] >= 20 * model.ops["loop_iteration"].cycles
+    assert a_loop["cycles"] <= 1.1 * a_unr["cycles"]
+    assert a_loop["code_words"] < a_unr["code_words"] / 4
+
+
+def test_every_cost_class_the_operations_use_is_priced(comp):
+    for target in ("c28x", "avr"):
+        model = load_target(target)
+        for g in (comp.graph, comp.pinn.graph, comp.pinn.conversion):
+            consts = {i for i, n in enumerate(g.nodes) if n.op == "const"}
+            for i, n in enumerate(g.nodes):
+                if n.op not in ("input", "state", "param", "const", "loopvar"):
+                    for cls, _ in node_classes(g, i, consts):
+                        assert cls in model.ops, (target, cls)
+
+
+def test_unknown_target_is_one_line(capsys):
+    assert main(["audit", str(SPEC), "--target", "arm"]) == 2
+    with pytest.raises(PecgenError, match="fix"):
+        load_target("arm")
+
+
+def test_cli_json_and_the_ci_gate(capsys):
+    assert main(["audit", str(SPEC), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    rc = main(["audit", str(SPEC), "--fail-over-budget"])
+    capsys.readouterr()
+    assert rc == (0 if out["fits"] else 1)
+
+
+# --- the method, checked on a machine whose cycles can be measured (simavr) ---------------
+OTHER = SPEC.parent / "examples" / "boost_5v_12v.yaml"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["shipped_unrolled", "shipped_loops", "other_design", "pinn"])
+def test_audit_predicts_simavr_cycles_within_15_percent(case, spec, comp, tmp_path):
+    from codegen import avr_timing
+    if not avr_timing.have_tools():
+        pytest.skip("avr-gcc and simavr are installed by `make test`")
+    if case == "shipped_loops":
+        comp = compile_spec(dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=False)))
+    elif case == "other_design":
+        comp = compile_spec(load_spec(OTHER))
+    check = (avr_timing.measure_pinn(comp, 4, tmp_path) if case == "pinn"
+             else avr_timing.measure_step(comp, 12, tmp_path))
+    r = check.ratio
+    assert np.all((r >= 0.85) & (r <= 1.15)), (case, r)
+    assert check.worst_case >= check.measured.max()        # the audit's worst path bounds what ran
