@@ -110,7 +110,7 @@ def run(spec_path: str, k: int) -> dict:
         (d / "other").mkdir()
         # the other emission mode too (loops vs unrolled), same IR, for the side-by-side figure
         other = dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=not spec.target.unroll))
-        for name, text in emit.render(other, comp.graph).items():
+        for name, text in emit.with_runtime(emit.render(other, comp.graph)).items():
             (d / "other" / name).write_text(text)
         ints = np.stack([vec.ints[o] for o in order], axis=1).astype(np.int32)
         (d / "fixed.bin").write_bytes(np.int32(k).tobytes() + ints.tobytes())
