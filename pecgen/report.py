@@ -82,11 +82,14 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
              "yes" if v["fits"] else f"NO ({v['cycles'] / v['budget_cycles']:.1f}x)") for k, v in fn.items()]
     loads = ", ".join(f"{k} {100 * v:.1f} %" for k, v in a["cpu_load"].items())
     mem = a["memory"]
+
+    def where(m) -> str:
+        if m["capacity_words"] is None:
+            return "(no RAM block in this target's model)"
+        return f"in {m['block']} ({m['capacity_words']:,} words): {'fits' if m['fits'] else 'DOES NOT FIT'}"
     tail = [f"CPU load: {loads}",
-            f"code {a['code_words']:,.0f} words in {mem['code']['block']} ({mem['code']['capacity_words']:,} words): "
-            f"{'fits' if mem['code']['fits'] else 'DOES NOT FIT'}; data {a['data_words']:,} + stack {a['stack_words']:,} "
-            f"words in {mem['data']['block']} ({mem['data']['capacity_words']:,} words): "
-            f"{'fits' if mem['data']['fits'] else 'DOES NOT FIT'}",
+            f"code {a['code_words']:,.0f} words {where(mem['code'])}; data {a['data_words']:,} + stack "
+            f"{a['stack_words']:,} words {where(mem['data'])}",
             f"audit: {'FITS' if a['fits'] else 'DOES NOT FIT'}"]
     step = next(v for k, v in fn.items() if k.endswith("_step"))
     top = step["breakdown"][:8]

@@ -86,6 +86,12 @@ def test_unknown_target_is_one_line(capsys):
         load_target("arm")
 
 
+def test_cli_avr_target_prints_its_table(capsys):
+    assert main(["audit", str(SPEC), "--target", "avr"]) == 0
+    out = capsys.readouterr().out
+    assert "target avr" in out and "pmlkboostevm_step" in out and "Traceback" not in out
+
+
 def test_cli_json_and_the_ci_gate(capsys):
     assert main(["audit", str(SPEC), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
