@@ -38,7 +38,7 @@ def main() -> int:
             avr_timing.write_avr_model(costs, ROOT / "codegen" / "targets" / "avr.yaml")
         looped = compile_spec(dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=False)))
         cases = [("shipped, unrolled", comp, "step"), ("shipped, loops", looped, "step"),
-                 ("5 V -> 12 V, 100 kHz", compile_spec(load_spec(ROOT / "spec" / "examples" / "boost_5v_12v.yaml")), "step"), ("shipped", comp, "pinn")]
+                 ("5 V -> 12 V, 100 kHz", compile_spec(load_spec(ROOT / "tests" / "data" / "boost_5v_12v.yaml")), "step"), ("shipped", comp, "pinn")]
         for k, (label, c, fn) in enumerate(cases):
             work = Path(tmp) / f"case{k}"
             check = (avr_timing.measure_pinn(c, 8, work) if fn == "pinn"

@@ -101,7 +101,7 @@ def test_cli_json_and_the_ci_gate(capsys):
 
 
 # --- the method, checked on a machine whose cycles can be measured (simavr) ---------------
-OTHER = SPEC.parent / "examples" / "boost_5v_12v.yaml"
+OTHER = SPEC.parent.parent / "tests" / "data" / "boost_5v_12v.yaml"
 
 
 @pytest.mark.slow

@@ -13,6 +13,8 @@
 #include <avr/sleep.h>
 #include <stdint.h>
 
+#include "avr_uart.h"
+
 static volatile uint16_t overflows;
 
 ISR(TIMER1_OVF_vect)
@@ -33,33 +35,6 @@ static uint32_t now(void)
     }
     SREG = sreg;
     return ((uint32_t)hi << 16) | lo;
-}
-
-static void uart_put(char c)
-{
-    while (!(UCSR0A & (1 << UDRE0))) {
-    }
-    UDR0 = (uint8_t)c;
-}
-
-static void uart_puts(const char *s)
-{
-    while (*s) {
-        uart_put(*s++);
-    }
-}
-
-static void uart_u32(uint32_t v)
-{
-    char digits[11];
-    int8_t k = 0;
-    do {
-        digits[k++] = (char)('0' + (char)(v % 10u));
-        v /= 10u;
-    } while (v != 0u);
-    while (k > 0) {
-        uart_put(digits[--k]);
-    }
 }
 
 /* one line per measured call: "cycles <name> <cycles>" */
