@@ -18,7 +18,7 @@ from importlib import resources
 import yaml
 
 from . import contract, ops
-from .errors import PecgenError
+from .errors import SpecError
 from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
 
 TARGETS = ("c28x", "avr")
@@ -59,7 +59,7 @@ class TargetModel:
 
 def load_target(name: str) -> TargetModel:
     if name not in TARGETS:
-        raise PecgenError(f"--target: unknown target {name!r}; fix: use one of {', '.join(TARGETS)}")
+        raise SpecError("--target", f"unknown target {name!r}", f"use one of {', '.join(TARGETS)}")
     text = (resources.files("codegen") / "targets" / f"{name}.yaml").read_text(encoding="utf-8")
     d = yaml.safe_load(text)
     costs = {k: Cost(float(v["cycles"]), float(v.get("words", 0)), v.get("basis", "modelled"), v.get("source", ""),

@@ -84,10 +84,11 @@ def read_onnx(path: str | Path) -> Network:
     try:
         model.ParseFromString(path.read_bytes())
     except Exception as exc:  # noqa: BLE001 - any parse failure is the user's file
-        raise PecgenError(f"{path}: not a valid ONNX model ({type(exc).__name__})") from None
+        raise PecgenError(f"{path}: not a valid ONNX model ({type(exc).__name__}); "
+                          "fix: retrain it with `pecgen train SPEC`, or restore the file") from None
     g = model.graph
     if not g.node:
-        raise PecgenError(f"{path}: not a valid ONNX model (no graph nodes)")
+        raise PecgenError(f"{path}: not a valid ONNX model (no graph nodes); fix: retrain it with `pecgen train SPEC`")
     init = {t.name: _to_array(t) for t in g.initializer}
     for name, arr in init.items():
         if not np.all(np.isfinite(arr)):

@@ -281,7 +281,7 @@ def _const_rule(n, a, i, q_forced):
 
 
 def _casadi():
-    """CasADi, imported on first use: generating C does not need it (it costs 0.2 s)."""
+    """CasADi, imported on first use: generating C does not need it."""
     import casadi
     return casadi
 

@@ -313,6 +313,8 @@ def load_spec(path: str | Path) -> Spec:
     path = Path(path)
     if not path.exists():
         raise SpecError(str(path), "spec file not found", "give the path of a spec YAML, e.g. spec/pmlkboostevm.yaml")
+    if not path.is_file():
+        raise SpecError(str(path), "is a folder, not a spec file", "give the path of a spec YAML, e.g. spec/pmlkboostevm.yaml")
     raw = path.read_bytes()
     try:
         data = yaml.safe_load(raw)

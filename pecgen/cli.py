@@ -11,8 +11,11 @@ import json
 import sys
 from pathlib import Path
 
+import math
+import os
+
 from codegen import __version__
-from codegen.errors import PecgenError
+from codegen.errors import PecgenError, SpecError
 from codegen.spec import load_spec
 
 
@@ -20,11 +23,101 @@ def _spec(path: str):
     return load_spec(path)
 
 
+def json_safe(obj):
+    """JSON has no NaN or infinity (RFC 8259): undefined metrics become null."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
 def _emit(obj: dict, as_json: bool, human) -> None:
     if as_json:
-        print(json.dumps(obj, indent=2, sort_keys=True))
+        print(json.dumps(json_safe(obj), indent=2, sort_keys=True, allow_nan=False))
     else:
         human(obj)
+
+
+# --- the arguments' contract: each checked before any work, one line naming it and the fix ---
+class ArgumentError(SpecError):
+    """A bad command-line argument (argparse's own errors arrive here too)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):           # argparse: "argument --vectors: <reason>"
+        field, _, reason = message.partition(": ") if message.startswith("argument ") else ("", "", message)
+        field = field.removeprefix("argument ").split("/")[-1] or self.prog
+        problem, _, fix = reason.partition("; fix: ")
+        raise ArgumentError(field, problem, fix or f"see `{self.prog} --help`")
+
+
+def count(text: str) -> int:
+    """A whole number > 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number; fix: give a count > 0") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {v}; fix: give a count > 0")
+    return v
+
+
+def duty(text: str) -> float:
+    """A duty cycle in [0, 1]."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number; fix: give a duty between 0 and 1") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"duty {v:g} is outside [0, 1]; fix: give a duty between 0 and 1")
+    return v
+
+
+def ohms(text: str) -> float:
+    """A resistance > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number; fix: give a load in ohms > 0") from None
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"load {v:g} ohm is not > 0; fix: give a load in ohms > 0")
+    return v
+
+
+def _writable_parent(path: Path, field: str) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    probe = parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ArgumentError(field, f"{probe} is a file, not a folder", "choose a path inside a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ArgumentError(field, f"{probe} is not writable", "choose a folder you can write to")
+
+
+def out_dir(path: str | None, field: str = "--output") -> Path | None:
+    """An output folder: not an existing file, inside a writable folder."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ArgumentError(field, f"{p} is a file, not a folder", "name a folder (it is created if absent)")
+    _writable_parent(p / "x", field) if p.exists() else _writable_parent(p, field)
+    return p
+
+
+def out_file(path: str | None, field: str = "--output") -> Path | None:
+    """An output file: not an existing folder, inside a writable folder."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.is_dir():
+        raise ArgumentError(field, f"{p} is a folder, not a file", "name a file")
+    _writable_parent(p, field)
+    return p
 
 
 def cmd_check(a) -> int:
@@ -44,16 +137,17 @@ def cmd_generate(a) -> int:
     from codegen.ir import dump
     from codegen.pipeline import compile_spec, default_outdir, write_files
     spec = _spec(a.spec)
+    out = out_dir(a.output) or default_outdir(spec)
+    ir_path = out_file(a.dump_ir, "--dump-ir") if a.dump_ir not in (None, "-") else None
     comp = compile_spec(spec)
-    out = Path(a.output) if a.output else default_outdir(spec)
     paths = write_files(comp.files, out)
-    if a.dump_ir == "file":
-        ir_path = out / f"{spec.name}.ir.txt"
-        ir_path.write_text(dump(comp.graph))
-        paths.append(ir_path)
-    elif a.dump_ir == "stdout":
+    if a.dump_ir == "-":
         print(dump(comp.graph), end="")
         return 0
+    if ir_path is not None:
+        ir_path.parent.mkdir(parents=True, exist_ok=True)
+        ir_path.write_text(dump(comp.graph))
+        paths.append(ir_path)
     info = {"spec": spec.name, "files": [str(p) for p in paths], "nodes": len(comp.graph.nodes)}
     _emit(info, a.json, lambda i: print("\n".join(f"wrote {p}" for p in i["files"])))
     return 0
@@ -82,8 +176,9 @@ def cmd_vectors(a) -> int:
     from codegen.pipeline import compile_spec
     from codegen.selftest import write_selftest_header
     from codegen.verify import write_vectors_csv
+    out = out_file(a.output)
+    out_file(str(out.with_suffix(".h")))
     comp = compile_spec(_spec(a.spec))
-    out = Path(a.output)
     write_vectors_csv(comp, a.n, out, seed=a.seed)
     header = write_selftest_header(comp, a.n, out.with_suffix(".h"), seed=a.seed)
     _emit({"csv": str(out), "header": str(header), "vectors": a.n}, a.json,
@@ -102,8 +197,8 @@ def cmd_audit(a) -> int:
 
 def cmd_build(a) -> int:
     from .report import build
-    res = build(_spec(a.spec), vectors=a.vectors, outdir=Path(a.output) if a.output else None,
-                simulate=not a.no_simulate)
+    spec = _spec(a.spec)
+    res = build(spec, vectors=a.vectors, outdir=out_dir(a.output), simulate=not a.no_simulate)
     _emit(res, a.json, lambda r: print(f"report: {r['report']}\n{'PASS' if r['passed'] else 'FAIL'}"))
     return 0 if res["passed"] else 1
 
@@ -119,10 +214,17 @@ def cmd_simulate(a) -> int:
             for x in r["scenarios"])))
         return 0
     if not a.scenario:
-        raise PecgenError("give --scenario NAME (or --list to see them)")
-    from sim.simulate import simulate
-    res = simulate(spec, a.scenario, a.controller.split(","), impl=a.impl, duty=a.duty,
-                   plot=Path(a.plot) if a.plot else None)
+        raise ArgumentError("--scenario", "missing", "give --scenario NAME (`--list` names them)")
+    spec.scenario(a.scenario)                      # an unknown name fails here, before any work
+    plot = out_file(a.plot, "--plot")
+    from sim.simulate import CONTROLLERS, simulate
+    controllers = a.controller.split(",")
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ArgumentError("--controller", f"unknown controller {c!r}", f"use one of {', '.join(CONTROLLERS)}")
+    if "open-loop" in controllers and a.duty is None:
+        raise ArgumentError("--duty", "missing for --controller open-loop", "give --duty D with 0 <= D <= 1")
+    res = simulate(spec, a.scenario, controllers, impl=a.impl, duty=a.duty, plot=plot)
 
     def show(r):
         for m in r["runs"]:
@@ -140,10 +242,13 @@ def cmd_simulate(a) -> int:
 def cmd_netlist(a) -> int:
     from sim.netlist import netlist
     spec = _spec(a.spec)
-    text = netlist(spec, a.duty, a.load_ohm if a.load_ohm else spec.converter.R_load, periods=a.periods)
-    if a.output:
-        Path(a.output).write_text(text)
-        _emit({"netlist": a.output}, a.json, lambda r: print(f"wrote {r['netlist']}"))
+    out = out_file(a.output)
+    text = netlist(spec, a.duty, a.load_ohm if a.load_ohm is not None else spec.converter.R_load, periods=a.periods)
+    if out is not None:
+        out.write_text(text)
+        _emit({"netlist": str(out)}, a.json, lambda r: print(f"wrote {r['netlist']}"))
+    elif a.json:
+        _emit({"netlist_text": text}, True, print)
     else:
         print(text, end="")
     return 0
@@ -151,9 +256,9 @@ def cmd_netlist(a) -> int:
 
 def cmd_train(a) -> int:
     spec = _spec(a.spec)
+    out = out_dir(a.output)
     from pinn.train import train
-    res = train(spec, samples=a.samples, max_epochs=a.epochs, out=Path(a.output) if a.output else None,
-                progress=not a.no_progress)
+    res = train(spec, samples=a.samples, max_epochs=a.epochs, out=out, progress=not a.no_progress)
 
     def show(r):
         print(f"trained {r['epochs']} epochs (best {r['best_epoch']}) in {r['train_seconds']:.1f} s "
@@ -169,10 +274,10 @@ def cmd_train(a) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="pecgen", description="Compile a boost converter's FCS-MPC spec into "
+    p = _Parser(prog="pecgen", description="Compile a boost converter's FCS-MPC spec into "
                                 "verified fixed-point C for the TI C2000 (C28x).")
     p.add_argument("--version", action="version", version=f"pecgen {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def add(name, fn, help_):
         sp = sub.add_parser(name, help=help_, description=help_)
@@ -184,14 +289,14 @@ def parser() -> argparse.ArgumentParser:
     add("check", cmd_check, "validate the spec and print derived figures (d_ss, CCM/DCM boundary load, PWM period)")
     g = add("generate", cmd_generate, "write the fixed-point C (default generated/<spec name>/)")
     g.add_argument("-o", "--output", help="output folder")
-    g.add_argument("--dump-ir", nargs="?", const="stdout", choices=["stdout", "file"],
-                   help="print the IR: every node with its interval, Q format and error bound "
-                        "('file': write <name>.ir.txt beside the C)")
+    g.add_argument("--dump-ir", nargs="?", const="-", metavar="PATH",
+                   help="the IR, every node with its interval, Q format and error bound: to PATH, "
+                        "or to stdout (no PATH, or -) instead of the C")
     v = add("verify", cmd_verify, "generated C (gcc, ctypes) vs bit-exact emulator vs CasADi float reference")
-    v.add_argument("--vectors", type=int, default=100_000, help="number of random vectors (default 100000)")
+    v.add_argument("--vectors", type=count, default=100_000, help="number of random vectors (default 100000)")
     v.add_argument("--seed", type=int, default=0)
     t = add("vectors", cmd_vectors, "write test vectors as CSV (SI units) and as a C header for an on-target self-test")
-    t.add_argument("-n", type=int, default=100, help="number of vectors (default 100)")
+    t.add_argument("-n", type=count, default=100, help="number of vectors (default 100)")
     t.add_argument("-o", "--output", required=True, help="CSV path; the header goes beside it as .h")
     t.add_argument("--seed", type=int, default=0)
     sm = add("simulate", cmd_simulate, "closed loop against the switching-level plant (sim/): metrics, plot")
@@ -200,17 +305,17 @@ def parser() -> argparse.ArgumentParser:
                     help="mpc (generated C in the loop), mpc-nominal, pi, open-loop; several: mpc,pi")
     sm.add_argument("--impl", choices=["c", "reference"], default="c",
                     help="MPC implementation: the generated C (SIL) or the CasADi float reference")
-    sm.add_argument("--duty", type=float, help="duty for --controller open-loop")
+    sm.add_argument("--duty", type=duty, help="duty in [0, 1] for --controller open-loop")
     sm.add_argument("--plot", help="write a PNG of v_o, i_L, duty and the switch node")
     sm.add_argument("--list", action="store_true", help="list the spec's scenarios")
     nl = add("netlist", cmd_netlist, "write a SPICE netlist of the converter (open loop, fixed duty) for ngspice")
-    nl.add_argument("--duty", type=float, default=0.5)
-    nl.add_argument("--load-ohm", type=float, help="resistive load (default: the spec's R_load)")
-    nl.add_argument("--periods", type=int, default=400)
+    nl.add_argument("--duty", type=duty, default=0.5, help="duty in [0, 1] (default 0.5)")
+    nl.add_argument("--load-ohm", type=ohms, help="resistive load > 0 (default: the spec's R_load)")
+    nl.add_argument("--periods", type=count, default=400, help="periods to simulate (default 400)")
     nl.add_argument("-o", "--output", help="netlist path (default: stdout)")
     tr = add("train", cmd_train, "train the PINN on sim/ data (PyTorch), export ONNX, plot the losses and estimates")
-    tr.add_argument("--samples", type=int, help="number of samples (default: the spec's pinn.samples)")
-    tr.add_argument("--epochs", type=int, help="maximum epochs (default: the spec's pinn.max_epochs)")
+    tr.add_argument("--samples", type=count, help="number of samples (default: the spec's pinn.samples)")
+    tr.add_argument("--epochs", type=count, help="maximum epochs (default: the spec's pinn.max_epochs)")
     tr.add_argument("-o", "--output", help="folder for the ONNX model and plots (default: beside the spec)")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     au = add("audit", cmd_audit, "static timing and memory audit of the generated functions on the target "
@@ -221,25 +326,42 @@ def parser() -> argparse.ArgumentParser:
     au.add_argument("--fail-over-budget", action="store_true", help="exit 1 when anything does not fit (for CI gates)")
     b = add("build", cmd_build, "the main job: check, generate, verify, simulate every scenario (MPC and PI); "
                                 "report in build/<spec name>/")
-    b.add_argument("--vectors", type=int, default=100_000, help="verification vectors (default 100000)")
+    b.add_argument("--vectors", type=count, default=100_000, help="verification vectors (default 100000)")
     b.add_argument("-o", "--output", help="build folder (default build/<spec name>)")
     b.add_argument("--no-simulate", action="store_true", help="skip the closed-loop runs")
     return p
 
 
+def _fail(exc: Exception, as_json: bool) -> int:
+    """One line on stderr (or one JSON object on stdout with --json), exit 2."""
+    field = getattr(exc, "field", None)
+    problem = getattr(exc, "problem", None) or str(exc).split("; fix:")[0]
+    fix = getattr(exc, "fix", None) or (str(exc).split("; fix: ", 1)[1] if "; fix: " in str(exc) else None)
+    if as_json:
+        print(json.dumps({"error": problem.splitlines()[0], "field": field, "fix": fix}, sort_keys=True))
+    else:
+        print(f"pecgen: error: {exc}".splitlines()[0], file=sys.stderr)
+    return 2
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    as_json = "--json" in argv
     try:
+        args = parser().parse_args(argv)
         return args.fn(args)
     except PecgenError as exc:
-        print(f"pecgen: error: {exc}".splitlines()[0], file=sys.stderr)
-        return 2
+        return _fail(exc, as_json)
+    except BrokenPipeError:             # e.g. `pecgen verify ... | head`
+        sys.stderr.close()
+        return 0
+    except OSError as exc:              # a path the checks could not foresee (a full disk, a race)
+        where = exc.filename or "output"
+        return _fail(SpecError(str(where), exc.strerror or type(exc).__name__,
+                               "check the path and its permissions"), as_json)
     except KeyboardInterrupt:
         print("pecgen: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:          # e.g. `pecgen verify ... | head`
-        sys.stderr.close()
-        return 0
 
 
 if __name__ == "__main__":

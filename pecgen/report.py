@@ -15,19 +15,28 @@ from sim.simulate import simulate
 
 
 def q_table(graph) -> list[str]:
-    rows = ["| node | interval | Q | proven error bound |", "|---|---|---|---|"]
+    """Each named value once (a candidate binding per switch state: ``J_u0``, ``J_u1``). An error
+    bound wider than its value's interval proves nothing useful and is marked so."""
+    rows = ["Raw measurements (`i_L`, `v_C`, `v_in`) have intervals wider than the envelope: the step "
+            "accepts any sample its Q format holds and saturates it to the envelope first (`i_L_k`, ...), so "
+            "a sensor fault cannot overflow what follows.", "",
+            "| value | interval | Q | proven error bound |", "|---|---|---|---|"]
+    seen = set()
     for n in graph.nodes:
-        if n.name and n.op not in LEAF_OPS or n.op in ("input", "state", "param", "loopvar"):
-            rows.append(f"| `{n.name}` | [{n.interval[0]:.6g}, {n.interval[1]:.6g}] | IQ{n.q} | {n.err:.3g} |")
+        if (n.name and n.op not in LEAF_OPS or n.op in ("input", "state", "param", "loopvar")) and n.name not in seen:
+            seen.add(n.name)
+            width = n.interval[1] - n.interval[0]
+            bound = f"{n.err:.3g}" if n.err <= max(width, abs(n.interval[1])) else f"{n.err:.3g} (uninformative)"
+            rows.append(f"| `{n.name}` | [{n.interval[0]:.6g}, {n.interval[1]:.6g}] | IQ{n.q} | {bound} |")
     return rows
 
 
 def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None, simulate: bool = True) -> dict:
     """The main job: check, generate, verify; writes build/<spec>/report.md."""
     out = outdir or Path("build") / spec.name
-    out.mkdir(parents=True, exist_ok=True)
     figs = derived_figures(spec)
-    comp = compile_spec(spec)
+    comp = compile_spec(spec)              # a spec or model error stops here, before anything is written
+    out.mkdir(parents=True, exist_ok=True)
     gen = write_files(comp.files, default_outdir(spec))
     (out / f"{spec.name}.ir.txt").write_text(dump(comp.graph))
     ver = verify(comp, n=vectors)

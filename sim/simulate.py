@@ -18,7 +18,7 @@ CONTROLLERS = ("mpc", "mpc-nominal", "pi", "open-loop")
 
 def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None = None, comp=None):
     if name in ("mpc", "mpc-nominal"):
-        comp = comp or compile_spec(spec)
+        comp = comp or compile_spec(spec, with_pinn=name == "mpc")
         ctl = ReferenceMPC(comp) if impl == "reference" else GeneratedMPC(comp, adaptive=name == "mpc")
         ctl.name = name if impl == "c" else f"{name}-reference"
         return ctl
@@ -36,7 +36,9 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
 def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c", duty: float | None = None,
              plot: Path | None = None) -> dict:
     sc = spec.scenario(scenario)
-    comp = compile_spec(spec) if any(c.startswith("mpc") for c in controllers) else None
+    # the PINN is compiled (and its ONNX model read) only where a controller uses it
+    comp = (compile_spec(spec, with_pinn="mpc" in controllers) if any(c.startswith("mpc") for c in controllers)
+            else None)
     runs, out = [], []
     for name in controllers:
         r = run(spec, sc, make_controller(spec, name, impl, duty, comp))

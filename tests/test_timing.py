@@ -82,7 +82,7 @@ def test_every_cost_class_the_operations_use_is_priced(comp):
 
 def test_unknown_target_is_one_line(capsys):
     assert main(["audit", str(SPEC), "--target", "arm"]) == 2
-    with pytest.raises(PecgenError, match="fix"):
+    with pytest.raises(PecgenError, match="use one of"):
         load_target("arm")
 
 

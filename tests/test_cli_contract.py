@@ -1,0 +1,104 @@
+"""The command line's contract (issue: reliability): every bad argument, on every command,
+gets exit 2 and one line naming the argument and the fix (one JSON object with --json), no
+traceback, and nothing written."""
+import json
+import shutil
+
+import pytest
+
+from pecgen.cli import json_safe, main
+
+from .conftest import SPEC
+
+COMMANDS_WITH = {          # command -> options it takes that have a contract
+    "check": [], "generate": ["-o"], "verify": ["--vectors"], "vectors": ["-n", "-o"],
+    "simulate": ["--duty", "--plot"], "netlist": ["--duty", "--load-ohm", "--periods", "-o"],
+    "train": ["--samples", "--epochs", "-o"], "audit": ["--target"], "build": ["--vectors", "-o"],
+}
+BAD_VALUES = {"--vectors": ["0", "-5", "abc"], "-n": ["0", "-5", "1.5"], "--samples": ["0", "-3"],
+              "--epochs": ["0", "x"], "--periods": ["0", "-1"], "--duty": ["2", "-0.1", "half"],
+              "--load-ohm": ["0", "-5", "inf", "x"], "--target": ["arm"]}
+
+
+def _cases(tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    a_dir = tmp_path / "a_dir"
+    a_dir.mkdir()
+    cases = []
+    for cmd, options in COMMANDS_WITH.items():
+        base = [cmd, str(SPEC)] + (["--scenario", "steady_12ohm"] if cmd == "simulate" else []) + \
+               (["-o", str(tmp_path / "v.csv")] if cmd == "vectors" else [])
+        cases.append((cmd, [str(tmp_path) if x == str(SPEC) else x for x in base], "is a folder"))   # a folder as the spec
+        cases.append((cmd, [str(tmp_path / "absent.yaml") if x == str(SPEC) else x for x in base], "not found"))
+        cases.append((cmd, base + ["--no-such-option"], "unrecognized"))
+        for opt in options:
+            for bad in BAD_VALUES.get(opt, []):
+                cases.append((cmd, base + [opt, bad], opt))
+        if "-o" in options:
+            wrong = a_dir if cmd in ("vectors", "netlist") else a_file           # a folder where a file is meant
+            args = [x for x in base if x not in ("-o", str(tmp_path / "v.csv"))]
+            cases.append((cmd, args + ["-o", str(wrong)], "--output"))
+        if "--plot" in options:
+            cases.append((cmd, base + ["--plot", str(a_dir)], "--plot"))
+    cases.append(("generate", ["generate", str(SPEC), "--dump-ir", str(a_dir)], "--dump-ir"))
+    cases.append(("simulate", ["simulate", str(SPEC), "--scenario", "nope"], "--scenario"))
+    cases.append(("simulate", ["simulate", str(SPEC), "--scenario", "steady_12ohm", "--controller", "mpcx"],
+                  "--controller"))
+    cases.append(("simulate", ["simulate", str(SPEC), "--scenario", "steady_12ohm", "--controller", "open-loop"],
+                  "--duty"))
+    cases.append(("simulate", ["simulate", str(SPEC)], "--scenario"))
+    return cases
+
+
+def _snapshot(root):
+    return sorted((p.relative_to(root).as_posix(), p.stat().st_size) for p in root.rglob("*"))
+
+
+def test_bad_argument_sweep_over_every_command(tmp_path, capsys):
+    cases = _cases(tmp_path)
+    before = _snapshot(tmp_path)
+    for cmd, argv, phrase in cases:
+        for as_json in (False, True):
+            rc = main(argv + (["--json"] if as_json else []))
+            out, err = capsys.readouterr()
+            assert rc == 2, (argv, out, err)
+            assert "Traceback" not in out + err
+            if as_json:
+                obj = json.loads(out)
+                assert set(obj) == {"error", "field", "fix"} and obj["error"] and obj["fix"], (argv, obj)
+                assert err == ""
+            else:
+                lines = err.strip().splitlines()
+                assert len(lines) == 1 and lines[0].startswith("pecgen: error: "), (argv, err)
+                assert phrase in lines[0] and "fix:" in lines[0], (argv, lines[0])
+                assert out == ""
+        assert _snapshot(tmp_path) == before, argv                     # nothing written
+    print(f"{len(cases)} bad-argument cases, each plain and --json")
+    assert len(cases) >= 60
+
+
+def test_undefined_metrics_are_null_in_json():
+    assert json_safe({"a": float("nan"), "b": [1.0, float("inf")], "c": {"d": -float("inf")}}) == \
+        {"a": None, "b": [1.0, None], "c": {"d": None}}
+
+
+def test_a_corrupted_model_is_one_line_with_a_fix_and_mpc_nominal_runs_without_it(tmp_path, capsys):
+    spec = tmp_path / "pmlkboostevm.yaml"
+    shutil.copy(SPEC, spec)
+    (tmp_path / "pmlkboostevm.pinn.onnx").write_bytes(b"\x08\x07garbage" * 10)
+    assert main(["generate", str(spec), "-o", str(tmp_path / "gen")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a valid ONNX model" in err[0] and "fix: retrain" in err[0]
+    assert not (tmp_path / "gen").exists()
+    assert main(["build", str(spec), "-o", str(tmp_path / "b"), "--no-simulate", "--vectors", "100"]) == 2
+    capsys.readouterr()
+    assert not (tmp_path / "b").exists()                                   # no empty output folder
+    assert main(["simulate", str(spec), "--scenario", "steady_12ohm", "--controller", "mpc-nominal", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["controller"] == "mpc-nominal"
+
+
+def test_netlist_json_without_output_is_json(capsys):
+    assert main(["netlist", str(SPEC), "--json"]) == 0
+    text = json.loads(capsys.readouterr().out)["netlist_text"]
+    assert ".tran" in text.lower() and text.strip().lower().endswith(".end")
