@@ -7,6 +7,7 @@ from pathlib import Path
 from . import emit, ir, model, ranges
 from .pinn_codegen import CompiledPinn, compile_pinn
 from .spec import Spec
+from .staging import staged_folder
 
 
 @dataclass(frozen=True)
@@ -36,13 +37,9 @@ def default_outdir(spec: Spec) -> Path:
 
 
 def write_files(files: dict[str, str], outdir: Path) -> list[Path]:
-    """Write the files; a file whose bytes are unchanged is not touched."""
-    outdir.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name in sorted(files):
-        path = outdir / name
-        data = files[name].encode()
-        if not path.exists() or path.read_bytes() != data:
-            path.write_bytes(data)
-        written.append(path)
-    return written
+    """Write the files all or nothing (codegen.staging); a file whose bytes are unchanged is
+    not touched."""
+    with staged_folder(outdir) as stage:
+        for name in sorted(files):
+            (stage / name).write_bytes(files[name].encode())
+    return [outdir / name for name in sorted(files)]

@@ -1,5 +1,9 @@
 import sys
 
-from .cli import main
+try:
+    from .cli import main
+except KeyboardInterrupt:           # Ctrl-C while Python is still loading pecgen: nothing was written
+    print("pecgen: interrupted", file=sys.stderr)
+    sys.exit(130)
 
 sys.exit(main())

@@ -176,11 +176,13 @@ def cmd_vectors(a) -> int:
     from codegen.pipeline import compile_spec
     from codegen.selftest import write_selftest_header
     from codegen.verify import write_vectors_csv
+    from codegen.staging import staged_folder
     out = out_file(a.output)
-    out_file(str(out.with_suffix(".h")))
+    header = out_file(str(out.with_suffix(".h")))
     comp = compile_spec(_spec(a.spec))
-    write_vectors_csv(comp, a.n, out, seed=a.seed)
-    header = write_selftest_header(comp, a.n, out.with_suffix(".h"), seed=a.seed)
+    with staged_folder(out.parent) as stage:                  # the CSV and its header, both or neither
+        write_vectors_csv(comp, a.n, stage / out.name, seed=a.seed)
+        write_selftest_header(comp, a.n, stage / header.name, seed=a.seed)
     _emit({"csv": str(out), "header": str(header), "vectors": a.n}, a.json,
           lambda i: print(f"wrote {i['csv']} and {i['header']} ({i['vectors']} vectors)"))
     return 0
@@ -255,10 +257,13 @@ def cmd_netlist(a) -> int:
 
 
 def cmd_train(a) -> int:
+    from codegen.staging import staged_folder
     spec = _spec(a.spec)
-    out = out_dir(a.output)
+    final = out_dir(a.output) or spec.pinn.model_path.parent
     from pinn.train import train
-    res = train(spec, samples=a.samples, max_epochs=a.epochs, out=out, progress=not a.no_progress)
+    with staged_folder(final) as stage:                       # the model, its figures and plots, all or none
+        res = train(spec, samples=a.samples, max_epochs=a.epochs, out=stage, progress=not a.no_progress,
+                    final_dir=final)
 
     def show(r):
         print(f"trained {r['epochs']} epochs (best {r['best_epoch']}) in {r['train_seconds']:.1f} s "

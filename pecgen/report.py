@@ -10,6 +10,7 @@ from codegen.figures import derived_figures
 from codegen.ir import LEAF_OPS, dump
 from codegen.pipeline import compile_spec, default_outdir, write_files
 from codegen.spec import Spec
+from codegen.staging import staged_folder
 from codegen.verify import verify
 from sim.simulate import simulate
 
@@ -32,11 +33,18 @@ def q_table(graph) -> list[str]:
 
 
 def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None, simulate: bool = True) -> dict:
-    """The main job: check, generate, verify; writes build/<spec>/report.md."""
+    """The main job: check, generate, verify, audit, simulate; writes build/<spec>/report.md,
+    all or nothing (an interrupted build leaves the previous report as it was)."""
     out = outdir or Path("build") / spec.name
     figs = derived_figures(spec)
     comp = compile_spec(spec)              # a spec or model error stops here, before anything is written
-    out.mkdir(parents=True, exist_ok=True)
+    with staged_folder(out) as stage:
+        res = _build_into(spec, comp, figs, stage, vectors, simulate)
+    res["report"] = str(out / "report.md")
+    return res
+
+
+def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate: bool) -> dict:
     gen = write_files(comp.files, default_outdir(spec))
     (out / f"{spec.name}.ir.txt").write_text(dump(comp.graph))
     ver = verify(comp, n=vectors)

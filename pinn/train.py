@@ -175,8 +175,11 @@ def _fit(model, losses: _Loss, cfg, ts: _TrainingSet, epochs: int, progress: boo
 
 
 def train(spec: Spec, samples: int | None = None, max_epochs: int | None = None, out: Path | None = None,
-          progress: bool = True, export: bool = True, evaluate_noisy: bool = True) -> TrainResult:
-    """Train the PINN for ``spec``; with ``export``, write the ONNX, its figures and plots."""
+          progress: bool = True, export: bool = True, evaluate_noisy: bool = True,
+          final_dir: Path | None = None) -> TrainResult:
+    """Train the PINN for ``spec``; with ``export``, write the ONNX, its figures and plots into
+    ``out`` (default: beside the spec). ``final_dir``: where they will end up when ``out`` is
+    a staging folder (the paths recorded in the figures)."""
     cfg = spec.pinn
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
@@ -203,9 +206,11 @@ def train(spec: Spec, samples: int | None = None, max_epochs: int | None = None,
                                                                    noise_lsb=10.0))
     if export:
         path = out / spec.pinn.model if out else spec.pinn.model_path
-        res.onnx = str(path)
+        final = (final_dir / spec.pinn.model) if final_dir else path
+        res.onnx = str(final)
         res.onnx_max_abs_error_vs_torch = export_onnx(net, path, ts.test.X)
-        res.plots = plot_training(res, net, ts.test, path.with_suffix(".png"))
+        plot_training(res, net, ts.test, path.with_suffix(".png"))
+        res.plots = [str(final.with_suffix(".png"))]
         path.with_suffix(".json").write_text(json.dumps(res.as_dict(), indent=2, sort_keys=True) + "\n")
     return res
 

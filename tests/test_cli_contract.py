@@ -102,3 +102,55 @@ def test_netlist_json_without_output_is_json(capsys):
     assert main(["netlist", str(SPEC), "--json"]) == 0
     text = json.loads(capsys.readouterr().out)["netlist_text"]
     assert ".tran" in text.lower() and text.strip().lower().endswith(".end")
+
+
+def _hashes(root):
+    import hashlib
+    return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_generate_refuses_a_folder_where_a_file_goes_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "gen"
+    assert main(["generate", str(SPEC), "-o", str(out)]) == 0
+    before = _hashes(out)
+    (out / "pmlkboostevm.c").unlink()
+    (out / "pmlkboostevm.c").mkdir()                  # an output file replaced by a folder
+    assert main(["generate", str(SPEC), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is a folder where pecgen writes a file" in err[0]
+    after = _hashes(out)
+    assert after == {k: v for k, v in before.items() if k != "pmlkboostevm.c"}   # nothing overwritten
+    assert not list(tmp_path.glob(".gen.partial-*"))
+
+
+@pytest.mark.slow
+def test_an_interrupted_build_leaves_the_previous_output_intact(tmp_path):
+    """SIGINT at a random moment, 20 times: the build folder and generated/ are always the
+    previous complete output, and no temporary folder is left."""
+    import os
+    import random
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "build"
+    cmd = [sys.executable, "-m", "pecgen", "build", str(SPEC), "--no-simulate", "--vectors", "3000", "-o", str(out)]
+    first = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
+    assert first.returncode in (0, 1), first.stderr
+    ref_build, ref_gen = _hashes(out), _hashes(tmp_path / "generated")
+    rng = random.Random(3)
+    outcomes = []
+    for _ in range(20):
+        p = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        time.sleep(rng.uniform(0.3, 4.0))
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+        outcomes.append(p.returncode)
+        # 130: pecgen caught the interrupt; 0/1: it had finished; -2: SIGINT landed while the
+        # interpreter was shutting down after a finished build (Python's default handler)
+        assert p.returncode in (0, 1, 130, -signal.SIGINT), err
+        assert "Traceback" not in err
+        assert _hashes(out) == ref_build and _hashes(tmp_path / "generated") == ref_gen
+        assert not [q for q in tmp_path.rglob("*.partial-*")], os.listdir(tmp_path)
+    assert 130 in outcomes                         # some trials really were interrupted mid-build
