@@ -54,37 +54,26 @@ class _Parser(argparse.ArgumentParser):
         raise ArgumentError(field, problem, fix or f"see `{self.prog} --help`")
 
 
-def count(text: str) -> int:
-    """A whole number > 0."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number; fix: give a count > 0") from None
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {v}; fix: give a count > 0")
-    return v
+def _typed(convert, what: str, bad, fix: str):
+    """An argparse type: ``convert`` the text (else "not <what>"), then ``bad(v)`` says why a
+    value is refused (None: accepted)."""
+    def parse(text: str):
+        try:
+            v = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}; fix: {fix}") from None
+        why = bad(v)
+        if why:
+            raise argparse.ArgumentTypeError(f"{why}; fix: {fix}")
+        return v
+    return parse
 
 
-def duty(text: str) -> float:
-    """A duty cycle in [0, 1]."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number; fix: give a duty between 0 and 1") from None
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"duty {v:g} is outside [0, 1]; fix: give a duty between 0 and 1")
-    return v
-
-
-def ohms(text: str) -> float:
-    """A resistance > 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number; fix: give a load in ohms > 0") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"load {v:g} ohm is not > 0; fix: give a load in ohms > 0")
-    return v
+count = _typed(int, "a whole number", lambda v: f"must be > 0, got {v}" if v <= 0 else None, "give a count > 0")
+duty = _typed(float, "a number", lambda v: None if 0.0 <= v <= 1.0 else f"duty {v:g} is outside [0, 1]",
+              "give a duty between 0 and 1")
+ohms = _typed(float, "a number", lambda v: None if v > 0 and math.isfinite(v) else f"load {v:g} ohm is not > 0",
+              "give a load in ohms > 0")
 
 
 def _writable_parent(path: Path, field: str) -> None:
