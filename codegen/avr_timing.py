@@ -24,10 +24,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from . import emit, emulator, ops
 from .audit import audit, load_target
 from .errors import PecgenError
+from .fixed import align
+from .ir import loop_body, prologue_nodes
+from .pinn_codegen import quantise_window, window_bounds
+from .selftest import write_selftest_header
+from .verify import make_vectors
 
 ROOT = Path(__file__).resolve().parent.parent
 HARNESS = ROOT / "firmware" / "host" / "avr_cycles.c"
@@ -203,7 +209,6 @@ def write_avr_model(costs: dict[tuple[str, int | None], float], path: Path) -> N
         "placement": {"step": {"core": "CPU1"}, "pinn": {"core": "CPU2"}, "params_from_pinn": {"core": "CPU2"}},
         "memory": {"registers_int32": 4, "stack_context_words": 0},
     }
-    import yaml
     header = ("# Cost model of the generated C on an ATmega2560 (avr-gcc -Os), for checking the audit's\n"
               "# method against simavr. Written by `python bench/bench_audit.py --calibrate` from kernels\n"
               "# timed alone; do not edit by hand. cycles: mean; by_param: per shift count.\n")
@@ -242,7 +247,6 @@ def _ratio_branches(comp, vec) -> np.ndarray:
         nonlocal taken
         if n.op == "ratio01":
             p = ops.plan(n, [g.nodes[a] for a in n.args])
-            from .fixed import align
             a, b = (align(v, qf, qt) for v, (qf, qt) in zip(vals, p["align"]))
             taken = taken + (np.broadcast_to(a, taken.shape) < np.broadcast_to(b, taken.shape))
     emulator.run(g, vec.ints, with_errors=False, on_eval=on_eval)
@@ -250,8 +254,6 @@ def _ratio_branches(comp, vec) -> np.ndarray:
 
 
 def measure_step(comp, n: int, workdir: Path, seed: int = 1) -> Check:
-    from .selftest import write_selftest_header
-    from .verify import make_vectors
     workdir.mkdir(parents=True, exist_ok=True)
     for fname, text in comp.files.items():
         (workdir / fname).write_text(text)
@@ -275,17 +277,13 @@ def measure_step(comp, n: int, workdir: Path, seed: int = 1) -> Check:
     worst = audit(comp, "avr")["functions"][f"{name}_step"]["cycles"]
     vec = make_vectors(comp, n, seed)
     taken = _ratio_branches(comp, vec)
-    n_ratio = sum(1 for i in range(len(comp.graph.nodes)) if comp.graph.nodes[i].op == "ratio01")
-    total_ratio = _ratio_executions(comp)
     saving = model.ops["ratio01"].cycles - model.ops["ratio01.skip"].cycles
-    predicted = worst - (total_ratio - taken) * saving
-    assert n_ratio > 0 or total_ratio == 0
+    predicted = worst - (_ratio_executions(comp) - taken) * saving     # the worst path divides every time
     return Check("step", measured, predicted.astype(float), worst)
 
 
 def _ratio_executions(comp) -> int:
     """ratio01 evaluations along the step: prologue ones once, loop ones M times."""
-    from .ir import loop_body, prologue_nodes
     g = comp.graph
     M = len(g.duty_set)
     count = sum(1 for i in prologue_nodes(g) if g.nodes[i].op == "ratio01")
@@ -297,7 +295,6 @@ def _ratio_executions(comp) -> int:
 def measure_pinn(comp, n: int, workdir: Path, seed: int = 2) -> Check:
     """The generated PINN on n random windows inside its envelope (no data-dependent branch
     but tanh's table range)."""
-    from .pinn_codegen import quantise_window, window_bounds
     workdir.mkdir(parents=True, exist_ok=True)
     for fname, text in comp.files.items():
         (workdir / fname).write_text(text)

@@ -38,14 +38,6 @@ class Field:
         return {"name": self.name, "ctype": self.ctype, "doc": doc, "pad": max(1, width - len(self.name))}
 
 
-def tbprd(spec: Spec) -> int:
-    return contract.tbprd(spec)
-
-
-def cmpa_table(spec: Spec, duties) -> list[int]:
-    return contract.cmpa_table(spec, duties)
-
-
 def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     """The in/state/out struct fields, in order (the ctypes harness uses the same order)."""
     leaf_q = {n.name: n.q for n in g.nodes if n.op in ("input", "state", "param", "loopvar")}

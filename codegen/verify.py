@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import emit, emulator
+from . import contract, emit, emulator
 from .fixed import align
 from .hostbuild import build_host
 from .pipeline import Compiled
@@ -93,7 +93,7 @@ def emulate(comp: Compiled, vec: Vectors):
     M = len(comp.graph.duty_set)
     q_d = next(nd.q for nd in comp.graph.nodes if nd.op == "loopvar")
     d_tab = np.array(emulator.duty_table(comp.graph))
-    cmpa = np.array(emit.cmpa_table(comp.spec, comp.graph.duty_set))
+    cmpa = np.array(contract.cmpa_table(comp.spec, comp.graph.duty_set))
     out = {"u": r.u, "d_index": r.d_index, "d": d_tab[r.d_index], "cmpa": cmpa[r.d_index]}
     for k in ("J", "i_L_pred", "v_C_pred", "i_D_avg_pred") + emit.DIAGNOSTICS:
         out[k] = r.outputs[k]
