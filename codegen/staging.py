@@ -57,7 +57,7 @@ def _check_targets(stage: Path, target: Path) -> None:
 def staged_folder(target: Path):
     """``with staged_folder(out) as stage:`` write into ``stage``; on success each file moves
     to the same place under ``out`` (other files in ``out`` are left alone)."""
-    target = Path(target)
+    target = Path(target).resolve()          # "-o ." stages beside the folder, not inside it
     target.parent.mkdir(parents=True, exist_ok=True)
     stage = target.parent / f".{target.name}.partial-{os.getpid()}"
     shutil.rmtree(stage, ignore_errors=True)
