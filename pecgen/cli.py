@@ -338,6 +338,16 @@ def _fail(exc: Exception, as_json: bool) -> int:
     return 2
 
 
+def _interrupted(exc: BaseException) -> bool:
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     as_json = "--json" in argv
@@ -356,6 +366,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("pecgen: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if _interrupted(exc):           # Ctrl-C inside a C extension (CasADi turns it into SystemError)
+            print("pecgen: interrupted", file=sys.stderr)
+            return 130
+        raise
 
 
 if __name__ == "__main__":

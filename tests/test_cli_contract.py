@@ -154,3 +154,24 @@ def test_an_interrupted_build_leaves_the_previous_output_intact(tmp_path):
         assert _hashes(out) == ref_build and _hashes(tmp_path / "generated") == ref_gen
         assert not [q for q in tmp_path.rglob("*.partial-*")], os.listdir(tmp_path)
     assert 130 in outcomes                         # some trials really were interrupted mid-build
+
+
+def test_an_interrupt_inside_a_c_extension_is_an_interrupt(monkeypatch, capsys):
+    """CasADi's SWIG layer turns Ctrl-C into SystemError(...) from KeyboardInterrupt."""
+    import pecgen.cli as cli
+
+    def boom(a):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("returned a result with an exception set") from exc
+    parser = cli.parser
+    monkeypatch.setattr(cli, "parser", lambda: _with(parser(), boom))
+    assert cli.main(["check", str(SPEC)]) == 130
+    assert capsys.readouterr().err.strip() == "pecgen: interrupted"
+
+
+def _with(p, fn):
+    sub = next(a for a in p._actions if a.dest == "command")
+    sub.choices["check"].set_defaults(fn=fn)
+    return p
