@@ -101,16 +101,15 @@ def node_classes(g: Graph, i: int, compile_time: set[int]) -> list[tuple[str, in
     operation's, plus the alignment shifts of its run-time operands (positive: right; the
     printer folds a compile-time operand's shift)."""
     n = g.nodes[i]
-    args = [g.nodes[a] for a in n.args]
-    if ops.is_copy(n, args):
-        return [("copy", None)]
-    plan = ops.plan(n, args)
+    plan = ops.plan(n, [g.nodes[a] for a in n.args])
+    cls = ops.op(n.op).cost_class(n, plan)        # a product by 2^e: "shift", or "copy" (free)
     if "pow2" in plan:
-        k, e = plan["pow2"]
-        return [("shift", plan["shift"] - e)]
-    cls = ops.op(n.op).cost_class(n, plan)
-    param = plan.get("shift", plan.get("qx", 6) - 6 if n.op == "tanh" else None)
-    out = [(cls, param)]
+        param = plan["shift"] - plan["pow2"][1]
+    elif n.op == "tanh":
+        param = plan["qx"] - 6
+    else:
+        param = plan.get("shift")
+    out = [(cls, None if cls == "copy" else param)]
     for a, (qf, qt) in zip(n.args, plan.get("align", [])):
         if a not in compile_time and qf != qt:
             out.append(("shift", qf - qt))

@@ -136,9 +136,6 @@ class CPrinter:
             return "d" if self.j is None else f"INT32_C({self.d_ints[self.j]})"
         return self.names[i]
 
-    def q_of(self, i: int) -> int:
-        return self.g.nodes[i].q
-
     def shifted(self, i: int, qf: int, qt: int) -> str:
         """Node i's integer taken from IQqf to IQqt; a compile-time integer is shifted here,
         not in the C."""
