@@ -72,9 +72,11 @@ def names(signals) -> tuple[str, ...]:
 
 def initial_state(spec: Spec, v_C_now: float) -> dict[str, float]:
     """The step's state after ``<spec>_init(s, v_C_now)``, in SI units: switch off, the
-    smallest duty, the nominal load, and v_C_prev = the present sample (no first-step jump)."""
+    smallest duty, the nominal load, and v_C_prev = the present sample (no first-step jump),
+    saturated to the envelope (a bad first sample cannot put the state outside it)."""
+    lo, hi = spec.envelope.v_C
     return {"u_prev": 0.0, "d_prev": spec.controller.duty_set[0], "G_hat": 1.0 / spec.converter.R_load,
-            "v_C_prev": v_C_now, "i_D_avg": 0.0, "integ": 0.0}
+            "v_C_prev": min(max(v_C_now, lo), hi), "i_D_avg": 0.0, "integ": 0.0}
 
 
 # --- the PINN: <spec>_pinn(window, estimate) --------------------------------------------------

@@ -281,12 +281,14 @@ def _epilogue(spec: Spec, g: Graph, pr: CPrinter, state: list[Field]) -> list[st
 
 
 def _init_lines(spec: Spec, state: list[Field]) -> list[str]:
-    """``<spec>_init``: the contract's initial state, quantised to each field's Q."""
+    """``<spec>_init``: the contract's initial state, quantised to each field's Q; the sample
+    ``v_C_now`` saturated to the envelope first, as the step's own conditioning does."""
     init = contract.initial_state(spec, v_C_now=0.0)
     lines = []
     for f in state:
         if f.name == "v_C_prev":
-            lines.append(f"s->{f.name} = v_C_now;")
+            lo, hi = (F.quantise(v, f.q) for v in spec.envelope.v_C)
+            lines.append(f"s->{f.name} = pec_sat(v_C_now, INT32_C({lo}), INT32_C({hi}));   /* to the envelope */")
         elif f.q is None:
             lines.append(f"s->{f.name} = {int(init[f.name])};")
         else:
@@ -369,13 +371,15 @@ def template_env() -> jinja2.Environment:
 # ---------------------------------------------------------------------------------------
 # The runtime header: only the helpers the generated functions call (as CasADi's auxiliaries)
 # ---------------------------------------------------------------------------------------
-RUNTIME_HELPERS = ("pec_wrap32", "pec_sat64", "pec_mpy_c", "pec_mpy", "pec_mpy_hi", "pec_mpy32", "pec_rmpy",
+RUNTIME_HELPERS = ("pec_from_u32", "pec_wrap32", "pec_add_w", "pec_sub_w", "pec_neg_w", "pec_sat64", "pec_mpy_c", "pec_mpy", "pec_mpy_hi", "pec_mpy32", "pec_rmpy",
                    "pec_rsmpy", "pec_sat_c", "pec_sat", "pec_min", "pec_max", "pec_shl", "pec_udiv", "pec_div_shl",
                    "pec_div_shr", "pec_ratio01")
-HELPER_NEEDS = {"pec_mpy": ("pec_mpy_c",), "pec_mpy_hi": ("pec_mpy_c",), "pec_mpy32": ("pec_mpy_c",),
+HELPER_NEEDS = {"pec_mpy": ("pec_mpy_c",), "pec_mpy_hi": ("pec_mpy_c",),
                 "pec_mpy_c": ("pec_wrap32",), "pec_rmpy": ("pec_wrap32",), "pec_rsmpy": ("pec_sat64",),
                 "pec_sat": ("pec_sat_c",), "pec_div_shl": ("pec_udiv",), "pec_div_shr": ("pec_udiv",),
-                "pec_ratio01": ("pec_udiv",)}
+                "pec_ratio01": ("pec_udiv",), "pec_wrap32": ("pec_from_u32",), "pec_add_w": ("pec_from_u32",),
+                "pec_sub_w": ("pec_from_u32",), "pec_neg_w": ("pec_from_u32",), "pec_shl": ("pec_from_u32",),
+                "pec_mpy32": ("pec_mpy_c", "pec_from_u32")}
 
 
 def used_helpers(sources) -> tuple[str, ...]:

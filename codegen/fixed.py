@@ -4,7 +4,8 @@ Values are int32 numbers with ``q`` fractional bits (IQ``q``), held in numpy int
 These functions are the bit-exact emulator's primitives and mirror ``templates/pecgen_iq.h.j2``;
 the operation table (:mod:`codegen.ops`) composes them into each IR operation:
 
-* ``align(x, qf, qt)``: floor shift right (``x >> n``) or exact multiply by 2^n;
+* ``wrap32(x)``: x mod 2^32 as an int32;
+* ``align(x, qf, qt)``: floor shift right (``x >> n``) or multiply by 2^n, wrapped;
 * ``mpy(a, b, s)`` = ``(int32)(((int64)a * b) >> s)``: ``_IQNmpy`` (floor, wrap) for s = N;
 * ``rmpy`` / ``rsmpy``: ``_IQNrmpy`` (round) and ``_IQNrsmpy`` (round, saturate);
 * ``div(n, m, s)`` = C's truncating ``((int64)n << s) / m`` (``s`` may be negative: n >> -s);
@@ -56,11 +57,19 @@ def quantise(value: float, q: int) -> int:
 
 
 # --- primitives (numpy int64 arrays holding int32 values) ---------------------------------
+def wrap32(x):
+    """x mod 2^32 as an int32 (two's complement): what every C operation's result is. On a
+    valid input nothing wraps (range analysis); on corrupted RAM the C wraps through uint32_t
+    (codegen.harden) and so does this."""
+    return ((np.asarray(x, dtype=np.int64) + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)
+
+
 def align(x, qf: int, qt: int):
+    """x from IQqf to IQqt: a floor shift right, or a shift left that wraps (pec_shl)."""
     if qf > qt:
         return x >> (qf - qt)
     if qf < qt:
-        return x * (1 << (qt - qf))
+        return wrap32(np.asarray(x, dtype=np.int64) * (1 << (qt - qf)))
     return x
 
 

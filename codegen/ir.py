@@ -43,6 +43,7 @@ class Node:
     interval: tuple[float, float] | None = None
     q: int | None = None                # fractional bits of the int32 value
     err: float | None = None            # proven bound on |fixed - real|
+    wraps: bool = False                 # harden: the result may leave int32 on corrupted RAM; C wraps mod 2^32
 
     def key(self):
         return (self.op, self.args, self.value, self.lo, self.hi,
@@ -392,8 +393,8 @@ def dump(g: Graph) -> str:
             rhs = f"const {n.value:.10g}"
         elif n.op in LEAF_OPS:
             rhs = f"{n.op} {n.name}"
-        elif n.op == "sat":
-            rhs = f"sat %{n.args[0]}, [{n.lo:.6g}, {n.hi:.6g}]"
+        elif n.op in ("sat", "guard"):
+            rhs = f"{n.op} %{n.args[0]}, [{n.lo:.6g}, {n.hi:.6g}]"
         else:
             rhs = f"{n.op} " + ", ".join(f"%{a}" for a in n.args)
         ann = []
@@ -407,6 +408,8 @@ def dump(g: Graph) -> str:
             ann.append(f"err<={n.err:.3g}")
         if n.table:
             ann.append("table[j]")
+        if n.wraps:
+            ann.append("wraps")
         ann.append(where.get(i, "prologue" if n.op not in LEAF_OPS else "leaf").strip())
         lines.append(f"%{i:<4} = {rhs:<34} ; " + "  ".join(ann))
     return "\n".join(lines) + "\n"

@@ -108,11 +108,16 @@ def _minmax_error(n, args, vals, errs):
     return np.maximum(errs[0] + F.shift_loss(args[0].q, n.q), errs[1] + F.shift_loss(args[1].q, n.q))
 
 
-def _binary_c(sym: str):
+def _binary_c(sym: str, wrapping: str):
     def c(pr, i, n, p):
         xs = _aligned_c(pr, n, p)
-        return f"{xs[0]} {sym} {xs[1]}"
+        return f"{wrapping}({xs[0]}, {xs[1]})" if n.wraps else f"{xs[0]} {sym} {xs[1]}"
     return c
+
+
+def _neg_c(pr, i, n, p):
+    x = _aligned_c(pr, n, p)[0]
+    return f"pec_neg_w({x})" if n.wraps else f"-{x}"
 
 
 def _call_c(fn: str):
@@ -266,6 +271,21 @@ def _sat_casadi(n, xs):
     return _casadi().fmin(_casadi().fmax(xs[0], n.lo), n.hi)
 
 
+# --- guard: a value read from RAM clamped to where a valid one lies (codegen.harden) ------
+def _guard_rule(n, a, i, q_forced):
+    (x,) = a
+    if n.lo > x.interval[0] - x.err or n.hi < x.interval[1] + x.err:
+        raise RangeError(f"{describe(n, i)}: a guard must not bind on a valid value: its bounds "
+                         f"[{n.lo:.6g}, {n.hi:.6g}] lie inside [{x.interval[0] - x.err:.6g}, {x.interval[1] + x.err:.6g}]")
+    return x.interval, x.q, x.err
+
+
+def _guard_plan(n, args) -> dict:
+    # rounded inward: a valid value v has v * 2^-q >= lo, so v >= ceil(lo * 2^q)
+    q = args[0].q
+    return {"lo": max(math.ceil(n.lo * 2.0 ** q), F.INT32_MIN + 1), "hi": min(math.floor(n.hi * 2.0 ** q), F.INT32_MAX)}
+
+
 # --- tanh: interpolated table, IQ30 (pecgen_tanh.h) ------------------------------------------
 def _tanh_rule(n, a, i, q_forced):
     (x,) = a
@@ -316,19 +336,19 @@ _register(Op(
     "add", 2, "x + y, operands aligned to the result's Q",
     fold=lambda n, v: v[0] + v[1], rule=_addsub_rule(+1), plan=_align_plan,
     evaluate=lambda n, vals, p: (lambda x: x[0] + x[1])(_aligned_vals(vals, p)), error=_addsub_error,
-    c=_binary_c("+"), casadi=lambda n, xs: xs[0] + xs[1], cost_class=lambda n, p: "add",
+    c=_binary_c("+", "pec_add_w"), casadi=lambda n, xs: xs[0] + xs[1], cost_class=lambda n, p: "add",
     commutative=True, aligns_operands=True, sheds_bits=True))
 _register(Op(
     "sub", 2, "x - y, operands aligned to the result's Q",
     fold=lambda n, v: v[0] - v[1], rule=_addsub_rule(-1), plan=_align_plan,
     evaluate=lambda n, vals, p: (lambda x: x[0] - x[1])(_aligned_vals(vals, p)), error=_addsub_error,
-    c=_binary_c("-"), casadi=lambda n, xs: xs[0] - xs[1], cost_class=lambda n, p: "add",
+    c=_binary_c("-", "pec_sub_w"), casadi=lambda n, xs: xs[0] - xs[1], cost_class=lambda n, p: "add",
     aligns_operands=True, sheds_bits=True))
 _register(Op(
     "neg", 1, "-x",
     fold=lambda n, v: -v[0], rule=lambda n, a, i, qf: ((-a[0].interval[1], -a[0].interval[0]), a[0].q, a[0].err),
     plan=_align_plan, evaluate=lambda n, vals, p: -_aligned_vals(vals, p)[0],
-    error=lambda n, args, vals, errs: errs[0], c=lambda pr, i, n, p: f"-{_aligned_c(pr, n, p)[0]}",
+    error=lambda n, args, vals, errs: errs[0], c=_neg_c,
     casadi=lambda n, xs: -xs[0], cost_class=lambda n, p: "neg", aligns_operands=True))
 _register(Op(
     "mul", 2, "x * y: _IQNmpy with N = q_x + q_y - q (floor, wrap); by 2^e a shift",
@@ -360,6 +380,13 @@ _register(Op(
     cost_class=lambda n, p: "sat",
     bounded=lambda n, iv, err: min(magnitude(iv) + err, max(abs(n.lo), abs(n.hi)))))
 _register(Op(
+    "guard", 1, "x clamped to its proven interval widened by its error bound: the identity on every "
+                "valid value, a bound on a corrupted one (codegen.harden)",
+    fold=lambda n, v: v[0], rule=_guard_rule, plan=_guard_plan,
+    evaluate=lambda n, vals, p: np.clip(vals[0], p["lo"], p["hi"]),
+    error=lambda n, args, vals, errs: errs[0], c=_sat_c, casadi=lambda n, xs: xs[0],
+    cost_class=lambda n, p: "sat"))
+_register(Op(
     "tanh", 1, "tanh(x), interpolated table (pecgen_tanh.h), IQ30",
     fold=lambda n, v: math.tanh(v[0]), rule=_tanh_rule, plan=lambda n, args: {"qx": args[0].q},
     evaluate=lambda n, vals, p: F.tanh(vals[0], p["qx"]),
@@ -385,8 +412,9 @@ def plan(n, args) -> dict:
 
 
 def evaluate(n, args, vals):
-    """Evaluate node ``n`` on operand values ``vals`` (int64 arrays), as the C does."""
-    return op(n.op).evaluate(n, vals, plan(n, args))
+    """Evaluate node ``n`` on operand values ``vals`` (int64 arrays), as the C does: the
+    result wraps to int32 (on a valid input nothing wraps; see codegen.harden)."""
+    return F.wrap32(op(n.op).evaluate(n, vals, plan(n, args)))
 
 
 def running_error(n, args, vals, errs):

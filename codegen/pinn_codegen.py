@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, contract, emit
+from . import __version__, contract, emit, harden
 from .emulator import run_straight
 from .ir import LEAF_OPS, Graph, Node, _Builder, dead_code, evolve, hoist
 from .onnx_import import Network, lower_network, read_onnx
@@ -74,7 +74,7 @@ def params_graph(spec: Spec, estimate_intervals: dict[str, tuple[float, float]])
            "R_L_hat": sat["R_L"], "R_C_hat": sat["R_C"]}
     docs = {f"{k}_sat": f"estimate of {k} saturated to the spec's drift range" for k in sat}
     g = Graph(tuple(b.nodes), out, {}, (), {}, dict(estimate_intervals), docs)
-    return analyse(hoist(g))
+    return harden.apply(analyse(hoist(g)))
 
 
 def render_params_from_pinn(spec: Spec, pinn: Graph, conv: Graph, param_q: dict[str, int]) -> list[str]:
@@ -100,7 +100,7 @@ def compile_pinn(spec: Spec, model_path: Path | None = None, param_q: dict[str, 
     bounds = window_bounds(spec)
     raw = {n: (lo - 0.25 * (hi - lo) - 1, hi + 0.25 * (hi - lo) + 1) for n, (lo, hi) in bounds.items()}
     g = lower_network(net, names, list(OUTPUTS), raw)
-    g = analyse(hoist(_saturated_inputs(g, bounds)))
+    g = harden.apply(analyse(hoist(_saturated_inputs(g, bounds))))
     conv = None
     if param_q:
         conv = params_graph(spec, {k: g.nodes[g.prologue_out[k]].interval for k in PSI})

@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import emit, ir, model, ranges
+from . import emit, harden, ir, model, ranges
 from .pinn_codegen import CompiledPinn, compile_pinn
 from .spec import Spec
 from .staging import staged_folder
@@ -22,7 +22,7 @@ class Compiled:
 def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
     """The controller step, and (``pinn.enabled``) the PINN estimator from its ONNX model."""
     prog = model.build_step(spec)
-    graph = ranges.analyse(ir.compile_graph(prog))
+    graph = harden.apply(ranges.analyse(ir.compile_graph(prog)))
     files = emit.render(spec, graph)
     pinn = None
     if with_pinn and spec.pinn is not None and spec.pinn.enabled:

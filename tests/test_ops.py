@@ -28,6 +28,7 @@ CASES = {
     "min": ((WIDE, (-40.0, 7.0)), {}, None),
     "max": ((WIDE, (-40.0, 7.0)), {}, None),
     "sat": ((WIDE,), {"lo": -1.0, "hi": 2.0}, None),
+    "guard": ((WIDE,), {"lo": -3.5, "hi": 5.5}, None),
     "tanh": (((-10.0, 10.0),), {}, None),
 }
 # extra cases: a constant operand (an IQ literal; 4 = 2^2 is strength-reduced to a shift)

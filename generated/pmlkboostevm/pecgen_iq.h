@@ -24,11 +24,36 @@ extern "C" {
 
 typedef char pec_requires_arithmetic_right_shift[((-2L) >> 1) == -1L ? 1 : -1];
 
-/* (int32_t) x mod 2^32, without implementation-defined conversions */
+/* the int32_t whose two's complement bits are w, without implementation-defined conversions */
+static inline int32_t pec_from_u32(uint32_t w)
+{
+    return (w <= (uint32_t)INT32_MAX) ? (int32_t)w : (int32_t)(w - 2147483648u) - INT32_MAX - 1;
+}
+
+/* (int32_t) x mod 2^32 */
 static inline int32_t pec_wrap32(int64_t x)
 {
-    const uint32_t w = (uint32_t)((uint64_t)x & 0xFFFFFFFFu);
-    return (w <= (uint32_t)INT32_MAX) ? (int32_t)w : (int32_t)(w - 2147483648u) - INT32_MAX - 1;
+    return pec_from_u32((uint32_t)((uint64_t)x & 0xFFFFFFFFu));
+}
+
+/* a + b mod 2^32, formed in uint32_t: where the operands come from RAM that range analysis
+ * cannot trust (state, parameters), so a corrupted value wraps as the C28x's ADDL does
+ * instead of being undefined behaviour (codegen/harden.py); the same instruction */
+static inline int32_t pec_add_w(int32_t a, int32_t b)
+{
+    return pec_from_u32((uint32_t)a + (uint32_t)b);
+}
+
+/* a - b mod 2^32 (see pec_add_w) */
+static inline int32_t pec_sub_w(int32_t a, int32_t b)
+{
+    return pec_from_u32((uint32_t)a - (uint32_t)b);
+}
+
+/* -a mod 2^32 (see pec_add_w): -INT32_MIN is INT32_MIN, as NEG does */
+static inline int32_t pec_neg_w(int32_t a)
+{
+    return pec_from_u32(0u - (uint32_t)a);
 }
 
 #if defined(__TMS320C28XX__)
@@ -52,9 +77,10 @@ static inline int32_t pec_wrap32(int64_t x)
 #define pec_mpy_hi(a, b, n) pec_mpy_c((a), (b), (n))
 #endif
 
-/* a * b where range analysis proves the product fits an int32 (IMPYL) */
+/* a * b where range analysis proves the product fits an int32 (IMPYL); formed in
+ * uint32_t, so a corrupted operand wraps instead of overflowing */
 #if defined(__TMS320C28XX__)
-#define pec_mpy32(a, b) ((int32_t)((a) * (b)))
+#define pec_mpy32(a, b) pec_from_u32((uint32_t)(a) * (uint32_t)(b))
 #else
 #define pec_mpy32(a, b) pec_mpy_c((a), (b), 0)
 #endif
@@ -71,10 +97,10 @@ static inline int32_t pec_sat_c(int32_t x, int32_t lo, int32_t hi)
 
 static inline int32_t pec_max(int32_t a, int32_t b) { return (a > b) ? a : b; }
 
-/* x * 2^n; range analysis proves the result fits, so the product never wraps */
+/* x * 2^n; range analysis proves the result fits on valid values; a corrupted one wraps */
 static inline int32_t pec_shl(int32_t x, int16_t n)
 {
-    return (int32_t)((int64_t)x * ((int64_t)1 << n));
+    return pec_from_u32((uint32_t)x << n);
 }
 
 /* Division without a run-time library call. On the C28x (and with

@@ -15,7 +15,7 @@ void pmlkboostevm_init(pmlkboostevm_state_t *s, int32_t v_C_now)
     s->u_prev = 0;
     s->d_prev = INT32_C(107374182);   /* 0.1 */
     s->G_hat = INT32_C(42949673);   /* 0.01 */
-    s->v_C_prev = v_C_now;
+    s->v_C_prev = pec_sat(v_C_now, INT32_C(0), INT32_C(1677721600));   /* to the envelope */
     s->i_D_avg = INT32_C(0);   /* 0 */
     s->integ = INT32_C(0);   /* 0 */
 }
@@ -39,27 +39,28 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* v_in_k: measured V_in, saturated */
     const int32_t v_in_k = pec_sat(in->v_in, INT32_C(603979776), INT32_C(1006632960));   /* [9, 15] IQ26 */
     /* dv_C: v_C^k - v_C^{k-1}, saturated to +-dv_max (one ADC glitch cannot swing the estimate) */
-    const int32_t dv_C_t1 = v_C_k - s->v_C_prev;   /* [-50, 50] IQ25 */
+    const int32_t dv_C_t1 = pec_sub_w(v_C_k, s->v_C_prev);   /* [-50, 50] IQ25 */
     const int32_t dv_C = pec_sat(dv_C_t1, INT32_C(-16777216), INT32_C(16777216));   /* [-0.5, 0.5] IQ25 */
     /* i_R: load current from the output-node balance (Eq. 23); i_D_avg: model's average diode current */
     const int32_t i_R_t1 = pec_mpy(p->CTs, dv_C, 24);   /* [-339.9, 339.9] IQ22 */
-    const int32_t i_R = (s->i_D_avg >> 3) - i_R_t1;   /* [-339.9, 355.9] IQ22 */
+    const int32_t i_R = pec_sub_w((s->i_D_avg >> 3), i_R_t1);   /* [-339.9, 355.9] IQ22 */
     /* G_k: instantaneous load conductance 1/R^k (Eq. 24) */
     const int32_t G_k_t1 = pec_max(v_C_k, INT32_C(150994944));   /* [4.5, 50] IQ25; v_C_floor = 4.5 */
     const int32_t G_k = pec_div_shl(i_R, G_k_t1, 27);   /* [-75.5333, 79.0889] IQ24 */
     /* G_f: filtered conductance 1/R^{k+1} (Eq. 25) */
     const int32_t G_f_t1 = pec_mpy(s->G_hat, INT32_C(2143188681), 31);   /* [0.000998, 0.0998] IQ32; 1 - beta = 0.998 */
     const int32_t G_f_t2 = pec_mpy(G_k, INT32_C(1099511628), 31);   /* [-0.151067, 0.158178] IQ32; beta = 0.002 */
-    const int32_t G_f_t3 = G_f_t1 + G_f_t2;   /* [-0.150069, 0.257978] IQ32 */
+    const int32_t G_f_t3 = pec_add_w(G_f_t1, G_f_t2);   /* [-0.150069, 0.257978] IQ32 */
     const int32_t G_f = pec_sat(G_f_t3, INT32_C(4294968), INT32_C(429496729));   /* [0.001, 0.1] IQ32 */
     /* k_R: R / R_t (DESIGN §2) */
     const int32_t k_R_t1 = pec_mpy_hi(p->R_C_hat, G_f, 39);   /* [2.5e-06, 0.001] IQ30 */
     const int32_t k_R_t2 = INT32_C(1073741824) + k_R_t1;   /* [1, 1.001] IQ30; 1 */
-    const int32_t k_R = pec_div_shl(INT32_C(1073741824), k_R_t2, 31);   /* [0.999001, 0.999998] IQ31; 1 */
+    const int32_t k_R_t3 = pec_sat(k_R_t2, INT32_C(1073744508), INT32_C(1074815567));   /* [1, 1.001] IQ30 */
+    const int32_t k_R = pec_div_shl(INT32_C(1073741824), k_R_t3, 31);   /* [0.999001, 0.999998] IQ31; 1 */
     /* g_t: 1 / R_t (DESIGN §2) */
     const int32_t g_t = pec_mpy(G_f, k_R, 29);   /* [0.000999001, 0.0999998] IQ34 */
     /* d_ss: steady-state duty d_ss(R^{k+1}) (Eq. 26), clamped to [d_min, d_max] */
-    const int32_t d_ss_t1 = p->R_L_hat + (p->R_C_hat >> 2);   /* [0.0125, 0.05] IQ35 */
+    const int32_t d_ss_t1 = pec_add_w(p->R_L_hat, (p->R_C_hat >> 2));   /* [0.0125, 0.05] IQ35 */
     const int32_t d_ss_t2 = pec_mpy_hi(G_f, d_ss_t1, 37);   /* [1.25e-05, 0.005] IQ30 */
     const int32_t d_ss_t3 = INT32_C(1073741824) + d_ss_t2;   /* [1.00001, 1.005] IQ30; 1 */
     const int32_t d_ss_t4 = pec_mpy(v_in_k, INT32_C(1431655765), 30);   /* [0.375, 0.625] IQ31; 1/V_o = 0.0416667 */
@@ -70,7 +71,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t e_v = INT32_C(805306368) - v_C_k;   /* [-26, 24] IQ25; V_o = 24 */
     /* integ_next: PI integrator, clamped */
     const int32_t integ_next_t1 = pec_mpy(e_v, INT32_C(1163220309), 30);   /* [-28.1667, 26] IQ25; T_s*k_i = 1.08333 */
-    const int32_t integ_next_t2 = s->integ + integ_next_t1;   /* [-32.1667, 30] IQ25 */
+    const int32_t integ_next_t2 = pec_add_w(s->integ, integ_next_t1);   /* [-32.1667, 30] IQ25 */
     const int32_t integ_next = pec_sat(integ_next_t2, INT32_C(-134217728), INT32_C(134217728));   /* [-4, 4] IQ25 */
     /* i_L_ref: i_L,ref: power balance V_o^2/(R V_in) plus PI correction */
     const int32_t i_L_ref_t1 = pec_mpy(e_v, INT32_C(1509949440), 30);   /* [-1170, 1080] IQ20; k_p = 45 */
@@ -81,12 +82,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t i_L_ref = pec_sat(i_L_ref_t5, INT32_C(0), INT32_C(12582912));   /* [0, 12] IQ20 */
     /* a_vv: T_s A_vv (both modes, Eq. 19) */
     const int32_t a_vv_t1 = pec_mpy(p->TsC, g_t, 30);   /* [1.46955e-06, 0.00023116] IQ43 */
-    const int32_t a_vv = -a_vv_t1;   /* [-0.00023116, -1.46955e-06] IQ43 */
+    const int32_t a_vv = pec_neg_w(a_vv_t1);   /* [-0.00023116, -1.46955e-06] IQ43 */
     /* a_off_ii: T_s A_off,ii (Eq. 19) */
     const int32_t a_off_ii_t1 = pec_mpy_hi(p->R_C_hat, k_R, 33);   /* [0.0024975, 0.00999998] IQ35 */
-    const int32_t a_off_ii_t2 = p->R_L_hat + a_off_ii_t1;   /* [0.0124975, 0.05] IQ35 */
+    const int32_t a_off_ii_t2 = pec_add_w(p->R_L_hat, a_off_ii_t1);   /* [0.0124975, 0.05] IQ35 */
     const int32_t a_off_ii_t3 = pec_mpy(p->TsL, a_off_ii_t2, 31);   /* [0.00173576, 0.0104167] IQ37 */
-    const int32_t a_off_ii = -a_off_ii_t3;   /* [-0.0104167, -0.00173576] IQ37 */
+    const int32_t a_off_ii = pec_neg_w(a_off_ii_t3);   /* [-0.0104167, -0.00173576] IQ37 */
     /* a_off_iv: T_s A_off,iv (Eq. 19) */
     const int32_t a_off_iv_t1 = pec_mpy(p->TsL, k_R, 31);   /* [0.13875, 0.208333] IQ33 */
     const int32_t a_off_iv = -a_off_iv_t1;   /* [-0.208333, -0.13875] IQ33 */
@@ -96,12 +97,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t b_v = pec_mpy(p->TsL, v_in_k, 30);   /* [1.25, 3.125] IQ29 */
     /* tau_dc0: DCM indicator tau = tau* /h_off (Eq. 20-21), in [0, 1] */
     const int32_t tau_dc0_t1 = pec_max(i_L_k, INT32_C(0));   /* [0, 16] IQ26; 0 */
-    const int32_t tau_dc0_t2 = INT32_C(1073741824) - s->d_prev;   /* [0.18, 0.9] IQ30; 1 */
+    const int32_t tau_dc0_t2 = pec_sub_w(INT32_C(1073741824), s->d_prev);   /* [0.18, 0.9] IQ30; 1 */
     const int32_t tau_dc0_t3 = pec_mpy_hi(i_L_k, a_off_ii, 34);   /* [-0.166667, 0.0208333] IQ29 */
     const int32_t tau_dc0_t4 = pec_mpy(v_C_k, a_off_iv, 31);   /* [-10.4166, -0] IQ27 */
     const int32_t tau_dc0_t5 = b_v + tau_dc0_t3;   /* [1.08333, 3.14583] IQ29 */
-    const int32_t tau_dc0_t6 = tau_dc0_t4 + (tau_dc0_t5 >> 2);   /* [-9.33331, 3.14583] IQ27 */
-    const int32_t tau_dc0_t7 = -tau_dc0_t6;   /* [-3.14583, 9.33331] IQ27 */
+    const int32_t tau_dc0_t6 = pec_add_w(tau_dc0_t4, (tau_dc0_t5 >> 2));   /* [-9.33331, 3.14583] IQ27 */
+    const int32_t tau_dc0_t7 = pec_neg_w(tau_dc0_t6);   /* [-3.14583, 9.33331] IQ27 */
     const int32_t tau_dc0_t8 = pec_mpy(tau_dc0_t2, tau_dc0_t7, 30);   /* [-2.83125, 8.39998] IQ27 */
     const int32_t tau_dc0_t9 = pec_max(INT32_C(131072), tau_dc0_t8);   /* [0.000976562, 8.39998] IQ27; epsilon_tau = 0.000976562 */
     const int32_t tau_dc0 = pec_ratio01(tau_dc0_t1, (tau_dc0_t9 >> 1));   /* [0, 1] IQ30 */
@@ -110,23 +111,23 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t i_L_off_dc0_t2 = pec_mpy(tau_dc0, a_off_ii, 30);   /* [-0.00520833, -0] IQ38 */
     const int32_t i_L_off_dc0_t3 = pec_mpy_hi(i_L_off_dc0_t1, i_L_off_dc0_t2, 39);   /* [-0.00421875, -0] IQ30 */
     const int32_t i_L_off_dc0_t4 = INT32_C(1073741824) + i_L_off_dc0_t3;   /* [0.995781, 1] IQ30; 1 */
-    const int32_t i_L_off_dc0_t5 = i_L_off_dc0_t4 - s->d_prev;   /* [0.175781, 0.9] IQ30 */
+    const int32_t i_L_off_dc0_t5 = pec_sub_w(i_L_off_dc0_t4, s->d_prev);   /* [0.175781, 0.9] IQ30 */
     const int32_t i_L_off_dc0_t6 = pec_mpy(tau_dc0, i_L_off_dc0_t5, 29);   /* [0, 0.9] IQ31 */
     const int32_t i_L_off_dc0_t7 = pec_mpy_hi(tau_dc0_t6, i_L_off_dc0_t6, 32);   /* [-8.39998, 2.83125] IQ26 */
     const int32_t i_L_off_dc0_t8 = pec_mpy(v_C_k, a_vv, 31);   /* [-0.011558, -0] IQ37 */
     const int32_t i_L_off_dc0_t9 = pec_mpy(i_L_k, a_off_vi, 30);   /* [-0.0046232, 0.0369856] IQ35 */
     const int32_t i_L_off_dc0_t10 = pec_mpy(tau_dc0, i_L_off_dc0_t9, 30);   /* [-0.0046232, 0.0369856] IQ35 */
-    const int32_t i_L_off_dc0_t11 = (i_L_off_dc0_t8 >> 2) + i_L_off_dc0_t10;   /* [-0.0161812, 0.0369856] IQ35 */
+    const int32_t i_L_off_dc0_t11 = pec_add_w((i_L_off_dc0_t8 >> 2), i_L_off_dc0_t10);   /* [-0.0161812, 0.0369856] IQ35 */
     const int32_t i_L_off_dc0_t12 = pec_mpy(tau_dc0, a_off_iv, 30);   /* [-0.104166, -0] IQ34 */
     const int32_t i_L_off_dc0_t13 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc0_t12, 31);   /* [-0.0843748, -0] IQ34 */
     const int32_t i_L_off_dc0_t14 = pec_mpy_hi(i_L_off_dc0_t11, i_L_off_dc0_t13, 43);   /* [-0.00312065, 0.00136528] IQ26 */
-    const int32_t i_L_off_dc0_t15 = i_L_k + i_L_off_dc0_t7;   /* [-10.4, 18.8312] IQ26 */
-    const int32_t i_L_off_dc0_t16 = i_L_off_dc0_t14 + i_L_off_dc0_t15;   /* [-10.4031, 18.8326] IQ26 */
+    const int32_t i_L_off_dc0_t15 = pec_add_w(i_L_k, i_L_off_dc0_t7);   /* [-10.4, 18.8312] IQ26 */
+    const int32_t i_L_off_dc0_t16 = pec_add_w(i_L_off_dc0_t14, i_L_off_dc0_t15);   /* [-10.4031, 18.8326] IQ26 */
     const int32_t i_L_off_dc0 = pec_max(INT32_C(0), i_L_off_dc0_t16);   /* [0, 18.8326] IQ26; 0 */
     /* v_C_off_dc0: v_C after the off interval */
     const int32_t v_C_off_dc0_t1 = pec_mpy_hi(i_L_off_dc0_t1, a_vv, 45);   /* [-9.36197e-05, -2.38067e-08] IQ30 */
     const int32_t v_C_off_dc0_t2 = INT32_C(1073741824) + v_C_off_dc0_t1;   /* [0.999906, 1] IQ30; 1 */
-    const int32_t v_C_off_dc0_t3 = v_C_off_dc0_t2 - s->d_prev;   /* [0.179906, 0.9] IQ30 */
+    const int32_t v_C_off_dc0_t3 = pec_sub_w(v_C_off_dc0_t2, s->d_prev);   /* [0.179906, 0.9] IQ30 */
     const int32_t v_C_off_dc0_t4 = pec_mpy_hi(i_L_off_dc0_t11, v_C_off_dc0_t3, 40);   /* [-0.0145631, 0.033287] IQ25 */
     const int32_t v_C_off_dc0_t5 = pec_mpy(tau_dc0, tau_dc0, 30);   /* [0, 1] IQ30 */
     const int32_t v_C_off_dc0_t6 = pec_mpy(v_C_off_dc0_t5, a_off_vi, 30);   /* [0, 0.0011558] IQ40 */
@@ -137,16 +138,16 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* i_L_on_dc0: i_L after the on interval (Heun, Eq. 3) */
     const int32_t i_L_on_dc0_t1 = pec_mpy(p->TsL, p->R_L_hat, 31);   /* [0.00138889, 0.00833333] IQ37 */
     const int32_t i_L_on_dc0_t2 = pec_mpy_hi(i_L_off_dc0, i_L_on_dc0_t1, 34);   /* [0, 0.156938] IQ29 */
-    const int32_t i_L_on_dc0_t3 = b_v - i_L_on_dc0_t2;   /* [1.09306, 3.125] IQ29 */
+    const int32_t i_L_on_dc0_t3 = pec_sub_w(b_v, i_L_on_dc0_t2);   /* [1.09306, 3.125] IQ29 */
     const int32_t i_L_on_dc0_t4 = pec_mpy(s->d_prev, s->d_prev, 29);   /* [0.01, 0.6724] IQ31 */
     const int32_t i_L_on_dc0_t5 = pec_mpy(p->TsL, p->R_L_hat, 31);   /* [0.000694444, 0.00416667] IQ38 */
     const int32_t i_L_on_dc0_t6 = pec_mpy_hi(i_L_on_dc0_t4, i_L_on_dc0_t5, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
-    const int32_t i_L_on_dc0_t7 = pec_shl(s->d_prev, 1) - i_L_on_dc0_t6;   /* [0.0971983, 0.819993] IQ31 */
+    const int32_t i_L_on_dc0_t7 = pec_sub_w(pec_shl(s->d_prev, 1), i_L_on_dc0_t6);   /* [0.0971983, 0.819993] IQ31 */
     const int32_t i_L_on_dc0_t8 = pec_mpy_hi(i_L_on_dc0_t3, i_L_on_dc0_t7, 34);   /* [0.106244, 2.56248] IQ26 */
-    const int32_t i_L_on_dc0 = i_L_off_dc0 + i_L_on_dc0_t8;   /* [0.106244, 21.3951] IQ26 */
+    const int32_t i_L_on_dc0 = pec_add_w(i_L_off_dc0, i_L_on_dc0_t8);   /* [0.106244, 21.3951] IQ26 */
     /* v_C_on_dc0: v_C after the on interval */
     const int32_t v_C_on_dc0_t1 = pec_mpy_hi(a_vv, i_L_on_dc0_t4, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
-    const int32_t v_C_on_dc0_t2 = pec_shl(s->d_prev, 1) + v_C_on_dc0_t1;   /* [0.0999223, 0.82] IQ31 */
+    const int32_t v_C_on_dc0_t2 = pec_add_w(pec_shl(s->d_prev, 1), v_C_on_dc0_t1);   /* [0.0999223, 0.82] IQ31 */
     const int32_t v_C_on_dc0_t3 = pec_mpy(a_vv, v_C_off_dc0, 31);   /* [-0.0115664, 5.38623e-06] IQ37 */
     const int32_t v_C_on_dc0_t4 = pec_mpy_hi(v_C_on_dc0_t2, v_C_on_dc0_t3, 43);   /* [-0.00948442, 4.41671e-06] IQ25 */
     const int32_t v_C_on_dc0 = v_C_off_dc0 + v_C_on_dc0_t4;   /* [-0.0327853, 50.0362] IQ25 */
@@ -162,9 +163,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t tau_dc1_t1 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5761] IQ26; 0 */
     const int32_t tau_dc1_t2 = pec_mpy_hi(a_off_ii, i_L_on_dc1, 34);   /* [-0.193501, 0.0197027] IQ29 */
     const int32_t tau_dc1_t3 = pec_mpy(a_off_iv, v_C_on_dc1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-    const int32_t tau_dc1_t4 = b_v + tau_dc1_t2;   /* [1.0565, 3.1447] IQ29 */
-    const int32_t tau_dc1_t5 = tau_dc1_t3 + (tau_dc1_t4 >> 2);   /* [-9.36014, 3.14668] IQ27 */
-    const int32_t tau_dc1_t6 = -tau_dc1_t5;   /* [-3.14668, 9.36014] IQ27 */
+    const int32_t tau_dc1_t4 = pec_add_w(b_v, tau_dc1_t2);   /* [1.0565, 3.1447] IQ29 */
+    const int32_t tau_dc1_t5 = pec_add_w(tau_dc1_t3, (tau_dc1_t4 >> 2));   /* [-9.36014, 3.14668] IQ27 */
+    const int32_t tau_dc1_t6 = pec_neg_w(tau_dc1_t5);   /* [-3.14668, 9.36014] IQ27 */
     const int32_t tau_dc1_t7 = pec_mpy(tau_dc0_t2, tau_dc1_t6, 30);   /* [-2.83201, 8.42413] IQ27 */
     const int32_t tau_dc1_t8 = pec_max(INT32_C(131072), tau_dc1_t7);   /* [0.000976562, 8.42413] IQ27; epsilon_tau = 0.000976562 */
     const int32_t tau_dc1 = pec_ratio01(tau_dc1_t1, (tau_dc1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -172,18 +173,18 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t i_L_off_dc1_t1 = pec_mpy(a_off_ii, tau_dc1, 30);   /* [-0.00520833, -0] IQ38 */
     const int32_t i_L_off_dc1_t2 = pec_mpy_hi(i_L_off_dc0_t1, i_L_off_dc1_t1, 39);   /* [-0.00421875, -0] IQ30 */
     const int32_t i_L_off_dc1_t3 = INT32_C(1073741824) + i_L_off_dc1_t2;   /* [0.995781, 1] IQ30; 1 */
-    const int32_t i_L_off_dc1_t4 = i_L_off_dc1_t3 - s->d_prev;   /* [0.175781, 0.9] IQ30 */
+    const int32_t i_L_off_dc1_t4 = pec_sub_w(i_L_off_dc1_t3, s->d_prev);   /* [0.175781, 0.9] IQ30 */
     const int32_t i_L_off_dc1_t5 = pec_mpy(tau_dc1, i_L_off_dc1_t4, 29);   /* [0, 0.9] IQ31 */
     const int32_t i_L_off_dc1_t6 = pec_mpy_hi(tau_dc1_t5, i_L_off_dc1_t5, 32);   /* [-8.42413, 2.83201] IQ26 */
     const int32_t i_L_off_dc1_t7 = pec_mpy_hi(a_vv, v_C_on_dc1, 33);   /* [-0.011558, 2.19083e-06] IQ35 */
     const int32_t i_L_off_dc1_t8 = pec_mpy(a_off_vi, i_L_on_dc1, 30);   /* [-0.0043723, 0.0429406] IQ35 */
     const int32_t i_L_off_dc1_t9 = pec_mpy(tau_dc1, i_L_off_dc1_t8, 30);   /* [-0.0043723, 0.0429406] IQ35 */
-    const int32_t i_L_off_dc1_t10 = i_L_off_dc1_t7 + i_L_off_dc1_t9;   /* [-0.0159303, 0.0429428] IQ35 */
+    const int32_t i_L_off_dc1_t10 = pec_add_w(i_L_off_dc1_t7, i_L_off_dc1_t9);   /* [-0.0159303, 0.0429428] IQ35 */
     const int32_t i_L_off_dc1_t11 = pec_mpy(a_off_iv, tau_dc1, 30);   /* [-0.104166, -0] IQ34 */
     const int32_t i_L_off_dc1_t12 = pec_mpy(i_L_off_dc0_t1, i_L_off_dc1_t11, 31);   /* [-0.0843748, -0] IQ34 */
     const int32_t i_L_off_dc1_t13 = pec_mpy_hi(i_L_off_dc1_t10, i_L_off_dc1_t12, 43);   /* [-0.00362329, 0.00134412] IQ26 */
-    const int32_t i_L_off_dc1_t14 = i_L_on_dc1 + i_L_off_dc1_t6;   /* [-10.3156, 21.4082] IQ26 */
-    const int32_t i_L_off_dc1_t15 = i_L_off_dc1_t13 + i_L_off_dc1_t14;   /* [-10.3192, 21.4095] IQ26 */
+    const int32_t i_L_off_dc1_t14 = pec_add_w(i_L_on_dc1, i_L_off_dc1_t6);   /* [-10.3156, 21.4082] IQ26 */
+    const int32_t i_L_off_dc1_t15 = pec_add_w(i_L_off_dc1_t13, i_L_off_dc1_t14);   /* [-10.3192, 21.4095] IQ26 */
     const int32_t i_L_off_dc1 = pec_max(INT32_C(0), i_L_off_dc1_t15);   /* [0, 21.4095] IQ26; 0 */
     /* v_C_off_dc1: v_C after the off interval */
     const int32_t v_C_off_dc1_t1 = pec_mpy_hi(v_C_off_dc0_t3, i_L_off_dc1_t10, 40);   /* [-0.0143373, 0.0386485] IQ25 */
@@ -195,14 +196,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t v_C_off_dc1 = v_C_off_dc1_t5 + v_C_off_dc1_t6;   /* [-0.0325778, 50.0416] IQ25 */
     /* i_L_dc: i_L^{k+1} under the decision being applied (delay compensation), saturated */
     const int32_t i_L_dc_t1 = pec_mpy((int32_t)s->u_prev, i_L_off_dc1, 1);   /* [0, 21.4095] IQ25 */
-    const int32_t i_L_dc_t2 = INT32_C(1073741824) - pec_shl((int32_t)s->u_prev, 30);   /* [0, 1] IQ30; 1 */
+    const int32_t i_L_dc_t2 = pec_sub_w(INT32_C(1073741824), pec_shl((int32_t)s->u_prev, 30));   /* [0, 1] IQ30; 1 */
     const int32_t i_L_dc_t3 = pec_mpy(i_L_on_dc0, i_L_dc_t2, 31);   /* [0, 21.3951] IQ25 */
-    const int32_t i_L_dc_t4 = i_L_dc_t1 + i_L_dc_t3;   /* [0, 42.8046] IQ25 */
+    const int32_t i_L_dc_t4 = pec_add_w(i_L_dc_t1, i_L_dc_t3);   /* [0, 42.8046] IQ25 */
     const int32_t i_L_dc = pec_sat(i_L_dc_t4, INT32_C(-67108864), INT32_C(536870912));   /* [0, 16] IQ25; sat to [-2, 16] */
     /* v_C_dc: v_C^{k+1} under the decision being applied, saturated */
     const int32_t v_C_dc_t1 = pec_mpy((int32_t)s->u_prev, v_C_off_dc1, 1);   /* [-0.0325778, 50.0416] IQ24 */
     const int32_t v_C_dc_t2 = pec_mpy(v_C_on_dc0, i_L_dc_t2, 31);   /* [-0.0327853, 50.0362] IQ24 */
-    const int32_t v_C_dc_t3 = v_C_dc_t1 + v_C_dc_t2;   /* [-0.0653631, 100.078] IQ24 */
+    const int32_t v_C_dc_t3 = pec_add_w(v_C_dc_t1, v_C_dc_t2);   /* [-0.0653631, 100.078] IQ24 */
     const int32_t v_C_dc = pec_sat(v_C_dc_t3, INT32_C(0), INT32_C(838860800));   /* [0, 50] IQ24 */
     /* i_D_avg_dc: average diode current of the period under way */
     const int32_t i_D_avg_dc_t1 = (tau_dc0_t1 >> 1) + (i_L_off_dc0 >> 1);   /* [0, 34.8326] IQ25 */
@@ -220,8 +221,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t tau_u0_t3 = pec_mpy_hi(a_off_ii, i_L_dc, 33);   /* [-0.166667, -0] IQ29 */
     const int32_t tau_u0_t4 = pec_mpy(a_off_iv, v_C_dc, 30);   /* [-10.4166, -0] IQ27 */
     const int32_t tau_u0_t5 = b_v + tau_u0_t3;   /* [1.08333, 3.125] IQ29 */
-    const int32_t tau_u0_t6 = tau_u0_t4 + (tau_u0_t5 >> 2);   /* [-9.33331, 3.125] IQ27 */
-    const int32_t tau_u0_t7 = -tau_u0_t6;   /* [-3.125, 9.33331] IQ27 */
+    const int32_t tau_u0_t6 = pec_add_w(tau_u0_t4, (tau_u0_t5 >> 2));   /* [-9.33331, 3.125] IQ27 */
+    const int32_t tau_u0_t7 = pec_neg_w(tau_u0_t6);   /* [-3.125, 9.33331] IQ27 */
     /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3 with A(tau)) */
     const int32_t i_L_off_u0_t8 = pec_mpy(a_vv, v_C_dc, 30);   /* [-0.011558, -0] IQ37 */
     const int32_t i_L_off_u0_t9 = pec_mpy(a_off_vi, i_L_dc, 29);   /* [0, 0.0369856] IQ35 */
@@ -279,12 +280,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(21474836);   /* [0.01, 0.6724] IQ31; = 0.01 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(214748364) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(214748364) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -310,7 +311,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -357,12 +358,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(69578469);   /* [0.01, 0.6724] IQ31; = 0.0324 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(386547056) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(386547056) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -388,7 +389,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -435,12 +436,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(145169894);   /* [0.01, 0.6724] IQ31; = 0.0676 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(558345748) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(558345748) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -466,7 +467,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -513,12 +514,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(248249109);   /* [0.01, 0.6724] IQ31; = 0.1156 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(730144440) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(730144440) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -544,7 +545,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -591,12 +592,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(378816115);   /* [0.01, 0.6724] IQ31; = 0.1764 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(901943132) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(901943132) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -622,7 +623,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -669,12 +670,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(536870912);   /* [0.01, 0.6724] IQ31; = 0.25 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1073741824) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1073741824) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -700,7 +701,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -747,12 +748,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(722413499);   /* [0.01, 0.6724] IQ31; = 0.3364 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1245540516) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1245540516) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -778,7 +779,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -825,12 +826,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(935443877);   /* [0.01, 0.6724] IQ31; = 0.4356 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1417339208) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1417339208) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -856,7 +857,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -903,12 +904,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(1175962046);   /* [0.01, 0.6724] IQ31; = 0.5476 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1589137900) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1589137900) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -934,7 +935,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -981,12 +982,12 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t v_C_off_u0 = v_C_off_u0_t8 + v_C_off_u0_t9;   /* [-0.01914, 50.0362] IQ25 */
         /* i_L_on_u0: i_L after the on interval (Heun, Eq. 3) */
         const int32_t i_L_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_off_u0, 34);   /* [0, 0.156779] IQ29 */
-        const int32_t i_L_on_u0_t2 = b_v - i_L_on_u0_t1;   /* [1.09322, 3.125] IQ29 */
+        const int32_t i_L_on_u0_t2 = pec_sub_w(b_v, i_L_on_u0_t1);   /* [1.09322, 3.125] IQ29 */
         const int32_t i_L_on_u0_t3 = INT32_C(1443968005);   /* [0.01, 0.6724] IQ31; = 0.6724 */
         const int32_t i_L_on_u0_t4 = pec_mpy_hi(i_L_on_dc0_t5, i_L_on_u0_t3, 38);   /* [6.94444e-06, 0.00280167] IQ31 */
         const int32_t i_L_on_u0_t5 = INT32_C(1760936592) - i_L_on_u0_t4;   /* [0.0971983, 0.819993] IQ31 */
         const int32_t i_L_on_u0_t6 = pec_mpy_hi(i_L_on_u0_t2, i_L_on_u0_t5, 34);   /* [0.106259, 2.56248] IQ26 */
-        const int32_t i_L_on_u0 = i_L_off_u0 + i_L_on_u0_t6;   /* [0.106259, 21.376] IQ26 */
+        const int32_t i_L_on_u0 = pec_add_w(i_L_off_u0, i_L_on_u0_t6);   /* [0.106259, 21.376] IQ26 */
         /* v_C_on_u0: v_C after the on interval */
         const int32_t v_C_on_u0_t1 = pec_mpy_hi(a_vv, i_L_on_u0_t3, 44);   /* [-7.77159e-05, -7.34776e-09] IQ31 */
         const int32_t v_C_on_u0_t2 = INT32_C(1760936592) + v_C_on_u0_t1;   /* [0.0999223, 0.82] IQ31 */
@@ -1012,7 +1013,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t J_u0_t7 = pec_mpy(J_u0_t6, J_u0_t6, 30);   /* [0, 1033.22] IQ18 */
         const int32_t J_u0_t8 = INT32_C(805306368) - v_C_on_u0;   /* [-26.0362, 24.0286] IQ25; V_o = 24 */
         const int32_t J_u0_t9 = pec_mpy_hi(J_u0_t8, J_u0_t8, 32);   /* [0, 677.885] IQ18 */
-        const int32_t J_u0_t10 = J_u0_t3 + J_u0_t5;   /* [0, 0.0065124] IQ38 */
+        const int32_t J_u0_t10 = pec_add_w(J_u0_t3, J_u0_t5);   /* [0, 0.0065124] IQ38 */
         const int32_t J_u0_t11 = J_u0_t7 + (J_u0_t10 >> 19);   /* [0, 516.616] IQ19 */
         const int32_t J_u0 = J_u0_t9 + (J_u0_t11 >> 1);   /* [0, 1194.5] IQ18 */
         if (J_u0 < best_J) {
@@ -1058,9 +1059,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1078,8 +1079,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
@@ -1148,9 +1149,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1168,8 +1169,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
@@ -1238,9 +1239,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1258,8 +1259,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
@@ -1328,9 +1329,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1348,8 +1349,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
@@ -1418,9 +1419,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1438,8 +1439,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
@@ -1508,9 +1509,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1528,8 +1529,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
@@ -1598,9 +1599,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1618,8 +1619,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
@@ -1688,9 +1689,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1708,8 +1709,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
@@ -1778,9 +1779,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1798,8 +1799,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
@@ -1868,9 +1869,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_u1_t1 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.108538, 18.5625] IQ26; 0 */
         const int32_t tau_u1_t2 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.193359, -0.000188397] IQ29 */
         const int32_t tau_u1_t3 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-        const int32_t tau_u1_t4 = b_v + tau_u1_t2;   /* [1.05664, 3.12481] IQ29 */
-        const int32_t tau_u1_t5 = tau_u1_t3 + (tau_u1_t4 >> 2);   /* [-9.36, 3.12679] IQ27 */
-        const int32_t tau_u1_t6 = -tau_u1_t5;   /* [-3.12679, 9.36] IQ27 */
+        const int32_t tau_u1_t4 = pec_add_w(b_v, tau_u1_t2);   /* [1.05664, 3.12481] IQ29 */
+        const int32_t tau_u1_t5 = pec_add_w(tau_u1_t3, (tau_u1_t4 >> 2));   /* [-9.36, 3.12679] IQ27 */
+        const int32_t tau_u1_t6 = pec_neg_w(tau_u1_t5);   /* [-3.12679, 9.36] IQ27 */
         const int32_t tau_u1_t7 = pec_mpy(tau_u0_t2, tau_u1_t6, 30);   /* [-2.81411, 8.424] IQ27 */
         const int32_t tau_u1_t8 = pec_max(INT32_C(131072), tau_u1_t7);   /* [0.000976562, 8.424] IQ27; epsilon_tau = 0.000976562 */
         const int32_t tau_u1 = pec_ratio01(tau_u1_t1, (tau_u1_t8 >> 1));   /* [0, 1] IQ30 */
@@ -1888,8 +1889,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t i_L_off_u1_t11 = pec_mpy(a_off_iv, tau_u1, 31);   /* [-0.104166, -0] IQ33 */
         const int32_t i_L_off_u1_t12 = pec_mpy(i_L_off_u0_t1, i_L_off_u1_t11, 31);   /* [-0.0843748, -0] IQ33 */
         const int32_t i_L_off_u1_t13 = pec_mpy_hi(i_L_off_u1_t10, i_L_off_u1_t12, 41);   /* [-0.00362062, 0.000975203] IQ26 */
-        const int32_t i_L_off_u1_t14 = i_L_on_u1 + i_L_off_u1_t6;   /* [-8.31546, 21.3766] IQ26 */
-        const int32_t i_L_off_u1_t15 = i_L_off_u1_t13 + i_L_off_u1_t14;   /* [-8.31908, 21.3776] IQ26 */
+        const int32_t i_L_off_u1_t14 = pec_add_w(i_L_on_u1, i_L_off_u1_t6);   /* [-8.31546, 21.3766] IQ26 */
+        const int32_t i_L_off_u1_t15 = pec_add_w(i_L_off_u1_t13, i_L_off_u1_t14);   /* [-8.31908, 21.3776] IQ26 */
         const int32_t i_L_off_u1 = pec_max(INT32_C(0), i_L_off_u1_t15);   /* [0, 21.3776] IQ26; 0 */
         /* v_C_off_u1: v_C after the off interval */
         const int32_t v_C_off_u1_t1 = pec_mpy_hi(v_C_off_u0_t3, i_L_off_u1_t10, 39);   /* [-0.0104022, 0.0386201] IQ25 */
