@@ -99,10 +99,10 @@ def test_missing_model_says_how_to_fix(spec, tmp_path):
 def test_tanh_kernel_in_c_matches_the_emulator_and_its_bound(tmp_path):
     from codegen import emit
     (tmp_path / "pecgen_tanh.h").write_text(emit.render_tanh())
-    (tmp_path / "t.c").write_text('#include "pecgen_tanh.h"\nint32_t t(int32_t x, int16_t s) { return pec_tanh(x, s); }\n')
+    (tmp_path / "t.c").write_text('#include "pecgen_tanh.h"\nint32_t t(int32_t x, uint16_t s) { return pec_tanh(x, s); }\n')
     subprocess.run(["gcc", *CFLAGS, "-shared", "-fPIC", "-o", str(tmp_path / "t.so"), str(tmp_path / "t.c")], check=True)
     lib = ctypes.CDLL(str(tmp_path / "t.so"))
-    lib.t.argtypes = [ctypes.c_int32, ctypes.c_int16]
+    lib.t.argtypes = [ctypes.c_int32, ctypes.c_uint16]
     lib.t.restype = ctypes.c_int32
     for q in (12, 24, 28):
         x_max = min(10.0, (2 ** 31 - 1) / 2 ** q)

@@ -11,11 +11,11 @@ from codegen.hostbuild import CFLAGS
 
 WRAPPERS = r"""
 #include "pecgen_iq.h"
-int32_t t_mpy(int32_t a, int32_t b, int16_t n) { return pec_mpy(a, b, n); }
-int32_t t_rmpy(int32_t a, int32_t b, int16_t n) { return pec_rmpy(a, b, n); }
-int32_t t_rsmpy(int32_t a, int32_t b, int16_t n) { return pec_rsmpy(a, b, n); }
+int32_t t_mpy(int32_t a, int32_t b, uint16_t n) { return pec_mpy(a, b, n); }
+int32_t t_rmpy(int32_t a, int32_t b, uint16_t n) { return pec_rmpy(a, b, n); }
+int32_t t_rsmpy(int32_t a, int32_t b, uint16_t n) { return pec_rsmpy(a, b, n); }
 int32_t t_sat(int32_t x, int32_t lo, int32_t hi) { return pec_sat(x, lo, hi); }
-int32_t t_div_shl(int32_t n, int32_t m, int16_t s) { return pec_div_shl(n, m, s); }
+int32_t t_div_shl(int32_t n, int32_t m, uint16_t s) { return pec_div_shl(n, m, s); }
 int32_t t_ratio01(int32_t n, int32_t m) { return pec_ratio01(n, m); }
 """
 
@@ -29,7 +29,7 @@ def lib(tmp_path_factory):
     subprocess.run(["gcc", *CFLAGS, f"-I{d}", "-shared", "-fPIC", "-o", str(so), str(d / "w.c")], check=True)
     lib = ctypes.CDLL(str(so))
     for name in ("t_mpy", "t_rmpy", "t_rsmpy", "t_div_shl"):
-        getattr(lib, name).argtypes = [ctypes.c_int32, ctypes.c_int32, ctypes.c_int16]
+        getattr(lib, name).argtypes = [ctypes.c_int32, ctypes.c_int32, ctypes.c_uint16]
         getattr(lib, name).restype = ctypes.c_int32
     lib.t_sat.argtypes = [ctypes.c_int32] * 3
     lib.t_sat.restype = ctypes.c_int32
