@@ -46,6 +46,7 @@ bench: install
 	$(PY) bench/bench_pinn.py
 	$(PY) bench/bench_drift.py
 	$(PY) bench/bench_audit.py
+	$(PY) bench/bench_fuzz.py
 
 docs: install
 	$(PY) -c "from codegen.docs import write_docs; from codegen.spec import load_spec; write_docs(load_spec('$(SPEC)'))"

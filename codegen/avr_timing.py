@@ -92,6 +92,8 @@ def _kernels() -> list[tuple[str, str, int | None, str]]:
     k += [("add", "add", None, "r = a + b;"), ("neg", "neg", None, "r = -a;"),
           ("minmax", "minmax", None, "r = pec_max(a, b);"),
           ("sat", "sat", None, "r = pec_sat(a, INT32_C(-1000000), INT32_C(1000000));"),
+          ("compare", "compare", None, "r = (a >= b) ? INT32_C(1073741824) : INT32_C(0);"),
+          ("select", "select", None, "r = (a != INT32_C(0)) ? b : a;"),
           ("ratio01", "ratio01", None, "r = pec_ratio01(a < 0 ? -(a / 2) : a / 2, (a < 0 ? -a : a) + 1);"),
           ("ratio01_skip", "ratio01.skip", None, "r = pec_ratio01((a < 0 ? -a : a) + 1, (a < 0 ? -a : a) + 1);"),
           ("immediate", "immediate", None, "r = INT32_C(123456789) + 0 * a;"),
@@ -180,7 +182,8 @@ def write_avr_model(costs: dict[tuple[str, int | None], float], path: Path) -> N
     stmt = ops_out.pop("statement")["cycles"]
     # the classes the audit uses: each operation's statement also loads and stores (baseline)
     model_ops = {}
-    for cls, key in (("add", "add"), ("neg", "neg"), ("minmax", "minmax"), ("sat", "sat"), ("div", "div"),
+    for cls, key in (("add", "add"), ("neg", "neg"), ("minmax", "minmax"), ("sat", "sat"), ("compare", "compare"),
+                     ("select", "select"), ("div", "div"),
                      ("ratio01", "ratio01"), ("ratio01.skip", "ratio01.skip"), ("tanh", "tanh")):
         model_ops[cls] = dict(ops_out[key])
         model_ops[cls]["cycles"] = round(model_ops[cls]["cycles"] + stmt, 1)

@@ -36,6 +36,16 @@ STEP_STATE = (
     Signal("i_D_avg", "int32_t", "model's average diode current over the last period, A"),
     Signal("integ", "int32_t", "outer voltage-loop integrator, A"),
 )
+# with ``ratings:`` (issue 11): the protection's state, and why the switch is held off
+PROTECTION_STATE = (
+    Signal("trip", "int32_t", "periods the switch stays off after an over-current/over-voltage trip"),
+    Signal("uvlo", "int32_t", "under-voltage lockout engaged (1) or not (0)"),
+)
+PROTECTION_OUTPUTS = (
+    Signal("protect", "int16_t", "why the switch is held off: 1 over-current, 2 over-voltage, 4 UVLO, 8 latched; 0 none"),
+)
+HELD_OFF = {"u": 0, "d_index": -1, "d": 0.0, "cmpa": 0}     # the decision while protect != 0
+PROTECT_BITS = {"over_current": 1, "over_voltage": 2, "uvlo": 4, "latched": 8}
 # the arg-min's payload: what each candidate yields and the chosen one's values are output
 PAYLOAD = (
     Signal("J", "int32_t", "cost of the chosen candidate (Eq. 27)"),
@@ -75,8 +85,17 @@ def initial_state(spec: Spec, v_C_now: float) -> dict[str, float]:
     smallest duty, the nominal load, and v_C_prev = the present sample (no first-step jump),
     saturated to the envelope (a bad first sample cannot put the state outside it)."""
     lo, hi = spec.envelope.v_C
-    return {"u_prev": 0.0, "d_prev": spec.controller.duty_set[0], "G_hat": 1.0 / spec.converter.R_load,
-            "v_C_prev": min(max(v_C_now, lo), hi), "i_D_avg": 0.0, "integ": 0.0}
+    state = {"u_prev": 0.0, "d_prev": spec.controller.duty_set[0], "G_hat": 1.0 / spec.converter.R_load,
+             "v_C_prev": min(max(v_C_now, lo), hi), "i_D_avg": 0.0, "integ": 0.0}
+    if spec.ratings is not None:
+        state.update(trip=0.0, uvlo=1.0)     # locked out until the first sample shows V_in above the 'on' level
+    return state
+
+
+def retry_periods(spec: Spec) -> int | None:
+    """An OC/OV trip holds the switch off for this many periods (None: until init())."""
+    r = spec.ratings.retry_after
+    return None if r is None else max(1, round(r / spec.T_s))
 
 
 # --- the PINN: <spec>_pinn(window, estimate) --------------------------------------------------

@@ -43,11 +43,13 @@ def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     leaf_q = {n.name: n.q for n in g.nodes if n.op in ("input", "state", "param", "loopvar")}
     ins = [Field(s.name, s.ctype, leaf_q[s.name], s.doc) for s in contract.STEP_INPUTS]
     state = [Field(s.name, s.ctype, None if s.ctype == "int16_t" else leaf_q[s.name], s.doc)
-             for s in contract.STEP_STATE]
+             for s in contract.STEP_STATE + contract.PROTECTION_STATE if s.name in leaf_q]
     q_out = {"d": leaf_q["d"]}
     q_out.update({s.name: payload_q(g, s.name) for s in contract.PAYLOAD})
     q_out.update({s.name: g.nodes[g.prologue_out[s.name]].q for s in contract.DIAGNOSTICS})
     outs = [Field(s.name, s.ctype, q_out.get(s.name), s.doc) for s in contract.STEP_OUTPUTS]
+    if "protect" in g.prologue_out:
+        outs += [Field(s.name, s.ctype, None, s.doc) for s in contract.PROTECTION_OUTPUTS]
     return ins, state, outs
 
 
@@ -257,27 +259,42 @@ def _candidate_loops(spec: Spec, g: Graph, pr: CPrinter, unroll: bool) -> list[d
 
 
 def _epilogue(spec: Spec, g: Graph, pr: CPrinter, state: list[Field]) -> list[str]:
-    """Outputs and the state update (the state is stored in its writer's Q: no rounding)."""
+    """Outputs and the state update (the state is stored in its writer's Q: no rounding).
+    With ratings, a tripped protection replaces the decision by the switch held off."""
     name = spec.c_prefix
     q_d = next(n.q for n in g.nodes if n.op == "loopvar")
     best_names = contract.names(contract.PAYLOAD)
     bq = {k: payload_q(g, k) for k in best_names}
-    epi = ["out->u = best_u;", "out->d_index = best_j;", f"out->d = {name}_duty_table[best_j];",
-           f"out->cmpa = {name}_cmpa_table[best_j];", "out->J = best_J;"]
+    decision = ["out->u = best_u;", "out->d_index = best_j;", f"out->d = {name}_duty_table[best_j];",
+                f"out->cmpa = {name}_cmpa_table[best_j];"]
+    epi = ["out->J = best_J;"]
     epi += [f"out->{k} = best_{k};" for k in best_names if k != "J"]
     epi += [f"out->{k} = {pr.ref(g.prologue_out[k])};" for k in DIAGNOSTICS]
     state_q = {f.name: f.q for f in state}
+    held = [f"out->{k} = {_held_literal(k)};" for k in contract.HELD_OFF]
     for st, src in g.state_update.items():
         if src == "u":
-            epi.append(f"s->{st} = best_u;")
+            decision.append(f"s->{st} = best_u;")
+            held.append(f"s->{st} = 0;")
         elif src == "d":
-            epi.append(f"s->{st} = {pr.aligned(f'{name}_duty_table[best_j]', q_d, state_q[st])};")
+            decision.append(f"s->{st} = {pr.aligned(f'{name}_duty_table[best_j]', q_d, state_q[st])};")
+            held.append(f"s->{st} = INT32_C(0);")
         elif src in g.prologue_out:
             node = g.nodes[g.prologue_out[src]]
             epi.append(f"s->{st} = {pr.aligned(pr.ref(g.prologue_out[src]), node.q, state_q[st])};")
         else:
             epi.append(f"s->{st} = {pr.aligned('best_' + src, bq[src], state_q[st])};")
-    return epi
+    if "protect" not in g.prologue_out:
+        return decision + epi
+    p = g.prologue_out["protect"]
+    return ([f"if ({pr.ref(p)} != INT32_C(0)) {{   /* a rating tripped (docs/protection.md): the switch stays off */"]
+            + [f"    {ln}" for ln in held] + ["} else {"] + [f"    {ln}" for ln in decision] + ["}"]
+            + [f"out->protect = (int16_t)({pr.aligned(pr.ref(p), g.nodes[p].q, 0)});"] + epi)
+
+
+def _held_literal(field: str) -> str:
+    v = contract.HELD_OFF[field]
+    return {"d": "INT32_C(0)", "cmpa": "0u"}.get(field, str(v))
 
 
 def _init_lines(spec: Spec, state: list[Field]) -> list[str]:
@@ -377,7 +394,7 @@ RUNTIME_HELPERS = ("pec_from_u32", "pec_wrap32", "pec_add_w", "pec_sub_w", "pec_
 HELPER_NEEDS = {"pec_mpy": ("pec_mpy_c",), "pec_mpy_hi": ("pec_mpy_c",),
                 "pec_mpy_c": ("pec_wrap32",), "pec_rmpy": ("pec_wrap32",), "pec_rsmpy": ("pec_sat64",),
                 "pec_sat": ("pec_sat_c",), "pec_div_shl": ("pec_udiv",), "pec_div_shr": ("pec_udiv",),
-                "pec_ratio01": ("pec_udiv",), "pec_wrap32": ("pec_from_u32",), "pec_add_w": ("pec_from_u32",),
+                "pec_ratio01": ("pec_udiv",), "pec_udiv": ("pec_from_u32",), "pec_wrap32": ("pec_from_u32",), "pec_add_w": ("pec_from_u32",),
                 "pec_sub_w": ("pec_from_u32",), "pec_neg_w": ("pec_from_u32",), "pec_shl": ("pec_from_u32",),
                 "pec_mpy32": ("pec_mpy_c", "pec_from_u32")}
 

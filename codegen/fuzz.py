@@ -13,7 +13,8 @@ Each vector is one call of ``<spec>_step`` from a given state:
 Chained runs then feed the step its own state for ``steps`` periods: a stuck v_C channel,
 the loss and return of V_in, a jump of v_C, and random bits every period. ``init`` is driven
 with arbitrary first samples. Every result must be bit-exact with the emulator and a valid
-decision: u in {0, 1}, d in D, CMPA the table's entry for d, within TBPRD.
+decision: u in {0, 1}, d in D, CMPA the table's entry for d, within TBPRD; or, with a
+rating tripped, the switch held off (u = 0, d = 0, CMPA = 0).
 """
 from __future__ import annotations
 
@@ -182,7 +183,13 @@ def _valid_decision(comp: Compiled, got: dict[str, np.ndarray]) -> np.ndarray:
     k = got["d_index"]
     ok = np.isin(got["u"], (0, 1)) & (k >= 0) & (k < M)
     kc = np.clip(k, 0, M - 1)
-    return ok & (got["d"] == d_tab[kc]) & (got["cmpa"] == cmpa[kc]) & (got["cmpa"] <= contract.tbprd(comp.spec))
+    ok &= (got["d"] == d_tab[kc]) & (got["cmpa"] == cmpa[kc]) & (got["cmpa"] <= contract.tbprd(comp.spec))
+    if "protect" not in got:
+        return ok
+    held = np.ones(len(k), dtype=bool)      # or the switch held off by a tripped rating
+    for f, v in contract.HELD_OFF.items():
+        held &= got[f] == int(v)
+    return np.where(got["protect"] != 0, held & (got["protect"] < 16), ok)
 
 
 def _compare(comp: Compiled, drv: Driver, rows: np.ndarray, vec: dict[str, np.ndarray], rep: FuzzReport) -> dict:

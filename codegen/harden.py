@@ -96,6 +96,11 @@ def _rule(n: Node, args: list[Node], b: list[Bounds]) -> tuple[Bounds, bool]:
         return (q if q is not None and _fits(q) else FULL), False
     if n.op == "ratio01":
         return (0, 1 << F.Q_RATIO), False
+    if n.op == "ge":
+        return (0, ops.ONE), False
+    if n.op == "select":
+        x = [_align(bi, qf, qt) for bi, (qf, qt) in zip(b, p["align"])]
+        return (min(x[1][0], x[2][0]), max(x[1][1], x[2][1])), False
     if n.op == "tanh":
         return (-(1 << F.Q_TANH), 1 << F.Q_TANH), False
     raise PecgenError(f"internal: harden has no rule for operation {n.op!r}")

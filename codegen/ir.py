@@ -9,7 +9,7 @@ Graph to Graph:
 -> ``ranges.analyse``
 
 Node ops: the leaves ``input state param const loopvar`` and the operations of the table in
-:mod:`codegen.ops` (``add sub neg mul div ratio01 min max sat tanh``), which also says what
+:mod:`codegen.ops` (``add sub neg mul div ratio01 min max sat ge select guard tanh``), which also says what
 each one means in folding, range analysis, fixed point, C and CasADi.
 """
 from __future__ import annotations
@@ -111,7 +111,8 @@ class _Lowering:
             return self.const(cv, e)
         if isinstance(e, sp.Symbol):
             raise PecgenError(f"internal: unbound symbol {e} in the step program")
-        for kind, method in ((M.ratio01, self.ratio01), (sp.Min, self.min), (sp.Max, self.max),
+        for kind, method in ((M.ratio01, self.ratio01), (M.ge, self.call), (M.select, self.call),
+                             (sp.Min, self.min), (sp.Max, self.max),
                              (sp.Add, self.add), (sp.Mul, self.mul)):
             if isinstance(e, kind):
                 return method(e, scope)
@@ -121,6 +122,10 @@ class _Lowering:
 
     def ratio01(self, e, scope) -> int:
         return self.b.add(Node("ratio01", (self.low(e.args[0], scope), self.low(e.args[1], scope))))
+
+    def call(self, e, scope) -> int:
+        """A model function that is one operation of the table (ge, select)."""
+        return self.b.add(Node(type(e).__name__, tuple(self.low(a, scope) for a in e.args)))
 
     def min(self, e, scope) -> int:
         """clamp(x, lo, hi) = Min(Max(x, lo), hi) with constant bounds -> one ``sat`` (_IQsat)."""

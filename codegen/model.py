@@ -43,6 +43,32 @@ class ratio01(sp.Function):
         return r"\min\left(1, \frac{%s}{%s}\right)" % (n, m)
 
 
+class ge(sp.Function):
+    """``1 if x >= y else 0``: a protection flag (ratings)."""
+
+    nargs = 2
+
+    def _eval_rewrite_as_Min(self, x, y, **kwargs):
+        return sp.Piecewise((1, sp.Ge(x, y)), (0, True))
+
+    def _latex(self, printer):
+        x, y = (printer._print(a) for a in self.args)
+        return r"[%s \geq %s]" % (x, y)
+
+
+class select(sp.Function):
+    """``a if c else b`` for a flag c in {0, 1}: the protection's latch and lockout."""
+
+    nargs = 3
+
+    def _eval_rewrite_as_Min(self, c, a, b, **kwargs):
+        return sp.Piecewise((a, sp.Gt(c, sp.Rational(1, 2))), (b, True))
+
+    def _latex(self, printer):
+        c, a, b = (printer._print(x) for x in self.args)
+        return r"\begin{cases} %s & %s \\ %s & \text{otherwise} \end{cases}" % (a, c, b)
+
+
 def clamp(x, lo, hi):
     """Saturation, ``_IQsat(x, hi, lo)``. (Unevaluated: sympy would otherwise spend most of
     the model's build time trying to simplify every Min/Max through its assumptions.)"""
@@ -152,6 +178,7 @@ class StepProgram:
 PAYLOAD = contract.names(contract.PAYLOAD)
 INPUTS = contract.names(contract.STEP_INPUTS)
 STATE = contract.names(contract.STEP_STATE)
+PROTECTION_STATE = contract.names(contract.PROTECTION_STATE)
 
 # controller parameters as symbols, so the docs show the equations, not the numbers
 V_o, beta, w_v, w_i, lam_u, lam_d, lam_dd = sp.symbols("V_o beta w_v w_i lambda_u lambda_d lambda_dd", positive=True)
@@ -159,6 +186,7 @@ k_p, k_i, I_int, i_ref_max = sp.symbols("k_p k_i I_int i_Lref_max", positive=Tru
 G_min, G_max, d_min, d_max = sp.symbols("G_min G_max d_min d_max", positive=True)
 i_lo, i_hi, vC_lo, vC_hi, Vin_lo, Vin_hi = sp.symbols("i_L_lo i_L_hi v_C_lo v_C_hi V_in_lo V_in_hi", real=True)
 v_floor, eps_tau, dv_max = sp.symbols("v_C_floor epsilon_tau dv_max", positive=True)
+i_pk, v_ov, uv_off, uv_on = sp.symbols("i_L_peak v_o_max V_uvlo_off V_uvlo_on", positive=True)
 
 EPS_TAU = 2.0 ** -10      # A per period: below it the tau* division uses this floor (DESIGN §3.1)
 V_C_FLOOR_FRACTION = 0.5  # the estimator divides by max(v_C, 0.5 V_in,min)
@@ -275,6 +303,28 @@ def _conditioning(let, x_in):
     return iL, vC, vin
 
 
+def _protection(let, spec: Spec, x_in):
+    """Ratings (issue 11): the raw measurements against the trips, before anything else.
+
+    An over-current (i_L >= i_L_peak) or over-voltage (v_C >= v_o_max) trip holds the switch
+    off for ``retry_after`` (then retries; 'never': until init()); the under-voltage lockout
+    holds it off while V_in is below the 'off' level, and until it rises above the 'on' level
+    (hysteresis). ``protect`` > 0: the decision is the switch off for the whole period."""
+    r = spec.ratings
+    oc = let("over_current", ge(x_in["i_L"], i_pk), "i_L at or above the switch's peak rating")
+    ov = let("over_voltage", ge(x_in["v_C"], v_ov), "v_C at or above the over-voltage trip")
+    fault = sp.Max(oc, ov)
+    n = contract.retry_periods(spec)
+    held = sp.Max(x_in["trip"] - 1, 0) if n is not None else x_in["trip"]
+    trip = let("trip_next", select(fault, n if n is not None else 1, held),
+               "periods the switch stays off: set by a trip, counting down to the retry")
+    uv = let("uvlo_next", select(x_in["uvlo"], 1 - ge(x_in["v_in"], uv_on), 1 - ge(x_in["v_in"], uv_off)),
+             "under-voltage lockout with hysteresis: engage below 'off', release above 'on'")
+    b = contract.PROTECT_BITS
+    let("protect", b["over_current"] * oc + b["over_voltage"] * ov + b["uvlo"] * uv + b["latched"] * ge(trip, 1),
+        "why the switch is held off (0: it is not)")
+
+
 def _load_estimator(let, spec: Spec, x_in, iL, vC):
     """1.-2. Load estimate (Eq. 23-24) as a conductance G = 1/R (the division is by
     v_C >= v_floor), and its recursive filter (Eq. 25), saturated to the envelope's loads."""
@@ -373,6 +423,8 @@ def _parameter_values(spec: Spec) -> dict[sp.Symbol, float]:
         i_lo: env.i_L[0], i_hi: env.i_L[1], vC_lo: env.v_C[0], vC_hi: env.v_C[1],
         Vin_lo: env.V_in[0], Vin_hi: env.V_in[1],
         v_floor: V_C_FLOOR_FRACTION * env.V_in[0], eps_tau: EPS_TAU, dv_max: ctl.dv_max,
+        **({i_pk: spec.ratings.i_L_peak, v_ov: spec.ratings.v_o_max, uv_off: spec.ratings.uvlo[0],
+            uv_on: spec.ratings.uvlo[1]} if spec.ratings is not None else {}),
     }
 
 
@@ -381,7 +433,7 @@ def leaf_intervals(spec: Spec) -> dict[str, tuple[float, float]]:
     their Q format holds (the step saturates them first); the state lies in the envelope."""
     env, ctl = spec.envelope, spec.controller
     margin = 1.25
-    return {
+    out = {
         "i_L": (env.i_L[0] * margin - 1, env.i_L[1] * margin),
         "v_C": (-env.v_C[1] * 0.25 - 1, env.v_C[1] * margin),
         "v_in": (-env.V_in[1] * 0.25 - 1, env.V_in[1] * margin),
@@ -393,6 +445,10 @@ def leaf_intervals(spec: Spec) -> dict[str, tuple[float, float]]:
         "integ": (-ctl.integrator_limit, ctl.integrator_limit),
         "d": (min(ctl.duty_set), max(ctl.duty_set)),
     }
+    if spec.ratings is not None:       # held off by the protection, the period's duty is 0
+        out.update(trip=(0.0, float(contract.retry_periods(spec) or 1)), uvlo=(0.0, 1.0),
+                   d_prev=(0.0, max(ctl.duty_set)))
+    return out
 
 
 def _with_runtime_coefficients(prog: StepProgram, spec: Spec) -> StepProgram:
@@ -411,8 +467,11 @@ def _with_runtime_coefficients(prog: StepProgram, spec: Spec) -> StepProgram:
 def build_step(spec: Spec) -> StepProgram:
     """The controller step of DESIGN §3 for ``spec``, as named bindings."""
     ctl = spec.controller
-    x_in = {n: _S(n) for n in INPUTS + STATE}
+    state = STATE + (PROTECTION_STATE if spec.ratings is not None else ())
+    x_in = {n: _S(n) for n in INPUTS + state}
     pro = _Prologue()
+    if spec.ratings is not None:
+        _protection(pro.let, spec, x_in)
     iL, vC, vin = _conditioning(pro.let, x_in)
     G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, iL, vC)
     d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f)
@@ -422,11 +481,12 @@ def build_step(spec: Spec) -> StepProgram:
         x0 = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
     candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref) for u_ in (0, 1)}
     prog = StepProgram(
-        inputs=INPUTS, state=STATE, params=_parameter_values(spec), prologue=pro.bindings, candidates=candidates,
+        inputs=INPUTS, state=state, params=_parameter_values(spec), prologue=pro.bindings, candidates=candidates,
         duty_set=ctl.duty_set,
         state_update={"u_prev": "u", "d_prev": "d", "G_hat": "G_f", "v_C_prev": "v_C_k",
                       "i_D_avg": "i_D_avg_dc" if ctl.delay_compensation else "i_D_avg_pred",
-                      "integ": "integ_next"},
+                      "integ": "integ_next",
+                      **({"trip": "trip_next", "uvlo": "uvlo_next"} if spec.ratings is not None else {})},
         intervals=leaf_intervals(spec),
     )
     return _with_runtime_coefficients(prog, spec) if _adaptive(spec) else prog

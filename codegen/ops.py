@@ -286,6 +286,75 @@ def _guard_plan(n, args) -> dict:
     return {"lo": max(math.ceil(n.lo * 2.0 ** q), F.INT32_MIN + 1), "hi": min(math.floor(n.hi * 2.0 ** q), F.INT32_MAX)}
 
 
+# --- ge, select: the protection's logic (ratings) -----------------------------------------
+Q_FLAG = 29                 # a flag is 0 or 1.0 in IQ29: headroom for its error bound of 1
+ONE = 1 << Q_FLAG
+
+
+def _ge_plan(n, args) -> dict:
+    qc = min(args[0].q, args[1].q)
+    return {"align": [(args[0].q, qc), (args[1].q, qc)]}
+
+
+def _ge_rule(n, a, i, q_forced):
+    """A flag: exact where the operands' intervals (widened by their errors) do not overlap,
+    else it may differ from the real comparison near the threshold (error bound 1)."""
+    x, y = a
+    qc = min(x.q, y.q)
+    ex, ey = x.err + F.shift_loss(x.q, qc), y.err + F.shift_loss(y.q, qc)
+    if x.interval[0] - ex >= y.interval[1] + ey:
+        return (1.0, 1.0), Q_FLAG, 0.0
+    if x.interval[1] + ex < y.interval[0] - ey:
+        return (0.0, 0.0), Q_FLAG, 0.0
+    return (0.0, 1.0), Q_FLAG, 1.0
+
+
+def _ge_error(n, args, vals, errs):
+    p = _ge_plan(n, args)
+    xa, ya = _aligned_vals(vals, p)
+    qc = p["align"][0][1]
+    margin = errs[0] + errs[1] + F.shift_loss(args[0].q, qc) + F.shift_loss(args[1].q, qc)
+    return np.where(np.abs(xa - ya) * 2.0 ** -qc > margin, 0.0, 1.0)
+
+
+def _ge_c(pr, i, n, p):
+    xs = _aligned_c(pr, n, p)
+    return f"({xs[0]} >= {xs[1]}) ? INT32_C({ONE}) : INT32_C(0)"
+
+
+def _select_rule(n, a, i, q_forced):
+    c, x, y = a
+    iv = (min(x.interval[0], y.interval[0]), max(x.interval[1], y.interval[1]))
+    q = min(x.q, y.q, _q_cap(q_forced))
+    err = max(x.err + F.shift_loss(x.q, q), y.err + F.shift_loss(y.q, q))
+    if c.err > 0:                    # the flag may be the other one: the other branch's value
+        err += iv[1] - iv[0]
+    return iv, q, err
+
+
+def _select_plan(n, args) -> dict:
+    return {"align": [(args[0].q, args[0].q), (args[1].q, n.q), (args[2].q, n.q)]}
+
+
+def _select_error(n, args, vals, errs):
+    p = _select_plan(n, args)
+    c, x, y = _aligned_vals(vals, p)
+    q = p["align"][1][1]
+    ex = errs[1] + F.shift_loss(args[1].q, q)
+    ey = errs[2] + F.shift_loss(args[2].q, q)
+    sure = np.where(c != 0, ex, ey)
+    return np.where(errs[0] > 0, np.maximum(ex, ey) + np.abs(x - y) * 2.0 ** -q, sure)
+
+
+def _select_c(pr, i, n, p):
+    c, x, y = _aligned_c(pr, n, p)
+    return f"({c} != INT32_C(0)) ? {x} : {y}"
+
+
+def _select_casadi(n, xs):
+    return _casadi().if_else(xs[0] > 0.5, xs[1], xs[2])
+
+
 # --- tanh: interpolated table, IQ30 (pecgen_tanh.h) ------------------------------------------
 def _tanh_rule(n, a, i, q_forced):
     (x,) = a
@@ -379,6 +448,17 @@ _register(Op(
     error=lambda n, args, vals, errs: errs[0] + 2.0 ** -n.q, c=_sat_c, casadi=_sat_casadi,
     cost_class=lambda n, p: "sat",
     bounded=lambda n, iv, err: min(magnitude(iv) + err, max(abs(n.lo), abs(n.hi)))))
+_register(Op(
+    "ge", 2, "1 if x >= y else 0, a flag in IQ29 (the protection's trips)",
+    fold=lambda n, v: 1.0 if v[0] >= v[1] else 0.0, rule=_ge_rule, plan=_ge_plan,
+    evaluate=lambda n, vals, p: (lambda x: np.where(x[0] >= x[1], ONE, 0))(_aligned_vals(vals, p)),
+    error=_ge_error, c=_ge_c, casadi=lambda n, xs: _casadi().if_else(xs[0] >= xs[1], 1.0, 0.0),
+    cost_class=lambda n, p: "compare", bounded=lambda n, iv, err: 1.0))
+_register(Op(
+    "select", 3, "x if the flag c is set else y (the protection's latch and lockout)",
+    fold=lambda n, v: v[1] if v[0] > 0.5 else v[2], rule=_select_rule, plan=_select_plan,
+    evaluate=lambda n, vals, p: (lambda x: np.where(x[0] != 0, x[1], x[2]))(_aligned_vals(vals, p)),
+    error=_select_error, c=_select_c, casadi=_select_casadi, cost_class=lambda n, p: "select", sheds_bits=True))
 _register(Op(
     "guard", 1, "x clamped to its proven interval widened by its error bound: the identity on every "
                 "valid value, a bound on a corrupted one (codegen.harden)",

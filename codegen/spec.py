@@ -114,6 +114,7 @@ class Scenario:
                                 # v_C = V_in - V_F (charged through the diode); 'zero': i_L = v_C = 0
     plant_scale: tuple[tuple[str, float], ...]   # e.g. (('L', 0.8), ('C', 0.7)): plant drift
     description: str
+    v_C_stuck: float | None = None   # s: from then on the v_C sensor repeats its last sample (a fault)
 
 
 @dataclass(frozen=True)
@@ -155,6 +156,16 @@ class Metrics:
 
 
 @dataclass(frozen=True)
+class Ratings:
+    """The hardware's ratings the step protects (issue 11): a trip forces the switch off."""
+    i_L_peak: float             # A: over-current trip on the measured i_L (switch / inductor peak)
+    v_o_max: float              # V: over-voltage trip on the measured v_C
+    v_C_max: float              # V: the output capacitor's rating (>= v_o_max; sim/ checks it)
+    uvlo: Interval              # V: under-voltage lockout: off below uvlo[0], on again above uvlo[1]
+    retry_after: float | None   # s: an OC/OV trip holds the switch off this long, then retries; None: until init()
+
+
+@dataclass(frozen=True)
 class Spec:
     name: str
     description: str
@@ -169,6 +180,7 @@ class Spec:
     metrics: Metrics | None = None
     scenarios: tuple[Scenario, ...] = ()
     pinn: PinnSpec | None = None
+    ratings: Ratings | None = None
 
     def scenario(self, name: str) -> Scenario:
         for sc in self.scenarios:
@@ -214,10 +226,11 @@ SCHEMA = {
         "synthetic_backward": None, "update_every": "", "L_range": "", "C_range": "", "R_L_range": "",
         "R_C_range": "", "V_in_range": "V", "R_range": "ohm", "I_cc_range": "A", "cc_fraction": "",
     },
+    "ratings": {"i_L_peak": "A", "v_o_max": "V", "v_C_max": "V", "uvlo": "V", "retry_after": "s"},
     "scenarios": None,
 }
 SCENARIO_KEYS = {"load": None, "value": None, "steps": None, "vin_steps": None, "duration": "s", "start": None,
-                 "plant_scale": None, "description": None}
+                 "plant_scale": None, "description": None, "v_C_stuck": "s"}
 
 TARGETS = {"c28x": {"chip": "TMS320F28379D", "clock": 200e6, "pwm_clock": 100e6}}
 MODELS = ("pwm", "switched")
@@ -342,7 +355,7 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
                 controller=_controller(ctl, duty_set, env), envelope=env, target=_target(data),
                 source_sha256=hashlib.sha256(source).hexdigest(),
                 plant=_plant(data), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
-                scenarios=_scenarios(data), pinn=_pinn(data, name, spec_dir))
+                scenarios=_scenarios(data), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s))
 
 
 def _converter(data: dict) -> Converter:
@@ -579,6 +592,42 @@ def _steps(raw, unit: str, field: str) -> tuple[tuple[float, float], ...]:
     return out
 
 
+def _ratings(data: dict, conv: Converter, env: Envelope, T_s: float) -> Ratings | None:
+    """``ratings:`` (optional): without it the step has no software protection."""
+    if "ratings" not in data:
+        return None
+    r = _section(data, "ratings", "")
+    w = "ratings."
+    for key in ("i_L_peak", "v_o_max", "uvlo"):
+        if key not in r:
+            raise SpecError(w + key, "missing field", "give i_L_peak, v_o_max and uvlo (and optionally v_C_max, retry_after)")
+    i_pk = _positive(_quantity(r, "i_L_peak", "A", w), w + "i_L_peak", "A")
+    v_ov = _positive(_quantity(r, "v_o_max", "V", w), w + "v_o_max", "V")
+    v_cmax = _quantity(r, "v_C_max", "V", w, default=v_ov)
+    uvlo = _interval(r, "uvlo", "V", w)
+    if v_ov <= conv.V_o_ref:
+        raise SpecError(w + "v_o_max", f"{v_ov:g} V is not above V_o_ref = {conv.V_o_ref:g} V",
+                        "set the over-voltage trip above the output reference")
+    if v_cmax < v_ov:
+        raise SpecError(w + "v_C_max", f"the capacitor rating {v_cmax:g} V is below the trip v_o_max = {v_ov:g} V",
+                        "trip below the rating: lower v_o_max or give the capacitor's real rating")
+    if i_pk <= 0 or i_pk > env.i_L[1]:
+        raise SpecError(w + "i_L_peak", f"{i_pk:g} A lies outside the envelope's i_L up to {env.i_L[1]:g} A",
+                        "trip within the envelope (or widen envelope.i_L)")
+    if not 0 < uvlo[0] < uvlo[1] < conv.V_in:
+        raise SpecError(w + "uvlo", f"[{uvlo[0]:g}, {uvlo[1]:g}] V must satisfy 0 < off < on < V_in = {conv.V_in:g} V",
+                        "give [off, on] below the nominal input, e.g. [8 V, 9 V]")
+    retry = r.get("retry_after", "never")
+    if retry == "never":
+        retry_s = None
+    else:
+        retry_s = _quantity(r, "retry_after", "s", w)
+        if retry_s < T_s:
+            raise SpecError(w + "retry_after", f"{retry_s:g} s is shorter than one period ({T_s:g} s)",
+                            "give at least one period, or 'never' to latch until init()")
+    return Ratings(i_L_peak=i_pk, v_o_max=v_ov, v_C_max=v_cmax, uvlo=uvlo, retry_after=retry_s)
+
+
 def _scenarios(data: dict) -> tuple[Scenario, ...]:
     raw = data.get("scenarios", {}) or {}
     if not isinstance(raw, dict):
@@ -613,5 +662,6 @@ def _scenarios(data: dict) -> tuple[Scenario, ...]:
         out.append(Scenario(name=str(name), load=kind, value=value, steps=steps,
                             vin_steps=_steps(sc.get("vin_steps"), "V", w + "vin_steps"), duration=duration,
                             start=start, plant_scale=tuple(sorted((k, float(v)) for k, v in scale.items())),
-                            description=str(sc.get("description", ""))))
+                            description=str(sc.get("description", "")),
+                            v_C_stuck=_quantity(sc, "v_C_stuck", "s", w) if "v_C_stuck" in sc else None))
     return tuple(out)

@@ -51,6 +51,11 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
         "G_hat": np.exp(rng.uniform(np.log(G_lo), np.log(G_hi), n)),
         "integ": rng.uniform(-ctl.integrator_limit, ctl.integrator_limit, n),
     }
+    if spec.ratings is not None:       # mostly running; some vectors with a trip latched or UVLO engaged
+        n_retry = float(contract.retry_periods(spec) or 1)
+        si["trip"] = np.where(rng.random(n) < 0.9, 0.0, np.round(rng.uniform(0, n_retry, n)))
+        si["uvlo"] = (rng.random(n) < 0.05).astype(float)
+        si["d_prev"] = np.where(rng.random(n) < 0.03, 0.0, si["d_prev"])
     for k, (lo, hi) in model_param_intervals(spec).items() if comp.program.model_params else ():
         si[k] = rng.uniform(lo, hi, n)
     si["v_C_prev"] = np.clip(np.where(rng.random(n) < 0.8, si["v_C"] + rng.normal(0, 0.02, n),
@@ -109,6 +114,14 @@ def emulate(comp: Compiled, vec: Vectors):
             out[f"next_{st}"] = align(r.outputs[src], g.nodes[g.prologue_out[src]].q, st_q[st])
         else:
             out[f"next_{st}"] = align(r.outputs[src], payload_q(g, src), st_q[st])
+    if "protect" in g.prologue_out:       # a rating tripped: the switch held off (the C's epilogue)
+        out["protect"] = align(r.outputs["protect"], g.nodes[g.prologue_out["protect"]].q, 0)
+        held = out["protect"] != 0
+        for k, v in contract.HELD_OFF.items():
+            out[k] = np.where(held, int(v), out[k])
+        for st, src in g.state_update.items():
+            if src in ("u", "d"):
+                out[f"next_{st}"] = np.where(held, 0, out[f"next_{st}"])
     return out, r, M
 
 
@@ -128,7 +141,9 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
     J_f = ref["J_all"]
     J_bound = r.J_err + FLOAT_SLACK * (1 + np.abs(J_f))
     bound_violations = int(np.count_nonzero(np.abs(J_fix - J_f) > J_bound))
-    k_c = c["u"] * M + c["d_index"]
+    held = c["protect"] != 0 if "protect" in c else np.zeros(n, dtype=bool)
+    # held off, the decision is the switch off; its arg-min (bit-exact: the emulator's) is still compared
+    k_c = np.where(held, r.u * M + r.d_index, c["u"] * M + c["d_index"])
     k_f = ref["k_opt"]
     rows = np.arange(n)
     differ = k_c != k_f
@@ -160,6 +175,7 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
         "near_ties_vs_float": int(near.sum()),
         "near_tie_fraction": float(near.sum() / n),
         "decision_agreement": float(np.mean(~differ)),
+        "held_off_by_protection": int(held.sum()),
         "max_abs_error": errs,
         "error_bound_static": static,
         "error_bound_running_max": {"J": float(r.J_err.max()),

@@ -152,8 +152,29 @@ def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
             m, p = results[name]
             ts = m["settling_time_s"] / p["settling_time_s"] if p["settling_time_s"] else float("nan")
             lines.append(f"| {name} | {ts:.2f} | {m['iae_v_s'] / p['iae_v_s']:.2f} |")
+    if spec.ratings is not None:
+        lines += ratings_lines(spec, results)
     lines += [""] + pics
     return lines, results
+
+
+def ratings_lines(spec: Spec, results: dict) -> list[str]:
+    """Every scenario's true peaks against the ratings (MPC, generated C), and the time a
+    rating held the switch off (docs/protection.md)."""
+    r = spec.ratings
+    retry = "never (until init)" if r.retry_after is None else f"{r.retry_after * 1e3:g} ms"
+    lines = ["", "### Ratings and faults (MPC)", "",
+             f"Trips: i_L >= {r.i_L_peak:g} A, v_C >= {r.v_o_max:g} V (retry after {retry}); UVLO below "
+             f"{r.uvlo[0]:g} V, on again above {r.uvlo[1]:g} V; capacitor rating {r.v_C_max:g} V. Peaks are the "
+             "plant's true values over the whole run.", "",
+             "| scenario | i_L peak (A) | v_o peak (V) | v_C peak (V) | held off (ms) | within ratings | settled at the end |",
+             "|---|---|---|---|---|---|---|"]
+    for name, runs in results.items():
+        m = next(x for x in runs if x["controller"] == "mpc")
+        lines.append(f"| {name} | {m['i_L_peak_a']:.2f} | {m['v_o_peak_v']:.2f} | {m['v_C_peak_v']:.2f} | "
+                     f"{m['held_off_s'] * 1e3:.2f} | {'yes' if m['within_ratings'] else '**no**'} | "
+                     f"{'yes' if m['settled'] else 'no'} |")
+    return lines
 
 
 def pinn_section(spec: Spec, out: Path) -> list[str]:

@@ -111,7 +111,9 @@ class GeneratedMPC:
         else:
             self._step(self._ps, self._px, self._po)
         j = self.o.d_index
-        dec = Decision(self.o.u, self.duties[j], j)
+        self.protect = int(getattr(self.o, "protect", 0))
+        held = self.protect != 0                           # a rating tripped: the switch held off
+        dec = Decision(0, 0.0, None) if held else Decision(self.o.u, self.duties[j], j)
         if self.adaptive:
             applied = self.prev if self.delay else (dec.u, dec.d)
             sample = {"i_L": i_L, "v_C": v_o, "u": applied[0], "d": applied[1], "v_in": v_in}
@@ -166,14 +168,16 @@ class ReferenceMPC:
         out = self.ref.evaluate(leaves)
         k = int(out["k_opt"][0])
         u, j = divmod(k, len(self.duties))
-        chosen = {"u": float(u), "d": self.duties[j]}
+        self.protect = int(round(out["protect"][0])) if "protect" in out else 0
+        held = self.protect != 0                           # a rating tripped: the switch held off
+        chosen = {"u": 0.0, "d": 0.0} if held else {"u": float(u), "d": self.duties[j]}
 
         def value(src):        # a decision, a prologue value, or the chosen candidate's payload
             return chosen[src] if src in chosen else float(out[src][0] if src in out else out[f"{src}_all"][0, k])
         self.state = {st: value(src) for st, src in self.comp.program.state_update.items()}
         self._diag = {"G_f": float(out["G_f"][0]), "d_ss": float(out["d_ss"][0]), "i_L_ref": float(out["i_L_ref"][0]),
                       "i_L_pred": float(out["i_L_pred_all"][0, k])}
-        return Decision(u, self.duties[j], j)
+        return Decision(0, 0.0, None) if held else Decision(u, self.duties[j], j)
 
     def diagnostics(self) -> dict:
         return self._diag

@@ -58,6 +58,8 @@ class RunResult:
     u: np.ndarray
     load: np.ndarray
     v_in: np.ndarray
+    protect: np.ndarray                   # the step's protect code for the period's decision (0: none)
+    i_L_peak: np.ndarray                  # largest true i_L within the period
     diag: dict[str, np.ndarray] = field(default_factory=dict)
     trace: list = field(default_factory=list)   # topology intervals around the first step
     events: tuple[float, ...] = ()
@@ -96,13 +98,15 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
     delay = spec.plant.computation_delay
     controller.reset(v0)
 
-    cols = {k: np.zeros(n_rec) for k in ("t", "i_L", "v_C", "v_o_avg", "v_o_min", "v_o_max", "duty", "u", "load", "v_in")}
+    cols = {k: np.zeros(n_rec) for k in ("t", "i_L", "v_C", "v_o_avg", "v_o_min", "v_o_max", "duty", "u", "load", "v_in",
+                                         "protect", "i_L_peak")}
     diag: dict[str, list] = {}
     first_step = min([t for t, _ in sc.steps + sc.vin_steps], default=None)
     trace_from, trace_to = ((first_step - trace_window, first_step + trace_window) if first_step is not None
                             else (float("inf"), float("inf")))
     saved_trace: list = []
     pending = None
+    stuck = None
     v_o_now = v0
     load_now, vin_now = sc.value, spec.converter.V_in
     t_start = time.perf_counter()
@@ -117,6 +121,9 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
             load_now, vin_now = load_k, vin_k
         i_s, v_s = plant.x
         meas = adc.sample(i_s, v_o_now, vin_k)
+        if sc.v_C_stuck is not None and k >= 0 and t >= sc.v_C_stuck:     # a frozen v_C sensor
+            stuck = meas[1] if stuck is None else stuck
+            meas = (meas[0], stuck, meas[2])
         dec = controller.step(*meas)
         applied = pending if (delay and pending is not None) else dec
         pending = dec
@@ -139,6 +146,8 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
         cols["u"][k] = applied.u
         cols["load"][k] = load_k
         cols["v_in"][k] = vin_k
+        cols["protect"][k] = getattr(controller, "protect", 0)
+        cols["i_L_peak"][k] = plant.i_peak
         for name, val in controller.diagnostics().items():
             diag.setdefault(name, []).append(val)
     elapsed = time.perf_counter() - t_start

@@ -19,6 +19,14 @@ def step_time(spec: Spec, scenario_name: str) -> float:
     return min(times) if times else 0.0
 
 
+def _within_ratings(spec: Spec, r: RunResult) -> dict:
+    if spec.ratings is None:
+        return {}
+    rt = spec.ratings
+    return {"within_ratings": bool(np.max(r.i_L_peak) <= rt.i_L_peak and np.max(r.v_o_max) <= rt.v_o_max
+                                   and np.max(r.v_C) <= rt.v_C_max)}
+
+
 def metrics(spec: Spec, r: RunResult) -> dict:
     V = spec.converter.V_o_ref
     band = spec.metrics.settling_band_pct / 100 * V
@@ -48,6 +56,12 @@ def metrics(spec: Spec, r: RunResult) -> dict:
         "avg_pp_v": float(np.max(avg_window) - np.min(avg_window)),
         "steady_state_error_v": float(abs(np.mean(avg_window) - V)),
         "i_L_min_a": r.min_i_L,
+        # the ratings (issue 11): true peaks over the whole run, and the time held off by a trip
+        "i_L_peak_a": float(np.max(r.i_L_peak)),
+        "v_o_peak_v": float(np.max(r.v_o_max)),
+        "v_C_peak_v": float(np.max(r.v_C)),
+        "held_off_s": float(np.count_nonzero(r.protect) * r.T),
+        **_within_ratings(spec, r),
         "periods": int(len(r.t)),
         "periods_per_s": round(r.periods_per_s, 1),
     }

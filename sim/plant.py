@@ -286,16 +286,20 @@ class Plant:
         i, v = self.x
         boundary = [self.v_o("S" if (u == 1 and n_on > 0) else "D" if i > 0 else "Z", i, v)]
         self._t_in_period = 0.0
+        self.i_peak_start = i          # i_L's extremes lie at the interval boundaries too
         if u == 1:
             if n_on:
                 i, v = self._on(i, v, n_on, boundary)
+            self._i_mid = i
             if N - n_on:
                 i, v = self._off(i, v, N - n_on, boundary)
         else:
             if N - n_on:
                 i, v = self._off(i, v, N - n_on, boundary)
+            self._i_mid = i
             if n_on:
                 i, v = self._on(i, v, n_on, boundary)
+        self.i_peak = max(self.i_peak_start, i, self._i_mid)
         self.x = [i, v]
         self.t += N * self.p.tick
         return i, v, min(boundary), max(boundary)

@@ -27,7 +27,24 @@ def switch_node_trace(r: RunResult, p) -> tuple[np.ndarray, np.ndarray]:
     return np.array(ts), np.array(vs)
 
 
-def plot_runs(runs: list[RunResult], plant_params, V_ref: float, t_step: float, path: Path, title: str) -> Path:
+def _ratings(ax, runs: list[RunResult], ratings) -> None:
+    """The trips as lines, and the periods a rating held the switch off as shading."""
+    ax[0].axhline(ratings.v_o_max, color="tab:red", lw=0.8, ls="--", label=f"v_o_max trip {ratings.v_o_max:g} V")
+    ax[1].axhline(ratings.i_L_peak, color="tab:red", lw=0.8, ls="--", label=f"i_L_peak trip {ratings.i_L_peak:g} A")
+    for r in runs:
+        held = np.asarray(r.protect) != 0
+        if not held.any():
+            continue
+        ms = r.t * 1e3
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], held.astype(int), [0]])))
+        for a_ in ax[:3]:
+            for start, stop in zip(edges[::2], edges[1::2]):
+                a_.axvspan(ms[start], ms[min(stop, len(ms) - 1)], color="tab:red", alpha=0.12, lw=0)
+        ax[1].plot([], [], color="tab:red", alpha=0.3, lw=6, label=f"{r.controller}: held off by a rating")
+
+
+def plot_runs(runs: list[RunResult], plant_params, V_ref: float, t_step: float, path: Path, title: str,
+              ratings=None) -> Path:
     fig, ax = plt.subplots(4, 1, figsize=(9, 9), constrained_layout=True)
     for r in runs:
         c = COLOURS.get(r.controller, None)
@@ -39,6 +56,10 @@ def plot_runs(runs: list[RunResult], plant_params, V_ref: float, t_step: float, 
             tt, vv = switch_node_trace(r, plant_params)
             ax[3].plot(tt * 1e6, vv, color=c, lw=0.8, label=r.controller)
     ax[0].axhline(V_ref, color="k", lw=0.5, ls="--")
+    if ratings is not None and any(np.any(np.asarray(r.protect) != 0) or np.max(r.i_L_peak) > ratings.i_L_peak
+                                   or np.max(r.v_o_max) > ratings.v_o_max for r in runs):
+        _ratings(ax, runs, ratings)
+        ax[1].legend(fontsize=8)
     ax[0].set_ylabel("v_o (V)")
     ax[1].set_ylabel("i_L at sample (A)")
     ax[2].set_ylabel("duty")

@@ -46,7 +46,8 @@ def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c",
         out.append(metrics(spec, r))
     if plot is not None:
         plot_runs(runs, plant_params(spec, dict(sc.plant_scale)), spec.converter.V_o_ref, step_time(spec, scenario),
-                  plot, f"{spec.name}: {scenario}" + (f" ({sc.description})" if sc.description else ""))
+                  plot, f"{spec.name}: {scenario}" + (f" ({sc.description})" if sc.description else ""),
+                  ratings=spec.ratings)
     result = {"spec": spec.name, "scenario": scenario, "runs": out}
     if len(out) == 1:
         result.update(out[0])

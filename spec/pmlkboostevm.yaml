@@ -61,6 +61,15 @@ target:
   # bounded loops: ~18 % fewer instructions, ~4x the code (ISR code runs from RAM).
   unroll: true
 
+# Ratings the step protects (docs/protection.md): a trip holds the switch off for the
+# whole period; the ePWM's own trip zone (CMPSS comparators) comes on top, in hardware.
+ratings:
+  i_L_peak: 14 A        # over-current trip: above i_L,ref,max = 12 A plus the ~1 A ripple
+  v_o_max: 30 V         # over-voltage trip, 25 % above V_o,ref
+  v_C_max: 35 V         # the output capacitors' voltage rating
+  uvlo: [8 V, 8.5 V]    # under-voltage lockout: off below 8 V, on again above 8.5 V
+  retry_after: 1 ms     # after an OC/OV trip: 600 periods off, then a retry
+
 # The plant the closed-loop simulations run against (sim/): non-idealities the
 # controller's model does not know. Each is switched off by setting it to 0 / false.
 plant:
@@ -114,6 +123,16 @@ scenarios:
   # with a load step; compares --controller mpc (PINN updates) with mpc-nominal
   drift_l80_c70: {load: cr, value: 24 ohm, steps: [[1 ms, 100 ohm]], duration: 7 ms,
                   plant_scale: {L: 0.8, C: 0.7}}
+
+  # faults (docs/protection.md): what the ratings' protection does, and what it cannot do
+  fault_output_short: {load: cr, value: 100 ohm, steps: [[1 ms, 0.05 ohm], [3 ms, 100 ohm]], duration: 8 ms,
+                       description: "output shorted for 2 ms, then released"}
+  fault_open_load: {load: cr, value: 24 ohm, steps: [[1 ms, 1000000 ohm]], duration: 6 ms,
+                    description: "the load disconnected at full power"}
+  fault_vin_loss: {load: cr, value: 100 ohm, vin_steps: [[1 ms, 0 V], [3 ms, 12 V]], duration: 8 ms,
+                   description: "V_in lost for 2 ms, then back"}
+  fault_stuck_v_C: {load: cr, value: 100 ohm, v_C_stuck: 1 ms, steps: [[2 ms, 24 ohm]], duration: 6 ms,
+                    description: "the v_C sensor freezes at 1 ms; the load steps up at 2 ms"}
 
 # The PINN (paper Section III, DESIGN §4): trained by `pecgen train` on sim/ data, its
 # ONNX model committed beside this spec; the MPC takes its parameter estimates every

@@ -29,6 +29,8 @@ CASES = {
     "max": ((WIDE, (-40.0, 7.0)), {}, None),
     "sat": ((WIDE,), {"lo": -1.0, "hi": 2.0}, None),
     "guard": ((WIDE,), {"lo": -3.5, "hi": 5.5}, None),
+    "ge": ((WIDE, (-1.0, 2.0)), {}, None),
+    "select": (((0.0, 1.0), WIDE, (-40.0, 7.0)), {}, None),
     "tanh": (((-10.0, 10.0),), {}, None),
 }
 # extra cases: a constant operand (an IQ literal; 4 = 2^2 is strength-reduced to a shift)
@@ -36,7 +38,7 @@ CONST_CASES = {"mul_by_0.3": ("mul", 0.3), "mul_by_4": ("mul", 4.0), "add_0.3": 
 
 
 def _graph(op: str, intervals, extra, const=None) -> Graph:
-    names = ["x", "y"][:len(intervals)]
+    names = ["x", "y", "z"][:len(intervals)]
     nodes = [Node("input", name=n) for n in names]
     args = list(range(len(names)))
     if const is not None:
@@ -49,11 +51,12 @@ def _graph(op: str, intervals, extra, const=None) -> Graph:
 
 def _c_function(g: Graph, tmp_path, tag: str):
     """The graph as `int32_t f(int32_t x, int32_t y)`, compiled with the project's flags."""
-    pr = emit.CPrinter(g, inputs={"x": "x", "y": "y"})
+    pr = emit.CPrinter(g, inputs={"x": "x", "y": "y", "z": "z"})
     body = pr.block([i for i, n in enumerate(g.nodes) if n.op not in ops.LEAF_OPS])
+    sig = "int32_t f(int32_t x, int32_t y, int32_t z)"
     src = "\n".join(["#include \"pecgen_iq.h\"", "#include \"pecgen_tanh.h\"",
-                     "int32_t f(int32_t x, int32_t y);", "int32_t f(int32_t x, int32_t y)", "{",
-                     "    (void)x;", "    (void)y;"] + [f"    {ln}" for ln in body]
+                     f"{sig};", sig, "{",
+                     "    (void)x;", "    (void)y;", "    (void)z;"] + [f"    {ln}" for ln in body]
                     + [f"    return {pr.ref(g.prologue_out['r'])};", "}", ""])
     (tmp_path / "pecgen_iq.h").write_text(emit.render_runtime(emit.used_helpers([src])))
     (tmp_path / "pecgen_tanh.h").write_text(emit.render_tanh())
@@ -63,7 +66,7 @@ def _c_function(g: Graph, tmp_path, tag: str):
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr + src
     lib = ctypes.CDLL(str(so))
-    lib.f.argtypes = [ctypes.c_int32, ctypes.c_int32]
+    lib.f.argtypes = [ctypes.c_int32, ctypes.c_int32, ctypes.c_int32]
     lib.f.restype = ctypes.c_int32
     return lib
 
@@ -75,6 +78,9 @@ def _check(g: Graph, tmp_path, tag: str, n: int = 3000):
         if node.op == "input":
             lo, hi = node.interval
             leaves[node.name] = np.round(rng.uniform(lo, hi, n) * 2.0 ** node.q).astype(np.int64)
+    if g.nodes[g.prologue_out["r"]].op == "select":      # its condition is a flag: 0 or 1
+        x = next(nd for nd in g.nodes if nd.name == "x")
+        leaves["x"] = rng.integers(0, 2, n).astype(np.int64) << x.q
     vals, errs = run_straight(g, leaves)
     r = g.prologue_out["r"]
     root = g.nodes[r]
@@ -82,11 +88,12 @@ def _check(g: Graph, tmp_path, tag: str, n: int = 3000):
     lib = _c_function(g, tmp_path, tag)
     xs = leaves.get("x", np.zeros(n, dtype=np.int64))
     ys = leaves.get("y", np.zeros(n, dtype=np.int64))
-    got = np.array([lib.f(int(a), int(b)) for a, b in zip(xs, ys)])
+    zs = leaves.get("z", np.zeros(n, dtype=np.int64))
+    got = np.array([lib.f(int(a), int(b), int(c)) for a, b, c in zip(xs, ys, zs)])
     assert np.array_equal(got, vals[r]), tag
     # emulator vs the real-valued fold: within the running bound, which is within the static one
     real = {node.name: leaves[node.name] * 2.0 ** -node.q for node in g.nodes if node.op == "input"}
-    args = [real["x"]] + ([real["y"]] if "y" in real else [])
+    args = [real["x"]] + [real[k] for k in ("y", "z") if k in real]
     if any(node.op == "const" for node in g.nodes):
         args.append(np.full(n, next(node.value for node in g.nodes if node.op == "const")))
     want = np.array([ops.op(root.op).fold(root, list(a)) for a in zip(*args)])

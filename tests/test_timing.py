@@ -54,7 +54,10 @@ def test_the_step_breakdown_counts_what_the_generated_c_contains(comp, c28x):
     assert counts["sat"] == body.count("pec_sat(")
     assert counts["minmax"] == body.count("pec_min(") + body.count("pec_max(")
     assert counts["argmin"] == 20
-    # 0.1.0's step: 666 multiplies, 300 of them with shifts > 31, 3 divisions, 22 ratios
+    assert counts["compare"] == body.count(">= INT32_C(") == 5
+    # 0.1.0's step (no ratings then): 666 multiplies, 300 of them with shifts > 31, 3 divisions, 22 ratios
+    plain = audit(compile_spec(dataclasses.replace(comp.spec, ratings=None)), "c28x")
+    counts = {r["class"]: r["count"] for r in plain["functions"]["pmlkboostevm_step"]["breakdown"]}
     assert counts["mul.iqmpy"] + counts["mul.wide"] + counts.get("mul.int32", 0) == 666
     assert counts["mul.wide"] == 300 and counts["div"] == 3 and counts["ratio01"] == 22
 

@@ -18,6 +18,8 @@ ops:
   add:      {cycles: 3, words: 4, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@a ; ADDL ACC,@b (SUBL) ; MOVL @r,ACC"}
   neg:      {cycles: 3, words: 3, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@a ; NEG ACC ; MOVL @r,ACC"}
   minmax:   {cycles: 3, words: 4, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@a ; MAXL/MINL ACC,@b ; MOVL @r,ACC"}
+  compare:  {cycles: 6, words: 7, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@x ; CMPL ACC,@y ; MOVB ACC,#0 ; MOVL XAR6,#2^30 ; MOVL ACC,XAR6,GEQ (conditional move) ; MOVL @r,ACC"}
+  select:   {cycles: 5, words: 6, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@c ; MOVL XAR6,@y ; MOVL XAR6,@x,NEQ (conditional) ; MOVL @r,XAR6"}
   sat:      {cycles: 7, words: 8, basis: sourced, source: IQMATH, sequence: "_IQsat: MOVL ACC,@x ; MINL ACC,@hi ; MAXL ACC,@lo ; MOVL @r,ACC"}
   mul.iqmpy: {cycles: 6, words: 6, basis: sourced, source: IQMATH, sequence: "_IQNmpy, N <= 31: MOVL XT,@a ; IMPYL P,XT,@b ; QMPYL ACC,XT,@b ; LSL64 ACC:P,#(32-N) ; MOVL @r,ACC"}
   mul.wide: {cycles: 5, words: 5, basis: modelled, source: SPRU430, sequence: "N > 31: MOVL XT,@a ; QMPYL ACC,XT,@b (high word) ; SFR ACC,#(N-32) (+1 per 16 bits) ; MOVL @r,ACC"}

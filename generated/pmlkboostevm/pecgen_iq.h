@@ -24,11 +24,22 @@ extern "C" {
 
 typedef char pec_requires_arithmetic_right_shift[((-2L) >> 1) == -1L ? 1 : -1];
 
-/* the int32_t whose two's complement bits are w, without implementation-defined conversions */
+/* the int32_t whose two's complement bits are w. TI's cl2000 and gcc define the conversion
+ * to a signed type as modulo 2^32 (SPRU514 §5.6, the gcc manual's "Integers"
+ * implementation-defined behaviour): one move, no cycle. Elsewhere a form without any
+ * implementation-defined conversion, which compilers reduce to the same move. */
+#if defined(__TMS320C28XX__) || defined(__GNUC__)
 static inline int32_t pec_from_u32(uint32_t w)
 {
-    return (w <= (uint32_t)INT32_MAX) ? (int32_t)w : (int32_t)(w - 2147483648u) - INT32_MAX - 1;
+    return (int32_t)w;
 }
+#else
+static inline int32_t pec_from_u32(uint32_t w)
+{
+    const uint32_t low = w - 2147483648u;   /* w - 2^31 for w >= 2^31, an int32 value */
+    return (w <= (uint32_t)INT32_MAX) ? (int32_t)w : (int32_t)low - INT32_MAX - 1;
+}
+#endif
 
 /* (int32_t) x mod 2^32 */
 static inline int32_t pec_wrap32(int64_t x)
@@ -85,7 +96,7 @@ static inline int32_t pec_neg_w(int32_t a)
 #define pec_mpy32(a, b) pec_mpy_c((a), (b), 0)
 #endif
 
-static inline int32_t pec_mpy_c(int32_t a, int32_t b, int16_t n)
+static inline int32_t pec_mpy_c(int32_t a, int32_t b, uint16_t n)
 {
     return pec_wrap32(((int64_t)a * (int64_t)b) >> n);
 }
@@ -98,7 +109,7 @@ static inline int32_t pec_sat_c(int32_t x, int32_t lo, int32_t hi)
 static inline int32_t pec_max(int32_t a, int32_t b) { return (a > b) ? a : b; }
 
 /* x * 2^n; range analysis proves the result fits on valid values; a corrupted one wraps */
-static inline int32_t pec_shl(int32_t x, int16_t n)
+static inline int32_t pec_shl(int32_t x, uint16_t n)
 {
     return pec_from_u32((uint32_t)x << n);
 }
@@ -138,23 +149,24 @@ static inline uint32_t pec_abs_u32(int32_t x)
     return (x < 0) ? (uint32_t)(-(int64_t)x) : (uint32_t)x;
 }
 
-/* trunc(num / m) with the sign of (n, m), for num = |n| (shifted): C99 division semantics */
-static inline int32_t pec_div_signed(uint64_t num, int16_t n_negative, int32_t m)
+/* trunc(num / m) with the sign of (n, m), for num = |n| (shifted): C99 division semantics;
+ * harden proves the quotient fits an int32 for any bits in RAM */
+static inline int32_t pec_div_signed(uint64_t num, int32_t n, int32_t m)
 {
     const uint32_t q = pec_udiv(num, pec_abs_u32(m));
-    return (n_negative != (int16_t)(m < 0)) ? (int32_t)(-(int64_t)q) : (int32_t)q;
+    return ((n < 0) != (m < 0)) ? pec_from_u32(0u - q) : pec_from_u32(q);
 }
 
 /* trunc((n * 2^s) / m); range analysis proves m != 0 and the fit */
-static inline int32_t pec_div_shl(int32_t n, int32_t m, int16_t s)
+static inline int32_t pec_div_shl(int32_t n, int32_t m, uint16_t s)
 {
-    return pec_div_signed((uint64_t)pec_abs_u32(n) << s, (int16_t)(n < 0), m);
+    return pec_div_signed((uint64_t)pec_abs_u32(n) << s, n, m);
 }
 
 /* min(1, n/m) in IQ30 for n >= 0, m > 0: the quotient is formed only when n < m */
 static inline int32_t pec_ratio01(int32_t n, int32_t m)
 {
-    return (n >= m) ? ((int32_t)1 << 30) : (int32_t)pec_udiv((uint64_t)(uint32_t)n << 30, (uint32_t)m);
+    return (n >= m) ? INT32_C(1073741824) : pec_from_u32(pec_udiv((uint64_t)(uint32_t)n << 30, (uint32_t)m));
 }
 
 #ifdef __cplusplus

@@ -1,0 +1,107 @@
+"""Ratings (issue 11, item 4): the protection in the step's IR, bit-exact in C and emulator,
+and the closed-loop fault scenarios against the switching-level plant."""
+import numpy as np
+import pytest
+import yaml
+
+from codegen import contract
+from codegen.errors import SpecError
+from codegen.model import nominal_model_params
+from codegen.pipeline import compile_spec
+from codegen.spec import load_spec, parse_spec
+from codegen.verify import Vectors, emulate, run_c
+from sim.simulate import simulate
+
+from .conftest import ROOT
+
+SPEC = ROOT / "spec" / "pmlkboostevm.yaml"
+
+
+@pytest.fixture(scope="module")
+def comp():
+    return compile_spec(load_spec(SPEC), with_pinn=False)
+
+
+def _vectors(comp, rows: list[dict]) -> Vectors:
+    base = {"i_L": 2.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 0.0, "d_prev": 0.5, "G_hat": 0.01, "v_C_prev": 24.0,
+            "i_D_avg": 0.5, "integ": 0.0, "trip": 0.0, "uvlo": 0.0}
+    if comp.program.model_params:
+        base.update(nominal_model_params(comp.spec))
+    q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
+    si = {k: np.array([r.get(k, v) for r in rows], dtype=float) for k, v in base.items()}
+    ints = {k: np.round(v * 2.0 ** q[k]).astype(np.int64) for k, v in si.items()}
+    return Vectors(ints, {k: ints[k] * 2.0 ** -q[k] for k in ints})
+
+
+def _step(comp, rows):
+    vec = _vectors(comp, rows)
+    c = run_c(comp, vec)
+    e, _, _ = emulate(comp, vec)
+    for k in c:
+        assert np.array_equal(c[k], e[k]), k
+    q_trip = next(n.q for n in comp.graph.nodes if n.op == "state" and n.name == "trip")
+    return c, c["next_trip"] * 2.0 ** -q_trip
+
+
+def test_trips_hold_the_switch_off_and_count_down_to_the_retry(comp):
+    spec = comp.spec
+    n_retry = contract.retry_periods(spec)
+    rows = [{}, {"i_L": 14.5}, {"v_C": 31.0}, {"trip": 5.0}, {"trip": 1.0}, {"uvlo": 1.0, "v_in": 8.2},
+            {"uvlo": 0.0, "v_in": 8.2}, {"uvlo": 1.0, "v_in": 8.6}, {"v_in": 7.5}]
+    c, trip = _step(comp, rows)
+    b = contract.PROTECT_BITS
+    assert list(c["protect"]) == [0, b["over_current"] | b["latched"], b["over_voltage"] | b["latched"],
+                                  b["latched"], 0, b["uvlo"], 0, 0, b["uvlo"]]
+    assert list(trip) == [0, n_retry, n_retry, 4, 0, 0, 0, 0, 0]
+    held = c["protect"] != 0
+    for k, v in contract.HELD_OFF.items():
+        assert np.all(c[k][held] == v), k
+    assert np.all(c["next_u_prev"][held] == 0) and np.all(c["next_d_prev"][held] == 0)
+    assert np.all(c["d_index"][~held] >= 0)             # running: a candidate of D
+
+
+@pytest.mark.parametrize("field,value,fix", [
+    ("v_o_max", "20 V", "above the output reference"),
+    ("uvlo", ["9 V", "8 V"], "low < high"),
+    ("uvlo", ["8 V", "13 V"], "below the nominal input"),
+    ("retry_after", "1 us", "at least one period"),
+    ("v_C_max", "25 V", "lower v_o_max"),
+])
+def test_bad_ratings_name_the_field_and_the_fix(field, value, fix):
+    data = yaml.safe_load(SPEC.read_text())
+    data["ratings"][field] = value
+    with pytest.raises(SpecError) as e:
+        parse_spec(data, spec_dir=str(SPEC.parent))
+    assert e.value.field == f"ratings.{field}"
+    assert fix in str(e.value)
+
+
+def _mpc(spec, scenario):
+    return simulate(spec, scenario, ["mpc"])["runs"][0]
+
+
+@pytest.mark.slow
+def test_vin_loss_locks_out_and_restarts():
+    spec = load_spec(SPEC)
+    m = _mpc(spec, "fault_vin_loss")
+    assert m["within_ratings"] and m["settled"]
+    assert 1.9e-3 <= m["held_off_s"] <= 2.2e-3          # V_in is gone for 2 ms
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["fault_open_load", "fault_stuck_v_C"])
+def test_faults_stay_within_the_ratings(scenario):
+    m = _mpc(load_spec(SPEC), scenario)
+    assert m["within_ratings"], m
+
+
+@pytest.mark.slow
+def test_output_short_trips_and_recovers_but_the_diode_path_is_the_source_s():
+    """A boost cannot limit a short through its diode: the switch is held off (so it is not
+    the switch that carries the fault), i_L is set by V_in over the loop's resistance, and the
+    converter restarts once the short is released (docs/protection.md)."""
+    spec = load_spec(SPEC)
+    m = _mpc(spec, "fault_output_short")
+    assert m["held_off_s"] >= 1.5e-3 and m["settled"]
+    assert m["i_L_peak_a"] > spec.ratings.i_L_peak      # honest: beyond the rating, physics
+    assert not m["within_ratings"]
