@@ -33,8 +33,11 @@ class Cost:
     sequence: str
     by_param: dict[int, float] = field(default_factory=dict)   # e.g. cycles per shift count (AVR)
     per_16_bits: bool = False                                  # a shift: one instruction per 16 bits (C28x)
+    per_param: float = 0.0                                     # a dot: cycles per operand (RPT || QMACL)
 
     def cycles_at(self, param: int | None) -> float:
+        if self.per_param and param is not None:
+            return self.cycles + self.per_param * param
         if self.by_param and param is not None:
             if param in self.by_param:
                 return self.by_param[param]
@@ -64,7 +67,7 @@ def load_target(name: str) -> TargetModel:
     d = yaml.safe_load(text)
     costs = {k: Cost(float(v["cycles"]), float(v.get("words", 0)), v.get("basis", "modelled"), v.get("source", ""),
                      v.get("sequence", ""), {int(p): float(c) for p, c in (v.get("by_param") or {}).items()},
-                     bool(v.get("per_16_bits", False))) for k, v in d["ops"].items()}
+                     bool(v.get("per_16_bits", False)), float(v.get("per_param", 0.0))) for k, v in d["ops"].items()}
     return TargetModel(d["target"], d["chip"], float(d["clock_hz"]), costs, d.get("isr", {}),
                        float(d.get("adc_latency", {}).get("cycles", 0)), d.get("placement", {}), d.get("memory", {}),
                        d.get("sources", {}))
@@ -107,6 +110,8 @@ def node_classes(g: Graph, i: int, compile_time: set[int]) -> list[tuple[str, in
         param = plan["shift"] - plan["pow2"][1]
     elif n.op == "tanh":
         param = plan["qx"] - 6
+    elif n.op == "dot":
+        param = len(n.args)
     else:
         param = plan.get("shift")
     out = [(cls, None if cls == "copy" else param)]
@@ -171,7 +176,7 @@ def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> Function
         if not unroll:
             fc.add(model, "loop_iteration", M, 1)
         order += body
-    n_out = len(contract.STEP_OUTPUTS) + len(contract.STEP_STATE)
+    n_out = len(contract.STEP_OUTPUTS) + len(g.state_update) + (1 if "protect" in g.prologue_out else 0)
     fc.add(model, "store", n_out, n_out)
     fc.add(model, "table_load", 2, 2)              # out->d, out->cmpa from the duty and CMPA tables
     fc.stack_words = _stack_words(model, _max_live(g, order))
@@ -185,6 +190,8 @@ def straight_cost(model: TargetModel, g: Graph, name: str, n_outputs: int) -> Fu
     fc.add(model, "call")
     nodes = [i for i, n in enumerate(g.nodes) if n.op not in LEAF_OPS]
     _cost_nodes(fc, model, g, nodes, consts, 1, 1)
+    for args in {n.args for n in g.nodes if n.op == "dot"}:     # each dot's operands gathered into an array once
+        fc.add(model, "store", len(args), len(args))
     fc.add(model, "store", n_outputs, n_outputs)
     fc.stack_words = _stack_words(model, _max_live(g, nodes))
     return fc
@@ -207,10 +214,15 @@ def _data_words(comp) -> int:
     if not comp.spec.target.unroll:
         words += 2 * len(g.duty_set) * sum(1 for n in g.nodes if n.table)
     words += 3 * len(g.duty_set)
-    words += 2 * len(contract.STEP_STATE) + 2 * sum(1 for n in g.nodes if n.op == "param")
-    if comp.pinn is not None:
-        words += 2 * len({ops.plan(n, [])["int"] for n in comp.pinn.graph.nodes if n.op == "const"})
+    words += 2 * len(g.state_update) + 2 * sum(1 for n in g.nodes if n.op == "param")
     return words
+
+
+def _pinn_data_words(comp) -> int:
+    """The PINN's constants and its dot kernels' weight tables (32-bit words each)."""
+    g = comp.pinn.graph
+    return 2 * len({ops.plan(n, [])["int"] for n in g.nodes if n.op == "const"}) \
+        + 2 * sum(len(n.weights) for n in g.nodes if n.op == "dot")
 
 
 def audit(comp, target: str = "c28x") -> dict:
@@ -248,14 +260,19 @@ def audit(comp, target: str = "c28x") -> dict:
         load[core] = load.get(core, 0.0) + sum(fc.cycles for fc in parts) / slow_budget
     for v in fns.values():
         v["fits"] = bool(v["cycles"] <= v["budget_cycles"])
-    code_words = sum(fc.words for fc in costs)
+    # CPU1 holds the step; the PINN's code, constants and weight tables live with CPU2 (DESIGN §8)
+    code_words = step.words
     data_words = _data_words(comp)
-    stack_words = max(fc.stack_words for fc in costs) + int(model.memory.get("stack_context_words", 0))
+    stack_words = step.stack_words + int(model.memory.get("stack_context_words", 0))
     mem = model.memory
-    memory = {"code": {"words": code_words, "capacity_words": mem.get("code", {}).get("words"),
-                       "block": mem.get("code", {}).get("block")},
-              "data": {"words": data_words + stack_words, "capacity_words": mem.get("data", {}).get("words"),
-                       "block": mem.get("data", {}).get("block")}}
+
+    def block(key: str, words: float) -> dict:
+        return {"words": words, "capacity_words": mem.get(key, {}).get("words"), "block": mem.get(key, {}).get("block")}
+    memory = {"code": block("code", code_words), "data": block("data", data_words + stack_words)}
+    if comp.pinn is not None:
+        pinn_code = sum(fc.words for fc in costs[1:])
+        pinn_data = _pinn_data_words(comp) + max(fc.stack_words for fc in costs[1:])
+        memory.update(pinn_code=block("pinn_code", pinn_code), pinn_data=block("pinn_data", pinn_data))
     for m in memory.values():
         m["fits"] = m["capacity_words"] is None or m["words"] <= m["capacity_words"]
     fits = all(v["fits"] for v in fns.values()) and all(x <= 1.0 for x in load.values()) \

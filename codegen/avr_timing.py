@@ -37,7 +37,9 @@ from .verify import make_vectors
 
 ROOT = Path(__file__).resolve().parent.parent
 HARNESS = ROOT / "firmware" / "host" / "avr_cycles.c"
-AVR_FLAGS = ["-std=c99", "-Os", "-mmcu=atmega2560", "-DPEC_SHIFT_SUBTRACT_DIVISION", "-Wall", "-Wextra"]
+# the weight tables in flash (__flash, a GNU C address space: 8 KB of RAM holds no network)
+AVR_FLAGS = ["-std=gnu99", "-Os", "-mmcu=atmega2560", "-DPEC_SHIFT_SUBTRACT_DIVISION", "-DPEC_TABLE=__flash",
+             "-Wall", "-Wextra"]
 
 
 def have_tools() -> bool:
@@ -92,6 +94,10 @@ def _kernels() -> list[tuple[str, str, int | None, str]]:
     k += [("add", "add", None, "r = a + b;"), ("neg", "neg", None, "r = -a;"),
           ("minmax", "minmax", None, "r = pec_max(a, b);"),
           ("sat", "sat", None, "r = pec_sat(a, INT32_C(-1000000), INT32_C(1000000));"),
+          # the dot kernel: its length not a compile-time constant (as in a network), and every
+          # operand -1, the slowest for avr-gcc's 64-bit multiply (the audit prices the worst path)
+          ("dot_8", "dot", 8, "volatile uint16_t nn = 8u; r = pec_dot(kernel_w, kernel_x, nn) + 0 * a;"),
+          ("dot_32", "dot", 32, "volatile uint16_t nn = 32u; r = pec_dot(kernel_w, kernel_x, nn) + 0 * a;"),
           ("compare", "compare", None, "r = (a >= b) ? INT32_C(1073741824) : INT32_C(0);"),
           ("select", "select", None, "r = (a != INT32_C(0)) ? b : a;"),
           ("ratio01", "ratio01", None, "r = pec_ratio01(a < 0 ? -(a / 2) : a / 2, (a < 0 ? -a : a) + 1);"),
@@ -124,6 +130,8 @@ def calibration_source(kernels, seed: int = 0) -> tuple[str, str]:
     lines = ['#include <stdint.h>', '#include "pecgen_iq.h"', '#include "pecgen_tanh.h"',
              "volatile int32_t kin_a, kin_b, kout;",
              "const int32_t kernel_table[8] = { 1, 2, 3, 4, 5, 6, 7, 8 };",
+             "const PEC_TABLE int32_t kernel_w[32] = { " + ", ".join(["INT32_C(-1)"] * 32) + " };",
+             "const int32_t kernel_x[32] = { " + ", ".join(["INT32_C(-1)"] * 32) + " };",
              "volatile struct { int32_t x; } kernel_out;",
              "static int32_t best_J = INT32_MAX, best_p1, best_p2, best_p3;",
              "static int16_t best_u, best_j;"]
@@ -193,6 +201,9 @@ def write_avr_model(costs: dict[tuple[str, int | None], float], path: Path) -> N
         model_ops[cls] = {"cycles": round(ops_out["mul"]["cycles"] + stmt, 1),
                           "by_param": {k: round(v + stmt, 1) for k, v in ops_out["mul"]["by_param"].items()}}
     model_ops["shift"] = {"cycles": ops_out["shift"]["cycles"], "by_param": ops_out["shift"]["by_param"]}
+    d8, d32 = ops_out["dot"]["by_param"][8], ops_out["dot"]["by_param"][32]
+    slope = (d32 - d8) / 24                       # the dot kernel: linear in its length
+    model_ops["dot"] = {"cycles": round(d8 - 8 * slope + stmt, 1), "per_param": round(slope, 2)}
     model_ops["copy"] = {"cycles": 0.0}
     for cls in ("immediate", "table_load", "store", "argmin"):
         model_ops[cls] = {"cycles": round(ops_out[cls]["cycles"] + (stmt if cls in ("immediate", "table_load") else 0), 1)}

@@ -75,6 +75,8 @@ class CPrinter:
         self.g = g
         self.inputs = inputs or {}              # input leaf -> C expression (default in->name)
         self.j: int | None = None               # set while printing an unrolled candidate
+        self.pre: list[str] = []                # declarations the next statement needs (dot tables, vectors)
+        self._vectors: dict[tuple[int, ...], str] = {}
         loopvar = [n for n in g.nodes if n.op == "loopvar"]      # none in a straight-line function
         self.tables = table_values(g) if loopvar else {}
         self.d_ints = duty_table(g) if loopvar else []
@@ -164,6 +166,22 @@ class CPrinter:
         n = self.g.nodes[i]
         return ops.op(n.op).c(self, i, n, ops.plan(n, [self.g.nodes[a] for a in n.args]))
 
+    def weight_table(self, i: int, ints: list[int]) -> str:
+        """A dot's weights as a function-local constant table, declared before its statement."""
+        name = f"w_{self.names[i]}"
+        rows = [", ".join(f"INT32_C({v})" for v in ints[k:k + 6]) for k in range(0, len(ints), 6)]
+        self.pre.append(f"static const PEC_TABLE int32_t {name}[{len(ints)}] = {{\n        " + ",\n        ".join(rows) + " };")
+        return name
+
+    def vector(self, i: int, args: tuple[int, ...]) -> str:
+        """Dot i's operands gathered into one array, once per operand list (a layer's input)."""
+        if args not in self._vectors:
+            stem = (self.g.nodes[i].binding or self.names[i]).rsplit("_", 1)[0]
+            self._vectors[args] = f"in_{_c_name(stem)}"
+            self.pre.append(f"const int32_t {self._vectors[args]}[{len(args)}] = {{ "
+                            + ", ".join(self.ref(a) for a in args) + " };")
+        return self._vectors[args]
+
     def table_name(self, i: int) -> str:
         return f"tab_{self.names[i]}"
 
@@ -204,6 +222,8 @@ class CPrinter:
             if header and binding != current and binding in self.g.docs:
                 lines.append(f"/* {binding}: {c_comment(self.g.docs[binding])} */")
             current = binding
+            lines.extend(self.pre)
+            self.pre.clear()
             lines.append(st)
         return lines
 
@@ -388,7 +408,7 @@ def template_env() -> jinja2.Environment:
 # ---------------------------------------------------------------------------------------
 # The runtime header: only the helpers the generated functions call (as CasADi's auxiliaries)
 # ---------------------------------------------------------------------------------------
-RUNTIME_HELPERS = ("pec_from_u32", "pec_wrap32", "pec_add_w", "pec_sub_w", "pec_neg_w", "pec_sat64", "pec_mpy_c", "pec_mpy", "pec_mpy_hi", "pec_mpy32", "pec_rmpy",
+RUNTIME_HELPERS = ("pec_from_u32", "pec_wrap32", "pec_add_w", "pec_sub_w", "pec_neg_w", "pec_dot", "pec_sat64", "pec_mpy_c", "pec_mpy", "pec_mpy_hi", "pec_mpy32", "pec_rmpy",
                    "pec_rsmpy", "pec_sat_c", "pec_sat", "pec_min", "pec_max", "pec_shl", "pec_udiv", "pec_div_shl",
                    "pec_div_shr", "pec_ratio01")
 HELPER_NEEDS = {"pec_mpy": ("pec_mpy_c",), "pec_mpy_hi": ("pec_mpy_c",),
@@ -396,7 +416,7 @@ HELPER_NEEDS = {"pec_mpy": ("pec_mpy_c",), "pec_mpy_hi": ("pec_mpy_c",),
                 "pec_sat": ("pec_sat_c",), "pec_div_shl": ("pec_udiv",), "pec_div_shr": ("pec_udiv",),
                 "pec_ratio01": ("pec_udiv",), "pec_udiv": ("pec_from_u32",), "pec_wrap32": ("pec_from_u32",), "pec_add_w": ("pec_from_u32",),
                 "pec_sub_w": ("pec_from_u32",), "pec_neg_w": ("pec_from_u32",), "pec_shl": ("pec_from_u32",),
-                "pec_mpy32": ("pec_mpy_c", "pec_from_u32")}
+                "pec_mpy32": ("pec_mpy_c", "pec_from_u32"), "pec_dot": ("pec_from_u32",)}
 
 
 def used_helpers(sources) -> tuple[str, ...]:

@@ -94,6 +94,10 @@ def _rule(n: Node, args: list[Node], b: list[Bounds]) -> tuple[Bounds, bool]:
         num = (b[0][0] << s, b[0][1] << s) if s >= 0 else (b[0][0] >> -s, b[0][1] >> -s)
         q = _quotient(num, b[1])
         return (q if q is not None and _fits(q) else FULL), False
+    if n.op == "dot":                    # the C accumulates in uint32_t: it wraps, never overflows
+        terms = [sorted((x * w >> 32) for x in bi) for w, bi in zip(p["w"], b)]
+        out = (sum(t[0] for t in terms), sum(t[1] for t in terms))
+        return (out if _fits(out) else FULL), False
     if n.op == "ratio01":
         return (0, 1 << F.Q_RATIO), False
     if n.op == "ge":

@@ -9,7 +9,7 @@ Graph to Graph:
 -> ``ranges.analyse``
 
 Node ops: the leaves ``input state param const loopvar`` and the operations of the table in
-:mod:`codegen.ops` (``add sub neg mul div ratio01 min max sat ge select guard tanh``), which also says what
+:mod:`codegen.ops` (``add sub neg mul div ratio01 min max sat ge select guard dot tanh``), which also says what
 each one means in folding, range analysis, fixed point, C and CasADi.
 """
 from __future__ import annotations
@@ -37,6 +37,7 @@ class Node:
     hi: float | None = None             # sat upper bound
     binding: str | None = None          # the model binding whose lowering made the node (C names, comments)
     label: str | None = None            # a constant's symbolic origin, e.g. "1 - beta" (C comments)
+    weights: tuple[float, ...] | None = None   # dot: the constant weights, one per operand
     # filled in by passes
     variant: bool = False               # depends on the loop variable d (stays in the loop)
     table: bool = False                 # depends on d alone: a compile-time table indexed by j
@@ -46,7 +47,7 @@ class Node:
     wraps: bool = False                 # harden: the result may leave int32 on corrupted RAM; C wraps mod 2^32
 
     def key(self):
-        return (self.op, self.args, self.value, self.lo, self.hi,
+        return (self.op, self.args, self.value, self.lo, self.hi, self.weights,
                 self.name if self.op in ("input", "state", "param", "loopvar") else None)
 
 

@@ -158,12 +158,11 @@ def lower_network(net: Network, input_names: list[str], output_names: list[str],
         return idx
 
     def dense_row(x, row, bias):
-        terms = [xi if w == 1.0 else b.add(Node("mul", (const(w), xi))) for w, xi in zip(row, x) if w != 0.0]
+        """One output of a dense layer: a dot over the whole input vector (weight tables and one
+        multiply-accumulate kernel, not an immediate per weight), then the bias."""
+        acc = b.add(Node("dot", tuple(x), weights=tuple(float(w) for w in row)))
         if bias is not None and bias != 0.0:
-            terms.append(const(bias))
-        acc = terms[0] if terms else const(0.0)
-        for t in terms[1:]:
-            acc = b.add(Node("add", (acc, t)))
+            acc = b.add(Node("add", (acc, const(bias))))
         return acc
 
     for k, layer in enumerate(net.layers):

@@ -47,7 +47,7 @@ def _q_cap(q_forced):
 @dataclass(frozen=True)
 class Op:
     name: str
-    arity: int
+    arity: int                            # operands (-1: any number, e.g. dot)
     doc: str
     fold: Callable                        # (node, real operands) -> real
     rule: Callable                        # (node, analysed operands, index, q_forced) -> (interval, q, err)
@@ -355,6 +355,56 @@ def _select_casadi(n, xs):
     return _casadi().if_else(xs[0] > 0.5, xs[1], xs[2])
 
 
+# --- dot: sum_k w_k x_k with constant weights, the C28x's RPT || QMACL (a network's layer) ----
+def _dot_weight_q(w: float, q_x: int, q: int) -> int:
+    """Weight k's Q: every product w_k x_k is formed at Q q + 32, so its high word is at Q q."""
+    return q + 32 - q_x
+
+
+def _dot_rule(n, a, i, q_forced):
+    """Each product's high word (floor) is accumulated in 32 bits (QMACL): all products at one
+    Q, so weight k is quantised at q + 32 - q_k; q leaves room for the sum and every weight."""
+    w = n.weights
+    if w is None or len(w) != len(a):
+        raise RangeError(f"{describe(n, i)}: a dot needs one weight per operand")
+    lo = sum(min(wk * x.interval[0], wk * x.interval[1]) for wk, x in zip(w, a))
+    hi = sum(max(wk * x.interval[0], wk * x.interval[1]) for wk, x in zip(w, a))
+    mags = [magnitude(x.interval) + x.err for x in a]
+    q = min([_q_cap(q_forced), F.fitq(sum(abs(wk) * m for wk, m in zip(w, mags)) * 1.01)]
+            + [F.fitq(abs(wk)) + x.q - 32 for wk, x in zip(w, a) if wk != 0.0])
+    err = _dot_error_bound(w, [x.q for x in a], q, mags, [x.err for x in a])
+    return (lo, hi), q, err
+
+
+def _dot_error_bound(w, qs, q, mags, errs):
+    out = len(w) * 2.0 ** -q                     # each product's floor to Q q
+    for wk, qk, m, e in zip(w, qs, mags, errs):
+        qw = _dot_weight_q(wk, qk, q)
+        dw = abs(wk - F.quantise(wk, qw) * 2.0 ** -qw)
+        out = out + abs(wk) * e + m * dw + e * dw
+    return out
+
+
+def _dot_plan(n, args) -> dict:
+    return {"w": [F.quantise(wk, _dot_weight_q(wk, x.q, n.q)) for wk, x in zip(n.weights, args)]}
+
+
+def _dot_evaluate(n, vals, p):
+    acc = np.int64(0)
+    for wk, x in zip(p["w"], vals):
+        acc = acc + ((np.asarray(x, dtype=np.int64) * wk) >> 32)
+    return acc
+
+
+def _dot_error(n, args, vals, errs):
+    mags = [np.abs(v) * 2.0 ** -a.q for v, a in zip(vals, args)]
+    return _dot_error_bound(n.weights, [a.q for a in args], n.q, mags, errs)
+
+
+def _dot_c(pr, i, n, p):
+    return f"pec_dot({pr.weight_table(i, p['w'])}, {pr.vector(i, n.args)}, {len(n.args)}u)"
+
+
 # --- tanh: interpolated table, IQ30 (pecgen_tanh.h) ------------------------------------------
 def _tanh_rule(n, a, i, q_forced):
     (x,) = a
@@ -459,6 +509,12 @@ _register(Op(
     fold=lambda n, v: v[1] if v[0] > 0.5 else v[2], rule=_select_rule, plan=_select_plan,
     evaluate=lambda n, vals, p: (lambda x: np.where(x[0] != 0, x[1], x[2]))(_aligned_vals(vals, p)),
     error=_select_error, c=_select_c, casadi=_select_casadi, cost_class=lambda n, p: "select", sheds_bits=True))
+_register(Op(
+    "dot", -1, "sum_k w_k x_k, constant weights: RPT || QMACL, each product's high word accumulated",
+    fold=lambda n, v: float(sum(wk * x for wk, x in zip(n.weights, v))), rule=_dot_rule, plan=_dot_plan,
+    evaluate=_dot_evaluate, error=_dot_error, c=_dot_c,
+    casadi=lambda n, xs: sum((wk * x for wk, x in zip(n.weights, xs)), _casadi().SX(0)),
+    cost_class=lambda n, p: "dot", sheds_bits=True))
 _register(Op(
     "guard", 1, "x clamped to its proven interval widened by its error bound: the identity on every "
                 "valid value, a bound on a corrupted one (codegen.harden)",

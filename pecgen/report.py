@@ -105,9 +105,12 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
             return "(no RAM block in this target's model)"
         return f"in {m['block']} ({m['capacity_words']:,} words): {'fits' if m['fits'] else 'DOES NOT FIT'}"
     tail = [f"CPU load: {loads}",
-            f"code {a['code_words']:,.0f} words {where(mem['code'])}; data {a['data_words']:,} + stack "
-            f"{a['stack_words']:,} words {where(mem['data'])}",
-            f"audit: {'FITS' if a['fits'] else 'DOES NOT FIT'}"]
+            f"CPU1: code {a['code_words']:,.0f} words {where(mem['code'])}; data {a['data_words']:,} + stack "
+            f"{a['stack_words']:,} words {where(mem['data'])}"]
+    if "pinn_code" in mem:
+        tail += [f"CPU2 (PINN): code {mem['pinn_code']['words']:,.0f} words {where(mem['pinn_code'])}; data "
+                 f"{mem['pinn_data']['words']:,} words {where(mem['pinn_data'])}"]
+    tail += [f"audit: {'FITS' if a['fits'] else 'DOES NOT FIT'}"]
     step = next(v for k, v in fn.items() if k.endswith("_step"))
     top = step["breakdown"][:8]
     if markdown:

@@ -110,3 +110,47 @@ def test_tanh_kernel_in_c_matches_the_emulator_and_its_bound(tmp_path):
         got = np.array([lib.t(int(x), q - F.TANH_STEP_BITS) for x in xs])
         assert np.array_equal(got, F.tanh(xs, q))
         assert np.max(np.abs(got * 2.0 ** -30 - np.tanh(xs * 2.0 ** -q))) <= F.TANH_ERR
+
+
+def test_the_network_is_weight_tables_and_one_mac_kernel(spec, compiled):
+    """Issue 9: every dense output is one pec_dot over a constant table, no immediate per weight."""
+    c = compiled.files[f"{spec.name}_pinn.c"]
+    body = c[c.index(f"void {spec.name}_pinn("):].split(f"void {spec.name}_params_from_pinn(")[0]
+    # one dot per distinct weight row of each layer (CSE merges identical rows, e.g. zero ones)
+    rows = sum(len({tuple(r) for r in layer.W}) for layer in compiled.net.layers
+               if layer.kind == "dense" and layer.W is not None)
+    assert body.count("pec_dot(") == rows
+    assert body.count("static const PEC_TABLE int32_t w_") == rows
+    assert "pec_mpy" not in body
+    assert len(c.splitlines()) < 1000
+
+
+def test_the_dot_kernel_has_the_semantics_of_rpt_qmacl(tmp_path):
+    """pec_dot on full-range operands: each product's high word (floor), accumulated modulo
+    2^32, as RPT || QMACL does; the emulator's dot evaluates the same."""
+    from codegen import emit, ops
+    from codegen.ir import Node
+    (tmp_path / "pecgen_iq.h").write_text(emit.render_runtime(emit.used_helpers(["pec_dot(w, x, n)"])))
+    (tmp_path / "d.c").write_text('#include "pecgen_iq.h"\n'
+                                  "int32_t d(const int32_t *w, const int32_t *x, uint16_t n);\n"
+                                  "int32_t d(const int32_t *w, const int32_t *x, uint16_t n) { return pec_dot(w, x, n); }\n")
+    subprocess.run(["gcc", *CFLAGS, "-shared", "-fPIC", "-o", str(tmp_path / "d.so"), str(tmp_path / "d.c")], check=True)
+    lib = ctypes.CDLL(str(tmp_path / "d.so"))
+    p = ctypes.POINTER(ctypes.c_int32)
+    lib.d.argtypes = [p, p, ctypes.c_uint16]
+    lib.d.restype = ctypes.c_int32
+    rng = np.random.default_rng(3)
+    for n in (1, 7, 32, 64):
+        for _ in range(50):
+            w = rng.integers(-2 ** 31, 2 ** 31, n, dtype=np.int64)
+            x = rng.integers(-2 ** 31, 2 ** 31, n, dtype=np.int64)
+            w[0], x[0] = -2 ** 31, -2 ** 31                 # the largest product
+            acc = 0
+            for wk, xk in zip(w.tolist(), x.tolist()):     # QMACL: ACC += (XT * mem) >> 32, 32-bit ACC
+                acc = (acc + ((wk * xk) >> 32)) & 0xFFFFFFFF
+            want = acc - (1 << 32) if acc >= 1 << 31 else acc
+            wa, xa = w.astype(np.int32), x.astype(np.int32)
+            assert lib.d(wa.ctypes.data_as(p), xa.ctypes.data_as(p), n) == want
+            node = Node("dot", tuple(range(n)), weights=tuple(0.0 for _ in range(n)), q=0)
+            emu = ops.F.wrap32(ops._dot_evaluate(node, [np.array([xk]) for xk in x], {"w": w.tolist()}))
+            assert int(emu[0]) == want

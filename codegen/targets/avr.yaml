@@ -5,8 +5,8 @@ target: avr
 chip: ATmega2560 (simavr, 16 MHz)
 clock_hz: 16000000.0
 sources:
-  SIMAVR: 'calibrated: each class timed alone in simavr (codegen/avr_timing.py), mean of 12 operand pairs, avr-gcc -std=c99
-    -Os -mmcu=atmega2560 -DPEC_SHIFT_SUBTRACT_DIVISION -Wall -Wextra'
+  SIMAVR: 'calibrated: each class timed alone in simavr (codegen/avr_timing.py), mean of 12 operand pairs, avr-gcc -std=gnu99
+    -Os -mmcu=atmega2560 -DPEC_SHIFT_SUBTRACT_DIVISION -DPEC_TABLE=__flash -Wall -Wextra'
   AVR: modelled from the AVR instruction set manual's cycle counts
 ops:
   add:
@@ -109,7 +109,7 @@ ops:
     basis: calibrated
     source: SIMAVR
   ratio01:
-    cycles: 5754.9
+    cycles: 5697.4
     words: 0
     basis: calibrated
     source: SIMAVR
@@ -423,6 +423,12 @@ ops:
       29: 203.0
       30: 210.0
       31: 4.0
+    words: 0
+    basis: calibrated
+    source: SIMAVR
+  dot:
+    cycles: 124.7
+    per_param: 370.28
     words: 0
     basis: calibrated
     source: SIMAVR

@@ -29,6 +29,7 @@ ops:
   div:      {cycles: 63, words: 30, basis: sourced, source: IQMATH, sequence: "pec_div_shl/shr: ABS, LSL64, RPT #31 || SUBCUL ACC,@m, sign fix: the sequence of _IQdiv (63 cycles)"}
   ratio01:  {cycles: 71, words: 34, basis: modelled, source: IQMATH, sequence: "CMPL ACC,@m ; SB (4/7) ; the division (63) when n < m: worst path"}
   ratio01.skip: {cycles: 9, words: 0, basis: modelled, source: SPRU430, sequence: "n >= m: CMPL, SB taken (7), MOVL #2^30: the branch without the division"}
+  dot:      {cycles: 12, per_param: 1, words: 12, basis: modelled, source: SPRU430, sequence: "pec_dot(w, x, n): MOVL XAR7,#w ; MOVL XAR6,#x ; ZAPA ; RPT #n-1 || QMACL P,*XAR6++,*XAR7++ (1 cycle per MAC after the pipeline fills) ; ADDL ACC,P ; MOVL @r,ACC (+ call-free inline setup)"}
   tanh:     {cycles: 28, words: 24, basis: modelled, source: SPRU430, sequence: "ABS, index shift, CMP+SB, two table loads *+XAR[idx], SUBL, QMPYL+shift, ADDL, sign fix"}
   table_load: {cycles: 2, words: 2, basis: modelled, source: SPRU430, sequence: "looped candidates: MOVL ACC,*+XAR4[AR0] from a d-only table"}
   immediate: {cycles: 1, words: 3, basis: modelled, source: SPRU430, sequence: "unrolled candidates: a d-only value as MOVL ACC,#imm32 (MOV/MOVH pair)"}
@@ -56,5 +57,7 @@ placement:
 memory:
   code: {block: "LS0-LS5 RAM (.TI.ramfunc, copied from flash at boot)", words: 12288}
   data: {block: "D0-D1 RAM (locals, stack, constants)", words: 4096}
+  pinn_code: {block: "CPU2's LS0-LS5 RAM", words: 12288}
+  pinn_data: {block: "GS0-GS7 RAM assigned to CPU2 (weight tables, constants, stack)", words: 32768}
   registers_int32: 4      # 32-bit values the compiler keeps in registers (ACC, P, XT, XAR): the rest spill to the stack
   stack_context_words: 24 # the ISR's saved registers

@@ -101,6 +101,25 @@ static inline int32_t pec_mpy_c(int32_t a, int32_t b, uint16_t n)
     return pec_wrap32(((int64_t)a * (int64_t)b) >> n);
 }
 
+/* sum over k < n of the high word of w[k] * x[k]: a network layer's multiply-accumulate,
+ * the C28x's RPT #(n-1) || QMACL P,*XAR6++,*XAR7++ (each 32 x 32 product's upper 32 bits,
+ * i.e. floor(w x / 2^32), added to the 32-bit accumulator, one MAC per cycle). The
+ * accumulator is unsigned, so it wraps as ACC does; range analysis proves it does not. */
+#ifndef PEC_TABLE
+#define PEC_TABLE   /* the address space of constant tables: empty, or e.g. __flash (AVR timing check) */
+#endif
+static inline int32_t pec_dot(const PEC_TABLE int32_t *w, const int32_t *x, uint16_t n)
+{
+    uint32_t acc = 0u;
+    uint16_t k;
+    for (k = 0u; k < n; ++k) {
+        const int64_t p = (int64_t)w[k] * (int64_t)x[k];
+        const int64_t hi = p >> 32;          /* floor: an arithmetic shift, as QMACL's */
+        acc += (uint32_t)hi;
+    }
+    return pec_from_u32(acc);
+}
+
 static inline int32_t pec_sat_c(int32_t x, int32_t lo, int32_t hi)
 {
     return (x < lo) ? lo : ((x > hi) ? hi : x);
