@@ -68,7 +68,7 @@ plant:
   adc:
     enabled: true
     bits: 12
-    i_L_range: [-5 A, 20 A]
+    i_L_range: [-10 A, 60 A]  # covers the derived envelope (design rule: no clipping inside it)
     v_C_range: [0 V, 60 V]
     v_in_range: [0 V, 30 V]
     noise_lsb: 0.5        # rms, Gaussian, seeded

@@ -1,0 +1,167 @@
+"""Design rules: can this design work at all? (issue 10, item 1)
+
+A spec can be valid field by field and still describe a converter that the controller
+cannot regulate: a duty set that does not reach d_ss, an envelope that the input current
+leaves, an ADC that clips inside the envelope. Each rule gives one :class:`Finding` naming
+the field, the reason and the fix. ``error``: the design cannot work as written (commands
+stop); ``warning``: it may work, but look (``pecgen check`` lists them, and the build report
+too).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from . import contract, model
+from .spec import Spec
+
+TBPRD_MAX = 0xFFFF            # the ePWM's 16-bit period register
+M_UNROLL_WARN = 64            # unrolled candidates beyond this: the step's code outgrows the RAM block
+M_MAX = 1024                  # refused: 2M candidates of straight-line code per period
+# plausible ranges of a boost converter's values in SI units; outside: a forgotten prefix?
+PLAUSIBLE = {"converter.L": (1e-7, 0.1, "uH", 1e-6), "converter.C": (1e-7, 1.0, "uF", 1e-6),
+             "converter.R_L": (0.0, 10.0, "mohm", 1e-3), "converter.R_C": (0.0, 10.0, "mohm", 1e-3)}
+
+
+@dataclass(frozen=True)
+class Finding:
+    level: str        # "error" or "warning"
+    field: str
+    reason: str
+    fix: str
+
+    def line(self) -> str:
+        return f"{self.level}: {self.field}: {self.reason}; fix: {self.fix}"
+
+    def as_dict(self) -> dict:
+        return {"level": self.level, "field": self.field, "reason": self.reason, "fix": self.fix}
+
+
+def dcm_duty(V_in: float, V_o: float, R: float, L: float, T_s: float) -> float:
+    """The duty that holds V_o in DCM (ideal boost): M = V_o / V_in, D = sqrt(K M (M - 1)),
+    K = 2 L / (R T_s)."""
+    M = V_o / V_in
+    return math.sqrt(2 * L / (R * T_s) * M * (M - 1))
+
+
+def required_duty_range(spec: Spec) -> tuple[float, float]:
+    """The duties the envelope needs: the largest at the lowest V_in and heaviest load (CCM,
+    Eq. 26), the smallest at the highest V_in and lightest load (CCM or DCM, whichever holds)."""
+    c, env, T = spec.converter, spec.envelope, spec.T_s
+    d_hi = model.steady_state_duty(env.V_in[0], c.V_o_ref, env.R_load[0], c.R_L, c.R_C)
+    d_ccm = model.steady_state_duty(env.V_in[1], c.V_o_ref, env.R_load[1], c.R_L, c.R_C)
+    _, R_crit = contract.ccm_boundary(env.V_in[1], c.V_o_ref, T, c.L)
+    d_lo = d_ccm if env.R_load[1] <= R_crit else dcm_duty(env.V_in[1], c.V_o_ref, env.R_load[1], c.L, T)
+    return float(d_lo), float(d_hi)
+
+
+def _duty_set(spec: Spec) -> list[Finding]:
+    d_lo, d_hi = required_duty_range(spec)
+    D = spec.controller.duty_set
+    out = []
+    if max(D) < d_hi:
+        out.append(Finding("error", "controller.duty_set",
+                           f"the largest duty {max(D):g} is below d_ss = {d_hi:.3g} at V_in = "
+                           f"{spec.envelope.V_in[0]:g} V and R = {spec.envelope.R_load[0]:g} ohm",
+                           f"add duties up to at least {math.ceil(d_hi * 100) / 100:g}"))
+    if min(D) > d_lo:
+        out.append(Finding("warning", "controller.duty_set",
+                           f"the smallest duty {min(D):g} is above the {d_lo:.3g} that V_in = "
+                           f"{spec.envelope.V_in[1]:g} V at R = {spec.envelope.R_load[1]:g} ohm needs: "
+                           "light loads are held only by skipping pulses", f"add a duty at or below {d_lo:.3g}"))
+    return out
+
+
+def _envelope(spec: Spec) -> list[Finding]:
+    c, env, T = spec.converter, spec.envelope, spec.T_s
+    d = model.steady_state_duty(env.V_in[0], c.V_o_ref, env.R_load[0], c.R_L, c.R_C)
+    i_in = c.V_o_ref ** 2 / (env.R_load[0] * env.V_in[0])
+    i_pk = i_in + env.V_in[0] * d * T / c.L / 2
+    out = []
+    if i_pk > env.i_L[1]:
+        out.append(Finding("error", "envelope.i_L",
+                           f"the input current reaches {i_pk:.3g} A (V_o^2/(R V_in) plus half the ripple, at "
+                           f"{env.V_in[0]:g} V and {env.R_load[0]:g} ohm), above its {env.i_L[1]:g} A",
+                           f"widen envelope.i_L to at least {math.ceil(i_pk * 1.1):g} A, or raise envelope.R_load's low end"))
+    if env.v_C[1] < c.V_o_ref:
+        out.append(Finding("error", "envelope.v_C", f"ends at {env.v_C[1]:g} V, below V_o_ref = {c.V_o_ref:g} V",
+                           f"widen it to at least {c.V_o_ref * 1.25:g} V"))
+    return out
+
+
+def _sensors(spec: Spec) -> list[Finding]:
+    if spec.plant is None:
+        return []
+    adc, env = spec.plant.adc, spec.envelope
+    out = []
+    for name, rng, need in (("i_L_range", adc.i_L_range, env.i_L), ("v_C_range", adc.v_C_range, env.v_C),
+                            ("v_in_range", adc.v_in_range, env.V_in)):
+        if rng[0] > need[0] or rng[1] < need[1]:
+            out.append(Finding("error", f"plant.adc.{name}",
+                               f"the ADC's [{rng[0]:g}, {rng[1]:g}] does not cover the envelope's "
+                               f"[{need[0]:g}, {need[1]:g}]: it clips inside the operating range",
+                               f"widen it to at least [{min(rng[0], need[0]):g}, {max(rng[1], need[1]):g}]"))
+    return out
+
+
+def _target(spec: Spec) -> list[Finding]:
+    out = []
+    tbprd = contract.tbprd(spec)
+    if tbprd > TBPRD_MAX:
+        out.append(Finding("error", "sampling.f_s",
+                           f"TBPRD = {tbprd} does not fit the ePWM's 16 bits at {spec.target.pwm_clock_hz / 1e6:g} MHz",
+                           "raise f_s, or lower target.pwm_clock (the ePWM clock divider)"))
+    if math.floor(spec.target.clock_hz * spec.T_s) <= 0:
+        out.append(Finding("error", "sampling.f_s", "the period holds no CPU cycle", "lower f_s"))
+    M = len(spec.controller.duty_set)
+    if M > M_MAX:
+        out.append(Finding("error", "controller.duty_set", f"M = {M} duties: {2 * M} candidates per period",
+                           f"use at most {M_MAX} duties"))
+    elif spec.target.unroll and M > M_UNROLL_WARN:
+        out.append(Finding("warning", "target.unroll",
+                           f"M = {M} unrolled is {2 * M} copies of the candidate code, more than the RAM block holds",
+                           "set target.unroll: false"))
+    return out
+
+
+def _plausible(spec: Spec) -> list[Finding]:
+    out = []
+    c = spec.converter
+    for field, (lo, hi, prefix, scale) in PLAUSIBLE.items():
+        v = getattr(c, field.split(".")[1])
+        if not lo <= v <= hi:
+            out.append(Finding("warning", field, f"{v:g} (SI units) is implausible for a boost converter",
+                               f"did you mean {v:g} {prefix}? write the unit, e.g. '{v:g} {prefix}'"))
+    return out
+
+
+def _pinn(spec: Spec) -> list[Finding]:
+    p = spec.pinn
+    if p is None or not p.enabled:
+        return []
+    c = spec.converter
+    out = []
+    for field, rng, nominal, what in (("pinn.V_in_range", p.V_in_range, c.V_in, "V_in"),
+                                      ("pinn.R_range", p.R_range, c.R_load, "R_load")):
+        if not rng[0] <= nominal <= rng[1]:
+            out.append(Finding("error", field, f"[{rng[0]:g}, {rng[1]:g}] excludes the nominal {what} = {nominal:g}",
+                               "widen it to include the nominal design"))
+    for field in ("L_range", "C_range", "R_L_range", "R_C_range"):
+        rng = getattr(p, field)
+        if not rng[0] <= 1.0 <= rng[1]:
+            out.append(Finding("error", f"pinn.{field}", f"the drift factors [{rng[0]:g}, {rng[1]:g}] exclude 1 "
+                               "(the nominal value)", "widen them to include 1"))
+    return out
+
+
+RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn)
+
+
+def check(spec: Spec) -> list[Finding]:
+    """Every design rule's findings, errors first."""
+    out = [f for rule in RULES for f in rule(spec)]
+    return sorted(out, key=lambda f: f.level != "error")
+
+
+def errors(findings: list[Finding]) -> list[Finding]:
+    return [f for f in findings if f.level == "error"]

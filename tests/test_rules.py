@@ -1,0 +1,80 @@
+"""Design rules (issue 10, item 1): each names the field, the reason and the fix; errors stop
+the commands, warnings are listed by `check` and in the build report."""
+import json
+
+import pytest
+import yaml
+
+from codegen import rules
+from codegen.spec import load_spec, parse_spec
+from pecgen.cli import main
+
+from .conftest import ROOT
+
+SPEC = ROOT / "spec" / "pmlkboostevm.yaml"
+
+
+def _spec(**edits):
+    data = yaml.safe_load(SPEC.read_text())
+    for path, value in edits.items():
+        d = data
+        keys = path.split("__")
+        for k in keys[:-1]:
+            d = d[k]
+        d[keys[-1]] = value
+    return parse_spec(data, spec_dir=str(SPEC.parent))
+
+
+def _fields(spec, level="error"):
+    return {f.field for f in rules.check(spec) if f.level == level}
+
+
+def test_the_shipped_designs_pass_every_rule():
+    assert rules.errors(rules.check(load_spec(SPEC))) == []
+    assert rules.errors(rules.check(load_spec(ROOT / "tests" / "data" / "boost_5v_12v.yaml"))) == []
+
+
+def test_a_48v_to_400v_design_with_the_shipped_settings_is_refused():
+    """The issue's second design: D tops out below d_ss, the input current leaves the i_L
+    envelope, and the ADC's v_C range ends at 60 V."""
+    s = _spec(converter__V_in="48 V", converter__V_o_ref="400 V", converter__L="1 mH", converter__C="100 uF",
+              converter__R_load="100 ohm", sampling__f_s="50 kHz",
+              envelope__V_in=["40 V", "56 V"], envelope__v_C=["0 V", "450 V"], envelope__R_load=["100 ohm", "5000 ohm"],
+              pinn__V_in_range=["40 V", "56 V"], pinn__R_range=["100 ohm", "5000 ohm"], ratings__v_o_max="420 V",
+              ratings__v_C_max="450 V", ratings__uvlo=["30 V", "35 V"])
+    assert {"controller.duty_set", "envelope.i_L", "plant.adc.v_C_range"} <= _fields(s)
+    f = next(x for x in rules.check(s) if x.field == "controller.duty_set")
+    assert "d_ss" in f.reason and "add duties up to" in f.fix
+
+
+def test_a_value_without_its_prefix_is_flagged():
+    f = next(x for x in rules.check(_spec(converter__L=10)) if x.field == "converter.L")
+    assert f.level == "warning" and "did you mean 10 uH?" in f.fix
+
+
+def test_huge_duty_sets_and_a_16_bit_overflow_are_caught():
+    assert "controller.duty_set" in _fields(_spec(controller__duty_set=[round(0.05 + k * 0.9 / 2000, 6)
+                                                                        for k in range(2000)]))
+    many = _spec(controller__duty_set=[round(0.05 + k * 0.8 / 100, 6) for k in range(100)])
+    assert "target.unroll" in _fields(many, "warning")
+    assert "sampling.f_s" in _fields(_spec(sampling__f_s="1 kHz"))
+
+
+def test_pinn_ranges_must_contain_the_nominal_design():
+    assert "pinn.R_range" in _fields(_spec(pinn__R_range=["200 ohm", "500 ohm"]))
+    assert "pinn.L_range" in _fields(_spec(pinn__L_range=[1.1, 1.3]))
+
+
+def test_errors_stop_the_commands_and_check_lists_them(tmp_path, capsys):
+    data = yaml.safe_load(SPEC.read_text())
+    data["controller"]["duty_set"] = [0.1, 0.2, 0.3]
+    data["pinn"]["model"] = str(SPEC.parent / data["pinn"]["model"])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    assert main(["check", str(bad), "--json"]) == 2
+    out = json.loads(capsys.readouterr().out)
+    assert any(f["field"] == "controller.duty_set" and f["level"] == "error" for f in out["design_rules"])
+    assert main(["generate", str(bad), "-o", str(tmp_path / "gen")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "controller.duty_set" in err[0] and "fix:" in err[0]
+    assert not (tmp_path / "gen").exists()
