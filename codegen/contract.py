@@ -98,6 +98,29 @@ def retry_periods(spec: Spec) -> int | None:
     return None if r is None else max(1, round(r / spec.T_s))
 
 
+# --- the PINN's tie to its design -----------------------------------------------------------
+SPEC_HASH_KEY = "pecgen_spec_hash"      # ONNX metadata_props key
+
+
+def training_hash(spec: Spec) -> str:
+    """A hash of the spec fields the PINN's training depends on: the converter, the sampling,
+    the duty set, the envelope, the plant and the PINN's data ranges and architecture (not
+    the training's own settings such as epochs or seed). A model stamped with another hash
+    was trained for another design."""
+    import dataclasses
+    import hashlib
+    import json
+    p = spec.pinn
+    fields = {
+        "converter": dataclasses.asdict(spec.converter), "T_s": spec.T_s, "duty_set": list(spec.controller.duty_set),
+        "envelope": dataclasses.asdict(spec.envelope), "plant": dataclasses.asdict(spec.plant) if spec.plant else None,
+        "pinn": {k: getattr(p, k) for k in ("hidden", "L_range", "C_range", "R_L_range", "R_C_range", "V_in_range",
+                                             "R_range", "I_cc_range", "cc_fraction", "synthetic_backward")},
+    }
+    text = json.dumps(fields, sort_keys=True, default=list)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 # --- the PINN: <spec>_pinn(window, estimate) --------------------------------------------------
 PINN_FEATURES = ("i_L", "v_C", "u", "d", "v_in")     # one sample of the window
 PINN_WINDOW = 4                                      # samples, oldest first

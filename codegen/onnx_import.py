@@ -34,6 +34,7 @@ class Network:
     output: str
     n_out: int
     layers: tuple[Layer, ...]
+    metadata: tuple[tuple[str, str], ...] = ()     # the model's metadata_props (e.g. its design's hash)
 
     @property
     def parameters(self) -> int:
@@ -128,7 +129,8 @@ def read_onnx(path: str | Path) -> Network:
                 layers.append(Layer("add", (a, b_), node.output[0]))
         else:
             layers.append(Layer(op.lower(), (node.input[0],), node.output[0]))
-    return Network(g.input[0].name, width(g.input[0]), g.output[0].name, width(g.output[0]), tuple(layers))
+    return Network(g.input[0].name, width(g.input[0]), g.output[0].name, width(g.output[0]), tuple(layers),
+                   tuple((m.key, m.value) for m in model.metadata_props))
 
 
 def lower_network(net: Network, input_names: list[str], output_names: list[str],

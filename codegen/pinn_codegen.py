@@ -10,6 +10,7 @@ import numpy as np
 
 from . import __version__, contract, emit, harden
 from .emulator import run_straight
+from .errors import PecgenError
 from .ir import LEAF_OPS, Graph, Node, _Builder, dead_code, evolve, hoist
 from .onnx_import import Network, lower_network, read_onnx
 from .ranges import analyse
@@ -96,6 +97,11 @@ def compile_pinn(spec: Spec, model_path: Path | None = None, param_q: dict[str, 
     estimate -> coefficients conversion <name>_params_from_pinn."""
     path = Path(model_path or spec.pinn.model_path)
     net = read_onnx(path)
+    trained_for = dict(net.metadata).get(contract.SPEC_HASH_KEY)
+    if trained_for != contract.training_hash(spec):
+        why = "it records no design" if trained_for is None else f"{trained_for} != {contract.training_hash(spec)}"
+        raise PecgenError(f"{path}: the PINN was trained for another design ({why}); fix: pecgen train SPEC "
+                          "(--force to replace the model), or restore the model that belongs to this spec")
     names = window_names()
     bounds = window_bounds(spec)
     raw = {n: (lo - 0.25 * (hi - lo) - 1, hi + 0.25 * (hi - lo) + 1) for n, (lo, hi) in bounds.items()}

@@ -19,6 +19,7 @@ import onnxruntime as ort
 import torch
 from tqdm import tqdm
 
+from codegen import contract
 from codegen.spec import Spec
 
 from .data import PARAMS, Dataset, generate
@@ -208,11 +209,16 @@ def train(spec: Spec, samples: int | None = None, max_epochs: int | None = None,
         path = out / spec.pinn.model if out else spec.pinn.model_path
         final = (final_dir / spec.pinn.model) if final_dir else path
         res.onnx = str(final)
-        res.onnx_max_abs_error_vs_torch = export_onnx(net, path, ts.test.X)
+        res.onnx_max_abs_error_vs_torch = export_onnx(net, path, ts.test.X, contract.training_hash(spec))
         plot_training(res, net, ts.test, path.with_suffix(".png"))
         res.plots = [str(final.with_suffix(".png"))]
         path.with_suffix(".json").write_text(json.dumps(res.as_dict(), indent=2, sort_keys=True) + "\n")
     return res
+
+
+def stamp(model, spec_hash: str) -> None:
+    """Record the design the model was trained for in its metadata."""
+    onnx.helper.set_model_props(model, {contract.SPEC_HASH_KEY: spec_hash})
 
 
 def param_errors(predict, ds: Dataset) -> dict[str, float]:
@@ -221,9 +227,10 @@ def param_errors(predict, ds: Dataset) -> dict[str, float]:
     return {k: float(np.mean(np.abs(p[:, j] / ds.psi[:, j] - 1)) * 100) for j, k in enumerate(PARAMS)}
 
 
-def export_onnx(net, path: Path, X_check: np.ndarray) -> float:
+def export_onnx(net, path: Path, X_check: np.ndarray, spec_hash: str) -> float:
     """Export in float64 (the outputs span 1e-5 H to 500 ohm: float32 alone would differ by
-    more than 1e-5 on R) and return max |onnxruntime - torch| on X_check (<= ORT_TOLERANCE)."""
+    more than 1e-5 on R), stamped with the design's hash (``contract.training_hash``), and
+    return max |onnxruntime - torch| on X_check (<= ORT_TOLERANCE)."""
     net = net.double().eval()
     path.parent.mkdir(parents=True, exist_ok=True)
     x = torch.tensor(X_check[:1], dtype=torch.float64)
@@ -231,6 +238,8 @@ def export_onnx(net, path: Path, X_check: np.ndarray) -> float:
                       dynamic_axes={"window": {0: "batch"}, "estimate": {0: "batch"}}, dynamo=False,
                       opset_version=17)
     model = onnx.load(str(path))
+    stamp(model, spec_hash)
+    onnx.save(model, str(path))
     onnx.checker.check_model(model)
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     got = sess.run(None, {"window": X_check.astype(np.float64)})[0]

@@ -154,3 +154,21 @@ def test_the_dot_kernel_has_the_semantics_of_rpt_qmacl(tmp_path):
             node = Node("dot", tuple(range(n)), weights=tuple(0.0 for _ in range(n)), q=0)
             emu = ops.F.wrap32(ops._dot_evaluate(node, [np.array([xk]) for xk in x], {"w": w.tolist()}))
             assert int(emu[0]) == want
+
+
+def test_a_model_trained_for_another_design_is_refused(spec, tmp_path):
+    """Issue 10, item 4: the ONNX records the hash of the design it was trained for."""
+    import dataclasses
+    from codegen import contract
+    assert dict(read_onnx(spec.pinn.model_path).metadata)[contract.SPEC_HASH_KEY] == contract.training_hash(spec)
+    other = dataclasses.replace(spec, converter=dataclasses.replace(spec.converter, L=22e-6, C=470e-6))
+    with pytest.raises(PecgenError, match="trained for another design.*fix: pecgen train"):
+        compile_pinn(other)
+    # the controller's own settings are not the PINN's design: changing them keeps the model
+    tuned = dataclasses.replace(spec, controller=dataclasses.replace(spec.controller, k_p=30.0))
+    assert contract.training_hash(tuned) == contract.training_hash(spec)
+    bare = onnx.load(str(spec.pinn.model_path))
+    del bare.metadata_props[:]
+    onnx.save(bare, str(tmp_path / "bare.onnx"))
+    with pytest.raises(PecgenError, match="records no design"):
+        compile_pinn(spec, tmp_path / "bare.onnx")
