@@ -115,6 +115,7 @@ class Scenario:
     plant_scale: tuple[tuple[str, float], ...]   # e.g. (('L', 0.8), ('C', 0.7)): plant drift
     description: str
     v_C_stuck: float | None = None   # s: from then on the v_C sensor repeats its last sample (a fault)
+    accept: str = "regulate"         # 'regulate': settled, in band, no limit cycle, within ratings; 'protect': within ratings
 
 
 @dataclass(frozen=True)
@@ -230,7 +231,8 @@ SCHEMA = {
     "scenarios": None,
 }
 SCENARIO_KEYS = {"load": None, "value": None, "steps": None, "vin_steps": None, "duration": "s", "start": None,
-                 "plant_scale": None, "description": None, "v_C_stuck": "s"}
+                 "plant_scale": None, "description": None, "v_C_stuck": "s", "accept": None}
+ACCEPTANCE = ("regulate", "protect")
 
 TARGETS = {"c28x": {"chip": "TMS320F28379D", "clock": 200e6, "pwm_clock": 100e6}}
 MODELS = ("pwm", "switched")
@@ -354,7 +356,7 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
     return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
                 controller=_controller(ctl, duty_set, env), envelope=env, target=_target(data),
                 source_sha256=hashlib.sha256(source).hexdigest(),
-                plant=_plant(data), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
+                plant=_plant(data, env), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
                 scenarios=_scenarios(data), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s))
 
 
@@ -532,7 +534,7 @@ def _pinn(data: dict, name: str, spec_dir: str) -> PinnSpec:
     return out
 
 
-def _plant(data: dict) -> PlantSpec:
+def _plant(data: dict, env: Envelope) -> PlantSpec:
     p = _section(data, "plant", "", required=False)
     w = "plant."
     rect = p.get("rectifier", "diode")
@@ -545,9 +547,11 @@ def _plant(data: dict) -> PlantSpec:
         raise SpecError(aw + "bits", f"{bits} bits is not a plausible ADC", "give 4 to 24 bits (F28379D: 12 or 16)")
     adc = ADCSpec(
         enabled=_flag(a, "enabled", aw, default=True), bits=bits,
-        i_L_range=_interval(a, "i_L_range", "A", aw) if "i_L_range" in a else (-5.0, 20.0),
-        v_C_range=_interval(a, "v_C_range", "V", aw) if "v_C_range" in a else (0.0, 60.0),
-        v_in_range=_interval(a, "v_in_range", "V", aw) if "v_in_range" in a else (0.0, 30.0),
+        # default full scales: the envelope with 25 % headroom (a sensor front end sized for the design)
+        i_L_range=_interval(a, "i_L_range", "A", aw) if "i_L_range" in a else (min(0.0, 1.25 * env.i_L[0]),
+                                                                                1.25 * env.i_L[1]),
+        v_C_range=_interval(a, "v_C_range", "V", aw) if "v_C_range" in a else (0.0, 1.25 * env.v_C[1]),
+        v_in_range=_interval(a, "v_in_range", "V", aw) if "v_in_range" in a else (0.0, 1.25 * env.V_in[1]),
         noise_lsb=_quantity(a, "noise_lsb", "", aw, default=0.5),
         seed=int(_quantity(a, "seed", "", aw, default=1)),
     )
@@ -657,11 +661,16 @@ def _scenarios(data: dict) -> tuple[Scenario, ...]:
         if not isinstance(scale, dict) or any(k not in ("L", "C", "R_L", "R_C") for k in scale):
             raise SpecError(w + "plant_scale", f"bad plant_scale {scale!r}", "give factors for L, C, R_L or R_C")
         duration = _positive(_quantity(sc, "duration", "s", w), w + "duration", "s")
+        accept = sc.get("accept", "regulate")
+        if accept not in ACCEPTANCE:
+            raise SpecError(w + "accept", f"unknown acceptance {accept!r}",
+                            "use 'regulate' (settles in band, no limit cycle, within ratings) or 'protect' (within ratings)")
         if any(t >= duration for t, _ in steps):
             raise SpecError(w + "steps", "a step lies beyond the scenario's duration", "lengthen duration or move the step")
         out.append(Scenario(name=str(name), load=kind, value=value, steps=steps,
                             vin_steps=_steps(sc.get("vin_steps"), "V", w + "vin_steps"), duration=duration,
                             start=start, plant_scale=tuple(sorted((k, float(v)) for k, v in scale.items())),
                             description=str(sc.get("description", "")),
-                            v_C_stuck=_quantity(sc, "v_C_stuck", "s", w) if "v_C_stuck" in sc else None))
+                            v_C_stuck=_quantity(sc, "v_C_stuck", "s", w) if "v_C_stuck" in sc else None,
+                            accept=accept))
     return tuple(out)

@@ -19,8 +19,17 @@ from codegen.errors import PecgenError, SpecError
 from codegen.spec import load_spec
 
 
-def _spec(path: str):
-    return load_spec(path)
+def _spec(path: str, rules_stop: bool = True):
+    """The spec, and its design rules: an error stops the command (one line; `pecgen check`
+    lists every finding)."""
+    spec = load_spec(path)
+    if rules_stop:
+        from codegen import rules
+        errs = rules.errors(rules.check(spec))
+        if errs:
+            more = f" ({len(errs) - 1} more: pecgen check {path})" if len(errs) > 1 else ""
+            raise SpecError(errs[0].field, errs[0].reason, errs[0].fix + more)
+    return spec
 
 
 def json_safe(obj):
@@ -110,16 +119,24 @@ def out_file(path: str | None, field: str = "--output") -> Path | None:
 
 
 def cmd_check(a) -> int:
+    from codegen import rules
     from codegen.figures import derived_figures
-    spec = _spec(a.spec)
+    spec = _spec(a.spec, rules_stop=False)
+    findings = rules.check(spec)
     figs = derived_figures(spec)
+    n_err = len(rules.errors(findings))
+    figs["design_rules"] = [f.as_dict() for f in findings]
 
     def show(f):
-        print(f"spec '{spec.name}': valid")
+        verdict = "valid" if n_err == 0 else f"{n_err} design-rule error{'s' if n_err > 1 else ''}"
+        print(f"spec '{spec.name}': {verdict}")
+        for x in findings:
+            print(f"  {x.line()}")
         for k, v in f.items():
-            print(f"  {k:<34} {v}")
+            if k != "design_rules":
+                print(f"  {k:<34} {v}")
     _emit(figs, a.json, show)
-    return 0
+    return 2 if n_err else 0
 
 
 def cmd_generate(a) -> int:
@@ -249,6 +266,9 @@ def cmd_train(a) -> int:
     from codegen.staging import staged_folder
     spec = _spec(a.spec)
     final = out_dir(a.output) or spec.pinn.model_path.parent
+    if (final / spec.pinn.model).exists() and not a.force:
+        raise ArgumentError("--force", f"{final / spec.pinn.model} exists and would be replaced",
+                            "pass --force to retrain over it, or -o another folder")
     from pinn.train import train
     with staged_folder(final) as stage:                       # the model, its figures and plots, all or none
         res = train(spec, samples=a.samples, max_epochs=a.epochs, out=stage, progress=not a.no_progress,
@@ -280,7 +300,7 @@ def parser() -> argparse.ArgumentParser:
         sp.set_defaults(fn=fn)
         return sp
 
-    add("check", cmd_check, "validate the spec and print derived figures (d_ss, CCM/DCM boundary load, PWM period)")
+    add("check", cmd_check, "validate the spec, run the design rules (exit 2 on an error), print derived figures")
     g = add("generate", cmd_generate, "write the fixed-point C (default generated/<spec name>/)")
     g.add_argument("-o", "--output", help="output folder")
     g.add_argument("--dump-ir", nargs="?", const="-", metavar="PATH",
@@ -312,6 +332,7 @@ def parser() -> argparse.ArgumentParser:
     tr.add_argument("--epochs", type=count, help="maximum epochs (default: the spec's pinn.max_epochs)")
     tr.add_argument("-o", "--output", help="folder for the ONNX model and plots (default: beside the spec)")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.add_argument("--force", action="store_true", help="replace an existing model (it is not overwritten otherwise)")
     au = add("audit", cmd_audit, "static timing and memory audit of the generated functions on the target "
                                  "(cycles per function against its period, CPU load per core, code/data/stack)")
     au.add_argument("--target", default="c28x",

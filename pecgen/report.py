@@ -5,6 +5,7 @@ import json
 import shutil
 from pathlib import Path
 
+from codegen import rules
 from codegen.audit import audit
 from codegen.figures import derived_figures
 from codegen.ir import LEAF_OPS, dump
@@ -12,6 +13,7 @@ from codegen.pipeline import compile_spec, default_outdir, write_files
 from codegen.spec import Spec
 from codegen.staging import staged_folder
 from codegen.verify import verify
+from sim.metrics import acceptance
 from sim.simulate import simulate
 
 
@@ -56,6 +58,8 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
         "## Derived figures", "", "| figure | value |", "|---|---|",
     ]
     lines += [f"| {k} | {v} |" for k, v in figs.items()]
+    findings = rules.check(spec)
+    lines += ["", "## Design rules", ""] + ([f"- {f.line()}" for f in findings] or ["All pass."])
     lines += ["", "## Q formats (range analysis over the envelope)", ""] + q_table(comp.graph)
     lines += ["", f"Full IR with every node: `{spec.name}.ir.txt`.", "",
               "## Verification", "",
@@ -79,6 +83,10 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
         sim_lines, sim_results = simulation_section(spec, out)
         lines += sim_lines
     checks = {"verification": bool(ver["passed"]), "timing_audit": bool(aud["fits"])}
+    if sim_results:
+        accept_lines, accepted = acceptance_section(spec, sim_results)
+        lines += accept_lines
+        checks["closed_loop"] = accepted
     passed = all(checks.values())
     failing = [k for k, ok in checks.items() if not ok]
     lines += ["", "## Verdict", "", "| check | result |", "|---|---|"]
@@ -159,6 +167,25 @@ def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
         lines += ratings_lines(spec, results)
     lines += [""] + pics
     return lines, results
+
+
+def acceptance_section(spec: Spec, results: dict) -> tuple[list[str], bool]:
+    """Each scenario's acceptance, per controller; the verdict takes the MPC's (the generated C)."""
+    lines = ["", "## Scenario acceptance", "",
+             "'regulate': settled, steady-state error within the band, no limit cycle, within the ratings; "
+             "'protect': within the ratings (a fault that does not clear). The verdict takes the MPC "
+             "(the generated C); the PI is the baseline.", "",
+             "| scenario | accept | mpc | pi |", "|---|---|---|---|"]
+    ok = True
+    for name, runs in results.items():
+        cells = {}
+        for m in runs:
+            why = acceptance(spec, name, m)
+            cells[m["controller"]] = "pass" if not why else "**fail**: " + "; ".join(why)
+            if m["controller"] == "mpc" and why:
+                ok = False
+        lines.append(f"| {name} | {spec.scenario(name).accept} | {cells.get('mpc', '')} | {cells.get('pi', '')} |")
+    return lines, ok
 
 
 def ratings_lines(spec: Spec, results: dict) -> list[str]:

@@ -65,3 +65,30 @@ def metrics(spec: Spec, r: RunResult) -> dict:
         "periods": int(len(r.t)),
         "periods_per_s": round(r.periods_per_s, 1),
     }
+
+
+def acceptance(spec: Spec, scenario_name: str, m: dict) -> list[str]:
+    """Why a run fails its scenario's acceptance (empty: it passes). 'regulate': settled,
+    steady-state error within the settling band, no limit cycle (the period-averaged v_o's
+    peak-to-peak in the steady window within the band), and within the ratings; 'protect'
+    (a fault that does not clear): within the ratings."""
+    sc = spec.scenario(scenario_name)
+    band = m["settling_band_v"]
+    why = []
+    if sc.accept == "regulate":
+        if not m["settled"]:
+            why.append("not settled")
+        if m["steady_state_error_v"] > band:
+            why.append(f"steady-state error {m['steady_state_error_v'] * 1e3:.1f} mV > {band * 1e3:.0f} mV")
+        if m["avg_pp_v"] > band:
+            why.append(f"limit cycle: period-averaged v_o swings {m['avg_pp_v'] * 1e3:.1f} mV pp > {band * 1e3:.0f} mV")
+    if spec.ratings is None:
+        if sc.accept == "protect":
+            why.append("no ratings: a 'protect' scenario needs the spec's ratings")
+    elif not m.get("within_ratings", True):
+        r = spec.ratings
+        over = [f"i_L {m['i_L_peak_a']:.1f} A > {r.i_L_peak:g} A" if m["i_L_peak_a"] > r.i_L_peak else "",
+                f"v_o {m['v_o_peak_v']:.1f} V > {r.v_o_max:g} V" if m["v_o_peak_v"] > r.v_o_max else "",
+                f"v_C {m['v_C_peak_v']:.1f} V > {r.v_C_max:g} V" if m["v_C_peak_v"] > r.v_C_max else ""]
+        why.append("beyond the ratings: " + ", ".join(x for x in over if x))
+    return why

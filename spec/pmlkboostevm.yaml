@@ -125,14 +125,16 @@ scenarios:
                   plant_scale: {L: 0.8, C: 0.7}}
 
   # faults (docs/protection.md): what the ratings' protection does, and what it cannot do
+  # accept: 'regulate' (settled in band, no limit cycle, within ratings) or 'protect'
+  # (within ratings: a fault that does not clear)
   fault_output_short: {load: cr, value: 100 ohm, steps: [[1 ms, 0.05 ohm], [3 ms, 100 ohm]], duration: 8 ms,
-                       description: "output shorted for 2 ms, then released"}
-  fault_open_load: {load: cr, value: 24 ohm, steps: [[1 ms, 1000000 ohm]], duration: 6 ms,
+                       accept: regulate, description: "output shorted for 2 ms, then released"}
+  fault_open_load: {load: cr, value: 24 ohm, steps: [[1 ms, 1000000 ohm]], duration: 6 ms, accept: protect,
                     description: "the load disconnected at full power"}
   fault_vin_loss: {load: cr, value: 100 ohm, vin_steps: [[1 ms, 0 V], [3 ms, 12 V]], duration: 8 ms,
-                   description: "V_in lost for 2 ms, then back"}
+                   accept: regulate, description: "V_in lost for 2 ms, then back"}
   fault_stuck_v_C: {load: cr, value: 100 ohm, v_C_stuck: 1 ms, steps: [[2 ms, 24 ohm]], duration: 6 ms,
-                    description: "the v_C sensor freezes at 1 ms; the load steps up at 2 ms"}
+                    accept: protect, description: "the v_C sensor freezes at 1 ms; the load steps up at 2 ms"}
 
 # The PINN (paper Section III, DESIGN §4): trained by `pecgen train` on sim/ data, its
 # ONNX model committed beside this spec; the MPC takes its parameter estimates every

@@ -105,3 +105,25 @@ def test_output_short_trips_and_recovers_but_the_diode_path_is_the_source_s():
     assert m["held_off_s"] >= 1.5e-3 and m["settled"]
     assert m["i_L_peak_a"] > spec.ratings.i_L_peak      # honest: beyond the rating, physics
     assert not m["within_ratings"]
+
+
+def test_scenario_acceptance_names_each_failure():
+    """Issue 10, item 3: a PASS needs every scenario's acceptance; each failure is named."""
+    from sim.metrics import acceptance
+    spec = load_spec(SPEC)
+    good = {"settled": True, "settling_band_v": 0.024, "steady_state_error_v": 0.001, "avg_pp_v": 0.01,
+            "within_ratings": True, "i_L_peak_a": 5.0, "v_o_peak_v": 24.1, "v_C_peak_v": 24.1}
+    assert acceptance(spec, "steady_200ohm", good) == []
+    bad = dict(good, settled=False, avg_pp_v=0.03, within_ratings=False, i_L_peak_a=20.0)
+    why = acceptance(spec, "steady_200ohm", bad)
+    assert why[0] == "not settled" and "limit cycle" in why[1] and "i_L 20.0 A > 14 A" in why[2]
+    # a fault that does not clear need only stay within the ratings
+    assert acceptance(spec, "fault_stuck_v_C", dict(good, settled=False, steady_state_error_v=3.0)) == []
+
+
+def test_an_unknown_acceptance_is_refused():
+    data = yaml.safe_load(SPEC.read_text())
+    data["scenarios"]["steady_200ohm"]["accept"] = "hope"
+    with pytest.raises(SpecError) as e:
+        parse_spec(data, spec_dir=str(SPEC.parent))
+    assert e.value.field == "scenarios.steady_200ohm.accept"
