@@ -408,15 +408,15 @@ def template_env() -> jinja2.Environment:
 # ---------------------------------------------------------------------------------------
 # The runtime header: only the helpers the generated functions call (as CasADi's auxiliaries)
 # ---------------------------------------------------------------------------------------
-RUNTIME_HELPERS = ("pec_from_u32", "pec_wrap32", "pec_add_w", "pec_sub_w", "pec_neg_w", "pec_dot", "pec_sat64", "pec_mpy_c", "pec_mpy", "pec_mpy_hi", "pec_mpy32", "pec_rmpy",
-                   "pec_rsmpy", "pec_sat_c", "pec_sat", "pec_min", "pec_max", "pec_shl", "pec_udiv", "pec_div_shl",
-                   "pec_div_shr", "pec_ratio01")
-HELPER_NEEDS = {"pec_mpy": ("pec_mpy_c",), "pec_mpy_hi": ("pec_mpy_c",),
+RUNTIME_HELPERS = ("pec_from_u32", "pec_wrap32", "pec_add_w", "pec_sub_w", "pec_neg_w", "pec_dot", "pec_sat64",
+                   "pec_mpy_c", "pec_mpy", "pec_mpy_hi", "pec_mpy32", "pec_rmpy", "pec_rsmpy", "pec_sat_c", "pec_sat",
+                   "pec_min", "pec_max", "pec_shl", "pec_udiv", "pec_div_shl", "pec_div_shr", "pec_ratio01")
+HELPER_NEEDS = {"pec_mpy": ("pec_mpy_c",), "pec_mpy_hi": ("pec_mpy_c",), "pec_mpy32": ("pec_mpy_c", "pec_from_u32"),
                 "pec_mpy_c": ("pec_wrap32",), "pec_rmpy": ("pec_wrap32",), "pec_rsmpy": ("pec_sat64",),
                 "pec_sat": ("pec_sat_c",), "pec_div_shl": ("pec_udiv",), "pec_div_shr": ("pec_udiv",),
-                "pec_ratio01": ("pec_udiv",), "pec_udiv": ("pec_from_u32",), "pec_wrap32": ("pec_from_u32",), "pec_add_w": ("pec_from_u32",),
-                "pec_sub_w": ("pec_from_u32",), "pec_neg_w": ("pec_from_u32",), "pec_shl": ("pec_from_u32",),
-                "pec_mpy32": ("pec_mpy_c", "pec_from_u32"), "pec_dot": ("pec_from_u32",)}
+                "pec_ratio01": ("pec_udiv",), "pec_udiv": ("pec_from_u32",), "pec_wrap32": ("pec_from_u32",),
+                "pec_add_w": ("pec_from_u32",), "pec_sub_w": ("pec_from_u32",), "pec_neg_w": ("pec_from_u32",),
+                "pec_shl": ("pec_from_u32",), "pec_dot": ("pec_from_u32",)}
 
 
 def used_helpers(sources) -> tuple[str, ...]:

@@ -356,7 +356,7 @@ def _select_casadi(n, xs):
 
 
 # --- dot: sum_k w_k x_k with constant weights, the C28x's RPT || QMACL (a network's layer) ----
-def _dot_weight_q(w: float, q_x: int, q: int) -> int:
+def _dot_weight_q(q_x: int, q: int) -> int:
     """Weight k's Q: every product w_k x_k is formed at Q q + 32, so its high word is at Q q."""
     return q + 32 - q_x
 
@@ -379,14 +379,14 @@ def _dot_rule(n, a, i, q_forced):
 def _dot_error_bound(w, qs, q, mags, errs):
     out = len(w) * 2.0 ** -q                     # each product's floor to Q q
     for wk, qk, m, e in zip(w, qs, mags, errs):
-        qw = _dot_weight_q(wk, qk, q)
+        qw = _dot_weight_q(qk, q)
         dw = abs(wk - F.quantise(wk, qw) * 2.0 ** -qw)
         out = out + abs(wk) * e + m * dw + e * dw
     return out
 
 
 def _dot_plan(n, args) -> dict:
-    return {"w": [F.quantise(wk, _dot_weight_q(wk, x.q, n.q)) for wk, x in zip(n.weights, args)]}
+    return {"w": [F.quantise(wk, _dot_weight_q(x.q, n.q)) for wk, x in zip(n.weights, args)]}
 
 
 def _dot_evaluate(n, vals, p):
