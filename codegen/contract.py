@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from . import design
 from .spec import Interval, Spec
 
 
@@ -168,8 +169,5 @@ def cmpa_table(spec: Spec, duties) -> list[int]:
 
 # --- the CCM/DCM boundary ---------------------------------------------------------------------
 def ccm_boundary(V_in: float, V_o: float, T_s: float, L: float) -> tuple[float, float]:
-    """The ideal boost's boundary: K = 2L/(R T_s) against K_crit = D(1-D)^2, D = 1 - V_in/V_o.
-    Returns (K_crit, R_crit): loads above R_crit run in DCM."""
-    D = 1 - V_in / V_o
-    K_crit = D * (1 - D) ** 2
-    return K_crit, 2 * L / (T_s * K_crit)
+    """(K_crit, R_crit) of the ideal boost (:func:`codegen.design.ccm_boundary`)."""
+    return design.ccm_boundary(V_in, V_o, T_s, L)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from . import contract
+from . import contract, design
 from .spec import Spec
 
 # ---------------------------------------------------------------------------------------
@@ -136,8 +136,8 @@ def tau_star_time(x: sp.Matrix, V, h, R_=R):
 
 
 def steady_state_duty(V_in_, V_o_, R_, R_L_=R_L, R_C_=R_C):
-    """d_ss(R) (Eq. 26)."""
-    return 1 - (V_in_ / V_o_) * (1 + (R_L_ + R_C_) / R_)
+    """d_ss(R) (Eq. 26), symbolic by default (codegen.design states it)."""
+    return design.steady_state_duty(V_in_, V_o_, R_, R_L_, R_C_)
 
 
 # ---------------------------------------------------------------------------------------

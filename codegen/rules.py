@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from . import contract, model
+from . import contract, design
 from .spec import Spec
 
 TBPRD_MAX = 0xFFFF            # the ePWM's 16-bit period register
@@ -37,22 +37,10 @@ class Finding:
         return {"level": self.level, "field": self.field, "reason": self.reason, "fix": self.fix}
 
 
-def dcm_duty(V_in: float, V_o: float, R: float, L: float, T_s: float) -> float:
-    """The duty that holds V_o in DCM (ideal boost): M = V_o / V_in, D = sqrt(K M (M - 1)),
-    K = 2 L / (R T_s)."""
-    M = V_o / V_in
-    return math.sqrt(2 * L / (R * T_s) * M * (M - 1))
-
-
 def required_duty_range(spec: Spec) -> tuple[float, float]:
-    """The duties the envelope needs: the largest at the lowest V_in and heaviest load (CCM,
-    Eq. 26), the smallest at the highest V_in and lightest load (CCM or DCM, whichever holds)."""
-    c, env, T = spec.converter, spec.envelope, spec.T_s
-    d_hi = model.steady_state_duty(env.V_in[0], c.V_o_ref, env.R_load[0], c.R_L, c.R_C)
-    d_ccm = model.steady_state_duty(env.V_in[1], c.V_o_ref, env.R_load[1], c.R_L, c.R_C)
-    _, R_crit = contract.ccm_boundary(env.V_in[1], c.V_o_ref, T, c.L)
-    d_lo = d_ccm if env.R_load[1] <= R_crit else dcm_duty(env.V_in[1], c.V_o_ref, env.R_load[1], c.L, T)
-    return float(d_lo), float(d_hi)
+    """The duties the spec's envelope needs (:func:`codegen.design.required_duty_range`)."""
+    c, env = spec.converter, spec.envelope
+    return design.required_duty_range(env.V_in, c.V_o_ref, env.R_load, c.L, spec.T_s, c.R_L, c.R_C)
 
 
 def _duty_set(spec: Spec) -> list[Finding]:
@@ -74,7 +62,7 @@ def _duty_set(spec: Spec) -> list[Finding]:
 
 def _envelope(spec: Spec) -> list[Finding]:
     c, env, T = spec.converter, spec.envelope, spec.T_s
-    d = model.steady_state_duty(env.V_in[0], c.V_o_ref, env.R_load[0], c.R_L, c.R_C)
+    d = design.steady_state_duty(env.V_in[0], c.V_o_ref, env.R_load[0], c.R_L, c.R_C)
     i_in = c.V_o_ref ** 2 / (env.R_load[0] * env.V_in[0])
     i_pk = i_in + env.V_in[0] * d * T / c.L / 2
     out = []

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import yaml
 
+from . import design
 from .errors import SpecError
 from .units import parse_quantity
 
@@ -208,8 +209,9 @@ SCHEMA = {
         "model": None, "duty_set": None, "current_term": None, "delay_compensation": None,
         "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": "", "lambda_dd": ""},
         "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
-        "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "integrator_limit": "A", "i_ref_max": "A"},
-        "d_min": "", "d_max": "",
+        "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "crossover": "Hz", "phase_margin": "deg",
+                         "integrator_limit": "A", "i_ref_max": "A"},
+        "d_min": "", "d_max": "", "M": "",
     },
     "envelope": {"V_in": "V", "i_L": "A", "v_C": "V", "R_load": "ohm"},
     "target": {"name": None, "chip": None, "clock": "Hz", "pwm_clock": "Hz", "unroll": None},
@@ -353,8 +355,10 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
     ctl = _section(data, "controller", "")
     duty_set = _duty_set(ctl)
     env = _envelope(data, conv, T_s)
+    if not duty_set:
+        duty_set = _derived_duty_set(ctl, conv, env, T_s)
     return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
-                controller=_controller(ctl, duty_set, env), envelope=env, target=_target(data),
+                controller=_controller(ctl, duty_set, env, conv, T_s), envelope=env, target=_target(data),
                 source_sha256=hashlib.sha256(source).hexdigest(),
                 plant=_plant(data, env), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
                 scenarios=_scenarios(data), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s))
@@ -396,7 +400,9 @@ def _duty_set(ctl: dict) -> tuple[float, ...]:
     if model not in MODELS:
         raise SpecError(ctl_ + "model", f"unknown prediction model {model!r}", f"use one of: {', '.join(MODELS)}")
     if "duty_set" not in ctl:
-        raise SpecError(ctl_ + "duty_set", "missing field", "list the candidate duties, e.g. 'duty_set: [0.2, 0.3, ...]'")
+        return ()                                      # derived once the envelope is known
+    if "M" in ctl:
+        raise SpecError(ctl_ + "M", "given with duty_set", "give duty_set, or M to derive the duty set, not both")
     duties = ctl["duty_set"]
     if not isinstance(duties, (list, tuple)) or len(duties) == 0:
         raise SpecError(ctl_ + "duty_set", "the duty set D is empty", "list at least one duty in [0, 1]")
@@ -409,7 +415,36 @@ def _duty_set(ctl: dict) -> tuple[float, ...]:
     return duty_set
 
 
-def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope) -> Controller:
+def _derived_duty_set(ctl: dict, conv: Converter, env: Envelope, T_s: float) -> tuple[float, ...]:
+    """``duty_set`` omitted: M duties (``controller.M``, default 10) over the range the
+    envelope needs, from the lightest load's duty to above the heaviest load's d_ss."""
+    M = int(_quantity(ctl, "M", "", "controller.", default=10))
+    if not 1 <= M <= 1024:
+        raise SpecError("controller.M", f"M = {M} duties is outside 1..1024", "give M between 1 and 1024, e.g. 10")
+    d_lo, d_hi = design.required_duty_range(env.V_in, conv.V_o_ref, env.R_load, conv.L, T_s, conv.R_L, conv.R_C)
+    return design.derived_duty_set(d_lo, d_hi, M)
+
+
+def _loop_gains(vl: dict, vl_: str, conv: Converter, T_s: float) -> tuple[float, float]:
+    """The outer voltage loop's k_p, k_i: given, or derived from crossover and phase margin
+    (default f_s / 150 and 60 deg) for the design's C and nominal duty (codegen.design)."""
+    given = [k for k in ("k_p", "k_i") if k in vl]
+    shaped = [k for k in ("crossover", "phase_margin") if k in vl]
+    if given and shaped:
+        raise SpecError(vl_ + given[0], f"given with {shaped[0]}",
+                        "give crossover and phase_margin (gains derived), or k_p and k_i (absolute), not both")
+    if given:
+        return _quantity(vl, "k_p", "A/V", vl_, default=0.0), _quantity(vl, "k_i", "A/(V*s)", vl_, default=0.0)
+    f_c = _positive(_quantity(vl, "crossover", "Hz", vl_, default=1.0 / (150 * T_s)), vl_ + "crossover", "Hz")
+    pm = _quantity(vl, "phase_margin", "deg", vl_, default=60.0)
+    if not 0 < pm < 90:
+        raise SpecError(vl_ + "phase_margin", f"{pm:g} deg is outside (0, 90)", "give e.g. 60 deg")
+    if f_c >= 0.5 / T_s / 10:
+        raise SpecError(vl_ + "crossover", f"{f_c:g} Hz is not well below the sampling rate", "keep it below f_s / 20")
+    return design.outer_loop_gains(f_c, pm, conv.C, 1 - conv.V_in / conv.V_o_ref)
+
+
+def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Converter, T_s: float) -> Controller:
     ctl_ = "controller."
     wt = _section(ctl, "weights", ctl_)
     wt_ = ctl_ + "weights."
@@ -433,6 +468,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope) -> Contro
     d_max = _quantity(ctl, "d_max", "", ctl_, default=max(duty_set))
     if not 0.0 <= d_min <= d_max <= 1.0:
         raise SpecError(ctl_ + "d_min", f"need 0 <= d_min <= d_max <= 1, got {d_min:g}, {d_max:g}", "fix d_min/d_max")
+    gains = _loop_gains(vl, vl_, conv, T_s)
     current_term = ctl.get("current_term", "average")
     if current_term not in ("average", "sample"):
         raise SpecError(ctl_ + "current_term", f"unknown value {current_term!r}", "use 'average' or 'sample'")
@@ -440,8 +476,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope) -> Contro
         model=ctl.get("model", "pwm"), current_term=current_term, duty_set=duty_set,
         delay_compensation=_flag(ctl, "delay_compensation", ctl_, default=True), **weights, beta=beta,
         estimator_current=current, dv_max=dv_max,
-        k_p=_quantity(vl, "k_p", "A/V", vl_, default=0.0),
-        k_i=_quantity(vl, "k_i", "A/(V*s)", vl_, default=0.0),
+        k_p=gains[0], k_i=gains[1],
         integrator_limit=_quantity(vl, "integrator_limit", "A", vl_, default=0.25 * env.i_L[1]),
         i_ref_max=_quantity(vl, "i_ref_max", "A", vl_, default=0.8 * env.i_L[1]),
         d_min=d_min, d_max=d_max,

@@ -78,3 +78,44 @@ def test_errors_stop_the_commands_and_check_lists_them(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "controller.duty_set" in err[0] and "fix:" in err[0]
     assert not (tmp_path / "gen").exists()
+
+
+# --- derived from the design (issue 10, item 2) --------------------------------------------
+def _without(*paths):
+    data = yaml.safe_load(SPEC.read_text())
+    for path in paths:
+        d = data
+        keys = path.split("__")
+        for k in keys[:-1]:
+            d = d[k]
+        d.pop(keys[-1])
+    return data
+
+
+def test_outer_loop_gains_follow_crossover_and_phase_margin():
+    from codegen import design
+    k_p, k_i = design.outer_loop_gains(4e3, 60.0, 1030e-6, 0.5)     # the shipped spec's own derivation
+    assert k_p == pytest.approx(44.8, rel=1e-2) and k_i == pytest.approx(6.5e5, rel=1e-2)
+    data = _without("controller__voltage_loop__k_p", "controller__voltage_loop__k_i")
+    data["controller"]["voltage_loop"].update(crossover="4 kHz", phase_margin="60 deg")
+    ctl = parse_spec(data, spec_dir=str(SPEC.parent)).controller
+    assert (ctl.k_p, ctl.k_i) == pytest.approx((k_p, k_i))
+    # a design with another C gets gains for its own C
+    data["converter"]["C"] = "220 uF"
+    assert parse_spec(data, spec_dir=str(SPEC.parent)).controller.k_p == pytest.approx(k_p * 220 / 1030)
+    data["controller"]["voltage_loop"]["k_p"] = "45 A/V"
+    with pytest.raises(Exception, match="not both"):
+        parse_spec(data, spec_dir=str(SPEC.parent))
+
+
+def test_an_omitted_duty_set_is_derived_from_the_operating_range():
+    data = _without("controller__duty_set")
+    data["controller"]["M"] = 12
+    s = parse_spec(data, spec_dir=str(SPEC.parent))
+    assert len(s.controller.duty_set) == 12
+    d_lo, d_hi = rules.required_duty_range(s)
+    assert min(s.controller.duty_set) <= d_lo and max(s.controller.duty_set) >= d_hi
+    assert not {f.field for f in rules.check(s)} & {"controller.duty_set"}
+    data["controller"]["duty_set"] = [0.2, 0.5]
+    with pytest.raises(Exception, match="not both"):
+        parse_spec(data, spec_dir=str(SPEC.parent))

@@ -51,7 +51,7 @@ CASES = {
     "top_level_not_mapping": ([1, 2], "spec", "must be a mapping"),
     "name_not_identifier": (_mutate("name", "1boost"), "name", "not a valid C identifier"),
     "both_f_s_and_T_s": (_mutate("sampling", {"f_s": "600 kHz", "T_s": "1 us"}), "sampling", "exactly one"),
-    "missing_duty_set": (_mutate("controller.duty_set", KeyError), "controller.duty_set", "missing field"),
+    "M_with_duty_set": (_mutate("controller.M", 12), "controller.M", "not both"),     # duty_set omitted: derived
     "repeated_duty": (_mutate("controller.duty_set", [0.2, 0.2]), "controller.duty_set", "repeated"),
     "negative_weight": (_mutate("controller.weights.w_v", -1), "controller.weights.w_v", "must not be negative"),
     "beta_outside": (_mutate("controller.load_estimator.beta", 2), "controller.load_estimator.beta", "outside (0, 1]"),

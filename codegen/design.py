@@ -1,0 +1,59 @@
+"""Design formulas of the ideal boost, on plain numbers (no spec): what the spec derives
+when a field is omitted, and what the design rules check (issue 10).
+
+``steady_state_duty`` also serves the sympy model (Eq. 26): it is plain arithmetic.
+"""
+from __future__ import annotations
+
+import math
+
+
+def steady_state_duty(V_in, V_o, R, R_L=0.0, R_C=0.0):
+    """d_ss(R) (Eq. 26): the CCM duty with the parasitics."""
+    return 1 - (V_in / V_o) * (1 + (R_L + R_C) / R)
+
+
+def ccm_boundary(V_in: float, V_o: float, T_s: float, L: float) -> tuple[float, float]:
+    """The ideal boost's boundary: K = 2L/(R T_s) against K_crit = D(1-D)^2, D = 1 - V_in/V_o.
+    Returns (K_crit, R_crit): loads above R_crit run in DCM."""
+    D = 1 - V_in / V_o
+    K_crit = D * (1 - D) ** 2
+    return K_crit, 2 * L / (T_s * K_crit)
+
+
+def dcm_duty(V_in: float, V_o: float, R: float, L: float, T_s: float) -> float:
+    """The duty that holds V_o in DCM: M = V_o / V_in, D = sqrt(K M (M - 1)), K = 2 L / (R T_s)."""
+    M = V_o / V_in
+    return math.sqrt(2 * L / (R * T_s) * M * (M - 1))
+
+
+def required_duty_range(V_in: tuple[float, float], V_o: float, R_load: tuple[float, float], L: float,
+                        T_s: float, R_L: float = 0.0, R_C: float = 0.0) -> tuple[float, float]:
+    """The duties an envelope needs: the largest at the lowest V_in and heaviest load (CCM,
+    Eq. 26), the smallest at the highest V_in and lightest load (CCM or DCM, whichever holds)."""
+    d_hi = steady_state_duty(V_in[0], V_o, R_load[0], R_L, R_C)
+    _, R_crit = ccm_boundary(V_in[1], V_o, T_s, L)
+    d_lo = (steady_state_duty(V_in[1], V_o, R_load[1], R_L, R_C) if R_load[1] <= R_crit
+            else dcm_duty(V_in[1], V_o, R_load[1], L, T_s))
+    return float(d_lo), float(d_hi)
+
+
+def derived_duty_set(d_lo: float, d_hi: float, M: int) -> tuple[float, ...]:
+    """M duties evenly spaced over the needed range with a margin at each end (the lightest
+    load's duty at the bottom, 10 % of the headroom above the largest d_ss at the top),
+    rounded to 1e-3."""
+    lo = max(0.01, 0.9 * d_lo)
+    hi = min(0.95, d_hi + 0.1 * (1 - d_hi))
+    if M == 1:
+        return (round((lo + hi) / 2, 3),)
+    return tuple(round(lo + k * (hi - lo) / (M - 1), 3) for k in range(M))
+
+
+def outer_loop_gains(crossover_hz: float, phase_margin_deg: float, C: float, D: float) -> tuple[float, float]:
+    """PI gains of the outer voltage loop around a fast inner current loop: the plant from
+    i_L,ref to v_C is (1 - D) / (s C) near crossover, so |L(j w_c)| = 1 and the phase margin
+    give k_p = w_c C sin(PM) / (1 - D) and k_i = k_p w_c tan(90 deg - PM)."""
+    w = 2 * math.pi * crossover_hz
+    pm = math.radians(phase_margin_deg)
+    k_p = w * C * math.sin(pm) / (1 - D)
+    return k_p, k_p * w * math.tan(math.pi / 2 - pm)
