@@ -57,3 +57,8 @@ def outer_loop_gains(crossover_hz: float, phase_margin_deg: float, C: float, D: 
     pm = math.radians(phase_margin_deg)
     k_p = w * C * math.sin(pm) / (1 - D)
     return k_p, k_p * w * math.tan(math.pi / 2 - pm)
+
+
+def boost_resonance(V_in: float, V_o: float, L: float, C: float) -> float:
+    """The CCM output filter's resonance, f0 = (1 - D) / (2 pi sqrt(L C)), D = 1 - V_in/V_o."""
+    return (V_in / V_o) / (2 * math.pi * math.sqrt(L * C))

@@ -361,7 +361,7 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
                 controller=_controller(ctl, duty_set, env, conv, T_s), envelope=env, target=_target(data),
                 source_sha256=hashlib.sha256(source).hexdigest(),
                 plant=_plant(data, env), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
-                scenarios=_scenarios(data), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s))
+                scenarios=_scenarios(data, conv), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s))
 
 
 def _converter(data: dict) -> Converter:
@@ -620,12 +620,23 @@ def _metrics(data: dict) -> Metrics:
                                    "metrics.steady_window", "s"))
 
 
-def _steps(raw, unit: str, field: str) -> tuple[tuple[float, float], ...]:
+def _load_value(raw, unit: str, field: str, conv: Converter | None) -> float:
+    """A scenario load in ohm or A, or per unit of the rated load (``0.1 pu``: a tenth of the
+    rated power, R = R_load / 0.1 or I = 0.1 V_o / R_load), so a new design gets meaningful steps."""
+    if conv is not None and isinstance(raw, str) and raw.strip().endswith("pu"):
+        pu = parse_quantity(raw.strip()[:-2].strip(), "", field)
+        if pu <= 0:
+            raise SpecError(field, f"{pu:g} pu is not a load", "give a positive per-unit load, e.g. 0.5 pu")
+        return conv.R_load / pu if unit == "ohm" else pu * conv.V_o_ref / conv.R_load
+    return parse_quantity(raw, unit, field)
+
+
+def _steps(raw, unit: str, field: str, conv: Converter | None = None) -> tuple[tuple[float, float], ...]:
     if raw is None:
         return ()
     if not isinstance(raw, list) or not all(isinstance(x, (list, tuple)) and len(x) == 2 for x in raw):
         raise SpecError(field, f"expected a list of [time, value] pairs, got {raw!r}", "write e.g. [[1 ms, 0.2 A]]")
-    out = tuple((parse_quantity(t, "s", field), parse_quantity(v, unit, field)) for t, v in raw)
+    out = tuple((parse_quantity(t, "s", field), _load_value(v, unit, field, conv)) for t, v in raw)
     if any(b[0] <= a[0] for a, b in zip(out, out[1:])):
         raise SpecError(field, "step times must increase", "list the steps in time order")
     return out
@@ -667,7 +678,7 @@ def _ratings(data: dict, conv: Converter, env: Envelope, T_s: float) -> Ratings 
     return Ratings(i_L_peak=i_pk, v_o_max=v_ov, v_C_max=v_cmax, uvlo=uvlo, retry_after=retry_s)
 
 
-def _scenarios(data: dict) -> tuple[Scenario, ...]:
+def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:
     raw = data.get("scenarios", {}) or {}
     if not isinstance(raw, dict):
         raise SpecError("scenarios", "expected a mapping of scenario names", "write 'scenarios:' then 'name: {...}'")
@@ -683,8 +694,8 @@ def _scenarios(data: dict) -> tuple[Scenario, ...]:
         unit = "ohm" if kind == "cr" else "A"
         if "value" not in sc:
             raise SpecError(w + "value", "missing field", f"give the initial load in {unit}")
-        value = parse_quantity(sc["value"], unit, w + "value")
-        steps = _steps(sc.get("steps"), unit, w + "steps")
+        value = _load_value(sc["value"], unit, w + "value", conv)
+        steps = _steps(sc.get("steps"), unit, w + "steps", conv)
         if kind == "cr" and (value <= 0 or any(v <= 0 for _, v in steps)):
             raise SpecError(w + "value", "a resistive load must be positive", "give ohms > 0")
         if kind == "cc" and (value < 0 or any(v < 0 for _, v in steps)):

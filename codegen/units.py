@@ -24,6 +24,7 @@ UNITS = {
     "A": ("A", "amperes"),
     "s": ("s", "seconds"),
     "Hz": ("Hz", "hertz"),
+    "W": ("W", "watts"),
     "S": ("S", "siemens"),
     "1/V^2": ("1/V^2", "per volt squared"),
     "1/A^2": ("1/A^2", "per ampere squared"),

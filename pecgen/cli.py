@@ -118,6 +118,38 @@ def out_file(path: str | None, field: str = "--output") -> Path | None:
     return p
 
 
+def cmd_new(a) -> int:
+    """A complete starting spec from V_in, V_o, P and f_s (codegen/newspec.py)."""
+    import yaml
+
+    from codegen import rules
+    from codegen.newspec import derive, render
+    from codegen.spec import parse_spec
+    from codegen.units import parse_quantity
+    out = out_file(a.output)
+    if out is not None and out.exists() and not a.force:
+        raise ArgumentError("--output", f"{out} exists", "pass --force to replace it, or name another file")
+    values = [parse_quantity(v, unit, f) for v, unit, f in
+              ((a.vin, "V", "--vin"), (a.vout, "V", "--vout"), (a.power, "W", "--power"), (a.fsw, "Hz", "--fsw"))]
+    name = a.name or (out.stem if out is not None else "boost")
+    if not name.isidentifier():
+        raise ArgumentError("--name", f"{name!r} is not a C identifier", "give --name with letters, digits and '_'")
+    text = render(derive(name, *values))
+    spec = parse_spec(yaml.safe_load(text), default_name=name)       # what it wrote must load and pass the rules
+    errs = rules.errors(rules.check(spec))
+    if errs:
+        raise PecgenError(f"internal: pecgen new wrote a spec that fails a design rule: {errs[0].line()}")
+    if out is None:
+        print(text, end="")
+        return 0
+    out.write_text(text)
+    _emit({"spec": str(out), "name": name, "L_H": spec.converter.L, "C_F": spec.converter.C,
+           "duty_set": list(spec.controller.duty_set), "k_p": spec.controller.k_p, "k_i": spec.controller.k_i},
+          a.json, lambda r: print(f"wrote {r['spec']} (L {r['L_H'] * 1e6:.3g} uH, C {r['C_F'] * 1e6:.3g} uF, "
+                                  f"M = {len(r['duty_set'])}, k_p {r['k_p']:.3g} A/V); next: pecgen check {r['spec']}"))
+    return 0
+
+
 def cmd_check(a) -> int:
     from codegen import rules
     from codegen.figures import derived_figures
@@ -300,6 +332,19 @@ def parser() -> argparse.ArgumentParser:
         sp.set_defaults(fn=fn)
         return sp
 
+    nw = sub.add_parser("new", help="write a complete starting spec from V_in, V_o, power and switching frequency",
+                        description="write a complete starting spec from V_in, V_o, power and switching frequency "
+                                    "(L, C, envelope, duty set, loop gains, ratings and scenarios derived; "
+                                    "comments say how)")
+    nw.add_argument("--vin", required=True, help="input voltage, e.g. 5V")
+    nw.add_argument("--vout", required=True, help="output voltage, e.g. 12V")
+    nw.add_argument("--power", required=True, help="rated output power, e.g. 10W")
+    nw.add_argument("--fsw", required=True, help="switching (and sampling) frequency, e.g. 100kHz")
+    nw.add_argument("--name", help="spec name, a C identifier (default: the output file's stem)")
+    nw.add_argument("-o", "--output", help="spec file to write (default: stdout)")
+    nw.add_argument("--force", action="store_true", help="replace an existing file")
+    nw.add_argument("--json", action="store_true", help="machine-readable output")
+    nw.set_defaults(fn=cmd_new)
     add("check", cmd_check, "validate the spec, run the design rules (exit 2 on an error), print derived figures")
     g = add("generate", cmd_generate, "write the fixed-point C (default generated/<spec name>/)")
     g.add_argument("-o", "--output", help="output folder")

@@ -119,3 +119,23 @@ def test_an_omitted_duty_set_is_derived_from_the_operating_range():
     data["controller"]["duty_set"] = [0.2, 0.5]
     with pytest.raises(Exception, match="not both"):
         parse_spec(data, spec_dir=str(SPEC.parent))
+
+
+def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_path, capsys):
+    out = tmp_path / "b5.yaml"
+    assert main(["new", "--vin", "5V", "--vout", "12V", "--power", "10W", "--fsw", "100kHz", "-o", str(out),
+                 "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    s = load_spec(out)
+    assert s.name == "b5" and info["name"] == "b5"
+    assert rules.errors(rules.check(s)) == []
+    assert s.converter.R_load == pytest.approx(14.4) and len(s.controller.duty_set) == 10
+    assert "uH" in out.read_text() and "# L = " in out.read_text()      # it says how each value was derived
+    assert s.scenario("step_down").steps[0][1] == pytest.approx(14.4 / 0.2)
+    assert main(["generate", str(out), "-o", str(tmp_path / "gen")]) == 0
+    assert (tmp_path / "gen" / "b5.c").exists()
+    capsys.readouterr()
+    assert main(["new", "--vin", "5V", "--vout", "12V", "--power", "10W", "--fsw", "100kHz", "-o", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main(["new", "--vin", "12V", "--vout", "5V", "--power", "10W", "--fsw", "100kHz"]) == 2
+    assert "only steps up" in capsys.readouterr().err

@@ -5,7 +5,7 @@ import pytest
 import yaml
 
 from pecgen.cli import main
-from codegen.spec import load_spec
+from codegen.spec import load_spec, parse_spec
 
 from .conftest import SPEC
 
@@ -161,3 +161,15 @@ def test_bad_yaml_is_one_line(tmp_path, capsys):
     assert main(["check", str(p)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "YAML" in err[0]
+
+
+def test_scenario_loads_per_unit_of_the_rated_load():
+    """Issue 10, item 2: `0.5 pu` is half the rated power (R = R_load / 0.5, I = 0.5 V_o / R_load)."""
+    data = yaml.safe_load(SPEC.read_text())
+    data["scenarios"] = {"half": {"load": "cr", "value": "0.5 pu", "steps": [["1 ms", "2 pu"]], "duration": "2 ms"},
+                         "cc": {"load": "cc", "value": "0.25 pu", "duration": "2 ms"}}
+    s = parse_spec(data, spec_dir=str(SPEC.parent))
+    c = s.converter
+    assert s.scenario("half").value == pytest.approx(c.R_load / 0.5)
+    assert s.scenario("half").steps[0][1] == pytest.approx(c.R_load / 2)
+    assert s.scenario("cc").value == pytest.approx(0.25 * c.V_o_ref / c.R_load)
