@@ -134,6 +134,9 @@ def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_p
     assert s.scenario("step_down").steps[0][1] == pytest.approx(14.4 / 0.2)
     assert main(["generate", str(out), "-o", str(tmp_path / "gen")]) == 0
     assert (tmp_path / "gen" / "b5.c").exists()
+    from sim.simulate import simulate            # it regulates, and its PI baseline can be tuned
+    for m in simulate(s, "step_up", ["mpc", "pi"])["runs"]:
+        assert m["settled"] and m["within_ratings"], m
     capsys.readouterr()
     assert main(["new", "--vin", "5V", "--vout", "12V", "--power", "10W", "--fsw", "100kHz", "-o", str(out)]) == 2
     assert "--force" in capsys.readouterr().err
