@@ -19,6 +19,20 @@ def step_time(spec: Spec, scenario_name: str) -> float:
     return min(times) if times else 0.0
 
 
+def _peak_deviation(spec: Spec, r: RunResult, e_after: np.ndarray, band: float) -> float:
+    """max |v_o - V_o,ref| after the step. A run that starts away from regulation (start-up
+    from a precharged or empty output) counts it from the first period inside the band, so
+    the figure is the overshoot of the rise, not the initial distance (the same for every
+    controller); a run that never reaches the band counts from its closest approach."""
+    if not e_after.size:
+        return 0.0
+    if spec.scenario(r.scenario).start != "steady":
+        inside = np.flatnonzero(np.abs(e_after) <= band)
+        first = inside[0] if inside.size else int(np.argmin(np.abs(e_after)))    # never in band: its closest approach
+        e_after = e_after[first:]
+    return float(np.max(np.abs(e_after)))
+
+
 def _within_ratings(spec: Spec, r: RunResult) -> dict:
     if spec.ratings is None:
         return {}
@@ -50,7 +64,7 @@ def metrics(spec: Spec, r: RunResult) -> dict:
         "settling_band_v": band,
         "settling_time_s": settling,
         "settled": bool(outside.size == 0 or outside[-1] + 1 < len(t_after)),
-        "peak_deviation_v": float(np.max(np.abs(e_after))) if e_after.size else 0.0,
+        "peak_deviation_v": _peak_deviation(spec, r, e_after, band),
         "iae_v_s": float(np.sum(np.abs(e_after)) * r.T),
         "ripple_pp_v": float(np.max(r.v_o_max[window]) - np.min(r.v_o_min[window])),
         "avg_pp_v": float(np.max(avg_window) - np.min(avg_window)),

@@ -96,3 +96,14 @@ def test_pinn_updates_the_mpc_model_in_the_loop(spec, comp):
     assert np.all(ra.diag["L_hat"] <= hi * spec.converter.L * 1.001)
     for r in (ra, rn):
         assert metrics(spec, r)["steady_state_error_v"] <= 0.005 * spec.converter.V_o_ref
+
+
+@pytest.mark.slow
+def test_start_up_peak_deviation_is_the_overshoot_not_the_initial_distance(spec):
+    """Issue 10: two different start-ups must not both report V_o - (V_in - V_F) = 12,449 mV."""
+    from sim.simulate import simulate
+    runs = {m["controller"]: m for m in simulate(spec, "startup", ["mpc", "pi"])["runs"]}
+    initial = spec.converter.V_o_ref - (spec.converter.V_in - spec.plant.V_F)
+    assert runs["mpc"]["peak_deviation_v"] < 0.5 < initial
+    assert runs["pi"]["peak_deviation_v"] != pytest.approx(runs["mpc"]["peak_deviation_v"], rel=0.1)
+    assert runs["pi"]["peak_deviation_v"] < initial - 1e-3
