@@ -151,5 +151,23 @@ def check(spec: Spec) -> list[Finding]:
     return sorted(out, key=lambda f: f.level != "error")
 
 
+def audit_findings(audit: dict) -> list[Finding]:
+    """The timing and memory audit (``codegen.audit.audit``) as design-rule warnings: a
+    function over its budget, a core over 100 %, a RAM block over its size. (Warnings, so
+    that a design under development still generates; the build verdict fails on them.)"""
+    out = []
+    for name, f in audit["functions"].items():
+        if not f["fits"] and not name.endswith("_step"):     # the ISR line covers the step
+            out.append(Finding("warning", "sampling.f_s",
+                               f"the audit puts {name} at {f['cycles']:,.0f} cycles against its {f['budget_cycles']:,.0f} "
+                               f"({f['cycles'] / f['budget_cycles']:.1f}x)",
+                               "lower f_s or M, or see `pecgen audit SPEC` for where the cycles go"))
+    for block, m in audit["memory"].items():
+        if not m["fits"]:
+            out.append(Finding("warning", "target", f"{m['words']:,.0f} words of {block} exceed the "
+                               f"{m['capacity_words']:,} of {m['block']}", "set target.unroll: false, or lower M"))
+    return out
+
+
 def errors(findings: list[Finding]) -> list[Finding]:
     return [f for f in findings if f.level == "error"]

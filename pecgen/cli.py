@@ -157,6 +157,10 @@ def cmd_check(a) -> int:
     findings = rules.check(spec)
     figs = derived_figures(spec)
     n_err = len(rules.errors(findings))
+    if n_err == 0:                      # a design that can work: does what pecgen generates fit the period?
+        from codegen.audit import audit
+        from codegen.pipeline import compile_spec
+        findings += rules.audit_findings(audit(compile_spec(spec, with_pinn=False), spec.target.name))
     figs["design_rules"] = [f.as_dict() for f in findings]
 
     def show(f):

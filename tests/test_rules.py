@@ -142,3 +142,11 @@ def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_p
     assert "--force" in capsys.readouterr().err
     assert main(["new", "--vin", "12V", "--vout", "5V", "--power", "10W", "--fsw", "100kHz"]) == 2
     assert "only steps up" in capsys.readouterr().err
+
+
+def test_check_warns_when_the_audit_does_not_fit(capsys):
+    """'The cycle budget is respected': check runs the audit on a design that can work."""
+    assert main(["check", str(SPEC), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    w = [f for f in out["design_rules"] if f["level"] == "warning" and "the audit puts" in f["reason"]]
+    assert w and "_isr" in w[0]["reason"] and "pecgen audit" in w[0]["fix"]
