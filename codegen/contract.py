@@ -77,6 +77,16 @@ MODEL_PARAMS = (
 )
 
 
+_CTYPE_RANGE = {"int16_t": (-(2 ** 15), 2 ** 15 - 1), "uint16_t": (0, 2 ** 16 - 1), "int32_t": (-(2 ** 31), 2 ** 31 - 1)}
+
+
+def value_range(name: str) -> tuple[int, int]:
+    """The integers a step input, state or parameter field can hold: its C type's range
+    (what corrupted RAM or a bad sample can put there)."""
+    ctypes = {s.name: s.ctype for s in STEP_INPUTS + STEP_STATE + PROTECTION_STATE + MODEL_PARAMS}
+    return _CTYPE_RANGE[ctypes.get(name, "int32_t")]
+
+
 def names(signals) -> tuple[str, ...]:
     return tuple(s.name for s in signals)
 

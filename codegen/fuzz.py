@@ -86,7 +86,7 @@ class Driver:
         self.param_names = [f.name for f in emit.param_fields(comp.graph)]
         self.n_par = max(1, len(self.param_names))
 
-    def run(self, payload: bytes, n_records: int, width: int) -> tuple[np.ndarray, str, int]:
+    def run(self, payload: bytes, width: int) -> tuple[np.ndarray, str, int]:
         res = subprocess.run([str(self.exe)], input=payload, capture_output=True,
                              env={"ASAN_OPTIONS": "detect_leaks=0:abort_on_error=0", "UBSAN_OPTIONS": "print_stacktrace=1"})
         got = np.frombuffer(res.stdout, dtype=np.int32)
@@ -104,33 +104,28 @@ class Driver:
         rows = np.hstack([self._ints(vec, self.in_names, n), self._ints(vec, self.state_names, n),
                           self._ints(vec, self.param_names, n)])
         payload = b"S" + struct.pack("<i", n) + rows.astype("<i4").tobytes()
-        return self.run(payload, n, len(self.out_names) + len(self.state_names))
+        return self.run(payload, len(self.out_names) + len(self.state_names))
 
     def chained(self, state: dict[str, np.ndarray], params: dict[str, np.ndarray], inputs: list[dict[str, np.ndarray]]):
         n = len(state[self.state_names[0]])
         head = np.hstack([self._ints(state, self.state_names, n), self._ints(params, self.param_names, n)])
         body = b"".join(self._ints(x, self.in_names, n).astype("<i4").tobytes() for x in inputs)
         payload = b"C" + struct.pack("<ii", n, len(inputs)) + head.astype("<i4").tobytes() + body
-        return self.run(payload, n * len(inputs), len(self.out_names) + len(self.state_names))
+        return self.run(payload, len(self.out_names) + len(self.state_names))
 
     def init(self, v_C_now: np.ndarray):
         payload = b"I" + struct.pack("<i", len(v_C_now)) + v_C_now.astype("<i4").tobytes()
-        return self.run(payload, len(v_C_now), len(self.state_names))
+        return self.run(payload, len(self.state_names))
 
 
 def _q(comp: Compiled) -> dict[str, int]:
     return {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
 
 
-def _ctype_range(name: str) -> tuple[int, int]:
-    ctype = {s.name: s.ctype for s in contract.STEP_STATE + contract.STEP_INPUTS}.get(name, "int32_t")
-    return (-(2 ** 15), 2 ** 15 - 1) if ctype == "int16_t" else (F.INT32_MIN, F.INT32_MAX)
-
-
 def _random_bits(names, n, rng) -> dict[str, np.ndarray]:
     out = {}
     for k in names:
-        lo, hi = _ctype_range(k)
+        lo, hi = contract.value_range(k)
         out[k] = rng.integers(lo, hi, n, endpoint=True, dtype=np.int64)
     return out
 

@@ -30,8 +30,6 @@ from .ir import Graph, Node, evolve
 
 Bounds = tuple[int, int]
 FULL: Bounds = (F.INT32_MIN, F.INT32_MAX)
-_INT16 = {"int16_t": (-(2 ** 15), 2 ** 15 - 1), "uint16_t": (0, 2 ** 16 - 1)}
-_LEAF_CTYPE = {s.name: s.ctype for s in contract.STEP_STATE + contract.STEP_INPUTS}
 
 
 def _fits(b: Bounds) -> bool:
@@ -66,7 +64,7 @@ def _quotient(num: Bounds, den: Bounds) -> Bounds | None:
 
 
 def _leaf(n: Node) -> Bounds:
-    return _INT16.get(_LEAF_CTYPE.get(n.name, "int32_t"), FULL) if n.op in ("state", "input") else FULL
+    return contract.value_range(n.name) if n.op in ("state", "input", "param") else FULL
 
 
 def _rule(n: Node, args: list[Node], b: list[Bounds]) -> tuple[Bounds, bool]:
