@@ -176,7 +176,8 @@ def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> Function
         if not unroll:
             fc.add(model, "loop_iteration", M, 1)
         order += body
-    n_out = len(contract.STEP_OUTPUTS) + len(g.state_update) + (1 if "protect" in g.prologue_out else 0)
+    n_out = (len(contract.STEP_OUTPUTS) + len(g.state_update) + (1 if "protect" in g.prologue_out else 0)
+             + (1 if "update_due" in g.prologue_out else 0))
     fc.add(model, "store", n_out, n_out)
     fc.add(model, "table_load", 2, 2)              # out->d, out->cmpa from the duty and CMPA tables
     fc.stack_words = _stack_words(model, _max_live(g, order))
@@ -228,7 +229,7 @@ def _pinn_data_words(comp) -> int:
 def audit(comp, target: str = "c28x") -> dict:
     """The audit of a compiled spec (codegen.pipeline.Compiled) on ``target``."""
     model = load_target(target)
-    spec, g = comp.spec, comp.graph
+    spec, g = comp.spec, comp.c_graph
     name = spec.c_prefix
     period_cycles = math.floor(model.clock_hz * spec.T_s + 1e-9)
     f_pwm = contract.pwm_frequency_hz(spec)
@@ -244,6 +245,14 @@ def audit(comp, target: str = "c28x") -> dict:
     }
     costs = [step]
     load = {"CPU1": (step.cycles + over) / period_cycles}
+    if g.update is not None:          # the slow task, every N periods; its result is due by the next window end
+        N = spec.update_every
+        core = model.placement.get("update", {}).get("core", "CPU2")
+        upd = straight_cost(model, g.update, f"{name}_update", len(g.update.prologue_out))
+        fns[upd.name] = {"cycles": upd.cycles, "budget_cycles": N * period_cycles, "rate_hz": f_pwm / N, "core": core,
+                         "code_words": upd.words, "stack_words": upd.stack_words, "breakdown": upd.breakdown(model)}
+        costs.append(upd)
+        load[core] = load.get(core, 0.0) + upd.cycles / (N * period_cycles)
     if comp.pinn is not None:
         every = spec.pinn.update_every
         slow_budget = every * period_cycles
@@ -270,8 +279,9 @@ def audit(comp, target: str = "c28x") -> dict:
         return {"words": words, "capacity_words": mem.get(key, {}).get("words"), "block": mem.get(key, {}).get("block")}
     memory = {"code": block("code", code_words), "data": block("data", data_words + stack_words)}
     if comp.pinn is not None:
-        pinn_code = sum(fc.words for fc in costs[1:])
-        pinn_data = _pinn_data_words(comp) + max(fc.stack_words for fc in costs[1:])
+        cpu2 = costs[1:]          # the update (a rate split) and the PINN share CPU2
+        pinn_code = sum(fc.words for fc in cpu2)
+        pinn_data = _pinn_data_words(comp) + max(fc.stack_words for fc in cpu2)
         memory.update(pinn_code=block("pinn_code", pinn_code), pinn_data=block("pinn_data", pinn_data))
     for m in memory.values():
         m["fits"] = m["capacity_words"] is None or m["words"] <= m["capacity_words"]

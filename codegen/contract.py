@@ -33,7 +33,7 @@ STEP_STATE = (
     Signal("u_prev", "int16_t", "switch state decided last period (0/1)"),
     Signal("d_prev", "int32_t", "duty decided last period"),
     Signal("G_hat", "int32_t", "filtered load conductance 1/R, S (Eq. 25)"),
-    Signal("v_C_prev", "int32_t", "last period's v_C, V (Eq. 23)"),
+    Signal("v_C_prev", "int32_t", "v_C at the estimator's previous sample, V (Eq. 23)"),
     Signal("i_D_avg", "int32_t", "model's average diode current over the last period, A"),
     Signal("integ", "int32_t", "outer voltage-loop integrator, A"),
 )
@@ -41,6 +41,19 @@ STEP_STATE = (
 PROTECTION_STATE = (
     Signal("trip", "int32_t", "periods the switch stays off after an over-current/over-voltage trip"),
     Signal("uvlo", "int32_t", "under-voltage lockout engaged (1) or not (0)"),
+)
+# with ``rates.update_every`` N > 1 (issue 9): the ISR's window accumulators, which
+# <spec>_update() reads, and the flag that tells the caller a window has ended
+WINDOW_STATE = (
+    Signal("n_win", "int32_t", "periods into the update window"),
+    Signal("i_D_sum", "int32_t", "sum of the average diode current over the window so far, A"),
+    Signal("i_D_win", "int32_t", "the last complete window's sum of the average diode current, A"),
+    Signal("v_C_win", "int32_t", "v_C at the last window end, V"),
+    Signal("v_in_win", "int32_t", "V_in at the last window end, V"),
+)
+RATE_OUTPUTS = (
+    Signal("update_due", "int16_t", "1: a window ended this period, run <spec>_update() (its result is used from "
+           "the next period)"),
 )
 PROTECTION_OUTPUTS = (
     Signal("protect", "int16_t", "why the switch is held off: 1 over-current, 2 over-voltage, 4 UVLO, 8 latched; 0 none"),
@@ -83,7 +96,7 @@ _CTYPE_RANGE = {"int16_t": (-(2 ** 15), 2 ** 15 - 1), "uint16_t": (0, 2 ** 16 - 
 def value_range(name: str) -> tuple[int, int]:
     """The integers a step input, state or parameter field can hold: its C type's range
     (what corrupted RAM or a bad sample can put there)."""
-    ctypes = {s.name: s.ctype for s in STEP_INPUTS + STEP_STATE + PROTECTION_STATE + MODEL_PARAMS}
+    ctypes = {s.name: s.ctype for s in STEP_INPUTS + STEP_STATE + PROTECTION_STATE + WINDOW_STATE + MODEL_PARAMS}
     return _CTYPE_RANGE[ctypes.get(name, "int32_t")]
 
 
@@ -100,6 +113,8 @@ def initial_state(spec: Spec, v_C_now: float) -> dict[str, float]:
              "v_C_prev": min(max(v_C_now, lo), hi), "i_D_avg": 0.0, "integ": 0.0}
     if spec.ratings is not None:
         state.update(trip=0.0, uvlo=1.0)     # locked out until the first sample shows V_in above the 'on' level
+    if spec.update_every > 1:                # an empty window that starts now
+        state.update(n_win=0.0, i_D_sum=0.0, i_D_win=0.0, v_C_win=state["v_C_prev"], v_in_win=spec.converter.V_in)
     return state
 
 

@@ -43,20 +43,49 @@ def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     leaf_q = {n.name: n.q for n in g.nodes if n.op in ("input", "state", "param", "loopvar")}
     ins = [Field(s.name, s.ctype, leaf_q[s.name], s.doc) for s in contract.STEP_INPUTS]
     state = [Field(s.name, s.ctype, None if s.ctype == "int16_t" else leaf_q[s.name], s.doc)
-             for s in contract.STEP_STATE + contract.PROTECTION_STATE if s.name in leaf_q]
+             for s in contract.STEP_STATE + contract.PROTECTION_STATE + contract.WINDOW_STATE
+             if s.name in {n.name for n in g.nodes if n.op == "state"}]
     q_out = {"d": leaf_q["d"]}
     q_out.update({s.name: payload_q(g, s.name) for s in contract.PAYLOAD})
     q_out.update({s.name: g.nodes[g.prologue_out[s.name]].q for s in contract.DIAGNOSTICS})
     outs = [Field(s.name, s.ctype, q_out.get(s.name), s.doc) for s in contract.STEP_OUTPUTS]
     if "protect" in g.prologue_out:
         outs += [Field(s.name, s.ctype, None, s.doc) for s in contract.PROTECTION_OUTPUTS]
+    if "update_due" in g.prologue_out:
+        outs += [Field(s.name, s.ctype, None, s.doc) for s in contract.RATE_OUTPUTS]
     return ins, state, outs
 
 
 def param_fields(g: Graph) -> list[Field]:
-    """The model coefficients the step reads from its params argument (empty: compiled in)."""
-    docs = {s.name: s for s in contract.MODEL_PARAMS}
-    return [Field(n.name, docs[n.name].ctype, n.q, docs[n.name].doc) for n in g.nodes if n.op == "param"]
+    """The params struct: the model coefficients the step reads (empty: compiled in), and
+    with a rate split (``g.update``) what <spec>_update() hands the step and its own state."""
+    docs = {s.name: s.doc for s in contract.MODEL_PARAMS + contract.STEP_STATE}
+    if g.update is None:
+        return [Field(n.name, "int32_t", n.q, docs[n.name]) for n in g.nodes if n.op == "param"]
+    q = {n.name: n.q for gr in (g, g.update) for n in gr.nodes if n.op == "param"}
+    for name, i in g.update.prologue_out.items():
+        q.setdefault(name, g.update.nodes[i].q)
+    order = dict.fromkeys([n.name for gr in (g, g.update) for n in gr.nodes if n.op == "param"]
+                          + list(g.update.prologue_out))
+
+    def doc(name: str) -> str:
+        if name in docs:
+            return docs[name]
+        b = g.handover.get(name, "")
+        return f"from {b}: " + g.docs.get(b, "computed by the update") if b else "computed by the update"
+    return [Field(name, "int32_t", q[name], doc(name)) for name in order]
+
+
+def update_lines(g: Graph) -> list[str]:
+    """C statements of ``<spec>_update(s, p)``: the slow task's nodes, then its stores into
+    the params struct (all reads come before the first store, so it may run in place)."""
+    u = g.update
+    pr = CPrinter(u)
+    lines = pr.block([i for i, n in enumerate(u.nodes) if n.op not in LEAF_OPS])
+    q = {f.name: f.q for f in param_fields(g)}
+    for name, i in u.prologue_out.items():
+        lines.append(f"p->{name} = {pr.aligned(pr.ref(i), u.nodes[i].q, q[name])};")
+    return lines
 
 
 def _c_name(text: str) -> str:
@@ -304,6 +333,9 @@ def _epilogue(spec: Spec, g: Graph, pr: CPrinter, state: list[Field]) -> list[st
             epi.append(f"s->{st} = {pr.aligned(pr.ref(g.prologue_out[src]), node.q, state_q[st])};")
         else:
             epi.append(f"s->{st} = {pr.aligned('best_' + src, bq[src], state_q[st])};")
+    if "update_due" in g.prologue_out:
+        u = g.prologue_out["update_due"]
+        epi.append(f"out->update_due = (int16_t)({pr.aligned(pr.ref(u), g.nodes[u].q, 0)});")
     if "protect" not in g.prologue_out:
         return decision + epi
     p = g.prologue_out["protect"]
@@ -323,7 +355,7 @@ def _init_lines(spec: Spec, state: list[Field]) -> list[str]:
     init = contract.initial_state(spec, v_C_now=0.0)
     lines = []
     for f in state:
-        if f.name == "v_C_prev":
+        if f.name in ("v_C_prev", "v_C_win"):
             lo, hi = (F.quantise(v, f.q) for v in spec.envelope.v_C)
             lines.append(f"s->{f.name} = pec_sat(v_C_now, INT32_C({lo}), INT32_C({hi}));   /* to the envelope */")
         elif f.q is None:
@@ -355,6 +387,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
     M = len(g.duty_set)
     period = contract.pwm_period_ticks(spec)
     nominal = nominal_model_params(spec) if params else {}
+    nominal.update({"G_hat": 1.0 / spec.converter.R_load} if g.update is not None else {})
     tables = [{"name": pr.table_name(i), "entries": ", ".join(f"INT32_C({int(v)})" for v in vals),
                "doc": f"{g.nodes[i].name or g.nodes[i].binding}: [{g.nodes[i].interval[0]:.6g}, "
                       f"{g.nodes[i].interval[1]:.6g}] IQ{g.nodes[i].q}"}
@@ -385,7 +418,10 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "tables": [] if unroll else tables,
         "param_fields": [f.as_dict(_width(params)) for f in params] if params else [],
         "param_init": [f"p->{f.name} = INT32_C({F.quantise(nominal[f.name], f.q)});   /* {nominal[f.name]:.6g} */"
+                       if f.name in nominal else f"p->{f.name} = INT32_C(0);   /* computed by {name}_update() */"
                        for f in params],
+        "update": update_lines(g) if g.update is not None else [],
+        "update_every": spec.update_every,
         "step_args": (f"{name}_state_t *s, const {name}_params_t *p, const {name}_in_t *in, {name}_out_t *out"
                       if params else f"{name}_state_t *s, const {name}_in_t *in, {name}_out_t *out"),
         "unroll": unroll,

@@ -48,9 +48,12 @@ class HostController:
         par = np.ascontiguousarray(params if params is not None else np.zeros((n, 1)), dtype=np.int32)
         out = np.zeros((n, self.n_out), dtype=np.int32)
         st_out = np.zeros((n, self.n_state), dtype=np.int32)
+        par_out = np.zeros((n, max(1, len(self.param_names))), dtype=np.int32)
         p = ctypes.POINTER(ctypes.c_int32)
         getattr(self.lib, f"{self.name}_batch")(ctypes.c_int32(n), inp.ctypes.data_as(p), st.ctypes.data_as(p),
-                                                par.ctypes.data_as(p), out.ctypes.data_as(p), st_out.ctypes.data_as(p))
+                                                par.ctypes.data_as(p), out.ctypes.data_as(p), st_out.ctypes.data_as(p),
+                                                par_out.ctypes.data_as(p))
+        self.params_out = par_out
         return out, st_out
 
 
@@ -62,12 +65,12 @@ def build_host(comp: Compiled, workdir: Path, extra_cflags: list[str] | None = N
         (workdir / fname).write_text(text)
     name = comp.spec.c_prefix
     harness = workdir / f"{name}_host_batch.c"
-    harness.write_text(emit.render_host_batch(comp.spec, comp.graph))
+    harness.write_text(emit.render_host_batch(comp.spec, comp.c_graph))
     sources = [workdir / f"{name}.c", harness]
     if (workdir / f"{name}_pinn.c").exists():
         sources.append(workdir / f"{name}_pinn.c")
     lib_path = compile_c(sources, workdir / f"lib{name}.so", extra_cflags)
-    ins, state, outs = emit.interface(comp.graph)
+    ins, state, outs = emit.interface(comp.c_graph)
     return HostController(ctypes.CDLL(str(lib_path.resolve())), name, len(ins), len(state), len(outs),
                           [f.name for f in ins], [f.name for f in state], [f.name for f in outs],
-                          [f.name for f in emit.param_fields(comp.graph)])
+                          [f.name for f in emit.param_fields(comp.c_graph)])

@@ -69,6 +69,8 @@ class Graph:
     state_update: dict[str, str]
     leaf_intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
     docs: dict[str, str] = field(default_factory=dict)   # binding -> its doc (paper equation)
+    update: "Graph | None" = None       # rates.update_every > 1: the slow task's graph (codegen.rates)
+    handover: dict[str, str] = field(default_factory=dict)   # params field the update writes -> binding
 
     def roots(self) -> list[int]:
         out = list(self.prologue_out.values())

@@ -168,6 +168,9 @@ class StepProgram:
     state_update: dict[str, str] = field(default_factory=dict)   # state name -> binding (or payload) name
     model_params: tuple[str, ...] = ()      # runtime model coefficients (the PINN updates them)
     intervals: dict[str, tuple[float, float]] = field(default_factory=dict)   # leaf ranges
+    update_every: int = 1                   # rates.update_every: N > 1 splits off <spec>_update()
+    slow_state: tuple[str, ...] = ()        # state the slow task reads (the window's snapshot, G_hat)
+    update_owned: tuple[str, ...] = ()      # state the slow task writes (applied when a window ends)
 
     def all_bindings(self):
         yield from self.prologue
@@ -179,6 +182,7 @@ PAYLOAD = contract.names(contract.PAYLOAD)
 INPUTS = contract.names(contract.STEP_INPUTS)
 STATE = contract.names(contract.STEP_STATE)
 PROTECTION_STATE = contract.names(contract.PROTECTION_STATE)
+WINDOW_STATE = contract.names(contract.WINDOW_STATE)
 
 # controller parameters as symbols, so the docs show the equations, not the numbers
 V_o, beta, w_v, w_i, lam_u, lam_d, lam_dd = sp.symbols("V_o beta w_v w_i lambda_u lambda_d lambda_dd", positive=True)
@@ -343,13 +347,52 @@ def _load_estimator(let, spec: Spec, x_in, iL, vC):
     return G_f, k_R, g_t
 
 
-def _references(let, x_in, vC, vin, G_f):
+def _window(let, N: int, x_in, vC, vin):
+    """The ISR's share of the estimator over a window of N periods (issue 9): accumulate the
+    average diode current, and at the window's last period hand the slow task a snapshot
+    (the window's sum, v_C and V_in) and start a new window. Stated with select(), so the
+    step stays straight-line."""
+    end = let("update_due", ge(x_in["n_win"], N - sp.Rational(3, 2)), "this period ends an update window (n_win = N - 1)")
+    let("n_win_next", select(end, 0, x_in["n_win"] + 1), "periods into the next window")
+    acc = let("i_D_acc", x_in["i_D_sum"] + x_in["i_D_avg"], "window sum of the average diode current, this period included")
+    let("i_D_sum_next", select(end, 0, acc), "the running sum (restarted at a window end)")
+    let("i_D_win_next", select(end, acc, x_in["i_D_win"]), "the complete window's sum, for the slow task")
+    let("v_C_win_next", select(end, vC, x_in["v_C_win"]), "v_C at the window end, for the slow task")
+    let("v_C_prev_next", select(end, x_in["v_C_win"], x_in["v_C_prev"]), "v_C at the window end before")
+    let("v_in_win_next", select(end, vin, x_in["v_in_win"]), "V_in at the window end, for the slow task")
+
+
+def _load_estimator_window(let, spec: Spec, x_in):
+    """1.-2. Eq. 23-25 over the window of N = rates.update_every periods (the slow task):
+    the load current is the window's mean diode current less C dv_C/dt over the window;
+    beta_N = 1 - (1 - beta)^N keeps the filter's time constant. N = 1 is Eq. 23-25 as stated."""
+    ctl, N = spec.controller, spec.update_every
+    C_over_Ts = _S("CTs") if _adaptive(spec) else C / T_s
+    beta_N = 1 - (1 - beta) ** N
+    vC = x_in["v_C_win"]
+    dv = let("dv_C", clamp(vC - x_in["v_C_prev"], -N * dv_max, N * dv_max),
+             "v_C change over the window, saturated to +-N dv_max")
+    i_R = let("i_R", x_in["i_D_win"] / N - C_over_Ts / N * dv,
+              "mean load current over the window from the output-node balance (Eq. 23)")
+    G_k = let("G_k", i_R / sp.Max(vC, v_floor), "the window's load conductance 1/R (Eq. 24)")
+    G_f = let("G_f", clamp(beta_N * G_k + (1 - beta_N) * x_in["G_hat"], G_min, G_max),
+              "filtered conductance (Eq. 25), beta_N = 1 - (1 - beta)^N per window")
+    k_R = let("k_R", 1 / (1 + R_C * G_f), "R / R_t (DESIGN §2)")
+    g_t = let("g_t", G_f * k_R, "1 / R_t (DESIGN §2)")
+    return G_f, k_R, g_t
+
+
+def _references(let, x_in, vC, vin, G_f, vin_slow=None):
     """3.-4. Steady-state duty (Eq. 26), and the references with the outer voltage loop."""
-    d_ss = let("d_ss", clamp(steady_state_duty(vin, V_o, 1 / G_f), d_min, d_max),
+    d_ss = let("d_ss", clamp(steady_state_duty(vin if vin_slow is None else vin_slow, V_o, 1 / G_f), d_min, d_max),
                "steady-state duty d_ss(R^{k+1}) (Eq. 26), clamped to [d_min, d_max]")
     e_v = let("e_v", V_o - vC, "voltage error v_C,ref - v_C with v_C,ref = V_o,ref (Eq. 27)")
     integ = let("integ_next", clamp(x_in["integ"] + k_i * T_s * e_v, -I_int, I_int), "PI integrator, clamped")
-    i_ref = let("i_L_ref", clamp(V_o ** 2 * G_f / vin + k_p * e_v + integ, 0, i_ref_max),
+    if vin_slow is None:
+        i_ff = V_o ** 2 * G_f / vin
+    else:                    # rates.update_every > 1: the feed-forward from the slow task's sample
+        i_ff = let("i_L_ff", V_o ** 2 * G_f / vin_slow, "power-balance feed-forward V_o^2/(R V_in)")
+    i_ref = let("i_L_ref", clamp(i_ff + k_p * e_v + integ, 0, i_ref_max),
                 "i_L,ref: power balance V_o^2/(R V_in) plus PI correction")
     return d_ss, i_ref
 
@@ -448,6 +491,10 @@ def leaf_intervals(spec: Spec) -> dict[str, tuple[float, float]]:
     if spec.ratings is not None:       # held off by the protection, the period's duty is 0
         out.update(trip=(0.0, float(contract.retry_periods(spec) or 1)), uvlo=(0.0, 1.0),
                    d_prev=(0.0, max(ctl.duty_set)))
+    N = spec.update_every
+    if N > 1:
+        out.update(n_win=(0.0, float(N)), i_D_sum=(0.0, N * env.i_L[1]), i_D_win=(0.0, N * env.i_L[1]),
+                   v_C_win=env.v_C, v_in_win=env.V_in)
     return out
 
 
@@ -467,26 +514,38 @@ def _with_runtime_coefficients(prog: StepProgram, spec: Spec) -> StepProgram:
 def build_step(spec: Spec) -> StepProgram:
     """The controller step of DESIGN §3 for ``spec``, as named bindings."""
     ctl = spec.controller
-    state = STATE + (PROTECTION_STATE if spec.ratings is not None else ())
+    N = spec.update_every
+    state = STATE + (PROTECTION_STATE if spec.ratings is not None else ()) + (WINDOW_STATE if N > 1 else ())
     x_in = {n: _S(n) for n in INPUTS + state}
     pro = _Prologue()
     if spec.ratings is not None:
         _protection(pro.let, spec, x_in)
     iL, vC, vin = _conditioning(pro.let, x_in)
-    G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, iL, vC)
-    d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f)
-    coeffs = _coefficients(pro.let, vin, k_R, g_t)
+    if N == 1:
+        G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, iL, vC)
+        d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f)
+        coeffs = _coefficients(pro.let, vin, k_R, g_t)
+    else:                    # the rate split (codegen.rates) moves what reads only the snapshot to <spec>_update()
+        _window(pro.let, N, x_in, vC, vin)
+        G_f, k_R, g_t = _load_estimator_window(pro.let, spec, x_in)
+        d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f, vin_slow=x_in["v_in_win"])
+        coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t)
     x0 = (iL, vC)
     if ctl.delay_compensation:
         x0 = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
     candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref) for u_ in (0, 1)}
+    window = {"v_C_prev": "v_C_prev_next", **{n: f"{n}_next" for n in WINDOW_STATE}} if N > 1 else {}
     prog = StepProgram(
         inputs=INPUTS, state=state, params=_parameter_values(spec), prologue=pro.bindings, candidates=candidates,
         duty_set=ctl.duty_set,
         state_update={"u_prev": "u", "d_prev": "d", "G_hat": "G_f", "v_C_prev": "v_C_k",
                       "i_D_avg": "i_D_avg_dc" if ctl.delay_compensation else "i_D_avg_pred",
                       "integ": "integ_next",
-                      **({"trip": "trip_next", "uvlo": "uvlo_next"} if spec.ratings is not None else {})},
+                      **({"trip": "trip_next", "uvlo": "uvlo_next"} if spec.ratings is not None else {}),
+                      **window},
         intervals=leaf_intervals(spec),
+        update_every=N,
+        slow_state=("G_hat", "i_D_win", "v_C_win", "v_C_prev", "v_in_win") if N > 1 else (),
+        update_owned=("G_hat",) if N > 1 else (),
     )
     return _with_runtime_coefficients(prog, spec) if _adaptive(spec) else prog

@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import emit, harden, ir, model, ranges
+from . import emit, harden, ir, model, ranges, rates
 from .pinn_codegen import CompiledPinn, compile_pinn
 from .spec import Spec
 from .staging import staged_folder
@@ -17,19 +17,27 @@ class Compiled:
     graph: ir.Graph          # analysed: every node has interval, Q format and error bound
     files: dict[str, str]    # firmware sources, name -> text
     pinn: CompiledPinn | None = None      # the PINN estimator, where the spec enables it
+    step_graph: ir.Graph | None = None    # what <spec>_step() computes: the graph, or with rates.update_every > 1
+                                          # its fast part, the slow part attached as .update (codegen.rates)
+
+    @property
+    def c_graph(self) -> ir.Graph:
+        """The graph whose leaves are the C interface (structs, harnesses, audit)."""
+        return self.step_graph if self.step_graph is not None else self.graph
 
 
 def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
     """The controller step, and (``pinn.enabled``) the PINN estimator from its ONNX model."""
     prog = model.build_step(spec)
     graph = harden.apply(ranges.analyse(ir.compile_graph(prog)))
-    files = emit.render(spec, graph)
+    step = rates.split(graph, prog.slow_state, prog.update_owned).step if prog.update_every > 1 else None
+    files = emit.render(spec, step or graph)
     pinn = None
     if with_pinn and spec.pinn is not None and spec.pinn.enabled:
-        param_q = {n.name: n.q for n in graph.nodes if n.op == "param"}
+        param_q = {f.name: f.q for f in emit.param_fields(step or graph)}
         pinn = compile_pinn(spec, param_q=param_q or None)
         files.update(pinn.files)
-    return Compiled(spec, prog, graph, emit.with_runtime(files), pinn)
+    return Compiled(spec, prog, graph, emit.with_runtime(files), pinn, step)
 
 
 def default_outdir(spec: Spec) -> Path:

@@ -183,6 +183,7 @@ class Spec:
     scenarios: tuple[Scenario, ...] = ()
     pinn: PinnSpec | None = None
     ratings: Ratings | None = None
+    update_every: int = 1       # rates.update_every: the slow task's period, in control periods (1: single rate)
 
     def scenario(self, name: str) -> Scenario:
         for sc in self.scenarios:
@@ -229,6 +230,7 @@ SCHEMA = {
         "synthetic_backward": None, "update_every": "", "L_range": "", "C_range": "", "R_L_range": "",
         "R_C_range": "", "V_in_range": "V", "R_range": "ohm", "I_cc_range": "A", "cc_fraction": "",
     },
+    "rates": {"update_every": ""},
     "ratings": {"i_L_peak": "A", "v_o_max": "V", "v_C_max": "V", "uvlo": "V", "retry_after": "s"},
     "scenarios": None,
 }
@@ -361,7 +363,22 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
                 controller=_controller(ctl, duty_set, env, conv, T_s), envelope=env, target=_target(data),
                 source_sha256=hashlib.sha256(source).hexdigest(),
                 plant=_plant(data, env), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
-                scenarios=_scenarios(data, conv), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s))
+                scenarios=_scenarios(data, conv), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s),
+                update_every=_update_every(data))
+
+
+MAX_UPDATE_EVERY = 1000
+
+
+def _update_every(data: dict) -> int:
+    """``rates.update_every`` (DESIGN §8): the load estimate, d_ss and the model coefficients
+    are computed by ``<spec>_update()`` every N periods; 1 keeps today's single-rate step."""
+    r = _section(data, "rates", "", required=False)
+    v = _quantity(r, "update_every", "", "rates.", default=1)
+    if v != int(v) or not 1 <= v <= MAX_UPDATE_EVERY:
+        raise SpecError("rates.update_every", f"expected a whole number of periods in [1, {MAX_UPDATE_EVERY}], got {v:g}",
+                        "give e.g. 'update_every: 10' (1: single rate)")
+    return int(v)
 
 
 def _converter(data: dict) -> Converter:

@@ -61,6 +61,16 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
     si["v_C_prev"] = np.clip(np.where(rng.random(n) < 0.8, si["v_C"] + rng.normal(0, 0.02, n),
                                       rng.uniform(*env.v_C, n)), *env.v_C)
     si["i_D_avg"] = rng.uniform(0, 1, n) * np.clip(si["i_L"], 0, env.i_L[1])
+    N = spec.update_every
+    if N > 1:                # the window: mostly mid-window, some at its end (the step hands a snapshot over)
+        si["n_win"] = np.where(rng.random(n) < 0.3, float(N - 1), rng.integers(0, N, n).astype(float))
+        i_mean = rng.uniform(0, 1, n) * np.clip(si["i_L"], 0, env.i_L[1])
+        si["i_D_sum"] = i_mean * si["n_win"]
+        si["i_D_win"] = rng.uniform(0, 1, n) * np.clip(si["i_L"], 0, env.i_L[1]) * N
+        si["v_C_win"] = np.clip(si["v_C"] + rng.normal(0, 0.05, n), *env.v_C)
+        si["v_C_prev"] = np.clip(np.where(rng.random(n) < 0.8, si["v_C_win"] + rng.normal(0, 0.05, n),
+                                          rng.uniform(*env.v_C, n)), *env.v_C)
+        si["v_in_win"] = np.clip(si["v_in"] + rng.normal(0, 0.05, n), *env.V_in)
     zero = rng.random(n) < 0.05                     # DCM: the period starts at i_L = 0
     si["i_L"][zero] = 0.0
     if n >= 8:                                      # envelope corners
@@ -82,12 +92,17 @@ def run_c(comp: Compiled, vec: Vectors, workdir: Path | None = None, extra_cflag
         tmp = tempfile.TemporaryDirectory(prefix="pecgen-verify-")
         workdir = Path(tmp.name)
     host = build_host(comp, workdir, extra_cflags)
+    n = len(next(iter(vec.ints.values())))
     inputs = np.stack([vec.ints[k] for k in host.in_names], axis=1)
     state = np.stack([vec.ints[k] for k in host.state_names], axis=1)
-    params = np.stack([vec.ints[k] for k in host.param_names], axis=1) if host.param_names else None
+    # the params <spec>_update() computes are not inputs: they start as 0 and it overwrites them
+    params = np.stack([vec.ints.get(k, np.zeros(n, dtype=np.int64)) for k in host.param_names], axis=1) \
+        if host.param_names else None
     out, st = host.batch(inputs, state, params)
     res = {k: out[:, i].astype(np.int64) for i, k in enumerate(host.out_names)}
     res.update({f"next_{k}": st[:, i].astype(np.int64) for i, k in enumerate(host.state_names)})
+    for st_name in comp.program.update_owned:         # the slow task's own state lives in params
+        res[f"next_{st_name}"] = host.params_out[:, host.param_names.index(st_name)].astype(np.int64)
     if tmp is not None:
         tmp.cleanup()
     return res
@@ -114,6 +129,8 @@ def emulate(comp: Compiled, vec: Vectors):
             out[f"next_{st}"] = align(r.outputs[src], g.nodes[g.prologue_out[src]].q, st_q[st])
         else:
             out[f"next_{st}"] = align(r.outputs[src], payload_q(g, src), st_q[st])
+    if "update_due" in g.prologue_out:
+        out["update_due"] = align(r.outputs["update_due"], g.nodes[g.prologue_out["update_due"]].q, 0)
     if "protect" in g.prologue_out:       # a rating tripped: the switch held off (the C's epilogue)
         out["protect"] = align(r.outputs["protect"], g.nodes[g.prologue_out["protect"]].q, 0)
         held = out["protect"] != 0

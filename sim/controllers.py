@@ -52,7 +52,7 @@ class GeneratedMPC:
             workdir = Path(self._tmp.name)
         host = build_host(comp, workdir)
         self.lib = host.lib
-        ins, state, outs = emit.interface(comp.graph)
+        ins, state, outs = emit.interface(comp.c_graph)
         self.In, self.State, self.Out = _struct(ins), _struct(state), _struct(outs)
         self.q_in = {f.name: f.q for f in ins}
         self.q_out = {f.name: f.q for f in outs}
@@ -69,7 +69,7 @@ class GeneratedMPC:
         self.s, self.x, self.o = self.State(), self.In(), self.Out()
         self._ps, self._px, self._po = ctypes.pointer(self.s), ctypes.pointer(self.x), ctypes.pointer(self.o)
         self._scale = {k: 2.0 ** q for k, q in self.q_in.items()}
-        params = emit.param_fields(comp.graph)
+        params = emit.param_fields(comp.c_graph)
         self.has_params = bool(params)
         self.delay = comp.spec.plant.computation_delay
         self.adaptive = adaptive and self.has_params
@@ -82,6 +82,11 @@ class GeneratedMPC:
                                    ctypes.POINTER(self.Out)]
             self._nominal = getattr(self.lib, f"{p}_params_nominal")
             self._nominal.argtypes = [ctypes.POINTER(self.Params)]
+        self.split = comp.step_graph is not None       # rates.update_every > 1: the slow task <p>_update()
+        if self.split:
+            self._update = getattr(self.lib, f"{p}_update")
+            self._update.argtypes = [ctypes.POINTER(self.State), ctypes.POINTER(self.Params)]
+            self._update.restype = None
         if self.adaptive:
             # the window's IQ formats, as the generated C exports them
             self.pinn_q_in = np.array(list((ctypes.c_int16 * N_IN).in_dll(self.lib, f"{p}_pinn_q_in")))
@@ -97,6 +102,8 @@ class GeneratedMPC:
         self._init(self._ps, int(round(v_o * 2.0 ** self.q_state["v_C_prev"])))
         if self.has_params:
             self._nominal(self._pp)
+        if self.split:
+            self._update(self._ps, self._pp)
         self.window: list[tuple] = []
         self.k = 0
         self.prev = (0, self.duties[0])
@@ -110,6 +117,8 @@ class GeneratedMPC:
             self._step(self._ps, self._pp, self._px, self._po)
         else:
             self._step(self._ps, self._px, self._po)
+        if self.split and self.o.update_due:
+            self._update(self._ps, self._pp)      # the slow task; its result is used from the next period
         j = self.o.d_index
         self.protect = int(getattr(self.o, "protect", 0))
         held = self.protect != 0                           # a rating tripped: the switch held off
@@ -174,7 +183,11 @@ class ReferenceMPC:
 
         def value(src):        # a decision, a prologue value, or the chosen candidate's payload
             return chosen[src] if src in chosen else float(out[src][0] if src in out else out[f"{src}_all"][0, k])
-        self.state = {st: value(src) for st, src in self.comp.program.state_update.items()}
+        prog = self.comp.program
+        due = prog.update_every == 1 or out["update_due"][0] > 0.5
+        # the slow task's own state (G_hat) moves only when a window ends, as <spec>_update() runs
+        self.state = {st: value(src) if (due or st not in prog.update_owned) else self.state[st]
+                      for st, src in prog.state_update.items()}
         self._diag = {"G_f": float(out["G_f"][0]), "d_ss": float(out["d_ss"][0]), "i_L_ref": float(out["i_L_ref"][0]),
                       "i_L_pred": float(out["i_L_pred_all"][0, k])}
         return Decision(0, 0.0, None) if held else Decision(u, self.duties[j], j)

@@ -54,6 +54,7 @@ placement:
   step: {core: CPU1, rate: every_period}
   pinn: {core: CPU2, rate: update_every}
   params_from_pinn: {core: CPU2, rate: update_every}
+  update: {core: CPU2, rate: rates.update_every}
 memory:
   code: {block: "LS0-LS5 RAM (.TI.ramfunc, copied from flash at boot)", words: 12288}
   data: {block: "D0-D1 RAM (locals, stack, constants)", words: 4096}

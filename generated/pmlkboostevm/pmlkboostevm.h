@@ -55,7 +55,7 @@ typedef struct {
     int16_t u_prev;    /* switch state decided last period (0/1) */
     int32_t d_prev;    /* duty decided last period, IQ30 */
     int32_t G_hat;     /* filtered load conductance 1/R, S (Eq. 25), IQ32 */
-    int32_t v_C_prev;  /* last period's v_C, V (Eq. 23), IQ25 */
+    int32_t v_C_prev;  /* v_C at the estimator's previous sample, V (Eq. 23), IQ25 */
     int32_t i_D_avg;   /* model's average diode current over the last period, A, IQ25 */
     int32_t integ;     /* outer voltage-loop integrator, A, IQ25 */
     int32_t trip;      /* periods the switch stays off after an over-current/over-voltage trip, IQ20 */
