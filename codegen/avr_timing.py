@@ -268,6 +268,9 @@ def _ratio_branches(comp, vec) -> np.ndarray:
 
 
 def measure_step(comp, n: int, workdir: Path, seed: int = 1) -> Check:
+    if comp.step_graph is not None:
+        raise PecgenError("the simavr check measures the single-rate step; fix: measure the spec with "
+                          "rates.update_every: 1 (the split moves the same operations)")
     workdir.mkdir(parents=True, exist_ok=True)
     for fname, text in comp.files.items():
         (workdir / fname).write_text(text)

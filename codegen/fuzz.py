@@ -233,6 +233,9 @@ def run(comp: Compiled, n: int = 1_000_000, seed: int = 0, chains: int = 200, st
         progress=None) -> FuzzReport:
     """Fuzz the step: ``n`` single-step vectors, ``chains`` chained runs of ``steps`` periods
     per chained scenario, and ``n // 10`` init calls. ``progress(done, total)`` if given."""
+    if comp.step_graph is not None:
+        raise PecgenError("the fuzz drives the single-rate step; fix: fuzz the spec with rates.update_every: 1 "
+                          "(its update and step are the same operations, tested bit-exact by verify)")
     rep = FuzzReport()
     total = n + len(CHAINS) * chains * steps
     with tempfile.TemporaryDirectory(prefix="pecgen-fuzz-") as tmp:
