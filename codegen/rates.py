@@ -28,7 +28,7 @@ from .ir import LEAF_OPS, Graph, Node, dead_code, evolve
 class Split:
     step: Graph                     # <spec>_step(): the fast nodes; handed-over values are param leaves
     update: Graph                   # <spec>_update(): prologue_out = params field -> node
-    params: tuple[str, ...]         # the params struct: read by either function, written by the update
+                                    # (the params struct's fields: codegen.emit.param_fields)
     handover: dict[str, str]        # params field -> the binding it holds (e.g. k_R, G_hat <- G_f)
 
 
@@ -129,15 +129,5 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
     remap = {old: k for k, old in enumerate(keep)}
     update = update.remap([evolve(update.nodes[i], args=tuple(remap[a] for a in update.nodes[i].args)) for i in keep],
                           remap)
-    params = tuple(dict.fromkeys([n.name for n in step.nodes if n.op == "param"]
-                                 + [n.name for n in update.nodes if n.op == "param"] + list(out)))
-    return Split(replace(step, update=update, handover=handover), update, params, handover)
-
-
-def param_q(s: Split) -> dict[str, int]:
-    """Each params field's Q format: a leaf's, else the value the update stores."""
-    q = {n.name: n.q for g in (s.step, s.update) for n in g.nodes if n.op == "param"}
-    for name, i in s.update.prologue_out.items():
-        q.setdefault(name, s.update.nodes[i].q)
-    return q
+    return Split(replace(step, update=update, handover=handover), update, handover)
 
