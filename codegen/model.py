@@ -329,57 +329,55 @@ def _protection(let, spec: Spec, x_in):
         "why the switch is held off (0: it is not)")
 
 
-def _load_estimator(let, spec: Spec, x_in, iL, vC):
+def _estimator_current(spec: Spec, x_in, iL):
+    """The current Eq. 23 balances against C dv_C/dt: the model's average diode current, or i_L."""
+    return x_in["i_D_avg"] if spec.controller.estimator_current == "diode_average" else iL
+
+
+_ESTIMATOR_DOCS = {       # N = 1: Eq. 23-25 per period; N > 1: over the window (rates.update_every)
+    1: ("v_C^k - v_C^{k-1}, saturated to +-dv_max (one ADC glitch cannot swing the estimate)",
+        "load current from the output-node balance (Eq. 23); i_D_avg: model's average diode current",
+        "instantaneous load conductance 1/R^k (Eq. 24)", "filtered conductance 1/R^{k+1} (Eq. 25)"),
+    "window": ("v_C change over the window, saturated to +-N dv_max",
+               "mean load current over the window from the output-node balance (Eq. 23)",
+               "the window's load conductance 1/R (Eq. 24)",
+               "filtered conductance (Eq. 25), beta_N = 1 - (1 - beta)^N per window"),
+}
+
+
+def _load_estimator(let, spec: Spec, x_in, i_sum, vC, N: int = 1):
     """1.-2. Load estimate (Eq. 23-24) as a conductance G = 1/R (the division is by
-    v_C >= v_floor), and its recursive filter (Eq. 25), saturated to the envelope's loads."""
-    ctl = spec.controller
-    i_node = x_in["i_D_avg"] if ctl.estimator_current == "diode_average" else iL
+    v_C >= v_floor), and its recursive filter (Eq. 25), saturated to the envelope's loads.
+
+    Over N periods (rates.update_every, issue 9): ``i_sum`` is the window's sum of the
+    estimator's current, ``vC`` the v_C at its end, ``v_C_prev`` the one before; the load
+    current is the window's mean current less C dv_C/dt over the window, and beta_N =
+    1 - (1 - beta)^N keeps the filter's time constant. N = 1 is Eq. 23-25 as stated."""
     C_over_Ts = _S("CTs") if _adaptive(spec) else C / T_s
-    dv = let("dv_C", clamp(vC - x_in["v_C_prev"], -dv_max, dv_max),
-             "v_C^k - v_C^{k-1}, saturated to +-dv_max (one ADC glitch cannot swing the estimate)")
-    i_R = let("i_R", i_node - C_over_Ts * dv,
-              "load current from the output-node balance (Eq. 23); i_D_avg: model's average diode current")
-    G_k = let("G_k", i_R / sp.Max(vC, v_floor), "instantaneous load conductance 1/R^k (Eq. 24)")
-    G_f = let("G_f", clamp(beta * G_k + (1 - beta) * x_in["G_hat"], G_min, G_max),
-              "filtered conductance 1/R^{k+1} (Eq. 25)")
+    beta_N = 1 - (1 - beta) ** N
+    doc_dv, doc_iR, doc_Gk, doc_Gf = _ESTIMATOR_DOCS[1 if N == 1 else "window"]
+    dv = let("dv_C", clamp(vC - x_in["v_C_prev"], -N * dv_max, N * dv_max), doc_dv)
+    i_R = let("i_R", i_sum / N - C_over_Ts / N * dv, doc_iR)
+    G_k = let("G_k", i_R / sp.Max(vC, v_floor), doc_Gk)
+    G_f = let("G_f", clamp(beta_N * G_k + (1 - beta_N) * x_in["G_hat"], G_min, G_max), doc_Gf)
     k_R = let("k_R", 1 / (1 + R_C * G_f), "R / R_t (DESIGN §2)")
     g_t = let("g_t", G_f * k_R, "1 / R_t (DESIGN §2)")
     return G_f, k_R, g_t
 
 
-def _window(let, N: int, x_in, vC, vin):
+def _window(let, N: int, x_in, i_now, vC, vin):
     """The ISR's share of the estimator over a window of N periods (issue 9): accumulate the
-    average diode current, and at the window's last period hand the slow task a snapshot
+    estimator's current (``i_now``: this period's), and at the window's last period hand the slow task a snapshot
     (the window's sum, v_C and V_in) and start a new window. Stated with select(), so the
     step stays straight-line."""
     end = let("update_due", ge(x_in["n_win"], N - sp.Rational(3, 2)), "this period ends an update window (n_win = N - 1)")
     let("n_win_next", select(end, 0, x_in["n_win"] + 1), "periods into the next window")
-    acc = let("i_D_acc", x_in["i_D_sum"] + x_in["i_D_avg"], "window sum of the average diode current, this period included")
+    acc = let("i_D_acc", x_in["i_D_sum"] + i_now, "window sum of the estimator's current, this period included")
     let("i_D_sum_next", select(end, 0, acc), "the running sum (restarted at a window end)")
     let("i_D_win_next", select(end, acc, x_in["i_D_win"]), "the complete window's sum, for the slow task")
     let("v_C_win_next", select(end, vC, x_in["v_C_win"]), "v_C at the window end, for the slow task")
     let("v_C_prev_next", select(end, x_in["v_C_win"], x_in["v_C_prev"]), "v_C at the window end before")
     let("v_in_win_next", select(end, vin, x_in["v_in_win"]), "V_in at the window end, for the slow task")
-
-
-def _load_estimator_window(let, spec: Spec, x_in):
-    """1.-2. Eq. 23-25 over the window of N = rates.update_every periods (the slow task):
-    the load current is the window's mean diode current less C dv_C/dt over the window;
-    beta_N = 1 - (1 - beta)^N keeps the filter's time constant. N = 1 is Eq. 23-25 as stated."""
-    ctl, N = spec.controller, spec.update_every
-    C_over_Ts = _S("CTs") if _adaptive(spec) else C / T_s
-    beta_N = 1 - (1 - beta) ** N
-    vC = x_in["v_C_win"]
-    dv = let("dv_C", clamp(vC - x_in["v_C_prev"], -N * dv_max, N * dv_max),
-             "v_C change over the window, saturated to +-N dv_max")
-    i_R = let("i_R", x_in["i_D_win"] / N - C_over_Ts / N * dv,
-              "mean load current over the window from the output-node balance (Eq. 23)")
-    G_k = let("G_k", i_R / sp.Max(vC, v_floor), "the window's load conductance 1/R (Eq. 24)")
-    G_f = let("G_f", clamp(beta_N * G_k + (1 - beta_N) * x_in["G_hat"], G_min, G_max),
-              "filtered conductance (Eq. 25), beta_N = 1 - (1 - beta)^N per window")
-    k_R = let("k_R", 1 / (1 + R_C * G_f), "R / R_t (DESIGN §2)")
-    g_t = let("g_t", G_f * k_R, "1 / R_t (DESIGN §2)")
-    return G_f, k_R, g_t
 
 
 def _references(let, x_in, vC, vin, G_f, vin_slow=None):
@@ -522,12 +520,12 @@ def build_step(spec: Spec) -> StepProgram:
         _protection(pro.let, spec, x_in)
     iL, vC, vin = _conditioning(pro.let, x_in)
     if N == 1:
-        G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, iL, vC)
+        G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, _estimator_current(spec, x_in, iL), vC)
         d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f)
         coeffs = _coefficients(pro.let, vin, k_R, g_t)
     else:                    # the rate split (codegen.rates) moves what reads only the snapshot to <spec>_update()
-        _window(pro.let, N, x_in, vC, vin)
-        G_f, k_R, g_t = _load_estimator_window(pro.let, spec, x_in)
+        _window(pro.let, N, x_in, _estimator_current(spec, x_in, iL), vC, vin)
+        G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, x_in["i_D_win"], x_in["v_C_win"], N)
         d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f, vin_slow=x_in["v_in_win"])
         coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t)
     x0 = (iL, vC)
