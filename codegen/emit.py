@@ -17,7 +17,7 @@ import jinja2
 from . import __version__, contract, ops
 from . import fixed as F
 from .emulator import duty_table, table_values
-from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
+from .ir import LEAF_OPS, Graph, loop_body, numeric_label, prologue_nodes
 from .model import nominal_model_params
 from .ranges import payload_q
 from .spec import Spec
@@ -260,17 +260,9 @@ class CPrinter:
 def _const_note(n) -> str:
     value = f"{n.value:.6g}"
     label = n.label
-    if label is None or label == value or _is_number(label):
+    if label is None or label == value or numeric_label(label):
         return value
     return f"{label} = {value}"
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-        return True
-    except ValueError:
-        return False
 
 
 # ---------------------------------------------------------------------------------------

@@ -312,11 +312,33 @@ def cse(g: Graph) -> Graph:
             idx = seen[k]
             if new[idx].name is None and n.name is not None:
                 new[idx] = evolve(new[idx], name=n.name)
+            if n.op == "const" and new[idx].label != n.label:
+                new[idx] = evolve(new[idx], label=_merged_label(new[idx].label, n.label))
             return idx
         new.append(n)
         seen[k] = len(new) - 1
         return len(new) - 1
     return dead_code(_rebuild(g, t))
+
+
+def numeric_label(label: str | None) -> bool:
+    """A constant's label that is only a number (it says nothing its value does not)."""
+    try:
+        float(label)
+        return True
+    except (TypeError, ValueError):
+        return False
+
+
+def _merged_label(a: str | None, b: str | None) -> str | None:
+    """One constant node for two origins: keep the symbolic one where the other is a bare
+    number; two different symbolic origins (V_uvlo_on and N - 3/2) give no label, so the C
+    comment shows the value alone rather than the wrong name."""
+    if numeric_label(a) and b is not None:
+        return b
+    if numeric_label(b) and a is not None:
+        return a
+    return None
 
 
 def dead_code(g: Graph) -> Graph:
