@@ -17,7 +17,7 @@ from importlib import resources
 
 import yaml
 
-from . import contract, ops
+from . import contract, emit, ops
 from .errors import SpecError
 from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
 
@@ -209,13 +209,14 @@ def isr_overhead(model: TargetModel) -> tuple[float, list[dict]]:
 
 def _data_words(comp) -> int:
     """Constants (one 32-bit literal each, distinct), d-only tables (loops), the duty and CMPA
-    tables, and the state and params structs."""
+    tables, and the state and params structs (the params struct as the C declares it: with
+    a rate split it also holds what <spec>_update() hands over)."""
     g = comp.graph
     words = 2 * len({ops.plan(n, [])["int"] for n in g.nodes if n.op == "const"})
     if not comp.spec.target.unroll:
         words += 2 * len(g.duty_set) * sum(1 for n in g.nodes if n.table)
     words += 3 * len(g.duty_set)
-    words += 2 * len(g.state_update) + 2 * sum(1 for n in g.nodes if n.op == "param")
+    words += 2 * len(comp.c_graph.state_update) + 2 * len(emit.param_fields(comp.c_graph))
     return words
 
 
