@@ -62,18 +62,20 @@ def param_fields(g: Graph) -> list[Field]:
     docs = {s.name: s.doc for s in contract.MODEL_PARAMS + contract.STEP_STATE}
     if g.update is None:
         return [Field(n.name, "int32_t", n.q, docs[n.name]) for n in g.nodes if n.op == "param"]
-    q = {n.name: n.q for gr in (g, g.update) for n in gr.nodes if n.op == "param"}
+    q: dict[str, int] = {}                  # field -> Q, in declaration order: leaves, then what the update stores
+    for gr in (g, g.update):
+        for n in gr.nodes:
+            if n.op == "param":
+                q.setdefault(n.name, n.q)
     for name, i in g.update.prologue_out.items():
         q.setdefault(name, g.update.nodes[i].q)
-    order = dict.fromkeys([n.name for gr in (g, g.update) for n in gr.nodes if n.op == "param"]
-                          + list(g.update.prologue_out))
 
     def doc(name: str) -> str:
         if name in docs:
             return docs[name]
         b = g.handover.get(name, "")
         return f"from {b}: " + g.docs.get(b, "computed by the update") if b else "computed by the update"
-    return [Field(name, "int32_t", q[name], doc(name)) for name in order]
+    return [Field(name, "int32_t", qf, doc(name)) for name, qf in q.items()]
 
 
 def update_lines(g: Graph) -> list[str]:
