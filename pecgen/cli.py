@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import math
@@ -418,30 +420,43 @@ def _interrupted(exc: BaseException) -> bool:
     return False
 
 
+_sigint = {"seen": False}       # set by the SIGINT handler of this run of main()
+
+
+def _on_sigint(signum, frame):
+    """Python's own Ctrl-C behaviour (KeyboardInterrupt), and a record that it happened: a C
+    extension may turn the interrupt into another exception without chaining it (CasADi
+    raises SystemError; a SWIG overload check fails with a type error)."""
+    _sigint["seen"] = True
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     as_json = "--json" in argv
+    _sigint["seen"] = False
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _on_sigint)
     try:
         args = parser().parse_args(argv)
         return args.fn(args)
-    except PecgenError as exc:
-        return _fail(exc, as_json)
-    except BrokenPipeError:             # e.g. `pecgen verify ... | head`
-        sys.stderr.close()
-        return 0
-    except OSError as exc:              # a path the checks could not foresee (a full disk, a race)
-        where = exc.filename or "output"
-        return _fail(SpecError(str(where), exc.strerror or type(exc).__name__,
-                               "check the path and its permissions"), as_json)
     except KeyboardInterrupt:
         print("pecgen: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:             # e.g. `pecgen verify ... | head`
+        sys.stderr.close()
+        return 0
     except Exception as exc:
-        if _interrupted(exc):           # Ctrl-C inside a C extension (CasADi turns it into SystemError)
+        if _sigint["seen"] or _interrupted(exc):    # Ctrl-C inside a C extension, surfacing as another exception
             print("pecgen: interrupted", file=sys.stderr)
             return 130
+        if isinstance(exc, PecgenError):
+            return _fail(exc, as_json)
+        if isinstance(exc, OSError):    # a path the checks could not foresee (a full disk, a race)
+            where = exc.filename or "output"
+            return _fail(SpecError(str(where), exc.strerror or type(exc).__name__,
+                                   "check the path and its permissions"), as_json)
         raise
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -175,3 +175,30 @@ def _with(p, fn):
     sub = next(a for a in p._actions if a.dest == "command")
     sub.choices["check"].set_defaults(fn=fn)
     return p
+
+
+
+def test_an_unchained_error_after_ctrl_c_is_an_interrupt(monkeypatch, capsys):
+    """A real SIGINT, which the "extension" swallows and turns into an exception with no
+    link to it (as a SWIG overload check can): main() exits 130, no traceback."""
+    import os
+    import signal
+
+    import pecgen.cli as cli
+
+    def boom(a):
+        swallowed = False
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+        except KeyboardInterrupt:               # the C code clears the error ...
+            swallowed = True
+        if swallowed:                           # ... and raises its own, with no context
+            raise TypeError("Wrong number or type of arguments for overloaded function")
+    previous = signal.getsignal(signal.SIGINT)
+    parser = cli.parser
+    monkeypatch.setattr(cli, "parser", lambda: _with(parser(), boom))
+    try:
+        assert cli.main(["check", str(SPEC)]) == 130
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert capsys.readouterr().err.strip() == "pecgen: interrupted"
