@@ -169,12 +169,16 @@ def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> Function
         tables = [i for i in body if g.nodes[i].table]
         computed = [i for i in body if not g.nodes[i].table]
         compile_time = consts | ((loopvar | set(tables)) if unroll else set())
-        code = M if unroll else 1
-        _cost_nodes(fc, model, g, computed, compile_time, M, code)
-        fc.add(model, "immediate" if unroll else "table_load", M * len(tables), code * len(tables))
-        fc.add(model, "argmin", M, code)
+        n_iter = len(g.candidate_indices(u_))        # M, or the structured solver's window and D's ends
+        code = n_iter if unroll else 1
+        _cost_nodes(fc, model, g, computed, compile_time, n_iter, code)
+        fc.add(model, "immediate" if unroll else "table_load", n_iter * len(tables), code * len(tables))
+        fc.add(model, "argmin", n_iter, code)
         if not unroll:
-            fc.add(model, "loop_iteration", M, 1)
+            fc.add(model, "loop_iteration", n_iter, 1)
+        if g.window:                                 # j from the window list, and the lowest-index tie rule
+            fc.add(model, "table_load", n_iter, 1)
+            fc.add(model, "compare", n_iter, 1)
         order += body
     n_out = (len(contract.STEP_OUTPUTS) + len(g.state_update) + (1 if "protect" in g.prologue_out else 0)
              + (1 if "update_due" in g.prologue_out else 0))
@@ -213,7 +217,7 @@ def _data_words(comp) -> int:
     a rate split it also holds what <spec>_update() hands over)."""
     g = comp.graph
     words = 2 * len({ops.plan(n, [])["int"] for n in g.nodes if n.op == "const"})
-    if not comp.spec.target.unroll:
+    if not emit.unrolled(comp.spec, g):
         words += 2 * len(g.duty_set) * sum(1 for n in g.nodes if n.table)
     words += 3 * len(g.duty_set)
     words += 2 * len(comp.c_graph.state_update) + 2 * len(emit.param_fields(comp.c_graph))
@@ -234,7 +238,7 @@ def audit(comp, target: str = "c28x") -> dict:
     name = spec.c_prefix
     period_cycles = math.floor(model.clock_hz * spec.T_s + 1e-9)
     f_pwm = contract.pwm_frequency_hz(spec)
-    step = step_cost(model, g, f"{name}_step", spec.target.unroll)
+    step = step_cost(model, g, f"{name}_step", emit.unrolled(spec, g))
     over, over_rows = isr_overhead(model)
     isr_budget = period_cycles - model.adc_latency
     fns = {
@@ -293,7 +297,8 @@ def audit(comp, target: str = "c28x") -> dict:
         "period_cycles": period_cycles, "adc_latency_cycles": model.adc_latency, "isr_budget_cycles": isr_budget,
         "functions": fns, "isr_overhead": over_rows, "cpu_load": load,
         "code_words": code_words, "data_words": data_words, "stack_words": stack_words, "memory": memory,
-        "unroll": spec.target.unroll, "M": len(g.duty_set), "fits": bool(fits),
+        "unroll": emit.unrolled(spec, g), "M": len(g.duty_set), "solver": spec.controller.solver,
+        "candidates_per_step": sum(len(g.candidate_indices(u_)) for u_ in g.candidate_out), "fits": bool(fits),
         "cost_model": {k: {"cycles": c.cycles, "words": c.words, "basis": c.basis, "source": c.source,
                            "sequence": c.sequence} for k, c in model.ops.items()},
         "sources": model.sources,

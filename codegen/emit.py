@@ -18,6 +18,7 @@ from . import __version__, contract, ops
 from . import fixed as F
 from .emulator import duty_table, table_values
 from .ir import LEAF_OPS, Graph, loop_body, numeric_label, prologue_nodes
+from .model import window_start_name
 from .model import nominal_model_params
 from .ranges import payload_q
 from .spec import Spec
@@ -296,9 +297,24 @@ def _candidate_loops(spec: Spec, g: Graph, pr: CPrinter, unroll: bool) -> list[d
             doc = f"switch held {'on' if u_ else 'off'} for the whole period"
         else:
             doc = "on first, then off" if u_ == 1 else "off first, then on"
-        loops.append({"u": u_, "doc": doc, "body": pr.block(body), "J": J, "on_better": update("j"),
-                      "unrolled": unrolled})
+        lp = {"u": u_, "doc": doc, "body": pr.block(body), "J": J, "on_better": update("j"),
+              "unrolled": unrolled, "better": f"{J} < best_J", "window": None}
+        if g.window:                     # the structured solver: the window from the locator, then D's ends
+            j_lo = g.prologue_out[window_start_name(u_)]
+            K = g.window
+            lp["window"] = {"n": K + 2, "j_lo": f"(int16_t){pr.aligned(pr.ref(j_lo), g.nodes[j_lo].q, 0)}",
+                            "list": ", ".join(["j_lo"] + [f"(int16_t)(j_lo + {k})" for k in range(1, K)]
+                                              + ["0", str(M - 1)])}
+            lp["better"] = (f"{J} < best_J || ({J} == best_J && {u_ * M} + j < best_u * {spec.c_prefix.upper()}_M"
+                            " + best_j)")
+        loops.append(lp)
     return loops
+
+
+def unrolled(spec: Spec, g: Graph) -> bool:
+    """Whether the candidates are emitted straight-line (target.unroll); the structured
+    solver's window is a loop over run-time duty indices whatever the target says."""
+    return spec.target.unroll and not g.window
 
 
 def _epilogue(spec: Spec, g: Graph, pr: CPrinter, state: list[Field]) -> list[str]:
@@ -374,7 +390,7 @@ def _width(fields) -> int:
 def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
     """Everything the controller templates need, computed here (templates stay thin)."""
     pr = CPrinter(g)
-    unroll = spec.target.unroll if unroll is None else unroll
+    unroll = unrolled(spec, g) if unroll is None else unroll and not g.window
     name, NAME = spec.c_prefix, spec.c_prefix.upper()
     ins, state, outs = interface(g)
     params = param_fields(g)
@@ -386,10 +402,15 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
                "doc": f"{g.nodes[i].name or g.nodes[i].binding}: [{g.nodes[i].interval[0]:.6g}, "
                       f"{g.nodes[i].interval[1]:.6g}] IQ{g.nodes[i].q}"}
               for i, (vals, _) in sorted(pr.tables.items()) if i not in pr.alias]
-    structure = (f"The 2M = {2 * M} candidate evaluations are unrolled: straight-line code, no loops."
-                 if unroll else
-                 f"The 2M = {2 * M} candidate evaluations run in two loops of M = {M} iterations "
-                 "(constant trip count).")
+    if g.window:
+        structure = (f"Structured solver: per u, a bisection of D (log2 M levels, in the prologue) locates the "
+                     f"minimiser; {g.window + 2} candidates per u run in a loop: the {g.window} duties around it "
+                     "and D's two ends (constant trip count).")
+    elif unroll:
+        structure = f"The 2M = {2 * M} candidate evaluations are unrolled: straight-line code, no loops."
+    else:
+        structure = (f"The 2M = {2 * M} candidate evaluations run in two loops of M = {M} iterations "
+                     "(constant trip count).")
     return {
         "name": name, "NAME": NAME, "guard": f"{NAME}_H", "version": __version__,
         "spec_sha": spec.source_sha256[:16], "T_s_us": f"{spec.T_s * 1e6:.4g}", "M": M,
@@ -418,7 +439,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "update_every": spec.update_every,
         "step_args": (f"{name}_state_t *s, const {name}_params_t *p, const {name}_in_t *in, {name}_out_t *out"
                       if params else f"{name}_state_t *s, const {name}_in_t *in, {name}_out_t *out"),
-        "unroll": unroll,
+        "unroll": unroll, "structured": bool(g.window),
     }
 
 

@@ -13,6 +13,7 @@ import numpy as np
 from . import fixed as F
 from . import ops
 from .ir import Graph, loop_body, prologue_nodes
+from .model import window_start_name
 from .ranges import payload_q
 
 
@@ -26,6 +27,7 @@ class StepResult:
     J_all_q: tuple[int, ...]
     J_err: np.ndarray                     # (N, 2M) running error bounds (real units)
     pred_err: dict[str, np.ndarray]       # chosen candidate's bounds for the payloads
+    evaluated: np.ndarray | None = None   # (N, 2M) bool: the candidates the solver evaluated
 
 
 def duty_table(g: Graph) -> list[int]:
@@ -55,6 +57,13 @@ def table_values(g: Graph) -> dict[int, tuple[np.ndarray, np.ndarray]]:
             if n.table:
                 out[i] = (vals[i], errs[i])
     return out
+
+
+def window_index(g: Graph, vals: dict[int, np.ndarray], u_: int) -> np.ndarray:
+    """The structured solver's first duty index for u, per vector: the prologue's j_lo_u (an
+    integer held in IQq) as the C reads it, ``j_lo >> q``."""
+    i = g.prologue_out[window_start_name(u_)]
+    return vals[i] >> g.nodes[i].q
 
 
 def run_straight(g: Graph, leaves: dict[str, np.ndarray]) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
@@ -99,9 +108,9 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True, on_ev
 
     def ev(i, j=0):
         n = g.nodes[i]
-        if n.table:
-            vals[i] = np.full(n_vec, tables[i][0][j], dtype=np.int64)
-            errs[i] = np.full(n_vec, tables[i][1][j])
+        if n.table:       # j: one index, or one per vector (the structured solver's window)
+            vals[i] = np.broadcast_to(tables[i][0][j], (n_vec,)).astype(np.int64)
+            errs[i] = np.broadcast_to(tables[i][1][j], (n_vec,))
             return
         args = [g.nodes[a] for a in n.args]
         if on_eval is not None:
@@ -117,33 +126,37 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True, on_ev
 
     M = len(g.duty_set)
     q_d = g.nodes[loopvar].q
-    d_table = duty_table(g)
+    d_table = np.array(duty_table(g), dtype=np.int64)
+    d_err = np.abs(np.array(g.duty_set) - d_table * 2.0 ** -q_d)
     names = list(next(iter(g.candidate_out.values())))
     best_q = {k: payload_q(g, k) for k in names}
     best = {k: np.zeros(n_vec, dtype=np.int64) for k in names}
     best_err = {k: np.zeros(n_vec) for k in names}
     best_J = np.full(n_vec, F.INT32_MAX, dtype=np.int64)
     best_k = np.zeros(n_vec, dtype=np.int64)
-    J_all = np.zeros((n_vec, 2 * M), dtype=np.int64)
+    J_all = np.full((n_vec, 2 * M), F.INT32_MAX, dtype=np.int64)     # a candidate not evaluated stays at INT32_MAX
     J_err = np.zeros((n_vec, 2 * M))
     J_q = []
+    rows = np.arange(n_vec)
+    evaluated = np.zeros((n_vec, 2 * M), dtype=bool)
     for u_ in sorted(g.candidate_out):
         body = loop_body(g, u_)
         out = g.candidate_out[u_]
-        for j in range(M):
-            vals[loopvar] = np.full(n_vec, d_table[j], dtype=np.int64)
-            errs[loopvar] = np.full(n_vec, abs(g.duty_set[j] - d_table[j] * 2.0 ** -q_d))
+        jn = g.nodes[out["J"]]
+        J_q.append(jn.q)
+        for entry in g.candidate_indices(u_):
+            j = window_index(g, vals, u_) + int(entry) if isinstance(entry, str) else np.full(n_vec, entry)
+            vals[loopvar] = d_table[j]
+            errs[loopvar] = d_err[j]
             for i in body:
                 ev(i, j)
             k = u_ * M + j
-            jn = g.nodes[out["J"]]
-            J_all[:, k] = vals[out["J"]]
+            evaluated[rows, k] = True
+            J_all[rows, k] = vals[out["J"]]
             if with_errors:
-                J_err[:, k] = errs[out["J"]]
-            if j == 0:
-                J_q.append(jn.q)
+                J_err[rows, k] = errs[out["J"]]
             J_c = F.align(vals[out["J"]], jn.q, best_q["J"])
-            better = J_c < best_J
+            better = (J_c < best_J) | ((J_c == best_J) & (k < best_k))     # ties: the lowest index, as enumeration
             best_J = np.where(better, J_c, best_J)
             best_k = np.where(better, k, best_k)
             for name in names:
@@ -156,4 +169,4 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True, on_ev
     for name, idx in g.prologue_out.items():
         outputs[name] = vals[idx] if idx in vals else np.full(n_vec, ops.plan(g.nodes[idx], [])["int"])
     return StepResult(u=best_k // M, d_index=best_k % M, outputs=outputs, J_all=J_all,
-                      J_all_q=tuple(J_q), J_err=J_err, pred_err=best_err)
+                      J_all_q=tuple(J_q), J_err=J_err, pred_err=best_err, evaluated=evaluated)

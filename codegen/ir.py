@@ -71,6 +71,14 @@ class Graph:
     docs: dict[str, str] = field(default_factory=dict)   # binding -> its doc (paper equation)
     update: "Graph | None" = None       # rates.update_every > 1: the slow task's graph (codegen.rates)
     handover: dict[str, str] = field(default_factory=dict)   # params field the update writes -> binding
+    window: int = 0                     # controller.solver 'structured': K duties per u from prologue j_lo_u<u>
+
+    def candidate_indices(self, u_: int) -> tuple[str | int, ...]:
+        """The duty indices the loop for u evaluates, in order: 'k' entries are j_lo_u + k
+        (a run-time window), ints are fixed. Enumeration: all of D."""
+        if not self.window:
+            return tuple(range(len(self.duty_set)))
+        return tuple(f"+{k}" for k in range(self.window)) + (0, len(self.duty_set) - 1)
 
     def roots(self) -> list[int]:
         out = list(self.prologue_out.values())
@@ -221,7 +229,7 @@ def lower(prog: M.StepProgram) -> Graph:
         if nodes[idx].name is None and nodes[idx].op not in LEAF_OPS:
             nodes[idx] = evolve(nodes[idx], name=label)
     return Graph(tuple(nodes), prologue_out, candidate_out, prog.duty_set, prog.state_update,
-                 dict(prog.intervals), docs)
+                 dict(prog.intervals), docs, window=prog.solver_window)
 
 
 def _const_value(e, prog):

@@ -171,6 +171,7 @@ class StepProgram:
     update_every: int = 1                   # rates.update_every: N > 1 splits off <spec>_update()
     slow_state: tuple[str, ...] = ()        # state the slow task reads (the window's snapshot, G_hat)
     update_owned: tuple[str, ...] = ()      # state the slow task writes (applied when a window ends)
+    solver_window: int = 0                  # controller.solver 'structured': K (0: enumerate all of D)
 
     def all_bindings(self):
         yield from self.prologue
@@ -448,6 +449,65 @@ def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref) -> list[Binding]:
     return cb
 
 
+def window_start_name(u_: int) -> str:
+    return f"j_lo_u{u_}"
+
+
+def _locate(let, ctl, u_: int, x0, coeffs, i_ref) -> None:
+    """The structured solver's locator (controller.solver, issue 9): a bisection on D for the
+    last duty whose first-order predicted current is still below i_L,ref, and from it the
+    first index of the window of K = solver_window duties that the candidate loop evaluates
+    (with D's two ends). Branch-free: log2(M) levels of select().
+
+    The model (Euler slopes at the period's start, per period): m = T_s (V_in - R_L i_L)/L on,
+    s = -T_s (A_off x + b V_in)_0 the off-interval fall. u = 1 (on first): i_1 = i_0 + d m,
+    CCM when i_1 >= s h (h = 1 - d): i_avg = d (i_0 + i_1)/2 + h (i_1 - s h/2); DCM: the
+    off share is the triangle i_1^2/(2 s). u = 0 (off first): CCM when i_0 >= s h, i_avg =
+    h (i_0 - s h/2) + d (i_1 + d m/2) with i_1 = i_0 - s h; DCM: i_0^2/(2 s) + d^2 m/2. CCM or
+    DCM is decided by a comparison; the DCM test is multiplied by 2 s > 0 (no division).
+    ``current_term: sample`` bisects the period-end current instead."""
+    a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
+    D = ctl.duty_set
+    M = len(D)
+    step = (D[-1] - D[0]) / (M - 1)
+    i0 = sp.Max(x0[0], 0)
+    m = let(f"m_on_u{u_}", a_on_ii * i0 + b_v, "locator: i_L rise per period, switch on (Euler)")
+    s = let(f"s_off_u{u_}", -(a_ii * i0 + a_iv * x0[1] + b_v), "locator: i_L fall per period, switch off (Euler)")
+    lo = sp.Integer(0)
+    b = 1 << ((M - 1).bit_length() - 1)
+    level = 0
+    while b:
+        t = (sp.Integer(min(lo + b, M - 1)) if lo.is_Integer else
+             let(f"j_try_u{u_}_{level}", sp.Min(lo + b, M - 1, evaluate=False), "locator: the index this level tries"))
+        d_t = D[0] + step * t
+        h = 1 - d_t
+        if u_ == 1:
+            i1 = i0 + d_t * m
+            ccm = ge(i1, s * h)
+            if ctl.current_term == "average":
+                ccm_gap = d_t * (i0 + i1) / 2 + h * (i1 - s * h / 2) - i_ref
+                dcm_gap = s * d_t * (i0 + i1) + i1 ** 2 - 2 * s * i_ref
+            else:
+                ccm_gap, dcm_gap = i1 - s * h - i_ref, -i_ref
+        else:
+            ccm = ge(i0, s * h)
+            i1 = i0 - s * h
+            if ctl.current_term == "average":
+                ccm_gap = h * (i0 - s * h / 2) + d_t * (i1 + d_t * m / 2) - i_ref
+                dcm_gap = i0 ** 2 + s * d_t ** 2 * m - 2 * s * i_ref
+            else:
+                ccm_gap, dcm_gap = i1 + d_t * m - i_ref, d_t * m - i_ref
+        gap = let(f"i_gap_u{u_}_{level}", select(ccm, ccm_gap, dcm_gap),
+                  "locator: predicted current minus i_L,ref at the tried duty (DCM: times 2 s)")
+        lo = let(f"j_below_u{u_}_{level}", select(ge(gap, 0), lo, t),
+                 "locator: the last index known to fall short of i_L,ref")
+        b >>= 1
+        level += 1
+    K = ctl.solver_window
+    let(window_start_name(u_), clamp(lo - (K - 1) // 2, 0, M - K),
+        f"first index of the {K} duties evaluated around the located minimiser")
+
+
 def _adaptive(spec: Spec) -> bool:
     return spec.pinn is not None and spec.pinn.enabled
 
@@ -531,6 +591,10 @@ def build_step(spec: Spec) -> StepProgram:
     x0 = (iL, vC)
     if ctl.delay_compensation:
         x0 = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
+    structured = ctl.solver == "structured"
+    if structured:
+        for u_ in (0, 1):
+            _locate(pro.let, ctl, u_, x0, coeffs, i_ref)
     candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref) for u_ in (0, 1)}
     window = {"v_C_prev": "v_C_prev_next", **{n: f"{n}_next" for n in WINDOW_STATE}} if N > 1 else {}
     prog = StepProgram(
@@ -545,5 +609,6 @@ def build_step(spec: Spec) -> StepProgram:
         update_every=N,
         slow_state=("G_hat", "i_D_win", "v_C_win", "v_C_prev", "v_in_win") if N > 1 else (),
         update_owned=("G_hat",) if N > 1 else (),
+        solver_window=ctl.solver_window if structured else 0,
     )
     return _with_runtime_coefficients(prog, spec) if _adaptive(spec) else prog

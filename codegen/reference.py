@@ -36,11 +36,13 @@ class Reference:
     leaf_names: tuple[str, ...]
     prologue: ca.Function
     candidate: dict[int, ca.Function]
-    step: ca.Function            # leaves -> (k_opt, J_all): the whole 2M enumeration, for codegen
+    step: ca.Function            # leaves -> (k_opt, J_opt): the whole 2M enumeration, for codegen
 
     def evaluate(self, leaves: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Float64 evaluation on N vectors (SI units). Returns J_all (N, 2M), i_L/v_C/i_D
-        predictions (N, 2M), prologue values and the decision k = u*M + j."""
+        predictions (N, 2M), prologue values and the decision k = u*M + j: ``k_opt`` the
+        solver's (over the candidates it evaluates, ``evaluated``), ``k_opt_enumerate`` over
+        all 2M."""
         n = len(next(iter(leaves.values())))
         X = np.vstack([np.asarray(leaves[k], dtype=float) for k in self.leaf_names])
         out: dict[str, np.ndarray] = {}
@@ -56,8 +58,28 @@ class Reference:
                 for name, val in zip(self.candidate[u_].name_out(), res):
                     cols[name][:, u_ * Mn + j] = np.asarray(val).ravel()
         out.update({f"{k}_all": v for k, v in cols.items()})
-        out["k_opt"] = np.argmin(cols["J"], axis=1)       # first minimum: the lowest index wins
+        out["k_opt_enumerate"] = np.argmin(cols["J"], axis=1)       # first minimum: the lowest index wins
+        out["evaluated"] = self.evaluated(out)
+        out["k_opt"] = np.argmin(np.where(out["evaluated"], cols["J"], np.inf), axis=1)
         return out
+
+    def evaluated(self, prologue: dict[str, np.ndarray]) -> np.ndarray:
+        """(N, 2M) mask of the candidates the solver evaluates: all of D for 'enumerate'; for
+        'structured' the window from j_lo_u (float) and D's two ends."""
+        Mn = len(self.program.duty_set)
+        n = len(prologue[next(iter(self.prologue.name_out()))])
+        K = self.program.solver_window
+        mask = np.zeros((n, 2 * Mn), dtype=bool)
+        if not K:
+            mask[:] = True
+            return mask
+        rows = np.arange(n)
+        for u_ in (0, 1):
+            j_lo = np.rint(prologue[M.window_start_name(u_)]).astype(int)
+            for k in range(K):
+                mask[rows, u_ * Mn + j_lo + k] = True
+            mask[:, [u_ * Mn, u_ * Mn + Mn - 1]] = True
+        return mask
 
 
 def build_reference(prog: M.StepProgram) -> Reference:

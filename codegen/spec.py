@@ -63,6 +63,8 @@ class Controller:
     i_ref_max: float            # A
     d_min: float
     d_max: float
+    solver: str = "enumerate"   # 'enumerate' (all 2M candidates) or 'structured' (a window per u, issue 9)
+    solver_window: int = 4      # structured: K duties around the located minimiser, plus D's two ends
 
 
 @dataclass(frozen=True)
@@ -212,7 +214,7 @@ SCHEMA = {
         "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
         "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "crossover": "Hz", "phase_margin": "deg",
                          "integrator_limit": "A", "i_ref_max": "A"},
-        "d_min": "", "d_max": "", "M": "",
+        "d_min": "", "d_max": "", "M": "", "solver": None, "solver_window": "",
     },
     "envelope": {"V_in": "V", "i_L": "A", "v_C": "V", "R_load": "ohm"},
     "target": {"name": None, "chip": None, "clock": "Hz", "pwm_clock": "Hz", "unroll": None},
@@ -442,6 +444,38 @@ def _derived_duty_set(ctl: dict, conv: Converter, env: Envelope, T_s: float) -> 
     return design.derived_duty_set(d_lo, d_hi, M)
 
 
+SOLVERS = ("enumerate", "structured")
+
+
+def _solver(ctl: dict, duty_set: tuple[float, ...]) -> dict:
+    """``controller.solver``: 'enumerate' evaluates all 2M candidates; 'structured' locates
+    each u's minimiser on D by a bisection of a first-order current model and evaluates
+    ``solver_window`` duties around it plus D's two ends (DESIGN §3, issue 9). It needs the
+    pwm model and a uniform, ascending D (the bisection computes d_j = d_0 + j (d_1 - d_0))."""
+    ctl_ = "controller."
+    solver = ctl.get("solver", "enumerate")
+    if solver not in SOLVERS:
+        raise SpecError(ctl_ + "solver", f"unknown solver {solver!r}", f"use one of: {', '.join(SOLVERS)}")
+    K = _quantity(ctl, "solver_window", "", ctl_, default=4)
+    if K != int(K) or not 1 <= K <= 64:
+        raise SpecError(ctl_ + "solver_window", f"{K:g} is not a whole number of duties in 1..64",
+                        "give the window as a count, e.g. solver_window: 4")
+    K = int(K)
+    if solver == "structured":
+        M = len(duty_set)
+        if ctl.get("model", "pwm") != "pwm":
+            raise SpecError(ctl_ + "solver", "'structured' needs the pwm model (in 'switched' d enters only lambda_d)",
+                            "use solver: enumerate, or model: pwm")
+        step = (duty_set[-1] - duty_set[0]) / (M - 1) if M > 1 else 0.0
+        if M < 2 or step <= 0 or any(abs(dv - (duty_set[0] + j * step)) > 0.01 * step for j, dv in enumerate(duty_set)):
+            raise SpecError(ctl_ + "duty_set", "'structured' needs a uniform, ascending duty set",
+                            "list equally spaced duties in ascending order, or derive them with controller.M")
+        if K + 2 >= M:
+            raise SpecError(ctl_ + "solver_window", f"a window of {K} duties plus D's two ends covers all {M} duties",
+                            "use solver: enumerate for this M, or a smaller solver_window")
+    return {"solver": solver, "solver_window": K}
+
+
 def _loop_gains(vl: dict, vl_: str, conv: Converter, T_s: float) -> tuple[float, float]:
     """The outer voltage loop's k_p, k_i: given, or derived from crossover and phase margin
     (default f_s / 150 and 60 deg) for the design's C and nominal duty (codegen.design)."""
@@ -496,7 +530,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
         k_p=gains[0], k_i=gains[1],
         integrator_limit=_quantity(vl, "integrator_limit", "A", vl_, default=0.25 * env.i_L[1]),
         i_ref_max=_quantity(vl, "i_ref_max", "A", vl_, default=0.8 * env.i_L[1]),
-        d_min=d_min, d_max=d_max,
+        d_min=d_min, d_max=d_max, **_solver(ctl, duty_set),
     )
     if controller.i_ref_max > env.i_L[1]:
         raise SpecError(vl_ + "i_ref_max", f"{controller.i_ref_max:g} A exceeds the envelope's i_L high {env.i_L[1]:g} A",

@@ -157,11 +157,12 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
     J_fix = np.hstack([r.J_all[:, :M] * 2.0 ** -r.J_all_q[0], r.J_all[:, M:] * 2.0 ** -r.J_all_q[1]])
     J_f = ref["J_all"]
     J_bound = r.J_err + FLOAT_SLACK * (1 + np.abs(J_f))
-    bound_violations = int(np.count_nonzero(np.abs(J_fix - J_f) > J_bound))
+    bound_violations = int(np.count_nonzero((np.abs(J_fix - J_f) > J_bound) & r.evaluated))
     held = c["protect"] != 0 if "protect" in c else np.zeros(n, dtype=bool)
     # held off, the decision is the switch off; its arg-min (bit-exact: the emulator's) is still compared
     k_c = np.where(held, r.u * M + r.d_index, c["u"] * M + c["d_index"])
-    k_f = ref["k_opt"]
+    # the float arg-min over the candidates the C evaluated (structured: its window)
+    k_f = np.argmin(np.where(r.evaluated, J_f, np.inf), axis=1)
     rows = np.arange(n)
     differ = k_c != k_f
     gap = J_f[rows, k_c] - J_f[rows, k_f]
@@ -182,6 +183,7 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
         fixed_val = c[k] * 2.0 ** -g.nodes[g.prologue_out[k]].q
         errs[k] = float(np.max(np.abs(fixed_val - ref[k])))
     static = {k: float(max(g.nodes[p[k]].err for p in g.candidate_out.values())) for k in ("J", "i_L_pred", "v_C_pred")}
+    vs_enum = vs_enumeration(J_f, J_bound, k_c, ref["k_opt_enumerate"], held)
     return {
         "spec": comp.spec.name,
         "vectors": n,
@@ -199,9 +201,32 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
                                     "i_L_pred": float(r.pred_err["i_L_pred"].max()),
                                     "v_C_pred": float(r.pred_err["v_C_pred"].max())},
         "bound_violations": bound_violations + pred_bound_violations,
+        "solver": comp.spec.controller.solver,
+        "vs_enumeration": vs_enum,
         "passed": bool(mismatch_rows.sum() == 0 and mismatch_float.sum() == 0
-                       and bound_violations + pred_bound_violations == 0 and near.sum() <= 0.001 * n),
+                       and bound_violations + pred_bound_violations == 0 and near.sum() <= 0.001 * n
+                       and vs_enum["mismatch"] == 0),
     }
+
+
+ENUMERATION_TIE = 1e-3   # structured vs enumerate: a different decision within 0.1 % of the best cost (issue 9)
+
+
+def vs_enumeration(J_f: np.ndarray, J_bound: np.ndarray, k: np.ndarray, k_enum: np.ndarray,
+                   held: np.ndarray) -> dict:
+    """The solver's decisions ``k`` against the float enumeration of all 2M candidates: equal,
+    or a near-tie (its float cost within 0.1 % of the minimum, or within the two candidates'
+    proven fixed-point error bounds), else a mismatch. Vectors held
+    off by the protection do not count (their decision is the switch off either way). For
+    'enumerate' this compares the C's decision with the same float arg-min verify checks."""
+    rows = np.arange(len(k))
+    differ = (k != k_enum) & ~held
+    J_min = J_f[rows, k_enum]
+    slack = np.maximum(J_min * ENUMERATION_TIE, J_bound[rows, k] + J_bound[rows, k_enum])
+    near = differ & (J_f[rows, k] - J_min <= slack)
+    return {"vectors": int((~held).sum()), "equal": int((~differ & ~held).sum()), "near_ties": int(near.sum()),
+            "mismatch": int((differ & ~near).sum()),
+            "worst_excess": float(np.max((J_f[rows, k] - J_min) / np.maximum(J_min, 1e-300), initial=0.0, where=~held))}
 
 
 def write_vectors_csv(comp: Compiled, n: int, path: Path, seed: int = 0) -> Path:

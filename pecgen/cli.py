@@ -209,6 +209,10 @@ def cmd_verify(a) -> int:
         print(f"  C vs float:    {r['mismatch_vs_float']} decision mismatches, {r['near_ties_vs_float']} near-ties "
               f"({100 * r['near_tie_fraction']:.3f} %; limit 0.1 %)")
         print(f"  error bounds:  {r['bound_violations']} violations of the proven bound")
+        if r["solver"] == "structured":
+            e = r["vs_enumeration"]
+            print(f"  vs enumerate:  {e['mismatch']} decision mismatches, {e['near_ties']} near-ties (within 0.1 %) "
+                  f"of {e['vectors']} running vectors")
         for k, v in r["max_abs_error"].items():
             print(f"  max |C - float| {k:<10} {v:.3g}")
         print("PASS" if r["passed"] else "FAIL")

@@ -68,6 +68,9 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
               f"- generated C vs CasADi float reference: **{ver['mismatch_vs_float']}** decision mismatches, "
               f"{ver['near_ties_vs_float']} near-ties ({100 * ver['near_tie_fraction']:.3f} %, limit 0.1 %)",
               f"- violations of the proven error bound: {ver['bound_violations']}",
+              *([f"- structured solver vs enumerating all 2M candidates (float): "
+                 f"**{ver['vs_enumeration']['mismatch']}** decision mismatches, {ver['vs_enumeration']['near_ties']} "
+                 f"near-ties within 0.1 % of the best cost"] if ver.get("solver") == "structured" else []),
               "", "| quantity | max abs error vs float | static bound | largest running bound |", "|---|---|---|---|"]
     for k, v in ver["max_abs_error"].items():
         sb = ver["error_bound_static"].get(k)
