@@ -86,10 +86,11 @@ def callgrind(exe: Path, args: list[str], fn: str, workdir: Path) -> int:
     return int(m.group(1))
 
 
-def run(spec_path: str, k: int) -> dict:
+def run(spec_path, k: int) -> dict:
+    """``spec_path``: a spec file, or a parsed Spec (bench_solver's variants)."""
     if shutil.which("valgrind") is None:
         raise SystemExit("valgrind not found (Debian: apt-get install valgrind)")
-    spec = load_spec(spec_path)
+    spec = load_spec(spec_path) if isinstance(spec_path, (str, Path)) else spec_path
     comp = compile_spec(spec)
     vec = make_vectors(comp, k, seed=11)
     ins, state, _ = emit.interface(comp.graph)
