@@ -107,8 +107,23 @@ def _kernels() -> list[tuple[str, str, int | None, str]]:
           ("store", "store", None, "kernel_out.x = a; r = 0;"),
           ("argmin", "argmin", None,
            "if (a < best_J) { best_J = a; best_u = 1; best_j = 3; best_p1 = b; best_p2 = a; best_p3 = b; } r = 0;"),
-          ("baseline", "baseline", None, "r = a;")]
+          ("baseline", "baseline", None, "r = a;"),
+          ("statement_chain", "statement_chain", STATEMENT_CHAIN, _statement_chain(STATEMENT_CHAIN))]
     return k
+
+
+STATEMENT_CHAIN = 16      # live values in the statement kernel: more than the AVR's registers hold
+CHAIN_STATEMENTS = 32
+
+
+def _statement_chain(live: int, n: int = CHAIN_STATEMENTS) -> str:
+    """A straight-line block as the printer emits it: n statements ``t_k = t_(k-1) + t_(k-live)``
+    with ``live`` values live at once, so the compiler keeps some in registers and spills the
+    rest (the generated step's live set is larger than the AVR's 32 registers hold)."""
+    lines = ["int32_t t0 = a;", "int32_t t1 = b;"]
+    lines += [f"int32_t t{k} = t{k - 1} + t{max(0, k - live)};" for k in range(2, n)]
+    lines.append("r = " + " + ".join(f"t{k}" for k in range(n - live, n)) + ";")
+    return " ".join(lines)
 
 
 def _operands(cls: str, param, rng) -> tuple[int, int]:
@@ -155,9 +170,11 @@ def calibration_source(kernels, seed: int = 0) -> tuple[str, str]:
 
 
 def calibrate(workdir: Path) -> dict[tuple[str, int | None], float]:
-    """Mean cycles of each (cost class, parameter), less the baseline kernel (r = a: the
-    operand loads and the result store an operation's statement has anyway are kept in
-    the baseline, so they are counted once per statement, not per class)."""
+    """Mean cycles of each (cost class, parameter), less the baseline kernel (r = a from and to
+    volatile memory: a kernel's own loads and store). Each statement of the generated code then
+    adds ``statement``: the loads and stores of a straight-line block whose live values exceed
+    the registers, per statement (:func:`_statement_chain`; about 10 cycles against the
+    baseline's 24: most operands come from registers or the stack, not volatile memory)."""
     workdir.mkdir(parents=True, exist_ok=True)
     (workdir / "pecgen_iq.h").write_text(emit.render_runtime())
     (workdir / "pecgen_tanh.h").write_text(emit.render_tanh())
@@ -171,8 +188,14 @@ def calibrate(workdir: Path) -> dict[tuple[str, int | None], float]:
         (workdir / "kernels.c").write_text(src)
         got.update(run_avr(workdir, [workdir / "kernels.c"], bench))
     base = float(np.mean(got["baseline"]))
-    return {(cls, param): max(0.0, float(np.mean(got[name])) - base) for name, cls, param, _ in _kernels()
-            if cls != "baseline"} | {("statement", None): base}
+    costs = {(cls, param): max(0.0, float(np.mean(got[name])) - base) for name, cls, param, _ in _kernels()
+             if cls not in ("baseline", "statement_chain")}
+    # what a statement of straight-line code adds to its operation: its operands' loads and its
+    # result's store where they spill, measured on the chain (the adds, 4 cycles each alone, less)
+    n_adds = CHAIN_STATEMENTS - 2 + STATEMENT_CHAIN - 1
+    chain = float(np.mean(got["statement_chain"])) - base
+    costs[("statement", None)] = max(0.0, chain / n_adds - costs[("add", None)])
+    return costs
 
 
 def write_avr_model(costs: dict[tuple[str, int | None], float], path: Path) -> None:
@@ -300,12 +323,12 @@ def measure_step(comp, n: int, workdir: Path, seed: int = 1) -> Check:
 
 
 def _ratio_executions(comp) -> int:
-    """ratio01 evaluations along the step: prologue ones once, loop ones M times."""
+    """ratio01 evaluations along the step: prologue ones once, loop ones once per candidate
+    (M, or the structured solver's window)."""
     g = comp.graph
-    M = len(g.duty_set)
     count = sum(1 for i in prologue_nodes(g) if g.nodes[i].op == "ratio01")
     for u_ in g.candidate_out:
-        count += M * sum(1 for i in loop_body(g, u_) if g.nodes[i].op == "ratio01" and not g.nodes[i].table)
+        count += len(g.candidate_indices(u_)) * sum(1 for i in loop_body(g, u_) if g.nodes[i].op == "ratio01" and not g.nodes[i].table)
     return count
 
 
