@@ -2,8 +2,8 @@
 
 Prints `pecgen audit` for the shipped spec on the C28x (per function, CPU load, where the
 step's cycles go), then the same audit with the AVR cost model against the cycles simavr
-measures for the same generated functions built with avr-gcc: the shipped step unrolled and
-in loops, another design's step, and the PINN. Target: every call within +-15 %.
+measures for the same generated functions built with avr-gcc: the shipped step (structured
+solver), the enumerating step unrolled and in loops, another design's step, and the PINN. Target: every call within +-15 %.
 `--calibrate` first re-times each cost class alone and rewrites codegen/targets/avr.yaml.
 """
 from __future__ import annotations
@@ -36,8 +36,11 @@ def main() -> int:
         if a.calibrate:
             costs = avr_timing.calibrate(Path(tmp) / "calibrate")
             avr_timing.write_avr_model(costs, ROOT / "codegen" / "targets" / "avr.yaml")
-        looped = compile_spec(dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=False)))
-        cases = [("shipped, unrolled", comp, "step"), ("shipped, loops", looped, "step"),
+        def enumerating(unroll):
+            return compile_spec(dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=unroll),
+                                                    controller=dataclasses.replace(spec.controller, solver="enumerate")))
+        cases = [("shipped", comp, "step"), ("enumerate, unrolled", enumerating(True), "step"),
+                 ("enumerate, loops", enumerating(False), "step"),
                  ("5 V -> 12 V, 100 kHz", compile_spec(load_spec(ROOT / "tests" / "data" / "boost_5v_12v.yaml")), "step"), ("shipped", comp, "pinn")]
         for k, (label, c, fn) in enumerate(cases):
             work = Path(tmp) / f"case{k}"

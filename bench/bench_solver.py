@@ -1,5 +1,5 @@
 """Structured solver (issue 9, item 2) against enumeration, for M = 10, 20, 50 and 100 duties
-(uniform over the shipped duty range, 0.10 to 0.82).
+(uniform over the shipped duty range, 0.10 to 0.82), with solver_window K (default 4).
 
 Per M: the audit's ISR cycles on the C28x for both solvers, the highest f_s each fits with a
 20 % margin (ISR <= 80 % of the period less the ADC latency), the structured decisions against
@@ -78,7 +78,7 @@ def main() -> int:
               "margin": MARGIN, "rows": rows}
 
     def human(r):
-        print(f"{r['spec']}: structured solver (window {r['window']} + D's ends) against enumeration, C28x audit; "
+        print(f"{r['spec']}: structured solver (window {r['window']}) against enumeration, C28x audit; "
               f"{r['vectors']} decision vectors per M; f_s max with {1 - r['margin']:.0%} margin")
         print(f"  {'M':>4} {'ISR enum':>9} {'ISR struct':>10} {'budget':>6} {'cands':>9} {'f_s max enum':>12} "
               f"{'f_s max struct':>14} {'equal':>8} {'ties':>6} {'mismatch':>8} {'ripple 200/12 ohm':>18}")

@@ -169,16 +169,13 @@ def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> Function
         tables = [i for i in body if g.nodes[i].table]
         computed = [i for i in body if not g.nodes[i].table]
         compile_time = consts | ((loopvar | set(tables)) if unroll else set())
-        n_iter = len(g.candidate_indices(u_))        # M, or the structured solver's window and D's ends
+        n_iter = len(g.candidate_indices(u_))        # M, or the structured solver's window
         code = n_iter if unroll else 1
         _cost_nodes(fc, model, g, computed, compile_time, n_iter, code)
         fc.add(model, "immediate" if unroll else "table_load", n_iter * len(tables), code * len(tables))
         fc.add(model, "argmin", n_iter, code)
         if not unroll:
             fc.add(model, "loop_iteration", n_iter, 1)
-        if g.window:                                 # j from the window list, and the lowest-index tie rule
-            fc.add(model, "table_load", n_iter, 1)
-            fc.add(model, "compare", n_iter, 1)
         order += body
     n_out = (len(contract.STEP_OUTPUTS) + len(g.state_update) + (1 if "protect" in g.prologue_out else 0)
              + (1 if "update_due" in g.prologue_out else 0))

@@ -48,12 +48,17 @@ def render_model_md(spec: Spec) -> str:
         "",
         f"$\\tau^* = {_tex(M.tau_star_time(sp.Matrix([M.i_L, M.v_C]), M.V_in, sp.Symbol('h', positive=True)))}$",
         "",
-        "In the step, $\\tau = \\tau^*/h$ is computed as a guarded ratio (below) so that no quotient "
-        "above 1 is formed and the denominator is at least $\\epsilon_\\tau$.",
+        "In the step (issue 9), CCM or DCM is the sign of Heun's end current with the diode "
+        "conducting throughout, $i_{lin} = i + h r + \\tfrac{h^2}{2} g$ ($r$ the off-mode rate, $g$ its "
+        "change): $i_L^+ = \\max(i_{lin}, 0)$. The diode's conduction time is the zero of the chord "
+        "of that parabola, a guarded ratio (below: no quotient above 1, the denominator at least "
+        "$\\epsilon_\\tau$). Off first, it is taken over the whole period once per $u$ and clipped to "
+        "$h$ per candidate. `bench/bench_prediction.py` compares the period with the exact "
+        "piecewise-linear solution.",
         "",
         "## The controller step (DESIGN §3), as compiled",
         "",
-        "Per-sample prologue (hoisted out of the enumeration):",
+        "Per-sample prologue (hoisted out of the candidate loops):",
         "",
         "| name | expression | meaning |",
         "|---|---|---|",
@@ -65,8 +70,12 @@ def render_model_md(spec: Spec) -> str:
                   "| name | expression | meaning |", "|---|---|---|"]
         for b in prog.candidates[u_]:
             lines.append(f"| `{b.name}` | ${_tex(b.expr)}$ | {b.doc} |")
+    decided = ("enumerated u = 0 then u = 1, d in the order of D; the first minimum wins." if not prog.solver_window
+               else f"u = 0 then u = 1, each over the {prog.solver_window} duties of D from the locator's "
+                    "$j_{lo,u}$ up (controller.solver: structured, docs/timing.md); the first minimum wins, "
+                    "as in the enumeration of all of D.")
     lines += ["", "Decision (Eq. 28): $(u, d)^{opt} = \\arg\\min_{u \\in \\{0,1\\}, d \\in D} J(u, d)$, "
-              "enumerated u = 0 then u = 1, d in the order of D; the first minimum wins.", ""]
+              + decided, ""]
     return "\n".join(lines)
 
 

@@ -299,14 +299,9 @@ def _candidate_loops(spec: Spec, g: Graph, pr: CPrinter, unroll: bool) -> list[d
             doc = "on first, then off" if u_ == 1 else "off first, then on"
         lp = {"u": u_, "doc": doc, "body": pr.block(body), "J": J, "on_better": update("j"),
               "unrolled": unrolled, "better": f"{J} < best_J", "window": None}
-        if g.window:                     # the structured solver: the window from the locator, then D's ends
+        if g.window:                     # the structured solver: the K duties from the locator's j_lo
             j_lo = g.prologue_out[window_start_name(u_)]
-            K = g.window
-            lp["window"] = {"n": K + 2, "j_lo": f"(int16_t){pr.aligned(pr.ref(j_lo), g.nodes[j_lo].q, 0)}",
-                            "list": ", ".join(["j_lo"] + [f"(int16_t)(j_lo + {k})" for k in range(1, K)]
-                                              + ["0", str(M - 1)])}
-            lp["better"] = (f"{J} < best_J || ({J} == best_J && {u_ * M} + j < best_u * {spec.c_prefix.upper()}_M"
-                            " + best_j)")
+            lp["window"] = {"n": g.window, "j_lo": f"(int16_t){pr.aligned(pr.ref(j_lo), g.nodes[j_lo].q, 0)}"}
         loops.append(lp)
     return loops
 
@@ -404,8 +399,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
               for i, (vals, _) in sorted(pr.tables.items()) if i not in pr.alias]
     if g.window:
         structure = (f"Structured solver: per u, a bisection of D (log2 M levels, in the prologue) locates the "
-                     f"minimiser; {g.window + 2} candidates per u run in a loop: the {g.window} duties around it "
-                     "and D's two ends (constant trip count).")
+                     f"minimiser; a loop evaluates the {g.window} duties around it (constant trip count).")
     elif unroll:
         structure = f"The 2M = {2 * M} candidate evaluations are unrolled: straight-line code, no loops."
     else:

@@ -74,11 +74,11 @@ class Graph:
     window: int = 0                     # controller.solver 'structured': K duties per u from prologue j_lo_u<u>
 
     def candidate_indices(self, u_: int) -> tuple[str | int, ...]:
-        """The duty indices the loop for u evaluates, in order: 'k' entries are j_lo_u + k
-        (a run-time window), ints are fixed. Enumeration: all of D."""
+        """The duty indices the loop for u evaluates, in order: '+k' entries are j_lo_u + k
+        (the structured solver's run-time window), ints are fixed (enumeration: all of D)."""
         if not self.window:
             return tuple(range(len(self.duty_set)))
-        return tuple(f"+{k}" for k in range(self.window)) + (0, len(self.duty_set) - 1)
+        return tuple(f"+{k}" for k in range(self.window))
 
     def roots(self) -> list[int]:
         out = list(self.prologue_out.values())

@@ -212,26 +212,50 @@ def on_interval(x, h, a_on_ii, a_vv, b_v):
     return i1, v1
 
 
-def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str):
-    """Heun step of the Q-off interval over h periods with the DCM indicator tau (Eq. 19-21).
+def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str, fixed_start: bool = False):
+    """Heun step of the Q-off interval over h periods, the diode turning off where i_L reaches
+    zero (DCM; Eq. 19-21 re-derived, DESIGN §3.5). Coefficients are per period.
 
-    tau = tau*/h, tau* the time the Euler-predicted i_L reaches zero, clamped to [0, h]:
-    A(tau) = tau A_off + (1 - tau) A_dcm, b(tau) = tau b; the corrector uses A(tau), and
-    the inductor current cannot reverse (diode), so i_L >= 0 at the end.
-    Returns (tau binding, i, v, average diode current over the period).
-    """
+    With the diode conducting throughout, Heun's end current is i_lin = i + h r + (h^2/2) g,
+    r = (A_off x + b V_in)_0 the rate and g = (A_off (A_off x + b V_in))_0 its change. CCM or
+    DCM is the sign of i_lin, a comparison: i_L at the end is max(i_lin, 0). The diode's
+    conduction time t_D <= h then gives v_C and the diode charge, Heun's terms with the
+    diode current integrated over [0, t_D]:
+
+    * the start depends on d (on first): t_D = tau h, tau the zero of the chord of Heun's
+      parabola over the interval, i/(i - i_lin) where i_lin < 0, else 1: one guarded ratio,
+      whose numerator max(i, i_lin) reaches its denominator in CCM (the C skips the
+      division there);
+    * ``fixed_start`` (off first: the start is the period's, the same for every d): t* the
+      same chord's zero over one whole period, bound as ``tau_name`` (periods) before the
+      candidate loop, and t_D = min(h, t*): no division per candidate. (At h = 1 the two
+      are one expression, so the pwm model at d in {0, 1} is the switched model exactly.)
+
+    Returns (bindings, i, v, average diode current over the period): ``bindings`` are
+    (name, expr, doc) for the caller to bind first, in order."""
     i, v = x
     i_pos = sp.Max(i, 0)
-    fall = -(a_ii * i + a_iv * v + b_v)                       # A per period while the diode conducts
-    tau_expr = ratio01(i_pos, sp.Max(fall * h, eps_tau))
+    rate = a_ii * i + a_iv * v + b_v                          # di/dt per period while the diode conducts
+    curv = a_ii * rate + a_iv * (a_vi * i + a_vv * v)         # d2i/dt2 per period^2 (Heun's corrector)
+    i_lin = i + h * rate + h ** 2 / 2 * curv
+    binds = []
     t = _S(tau_name)
-    f_i = t * (a_ii * i + a_iv * v + b_v)
-    f_v = t * a_vi * i + a_vv * v
-    c = h ** 2 / 2 * t
-    i2 = sp.Max(i + (h + c * a_ii) * f_i + c * a_iv * f_v, 0)
-    v2 = v + (h + h ** 2 / 2 * a_vv) * f_v + c * a_vi * f_i
-    i_d = t * h * (i_pos + _S("__i_end")) / 2
-    return tau_expr, i2, v2, i_d
+    chord = lambda end: ratio01(sp.Max(i_pos, end), sp.Max(i_pos - sp.Min(end, 0), eps_tau))   # noqa: E731
+    if fixed_start:
+        binds.append((tau_name, chord(i + rate + curv / 2),
+                      "t*: when i_L reaches zero with the switch off, periods, capped at 1 (Eq. 20-21): "
+                      "the zero of the chord of Heun's parabola over one period"))
+        t_D = _S(tau_name + "_D")
+        binds.append((tau_name + "_D", sp.Min(h, t, evaluate=False), "diode conduction time min(h_off, t*), periods"))
+    else:
+        binds.append((tau_name, chord(i_lin),
+                      "DCM indicator tau = t_D/h_off (Eq. 20-21), in [0, 1]: the zero of the chord of Heun's parabola"))
+        t_D = t * h
+    i2 = sp.Max(i_lin, 0)
+    v2 = (v * (1 + h * a_vv + (h * a_vv) ** 2 / 2)
+          + t_D * a_vi * (i + h / 2 * a_vv * i + t_D / 2 * rate))
+    i_d = t_D * (i_pos + _S("__i_end")) / 2
+    return binds, i2, v2, i_d
 
 
 MODEL_PARAMS = contract.names(contract.MODEL_PARAMS)
@@ -261,10 +285,12 @@ def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> 
     period-average inductor current ``i_on`` (trapezoid; the off interval's share is i_d)."""
     a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
 
-    def off(x, h):
-        tau_e, i2, v2, i_d = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, "tau" + suffix)
-        let("tau" + suffix, tau_e, "DCM indicator tau = tau*/h_off (Eq. 20-21), in [0, 1]")
-        i_end = let("i_L_off" + suffix, i2, "i_L after the off interval (Heun, Eq. 3 with A(tau))")
+    def off(x, h, fixed_start=False):
+        binds, i2, v2, i_d = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v,
+                                          ("t_star" if fixed_start else "tau") + suffix, fixed_start)
+        for name, expr, doc in binds:
+            let(name, expr, doc)
+        i_end = let("i_L_off" + suffix, i2, "i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off)")
         v_end = let("v_C_off" + suffix, v2, "v_C after the off interval")
         return i_end, v_end, i_d.subs(_S("__i_end"), i_end)
 
@@ -284,9 +310,39 @@ def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> 
         i1, v1 = on(x0, d_)
         i_p, v_p, i_d = off((i1, v1), 1 - d_)
         return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i0 + i1) / 2}
-    i1, v1, i_d = off(x0, 1 - d_)                 # pwm, off-first
+    i1, v1, i_d = off(x0, 1 - d_, fixed_start=d_ == d)   # pwm, off-first (a candidate: t* once per u)
     i_p, v_p = on((i1, v1), d_)
     return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i1 + i_p) / 2}
+
+
+def prediction_functions(spec: Spec) -> dict:
+    """The one-period prediction in float (numpy), per u: [f_i, f_v, f_avg] with f(i_L, v_C,
+    V_in, G, d) -> i_L, v_C after the period and the period-average i_L, with the spec's L, C, R_L, R_C (bench_prediction.py
+    and tests/test_model.py compare it with the exact piecewise-linear period)."""
+    c, T = spec.converter, spec.T_s
+    i, v, vin, G = sp.symbols("i v vin G", real=True)     # d: the candidate duty (off first: t* once per u)
+    k_R = 1 / (1 + c.R_C * G)
+    coeffs = (-T * c.R_L / c.L, -T * G * k_R / c.C, -T * (c.R_L + c.R_C * k_R) / c.L, -T * k_R / c.L,
+              T * k_R / c.C, T * vin / c.L)
+    out = {}
+    for u_ in (0, 1):
+        binds = {}
+
+        def let(name, expr, doc, binds=binds):
+            s = sp.Symbol(name, real=True)
+            binds[s] = expr
+            return s
+        pr = period_prediction(let, "", (i, v), u_, d, spec.controller.model, coeffs)
+        fns = []
+        for key in ("i_p", "v_p", "i_avg"):
+            e = sp.sympify(pr["i_on"] + pr["i_d"] if key == "i_avg" else pr[key])
+            while e.free_symbols & set(binds):
+                e = e.subs(binds)
+            e = e.subs(eps_tau, EPS_TAU).replace(lambda x: isinstance(x, ratio01),
+                                                     lambda x: sp.Min(1, x.args[0] / x.args[1]))
+            fns.append(sp.lambdify((i, v, vin, G, d), e, "numpy"))
+        out[u_] = fns
+    return out
 
 
 class _Prologue:
@@ -453,19 +509,23 @@ def window_start_name(u_: int) -> str:
     return f"j_lo_u{u_}"
 
 
-def _locate(let, ctl, u_: int, x0, coeffs, i_ref) -> None:
+def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
     """The structured solver's locator (controller.solver, issue 9): a bisection on D for the
-    last duty whose first-order predicted current is still below i_L,ref, and from it the
-    first index of the window of K = solver_window duties that the candidate loop evaluates
-    (with D's two ends). Branch-free: log2(M) levels of select().
+    duty where the cost stops falling, and from it the first index of the window of
+    K = solver_window duties that the candidate loop evaluates. Branch-free: log2(M) levels
+    of select(); no division.
 
-    The model (Euler slopes at the period's start, per period): m = T_s (V_in - R_L i_L)/L on,
-    s = -T_s (A_off x + b V_in)_0 the off-interval fall. u = 1 (on first): i_1 = i_0 + d m,
-    CCM when i_1 >= s h (h = 1 - d): i_avg = d (i_0 + i_1)/2 + h (i_1 - s h/2); DCM: the
-    off share is the triangle i_1^2/(2 s). u = 0 (off first): CCM when i_0 >= s h, i_avg =
-    h (i_0 - s h/2) + d (i_1 + d m/2) with i_1 = i_0 - s h; DCM: i_0^2/(2 s) + d^2 m/2. CCM or
-    DCM is decided by a comparison; the DCM test is multiplied by 2 s > 0 (no division).
-    ``current_term: sample`` bisects the period-end current instead."""
+    Each level tests the sign of dJ/dd (Eq. 27) half a step below the tried duty d_t, on a
+    first-order model of the period from its start (Euler slopes, per period): m = T_s (V_in
+    - R_L i_L)/L with the switch on, s = -T_s (A_off x + b V_in)_0 the fall with it off.
+    u = 1 (on first): i_1 = i_0 + d m, CCM when i_1 >= s h (h = 1 - d); u = 0 (off first): CCM
+    when i_0 >= s h. Per mode, the diode charge Q_off(d) (CCM: the trapezoid, DCM: the
+    triangle i^2/(2 s)) gives v_C^{k+1} = v_C (1 + a_vv) + a_vi Q_off and, with the on
+    interval's share, the period-average current; dJ/dd/2 = -w_i (i_ref - i_avg) i_avg'
+    - w_v (V_o - v_C^{k+1}) a_vi Q_off' + lambda_d (d - d_ss) (+ lambda_dd (d - d_prev)).
+    CCM or DCM is decided by a comparison; the DCM slope is multiplied by s^2 > 0 (u = 1)
+    or 2 s (u = 0) to clear the division by s. ``current_term: sample`` tracks the
+    period-end current instead."""
     a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
     D = ctl.duty_set
     M = len(D)
@@ -473,34 +533,47 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref) -> None:
     i0 = sp.Max(x0[0], 0)
     m = let(f"m_on_u{u_}", a_on_ii * i0 + b_v, "locator: i_L rise per period, switch on (Euler)")
     s = let(f"s_off_u{u_}", -(a_ii * i0 + a_iv * x0[1] + b_v), "locator: i_L fall per period, switch off (Euler)")
+    e_0 = let(f"e_0_u{u_}", V_o - x0[1] * (1 + a_vv), "locator: V_o - v_C^{k+1} without the diode's charge")
+    average = ctl.current_term == "average"
+
+    def penalty(d_):
+        p = lam_d * (d_ - d_ss)
+        return p + lam_dd * (d_ - d_prev) if ctl.lambda_dd else p
+
+    def slope(d_):
+        h = 1 - d_
+        if u_ == 1:
+            i1 = i0 + d_ * m
+            ccm = ge(i1, s * h)
+            q_off = h * (i1 - s * h / 2)
+            i_end = i1 - s * h
+            r, di = ((i_ref - d_ * (i0 + i1) / 2 - q_off, h * (m + s)) if average else (i_ref - i_end, m + s))
+            J_ccm = -w_i * r * di - w_v * (e_0 - a_vi * q_off) * a_vi * (h * (m + s) - i1) + penalty(d_)
+            s_e = s * e_0 - a_vi * i1 ** 2 / 2                        # s (V_o - v_C^{k+1}) in DCM
+            dcm_i = (-w_i * (s * (i_ref - d_ * (i0 + i1) / 2) - i1 ** 2 / 2) * i1 * (s + m)) if average else 0
+            J_dcm = dcm_i - w_v * s_e * a_vi * i1 * m + s ** 2 * penalty(d_)
+        else:
+            ccm = ge(i0, s * h)
+            q_off = h * (i0 - s * h / 2)
+            i_end = i0 - s * h + d_ * m
+            r, di = ((i_ref - (i0 - s / 2 + d_ ** 2 * (s + m) / 2), d_ * (s + m)) if average
+                     else (i_ref - i_end, s + m))
+            J_ccm = -w_i * r * di - w_v * (e_0 - a_vi * q_off) * a_vi * (s * h - i0) + penalty(d_)
+            r_dcm, di_dcm = ((2 * s * (i_ref - d_ ** 2 * m / 2) - i0 ** 2, d_ * m) if average
+                             else (2 * s * (i_ref - d_ * m), m))
+            J_dcm = -w_i * r_dcm * di_dcm + 2 * s * penalty(d_)   # Q_off = i_0^2/(2 s): no v_C slope
+        return select(ccm, J_ccm, J_dcm)
+
     lo = sp.Integer(0)
     b = 1 << ((M - 1).bit_length() - 1)
     level = 0
     while b:
         t = (sp.Integer(min(lo + b, M - 1)) if lo.is_Integer else
              let(f"j_try_u{u_}_{level}", sp.Min(lo + b, M - 1, evaluate=False), "locator: the index this level tries"))
-        d_t = D[0] + step * t
-        h = 1 - d_t
-        if u_ == 1:
-            i1 = i0 + d_t * m
-            ccm = ge(i1, s * h)
-            if ctl.current_term == "average":
-                ccm_gap = d_t * (i0 + i1) / 2 + h * (i1 - s * h / 2) - i_ref
-                dcm_gap = s * d_t * (i0 + i1) + i1 ** 2 - 2 * s * i_ref
-            else:
-                ccm_gap, dcm_gap = i1 - s * h - i_ref, -i_ref
-        else:
-            ccm = ge(i0, s * h)
-            i1 = i0 - s * h
-            if ctl.current_term == "average":
-                ccm_gap = h * (i0 - s * h / 2) + d_t * (i1 + d_t * m / 2) - i_ref
-                dcm_gap = i0 ** 2 + s * d_t ** 2 * m - 2 * s * i_ref
-            else:
-                ccm_gap, dcm_gap = i1 + d_t * m - i_ref, d_t * m - i_ref
-        gap = let(f"i_gap_u{u_}_{level}", select(ccm, ccm_gap, dcm_gap),
-                  "locator: predicted current minus i_L,ref at the tried duty (DCM: times 2 s)")
-        lo = let(f"j_below_u{u_}_{level}", select(ge(gap, 0), lo, t),
-                 "locator: the last index known to fall short of i_L,ref")
+        g = let(f"dJ_u{u_}_{level}", slope(D[0] + step * (t - sp.Rational(1, 2))),
+                "locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s)")
+        lo = let(f"j_best_u{u_}_{level}", select(ge(g, 0), lo, t),
+                 "locator: the last index the cost is known to fall to")
         b >>= 1
         level += 1
     K = ctl.solver_window
@@ -594,7 +667,7 @@ def build_step(spec: Spec) -> StepProgram:
     structured = ctl.solver == "structured"
     if structured:
         for u_ in (0, 1):
-            _locate(pro.let, ctl, u_, x0, coeffs, i_ref)
+            _locate(pro.let, ctl, u_, x0, coeffs, i_ref, d_ss, x_in["d_prev"])
     candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref) for u_ in (0, 1)}
     window = {"v_C_prev": "v_C_prev_next", **{n: f"{n}_next" for n in WINDOW_STATE}} if N > 1 else {}
     prog = StepProgram(

@@ -65,7 +65,7 @@ class Reference:
 
     def evaluated(self, prologue: dict[str, np.ndarray]) -> np.ndarray:
         """(N, 2M) mask of the candidates the solver evaluates: all of D for 'enumerate'; for
-        'structured' the window from j_lo_u (float) and D's two ends."""
+        'structured' the window of K duties from j_lo_u (float)."""
         Mn = len(self.program.duty_set)
         n = len(prologue[next(iter(self.prologue.name_out()))])
         K = self.program.solver_window
@@ -78,7 +78,6 @@ class Reference:
             j_lo = np.rint(prologue[M.window_start_name(u_)]).astype(int)
             for k in range(K):
                 mask[rows, u_ * Mn + j_lo + k] = True
-            mask[:, [u_ * Mn, u_ * Mn + Mn - 1]] = True
         return mask
 
 

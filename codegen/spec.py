@@ -63,8 +63,8 @@ class Controller:
     i_ref_max: float            # A
     d_min: float
     d_max: float
-    solver: str = "enumerate"   # 'enumerate' (all 2M candidates) or 'structured' (a window per u, issue 9)
-    solver_window: int = 4      # structured: K duties around the located minimiser, plus D's two ends
+    solver: str = "enumerate"   # 'structured' (a window per u, issue 9; the default where it applies) or 'enumerate'
+    solver_window: int = 3      # structured: K duties around the located minimiser
 
 
 @dataclass(frozen=True)
@@ -448,31 +448,38 @@ SOLVERS = ("enumerate", "structured")
 
 
 def _solver(ctl: dict, duty_set: tuple[float, ...]) -> dict:
-    """``controller.solver``: 'enumerate' evaluates all 2M candidates; 'structured' locates
-    each u's minimiser on D by a bisection of a first-order current model and evaluates
-    ``solver_window`` duties around it plus D's two ends (DESIGN §3, issue 9). It needs the
-    pwm model and a uniform, ascending D (the bisection computes d_j = d_0 + j (d_1 - d_0))."""
+    """``controller.solver``: 'structured' locates each u's minimiser on D by a bisection on
+    the slope of a first-order model of the cost and evaluates ``solver_window`` duties
+    around it (DESIGN §3, issue 9); 'enumerate' evaluates all 2M candidates. Structured needs
+    the pwm model and an ascending D, uniform to 1 % of its step (the bisection computes
+    d_j = d_0 + j Delta; the candidates read D itself), with more duties than the window.
+    Left out, the solver is 'structured' where the spec allows it, else 'enumerate'."""
     ctl_ = "controller."
-    solver = ctl.get("solver", "enumerate")
-    if solver not in SOLVERS:
-        raise SpecError(ctl_ + "solver", f"unknown solver {solver!r}", f"use one of: {', '.join(SOLVERS)}")
-    K = _quantity(ctl, "solver_window", "", ctl_, default=4)
+    K = _quantity(ctl, "solver_window", "", ctl_, default=3)
     if K != int(K) or not 1 <= K <= 64:
         raise SpecError(ctl_ + "solver_window", f"{K:g} is not a whole number of duties in 1..64",
-                        "give the window as a count, e.g. solver_window: 4")
+                        "give the window as a count, e.g. solver_window: 3")
     K = int(K)
-    if solver == "structured":
-        M = len(duty_set)
-        if ctl.get("model", "pwm") != "pwm":
-            raise SpecError(ctl_ + "solver", "'structured' needs the pwm model (in 'switched' d enters only lambda_d)",
-                            "use solver: enumerate, or model: pwm")
-        step = (duty_set[-1] - duty_set[0]) / (M - 1) if M > 1 else 0.0
-        if M < 2 or step <= 0 or any(abs(dv - (duty_set[0] + j * step)) > 0.01 * step for j, dv in enumerate(duty_set)):
-            raise SpecError(ctl_ + "duty_set", "'structured' needs a uniform, ascending duty set",
-                            "list equally spaced duties in ascending order, or derive them with controller.M")
-        if K + 2 >= M:
-            raise SpecError(ctl_ + "solver_window", f"a window of {K} duties plus D's two ends covers all {M} duties",
-                            "use solver: enumerate for this M, or a smaller solver_window")
+    M = len(duty_set)
+    step = (duty_set[-1] - duty_set[0]) / (M - 1) if M > 1 else 0.0
+    problems = []
+    if ctl.get("model", "pwm") != "pwm":
+        problems.append(("controller.solver", "'structured' needs the pwm model (in 'switched' d enters only lambda_d)",
+                         "use solver: enumerate, or model: pwm"))
+    elif M < 2 or step <= 0 or any(abs(dv - (duty_set[0] + j * step)) > 0.01 * step for j, dv in enumerate(duty_set)):
+        problems.append((ctl_ + "duty_set", "'structured' needs a uniform, ascending duty set",
+                         "list equally spaced duties in ascending order, derive them with controller.M, "
+                         "or use solver: enumerate"))
+    elif K >= M:
+        problems.append((ctl_ + "solver_window", f"a window of {K} duties covers all {M} duties",
+                         "use solver: enumerate for this M, or a smaller solver_window"))
+    if "solver" not in ctl:
+        return {"solver": "enumerate" if problems else "structured", "solver_window": K}
+    solver = ctl["solver"]
+    if solver not in SOLVERS:
+        raise SpecError(ctl_ + "solver", f"unknown solver {solver!r}", f"use one of: {', '.join(SOLVERS)}")
+    if solver == "structured" and problems:
+        raise SpecError(*problems[0])
     return {"solver": solver, "solver_window": K}
 
 

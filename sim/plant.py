@@ -303,3 +303,49 @@ class Plant:
         self.x = [i, v]
         self.t += N * self.p.tick
         return i, v, min(boundary), max(boundary)
+
+
+def model_circuit_period(conv, T_s: float, u: int, i0: float, v0: float, V_in: float, G: float, d: float):
+    """The exact end state (i_L, v_C) and period-average i_L of one period of the
+    controller's own circuit (the converter section's L, C, R_L, R_C, an ideal switch and
+    diode, a resistive load 1/G): matrix exponentials per interval, the exact diode turn-off
+    instant, and the integral of i_L over each interval, A^-1 (x(h) - x(0) - b h). What the
+    controller's one-period prediction approximates (bench/bench_prediction.py)."""
+    R = 1.0 / G
+    Rt, k = R + conv.R_C, R / (R + conv.R_C)
+    on = Affine2(-conv.R_L / conv.L, 0.0, 0.0, -1 / (Rt * conv.C), V_in / conv.L, 0.0)
+    off = Affine2(-(conv.R_L + conv.R_C * k) / conv.L, -k / conv.L, R / (Rt * conv.C), -1 / (Rt * conv.C),
+                  V_in / conv.L, 0.0)
+    dcm = Affine2(0.0, 0.0, 0.0, -1 / (Rt * conv.C), 0.0, 0.0)
+    charge = [0.0]
+
+    def integral_coupled(sys_, x, y, h):          # integral of i over the interval (A invertible)
+        det = sys_.a11 * sys_.a22 - sys_.a12 * sys_.a21
+        d1, d2 = y[0] - x[0] - sys_.b1 * h, y[1] - x[1] - sys_.b2 * h
+        return (sys_.a22 * d1 - sys_.a12 * d2) / det
+
+    def off_for(x, h):
+        if h <= 0:
+            return x
+        i, v = max(x[0], 0.0), x[1]
+        if i <= 0 and V_in - k * v <= 0:
+            return 0.0, dcm.propagate(0.0, v, h)[1]
+        i1, v1 = off.propagate(i, v, h)
+        if i1 > 0:
+            charge[0] += integral_coupled(off, (i, v), (i1, v1), h)
+            return i1, v1
+        t = off.zero_crossing(i, v, h)
+        _, v_z = off.propagate(i, v, t)
+        charge[0] += integral_coupled(off, (i, v), (0.0, v_z), t)
+        return 0.0, dcm.propagate(0.0, v_z, h - t)[1]
+
+    def on_for(x, h):
+        if h <= 0:
+            return x
+        i = max(x[0], 0.0)
+        y = on.propagate(i, x[1], h)
+        charge[0] += (y[0] - i - on.b1 * h) / on.a11 if on.a11 != 0.0 else i * h + on.b1 * h * h / 2
+        return y
+    x = (i0, v0)
+    x = off_for(on_for(x, d * T_s), (1 - d) * T_s) if u == 1 else on_for(off_for(x, (1 - d) * T_s), d * T_s)
+    return x[0], x[1], charge[0] / T_s

@@ -26,6 +26,11 @@ controller:
   current_term: average
   # D, |D| = M = 10 (Eq. 28): covers DCM at 500 ohm (d ~ 0.22) to CCM at 12 ohm (d ~ 0.5).
   duty_set: [0.10, 0.18, 0.26, 0.34, 0.42, 0.50, 0.58, 0.66, 0.74, 0.82]
+  # Eq. 28's arg-min (controller.solver, left out: 'structured' where D allows it): per
+  # switch state u, a bisection of D on the slope of a first-order model of J locates the
+  # minimiser, and J is evaluated at the solver_window = 3 duties around it (6 candidates,
+  # not 20; docs/timing.md). `pecgen verify` compares every decision with the enumeration
+  # of all 2M; 'solver: enumerate' evaluates them all.
   weights:              # Eq. 27
     w_v: 1.0            # 1/V^2
     w_i: 0.5            # 1/A^2
@@ -57,8 +62,9 @@ target:
   name: c28x            # TMS320F28379D, C28x + FPU32 + TMU, 200 MHz
   clock: 200 MHz
   pwm_clock: 100 MHz    # EPWMCLK: 10 ns counter step
-  # Emit the 2M = 20 candidates straight-line (constants inlined) rather than as two
-  # bounded loops: ~18 % fewer instructions, ~4x the code (ISR code runs from RAM).
+  # With controller.solver: enumerate, emit the 2M = 20 candidates straight-line (constants
+  # inlined) rather than as two bounded loops: fewer cycles, ~4x the code (ISR code runs
+  # from RAM). The structured solver's window is a loop over run-time indices either way.
   unroll: true
 
 # Ratings the step protects (docs/protection.md): a trip holds the switch off for the

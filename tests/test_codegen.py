@@ -60,9 +60,11 @@ def test_step_uses_c28x_safe_types_only():
     for text in (c, h):
         assert not re.search(r"\b(u?int8_t|float|double|malloc|calloc|free|while|goto)\b", text)
         assert not re.search(r"\b(unsigned|signed|short|long|int|char)\s+\w", text), "only <stdint.h> types"
-    # no loop at all (unrolled) or only the bounded candidate loop
-    loops = re.findall(r"for \(([^)]*)\)", c)
-    assert all(re.fullmatch(r"j = 0; j < PMLKBOOSTEVM_M; \+\+j", lp) for lp in loops)
+    # no loop at all (unrolled), or only the bounded candidate loops: over D, or over the
+    # structured solver's window of solver_window duties from j_lo
+    loops = re.findall(r"for \((.*)\) \{", c)
+    assert all(re.fullmatch(r"j = 0; j < PMLKBOOSTEVM_M; \+\+j|j = j_lo; j < \(j_lo \+ \d+\); \+\+j", lp)
+               for lp in loops), loops
 
 
 def test_loop_emission_is_warning_free_and_bit_exact(spec, comp, tmp_path):

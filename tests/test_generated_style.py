@@ -6,6 +6,7 @@ import dataclasses
 import difflib
 import re
 
+import pytest
 import yaml
 
 from codegen import emit
@@ -36,21 +37,26 @@ def test_no_name_comes_from_a_node_index(comp):
         assert not [n for n in names if re.fullmatch(r"t\d+|\w+_\d{3,}", n)], fname
 
 
-def test_one_weight_changed_gives_a_small_diff():
+@pytest.mark.parametrize("solver", ["enumerate", "structured"])
+def test_one_weight_changed_gives_a_small_diff(solver):
     """lambda_d 0.02 -> 0.025 changes no name, and only the statements of the cost J (its
-    constant, and the Q formats range analysis derives from it), in each of the 20 unrolled
-    candidates: nothing upstream of J moves."""
-    data = copy.deepcopy(BASE)
+    constant, and the Q formats range analysis derives from it) and, structured, of the
+    locator's slope of J (dJ_u<u>_<level>): nothing else moves."""
+    base = copy.deepcopy(BASE)
+    base["controller"]["solver"] = solver
+    data = copy.deepcopy(base)
     data["controller"]["weights"]["lambda_d"] = 0.025
-    old, new = (_compile(d).files["pmlkboostevm.c"].splitlines() for d in (BASE, data))
+    old, new = (_compile(d).files["pmlkboostevm.c"].splitlines() for d in (base, data))
     changed = [ln for ln in difflib.unified_diff(old, new, lineterm="", n=0)
                if ln.startswith(("+", "-")) and not ln.startswith(("+++", "---"))]
     assert len(old) == len(new)
-    assert 0 < len(changed) <= 0.1 * len(old), len(changed)
+    assert 0 < len(changed) <= (0.1 if solver == "enumerate" else 0.2) * len(old), len(changed)
+    names = {re.sub(r"_t\d+$", "", m.group(1)) for ln in changed for m in [re.search(r"const int32_t (\w+) =", ln)] if m}
+    assert all(re.fullmatch(r"J_u[01]|dJ_u[01]_\d+", n) for n in names), names
     assert [s[0] for s in _statements("\n".join(old))] == [s[0] for s in _statements("\n".join(new))]
     for ln in changed:
         m = STATEMENT.search(ln)
-        assert "sha256" in ln or (m and m.group(1).startswith("J_")), ln
+        assert "sha256" in ln or (m and m.group(1).startswith(("J_", "dJ_"))), ln
 
 
 def test_every_constant_carries_its_real_value(comp):
@@ -99,11 +105,18 @@ def test_headers_have_extern_c_guards_and_includes_at_the_top(comp):
 
 
 def test_headers_tell_the_truth_about_loops(spec):
+    enumerating = copy.deepcopy(BASE)
+    enumerating["controller"]["solver"] = "enumerate"
     for unroll in (True, False):
-        files = _compile(BASE, unroll=unroll).files
+        files = _compile(enumerating, unroll=unroll).files
         h, c = files["pmlkboostevm.h"], files["pmlkboostevm.c"]
         loops = len(re.findall(r"for \(j = 0; j < PMLKBOOSTEVM_M; \+\+j\)", c))
         if unroll:
             assert loops == 0 and "unrolled: straight-line code, no loops" in h
         else:
             assert loops == 2 and "run in two loops of M = 10 iterations" in h
+    # structured (the shipped default): one bounded loop per u over the located window
+    files = _compile(BASE).files
+    h, c = files["pmlkboostevm.h"], files["pmlkboostevm.c"]
+    assert len(re.findall(r"for \(j = j_lo; j < \(j_lo \+ 3\); \+\+j\)", c)) == 2
+    assert "a loop evaluates the 3 duties around it" in h

@@ -180,3 +180,27 @@ def test_float_reference_equals_sympys_own_evaluation(comp):
             for name in ("J", "i_L_pred", "v_C_pred"):
                 want = scope[sp.Symbol(name, real=True)]
                 assert np.allclose(want, ref[f"{name}_all"][:, k], rtol=1e-9, atol=1e-9), (name, u_, j)
+
+
+def test_one_period_prediction_matches_the_exact_piecewise_linear_period(spec):
+    """Issue 9: the candidates' prediction (Heun per interval, CCM/DCM by the sign of Heun's
+    end current, the diode's turn-off from the chord or Heun's parabola) against the exact
+    solution of the same circuit, within 2 mA or 0.1 % over the envelope, DCM included.
+    (The Euler crossing this replaced was 9.7 mA off where the current ends near zero.)"""
+    from sim.plant import model_circuit_period
+    env, D = spec.envelope, np.array(spec.controller.duty_set)
+    rng = np.random.default_rng(3)
+    n = 3000
+    i0, v0 = rng.uniform(0, env.i_L[1], n), rng.uniform(env.V_in[0], env.v_C[1], n)
+    vin = rng.uniform(*env.V_in, n)
+    G = np.exp(rng.uniform(np.log(1 / env.R_load[1]), np.log(1 / env.R_load[0]), n))
+    d, u = D[rng.integers(0, len(D), n)], rng.integers(0, 2, n)
+    f = M.prediction_functions(spec)
+    got = np.array([[f[u[k]][c](i0[k], v0[k], vin[k], G[k], d[k]) for c in range(3)] for k in range(n)])
+    want = np.array([model_circuit_period(spec.converter, spec.T_s, u[k], i0[k], v0[k], vin[k], G[k], d[k])
+                     for k in range(n)])
+    err = np.abs(got - want)
+    assert np.mean(want[:, 0] == 0.0) > 0.02              # the sample holds DCM periods
+    assert np.all(err[:, 0] <= np.maximum(2e-3, 1e-3 * np.abs(want[:, 0])))
+    assert np.all(err[:, 1] <= 1e-3 * np.abs(want[:, 1]))
+    assert np.all(err[:, 2] <= np.maximum(2e-3, 1e-3 * np.abs(want[:, 2])))

@@ -44,7 +44,7 @@ def _prologue(comp, ref, **si):
 # --- tau* -------------------------------------------------------------------------------
 _h, _i, _sig = sp.symbols("h i sigma", real=True)
 # the model's own tau, with coefficients chosen so that the off-mode fall per period is sigma
-_tau_expr = M.off_interval((_i, sp.Integer(0)), _h, 0, 0, 0, 0, -_sig, "tau")[0]
+_tau_expr = M.off_interval((_i, sp.Integer(0)), _h, 0, 0, 0, 0, -_sig, "tau")[0][0][1]
 TAU = sp.lambdify((_i, _sig, _h), _tau_expr.rewrite(sp.Min).subs(M.eps_tau, M.EPS_TAU), "math")
 
 

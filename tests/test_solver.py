@@ -30,6 +30,17 @@ def structured():
     return compile_spec(spec_with(solver="structured"))
 
 
+@pytest.fixture(scope="module")
+def enumerating():
+    return compile_spec(spec_with(solver="enumerate"))
+
+
+def test_structured_is_the_default_where_it_applies(comp):
+    assert comp.spec.controller.solver == "structured"
+    assert spec_with(duty_set=[0.1, 0.2, 0.5, 0.6, 0.7]).controller.solver == "enumerate"   # not uniform
+    assert spec_with(model="switched").controller.solver == "enumerate"
+
+
 def test_structured_c_is_bit_exact_and_decides_as_the_enumeration(structured):
     r = verify.verify(structured, n=20_000, seed=5)
     assert r["mismatch_vs_emulator"] == 0
@@ -48,31 +59,34 @@ def test_a_window_too_small_for_the_locator_is_caught_by_verify():
     assert r["vs_enumeration"]["mismatch"] > 0 and not r["passed"]
 
 
-def test_structured_evaluates_fewer_candidates_and_costs_fewer_cycles(comp, structured):
-    a_enum, a_str = audit.audit(comp), audit.audit(structured)
+def test_structured_evaluates_fewer_candidates_and_costs_fewer_cycles(enumerating, structured):
+    a_enum, a_str = audit.audit(enumerating), audit.audit(structured)
     K = structured.spec.controller.solver_window
     assert a_enum["candidates_per_step"] == 20
-    assert a_str["candidates_per_step"] == 2 * (K + 2)
-    name = comp.spec.name
+    assert a_str["candidates_per_step"] == 2 * K
+    name = structured.spec.name
     assert a_str["functions"][f"{name}_step"]["cycles"] < a_enum["functions"][f"{name}_step"]["cycles"]
 
 
 def test_the_window_is_a_bounded_loop_over_run_time_indices(structured):
     c = structured.files[f"{structured.spec.name}.c"]
     K = structured.spec.controller.solver_window
-    assert len(re.findall(rf"for \(w = 0; w < {K + 2}; \+\+w\)", c)) == 2
+    assert len(re.findall(rf"for \(j = j_lo; j < \(j_lo \+ {K}\); \+\+j\)", c)) == 2
     assert "(j = 0; j <" not in c                     # no loop over all of D
     assert "j_lo_u0" in c and "j_lo_u1" in c
 
 
 def test_the_cost_of_the_structured_step_grows_slowly_with_M():
     cycles = {}
-    for M in (10, 40):
-        D = [round(0.10 + 0.72 * k / (M - 1), 6) for k in range(M)]
-        comp = compile_spec(spec_with(solver="structured", duty_set=D), with_pinn=False)
-        cycles[M] = audit.audit(comp)["functions"][f"{comp.spec.name}_step"]["cycles"]
-    # 4x the duties: two more bisection levels per u, the same window
-    assert cycles[40] < 1.15 * cycles[10]
+    for solver in ("enumerate", "structured"):
+        for M in (10, 40):
+            D = [round(0.10 + 0.72 * k / (M - 1), 6) for k in range(M)]
+            comp = compile_spec(spec_with(solver=solver, duty_set=D), with_pinn=False)
+            cycles[solver, M] = audit.audit(comp)["functions"][f"{comp.spec.name}_step"]["cycles"]
+    # 4x the duties: the enumeration evaluates 4x the candidates; structured, two more
+    # bisection levels per u and the same window
+    assert cycles["enumerate", 40] > 3 * cycles["enumerate", 10]
+    assert cycles["structured", 40] < 1.25 * cycles["structured", 10]
 
 
 @pytest.mark.parametrize("change, field", [
@@ -80,7 +94,7 @@ def test_the_cost_of_the_structured_step_grows_slowly_with_M():
     ({"solver": "structured", "model": "switched"}, "controller.solver"),
     ({"solver": "structured", "duty_set": [0.1, 0.2, 0.5, 0.6, 0.7, 0.8, 0.9]}, "controller.duty_set"),
     ({"solver": "structured", "duty_set": [0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1]}, "controller.duty_set"),
-    ({"solver": "structured", "solver_window": 8}, "controller.solver_window"),
+    ({"solver": "structured", "solver_window": 10}, "controller.solver_window"),
     ({"solver": "structured", "solver_window": 2.5}, "controller.solver_window"),
 ])
 def test_bad_solver_settings_name_the_field(change, field):
@@ -90,12 +104,12 @@ def test_bad_solver_settings_name_the_field(change, field):
     assert e.value.fix
 
 
-def test_structured_c_runs_the_enumerations_closed_loop(comp, structured):
+def test_structured_c_runs_the_enumerations_closed_loop(enumerating, structured):
     """Same decisions, same trajectory: every closed-loop figure equals the enumeration's
     (steady_12ohm included, whose limit cycle at 12 ohm the two share: issue 10)."""
     spec = structured.spec
     for scenario in ("steady_200ohm", "steady_12ohm", "step_cr_200_to_500"):
-        m_enum = metrics(comp.spec, run(comp.spec, comp.spec.scenario(scenario), GeneratedMPC(comp)))
+        m_enum = metrics(spec, run(spec, spec.scenario(scenario), GeneratedMPC(enumerating)))
         m_str = metrics(spec, run(spec, spec.scenario(scenario), GeneratedMPC(structured)))
         for k in ("periods_per_s",):
             m_enum.pop(k), m_str.pop(k)

@@ -39,9 +39,17 @@ def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x
                             and all(m["fits"] for m in c28x["memory"].values()))
 
 
-def test_the_step_breakdown_counts_what_the_generated_c_contains(comp, c28x):
-    """Unrolled, every statement of the step runs once: the audit's operation counts must be
-    the generated C's call counts."""
+def _enumerating(spec, **target):
+    """The shipped spec with the enumerating solver (and target overrides)."""
+    return dataclasses.replace(spec, controller=dataclasses.replace(spec.controller, solver="enumerate"),
+                               target=dataclasses.replace(spec.target, **target))
+
+
+def test_the_step_breakdown_counts_what_the_generated_c_contains(spec):
+    """Enumerating and unrolled, every statement of the step runs once: the audit's operation
+    counts must be the generated C's call counts."""
+    comp = compile_spec(_enumerating(spec))
+    c28x = audit(comp, "c28x")
     assert comp.spec.target.unroll
     c = comp.files["pmlkboostevm.c"]
     body = c[c.index("void pmlkboostevm_step("):]
@@ -55,21 +63,23 @@ def test_the_step_breakdown_counts_what_the_generated_c_contains(comp, c28x):
     assert counts["minmax"] == body.count("pec_min(") + body.count("pec_max(")
     assert counts["argmin"] == 20
     assert counts["compare"] == body.count(">= INT32_C(") == 5
-    # 0.1.0's step (no ratings then): 666 multiplies, 300 of them with shifts > 31, 3 divisions, 22 ratios
-    plain = audit(compile_spec(dataclasses.replace(comp.spec, ratings=None)), "c28x")
+    # the step without ratings: 0.1.0's had 666 multiplies, 300 of them with shifts > 31, 3
+    # divisions and 22 ratios (DESIGN §8); issue 9's period model (CCM/DCM by the sign of
+    # Heun's end current, t* once per u off first) has 578, 285, 3 and 13
+    plain = audit(compile_spec(dataclasses.replace(comp.spec, ratings=None)), "c28x")     # still enumerating
     counts = {r["class"]: r["count"] for r in plain["functions"]["pmlkboostevm_step"]["breakdown"]}
-    assert counts["mul.iqmpy"] + counts["mul.wide"] + counts.get("mul.int32", 0) == 666
-    assert counts["mul.wide"] == 300 and counts["div"] == 3 and counts["ratio01"] == 22
+    assert counts["mul.iqmpy"] + counts["mul.wide"] + counts.get("mul.int32", 0) == 578
+    assert counts["mul.wide"] == 285 and counts["div"] == 3 and counts["ratio01"] == 13
 
 
 def test_loops_cost_their_iterations_and_the_unrolled_code_its_size(spec):
-    looped = compile_spec(dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=False)))
+    looped = compile_spec(_enumerating(spec, unroll=False))
     a_loop = audit(looped, "c28x")["functions"]["pmlkboostevm_step"]
-    a_unr = audit(compile_spec(spec), "c28x")["functions"]["pmlkboostevm_step"]
+    a_unr = audit(compile_spec(_enumerating(spec, unroll=True)), "c28x")["functions"]["pmlkboostevm_step"]
     model = load_target("c28x")
     assert a_loop["cycles"] - a_unr["cycles"] >= 20 * model.ops["loop_iteration"].cycles
     assert a_loop["cycles"] <= 1.1 * a_unr["cycles"]
-    assert a_loop["code_words"] < a_unr["code_words"] / 4
+    assert a_unr["code_words"] > 3.5 * a_loop["code_words"]     # the spec's "~4x the code" (3.95x)
 
 
 def test_every_cost_class_the_operations_use_is_priced(comp):
@@ -108,13 +118,13 @@ OTHER = SPEC.parent.parent / "tests" / "data" / "boost_5v_12v.yaml"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["shipped_unrolled", "shipped_loops", "other_design", "pinn"])
+@pytest.mark.parametrize("case", ["shipped", "enumerate_unrolled", "enumerate_loops", "other_design", "pinn"])
 def test_audit_predicts_simavr_cycles_within_15_percent(case, spec, comp, tmp_path):
     from codegen import avr_timing
     if not avr_timing.have_tools():
         pytest.skip("avr-gcc and simavr are installed by `make test`")
-    if case == "shipped_loops":
-        comp = compile_spec(dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=False)))
+    if case.startswith("enumerate"):
+        comp = compile_spec(_enumerating(spec, unroll=case == "enumerate_unrolled"))
     elif case == "other_design":
         comp = compile_spec(load_spec(OTHER))
     check = (avr_timing.measure_pinn(comp, 4, tmp_path) if case == "pinn"

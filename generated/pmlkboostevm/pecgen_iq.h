@@ -125,6 +125,8 @@ static inline int32_t pec_sat_c(int32_t x, int32_t lo, int32_t hi)
     return (x < lo) ? lo : ((x > hi) ? hi : x);
 }
 
+static inline int32_t pec_min(int32_t a, int32_t b) { return (a < b) ? a : b; }
+
 static inline int32_t pec_max(int32_t a, int32_t b) { return (a > b) ? a : b; }
 
 /* x * 2^n; range analysis proves the result fits on valid values; a corrupted one wraps */
