@@ -245,6 +245,68 @@ def cmd_audit(a) -> int:
     return 1 if a.fail_over_budget and not res["fits"] else 0
 
 
+def _windows(text: str) -> tuple[int, ...]:
+    vals = tuple(int(v) for v in text.split(","))
+    if not vals or any(v < 2 or v > 100_000 for v in vals):
+        raise ValueError(text)
+    return tuple(sorted(set(vals)))
+
+
+windows = _typed(_windows, "a comma-separated list of window lengths in periods, 2..100000", lambda v: None,
+                 "give e.g. --windows 16,64,256,1024")
+
+
+def identifiability_lines(r: dict) -> list[str]:
+    """The CRLB table for a person: per excitation and sampling, sigma/value at the longest
+    window, and the window each parameter needs for 1 %."""
+    N = r["windows"][-1]
+    lines = [f"Cramer-Rao lower bound, spec '{r['spec']}': sigma / value of an unbiased estimate from the ADC's "
+             f"samples (i_L {1e3 * r['adc_sigma']['i_L']:.2f} mA, v_o {1e3 * r['adc_sigma']['v_o']:.2f} mV rms), "
+             f"window {N} periods; below, the window for {100 * r['target']:g} %"]
+    head = f"  {'excitation':<11} {'samples':>7}  " + "  ".join(f"{p:>10}" for p in r["parameters"])
+    lines.append(head)
+    for c in r["cases"]:
+        last = c["rows"][-1]["crlb_rel"]
+        cells = "  ".join(f"{_pct(last[p]):>10}" for p in r["parameters"])
+        need = "  ".join(f"{_periods(c['window_for_target'][p], N):>10}" for p in r["parameters"])
+        lines.append(f"  {c['excitation']:<11} {c['samples_per_period']:>4}/T  {cells}")
+        lines.append(f"  {'':<11} {'1 % at':>7}  {need}")
+    return lines
+
+
+def _pct(v: float) -> str:
+    if not math.isfinite(v):
+        return "unobserv."
+    return f"{100 * v:.3g} %" if v < 10 else "> 1000 %"
+
+
+def _periods(w: dict, longest: int) -> str:
+    n = w["periods"]
+    if n is None:
+        return f"> {longest:,}"
+    if n > 1e7:
+        return "> 1e7"
+    return f"{n:,}" + ("*" if w["from"] != "measured" else "")
+
+
+def cmd_identifiability(a) -> int:
+    from pinn import identifiability
+    spec = _spec(a.spec)
+    plot = out_file(a.plot, "--plot")                  # checked before the work
+    res = identifiability.analyse(spec, windows=a.windows)
+    if plot is not None:
+        identifiability.plot(res, plot)
+        res["plot"] = str(plot)
+
+    def show(r):
+        print("\n".join(identifiability_lines(r)))
+        print("  (* extrapolated: the information of a stationary excitation grows with N)")
+        if r.get("plot"):
+            print(f"plot: {r['plot']}")
+    _emit(res, a.json, show)
+    return 0
+
+
 def cmd_build(a) -> int:
     from .report import build
     spec = _spec(a.spec)
@@ -394,6 +456,12 @@ def parser() -> argparse.ArgumentParser:
                     help="cost model: c28x (TMS320F28379D, the deployment target) or avr (ATmega2560, measurable "
                          "in simavr: the check of the method)")
     au.add_argument("--fail-over-budget", action="store_true", help="exit 1 when anything does not fit (for CI gates)")
+    idf = add("identifiability", cmd_identifiability,
+              "Cramer-Rao lower bound on L, C, R, R_L, R_C from the ADC's samples, per excitation (steady state, "
+              "a load step, the MPC's dither), samples per period (1 or 4) and window length")
+    idf.add_argument("--windows", type=windows, default=(16, 64, 256, 1024, 4096),
+                     help="window lengths in periods (default 16,64,256,1024,4096)")
+    idf.add_argument("--plot", help="write a PNG of the CRLB against the window length")
     b = add("build", cmd_build, "the main job: check, generate, verify, simulate every scenario (MPC and PI); "
                                 "report in build/<spec name>/")
     b.add_argument("--vectors", type=count, default=100_000, help="verification vectors (default 100000)")

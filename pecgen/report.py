@@ -81,6 +81,7 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
     lines += ["", "## Timing and memory audit (TMS320F28379D, static)", ""] + audit_lines(aud)
     if spec.pinn is not None and spec.pinn.enabled:
         lines += pinn_section(spec, out)
+        lines += identifiability_section(spec, out)
     sim_results = {}
     if simulate and spec.scenarios:
         sim_lines, sim_results = simulation_section(spec, out)
@@ -207,6 +208,39 @@ def ratings_lines(spec: Spec, results: dict) -> list[str]:
         lines.append(f"| {name} | {m['i_L_peak_a']:.2f} | {m['v_o_peak_v']:.2f} | {m['v_C_peak_v']:.2f} | "
                      f"{m['held_off_s'] * 1e3:.2f} | {'yes' if m['within_ratings'] else '**no**'} | "
                      f"{'yes' if m['settled'] else 'no'} |")
+    return lines
+
+
+REPORT_WINDOWS = (16, 64, 256, 1024)
+
+
+def identifiability_section(spec: Spec, out: Path) -> list[str]:
+    """The physical limit any estimator of L, C, R, R_L, R_C has (pinn/identifiability.py):
+    the CRLB table per excitation and sampling, and its plot against the window length."""
+    from pinn import identifiability as I
+    res = I.analyse(spec, windows=REPORT_WINDOWS)
+    (out / "identifiability.json").write_text(json.dumps(res, indent=2, sort_keys=True, default=float))
+    I.plot(res, out / "identifiability.png")
+    N = res["windows"][-1]
+    lines = ["", "## Identifiability: the Cramér-Rao bound", "",
+             f"sigma / value that any unbiased estimator can reach from the ADC's samples (i_L "
+             f"{1e3 * res['adc_sigma']['i_L']:.2f} mA rms, v_o {1e3 * res['adc_sigma']['v_o']:.2f} mV rms), over "
+             f"{N} periods, the window's start and (load step) the load before it unknown too; in brackets the "
+             f"window that reaches {100 * res['target']:g} % (* extrapolated, a stationary excitation's CRLB "
+             "falling as 1/sqrt(N)). `pecgen identifiability SPEC` gives the full table.", "",
+             "| excitation | samples per period | " + " | ".join(res["parameters"]) + " |",
+             "|---|---|" + "---|" * len(res["parameters"])]
+    for c in res["cases"]:
+        last = c["rows"][-1]["crlb_rel"]
+        cells = []
+        for p in res["parameters"]:
+            v, w = last[p], c["window_for_target"][p]
+            pct = "unobservable" if not v < float("inf") else (f"{100 * v:.3g} %" if v < 10 else "> 1000 %")
+            n = w["periods"]
+            when = f"> {N:,}" if n is None else ("> 1e7" if n > 1e7 else f"{n:,}" + ("*" if w["from"] != "measured" else ""))
+            cells.append(f"{pct} ({when})")
+        lines.append(f"| {c['excitation'].replace('_', ' ')} | {c['samples_per_period']} | " + " | ".join(cells) + " |")
+    lines += ["", "![CRLB against window length](identifiability.png)"]
     return lines
 
 

@@ -59,7 +59,8 @@ def test_build_writes_report(tmp_path):
     assert ("**PASS**" in report) == out["passed"]
 
 
-COMMANDS = ("new", "check", "generate", "verify", "vectors", "simulate", "netlist", "train", "audit", "build")
+COMMANDS = ("new", "check", "generate", "verify", "vectors", "simulate", "netlist", "train", "identifiability", "audit",
+            "build")
 
 
 def test_help_lists_every_command_and_each_has_its_own_help():

@@ -14,10 +14,11 @@ COMMANDS_WITH = {          # command -> options it takes that have a contract
     "check": [], "generate": ["-o"], "verify": ["--vectors"], "vectors": ["-n", "-o"],
     "simulate": ["--duty", "--plot"], "netlist": ["--duty", "--load-ohm", "--periods", "-o"],
     "train": ["--samples", "--epochs", "-o"], "audit": ["--target"], "build": ["--vectors", "-o"],
+    "identifiability": ["--windows", "--plot"],
 }
 BAD_VALUES = {"--vectors": ["0", "-5", "abc"], "-n": ["0", "-5", "1.5"], "--samples": ["0", "-3"],
               "--epochs": ["0", "x"], "--periods": ["0", "-1"], "--duty": ["2", "-0.1", "half"],
-              "--load-ohm": ["0", "-5", "inf", "x"], "--target": ["arm"]}
+              "--load-ohm": ["0", "-5", "inf", "x"], "--target": ["arm"], "--windows": ["0", "16,x", "1"]}
 
 
 def _cases(tmp_path):
