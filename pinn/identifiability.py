@@ -39,7 +39,7 @@ SAMPLINGS = {1: ("start",), 4: INSTANTS}
 WINDOWS = (16, 64, 256, 1024, 4096)
 TARGET = 0.01                     # "how long a window each needs for 1 %"
 REL_STEP = 1e-5                   # central differences, relative to each parameter
-NEWTON_STEPS = 12
+NEWTON_STEPS = 60                 # at most; Newton from the Euler start converges in a few
 
 _MODES: dict | None = None
 
@@ -68,6 +68,16 @@ class _Affine:
         self.x_ss = -np.stack([(A[:, 1, 1] * b[:, 0] - A[:, 0, 1] * b[:, 1]) / safe,
                                (-A[:, 1, 0] * b[:, 0] + A[:, 0, 0] * b[:, 1]) / safe], -1)
 
+    def _expm_cached(self, t: np.ndarray) -> np.ndarray:
+        """e^{At}; the intervals of a window take few lengths (one per duty), so those repeat."""
+        if t.ndim == 1 and t.size and np.all(t == t[0]):
+            key = float(t[0])
+            cache = self.__dict__.setdefault("_cache", {})
+            if key not in cache:
+                cache[key] = self._expm(t)
+            return cache[key]
+        return self._expm(t)
+
     def _expm(self, t: np.ndarray) -> np.ndarray:
         """e^{A t} by Putzer's formula: e^{s t} [f0 I + f1 (A - s I)], s = tr(A)/2."""
         A = self.A
@@ -83,7 +93,7 @@ class _Affine:
         return np.exp(s * t)[:, None, None] * (f0[:, None, None] * eye + f1[:, None, None] * (A - s[:, None, None] * eye))
 
     def propagate(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
-        coupled = self.x_ss + np.einsum("nij,nj->ni", self._expm(t), x - self.x_ss)
+        coupled = self.x_ss + np.einsum("nij,nj->ni", self._expm_cached(t), x - self.x_ss)
         a = self.A[:, 1, 1]                        # the DCM mode: i_L held, v_C decays with a
         a_safe = np.where(a != 0, a, 1.0)
         v = np.where(a != 0, x[:, 1] * np.exp(a * t) + self.b[:, 1] * np.expm1(a * t) / a_safe, x[:, 1] + self.b[:, 1] * t)
@@ -135,7 +145,11 @@ def _off_interval(off: _Affine, dcm: _Affine, x: np.ndarray, h: float, marks: di
             lo, hi = np.where(pos, t_z, lo), np.where(pos, hi, t_z)
             di = off.di_dt(xt)
             nxt = t_z - xt[:, 0] / np.where(di != 0, di, -1.0)
-            t_z = np.where(crossed, np.where((nxt > lo) & (nxt < hi), nxt, 0.5 * (lo + hi)), h)
+            nxt = np.where(crossed, np.where((nxt >= lo) & (nxt <= hi), nxt, 0.5 * (lo + hi)), h)
+            done = np.max(np.abs(nxt - t_z)) <= 1e-13 * h       # the sensitivities difference this instant
+            t_z = nxt
+            if done:
+                break
     at_z = off.propagate(x, t_z)
     at_z[:, 0] = np.where(crossed, 0.0, at_z[:, 0])
     end = np.where(crossed[:, None], dcm.propagate(at_z, np.where(crossed, h - t_z, 0.0)), end)

@@ -64,6 +64,13 @@ def test_period_start_samples_of_a_steady_converter_do_not_carry_the_parameters(
     assert all(v > 1.0 for v in last.values()), last
 
 
+def test_a_dcm_load_step_seen_once_per_period_is_still_blind(crlb):
+    """In DCM the period-start i_L is 0 and v_o's transient fixes only P(L) R, P(L) R_before and
+    RC: nothing separates. (Sensitivities with a loosely solved turn-off posed as ~45 %.)"""
+    last = _case(crlb, "load_step", 1)["rows"][-1]["crlb_rel"]
+    assert all(v > 10.0 for v in last.values()), last
+
+
 def test_four_samples_per_period_make_L_and_R_observable(crlb):
     rows = _case(crlb, "steady", 4)["rows"]
     assert rows[1]["crlb_rel"]["L"] < 0.01               # the ripple's slope: V/L, within 64 periods
