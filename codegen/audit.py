@@ -156,9 +156,9 @@ def _stack_words(model: TargetModel, live: int) -> int:
 
 
 def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> FunctionCost:
-    """``<spec>_step``: prologue, 2M candidates, arg-min, outputs and state update."""
+    """``<spec>_step``: prologue, the candidates (2M, or the structured solver's windows),
+    arg-min, outputs and state update."""
     fc = FunctionCost(name)
-    M = len(g.duty_set)
     loopvar = {i for i, n in enumerate(g.nodes) if n.op == "loopvar"}
     consts = {i for i, n in enumerate(g.nodes) if n.op == "const"}
     fc.add(model, "call")

@@ -371,7 +371,6 @@ def _protection(let, spec: Spec, x_in):
     off for ``retry_after`` (then retries; 'never': until init()); the under-voltage lockout
     holds it off while V_in is below the 'off' level, and until it rises above the 'on' level
     (hysteresis). ``protect`` > 0: the decision is the switch off for the whole period."""
-    r = spec.ratings
     oc = let("over_current", ge(x_in["i_L"], i_pk), "i_L at or above the switch's peak rating")
     ov = let("over_voltage", ge(x_in["v_C"], v_ov), "v_C at or above the over-voltage trip")
     fault = sp.Max(oc, ov)

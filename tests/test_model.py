@@ -148,7 +148,7 @@ def test_float_reference_equals_sympys_own_evaluation(comp):
     prog = comp.program
     rng = np.random.default_rng(11)
     n = 200
-    env, spec = comp.spec.envelope, comp.spec
+    spec = comp.spec
     leaves = {"i_L": rng.uniform(-1, 12, n), "v_C": rng.uniform(5, 45, n), "v_in": rng.uniform(9, 15, n),
               "u_prev": rng.integers(0, 2, n).astype(float), "d_prev": rng.choice(np.array(spec.controller.duty_set), n),
               "G_hat": rng.uniform(0.002, 0.08, n), "v_C_prev": rng.uniform(5, 45, n),
