@@ -96,3 +96,20 @@ def test_cli_json_and_plot(tmp_path, capsys):
     assert out["windows"] == [16, 32] and len(out["cases"]) == 6 and png.stat().st_size > 1000
     assert main(["identifiability", str(SPEC), "--windows", "16,1"]) == 2
     assert "--windows" in capsys.readouterr().err
+
+
+def test_least_squares_recovers_the_parameters_from_clean_samples(spec):
+    """The baseline's Levenberg-Marquardt, from a prior 10 % off, on noiseless samples of a
+    window where L and R are observable (the others held at their true values)."""
+    from pinn import baselines
+    win = I.window(spec, "steady", 64)
+    p_true = I.nominal_parameters(spec)
+    p_true[5:7] = I.periodic_orbit(spec, p_true, win.d[0], False)
+    inst = [I.INSTANTS.index(i) for i in I.SAMPLINGS[4]]
+    y, _ = I.simulate(p_true[None], win, spec.converter.V_in, spec.T_s)
+    p0 = p_true.copy()
+    p0[0] *= 1.1
+    p0[2] *= 0.9
+    fit = baselines.least_squares(spec, win, inst, y[0][:, inst, :], p0, free=[0, 2, 5, 6])
+    assert fit.converged
+    assert abs(fit.p[0] / p_true[0] - 1) < 1e-6 and abs(fit.p[2] / p_true[2] - 1) < 1e-6
