@@ -1,7 +1,8 @@
 """Identification baselines against the physical limit (issue 12): a batch least-squares fit
-(the maximum-likelihood estimate under the CRLB's noise model, pinn/baselines.py) of the same
-physics on the same windows, its RMS error over noise realisations against the Cramér-Rao
-bound (pinn/identifiability.py). A ratio near 1 says the bound is attainable on that window.
+(the maximum-likelihood estimate under the CRLB's noise model) and an extended Kalman filter
+on [i_L, v_C, L, C, R, R_L, R_C] (pinn/baselines.py), of the same physics on the same
+windows: their RMS errors over noise realisations against the Cramér-Rao bound
+(pinn/identifiability.py). A ratio near 1 says the bound is attainable on that window.
 Default: a load step, 4 samples per period, 4096 periods (about 80 s per trial on 2 cores)."""
 from __future__ import annotations
 
@@ -28,10 +29,11 @@ def main() -> int:
         print(f"least squares vs CRLB: {r['excitation']}, {r['samples_per_period']} samples/period, {r['periods']} "
               f"periods, {r['trials']} noise realisations ({r['converged']} converged), prior off by "
               f"{100 * r['prior_error']:g} %")
-        print(f"  {'':<6} {'RMS error':>10} {'mean':>10} {'CRLB':>10} {'RMS/CRLB':>9}")
+        print(f"  {'':<6} {'LS RMS':>10} {'LS mean':>10} {'EKF RMS':>10} {'CRLB':>10} {'LS/CRLB':>8} {'EKF/CRLB':>8}")
         for p in identifiability.PARAMS:
             print(f"  {p:<6} {100 * r['rms_rel'][p]:>9.3g}% {100 * r['mean_rel'][p]:>9.3g}% "
-                  f"{100 * r['crlb_rel'][p]:>9.3g}% {r['rms_over_crlb'][p]:>9.2f}")
+                  f"{100 * r['ekf_rms_rel'][p]:>9.3g}% {100 * r['crlb_rel'][p]:>9.3g}% "
+                  f"{r['rms_over_crlb'][p]:>8.2f} {r['ekf_rms_over_crlb'][p]:>8.2f}")
     return finish(res, a.json, human)
 
 

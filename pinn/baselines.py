@@ -1,5 +1,6 @@
 """Baselines for the PINN's identification (issue 12, item 4), on the same windows and data as
-the Cramér-Rao bound (pinn/identifiability.py): a batch least-squares fit of the same physics.
+the Cramér-Rao bound (pinn/identifiability.py): a batch least-squares fit of the same
+physics, and an extended Kalman filter on [i_L, v_C, L, C, R, R_L, R_C].
 
 The fit is the maximum-likelihood estimate under the CRLB's noise model: Levenberg-Marquardt
 on the whitened residuals of the exact window simulation, over theta and the nuisance
@@ -78,7 +79,7 @@ def least_squares(spec: Spec, win: I.Window, instants: list[int], y: np.ndarray,
 
 
 def monte_carlo(spec: Spec, kind: str, periods: int, samples_per_period: int, trials: int, seed: int = 0,
-                prior_error: float = 0.1) -> dict:
+                prior_error: float = 0.1, with_ekf: bool = True) -> dict:
     """RMS error of the least-squares fit over ``trials`` noise realisations, against the CRLB
     on the same window: per parameter, relative RMS error, CRLB and their ratio."""
     rng = np.random.default_rng(seed)
@@ -91,7 +92,7 @@ def monte_carlo(spec: Spec, kind: str, periods: int, samples_per_period: int, tr
     bound = I.crlb(F[:, instants].sum(axis=(0, 1)), p_true, kind)
     free = list(range(7)) + ([7] if kind == "load_step" else [])
     sigma = I.adc_sigma(spec)
-    errs, converged = [], 0
+    errs, errs_ekf, converged = [], [], 0
     for _ in range(trials):
         y = clean + rng.standard_normal(clean.shape) * sigma
         p0 = p_true.copy()
@@ -101,6 +102,9 @@ def monte_carlo(spec: Spec, kind: str, periods: int, samples_per_period: int, tr
         fit = least_squares(spec, win, instants, y, p0, free)
         converged += fit.converged
         errs.append((fit.p[:5] - p_true[:5]) / p_true[:5])
+        if with_ekf:
+            e = ekf(spec, win, instants, y, p0, prior_error)
+            errs_ekf.append((e[:5] - p_true[:5]) / p_true[:5])
     errs = np.array(errs)
     rms = np.sqrt(np.mean(errs ** 2, axis=0))
     mean = np.mean(errs, axis=0)
@@ -108,4 +112,55 @@ def monte_carlo(spec: Spec, kind: str, periods: int, samples_per_period: int, tr
             "converged": int(converged), "prior_error": prior_error,
             "rms_rel": dict(zip(I.PARAMS, map(float, rms))), "mean_rel": dict(zip(I.PARAMS, map(float, mean))),
             "crlb_rel": dict(zip(I.PARAMS, map(float, bound))),
-            "rms_over_crlb": dict(zip(I.PARAMS, map(float, rms / bound)))}
+            "rms_over_crlb": dict(zip(I.PARAMS, map(float, rms / bound))),
+            **({"ekf_rms_rel": dict(zip(I.PARAMS, map(float, np.sqrt(np.mean(np.array(errs_ekf) ** 2, axis=0))))),
+                "ekf_rms_over_crlb": dict(zip(I.PARAMS, map(float, np.sqrt(np.mean(np.array(errs_ekf) ** 2, axis=0))
+                                                             / bound)))} if with_ekf else {})}
+
+
+def ekf(spec: Spec, win: I.Window, instants: list[int], y: np.ndarray, p0: np.ndarray,
+        prior_error: float) -> np.ndarray:
+    """An extended Kalman filter on s = [i_L, v_C, L, C, R, R_L, R_C], one step per period:
+    the period's samples (at ``instants``) are the measurement h(s), the next period's start
+    f(s), both from the exact simulation, their Jacobians by central differences. The
+    parameters are constants (no process noise); at a load step (known, as for the batch fit)
+    the load's variance is reset to the prior's. Returns the estimate at the window's end
+    (8 entries, as identifiability.nominal_parameters; the nuisance entries as estimated)."""
+    sigma = I.adc_sigma(spec)
+    V_in, T_s = spec.converter.V_in, spec.T_s
+    s = np.r_[p0[5:7], p0[:5]]
+    scale = np.abs(s) + np.array([0.1, 0.1, 0, 0, 0, 0, 0])
+    P = np.diag(np.r_[(0.1, 0.1), (prior_error * np.abs(p0[:5])) ** 2 * 4])
+    P[0, 0], P[1, 1] = 0.1 ** 2, 0.1 ** 2
+    Q = np.diag(np.r_[(1e-6, 1e-6), np.zeros(5)]) ** 2
+    Rm = np.diag(np.tile(sigma ** 2, len(instants)))
+    n = len(s)
+    for k in range(len(win.d)):
+        if k > 0 and win.before[k - 1] and not win.before[k]:
+            P[4, :], P[:, 4] = 0.0, 0.0
+            P[4, 4] = (prior_error * s[4]) ** 2 * 4                 # the load stepped: its prior again
+        h = I.REL_STEP * scale
+        rows = np.repeat(s[None], 2 * n + 1, 0)
+        for j in range(n):
+            rows[2 * j + 1, j] += h[j]
+            rows[2 * j + 2, j] -= h[j]
+        p_rows = np.column_stack([rows[:, 2:7], rows[:, 0:2], rows[:, 4]])   # the load after and before: one R
+        samp, end = I.simulate(p_rows, I.Window(win.d[k:k + 1], np.array([False])), V_in, T_s)
+        meas = samp[:, 0, instants, :].reshape(len(rows), -1)
+        Hm = ((meas[1::2] - meas[2::2]) / (2 * h[:, None])).T
+        nxt = np.column_stack([end, rows[:, 2:7]])
+        F = ((nxt[1::2] - nxt[2::2]) / (2 * h[:, None])).T
+        # update with this period's samples, then predict the next period's start
+        S = Hm @ P @ Hm.T + Rm
+        K = np.linalg.solve(S, Hm @ P).T
+        innov = y[k].reshape(-1) - meas[0]
+        s_upd = s + K @ innov
+        P_upd = (np.eye(n) - K @ Hm) @ P
+        P_upd = 0.5 * (P_upd + P_upd.T)
+        # the filter's f is evaluated at the prior point: shift by F (s_upd - s) (first order)
+        s = nxt[0] + F @ (s_upd - s)
+        s[2:] = np.maximum(s[2:], 1e-12)
+        P = F @ P_upd @ F.T + Q
+    out = p0.copy()
+    out[:5], out[5:7] = s[2:], s[:2]
+    return out

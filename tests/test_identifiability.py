@@ -113,3 +113,19 @@ def test_least_squares_recovers_the_parameters_from_clean_samples(spec):
     fit = baselines.least_squares(spec, win, inst, y[0][:, inst, :], p0, free=[0, 2, 5, 6])
     assert fit.converged
     assert abs(fit.p[0] / p_true[0] - 1) < 1e-6 and abs(fit.p[2] / p_true[2] - 1) < 1e-6
+
+
+def test_the_ekf_learns_L_and_R_where_they_are_observable(spec):
+    """The EKF baseline, from a prior 10 % off, on noisy samples (4 per period, 256 periods)."""
+    from pinn import baselines
+    win = I.window(spec, "steady", 256)
+    p_true = I.nominal_parameters(spec)
+    p_true[5:7] = I.periodic_orbit(spec, p_true, win.d[0], False)
+    inst = [I.INSTANTS.index(i) for i in I.SAMPLINGS[4]]
+    y, _ = I.simulate(p_true[None], win, spec.converter.V_in, spec.T_s)
+    y = y[0][:, inst, :] + np.random.default_rng(4).standard_normal(y[0][:, inst, :].shape) * I.adc_sigma(spec)
+    p0 = p_true.copy()
+    p0[:5] *= 1.1
+    est = baselines.ekf(spec, win, inst, y, p0, prior_error=0.1)
+    assert abs(est[0] / p_true[0] - 1) < 0.002          # the CRLB here: 0.015 %
+    assert abs(est[2] / p_true[2] - 1) < 0.03           # 0.45 %
