@@ -237,18 +237,23 @@ def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str, fixed_start: 
     i_pos = sp.Max(i, 0)
     rate = a_ii * i + a_iv * v + b_v                          # di/dt per period while the diode conducts
     curv = a_ii * rate + a_iv * (a_vi * i + a_vv * v)         # d2i/dt2 per period^2 (Heun's corrector)
-    i_lin = i + h * rate + h ** 2 / 2 * curv
+
+    def heun_end(hh):          # i_L after hh periods with the diode conducting throughout
+        return i + hh * rate + hh ** 2 / 2 * curv
+
+    def chord_zero(end):       # where the chord from (0, i) to (hh, end) crosses zero, over hh, in [0, 1]
+        return ratio01(sp.Max(i_pos, end), sp.Max(i_pos - sp.Min(end, 0), eps_tau))
+    i_lin = heun_end(h)
     binds = []
     t = _S(tau_name)
-    chord = lambda end: ratio01(sp.Max(i_pos, end), sp.Max(i_pos - sp.Min(end, 0), eps_tau))   # noqa: E731
     if fixed_start:
-        binds.append((tau_name, chord(i + rate + curv / 2),
+        binds.append((tau_name, chord_zero(heun_end(sp.Integer(1))),
                       "t*: when i_L reaches zero with the switch off, periods, capped at 1 (Eq. 20-21): "
                       "the zero of the chord of Heun's parabola over one period"))
         t_D = _S(tau_name + "_D")
         binds.append((tau_name + "_D", sp.Min(h, t, evaluate=False), "diode conduction time min(h_off, t*), periods"))
     else:
-        binds.append((tau_name, chord(i_lin),
+        binds.append((tau_name, chord_zero(i_lin),
                       "DCM indicator tau = t_D/h_off (Eq. 20-21), in [0, 1]: the zero of the chord of Heun's parabola"))
         t_D = t * h
     i2 = sp.Max(i_lin, 0)

@@ -130,8 +130,8 @@ def ekf(spec: Spec, win: I.Window, instants: list[int], y: np.ndarray, p0: np.nd
     V_in, T_s = spec.converter.V_in, spec.T_s
     s = np.r_[p0[5:7], p0[:5]]
     scale = np.abs(s) + np.array([0.1, 0.1, 0, 0, 0, 0, 0])
-    P = np.diag(np.r_[(0.1, 0.1), (prior_error * np.abs(p0[:5])) ** 2 * 4])
-    P[0, 0], P[1, 1] = 0.1 ** 2, 0.1 ** 2
+    # the start within 0.1 A and 0.1 V; each parameter's prior sigma twice the prior's error
+    P = np.diag(np.r_[(0.1 ** 2, 0.1 ** 2), (2 * prior_error * np.abs(p0[:5])) ** 2])
     Q = np.diag(np.r_[(1e-6, 1e-6), np.zeros(5)]) ** 2
     Rm = np.diag(np.tile(sigma ** 2, len(instants)))
     n = len(s)
