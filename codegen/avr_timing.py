@@ -170,8 +170,8 @@ def calibration_source(kernels, seed: int = 0) -> tuple[str, str]:
 
 
 def calibrate(workdir: Path) -> dict[tuple[str, int | None], float]:
-    """Mean cycles of each (cost class, parameter), less the baseline kernel (r = a from and to
-    volatile memory: a kernel's own loads and store). Each statement of the generated code then
+    """Worst cycles of each (cost class, parameter) over its operand pairs, less the baseline
+    kernel (r = a from and to volatile memory: a kernel's own loads and store). Each statement of the generated code then
     adds ``statement``: the loads and stores of a straight-line block whose live values exceed
     the registers, per statement (:func:`_statement_chain`; about 10 cycles against the
     baseline's 24: most operands come from registers or the stack, not volatile memory)."""
@@ -188,7 +188,9 @@ def calibrate(workdir: Path) -> dict[tuple[str, int | None], float]:
         (workdir / "kernels.c").write_text(src)
         got.update(run_avr(workdir, [workdir / "kernels.c"], bench))
     base = float(np.mean(got["baseline"]))
-    costs = {(cls, param): max(0.0, float(np.mean(got[name])) - base) for name, cls, param, _ in _kernels()
+    # the slowest of the operand pairs: the audit prices the worst path (avr-gcc's 64-bit
+    # multiply and the division take longer on some operands than on others)
+    costs = {(cls, param): max(0.0, float(np.max(got[name])) - base) for name, cls, param, _ in _kernels()
              if cls not in ("baseline", "statement_chain")}
     # what a statement of straight-line code adds to its operation: its operands' loads and its
     # result's store where they spill, measured on the chain (the adds, 4 cycles each alone, less)
@@ -239,7 +241,7 @@ def write_avr_model(costs: dict[tuple[str, int | None], float], path: Path) -> N
     model_ops["loop_iteration"]["sequence"] = "the duty load (a table load) and the counter's increment, compare, branch"
     doc = {
         "target": "avr", "chip": "ATmega2560 (simavr, 16 MHz)", "clock_hz": 16.0e6,
-        "sources": {"SIMAVR": "calibrated: each class timed alone in simavr (codegen/avr_timing.py), mean of "
+        "sources": {"SIMAVR": "calibrated: each class timed alone in simavr (codegen/avr_timing.py), slowest of "
                               f"{SAMPLES} operand pairs, avr-gcc {' '.join(AVR_FLAGS)}",
                     "AVR": "modelled from the AVR instruction set manual's cycle counts"},
         "ops": model_ops, "isr": {}, "adc_latency": {"cycles": 0},
@@ -248,7 +250,8 @@ def write_avr_model(costs: dict[tuple[str, int | None], float], path: Path) -> N
     }
     header = ("# Cost model of the generated C on an ATmega2560 (avr-gcc -Os), for checking the audit's\n"
               "# method against simavr. Written by `python bench/bench_audit.py --calibrate` from kernels\n"
-              "# timed alone; do not edit by hand. cycles: mean; by_param: per shift count.\n")
+              "# timed alone; do not edit by hand. cycles: the slowest of the operand pairs; by_param:\n"
+              "# per shift count.\n")
     path.write_text(header + yaml.safe_dump(doc, sort_keys=False, width=120))
 
 

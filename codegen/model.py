@@ -509,6 +509,34 @@ def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref) -> list[Binding]:
     return cb
 
 
+class _Poly:
+    """A polynomial in the duty d, coefficients from d^0 up (sympy expressions): the
+    locator's slope is built from products of low-degree pieces, each bound once."""
+
+    def __init__(self, c):
+        self.c = [sp.sympify(x) for x in c] or [sp.Integer(0)]
+
+    def _lift(self, o):
+        return o if isinstance(o, _Poly) else _Poly([o])
+
+    def __add__(self, o):
+        o = self._lift(o)
+        n = max(len(self.c), len(o.c))
+        return _Poly([(self.c[k] if k < len(self.c) else 0) + (o.c[k] if k < len(o.c) else 0) for k in range(n)])
+
+    def __sub__(self, o):
+        return self + self._lift(o) * -1
+
+    def __mul__(self, o):
+        if not isinstance(o, _Poly):
+            return _Poly([x * o for x in self.c])
+        out = [sp.Integer(0)] * (len(self.c) + len(o.c) - 1)
+        for i_, a in enumerate(self.c):
+            for j_, b in enumerate(o.c):
+                out[i_ + j_] += a * b
+        return _Poly(out)
+
+
 def window_start_name(u_: int) -> str:
     return f"j_lo_u{u_}"
 
@@ -544,29 +572,44 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
         p = lam_d * (d_ - d_ss)
         return p + lam_dd * (d_ - d_prev) if ctl.lambda_dd else p
 
-    def slope(d_):
-        h = 1 - d_
-        if u_ == 1:
-            i1 = i0 + d_ * m
-            ccm = ge(i1, s * h)
-            q_off = h * (i1 - s * h / 2)
-            i_end = i1 - s * h
-            r, di = ((i_ref - d_ * (i0 + i1) / 2 - q_off, h * (m + s)) if average else (i_ref - i_end, m + s))
-            J_ccm = -w_i * r * di - w_v * (e_0 - a_vi * q_off) * a_vi * (h * (m + s) - i1) + penalty(d_)
-            s_e = s * e_0 - a_vi * i1 ** 2 / 2                        # s (V_o - v_C^{k+1}) in DCM
-            dcm_i = (-w_i * (s * (i_ref - d_ * (i0 + i1) / 2) - i1 ** 2 / 2) * i1 * (s + m)) if average else 0
-            J_dcm = dcm_i - w_v * s_e * a_vi * i1 * m + s ** 2 * penalty(d_)
+    D_, one = _Poly([0, 1]), _Poly([1])
+    H = one - D_                                             # h = 1 - d
+    names = iter(range(1000))
+
+    def bind(p: "_Poly", what: str) -> "_Poly":             # each coefficient once, named
+        k = next(names)
+        return _Poly([let(f"loc{k}_u{u_}_d{n}", c_, f"locator: the d^{n} coefficient of {what}")
+                      for n, c_ in enumerate(p.c)])
+    pen = (D_ - d_ss) * lam_d + ((D_ - d_prev) * lam_dd if ctl.lambda_dd else _Poly([0]))
+    if u_ == 1:
+        i1 = bind(one * i0 + D_ * m, "i_1 = i_0 + d m")
+        ccm = i1 - H * s
+        q_off = bind(H * (i1 - H * (s / 2)), "the diode charge in CCM")
+        r, di = ((bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off, "i_ref - i_avg"), H * (m + s))
+                 if average else (bind(one * i_ref - i1 + H * s, "i_ref - i_end"), one * (m + s)))
+        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * (m + s) - i1) * (w_v * a_vi) + pen
+        s_e = bind(one * (s * e_0) - i1 * i1 * (a_vi / 2), "s (V_o - v_C^{k+1}) in DCM")
+        dcm_i = (bind((one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2)) * s - i1 * i1 * sp.Rational(1, 2),
+                      "s (i_ref - i_avg) in DCM") * i1 * (-w_i * (s + m))) if average else _Poly([0])
+        J_dcm = dcm_i - s_e * i1 * (w_v * a_vi * m) + pen * s ** 2
+    else:
+        ccm = one * i0 - H * s
+        q_off = bind(H * (one * i0 - H * (s / 2)), "the diode charge in CCM")
+        if average:
+            r, di = bind(one * (i_ref - i0 + s / 2) - D_ * D_ * ((s + m) / 2), "i_ref - i_avg"), D_ * (s + m)
+            r_dcm, di_dcm = bind(one * (2 * s * i_ref - i0 ** 2) - D_ * D_ * (s * m), "2 s (i_ref - i_avg) in DCM"), D_ * m
         else:
-            ccm = ge(i0, s * h)
-            q_off = h * (i0 - s * h / 2)
-            i_end = i0 - s * h + d_ * m
-            r, di = ((i_ref - (i0 - s / 2 + d_ ** 2 * (s + m) / 2), d_ * (s + m)) if average
-                     else (i_ref - i_end, s + m))
-            J_ccm = -w_i * r * di - w_v * (e_0 - a_vi * q_off) * a_vi * (s * h - i0) + penalty(d_)
-            r_dcm, di_dcm = ((2 * s * (i_ref - d_ ** 2 * m / 2) - i0 ** 2, d_ * m) if average
-                             else (2 * s * (i_ref - d_ * m), m))
-            J_dcm = -w_i * r_dcm * di_dcm + 2 * s * penalty(d_)   # Q_off = i_0^2/(2 s): no v_C slope
-        return select(ccm, J_ccm, J_dcm)
+            r, di = bind(one * (i_ref - i0) + H * s - D_ * m, "i_ref - i_end"), one * (s + m)
+            r_dcm, di_dcm = bind(one * (2 * s * i_ref) - D_ * (2 * s * m), "2 s (i_ref - i_end) in DCM"), one * m
+        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * s - one * i0) * (w_v * a_vi) + pen
+        J_dcm = r_dcm * di_dcm * (-w_i) + pen * (2 * s)      # Q_off = i_0^2/(2 s): no v_C slope
+    polys = [bind(ccm, "the CCM test (>= 0: CCM)"), bind(J_ccm, "dJ/dd in CCM"), bind(J_dcm, "dJ/dd in DCM, scaled")]
+
+    def horner(p: "_Poly", d_):
+        acc = p.c[-1]
+        for c_ in reversed(p.c[:-1]):
+            acc = acc * d_ + c_
+        return acc
 
     lo = sp.Integer(0)
     b = 1 << ((M - 1).bit_length() - 1)
@@ -574,8 +617,10 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
     while b:
         t = (sp.Integer(min(lo + b, M - 1)) if lo.is_Integer else
              let(f"j_try_u{u_}_{level}", sp.Min(lo + b, M - 1, evaluate=False), "locator: the index this level tries"))
-        g = let(f"dJ_u{u_}_{level}", slope(D[0] + step * (t - sp.Rational(1, 2))),
-                "locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s)")
+        d_t = let(f"d_try_u{u_}_{level}", D[0] + step * (t - sp.Rational(1, 2)),
+                  "locator: half a step below the tried duty")
+        g = let(f"dJ_u{u_}_{level}", select(ge(horner(polys[0], d_t), 0), horner(polys[1], d_t), horner(polys[2], d_t)),
+                "locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner")
         lo = let(f"j_best_u{u_}_{level}", select(ge(g, 0), lo, t),
                  "locator: the last index the cost is known to fall to")
         b >>= 1

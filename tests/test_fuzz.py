@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from codegen import emulator, fuzz, harden, ir, model, ranges
+from codegen import emulator, fuzz, harden, ir, model, ops, ranges
 from codegen.errors import RangeError
 from codegen.pipeline import compile_spec
 from codegen.spec import load_spec
@@ -63,7 +63,14 @@ def test_state_and_parameter_arithmetic_wraps_and_denominators_are_guarded(shipp
             lo, hi = b[n.args[1]]
             assert lo > 0 or hi < 0, n
         if n.op in ("add", "sub", "neg") and not n.wraps:
-            assert b[i] != harden.FULL
+            # the exact result over every operand value the RAM can hold stays in int32: no
+            # overflow without the wrap (a sum may reach INT32_MIN or INT32_MAX exactly)
+            p = ops.plan(n, [g.nodes[a] for a in n.args])
+            x = [harden._align(b[a], qf, qt) for a, (qf, qt) in zip(n.args, p["align"])]
+            exact = {"add": (x[0][0] + x[1][0], x[0][1] + x[1][1]) if len(x) == 2 else None,
+                     "sub": (x[0][0] - x[1][1], x[0][1] - x[1][0]) if len(x) == 2 else None,
+                     "neg": (-x[0][1], -x[0][0])}[n.op]
+            assert -(2 ** 31) <= exact[0] and exact[1] <= 2 ** 31 - 1, (i, n.op, n.binding, exact)
 
 
 def test_a_guard_that_would_bind_on_a_valid_value_is_refused(shipped):

@@ -41,7 +41,8 @@ def test_no_name_comes_from_a_node_index(comp):
 def test_one_weight_changed_gives_a_small_diff(solver):
     """lambda_d 0.02 -> 0.025 changes no name, and only the statements of the cost J (its
     constant, and the Q formats range analysis derives from it) and, structured, of the
-    locator's slope of J (dJ_u<u>_<level>): nothing else moves."""
+    locator's slope of J (its polynomial coefficients loc<k>_u<u>_d<n> and their Horner
+    evaluations dJ_u<u>_<level>): nothing else moves."""
     base = copy.deepcopy(BASE)
     base["controller"]["solver"] = solver
     data = copy.deepcopy(base)
@@ -52,11 +53,11 @@ def test_one_weight_changed_gives_a_small_diff(solver):
     assert len(old) == len(new)
     assert 0 < len(changed) <= (0.1 if solver == "enumerate" else 0.2) * len(old), len(changed)
     names = {re.sub(r"_t\d+$", "", m.group(1)) for ln in changed for m in [re.search(r"const int32_t (\w+) =", ln)] if m}
-    assert all(re.fullmatch(r"J_u[01]|dJ_u[01]_\d+", n) for n in names), names
+    assert all(re.fullmatch(r"J_u[01]|dJ_u[01]_\d+|loc\d+_u[01]_d\d", n) for n in names), names
     assert [s[0] for s in _statements("\n".join(old))] == [s[0] for s in _statements("\n".join(new))]
     for ln in changed:
         m = STATEMENT.search(ln)
-        assert "sha256" in ln or (m and m.group(1).startswith(("J_", "dJ_"))), ln
+        assert "sha256" in ln or (m and m.group(1).startswith(("J_", "dJ_", "loc"))), ln
 
 
 def test_every_constant_carries_its_real_value(comp):

@@ -48,7 +48,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* trip_next: periods the switch stays off: set by a trip, counting down to the retry */
     const int32_t trip_next_t1 = pec_max(over_current, over_voltage);   /* [0, 1] IQ29 */
     const int32_t trip_next_t2 = pec_sub_w(pec_shl(s->trip, 1), INT32_C(2097152));   /* [-1, 599] IQ21; 1 */
-    const int32_t trip_next_t3 = pec_max(INT32_C(0), trip_next_t2);   /* [0, 599] IQ21; 0 */
+    const int32_t trip_next_t3 = pec_max(INT32_C(0), trip_next_t2);   /* [0, 599] IQ21; w_i*0 = 0 */
     const int32_t trip_next = (trip_next_t1 != INT32_C(0)) ? INT32_C(629145600) : (trip_next_t3 >> 1);   /* [0, 600] IQ20; 600 */
     /* uvlo_next: under-voltage lockout with hysteresis: engage below 'off', release above 'on' */
     const int32_t uvlo_next_t1 = (in->v_in >= INT32_C(570425344)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; V_uvlo_on = 8.5 */
@@ -141,14 +141,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t tau_dc0_t14 = pec_mpy_hi(tau_dc0_t13, tau_dc0_t7, 39);   /* [-0.0202372, 0.0502965] IQ26 */
     const int32_t tau_dc0_t15 = pec_add_w(i_L_k, tau_dc0_t6);   /* [-11.3333, 19.1458] IQ26 */
     const int32_t tau_dc0_t16 = pec_add_w(tau_dc0_t14, tau_dc0_t15);   /* [-11.3535, 19.1961] IQ26 */
-    const int32_t tau_dc0_t17 = pec_max(INT32_C(0), i_L_k);   /* [0, 16] IQ26; 0 */
+    const int32_t tau_dc0_t17 = pec_max(INT32_C(0), i_L_k);   /* [0, 16] IQ26; w_i*0 = 0 */
     const int32_t tau_dc0_t18 = pec_max(tau_dc0_t16, tau_dc0_t17);   /* [0, 19.1961] IQ26 */
-    const int32_t tau_dc0_t19 = pec_min(INT32_C(0), tau_dc0_t16);   /* [-11.3535, 0] IQ26; 0 */
+    const int32_t tau_dc0_t19 = pec_min(INT32_C(0), tau_dc0_t16);   /* [-11.3535, 0] IQ26; w_i*0 = 0 */
     const int32_t tau_dc0_t20 = pec_sub_w(tau_dc0_t17, tau_dc0_t19);   /* [0, 27.3535] IQ26 */
     const int32_t tau_dc0_t21 = pec_max(INT32_C(65536), tau_dc0_t20);   /* [0.000976562, 27.3535] IQ26; epsilon_tau = 0.000976562 */
     const int32_t tau_dc0 = pec_ratio01(tau_dc0_t18, tau_dc0_t21);   /* [0, 1] IQ30 */
     /* i_L_off_dc0: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
-    const int32_t i_L_off_dc0 = pec_max(INT32_C(0), tau_dc0_t16);   /* [0, 19.1961] IQ26; 0 */
+    const int32_t i_L_off_dc0 = pec_max(INT32_C(0), tau_dc0_t16);   /* [0, 19.1961] IQ26; w_i*0 = 0 */
     /* v_C_off_dc0: v_C after the off interval */
     const int32_t v_C_off_dc0_t1 = pec_mpy_hi(a_vv, tau_dc0_t1, 43);   /* [-0.00023116, -2.64519e-07] IQ30 */
     const int32_t v_C_off_dc0_t2 = pec_mpy_hi(a_vv, a_vv, 38);   /* [2.15958e-12, 5.34349e-08] IQ48 */
@@ -207,14 +207,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t tau_dc1_t12 = pec_mpy_hi(tau_dc0_t7, tau_dc1_t11, 39);   /* [-0.0208685, 0.0504384] IQ26 */
     const int32_t tau_dc1_t13 = pec_add_w(i_L_on_dc1, tau_dc1_t5);   /* [-11.3689, 21.7241] IQ26 */
     const int32_t tau_dc1_t14 = pec_add_w(tau_dc1_t12, tau_dc1_t13);   /* [-11.3898, 21.7745] IQ26 */
-    const int32_t tau_dc1_t15 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5762] IQ26; 0 */
+    const int32_t tau_dc1_t15 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5762] IQ26; w_i*0 = 0 */
     const int32_t tau_dc1_t16 = pec_max(tau_dc1_t14, tau_dc1_t15);   /* [0, 21.7745] IQ26 */
-    const int32_t tau_dc1_t17 = pec_min(INT32_C(0), tau_dc1_t14);   /* [-11.3898, 0] IQ26; 0 */
+    const int32_t tau_dc1_t17 = pec_min(INT32_C(0), tau_dc1_t14);   /* [-11.3898, 0] IQ26; w_i*0 = 0 */
     const int32_t tau_dc1_t18 = pec_sub_w(tau_dc1_t15, tau_dc1_t17);   /* [0, 29.966] IQ26 */
     const int32_t tau_dc1_t19 = pec_max(INT32_C(65536), tau_dc1_t18);   /* [0.000976562, 29.966] IQ26; epsilon_tau = 0.000976562 */
     const int32_t tau_dc1 = pec_ratio01(tau_dc1_t16, tau_dc1_t19);   /* [0, 1] IQ30 */
     /* i_L_off_dc1: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
-    const int32_t i_L_off_dc1 = pec_max(INT32_C(0), tau_dc1_t14);   /* [0, 21.7745] IQ26; 0 */
+    const int32_t i_L_off_dc1 = pec_max(INT32_C(0), tau_dc1_t14);   /* [0, 21.7745] IQ26; w_i*0 = 0 */
     /* v_C_off_dc1: v_C after the off interval */
     const int32_t v_C_off_dc1_t1 = pec_mpy(v_C_off_dc0_t6, v_C_on_dc1, 30);   /* [-0.00947755, 50] IQ25 */
     const int32_t v_C_off_dc1_t2 = pec_mpy(a_vv, i_L_on_dc1, 31);   /* [-0.00429406, 0.000464354] IQ38 */
@@ -249,11 +249,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t i_D_avg_dc_t8 = pec_add_w(i_D_avg_dc_t3, i_D_avg_dc_t7);   /* [0, 37.7734] IQ25 */
     const int32_t i_D_avg_dc = pec_sat(i_D_avg_dc_t8, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
     /* m_on_u0: locator: i_L rise per period, switch on (Euler) */
-    const int32_t m_on_u0_t1 = pec_max(INT32_C(0), i_L_dc);   /* [0, 16] IQ25; 0 */
-    const int32_t m_on_u0_t2 = pec_mpy_hi(i_L_on_dc0_t1, m_on_u0_t1, 33);   /* [0, 0.133333] IQ29 */
-    const int32_t m_on_u0 = b_v - m_on_u0_t2;   /* [1.11667, 3.125] IQ29 */
+    const int32_t loc0_u1_d0 = pec_max(INT32_C(0), i_L_dc);   /* [0, 16] IQ25; w_i*0 = 0 */
+    const int32_t m_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, loc0_u1_d0, 33);   /* [0, 0.133333] IQ29 */
+    const int32_t m_on_u0 = b_v - m_on_u0_t1;   /* [1.11667, 3.125] IQ29 */
     /* s_off_u0: locator: i_L fall per period, switch off (Euler) */
-    const int32_t s_off_u0_t1 = pec_mpy_hi(a_off_ii, m_on_u0_t1, 33);   /* [-0.166667, -0] IQ29 */
+    const int32_t s_off_u0_t1 = pec_mpy_hi(a_off_ii, loc0_u1_d0, 33);   /* [-0.166667, -0] IQ29 */
     const int32_t s_off_u0_t2 = pec_mpy(a_off_iv, v_C_dc, 30);   /* [-10.4166, -0] IQ27 */
     const int32_t s_off_u0_t3 = b_v + s_off_u0_t1;   /* [1.08333, 3.125] IQ29 */
     const int32_t s_off_u0_t4 = pec_add_w(s_off_u0_t2, (s_off_u0_t3 >> 2));   /* [-9.33331, 3.125] IQ27 */
@@ -262,358 +262,395 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t e_0_u0_t1 = INT32_C(1073741824) + (a_vv >> 13);   /* [0.999769, 0.999999] IQ30; 1 */
     const int32_t e_0_u0_t2 = pec_mpy(v_C_dc, e_0_u0_t1, 29);   /* [0, 49.9999] IQ25 */
     const int32_t e_0_u0 = INT32_C(805306368) - e_0_u0_t2;   /* [-25.9999, 24] IQ25; V_o = 24 */
-    /* dJ_u0_0: locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s) */
-    const int32_t dJ_u0_0_t1 = pec_mpy(s_off_u0, INT32_C(1288490189), 30);   /* [-0.9375, 2.79999] IQ29; 0.3 */
-    const int32_t dJ_u0_0_t2 = (m_on_u0_t1 >= (dJ_u0_0_t1 >> 4)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
-    const int32_t dJ_u0_0_t3 = INT32_C(1503238554) - pec_shl(d_ss, 1);   /* [0.0750047, 0.328125] IQ31; 0.7 */
-    const int32_t dJ_u0_0_t4 = pec_mpy_hi(INT32_C(1374389535), dJ_u0_0_t3, 42);   /* [0.00150009, 0.0065625] IQ25; lambda_d = 0.02 */
-    const int32_t dJ_u0_0_t5 = pec_mpy_hi(m_on_u0, INT32_C(1503238554), 33);   /* [0.781667, 2.1875] IQ27; 0.7 */
-    const int32_t dJ_u0_0_t6 = pec_mpy(s_off_u0, INT32_C(1503238554), 31);   /* [-2.1875, 6.53332] IQ27; 0.7 */
-    const int32_t dJ_u0_0_t7 = dJ_u0_0_t5 + dJ_u0_0_t6;   /* [-1.40583, 8.72082] IQ27 */
-    const int32_t dJ_u0_0_t8 = pec_mpy_hi(s_off_u0, INT32_C(1095216660), 32);   /* [-0.796875, 2.37999] IQ27; 0.255 */
-    const int32_t dJ_u0_0_t9 = pec_add_w(pec_shl(i_L_ref, 7), dJ_u0_0_t8);   /* [-0.796875, 14.38] IQ27 */
-    const int32_t dJ_u0_0_t10 = (dJ_u0_0_t9 >> 1) - pec_shl(m_on_u0_t1, 1);   /* [-16.7969, 14.38] IQ26 */
-    const int32_t dJ_u0_0_t11 = pec_mpy_hi(m_on_u0, INT32_C(2104533975), 35);   /* [0.273583, 0.765625] IQ27; 0.245 */
-    const int32_t dJ_u0_0_t12 = pec_sub_w(dJ_u0_0_t10, (dJ_u0_0_t11 >> 1));   /* [-17.5625, 14.1064] IQ26 */
-    const int32_t dJ_u0_0_t13 = pec_mpy(dJ_u0_0_t12, dJ_u0_0_t7, 30);   /* [-76.5797, 61.5097] IQ24 */
-    const int32_t dJ_u0_0_t14 = pec_sub_w((dJ_u0_0_t4 >> 1), dJ_u0_0_t13);   /* [-61.5082, 76.5862] IQ24 */
-    const int32_t dJ_u0_0_t15 = pec_mpy(m_on_u0_t1, INT32_C(1288490189), 29);   /* [0, 4.8] IQ28; 0.3 */
-    const int32_t dJ_u0_0_t16 = pec_mpy_hi(s_off_u0, INT32_C(1546188227), 34);   /* [-0.140625, 0.419999] IQ28; 0.045 */
-    const int32_t dJ_u0_0_t17 = dJ_u0_0_t15 - dJ_u0_0_t16;   /* [-0.419999, 4.94063] IQ28 */
-    const int32_t dJ_u0_0_t18 = pec_mpy_hi(a_off_vi, dJ_u0_0_t17, 41);   /* [-0.000970869, 0.0114207] IQ26 */
-    const int32_t dJ_u0_0_t19 = pec_shl(e_0_u0, 1) - dJ_u0_0_t18;   /* [-26.0113, 24.001] IQ26 */
-    const int32_t dJ_u0_0_t20 = (dJ_u0_0_t1 >> 3) - pec_shl(m_on_u0_t1, 1);   /* [-16.9375, 2.79999] IQ26 */
-    const int32_t dJ_u0_0_t21 = pec_mpy(a_off_vi, dJ_u0_0_t19, 30);   /* [-0.0601278, 0.0554806] IQ35 */
-    const int32_t dJ_u0_0_t22 = pec_mpy_hi(dJ_u0_0_t20, dJ_u0_0_t21, 37);   /* [-0.939703, 1.01841] IQ24 */
-    const int32_t dJ_u0_0_t23 = pec_sub_w(dJ_u0_0_t14, dJ_u0_0_t22);   /* [-62.5266, 77.5259] IQ24 */
-    const int32_t dJ_u0_0_t24 = pec_mpy(s_off_u0, INT32_C(1374389535), 30);   /* [-0.125, 0.373332] IQ32; 2*lambda_d = 0.04 */
-    const int32_t dJ_u0_0_t25 = pec_mpy_hi(dJ_u0_0_t3, dJ_u0_0_t24, 41);   /* [-0.0410156, 0.1225] IQ22 */
-    const int32_t dJ_u0_0_t26 = pec_shl(i_L_ref, 7) - dJ_u0_0_t11;   /* [-0.765625, 11.7264] IQ27 */
-    const int32_t dJ_u0_0_t27 = pec_mpy(dJ_u0_0_t26, s_off_u0, 31);   /* [-73.2901, 218.892] IQ22 */
-    const int32_t dJ_u0_0_t28 = pec_mpy(m_on_u0_t1, m_on_u0_t1, 28);   /* [0, 256] IQ22 */
-    const int32_t dJ_u0_0_t29 = pec_sub_w(dJ_u0_0_t27, dJ_u0_0_t28);   /* [-329.29, 218.892] IQ22 */
-    const int32_t dJ_u0_0_t30 = pec_mpy(m_on_u0, INT32_C(1503238554), 31);   /* [0.390833, 1.09375] IQ30; 0.7*w_i = 0.35 */
-    const int32_t dJ_u0_0_t31 = pec_mpy(dJ_u0_0_t29, dJ_u0_0_t30, 30);   /* [-360.161, 239.414] IQ22 */
-    const int32_t dJ_u0_0_t32 = pec_sub_w(dJ_u0_0_t25, dJ_u0_0_t31);   /* [-239.455, 360.284] IQ22 */
-    const int32_t dJ_u0_0 = (dJ_u0_0_t2 != INT32_C(0)) ? (dJ_u0_0_t23 >> 3) : (dJ_u0_0_t32 >> 1);   /* [-239.455, 360.284] IQ21 */
+    /* loc0_u0_d0: locator: the d^0 coefficient of the diode charge in CCM */
+    const int32_t loc0_u0_d0 = pec_shl(loc0_u1_d0, 1) - (s_off_u0 >> 2);   /* [-4.66665, 17.5625] IQ26 */
+    /* loc0_u0_d1: locator: the d^1 coefficient of the diode charge in CCM */
+    const int32_t loc0_u0_d1 = (s_off_u0 >> 1) - pec_shl(loc0_u1_d0, 1);   /* [-19.125, 9.33331] IQ26 */
+    /* loc0_u0_d2: locator: the d^2 coefficient of the diode charge in CCM */
+    const int32_t loc0_u0_d2 = pec_neg_w(s_off_u0);   /* [-4.66665, 1.5625] IQ28 */
+    /* loc1_u0_d0: locator: the d^0 coefficient of i_ref - i_avg */
+    const int32_t loc1_u0_d0_t1 = pec_shl(i_L_ref, 6) + (s_off_u0 >> 2);   /* [-1.5625, 16.6667] IQ26 */
+    const int32_t loc1_u0_d0 = loc1_u0_d0_t1 - pec_shl(loc0_u1_d0, 1);   /* [-17.5625, 16.6667] IQ26 */
+    /* loc1_u0_d2: locator: the d^2 coefficient of i_ref - i_avg */
+    const int32_t loc1_u0_d2_t1 = pec_add_w(s_off_u0, (m_on_u0 >> 2));   /* [-1.00417, 6.22915] IQ28 */
+    const int32_t loc1_u0_d2 = pec_neg_w(loc1_u0_d2_t1);   /* [-6.22915, 1.00417] IQ28 */
+    /* loc2_u0_d0: locator: the d^0 coefficient of 2 s (i_ref - i_avg) in DCM */
+    const int32_t loc2_u0_d0_t1 = pec_shl(i_L_ref, 7);   /* [0, 24] IQ26 */
+    const int32_t loc2_u0_d0_t2 = pec_mpy(s_off_u0, loc2_u0_d0_t1, 31);   /* [-75, 223.999] IQ22 */
+    const int32_t loc2_u0_d0_t3 = pec_mpy(loc0_u1_d0, loc0_u1_d0, 28);   /* [0, 256] IQ22 */
+    const int32_t loc2_u0_d0 = pec_sub_w(loc2_u0_d0_t2, loc2_u0_d0_t3);   /* [-331, 223.999] IQ22 */
+    /* loc2_u0_d2: locator: the d^2 coefficient of 2 s (i_ref - i_avg) in DCM */
+    const int32_t loc2_u0_d2_t1 = pec_mpy(m_on_u0, s_off_u0, 30);   /* [-9.76562, 29.1666] IQ26 */
+    const int32_t loc2_u0_d2 = pec_neg_w(loc2_u0_d2_t1);   /* [-29.1666, 9.76562] IQ26 */
+    /* loc3_u0_d0: locator: the d^0 coefficient of the CCM test (>= 0: CCM) */
+    const int32_t loc3_u0_d0 = pec_sub_w(pec_shl(loc0_u1_d0, 1), (s_off_u0 >> 1));   /* [-9.33331, 19.125] IQ26 */
+    /* loc4_u0_d0: locator: the d^0 coefficient of dJ/dd in CCM */
+    const int32_t loc4_u0_d0_t1 = pec_mpy(d_ss, INT32_C(1374389535), 29);   /* [0.0074375, 0.0124999] IQ37; lambda_d = 0.02 */
+    const int32_t loc4_u0_d0_t2 = pec_mpy_hi(a_off_vi, loc0_u0_d0, 39);   /* [-0.0107874, 0.0405974] IQ26 */
+    const int32_t loc4_u0_d0_t3 = pec_shl(e_0_u0, 1) - loc4_u0_d0_t2;   /* [-26.0405, 24.0108] IQ26 */
+    const int32_t loc4_u0_d0_t4 = pec_mpy(a_off_vi, loc4_u0_d0_t3, 30);   /* [-0.0601952, 0.0555033] IQ35 */
+    const int32_t loc4_u0_d0_t5 = pec_mpy(loc0_u0_d1, loc4_u0_d0_t4, 31);   /* [-1.0615, 1.15123] IQ30 */
+    const int32_t loc4_u0_d0_t6 = pec_add_w((loc4_u0_d0_t1 >> 7), loc4_u0_d0_t5);   /* [-1.05406, 1.16373] IQ30 */
+    const int32_t loc4_u0_d0 = pec_neg_w(loc4_u0_d0_t6);   /* [-1.16373, 1.05406] IQ30 */
+    /* loc4_u0_d1: locator: the d^1 coefficient of dJ/dd in CCM */
+    const int32_t loc4_u0_d1_t1 = pec_mpy(s_off_u0, loc4_u0_d0_t3, 30);   /* [-243.044, 224.1] IQ23 */
+    const int32_t loc4_u0_d1_t2 = pec_mpy(a_off_vi, loc0_u0_d1, 30);   /* [-0.0442093, 0.0215749] IQ35 */
+    const int32_t loc4_u0_d1_t3 = pec_mpy_hi(loc0_u0_d1, loc4_u0_d1_t2, 38);   /* [-0.412619, 0.845503] IQ23 */
+    const int32_t loc4_u0_d1_t4 = pec_add_w(loc4_u0_d1_t1, loc4_u0_d1_t3);   /* [-243.457, 224.946] IQ23 */
+    const int32_t loc4_u0_d1_t5 = pec_neg_w(loc4_u0_d1_t4);   /* [-224.946, 243.457] IQ23 */
+    const int32_t loc4_u0_d1_t6 = pec_mpy(a_off_vi, loc4_u0_d1_t5, 31);   /* [-0.519984, 0.562774] IQ31 */
+    const int32_t loc4_u0_d1_t7 = pec_sub_w(INT32_C(42949672), loc4_u0_d1_t6);   /* [-0.542774, 0.539984] IQ31; lambda_d = 0.02 */
+    const int32_t loc5_u1_d1 = pec_add_w((m_on_u0 >> 2), s_off_u0);   /* [-2.00833, 12.4583] IQ27 */
+    const int32_t loc4_u0_d1_t8 = pec_mpy(loc5_u1_d1, loc1_u0_d0, 30);   /* [-109.4, 103.819] IQ24 */
+    const int32_t loc4_u0_d1 = pec_sub_w((loc4_u0_d1_t7 >> 7), loc4_u0_d1_t8);   /* [-104.362, 109.939] IQ24 */
+    /* loc4_u0_d2: locator: the d^2 coefficient of dJ/dd in CCM */
+    const int32_t loc4_u0_d2_t1 = pec_mpy(s_off_u0, loc4_u0_d1_t2, 31);   /* [-0.412619, 0.201365] IQ31 */
+    const int32_t loc4_u0_d2_t2 = pec_mpy(a_off_vi, loc0_u0_d2, 30);   /* [-0.0107874, 0.00361187] IQ37 */
+    const int32_t loc4_u0_d2_t3 = pec_mpy_hi(loc0_u0_d1, loc4_u0_d2_t2, 32);   /* [-0.100682, 0.20631] IQ31 */
+    const int32_t loc4_u0_d2_t4 = pec_sub_w(loc4_u0_d2_t1, loc4_u0_d2_t3);   /* [-0.618929, 0.302047] IQ31 */
+    const int32_t loc4_u0_d2_t5 = pec_mpy(a_off_vi, loc4_u0_d2_t4, 30);   /* [-0.00143071, 0.000698212] IQ40 */
+    const int32_t loc4_u0_d2_t6 = pec_mpy_hi(INT32_C(0), loc5_u1_d1, 35);   /* [-0, -0] IQ40; w_i*0 = 0 */
+    const int32_t loc4_u0_d2_t7 = loc4_u0_d2_t5 + loc4_u0_d2_t6;   /* [-0.00143071, 0.000698212] IQ40 */
+    const int32_t loc4_u0_d2 = pec_neg_w(loc4_u0_d2_t7);   /* [-0.000698212, 0.00143071] IQ40 */
+    /* loc4_u0_d3: locator: the d^3 coefficient of dJ/dd in CCM */
+    const int32_t loc4_u0_d3_t1 = pec_mpy(loc5_u1_d1, loc1_u0_d2, 31);   /* [-38.8024, 6.25511] IQ25 */
+    const int32_t loc4_u0_d3_t2 = pec_mpy(a_off_vi, a_off_vi, 30);   /* [2.15958e-06, 5.34349e-06] IQ48 */
+    const int32_t loc4_u0_d3_t3 = pec_mpy(s_off_u0, loc0_u0_d2, 30);   /* [-43.5553, 14.5833] IQ25 */
+    const int32_t loc4_u0_d3_t4 = pec_mpy_hi(loc4_u0_d3_t2, loc4_u0_d3_t3, 48);   /* [-0.000232737, 7.79256e-05] IQ25 */
+    const int32_t loc4_u0_d3_t5 = pec_add_w(loc4_u0_d3_t1, loc4_u0_d3_t4);   /* [-38.8026, 6.25519] IQ25 */
+    const int32_t loc4_u0_d3 = pec_neg_w(loc4_u0_d3_t5);   /* [-6.25519, 38.8026] IQ25 */
+    /* loc5_u0_d0: locator: the d^0 coefficient of dJ/dd in DCM, scaled */
+    const int32_t loc5_u0_d0_t1 = pec_mpy(d_ss, INT32_C(1374389535), 29);   /* [0.014875, 0.0249998] IQ36; 2*lambda_d = 0.04 */
+    const int32_t loc5_u0_d0_t2 = pec_mpy(s_off_u0, loc5_u0_d0_t1, 30);   /* [-0.0781244, 0.233331] IQ33 */
+    const int32_t loc5_u0_d0 = pec_neg_w(loc5_u0_d0_t2);   /* [-0.233331, 0.0781244] IQ33 */
+    /* loc5_u0_d1: locator: the d^1 coefficient of dJ/dd in DCM, scaled */
+    const int32_t loc5_u0_d1_t1 = pec_mpy_hi(s_off_u0, INT32_C(1374389535), 41);   /* [-0.125, 0.373332] IQ21; 2*lambda_d = 0.04 */
+    const int32_t loc5_u0_d1_t2 = pec_mpy(m_on_u0, loc2_u0_d0, 31);   /* [-517.187, 349.999] IQ21 */
+    const int32_t loc5_u0_d1 = pec_sub_w(loc5_u0_d1_t1, loc5_u0_d1_t2);   /* [-350.124, 517.561] IQ21 */
+    /* loc5_u0_d2: locator: the d^2 coefficient of dJ/dd in DCM, scaled */
+    const int32_t loc5_u0_d2_t1 = pec_mpy(INT32_C(0), m_on_u0, 29);   /* [0, 0] IQ48; w_i*0 = 0 */
+    const int32_t loc5_u0_d2 = -loc5_u0_d2_t1;   /* [-0, -0] IQ48 */
+    /* loc5_u0_d3: locator: the d^3 coefficient of dJ/dd in DCM, scaled */
+    const int32_t loc5_u0_d3_t1 = pec_mpy(m_on_u0, loc2_u0_d2, 31);   /* [-45.5728, 15.2588] IQ25 */
+    const int32_t loc5_u0_d3 = -loc5_u0_d3_t1;   /* [-15.2588, 45.5728] IQ25 */
+    /* dJ_u0_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+    const int32_t dJ_u0_0_t1 = pec_mpy_hi(s_off_u0, INT32_C(1503238554), 32);   /* [-2.1875, 6.53332] IQ26; 0.7 */
+    const int32_t dJ_u0_0_t2 = pec_add_w(loc3_u0_d0, dJ_u0_0_t1);   /* [-11.5208, 25.6583] IQ26 */
+    const int32_t dJ_u0_0_t3 = (dJ_u0_0_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u0_0_t4 = pec_mpy(loc4_u0_d3, INT32_C(1503238554), 30);   /* [-4.37863, 27.1618] IQ26; 0.7 */
+    const int32_t dJ_u0_0_t5 = pec_add_w((loc4_u0_d2 >> 14), dJ_u0_0_t4);   /* [-4.37933, 27.1632] IQ26 */
+    const int32_t dJ_u0_0_t6 = pec_mpy_hi(INT32_C(1503238554), dJ_u0_0_t5, 34);   /* [-3.06553, 19.0143] IQ23; 0.7 */
+    const int32_t dJ_u0_0_t7 = (loc4_u0_d1 >> 1) + dJ_u0_0_t6;   /* [-107.427, 128.954] IQ23 */
+    const int32_t dJ_u0_0_t8 = pec_mpy(INT32_C(1503238554), dJ_u0_0_t7, 30);   /* [-75.1992, 90.2676] IQ24; 0.7 */
+    const int32_t dJ_u0_0_t9 = (loc4_u0_d0 >> 6) + dJ_u0_0_t8;   /* [-76.3629, 91.3217] IQ24 */
+    const int32_t dJ_u0_0_t10 = pec_mpy(loc5_u0_d3, INT32_C(1503238554), 30);   /* [-10.6812, 31.901] IQ26; 0.7 */
+    const int32_t dJ_u0_0_t11 = (loc5_u0_d2 >> 22) + dJ_u0_0_t10;   /* [-10.6812, 31.901] IQ26 */
+    const int32_t dJ_u0_0_t12 = pec_mpy_hi(INT32_C(1503238554), dJ_u0_0_t11, 36);   /* [-7.47681, 22.3307] IQ21; 0.7 */
+    const int32_t dJ_u0_0_t13 = pec_add_w(loc5_u0_d1, dJ_u0_0_t12);   /* [-357.601, 539.891] IQ21 */
+    const int32_t dJ_u0_0_t14 = pec_mpy(INT32_C(1503238554), dJ_u0_0_t13, 30);   /* [-250.321, 377.924] IQ22; 0.7 */
+    const int32_t dJ_u0_0_t15 = pec_add_w((loc5_u0_d0 >> 11), dJ_u0_0_t14);   /* [-250.554, 378.002] IQ22 */
+    const int32_t dJ_u0_0 = (dJ_u0_0_t3 != INT32_C(0)) ? (dJ_u0_0_t9 >> 3) : (dJ_u0_0_t15 >> 1);   /* [-250.554, 378.002] IQ21 */
     /* j_best_u0_0: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u0_0_t1 = (dJ_u0_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 0 */
-    const int32_t j_best_u0_0 = (j_best_u0_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; 0; V_uvlo_off = 8 */
+    const int32_t j_best_u0_0_t1 = (dJ_u0_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t j_best_u0_0 = (j_best_u0_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; w_i*0 = 0; V_uvlo_off = 8 */
     /* j_try_u0_1: locator: the index this level tries */
     const int32_t j_try_u0_1_t1 = INT32_C(268435456) + j_best_u0_0;   /* [4, 12] IQ26; 4 */
     const int32_t j_try_u0_1 = pec_min(INT32_C(603979776), j_try_u0_1_t1);   /* [4, 9] IQ26; 9 */
-    /* dJ_u0_1: locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s) */
-    const int32_t dJ_u0_1_t1 = pec_mpy(j_try_u0_1, INT32_C(1374389535), 30);   /* [0.32, 0.72] IQ30; 0.08 */
-    const int32_t dJ_u0_1_t2 = INT32_C(1009317314) - dJ_u0_1_t1;   /* [0.22, 0.62] IQ30; 0.94 */
-    const int32_t dJ_u0_1_t3 = pec_mpy(s_off_u0, dJ_u0_1_t2, 30);   /* [-1.9375, 5.78665] IQ27 */
-    const int32_t dJ_u0_1_t4 = (m_on_u0_t1 >= (dJ_u0_1_t3 >> 2)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
-    const int32_t dJ_u0_1_t5 = dJ_u0_1_t1 + INT32_C(64424509);   /* [0.38, 0.78] IQ30; 0.06 */
-    const int32_t dJ_u0_1_t6 = dJ_u0_1_t5 - d_ss;   /* [-0.244995, 0.408125] IQ30 */
-    const int32_t dJ_u0_1_t7 = pec_mpy_hi(INT32_C(1374389535), dJ_u0_1_t6, 36);   /* [-0.00489991, 0.0081625] IQ30; lambda_d = 0.02 */
-    const int32_t dJ_u0_1_t8 = pec_mpy_hi(dJ_u0_1_t2, s_off_u0, 32);   /* [-0.96875, 2.89333] IQ26 */
-    const int32_t dJ_u0_1_t9 = pec_shl(m_on_u0_t1, 1) - dJ_u0_1_t8;   /* [-2.89333, 16.9688] IQ26 */
-    const int32_t dJ_u0_1_t10 = pec_mpy(a_off_vi, dJ_u0_1_t2, 30);   /* [0.000323301, 0.00143319] IQ39 */
-    const int32_t dJ_u0_1_t11 = pec_mpy_hi(dJ_u0_1_t9, dJ_u0_1_t10, 39);   /* [-0.00414669, 0.0243195] IQ26 */
-    const int32_t dJ_u0_1_t12 = pec_shl(e_0_u0, 1) - dJ_u0_1_t11;   /* [-26.0242, 24.0041] IQ26 */
-    const int32_t dJ_u0_1_t13 = (dJ_u0_1_t3 >> 1) - pec_shl(m_on_u0_t1, 1);   /* [-17.9375, 5.78665] IQ26 */
-    const int32_t dJ_u0_1_t14 = pec_mpy(a_off_vi, dJ_u0_1_t12, 30);   /* [-0.0601576, 0.0554879] IQ35 */
-    const int32_t dJ_u0_1_t15 = pec_mpy(dJ_u0_1_t13, dJ_u0_1_t14, 31);   /* [-0.995315, 1.07908] IQ30 */
-    const int32_t dJ_u0_1_t16 = dJ_u0_1_t7 - dJ_u0_1_t15;   /* [-1.08398, 1.00348] IQ30 */
-    const int32_t dJ_u0_1_t17 = pec_add_w((m_on_u0 >> 2), s_off_u0);   /* [-2.00833, 12.4583] IQ27 */
-    const int32_t dJ_u0_1_t18 = pec_shl(i_L_ref, 6) + (s_off_u0 >> 2);   /* [-1.5625, 16.6667] IQ26 */
-    const int32_t dJ_u0_1_t19 = dJ_u0_1_t18 - pec_shl(m_on_u0_t1, 1);   /* [-17.5625, 16.6667] IQ26 */
-    const int32_t dJ_u0_1_t20 = pec_mpy(dJ_u0_1_t5, dJ_u0_1_t5, 31);   /* [0.1444, 0.6084] IQ29 */
-    const int32_t dJ_u0_1_t21 = pec_mpy_hi(dJ_u0_1_t17, dJ_u0_1_t20, 32);   /* [-0.610935, 3.78982] IQ25 */
-    const int32_t dJ_u0_1_t22 = (dJ_u0_1_t19 >> 1) - dJ_u0_1_t21;   /* [-21.3523, 17.2776] IQ25 */
-    const int32_t dJ_u0_1_t23 = pec_mpy(dJ_u0_1_t17, dJ_u0_1_t5, 31);   /* [-0.78325, 4.85874] IQ27 */
-    const int32_t dJ_u0_1_t24 = pec_mpy(dJ_u0_1_t22, dJ_u0_1_t23, 30);   /* [-103.745, 83.9473] IQ22 */
-    const int32_t dJ_u0_1_t25 = (dJ_u0_1_t16 >> 8) - dJ_u0_1_t24;   /* [-85.0313, 104.749] IQ22 */
-    const int32_t dJ_u0_1_t26 = pec_mpy_hi(dJ_u0_0_t24, dJ_u0_1_t6, 41);   /* [-0.0914647, 0.152366] IQ21 */
-    const int32_t dJ_u0_1_t27 = pec_mpy_hi(dJ_u0_1_t20, m_on_u0, 32);   /* [0.0806233, 0.950625] IQ27 */
-    const int32_t dJ_u0_1_t28 = pec_shl(i_L_ref, 7) - dJ_u0_1_t27;   /* [-0.950625, 11.9194] IQ27 */
-    const int32_t dJ_u0_1_t29 = pec_mpy(s_off_u0, dJ_u0_1_t28, 31);   /* [-74.4961, 222.494] IQ22 */
-    const int32_t dJ_u0_1_t30 = pec_sub_w(dJ_u0_1_t29, dJ_u0_0_t28);   /* [-330.496, 222.494] IQ22 */
-    const int32_t dJ_u0_1_t31 = pec_mpy(dJ_u0_1_t5, m_on_u0, 31);   /* [0.212167, 1.21875] IQ29 */
-    const int32_t dJ_u0_1_t32 = pec_mpy(dJ_u0_1_t30, dJ_u0_1_t31, 30);   /* [-402.792, 271.165] IQ21 */
-    const int32_t dJ_u0_1_t33 = dJ_u0_1_t26 - dJ_u0_1_t32;   /* [-271.257, 402.944] IQ21 */
-    const int32_t dJ_u0_1 = (dJ_u0_1_t4 != INT32_C(0)) ? (dJ_u0_1_t25 >> 2) : (dJ_u0_1_t33 >> 1);   /* [-271.257, 402.944] IQ20 */
+    /* d_try_u0_1: locator: half a step below the tried duty */
+    const int32_t d_try_u0_1_t1 = pec_mpy(j_try_u0_1, INT32_C(1374389535), 30);   /* [0.32, 0.72] IQ30; 0.08 */
+    const int32_t d_try_u0_1 = INT32_C(64424509) + d_try_u0_1_t1;   /* [0.38, 0.78] IQ30; 0.06 */
+    /* dJ_u0_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+    const int32_t dJ_u0_1_t1 = pec_mpy_hi(s_off_u0, d_try_u0_1, 32);   /* [-2.4375, 7.27998] IQ25 */
+    const int32_t dJ_u0_1_t2 = (loc3_u0_d0 >> 1) + dJ_u0_1_t1;   /* [-11.7708, 26.405] IQ25 */
+    const int32_t dJ_u0_1_t3 = (dJ_u0_1_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u0_1_t4 = pec_mpy(loc4_u0_d3, d_try_u0_1, 30);   /* [-4.87905, 30.266] IQ25 */
+    const int32_t dJ_u0_1_t5 = (loc4_u0_d2 >> 15) + dJ_u0_1_t4;   /* [-4.87974, 30.2674] IQ25 */
+    const int32_t dJ_u0_1_t6 = pec_mpy_hi(d_try_u0_1, dJ_u0_1_t5, 32);   /* [-3.8062, 23.6086] IQ23 */
+    const int32_t dJ_u0_1_t7 = (loc4_u0_d1 >> 1) + dJ_u0_1_t6;   /* [-108.168, 133.548] IQ23 */
+    const int32_t dJ_u0_1_t8 = pec_mpy(d_try_u0_1, dJ_u0_1_t7, 31);   /* [-84.3711, 104.168] IQ22 */
+    const int32_t dJ_u0_1_t9 = (loc4_u0_d0 >> 8) + dJ_u0_1_t8;   /* [-85.5349, 105.222] IQ22 */
+    const int32_t dJ_u0_1_t10 = pec_mpy(loc5_u0_d3, d_try_u0_1, 31);   /* [-11.9019, 35.5468] IQ24 */
+    const int32_t dJ_u0_1_t11 = (loc5_u0_d2 >> 24) + dJ_u0_1_t10;   /* [-11.9019, 35.5468] IQ24 */
+    const int32_t dJ_u0_1_t12 = pec_mpy_hi(d_try_u0_1, dJ_u0_1_t11, 33);   /* [-9.28345, 27.7265] IQ21 */
+    const int32_t dJ_u0_1_t13 = pec_add_w(loc5_u0_d1, dJ_u0_1_t12);   /* [-359.407, 545.287] IQ21 */
+    const int32_t dJ_u0_1_t14 = pec_mpy(d_try_u0_1, dJ_u0_1_t13, 31);   /* [-280.338, 425.324] IQ20 */
+    const int32_t dJ_u0_1_t15 = (loc5_u0_d0 >> 13) + dJ_u0_1_t14;   /* [-280.571, 425.402] IQ20 */
+    const int32_t dJ_u0_1 = (dJ_u0_1_t3 != INT32_C(0)) ? (dJ_u0_1_t9 >> 2) : dJ_u0_1_t15;   /* [-280.571, 425.402] IQ20 */
     /* j_best_u0_1: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u0_1_t1 = (dJ_u0_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 0 */
+    const int32_t j_best_u0_1_t1 = (dJ_u0_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u0_1 = (j_best_u0_1_t1 != INT32_C(0)) ? j_best_u0_0 : j_try_u0_1;   /* [0, 9] IQ26 */
     /* j_try_u0_2: locator: the index this level tries */
     const int32_t j_try_u0_2_t1 = INT32_C(134217728) + j_best_u0_1;   /* [2, 11] IQ26; 2 */
     const int32_t j_try_u0_2 = pec_min(INT32_C(603979776), j_try_u0_2_t1);   /* [2, 9] IQ26; 9 */
-    /* dJ_u0_2: locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s) */
-    const int32_t dJ_u0_2_t1 = pec_mpy(INT32_C(1374389535), j_try_u0_2, 31);   /* [0.16, 0.72] IQ29; 0.08 */
-    const int32_t dJ_u0_2_t2 = INT32_C(504658657) - dJ_u0_2_t1;   /* [0.22, 0.78] IQ29; 0.94 */
-    const int32_t dJ_u0_2_t3 = pec_mpy(s_off_u0, dJ_u0_2_t2, 30);   /* [-2.4375, 7.27998] IQ26 */
-    const int32_t dJ_u0_2_t4 = (m_on_u0_t1 >= (dJ_u0_2_t3 >> 1)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
-    const int32_t dJ_u0_2_t5 = INT32_C(32212254) + dJ_u0_2_t1;   /* [0.22, 0.78] IQ29; 0.06 */
-    const int32_t dJ_u0_2_t6 = dJ_u0_2_t5 - (d_ss >> 1);   /* [-0.404995, 0.408125] IQ29 */
-    const int32_t dJ_u0_2_t7 = pec_mpy_hi(INT32_C(1374389535), dJ_u0_2_t6, 35);   /* [-0.00809991, 0.0081625] IQ30; lambda_d = 0.02 */
-    const int32_t dJ_u0_2_t8 = pec_mpy(s_off_u0, dJ_u0_2_t2, 31);   /* [-1.21875, 3.63999] IQ26 */
-    const int32_t dJ_u0_2_t9 = pec_shl(m_on_u0_t1, 1) - dJ_u0_2_t8;   /* [-3.63999, 17.2188] IQ26 */
-    const int32_t dJ_u0_2_t10 = pec_mpy(a_off_vi, dJ_u0_2_t2, 30);   /* [0.000323301, 0.00180305] IQ38 */
-    const int32_t dJ_u0_2_t11 = pec_mpy_hi(dJ_u0_2_t9, dJ_u0_2_t10, 38);   /* [-0.00656307, 0.0310462] IQ26 */
-    const int32_t dJ_u0_2_t12 = pec_shl(e_0_u0, 1) - dJ_u0_2_t11;   /* [-26.031, 24.0066] IQ26 */
-    const int32_t dJ_u0_2_t13 = dJ_u0_2_t3 - pec_shl(m_on_u0_t1, 1);   /* [-18.4375, 7.27998] IQ26 */
-    const int32_t dJ_u0_2_t14 = pec_mpy(a_off_vi, dJ_u0_2_t12, 30);   /* [-0.0601732, 0.0554935] IQ35 */
-    const int32_t dJ_u0_2_t15 = pec_mpy(dJ_u0_2_t13, dJ_u0_2_t14, 31);   /* [-1.02316, 1.10944] IQ30 */
-    const int32_t dJ_u0_2_t16 = dJ_u0_2_t7 - dJ_u0_2_t15;   /* [-1.11754, 1.03132] IQ30 */
-    const int32_t dJ_u0_2_t17 = pec_mpy(dJ_u0_2_t5, dJ_u0_2_t5, 31);   /* [0.0484, 0.6084] IQ27 */
-    const int32_t dJ_u0_2_t18 = pec_mpy(dJ_u0_1_t17, dJ_u0_2_t17, 31);   /* [-0.610935, 3.78982] IQ24 */
-    const int32_t dJ_u0_2_t19 = (dJ_u0_1_t19 >> 2) - dJ_u0_2_t18;   /* [-21.3523, 17.2776] IQ24 */
-    const int32_t dJ_u0_2_t20 = pec_mpy(dJ_u0_1_t17, dJ_u0_2_t5, 30);   /* [-0.78325, 4.85874] IQ27 */
-    const int32_t dJ_u0_2_t21 = pec_mpy(dJ_u0_2_t19, dJ_u0_2_t20, 31);   /* [-103.745, 83.9473] IQ20 */
-    const int32_t dJ_u0_2_t22 = (dJ_u0_2_t16 >> 10) - dJ_u0_2_t21;   /* [-85.0649, 104.777] IQ20 */
-    const int32_t dJ_u0_2_t23 = pec_mpy_hi(dJ_u0_0_t24, dJ_u0_2_t6, 42);   /* [-0.151198, 0.152366] IQ19 */
-    const int32_t dJ_u0_2_t24 = pec_mpy(m_on_u0, dJ_u0_2_t17, 31);   /* [0.0270233, 0.950625] IQ26 */
-    const int32_t dJ_u0_2_t25 = pec_shl(i_L_ref, 6) - dJ_u0_2_t24;   /* [-0.950625, 11.973] IQ26 */
-    const int32_t dJ_u0_2_t26 = pec_mpy(s_off_u0, dJ_u0_2_t25, 31);   /* [-74.8311, 223.495] IQ21 */
-    const int32_t dJ_u0_2_t27 = dJ_u0_2_t26 - (dJ_u0_0_t28 >> 1);   /* [-330.831, 223.495] IQ21 */
-    const int32_t dJ_u0_2_t28 = pec_mpy(m_on_u0, dJ_u0_2_t5, 30);   /* [0.122833, 1.21875] IQ29 */
-    const int32_t dJ_u0_2_t29 = pec_mpy(dJ_u0_2_t27, dJ_u0_2_t28, 31);   /* [-403.2, 272.384] IQ19 */
-    const int32_t dJ_u0_2_t30 = dJ_u0_2_t23 - dJ_u0_2_t29;   /* [-272.536, 403.353] IQ19 */
-    const int32_t dJ_u0_2 = (dJ_u0_2_t4 != INT32_C(0)) ? (dJ_u0_2_t22 >> 1) : dJ_u0_2_t30;   /* [-272.536, 403.353] IQ19 */
+    /* d_try_u0_2: locator: half a step below the tried duty */
+    const int32_t d_try_u0_2_t1 = pec_mpy(INT32_C(1374389535), j_try_u0_2, 31);   /* [0.16, 0.72] IQ29; 0.08 */
+    const int32_t d_try_u0_2 = INT32_C(32212254) + d_try_u0_2_t1;   /* [0.22, 0.78] IQ29; 0.06 */
+    /* dJ_u0_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+    const int32_t dJ_u0_2_t1 = pec_mpy(s_off_u0, d_try_u0_2, 31);   /* [-2.4375, 7.27998] IQ25 */
+    const int32_t dJ_u0_2_t2 = (loc3_u0_d0 >> 1) + dJ_u0_2_t1;   /* [-11.7708, 26.405] IQ25 */
+    const int32_t dJ_u0_2_t3 = (dJ_u0_2_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u0_2_t4 = pec_mpy(loc4_u0_d3, d_try_u0_2, 30);   /* [-4.87905, 30.266] IQ24 */
+    const int32_t dJ_u0_2_t5 = (loc4_u0_d2 >> 16) + dJ_u0_2_t4;   /* [-4.87974, 30.2674] IQ24 */
+    const int32_t dJ_u0_2_t6 = pec_mpy(d_try_u0_2, dJ_u0_2_t5, 31);   /* [-3.8062, 23.6086] IQ22 */
+    const int32_t dJ_u0_2_t7 = (loc4_u0_d1 >> 2) + dJ_u0_2_t6;   /* [-108.168, 133.548] IQ22 */
+    const int32_t dJ_u0_2_t8 = pec_mpy(d_try_u0_2, dJ_u0_2_t7, 31);   /* [-84.3711, 104.168] IQ20 */
+    const int32_t dJ_u0_2_t9 = (loc4_u0_d0 >> 10) + dJ_u0_2_t8;   /* [-85.5349, 105.222] IQ20 */
+    const int32_t dJ_u0_2_t10 = pec_mpy(loc5_u0_d3, d_try_u0_2, 30);   /* [-11.9019, 35.5468] IQ24 */
+    const int32_t dJ_u0_2_t11 = (loc5_u0_d2 >> 24) + dJ_u0_2_t10;   /* [-11.9019, 35.5468] IQ24 */
+    const int32_t dJ_u0_2_t12 = pec_mpy_hi(d_try_u0_2, dJ_u0_2_t11, 32);   /* [-9.28345, 27.7265] IQ21 */
+    const int32_t dJ_u0_2_t13 = pec_add_w(loc5_u0_d1, dJ_u0_2_t12);   /* [-359.407, 545.287] IQ21 */
+    const int32_t dJ_u0_2_t14 = pec_mpy(d_try_u0_2, dJ_u0_2_t13, 31);   /* [-280.338, 425.324] IQ19 */
+    const int32_t dJ_u0_2_t15 = (loc5_u0_d0 >> 14) + dJ_u0_2_t14;   /* [-280.571, 425.402] IQ19 */
+    const int32_t dJ_u0_2 = (dJ_u0_2_t3 != INT32_C(0)) ? (dJ_u0_2_t9 >> 1) : dJ_u0_2_t15;   /* [-280.571, 425.402] IQ19 */
     /* j_best_u0_2: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u0_2_t1 = (dJ_u0_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 0 */
+    const int32_t j_best_u0_2_t1 = (dJ_u0_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u0_2 = (j_best_u0_2_t1 != INT32_C(0)) ? (j_best_u0_1 >> 1) : (j_try_u0_2 >> 1);   /* [0, 9] IQ25 */
     /* j_try_u0_3: locator: the index this level tries */
     const int32_t j_try_u0_3_t1 = INT32_C(33554432) + j_best_u0_2;   /* [1, 10] IQ25; 1 */
     const int32_t j_try_u0_3 = pec_min(INT32_C(301989888), j_try_u0_3_t1);   /* [1, 9] IQ25; 9 */
-    /* dJ_u0_3: locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s) */
-    const int32_t dJ_u0_3_t1 = pec_mpy(INT32_C(1374389535), j_try_u0_3, 30);   /* [0.08, 0.72] IQ29; 0.08 */
-    const int32_t dJ_u0_3_t2 = INT32_C(504658657) - dJ_u0_3_t1;   /* [0.22, 0.86] IQ29; 0.94 */
-    const int32_t dJ_u0_3_t3 = pec_mpy(s_off_u0, dJ_u0_3_t2, 30);   /* [-2.6875, 8.02664] IQ26 */
-    const int32_t dJ_u0_3_t4 = (m_on_u0_t1 >= (dJ_u0_3_t3 >> 1)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
-    const int32_t dJ_u0_3_t5 = INT32_C(32212254) + dJ_u0_3_t1;   /* [0.14, 0.78] IQ29; 0.06 */
-    const int32_t dJ_u0_3_t6 = dJ_u0_3_t5 - (d_ss >> 1);   /* [-0.484995, 0.408125] IQ29 */
-    const int32_t dJ_u0_3_t7 = pec_mpy_hi(INT32_C(1374389535), dJ_u0_3_t6, 36);   /* [-0.00969991, 0.0081625] IQ29; lambda_d = 0.02 */
-    const int32_t dJ_u0_3_t8 = pec_mpy(s_off_u0, dJ_u0_3_t2, 31);   /* [-1.34375, 4.01332] IQ26 */
-    const int32_t dJ_u0_3_t9 = pec_shl(m_on_u0_t1, 1) - dJ_u0_3_t8;   /* [-4.01332, 17.3438] IQ26 */
-    const int32_t dJ_u0_3_t10 = pec_mpy(a_off_vi, dJ_u0_3_t2, 30);   /* [0.000323301, 0.00198797] IQ38 */
-    const int32_t dJ_u0_3_t11 = pec_mpy_hi(dJ_u0_3_t9, dJ_u0_3_t10, 38);   /* [-0.00797838, 0.0344789] IQ26 */
-    const int32_t dJ_u0_3_t12 = pec_shl(e_0_u0, 1) - dJ_u0_3_t11;   /* [-26.0344, 24.008] IQ26 */
-    const int32_t dJ_u0_3_t13 = (dJ_u0_3_t3 >> 1) - m_on_u0_t1;   /* [-18.6875, 8.02664] IQ25 */
-    const int32_t dJ_u0_3_t14 = pec_mpy(a_off_vi, dJ_u0_3_t12, 30);   /* [-0.0601811, 0.0554968] IQ35 */
-    const int32_t dJ_u0_3_t15 = pec_mpy(dJ_u0_3_t13, dJ_u0_3_t14, 31);   /* [-1.0371, 1.12463] IQ29 */
-    const int32_t dJ_u0_3_t16 = dJ_u0_3_t7 - dJ_u0_3_t15;   /* [-1.13433, 1.04526] IQ29 */
-    const int32_t dJ_u0_3_t17 = pec_mpy_hi(dJ_u0_3_t5, dJ_u0_3_t5, 32);   /* [0.0196, 0.6084] IQ26 */
-    const int32_t dJ_u0_3_t18 = pec_mpy(dJ_u0_1_t17, dJ_u0_3_t17, 30);   /* [-0.610935, 3.78982] IQ24 */
-    const int32_t dJ_u0_3_t19 = (dJ_u0_1_t19 >> 2) - dJ_u0_3_t18;   /* [-21.3523, 17.2776] IQ24 */
-    const int32_t dJ_u0_3_t20 = pec_mpy(dJ_u0_1_t17, dJ_u0_3_t5, 31);   /* [-0.78325, 4.85874] IQ26 */
-    const int32_t dJ_u0_3_t21 = pec_mpy_hi(dJ_u0_3_t19, dJ_u0_3_t20, 32);   /* [-103.745, 83.9473] IQ18 */
-    const int32_t dJ_u0_3_t22 = (dJ_u0_3_t16 >> 11) - dJ_u0_3_t21;   /* [-85.0816, 104.791] IQ18 */
-    const int32_t dJ_u0_3_t23 = pec_mpy_hi(dJ_u0_0_t24, dJ_u0_3_t6, 43);   /* [-0.181064, 0.152366] IQ18 */
-    const int32_t dJ_u0_3_t24 = pec_mpy(m_on_u0, dJ_u0_3_t17, 31);   /* [0.0109433, 0.950625] IQ25 */
-    const int32_t dJ_u0_3_t25 = pec_shl(i_L_ref, 5) - dJ_u0_3_t24;   /* [-0.950625, 11.9891] IQ25 */
-    const int32_t dJ_u0_3_t26 = pec_mpy(s_off_u0, dJ_u0_3_t25, 30);   /* [-74.9316, 223.795] IQ21 */
-    const int32_t dJ_u0_3_t27 = dJ_u0_3_t26 - (dJ_u0_0_t28 >> 1);   /* [-330.932, 223.795] IQ21 */
-    const int32_t dJ_u0_3_t28 = pec_mpy(m_on_u0, dJ_u0_3_t5, 31);   /* [0.0781667, 1.21875] IQ28 */
-    const int32_t dJ_u0_3_t29 = pec_mpy(dJ_u0_3_t27, dJ_u0_3_t28, 31);   /* [-403.323, 272.75] IQ18 */
-    const int32_t dJ_u0_3_t30 = dJ_u0_3_t23 - dJ_u0_3_t29;   /* [-272.931, 403.475] IQ18 */
-    const int32_t dJ_u0_3 = (dJ_u0_3_t4 != INT32_C(0)) ? dJ_u0_3_t22 : dJ_u0_3_t30;   /* [-272.931, 403.475] IQ18 */
+    /* d_try_u0_3: locator: half a step below the tried duty */
+    const int32_t d_try_u0_3_t1 = pec_mpy(INT32_C(1374389535), j_try_u0_3, 30);   /* [0.08, 0.72] IQ29; 0.08 */
+    const int32_t d_try_u0_3 = INT32_C(32212254) + d_try_u0_3_t1;   /* [0.14, 0.78] IQ29; 0.06 */
+    /* dJ_u0_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+    const int32_t dJ_u0_3_t1 = pec_mpy(s_off_u0, d_try_u0_3, 31);   /* [-2.4375, 7.27998] IQ25 */
+    const int32_t dJ_u0_3_t2 = (loc3_u0_d0 >> 1) + dJ_u0_3_t1;   /* [-11.7708, 26.405] IQ25 */
+    const int32_t dJ_u0_3_t3 = (dJ_u0_3_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u0_3_t4 = pec_mpy(loc4_u0_d3, d_try_u0_3, 30);   /* [-4.87905, 30.266] IQ24 */
+    const int32_t dJ_u0_3_t5 = (loc4_u0_d2 >> 16) + dJ_u0_3_t4;   /* [-4.87974, 30.2674] IQ24 */
+    const int32_t dJ_u0_3_t6 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t5, 32);   /* [-3.8062, 23.6086] IQ21 */
+    const int32_t dJ_u0_3_t7 = (loc4_u0_d1 >> 3) + dJ_u0_3_t6;   /* [-108.168, 133.548] IQ21 */
+    const int32_t dJ_u0_3_t8 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t7, 32);   /* [-84.3711, 104.168] IQ18 */
+    const int32_t dJ_u0_3_t9 = (loc4_u0_d0 >> 12) + dJ_u0_3_t8;   /* [-85.5349, 105.222] IQ18 */
+    const int32_t dJ_u0_3_t10 = pec_mpy(loc5_u0_d3, d_try_u0_3, 31);   /* [-11.9019, 35.5468] IQ23 */
+    const int32_t dJ_u0_3_t11 = (loc5_u0_d2 >> 25) + dJ_u0_3_t10;   /* [-11.9019, 35.5468] IQ23 */
+    const int32_t dJ_u0_3_t12 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t11, 32);   /* [-9.28345, 27.7265] IQ20 */
+    const int32_t dJ_u0_3_t13 = (loc5_u0_d1 >> 1) + dJ_u0_3_t12;   /* [-359.407, 545.287] IQ20 */
+    const int32_t dJ_u0_3_t14 = pec_mpy(d_try_u0_3, dJ_u0_3_t13, 31);   /* [-280.338, 425.324] IQ18 */
+    const int32_t dJ_u0_3_t15 = (loc5_u0_d0 >> 15) + dJ_u0_3_t14;   /* [-280.571, 425.402] IQ18 */
+    const int32_t dJ_u0_3 = (dJ_u0_3_t3 != INT32_C(0)) ? dJ_u0_3_t9 : dJ_u0_3_t15;   /* [-280.571, 425.402] IQ18 */
     /* j_best_u0_3: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u0_3_t1 = (dJ_u0_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 0 */
+    const int32_t j_best_u0_3_t1 = (dJ_u0_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u0_3 = (j_best_u0_3_t1 != INT32_C(0)) ? j_best_u0_2 : j_try_u0_3;   /* [0, 9] IQ25 */
     /* j_lo_u0: first index of the 3 duties evaluated around the located minimiser */
     const int32_t j_lo_u0_t1 = j_best_u0_3 - INT32_C(33554432);   /* [-1, 8] IQ25; 1 */
     const int32_t j_lo_u0 = pec_sat(j_lo_u0_t1, INT32_C(0), INT32_C(234881024));   /* [0, 7] IQ25 */
-    /* dJ_u1_0: locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s) */
-    const int32_t dJ_u1_0_t1 = pec_shl(m_on_u0_t1, 1) + (dJ_u0_0_t5 >> 1);   /* [0.781667, 18.1875] IQ26 */
-    const int32_t dJ_u1_0_t2 = (dJ_u1_0_t1 >= (dJ_u0_0_t1 >> 3)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
-    const int32_t dJ_u1_0_t3 = pec_mpy_hi(m_on_u0, INT32_C(1288490189), 32);   /* [0.335, 0.9375] IQ29; 0.3 */
-    const int32_t dJ_u1_0_t4 = pec_add_w(dJ_u0_0_t1, dJ_u1_0_t3);   /* [-0.6025, 3.73749] IQ29 */
-    const int32_t dJ_u1_0_t5 = pec_shl(i_L_ref, 7) + (dJ_u0_0_t16 >> 1);   /* [-0.140625, 12.42] IQ27 */
-    const int32_t dJ_u1_0_t6 = (dJ_u1_0_t5 >> 1) - pec_shl(m_on_u0_t1, 1);   /* [-16.1406, 12.42] IQ26 */
-    const int32_t dJ_u1_0_t7 = pec_mpy_hi(m_on_u0, INT32_C(1954210120), 35);   /* [0.508083, 1.42187] IQ26; 0.455 */
-    const int32_t dJ_u1_0_t8 = dJ_u1_0_t6 - dJ_u1_0_t7;   /* [-17.5625, 11.9119] IQ26 */
-    const int32_t dJ_u1_0_t9 = pec_mpy(dJ_u1_0_t8, dJ_u1_0_t4, 31);   /* [-32.8199, 22.2603] IQ25 */
-    const int32_t dJ_u1_0_t10 = dJ_u0_0_t4 - dJ_u1_0_t9;   /* [-22.2588, 32.8264] IQ25 */
-    const int32_t dJ_u1_0_t11 = pec_mpy_hi(m_on_u0, INT32_C(1803886264), 34);   /* [0.2345, 0.65625] IQ28; 0.21 */
-    const int32_t dJ_u1_0_t12 = dJ_u0_0_t15 + dJ_u1_0_t11;   /* [0.2345, 5.45625] IQ28 */
-    const int32_t dJ_u1_0_t13 = dJ_u1_0_t12 - dJ_u0_0_t16;   /* [-0.185499, 5.59688] IQ28 */
-    const int32_t dJ_u1_0_t14 = pec_mpy_hi(a_off_vi, dJ_u1_0_t13, 41);   /* [-0.000428799, 0.0129377] IQ26 */
-    const int32_t dJ_u1_0_t15 = pec_shl(e_0_u0, 1) - dJ_u1_0_t14;   /* [-26.0129, 24.0004] IQ26 */
-    const int32_t dJ_u1_0_t16 = pec_mpy_hi(m_on_u0, INT32_C(1717986918), 35);   /* [0.446667, 1.25] IQ26; 0.4 */
-    const int32_t dJ_u1_0_t17 = dJ_u0_0_t20 - dJ_u1_0_t16;   /* [-18.1875, 2.35333] IQ26 */
-    const int32_t dJ_u1_0_t18 = pec_mpy(a_off_vi, dJ_u1_0_t15, 30);   /* [-0.0601313, 0.0554794] IQ35 */
-    const int32_t dJ_u1_0_t19 = pec_mpy_hi(dJ_u1_0_t17, dJ_u1_0_t18, 36);   /* [-1.00903, 1.09364] IQ25 */
-    const int32_t dJ_u1_0_t20 = dJ_u1_0_t10 - dJ_u1_0_t19;   /* [-23.3525, 33.8354] IQ25 */
-    const int32_t dJ_u1_0_t21 = pec_mpy(s_off_u0, s_off_u0, 30);   /* [0, 87.1106] IQ24 */
-    const int32_t dJ_u1_0_t22 = pec_mpy(INT32_C(1374389535), dJ_u1_0_t21, 30);   /* [0, 1.74221] IQ30; lambda_d = 0.02 */
-    const int32_t dJ_u1_0_t23 = pec_mpy_hi(dJ_u0_0_t3, dJ_u1_0_t22, 45);   /* [0, 0.571663] IQ16 */
-    const int32_t dJ_u1_0_t24 = pec_mpy(m_on_u0_t1, INT32_C(1503238554), 29);   /* [0, 11.2] IQ27; 0.7 */
-    const int32_t dJ_u1_0_t25 = pec_shl(i_L_ref, 7) - dJ_u1_0_t24;   /* [-11.2, 12] IQ27 */
-    const int32_t dJ_u1_0_t26 = dJ_u1_0_t25 - dJ_u0_0_t11;   /* [-11.9656, 11.7264] IQ27 */
-    const int32_t dJ_u1_0_t27 = pec_mpy_hi(s_off_u0, dJ_u1_0_t26, 32);   /* [-111.679, 109.446] IQ22 */
-    const int32_t dJ_u1_0_t28 = pec_mpy(dJ_u1_0_t1, dJ_u1_0_t1, 30);   /* [0.611003, 330.785] IQ22 */
-    const int32_t dJ_u1_0_t29 = (dJ_u1_0_t28 >> 1);   /* [0.305501, 165.393] IQ22 */
-    const int32_t dJ_u1_0_t30 = dJ_u1_0_t27 - dJ_u1_0_t29;   /* [-277.071, 109.141] IQ22 */
-    const int32_t dJ_u1_0_t31 = pec_mpy(dJ_u1_0_t30, dJ_u0_1_t17, 30);   /* [-1725.92, 679.854] IQ20 */
-    const int32_t dJ_u1_0_t32 = pec_mpy(dJ_u1_0_t1, dJ_u1_0_t31, 30);   /* [-31390.2, 12364.9] IQ16 */
-    const int32_t dJ_u1_0_t33 = pec_sub_w(dJ_u1_0_t23, dJ_u1_0_t32);   /* [-12364.9, 31390.8] IQ16 */
-    const int32_t dJ_u1_0_t34 = pec_mpy(s_off_u0, e_0_u0, 29);   /* [-242.665, 223.999] IQ23 */
-    const int32_t dJ_u1_0_t35 = pec_mpy_hi(dJ_u1_0_t28, a_off_vi, 39);   /* [0.00044895, 0.382321] IQ23 */
-    const int32_t dJ_u1_0_t36 = pec_sub_w(dJ_u1_0_t34, dJ_u1_0_t35);   /* [-243.048, 223.999] IQ23 */
-    const int32_t dJ_u1_0_t37 = pec_mpy(a_off_vi, m_on_u0, 30);   /* [0.001641, 0.00722375] IQ38 */
-    const int32_t dJ_u1_0_t38 = pec_mpy(dJ_u1_0_t1, dJ_u1_0_t37, 31);   /* [0.00128271, 0.131382] IQ33 */
-    const int32_t dJ_u1_0_t39 = pec_mpy_hi(dJ_u1_0_t36, dJ_u1_0_t38, 40);   /* [-31.9321, 29.4294] IQ16 */
-    const int32_t dJ_u1_0_t40 = pec_sub_w(dJ_u1_0_t33, dJ_u1_0_t39);   /* [-12394.3, 31422.7] IQ16 */
-    const int32_t dJ_u1_0 = (dJ_u1_0_t2 != INT32_C(0)) ? (dJ_u1_0_t20 >> 11) : (dJ_u1_0_t40 >> 2);   /* [-12394.3, 31422.7] IQ14 */
+    /* loc1_u1_d1: locator: the d^1 coefficient of the diode charge in CCM */
+    const int32_t loc1_u1_d1 = (loc5_u1_d1 >> 1) - pec_shl(loc0_u1_d0, 1);   /* [-18.0083, 12.4583] IQ26 */
+    /* loc1_u1_d2: locator: the d^2 coefficient of the diode charge in CCM */
+    const int32_t loc1_u1_d2_t1 = pec_add_w((m_on_u0 >> 1), s_off_u0);   /* [-0.445833, 7.79165] IQ28 */
+    const int32_t loc1_u1_d2 = pec_neg_w(loc1_u1_d2_t1);   /* [-7.79165, 0.445833] IQ28 */
+    /* loc2_u1_d0: locator: the d^0 coefficient of i_ref - i_avg */
+    const int32_t loc2_u1_d0 = pec_shl(i_L_ref, 6) - loc0_u0_d0;   /* [-17.5625, 16.6667] IQ26 */
+    /* loc2_u1_d1: locator: the d^1 coefficient of i_ref - i_avg */
+    const int32_t loc2_u1_d1_t1 = pec_shl(loc0_u1_d0, 1);   /* [0, 8] IQ27 */
+    const int32_t loc2_u1_d1_t2 = loc1_u1_d1 + (loc2_u1_d1_t1 >> 1);   /* [-18.0083, 20.4583] IQ26 */
+    const int32_t loc2_u1_d1_t3 = (loc2_u1_d1_t1 >> 1) + loc2_u1_d1_t2;   /* [-18.0083, 28.4583] IQ26 */
+    const int32_t loc2_u1_d1 = pec_neg_w(loc2_u1_d1_t3);   /* [-28.4583, 18.0083] IQ26 */
+    /* loc2_u1_d2: locator: the d^2 coefficient of i_ref - i_avg */
+    const int32_t loc2_u1_d2_t1 = pec_add_w((m_on_u0 >> 2), loc1_u1_d2);   /* [-7.23332, 2.00833] IQ28 */
+    const int32_t loc2_u1_d2 = pec_neg_w(loc2_u1_d2_t1);   /* [-2.00833, 7.23332] IQ28 */
+    /* loc3_u1_d0: locator: the d^0 coefficient of s (V_o - v_C^{k+1}) in DCM */
+    const int32_t loc3_u1_d0_t1 = pec_mpy(s_off_u0, e_0_u0, 29);   /* [-242.665, 223.999] IQ23 */
+    const int32_t loc3_u1_d0_t2 = pec_mpy_hi(loc2_u0_d0_t3, a_off_vi, 39);   /* [0, 0.295885] IQ23 */
+    const int32_t loc3_u1_d0 = pec_sub_w(loc3_u1_d0_t1, loc3_u1_d0_t2);   /* [-242.961, 223.999] IQ23 */
+    /* loc3_u1_d1: locator: the d^1 coefficient of s (V_o - v_C^{k+1}) in DCM */
+    const int32_t loc3_u1_d1_t1 = pec_mpy(a_off_vi, loc0_u1_d0, 29);   /* [0, 0.0369856] IQ35 */
+    const int32_t loc3_u1_d1_t2 = pec_mpy(m_on_u0, loc3_u1_d1_t1, 30);   /* [0, 0.11558] IQ34 */
+    const int32_t loc3_u1_d1 = pec_neg_w(loc3_u1_d1_t2);   /* [-0.11558, -0] IQ34 */
+    /* loc3_u1_d2: locator: the d^2 coefficient of s (V_o - v_C^{k+1}) in DCM */
+    const int32_t loc3_u1_d2_t1 = pec_mpy(m_on_u0, m_on_u0, 31);   /* [1.24694, 9.76562] IQ27 */
+    const int32_t loc3_u1_d2_t2 = pec_mpy(a_off_vi, loc3_u1_d2_t1, 30);   /* [0.000916224, 0.0112871] IQ37 */
+    const int32_t loc3_u1_d2 = pec_neg_w(loc3_u1_d2_t2);   /* [-0.0112871, -0.000916224] IQ37 */
+    /* loc4_u1_d0: locator: the d^0 coefficient of s (i_ref - i_avg) in DCM */
+    const int32_t loc4_u1_d0_t1 = pec_mpy(i_L_ref, s_off_u0, 24);   /* [-37.5, 112] IQ23 */
+    const int32_t loc4_u1_d0 = pec_sub_w(loc4_u1_d0_t1, loc2_u0_d0_t3);   /* [-165.5, 112] IQ23 */
+    /* loc4_u1_d1: locator: the d^1 coefficient of s (i_ref - i_avg) in DCM */
+    const int32_t loc4_u1_d1_t1 = (loc2_u1_d1_t1 >> 1) + (loc2_u1_d1_t1 >> 1);   /* [0, 16] IQ26 */
+    const int32_t loc4_u1_d1_t2 = -loc4_u1_d1_t1;   /* [-16, -0] IQ26 */
+    const int32_t loc4_u1_d1_t3 = pec_mpy(s_off_u0, loc4_u1_d1_t2, 30);   /* [-149.333, 50] IQ23 */
+    const int32_t loc4_u1_d1_t4 = pec_mpy(loc0_u1_d0, m_on_u0, 31);   /* [0, 50] IQ23 */
+    const int32_t loc4_u1_d1 = pec_sub_w(loc4_u1_d1_t3, loc4_u1_d1_t4);   /* [-199.333, 50] IQ23 */
+    /* loc4_u1_d2: locator: the d^2 coefficient of s (i_ref - i_avg) in DCM */
+    const int32_t loc4_u1_d2_t1 = (loc3_u1_d2_t1 >> 2);   /* [0.623472, 4.88281] IQ26 */
+    const int32_t loc4_u1_d2_t2 = pec_mpy(s_off_u0, m_on_u0, 31);   /* [-4.88281, 14.5833] IQ26 */
+    const int32_t loc4_u1_d2_t3 = pec_add_w(loc4_u1_d2_t1, loc4_u1_d2_t2);   /* [-4.25934, 19.4661] IQ26 */
+    const int32_t loc4_u1_d2 = pec_neg_w(loc4_u1_d2_t3);   /* [-19.4661, 4.25934] IQ26 */
+    /* loc6_u1_d0: locator: the d^0 coefficient of dJ/dd in CCM */
+    const int32_t loc6_u1_d0_t1 = pec_mpy(loc5_u1_d1, loc2_u1_d0, 30);   /* [-109.4, 103.819] IQ24 */
+    const int32_t loc6_u1_d0_t2 = pec_mpy_hi(loc4_u0_d0_t4, loc1_u1_d1, 37);   /* [-0.999522, 1.08402] IQ24 */
+    const int32_t loc6_u1_d0_t3 = pec_add_w((loc4_u0_d0_t1 >> 13), loc6_u1_d0_t1);   /* [-109.392, 103.832] IQ24 */
+    const int32_t loc6_u1_d0_t4 = pec_add_w(loc6_u1_d0_t2, loc6_u1_d0_t3);   /* [-110.392, 104.916] IQ24 */
+    const int32_t loc6_u1_d0 = pec_neg_w(loc6_u1_d0_t4);   /* [-104.916, 110.392] IQ24 */
+    /* loc6_u1_d1: locator: the d^1 coefficient of dJ/dd in CCM */
+    const int32_t loc6_u1_d1_t1 = pec_neg_w(loc5_u1_d1);   /* [-12.4583, 2.00833] IQ27 */
+    const int32_t loc6_u1_d1_t2 = pec_mpy_hi(loc2_u1_d0, loc6_u1_d1_t1, 32);   /* [-207.638, 218.799] IQ21 */
+    const int32_t loc6_u1_d1_t3 = pec_mpy_hi(loc5_u1_d1, loc2_u1_d1, 32);   /* [-354.542, 224.353] IQ21 */
+    const int32_t loc6_u1_d1_t4 = loc6_u1_d1_t2 + loc6_u1_d1_t3;   /* [-562.181, 443.152] IQ21 */
+    const int32_t loc6_u1_d1_t5 = INT32_C(83886) - loc6_u1_d1_t4;   /* [-221.556, 281.11] IQ22; lambda_d = 0.02 */
+    const int32_t loc6_u1_d1_t6 = (m_on_u0 >> 1) + (m_on_u0 >> 1);   /* [2.23333, 6.25] IQ28 */
+    const int32_t loc6_u1_d1_t7 = pec_add_w(s_off_u0, (loc6_u1_d1_t6 >> 1));   /* [-0.891667, 15.5833] IQ27 */
+    const int32_t loc6_u1_d1_t8 = pec_neg_w(loc6_u1_d1_t7);   /* [-15.5833, 0.891667] IQ27 */
+    const int32_t loc6_u1_d1_t9 = pec_mpy(loc4_u0_d0_t3, loc6_u1_d1_t8, 31);   /* [-374.167, 405.797] IQ22 */
+    const int32_t loc6_u1_d1_t10 = pec_mpy(a_off_vi, loc1_u1_d1, 30);   /* [-0.041628, 0.0287986] IQ35 */
+    const int32_t loc6_u1_d1_t11 = pec_mpy_hi(loc1_u1_d1, loc6_u1_d1_t10, 39);   /* [-0.518615, 0.749652] IQ22 */
+    const int32_t loc6_u1_d1_t12 = loc6_u1_d1_t9 - loc6_u1_d1_t11;   /* [-374.917, 406.316] IQ22 */
+    const int32_t loc6_u1_d1_t13 = pec_mpy_hi(a_off_vi, loc6_u1_d1_t12, 39);   /* [-0.866658, 0.93924] IQ22 */
+    const int32_t loc6_u1_d1 = loc6_u1_d1_t5 - loc6_u1_d1_t13;   /* [-222.495, 281.977] IQ22 */
+    /* loc6_u1_d2: locator: the d^2 coefficient of dJ/dd in CCM */
+    const int32_t loc6_u1_d2_t1 = pec_mpy(loc2_u1_d1, loc6_u1_d1_t1, 31);   /* [-224.353, 354.542] IQ22 */
+    const int32_t loc6_u1_d2_t2 = pec_mpy_hi(loc5_u1_d1, loc2_u1_d2, 33);   /* [-25.0204, 90.1149] IQ22 */
+    const int32_t loc6_u1_d2_t3 = pec_add_w(loc6_u1_d2_t1, loc6_u1_d2_t2);   /* [-249.374, 444.657] IQ22 */
+    const int32_t loc6_u1_d2_t4 = pec_mpy(loc6_u1_d1_t8, loc6_u1_d1_t10, 31);   /* [-0.448777, 0.648702] IQ31 */
+    const int32_t loc6_u1_d2_t5 = pec_mpy(a_off_vi, loc1_u1_d2, 31);   /* [-0.0180112, 0.00103059] IQ36 */
+    const int32_t loc6_u1_d2_t6 = pec_mpy(loc1_u1_d1, loc6_u1_d2_t5, 31);   /* [-0.224389, 0.324351] IQ31 */
+    const int32_t loc6_u1_d2_t7 = pec_add_w(loc6_u1_d2_t4, loc6_u1_d2_t6);   /* [-0.673166, 0.973054] IQ31 */
+    const int32_t loc6_u1_d2_t8 = pec_neg_w(loc6_u1_d2_t7);   /* [-0.973054, 0.673166] IQ31 */
+    const int32_t loc6_u1_d2_t9 = pec_mpy_hi(a_off_vi, loc6_u1_d2_t8, 47);   /* [-0.00224931, 0.00155609] IQ23 */
+    const int32_t loc6_u1_d2_t10 = pec_add_w(loc6_u1_d2_t3, loc6_u1_d2_t9);   /* [-124.689, 222.33] IQ23 */
+    const int32_t loc6_u1_d2 = pec_neg_w(loc6_u1_d2_t10);   /* [-222.33, 124.689] IQ23 */
+    /* loc6_u1_d3: locator: the d^3 coefficient of dJ/dd in CCM */
+    const int32_t loc6_u1_d3_t1 = pec_mpy(loc4_u0_d3_t2, loc1_u1_d2, 31);   /* [-4.16346e-05, 2.3823e-06] IQ45 */
+    const int32_t loc6_u1_d3_t2 = pec_mpy_hi(loc6_u1_d1_t8, loc6_u1_d3_t1, 47);   /* [-3.71242e-05, 0.000648805] IQ25 */
+    const int32_t loc6_u1_d3_t3 = pec_mpy(loc6_u1_d1_t1, loc2_u1_d2, 31);   /* [-45.0575, 12.5102] IQ25 */
+    const int32_t loc6_u1_d3 = pec_sub_w(loc6_u1_d3_t2, loc6_u1_d3_t3);   /* [-12.5103, 45.0581] IQ25 */
+    /* loc7_u1_d0: locator: the d^0 coefficient of dJ/dd in DCM, scaled */
+    const int32_t loc7_u1_d0_t1 = pec_mpy(s_off_u0, s_off_u0, 30);   /* [0, 87.1106] IQ24 */
+    const int32_t loc7_u1_d0_t2 = pec_mpy_hi(loc4_u0_d0_t1, loc7_u1_d0_t1, 45);   /* [0, 1.08887] IQ16 */
+    const int32_t loc7_u1_d0_t3 = pec_mpy(loc2_u1_d1_t1, loc4_u1_d0, 30);   /* [-1324, 895.997] IQ20 */
+    const int32_t loc7_u1_d0_t4 = pec_mpy(loc5_u1_d1, loc7_u1_d0_t3, 31);   /* [-16494.8, 11162.6] IQ16 */
+    const int32_t loc7_u1_d0_t5 = pec_mpy(loc3_u1_d0, loc3_u1_d1_t1, 31);   /* [-8.98606, 8.28475] IQ27 */
+    const int32_t loc7_u1_d0_t6 = pec_mpy_hi(m_on_u0, loc7_u1_d0_t5, 40);   /* [-28.0814, 25.8898] IQ16 */
+    const int32_t loc7_u1_d0_t7 = pec_add_w(loc7_u1_d0_t2, loc7_u1_d0_t4);   /* [-16494.8, 11163.7] IQ16 */
+    const int32_t loc7_u1_d0_t8 = pec_add_w(loc7_u1_d0_t6, loc7_u1_d0_t7);   /* [-16522.9, 11189.6] IQ16 */
+    const int32_t loc7_u1_d0 = pec_neg_w(loc7_u1_d0_t8);   /* [-11189.6, 16522.9] IQ16 */
+    /* loc7_u1_d1: locator: the d^1 coefficient of dJ/dd in DCM, scaled */
+    const int32_t loc7_u1_d1_t1 = pec_mpy_hi(INT32_C(1374389535), loc7_u1_d0_t1, 44);   /* [0, 1.74221] IQ16; lambda_d = 0.02 */
+    const int32_t loc7_u1_d1_t2 = pec_mpy(loc0_u1_d0, loc4_u1_d1, 29);   /* [-3189.33, 800] IQ19 */
+    const int32_t loc7_u1_d1_t3 = pec_mpy_hi(m_on_u0, loc4_u1_d0, 33);   /* [-517.187, 349.999] IQ19 */
+    const int32_t loc7_u1_d1_t4 = pec_add_w(loc7_u1_d1_t2, loc7_u1_d1_t3);   /* [-3706.51, 1150] IQ19 */
+    const int32_t loc7_u1_d1_t5 = pec_mpy(loc7_u1_d1_t4, loc5_u1_d1, 31);   /* [-23088.4, 7163.52] IQ16 */
+    const int32_t loc7_u1_d1_t6 = pec_sub_w(loc7_u1_d1_t1, loc7_u1_d1_t5);   /* [-7163.52, 23090.2] IQ16 */
+    const int32_t loc7_u1_d1_t7 = pec_mpy_hi(loc0_u1_d0, loc3_u1_d1, 38);   /* [-1.84928, -0] IQ21 */
+    const int32_t loc7_u1_d1_t8 = pec_mpy(m_on_u0, loc3_u1_d0, 31);   /* [-759.254, 699.998] IQ21 */
+    const int32_t loc7_u1_d1_t9 = pec_add_w(loc7_u1_d1_t7, loc7_u1_d1_t8);   /* [-761.103, 699.998] IQ21 */
+    const int32_t loc7_u1_d1_t10 = pec_mpy(a_off_vi, m_on_u0, 30);   /* [0.001641, 0.00722375] IQ38 */
+    const int32_t loc7_u1_d1_t11 = pec_mpy_hi(loc7_u1_d1_t9, loc7_u1_d1_t10, 43);   /* [-5.49801, 5.05661] IQ16 */
+    const int32_t loc7_u1_d1 = pec_sub_w(loc7_u1_d1_t6, loc7_u1_d1_t11);   /* [-7168.58, 23095.7] IQ16 */
+    /* loc7_u1_d2: locator: the d^2 coefficient of dJ/dd in DCM, scaled */
+    const int32_t loc7_u1_d2_t1 = pec_mpy(loc0_u1_d0, loc4_u1_d2, 30);   /* [-311.458, 68.1494] IQ21 */
+    const int32_t loc7_u1_d2_t2 = pec_mpy(m_on_u0, loc4_u1_d1, 31);   /* [-622.915, 156.25] IQ21 */
+    const int32_t loc7_u1_d2_t3 = pec_add_w(loc7_u1_d2_t1, loc7_u1_d2_t2);   /* [-934.373, 224.399] IQ21 */
+    const int32_t loc7_u1_d2_t4 = pec_mpy(loc5_u1_d1, loc7_u1_d2_t3, 31);   /* [-5820.35, 1397.82] IQ18 */
+    const int32_t loc7_u1_d2_t5 = pec_mpy(loc0_u1_d0, loc3_u1_d2, 31);   /* [-0.180594, -0] IQ31 */
+    const int32_t loc7_u1_d2_t6 = pec_mpy_hi(m_on_u0, loc3_u1_d1, 32);   /* [-0.361187, -0] IQ31 */
+    const int32_t loc7_u1_d2_t7 = loc7_u1_d2_t5 + loc7_u1_d2_t6;   /* [-0.541781, -0] IQ31 */
+    const int32_t loc7_u1_d2_t8 = pec_mpy_hi(loc7_u1_d1_t10, loc7_u1_d2_t7, 51);   /* [-0.00391369, -0] IQ18 */
+    const int32_t loc7_u1_d2_t9 = pec_add_w(loc7_u1_d2_t4, loc7_u1_d2_t8);   /* [-5820.36, 1397.82] IQ18 */
+    const int32_t loc7_u1_d2 = pec_neg_w(loc7_u1_d2_t9);   /* [-1397.82, 5820.36] IQ18 */
+    /* loc7_u1_d3: locator: the d^3 coefficient of dJ/dd in DCM, scaled */
+    const int32_t loc7_u1_d3_t1 = pec_mpy(m_on_u0, loc4_u1_d2, 30);   /* [-30.4158, 6.65522] IQ26 */
+    const int32_t loc7_u1_d3_t2 = pec_mpy(loc5_u1_d1, loc7_u1_d3_t1, 31);   /* [-378.929, 82.9128] IQ22 */
+    const int32_t loc7_u1_d3_t3 = pec_mpy(loc3_u1_d2, loc7_u1_d1_t10, 31);   /* [-8.15351e-05, -1.50352e-06] IQ44 */
+    const int32_t loc7_u1_d3_t4 = pec_mpy_hi(m_on_u0, loc7_u1_d3_t3, 51);   /* [-0.000254797, -1.67893e-06] IQ22 */
+    const int32_t loc7_u1_d3_t5 = pec_add_w(loc7_u1_d3_t2, loc7_u1_d3_t4);   /* [-378.929, 82.9128] IQ22 */
+    const int32_t loc7_u1_d3 = pec_neg_w(loc7_u1_d3_t5);   /* [-82.9128, 378.929] IQ22 */
+    /* dJ_u1_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+    const int32_t dJ_u1_0_t1 = pec_mpy_hi(loc5_u1_d1, INT32_C(1503238554), 32);   /* [-1.40583, 8.72082] IQ26; 0.7 */
+    const int32_t dJ_u1_0_t2 = pec_add_w(loc3_u0_d0, dJ_u1_0_t1);   /* [-10.7391, 27.8458] IQ26 */
+    const int32_t dJ_u1_0_t3 = (dJ_u1_0_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u1_0_t4 = pec_mpy_hi(INT32_C(1503238554), loc6_u1_d3, 33);   /* [-8.75718, 31.5407] IQ23; 0.7 */
+    const int32_t dJ_u1_0_t5 = pec_add_w(loc6_u1_d2, dJ_u1_0_t4);   /* [-231.087, 156.23] IQ23 */
+    const int32_t dJ_u1_0_t6 = pec_mpy_hi(INT32_C(1503238554), dJ_u1_0_t5, 32);   /* [-161.761, 109.361] IQ22; 0.7 */
+    const int32_t dJ_u1_0_t7 = pec_add_w(loc6_u1_d1, dJ_u1_0_t6);   /* [-384.257, 391.338] IQ22 */
+    const int32_t dJ_u1_0_t8 = pec_mpy(INT32_C(1503238554), dJ_u1_0_t7, 31);   /* [-268.98, 273.936] IQ22; 0.7 */
+    const int32_t dJ_u1_0_t9 = (loc6_u1_d0 >> 2) + dJ_u1_0_t8;   /* [-373.895, 384.328] IQ22 */
+    const int32_t dJ_u1_0_t10 = pec_mpy_hi(INT32_C(1503238554), loc7_u1_d3, 35);   /* [-58.0389, 265.251] IQ18; 0.7 */
+    const int32_t dJ_u1_0_t11 = pec_add_w(loc7_u1_d2, dJ_u1_0_t10);   /* [-1455.86, 6085.61] IQ18 */
+    const int32_t dJ_u1_0_t12 = pec_mpy_hi(INT32_C(1503238554), dJ_u1_0_t11, 33);   /* [-1019.1, 4259.93] IQ16; 0.7 */
+    const int32_t dJ_u1_0_t13 = pec_add_w(loc7_u1_d1, dJ_u1_0_t12);   /* [-8187.68, 27355.6] IQ16 */
+    const int32_t dJ_u1_0_t14 = pec_mpy_hi(INT32_C(1503238554), dJ_u1_0_t13, 32);   /* [-5731.37, 19148.9] IQ15; 0.7 */
+    const int32_t dJ_u1_0_t15 = (loc7_u1_d0 >> 1) + dJ_u1_0_t14;   /* [-16921, 35671.8] IQ15 */
+    const int32_t dJ_u1_0 = (dJ_u1_0_t3 != INT32_C(0)) ? (dJ_u1_0_t9 >> 8) : (dJ_u1_0_t15 >> 1);   /* [-16921, 35671.8] IQ14 */
     /* j_best_u1_0: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u1_0_t1 = (dJ_u1_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 0 */
-    const int32_t j_best_u1_0 = (j_best_u1_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; 0; V_uvlo_off = 8 */
+    const int32_t j_best_u1_0_t1 = (dJ_u1_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t j_best_u1_0 = (j_best_u1_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; w_i*0 = 0; V_uvlo_off = 8 */
     /* j_try_u1_1: locator: the index this level tries */
     const int32_t j_try_u1_1_t1 = INT32_C(268435456) + j_best_u1_0;   /* [4, 12] IQ26; 4 */
     const int32_t j_try_u1_1 = pec_min(INT32_C(603979776), j_try_u1_1_t1);   /* [4, 9] IQ26; 9 */
-    /* dJ_u1_1: locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s) */
-    const int32_t dJ_u1_1_t1 = pec_mpy(INT32_C(1374389535), j_try_u1_1, 30);   /* [0.32, 0.72] IQ30; 0.08 */
-    const int32_t dJ_u1_1_t2 = INT32_C(64424509) + dJ_u1_1_t1;   /* [0.38, 0.78] IQ30; 0.06 */
-    const int32_t dJ_u1_1_t3 = pec_mpy_hi(m_on_u0, dJ_u1_1_t2, 33);   /* [0.424333, 2.4375] IQ26 */
-    const int32_t dJ_u1_1_t4 = pec_shl(m_on_u0_t1, 1) + dJ_u1_1_t3;   /* [0.424333, 18.4375] IQ26 */
-    const int32_t dJ_u1_1_t5 = INT32_C(1009317314) - dJ_u1_1_t1;   /* [0.22, 0.62] IQ30; 0.94 */
-    const int32_t dJ_u1_1_t6 = pec_mpy(s_off_u0, dJ_u1_1_t5, 30);   /* [-1.9375, 5.78665] IQ27 */
-    const int32_t dJ_u1_1_t7 = (dJ_u1_1_t4 >= (dJ_u1_1_t6 >> 1)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
-    const int32_t dJ_u1_1_t8 = dJ_u1_1_t2 - d_ss;   /* [-0.244995, 0.408125] IQ30 */
-    const int32_t dJ_u1_1_t9 = pec_mpy_hi(INT32_C(1374389535), dJ_u1_1_t8, 36);   /* [-0.00489991, 0.0081625] IQ30; lambda_d = 0.02 */
-    const int32_t dJ_u1_1_t10 = pec_mpy_hi(s_off_u0, dJ_u1_1_t5, 32);   /* [-0.96875, 2.89333] IQ26 */
-    const int32_t dJ_u1_1_t11 = dJ_u1_1_t4 - dJ_u1_1_t10;   /* [-2.46899, 19.4062] IQ26 */
-    const int32_t dJ_u1_1_t12 = pec_mpy(a_off_vi, dJ_u1_1_t5, 30);   /* [0.000323301, 0.00143319] IQ39 */
-    const int32_t dJ_u1_1_t13 = pec_mpy_hi(dJ_u1_1_t11, dJ_u1_1_t12, 39);   /* [-0.00353854, 0.0278129] IQ26 */
-    const int32_t dJ_u1_1_t14 = pec_shl(e_0_u0, 1) - dJ_u1_1_t13;   /* [-26.0277, 24.0035] IQ26 */
-    const int32_t dJ_u1_1_t15 = pec_mpy(dJ_u0_1_t17, dJ_u1_1_t5, 31);   /* [-1.24517, 7.72415] IQ26 */
-    const int32_t dJ_u1_1_t16 = dJ_u1_1_t15 - pec_shl(m_on_u0_t1, 1);   /* [-17.2452, 7.72415] IQ26 */
-    const int32_t dJ_u1_1_t17 = dJ_u1_1_t16 - dJ_u1_1_t3;   /* [-19.6827, 7.29982] IQ26 */
-    const int32_t dJ_u1_1_t18 = pec_mpy(a_off_vi, dJ_u1_1_t14, 30);   /* [-0.0601657, 0.0554865] IQ35 */
-    const int32_t dJ_u1_1_t19 = pec_mpy(dJ_u1_1_t17, dJ_u1_1_t18, 31);   /* [-1.09212, 1.18422] IQ30 */
-    const int32_t dJ_u1_1_t20 = dJ_u1_1_t9 - dJ_u1_1_t19;   /* [-1.18912, 1.10029] IQ30 */
-    const int32_t dJ_u1_1_t21 = pec_mpy(dJ_u1_1_t5, dJ_u1_1_t11, 31);   /* [-1.53077, 12.0319] IQ25 */
-    const int32_t dJ_u1_1_t22 = pec_shl(i_L_ref, 5) - dJ_u1_1_t21;   /* [-12.0319, 13.5308] IQ25 */
-    const int32_t dJ_u1_1_t23 = pec_shl(m_on_u0_t1, 1);   /* [0, 32] IQ25 */
-    const int32_t dJ_u1_1_t24 = (dJ_u1_1_t3 >> 1) + dJ_u1_1_t23;   /* [0.424333, 34.4375] IQ25 */
-    const int32_t dJ_u1_1_t25 = pec_mpy(dJ_u1_1_t24, dJ_u1_1_t2, 30);   /* [0.0806233, 13.4306] IQ26 */
-    const int32_t dJ_u1_1_t26 = (dJ_u1_1_t22 >> 1) - (dJ_u1_1_t25 >> 2);   /* [-25.4625, 13.4502] IQ24 */
-    const int32_t dJ_u1_1_t27 = pec_mpy(dJ_u0_1_t17, dJ_u1_1_t5, 30);   /* [-0.622583, 3.86208] IQ28 */
-    const int32_t dJ_u1_1_t28 = pec_mpy(dJ_u1_1_t26, dJ_u1_1_t27, 31);   /* [-98.3381, 51.9455] IQ21 */
-    const int32_t dJ_u1_1_t29 = (dJ_u1_1_t20 >> 9) - dJ_u1_1_t28;   /* [-53.1346, 99.4384] IQ21 */
-    const int32_t dJ_u1_1_t30 = pec_mpy_hi(dJ_u1_0_t22, dJ_u1_1_t8, 45);   /* [-0.426834, 0.71104] IQ15 */
-    const int32_t dJ_u1_1_t31 = pec_shl(i_L_ref, 6) - dJ_u1_1_t25;   /* [-13.4306, 11.9194] IQ26 */
-    const int32_t dJ_u1_1_t32 = pec_mpy(s_off_u0, dJ_u1_1_t31, 31);   /* [-125.352, 111.247] IQ22 */
-    const int32_t dJ_u1_1_t33 = pec_mpy(dJ_u1_1_t4, dJ_u1_1_t4, 30);   /* [0.180059, 339.941] IQ22 */
-    const int32_t dJ_u1_1_t34 = (dJ_u1_1_t33 >> 1);   /* [0.0900294, 169.971] IQ22 */
-    const int32_t dJ_u1_1_t35 = dJ_u1_1_t32 - dJ_u1_1_t34;   /* [-295.323, 111.157] IQ22 */
-    const int32_t dJ_u1_1_t36 = pec_mpy(dJ_u0_1_t17, dJ_u1_1_t35, 31);   /* [-1839.61, 692.415] IQ19 */
-    const int32_t dJ_u1_1_t37 = pec_mpy(dJ_u1_1_t4, dJ_u1_1_t36, 30);   /* [-33917.8, 12766.4] IQ15 */
-    const int32_t dJ_u1_1_t38 = dJ_u1_1_t30 - dJ_u1_1_t37;   /* [-12766.8, 33918.5] IQ15 */
-    const int32_t dJ_u1_1_t39 = pec_mpy_hi(a_off_vi, dJ_u1_1_t33, 39);   /* [0.000132303, 0.392904] IQ23 */
-    const int32_t dJ_u1_1_t40 = pec_sub_w(dJ_u1_0_t34, dJ_u1_1_t39);   /* [-243.058, 223.999] IQ23 */
-    const int32_t dJ_u1_1_t41 = pec_mpy(dJ_u1_0_t37, dJ_u1_1_t40, 31);   /* [-1.75579, 1.61811] IQ30 */
-    const int32_t dJ_u1_1_t42 = pec_mpy_hi(dJ_u1_1_t4, dJ_u1_1_t41, 41);   /* [-32.3724, 29.834] IQ15 */
-    const int32_t dJ_u1_1_t43 = dJ_u1_1_t38 - dJ_u1_1_t42;   /* [-12796.7, 33950.9] IQ15 */
-    const int32_t dJ_u1_1 = (dJ_u1_1_t7 != INT32_C(0)) ? (dJ_u1_1_t29 >> 7) : (dJ_u1_1_t43 >> 1);   /* [-12796.7, 33950.9] IQ14 */
+    /* d_try_u1_1: locator: half a step below the tried duty */
+    const int32_t d_try_u1_1_t1 = pec_mpy(INT32_C(1374389535), j_try_u1_1, 30);   /* [0.32, 0.72] IQ30; 0.08 */
+    const int32_t d_try_u1_1 = INT32_C(64424509) + d_try_u1_1_t1;   /* [0.38, 0.78] IQ30; 0.06 */
+    /* dJ_u1_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+    const int32_t dJ_u1_1_t1 = pec_mpy_hi(loc5_u1_d1, d_try_u1_1, 32);   /* [-1.5665, 9.71748] IQ25 */
+    const int32_t dJ_u1_1_t2 = (loc3_u0_d0 >> 1) + dJ_u1_1_t1;   /* [-10.8998, 28.8425] IQ25 */
+    const int32_t dJ_u1_1_t3 = (dJ_u1_1_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u1_1_t4 = pec_mpy_hi(loc6_u1_d3, d_try_u1_1, 33);   /* [-9.758, 35.1453] IQ22 */
+    const int32_t dJ_u1_1_t5 = (loc6_u1_d2 >> 1) + dJ_u1_1_t4;   /* [-232.088, 159.834] IQ22 */
+    const int32_t dJ_u1_1_t6 = pec_mpy(d_try_u1_1, dJ_u1_1_t5, 31);   /* [-181.029, 124.671] IQ21 */
+    const int32_t dJ_u1_1_t7 = (loc6_u1_d1 >> 1) + dJ_u1_1_t6;   /* [-403.524, 406.648] IQ21 */
+    const int32_t dJ_u1_1_t8 = pec_mpy(d_try_u1_1, dJ_u1_1_t7, 31);   /* [-314.749, 317.185] IQ20 */
+    const int32_t dJ_u1_1_t9 = (loc6_u1_d0 >> 4) + dJ_u1_1_t8;   /* [-419.665, 427.577] IQ20 */
+    const int32_t dJ_u1_1_t10 = pec_mpy_hi(loc7_u1_d3, d_try_u1_1, 34);   /* [-64.672, 295.565] IQ18 */
+    const int32_t dJ_u1_1_t11 = pec_add_w(loc7_u1_d2, dJ_u1_1_t10);   /* [-1462.49, 6115.92] IQ18 */
+    const int32_t dJ_u1_1_t12 = pec_mpy_hi(d_try_u1_1, dJ_u1_1_t11, 32);   /* [-1140.74, 4770.42] IQ16 */
+    const int32_t dJ_u1_1_t13 = pec_add_w(loc7_u1_d1, dJ_u1_1_t12);   /* [-8309.32, 27866.1] IQ16 */
+    const int32_t dJ_u1_1_t14 = pec_mpy_hi(d_try_u1_1, dJ_u1_1_t13, 32);   /* [-6481.27, 21735.6] IQ14 */
+    const int32_t dJ_u1_1_t15 = (loc7_u1_d0 >> 2) + dJ_u1_1_t14;   /* [-17670.9, 38258.4] IQ14 */
+    const int32_t dJ_u1_1 = (dJ_u1_1_t3 != INT32_C(0)) ? (dJ_u1_1_t9 >> 6) : dJ_u1_1_t15;   /* [-17670.9, 38258.4] IQ14 */
     /* j_best_u1_1: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u1_1_t1 = (dJ_u1_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 0 */
+    const int32_t j_best_u1_1_t1 = (dJ_u1_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u1_1 = (j_best_u1_1_t1 != INT32_C(0)) ? j_best_u1_0 : j_try_u1_1;   /* [0, 9] IQ26 */
     /* j_try_u1_2: locator: the index this level tries */
     const int32_t j_try_u1_2_t1 = INT32_C(134217728) + j_best_u1_1;   /* [2, 11] IQ26; 2 */
     const int32_t j_try_u1_2 = pec_min(INT32_C(603979776), j_try_u1_2_t1);   /* [2, 9] IQ26; 9 */
-    /* dJ_u1_2: locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s) */
-    const int32_t dJ_u1_2_t1 = pec_mpy(INT32_C(1374389535), j_try_u1_2, 31);   /* [0.16, 0.72] IQ29; 0.08 */
-    const int32_t dJ_u1_2_t2 = INT32_C(32212254) + dJ_u1_2_t1;   /* [0.22, 0.78] IQ29; 0.06 */
-    const int32_t dJ_u1_2_t3 = pec_mpy_hi(m_on_u0, dJ_u1_2_t2, 32);   /* [0.245667, 2.4375] IQ26 */
-    const int32_t dJ_u1_2_t4 = pec_shl(m_on_u0_t1, 1) + dJ_u1_2_t3;   /* [0.245667, 18.4375] IQ26 */
-    const int32_t dJ_u1_2_t5 = INT32_C(504658657) - dJ_u1_2_t1;   /* [0.22, 0.78] IQ29; 0.94 */
-    const int32_t dJ_u1_2_t6 = pec_mpy(s_off_u0, dJ_u1_2_t5, 30);   /* [-2.4375, 7.27998] IQ26 */
-    const int32_t dJ_u1_2_t7 = (dJ_u1_2_t4 >= dJ_u1_2_t6) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
-    const int32_t dJ_u1_2_t8 = dJ_u1_2_t2 - (d_ss >> 1);   /* [-0.404995, 0.408125] IQ29 */
-    const int32_t dJ_u1_2_t9 = pec_mpy_hi(INT32_C(1374389535), dJ_u1_2_t8, 36);   /* [-0.00809991, 0.0081625] IQ29; lambda_d = 0.02 */
-    const int32_t dJ_u1_2_t10 = pec_mpy(s_off_u0, dJ_u1_2_t5, 31);   /* [-1.21875, 3.63999] IQ26 */
-    const int32_t dJ_u1_2_t11 = dJ_u1_2_t4 - dJ_u1_2_t10;   /* [-3.39432, 19.6562] IQ26 */
-    const int32_t dJ_u1_2_t12 = pec_mpy(a_off_vi, dJ_u1_2_t5, 30);   /* [0.000323301, 0.00180305] IQ38 */
-    const int32_t dJ_u1_2_t13 = pec_mpy_hi(dJ_u1_2_t11, dJ_u1_2_t12, 38);   /* [-0.00612012, 0.0354411] IQ26 */
-    const int32_t dJ_u1_2_t14 = pec_shl(e_0_u0, 1) - dJ_u1_2_t13;   /* [-26.0354, 24.0061] IQ26 */
-    const int32_t dJ_u1_2_t15 = pec_mpy(dJ_u0_1_t17, dJ_u1_2_t5, 31);   /* [-1.5665, 9.71748] IQ25 */
-    const int32_t dJ_u1_2_t16 = dJ_u1_2_t15 - m_on_u0_t1;   /* [-17.5665, 9.71748] IQ25 */
-    const int32_t dJ_u1_2_t17 = dJ_u1_2_t16 - (dJ_u1_2_t3 >> 1);   /* [-20.004, 9.47181] IQ25 */
-    const int32_t dJ_u1_2_t18 = pec_mpy(a_off_vi, dJ_u1_2_t14, 30);   /* [-0.0601833, 0.0554925] IQ35 */
-    const int32_t dJ_u1_2_t19 = pec_mpy(dJ_u1_2_t17, dJ_u1_2_t18, 31);   /* [-1.11007, 1.20391] IQ29 */
-    const int32_t dJ_u1_2_t20 = dJ_u1_2_t9 - dJ_u1_2_t19;   /* [-1.21201, 1.11823] IQ29 */
-    const int32_t dJ_u1_2_t21 = pec_mpy(dJ_u1_2_t5, dJ_u1_2_t11, 31);   /* [-2.64757, 15.3319] IQ24 */
-    const int32_t dJ_u1_2_t22 = pec_shl(i_L_ref, 4) - dJ_u1_2_t21;   /* [-15.3319, 14.6476] IQ24 */
-    const int32_t dJ_u1_2_t23 = dJ_u1_1_t23 + (dJ_u1_2_t3 >> 1);   /* [0.245667, 34.4375] IQ25 */
-    const int32_t dJ_u1_2_t24 = pec_mpy(dJ_u1_2_t23, dJ_u1_2_t2, 30);   /* [0.0270233, 13.4306] IQ25 */
-    const int32_t dJ_u1_2_t25 = (dJ_u1_2_t22 >> 1) - (dJ_u1_2_t24 >> 2);   /* [-28.7625, 14.6205] IQ23 */
-    const int32_t dJ_u1_2_t26 = pec_mpy(dJ_u0_1_t17, dJ_u1_2_t5, 30);   /* [-0.78325, 4.85874] IQ27 */
-    const int32_t dJ_u1_2_t27 = pec_mpy(dJ_u1_2_t25, dJ_u1_2_t26, 31);   /* [-139.75, 71.0374] IQ19 */
-    const int32_t dJ_u1_2_t28 = (dJ_u1_2_t20 >> 10) - dJ_u1_2_t27;   /* [-72.2494, 140.868] IQ19 */
-    const int32_t dJ_u1_2_t29 = pec_mpy_hi(dJ_u1_0_t22, dJ_u1_2_t8, 45);   /* [-0.705588, 0.71104] IQ14 */
-    const int32_t dJ_u1_2_t30 = pec_shl(i_L_ref, 5) - dJ_u1_2_t24;   /* [-13.4306, 11.973] IQ25 */
-    const int32_t dJ_u1_2_t31 = pec_mpy(s_off_u0, dJ_u1_2_t30, 31);   /* [-125.352, 111.747] IQ21 */
-    const int32_t dJ_u1_2_t32 = pec_mpy(dJ_u1_2_t4, dJ_u1_2_t4, 31);   /* [0.0603521, 339.941] IQ21 */
-    const int32_t dJ_u1_2_t33 = (dJ_u1_2_t32 >> 1);   /* [0.0301761, 169.971] IQ21 */
-    const int32_t dJ_u1_2_t34 = dJ_u1_2_t31 - dJ_u1_2_t33;   /* [-295.323, 111.717] IQ21 */
-    const int32_t dJ_u1_2_t35 = pec_mpy(dJ_u0_1_t17, dJ_u1_2_t34, 31);   /* [-1839.61, 695.904] IQ18 */
-    const int32_t dJ_u1_2_t36 = pec_mpy(dJ_u1_2_t4, dJ_u1_2_t35, 30);   /* [-33917.8, 12830.7] IQ14 */
-    const int32_t dJ_u1_2_t37 = dJ_u1_2_t29 - dJ_u1_2_t36;   /* [-12831.4, 33918.5] IQ14 */
-    const int32_t dJ_u1_2_t38 = pec_mpy_hi(a_off_vi, dJ_u1_2_t32, 38);   /* [4.43453e-05, 0.392904] IQ23 */
-    const int32_t dJ_u1_2_t39 = pec_sub_w(dJ_u1_0_t34, dJ_u1_2_t38);   /* [-243.058, 223.999] IQ23 */
-    const int32_t dJ_u1_2_t40 = pec_mpy(dJ_u1_0_t37, dJ_u1_2_t39, 31);   /* [-1.75579, 1.61811] IQ30 */
-    const int32_t dJ_u1_2_t41 = pec_mpy_hi(dJ_u1_2_t4, dJ_u1_2_t40, 42);   /* [-32.3724, 29.834] IQ14 */
-    const int32_t dJ_u1_2_t42 = dJ_u1_2_t37 - dJ_u1_2_t41;   /* [-12861.3, 33950.9] IQ14 */
-    const int32_t dJ_u1_2 = (dJ_u1_2_t7 != INT32_C(0)) ? (dJ_u1_2_t28 >> 6) : (dJ_u1_2_t42 >> 1);   /* [-12861.3, 33950.9] IQ13 */
+    /* d_try_u1_2: locator: half a step below the tried duty */
+    const int32_t d_try_u1_2_t1 = pec_mpy(INT32_C(1374389535), j_try_u1_2, 31);   /* [0.16, 0.72] IQ29; 0.08 */
+    const int32_t d_try_u1_2 = INT32_C(32212254) + d_try_u1_2_t1;   /* [0.22, 0.78] IQ29; 0.06 */
+    /* dJ_u1_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+    const int32_t dJ_u1_2_t1 = pec_mpy(loc5_u1_d1, d_try_u1_2, 31);   /* [-1.5665, 9.71748] IQ25 */
+    const int32_t dJ_u1_2_t2 = (loc3_u0_d0 >> 1) + dJ_u1_2_t1;   /* [-10.8998, 28.8425] IQ25 */
+    const int32_t dJ_u1_2_t3 = (dJ_u1_2_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u1_2_t4 = pec_mpy_hi(loc6_u1_d3, d_try_u1_2, 32);   /* [-9.758, 35.1453] IQ22 */
+    const int32_t dJ_u1_2_t5 = (loc6_u1_d2 >> 1) + dJ_u1_2_t4;   /* [-232.088, 159.834] IQ22 */
+    const int32_t dJ_u1_2_t6 = pec_mpy(d_try_u1_2, dJ_u1_2_t5, 30);   /* [-181.029, 124.671] IQ21 */
+    const int32_t dJ_u1_2_t7 = (loc6_u1_d1 >> 1) + dJ_u1_2_t6;   /* [-403.524, 406.648] IQ21 */
+    const int32_t dJ_u1_2_t8 = pec_mpy(d_try_u1_2, dJ_u1_2_t7, 31);   /* [-314.749, 317.185] IQ19 */
+    const int32_t dJ_u1_2_t9 = (loc6_u1_d0 >> 5) + dJ_u1_2_t8;   /* [-419.665, 427.577] IQ19 */
+    const int32_t dJ_u1_2_t10 = pec_mpy_hi(loc7_u1_d3, d_try_u1_2, 33);   /* [-64.672, 295.565] IQ18 */
+    const int32_t dJ_u1_2_t11 = pec_add_w(loc7_u1_d2, dJ_u1_2_t10);   /* [-1462.49, 6115.92] IQ18 */
+    const int32_t dJ_u1_2_t12 = pec_mpy_hi(d_try_u1_2, dJ_u1_2_t11, 32);   /* [-1140.74, 4770.42] IQ15 */
+    const int32_t dJ_u1_2_t13 = (loc7_u1_d1 >> 1) + dJ_u1_2_t12;   /* [-8309.32, 27866.1] IQ15 */
+    const int32_t dJ_u1_2_t14 = pec_mpy(d_try_u1_2, dJ_u1_2_t13, 30);   /* [-6481.27, 21735.6] IQ14 */
+    const int32_t dJ_u1_2_t15 = (loc7_u1_d0 >> 2) + dJ_u1_2_t14;   /* [-17670.9, 38258.4] IQ14 */
+    const int32_t dJ_u1_2 = (dJ_u1_2_t3 != INT32_C(0)) ? (dJ_u1_2_t9 >> 6) : (dJ_u1_2_t15 >> 1);   /* [-17670.9, 38258.4] IQ13 */
     /* j_best_u1_2: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u1_2_t1 = (dJ_u1_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 0 */
+    const int32_t j_best_u1_2_t1 = (dJ_u1_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u1_2 = (j_best_u1_2_t1 != INT32_C(0)) ? (j_best_u1_1 >> 1) : (j_try_u1_2 >> 1);   /* [0, 9] IQ25 */
     /* j_try_u1_3: locator: the index this level tries */
     const int32_t j_try_u1_3_t1 = INT32_C(33554432) + j_best_u1_2;   /* [1, 10] IQ25; 1 */
     const int32_t j_try_u1_3 = pec_min(INT32_C(301989888), j_try_u1_3_t1);   /* [1, 9] IQ25; 9 */
-    /* dJ_u1_3: locator: dJ/dd half a step below the tried duty (DCM: times s^2 or 2 s) */
-    const int32_t dJ_u1_3_t1 = pec_mpy(INT32_C(1374389535), j_try_u1_3, 30);   /* [0.08, 0.72] IQ29; 0.08 */
-    const int32_t dJ_u1_3_t2 = INT32_C(32212254) + dJ_u1_3_t1;   /* [0.14, 0.78] IQ29; 0.06 */
-    const int32_t dJ_u1_3_t3 = pec_mpy_hi(m_on_u0, dJ_u1_3_t2, 32);   /* [0.156333, 2.4375] IQ26 */
-    const int32_t dJ_u1_3_t4 = pec_shl(m_on_u0_t1, 1) + dJ_u1_3_t3;   /* [0.156333, 18.4375] IQ26 */
-    const int32_t dJ_u1_3_t5 = INT32_C(504658657) - dJ_u1_3_t1;   /* [0.22, 0.86] IQ29; 0.94 */
-    const int32_t dJ_u1_3_t6 = pec_mpy(s_off_u0, dJ_u1_3_t5, 30);   /* [-2.6875, 8.02664] IQ26 */
-    const int32_t dJ_u1_3_t7 = (dJ_u1_3_t4 >= dJ_u1_3_t6) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
-    const int32_t dJ_u1_3_t8 = dJ_u1_3_t2 - (d_ss >> 1);   /* [-0.484995, 0.408125] IQ29 */
-    const int32_t dJ_u1_3_t9 = pec_mpy_hi(INT32_C(1374389535), dJ_u1_3_t8, 36);   /* [-0.00969991, 0.0081625] IQ29; lambda_d = 0.02 */
-    const int32_t dJ_u1_3_t10 = pec_mpy_hi(s_off_u0, dJ_u1_3_t5, 32);   /* [-1.34375, 4.01332] IQ25 */
-    const int32_t dJ_u1_3_t11 = (dJ_u1_3_t4 >> 1) - dJ_u1_3_t10;   /* [-3.85699, 19.7812] IQ25 */
-    const int32_t dJ_u1_3_t12 = pec_mpy(a_off_vi, dJ_u1_3_t5, 30);   /* [0.000323301, 0.00198797] IQ38 */
-    const int32_t dJ_u1_3_t13 = pec_mpy_hi(dJ_u1_3_t11, dJ_u1_3_t12, 37);   /* [-0.0076676, 0.0393246] IQ26 */
-    const int32_t dJ_u1_3_t14 = pec_shl(e_0_u0, 1) - dJ_u1_3_t13;   /* [-26.0393, 24.0077] IQ26 */
-    const int32_t dJ_u1_3_t15 = pec_mpy(dJ_u0_1_t17, dJ_u1_3_t5, 31);   /* [-1.72717, 10.7141] IQ25 */
-    const int32_t dJ_u1_3_t16 = dJ_u1_3_t15 - m_on_u0_t1;   /* [-17.7272, 10.7141] IQ25 */
-    const int32_t dJ_u1_3_t17 = dJ_u1_3_t16 - (dJ_u1_3_t3 >> 1);   /* [-20.1647, 10.5578] IQ25 */
-    const int32_t dJ_u1_3_t18 = pec_mpy(a_off_vi, dJ_u1_3_t14, 30);   /* [-0.0601923, 0.0554961] IQ35 */
-    const int32_t dJ_u1_3_t19 = pec_mpy(dJ_u1_3_t17, dJ_u1_3_t18, 31);   /* [-1.11906, 1.21376] IQ29 */
-    const int32_t dJ_u1_3_t20 = dJ_u1_3_t9 - dJ_u1_3_t19;   /* [-1.22346, 1.12722] IQ29 */
-    const int32_t dJ_u1_3_t21 = pec_mpy(dJ_u1_3_t5, dJ_u1_3_t11, 31);   /* [-3.31701, 17.0119] IQ23 */
-    const int32_t dJ_u1_3_t22 = pec_shl(i_L_ref, 3) - dJ_u1_3_t21;   /* [-17.0119, 15.317] IQ23 */
-    const int32_t dJ_u1_3_t23 = dJ_u1_1_t23 + (dJ_u1_3_t3 >> 1);   /* [0.156333, 34.4375] IQ25 */
-    const int32_t dJ_u1_3_t24 = pec_mpy(dJ_u1_3_t23, dJ_u1_3_t2, 31);   /* [0.0109433, 13.4306] IQ24 */
-    const int32_t dJ_u1_3_t25 = dJ_u1_3_t22 - (dJ_u1_3_t24 >> 1);   /* [-30.4425, 15.3061] IQ23 */
-    const int32_t dJ_u1_3_t26 = pec_mpy(dJ_u0_1_t17, dJ_u1_3_t5, 31);   /* [-0.863583, 5.35707] IQ26 */
-    const int32_t dJ_u1_3_t27 = pec_mpy_hi(dJ_u1_3_t25, dJ_u1_3_t26, 32);   /* [-163.083, 81.9957] IQ17 */
-    const int32_t dJ_u1_3_t28 = (dJ_u1_3_t20 >> 12) - dJ_u1_3_t27;   /* [-83.2192, 164.21] IQ17 */
-    const int32_t dJ_u1_3_t29 = pec_mpy_hi(dJ_u1_0_t22, dJ_u1_3_t8, 46);   /* [-0.844965, 0.71104] IQ13 */
-    const int32_t dJ_u1_3_t30 = pec_shl(i_L_ref, 4) - dJ_u1_3_t24;   /* [-13.4306, 11.9891] IQ24 */
-    const int32_t dJ_u1_3_t31 = pec_mpy(s_off_u0, dJ_u1_3_t30, 31);   /* [-125.352, 111.898] IQ20 */
-    const int32_t dJ_u1_3_t32 = pec_mpy(dJ_u1_3_t4, dJ_u1_3_t4, 31);   /* [0.0244401, 339.941] IQ21 */
-    const int32_t dJ_u1_3_t33 = (dJ_u1_3_t32 >> 2);   /* [0.0122201, 169.971] IQ20 */
-    const int32_t dJ_u1_3_t34 = dJ_u1_3_t31 - dJ_u1_3_t33;   /* [-295.323, 111.885] IQ20 */
-    const int32_t dJ_u1_3_t35 = pec_mpy(dJ_u0_1_t17, dJ_u1_3_t34, 30);   /* [-1839.61, 696.951] IQ18 */
-    const int32_t dJ_u1_3_t36 = pec_mpy(dJ_u1_3_t4, dJ_u1_3_t35, 31);   /* [-33917.8, 12850] IQ13 */
-    const int32_t dJ_u1_3_t37 = dJ_u1_3_t29 - dJ_u1_3_t36;   /* [-12850.9, 33918.5] IQ13 */
-    const int32_t dJ_u1_3_t38 = pec_mpy_hi(a_off_vi, dJ_u1_3_t32, 38);   /* [1.7958e-05, 0.392904] IQ23 */
-    const int32_t dJ_u1_3_t39 = pec_sub_w(dJ_u1_0_t34, dJ_u1_3_t38);   /* [-243.058, 223.999] IQ23 */
-    const int32_t dJ_u1_3_t40 = pec_mpy(dJ_u1_0_t37, dJ_u1_3_t39, 31);   /* [-1.75579, 1.61811] IQ30 */
-    const int32_t dJ_u1_3_t41 = pec_mpy_hi(dJ_u1_3_t4, dJ_u1_3_t40, 43);   /* [-32.3724, 29.834] IQ13 */
-    const int32_t dJ_u1_3_t42 = dJ_u1_3_t37 - dJ_u1_3_t41;   /* [-12880.7, 33950.9] IQ13 */
-    const int32_t dJ_u1_3 = (dJ_u1_3_t7 != INT32_C(0)) ? (dJ_u1_3_t28 >> 5) : (dJ_u1_3_t42 >> 1);   /* [-12880.7, 33950.9] IQ12 */
+    /* d_try_u1_3: locator: half a step below the tried duty */
+    const int32_t d_try_u1_3_t1 = pec_mpy(INT32_C(1374389535), j_try_u1_3, 30);   /* [0.08, 0.72] IQ29; 0.08 */
+    const int32_t d_try_u1_3 = INT32_C(32212254) + d_try_u1_3_t1;   /* [0.14, 0.78] IQ29; 0.06 */
+    /* dJ_u1_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+    const int32_t dJ_u1_3_t1 = pec_mpy(loc5_u1_d1, d_try_u1_3, 31);   /* [-1.5665, 9.71748] IQ25 */
+    const int32_t dJ_u1_3_t2 = (loc3_u0_d0 >> 1) + dJ_u1_3_t1;   /* [-10.8998, 28.8425] IQ25 */
+    const int32_t dJ_u1_3_t3 = (dJ_u1_3_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u1_3_t4 = pec_mpy_hi(loc6_u1_d3, d_try_u1_3, 32);   /* [-9.758, 35.1453] IQ22 */
+    const int32_t dJ_u1_3_t5 = (loc6_u1_d2 >> 1) + dJ_u1_3_t4;   /* [-232.088, 159.834] IQ22 */
+    const int32_t dJ_u1_3_t6 = pec_mpy(d_try_u1_3, dJ_u1_3_t5, 31);   /* [-181.029, 124.671] IQ20 */
+    const int32_t dJ_u1_3_t7 = (loc6_u1_d1 >> 2) + dJ_u1_3_t6;   /* [-403.524, 406.648] IQ20 */
+    const int32_t dJ_u1_3_t8 = pec_mpy_hi(d_try_u1_3, dJ_u1_3_t7, 32);   /* [-314.749, 317.185] IQ17 */
+    const int32_t dJ_u1_3_t9 = (loc6_u1_d0 >> 7) + dJ_u1_3_t8;   /* [-419.665, 427.577] IQ17 */
+    const int32_t dJ_u1_3_t10 = pec_mpy_hi(loc7_u1_d3, d_try_u1_3, 33);   /* [-64.672, 295.565] IQ18 */
+    const int32_t dJ_u1_3_t11 = pec_add_w(loc7_u1_d2, dJ_u1_3_t10);   /* [-1462.49, 6115.92] IQ18 */
+    const int32_t dJ_u1_3_t12 = pec_mpy_hi(d_try_u1_3, dJ_u1_3_t11, 32);   /* [-1140.74, 4770.42] IQ15 */
+    const int32_t dJ_u1_3_t13 = (loc7_u1_d1 >> 1) + dJ_u1_3_t12;   /* [-8309.32, 27866.1] IQ15 */
+    const int32_t dJ_u1_3_t14 = pec_mpy(d_try_u1_3, dJ_u1_3_t13, 31);   /* [-6481.27, 21735.6] IQ13 */
+    const int32_t dJ_u1_3_t15 = (loc7_u1_d0 >> 3) + dJ_u1_3_t14;   /* [-17670.9, 38258.4] IQ13 */
+    const int32_t dJ_u1_3 = (dJ_u1_3_t3 != INT32_C(0)) ? (dJ_u1_3_t9 >> 5) : (dJ_u1_3_t15 >> 1);   /* [-17670.9, 38258.4] IQ12 */
     /* j_best_u1_3: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u1_3_t1 = (dJ_u1_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 0 */
+    const int32_t j_best_u1_3_t1 = (dJ_u1_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u1_3 = (j_best_u1_3_t1 != INT32_C(0)) ? j_best_u1_2 : j_try_u1_3;   /* [0, 9] IQ25 */
     /* j_lo_u1: first index of the 3 duties evaluated around the located minimiser */
     const int32_t j_lo_u1_t1 = j_best_u1_3 - INT32_C(33554432);   /* [-1, 8] IQ25; 1 */
@@ -632,9 +669,9 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t t_star_u0_t11 = pec_add_w((s_off_u0_t2 >> 1), t_star_u0_t10);   /* [-9.34206, 19.1251] IQ26 */
     const int32_t t_star_u0_t12 = pec_add_w(t_star_u0_t4, t_star_u0_t11);   /* [-9.35834, 19.1737] IQ26 */
     const int32_t t_star_u0_t13 = pec_add_w(t_star_u0_t8, t_star_u0_t12);   /* [-9.36219, 19.1749] IQ26 */
-    const int32_t t_star_u0_t14 = pec_max(m_on_u0_t1, (t_star_u0_t13 >> 1));   /* [0, 19.1749] IQ25 */
-    const int32_t t_star_u0_t15 = pec_min(INT32_C(0), t_star_u0_t13);   /* [-9.36219, 0] IQ26; 0 */
-    const int32_t t_star_u0_t16 = pec_sub_w(pec_shl(m_on_u0_t1, 1), t_star_u0_t15);   /* [0, 25.3622] IQ26 */
+    const int32_t t_star_u0_t14 = pec_max(loc0_u1_d0, (t_star_u0_t13 >> 1));   /* [0, 19.1749] IQ25 */
+    const int32_t t_star_u0_t15 = pec_min(INT32_C(0), t_star_u0_t13);   /* [-9.36219, 0] IQ26; w_i*0 = 0 */
+    const int32_t t_star_u0_t16 = pec_sub_w(pec_shl(loc0_u1_d0, 1), t_star_u0_t15);   /* [0, 25.3622] IQ26 */
     const int32_t t_star_u0_t17 = pec_max(INT32_C(65536), t_star_u0_t16);   /* [0.000976562, 25.3622] IQ26; epsilon_tau = 0.000976562 */
     const int32_t t_star_u0 = pec_ratio01(t_star_u0_t14, (t_star_u0_t17 >> 1));   /* [0, 1] IQ30 */
     /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
@@ -676,7 +713,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t i_L_off_u0_t6 = pec_mpy_hi(i_L_off_u0_t5, i_L_off_u0_t2, 40);   /* [-0.0163046, 0.0403518] IQ26 */
             const int32_t i_L_off_u0_t7 = pec_shl(i_L_dc, 1) + i_L_off_u0_t1;   /* [-8.40873, 18.8126] IQ26 */
             const int32_t i_L_off_u0_t8 = i_L_off_u0_t6 + i_L_off_u0_t7;   /* [-8.42504, 18.8529] IQ26 */
-            const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t8);   /* [0, 18.8529] IQ26; 0 */
+            const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t8);   /* [0, 18.8529] IQ26; w_i*0 = 0 */
             /* v_C_off_u0: v_C after the off interval */
             const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, t_star_D_u0_t1, 43);   /* [-0.000208044, -2.64519e-07] IQ30 */
             const int32_t v_C_off_u0_t2 = pec_mpy_hi(v_C_off_dc0_t3, i_L_off_u0_t2, 49);   /* [3.49852e-14, 2.16411e-08] IQ30 */
@@ -708,7 +745,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 1.66037e-06] IQ25 */
             const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0182439, 50.0362] IQ25 */
             /* i_D_avg_pred_u0: average diode current over the period */
-            const int32_t i_D_avg_pred_u0_t1 = m_on_u0_t1 + (i_L_off_u0 >> 1);   /* [0, 34.8529] IQ25 */
+            const int32_t i_D_avg_pred_u0_t1 = loc0_u1_d0 + (i_L_off_u0 >> 1);   /* [0, 34.8529] IQ25 */
             const int32_t i_D_avg_pred_u0_t2 = pec_mpy(v_C_off_u0_t6, i_D_avg_pred_u0_t1, 30);   /* [0, 15.6838] IQ27 */
             const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t2, INT32_C(0), INT32_C(2147483647));   /* [0, 15.6838] IQ27; sat to [0, 16] */
             /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
@@ -786,14 +823,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t tau_u1_t12 = pec_mpy_hi(i_L_off_u0_t2, tau_u1_t11, 40);   /* [-0.0168118, 0.0404503] IQ26 */
             const int32_t tau_u1_t13 = pec_add_w(i_L_on_u1, tau_u1_t5);   /* [-8.32422, 21.3767] IQ26 */
             const int32_t tau_u1_t14 = pec_add_w(tau_u1_t12, tau_u1_t13);   /* [-8.34103, 21.4171] IQ26 */
-            const int32_t tau_u1_t15 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.0997829, 18.5625] IQ26; 0 */
+            const int32_t tau_u1_t15 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.0997829, 18.5625] IQ26; w_i*0 = 0 */
             const int32_t tau_u1_t16 = pec_max(tau_u1_t14, tau_u1_t15);   /* [0.0997829, 21.4171] IQ26 */
-            const int32_t tau_u1_t17 = pec_min(INT32_C(0), tau_u1_t14);   /* [-8.34103, 0] IQ26; 0 */
+            const int32_t tau_u1_t17 = pec_min(INT32_C(0), tau_u1_t14);   /* [-8.34103, 0] IQ26; w_i*0 = 0 */
             const int32_t tau_u1_t18 = pec_sub_w(tau_u1_t15, tau_u1_t17);   /* [0.0997829, 26.9036] IQ26 */
             const int32_t tau_u1_t19 = pec_max(INT32_C(65536), tau_u1_t18);   /* [0.0997829, 26.9036] IQ26; epsilon_tau = 0.000976562 */
             const int32_t tau_u1 = pec_ratio01(tau_u1_t16, tau_u1_t19);   /* [0, 1] IQ30 */
             /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
-            const int32_t i_L_off_u1 = pec_max(INT32_C(0), tau_u1_t14);   /* [0, 21.4171] IQ26; 0 */
+            const int32_t i_L_off_u1 = pec_max(INT32_C(0), tau_u1_t14);   /* [0, 21.4171] IQ26; w_i*0 = 0 */
             /* v_C_off_u1: v_C after the off interval */
             const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t4, v_C_on_u1, 30);   /* [-0.00947755, 50] IQ25 */
             const int32_t v_C_off_u1_t2 = pec_mpy(a_vv, i_L_on_u1, 31);   /* [-0.00429091, -1.46636e-07] IQ38 */
@@ -811,7 +848,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t i_D_avg_pred_u1_t2 = pec_mpy(v_C_off_u1_t4, i_D_avg_pred_u1_t1, 31);   /* [0, 17.9908] IQ26 */
             const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t2, INT32_C(0), INT32_C(1073741824));   /* [0, 16] IQ26 */
             /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
-            const int32_t i_L_avg_pred_u1_t1 = m_on_u0_t1 + (i_L_on_u1 >> 1);   /* [0.0997829, 34.5625] IQ25 */
+            const int32_t i_L_avg_pred_u1_t1 = loc0_u1_d0 + (i_L_on_u1 >> 1);   /* [0.0997829, 34.5625] IQ25 */
             const int32_t i_L_avg_pred_u1_t2 = pec_mpy(v_C_off_u0_t8, i_L_avg_pred_u1_t1, 31);   /* [0.00498915, 14.1706] IQ26 */
             const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00498915, 30.1706] IQ26 */
             /* J_u1: cost J(u, d) (Eq. 27) */
