@@ -3,6 +3,6 @@ is the one file under codegen/ that reaches the application layer above it; no m
 imports it."""
 import sys
 
-from pecgen.cli import main
+from pecgen.cli import entry
 
-sys.exit(main())
+entry()

@@ -530,5 +530,21 @@ def main(argv: list[str] | None = None) -> int:
                                    "check the path and its permissions"), as_json)
         raise
 
+def entry() -> None:
+    """The console command: ``main()``, and after an interrupt an exit without interpreter
+    finalization. A Ctrl-C that lands inside a C extension can leave a native thread that
+    aborts the process while Python finalizes (SIGABRT, "PyThreadState_Get ... finalizing"),
+    instead of the exit 130 the user was told. By then every output is closed or rolled back
+    (the staged folders unwound with the interrupt); the exit handlers still run."""
+    rc = main()
+    if rc == 130:
+        import atexit
+        atexit._run_exitfuncs()            # temporary folders and the like, as a normal exit does
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(rc)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
