@@ -198,20 +198,26 @@ class ReferenceMPC:
 
 class VoltagePI:
     """Voltage-mode PI on v_o (the paper's baseline): d = d_ff + k_p e + k_i T_s sum(e),
-    with anti-windup by clamping; gains from :func:`sim.tuning.tune_pi`."""
+    with anti-windup by clamping; gains from :func:`sim.tuning.tune_pi`. ``i_limit`` (the
+    spec's ratings.i_L_peak): a cycle-by-cycle current limit, as a PWM controller's peak
+    current trip gives it: a sample at or above it holds the switch off for the next period
+    and the integrator (the MPC meets the same rating through its own protection)."""
 
     name = "pi"
 
     def __init__(self, k_p: float, k_i: float, T_s: float, V_ref: float, d_ff: float,
-                 d_min: float = 0.0, d_max: float = 0.9):
+                 d_min: float = 0.0, d_max: float = 0.9, i_limit: float | None = None):
         self.k_p, self.k_i, self.T_s, self.V_ref, self.d_ff = k_p, k_i, T_s, V_ref, d_ff
         self.d_min, self.d_max = d_min, d_max
+        self.i_limit = i_limit
         self.integ = 0.0
 
     def reset(self, v_o: float) -> None:
         self.integ = 0.0
 
     def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
+        if self.i_limit is not None and i_L >= self.i_limit:
+            return Decision(1, 0.0, None)          # the current limit: off for the period, integrator held
         e = self.V_ref - v_o
         integ = self.integ + self.k_i * self.T_s * e
         d = self.d_ff + self.k_p * e + integ

@@ -107,3 +107,14 @@ def test_start_up_peak_deviation_is_the_overshoot_not_the_initial_distance(spec)
     assert runs["mpc"]["peak_deviation_v"] < 0.5 < initial
     assert runs["pi"]["peak_deviation_v"] != pytest.approx(runs["mpc"]["peak_deviation_v"], rel=0.1)
     assert runs["pi"]["peak_deviation_v"] < initial - 1e-3
+
+
+def test_the_pi_baseline_respects_the_current_rating_at_start_up(spec):
+    """Issue 10: the start-up PI reached ~200 A in the inductor. Its cycle-by-cycle limit at
+    ratings.i_L_peak holds the switch off for the period after a sample at or above it: the
+    peak stays within two periods' rise of the rating (the sample, then the period under way)."""
+    from sim.simulate import simulate
+    runs = {m["controller"]: m for m in simulate(spec, "startup", ["pi"])["runs"]}
+    rise = spec.converter.V_in * spec.T_s / spec.converter.L
+    assert runs["pi"]["i_L_peak_a"] <= spec.ratings.i_L_peak + 2 * rise
+    assert runs["pi"]["settled"]
