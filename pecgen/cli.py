@@ -259,6 +259,7 @@ windows = _typed(_windows, "a comma-separated list of window lengths in periods,
 def identifiability_lines(r: dict) -> list[str]:
     """The CRLB table for a person: per excitation and sampling, sigma/value at the longest
     window, and the window each parameter needs for 1 %."""
+    from pinn.identifiability import format_crlb, format_window
     N = r["windows"][-1]
     lines = [f"Cramer-Rao lower bound, spec '{r['spec']}': sigma / value of an unbiased estimate from the ADC's "
              f"samples (i_L {1e3 * r['adc_sigma']['i_L']:.2f} mA, v_o {1e3 * r['adc_sigma']['v_o']:.2f} mV rms), "
@@ -267,26 +268,11 @@ def identifiability_lines(r: dict) -> list[str]:
     lines.append(head)
     for c in r["cases"]:
         last = c["rows"][-1]["crlb_rel"]
-        cells = "  ".join(f"{_pct(last[p]):>10}" for p in r["parameters"])
-        need = "  ".join(f"{_periods(c['window_for_target'][p], N):>10}" for p in r["parameters"])
+        cells = "  ".join(f"{format_crlb(last[p], 'unobserv.'):>10}" for p in r["parameters"])
+        need = "  ".join(f"{format_window(c['window_for_target'][p], N):>10}" for p in r["parameters"])
         lines.append(f"  {c['excitation']:<11} {c['samples_per_period']:>4}/T  {cells}")
         lines.append(f"  {'':<11} {'1 % at':>7}  {need}")
     return lines
-
-
-def _pct(v: float) -> str:
-    if not math.isfinite(v):
-        return "unobserv."
-    return f"{100 * v:.3g} %" if v < 10 else "> 1000 %"
-
-
-def _periods(w: dict, longest: int) -> str:
-    n = w["periods"]
-    if n is None:
-        return f"> {longest:,}"
-    if n > 1e7:
-        return "> 1e7"
-    return f"{n:,}" + ("*" if w["from"] != "measured" else "")
 
 
 def cmd_identifiability(a) -> int:

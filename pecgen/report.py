@@ -232,13 +232,8 @@ def identifiability_section(spec: Spec, out: Path) -> list[str]:
              "|---|---|" + "---|" * len(res["parameters"])]
     for c in res["cases"]:
         last = c["rows"][-1]["crlb_rel"]
-        cells = []
-        for p in res["parameters"]:
-            v, w = last[p], c["window_for_target"][p]
-            pct = "unobservable" if not v < float("inf") else (f"{100 * v:.3g} %" if v < 10 else "> 1000 %")
-            n = w["periods"]
-            when = f"> {N:,}" if n is None else ("> 1e7" if n > 1e7 else f"{n:,}" + ("*" if w["from"] != "measured" else ""))
-            cells.append(f"{pct} ({when})")
+        cells = [f"{I.format_crlb(last[p])} ({I.format_window(c['window_for_target'][p], N)})"
+                 for p in res["parameters"]]
         lines.append(f"| {c['excitation'].replace('_', ' ')} | {c['samples_per_period']} | " + " | ".join(cells) + " |")
     lines += ["", "![CRLB against window length](identifiability.png)"]
     return lines

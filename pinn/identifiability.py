@@ -67,15 +67,15 @@ class _Affine:
         # x_ss = -A^-1 b where A is invertible (the on and off modes)
         self.x_ss = -np.stack([(A[:, 1, 1] * b[:, 0] - A[:, 0, 1] * b[:, 1]) / safe,
                                (-A[:, 1, 0] * b[:, 0] + A[:, 0, 0] * b[:, 1]) / safe], -1)
+        self._cache: dict[float, np.ndarray] = {}
 
     def _expm_cached(self, t: np.ndarray) -> np.ndarray:
         """e^{At}; the intervals of a window take few lengths (one per duty), so those repeat."""
         if t.ndim == 1 and t.size and np.all(t == t[0]):
             key = float(t[0])
-            cache = self.__dict__.setdefault("_cache", {})
-            if key not in cache:
-                cache[key] = self._expm(t)
-            return cache[key]
+            if key not in self._cache:
+                self._cache[key] = self._expm(t)
+            return self._cache[key]
         return self._expm(t)
 
     def _expm(self, t: np.ndarray) -> np.ndarray:
@@ -335,6 +335,24 @@ def analyse(spec: Spec, windows: tuple[int, ...] = WINDOWS, excitations=EXCITATI
             res["cases"].append({"excitation": kind, "samples_per_period": n_inst, "rows": rows,
                                  "window_for_target": need})
     return res
+
+
+def format_crlb(v: float, unobservable: str = "unobservable") -> str:
+    """A relative CRLB for a table: a percentage, "> 1000 %", or ``unobservable`` (infinite)."""
+    if not np.isfinite(v):
+        return unobservable
+    return f"{100 * v:.3g} %" if v < 10 else "> 1000 %"
+
+
+def format_window(w: dict, longest: int) -> str:
+    """The window a parameter needs for the target: periods (* extrapolated), "> 1e7", or
+    "> longest" where the computed windows did not reach it."""
+    n = w["periods"]
+    if n is None:
+        return f"> {longest:,}"
+    if n > 1e7:
+        return "> 1e7"
+    return f"{n:,}" + ("*" if w["from"] != "measured" else "")
 
 
 def plot(res: dict, path) -> None:
