@@ -298,7 +298,7 @@ def _candidate_loops(spec: Spec, g: Graph, pr: CPrinter, unroll: bool) -> list[d
         else:
             doc = "on first, then off" if u_ == 1 else "off first, then on"
         lp = {"u": u_, "doc": doc, "body": pr.block(body), "J": J, "on_better": update("j"),
-              "unrolled": unrolled, "better": f"{J} < best_J", "window": None}
+              "unrolled": unrolled, "window": None}
         if g.window:                     # the structured solver: the K duties from the locator's j_lo
             j_lo = g.prologue_out[window_start_name(u_)]
             lp["window"] = {"n": g.window, "j_lo": f"(int16_t){pr.aligned(pr.ref(j_lo), g.nodes[j_lo].q, 0)}"}
