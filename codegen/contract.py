@@ -128,6 +128,17 @@ def retry_periods(spec: Spec) -> int | None:
 SPEC_HASH_KEY = "pecgen_spec_hash"      # ONNX metadata_props key
 
 
+def _plant_fields(spec: Spec) -> dict | None:
+    """The plant as training sees it: the ADC's full scales are in plant.adc; which pins and
+    front ends give them (plant.sensors) does not change the data."""
+    import dataclasses
+    if spec.plant is None:
+        return None
+    d = dataclasses.asdict(spec.plant)
+    d.pop("sensors", None)
+    return d
+
+
 def training_hash(spec: Spec) -> str:
     """A hash of the spec fields the PINN's training depends on: the converter, the sampling,
     the duty set, the envelope, the plant and the PINN's data ranges and architecture (not
@@ -139,7 +150,7 @@ def training_hash(spec: Spec) -> str:
     p = spec.pinn
     fields = {
         "converter": dataclasses.asdict(spec.converter), "T_s": spec.T_s, "duty_set": list(spec.controller.duty_set),
-        "envelope": dataclasses.asdict(spec.envelope), "plant": dataclasses.asdict(spec.plant) if spec.plant else None,
+        "envelope": dataclasses.asdict(spec.envelope), "plant": _plant_fields(spec),
         "pinn": {k: getattr(p, k) for k in ("hidden", "L_range", "C_range", "R_L_range", "R_C_range", "V_in_range",
                                              "R_range", "I_cc_range", "cc_fraction", "synthetic_backward")},
     }

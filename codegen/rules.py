@@ -82,13 +82,28 @@ def _sensors(spec: Spec) -> list[Finding]:
         return []
     adc, env = spec.plant.adc, spec.envelope
     out = []
-    for name, rng, need in (("i_L_range", adc.i_L_range, env.i_L), ("v_C_range", adc.v_C_range, env.v_C),
-                            ("v_in_range", adc.v_in_range, env.V_in)):
-        if rng[0] > need[0] or rng[1] < need[1]:
-            out.append(Finding("error", f"plant.adc.{name}",
+    sensors = spec.plant.sensors
+    for ch, rng, need in (("i_L", adc.i_L_range, env.i_L), ("v_C", adc.v_C_range, env.v_C),
+                          ("v_in", adc.v_in_range, env.V_in)):
+        if rng[0] <= need[0] and rng[1] >= need[1]:
+            continue
+        lo, hi = min(rng[0], need[0]), max(rng[1], need[1])
+        if sensors is not None and not sensors.derived:
+            # the full scale is the front end's: V_pin = gain x + offset must stay within 0..reference
+            s = sensors[ch]
+            unit = "V/A" if ch == "i_L" else "V/V"
+            gain = sensors.reference * (2 ** sensors.bits - 1) / 2 ** sensors.bits / (hi - lo)
+            out.append(Finding("error", f"sensors.{ch}.gain",
+                               f"the front end's full scale [{rng[0]:g}, {rng[1]:g}] (gain {s.gain:g} {unit}, offset "
+                               f"{s.offset:g} V) does not cover the envelope's [{need[0]:g}, {need[1]:g}]: the ADC "
+                               "clips inside the operating range",
+                               f"use gain <= {gain:.4g} {unit} with offset {-lo * gain:.4g} V (covers "
+                               f"[{lo:g}, {hi:g}])"))
+        else:
+            out.append(Finding("error", f"plant.adc.{ch}_range",
                                f"the ADC's [{rng[0]:g}, {rng[1]:g}] does not cover the envelope's "
                                f"[{need[0]:g}, {need[1]:g}]: it clips inside the operating range",
-                               f"widen it to at least [{min(rng[0], need[0]):g}, {max(rng[1], need[1]):g}]"))
+                               f"widen it to at least [{lo:g}, {hi:g}]"))
     return out
 
 

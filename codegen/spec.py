@@ -88,6 +88,47 @@ class ADCSpec:
 
 
 @dataclass(frozen=True)
+class Sensor:
+    """One measurement's front end (issue 13): the ADC pin it reaches and its scaling,
+    V_pin = gain * x + offset; the ADC reads code = V_pin / reference * 2^bits."""
+    channel: str                # 'i_L', 'v_C' or 'v_in'
+    pin: str                    # ADC module and input, e.g. 'A2' (ADCINA2)
+    gain: float                 # V at the pin per A (i_L) or per V (v_C, v_in)
+    offset: float               # V at the pin for x = 0
+    source_impedance: float     # ohm: the front end's output impedance (sets the ADC's ACQPS)
+
+    @property
+    def module(self) -> str:
+        return self.pin[0]
+
+    @property
+    def input(self) -> int:
+        return int(self.pin[1:])
+
+
+@dataclass(frozen=True)
+class Sensors:
+    reference: float            # V: the ADCs' VREFHI (VREFLO = 0 V)
+    comparator_reference: float  # V: the CMPSS DACs' reference (VDDA)
+    bits: int
+    channels: tuple[Sensor, ...]     # i_L, v_C, v_in
+    derived: bool = False       # True: the spec has no sensors section (made from plant.adc's full scales)
+
+    def __getitem__(self, channel: str) -> Sensor:
+        return next(s for s in self.channels if s.channel == channel)
+
+    def lsb(self, channel: str) -> float:
+        """One ADC count in the channel's own unit (A or V)."""
+        return self.reference / (2 ** self.bits * self[channel].gain)
+
+    def full_scale(self, channel: str) -> Interval:
+        """The values codes 0 and 2^bits - 1 stand for."""
+        s = self[channel]
+        lo = -s.offset / s.gain
+        return (lo, lo + (2 ** self.bits - 1) * self.lsb(channel))
+
+
+@dataclass(frozen=True)
 class PlantSpec:
     """Plant-only non-idealities: the controller's model does not know them (DESIGN §2)."""
     R_on: float
@@ -97,6 +138,7 @@ class PlantSpec:
     dead_time: float
     computation_delay: bool
     adc: ADCSpec
+    sensors: Sensors | None = None   # the ADC front ends; adc's full scales are theirs
 
 
 @dataclass(frozen=True)
@@ -119,6 +161,7 @@ class Scenario:
     description: str
     v_C_stuck: float | None = None   # s: from then on the v_C sensor repeats its last sample (a fault)
     accept: str = "regulate"         # 'regulate': settled, in band, no limit cycle, within ratings; 'protect': within ratings
+    v_C_stuck_value: float | None = None   # V: with v_C_stuck, the sensor reads this instead (e.g. 0 V: an open divider)
 
 
 @dataclass(frozen=True)
@@ -224,6 +267,10 @@ SCHEMA = {
         "adc": {"enabled": None, "bits": "", "i_L_range": "A", "v_C_range": "V", "v_in_range": "V",
                 "noise_lsb": "", "seed": ""},
     },
+    "sensors": {"reference": "V", "comparator_reference": "V",
+                "i_L": {"pin": None, "gain": "V/A", "offset": "V", "source_impedance": "ohm"},
+                "v_C": {"pin": None, "gain": "", "offset": "V", "source_impedance": "ohm"},
+                "v_in": {"pin": None, "gain": "", "offset": "V", "source_impedance": "ohm"}},
     "baseline_pi": {"crossover": "Hz", "phase_margin": "deg"},
     "metrics": {"settling_band_pct": "", "steady_window": "s"},
     "pinn": {
@@ -237,7 +284,8 @@ SCHEMA = {
     "scenarios": None,
 }
 SCENARIO_KEYS = {"load": None, "value": None, "steps": None, "vin_steps": None, "duration": "s", "start": None,
-                 "plant_scale": None, "description": None, "v_C_stuck": "s", "accept": None}
+                 "plant_scale": None, "description": None, "v_C_stuck": "s", "accept": None,
+                 "v_C_stuck_value": "V"}
 ACCEPTANCE = ("regulate", "protect")
 
 TARGETS = {"c28x": {"chip": "TMS320F28379D", "clock": 200e6, "pwm_clock": 100e6}}
@@ -638,13 +686,23 @@ def _plant(data: dict, env: Envelope) -> PlantSpec:
     bits = int(_quantity(a, "bits", "", aw, default=12))
     if not 4 <= bits <= 24:
         raise SpecError(aw + "bits", f"{bits} bits is not a plausible ADC", "give 4 to 24 bits (F28379D: 12 or 16)")
+    sensors = _sensors(data, bits) if "sensors" in data else None
+    if sensors is not None:
+        for key in ("i_L_range", "v_C_range", "v_in_range"):
+            if key in a:
+                raise SpecError(aw + key, "the sensors section sets the ADC's full scales",
+                                f"remove {aw}{key} (sensors.{key[:-6]}: gain and offset give the range)")
+        ranges = {ch: sensors.full_scale(ch) for ch in SENSOR_CHANNELS}
+    else:
+        # default full scales: the envelope with 25 % headroom (a sensor front end sized for the design)
+        ranges = {"i_L": _interval(a, "i_L_range", "A", aw) if "i_L_range" in a else (min(0.0, 1.25 * env.i_L[0]),
+                                                                                     1.25 * env.i_L[1]),
+                  "v_C": _interval(a, "v_C_range", "V", aw) if "v_C_range" in a else (0.0, 1.25 * env.v_C[1]),
+                  "v_in": _interval(a, "v_in_range", "V", aw) if "v_in_range" in a else (0.0, 1.25 * env.V_in[1])}
+        sensors = _derived_sensors(ranges, bits)
     adc = ADCSpec(
         enabled=_flag(a, "enabled", aw, default=True), bits=bits,
-        # default full scales: the envelope with 25 % headroom (a sensor front end sized for the design)
-        i_L_range=_interval(a, "i_L_range", "A", aw) if "i_L_range" in a else (min(0.0, 1.25 * env.i_L[0]),
-                                                                                1.25 * env.i_L[1]),
-        v_C_range=_interval(a, "v_C_range", "V", aw) if "v_C_range" in a else (0.0, 1.25 * env.v_C[1]),
-        v_in_range=_interval(a, "v_in_range", "V", aw) if "v_in_range" in a else (0.0, 1.25 * env.V_in[1]),
+        i_L_range=ranges["i_L"], v_C_range=ranges["v_C"], v_in_range=ranges["v_in"],
         noise_lsb=_quantity(a, "noise_lsb", "", aw, default=0.5),
         seed=int(_quantity(a, "seed", "", aw, default=1)),
     )
@@ -657,7 +715,67 @@ def _plant(data: dict, env: Envelope) -> PlantSpec:
         if v < 0:
             raise SpecError(w + k, "must not be negative", "give a value >= 0 (0 switches the effect off)")
     return PlantSpec(rectifier=rect, computation_delay=_flag(p, "computation_delay", w, default=True), adc=adc,
-                     **values)
+                     sensors=sensors, **values)
+
+
+SENSOR_CHANNELS = ("i_L", "v_C", "v_in")
+SENSOR_UNITS = {"i_L": "V/A", "v_C": "", "v_in": ""}
+ADC_REFERENCE = 3.0             # V: VREFHI of the LaunchPad's ADCs (an external 3.0 V reference)
+COMPARATOR_REFERENCE = 3.3      # V: VDDA, the CMPSS DACs' reference
+DERIVED_PINS = {"i_L": "A2", "v_C": "B2", "v_in": "C2"}    # CMPSS1, CMPSS3 and CMPSS6 positive inputs
+DEFAULT_SOURCE_IMPEDANCE = 100.0
+
+
+def _sensors(data: dict, bits: int) -> Sensors:
+    """``sensors:`` the ADC front ends: per channel the pin, V_pin = gain x + offset, and the
+    source impedance; the full scale is [-offset/gain, (reference - offset)/gain)."""
+    from . import f28379d
+    sec = _section(data, "sensors", "")
+    w = "sensors."
+    ref = _positive(_quantity(sec, "reference", "V", w, default=ADC_REFERENCE), w + "reference", "V")
+    cref = _positive(_quantity(sec, "comparator_reference", "V", w, default=COMPARATOR_REFERENCE),
+                     w + "comparator_reference", "V")
+    out = []
+    for ch in SENSOR_CHANNELS:
+        if ch not in sec:
+            raise SpecError(w + ch, "missing channel", "give pin, gain and offset for i_L, v_C and v_in")
+        c = _section(sec, ch, w)
+        cw = f"{w}{ch}."
+        pin = str(c.get("pin", ""))
+        if pin.upper().startswith("ADCIN"):
+            pin = pin[5:]
+        if not pin or pin[0] not in f28379d.ADC_MODULES or not pin[1:].isdigit() \
+                or int(pin[1:]) not in f28379d.ADC_INPUTS[pin[0]]:
+            raise SpecError(cw + "pin", f"{c.get('pin')!r} is not an ADC input of the F28379D",
+                            "write the module and input, e.g. 'A2' for ADCINA2 (A0-A5, B0-B5, C2-C5, D0-D5, or 14, 15)")
+        gain = _positive(_quantity(c, "gain", SENSOR_UNITS[ch], cw), cw + "gain", SENSOR_UNITS[ch] or "V/V")
+        offset = _quantity(c, "offset", "V", cw, default=0.0)
+        if not 0 <= offset < ref:
+            raise SpecError(cw + "offset", f"{offset:g} V lies outside the ADC's 0 to {ref:g} V",
+                            f"give the pin voltage at zero, 0 <= offset < {ref:g} V")
+        zs = _quantity(c, "source_impedance", "ohm", cw, default=DEFAULT_SOURCE_IMPEDANCE)
+        if zs < 0:
+            raise SpecError(cw + "source_impedance", "must not be negative", "give the front end's output impedance")
+        out.append(Sensor(channel=ch, pin=pin, gain=gain, offset=offset, source_impedance=zs))
+    for a_, b_ in ((0, 1), (0, 2), (1, 2)):
+        if out[a_].module == out[b_].module:
+            raise SpecError(f"{w}{out[b_].channel}.pin",
+                            f"shares ADC {out[b_].module} with {out[a_].channel}: the two samples would be taken "
+                            "one conversion (~300 ns) apart",
+                            "put each channel on its own ADC module (A, B, C or D), sampled at the same instant")
+    return Sensors(reference=ref, comparator_reference=cref, bits=bits, channels=tuple(out))
+
+
+def _derived_sensors(ranges: dict, bits: int) -> Sensors:
+    """Front ends whose full scales are plant.adc's ranges: lsb = (hi - lo) / (2^bits - 1)."""
+    out = []
+    for ch in SENSOR_CHANNELS:
+        lo, hi = ranges[ch]
+        gain = ADC_REFERENCE * (2 ** bits - 1) / (2 ** bits * (hi - lo))
+        out.append(Sensor(channel=ch, pin=DERIVED_PINS[ch], gain=gain, offset=-lo * gain,
+                          source_impedance=DEFAULT_SOURCE_IMPEDANCE))
+    return Sensors(reference=ADC_REFERENCE, comparator_reference=COMPARATOR_REFERENCE, bits=bits,
+                   channels=tuple(out), derived=True)
 
 
 def _baseline_pi(data: dict) -> BaselinePI:
@@ -769,6 +887,9 @@ def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:
         if accept not in ACCEPTANCE:
             raise SpecError(w + "accept", f"unknown acceptance {accept!r}",
                             "use 'regulate' (settles in band, no limit cycle, within ratings) or 'protect' (within ratings)")
+        stuck_value = _quantity(sc, "v_C_stuck_value", "V", w) if "v_C_stuck_value" in sc else None
+        if stuck_value is not None and "v_C_stuck" not in sc:
+            raise SpecError(w + "v_C_stuck_value", "a stuck value needs the time it sticks", "add v_C_stuck: <time>")
         if any(t >= duration for t, _ in steps):
             raise SpecError(w + "steps", "a step lies beyond the scenario's duration", "lengthen duration or move the step")
         out.append(Scenario(name=str(name), load=kind, value=value, steps=steps,
@@ -776,5 +897,5 @@ def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:
                             start=start, plant_scale=tuple(sorted((k, float(v)) for k, v in scale.items())),
                             description=str(sc.get("description", "")),
                             v_C_stuck=_quantity(sc, "v_C_stuck", "s", w) if "v_C_stuck" in sc else None,
-                            accept=accept))
+                            accept=accept, v_C_stuck_value=stuck_value))
     return tuple(out)

@@ -29,6 +29,7 @@ UNITS = {
     "1/V^2": ("1/V^2", "per volt squared"),
     "1/A^2": ("1/A^2", "per ampere squared"),
     "A/V": ("A/V", "amperes per volt"),
+    "V/A": ("V/A", "volts per ampere"),
     "A/(V*s)": ("A/(V*s)", "amperes per volt-second"),
     "deg": ("deg", "degrees"),
     "": ("", "dimensionless"),

@@ -76,6 +76,17 @@ ratings:
   uvlo: [8 V, 8.5 V]    # under-voltage lockout: off below 8 V, on again above 8.5 V
   retry_after: 1 ms     # after an OC/OV trip: 600 periods off, then a retry
 
+# The measurement front ends (issue 13): V_pin = gain x + offset into the F28379D's 12-bit
+# ADCs (VREFHI = 3.0 V), one channel per ADC module so all three sample at one instant.
+# The generated firmware scales the counts with these numbers, sets each SOC's acquisition
+# window (ACQPS) from the source impedance, and sets the CMPSS hardware trips on the i_L
+# and v_C pins; sim/'s ADC model takes the same numbers.
+sensors:
+  reference: 3.0 V
+  i_L:  {pin: A2, gain: 0.12 V/A, offset: 0.6 V, source_impedance: 100 ohm}   # shunt amplifier, [-5, 20) A; CMPSS1
+  v_C:  {pin: B2, gain: 0.05, offset: 0 V, source_impedance: 100 ohm}         # 1:20 divider, buffered, [0, 60) V; CMPSS3
+  v_in: {pin: C2, gain: 0.1, offset: 0 V, source_impedance: 100 ohm}          # 1:10 divider, buffered, [0, 30) V
+
 # The plant the closed-loop simulations run against (sim/): non-idealities the
 # controller's model does not know. Each is switched off by setting it to 0 / false.
 plant:
@@ -88,9 +99,6 @@ plant:
   adc:
     enabled: true
     bits: 12
-    i_L_range: [-5 A, 20 A]
-    v_C_range: [0 V, 60 V]
-    v_in_range: [0 V, 30 V]
     noise_lsb: 0.5        # rms, Gaussian, seeded
     seed: 1
 
@@ -139,6 +147,8 @@ scenarios:
                     description: "the load disconnected at full power"}
   fault_vin_loss: {load: cr, value: 100 ohm, vin_steps: [[1 ms, 0 V], [3 ms, 12 V]], duration: 8 ms,
                    accept: regulate, description: "V_in lost for 2 ms, then back"}
+  # the step cannot see a frozen sensor: v_o runs up to 33 V (a FAIL of 'protect'); the
+  # firmware's CMPSS over-voltage trip on the pin holds it at 31.5 V (docs/protection.md)
   fault_stuck_v_C: {load: cr, value: 100 ohm, v_C_stuck: 1 ms, steps: [[2 ms, 24 ohm]], duration: 6 ms,
                     accept: protect, description: "the v_C sensor freezes at 1 ms; the load steps up at 2 ms"}
 

@@ -2,8 +2,10 @@ from pathlib import Path
 
 import pytest
 
+import yaml
+
 from codegen.pipeline import compile_spec
-from codegen.spec import load_spec
+from codegen.spec import load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "spec" / "pmlkboostevm.yaml"
@@ -17,3 +19,16 @@ def spec():
 @pytest.fixture(scope="session")
 def comp(spec):
     return compile_spec(spec)
+
+
+def edited_spec(**edits):
+    """The shipped spec with fields replaced: ``sampling__f_s="400 kHz"`` sets sampling.f_s
+    (a missing section on the way is created)."""
+    data = yaml.safe_load(SPEC.read_text())
+    for path, value in edits.items():
+        d = data
+        keys = path.split("__")
+        for k in keys[:-1]:
+            d = d.setdefault(k, {})
+        d[keys[-1]] = value
+    return parse_spec(data, spec_dir=str(SPEC.parent))

@@ -9,20 +9,12 @@ from codegen import rules
 from codegen.spec import load_spec, parse_spec
 from pecgen.cli import main
 
-from .conftest import ROOT
+from .conftest import ROOT, edited_spec
 
 SPEC = ROOT / "spec" / "pmlkboostevm.yaml"
 
 
-def _spec(**edits):
-    data = yaml.safe_load(SPEC.read_text())
-    for path, value in edits.items():
-        d = data
-        keys = path.split("__")
-        for k in keys[:-1]:
-            d = d[k]
-        d[keys[-1]] = value
-    return parse_spec(data, spec_dir=str(SPEC.parent))
+_spec = edited_spec
 
 
 def _fields(spec, level="error"):
@@ -42,7 +34,7 @@ def test_a_48v_to_400v_design_with_the_shipped_settings_is_refused():
               envelope__V_in=["40 V", "56 V"], envelope__v_C=["0 V", "450 V"], envelope__R_load=["100 ohm", "5000 ohm"],
               pinn__V_in_range=["40 V", "56 V"], pinn__R_range=["100 ohm", "5000 ohm"], ratings__v_o_max="420 V",
               ratings__v_C_max="450 V", ratings__uvlo=["30 V", "35 V"])
-    assert {"controller.duty_set", "envelope.i_L", "plant.adc.v_C_range"} <= _fields(s)
+    assert {"controller.duty_set", "envelope.i_L", "sensors.v_C.gain"} <= _fields(s)     # v_C's front end: [0, 60) V
     f = next(x for x in rules.check(s) if x.field == "controller.duty_set")
     assert "d_ss" in f.reason and "add duties up to" in f.fix
 

@@ -74,7 +74,9 @@ CASES = {
     "unknown_rectifier": (_mutate("plant.rectifier", "bridge"), "plant.rectifier", "unknown rectifier"),
     "adc_bits": (_mutate("plant.adc.bits", 40), "plant.adc.bits", "plausible ADC"),
     "adc_noise": (_mutate("plant.adc.noise_lsb", -1), "plant.adc.noise_lsb", "must not be negative"),
-    "adc_range": (_mutate("plant.adc.v_C_range", ["60 V", "0 V"]), "plant.adc.v_C_range", "not below high"),
+    "adc_range": (_mutate("plant.adc.v_C_range", ["0 V", "60 V"]), "plant.adc.v_C_range", "sensors section sets"),
+    "sensor_pin": (_mutate("sensors.v_in.pin", "B3"), "sensors.v_in.pin", "shares ADC B with v_C"),
+    "sensor_offset": (_mutate("sensors.v_C.offset", "4 V"), "sensors.v_C.offset", "outside the ADC"),
     "negative_R_on": (_mutate("plant.R_on", "-1 mohm"), "plant.R_on", "must not be negative"),
     # pinn
     "pinn_hidden": (_mutate("pinn.hidden", [0]), "pinn.hidden", "list of layer widths"),
