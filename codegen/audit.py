@@ -199,13 +199,41 @@ def straight_cost(model: TargetModel, g: Graph, name: str, n_outputs: int) -> Fu
     return fc
 
 
-def isr_overhead(model: TargetModel) -> tuple[float, list[dict]]:
+def isr_features(comp) -> set[str]:
+    """What the spec makes the firmware's ISR do (the 'when' of the ISR cost items)."""
+    out = set()
+    if emit.param_fields(comp.c_graph):
+        out.add("params")
+    if comp.pinn is not None:
+        out.add("pinn")
+    if comp.spec.ratings is not None:
+        out.add("ratings")
+    return out
+
+
+def isr_overhead(model: TargetModel, features: set[str] | None = None) -> tuple[float, list[dict]]:
+    """The ISR's cost around the step; items with a 'when' count only where ``features``
+    (:func:`isr_features`) has it (``None``: every item)."""
     rows = []
     for k, v in model.isr.items():
+        if features is not None and v.get("when") is not None and v["when"] not in features:
+            continue
         count = int(v.get("count", 1))
         rows.append({"item": k, "cycles": float(v["cycles"]) * count, "count": count, "basis": v.get("basis", ""),
                      "source": v.get("source", ""), "sequence": v.get("sequence", "")})
     return sum(r["cycles"] for r in rows), rows
+
+
+def sensed_adc_latency(model: TargetModel, spec) -> float:
+    """Sampling instant to the last end of conversion, in cycles: on the C28x from each
+    sensor's acquisition window (sensors.*.source_impedance -> ACQPS), at least the
+    target's figure."""
+    if model.name != "c28x" or spec.plant is None or spec.plant.sensors is None:
+        return model.adc_latency
+    from . import f28379d
+    clk = model.clock_hz
+    worst = max(f28379d.adc_latency(f28379d.acqps(s.source_impedance, clk), clk) for s in spec.plant.sensors.channels)
+    return max(model.adc_latency, math.ceil(worst * clk - 1e-9))
 
 
 def _data_words(comp) -> int:
@@ -236,8 +264,9 @@ def audit(comp, target: str = "c28x") -> dict:
     period_cycles = math.floor(model.clock_hz * spec.T_s + 1e-9)
     f_pwm = contract.pwm_frequency_hz(spec)
     step = step_cost(model, g, f"{name}_step", emit.unrolled(spec, g))
-    over, over_rows = isr_overhead(model)
-    isr_budget = period_cycles - model.adc_latency
+    over, over_rows = isr_overhead(model, isr_features(comp))
+    adc_latency = sensed_adc_latency(model, spec)
+    isr_budget = period_cycles - adc_latency
     fns = {
         f"{name}_isr": {"cycles": step.cycles + over, "budget_cycles": isr_budget, "rate_hz": f_pwm, "core": "CPU1",
                         "overhead_cycles": over},
@@ -291,7 +320,7 @@ def audit(comp, target: str = "c28x") -> dict:
         and all(m["fits"] for m in memory.values())
     return {
         "target": model.name, "chip": model.chip, "clock_hz": model.clock_hz, "spec": spec.name,
-        "period_cycles": period_cycles, "adc_latency_cycles": model.adc_latency, "isr_budget_cycles": isr_budget,
+        "period_cycles": period_cycles, "adc_latency_cycles": adc_latency, "isr_budget_cycles": isr_budget,
         "functions": fns, "isr_overhead": over_rows, "cpu_load": load,
         "code_words": code_words, "data_words": data_words, "stack_words": stack_words, "memory": memory,
         "unroll": emit.unrolled(spec, g), "M": len(g.duty_set), "solver": spec.controller.solver,

@@ -40,6 +40,17 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
     return Compiled(spec, prog, graph, emit.with_runtime(files), pinn, step)
 
 
+def generated_files(comp: Compiled) -> tuple[dict[str, str], str | None]:
+    """What `pecgen generate` writes: the step (and PINN) sources, and the F28379D firmware
+    tree under firmware/ where the spec supports it; the second item says why not otherwise."""
+    from . import firmware
+    why = firmware.supported(comp.spec)
+    files = dict(comp.files)
+    if why is None:
+        files.update(firmware.render_firmware(comp))
+    return files, why
+
+
 def default_outdir(spec: Spec) -> Path:
     return Path("generated") / spec.name
 
@@ -49,5 +60,6 @@ def write_files(files: dict[str, str], outdir: Path) -> list[Path]:
     not touched."""
     with staged_folder(outdir) as stage:
         for name in sorted(files):
+            (stage / name).parent.mkdir(parents=True, exist_ok=True)
             (stage / name).write_bytes(files[name].encode())
     return [outdir / name for name in sorted(files)]

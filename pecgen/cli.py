@@ -179,12 +179,13 @@ def cmd_check(a) -> int:
 
 def cmd_generate(a) -> int:
     from codegen.ir import dump
-    from codegen.pipeline import compile_spec, default_outdir, write_files
+    from codegen.pipeline import compile_spec, default_outdir, generated_files, write_files
     spec = _spec(a.spec)
     out = out_dir(a.output) or default_outdir(spec)
     ir_path = out_file(a.dump_ir, "--dump-ir") if a.dump_ir not in (None, "-") else None
     comp = compile_spec(spec)
-    paths = write_files(comp.files, out)
+    files, no_firmware = generated_files(comp)
+    paths = write_files(files, out)
     if a.dump_ir == "-":
         print(dump(comp.graph), end="")
         return 0
@@ -192,8 +193,10 @@ def cmd_generate(a) -> int:
         ir_path.parent.mkdir(parents=True, exist_ok=True)
         ir_path.write_text(dump(comp.graph))
         paths.append(ir_path)
-    info = {"spec": spec.name, "files": [str(p) for p in paths], "nodes": len(comp.graph.nodes)}
-    _emit(info, a.json, lambda i: print("\n".join(f"wrote {p}" for p in i["files"])))
+    info = {"spec": spec.name, "files": [str(p) for p in paths], "nodes": len(comp.graph.nodes),
+            "firmware": no_firmware is None, "firmware_note": no_firmware}
+    _emit(info, a.json, lambda i: print("\n".join([f"wrote {p}" for p in i["files"]]
+                                                  + ([f"firmware/ not generated: {no_firmware}"] if no_firmware else []))))
     return 0
 
 
@@ -420,8 +423,9 @@ def parser() -> argparse.ArgumentParser:
     sm.add_argument("--scenario", help="scenario name from the spec (see --list)")
     sm.add_argument("--controller", default="mpc",
                     help="mpc (generated C in the loop), mpc-nominal, pi, open-loop; several: mpc,pi")
-    sm.add_argument("--impl", choices=["c", "reference"], default="c",
-                    help="MPC implementation: the generated C (SIL) or the CasADi float reference")
+    sm.add_argument("--impl", choices=["c", "reference", "firmware"], default="c",
+                    help="MPC implementation: the generated C (SIL), the CasADi float reference, or the generated "
+                         "F28379D firmware (its ISR, board set-up and CPU2 task) built against a driverlib fake")
     sm.add_argument("--duty", type=duty, help="duty in [0, 1] for --controller open-loop")
     sm.add_argument("--plot", help="write a PNG of v_o, i_L, duty and the switch node")
     sm.add_argument("--list", action="store_true", help="list the spec's scenarios")

@@ -9,7 +9,7 @@ from codegen import rules
 from codegen.audit import audit
 from codegen.figures import derived_figures
 from codegen.ir import LEAF_OPS, dump
-from codegen.pipeline import compile_spec, default_outdir, write_files
+from codegen.pipeline import compile_spec, default_outdir, generated_files, write_files
 from codegen.spec import Spec
 from codegen.staging import staged_folder
 from codegen.verify import verify
@@ -47,7 +47,8 @@ def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None, simula
 
 
 def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate: bool) -> dict:
-    gen = write_files(comp.files, default_outdir(spec))
+    files, no_firmware = generated_files(comp)
+    gen = write_files(files, default_outdir(spec))
     (out / f"{spec.name}.ir.txt").write_text(dump(comp.graph))
     ver = verify(comp, n=vectors)
     (out / "verify.json").write_text(json.dumps(ver, indent=2, sort_keys=True))
@@ -86,7 +87,13 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
     if simulate and spec.scenarios:
         sim_lines, sim_results = simulation_section(spec, out)
         lines += sim_lines
+    fw_ok = None
+    if simulate and spec.scenarios:
+        fw_lines, fw_ok = firmware_section(comp, no_firmware)
+        lines += fw_lines
     checks = {"verification": bool(ver["passed"]), "timing_audit": bool(aud["fits"])}
+    if fw_ok is not None:
+        checks["firmware_in_loop"] = fw_ok
     if sim_results:
         accept_lines, accepted = acceptance_section(spec, sim_results)
         lines += accept_lines
@@ -108,7 +115,8 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
     head = (f"target {a['target']} ({a['chip']}, {a['clock_hz'] / 1e6:g} MHz): period {a['period_cycles']} cycles, "
             f"ADC sampling + conversion {a['adc_latency_cycles']:g}, ISR budget {a['isr_budget_cycles']:g} cycles")
     rows = [(k, f"{v['cycles']:,.0f}", f"{v['budget_cycles']:,.0f}", f"{v['rate_hz'] / 1e3:.3g} kHz", v["core"],
-             "yes" if v["fits"] else f"NO ({v['cycles'] / v['budget_cycles']:.1f}x)") for k, v in fn.items()]
+             "yes" if v["fits"] else (f"NO ({v['cycles'] / v['budget_cycles']:.1f}x)" if v["budget_cycles"] > 0
+                                      else "NO (no budget left)")) for k, v in fn.items()]
     loads = ", ".join(f"{k} {100 * v:.1f} %" for k, v in a["cpu_load"].items())
     mem = a["memory"]
 
@@ -143,6 +151,26 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
 
 
 PAPER_SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500")
+
+
+def firmware_section(comp, no_firmware: str | None) -> tuple[list[str], bool | None]:
+    """The generated firmware (ISR, board set-up, CPU2 task) built for the host against the
+    driverlib fake, every scenario in the loop, compared period by period with the SIL."""
+    lines = ["", "## Firmware in the loop (generated/<spec>/firmware, host build against the driverlib fake)", ""]
+    if no_firmware is not None:
+        return lines + [f"Not generated: {no_firmware}"], None
+    from sim.firmware import compare_with_sil
+    rows = compare_with_sil(comp)
+    lines += [f"Boot self-test: {rows[0]['selftest_failures']} failing vectors of the firmware's set.", "",
+              "| scenario | periods compared | decisions differing from --impl c | first hardware trip (ms) | "
+              "v_o peak firmware / SIL (V) |", "|---|---|---|---|---|"]
+    for r in rows:
+        trip = "" if r["hw_trip_s"] is None else f"{r['hw_trip_s'] * 1e3:.3f}"
+        lines.append(f"| {r['scenario']} | {r['compared_periods']} of {r['periods']} | {r['mismatches']} | {trip} | "
+                     f"{r['v_o_peak_v']:.2f} / {r['v_o_peak_sil_v']:.2f} |")
+    lines += ["", "Periods after a hardware (CMPSS) trip are not compared: the SIL step has no comparator."]
+    ok = all(r["mismatches"] == 0 and r["isr_missing"] == 0 and r["boot"] == 0 for r in rows)
+    return lines, ok
 
 
 def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:

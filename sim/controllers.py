@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import contract, emit
+from codegen import contract, emit, firmware
 from codegen.hostbuild import build_host
 from codegen.model import nominal_model_params
 from codegen.pipeline import Compiled
@@ -65,6 +65,8 @@ class GeneratedMPC:
         self._init.argtypes = [ctypes.POINTER(self.State), ctypes.c_int32]
         self._init.restype = None
         self.duties = comp.spec.controller.duty_set
+        self.d_iq = list((ctypes.c_int32 * len(self.duties)).in_dll(self.lib, f"{p}_duty_table"))
+        self.scales = firmware.adc_scales(comp) if comp.spec.plant is not None else []
         self.T_s = comp.spec.T_s
         self.s, self.x, self.o = self.State(), self.In(), self.Out()
         self._ps, self._px, self._po = ctypes.pointer(self.s), ctypes.pointer(self.x), ctypes.pointer(self.o)
@@ -90,6 +92,8 @@ class GeneratedMPC:
         if self.adaptive:
             # the window's IQ formats, as the generated C exports them
             self.pinn_q_in = np.array(list((ctypes.c_int16 * N_IN).in_dll(self.lib, f"{p}_pinn_q_in")))
+            self.q_feature = {"i_L": self.q_in["i_L"], "v_C": self.q_in["v_C"], "v_in": self.q_in["v_in"],
+                              "d": emit.context(comp.spec, comp.c_graph)["q_d"]}
             self.every = comp.spec.pinn.update_every
             self._pinn = getattr(self.lib, f"{p}_pinn")
             self._pinn.argtypes = [ctypes.POINTER(ctypes.c_int32 * N_IN), ctypes.POINTER(ctypes.c_int32 * N_OUT)]
@@ -99,6 +103,8 @@ class GeneratedMPC:
             self._est_c = (ctypes.c_int32 * N_OUT)()
 
     def reset(self, v_o: float) -> None:
+        self._v0 = v_o
+        self._started = False           # step_codes: initialised from the first sample, as the firmware is
         self._init(self._ps, int(round(v_o * 2.0 ** self.q_state["v_C_prev"])))
         if self.has_params:
             self._nominal(self._pp)
@@ -106,13 +112,25 @@ class GeneratedMPC:
             self._update(self._ps, self._pp)
         self.window: list[tuple] = []
         self.k = 0
-        self.prev = (0, self.duties[0])
+        self.prev = (0, self.d_iq[0])
 
     def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
+        """One period from samples in SI units (the ADC model off): rounded to the IQ inputs."""
         sc = self._scale
-        self.x.i_L = _iq(i_L * sc["i_L"])
-        self.x.v_C = _iq(v_o * sc["v_C"])
-        self.x.v_in = _iq(v_in * sc["v_in"])
+        return self._step_iq(_iq(i_L * sc["i_L"]), _iq(v_o * sc["v_C"]), _iq(v_in * sc["v_in"]))
+
+    def step_codes(self, codes) -> Decision:
+        """One period from the ADC codes, scaled as the firmware's ISR scales them
+        (codegen.firmware.AdcScale); the first sample initialises the step, as there."""
+        x = [s.iq(c) for s, c in zip(self.scales, codes)]
+        if not self._started:
+            self._init(self._ps, x[1])
+            self._started = True
+        return self._step_iq(*x)
+
+    def _step_iq(self, i_L: int, v_C: int, v_in: int) -> Decision:
+        self._started = True
+        self.x.i_L, self.x.v_C, self.x.v_in = i_L, v_C, v_in
         if self.has_params:
             self._step(self._ps, self._pp, self._px, self._po)
         else:
@@ -124,20 +142,28 @@ class GeneratedMPC:
         held = self.protect != 0                           # a rating tripped: the switch held off
         dec = Decision(0, 0.0, None) if held else Decision(self.o.u, self.duties[j], j)
         if self.adaptive:
-            applied = self.prev if self.delay else (dec.u, dec.d)
-            sample = {"i_L": i_L, "v_C": v_o, "u": applied[0], "d": applied[1], "v_in": v_in}
-            self.window = (self.window + [tuple(sample[f] for f in contract.PINN_FEATURES)])[-contract.PINN_WINDOW:]
+            applied = self.prev if self.delay else (dec.u, self.d_iq[j] if dec.j is not None else 0)
+            # the window in the PINN's IQ formats, formed from the step's integers as the ISR forms it
+            sample = {"i_L": i_L, "v_C": v_C, "v_in": v_in, "u": applied[0], "d": applied[1]}
+            self.window = (self.window + [tuple(self._feature(f, sample[f]) for f in contract.PINN_FEATURES)]
+                           )[-contract.PINN_WINDOW:]
             self.k += 1
             if len(self.window) == contract.PINN_WINDOW and self.k % self.every == 0:
                 self.update_params()
-        self.prev = (dec.u, dec.d)
+        self.prev = (dec.u, self.d_iq[j] if dec.j is not None else 0)
         return dec
+
+    def _feature(self, name: str, value: int) -> int:
+        """A step integer in the PINN input's IQ format: u as 0 or 2^q, others shifted right."""
+        q = self.pinn_q_in[contract.PINN_FEATURES.index(name)]
+        if name == "u":
+            return (1 << int(q)) if value else 0
+        return value >> (self.q_feature[name] - int(q))
 
     def update_params(self) -> None:
         """The slow task: the generated PINN on the window, then the coefficient conversion."""
-        w = np.array(self.window, dtype=float).ravel() * 2.0 ** self.pinn_q_in
-        for k, v in enumerate(w):
-            self._win_c[k] = _iq(v)
+        for k, v in enumerate(np.array(self.window, dtype=np.int64).ravel()):
+            self._win_c[k] = int(v)
         self._pinn(ctypes.byref(self._win_c), ctypes.byref(self._est_c))
         self._from(self._pp, ctypes.byref(self._est_c))
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from codegen.spec import ADCSpec, Scenario, Spec
 
+from .controllers import Decision
 from .plant import Load, Plant
 from .tuning import duty_for_voltage, plant_params
 
@@ -30,16 +31,28 @@ class ADC:
         self.noise = (rng.standard_normal((n_samples + 1, 3)) * spec.noise_lsb).tolist()
         self.k = 0
 
+    def reading(self, channel: str, x: float) -> tuple[float, int]:
+        """(value, code) the channel reads for x, noise-free."""
+        lo, hi = self.ranges[channel]
+        lsb = (hi - lo) / self.levels
+        code = min(max(round((x - lo) / lsb), 0), self.levels)
+        return lo + code * lsb, code
+
     def sample(self, i_L: float, v_o: float, v_in: float) -> tuple[float, float, float]:
-        if not self.spec.enabled:
-            return i_L, v_o, v_in
-        nz = self.noise[min(self.k, len(self.noise) - 1)]
+        """The three samples in SI units; ``self.codes`` holds the ADC codes they came from
+        (without noise and exact values when the ADC model is off)."""
+        enabled = self.spec.enabled
+        nz = self.noise[min(self.k, len(self.noise) - 1)] if enabled else (0.0, 0.0, 0.0)
         self.k += 1
-        out = []
+        out, codes = [], []
         for x, (lo, hi), n in zip((i_L, v_o, v_in), self.ranges.values(), nz):
             lsb = (hi - lo) / self.levels
             code = min(max(round((x - lo) / lsb + n), 0), self.levels)
+            codes.append(code)
             out.append(lo + code * lsb)
+        self.codes = codes
+        if not enabled:
+            return i_L, v_o, v_in
         return out[0], out[1], out[2]
 
 
@@ -60,6 +73,8 @@ class RunResult:
     v_in: np.ndarray
     protect: np.ndarray                   # the step's protect code for the period's decision (0: none)
     i_L_peak: np.ndarray                  # largest true i_L within the period
+    decision: np.ndarray = field(default_factory=lambda: np.zeros(0))   # u M + j decided at the sample; -1 held, -2 none
+    hw_trip: np.ndarray = field(default_factory=lambda: np.zeros(0))    # 1: a hardware trip held the gate off (firmware)
     diag: dict[str, np.ndarray] = field(default_factory=dict)
     trace: list = field(default_factory=list)   # topology intervals around the first step
     events: tuple[float, ...] = ()
@@ -99,14 +114,17 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
     controller.reset(v0)
 
     cols = {k: np.zeros(n_rec) for k in ("t", "i_L", "v_C", "v_o_avg", "v_o_min", "v_o_max", "duty", "u", "load", "v_in",
-                                         "protect", "i_L_peak")}
+                                         "protect", "i_L_peak", "decision", "hw_trip")}
+    M = len(spec.controller.duty_set)
     diag: dict[str, list] = {}
     first_step = min([t for t, _ in sc.steps + sc.vin_steps], default=None)
     trace_from, trace_to = ((first_step - trace_window, first_step + trace_window) if first_step is not None
                             else (float("inf"), float("inf")))
     saved_trace: list = []
-    pending = None
+    pending = Decision(0, 0.0, None)       # with the delay, period 0 runs before any decision: off
     stuck = None
+    firmware = getattr(controller, "drives_gate", False)     # the ePWM's registers give the gate
+    by_codes = hasattr(controller, "step_codes") and spec.plant.adc.enabled
     v_o_now = v0
     load_now, vin_now = sc.value, spec.converter.V_in
     t_start = time.perf_counter()
@@ -121,18 +139,25 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
             load_now, vin_now = load_k, vin_k
         i_s, v_s = plant.x
         meas = adc.sample(i_s, v_o_now, vin_k)
+        codes = list(adc.codes)
         if sc.v_C_stuck is not None and k >= 0 and t >= sc.v_C_stuck:     # a frozen v_C sensor
-            stuck = meas[1] if stuck is None else stuck
-            meas = (meas[0], stuck, meas[2])
-        dec = controller.step(*meas)
-        applied = pending if (delay and pending is not None) else dec
-        pending = dec
+            if stuck is None:
+                stuck = (meas[1], codes[1]) if sc.v_C_stuck_value is None else adc.reading("v_C", sc.v_C_stuck_value)
+            meas, codes[1] = (meas[0], stuck[0], meas[2]), stuck[1]
+        dec = controller.step_codes(codes) if by_codes or firmware else controller.step(*meas)
+        if firmware:
+            u_on, n_on = controller.gate()
+        else:
+            applied = pending if delay else dec
+            pending = dec
+            u_on, n_on = applied.u, int(round(applied.d * N))
         if trace_from <= t <= trace_to and plant.trace is None:
             plant.trace = saved_trace                    # record the intervals around the first step
         elif t > trace_to:
             plant.trace = None
-        n_on = int(round(applied.d * N))
-        i1, v1, vmin, vmax = plant.period(applied.u, n_on)
+        i1, v1, vmin, vmax = plant.period(u_on, n_on)
+        if firmware:
+            controller.after_period(plant.i_peak, vmax)
         v_o_now = plant.v_o_now()
         if k < 0:
             continue
@@ -143,11 +168,13 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
         cols["v_o_avg"][k] = 0.5 * (v_s + v1) + p.R_C * p.C * (v1 - v_s) / T
         cols["v_o_min"][k], cols["v_o_max"][k] = vmin, vmax
         cols["duty"][k] = n_on / N
-        cols["u"][k] = applied.u
+        cols["u"][k] = u_on
         cols["load"][k] = load_k
         cols["v_in"][k] = vin_k
         cols["protect"][k] = getattr(controller, "protect", 0)
         cols["i_L_peak"][k] = plant.i_peak
+        cols["hw_trip"][k] = float(getattr(controller, "tripped", False))
+        cols["decision"][k] = -2 if dec is None else (-1 if dec.j is None else dec.u * M + dec.j)
         for name, val in controller.diagnostics().items():
             diag.setdefault(name, []).append(val)
     elapsed = time.perf_counter() - t_start

@@ -19,6 +19,11 @@ CONTROLLERS = ("mpc", "mpc-nominal", "pi", "open-loop")
 def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None = None, comp=None):
     if name in ("mpc", "mpc-nominal"):
         comp = comp or compile_spec(spec, with_pinn=name == "mpc")
+        if impl == "firmware":
+            if name != "mpc":
+                raise PecgenError("--impl firmware runs the firmware as generated (PINN on CPU2): use --controller mpc")
+            from .firmware import FirmwareMPC
+            return FirmwareMPC(comp)
         ctl = ReferenceMPC(comp) if impl == "reference" else GeneratedMPC(comp, adaptive=name == "mpc")
         ctl.name = name if impl == "c" else f"{name}-reference"
         return ctl

@@ -92,5 +92,7 @@ def test_wheel_installs_and_generates_outside_the_source_tree(tmp_path):
     res = subprocess.run([str(venv / "bin" / "pecgen"), "generate", str(SPEC), "-o", str(out)],
                          capture_output=True, text=True, cwd=work, env=env)
     assert res.returncode == 0, res.stderr
-    for f in (ROOT / "generated" / "pmlkboostevm").iterdir():
-        assert (out / f.name).read_bytes() == f.read_bytes(), f.name
+    gen = ROOT / "generated" / "pmlkboostevm"
+    for f in (p for p in gen.rglob("*") if p.is_file()):          # the firmware/ tree included
+        rel = f.relative_to(gen)
+        assert (out / rel).read_bytes() == f.read_bytes(), rel

@@ -27,7 +27,7 @@ def test_generation_is_deterministic_across_processes(tmp_path):
         env = dict(os.environ, PYTHONHASHSEED=seed)
         subprocess.run([sys.executable, "-m", "pecgen", "generate", str(SPEC), "-o", str(out)],
                        check=True, env=env, capture_output=True, cwd=ROOT)
-        outs.append({p.name: p.read_bytes() for p in out.iterdir()})
+        outs.append({str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*") if p.is_file()})
     assert outs[0] == outs[1]
 
 
@@ -40,7 +40,7 @@ def test_header_carries_version_and_spec_hash_but_no_timestamp(comp, spec):
 
 def compile_spec_files(tmp_path):
     """Copy the committed generated/ sources into tmp_path."""
-    files = {p.name: p.read_text() for p in GEN.iterdir()}
+    files = {p.name: p.read_text() for p in GEN.iterdir() if p.is_file()}
     for name, text in files.items():
         (tmp_path / name).write_text(text)
     return files

@@ -89,10 +89,22 @@ def test_vin_loss_locks_out_and_restarts():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", ["fault_open_load", "fault_stuck_v_C"])
-def test_faults_stay_within_the_ratings(scenario):
-    m = _mpc(load_spec(SPEC), scenario)
+def test_open_load_stays_within_the_ratings():
+    m = _mpc(load_spec(SPEC), "fault_open_load")
     assert m["within_ratings"], m
+
+
+@pytest.mark.slow
+def test_a_frozen_v_C_sensor_is_beyond_the_software_and_caught_by_the_hardware_trip():
+    """v_C's sensor freezes at a reading a few LSB below V_o_ref: the voltage loop integrates
+    up and the software's own over-voltage trip, which reads the same frozen sensor, cannot
+    see v_o rise (the step alone: above v_o_max). The firmware's CMPSS comparator on the pin
+    holds it at 1.05 v_o_max, within the capacitors' rating (docs/protection.md)."""
+    spec = load_spec(SPEC)
+    m = _mpc(spec, "fault_stuck_v_C")
+    assert m["v_o_peak_v"] > spec.ratings.v_o_max and not m["within_ratings"]
+    fw = simulate(spec, "fault_stuck_v_C", ["mpc"], impl="firmware")
+    assert spec.ratings.v_o_max < fw["v_o_peak_v"] <= 1.05 * spec.ratings.v_o_max + 0.05 < spec.ratings.v_C_max
 
 
 @pytest.mark.slow

@@ -83,8 +83,8 @@ def test_update_runs_once_per_window_and_the_loop_regulates(split):
     real = ctl._update
     ctl._update = lambda s, p: (calls.append(1), real(s, p))[1]
     steps = []
-    step = ctl.step
-    ctl.step = lambda *x: (steps.append(1), step(*x))[1]
+    step = ctl._step_iq                  # what step() (SI samples) and step_codes() (ADC codes) both call
+    ctl._step_iq = lambda *x: (steps.append(1), step(*x))[1]
     r = run(spec, spec.scenario("steady_200ohm"), ctl)
     assert len(steps) >= len(r.t)
     assert len(calls) == 1 + len(steps) // 10       # once after init, then at every window end

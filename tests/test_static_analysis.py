@@ -15,7 +15,7 @@ GEN = ROOT / "generated" / "pmlkboostevm"
 def test_cppcheck_all_checks_clean(tmp_path):
     if shutil.which("cppcheck") is None:
         pytest.skip("cppcheck is installed by `make test`")
-    for f in GEN.iterdir():
+    for f in (p for p in GEN.iterdir() if p.is_file()):     # the step and PINN (firmware/: test_firmware.py)
         shutil.copy(f, tmp_path / f.name)
     # unusedFunction: the generated API (init, step, params_nominal, pinn, params_from_pinn) is
     # called by the firmware, which is not part of this translation-unit set
@@ -44,7 +44,7 @@ def test_misra_findings_are_only_the_documented_deviations(tmp_path):
     deviation documented, with its reason, in docs/misra-deviations.md."""
     if shutil.which("cppcheck") is None:
         pytest.skip("cppcheck is installed by `make test`")
-    for f in GEN.iterdir():
+    for f in (p for p in GEN.iterdir() if p.is_file()):     # the step and PINN (firmware/: test_firmware.py)
         shutil.copy(f, tmp_path / f.name)
     res = subprocess.run(["cppcheck", "--addon=misra", "--std=c99", "--quiet", str(tmp_path)],
                          capture_output=True, text=True, timeout=900)

@@ -38,13 +38,23 @@ ops:
   loop_iteration: {cycles: 11, words: 8, basis: modelled, source: SPRU430, sequence: "d = D[j] (2) ; ADDB AL,#1 ; CMPB AL,#M ; SB taken (7)"}
   call:     {cycles: 16, words: 8, basis: modelled, source: SPRU430, sequence: "LCR (4) + LRETR (4), frame ADDB/SUBB SP, save/restore XAR1-XAR3"}
 isr:
+  # the firmware's ISR (templates/firmware/control_isr.c.j2) around the step; 'calls' lists the
+  # driverlib functions each item accounts for (a test checks the ISR calls no other), 'when'
+  # the spec feature that emits it
   latency:  {cycles: 14, basis: sourced, source: DS, sequence: "interrupt latency, at least 14 SYSCLK cycles (with the automatic context save)"}
   context:  {cycles: 24, basis: modelled, source: SPRU430, sequence: "compiler ISR prologue/epilogue: PUSH/POP of XAR4-XAR7, XT, RPC, AR1H:AR0H (12+12)"}
-  adc_read: {cycles: 3, count: 3, basis: modelled, source: TRM, sequence: "MOV AL,@AdcxResultRegs.ADCRESULTn per channel (i_L, v_C, v_in)"}
-  scale:    {cycles: 7, count: 3, basis: sourced, source: IQMATH, sequence: "counts -> IQ: _IQmpy(M, X) + B, 7 cycles (documented anchor)"}
-  pwm_write: {cycles: 3, basis: modelled, source: TRM, sequence: "MOV @EPwm1Regs.CMPA.CMPA,AL (shadowed, load at zero)"}
-  adc_flag: {cycles: 2, basis: modelled, source: TRM, sequence: "ADCINTFLGCLR write"}
-  pie_ack:  {cycles: 2, basis: modelled, source: TRM, sequence: "PieCtrlRegs.PIEACK write"}
+  adc_read: {cycles: 3, count: 3, calls: [ADC_readResult], basis: modelled, source: TRM, sequence: "ADC_readResult (static inline): MOV AL,@ADCxRESULT0 per channel (i_L, v_C, v_in)"}
+  scale:    {cycles: 14, count: 3, basis: modelled, source: SPRU430, sequence: "counts -> IQ: CMP/SB clamp (4), IMPYL/QMPYL 32x32->64 (4), ADDUL/ADDCL of the 64-bit B (3), ASR64 (3)"}
+  params_copy: {cycles: 12, when: params, basis: modelled, source: SPRU430, sequence: "read active (2), 5 MOVL pairs from the GS1 buffer to the stack (10)"}
+  gate_index: {cycles: 8, basis: modelled, source: SPRU430, sequence: "protect test (3), u*M + j (3), clamp to HELD (2)"}
+  pwm_write: {cycles: 4, calls: [EPWM_setCounterCompareValue], basis: modelled, source: TRM, sequence: "MOVL XAR4,#table ; MOV AL,*+XAR4[k] ; MOV @CMPA,AL (shadow, loads at zero)"}
+  aq_write: {cycles: 4, calls: [EPWM_setActionQualifierActionComplete], basis: modelled, source: TRM, sequence: "MOV AL,*+XAR4[k] ; MOV @AQCTLA,AL (shadow, loads at zero)"}
+  window:   {cycles: 16, when: pinn, basis: modelled, source: SPRU430, sequence: "the sample's address (4), 5 MOVL stores with the d shift (8), ring slot and fill (4)"}
+  handover: {cycles: 22, when: pinn, calls: [IPC_isFlagBusyLtoR, IPC_setFlagLtoR], basis: modelled, source: SPRU430, sequence: "worst path, once every pinn.update_every periods: counter (5), IPC flag test (4), half and head to GS0, seq++ (6), IPC set (3), switch half (4)"}
+  hw_trip:  {cycles: 12, when: ratings, calls: [EPWM_getTripZoneFlagStatus, EPWM_clearTripZoneFlag], basis: modelled, source: TRM, sequence: "TZFLG read and test (4), the retry counter and clear (8, worst path)"}
+  adc_flag: {cycles: 2, calls: [ADC_clearInterruptStatus], basis: modelled, source: TRM, sequence: "ADCINTFLGCLR write"}
+  pie_ack:  {cycles: 2, calls: [Interrupt_clearACKGroup], basis: modelled, source: TRM, sequence: "PieCtrlRegs.PIEACK write"}
+  profile:  {cycles: 24, calls: [CPUTimer_getTimerCount], basis: modelled, source: SPRU430, sequence: "TIM read at entry and exit (2 x 4), subtract, min/max/sum/count update (16)"}
   return:   {cycles: 8, basis: sourced, source: SPRU430, sequence: "IRET"}
 # before the ISR can read its results, the ADC samples and converts: S+H window >= 75 ns
 # (15 SYSCLK, 12-bit mode) + conversion 10.5 ADCCLK at ADCCLK = SYSCLK/4 (42 SYSCLK)
@@ -59,6 +69,6 @@ memory:
   code: {block: "LS0-LS5 RAM (.TI.ramfunc, copied from flash at boot)", words: 12288}
   data: {block: "D0-D1 RAM (locals, stack, constants)", words: 4096}
   pinn_code: {block: "CPU2's LS0-LS5 RAM", words: 12288}
-  pinn_data: {block: "GS0-GS7 RAM assigned to CPU2 (weight tables, constants, stack)", words: 32768}
+  pinn_data: {block: "GS2-GS9 RAM assigned to CPU2 (weight tables, constants, stack; GS0-GS1: the hand-over)", words: 32768}
   registers_int32: 4      # 32-bit values the compiler keeps in registers (ACC, P, XT, XAR): the rest spill to the stack
   stack_context_words: 24 # the ISR's saved registers

@@ -1,0 +1,262 @@
+"""The F28379D firmware around the step (issue 13): board set-up, the ADC ISR, CMPSS trip,
+profiling, the CPU2 PINN task and its hand-over, the boot self-test, linker and build
+files, all rendered from the spec through ``templates/firmware/``.
+
+What is decided here (templates stay thin):
+- :func:`adc_scales`: the ISR's one multiply-add per channel, raw ADC code -> the step's IQ
+  input, with its range proven; ``sim/`` calls the same :meth:`AdcScale.iq`.
+- :func:`gate_table`: CMPA and the action-qualifier word for each of the 2M candidates and
+  for "held off", so the ISR writes two table entries and branches on nothing.
+- :func:`trip_levels`: the CMPSS DAC codes of the hardware over-current / over-voltage trip.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from . import __version__, contract, emit, f28379d
+from .errors import SpecError
+from .pipeline import Compiled
+from .selftest import render_selftest_header
+from .spec import Spec
+
+FIRMWARE_DIR = "firmware"
+EPWM = 1                          # ePWM1: EPWM1A on GPIO0 drives the low-side switch
+SELFTEST_VECTORS = 16
+# The hardware trips sit above the step's software trips, which act on samples: the
+# comparator sees the instantaneous value, whose ripple peak lies above the sample. They
+# are the backstop for what the software cannot see (a frozen sensor, an overrun ISR).
+HW_OC_MARGIN = 1.2                # CMPSS over-current trip at 1.2 x ratings.i_L_peak
+HW_OV_MARGIN = 1.05               # CMPSS over-voltage trip at 1.05 x ratings.v_o_max (<= v_C_max)
+SCALE_SHIFT_MAX = 24
+# driverlib's EPWM_ActionQualifierEventAction bits (epwm.h)
+AQ_LOW_ZERO, AQ_HIGH_ZERO, AQ_LOW_UP_CMPA, AQ_HIGH_UP_CMPA = 0x1, 0x2, 0x10, 0x20
+AQ_NAMES = {AQ_LOW_ZERO: "EPWM_AQ_OUTPUT_LOW_ZERO", AQ_HIGH_ZERO: "EPWM_AQ_OUTPUT_HIGH_ZERO",
+            AQ_LOW_UP_CMPA: "EPWM_AQ_OUTPUT_LOW_UP_CMPA", AQ_HIGH_UP_CMPA: "EPWM_AQ_OUTPUT_HIGH_UP_CMPA"}
+
+
+@dataclass(frozen=True)
+class AdcScale:
+    """x_IQ = (code * k + b) >> shift, code clamped to [code_lo, code_hi] first: code * LSB +
+    the full scale's low end, in the step input's IQ format, rounded to nearest."""
+    channel: str
+    q: int
+    k: int
+    b: int
+    shift: int
+    code_lo: int
+    code_hi: int
+
+    def iq(self, code: int) -> int:
+        code = min(max(int(code), self.code_lo), self.code_hi)
+        return (code * self.k + self.b) >> self.shift
+
+
+def adc_scales(comp: Compiled) -> list[AdcScale]:
+    """The three channels' scalings. ``k`` stays below 2^31 (a 32 x 32 -> 64-bit multiply on
+    the C28x); codes whose value would leave int32 are clamped away (proven here)."""
+    spec = comp.spec
+    sensors = spec.plant.sensors
+    q_in = {f.name: f.q for f in emit.interface(comp.c_graph)[0]}
+    top = 2 ** sensors.bits - 1
+    out = []
+    for ch in ("i_L", "v_C", "v_in"):
+        q = q_in[ch]
+        lsb = sensors.lsb(ch)
+        lo = sensors.full_scale(ch)[0]
+        shift = max(s for s in range(SCALE_SHIFT_MAX + 1) if round(lsb * 2.0 ** (q + s)) < 2 ** 31)
+        k = round(lsb * 2.0 ** (q + shift))
+        b = round(lo * 2.0 ** (q + shift)) + (1 << shift >> 1)
+        if k <= 0:
+            raise SpecError(f"sensors.{ch}.gain", f"one ADC count is below one LSB of the step's IQ{q} input",
+                            "lower the gain (a count must be a representable step of the input)")
+        fits = [c for c in range(top + 1) if -2 ** 31 <= (c * k + b) >> shift < 2 ** 31]
+        out.append(AdcScale(ch, q, k, b, shift, min(fits), max(fits)))
+    return out
+
+
+def gate_table(spec: Spec, duties) -> list[tuple[int, int, str]]:
+    """(CMPA, AQCTLA action, comment) for k = u M + j (u = 1: on first, the switch on from
+    zero to CMPA; u = 0: off first, on from CMPA to the period's end) and, last, held off."""
+    period = contract.pwm_period_ticks(spec)
+    out = []
+    for u in (0, 1):
+        for d, n_on in zip(duties, contract.cmpa_table(spec, duties)):
+            if n_on <= 0:
+                cmpa, aq = 0, AQ_LOW_ZERO
+            elif n_on >= period:
+                cmpa, aq = 0, AQ_HIGH_ZERO
+            elif u == 1:
+                cmpa, aq = n_on, AQ_HIGH_ZERO | AQ_LOW_UP_CMPA
+            else:
+                cmpa, aq = period - n_on, AQ_LOW_ZERO | AQ_HIGH_UP_CMPA
+            out.append((cmpa, aq, f"u = {u}, d = {d:g}: on for {n_on} of {period} ticks"))
+    out.append((0, AQ_LOW_ZERO, "held off (protect != 0)"))
+    return out
+
+
+def aq_expr(aq: int) -> str:
+    return " | ".join(f"(uint16_t){AQ_NAMES[b]}" for b in sorted(AQ_NAMES) if aq & b)
+
+
+def decode_gate(spec: Spec, cmpa: int, aq: int) -> tuple[int, int]:
+    """(u, on-ticks) that an ePWM running up-count with this CMPA and AQCTLA produces; the
+    inverse of :func:`gate_table` (sim/ reads the fake's registers with it)."""
+    period = contract.pwm_period_ticks(spec)
+    if aq == AQ_HIGH_ZERO | AQ_LOW_UP_CMPA:
+        return 1, min(cmpa, period)
+    if aq == AQ_LOW_ZERO | AQ_HIGH_UP_CMPA:
+        return 0, period - min(cmpa, period)
+    if aq == AQ_HIGH_ZERO:
+        return 1, period
+    if aq == AQ_LOW_ZERO:
+        return 0, 0
+    raise ValueError(f"AQCTLA action 0x{aq:x} is not one the firmware writes")
+
+
+@dataclass(frozen=True)
+class TripLevel:
+    channel: str
+    cmpss: int
+    level: float        # A or V: the instantaneous value that trips
+    pin_volts: float
+    dac: int            # CMPSS_setDACValueHigh
+
+
+def trip_levels(spec: Spec) -> list[TripLevel]:
+    """The hardware trips (independent of the software): i_L above 1.2 x ratings.i_L_peak,
+    v_C above 1.05 x ratings.v_o_max (at most the capacitors' v_C_max). The CMPSS compares
+    the pin with its DAC, 12 bits of VDDA."""
+    if spec.ratings is None:
+        return []
+    s = spec.plant.sensors
+    out = []
+    r = spec.ratings
+    for ch, level, field in (("i_L", HW_OC_MARGIN * r.i_L_peak, "ratings.i_L_peak"),
+                             ("v_C", min(HW_OV_MARGIN * r.v_o_max, r.v_C_max), "ratings.v_o_max")):
+        sen = s[ch]
+        n = f28379d.cmpss_of(sen.pin)
+        if n is None:
+            pins = ", ".join(sorted(f28379d.CMPSS_OF_PIN))
+            raise SpecError(f"sensors.{ch}.pin", f"ADCIN{sen.pin} has no comparator (CMPSS): the hardware trip on "
+                            f"{ch} ({field}) needs one", f"move {ch} to a CMPSS input: {pins}")
+        volts = sen.gain * level + sen.offset
+        dac = round(volts / s.comparator_reference * 2 ** f28379d.CMPSS_DAC_BITS)
+        if not 0 < dac < 2 ** f28379d.CMPSS_DAC_BITS:
+            raise SpecError(f"sensors.{ch}.gain", f"the trip at {level:g} puts {volts:.3g} V on the pin, outside the "
+                            f"comparator's 0 to {s.comparator_reference:g} V", f"lower the gain or {field}")
+        out.append(TripLevel(ch, n, level, volts, dac))
+    return out
+
+
+def check(spec: Spec) -> None:
+    """What the generated firmware needs of a spec, as SpecErrors naming the field."""
+    if spec.target.name != "c28x":
+        raise SpecError("target.name", "the firmware generator targets the F28379D", "use target c28x")
+    if spec.plant is None:
+        raise SpecError("plant", "the firmware needs the sensors (plant.adc or sensors:)", "add a sensors section")
+    if spec.plant.sensors.bits != 12:
+        raise SpecError("plant.adc.bits", f"{spec.plant.sensors.bits}-bit: the F28379D's 16-bit mode is differential "
+                        "only, which the generated firmware does not set up", "use 12 bits")
+    if not spec.plant.computation_delay:
+        raise SpecError("plant.computation_delay", "the firmware's ISR runs after the sample and its CMPA and "
+                        "action qualifiers load at the next period's start: the decision is applied one period late",
+                        "set computation_delay: true (the model of what the hardware does)")
+    if spec.pinn is not None and spec.pinn.enabled and spec.pinn.update_every < contract.PINN_WINDOW:
+        raise SpecError("pinn.update_every", f"the firmware hands CPU2 a fresh window of {contract.PINN_WINDOW} samples "
+                        f"per update: {spec.pinn.update_every} periods do not fill one",
+                        f"use pinn.update_every >= {contract.PINN_WINDOW}")
+    if spec.update_every > 1:
+        raise SpecError("rates.update_every", "the firmware generator does not place <spec>_update() (the rate "
+                        "split's slow task) on a core yet", "use rates.update_every: 1 to generate firmware")
+    trip_levels(spec)
+
+
+def supported(spec: Spec) -> str | None:
+    """None when :func:`render_firmware` can generate this spec's firmware, else why not."""
+    try:
+        check(spec)
+    except SpecError as e:
+        return str(e)
+    return None
+
+
+def context(comp: Compiled) -> dict:
+    spec = comp.spec
+    check(spec)
+    g = comp.c_graph
+    base = emit.context(spec, g)
+    s = spec.plant.sensors
+    clk = spec.target.clock_hz
+    soc = []
+    for n, sen in enumerate(s.channels):
+        acq = f28379d.acqps(sen.source_impedance, clk)
+        soc.append({"channel": sen.channel, "module": sen.module, "input": sen.input, "pin": sen.pin,
+                    "acqps": acq, "window_ns": f"{(acq + 1) / clk * 1e9:.0f}",
+                    "latency_ns": f"{f28379d.adc_latency(acq, clk) * 1e9:.0f}", "gain": f"{sen.gain:g}",
+                    "offset": f"{sen.offset:g}", "zs": f"{sen.source_impedance:g}",
+                    "unit": "V/A" if sen.channel == "i_L" else "V/V"})
+    trips = []
+    for t in trip_levels(spec):
+        mux, cfg = f28379d.xbar_mux_of_cmpss(t.cmpss)
+        trips.append({"channel": t.channel, "cmpss": t.cmpss, "level": f"{t.level:g}", "pin_v": f"{t.pin_volts:.4g}",
+                      "dac": t.dac, "mux": mux, "mux_cfg": cfg, "unit": "A" if t.channel == "i_L" else "V"})
+    params = emit.param_fields(g)
+    pinn = comp.pinn is not None
+    q_pinn = pinn_q_in(comp)[:len(contract.PINN_FEATURES)] if pinn else []
+    q_in = {f.name: f.q for f in emit.interface(g)[0]}
+    features = []
+    for f, qp in zip(contract.PINN_FEATURES, q_pinn):
+        src = {"u": ("applied_u", 0), "d": ("applied_d", base["q_d"])}.get(f, (f"in.{f}", q_in.get(f)))
+        features.append({"name": f, "src": src[0], "shift": src[1] - qp if f != "u" else -qp})
+    for f in features:
+        if f["shift"] < 0 and f["name"] not in ("u",):
+            raise SpecError("pinn", f"the PINN reads {f['name']} in a finer IQ format than the step",
+                            "regenerate the PINN (pecgen train)")
+    latencies = [f28379d.adc_latency(f28379d.acqps(x.source_impedance, clk), clk) for x in s.channels]
+    latency = max(latencies)
+    int_module = s.channels[latencies.index(latency)].module     # the ISR waits for the last conversion
+    return dict(base, scales=adc_scales(comp), soc=soc, trips=trips, gates=[
+        {"cmpa": c, "aq": aq_expr(a), "doc": doc} for c, a, doc in gate_table(spec, g.duty_set)],
+        n_gates=2 * len(g.duty_set) + 1, has_params=bool(params), pinn=pinn, features=features,
+        n_in=contract.PINN_N_IN, n_out=contract.PINN_N_OUT, n_feat=len(contract.PINN_FEATURES),
+        window=contract.PINN_WINDOW, update_every=spec.pinn.update_every if pinn else 0,
+        epwm=EPWM, tbprd=contract.tbprd(spec),
+        clock_mhz=f"{clk / 1e6:g}", pwm_mhz=f"{spec.target.pwm_clock_hz / 1e6:g}",
+        f_pwm_khz=f"{contract.pwm_frequency_hz(spec) / 1e3:.2f}", adc_latency_ns=f"{latency * 1e9:.0f}",
+        reference=f"{s.reference:g}", comparator_reference=f"{s.comparator_reference:g}",
+        selftest_n=SELFTEST_VECTORS, int_module=int_module, hw_ov_margin=f"{HW_OV_MARGIN:g}",
+        hw_retry=(contract.retry_periods(spec) or 0) if spec.ratings is not None else 0, hw_oc_margin=f"{HW_OC_MARGIN:g}", audit=_audit_note(comp))
+
+
+def pinn_q_in(comp: Compiled) -> list[int]:
+    """The IQ format of each PINN input, in window order (``<spec>_pinn_q_in``)."""
+    q = {n.name: n.q for n in comp.pinn.graph.nodes if n.op == "input"}
+    return [q[n] for n in comp.pinn.input_names]
+
+
+def _audit_note(comp: Compiled) -> dict:
+    """The audit's figures, printed beside the ISR's measured cycles."""
+    from .audit import audit
+    a = audit(comp)
+    isr = a["functions"][f"{comp.spec.c_prefix}_isr"]
+    return {"isr": int(round(isr["cycles"])), "budget": int(a["isr_budget_cycles"]),
+            "period": int(a["period_cycles"]), "fits": a["fits"]}
+
+
+TEMPLATES = ("board.h", "board.c", "sensors.h", "shared.h", "shared.c", "control.h", "control_isr.c", "cpu1_boot.c",
+             "main_cpu1.c", "cpu2_task.c", "main_cpu2.c", "cpu1_flash.cmd", "cpu2_ram.cmd", "CMakeLists.txt",
+             "project.projectspec")
+HOST_SOURCES = ("board.c", "shared.c", "control_isr.c", "cpu1_boot.c", "cpu2_task.c")   # what the host build links
+
+
+def render_firmware(comp: Compiled) -> dict[str, str]:
+    """``firmware/<file>`` -> text for the F28379D firmware tree of ``comp``."""
+    ctx = context(comp)
+    env = emit.template_env()
+    name = comp.spec.c_prefix
+    out = {}
+    for t in TEMPLATES:
+        fname = t.replace("project.projectspec", f"{name}.projectspec")
+        out[f"{FIRMWARE_DIR}/{fname}"] = env.get_template(f"firmware/{t}.j2").render(ctx, file_name=fname,
+                                                                                 version=__version__)
+    out[f"{FIRMWARE_DIR}/{name}_selftest.h"] = render_selftest_header(comp, SELFTEST_VECTORS, f"{name}_selftest.h")
+    return out

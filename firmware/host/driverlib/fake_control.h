@@ -1,0 +1,21 @@
+/* fake_control.h: what the host test bench (sim/firmware.py) does to the fake driverlib:
+ * the analog world in, the ePWM's gate out, and the log of configuration calls. */
+#ifndef PEC_FAKE_CONTROL_H
+#define PEC_FAKE_CONTROL_H
+
+#include <stdint.h>
+
+void fake_reset(double vdda);                  /* power-on: registers cleared, log emptied */
+/* the code each ADC would convert on input adcin (module 0..3 = A..D) at the next SOC */
+void fake_set_input_code(uint16_t module, uint16_t adcin, uint16_t code);
+/* the instantaneous peak voltage on an analog pin over the last period (the CMPSS inputs) */
+void fake_set_pin_peak(uint16_t module, uint16_t adcin, double volts);
+/* TBCTR = 0: shadow loads, SOCs, conversions; returns 1 when the ADC interrupt would fire */
+int16_t fake_period_start(void);
+int16_t fake_dispatch(void);                   /* run the registered ISR if the PIE lets it through */
+/* the ePWM's output for this period: CMPA, AQCTLA, and whether a trip holds it low */
+void fake_gate(uint16_t *cmpa, uint16_t *aq, int16_t *tripped);
+uint16_t fake_tz_flags(void);
+const char *fake_log(void);                    /* one line per configuration call */
+
+#endif /* PEC_FAKE_CONTROL_H */

@@ -1,0 +1,181 @@
+"""The generated F28379D firmware, built for the host against the fake driverlib
+(firmware/host/driverlib), driven period by period in the closed loop (issue 13).
+
+``pecgen simulate ... --impl firmware`` runs :class:`FirmwareMPC`: the ADC model's codes go
+into the fake's conversion results, the fake's SOC at TBCTR = 0 raises the ADC interrupt, the
+real ``<spec>_control_isr()`` reads them, steps the MPC and writes CMPA and AQCTLA; the
+plant runs the period with what the ePWM has loaded from its shadow registers, and the
+CMPSS comparators see the period's peak pin voltages. CPU2's task runs after each ISR
+(the host has one thread, so the hand-over's timing is the earliest the hardware allows).
+"""
+from __future__ import annotations
+
+import ctypes
+import tempfile
+from pathlib import Path
+
+from codegen import firmware as fw
+from codegen.hostbuild import compile_c
+from codegen.pipeline import Compiled
+
+from .controllers import Decision
+
+ROOT = Path(__file__).resolve().parent.parent
+FAKE_DIR = ROOT / "firmware" / "host" / "driverlib"
+MODULES = "ABCD"
+
+
+def build_firmware(comp: Compiled, workdir: Path) -> ctypes.CDLL:
+    """Write the step, the PINN and the firmware tree into ``workdir``; compile the host
+    sources with the project's strict flags and the fake driverlib; load the library."""
+    files = dict(comp.files)
+    files.update(fw.render_firmware(comp))
+    for name, text in files.items():
+        (workdir / name).parent.mkdir(parents=True, exist_ok=True)
+        (workdir / name).write_text(text)
+    p = comp.spec.c_prefix
+    sources = [workdir / f"{p}.c", *(workdir / fw.FIRMWARE_DIR / s for s in fw.HOST_SOURCES), FAKE_DIR / "fake_driverlib.c"]
+    if (workdir / f"{p}_pinn.c").exists():
+        sources.append(workdir / f"{p}_pinn.c")
+    lib = compile_c(sources, workdir / f"lib{p}_firmware.so",
+                    ["-I", str(workdir), "-I", str(workdir / fw.FIRMWARE_DIR), "-I", str(FAKE_DIR)])
+    return ctypes.CDLL(str(lib.resolve()))
+
+
+class FirmwareMPC:
+    """The generated firmware in the loop: ADC codes in, the ePWM's gate out."""
+
+    name = "mpc-firmware"
+    drives_gate = True                # the loop takes the applied (u, on-ticks) from :meth:`gate`
+
+    def __init__(self, comp: Compiled, workdir: Path | None = None):
+        fw.check(comp.spec)
+        self._tmp = None
+        if workdir is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="pecgen-fw-")
+            workdir = Path(self._tmp.name)
+        self.comp, self.spec = comp, comp.spec
+        self.lib = build_firmware(comp, workdir)
+        p = comp.spec.c_prefix
+        L = self.lib
+        L.fake_reset.argtypes = [ctypes.c_double]
+        L.fake_set_input_code.argtypes = [ctypes.c_uint16] * 3
+        L.fake_set_pin_peak.argtypes = [ctypes.c_uint16, ctypes.c_uint16, ctypes.c_double]
+        L.fake_period_start.restype = ctypes.c_int16
+        L.fake_dispatch.restype = ctypes.c_int16
+        L.fake_gate.argtypes = [ctypes.POINTER(ctypes.c_uint16), ctypes.POINTER(ctypes.c_uint16),
+                                ctypes.POINTER(ctypes.c_int16)]
+        L.fake_tz_flags.restype = ctypes.c_uint16
+        L.fake_log.restype = ctypes.c_char_p
+        self._boot = getattr(L, f"{p}_cpu1_boot")
+        self._boot.restype = ctypes.c_int16
+        self._cpu2_boot = getattr(L, f"{p}_cpu2_boot")
+        self._cpu2_poll = getattr(L, f"{p}_cpu2_poll")
+        self._cpu2_poll.restype = ctypes.c_int16
+        self._background = getattr(L, f"{p}_cpu1_background")
+        self._selftest = ctypes.c_int16.in_dll(L, f"{p}_selftest_failures")
+        self.sensors = comp.spec.plant.sensors
+        self.channels = [(MODULES.index(s.module), s.input) for s in self.sensors.channels]
+        self.duties = comp.spec.controller.duty_set
+        self._cmpa, self._aq, self._trip = ctypes.c_uint16(), ctypes.c_uint16(), ctypes.c_int16()
+        cpu1 = type("C1", (ctypes.Structure,), {"_fields_": self._cpu1_fields()})
+        self.cpu1 = cpu1.in_dll(L, f"{p}_cpu1")
+        self.trips: list[float] = []          # scenario times (periods) at which the hardware trip fired
+
+    def _cpu1_fields(self):
+        """The head of <spec>_cpu1_t after the step state: what the tests read back."""
+        from .controllers import _struct
+        from codegen import emit
+        state = _struct(emit.interface(self.comp.c_graph)[1])
+        return [("mpc", state), ("started", ctypes.c_int16), ("applied_u", ctypes.c_int16),
+                ("applied_d", ctypes.c_int32), ("protect", ctypes.c_int16)]
+
+    def reset(self, v_o: float) -> None:
+        self.lib.fake_reset(self.sensors.comparator_reference)
+        self._cpu2_boot()                      # CPU2 first: CPU1's boot waits for its ready flag
+        self.boot_status = int(self._boot())
+        self.k = 0
+        self.trips = []
+        self._was_tripped = True           # held off by the boot's forced trip until the PWM starts
+        self.tripped = False
+        self.protect = 0
+
+    @property
+    def selftest_failures(self) -> int:
+        return int(self._selftest.value)
+
+    def step_codes(self, codes) -> Decision | None:
+        """One period: TBCTR = 0 (shadow load, SOC), the ISR, CPU2 and CPU1's idle work.
+        Returns the ISR's decision (None when no interrupt fired)."""
+        for (m, ch), c in zip(self.channels, codes):
+            self.lib.fake_set_input_code(m, ch, int(c))
+        fired = self.lib.fake_period_start() and self.lib.fake_dispatch()
+        self.k += 1
+        if not fired:
+            return None
+        self._cpu2_poll()
+        self._background()
+        self.protect = int(self.cpu1.protect)
+        held = self.protect != 0
+        u, d_iq = int(self.cpu1.applied_u), int(self.cpu1.applied_d)
+        if held:
+            return Decision(0, 0.0, None)
+        j = self._duty_index(d_iq)
+        return Decision(u, self.duties[j], j)
+
+    def _duty_index(self, d_iq: int) -> int:
+        table = list((ctypes.c_int32 * len(self.duties)).in_dll(self.lib, f"{self.spec.c_prefix}_duty_table"))
+        return table.index(d_iq)
+
+    def gate(self) -> tuple[int, int]:
+        """(u, on-ticks) the ePWM drives this period: its loaded CMPA and AQCTLA, or off when
+        a trip holds it."""
+        self.lib.fake_gate(ctypes.byref(self._cmpa), ctypes.byref(self._aq), ctypes.byref(self._trip))
+        tripped = bool(self._trip.value)
+        if tripped and self.boot_status == 0 and not self._was_tripped:
+            self.trips.append(self.k - 1)
+        self._was_tripped = tripped
+        self.tripped = tripped
+        if tripped:
+            return 0, 0
+        return fw.decode_gate(self.spec, self._cmpa.value, self._aq.value)
+
+    def after_period(self, i_L_peak: float, v_o_peak: float) -> None:
+        """The period's peaks on the analog pins, for the CMPSS comparators."""
+        for s, x in zip(self.sensors.channels, (i_L_peak, v_o_peak, None)):
+            if x is not None:
+                self.lib.fake_set_pin_peak(MODULES.index(s.module), s.input, s.gain * x + s.offset)
+
+    def config_log(self) -> list[tuple[str, tuple[int, ...]]]:
+        out = []
+        for line in self.lib.fake_log().decode().splitlines():
+            name, *args = line.split()
+            out.append((name, tuple(int(a) for a in args)))
+        return out
+
+    def diagnostics(self) -> dict:
+        return {}
+
+
+def compare_with_sil(comp: Compiled, scenarios=None) -> list[dict]:
+    """Every scenario with the firmware in the loop and with the SIL step (`--impl c`), the
+    same ADC codes in: the decisions must be identical in every period up to the first
+    hardware (CMPSS) trip, which the SIL does not model. One row per scenario."""
+    import numpy as np
+
+    from .controllers import GeneratedMPC
+    from .loop import run
+    spec = comp.spec
+    f, g = FirmwareMPC(comp), GeneratedMPC(comp)
+    rows = []
+    for sc in (spec.scenarios if scenarios is None else scenarios):
+        rf, rc = run(spec, sc, f), run(spec, sc, g)
+        tripped = np.nonzero(rf.hw_trip)[0]
+        upto = int(tripped[0]) if tripped.size else len(rf.decision)
+        rows.append({"scenario": sc.name, "periods": int(len(rf.decision)),
+                     "mismatches": int(np.count_nonzero(rf.decision[:upto] != rc.decision[:upto])),
+                     "compared_periods": upto, "hw_trip_s": float(rf.t[upto]) if tripped.size else None,
+                     "hw_trips": len(f.trips), "v_o_peak_v": float(np.max(rf.v_o_max)),
+                     "v_o_peak_sil_v": float(np.max(rc.v_o_max)), "isr_missing": int(np.count_nonzero(rf.decision == -2)),
+                     "selftest_failures": f.selftest_failures, "boot": f.boot_status})
+    return rows
