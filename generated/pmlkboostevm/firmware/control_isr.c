@@ -99,8 +99,8 @@ PMLKBOOSTEVM_ISR void pmlkboostevm_control_isr(void)
     pmlkboostevm_params_t p;
     uint16_t k;
     pmlkboostevm_in_from_adc(ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER0),
-                    ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER0),
-                    ADC_readResult(ADCCRESULT_BASE, ADC_SOC_NUMBER0), &in);
+                             ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER0),
+                             ADC_readResult(ADCCRESULT_BASE, ADC_SOC_NUMBER0), &in);
     if (c->started == 0) {
         pmlkboostevm_init(&c->mpc, in.v_C);        /* the first sample: no step in the load estimate */
         c->started = 1;
