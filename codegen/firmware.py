@@ -193,7 +193,7 @@ def context(comp: Compiled) -> dict:
                     "acqps": acq, "window_ns": f"{(acq + 1) / clk * 1e9:.0f}",
                     "latency_ns": f"{f28379d.adc_latency(acq, clk) * 1e9:.0f}", "gain": f"{sen.gain:g}",
                     "offset": f"{sen.offset:g}", "zs": f"{sen.source_impedance:g}",
-                    "unit": "V/A" if sen.channel == "i_L" else "V/V"})
+                    "unit": "V/A" if sen.channel == "i_L" else "V/V", "header": f28379d.launchpad_pin(sen.pin)})
     trips = []
     for t in trip_levels(spec):
         mux, cfg = f28379d.xbar_mux_of_cmpss(t.cmpss)
@@ -219,7 +219,7 @@ def context(comp: Compiled) -> dict:
         n_gates=2 * len(g.duty_set) + 1, has_params=bool(params), pinn=pinn, features=features,
         n_in=contract.PINN_N_IN, n_out=contract.PINN_N_OUT, n_feat=len(contract.PINN_FEATURES),
         window=contract.PINN_WINDOW, update_every=spec.pinn.update_every if pinn else 0,
-        epwm=EPWM, tbprd=contract.tbprd(spec),
+        epwm=EPWM, epwm_header=f28379d.launchpad_pin("GPIO0"), tbprd=contract.tbprd(spec),
         clock_mhz=f"{clk / 1e6:g}", pwm_mhz=f"{spec.target.pwm_clock_hz / 1e6:g}",
         f_pwm_khz=f"{contract.pwm_frequency_hz(spec) / 1e3:.2f}", adc_latency_ns=f"{latency * 1e9:.0f}",
         reference=f"{s.reference:g}", comparator_reference=f"{s.comparator_reference:g}",

@@ -3,12 +3,16 @@
  * Do not edit: regenerate with `pecgen generate`.
  *
  * ePWM1: up-count, TBPRD = 166 (100 MHz / 167 = 598.80 kHz), EPWM1A on GPIO0
- * drives the low-side switch. CMPA and AQCTLA are shadowed and load at TBCTR = 0, so the
- * decision the ISR writes during period k runs in period k+1 (plant.computation_delay).
+ * (LaunchPad J4-40) drives the low-side switch. CMPA and AQCTLA are shadowed and load
+ * at TBCTR = 0, so the decision the ISR writes during period k runs in period k+1
+ * (plant.computation_delay).
  * ADC: SOCA at TBCTR = 0 starts one conversion on each module at the same instant:
- *   i_L   ADCINA2 (ADCA SOC0): 0.12 V/A, offset 0.6 V, source 100 ohm -> ACQPS 15 (80 ns), result after 290 ns
- *   v_C   ADCINB2 (ADCB SOC0): 0.05 V/V, offset 0 V, source 100 ohm -> ACQPS 15 (80 ns), result after 290 ns
- *   v_in  ADCINC2 (ADCC SOC0): 0.1 V/V, offset 0 V, source 100 ohm -> ACQPS 15 (80 ns), result after 290 ns
+ *   i_L   ADCINA2 (ADCA SOC0, LaunchPad J3-29): 0.12 V/A, offset 0.6 V,
+ *         source 100 ohm -> ACQPS 15 (80 ns), result after 290 ns
+ *   v_C   ADCINB2 (ADCB SOC0, LaunchPad J3-28): 0.05 V/V, offset 0 V,
+ *         source 100 ohm -> ACQPS 15 (80 ns), result after 290 ns
+ *   v_in  ADCINC2 (ADCC SOC0, LaunchPad J3-27): 0.1 V/V, offset 0 V,
+ *         source 100 ohm -> ACQPS 15 (80 ns), result after 290 ns
  *   The ISR runs on ADCAINT1 (the last module to finish).
  * Hardware trip (one-shot, independent of the software), ePWM X-BAR TRIP4 -> DCAEVT1 -> TZA low:
  *   CMPSS1 on i_L: above 16.8 A (2.616 V at the pin, DAC 3247 of 3.3 V)
