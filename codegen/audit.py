@@ -208,6 +208,8 @@ def isr_features(comp) -> set[str]:
         out.add("pinn")
     if comp.spec.ratings is not None:
         out.add("ratings")
+    if comp.step_graph is not None:
+        out.add("split")
     return out
 
 

@@ -164,9 +164,6 @@ def check(spec: Spec) -> None:
         raise SpecError("pinn.update_every", f"the firmware hands CPU2 a fresh window of {contract.PINN_WINDOW} samples "
                         f"per update: {spec.pinn.update_every} periods do not fill one",
                         f"use pinn.update_every >= {contract.PINN_WINDOW}")
-    if spec.update_every > 1:
-        raise SpecError("rates.update_every", "the firmware generator does not place <spec>_update() (the rate "
-                        "split's slow task) on a core yet", "use rates.update_every: 1 to generate firmware")
     trip_levels(spec)
 
 
@@ -219,6 +216,7 @@ def context(comp: Compiled) -> dict:
         n_gates=2 * len(g.duty_set) + 1, has_params=bool(params), pinn=pinn, features=features,
         n_in=contract.PINN_N_IN, n_out=contract.PINN_N_OUT, n_feat=len(contract.PINN_FEATURES),
         window=contract.PINN_WINDOW, update_every=spec.pinn.update_every if pinn else 0,
+        split=comp.step_graph is not None, update_every_rates=spec.update_every,
         epwm=EPWM, epwm_header=f28379d.launchpad_pin("GPIO0"), tbprd=contract.tbprd(spec),
         clock_mhz=f"{clk / 1e6:g}", pwm_mhz=f"{spec.target.pwm_clock_hz / 1e6:g}",
         f_pwm_khz=f"{contract.pwm_frequency_hz(spec) / 1e3:.2f}", adc_latency_ns=f"{latency * 1e9:.0f}",

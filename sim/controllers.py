@@ -74,7 +74,7 @@ class GeneratedMPC:
         params = emit.param_fields(comp.c_graph)
         self.has_params = bool(params)
         self.delay = comp.spec.plant.computation_delay
-        self.adaptive = adaptive and self.has_params
+        self.adaptive = adaptive and self.has_params and comp.pinn is not None
         if self.has_params:
             self.Params = _struct(params)
             self.q_param = {f.name: f.q for f in params}
@@ -126,6 +126,14 @@ class GeneratedMPC:
         if not self._started:
             self._init(self._ps, x[1])
             self._started = True
+            if self.split:
+                # the firmware's first period: the state from this sample, the slow task's first run
+                # (on CPU2) from it, and the switch off until that is in
+                if self.has_params:
+                    self._nominal(self._pp)
+                self._update(self._ps, self._pp)
+                self.protect = 0
+                return Decision(0, 0.0, None)
         return self._step_iq(*x)
 
     def _step_iq(self, i_L: int, v_C: int, v_in: int) -> Decision:
@@ -171,7 +179,7 @@ class GeneratedMPC:
         o, q = self.o, self.q_out
         d = {"G_f": o.G_f * 2.0 ** -q["G_f"], "d_ss": o.d_ss * 2.0 ** -q["d_ss"],
              "i_L_ref": o.i_L_ref * 2.0 ** -q["i_L_ref"], "i_L_pred": o.i_L_pred * 2.0 ** -q["i_L_pred"]}
-        if self.has_params:
+        if self.has_params and "TsL" in self.q_param:      # the model coefficients are parameters (PINN)
             d["L_hat"] = self.T_s / (self.P.TsL * 2.0 ** -self.q_param["TsL"])
             d["C_hat"] = self.P.CTs * 2.0 ** -self.q_param["CTs"] * self.T_s
         return d

@@ -88,7 +88,7 @@ class FirmwareMPC:
         from codegen import emit
         state = _struct(emit.interface(self.comp.c_graph)[1])
         return [("mpc", state), ("started", ctypes.c_int16), ("applied_u", ctypes.c_int16),
-                ("applied_d", ctypes.c_int32), ("protect", ctypes.c_int16)]
+                ("applied_d", ctypes.c_int32), ("protect", ctypes.c_int16), ("gate", ctypes.c_uint16)]
 
     def reset(self, v_o: float) -> None:
         self.lib.fake_reset(self.sensors.comparator_reference)
@@ -116,16 +116,11 @@ class FirmwareMPC:
         self._cpu2_poll()
         self._background()
         self.protect = int(self.cpu1.protect)
-        held = self.protect != 0
-        u, d_iq = int(self.cpu1.applied_u), int(self.cpu1.applied_d)
-        if held:
+        k, M = int(self.cpu1.gate), len(self.duties)
+        if k >= 2 * M:                         # held off: a trip, or (a rate split) the first period
             return Decision(0, 0.0, None)
-        j = self._duty_index(d_iq)
+        u, j = divmod(k, M)
         return Decision(u, self.duties[j], j)
-
-    def _duty_index(self, d_iq: int) -> int:
-        table = list((ctypes.c_int32 * len(self.duties)).in_dll(self.lib, f"{self.spec.c_prefix}_duty_table"))
-        return table.index(d_iq)
 
     def gate(self) -> tuple[int, int]:
         """(u, on-ticks) the ePWM drives this period: its loaded CMPA and AQCTLA, or off when

@@ -234,3 +234,19 @@ def test_a_trip_channel_without_a_comparator_is_refused_for_firmware():
     why = firmware.supported(s)
     assert why is not None and "sensors.i_L.pin" in why and "CMPSS" in why
     assert f28379d.cmpss_of("A2") == 1 and f28379d.cmpss_of("A3") is None
+
+
+@pytest.mark.parametrize("edits", [{"rates__update_every": 10}, {"rates__update_every": 10, "pinn__enabled": False}])
+def test_a_rate_split_runs_its_slow_task_on_cpu2(edits):
+    """rates.update_every = 10: the ISR hands each window's snapshot to CPU2 (IPC_FLAG2), which
+    runs <spec>_update() on its own copy of the parameters and publishes them; the first
+    period holds the switch off until the first update is in, as the SIL does. Same decisions."""
+    s = _spec(**edits)
+    c = compile_spec(s)
+    files = firmware.render_firmware(c)
+    assert "pmlkboostevm_update(&s, &pmlkboostevm_cpu2_params);" in files["firmware/cpu2_task.c"]
+    assert "PMLKBOOSTEVM_IPC_UPDATE" in files["firmware/control_isr.c"]
+    from sim.firmware import compare_with_sil
+    for r in compare_with_sil(c, [s.scenario("startup"), s.scenario("step_cr_200_to_500")]):
+        assert r["mismatches"] == 0 and r["compared_periods"] == r["periods"] and r["isr_missing"] == 0, r
+        assert r["selftest_failures"] == 0 and r["boot"] == 0, r

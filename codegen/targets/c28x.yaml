@@ -51,6 +51,7 @@ isr:
   aq_write: {cycles: 4, calls: [EPWM_setActionQualifierActionComplete], basis: modelled, source: TRM, sequence: "MOV AL,*+XAR4[k] ; MOV @AQCTLA,AL (shadow, loads at zero)"}
   window:   {cycles: 16, when: pinn, basis: modelled, source: SPRU430, sequence: "the sample's address (4), 5 MOVL stores with the d shift (8), ring slot and fill (4)"}
   handover: {cycles: 22, when: pinn, calls: [IPC_isFlagBusyLtoR, IPC_setFlagLtoR], basis: modelled, source: SPRU430, sequence: "worst path, once every pinn.update_every periods: counter (5), IPC flag test (4), half and head to GS0, seq++ (6), IPC set (3), switch half (4)"}
+  update_handover: {cycles: 46, when: split, calls: [IPC_isFlagBusyLtoR, IPC_setFlagLtoR], basis: modelled, source: SPRU430, sequence: "worst path, at a window's end (rates.update_every): update_due test (3), IPC flag test (4), the state struct to GS0 (18 MOVL pairs, 36), IPC set (3)"}
   hw_trip:  {cycles: 12, when: ratings, calls: [EPWM_getTripZoneFlagStatus, EPWM_clearTripZoneFlag], basis: modelled, source: TRM, sequence: "TZFLG read and test (4), the retry counter and clear (8, worst path)"}
   adc_flag: {cycles: 2, calls: [ADC_clearInterruptStatus], basis: modelled, source: TRM, sequence: "ADCINTFLGCLR write"}
   pie_ack:  {cycles: 2, calls: [Interrupt_clearACKGroup], basis: modelled, source: TRM, sequence: "PieCtrlRegs.PIEACK write"}

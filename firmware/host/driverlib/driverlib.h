@@ -204,6 +204,7 @@ uint32_t CPUTimer_getTimerCount(uint32_t base);
 typedef enum { IPC_CPU1_L_CPU2_R = 0, IPC_CPU2_L_CPU1_R = 1 } IPC_Type_t;
 #define IPC_FLAG0 0x00000001U
 #define IPC_FLAG1 0x00000002U
+#define IPC_FLAG2 0x00000004U
 void IPC_setFlagLtoR(IPC_Type_t ipcType, uint32_t flags);
 void IPC_ackFlagRtoL(IPC_Type_t ipcType, uint32_t flags);
 bool IPC_isFlagBusyLtoR(IPC_Type_t ipcType, uint32_t flags);

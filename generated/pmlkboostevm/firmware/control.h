@@ -28,12 +28,14 @@ typedef struct {
     int16_t applied_u;                 /* what the ePWM runs this period: the previous decision */
     int32_t applied_d;                 /* its duty, IQ30 */
     int16_t protect;                   /* the last step's protect code */
+    uint16_t gate;                     /* the gate-table entry written this period: u M + d_index, or HELD */
     uint16_t half;                     /* the half of pmlkboostevm_to_cpu2.sample the ISR writes */
     uint16_t slot;                     /* its next slot (the ring's oldest sample) */
     uint16_t fill;                     /* samples written into it (saturates at 4) */
     uint16_t since_handover;           /* periods since the last window was due */
     uint32_t handovers;                /* windows handed to CPU2 */
     uint32_t handovers_skipped;        /* windows due while CPU2 still held the previous one */
+    uint32_t updates_skipped;          /* window ends while CPU2 still held the last snapshot (a rate split) */
     uint32_t hw_trips;                 /* CMPSS (hardware) trips seen */
     uint32_t hw_trip_periods;          /* periods the present hardware trip has held the switch off */
 } pmlkboostevm_cpu1_t;

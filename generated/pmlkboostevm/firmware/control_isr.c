@@ -17,12 +17,14 @@ void pmlkboostevm_cpu1_reset(void)
     pmlkboostevm_cpu1.applied_u = 0;
     pmlkboostevm_cpu1.applied_d = pmlkboostevm_duty_table[0];
     pmlkboostevm_cpu1.protect = 0;
+    pmlkboostevm_cpu1.gate = PMLKBOOSTEVM_HELD;
     pmlkboostevm_cpu1.half = 0u;
     pmlkboostevm_cpu1.slot = 0u;
     pmlkboostevm_cpu1.fill = 0u;
     pmlkboostevm_cpu1.since_handover = 0u;
     pmlkboostevm_cpu1.handovers = 0u;
     pmlkboostevm_cpu1.handovers_skipped = 0u;
+    pmlkboostevm_cpu1.updates_skipped = 0u;
     pmlkboostevm_cpu1.hw_trips = 0u;
     pmlkboostevm_cpu1.hw_trip_periods = 0u;
     pmlkboostevm_profile.min = UINT32_MAX;
@@ -87,6 +89,31 @@ static void pmlkboostevm_profile_add(uint32_t cycles)
     p->count++;
 }
 
+/* the end of every period's ISR: the gate for the next period, the hardware-trip retry, the
+ * ADC flag and the PIE, the profile */
+static void pmlkboostevm_finish(uint16_t k, uint32_t t0)
+{
+    pmlkboostevm_cpu1_t *c = &pmlkboostevm_cpu1;
+    c->gate = k;
+    EPWM_setCounterCompareValue(PMLKBOOSTEVM_EPWM_BASE, EPWM_COUNTER_COMPARE_A, pmlkboostevm_gate_cmpa[k]);
+    EPWM_setActionQualifierActionComplete(PMLKBOOSTEVM_EPWM_BASE, EPWM_AQ_OUTPUT_A, pmlkboostevm_gate_aq[k]);
+    /* a hardware trip (CMPSS, one-shot) holds the switch off; retry after 600 periods, like the
+     * step's own trip (ratings.retry_after); a fault still present trips it again at once */
+    if ((EPWM_getTripZoneFlagStatus(PMLKBOOSTEVM_EPWM_BASE) & EPWM_TZ_FLAG_OST) != 0u) {
+        if (c->hw_trip_periods == 0u) {
+            c->hw_trips++;
+        }
+        c->hw_trip_periods++;
+        if (c->hw_trip_periods >= 600u) {
+            EPWM_clearTripZoneFlag(PMLKBOOSTEVM_EPWM_BASE, EPWM_TZ_FLAG_OST);
+            c->hw_trip_periods = 0u;
+        }
+    }
+    ADC_clearInterruptStatus(PMLKBOOSTEVM_ADC_INT_BASE, ADC_INT_NUMBER1);
+    Interrupt_clearACKGroup(INTERRUPT_ACK_GROUP1);
+    pmlkboostevm_profile_add(t0 - CPUTimer_getTimerCount(CPUTIMER1_BASE));
+}
+
 #if defined(__TMS320C28XX__)
 #pragma CODE_SECTION(pmlkboostevm_control_isr, ".TI.ramfunc")
 #endif
@@ -112,25 +139,9 @@ PMLKBOOSTEVM_ISR void pmlkboostevm_control_isr(void)
     if (k > PMLKBOOSTEVM_HELD) {
         k = PMLKBOOSTEVM_HELD;
     }
-    EPWM_setCounterCompareValue(PMLKBOOSTEVM_EPWM_BASE, EPWM_COUNTER_COMPARE_A, pmlkboostevm_gate_cmpa[k]);
-    EPWM_setActionQualifierActionComplete(PMLKBOOSTEVM_EPWM_BASE, EPWM_AQ_OUTPUT_A, pmlkboostevm_gate_aq[k]);
     pmlkboostevm_window_push(&in);
     pmlkboostevm_window_handover();
     c->applied_u = (k == PMLKBOOSTEVM_HELD) ? 0 : out.u;
     c->applied_d = (k == PMLKBOOSTEVM_HELD) ? INT32_C(0) : out.d;
-    /* a hardware trip (CMPSS, one-shot) holds the switch off; retry after 600 periods, like the
-     * step's own trip (ratings.retry_after); a fault still present trips it again at once */
-    if ((EPWM_getTripZoneFlagStatus(PMLKBOOSTEVM_EPWM_BASE) & EPWM_TZ_FLAG_OST) != 0u) {
-        if (c->hw_trip_periods == 0u) {
-            c->hw_trips++;
-        }
-        c->hw_trip_periods++;
-        if (c->hw_trip_periods >= 600u) {
-            EPWM_clearTripZoneFlag(PMLKBOOSTEVM_EPWM_BASE, EPWM_TZ_FLAG_OST);
-            c->hw_trip_periods = 0u;
-        }
-    }
-    ADC_clearInterruptStatus(PMLKBOOSTEVM_ADC_INT_BASE, ADC_INT_NUMBER1);
-    Interrupt_clearACKGroup(INTERRUPT_ACK_GROUP1);
-    pmlkboostevm_profile_add(t0 - CPUTimer_getTimerCount(CPUTIMER1_BASE));
+    pmlkboostevm_finish(k, t0);
 }

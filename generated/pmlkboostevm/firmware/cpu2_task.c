@@ -8,46 +8,51 @@
 #if defined(__TMS320C28XX__)
 #pragma CODE_SECTION(pmlkboostevm_cpu2_poll, ".TI.ramfunc")
 #endif
+static pmlkboostevm_params_t pmlkboostevm_cpu2_params;   /* CPU2's own copy: what it publishes */
 
 void pmlkboostevm_cpu2_boot(void)
 {
-    pmlkboostevm_params_t p;
-    pmlkboostevm_params_nominal(&p);
-    pmlkboostevm_from_cpu2.params[0] = p;
-    pmlkboostevm_from_cpu2.params[1] = p;
+    pmlkboostevm_params_nominal(&pmlkboostevm_cpu2_params);
+    pmlkboostevm_from_cpu2.params[0] = pmlkboostevm_cpu2_params;
+    pmlkboostevm_from_cpu2.params[1] = pmlkboostevm_cpu2_params;
     pmlkboostevm_from_cpu2.active = 0u;
     pmlkboostevm_from_cpu2.updates = 0u;
+    pmlkboostevm_from_cpu2.update_count = 0u;
     IPC_setFlagLtoR(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_READY);
 }
 
-/* one pass of CPU2's loop: returns 1 when it published a new estimate */
+/* one pass of CPU2's loop: the slow task on a window's snapshot, then the PINN on a window;
+ * returns 1 when it published new parameters */
 int16_t pmlkboostevm_cpu2_poll(void)
 {
-    int32_t window[PMLKBOOSTEVM_N_WINDOW];
-    int32_t estimate[PMLKBOOSTEVM_PINN_N_OUT];
-    pmlkboostevm_params_t p;
-    uint16_t j;
-    uint16_t f;
     uint16_t next;
-    uint16_t half;
-    uint16_t slot;
-    if (!IPC_isFlagBusyRtoL(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_WINDOW)) {
+    int16_t estimated = 0;             /* the PINN ran */
+    if (IPC_isFlagBusyRtoL(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_WINDOW)) {
+        int32_t window[PMLKBOOSTEVM_N_WINDOW];
+        int32_t estimate[PMLKBOOSTEVM_PINN_N_OUT];
+        uint16_t j;
+        uint16_t half;
+        uint16_t slot;
+        half = (pmlkboostevm_to_cpu2.ready_half != 0u) ? 1u : 0u;
+        slot = (pmlkboostevm_to_cpu2.ready_head < 4u) ? pmlkboostevm_to_cpu2.ready_head : 0u;
+        for (j = 0u; j < 4u; ++j) {            /* oldest first */
+            uint16_t f;
+            for (f = 0u; f < 5u; ++f) {
+                window[j * 5u + f] = pmlkboostevm_to_cpu2.sample[half][slot][f];
+            }
+            slot = (slot + 1u < 4u) ? (uint16_t)(slot + 1u) : 0u;
+        }
+        IPC_ackFlagRtoL(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_WINDOW);     /* CPU1 may fill the next window */
+        pmlkboostevm_pinn(window, estimate);
+        pmlkboostevm_params_from_pinn(&pmlkboostevm_cpu2_params, estimate);
+        pmlkboostevm_from_cpu2.updates++;
+        estimated = 1;
+    }
+    if ((estimated == 0)) {
         return 0;
     }
-    half = (pmlkboostevm_to_cpu2.ready_half != 0u) ? 1u : 0u;
-    slot = (pmlkboostevm_to_cpu2.ready_head < 4u) ? pmlkboostevm_to_cpu2.ready_head : 0u;
-    for (j = 0u; j < 4u; ++j) {            /* oldest first */
-        for (f = 0u; f < 5u; ++f) {
-            window[j * 5u + f] = pmlkboostevm_to_cpu2.sample[half][slot][f];
-        }
-        slot = (slot + 1u < 4u) ? (uint16_t)(slot + 1u) : 0u;
-    }
-    IPC_ackFlagRtoL(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_WINDOW);     /* CPU1 may fill the next window */
-    pmlkboostevm_pinn(window, estimate);
     next = (uint16_t)(1u - pmlkboostevm_from_cpu2.active);
-    pmlkboostevm_params_from_pinn(&p, estimate);
-    pmlkboostevm_from_cpu2.params[next] = p;
+    pmlkboostevm_from_cpu2.params[next] = pmlkboostevm_cpu2_params;
     pmlkboostevm_from_cpu2.active = next;                               /* publish: one 16-bit store */
-    pmlkboostevm_from_cpu2.updates++;
     return 1;
 }

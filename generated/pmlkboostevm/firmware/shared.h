@@ -21,6 +21,7 @@
 
 #define PMLKBOOSTEVM_IPC_WINDOW   IPC_FLAG0
 #define PMLKBOOSTEVM_IPC_READY    IPC_FLAG1
+#define PMLKBOOSTEVM_IPC_UPDATE   IPC_FLAG2
 #define PMLKBOOSTEVM_N_WINDOW     20u
 
 typedef struct {
@@ -34,6 +35,7 @@ typedef struct {
     pmlkboostevm_params_t params[2];
     volatile uint16_t active;          /* the buffer the ISR reads */
     uint32_t updates;                  /* PINN estimates published */
+    uint32_t update_count;             /* pmlkboostevm_update() results published (a rate split) */
 } pmlkboostevm_from_cpu2_t;
 
 extern volatile pmlkboostevm_to_cpu2_t pmlkboostevm_to_cpu2;
