@@ -48,7 +48,7 @@ int16_t pmlkboostevm_cpu2_poll(void)
         pmlkboostevm_from_cpu2.updates++;
         estimated = 1;
     }
-    if ((estimated == 0)) {
+    if (estimated == 0) {
         return 0;
     }
     next = (uint16_t)(1u - pmlkboostevm_from_cpu2.active);
