@@ -87,7 +87,9 @@ def test_update_runs_once_per_window_and_the_loop_regulates(split):
     ctl._step_iq = lambda *x: (steps.append(1), step(*x))[1]
     r = run(spec, spec.scenario("steady_200ohm"), ctl)
     assert len(steps) >= len(r.t)
-    assert len(calls) == 1 + len(steps) // 10       # once after init, then at every window end
+    # once after reset's init, once more after the first sample re-initialises the step (as the
+    # firmware does; that period holds the switch off), then at every window end
+    assert len(calls) == 2 + len(steps) // 10
     assert acceptance(spec, "steady_200ohm", metrics(spec, r)) == []
 
 
