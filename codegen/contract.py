@@ -42,6 +42,11 @@ PROTECTION_STATE = (
     Signal("trip", "int32_t", "periods the switch stays off after an over-current/over-voltage trip"),
     Signal("uvlo", "int32_t", "under-voltage lockout engaged (1) or not (0)"),
 )
+# with ``ratings.frozen_after``: the frozen-sensor detector's count
+FROZEN_STATE = (
+    Signal("frozen", "int32_t", "consecutive periods v_C's sample equalled the last one (frozen-sensor detector)"),
+    Signal("v_C_seen", "int32_t", "the last period's v_C sample, saturated (the detector's, with a rate split)"),
+)
 # with ``rates.update_every`` N > 1 (issue 9): the ISR's window accumulators, which
 # <spec>_update() reads, and the flag that tells the caller a window has ended
 WINDOW_STATE = (
@@ -56,10 +61,10 @@ RATE_OUTPUTS = (
            "the next period)"),
 )
 PROTECTION_OUTPUTS = (
-    Signal("protect", "int16_t", "why the switch is held off: 1 over-current, 2 over-voltage, 4 UVLO, 8 latched; 0 none"),
+    Signal("protect", "int16_t", "why the switch is held off: 1 over-current, 2 over-voltage, 4 UVLO, 8 latched, 16 frozen v_C sensor; 0 none"),
 )
 HELD_OFF = {"u": 0, "d_index": -1, "d": 0.0, "cmpa": 0}     # the decision while protect != 0
-PROTECT_BITS = {"over_current": 1, "over_voltage": 2, "uvlo": 4, "latched": 8}
+PROTECT_BITS = {"over_current": 1, "over_voltage": 2, "uvlo": 4, "latched": 8, "frozen_sensor": 16}
 # the arg-min's payload: what each candidate yields and the chosen one's values are output
 PAYLOAD = (
     Signal("J", "int32_t", "cost of the chosen candidate (Eq. 27)"),
@@ -96,7 +101,8 @@ _CTYPE_RANGE = {"int16_t": (-(2 ** 15), 2 ** 15 - 1), "uint16_t": (0, 2 ** 16 - 
 def value_range(name: str) -> tuple[int, int]:
     """The integers a step input, state or parameter field can hold: its C type's range
     (what corrupted RAM or a bad sample can put there)."""
-    ctypes = {s.name: s.ctype for s in STEP_INPUTS + STEP_STATE + PROTECTION_STATE + WINDOW_STATE + MODEL_PARAMS}
+    ctypes = {s.name: s.ctype for s in STEP_INPUTS + STEP_STATE + PROTECTION_STATE + FROZEN_STATE + WINDOW_STATE
+              + MODEL_PARAMS}
     return _CTYPE_RANGE[ctypes.get(name, "int32_t")]
 
 
@@ -113,6 +119,8 @@ def initial_state(spec: Spec, v_C_now: float) -> dict[str, float]:
              "v_C_prev": min(max(v_C_now, lo), hi), "i_D_avg": 0.0, "integ": 0.0}
     if spec.ratings is not None:
         state.update(trip=0.0, uvlo=1.0)     # locked out until the first sample shows V_in above the 'on' level
+        if spec.ratings.frozen_after:
+            state.update(frozen=0.0, **({"v_C_seen": state["v_C_prev"]} if spec.update_every > 1 else {}))
     if spec.update_every > 1:                # an empty window that starts now
         state.update(n_win=0.0, i_D_sum=0.0, i_D_win=0.0, v_C_win=state["v_C_prev"], v_in_win=spec.converter.V_in)
     return state

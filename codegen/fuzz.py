@@ -184,7 +184,7 @@ def _valid_decision(comp: Compiled, got: dict[str, np.ndarray]) -> np.ndarray:
     held = np.ones(len(k), dtype=bool)      # or the switch held off by a tripped rating
     for f, v in contract.HELD_OFF.items():
         held &= got[f] == int(v)
-    return np.where(got["protect"] != 0, held & (got["protect"] < 16), ok)
+    return np.where(got["protect"] != 0, held & (got["protect"] <= sum(contract.PROTECT_BITS.values())), ok)
 
 
 def _compare(comp: Compiled, drv: Driver, rows: np.ndarray, vec: dict[str, np.ndarray], rep: FuzzReport) -> dict:

@@ -184,6 +184,7 @@ INPUTS = contract.names(contract.STEP_INPUTS)
 STATE = contract.names(contract.STEP_STATE)
 PROTECTION_STATE = contract.names(contract.PROTECTION_STATE)
 WINDOW_STATE = contract.names(contract.WINDOW_STATE)
+FROZEN_STATE = contract.names(contract.FROZEN_STATE)
 
 # controller parameters as symbols, so the docs show the equations, not the numbers
 V_o, beta, w_v, w_i, lam_u, lam_d, lam_dd = sp.symbols("V_o beta w_v w_i lambda_u lambda_d lambda_dd", positive=True)
@@ -379,6 +380,16 @@ def _protection(let, spec: Spec, x_in):
     oc = let("over_current", ge(x_in["i_L"], i_pk), "i_L at or above the switch's peak rating")
     ov = let("over_voltage", ge(x_in["v_C"], v_ov), "v_C at or above the over-voltage trip")
     fault = sp.Max(oc, ov)
+    nf = spec.ratings.frozen_after
+    if nf:
+        # a sensor that repeats its sample: with the ADC's noise an unchanged code for nf periods
+        # does not happen in operation (docs/protection.md); v_C_prev is the last saturated sample
+        last = x_in["v_C_prev"] if spec.update_every == 1 else x_in["v_C_seen"]   # v_C_prev is per window then
+        same = sp.Min(ge(x_in["v_C"], last), ge(last, x_in["v_C"]))
+        count = let("frozen_next", select(same, sp.Min(x_in["frozen"] + 1, nf), 0),
+                    "periods v_C's sample has not changed, up to frozen_after")
+        stuck = let("frozen_sensor", ge(count, nf), "v_C's sensor frozen: its sample unchanged for frozen_after periods")
+        fault = sp.Max(oc, ov, stuck)
     n = contract.retry_periods(spec)
     held = sp.Max(x_in["trip"] - 1, 0) if n is not None else x_in["trip"]
     trip = let("trip_next", select(fault, n if n is not None else 1, held),
@@ -386,8 +397,8 @@ def _protection(let, spec: Spec, x_in):
     uv = let("uvlo_next", select(x_in["uvlo"], 1 - ge(x_in["v_in"], uv_on), 1 - ge(x_in["v_in"], uv_off)),
              "under-voltage lockout with hysteresis: engage below 'off', release above 'on'")
     b = contract.PROTECT_BITS
-    let("protect", b["over_current"] * oc + b["over_voltage"] * ov + b["uvlo"] * uv + b["latched"] * ge(trip, 1),
-        "why the switch is held off (0: it is not)")
+    let("protect", b["over_current"] * oc + b["over_voltage"] * ov + b["uvlo"] * uv + b["latched"] * ge(trip, 1)
+        + (b["frozen_sensor"] * stuck if nf else 0), "why the switch is held off (0: it is not)")
 
 
 def _estimator_current(spec: Spec, x_in, iL):
@@ -671,6 +682,8 @@ def leaf_intervals(spec: Spec) -> dict[str, tuple[float, float]]:
     if spec.ratings is not None:       # held off by the protection, the period's duty is 0
         out.update(trip=(0.0, float(contract.retry_periods(spec) or 1)), uvlo=(0.0, 1.0),
                    d_prev=(0.0, max(ctl.duty_set)))
+        if spec.ratings.frozen_after:
+            out.update(frozen=(0.0, float(spec.ratings.frozen_after)), v_C_seen=env.v_C)
     N = spec.update_every
     if N > 1:
         out.update(n_win=(0.0, float(N)), i_D_sum=(0.0, N * env.i_L[1]), i_D_win=(0.0, N * env.i_L[1]),
@@ -695,7 +708,10 @@ def build_step(spec: Spec) -> StepProgram:
     """The controller step of DESIGN §3 for ``spec``, as named bindings."""
     ctl = spec.controller
     N = spec.update_every
-    state = STATE + (PROTECTION_STATE if spec.ratings is not None else ()) + (WINDOW_STATE if N > 1 else ())
+    frozen = spec.ratings is not None and bool(spec.ratings.frozen_after)
+    frozen_state = (FROZEN_STATE if N > 1 else FROZEN_STATE[:1]) if frozen else ()
+    state = (STATE + (PROTECTION_STATE if spec.ratings is not None else ()) + frozen_state
+             + (WINDOW_STATE if N > 1 else ()))
     x_in = {n: _S(n) for n in INPUTS + state}
     pro = _Prologue()
     if spec.ratings is not None:
@@ -726,6 +742,8 @@ def build_step(spec: Spec) -> StepProgram:
                       "i_D_avg": "i_D_avg_dc" if ctl.delay_compensation else "i_D_avg_pred",
                       "integ": "integ_next",
                       **({"trip": "trip_next", "uvlo": "uvlo_next"} if spec.ratings is not None else {}),
+                      **({"frozen": "frozen_next"} if frozen else {}),
+                      **({"v_C_seen": "v_C_k"} if frozen and N > 1 else {}),
                       **window},
         intervals=leaf_intervals(spec),
         update_every=N,

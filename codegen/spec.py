@@ -210,6 +210,7 @@ class Ratings:
     v_C_max: float              # V: the output capacitor's rating (>= v_o_max; sim/ checks it)
     uvlo: Interval              # V: under-voltage lockout: off below uvlo[0], on again above uvlo[1]
     retry_after: float | None   # s: an OC/OV trip holds the switch off this long, then retries; None: until init()
+    frozen_after: int | None = None   # periods: v_C's sample unchanged this long is a frozen sensor (a trip); None: off
 
 
 @dataclass(frozen=True)
@@ -280,7 +281,7 @@ SCHEMA = {
         "R_C_range": "", "V_in_range": "V", "R_range": "ohm", "I_cc_range": "A", "cc_fraction": "",
     },
     "rates": {"update_every": ""},
-    "ratings": {"i_L_peak": "A", "v_o_max": "V", "v_C_max": "V", "uvlo": "V", "retry_after": "s"},
+    "ratings": {"i_L_peak": "A", "v_o_max": "V", "v_C_max": "V", "uvlo": "V", "retry_after": "s", "frozen_after": ""},
     "scenarios": None,
 }
 SCENARIO_KEYS = {"load": None, "value": None, "steps": None, "vin_steps": None, "duration": "s", "start": None,
@@ -851,7 +852,18 @@ def _ratings(data: dict, conv: Converter, env: Envelope, T_s: float) -> Ratings 
         if retry_s < T_s:
             raise SpecError(w + "retry_after", f"{retry_s:g} s is shorter than one period ({T_s:g} s)",
                             "give at least one period, or 'never' to latch until init()")
-    return Ratings(i_L_peak=i_pk, v_o_max=v_ov, v_C_max=v_cmax, uvlo=uvlo, retry_after=retry_s)
+    frozen = None
+    if "frozen_after" in r:
+        f = _quantity(r, "frozen_after", "", w)
+        if f != int(f) or not FROZEN_MIN <= f <= FROZEN_MAX:
+            raise SpecError(w + "frozen_after", f"{f:g} is not a whole number of periods in [{FROZEN_MIN}, {FROZEN_MAX}]",
+                            f"give e.g. 64: with 0.5 LSB of ADC noise, {FROZEN_MIN} equal samples in a row are already "
+                            "unlikely in operation")
+        frozen = int(f)
+    return Ratings(i_L_peak=i_pk, v_o_max=v_ov, v_C_max=v_cmax, uvlo=uvlo, retry_after=retry_s, frozen_after=frozen)
+
+
+FROZEN_MIN, FROZEN_MAX = 16, 100_000
 
 
 def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:

@@ -56,10 +56,16 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
         si["trip"] = np.where(rng.random(n) < 0.9, 0.0, np.round(rng.uniform(0, n_retry, n)))
         si["uvlo"] = (rng.random(n) < 0.05).astype(float)
         si["d_prev"] = np.where(rng.random(n) < 0.03, 0.0, si["d_prev"])
+        if spec.ratings.frozen_after:       # mostly counting from 0; some near and at the trip
+            nf = float(spec.ratings.frozen_after)
+            si["frozen"] = np.where(rng.random(n) < 0.8, 0.0, np.round(rng.uniform(nf - 3, nf, n)))
     for k, (lo, hi) in model_param_intervals(spec).items() if comp.program.model_params else ():
         si[k] = rng.uniform(lo, hi, n)
     si["v_C_prev"] = np.clip(np.where(rng.random(n) < 0.8, si["v_C"] + rng.normal(0, 0.02, n),
                                       rng.uniform(*env.v_C, n)), *env.v_C)
+    if spec.ratings is not None and spec.ratings.frozen_after:      # some samples equal to the last (a frozen sensor)
+        last = "v_C_prev" if spec.update_every == 1 else "v_C_seen"
+        si[last] = np.where(rng.random(n) < 0.15, np.clip(si["v_C"], *env.v_C), si["v_C_prev"])
     si["i_D_avg"] = rng.uniform(0, 1, n) * np.clip(si["i_L"], 0, env.i_L[1])
     N = spec.update_every
     if N > 1:                # the window: mostly mid-window, some at its end (the step hands a snapshot over)

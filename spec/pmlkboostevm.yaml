@@ -75,6 +75,11 @@ ratings:
   v_C_max: 35 V         # the output capacitors' voltage rating
   uvlo: [8 V, 8.5 V]    # under-voltage lockout: off below 8 V, on again above 8.5 V
   retry_after: 1 ms     # after an OC/OV trip: 600 periods off, then a retry
+  # a v_C sample unchanged for 128 periods (213 us) is a frozen sensor: the switch is held off
+  # while it stays so. With 0.5 LSB of noise a code repeats with p ~ 0.64 (runs of up to 19 in
+  # the scenarios): 128 in a row is ~1e-25 per sample; 64 would be ~1e-12, a false trip per
+  # ~800 h at 600 kHz. Set it from your ADC's measured noise (docs/protection.md).
+  frozen_after: 128
 
 # The measurement front ends (issue 13): V_pin = gain x + offset into the F28379D's 12-bit
 # ADCs (VREFHI = 3.0 V), one channel per ADC module so all three sample at one instant.
@@ -147,8 +152,8 @@ scenarios:
                     description: "the load disconnected at full power"}
   fault_vin_loss: {load: cr, value: 100 ohm, vin_steps: [[1 ms, 0 V], [3 ms, 12 V]], duration: 8 ms,
                    accept: regulate, description: "V_in lost for 2 ms, then back"}
-  # the step cannot see a frozen sensor: v_o runs up to 33 V (a FAIL of 'protect'); the
-  # firmware's CMPSS over-voltage trip on the pin holds it at 31.5 V (docs/protection.md)
+  # ratings.frozen_after holds the switch off 128 periods after the freeze; without it v_o
+  # runs up to 33 V, and only the firmware's CMPSS trip holds it (at 31.5 V; docs/protection.md)
   fault_stuck_v_C: {load: cr, value: 100 ohm, v_C_stuck: 1 ms, steps: [[2 ms, 24 ohm]], duration: 6 ms,
                     accept: protect, description: "the v_C sensor freezes at 1 ms; the load steps up at 2 ms"}
 

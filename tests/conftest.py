@@ -23,12 +23,15 @@ def comp(spec):
 
 def edited_spec(**edits):
     """The shipped spec with fields replaced: ``sampling__f_s="400 kHz"`` sets sampling.f_s
-    (a missing section on the way is created)."""
+    (a missing section on the way is created); a value of None removes the field."""
     data = yaml.safe_load(SPEC.read_text())
     for path, value in edits.items():
         d = data
         keys = path.split("__")
         for k in keys[:-1]:
             d = d.setdefault(k, {})
-        d[keys[-1]] = value
+        if value is None:
+            d.pop(keys[-1], None)
+        else:
+            d[keys[-1]] = value
     return parse_spec(data, spec_dir=str(SPEC.parent))

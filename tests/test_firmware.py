@@ -119,9 +119,12 @@ def test_output_short_fires_the_hardware_trip(spec, comp):
     assert np.array_equal(rf.decision, rc.decision)     # the step held the switch off throughout as well
 
 
-def test_a_stuck_v_C_sensor_is_caught_by_the_hardware_over_voltage_trip(spec, comp):
-    """v_C's ADC reads 12 V from 1 ms on: the software sees no over-voltage and drives v_o up;
-    only the CMPSS on the pin itself stops it at the capacitors' rating."""
+def test_a_stuck_v_C_sensor_is_caught_by_the_hardware_over_voltage_trip():
+    """v_C's ADC reads 12 V from 1 ms on, and the step has no frozen-sensor detector
+    (ratings.frozen_after left out): the software sees no over-voltage and drives v_o up;
+    only the CMPSS on the pin itself stops it, below the capacitors' rating."""
+    spec = _spec(ratings__frozen_after=None)
+    comp = compile_spec(spec)
     sc = dataclasses.replace(spec.scenario("fault_stuck_v_C"), name="stuck_low", v_C_stuck=1e-3,
                              v_C_stuck_value=12.0, steps=(), duration=5e-3)
     rf, rc, trips = _equal_runs(spec, comp, [sc])[sc.name]

@@ -111,7 +111,7 @@ def test_pwm_reduces_to_switched_at_d_0_and_1():
     leaves = {"i_L": rng.uniform(0, 10, n), "v_C": rng.uniform(15, 30, n), "v_in": rng.uniform(10, 14, n),
               "u_prev": rng.integers(0, 2, n).astype(float), "d_prev": np.full(n, 0.5), "G_hat": rng.uniform(0.002, 0.08, n),
               "v_C_prev": rng.uniform(15, 30, n), "i_D_avg": rng.uniform(0, 5, n), "integ": rng.uniform(-1, 1, n),
-              "trip": np.zeros(n), "uvlo": np.zeros(n)}
+              "trip": np.zeros(n), "uvlo": np.zeros(n), "frozen": np.zeros(n)}
     leaves["i_L"][:20] = 0.0
     leaves.update({k: np.full(n, v) for k, v in M.nominal_model_params(_spec_with()).items()})
     a, b = pwm.evaluate(leaves), sw.evaluate(leaves)
@@ -128,7 +128,8 @@ def test_dcm_prediction_never_reverses_current(comp):
     rng = np.random.default_rng(2)
     leaves = {"i_L": rng.uniform(0, 0.5, n), "v_C": rng.uniform(20, 40, n), "v_in": rng.uniform(9, 15, n),
               "u_prev": np.zeros(n), "d_prev": np.full(n, 0.5), "G_hat": np.full(n, 0.002), "v_C_prev": rng.uniform(20, 40, n),
-              "i_D_avg": np.zeros(n), "integ": np.zeros(n), "trip": np.zeros(n), "uvlo": np.zeros(n)}
+              "i_D_avg": np.zeros(n), "integ": np.zeros(n), "trip": np.zeros(n), "uvlo": np.zeros(n),
+              "frozen": np.zeros(n)}
     leaves.update({k: np.full(n, v) for k, v in M.nominal_model_params(comp.spec).items()})
     out = ref.evaluate(leaves)
     assert np.all(out["i_L_pred_all"] >= 0)
@@ -153,7 +154,8 @@ def test_float_reference_equals_sympys_own_evaluation(comp):
               "u_prev": rng.integers(0, 2, n).astype(float), "d_prev": rng.choice(np.array(spec.controller.duty_set), n),
               "G_hat": rng.uniform(0.002, 0.08, n), "v_C_prev": rng.uniform(5, 45, n),
               "i_D_avg": rng.uniform(0, 5, n), "integ": rng.uniform(-3, 3, n),
-              "trip": rng.choice(np.array([0.0, 1.0, 300.0]), n), "uvlo": rng.integers(0, 2, n).astype(float)}
+              "trip": rng.choice(np.array([0.0, 1.0, 300.0]), n), "uvlo": rng.integers(0, 2, n).astype(float),
+              "frozen": rng.choice(np.array([0.0, 127.0, 128.0]), n)}
     leaves["i_L"][:20] = 15.0                      # some vectors trip the over-current protection
     leaves = {k: v for k, v in leaves.items() if k in prog.inputs + prog.state}
     leaves.update({k: np.full(n, v) for k, v in M.nominal_model_params(spec).items()})

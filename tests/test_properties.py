@@ -25,7 +25,7 @@ def _leaves(comp, **si):
             "i_D_avg": 0.5, "integ": 0.0}
     if comp.program.model_params:
         base.update(M.nominal_model_params(comp.spec))
-    base.update({k: 0.0 for k in ("trip", "uvlo") if k in comp.program.state})     # running, no trip
+    base.update({k: 0.0 for k in ("trip", "uvlo", "frozen") if k in comp.program.state})     # running, no trip
     base.update(si)
     q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
     ints = {k: np.array([int(round(v * 2.0 ** q[k]))], dtype=np.int64) for k, v in base.items()}

@@ -12,7 +12,10 @@ from codegen.spec import load_spec, parse_spec
 from codegen.verify import Vectors, emulate, run_c
 from sim.simulate import simulate
 
-from .conftest import ROOT
+from sim.controllers import GeneratedMPC
+from sim.loop import run
+
+from .conftest import ROOT, edited_spec
 
 SPEC = ROOT / "spec" / "pmlkboostevm.yaml"
 
@@ -24,7 +27,7 @@ def comp():
 
 def _vectors(comp, rows: list[dict]) -> Vectors:
     base = {"i_L": 2.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 0.0, "d_prev": 0.5, "G_hat": 0.01, "v_C_prev": 24.0,
-            "i_D_avg": 0.5, "integ": 0.0, "trip": 0.0, "uvlo": 0.0}
+            "i_D_avg": 0.5, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0}
     if comp.program.model_params:
         base.update(nominal_model_params(comp.spec))
     q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
@@ -95,16 +98,39 @@ def test_open_load_stays_within_the_ratings():
 
 
 @pytest.mark.slow
-def test_a_frozen_v_C_sensor_is_beyond_the_software_and_caught_by_the_hardware_trip():
-    """v_C's sensor freezes at a reading a few LSB below V_o_ref: the voltage loop integrates
-    up and the software's own over-voltage trip, which reads the same frozen sensor, cannot
-    see v_o rise (the step alone: above v_o_max). The firmware's CMPSS comparator on the pin
-    holds it at 1.05 v_o_max, within the capacitors' rating (docs/protection.md)."""
+def test_a_frozen_v_C_sensor_is_held_off_by_the_detector_and_else_by_the_hardware_trip():
+    """v_C's sensor freezes at a reading a few LSB below V_o_ref. The step's frozen-sensor
+    detector (ratings.frozen_after = 128) holds the switch off 128 periods later, within the
+    ratings. Without it the voltage loop winds up, and the step's own over-voltage trip, which
+    reads the same frozen sensor, cannot see v_o rise; only the firmware's CMPSS comparator on
+    the pin holds it, at 1.05 v_o_max (docs/protection.md)."""
     spec = load_spec(SPEC)
     m = _mpc(spec, "fault_stuck_v_C")
-    assert m["v_o_peak_v"] > spec.ratings.v_o_max and not m["within_ratings"]
-    fw = simulate(spec, "fault_stuck_v_C", ["mpc"], impl="firmware")
-    assert spec.ratings.v_o_max < fw["v_o_peak_v"] <= 1.05 * spec.ratings.v_o_max + 0.05 < spec.ratings.v_C_max
+    assert m["within_ratings"] and m["v_o_peak_v"] < spec.converter.V_o_ref + 0.2, m
+    r = run(spec, spec.scenario("fault_stuck_v_C"), GeneratedMPC(compile_spec(spec)))
+    held = np.nonzero(r.protect.astype(int) & contract.PROTECT_BITS["frozen_sensor"])[0]
+    assert held.size and abs(r.t[held[0]] - (1e-3 + spec.ratings.frozen_after * spec.T_s)) < 2 * spec.T_s
+    assert (r.protect[held[0]:] != 0).all()                     # held while the sensor stays frozen
+    bare = edited_spec(ratings__frozen_after=None)
+    m = _mpc(bare, "fault_stuck_v_C")
+    assert m["v_o_peak_v"] > bare.ratings.v_o_max and not m["within_ratings"]
+    fw = simulate(bare, "fault_stuck_v_C", ["mpc"], impl="firmware")
+    assert bare.ratings.v_o_max < fw["v_o_peak_v"] <= 1.05 * bare.ratings.v_o_max + 0.05 < bare.ratings.v_C_max
+
+
+def test_no_scenario_but_the_frozen_sensor_trips_the_detector():
+    spec = load_spec(SPEC)
+    g = GeneratedMPC(compile_spec(spec))
+    for sc in spec.scenarios:
+        if sc.name in ("fault_stuck_v_C", "fault_output_short"):
+            continue
+        r = run(spec, sc, g)
+        assert not (r.protect.astype(int) & contract.PROTECT_BITS["frozen_sensor"]).any(), sc.name
+
+
+def test_frozen_after_is_checked():
+    with pytest.raises(SpecError, match=r"ratings\.frozen_after.*whole number"):
+        edited_spec(ratings__frozen_after=4)
 
 
 @pytest.mark.slow

@@ -62,7 +62,8 @@ def test_the_step_breakdown_counts_what_the_generated_c_contains(spec):
     assert counts["sat"] == body.count("pec_sat(")
     assert counts["minmax"] == body.count("pec_min(") + body.count("pec_max(")
     assert counts["argmin"] == 20
-    assert counts["compare"] == body.count(">= INT32_C(") == 5
+    # four trips against constants plus the latch test, and the frozen-sensor detector's three
+    assert counts["compare"] == len(re.findall(r"\(\S+ >= \S+\) \?", body)) == 8
     # the step without ratings: 0.1.0's had 666 multiplies, 300 of them with shifts > 31, 3
     # divisions and 22 ratios (DESIGN §8); issue 9's period model (CCM/DCM by the sign of
     # Heun's end current, t* once per u off first) has 578, 285, 3 and 13
