@@ -136,13 +136,14 @@ def test_a_stuck_v_C_sensor_is_caught_by_the_hardware_over_voltage_trip():
 def test_isr_calls_no_driverlib_function_outside_the_audit_model(comp):
     isr = firmware.render_firmware(comp)["firmware/control_isr.c"]
     body = isr[isr.index("void pmlkboostevm_control_isr(void)"):]
-    helpers = re.findall(r"^static void (pmlkboostevm_\w+)\(", isr, flags=re.M)
+    helpers = re.findall(r"^static \w+ (pmlkboostevm_\w+)\(", isr, flags=re.M)
     called = set(re.findall(r"\b([A-Z][A-Za-z0-9]*_[a-z][A-Za-z0-9]*)\s*\(", body))
     for h in helpers:                                  # the ISR's own helpers are part of it
-        called |= set(re.findall(r"\b([A-Z][A-Za-z0-9]*_[a-z][A-Za-z0-9]*)\s*\(", isr[isr.index(f"void {h}("):]
+        called |= set(re.findall(r"\b([A-Z][A-Za-z0-9]*_[a-z][A-Za-z0-9]*)\s*\(", isr[isr.index(f" {h}("):]
                                  .split("\n}\n")[0]))
     modelled = {c for item in load_target("c28x").isr.values() for c in item.get("calls", [])}
-    assert called and called <= modelled, called - modelled
+    assert {"ADC_readResult", "EPWM_setCounterCompareValue", "CPUTimer_getTimerCount"} <= called
+    assert called <= modelled, called - modelled
 
 
 def test_a_second_spec_regenerates_its_firmware_with_nothing_edited():
@@ -253,3 +254,21 @@ def test_a_rate_split_runs_its_slow_task_on_cpu2(edits):
     for r in compare_with_sil(c, [s.scenario("startup"), s.scenario("step_cr_200_to_500")]):
         assert r["mismatches"] == 0 and r["compared_periods"] == r["periods"] and r["isr_missing"] == 0, r
         assert r["selftest_failures"] == 0 and r["boot"] == 0, r
+
+
+def _documented_misra() -> set[str]:
+    text = (ROOT / "docs" / "misra-deviations.md").read_text()
+    return set(re.findall(r"^\| (\d+\.\d+) \| (?:Required|Advisory) \|", text, flags=re.M))
+
+
+@pytest.mark.slow
+def test_misra_findings_in_the_firmware_are_only_the_documented_deviations():
+    if shutil.which("cppcheck") is None:
+        pytest.skip("cppcheck is installed by `make test`")
+    res = subprocess.run(["cppcheck", "--addon=misra", "--std=c99", "--quiet", f"-I{GEN}", f"-I{FAKE_DIR}",
+                          str(GEN / "firmware")], capture_output=True, text=True, timeout=900)
+    ours = [line for line in res.stderr.splitlines() if "[misra-c2012-" in line and str(FAKE_DIR) not in line]
+    found = {re.search(r"\[misra-c2012-(\d+\.\d+)\]", line).group(1) for line in ours}
+    assert found, "the addon ran and reported nothing: check that it is installed"
+    assert not found - _documented_misra(), "\n".join(ours)[:3000]
+    assert not {"15.5", "12.1", "10.5", "10.6"} & found          # fixed in the templates: they stay fixed

@@ -45,7 +45,7 @@ static void pmlkboostevm_window_push(const pmlkboostevm_in_t *in)
     x[2] = (c->applied_u != 0) ? INT32_C(536870912) : INT32_C(0);   /* u, IQ29 */
     x[3] = c->applied_d >> 1;
     x[4] = in->v_in;
-    c->slot = (c->slot + 1u < 4u) ? (uint16_t)(c->slot + 1u) : 0u;
+    c->slot = ((c->slot + 1u) < 4u) ? (uint16_t)(c->slot + 1u) : 0u;
     if (c->fill < 4u) {
         c->fill++;
     }
@@ -57,25 +57,23 @@ static void pmlkboostevm_window_handover(void)
 {
     pmlkboostevm_cpu1_t *c = &pmlkboostevm_cpu1;
     c->since_handover++;
-    if (c->since_handover < 100u) {
-        return;
+    if (c->since_handover >= 100u) {
+        c->since_handover = 0u;
+        if (c->fill < 4u) {
+            /* not yet 4 samples since the last hand-over: wait for the next */
+        } else if (IPC_isFlagBusyLtoR(IPC_CPU1_L_CPU2_R, PMLKBOOSTEVM_IPC_WINDOW)) {
+            c->handovers_skipped++;
+        } else {
+            pmlkboostevm_to_cpu2.ready_half = c->half;
+            pmlkboostevm_to_cpu2.ready_head = c->slot;
+            pmlkboostevm_to_cpu2.seq++;
+            IPC_setFlagLtoR(IPC_CPU1_L_CPU2_R, PMLKBOOSTEVM_IPC_WINDOW);
+            c->half = (uint16_t)(1u - c->half);
+            c->slot = 0u;
+            c->fill = 0u;
+            c->handovers++;
+        }
     }
-    c->since_handover = 0u;
-    if (c->fill < 4u) {
-        return;
-    }
-    if (IPC_isFlagBusyLtoR(IPC_CPU1_L_CPU2_R, PMLKBOOSTEVM_IPC_WINDOW)) {
-        c->handovers_skipped++;
-        return;
-    }
-    pmlkboostevm_to_cpu2.ready_half = c->half;
-    pmlkboostevm_to_cpu2.ready_head = c->slot;
-    pmlkboostevm_to_cpu2.seq++;
-    IPC_setFlagLtoR(IPC_CPU1_L_CPU2_R, PMLKBOOSTEVM_IPC_WINDOW);
-    c->half = (uint16_t)(1u - c->half);
-    c->slot = 0u;
-    c->fill = 0u;
-    c->handovers++;
 }
 
 static void pmlkboostevm_profile_add(uint32_t cycles)
@@ -114,6 +112,26 @@ static void pmlkboostevm_finish(uint16_t k, uint32_t t0)
     pmlkboostevm_profile_add(t0 - CPUTimer_getTimerCount(CPUTIMER1_BASE));
 }
 
+/* the step on this period's sample, the window for CPU2, and the gate-table entry to write */
+static uint16_t pmlkboostevm_control(const pmlkboostevm_in_t *in)
+{
+    pmlkboostevm_cpu1_t *c = &pmlkboostevm_cpu1;
+    pmlkboostevm_out_t out;
+    const pmlkboostevm_params_t p = pmlkboostevm_from_cpu2.params[pmlkboostevm_from_cpu2.active];   /* read the index once, copy the buffer */
+    uint16_t k;
+    pmlkboostevm_step(&c->mpc, &p, in, &out);
+    c->protect = out.protect;
+    k = (out.protect != 0) ? PMLKBOOSTEVM_HELD : (uint16_t)(((uint16_t)out.u * 10u) + (uint16_t)out.d_index);
+    if (k > PMLKBOOSTEVM_HELD) {
+        k = PMLKBOOSTEVM_HELD;
+    }
+    pmlkboostevm_window_push(in);
+    pmlkboostevm_window_handover();
+    c->applied_u = (k == PMLKBOOSTEVM_HELD) ? 0 : out.u;
+    c->applied_d = (k == PMLKBOOSTEVM_HELD) ? INT32_C(0) : out.d;
+    return k;
+}
+
 #if defined(__TMS320C28XX__)
 #pragma CODE_SECTION(pmlkboostevm_control_isr, ".TI.ramfunc")
 #endif
@@ -122,9 +140,6 @@ PMLKBOOSTEVM_ISR void pmlkboostevm_control_isr(void)
     const uint32_t t0 = CPUTimer_getTimerCount(CPUTIMER1_BASE);
     pmlkboostevm_cpu1_t *c = &pmlkboostevm_cpu1;
     pmlkboostevm_in_t in;
-    pmlkboostevm_out_t out;
-    pmlkboostevm_params_t p;
-    uint16_t k;
     pmlkboostevm_in_from_adc(ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER0),
                              ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER0),
                              ADC_readResult(ADCCRESULT_BASE, ADC_SOC_NUMBER0), &in);
@@ -132,16 +147,5 @@ PMLKBOOSTEVM_ISR void pmlkboostevm_control_isr(void)
         pmlkboostevm_init(&c->mpc, in.v_C);        /* the first sample: no step in the load estimate */
         c->started = 1;
     }
-    p = pmlkboostevm_from_cpu2.params[pmlkboostevm_from_cpu2.active];   /* read the index once, copy the buffer */
-    pmlkboostevm_step(&c->mpc, &p, &in, &out);
-    c->protect = out.protect;
-    k = (out.protect != 0) ? PMLKBOOSTEVM_HELD : (uint16_t)((uint16_t)out.u * 10u + (uint16_t)out.d_index);
-    if (k > PMLKBOOSTEVM_HELD) {
-        k = PMLKBOOSTEVM_HELD;
-    }
-    pmlkboostevm_window_push(&in);
-    pmlkboostevm_window_handover();
-    c->applied_u = (k == PMLKBOOSTEVM_HELD) ? 0 : out.u;
-    c->applied_d = (k == PMLKBOOSTEVM_HELD) ? INT32_C(0) : out.d;
-    pmlkboostevm_finish(k, t0);
+    pmlkboostevm_finish(pmlkboostevm_control(&in), t0);
 }

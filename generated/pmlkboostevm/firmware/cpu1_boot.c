@@ -15,6 +15,7 @@ int16_t pmlkboostevm_selftest_failures = -1;
 int16_t pmlkboostevm_cpu1_boot(void)
 {
     uint32_t waited = 0u;
+    int16_t status = 0;
     Device_init();                         /* clocks, flash wait states, .TI.ramfunc copied to RAM */
     Device_initGPIO();
     Interrupt_initModule();
@@ -29,28 +30,31 @@ int16_t pmlkboostevm_cpu1_boot(void)
 #if defined(__TMS320C28XX__) && defined(_FLASH)
     Device_bootCPU2(C1C2_BROM_BOOTMODE_BOOT_FROM_FLASH);
 #endif
-    while (!IPC_isFlagBusyRtoL(IPC_CPU1_L_CPU2_R, PMLKBOOSTEVM_IPC_READY)) {
-        if (waited >= PMLKBOOSTEVM_CPU2_WAIT_US) {
-            return -2;                     /* CPU2 did not start: the PWM stays off */
-        }
+    while ((!IPC_isFlagBusyRtoL(IPC_CPU1_L_CPU2_R, PMLKBOOSTEVM_IPC_READY)) && (waited < PMLKBOOSTEVM_CPU2_WAIT_US)) {
         DEVICE_DELAY_US(1u);
         waited++;
     }
-    IPC_ackFlagRtoL(IPC_CPU1_L_CPU2_R, PMLKBOOSTEVM_IPC_READY);
-    pmlkboostevm_selftest_failures = pmlkboostevm_selftest();
-    if (pmlkboostevm_selftest_failures != 0) {
-        return -1;                         /* the step does not compute what pecgen verified: PWM off */
+    if (!IPC_isFlagBusyRtoL(IPC_CPU1_L_CPU2_R, PMLKBOOSTEVM_IPC_READY)) {
+        status = -2;                       /* CPU2 did not start: the PWM stays off */
+    } else {
+        IPC_ackFlagRtoL(IPC_CPU1_L_CPU2_R, PMLKBOOSTEVM_IPC_READY);
+        pmlkboostevm_selftest_failures = pmlkboostevm_selftest();
+        if (pmlkboostevm_selftest_failures != 0) {
+            status = -1;                   /* the step does not compute what pecgen verified: PWM off */
+        }
     }
-    GPIO_writePin(PMLKBOOSTEVM_SELFTEST_GPIO, 0u);                 /* LED on: self-test passed */
-    CPUTimer_setPeriod(CPUTIMER1_BASE, 0xFFFFFFFFu);              /* free-running cycle counter */
-    CPUTimer_setPreScaler(CPUTIMER1_BASE, 0u);
-    CPUTimer_startTimer(CPUTIMER1_BASE);
-    Interrupt_register(PMLKBOOSTEVM_ADC_INT, &pmlkboostevm_control_isr);
-    Interrupt_enable(PMLKBOOSTEVM_ADC_INT);
-    EINT;
-    ERTM;
-    pmlkboostevm_pwm_start();
-    return 0;
+    if (status == 0) {
+        GPIO_writePin(PMLKBOOSTEVM_SELFTEST_GPIO, 0u);             /* LED on: self-test passed */
+        CPUTimer_setPeriod(CPUTIMER1_BASE, 0xFFFFFFFFu);          /* free-running cycle counter */
+        CPUTimer_setPreScaler(CPUTIMER1_BASE, 0u);
+        CPUTimer_startTimer(CPUTIMER1_BASE);
+        Interrupt_register(PMLKBOOSTEVM_ADC_INT, &pmlkboostevm_control_isr);
+        Interrupt_enable(PMLKBOOSTEVM_ADC_INT);
+        EINT;
+        ERTM;
+        pmlkboostevm_pwm_start();
+    }
+    return status;
 }
 
 void pmlkboostevm_cpu1_background(void)

@@ -25,7 +25,7 @@ void pmlkboostevm_cpu2_boot(void)
  * returns 1 when it published new parameters */
 int16_t pmlkboostevm_cpu2_poll(void)
 {
-    uint16_t next;
+    int16_t published;
     int16_t estimated = 0;             /* the PINN ran */
     if (IPC_isFlagBusyRtoL(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_WINDOW)) {
         int32_t window[PMLKBOOSTEVM_N_WINDOW];
@@ -33,14 +33,14 @@ int16_t pmlkboostevm_cpu2_poll(void)
         uint16_t j;
         uint16_t half;
         uint16_t slot;
-        half = (pmlkboostevm_to_cpu2.ready_half != 0u) ? 1u : 0u;
+        half = (uint16_t)((pmlkboostevm_to_cpu2.ready_half != 0u) ? 1u : 0u);
         slot = (pmlkboostevm_to_cpu2.ready_head < 4u) ? pmlkboostevm_to_cpu2.ready_head : 0u;
         for (j = 0u; j < 4u; ++j) {            /* oldest first */
             uint16_t f;
             for (f = 0u; f < 5u; ++f) {
-                window[j * 5u + f] = pmlkboostevm_to_cpu2.sample[half][slot][f];
+                window[(j * 5u) + f] = pmlkboostevm_to_cpu2.sample[half][slot][f];
             }
-            slot = (slot + 1u < 4u) ? (uint16_t)(slot + 1u) : 0u;
+            slot = ((slot + 1u) < 4u) ? (uint16_t)(slot + 1u) : 0u;
         }
         IPC_ackFlagRtoL(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_WINDOW);     /* CPU1 may fill the next window */
         pmlkboostevm_pinn(window, estimate);
@@ -49,10 +49,12 @@ int16_t pmlkboostevm_cpu2_poll(void)
         estimated = 1;
     }
     if (estimated == 0) {
-        return 0;
+        published = 0;
+    } else {
+        const uint16_t next = (uint16_t)(1u - pmlkboostevm_from_cpu2.active);
+        pmlkboostevm_from_cpu2.params[next] = pmlkboostevm_cpu2_params;
+        pmlkboostevm_from_cpu2.active = next;                           /* publish: one 16-bit store */
+        published = 1;
     }
-    next = (uint16_t)(1u - pmlkboostevm_from_cpu2.active);
-    pmlkboostevm_from_cpu2.params[next] = pmlkboostevm_cpu2_params;
-    pmlkboostevm_from_cpu2.active = next;                               /* publish: one 16-bit store */
-    return 1;
+    return published;
 }

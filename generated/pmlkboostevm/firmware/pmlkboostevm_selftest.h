@@ -130,27 +130,69 @@ static int16_t pmlkboostevm_selftest(void)
         s.uvlo = (int32_t)pmlkboostevm_vec_state[k][7];
         s.frozen = (int32_t)pmlkboostevm_vec_state[k][8];
         pmlkboostevm_step(&s, &p, &x, &o);
-        bad |= (int16_t)((int32_t)o.u != pmlkboostevm_vec_out[k][0]);
-        bad |= (int16_t)((int32_t)o.d_index != pmlkboostevm_vec_out[k][1]);
-        bad |= (int16_t)((int32_t)o.d != pmlkboostevm_vec_out[k][2]);
-        bad |= (int16_t)((int32_t)o.cmpa != pmlkboostevm_vec_out[k][3]);
-        bad |= (int16_t)((int32_t)o.J != pmlkboostevm_vec_out[k][4]);
-        bad |= (int16_t)((int32_t)o.i_L_pred != pmlkboostevm_vec_out[k][5]);
-        bad |= (int16_t)((int32_t)o.v_C_pred != pmlkboostevm_vec_out[k][6]);
-        bad |= (int16_t)((int32_t)o.i_D_avg_pred != pmlkboostevm_vec_out[k][7]);
-        bad |= (int16_t)((int32_t)o.d_ss != pmlkboostevm_vec_out[k][8]);
-        bad |= (int16_t)((int32_t)o.i_L_ref != pmlkboostevm_vec_out[k][9]);
-        bad |= (int16_t)((int32_t)o.G_f != pmlkboostevm_vec_out[k][10]);
-        bad |= (int16_t)((int32_t)o.protect != pmlkboostevm_vec_out[k][11]);
-        bad |= (int16_t)((int32_t)s.u_prev != pmlkboostevm_vec_next[k][0]);
-        bad |= (int16_t)((int32_t)s.d_prev != pmlkboostevm_vec_next[k][1]);
-        bad |= (int16_t)((int32_t)s.G_hat != pmlkboostevm_vec_next[k][2]);
-        bad |= (int16_t)((int32_t)s.v_C_prev != pmlkboostevm_vec_next[k][3]);
-        bad |= (int16_t)((int32_t)s.i_D_avg != pmlkboostevm_vec_next[k][4]);
-        bad |= (int16_t)((int32_t)s.integ != pmlkboostevm_vec_next[k][5]);
-        bad |= (int16_t)((int32_t)s.trip != pmlkboostevm_vec_next[k][6]);
-        bad |= (int16_t)((int32_t)s.uvlo != pmlkboostevm_vec_next[k][7]);
-        bad |= (int16_t)((int32_t)s.frozen != pmlkboostevm_vec_next[k][8]);
+        if ((int32_t)o.u != pmlkboostevm_vec_out[k][0]) {
+            bad = 1;
+        }
+        if ((int32_t)o.d_index != pmlkboostevm_vec_out[k][1]) {
+            bad = 1;
+        }
+        if ((int32_t)o.d != pmlkboostevm_vec_out[k][2]) {
+            bad = 1;
+        }
+        if ((int32_t)o.cmpa != pmlkboostevm_vec_out[k][3]) {
+            bad = 1;
+        }
+        if ((int32_t)o.J != pmlkboostevm_vec_out[k][4]) {
+            bad = 1;
+        }
+        if ((int32_t)o.i_L_pred != pmlkboostevm_vec_out[k][5]) {
+            bad = 1;
+        }
+        if ((int32_t)o.v_C_pred != pmlkboostevm_vec_out[k][6]) {
+            bad = 1;
+        }
+        if ((int32_t)o.i_D_avg_pred != pmlkboostevm_vec_out[k][7]) {
+            bad = 1;
+        }
+        if ((int32_t)o.d_ss != pmlkboostevm_vec_out[k][8]) {
+            bad = 1;
+        }
+        if ((int32_t)o.i_L_ref != pmlkboostevm_vec_out[k][9]) {
+            bad = 1;
+        }
+        if ((int32_t)o.G_f != pmlkboostevm_vec_out[k][10]) {
+            bad = 1;
+        }
+        if ((int32_t)o.protect != pmlkboostevm_vec_out[k][11]) {
+            bad = 1;
+        }
+        if ((int32_t)s.u_prev != pmlkboostevm_vec_next[k][0]) {
+            bad = 1;
+        }
+        if ((int32_t)s.d_prev != pmlkboostevm_vec_next[k][1]) {
+            bad = 1;
+        }
+        if ((int32_t)s.G_hat != pmlkboostevm_vec_next[k][2]) {
+            bad = 1;
+        }
+        if ((int32_t)s.v_C_prev != pmlkboostevm_vec_next[k][3]) {
+            bad = 1;
+        }
+        if ((int32_t)s.i_D_avg != pmlkboostevm_vec_next[k][4]) {
+            bad = 1;
+        }
+        if ((int32_t)s.integ != pmlkboostevm_vec_next[k][5]) {
+            bad = 1;
+        }
+        if ((int32_t)s.trip != pmlkboostevm_vec_next[k][6]) {
+            bad = 1;
+        }
+        if ((int32_t)s.uvlo != pmlkboostevm_vec_next[k][7]) {
+            bad = 1;
+        }
+        if ((int32_t)s.frozen != pmlkboostevm_vec_next[k][8]) {
+            bad = 1;
+        }
         failures = (int16_t)(failures + bad);
     }
     return failures;
