@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 from . import contract, design
+from .errors import SpecError
 from .spec import Spec
 
 TBPRD_MAX = 0xFFFF            # the ePWM's 16-bit period register
@@ -157,7 +158,29 @@ def _pinn(spec: Spec) -> list[Finding]:
     return out
 
 
-RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn)
+def _firmware(spec: Spec) -> list[Finding]:
+    """What the generated F28379D firmware needs: the ADC's sample and conversion inside the
+    period, and whatever codegen.firmware.check refuses (as a warning: the step is still
+    generated, the firmware tree is not)."""
+    from . import f28379d, firmware
+    if spec.plant is None or spec.plant.sensors is None or spec.target.name != "c28x":
+        return []
+    out = []
+    clk = spec.target.clock_hz
+    slow = max(spec.plant.sensors.channels, key=lambda x: f28379d.adc_latency(f28379d.acqps(x.source_impedance, clk), clk))
+    latency = f28379d.adc_latency(f28379d.acqps(slow.source_impedance, clk), clk)
+    if latency >= spec.T_s:
+        out.append(Finding("error", f"sensors.{slow.channel}.source_impedance",
+                           f"its sample window and conversion take {latency * 1e9:.0f} ns, the whole "
+                           f"{spec.T_s * 1e9:.0f} ns period", "buffer the front end (a lower source impedance) or lower f_s"))
+    try:
+        firmware.check(spec)
+    except SpecError as e:
+        out.append(Finding("warning", e.field, f"{e.problem} (the firmware/ tree is not generated)", e.fix))
+    return out
+
+
+RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware)
 
 
 def check(spec: Spec) -> list[Finding]:

@@ -272,3 +272,16 @@ def test_misra_findings_in_the_firmware_are_only_the_documented_deviations():
     assert found, "the addon ran and reported nothing: check that it is installed"
     assert not found - _documented_misra(), "\n".join(ours)[:3000]
     assert not {"15.5", "12.1", "10.5", "10.6"} & found          # fixed in the templates: they stay fixed
+
+
+def test_check_names_what_the_firmware_needs():
+    """`pecgen check`: an ADC window that fills the period is an error on the sensor's source
+    impedance; a trip channel without a comparator is a warning (the step is generated, the
+    firmware tree is not)."""
+    from codegen import rules
+    slow = {f.field: f for f in rules.check(_spec(sensors__v_C__source_impedance="100 kohm"))}
+    f = slow["sensors.v_C.source_impedance"]
+    assert f.level == "error" and "period" in f.reason and "buffer" in f.fix
+    pin = {f.field: f for f in rules.check(_spec(sensors__i_L__pin="A3"))}
+    assert pin["sensors.i_L.pin"].level == "warning" and "CMPSS" in pin["sensors.i_L.pin"].reason
+    assert not [f for f in rules.check(_spec()) if f.field.startswith("sensors")]
