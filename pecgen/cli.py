@@ -325,7 +325,9 @@ def cmd_simulate(a) -> int:
             raise ArgumentError("--controller", f"unknown controller {c!r}", f"use one of {', '.join(CONTROLLERS)}")
     if "open-loop" in controllers and a.duty is None:
         raise ArgumentError("--duty", "missing for --controller open-loop", "give --duty D with 0 <= D <= 1")
-    res = simulate(spec, a.scenario, controllers, impl=a.impl, duty=a.duty, plot=plot)
+    if a.isr_timing != "none" and a.impl != "firmware":
+        raise ArgumentError("--isr-timing", "applies to the firmware only", "add --impl firmware")
+    res = simulate(spec, a.scenario, controllers, impl=a.impl, duty=a.duty, plot=plot, isr_timing=a.isr_timing)
 
     def show(r):
         for m in r["runs"]:
@@ -426,6 +428,10 @@ def parser() -> argparse.ArgumentParser:
     sm.add_argument("--impl", choices=["c", "reference", "firmware"], default="c",
                     help="MPC implementation: the generated C (SIL), the CasADi float reference, or the generated "
                          "F28379D firmware (its ISR, board set-up and CPU2 task) built against a driverlib fake")
+    sm.add_argument("--isr-timing", choices=["none", "audit"], default="none",
+                    help="with --impl firmware: 'audit' runs the ISR as long as `pecgen audit` says it takes, so an "
+                         "ISR longer than the period misses samples and applies its decision late, as on the chip; "
+                         "'none' (default): the ISR takes no time")
     sm.add_argument("--duty", type=duty, help="duty in [0, 1] for --controller open-loop")
     sm.add_argument("--plot", help="write a PNG of v_o, i_L, duty and the switch node")
     sm.add_argument("--list", action="store_true", help="list the spec's scenarios")

@@ -170,7 +170,33 @@ def firmware_section(comp, no_firmware: str | None) -> tuple[list[str], bool | N
                      f"{r['v_o_peak_v']:.2f} / {r['v_o_peak_sil_v']:.2f} |")
     lines += ["", "Periods after a hardware (CMPSS) trip are not compared: the SIL step has no comparator."]
     ok = all(r["mismatches"] == 0 and r["isr_missing"] == 0 and r["boot"] == 0 for r in rows)
+    lines += timed_firmware_lines(comp)
     return lines, ok
+
+
+def timed_firmware_lines(comp) -> list[str]:
+    """The same firmware with the ISR running as long as the audit says (`--isr-timing
+    audit`): what the chip would do with this code at this f_s. Informational: the timing
+    audit is the check."""
+    from codegen.audit import audit
+    from sim.firmware import FirmwareMPC
+    from sim.loop import run
+    from sim.metrics import metrics
+    spec = comp.spec
+    a = audit(comp)
+    isr = a["functions"][f"{spec.c_prefix}_isr"]["cycles"]
+    every = int(isr // a["period_cycles"]) + 1
+    fw = FirmwareMPC(comp, isr_cycles=isr)
+    lines = ["", f"With the ISR as long as the audit says ({isr:,.0f} cycles against a {a['period_cycles']}-cycle period: "
+             f"one ISR per {every} period{'s' if every > 1 else ''}, each decision applied {every} period"
+             f"{'s' if every > 1 else ''} late), `pecgen simulate --impl firmware --isr-timing audit`:", "",
+             "| scenario | settled | steady-state error (mV) | v_o peak (V) | i_L peak (A) | hardware trips |",
+             "|---|---|---|---|---|---|"]
+    for sc in spec.scenarios:
+        m = metrics(spec, run(spec, sc, fw))
+        lines.append(f"| {sc.name} | {'yes' if m['settled'] else 'no'} | {m['steady_state_error_v'] * 1e3:.1f} | "
+                     f"{m['v_o_peak_v']:.2f} | {m['i_L_peak_a']:.1f} | {len(fw.trips)} |")
+    return lines
 
 
 def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:

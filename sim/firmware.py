@@ -48,7 +48,10 @@ class FirmwareMPC:
     name = "mpc-firmware"
     drives_gate = True                # the loop takes the applied (u, on-ticks) from :meth:`gate`
 
-    def __init__(self, comp: Compiled, workdir: Path | None = None):
+    def __init__(self, comp: Compiled, workdir: Path | None = None, isr_cycles: float | None = None):
+        """``isr_cycles``: run the ISR as long as that many CPU cycles (e.g. the audit's figure):
+        its CMPA and AQCTLA writes land when it would end, and the samples that come in while it
+        runs raise no interrupt of their own. None: the ISR takes no time."""
         fw.check(comp.spec)
         self._tmp = None
         if workdir is None:
@@ -81,6 +84,14 @@ class FirmwareMPC:
         cpu1 = type("C1", (ctypes.Structure,), {"_fields_": self._cpu1_fields()})
         self.cpu1 = cpu1.in_dll(L, f"{p}_cpu1")
         self.trips: list[float] = []          # scenario times (periods) at which the hardware trip fired
+        self.isr_cycles = isr_cycles
+        if isr_cycles is not None:
+            from codegen.audit import audit
+            a = audit(comp)
+            self._period_cycles, self._latency = a["period_cycles"], a["adc_latency_cycles"]
+            L.fake_shadow.argtypes = [ctypes.POINTER(ctypes.c_uint16), ctypes.POINTER(ctypes.c_uint16)]
+            L.fake_set_shadow.argtypes = [ctypes.c_uint16, ctypes.c_uint16]
+            self.name = "mpc-firmware-timed"
 
     def _cpu1_fields(self):
         """The head of <spec>_cpu1_t after the step state: what the tests read back."""
@@ -97,6 +108,8 @@ class FirmwareMPC:
         self.k = 0
         self.trips = []
         self._was_tripped = True           # held off by the boot's forced trip until the PWM starts
+        self._free_at = 0                  # (isr_cycles) the first period whose sample can start an ISR
+        self._pending = None               # (isr_cycles) (period, CMPA, AQCTLA): an ISR's writes, when they land
         self.tripped = False
         self.protect = 0
 
@@ -109,8 +122,12 @@ class FirmwareMPC:
         Returns the ISR's decision (None when no interrupt fired)."""
         for (m, ch), c in zip(self.channels, codes):
             self.lib.fake_set_input_code(m, ch, int(c))
-        fired = self.lib.fake_period_start() and self.lib.fake_dispatch()
+        k = self.k
         self.k += 1
+        if self.isr_cycles is None:
+            fired = self.lib.fake_period_start() and self.lib.fake_dispatch()
+        else:
+            fired = self._timed_period(k)
         if not fired:
             return None
         self._cpu2_poll()
@@ -121,6 +138,27 @@ class FirmwareMPC:
             return Decision(0, 0.0, None)
         u, j = divmod(k, M)
         return Decision(u, self.duties[j], j)
+
+    def _timed_period(self, k: int) -> bool:
+        """One period with the ISR taking ``isr_cycles``: a pending write lands in the shadow
+        registers before this period's zero if the ISR ended in the last period; an ISR starts
+        only on a sample that comes after the last one ended (the others are lost, as an ADC
+        interrupt flag that is already set is lost)."""
+        if self._pending is not None and self._pending[0] == k:
+            self.lib.fake_set_shadow(self._pending[1], self._pending[2])
+            self._pending = None
+        if not self.lib.fake_period_start() or k < self._free_at:
+            return False
+        old_c, old_a, new_c, new_a = (ctypes.c_uint16() for _ in range(4))
+        self.lib.fake_shadow(ctypes.byref(old_c), ctypes.byref(old_a))
+        if not self.lib.fake_dispatch():
+            return False
+        self.lib.fake_shadow(ctypes.byref(new_c), ctypes.byref(new_a))
+        self.lib.fake_set_shadow(old_c.value, old_a.value)         # not yet written: the ISR is still running
+        end = self._latency + self.isr_cycles                      # cycles after this period's zero
+        self._pending = (k + int(end // self._period_cycles) + 1, new_c.value, new_a.value)
+        self._free_at = k + int(self.isr_cycles // self._period_cycles) + 1
+        return True
 
     def gate(self) -> tuple[int, int]:
         """(u, on-ticks) the ePWM drives this period: its loaded CMPA and AQCTLA, or off when

@@ -16,14 +16,19 @@ from .tuning import plant_params, tune_pi
 CONTROLLERS = ("mpc", "mpc-nominal", "pi", "open-loop")
 
 
-def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None = None, comp=None):
+def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None = None, comp=None,
+                    isr_timing: str = "none"):
     if name in ("mpc", "mpc-nominal"):
         comp = comp or compile_spec(spec, with_pinn=name == "mpc")
         if impl == "firmware":
             if name != "mpc":
                 raise PecgenError("--impl firmware runs the firmware as generated (PINN on CPU2): use --controller mpc")
             from .firmware import FirmwareMPC
-            return FirmwareMPC(comp)
+            isr = None
+            if isr_timing == "audit":
+                from codegen.audit import audit
+                isr = audit(comp)["functions"][f"{spec.c_prefix}_isr"]["cycles"]
+            return FirmwareMPC(comp, isr_cycles=isr)
         ctl = ReferenceMPC(comp) if impl == "reference" else GeneratedMPC(comp, adaptive=name == "mpc")
         ctl.name = name if impl == "c" else f"{name}-reference"
         return ctl
@@ -40,14 +45,14 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
 
 
 def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c", duty: float | None = None,
-             plot: Path | None = None) -> dict:
+             plot: Path | None = None, isr_timing: str = "none") -> dict:
     sc = spec.scenario(scenario)
     # the PINN is compiled (and its ONNX model read) only where a controller uses it
     comp = (compile_spec(spec, with_pinn="mpc" in controllers) if any(c.startswith("mpc") for c in controllers)
             else None)
     runs, out = [], []
     for name in controllers:
-        r = run(spec, sc, make_controller(spec, name, impl, duty, comp))
+        r = run(spec, sc, make_controller(spec, name, impl, duty, comp, isr_timing))
         runs.append(r)
         out.append(metrics(spec, r))
     if plot is not None:

@@ -285,3 +285,25 @@ def test_check_names_what_the_firmware_needs():
     pin = {f.field: f for f in rules.check(_spec(sensors__i_L__pin="A3"))}
     assert pin["sensors.i_L.pin"].level == "warning" and "CMPSS" in pin["sensors.i_L.pin"].reason
     assert not [f for f in rules.check(_spec()) if f.field.startswith("sensors")]
+
+
+def test_the_audited_isr_time_delays_the_decisions_and_drops_samples(spec, comp):
+    """--isr-timing: an ISR within the period changes nothing; one of 2.5 periods runs on every
+    third sample and its decision lands three periods after its sample (the shadow load after
+    it ends), as on the chip."""
+    sc = spec.scenario("steady_200ohm")
+    base = run(spec, sc, FirmwareMPC(comp))
+    short = run(spec, sc, FirmwareMPC(comp, isr_cycles=100))
+    assert np.array_equal(short.decision, base.decision) and np.array_equal(short.v_C, base.v_C)
+    slow_fw = FirmwareMPC(comp, isr_cycles=2.5 * 333)
+    slow = run(spec, sc, slow_fw)
+    ran = np.nonzero(slow.decision >= -1)[0]
+    assert (np.diff(ran) == 3).all()                          # floor(832 / 333) + 1 = 3 periods apart
+    # the ePWM runs each decision from its sample's period + floor((58 + 832) / 333) + 1 = + 3
+    d = {int(k): slow.decision[k] for k in ran}
+    M = len(spec.controller.duty_set)
+    period = round(100e6 / 600e3)
+    for k in ran[5:50]:
+        j = int(d[k])
+        if j >= 0 and k + 3 < len(slow.duty):
+            assert round(slow.duty[k + 3] * period) == round(spec.controller.duty_set[j % M] * period)

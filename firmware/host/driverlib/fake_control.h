@@ -15,6 +15,10 @@ int16_t fake_period_start(void);
 int16_t fake_dispatch(void);                   /* run the registered ISR if the PIE lets it through */
 /* the ePWM's output for this period: CMPA, AQCTLA, and whether a trip holds it low */
 void fake_gate(uint16_t *cmpa, uint16_t *aq, int16_t *tripped);
+/* the CMPA and AQCTLA shadow registers: what loads at the next TBCTR = 0 (the bench uses them
+ * to hold an ISR's writes back until the instant its audited run time would have ended) */
+void fake_shadow(uint16_t *cmpa, uint16_t *aq);
+void fake_set_shadow(uint16_t cmpa, uint16_t aq);
 uint16_t fake_tz_flags(void);
 const char *fake_log(void);                    /* one line per configuration call */
 

@@ -189,6 +189,18 @@ void fake_gate(uint16_t *cmpa, uint16_t *aq, int16_t *tripped)
                          || !F.epwm.running);
 }
 
+void fake_shadow(uint16_t *cmpa, uint16_t *aq)
+{
+    *cmpa = F.epwm.cmpa_shadow;
+    *aq = F.epwm.aq_shadow;
+}
+
+void fake_set_shadow(uint16_t cmpa, uint16_t aq)
+{
+    F.epwm.cmpa_shadow = cmpa;
+    F.epwm.aq_shadow = aq;
+}
+
 uint16_t fake_tz_flags(void)
 {
     return F.epwm.tz_flags;
