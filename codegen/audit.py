@@ -233,9 +233,8 @@ def sensed_adc_latency(model: TargetModel, spec) -> float:
     if model.name != "c28x" or spec.plant is None or spec.plant.sensors is None:
         return model.adc_latency
     from . import f28379d
-    clk = model.clock_hz
-    worst = max(f28379d.adc_latency(f28379d.acqps(s.source_impedance, clk), clk) for s in spec.plant.sensors.channels)
-    return max(model.adc_latency, math.ceil(worst * clk - 1e-9))
+    _, worst = f28379d.slowest(spec.plant.sensors, model.clock_hz)
+    return max(model.adc_latency, math.ceil(worst * model.clock_hz - 1e-9))
 
 
 def _data_words(comp) -> int:

@@ -60,6 +60,14 @@ def adc_latency(acqps_value: int, sysclk_hz: float) -> float:
     return (acqps_value + 1) / sysclk_hz + ADC_CONVERSION_ADCCLK * ADC_CLOCK_DIVIDER / sysclk_hz
 
 
+def slowest(sensors, sysclk_hz: float):
+    """(sensor, seconds): the channel whose sample and conversion end last, and when; the
+    ISR waits for it."""
+    lat = [(adc_latency(acqps(x.source_impedance, sysclk_hz), sysclk_hz), i) for i, x in enumerate(sensors.channels)]
+    t, i = max(lat, key=lambda p: (p[0], -p[1]))          # ties: the first channel
+    return sensors.channels[i], t
+
+
 CMPSS_DAC_BITS = 12
 
 # Where the pins come out on the LAUNCHXL-F28379D's BoosterPack headers (its user's guide,

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from . import __version__, contract, emit, f28379d
-from .errors import SpecError
+from .errors import PecgenError, SpecError
 from .pipeline import Compiled
 from .selftest import render_selftest_header
 from .spec import Spec
@@ -184,7 +184,7 @@ def context(comp: Compiled) -> dict:
     s = spec.plant.sensors
     clk = spec.target.clock_hz
     soc = []
-    for n, sen in enumerate(s.channels):
+    for sen in s.channels:
         acq = f28379d.acqps(sen.source_impedance, clk)
         soc.append({"channel": sen.channel, "module": sen.module, "input": sen.input, "pin": sen.pin,
                     "acqps": acq, "window_ns": f"{(acq + 1) / clk * 1e9:.0f}",
@@ -208,9 +208,9 @@ def context(comp: Compiled) -> dict:
         if f["shift"] < 0 and f["name"] not in ("u",):
             raise SpecError("pinn", f"the PINN reads {f['name']} in a finer IQ format than the step",
                             "regenerate the PINN (pecgen train)")
-    latencies = [f28379d.adc_latency(f28379d.acqps(x.source_impedance, clk), clk) for x in s.channels]
-    latency = max(latencies)
-    int_module = s.channels[latencies.index(latency)].module     # the ISR waits for the last conversion
+    last, latency = f28379d.slowest(s, clk)      # the ISR waits for the last conversion
+    int_module = last.module
+    init_shift = init_shift_of(comp)
     return dict(base, scales=adc_scales(comp), soc=soc, trips=trips, gates=[
         {"cmpa": c, "aq": aq_expr(a), "doc": doc} for c, a, doc in gate_table(spec, g.duty_set)],
         n_gates=2 * len(g.duty_set) + 1, has_params=bool(params), pinn=pinn, features=features,
@@ -221,8 +221,20 @@ def context(comp: Compiled) -> dict:
         clock_mhz=f"{clk / 1e6:g}", pwm_mhz=f"{spec.target.pwm_clock_hz / 1e6:g}",
         f_pwm_khz=f"{contract.pwm_frequency_hz(spec) / 1e3:.2f}", adc_latency_ns=f"{latency * 1e9:.0f}",
         reference=f"{s.reference:g}", comparator_reference=f"{s.comparator_reference:g}",
-        selftest_n=SELFTEST_VECTORS, int_module=int_module, hw_ov_margin=f"{HW_OV_MARGIN:g}",
+        selftest_n=SELFTEST_VECTORS, int_module=int_module, init_shift=init_shift, hw_ov_margin=f"{HW_OV_MARGIN:g}",
         hw_retry=(contract.retry_periods(spec) or 0) if spec.ratings is not None else 0, hw_oc_margin=f"{HW_OC_MARGIN:g}", audit=_audit_note(comp))
+
+
+def init_shift_of(comp: Compiled) -> int:
+    """<spec>_init() takes v_C in v_C_prev's IQ format; the ISR has the sample in the input's:
+    the right shift between them (the state's range lies inside the input's, so its format is
+    never finer)."""
+    ins, state, _ = emit.interface(comp.c_graph)
+    q_in = next(f.q for f in ins if f.name == "v_C")
+    q_prev = next(f.q for f in state if f.name == "v_C_prev")
+    if q_prev > q_in:
+        raise PecgenError(f"internal: v_C_prev (IQ{q_prev}) is finer than the v_C sample (IQ{q_in})")
+    return q_in - q_prev
 
 
 def pinn_q_in(comp: Compiled) -> list[int]:

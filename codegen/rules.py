@@ -166,9 +166,7 @@ def _firmware(spec: Spec) -> list[Finding]:
     if spec.plant is None or spec.plant.sensors is None or spec.target.name != "c28x":
         return []
     out = []
-    clk = spec.target.clock_hz
-    slow = max(spec.plant.sensors.channels, key=lambda x: f28379d.adc_latency(f28379d.acqps(x.source_impedance, clk), clk))
-    latency = f28379d.adc_latency(f28379d.acqps(slow.source_impedance, clk), clk)
+    slow, latency = f28379d.slowest(spec.plant.sensors, spec.target.clock_hz)
     if latency >= spec.T_s:
         out.append(Finding("error", f"sensors.{slow.channel}.source_impedance",
                            f"its sample window and conversion take {latency * 1e9:.0f} ns, the whole "

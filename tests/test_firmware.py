@@ -307,3 +307,20 @@ def test_the_audited_isr_time_delays_the_decisions_and_drops_samples(spec, comp)
         j = int(d[k])
         if j >= 0 and k + 3 < len(slow.duty):
             assert round(slow.duty[k + 3] * period) == round(spec.controller.duty_set[j % M] * period)
+
+
+@pytest.mark.parametrize("edits", [{}, {"rates__update_every": 10}])
+def test_the_first_sample_initialises_v_C_prev_in_its_own_format(edits):
+    """<spec>_init() takes v_C in v_C_prev's IQ format, which a rate split makes coarser than
+    the sample's: the ISR (and the SIL) shift it; the state then holds the sample's volts."""
+    from codegen import emit
+    s = _spec(**edits)
+    c = compile_spec(s)
+    f = FirmwareMPC(c)
+    f.reset(0.0)
+    sen = s.plant.sensors
+    zero_amps = round(sen["i_L"].offset / sen.reference * 2 ** sen.bits)
+    code_v = round(24.0 / sen.lsb("v_C"))
+    f.step_codes([zero_amps, code_v, round(12.0 / sen.lsb("v_in"))])
+    q = next(x.q for x in emit.interface(c.c_graph)[1] if x.name == "v_C_prev")
+    assert abs(f.cpu1.mpc.v_C_prev * 2.0 ** -q - code_v * sen.lsb("v_C")) < 2 * 2.0 ** -q + 1e-9
