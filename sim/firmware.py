@@ -83,7 +83,7 @@ class FirmwareMPC:
         self._cmpa, self._aq, self._trip = ctypes.c_uint16(), ctypes.c_uint16(), ctypes.c_int16()
         cpu1 = type("C1", (ctypes.Structure,), {"_fields_": self._cpu1_fields()})
         self.cpu1 = cpu1.in_dll(L, f"{p}_cpu1")
-        self.trips: list[float] = []          # scenario times (periods) at which the hardware trip fired
+        self.trips: list[int] = []            # periods since reset (warm-up included) at which a hardware trip began
         self.isr_cycles = isr_cycles
         if isr_cycles is not None:
             from codegen.audit import audit
