@@ -226,6 +226,11 @@ def isr_overhead(model: TargetModel, features: set[str] | None = None) -> tuple[
     return sum(r["cycles"] for r in rows), rows
 
 
+def cycles_per_period(model: TargetModel, spec) -> int:
+    """The CPU cycles in one control period."""
+    return math.floor(model.clock_hz * spec.T_s + 1e-9)
+
+
 def sensed_adc_latency(model: TargetModel, spec) -> float:
     """Sampling instant to the last end of conversion, in cycles: on the C28x from each
     sensor's acquisition window (sensors.*.source_impedance -> ACQPS), at least the
@@ -262,7 +267,7 @@ def audit(comp, target: str = "c28x") -> dict:
     model = load_target(target)
     spec, g = comp.spec, comp.c_graph
     name = spec.c_prefix
-    period_cycles = math.floor(model.clock_hz * spec.T_s + 1e-9)
+    period_cycles = cycles_per_period(model, spec)
     f_pwm = contract.pwm_frequency_hz(spec)
     step = step_cost(model, g, f"{name}_step", emit.unrolled(spec, g))
     over, over_rows = isr_overhead(model, isr_features(comp))

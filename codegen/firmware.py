@@ -198,16 +198,7 @@ def context(comp: Compiled) -> dict:
                       "dac": t.dac, "mux": mux, "mux_cfg": cfg, "unit": "A" if t.channel == "i_L" else "V"})
     params = emit.param_fields(g)
     pinn = comp.pinn is not None
-    q_pinn = pinn_q_in(comp)[:len(contract.PINN_FEATURES)] if pinn else []
-    q_in = {f.name: f.q for f in emit.interface(g)[0]}
-    features = []
-    for f, qp in zip(contract.PINN_FEATURES, q_pinn):
-        src = {"u": ("applied_u", 0), "d": ("applied_d", base["q_d"])}.get(f, (f"in.{f}", q_in.get(f)))
-        features.append({"name": f, "src": src[0], "shift": src[1] - qp if f != "u" else -qp})
-    for f in features:
-        if f["shift"] < 0 and f["name"] not in ("u",):
-            raise SpecError("pinn", f"the PINN reads {f['name']} in a finer IQ format than the step",
-                            "regenerate the PINN (pecgen train)")
+    features = window_features(comp) if pinn else []
     last, latency = f28379d.slowest(s, clk)      # the ISR waits for the last conversion
     int_module = last.module
     init_shift = init_shift_of(comp)
@@ -223,6 +214,25 @@ def context(comp: Compiled) -> dict:
         reference=f"{s.reference:g}", comparator_reference=f"{s.comparator_reference:g}",
         selftest_n=SELFTEST_VECTORS, int_module=int_module, init_shift=init_shift, hw_ov_margin=f"{HW_OV_MARGIN:g}",
         hw_retry=(contract.retry_periods(spec) or 0) if spec.ratings is not None else 0, hw_oc_margin=f"{HW_OC_MARGIN:g}", audit=_audit_note(comp))
+
+
+def window_features(comp: Compiled) -> list[dict]:
+    """The PINN window's features as the ISR forms them from the step's integers: ``src`` (the
+    C expression), ``shift`` (the right shift into the PINN input's IQ format) and, for u,
+    ``shift`` = -q: the sample is 0 or 2^q. sim/'s SIL forms its window the same way."""
+    g = comp.c_graph
+    q_pinn = pinn_q_in(comp)[:len(contract.PINN_FEATURES)]
+    q_in = {f.name: f.q for f in emit.interface(g)[0]}
+    q_d = next(n.q for n in g.nodes if n.op == "loopvar")
+    out = []
+    for f, qp in zip(contract.PINN_FEATURES, q_pinn):
+        src, q = {"u": ("applied_u", 0), "d": ("applied_d", q_d)}.get(f, (f"in.{f}", q_in.get(f)))
+        shift = -qp if f == "u" else q - qp
+        if f != "u" and shift < 0:
+            raise SpecError("pinn", f"the PINN reads {f} in a finer IQ format than the step",
+                            "regenerate the PINN (pecgen train)")
+        out.append({"name": f, "src": src, "shift": shift})
+    return out
 
 
 def init_shift_of(comp: Compiled) -> int:

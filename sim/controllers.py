@@ -91,10 +91,8 @@ class GeneratedMPC:
             self._update.argtypes = [ctypes.POINTER(self.State), ctypes.POINTER(self.Params)]
             self._update.restype = None
         if self.adaptive:
-            # the window's IQ formats, as the generated C exports them
-            self.pinn_q_in = np.array(list((ctypes.c_int16 * N_IN).in_dll(self.lib, f"{p}_pinn_q_in")))
-            self.q_feature = {"i_L": self.q_in["i_L"], "v_C": self.q_in["v_C"], "v_in": self.q_in["v_in"],
-                              "d": emit.context(comp.spec, comp.c_graph)["q_d"]}
+            # the window's features in the PINN's IQ formats, as the firmware's ISR forms them
+            self.shift = {f["name"]: f["shift"] for f in firmware.window_features(comp)}
             self.every = comp.spec.pinn.update_every
             self._pinn = getattr(self.lib, f"{p}_pinn")
             self._pinn.argtypes = [ctypes.POINTER(ctypes.c_int32 * N_IN), ctypes.POINTER(ctypes.c_int32 * N_OUT)]
@@ -104,7 +102,6 @@ class GeneratedMPC:
             self._est_c = (ctypes.c_int32 * N_OUT)()
 
     def reset(self, v_o: float) -> None:
-        self._v0 = v_o
         self._started = False           # step_codes: initialised from the first sample, as the firmware is
         self._init(self._ps, int(round(v_o * 2.0 ** self.q_state["v_C_prev"])))
         if self.has_params:
@@ -138,7 +135,6 @@ class GeneratedMPC:
         return self._step_iq(*x)
 
     def _step_iq(self, i_L: int, v_C: int, v_in: int) -> Decision:
-        self._started = True
         self.x.i_L, self.x.v_C, self.x.v_in = i_L, v_C, v_in
         if self.has_params:
             self._step(self._ps, self._pp, self._px, self._po)
@@ -150,8 +146,9 @@ class GeneratedMPC:
         self.protect = int(getattr(self.o, "protect", 0))
         held = self.protect != 0                           # a rating tripped: the switch held off
         dec = Decision(0, 0.0, None) if held else Decision(self.o.u, self.duties[j], j)
+        now = (dec.u, self.d_iq[j] if dec.j is not None else 0)      # the decision, its duty as the step's integer
         if self.adaptive:
-            applied = self.prev if self.delay else (dec.u, self.d_iq[j] if dec.j is not None else 0)
+            applied = self.prev if self.delay else now
             # the window in the PINN's IQ formats, formed from the step's integers as the ISR forms it
             sample = {"i_L": i_L, "v_C": v_C, "v_in": v_in, "u": applied[0], "d": applied[1]}
             self.window = (self.window + [tuple(self._feature(f, sample[f]) for f in contract.PINN_FEATURES)]
@@ -159,15 +156,15 @@ class GeneratedMPC:
             self.k += 1
             if len(self.window) == contract.PINN_WINDOW and self.k % self.every == 0:
                 self.update_params()
-        self.prev = (dec.u, self.d_iq[j] if dec.j is not None else 0)
+        self.prev = now
         return dec
 
     def _feature(self, name: str, value: int) -> int:
-        """A step integer in the PINN input's IQ format: u as 0 or 2^q, others shifted right."""
-        q = self.pinn_q_in[contract.PINN_FEATURES.index(name)]
+        """A step integer in the PINN input's IQ format (codegen.firmware.window_features):
+        u as 0 or 2^q, the others shifted right."""
         if name == "u":
-            return (1 << int(q)) if value else 0
-        return value >> (self.q_feature[name] - int(q))
+            return (1 << -self.shift["u"]) if value else 0
+        return value >> self.shift[name]
 
     def update_params(self) -> None:
         """The slow task: the generated PINN on the window, then the coefficient conversion."""

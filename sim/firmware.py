@@ -86,9 +86,10 @@ class FirmwareMPC:
         self.trips: list[int] = []            # periods since reset (warm-up included) at which a hardware trip began
         self.isr_cycles = isr_cycles
         if isr_cycles is not None:
-            from codegen.audit import audit
-            a = audit(comp)
-            self._period_cycles, self._latency = a["period_cycles"], a["adc_latency_cycles"]
+            from codegen.audit import cycles_per_period, load_target, sensed_adc_latency
+            model = load_target("c28x")
+            self._period_cycles = cycles_per_period(model, comp.spec)
+            self._latency = sensed_adc_latency(model, comp.spec)
             L.fake_shadow.argtypes = [ctypes.POINTER(ctypes.c_uint16), ctypes.POINTER(ctypes.c_uint16)]
             L.fake_set_shadow.argtypes = [ctypes.c_uint16, ctypes.c_uint16]
             self.name = "mpc-firmware-timed"

@@ -31,11 +31,11 @@ class ADC:
         self.noise = (rng.standard_normal((n_samples + 1, 3)) * spec.noise_lsb).tolist()
         self.k = 0
 
-    def reading(self, channel: str, x: float) -> tuple[float, int]:
-        """(value, code) the channel reads for x, noise-free."""
+    def reading(self, channel: str, x: float, noise: float = 0.0) -> tuple[float, int]:
+        """(value, code) the channel reads for x, with ``noise`` LSB added before rounding."""
         lo, hi = self.ranges[channel]
         lsb = (hi - lo) / self.levels
-        code = min(max(round((x - lo) / lsb), 0), self.levels)
+        code = min(max(round((x - lo) / lsb + noise), 0), self.levels)
         return lo + code * lsb, code
 
     def sample(self, i_L: float, v_o: float, v_in: float) -> tuple[float, float, float]:
@@ -44,13 +44,7 @@ class ADC:
         enabled = self.spec.enabled
         nz = self.noise[min(self.k, len(self.noise) - 1)] if enabled else (0.0, 0.0, 0.0)
         self.k += 1
-        out, codes = [], []
-        for x, (lo, hi), n in zip((i_L, v_o, v_in), self.ranges.values(), nz):
-            lsb = (hi - lo) / self.levels
-            code = min(max(round((x - lo) / lsb + n), 0), self.levels)
-            codes.append(code)
-            out.append(lo + code * lsb)
-        self.codes = codes
+        out, self.codes = zip(*(self.reading(ch, x, n) for ch, x, n in zip(self.ranges, (i_L, v_o, v_in), nz)))
         if not enabled:
             return i_L, v_o, v_in
         return out[0], out[1], out[2]
