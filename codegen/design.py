@@ -38,15 +38,22 @@ def required_duty_range(V_in: tuple[float, float], V_o: float, R_load: tuple[flo
     return float(d_lo), float(d_hi)
 
 
+START_DUTY = 0.05   # the derived duty set reaches down to here: at start-up v_o ~ V_in, and any larger duty raises i_L
+
+
 def derived_duty_set(d_lo: float, d_hi: float, M: int) -> tuple[float, ...]:
-    """M duties evenly spaced over the needed range with a margin at each end (the lightest
-    load's duty at the bottom, 10 % of the headroom above the largest d_ss at the top),
-    rounded to 1e-3."""
-    lo = max(0.01, 0.9 * d_lo)
+    """M duties evenly spaced over the needed range with a margin at each end (at the bottom
+    the lightest load's duty less 10 %, or START_DUTY where that is lower: from a precharged
+    start, v_o ~ V_in, the off interval barely lowers i_L, and a bottom duty of 0.23 let a
+    5 V -> 12 V design's inrush pass its 8 A trip; at the top 10 % of the headroom above
+    the largest d_ss),
+    rounded to 1e-6: uniform to far better than the structured solver's 1 % of a step
+    (1e-3 broke that for a 0.04 step)."""
+    lo = max(0.01, min(START_DUTY, 0.9 * d_lo))
     hi = min(0.95, d_hi + 0.1 * (1 - d_hi))
     if M == 1:
-        return (round((lo + hi) / 2, 3),)
-    return tuple(round(lo + k * (hi - lo) / (M - 1), 3) for k in range(M))
+        return (round((lo + hi) / 2, 6),)
+    return tuple(round(lo + k * (hi - lo) / (M - 1), 6) for k in range(M))
 
 
 def outer_loop_gains(crossover_hz: float, phase_margin_deg: float, C: float, D: float) -> tuple[float, float]:

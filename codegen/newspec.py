@@ -11,11 +11,16 @@ from dataclasses import dataclass
 
 from . import design
 from .errors import SpecError
-from .spec import Converter, derived_envelope
+from .spec import ENVELOPE_I_L_FACTOR, ENVELOPE_V_C_FACTOR, ENVELOPE_V_IN_MARGIN, Converter, Envelope
 
 RIPPLE_I = 0.3          # inductor ripple, peak to peak, as a fraction of the input current
 RIPPLE_V = 0.005        # output ripple from the capacitor, as a fraction of V_o
 STEP_DEV = 0.01         # v_o deviation for a full-load step, at the outer loop's crossover
+LOAD_RANGE = (0.05, 1.25)   # the envelope's loads, per unit of the rated power: 5 % to 125 %
+I_REF_MAX_FRACTION = 0.7    # the outer loop's current limit: 0.7 of i_L's top (room for the ripple)
+W_I = 0.5                   # Eq. 27's current weight, 1/A^2 (the shipped design's)
+W_V_MAX = 1.0               # Eq. 27's voltage weight, 1/V^2, where the design allows it (the shipped design's)
+W_RATIO_MARGIN = 10.0       # w_i / w_v at least this many times 2 L / C
 
 
 @dataclass(frozen=True)
@@ -59,12 +64,48 @@ def derive(name: str, V_in: float, V_o: float, P: float, f_s: float) -> Design:
                   f"deviation for a full-load step at the {f_c / 1e3:.3g} kHz outer loop ({C_step * 1e6:.3g} uF)")
 
 
+def envelope(d: Design) -> Envelope:
+    """The operating envelope a new design states: V_in +-20 %, loads from 5 % to 125 % of
+    the rated power, i_L up to twice the input current at 125 % load and the lowest V_in
+    plus one period's rise, v_C up to 2 V_o. (An envelope left out of a spec is derived
+    with loads a decade either side of R_load, 10x the rated power at the top: for a new
+    design that sets the current limit, the ratings and the start-up current at 26x the
+    input current.)"""
+    v_in = (d.V_in * (1 - ENVELOPE_V_IN_MARGIN), d.V_in * (1 + ENVELOPE_V_IN_MARGIN))
+    r = (d.R_load / LOAD_RANGE[1], d.R_load / LOAD_RANGE[0])
+    i_max = math.ceil(ENVELOPE_I_L_FACTOR * d.V_o ** 2 / (r[0] * v_in[0]) + v_in[1] / (d.f_s * d.L))
+    return Envelope(V_in=v_in, i_L=(-0.1 * i_max, float(i_max)), v_C=(0.0, ENVELOPE_V_C_FACTOR * d.V_o),
+                    R_load=r, derived=False)
+
+
+def cost_weights(d: Design) -> tuple[float, float]:
+    """Eq. 27's w_v and w_i for this L and C. A one-period prediction sees the boost's right
+    half-plane zero: more duty raises i_L by about V_o dT / 2L and lowers v_C by about
+    i_L dT / C, so with a voltage error e_v as large as the current error e_i is in amperes
+    (a start-up: e_v ~ V_o, e_i ~ i_L) the voltage term pulls the duty down and the current
+    never rises, unless w_i / w_v >> 2 L / C. The shipped design has 26x that (10 uH,
+    1030 uF); a 48 V -> 400 V, 270 uH / 150 uF design with the same weights has 0.14x and
+    its start-up stalls at 200 V. Keep w_i and take w_v = min(1, w_i C / (W_RATIO_MARGIN 2 L))."""
+    w_v = min(W_V_MAX, W_I * d.C / (W_RATIO_MARGIN * 2 * d.L))
+    return float(f"{w_v:.3g}"), W_I
+
+
+def startup_duration(d: Design, env: Envelope) -> float:
+    """The start-up scenario's length, s: the time to charge C from V_in to V_o at the
+    outer loop's current limit (input power at that current less the rated load's), twice,
+    plus 3 ms to settle; whole milliseconds, at least 8."""
+    i_lim = I_REF_MAX_FRACTION * env.i_L[1]
+    net = max(d.V_in * i_lim - d.P, 0.1 * d.V_in * i_lim)
+    t = 2 * 0.5 * d.C * (d.V_o ** 2 - d.V_in ** 2) / net + 3e-3
+    return max(8e-3, math.ceil(t * 1e3) / 1e3)
+
+
 def render(d: Design) -> str:
     from .emit import template_env
-    conv = Converter(V_in=d.V_in, V_o_ref=d.V_o, L=d.L, C=d.C, R_load=d.R_load, R_L=0.02, R_C=0.005)
-    env = derived_envelope(conv, 1 / d.f_s)
+    env = envelope(d)
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
     return template_env().get_template("new_spec.yaml.j2").render(
-        d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
+        d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], t_startup=startup_duration(d, env), load_range=LOAD_RANGE,
+        weights=cost_weights(d), i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
         v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)),
         f_pi=round(design.boost_resonance(d.V_in, d.V_o, d.L, d.C) / 3, 1))
