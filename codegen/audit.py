@@ -17,7 +17,7 @@ from importlib import resources
 
 import yaml
 
-from . import contract, emit, ops
+from . import branches, contract, emit, ops
 from .errors import SpecError
 from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
 
@@ -81,6 +81,7 @@ class FunctionCost:
     words: float = 0.0
     classes: Counter = field(default_factory=Counter)      # cost class -> executions on the path
     stack_words: int = 0
+    in_code: Counter = field(default_factory=Counter)      # cost class -> occurrences in the code (both arms of an if)
 
     class_cycles: Counter = field(default_factory=Counter)
 
@@ -91,11 +92,13 @@ class FunctionCost:
         self.cycles += cycles
         self.words += c.words * (times if code_times is None else code_times)
         self.classes[cls] += times
+        self.in_code[cls] += times if code_times is None else code_times
         self.class_cycles[cls] += cycles
 
     def breakdown(self, model: TargetModel) -> list[dict]:
-        rows = [{"class": k, "count": v, "cycles": self.class_cycles[k], "basis": model.ops[k].basis}
-                for k, v in self.classes.items() if v]
+        rows = [{"class": k, "count": v, "in_code": self.in_code[k], "cycles": self.class_cycles[k],
+                 "basis": model.ops[k].basis}
+                for k, v in self.classes.items() if v or self.in_code[k]]
         return sorted(rows, key=lambda r: (-r["cycles"], r["class"]))
 
 
@@ -126,6 +129,11 @@ def _cost_nodes(fc: FunctionCost, model: TargetModel, g: Graph, nodes, compile_t
     for i in nodes:
         for cls, param in node_classes(g, i, compile_time):
             fc.add(model, cls, times, code_times, param)
+
+
+def cycles_of(model: TargetModel, g: Graph, nodes, compile_time: set[int]) -> float:
+    """The cycles of ``nodes``, each once (an if's arm)."""
+    return sum(model.ops[cls].cycles_at(param) for i in nodes for cls, param in node_classes(g, i, compile_time))
 
 
 def _max_live(g: Graph, order: list[int]) -> int:
@@ -162,8 +170,16 @@ def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> Function
     loopvar = {i for i, n in enumerate(g.nodes) if n.op == "loopvar"}
     consts = {i for i, n in enumerate(g.nodes) if n.op == "const"}
     fc.add(model, "call")
-    _cost_nodes(fc, model, g, prologue_nodes(g), consts, 1, 1)
     order = list(prologue_nodes(g))
+    found = branches.find(g, order)
+    in_arms = set().union(*(b.members() for b in found)) if found else set()
+    _cost_nodes(fc, model, g, [i for i in order if i not in in_arms], consts, 1, 1)
+    for b in found:                 # an if/else: the longer arm's cycles, both arms' code
+        arms = sorted((cycles_of(model, g, arm, consts), k, arm) for k, arm in enumerate((b.then, b.other)))
+        for times, (_, _, arm) in zip((0, 1), arms):
+            _cost_nodes(fc, model, g, arm, consts, times, 1)
+            fc.add(model, "store", times * len(b.selects), len(b.selects))   # each select assigned in the arm
+        fc.add(model, "branch")
     for u_ in sorted(g.candidate_out):
         body = loop_body(g, u_)
         tables = [i for i in body if g.nodes[i].table]

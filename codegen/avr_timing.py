@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import emit, emulator, ops
-from .audit import audit, load_target
+from . import branches, emit, emulator, ops
+from .audit import audit, cycles_of, load_target
 from .errors import PecgenError
 from .fixed import align
 from .ir import loop_body, prologue_nodes
@@ -100,6 +100,9 @@ def _kernels() -> list[tuple[str, str, int | None, str]]:
           ("dot_32", "dot", 32, "volatile uint16_t nn = 32u; r = pec_dot(kernel_w, kernel_x, nn) + 0 * a;"),
           ("compare", "compare", None, "r = (a >= b) ? INT32_C(1073741824) : INT32_C(0);"),
           ("select", "select", None, "r = (a != INT32_C(0)) ? b : a;"),
+          # a flag's if/else as codegen.branches prints it, inside the statement chain (values
+          # live across it spill at the join): priced as this kernel less the plain chain
+          ("branch_chain", "branch_chain", STATEMENT_CHAIN, _statement_chain(STATEMENT_CHAIN, branch_at=STATEMENT_CHAIN)),
           ("ratio01", "ratio01", None, "r = pec_ratio01(a < 0 ? -(a / 2) : a / 2, (a < 0 ? -a : a) + 1);"),
           ("ratio01_skip", "ratio01.skip", None, "r = pec_ratio01((a < 0 ? -a : a) + 1, (a < 0 ? -a : a) + 1);"),
           ("immediate", "immediate", None, "r = INT32_C(123456789) + 0 * a;"),
@@ -116,12 +119,19 @@ STATEMENT_CHAIN = 16      # live values in the statement kernel: more than the A
 CHAIN_STATEMENTS = 32
 
 
-def _statement_chain(live: int, n: int = CHAIN_STATEMENTS) -> str:
+def _statement_chain(live: int, n: int = CHAIN_STATEMENTS, branch_at: int | None = None) -> str:
     """A straight-line block as the printer emits it: n statements ``t_k = t_(k-1) + t_(k-live)``
     with ``live`` values live at once, so the compiler keeps some in registers and spills the
-    rest (the generated step's live set is larger than the AVR's 32 registers hold)."""
+    rest (the generated step's live set is larger than the AVR's 32 registers hold).
+    ``branch_at``: statement k becomes an if/else on a flag (add in one arm, subtract in the
+    other), as :mod:`codegen.branches` prints one."""
     lines = ["int32_t t0 = a;", "int32_t t1 = b;"]
-    lines += [f"int32_t t{k} = t{k - 1} + t{max(0, k - live)};" for k in range(2, n)]
+    for k in range(2, n):
+        x, y = f"t{k - 1}", f"t{max(0, k - live)}"
+        if k == branch_at:
+            lines.append(f"int32_t t{k}; if (t{k - 3} != INT32_C(0)) {{ t{k} = {x} + {y}; }} else {{ t{k} = {x} - {y}; }}")
+        else:
+            lines.append(f"int32_t t{k} = {x} + {y};")
     lines.append("r = " + " + ".join(f"t{k}" for k in range(n - live, n)) + ";")
     return " ".join(lines)
 
@@ -191,12 +201,13 @@ def calibrate(workdir: Path) -> dict[tuple[str, int | None], float]:
     # the slowest of the operand pairs: the audit prices the worst path (avr-gcc's 64-bit
     # multiply and the division take longer on some operands than on others)
     costs = {(cls, param): max(0.0, float(np.max(got[name])) - base) for name, cls, param, _ in _kernels()
-             if cls not in ("baseline", "statement_chain")}
+             if cls not in ("baseline", "statement_chain", "branch_chain")}
     # what a statement of straight-line code adds to its operation: its operands' loads and its
     # result's store where they spill, measured on the chain (the adds, 4 cycles each alone, less)
     n_adds = CHAIN_STATEMENTS - 2 + STATEMENT_CHAIN - 1
     chain = float(np.mean(got["statement_chain"])) - base
     costs[("statement", None)] = max(0.0, chain / n_adds - costs[("add", None)])
+    costs[("branch", None)] = max(0.0, float(np.max(got["branch_chain"])) - float(np.max(got["statement_chain"])))
     return costs
 
 
@@ -230,6 +241,9 @@ def write_avr_model(costs: dict[tuple[str, int | None], float], path: Path) -> N
     slope = (d32 - d8) / 24                       # the dot kernel: linear in its length
     model_ops["dot"] = {"cycles": round(d8 - 8 * slope + stmt, 1), "per_param": round(slope, 2)}
     model_ops["copy"] = {"cycles": 0.0}
+    # a flag's if/else: its test, jumps and the spills at the join, measured in the statement
+    # chain (the arms' statements and each result's assignment are priced as their own classes)
+    model_ops["branch"] = {"cycles": round(max(ops_out["branch"]["cycles"], ops_out["select"]["cycles"] + stmt), 1)}
     for cls in ("immediate", "table_load", "store", "argmin"):
         model_ops[cls] = {"cycles": round(ops_out[cls]["cycles"] + (stmt if cls in ("immediate", "table_load") else 0), 1)}
     model_ops["loop_iteration"] = {"cycles": round(ops_out["table_load"]["cycles"] + 10.0, 1)}
@@ -278,19 +292,43 @@ class Check:
                 "worst_case_over_measured_max": self.worst_case / float(self.measured.max())}
 
 
-def _ratio_branches(comp, vec) -> np.ndarray:
-    """How many ratio01 divisions the step executes for each vector (n < m)."""
+def _path_prediction(comp, vec, model, worst: float) -> np.ndarray:
+    """Each vector's cycles on the path it takes, from the audit's worst path: less, per if
+    (codegen.branches) where it runs the shorter arm, the difference of the arms, and per
+    ratio01 on its path that skips the division (n >= m), the division's saving."""
     g = comp.graph
-    taken = np.zeros(len(next(iter(vec.ints.values()))), dtype=np.int64)
+    order = list(prologue_nodes(g))
+    found = branches.find(g, order)
+    watch = {b.cond for b in found}
+    seen: dict[int, np.ndarray] = {}
+    ratios: dict[int, np.ndarray] = {}          # ratio01 node -> the divisions it skipped, per vector
+    n_vec = len(next(iter(vec.ints.values())))
 
     def on_eval(i, n, vals):
-        nonlocal taken
         if n.op == "ratio01":
             p = ops.plan(n, [g.nodes[a] for a in n.args])
             a, b = (align(v, qf, qt) for v, (qf, qt) in zip(vals, p["align"]))
-            taken = taken + (np.broadcast_to(a, taken.shape) < np.broadcast_to(b, taken.shape))
+            skips = np.broadcast_to(a >= b, (n_vec,)).astype(np.int64)     # once per evaluation (a loop's: per candidate)
+            ratios[i] = ratios.get(i, 0) + skips
+        elif n.op == "select" and n.args[0] in watch:        # the flag, as the if tests it
+            seen[n.args[0]] = np.broadcast_to(np.asarray(vals[0]) != 0, (n_vec,))
     emulator.run(g, vec.ints, with_errors=False, on_eval=on_eval)
-    return taken
+    on_path = {i: np.ones(n_vec, dtype=bool) for i in ratios}
+    consts = {i for i, n in enumerate(g.nodes) if n.op == "const"}
+    predicted = np.full(n_vec, float(worst))
+    for b in found:
+        c_then, c_else = (cycles_of(model, g, arm, consts) for arm in (b.then, b.other))
+        takes_then = seen[b.cond]
+        shorter_then = c_then < c_else      # the audit charged the longer (ties: the else arm)
+        predicted -= np.where(takes_then == shorter_then, abs(c_then - c_else), 0.0)
+        for arm, mask in ((b.then, takes_then), (b.other, ~takes_then)):
+            for i in arm:
+                if i in on_path:
+                    on_path[i] = mask
+    saving = model.ops["ratio01"].cycles - model.ops["ratio01.skip"].cycles
+    for i, skips in ratios.items():
+        predicted -= np.where(on_path[i], skips, 0) * saving
+    return predicted
 
 
 def measure_step(comp, n: int, workdir: Path, seed: int = 1) -> Check:
@@ -318,21 +356,8 @@ def measure_step(comp, n: int, workdir: Path, seed: int = 1) -> Check:
     measured = np.array(got["step"], dtype=float)
     model = load_target("avr")
     worst = audit(comp, "avr")["functions"][f"{name}_step"]["cycles"]
-    vec = make_vectors(comp, n, seed)
-    taken = _ratio_branches(comp, vec)
-    saving = model.ops["ratio01"].cycles - model.ops["ratio01.skip"].cycles
-    predicted = worst - (_ratio_executions(comp) - taken) * saving     # the worst path divides every time
+    predicted = _path_prediction(comp, make_vectors(comp, n, seed), model, worst)
     return Check("step", measured, predicted.astype(float), worst)
-
-
-def _ratio_executions(comp) -> int:
-    """ratio01 evaluations along the step: prologue ones once, loop ones once per candidate
-    (M, or the structured solver's window)."""
-    g = comp.graph
-    count = sum(1 for i in prologue_nodes(g) if g.nodes[i].op == "ratio01")
-    for u_ in g.candidate_out:
-        count += len(g.candidate_indices(u_)) * sum(1 for i in loop_body(g, u_) if g.nodes[i].op == "ratio01" and not g.nodes[i].table)
-    return count
 
 
 def measure_pinn(comp, n: int, workdir: Path, seed: int = 2) -> Check:

@@ -14,7 +14,7 @@ from importlib import resources
 
 import jinja2
 
-from . import __version__, contract, ops
+from . import __version__, branches, contract, ops
 from . import fixed as F
 from .emulator import duty_table, table_values
 from .ir import LEAF_OPS, Graph, loop_body, numeric_label, prologue_nodes
@@ -242,6 +242,39 @@ class CPrinter:
             notes.append(_const_note(self.g.nodes[c]))
         return f"const int32_t {self.names[i]} = {rhs};   /* {c_comment('; '.join(notes))} */"
 
+    def branched_block(self, indices) -> list[str]:
+        """:meth:`block`, with an ``if``/``else`` where a flag's selects have whole subgraphs
+        as arms (:mod:`codegen.branches`): only the arm the flag picks is computed."""
+        order = list(indices)
+        found = branches.find(self.g, order)
+        lines: list[str] = []
+        run: list[int] = []
+        for item in branches.schedule(self.g, order, found) if found else order:
+            if isinstance(item, int):
+                run.append(item)
+                continue
+            lines += self.block(run)
+            run = []
+            lines += self._branch(item)
+        return lines + self.block(run)
+
+    def _branch(self, b: "branches.Branch") -> list[str]:
+        lines = []
+        for s in b.selects:
+            n = self.g.nodes[s]
+            lines.append(f"int32_t {self.names[s]};   /* [{n.interval[0]:.6g}, {n.interval[1]:.6g}] IQ{n.q}: "
+                         f"{c_comment(n.binding or '')}, assigned in both arms below */")
+        lines.append(f"if ({self.ref(b.cond)} != INT32_C(0)) {{   /* only the arm the flag picks is computed */")
+        for arm, pos in ((b.then, 1), (b.other, 2)):
+            if pos == 2:
+                lines.append("} else {")
+            body = self.block(arm)
+            for s in b.selects:
+                n = self.g.nodes[s]
+                body.append(f"{self.names[s]} = {self.operand(n.args[pos], n.q)};")
+            lines += [f"    {ln}" for ln in body]
+        return lines + ["}"]
+
     def block(self, indices, header: bool = True) -> list[str]:
         """The statements of ``indices``, each run of one binding headed by its doc."""
         lines: list[str] = []
@@ -420,7 +453,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "duty_values": ", ".join(f"{dv:g}" for dv in g.duty_set),
         "cmpa_table": ", ".join(f"{c}u" for c in contract.cmpa_table(spec, g.duty_set)),
         "init_lines": _init_lines(spec, state),
-        "prologue": pr.block(prologue_nodes(g)),
+        "prologue": pr.branched_block(prologue_nodes(g)),
         "best_decl": ["int32_t best_J = INT32_MAX;", "int16_t best_u = 0;", "int16_t best_j = 0;"]
                      + [f"int32_t best_{k} = 0;" for k in contract.names(contract.PAYLOAD) if k != "J"],
         "loops": _candidate_loops(spec, g, pr, unroll), "epilogue": _epilogue(spec, g, pr, state),

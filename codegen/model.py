@@ -195,6 +195,16 @@ v_floor, eps_tau, dv_max = sp.symbols("v_C_floor epsilon_tau dv_max", positive=T
 i_pk, v_ov, uv_off, uv_on = sp.symbols("i_L_peak v_o_max V_uvlo_off V_uvlo_on", positive=True)
 
 EPS_TAU = 2.0 ** -10      # A per period: below it the tau* division uses this floor (DESIGN §3.1)
+EPS_TAU_FRACTION = 2.0 ** -14   # ... or this fraction of the i_L envelope's top, if larger
+
+
+def eps_tau_value(spec: Spec) -> float:
+    """The tau* division's floor: 2^-10 A, or 2^-14 of the i_L envelope's top where that is
+    larger. A floor fixed in amperes is below the proven error of the chord's denominator
+    once currents reach hundreds of amperes (a 48 V -> 400 V, 500 W design: 18 mA of
+    error against 1 mA), and the range analysis then cannot prove the division safe; the
+    shipped design's 16 A gives exactly 2^-10."""
+    return max(EPS_TAU, EPS_TAU_FRACTION * spec.envelope.i_L[1])
 V_C_FLOOR_FRACTION = 0.5  # the estimator divides by max(v_C, 0.5 V_in,min)
 
 
@@ -344,7 +354,7 @@ def prediction_functions(spec: Spec) -> dict:
             e = sp.sympify(pr["i_on"] + pr["i_d"] if key == "i_avg" else pr[key])
             while e.free_symbols & set(binds):
                 e = e.subs(binds)
-            e = e.subs(eps_tau, EPS_TAU).replace(lambda x: isinstance(x, ratio01),
+            e = e.subs(eps_tau, eps_tau_value(spec)).replace(lambda x: isinstance(x, ratio01),
                                                      lambda x: sp.Min(1, x.args[0] / x.args[1]))
             fns.append(sp.lambdify((i, v, vin, G, d), e, "numpy"))
         out[u_] = fns
@@ -480,14 +490,14 @@ def _coefficients(let, vin, k_R, g_t):
 
 def _delay_compensation(let, ctl, x_in, x0, coeffs):
     """The decision (u_prev, d_prev) computed last sample is being applied now: predict where
-    it takes the state and optimise from there. (u_prev is 0 or 1: the blend selects one
-    prediction exactly; saturating to the envelope keeps the candidates' start state inside
+    it takes the state and optimise from there. (u_prev is 0 or 1 and selects one of the
+    two predictions, on-first or off-first; saturating to the envelope keeps the candidates' start state inside
     the analysed ranges.)"""
     preds = {u_: period_prediction(let, f"_dc{u_}", x0, u_, x_in["d_prev"], ctl.model, coeffs) for u_ in (0, 1)}
     up = x_in["u_prev"]
 
-    def blend(key):
-        return up * preds[1][key] + (1 - up) * preds[0][key]
+    def blend(key):            # a select: the C computes only the prediction u_prev picks (codegen.branches)
+        return select(up, preds[1][key], preds[0][key])
     x_dc = (let("i_L_dc", clamp(blend("i_p"), i_lo, i_hi),
                 "i_L^{k+1} under the decision being applied (delay compensation), saturated"),
             let("v_C_dc", clamp(blend("v_p"), vC_lo, vC_hi), "v_C^{k+1} under the decision being applied, saturated"))
@@ -656,7 +666,7 @@ def _parameter_values(spec: Spec) -> dict[sp.Symbol, float]:
         G_min: G_lo, G_max: G_hi, d_min: ctl.d_min, d_max: ctl.d_max,
         i_lo: env.i_L[0], i_hi: env.i_L[1], vC_lo: env.v_C[0], vC_hi: env.v_C[1],
         Vin_lo: env.V_in[0], Vin_hi: env.V_in[1],
-        v_floor: V_C_FLOOR_FRACTION * env.V_in[0], eps_tau: EPS_TAU, dv_max: ctl.dv_max,
+        v_floor: V_C_FLOOR_FRACTION * env.V_in[0], eps_tau: eps_tau_value(spec), dv_max: ctl.dv_max,
         **({i_pk: spec.ratings.i_L_peak, v_ov: spec.ratings.v_o_max, uv_off: spec.ratings.uvlo[0],
             uv_on: spec.ratings.uvlo[1]} if spec.ratings is not None else {}),
     }

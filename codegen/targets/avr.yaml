@@ -110,7 +110,7 @@ ops:
     basis: calibrated
     source: SIMAVR
   ratio01:
-    cycles: 6102.1
+    cycles: 6117.1
     words: 0
     basis: calibrated
     source: SIMAVR
@@ -438,6 +438,11 @@ ops:
     words: 0
     basis: modelled
     source: AVR
+  branch:
+    cycles: 17.1
+    words: 0
+    basis: calibrated
+    source: SIMAVR
   immediate:
     cycles: 14.1
     words: 0

@@ -34,6 +34,7 @@ ops:
   table_load: {cycles: 2, words: 2, basis: modelled, source: SPRU430, sequence: "looped candidates: MOVL ACC,*+XAR4[AR0] from a d-only table"}
   immediate: {cycles: 1, words: 3, basis: modelled, source: SPRU430, sequence: "unrolled candidates: a d-only value as MOVL ACC,#imm32 (MOV/MOVH pair)"}
   store:    {cycles: 2, words: 3, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@x ; MOVL *+XAR4[k],ACC: one output or state field"}
+  branch:   {cycles: 12, words: 6, basis: modelled, source: SPRU430, sequence: "if/else on a flag (codegen/branches.py): MOVL ACC,@c (1) ; SB else,EQ (7 taken, 4 not) ; the then arm ; SB end,UNC (7): the then path's 12 is the worse"}
   argmin:   {cycles: 18, words: 20, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@J ; CMPL ACC,@best_J ; SB (4 not taken) ; the update taken (worst): best_J, u, j, 3 payloads"}
   loop_iteration: {cycles: 11, words: 8, basis: modelled, source: SPRU430, sequence: "d = D[j] (2) ; ADDB AL,#1 ; CMPB AL,#M ; SB taken (7)"}
   call:     {cycles: 16, words: 8, basis: modelled, source: SPRU430, sequence: "LCR (4) + LRETR (4), frame ADDB/SUBB SP, save/restore XAR1-XAR3"}

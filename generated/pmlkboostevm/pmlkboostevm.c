@@ -84,7 +84,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t dv_C = pec_sat(dv_C_t1, INT32_C(-16777216), INT32_C(16777216));   /* [-0.5, 0.5] IQ25 */
     /* i_R: load current from the output-node balance (Eq. 23); i_D_avg: model's average diode current */
     const int32_t i_R_t1 = pec_mpy(p->CTs, dv_C, 24);   /* [-339.9, 339.9] IQ22 */
-    const int32_t i_R = pec_sub_w((s->i_D_avg >> 3), i_R_t1);   /* [-339.9, 355.9] IQ22 */
+    const int32_t i_R = pec_sub_w((s->i_D_avg >> 4), i_R_t1);   /* [-339.9, 355.9] IQ22 */
     /* G_k: instantaneous load conductance 1/R^k (Eq. 24) */
     const int32_t G_k_t1 = pec_max(v_C_k, INT32_C(150994944));   /* [4.5, 50] IQ25; v_C_floor = 4.5 */
     const int32_t G_k = pec_div_shl(i_R, G_k_t1, 27);   /* [-75.5333, 79.0889] IQ24 */
@@ -138,29 +138,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t b_v = pec_mpy(p->TsL, v_in_k, 30);   /* [1.25, 3.125] IQ29 */
     /* tau_dc0: DCM indicator tau = t_D/h_off (Eq. 20-21), in [0, 1]: the zero of the chord of Heun's parabola */
     const int32_t tau_dc0_t1 = pec_sub_w(INT32_C(1073741824), s->d_prev);   /* [0.18, 1] IQ30; 1 */
-    const int32_t tau_dc0_t2 = pec_mpy_hi(i_L_k, a_off_ii, 34);   /* [-0.166667, 0.0208333] IQ29 */
-    const int32_t tau_dc0_t3 = pec_mpy(v_C_k, a_off_iv, 31);   /* [-10.4166, -0] IQ27 */
-    const int32_t tau_dc0_t4 = b_v + tau_dc0_t2;   /* [1.08333, 3.14583] IQ29 */
-    const int32_t tau_dc0_t5 = pec_add_w(tau_dc0_t3, (tau_dc0_t4 >> 2));   /* [-9.33331, 3.14583] IQ27 */
-    const int32_t tau_dc0_t6 = pec_mpy(tau_dc0_t1, tau_dc0_t5, 31);   /* [-9.33331, 3.14583] IQ26 */
     const int32_t tau_dc0_t7 = pec_mpy(tau_dc0_t1, tau_dc0_t1, 30);   /* [0.0324, 1] IQ30 */
-    const int32_t tau_dc0_t8 = pec_mpy(a_off_ii, tau_dc0_t5, 30);   /* [-0.0327691, 0.0972219] IQ34 */
-    const int32_t tau_dc0_t9 = pec_mpy(i_L_k, a_off_vi, 30);   /* [-0.0046232, 0.0369856] IQ35 */
     const int32_t tau_dc0_t10 = pec_mpy(v_C_k, a_vv, 31);   /* [-0.011558, -0] IQ37 */
-    const int32_t tau_dc0_t11 = pec_add_w(tau_dc0_t9, (tau_dc0_t10 >> 2));   /* [-0.0161812, 0.0369856] IQ35 */
-    const int32_t tau_dc0_t12 = pec_mpy_hi(a_off_iv, tau_dc0_t11, 34);   /* [-0.00770531, 0.00337107] IQ34 */
-    const int32_t tau_dc0_t13 = pec_add_w(tau_dc0_t8, tau_dc0_t12);   /* [-0.0404744, 0.100593] IQ34 */
-    const int32_t tau_dc0_t14 = pec_mpy_hi(tau_dc0_t13, tau_dc0_t7, 39);   /* [-0.0202372, 0.0502965] IQ26 */
-    const int32_t tau_dc0_t15 = pec_add_w(i_L_k, tau_dc0_t6);   /* [-11.3333, 19.1458] IQ26 */
-    const int32_t tau_dc0_t16 = pec_add_w(tau_dc0_t14, tau_dc0_t15);   /* [-11.3535, 19.1961] IQ26 */
-    const int32_t tau_dc0_t17 = pec_max(INT32_C(0), i_L_k);   /* [0, 16] IQ26; w_i*0 = 0 */
-    const int32_t tau_dc0_t18 = pec_max(tau_dc0_t16, tau_dc0_t17);   /* [0, 19.1961] IQ26 */
-    const int32_t tau_dc0_t19 = pec_min(INT32_C(0), tau_dc0_t16);   /* [-11.3535, 0] IQ26; w_i*0 = 0 */
-    const int32_t tau_dc0_t20 = pec_sub_w(tau_dc0_t17, tau_dc0_t19);   /* [0, 27.3535] IQ26 */
-    const int32_t tau_dc0_t21 = pec_max(INT32_C(65536), tau_dc0_t20);   /* [0.000976562, 27.3535] IQ26; epsilon_tau = 0.000976562 */
-    const int32_t tau_dc0 = pec_ratio01(tau_dc0_t18, tau_dc0_t21);   /* [0, 1] IQ30 */
-    /* i_L_off_dc0: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
-    const int32_t i_L_off_dc0 = pec_max(INT32_C(0), tau_dc0_t16);   /* [0, 19.1961] IQ26; w_i*0 = 0 */
     /* v_C_off_dc0: v_C after the off interval */
     const int32_t v_C_off_dc0_t1 = pec_mpy_hi(a_vv, tau_dc0_t1, 43);   /* [-0.00023116, -2.64519e-07] IQ30 */
     const int32_t v_C_off_dc0_t2 = pec_mpy_hi(a_vv, a_vv, 38);   /* [2.15958e-12, 5.34349e-08] IQ48 */
@@ -168,134 +147,162 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t v_C_off_dc0_t4 = pec_mpy_hi(tau_dc0_t7, v_C_off_dc0_t3, 48);   /* [3.49852e-14, 2.67174e-08] IQ30 */
     const int32_t v_C_off_dc0_t5 = INT32_C(1073741824) + v_C_off_dc0_t1;   /* [0.999769, 1] IQ30; 1 */
     const int32_t v_C_off_dc0_t6 = v_C_off_dc0_t4 + v_C_off_dc0_t5;   /* [0.999769, 1] IQ30 */
-    const int32_t v_C_off_dc0_t7 = pec_mpy(v_C_k, v_C_off_dc0_t6, 30);   /* [0, 50] IQ25 */
     const int32_t v_C_off_dc0_t8 = pec_sub_w(INT32_C(1073741824), s->d_prev);   /* [0.09, 0.5] IQ31; 0.5 */
-    const int32_t v_C_off_dc0_t9 = pec_mpy(i_L_k, a_vv, 30);   /* [-0.00369856, 0.00046232] IQ39 */
-    const int32_t v_C_off_dc0_t10 = pec_mpy_hi(v_C_off_dc0_t8, v_C_off_dc0_t9, 44);   /* [-0.00184928, 0.00023116] IQ26 */
-    const int32_t v_C_off_dc0_t11 = pec_mpy(tau_dc0_t1, tau_dc0, 30);   /* [0, 0.5] IQ31 */
-    const int32_t v_C_off_dc0_t12 = pec_mpy_hi(tau_dc0_t5, v_C_off_dc0_t11, 32);   /* [-4.66665, 1.57292] IQ26 */
-    const int32_t v_C_off_dc0_t13 = i_L_k + v_C_off_dc0_t10;   /* [-2.00185, 16.0002] IQ26 */
-    const int32_t v_C_off_dc0_t14 = pec_add_w(v_C_off_dc0_t12, v_C_off_dc0_t13);   /* [-6.6685, 17.5731] IQ26 */
-    const int32_t v_C_off_dc0_t15 = pec_mpy(a_off_vi, tau_dc0, 30);   /* [0, 0.0023116] IQ39 */
-    const int32_t v_C_off_dc0_t16 = pec_mpy(tau_dc0_t1, v_C_off_dc0_t15, 30);   /* [0, 0.0023116] IQ39 */
-    const int32_t v_C_off_dc0_t17 = pec_mpy_hi(v_C_off_dc0_t14, v_C_off_dc0_t16, 40);   /* [-0.0154149, 0.0406221] IQ25 */
-    const int32_t v_C_off_dc0 = v_C_off_dc0_t7 + v_C_off_dc0_t17;   /* [-0.0154149, 50.0406] IQ25 */
     /* i_L_on_dc0: i_L after the on interval (Heun, Eq. 3) */
     const int32_t i_L_on_dc0_t1 = pec_mpy(p->TsL, p->R_L_hat, 31);   /* [0.00138889, 0.00833333] IQ37 */
-    const int32_t i_L_on_dc0_t2 = pec_mpy_hi(i_L_off_dc0, i_L_on_dc0_t1, 34);   /* [0, 0.159968] IQ29 */
-    const int32_t i_L_on_dc0_t3 = pec_sub_w(b_v, i_L_on_dc0_t2);   /* [1.09003, 3.125] IQ29 */
     const int32_t i_L_on_dc0_t4 = pec_mpy(s->d_prev, s->d_prev, 29);   /* [0, 0.6724] IQ31 */
     const int32_t i_L_on_dc0_t5 = pec_mpy(p->TsL, p->R_L_hat, 31);   /* [0.000694444, 0.00416667] IQ38 */
     const int32_t i_L_on_dc0_t6 = pec_mpy_hi(i_L_on_dc0_t4, i_L_on_dc0_t5, 38);   /* [0, 0.00280167] IQ31 */
     const int32_t i_L_on_dc0_t7 = pec_sub_w(pec_shl(s->d_prev, 1), i_L_on_dc0_t6);   /* [-0.00280167, 0.82] IQ31 */
-    const int32_t i_L_on_dc0_t8 = pec_mpy_hi(i_L_on_dc0_t3, i_L_on_dc0_t7, 34);   /* [-0.00875521, 2.5625] IQ26 */
-    const int32_t i_L_on_dc0 = pec_add_w(i_L_off_dc0, i_L_on_dc0_t8);   /* [-0.00875521, 21.7586] IQ26 */
     /* v_C_on_dc0: v_C after the on interval */
     const int32_t v_C_on_dc0_t1 = pec_mpy_hi(i_L_on_dc0_t4, a_vv, 44);   /* [-7.77159e-05, -0] IQ31 */
     const int32_t v_C_on_dc0_t2 = pec_add_w(pec_shl(s->d_prev, 1), v_C_on_dc0_t1);   /* [-7.77159e-05, 0.82] IQ31 */
-    const int32_t v_C_on_dc0_t3 = pec_mpy(a_vv, v_C_off_dc0, 31);   /* [-0.0115674, 3.56331e-06] IQ37 */
-    const int32_t v_C_on_dc0_t4 = pec_mpy_hi(v_C_on_dc0_t2, v_C_on_dc0_t3, 43);   /* [-0.00948525, 2.92191e-06] IQ25 */
-    const int32_t v_C_on_dc0 = v_C_off_dc0 + v_C_on_dc0_t4;   /* [-0.0249002, 50.0406] IQ25 */
-    /* i_L_on_dc1: i_L after the on interval (Heun, Eq. 3) */
-    const int32_t i_L_on_dc1_t1 = pec_mpy_hi(i_L_k, i_L_on_dc0_t1, 34);   /* [-0.0166667, 0.133333] IQ29 */
-    const int32_t i_L_on_dc1_t2 = b_v - i_L_on_dc1_t1;   /* [1.11667, 3.14167] IQ29 */
-    const int32_t i_L_on_dc1_t3 = pec_mpy_hi(i_L_on_dc0_t7, i_L_on_dc1_t2, 34);   /* [-0.0088019, 2.57617] IQ26 */
-    const int32_t i_L_on_dc1 = i_L_k + i_L_on_dc1_t3;   /* [-2.0088, 18.5762] IQ26 */
-    /* v_C_on_dc1: v_C after the on interval */
-    const int32_t v_C_on_dc1_t1 = pec_mpy_hi(tau_dc0_t10, v_C_on_dc0_t2, 43);   /* [-0.00947755, 8.9824e-07] IQ25 */
-    const int32_t v_C_on_dc1 = v_C_k + v_C_on_dc1_t1;   /* [-0.00947755, 50] IQ25 */
-    /* tau_dc1: DCM indicator tau = t_D/h_off (Eq. 20-21), in [0, 1]: the zero of the chord of Heun's parabola */
-    const int32_t tau_dc1_t1 = pec_mpy_hi(a_off_ii, i_L_on_dc1, 34);   /* [-0.193502, 0.020925] IQ29 */
-    const int32_t tau_dc1_t2 = pec_mpy(a_off_iv, v_C_on_dc1, 31);   /* [-10.4166, 0.00197449] IQ27 */
-    const int32_t tau_dc1_t3 = pec_add_w(b_v, tau_dc1_t1);   /* [1.0565, 3.14593] IQ29 */
-    const int32_t tau_dc1_t4 = pec_add_w(tau_dc1_t2, (tau_dc1_t3 >> 2));   /* [-9.36014, 3.1479] IQ27 */
-    const int32_t tau_dc1_t5 = pec_mpy(tau_dc0_t1, tau_dc1_t4, 31);   /* [-9.36014, 3.1479] IQ26 */
-    const int32_t tau_dc1_t6 = pec_mpy(a_off_ii, tau_dc1_t4, 30);   /* [-0.0327906, 0.0975014] IQ34 */
-    const int32_t tau_dc1_t7 = pec_mpy(a_off_vi, i_L_on_dc1, 30);   /* [-0.00464354, 0.0429406] IQ35 */
-    const int32_t tau_dc1_t8 = pec_mpy_hi(a_vv, v_C_on_dc1, 33);   /* [-0.011558, 2.19083e-06] IQ35 */
-    const int32_t tau_dc1_t9 = pec_add_w(tau_dc1_t7, tau_dc1_t8);   /* [-0.0162015, 0.0429428] IQ35 */
-    const int32_t tau_dc1_t10 = pec_mpy_hi(a_off_iv, tau_dc1_t9, 34);   /* [-0.0089464, 0.00337531] IQ34 */
-    const int32_t tau_dc1_t11 = pec_add_w(tau_dc1_t6, tau_dc1_t10);   /* [-0.041737, 0.100877] IQ34 */
-    const int32_t tau_dc1_t12 = pec_mpy_hi(tau_dc0_t7, tau_dc1_t11, 39);   /* [-0.0208685, 0.0504384] IQ26 */
-    const int32_t tau_dc1_t13 = pec_add_w(i_L_on_dc1, tau_dc1_t5);   /* [-11.3689, 21.7241] IQ26 */
-    const int32_t tau_dc1_t14 = pec_add_w(tau_dc1_t12, tau_dc1_t13);   /* [-11.3898, 21.7745] IQ26 */
-    const int32_t tau_dc1_t15 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5762] IQ26; w_i*0 = 0 */
-    const int32_t tau_dc1_t16 = pec_max(tau_dc1_t14, tau_dc1_t15);   /* [0, 21.7745] IQ26 */
-    const int32_t tau_dc1_t17 = pec_min(INT32_C(0), tau_dc1_t14);   /* [-11.3898, 0] IQ26; w_i*0 = 0 */
-    const int32_t tau_dc1_t18 = pec_sub_w(tau_dc1_t15, tau_dc1_t17);   /* [0, 29.966] IQ26 */
-    const int32_t tau_dc1_t19 = pec_max(INT32_C(65536), tau_dc1_t18);   /* [0.000976562, 29.966] IQ26; epsilon_tau = 0.000976562 */
-    const int32_t tau_dc1 = pec_ratio01(tau_dc1_t16, tau_dc1_t19);   /* [0, 1] IQ30 */
-    /* i_L_off_dc1: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
-    const int32_t i_L_off_dc1 = pec_max(INT32_C(0), tau_dc1_t14);   /* [0, 21.7745] IQ26; w_i*0 = 0 */
-    /* v_C_off_dc1: v_C after the off interval */
-    const int32_t v_C_off_dc1_t1 = pec_mpy(v_C_off_dc0_t6, v_C_on_dc1, 30);   /* [-0.00947755, 50] IQ25 */
-    const int32_t v_C_off_dc1_t2 = pec_mpy(a_vv, i_L_on_dc1, 31);   /* [-0.00429406, 0.000464354] IQ38 */
-    const int32_t v_C_off_dc1_t3 = pec_mpy_hi(v_C_off_dc0_t8, v_C_off_dc1_t2, 43);   /* [-0.00214703, 0.000232177] IQ26 */
-    const int32_t v_C_off_dc1_t4 = pec_mpy(tau_dc0_t1, tau_dc1, 30);   /* [0, 0.5] IQ31 */
-    const int32_t v_C_off_dc1_t5 = pec_mpy_hi(tau_dc1_t4, v_C_off_dc1_t4, 32);   /* [-4.68007, 1.57395] IQ26 */
-    const int32_t v_C_off_dc1_t6 = i_L_on_dc1 + v_C_off_dc1_t3;   /* [-2.01095, 18.5764] IQ26 */
-    const int32_t v_C_off_dc1_t7 = pec_add_w(v_C_off_dc1_t5, v_C_off_dc1_t6);   /* [-6.69102, 20.1503] IQ26 */
-    const int32_t v_C_off_dc1_t8 = pec_mpy(a_off_vi, tau_dc1, 30);   /* [0, 0.0023116] IQ39 */
-    const int32_t v_C_off_dc1_t9 = pec_mpy(tau_dc0_t1, v_C_off_dc1_t8, 30);   /* [0, 0.0023116] IQ39 */
-    const int32_t v_C_off_dc1_t10 = pec_mpy_hi(v_C_off_dc1_t7, v_C_off_dc1_t9, 40);   /* [-0.015467, 0.0465795] IQ25 */
-    const int32_t v_C_off_dc1 = v_C_off_dc1_t1 + v_C_off_dc1_t10;   /* [-0.0249445, 50.0466] IQ25 */
+    int32_t i_L_dc_t1;   /* [-0.00875521, 21.7745] IQ26: i_L_dc, assigned in both arms below */
+    int32_t v_C_dc_t1;   /* [-0.0249445, 50.0466] IQ25: v_C_dc, assigned in both arms below */
+    int32_t i_D_avg_dc_t5;   /* [0, 20.1753] IQ26: i_D_avg_dc, assigned in both arms below */
+    if ((int32_t)s->u_prev != INT32_C(0)) {   /* only the arm the flag picks is computed */
+        /* i_L_on_dc1: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_dc1_t1 = pec_mpy_hi(i_L_k, i_L_on_dc0_t1, 34);   /* [-0.0166667, 0.133333] IQ29 */
+        const int32_t i_L_on_dc1_t2 = b_v - i_L_on_dc1_t1;   /* [1.11667, 3.14167] IQ29 */
+        const int32_t i_L_on_dc1_t3 = pec_mpy_hi(i_L_on_dc0_t7, i_L_on_dc1_t2, 34);   /* [-0.0088019, 2.57617] IQ26 */
+        const int32_t i_L_on_dc1 = i_L_k + i_L_on_dc1_t3;   /* [-2.0088, 18.5762] IQ26 */
+        /* v_C_on_dc1: v_C after the on interval */
+        const int32_t v_C_on_dc1_t1 = pec_mpy_hi(tau_dc0_t10, v_C_on_dc0_t2, 43);   /* [-0.00947755, 8.9824e-07] IQ25 */
+        const int32_t v_C_on_dc1 = v_C_k + v_C_on_dc1_t1;   /* [-0.00947755, 50] IQ25 */
+        /* tau_dc1: DCM indicator tau = t_D/h_off (Eq. 20-21), in [0, 1]: the zero of the chord of Heun's parabola */
+        const int32_t tau_dc1_t1 = pec_mpy_hi(a_off_ii, i_L_on_dc1, 34);   /* [-0.193502, 0.020925] IQ29 */
+        const int32_t tau_dc1_t2 = pec_mpy(a_off_iv, v_C_on_dc1, 31);   /* [-10.4166, 0.00197449] IQ27 */
+        const int32_t tau_dc1_t3 = pec_add_w(b_v, tau_dc1_t1);   /* [1.0565, 3.14593] IQ29 */
+        const int32_t tau_dc1_t4 = pec_add_w(tau_dc1_t2, (tau_dc1_t3 >> 2));   /* [-9.36014, 3.1479] IQ27 */
+        const int32_t tau_dc1_t5 = pec_mpy(tau_dc0_t1, tau_dc1_t4, 31);   /* [-9.36014, 3.1479] IQ26 */
+        const int32_t tau_dc1_t6 = pec_mpy(a_off_ii, tau_dc1_t4, 30);   /* [-0.0327906, 0.0975014] IQ34 */
+        const int32_t tau_dc1_t7 = pec_mpy(a_off_vi, i_L_on_dc1, 30);   /* [-0.00464354, 0.0429406] IQ35 */
+        const int32_t tau_dc1_t8 = pec_mpy_hi(a_vv, v_C_on_dc1, 33);   /* [-0.011558, 2.19083e-06] IQ35 */
+        const int32_t tau_dc1_t9 = pec_add_w(tau_dc1_t7, tau_dc1_t8);   /* [-0.0162015, 0.0429428] IQ35 */
+        const int32_t tau_dc1_t10 = pec_mpy_hi(a_off_iv, tau_dc1_t9, 34);   /* [-0.0089464, 0.00337531] IQ34 */
+        const int32_t tau_dc1_t11 = pec_add_w(tau_dc1_t6, tau_dc1_t10);   /* [-0.041737, 0.100877] IQ34 */
+        const int32_t tau_dc1_t12 = pec_mpy_hi(tau_dc0_t7, tau_dc1_t11, 39);   /* [-0.0208685, 0.0504384] IQ26 */
+        const int32_t tau_dc1_t13 = pec_add_w(i_L_on_dc1, tau_dc1_t5);   /* [-11.3689, 21.7241] IQ26 */
+        const int32_t tau_dc1_t14 = pec_add_w(tau_dc1_t12, tau_dc1_t13);   /* [-11.3898, 21.7745] IQ26 */
+        const int32_t tau_dc1_t15 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5762] IQ26; w_i*0 = 0 */
+        const int32_t tau_dc1_t16 = pec_max(tau_dc1_t14, tau_dc1_t15);   /* [0, 21.7745] IQ26 */
+        const int32_t tau_dc1_t17 = pec_min(INT32_C(0), tau_dc1_t14);   /* [-11.3898, 0] IQ26; w_i*0 = 0 */
+        const int32_t tau_dc1_t18 = pec_sub_w(tau_dc1_t15, tau_dc1_t17);   /* [0, 29.966] IQ26 */
+        const int32_t tau_dc1_t19 = pec_max(INT32_C(65536), tau_dc1_t18);   /* [0.000976562, 29.966] IQ26; epsilon_tau = 0.000976562 */
+        const int32_t tau_dc1 = pec_ratio01(tau_dc1_t16, tau_dc1_t19);   /* [0, 1] IQ30 */
+        /* i_L_off_dc1: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
+        const int32_t i_L_off_dc1 = pec_max(INT32_C(0), tau_dc1_t14);   /* [0, 21.7745] IQ26; w_i*0 = 0 */
+        /* v_C_off_dc1: v_C after the off interval */
+        const int32_t v_C_off_dc1_t1 = pec_mpy(v_C_off_dc0_t6, v_C_on_dc1, 30);   /* [-0.00947755, 50] IQ25 */
+        const int32_t v_C_off_dc1_t2 = pec_mpy(a_vv, i_L_on_dc1, 31);   /* [-0.00429406, 0.000464354] IQ38 */
+        const int32_t v_C_off_dc1_t3 = pec_mpy_hi(v_C_off_dc0_t8, v_C_off_dc1_t2, 43);   /* [-0.00214703, 0.000232177] IQ26 */
+        const int32_t v_C_off_dc1_t4 = pec_mpy(tau_dc0_t1, tau_dc1, 30);   /* [0, 0.5] IQ31 */
+        const int32_t v_C_off_dc1_t5 = pec_mpy_hi(tau_dc1_t4, v_C_off_dc1_t4, 32);   /* [-4.68007, 1.57395] IQ26 */
+        const int32_t v_C_off_dc1_t6 = i_L_on_dc1 + v_C_off_dc1_t3;   /* [-2.01095, 18.5764] IQ26 */
+        const int32_t v_C_off_dc1_t7 = pec_add_w(v_C_off_dc1_t5, v_C_off_dc1_t6);   /* [-6.69102, 20.1503] IQ26 */
+        const int32_t v_C_off_dc1_t8 = pec_mpy(a_off_vi, tau_dc1, 30);   /* [0, 0.0023116] IQ39 */
+        const int32_t v_C_off_dc1_t9 = pec_mpy(tau_dc0_t1, v_C_off_dc1_t8, 30);   /* [0, 0.0023116] IQ39 */
+        const int32_t v_C_off_dc1_t10 = pec_mpy_hi(v_C_off_dc1_t7, v_C_off_dc1_t9, 40);   /* [-0.015467, 0.0465795] IQ25 */
+        const int32_t v_C_off_dc1 = v_C_off_dc1_t1 + v_C_off_dc1_t10;   /* [-0.0249445, 50.0466] IQ25 */
+        /* i_D_avg_dc: average diode current of the period under way */
+        const int32_t i_D_avg_dc_t1 = (tau_dc1_t15 >> 1) + (i_L_off_dc1 >> 1);   /* [0, 40.3507] IQ25 */
+        const int32_t i_D_avg_dc_t2 = pec_mpy(v_C_off_dc1_t4, i_D_avg_dc_t1, 30);   /* [0, 20.1753] IQ26 */
+        i_L_dc_t1 = i_L_off_dc1;
+        v_C_dc_t1 = v_C_off_dc1;
+        i_D_avg_dc_t5 = i_D_avg_dc_t2;
+    } else {
+        /* tau_dc0: DCM indicator tau = t_D/h_off (Eq. 20-21), in [0, 1]: the zero of the chord of Heun's parabola */
+        const int32_t tau_dc0_t2 = pec_mpy_hi(i_L_k, a_off_ii, 34);   /* [-0.166667, 0.0208333] IQ29 */
+        const int32_t tau_dc0_t3 = pec_mpy(v_C_k, a_off_iv, 31);   /* [-10.4166, -0] IQ27 */
+        const int32_t tau_dc0_t4 = b_v + tau_dc0_t2;   /* [1.08333, 3.14583] IQ29 */
+        const int32_t tau_dc0_t5 = pec_add_w(tau_dc0_t3, (tau_dc0_t4 >> 2));   /* [-9.33331, 3.14583] IQ27 */
+        const int32_t tau_dc0_t6 = pec_mpy(tau_dc0_t1, tau_dc0_t5, 31);   /* [-9.33331, 3.14583] IQ26 */
+        const int32_t tau_dc0_t8 = pec_mpy(a_off_ii, tau_dc0_t5, 30);   /* [-0.0327691, 0.0972219] IQ34 */
+        const int32_t tau_dc0_t9 = pec_mpy(i_L_k, a_off_vi, 30);   /* [-0.0046232, 0.0369856] IQ35 */
+        const int32_t tau_dc0_t11 = pec_add_w(tau_dc0_t9, (tau_dc0_t10 >> 2));   /* [-0.0161812, 0.0369856] IQ35 */
+        const int32_t tau_dc0_t12 = pec_mpy_hi(a_off_iv, tau_dc0_t11, 34);   /* [-0.00770531, 0.00337107] IQ34 */
+        const int32_t tau_dc0_t13 = pec_add_w(tau_dc0_t8, tau_dc0_t12);   /* [-0.0404744, 0.100593] IQ34 */
+        const int32_t tau_dc0_t14 = pec_mpy_hi(tau_dc0_t13, tau_dc0_t7, 39);   /* [-0.0202372, 0.0502965] IQ26 */
+        const int32_t tau_dc0_t15 = pec_add_w(i_L_k, tau_dc0_t6);   /* [-11.3333, 19.1458] IQ26 */
+        const int32_t tau_dc0_t16 = pec_add_w(tau_dc0_t14, tau_dc0_t15);   /* [-11.3535, 19.1961] IQ26 */
+        const int32_t tau_dc0_t17 = pec_max(INT32_C(0), i_L_k);   /* [0, 16] IQ26; w_i*0 = 0 */
+        const int32_t tau_dc0_t18 = pec_max(tau_dc0_t16, tau_dc0_t17);   /* [0, 19.1961] IQ26 */
+        const int32_t tau_dc0_t19 = pec_min(INT32_C(0), tau_dc0_t16);   /* [-11.3535, 0] IQ26; w_i*0 = 0 */
+        const int32_t tau_dc0_t20 = pec_sub_w(tau_dc0_t17, tau_dc0_t19);   /* [0, 27.3535] IQ26 */
+        const int32_t tau_dc0_t21 = pec_max(INT32_C(65536), tau_dc0_t20);   /* [0.000976562, 27.3535] IQ26; epsilon_tau = 0.000976562 */
+        const int32_t tau_dc0 = pec_ratio01(tau_dc0_t18, tau_dc0_t21);   /* [0, 1] IQ30 */
+        /* i_L_off_dc0: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
+        const int32_t i_L_off_dc0 = pec_max(INT32_C(0), tau_dc0_t16);   /* [0, 19.1961] IQ26; w_i*0 = 0 */
+        /* v_C_off_dc0: v_C after the off interval */
+        const int32_t v_C_off_dc0_t7 = pec_mpy(v_C_k, v_C_off_dc0_t6, 30);   /* [0, 50] IQ25 */
+        const int32_t v_C_off_dc0_t9 = pec_mpy(i_L_k, a_vv, 30);   /* [-0.00369856, 0.00046232] IQ39 */
+        const int32_t v_C_off_dc0_t10 = pec_mpy_hi(v_C_off_dc0_t8, v_C_off_dc0_t9, 44);   /* [-0.00184928, 0.00023116] IQ26 */
+        const int32_t v_C_off_dc0_t11 = pec_mpy(tau_dc0_t1, tau_dc0, 30);   /* [0, 0.5] IQ31 */
+        const int32_t v_C_off_dc0_t12 = pec_mpy_hi(tau_dc0_t5, v_C_off_dc0_t11, 32);   /* [-4.66665, 1.57292] IQ26 */
+        const int32_t v_C_off_dc0_t13 = i_L_k + v_C_off_dc0_t10;   /* [-2.00185, 16.0002] IQ26 */
+        const int32_t v_C_off_dc0_t14 = pec_add_w(v_C_off_dc0_t12, v_C_off_dc0_t13);   /* [-6.6685, 17.5731] IQ26 */
+        const int32_t v_C_off_dc0_t15 = pec_mpy(a_off_vi, tau_dc0, 30);   /* [0, 0.0023116] IQ39 */
+        const int32_t v_C_off_dc0_t16 = pec_mpy(tau_dc0_t1, v_C_off_dc0_t15, 30);   /* [0, 0.0023116] IQ39 */
+        const int32_t v_C_off_dc0_t17 = pec_mpy_hi(v_C_off_dc0_t14, v_C_off_dc0_t16, 40);   /* [-0.0154149, 0.0406221] IQ25 */
+        const int32_t v_C_off_dc0 = v_C_off_dc0_t7 + v_C_off_dc0_t17;   /* [-0.0154149, 50.0406] IQ25 */
+        /* i_L_on_dc0: i_L after the on interval (Heun, Eq. 3) */
+        const int32_t i_L_on_dc0_t2 = pec_mpy_hi(i_L_off_dc0, i_L_on_dc0_t1, 34);   /* [0, 0.159968] IQ29 */
+        const int32_t i_L_on_dc0_t3 = pec_sub_w(b_v, i_L_on_dc0_t2);   /* [1.09003, 3.125] IQ29 */
+        const int32_t i_L_on_dc0_t8 = pec_mpy_hi(i_L_on_dc0_t3, i_L_on_dc0_t7, 34);   /* [-0.00875521, 2.5625] IQ26 */
+        const int32_t i_L_on_dc0 = pec_add_w(i_L_off_dc0, i_L_on_dc0_t8);   /* [-0.00875521, 21.7586] IQ26 */
+        /* v_C_on_dc0: v_C after the on interval */
+        const int32_t v_C_on_dc0_t3 = pec_mpy(a_vv, v_C_off_dc0, 31);   /* [-0.0115674, 3.56331e-06] IQ37 */
+        const int32_t v_C_on_dc0_t4 = pec_mpy_hi(v_C_on_dc0_t2, v_C_on_dc0_t3, 43);   /* [-0.00948525, 2.92191e-06] IQ25 */
+        const int32_t v_C_on_dc0 = v_C_off_dc0 + v_C_on_dc0_t4;   /* [-0.0249002, 50.0406] IQ25 */
+        /* i_D_avg_dc: average diode current of the period under way */
+        const int32_t i_D_avg_dc_t3 = (tau_dc0_t17 >> 1) + (i_L_off_dc0 >> 1);   /* [0, 35.1961] IQ25 */
+        const int32_t i_D_avg_dc_t4 = pec_mpy(v_C_off_dc0_t11, i_D_avg_dc_t3, 30);   /* [0, 17.5981] IQ26 */
+        i_L_dc_t1 = i_L_on_dc0;
+        v_C_dc_t1 = v_C_on_dc0;
+        i_D_avg_dc_t5 = i_D_avg_dc_t4;
+    }
     /* i_L_dc: i_L^{k+1} under the decision being applied (delay compensation), saturated */
-    const int32_t i_L_dc_t1 = pec_mpy((int32_t)s->u_prev, i_L_off_dc1, 1);   /* [0, 21.7745] IQ25 */
-    const int32_t i_L_dc_t2 = pec_sub_w(INT32_C(1073741824), pec_shl((int32_t)s->u_prev, 30));   /* [0, 1] IQ30; 1 */
-    const int32_t i_L_dc_t3 = pec_mpy(i_L_on_dc0, i_L_dc_t2, 31);   /* [-0.00875521, 21.7586] IQ25 */
-    const int32_t i_L_dc_t4 = pec_add_w(i_L_dc_t1, i_L_dc_t3);   /* [-0.00875521, 43.5331] IQ25 */
-    const int32_t i_L_dc = pec_sat(i_L_dc_t4, INT32_C(-67108864), INT32_C(536870912));   /* [-0.00875521, 16] IQ25; sat to [-2, 16] */
+    const int32_t i_L_dc = pec_sat(i_L_dc_t1, INT32_C(-134217728), INT32_C(1073741824));   /* [-0.00875521, 16] IQ26; sat to [-2, 16] */
     /* v_C_dc: v_C^{k+1} under the decision being applied, saturated */
-    const int32_t v_C_dc_t1 = pec_mpy((int32_t)s->u_prev, v_C_off_dc1, 1);   /* [-0.0249445, 50.0466] IQ24 */
-    const int32_t v_C_dc_t2 = pec_mpy(v_C_on_dc0, i_L_dc_t2, 31);   /* [-0.0249002, 50.0406] IQ24 */
-    const int32_t v_C_dc_t3 = pec_add_w(v_C_dc_t1, v_C_dc_t2);   /* [-0.0498447, 100.087] IQ24 */
-    const int32_t v_C_dc = pec_sat(v_C_dc_t3, INT32_C(0), INT32_C(838860800));   /* [0, 50] IQ24 */
+    const int32_t v_C_dc = pec_sat(v_C_dc_t1, INT32_C(0), INT32_C(1677721600));   /* [0, 50] IQ25 */
     /* i_D_avg_dc: average diode current of the period under way */
-    const int32_t i_D_avg_dc_t1 = (tau_dc0_t17 >> 1) + (i_L_off_dc0 >> 1);   /* [0, 35.1961] IQ25 */
-    const int32_t i_D_avg_dc_t2 = pec_mpy(v_C_off_dc0_t11, i_L_dc_t2, 30);   /* [0, 0.5] IQ31 */
-    const int32_t i_D_avg_dc_t3 = pec_mpy(i_D_avg_dc_t1, i_D_avg_dc_t2, 31);   /* [0, 17.5981] IQ25 */
-    const int32_t i_D_avg_dc_t4 = (tau_dc1_t15 >> 1) + (i_L_off_dc1 >> 1);   /* [0, 40.3507] IQ25 */
-    const int32_t i_D_avg_dc_t5 = pec_mpy32((int32_t)s->u_prev, tau_dc1);   /* [0, 0.5] IQ31 */
-    const int32_t i_D_avg_dc_t6 = pec_mpy(tau_dc0_t1, i_D_avg_dc_t5, 30);   /* [0, 0.5] IQ31 */
-    const int32_t i_D_avg_dc_t7 = pec_mpy(i_D_avg_dc_t4, i_D_avg_dc_t6, 31);   /* [0, 20.1753] IQ25 */
-    const int32_t i_D_avg_dc_t8 = pec_add_w(i_D_avg_dc_t3, i_D_avg_dc_t7);   /* [0, 37.7734] IQ25 */
-    const int32_t i_D_avg_dc = pec_sat(i_D_avg_dc_t8, INT32_C(0), INT32_C(536870912));   /* [0, 16] IQ25 */
+    const int32_t i_D_avg_dc = pec_sat(i_D_avg_dc_t5, INT32_C(0), INT32_C(1073741824));   /* [0, 16] IQ26 */
     /* m_on_u0: locator: i_L rise per period, switch on (Euler) */
-    const int32_t loc0_u1_d0 = pec_max(INT32_C(0), i_L_dc);   /* [0, 16] IQ25; w_i*0 = 0 */
-    const int32_t m_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, loc0_u1_d0, 33);   /* [0, 0.133333] IQ29 */
+    const int32_t loc0_u1_d0 = pec_max(INT32_C(0), i_L_dc);   /* [0, 16] IQ26; w_i*0 = 0 */
+    const int32_t m_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, loc0_u1_d0, 34);   /* [0, 0.133333] IQ29 */
     const int32_t m_on_u0 = b_v - m_on_u0_t1;   /* [1.11667, 3.125] IQ29 */
     /* s_off_u0: locator: i_L fall per period, switch off (Euler) */
-    const int32_t s_off_u0_t1 = pec_mpy_hi(a_off_ii, loc0_u1_d0, 33);   /* [-0.166667, -0] IQ29 */
-    const int32_t s_off_u0_t2 = pec_mpy(a_off_iv, v_C_dc, 30);   /* [-10.4166, -0] IQ27 */
+    const int32_t s_off_u0_t1 = pec_mpy_hi(a_off_ii, loc0_u1_d0, 34);   /* [-0.166667, -0] IQ29 */
+    const int32_t s_off_u0_t2 = pec_mpy(a_off_iv, v_C_dc, 31);   /* [-10.4166, -0] IQ27 */
     const int32_t s_off_u0_t3 = b_v + s_off_u0_t1;   /* [1.08333, 3.125] IQ29 */
     const int32_t s_off_u0_t4 = pec_add_w(s_off_u0_t2, (s_off_u0_t3 >> 2));   /* [-9.33331, 3.125] IQ27 */
     const int32_t s_off_u0 = pec_neg_w(s_off_u0_t4);   /* [-3.125, 9.33331] IQ27 */
     /* e_0_u0: locator: V_o - v_C^{k+1} without the diode's charge */
     const int32_t e_0_u0_t1 = INT32_C(1073741824) + (a_vv >> 13);   /* [0.999769, 0.999999] IQ30; 1 */
-    const int32_t e_0_u0_t2 = pec_mpy(v_C_dc, e_0_u0_t1, 29);   /* [0, 49.9999] IQ25 */
+    const int32_t e_0_u0_t2 = pec_mpy(v_C_dc, e_0_u0_t1, 30);   /* [0, 49.9999] IQ25 */
     const int32_t e_0_u0 = INT32_C(805306368) - e_0_u0_t2;   /* [-25.9999, 24] IQ25; V_o = 24 */
     /* loc0_u0_d0: locator: the d^0 coefficient of the diode charge in CCM */
-    const int32_t loc0_u0_d0 = pec_shl(loc0_u1_d0, 1) - (s_off_u0 >> 2);   /* [-4.66665, 17.5625] IQ26 */
+    const int32_t loc0_u0_d0 = loc0_u1_d0 - (s_off_u0 >> 2);   /* [-4.66665, 17.5625] IQ26 */
     /* loc0_u0_d1: locator: the d^1 coefficient of the diode charge in CCM */
-    const int32_t loc0_u0_d1 = (s_off_u0 >> 1) - pec_shl(loc0_u1_d0, 1);   /* [-19.125, 9.33331] IQ26 */
+    const int32_t loc0_u0_d1 = (s_off_u0 >> 1) - loc0_u1_d0;   /* [-19.125, 9.33331] IQ26 */
     /* loc0_u0_d2: locator: the d^2 coefficient of the diode charge in CCM */
     const int32_t loc0_u0_d2 = pec_neg_w(s_off_u0);   /* [-4.66665, 1.5625] IQ28 */
     /* loc1_u0_d0: locator: the d^0 coefficient of i_ref - i_avg */
     const int32_t loc1_u0_d0_t1 = pec_shl(i_L_ref, 6) + (s_off_u0 >> 2);   /* [-1.5625, 16.6667] IQ26 */
-    const int32_t loc1_u0_d0 = loc1_u0_d0_t1 - pec_shl(loc0_u1_d0, 1);   /* [-17.5625, 16.6667] IQ26 */
+    const int32_t loc1_u0_d0 = loc1_u0_d0_t1 - loc0_u1_d0;   /* [-17.5625, 16.6667] IQ26 */
     /* loc1_u0_d2: locator: the d^2 coefficient of i_ref - i_avg */
     const int32_t loc1_u0_d2_t1 = pec_add_w(s_off_u0, (m_on_u0 >> 2));   /* [-1.00417, 6.22915] IQ28 */
     const int32_t loc1_u0_d2 = pec_neg_w(loc1_u0_d2_t1);   /* [-6.22915, 1.00417] IQ28 */
     /* loc2_u0_d0: locator: the d^0 coefficient of 2 s (i_ref - i_avg) in DCM */
     const int32_t loc2_u0_d0_t1 = pec_shl(i_L_ref, 7);   /* [0, 24] IQ26 */
     const int32_t loc2_u0_d0_t2 = pec_mpy(s_off_u0, loc2_u0_d0_t1, 31);   /* [-75, 223.999] IQ22 */
-    const int32_t loc2_u0_d0_t3 = pec_mpy(loc0_u1_d0, loc0_u1_d0, 28);   /* [0, 256] IQ22 */
+    const int32_t loc2_u0_d0_t3 = pec_mpy(loc0_u1_d0, loc0_u1_d0, 30);   /* [0, 256] IQ22 */
     const int32_t loc2_u0_d0 = pec_sub_w(loc2_u0_d0_t2, loc2_u0_d0_t3);   /* [-331, 223.999] IQ22 */
     /* loc2_u0_d2: locator: the d^2 coefficient of 2 s (i_ref - i_avg) in DCM */
     const int32_t loc2_u0_d2_t1 = pec_mpy(m_on_u0, s_off_u0, 30);   /* [-9.76562, 29.1666] IQ26 */
     const int32_t loc2_u0_d2 = pec_neg_w(loc2_u0_d2_t1);   /* [-29.1666, 9.76562] IQ26 */
     /* loc3_u0_d0: locator: the d^0 coefficient of the CCM test (>= 0: CCM) */
-    const int32_t loc3_u0_d0 = pec_sub_w(pec_shl(loc0_u1_d0, 1), (s_off_u0 >> 1));   /* [-9.33331, 19.125] IQ26 */
+    const int32_t loc3_u0_d0 = pec_sub_w(loc0_u1_d0, (s_off_u0 >> 1));   /* [-9.33331, 19.125] IQ26 */
     /* loc4_u0_d0: locator: the d^0 coefficient of dJ/dd in CCM */
     const int32_t loc4_u0_d0_t1 = pec_mpy(d_ss, INT32_C(1374389535), 29);   /* [0.0074375, 0.0124999] IQ37; lambda_d = 0.02 */
     const int32_t loc4_u0_d0_t2 = pec_mpy_hi(a_off_vi, loc0_u0_d0, 39);   /* [-0.0107874, 0.0405974] IQ26 */
@@ -349,19 +356,26 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t dJ_u0_0_t1 = pec_mpy_hi(s_off_u0, INT32_C(1503238554), 32);   /* [-2.1875, 6.53332] IQ26; 0.7 */
     const int32_t dJ_u0_0_t2 = pec_add_w(loc3_u0_d0, dJ_u0_0_t1);   /* [-11.5208, 25.6583] IQ26 */
     const int32_t dJ_u0_0_t3 = (dJ_u0_0_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t dJ_u0_0_t4 = pec_mpy(loc4_u0_d3, INT32_C(1503238554), 30);   /* [-4.37863, 27.1618] IQ26; 0.7 */
-    const int32_t dJ_u0_0_t5 = pec_add_w((loc4_u0_d2 >> 14), dJ_u0_0_t4);   /* [-4.37933, 27.1632] IQ26 */
-    const int32_t dJ_u0_0_t6 = pec_mpy_hi(INT32_C(1503238554), dJ_u0_0_t5, 34);   /* [-3.06553, 19.0143] IQ23; 0.7 */
-    const int32_t dJ_u0_0_t7 = (loc4_u0_d1 >> 1) + dJ_u0_0_t6;   /* [-107.427, 128.954] IQ23 */
-    const int32_t dJ_u0_0_t8 = pec_mpy(INT32_C(1503238554), dJ_u0_0_t7, 30);   /* [-75.1992, 90.2676] IQ24; 0.7 */
-    const int32_t dJ_u0_0_t9 = (loc4_u0_d0 >> 6) + dJ_u0_0_t8;   /* [-76.3629, 91.3217] IQ24 */
-    const int32_t dJ_u0_0_t10 = pec_mpy(loc5_u0_d3, INT32_C(1503238554), 30);   /* [-10.6812, 31.901] IQ26; 0.7 */
-    const int32_t dJ_u0_0_t11 = (loc5_u0_d2 >> 22) + dJ_u0_0_t10;   /* [-10.6812, 31.901] IQ26 */
-    const int32_t dJ_u0_0_t12 = pec_mpy_hi(INT32_C(1503238554), dJ_u0_0_t11, 36);   /* [-7.47681, 22.3307] IQ21; 0.7 */
-    const int32_t dJ_u0_0_t13 = pec_add_w(loc5_u0_d1, dJ_u0_0_t12);   /* [-357.601, 539.891] IQ21 */
-    const int32_t dJ_u0_0_t14 = pec_mpy(INT32_C(1503238554), dJ_u0_0_t13, 30);   /* [-250.321, 377.924] IQ22; 0.7 */
-    const int32_t dJ_u0_0_t15 = pec_add_w((loc5_u0_d0 >> 11), dJ_u0_0_t14);   /* [-250.554, 378.002] IQ22 */
-    const int32_t dJ_u0_0 = (dJ_u0_0_t3 != INT32_C(0)) ? (dJ_u0_0_t9 >> 3) : (dJ_u0_0_t15 >> 1);   /* [-250.554, 378.002] IQ21 */
+    int32_t dJ_u0_0;   /* [-250.554, 378.002] IQ21: dJ_u0_0, assigned in both arms below */
+    if (dJ_u0_0_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
+        /* dJ_u0_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u0_0_t4 = pec_mpy(loc4_u0_d3, INT32_C(1503238554), 30);   /* [-4.37863, 27.1618] IQ26; 0.7 */
+        const int32_t dJ_u0_0_t5 = pec_add_w((loc4_u0_d2 >> 14), dJ_u0_0_t4);   /* [-4.37933, 27.1632] IQ26 */
+        const int32_t dJ_u0_0_t6 = pec_mpy_hi(INT32_C(1503238554), dJ_u0_0_t5, 34);   /* [-3.06553, 19.0143] IQ23; 0.7 */
+        const int32_t dJ_u0_0_t7 = (loc4_u0_d1 >> 1) + dJ_u0_0_t6;   /* [-107.427, 128.954] IQ23 */
+        const int32_t dJ_u0_0_t8 = pec_mpy(INT32_C(1503238554), dJ_u0_0_t7, 30);   /* [-75.1992, 90.2676] IQ24; 0.7 */
+        const int32_t dJ_u0_0_t9 = (loc4_u0_d0 >> 6) + dJ_u0_0_t8;   /* [-76.3629, 91.3217] IQ24 */
+        dJ_u0_0 = (dJ_u0_0_t9 >> 3);
+    } else {
+        /* dJ_u0_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u0_0_t10 = pec_mpy(loc5_u0_d3, INT32_C(1503238554), 30);   /* [-10.6812, 31.901] IQ26; 0.7 */
+        const int32_t dJ_u0_0_t11 = (loc5_u0_d2 >> 22) + dJ_u0_0_t10;   /* [-10.6812, 31.901] IQ26 */
+        const int32_t dJ_u0_0_t12 = pec_mpy_hi(INT32_C(1503238554), dJ_u0_0_t11, 36);   /* [-7.47681, 22.3307] IQ21; 0.7 */
+        const int32_t dJ_u0_0_t13 = pec_add_w(loc5_u0_d1, dJ_u0_0_t12);   /* [-357.601, 539.891] IQ21 */
+        const int32_t dJ_u0_0_t14 = pec_mpy(INT32_C(1503238554), dJ_u0_0_t13, 30);   /* [-250.321, 377.924] IQ22; 0.7 */
+        const int32_t dJ_u0_0_t15 = pec_add_w((loc5_u0_d0 >> 11), dJ_u0_0_t14);   /* [-250.554, 378.002] IQ22 */
+        dJ_u0_0 = (dJ_u0_0_t15 >> 1);
+    }
     /* j_best_u0_0: locator: the last index the cost is known to fall to */
     const int32_t j_best_u0_0_t1 = (dJ_u0_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u0_0 = (j_best_u0_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; w_i*0 = 0; V_uvlo_off = 8 */
@@ -375,19 +389,26 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t dJ_u0_1_t1 = pec_mpy_hi(s_off_u0, d_try_u0_1, 32);   /* [-2.4375, 7.27998] IQ25 */
     const int32_t dJ_u0_1_t2 = (loc3_u0_d0 >> 1) + dJ_u0_1_t1;   /* [-11.7708, 26.405] IQ25 */
     const int32_t dJ_u0_1_t3 = (dJ_u0_1_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t dJ_u0_1_t4 = pec_mpy(loc4_u0_d3, d_try_u0_1, 30);   /* [-4.87905, 30.266] IQ25 */
-    const int32_t dJ_u0_1_t5 = (loc4_u0_d2 >> 15) + dJ_u0_1_t4;   /* [-4.87974, 30.2674] IQ25 */
-    const int32_t dJ_u0_1_t6 = pec_mpy_hi(d_try_u0_1, dJ_u0_1_t5, 32);   /* [-3.8062, 23.6086] IQ23 */
-    const int32_t dJ_u0_1_t7 = (loc4_u0_d1 >> 1) + dJ_u0_1_t6;   /* [-108.168, 133.548] IQ23 */
-    const int32_t dJ_u0_1_t8 = pec_mpy(d_try_u0_1, dJ_u0_1_t7, 31);   /* [-84.3711, 104.168] IQ22 */
-    const int32_t dJ_u0_1_t9 = (loc4_u0_d0 >> 8) + dJ_u0_1_t8;   /* [-85.5349, 105.222] IQ22 */
-    const int32_t dJ_u0_1_t10 = pec_mpy(loc5_u0_d3, d_try_u0_1, 31);   /* [-11.9019, 35.5468] IQ24 */
-    const int32_t dJ_u0_1_t11 = (loc5_u0_d2 >> 24) + dJ_u0_1_t10;   /* [-11.9019, 35.5468] IQ24 */
-    const int32_t dJ_u0_1_t12 = pec_mpy_hi(d_try_u0_1, dJ_u0_1_t11, 33);   /* [-9.28345, 27.7265] IQ21 */
-    const int32_t dJ_u0_1_t13 = pec_add_w(loc5_u0_d1, dJ_u0_1_t12);   /* [-359.407, 545.287] IQ21 */
-    const int32_t dJ_u0_1_t14 = pec_mpy(d_try_u0_1, dJ_u0_1_t13, 31);   /* [-280.338, 425.324] IQ20 */
-    const int32_t dJ_u0_1_t15 = (loc5_u0_d0 >> 13) + dJ_u0_1_t14;   /* [-280.571, 425.402] IQ20 */
-    const int32_t dJ_u0_1 = (dJ_u0_1_t3 != INT32_C(0)) ? (dJ_u0_1_t9 >> 2) : dJ_u0_1_t15;   /* [-280.571, 425.402] IQ20 */
+    int32_t dJ_u0_1;   /* [-280.571, 425.402] IQ20: dJ_u0_1, assigned in both arms below */
+    if (dJ_u0_1_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
+        /* dJ_u0_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u0_1_t4 = pec_mpy(loc4_u0_d3, d_try_u0_1, 30);   /* [-4.87905, 30.266] IQ25 */
+        const int32_t dJ_u0_1_t5 = (loc4_u0_d2 >> 15) + dJ_u0_1_t4;   /* [-4.87974, 30.2674] IQ25 */
+        const int32_t dJ_u0_1_t6 = pec_mpy_hi(d_try_u0_1, dJ_u0_1_t5, 32);   /* [-3.8062, 23.6086] IQ23 */
+        const int32_t dJ_u0_1_t7 = (loc4_u0_d1 >> 1) + dJ_u0_1_t6;   /* [-108.168, 133.548] IQ23 */
+        const int32_t dJ_u0_1_t8 = pec_mpy(d_try_u0_1, dJ_u0_1_t7, 31);   /* [-84.3711, 104.168] IQ22 */
+        const int32_t dJ_u0_1_t9 = (loc4_u0_d0 >> 8) + dJ_u0_1_t8;   /* [-85.5349, 105.222] IQ22 */
+        dJ_u0_1 = (dJ_u0_1_t9 >> 2);
+    } else {
+        /* dJ_u0_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u0_1_t10 = pec_mpy(loc5_u0_d3, d_try_u0_1, 31);   /* [-11.9019, 35.5468] IQ24 */
+        const int32_t dJ_u0_1_t11 = (loc5_u0_d2 >> 24) + dJ_u0_1_t10;   /* [-11.9019, 35.5468] IQ24 */
+        const int32_t dJ_u0_1_t12 = pec_mpy_hi(d_try_u0_1, dJ_u0_1_t11, 33);   /* [-9.28345, 27.7265] IQ21 */
+        const int32_t dJ_u0_1_t13 = pec_add_w(loc5_u0_d1, dJ_u0_1_t12);   /* [-359.407, 545.287] IQ21 */
+        const int32_t dJ_u0_1_t14 = pec_mpy(d_try_u0_1, dJ_u0_1_t13, 31);   /* [-280.338, 425.324] IQ20 */
+        const int32_t dJ_u0_1_t15 = (loc5_u0_d0 >> 13) + dJ_u0_1_t14;   /* [-280.571, 425.402] IQ20 */
+        dJ_u0_1 = dJ_u0_1_t15;
+    }
     /* j_best_u0_1: locator: the last index the cost is known to fall to */
     const int32_t j_best_u0_1_t1 = (dJ_u0_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u0_1 = (j_best_u0_1_t1 != INT32_C(0)) ? j_best_u0_0 : j_try_u0_1;   /* [0, 9] IQ26 */
@@ -401,19 +422,26 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t dJ_u0_2_t1 = pec_mpy(s_off_u0, d_try_u0_2, 31);   /* [-2.4375, 7.27998] IQ25 */
     const int32_t dJ_u0_2_t2 = (loc3_u0_d0 >> 1) + dJ_u0_2_t1;   /* [-11.7708, 26.405] IQ25 */
     const int32_t dJ_u0_2_t3 = (dJ_u0_2_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t dJ_u0_2_t4 = pec_mpy(loc4_u0_d3, d_try_u0_2, 30);   /* [-4.87905, 30.266] IQ24 */
-    const int32_t dJ_u0_2_t5 = (loc4_u0_d2 >> 16) + dJ_u0_2_t4;   /* [-4.87974, 30.2674] IQ24 */
-    const int32_t dJ_u0_2_t6 = pec_mpy(d_try_u0_2, dJ_u0_2_t5, 31);   /* [-3.8062, 23.6086] IQ22 */
-    const int32_t dJ_u0_2_t7 = (loc4_u0_d1 >> 2) + dJ_u0_2_t6;   /* [-108.168, 133.548] IQ22 */
-    const int32_t dJ_u0_2_t8 = pec_mpy(d_try_u0_2, dJ_u0_2_t7, 31);   /* [-84.3711, 104.168] IQ20 */
-    const int32_t dJ_u0_2_t9 = (loc4_u0_d0 >> 10) + dJ_u0_2_t8;   /* [-85.5349, 105.222] IQ20 */
-    const int32_t dJ_u0_2_t10 = pec_mpy(loc5_u0_d3, d_try_u0_2, 30);   /* [-11.9019, 35.5468] IQ24 */
-    const int32_t dJ_u0_2_t11 = (loc5_u0_d2 >> 24) + dJ_u0_2_t10;   /* [-11.9019, 35.5468] IQ24 */
-    const int32_t dJ_u0_2_t12 = pec_mpy_hi(d_try_u0_2, dJ_u0_2_t11, 32);   /* [-9.28345, 27.7265] IQ21 */
-    const int32_t dJ_u0_2_t13 = pec_add_w(loc5_u0_d1, dJ_u0_2_t12);   /* [-359.407, 545.287] IQ21 */
-    const int32_t dJ_u0_2_t14 = pec_mpy(d_try_u0_2, dJ_u0_2_t13, 31);   /* [-280.338, 425.324] IQ19 */
-    const int32_t dJ_u0_2_t15 = (loc5_u0_d0 >> 14) + dJ_u0_2_t14;   /* [-280.571, 425.402] IQ19 */
-    const int32_t dJ_u0_2 = (dJ_u0_2_t3 != INT32_C(0)) ? (dJ_u0_2_t9 >> 1) : dJ_u0_2_t15;   /* [-280.571, 425.402] IQ19 */
+    int32_t dJ_u0_2;   /* [-280.571, 425.402] IQ19: dJ_u0_2, assigned in both arms below */
+    if (dJ_u0_2_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
+        /* dJ_u0_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u0_2_t4 = pec_mpy(loc4_u0_d3, d_try_u0_2, 30);   /* [-4.87905, 30.266] IQ24 */
+        const int32_t dJ_u0_2_t5 = (loc4_u0_d2 >> 16) + dJ_u0_2_t4;   /* [-4.87974, 30.2674] IQ24 */
+        const int32_t dJ_u0_2_t6 = pec_mpy(d_try_u0_2, dJ_u0_2_t5, 31);   /* [-3.8062, 23.6086] IQ22 */
+        const int32_t dJ_u0_2_t7 = (loc4_u0_d1 >> 2) + dJ_u0_2_t6;   /* [-108.168, 133.548] IQ22 */
+        const int32_t dJ_u0_2_t8 = pec_mpy(d_try_u0_2, dJ_u0_2_t7, 31);   /* [-84.3711, 104.168] IQ20 */
+        const int32_t dJ_u0_2_t9 = (loc4_u0_d0 >> 10) + dJ_u0_2_t8;   /* [-85.5349, 105.222] IQ20 */
+        dJ_u0_2 = (dJ_u0_2_t9 >> 1);
+    } else {
+        /* dJ_u0_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u0_2_t10 = pec_mpy(loc5_u0_d3, d_try_u0_2, 30);   /* [-11.9019, 35.5468] IQ24 */
+        const int32_t dJ_u0_2_t11 = (loc5_u0_d2 >> 24) + dJ_u0_2_t10;   /* [-11.9019, 35.5468] IQ24 */
+        const int32_t dJ_u0_2_t12 = pec_mpy_hi(d_try_u0_2, dJ_u0_2_t11, 32);   /* [-9.28345, 27.7265] IQ21 */
+        const int32_t dJ_u0_2_t13 = pec_add_w(loc5_u0_d1, dJ_u0_2_t12);   /* [-359.407, 545.287] IQ21 */
+        const int32_t dJ_u0_2_t14 = pec_mpy(d_try_u0_2, dJ_u0_2_t13, 31);   /* [-280.338, 425.324] IQ19 */
+        const int32_t dJ_u0_2_t15 = (loc5_u0_d0 >> 14) + dJ_u0_2_t14;   /* [-280.571, 425.402] IQ19 */
+        dJ_u0_2 = dJ_u0_2_t15;
+    }
     /* j_best_u0_2: locator: the last index the cost is known to fall to */
     const int32_t j_best_u0_2_t1 = (dJ_u0_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u0_2 = (j_best_u0_2_t1 != INT32_C(0)) ? (j_best_u0_1 >> 1) : (j_try_u0_2 >> 1);   /* [0, 9] IQ25 */
@@ -427,19 +455,26 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t dJ_u0_3_t1 = pec_mpy(s_off_u0, d_try_u0_3, 31);   /* [-2.4375, 7.27998] IQ25 */
     const int32_t dJ_u0_3_t2 = (loc3_u0_d0 >> 1) + dJ_u0_3_t1;   /* [-11.7708, 26.405] IQ25 */
     const int32_t dJ_u0_3_t3 = (dJ_u0_3_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t dJ_u0_3_t4 = pec_mpy(loc4_u0_d3, d_try_u0_3, 30);   /* [-4.87905, 30.266] IQ24 */
-    const int32_t dJ_u0_3_t5 = (loc4_u0_d2 >> 16) + dJ_u0_3_t4;   /* [-4.87974, 30.2674] IQ24 */
-    const int32_t dJ_u0_3_t6 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t5, 32);   /* [-3.8062, 23.6086] IQ21 */
-    const int32_t dJ_u0_3_t7 = (loc4_u0_d1 >> 3) + dJ_u0_3_t6;   /* [-108.168, 133.548] IQ21 */
-    const int32_t dJ_u0_3_t8 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t7, 32);   /* [-84.3711, 104.168] IQ18 */
-    const int32_t dJ_u0_3_t9 = (loc4_u0_d0 >> 12) + dJ_u0_3_t8;   /* [-85.5349, 105.222] IQ18 */
-    const int32_t dJ_u0_3_t10 = pec_mpy(loc5_u0_d3, d_try_u0_3, 31);   /* [-11.9019, 35.5468] IQ23 */
-    const int32_t dJ_u0_3_t11 = (loc5_u0_d2 >> 25) + dJ_u0_3_t10;   /* [-11.9019, 35.5468] IQ23 */
-    const int32_t dJ_u0_3_t12 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t11, 32);   /* [-9.28345, 27.7265] IQ20 */
-    const int32_t dJ_u0_3_t13 = (loc5_u0_d1 >> 1) + dJ_u0_3_t12;   /* [-359.407, 545.287] IQ20 */
-    const int32_t dJ_u0_3_t14 = pec_mpy(d_try_u0_3, dJ_u0_3_t13, 31);   /* [-280.338, 425.324] IQ18 */
-    const int32_t dJ_u0_3_t15 = (loc5_u0_d0 >> 15) + dJ_u0_3_t14;   /* [-280.571, 425.402] IQ18 */
-    const int32_t dJ_u0_3 = (dJ_u0_3_t3 != INT32_C(0)) ? dJ_u0_3_t9 : dJ_u0_3_t15;   /* [-280.571, 425.402] IQ18 */
+    int32_t dJ_u0_3;   /* [-280.571, 425.402] IQ18: dJ_u0_3, assigned in both arms below */
+    if (dJ_u0_3_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
+        /* dJ_u0_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u0_3_t4 = pec_mpy(loc4_u0_d3, d_try_u0_3, 30);   /* [-4.87905, 30.266] IQ24 */
+        const int32_t dJ_u0_3_t5 = (loc4_u0_d2 >> 16) + dJ_u0_3_t4;   /* [-4.87974, 30.2674] IQ24 */
+        const int32_t dJ_u0_3_t6 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t5, 32);   /* [-3.8062, 23.6086] IQ21 */
+        const int32_t dJ_u0_3_t7 = (loc4_u0_d1 >> 3) + dJ_u0_3_t6;   /* [-108.168, 133.548] IQ21 */
+        const int32_t dJ_u0_3_t8 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t7, 32);   /* [-84.3711, 104.168] IQ18 */
+        const int32_t dJ_u0_3_t9 = (loc4_u0_d0 >> 12) + dJ_u0_3_t8;   /* [-85.5349, 105.222] IQ18 */
+        dJ_u0_3 = dJ_u0_3_t9;
+    } else {
+        /* dJ_u0_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u0_3_t10 = pec_mpy(loc5_u0_d3, d_try_u0_3, 31);   /* [-11.9019, 35.5468] IQ23 */
+        const int32_t dJ_u0_3_t11 = (loc5_u0_d2 >> 25) + dJ_u0_3_t10;   /* [-11.9019, 35.5468] IQ23 */
+        const int32_t dJ_u0_3_t12 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t11, 32);   /* [-9.28345, 27.7265] IQ20 */
+        const int32_t dJ_u0_3_t13 = (loc5_u0_d1 >> 1) + dJ_u0_3_t12;   /* [-359.407, 545.287] IQ20 */
+        const int32_t dJ_u0_3_t14 = pec_mpy(d_try_u0_3, dJ_u0_3_t13, 31);   /* [-280.338, 425.324] IQ18 */
+        const int32_t dJ_u0_3_t15 = (loc5_u0_d0 >> 15) + dJ_u0_3_t14;   /* [-280.571, 425.402] IQ18 */
+        dJ_u0_3 = dJ_u0_3_t15;
+    }
     /* j_best_u0_3: locator: the last index the cost is known to fall to */
     const int32_t j_best_u0_3_t1 = (dJ_u0_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u0_3 = (j_best_u0_3_t1 != INT32_C(0)) ? j_best_u0_2 : j_try_u0_3;   /* [0, 9] IQ25 */
@@ -447,17 +482,16 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t j_lo_u0_t1 = j_best_u0_3 - INT32_C(33554432);   /* [-1, 8] IQ25; 1 */
     const int32_t j_lo_u0 = pec_sat(j_lo_u0_t1, INT32_C(0), INT32_C(234881024));   /* [0, 7] IQ25 */
     /* loc1_u1_d1: locator: the d^1 coefficient of the diode charge in CCM */
-    const int32_t loc1_u1_d1 = (loc5_u1_d1 >> 1) - pec_shl(loc0_u1_d0, 1);   /* [-18.0083, 12.4583] IQ26 */
+    const int32_t loc1_u1_d1 = (loc5_u1_d1 >> 1) - loc0_u1_d0;   /* [-18.0083, 12.4583] IQ26 */
     /* loc1_u1_d2: locator: the d^2 coefficient of the diode charge in CCM */
     const int32_t loc1_u1_d2_t1 = pec_add_w((m_on_u0 >> 1), s_off_u0);   /* [-0.445833, 7.79165] IQ28 */
     const int32_t loc1_u1_d2 = pec_neg_w(loc1_u1_d2_t1);   /* [-7.79165, 0.445833] IQ28 */
     /* loc2_u1_d0: locator: the d^0 coefficient of i_ref - i_avg */
     const int32_t loc2_u1_d0 = pec_shl(i_L_ref, 6) - loc0_u0_d0;   /* [-17.5625, 16.6667] IQ26 */
     /* loc2_u1_d1: locator: the d^1 coefficient of i_ref - i_avg */
-    const int32_t loc2_u1_d1_t1 = pec_shl(loc0_u1_d0, 1);   /* [0, 8] IQ27 */
-    const int32_t loc2_u1_d1_t2 = loc1_u1_d1 + (loc2_u1_d1_t1 >> 1);   /* [-18.0083, 20.4583] IQ26 */
-    const int32_t loc2_u1_d1_t3 = (loc2_u1_d1_t1 >> 1) + loc2_u1_d1_t2;   /* [-18.0083, 28.4583] IQ26 */
-    const int32_t loc2_u1_d1 = pec_neg_w(loc2_u1_d1_t3);   /* [-28.4583, 18.0083] IQ26 */
+    const int32_t loc2_u1_d1_t1 = loc1_u1_d1 + (loc0_u1_d0 >> 1);   /* [-18.0083, 20.4583] IQ26 */
+    const int32_t loc2_u1_d1_t2 = (loc0_u1_d0 >> 1) + loc2_u1_d1_t1;   /* [-18.0083, 28.4583] IQ26 */
+    const int32_t loc2_u1_d1 = pec_neg_w(loc2_u1_d1_t2);   /* [-28.4583, 18.0083] IQ26 */
     /* loc2_u1_d2: locator: the d^2 coefficient of i_ref - i_avg */
     const int32_t loc2_u1_d2_t1 = pec_add_w((m_on_u0 >> 2), loc1_u1_d2);   /* [-7.23332, 2.00833] IQ28 */
     const int32_t loc2_u1_d2 = pec_neg_w(loc2_u1_d2_t1);   /* [-2.00833, 7.23332] IQ28 */
@@ -466,7 +500,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t loc3_u1_d0_t2 = pec_mpy_hi(loc2_u0_d0_t3, a_off_vi, 39);   /* [0, 0.295885] IQ23 */
     const int32_t loc3_u1_d0 = pec_sub_w(loc3_u1_d0_t1, loc3_u1_d0_t2);   /* [-242.961, 223.999] IQ23 */
     /* loc3_u1_d1: locator: the d^1 coefficient of s (V_o - v_C^{k+1}) in DCM */
-    const int32_t loc3_u1_d1_t1 = pec_mpy(a_off_vi, loc0_u1_d0, 29);   /* [0, 0.0369856] IQ35 */
+    const int32_t loc3_u1_d1_t1 = pec_mpy(a_off_vi, loc0_u1_d0, 30);   /* [0, 0.0369856] IQ35 */
     const int32_t loc3_u1_d1_t2 = pec_mpy(m_on_u0, loc3_u1_d1_t1, 30);   /* [0, 0.11558] IQ34 */
     const int32_t loc3_u1_d1 = pec_neg_w(loc3_u1_d1_t2);   /* [-0.11558, -0] IQ34 */
     /* loc3_u1_d2: locator: the d^2 coefficient of s (V_o - v_C^{k+1}) in DCM */
@@ -477,10 +511,10 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t loc4_u1_d0_t1 = pec_mpy(i_L_ref, s_off_u0, 24);   /* [-37.5, 112] IQ23 */
     const int32_t loc4_u1_d0 = pec_sub_w(loc4_u1_d0_t1, loc2_u0_d0_t3);   /* [-165.5, 112] IQ23 */
     /* loc4_u1_d1: locator: the d^1 coefficient of s (i_ref - i_avg) in DCM */
-    const int32_t loc4_u1_d1_t1 = (loc2_u1_d1_t1 >> 1) + (loc2_u1_d1_t1 >> 1);   /* [0, 16] IQ26 */
+    const int32_t loc4_u1_d1_t1 = (loc0_u1_d0 >> 1) + (loc0_u1_d0 >> 1);   /* [0, 16] IQ26 */
     const int32_t loc4_u1_d1_t2 = -loc4_u1_d1_t1;   /* [-16, -0] IQ26 */
     const int32_t loc4_u1_d1_t3 = pec_mpy(s_off_u0, loc4_u1_d1_t2, 30);   /* [-149.333, 50] IQ23 */
-    const int32_t loc4_u1_d1_t4 = pec_mpy(loc0_u1_d0, m_on_u0, 31);   /* [0, 50] IQ23 */
+    const int32_t loc4_u1_d1_t4 = pec_mpy_hi(loc0_u1_d0, m_on_u0, 32);   /* [0, 50] IQ23 */
     const int32_t loc4_u1_d1 = pec_sub_w(loc4_u1_d1_t3, loc4_u1_d1_t4);   /* [-199.333, 50] IQ23 */
     /* loc4_u1_d2: locator: the d^2 coefficient of s (i_ref - i_avg) in DCM */
     const int32_t loc4_u1_d2_t1 = (loc3_u1_d2_t1 >> 2);   /* [0.623472, 4.88281] IQ26 */
@@ -528,7 +562,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* loc7_u1_d0: locator: the d^0 coefficient of dJ/dd in DCM, scaled */
     const int32_t loc7_u1_d0_t1 = pec_mpy(s_off_u0, s_off_u0, 30);   /* [0, 87.1106] IQ24 */
     const int32_t loc7_u1_d0_t2 = pec_mpy_hi(loc4_u0_d0_t1, loc7_u1_d0_t1, 45);   /* [0, 1.08887] IQ16 */
-    const int32_t loc7_u1_d0_t3 = pec_mpy(loc2_u1_d1_t1, loc4_u1_d0, 30);   /* [-1324, 895.997] IQ20 */
+    const int32_t loc7_u1_d0_t3 = pec_mpy(loc0_u1_d0, loc4_u1_d0, 30);   /* [-1324, 895.997] IQ20 */
     const int32_t loc7_u1_d0_t4 = pec_mpy(loc5_u1_d1, loc7_u1_d0_t3, 31);   /* [-16494.8, 11162.6] IQ16 */
     const int32_t loc7_u1_d0_t5 = pec_mpy(loc3_u1_d0, loc3_u1_d1_t1, 31);   /* [-8.98606, 8.28475] IQ27 */
     const int32_t loc7_u1_d0_t6 = pec_mpy_hi(m_on_u0, loc7_u1_d0_t5, 40);   /* [-28.0814, 25.8898] IQ16 */
@@ -537,23 +571,23 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t loc7_u1_d0 = pec_neg_w(loc7_u1_d0_t8);   /* [-11189.6, 16522.9] IQ16 */
     /* loc7_u1_d1: locator: the d^1 coefficient of dJ/dd in DCM, scaled */
     const int32_t loc7_u1_d1_t1 = pec_mpy_hi(INT32_C(1374389535), loc7_u1_d0_t1, 44);   /* [0, 1.74221] IQ16; lambda_d = 0.02 */
-    const int32_t loc7_u1_d1_t2 = pec_mpy(loc0_u1_d0, loc4_u1_d1, 29);   /* [-3189.33, 800] IQ19 */
+    const int32_t loc7_u1_d1_t2 = pec_mpy(loc0_u1_d0, loc4_u1_d1, 30);   /* [-3189.33, 800] IQ19 */
     const int32_t loc7_u1_d1_t3 = pec_mpy_hi(m_on_u0, loc4_u1_d0, 33);   /* [-517.187, 349.999] IQ19 */
     const int32_t loc7_u1_d1_t4 = pec_add_w(loc7_u1_d1_t2, loc7_u1_d1_t3);   /* [-3706.51, 1150] IQ19 */
     const int32_t loc7_u1_d1_t5 = pec_mpy(loc7_u1_d1_t4, loc5_u1_d1, 31);   /* [-23088.4, 7163.52] IQ16 */
     const int32_t loc7_u1_d1_t6 = pec_sub_w(loc7_u1_d1_t1, loc7_u1_d1_t5);   /* [-7163.52, 23090.2] IQ16 */
-    const int32_t loc7_u1_d1_t7 = pec_mpy_hi(loc0_u1_d0, loc3_u1_d1, 38);   /* [-1.84928, -0] IQ21 */
+    const int32_t loc7_u1_d1_t7 = pec_mpy_hi(loc0_u1_d0, loc3_u1_d1, 39);   /* [-1.84928, -0] IQ21 */
     const int32_t loc7_u1_d1_t8 = pec_mpy(m_on_u0, loc3_u1_d0, 31);   /* [-759.254, 699.998] IQ21 */
     const int32_t loc7_u1_d1_t9 = pec_add_w(loc7_u1_d1_t7, loc7_u1_d1_t8);   /* [-761.103, 699.998] IQ21 */
     const int32_t loc7_u1_d1_t10 = pec_mpy(a_off_vi, m_on_u0, 30);   /* [0.001641, 0.00722375] IQ38 */
     const int32_t loc7_u1_d1_t11 = pec_mpy_hi(loc7_u1_d1_t9, loc7_u1_d1_t10, 43);   /* [-5.49801, 5.05661] IQ16 */
     const int32_t loc7_u1_d1 = pec_sub_w(loc7_u1_d1_t6, loc7_u1_d1_t11);   /* [-7168.58, 23095.7] IQ16 */
     /* loc7_u1_d2: locator: the d^2 coefficient of dJ/dd in DCM, scaled */
-    const int32_t loc7_u1_d2_t1 = pec_mpy(loc0_u1_d0, loc4_u1_d2, 30);   /* [-311.458, 68.1494] IQ21 */
+    const int32_t loc7_u1_d2_t1 = pec_mpy(loc0_u1_d0, loc4_u1_d2, 31);   /* [-311.458, 68.1494] IQ21 */
     const int32_t loc7_u1_d2_t2 = pec_mpy(m_on_u0, loc4_u1_d1, 31);   /* [-622.915, 156.25] IQ21 */
     const int32_t loc7_u1_d2_t3 = pec_add_w(loc7_u1_d2_t1, loc7_u1_d2_t2);   /* [-934.373, 224.399] IQ21 */
     const int32_t loc7_u1_d2_t4 = pec_mpy(loc5_u1_d1, loc7_u1_d2_t3, 31);   /* [-5820.35, 1397.82] IQ18 */
-    const int32_t loc7_u1_d2_t5 = pec_mpy(loc0_u1_d0, loc3_u1_d2, 31);   /* [-0.180594, -0] IQ31 */
+    const int32_t loc7_u1_d2_t5 = pec_mpy_hi(loc0_u1_d0, loc3_u1_d2, 32);   /* [-0.180594, -0] IQ31 */
     const int32_t loc7_u1_d2_t6 = pec_mpy_hi(m_on_u0, loc3_u1_d1, 32);   /* [-0.361187, -0] IQ31 */
     const int32_t loc7_u1_d2_t7 = loc7_u1_d2_t5 + loc7_u1_d2_t6;   /* [-0.541781, -0] IQ31 */
     const int32_t loc7_u1_d2_t8 = pec_mpy_hi(loc7_u1_d1_t10, loc7_u1_d2_t7, 51);   /* [-0.00391369, -0] IQ18 */
@@ -570,19 +604,26 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t dJ_u1_0_t1 = pec_mpy_hi(loc5_u1_d1, INT32_C(1503238554), 32);   /* [-1.40583, 8.72082] IQ26; 0.7 */
     const int32_t dJ_u1_0_t2 = pec_add_w(loc3_u0_d0, dJ_u1_0_t1);   /* [-10.7391, 27.8458] IQ26 */
     const int32_t dJ_u1_0_t3 = (dJ_u1_0_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t dJ_u1_0_t4 = pec_mpy_hi(INT32_C(1503238554), loc6_u1_d3, 33);   /* [-8.75718, 31.5407] IQ23; 0.7 */
-    const int32_t dJ_u1_0_t5 = pec_add_w(loc6_u1_d2, dJ_u1_0_t4);   /* [-231.087, 156.23] IQ23 */
-    const int32_t dJ_u1_0_t6 = pec_mpy_hi(INT32_C(1503238554), dJ_u1_0_t5, 32);   /* [-161.761, 109.361] IQ22; 0.7 */
-    const int32_t dJ_u1_0_t7 = pec_add_w(loc6_u1_d1, dJ_u1_0_t6);   /* [-384.257, 391.338] IQ22 */
-    const int32_t dJ_u1_0_t8 = pec_mpy(INT32_C(1503238554), dJ_u1_0_t7, 31);   /* [-268.98, 273.936] IQ22; 0.7 */
-    const int32_t dJ_u1_0_t9 = (loc6_u1_d0 >> 2) + dJ_u1_0_t8;   /* [-373.895, 384.328] IQ22 */
-    const int32_t dJ_u1_0_t10 = pec_mpy_hi(INT32_C(1503238554), loc7_u1_d3, 35);   /* [-58.0389, 265.251] IQ18; 0.7 */
-    const int32_t dJ_u1_0_t11 = pec_add_w(loc7_u1_d2, dJ_u1_0_t10);   /* [-1455.86, 6085.61] IQ18 */
-    const int32_t dJ_u1_0_t12 = pec_mpy_hi(INT32_C(1503238554), dJ_u1_0_t11, 33);   /* [-1019.1, 4259.93] IQ16; 0.7 */
-    const int32_t dJ_u1_0_t13 = pec_add_w(loc7_u1_d1, dJ_u1_0_t12);   /* [-8187.68, 27355.6] IQ16 */
-    const int32_t dJ_u1_0_t14 = pec_mpy_hi(INT32_C(1503238554), dJ_u1_0_t13, 32);   /* [-5731.37, 19148.9] IQ15; 0.7 */
-    const int32_t dJ_u1_0_t15 = (loc7_u1_d0 >> 1) + dJ_u1_0_t14;   /* [-16921, 35671.8] IQ15 */
-    const int32_t dJ_u1_0 = (dJ_u1_0_t3 != INT32_C(0)) ? (dJ_u1_0_t9 >> 8) : (dJ_u1_0_t15 >> 1);   /* [-16921, 35671.8] IQ14 */
+    int32_t dJ_u1_0;   /* [-16921, 35671.8] IQ14: dJ_u1_0, assigned in both arms below */
+    if (dJ_u1_0_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
+        /* dJ_u1_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u1_0_t4 = pec_mpy_hi(INT32_C(1503238554), loc6_u1_d3, 33);   /* [-8.75718, 31.5407] IQ23; 0.7 */
+        const int32_t dJ_u1_0_t5 = pec_add_w(loc6_u1_d2, dJ_u1_0_t4);   /* [-231.087, 156.23] IQ23 */
+        const int32_t dJ_u1_0_t6 = pec_mpy_hi(INT32_C(1503238554), dJ_u1_0_t5, 32);   /* [-161.761, 109.361] IQ22; 0.7 */
+        const int32_t dJ_u1_0_t7 = pec_add_w(loc6_u1_d1, dJ_u1_0_t6);   /* [-384.257, 391.338] IQ22 */
+        const int32_t dJ_u1_0_t8 = pec_mpy(INT32_C(1503238554), dJ_u1_0_t7, 31);   /* [-268.98, 273.936] IQ22; 0.7 */
+        const int32_t dJ_u1_0_t9 = (loc6_u1_d0 >> 2) + dJ_u1_0_t8;   /* [-373.895, 384.328] IQ22 */
+        dJ_u1_0 = (dJ_u1_0_t9 >> 8);
+    } else {
+        /* dJ_u1_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u1_0_t10 = pec_mpy_hi(INT32_C(1503238554), loc7_u1_d3, 35);   /* [-58.0389, 265.251] IQ18; 0.7 */
+        const int32_t dJ_u1_0_t11 = pec_add_w(loc7_u1_d2, dJ_u1_0_t10);   /* [-1455.86, 6085.61] IQ18 */
+        const int32_t dJ_u1_0_t12 = pec_mpy_hi(INT32_C(1503238554), dJ_u1_0_t11, 33);   /* [-1019.1, 4259.93] IQ16; 0.7 */
+        const int32_t dJ_u1_0_t13 = pec_add_w(loc7_u1_d1, dJ_u1_0_t12);   /* [-8187.68, 27355.6] IQ16 */
+        const int32_t dJ_u1_0_t14 = pec_mpy_hi(INT32_C(1503238554), dJ_u1_0_t13, 32);   /* [-5731.37, 19148.9] IQ15; 0.7 */
+        const int32_t dJ_u1_0_t15 = (loc7_u1_d0 >> 1) + dJ_u1_0_t14;   /* [-16921, 35671.8] IQ15 */
+        dJ_u1_0 = (dJ_u1_0_t15 >> 1);
+    }
     /* j_best_u1_0: locator: the last index the cost is known to fall to */
     const int32_t j_best_u1_0_t1 = (dJ_u1_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u1_0 = (j_best_u1_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; w_i*0 = 0; V_uvlo_off = 8 */
@@ -596,19 +637,26 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t dJ_u1_1_t1 = pec_mpy_hi(loc5_u1_d1, d_try_u1_1, 32);   /* [-1.5665, 9.71748] IQ25 */
     const int32_t dJ_u1_1_t2 = (loc3_u0_d0 >> 1) + dJ_u1_1_t1;   /* [-10.8998, 28.8425] IQ25 */
     const int32_t dJ_u1_1_t3 = (dJ_u1_1_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t dJ_u1_1_t4 = pec_mpy_hi(loc6_u1_d3, d_try_u1_1, 33);   /* [-9.758, 35.1453] IQ22 */
-    const int32_t dJ_u1_1_t5 = (loc6_u1_d2 >> 1) + dJ_u1_1_t4;   /* [-232.088, 159.834] IQ22 */
-    const int32_t dJ_u1_1_t6 = pec_mpy(d_try_u1_1, dJ_u1_1_t5, 31);   /* [-181.029, 124.671] IQ21 */
-    const int32_t dJ_u1_1_t7 = (loc6_u1_d1 >> 1) + dJ_u1_1_t6;   /* [-403.524, 406.648] IQ21 */
-    const int32_t dJ_u1_1_t8 = pec_mpy(d_try_u1_1, dJ_u1_1_t7, 31);   /* [-314.749, 317.185] IQ20 */
-    const int32_t dJ_u1_1_t9 = (loc6_u1_d0 >> 4) + dJ_u1_1_t8;   /* [-419.665, 427.577] IQ20 */
-    const int32_t dJ_u1_1_t10 = pec_mpy_hi(loc7_u1_d3, d_try_u1_1, 34);   /* [-64.672, 295.565] IQ18 */
-    const int32_t dJ_u1_1_t11 = pec_add_w(loc7_u1_d2, dJ_u1_1_t10);   /* [-1462.49, 6115.92] IQ18 */
-    const int32_t dJ_u1_1_t12 = pec_mpy_hi(d_try_u1_1, dJ_u1_1_t11, 32);   /* [-1140.74, 4770.42] IQ16 */
-    const int32_t dJ_u1_1_t13 = pec_add_w(loc7_u1_d1, dJ_u1_1_t12);   /* [-8309.32, 27866.1] IQ16 */
-    const int32_t dJ_u1_1_t14 = pec_mpy_hi(d_try_u1_1, dJ_u1_1_t13, 32);   /* [-6481.27, 21735.6] IQ14 */
-    const int32_t dJ_u1_1_t15 = (loc7_u1_d0 >> 2) + dJ_u1_1_t14;   /* [-17670.9, 38258.4] IQ14 */
-    const int32_t dJ_u1_1 = (dJ_u1_1_t3 != INT32_C(0)) ? (dJ_u1_1_t9 >> 6) : dJ_u1_1_t15;   /* [-17670.9, 38258.4] IQ14 */
+    int32_t dJ_u1_1;   /* [-17670.9, 38258.4] IQ14: dJ_u1_1, assigned in both arms below */
+    if (dJ_u1_1_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
+        /* dJ_u1_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u1_1_t4 = pec_mpy_hi(loc6_u1_d3, d_try_u1_1, 33);   /* [-9.758, 35.1453] IQ22 */
+        const int32_t dJ_u1_1_t5 = (loc6_u1_d2 >> 1) + dJ_u1_1_t4;   /* [-232.088, 159.834] IQ22 */
+        const int32_t dJ_u1_1_t6 = pec_mpy(d_try_u1_1, dJ_u1_1_t5, 31);   /* [-181.029, 124.671] IQ21 */
+        const int32_t dJ_u1_1_t7 = (loc6_u1_d1 >> 1) + dJ_u1_1_t6;   /* [-403.524, 406.648] IQ21 */
+        const int32_t dJ_u1_1_t8 = pec_mpy(d_try_u1_1, dJ_u1_1_t7, 31);   /* [-314.749, 317.185] IQ20 */
+        const int32_t dJ_u1_1_t9 = (loc6_u1_d0 >> 4) + dJ_u1_1_t8;   /* [-419.665, 427.577] IQ20 */
+        dJ_u1_1 = (dJ_u1_1_t9 >> 6);
+    } else {
+        /* dJ_u1_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u1_1_t10 = pec_mpy_hi(loc7_u1_d3, d_try_u1_1, 34);   /* [-64.672, 295.565] IQ18 */
+        const int32_t dJ_u1_1_t11 = pec_add_w(loc7_u1_d2, dJ_u1_1_t10);   /* [-1462.49, 6115.92] IQ18 */
+        const int32_t dJ_u1_1_t12 = pec_mpy_hi(d_try_u1_1, dJ_u1_1_t11, 32);   /* [-1140.74, 4770.42] IQ16 */
+        const int32_t dJ_u1_1_t13 = pec_add_w(loc7_u1_d1, dJ_u1_1_t12);   /* [-8309.32, 27866.1] IQ16 */
+        const int32_t dJ_u1_1_t14 = pec_mpy_hi(d_try_u1_1, dJ_u1_1_t13, 32);   /* [-6481.27, 21735.6] IQ14 */
+        const int32_t dJ_u1_1_t15 = (loc7_u1_d0 >> 2) + dJ_u1_1_t14;   /* [-17670.9, 38258.4] IQ14 */
+        dJ_u1_1 = dJ_u1_1_t15;
+    }
     /* j_best_u1_1: locator: the last index the cost is known to fall to */
     const int32_t j_best_u1_1_t1 = (dJ_u1_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u1_1 = (j_best_u1_1_t1 != INT32_C(0)) ? j_best_u1_0 : j_try_u1_1;   /* [0, 9] IQ26 */
@@ -622,19 +670,26 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t dJ_u1_2_t1 = pec_mpy(loc5_u1_d1, d_try_u1_2, 31);   /* [-1.5665, 9.71748] IQ25 */
     const int32_t dJ_u1_2_t2 = (loc3_u0_d0 >> 1) + dJ_u1_2_t1;   /* [-10.8998, 28.8425] IQ25 */
     const int32_t dJ_u1_2_t3 = (dJ_u1_2_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t dJ_u1_2_t4 = pec_mpy_hi(loc6_u1_d3, d_try_u1_2, 32);   /* [-9.758, 35.1453] IQ22 */
-    const int32_t dJ_u1_2_t5 = (loc6_u1_d2 >> 1) + dJ_u1_2_t4;   /* [-232.088, 159.834] IQ22 */
-    const int32_t dJ_u1_2_t6 = pec_mpy(d_try_u1_2, dJ_u1_2_t5, 30);   /* [-181.029, 124.671] IQ21 */
-    const int32_t dJ_u1_2_t7 = (loc6_u1_d1 >> 1) + dJ_u1_2_t6;   /* [-403.524, 406.648] IQ21 */
-    const int32_t dJ_u1_2_t8 = pec_mpy(d_try_u1_2, dJ_u1_2_t7, 31);   /* [-314.749, 317.185] IQ19 */
-    const int32_t dJ_u1_2_t9 = (loc6_u1_d0 >> 5) + dJ_u1_2_t8;   /* [-419.665, 427.577] IQ19 */
-    const int32_t dJ_u1_2_t10 = pec_mpy_hi(loc7_u1_d3, d_try_u1_2, 33);   /* [-64.672, 295.565] IQ18 */
-    const int32_t dJ_u1_2_t11 = pec_add_w(loc7_u1_d2, dJ_u1_2_t10);   /* [-1462.49, 6115.92] IQ18 */
-    const int32_t dJ_u1_2_t12 = pec_mpy_hi(d_try_u1_2, dJ_u1_2_t11, 32);   /* [-1140.74, 4770.42] IQ15 */
-    const int32_t dJ_u1_2_t13 = (loc7_u1_d1 >> 1) + dJ_u1_2_t12;   /* [-8309.32, 27866.1] IQ15 */
-    const int32_t dJ_u1_2_t14 = pec_mpy(d_try_u1_2, dJ_u1_2_t13, 30);   /* [-6481.27, 21735.6] IQ14 */
-    const int32_t dJ_u1_2_t15 = (loc7_u1_d0 >> 2) + dJ_u1_2_t14;   /* [-17670.9, 38258.4] IQ14 */
-    const int32_t dJ_u1_2 = (dJ_u1_2_t3 != INT32_C(0)) ? (dJ_u1_2_t9 >> 6) : (dJ_u1_2_t15 >> 1);   /* [-17670.9, 38258.4] IQ13 */
+    int32_t dJ_u1_2;   /* [-17670.9, 38258.4] IQ13: dJ_u1_2, assigned in both arms below */
+    if (dJ_u1_2_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
+        /* dJ_u1_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u1_2_t4 = pec_mpy_hi(loc6_u1_d3, d_try_u1_2, 32);   /* [-9.758, 35.1453] IQ22 */
+        const int32_t dJ_u1_2_t5 = (loc6_u1_d2 >> 1) + dJ_u1_2_t4;   /* [-232.088, 159.834] IQ22 */
+        const int32_t dJ_u1_2_t6 = pec_mpy(d_try_u1_2, dJ_u1_2_t5, 30);   /* [-181.029, 124.671] IQ21 */
+        const int32_t dJ_u1_2_t7 = (loc6_u1_d1 >> 1) + dJ_u1_2_t6;   /* [-403.524, 406.648] IQ21 */
+        const int32_t dJ_u1_2_t8 = pec_mpy(d_try_u1_2, dJ_u1_2_t7, 31);   /* [-314.749, 317.185] IQ19 */
+        const int32_t dJ_u1_2_t9 = (loc6_u1_d0 >> 5) + dJ_u1_2_t8;   /* [-419.665, 427.577] IQ19 */
+        dJ_u1_2 = (dJ_u1_2_t9 >> 6);
+    } else {
+        /* dJ_u1_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u1_2_t10 = pec_mpy_hi(loc7_u1_d3, d_try_u1_2, 33);   /* [-64.672, 295.565] IQ18 */
+        const int32_t dJ_u1_2_t11 = pec_add_w(loc7_u1_d2, dJ_u1_2_t10);   /* [-1462.49, 6115.92] IQ18 */
+        const int32_t dJ_u1_2_t12 = pec_mpy_hi(d_try_u1_2, dJ_u1_2_t11, 32);   /* [-1140.74, 4770.42] IQ15 */
+        const int32_t dJ_u1_2_t13 = (loc7_u1_d1 >> 1) + dJ_u1_2_t12;   /* [-8309.32, 27866.1] IQ15 */
+        const int32_t dJ_u1_2_t14 = pec_mpy(d_try_u1_2, dJ_u1_2_t13, 30);   /* [-6481.27, 21735.6] IQ14 */
+        const int32_t dJ_u1_2_t15 = (loc7_u1_d0 >> 2) + dJ_u1_2_t14;   /* [-17670.9, 38258.4] IQ14 */
+        dJ_u1_2 = (dJ_u1_2_t15 >> 1);
+    }
     /* j_best_u1_2: locator: the last index the cost is known to fall to */
     const int32_t j_best_u1_2_t1 = (dJ_u1_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u1_2 = (j_best_u1_2_t1 != INT32_C(0)) ? (j_best_u1_1 >> 1) : (j_try_u1_2 >> 1);   /* [0, 9] IQ25 */
@@ -648,19 +703,26 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t dJ_u1_3_t1 = pec_mpy(loc5_u1_d1, d_try_u1_3, 31);   /* [-1.5665, 9.71748] IQ25 */
     const int32_t dJ_u1_3_t2 = (loc3_u0_d0 >> 1) + dJ_u1_3_t1;   /* [-10.8998, 28.8425] IQ25 */
     const int32_t dJ_u1_3_t3 = (dJ_u1_3_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t dJ_u1_3_t4 = pec_mpy_hi(loc6_u1_d3, d_try_u1_3, 32);   /* [-9.758, 35.1453] IQ22 */
-    const int32_t dJ_u1_3_t5 = (loc6_u1_d2 >> 1) + dJ_u1_3_t4;   /* [-232.088, 159.834] IQ22 */
-    const int32_t dJ_u1_3_t6 = pec_mpy(d_try_u1_3, dJ_u1_3_t5, 31);   /* [-181.029, 124.671] IQ20 */
-    const int32_t dJ_u1_3_t7 = (loc6_u1_d1 >> 2) + dJ_u1_3_t6;   /* [-403.524, 406.648] IQ20 */
-    const int32_t dJ_u1_3_t8 = pec_mpy_hi(d_try_u1_3, dJ_u1_3_t7, 32);   /* [-314.749, 317.185] IQ17 */
-    const int32_t dJ_u1_3_t9 = (loc6_u1_d0 >> 7) + dJ_u1_3_t8;   /* [-419.665, 427.577] IQ17 */
-    const int32_t dJ_u1_3_t10 = pec_mpy_hi(loc7_u1_d3, d_try_u1_3, 33);   /* [-64.672, 295.565] IQ18 */
-    const int32_t dJ_u1_3_t11 = pec_add_w(loc7_u1_d2, dJ_u1_3_t10);   /* [-1462.49, 6115.92] IQ18 */
-    const int32_t dJ_u1_3_t12 = pec_mpy_hi(d_try_u1_3, dJ_u1_3_t11, 32);   /* [-1140.74, 4770.42] IQ15 */
-    const int32_t dJ_u1_3_t13 = (loc7_u1_d1 >> 1) + dJ_u1_3_t12;   /* [-8309.32, 27866.1] IQ15 */
-    const int32_t dJ_u1_3_t14 = pec_mpy(d_try_u1_3, dJ_u1_3_t13, 31);   /* [-6481.27, 21735.6] IQ13 */
-    const int32_t dJ_u1_3_t15 = (loc7_u1_d0 >> 3) + dJ_u1_3_t14;   /* [-17670.9, 38258.4] IQ13 */
-    const int32_t dJ_u1_3 = (dJ_u1_3_t3 != INT32_C(0)) ? (dJ_u1_3_t9 >> 5) : (dJ_u1_3_t15 >> 1);   /* [-17670.9, 38258.4] IQ12 */
+    int32_t dJ_u1_3;   /* [-17670.9, 38258.4] IQ12: dJ_u1_3, assigned in both arms below */
+    if (dJ_u1_3_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
+        /* dJ_u1_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u1_3_t4 = pec_mpy_hi(loc6_u1_d3, d_try_u1_3, 32);   /* [-9.758, 35.1453] IQ22 */
+        const int32_t dJ_u1_3_t5 = (loc6_u1_d2 >> 1) + dJ_u1_3_t4;   /* [-232.088, 159.834] IQ22 */
+        const int32_t dJ_u1_3_t6 = pec_mpy(d_try_u1_3, dJ_u1_3_t5, 31);   /* [-181.029, 124.671] IQ20 */
+        const int32_t dJ_u1_3_t7 = (loc6_u1_d1 >> 2) + dJ_u1_3_t6;   /* [-403.524, 406.648] IQ20 */
+        const int32_t dJ_u1_3_t8 = pec_mpy_hi(d_try_u1_3, dJ_u1_3_t7, 32);   /* [-314.749, 317.185] IQ17 */
+        const int32_t dJ_u1_3_t9 = (loc6_u1_d0 >> 7) + dJ_u1_3_t8;   /* [-419.665, 427.577] IQ17 */
+        dJ_u1_3 = (dJ_u1_3_t9 >> 5);
+    } else {
+        /* dJ_u1_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
+        const int32_t dJ_u1_3_t10 = pec_mpy_hi(loc7_u1_d3, d_try_u1_3, 33);   /* [-64.672, 295.565] IQ18 */
+        const int32_t dJ_u1_3_t11 = pec_add_w(loc7_u1_d2, dJ_u1_3_t10);   /* [-1462.49, 6115.92] IQ18 */
+        const int32_t dJ_u1_3_t12 = pec_mpy_hi(d_try_u1_3, dJ_u1_3_t11, 32);   /* [-1140.74, 4770.42] IQ15 */
+        const int32_t dJ_u1_3_t13 = (loc7_u1_d1 >> 1) + dJ_u1_3_t12;   /* [-8309.32, 27866.1] IQ15 */
+        const int32_t dJ_u1_3_t14 = pec_mpy(d_try_u1_3, dJ_u1_3_t13, 31);   /* [-6481.27, 21735.6] IQ13 */
+        const int32_t dJ_u1_3_t15 = (loc7_u1_d0 >> 3) + dJ_u1_3_t14;   /* [-17670.9, 38258.4] IQ13 */
+        dJ_u1_3 = (dJ_u1_3_t15 >> 1);
+    }
     /* j_best_u1_3: locator: the last index the cost is known to fall to */
     const int32_t j_best_u1_3_t1 = (dJ_u1_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
     const int32_t j_best_u1_3 = (j_best_u1_3_t1 != INT32_C(0)) ? j_best_u1_2 : j_try_u1_3;   /* [0, 9] IQ25 */
@@ -668,39 +730,40 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t j_lo_u1_t1 = j_best_u1_3 - INT32_C(33554432);   /* [-1, 8] IQ25; 1 */
     const int32_t j_lo_u1 = pec_sat(j_lo_u1_t1, INT32_C(0), INT32_C(234881024));   /* [0, 7] IQ25 */
     /* t_star_u0: t*: when i_L reaches zero with the switch off, periods, capped at 1 (Eq. 20-21): the zero of the chord of Heun's parabola over one period */
-    const int32_t t_star_u0_t1 = pec_mpy_hi(a_off_ii, i_L_dc, 33);   /* [-0.166667, 9.12e-05] IQ29 */
+    const int32_t t_star_u0_t1 = pec_mpy_hi(a_off_ii, i_L_dc, 34);   /* [-0.166667, 9.12e-05] IQ29 */
     const int32_t t_star_u0_t2 = b_v + t_star_u0_t1;   /* [1.08333, 3.12509] IQ29 */
     const int32_t t_star_u0_t3 = pec_add_w(s_off_u0_t2, (t_star_u0_t2 >> 2));   /* [-9.33331, 3.12509] IQ27 */
     const int32_t t_star_u0_t4 = pec_mpy_hi(t_star_u0_t3, a_off_ii, 39);   /* [-0.0162765, 0.048611] IQ26 */
-    const int32_t t_star_u0_t5 = pec_mpy(a_off_vi, i_L_dc, 29);   /* [-2.02385e-05, 0.0369856] IQ35 */
-    const int32_t t_star_u0_t6 = pec_mpy(a_vv, v_C_dc, 30);   /* [-0.011558, -0] IQ37 */
+    const int32_t t_star_u0_t5 = pec_mpy(a_off_vi, i_L_dc, 30);   /* [-2.02385e-05, 0.0369856] IQ35 */
+    const int32_t t_star_u0_t6 = pec_mpy(a_vv, v_C_dc, 31);   /* [-0.011558, -0] IQ37 */
     const int32_t t_star_u0_t7 = pec_add_w(t_star_u0_t5, (t_star_u0_t6 >> 2));   /* [-0.0115782, 0.0369856] IQ35 */
     const int32_t t_star_u0_t8 = pec_mpy_hi(t_star_u0_t7, a_off_iv, 43);   /* [-0.00385265, 0.00120606] IQ26 */
-    const int32_t t_star_u0_t9 = (b_v >> 3) + pec_shl(i_L_dc, 1);   /* [1.24124, 19.125] IQ26 */
+    const int32_t t_star_u0_t9 = (b_v >> 3) + i_L_dc;   /* [1.24124, 19.125] IQ26 */
     const int32_t t_star_u0_t10 = (t_star_u0_t1 >> 3) + t_star_u0_t9;   /* [1.07458, 19.1251] IQ26 */
     const int32_t t_star_u0_t11 = pec_add_w((s_off_u0_t2 >> 1), t_star_u0_t10);   /* [-9.34206, 19.1251] IQ26 */
     const int32_t t_star_u0_t12 = pec_add_w(t_star_u0_t4, t_star_u0_t11);   /* [-9.35834, 19.1737] IQ26 */
     const int32_t t_star_u0_t13 = pec_add_w(t_star_u0_t8, t_star_u0_t12);   /* [-9.36219, 19.1749] IQ26 */
-    const int32_t t_star_u0_t14 = pec_max(loc0_u1_d0, (t_star_u0_t13 >> 1));   /* [0, 19.1749] IQ25 */
+    const int32_t t_star_u0_t14 = pec_max(loc0_u1_d0, t_star_u0_t13);   /* [0, 19.1749] IQ26 */
     const int32_t t_star_u0_t15 = pec_min(INT32_C(0), t_star_u0_t13);   /* [-9.36219, 0] IQ26; w_i*0 = 0 */
-    const int32_t t_star_u0_t16 = pec_sub_w(pec_shl(loc0_u1_d0, 1), t_star_u0_t15);   /* [0, 25.3622] IQ26 */
+    const int32_t t_star_u0_t16 = pec_sub_w(loc0_u1_d0, t_star_u0_t15);   /* [0, 25.3622] IQ26 */
     const int32_t t_star_u0_t17 = pec_max(INT32_C(65536), t_star_u0_t16);   /* [0.000976562, 25.3622] IQ26; epsilon_tau = 0.000976562 */
-    const int32_t t_star_u0 = pec_ratio01(t_star_u0_t14, (t_star_u0_t17 >> 1));   /* [0, 1] IQ30 */
+    const int32_t t_star_u0 = pec_ratio01(t_star_u0_t14, t_star_u0_t17);   /* [0, 1] IQ30 */
     /* i_L_off_u0: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
     const int32_t i_L_off_u0_t3 = pec_mpy(a_off_ii, t_star_u0_t3, 30);   /* [-0.032553, 0.0972219] IQ34 */
     const int32_t i_L_off_u0_t4 = pec_mpy_hi(a_off_iv, t_star_u0_t7, 34);   /* [-0.00770531, 0.00241213] IQ34 */
     const int32_t i_L_off_u0_t5 = pec_add_w(i_L_off_u0_t3, i_L_off_u0_t4);   /* [-0.0402583, 0.099634] IQ34 */
     /* v_C_off_u0: v_C after the off interval */
-    const int32_t v_C_off_u0_t10 = pec_mpy(a_vv, i_L_dc, 29);   /* [-0.00369856, 2.02385e-06] IQ39 */
+    const int32_t v_C_off_u0_t10 = pec_mpy(a_vv, i_L_dc, 30);   /* [-0.00369856, 2.02385e-06] IQ39 */
     /* J_u0: cost J(u, d) (Eq. 27) */
     const int32_t J_u0_t4 = pec_mpy32((int32_t)s->u_prev, (int32_t)s->u_prev);   /* [0, 1] IQ0 */
     const int32_t J_u0_t5 = pec_mpy(INT32_C(1099511628), J_u0_t4, 2);   /* [0, 0.001] IQ38; lambda_u = 0.001 */
     /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
-    const int32_t i_L_on_u1_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_dc, 33);   /* [-7.29601e-05, 0.133333] IQ29 */
+    const int32_t i_L_on_u1_t1 = pec_mpy_hi(i_L_on_dc0_t1, i_L_dc, 34);   /* [-7.29601e-05, 0.133333] IQ29 */
     const int32_t i_L_on_u1_t2 = b_v - i_L_on_u1_t1;   /* [1.11667, 3.12507] IQ29 */
     /* J_u1: cost J(u, d) (Eq. 27) */
-    const int32_t J_u1_t1 = pec_mpy(i_L_dc_t2, i_L_dc_t2, 30);   /* [0, 1] IQ30 */
-    const int32_t J_u1_t2 = pec_mpy_hi(INT32_C(1099511628), J_u1_t1, 32);   /* [0, 0.001] IQ38; lambda_u = 0.001 */
+    const int32_t J_u1_t1 = pec_sub_w(INT32_C(1073741824), pec_shl((int32_t)s->u_prev, 30));   /* [0, 1] IQ30; 1 */
+    const int32_t J_u1_t2 = pec_mpy(J_u1_t1, J_u1_t1, 30);   /* [0, 1] IQ30 */
+    const int32_t J_u1_t3 = pec_mpy_hi(INT32_C(1099511628), J_u1_t2, 32);   /* [0, 0.001] IQ38; lambda_u = 0.001 */
 
     /* ---- structured search over u in {0, 1}, d in D (Eq. 28); ties keep the lowest index ---- */
     int32_t best_J = INT32_MAX;
@@ -723,7 +786,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t i_L_off_u0_t1 = pec_mpy(t_star_u0_t3, t_star_D_u0_t1, 31);   /* [-8.39998, 2.81258] IQ26 */
             const int32_t i_L_off_u0_t2 = tab_i_L_off_u0_t2[j];   /* [0.0324, 0.81] IQ31 */
             const int32_t i_L_off_u0_t6 = pec_mpy_hi(i_L_off_u0_t5, i_L_off_u0_t2, 40);   /* [-0.0163046, 0.0403518] IQ26 */
-            const int32_t i_L_off_u0_t7 = pec_shl(i_L_dc, 1) + i_L_off_u0_t1;   /* [-8.40873, 18.8126] IQ26 */
+            const int32_t i_L_off_u0_t7 = i_L_dc + i_L_off_u0_t1;   /* [-8.40873, 18.8126] IQ26 */
             const int32_t i_L_off_u0_t8 = i_L_off_u0_t6 + i_L_off_u0_t7;   /* [-8.42504, 18.8529] IQ26 */
             const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t8);   /* [0, 18.8529] IQ26; w_i*0 = 0 */
             /* v_C_off_u0: v_C after the off interval */
@@ -731,13 +794,13 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t v_C_off_u0_t2 = pec_mpy_hi(v_C_off_dc0_t3, i_L_off_u0_t2, 49);   /* [3.49852e-14, 2.16411e-08] IQ30 */
             const int32_t v_C_off_u0_t3 = INT32_C(1073741824) + v_C_off_u0_t1;   /* [0.999792, 1] IQ30; 1 */
             const int32_t v_C_off_u0_t4 = v_C_off_u0_t2 + v_C_off_u0_t3;   /* [0.999792, 1] IQ30 */
-            const int32_t v_C_off_u0_t5 = pec_mpy(v_C_dc, v_C_off_u0_t4, 29);   /* [0, 50] IQ25 */
+            const int32_t v_C_off_u0_t5 = pec_mpy(v_C_dc, v_C_off_u0_t4, 30);   /* [0, 50] IQ25 */
             const int32_t v_C_off_u0_t6 = pec_shl(t_star_D_u0, 1);   /* [0, 0.45] IQ32 */
             const int32_t v_C_off_u0_t7 = pec_mpy_hi(t_star_u0_t3, v_C_off_u0_t6, 33);   /* [-4.19999, 1.40629] IQ26 */
             const int32_t v_C_off_u0_t8 = tab_v_C_off_u0_t8[j];   /* [0.05, 0.41] IQ32 */
             const int32_t v_C_off_u0_t9 = tab_v_C_off_u0_t9[j];   /* [0.09, 0.45] IQ31 */
             const int32_t v_C_off_u0_t11 = pec_mpy_hi(v_C_off_u0_t9, v_C_off_u0_t10, 44);   /* [-0.00166435, 9.10734e-07] IQ26 */
-            const int32_t v_C_off_u0_t12 = pec_shl(i_L_dc, 1) + v_C_off_u0_t7;   /* [-4.20874, 17.4063] IQ26 */
+            const int32_t v_C_off_u0_t12 = i_L_dc + v_C_off_u0_t7;   /* [-4.20874, 17.4063] IQ26 */
             const int32_t v_C_off_u0_t13 = v_C_off_u0_t11 + v_C_off_u0_t12;   /* [-4.21041, 17.4063] IQ26 */
             const int32_t v_C_off_u0_t14 = pec_mpy(a_off_vi, t_star_D_u0, 30);   /* [0, 0.00208044] IQ39 */
             const int32_t v_C_off_u0_t15 = pec_mpy_hi(v_C_off_u0_t13, v_C_off_u0_t14, 40);   /* [-0.0087595, 0.0362127] IQ25 */
@@ -757,7 +820,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t v_C_on_u0_t4 = pec_mpy_hi(v_C_on_u0_t2, v_C_on_u0_t3, 43);   /* [-0.00948442, 1.66037e-06] IQ25 */
             const int32_t v_C_on_u0 = v_C_off_u0 + v_C_on_u0_t4;   /* [-0.0182439, 50.0362] IQ25 */
             /* i_D_avg_pred_u0: average diode current over the period */
-            const int32_t i_D_avg_pred_u0_t1 = loc0_u1_d0 + (i_L_off_u0 >> 1);   /* [0, 34.8529] IQ25 */
+            const int32_t i_D_avg_pred_u0_t1 = (loc0_u1_d0 >> 1) + (i_L_off_u0 >> 1);   /* [0, 34.8529] IQ25 */
             const int32_t i_D_avg_pred_u0_t2 = pec_mpy(v_C_off_u0_t6, i_D_avg_pred_u0_t1, 30);   /* [0, 15.6838] IQ27 */
             const int32_t i_D_avg_pred_u0 = pec_sat(i_D_avg_pred_u0_t2, INT32_C(0), INT32_C(2147483647));   /* [0, 15.6838] IQ27; sat to [0, 16] */
             /* i_L_avg_pred_u0: predicted period-average i_L: what the power-balance i_L,ref describes */
@@ -816,10 +879,10 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t J_u0_t3 = pec_mpy(INT32_C(1374389535), J_u0_t2, 30);   /* [0, 0.0055124] IQ38; lambda_d = 0.02 */
             /* i_L_on_u1: i_L after the on interval (Heun, Eq. 3) */
             const int32_t i_L_on_u1_t3 = pec_mpy_hi(i_L_on_u0_t5, i_L_on_u1_t2, 34);   /* [0.108538, 2.56254] IQ26 */
-            const int32_t i_L_on_u1 = pec_shl(i_L_dc, 1) + i_L_on_u1_t3;   /* [0.0997829, 18.5625] IQ26 */
+            const int32_t i_L_on_u1 = i_L_dc + i_L_on_u1_t3;   /* [0.0997829, 18.5625] IQ26 */
             /* v_C_on_u1: v_C after the on interval */
             const int32_t v_C_on_u1_t1 = pec_mpy_hi(t_star_u0_t6, v_C_on_u0_t2, 43);   /* [-0.00947755, -0] IQ25 */
-            const int32_t v_C_on_u1 = pec_shl(v_C_dc, 1) + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
+            const int32_t v_C_on_u1 = v_C_dc + v_C_on_u1_t1;   /* [-0.00947755, 50] IQ25 */
             /* tau_u1: DCM indicator tau = t_D/h_off (Eq. 20-21), in [0, 1]: the zero of the chord of Heun's parabola */
             const int32_t tau_u1_t1 = pec_mpy_hi(a_off_ii, i_L_on_u1, 34);   /* [-0.19336, -0.0001732] IQ29 */
             const int32_t tau_u1_t2 = pec_mpy(a_off_iv, v_C_on_u1, 31);   /* [-10.4166, 0.00197449] IQ27 */
@@ -860,17 +923,17 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t i_D_avg_pred_u1_t2 = pec_mpy(v_C_off_u1_t4, i_D_avg_pred_u1_t1, 31);   /* [0, 17.9908] IQ26 */
             const int32_t i_D_avg_pred_u1 = pec_sat(i_D_avg_pred_u1_t2, INT32_C(0), INT32_C(1073741824));   /* [0, 16] IQ26 */
             /* i_L_avg_pred_u1: predicted period-average i_L: what the power-balance i_L,ref describes */
-            const int32_t i_L_avg_pred_u1_t1 = loc0_u1_d0 + (i_L_on_u1 >> 1);   /* [0.0997829, 34.5625] IQ25 */
+            const int32_t i_L_avg_pred_u1_t1 = (loc0_u1_d0 >> 1) + (i_L_on_u1 >> 1);   /* [0.0997829, 34.5625] IQ25 */
             const int32_t i_L_avg_pred_u1_t2 = pec_mpy(v_C_off_u0_t8, i_L_avg_pred_u1_t1, 31);   /* [0.00498915, 14.1706] IQ26 */
             const int32_t i_L_avg_pred_u1 = i_D_avg_pred_u1 + i_L_avg_pred_u1_t2;   /* [0.00498915, 30.1706] IQ26 */
             /* J_u1: cost J(u, d) (Eq. 27) */
-            const int32_t J_u1_t3 = pec_shl(i_L_ref, 6) - i_L_avg_pred_u1;   /* [-30.1706, 11.995] IQ26 */
-            const int32_t J_u1_t4 = pec_mpy(J_u1_t3, J_u1_t3, 31);   /* [0, 910.268] IQ21 */
-            const int32_t J_u1_t5 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.018] IQ25; V_o = 24 */
-            const int32_t J_u1_t6 = pec_mpy(J_u1_t5, J_u1_t5, 30);   /* [0, 678.161] IQ20 */
-            const int32_t J_u1_t7 = J_u0_t3 + J_u1_t2;   /* [0, 0.0065124] IQ38 */
-            const int32_t J_u1_t8 = J_u1_t4 + (J_u1_t7 >> 16);   /* [0, 455.14] IQ22 */
-            const int32_t J_u1 = J_u1_t6 + (J_u1_t8 >> 2);   /* [0, 1133.3] IQ20 */
+            const int32_t J_u1_t4 = pec_shl(i_L_ref, 6) - i_L_avg_pred_u1;   /* [-30.1706, 11.995] IQ26 */
+            const int32_t J_u1_t5 = pec_mpy(J_u1_t4, J_u1_t4, 31);   /* [0, 910.268] IQ21 */
+            const int32_t J_u1_t6 = INT32_C(805306368) - v_C_off_u1;   /* [-26.0415, 24.018] IQ25; V_o = 24 */
+            const int32_t J_u1_t7 = pec_mpy(J_u1_t6, J_u1_t6, 30);   /* [0, 678.161] IQ20 */
+            const int32_t J_u1_t8 = J_u0_t3 + J_u1_t3;   /* [0, 0.0065124] IQ38 */
+            const int32_t J_u1_t9 = J_u1_t5 + (J_u1_t8 >> 16);   /* [0, 455.14] IQ22 */
+            const int32_t J_u1 = J_u1_t7 + (J_u1_t9 >> 2);   /* [0, 1133.3] IQ20 */
             if (J_u1 < best_J) {
                 best_J = J_u1;
                 best_u = 1;

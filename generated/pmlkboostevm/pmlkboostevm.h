@@ -25,7 +25,7 @@ extern "C" {
 #define PMLKBOOSTEVM_Q_D_PREV 30      /* IQ format of state d_prev */
 #define PMLKBOOSTEVM_Q_G_HAT 32       /* IQ format of state G_hat */
 #define PMLKBOOSTEVM_Q_V_C_PREV 25    /* IQ format of state v_C_prev */
-#define PMLKBOOSTEVM_Q_I_D_AVG 25     /* IQ format of state i_D_avg */
+#define PMLKBOOSTEVM_Q_I_D_AVG 26     /* IQ format of state i_D_avg */
 #define PMLKBOOSTEVM_Q_INTEG 25       /* IQ format of state integ */
 #define PMLKBOOSTEVM_Q_TRIP 20        /* IQ format of state trip */
 #define PMLKBOOSTEVM_Q_UVLO 29        /* IQ format of state uvlo */
@@ -57,7 +57,7 @@ typedef struct {
     int32_t d_prev;    /* duty decided last period, IQ30 */
     int32_t G_hat;     /* filtered load conductance 1/R, S (Eq. 25), IQ32 */
     int32_t v_C_prev;  /* v_C at the estimator's previous sample, V (Eq. 23), IQ25 */
-    int32_t i_D_avg;   /* model's average diode current over the last period, A, IQ25 */
+    int32_t i_D_avg;   /* model's average diode current over the last period, A, IQ26 */
     int32_t integ;     /* outer voltage-loop integrator, A, IQ25 */
     int32_t trip;      /* periods the switch stays off after an over-current/over-voltage trip, IQ20 */
     int32_t uvlo;      /* under-voltage lockout engaged (1) or not (0), IQ29 */
