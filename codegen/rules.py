@@ -194,10 +194,14 @@ def audit_findings(audit: dict) -> list[Finding]:
     out = []
     for name, f in audit["functions"].items():
         if not f["fits"] and not name.endswith("_step"):     # the ISR line covers the step
+            fix = "lower f_s or M, or see `pecgen audit SPEC` for where the cycles go"
+            if name.endswith("_isr"):        # the ISR fits a period of its cycles plus the ADC's latency
+                f_max = audit["clock_hz"] / (f["cycles"] + audit["adc_latency_cycles"])
+                fix = (f"lower f_s to at most {f_max / 1e3:.1f} kHz ({f_max * 0.8 / 1e3:.1f} kHz with 20 % margin), "
+                       "or M, or see `pecgen audit SPEC` for where the cycles go")
             out.append(Finding("warning", "sampling.f_s",
                                f"the audit puts {name} at {f['cycles']:,.0f} cycles against its {f['budget_cycles']:,.0f} "
-                               f"({f['cycles'] / f['budget_cycles']:.1f}x)",
-                               "lower f_s or M, or see `pecgen audit SPEC` for where the cycles go"))
+                               f"({f['cycles'] / f['budget_cycles']:.1f}x)", fix))
     for block, m in audit["memory"].items():
         if not m["fits"]:
             out.append(Finding("warning", "target", f"{m['words']:,.0f} words of {block} exceed the "

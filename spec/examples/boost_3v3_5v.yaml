@@ -1,0 +1,79 @@
+# boost_3v3_5v: a starting spec written by `pecgen new` from V_in = 3.3 V, V_o = 5.0 V,
+# P = 2.0 W and f_s = 40.0 kHz. Every value below is derived from those four
+# (codegen/newspec.py); check the passives and the parasitics against the parts you buy.
+name: boost_3v3_5v
+description: >-
+  3.3 V -> 5.0 V boost, 2.0 W, 40.0 kHz (pecgen new).
+
+converter:
+  V_in: 3.3 V
+  V_o_ref: 5.0 V
+  # L = V_in D T / (0.3 I_in): 30 % ripple of the 0.606 A input current
+  L: 150.0 uH
+  # C = the larger of 0.5 % output ripple (136 uF) and a 1 % deviation for a full-load step at the 0.267 kHz outer loop (4.77e+03 uF)
+  C: 4800.0 uF
+  R_load: 12.5 ohm   # rated load: V_o^2 / P
+  # assumed parasitics: measure or take them from the datasheets
+  R_L: 20 mohm
+  R_C: 5 mohm
+
+sampling:
+  f_s: 40.0 kHz        # one control period per switching period
+
+controller:
+  model: pwm
+  current_term: average
+  M: 10                 # duty_set derived from the operating range (codegen/design.py)
+  # w_v = min(1, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
+  # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/newspec.py)
+  weights: {w_v: 0.8, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02}
+  load_estimator:
+    beta: 0.025         # T_s / 1 ms: the load estimate averages over about 1 ms
+    current: diode_average
+  voltage_loop:         # gains derived for this C and duty, around the fast MPC current loop
+    crossover: 0.267 kHz   # f_s / 150
+    phase_margin: 60 deg
+    i_ref_max: 2.1 A    # 0.7 of the envelope's i_L high: room for the ripple under the trip
+
+# operating envelope (range analysis, the current limit, the ratings): V_in +-20 %, loads from
+# 5.0 % to 125.0 % of the rated power, i_L up to twice the input current at the heaviest
+# load and lowest V_in plus one period's rise, v_C up to 2 V_o. Nominal duty 0.34; the CCM/DCM
+# boundary load at nominal V_in is 81.024 ohm
+envelope:
+  V_in: [2.64 V, 3.96 V]
+  i_L: [-0.3 A, 3.0 A]
+  v_C: [0.0 V, 10.0 V]
+  R_load: [10.0 ohm, 250.0 ohm]
+
+target:
+  name: c28x            # TMS320F28379D, 200 MHz CPU, 100 MHz ePWM clock
+  unroll: true
+
+# the cheapest partition (DESIGN §8): the load estimate, the outer voltage loop, d_ss and the
+# model coefficients run every 10 periods on CPU2; the ISR keeps the prediction and the arg-min
+rates:
+  update_every: 10
+
+ratings:
+  i_L_peak: 3.0 A        # the envelope's i_L high
+  v_o_max: 6.25 V          # 25 % above V_o
+  v_C_max: 7.5 V          # a capacitor rated 1.5 V_o
+  uvlo: [2.31 V, 2.475 V]  # 70 % / 75 % of V_in
+  retry_after: 1 ms
+
+# the voltage-mode PI the report compares against, at a third of the filter's resonance; well
+# below it the duty-to-v_o plant's phase is near 0 deg, so a PI (k_p >= 0) reaches only a high margin
+baseline_pi:
+  crossover: 41.3 Hz
+  phase_margin: 85 deg
+
+scenarios:              # loads per unit of the rated load
+  steady_full: {load: cr, value: 1 pu, duration: 2 ms}
+  steady_light: {load: cr, value: 0.1 pu, duration: 2 ms}
+  step_down: {load: cr, value: 1 pu, steps: [[1 ms, 0.2 pu]], duration: 6 ms}
+  step_up: {load: cr, value: 0.2 pu, steps: [[1 ms, 1 pu]], duration: 6 ms}
+  # start-up: twice the time to charge C from V_in to V_o at the current limit, plus 3 ms
+  startup: {load: cr, value: 1 pu, start: precharged, duration: 17.0 ms}
+
+# The PINN (parameter estimator) needs a trained model: set pinn.enabled: true and run
+# `pecgen train SPEC`; without it the step uses the nominal L and C above.

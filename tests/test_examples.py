@@ -1,0 +1,44 @@
+"""The example designs of spec/examples/ (issue 10): each is `pecgen new`'s output for its four
+numbers, untouched, and each passes `pecgen build`: verification, the timing audit, the
+firmware in the loop and every scenario's acceptance."""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from pecgen.cli import main
+from codegen.spec import load_spec
+
+EXAMPLES = sorted((Path(__file__).resolve().parent.parent / "spec" / "examples").glob("*.yaml"))
+
+
+def test_the_examples_span_the_voltage_range():
+    specs = [load_spec(p) for p in EXAMPLES]
+    assert len(specs) >= 3
+    assert min(s.converter.V_in for s in specs) <= 3.3 and max(s.converter.V_o_ref for s in specs) >= 400
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_an_example_is_what_pecgen_new_writes_for_its_four_numbers(path, tmp_path, capsys):
+    """Only the converter's V_in, V_o, power and the sampling were chosen; everything else
+    is derived (a hand edit would show here)."""
+    m = re.search(r"from V_in = (\S+) V, V_o = (\S+) V,\n# P = (\S+) W and f_s = (\S+) kHz", path.read_text())
+    assert m, "the header names the four numbers"
+    out = tmp_path / path.name
+    assert main(["new", "--vin", m[1] + "V", "--vout", m[2] + "V", "--power", m[3] + "W", "--fsw", m[4] + "kHz",
+                 "--name", path.stem, "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert out.read_text() == path.read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_an_example_builds_with_pass(path, tmp_path, capsys):
+    rc = main(["build", str(path), "-o", str(tmp_path / "build"), "--vectors", "20000", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["checks"] == {"verification": True, "timing_audit": True, "firmware_in_loop": True,
+                             "closed_loop": True}, out["failing"]
+    assert rc == 0 and out["passed"]
