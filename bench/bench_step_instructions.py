@@ -91,7 +91,7 @@ def run(spec_path, k: int) -> dict:
     if shutil.which("valgrind") is None:
         raise SystemExit("valgrind not found (Debian: apt-get install valgrind)")
     spec = load_spec(spec_path) if isinstance(spec_path, (str, Path)) else spec_path
-    comp = compile_spec(spec)
+    comp = compile_spec(spec, with_pinn=False)      # the step alone (a variant's D is not the PINN's design)
     vec = make_vectors(comp, k, seed=11)
     ins, state, _ = emit.interface(comp.graph)
     params = emit.param_fields(comp.graph)

@@ -231,31 +231,44 @@ class ReferenceMPC:
 class VoltagePI:
     """Voltage-mode PI on v_o (the paper's baseline): d = d_ff + k_p e + k_i T_s sum(e),
     with anti-windup by clamping; gains from :func:`sim.tuning.tune_pi`. ``i_limit`` (the
-    spec's ratings.i_L_peak): a cycle-by-cycle current limit, as a PWM controller's peak
-    current trip gives it: a sample at or above it holds the switch off for the next period
-    and the integrator (the MPC meets the same rating through its own protection)."""
+    spec's ratings.i_L_peak): a peak-current limit that respects the rating through the
+    one-period computation delay: the current at the start of the period the duty applies
+    to is at most i_L + V_in d_prev T_s / L (this period's on-time rise; the off interval
+    does not raise it while v_o >= V_in), and the duty is capped so that the on-time rise
+    from there stays below the limit: d <= (i_limit - that) L / (V_in T_s). A sample at or
+    above the limit holds the switch off and the integrator. (A cap on the sample alone let
+    the start-up reach 16.9 A against a 14 A rating: the MPC meets the same rating through
+    its i_ref_max and its protection.) ``L``: the design's inductance."""
 
     name = "pi"
 
     def __init__(self, k_p: float, k_i: float, T_s: float, V_ref: float, d_ff: float,
-                 d_min: float = 0.0, d_max: float = 0.9, i_limit: float | None = None):
+                 d_min: float = 0.0, d_max: float = 0.9, i_limit: float | None = None, L: float | None = None):
         self.k_p, self.k_i, self.T_s, self.V_ref, self.d_ff = k_p, k_i, T_s, V_ref, d_ff
         self.d_min, self.d_max = d_min, d_max
-        self.i_limit = i_limit
+        self.i_limit, self.L = i_limit, L
         self.integ = 0.0
+        self.d_prev = 0.0
 
     def reset(self, v_o: float) -> None:
         self.integ = 0.0
+        self.d_prev = 0.0
 
     def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
         if self.i_limit is not None and i_L >= self.i_limit:
+            self.d_prev = 0.0
             return Decision(1, 0.0, None)          # the current limit: off for the period, integrator held
         e = self.V_ref - v_o
         integ = self.integ + self.k_i * self.T_s * e
         d = self.d_ff + self.k_p * e + integ
-        if self.d_min <= d <= self.d_max:
+        d_cap = self.d_max
+        if self.i_limit is not None and self.L is not None and v_in > 0:
+            rise = v_in * self.T_s / self.L        # A per unit of duty
+            d_cap = min(d_cap, max(0.0, (self.i_limit - (i_L + self.d_prev * rise)) / rise))
+        if self.d_min <= d <= d_cap:
             self.integ = integ                     # anti-windup: integrate only when unsaturated
-        return Decision(1, min(max(d, self.d_min), self.d_max), None)
+        self.d_prev = min(max(d, self.d_min), d_cap) if d_cap >= self.d_min else d_cap
+        return Decision(1, self.d_prev, None)
 
     def diagnostics(self) -> dict:
         return {}

@@ -110,11 +110,11 @@ def test_start_up_peak_deviation_is_the_overshoot_not_the_initial_distance(spec)
 
 
 def test_the_pi_baseline_respects_the_current_rating_at_start_up(spec):
-    """Issue 10: the start-up PI reached ~200 A in the inductor. Its cycle-by-cycle limit at
-    ratings.i_L_peak holds the switch off for the period after a sample at or above it: the
-    peak stays within two periods' rise of the rating (the sample, then the period under way)."""
+    """Issue 10: the start-up PI reached ~200 A in the inductor, then, with a limit on the
+    sample alone, 16.9 A against the 14 A rating. Its duty is now capped so that the current
+    the period it applies to can reach stays below ratings.i_L_peak, through the one-period
+    delay: the plant's true peak is within the rating, and the acceptance says so."""
     from sim.simulate import simulate
     runs = {m["controller"]: m for m in simulate(spec, "startup", ["pi"])["runs"]}
-    rise = spec.converter.V_in * spec.T_s / spec.converter.L
-    assert runs["pi"]["i_L_peak_a"] <= spec.ratings.i_L_peak + 2 * rise
-    assert runs["pi"]["settled"]
+    assert runs["pi"]["i_L_peak_a"] <= spec.ratings.i_L_peak
+    assert runs["pi"]["within_ratings"] and runs["pi"]["settled"]
