@@ -215,16 +215,33 @@ def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
             ts = "not settled" if not m["settled"] else f"{m['settling_time_s'] * 1e6:.1f}"
             lines.append(f"| {sc.name} | {m['controller']} | {ts} | {m['peak_deviation_v'] * 1e3:.2f} | "
                          f"{m['iae_v_s'] * 1e6:.3f} | {m['ripple_pp_v'] * 1e3:.1f} | {m['steady_state_error_v'] * 1e3:.2f} |")
-    lines += ["", "Paper load steps, MPC / PI:", "", "| scenario | settling ratio | IAE ratio |", "|---|---|---|"]
-    for name in PAPER_SCENARIOS:
-        if name in results:
-            m, p = results[name]
-            ts = m["settling_time_s"] / p["settling_time_s"] if p["settling_time_s"] else float("nan")
-            lines.append(f"| {name} | {ts:.2f} | {m['iae_v_s'] / p['iae_v_s']:.2f} |")
+    lines += comparison_lines(spec, results)
     if spec.ratings is not None:
         lines += ratings_lines(spec, results)
     lines += [""] + pics
     return lines, results
+
+
+def _ratio(a: float | None, b: float | None) -> str:
+    """a / b for the comparison table; a dash where b is zero or missing (never nan)."""
+    return f"{a / b:.2f}" if a is not None and b else "-"
+
+
+def comparison_lines(spec: Spec, results: dict) -> list[str]:
+    """MPC / PI per scenario that is not a fault: IAE, ripple and settling time (a ratio below
+    1: the MPC is better). The paper's three load steps first."""
+    names = [n for n in PAPER_SCENARIOS if n in results]
+    names += [sc.name for sc in spec.scenarios if sc.name not in names and not sc.name.startswith("fault_")]
+    lines = ["", "MPC / PI (below 1: the MPC is better; the paper's load steps first; '-': the PI's figure is 0):",
+             "", "| scenario | IAE ratio | ripple ratio | settling ratio |", "|---|---|---|---|"]
+    for name in names:
+        m, p = results[name]
+        ts_m = m["settling_time_s"] if m["settled"] else None
+        ts_p = p["settling_time_s"] if p["settled"] else None
+        settle = "MPC not settled" if ts_m is None else ("PI not settled" if ts_p is None else _ratio(ts_m, ts_p))
+        lines.append(f"| {name} | {_ratio(m['iae_v_s'], p['iae_v_s'])} | {_ratio(m['ripple_pp_v'], p['ripple_pp_v'])} "
+                     f"| {settle} |")
+    return lines
 
 
 def acceptance_section(spec: Spec, results: dict) -> tuple[list[str], bool]:

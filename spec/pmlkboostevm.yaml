@@ -138,6 +138,11 @@ scenarios:
   # ('zero' would begin with the LC inrush through the diode, ~V_in/sqrt(L/C) = 120 A peak)
   startup: {load: cr, value: 100 ohm, start: precharged, duration: 8 ms}
   vin_step_12_to_10: {load: cr, value: 100 ohm, vin_steps: [[1 ms, 10 V]], duration: 7 ms}
+  # large steps across the CCM/DCM boundary (96 ohm at 12 V), issue 10's closed-loop comparison
+  step_cr_12_to_100: {load: cr, value: 12 ohm, steps: [[1 ms, 100 ohm]], duration: 7 ms,
+                      description: "a large step down, CCM to DCM"}
+  step_cr_100_to_12: {load: cr, value: 100 ohm, steps: [[1 ms, 12 ohm]], duration: 7 ms,
+                      description: "a large step up, DCM to CCM"}
   # an aged converter: the plant's L -20 %, C -30 % against the spec's nominal values,
   # with a load step; compares --controller mpc (PINN updates) with mpc-nominal
   drift_l80_c70: {load: cr, value: 24 ohm, steps: [[1 ms, 100 ohm]], duration: 7 ms,
