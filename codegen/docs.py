@@ -65,7 +65,7 @@ def render_model_md(spec: Spec) -> str:
     ]
     for b in prog.prologue:
         lines.append(f"| `{b.name}` | ${_tex(b.expr)}$ | {b.doc} |")
-    for u_ in (0, 1):
+    for u_ in sorted(prog.candidates):
         lines += ["", f"Candidate program for $u = {u_}$ (a function of the candidate duty $d$):", "",
                   "| name | expression | meaning |", "|---|---|---|"]
         for b in prog.candidates[u_]:

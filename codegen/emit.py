@@ -430,18 +430,20 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
                "doc": f"{g.nodes[i].name or g.nodes[i].binding}: [{g.nodes[i].interval[0]:.6g}, "
                       f"{g.nodes[i].interval[1]:.6g}] IQ{g.nodes[i].q}"}
               for i, (vals, _) in sorted(pr.tables.items()) if i not in pr.alias]
+    n_u = len(g.candidate_out)                 # controller.patterns: both (2M candidates) or on-first only (M)
+    count = f"{'2M' if n_u == 2 else 'M'} = {n_u * M}"
     if g.window:
         structure = (f"Structured solver: per u, a bisection of D (log2 M levels, in the prologue) locates the "
                      f"minimiser; a loop evaluates the {g.window} duties around it (constant trip count).")
     elif unroll:
-        structure = f"The 2M = {2 * M} candidate evaluations are unrolled: straight-line code, no loops."
+        structure = f"The {count} candidate evaluations are unrolled: straight-line code, no loops."
     else:
-        structure = (f"The 2M = {2 * M} candidate evaluations run in two loops of M = {M} iterations "
-                     "(constant trip count).")
+        structure = (f"The {count} candidate evaluations run in {('one loop', 'two loops')[n_u - 1]} "
+                     f"of M = {M} iterations (constant trip count).")
     return {
         "name": name, "NAME": NAME, "guard": f"{NAME}_H", "version": __version__,
         "spec_sha": spec.source_sha256[:16], "T_s_us": f"{spec.T_s * 1e6:.4g}", "M": M,
-        "n_candidates": 2 * M, "tbprd": period - 1, "structure": structure,
+        "n_candidates": n_u * M, "tbprd": period - 1, "structure": structure,
         "pwm_note": f"{spec.target.pwm_clock_hz / 1e6:g} MHz / {period} = {contract.pwm_frequency_hz(spec) / 1e3:.2f} kHz",
         "qmacros": _q_macros(NAME, (("in", ins), ("state", state), ("out", outs), ("param", params))),
         "in_fields": [f.as_dict(_width(ins)) for f in ins],

@@ -136,14 +136,14 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True, on_ev
     best_k = np.zeros(n_vec, dtype=np.int64)
     J_all = np.full((n_vec, 2 * M), F.INT32_MAX, dtype=np.int64)     # a candidate not evaluated stays at INT32_MAX
     J_err = np.zeros((n_vec, 2 * M))
-    J_q = []
+    J_q = [0, 0]                               # per u; a pattern the spec leaves out keeps 0 (its J stays INT32_MAX)
     rows = np.arange(n_vec)
     evaluated = np.zeros((n_vec, 2 * M), dtype=bool)
     for u_ in sorted(g.candidate_out):
         body = loop_body(g, u_)
         out = g.candidate_out[u_]
         jn = g.nodes[out["J"]]
-        J_q.append(jn.q)
+        J_q[u_] = jn.q
         for entry in g.candidate_indices(u_):
             j = window_index(g, vals, u_) + int(entry) if isinstance(entry, str) else np.full(n_vec, entry)
             vals[loopvar] = d_table[j]

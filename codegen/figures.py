@@ -22,7 +22,7 @@ def derived_figures(spec: Spec) -> dict:
         "K_crit": round(K_crit, 6),
         "inductor_ripple_pp_A": round(conv.V_in * D * T_s / conv.L, 6),
         "duty_set_size_M": len(spec.controller.duty_set),
-        "candidates_per_period": 2 * len(spec.controller.duty_set),
+        "candidates_per_period": len(spec.controller.patterns) * len(spec.controller.duty_set),
         "pwm_tbprd": period - 1,
         "pwm_frequency_hz": round(contract.pwm_frequency_hz(spec), 3),
         "pwm_frequency_error_pct": round(100 * (spec.target.pwm_clock_hz / period * T_s - 1), 4),

@@ -741,9 +741,9 @@ def build_step(spec: Spec) -> StepProgram:
         x0 = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
     structured = ctl.solver == "structured"
     if structured:
-        for u_ in (0, 1):
+        for u_ in ctl.patterns:
             _locate(pro.let, ctl, u_, x0, coeffs, i_ref, d_ss, x_in["d_prev"])
-    candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref) for u_ in (0, 1)}
+    candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref) for u_ in ctl.patterns}
     window = {"v_C_prev": "v_C_prev_next", **{n: f"{n}_next" for n in WINDOW_STATE}} if N > 1 else {}
     prog = StepProgram(
         inputs=INPUTS, state=state, params=_parameter_values(spec), prologue=pro.bindings, candidates=candidates,

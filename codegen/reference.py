@@ -51,8 +51,9 @@ class Reference:
             out[name] = np.asarray(val).ravel()
         Mn = len(self.program.duty_set)
         cols = {k: np.zeros((n, 2 * Mn)) for k in M.PAYLOAD}
+        cols["J"][:] = np.inf                      # a pattern the spec leaves out (controller.patterns) is never chosen
         fmap = {u_: f.map(n) for u_, f in self.candidate.items()}
-        for u_ in (0, 1):
+        for u_ in sorted(self.candidate):
             for j, dv in enumerate(self.program.duty_set):
                 res = fmap[u_](X, np.full((1, n), dv))
                 for name, val in zip(self.candidate[u_].name_out(), res):
@@ -71,10 +72,11 @@ class Reference:
         K = self.program.solver_window
         mask = np.zeros((n, 2 * Mn), dtype=bool)
         if not K:
-            mask[:] = True
+            for u_ in self.candidate:
+                mask[:, u_ * Mn:(u_ + 1) * Mn] = True
             return mask
         rows = np.arange(n)
-        for u_ in (0, 1):
+        for u_ in sorted(self.candidate):
             j_lo = np.rint(prologue[M.window_start_name(u_)]).astype(int)
             for k in range(K):
                 mask[rows, u_ * Mn + j_lo + k] = True
@@ -91,11 +93,12 @@ def build_reference(prog: M.StepProgram) -> Reference:
     sx = graph_to_casadi(g, leaves)
     prologue = ca.Function("prologue", [X], [sx[i] for i in g.prologue_out.values()], ["x"], list(g.prologue_out))
     cand = {u_: ca.Function(f"candidate_u{u_}", [X, dsym], [sx[g.candidate_out[u_][k]] for k in M.PAYLOAD],
-                            ["x", "d"], list(M.PAYLOAD)) for u_ in (0, 1)}
-    step_J = [cand[u_](X, dv)[0] for u_ in (0, 1) for dv in prog.duty_set]
+                            ["x", "d"], list(M.PAYLOAD)) for u_ in sorted(g.candidate_out)}
+    Mn = len(prog.duty_set)
+    step_J = [(u_ * Mn + j, cand[u_](X, dv)[0]) for u_ in sorted(cand) for j, dv in enumerate(prog.duty_set)]
     # arg-min with lowest-index ties, as a branch-free chain (CasADi has no argmin)
-    best_J, best_k = step_J[0], ca.SX(0)
-    for k, Jk in enumerate(step_J[1:], start=1):
+    best_k, best_J = ca.SX(step_J[0][0]), step_J[0][1]
+    for k, Jk in step_J[1:]:
         better = Jk < best_J
         best_k = ca.if_else(better, k, best_k)
         best_J = ca.if_else(better, Jk, best_J)

@@ -65,6 +65,7 @@ class Controller:
     d_max: float
     solver: str = "enumerate"   # 'structured' (a window per u, issue 9; the default where it applies) or 'enumerate'
     solver_window: int = 3      # structured: K duties around the located minimiser
+    patterns: tuple[int, ...] = (0, 1)   # the switch states u a period may start in: (0, 1) both, (1,) on-first only
 
 
 @dataclass(frozen=True)
@@ -258,7 +259,7 @@ SCHEMA = {
         "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
         "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "crossover": "Hz", "phase_margin": "deg",
                          "integrator_limit": "A", "i_ref_max": "A"},
-        "d_min": "", "d_max": "", "M": "", "solver": None, "solver_window": "",
+        "d_min": "", "d_max": "", "M": "", "solver": None, "solver_window": "", "patterns": None,
     },
     "envelope": {"V_in": "V", "i_L": "A", "v_C": "V", "R_load": "ohm"},
     "target": {"name": None, "chip": None, "clock": "Hz", "pwm_clock": "Hz", "unroll": None},
@@ -494,6 +495,17 @@ def _derived_duty_set(ctl: dict, conv: Converter, env: Envelope, T_s: float) -> 
 
 
 SOLVERS = ("enumerate", "structured")
+PATTERNS = {"both": (0, 1), "on_first": (1,)}
+
+
+def _patterns(ctl: dict) -> tuple[int, ...]:
+    """``controller.patterns``: 'both' (the paper's 2M candidates: a period starts with the
+    switch on, u = 1, or off, u = 0) or 'on_first' (trailing-edge PWM only, the ePWM's
+    set-at-zero, clear-at-CMPA: M candidates, about half the step's cycles)."""
+    value = ctl.get("patterns", "both")
+    if value not in PATTERNS:
+        raise SpecError("controller.patterns", f"unknown value {value!r}", f"use one of: {', '.join(PATTERNS)}")
+    return PATTERNS[value]
 
 
 def _solver(ctl: dict, duty_set: tuple[float, ...]) -> dict:
@@ -586,7 +598,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
         k_p=gains[0], k_i=gains[1],
         integrator_limit=_quantity(vl, "integrator_limit", "A", vl_, default=0.25 * env.i_L[1]),
         i_ref_max=_quantity(vl, "i_ref_max", "A", vl_, default=0.8 * env.i_L[1]),
-        d_min=d_min, d_max=d_max, **_solver(ctl, duty_set),
+        d_min=d_min, d_max=d_max, **_solver(ctl, duty_set), patterns=_patterns(ctl),
     )
     if controller.i_ref_max > env.i_L[1]:
         raise SpecError(vl_ + "i_ref_max", f"{controller.i_ref_max:g} A exceeds the envelope's i_L high {env.i_L[1]:g} A",

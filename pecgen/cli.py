@@ -299,7 +299,8 @@ def cmd_identifiability(a) -> int:
 def cmd_build(a) -> int:
     from .report import build
     spec = _spec(a.spec)
-    res = build(spec, vectors=a.vectors, outdir=out_dir(a.output), simulate=not a.no_simulate)
+    res = build(spec, vectors=a.vectors, outdir=out_dir(a.output), simulate=not a.no_simulate,
+                gen_dir=out_dir(a.generated, "--generated"))
     _emit(res, a.json, lambda r: print(f"report: {r['report']}\n{'PASS' if r['passed'] else 'FAIL'}"))
     return 0 if res["passed"] else 1
 
@@ -462,6 +463,7 @@ def parser() -> argparse.ArgumentParser:
                                 "report in build/<spec name>/")
     b.add_argument("--vectors", type=count, default=100_000, help="verification vectors (default 100000)")
     b.add_argument("-o", "--output", help="build folder (default build/<spec name>)")
+    b.add_argument("--generated", help="where the generated C goes (default generated/<spec name>/)")
     b.add_argument("--no-simulate", action="store_true", help="skip the closed-loop runs")
     return p
 

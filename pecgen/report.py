@@ -34,21 +34,23 @@ def q_table(graph) -> list[str]:
     return rows
 
 
-def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None, simulate: bool = True) -> dict:
+def build(spec: Spec, vectors: int = 100_000, outdir: Path | None = None, simulate: bool = True,
+          gen_dir: Path | None = None) -> dict:
     """The main job: check, generate, verify, audit, simulate; writes build/<spec>/report.md,
-    all or nothing (an interrupted build leaves the previous report as it was)."""
+    all or nothing (an interrupted build leaves the previous report as it was). The C goes
+    to ``gen_dir`` (default generated/<spec name>/)."""
     out = outdir or Path("build") / spec.name
     figs = derived_figures(spec)
     comp = compile_spec(spec)              # a spec or model error stops here, before anything is written
     with staged_folder(out) as stage:
-        res = _build_into(spec, comp, figs, stage, vectors, simulate)
+        res = _build_into(spec, comp, figs, stage, vectors, simulate, gen_dir or default_outdir(spec))
     res["report"] = str(out / "report.md")
     return res
 
 
-def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate: bool) -> dict:
+def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate: bool, gen_dir: Path) -> dict:
     files, no_firmware = generated_files(comp)
-    gen = write_files(files, default_outdir(spec))
+    gen = write_files(files, gen_dir)
     (out / f"{spec.name}.ir.txt").write_text(dump(comp.graph))
     ver = verify(comp, n=vectors)
     (out / "verify.json").write_text(json.dumps(ver, indent=2, sort_keys=True))

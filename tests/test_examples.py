@@ -37,7 +37,8 @@ def test_an_example_is_what_pecgen_new_writes_for_its_four_numbers(path, tmp_pat
 @pytest.mark.slow
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
 def test_an_example_builds_with_pass(path, tmp_path, capsys):
-    rc = main(["build", str(path), "-o", str(tmp_path / "build"), "--vectors", "20000", "--json"])
+    rc = main(["build", str(path), "-o", str(tmp_path / "build"), "--generated", str(tmp_path / "gen"),
+               "--vectors", "20000", "--json"])
     out = json.loads(capsys.readouterr().out)
     assert out["checks"] == {"verification": True, "timing_audit": True, "firmware_in_loop": True,
                              "closed_loop": True}, out["failing"]

@@ -113,3 +113,29 @@ def test_structured_c_runs_the_enumerations_closed_loop(enumerating, structured)
         for k in ("periods_per_s",):
             m_enum.pop(k), m_str.pop(k)
         assert m_str == m_enum, scenario
+
+
+@pytest.mark.parametrize("solver", ["structured", "enumerate"])
+def test_on_first_patterns_halve_the_candidates_and_verify(solver):
+    """controller.patterns: on_first (trailing-edge PWM only) compiles the u = 1 program
+    alone: the C is bit-exact with the emulator, its decisions are the float enumeration's
+    over the same M candidates, every decision not held off is u = 1, and the audit's ISR
+    is at most 0.7x that of both patterns."""
+    both = compile_spec(spec_with(solver=solver), with_pinn=False)
+    on = compile_spec(spec_with(solver=solver, patterns="on_first"), with_pinn=False)
+    assert sorted(on.graph.candidate_out) == [1] and sorted(both.graph.candidate_out) == [0, 1]
+    assert "J_u0" not in on.files["pmlkboostevm.c"] and "J_u1" in on.files["pmlkboostevm.c"]
+    v = verify.verify(on, n=20000, seed=3)
+    assert v["mismatch_vs_emulator"] == 0 and v["passed"], v
+    from codegen import emulator
+    vec = verify.make_vectors(on, 2000, seed=4)
+    r = emulator.run(on.graph, vec.ints, with_errors=False)
+    held = r.outputs["protect"] != 0
+    assert (r.u[~held] == 1).all() and (~held).sum() > 1000
+    isr = {k: audit.audit(c)["functions"]["pmlkboostevm_isr"]["cycles"] for k, c in (("both", both), ("on", on))}
+    assert isr["on"] <= 0.7 * isr["both"], isr
+
+
+def test_an_unknown_pattern_is_a_spec_error():
+    with pytest.raises(SpecError, match="controller.patterns"):
+        spec_with(patterns="off_first")

@@ -1,37 +1,40 @@
 # boost_3v3_5v: a starting spec written by `pecgen new` from V_in = 3.3 V, V_o = 5.0 V,
-# P = 2.0 W and f_s = 40.0 kHz. Every value below is derived from those four
+# P = 2.0 W and f_s = 50.0 kHz. Every value below is derived from those four
 # (codegen/newspec.py); check the passives and the parasitics against the parts you buy.
 name: boost_3v3_5v
 description: >-
-  3.3 V -> 5.0 V boost, 2.0 W, 40.0 kHz (pecgen new).
+  3.3 V -> 5.0 V boost, 2.0 W, 50.0 kHz (pecgen new).
 
 converter:
   V_in: 3.3 V
   V_o_ref: 5.0 V
   # L = V_in D T / (0.3 I_in): 30 % ripple of the 0.606 A input current
-  L: 150.0 uH
-  # C = the larger of 0.5 % output ripple (136 uF) and a 1 % deviation for a full-load step at the 0.267 kHz outer loop (4.77e+03 uF)
-  C: 4800.0 uF
+  L: 120.0 uH
+  # C = the larger of 0.5 % output ripple (109 uF) and a 1 % deviation for a full-load step at the 0.333 kHz outer loop (3.82e+03 uF)
+  C: 3800.0 uF
   R_load: 12.5 ohm   # rated load: V_o^2 / P
   # assumed parasitics: measure or take them from the datasheets
   R_L: 20 mohm
   R_C: 5 mohm
 
 sampling:
-  f_s: 40.0 kHz        # one control period per switching period
+  f_s: 50.0 kHz        # one control period per switching period
 
 controller:
   model: pwm
   current_term: average
   M: 10                 # duty_set derived from the operating range (codegen/design.py)
+  # trailing-edge PWM only (the ePWM's set at zero, clear at CMPA): M candidates, not the
+  # paper's 2M with off-first periods too; about two thirds of the ISR's cycles ('both': 2M)
+  patterns: on_first
   # w_v = min(1, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
   # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/newspec.py)
-  weights: {w_v: 0.8, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02}
+  weights: {w_v: 0.792, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02}
   load_estimator:
-    beta: 0.025         # T_s / 1 ms: the load estimate averages over about 1 ms
+    beta: 0.02         # T_s / 1 ms: the load estimate averages over about 1 ms
     current: diode_average
   voltage_loop:         # gains derived for this C and duty, around the fast MPC current loop
-    crossover: 0.267 kHz   # f_s / 150
+    crossover: 0.333 kHz   # f_s / 150
     phase_margin: 60 deg
     i_ref_max: 2.1 A    # 0.7 of the envelope's i_L high: room for the ripple under the trip
 
@@ -64,7 +67,7 @@ ratings:
 # the voltage-mode PI the report compares against, at a third of the filter's resonance; well
 # below it the duty-to-v_o plant's phase is near 0 deg, so a PI (k_p >= 0) reaches only a high margin
 baseline_pi:
-  crossover: 41.3 Hz
+  crossover: 51.9 Hz
   phase_margin: 85 deg
 
 scenarios:              # loads per unit of the rated load
@@ -73,7 +76,7 @@ scenarios:              # loads per unit of the rated load
   step_down: {load: cr, value: 1 pu, steps: [[1 ms, 0.2 pu]], duration: 6 ms}
   step_up: {load: cr, value: 0.2 pu, steps: [[1 ms, 1 pu]], duration: 6 ms}
   # start-up: twice the time to charge C from V_in to V_o at the current limit, plus 3 ms
-  startup: {load: cr, value: 1 pu, start: precharged, duration: 17.0 ms}
+  startup: {load: cr, value: 1 pu, start: precharged, duration: 14.0 ms}
 
 # The PINN (parameter estimator) needs a trained model: set pinn.enabled: true and run
 # `pecgen train SPEC`; without it the step uses the nominal L and C above.
