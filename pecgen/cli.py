@@ -145,10 +145,20 @@ def cmd_new(a) -> int:
         print(text, end="")
         return 0
     out.write_text(text)
+    from codegen.audit import audit
+    from codegen.pipeline import compile_spec
+    a_ = audit(compile_spec(spec, with_pinn=False))
+    isr = a_["functions"][f"{spec.c_prefix}_isr"]
+    f_max = a_["clock_hz"] / (isr["cycles"] + a_["adc_latency_cycles"])     # the ISR fits a period of it
     _emit({"spec": str(out), "name": name, "L_H": spec.converter.L, "C_F": spec.converter.C,
-           "duty_set": list(spec.controller.duty_set), "k_p": spec.controller.k_p, "k_i": spec.controller.k_i},
+           "duty_set": list(spec.controller.duty_set), "k_p": spec.controller.k_p, "k_i": spec.controller.k_i,
+           "isr_cycles": isr["cycles"], "isr_budget_cycles": isr["budget_cycles"], "fits": isr["fits"],
+           "f_s_max_hz": f_max},
           a.json, lambda r: print(f"wrote {r['spec']} (L {r['L_H'] * 1e6:.3g} uH, C {r['C_F'] * 1e6:.3g} uF, "
-                                  f"M = {len(r['duty_set'])}, k_p {r['k_p']:.3g} A/V); next: pecgen check {r['spec']}"))
+                                  f"M = {len(r['duty_set'])}, k_p {r['k_p']:.3g} A/V); the audit puts the ISR at "
+                                  f"{r['isr_cycles']:,.0f} of its {r['isr_budget_cycles']:,.0f} cycles "
+                                  f"({'fits' if r['fits'] else 'does not fit'}; f_s up to {r['f_s_max_hz'] / 1e3:.1f} kHz "
+                                  f"fits); next: pecgen check {r['spec']}"))
     return 0
 
 

@@ -120,6 +120,8 @@ def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_p
     info = json.loads(capsys.readouterr().out)
     s = load_spec(out)
     assert s.name == "b5" and info["name"] == "b5"
+    # it says whether the audit fits, and up to which f_s (the ISR takes a period less the ADC latency)
+    assert info["fits"] == (info["f_s_max_hz"] >= 100e3) and info["isr_cycles"] > 0
     assert rules.errors(rules.check(s)) == []
     assert s.converter.R_load == pytest.approx(14.4) and len(s.controller.duty_set) == 10
     assert "uH" in out.read_text() and "# L = " in out.read_text()      # it says how each value was derived
