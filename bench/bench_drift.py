@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 import common  # noqa: E402  (puts the repository on sys.path)
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-from pathlib import Path
 
 import common  # noqa: E402  (puts the repository on sys.path)
 

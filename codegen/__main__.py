@@ -1,8 +1,6 @@
 """``python -m codegen``: the same command line as ``pecgen`` (DESIGN §6). This entry point
 is the one file under codegen/ that reaches the application layer above it; no module
 imports it."""
-import sys
-
 from pecgen.cli import entry
 
 entry()

@@ -30,7 +30,7 @@ from . import branches, emit, emulator, ops
 from .audit import audit, cycles_of, load_target
 from .errors import PecgenError
 from .fixed import align
-from .ir import loop_body, prologue_nodes
+from .ir import prologue_nodes
 from .pinn_codegen import quantise_window, window_bounds
 from .selftest import write_selftest_header
 from .verify import make_vectors

@@ -240,7 +240,6 @@ def run(comp: Compiled, n: int = 1_000_000, seed: int = 0, chains: int = 200, st
     total = n + len(CHAINS) * chains * steps
     with tempfile.TemporaryDirectory(prefix="pecgen-fuzz-") as tmp:
         drv = Driver(comp, Path(tmp))
-        width = len(drv.out_names) + len(drv.state_names)
         done = 0
         for start in range(0, n, CHUNK):
             m = min(CHUNK, n - start)

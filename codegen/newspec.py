@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from . import design
 from .errors import SpecError
-from .spec import ENVELOPE_I_L_FACTOR, ENVELOPE_V_C_FACTOR, ENVELOPE_V_IN_MARGIN, Converter, Envelope
+from .spec import ENVELOPE_I_L_FACTOR, ENVELOPE_V_C_FACTOR, ENVELOPE_V_IN_MARGIN, Envelope
 
 RIPPLE_I = 0.3          # inductor ripple, peak to peak, as a fraction of the input current
 RIPPLE_V = 0.005        # output ripple from the capacitor, as a fraction of V_o
