@@ -277,7 +277,8 @@ def _rebuild(g: Graph, transform) -> Graph:
 
 
 def fold_constants(g: Graph) -> Graph:
-    """Evaluate operations whose operands are all constants; drop x*1, x+0."""
+    """Evaluate operations whose operands are all constants; drop x*1, x+0 and 0+x; fold x*0
+    to 0 (a weight the spec sets to 0, e.g. lambda_dd, leaves such products)."""
     def t(n: Node, new: list[Node]) -> int:
         if n.op not in LEAF_OPS and n.args and all(new[a].op == "const" for a in n.args):
             args = [new[a] for a in n.args]
@@ -290,8 +291,13 @@ def fold_constants(g: Graph) -> Graph:
                 return n.args[1]
             if b_.op == "const" and b_.value == 1.0:
                 return n.args[0]
+            if (a.op == "const" and a.value == 0.0) or (b_.op == "const" and b_.value == 0.0):
+                new.append(Node("const", value=0.0, name=n.name, label="0"))
+                return len(new) - 1
         if n.op in ("add", "sub") and new[n.args[1]].op == "const" and new[n.args[1]].value == 0.0:
             return n.args[0]
+        if n.op == "add" and new[n.args[0]].op == "const" and new[n.args[0]].value == 0.0:
+            return n.args[1]
         new.append(n)
         return len(new) - 1
     return dead_code(_rebuild(g, t))

@@ -101,3 +101,14 @@ def test_dump_lists_every_node(comp):
     assert text.count("\n%") == len(comp.graph.nodes)
     assert all(f"Q{n.q}" in text for n in comp.graph.nodes)
     assert "loop u=0" in text and "loop u=1" in text and "prologue" in text
+
+
+def test_no_product_by_zero_survives_folding(comp):
+    """A weight the spec sets to 0 (lambda_dd) leaves products by 0 in the sympy model: folded
+    to 0 and dropped from the sums, they cost nothing in the C."""
+    g = comp.graph
+    zero = {i for i, n in enumerate(g.nodes) if n.op == "const" and n.value == 0.0}
+    assert not [n for n in g.nodes if n.op == "mul" and set(n.args) & zero]
+    assert not [n for n in g.nodes if n.op in ("add", "sub") and n.args[1] in zero]
+    assert not [n for n in g.nodes if n.op == "add" and n.args[0] in zero]
+    assert "mpy_hi(INT32_C(0)," not in comp.files["pmlkboostevm.c"]

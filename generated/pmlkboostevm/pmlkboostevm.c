@@ -52,14 +52,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t frozen_next_t3 = pec_min(frozen_next_t1, frozen_next_t2);   /* [0, 1] IQ29 */
     const int32_t frozen_next_t4 = pec_add_w(pec_shl(s->frozen, 1), INT32_C(8388608));   /* [1, 129] IQ23; 1 */
     const int32_t frozen_next_t5 = pec_min(INT32_C(1073741824), frozen_next_t4);   /* [1, 128] IQ23; 128 */
-    const int32_t frozen_next = (frozen_next_t3 != INT32_C(0)) ? (frozen_next_t5 >> 1) : INT32_C(0);   /* [0, 128] IQ22; w_i*0 = 0 */
+    const int32_t frozen_next = (frozen_next_t3 != INT32_C(0)) ? (frozen_next_t5 >> 1) : INT32_C(0);   /* [0, 128] IQ22; neg(0) = 0 */
     /* frozen_sensor: v_C's sensor frozen: its sample unchanged for frozen_after periods */
     const int32_t frozen_sensor = (frozen_next >= INT32_C(536870912)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 128 */
     /* trip_next: periods the switch stays off: set by a trip, counting down to the retry */
     const int32_t trip_next_t1 = pec_max(over_current, frozen_sensor);   /* [0, 1] IQ29 */
     const int32_t trip_next_t2 = pec_max(over_voltage, trip_next_t1);   /* [0, 1] IQ29 */
     const int32_t trip_next_t3 = pec_sub_w(pec_shl(s->trip, 1), INT32_C(2097152));   /* [-1, 599] IQ21; 1 */
-    const int32_t trip_next_t4 = pec_max(INT32_C(0), trip_next_t3);   /* [0, 599] IQ21; w_i*0 = 0 */
+    const int32_t trip_next_t4 = pec_max(INT32_C(0), trip_next_t3);   /* [0, 599] IQ21; neg(0) = 0 */
     const int32_t trip_next = (trip_next_t2 != INT32_C(0)) ? INT32_C(629145600) : (trip_next_t4 >> 1);   /* [0, 600] IQ20; 600 */
     /* uvlo_next: under-voltage lockout with hysteresis: engage below 'off', release above 'on' */
     const int32_t uvlo_next_t1 = (in->v_in >= INT32_C(570425344)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; V_uvlo_on = 8.5 */
@@ -184,14 +184,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_dc1_t12 = pec_mpy_hi(tau_dc0_t7, tau_dc1_t11, 39);   /* [-0.0208685, 0.0504384] IQ26 */
         const int32_t tau_dc1_t13 = pec_add_w(i_L_on_dc1, tau_dc1_t5);   /* [-11.3689, 21.7241] IQ26 */
         const int32_t tau_dc1_t14 = pec_add_w(tau_dc1_t12, tau_dc1_t13);   /* [-11.3898, 21.7745] IQ26 */
-        const int32_t tau_dc1_t15 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5762] IQ26; w_i*0 = 0 */
+        const int32_t tau_dc1_t15 = pec_max(INT32_C(0), i_L_on_dc1);   /* [0, 18.5762] IQ26; neg(0) = 0 */
         const int32_t tau_dc1_t16 = pec_max(tau_dc1_t14, tau_dc1_t15);   /* [0, 21.7745] IQ26 */
-        const int32_t tau_dc1_t17 = pec_min(INT32_C(0), tau_dc1_t14);   /* [-11.3898, 0] IQ26; w_i*0 = 0 */
+        const int32_t tau_dc1_t17 = pec_min(INT32_C(0), tau_dc1_t14);   /* [-11.3898, 0] IQ26; neg(0) = 0 */
         const int32_t tau_dc1_t18 = pec_sub_w(tau_dc1_t15, tau_dc1_t17);   /* [0, 29.966] IQ26 */
         const int32_t tau_dc1_t19 = pec_max(INT32_C(65536), tau_dc1_t18);   /* [0.000976562, 29.966] IQ26; epsilon_tau = 0.000976562 */
         const int32_t tau_dc1 = pec_ratio01(tau_dc1_t16, tau_dc1_t19);   /* [0, 1] IQ30 */
         /* i_L_off_dc1: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
-        const int32_t i_L_off_dc1 = pec_max(INT32_C(0), tau_dc1_t14);   /* [0, 21.7745] IQ26; w_i*0 = 0 */
+        const int32_t i_L_off_dc1 = pec_max(INT32_C(0), tau_dc1_t14);   /* [0, 21.7745] IQ26; neg(0) = 0 */
         /* v_C_off_dc1: v_C after the off interval */
         const int32_t v_C_off_dc1_t1 = pec_mpy(v_C_off_dc0_t6, v_C_on_dc1, 30);   /* [-0.00947755, 50] IQ25 */
         const int32_t v_C_off_dc1_t2 = pec_mpy(a_vv, i_L_on_dc1, 31);   /* [-0.00429406, 0.000464354] IQ38 */
@@ -225,14 +225,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         const int32_t tau_dc0_t14 = pec_mpy_hi(tau_dc0_t13, tau_dc0_t7, 39);   /* [-0.0202372, 0.0502965] IQ26 */
         const int32_t tau_dc0_t15 = pec_add_w(i_L_k, tau_dc0_t6);   /* [-11.3333, 19.1458] IQ26 */
         const int32_t tau_dc0_t16 = pec_add_w(tau_dc0_t14, tau_dc0_t15);   /* [-11.3535, 19.1961] IQ26 */
-        const int32_t tau_dc0_t17 = pec_max(INT32_C(0), i_L_k);   /* [0, 16] IQ26; w_i*0 = 0 */
+        const int32_t tau_dc0_t17 = pec_max(INT32_C(0), i_L_k);   /* [0, 16] IQ26; neg(0) = 0 */
         const int32_t tau_dc0_t18 = pec_max(tau_dc0_t16, tau_dc0_t17);   /* [0, 19.1961] IQ26 */
-        const int32_t tau_dc0_t19 = pec_min(INT32_C(0), tau_dc0_t16);   /* [-11.3535, 0] IQ26; w_i*0 = 0 */
+        const int32_t tau_dc0_t19 = pec_min(INT32_C(0), tau_dc0_t16);   /* [-11.3535, 0] IQ26; neg(0) = 0 */
         const int32_t tau_dc0_t20 = pec_sub_w(tau_dc0_t17, tau_dc0_t19);   /* [0, 27.3535] IQ26 */
         const int32_t tau_dc0_t21 = pec_max(INT32_C(65536), tau_dc0_t20);   /* [0.000976562, 27.3535] IQ26; epsilon_tau = 0.000976562 */
         const int32_t tau_dc0 = pec_ratio01(tau_dc0_t18, tau_dc0_t21);   /* [0, 1] IQ30 */
         /* i_L_off_dc0: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
-        const int32_t i_L_off_dc0 = pec_max(INT32_C(0), tau_dc0_t16);   /* [0, 19.1961] IQ26; w_i*0 = 0 */
+        const int32_t i_L_off_dc0 = pec_max(INT32_C(0), tau_dc0_t16);   /* [0, 19.1961] IQ26; neg(0) = 0 */
         /* v_C_off_dc0: v_C after the off interval */
         const int32_t v_C_off_dc0_t7 = pec_mpy(v_C_k, v_C_off_dc0_t6, 30);   /* [0, 50] IQ25 */
         const int32_t v_C_off_dc0_t9 = pec_mpy(i_L_k, a_vv, 30);   /* [-0.00369856, 0.00046232] IQ39 */
@@ -268,7 +268,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* i_D_avg_dc: average diode current of the period under way */
     const int32_t i_D_avg_dc = pec_sat(i_D_avg_dc_t5, INT32_C(0), INT32_C(1073741824));   /* [0, 16] IQ26 */
     /* m_on_u0: locator: i_L rise per period, switch on (Euler) */
-    const int32_t loc0_u1_d0 = pec_max(INT32_C(0), i_L_dc);   /* [0, 16] IQ26; w_i*0 = 0 */
+    const int32_t loc0_u1_d0 = pec_max(INT32_C(0), i_L_dc);   /* [0, 16] IQ26; neg(0) = 0 */
     const int32_t m_on_u0_t1 = pec_mpy_hi(i_L_on_dc0_t1, loc0_u1_d0, 34);   /* [0, 0.133333] IQ29 */
     const int32_t m_on_u0 = b_v - m_on_u0_t1;   /* [1.11667, 3.125] IQ29 */
     /* s_off_u0: locator: i_L fall per period, switch off (Euler) */
@@ -328,9 +328,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t loc4_u0_d2_t3 = pec_mpy_hi(loc0_u0_d1, loc4_u0_d2_t2, 32);   /* [-0.100682, 0.20631] IQ31 */
     const int32_t loc4_u0_d2_t4 = pec_sub_w(loc4_u0_d2_t1, loc4_u0_d2_t3);   /* [-0.618929, 0.302047] IQ31 */
     const int32_t loc4_u0_d2_t5 = pec_mpy(a_off_vi, loc4_u0_d2_t4, 30);   /* [-0.00143071, 0.000698212] IQ40 */
-    const int32_t loc4_u0_d2_t6 = pec_mpy_hi(INT32_C(0), loc5_u1_d1, 35);   /* [-0, -0] IQ40; w_i*0 = 0 */
-    const int32_t loc4_u0_d2_t7 = loc4_u0_d2_t5 + loc4_u0_d2_t6;   /* [-0.00143071, 0.000698212] IQ40 */
-    const int32_t loc4_u0_d2 = pec_neg_w(loc4_u0_d2_t7);   /* [-0.000698212, 0.00143071] IQ40 */
+    const int32_t loc4_u0_d2 = pec_neg_w(loc4_u0_d2_t5);   /* [-0.000698212, 0.00143071] IQ40 */
     /* loc4_u0_d3: locator: the d^3 coefficient of dJ/dd in CCM */
     const int32_t loc4_u0_d3_t1 = pec_mpy(loc5_u1_d1, loc1_u0_d2, 31);   /* [-38.8024, 6.25511] IQ25 */
     const int32_t loc4_u0_d3_t2 = pec_mpy(a_off_vi, a_off_vi, 30);   /* [2.15958e-06, 5.34349e-06] IQ48 */
@@ -346,16 +344,13 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t loc5_u0_d1_t1 = pec_mpy_hi(s_off_u0, INT32_C(1374389535), 41);   /* [-0.125, 0.373332] IQ21; 2*lambda_d = 0.04 */
     const int32_t loc5_u0_d1_t2 = pec_mpy(m_on_u0, loc2_u0_d0, 31);   /* [-517.187, 349.999] IQ21 */
     const int32_t loc5_u0_d1 = pec_sub_w(loc5_u0_d1_t1, loc5_u0_d1_t2);   /* [-350.124, 517.561] IQ21 */
-    /* loc5_u0_d2: locator: the d^2 coefficient of dJ/dd in DCM, scaled */
-    const int32_t loc5_u0_d2_t1 = pec_mpy(INT32_C(0), m_on_u0, 29);   /* [0, 0] IQ48; w_i*0 = 0 */
-    const int32_t loc5_u0_d2 = -loc5_u0_d2_t1;   /* [-0, -0] IQ48 */
     /* loc5_u0_d3: locator: the d^3 coefficient of dJ/dd in DCM, scaled */
     const int32_t loc5_u0_d3_t1 = pec_mpy(m_on_u0, loc2_u0_d2, 31);   /* [-45.5728, 15.2588] IQ25 */
     const int32_t loc5_u0_d3 = -loc5_u0_d3_t1;   /* [-15.2588, 45.5728] IQ25 */
     /* dJ_u0_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
     const int32_t dJ_u0_0_t1 = pec_mpy_hi(s_off_u0, INT32_C(1503238554), 32);   /* [-2.1875, 6.53332] IQ26; 0.7 */
     const int32_t dJ_u0_0_t2 = pec_add_w(loc3_u0_d0, dJ_u0_0_t1);   /* [-11.5208, 25.6583] IQ26 */
-    const int32_t dJ_u0_0_t3 = (dJ_u0_0_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u0_0_t3 = (dJ_u0_0_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     int32_t dJ_u0_0;   /* [-250.554, 378.002] IQ21: dJ_u0_0, assigned in both arms below */
     if (dJ_u0_0_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
         /* dJ_u0_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
@@ -369,16 +364,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     } else {
         /* dJ_u0_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
         const int32_t dJ_u0_0_t10 = pec_mpy(loc5_u0_d3, INT32_C(1503238554), 30);   /* [-10.6812, 31.901] IQ26; 0.7 */
-        const int32_t dJ_u0_0_t11 = (loc5_u0_d2 >> 22) + dJ_u0_0_t10;   /* [-10.6812, 31.901] IQ26 */
-        const int32_t dJ_u0_0_t12 = pec_mpy_hi(INT32_C(1503238554), dJ_u0_0_t11, 36);   /* [-7.47681, 22.3307] IQ21; 0.7 */
-        const int32_t dJ_u0_0_t13 = pec_add_w(loc5_u0_d1, dJ_u0_0_t12);   /* [-357.601, 539.891] IQ21 */
-        const int32_t dJ_u0_0_t14 = pec_mpy(INT32_C(1503238554), dJ_u0_0_t13, 30);   /* [-250.321, 377.924] IQ22; 0.7 */
-        const int32_t dJ_u0_0_t15 = pec_add_w((loc5_u0_d0 >> 11), dJ_u0_0_t14);   /* [-250.554, 378.002] IQ22 */
-        dJ_u0_0 = (dJ_u0_0_t15 >> 1);
+        const int32_t dJ_u0_0_t11 = pec_mpy_hi(INT32_C(1503238554), dJ_u0_0_t10, 36);   /* [-7.47681, 22.3307] IQ21; 0.7 */
+        const int32_t dJ_u0_0_t12 = pec_add_w(loc5_u0_d1, dJ_u0_0_t11);   /* [-357.601, 539.891] IQ21 */
+        const int32_t dJ_u0_0_t13 = pec_mpy(INT32_C(1503238554), dJ_u0_0_t12, 30);   /* [-250.321, 377.924] IQ22; 0.7 */
+        const int32_t dJ_u0_0_t14 = pec_add_w((loc5_u0_d0 >> 11), dJ_u0_0_t13);   /* [-250.554, 378.002] IQ22 */
+        dJ_u0_0 = (dJ_u0_0_t14 >> 1);
     }
     /* j_best_u0_0: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u0_0_t1 = (dJ_u0_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t j_best_u0_0 = (j_best_u0_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; w_i*0 = 0; V_uvlo_off = 8 */
+    const int32_t j_best_u0_0_t1 = (dJ_u0_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
+    const int32_t j_best_u0_0 = (j_best_u0_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; neg(0) = 0; V_uvlo_off = 8 */
     /* j_try_u0_1: locator: the index this level tries */
     const int32_t j_try_u0_1_t1 = INT32_C(268435456) + j_best_u0_0;   /* [4, 12] IQ26; 4 */
     const int32_t j_try_u0_1 = pec_min(INT32_C(603979776), j_try_u0_1_t1);   /* [4, 9] IQ26; 9 */
@@ -388,7 +382,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* dJ_u0_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
     const int32_t dJ_u0_1_t1 = pec_mpy_hi(s_off_u0, d_try_u0_1, 32);   /* [-2.4375, 7.27998] IQ25 */
     const int32_t dJ_u0_1_t2 = (loc3_u0_d0 >> 1) + dJ_u0_1_t1;   /* [-11.7708, 26.405] IQ25 */
-    const int32_t dJ_u0_1_t3 = (dJ_u0_1_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u0_1_t3 = (dJ_u0_1_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     int32_t dJ_u0_1;   /* [-280.571, 425.402] IQ20: dJ_u0_1, assigned in both arms below */
     if (dJ_u0_1_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
         /* dJ_u0_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
@@ -402,15 +396,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     } else {
         /* dJ_u0_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
         const int32_t dJ_u0_1_t10 = pec_mpy(loc5_u0_d3, d_try_u0_1, 31);   /* [-11.9019, 35.5468] IQ24 */
-        const int32_t dJ_u0_1_t11 = (loc5_u0_d2 >> 24) + dJ_u0_1_t10;   /* [-11.9019, 35.5468] IQ24 */
-        const int32_t dJ_u0_1_t12 = pec_mpy_hi(d_try_u0_1, dJ_u0_1_t11, 33);   /* [-9.28345, 27.7265] IQ21 */
-        const int32_t dJ_u0_1_t13 = pec_add_w(loc5_u0_d1, dJ_u0_1_t12);   /* [-359.407, 545.287] IQ21 */
-        const int32_t dJ_u0_1_t14 = pec_mpy(d_try_u0_1, dJ_u0_1_t13, 31);   /* [-280.338, 425.324] IQ20 */
-        const int32_t dJ_u0_1_t15 = (loc5_u0_d0 >> 13) + dJ_u0_1_t14;   /* [-280.571, 425.402] IQ20 */
-        dJ_u0_1 = dJ_u0_1_t15;
+        const int32_t dJ_u0_1_t11 = pec_mpy_hi(d_try_u0_1, dJ_u0_1_t10, 33);   /* [-9.28345, 27.7265] IQ21 */
+        const int32_t dJ_u0_1_t12 = pec_add_w(loc5_u0_d1, dJ_u0_1_t11);   /* [-359.407, 545.287] IQ21 */
+        const int32_t dJ_u0_1_t13 = pec_mpy(d_try_u0_1, dJ_u0_1_t12, 31);   /* [-280.338, 425.324] IQ20 */
+        const int32_t dJ_u0_1_t14 = (loc5_u0_d0 >> 13) + dJ_u0_1_t13;   /* [-280.571, 425.402] IQ20 */
+        dJ_u0_1 = dJ_u0_1_t14;
     }
     /* j_best_u0_1: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u0_1_t1 = (dJ_u0_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t j_best_u0_1_t1 = (dJ_u0_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     const int32_t j_best_u0_1 = (j_best_u0_1_t1 != INT32_C(0)) ? j_best_u0_0 : j_try_u0_1;   /* [0, 9] IQ26 */
     /* j_try_u0_2: locator: the index this level tries */
     const int32_t j_try_u0_2_t1 = INT32_C(134217728) + j_best_u0_1;   /* [2, 11] IQ26; 2 */
@@ -421,7 +414,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* dJ_u0_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
     const int32_t dJ_u0_2_t1 = pec_mpy(s_off_u0, d_try_u0_2, 31);   /* [-2.4375, 7.27998] IQ25 */
     const int32_t dJ_u0_2_t2 = (loc3_u0_d0 >> 1) + dJ_u0_2_t1;   /* [-11.7708, 26.405] IQ25 */
-    const int32_t dJ_u0_2_t3 = (dJ_u0_2_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u0_2_t3 = (dJ_u0_2_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     int32_t dJ_u0_2;   /* [-280.571, 425.402] IQ19: dJ_u0_2, assigned in both arms below */
     if (dJ_u0_2_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
         /* dJ_u0_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
@@ -435,15 +428,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     } else {
         /* dJ_u0_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
         const int32_t dJ_u0_2_t10 = pec_mpy(loc5_u0_d3, d_try_u0_2, 30);   /* [-11.9019, 35.5468] IQ24 */
-        const int32_t dJ_u0_2_t11 = (loc5_u0_d2 >> 24) + dJ_u0_2_t10;   /* [-11.9019, 35.5468] IQ24 */
-        const int32_t dJ_u0_2_t12 = pec_mpy_hi(d_try_u0_2, dJ_u0_2_t11, 32);   /* [-9.28345, 27.7265] IQ21 */
-        const int32_t dJ_u0_2_t13 = pec_add_w(loc5_u0_d1, dJ_u0_2_t12);   /* [-359.407, 545.287] IQ21 */
-        const int32_t dJ_u0_2_t14 = pec_mpy(d_try_u0_2, dJ_u0_2_t13, 31);   /* [-280.338, 425.324] IQ19 */
-        const int32_t dJ_u0_2_t15 = (loc5_u0_d0 >> 14) + dJ_u0_2_t14;   /* [-280.571, 425.402] IQ19 */
-        dJ_u0_2 = dJ_u0_2_t15;
+        const int32_t dJ_u0_2_t11 = pec_mpy_hi(d_try_u0_2, dJ_u0_2_t10, 32);   /* [-9.28345, 27.7265] IQ21 */
+        const int32_t dJ_u0_2_t12 = pec_add_w(loc5_u0_d1, dJ_u0_2_t11);   /* [-359.407, 545.287] IQ21 */
+        const int32_t dJ_u0_2_t13 = pec_mpy(d_try_u0_2, dJ_u0_2_t12, 31);   /* [-280.338, 425.324] IQ19 */
+        const int32_t dJ_u0_2_t14 = (loc5_u0_d0 >> 14) + dJ_u0_2_t13;   /* [-280.571, 425.402] IQ19 */
+        dJ_u0_2 = dJ_u0_2_t14;
     }
     /* j_best_u0_2: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u0_2_t1 = (dJ_u0_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t j_best_u0_2_t1 = (dJ_u0_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     const int32_t j_best_u0_2 = (j_best_u0_2_t1 != INT32_C(0)) ? (j_best_u0_1 >> 1) : (j_try_u0_2 >> 1);   /* [0, 9] IQ25 */
     /* j_try_u0_3: locator: the index this level tries */
     const int32_t j_try_u0_3_t1 = INT32_C(33554432) + j_best_u0_2;   /* [1, 10] IQ25; 1 */
@@ -454,7 +446,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* dJ_u0_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
     const int32_t dJ_u0_3_t1 = pec_mpy(s_off_u0, d_try_u0_3, 31);   /* [-2.4375, 7.27998] IQ25 */
     const int32_t dJ_u0_3_t2 = (loc3_u0_d0 >> 1) + dJ_u0_3_t1;   /* [-11.7708, 26.405] IQ25 */
-    const int32_t dJ_u0_3_t3 = (dJ_u0_3_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u0_3_t3 = (dJ_u0_3_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     int32_t dJ_u0_3;   /* [-280.571, 425.402] IQ18: dJ_u0_3, assigned in both arms below */
     if (dJ_u0_3_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
         /* dJ_u0_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
@@ -468,15 +460,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     } else {
         /* dJ_u0_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
         const int32_t dJ_u0_3_t10 = pec_mpy(loc5_u0_d3, d_try_u0_3, 31);   /* [-11.9019, 35.5468] IQ23 */
-        const int32_t dJ_u0_3_t11 = (loc5_u0_d2 >> 25) + dJ_u0_3_t10;   /* [-11.9019, 35.5468] IQ23 */
-        const int32_t dJ_u0_3_t12 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t11, 32);   /* [-9.28345, 27.7265] IQ20 */
-        const int32_t dJ_u0_3_t13 = (loc5_u0_d1 >> 1) + dJ_u0_3_t12;   /* [-359.407, 545.287] IQ20 */
-        const int32_t dJ_u0_3_t14 = pec_mpy(d_try_u0_3, dJ_u0_3_t13, 31);   /* [-280.338, 425.324] IQ18 */
-        const int32_t dJ_u0_3_t15 = (loc5_u0_d0 >> 15) + dJ_u0_3_t14;   /* [-280.571, 425.402] IQ18 */
-        dJ_u0_3 = dJ_u0_3_t15;
+        const int32_t dJ_u0_3_t11 = pec_mpy_hi(d_try_u0_3, dJ_u0_3_t10, 32);   /* [-9.28345, 27.7265] IQ20 */
+        const int32_t dJ_u0_3_t12 = (loc5_u0_d1 >> 1) + dJ_u0_3_t11;   /* [-359.407, 545.287] IQ20 */
+        const int32_t dJ_u0_3_t13 = pec_mpy(d_try_u0_3, dJ_u0_3_t12, 31);   /* [-280.338, 425.324] IQ18 */
+        const int32_t dJ_u0_3_t14 = (loc5_u0_d0 >> 15) + dJ_u0_3_t13;   /* [-280.571, 425.402] IQ18 */
+        dJ_u0_3 = dJ_u0_3_t14;
     }
     /* j_best_u0_3: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u0_3_t1 = (dJ_u0_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t j_best_u0_3_t1 = (dJ_u0_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     const int32_t j_best_u0_3 = (j_best_u0_3_t1 != INT32_C(0)) ? j_best_u0_2 : j_try_u0_3;   /* [0, 9] IQ25 */
     /* j_lo_u0: first index of the 3 duties evaluated around the located minimiser */
     const int32_t j_lo_u0_t1 = j_best_u0_3 - INT32_C(33554432);   /* [-1, 8] IQ25; 1 */
@@ -603,7 +594,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* dJ_u1_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
     const int32_t dJ_u1_0_t1 = pec_mpy_hi(loc5_u1_d1, INT32_C(1503238554), 32);   /* [-1.40583, 8.72082] IQ26; 0.7 */
     const int32_t dJ_u1_0_t2 = pec_add_w(loc3_u0_d0, dJ_u1_0_t1);   /* [-10.7391, 27.8458] IQ26 */
-    const int32_t dJ_u1_0_t3 = (dJ_u1_0_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u1_0_t3 = (dJ_u1_0_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     int32_t dJ_u1_0;   /* [-16921, 35671.8] IQ14: dJ_u1_0, assigned in both arms below */
     if (dJ_u1_0_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
         /* dJ_u1_0: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
@@ -625,8 +616,8 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         dJ_u1_0 = (dJ_u1_0_t15 >> 1);
     }
     /* j_best_u1_0: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u1_0_t1 = (dJ_u1_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
-    const int32_t j_best_u1_0 = (j_best_u1_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; w_i*0 = 0; V_uvlo_off = 8 */
+    const int32_t j_best_u1_0_t1 = (dJ_u1_0 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
+    const int32_t j_best_u1_0 = (j_best_u1_0_t1 != INT32_C(0)) ? INT32_C(0) : INT32_C(536870912);   /* [0, 8] IQ26; neg(0) = 0; V_uvlo_off = 8 */
     /* j_try_u1_1: locator: the index this level tries */
     const int32_t j_try_u1_1_t1 = INT32_C(268435456) + j_best_u1_0;   /* [4, 12] IQ26; 4 */
     const int32_t j_try_u1_1 = pec_min(INT32_C(603979776), j_try_u1_1_t1);   /* [4, 9] IQ26; 9 */
@@ -636,7 +627,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* dJ_u1_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
     const int32_t dJ_u1_1_t1 = pec_mpy_hi(loc5_u1_d1, d_try_u1_1, 32);   /* [-1.5665, 9.71748] IQ25 */
     const int32_t dJ_u1_1_t2 = (loc3_u0_d0 >> 1) + dJ_u1_1_t1;   /* [-10.8998, 28.8425] IQ25 */
-    const int32_t dJ_u1_1_t3 = (dJ_u1_1_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u1_1_t3 = (dJ_u1_1_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     int32_t dJ_u1_1;   /* [-17670.9, 38258.4] IQ14: dJ_u1_1, assigned in both arms below */
     if (dJ_u1_1_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
         /* dJ_u1_1: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
@@ -658,7 +649,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         dJ_u1_1 = dJ_u1_1_t15;
     }
     /* j_best_u1_1: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u1_1_t1 = (dJ_u1_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t j_best_u1_1_t1 = (dJ_u1_1 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     const int32_t j_best_u1_1 = (j_best_u1_1_t1 != INT32_C(0)) ? j_best_u1_0 : j_try_u1_1;   /* [0, 9] IQ26 */
     /* j_try_u1_2: locator: the index this level tries */
     const int32_t j_try_u1_2_t1 = INT32_C(134217728) + j_best_u1_1;   /* [2, 11] IQ26; 2 */
@@ -669,7 +660,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* dJ_u1_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
     const int32_t dJ_u1_2_t1 = pec_mpy(loc5_u1_d1, d_try_u1_2, 31);   /* [-1.5665, 9.71748] IQ25 */
     const int32_t dJ_u1_2_t2 = (loc3_u0_d0 >> 1) + dJ_u1_2_t1;   /* [-10.8998, 28.8425] IQ25 */
-    const int32_t dJ_u1_2_t3 = (dJ_u1_2_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u1_2_t3 = (dJ_u1_2_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     int32_t dJ_u1_2;   /* [-17670.9, 38258.4] IQ13: dJ_u1_2, assigned in both arms below */
     if (dJ_u1_2_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
         /* dJ_u1_2: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
@@ -691,7 +682,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         dJ_u1_2 = (dJ_u1_2_t15 >> 1);
     }
     /* j_best_u1_2: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u1_2_t1 = (dJ_u1_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t j_best_u1_2_t1 = (dJ_u1_2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     const int32_t j_best_u1_2 = (j_best_u1_2_t1 != INT32_C(0)) ? (j_best_u1_1 >> 1) : (j_try_u1_2 >> 1);   /* [0, 9] IQ25 */
     /* j_try_u1_3: locator: the index this level tries */
     const int32_t j_try_u1_3_t1 = INT32_C(33554432) + j_best_u1_2;   /* [1, 10] IQ25; 1 */
@@ -702,7 +693,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* dJ_u1_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
     const int32_t dJ_u1_3_t1 = pec_mpy(loc5_u1_d1, d_try_u1_3, 31);   /* [-1.5665, 9.71748] IQ25 */
     const int32_t dJ_u1_3_t2 = (loc3_u0_d0 >> 1) + dJ_u1_3_t1;   /* [-10.8998, 28.8425] IQ25 */
-    const int32_t dJ_u1_3_t3 = (dJ_u1_3_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t dJ_u1_3_t3 = (dJ_u1_3_t2 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     int32_t dJ_u1_3;   /* [-17670.9, 38258.4] IQ12: dJ_u1_3, assigned in both arms below */
     if (dJ_u1_3_t3 != INT32_C(0)) {   /* only the arm the flag picks is computed */
         /* dJ_u1_3: locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner */
@@ -724,7 +715,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         dJ_u1_3 = (dJ_u1_3_t15 >> 1);
     }
     /* j_best_u1_3: locator: the last index the cost is known to fall to */
-    const int32_t j_best_u1_3_t1 = (dJ_u1_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; w_i*0 = 0 */
+    const int32_t j_best_u1_3_t1 = (dJ_u1_3 >= INT32_C(0)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; neg(0) = 0 */
     const int32_t j_best_u1_3 = (j_best_u1_3_t1 != INT32_C(0)) ? j_best_u1_2 : j_try_u1_3;   /* [0, 9] IQ25 */
     /* j_lo_u1: first index of the 3 duties evaluated around the located minimiser */
     const int32_t j_lo_u1_t1 = j_best_u1_3 - INT32_C(33554432);   /* [-1, 8] IQ25; 1 */
@@ -744,7 +735,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t t_star_u0_t12 = pec_add_w(t_star_u0_t4, t_star_u0_t11);   /* [-9.35834, 19.1737] IQ26 */
     const int32_t t_star_u0_t13 = pec_add_w(t_star_u0_t8, t_star_u0_t12);   /* [-9.36219, 19.1749] IQ26 */
     const int32_t t_star_u0_t14 = pec_max(loc0_u1_d0, t_star_u0_t13);   /* [0, 19.1749] IQ26 */
-    const int32_t t_star_u0_t15 = pec_min(INT32_C(0), t_star_u0_t13);   /* [-9.36219, 0] IQ26; w_i*0 = 0 */
+    const int32_t t_star_u0_t15 = pec_min(INT32_C(0), t_star_u0_t13);   /* [-9.36219, 0] IQ26; neg(0) = 0 */
     const int32_t t_star_u0_t16 = pec_sub_w(loc0_u1_d0, t_star_u0_t15);   /* [0, 25.3622] IQ26 */
     const int32_t t_star_u0_t17 = pec_max(INT32_C(65536), t_star_u0_t16);   /* [0.000976562, 25.3622] IQ26; epsilon_tau = 0.000976562 */
     const int32_t t_star_u0 = pec_ratio01(t_star_u0_t14, t_star_u0_t17);   /* [0, 1] IQ30 */
@@ -788,7 +779,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t i_L_off_u0_t6 = pec_mpy_hi(i_L_off_u0_t5, i_L_off_u0_t2, 40);   /* [-0.0163046, 0.0403518] IQ26 */
             const int32_t i_L_off_u0_t7 = i_L_dc + i_L_off_u0_t1;   /* [-8.40873, 18.8126] IQ26 */
             const int32_t i_L_off_u0_t8 = i_L_off_u0_t6 + i_L_off_u0_t7;   /* [-8.42504, 18.8529] IQ26 */
-            const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t8);   /* [0, 18.8529] IQ26; w_i*0 = 0 */
+            const int32_t i_L_off_u0 = pec_max(INT32_C(0), i_L_off_u0_t8);   /* [0, 18.8529] IQ26; neg(0) = 0 */
             /* v_C_off_u0: v_C after the off interval */
             const int32_t v_C_off_u0_t1 = pec_mpy_hi(a_vv, t_star_D_u0_t1, 43);   /* [-0.000208044, -2.64519e-07] IQ30 */
             const int32_t v_C_off_u0_t2 = pec_mpy_hi(v_C_off_dc0_t3, i_L_off_u0_t2, 49);   /* [3.49852e-14, 2.16411e-08] IQ30 */
@@ -898,14 +889,14 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
             const int32_t tau_u1_t12 = pec_mpy_hi(i_L_off_u0_t2, tau_u1_t11, 40);   /* [-0.0168118, 0.0404503] IQ26 */
             const int32_t tau_u1_t13 = pec_add_w(i_L_on_u1, tau_u1_t5);   /* [-8.32422, 21.3767] IQ26 */
             const int32_t tau_u1_t14 = pec_add_w(tau_u1_t12, tau_u1_t13);   /* [-8.34103, 21.4171] IQ26 */
-            const int32_t tau_u1_t15 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.0997829, 18.5625] IQ26; w_i*0 = 0 */
+            const int32_t tau_u1_t15 = pec_max(INT32_C(0), i_L_on_u1);   /* [0.0997829, 18.5625] IQ26; neg(0) = 0 */
             const int32_t tau_u1_t16 = pec_max(tau_u1_t14, tau_u1_t15);   /* [0.0997829, 21.4171] IQ26 */
-            const int32_t tau_u1_t17 = pec_min(INT32_C(0), tau_u1_t14);   /* [-8.34103, 0] IQ26; w_i*0 = 0 */
+            const int32_t tau_u1_t17 = pec_min(INT32_C(0), tau_u1_t14);   /* [-8.34103, 0] IQ26; neg(0) = 0 */
             const int32_t tau_u1_t18 = pec_sub_w(tau_u1_t15, tau_u1_t17);   /* [0.0997829, 26.9036] IQ26 */
             const int32_t tau_u1_t19 = pec_max(INT32_C(65536), tau_u1_t18);   /* [0.0997829, 26.9036] IQ26; epsilon_tau = 0.000976562 */
             const int32_t tau_u1 = pec_ratio01(tau_u1_t16, tau_u1_t19);   /* [0, 1] IQ30 */
             /* i_L_off_u1: i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off) */
-            const int32_t i_L_off_u1 = pec_max(INT32_C(0), tau_u1_t14);   /* [0, 21.4171] IQ26; w_i*0 = 0 */
+            const int32_t i_L_off_u1 = pec_max(INT32_C(0), tau_u1_t14);   /* [0, 21.4171] IQ26; neg(0) = 0 */
             /* v_C_off_u1: v_C after the off interval */
             const int32_t v_C_off_u1_t1 = pec_mpy(v_C_off_u0_t4, v_C_on_u1, 30);   /* [-0.00947755, 50] IQ25 */
             const int32_t v_C_off_u1_t2 = pec_mpy(a_vv, i_L_on_u1, 31);   /* [-0.00429091, -1.46636e-07] IQ38 */
