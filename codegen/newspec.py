@@ -14,6 +14,9 @@ from .errors import SpecError
 from .spec import ENVELOPE_I_L_FACTOR, ENVELOPE_V_C_FACTOR, ENVELOPE_V_IN_MARGIN, Envelope
 
 RIPPLE_I = 0.3          # inductor ripple, peak to peak, as a fraction of the input current
+MAX_DUTY = 0.94         # the highest ideal d_ss a design may need (at V_in - 20 %): the derived duty set tops at 0.95
+PWM_CLOCK_HZ = 100e6    # the F28379D's ePWM clock (spec.TARGETS)
+TBPRD_MAX = 0xFFFF
 RIPPLE_V = 0.005        # output ripple from the capacitor, as a fraction of V_o
 STEP_DEV = 0.01         # v_o deviation for a full-load step, at the outer loop's crossover
 LOAD_RANGE = (0.05, 1.25)   # the envelope's loads, per unit of the rated power: 5 % to 125 %
@@ -50,6 +53,20 @@ def derive(name: str, V_in: float, V_o: float, P: float, f_s: float) -> Design:
             raise SpecError(field, f"{v:g} is not positive", "give a positive value with its unit, e.g. 5V")
     if V_o <= V_in:
         raise SpecError("--vout", f"{V_o:g} V is not above V_in = {V_in:g} V; a boost only steps up", "raise --vout")
+    v_in_hi, v_in_lo = V_in * (1 + ENVELOPE_V_IN_MARGIN), V_in * (1 - ENVELOPE_V_IN_MARGIN)
+    if V_o <= v_in_hi:
+        raise SpecError("--vout", f"{V_o:g} V is within the envelope's input range (V_in +-20 % reaches {v_in_hi:g} V): "
+                                  "a boost cannot regulate an input at or above its output",
+                        f"raise --vout above {v_in_hi:g} V")
+    d_top = 1 - v_in_lo / V_o
+    if d_top > MAX_DUTY:
+        raise SpecError("--vout", f"{V_o / V_in:.3g}x needs a duty of {d_top:.3f} at V_in - 20 %, above the {MAX_DUTY} "
+                                  "a derived duty set covers (its top is 0.95; the losses grow as 1 / (1 - D)^2)",
+                        f"keep V_o below {v_in_lo / (1 - MAX_DUTY):.4g} V, or use two stages or a coupled-inductor topology")
+    f_lo = PWM_CLOCK_HZ / (TBPRD_MAX + 1)
+    if f_s < f_lo:
+        raise SpecError("--fsw", f"{f_s:g} Hz: the ePWM's 16-bit TBPRD at {PWM_CLOCK_HZ / 1e6:g} MHz reaches "
+                                 f"down to {f_lo:.4g} Hz", f"give --fsw of at least {math.ceil(f_lo):d} Hz")
     T = 1 / f_s
     D = 1 - V_in / V_o
     I_in, I_o = P / V_in, P / V_o

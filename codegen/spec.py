@@ -409,6 +409,11 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
     ctl = _section(data, "controller", "")
     duty_set = _duty_set(ctl)
     env = _envelope(data, conv, T_s)
+    if env.V_in[1] >= conv.V_o_ref:
+        field = "converter.V_in" if env.derived else "envelope.V_in"
+        raise SpecError(field, f"the input reaches {env.V_in[1]:g} V, not below V_o_ref = {conv.V_o_ref:g} V: a boost "
+                               "cannot regulate an input at or above its output",
+                        "keep the highest input below V_o_ref (a derived envelope spans V_in +-20 %), or raise V_o_ref")
     if not duty_set:
         duty_set = _derived_duty_set(ctl, conv, env, T_s)
     return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,

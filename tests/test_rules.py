@@ -138,6 +138,29 @@ def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_p
     assert "only steps up" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("vin, vout, fsw, field, words", [
+    ("12V", "13V", "50kHz", "--vout", "within the envelope's input range"),     # V_in + 20 % reaches V_o
+    ("3.3V", "400V", "50kHz", "--vout", "needs a duty of 0.993"),               # beyond one boost stage
+    ("5V", "12V", "1kHz", "--fsw", "16-bit TBPRD"),                              # the ePWM's period register
+])
+def test_pecgen_new_refuses_what_it_cannot_design(vin, vout, fsw, field, words, tmp_path, capsys):
+    out = tmp_path / "x.yaml"
+    assert main(["new", "--vin", vin, "--vout", vout, "--power", "10W", "--fsw", fsw, "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"pecgen: error: {field}: ") and words in err[0] and "fix: " in err[0]
+    assert not out.exists()
+
+
+def test_an_input_at_or_above_the_output_is_a_spec_error(tmp_path, capsys):
+    """A boost cannot regulate V_in >= V_o; a derived duty set took the square root of a
+    negative number there (a traceback)."""
+    data = _without("controller__duty_set")
+    data["controller"]["M"] = 10
+    data["envelope"]["V_in"] = ["9 V", "25 V"]
+    with pytest.raises(Exception, match="envelope.V_in"):
+        parse_spec(data, spec_dir=str(SPEC.parent))
+
+
 def test_check_warns_when_the_audit_does_not_fit(capsys):
     """'The cycle budget is respected': check runs the audit on a design that can work."""
     assert main(["check", str(SPEC), "--json"]) == 0
