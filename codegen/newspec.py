@@ -14,6 +14,8 @@ from .errors import SpecError
 from .spec import ENVELOPE_I_L_FACTOR, ENVELOPE_V_C_FACTOR, ENVELOPE_V_IN_MARGIN, Envelope
 
 RIPPLE_I = 0.3          # inductor ripple, peak to peak, as a fraction of the input current
+DCR_LOSS = 0.005        # the assumed inductor DCR loses this fraction of the rated power
+ESR_MAX = 5e-3          # the assumed capacitor ESR, ohm, and at most 0.5 % of the rated load
 MAX_DUTY = 0.94         # the highest ideal d_ss a design may need (at V_in - 20 %): the derived duty set tops at 0.95
 PWM_CLOCK_HZ = 100e6    # the F28379D's ePWM clock (spec.TARGETS)
 TBPRD_MAX = 0xFFFF
@@ -81,6 +83,16 @@ def derive(name: str, V_in: float, V_o: float, P: float, f_s: float) -> Design:
                   f"deviation for a full-load step at the {f_c / 1e3:.3g} kHz outer loop ({C_step * 1e6:.3g} uF)")
 
 
+def parasitics(d: Design) -> tuple[float, float]:
+    """Assumed R_L and R_C, ohm (three significant digits): a DCR that loses 0.5 % of the
+    rated power at the input current, V_in^2 DCR_LOSS / P, and an ESR of 5 mohm or 0.5 % of
+    the rated load. (A fixed 20 mohm DCR lost 14 % of a 12 V, 1 kW design's power, whose
+    d_ss then lay beyond its derived duty set.)"""
+    R_L = DCR_LOSS * d.V_in ** 2 / d.P
+    R_C = min(ESR_MAX, 0.005 * d.R_load)
+    return float(f"{R_L:.3g}"), float(f"{R_C:.3g}")
+
+
 def envelope(d: Design) -> Envelope:
     """The operating envelope a new design states: V_in +-20 %, loads from 5 % to 125 % of
     the rated power, i_L up to twice the input current at 125 % load and the lowest V_in
@@ -117,12 +129,27 @@ def startup_duration(d: Design, env: Envelope) -> float:
     return max(8e-3, math.ceil(t * 1e3) / 1e3)
 
 
-def render(d: Design) -> str:
+PI_FRACTIONS = (1 / 3, 1 / 5, 1 / 10, 1 / 20, 1 / 2, 2 / 3, 1.0, 1.5, 2.0, 3.0)   # crossover / resonance, best first
+PI_MARGINS = (85, 75, 65, 55, 45, 88, 89.5)     # phase margin, deg, best first (near 90: where the plant's phase is ~0)
+
+
+def baseline_candidates(d: Design) -> list[tuple[float, float]]:
+    """(crossover Hz, phase margin deg) for the PI baseline, best first: a third of the output
+    filter's resonance down to a twentieth, then above it, each with a margin of 85 deg down
+    to 45, then near 90. Well below the resonance the duty-to-v_o plant's phase nears 0 deg
+    and a PI (k_p, k_i >= 0) reaches only a margin near 90; where it can depends on the
+    design, so the caller tunes each in turn (sim.tuning.tune_pi) and keeps the first that a
+    PI can give."""
+    f0 = design.boost_resonance(d.V_in, d.V_o, d.L, d.C)
+    return [(float(f"{f0 * k:.3g}"), pm) for k in PI_FRACTIONS for pm in PI_MARGINS]
+
+
+def render(d: Design, baseline: tuple[float, float] | None = None) -> str:
     from .emit import template_env
     env = envelope(d)
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
     return template_env().get_template("new_spec.yaml.j2").render(
         d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], t_startup=startup_duration(d, env), load_range=LOAD_RANGE,
-        weights=cost_weights(d), i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
+        weights=cost_weights(d), parasitics=parasitics(d), i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
         v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)),
-        f_pi=round(design.boost_resonance(d.V_in, d.V_o, d.L, d.C) / 3, 1))
+        baseline=baseline or baseline_candidates(d)[0])

@@ -125,7 +125,8 @@ def cmd_new(a) -> int:
     import yaml
 
     from codegen import rules
-    from codegen.newspec import derive, render
+    from codegen.newspec import baseline_candidates, derive, render
+    from sim.tuning import tune_pi
     from codegen.spec import parse_spec
     from codegen.units import parse_quantity
     out = out_file(a.output)
@@ -136,8 +137,16 @@ def cmd_new(a) -> int:
     name = a.name or (out.stem if out is not None else "boost")
     if not name.isidentifier():
         raise ArgumentError("--name", f"{name!r} is not a C identifier", "give --name with letters, digits and '_'")
-    text = render(derive(name, *values))
-    spec = parse_spec(yaml.safe_load(text), default_name=name)       # what it wrote must load and pass the rules
+    d = derive(name, *values)
+    candidates = baseline_candidates(d)
+    for baseline in candidates + [candidates[0]]:  # the first PI baseline the tuner can give on this plant
+        text = render(d, baseline)                 # (none: the first; the build report then says why)
+        spec = parse_spec(yaml.safe_load(text), default_name=name)   # what it writes must load and pass the rules
+        try:
+            tune_pi(spec)
+            break
+        except PecgenError:
+            continue
     errs = rules.errors(rules.check(spec))
     if errs:
         raise PecgenError(f"internal: pecgen new wrote a spec that fails a design rule: {errs[0].line()}")

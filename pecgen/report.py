@@ -6,6 +6,7 @@ import shutil
 from pathlib import Path
 
 from codegen import rules
+from codegen.errors import PecgenError
 from codegen.audit import audit
 from codegen.figures import derived_figures
 from codegen.ir import LEAF_OPS, dump
@@ -15,6 +16,7 @@ from codegen.staging import staged_folder
 from codegen.verify import verify
 from sim.metrics import acceptance
 from sim.simulate import simulate
+from sim.tuning import tune_pi
 
 
 def q_table(graph) -> list[str]:
@@ -208,9 +210,15 @@ def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
              "|---|---|---|---|---|---|---|"]
     results = {}
     pics = []
+    controllers = ["mpc", "pi"]
+    try:
+        tune_pi(spec)
+    except PecgenError as exc:            # the baseline only: the verdict takes the MPC
+        controllers = ["mpc"]
+        lines[2:2] = ["", f"No PI baseline: {exc}"]
     for sc in spec.scenarios:
         png = out / f"sim_{sc.name}.png"
-        res = simulate(spec, sc.name, ["mpc", "pi"], plot=png)
+        res = simulate(spec, sc.name, controllers, plot=png)
         results[sc.name] = res["runs"]
         pics.append(f"![{sc.name}]({png.name})")
         for m in res["runs"]:
@@ -237,6 +245,8 @@ def comparison_lines(spec: Spec, results: dict) -> list[str]:
     lines = ["", "MPC / PI (below 1: the MPC is better; the paper's load steps first; '-': the PI's figure is 0):",
              "", "| scenario | IAE ratio | ripple ratio | settling ratio |", "|---|---|---|---|"]
     for name in names:
+        if len(results[name]) < 2:
+            return []                     # no PI baseline to compare with
         m, p = results[name]
         ts_m = m["settling_time_s"] if m["settled"] else None
         ts_p = p["settling_time_s"] if p["settled"] else None

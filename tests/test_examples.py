@@ -43,3 +43,26 @@ def test_an_example_builds_with_pass(path, tmp_path, capsys):
     assert out["checks"] == {"verification": True, "timing_audit": True, "firmware_in_loop": True,
                              "closed_loop": True}, out["failing"]
     assert rc == 0 and out["passed"]
+
+
+@pytest.mark.slow
+def test_a_design_whose_pi_baseline_cannot_be_tuned_still_gets_its_mpc_verdict(tmp_path):
+    """The PI is the report's baseline only: where no PI (k_p, k_i >= 0) gives the spec's
+    crossover and margin, the report says why and simulates the MPC alone (it stopped the
+    build with an error)."""
+    import yaml
+
+    from codegen.errors import PecgenError
+    from codegen.spec import parse_spec
+    from pecgen.report import simulation_section
+    from sim.tuning import tune_pi
+    path = EXAMPLES[0]
+    data = yaml.safe_load(path.read_text())
+    data["baseline_pi"] = {"crossover": "1 Hz", "phase_margin": "45 deg"}
+    spec = parse_spec(data, path.stem, path.read_bytes(), str(path.parent))
+    with pytest.raises(PecgenError, match="baseline_pi"):
+        tune_pi(spec)
+    lines, results = simulation_section(spec, tmp_path)
+    assert any(ln.startswith("No PI baseline: baseline_pi:") for ln in lines)
+    assert all([m["controller"] for m in runs] == ["mpc"] for runs in results.values())
+    assert not any(ln.startswith("MPC / PI") for ln in lines)

@@ -14,8 +14,8 @@ converter:
   C: 1700.0 uF
   R_load: 23.04 ohm   # rated load: V_o^2 / P
   # assumed parasitics: measure or take them from the datasheets
-  R_L: 20 mohm
-  R_C: 5 mohm
+  R_L: 7.2 mohm   # a DCR that loses 0.5 % of the rated power
+  R_C: 5.0 mohm   # 5 mohm, or 0.5 % of the rated load
 
 sampling:
   f_s: 60.0 kHz        # one control period per switching period
@@ -64,8 +64,10 @@ ratings:
   uvlo: [8.4 V, 9.0 V]  # 70 % / 75 % of V_in
   retry_after: 1 ms
 
-# the voltage-mode PI the report compares against, at a third of the filter's resonance; well
-# below it the duty-to-v_o plant's phase is near 0 deg, so a PI (k_p >= 0) reaches only a high margin
+# the voltage-mode PI the report compares against: the first that a PI (k_p, k_i >= 0) can give
+# on this plant, of a crossover at a third of the output filter's resonance, a fifth, a tenth, a
+# twentieth, then above it, each with a margin from 85 deg down to 45, then 88 and 89.5 (tuned by
+# pecgen new; well below the resonance the plant's phase nears 0 and only a margin near 90 is left)
 baseline_pi:
   crossover: 41.5 Hz
   phase_margin: 85 deg
