@@ -93,6 +93,14 @@ def parasitics(d: Design) -> tuple[float, float]:
     return float(f"{R_L:.3g}"), float(f"{R_C:.3g}")
 
 
+def plant_resistances(d: Design) -> tuple[float, float]:
+    """The simulated plant's switch R_on and diode R_D, ohm: each losing 0.5 % of the rated
+    power at the input current, as the DCR (the plant's defaults, 15 and 20 mohm, lost 27 %
+    and 36 % of a 3.3 V, 200 W design's power at its 60 A)."""
+    r = float(f"{DCR_LOSS * d.V_in ** 2 / d.P:.3g}")
+    return r, r
+
+
 def envelope(d: Design) -> Envelope:
     """The operating envelope a new design states: V_in +-20 %, loads from 5 % to 125 % of
     the rated power, i_L up to twice the input current at 125 % load and the lowest V_in
@@ -144,12 +152,21 @@ def baseline_candidates(d: Design) -> list[tuple[float, float]]:
     return [(float(f"{f0 * k:.3g}"), pm) for k in PI_FRACTIONS for pm in PI_MARGINS]
 
 
+def step_duration(d: Design, baseline: tuple[float, float]) -> float:
+    """A load-step scenario's length, s: the step at 1 ms, then 8 time constants of the
+    slower loop (the MPC's outer loop at f_s / 150, or the PI baseline's crossover), at least
+    5 ms; whole milliseconds. (A fixed 6 ms left a 77 Hz PI baseline unsettled.)"""
+    f_slow = min(d.f_s / 150, baseline[0])
+    return 1e-3 + max(5e-3, math.ceil(8 / (2 * math.pi * f_slow) * 1e3) / 1e3)
+
+
 def render(d: Design, baseline: tuple[float, float] | None = None) -> str:
     from .emit import template_env
     env = envelope(d)
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
     return template_env().get_template("new_spec.yaml.j2").render(
         d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], t_startup=startup_duration(d, env), load_range=LOAD_RANGE,
-        weights=cost_weights(d), parasitics=parasitics(d), i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
+        weights=cost_weights(d), parasitics=parasitics(d), plant_r=plant_resistances(d), i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
         v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)),
-        baseline=baseline or baseline_candidates(d)[0])
+        baseline=baseline or baseline_candidates(d)[0],
+        t_step=step_duration(d, baseline or baseline_candidates(d)[0]))

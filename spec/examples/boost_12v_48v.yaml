@@ -57,6 +57,13 @@ target:
 rates:
   update_every: 10
 
+# the simulated plant (sim/): what the controller's model does not know. The switch and the
+# diode lose 0.5 % of the rated power each at the input current; the diode's 0.45 V drop and the
+# ADC (12 bits, 0.5 LSB of noise, full scales from the envelope) are the defaults
+plant:
+  R_on: 7.2 mohm
+  diode_R_D: 7.2 mohm
+
 ratings:
   i_L_peak: 31.0 A        # the envelope's i_L high
   v_o_max: 60.0 V          # 25 % above V_o
@@ -75,8 +82,9 @@ baseline_pi:
 scenarios:              # loads per unit of the rated load
   steady_full: {load: cr, value: 1 pu, duration: 2 ms}
   steady_light: {load: cr, value: 0.1 pu, duration: 2 ms}
-  step_down: {load: cr, value: 1 pu, steps: [[1 ms, 0.2 pu]], duration: 6 ms}
-  step_up: {load: cr, value: 0.2 pu, steps: [[1 ms, 1 pu]], duration: 6 ms}
+  # load steps at 1 ms, then 8 time constants of the slower loop (outer loop or PI), at least 5 ms
+  step_down: {load: cr, value: 1 pu, steps: [[1 ms, 0.2 pu]], duration: 32.0 ms}
+  step_up: {load: cr, value: 0.2 pu, steps: [[1 ms, 1 pu]], duration: 32.0 ms}
   # start-up: twice the time to charge C from V_in to V_o at the current limit, plus 3 ms
   startup: {load: cr, value: 1 pu, start: precharged, duration: 26.0 ms}
 
