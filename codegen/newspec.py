@@ -127,6 +127,20 @@ def cost_weights(d: Design) -> tuple[float, float]:
     return float(f"{w_v:.3g}"), W_I
 
 
+LAMBDA_D = 0.02         # Eq. 27's lambda_d (the shipped design's), for an input current of I_BASE or more
+I_BASE = 1.0            # A
+
+
+def duty_weight(d: Design) -> float:
+    """Eq. 27's lambda_d, scaled down with the input current squared below 1 A. The current
+    term w_i (i_ref - i)^2 is in amperes squared, lambda_d (d - d_ss)^2 is not, and d_ss is
+    the CCM duty (Eq. 26): at a tenth of a 5 W, 48 V design's load (2 mA of input current)
+    the duty term outweighed the current term 16 to 1 and held the duty near the CCM
+    d_ss = 0.6, and v_o ran away upwards."""
+    I_in = d.P / d.V_in
+    return float(f"{LAMBDA_D * min(1.0, (I_in / I_BASE) ** 2):.3g}")
+
+
 def startup_duration(d: Design, env: Envelope) -> float:
     """The start-up scenario's length, s: the time to charge C from V_in to V_o at the
     outer loop's current limit (input power at that current less the rated load's), twice,
@@ -166,7 +180,7 @@ def render(d: Design, baseline: tuple[float, float] | None = None) -> str:
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
     return template_env().get_template("new_spec.yaml.j2").render(
         d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], t_startup=startup_duration(d, env), load_range=LOAD_RANGE,
-        weights=cost_weights(d), parasitics=parasitics(d), plant_r=plant_resistances(d), i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
+        weights=cost_weights(d), lambda_d=duty_weight(d), parasitics=parasitics(d), plant_r=plant_resistances(d), i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
         v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)),
         baseline=baseline or baseline_candidates(d)[0],
         t_step=step_duration(d, baseline or baseline_candidates(d)[0]))

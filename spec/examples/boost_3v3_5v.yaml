@@ -29,7 +29,8 @@ controller:
   patterns: on_first
   # w_v = min(1, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
   # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/newspec.py)
-  weights: {w_v: 0.792, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02}
+  # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/newspec.py)
+  weights: {w_v: 0.792, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.00735}
   load_estimator:
     beta: 0.02         # T_s / 1 ms: the load estimate averages over about 1 ms
     current: diode_average
@@ -80,9 +81,10 @@ baseline_pi:
   phase_margin: 85 deg
 
 scenarios:              # loads per unit of the rated load
-  steady_full: {load: cr, value: 1 pu, duration: 2 ms}
-  steady_light: {load: cr, value: 0.1 pu, duration: 2 ms}
-  # load steps at 1 ms, then 8 time constants of the slower loop (outer loop or PI), at least 5 ms
+  # each run lasts 8 time constants of the slower loop (outer loop or PI), at least 5 ms, after
+  # its start or its load step at 1 ms: the plant's steady state is not quite the controller's
+  steady_full: {load: cr, value: 1 pu, duration: 26.0 ms}
+  steady_light: {load: cr, value: 0.1 pu, duration: 26.0 ms}
   step_down: {load: cr, value: 1 pu, steps: [[1 ms, 0.2 pu]], duration: 26.0 ms}
   step_up: {load: cr, value: 0.2 pu, steps: [[1 ms, 1 pu]], duration: 26.0 ms}
   # start-up: twice the time to charge C from V_in to V_o at the current limit, plus 3 ms
