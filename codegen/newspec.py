@@ -11,14 +11,14 @@ from dataclasses import dataclass
 
 from . import design
 from .errors import SpecError
-from .spec import ENVELOPE_I_L_FACTOR, ENVELOPE_V_C_FACTOR, ENVELOPE_V_IN_MARGIN, Envelope
+from .rules import TBPRD_MAX
+from .spec import ENVELOPE_V_IN_MARGIN, TARGETS, Converter, Envelope, derived_envelope
 
 RIPPLE_I = 0.3          # inductor ripple, peak to peak, as a fraction of the input current
 DCR_LOSS = 0.005        # the assumed inductor DCR loses this fraction of the rated power
 ESR_MAX = 5e-3          # the assumed capacitor ESR, ohm, and at most 0.5 % of the rated load
 MAX_DUTY = 0.94         # the highest ideal d_ss a design may need (at V_in - 20 %): the derived duty set tops at 0.95
-PWM_CLOCK_HZ = 100e6    # the F28379D's ePWM clock (spec.TARGETS)
-TBPRD_MAX = 0xFFFF
+PWM_CLOCK_HZ = TARGETS["c28x"]["pwm_clock"]   # the F28379D's ePWM clock
 RIPPLE_V = 0.005        # output ripple from the capacitor, as a fraction of V_o
 STEP_DEV = 0.01         # v_o deviation for a full-load step, at the outer loop's crossover
 LOAD_RANGE = (0.05, 1.25)   # the envelope's loads, per unit of the rated power: 5 % to 125 %
@@ -102,18 +102,13 @@ def plant_resistances(d: Design) -> tuple[float, float]:
 
 
 def envelope(d: Design) -> Envelope:
-    """The operating envelope a new design states: V_in +-20 %, loads from 5 % to 125 % of
-    the rated power, i_L up to twice the input current at 125 % load and the lowest V_in
-    plus one period's rise, v_C up to 2 V_o. (An envelope left out of a spec is derived
-    with loads a decade either side of R_load, 10x the rated power at the top: for a new
-    design that sets the current limit, the ratings and the start-up current at 26x the
-    input current.)"""
-    v_in = (d.V_in * (1 - ENVELOPE_V_IN_MARGIN), d.V_in * (1 + ENVELOPE_V_IN_MARGIN))
-    r = (d.R_load / LOAD_RANGE[1], d.R_load / LOAD_RANGE[0])
-    i_max = math.ceil(ENVELOPE_I_L_FACTOR * d.V_o ** 2 / (r[0] * v_in[0]) + v_in[1] / (d.f_s * d.L))
-    return Envelope(V_in=v_in, i_L=(-0.1 * i_max, float(i_max)), v_C=(0.0, ENVELOPE_V_C_FACTOR * d.V_o),
-                    R_load=r, derived=False)
-
+    """The operating envelope a new design states: the derived one (V_in +-20 %, i_L up to
+    twice the input current at the heaviest load plus a period's rise, v_C up to 2 V_o) with
+    loads from 5 % to 125 % of the rated power. (An envelope left out of a spec has loads a
+    decade either side of R_load, 10x the rated power at the top: for a new design that set
+    the current limit, the ratings and the start-up current at 26x the input current.)"""
+    conv = Converter(V_in=d.V_in, V_o_ref=d.V_o, L=d.L, C=d.C, R_load=d.R_load, R_L=0.0, R_C=0.0)
+    return derived_envelope(conv, 1 / d.f_s, LOAD_RANGE, derived=False)
 
 def cost_weights(d: Design) -> tuple[float, float]:
     """Eq. 27's w_v and w_i for this L and C. A one-period prediction sees the boost's right

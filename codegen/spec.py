@@ -369,15 +369,20 @@ def _interval(section: dict, key: str, unit: str, where: str) -> Interval:
     return (lo, hi)
 
 
-def derived_envelope(conv: Converter, T_s: float) -> Envelope:
-    """The envelope a spec gets when it states none: nominal design with the margins above."""
+def derived_envelope(conv: Converter, T_s: float,
+                     power: tuple[float, float] = (1 / ENVELOPE_R_DECADE, ENVELOPE_R_DECADE),
+                     derived: bool = True) -> Envelope:
+    """The envelope a spec gets when it states none: nominal design with the margins above;
+    ``power``: the loads' range per unit of the rated power (a decade either side when the
+    spec states none; `pecgen new` writes 5 % to 125 %). i_L reaches twice the input current
+    at the heaviest load and the lowest V_in, plus one period's rise."""
     v_in = (conv.V_in * (1 - ENVELOPE_V_IN_MARGIN), conv.V_in * (1 + ENVELOPE_V_IN_MARGIN))
-    r = (conv.R_load / ENVELOPE_R_DECADE, conv.R_load * ENVELOPE_R_DECADE)
+    r = (conv.R_load / power[1], conv.R_load / power[0])
     i_avg_max = conv.V_o_ref ** 2 / (r[0] * v_in[0])
     i_max = ENVELOPE_I_L_FACTOR * i_avg_max + v_in[1] * T_s / conv.L
     i_max = math.ceil(i_max)
     return Envelope(V_in=v_in, i_L=(-0.1 * i_max, float(i_max)), v_C=(0.0, ENVELOPE_V_C_FACTOR * conv.V_o_ref),
-                    R_load=r, derived=True)
+                    R_load=r, derived=derived)
 
 
 def load_spec(path: str | Path) -> Spec:
