@@ -369,6 +369,13 @@ def _interval(section: dict, key: str, unit: str, where: str) -> Interval:
     return (lo, hi)
 
 
+def _ceil2(x: float) -> float:
+    """x rounded up to two significant digits (whole amperes made a 0.1 W design's current
+    envelope, limit and trip 1 A against its 21 mA of input current)."""
+    step = 10.0 ** (math.floor(math.log10(x)) - 1)
+    return float(f"{math.ceil(x / step - 1e-9) * step:.12g}")
+
+
 def derived_envelope(conv: Converter, T_s: float,
                      power: tuple[float, float] = (1 / ENVELOPE_R_DECADE, ENVELOPE_R_DECADE),
                      derived: bool = True) -> Envelope:
@@ -379,8 +386,7 @@ def derived_envelope(conv: Converter, T_s: float,
     v_in = (conv.V_in * (1 - ENVELOPE_V_IN_MARGIN), conv.V_in * (1 + ENVELOPE_V_IN_MARGIN))
     r = (conv.R_load / power[1], conv.R_load / power[0])
     i_avg_max = conv.V_o_ref ** 2 / (r[0] * v_in[0])
-    i_max = ENVELOPE_I_L_FACTOR * i_avg_max + v_in[1] * T_s / conv.L
-    i_max = math.ceil(i_max)
+    i_max = _ceil2(ENVELOPE_I_L_FACTOR * i_avg_max + v_in[1] * T_s / conv.L)
     return Envelope(V_in=v_in, i_L=(-0.1 * i_max, float(i_max)), v_C=(0.0, ENVELOPE_V_C_FACTOR * conv.V_o_ref),
                     R_load=r, derived=derived)
 

@@ -37,7 +37,7 @@ controller:
   voltage_loop:         # gains derived for this C and duty, around the fast MPC current loop
     crossover: 0.333 kHz   # f_s / 150
     phase_margin: 60 deg
-    i_ref_max: 2.1 A    # 0.7 of the envelope's i_L high: room for the ripple under the trip
+    i_ref_max: 1.82 A    # 0.7 of the envelope's i_L high: room for the ripple under the trip
 
 # operating envelope (range analysis, the current limit, the ratings): V_in +-20 %, loads from
 # 5.0 % to 125.0 % of the rated power, i_L up to twice the input current at the heaviest
@@ -45,7 +45,7 @@ controller:
 # boundary load at nominal V_in is 81.024 ohm
 envelope:
   V_in: [2.64 V, 3.96 V]
-  i_L: [-0.3 A, 3.0 A]
+  i_L: [-0.26 A, 2.6 A]
   v_C: [0.0 V, 10.0 V]
   R_load: [10.0 ohm, 250.0 ohm]
 
@@ -66,7 +66,7 @@ plant:
   diode_R_D: 27.2 mohm
 
 ratings:
-  i_L_peak: 3.0 A        # the envelope's i_L high
+  i_L_peak: 2.6 A        # the envelope's i_L high
   v_o_max: 6.25 V          # 25 % above V_o
   v_C_max: 7.5 V          # a capacitor rated 1.5 V_o
   uvlo: [2.31 V, 2.475 V]  # 70 % / 75 % of V_in
@@ -88,7 +88,7 @@ scenarios:              # loads per unit of the rated load
   step_down: {load: cr, value: 1 pu, steps: [[1 ms, 0.2 pu]], duration: 26.0 ms}
   step_up: {load: cr, value: 0.2 pu, steps: [[1 ms, 1 pu]], duration: 26.0 ms}
   # start-up: twice the time to charge C from V_in to V_o at the current limit, plus 3 ms
-  startup: {load: cr, value: 1 pu, start: precharged, duration: 14.0 ms}
+  startup: {load: cr, value: 1 pu, start: precharged, duration: 17.0 ms}
 
 # The PINN (parameter estimator) needs a trained model: set pinn.enabled: true and run
 # `pecgen train SPEC`; without it the step uses the nominal L and C above.
