@@ -39,7 +39,7 @@ def variant(path: Path, M: int, solver: str, window: int | None = None):
 
 def f_max_hz(a: dict, isr_cycles: float) -> float:
     """The highest sampling frequency whose period holds the ISR at 80 % after the ADC latency."""
-    return a["clock_hz"] / (isr_cycles / MARGIN + a["adc_latency_cycles"])
+    return audit.f_s_max(a, isr_cycles, MARGIN)
 
 
 def main() -> int:

@@ -215,6 +215,12 @@ def straight_cost(model: TargetModel, g: Graph, name: str, n_outputs: int) -> Fu
     return fc
 
 
+def f_s_max(audit_result: dict, isr_cycles: float, margin: float = 1.0) -> float:
+    """The highest sampling frequency whose period holds ``isr_cycles`` after the ADC's
+    latency, with the ISR at most ``margin`` of what is left (0.8: a 20 % margin)."""
+    return audit_result["clock_hz"] / (isr_cycles / margin + audit_result["adc_latency_cycles"])
+
+
 def isr_features(comp) -> set[str]:
     """What the spec makes the firmware's ISR do (the 'when' of the ISR cost items)."""
     out = set()

@@ -97,7 +97,7 @@ def plant_resistances(d: Design) -> tuple[float, float]:
     """The simulated plant's switch R_on and diode R_D, ohm: each losing 0.5 % of the rated
     power at the input current, as the DCR (the plant's defaults, 15 and 20 mohm, lost 27 %
     and 36 % of a 3.3 V, 200 W design's power at its 60 A)."""
-    r = float(f"{DCR_LOSS * d.V_in ** 2 / d.P:.3g}")
+    r = parasitics(d)[0]
     return r, r
 
 
@@ -109,6 +109,7 @@ def envelope(d: Design) -> Envelope:
     the current limit, the ratings and the start-up current at 26x the input current.)"""
     conv = Converter(V_in=d.V_in, V_o_ref=d.V_o, L=d.L, C=d.C, R_load=d.R_load, R_L=0.0, R_C=0.0)
     return derived_envelope(conv, 1 / d.f_s, LOAD_RANGE, derived=False)
+
 
 def cost_weights(d: Design) -> tuple[float, float]:
     """Eq. 27's w_v and w_i for this L and C. A one-period prediction sees the boost's right
@@ -172,10 +173,11 @@ def step_duration(d: Design, baseline: tuple[float, float]) -> float:
 def render(d: Design, baseline: tuple[float, float] | None = None) -> str:
     from .emit import template_env
     env = envelope(d)
+    baseline = baseline or baseline_candidates(d)[0]
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
     return template_env().get_template("new_spec.yaml.j2").render(
-        d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], t_startup=startup_duration(d, env), load_range=LOAD_RANGE,
-        weights=cost_weights(d), lambda_d=duty_weight(d), parasitics=parasitics(d), plant_r=plant_resistances(d), i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
-        v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)),
-        baseline=baseline or baseline_candidates(d)[0],
-        t_step=step_duration(d, baseline or baseline_candidates(d)[0]))
+        d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
+        t_startup=startup_duration(d, env), t_step=step_duration(d, baseline), baseline=baseline,
+        weights=cost_weights(d), lambda_d=duty_weight(d), parasitics=parasitics(d), plant_r=plant_resistances(d),
+        i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
+        v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)))

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 from . import contract, design
+from .audit import f_s_max
 from .errors import SpecError
 from .spec import Spec
 
@@ -196,7 +197,7 @@ def audit_findings(audit: dict) -> list[Finding]:
         if not f["fits"] and not name.endswith("_step"):     # the ISR line covers the step
             fix = "lower f_s or M, or see `pecgen audit SPEC` for where the cycles go"
             if name.endswith("_isr"):        # the ISR fits a period of its cycles plus the ADC's latency
-                f_max = audit["clock_hz"] / (f["cycles"] + audit["adc_latency_cycles"])
+                f_max = f_s_max(audit, f["cycles"])
                 fix = (f"lower f_s to at most {f_max / 1e3:.1f} kHz ({f_max * 0.8 / 1e3:.1f} kHz with 20 % margin), "
                        "or M, or see `pecgen audit SPEC` for where the cycles go")
             out.append(Finding("warning", "sampling.f_s",

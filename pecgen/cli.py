@@ -126,9 +126,9 @@ def cmd_new(a) -> int:
 
     from codegen import rules
     from codegen.newspec import baseline_candidates, derive, render
-    from sim.tuning import tune_pi
     from codegen.spec import parse_spec
     from codegen.units import parse_quantity
+    from sim.tuning import tune_pi
     out = out_file(a.output)
     if out is not None and out.exists() and not a.force:
         raise ArgumentError("--output", f"{out} exists", "pass --force to replace it, or name another file")
@@ -154,11 +154,11 @@ def cmd_new(a) -> int:
         print(text, end="")
         return 0
     out.write_text(text)
-    from codegen.audit import audit
+    from codegen.audit import audit, f_s_max
     from codegen.pipeline import compile_spec
     a_ = audit(compile_spec(spec, with_pinn=False))
     isr = a_["functions"][f"{spec.c_prefix}_isr"]
-    f_max = a_["clock_hz"] / (isr["cycles"] + a_["adc_latency_cycles"])     # the ISR fits a period of it
+    f_max = f_s_max(a_, isr["cycles"])
     _emit({"spec": str(out), "name": name, "L_H": spec.converter.L, "C_F": spec.converter.C,
            "duty_set": list(spec.controller.duty_set), "k_p": spec.controller.k_p, "k_i": spec.controller.k_i,
            "isr_cycles": isr["cycles"], "isr_budget_cycles": isr["budget_cycles"], "fits": isr["fits"],
