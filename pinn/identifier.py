@@ -1,0 +1,370 @@
+"""The windowed identifier (issue 12, items 2 and 3): a network that estimates L, C, R, R_L and
+R_C, with a standard deviation for each, from a window of four ADC samples per period.
+
+The CRLB (pinn/identifiability.py) says one period-start sample per period carries nothing
+about any parameter, and four ePWM-triggered samples per period (start, mid-on, turn-off,
+mid-off) make L and R observable within tens to hundreds of periods. So:
+
+* **Input: window accumulators.** Over a window of N periods the firmware keeps running sums
+  of each of the 8 samples per period y_j (4 instants x [i_L, v_o]), of d_k y_j and of k y_j,
+  and of d and d^2. From them come the window means, the slope of each sample against the
+  duty (the MPC's dither) and its change over the window (a transient), the duty's mean and
+  spread, V_in and ln N (the noise on a mean falls as 1/sqrt N; the network learns how
+  much). Two physics guesses, from the means and the lossless circuit, are features too:
+  L from the on-interval rise V_in d T / (i_off - i_start), and R from the power balance
+  with the diode current of a triangular (DCM) or trapezoidal off-interval current.
+* **Output: ln(theta / theta_0) and ln sigma** per parameter (theta_0 the spec's nominal
+  values; for L and R the network learns the correction to its physics guess). The loss is
+  the Gaussian negative log-likelihood, so sigma is a calibrated confidence: on held-out
+  windows the standardised errors have unit spread.
+* **Gating** (``Gate``): an estimate is taken where its sigma is below the parameter's
+  threshold; otherwise the last taken value is held, so an idle converter never pulls an
+  estimate back to the prior.
+
+Training data: windows of the exact switched model (the CRLB's and the baselines' model, so
+the comparison is on the same physics), steady state at a held duty or the MPC's dither
+between the two duties around d_ss, some with a start off the orbit (a transient), over the
+PINN's drift ranges, V_in and load envelope, with the CRLB's ADC noise on every sample.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from codegen import design
+from codegen.spec import Spec
+
+from . import identifiability as I
+
+PARAMS = I.PARAMS
+N_SAMPLES = len(I.INSTANTS) * 2          # per period: 4 instants x [i_L, v_o]
+SAMPLE_NAMES = [f"{ch}_{inst}" for inst in I.INSTANTS for ch in ("i_L", "v_o")]
+FEATURE_NAMES = ([f"mean_{s}" for s in SAMPLE_NAMES] + [f"duty_slope_{s}" for s in SAMPLE_NAMES]
+                 + [f"change_{s}" for s in SAMPLE_NAMES]
+                 + ["d_mean", "d_spread", "V_in", "ln_N", "ln_L_guess", "ln_R_guess"])
+GUESS = {"L": FEATURE_NAMES.index("ln_L_guess"), "R": FEATURE_NAMES.index("ln_R_guess")}
+PERIODS = (64, 4096)                     # training windows, log-uniform
+TRANSIENT_FRACTION = 0.3                 # windows that start off the orbit
+# the issue's absolute targets: an estimate is taken where its sigma is below these
+THRESHOLDS = {"L": 0.01, "C": 0.01, "R": 0.02, "R_L": 0.10, "R_C": 0.10}
+
+
+@dataclass(frozen=True)
+class IdentifierConfig:
+    batches: int = 100                   # operating points; each gives `per_batch` windows
+    per_batch: int = 400
+    hidden: tuple[int, ...] = (64, 64)
+    epochs: int = 500
+    batch_size: int = 256
+    learning_rate: float = 3e-3          # the one-cycle schedule's peak
+    seed: int = 0
+
+
+# --- data ------------------------------------------------------------------------------------
+
+def _dither(duties: np.ndarray, d0: float, periods: int) -> np.ndarray:
+    """The FCS-MPC's own excitation: a first-order sigma-delta between the two duties of D
+    around d0 (as ``identifiability.window``'s dither)."""
+    lo = duties[duties <= d0].max() if (duties <= d0).any() else duties[0]
+    hi = duties[duties > d0].min() if (duties > d0).any() else duties[-1]
+    acc, d = 0.0, np.empty(periods)
+    for k in range(periods):
+        pick = hi if acc + d0 - lo >= (hi - lo) / 2 else lo
+        acc += d0 - pick
+        d[k] = pick
+    return d
+
+
+def orbits(spec: Spec, p: np.ndarray, d: float, V_in: float) -> np.ndarray:
+    """Per row of p, the period-start state of the periodic orbit under a held duty d
+    (batched Newton on the one-period map; its Jacobian by differences)."""
+    n, c = len(p), spec.converter
+    x = np.stack([c.V_o_ref ** 2 / (p[:, 2] * V_in), np.full(n, c.V_o_ref)], -1)
+    one = I.Window(np.array([d]), np.array([False]))
+    for _ in range(30):
+        eps = np.stack([np.full(n, 1e-6), 1e-6 * np.abs(x[:, 1])], -1)
+        rows = np.concatenate([p, p, p])
+        rows[:n, 5:7], rows[n:2 * n, 5:7], rows[2 * n:, 5:7] = x, x + eps * [1, 0], x + eps * [0, 1]
+        _, end = I.simulate(rows, one, V_in, spec.T_s)
+        e0, e1, e2 = end[:n], end[n:2 * n], end[2 * n:]
+        J = np.stack([(e1 - e0) / eps[:, :1], (e2 - e0) / eps[:, 1:]], -1) - np.eye(2)
+        step = np.linalg.solve(J, (x - e0)[..., None])[..., 0]
+        x = x + step
+        x[:, 0] = np.maximum(x[:, 0], 0.0)
+        if np.all(np.abs(step) <= 1e-9 * np.maximum(1.0, np.abs(x))):
+            break
+    return x
+
+
+def accumulate(y: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
+    """The window's running sums, as firmware keeps them: y (n, N, 4, 2) samples, d (N,)."""
+    yy = y.reshape(len(y), len(d), N_SAMPLES)
+    k = np.arange(len(d), dtype=float)
+    return {"N": np.float64(len(d)), "s_d": d.sum(), "s_dd": (d * d).sum(), "s_k": k.sum(), "s_kk": (k * k).sum(),
+            "s_y": yy.sum(1), "s_dy": np.einsum("k,nkj->nj", d, yy), "s_ky": np.einsum("k,nkj->nj", k, yy)}
+
+
+def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float) -> np.ndarray:
+    """The network's input (FEATURE_NAMES) from the accumulators of ``accumulate``."""
+    N, T = acc["N"], spec.T_s
+    nom = I.nominal_parameters(spec)
+    m = acc["s_y"] / N
+    d_mean = acc["s_d"] / N
+    d_var = max(acc["s_dd"] / N - d_mean ** 2, 0.0)
+    k_mean = acc["s_k"] / N
+    k_var = acc["s_kk"] / N - k_mean ** 2
+    cov_d = acc["s_dy"] / N - d_mean * m
+    cov_k = acc["s_ky"] / N - k_mean * m
+    duty_slope = cov_d / math.sqrt(d_var) if d_var > 1e-12 else np.zeros_like(m)     # per unit spread of d
+    change = cov_k / k_var * N if k_var > 0 else np.zeros_like(m)                     # over the window
+    i_start, i_off = m[:, 0], m[:, 4]
+    v_o = m[:, 3::2].mean(1)
+    # the lossless circuit: the on-interval rise gives L, the diode's mean current gives R
+    L_guess = V_in * d_mean * T / np.maximum(i_off - i_start, 1e-3)
+    t_fall = np.minimum(L_guess * i_off / np.maximum(v_o - V_in, 0.1), (1 - d_mean) * T)
+    i_end = np.maximum(i_off - (v_o - V_in) * t_fall / L_guess, 0.0)
+    i_diode = 0.5 * (i_off + i_end) * t_fall / T
+    R_guess = v_o / np.maximum(i_diode, 1e-3)
+    one = np.ones((len(m), 1))
+    return np.concatenate([m, duty_slope, change, d_mean * one, math.sqrt(d_var) * one, V_in * one,
+                           math.log(N) * one, np.log(L_guess / nom[0])[:, None], np.log(R_guess / nom[2])[:, None]], 1)
+
+
+@dataclass
+class Windows:
+    X: np.ndarray            # (n, len(FEATURE_NAMES)) features
+    theta: np.ndarray        # (n, 5) true L, C, R, R_L, R_C
+    y: np.ndarray | None = None          # (n, N, 4, 2) noisy samples (kept only when asked)
+    window: I.Window | None = None
+    p: np.ndarray | None = None          # (n, 8) the full truth, as identifiability.nominal_parameters
+
+
+def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: str, V_in: float | None = None,
+            R: float | None = None, theta: np.ndarray | None = None, transient: bool | None = None,
+            keep_samples: bool = False) -> Windows:
+    """n windows of one operating point: V_in, the load R (default: drawn from the PINN's
+    envelope) and the duty pattern (``steady``: the duty of D nearest d_ss, held; ``dither``)
+    are shared, theta is drawn per window from the drift ranges (or given), each window
+    starts on its own orbit (or, ``transient``, 3 % off it in v_C) and gets its own noise."""
+    cfg, c = spec.pinn, spec.converter
+    D = np.array(sorted(spec.controller.duty_set))
+    V_in = rng.uniform(*cfg.V_in_range) if V_in is None else V_in
+    R = math.exp(rng.uniform(*np.log(cfg.R_range))) if R is None else R
+    d0 = float(design.steady_state_duty(V_in, c.V_o_ref, R, c.R_L, c.R_C))
+    d = np.full(periods, D[np.argmin(abs(D - d0))]) if kind == "steady" else _dither(D, d0, periods)
+    nom = I.nominal_parameters(spec)
+    p = np.zeros((n, 8))
+    if theta is None:
+        for j, (name, rng_) in enumerate(zip(PARAMS, (cfg.L_range, cfg.C_range, None, cfg.R_L_range, cfg.R_C_range))):
+            p[:, j] = R * np.exp(rng.uniform(-0.2, 0.2, n)) if name == "R" else nom[j] * rng.uniform(*rng_, n)
+    else:
+        p[:, :5] = theta
+    p[:, 7] = p[:, 2]
+    p[:, 5:7] = orbits(spec, p, float(d.mean()), V_in)
+    if transient if transient is not None else rng.random() < TRANSIENT_FRACTION:
+        p[:, 6] *= rng.uniform(0.97, 1.03, n)
+    win = I.Window(d, np.zeros(periods, dtype=bool))
+    y, _ = I.simulate(p, win, V_in, spec.T_s)
+    y = y + rng.standard_normal(y.shape) * I.adc_sigma(spec)
+    X = features(spec, accumulate(y, d), V_in)
+    return Windows(X, p[:, :5].copy(), y if keep_samples else None, win, p)
+
+
+def training_windows(spec: Spec, cfg: IdentifierConfig, progress: bool = False) -> Windows:
+    rng = np.random.default_rng(cfg.seed)
+    Xs, ths = [], []
+    for b in tqdm(range(cfg.batches), desc="identifier data", unit="point", file=sys.stderr, disable=not progress,
+                  leave=False):
+        N = int(2 ** rng.uniform(*np.log2(PERIODS)))
+        w = windows(spec, rng, cfg.per_batch, N, ("steady", "dither")[b % 2])
+        Xs.append(w.X)
+        ths.append(w.theta)
+    return Windows(np.concatenate(Xs), np.concatenate(ths))
+
+
+# --- the network -----------------------------------------------------------------------------
+
+def targets(spec: Spec, X: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """ln(theta / theta_0), less the physics guess for L and R."""
+    z = np.log(theta / I.nominal_parameters(spec)[:5])
+    for name, col in GUESS.items():
+        z[:, PARAMS.index(name)] -= X[:, col]
+    return z
+
+
+def mlp(n_in: int, hidden: tuple[int, ...]) -> nn.Sequential:
+    """tanh hidden layers, a linear output: [mean (5), ln sigma (5)], trained on standardised
+    features and targets."""
+    layers: list[nn.Module] = []
+    width = n_in
+    for h in hidden:
+        layers += [nn.Linear(width, h), nn.Tanh()]
+        width = h
+    layers.append(nn.Linear(width, 2 * len(PARAMS)))
+    return nn.Sequential(*layers).double()
+
+
+class Identifier(nn.Module):
+    """The exported graph, features (SI) -> [ln(theta / theta_0) (5), ln sigma (5)]: the
+    trained MLP with its standardisation folded into the first and last layers, plus the
+    physics guesses routed to the L and R outputs (Gemm, Tanh and Add only)."""
+
+    def __init__(self, net: nn.Sequential, mu: np.ndarray, sd: np.ndarray, zm: np.ndarray, zs: np.ndarray):
+        super().__init__()
+        self.net = copy.deepcopy(net)
+        k = len(PARAMS)
+        first, last = self.net[0], self.net[-1]
+        with torch.no_grad():
+            W = first.weight / torch.tensor(sd)
+            first.weight.copy_(W)
+            first.bias.sub_(W @ torch.tensor(mu))
+            scale = torch.tensor(np.r_[zs, np.ones(k)])
+            last.weight.mul_(scale[:, None])
+            last.bias.copy_(last.bias * scale + torch.tensor(np.r_[zm, np.log(zs)]))
+        self.guess = nn.Linear(len(mu), 2 * k, bias=False).double()
+        with torch.no_grad():
+            self.guess.weight.zero_()
+            for name, col in GUESS.items():
+                self.guess.weight[PARAMS.index(name), col] = 1.0
+
+    def forward(self, x):
+        return self.net(x) + self.guess(x)
+
+
+def nll(out: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+    """Gaussian negative log-likelihood of standardised targets z under (mean, ln sigma)."""
+    k = len(PARAMS)
+    mean, log_sigma = out[:, :k], out[:, k:].clamp(-20, 5)
+    return (0.5 * ((z - mean) * torch.exp(-log_sigma)) ** 2 + log_sigma).mean()
+
+
+@dataclass
+class TrainedIdentifier:
+    model: Identifier
+    config: IdentifierConfig
+    nominal: np.ndarray                   # theta_0
+    seconds: dict[str, float]
+    val: dict = field(default_factory=dict)
+
+    def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(theta (n, 5) SI, sigma (n, 5) relative) for features X."""
+        with torch.no_grad():
+            o = self.model(torch.tensor(X, dtype=torch.float64)).numpy()
+        k = len(PARAMS)
+        return self.nominal * np.exp(o[:, :k]), np.exp(o[:, k:])
+
+
+def train(spec: Spec, cfg: IdentifierConfig = IdentifierConfig(), progress: bool = False) -> TrainedIdentifier:
+    """Generate the windows, train (Adam, one-cycle schedule, float64, seeded and
+    deterministic), and report the held-out (15 %) errors and calibration."""
+    torch.manual_seed(cfg.seed)
+    torch.use_deterministic_algorithms(True)
+    t0 = time.perf_counter()
+    data = training_windows(spec, cfg, progress)
+    t_data = time.perf_counter() - t0
+    Z = targets(spec, data.X, data.theta)
+    idx = np.random.default_rng(cfg.seed).permutation(len(Z))
+    n_tr = int(0.85 * len(Z))
+    tr, va = idx[:n_tr], idx[n_tr:]
+    mu, sd = data.X[tr].mean(0), data.X[tr].std(0)
+    sd[sd < 1e-12] = 1.0
+    zm, zs = Z[tr].mean(0), Z[tr].std(0)
+    Xt, Zt = torch.tensor((data.X - mu) / sd), torch.tensor((Z - zm) / zs)
+    net = mlp(data.X.shape[1], cfg.hidden)
+    opt = torch.optim.Adam(net.parameters(), cfg.learning_rate / 3)
+    steps = (n_tr + cfg.batch_size - 1) // cfg.batch_size
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.learning_rate, total_steps=cfg.epochs * steps)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    bar = tqdm(total=cfg.epochs, desc="identifier training", unit="epoch", file=sys.stderr, disable=not progress,
+               leave=False)
+    for _ in range(cfg.epochs):
+        perm = torch.tensor(tr)[torch.randperm(n_tr, generator=gen)]
+        for i in range(0, n_tr, cfg.batch_size):
+            b = perm[i:i + cfg.batch_size]
+            opt.zero_grad()
+            loss = nll(net(Xt[b]), Zt[b])
+            loss.backward()
+            nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+            opt.step()
+            sched.step()
+        bar.update()
+    bar.close()
+    t_train = time.perf_counter() - t0 - t_data
+    out = TrainedIdentifier(Identifier(net, mu, sd, zm, zs).eval(), cfg, I.nominal_parameters(spec)[:5],
+                            {"data": round(t_data, 1), "training": round(t_train, 1)})
+    theta, sigma = out.predict(data.X[va])
+    err = np.log(theta / data.theta[va])
+    out.val = {"windows": int(len(va)),
+               "rms_pct": dict(zip(PARAMS, map(float, 100 * np.sqrt(np.mean(err ** 2, 0))))),
+               "median_sigma_pct": dict(zip(PARAMS, map(float, 100 * np.median(sigma, 0)))),
+               "z_spread": dict(zip(PARAMS, map(float, np.std(err / sigma, 0))))}
+    return out
+
+
+# --- gating ----------------------------------------------------------------------------------
+
+class Gate:
+    """Per parameter: take the estimate where its sigma is below the threshold, else hold the
+    last taken value (initially the prior). An uninformative window changes nothing."""
+
+    def __init__(self, prior: np.ndarray, thresholds: dict[str, float] = THRESHOLDS):
+        self.value = np.asarray(prior, dtype=float).copy()
+        self.limit = np.array([thresholds[p] for p in PARAMS])
+        self.taken = np.zeros(len(PARAMS), dtype=int)
+
+    def update(self, theta: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        ok = sigma <= self.limit
+        self.value = np.where(ok, theta, self.value)
+        self.taken += ok
+        return self.value
+
+
+# --- against the physical limit and the baselines ------------------------------------------
+
+def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int, trials: int, seed: int = 1,
+                  baselines_trials: int = 0, prior_error: float = 0.1) -> dict:
+    """At the nominal design, ``trials`` noise realisations of one window (``kind``,
+    ``periods``): the identifier's RMS and mean error per parameter, its mean sigma, the share
+    of windows the gate takes, and the CRLB of the same window. With ``baselines_trials``,
+    the least-squares fit and the EKF (pinn/baselines.py) on the first that many of the same
+    noisy windows."""
+    from . import baselines
+    rng = np.random.default_rng(seed)
+    nom = I.nominal_parameters(spec)
+    w = windows(spec, rng, trials, periods, kind, V_in=spec.converter.V_in, R=spec.converter.R_load,
+                theta=np.repeat(nom[None, :5], trials, 0), transient=False, keep_samples=baselines_trials > 0)
+    theta, sigma = ident.predict(w.X)
+    err = theta / w.theta - 1
+    F, p_orbit = I.fisher_per_period(spec, kind, periods)
+    bound = I.crlb(F.sum(axis=(0, 1)), p_orbit, kind)
+    limit = np.array([THRESHOLDS[p] for p in PARAMS])
+
+    def per(a):
+        return dict(zip(PARAMS, map(float, a)))
+    res = {"excitation": kind, "periods": periods, "trials": trials, "crlb_rel": per(bound),
+           "rms_rel": per(np.sqrt(np.mean(err ** 2, 0))), "mean_rel": per(np.mean(err, 0)),
+           "sigma_rel": per(np.mean(sigma, 0)), "taken": per(np.mean(sigma <= limit, 0)),
+           "rms_over_crlb": per(np.sqrt(np.mean(err ** 2, 0)) / bound)}
+    if baselines_trials:
+        instants = list(range(len(I.INSTANTS)))
+        free = list(range(7))
+        ls, ek = [], []
+        for t in range(baselines_trials):
+            p0 = w.p[t].copy()
+            p0[:5] *= 1 + prior_error * rng.choice([-1.0, 1.0], 5)
+            ls.append(baselines.least_squares(spec, w.window, instants, w.y[t], p0, free).p[:5] / w.theta[t] - 1)
+            ek.append(baselines.ekf(spec, w.window, instants, w.y[t], p0, prior_error)[:5] / w.theta[t] - 1)
+        sub = err[:baselines_trials]
+        res["baselines_trials"] = baselines_trials
+        res["identifier_rms_rel_same_windows"] = per(np.sqrt(np.mean(sub ** 2, 0)))
+        res["ls_rms_rel"] = per(np.sqrt(np.mean(np.array(ls) ** 2, 0)))
+        res["ekf_rms_rel"] = per(np.sqrt(np.mean(np.array(ek) ** 2, 0)))
+    return res

@@ -1,0 +1,86 @@
+"""The windowed identifier (pinn/identifier.py, issue 12): its accumulators, its physics
+guesses, a small seeded training run, the gate, and the ONNX export."""
+from __future__ import annotations
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from codegen import contract
+from pinn import identifiability as I
+from pinn import identifier as ID
+from pinn.train import export_onnx
+
+SMALL = ID.IdentifierConfig(batches=8, per_batch=100, epochs=20)
+
+
+@pytest.fixture(scope="module")
+def small(spec):
+    return ID.train(spec, SMALL)
+
+
+def test_features_from_running_sums_are_the_window_statistics(spec):
+    rng = np.random.default_rng(3)
+    N = 50
+    y = rng.standard_normal((2, N, 4, 2))
+    d = rng.choice([0.4, 0.5], N)
+    X = ID.features(spec, ID.accumulate(y, d), 12.0)
+    yy = y.reshape(2, N, 8)
+    col = {n: j for j, n in enumerate(ID.FEATURE_NAMES)}
+    at = ID.SAMPLE_NAMES.index
+    np.testing.assert_allclose(X[:, col["mean_v_o_mid_on"]], yy[:, :, at("v_o_mid_on")].mean(1))
+    slope = np.polyfit(np.arange(N), yy[0, :, at("i_L_mid_off")], 1)[0]
+    np.testing.assert_allclose(X[0, col["change_i_L_mid_off"]], slope * N, rtol=1e-9)
+    dslope = np.polyfit(d, yy[1, :, at("i_L_start")], 1)[0]
+    np.testing.assert_allclose(X[1, col["duty_slope_i_L_start"]], dslope * d.std(), rtol=1e-9)
+    held = ID.features(spec, ID.accumulate(y, np.full(N, 0.45)), 12.0)
+    assert np.all(held[:, [col[f"duty_slope_{s}"] for s in ID.SAMPLE_NAMES]] == 0)
+
+
+def test_physics_guess_of_L_from_the_on_interval_rise(spec):
+    """Clean DCM windows: the lossless rise V_in d T / (i_off - i_start) is within 1 % of L
+    (R_L's drop is what the network corrects)."""
+    rng = np.random.default_rng(0)
+    w = ID.windows(spec, rng, 20, 64, "steady", V_in=12.0, R=100.0, keep_samples=True)
+    clean, _ = I.simulate(w.p, w.window, 12.0, spec.T_s)
+    X = ID.features(spec, ID.accumulate(clean, w.window.d), 12.0)
+    L_guess = I.nominal_parameters(spec)[0] * np.exp(X[:, ID.GUESS["L"]])
+    np.testing.assert_array_less(np.abs(L_guess / w.theta[:, 0] - 1), 0.01)
+
+
+def test_training_is_deterministic(spec, small):
+    again = ID.train(spec, SMALL)
+    for a, b in zip(small.model.state_dict().values(), again.model.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+def test_identifies_L_and_R_and_holds_C(spec, small):
+    """Steady state, 256 periods at the nominal design: L and R well inside the issue's 1 % and
+    2 %; C is not observable there (CRLB > 100 %), so its sigma stays above the gate's
+    threshold and the gate holds it."""
+    r = ID.against_limit(spec, small, "steady", 256, 40)
+    assert r["rms_rel"]["L"] < 0.005 and r["rms_rel"]["R"] < 0.02
+    assert r["crlb_rel"]["C"] > 1.0
+    assert r["taken"]["L"] == 1.0 and r["taken"]["C"] == 0.0
+    assert 0.5 < small.val["z_spread"]["L"] < 1.5         # sigma is calibrated on held-out windows
+
+
+def test_gate_holds_uninformed_estimates():
+    prior = np.array([10e-6, 1e-3, 100.0, 0.02, 0.005])
+    gate = ID.Gate(prior)
+    sigma_ok = np.array([0.001, 0.5, 0.001, 0.5, 0.5])
+    first = gate.update(prior * 0.8, sigma_ok)
+    np.testing.assert_allclose(first, prior * [0.8, 1, 0.8, 1, 1])
+    # an idle window: every sigma large, the estimate back at the prior; nothing moves
+    held = gate.update(prior, np.full(5, 0.9))
+    np.testing.assert_allclose(held, prior * [0.8, 1, 0.8, 1, 1])
+    assert list(gate.taken) == [1, 0, 1, 0, 0]
+
+
+def test_onnx_export_matches_onnxruntime(spec, small, tmp_path):
+    X = ID.windows(spec, np.random.default_rng(5), 16, 128, "dither").X
+    err = export_onnx(small.model, tmp_path / "identifier.onnx", X, contract.training_hash(spec))
+    assert err <= 1e-5
+    ops = {n.op_type for n in onnx.load(str(tmp_path / "identifier.onnx")).graph.node}
+    assert ops <= {"Gemm", "Tanh", "Add", "MatMul"}, ops
