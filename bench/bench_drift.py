@@ -1,8 +1,11 @@
-"""drift_l80_c70: IAE of the MPC with PINN updates, with the spec's nominal model, and with
-an oracle that knows the drifted L and C exactly (the best any estimator could do), so the
-PINN's benefit is read against what is attainable (target: PINN / nominal <= 0.7).
+"""drift_l80_c70: IAE of the MPC with PINN updates, with the spec's nominal model, with an
+oracle that knows the drifted L and C exactly (the best any estimator could do), and with the
+windowed identifier (pinn/identifier.py, trained with the plant's losses, four ADC samples per
+on-first period, through its gate: pinn/online.py), so each estimator's benefit is read
+against what is attainable (issue 12's target: identified / oracle <= 1.02). Also the
+identifier's last L estimate and what its gate took.
 
-    python bench/bench_drift.py [SPEC] [--json]
+    python bench/bench_drift.py [SPEC] [--json] [--no-identifier]
 """
 from __future__ import annotations
 
@@ -17,6 +20,8 @@ from codegen import fixed as F  # noqa: E402
 from codegen.model import nominal_model_params  # noqa: E402
 from codegen.pipeline import compile_spec  # noqa: E402
 from codegen.spec import load_spec  # noqa: E402
+from pinn import identifier as ID  # noqa: E402
+from pinn.online import IdentifiedMPC  # noqa: E402
 from sim.controllers import GeneratedMPC  # noqa: E402
 from sim.loop import run  # noqa: E402
 from sim.metrics import metrics  # noqa: E402
@@ -45,23 +50,42 @@ class OracleMPC(GeneratedMPC):
 
 def main() -> int:
     ap = common.parser(__doc__)
+    ap.add_argument("--no-identifier", action="store_true", help="skip training the windowed identifier (~3 min)")
+    ap.add_argument("--window", type=int, default=256, help="the identifier's window, on-first periods")
     a = ap.parse_args()
     spec = load_spec(a.spec)
     comp = compile_spec(spec)
     sc = spec.scenario(SCENARIO)
     ctls = [GeneratedMPC(comp, adaptive=True), GeneratedMPC(comp, adaptive=False), OracleMPC(comp, dict(sc.plant_scale))]
     ctls[1].name = "mpc-nominal"
+    if not a.no_identifier:
+        ident = ID.train(spec, ID.IdentifierConfig(physics="plant"), progress=not a.json)
+        ctls.append(IdentifiedMPC(comp, ident, a.window))
     rows = {c.name: metrics(spec, run(spec, sc, c)) for c in ctls}
     iae = {k: m["iae_v_s"] for k, m in rows.items()}
     res = {"scenario": SCENARIO, "iae_v_s": iae, "pinn_over_nominal": round(iae["mpc"] / iae["mpc-nominal"], 3),
-           "oracle_over_nominal": round(iae["mpc-oracle"] / iae["mpc-nominal"], 3), "target": 0.7}
+           "oracle_over_nominal": round(iae["mpc-oracle"] / iae["mpc-nominal"], 3)}
+    if not a.no_identifier:
+        idc = ctls[-1]
+        true = {"L": spec.converter.L * dict(sc.plant_scale).get("L", 1.0),
+                "C": spec.converter.C * dict(sc.plant_scale).get("C", 1.0)}
+        res.update(identified_over_oracle=round(iae["mpc-identified"] / iae["mpc-oracle"], 3),
+                   identified_over_nominal=round(iae["mpc-identified"] / iae["mpc-nominal"], 3), target=1.02,
+                   windows=len(idc.estimates), taken=dict(zip(ID.PARAMS, map(int, idc.gate.taken))),
+                   L_last=float(idc.estimates[-1][0][0]) if idc.estimates else None, L_true=true["L"],
+                   C_held=float(idc.gate.value[1]), C_true=true["C"])
     if a.json:
         print(json.dumps(res, indent=2))
     else:
         for k, v in iae.items():
-            print(f"  {k:<12} IAE {v * 1e6:8.3f} uV s")
-        print(f"  PINN / nominal = {res['pinn_over_nominal']}   oracle / nominal = {res['oracle_over_nominal']}"
-              f"   (target <= {res['target']})")
+            print(f"  {k:<15} IAE {v * 1e6:8.3f} uV s")
+        print(f"  PINN / nominal = {res['pinn_over_nominal']}   oracle / nominal = {res['oracle_over_nominal']}")
+        if "identified_over_oracle" in res:
+            print(f"  identified / oracle = {res['identified_over_oracle']} (target <= {res['target']}), "
+                  f"identified / nominal = {res['identified_over_nominal']}")
+            print(f"  identifier: {res['windows']} windows, taken {res['taken']}; last L {res['L_last'] * 1e6:.4f} uH "
+                  f"(true {res['L_true'] * 1e6:.4f}); C held at {res['C_held'] * 1e6:.0f} uF (true "
+                  f"{res['C_true'] * 1e6:.0f}: not observable in these windows)")
     return 0
 
 

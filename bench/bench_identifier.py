@@ -3,7 +3,10 @@ baselines: trains it (seeded, timed), exports it to ONNX (checked with onnxrunti
 nominal design, per excitation (steady, dither) and window length, its RMS error over noise
 realisations against the Cramér-Rao bound of the same window, the share of windows its gate
 takes, and (on the first few of the same noisy windows) the least-squares fit and the EKF.
-Four samples per period, the spec's ADC noise, the exact switched model (as the CRLB's)."""
+Four samples per period, the spec's ADC noise, the exact switched model (as the CRLB's).
+Then the transfer to sim/'s switching plant (its losses, the tick grid, the ADC's quantiser):
+the identifier trained on the controller's circuit and one trained with the plant's losses,
+at the nominal parameters and at the drift scenario's (L 80 %, C 70 %)."""
 from __future__ import annotations
 
 import sys
@@ -29,11 +32,12 @@ def main() -> int:
     ap.add_argument("--baseline-max-periods", type=int, default=1024,
                     help="the baselines only on windows up to this long (a 4096-period fit takes minutes)")
     ap.add_argument("--epochs", type=int, default=ID.IdentifierConfig.epochs)
+    ap.add_argument("--plant-periods", type=int, default=1024)
+    ap.add_argument("--plant-trials", type=int, default=40)
     a = ap.parse_args()
     spec = load_spec(a.spec)
-    cfg = ID.IdentifierConfig(epochs=a.epochs)
     t0 = time.perf_counter()
-    ident = ID.train(spec, cfg, progress=not a.json)
+    ident = ID.train(spec, ID.IdentifierConfig(epochs=a.epochs), progress=not a.json)
     with tempfile.TemporaryDirectory() as tmp:
         ort_err = export_onnx(ident.model, Path(tmp) / "identifier.onnx",
                               ID.windows(spec, np.random.default_rng(0), 8, 64, "dither").X,
@@ -44,6 +48,11 @@ def main() -> int:
         for N in a.periods:
             bt = a.baseline_trials if N <= a.baseline_max_periods else 0
             res["windows"].append(ID.against_limit(spec, ident, kind, N, a.trials, baselines_trials=bt))
+    with_losses = ID.train(spec, ID.IdentifierConfig(epochs=a.epochs, physics="plant"), progress=not a.json)
+    res["plant_seconds"] = with_losses.seconds
+    res["plant"] = [ID.on_plant(spec, net, kind, a.plant_periods, a.plant_trials, scale=scale)
+                    for net in (ident, with_losses) for scale in (None, {"L": 0.8, "C": 0.7})
+                    for kind in ("steady", "dither")]
 
     def pct(v):
         return f"{100 * v:.3g}%"
@@ -65,6 +74,14 @@ def main() -> int:
                     line += (f" {pct(w['ls_rms_rel'][p]):>9} {pct(w['ekf_rms_rel'][p]):>9}"
                              f"  (identifier {pct(w['identifier_rms_rel_same_windows'][p])})")
                 print(line)
+        print(f"\non sim/'s switching plant through the ADC model ({r['plant'][0]['periods']} periods, "
+              f"{r['plant'][0]['trials']} windows each): mean error / RMS, * the gate takes it")
+        print(f"  {'trained on':<10} {'plant':<15} {'excitation':<10} " + " ".join(f"{p:>17}" for p in ID.PARAMS))
+        for w in r["plant"]:
+            cells = [f"{pct(w['mean_rel'][p])} / {pct(w['rms_rel'][p])}{'*' if w['taken'][p] > 0.5 else ' '}"
+                     for p in ID.PARAMS]
+            scale = ", ".join(f"{k} {100 * v:g} %" for k, v in w["scale"].items()) or "nominal"
+            print(f"  {w['physics']:<10} {scale:<15} {w['excitation']:<10} " + " ".join(f"{c:>17}" for c in cells))
     return finish(res, a.json, human)
 
 

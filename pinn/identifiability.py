@@ -105,32 +105,54 @@ class _Affine:
 
 
 @dataclass(frozen=True)
+class Losses:
+    """The plant-only losses (spec ``plant``) the controller's model leaves out: the switch's
+    R_on in the on mode, the diode's R_D and forward drop V_F in the off mode. None by default:
+    the CRLB is of the controller's own model."""
+    R_on: float = 0.0
+    R_D: float = 0.0
+    V_F: float = 0.0
+
+    @staticmethod
+    def of_plant(spec: Spec) -> "Losses":
+        return Losses(spec.plant.R_on, spec.plant.R_D, spec.plant.V_F)
+
+
+@dataclass(frozen=True)
 class Window:
     """A window's known inputs, per period: the duty d (on first) and whether the load is the
     one before a load step (the nuisance parameter R_before) or the estimated R."""
     d: np.ndarray
     before: np.ndarray
+    # per period, the mid-on and mid-off instants as fractions of the on and off times (None:
+    # one half; the ePWM's tick grid rounds them)
+    mid_on: np.ndarray | None = None
+    mid_off: np.ndarray | None = None
 
 
-def _modes_for(p: np.ndarray, R: np.ndarray, V_in: float) -> dict:
-    """The three modes for every parameter set (rows of p: L, C, R, R_L, R_C, ...) at load R."""
+def _modes_for(p: np.ndarray, R: np.ndarray, V_in: float, losses: Losses = Losses()) -> dict:
+    """The three modes for every parameter set (rows of p: L, C, R, R_L, R_C, ...) at load R.
+    ``losses`` enter as the model's own terms: R_on and R_D add to R_L in the on and off
+    modes, V_F lowers the off mode's source (R_L and V_in appear there only additively)."""
     global _MODES
     if _MODES is None:
         _MODES = _mode_functions()
     n = len(p)
     L, C, R_L, R_C = p[:, 0], p[:, 1], p[:, 3], p[:, 4]
 
-    def ev(f):
-        return np.broadcast_to(np.asarray(f(L, C, R, R_L, R_C, V_in), dtype=float), (n,))
+    extra = {"on": (losses.R_on, 0.0), "off": (losses.R_D, losses.V_F), "dcm": (0.0, 0.0)}
     out = {}
     for name, (A, bv, c) in _MODES.items():
+        def ev(f, dR=extra[name][0], dV=extra[name][1]):
+            return np.broadcast_to(np.asarray(f(L, C, R, R_L + dR, R_C, V_in - dV), dtype=float), (n,))
         Am = np.stack([np.stack([ev(A[i][j]) for j in range(2)], -1) for i in range(2)], 1)
         out[name] = (_Affine(Am, np.stack([ev(bv[0]), ev(bv[1])], -1)), np.stack([ev(c[0]), ev(c[1])], -1))
     return out
 
 
-def _off_interval(off: _Affine, dcm: _Affine, x: np.ndarray, h: float, marks: dict, c: dict):
-    """The diode conducts from x for up to h; where i_L reaches zero it turns off (DCM)."""
+def _off_interval(off: _Affine, dcm: _Affine, x: np.ndarray, h: float, marks: dict, c: dict, t_mid: float):
+    """The diode conducts from x for up to h; where i_L reaches zero it turns off (DCM).
+    The mid-off sample is taken t_mid after the turn-off."""
     n = len(x)
     end = off.propagate(x, np.full(n, h))
     crossed = end[:, 0] <= 0
@@ -153,21 +175,23 @@ def _off_interval(off: _Affine, dcm: _Affine, x: np.ndarray, h: float, marks: di
     at_z = off.propagate(x, t_z)
     at_z[:, 0] = np.where(crossed, 0.0, at_z[:, 0])
     end = np.where(crossed[:, None], dcm.propagate(at_z, np.where(crossed, h - t_z, 0.0)), end)
-    half = np.full(n, h / 2)
-    conducting = ~crossed | (t_z > h / 2)
+    half = np.full(n, t_mid)
+    conducting = ~crossed | (t_z > t_mid)
     mid = np.where(conducting[:, None], off.propagate(x, half), dcm.propagate(at_z, np.maximum(half - t_z, 0.0)))
     marks["mid_off"] = (mid, np.where(conducting[:, None], c["off"], c["dcm"]))
     return end, np.where(crossed[:, None], c["dcm"], c["off"])
 
 
-def simulate(p: np.ndarray, win: Window, V_in: float, T_s: float) -> tuple[np.ndarray, np.ndarray]:
+def simulate(p: np.ndarray, win: Window, V_in: float, T_s: float,
+             losses: Losses = Losses()) -> tuple[np.ndarray, np.ndarray]:
     """Samples [i_L, v_o] at every instant of INSTANTS in every period of ``win`` for each
-    parameter set (rows of p: L, C, R, R_L, R_C, i_L0, v_C0, R_before), and the end states.
+    parameter set (rows of p: L, C, R, R_L, R_C, i_L0, v_C0, R_before), and the end states
+    (with ``losses``: the plant's R_on, R_D and V_F as well).
     Returns (samples (n, periods, 4, 2), x_end (n, 2)). An instant's v_o uses the topology
     conducting just before it."""
     n = len(p)
     x = p[:, 5:7].copy()
-    modes = {False: _modes_for(p, p[:, 2], V_in), True: _modes_for(p, p[:, 7], V_in)}
+    modes = {False: _modes_for(p, p[:, 2], V_in, losses), True: _modes_for(p, p[:, 7], V_in, losses)}
     out = np.empty((n, len(win.d), len(INSTANTS), 2))
     c_last = None
     for k, (d, before) in enumerate(zip(win.d, win.before)):
@@ -180,12 +204,14 @@ def simulate(p: np.ndarray, win: Window, V_in: float, T_s: float) -> tuple[np.nd
         t_on, t_off = d * T_s, (1 - d) * T_s
         x = np.maximum(x, [0.0, -np.inf])
         if t_on > 0:
-            marks["mid_on"] = (on.propagate(x, np.full(n, t_on / 2)), c_on)
+            frac = 0.5 if win.mid_on is None else float(win.mid_on[k])
+            marks["mid_on"] = (on.propagate(x, np.full(n, frac * t_on)), c_on)
             x = on.propagate(x, np.full(n, t_on))
             c_last = c_on
         marks["turn_off"] = (x.copy(), c_last)
         if t_off > 0:
-            x, c_last = _off_interval(off, dcm, x, t_off, marks, c)
+            frac = 0.5 if win.mid_off is None else float(win.mid_off[k])
+            x, c_last = _off_interval(off, dcm, x, t_off, marks, c, frac * t_off)
         for j, inst in enumerate(INSTANTS):
             xs, cs = marks.get(inst, marks["turn_off"])
             out[:, k, j, 0] = xs[:, 0]

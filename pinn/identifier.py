@@ -41,6 +41,9 @@ from tqdm import tqdm
 
 from codegen import design
 from codegen.spec import Spec
+from sim.loop import ADC
+from sim.plant import Load, Plant
+from sim.tuning import periodic_steady_state, plant_params
 
 from . import identifiability as I
 
@@ -66,6 +69,8 @@ class IdentifierConfig:
     batch_size: int = 256
     learning_rate: float = 3e-3          # the one-cycle schedule's peak
     seed: int = 0
+    physics: str = "model"               # "model": the controller's circuit (the CRLB's); "plant":
+                                         # with sim/'s R_on, R_D, V_F and the ePWM's tick grid
 
 
 # --- data ------------------------------------------------------------------------------------
@@ -83,7 +88,7 @@ def _dither(duties: np.ndarray, d0: float, periods: int) -> np.ndarray:
     return d
 
 
-def orbits(spec: Spec, p: np.ndarray, d: float, V_in: float) -> np.ndarray:
+def orbits(spec: Spec, p: np.ndarray, d: float, V_in: float, circuit: "Circuit") -> np.ndarray:
     """Per row of p, the period-start state of the periodic orbit under a held duty d
     (batched Newton on the one-period map; its Jacobian by differences)."""
     n, c = len(p), spec.converter
@@ -93,7 +98,7 @@ def orbits(spec: Spec, p: np.ndarray, d: float, V_in: float) -> np.ndarray:
         eps = np.stack([np.full(n, 1e-6), 1e-6 * np.abs(x[:, 1])], -1)
         rows = np.concatenate([p, p, p])
         rows[:n, 5:7], rows[n:2 * n, 5:7], rows[2 * n:, 5:7] = x, x + eps * [1, 0], x + eps * [0, 1]
-        _, end = I.simulate(rows, one, V_in, spec.T_s)
+        _, end = I.simulate(rows, one, V_in, circuit.T, circuit.losses)
         e0, e1, e2 = end[:n], end[n:2 * n], end[2 * n:]
         J = np.stack([(e1 - e0) / eps[:, :1], (e2 - e0) / eps[:, 1:]], -1) - np.eye(2)
         step = np.linalg.solve(J, (x - e0)[..., None])[..., 0]
@@ -112,9 +117,10 @@ def accumulate(y: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
             "s_y": yy.sum(1), "s_dy": np.einsum("k,nkj->nj", d, yy), "s_ky": np.einsum("k,nkj->nj", k, yy)}
 
 
-def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float) -> np.ndarray:
-    """The network's input (FEATURE_NAMES) from the accumulators of ``accumulate``."""
-    N, T = acc["N"], spec.T_s
+def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float, T: float) -> np.ndarray:
+    """The network's input (FEATURE_NAMES) from the accumulators of ``accumulate``; T the
+    PWM period."""
+    N = acc["N"]
     nom = I.nominal_parameters(spec)
     m = acc["s_y"] / N
     d_mean = acc["s_d"] / N
@@ -147,35 +153,103 @@ class Windows:
     p: np.ndarray | None = None          # (n, 8) the full truth, as identifiability.nominal_parameters
 
 
-def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: str, V_in: float | None = None,
-            R: float | None = None, theta: np.ndarray | None = None, transient: bool | None = None,
-            keep_samples: bool = False) -> Windows:
-    """n windows of one operating point: V_in, the load R (default: drawn from the PINN's
-    envelope) and the duty pattern (``steady``: the duty of D nearest d_ss, held; ``dither``)
-    are shared, theta is drawn per window from the drift ranges (or given), each window
-    starts on its own orbit (or, ``transient``, 3 % off it in v_C) and gets its own noise."""
+@dataclass(frozen=True)
+class Circuit:
+    """What the windows are simulated with: the PWM period, the duty grid, the losses."""
+    T: float
+    ticks: int | None                    # the ePWM's period in ticks (None: continuous duties)
+    losses: I.Losses
+
+    @staticmethod
+    def of(spec: Spec, physics: str) -> "Circuit":
+        if physics == "model":
+            return Circuit(spec.T_s, None, I.Losses())
+        if physics == "plant":
+            p = plant_params(spec)
+            return Circuit(p.period_ticks * p.tick, p.period_ticks, I.Losses.of_plant(spec))
+        raise ValueError(f"physics: 'model' or 'plant', not {physics!r}")
+
+    def window(self, d: np.ndarray) -> I.Window:
+        """The duties on the tick grid, and the mid-off instant the ePWM can trigger."""
+        if self.ticks is None:
+            return I.Window(d, np.zeros(len(d), dtype=bool))
+        n_on = np.round(d * self.ticks).astype(int)
+        n_off = self.ticks - n_on
+
+        def half(n):                      # the instant n // 2 ticks into an interval of n ticks
+            return np.where(n > 0, (n // 2) / np.maximum(n, 1), 0.5)
+        return I.Window(n_on / self.ticks, np.zeros(len(d), dtype=bool), half(n_on), half(n_off))
+
+
+def _operating_point(spec: Spec, rng: np.random.Generator, periods: int, kind: str, V_in: float | None,
+                     R: float | None) -> tuple[float, float, np.ndarray]:
+    """V_in, the load R (default: drawn from the PINN's envelope) and the duty pattern
+    (``steady``: the duty of D nearest d_ss, held; ``dither``)."""
     cfg, c = spec.pinn, spec.converter
     D = np.array(sorted(spec.controller.duty_set))
     V_in = rng.uniform(*cfg.V_in_range) if V_in is None else V_in
     R = math.exp(rng.uniform(*np.log(cfg.R_range))) if R is None else R
     d0 = float(design.steady_state_duty(V_in, c.V_o_ref, R, c.R_L, c.R_C))
     d = np.full(periods, D[np.argmin(abs(D - d0))]) if kind == "steady" else _dither(D, d0, periods)
+    return V_in, R, d
+
+
+def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: str, V_in: float | None = None,
+            R: float | None = None, theta: np.ndarray | None = None, transient: bool | None = None,
+            keep_samples: bool = False, physics: str = "model") -> Windows:
+    """n windows of one operating point (``_operating_point``): theta is drawn per window
+    from the drift ranges (or given), each window starts on its own orbit (or, ``transient``,
+    3 % off it in v_C) and gets its own noise (the CRLB's Gaussian model)."""
+    circuit = Circuit.of(spec, physics)
+    V_in, R, d = _operating_point(spec, rng, periods, kind, V_in, R)
+    win = circuit.window(d)
     nom = I.nominal_parameters(spec)
     p = np.zeros((n, 8))
     if theta is None:
-        for j, (name, rng_) in enumerate(zip(PARAMS, (cfg.L_range, cfg.C_range, None, cfg.R_L_range, cfg.R_C_range))):
-            p[:, j] = R * np.exp(rng.uniform(-0.2, 0.2, n)) if name == "R" else nom[j] * rng.uniform(*rng_, n)
+        cfg = spec.pinn
+        for j, (name, drift) in enumerate(zip(PARAMS, (cfg.L_range, cfg.C_range, None, cfg.R_L_range, cfg.R_C_range))):
+            p[:, j] = R * np.exp(rng.uniform(-0.2, 0.2, n)) if name == "R" else nom[j] * rng.uniform(*drift, n)
     else:
         p[:, :5] = theta
     p[:, 7] = p[:, 2]
-    p[:, 5:7] = orbits(spec, p, float(d.mean()), V_in)
+    p[:, 5:7] = orbits(spec, p, float(win.d.mean()), V_in, circuit)
     if transient if transient is not None else rng.random() < TRANSIENT_FRACTION:
         p[:, 6] *= rng.uniform(0.97, 1.03, n)
-    win = I.Window(d, np.zeros(periods, dtype=bool))
-    y, _ = I.simulate(p, win, V_in, spec.T_s)
+    y, _ = I.simulate(p, win, V_in, circuit.T, circuit.losses)
     y = y + rng.standard_normal(y.shape) * I.adc_sigma(spec)
-    X = features(spec, accumulate(y, d), V_in)
+    X = features(spec, accumulate(y, win.d), V_in, circuit.T)
     return Windows(X, p[:, :5].copy(), y if keep_samples else None, win, p)
+
+
+def plant_windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: str,
+                  V_in: float | None = None, R: float | None = None, scale: dict[str, float] | None = None,
+                  warmup: int = 8) -> Windows:
+    """n windows from sim/'s switching plant (``Plant.sampling``: its losses, the tick
+    grid) read through the ADC model (12-bit quantiser, the spec's noise), at one operating
+    point with the plant's parameters scaled by ``scale``, each from the periodic steady
+    state of the held or mean duty after ``warmup`` periods: the transfer from the
+    simulated circuit the identifier trained on to the plant the loop runs against."""
+    V_in, R, d = _operating_point(spec, rng, periods, kind, V_in, R)
+    p = plant_params(spec, scale, v_in=V_in)
+    load = Load("cr", R)
+    n_on = np.round(d * p.period_ticks).astype(int)
+    adc = ADC(spec.plant.adc, 0)
+    chans = ("i_L", "v_C")
+    y = np.empty((n, periods, len(I.INSTANTS), 2))
+    x0 = periodic_steady_state(p, load, int(round(n_on.mean())))
+    for w in range(n):
+        plant = Plant(p, load, float(x0[0]), float(x0[1]))
+        plant.sampling = True
+        for _ in range(warmup):
+            plant.period(1, int(n_on[0]))
+        noise = rng.standard_normal((periods, len(I.INSTANTS), 2)) * spec.plant.adc.noise_lsb
+        for k in range(periods):
+            plant.period(1, int(n_on[k]))
+            for j, sample in enumerate(plant.samples):
+                y[w, k, j] = [adc.reading(ch, x, nz)[0] for ch, x, nz in zip(chans, sample, noise[k, j])]
+    theta = np.tile([p.L, p.C, R, p.R_L, p.R_C], (n, 1))
+    X = features(spec, accumulate(y, n_on / p.period_ticks), V_in, p.period_ticks * p.tick)
+    return Windows(X, theta)
 
 
 def training_windows(spec: Spec, cfg: IdentifierConfig, progress: bool = False) -> Windows:
@@ -184,7 +258,7 @@ def training_windows(spec: Spec, cfg: IdentifierConfig, progress: bool = False) 
     for b in tqdm(range(cfg.batches), desc="identifier data", unit="point", file=sys.stderr, disable=not progress,
                   leave=False):
         N = int(2 ** rng.uniform(*np.log2(PERIODS)))
-        w = windows(spec, rng, cfg.per_batch, N, ("steady", "dither")[b % 2])
+        w = windows(spec, rng, cfg.per_batch, N, ("steady", "dither")[b % 2], physics=cfg.physics)
         Xs.append(w.X)
         ths.append(w.theta)
     return Windows(np.concatenate(Xs), np.concatenate(ths))
@@ -368,3 +442,22 @@ def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int,
         res["ls_rms_rel"] = per(np.sqrt(np.mean(np.array(ls) ** 2, 0)))
         res["ekf_rms_rel"] = per(np.sqrt(np.mean(np.array(ek) ** 2, 0)))
     return res
+
+
+def on_plant(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int, trials: int, seed: int = 2,
+             scale: dict[str, float] | None = None) -> dict:
+    """The identifier on ``plant_windows`` (sim/'s switching plant through the ADC model) at
+    the nominal operating point, the plant's parameters scaled by ``scale``: RMS and mean
+    error, mean sigma and the share the gate takes, per parameter."""
+    w = plant_windows(spec, np.random.default_rng(seed), trials, periods, kind, V_in=spec.converter.V_in,
+                      R=spec.converter.R_load, scale=scale)
+    theta, sigma = ident.predict(w.X)
+    err = theta / w.theta - 1
+    limit = np.array([THRESHOLDS[p] for p in PARAMS])
+
+    def per(a):
+        return dict(zip(PARAMS, map(float, a)))
+    return {"excitation": kind, "periods": periods, "trials": trials, "scale": dict(scale or {}),
+            "physics": ident.config.physics, "rms_rel": per(np.sqrt(np.mean(err ** 2, 0))),
+            "mean_rel": per(np.mean(err, 0)), "sigma_rel": per(np.mean(sigma, 0)),
+            "taken": per(np.mean(sigma <= limit, 0))}

@@ -196,6 +196,8 @@ class Plant:
         self.trace: list | None = None         # set to [] to record (t0, t1, topology, i0, i1, v_o) per interval
         self._t_in_period = 0.0
         self.last_topology = "Z"
+        self.sampling = False                  # True: on-first periods record the four ADC instants
+        self.samples: list | None = None       # in ``samples`` (None after an off-first period)
 
     def set_load(self, load: Load) -> None:
         self.load = load
@@ -276,6 +278,28 @@ class Plant:
         boundary.append(self.v_o("S", i, v))
         return i, v
 
+    def _sampled_on_first(self, i, v, n_on, boundary):
+        """An on-first period split at the four ePWM-triggered ADC instants (issue 12): the
+        start, mid-on (n_on // 2 ticks), the turn-off and mid-off (half the off ticks, rounded
+        down). ``self.samples`` gets the true (i_L, v_o) at each, v_o that of the topology
+        conducting just before the instant. Asynchronous (diode) stages only."""
+        if self.p.synchronous:
+            raise ValueError("sampling: the diode rectifier only (a synchronous stage's dead times sit at the edges)")
+        N = self.p.period_ticks
+        samples = [(i, self.v_o_now())]
+        for n in (n_on // 2, n_on - n_on // 2):
+            if n:
+                i, v = self._on(i, v, n, boundary)
+            samples.append((i, self.v_o(self.last_topology, i, v) if n_on else samples[0][1]))
+        self._i_mid = i
+        n_off = N - n_on
+        for n in (n_off // 2, n_off - n_off // 2):
+            if n:
+                i, v = self._off(i, v, n, boundary)
+            samples.append((i, self.v_o(self.last_topology, i, v)))
+        self.samples = samples[:4]
+        return i, v
+
     def period(self, u: int, n_on: int) -> tuple[float, float, float, float]:
         """Advance one PWM period with the switch on for n_on ticks, on-first (u = 1) or
         off-first (u = 0). Returns (i_L, v_C, min v_o, max v_o) with the extremes over the
@@ -284,10 +308,13 @@ class Plant:
         N = self.p.period_ticks
         n_on = min(max(int(n_on), 0), N)
         i, v = self.x
+        self.samples = None
         boundary = [self.v_o("S" if (u == 1 and n_on > 0) else "D" if i > 0 else "Z", i, v)]
         self._t_in_period = 0.0
         self.i_peak_start = i          # i_L's extremes lie at the interval boundaries too
-        if u == 1:
+        if u == 1 and self.sampling:
+            i, v = self._sampled_on_first(i, v, n_on, boundary)
+        elif u == 1:
             if n_on:
                 i, v = self._on(i, v, n_on, boundary)
             self._i_mid = i

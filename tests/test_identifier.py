@@ -20,12 +20,17 @@ def small(spec):
     return ID.train(spec, SMALL)
 
 
+@pytest.fixture(scope="module")
+def small_plant(spec):
+    return ID.train(spec, ID.IdentifierConfig(batches=8, per_batch=100, epochs=20, physics="plant"))
+
+
 def test_features_from_running_sums_are_the_window_statistics(spec):
     rng = np.random.default_rng(3)
     N = 50
     y = rng.standard_normal((2, N, 4, 2))
     d = rng.choice([0.4, 0.5], N)
-    X = ID.features(spec, ID.accumulate(y, d), 12.0)
+    X = ID.features(spec, ID.accumulate(y, d), 12.0, spec.T_s)
     yy = y.reshape(2, N, 8)
     col = {n: j for j, n in enumerate(ID.FEATURE_NAMES)}
     at = ID.SAMPLE_NAMES.index
@@ -34,7 +39,7 @@ def test_features_from_running_sums_are_the_window_statistics(spec):
     np.testing.assert_allclose(X[0, col["change_i_L_mid_off"]], slope * N, rtol=1e-9)
     dslope = np.polyfit(d, yy[1, :, at("i_L_start")], 1)[0]
     np.testing.assert_allclose(X[1, col["duty_slope_i_L_start"]], dslope * d.std(), rtol=1e-9)
-    held = ID.features(spec, ID.accumulate(y, np.full(N, 0.45)), 12.0)
+    held = ID.features(spec, ID.accumulate(y, np.full(N, 0.45)), 12.0, spec.T_s)
     assert np.all(held[:, [col[f"duty_slope_{s}"] for s in ID.SAMPLE_NAMES]] == 0)
 
 
@@ -44,7 +49,7 @@ def test_physics_guess_of_L_from_the_on_interval_rise(spec):
     rng = np.random.default_rng(0)
     w = ID.windows(spec, rng, 20, 64, "steady", V_in=12.0, R=100.0, keep_samples=True)
     clean, _ = I.simulate(w.p, w.window, 12.0, spec.T_s)
-    X = ID.features(spec, ID.accumulate(clean, w.window.d), 12.0)
+    X = ID.features(spec, ID.accumulate(clean, w.window.d), 12.0, spec.T_s)
     L_guess = I.nominal_parameters(spec)[0] * np.exp(X[:, ID.GUESS["L"]])
     np.testing.assert_array_less(np.abs(L_guess / w.theta[:, 0] - 1), 0.01)
 
@@ -84,3 +89,68 @@ def test_onnx_export_matches_onnxruntime(spec, small, tmp_path):
     assert err <= 1e-5
     ops = {n.op_type for n in onnx.load(str(tmp_path / "identifier.onnx")).graph.node}
     assert ops <= {"Gemm", "Tanh", "Add", "MatMul"}, ops
+
+
+@pytest.mark.parametrize("R, n_on", [(100.0, 84), (12.0, 91)])
+def test_plant_samples_are_the_exact_model_with_the_plant_losses(spec, R, n_on):
+    """sim/'s switching plant sampled at the four instants (tick grid, R_on, R_D, V_F) and the
+    CRLB's exact model given the same losses, duty grid and mid-off instant agree to 1e-9; the
+    controller's lossless circuit is off by amperes (what physics='plant' is for)."""
+    from sim.plant import Load, Plant
+    from sim.tuning import periodic_steady_state, plant_params
+    p = plant_params(spec)
+    x = periodic_steady_state(p, Load("cr", R), n_on) * [1.05, 0.99]
+    plant = Plant(p, Load("cr", R), *x)
+    plant.sampling = True
+    got = []
+    for _ in range(100):
+        plant.period(1, n_on)
+        got.append(plant.samples)
+    got = np.array(got)
+    c = spec.converter
+    row = np.array([[c.L, c.C, R, c.R_L, c.R_C, x[0], x[1], R]])
+    win = ID.Circuit.of(spec, "plant").window(np.full(100, n_on / p.period_ticks))
+    exact, _ = I.simulate(row, win, c.V_in, p.period_ticks * p.tick, I.Losses.of_plant(spec))
+    # from the second period: in the first, the plant has no previous topology for v_o's start sample
+    np.testing.assert_allclose(exact[0, 1:], got[1:], rtol=0, atol=1e-9)
+    lossless, _ = I.simulate(row, win, c.V_in, p.period_ticks * p.tick)
+    assert np.abs(lossless[0, :, :, 0] - got[:, :, 0]).max() > 0.5
+
+
+def test_plant_physics_identifies_the_drifted_switching_plant(spec, small_plant):
+    """Trained with the plant's losses, on sim/'s plant through the ADC model at the drift
+    scenario's L 80 %, C 70 %: L within 0.5 %, R within 2 %, C held (not taken)."""
+    r = ID.on_plant(spec, small_plant, "steady", 256, 10, scale={"L": 0.8, "C": 0.7})
+    assert abs(r["mean_rel"]["L"]) < 0.005 and r["rms_rel"]["L"] < 0.005
+    assert r["rms_rel"]["R"] < 0.02
+    assert r["taken"]["L"] == 1.0 and r["taken"]["C"] == 0.0
+
+
+def test_identified_mpc_follows_the_drifted_L_in_closed_loop(spec, comp, small_plant):
+    """drift_l80_c70 in SIL: the generated step against the switching plant, its L from the
+    identifier (four samples per on-first period, 256-period windows) through the gate. L
+    converges to the plant's 8 uH; the shipped spec also applies off-first periods, so its
+    windows are incomplete and only L may be taken; the step's T_s/L follows the estimate."""
+    from pinn.online import IdentifiedMPC
+    from sim.loop import run
+    ctl = IdentifiedMPC(comp, small_plant, 256)
+    run(spec, spec.scenario("drift_l80_c70"), ctl)
+    assert len(ctl.estimates) >= 10
+    L_true = 0.8 * spec.converter.L
+    assert abs(ctl.gate.value[0] / L_true - 1) < 0.005
+    assert list(ctl.gate.taken[1:]) == [0, 0, 0, 0]
+    assert abs(spec.T_s / (ctl.P.TsL * 2.0 ** -ctl.q_param["TsL"]) / ctl.gate.value[0] - 1) < 1e-3
+
+
+def test_an_off_first_period_makes_the_window_incomplete(spec, comp, small_plant):
+    from pinn.online import IdentifiedMPC
+    ctl = IdentifiedMPC(comp, small_plant, 4)
+    ctl.reset(24.0)
+    on = [(0.0, 24.0), (0.5, 24.0), (1.0, 24.0), (0.5, 24.0)]
+    for samples in (on, None, on, on, on):
+        ctl.observe(samples, 0.5, 12.0)
+    sigma = ctl.estimates[-1][1]
+    assert np.isfinite(sigma[0]) and np.all(np.isinf(sigma[1:]))
+    for _ in range(4):
+        ctl.observe(on, 0.5, 12.0)
+    assert np.all(np.isfinite(ctl.estimates[-1][1]))

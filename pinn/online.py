@@ -1,0 +1,79 @@
+"""The windowed identifier in the loop (issue 12): the generated MPC step, whose model
+coefficients come from ``pinn.identifier`` through its gate.
+
+Every on-first period the loop hands over the four ADC samples (``sim.loop``: start, mid-on,
+turn-off, mid-off, through the ADC model); after ``window`` of them the identifier (float,
+torch: not yet compiled to C) estimates L, C, R, R_L and R_C with a sigma each, the gate
+takes the informative ones and holds the others, and the step's parameters (T_s/L, T_s/C,
+C/T_s, R_L, R_C, as ``<prefix>_params_from_pinn`` sets them on the chip) follow the gate.
+The compiled PINN is not used (``adaptive=False``).
+
+Where the MPC also applies off-first periods (``controller.patterns: both``), those are not
+sampled at these instants, and a window of the on-first ones is incomplete: each of its
+periods still shows L in its on-interval rise, but the power balance that gives R (and the
+drift that C, R_L and R_C would need) runs over every period. In an incomplete window only L
+may pass the gate."""
+from __future__ import annotations
+
+import numpy as np
+
+from codegen import fixed as F
+from codegen.pipeline import Compiled
+from sim.controllers import GeneratedMPC
+
+from .identifier import PARAMS, Circuit, Gate, TrainedIdentifier, accumulate, features
+
+
+class IdentifiedMPC(GeneratedMPC):
+    name = "mpc-identified"
+    observes_instants = True
+
+    def __init__(self, comp: Compiled, ident: TrainedIdentifier, window: int = 256):
+        super().__init__(comp, adaptive=False)
+        self.ident, self.window_periods = ident, window
+        self.spec = comp.spec
+        self.T = Circuit.of(comp.spec, ident.config.physics).T
+
+    def reset(self, v_o: float) -> None:
+        super().reset(v_o)
+        self.gate = Gate(self.ident.nominal)
+        self._y: list = []
+        self._d: list = []
+        self._v_in: list = []
+        self._complete = True
+        self.estimates: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # (theta, sigma, held) per window
+
+    def observe(self, samples, d: float, v_in: float) -> None:
+        """One period: an on-first period's four samples [(i_L, v_o)] in SI (None for an
+        off-first period), its duty and V_in's sample."""
+        if samples is None:
+            if self._y:                   # inside the window: it is no longer every period
+                self._complete = False
+            return
+        self._y.append(samples)
+        self._d.append(d)
+        self._v_in.append(v_in)
+        if len(self._y) < self.window_periods:
+            return
+        y, dd = np.array(self._y)[None], np.array(self._d)
+        X = features(self.spec, accumulate(y, dd), float(np.mean(self._v_in)), self.T)
+        theta, sigma = self.ident.predict(X)
+        if not self._complete:
+            sigma = np.where(np.array(PARAMS) == "L", sigma, np.inf)
+        held = self.gate.update(theta[0], sigma[0])
+        self.estimates.append((theta[0], sigma[0], held.copy()))
+        self._set(dict(zip(PARAMS, held)))
+        self._y, self._d, self._v_in, self._complete = [], [], [], True
+
+    def _set(self, est: dict[str, float]) -> None:
+        T_s = self.spec.T_s
+        values = {"TsL": T_s / est["L"], "TsC": T_s / est["C"], "CTs": est["C"] / T_s,
+                  "R_L_hat": est["R_L"], "R_C_hat": est["R_C"]}
+        for k, v in values.items():
+            if k in self.q_param:
+                setattr(self.P, k, F.quantise(v, self.q_param[k]))
+
+    def diagnostics(self) -> dict:
+        d = super().diagnostics()
+        d["L_taken"] = float(self.gate.value[0])
+        return d
