@@ -1,11 +1,12 @@
 """drift_l80_c70: IAE of the MPC with PINN updates, with the spec's nominal model, with an
 oracle that knows the drifted L and C exactly (the best any estimator could do), and with the
-windowed identifier (pinn/identifier.py, trained with the plant's losses, four ADC samples per
-on-first period, through its gate: pinn/online.py), so each estimator's benefit is read
+windowed identifier (pinn/identifier.py: the spec's committed model, run with onnxruntime, or
+trained with the plant's losses; four ADC samples per on-first period, through its gate:
+pinn/online.py), so each estimator's benefit is read
 against what is attainable (issue 12's target: identified / oracle <= 1.02). Also the
 identifier's last L estimate and what its gate took.
 
-    python bench/bench_drift.py [SPEC] [--json] [--no-identifier]
+    python bench/bench_drift.py [SPEC] [--json] [--no-identifier] [--train]
 """
 from __future__ import annotations
 
@@ -50,7 +51,9 @@ class OracleMPC(GeneratedMPC):
 
 def main() -> int:
     ap = common.parser(__doc__)
-    ap.add_argument("--no-identifier", action="store_true", help="skip training the windowed identifier (~3 min)")
+    ap.add_argument("--no-identifier", action="store_true", help="without the windowed identifier")
+    ap.add_argument("--train", action="store_true",
+                    help="train the identifier (~3 min) even where the spec's model (pecgen train --identifier) exists")
     ap.add_argument("--window", type=int, default=256, help="the identifier's window, on-first periods")
     a = ap.parse_args()
     spec = load_spec(a.spec)
@@ -59,7 +62,11 @@ def main() -> int:
     ctls = [GeneratedMPC(comp, adaptive=True), GeneratedMPC(comp, adaptive=False), OracleMPC(comp, dict(sc.plant_scale))]
     ctls[1].name = "mpc-nominal"
     if not a.no_identifier:
-        ident = ID.train(spec, ID.IdentifierConfig(physics="plant"), progress=not a.json)
+        path = spec.pinn.identifier_path
+        if path is not None and path.exists() and not a.train:
+            ident = ID.OnnxIdentifier(spec)           # the committed model, through onnxruntime
+        else:
+            ident = ID.train(spec, ID.IdentifierConfig(physics="plant"), progress=not a.json)
         ctls.append(IdentifiedMPC(comp, ident, a.window))
     rows = {c.name: metrics(spec, run(spec, sc, c)) for c in ctls}
     iae = {k: m["iae_v_s"] for k, m in rows.items()}

@@ -191,10 +191,31 @@ class PinnSpec:
     I_cc_range: Interval
     cc_fraction: float
     spec_dir: str = "."
+    identifier: IdentifierSpec | None = None
 
     @property
     def model_path(self) -> Path:
         return Path(self.spec_dir) / self.model
+
+    @property
+    def identifier_path(self) -> Path | None:
+        return None if self.identifier is None else Path(self.spec_dir) / self.identifier.model
+
+
+@dataclass(frozen=True)
+class IdentifierSpec:
+    """The windowed identifier (issue 12, ``pinn/identifier.py``): four ADC samples per
+    period, window accumulators, an estimate and a sigma per parameter, a gate. SIL only: not
+    yet compiled to C."""
+    enabled: bool
+    model: str                  # ONNX path, relative to the spec file
+    samples_per_period: int     # 4: start, mid-on, turn-off, mid-off (ePWM-triggered SOCs)
+    window_periods: int         # on-first periods per estimate
+    physics: str                # "plant": trained with sim/'s losses and tick grid; "model": the CRLB's circuit
+    hidden: tuple[int, ...]
+    epochs: int
+    windows: int                # training windows (400 per operating point)
+    seed: int
 
 
 @dataclass(frozen=True)
@@ -280,6 +301,8 @@ SCHEMA = {
         "batch_size": "", "patience": "", "learning_rate": "", "w_d": "", "w_f": "", "w_u": "",
         "synthetic_backward": None, "update_every": "", "L_range": "", "C_range": "", "R_L_range": "",
         "R_C_range": "", "V_in_range": "V", "R_range": "ohm", "I_cc_range": "A", "cc_fraction": "",
+        "identifier": {"enabled": None, "model": None, "samples_per_period": "", "window_periods": "",
+                       "physics": None, "hidden": None, "epochs": "", "windows": "", "seed": ""},
     },
     "rates": {"update_every": ""},
     "ratings": {"i_L_peak": "A", "v_o_max": "V", "v_C_max": "V", "uvlo": "V", "retry_after": "s", "frozen_after": ""},
@@ -695,6 +718,7 @@ def _pinn(data: dict, name: str, spec_dir: str) -> PinnSpec:
         R_range=_interval(p, "R_range", "ohm", w) if "R_range" in p else (12.0, 500.0),
         I_cc_range=_interval(p, "I_cc_range", "A", w) if "I_cc_range" in p else (0.05, 2.0),
         cc_fraction=_quantity(p, "cc_fraction", "", w, default=0.3), spec_dir=spec_dir,
+        identifier=_identifier(p, name) if "identifier" in p else None,
     )
     for k in ("w_d", "w_f", "w_u"):
         if getattr(out, k) < 0:
@@ -702,6 +726,34 @@ def _pinn(data: dict, name: str, spec_dir: str) -> PinnSpec:
     if not 0 <= out.cc_fraction <= 1:
         raise SpecError(w + "cc_fraction", "must lie in [0, 1]", "give the share of constant-current loads")
     return out
+
+
+def _identifier(p: dict, name: str) -> IdentifierSpec:
+    d = _section(p, "identifier", "pinn.")
+    w = "pinn.identifier."
+
+    def integer(key, default, lo=1):
+        v = _quantity(d, key, "", w, default=default)
+        if v != int(v) or v < lo:
+            raise SpecError(w + key, f"expected a whole number >= {lo}, got {v:g}", f"give '{key}: {int(default)}'")
+        return int(v)
+    spp = integer("samples_per_period", 4)
+    if spp != 4:
+        raise SpecError(w + "samples_per_period", f"{spp} samples per period is not supported",
+                        "give 4 (start, mid-on, turn-off, mid-off): one per period carries nothing about any "
+                        "parameter (pecgen identifiability)")
+    physics = d.get("physics", "plant")
+    if physics not in ("plant", "model"):
+        raise SpecError(w + "physics", f"unknown physics {physics!r}",
+                        "use 'plant' (sim/'s losses and tick grid) or 'model' (the controller's circuit)")
+    hidden = d.get("hidden", [64, 64])
+    if not isinstance(hidden, list) or not hidden or not all(isinstance(h, int) and 1 <= h <= 256 for h in hidden):
+        raise SpecError(w + "hidden", f"expected a list of layer widths, got {hidden!r}", "write e.g. 'hidden: [64, 64]'")
+    return IdentifierSpec(enabled=_flag(d, "enabled", w, default=True),
+                          model=str(d.get("model", f"{name}.identifier.onnx")), samples_per_period=spp,
+                          window_periods=integer("window_periods", 256, 16), physics=physics, hidden=tuple(hidden),
+                          epochs=integer("epochs", 500), windows=integer("windows", 40000, 400),
+                          seed=integer("seed", 0, 0))
 
 
 def _plant(data: dict, env: Envelope) -> PlantSpec:

@@ -347,7 +347,12 @@ def cmd_simulate(a) -> int:
         raise ArgumentError("--duty", "missing for --controller open-loop", "give --duty D with 0 <= D <= 1")
     if a.isr_timing != "none" and a.impl != "firmware":
         raise ArgumentError("--isr-timing", "applies to the firmware only", "add --impl firmware")
-    res = simulate(spec, a.scenario, controllers, impl=a.impl, duty=a.duty, plot=plot, isr_timing=a.isr_timing)
+    factories = {}
+    if "mpc-identified" in controllers:
+        from pinn.online import factory
+        factories["mpc-identified"] = factory
+    res = simulate(spec, a.scenario, controllers, impl=a.impl, duty=a.duty, plot=plot, isr_timing=a.isr_timing,
+                   factories=factories)
 
     def show(r):
         for m in r["runs"]:
@@ -381,6 +386,8 @@ def cmd_train(a) -> int:
     from codegen.staging import staged_folder
     spec = _spec(a.spec)
     final = out_dir(a.output) or spec.pinn.model_path.parent
+    if a.identifier:
+        return _train_identifier(a, spec, final)
     if (final / spec.pinn.model).exists() and not a.force:
         raise ArgumentError("--force", f"{final / spec.pinn.model} exists and would be replaced",
                             "pass --force to retrain over it, or -o another folder")
@@ -399,6 +406,33 @@ def cmd_train(a) -> int:
         print(f"  ONNX: {r['onnx']} (max |onnxruntime - torch| = {r['onnx_max_abs_error_vs_torch']:.2g})")
         print(f"  plots: {', '.join(r['plots'])}")
     _emit(res.as_dict(), a.json, show)
+    return 0
+
+
+def _train_identifier(a, spec, final: Path) -> int:
+    """`pecgen train --identifier`: the windowed identifier (pinn/identifier.py), its ONNX and
+    figures beside the spec (or in -o), all or none."""
+    from codegen.staging import staged_folder
+    from pinn import identifier as ID
+    cfg = ID.IdentifierConfig.of(spec, windows=a.samples, epochs=a.epochs)
+    name = spec.pinn.identifier.model
+    if (final / name).exists() and not a.force:
+        raise ArgumentError("--force", f"{final / name} exists and would be replaced",
+                            "pass --force to retrain over it, or -o another folder")
+    ident = ID.train(spec, cfg, progress=not a.no_progress)
+    with staged_folder(final) as stage:
+        err = ID.export(spec, ident, stage / name)
+        res = {"onnx": str(final / name), "onnx_max_abs_error_vs_torch": err, "seconds": ident.seconds,
+               "windows": cfg.batches * cfg.per_batch, "epochs": cfg.epochs, "physics": cfg.physics, "val": ident.val}
+        (stage / name).with_suffix(".json").write_text(json.dumps(res, indent=2, sort_keys=True) + "\n")
+
+    def show(r):
+        print(f"identifier: {r['windows']} windows ({r['physics']} physics), {r['epochs']} epochs; "
+              f"data {r['seconds']['data']} s, training {r['seconds']['training']} s")
+        print("  held-out RMS error: " + ", ".join(f"{k} {v:.3g} %" for k, v in r["val"]["rms_pct"].items()))
+        print("  median sigma:       " + ", ".join(f"{k} {v:.3g} %" for k, v in r["val"]["median_sigma_pct"].items()))
+        print(f"  ONNX: {r['onnx']} (max |onnxruntime - torch| = {r['onnx_max_abs_error_vs_torch']:.2g})")
+    _emit(res, a.json, show)
     return 0
 
 
@@ -444,7 +478,8 @@ def parser() -> argparse.ArgumentParser:
     sm = add("simulate", cmd_simulate, "closed loop against the switching-level plant (sim/): metrics, plot")
     sm.add_argument("--scenario", help="scenario name from the spec (see --list)")
     sm.add_argument("--controller", default="mpc",
-                    help="mpc (generated C in the loop), mpc-nominal, pi, open-loop; several: mpc,pi")
+                    help="mpc (generated C in the loop), mpc-nominal, mpc-identified (its coefficients from the "
+                         "windowed identifier: pecgen train --identifier), pi, open-loop; several: mpc,pi")
     sm.add_argument("--impl", choices=["c", "reference", "firmware"], default="c",
                     help="MPC implementation: the generated C (SIL), the CasADi float reference, or the generated "
                          "F28379D firmware (its ISR, board set-up and CPU2 task) built against a driverlib fake")
@@ -466,6 +501,9 @@ def parser() -> argparse.ArgumentParser:
     tr.add_argument("-o", "--output", help="folder for the ONNX model and plots (default: beside the spec)")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.add_argument("--force", action="store_true", help="replace an existing model (it is not overwritten otherwise)")
+    tr.add_argument("--identifier", action="store_true",
+                    help="train the windowed identifier (pinn.identifier: four samples per period) instead of the "
+                         "PINN; --samples then counts windows")
     au = add("audit", cmd_audit, "static timing and memory audit of the generated functions on the target "
                                  "(cycles per function against its period, CPU load per core, code/data/stack)")
     au.add_argument("--target", default="c28x",

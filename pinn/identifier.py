@@ -39,7 +39,8 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from codegen import design
+from codegen import contract, design
+from codegen.errors import PecgenError
 from codegen.spec import Spec
 from sim.loop import ADC
 from sim.plant import Load, Plant
@@ -71,6 +72,17 @@ class IdentifierConfig:
     seed: int = 0
     physics: str = "model"               # "model": the controller's circuit (the CRLB's); "plant":
                                          # with sim/'s R_on, R_D, V_F and the ePWM's tick grid
+
+    @staticmethod
+    def of(spec: Spec, windows: int | None = None, epochs: int | None = None) -> "IdentifierConfig":
+        """The spec's ``pinn.identifier`` (``windows`` and ``epochs`` override it)."""
+        s = spec.pinn.identifier
+        if s is None:
+            raise PecgenError("the spec has no pinn.identifier section; fix: add 'identifier: {}' under 'pinn:' "
+                              "(defaults: 4 samples per period, 256-period windows, plant physics)")
+        per = IdentifierConfig.per_batch
+        return IdentifierConfig(batches=max(1, (windows or s.windows) // per), per_batch=per, hidden=s.hidden,
+                                epochs=epochs or s.epochs, seed=s.seed, physics=s.physics)
 
 
 # --- data ------------------------------------------------------------------------------------
@@ -331,9 +343,55 @@ class TrainedIdentifier:
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(theta (n, 5) SI, sigma (n, 5) relative) for features X."""
         with torch.no_grad():
-            o = self.model(torch.tensor(X, dtype=torch.float64)).numpy()
-        k = len(PARAMS)
-        return self.nominal * np.exp(o[:, :k]), np.exp(o[:, k:])
+            return _estimates(self.model(torch.tensor(X, dtype=torch.float64)).numpy(), self.nominal)
+
+
+def _estimates(out: np.ndarray, nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The network's [ln(theta / theta_0), ln sigma] as (theta SI, sigma relative)."""
+    k = len(PARAMS)
+    return nominal * np.exp(out[:, :k]), np.exp(out[:, k:])
+
+
+def identifier_hash(spec: Spec) -> str:
+    """What an identifier's training depends on: the PINN's design hash (converter, sampling,
+    duty set, envelope, plant, drift ranges) and the identifier's own architecture and physics."""
+    import hashlib
+    s = spec.pinn.identifier
+    text = f"{contract.training_hash(spec)}|{s.samples_per_period}|{list(s.hidden)}|{s.physics}" if s else ""
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def export(spec: Spec, ident: "TrainedIdentifier", path) -> float:
+    """Write the ONNX (stamped with ``identifier_hash``), check it with onnxruntime, return
+    max |onnxruntime - torch|."""
+    from .train import export_onnx
+    X = windows(spec, np.random.default_rng(0), 16, 128, "dither", physics=ident.config.physics).X
+    return export_onnx(ident.model, path, X, identifier_hash(spec))
+
+
+class OnnxIdentifier:
+    """A trained identifier read back from its ONNX file and run with onnxruntime (what the
+    loop uses: ``pecgen simulate --controller mpc-identified``)."""
+
+    def __init__(self, spec: Spec, path=None):
+        import onnx
+        import onnxruntime as ort
+        from pathlib import Path
+        path = Path(path or spec.pinn.identifier_path)
+        if not path.exists():
+            raise PecgenError(f"{path}: no identifier model; fix: pecgen train SPEC --identifier")
+        meta = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+        want = identifier_hash(spec)
+        if meta.get(contract.SPEC_HASH_KEY) != want:
+            raise PecgenError(f"{path}: the identifier was trained for another design "
+                              f"({meta.get(contract.SPEC_HASH_KEY)} != {want}); fix: pecgen train SPEC --identifier "
+                              "--force")
+        self.session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        self.config = IdentifierConfig.of(spec)
+        self.nominal = I.nominal_parameters(spec)[:5]
+
+    def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return _estimates(self.session.run(None, {"window": np.asarray(X, dtype=np.float64)})[0], self.nominal)
 
 
 def train(spec: Spec, cfg: IdentifierConfig = IdentifierConfig(), progress: bool = False) -> TrainedIdentifier:

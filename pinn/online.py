@@ -77,3 +77,17 @@ class IdentifiedMPC(GeneratedMPC):
         d = super().diagnostics()
         d["L_taken"] = float(self.gate.value[0])
         return d
+
+
+def factory(spec, comp: Compiled, impl: str) -> IdentifiedMPC:
+    """``pecgen simulate --controller mpc-identified``: the spec's committed identifier
+    (``pecgen train --identifier``), run with onnxruntime."""
+    from codegen.errors import PecgenError
+
+    from .identifier import OnnxIdentifier
+    if impl != "c":
+        raise PecgenError("--controller mpc-identified runs the generated step: drop --impl")
+    if spec.pinn.identifier is None:
+        raise PecgenError("--controller mpc-identified needs a pinn.identifier section; fix: add 'identifier: {}' "
+                          "under 'pinn:' and run pecgen train SPEC --identifier")
+    return IdentifiedMPC(comp, OnnxIdentifier(spec), spec.pinn.identifier.window_periods)

@@ -12,8 +12,8 @@ import numpy as np  # noqa: E402
 
 from .loop import RunResult  # noqa: E402
 
-COLOURS = {"mpc": "tab:blue", "mpc-nominal": "tab:cyan", "mpc-reference": "tab:purple", "pi": "tab:orange",
-           "open-loop": "tab:gray"}
+COLOURS = {"mpc": "tab:blue", "mpc-nominal": "tab:cyan", "mpc-reference": "tab:purple", "mpc-identified": "tab:green",
+           "pi": "tab:orange", "open-loop": "tab:gray"}
 
 
 def switch_node_trace(r: RunResult, p) -> tuple[np.ndarray, np.ndarray]:

@@ -13,11 +13,14 @@ from .metrics import metrics, step_time
 from .plots import plot_runs
 from .tuning import plant_params, tune_pi
 
-CONTROLLERS = ("mpc", "mpc-nominal", "pi", "open-loop")
+CONTROLLERS = ("mpc", "mpc-nominal", "mpc-identified", "pi", "open-loop")
 
 
 def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None = None, comp=None,
-                    isr_timing: str = "none"):
+                    isr_timing: str = "none", factories: dict | None = None):
+    """A controller by name. ``factories``: controllers of the layers above sim/ (the
+    ``mpc-identified`` of pinn/online.py, which the command line passes), name -> f(spec,
+    compiled step, impl)."""
     if name in ("mpc", "mpc-nominal"):
         comp = comp or compile_spec(spec, with_pinn=name == "mpc")
         if impl == "firmware":
@@ -32,6 +35,8 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
         ctl = ReferenceMPC(comp) if impl == "reference" else GeneratedMPC(comp, adaptive=name == "mpc")
         ctl.name = name if impl == "c" else f"{name}-reference"
         return ctl
+    if name in (factories or {}):
+        return factories[name](spec, comp or compile_spec(spec, with_pinn=False), impl)
     if name == "pi":
         t = tune_pi(spec)
         return VoltagePI(t.k_p, t.k_i, spec.T_s, spec.converter.V_o_ref, t.d_ff,
@@ -41,18 +46,20 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
         if duty is None:
             raise PecgenError("--controller open-loop needs --duty D (0 <= D <= 1)")
         return OpenLoop(duty)
+    if name == "mpc-identified":
+        raise PecgenError("mpc-identified is pinn/online.py's: pass its factory (pecgen simulate does)")
     raise PecgenError(f"unknown controller {name!r}; use one of {', '.join(CONTROLLERS)}")
 
 
 def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c", duty: float | None = None,
-             plot: Path | None = None, isr_timing: str = "none") -> dict:
+             plot: Path | None = None, isr_timing: str = "none", factories: dict | None = None) -> dict:
     sc = spec.scenario(scenario)
     # the PINN is compiled (and its ONNX model read) only where a controller uses it
     comp = (compile_spec(spec, with_pinn="mpc" in controllers) if any(c.startswith("mpc") for c in controllers)
             else None)
     runs, out = [], []
     for name in controllers:
-        r = run(spec, sc, make_controller(spec, name, impl, duty, comp, isr_timing))
+        r = run(spec, sc, make_controller(spec, name, impl, duty, comp, isr_timing, factories))
         runs.append(r)
         out.append(metrics(spec, r))
     if plot is not None:

@@ -188,3 +188,15 @@ pinn:
   R_range: [12 ohm, 500 ohm]
   I_cc_range: [0.05 A, 2 A]
   cc_fraction: 0.3
+  # The windowed identifier (issue 12, docs/pinn.md): four ADC samples per period, window
+  # accumulators, an estimate and a sigma per parameter, a gate that holds the uninformed
+  # ones. `pecgen train --identifier` trains it; `pecgen simulate --controller
+  # mpc-identified` runs it in SIL. Not yet compiled to C.
+  identifier:
+    samples_per_period: 4       # ePWM-triggered SOCs: start, mid-on, turn-off, mid-off
+    window_periods: 256         # on-first periods per estimate (427 us)
+    physics: plant              # trained with sim/'s R_on, R_D, V_F and the ePWM tick grid
+    hidden: [64, 64]
+    epochs: 500
+    windows: 40000              # 100 operating points x 400 windows
+    seed: 0

@@ -154,3 +154,58 @@ def test_an_off_first_period_makes_the_window_incomplete(spec, comp, small_plant
     for _ in range(4):
         ctl.observe(on, 0.5, 12.0)
     assert np.all(np.isfinite(ctl.estimates[-1][1]))
+
+
+def test_train_identifier_cli_writes_a_stamped_onnx_the_loop_reads(tmp_path, capsys, spec):
+    """`pecgen train --identifier` writes the ONNX and its figures (all or none), stamped with
+    the design; OnnxIdentifier (onnxruntime) reads it back and predicts as the trained
+    network; another design's model is refused, naming the fix."""
+    import json
+
+    from codegen.errors import PecgenError
+    from pecgen.cli import main
+
+    from .conftest import SPEC, edited_spec
+    assert main(["train", str(SPEC), "--identifier", "--samples", "800", "--epochs", "3", "-o", str(tmp_path),
+                 "--json", "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    path = tmp_path / "pmlkboostevm.identifier.onnx"
+    assert path.exists() and path.with_suffix(".json").exists() and out["windows"] == 800
+    assert out["onnx_max_abs_error_vs_torch"] <= 1e-5
+    ident = ID.OnnxIdentifier(spec, path)
+    X = ID.windows(spec, np.random.default_rng(1), 4, 64, "steady", physics="plant").X
+    theta, sigma = ident.predict(X)
+    assert theta.shape == (4, 5) and np.all(sigma > 0)
+    assert main(["train", str(SPEC), "--identifier", "--samples", "800", "--epochs", "3", "-o", str(tmp_path),
+                 "--no-progress"]) == 2
+    assert "--force" in capsys.readouterr().err
+    other = edited_spec(pinn__identifier__physics="model")
+    with pytest.raises(PecgenError, match="trained for another design.*pecgen train SPEC --identifier"):
+        ID.OnnxIdentifier(other, path)
+
+
+@pytest.mark.parametrize("field, value, says", [
+    ("samples_per_period", 1, "carries nothing"),
+    ("physics", "spice", "use 'plant'"),
+    ("window_periods", 4, ">= 16"),
+])
+def test_identifier_spec_fields_are_checked(field, value, says):
+    from codegen.errors import SpecError
+
+    from .conftest import edited_spec
+    with pytest.raises(SpecError, match=says) as e:
+        edited_spec(**{f"pinn__identifier__{field}": value})
+    assert f"pinn.identifier.{field}" in str(e.value)
+
+
+def test_simulate_mpc_identified_runs_the_shipped_identifier(capsys):
+    """The committed identifier beside the shipped spec, in SIL from the command line."""
+    import json
+
+    from pecgen.cli import main
+
+    from .conftest import SPEC
+    assert main(["simulate", str(SPEC), "--scenario", "drift_l80_c70", "--controller", "mpc-identified",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["runs"][0]["controller"] == "mpc-identified" and out["iae_v_s"] > 0
