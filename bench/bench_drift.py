@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 import sys
 
+import numpy as np
+
 import common  # noqa: E402  (puts the repository on sys.path)
 
 ROOT = common.ROOT
@@ -80,6 +82,8 @@ def main() -> int:
                    identified_over_nominal=round(iae["mpc-identified"] / iae["mpc-nominal"], 3), target=1.02,
                    windows=len(idc.estimates), taken=dict(zip(ID.PARAMS, map(int, idc.gate.taken))),
                    L_last=float(idc.estimates[-1][0][0]) if idc.estimates else None, L_true=true["L"],
+                   L_error_mean=float(np.mean([e[0][0] / true["L"] - 1 for e in idc.estimates])),
+                   L_error_worst=float(max((e[0][0] / true["L"] - 1 for e in idc.estimates), key=abs)),
                    C_held=float(idc.gate.value[1]), C_true=true["C"])
     if a.json:
         print(json.dumps(res, indent=2))
@@ -91,7 +95,8 @@ def main() -> int:
             print(f"  identified / oracle = {res['identified_over_oracle']} (target <= {res['target']}), "
                   f"identified / nominal = {res['identified_over_nominal']}")
             print(f"  identifier: {res['windows']} windows, taken {res['taken']}; last L {res['L_last'] * 1e6:.4f} uH "
-                  f"(true {res['L_true'] * 1e6:.4f}); C held at {res['C_held'] * 1e6:.0f} uF (true "
+                  f"(true {res['L_true'] * 1e6:.4f}; over the windows mean {100 * res['L_error_mean']:+.2f} %, worst "
+                  f"{100 * res['L_error_worst']:+.2f} %); C held at {res['C_held'] * 1e6:.0f} uF (true "
                   f"{res['C_true'] * 1e6:.0f}: not observable in these windows)")
     return 0
 

@@ -429,8 +429,8 @@ def _train_identifier(a, spec, final: Path) -> int:
     def show(r):
         print(f"identifier: {r['windows']} windows ({r['physics']} physics), {r['epochs']} epochs; "
               f"data {r['seconds']['data']} s, training {r['seconds']['training']} s")
-        print("  held-out RMS error: " + ", ".join(f"{k} {v:.3g} %" for k, v in r["val"]["rms_pct"].items()))
-        print("  median sigma:       " + ", ".join(f"{k} {v:.3g} %" for k, v in r["val"]["median_sigma_pct"].items()))
+        print("  held-out RMS error: " + ", ".join(f"{k} {r['val']['rms_pct'][k]:.3g} %" for k in ID.PARAMS))
+        print("  median sigma:       " + ", ".join(f"{k} {r['val']['median_sigma_pct'][k]:.3g} %" for k in ID.PARAMS))
         print(f"  ONNX: {r['onnx']} (max |onnxruntime - torch| = {r['onnx_max_abs_error_vs_torch']:.2g})")
     _emit(res, a.json, show)
     return 0

@@ -87,6 +87,8 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
     if spec.pinn is not None and spec.pinn.enabled:
         lines += pinn_section(spec, out)
         lines += identifiability_section(spec, out)
+        if simulate:
+            lines += identifier_section(spec, comp, out)
     sim_results = {}
     if simulate and spec.scenarios:
         sim_lines, sim_results = simulation_section(spec, out)
@@ -319,6 +321,56 @@ def identifiability_section(spec: Spec, out: Path) -> list[str]:
                  for p in res["parameters"]]
         lines.append(f"| {c['excitation'].replace('_', ' ')} | {c['samples_per_period']} | " + " | ".join(cells) + " |")
     lines += ["", "![CRLB against window length](identifiability.png)"]
+    return lines
+
+
+def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
+    """The windowed identifier (pinn.identifier): its training figures, and in SIL on each
+    scenario whose plant drifts, its estimates against the plant's true L and C, what its
+    gate took, and the IAE beside the nominal model's (not part of the verdict)."""
+    s = spec.pinn.identifier
+    if s is None or not s.enabled:
+        return []
+    lines = ["", "## Windowed identifier (SIL; not compiled to C)", ""]
+    path = spec.pinn.identifier_path
+    if not path.exists():
+        return lines + [f"No model at `{path}`: `pecgen train SPEC --identifier` trains it."]
+    from pinn import identifier as ID
+    from pinn.online import IdentifiedMPC
+    from pinn.plots import plot_estimates
+    from sim.controllers import GeneratedMPC
+    from sim.loop import run
+    from sim.metrics import metrics
+    figures = path.with_suffix(".json")
+    if figures.exists():
+        f = json.loads(figures.read_text())
+        lines += [f"Model `{path}`: {f['windows']} training windows ({f['physics']} physics), {f['epochs']} epochs, "
+                  f"data {f['seconds']['data']} s + training {f['seconds']['training']} s; "
+                  f"{s.samples_per_period} samples per period, {s.window_periods}-period windows. Held-out RMS error: "
+                  + ", ".join(f"{k} {f['val']['rms_pct'][k]:.3g} %" for k in ID.PARAMS) + ".", ""]
+    ident = ID.OnnxIdentifier(spec)
+    drifting = [sc for sc in spec.scenarios if dict(sc.plant_scale)]
+    if not drifting:
+        return lines + ["No scenario drifts the plant's parameters."]
+    lines += ["| scenario | true L | last L estimate | windows (L taken) | C held / true | IAE identified / "
+              "nominal |", "|---|---|---|---|---|---|"]
+    c = spec.converter
+    pictures = []
+    for sc in drifting:
+        scale = dict(sc.plant_scale)
+        ctl = IdentifiedMPC(comp, ident, s.window_periods)
+        m = metrics(spec, run(spec, sc, ctl))
+        m0 = metrics(spec, run(spec, sc, GeneratedMPC(comp, adaptive=False)))
+        true = {"L": c.L * scale.get("L", 1.0), "C": c.C * scale.get("C", 1.0)}
+        last = ctl.estimates[-1][0][0] if ctl.estimates else float("nan")
+        lines.append(f"| {sc.name} | {true['L'] * 1e6:.3f} uH | {last * 1e6:.3f} uH ({100 * (last / true['L'] - 1):+.2f} %)"
+                     f" | {len(ctl.estimates)} ({int(ctl.gate.taken[0])}) | {ctl.gate.value[1] * 1e6:.0f} / "
+                     f"{true['C'] * 1e6:.0f} uF | {m['iae_v_s'] / m0['iae_v_s']:.3f} |")
+        png = f"identifier_{sc.name}.png"
+        plot_estimates(ctl, spec.T_s, true, out / png, f"{spec.name}: {sc.name}, identifier in SIL")
+        pictures.append(f"![identifier estimates, {sc.name}]({png})")
+    lines += ["", "C needs a transient inside the window (the CRLB above); where it is not shown, the gate holds "
+              "the prior.", ""] + pictures
     return lines
 
 

@@ -56,6 +56,7 @@ FEATURE_NAMES = ([f"mean_{s}" for s in SAMPLE_NAMES] + [f"duty_slope_{s}" for s 
                  + ["d_mean", "d_spread", "V_in", "ln_N", "ln_L_guess", "ln_R_guess"])
 GUESS = {"L": FEATURE_NAMES.index("ln_L_guess"), "R": FEATURE_NAMES.index("ln_R_guess")}
 PERIODS = (64, 4096)                     # training windows, log-uniform
+EXCITATIONS = ("steady", "dither", "mpc")  # in turn over the operating points
 TRANSIENT_FRACTION = 0.3                 # windows that start off the orbit
 # the issue's absolute targets: an estimate is taken where its sigma is below these
 THRESHOLDS = {"L": 0.01, "C": 0.01, "R": 0.02, "R_L": 0.10, "R_C": 0.10}
@@ -100,6 +101,20 @@ def _dither(duties: np.ndarray, d0: float, periods: int) -> np.ndarray:
     return d
 
 
+def _closed_loop(rng: np.random.Generator, duties: np.ndarray, d0: float, periods: int) -> np.ndarray:
+    """A closed loop's duty sequence: first-order sigma-delta around d0 with a random
+    quantiser input, so that it uses several duties of D (as the MPC does) and still
+    averages d0."""
+    step = float(np.median(np.diff(duties))) if len(duties) > 1 else 0.0
+    acc, d = 0.0, np.empty(periods)
+    for k in range(periods):
+        want = d0 + acc + rng.uniform(-1.5, 1.5) * step
+        pick = duties[np.argmin(np.abs(duties - want))]
+        acc += d0 - pick
+        d[k] = pick
+    return d
+
+
 def orbits(spec: Spec, p: np.ndarray, d: float, V_in: float, circuit: "Circuit") -> np.ndarray:
     """Per row of p, the period-start state of the periodic orbit under a held duty d
     (batched Newton on the one-period map; its Jacobian by differences)."""
@@ -121,10 +136,12 @@ def orbits(spec: Spec, p: np.ndarray, d: float, V_in: float, circuit: "Circuit")
     return x
 
 
-def accumulate(y: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
-    """The window's running sums, as firmware keeps them: y (n, N, 4, 2) samples, d (N,)."""
+def accumulate(y: np.ndarray, d: np.ndarray, k: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The window's running sums, as firmware keeps them: y (n, N, 4, 2) samples, d (N,) and
+    each sample's period k from the window's start (default 0 .. N-1; a window that skips
+    periods gives their indices)."""
     yy = y.reshape(len(y), len(d), N_SAMPLES)
-    k = np.arange(len(d), dtype=float)
+    k = np.arange(len(d), dtype=float) if k is None else np.asarray(k, dtype=float)
     return {"N": np.float64(len(d)), "s_d": d.sum(), "s_dd": (d * d).sum(), "s_k": k.sum(), "s_kk": (k * k).sum(),
             "s_y": yy.sum(1), "s_dy": np.einsum("k,nkj->nj", d, yy), "s_ky": np.einsum("k,nkj->nj", k, yy)}
 
@@ -196,13 +213,21 @@ class Circuit:
 def _operating_point(spec: Spec, rng: np.random.Generator, periods: int, kind: str, V_in: float | None,
                      R: float | None) -> tuple[float, float, np.ndarray]:
     """V_in, the load R (default: drawn from the PINN's envelope) and the duty pattern
-    (``steady``: the duty of D nearest d_ss, held; ``dither``)."""
+    (``steady``: the duty of D nearest d_ss, held; ``dither``: the two around it; ``mpc``:
+    several, as a closed loop uses them)."""
     cfg, c = spec.pinn, spec.converter
     D = np.array(sorted(spec.controller.duty_set))
     V_in = rng.uniform(*cfg.V_in_range) if V_in is None else V_in
     R = math.exp(rng.uniform(*np.log(cfg.R_range))) if R is None else R
     d0 = float(design.steady_state_duty(V_in, c.V_o_ref, R, c.R_L, c.R_C))
-    d = np.full(periods, D[np.argmin(abs(D - d0))]) if kind == "steady" else _dither(D, d0, periods)
+    if kind == "steady":
+        d = np.full(periods, D[np.argmin(abs(D - d0))])
+    elif kind == "dither":
+        d = _dither(D, d0, periods)
+    elif kind == "mpc":
+        d = _closed_loop(rng, D, d0, periods)
+    else:
+        raise ValueError(f"unknown excitation {kind!r}")
     return V_in, R, d
 
 
@@ -211,7 +236,9 @@ def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: st
             keep_samples: bool = False, physics: str = "model") -> Windows:
     """n windows of one operating point (``_operating_point``): theta is drawn per window
     from the drift ranges (or given), each window starts on its own orbit (or, ``transient``,
-    3 % off it in v_C) and gets its own noise (the CRLB's Gaussian model)."""
+    3 % off it in v_C) and gets its own noise (the CRLB's Gaussian model). An ``mpc`` window
+    also leaves out up to 60 % of its periods, as a loop that applies off-first periods too
+    does (``pinn/online.py``)."""
     circuit = Circuit.of(spec, physics)
     V_in, R, d = _operating_point(spec, rng, periods, kind, V_in, R)
     win = circuit.window(d)
@@ -229,7 +256,11 @@ def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: st
         p[:, 6] *= rng.uniform(0.97, 1.03, n)
     y, _ = I.simulate(p, win, V_in, circuit.T, circuit.losses)
     y = y + rng.standard_normal(y.shape) * I.adc_sigma(spec)
-    X = features(spec, accumulate(y, win.d), V_in, circuit.T)
+    keep = np.ones(periods, dtype=bool)
+    if kind == "mpc":
+        keep = rng.random(periods) >= rng.uniform(0.0, 0.6)
+        keep[0] = True
+    X = features(spec, accumulate(y[:, keep], win.d[keep], np.flatnonzero(keep)), V_in, circuit.T)
     return Windows(X, p[:, :5].copy(), y if keep_samples else None, win, p)
 
 
@@ -270,7 +301,7 @@ def training_windows(spec: Spec, cfg: IdentifierConfig, progress: bool = False) 
     for b in tqdm(range(cfg.batches), desc="identifier data", unit="point", file=sys.stderr, disable=not progress,
                   leave=False):
         N = int(2 ** rng.uniform(*np.log2(PERIODS)))
-        w = windows(spec, rng, cfg.per_batch, N, ("steady", "dither")[b % 2], physics=cfg.physics)
+        w = windows(spec, rng, cfg.per_batch, N, EXCITATIONS[b % len(EXCITATIONS)], physics=cfg.physics)
         Xs.append(w.X)
         ths.append(w.theta)
     return Windows(np.concatenate(Xs), np.concatenate(ths))
@@ -397,6 +428,15 @@ class OnnxIdentifier:
 def train(spec: Spec, cfg: IdentifierConfig = IdentifierConfig(), progress: bool = False) -> TrainedIdentifier:
     """Generate the windows, train (Adam, one-cycle schedule, float64, seeded and
     deterministic), and report the held-out (15 %) errors and calibration."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)          # bit-reproducible whatever else the machine runs (and as fast: small matrices)
+    try:
+        return _train(spec, cfg, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train(spec: Spec, cfg: IdentifierConfig, progress: bool) -> TrainedIdentifier:
     torch.manual_seed(cfg.seed)
     torch.use_deterministic_algorithms(True)
     t0 = time.perf_counter()

@@ -1,5 +1,5 @@
 """Training pictures: loss curves (train/validation, data/physics terms) and the parameter
-estimates against the truth on the test split."""
+estimates against the truth on the test split; the windowed identifier's estimates in a run."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -43,3 +43,27 @@ def plot_training(res, net, test, path: Path) -> list[str]:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return [str(path)]
+
+
+def plot_estimates(ctl, T: float, true: dict[str, float], path: Path, title: str = "") -> None:
+    """An IdentifiedMPC's estimates of L and R per window (with +-2 sigma), what its gate
+    holds, and the plant's true values."""
+    t = np.array(ctl.at) * T * 1e3
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+    for ax, (j, name, unit, k) in zip(axes, ((0, "L", "uH", 1e6), (2, "R", "ohm", 1.0))):
+        est = np.array([e[0][j] for e in ctl.estimates]) * k
+        sig = np.array([e[1][j] for e in ctl.estimates])
+        held = np.array([e[2][j] for e in ctl.estimates]) * k
+        finite = np.isfinite(sig)
+        ax.errorbar(t[finite], est[finite], yerr=2 * sig[finite] * est[finite], fmt=".", ms=3, lw=0.6,
+                    label=f"{name} estimate, +-2 sigma")
+        ax.plot(t[~finite], est[~finite], "x", ms=3, color="C1", label="incomplete window (not gated)")
+        ax.step(t, held, where="post", color="C2", lw=1, label="taken by the gate")
+        if name in true:
+            ax.axhline(true[name] * k, color="k", lw=0.6, ls=":", label="plant")
+        ax.set_xlabel("time from the run's start (warm-up included), ms")
+        ax.set_ylabel(f"{name}, {unit}")
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -143,8 +143,10 @@ def test_identified_mpc_follows_the_drifted_L_in_closed_loop(spec, comp, small_p
 
 
 def test_an_off_first_period_makes_the_window_incomplete(spec, comp, small_plant):
-    from pinn.online import IdentifiedMPC
-    ctl = IdentifiedMPC(comp, small_plant, 4)
+    """With every parameter trusted: a window with an off-first period in it gates L only, a
+    complete one all five; by default (TRUSTED) the loop takes L alone."""
+    from pinn.online import TRUSTED, IdentifiedMPC
+    ctl = IdentifiedMPC(comp, small_plant, 4, trust=ID.PARAMS)
     ctl.reset(24.0)
     on = [(0.0, 24.0), (0.5, 24.0), (1.0, 24.0), (0.5, 24.0)]
     for samples in (on, None, on, on, on):
@@ -154,6 +156,12 @@ def test_an_off_first_period_makes_the_window_incomplete(spec, comp, small_plant
     for _ in range(4):
         ctl.observe(on, 0.5, 12.0)
     assert np.all(np.isfinite(ctl.estimates[-1][1]))
+    assert TRUSTED == ("L",)
+    default = IdentifiedMPC(comp, small_plant, 4)
+    default.reset(24.0)
+    for _ in range(4):
+        default.observe(on, 0.5, 12.0)
+    assert np.isfinite(default.estimates[-1][1][0]) and np.all(np.isinf(default.estimates[-1][1][1:]))
 
 
 def test_train_identifier_cli_writes_a_stamped_onnx_the_loop_reads(tmp_path, capsys, spec):
@@ -209,3 +217,17 @@ def test_simulate_mpc_identified_runs_the_shipped_identifier(capsys):
                  "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["runs"][0]["controller"] == "mpc-identified" and out["iae_v_s"] > 0
+
+
+def test_coefficients_are_saturated_to_the_drift_ranges(spec, comp, small_plant):
+    """An estimate outside the PINN's drift ranges reaches the step saturated (its Q formats
+    hold those ranges), never as an overflow."""
+    from codegen import fixed as F
+    from pinn.online import IdentifiedMPC
+    ctl = IdentifiedMPC(comp, small_plant, 4)
+    ctl.reset(24.0)
+    ctl._set({"L": 1.0, "C": 1e-9, "R": 1.0, "R_L": 10.0, "R_C": 0.0})
+    c, cfg = spec.converter, spec.pinn
+    assert ctl.P.TsL == F.quantise(spec.T_s / (cfg.L_range[1] * c.L), ctl.q_param["TsL"])
+    assert ctl.P.CTs == F.quantise(cfg.C_range[0] * c.C / spec.T_s, ctl.q_param["CTs"])
+    assert ctl.P.R_L_hat == F.quantise(cfg.R_L_range[1] * c.R_L, ctl.q_param["R_L_hat"])
