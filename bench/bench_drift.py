@@ -2,16 +2,18 @@
 oracle that knows the drifted L and C exactly (the best any estimator could do), and with the
 windowed identifier (pinn/identifier.py: the spec's committed model, run with onnxruntime, or
 trained with the plant's losses; four ADC samples per on-first period, through its gate:
-pinn/online.py), so each estimator's benefit is read
-against what is attainable (issue 12's target: identified / oracle <= 1.02). Also the
-identifier's last L estimate and what its gate took.
+pinn/online.py), so each estimator's benefit is read against what is attainable (issue
+12's target: identified / oracle <= 1.02). Each IAE is the mean over ADC noise seeds: a
+finite-control-set loop's IAE moves by a few % with the realisation. Also the identifier's L
+estimates and what its gate took (the last seed's run).
 
-    python bench/bench_drift.py [SPEC] [--json] [--no-identifier] [--train]
+    python bench/bench_drift.py [SPEC] [--json] [--no-identifier] [--train] [--seeds N]
 """
 from __future__ import annotations
 
 import json
 import sys
+from dataclasses import replace
 
 import numpy as np
 
@@ -57,6 +59,7 @@ def main() -> int:
     ap.add_argument("--train", action="store_true",
                     help="train the identifier (~3 min) even where the spec's model (pecgen train --identifier) exists")
     ap.add_argument("--window", type=int, default=256, help="the identifier's window, on-first periods")
+    ap.add_argument("--seeds", type=int, default=3, help="ADC noise realisations the IAE is averaged over")
     a = ap.parse_args()
     spec = load_spec(a.spec)
     comp = compile_spec(spec)
@@ -70,15 +73,21 @@ def main() -> int:
         else:
             ident = ID.train(spec, ID.IdentifierConfig(physics="plant"), progress=not a.json)
         ctls.append(IdentifiedMPC(comp, ident, a.window))
-    rows = {c.name: metrics(spec, run(spec, sc, c)) for c in ctls}
-    iae = {k: m["iae_v_s"] for k, m in rows.items()}
-    res = {"scenario": SCENARIO, "iae_v_s": iae, "pinn_over_nominal": round(iae["mpc"] / iae["mpc-nominal"], 3),
+    # the IAE of a finite-control-set loop moves by a few % with the noise realisation: mean over ADC seeds
+    per_seed = []
+    for k in range(a.seeds):
+        noisy = replace(spec, plant=replace(spec.plant, adc=replace(spec.plant.adc, seed=spec.plant.adc.seed + k)))
+        per_seed.append({c.name: metrics(noisy, run(noisy, sc, c))["iae_v_s"] for c in ctls})
+    iae = {c.name: float(np.mean([s[c.name] for s in per_seed])) for c in ctls}
+    res = {"scenario": SCENARIO, "seeds": a.seeds, "iae_v_s": iae, "iae_v_s_per_seed": per_seed,
+           "pinn_over_nominal": round(iae["mpc"] / iae["mpc-nominal"], 3),
            "oracle_over_nominal": round(iae["mpc-oracle"] / iae["mpc-nominal"], 3)}
     if not a.no_identifier:
         idc = ctls[-1]
         true = {"L": spec.converter.L * dict(sc.plant_scale).get("L", 1.0),
                 "C": spec.converter.C * dict(sc.plant_scale).get("C", 1.0)}
         res.update(identified_over_oracle=round(iae["mpc-identified"] / iae["mpc-oracle"], 3),
+                   identified_over_oracle_per_seed=[round(s["mpc-identified"] / s["mpc-oracle"], 3) for s in per_seed],
                    identified_over_nominal=round(iae["mpc-identified"] / iae["mpc-nominal"], 3), target=1.02,
                    windows=len(idc.estimates), taken=dict(zip(ID.PARAMS, map(int, idc.gate.taken))),
                    L_last=float(idc.estimates[-1][0][0]) if idc.estimates else None, L_true=true["L"],
@@ -89,12 +98,13 @@ def main() -> int:
         print(json.dumps(res, indent=2))
     else:
         for k, v in iae.items():
-            print(f"  {k:<15} IAE {v * 1e6:8.3f} uV s")
+            print(f"  {k:<15} IAE {v * 1e6:8.3f} uV s (mean of {a.seeds} ADC seeds)")
         print(f"  PINN / nominal = {res['pinn_over_nominal']}   oracle / nominal = {res['oracle_over_nominal']}")
         if "identified_over_oracle" in res:
-            print(f"  identified / oracle = {res['identified_over_oracle']} (target <= {res['target']}), "
+            print(f"  identified / oracle = {res['identified_over_oracle']} (target <= {res['target']}; per seed "
+                  f"{res['identified_over_oracle_per_seed']}), "
                   f"identified / nominal = {res['identified_over_nominal']}")
-            print(f"  identifier: {res['windows']} windows, taken {res['taken']}; last L {res['L_last'] * 1e6:.4f} uH "
+            print(f"  identifier (last seed): {res['windows']} windows, taken {res['taken']}; last L {res['L_last'] * 1e6:.4f} uH "
                   f"(true {res['L_true'] * 1e6:.4f}; over the windows mean {100 * res['L_error_mean']:+.2f} %, worst "
                   f"{100 * res['L_error_worst']:+.2f} %); C held at {res['C_held'] * 1e6:.0f} uF (true "
                   f"{res['C_true'] * 1e6:.0f}: not observable in these windows)")

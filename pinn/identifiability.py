@@ -244,37 +244,63 @@ def window(spec: Spec, kind: str, periods: int) -> Window:
         d = np.full(periods, d0)
         before[:periods // 2] = True
     elif kind == "dither":
-        D = np.array(sorted(spec.controller.duty_set))
-        lo = D[D <= d0].max() if (D <= d0).any() else D[0]
-        hi = D[D > d0].min() if (D > d0).any() else D[-1]
-        acc, d = 0.0, np.empty(periods)
-        for k in range(periods):            # first-order sigma-delta between the two neighbours
-            pick = hi if acc + d0 - lo >= (hi - lo) / 2 else lo
-            acc += d0 - pick
-            d[k] = pick
+        d = dither(np.array(sorted(spec.controller.duty_set)), d0, periods)
     else:
         raise ValueError(f"unknown excitation {kind!r}")
     return Window(d, before)
 
 
-def periodic_orbit(spec: Spec, p: np.ndarray, d: float, before: bool) -> np.ndarray:
-    """The state at the period start of the periodic orbit under a constant duty (Newton on
-    the one-period map, its Jacobian by differences)."""
-    x = np.array([spec.converter.V_o_ref ** 2 / (spec.converter.R_load * spec.converter.V_in), spec.converter.V_o_ref])
-    one = Window(np.array([d]), np.array([before]))
+def dither(duties: np.ndarray, d0: float, periods: int) -> np.ndarray:
+    """The FCS-MPC's own excitation: a first-order sigma-delta between the two duties of D
+    around d0, so that they average d0."""
+    lo = duties[duties <= d0].max() if (duties <= d0).any() else duties[0]
+    hi = duties[duties > d0].min() if (duties > d0).any() else duties[-1]
+    acc, d = 0.0, np.empty(periods)
+    for k in range(periods):
+        pick = hi if acc + d0 - lo >= (hi - lo) / 2 else lo
+        acc += d0 - pick
+        d[k] = pick
+    return d
+
+
+def periodic_orbits(p: np.ndarray, d: float, V_in: float, T_s: float, x0: np.ndarray,
+                    losses: Losses = Losses()) -> np.ndarray:
+    """Per row of p (load R = p[:, 2]), the period-start state of the periodic orbit under a
+    held duty d: Newton on the one-period map from x0 (n, 2), its Jacobian by differences,
+    each row until its own step is below 1e-9 (relative for v_C)."""
+    n = len(p)
+    x = np.array(x0, dtype=float)
+    one = Window(np.array([d]), np.array([False]))
+    active = np.ones(n, dtype=bool)
     for _ in range(30):
-        rows = np.repeat(p[None], 3, 0)
-        eps = np.array([max(1e-6, 1e-6 * abs(x[0])), 1e-6 * max(1.0, abs(x[1]))])
-        rows[:, 5:7] = [x, x + [eps[0], 0], x + [0, eps[1]]]
-        _, end = simulate(rows, one, spec.converter.V_in, spec.T_s)
-        g = end[0] - x
-        Jg = np.stack([(end[1] - end[0]) / eps[0], (end[2] - end[0]) / eps[1]], -1) - np.eye(2)
-        step = np.linalg.solve(Jg, -g)
-        x = x + step
-        x[0] = max(x[0], 0.0)
-        if np.all(np.abs(step) <= [1e-9, 1e-9 * max(1.0, abs(x[1]))]):
+        rows = p[active]
+        xa = x[active]
+        m = len(rows)
+        eps = np.stack([np.maximum(1e-6, 1e-6 * np.abs(xa[:, 0])), 1e-6 * np.maximum(1.0, np.abs(xa[:, 1]))], -1)
+        trial = np.concatenate([rows, rows, rows])
+        trial[:m, 5:7], trial[m:2 * m, 5:7], trial[2 * m:, 5:7] = xa, xa + eps * [1, 0], xa + eps * [0, 1]
+        _, end = simulate(trial, one, V_in, T_s, losses)
+        e0, e1, e2 = end[:m], end[m:2 * m], end[2 * m:]
+        J = np.stack([(e1 - e0) / eps[:, :1], (e2 - e0) / eps[:, 1:]], -1) - np.eye(2)
+        step = np.linalg.solve(J, (xa - e0)[..., None])[..., 0]
+        xa = xa + step
+        xa[:, 0] = np.maximum(xa[:, 0], 0.0)
+        x[active] = xa
+        done = np.all(np.abs(step) <= np.stack([np.full(m, 1e-9), 1e-9 * np.maximum(1.0, np.abs(xa[:, 1]))], -1), 1)
+        active[np.flatnonzero(active)[done]] = False
+        if not active.any():
             break
     return x
+
+
+def periodic_orbit(spec: Spec, p: np.ndarray, d: float, before: bool) -> np.ndarray:
+    """The period-start state of the periodic orbit under a constant duty at the load R (or,
+    ``before``, R_before), from the nominal operating point."""
+    c = spec.converter
+    q = p.copy()
+    if before:
+        q[2] = q[7]
+    return periodic_orbits(q[None], d, c.V_in, spec.T_s, np.array([[c.V_o_ref ** 2 / (c.R_load * c.V_in), c.V_o_ref]]))[0]
 
 
 def nominal_parameters(spec: Spec) -> np.ndarray:

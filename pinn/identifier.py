@@ -88,19 +88,6 @@ class IdentifierConfig:
 
 # --- data ------------------------------------------------------------------------------------
 
-def _dither(duties: np.ndarray, d0: float, periods: int) -> np.ndarray:
-    """The FCS-MPC's own excitation: a first-order sigma-delta between the two duties of D
-    around d0 (as ``identifiability.window``'s dither)."""
-    lo = duties[duties <= d0].max() if (duties <= d0).any() else duties[0]
-    hi = duties[duties > d0].min() if (duties > d0).any() else duties[-1]
-    acc, d = 0.0, np.empty(periods)
-    for k in range(periods):
-        pick = hi if acc + d0 - lo >= (hi - lo) / 2 else lo
-        acc += d0 - pick
-        d[k] = pick
-    return d
-
-
 def _closed_loop(rng: np.random.Generator, duties: np.ndarray, d0: float, periods: int) -> np.ndarray:
     """A closed loop's duty sequence: first-order sigma-delta around d0 with a random
     quantiser input, so that it uses several duties of D (as the MPC does) and still
@@ -113,27 +100,6 @@ def _closed_loop(rng: np.random.Generator, duties: np.ndarray, d0: float, period
         acc += d0 - pick
         d[k] = pick
     return d
-
-
-def orbits(spec: Spec, p: np.ndarray, d: float, V_in: float, circuit: "Circuit") -> np.ndarray:
-    """Per row of p, the period-start state of the periodic orbit under a held duty d
-    (batched Newton on the one-period map; its Jacobian by differences)."""
-    n, c = len(p), spec.converter
-    x = np.stack([c.V_o_ref ** 2 / (p[:, 2] * V_in), np.full(n, c.V_o_ref)], -1)
-    one = I.Window(np.array([d]), np.array([False]))
-    for _ in range(30):
-        eps = np.stack([np.full(n, 1e-6), 1e-6 * np.abs(x[:, 1])], -1)
-        rows = np.concatenate([p, p, p])
-        rows[:n, 5:7], rows[n:2 * n, 5:7], rows[2 * n:, 5:7] = x, x + eps * [1, 0], x + eps * [0, 1]
-        _, end = I.simulate(rows, one, V_in, circuit.T, circuit.losses)
-        e0, e1, e2 = end[:n], end[n:2 * n], end[2 * n:]
-        J = np.stack([(e1 - e0) / eps[:, :1], (e2 - e0) / eps[:, 1:]], -1) - np.eye(2)
-        step = np.linalg.solve(J, (x - e0)[..., None])[..., 0]
-        x = x + step
-        x[:, 0] = np.maximum(x[:, 0], 0.0)
-        if np.all(np.abs(step) <= 1e-9 * np.maximum(1.0, np.abs(x))):
-            break
-    return x
 
 
 def accumulate(y: np.ndarray, d: np.ndarray, k: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -223,7 +189,7 @@ def _operating_point(spec: Spec, rng: np.random.Generator, periods: int, kind: s
     if kind == "steady":
         d = np.full(periods, D[np.argmin(abs(D - d0))])
     elif kind == "dither":
-        d = _dither(D, d0, periods)
+        d = I.dither(D, d0, periods)
     elif kind == "mpc":
         d = _closed_loop(rng, D, d0, periods)
     else:
@@ -251,7 +217,8 @@ def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: st
     else:
         p[:, :5] = theta
     p[:, 7] = p[:, 2]
-    p[:, 5:7] = orbits(spec, p, float(win.d.mean()), V_in, circuit)
+    x0 = np.stack([np.full(n, spec.converter.V_o_ref ** 2 / V_in) / p[:, 2], np.full(n, spec.converter.V_o_ref)], -1)
+    p[:, 5:7] = I.periodic_orbits(p, float(win.d.mean()), V_in, circuit.T, x0, circuit.losses)
     if transient if transient is not None else rng.random() < TRANSIENT_FRACTION:
         p[:, 6] *= rng.uniform(0.97, 1.03, n)
     y, _ = I.simulate(p, win, V_in, circuit.T, circuit.losses)
