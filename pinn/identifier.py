@@ -22,8 +22,9 @@ mid-off) make L and R observable within tens to hundreds of periods. So:
   estimate back to the prior.
 
 Training data: windows of the exact switched model (the CRLB's and the baselines' model, so
-the comparison is on the same physics), steady state at a held duty or the MPC's dither
-between the two duties around d_ss, some with a start off the orbit (a transient), over the
+the comparison is on the same physics; with ``physics: plant``, the plant's losses and tick
+grid too): a held duty, the MPC's dither between the two duties around d_ss, or a closed
+loop's several duties with periods left out; some start off the orbit (a transient); over the
 PINN's drift ranges, V_in and load envelope, with the CRLB's ADC noise on every sample.
 """
 from __future__ import annotations
@@ -60,6 +61,7 @@ EXCITATIONS = ("steady", "dither", "mpc")  # in turn over the operating points
 TRANSIENT_FRACTION = 0.3                 # windows that start off the orbit
 # the issue's absolute targets: an estimate is taken where its sigma is below these
 THRESHOLDS = {"L": 0.01, "C": 0.01, "R": 0.02, "R_L": 0.10, "R_C": 0.10}
+LIMIT = np.array([THRESHOLDS[p] for p in PARAMS])
 
 
 @dataclass(frozen=True)
@@ -468,6 +470,11 @@ class Gate:
 
 # --- against the physical limit and the baselines ------------------------------------------
 
+def per(values) -> dict[str, float]:
+    """One value per parameter, as a {name: float} for the figures."""
+    return dict(zip(PARAMS, map(float, values)))
+
+
 def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int, trials: int, seed: int = 1,
                   baselines_trials: int = 0, prior_error: float = 0.1) -> dict:
     """At the nominal design, ``trials`` noise realisations of one window (``kind``,
@@ -484,13 +491,9 @@ def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int,
     err = theta / w.theta - 1
     F, p_orbit = I.fisher_per_period(spec, kind, periods)
     bound = I.crlb(F.sum(axis=(0, 1)), p_orbit, kind)
-    limit = np.array([THRESHOLDS[p] for p in PARAMS])
-
-    def per(a):
-        return dict(zip(PARAMS, map(float, a)))
     res = {"excitation": kind, "periods": periods, "trials": trials, "crlb_rel": per(bound),
            "rms_rel": per(np.sqrt(np.mean(err ** 2, 0))), "mean_rel": per(np.mean(err, 0)),
-           "sigma_rel": per(np.mean(sigma, 0)), "taken": per(np.mean(sigma <= limit, 0)),
+           "sigma_rel": per(np.mean(sigma, 0)), "taken": per(np.mean(sigma <= LIMIT, 0)),
            "rms_over_crlb": per(np.sqrt(np.mean(err ** 2, 0)) / bound)}
     if baselines_trials:
         instants = list(range(len(I.INSTANTS)))
@@ -518,11 +521,7 @@ def on_plant(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int, tria
                       R=spec.converter.R_load, scale=scale)
     theta, sigma = ident.predict(w.X)
     err = theta / w.theta - 1
-    limit = np.array([THRESHOLDS[p] for p in PARAMS])
-
-    def per(a):
-        return dict(zip(PARAMS, map(float, a)))
     return {"excitation": kind, "periods": periods, "trials": trials, "scale": dict(scale or {}),
             "physics": ident.config.physics, "rms_rel": per(np.sqrt(np.mean(err ** 2, 0))),
             "mean_rel": per(np.mean(err, 0)), "sigma_rel": per(np.mean(sigma, 0)),
-            "taken": per(np.mean(sigma <= limit, 0))}
+            "taken": per(np.mean(sigma <= LIMIT, 0))}
