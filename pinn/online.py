@@ -26,7 +26,7 @@ from .identifier import PARAMS, Circuit, Gate, OnnxIdentifier, TrainedIdentifier
 # What the loop takes from the identifier: L. Its sigma is calibrated on open-loop windows; in
 # closed loop the MPC picks each duty from the period's start state, which the training
 # windows do not do, and the power balance that gives R shifts with that correlation: at
-# 100 ohm under feedback R came out 12-18 % high with a sigma below 1 % (docs/pinn.md). The
+# 24 ohm under feedback R came out 4-8 % high with a sigma of 1-2.5 % (docs/pinn.md). The
 # other estimates are computed and recorded, and held.
 TRUSTED = ("L",)
 
