@@ -375,6 +375,23 @@ def _flag(section: dict, key: str, where: str, default: bool) -> bool:
     return value
 
 
+def _whole(section: dict, key: str, where: str, default: int, lo: int = 1) -> int:
+    """A whole-number field >= lo (a count: samples, epochs, periods)."""
+    v = _quantity(section, key, "", where, default=default)
+    if v != int(v) or v < lo:
+        raise SpecError(where + key, f"expected a whole number >= {lo}, got {v:g}", f"give '{key}: {int(default)}'")
+    return int(v)
+
+
+def _widths(section: dict, where: str, default: list[int]) -> tuple[int, ...]:
+    """``hidden``: a network's hidden-layer widths, 1 to 256 each."""
+    hidden = section.get("hidden", default)
+    if not isinstance(hidden, list) or not hidden or not all(isinstance(h, int) and 1 <= h <= 256 for h in hidden):
+        raise SpecError(where + "hidden", f"expected a list of layer widths, got {hidden!r}",
+                        f"write e.g. 'hidden: {default}'")
+    return tuple(hidden)
+
+
 def _positive(value: float, field: str, unit: str) -> float:
     if value <= 0:
         raise SpecError(field, f"must be positive, got {value:g}", f"give a positive value in {unit}")
@@ -694,18 +711,13 @@ def _factor_range(section: dict, key: str, where: str, default: Interval) -> Int
 def _pinn(data: dict, name: str, spec_dir: str) -> PinnSpec:
     p = _section(data, "pinn", "", required=False)
     w = "pinn."
-    hidden = p.get("hidden", [32, 32])
-    if not isinstance(hidden, list) or not hidden or not all(isinstance(h, int) and 1 <= h <= 256 for h in hidden):
-        raise SpecError(w + "hidden", f"expected a list of layer widths, got {hidden!r}", "write e.g. 'hidden: [32, 32]'")
+    hidden = _widths(p, w, [32, 32])
 
     def integer(key, default, lo=1):
-        v = _quantity(p, key, "", w, default=default)
-        if v != int(v) or v < lo:
-            raise SpecError(w + key, f"expected a whole number >= {lo}, got {v:g}", f"give '{key}: {int(default)}'")
-        return int(v)
+        return _whole(p, key, w, default, lo)
     out = PinnSpec(
         enabled=_flag(p, "enabled", w, default=False), model=str(p.get("model", f"{name}.pinn.onnx")),
-        hidden=tuple(hidden), samples=integer("samples", 3000, 10), seed=integer("seed", 0, 0),
+        hidden=hidden, samples=integer("samples", 3000, 10), seed=integer("seed", 0, 0),
         max_epochs=integer("max_epochs", 5000), batch_size=integer("batch_size", 64), patience=integer("patience", 200),
         learning_rate=_positive(_quantity(p, "learning_rate", "", w, default=2e-3), w + "learning_rate", ""),
         w_d=_quantity(p, "w_d", "", w, default=1.0), w_f=_quantity(p, "w_f", "", w, default=0.1),
@@ -733,10 +745,7 @@ def _identifier(p: dict, name: str) -> IdentifierSpec:
     w = "pinn.identifier."
 
     def integer(key, default, lo=1):
-        v = _quantity(d, key, "", w, default=default)
-        if v != int(v) or v < lo:
-            raise SpecError(w + key, f"expected a whole number >= {lo}, got {v:g}", f"give '{key}: {int(default)}'")
-        return int(v)
+        return _whole(d, key, w, default, lo)
     spp = integer("samples_per_period", 4)
     if spp != 4:
         raise SpecError(w + "samples_per_period", f"{spp} samples per period is not supported",
@@ -746,12 +755,10 @@ def _identifier(p: dict, name: str) -> IdentifierSpec:
     if physics not in ("plant", "model"):
         raise SpecError(w + "physics", f"unknown physics {physics!r}",
                         "use 'plant' (sim/'s losses and tick grid) or 'model' (the controller's circuit)")
-    hidden = d.get("hidden", [64, 64])
-    if not isinstance(hidden, list) or not hidden or not all(isinstance(h, int) and 1 <= h <= 256 for h in hidden):
-        raise SpecError(w + "hidden", f"expected a list of layer widths, got {hidden!r}", "write e.g. 'hidden: [64, 64]'")
+    hidden = _widths(d, w, [64, 64])
     return IdentifierSpec(enabled=_flag(d, "enabled", w, default=True),
                           model=str(d.get("model", f"{name}.identifier.onnx")), samples_per_period=spp,
-                          window_periods=integer("window_periods", 256, 16), physics=physics, hidden=tuple(hidden),
+                          window_periods=integer("window_periods", 256, 16), physics=physics, hidden=hidden,
                           epochs=integer("epochs", 500), windows=integer("windows", 40000, 400),
                           seed=integer("seed", 0, 0))
 

@@ -246,7 +246,6 @@ def plant_windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, ki
     load = Load("cr", R)
     n_on = np.round(d * p.period_ticks).astype(int)
     adc = ADC(spec.plant.adc, 0)
-    chans = ("i_L", "v_C")
     y = np.empty((n, periods, len(I.INSTANTS), 2))
     x0 = periodic_steady_state(p, load, int(round(n_on.mean())))
     for w in range(n):
@@ -257,8 +256,7 @@ def plant_windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, ki
         noise = rng.standard_normal((periods, len(I.INSTANTS), 2)) * spec.plant.adc.noise_lsb
         for k in range(periods):
             plant.period(1, int(n_on[k]))
-            for j, sample in enumerate(plant.samples):
-                y[w, k, j] = [adc.reading(ch, x, nz)[0] for ch, x, nz in zip(chans, sample, noise[k, j])]
+            y[w, k] = adc.instants(plant.samples, noise[k])
     theta = np.tile([p.L, p.C, R, p.R_L, p.R_C], (n, 1))
     X = features(spec, accumulate(y, n_on / p.period_ticks), V_in, p.period_ticks * p.tick)
     return Windows(X, theta)
