@@ -65,7 +65,7 @@ class RunResult:
     i_L: np.ndarray                       # true inductor current at period start
     v_C: np.ndarray
     v_o_avg: np.ndarray                   # period average of v_o
-    v_o_min: np.ndarray                   # extremes of v_o over the period's interval boundaries
+    v_o_min: np.ndarray                   # extremes of v_o over the period (both sides of each switching instant)
     v_o_max: np.ndarray
     duty: np.ndarray                      # duty applied in the period
     u: np.ndarray

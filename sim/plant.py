@@ -214,6 +214,13 @@ class Plant:
             self.trace.append((t0, t0 + dt, name, i0, i1, self.v_o(name, i1, v1)))
         self._t_in_period += dt
 
+    def _interval(self, name: str, dt: float, i0: float, v0: float, i1: float, v1: float, boundary: list) -> None:
+        """Record an interval and v_o at both its ends in its own topology: v_o jumps at a
+        switching instant by R_C times the diode current that starts or stops there, and
+        both sides of the jump are the output's."""
+        self._record(name, dt, i0, i1, v1)
+        boundary.extend((self.v_o(name, i0, v0), self.v_o(name, i1, v1)))
+
     def v_o_now(self) -> float:
         return self.v_o(self.last_topology, self.x[0], self.x[1])
 
@@ -231,52 +238,46 @@ class Plant:
             # dead time at both edges: [body diode][high-side FET][body diode]
             dt = min(p.dead_time_ticks, n // 2)
             if dt:
-                i, v = self._dead(i, v, dt)
+                i, v = self._dead(i, v, dt, boundary)
             if n - 2 * dt > 0:
-                i0 = i
+                i0, v0 = i, v
                 i, v = top.H.propagate_ticks(i, v, n - 2 * dt, tick)
-                self._record("H", (n - 2 * dt) * tick, i0, i, v)
-                boundary.append(self.v_o("H", i, v))
+                self._interval("H", (n - 2 * dt) * tick, i0, v0, i, v, boundary)
             if dt:
-                i, v = self._dead(i, v, dt)
+                i, v = self._dead(i, v, dt, boundary)
             return i, v
         if i <= 0.0:
             # the diode conducts only if the inductor would push current into the output
             i = 0.0
             if p.V_in - p.V_F - self.v_o("Z", 0.0, v) <= 0:
-                v = top.Z.propagate_ticks(0.0, v, n, tick)[1]
-                self._record("Z", n * tick, 0.0, 0.0, v)
-                boundary.append(self.v_o("Z", 0.0, v))
-                return 0.0, v
+                v1 = top.Z.propagate_ticks(0.0, v, n, tick)[1]
+                self._interval("Z", n * tick, 0.0, v, 0.0, v1, boundary)
+                return 0.0, v1
         i1, v1 = top.D.propagate_ticks(i, v, n, tick)
         if i1 > 0.0:
-            self._record("D", n * tick, i, i1, v1)
-            boundary.append(self.v_o("D", i1, v1))
+            self._interval("D", n * tick, i, v, i1, v1, boundary)
             return i1, v1
         t_star = top.D.zero_crossing(i, v, n * tick)
         _, v_z = top.D.propagate(i, v, t_star)
         self.dcm_events.append(self.t + self._t_in_period + t_star)
-        self._record("D", t_star, i, 0.0, v_z)
-        boundary.append(self.v_o("D", 0.0, v_z))
+        self._interval("D", t_star, i, v, 0.0, v_z, boundary)
         v_end = top.Z.propagate(0.0, v_z, n * tick - t_star)[1]
-        self._record("Z", n * tick - t_star, 0.0, 0.0, v_end)
-        boundary.append(self.v_o("Z", 0.0, v_end))
+        self._interval("Z", n * tick - t_star, 0.0, v_z, 0.0, v_end, boundary)
         return 0.0, v_end
 
-    def _dead(self, i, v, n):
+    def _dead(self, i, v, n, boundary):
         """Both FETs off: the high-side body diode carries i > 0, the low-side one i < 0."""
         top, tick = self.top, self.p.tick
         name = "D" if i >= 0 else "B"
         i1, v1 = getattr(top, name).propagate_ticks(i, v, n, tick)
-        self._record(name, n * tick, i, i1, v1)
+        self._interval(name, n * tick, i, v, i1, v1, boundary)
         return i1, v1
 
     def _on(self, i, v, n, boundary):
         i0 = max(i, 0.0) if not self.p.synchronous else i
-        i, v = self.top.S.propagate_ticks(i0, v, n, self.p.tick)
-        self._record("S", n * self.p.tick, i0, i, v)
-        boundary.append(self.v_o("S", i, v))
-        return i, v
+        i1, v1 = self.top.S.propagate_ticks(i0, v, n, self.p.tick)
+        self._interval("S", n * self.p.tick, i0, v, i1, v1, boundary)
+        return i1, v1
 
     def _sampled_on_first(self, i, v, n_on, boundary):
         """An on-first period split at the four ePWM-triggered ADC instants (issue 12): the
@@ -303,7 +304,8 @@ class Plant:
     def period(self, u: int, n_on: int) -> tuple[float, float, float, float]:
         """Advance one PWM period with the switch on for n_on ticks, on-first (u = 1) or
         off-first (u = 0). Returns (i_L, v_C, min v_o, max v_o) with the extremes over the
-        interval boundaries (where the piecewise-smooth v_o has its extremes).
+        interval boundaries, both sides of each (the piecewise-smooth v_o has its extremes
+        there, and jumps there).
         ``v_o_now()`` is then the output voltage the next sample sees."""
         N = self.p.period_ticks
         n_on = min(max(int(n_on), 0), N)

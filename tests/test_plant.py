@@ -112,3 +112,17 @@ def test_synchronous_rectifier_allows_negative_current():
     for _ in range(50):
         plant.period(1, 83)
     assert min(i1 for *_, i1, _ in plant.trace) < 0        # forced CCM: the current reverses
+
+
+
+def test_v_o_extremes_include_the_esr_step_at_turn_off():
+    """v_o jumps by R_C times the diode current where the diode starts conducting. An
+    on-first DCM period's extremes must see that step, as an off-first period's start does
+    (they once missed it: an on-first PI's ripple read 0.13 mV where the output's is 3.5 mV)."""
+    p = ideal(R_C=0.005)
+    plant = Plant(p, Load("cr", 200.0), 0.0, 24.0)
+    n_on = 60
+    _, _, v_min, v_max = plant.period(1, n_on)
+    i_peak = p.V_in * n_on * TICK / p.L          # DCM from i_L = 0: the on interval's rise
+    k = 200.0 / (200.0 + p.R_C)
+    assert v_max - v_min == pytest.approx(k * p.R_C * i_peak, rel=0.02)
