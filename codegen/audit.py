@@ -170,7 +170,7 @@ def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> Function
     loopvar = {i for i, n in enumerate(g.nodes) if n.op == "loopvar"}
     consts = {i for i, n in enumerate(g.nodes) if n.op == "const"}
     fc.add(model, "call")
-    order = list(prologue_nodes(g))
+    order = list(prologue_nodes(g, branches.outputs(g)))
     found = branches.find(g, order)
     in_arms = set().union(*(b.members() for b in found)) if found else set()
     _cost_nodes(fc, model, g, [i for i in order if i not in in_arms], consts, 1, 1)

@@ -297,7 +297,7 @@ def _path_prediction(comp, vec, model, worst: float) -> np.ndarray:
     (codegen.branches) where it runs the shorter arm, the difference of the arms, and per
     ratio01 on its path that skips the division (n >= m), the division's saving."""
     g = comp.graph
-    order = list(prologue_nodes(g))
+    order = list(prologue_nodes(g, branches.outputs(g)))
     found = branches.find(g, order)
     watch = {b.cond for b in found}
     seen: dict[int, np.ndarray] = {}

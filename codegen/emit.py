@@ -455,7 +455,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "duty_values": ", ".join(f"{dv:g}" for dv in g.duty_set),
         "cmpa_table": ", ".join(f"{c}u" for c in contract.cmpa_table(spec, g.duty_set)),
         "init_lines": _init_lines(spec, state),
-        "prologue": pr.branched_block(prologue_nodes(g)),
+        "prologue": pr.branched_block(prologue_nodes(g, branches.outputs(g))),
         "best_decl": ["int32_t best_J = INT32_MAX;", "int16_t best_u = 0;", "int16_t best_j = 0;"]
                      + [f"int32_t best_{k} = 0;" for k in contract.names(contract.PAYLOAD) if k != "J"],
         "loops": _candidate_loops(spec, g, pr, unroll), "epilogue": _epilogue(spec, g, pr, state),

@@ -415,8 +415,19 @@ def loop_body(g: Graph, u_: int) -> list[int]:
     return sorted(i for i in need if g.nodes[i].op != "loopvar")
 
 
-def prologue_nodes(g: Graph) -> list[int]:
-    return [i for i, n in enumerate(g.nodes) if not n.variant and n.op not in LEAF_OPS]
+def prologue_nodes(g: Graph, outputs: set[int] | None = None) -> list[int]:
+    """The prologue's statements in order; with ``outputs`` (codegen.branches.outputs), only
+    those the outputs read. A named binding that a zero weight has folded out of every use
+    (w_v: 0 leaves the locator's diode-charge coefficients unread) is then not emitted."""
+    if outputs is None:
+        return [i for i, n in enumerate(g.nodes) if not n.variant and n.op not in LEAF_OPS]
+    read, stack = set(), list(outputs)
+    while stack:
+        i = stack.pop()
+        if i not in read:
+            read.add(i)
+            stack.extend(g.nodes[i].args)
+    return [i for i, n in enumerate(g.nodes) if not n.variant and n.op not in LEAF_OPS and i in read]
 
 
 def compile_graph(prog: M.StepProgram) -> Graph:

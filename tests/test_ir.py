@@ -112,3 +112,17 @@ def test_no_product_by_zero_survives_folding(comp):
     assert not [n for n in g.nodes if n.op in ("add", "sub") and n.args[1] in zero]
     assert not [n for n in g.nodes if n.op == "add" and n.args[0] in zero]
     assert "mpy_hi(INT32_C(0)," not in comp.files["pmlkboostevm.c"]
+
+
+def test_a_binding_a_zero_weight_leaves_unread_is_not_emitted(tmp_path):
+    """w_v: 0 folds the voltage term out of the locator's slope: the diode-charge coefficients
+    it alone read are named bindings no output reads. They are not emitted (they were, and
+    gcc -Werror refused the unused variables), and the step still compiles and loads."""
+    from codegen.hostbuild import build_host
+    from codegen.pipeline import compile_spec
+    from tests.conftest import edited_spec
+    comp = compile_spec(edited_spec(controller__weights__w_v=0.0), with_pinn=False)
+    src = comp.files["pmlkboostevm.c"]
+    assert "loc0_u0_d1 =" not in src
+    assert "loc0_u0_d1" in comp.graph.prologue_out          # still a binding of the IR
+    build_host(comp, tmp_path)
