@@ -558,12 +558,27 @@ def _on_sigint(signum, frame):
     raise KeyboardInterrupt
 
 
+def _on_unraisable(hook_args) -> None:
+    """A Ctrl-C that lands in a callback Python cannot raise from (a weakref callback of the
+    import machinery, a __del__) is printed as "Exception ignored in ...", with a traceback,
+    and then lost. Deliver it again, from a helper thread, once the callback has returned (a
+    signal made pending here would run its handler inside this hook); any other such error
+    is Python's to print."""
+    if issubclass(hook_args.exc_type, KeyboardInterrupt):
+        import _thread
+        threading.Timer(0.001, _thread.interrupt_main).start()
+        return
+    sys.__unraisablehook__(hook_args)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     as_json = "--json" in argv
     _sigint["seen"] = False
+    previous_hook = sys.unraisablehook
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, _on_sigint)
+        sys.unraisablehook = _on_unraisable
     try:
         args = parser().parse_args(argv)
         return args.fn(args)
@@ -584,6 +599,8 @@ def main(argv: list[str] | None = None) -> int:
             return _fail(SpecError(str(where), exc.strerror or type(exc).__name__,
                                    "check the path and its permissions"), as_json)
         raise
+    finally:
+        sys.unraisablehook = previous_hook
 
 def entry() -> None:
     """The console command: ``main()``, and after an interrupt an exit without interpreter

@@ -172,6 +172,37 @@ def test_an_interrupt_inside_a_c_extension_is_an_interrupt(monkeypatch, capsys):
     assert capsys.readouterr().err.strip() == "pecgen: interrupted"
 
 
+def test_an_interrupt_lost_in_a_callback_is_delivered_again(monkeypatch, capsys):
+    """A Ctrl-C that lands where Python cannot raise it (a __del__, the import machinery's
+    weakref callbacks) was printed as "Exception ignored in ... Traceback" and lost, and the
+    build ran on: main() delivers it again, exits 130 and prints no traceback."""
+    import signal
+    import time
+
+    import pecgen.cli as cli
+
+    class Dropped:
+        def __del__(self):
+            cli._on_sigint(signal.SIGINT, None)      # the handler, run inside a destructor
+
+    def work(a):
+        Dropped()
+        for _ in range(200):                         # the rest of the build: 2 s
+            time.sleep(0.01)
+        return 0
+    parser = cli.parser
+    monkeypatch.setattr(cli, "parser", lambda: _with(parser(), work))
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        t0 = time.perf_counter()
+        assert cli.main(["check", str(SPEC)]) == 130
+        assert time.perf_counter() - t0 < 1.0
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    err = capsys.readouterr().err
+    assert err.strip() == "pecgen: interrupted" and "Traceback" not in err
+
+
 def _with(p, fn):
     sub = next(a for a in p._actions if a.dest == "command")
     sub.choices["check"].set_defaults(fn=fn)
