@@ -50,6 +50,7 @@ bench: install
 	$(PY) bench/bench_firmware_loop.py
 	$(PY) bench/bench_designs.py
 	$(PY) bench/bench_identifier.py
+	$(PY) bench/bench_baselines.py
 
 docs: install
 	$(PY) -c "from codegen.docs import write_docs; from codegen.spec import load_spec; write_docs(load_spec('$(SPEC)'))"

@@ -144,8 +144,8 @@ class PlantSpec:
 
 @dataclass(frozen=True)
 class BaselinePI:
-    crossover_hz: float
-    phase_margin_deg: float
+    crossover_hz: float | None      # None ('auto'): the best PI over the envelope's loads (sim.tuning)
+    phase_margin_deg: float         # with 'auto', the least margin at every load
 
 
 @dataclass(frozen=True)
@@ -868,7 +868,14 @@ def _derived_sensors(ranges: dict, bits: int) -> Sensors:
 
 def _baseline_pi(data: dict) -> BaselinePI:
     b = _section(data, "baseline_pi", "", required=False)
-    fc = _positive(_quantity(b, "crossover", "Hz", "baseline_pi.", default=2000.0), "baseline_pi.crossover", "Hz")
+    fc = b.get("crossover")
+    if fc != "auto":
+        if isinstance(fc, str) and not any(ch.isdigit() for ch in fc):
+            raise SpecError("baseline_pi.crossover", f"unknown value {fc!r}",
+                            "write 'auto' (the best PI over the envelope) or a frequency, e.g. '250 Hz'")
+        fc = _positive(_quantity(b, "crossover", "Hz", "baseline_pi.", default=2000.0), "baseline_pi.crossover", "Hz")
+    else:
+        fc = None
     pm = _quantity(b, "phase_margin", "deg", "baseline_pi.", default=60.0)
     if not 10 <= pm < 90:
         raise SpecError("baseline_pi.phase_margin", f"{pm:g} deg is outside [10, 90)", "choose e.g. 60 deg")

@@ -16,7 +16,7 @@ from codegen.staging import staged_folder
 from codegen.verify import verify
 from sim.metrics import acceptance
 from sim.simulate import simulate
-from sim.tuning import tune_pi
+from sim.tuning import pi_margins, tune_pi
 
 
 def q_table(graph) -> list[str]:
@@ -214,7 +214,7 @@ def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
     pics = []
     controllers = ["mpc", "pi"]
     try:
-        tune_pi(spec)
+        lines[2:2] = pi_lines(spec, tune_pi(spec))
     except PecgenError as exc:            # the baseline only: the verdict takes the MPC
         controllers = ["mpc"]
         lines[2:2] = ["", f"No PI baseline: {exc}"]
@@ -237,6 +237,20 @@ def simulation_section(spec: Spec, out: Path) -> tuple[list[str], dict]:
 def _ratio(a: float | None, b: float | None) -> str:
     """a / b for the comparison table; a dash where b is zero or missing (never nan)."""
     return f"{a / b:.2f}" if a is not None and b else "-"
+
+
+def pi_lines(spec: Spec, t) -> list[str]:
+    """The PI baseline's tuning and its loop at each load of the envelope (sim.tuning)."""
+    how = ("the best PI over the envelope (baseline_pi.crossover: auto)" if spec.baseline_pi.crossover_hz is None
+           else f"designed for {t.crossover_hz:g} Hz and {t.phase_margin_deg:.0f} deg at the nominal load")
+    lines = ["", f"PI baseline: {how}: k_p = {t.k_p:.4g} /V, k_i = {t.k_i:.4g} /(V s); {t.operating_point}. "
+             "Its loop on the period map linearised at each load:", "",
+             "| R (ohm) | closed loop | crossover (Hz) | phase margin (deg) | gain margin (dB) |", "|---|---|---|---|---|"]
+    for r in pi_margins(spec, t.k_p, t.k_i):
+        gm = "-" if r["gain_margin_db"] == float("inf") else f"{r['gain_margin_db']:.1f}"
+        lines.append(f"| {r['R_ohm']:.4g} | {'stable' if r['stable'] else '**unstable**'} | {r['crossover_hz']:.4g} | "
+                     f"{r['phase_margin_deg']:.1f} | {gm} |")
+    return lines + [""]
 
 
 def comparison_lines(spec: Spec, results: dict) -> list[str]:

@@ -4,6 +4,7 @@ baseline PI's tuning on the linearised period map (crossover and phase margin fr
 from __future__ import annotations
 
 import cmath
+import functools
 import math
 from dataclasses import dataclass
 
@@ -82,19 +83,33 @@ class PITuning:
     phase_margin_deg: float
     gain_at_crossover: float
     operating_point: str
+    envelope: tuple = ()   # 'auto': per load of the envelope, (R, crossover Hz, phase margin deg, gain margin dB)
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
 
 
-def tune_pi(spec: Spec) -> PITuning:
-    """PI gains for the spec's crossover and phase margin on the nominal plant's period map
-    (linearised at its steady state, the one-sample computation delay included):
-    C(z) = k_p + k_i T z/(z - 1), |C G| = 1 and arg(C G) = -180 deg + PM at f_c."""
-    p = plant_params(spec)
-    load = Load("cr", spec.converter.R_load)
-    n_on, x = duty_for_voltage(p, load, spec.converter.V_o_ref)
-    T = p.period_ticks * p.tick
+@dataclass(frozen=True)
+class _Linearised:
+    """The period map linearised at a load's steady state at V_ref: x+ = A x + B d, y = v_C."""
+    A: np.ndarray
+    B: np.ndarray
+    n_on: int
+    x: np.ndarray
+    T: float
+    delay: bool
+
+    def G(self, z):
+        """v_C over the duty (one sample of computation delay included), at z (array)."""
+        z = np.asarray(z, dtype=complex)
+        (a11, a12), (a21, a22) = self.A
+        b1, b2 = self.B
+        g = (a21 * b1 + (z - a11) * b2) / ((z - a11) * (z - a22) - a12 * a21)
+        return g / z if self.delay else g
+
+
+def _linearise(p: PlantParams, load: Load, V_ref: float, delay: bool) -> _Linearised:
+    n_on, x = duty_for_voltage(p, load, V_ref)
     f0 = np.array(period_map(p, load, x, 1, n_on))
     A = np.zeros((2, 2))
     for k in range(2):
@@ -104,23 +119,130 @@ def tune_pi(spec: Spec) -> PITuning:
         A[:, k] = (np.array(period_map(p, load, xp, 1, n_on)) - f0) / h
     # duty sensitivity from +-1 tick (the ePWM resolution), per unit duty
     fp = np.array(period_map(p, load, x, 1, n_on + 1))
-    fm = np.array(period_map(p, load, x, 1, n_on - 1))
-    B = (fp - fm) / 2 * p.period_ticks
-    c = np.array([0.0, 1.0])
-    w = 2 * math.pi * spec.baseline_pi.crossover_hz * T
-    z = cmath.exp(1j * w)
-    delay = 1 / z if spec.plant.computation_delay else 1.0
-    G = complex(c @ np.linalg.solve(z * np.eye(2) - A, B)) * delay
-    pm = math.radians(spec.baseline_pi.phase_margin_deg)
-    target = cmath.exp(1j * (-math.pi + pm)) / G
-    wz = T * z / (z - 1)
+    fm = np.array(period_map(p, load, x, 1, max(n_on - 1, 0)))
+    B = (fp - fm) / (n_on + 1 - max(n_on - 1, 0)) * p.period_ticks
+    return _Linearised(A, B, n_on, x, p.period_ticks * p.tick, delay)
+
+
+def _pi_gains(lin: _Linearised, f_c: float, pm_deg: float) -> tuple[float, float]:
+    """(k_p, k_i) with |C G| = 1 and arg(C G) = -180 deg + PM at f_c, C(z) = k_p + k_i T z/(z - 1)."""
+    z = cmath.exp(2j * math.pi * f_c * lin.T)
+    target = cmath.exp(1j * (-math.pi + math.radians(pm_deg))) / complex(lin.G(z))
+    wz = lin.T * z / (z - 1)
     k_i = target.imag / wz.imag
-    k_p = target.real - k_i * wz.real
+    return target.real - k_i * wz.real, k_i
+
+
+def _margins(lin: _Linearised, k_p: float, k_i: float, w: np.ndarray, Gw: np.ndarray) -> tuple[bool, float, float, float]:
+    """(closed loop stable, lowest crossover Hz, smallest phase margin deg, gain margin dB)
+    of the PI on the linearised plant; ``Gw`` is G on the unit circle at ``w`` (rad/sample)."""
+    (a11, a12), (a21, a22) = lin.A
+    b1, b2 = lin.B
+    den = np.array([1.0, -(a11 + a22), a11 * a22 - a12 * a21])      # det(zI - A)
+    num = np.array([b2, a21 * b1 - a11 * b2])                        # c adj(zI - A) B
+    pi_num = np.array([k_p + k_i * lin.T, -k_p])                     # C(z) (z - 1)
+    char = np.polymul(np.polymul(den, [1.0, -1.0]), [1.0, 0.0] if lin.delay else [1.0])
+    char = np.polyadd(char, np.polymul(pi_num, num))
+    stable = bool(np.all(np.abs(np.roots(char)) < 1.0))
+    z = np.exp(1j * w)
+    Lw = (k_p + k_i * lin.T * z / (z - 1)) * Gw
+    mag = np.abs(Lw)
+    cross = np.nonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0) | (mag[:-1] < 1.0) & (mag[1:] >= 1.0))[0]
+    if cross.size == 0:
+        return stable, 0.0, 180.0, float("inf")
+    pm = float(np.min(np.mod(np.degrees(np.angle(Lw[cross])) + 360.0, 360.0) - 180.0))   # in [-180, 180)
+    phase = np.unwrap(np.angle(Lw))
+    turn = np.nonzero(np.diff(np.floor((phase + math.pi) / (2 * math.pi))))[0]     # arg L crosses -180 deg
+    gm = float(-20 * np.log10(np.max(mag[turn]))) if turn.size else float("inf")
+    return stable, float(w[cross[0]] / (2 * math.pi * lin.T)), pm, gm
+
+
+ENVELOPE_LOADS = 7          # loads log-spaced over envelope.R_load for the 'auto' tuning
+
+
+def _envelope_loads(spec: Spec) -> list[float]:
+    lo, hi = spec.envelope.R_load
+    return sorted(set([float(r) for r in np.geomspace(lo, hi, ENVELOPE_LOADS)] + [spec.converter.R_load]))
+
+
+@functools.lru_cache(maxsize=16)
+def _envelope_plants(spec: Spec):
+    """(w, [(R, linearised plant, G on the unit circle at w)], the nominal load's plant)."""
+    p = plant_params(spec)
+    lins = [(R, _linearise(p, Load("cr", R), spec.converter.V_o_ref, spec.plant.computation_delay))
+            for R in _envelope_loads(spec)]
+    nominal = next(lin for R, lin in lins if R == spec.converter.R_load)
+    w = np.geomspace(2 * math.pi * 1.0 * nominal.T, math.pi * 0.999, 6000)
+    return w, [(R, lin, lin.G(np.exp(1j * w))) for R, lin in lins], nominal
+
+
+def pi_margins(spec: Spec, k_p: float, k_i: float) -> list[dict]:
+    """The PI's loop at each load of the envelope (``ENVELOPE_LOADS`` log-spaced, and the
+    nominal): closed-loop stability, lowest crossover, smallest phase margin, gain margin."""
+    w, plants, _ = _envelope_plants(spec)
+    out = []
+    for R, lin, Gw in plants:
+        stable, fc, pm, gm = _margins(lin, k_p, k_i, w, Gw)
+        out.append({"R_ohm": R, "stable": stable, "crossover_hz": fc, "phase_margin_deg": pm, "gain_margin_db": gm})
+    return out
+
+
+@functools.lru_cache(maxsize=16)           # a build tunes it once per scenario run
+def tune_pi_envelope(spec: Spec) -> PITuning:
+    """The best PI the tuner can find (issue 10): over a grid of proportional gains k_p
+    (1e-4 to 1 per volt) and PI zeros f_z = k_i / (2 pi k_p) (0 and 0.1 Hz to 2 kHz), the one
+    whose lowest crossover over the envelope's loads is highest, among those whose closed
+    loop is stable, with at least baseline_pi.phase_margin of phase margin, at every load
+    (``ENVELOPE_LOADS`` log-spaced over envelope.R_load, and the nominal). Each load's plant
+    is the period map linearised at its steady state at V_o,ref, as :func:`tune_pi` does."""
+    w, plants, nominal = _envelope_plants(spec)
+    need = spec.baseline_pi.phase_margin_deg
+    best = None
+    for k_p in np.geomspace(1e-4, 1.0, 81):
+        for f_z in [0.0] + list(np.geomspace(0.1, 2000.0, 44)):
+            k_i = float(k_p * 2 * math.pi * f_z)
+            rows = []
+            for R, lin, Gw in plants:
+                stable, fc_R, pm_R, gm_R = _margins(lin, float(k_p), k_i, w, Gw)
+                if not stable or pm_R < need or fc_R == 0.0:
+                    break
+                rows.append((R, fc_R, pm_R, gm_R))
+            else:
+                score = (min(r[1] for r in rows), k_i, min(r[2] for r in rows))
+                if best is None or score > best[0]:
+                    best = (score, float(k_p), k_i, float(f_z), rows)
+    if best is None or best[2] <= 0:
+        raise PecgenError(f"baseline_pi: no PI is stable with {need:g} deg of phase margin at every load of the "
+                          f"envelope ({spec.envelope.R_load[0]:g} to {spec.envelope.R_load[1]:g} ohm); "
+                          "fix: lower baseline_pi.phase_margin, or give baseline_pi.crossover")
+    (fc_min, _, pm_min), k_p, k_i, f_z, rows = best
+    worst = min(rows, key=lambda r: r[2])
+    return PITuning(k_p=k_p, k_i=k_i, d_ff=nominal.n_on / contract.pwm_period_ticks(spec), crossover_hz=fc_min,
+                    phase_margin_deg=pm_min, gain_at_crossover=1.0,
+                    operating_point=f"k_p = {k_p:.4g} /V with its zero at {f_z:.4g} Hz; over the envelope's loads "
+                                    f"the crossover is {fc_min:.4g} Hz or more and the phase margin {pm_min:.1f} deg "
+                                    f"or more (least at {worst[0]:.4g} ohm)",
+                    envelope=tuple(rows))
+
+
+def tune_pi(spec: Spec) -> PITuning:
+    """PI gains for the spec's crossover and phase margin on the nominal plant's period map
+    (linearised at its steady state, the one-sample computation delay included):
+    C(z) = k_p + k_i T z/(z - 1), |C G| = 1 and arg(C G) = -180 deg + PM at f_c.
+    ``baseline_pi.crossover: auto``: :func:`tune_pi_envelope`."""
+    if spec.baseline_pi.crossover_hz is None:
+        return tune_pi_envelope(spec)
+    p = plant_params(spec)
+    load = Load("cr", spec.converter.R_load)
+    lin = _linearise(p, load, spec.converter.V_o_ref, spec.plant.computation_delay)
+    k_p, k_i = _pi_gains(lin, spec.baseline_pi.crossover_hz, spec.baseline_pi.phase_margin_deg)
     if k_i <= 0 or k_p < 0:
         raise PecgenError(f"baseline_pi: a PI cannot give {spec.baseline_pi.phase_margin_deg:g} deg of phase margin at "
                           f"{spec.baseline_pi.crossover_hz:g} Hz on this plant (k_p={k_p:.3g}, k_i={k_i:.3g}); "
                           "fix: lower the crossover or the phase margin")
-    L = (k_p + k_i * wz) * G
+    z = cmath.exp(2j * math.pi * spec.baseline_pi.crossover_hz * lin.T)
+    L = (k_p + k_i * lin.T * z / (z - 1)) * complex(lin.G(z))
+    x, n_on = lin.x, lin.n_on
     return PITuning(k_p=k_p, k_i=k_i, d_ff=n_on / p.period_ticks, crossover_hz=spec.baseline_pi.crossover_hz,
                     phase_margin_deg=math.degrees(cmath.phase(L) + math.pi), gain_at_crossover=abs(L),
                     operating_point=f"R = {spec.converter.R_load:g} ohm, v_C = {x[1]:.4g} V, i_L(k) = {x[0]:.4g} A, "

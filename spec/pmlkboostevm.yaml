@@ -107,13 +107,17 @@ plant:
     noise_lsb: 0.5        # rms, Gaussian, seeded
     seed: 1
 
-# The paper's baseline: a voltage-mode PI, tuned on the linearised period map of the
-# nominal plant (one-sample delay included) for this crossover and phase margin. A
-# conventional voltage-mode type-II design crosses over well below the CCM output-filter
-# resonance (f0 = (1-D)/(2 pi sqrt(LC)) = 784 Hz at D = 0.5): f_c = f0/3 ~ 250 Hz.
+# The paper's baseline: a voltage-mode PI on v_o. 'auto' (issue 10): the best PI the tuner
+# finds that is stable with at least this phase margin at every load of the envelope, on
+# the period map linearised at each load (one-sample delay included); the build report
+# gives its margins per load. Here the CCM output-filter resonance at heavy load (784 Hz,
+# lightly damped) caps k_p, and DCM at light load leaves it a few Hz of crossover. The
+# paper-style alternative, 'crossover: 250 Hz, phase_margin: 60 deg' designed at the
+# nominal load (f0/3), is unstable at 10 to 46 ohm on the linearised map (its small
+# corrections hide inside the ePWM's 10 ns step: a 13 mV limit cycle at 12 ohm).
 baseline_pi:
-  crossover: 250 Hz
-  phase_margin: 60 deg
+  crossover: auto
+  phase_margin: 45 deg
 
 metrics:
   settling_band_pct: 0.1  # settled: period-averaged v_o within +-0.1 % (24 mV) of V_o,ref for good

@@ -1,0 +1,102 @@
+"""MPC against PI baselines (issue 10, point 5): IAE and ripple on the paper's three load
+steps, the large steps (12 <-> 100 ohm), the start-up and the steady states at 12, 200 and
+500 ohm, the generated C in the loop, each figure the mean over several ADC noise seeds
+(one FCS-MPC run is one dither pattern).
+
+Two PIs: the spec's baseline_pi (for the shipped spec, 'auto': the best PI stable with 45 deg
+at every load of the envelope) and a nominal design (--nominal, default 250 Hz / 60 deg at
+the nominal load, the paper's style), with each one's worst margin over the envelope."""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from common import finish, parser
+
+from codegen.pipeline import compile_spec
+from codegen.spec import parse_spec
+from sim.loop import run
+from sim.metrics import metrics
+from sim.simulate import make_controller
+from sim.tuning import pi_margins, tune_pi
+
+SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500", "step_cr_12_to_100",
+             "step_cr_100_to_12", "startup", "steady_12ohm", "steady_200ohm", "steady_500ohm")
+
+
+def _spec(path: Path, baseline: dict | None = None):
+    data = yaml.safe_load(path.read_text())
+    if baseline is not None:
+        data["baseline_pi"] = baseline
+    return parse_spec(data, path.stem, path.read_bytes(), str(path.parent))
+
+
+def _seeded(spec, k: int):
+    """The spec with the ADC noise seed moved by k (the controllers stay those of the spec:
+    the PINN's training hash covers the seed)."""
+    return replace(spec, plant=replace(spec.plant, adc=replace(spec.plant.adc, seed=spec.plant.adc.seed + k)))
+
+
+def _worst(spec) -> dict:
+    t = tune_pi(spec)
+    rows = pi_margins(spec, t.k_p, t.k_i)
+    return {"k_p": t.k_p, "k_i": t.k_i, "unstable_at_ohm": [r["R_ohm"] for r in rows if not r["stable"]],
+            "least_phase_margin_deg": min(r["phase_margin_deg"] for r in rows if r["stable"]) if any(
+                r["stable"] for r in rows) else None,
+            "lowest_crossover_hz": min(r["crossover_hz"] for r in rows)}
+
+
+def main() -> int:
+    ap = parser(__doc__)
+    ap.add_argument("--seeds", type=int, default=3, help="ADC noise seeds per figure (default 3)")
+    ap.add_argument("--nominal", default="250 Hz,60 deg", help="the nominal PI's crossover,margin")
+    a = ap.parse_args()
+    path = Path(a.spec)
+    fc, pm = a.nominal.split(",")
+    nominal = {"crossover": fc.strip(), "phase_margin": pm.strip()}
+    spec = _spec(path)
+    specs = {"pi": spec, "pi_nominal": _spec(path, nominal)}
+    names = [n for n in SCENARIOS if any(sc.name == n for sc in spec.scenarios)]
+    res = {"spec": path.stem, "seeds": a.seeds, "baselines": {k: _worst(s) for k, s in specs.items()},
+           "scenarios": {}}
+    comp = compile_spec(spec)
+    for name in names:
+        acc = {k: {"iae": [], "ripple": []} for k in ("mpc", "pi", "pi_nominal")}
+        for k in range(a.seeds):
+            for who, s in (("mpc", spec), ("pi", spec), ("pi_nominal", specs["pi_nominal"])):
+                ctl = make_controller(s, "mpc" if who == "mpc" else "pi", comp=comp if who == "mpc" else None)
+                noisy = _seeded(s, k)
+                m = metrics(noisy, run(noisy, noisy.scenario(name), ctl))
+                acc[who]["iae"].append(m["iae_v_s"])
+                acc[who]["ripple"].append(m["ripple_pp_v"])
+        print(f"  {name} done", file=sys.stderr, flush=True)
+        row = {k: {m: float(np.mean(v)) for m, v in d.items()} for k, d in acc.items()}
+        for who in ("pi", "pi_nominal"):
+            row[f"mpc/{who}"] = {m: row["mpc"][m] / row[who][m] if row[who][m] > 0 else math.inf
+                                 for m in ("iae", "ripple")}
+        res["scenarios"][name] = row
+    return finish(res, a.json, _human)
+
+
+def _human(res: dict) -> None:
+    for who, b in res["baselines"].items():
+        print(f"{who}: k_p {b['k_p']:.4g} /V, k_i {b['k_i']:.4g} /(V s); unstable at {b['unstable_at_ohm'] or 'no load'}"
+              f"; least phase margin {b['least_phase_margin_deg']:.1f} deg where stable; lowest crossover "
+              f"{b['lowest_crossover_hz']:.4g} Hz")
+    print(f"means over {res['seeds']} ADC seeds; ratios below 1: the MPC is better")
+    print(f"{'scenario':20s} {'IAE uV s: mpc':>14s} {'pi':>10s} {'pi_nom':>10s} {'ratio':>7s} {'ratio_nom':>9s} | "
+          f"{'ripple mV: mpc':>14s} {'pi':>7s} {'pi_nom':>7s} {'ratio':>6s} {'ratio_nom':>9s}")
+    for name, r in res["scenarios"].items():
+        print(f"{name:20s} {r['mpc']['iae'] * 1e6:14.2f} {r['pi']['iae'] * 1e6:10.2f} {r['pi_nominal']['iae'] * 1e6:10.2f} "
+              f"{r['mpc/pi']['iae']:7.3f} {r['mpc/pi_nominal']['iae']:9.3f} | {r['mpc']['ripple'] * 1e3:14.2f} "
+              f"{r['pi']['ripple'] * 1e3:7.2f} {r['pi_nominal']['ripple'] * 1e3:7.2f} {r['mpc/pi']['ripple']:6.2f} "
+              f"{r['mpc/pi_nominal']['ripple']:9.2f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
