@@ -277,11 +277,15 @@ def _data_words(comp) -> int:
     return words
 
 
-def _pinn_data_words(comp) -> int:
-    """The PINN's constants and its dot kernels' weight tables (32-bit words each)."""
-    g = comp.pinn.graph
+def _network_data_words(g: Graph) -> int:
+    """A network's constants and its dot kernels' weight tables (32-bit words each)."""
     return 2 * len({ops.plan(n, [])["int"] for n in g.nodes if n.op == "const"}) \
         + 2 * sum(len(n.weights) for n in g.nodes if n.op == "dot")
+
+
+def _pinn_data_words(comp) -> int:
+    """CPU2's networks: the PINN and the windowed identifier."""
+    return sum(_network_data_words(x.graph) for x in (comp.pinn, comp.identifier) if x is not None)
 
 
 def audit(comp, target: str = "c28x") -> dict:
@@ -326,6 +330,15 @@ def audit(comp, target: str = "c28x") -> dict:
                             "code_words": fc.words, "stack_words": fc.stack_words, "breakdown": fc.breakdown(model)}
         costs += parts
         load[core] = load.get(core, 0.0) + sum(fc.cycles for fc in parts) / slow_budget
+    if comp.identifier is not None:   # once per identifier window of on-first periods, on the PINN's core
+        every = spec.pinn.identifier.window_periods
+        core = model.placement.get("pinn", {}).get("core", "CPU2")
+        fc = straight_cost(model, comp.identifier.graph, f"{name}_identifier", len(contract.IDENTIFIER_OUTPUTS))
+        fns[fc.name] = {"cycles": fc.cycles, "budget_cycles": every * period_cycles, "rate_hz": f_pwm / every,
+                        "core": core, "code_words": fc.words, "stack_words": fc.stack_words,
+                        "breakdown": fc.breakdown(model)}
+        costs.append(fc)
+        load[core] = load.get(core, 0.0) + fc.cycles / (every * period_cycles)
     for v in fns.values():
         v["fits"] = bool(v["cycles"] <= v["budget_cycles"])
     # CPU1 holds the step; the PINN's code, constants and weight tables live with CPU2 (DESIGN §8)
@@ -337,8 +350,8 @@ def audit(comp, target: str = "c28x") -> dict:
     def block(key: str, words: float) -> dict:
         return {"words": words, "capacity_words": mem.get(key, {}).get("words"), "block": mem.get(key, {}).get("block")}
     memory = {"code": block("code", code_words), "data": block("data", data_words + stack_words)}
-    if comp.pinn is not None:
-        cpu2 = costs[1:]          # the update (a rate split) and the PINN share CPU2
+    if comp.pinn is not None or comp.identifier is not None:
+        cpu2 = costs[1:]          # the update (a rate split), the PINN and the identifier share CPU2
         pinn_code = sum(fc.words for fc in cpu2)
         pinn_data = _pinn_data_words(comp) + max(fc.stack_words for fc in cpu2)
         memory.update(pinn_code=block("pinn_code", pinn_code), pinn_data=block("pinn_data", pinn_data))

@@ -134,6 +134,11 @@ def retry_periods(spec: Spec) -> int | None:
 
 # --- the PINN's tie to its design -----------------------------------------------------------
 SPEC_HASH_KEY = "pecgen_spec_hash"      # ONNX metadata_props key
+# the windowed identifier (issue 12): the range of each input feature over its training
+# windows, in its ONNX metadata (JSON [[name, lo, hi], ...]); the compiled C saturates to it
+FEATURE_BOUNDS_KEY = "pecgen_feature_bounds"
+IDENTIFIED = ("L", "C", "R", "R_L", "R_C")
+IDENTIFIER_OUTPUTS = tuple(f"ln_{p}" for p in IDENTIFIED) + tuple(f"ln_sigma_{p}" for p in IDENTIFIED)
 
 
 def _plant_fields(spec: Spec) -> dict | None:
@@ -215,3 +220,13 @@ def cmpa_table(spec: Spec, duties) -> list[int]:
 def ccm_boundary(V_in: float, V_o: float, T_s: float, L: float) -> tuple[float, float]:
     """(K_crit, R_crit) of the ideal boost (:func:`codegen.design.ccm_boundary`)."""
     return design.ccm_boundary(V_in, V_o, T_s, L)
+
+
+def identifier_hash(spec: Spec) -> str:
+    """What a windowed identifier's training depends on: the PINN's design hash (converter,
+    sampling, duty set, envelope, plant, drift ranges) and the identifier's own architecture
+    and physics (pinn/identifier.py)."""
+    import hashlib
+    s = spec.pinn.identifier
+    text = f"{training_hash(spec)}|{s.samples_per_period}|{list(s.hidden)}|{s.physics}" if s else ""
+    return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -33,7 +33,7 @@ def window_names() -> list[str]:
     return contract.pinn_window_names()
 
 
-def _saturated_inputs(g: Graph, bounds: dict[str, tuple[float, float]]) -> Graph:
+def saturated_inputs(g: Graph, bounds: dict[str, tuple[float, float]]) -> Graph:
     """Insert a saturation after every input leaf (the envelope holds inside the network)."""
     nodes = list(g.nodes)
     mapping = {}
@@ -106,7 +106,7 @@ def compile_pinn(spec: Spec, model_path: Path | None = None, param_q: dict[str, 
     bounds = window_bounds(spec)
     raw = {n: (lo - 0.25 * (hi - lo) - 1, hi + 0.25 * (hi - lo) + 1) for n, (lo, hi) in bounds.items()}
     g = lower_network(net, names, list(OUTPUTS), raw)
-    g = harden.apply(analyse(hoist(_saturated_inputs(g, bounds))))
+    g = harden.apply(analyse(hoist(saturated_inputs(g, bounds))))
     conv = None
     if param_q:
         conv = params_graph(spec, {k: g.nodes[g.prologue_out[k]].interval for k in PSI})

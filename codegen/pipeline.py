@@ -5,6 +5,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import emit, harden, ir, model, ranges, rates
+from .identifier_codegen import CompiledIdentifier, compile_identifier
 from .pinn_codegen import CompiledPinn, compile_pinn
 from .spec import Spec
 from .staging import staged_folder
@@ -19,6 +20,7 @@ class Compiled:
     pinn: CompiledPinn | None = None      # the PINN estimator, where the spec enables it
     step_graph: ir.Graph | None = None    # what <spec>_step() computes: the graph, or with rates.update_every > 1
                                           # its fast part, the slow part attached as .update (codegen.rates)
+    identifier: CompiledIdentifier | None = None   # the windowed identifier's network (pinn.identifier)
 
     @property
     def c_graph(self) -> ir.Graph:
@@ -27,7 +29,8 @@ class Compiled:
 
 
 def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
-    """The controller step, and (``pinn.enabled``) the PINN estimator from its ONNX model."""
+    """The controller step, and (``pinn.enabled``) the PINN estimator from its ONNX model,
+    and (``pinn.identifier``) the windowed identifier's network from its own."""
     prog = model.build_step(spec)
     graph = harden.apply(ranges.analyse(ir.compile_graph(prog)))
     step = rates.split(graph, prog.slow_state, prog.update_owned).step if prog.update_every > 1 else None
@@ -37,7 +40,11 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
         param_q = {f.name: f.q for f in emit.param_fields(step or graph)}
         pinn = compile_pinn(spec, param_q=param_q or None)
         files.update(pinn.files)
-    return Compiled(spec, prog, graph, emit.with_runtime(files), pinn, step)
+    ident = None
+    if with_pinn and spec.pinn is not None and spec.pinn.identifier is not None and spec.pinn.identifier.enabled:
+        ident = compile_identifier(spec)
+        files.update(ident.files)
+    return Compiled(spec, prog, graph, emit.with_runtime(files), pinn, step, ident)
 
 
 def generated_files(comp: Compiled) -> tuple[dict[str, str], str | None]:

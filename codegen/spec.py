@@ -205,8 +205,8 @@ class PinnSpec:
 @dataclass(frozen=True)
 class IdentifierSpec:
     """The windowed identifier (issue 12, ``pinn/identifier.py``): four ADC samples per
-    period, window accumulators, an estimate and a sigma per parameter, a gate. SIL only: not
-    yet compiled to C."""
+    period, window accumulators, an estimate and a sigma per parameter, a gate. Its network
+    is compiled to C (codegen/identifier_codegen.py); its features are formed in Python."""
     enabled: bool
     model: str                  # ONNX path, relative to the spec file
     samples_per_period: int     # 4: start, mid-on, turn-off, mid-off (ePWM-triggered SOCs)

@@ -337,6 +337,8 @@ class TrainedIdentifier:
     nominal: np.ndarray                   # theta_0
     seconds: dict[str, float]
     val: dict = field(default_factory=dict)
+    feature_lo: np.ndarray | None = None  # each feature's range over the training windows
+    feature_hi: np.ndarray | None = None
 
     def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(theta (n, 5) SI, sigma (n, 5) relative) for features X."""
@@ -350,21 +352,26 @@ def _estimates(out: np.ndarray, nominal: np.ndarray) -> tuple[np.ndarray, np.nda
     return nominal * np.exp(out[:, :k]), np.exp(out[:, k:])
 
 
-def identifier_hash(spec: Spec) -> str:
-    """What an identifier's training depends on: the PINN's design hash (converter, sampling,
-    duty set, envelope, plant, drift ranges) and the identifier's own architecture and physics."""
-    import hashlib
-    s = spec.pinn.identifier
-    text = f"{contract.training_hash(spec)}|{s.samples_per_period}|{list(s.hidden)}|{s.physics}" if s else ""
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+identifier_hash = contract.identifier_hash       # the model's tie to its design (codegen.contract)
 
 
 def export(spec: Spec, ident: "TrainedIdentifier", path) -> float:
-    """Write the ONNX (stamped with ``identifier_hash``), check it with onnxruntime, return
-    max |onnxruntime - torch|."""
+    """Write the ONNX (stamped with ``identifier_hash`` and the features' training ranges,
+    which the fixed-point C saturates to: codegen/identifier_codegen.py), check it with
+    onnxruntime, return max |onnxruntime - torch|."""
+    import json
+
+    import onnx
+
     from .train import export_onnx
     X = windows(spec, np.random.default_rng(0), 16, 128, "dither", physics=ident.config.physics).X
-    return export_onnx(ident.model, path, X, identifier_hash(spec))
+    err = export_onnx(ident.model, path, X, identifier_hash(spec))
+    model = onnx.load(str(path))
+    bounds = [[n, float(lo), float(hi)] for n, lo, hi in zip(FEATURE_NAMES, ident.feature_lo, ident.feature_hi)]
+    onnx.helper.set_model_props(model, {contract.SPEC_HASH_KEY: identifier_hash(spec),
+                                        contract.FEATURE_BOUNDS_KEY: json.dumps(bounds)})
+    onnx.save(model, str(path))
+    return err
 
 
 class OnnxIdentifier:
@@ -438,7 +445,8 @@ def _train(spec: Spec, cfg: IdentifierConfig, progress: bool) -> TrainedIdentifi
     bar.close()
     t_train = time.perf_counter() - t0 - t_data
     out = TrainedIdentifier(Identifier(net, mu, sd, zm, zs).eval(), cfg, I.nominal_parameters(spec)[:5],
-                            {"data": round(t_data, 1), "training": round(t_train, 1)})
+                            {"data": round(t_data, 1), "training": round(t_train, 1)},
+                            feature_lo=data.X.min(0), feature_hi=data.X.max(0))
     theta, sigma = out.predict(data.X[va])
     err = np.log(theta / data.theta[va])
     out.val = {"windows": int(len(va)),

@@ -35,3 +35,29 @@ def edited_spec(**edits):
         else:
             d[keys[-1]] = value
     return parse_spec(data, spec_dir=str(SPEC.parent))
+
+
+def c_network(spec, files: dict, name: str, n_out: int, workdir: Path):
+    """A generated network function ``<spec>_<name>(const int32_t in[], int32_t out[n_out])``
+    compiled with the project's warning set, loaded, and wrapped: rows of ints in, ints out."""
+    import ctypes
+
+    import numpy as np
+
+    from codegen.hostbuild import compile_c
+    files = dict(files)
+    files["pecgen_iq.h"] = (ROOT / "generated" / spec.name / "pecgen_iq.h").read_text()
+    for k, v in files.items():
+        (workdir / k).write_text(v)
+    lib = ctypes.CDLL(str(compile_c([workdir / f"{spec.name}_{name}.c"], workdir / f"lib{name}.so")))
+    fn = getattr(lib, f"{spec.name}_{name}")
+    fn.argtypes = [ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_int32)]
+
+    def run(ints):
+        out = np.zeros((len(ints), n_out), dtype=np.int32)
+        for k, row in enumerate(ints.astype(np.int32)):
+            o = np.zeros(n_out, dtype=np.int32)
+            fn(row.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)), o.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)))
+            out[k] = o
+        return out.astype(np.int64)
+    return run

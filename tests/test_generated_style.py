@@ -31,7 +31,7 @@ def _statements(text):
 
 
 def test_no_name_comes_from_a_node_index(comp):
-    for fname in ("pmlkboostevm.c", "pmlkboostevm_pinn.c"):
+    for fname in ("pmlkboostevm.c", "pmlkboostevm_pinn.c", "pmlkboostevm_identifier.c"):
         names = [s[0] for s in _statements(comp.files[fname])]
         assert names
         assert not [n for n in names if re.fullmatch(r"t\d+|\w+_\d{3,}", n)], fname

@@ -184,6 +184,11 @@ def test_train_identifier_cli_writes_a_stamped_onnx_the_loop_reads(tmp_path, cap
     X = ID.windows(spec, np.random.default_rng(1), 4, 64, "steady", physics="plant").X
     theta, sigma = ident.predict(X)
     assert theta.shape == (4, 5) and np.all(sigma > 0)
+    # it carries its features' training ranges, and compiles to fixed point
+    from codegen.identifier_codegen import compile_identifier
+    ci = compile_identifier(spec, path)
+    assert ci.feature_names == tuple(ID.FEATURE_NAMES)
+    assert all(lo < hi for lo, hi in ci.bounds.values())
     assert main(["train", str(SPEC), "--identifier", "--samples", "800", "--epochs", "3", "-o", str(tmp_path),
                  "--no-progress"]) == 2
     assert "--force" in capsys.readouterr().err

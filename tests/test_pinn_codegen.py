@@ -10,11 +10,11 @@ from onnx import TensorProto, helper
 
 from codegen import fixed as F
 from codegen.errors import PecgenError
-from codegen.hostbuild import CFLAGS, compile_c
+from codegen.hostbuild import CFLAGS
 from codegen.onnx_import import read_onnx
 from codegen.pinn_codegen import compile_pinn, output_q, quantise_window, run_emulator, window_bounds
 
-from .conftest import ROOT
+from .conftest import c_network
 
 
 @pytest.fixture(scope="module")
@@ -30,23 +30,7 @@ def windows(spec):
 
 @pytest.fixture(scope="module")
 def c_pinn(spec, compiled, tmp_path_factory):
-    d = tmp_path_factory.mktemp("pinn")
-    files = dict(compiled.files)
-    files["pecgen_iq.h"] = (ROOT / "generated" / spec.name / "pecgen_iq.h").read_text()
-    for k, v in files.items():
-        (d / k).write_text(v)
-    lib = ctypes.CDLL(str(compile_c([d / f"{spec.name}_pinn.c"], d / "libpinn.so")))
-    fn = getattr(lib, f"{spec.name}_pinn")
-    fn.argtypes = [ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_int32)]
-
-    def run(w_ints):
-        out = np.zeros((len(w_ints), 8), dtype=np.int32)
-        for k, row in enumerate(w_ints.astype(np.int32)):
-            o = np.zeros(8, dtype=np.int32)
-            fn(row.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)), o.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)))
-            out[k] = o
-        return out.astype(np.int64)
-    return run
+    return c_network(spec, compiled.files, "pinn", 8, tmp_path_factory.mktemp("pinn"))
 
 
 def test_generated_c_equals_emulator_bit_for_bit(compiled, windows, c_pinn):

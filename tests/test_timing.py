@@ -26,7 +26,8 @@ def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x
         assert key in c28x
     assert c28x["target"] == "c28x" and c28x["clock_hz"] == 200e6 and c28x["period_cycles"] == 333
     fns = c28x["functions"]
-    assert set(fns) == {"pmlkboostevm_isr", "pmlkboostevm_step", "pmlkboostevm_pinn", "pmlkboostevm_params_from_pinn"}
+    assert set(fns) == {"pmlkboostevm_isr", "pmlkboostevm_step", "pmlkboostevm_pinn", "pmlkboostevm_params_from_pinn",
+                        "pmlkboostevm_identifier"}
     for v in fns.values():
         assert {"cycles", "budget_cycles", "rate_hz", "core", "fits"} <= set(v)
         assert v["fits"] == (v["cycles"] <= v["budget_cycles"])
@@ -34,6 +35,10 @@ def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x
     assert isr["budget_cycles"] == 333 - c28x["adc_latency_cycles"]
     assert isr["cycles"] == pytest.approx(step["cycles"] + isr["overhead_cycles"])
     assert fns["pmlkboostevm_pinn"]["core"] == "CPU2" and fns["pmlkboostevm_pinn"]["budget_cycles"] == 100 * 333
+    ident = fns["pmlkboostevm_identifier"]       # once per window of 256 periods, on CPU2 with the PINN
+    assert ident["core"] == "CPU2" and ident["budget_cycles"] == 256 * 333
+    assert c28x["cpu_load"]["CPU2"] == pytest.approx(sum(v["cycles"] / v["budget_cycles"] for v in fns.values()
+                                                         if v["core"] == "CPU2"))
     assert c28x["cpu_load"]["CPU1"] == pytest.approx(isr["cycles"] / 333)
     assert c28x["fits"] == (all(v["fits"] for v in fns.values()) and all(x <= 1 for x in c28x["cpu_load"].values())
                             and all(m["fits"] for m in c28x["memory"].values()))
