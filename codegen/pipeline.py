@@ -41,7 +41,8 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
         pinn = compile_pinn(spec, param_q=param_q or None)
         files.update(pinn.files)
     ident = None
-    if with_pinn and spec.pinn is not None and spec.pinn.identifier is not None and spec.pinn.identifier.enabled:
+    if (with_pinn and spec.pinn is not None and spec.pinn.enabled and spec.pinn.identifier is not None
+            and spec.pinn.identifier.enabled):
         ident = compile_identifier(spec)
         files.update(ident.files)
     return Compiled(spec, prog, graph, emit.with_runtime(files), pinn, step, ident)
