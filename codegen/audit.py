@@ -288,6 +288,12 @@ def _pinn_data_words(comp) -> int:
     return sum(_network_data_words(x.graph) for x in (comp.pinn, comp.identifier) if x is not None)
 
 
+def _task_row(model: TargetModel, fc, budget_cycles: float, rate_hz: float, core: str) -> dict:
+    """A slow task's line of the audit: its cost against the cycles its rate leaves it."""
+    return {"cycles": fc.cycles, "budget_cycles": budget_cycles, "rate_hz": rate_hz, "core": core,
+            "code_words": fc.words, "stack_words": fc.stack_words, "breakdown": fc.breakdown(model)}
+
+
 def audit(comp, target: str = "c28x") -> dict:
     """The audit of a compiled spec (codegen.pipeline.Compiled) on ``target``."""
     model = load_target(target)
@@ -312,8 +318,7 @@ def audit(comp, target: str = "c28x") -> dict:
         N = spec.update_every
         core = model.placement.get("update", {}).get("core", "CPU2")
         upd = straight_cost(model, g.update, f"{name}_update", len(g.update.prologue_out))
-        fns[upd.name] = {"cycles": upd.cycles, "budget_cycles": N * period_cycles, "rate_hz": f_pwm / N, "core": core,
-                         "code_words": upd.words, "stack_words": upd.stack_words, "breakdown": upd.breakdown(model)}
+        fns[upd.name] = _task_row(model, upd, N * period_cycles, f_pwm / N, core)
         costs.append(upd)
         load[core] = load.get(core, 0.0) + upd.cycles / (N * period_cycles)
     if comp.pinn is not None:
@@ -326,17 +331,14 @@ def audit(comp, target: str = "c28x") -> dict:
                                        len(comp.pinn.conversion.prologue_out)))
         core = model.placement.get("pinn", {}).get("core", "CPU2")
         for fc in parts:
-            fns[fc.name] = {"cycles": fc.cycles, "budget_cycles": slow_budget, "rate_hz": f_pwm / every, "core": core,
-                            "code_words": fc.words, "stack_words": fc.stack_words, "breakdown": fc.breakdown(model)}
+            fns[fc.name] = _task_row(model, fc, slow_budget, f_pwm / every, core)
         costs += parts
         load[core] = load.get(core, 0.0) + sum(fc.cycles for fc in parts) / slow_budget
     if comp.identifier is not None:   # once per identifier window of on-first periods, on the PINN's core
         every = spec.pinn.identifier.window_periods
         core = model.placement.get("pinn", {}).get("core", "CPU2")
         fc = straight_cost(model, comp.identifier.graph, f"{name}_identifier", len(contract.IDENTIFIER_OUTPUTS))
-        fns[fc.name] = {"cycles": fc.cycles, "budget_cycles": every * period_cycles, "rate_hz": f_pwm / every,
-                        "core": core, "code_words": fc.words, "stack_words": fc.stack_words,
-                        "breakdown": fc.breakdown(model)}
+        fns[fc.name] = _task_row(model, fc, every * period_cycles, f_pwm / every, core)
         costs.append(fc)
         load[core] = load.get(core, 0.0) + fc.cycles / (every * period_cycles)
     for v in fns.values():

@@ -83,7 +83,6 @@ class PITuning:
     phase_margin_deg: float
     gain_at_crossover: float
     operating_point: str
-    envelope: tuple = ()   # 'auto': per load of the envelope, (R, crossover Hz, phase margin deg, gain margin dB)
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -221,8 +220,7 @@ def tune_pi_envelope(spec: Spec) -> PITuning:
                     phase_margin_deg=pm_min, gain_at_crossover=1.0,
                     operating_point=f"k_p = {k_p:.4g} /V with its zero at {f_z:.4g} Hz; over the envelope's loads "
                                     f"the crossover is {fc_min:.4g} Hz or more and the phase margin {pm_min:.1f} deg "
-                                    f"or more (least at {worst[0]:.4g} ohm)",
-                    envelope=tuple(rows))
+                                    f"or more (least at {worst[0]:.4g} ohm)")
 
 
 def tune_pi(spec: Spec) -> PITuning:
