@@ -137,8 +137,6 @@ SPEC_HASH_KEY = "pecgen_spec_hash"      # ONNX metadata_props key
 # the windowed identifier (issue 12): the range of each input feature over its training
 # windows, in its ONNX metadata (JSON [[name, lo, hi], ...]); the compiled C saturates to it
 FEATURE_BOUNDS_KEY = "pecgen_feature_bounds"
-IDENTIFIED = ("L", "C", "R", "R_L", "R_C")
-IDENTIFIER_OUTPUTS = tuple(f"ln_{p}" for p in IDENTIFIED) + tuple(f"ln_sigma_{p}" for p in IDENTIFIED)
 
 
 def _plant_fields(spec: Spec) -> dict | None:
@@ -179,6 +177,8 @@ PINN_OUTPUTS = ("i_L_next", "v_C_next", "u_next") + PINN_PARAMS
 PINN_N_IN = PINN_WINDOW * len(PINN_FEATURES)
 PINN_N_OUT = len(PINN_OUTPUTS)
 PINN_ESTIMATES_USED = ("L", "C", "R_L", "R_C")      # what params_from_pinn turns into MODEL_PARAMS
+# the windowed identifier's network (pinn/identifier.py): ln(theta / theta_0), then ln sigma
+IDENTIFIER_OUTPUTS = tuple(f"ln_{p}" for p in PINN_PARAMS) + tuple(f"ln_sigma_{p}" for p in PINN_PARAMS)
 
 
 def pinn_window_names() -> list[str]:

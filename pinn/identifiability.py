@@ -27,11 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from codegen import design
+from codegen import contract, design
 from codegen import model as M
 from codegen.spec import Spec
 
-PARAMS = ("L", "C", "R", "R_L", "R_C")
+PARAMS = contract.PINN_PARAMS             # L, C, R, R_L, R_C
 NUISANCE = ("i_L0", "v_C0", "R_before")
 EXCITATIONS = ("steady", "load_step", "dither")
 INSTANTS = ("start", "mid_on", "turn_off", "mid_off")
