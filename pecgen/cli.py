@@ -558,15 +558,23 @@ def _on_sigint(signum, frame):
     raise KeyboardInterrupt
 
 
+def _redeliver() -> None:
+    import _thread
+    import time
+    time.sleep(0.01)                    # the main thread has left the hook by then
+    _thread.interrupt_main()
+
+
 def _on_unraisable(hook_args) -> None:
     """A Ctrl-C that lands in a callback Python cannot raise from (a weakref callback of the
     import machinery, a __del__) is printed as "Exception ignored in ...", with a traceback,
     and then lost. Deliver it again, from a helper thread, once the callback has returned (a
-    signal made pending here would run its handler inside this hook); any other such error
-    is Python's to print."""
+    signal made pending here would run its handler inside this hook; so would one that
+    arrives while the hook waits for a thread to start, as threading's do). Lost again, it
+    comes back here and is sent again. Any other such error is Python's to print."""
     if issubclass(hook_args.exc_type, KeyboardInterrupt):
         import _thread
-        threading.Timer(0.001, _thread.interrupt_main).start()
+        _thread.start_new_thread(_redeliver, ())
         return
     sys.__unraisablehook__(hook_args)
 
