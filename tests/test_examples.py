@@ -43,6 +43,11 @@ def test_an_example_builds_with_pass(path, tmp_path, capsys):
     assert out["checks"] == {"verification": True, "timing_audit": True, "firmware_in_loop": True,
                              "closed_loop": True}, out["failing"]
     assert rc == 0 and out["passed"]
+    # the report gives the PI baseline's loop at every load of the envelope
+    report = (tmp_path / "build" / "report.md").read_text()
+    assert "PI baseline: designed for" in report and "| R (ohm) | closed loop | crossover (Hz) |" in report
+    assert sum(line.startswith("| ") and ("| stable |" in line or "| **unstable** |" in line)
+               for line in report.splitlines()) >= 7
 
 
 @pytest.mark.slow
