@@ -15,13 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, contract, emit, harden
-from .emulator import run_straight
+from . import __version__, contract, emit
 from .errors import PecgenError
-from .ir import LEAF_OPS, Graph, hoist
-from .onnx_import import Network, lower_network, read_onnx
-from .pinn_codegen import saturated_inputs
-from .ranges import analyse
+from .ir import LEAF_OPS, Graph
+from .onnx_import import Network, read_onnx
+from .pinn_codegen import emulate, network_graph, outputs_q, quantise_inputs
 from .spec import Spec
 
 OUTPUTS = contract.IDENTIFIER_OUTPUTS
@@ -65,9 +63,7 @@ def compile_identifier(spec: Spec, model_path: Path | None = None) -> CompiledId
                           f"{contract.identifier_hash(spec)}); fix: pecgen train SPEC --identifier --force")
     bounds = feature_bounds(net, path)
     names = list(bounds)
-    raw = {n: (lo - 0.25 * (hi - lo) - 1, hi + 0.25 * (hi - lo) + 1) for n, (lo, hi) in bounds.items()}
-    g = lower_network(net, names, list(OUTPUTS), raw)
-    g = harden.apply(analyse(hoist(saturated_inputs(g, bounds))))
+    g = network_graph(net, names, OUTPUTS, bounds)
     return CompiledIdentifier(net, g, render(spec, g, path, names, net.parameters), tuple(names), bounds)
 
 
@@ -92,17 +88,13 @@ def render(spec: Spec, g: Graph, path: Path, names: list[str], n_params: int) ->
 
 def quantise(ci: CompiledIdentifier, X: np.ndarray) -> np.ndarray:
     """Features (SI, one row per window) as the C's int32 inputs."""
-    q = {n.name: n.q for n in ci.graph.nodes if n.op == "input"}
-    qs = np.array([q[n] for n in ci.feature_names])
-    return np.clip(np.round(X * 2.0 ** qs), -(2 ** 31 - 1), 2 ** 31 - 1).astype(np.int64)
+    return quantise_inputs(ci.graph, ci.feature_names, X)
 
 
 def run_emulator(ci: CompiledIdentifier, ints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bit-exact evaluation of the compiled network: (outputs as ints, running error bounds)."""
-    vals, errs = run_straight(ci.graph, {n: ints[:, k] for k, n in enumerate(ci.feature_names)})
-    outs = [ci.graph.prologue_out[o] for o in OUTPUTS]
-    return np.stack([vals[i] for i in outs], axis=1), np.stack([errs[i] for i in outs], axis=1)
+    return emulate(ci.graph, ci.feature_names, OUTPUTS, ints)
 
 
 def output_q(ci: CompiledIdentifier) -> np.ndarray:
-    return np.array([ci.graph.nodes[ci.graph.prologue_out[o]].q for o in OUTPUTS])
+    return outputs_q(ci.graph, OUTPUTS)

@@ -33,7 +33,7 @@ def window_names() -> list[str]:
     return contract.pinn_window_names()
 
 
-def saturated_inputs(g: Graph, bounds: dict[str, tuple[float, float]]) -> Graph:
+def _saturated_inputs(g: Graph, bounds: dict[str, tuple[float, float]]) -> Graph:
     """Insert a saturation after every input leaf (the envelope holds inside the network)."""
     nodes = list(g.nodes)
     mapping = {}
@@ -92,6 +92,14 @@ def render_params_from_pinn(spec: Spec, pinn: Graph, conv: Graph, param_q: dict[
     return lines
 
 
+def network_graph(net: Network, names: list[str], outputs, bounds: dict[str, tuple[float, float]]) -> Graph:
+    """A network as the analysed, hardened IR: each input saturated to ``bounds`` first (its
+    raw leaf may lie a quarter of the span and 1 beyond), the outputs named ``outputs``."""
+    raw = {n: (lo - 0.25 * (hi - lo) - 1, hi + 0.25 * (hi - lo) + 1) for n, (lo, hi) in bounds.items()}
+    g = lower_network(net, names, list(outputs), raw)
+    return harden.apply(analyse(hoist(_saturated_inputs(g, bounds))))
+
+
 def compile_pinn(spec: Spec, model_path: Path | None = None, param_q: dict[str, int] | None = None) -> CompiledPinn:
     """The network's C; with ``param_q`` (the step's coefficient Q formats) also the
     estimate -> coefficients conversion <name>_params_from_pinn."""
@@ -103,10 +111,7 @@ def compile_pinn(spec: Spec, model_path: Path | None = None, param_q: dict[str, 
         raise PecgenError(f"{path}: the PINN was trained for another design ({why}); fix: pecgen train SPEC "
                           "(--force to replace the model), or restore the model that belongs to this spec")
     names = window_names()
-    bounds = window_bounds(spec)
-    raw = {n: (lo - 0.25 * (hi - lo) - 1, hi + 0.25 * (hi - lo) + 1) for n, (lo, hi) in bounds.items()}
-    g = lower_network(net, names, list(OUTPUTS), raw)
-    g = harden.apply(analyse(hoist(saturated_inputs(g, bounds))))
+    g = network_graph(net, names, OUTPUTS, window_bounds(spec))
     conv = None
     if param_q:
         conv = params_graph(spec, {k: g.nodes[g.prologue_out[k]].interval for k in PSI})
@@ -137,18 +142,32 @@ def render(spec: Spec, g: Graph, net: Network, path: Path, conv: Graph | None = 
     }
 
 
-def run_emulator(cp: CompiledPinn, window_ints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Bit-exact evaluation of the compiled network; returns (ints, running error bounds)."""
-    vals, errs = run_straight(cp.graph, {name: window_ints[:, k] for k, name in enumerate(cp.input_names)})
-    outs = [cp.graph.prologue_out[o] for o in OUTPUTS]
+def quantise_inputs(g: Graph, names, X: np.ndarray) -> np.ndarray:
+    """Real inputs (one row per call, columns in ``names``' order) as a network's int32 inputs."""
+    q = {n.name: n.q for n in g.nodes if n.op == "input"}
+    qs = np.array([q[n] for n in names])
+    return np.clip(np.round(X * 2.0 ** qs), -(2 ** 31 - 1), 2 ** 31 - 1).astype(np.int64)
+
+
+def emulate(g: Graph, names, outputs, ints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bit-exact evaluation of a compiled network: (outputs as ints, running error bounds)."""
+    vals, errs = run_straight(g, {name: ints[:, k] for k, name in enumerate(names)})
+    outs = [g.prologue_out[o] for o in outputs]
     return np.stack([vals[i] for i in outs], axis=1), np.stack([errs[i] for i in outs], axis=1)
 
 
+def outputs_q(g: Graph, outputs) -> np.ndarray:
+    return np.array([g.nodes[g.prologue_out[o]].q for o in outputs])
+
+
+def run_emulator(cp: CompiledPinn, window_ints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bit-exact evaluation of the compiled PINN; returns (ints, running error bounds)."""
+    return emulate(cp.graph, cp.input_names, OUTPUTS, window_ints)
+
+
 def quantise_window(cp: CompiledPinn, window_si: np.ndarray) -> np.ndarray:
-    q = {n.name: n.q for n in cp.graph.nodes if n.op == "input"}
-    qs = np.array([q[n] for n in cp.input_names])
-    return np.clip(np.round(window_si * 2.0 ** qs), -(2 ** 31 - 1), 2 ** 31 - 1).astype(np.int64)
+    return quantise_inputs(cp.graph, cp.input_names, window_si)
 
 
 def output_q(cp: CompiledPinn) -> np.ndarray:
-    return np.array([cp.graph.nodes[cp.graph.prologue_out[o]].q for o in OUTPUTS])
+    return outputs_q(cp.graph, OUTPUTS)
