@@ -1,5 +1,9 @@
-"""drift_l80_c70: IAE of the MPC with PINN updates, with the spec's nominal model, with an
-oracle that knows the drifted L and C exactly (the best any estimator could do), and with the
+"""Where the estimate pays (issue 12, item 6): on a scenario whose plant is not the spec's
+nominal one, drift_l80_c70 (L -20 %, C -30 %: the default) or saturation_100_to_15 (a
+saturating inductor, ``--scenario``), the IAE of the MPC with PINN updates, with the spec's
+nominal model, with an oracle that knows the plant's L and C exactly (the best any estimator
+could do; with a saturating inductor, L at each period's sampled current, from the plant's own
+table), and with the
 windowed identifier (pinn/identifier.py: the spec's committed model, run with onnxruntime, or
 trained with the plant's losses; four ADC samples per on-first period, through its gate:
 pinn/online.py), so each estimator's benefit is read against what is attainable (issue
@@ -7,7 +11,11 @@ pinn/online.py), so each estimator's benefit is read against what is attainable 
 finite-control-set loop's IAE moves by a few % with the realisation. Also the identifier's L
 estimates and what its gate took (the last seed's run).
 
-    python bench/bench_drift.py [SPEC] [--json] [--no-identifier] [--train] [--seeds N]
+    python bench/bench_drift.py [SPEC] [--scenario NAME] [--json] [--no-identifier] [--train] [--seeds N]
+
+The oracle's coefficients, like every estimate's, are saturated to the PINN's drift ranges
+(pinn.L_range, ...): the step's Q formats are proven for those, so an L below 0.8 L_0 (the
+saturating inductor above 12 A) is used as 0.8 L_0.
 """
 from __future__ import annotations
 
@@ -28,29 +36,56 @@ from codegen.spec import load_spec  # noqa: E402
 from pinn import identifier as ID  # noqa: E402
 from pinn.online import IdentifiedMPC  # noqa: E402
 from sim.controllers import GeneratedMPC  # noqa: E402
-from sim.loop import run  # noqa: E402
+from sim.loop import WARMUP_S, run  # noqa: E402
 from sim.metrics import metrics  # noqa: E402
+from sim.tuning import plant_params  # noqa: E402
 
 SCENARIO = "drift_l80_c70"
 
 
 class OracleMPC(GeneratedMPC):
-    """The generated step with the plant's true (drifted) L and C as its coefficients."""
+    """The generated step with the plant's true (drifted) L and C as its coefficients; with a
+    saturating inductor, T_s/L from L at each period's sampled i_L."""
 
-    def __init__(self, comp, scale: dict[str, float]):
+    def __init__(self, comp, sc):
         super().__init__(comp, adaptive=False)
         self.name = "mpc-oracle"
-        spec = comp.spec
+        self.spec = spec = comp.spec
+        scale = dict(sc.plant_scale)
+        self.plant = plant_params(spec, scale, saturation=sc.L_saturation)
         true = dict(nominal_model_params(spec))
         T, c = spec.T_s, spec.converter
-        L, C = c.L * scale.get("L", 1.0), c.C * scale.get("C", 1.0)
+        L, C = self._L(self.plant.L), c.C * scale.get("C", 1.0)
         true.update(TsL=T / L, TsC=T / C, CTs=C / T)
         self.true = true
+
+    def _L(self, L: float) -> float:
+        """L saturated to the drift range the step's Q formats hold (as params_from_pinn does)."""
+        lo, hi = self.spec.pinn.L_range
+        return min(max(L, lo * self.spec.converter.L), hi * self.spec.converter.L)
 
     def reset(self, v_o: float) -> None:
         super().reset(v_o)
         for k, v in self.true.items():
             setattr(self.P, k, F.quantise(v, self.q_param[k]))
+
+    def _step_iq(self, i_L: int, v_C: int, v_in: int):
+        if self.plant.L_saturation:
+            L = self._L(self.plant.L_at(i_L * 2.0 ** -self.q_in["i_L"]))
+            self.P.TsL = F.quantise(self.spec.T_s / L, self.q_param["TsL"])
+        return super()._step_iq(i_L, v_C, v_in)
+
+
+def true_L(plant, r, idc, sc) -> list[float]:
+    """The plant's L over each identifier window: the scaled nominal L, or, for a saturating
+    inductor, its incremental L at the window's mean current (the ripple's slope is the small
+    signal about that bias). Windows are counted in periods from the run's start, the warm-up
+    included; in the warm-up (not recorded) the current is the initial state's."""
+    if not plant.L_saturation:
+        return [plant.L] * len(idc.at)
+    n_warm = round(WARMUP_S / r.T) if sc.start == "steady" else 0
+    i_L = np.concatenate([np.full(n_warm, r.i_L[0]), r.i_L])
+    return [plant.L_at(float(np.mean(i_L[k0 - 1:k1]))) for k0, k1 in zip(idc.since, idc.at)]
 
 
 def main() -> int:
@@ -60,11 +95,13 @@ def main() -> int:
                     help="train the identifier (~3 min) even where the spec's model (pecgen train --identifier) exists")
     ap.add_argument("--window", type=int, default=256, help="the identifier's window, on-first periods")
     ap.add_argument("--seeds", type=int, default=3, help="ADC noise realisations the IAE is averaged over")
+    ap.add_argument("--scenario", default=SCENARIO, help=f"the scenario (default {SCENARIO}; saturation_100_to_15: "
+                    "a saturating inductor)")
     a = ap.parse_args()
     spec = load_spec(a.spec)
     comp = compile_spec(spec)
-    sc = spec.scenario(SCENARIO)
-    ctls = [GeneratedMPC(comp, adaptive=True), GeneratedMPC(comp, adaptive=False), OracleMPC(comp, dict(sc.plant_scale))]
+    sc = spec.scenario(a.scenario)
+    ctls = [GeneratedMPC(comp, adaptive=True), GeneratedMPC(comp, adaptive=False), OracleMPC(comp, sc)]
     ctls[1].name = "mpc-nominal"
     if not a.no_identifier:
         path = spec.pinn.identifier_path
@@ -77,22 +114,23 @@ def main() -> int:
     per_seed = []
     for k in range(a.seeds):
         noisy = replace(spec, plant=replace(spec.plant, adc=replace(spec.plant.adc, seed=spec.plant.adc.seed + k)))
-        per_seed.append({c.name: metrics(noisy, run(noisy, sc, c))["iae_v_s"] for c in ctls})
+        runs = {c.name: run(noisy, sc, c) for c in ctls}
+        per_seed.append({name: metrics(noisy, r)["iae_v_s"] for name, r in runs.items()})
     iae = {c.name: float(np.mean([s[c.name] for s in per_seed])) for c in ctls}
-    res = {"scenario": SCENARIO, "seeds": a.seeds, "iae_v_s": iae, "iae_v_s_per_seed": per_seed,
+    res = {"scenario": sc.name, "seeds": a.seeds, "iae_v_s": iae, "iae_v_s_per_seed": per_seed,
            "pinn_over_nominal": round(iae["mpc"] / iae["mpc-nominal"], 3),
            "oracle_over_nominal": round(iae["mpc-oracle"] / iae["mpc-nominal"], 3)}
     if not a.no_identifier:
         idc = ctls[-1]
-        true = {"L": spec.converter.L * dict(sc.plant_scale).get("L", 1.0),
+        true = {"L": true_L(ctls[2].plant, runs[idc.name], idc, sc),
                 "C": spec.converter.C * dict(sc.plant_scale).get("C", 1.0)}
         res.update(identified_over_oracle=round(iae["mpc-identified"] / iae["mpc-oracle"], 3),
                    identified_over_oracle_per_seed=[round(s["mpc-identified"] / s["mpc-oracle"], 3) for s in per_seed],
                    identified_over_nominal=round(iae["mpc-identified"] / iae["mpc-nominal"], 3), target=1.02,
                    windows=len(idc.estimates), taken=dict(zip(ID.PARAMS, map(int, idc.gate.taken))),
-                   L_last=float(idc.estimates[-1][0][0]) if idc.estimates else None, L_true=true["L"],
-                   L_error_mean=float(np.mean([e[0][0] / true["L"] - 1 for e in idc.estimates])),
-                   L_error_worst=float(max((e[0][0] / true["L"] - 1 for e in idc.estimates), key=abs)),
+                   L_last=float(idc.estimates[-1][0][0]) if idc.estimates else None, L_true=true["L"][-1] if idc.estimates else None,
+                   L_error_mean=float(np.mean([e[0][0] / L - 1 for e, L in zip(idc.estimates, true["L"])])),
+                   L_error_worst=float(max((e[0][0] / L - 1 for e, L in zip(idc.estimates, true["L"])), key=abs)),
                    C_held=float(idc.gate.value[1]), C_true=true["C"])
     if a.json:
         print(json.dumps(res, indent=2))

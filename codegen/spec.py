@@ -140,6 +140,7 @@ class PlantSpec:
     computation_delay: bool
     adc: ADCSpec
     sensors: Sensors | None = None   # the ADC front ends; adc's full scales are theirs
+    L_saturation: tuple[tuple[float, float], ...] = ()   # ((|i_L| A, L H), ...): a saturating inductor; () linear
 
 
 @dataclass(frozen=True)
@@ -163,6 +164,7 @@ class Scenario:
     v_C_stuck: float | None = None   # s: from then on the v_C sensor repeats its last sample (a fault)
     accept: str = "regulate"         # 'regulate': settled, in band, no limit cycle, within ratings; 'protect': within ratings
     v_C_stuck_value: float | None = None   # V: with v_C_stuck, the sensor reads this instead (e.g. 0 V: an open divider)
+    L_saturation: tuple[tuple[float, float], ...] | None = None   # the plant's inductor here (None: plant.L_saturation)
 
 
 @dataclass(frozen=True)
@@ -286,7 +288,7 @@ SCHEMA = {
     "target": {"name": None, "chip": None, "clock": "Hz", "pwm_clock": "Hz", "unroll": None},
     "plant": {
         "R_on": "ohm", "rectifier": None, "diode_V_F": "V", "diode_R_D": "ohm", "dead_time": "s",
-        "computation_delay": None,
+        "computation_delay": None, "L_saturation": None,
         "adc": {"enabled": None, "bits": "", "i_L_range": "A", "v_C_range": "V", "v_in_range": "V",
                 "noise_lsb": "", "seed": ""},
     },
@@ -310,7 +312,7 @@ SCHEMA = {
 }
 SCENARIO_KEYS = {"load": None, "value": None, "steps": None, "vin_steps": None, "duration": "s", "start": None,
                  "plant_scale": None, "description": None, "v_C_stuck": "s", "accept": None,
-                 "v_C_stuck_value": "V"}
+                 "v_C_stuck_value": "V", "L_saturation": None}
 ACCEPTANCE = ("regulate", "protect")
 
 TARGETS = {"c28x": {"chip": "TMS320F28379D", "clock": 200e6, "pwm_clock": 100e6}}
@@ -470,7 +472,7 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
     return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
                 controller=_controller(ctl, duty_set, env, conv, T_s), envelope=env, target=_target(data),
                 source_sha256=hashlib.sha256(source).hexdigest(),
-                plant=_plant(data, env), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
+                plant=_plant(data, env, conv), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
                 scenarios=_scenarios(data, conv), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s),
                 update_every=_update_every(data))
 
@@ -763,7 +765,25 @@ def _identifier(p: dict, name: str) -> IdentifierSpec:
                           seed=integer("seed", 0, 0))
 
 
-def _plant(data: dict, env: Envelope) -> PlantSpec:
+def _saturation_table(raw, field: str, conv: Converter) -> tuple[tuple[float, float], ...]:
+    """A saturating inductor: [[i_L, L], ...], the incremental inductance against the current (a
+    powder core's "L against DC bias" curve), linear between the points and held beyond them."""
+    fix = "write e.g. [[0 A, 10 uH], [8 A, 8.5 uH], [16 A, 6 uH]]: L falling with the current"
+    if not isinstance(raw, list) or len(raw) < 2 or not all(isinstance(x, (list, tuple)) and len(x) == 2 for x in raw):
+        raise SpecError(field, f"expected a list of at least two [current, inductance] pairs, got {raw!r}", fix)
+    table = tuple((parse_quantity(i, "A", field), parse_quantity(L, "H", field)) for i, L in raw)
+    if table[0][0] < 0 or any(b[0] <= a[0] for a, b in zip(table, table[1:])):
+        raise SpecError(field, "the currents must start at 0 A or above and increase", fix)
+    for _, L in table:
+        if not 0 < L <= 10 * conv.L:
+            raise SpecError(field, f"L = {L:g} H is not of the order of converter.L = {conv.L:g} H",
+                            "give each inductance with its unit, e.g. 8.5 uH")
+    if any(b[1] > a[1] for a, b in zip(table, table[1:])):
+        raise SpecError(field, "L rises with the current: a core's incremental inductance falls as it saturates", fix)
+    return table
+
+
+def _plant(data: dict, env: Envelope, conv: Converter) -> PlantSpec:
     p = _section(data, "plant", "", required=False)
     w = "plant."
     rect = p.get("rectifier", "diode")
@@ -802,8 +822,9 @@ def _plant(data: dict, env: Envelope) -> PlantSpec:
     for k, v in values.items():
         if v < 0:
             raise SpecError(w + k, "must not be negative", "give a value >= 0 (0 switches the effect off)")
+    saturation = _saturation_table(p["L_saturation"], w + "L_saturation", conv) if "L_saturation" in p else ()
     return PlantSpec(rectifier=rect, computation_delay=_flag(p, "computation_delay", w, default=True), adc=adc,
-                     sensors=sensors, **values)
+                     sensors=sensors, L_saturation=saturation, **values)
 
 
 SENSOR_CHANNELS = ("i_L", "v_C", "v_in")
@@ -998,10 +1019,13 @@ def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:
             raise SpecError(w + "v_C_stuck_value", "a stuck value needs the time it sticks", "add v_C_stuck: <time>")
         if any(t >= duration for t, _ in steps):
             raise SpecError(w + "steps", "a step lies beyond the scenario's duration", "lengthen duration or move the step")
+        saturation = sc.get("L_saturation")
+        if saturation is not None:
+            saturation = () if saturation in ("none", False) else _saturation_table(saturation, w + "L_saturation", conv)
         out.append(Scenario(name=str(name), load=kind, value=value, steps=steps,
                             vin_steps=_steps(sc.get("vin_steps"), "V", w + "vin_steps"), duration=duration,
                             start=start, plant_scale=tuple(sorted((k, float(v)) for k, v in scale.items())),
                             description=str(sc.get("description", "")),
                             v_C_stuck=_quantity(sc, "v_C_stuck", "s", w) if "v_C_stuck" in sc else None,
-                            accept=accept, v_C_stuck_value=stuck_value))
+                            accept=accept, v_C_stuck_value=stuck_value, L_saturation=saturation))
     return tuple(out)

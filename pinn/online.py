@@ -54,6 +54,7 @@ class IdentifiedMPC(GeneratedMPC):
         self._complete = True
         self.estimates: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # (theta, sigma, held) per window
         self.at: list[int] = []            # the period (from the run's start, warm-up included) of each
+        self.since: list[int] = []         # and the period its window began
         self._period = 0
 
     def observe(self, samples, d: float, v_in: float) -> None:
@@ -79,6 +80,7 @@ class IdentifiedMPC(GeneratedMPC):
         held = self.gate.update(theta[0], sigma[0])
         self.estimates.append((theta[0], sigma[0], held.copy()))
         self.at.append(self._period)
+        self.since.append(self._k[0])
         self._set(dict(zip(PARAMS, held)))
         self._y, self._d, self._v_in, self._k, self._complete = [], [], [], [], True
 

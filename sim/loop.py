@@ -95,14 +95,14 @@ def initial_state(spec: Spec, sc: Scenario) -> tuple[float, float]:
         return 0.0, 0.0
     if sc.start == "precharged":
         return 0.0, max(0.0, spec.converter.V_in - spec.plant.V_F)
-    p = plant_params(spec, dict(sc.plant_scale))
+    p = plant_params(spec, dict(sc.plant_scale), saturation=sc.L_saturation)
     _, x = duty_for_voltage(p, Load(sc.load, sc.value), spec.converter.V_o_ref)
     return float(x[0]), float(x[1])
 
 
 def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> RunResult:
     scale = dict(sc.plant_scale)
-    p = plant_params(spec, scale)
+    p = plant_params(spec, scale, saturation=sc.L_saturation)
     T = p.period_ticks * p.tick
     N = p.period_ticks
     n_rec = int(round(sc.duration / T))
@@ -138,7 +138,7 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
         vin_k = _at(sc.vin_steps, t, spec.converter.V_in) if k >= 0 else spec.converter.V_in
         if load_k != load_now or vin_k != vin_now:
             if vin_k != vin_now:
-                plant.p = plant_params(spec, scale, v_in=vin_k)
+                plant.p = plant_params(spec, scale, v_in=vin_k, saturation=sc.L_saturation)
             plant.set_load(Load(sc.load, load_k))
             load_now, vin_now = load_k, vin_k
         i_s, v_s = plant.x

@@ -14,7 +14,7 @@ from .tuning import plant_params
 
 def netlist(spec: Spec, duty: float, R_load: float, periods: int = 400, i_L0: float = 0.0, v_C0: float = 0.0,
             output: str = "pecgen_out.txt") -> str:
-    p = plant_params(spec)
+    p = plant_params(spec, saturation=())          # a linear inductor (L1 below)
     T = p.period_ticks * p.tick
     t_on = round(duty * p.period_ticks) * p.tick
     step = p.tick / 4

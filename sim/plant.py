@@ -14,11 +14,19 @@ Topologies (DESIGN §2 plus the plant-only non-idealities):
 * ``Z``  switch off, diode off (DCM, i = 0)
 * ``H``  synchronous rectifier (high-side FET) on: like ``D`` with R_on_hs and no V_F; i may reverse
 * ``B``  dead time with negative current: the low-side body diode conducts (v_sw = -V_F)
+
+A saturating inductor (``PlantParams.L_saturation``, issue 12 item 6b): L is the incremental
+inductance at the present current, L di/dt = v_L with L = L(|i_L|) interpolated linearly in a
+table and held beyond its ends, as a powder core's "inductance against DC bias" curve gives it.
+The system is then nonlinear. Each interval is advanced in chunks of at most
+``SATURATION_CHUNK_TICKS`` ticks, each exactly with L held at its value at the chunk's
+predicted mid-point current (second order in the chunk), quantised to 0.01 % of the table's
+first L so that the propagators stay cached. The diode's turn-off is solved within its chunk.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 
 @dataclass(frozen=True)
@@ -35,6 +43,23 @@ class PlantParams:
     dead_time_ticks: int = 0
     tick: float = 10e-9            # ePWM time base (EPWMCLK period)
     period_ticks: int = 167        # TBPRD + 1
+    L_saturation: tuple[tuple[float, float], ...] = ()   # ((|i_L| A, L H), ...) ascending; () = linear L
+
+    def L_at(self, i: float) -> float:
+        """The incremental inductance at current i (the table's, linear between its points)."""
+        table = self.L_saturation
+        if not table:
+            return self.L
+        a = abs(i)
+        if a <= table[0][0]:
+            return table[0][1]
+        for (i0, L0), (i1, L1) in zip(table, table[1:]):
+            if a <= i1:
+                return L0 + (L1 - L0) * (a - i0) / (i1 - i0)
+        return table[-1][1]
+
+
+SATURATION_CHUNK_TICKS = 8      # a saturating inductor's L is held over at most this many ticks
 
 
 @dataclass(frozen=True)
@@ -200,8 +225,43 @@ class Plant:
         self.samples: list | None = None       # in ``samples`` (None after an off-first period)
 
     def set_load(self, load: Load) -> None:
+        """The load (and, after ``self.p`` changed, the plant's parameters) from now on."""
         self.load = load
         self.top = topologies(self.p, load)
+        self._saturated_tops: dict[int, Topologies] = {}      # by quantised L (a saturating inductor)
+
+    def _topologies_at(self, i: float, rate: float, dt: float) -> Topologies:
+        """The topologies with L at the current predicted for mid-chunk, i + rate dt / 2."""
+        p = self.p
+        unit = 1e-4 * p.L_saturation[0][1]
+        q = round(p.L_at(i + 0.5 * rate * dt) / unit)
+        top = self._saturated_tops.get(q)
+        if top is None:
+            top = self._saturated_tops[q] = topologies(replace(p, L=q * unit), self.load)
+        return top
+
+    def _conduct(self, name: str, i: float, v: float, n: int, stop_at_zero: bool = False):
+        """(i, v, t) after n ticks in one topology; with ``stop_at_zero`` (the diode) it stops
+        where i_L reaches zero: then i = 0 and t is that instant, else t = n ticks."""
+        tick = self.p.tick
+        if not self.p.L_saturation:
+            sys_ = getattr(self.top, name)
+            i1, v1 = sys_.propagate_ticks(i, v, n, tick)
+            if stop_at_zero and i1 <= 0.0:
+                t_star = sys_.zero_crossing(i, v, n * tick)
+                return 0.0, sys_.propagate(i, v, t_star)[1], t_star
+            return i1, v1, n * tick
+        t = 0.0
+        while n > 0:
+            m = min(n, SATURATION_CHUNK_TICKS)
+            sys_ = getattr(self._topologies_at(i, getattr(self.top, name).rate(i, v)[0] * self.p.L / self.p.L_at(i),
+                                               m * tick), name)
+            i1, v1 = sys_.propagate_ticks(i, v, m, tick)
+            if stop_at_zero and i1 <= 0.0:
+                t_c = sys_.zero_crossing(i, v, m * tick)
+                return 0.0, sys_.propagate(i, v, t_c)[1], t + t_c
+            i, v, n, t = i1, v1, n - m, t + m * tick
+        return i, v, t
 
     def v_o(self, name: str, i: float, v: float) -> float:
         c_i, c_v, c0 = self.top.v_o[name]
@@ -241,7 +301,7 @@ class Plant:
                 i, v = self._dead(i, v, dt, boundary)
             if n - 2 * dt > 0:
                 i0, v0 = i, v
-                i, v = top.H.propagate_ticks(i, v, n - 2 * dt, tick)
+                i, v, _ = self._conduct("H", i, v, n - 2 * dt)
                 self._interval("H", (n - 2 * dt) * tick, i0, v0, i, v, boundary)
             if dt:
                 i, v = self._dead(i, v, dt, boundary)
@@ -253,12 +313,11 @@ class Plant:
                 v1 = top.Z.propagate_ticks(0.0, v, n, tick)[1]
                 self._interval("Z", n * tick, 0.0, v, 0.0, v1, boundary)
                 return 0.0, v1
-        i1, v1 = top.D.propagate_ticks(i, v, n, tick)
+        i1, v1, t_star = self._conduct("D", i, v, n, stop_at_zero=True)
         if i1 > 0.0:
             self._interval("D", n * tick, i, v, i1, v1, boundary)
             return i1, v1
-        t_star = top.D.zero_crossing(i, v, n * tick)
-        _, v_z = top.D.propagate(i, v, t_star)
+        v_z = v1
         self.dcm_events.append(self.t + self._t_in_period + t_star)
         self._interval("D", t_star, i, v, 0.0, v_z, boundary)
         v_end = top.Z.propagate(0.0, v_z, n * tick - t_star)[1]
@@ -267,15 +326,14 @@ class Plant:
 
     def _dead(self, i, v, n, boundary):
         """Both FETs off: the high-side body diode carries i > 0, the low-side one i < 0."""
-        top, tick = self.top, self.p.tick
         name = "D" if i >= 0 else "B"
-        i1, v1 = getattr(top, name).propagate_ticks(i, v, n, tick)
-        self._interval(name, n * tick, i, v, i1, v1, boundary)
+        i1, v1, _ = self._conduct(name, i, v, n)
+        self._interval(name, n * self.p.tick, i, v, i1, v1, boundary)
         return i1, v1
 
     def _on(self, i, v, n, boundary):
         i0 = max(i, 0.0) if not self.p.synchronous else i
-        i1, v1 = self.top.S.propagate_ticks(i0, v, n, self.p.tick)
+        i1, v1, _ = self._conduct("S", i0, v, n)
         self._interval("S", n * self.p.tick, i0, v, i1, v1, boundary)
         return i1, v1
 

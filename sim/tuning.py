@@ -18,12 +18,16 @@ from .plant import Load, Plant, PlantParams
 
 
 def plant_params(spec: Spec, scale: dict[str, float] | None = None, ideal: bool = False,
-                 v_in: float | None = None) -> PlantParams:
-    """The simulated plant of a spec; ``ideal`` drops the plant-only non-idealities."""
+                 v_in: float | None = None, saturation: tuple[tuple[float, float], ...] | None = None) -> PlantParams:
+    """The simulated plant of a spec; ``ideal`` drops the plant-only non-idealities. The
+    inductor saturates as ``saturation`` says (None: as ``plant.L_saturation`` says), its
+    table scaled with L."""
     c, p = spec.converter, spec.plant
     scale = scale or {}
     period = contract.pwm_period_ticks(spec)
+    table = p.L_saturation if saturation is None else saturation
     return PlantParams(
+        L_saturation=() if ideal else tuple((i, L * scale.get("L", 1.0)) for i, L in table),
         V_in=c.V_in if v_in is None else v_in, L=c.L * scale.get("L", 1.0), C=c.C * scale.get("C", 1.0),
         R_L=c.R_L * scale.get("R_L", 1.0), R_C=c.R_C * scale.get("R_C", 1.0),
         R_on=0.0 if ideal else p.R_on, V_F=0.0 if ideal else p.V_F, R_D=0.0 if ideal else p.R_D,

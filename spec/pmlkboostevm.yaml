@@ -151,6 +151,12 @@ scenarios:
   # with a load step; compares --controller mpc (PINN updates) with mpc-nominal
   drift_l80_c70: {load: cr, value: 24 ohm, steps: [[1 ms, 100 ohm]], duration: 7 ms,
                   plant_scale: {L: 0.8, C: 0.7}}
+  # a saturating inductor (issue 12 item 6b): a powder core whose incremental L falls with the
+  # DC bias from the start, to 40 % below nominal at the top of the i_L envelope (16 A); the
+  # load steps to 15 ohm: L is 15 % down at the new 3.2 A, and 23 % down at the 6 A transient
+  saturation_100_to_15: {load: cr, value: 100 ohm, steps: [[1 ms, 15 ohm]], duration: 7 ms,
+                         L_saturation: [[0 A, 10 uH], [2 A, 9 uH], [4 A, 8.2 uH], [8 A, 7.2 uH], [16 A, 6 uH]],
+                         description: "a load step into a saturating inductor"}
 
   # faults (docs/protection.md): what the ratings' protection does, and what it cannot do
   # accept: 'regulate' (settled in band, no limit cycle, within ratings) or 'protect'

@@ -134,3 +134,20 @@ def test_the_pi_baseline_respects_the_current_rating_at_start_up(spec):
         assert pi["i_L_peak_a"] <= spec.ratings.i_L_peak
         assert pi["within_ratings"]
     assert pi["settled"]
+
+
+def test_saturating_inductor_scenario_drives_into_saturation_and_regulates(spec, comp):
+    """saturation_100_to_15 (issue 12 item 6b): the plant's L follows the table the scenario
+    gives, the load step drives the current where L is more than 20 % down, the MPC (nominal
+    model) still meets the scenario's acceptance, and the same run with a linear inductor is a
+    different trajectory: the table reaches the plant."""
+    from sim.metrics import acceptance
+    from sim.tuning import plant_params
+    sc = spec.scenario("saturation_100_to_15")
+    p = plant_params(spec, saturation=sc.L_saturation)
+    assert p.L_at(16.0) == pytest.approx(0.6 * spec.converter.L)      # 40 % down at the envelope's top
+    r = run(spec, sc, GeneratedMPC(comp, adaptive=False))
+    assert p.L_at(float(r.i_L_peak.max())) < 0.8 * spec.converter.L
+    assert acceptance(spec, sc.name, metrics(spec, r)) == []
+    linear = run(spec, dataclasses.replace(sc, L_saturation=()), GeneratedMPC(comp, adaptive=False))
+    assert np.max(np.abs(linear.i_L - r.i_L)) > 0.05

@@ -126,3 +126,68 @@ def test_v_o_extremes_include_the_esr_step_at_turn_off():
     i_peak = p.V_in * n_on * TICK / p.L          # DCM from i_L = 0: the on interval's rise
     k = 200.0 / (200.0 + p.R_C)
     assert v_max - v_min == pytest.approx(k * p.R_C * i_peak, rel=0.02)
+
+
+SATURATING = ((0.0, 10e-6), (4.0, 9.4e-6), (8.0, 8.2e-6), (12.0, 7.0e-6), (16.0, 6.0e-6))
+
+
+def test_flat_saturation_table_is_the_linear_inductor():
+    """The chunked propagation of a saturating inductor composes exactly when L is constant:
+    over CCM and DCM periods it reproduces the linear plant to rounding."""
+    lin = ideal(R_L=0.02, R_C=0.005, R_on=0.015, V_F=0.45, R_D=0.02)
+    flat = dataclasses.replace(lin, L_saturation=((0.0, 10e-6), (16.0, 10e-6)))
+    for R, n_on in ((12.0, 84), (200.0, 30)):
+        a, b = Plant(lin, Load("cr", R), 1.0, 23.0), Plant(flat, Load("cr", R), 1.0, 23.0)
+        for _ in range(40):
+            xa, xb = a.period(1, n_on), b.period(1, n_on)
+            assert xb == pytest.approx(xa, rel=1e-10, abs=1e-12)
+        assert len(a.dcm_events) == len(b.dcm_events)
+
+
+def test_saturating_inductor_against_a_fine_integration():
+    """L(i) di/dt = V_in - R i on the switch and L(i) di/dt = V_in - v_C - R i on the diode,
+    integrated by RK4 at 0.1 ns with v_C held (C large): the chunked plant agrees within 0.2 mA
+    over a period that ramps from 12 A, where L is 30 % down, and falls 8 % faster than a
+    linear 10 uH inductor would say."""
+    p = ideal(C=1.0, R_L=0.02, L_saturation=SATURATING)
+    v_C, i0, n_on = 20.0, 12.0, 100
+
+    def rk4(i, v_L, t):
+        h = 1e-10
+        f = lambda x: (v_L - 0.02 * x) / p.L_at(x)  # noqa: E731
+        for _ in range(round(t / h)):
+            k1 = f(i)
+            k2 = f(i + 0.5 * h * k1)
+            k3 = f(i + 0.5 * h * k2)
+            k4 = f(i + h * k3)
+            i += h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
+        return i
+    i_on = rk4(i0, 12.0, n_on * TICK)
+    i_end = rk4(i_on, 12.0 - v_C, (N - n_on) * TICK)
+    pl = Plant(p, Load("cc", 0.0), i0, v_C)
+    i1, _, _, _ = pl.period(1, n_on)
+    assert pl._i_mid == pytest.approx(i_on, abs=2e-4)
+    assert i1 == pytest.approx(i_end, abs=2e-4)
+    linear = Plant(ideal(C=1.0, R_L=0.02), Load("cc", 0.0), i0, v_C)
+    linear.period(1, n_on)
+    assert (pl._i_mid - i0) / (linear._i_mid - i0) > 1.3      # the rise at ~7 uH against 10 uH
+
+
+def test_saturation_chunks_converge():
+    """One period from 200 states over CCM and DCM, 10 to 200 ohm, 0 to 15 A (across the
+    table's points, where L's slope jumps): 8-tick chunks against 1-tick chunks within 0.2 mA
+    (0.10 mA measured), a thirtieth of an ADC LSB of i_L."""
+    import sim.plant as plant_mod
+    p = ideal(R_L=0.02, R_C=0.005, L_saturation=SATURATING)
+    rng = np.random.default_rng(0)
+    states = [(rng.uniform(0, 15), rng.uniform(15, 30), int(rng.integers(20, 150)), float(rng.choice([10, 50, 200])))
+              for _ in range(200)]
+    runs = []
+    for chunk in (plant_mod.SATURATION_CHUNK_TICKS, 1):
+        saved, plant_mod.SATURATION_CHUNK_TICKS = plant_mod.SATURATION_CHUNK_TICKS, chunk
+        try:
+            runs.append([Plant(p, Load("cr", R), i, v).period(1, n)[:2] for i, v, n, R in states])
+        finally:
+            plant_mod.SATURATION_CHUNK_TICKS = saved
+    err = np.abs(np.array(runs[0]) - np.array(runs[1]))
+    assert np.max(err[:, 0]) < 2e-4 and np.max(err[:, 1]) < 1e-5
