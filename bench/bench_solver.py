@@ -42,6 +42,23 @@ def f_max_hz(a: dict, isr_cycles: float) -> float:
     return audit.f_s_max(a, isr_cycles, MARGIN)
 
 
+BATCH = 200_000       # vectors per verification run: memory grows with it (about 2 GB per 200,000)
+
+
+def decisions(struct, n: int) -> tuple[dict, bool]:
+    """The structured decisions against the float enumeration on n vectors, in batches of
+    ``BATCH`` with successive seeds (summed; worst excess the largest), and whether the C was
+    bit-exact with the emulator on all of them."""
+    total: dict = {"vectors": 0, "equal": 0, "near_ties": 0, "mismatch": 0, "worst_excess": 0.0}
+    exact = True
+    for b in range(-(-n // BATCH)):
+        v = verify.verify(struct, n=min(BATCH, n - b * BATCH), seed=7 + b)
+        for k, x in v["vs_enumeration"].items():
+            total[k] = max(total[k], x) if k == "worst_excess" else total[k] + x
+        exact &= v["mismatch_vs_emulator"] == 0
+    return total, exact
+
+
 def main() -> int:
     ap = parser(__doc__)
     ap.add_argument("--M", type=int, action="append", help="duty counts (default 10, 20, 50, 100)")
@@ -60,9 +77,7 @@ def main() -> int:
             isr = a["functions"][f"{comp.spec.name}_isr"]
             row[label] = {"isr_cycles": isr["cycles"], "isr_budget": isr["budget_cycles"],
                           "candidates": a["candidates_per_step"], "f_s_max_hz": f_max_hz(a, isr["cycles"])}
-        v = verify.verify(struct, n=args.vectors, seed=7)
-        row["vs_enumeration"] = v["vs_enumeration"]
-        row["bit_exact"] = v["mismatch_vs_emulator"] == 0
+        row["vs_enumeration"], row["bit_exact"] = decisions(struct, args.vectors)
         spec = struct.spec
         for sc, R in (("steady_200ohm", 200), ("steady_12ohm", 12)):
             row[f"ripple_{R}ohm_mV"] = 1e3 * metrics(spec, run(spec, spec.scenario(sc), GeneratedMPC(struct, adaptive=False)))["ripple_pp_v"]
