@@ -45,6 +45,8 @@ bench: install
 	$(PY) bench/bench_sil_throughput.py
 	$(PY) bench/bench_pinn.py
 	$(PY) bench/bench_drift.py
+	$(PY) bench/bench_drift.py --scenario saturation_100_to_15
+	$(PY) bench/bench_health.py
 	$(PY) bench/bench_audit.py
 	$(PY) bench/bench_fuzz.py
 	$(PY) bench/bench_firmware_loop.py

@@ -165,6 +165,20 @@ class Scenario:
     accept: str = "regulate"         # 'regulate': settled, in band, no limit cycle, within ratings; 'protect': within ratings
     v_C_stuck_value: float | None = None   # V: with v_C_stuck, the sensor reads this instead (e.g. 0 V: an open divider)
     L_saturation: tuple[tuple[float, float], ...] | None = None   # the plant's inductor here (None: plant.L_saturation)
+    # parameters that change during the run: ((name, ((t, factor), ...)), ...), linear in time (e.g. an ageing capacitor)
+    plant_ramp: tuple[tuple[str, tuple[tuple[float, float], ...]], ...] = ()
+
+    def scale_at(self, t: float) -> dict[str, float]:
+        """The plant's drift factors at time t: plant_scale, and each ramp interpolated linearly
+        between its points and held before the first and after the last."""
+        scale = dict(self.plant_scale)
+        for name, points in self.plant_ramp:
+            value = points[0][1] if t <= points[0][0] else points[-1][1]
+            for (t0, f0), (t1, f1) in zip(points, points[1:]):
+                if t0 < t <= t1:
+                    value = f0 + (f1 - f0) * (t - t0) / (t1 - t0)
+            scale[name] = value
+        return scale
 
 
 @dataclass(frozen=True)
@@ -238,6 +252,14 @@ class Ratings:
 
 
 @dataclass(frozen=True)
+class Health:
+    """The output capacitor's end-of-life criteria (issue 12 item 6a, pinn/health.py)."""
+    C_min: float = 0.8              # flag when C falls below this fraction of converter.C
+    ESR_max: float = 2.0            # flag when the ESR rises above this multiple of converter.R_C
+    window_periods: int = 1024      # on-first periods per estimate
+
+
+@dataclass(frozen=True)
 class Spec:
     name: str
     description: str
@@ -254,6 +276,7 @@ class Spec:
     pinn: PinnSpec | None = None
     ratings: Ratings | None = None
     update_every: int = 1       # rates.update_every: the slow task's period, in control periods (1: single rate)
+    health: Health = Health()
 
     def scenario(self, name: str) -> Scenario:
         for sc in self.scenarios:
@@ -307,12 +330,13 @@ SCHEMA = {
                        "physics": None, "hidden": None, "epochs": "", "windows": "", "seed": ""},
     },
     "rates": {"update_every": ""},
+    "health": {"C_min": "", "ESR_max": "", "window_periods": ""},
     "ratings": {"i_L_peak": "A", "v_o_max": "V", "v_C_max": "V", "uvlo": "V", "retry_after": "s", "frozen_after": ""},
     "scenarios": None,
 }
 SCENARIO_KEYS = {"load": None, "value": None, "steps": None, "vin_steps": None, "duration": "s", "start": None,
                  "plant_scale": None, "description": None, "v_C_stuck": "s", "accept": None,
-                 "v_C_stuck_value": "V", "L_saturation": None}
+                 "v_C_stuck_value": "V", "L_saturation": None, "plant_ramp": None}
 ACCEPTANCE = ("regulate", "protect")
 
 TARGETS = {"c28x": {"chip": "TMS320F28379D", "clock": 200e6, "pwm_clock": 100e6}}
@@ -474,7 +498,7 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
                 source_sha256=hashlib.sha256(source).hexdigest(),
                 plant=_plant(data, env, conv), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
                 scenarios=_scenarios(data, conv), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s),
-                update_every=_update_every(data))
+                update_every=_update_every(data), health=_health(data))
 
 
 MAX_UPDATE_EVERY = 1000
@@ -765,6 +789,30 @@ def _identifier(p: dict, name: str) -> IdentifierSpec:
                           seed=integer("seed", 0, 0))
 
 
+def _plant_ramp(raw, field: str, scale: dict) -> tuple[tuple[str, tuple[tuple[float, float], ...]], ...]:
+    """``plant_ramp: {C: [[2 ms, 1.0], [22 ms, 0.6]], ...}``: drift factors against time."""
+    fix = "write e.g. {C: [[2 ms, 1.0], [22 ms, 0.6]], R_C: [[2 ms, 1.0], [22 ms, 3.0]]}: factors against time"
+    if raw is None:
+        return ()
+    if not isinstance(raw, dict) or not raw or any(k not in ("L", "C", "R_L", "R_C") for k in raw):
+        raise SpecError(field, f"bad plant_ramp {raw!r}", fix + ", for L, C, R_L or R_C")
+    out = []
+    for name, points in raw.items():
+        w = f"{field}.{name}"
+        if name in scale:
+            raise SpecError(w, "given both in plant_scale and in plant_ramp", f"remove {name} from plant_scale")
+        if not isinstance(points, list) or not points or not all(isinstance(x, (list, tuple)) and len(x) == 2
+                                                                 for x in points):
+            raise SpecError(w, f"expected a list of [time, factor] pairs, got {points!r}", fix)
+        pts = tuple((parse_quantity(t, "s", w), parse_quantity(f, "", w)) for t, f in points)
+        if any(b[0] <= a[0] for a, b in zip(pts, pts[1:])):
+            raise SpecError(w, "the times must increase", fix)
+        if any(f <= 0 for _, f in pts):
+            raise SpecError(w, "drift factors must be positive", fix)
+        out.append((str(name), pts))
+    return tuple(sorted(out))
+
+
 def _saturation_table(raw, field: str, conv: Converter) -> tuple[tuple[float, float], ...]:
     """A saturating inductor: [[i_L, L], ...], the incremental inductance against the current (a
     powder core's "L against DC bias" curve), linear between the points and held beyond them."""
@@ -903,6 +951,24 @@ def _baseline_pi(data: dict) -> BaselinePI:
     return BaselinePI(fc, pm)
 
 
+def _health(data: dict) -> Health:
+    """``health:`` (optional): the capacitor's end-of-life thresholds and the estimate's window."""
+    h = _section(data, "health", "", required=False)
+    w = "health."
+    c_min = _quantity(h, "C_min", "", w, default=Health.C_min)
+    if not 0 < c_min < 1:
+        raise SpecError(w + "C_min", f"{c_min:g} is not a fraction of the nominal C",
+                        "give e.g. 0.8 (flag below 80 % of converter.C, the usual end of life)")
+    esr_max = _quantity(h, "ESR_max", "", w, default=Health.ESR_max)
+    if not esr_max > 1:
+        raise SpecError(w + "ESR_max", f"{esr_max:g} is not above the nominal ESR",
+                        "give e.g. 2 (flag above twice converter.R_C, the usual end of life)")
+    n = _quantity(h, "window_periods", "", w, default=Health.window_periods)
+    if n != int(n) or not 16 <= n <= 1_000_000:
+        raise SpecError(w + "window_periods", f"{n:g} is not a window", "give a whole number of periods, 16 to 1000000")
+    return Health(C_min=c_min, ESR_max=esr_max, window_periods=int(n))
+
+
 def _metrics(data: dict) -> Metrics:
     m = _section(data, "metrics", "", required=False)
     band = _quantity(m, "settling_band_pct", "", "metrics.", default=1.0)
@@ -1019,6 +1085,7 @@ def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:
             raise SpecError(w + "v_C_stuck_value", "a stuck value needs the time it sticks", "add v_C_stuck: <time>")
         if any(t >= duration for t, _ in steps):
             raise SpecError(w + "steps", "a step lies beyond the scenario's duration", "lengthen duration or move the step")
+        ramp = _plant_ramp(sc.get("plant_ramp"), w + "plant_ramp", scale)
         saturation = sc.get("L_saturation")
         if saturation is not None:
             saturation = () if saturation in ("none", False) else _saturation_table(saturation, w + "L_saturation", conv)
@@ -1027,5 +1094,6 @@ def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:
                             start=start, plant_scale=tuple(sorted((k, float(v)) for k, v in scale.items())),
                             description=str(sc.get("description", "")),
                             v_C_stuck=_quantity(sc, "v_C_stuck", "s", w) if "v_C_stuck" in sc else None,
-                            accept=accept, v_C_stuck_value=stuck_value, L_saturation=saturation))
+                            accept=accept, v_C_stuck_value=stuck_value, L_saturation=saturation,
+                            plant_ramp=ramp))
     return tuple(out)

@@ -351,6 +351,9 @@ def cmd_simulate(a) -> int:
     if "mpc-identified" in controllers:
         from pinn.online import factory
         factories["mpc-identified"] = factory
+    if "mpc-monitored" in controllers:
+        from pinn.health import factory as monitored
+        factories["mpc-monitored"] = monitored
     res = simulate(spec, a.scenario, controllers, impl=a.impl, duty=a.duty, plot=plot, isr_timing=a.isr_timing,
                    factories=factories)
 
@@ -361,6 +364,12 @@ def cmd_simulate(a) -> int:
                   f"peak {m['peak_deviation_v'] * 1e3:.2f} mV, IAE {m['iae_v_s'] * 1e6:.3f} uV s, "
                   f"ripple {m['ripple_pp_v'] * 1e3:.1f} mV pp, error {m['steady_state_error_v'] * 1e3:.2f} mV, "
                   f"{m['periods_per_s']:.0f} periods/s")
+            if "health" in m:
+                h, last = m["health"], m["health"]["last"]
+                est = (f"last C/C_0 {last['C_ratio']:.3f} +- {last['C_sigma']:.3f}, ESR/ESR_0 {last['ESR_ratio']:.3f} "
+                       f"+- {last['ESR_sigma']:.3f}") if last else "no window closed"
+                flags = [k for k in ("C_low", "ESR_high") if h[k]]
+                print(f"  capacitor health: {h['windows']} windows, {est}; flags: {', '.join(flags) or 'none'}")
         if "plot" in r:
             print(f"plot: {r['plot']}")
     _emit(res, a.json, show)
@@ -479,7 +488,9 @@ def parser() -> argparse.ArgumentParser:
     sm.add_argument("--scenario", help="scenario name from the spec (see --list)")
     sm.add_argument("--controller", default="mpc",
                     help="mpc (generated C in the loop), mpc-nominal, mpc-identified (its coefficients from the "
-                         "windowed identifier: pecgen train --identifier), pi, open-loop; several: mpc,pi")
+                         "windowed identifier: pecgen train --identifier), mpc-monitored (mpc-nominal with the "
+                         "capacitor-health monitor: C/C_0, ESR/ESR_0 and flags, spec section health), pi, open-loop; "
+                         "several: mpc,pi")
     sm.add_argument("--impl", choices=["c", "reference", "firmware"], default="c",
                     help="MPC implementation: the generated C (SIL), the CasADi float reference, or the generated "
                          "F28379D firmware (its ISR, board set-up and CPU2 task) built against a driverlib fake")

@@ -89,6 +89,8 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
         lines += identifiability_section(spec, out)
         if simulate:
             lines += identifier_section(spec, comp, out)
+    if simulate:
+        lines += health_section(spec, comp, out)
     sim_results = {}
     if simulate and spec.scenarios:
         sim_lines, sim_results = simulation_section(spec, out)
@@ -345,7 +347,7 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     s = spec.pinn.identifier
     if s is None or not s.enabled:
         return []
-    lines = ["", "## Windowed identifier (SIL; not compiled to C)", ""]
+    lines = ["", "## Windowed identifier (SIL; its network is compiled to C, its features not yet)", ""]
     path = spec.pinn.identifier_path
     if not path.exists():
         return lines + [f"No model at `{path}`: `pecgen train SPEC --identifier` trains it."]
@@ -386,6 +388,46 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     lines += ["", "C needs a transient inside the window (the CRLB above); where it is not shown, the gate holds "
               "the prior.", ""] + pictures
     return lines
+
+
+def health_section(spec: Spec, comp, out: Path) -> list[str]:
+    """Capacitor health (pinn/health.py, SIL): on each scenario whose capacitor ages (a
+    plant_ramp on C or R_C), when each parameter crossed its end-of-life threshold, when the
+    monitor's flag tripped, and its last estimates (not part of the verdict)."""
+    ageing = [sc for sc in spec.scenarios if {"C", "R_C"} & set(dict(sc.plant_ramp))]
+    if not ageing:
+        return []
+    from pinn.health import MonitoredMPC, crossing_time
+    from pinn.plots import plot_health
+    from sim.loop import WARMUP_S, run
+    h = spec.health
+    lines = ["", "## Capacitor health (SIL; not compiled to C)", "",
+             f"Flags at C < {h.C_min:g} C_0 and ESR > {h.ESR_max:g} ESR_0, each estimate over {h.window_periods} "
+             "on-first periods of four samples (pinn/health.py). `bench/bench_health.py` checks that no other "
+             "scenario raises a flag.", "",
+             "| scenario | criterion | plant crosses | flag trips | latency | last estimate |", "|---|---|---|---|---|---|"]
+    pictures = []
+    for sc in ageing:
+        ctl = MonitoredMPC(comp)
+        r = run(spec, sc, ctl)
+        n_warm = round(WARMUP_S / r.T) if sc.start == "steady" else 0
+        e = ctl.health.estimates[-1] if ctl.health.estimates else None
+        for flag, key, limit, label in (("ESR_high", "R_C", h.ESR_max, f"ESR > {h.ESR_max:g} ESR_0"),
+                                        ("C_low", "C", h.C_min, f"C < {h.C_min:g} C_0")):
+            crossed = crossing_time(sc, key, limit)
+            tripped = ctl.health.first_flag.get(flag)
+            t_trip = None if tripped is None else (tripped - n_warm) * r.T
+            last = "" if e is None else (f"{e.ESR_ratio:.3f} +- {e.ESR_sigma:.3f}" if key == "R_C"
+                                         else f"{e.C_ratio:.3f} +- {e.C_sigma:.3f}")
+            lines.append(f"| {sc.name} | {label} | {'never' if crossed is None else f'{crossed * 1e3:.2f} ms'} | "
+                         f"{'never' if t_trip is None else f'{t_trip * 1e3:.2f} ms'} | "
+                         f"{f'{(t_trip - crossed) * 1e3:.2f} ms' if None not in (t_trip, crossed) else ''} | {last} |")
+        png = f"health_{sc.name}.png"
+        plot_health(ctl.health, sc, r.T, n_warm, {"ESR_high": h.ESR_max, "C_low": h.C_min}, out / png,
+                    f"{spec.name}: {sc.name}, capacitor health in SIL")
+        pictures.append(f"![capacitor health, {sc.name}]({png})")
+    return lines + ["", "C needs a transient: on steady windows its sigma stays near its prior's, and its flag "
+                    "cannot trip without a false alarm.", ""] + pictures
 
 
 def pinn_section(spec: Spec, out: Path) -> list[str]:

@@ -67,3 +67,27 @@ def plot_estimates(ctl, T: float, true: dict[str, float], path: Path, title: str
     fig.suptitle(title, fontsize=9)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_health(health, sc, T: float, n_warm: int, thresholds: dict[str, float], path: Path, title: str = "") -> None:
+    """A HealthMonitor's C/C_0 and ESR/ESR_0 per window (+-2 sigma, at the window's close), the
+    plant's own ratio over time (the scenario's plant_ramp), the end-of-life threshold, and
+    where each flag tripped."""
+    t = (np.array([e.period for e in health.estimates]) - n_warm) * T * 1e3
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
+    span = np.linspace(min(t.min(initial=0.0), 0.0), sc.duration * 1e3, 400)
+    for ax, (name, key, est, sig, flag) in zip(axes, (
+            ("ESR", "R_C", [e.ESR_ratio for e in health.estimates], [e.ESR_sigma for e in health.estimates],
+             "ESR_high"),
+            ("C", "C", [e.C_ratio for e in health.estimates], [e.C_sigma for e in health.estimates], "C_low"))):
+        ax.errorbar(t, est, yerr=2 * np.array(sig), fmt=".", ms=4, lw=0.6, label=f"{name}/{name}_0 estimate, +-2 sigma")
+        ax.plot(span, [sc.scale_at(x * 1e-3).get(key, 1.0) for x in span], "k", lw=0.8, label="plant")
+        ax.axhline(thresholds[flag], color="C3", lw=0.8, ls="--", label="end of life")
+        if flag in health.first_flag:
+            ax.axvline((health.first_flag[flag] - n_warm) * T * 1e3, color="C3", lw=0.8, label="flag tripped")
+        ax.set_xlabel("time, ms (before 0: the warm-up)")
+        ax.set_ylabel(f"{name} / nominal")
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -18,6 +18,7 @@ from .plant import Load, Plant
 from .tuning import duty_for_voltage, plant_params
 
 WARMUP_S = 10e-3     # closed-loop settling before a "steady" scenario starts (not recorded)
+RAMP_EVERY = 16      # a scenario's plant_ramp is applied in steps of this many periods
 
 
 class ADC:
@@ -95,13 +96,13 @@ def initial_state(spec: Spec, sc: Scenario) -> tuple[float, float]:
         return 0.0, 0.0
     if sc.start == "precharged":
         return 0.0, max(0.0, spec.converter.V_in - spec.plant.V_F)
-    p = plant_params(spec, dict(sc.plant_scale), saturation=sc.L_saturation)
+    p = plant_params(spec, sc.scale_at(0.0), saturation=sc.L_saturation)
     _, x = duty_for_voltage(p, Load(sc.load, sc.value), spec.converter.V_o_ref)
     return float(x[0]), float(x[1])
 
 
 def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> RunResult:
-    scale = dict(sc.plant_scale)
+    scale = sc.scale_at(-WARMUP_S)
     p = plant_params(spec, scale, saturation=sc.L_saturation)
     T = p.period_ticks * p.tick
     N = p.period_ticks
@@ -136,8 +137,10 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
         t = k * T
         load_k = _at(sc.steps, t, sc.value) if k >= 0 else sc.value
         vin_k = _at(sc.vin_steps, t, spec.converter.V_in) if k >= 0 else spec.converter.V_in
-        if load_k != load_now or vin_k != vin_now:
-            if vin_k != vin_now:
+        ramped = sc.plant_ramp and k % RAMP_EVERY == 0 and sc.scale_at(t) != scale
+        if load_k != load_now or vin_k != vin_now or ramped:
+            if vin_k != vin_now or ramped:
+                scale = sc.scale_at(t) if sc.plant_ramp else scale
                 plant.p = plant_params(spec, scale, v_in=vin_k, saturation=sc.L_saturation)
             plant.set_load(Load(sc.load, load_k))
             load_now, vin_now = load_k, vin_k
@@ -175,7 +178,7 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
         cols["i_L"][k] = i_s
         cols["v_C"][k] = v_s
         # period average of v_o = v_C + R_C i_C, with mean i_C = C dv_C / T
-        cols["v_o_avg"][k] = 0.5 * (v_s + v1) + p.R_C * p.C * (v1 - v_s) / T
+        cols["v_o_avg"][k] = 0.5 * (v_s + v1) + plant.p.R_C * plant.p.C * (v1 - v_s) / T
         cols["v_o_min"][k], cols["v_o_max"][k] = vmin, vmax
         cols["duty"][k] = n_on / N
         cols["u"][k] = u_on

@@ -13,14 +13,15 @@ from .metrics import metrics, step_time
 from .plots import plot_runs
 from .tuning import plant_params, tune_pi
 
-CONTROLLERS = ("mpc", "mpc-nominal", "mpc-identified", "pi", "open-loop")
+CONTROLLERS = ("mpc", "mpc-nominal", "mpc-identified", "mpc-monitored", "pi", "open-loop")
+ABOVE = ("mpc-identified", "mpc-monitored")      # pinn/'s controllers: the command line passes their factories
 
 
 def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None = None, comp=None,
                     isr_timing: str = "none", factories: dict | None = None):
     """A controller by name. ``factories``: controllers of the layers above sim/ (the
-    ``mpc-identified`` of pinn/online.py, which the command line passes), name -> f(spec,
-    compiled step, impl)."""
+    ``mpc-identified`` of pinn/online.py and the ``mpc-monitored`` of pinn/health.py, which the
+    command line passes), name -> f(spec, compiled step, impl)."""
     if name in ("mpc", "mpc-nominal"):
         comp = comp or compile_spec(spec, with_pinn=name == "mpc")
         if impl == "firmware":
@@ -46,8 +47,8 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
         if duty is None:
             raise PecgenError("--controller open-loop needs --duty D (0 <= D <= 1)")
         return OpenLoop(duty)
-    if name == "mpc-identified":
-        raise PecgenError("mpc-identified is pinn/online.py's: pass its factory (pecgen simulate does)")
+    if name in ABOVE:
+        raise PecgenError(f"{name} is pinn/'s: pass its factory (pecgen simulate does)")
     raise PecgenError(f"unknown controller {name!r}; use one of {', '.join(CONTROLLERS)}")
 
 
@@ -59,11 +60,14 @@ def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c",
             else None)
     runs, out = [], []
     for name in controllers:
-        r = run(spec, sc, make_controller(spec, name, impl, duty, comp, isr_timing, factories))
+        ctl = make_controller(spec, name, impl, duty, comp, isr_timing, factories)
+        r = run(spec, sc, ctl)
         runs.append(r)
         out.append(metrics(spec, r))
+        if hasattr(ctl, "summary"):            # a monitor beside the step (mpc-monitored): its estimates and flags
+            out[-1]["health"] = ctl.summary()
     if plot is not None:
-        plot_runs(runs, plant_params(spec, dict(sc.plant_scale)), spec.converter.V_o_ref, step_time(spec, scenario),
+        plot_runs(runs, plant_params(spec, sc.scale_at(0.0), saturation=sc.L_saturation), spec.converter.V_o_ref, step_time(spec, scenario),
                   plot, f"{spec.name}: {scenario}" + (f" ({sc.description})" if sc.description else ""),
                   ratings=spec.ratings)
     result = {"spec": spec.name, "scenario": scenario, "runs": out}

@@ -107,6 +107,17 @@ plant:
     noise_lsb: 0.5        # rms, Gaussian, seeded
     seed: 1
 
+# The output capacitor's end of life (pinn/health.py, `pecgen simulate --controller
+# mpc-monitored`): C below 80 % or ESR above 2x of the converter section's values, the usual
+# criteria for aluminium-polymer capacitors. Each estimate takes 1,024 on-first periods of the
+# four ePWM-triggered samples (start, mid-on, turn-off, mid-off): ESR from its steps at the
+# switching instants, to 1.6 to 3 % (1 sigma) at 12 to 24 ohm. C needs a transient: steady
+# windows leave it near its prior (sigma 15 to 30 %), and its flag is then never raised.
+health:
+  C_min: 0.8
+  ESR_max: 2.0
+  window_periods: 1024
+
 # The paper's baseline: a voltage-mode PI on v_o. 'auto' (issue 10): the best PI the tuner
 # finds that is stable with at least this phase margin at every load of the envelope, on
 # the period map linearised at each load (one-sample delay included); the build report
@@ -151,6 +162,14 @@ scenarios:
   # with a load step; compares --controller mpc (PINN updates) with mpc-nominal
   drift_l80_c70: {load: cr, value: 24 ohm, steps: [[1 ms, 100 ohm]], duration: 7 ms,
                   plant_scale: {L: 0.8, C: 0.7}}
+  # an ageing output capacitor (issue 12 item 6a, pinn/health.py): from 2 ms its C falls and its
+  # ESR rises, linearly, both crossing the end-of-life criteria (C 80 %, ESR 2x) at 15.3 ms.
+  # Past its end of life the loop need not hold the band ('protect': within the ratings): at
+  # 2.5x ESR the v_o sample carries 2.5x the ESR ripple, and the MPC holds a ~33 mV limit
+  # cycle at 24 ohm, with the ESR known to its model or not
+  capacitor_ageing: {load: cr, value: 24 ohm, duration: 30 ms, accept: protect,
+                     plant_ramp: {C: [[2 ms, 1.0], [22 ms, 0.7]], R_C: [[2 ms, 1.0], [22 ms, 2.5]]},
+                     description: "an output capacitor ageing past its end of life"}
   # a saturating inductor (issue 12 item 6b): a powder core whose incremental L falls with the
   # DC bias from the start, to 40 % below nominal at the top of the i_L envelope (16 A); the
   # load steps to 15 ohm: L is 15 % down at the new 3.2 A, and 23 % down at the 6 A transient

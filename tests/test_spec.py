@@ -86,6 +86,17 @@ CASES = {
                             "not of the order of converter.L"),
     "saturation_rising": (_mutate("plant.L_saturation", [["0 A", "6 uH"], ["16 A", "10 uH"]]),
                           "plant.L_saturation", "L rises with the current"),
+    "health_C_min": (_mutate("health.C_min", 80), "health.C_min", "not a fraction of the nominal C"),
+    "health_ESR_max": (_mutate("health.ESR_max", 0.5), "health.ESR_max", "not above the nominal ESR"),
+    "health_window": (_mutate("health.window_periods", 10.5), "health.window_periods", "not a window"),
+    "scenario_ramp_key": (_mutate("scenarios.steady_12ohm.plant_ramp", {"Q": [["1 ms", 1]]}),
+                          "scenarios.steady_12ohm.plant_ramp", "bad plant_ramp"),
+    "scenario_ramp_and_scale": (_mutate("scenarios.drift_l80_c70.plant_ramp", {"C": [["1 ms", 1], ["2 ms", 0.7]]}),
+                                "scenarios.drift_l80_c70.plant_ramp.C", "both in plant_scale and in plant_ramp"),
+    "scenario_ramp_order": (_mutate("scenarios.steady_12ohm.plant_ramp", {"C": [["2 ms", 1], ["1 ms", 0.7]]}),
+                            "scenarios.steady_12ohm.plant_ramp.C", "the times must increase"),
+    "scenario_ramp_factor": (_mutate("scenarios.steady_12ohm.plant_ramp", {"C": [["1 ms", 0]]}),
+                             "scenarios.steady_12ohm.plant_ramp.C", "must be positive"),
     "scenario_saturation": (_mutate("scenarios.steady_12ohm.L_saturation", "soft"),
                             "scenarios.steady_12ohm.L_saturation", "list of at least two"),
     # pinn
@@ -185,3 +196,10 @@ def test_scenario_loads_per_unit_of_the_rated_load():
     assert s.scenario("half").value == pytest.approx(c.R_load / 0.5)
     assert s.scenario("half").steps[0][1] == pytest.approx(c.R_load / 2)
     assert s.scenario("cc").value == pytest.approx(0.25 * c.V_o_ref / c.R_load)
+
+
+def test_plant_ramp_interpolates_and_holds_at_its_ends(spec):
+    sc = spec.scenario("capacitor_ageing")
+    assert sc.scale_at(-1.0) == {"C": 1.0, "R_C": 1.0} == sc.scale_at(2e-3)
+    assert sc.scale_at(12e-3) == pytest.approx({"C": 0.85, "R_C": 1.75})
+    assert sc.scale_at(1.0) == pytest.approx({"C": 0.7, "R_C": 2.5})

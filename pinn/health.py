@@ -1,0 +1,203 @@
+"""Output-capacitor health (issue 12, item 6a): C/C_0 and ESR/ESR_0 with end-of-life flags,
+from the four ePWM-triggered samples of each on-first period (start, mid-on, turn-off,
+mid-off; ``sim.plant.Plant.sampling``).
+
+The physics, per on-first period, with v_o the output's sample (k = R/(R + R_C) ~ 1) in the
+topology conducting just before each instant. The three differences of a period's four v_o
+samples are
+
+* **start to mid-on**: where the previous period ended with the diode conducting, v_o falls by
+  its ESR drop R_C i_start as the switch turns on, and the capacitor feeds the load:
+      v_mid-on - v_start = -R_C i_start - (i_R / C) tau_0;
+* **mid-on to turn-off**: the capacitor alone feeds the load,
+      v_turn-off - v_mid-on = -(i_R / C) tau_1;
+* **turn-off to mid-off**: the diode conducts, v_o steps up by R_C i_L, and the capacitor
+  charges by the diode's current less the load's:
+      v_mid-off - v_turn-off = R_C i_mid-off + (1 / C)(i_turn-off + i_mid-off)/2 tau_2 - (i_R / C) tau_2.
+
+That is linear in theta = (R_C, 1/C, i_R/C). Their noises share samples (covariance
+sigma_v^2 tridiag(-1, 2, -1)). Over a window of on-first periods the monitor solves the
+generalised least squares, with a prior on 1/C alone (C within its drift range: the steady
+ripple barely shows C; DESIGN §4's CRLB is 47 % over 4,096 periods). It takes R_C and
+C = 1 / b, with their standard deviations from the covariance. A start sample after an
+off-first period (which ended with the switch on), or in DCM, carries no ESR step. Where the
+diode has stopped by mid-off (i_mid-off below ``I_MIN``), the third difference is left out.
+
+A flag is raised, and latched, when an estimate is beyond its threshold (``health.C_min``,
+``health.ESR_max``) and its sigma puts the threshold ``Z_FLAG`` sigmas from the nominal
+value, so noise at a healthy capacitor does not trip it (about 3e-5 per window).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from codegen.spec import Spec
+from sim.controllers import GeneratedMPC
+
+from .identifiability import adc_sigma
+
+I_MIN = 0.05          # A: a period whose mid-off current is below this has no ESR step (DCM)
+Z_FLAG = 4.0          # a flag's threshold lies this many sigmas from the nominal value
+PRIOR_B = 0.3         # relative sigma of the prior on 1/C (the PINN's drift range C x[0.7, 1.1])
+
+
+@dataclass
+class HealthEstimate:
+    """One window's estimate: ratios to the nominal values, their sigmas, and the flags so far."""
+    period: int                 # the period (from the run's start) that closed the window
+    C_ratio: float
+    C_sigma: float
+    ESR_ratio: float
+    ESR_sigma: float
+    periods: int                # on-first periods used
+    C_low: bool = False         # latched: C below health.C_min of nominal
+    ESR_high: bool = False      # latched: ESR above health.ESR_max times nominal
+
+
+@dataclass
+class HealthMonitor:
+    """Window accumulators (the normal equations of the least squares) and the flags."""
+    spec: Spec
+    estimates: list[HealthEstimate] = field(default_factory=list)
+
+    def __post_init__(self):
+        h, c = self.spec.health, self.spec.converter
+        self.window = h.window_periods
+        self.C_0, self.R_C_0 = c.C, c.R_C
+        self.tick = 1.0 / self.spec.target.pwm_clock_hz
+        from codegen import contract
+        self.N = contract.pwm_period_ticks(self.spec)
+        self.sigma_v = float(adc_sigma(self.spec)[1])
+        self.C_low = self.ESR_high = False
+        self.first_flag: dict[str, int] = {}
+        self._on_first = False            # the last period: on first, so it ended with the switch off
+        self._reset()
+
+    def _reset(self) -> None:
+        self._A = np.zeros((3, 3))
+        self._g = np.zeros(3)
+        self._n = 0
+
+    def observe(self, samples, d: float, period: int) -> None:
+        """One period's four samples [(i_L, v_o)] in SI (None: an off-first period) and its duty."""
+        after_on_first, self._on_first = self._on_first, samples is not None
+        if samples is None:
+            return
+        n_on = round(d * self.N)
+        A, g = normal_equations(np.asarray(samples, dtype=float)[None], np.array([(n_on // 2) * self.tick]),
+                                np.array([(n_on - n_on // 2) * self.tick]),
+                                np.array([((self.N - n_on) // 2) * self.tick]), self.sigma_v, np.array([after_on_first]))
+        self._A += A
+        self._g += g
+        self._n += 1
+        if self._n >= self.window:
+            self._estimate(period)
+            self._reset()
+
+    def _estimate(self, period: int) -> None:
+        esr, esr_sigma, c_ratio, c_sigma = estimate(self._A, self._g, self.C_0, self.R_C_0)
+        h = self.spec.health
+        if esr > h.ESR_max and (h.ESR_max - 1.0) > Z_FLAG * esr_sigma:
+            self.ESR_high = True
+            self.first_flag.setdefault("ESR_high", period)
+        if c_ratio < h.C_min and (1.0 - h.C_min) > Z_FLAG * c_sigma:
+            self.C_low = True
+            self.first_flag.setdefault("C_low", period)
+        self.estimates.append(HealthEstimate(period, c_ratio, c_sigma, esr, esr_sigma, self._n, self.C_low,
+                                             self.ESR_high))
+
+
+def normal_equations(y: np.ndarray, tau0: np.ndarray, tau1: np.ndarray, tau2: np.ndarray, sigma_v: float,
+                     start_conducting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The generalised least squares' normal equations (A, g) over periods: ``y`` (n, 4, 2)
+    the samples [i_L, v_o] at start, mid-on, turn-off and mid-off; ``tau0``, ``tau1``, ``tau2``
+    (n) the times from the start to mid-on, from mid-on to turn-off and from turn-off to
+    mid-off; ``sigma_v`` the v_o noise; ``start_conducting`` (n) whether the diode conducted
+    just before the start sample (the previous period ended off), so that it carries the ESR
+    step too. The three differences of a period's four v_o samples share their noise
+    (covariance sigma_v^2 tridiag(-1, 2, -1)); where the diode has stopped by mid-off the third
+    is left out."""
+    i0, i2, i3 = y[:, 0, 0], y[:, 2, 0], y[:, 3, 0]
+    v0, v1, v2, v3 = (y[:, k, 1] for k in range(4))
+    n = len(y)
+    X = np.zeros((n, 3, 3))
+    X[:, 0] = np.stack([-np.where(start_conducting & (i0 >= I_MIN), i0, 0.0), np.zeros(n), -tau0], -1)
+    X[:, 1, 2] = -tau1
+    X[:, 2] = np.stack([i3, 0.5 * (i2 + i3) * tau2, -tau2], -1)
+    r = np.stack([v1 - v0, v2 - v1, v3 - v2], -1)
+    full = np.linalg.inv(np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]]))
+    two = np.zeros((3, 3))
+    two[:2, :2] = np.linalg.inv(np.array([[2.0, -1.0], [-1.0, 2.0]]))
+    W = np.where((i3 >= I_MIN)[:, None, None], full, two) / sigma_v ** 2
+    return np.einsum("nki,nkl,nlj->ij", X, W, X), np.einsum("nki,nkl,nl->i", X, W, r)
+
+
+def estimate(A: np.ndarray, g: np.ndarray, C_0: float, R_C_0: float) -> tuple[float, float, float, float]:
+    """(ESR/ESR_0, its sigma, C/C_0, its sigma) from a window's normal equations, with the
+    prior on 1/C (``PRIOR_B``)."""
+    b_0 = 1.0 / C_0
+    P = np.diag([0.0, 1.0 / (PRIOR_B * b_0) ** 2, 0.0])
+    A = A + P
+    A[0, 0] += 1e-30                      # a window with no ESR step: a stays unknown, not singular
+    cov = np.linalg.inv(A)
+    a, b, _ = cov @ (g + P @ np.array([0.0, b_0, 0.0]))
+    c_ratio = (1.0 / b) / C_0 if b > 0 else np.inf
+    c_sigma = np.sqrt(cov[1, 1]) / b ** 2 / C_0 if b > 0 else np.inf
+    return float(a / R_C_0), float(np.sqrt(cov[0, 0]) / R_C_0), float(c_ratio), float(c_sigma)
+
+
+def crossing_time(sc, name: str, threshold: float) -> float | None:
+    """When a scenario's ``plant_ramp`` takes parameter ``name`` (a factor against nominal)
+    across ``threshold``, in s from the scenario's start (linear between the ramp's points);
+    None where it never does."""
+    points = dict(sc.plant_ramp).get(name)
+    if not points:
+        return None
+    for (t0, f0), (t1, f1) in zip(points, points[1:]):
+        if (f0 - threshold) * (f1 - threshold) <= 0 and f0 != f1:
+            return t0 + (threshold - f0) / (f1 - f0) * (t1 - t0)
+    return None
+
+
+class MonitoredMPC(GeneratedMPC):
+    """The generated step (nominal model) with the health monitor beside it, reading the four
+    samples of each on-first period as the firmware's extra SOCs would (``sim.loop``)."""
+    name = "mpc-monitored"
+    observes_instants = True
+
+    def __init__(self, comp, **kw):
+        super().__init__(comp, adaptive=False, **kw)
+        self.spec = comp.spec
+
+    def reset(self, v_o: float) -> None:
+        super().reset(v_o)
+        self.health = HealthMonitor(self.spec)
+        self._period = 0
+
+    def observe(self, samples, d: float, v_in: float) -> None:
+        self._period += 1
+        self.health.observe(samples, d, self._period)
+
+    def summary(self) -> dict:
+        """The monitor's last estimate and its flags, for ``pecgen simulate``."""
+        h, e = self.health, (self.health.estimates[-1] if self.health.estimates else None)
+        return {"windows": len(h.estimates), "C_low": h.C_low, "ESR_high": h.ESR_high,
+                "first_flag_period": dict(h.first_flag),
+                "last": None if e is None else {"C_ratio": e.C_ratio, "C_sigma": e.C_sigma,
+                                                "ESR_ratio": e.ESR_ratio, "ESR_sigma": e.ESR_sigma}}
+
+    def diagnostics(self) -> dict:
+        out = super().diagnostics()
+        out["C_low"] = float(self.health.C_low)
+        out["ESR_high"] = float(self.health.ESR_high)
+        return out
+
+
+def factory(spec, comp, impl: str) -> MonitoredMPC:
+    """``pecgen simulate --controller mpc-monitored``."""
+    from codegen.errors import PecgenError
+    if impl != "c":
+        raise PecgenError("--controller mpc-monitored runs the generated step: drop --impl")
+    return MonitoredMPC(comp)

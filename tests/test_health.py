@@ -1,0 +1,69 @@
+"""Capacitor health (issue 12 item 6a, pinn/health.py): the ESR and C estimates from the four
+samples of each on-first period, and the end-of-life flags in the loop."""
+import dataclasses
+
+import pytest
+
+from codegen.spec import Health
+from pinn.health import HealthMonitor, MonitoredMPC, crossing_time
+from sim.loop import WARMUP_S, run
+from sim.plant import Load, Plant
+from sim.tuning import periodic_steady_state, plant_params
+
+
+def _monitor_on_plant(spec, R_C_factor, C_factor, R, d, periods=256):
+    """The monitor on exact samples (no ADC) of an on-first periodic steady state, every period
+    on first."""
+    spec = dataclasses.replace(spec, health=Health(window_periods=periods))
+    p = plant_params(spec, {"R_C": R_C_factor, "C": C_factor})
+    n_on = round(d * p.period_ticks)
+    x = periodic_steady_state(p, Load("cr", R), n_on)
+    plant = Plant(p, Load("cr", R), *x)
+    plant.sampling = True
+    mon = HealthMonitor(spec)
+    for k in range(periods):
+        plant.period(1, n_on)
+        mon.observe(plant.samples, n_on / p.period_ticks, k)
+    return mon.estimates[-1]
+
+
+@pytest.mark.parametrize("R_C_factor", [1.0, 2.5])
+def test_esr_from_the_turn_off_step_on_exact_samples(spec, R_C_factor):
+    """Noise-free samples of a CCM steady state at 24 ohm: ESR/ESR_0 within 0.5 % where C is
+    nominal (the plant's R_on, V_F and R_D are not in the monitor's model, and need not be;
+    0.02 to 0.05 % measured). With C 30 % low, the prior on 1/C mis-scales the capacitor's
+    charge over the half off interval, which the mid-off equation carries: +2.0 % at ESR_0
+    and +0.8 % at 2.5 ESR_0 measured, so within 3 % and 1.2 % (the flag's threshold is 2x)."""
+    assert _monitor_on_plant(spec, R_C_factor, 1.0, 24.0, 0.55).ESR_ratio == pytest.approx(R_C_factor, rel=0.005)
+    aged = _monitor_on_plant(spec, R_C_factor, 0.7, 24.0, 0.55).ESR_ratio
+    assert aged == pytest.approx(R_C_factor, rel=0.03 / R_C_factor)
+
+
+def test_ageing_capacitor_trips_the_esr_flag_within_10_ms_and_nothing_else_does(spec, comp):
+    """capacitor_ageing: the ESR flag trips within 10 ms after the plant's ESR crosses
+    health.ESR_max times nominal, and not before; the same monitor raises no flag on scenarios
+    whose capacitor is healthy (bench/bench_health.py runs every scenario)."""
+    sc = spec.scenario("capacitor_ageing")
+    crossed = crossing_time(sc, "R_C", spec.health.ESR_max)
+    assert crossed == pytest.approx(2e-3 + 20e-3 / 1.5)
+    ctl = MonitoredMPC(comp)
+    r = run(spec, sc, ctl)
+    flagged = (ctl.health.first_flag["ESR_high"] - round(WARMUP_S / r.T)) * r.T
+    assert crossed < flagged <= crossed + 10e-3
+    for name in ("steady_12ohm", "step_cr_100_to_12", "drift_l80_c70"):
+        ctl = MonitoredMPC(comp)
+        run(spec, spec.scenario(name), ctl)
+        assert ctl.health.estimates and not ctl.health.first_flag, name
+
+
+def test_simulate_mpc_monitored_reports_health(capsys):
+    """``pecgen simulate --controller mpc-monitored`` gives the monitor's estimates and flags."""
+    import json
+
+    from pecgen.cli import main
+
+    from .conftest import SPEC
+    assert main(["simulate", str(SPEC), "--scenario", "steady_12ohm", "--controller", "mpc-monitored", "--json"]) == 0
+    h = json.loads(capsys.readouterr().out)["runs"][0]["health"]
+    assert h["windows"] >= 1 and not h["C_low"] and not h["ESR_high"]
+    assert abs(h["last"]["ESR_ratio"] - 1) < 4 * h["last"]["ESR_sigma"] < 0.25
