@@ -324,14 +324,26 @@ def cmd_build(a) -> int:
     return 0 if res["passed"] else 1
 
 
+def _scenario_plant(sc) -> str:
+    """How a scenario's plant departs from the spec's: drift factors, ramps, a saturating L."""
+    parts = [f"{k} x{v:g}" for k, v in sc.plant_scale]
+    parts += [f"{k} x{pts[0][1]:g} -> x{pts[-1][1]:g} over {pts[0][0] * 1e3:g}-{pts[-1][0] * 1e3:g} ms"
+              for k, pts in sc.plant_ramp]
+    if sc.L_saturation:
+        parts.append(f"L saturating to {sc.L_saturation[-1][1] * 1e6:g} uH at {sc.L_saturation[-1][0]:g} A")
+    return ", ".join(parts)
+
+
 def cmd_simulate(a) -> int:
     spec = _spec(a.spec)
     if a.list:
         rows = [{"name": sc.name, "load": sc.load, "value": sc.value, "steps": sc.steps, "vin_steps": sc.vin_steps,
-                 "duration_s": sc.duration, "start": sc.start, "description": sc.description} for sc in spec.scenarios]
+                 "duration_s": sc.duration, "start": sc.start, "description": sc.description,
+                 "plant": _scenario_plant(sc)} for sc in spec.scenarios]
         _emit({"scenarios": rows}, a.json, lambda r: print("\n".join(
             f"{x['name']:<22} {x['load']} {x['value']:g}{' steps ' + str(list(x['steps'])) if x['steps'] else ''}"
             f"{' V_in steps ' + str(list(x['vin_steps'])) if x['vin_steps'] else ''}  {x['duration_s'] * 1e3:g} ms"
+            f"{'  plant: ' + x['plant'] if x['plant'] else ''}{'  (' + x['description'] + ')' if x['description'] else ''}"
             for x in r["scenarios"])))
         return 0
     if not a.scenario:

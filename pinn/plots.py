@@ -61,9 +61,17 @@ def plot_estimates(ctl, T: float, true: dict[str, float], path: Path, title: str
         ax.step(t, held, where="post", color="C2", lw=1, label="taken by the gate")
         if name in true:
             ax.axhline(true[name] * k, color="k", lw=0.6, ls=":", label="plant")
-        ax.set_xlabel("time from the run's start (warm-up included), ms")
-        ax.set_ylabel(f"{name}, {unit}")
-        ax.legend(fontsize=7)
+        _axis(ax, "time from the run's start (warm-up included), ms", f"{name}, {unit}")
+    _save(fig, path, title)
+
+
+def _axis(ax, xlabel: str, ylabel: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=7)
+
+
+def _save(fig, path: Path, title: str) -> None:
     fig.suptitle(title, fontsize=9)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -85,9 +93,5 @@ def plot_health(health, sc, T: float, n_warm: int, thresholds: dict[str, float],
         ax.axhline(thresholds[flag], color="C3", lw=0.8, ls="--", label="end of life")
         if flag in health.first_flag:
             ax.axvline((health.first_flag[flag] - n_warm) * T * 1e3, color="C3", lw=0.8, label="flag tripped")
-        ax.set_xlabel("time, ms (before 0: the warm-up)")
-        ax.set_ylabel(f"{name} / nominal")
-        ax.legend(fontsize=7)
-    fig.suptitle(title, fontsize=9)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+        _axis(ax, "time, ms (before 0: the warm-up)", f"{name} / nominal")
+    _save(fig, path, title)

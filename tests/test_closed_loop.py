@@ -85,6 +85,11 @@ def test_simulate_list_and_bad_scenario(capsys):
     for name in PAPER + ("steady_12ohm", "steady_200ohm", "steady_500ohm", "steady_cc_0a6", "steady_cc_0a4",
                          "steady_cc_0a3", "startup", "vin_step_12_to_10"):
         assert name in listed
+    lines = {line.split()[0]: line for line in listed.splitlines()}
+    assert "plant: C x0.7, L x0.8" in lines["drift_l80_c70"]                 # how each plant departs from the spec's
+    assert "R_C x1 -> x2.5 over 2-22 ms" in lines["capacitor_ageing"]
+    assert "L saturating to 6 uH at 16 A" in lines["saturation_100_to_15"]
+    assert "plant:" not in lines["steady_12ohm"]
     assert main(["simulate", str(SPEC), "--scenario", "step_cc_1a_to_0a3"]) == 2
     assert "did you mean 'step_cc_1a_to_0a2'" in capsys.readouterr().err
 
