@@ -37,6 +37,11 @@ STEP_STATE = (
     Signal("i_D_avg", "int32_t", "model's average diode current over the last period, A"),
     Signal("integ", "int32_t", "outer voltage-loop integrator, A"),
 )
+# with ``controller.esr_compensation`` and the delay compensation: whether the period that ended
+# at this sample (decided two samples back) ended with the switch off, the diode then conducting
+ESR_STATE = (
+    Signal("off_last", "int32_t", "1: the period that ended at this sample ended with the switch off"),
+)
 # with ``ratings:`` (issue 11): the protection's state, and why the switch is held off
 PROTECTION_STATE = (
     Signal("trip", "int32_t", "periods the switch stays off after an over-current/over-voltage trip"),
@@ -101,7 +106,7 @@ _CTYPE_RANGE = {"int16_t": (-(2 ** 15), 2 ** 15 - 1), "uint16_t": (0, 2 ** 16 - 
 def value_range(name: str) -> tuple[int, int]:
     """The integers a step input, state or parameter field can hold: its C type's range
     (what corrupted RAM or a bad sample can put there)."""
-    ctypes = {s.name: s.ctype for s in STEP_INPUTS + STEP_STATE + PROTECTION_STATE + FROZEN_STATE + WINDOW_STATE
+    ctypes = {s.name: s.ctype for s in STEP_INPUTS + STEP_STATE + ESR_STATE + PROTECTION_STATE + FROZEN_STATE + WINDOW_STATE
               + MODEL_PARAMS}
     return _CTYPE_RANGE[ctypes.get(name, "int32_t")]
 
@@ -117,13 +122,27 @@ def initial_state(spec: Spec, v_C_now: float) -> dict[str, float]:
     lo, hi = spec.envelope.v_C
     state = {"u_prev": 0.0, "d_prev": spec.controller.duty_set[0], "G_hat": 1.0 / spec.converter.R_load,
              "v_C_prev": min(max(v_C_now, lo), hi), "i_D_avg": 0.0, "integ": 0.0}
+    if esr_state(spec):
+        state["off_last"] = 0.0
     if spec.ratings is not None:
         state.update(trip=0.0, uvlo=1.0)     # locked out until the first sample shows V_in above the 'on' level
         if spec.ratings.frozen_after:
-            state.update(frozen=0.0, **({"v_C_seen": state["v_C_prev"]} if spec.update_every > 1 else {}))
+            state.update(frozen=0.0, **({"v_C_seen": state["v_C_prev"]} if frozen_seen_state(spec) else {}))
     if spec.update_every > 1:                # an empty window that starts now
         state.update(n_win=0.0, i_D_sum=0.0, i_D_win=0.0, v_C_win=state["v_C_prev"], v_in_win=spec.converter.V_in)
     return state
+
+
+def esr_state(spec: Spec) -> bool:
+    """Whether the step keeps ``off_last``: the ESR compensation with the delay compensation.
+    Without the delay, the period that ended at the sample is the one u_prev and d_prev decided."""
+    return spec.controller.esr_compensation and spec.controller.delay_compensation
+
+
+def frozen_seen_state(spec: Spec) -> bool:
+    """Whether the frozen-sensor detector keeps the last raw sample in ``v_C_seen``: with a rate
+    split (v_C_prev is per window then) or the ESR compensation (v_C_prev is corrected)."""
+    return spec.update_every > 1 or spec.controller.esr_compensation
 
 
 def retry_periods(spec: Spec) -> int | None:

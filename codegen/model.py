@@ -185,6 +185,7 @@ STATE = contract.names(contract.STEP_STATE)
 PROTECTION_STATE = contract.names(contract.PROTECTION_STATE)
 WINDOW_STATE = contract.names(contract.WINDOW_STATE)
 FROZEN_STATE = contract.names(contract.FROZEN_STATE)
+ESR_STATE = contract.names(contract.ESR_STATE)
 
 # controller parameters as symbols, so the docs show the equations, not the numbers
 V_o, beta, w_v, w_i, lam_u, lam_d, lam_dd = sp.symbols("V_o beta w_v w_i lambda_u lambda_d lambda_dd", positive=True)
@@ -372,10 +373,30 @@ class _Prologue:
         return _S(name)
 
 
-def _conditioning(let, x_in):
-    """0. Input conditioning: every measurement saturated to the envelope (range analysis holds)."""
+def _ended_off(spec: Spec, x_in):
+    """1 where the period that (u_prev, d_prev) decided ends with the switch off: on first
+    (u = 1, d < 1), or held off by the protection (d = 0); 0 for off first (it ends on)."""
+    return sp.Max(x_in["u_prev"], 1 - ge(x_in["d_prev"], 0.5 * min(spec.controller.duty_set)))
+
+
+def _conditioning(let, spec: Spec, x_in):
+    """0. Input conditioning: every measurement saturated to the envelope (range analysis holds).
+
+    With ``controller.esr_compensation``: the sample is v_o = v_C + R_C (i_D - i_R). The diode
+    current i_D is i_L where the diode conducted at the sampling instant, that is where the
+    period that ended there ended with the switch off, and 0 where it ended on. That step of
+    R_C i_L follows the decision pattern: uncorrected, it reads as a jump of v_C and, through
+    Eq. 23, of the load. The load's R_C i_R is a steady offset between the sample and v_C."""
     iL = let("i_L_k", clamp(x_in["i_L"], i_lo, i_hi), "measured i_L, saturated to the envelope")
-    vC = let("v_C_k", clamp(x_in["v_C"], vC_lo, vC_hi), "measured v_C (output voltage), saturated")
+    if not spec.controller.esr_compensation:
+        vC = let("v_C_k", clamp(x_in["v_C"], vC_lo, vC_hi), "measured v_C (output voltage), saturated")
+    else:
+        v_meas = let("v_C_meas", clamp(x_in["v_C"], vC_lo, vC_hi), "measured v_o, saturated")
+        off = x_in["off_last"] if spec.controller.delay_compensation else _ended_off(spec, x_in)
+        # v_o = v_C + R_C (i_D - i_R); i_R is taken as the last period's average diode current
+        # (exact in steady state; off by R_C C dv_C/dt in a transient)
+        vC = let("v_C_k", clamp(v_meas + R_C * x_in["i_D_avg"] - select(off, R_C * sp.Max(iL, 0), 0), vC_lo, vC_hi),
+                 "v_C: the v_o sample less its ESR drop R_C (i_D - i_R), i_D = i_L where the diode conducted, saturated")
     vin = let("v_in_k", clamp(x_in["v_in"], Vin_lo, Vin_hi), "measured V_in, saturated")
     return iL, vC, vin
 
@@ -394,7 +415,8 @@ def _protection(let, spec: Spec, x_in):
     if nf:
         # a sensor that repeats its sample: with the ADC's noise an unchanged code for nf periods
         # does not happen in operation (docs/protection.md); v_C_prev is the last saturated sample
-        last = x_in["v_C_prev"] if spec.update_every == 1 else x_in["v_C_seen"]   # v_C_prev is per window then
+        # the raw sample's: v_C_prev is per window with a rate split, and ESR-corrected with esr_compensation
+        last = x_in["v_C_seen"] if contract.frozen_seen_state(spec) else x_in["v_C_prev"]
         same = sp.Min(ge(x_in["v_C"], last), ge(last, x_in["v_C"]))
         count = let("frozen_next", select(same, sp.Min(x_in["frozen"] + 1, nf), 0),
                     "periods v_C's sample has not changed, up to frozen_after")
@@ -694,6 +716,8 @@ def leaf_intervals(spec: Spec) -> dict[str, tuple[float, float]]:
                    d_prev=(0.0, max(ctl.duty_set)))
         if spec.ratings.frozen_after:
             out.update(frozen=(0.0, float(spec.ratings.frozen_after)), v_C_seen=env.v_C)
+    if contract.esr_state(spec):
+        out["off_last"] = (0.0, 1.0)
     N = spec.update_every
     if N > 1:
         out.update(n_win=(0.0, float(N)), i_D_sum=(0.0, N * env.i_L[1]), i_D_win=(0.0, N * env.i_L[1]),
@@ -719,14 +743,17 @@ def build_step(spec: Spec) -> StepProgram:
     ctl = spec.controller
     N = spec.update_every
     frozen = spec.ratings is not None and bool(spec.ratings.frozen_after)
-    frozen_state = (FROZEN_STATE if N > 1 else FROZEN_STATE[:1]) if frozen else ()
-    state = (STATE + (PROTECTION_STATE if spec.ratings is not None else ()) + frozen_state
+    frozen_state = (FROZEN_STATE if contract.frozen_seen_state(spec) else FROZEN_STATE[:1]) if frozen else ()
+    esr_state = ESR_STATE if contract.esr_state(spec) else ()
+    state = (STATE + esr_state + (PROTECTION_STATE if spec.ratings is not None else ()) + frozen_state
              + (WINDOW_STATE if N > 1 else ()))
     x_in = {n: _S(n) for n in INPUTS + state}
     pro = _Prologue()
     if spec.ratings is not None:
         _protection(pro.let, spec, x_in)
-    iL, vC, vin = _conditioning(pro.let, x_in)
+    iL, vC, vin = _conditioning(pro.let, spec, x_in)
+    if esr_state:
+        pro.let("off_last_next", _ended_off(spec, x_in), "1: the period under way ends with the switch off")
     if N == 1:
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, _estimator_current(spec, x_in, iL), vC)
         d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f)
@@ -753,7 +780,9 @@ def build_step(spec: Spec) -> StepProgram:
                       "integ": "integ_next",
                       **({"trip": "trip_next", "uvlo": "uvlo_next"} if spec.ratings is not None else {}),
                       **({"frozen": "frozen_next"} if frozen else {}),
-                      **({"v_C_seen": "v_C_k"} if frozen and N > 1 else {}),
+                      **({"v_C_seen": "v_C_meas" if ctl.esr_compensation else "v_C_k"}
+                         if frozen and contract.frozen_seen_state(spec) else {}),
+                      **({"off_last": "off_last_next"} if esr_state else {}),
                       **window},
         intervals=leaf_intervals(spec),
         update_every=N,

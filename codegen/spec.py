@@ -66,6 +66,7 @@ class Controller:
     solver: str = "enumerate"   # 'structured' (a window per u, issue 9; the default where it applies) or 'enumerate'
     solver_window: int = 3      # structured: K duties around the located minimiser
     patterns: tuple[int, ...] = (0, 1)   # the switch states u a period may start in: (0, 1) both, (1,) on-first only
+    esr_compensation: bool = False   # v_C^k: the v_o sample less R_C i_L where the diode conducted at the sample
 
 
 @dataclass(frozen=True)
@@ -300,7 +301,7 @@ SCHEMA = {
     "converter": {"V_in": "V", "V_o_ref": "V", "L": "H", "C": "F", "R_load": "ohm", "R_L": "ohm", "R_C": "ohm"},
     "sampling": {"f_s": "Hz", "T_s": "s"},
     "controller": {
-        "model": None, "duty_set": None, "current_term": None, "delay_compensation": None,
+        "model": None, "duty_set": None, "current_term": None, "delay_compensation": None, "esr_compensation": None,
         "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": "", "lambda_dd": ""},
         "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
         "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "crossover": "Hz", "phase_margin": "deg",
@@ -681,7 +682,12 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
         integrator_limit=_quantity(vl, "integrator_limit", "A", vl_, default=0.25 * env.i_L[1]),
         i_ref_max=_quantity(vl, "i_ref_max", "A", vl_, default=0.8 * env.i_L[1]),
         d_min=d_min, d_max=d_max, **_solver(ctl, duty_set), patterns=_patterns(ctl),
+        esr_compensation=_flag(ctl, "esr_compensation", ctl_, default=False),
     )
+    if controller.esr_compensation and not 0 < min(duty_set) <= max(duty_set) < 1:
+        raise SpecError(ctl_ + "esr_compensation", "needs every duty of D strictly between 0 and 1 (a period's "
+                        "last interval is then the pattern's: off for on-first, on for off-first)",
+                        "drop 0 and 1 from controller.duty_set, or set esr_compensation: false")
     if controller.i_ref_max > env.i_L[1]:
         raise SpecError(vl_ + "i_ref_max", f"{controller.i_ref_max:g} A exceeds the envelope's i_L high {env.i_L[1]:g} A",
                         "lower i_ref_max or widen envelope.i_L")

@@ -47,6 +47,7 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
         "v_C": np.where(near, Vo + rng.normal(0, 0.5, n), rng.uniform(env.v_C[0] - 1, env.v_C[1] + 2, n)),
         "v_in": np.where(near, spec.converter.V_in + rng.normal(0, 0.3, n), rng.uniform(env.V_in[0] - 1, env.V_in[1] + 1, n)),
         "u_prev": rng.integers(0, 2, n).astype(float),
+        **({"off_last": rng.integers(0, 2, n).astype(float)} if contract.esr_state(spec) else {}),
         "d_prev": rng.choice(np.array(ctl.duty_set), n),
         "G_hat": np.exp(rng.uniform(np.log(G_lo), np.log(G_hi), n)),
         "integ": rng.uniform(-ctl.integrator_limit, ctl.integrator_limit, n),
@@ -64,7 +65,7 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
     si["v_C_prev"] = np.clip(np.where(rng.random(n) < 0.8, si["v_C"] + rng.normal(0, 0.02, n),
                                       rng.uniform(*env.v_C, n)), *env.v_C)
     if spec.ratings is not None and spec.ratings.frozen_after:      # some samples equal to the last (a frozen sensor)
-        last = "v_C_prev" if spec.update_every == 1 else "v_C_seen"
+        last = "v_C_seen" if contract.frozen_seen_state(spec) else "v_C_prev"
         si[last] = np.where(rng.random(n) < 0.15, np.clip(si["v_C"], *env.v_C), si["v_C_prev"])
     si["i_D_avg"] = rng.uniform(0, 1, n) * np.clip(si["i_L"], 0, env.i_L[1])
     N = spec.update_every
