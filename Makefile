@@ -46,7 +46,7 @@ bench: install
 	$(PY) bench/bench_pinn.py
 	$(PY) bench/bench_drift.py
 	$(PY) bench/bench_drift.py --scenario saturation_100_to_15
-	$(PY) bench/bench_health.py
+	$(PY) bench/bench_health.py --limit
 	$(PY) bench/bench_audit.py
 	$(PY) bench/bench_fuzz.py
 	$(PY) bench/bench_firmware_loop.py

@@ -14,8 +14,8 @@ estimates and what its gate took (the last seed's run).
     python bench/bench_drift.py [SPEC] [--scenario NAME] [--json] [--no-identifier] [--train] [--seeds N]
 
 The oracle's coefficients, like every estimate's, are saturated to the PINN's drift ranges
-(pinn.L_range, ...): the step's Q formats are proven for those, so an L below 0.8 L_0 (the
-saturating inductor above 12 A) is used as 0.8 L_0.
+(pinn.L_range, ...): the step's Q formats are proven for those, so an L below 0.8 L_0 (in
+saturation_100_to_15, above 4.8 A) is used as 0.8 L_0.
 """
 from __future__ import annotations
 

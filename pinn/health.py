@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from codegen import contract
 from codegen.spec import Spec
 from sim.controllers import GeneratedMPC
 
@@ -67,7 +68,6 @@ class HealthMonitor:
         self.window = h.window_periods
         self.C_0, self.R_C_0 = c.C, c.R_C
         self.tick = 1.0 / self.spec.target.pwm_clock_hz
-        from codegen import contract
         self.N = contract.pwm_period_ticks(self.spec)
         self.sigma_v = float(adc_sigma(self.spec)[1])
         self.C_low = self.ESR_high = False
