@@ -76,6 +76,7 @@ def main() -> int:
         row = {"scenario": sc.name, "windows": len(h.estimates),
                "flags_s": {k: (p - n_warm) * r.T for k, p in h.first_flag.items()},
                "ESR": [(round(e.ESR_ratio, 4), round(e.ESR_sigma, 4)) for e in h.estimates],
+               "steady": [e.steady for e in h.estimates],
                "C": [(round(e.C_ratio, 4), round(e.C_sigma, 4)) for e in h.estimates]}
         crossed = {"ESR_high": crossing_time(sc, "R_C", spec.health.ESR_max),
                    "C_low": crossing_time(sc, "C", spec.health.C_min)}
@@ -96,8 +97,8 @@ def main() -> int:
             esr = ", ".join(f"{m:.3f}+-{s:.3f}" for m, s in r["ESR"][-3:]) or "no window"
             c_sig = np.median([s for _, s in r["C"]]) if r["C"] else float("nan")
             flags = ", ".join(f"{k} at {t * 1e3:.2f} ms" for k, t in r["flags_s"].items()) or "none"
-            print(f"  {r['scenario']:<22} windows {r['windows']:3d}  ESR/ESR_0 (last) {esr:<44} "
-                  f"C sigma (median) {c_sig:.2f}  flags: {flags}")
+            print(f"  {r['scenario']:<22} windows {r['windows']:3d} ({sum(r['steady'])} steady)  ESR/ESR_0 (last) "
+                  f"{esr:<44} C sigma (median) {c_sig:.2f}  flags: {flags}")
         for r in aged:
             for k, t in r["crossed_s"].items():
                 lat = r["latency_s"].get(k)

@@ -25,7 +25,9 @@ diode has stopped by mid-off (i_mid-off below ``I_MIN``), the third difference i
 
 A flag is raised, and latched, when an estimate is beyond its threshold (``health.C_min``,
 ``health.ESR_max``) and its sigma puts the threshold ``Z_FLAG`` sigmas from the nominal
-value, so noise at a healthy capacitor does not trip it (about 3e-5 per window).
+value, so noise at a healthy capacitor does not trip it (about 3e-5 per window), and when the
+window held its operating point: a load step inside it moves i_R/C, which the fit holds
+constant, and biased R_C by up to 4.9 sigma on the example designs.
 """
 from __future__ import annotations
 
@@ -42,6 +44,7 @@ from .identifiability import adc_sigma
 I_MIN = 0.05          # A: a period whose mid-off current is below this has no ESR step (DCM)
 Z_FLAG = 4.0          # a flag's threshold lies this many sigmas from the nominal value
 PRIOR_B = 0.3         # relative sigma of the prior on 1/C (the PINN's drift range C x[0.7, 1.1])
+STEADY = 0.05         # a window whose two halves' mean i_L differ by more than this share is a transient
 
 
 @dataclass
@@ -53,6 +56,7 @@ class HealthEstimate:
     ESR_ratio: float
     ESR_sigma: float
     periods: int                # on-first periods used
+    steady: bool                # the operating point held over the window (its two halves' mean i_L agree)
     C_low: bool = False         # latched: C below health.C_min of nominal
     ESR_high: bool = False      # latched: ESR above health.ESR_max times nominal
 
@@ -79,6 +83,7 @@ class HealthMonitor:
         self._A = np.zeros((3, 3))
         self._g = np.zeros(3)
         self._n = 0
+        self._i_half = [0.0, 0.0]        # the sum of the start samples' i_L in each half of the window
 
     def observe(self, samples, d: float, period: int) -> None:
         """One period's four samples [(i_L, v_o)] in SI (None: an off-first period) and its duty."""
@@ -91,6 +96,7 @@ class HealthMonitor:
                                 np.array([((self.N - n_on) // 2) * self.tick]), self.sigma_v, np.array([after_on_first]))
         self._A += A
         self._g += g
+        self._i_half[2 * self._n >= self.window] += samples[0][0]
         self._n += 1
         if self._n >= self.window:
             self._estimate(period)
@@ -99,13 +105,17 @@ class HealthMonitor:
     def _estimate(self, period: int) -> None:
         esr, esr_sigma, c_ratio, c_sigma = estimate(self._A, self._g, self.C_0, self.R_C_0)
         h = self.spec.health
-        if esr > h.ESR_max and (h.ESR_max - 1.0) > Z_FLAG * esr_sigma:
+        # a load step inside the window moves i_R / C, which the fit holds constant, and biases
+        # R_C by up to 5 sigma (bench_health on spec/examples/): such a window raises no flag
+        i1, i2 = self._i_half
+        steady = abs(i2 - i1) <= STEADY * max(abs(i1), abs(i2), I_MIN * self.window / 2)
+        if steady and esr > h.ESR_max and (h.ESR_max - 1.0) > Z_FLAG * esr_sigma:
             self.ESR_high = True
             self.first_flag.setdefault("ESR_high", period)
-        if c_ratio < h.C_min and (1.0 - h.C_min) > Z_FLAG * c_sigma:
+        if steady and c_ratio < h.C_min and (1.0 - h.C_min) > Z_FLAG * c_sigma:
             self.C_low = True
             self.first_flag.setdefault("C_low", period)
-        self.estimates.append(HealthEstimate(period, c_ratio, c_sigma, esr, esr_sigma, self._n, self.C_low,
+        self.estimates.append(HealthEstimate(period, c_ratio, c_sigma, esr, esr_sigma, self._n, steady, self.C_low,
                                              self.ESR_high))
 
 

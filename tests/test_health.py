@@ -67,3 +67,24 @@ def test_simulate_mpc_monitored_reports_health(capsys):
     h = json.loads(capsys.readouterr().out)["runs"][0]["health"]
     assert h["windows"] >= 1 and not h["C_low"] and not h["ESR_high"]
     assert abs(h["last"]["ESR_ratio"] - 1) < 4 * h["last"]["ESR_sigma"] < 0.25
+
+
+def test_only_a_window_that_held_its_operating_point_may_flag(spec):
+    """ESR at 2.5x on exact samples: a window at one load flags; a window whose second half runs
+    at another load (a step inside it, which biases the fit) estimates but raises no flag."""
+    spec = dataclasses.replace(spec, health=Health(window_periods=256))
+    p = plant_params(spec, {"R_C": 2.5})
+    n_on = round(0.55 * p.period_ticks)
+
+    def run_window(loads):
+        mon = HealthMonitor(spec)
+        for half, R in enumerate(loads):
+            plant = Plant(p, Load("cr", R), *periodic_steady_state(p, Load("cr", R), n_on))
+            plant.sampling = True
+            for k in range(128):
+                plant.period(1, n_on)
+                mon.observe(plant.samples, n_on / p.period_ticks, 128 * half + k)
+        return mon
+    held, stepped = run_window((24.0, 24.0)), run_window((24.0, 12.0))
+    assert held.estimates[-1].steady and held.ESR_high
+    assert not stepped.estimates[-1].steady and stepped.estimates[-1].ESR_ratio > 2.0 and not stepped.ESR_high
