@@ -2,8 +2,9 @@
 coefficients come from ``pinn.identifier`` through its gate.
 
 Every on-first period the loop hands over the four ADC samples (``sim.loop``: start, mid-on,
-turn-off, mid-off, through the ADC model); after ``window`` of them the identifier (float,
-torch: not yet compiled to C) estimates L, C, R, R_L and R_C with a sigma each, the gate
+turn-off, mid-off, through the ADC model); after ``window`` of them the identifier (in float:
+onnxruntime or torch; its network's fixed-point C is not used here, and its features are not
+compiled yet) estimates L, C, R, R_L and R_C with a sigma each, the gate
 takes the informative ones and holds the others, and the step's parameters (T_s/L, T_s/C,
 C/T_s, R_L, R_C, as ``<prefix>_params_from_pinn`` sets them on the chip) follow the gate.
 The compiled PINN is not used (``adaptive=False``).

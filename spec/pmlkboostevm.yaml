@@ -225,7 +225,8 @@ pinn:
   # The windowed identifier (issue 12, docs/pinn.md): four ADC samples per period, window
   # accumulators, an estimate and a sigma per parameter, a gate that holds the uninformed
   # ones. `pecgen train --identifier` trains it; `pecgen simulate --controller
-  # mpc-identified` runs it in SIL. Not yet compiled to C.
+  # mpc-identified` runs it in SIL. Its network is compiled to C (<spec>_identifier); its
+  # features, formed from the window's accumulators, are not yet.
   identifier:
     samples_per_period: 4       # ePWM-triggered SOCs: start, mid-on, turn-off, mid-off
     window_periods: 256         # on-first periods per estimate (427 us)
