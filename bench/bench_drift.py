@@ -36,7 +36,7 @@ from codegen.spec import load_spec  # noqa: E402
 from pinn import identifier as ID  # noqa: E402
 from pinn.online import IdentifiedMPC  # noqa: E402
 from sim.controllers import GeneratedMPC  # noqa: E402
-from sim.loop import WARMUP_S, run  # noqa: E402
+from sim.loop import run  # noqa: E402
 from sim.metrics import metrics  # noqa: E402
 from sim.tuning import plant_params  # noqa: E402
 
@@ -76,15 +76,14 @@ class OracleMPC(GeneratedMPC):
         return super()._step_iq(i_L, v_C, v_in)
 
 
-def true_L(plant, r, idc, sc) -> list[float]:
+def true_L(plant, r, idc) -> list[float]:
     """The plant's L over each identifier window: the scaled nominal L, or, for a saturating
     inductor, its incremental L at the window's mean current (the ripple's slope is the small
     signal about that bias). Windows are counted in periods from the run's start, the warm-up
     included; in the warm-up (not recorded) the current is the initial state's."""
     if not plant.L_saturation:
         return [plant.L] * len(idc.at)
-    n_warm = round(WARMUP_S / r.T) if sc.start == "steady" else 0
-    i_L = np.concatenate([np.full(n_warm, r.i_L[0]), r.i_L])
+    i_L = np.concatenate([np.full(r.n_warm, r.i_L[0]), r.i_L])
     return [plant.L_at(float(np.mean(i_L[k0 - 1:k1]))) for k0, k1 in zip(idc.since, idc.at)]
 
 
@@ -122,7 +121,7 @@ def main() -> int:
            "oracle_over_nominal": round(iae["mpc-oracle"] / iae["mpc-nominal"], 3)}
     if not a.no_identifier:
         idc = ctls[-1]
-        true = {"L": true_L(ctls[2].plant, runs[idc.name], idc, sc),
+        true = {"L": true_L(ctls[2].plant, runs[idc.name], idc),
                 "C": spec.converter.C * dict(sc.plant_scale).get("C", 1.0)}
         res.update(identified_over_oracle=round(iae["mpc-identified"] / iae["mpc-oracle"], 3),
                    identified_over_oracle_per_seed=[round(s["mpc-identified"] / s["mpc-oracle"], 3) for s in per_seed],

@@ -22,8 +22,8 @@ from common import finish, parser
 
 from codegen.pipeline import compile_spec
 from codegen.spec import load_spec
-from pinn.health import MonitoredMPC, crossing_time, estimate, normal_equations
-from sim.loop import WARMUP_S, run
+from pinn.health import MonitoredMPC, estimate, flag_times, normal_equations
+from sim.loop import run
 
 
 def against_limit(spec, periods: int, R: float, trials: int = 200, seed: int = 3) -> dict:
@@ -71,16 +71,14 @@ def main() -> int:
             continue
         ctl = MonitoredMPC(comp)
         r = run(spec, sc, ctl)
-        n_warm = round(WARMUP_S / r.T) if sc.start == "steady" else 0
         h = ctl.health
+        times = flag_times(spec, sc, h, r)
         row = {"scenario": sc.name, "windows": len(h.estimates),
-               "flags_s": {k: (p - n_warm) * r.T for k, p in h.first_flag.items()},
+               "flags_s": {k: t for k, (_, t) in times.items() if t is not None},
                "ESR": [(round(e.ESR_ratio, 4), round(e.ESR_sigma, 4)) for e in h.estimates],
                "steady": [e.steady for e in h.estimates],
                "C": [(round(e.C_ratio, 4), round(e.C_sigma, 4)) for e in h.estimates]}
-        crossed = {"ESR_high": crossing_time(sc, "R_C", spec.health.ESR_max),
-                   "C_low": crossing_time(sc, "C", spec.health.C_min)}
-        row["crossed_s"] = {k: t for k, t in crossed.items() if t is not None}
+        row["crossed_s"] = {k: t for k, (t, _) in times.items() if t is not None}
         row["latency_s"] = {k: row["flags_s"][k] - t for k, t in row["crossed_s"].items() if k in row["flags_s"]}
         rows.append(row)
         print(f"  {sc.name}: done", file=sys.stderr)

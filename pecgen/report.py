@@ -397,9 +397,9 @@ def health_section(spec: Spec, comp, out: Path) -> list[str]:
     ageing = [sc for sc in spec.scenarios if {"C", "R_C"} & set(dict(sc.plant_ramp))]
     if not ageing:
         return []
-    from pinn.health import MonitoredMPC, crossing_time
+    from pinn.health import MonitoredMPC, flag_times
     from pinn.plots import plot_health
-    from sim.loop import WARMUP_S, run
+    from sim.loop import run
     h = spec.health
     lines = ["", "## Capacitor health (SIL; not compiled to C)", "",
              f"Flags at C < {h.C_min:g} C_0 and ESR > {h.ESR_max:g} ESR_0, each estimate over {h.window_periods} "
@@ -410,20 +410,17 @@ def health_section(spec: Spec, comp, out: Path) -> list[str]:
     for sc in ageing:
         ctl = MonitoredMPC(comp)
         r = run(spec, sc, ctl)
-        n_warm = round(WARMUP_S / r.T) if sc.start == "steady" else 0
         e = ctl.health.estimates[-1] if ctl.health.estimates else None
-        for flag, key, limit, label in (("ESR_high", "R_C", h.ESR_max, f"ESR > {h.ESR_max:g} ESR_0"),
-                                        ("C_low", "C", h.C_min, f"C < {h.C_min:g} C_0")):
-            crossed = crossing_time(sc, key, limit)
-            tripped = ctl.health.first_flag.get(flag)
-            t_trip = None if tripped is None else (tripped - n_warm) * r.T
-            last = "" if e is None else (f"{e.ESR_ratio:.3f} +- {e.ESR_sigma:.3f}" if key == "R_C"
+        times = flag_times(spec, sc, ctl.health, r)
+        for flag, label in (("ESR_high", f"ESR > {h.ESR_max:g} ESR_0"), ("C_low", f"C < {h.C_min:g} C_0")):
+            crossed, t_trip = times[flag]
+            last = "" if e is None else (f"{e.ESR_ratio:.3f} +- {e.ESR_sigma:.3f}" if flag == "ESR_high"
                                          else f"{e.C_ratio:.3f} +- {e.C_sigma:.3f}")
             lines.append(f"| {sc.name} | {label} | {'never' if crossed is None else f'{crossed * 1e3:.2f} ms'} | "
                          f"{'never' if t_trip is None else f'{t_trip * 1e3:.2f} ms'} | "
                          f"{f'{(t_trip - crossed) * 1e3:.2f} ms' if None not in (t_trip, crossed) else ''} | {last} |")
         png = f"health_{sc.name}.png"
-        plot_health(ctl.health, sc, r.T, n_warm, {"ESR_high": h.ESR_max, "C_low": h.C_min}, out / png,
+        plot_health(ctl.health, sc, r.T, r.n_warm, {"ESR_high": h.ESR_max, "C_low": h.C_min}, out / png,
                     f"{spec.name}: {sc.name}, capacitor health in SIL")
         pictures.append(f"![capacitor health, {sc.name}]({png})")
     return lines + ["", "C needs a transient: on steady windows its sigma stays near its prior's, and its flag "

@@ -119,6 +119,13 @@ class HealthMonitor:
                                              self.ESR_high))
 
 
+# the inverse covariance of a period's three v_o differences (sigma_v^2 tridiag(-1, 2, -1)), and
+# of its first two alone (the diode stopped by mid-off), in units of 1 / sigma_v^2
+_W_THREE = np.linalg.inv(np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]]))
+_W_TWO = np.zeros((3, 3))
+_W_TWO[:2, :2] = np.linalg.inv(np.array([[2.0, -1.0], [-1.0, 2.0]]))
+
+
 def normal_equations(y: np.ndarray, tau0: np.ndarray, tau1: np.ndarray, tau2: np.ndarray, sigma_v: float,
                      start_conducting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The generalised least squares' normal equations (A, g) over periods: ``y`` (n, 4, 2)
@@ -137,10 +144,7 @@ def normal_equations(y: np.ndarray, tau0: np.ndarray, tau1: np.ndarray, tau2: np
     X[:, 1, 2] = -tau1
     X[:, 2] = np.stack([i3, 0.5 * (i2 + i3) * tau2, -tau2], -1)
     r = np.stack([v1 - v0, v2 - v1, v3 - v2], -1)
-    full = np.linalg.inv(np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]]))
-    two = np.zeros((3, 3))
-    two[:2, :2] = np.linalg.inv(np.array([[2.0, -1.0], [-1.0, 2.0]]))
-    W = np.where((i3 >= I_MIN)[:, None, None], full, two) / sigma_v ** 2
+    W = np.where((i3 >= I_MIN)[:, None, None], _W_THREE, _W_TWO) / sigma_v ** 2
     return np.einsum("nki,nkl,nlj->ij", X, W, X), np.einsum("nki,nkl,nl->i", X, W, r)
 
 
@@ -169,6 +173,17 @@ def crossing_time(sc, name: str, threshold: float) -> float | None:
         if (f0 - threshold) * (f1 - threshold) <= 0 and f0 != f1:
             return t0 + (threshold - f0) / (f1 - f0) * (t1 - t0)
     return None
+
+
+def flag_times(spec: Spec, sc, health: "HealthMonitor", r) -> dict[str, tuple[float | None, float | None]]:
+    """Per flag (ESR_high, C_low), when the scenario's plant crossed its threshold and when the
+    monitor's flag tripped, in s from the scenario's start (None: never); ``r`` the run's result."""
+    h = spec.health
+    out = {}
+    for flag, key, limit in (("ESR_high", "R_C", h.ESR_max), ("C_low", "C", h.C_min)):
+        tripped = health.first_flag.get(flag)
+        out[flag] = (crossing_time(sc, key, limit), None if tripped is None else (tripped - r.n_warm) * r.T)
+    return out
 
 
 class MonitoredMPC(GeneratedMPC):

@@ -81,6 +81,7 @@ class RunResult:
     events: tuple[float, ...] = ()
     periods_per_s: float = 0.0
     min_i_L: float = 0.0
+    n_warm: int = 0                       # periods run before the record (a 'steady' scenario's warm-up)
 
 
 def _at(schedule, t: float, initial: float) -> float:
@@ -137,10 +138,10 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
         t = k * T
         load_k = _at(sc.steps, t, sc.value) if k >= 0 else sc.value
         vin_k = _at(sc.vin_steps, t, spec.converter.V_in) if k >= 0 else spec.converter.V_in
-        ramped = sc.plant_ramp and k % RAMP_EVERY == 0 and sc.scale_at(t) != scale
-        if load_k != load_now or vin_k != vin_now or ramped:
-            if vin_k != vin_now or ramped:
-                scale = sc.scale_at(t) if sc.plant_ramp else scale
+        scale_k = sc.scale_at(t) if sc.plant_ramp and k % RAMP_EVERY == 0 else scale
+        if load_k != load_now or vin_k != vin_now or scale_k != scale:
+            if vin_k != vin_now or scale_k != scale:
+                scale = scale_k
                 plant.p = plant_params(spec, scale, v_in=vin_k, saturation=sc.L_saturation)
             plant.set_load(Load(sc.load, load_k))
             load_now, vin_now = load_k, vin_k
@@ -196,4 +197,4 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
     return RunResult(scenario=sc.name, controller=controller.name, T=T, diag={k: np.array(v) for k, v in diag.items()},
                      trace=saved_trace, events=tuple(t - t_offset for t in plant.dcm_events[-200:]),
                      periods_per_s=(n_warm + n_rec) / elapsed if elapsed > 0 else float("inf"),
-                     min_i_L=float(np.min(cols["i_L"])) if n_rec else 0.0, **cols)
+                     min_i_L=float(np.min(cols["i_L"])) if n_rec else 0.0, n_warm=n_warm, **cols)

@@ -6,7 +6,7 @@ import pytest
 
 from codegen.spec import Health
 from pinn.health import HealthMonitor, MonitoredMPC, crossing_time
-from sim.loop import WARMUP_S, run
+from sim.loop import run
 from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params
 
@@ -48,7 +48,7 @@ def test_ageing_capacitor_trips_the_esr_flag_within_10_ms_and_nothing_else_does(
     assert crossed == pytest.approx(2e-3 + 20e-3 / 1.5)
     ctl = MonitoredMPC(comp)
     r = run(spec, sc, ctl)
-    flagged = (ctl.health.first_flag["ESR_high"] - round(WARMUP_S / r.T)) * r.T
+    flagged = (ctl.health.first_flag["ESR_high"] - r.n_warm) * r.T
     assert crossed < flagged <= crossed + 10e-3
     for name in ("steady_12ohm", "step_cr_100_to_12", "drift_l80_c70"):
         ctl = MonitoredMPC(comp)
