@@ -6,9 +6,9 @@ steps, the large steps (12 <-> 100 ohm), the start-up and the steady states at 1
 Two PIs: the spec's baseline_pi (for the shipped spec, 'auto': the best PI stable with 45 deg
 at every load of the envelope) and a nominal design (--nominal, default 250 Hz / 60 deg at
 the nominal load, the paper's style), with each one's worst margin over the envelope. A
-second MPC, ``mpc_esr``, is the spec's with ``controller.esr_compensation: true`` (the v_o
-sample corrected for its ESR drop). Each scenario also counts the runs that meet its
-acceptance (settled, in band, no limit cycle, within ratings)."""
+second MPC is the spec's with ``controller.esr_compensation`` the other way (the v_o sample
+corrected for its ESR drop, or not): ``mpc_esr`` or ``mpc_raw``. Each scenario also counts the
+runs that meet its acceptance (settled, in band, no limit cycle, within ratings)."""
 from __future__ import annotations
 
 import math
@@ -32,12 +32,12 @@ SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500", "st
              "step_cr_100_to_12", "startup", "steady_12ohm", "steady_200ohm", "steady_500ohm")
 
 
-def _spec(path: Path, baseline: dict | None = None, esr: bool = False):
+def _spec(path: Path, baseline: dict | None = None, esr: bool | None = None):
     data = yaml.safe_load(path.read_text())
     if baseline is not None:
         data["baseline_pi"] = baseline
-    if esr:
-        data["controller"]["esr_compensation"] = True
+    if esr is not None:
+        data["controller"]["esr_compensation"] = esr
     return parse_spec(data, path.stem, path.read_bytes(), str(path.parent))
 
 
@@ -69,9 +69,11 @@ def main() -> int:
     names = [n for n in SCENARIOS if any(sc.name == n for sc in spec.scenarios)]
     res = {"spec": path.stem, "seeds": a.seeds, "baselines": {k: _worst(s) for k, s in specs.items()},
            "scenarios": {}}
-    specs["mpc_esr"] = _spec(path, esr=True)
-    comps = {"mpc": compile_spec(spec), "mpc_esr": compile_spec(specs["mpc_esr"])}
-    runs = (("mpc", spec), ("mpc_esr", specs["mpc_esr"]), ("pi", spec), ("pi_nominal", specs["pi_nominal"]))
+    other = not spec.controller.esr_compensation
+    alt = res["other_mpc"] = "mpc_esr" if other else "mpc_raw"
+    specs[alt] = _spec(path, esr=other)
+    comps = {"mpc": compile_spec(spec), alt: compile_spec(specs[alt])}
+    runs = (("mpc", spec), (alt, specs[alt]), ("pi", spec), ("pi_nominal", specs["pi_nominal"]))
     for name in names:
         acc = {k: {"iae": [], "ripple": [], "accepted": []} for k, _ in runs}
         for k in range(a.seeds):
@@ -84,7 +86,7 @@ def main() -> int:
                 acc[who]["accepted"].append(float(not acceptance(noisy, name, m)))
         print(f"  {name} done", file=sys.stderr, flush=True)
         row = {k: {m: float(np.mean(v)) for m, v in d.items()} for k, d in acc.items()}
-        for mpc, who in (("mpc", "pi"), ("mpc", "pi_nominal"), ("mpc_esr", "pi"), ("mpc_esr", "mpc")):
+        for mpc, who in (("mpc", "pi"), ("mpc", "pi_nominal"), (alt, "pi"), (alt, "mpc")):
             row[f"{mpc}/{who}"] = {m: row[mpc][m] / row[who][m] if row[who][m] > 0 else math.inf
                                    for m in ("iae", "ripple")}
         res["scenarios"][name] = row
@@ -104,13 +106,15 @@ def _human(res: dict) -> None:
               f"{r['mpc/pi']['iae']:7.3f} {r['mpc/pi_nominal']['iae']:9.3f} | {r['mpc']['ripple'] * 1e3:14.2f} "
               f"{r['pi']['ripple'] * 1e3:7.2f} {r['pi_nominal']['ripple'] * 1e3:7.2f} {r['mpc/pi']['ripple']:6.2f} "
               f"{r['mpc/pi_nominal']['ripple']:9.2f}")
-    print("with controller.esr_compensation (mpc_esr); accepted: the share of runs meeting the scenario's acceptance")
+    alt = res["other_mpc"]
+    print(f"{alt}: controller.esr_compensation {'on' if alt == 'mpc_esr' else 'off'}; accepted: the share of runs "
+          "meeting the scenario's acceptance")
     print(f"{'scenario':20s} {'IAE uV s':>9s} {'/ mpc':>6s} {'/ pi':>6s} | {'ripple mV':>9s} {'/ mpc':>6s} {'/ pi':>6s} | "
-          f"{'accepted: mpc':>13s} {'mpc_esr':>7s} {'pi':>5s}")
+          f"{'accepted: mpc':>13s} {alt:>7s} {'pi':>5s}")
     for name, r in res["scenarios"].items():
-        e = r["mpc_esr"]
-        print(f"{name:20s} {e['iae'] * 1e6:9.2f} {r['mpc_esr/mpc']['iae']:6.3f} {r['mpc_esr/pi']['iae']:6.3f} | "
-              f"{e['ripple'] * 1e3:9.2f} {r['mpc_esr/mpc']['ripple']:6.2f} {r['mpc_esr/pi']['ripple']:6.2f} | "
+        e = r[alt]
+        print(f"{name:20s} {e['iae'] * 1e6:9.2f} {r[alt + '/mpc']['iae']:6.3f} {r[alt + '/pi']['iae']:6.3f} | "
+              f"{e['ripple'] * 1e3:9.2f} {r[alt + '/mpc']['ripple']:6.2f} {r[alt + '/pi']['ripple']:6.2f} | "
               f"{r['mpc']['accepted']:13.2f} {e['accepted']:7.2f} {r['pi']['accepted']:5.2f}")
 
 

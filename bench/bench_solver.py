@@ -1,5 +1,6 @@
 """Structured solver (issue 9, item 2) against enumeration, for M = 10, 20, 50 and 100 duties
-(uniform over the shipped duty range, 0.10 to 0.82), with solver_window K (default 4).
+(uniform over the shipped duty range, 0.10 to 0.82), with the spec's solver_window K (the
+shipped spec's: 3).
 
 Per M: the audit's ISR cycles on the C28x for both solvers, the highest f_s each fits with a
 20 % margin (ISR <= 80 % of the period less the ADC latency), the structured decisions against
@@ -63,7 +64,7 @@ def main() -> int:
     ap = parser(__doc__)
     ap.add_argument("--M", type=int, action="append", help="duty counts (default 10, 20, 50, 100)")
     ap.add_argument("--vectors", type=int, default=200_000, help="decision vectors per M (default 200,000)")
-    ap.add_argument("--window", type=int, default=None, help="solver_window (default: the spec's, else 4)")
+    ap.add_argument("--window", type=int, default=None, help="solver_window (default: the spec's)")
     ap.add_argument("--callgrind", action="store_true", help="host instructions per step (valgrind)")
     args = ap.parse_args()
     path = Path(args.spec)

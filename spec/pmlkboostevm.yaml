@@ -32,10 +32,9 @@ controller:
   # not 20; docs/timing.md). `pecgen verify` compares every decision with the enumeration
   # of all 2M; 'solver: enumerate' evaluates them all.
   # The v_o sample steps by R_C i_L with the pattern the MPC chose (the diode conducts at the
-  # sample after an on-first period): 'true' corrects it to v_C (docs/simulation.md; the 12 ohm
-  # limit cycle is gone in 3 of 3 ADC seeds, IAE 0.88 to 1.01x on every scenario). Off here so
-  # far, so that the documented figures stay those of this spec's C.
-  esr_compensation: false
+  # sample after an on-first period): 'true' corrects it to v_C (docs/simulation.md). Without
+  # it the MPC holds a limit cycle at 12 ohm that fails steady_12ohm and step_cr_100_to_12.
+  esr_compensation: true
   weights:              # Eq. 27
     w_v: 1.0            # 1/V^2
     w_i: 0.5            # 1/A^2

@@ -72,13 +72,14 @@ def test_a_duty_of_0_or_1_is_refused():
                     controller__solver="enumerate")
 
 
-def test_the_limit_cycle_after_the_step_to_12_ohm_is_gone(esr, comp):
+def test_the_limit_cycle_after_the_step_to_12_ohm_is_gone(esr):
     """step_cr_100_to_12 (seed 1): uncorrected, the ESR step that follows the decision pattern
     drives a ~30 mV limit cycle against the 24 mV band; corrected, the run meets its acceptance
     (bench/bench_baselines.py: over 3 seeds)."""
-    spec = comp.spec
+    raw = compile_spec(edited_spec(controller__esr_compensation=False), with_pinn=False)
+    spec = raw.spec
     sc = spec.scenario("step_cr_100_to_12")
-    plain = metrics(spec, run(spec, sc, GeneratedMPC(comp, adaptive=False)))
+    plain = metrics(spec, run(spec, sc, GeneratedMPC(raw, adaptive=False)))
     fixed = metrics(esr.spec, run(esr.spec, sc, GeneratedMPC(esr, adaptive=False)))
     assert any("limit cycle" in why for why in acceptance(spec, sc.name, plain))
     assert acceptance(esr.spec, sc.name, fixed) == []

@@ -52,10 +52,15 @@ def test_one_weight_changed_gives_a_small_diff(solver):
                if ln.startswith(("+", "-")) and not ln.startswith(("+++", "---"))]
     assert len(old) == len(new)
     assert 0 < len(changed) <= (0.1 if solver == "enumerate" else 0.2) * len(old), len(changed)
-    names = {re.sub(r"_t\d+$", "", m.group(1)) for ln in changed for m in [re.search(r"const int32_t (\w+) =", ln)] if m}
+    # (a line whose code is the same may change its comment: a constant the new weight now
+    # equals, e.g. 2 lambda_d = 0.05 = d_hold, loses its name, cse having merged the two)
+    code = {ln[0] + ln[1:].split("/*")[0] for ln in changed}
+    changed_code = [ln for ln in changed if ("-" if ln[0] == "+" else "+") + ln[1:].split("/*")[0] not in code]
+    names = {re.sub(r"_t\d+$", "", m.group(1)) for ln in changed_code
+             for m in [re.search(r"const int32_t (\w+) =", ln)] if m}
     assert all(re.fullmatch(r"J_u[01]|dJ_u[01]_\d+|loc\d+_u[01]_d\d", n) for n in names), names
     assert [s[0] for s in _statements("\n".join(old))] == [s[0] for s in _statements("\n".join(new))]
-    for ln in changed:
+    for ln in changed_code:
         m = STATEMENT.search(ln)
         arm = re.match(r"[+-]\s*(?:int32_t )?((?:J_|dJ_|loc)\w*)(?: = |;)", ln)   # an if's result (codegen.branches)
         assert "sha256" in ln or (m and m.group(1).startswith(("J_", "dJ_", "loc"))) or arm, ln

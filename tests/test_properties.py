@@ -9,9 +9,19 @@ from hypothesis import strategies as st
 from codegen import emulator
 from codegen import fixed as F
 from codegen import model as M
+from codegen.pipeline import compile_spec
 from codegen.reference import build_reference
 
+from .conftest import edited_spec
+
 SETTINGS = settings(max_examples=150, deadline=None)
+
+
+@pytest.fixture(scope="module")
+def comp():
+    """The shipped spec taking the v_o sample as v_C (controller.esr_compensation off): these are
+    properties of Eq. 23-26 on v_C; tests/test_esr.py checks the correction to v_C."""
+    return compile_spec(edited_spec(controller__esr_compensation=False))
 
 
 @pytest.fixture(scope="module")
@@ -26,6 +36,7 @@ def _leaves(comp, **si):
     if comp.program.model_params:
         base.update(M.nominal_model_params(comp.spec))
     base.update({k: 0.0 for k in ("trip", "uvlo", "frozen") if k in comp.program.state})     # running, no trip
+    base.update({k: v for k, v in (("v_C_seen", 24.0), ("off_last", 0.0)) if k in comp.program.state})
     base.update(si)
     q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
     ints = {k: np.array([int(round(v * 2.0 ** q[k]))], dtype=np.int64) for k, v in base.items()}

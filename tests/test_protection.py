@@ -27,11 +27,11 @@ def comp():
 
 def _vectors(comp, rows: list[dict]) -> Vectors:
     base = {"i_L": 2.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 0.0, "d_prev": 0.5, "G_hat": 0.01, "v_C_prev": 24.0,
-            "i_D_avg": 0.5, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0}
+            "i_D_avg": 0.5, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0, "v_C_seen": 23.9, "off_last": 0.0}
     if comp.program.model_params:
         base.update(nominal_model_params(comp.spec))
     q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
-    si = {k: np.array([r.get(k, v) for r in rows], dtype=float) for k, v in base.items()}
+    si = {k: np.array([r.get(k, v) for r in rows], dtype=float) for k, v in base.items() if k in q}
     ints = {k: np.round(v * 2.0 ** q[k]).astype(np.int64) for k, v in si.items()}
     return Vectors(ints, {k: ints[k] * 2.0 ** -q[k] for k in ints})
 

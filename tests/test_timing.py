@@ -72,13 +72,17 @@ def test_the_step_breakdown_counts_what_the_generated_c_contains(spec):
     assert counts["sat"] == body.count("pec_sat(")
     assert counts["minmax"] == body.count("pec_min(") + body.count("pec_max(")
     assert counts["argmin"] == 20
-    # four trips against constants plus the latch test, and the frozen-sensor detector's three
-    assert counts["compare"] == len(re.findall(r"\(\S+ >= \S+\) \?", body)) == 8
+    # four trips against constants plus the latch test, the frozen-sensor detector's three, and
+    # with esr_compensation whether the period under way ends off
+    assert comp.spec.controller.esr_compensation
+    assert counts["compare"] == len(re.findall(r"\(\S+ >= \S+\) \?", body)) == 9
     # the step without ratings: 0.1.0's had 666 multiplies, 300 of them with shifts > 31, 3
     # divisions and 22 ratios (DESIGN §8); issue 9's period model (CCM/DCM by the sign of
     # Heun's end current, t* once per u off first) had 578, 285, 3 and 13; the delay
-    # compensation's select on u_prev (it was a blend, u_prev p1 + (1 - u_prev) p0) has 571, 283
-    plain = audit(compile_spec(dataclasses.replace(comp.spec, ratings=None)), "c28x")     # still enumerating
+    # compensation's select on u_prev (it was a blend, u_prev p1 + (1 - u_prev) p0) has 571, 283;
+    # the ESR correction of the sample adds 2 (R_C i_D_avg and R_C i_L), so it is left out here
+    ctl = dataclasses.replace(comp.spec.controller, esr_compensation=False)
+    plain = audit(compile_spec(dataclasses.replace(comp.spec, ratings=None, controller=ctl)), "c28x")  # still enumerating
     counts = {r["class"]: r["in_code"] for r in plain["functions"]["pmlkboostevm_step"]["breakdown"]}
     assert counts["mul.iqmpy"] + counts["mul.wide"] + counts.get("mul.int32", 0) == 571
     assert counts["mul.wide"] == 283 and counts["div"] == 3 and counts["ratio01"] == 13
