@@ -38,6 +38,15 @@ def spec_with_rate(path: Path, n: int, seed: int | None = None):
     return parse_spec(data, path.stem, path.read_bytes(), str(path.parent))
 
 
+def _finite(x: float) -> float | None:
+    """A mean for the JSON: None where a run did not settle (NaN is not JSON)."""
+    return x if x == x else None
+
+
+def _cell(x: float | None) -> str:
+    return "not settled" if x is None else f"{x:.4g}"
+
+
 def main() -> int:
     ap = parser(__doc__)
     ap.add_argument("-N", type=int, default=10, help="update_every to compare with 1 (default 10)")
@@ -62,22 +71,23 @@ def main() -> int:
             spread = float(np.max(v1) - np.min(v1))
             within = abs(b - a) <= max(TOL * abs(a), spread / 2, FLOOR[k]) or (a != a and b != b)
             ok &= within
-            row[k] = {"N1": a, f"N{args.N}": b, "N1_spread": spread, "within": bool(within)}
+            row[k] = {"N1": _finite(a), f"N{args.N}": _finite(b), "N1_spread": _finite(spread), "within": bool(within)}
         row["within"] = bool(ok)
         rows.append(row)
         print(f"  {name}: {'within' if ok else 'OUTSIDE'}", file=sys.stderr)
+    outside = sum(not r[k]["within"] for r in rows for k in KEYS)
     result = {"spec": specs[1].name, "N": args.N, "seeds": args.seeds, "tolerance": TOL, "floor": FLOOR, "scenarios": rows,
-              "all_within": all(r["within"] for r in rows)}
+              "comparisons": len(rows) * len(KEYS), "outside": outside, "all_within": all(r["within"] for r in rows)}
 
     def human(r):
         print(f"{r['spec']}: closed loop, rates.update_every = {r['N']} against 1, means over {r['seeds']} ADC seeds "
               f"(within: {TOL:.0%}, half the N = 1 seed spread, or the floor; ! marks outside)")
         key = f"N{r['N']}"
         for row in r["scenarios"]:
-            cells = "  ".join(f"{k.split('_')[0]} {row[k]['N1']:.4g}->{row[k][key]:.4g}"
+            cells = "  ".join(f"{k.split('_')[0]} {_cell(row[k]['N1'])}->{_cell(row[k][key])}"
                               + ("" if row[k]["within"] else "!") for k in KEYS)
             print(f"  {row['scenario']:<22} {cells}")
-        print("all within" if r["all_within"] else "NOT all within")
+        print("all within" if r["all_within"] else f"NOT all within: {r['outside']} of {r['comparisons']} comparisons outside")
     finish(result, args.json, human)
     return 0 if result["all_within"] else 1
 
