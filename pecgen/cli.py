@@ -320,7 +320,8 @@ def cmd_build(a) -> int:
     spec = _spec(a.spec)
     res = build(spec, vectors=a.vectors, outdir=out_dir(a.output), simulate=not a.no_simulate,
                 gen_dir=out_dir(a.generated, "--generated"))
-    _emit(res, a.json, lambda r: print(f"report: {r['report']}\n{'PASS' if r['passed'] else 'FAIL'}"))
+    _emit(res, a.json, lambda r: print("\n".join([f"report: {r['report']}", "PASS" if r["passed"] else "FAIL"]
+                                                  + [f"  {k}: {w}" for k, w in r["reasons"].items()])))
     return 0 if res["passed"] else 1
 
 

@@ -100,21 +100,33 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
         fw_lines, fw_ok = firmware_section(comp, no_firmware)
         lines += fw_lines
     checks = {"verification": bool(ver["passed"]), "timing_audit": bool(aud["fits"])}
+    why = {"verification": "the C differs from the emulator or the reference (## Verification)",
+           "timing_audit": _over_budget(aud)}
     if fw_ok is not None:
         checks["firmware_in_loop"] = fw_ok
+        why["firmware_in_loop"] = "the firmware's decisions differ from the SIL's (## Firmware in the loop)"
     if sim_results:
-        accept_lines, accepted = acceptance_section(spec, sim_results)
+        accept_lines, failing_scenarios = acceptance_section(spec, sim_results)
         lines += accept_lines
-        checks["closed_loop"] = accepted
+        checks["closed_loop"] = not failing_scenarios
+        why["closed_loop"] = "missed their acceptance: " + ", ".join(failing_scenarios)
     passed = all(checks.values())
     failing = [k for k, ok in checks.items() if not ok]
+    reasons = {k: why[k] for k in failing}
     lines += ["", "## Verdict", "", "| check | result |", "|---|---|"]
-    lines += [f"| {k} | {'pass' if ok else 'FAIL'} |" for k, ok in checks.items()]
+    lines += [f"| {k} | {'pass' if ok else 'FAIL: ' + why[k]} |" for k, ok in checks.items()]
     lines += ["", f"**{'PASS' if passed else 'FAIL: ' + ', '.join(failing)}**", ""]
     report = out / "report.md"
     report.write_text("\n".join(lines))
-    return {"report": str(report), "passed": passed, "checks": checks, "failing": failing, "verify": ver,
-            "audit": aud, "figures": figs, "simulation": sim_results}
+    return {"report": str(report), "passed": passed, "checks": checks, "failing": failing, "reasons": reasons,
+            "verify": ver, "audit": aud, "figures": figs, "simulation": sim_results}
+
+
+def _over_budget(aud: dict) -> str:
+    """The functions the audit finds over their budget, as 'name cycles / budget'."""
+    over = [f"{k} {v['cycles']:,.0f} / {v['budget_cycles']:,.0f} cycles" for k, v in aud["functions"].items()
+            if v["cycles"] > v["budget_cycles"]]
+    return "over budget: " + ", ".join(over) if over else "memory does not fit (## Timing and memory audit)"
 
 
 def audit_lines(a: dict, markdown: bool = True) -> list[str]:
@@ -274,23 +286,24 @@ def comparison_lines(spec: Spec, results: dict) -> list[str]:
     return lines
 
 
-def acceptance_section(spec: Spec, results: dict) -> tuple[list[str], bool]:
-    """Each scenario's acceptance, per controller; the verdict takes the MPC's (the generated C)."""
+def acceptance_section(spec: Spec, results: dict) -> tuple[list[str], list[str]]:
+    """Each scenario's acceptance, per controller, and the scenarios the MPC (the generated C)
+    fails: the verdict takes the MPC's."""
     lines = ["", "## Scenario acceptance", "",
              "'regulate': settled, steady-state error within the band, no limit cycle, within the ratings; "
              "'protect': within the ratings (a fault that does not clear). The verdict takes the MPC "
              "(the generated C); the PI is the baseline.", "",
              "| scenario | accept | mpc | pi |", "|---|---|---|---|"]
-    ok = True
+    failing = []
     for name, runs in results.items():
         cells = {}
         for m in runs:
             why = acceptance(spec, name, m)
             cells[m["controller"]] = "pass" if not why else "**fail**: " + "; ".join(why)
             if m["controller"] == "mpc" and why:
-                ok = False
+                failing.append(name)
         lines.append(f"| {name} | {spec.scenario(name).accept} | {cells.get('mpc', '')} | {cells.get('pi', '')} |")
-    return lines, ok
+    return lines, failing
 
 
 def ratings_lines(spec: Spec, results: dict) -> list[str]:

@@ -57,6 +57,11 @@ def test_build_writes_report(tmp_path):
     assert out["passed"] == all(out["checks"].values()) and "timing_audit" in out["checks"]
     assert "Timing and memory audit" in report and (tmp_path / "audit.json").exists()
     assert ("**PASS**" in report) == out["passed"]
+    # a failing check says why: the shipped ISR is over its budget, by the audit's own figures
+    isr = out["audit"]["functions"]["pmlkboostevm_isr"]
+    assert not out["checks"]["timing_audit"] and set(out["reasons"]) == set(out["failing"])
+    assert f"pmlkboostevm_isr {isr['cycles']:,.0f} / {isr['budget_cycles']:,.0f} cycles" in out["reasons"]["timing_audit"]
+    assert out["reasons"]["timing_audit"] in report
 
 
 COMMANDS = ("new", "check", "generate", "verify", "vectors", "simulate", "netlist", "train", "identifiability", "audit",
