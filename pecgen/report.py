@@ -104,7 +104,8 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
            "timing_audit": _over_budget(aud)}
     if fw_ok is not None:
         checks["firmware_in_loop"] = fw_ok
-        why["firmware_in_loop"] = "the firmware's decisions differ from the SIL's (## Firmware in the loop)"
+        why["firmware_in_loop"] = ("the firmware's decisions differ from the SIL's, an ISR went missing or the boot "
+                                   "self-test failed (## Firmware in the loop)")
     if sim_results:
         accept_lines, failing_scenarios = acceptance_section(spec, sim_results)
         lines += accept_lines
