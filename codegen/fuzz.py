@@ -32,7 +32,7 @@ from . import fixed as F
 from .errors import PecgenError
 from .hostbuild import CFLAGS
 from .pipeline import Compiled
-from .verify import Vectors, emulate, make_vectors
+from .verify import Vectors, emulate, leaf_formats, make_vectors
 
 SANITIZE = ["-fsanitize=undefined,address", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g"]
 CHUNK = 20_000                     # vectors per emulator run (memory: nodes x vectors x 8 bytes)
@@ -118,10 +118,6 @@ class Driver:
         return self.run(payload, len(self.state_names))
 
 
-def _q(comp: Compiled) -> dict[str, int]:
-    return {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
-
-
 def _random_bits(names, n, rng) -> dict[str, np.ndarray]:
     out = {}
     for k in names:
@@ -131,7 +127,7 @@ def _random_bits(names, n, rng) -> dict[str, np.ndarray]:
 
 
 def _si_to_int(comp: Compiled, name: str, v) -> np.ndarray:
-    q = _q(comp)[name]
+    q = leaf_formats(comp)[name]
     return np.clip(np.round(np.asarray(v, dtype=float) * 2.0 ** q), F.INT32_MIN, F.INT32_MAX).astype(np.int64)
 
 

@@ -36,7 +36,7 @@ class Vectors:
 def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
     """Seeded vectors: half near the operating point, half anywhere in the envelope, a few
     beyond it (the C saturates), and exact edge values (i_L = 0, envelope corners)."""
-    spec, g = comp.spec, comp.graph
+    spec = comp.spec
     env, ctl = spec.envelope, spec.controller
     rng = np.random.default_rng(seed)
     near = rng.random(n) < 0.5
@@ -84,13 +84,22 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
         si["i_L"][:4] = [env.i_L[0], env.i_L[1], 0.0, env.i_L[1]]
         si["v_C"][:4] = [env.v_C[0], env.v_C[1], env.v_C[1], env.v_C[0]]
         si["v_in"][:4] = [env.V_in[0], env.V_in[1], env.V_in[0], env.V_in[1]]
-    q = {nd.name: nd.q for nd in g.nodes if nd.op in ("input", "state", "param")}
-    ints = {}
-    for k, v in si.items():
-        lim = 2.0 ** 31 - 1
-        ints[k] = np.clip(np.round(v * 2.0 ** q[k]), -lim, lim).astype(np.int64)
-        si[k] = ints[k] * 2.0 ** -q[k]               # the reference sees exactly what the C sees
-    return Vectors(ints, si)
+    return quantised(comp, si)
+
+
+def leaf_formats(comp: Compiled) -> dict[str, int]:
+    """The Q format of each of the step's leaves (inputs, state, params), by name."""
+    return {nd.name: nd.q for nd in comp.graph.nodes if nd.op in ("input", "state", "param")}
+
+
+def quantised(comp: Compiled, si: dict[str, np.ndarray]) -> Vectors:
+    """Vectors from SI values of the step's leaves: each rounded onto its Q format (saturated
+    to int32), and the SI values the reference sees set to exactly what the C sees."""
+    q = leaf_formats(comp)
+    lim = 2.0 ** 31 - 1
+    ints = {k: np.clip(np.round(np.asarray(v, dtype=float) * 2.0 ** q[k]), -lim, lim).astype(np.int64)
+            for k, v in si.items()}
+    return Vectors(ints, {k: ints[k] * 2.0 ** -q[k] for k in ints})
 
 
 def run_c(comp: Compiled, vec: Vectors, workdir: Path | None = None, extra_cflags: list[str] | None = None):

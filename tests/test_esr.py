@@ -8,7 +8,7 @@ from codegen import contract, verify
 from codegen.errors import SpecError
 from codegen.model import nominal_model_params
 from codegen.pipeline import compile_spec
-from codegen.verify import Vectors, emulate, run_c
+from codegen.verify import emulate, leaf_formats, quantised, run_c
 from sim.controllers import GeneratedMPC
 from sim.loop import run
 from sim.metrics import acceptance, metrics
@@ -26,10 +26,8 @@ def _step(comp, rows: list[dict]) -> dict:
             "i_D_avg": 2.0, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0, "v_C_seen": 23.9,
             "off_last": 1.0}
     base.update(nominal_model_params(comp.spec))
-    q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
-    si = {k: np.array([r.get(k, v) for r in rows], dtype=float) for k, v in base.items() if k in q}
-    ints = {k: np.round(v * 2.0 ** q[k]).astype(np.int64) for k, v in si.items()}
-    vec = Vectors(ints, {k: ints[k] * 2.0 ** -q[k] for k in ints})
+    q = leaf_formats(comp)
+    vec = quantised(comp, {k: [r.get(k, v) for r in rows] for k, v in base.items() if k in q})
     c = run_c(comp, vec)
     e, _, _ = emulate(comp, vec)
     for k in c:

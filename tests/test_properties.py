@@ -11,6 +11,7 @@ from codegen import fixed as F
 from codegen import model as M
 from codegen.pipeline import compile_spec
 from codegen.reference import build_reference
+from codegen.verify import quantised
 
 from .conftest import edited_spec
 
@@ -38,9 +39,8 @@ def _leaves(comp, **si):
     base.update({k: 0.0 for k in ("trip", "uvlo", "frozen") if k in comp.program.state})     # running, no trip
     base.update({k: v for k, v in (("v_C_seen", 24.0), ("off_last", 0.0)) if k in comp.program.state})
     base.update(si)
-    q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
-    ints = {k: np.array([int(round(v * 2.0 ** q[k]))], dtype=np.int64) for k, v in base.items()}
-    return ints, {k: ints[k] * 2.0 ** -q[k] for k in ints}
+    vec = quantised(comp, {k: [v] for k, v in base.items()})
+    return vec.ints, vec.si
 
 
 def _prologue(comp, ref, **si):

@@ -9,7 +9,7 @@ from codegen.errors import SpecError
 from codegen.model import nominal_model_params
 from codegen.pipeline import compile_spec
 from codegen.spec import load_spec, parse_spec
-from codegen.verify import Vectors, emulate, run_c
+from codegen.verify import Vectors, emulate, leaf_formats, quantised, run_c
 from sim.simulate import simulate
 
 from sim.controllers import GeneratedMPC
@@ -30,10 +30,8 @@ def _vectors(comp, rows: list[dict]) -> Vectors:
             "i_D_avg": 0.5, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0, "v_C_seen": 23.9, "off_last": 0.0}
     if comp.program.model_params:
         base.update(nominal_model_params(comp.spec))
-    q = {n.name: n.q for n in comp.graph.nodes if n.op in ("input", "state", "param")}
-    si = {k: np.array([r.get(k, v) for r in rows], dtype=float) for k, v in base.items() if k in q}
-    ints = {k: np.round(v * 2.0 ** q[k]).astype(np.int64) for k, v in si.items()}
-    return Vectors(ints, {k: ints[k] * 2.0 ** -q[k] for k in ints})
+    q = leaf_formats(comp)
+    return quantised(comp, {k: [r.get(k, v) for r in rows] for k, v in base.items() if k in q})
 
 
 def _step(comp, rows):
