@@ -38,13 +38,8 @@ def spec_with_rate(path: Path, n: int, seed: int | None = None):
     return parse_spec(data, path.stem, path.read_bytes(), str(path.parent))
 
 
-def _finite(x: float) -> float | None:
-    """A mean for the JSON: None where a run did not settle (NaN is not JSON)."""
-    return x if x == x else None
-
-
-def _cell(x: float | None) -> str:
-    return "not settled" if x is None else f"{x:.4g}"
+def _cell(x: float) -> str:
+    return "not settled" if x != x else f"{x:.4g}"
 
 
 def main() -> int:
@@ -71,7 +66,7 @@ def main() -> int:
             spread = float(np.max(v1) - np.min(v1))
             within = abs(b - a) <= max(TOL * abs(a), spread / 2, FLOOR[k]) or (a != a and b != b)
             ok &= within
-            row[k] = {"N1": _finite(a), f"N{args.N}": _finite(b), "N1_spread": _finite(spread), "within": bool(within)}
+            row[k] = {"N1": a, f"N{args.N}": b, "N1_spread": spread, "within": bool(within)}
         row["within"] = bool(ok)
         rows.append(row)
         print(f"  {name}: {'within' if ok else 'OUTSIDE'}", file=sys.stderr)

@@ -21,9 +21,11 @@ def parser(doc: str) -> argparse.ArgumentParser:
 
 
 def finish(result: dict, as_json: bool, human) -> int:
-    """Print the figures, as JSON or for a person."""
+    """Print the figures, as JSON (a figure that is undefined, e.g. a settling time of a run
+    that does not settle, as null: pecgen's own rule) or for a person."""
+    from pecgen.cli import json_safe
     if as_json:
-        print(json.dumps(result, indent=2))
+        print(json.dumps(json_safe(result), indent=2, allow_nan=False))
     else:
         human(result)
     return 0
