@@ -27,6 +27,9 @@ controller:
   # trailing-edge PWM only (the ePWM's set at zero, clear at CMPA): M candidates, not the
   # paper's 2M with off-first periods too; about two thirds of the ISR's cycles ('both': 2M)
   patterns: on_first
+  # the v_o sample at a period's start carries the ESR drop R_C i_L of the diode's current
+  # (the period before ended off): the step corrects it to v_C (docs/simulation.md)
+  esr_compensation: true
   # w_v = min(1, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
   # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/newspec.py)
   # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/newspec.py)
