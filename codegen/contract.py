@@ -61,6 +61,8 @@ WINDOW_STATE = (
     Signal("v_C_win", "int32_t", "v_C at the last window end, V"),
     Signal("v_in_win", "int32_t", "V_in at the last window end, V"),
 )
+# every state field a step may keep, in the state struct's order (a spec keeps those its graph uses)
+ALL_STATE = STEP_STATE + ESR_STATE + PROTECTION_STATE + FROZEN_STATE + WINDOW_STATE
 RATE_OUTPUTS = (
     Signal("update_due", "int16_t", "1: a window ended this period, run <spec>_update() (its result is used from "
            "the next period)"),
@@ -106,8 +108,7 @@ _CTYPE_RANGE = {"int16_t": (-(2 ** 15), 2 ** 15 - 1), "uint16_t": (0, 2 ** 16 - 
 def value_range(name: str) -> tuple[int, int]:
     """The integers a step input, state or parameter field can hold: its C type's range
     (what corrupted RAM or a bad sample can put there)."""
-    ctypes = {s.name: s.ctype for s in STEP_INPUTS + STEP_STATE + ESR_STATE + PROTECTION_STATE + FROZEN_STATE + WINDOW_STATE
-              + MODEL_PARAMS}
+    ctypes = {s.name: s.ctype for s in STEP_INPUTS + ALL_STATE + MODEL_PARAMS}
     return _CTYPE_RANGE[ctypes.get(name, "int32_t")]
 
 

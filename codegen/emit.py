@@ -44,8 +44,7 @@ def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     leaf_q = {n.name: n.q for n in g.nodes if n.op in ("input", "state", "param", "loopvar")}
     ins = [Field(s.name, s.ctype, leaf_q[s.name], s.doc) for s in contract.STEP_INPUTS]
     state = [Field(s.name, s.ctype, None if s.ctype == "int16_t" else leaf_q[s.name], s.doc)
-             for s in (contract.STEP_STATE + contract.ESR_STATE + contract.PROTECTION_STATE + contract.FROZEN_STATE
-                       + contract.WINDOW_STATE)
+             for s in contract.ALL_STATE
              if s.name in {n.name for n in g.nodes if n.op == "state"}]
     q_out = {"d": leaf_q["d"]}
     q_out.update({s.name: payload_q(g, s.name) for s in contract.PAYLOAD})
