@@ -60,9 +60,9 @@ def staged_folder(target: Path):
     target = Path(target).resolve()          # "-o ." stages beside the folder, not inside it
     target.parent.mkdir(parents=True, exist_ok=True)
     stage = target.parent / f".{target.name}.partial-{os.getpid()}"
-    shutil.rmtree(stage, ignore_errors=True)
-    stage.mkdir()
     try:
+        shutil.rmtree(stage, ignore_errors=True)
+        stage.mkdir()
         yield stage
         _check_targets(stage, target)
         with _DeferInterrupt():
@@ -73,4 +73,7 @@ def staged_folder(target: Path):
                 dest.parent.mkdir(parents=True, exist_ok=True)
                 os.replace(stage / rel, dest)
     finally:
-        shutil.rmtree(stage, ignore_errors=True)
+        # the files left in the stage (the unchanged ones) go with Ctrl-C deferred too: an
+        # interrupt inside rmtree would leave the temporary folder behind
+        with _DeferInterrupt():
+            shutil.rmtree(stage, ignore_errors=True)
