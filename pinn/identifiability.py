@@ -63,16 +63,18 @@ class _Affine:
         self.A, self.b = A, b                                  # (n, 2, 2), (n, 2)
         det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
         self.coupled = det != 0
+        self._all_coupled, self._none_coupled = bool(self.coupled.all()), not self.coupled.any()
         safe = np.where(self.coupled, det, 1.0)
         # x_ss = -A^-1 b where A is invertible (the on and off modes)
         self.x_ss = -np.stack([(A[:, 1, 1] * b[:, 0] - A[:, 0, 1] * b[:, 1]) / safe,
                                (-A[:, 1, 0] * b[:, 0] + A[:, 0, 0] * b[:, 1]) / safe], -1)
         self._cache: dict[float, np.ndarray] = {}
 
-    def _expm_cached(self, t: np.ndarray) -> np.ndarray:
-        """e^{At}; the intervals of a window take few lengths (one per duty), so those repeat."""
-        if t.ndim == 1 and t.size and np.all(t == t[0]):
-            key = float(t[0])
+    def _expm_cached(self, t: np.ndarray | float) -> np.ndarray:
+        """e^{At}; the intervals of a window take few lengths (one per duty), so those repeat
+        (``t`` a float: the same interval for every parameter set)."""
+        if np.ndim(t) == 0:
+            key = float(t)
             if key not in self._cache:
                 self._cache[key] = self._expm(t)
             return self._cache[key]
@@ -92,13 +94,26 @@ class _Affine:
         eye = np.eye(2)[None]
         return np.exp(s * t)[:, None, None] * (f0[:, None, None] * eye + f1[:, None, None] * (A - s[:, None, None] * eye))
 
-    def propagate(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
-        coupled = self.x_ss + np.einsum("nij,nj->ni", self._expm_cached(t), x - self.x_ss)
+    def propagate(self, x: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+        # the on and off modes are coupled for every parameter set, the DCM mode for none:
+        # compute only the form that is used (the same values as selecting between both)
+        if self._all_coupled:
+            return self._coupled(x, t)
+        if self._none_coupled:
+            return self._held(x, t)
+        return np.where(self.coupled[:, None], self._coupled(x, t), self._held(x, t))
+
+    def _coupled(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+        E = self._expm_cached(t)
+        r = x - self.x_ss
+        return self.x_ss + np.stack([E[:, 0, 0] * r[:, 0] + E[:, 0, 1] * r[:, 1],
+                                     E[:, 1, 0] * r[:, 0] + E[:, 1, 1] * r[:, 1]], -1)
+
+    def _held(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
         a = self.A[:, 1, 1]                        # the DCM mode: i_L held, v_C decays with a
         a_safe = np.where(a != 0, a, 1.0)
         v = np.where(a != 0, x[:, 1] * np.exp(a * t) + self.b[:, 1] * np.expm1(a * t) / a_safe, x[:, 1] + self.b[:, 1] * t)
-        held = np.stack([x[:, 0] + self.b[:, 0] * t, v], -1)
-        return np.where(self.coupled[:, None], coupled, held)
+        return np.stack([x[:, 0] + self.b[:, 0] * t, v], -1)
 
     def di_dt(self, x: np.ndarray) -> np.ndarray:
         return self.A[:, 0, 0] * x[:, 0] + self.A[:, 0, 1] * x[:, 1] + self.b[:, 0]
@@ -154,7 +169,7 @@ def _off_interval(off: _Affine, dcm: _Affine, x: np.ndarray, h: float, marks: di
     """The diode conducts from x for up to h; where i_L reaches zero it turns off (DCM).
     The mid-off sample is taken t_mid after the turn-off."""
     n = len(x)
-    end = off.propagate(x, np.full(n, h))
+    end = off.propagate(x, h)
     crossed = end[:, 0] <= 0
     t_z = np.full(n, h)
     if crossed.any():
@@ -175,7 +190,7 @@ def _off_interval(off: _Affine, dcm: _Affine, x: np.ndarray, h: float, marks: di
     at_z = off.propagate(x, t_z)
     at_z[:, 0] = np.where(crossed, 0.0, at_z[:, 0])
     end = np.where(crossed[:, None], dcm.propagate(at_z, np.where(crossed, h - t_z, 0.0)), end)
-    half = np.full(n, t_mid)
+    half = t_mid
     conducting = ~crossed | (t_z > t_mid)
     mid = np.where(conducting[:, None], off.propagate(x, half), dcm.propagate(at_z, np.maximum(half - t_z, 0.0)))
     marks["mid_off"] = (mid, np.where(conducting[:, None], c["off"], c["dcm"]))
@@ -205,8 +220,8 @@ def simulate(p: np.ndarray, win: Window, V_in: float, T_s: float,
         x = np.maximum(x, [0.0, -np.inf])
         if t_on > 0:
             frac = 0.5 if win.mid_on is None else float(win.mid_on[k])
-            marks["mid_on"] = (on.propagate(x, np.full(n, frac * t_on)), c_on)
-            x = on.propagate(x, np.full(n, t_on))
+            marks["mid_on"] = (on.propagate(x, frac * t_on), c_on)
+            x = on.propagate(x, t_on)
             c_last = c_on
         marks["turn_off"] = (x.copy(), c_last)
         if t_off > 0:

@@ -425,7 +425,8 @@ def _train(spec: Spec, cfg: IdentifierConfig, progress: bool) -> TrainedIdentifi
     zm, zs = Z[tr].mean(0), Z[tr].std(0)
     Xt, Zt = torch.tensor((data.X - mu) / sd), torch.tensor((Z - zm) / zs)
     net = mlp(data.X.shape[1], cfg.hidden)
-    opt = torch.optim.Adam(net.parameters(), cfg.learning_rate / 3)
+    # foreach: the same arithmetic per parameter (bit for bit), fewer Python calls per step
+    opt = torch.optim.Adam(net.parameters(), cfg.learning_rate / 3, foreach=True)
     steps = (n_tr + cfg.batch_size - 1) // cfg.batch_size
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.learning_rate, total_steps=cfg.epochs * steps)
     gen = torch.Generator().manual_seed(cfg.seed)
