@@ -188,7 +188,9 @@ FROZEN_STATE = contract.names(contract.FROZEN_STATE)
 ESR_STATE = contract.names(contract.ESR_STATE)
 
 # controller parameters as symbols, so the docs show the equations, not the numbers
-V_o, beta, w_v, w_i, lam_u, lam_d, lam_dd = sp.symbols("V_o beta w_v w_i lambda_u lambda_d lambda_dd", positive=True)
+V_o, beta, w_v, w_i, lam_u, lam_d, lam_dd, lam_di = sp.symbols("V_o beta w_v w_i lambda_u lambda_d lambda_dd lambda_di",
+                                                                positive=True)
+LAMBDA_DI_K = "lambda_di_k"     # the step's weight of the current-change term (controller.weights.lambda_di)
 k_p, k_i, I_int, i_ref_max = sp.symbols("k_p k_i I_int i_Lref_max", positive=True)
 G_min, G_max, d_min, d_max = sp.symbols("G_min G_max d_min d_max", positive=True)
 i_lo, i_hi, vC_lo, vC_hi, Vin_lo, Vin_hi = sp.symbols("i_L_lo i_L_hi v_C_lo v_C_hi V_in_lo V_in_hi", real=True)
@@ -244,7 +246,7 @@ def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str, fixed_start: 
       candidate loop, and t_D = min(h, t*): no division per candidate. (At h = 1 the two
       are one expression, so the pwm model at d in {0, 1} is the switched model exactly.)
 
-    Returns (bindings, i, v, average diode current over the period): ``bindings`` are
+    Returns (bindings, i, v, average diode current over the period, i_lin): ``bindings`` are
     (name, expr, doc) for the caller to bind first, in order."""
     i, v = x
     i_pos = sp.Max(i, 0)
@@ -273,7 +275,7 @@ def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str, fixed_start: 
     v2 = (v * (1 + h * a_vv + (h * a_vv) ** 2 / 2)
           + t_D * a_vi * (i + h / 2 * a_vv * i + t_D / 2 * rate))
     i_d = t_D * (i_pos + _S("__i_end")) / 2
-    return binds, i2, v2, i_d
+    return binds, i2, v2, i_d, i_lin
 
 
 MODEL_PARAMS = contract.names(contract.MODEL_PARAMS)
@@ -299,18 +301,21 @@ def nominal_model_params(spec: Spec) -> dict[str, float]:
 
 def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> dict:
     """One period under (u, d) (DESIGN §3.5), as bindings made with ``let``: the end state
-    ``i_p``, ``v_p``, the average diode current ``i_d`` and the on interval's share of the
-    period-average inductor current ``i_on`` (trapezoid; the off interval's share is i_d)."""
+    ``i_p``, ``v_p``, the average diode current ``i_d``, the on interval's share of the
+    period-average inductor current ``i_on`` (trapezoid; the off interval's share is i_d), the
+    current after the off interval ``i_off`` (0 where the diode current ended) and, for the pwm
+    model, ``i_short``: how far below 0 Heun's off interval ended (0 in CCM)."""
     a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
 
     def off(x, h, fixed_start=False):
-        binds, i2, v2, i_d = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v,
-                                          ("t_star" if fixed_start else "tau") + suffix, fixed_start)
+        binds, i2, v2, i_d, i_lin = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v,
+                                                 ("t_star" if fixed_start else "tau") + suffix, fixed_start)
         for name, expr, doc in binds:
             let(name, expr, doc)
         i_end = let("i_L_off" + suffix, i2, "i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off)")
         v_end = let("v_C_off" + suffix, v2, "v_C after the off interval")
-        return i_end, v_end, i_d.subs(_S("__i_end"), i_end)
+        # Heun's end below 0 where the diode current ends (DCM), else 0
+        return i_end, v_end, i_d.subs(_S("__i_end"), i_end), sp.Min(i_lin, 0)
 
     def on(x, h):
         i1, v1 = on_interval(x, h, a_on_ii, a_vv, b_v)
@@ -321,16 +326,16 @@ def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> 
     if model == "switched":
         if u_ == 1:
             i_p, v_p = on(x0, 1)
-            return {"i_p": i_p, "v_p": v_p, "i_d": sp.Integer(0), "i_on": (i0 + i_p) / 2}
-        i_p, v_p, i_d = off(x0, 1)
-        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": sp.Integer(0)}
+            return {"i_p": i_p, "v_p": v_p, "i_d": sp.Integer(0), "i_on": (i0 + i_p) / 2, "i_off": i_p}
+        i_p, v_p, i_d, _ = off(x0, 1)
+        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": sp.Integer(0), "i_off": i_p}
     if u_ == 1:                                    # pwm, on-first
         i1, v1 = on(x0, d_)
-        i_p, v_p, i_d = off((i1, v1), 1 - d_)
-        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i0 + i1) / 2}
-    i1, v1, i_d = off(x0, 1 - d_, fixed_start=d_ == d)   # pwm, off-first (a candidate: t* once per u)
+        i_p, v_p, i_d, short = off((i1, v1), 1 - d_)
+        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i0 + i1) / 2, "i_off": i_p, "i_short": short}
+    i1, v1, i_d, short = off(x0, 1 - d_, fixed_start=d_ == d)   # pwm, off-first (a candidate: t* once per u)
     i_p, v_p = on((i1, v1), d_)
-    return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i1 + i_p) / 2}
+    return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i1 + i_p) / 2, "i_off": i1, "i_short": short}
 
 
 def prediction_functions(spec: Spec) -> dict:
@@ -515,7 +520,8 @@ def _delay_compensation(let, ctl, x_in, x0, coeffs):
     """The decision (u_prev, d_prev) computed last sample is being applied now: predict where
     it takes the state and optimise from there. (u_prev is 0 or 1 and selects one of the
     two predictions, on-first or off-first; saturating to the envelope keeps the candidates' start state inside
-    the analysed ranges.)"""
+    the analysed ranges.) Returns that state and the period's current after its off interval
+    (0 where the diode current ended: DCM)."""
     preds = {u_: period_prediction(let, f"_dc{u_}", x0, u_, x_in["d_prev"], ctl.model, coeffs) for u_ in (0, 1)}
     up = x_in["u_prev"]
 
@@ -525,7 +531,23 @@ def _delay_compensation(let, ctl, x_in, x0, coeffs):
                 "i_L^{k+1} under the decision being applied (delay compensation), saturated"),
             let("v_C_dc", clamp(blend("v_p"), vC_lo, vC_hi), "v_C^{k+1} under the decision being applied, saturated"))
     let("i_D_avg_dc", clamp(blend("i_d"), 0, i_hi), "average diode current of the period under way")
-    return x_dc
+    return x_dc, blend("i_off")
+
+
+DI_RAMP = sp.Rational(1, 100)   # lambda_di's weight is full once i_off reaches this share of envelope.i_L's high end
+
+
+def _current_change_weight(let, i_off) -> None:
+    """controller.weights.lambda_di's weight for this step. Tracking the period average alone,
+    the end current mirrors the start's error: a period-to-period alternation in CCM that
+    lambda_di (i_L^{k+2} - i_L^{k+1})^2 damps (zero on the periodic orbit). Where the diode
+    current of the period under way reaches 0 (DCM; ``i_off``, its current after the off
+    interval, is 0), the next period has no memory of this one and the term would only hold
+    the duty: the weight is 0 there, and rises linearly to lambda_di as i_off reaches
+    DI_RAMP i_L,hi. One weight per step keeps J continuous in d; a ramp rather than a step
+    keeps it continuous in i_off, so a rounding of i_off cannot switch the term."""
+    let(LAMBDA_DI_K, sp.Min(lam_di, lam_di * i_off / (DI_RAMP * i_hi)),
+        "lambda_di, less where the period under way nearly ends its diode current, 0 where it does (DCM)")
 
 
 def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref) -> list[Binding]:
@@ -549,6 +571,13 @@ def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref) -> list[Binding]:
          + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2)
     if ctl.lambda_dd:
         J += lam_dd * (d - x_in["d_prev"]) ** 2        # optional duty-change penalty (not in Eq. 27)
+    if ctl.lambda_di:
+        # optional penalty on the change of the period-start current (not in Eq. 27), its weight
+        # lambda_di_k from the period under way (0 in DCM). A candidate whose diode current would
+        # end (DCM) counts Heun's end below zero too ("i_short"): the CCM formula continued, so
+        # J has no kink where the candidate enters DCM (the locator's first-order model of the
+        # slope cannot place such a kink exactly).
+        J += _S(LAMBDA_DI_K) * (_S("i_L_pred") + pr.get("i_short", 0) - sp.Max(x0[0], 0)) ** 2
     clet("J", J, "cost J(u, d) (Eq. 27)")
     return cb
 
@@ -625,17 +654,21 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
         return _Poly([let(f"loc{k}_u{u_}_d{n}", c_, f"locator: the d^{n} coefficient of {what}")
                       for n, c_ in enumerate(p.c)])
     pen = (D_ - d_ss) * lam_d + ((D_ - d_prev) * lam_dd if ctl.lambda_dd else _Poly([0]))
+    di_ccm = _Poly([0])                     # lambda_di (i_end - i_0) i_end', i_end continued into DCM as in the cost
+    lam_k = _S(LAMBDA_DI_K)
     if u_ == 1:
         i1 = bind(one * i0 + D_ * m, "i_1 = i_0 + d m")
         ccm = i1 - H * s
         q_off = bind(H * (i1 - H * (s / 2)), "the diode charge in CCM")
         r, di = ((bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off, "i_ref - i_avg"), H * (m + s))
                  if average else (bind(one * i_ref - i1 + H * s, "i_ref - i_end"), one * (m + s)))
-        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * (m + s) - i1) * (w_v * a_vi) + pen
+        if ctl.lambda_di:                                    # i_end = i_1 - h s; in DCM 0 whatever d is
+            di_ccm = bind(i1 - H * s - one * i0, "i_end - i_0") * (lam_k * (m + s))
+        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * (m + s) - i1) * (w_v * a_vi) + pen + di_ccm
         s_e = bind(one * (s * e_0) - i1 * i1 * (a_vi / 2), "s (V_o - v_C^{k+1}) in DCM")
         dcm_i = (bind((one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2)) * s - i1 * i1 * sp.Rational(1, 2),
                       "s (i_ref - i_avg) in DCM") * i1 * (-w_i * (s + m))) if average else _Poly([0])
-        J_dcm = dcm_i - s_e * i1 * (w_v * a_vi * m) + pen * s ** 2
+        J_dcm = dcm_i - s_e * i1 * (w_v * a_vi * m) + (pen + di_ccm) * s ** 2
     else:
         ccm = one * i0 - H * s
         q_off = bind(H * (one * i0 - H * (s / 2)), "the diode charge in CCM")
@@ -645,8 +678,10 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
         else:
             r, di = bind(one * (i_ref - i0) + H * s - D_ * m, "i_ref - i_end"), one * (s + m)
             r_dcm, di_dcm = bind(one * (2 * s * i_ref) - D_ * (2 * s * m), "2 s (i_ref - i_end) in DCM"), one * m
-        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * s - one * i0) * (w_v * a_vi) + pen
-        J_dcm = r_dcm * di_dcm * (-w_i) + pen * (2 * s)      # Q_off = i_0^2/(2 s): no v_C slope
+        if ctl.lambda_di:                                    # i_end = i_0 - h s + d m; in DCM d m
+            di_ccm = bind(D_ * m - H * s, "i_end - i_0") * (lam_k * (m + s))
+        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * s - one * i0) * (w_v * a_vi) + pen + di_ccm
+        J_dcm = r_dcm * di_dcm * (-w_i) + (pen + di_ccm) * (2 * s)    # Q_off = i_0^2/(2 s): no v_C slope
     polys = [bind(ccm, "the CCM test (>= 0: CCM)"), bind(J_ccm, "dJ/dd in CCM"), bind(J_dcm, "dJ/dd in DCM, scaled")]
 
     def horner(p: "_Poly", d_):
@@ -685,6 +720,7 @@ def _parameter_values(spec: Spec) -> dict[sp.Symbol, float]:
     return {
         L: conv.L, C: conv.C, R_L: conv.R_L, R_C: conv.R_C, T_s: spec.T_s, V_o: conv.V_o_ref,
         beta: ctl.beta, w_v: ctl.w_v, w_i: ctl.w_i, lam_u: ctl.lambda_u, lam_d: ctl.lambda_d, lam_dd: ctl.lambda_dd,
+        lam_di: ctl.lambda_di,
         k_p: ctl.k_p, k_i: ctl.k_i, I_int: ctl.integrator_limit, i_ref_max: ctl.i_ref_max,
         G_min: G_lo, G_max: G_hi, d_min: ctl.d_min, d_max: ctl.d_max,
         i_lo: env.i_L[0], i_hi: env.i_L[1], vC_lo: env.v_C[0], vC_hi: env.v_C[1],
@@ -765,9 +801,11 @@ def build_step(spec: Spec) -> StepProgram:
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, x_in["i_D_win"], x_in["v_C_win"], N)
         d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f, vin_slow=x_in["v_in_win"])
         coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t)
-    x0 = (iL, vC)
+    x0, i_off = (iL, vC), sp.Max(iL, 0)        # without the delay compensation: the sample's current
     if ctl.delay_compensation:
-        x0 = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
+        x0, i_off = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
+    if ctl.lambda_di:
+        _current_change_weight(pro.let, i_off)
     structured = ctl.solver == "structured"
     if structured:
         for u_ in ctl.patterns:

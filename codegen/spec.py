@@ -54,6 +54,7 @@ class Controller:
     lambda_u: float
     lambda_d: float
     lambda_dd: float            # optional (d - d_prev)^2 penalty, not in Eq. 27 (0: the paper's cost)
+    lambda_di: float            # 1/A^2, optional (i_L^{k+2} - i_L^{k+1})^2 penalty, not in Eq. 27 (0: the paper's cost)
     beta: float                 # Eq. 25 IIR factor
     estimator_current: str      # 'diode_average' (default) or 'inductor' (the paper's literal Eq. 23)
     dv_max: float               # V: |v_C^k - v_C^{k-1}| is saturated to this in Eq. 23 (ADC glitches)
@@ -302,7 +303,8 @@ SCHEMA = {
     "sampling": {"f_s": "Hz", "T_s": "s"},
     "controller": {
         "model": None, "duty_set": None, "current_term": None, "delay_compensation": None, "esr_compensation": None,
-        "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": "", "lambda_dd": ""},
+        "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": "", "lambda_dd": "",
+                    "lambda_di": "1/A^2"},
         "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
         "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "crossover": "Hz", "phase_margin": "deg",
                          "integrator_limit": "A", "i_ref_max": "A"},
@@ -650,7 +652,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
     ctl_ = "controller."
     wt = _section(ctl, "weights", ctl_)
     wt_ = ctl_ + "weights."
-    weights = {k: _quantity(wt, k, u, wt_, default=0.0 if k == "lambda_dd" else None)
+    weights = {k: _quantity(wt, k, u, wt_, default=0.0 if k in ("lambda_dd", "lambda_di") else None)
                for k, u in SCHEMA["controller"]["weights"].items()}
     for k, v in weights.items():
         if v < 0:

@@ -33,7 +33,8 @@ controller:
   # of all 2M; 'solver: enumerate' evaluates them all.
   # The v_o sample steps by R_C i_L with the pattern the MPC chose (the diode conducts at the
   # sample after an on-first period): 'true' corrects it to v_C (docs/simulation.md). Without
-  # it the MPC holds a limit cycle at 12 ohm that fails steady_12ohm and step_cr_100_to_12.
+  # it, and without lambda_di below, the MPC held a limit cycle at 12 ohm that failed
+  # steady_12ohm and step_cr_100_to_12.
   esr_compensation: true
   weights:              # Eq. 27
     w_v: 1.0            # 1/V^2
@@ -42,6 +43,11 @@ controller:
     # Eq. 26's d_ss is the CCM duty; in DCM (here above ~96 ohm) the right duty is far
     # lower, so a strong lambda_d pulls the converter off regulation: keep it a tie-breaker.
     lambda_d: 0.02
+    # Not in Eq. 27: lambda_di (i_L^{k+2} - i_L^{k+1})^2, in CCM only. Tracking the period
+    # average alone, the end current mirrors the start's error, and at 12 ohm the duty swung
+    # across D from one period to the next (docs/simulation.md). w_i / 2 damps it: the 12 ohm
+    # IAE halves. It costs the step 170 cycles.
+    lambda_di: 0.25     # 1/A^2
   load_estimator:       # Eq. 23-25
     # C/T_s = 618 A/V: one 15 mV ADC step in dv_C/dt is 9 A of "load current", so the
     # filter must average over ~1 ms (beta = T_s / 0.83 ms).

@@ -70,11 +70,13 @@ def test_a_duty_of_0_or_1_is_refused():
                     controller__solver="enumerate")
 
 
-def test_the_limit_cycle_after_the_step_to_12_ohm_is_gone(esr):
-    """step_cr_100_to_12 (seed 1): uncorrected, the ESR step that follows the decision pattern
-    drives a ~30 mV limit cycle against the 24 mV band; corrected, the run meets its acceptance
-    (bench/bench_baselines.py: over 3 seeds)."""
-    raw = compile_spec(edited_spec(controller__esr_compensation=False), with_pinn=False)
+def test_the_limit_cycle_after_the_step_to_12_ohm_is_gone():
+    """step_cr_100_to_12 (seed 1), the cost without the shipped lambda_di (which damps the same
+    limit cycle, tests/test_current_damping.py): uncorrected, the ESR step that follows the
+    decision pattern drives a ~30 mV limit cycle against the 24 mV band; corrected, the run
+    meets its acceptance (bench/bench_baselines.py: over 3 seeds)."""
+    raw, esr = (compile_spec(edited_spec(controller__esr_compensation=flag, controller__weights__lambda_di=0.0),
+                             with_pinn=False) for flag in (False, True))
     spec = raw.spec
     sc = spec.scenario("step_cr_100_to_12")
     plain = metrics(spec, run(spec, sc, GeneratedMPC(raw, adaptive=False)))

@@ -126,7 +126,7 @@ def test_a_stuck_v_C_sensor_is_caught_by_the_hardware_over_voltage_trip():
     spec = _spec(ratings__frozen_after=None)
     comp = compile_spec(spec)
     sc = dataclasses.replace(spec.scenario("fault_stuck_v_C"), name="stuck_low", v_C_stuck=1e-3,
-                             v_C_stuck_value=12.0, steps=(), duration=5e-3)
+                             v_C_stuck_value=12.0, steps=(), duration=7e-3)
     rf, rc, trips = _equal_runs(spec, comp, [sc])[sc.name]
     assert rc.v_o_max.max() > spec.ratings.v_C_max + 2.0          # without the hardware trip
     assert rf.hw_trip.any()

@@ -109,7 +109,9 @@ def test_a_frozen_v_C_sensor_is_held_off_by_the_detector_and_else_by_the_hardwar
     held = np.nonzero(r.protect.astype(int) & contract.PROTECT_BITS["frozen_sensor"])[0]
     assert held.size and abs(r.t[held[0]] - (1e-3 + spec.ratings.frozen_after * spec.T_s)) < 2 * spec.T_s
     assert (r.protect[held[0]:] != 0).all()                     # held while the sensor stays frozen
-    bare = edited_spec(ratings__frozen_after=None)
+    # without the detector: the reading pinned 3 LSB below V_o_ref, as the docstring's case (where
+    # the last sample froze above V_o_ref the loop winds down instead, and v_o sags under the step)
+    bare = edited_spec(ratings__frozen_after=None, scenarios__fault_stuck_v_C__v_C_stuck_value="23.95 V")
     m = _mpc(bare, "fault_stuck_v_C")
     assert m["v_o_peak_v"] > bare.ratings.v_o_max and not m["within_ratings"]
     fw = simulate(bare, "fault_stuck_v_C", ["mpc"], impl="firmware")

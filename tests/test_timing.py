@@ -80,8 +80,9 @@ def test_the_step_breakdown_counts_what_the_generated_c_contains(spec):
     # divisions and 22 ratios (DESIGN §8); issue 9's period model (CCM/DCM by the sign of
     # Heun's end current, t* once per u off first) had 578, 285, 3 and 13; the delay
     # compensation's select on u_prev (it was a blend, u_prev p1 + (1 - u_prev) p0) has 571, 283;
-    # the ESR correction of the sample adds 2 (R_C i_D_avg and R_C i_L), so it is left out here
-    ctl = dataclasses.replace(comp.spec.controller, esr_compensation=False)
+    # the ESR correction of the sample adds 2 (R_C i_D_avg and R_C i_L) and lambda_di's term more,
+    # so both are left out here
+    ctl = dataclasses.replace(comp.spec.controller, esr_compensation=False, lambda_di=0.0)
     plain = audit(compile_spec(dataclasses.replace(comp.spec, ratings=None, controller=ctl)), "c28x")  # still enumerating
     counts = {r["class"]: r["in_code"] for r in plain["functions"]["pmlkboostevm_step"]["breakdown"]}
     assert counts["mul.iqmpy"] + counts["mul.wide"] + counts.get("mul.int32", 0) == 571
