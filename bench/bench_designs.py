@@ -53,9 +53,10 @@ def main() -> int:
     a = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory(prefix="pecgen-designs-") as tmp:
-        for v_in in a.vin or (3.3, 12.0, 48.0):
-            for ratio in a.ratio or (1.5, 2.5, 4.0):
-                for power in a.power or (5.0, 200.0):
+        # (a value given twice is one design: dict.fromkeys keeps the first, in order)
+        for v_in in dict.fromkeys(a.vin or (3.3, 12.0, 48.0)):
+            for ratio in dict.fromkeys(a.ratio or (1.5, 2.5, 4.0)):
+                for power in dict.fromkeys(a.power or (5.0, 200.0)):
                     rows.append(design(Path(tmp), v_in, ratio, power, a.fsw))
                     print(f"  {rows[-1]['design']}: {'PASS' if rows[-1]['passed'] else 'FAIL'}", file=sys.stderr)
     result = {"designs": rows, "passed": sum(r["passed"] for r in rows), "total": len(rows)}

@@ -33,7 +33,8 @@ controller:
   # w_v = min(1, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
   # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/newspec.py)
   # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/newspec.py)
-  weights: {w_v: 0.0131, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02}
+  # lambda_di = w_i / 2: damps the period-to-period alternation of the current in CCM (docs/simulation.md)
+  weights: {w_v: 0.0131, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02, lambda_di: 0.25}
   load_estimator:
     beta: 0.015385         # T_s / 1 ms: the load estimate averages over about 1 ms
     current: diode_average
