@@ -228,7 +228,9 @@ def _div_c(pr, i, n, p):
 def _ratio_rule(n, a, i, q_forced):
     x, y = a
     if x.interval[0] < 0 or y.interval[0] - y.err <= 0:
-        raise RangeError(f"{describe(n, i)}: ratio01 needs a numerator >= 0 and a denominator > 0")
+        raise RangeError(f"{describe(n, i)}: ratio01 needs a numerator >= 0 and a denominator > 0 with its proven "
+                         f"error (numerator from {x.interval[0]:.3g}; denominator from {y.interval[0]:.3g}, "
+                         f"error {y.err:.3g})")
     qc = min(x.q, y.q)
     en, em = x.err + F.shift_loss(x.q, qc), y.err + F.shift_loss(y.q, qc)
     e = F.err_div(1.0, y.interval[0], en, em, F.Q_RATIO)
