@@ -303,8 +303,9 @@ def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> 
     """One period under (u, d) (DESIGN §3.5), as bindings made with ``let``: the end state
     ``i_p``, ``v_p``, the average diode current ``i_d``, the on interval's share of the
     period-average inductor current ``i_on`` (trapezoid; the off interval's share is i_d), the
-    current after the off interval ``i_off`` (0 where the diode current ended) and, for the pwm
-    model, ``i_short``: how far below 0 Heun's off interval ended (0 in CCM)."""
+    current after the off interval ``i_off`` (0 where the diode current ended; the switched
+    model's on period: its end) and, for the pwm model, ``i_short``: how far below 0 Heun's
+    off interval ended (0 in CCM)."""
     a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
 
     def off(x, h, fixed_start=False):
@@ -662,7 +663,7 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
         q_off = bind(H * (i1 - H * (s / 2)), "the diode charge in CCM")
         r, di = ((bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off, "i_ref - i_avg"), H * (m + s))
                  if average else (bind(one * i_ref - i1 + H * s, "i_ref - i_end"), one * (m + s)))
-        if ctl.lambda_di:                                    # i_end = i_1 - h s; in DCM 0 whatever d is
+        if ctl.lambda_di:                                    # i_end = i_1 - h s, continued below 0 in DCM
             di_ccm = bind(i1 - H * s - one * i0, "i_end - i_0") * (lam_k * (m + s))
         J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * (m + s) - i1) * (w_v * a_vi) + pen + di_ccm
         s_e = bind(one * (s * e_0) - i1 * i1 * (a_vi / 2), "s (V_o - v_C^{k+1}) in DCM")
@@ -678,7 +679,7 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
         else:
             r, di = bind(one * (i_ref - i0) + H * s - D_ * m, "i_ref - i_end"), one * (s + m)
             r_dcm, di_dcm = bind(one * (2 * s * i_ref) - D_ * (2 * s * m), "2 s (i_ref - i_end) in DCM"), one * m
-        if ctl.lambda_di:                                    # i_end = i_0 - h s + d m; in DCM d m
+        if ctl.lambda_di:                                    # i_end = i_0 - h s + d m, continued in DCM
             di_ccm = bind(D_ * m - H * s, "i_end - i_0") * (lam_k * (m + s))
         J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * s - one * i0) * (w_v * a_vi) + pen + di_ccm
         J_dcm = r_dcm * di_dcm * (-w_i) + (pen + di_ccm) * (2 * s)    # Q_off = i_0^2/(2 s): no v_C slope

@@ -124,6 +124,7 @@ def cost_weights(d: Design) -> tuple[float, float]:
 
 
 LAMBDA_D = 0.02         # Eq. 27's lambda_d (the shipped design's), for an input current of I_BASE or more
+LAMBDA_DI_SHARE = 0.5   # lambda_di = this times w_i, as the shipped spec (docs/simulation.md)
 I_BASE = 1.0            # A
 
 
@@ -178,6 +179,6 @@ def render(d: Design, baseline: tuple[float, float] | None = None) -> str:
     return template_env().get_template("new_spec.yaml.j2").render(
         d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
         t_startup=startup_duration(d, env), t_step=step_duration(d, baseline), baseline=baseline,
-        weights=cost_weights(d), lambda_d=duty_weight(d), parasitics=parasitics(d), plant_r=plant_resistances(d),
+        weights=cost_weights(d), lambda_d=duty_weight(d), lambda_di=LAMBDA_DI_SHARE * W_I, parasitics=parasitics(d), plant_r=plant_resistances(d),
         i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
         v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)))

@@ -103,13 +103,13 @@ class _Affine:
             return self._held(x, t)
         return np.where(self.coupled[:, None], self._coupled(x, t), self._held(x, t))
 
-    def _coupled(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+    def _coupled(self, x: np.ndarray, t: np.ndarray | float) -> np.ndarray:
         E = self._expm_cached(t)
         r = x - self.x_ss
         return self.x_ss + np.stack([E[:, 0, 0] * r[:, 0] + E[:, 0, 1] * r[:, 1],
                                      E[:, 1, 0] * r[:, 0] + E[:, 1, 1] * r[:, 1]], -1)
 
-    def _held(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
+    def _held(self, x: np.ndarray, t: np.ndarray | float) -> np.ndarray:
         a = self.A[:, 1, 1]                        # the DCM mode: i_L held, v_C decays with a
         a_safe = np.where(a != 0, a, 1.0)
         v = np.where(a != 0, x[:, 1] * np.exp(a * t) + self.b[:, 1] * np.expm1(a * t) / a_safe, x[:, 1] + self.b[:, 1] * t)
