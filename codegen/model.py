@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import math
+
 import sympy as sp
 
 from . import contract, design
@@ -195,7 +197,7 @@ k_p, k_i, I_int, i_ref_max = sp.symbols("k_p k_i I_int i_Lref_max", positive=Tru
 G_min, G_max, d_min, d_max = sp.symbols("G_min G_max d_min d_max", positive=True)
 i_lo, i_hi, vC_lo, vC_hi, Vin_lo, Vin_hi = sp.symbols("i_L_lo i_L_hi v_C_lo v_C_hi V_in_lo V_in_hi", real=True)
 v_floor, eps_tau, dv_max = sp.symbols("v_C_floor epsilon_tau dv_max", positive=True)
-d_hold = sp.Symbol("d_hold", positive=True)   # a d_prev below it was a period held off: half D's smallest duty
+d_hold = sp.Symbol("d_hold", positive=True)   # a d_prev below it was a period held off: a power of two below half D's smallest duty
 i_pk, v_ov, uv_off, uv_on = sp.symbols("i_L_peak v_o_max V_uvlo_off V_uvlo_on", positive=True)
 
 EPS_TAU = 2.0 ** -10      # A per period: below it the tau* division uses this floor (DESIGN §3.1)
@@ -383,7 +385,7 @@ class _Prologue:
 def _ended_off(spec: Spec, x_in):
     """1 where the period that (u_prev, d_prev) decided ends with the switch off: on first
     (u = 1, d < 1), or held off by the protection (d = 0); 0 for off first (it ends on)."""
-    return sp.Max(x_in["u_prev"], 1 - ge(x_in["d_prev"], d_hold))
+    return select(x_in["u_prev"], 1, 1 - ge(x_in["d_prev"], d_hold))     # exact: both arms and the flag are
 
 
 def _conditioning(let, spec: Spec, x_in):
@@ -714,6 +716,12 @@ def _adaptive(spec: Spec) -> bool:
     return spec.pinn is not None and spec.pinn.enabled
 
 
+def _dyadic_below(x: float) -> float:
+    """The largest power of two <= x (0 for x <= 0): a threshold exact in any Q format, so a
+    comparison of exact values with it is exact too (the range analysis proves that)."""
+    return 2.0 ** math.floor(math.log2(x)) if x > 0 else 0.0
+
+
 def _parameter_values(spec: Spec) -> dict[sp.Symbol, float]:
     """Every controller parameter symbol's value from the spec."""
     conv, ctl, env = spec.converter, spec.controller, spec.envelope
@@ -727,7 +735,7 @@ def _parameter_values(spec: Spec) -> dict[sp.Symbol, float]:
         i_lo: env.i_L[0], i_hi: env.i_L[1], vC_lo: env.v_C[0], vC_hi: env.v_C[1],
         Vin_lo: env.V_in[0], Vin_hi: env.V_in[1],
         v_floor: V_C_FLOOR_FRACTION * env.V_in[0], eps_tau: eps_tau_value(spec), dv_max: ctl.dv_max,
-        d_hold: 0.5 * min(ctl.duty_set),
+        d_hold: _dyadic_below(0.5 * min(ctl.duty_set)),
         **({i_pk: spec.ratings.i_L_peak, v_ov: spec.ratings.v_o_max, uv_off: spec.ratings.uvlo[0],
             uv_on: spec.ratings.uvlo[1]} if spec.ratings is not None else {}),
     }

@@ -300,23 +300,34 @@ def _ge_plan(n, args) -> dict:
 
 def _ge_rule(n, a, i, q_forced):
     """A flag: exact where the operands' intervals (widened by their errors) do not overlap,
-    else it may differ from the real comparison near the threshold (error bound 1)."""
+    or where both operands are exact (no error, none lost to the alignment: the comparison of
+    the integers is the real one), else it may differ from the real comparison near the
+    threshold (error bound 1)."""
     x, y = a
     qc = min(x.q, y.q)
-    ex, ey = x.err + F.shift_loss(x.q, qc), y.err + F.shift_loss(y.q, qc)
+    ex, ey = x.err + _align_loss(x, qc), y.err + _align_loss(y, qc)
     if x.interval[0] - ex >= y.interval[1] + ey:
         return (1.0, 1.0), Q_FLAG, 0.0
     if x.interval[1] + ex < y.interval[0] - ey:
         return (0.0, 0.0), Q_FLAG, 0.0
-    return (0.0, 1.0), Q_FLAG, 1.0
+    return (0.0, 1.0), Q_FLAG, 0.0 if ex == 0 and ey == 0 else 1.0
+
+
+def _align_loss(x, qc: int) -> float:
+    """What aligning ``x`` (a node, or a rule's argument) to IQqc can lose: nothing for an
+    exact constant that IQqc holds exactly (a power-of-two threshold), else the floor's bound."""
+    lo, hi = x.interval
+    if x.err == 0 and lo == hi and (lo * 2.0 ** qc).is_integer():
+        return 0.0
+    return F.shift_loss(x.q, qc)
 
 
 def _ge_error(n, args, vals, errs):
     p = _ge_plan(n, args)
     xa, ya = _aligned_vals(vals, p)
     qc = p["align"][0][1]
-    margin = errs[0] + errs[1] + F.shift_loss(args[0].q, qc) + F.shift_loss(args[1].q, qc)
-    return np.where(np.abs(xa - ya) * 2.0 ** -qc > margin, 0.0, 1.0)
+    margin = errs[0] + errs[1] + _align_loss(args[0], qc) + _align_loss(args[1], qc)
+    return np.where((np.abs(xa - ya) * 2.0 ** -qc > margin) | (margin == 0), 0.0, 1.0)   # exact operands: exact
 
 
 def _ge_c(pr, i, n, p):

@@ -21,7 +21,7 @@ void pmlkboostevm_init(pmlkboostevm_state_t *s, int32_t v_C_now)
     s->integ = INT32_C(0);   /* 0 */
     s->off_last = INT32_C(0);   /* 0 */
     s->trip = INT32_C(0);   /* 0 */
-    s->uvlo = INT32_C(536870912);   /* 1 */
+    s->uvlo = INT32_C(1073741824);   /* 1 */
     s->frozen = INT32_C(0);   /* 0 */
     s->v_C_seen = INT32_C(0);   /* 0 */
 }
@@ -52,11 +52,11 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t frozen_next_t1 = (in->v_C >= s->v_C_seen) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
     const int32_t frozen_next_t2 = (s->v_C_seen >= in->v_C) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29 */
     const int32_t frozen_next_t3 = pec_min(frozen_next_t1, frozen_next_t2);   /* [0, 1] IQ29 */
-    const int32_t frozen_next_t4 = pec_add_w(pec_shl(s->frozen, 1), INT32_C(8388608));   /* [1, 129] IQ23; 1 */
+    const int32_t frozen_next_t4 = pec_add_w(s->frozen, INT32_C(8388608));   /* [1, 129] IQ23; 1 */
     const int32_t frozen_next_t5 = pec_min(INT32_C(1073741824), frozen_next_t4);   /* [1, 128] IQ23; 128 */
-    const int32_t frozen_next = (frozen_next_t3 != INT32_C(0)) ? (frozen_next_t5 >> 1) : INT32_C(0);   /* [0, 128] IQ22; neg(0) = 0 */
+    const int32_t frozen_next = (frozen_next_t3 != INT32_C(0)) ? frozen_next_t5 : INT32_C(0);   /* [0, 128] IQ23; neg(0) = 0 */
     /* frozen_sensor: v_C's sensor frozen: its sample unchanged for frozen_after periods */
-    const int32_t frozen_sensor = (frozen_next >= INT32_C(536870912)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 128 */
+    const int32_t frozen_sensor = (frozen_next >= INT32_C(1073741824)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 128 */
     /* trip_next: periods the switch stays off: set by a trip, counting down to the retry */
     const int32_t trip_next_t1 = pec_max(over_current, frozen_sensor);   /* [0, 1] IQ29 */
     const int32_t trip_next_t2 = pec_max(over_voltage, trip_next_t1);   /* [0, 1] IQ29 */
@@ -65,16 +65,17 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t trip_next = (trip_next_t2 != INT32_C(0)) ? INT32_C(629145600) : (trip_next_t4 >> 1);   /* [0, 600] IQ20; 600 */
     /* uvlo_next: under-voltage lockout with hysteresis: engage below 'off', release above 'on' */
     const int32_t uvlo_next_t1 = (in->v_in >= INT32_C(570425344)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; V_uvlo_on = 8.5 */
-    const int32_t uvlo_next_t2 = INT32_C(536870912) - uvlo_next_t1;   /* [0, 1] IQ29; 1 */
+    const int32_t uvlo_next_t2 = INT32_C(1073741824) - pec_shl(uvlo_next_t1, 1);   /* [0, 1] IQ30; 1 */
     const int32_t uvlo_next_t3 = (in->v_in >= INT32_C(536870912)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; V_uvlo_off = 8 */
-    const int32_t uvlo_next_t4 = INT32_C(536870912) - uvlo_next_t3;   /* [0, 1] IQ29; 1 */
-    const int32_t uvlo_next = (s->uvlo != INT32_C(0)) ? uvlo_next_t2 : uvlo_next_t4;   /* [0, 1] IQ29 */
+    const int32_t uvlo_next_t4 = INT32_C(1073741824) - pec_shl(uvlo_next_t3, 1);   /* [0, 1] IQ30; 1 */
+    const int32_t uvlo_next = (s->uvlo != INT32_C(0)) ? uvlo_next_t2 : uvlo_next_t4;   /* [0, 1] IQ30 */
     /* protect: why the switch is held off (0: it is not) */
-    const int32_t protect_t1 = (trip_next >= INT32_C(1048576)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 1 */
-    const int32_t protect_t2 = (over_current >> 1) + over_voltage;   /* [0, 3] IQ28 */
-    const int32_t protect_t3 = uvlo_next + (protect_t2 >> 1);   /* [0, 7] IQ27 */
-    const int32_t protect_t4 = protect_t1 + (protect_t3 >> 1);   /* [0, 15] IQ26 */
-    const int32_t protect = frozen_sensor + (protect_t4 >> 1);   /* [0, 31] IQ25 */
+    const int32_t protect_t1 = pec_shl(over_voltage, 1);   /* [0, 2] IQ29 */
+    const int32_t protect_t2 = (trip_next >= INT32_C(1048576)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; 1 */
+    const int32_t protect_t3 = over_current + protect_t1;   /* [0, 3] IQ29 */
+    const int32_t protect_t4 = uvlo_next + (protect_t3 >> 1);   /* [0, 7] IQ28 */
+    const int32_t protect_t5 = protect_t2 + (protect_t4 >> 2);   /* [0, 15] IQ26 */
+    const int32_t protect = frozen_sensor + (protect_t5 >> 1);   /* [0, 31] IQ25 */
     /* i_L_k: measured i_L, saturated to the envelope */
     const int32_t i_L_k = pec_sat(in->i_L, INT32_C(-134217728), INT32_C(1073741824));   /* [-2, 16] IQ26 */
     /* v_C_meas: measured v_o, saturated */
@@ -89,10 +90,6 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     const int32_t v_C_k = pec_sat(v_C_k_t6, INT32_C(0), INT32_C(1677721600));   /* [0, 50] IQ25 */
     /* v_in_k: measured V_in, saturated */
     const int32_t v_in_k = pec_sat(in->v_in, INT32_C(603979776), INT32_C(1006632960));   /* [9, 15] IQ26 */
-    /* off_last_next: 1: the period under way ends with the switch off */
-    const int32_t off_last_next_t1 = (s->d_prev >= INT32_C(53687091)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; d_hold = 0.05 */
-    const int32_t off_last_next_t2 = INT32_C(536870912) - off_last_next_t1;   /* [0, 1] IQ29; 1 */
-    const int32_t off_last_next = pec_max((int32_t)s->u_prev, (off_last_next_t2 >> 29));   /* [0, 1] IQ0 */
     /* dv_C: v_C^k - v_C^{k-1}, saturated to +-dv_max (one ADC glitch cannot swing the estimate) */
     const int32_t dv_C_t1 = pec_sub_w(v_C_k, s->v_C_prev);   /* [-50, 50] IQ25 */
     const int32_t dv_C = pec_sat(dv_C_t1, INT32_C(-16777216), INT32_C(16777216));   /* [-0.5, 0.5] IQ25 */
@@ -171,6 +168,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
     /* v_C_on_dc0: v_C after the on interval */
     const int32_t v_C_on_dc0_t1 = pec_mpy_hi(i_L_on_dc0_t4, a_vv, 44);   /* [-7.77159e-05, -0] IQ31 */
     const int32_t v_C_on_dc0_t2 = pec_add_w(pec_shl(s->d_prev, 1), v_C_on_dc0_t1);   /* [-7.77159e-05, 0.82] IQ31 */
+    int32_t off_last_next;   /* [0, 1] IQ30: off_last_next, assigned in both arms below */
     int32_t i_L_dc_t1;   /* [-0.00875521, 21.7745] IQ26: i_L_dc, assigned in both arms below */
     int32_t v_C_dc_t1;   /* [-0.0249445, 50.0466] IQ25: v_C_dc, assigned in both arms below */
     int32_t i_D_avg_dc_t5;   /* [0, 20.1753] IQ26: i_D_avg_dc, assigned in both arms below */
@@ -222,11 +220,15 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_D_avg_dc: average diode current of the period under way */
         const int32_t i_D_avg_dc_t1 = (tau_dc1_t15 >> 1) + (i_L_off_dc1 >> 1);   /* [0, 40.3507] IQ25 */
         const int32_t i_D_avg_dc_t2 = pec_mpy(v_C_off_dc1_t4, i_D_avg_dc_t1, 30);   /* [0, 20.1753] IQ26 */
+        off_last_next = INT32_C(1073741824);
         i_L_dc_t1 = i_L_off_dc1;
         v_C_dc_t1 = v_C_off_dc1;
         i_D_avg_dc_t5 = i_D_avg_dc_t2;
         lambda_di_k_t1 = i_L_off_dc1;
     } else {
+        /* off_last_next: 1: the period under way ends with the switch off */
+        const int32_t off_last_next_t1 = (s->d_prev >= INT32_C(33554432)) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; d_hold = 0.03125 */
+        const int32_t off_last_next_t2 = INT32_C(1073741824) - pec_shl(off_last_next_t1, 1);   /* [0, 1] IQ30; 1 */
         /* tau_dc0: DCM indicator tau = t_D/h_off (Eq. 20-21), in [0, 1]: the zero of the chord of Heun's parabola */
         const int32_t tau_dc0_t2 = pec_mpy_hi(i_L_k, a_off_ii, 34);   /* [-0.166667, 0.0208333] IQ29 */
         const int32_t tau_dc0_t3 = pec_mpy(v_C_k, a_off_iv, 31);   /* [-10.4166, -0] IQ27 */
@@ -272,6 +274,7 @@ void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, 
         /* i_D_avg_dc: average diode current of the period under way */
         const int32_t i_D_avg_dc_t3 = (v_C_k_t3 >> 1) + (i_L_off_dc0 >> 1);   /* [0, 35.1961] IQ25 */
         const int32_t i_D_avg_dc_t4 = pec_mpy(v_C_off_dc0_t11, i_D_avg_dc_t3, 30);   /* [0, 17.5981] IQ26 */
+        off_last_next = off_last_next_t2;
         i_L_dc_t1 = i_L_on_dc0;
         v_C_dc_t1 = v_C_on_dc0;
         i_D_avg_dc_t5 = i_D_avg_dc_t4;

@@ -27,10 +27,10 @@ extern "C" {
 #define PMLKBOOSTEVM_Q_V_C_PREV 25    /* IQ format of state v_C_prev */
 #define PMLKBOOSTEVM_Q_I_D_AVG 26     /* IQ format of state i_D_avg */
 #define PMLKBOOSTEVM_Q_INTEG 25       /* IQ format of state integ */
-#define PMLKBOOSTEVM_Q_OFF_LAST 0     /* IQ format of state off_last */
+#define PMLKBOOSTEVM_Q_OFF_LAST 30    /* IQ format of state off_last */
 #define PMLKBOOSTEVM_Q_TRIP 20        /* IQ format of state trip */
-#define PMLKBOOSTEVM_Q_UVLO 29        /* IQ format of state uvlo */
-#define PMLKBOOSTEVM_Q_FROZEN 22      /* IQ format of state frozen */
+#define PMLKBOOSTEVM_Q_UVLO 30        /* IQ format of state uvlo */
+#define PMLKBOOSTEVM_Q_FROZEN 23      /* IQ format of state frozen */
 #define PMLKBOOSTEVM_Q_V_C_SEEN 25    /* IQ format of state v_C_seen */
 #define PMLKBOOSTEVM_Q_D 30           /* IQ format of out d */
 #define PMLKBOOSTEVM_Q_J 20           /* IQ format of out J */
@@ -61,10 +61,10 @@ typedef struct {
     int32_t v_C_prev;  /* v_C at the estimator's previous sample, V (Eq. 23), IQ25 */
     int32_t i_D_avg;   /* model's average diode current over the last period, A, IQ26 */
     int32_t integ;     /* outer voltage-loop integrator, A, IQ25 */
-    int32_t off_last;  /* 1: the period that ended at this sample ended with the switch off, IQ0 */
+    int32_t off_last;  /* 1: the period that ended at this sample ended with the switch off, IQ30 */
     int32_t trip;      /* periods the switch stays off after an over-current/over-voltage trip, IQ20 */
-    int32_t uvlo;      /* under-voltage lockout engaged (1) or not (0), IQ29 */
-    int32_t frozen;    /* consecutive periods v_C's sample equalled the last one (frozen-sensor detector), IQ22 */
+    int32_t uvlo;      /* under-voltage lockout engaged (1) or not (0), IQ30 */
+    int32_t frozen;    /* consecutive periods v_C's sample equalled the last one (frozen-sensor detector), IQ23 */
     int32_t v_C_seen;  /* the last period's v_C sample, saturated (the detector's, with a rate split), IQ25 */
 } pmlkboostevm_state_t;
 

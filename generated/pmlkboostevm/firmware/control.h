@@ -11,7 +11,7 @@
 /* The ISR's cycles, from CPU timer 1 (SYSCLK, counting down) read at its entry and exit:
  * add the entry latency and the context save/restore (~50 cycles) for the full cost. Read
  * it with a debugger (Expressions: pmlkboostevm_profile) or print it from the idle loop.
- * The audit (`pecgen audit`) estimates 4782 cycles for the whole ISR against a
+ * The audit (`pecgen audit`) estimates 4779 cycles for the whole ISR against a
  * budget of 275 (333 per period, less the ADC's latency): it does NOT fit. */
 typedef struct {
     uint32_t min;
@@ -19,7 +19,7 @@ typedef struct {
     uint32_t sum_lo;                   /* sum of cycles, low and high words (no 64-bit add in the ISR) */
     uint32_t sum_hi;
     uint32_t count;
-    uint32_t audit_estimate;           /* 4782: the audit's worst case, for comparison */
+    uint32_t audit_estimate;           /* 4779: the audit's worst case, for comparison */
 } pmlkboostevm_isr_profile_t;
 
 typedef struct {

@@ -32,7 +32,7 @@ void pmlkboostevm_cpu1_reset(void)
     pmlkboostevm_profile.sum_lo = 0u;
     pmlkboostevm_profile.sum_hi = 0u;
     pmlkboostevm_profile.count = 0u;
-    pmlkboostevm_profile.audit_estimate = 4782u;
+    pmlkboostevm_profile.audit_estimate = 4779u;
 }
 
 /* this period's sample (i_L, v_C, u, d, v_in) into the ISR's half of the window ring */
