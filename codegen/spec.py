@@ -597,8 +597,9 @@ def _solver(ctl: dict, duty_set: tuple[float, ...]) -> dict:
     """``controller.solver``: 'structured' locates each u's minimiser on D by a bisection on
     the slope of a first-order model of the cost and evaluates ``solver_window`` duties
     around it (DESIGN §3, issue 9); 'enumerate' evaluates all 2M candidates. Structured needs
-    the pwm model and an ascending D, uniform to 1 % of its step (the bisection computes
-    d_j = d_0 + j Delta; the candidates read D itself), with more duties than the window.
+    the pwm model, the delay compensation, and an ascending D, uniform to 1 % of its step (the
+    bisection computes d_j = d_0 + j Delta; the candidates read D itself), with more duties
+    than the window.
     Left out, the solver is 'structured' where the spec allows it, else 'enumerate'."""
     ctl_ = "controller."
     K = _quantity(ctl, "solver_window", "", ctl_, default=3)
@@ -612,6 +613,11 @@ def _solver(ctl: dict, duty_set: tuple[float, ...]) -> dict:
     if ctl.get("model", "pwm") != "pwm":
         problems.append(("controller.solver", "'structured' needs the pwm model (in 'switched' d enters only lambda_d)",
                          "use solver: enumerate, or model: pwm"))
+    elif not _flag(ctl, "delay_compensation", ctl_, default=True):
+        # measured: from the raw sample the locator missed 40 of 13,217 decisions by more than 0.1 %
+        problems.append(("controller.solver", "'structured' needs the delay compensation (its locator is verified "
+                         "from the predicted start of the period it decides)",
+                         "use solver: enumerate, or delay_compensation: true"))
     elif M < 2 or step <= 0 or any(abs(dv - (duty_set[0] + j * step)) > 0.01 * step for j, dv in enumerate(duty_set)):
         problems.append((ctl_ + "duty_set", "'structured' needs a uniform, ascending duty set",
                          "list equally spaced duties in ascending order, derive them with controller.M, "

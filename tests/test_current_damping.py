@@ -25,10 +25,8 @@ def test_without_the_pwm_prediction_of_the_period_under_way_it_still_verifies(ed
     """The weight reads the sample's current without the delay compensation, and the switched
     model's period end."""
     from codegen.verify import verify
-    # (D = {0, 1}, as tests/test_model.py's reduction: the shipped D's t* is unbounded without
-    # the delay compensation; and without the ESR correction, which refuses a duty of 0 or 1)
-    comp = compile_spec(edited_spec(controller__duty_set=[0.0, 1.0], controller__esr_compensation=False, **edit),
-                        with_pinn=False)
+    comp = compile_spec(edited_spec(**edit), with_pinn=False)
+    assert comp.spec.controller.solver == "enumerate"      # the structured solver needs both
     assert comp.spec.controller.lambda_di > 0
     r = verify(comp, n=5000, seed=4)
     assert r["passed"] and r["mismatch_vs_emulator"] == 0

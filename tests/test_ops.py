@@ -129,6 +129,16 @@ def test_operation_with_a_constant_operand(tag, tmp_path):
         assert "pow2" in ops.plan(g.nodes[-1], [g.nodes[a] for a in g.nodes[-1].args])
 
 
+def test_a_comparison_of_exact_operands_is_exact(tmp_path):
+    """ge of an exact input with a power-of-two constant: the integers compare as the reals do,
+    so its proven bound is 0 (ranges: _align_loss), and the check above holds it to that; with
+    0.3, which no IQ format holds exactly, the flag may flip near the threshold (bound 1)."""
+    exact = _graph("ge", (WIDE,), {}, 0.03125)
+    assert exact.nodes[-1].err == 0.0
+    _check(exact, tmp_path, "ge_exact")
+    assert _graph("ge", (WIDE,), {}, 0.3).nodes[-1].err == 1.0
+
+
 def test_a_wrong_rule_would_be_caught(tmp_path, monkeypatch):
     """The check above is not vacuous: an add whose C adds one LSB too many fails it."""
     add = ops.OPS["add"]

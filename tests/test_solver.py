@@ -38,6 +38,7 @@ def test_structured_is_the_default_where_it_applies(comp):
     assert comp.spec.controller.solver == "structured"
     assert spec_with(duty_set=[0.1, 0.2, 0.5, 0.6, 0.7]).controller.solver == "enumerate"   # not uniform
     assert spec_with(model="switched").controller.solver == "enumerate"
+    assert spec_with(delay_compensation=False).controller.solver == "enumerate"
 
 
 def test_structured_c_is_bit_exact_and_decides_as_the_enumeration(structured):
@@ -91,6 +92,7 @@ def test_the_cost_of_the_structured_step_grows_slowly_with_M():
 @pytest.mark.parametrize("change, field", [
     ({"solver": "bisect"}, "controller.solver"),
     ({"solver": "structured", "model": "switched"}, "controller.solver"),
+    ({"solver": "structured", "delay_compensation": False}, "controller.solver"),
     ({"solver": "structured", "duty_set": [0.1, 0.2, 0.5, 0.6, 0.7, 0.8, 0.9]}, "controller.duty_set"),
     ({"solver": "structured", "duty_set": [0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1]}, "controller.duty_set"),
     ({"solver": "structured", "solver_window": 10}, "controller.solver_window"),
