@@ -20,8 +20,10 @@ def test_the_delay_compensation_branches_on_u_prev_and_its_arms_are_exclusive(co
     found = branches.find(g, prologue_nodes(g))
     by_flag = {g.nodes[b.cond].name: b for b in found}
     b = by_flag["u_prev"]
-    # (lambda_di_k reads the current after the off interval of the period under way)
-    assert [g.nodes[s].binding for s in b.selects] == ["i_L_dc", "v_C_dc", "i_D_avg_dc", "lambda_di_k"]
+    # (off_last_next: whether the period under way ends off, 1 for u_prev = 1; lambda_di_k reads
+    # the current after the off interval of the period under way)
+    assert [g.nodes[s].binding for s in b.selects] == ["off_last_next", "i_L_dc", "v_C_dc", "i_D_avg_dc",
+                                                      "lambda_di_k"]
     assert len(b.then) >= 20 and len(b.other) >= 20 and not set(b.then) & set(b.other)
     outs = branches.outputs(g)
     uses = _uses(g)
