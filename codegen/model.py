@@ -10,9 +10,8 @@ The controller step is a straight-line program of named :class:`Binding` s: a *p
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import math
+from dataclasses import dataclass, field
 
 import sympy as sp
 
@@ -197,7 +196,7 @@ k_p, k_i, I_int, i_ref_max = sp.symbols("k_p k_i I_int i_Lref_max", positive=Tru
 G_min, G_max, d_min, d_max = sp.symbols("G_min G_max d_min d_max", positive=True)
 i_lo, i_hi, vC_lo, vC_hi, Vin_lo, Vin_hi = sp.symbols("i_L_lo i_L_hi v_C_lo v_C_hi V_in_lo V_in_hi", real=True)
 v_floor, eps_tau, dv_max = sp.symbols("v_C_floor epsilon_tau dv_max", positive=True)
-d_hold = sp.Symbol("d_hold", positive=True)   # a d_prev below it was a period held off: a power of two below half D's smallest duty
+d_hold = sp.Symbol("d_hold", positive=True)   # a d_prev below it was a period held off (_dyadic_below)
 i_pk, v_ov, uv_off, uv_on = sp.symbols("i_L_peak v_o_max V_uvlo_off V_uvlo_on", positive=True)
 
 EPS_TAU = 2.0 ** -10      # A per period: below it the tau* division uses this floor (DESIGN §3.1)
