@@ -254,6 +254,13 @@ class VoltagePI:
         self.integ = 0.0
         self.d_prev = 0.0
 
+    def preset(self, duty: float) -> None:
+        """Bumpless start on a steady orbit of duty ``duty`` (sim.loop, a 'steady' scenario):
+        the integrator holds duty - d_ff. Started at 0, the envelope PI's few-hertz crossover
+        had not settled after the 10 ms warm-up, and its drift counted as ripple."""
+        self.integ = duty - self.d_ff
+        self.d_prev = duty
+
     def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
         if self.i_limit is not None and i_L >= self.i_limit:
             self.d_prev = 0.0

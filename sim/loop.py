@@ -92,14 +92,15 @@ def _at(schedule, t: float, initial: float) -> float:
     return value
 
 
-def initial_state(spec: Spec, sc: Scenario) -> tuple[float, float]:
+def initial_state(spec: Spec, sc: Scenario) -> tuple[float, float, float | None]:
+    """i_L and v_C at the start, and for a 'steady' start the duty of that periodic orbit."""
     if sc.start == "zero":
-        return 0.0, 0.0
+        return 0.0, 0.0, None
     if sc.start == "precharged":
-        return 0.0, max(0.0, spec.converter.V_in - spec.plant.V_F)
+        return 0.0, max(0.0, spec.converter.V_in - spec.plant.V_F), None
     p = plant_params(spec, sc.scale_at(0.0), saturation=sc.L_saturation)
-    _, x = duty_for_voltage(p, Load(sc.load, sc.value), spec.converter.V_o_ref)
-    return float(x[0]), float(x[1])
+    n_on, x = duty_for_voltage(p, Load(sc.load, sc.value), spec.converter.V_o_ref)
+    return float(x[0]), float(x[1]), n_on / p.period_ticks
 
 
 def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> RunResult:
@@ -109,11 +110,13 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
     N = p.period_ticks
     n_rec = int(round(sc.duration / T))
     n_warm = int(round(WARMUP_S / T)) if sc.start == "steady" else 0
-    i0, v0 = initial_state(spec, sc)
+    i0, v0, d0 = initial_state(spec, sc)
     plant = Plant(p, Load(sc.load, sc.value), i0, v0)
     adc = ADC(spec.plant.adc, n_warm + n_rec)
     delay = spec.plant.computation_delay
     controller.reset(v0)
+    if d0 is not None and hasattr(controller, "preset"):
+        controller.preset(d0)      # a steady start: a controller with an integrator starts on its orbit
 
     cols = {k: np.zeros(n_rec) for k in ("t", "i_L", "v_C", "v_o_avg", "v_o_min", "v_o_max", "duty", "u", "load", "v_in",
                                          "protect", "i_L_peak", "decision", "hw_trip")}
