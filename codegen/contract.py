@@ -42,6 +42,11 @@ STEP_STATE = (
 ESR_STATE = (
     Signal("off_last", "int32_t", "1: the period that ended at this sample ended with the switch off"),
 )
+# with ``controller.observer_gain`` < 1: the observer's prior, v_C at this sample as the last
+# step predicted it (the delay compensation's v_C^{k+1})
+OBSERVER_STATE = (
+    Signal("v_C_prior", "int32_t", "v_C at this sample as the last step predicted it, V (the observer's prior)"),
+)
 # with ``ratings:`` (issue 11): the protection's state, and why the switch is held off
 PROTECTION_STATE = (
     Signal("trip", "int32_t", "periods the switch stays off after an over-current/over-voltage trip"),
@@ -62,7 +67,7 @@ WINDOW_STATE = (
     Signal("v_in_win", "int32_t", "V_in at the last window end, V"),
 )
 # every state field a step may keep, in the state struct's order (a spec keeps those its graph uses)
-ALL_STATE = STEP_STATE + ESR_STATE + PROTECTION_STATE + FROZEN_STATE + WINDOW_STATE
+ALL_STATE = STEP_STATE + ESR_STATE + OBSERVER_STATE + PROTECTION_STATE + FROZEN_STATE + WINDOW_STATE
 RATE_OUTPUTS = (
     Signal("update_due", "int16_t", "1: a window ended this period, run <spec>_update() (its result is used from "
            "the next period)"),
@@ -116,6 +121,10 @@ def names(signals) -> tuple[str, ...]:
     return tuple(s.name for s in signals)
 
 
+# the state fields <spec>_init() sets to the present sample v_C_now (saturated to the envelope)
+V_C_NOW_STATE = ("v_C_prev", "v_C_win", "v_C_seen", "v_C_prior")
+
+
 def initial_state(spec: Spec, v_C_now: float) -> dict[str, float]:
     """The step's state after ``<spec>_init(s, v_C_now)``, in SI units: switch off, the
     smallest duty, the nominal load, and v_C_prev = the present sample (no first-step jump),
@@ -125,6 +134,8 @@ def initial_state(spec: Spec, v_C_now: float) -> dict[str, float]:
              "v_C_prev": min(max(v_C_now, lo), hi), "i_D_avg": 0.0, "integ": 0.0}
     if esr_state(spec):
         state["off_last"] = 0.0
+    if observer_state(spec):
+        state["v_C_prior"] = state["v_C_prev"]
     if spec.ratings is not None:
         state.update(trip=0.0, uvlo=1.0)     # locked out until the first sample shows V_in above the 'on' level
         if spec.ratings.frozen_after:
@@ -138,6 +149,11 @@ def esr_state(spec: Spec) -> bool:
     """Whether the step keeps ``off_last``: the ESR compensation with the delay compensation.
     Without the delay, the period that ended at the sample is the one u_prev and d_prev decided."""
     return spec.controller.esr_compensation and spec.controller.delay_compensation
+
+
+def observer_state(spec: Spec) -> bool:
+    """Whether the step keeps ``v_C_prior``: an observer gain below 1 (controller.observer_gain)."""
+    return spec.controller.observer_gain < 1.0
 
 
 def frozen_seen_state(spec: Spec) -> bool:

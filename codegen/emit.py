@@ -393,7 +393,7 @@ def _init_lines(spec: Spec, state: list[Field]) -> list[str]:
     init = contract.initial_state(spec, v_C_now=0.0)
     lines = []
     for f in state:
-        if f.name in ("v_C_prev", "v_C_win"):
+        if f.name in contract.V_C_NOW_STATE:
             lo, hi = (F.quantise(v, f.q) for v in spec.envelope.v_C)
             lines.append(f"s->{f.name} = pec_sat(v_C_now, INT32_C({lo}), INT32_C({hi}));   /* to the envelope */")
         elif f.q is None:

@@ -283,7 +283,7 @@ def init_state_ints(comp: Compiled, v_C_now: np.ndarray) -> dict[str, np.ndarray
     init = contract.initial_state(comp.spec, 0.0)
     out = {}
     for f in state:
-        if f.name == "v_C_prev":
+        if f.name in contract.V_C_NOW_STATE:
             lo, hi = (F.quantise(x, f.q) for x in comp.spec.envelope.v_C)
             out[f.name] = np.clip(v_C_now, lo, hi)
         else:

@@ -187,6 +187,7 @@ PROTECTION_STATE = contract.names(contract.PROTECTION_STATE)
 WINDOW_STATE = contract.names(contract.WINDOW_STATE)
 FROZEN_STATE = contract.names(contract.FROZEN_STATE)
 ESR_STATE = contract.names(contract.ESR_STATE)
+OBSERVER_STATE = contract.names(contract.OBSERVER_STATE)
 
 # controller parameters as symbols, so the docs show the equations, not the numbers
 V_o, beta, w_v, w_i, lam_u, lam_d, lam_dd, lam_di = sp.symbols("V_o beta w_v w_i lambda_u lambda_d lambda_dd lambda_di",
@@ -196,6 +197,7 @@ k_p, k_i, I_int, i_ref_max = sp.symbols("k_p k_i I_int i_Lref_max", positive=Tru
 G_min, G_max, d_min, d_max = sp.symbols("G_min G_max d_min d_max", positive=True)
 i_lo, i_hi, vC_lo, vC_hi, Vin_lo, Vin_hi = sp.symbols("i_L_lo i_L_hi v_C_lo v_C_hi V_in_lo V_in_hi", real=True)
 v_floor, eps_tau, dv_max = sp.symbols("v_C_floor epsilon_tau dv_max", positive=True)
+K_obs = sp.Symbol("K_obs", positive=True)      # controller.observer_gain
 d_hold = sp.Symbol("d_hold", positive=True)   # a d_prev below it was a period held off (_dyadic_below)
 i_pk, v_ov, uv_off, uv_on = sp.symbols("i_L_peak v_o_max V_uvlo_off V_uvlo_on", positive=True)
 
@@ -407,6 +409,16 @@ def _conditioning(let, spec: Spec, x_in):
                  "v_C: the v_o sample less its ESR drop R_C (i_D - i_R), i_D = i_L where the diode conducted, saturated")
     vin = let("v_in_k", clamp(x_in["v_in"], Vin_lo, Vin_hi), "measured V_in, saturated")
     return iL, vC, vin
+
+
+def _observer(let, x_in, vC):
+    """controller.observer_gain K < 1: the v_C the outer loop and the delay compensation start
+    from is the last step's prediction of this sample (v_C_prior, the delay compensation's
+    v_C^{k+1}) plus K times the sample's innovation. The sample's noise (0.5 LSB rms) reaches
+    the MPC scaled by sqrt(K / (2 - K)); the load estimator (Eq. 23) keeps the sample itself."""
+    prior = x_in["v_C_prior"]
+    return let("v_C_obs", clamp(prior + K_obs * (vC - prior), vC_lo, vC_hi),
+               "v_C the MPC starts from: the prior plus K times the sample's innovation (observer)")
 
 
 def _protection(let, spec: Spec, x_in):
@@ -728,7 +740,7 @@ def _parameter_values(spec: Spec) -> dict[sp.Symbol, float]:
     return {
         L: conv.L, C: conv.C, R_L: conv.R_L, R_C: conv.R_C, T_s: spec.T_s, V_o: conv.V_o_ref,
         beta: ctl.beta, w_v: ctl.w_v, w_i: ctl.w_i, lam_u: ctl.lambda_u, lam_d: ctl.lambda_d, lam_dd: ctl.lambda_dd,
-        lam_di: ctl.lambda_di,
+        lam_di: ctl.lambda_di, K_obs: ctl.observer_gain,
         k_p: ctl.k_p, k_i: ctl.k_i, I_int: ctl.integrator_limit, i_ref_max: ctl.i_ref_max,
         G_min: G_lo, G_max: G_hi, d_min: ctl.d_min, d_max: ctl.d_max,
         i_lo: env.i_L[0], i_hi: env.i_L[1], vC_lo: env.v_C[0], vC_hi: env.v_C[1],
@@ -764,6 +776,8 @@ def leaf_intervals(spec: Spec) -> dict[str, tuple[float, float]]:
             out.update(frozen=(0.0, float(spec.ratings.frozen_after)), v_C_seen=env.v_C)
     if contract.esr_state(spec):
         out["off_last"] = (0.0, 1.0)
+    if contract.observer_state(spec):
+        out["v_C_prior"] = env.v_C
     N = spec.update_every
     if N > 1:
         out.update(n_win=(0.0, float(N)), i_D_sum=(0.0, N * env.i_L[1]), i_D_win=(0.0, N * env.i_L[1]),
@@ -791,7 +805,8 @@ def build_step(spec: Spec) -> StepProgram:
     frozen = spec.ratings is not None and bool(spec.ratings.frozen_after)
     frozen_state = (FROZEN_STATE if contract.frozen_seen_state(spec) else FROZEN_STATE[:1]) if frozen else ()
     esr_state = ESR_STATE if contract.esr_state(spec) else ()
-    state = (STATE + esr_state + (PROTECTION_STATE if spec.ratings is not None else ()) + frozen_state
+    observer = OBSERVER_STATE if contract.observer_state(spec) else ()
+    state = (STATE + esr_state + observer + (PROTECTION_STATE if spec.ratings is not None else ()) + frozen_state
              + (WINDOW_STATE if N > 1 else ()))
     x_in = {n: _S(n) for n in INPUTS + state}
     pro = _Prologue()
@@ -800,16 +815,17 @@ def build_step(spec: Spec) -> StepProgram:
     iL, vC, vin = _conditioning(pro.let, spec, x_in)
     if esr_state:
         pro.let("off_last_next", _ended_off(spec, x_in), "1: the period under way ends with the switch off")
+    vC_mpc = _observer(pro.let, x_in, vC) if observer else vC      # the estimator keeps the sample
     if N == 1:
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, _estimator_current(spec, x_in, iL), vC)
-        d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f)
+        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f)
         coeffs = _coefficients(pro.let, vin, k_R, g_t)
     else:                    # the rate split (codegen.rates) moves what reads only the snapshot to <spec>_update()
         _window(pro.let, N, x_in, _estimator_current(spec, x_in, iL), vC, vin)
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, x_in["i_D_win"], x_in["v_C_win"], N)
-        d_ss, i_ref = _references(pro.let, x_in, vC, vin, G_f, vin_slow=x_in["v_in_win"])
+        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, vin_slow=x_in["v_in_win"])
         coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t)
-    x0, i_off = (iL, vC), sp.Max(iL, 0)        # without the delay compensation: the sample's current
+    x0, i_off = (iL, vC_mpc), sp.Max(iL, 0)    # without the delay compensation: the sample's current
     if ctl.delay_compensation:
         x0, i_off = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
     if ctl.lambda_di:
@@ -831,6 +847,7 @@ def build_step(spec: Spec) -> StepProgram:
                       **({"v_C_seen": "v_C_meas" if ctl.esr_compensation else "v_C_k"}
                          if frozen and contract.frozen_seen_state(spec) else {}),
                       **({"off_last": "off_last_next"} if esr_state else {}),
+                      **({"v_C_prior": "v_C_dc"} if observer else {}),
                       **window},
         intervals=leaf_intervals(spec),
         update_every=N,

@@ -68,6 +68,7 @@ class Controller:
     solver_window: int = 3      # structured: K duties around the located minimiser
     patterns: tuple[int, ...] = (0, 1)   # the switch states u a period may start in: (0, 1) both, (1,) on-first only
     esr_compensation: bool = False   # v_C^k: the v_o sample less R_C i_L where the diode conducted at the sample
+    observer_gain: float = 1.0  # v_C the MPC starts from: prior + K (sample - prior); 1: the sample itself
 
 
 @dataclass(frozen=True)
@@ -309,6 +310,7 @@ SCHEMA = {
         "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "crossover": "Hz", "phase_margin": "deg",
                          "integrator_limit": "A", "i_ref_max": "A"},
         "d_min": "", "d_max": "", "M": "", "solver": None, "solver_window": "", "patterns": None,
+        "observer_gain": "",
     },
     "envelope": {"V_in": "V", "i_L": "A", "v_C": "V", "R_load": "ohm"},
     "target": {"name": None, "chip": None, "clock": "Hz", "pwm_clock": "Hz", "unroll": None},
@@ -588,7 +590,7 @@ def _patterns(ctl: dict) -> tuple[int, ...]:
     switch on, u = 1, or off, u = 0) or 'on_first' (trailing-edge PWM only, the ePWM's
     set-at-zero, clear-at-CMPA: M candidates, about half the step's cycles)."""
     value = ctl.get("patterns", "both")
-    if value not in PATTERNS:
+    if not isinstance(value, str) or value not in PATTERNS:
         raise SpecError("controller.patterns", f"unknown value {value!r}", f"use one of: {', '.join(PATTERNS)}")
     return PATTERNS[value]
 
@@ -691,6 +693,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
         i_ref_max=_quantity(vl, "i_ref_max", "A", vl_, default=0.8 * env.i_L[1]),
         d_min=d_min, d_max=d_max, **_solver(ctl, duty_set), patterns=_patterns(ctl),
         esr_compensation=_flag(ctl, "esr_compensation", ctl_, default=False),
+        observer_gain=_observer_gain(ctl, ctl_),
     )
     if controller.esr_compensation and not 0 < min(duty_set) <= max(duty_set) < 1:
         raise SpecError(ctl_ + "esr_compensation", "needs every duty of D strictly between 0 and 1 (a period's "
@@ -700,6 +703,19 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
         raise SpecError(vl_ + "i_ref_max", f"{controller.i_ref_max:g} A exceeds the envelope's i_L high {env.i_L[1]:g} A",
                         "lower i_ref_max or widen envelope.i_L")
     return controller
+
+
+def _observer_gain(ctl: dict, ctl_: str) -> float:
+    """controller.observer_gain K: the v_C the outer loop and the prediction start from is
+    the last step's prediction of this sample plus K times the sample's difference from it."""
+    k = _quantity(ctl, "observer_gain", "", ctl_, default=1.0)
+    if not 0.0 < k <= 1.0:
+        raise SpecError(ctl_ + "observer_gain", f"{k:g} is outside (0, 1]",
+                        "give e.g. 0.25 (1: the sample as it is, no observer)")
+    if k < 1.0 and not _flag(ctl, "delay_compensation", ctl_, default=True):
+        raise SpecError(ctl_ + "observer_gain", "the observer's prior is the delay compensation's prediction",
+                        "set delay_compensation: true, or observer_gain: 1")
+    return k
 
 
 def _envelope(data: dict, conv: Converter, T_s: float) -> Envelope:

@@ -68,6 +68,9 @@ def make_vectors(comp: Compiled, n: int, seed: int = 0) -> Vectors:
         last = "v_C_seen" if contract.frozen_seen_state(spec) else "v_C_prev"
         si[last] = np.where(rng.random(n) < 0.15, np.clip(si["v_C"], *env.v_C), si["v_C_prev"])
     si["i_D_avg"] = rng.uniform(0, 1, n) * np.clip(si["i_L"], 0, env.i_L[1])
+    if contract.observer_state(spec):        # mostly near the sample; some anywhere (a transient, a bad sample)
+        si["v_C_prior"] = np.clip(np.where(rng.random(n) < 0.8, si["v_C"] + rng.normal(0, 0.05, n),
+                                           rng.uniform(*env.v_C, n)), *env.v_C)
     N = spec.update_every
     if N > 1:                # the window: mostly mid-window, some at its end (the step hands a snapshot over)
         si["n_win"] = np.where(rng.random(n) < 0.3, float(N - 1), rng.integers(0, N, n).astype(float))

@@ -36,6 +36,12 @@ controller:
   # it, and without lambda_di below, the MPC held a limit cycle at 12 ohm that failed
   # steady_12ohm and step_cr_100_to_12.
   esr_compensation: true
+  # The v_C the outer loop and the prediction start from: the last step's prediction of this
+  # sample plus observer_gain times the sample's difference from it. One LSB of v_C is 14.6 mV,
+  # and k_p turns each code the sample flips by into 0.65 A of i_L,ref, five times the load
+  # current at 200 ohm; 0.25 passes a quarter of it (the noise by sqrt(K / (2 - K)) = 0.38).
+  # The load estimator keeps the sample itself. 1: no observer (docs/simulation.md).
+  observer_gain: 0.25
   weights:              # Eq. 27
     w_v: 1.0            # 1/V^2
     w_i: 0.5            # 1/A^2
@@ -54,10 +60,12 @@ controller:
     beta: 0.002
     current: diode_average
   voltage_loop:         # i_L,ref = V_o^2 G / V_in + k_p e_v + integral
-    # Outer loop around the (fast) MPC current loop, plant (1-D)/(s C): crossover 4 kHz,
-    # 60 deg: k_p = 2 pi f_c C sin(60)/(1-D) = 45 A/V, k_i = k_p 2 pi f_c tan(30) = 6.5e5.
-    k_p: 45 A/V
-    k_i: 650000 A/(V*s)
+    # Outer loop around the (fast) MPC current loop, plant (1-D)/(s C): the gains are derived,
+    # k_p = 2 pi f_c C sin(PM)/(1-D) = 44.8 A/V, k_i = k_p 2 pi f_c tan(90 - PM) = 6.5e5.
+    # A slower loop passes less of the v_C sample's LSB to i_L,ref, but slows the steps: at
+    # 1.5 kHz the steps' IAE is 2.5 to 5 times this one's (docs/simulation.md).
+    crossover: 4 kHz
+    phase_margin: 60 deg
     integrator_limit: 4 A
     i_ref_max: 12 A
 

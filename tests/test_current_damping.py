@@ -19,7 +19,7 @@ def test_the_shipped_cost_carries_the_term_for_both_patterns(spec):
         assert any(str(sym) == "lambda_di_k" for sym in J.free_symbols)
 
 
-@pytest.mark.parametrize("edit", [{"controller__delay_compensation": False},
+@pytest.mark.parametrize("edit", [{"controller__delay_compensation": False, "controller__observer_gain": 1.0},
                                   {"controller__model": "switched"}])
 def test_without_the_pwm_prediction_of_the_period_under_way_it_still_verifies(edit):
     """The weight reads the sample's current without the delay compensation, and the switched

@@ -24,7 +24,7 @@ def esr():
 def _step(comp, rows: list[dict]) -> dict:
     base = {"i_L": 4.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 1.0, "d_prev": 0.5, "G_hat": 1 / 12, "v_C_prev": 24.0,
             "i_D_avg": 2.0, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0, "v_C_seen": 23.9,
-            "off_last": 1.0}
+            "off_last": 1.0, "v_C_prior": 24.0}
     base.update(nominal_model_params(comp.spec))
     q = leaf_formats(comp)
     vec = quantised(comp, {k: [r.get(k, v) for r in rows] for k, v in base.items() if k in q})
@@ -70,12 +70,19 @@ def test_a_duty_of_0_or_1_is_refused():
                     controller__solver="enumerate")
 
 
+# the outer loop as it was when the correction was measured: 4 kHz, its gains as then written
+OLD_LOOP = {"controller__voltage_loop__crossover": None, "controller__voltage_loop__phase_margin": None,
+            "controller__voltage_loop__k_p": "45 A/V", "controller__voltage_loop__k_i": "650000 A/(V*s)"}
+
+
 def test_the_limit_cycle_after_the_step_to_12_ohm_is_gone():
     """step_cr_100_to_12 (seed 1), the cost without the shipped lambda_di (which damps the same
-    limit cycle, tests/test_current_damping.py): uncorrected, the ESR step that follows the
-    decision pattern drives a ~30 mV limit cycle against the 24 mV band; corrected, the run
-    meets its acceptance (bench/bench_baselines.py: over 3 seeds)."""
-    raw, esr = (compile_spec(edited_spec(controller__esr_compensation=flag, controller__weights__lambda_di=0.0),
+    limit cycle, tests/test_current_damping.py) and with the 4 kHz outer loop and no v_C observer
+    the correction was measured with: uncorrected, the ESR step that follows the decision pattern
+    drives a ~30 mV limit cycle against the 24 mV band; corrected, the run meets its acceptance
+    (bench/bench_baselines.py: over 3 seeds)."""
+    raw, esr = (compile_spec(edited_spec(controller__esr_compensation=flag, controller__weights__lambda_di=0.0,
+                                         controller__observer_gain=1.0, **OLD_LOOP),
                              with_pinn=False) for flag in (False, True))
     spec = raw.spec
     sc = spec.scenario("step_cr_100_to_12")

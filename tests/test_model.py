@@ -103,11 +103,12 @@ def _spec_with(**controller):
 def test_pwm_reduces_to_switched_at_d_0_and_1():
     """DESIGN §3.5: for d in {0, 1} the pwm model is the switched model."""
     # (without delay compensation, whose prologue prediction uses each model's own d_prev)
-    # (and without the ESR correction, which refuses a duty of 0 or 1)
-    pwm = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], delay_compensation=False,
-                                                  esr_compensation=False), with_pinn=False).program)
-    sw = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], model="switched", delay_compensation=False,
-                                                 esr_compensation=False), with_pinn=False).program)
+    # (and without the ESR correction, which refuses a duty of 0 or 1, and the observer, whose prior
+    # is the delay compensation's)
+    plain = {"delay_compensation": False, "esr_compensation": False, "observer_gain": 1.0}
+    pwm = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], **plain), with_pinn=False).program)
+    sw = build_reference(compile_spec(_spec_with(duty_set=[0.0, 1.0], model="switched", **plain),
+                                      with_pinn=False).program)
     rng = np.random.default_rng(1)
     n = 200
     leaves = {"i_L": rng.uniform(0, 10, n), "v_C": rng.uniform(15, 30, n), "v_in": rng.uniform(10, 14, n),
@@ -132,7 +133,7 @@ def test_dcm_prediction_never_reverses_current(comp):
               "u_prev": np.zeros(n), "d_prev": np.full(n, 0.5), "G_hat": np.full(n, 0.002), "v_C_prev": rng.uniform(20, 40, n),
               "i_D_avg": np.zeros(n), "integ": np.zeros(n), "trip": np.zeros(n), "uvlo": np.zeros(n),
               "frozen": np.zeros(n), "off_last": rng.integers(0, 2, n).astype(float)}
-    leaves["v_C_seen"] = leaves["v_C"]
+    leaves["v_C_seen"] = leaves["v_C_prior"] = leaves["v_C"]
     leaves = {k: v for k, v in leaves.items() if k in comp.program.inputs + comp.program.state}
     leaves.update({k: np.full(n, v) for k, v in M.nominal_model_params(comp.spec).items()})
     out = ref.evaluate(leaves)
@@ -160,7 +161,7 @@ def test_float_reference_equals_sympys_own_evaluation(comp):
               "i_D_avg": rng.uniform(0, 5, n), "integ": rng.uniform(-3, 3, n),
               "trip": rng.choice(np.array([0.0, 1.0, 300.0]), n), "uvlo": rng.integers(0, 2, n).astype(float),
               "frozen": rng.choice(np.array([0.0, 127.0, 128.0]), n), "v_C_seen": rng.uniform(5, 45, n),
-              "off_last": rng.integers(0, 2, n).astype(float)}
+              "off_last": rng.integers(0, 2, n).astype(float), "v_C_prior": rng.uniform(5, 45, n)}
     leaves["i_L"][:20] = 15.0                      # some vectors trip the over-current protection
     leaves = {k: v for k, v in leaves.items() if k in prog.inputs + prog.state}
     leaves.update({k: np.full(n, v) for k, v in M.nominal_model_params(spec).items()})

@@ -39,6 +39,8 @@ def _leaves(comp, **si):
     base.update({k: 0.0 for k in ("trip", "uvlo", "frozen") if k in comp.program.state})     # running, no trip
     base.update({k: v for k, v in (("v_C_seen", 24.0), ("off_last", 0.0)) if k in comp.program.state})
     base.update(si)
+    if "v_C_prior" in comp.program.state:          # the observer's prior: this sample, unless a test says
+        base.setdefault("v_C_prior", base["v_C"])
     vec = quantised(comp, {k: [v] for k, v in base.items()})
     return vec.ints, vec.si
 

@@ -27,7 +27,8 @@ def comp():
 
 def _vectors(comp, rows: list[dict]) -> Vectors:
     base = {"i_L": 2.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 0.0, "d_prev": 0.5, "G_hat": 0.01, "v_C_prev": 24.0,
-            "i_D_avg": 0.5, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0, "v_C_seen": 23.9, "off_last": 0.0}
+            "i_D_avg": 0.5, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0, "v_C_seen": 23.9, "off_last": 0.0,
+            "v_C_prior": 24.0}
     if comp.program.model_params:
         base.update(nominal_model_params(comp.spec))
     q = leaf_formats(comp)

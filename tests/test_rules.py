@@ -6,6 +6,7 @@ import pytest
 import yaml
 
 from codegen import rules
+from codegen.errors import SpecError
 from codegen.spec import load_spec, parse_spec
 from pecgen.cli import main
 
@@ -28,12 +29,15 @@ def test_the_shipped_designs_pass_every_rule():
 
 def test_a_48v_to_400v_design_with_the_shipped_settings_is_refused():
     """The issue's second design: D tops out below d_ss, the input current leaves the i_L
-    envelope, and the ADC's v_C range ends at 60 V."""
+    envelope, and the ADC's v_C range ends at 60 V. (The shipped outer loop's 4 kHz crossover
+    is refused at 50 kHz by the spec itself, above f_s / 20: the design takes 1 kHz.)"""
+    with pytest.raises(SpecError, match="controller.voltage_loop.crossover"):
+        _spec(sampling__f_s="50 kHz")
     s = _spec(converter__V_in="48 V", converter__V_o_ref="400 V", converter__L="1 mH", converter__C="100 uF",
               converter__R_load="100 ohm", sampling__f_s="50 kHz",
               envelope__V_in=["40 V", "56 V"], envelope__v_C=["0 V", "450 V"], envelope__R_load=["100 ohm", "5000 ohm"],
               pinn__V_in_range=["40 V", "56 V"], pinn__R_range=["100 ohm", "5000 ohm"], ratings__v_o_max="420 V",
-              ratings__v_C_max="450 V", ratings__uvlo=["30 V", "35 V"])
+              ratings__v_C_max="450 V", ratings__uvlo=["30 V", "35 V"], controller__voltage_loop__crossover="1 kHz")
     assert {"controller.duty_set", "envelope.i_L", "sensors.v_C.gain"} <= _fields(s)     # v_C's front end: [0, 60) V
     f = next(x for x in rules.check(s) if x.field == "controller.duty_set")
     assert "d_ss" in f.reason and "add duties up to" in f.fix
@@ -49,7 +53,8 @@ def test_huge_duty_sets_and_a_16_bit_overflow_are_caught():
                                                                         for k in range(2000)]))
     many = _spec(controller__duty_set=[round(0.05 + k * 0.8 / 100, 6) for k in range(100)])
     assert "target.unroll" in _fields(many, "warning")
-    assert "sampling.f_s" in _fields(_spec(sampling__f_s="1 kHz"))
+    # (the outer loop's crossover below f_s / 20, else the spec itself is refused first)
+    assert "sampling.f_s" in _fields(_spec(sampling__f_s="1 kHz", controller__voltage_loop__crossover="20 Hz"))
 
 
 def test_pinn_ranges_must_contain_the_nominal_design():
@@ -86,12 +91,15 @@ def _without(*paths):
 
 def test_outer_loop_gains_follow_crossover_and_phase_margin():
     from codegen import design
-    k_p, k_i = design.outer_loop_gains(4e3, 60.0, 1030e-6, 0.5)     # the shipped spec's own derivation
+    k_p, k_i = design.outer_loop_gains(4e3, 60.0, 1030e-6, 0.5)     # the shipped spec's derivation
     assert k_p == pytest.approx(44.8, rel=1e-2) and k_i == pytest.approx(6.5e5, rel=1e-2)
-    data = _without("controller__voltage_loop__k_p", "controller__voltage_loop__k_i")
-    data["controller"]["voltage_loop"].update(crossover="4 kHz", phase_margin="60 deg")
+    data = yaml.safe_load(SPEC.read_text())
     ctl = parse_spec(data, spec_dir=str(SPEC.parent)).controller
     assert (ctl.k_p, ctl.k_i) == pytest.approx((k_p, k_i))
+    data["controller"]["voltage_loop"]["crossover"] = "1.5 kHz"            # k_p in f_c, k_i in f_c^2
+    ctl = parse_spec(data, spec_dir=str(SPEC.parent)).controller
+    assert (ctl.k_p, ctl.k_i) == pytest.approx((k_p * 1.5 / 4, k_i * (1.5 / 4) ** 2))
+    data["controller"]["voltage_loop"]["crossover"] = "4 kHz"
     # a design with another C gets gains for its own C
     data["converter"]["C"] = "220 uF"
     assert parse_spec(data, spec_dir=str(SPEC.parent)).controller.k_p == pytest.approx(k_p * 220 / 1030)

@@ -38,7 +38,7 @@ def test_structured_is_the_default_where_it_applies(comp):
     assert comp.spec.controller.solver == "structured"
     assert spec_with(duty_set=[0.1, 0.2, 0.5, 0.6, 0.7]).controller.solver == "enumerate"   # not uniform
     assert spec_with(model="switched").controller.solver == "enumerate"
-    assert spec_with(delay_compensation=False).controller.solver == "enumerate"
+    assert spec_with(delay_compensation=False, observer_gain=1.0).controller.solver == "enumerate"
 
 
 def test_structured_c_is_bit_exact_and_decides_as_the_enumeration(structured):

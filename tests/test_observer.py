@@ -1,0 +1,125 @@
+"""controller.observer_gain: the v_C the outer loop and the delay compensation start from is
+the last step's prediction of this sample plus K times the sample's innovation
+(docs/simulation.md), and the bumpless start of the PI baseline on a steady orbit."""
+import numpy as np
+import pytest
+
+from codegen.errors import SpecError
+from codegen.model import nominal_model_params
+from codegen.pipeline import compile_spec
+from codegen.reference import build_reference
+from codegen.verify import quantised
+from sim.controllers import GeneratedMPC
+from sim.loop import run
+from sim.metrics import metrics
+from sim.simulate import make_controller
+
+from .conftest import edited_spec
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """The shipped step (K = 0.25) and the same without the observer (K = 1)."""
+    return [compile_spec(edited_spec(controller__observer_gain=k), with_pinn=False) for k in (0.25, 1.0)]
+
+
+def _reference(comp, **si):
+    base = {"i_L": 4.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 1.0, "d_prev": 0.5, "G_hat": 1 / 12, "v_C_prev": 24.0,
+            "i_D_avg": 2.0, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0, "v_C_seen": 24.0,
+            "off_last": 1.0, "v_C_prior": 24.0}
+    base.update(nominal_model_params(comp.spec))
+    base.update(si)
+    leaves = {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in base.items()
+              if k in comp.program.inputs + comp.program.state + comp.program.model_params}
+    return build_reference(comp.program).evaluate(leaves)
+
+
+def test_the_shipped_spec_observes_v_C(spec):
+    assert spec.controller.observer_gain == 0.25
+
+
+def test_a_step_of_the_sample_moves_the_reference_by_K_of_it(pair):
+    """The outer loop reads prior + K (sample - prior): a sample 4 LSB above the prior moves
+    i_L,ref by K times what it moves without the observer. The load estimator keeps the sample."""
+    dv = 4 * 14.65e-3
+    V_o = pair[0].spec.converter.V_o_ref
+    moves = []
+    for comp in pair:
+        lo, hi = (_reference(comp, v_C=24.0 + x, v_C_prev=24.0 + x) for x in (0.0, dv))
+        pi = [r["i_L_ref"][0] - V_o ** 2 * r["G_f"][0] / 12.0 for r in (lo, hi)]   # less the feed-forward
+        moves.append(float(pi[0] - pi[1]))
+        assert hi["i_R"][0] == pytest.approx(lo["i_R"][0], rel=1e-12)        # the estimator: the sample
+    with_obs, without = moves
+    assert without == pytest.approx((pair[1].spec.controller.k_p + pair[1].spec.controller.k_i * pair[1].spec.T_s)
+                                    * dv, rel=1e-9)
+    assert with_obs == pytest.approx(0.25 * without, rel=1e-9)
+
+
+def test_the_prior_is_the_delay_compensations_prediction(pair):
+    """next v_C_prior is v_C_dc, the state the decision being applied reaches at the next sample."""
+    comp = pair[0]
+    assert comp.program.state_update["v_C_prior"] == "v_C_dc"
+    v = quantised(comp, {"v_C_prior": [23.5]})
+    assert v.si["v_C_prior"][0] == pytest.approx(23.5, abs=1e-6)
+
+
+@pytest.mark.parametrize("gain, message", [(0.0, "outside"), (1.5, "outside"), (-0.25, "outside")])
+def test_a_gain_outside_0_1_is_refused(gain, message):
+    with pytest.raises(SpecError, match=message) as e:
+        edited_spec(controller__observer_gain=gain)
+    assert e.value.field == "controller.observer_gain"
+
+
+def test_the_observer_needs_the_delay_compensation():
+    with pytest.raises(SpecError, match="delay_compensation: true, or observer_gain: 1") as e:
+        edited_spec(controller__delay_compensation=False)
+    assert e.value.field == "controller.observer_gain"
+    assert edited_spec(controller__delay_compensation=False, controller__observer_gain=1.0).controller.observer_gain == 1
+
+
+def _ripple(comp, scenario: str, seeds=(0, 1)) -> float:
+    from dataclasses import replace
+    spec = comp.spec
+    out = []
+    for k in seeds:
+        s = replace(spec, plant=replace(spec.plant, adc=replace(spec.plant.adc, seed=spec.plant.adc.seed + k)))
+        out.append(metrics(s, run(s, s.scenario(scenario), GeneratedMPC(comp, adaptive=False)))["ripple_pp_v"])
+    return float(np.mean(out))
+
+
+def test_it_lowers_the_light_load_ripple(pair):
+    """At 500 ohm each code the v_C sample flips by moved i_L,ref by 0.65 A, 13 times the load
+    current; with K = 0.25 the MPC's ripple falls (11.0 to 7.9 mV over these 2 seeds,
+    docs/simulation.md)."""
+    with_obs, without = (_ripple(c, "steady_500ohm") for c in pair)
+    print(f"500 ohm ripple: {with_obs * 1e3:.1f} mV with the observer, {without * 1e3:.1f} mV without")
+    assert with_obs < 0.85 * without
+
+
+def test_the_pi_baseline_starts_on_its_steady_orbit(spec):
+    """A 'steady' scenario presets the PI's integrator to the orbit's duty: started from 0, the
+    envelope PI's few-hertz loop was still 1 V off at 200 ohm after the 10 ms warm-up, and that
+    drift counted as its ripple."""
+    sc = spec.scenario("steady_200ohm")
+    band = spec.metrics.settling_band_pct / 100 * spec.converter.V_o_ref
+    preset = metrics(spec, run(spec, sc, make_controller(spec, "pi")))
+    cold_run = metrics(spec, run(spec, sc, _WithoutPreset(make_controller(spec, "pi"))))
+    assert preset["steady_state_error_v"] < 0.5 * band and preset["settled"]
+    assert cold_run["steady_state_error_v"] > band
+
+
+class _WithoutPreset:
+    """A controller without ``preset``: the loop starts it as it is."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.name = inner.name
+
+    def reset(self, v_o):
+        self.inner.reset(v_o)
+
+    def step(self, i_L, v_o, v_in):
+        return self.inner.step(i_L, v_o, v_in)
+
+    def diagnostics(self):
+        return self.inner.diagnostics()
