@@ -64,6 +64,8 @@ CASES = {
     "section_not_mapping": (_mutate("controller.weights", 3), "controller.weights", "expected a mapping"),
     "flag_not_bool": (_mutate("controller.delay_compensation", "yes"), "controller.delay_compensation",
                       "expected true or false"),
+    "patterns_as_a_list": (_mutate("controller.patterns", [1]), "controller.patterns", "unknown value"),
+    "observer_gain_outside": (_mutate("controller.observer_gain", 2), "controller.observer_gain", "outside (0, 1]"),
     "envelope_missing_field": (_mutate("envelope.i_L", KeyError), "envelope.i_L", "missing field"),
     "envelope_low_above_high": (_mutate("envelope.i_L", ["16 A", "-2 A"]), "envelope.i_L", "not below high"),
     "envelope_load_nonpositive": (_mutate("envelope.R_load", ["-1 ohm", "1000 ohm"]), "envelope.R_load",
