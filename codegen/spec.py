@@ -699,6 +699,9 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
         raise SpecError(ctl_ + "esr_compensation", "needs every duty of D strictly between 0 and 1 (a period's "
                         "last interval is then the pattern's: off for on-first, on for off-first)",
                         "drop 0 and 1 from controller.duty_set, or set esr_compensation: false")
+    if controller.observer_gain < 1.0 and not controller.delay_compensation:
+        raise SpecError(ctl_ + "observer_gain", "the observer's prior is the delay compensation's prediction",
+                        "set delay_compensation: true, or observer_gain: 1")
     if controller.i_ref_max > env.i_L[1]:
         raise SpecError(vl_ + "i_ref_max", f"{controller.i_ref_max:g} A exceeds the envelope's i_L high {env.i_L[1]:g} A",
                         "lower i_ref_max or widen envelope.i_L")
@@ -712,9 +715,6 @@ def _observer_gain(ctl: dict, ctl_: str) -> float:
     if not 0.0 < k <= 1.0:
         raise SpecError(ctl_ + "observer_gain", f"{k:g} is outside (0, 1]",
                         "give e.g. 0.25 (1: the sample as it is, no observer)")
-    if k < 1.0 and not _flag(ctl, "delay_compensation", ctl_, default=True):
-        raise SpecError(ctl_ + "observer_gain", "the observer's prior is the delay compensation's prediction",
-                        "set delay_compensation: true, or observer_gain: 1")
     return k
 
 

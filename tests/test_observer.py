@@ -8,7 +8,7 @@ from codegen.errors import SpecError
 from codegen.model import nominal_model_params
 from codegen.pipeline import compile_spec
 from codegen.reference import build_reference
-from codegen.verify import quantised
+from codegen.verify import leaf_formats, quantised, run_c
 from sim.controllers import GeneratedMPC
 from sim.loop import run
 from sim.metrics import metrics
@@ -23,15 +23,20 @@ def pair():
     return [compile_spec(edited_spec(controller__observer_gain=k), with_pinn=False) for k in (0.25, 1.0)]
 
 
-def _reference(comp, **si):
+def _leaves(comp, **si) -> dict:
     base = {"i_L": 4.0, "v_C": 24.0, "v_in": 12.0, "u_prev": 1.0, "d_prev": 0.5, "G_hat": 1 / 12, "v_C_prev": 24.0,
             "i_D_avg": 2.0, "integ": 0.0, "trip": 0.0, "uvlo": 0.0, "frozen": 0.0, "v_C_seen": 24.0,
             "off_last": 1.0, "v_C_prior": 24.0}
     base.update(nominal_model_params(comp.spec))
     base.update(si)
-    leaves = {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in base.items()
-              if k in comp.program.inputs + comp.program.state + comp.program.model_params}
-    return build_reference(comp.program).evaluate(leaves)
+    return {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in base.items()
+            if k in comp.program.inputs + comp.program.state + comp.program.model_params}
+
+
+def _reference(comp, **si):
+    leaves = _leaves(comp, **si)
+    n = max(len(v) for v in leaves.values())
+    return build_reference(comp.program).evaluate({k: np.broadcast_to(v, n) for k, v in leaves.items()})
 
 
 def test_the_shipped_spec_observes_v_C(spec):
@@ -56,11 +61,19 @@ def test_a_step_of_the_sample_moves_the_reference_by_K_of_it(pair):
 
 
 def test_the_prior_is_the_delay_compensations_prediction(pair):
-    """next v_C_prior is v_C_dc, the state the decision being applied reaches at the next sample."""
+    """next v_C_prior, in the C, is v_C_dc: where the decision being applied takes v_C by the
+    next sample, from the observer's v_C (here a prior 50 mV below the sample)."""
     comp = pair[0]
     assert comp.program.state_update["v_C_prior"] == "v_C_dc"
-    v = quantised(comp, {"v_C_prior": [23.5]})
-    assert v.si["v_C_prior"][0] == pytest.approx(23.5, abs=1e-6)
+    rows = {"v_C_prior": [23.95, 23.95], "u_prev": [1.0, 0.0]}
+    ref = _reference(comp, v_C_prior=np.array(rows["v_C_prior"]), u_prev=np.array(rows["u_prev"]))
+    base = {k: np.full(2, v[0]) for k, v in _leaves(comp).items()}
+    base.update({k: np.array(v) for k, v in rows.items()})
+    vec = quantised(comp, base)
+    c = run_c(comp, vec)
+    q = leaf_formats(comp)["v_C_prior"]
+    np.testing.assert_allclose(c["next_v_C_prior"] * 2.0 ** -q, ref["v_C_dc"], atol=1e-5)
+    assert np.all(ref["v_C_obs"] == pytest.approx(23.95 + 0.25 * (ref["v_C_k"] - 23.95), abs=1e-12))
 
 
 @pytest.mark.parametrize("gain, message", [(0.0, "outside"), (1.5, "outside"), (-0.25, "outside")])
