@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,7 @@ from common import finish, parser
 
 from codegen.pipeline import compile_spec
 from codegen.spec import parse_spec
-from sim.loop import run
+from sim.loop import run, with_adc_seed
 from sim.metrics import acceptance, metrics
 from sim.simulate import make_controller
 from sim.tuning import pi_margins, tune_pi
@@ -44,7 +43,7 @@ def _spec(path: Path, baseline: dict | None = None, esr: bool | None = None):
 def _seeded(spec, k: int):
     """The spec with the ADC noise seed moved by k (the controllers stay those of the spec:
     the PINN's training hash covers the seed)."""
-    return replace(spec, plant=replace(spec.plant, adc=replace(spec.plant.adc, seed=spec.plant.adc.seed + k)))
+    return with_adc_seed(spec, k)
 
 
 def _worst(spec) -> dict:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import replace
 
 import numpy as np
 
@@ -36,7 +35,7 @@ from codegen.spec import load_spec  # noqa: E402
 from pinn import identifier as ID  # noqa: E402
 from pinn.online import IdentifiedMPC  # noqa: E402
 from sim.controllers import GeneratedMPC  # noqa: E402
-from sim.loop import run  # noqa: E402
+from sim.loop import run, with_adc_seed  # noqa: E402
 from sim.metrics import metrics  # noqa: E402
 from sim.tuning import plant_params  # noqa: E402
 
@@ -112,7 +111,7 @@ def main() -> int:
     # the IAE of a finite-control-set loop moves by a few % with the noise realisation: mean over ADC seeds
     per_seed = []
     for k in range(a.seeds):
-        noisy = replace(spec, plant=replace(spec.plant, adc=replace(spec.plant.adc, seed=spec.plant.adc.seed + k)))
+        noisy = with_adc_seed(spec, k)
         runs = {c.name: run(noisy, sc, c) for c in ctls}
         per_seed.append({name: metrics(noisy, r)["iae_v_s"] for name, r in runs.items()})
     iae = {c.name: float(np.mean([s[c.name] for s in per_seed])) for c in ctls}

@@ -7,7 +7,7 @@ when the spec's ``plant.computation_delay`` is on (the ISR runs while period k i
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -90,6 +90,12 @@ def _at(schedule, t: float, initial: float) -> float:
         if t >= ts:
             value = v
     return value
+
+
+def with_adc_seed(spec: Spec, k: int) -> Spec:
+    """The spec with its ADC noise seed moved by k: another noise realisation of the same run (one
+    FCS-MPC run is one dither pattern, so figures are means over several)."""
+    return replace(spec, plant=replace(spec.plant, adc=replace(spec.plant.adc, seed=spec.plant.adc.seed + k)))
 
 
 def initial_state(spec: Spec, sc: Scenario) -> tuple[float, float, float | None]:

@@ -10,7 +10,7 @@ from codegen.pipeline import compile_spec
 from codegen.reference import build_reference
 from codegen.verify import leaf_formats, quantised, run_c
 from sim.controllers import GeneratedMPC
-from sim.loop import run
+from sim.loop import run, with_adc_seed
 from sim.metrics import metrics
 from sim.simulate import make_controller
 
@@ -91,11 +91,9 @@ def test_the_observer_needs_the_delay_compensation():
 
 
 def _ripple(comp, scenario: str, seeds=(0, 1)) -> float:
-    from dataclasses import replace
-    spec = comp.spec
     out = []
     for k in seeds:
-        s = replace(spec, plant=replace(spec.plant, adc=replace(spec.plant.adc, seed=spec.plant.adc.seed + k)))
+        s = with_adc_seed(comp.spec, k)
         out.append(metrics(s, run(s, s.scenario(scenario), GeneratedMPC(comp, adaptive=False)))["ripple_pp_v"])
     return float(np.mean(out))
 
