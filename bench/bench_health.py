@@ -84,13 +84,19 @@ def main() -> int:
         print(f"  {sc.name}: done", file=sys.stderr)
     aged = [r for r in rows if r["crossed_s"]]
     false_flags = [r["scenario"] for r in rows if r["flags_s"] and not r["crossed_s"]]
+    # calibration: a healthy capacitor's ESR/ESR_0 against its sigma (about 95 % within 2 sigma
+    # if the sigma is right; a scenario's warm-up window repeats where scenarios share it)
+    z = [(r["scenario"], (m - 1.0) / s, st) for r in rows if not r["crossed_s"]
+         for (m, s), st in zip(r["ESR"], r["steady"]) if s > 0]
+    calibration = {"estimates": len(z), "within_2_sigma": sum(abs(x) <= 2 for _, x, _ in z),
+                   "beyond_2_sigma": [(n, round(x, 1), st) for n, x, st in z if abs(x) > 2]}
     result = {"spec": spec.name, "health": vars(spec.health), "rows": rows, "false_flags": false_flags,
-              "target_latency_s": 10e-3, "against_limit": limit}
+              "calibration": calibration, "target_latency_s": 10e-3, "against_limit": limit}
 
     def human(res):
         h = res["health"]
         print(f"{res['spec']}: flags at C < {h['C_min']:g} C_0, ESR > {h['ESR_max']:g} ESR_0; "
-              f"{h['window_periods']} on-first periods per estimate")
+              f"{h['window_periods']} periods (on first or off first) per estimate")
         for r in res["rows"]:
             esr = ", ".join(f"{m:.3f}+-{s:.3f}" for m, s in r["ESR"][-3:]) or "no window"
             c_sig = np.median([s for _, s in r["C"]]) if r["C"] else float("nan")
@@ -103,6 +109,10 @@ def main() -> int:
                 got = f"tripped {lat * 1e3:.2f} ms later" if lat is not None else "never tripped"
                 print(f"  {r['scenario']}: {k} crossed at {t * 1e3:.2f} ms, {got} (target <= 10 ms)")
         print(f"  false flags (scenarios without a crossing): {res['false_flags'] or 'none'}")
+        c = res["calibration"]
+        print(f"  healthy ESR/ESR_0 within 2 sigma of 1: {c['within_2_sigma']} of {c['estimates']}; beyond: "
+              + (", ".join(f"{n} {x:+.1f} sigma{'' if st else ' (not steady)'}" for n, x, st in c["beyond_2_sigma"])
+                 or "none"))
         for w in res["against_limit"]:
             print(f"  steady window of {w['periods']} periods at {w['R_load']:g} ohm, {w['trials']} realisations: "
                   + "; ".join(f"{k} RMS {100 * w[k]['rms']:.2f} % (mean {100 * w[k]['mean']:+.2f} %, sigma "

@@ -259,7 +259,7 @@ class Health:
     """The output capacitor's end-of-life criteria (issue 12 item 6a, pinn/health.py)."""
     C_min: float = 0.8              # flag when C falls below this fraction of converter.C
     ESR_max: float = 2.0            # flag when the ESR rises above this multiple of converter.R_C
-    window_periods: int = 1024      # on-first periods per estimate
+    window_periods: int = 1024      # periods per estimate (on first or off first)
 
 
 @dataclass(frozen=True)

@@ -417,7 +417,7 @@ def health_section(spec: Spec, comp, out: Path) -> list[str]:
     h = spec.health
     lines = ["", "## Capacitor health (SIL; not compiled to C)", "",
              f"Flags at C < {h.C_min:g} C_0 and ESR > {h.ESR_max:g} ESR_0, each estimate over {h.window_periods} "
-             "on-first periods of four samples (pinn/health.py). `bench/bench_health.py` checks that no other "
+             "periods of four samples, on first or off first (pinn/health.py). `bench/bench_health.py` checks that no other "
              "scenario raises a flag.", "",
              "| scenario | criterion | plant crosses | flag trips | latency | last estimate |", "|---|---|---|---|---|---|"]
     pictures = []

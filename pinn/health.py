@@ -1,10 +1,11 @@
 """Output-capacitor health (issue 12, item 6a): C/C_0 and ESR/ESR_0 with end-of-life flags,
-from the four ePWM-triggered samples of each on-first period (start, mid-on, turn-off,
-mid-off; ``sim.plant.Plant.sampling``).
+from the four ePWM-triggered samples of each period (``sim.plant.Plant.sampling``): start,
+mid-on, turn-off and mid-off where the period runs on first; start, mid-off, turn-on and
+mid-on where it runs off first.
 
-The physics, per on-first period, with v_o the output's sample (k = R/(R + R_C) ~ 1) in the
-topology conducting just before each instant. The three differences of a period's four v_o
-samples are
+The physics, per period, with v_o the output's sample (k = R/(R + R_C) ~ 1) in the
+topology conducting just before each instant, v_o = v_C + R_C (i_D - i_R). The three
+differences of a period's four v_o samples are, **on first**:
 
 * **start to mid-on**: where the previous period ended with the diode conducting, v_o falls by
   its ESR drop R_C i_start as the switch turns on, and the capacitor feeds the load:
@@ -13,22 +14,29 @@ samples are
       v_turn-off - v_mid-on = -(i_R / C) tau_1;
 * **turn-off to mid-off**: the diode conducts, v_o steps up by R_C i_L, and the capacitor
   charges by the diode's current less the load's:
-      v_mid-off - v_turn-off = R_C i_mid-off + (1 / C)(i_turn-off + i_mid-off)/2 tau_2 - (i_R / C) tau_2.
+      v_mid-off - v_turn-off = R_C i_mid-off + (1 / C)(i_turn-off + i_mid-off)/2 tau_2 - (i_R / C) tau_2;
+
+and **off first**:
+
+* **start to mid-off**: the diode conducts (v_o steps up by R_C i_start, unless the previous
+  period ended with the diode conducting already) and charges the capacitor:
+      v_mid-off - v_start = R_C (i_mid-off - c i_start) + (1 / C)(i_start + i_mid-off)/2 tau_0 - (i_R / C) tau_0;
+* **mid-off to turn-on**: the same, without a step:
+      v_turn-on - v_mid-off = R_C (i_turn-on - i_mid-off) + (1 / C)(i_mid-off + i_turn-on)/2 tau_1 - (i_R / C) tau_1;
+* **turn-on to mid-on**: the ESR drop vanishes as the switch turns on:
+      v_mid-on - v_turn-on = -R_C i_turn-on - (i_R / C) tau_2.
 
 That is linear in theta = (R_C, 1/C, i_R/C). Their noises share samples (covariance
-sigma_v^2 tridiag(-1, 2, -1)). Over a window of on-first periods the monitor solves the
-generalised least squares, with a prior on 1/C alone (C within its drift range: the steady
-ripple barely shows C; DESIGN §4's CRLB is 47 % over 4,096 periods). It takes R_C and
-C = 1 / b, with their standard deviations from the covariance. A start sample after an
-off-first period (which ended with the switch on), or in DCM, carries no ESR step. Where the
-diode has stopped by mid-off (i_mid-off below ``I_MIN``), the third difference is left out.
+sigma_v^2 tridiag(-1, 2, -1)). Over a window of periods the monitor solves the generalised
+least squares, with a prior on 1/C alone (C within its drift range: the steady ripple
+barely shows C; DESIGN §4's CRLB is 47 % over 4,096 periods). It takes R_C and C = 1 / b,
+with their standard deviations from the covariance. A start sample after a period that ended
+with the switch on, or in DCM, carries no ESR step. A difference over which the diode stopped
+(its current below ``I_MIN`` at the end, above it at the start) is left out: the trapezoid
+does not hold there. A period without both intervals (the duty 0 or 1) is left out.
 
-A flag is raised, and latched, when an estimate is beyond its threshold (``health.C_min``,
-``health.ESR_max``) and its sigma puts the threshold ``Z_FLAG`` sigmas from the nominal
-value, so noise at a healthy capacitor does not trip it (about 3e-5 per window), and when the
-window held its operating point: a load step inside it moves i_R/C, which the fit holds
-constant, and biased R_C by up to 4.9 sigma on the example designs.
-"""
+Which pattern the MPC settles into depends on its history (docs/simulation.md), so the
+monitor reads both: a spec whose MPC runs off first is not left blind."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -41,7 +49,7 @@ from sim.controllers import GeneratedMPC
 
 from .identifiability import adc_sigma
 
-I_MIN = 0.05          # A: a period whose mid-off current is below this has no ESR step (DCM)
+I_MIN = 0.05          # A: a diode current below this carries no ESR step (DCM)
 Z_FLAG = 4.0          # a flag's threshold lies this many sigmas from the nominal value
 PRIOR_B = 0.3         # relative sigma of the prior on 1/C (the PINN's drift range C x[0.7, 1.1])
 STEADY = 0.05         # a window whose two halves' mean i_L differ by more than this share is a transient
@@ -55,7 +63,7 @@ class HealthEstimate:
     C_sigma: float
     ESR_ratio: float
     ESR_sigma: float
-    periods: int                # on-first periods used
+    periods: int                # periods used (either switch pattern)
     steady: bool                # the operating point held over the window (its two halves' mean i_L agree)
     C_low: bool = False         # latched: C below health.C_min of nominal
     ESR_high: bool = False      # latched: ESR above health.ESR_max times nominal
@@ -85,15 +93,19 @@ class HealthMonitor:
         self._n = 0
         self._i_half = [0.0, 0.0]        # the sum of the start samples' i_L in each half of the window
 
-    def observe(self, samples, d: float, period: int) -> None:
-        """One period's four samples [(i_L, v_o)] in SI (None: an off-first period) and its duty."""
-        after_on_first, self._on_first = self._on_first, samples is not None
-        if samples is None:
-            return
+    def observe(self, samples, d: float, period: int, u: int | None = None) -> None:
+        """One period's four samples [(i_L, v_o)] in SI (None: not sampled), its duty and its
+        switch pattern ``u`` (1: on first; left out: 1 where there are samples)."""
+        u = (1 if samples is not None else 0) if u is None else u
+        after_on_first, self._on_first = self._on_first, u == 1
         n_on = round(d * self.N)
-        A, g = normal_equations(np.asarray(samples, dtype=float)[None], np.array([(n_on // 2) * self.tick]),
-                                np.array([(n_on - n_on // 2) * self.tick]),
-                                np.array([((self.N - n_on) // 2) * self.tick]), self.sigma_v, np.array([after_on_first]))
+        if samples is None or not 0 < n_on < self.N:
+            return
+        first, second = (n_on, self.N - n_on) if u == 1 else (self.N - n_on, n_on)
+        A, g = normal_equations(np.asarray(samples, dtype=float)[None], np.array([(first // 2) * self.tick]),
+                                np.array([(first - first // 2) * self.tick]),
+                                np.array([(second // 2) * self.tick]), self.sigma_v, np.array([after_on_first]),
+                                np.array([u == 1]))
         self._A += A
         self._g += g
         self._i_half[2 * self._n >= self.window] += samples[0][0]
@@ -119,32 +131,49 @@ class HealthMonitor:
                                              self.ESR_high))
 
 
-# the inverse covariance of a period's three v_o differences (sigma_v^2 tridiag(-1, 2, -1)), and
-# of its first two alone (the diode stopped by mid-off), in units of 1 / sigma_v^2
-_W_THREE = np.linalg.inv(np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]]))
-_W_TWO = np.zeros((3, 3))
-_W_TWO[:2, :2] = np.linalg.inv(np.array([[2.0, -1.0], [-1.0, 2.0]]))
+def _inverse_covariances() -> np.ndarray:
+    """Per subset of a period's three v_o differences (bit k set: difference k is kept), the
+    inverse of their covariance (sigma_v^2 tridiag(-1, 2, -1): neighbours share a sample),
+    zero-padded to 3 x 3, in units of 1 / sigma_v^2."""
+    T = np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]])
+    out = np.zeros((8, 3, 3))
+    for mask in range(1, 8):
+        keep = [k for k in range(3) if mask >> k & 1]
+        out[mask][np.ix_(keep, keep)] = np.linalg.inv(T[np.ix_(keep, keep)])
+    return out
+
+
+_W = _inverse_covariances()
 
 
 def normal_equations(y: np.ndarray, tau0: np.ndarray, tau1: np.ndarray, tau2: np.ndarray, sigma_v: float,
-                     start_conducting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                     start_conducting: np.ndarray, on_first: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The generalised least squares' normal equations (A, g) over periods: ``y`` (n, 4, 2)
-    the samples [i_L, v_o] at start, mid-on, turn-off and mid-off; ``tau0``, ``tau1``, ``tau2``
-    (n) the times from the start to mid-on, from mid-on to turn-off and from turn-off to
-    mid-off; ``sigma_v`` the v_o noise; ``start_conducting`` (n) whether the diode conducted
-    just before the start sample (the previous period ended off), so that it carries the ESR
-    step too. The three differences of a period's four v_o samples share their noise
-    (covariance sigma_v^2 tridiag(-1, 2, -1)); where the diode has stopped by mid-off the third
-    is left out."""
-    i0, i2, i3 = y[:, 0, 0], y[:, 2, 0], y[:, 3, 0]
-    v0, v1, v2, v3 = (y[:, k, 1] for k in range(4))
+    the samples [i_L, v_o] at the start, the middle of the first interval, the switching
+    instant and the middle of the second; ``tau0``, ``tau1``, ``tau2`` (n) the times between
+    them; ``sigma_v`` the v_o noise; ``start_conducting`` (n) whether the diode conducted
+    just before the start sample (the previous period ended off); ``on_first`` (n; default
+    all) each period's pattern. The three differences share their noise
+    (``_inverse_covariances``); one over which the diode stopped is left out."""
     n = len(y)
-    X = np.zeros((n, 3, 3))
-    X[:, 0] = np.stack([-np.where(start_conducting & (i0 >= I_MIN), i0, 0.0), np.zeros(n), -tau0], -1)
-    X[:, 1, 2] = -tau1
-    X[:, 2] = np.stack([i3, 0.5 * (i2 + i3) * tau2, -tau2], -1)
+    on_first = np.ones(n, dtype=bool) if on_first is None else np.asarray(on_first, dtype=bool)
+    i0, i1, i2, i3 = (y[:, k, 0] for k in range(4))
+    v0, v1, v2, v3 = (y[:, k, 1] for k in range(4))
+    c0 = np.where(np.asarray(start_conducting, dtype=bool) & (i0 >= I_MIN), i0, 0.0)
+    zero = np.zeros(n)
+    # on first: switch, switch, diode
+    X_on = np.stack([np.stack([-c0, zero, -tau0], -1), np.stack([zero, zero, -tau1], -1),
+                     np.stack([i3, 0.5 * (i2 + i3) * tau2, -tau2], -1)], 1)
+    keep_on = np.stack([np.ones(n, dtype=bool), np.ones(n, dtype=bool), i3 >= I_MIN], -1)
+    # off first: diode, diode, switch
+    X_off = np.stack([np.stack([i1 - c0, 0.5 * (i0 + i1) * tau0, -tau0], -1),
+                      np.stack([i2 - i1, 0.5 * (i1 + i2) * tau1, -tau1], -1),
+                      np.stack([-np.where(i2 >= I_MIN, i2, 0.0), zero, -tau2], -1)], 1)
+    keep_off = np.stack([(i1 >= I_MIN) | (i0 < I_MIN), (i2 >= I_MIN) | (i1 < I_MIN), np.ones(n, dtype=bool)], -1)
+    X = np.where(on_first[:, None, None], X_on, X_off)
+    keep = np.where(on_first[:, None], keep_on, keep_off)
     r = np.stack([v1 - v0, v2 - v1, v3 - v2], -1)
-    W = np.where((i3 >= I_MIN)[:, None, None], _W_THREE, _W_TWO) / sigma_v ** 2
+    W = _W[keep @ np.array([1, 2, 4])] / sigma_v ** 2
     return np.einsum("nki,nkl,nlj->ij", X, W, X), np.einsum("nki,nkl,nl->i", X, W, r)
 
 
@@ -188,9 +217,10 @@ def flag_times(spec: Spec, sc, health: "HealthMonitor", r) -> dict[str, tuple[fl
 
 class MonitoredMPC(GeneratedMPC):
     """The generated step (nominal model) with the health monitor beside it, reading the four
-    samples of each on-first period as the firmware's extra SOCs would (``sim.loop``)."""
+    samples of each period as the firmware's extra SOCs would (``sim.loop``)."""
     name = "mpc-monitored"
     observes_instants = True
+    observes_off_first = True
 
     def __init__(self, comp, **kw):
         super().__init__(comp, adaptive=False, **kw)
@@ -201,9 +231,9 @@ class MonitoredMPC(GeneratedMPC):
         self.health = HealthMonitor(self.spec)
         self._period = 0
 
-    def observe(self, samples, d: float, v_in: float) -> None:
+    def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
         self._period += 1
-        self.health.observe(samples, d, self._period)
+        self.health.observe(samples, d, self._period, u)
 
     def summary(self) -> dict:
         """The monitor's last estimate and its flags, for ``pecgen simulate``."""

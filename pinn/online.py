@@ -58,11 +58,11 @@ class IdentifiedMPC(GeneratedMPC):
         self.since: list[int] = []         # and the period its window began
         self._period = 0
 
-    def observe(self, samples, d: float, v_in: float) -> None:
+    def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
         """One period: an on-first period's four samples [(i_L, v_o)] in SI (None for an
-        off-first period), its duty and V_in's sample."""
+        off-first period, or ``u`` 0), its duty and V_in's sample."""
         self._period += 1
-        if samples is None:
+        if samples is None or u == 0:
             if self._y:                   # inside the window: it is no longer every period
                 self._complete = False
             return

@@ -135,9 +135,11 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
     pending = Decision(0, 0.0, None)       # with the delay, period 0 runs before any decision: off
     stuck = None
     firmware = getattr(controller, "drives_gate", False)     # the ePWM's registers give the gate
-    # an identifier (pinn/online.py) reads four ADC samples per on-first period (issue 12)
+    # an identifier (pinn/online.py) reads four ADC samples per on-first period (issue 12); the
+    # health monitor (pinn/health.py) those of off-first periods too
     observer = getattr(controller, "observes_instants", False)
     plant.sampling = observer
+    plant.sampling_off_first = observer and getattr(controller, "observes_off_first", False)
     instant_noise = np.random.default_rng(spec.plant.adc.seed + 1)
     by_codes = hasattr(controller, "step_codes") and spec.plant.adc.enabled
     v_o_now = v0
@@ -173,12 +175,12 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
         elif t > trace_to:
             plant.trace = None
         i1, v1, vmin, vmax = plant.period(u_on, n_on)
-        if observer:                     # None: an off-first period, not sampled at those instants
+        if observer:                     # None: a period not sampled at those instants
             samples = None
             if plant.samples is not None:
                 noise = instant_noise.standard_normal((len(plant.samples), 2)) * spec.plant.adc.noise_lsb
                 samples = adc.instants(plant.samples, noise)
-            controller.observe(samples, n_on / N, meas[2])
+            controller.observe(samples, n_on / N, meas[2], u_on)
         if firmware:
             controller.after_period(plant.i_peak, vmax)
         v_o_now = plant.v_o_now()

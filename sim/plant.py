@@ -221,8 +221,9 @@ class Plant:
         self.trace: list | None = None         # set to [] to record (t0, t1, topology, i0, i1, v_o) per interval
         self._t_in_period = 0.0
         self.last_topology = "Z"
-        self.sampling = False                  # True: on-first periods record the four ADC instants
-        self.samples: list | None = None       # in ``samples`` (None after an off-first period)
+        self.sampling = False                  # True: on-first periods record their four ADC instants
+        self.sampling_off_first = False        # True (with sampling): off-first periods record theirs too
+        self.samples: list | None = None       # in ``samples`` (None after a period not sampled)
 
     def set_load(self, load: Load) -> None:
         """The load (and, after ``self.p`` changed, the plant's parameters) from now on."""
@@ -337,24 +338,24 @@ class Plant:
         self._interval("S", n * self.p.tick, i0, v, i1, v1, boundary)
         return i1, v1
 
-    def _sampled_on_first(self, i, v, n_on, boundary):
-        """An on-first period split at the four ePWM-triggered ADC instants (issue 12): the
-        start, mid-on (n_on // 2 ticks), the turn-off and mid-off (half the off ticks, rounded
-        down). ``self.samples`` gets the true (i_L, v_o) at each, v_o that of the topology
-        conducting just before the instant. Asynchronous (diode) stages only."""
+    def _sampled(self, i, v, first: int, second: int, first_is_on: bool, boundary):
+        """A period split at the four ePWM-triggered ADC instants (issue 12): the start, the
+        middle of the first interval (``first // 2`` ticks), the switching instant and the
+        middle of the second interval (half its ticks, rounded down). ``self.samples`` gets the
+        true (i_L, v_o) at each, v_o that of the topology conducting just before the instant.
+        Asynchronous (diode) stages only."""
         if self.p.synchronous:
             raise ValueError("sampling: the diode rectifier only (a synchronous stage's dead times sit at the edges)")
-        N = self.p.period_ticks
+        on, off = (self._on, self._off) if first_is_on else (self._off, self._on)
         samples = [(i, self.v_o_now())]
-        for n in (n_on // 2, n_on - n_on // 2):
+        for n in (first // 2, first - first // 2):
             if n:
-                i, v = self._on(i, v, n, boundary)
-            samples.append((i, self.v_o(self.last_topology, i, v) if n_on else samples[0][1]))
+                i, v = on(i, v, n, boundary)
+            samples.append((i, self.v_o(self.last_topology, i, v) if first else samples[0][1]))
         self._i_mid = i
-        n_off = N - n_on
-        for n in (n_off // 2, n_off - n_off // 2):
+        for n in (second // 2, second - second // 2):
             if n:
-                i, v = self._off(i, v, n, boundary)
+                i, v = off(i, v, n, boundary)
             samples.append((i, self.v_o(self.last_topology, i, v)))
         self.samples = samples[:4]
         return i, v
@@ -372,8 +373,10 @@ class Plant:
         boundary = [self.v_o("S" if (u == 1 and n_on > 0) else "D" if i > 0 else "Z", i, v)]
         self._t_in_period = 0.0
         self.i_peak_start = i          # i_L's extremes lie at the interval boundaries too
-        if u == 1 and self.sampling:
-            i, v = self._sampled_on_first(i, v, n_on, boundary)
+        if u == 1 and self.sampling:           # start, mid-on, turn-off, mid-off
+            i, v = self._sampled(i, v, n_on, N - n_on, True, boundary)
+        elif u == 0 and self.sampling and self.sampling_off_first:    # start, mid-off, turn-on, mid-on
+            i, v = self._sampled(i, v, N - n_on, n_on, False, boundary)
         elif u == 1:
             if n_on:
                 i, v = self._on(i, v, n_on, boundary)

@@ -127,9 +127,9 @@ plant:
 
 # The output capacitor's end of life (pinn/health.py, `pecgen simulate --controller
 # mpc-monitored`): C below 80 % or ESR above 2x of the converter section's values, the usual
-# criteria for aluminium-polymer capacitors. Each estimate takes 1,024 on-first periods of the
-# four ePWM-triggered samples (start, mid-on, turn-off, mid-off): ESR from its steps at the
-# switching instants, to 1.6 to 3 % (1 sigma) at 12 to 24 ohm. C needs a transient: steady
+# criteria for aluminium-polymer capacitors. Each estimate takes 1,024 periods of the four
+# ePWM-triggered samples (start, mid-on, turn-off, mid-off; off first: start, mid-off, turn-on,
+# mid-on): ESR from its steps at the switching instants, to 1.6 to 3 % (1 sigma) at 12 to 24 ohm. C needs a transient: steady
 # windows leave it near its prior (sigma 15 to 30 %), and its flag is then never raised.
 health:
   C_min: 0.8

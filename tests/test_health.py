@@ -1,5 +1,5 @@
 """Capacitor health (issue 12 item 6a, pinn/health.py): the ESR and C estimates from the four
-samples of each on-first period, and the end-of-life flags in the loop."""
+samples of each period (on first or off first), and the end-of-life flags in the loop."""
 import dataclasses
 
 import pytest
@@ -11,19 +11,19 @@ from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params
 
 
-def _monitor_on_plant(spec, R_C_factor, C_factor, R, d, periods=256):
-    """The monitor on exact samples (no ADC) of an on-first periodic steady state, every period
-    on first."""
+def _monitor_on_plant(spec, R_C_factor, C_factor, R, d, periods=256, pattern=lambda k: 1):
+    """The monitor on exact samples (no ADC) from an on-first periodic steady state, period k
+    run with the switch pattern ``pattern(k)`` (default: every period on first)."""
     spec = dataclasses.replace(spec, health=Health(window_periods=periods))
     p = plant_params(spec, {"R_C": R_C_factor, "C": C_factor})
     n_on = round(d * p.period_ticks)
     x = periodic_steady_state(p, Load("cr", R), n_on)
     plant = Plant(p, Load("cr", R), *x)
-    plant.sampling = True
+    plant.sampling = plant.sampling_off_first = True
     mon = HealthMonitor(spec)
     for k in range(periods):
-        plant.period(1, n_on)
-        mon.observe(plant.samples, n_on / p.period_ticks, k)
+        plant.period(pattern(k), n_on)
+        mon.observe(plant.samples, n_on / p.period_ticks, k, pattern(k))
     return mon.estimates[-1]
 
 
@@ -39,6 +39,36 @@ def test_esr_from_the_turn_off_step_on_exact_samples(spec, R_C_factor):
     assert aged == pytest.approx(R_C_factor, rel=0.03 / R_C_factor)
 
 
+@pytest.mark.parametrize("name, pattern", [("off first", lambda k: 0), ("alternating", lambda k: k % 2)])
+def test_esr_from_off_first_periods_on_exact_samples(spec, name, pattern):
+    """Off-first periods carry the ESR step at the start (the diode takes the current) and at
+    the turn-on: on noise-free samples at 24 ohm, every period off first or the patterns
+    alternating, ESR/ESR_0 within 0.5 % where C is nominal (0.02 to 0.05 % measured), and at
+    C = 0.7 C_0 within the on-first figure's 3 % (+2.0 % and +0.5 % measured at ESR_0)."""
+    for R_C_factor in (1.0, 2.5):
+        got = _monitor_on_plant(spec, R_C_factor, 1.0, 24.0, 0.55, pattern=pattern).ESR_ratio
+        assert got == pytest.approx(R_C_factor, rel=0.005), name
+        aged = _monitor_on_plant(spec, R_C_factor, 0.7, 24.0, 0.55, pattern=pattern).ESR_ratio
+        assert aged == pytest.approx(R_C_factor, rel=0.03 / R_C_factor), name
+
+
+def test_off_first_sampling_leaves_the_period_unchanged(spec):
+    """Splitting an off-first period at its four instants (start, mid-off, turn-on, mid-on) gives
+    the unsplit period's end state, and the turn-on sample is the state after the off interval
+    alone; without ``sampling_off_first`` an off-first period records nothing."""
+    p = plant_params(spec)
+    n_on = round(0.55 * p.period_ticks)
+    load = Load("cr", 24.0)
+    x = periodic_steady_state(p, load, n_on)
+    plain, split = Plant(p, load, *x), Plant(p, load, *x)
+    plain.sampling = split.sampling = split.sampling_off_first = True
+    end_plain, end_split = plain.period(0, n_on)[:2], split.period(0, n_on)[:2]
+    assert plain.samples is None and len(split.samples) == 4
+    assert end_split == pytest.approx(end_plain, rel=1e-12, abs=1e-12)
+    i_on = Plant(p, load, *x)._off(x[0], x[1], p.period_ticks - n_on, [])[0]
+    assert split.samples[2][0] == pytest.approx(i_on, rel=1e-12)
+
+
 def test_ageing_capacitor_trips_the_esr_flag_within_10_ms_and_nothing_else_does(spec, comp):
     """capacitor_ageing: the ESR flag trips within 10 ms after the plant's ESR crosses
     health.ESR_max times nominal, and not before; the same monitor raises no flag on scenarios
@@ -50,7 +80,9 @@ def test_ageing_capacitor_trips_the_esr_flag_within_10_ms_and_nothing_else_does(
     r = run(spec, sc, ctl)
     flagged = (ctl.health.first_flag["ESR_high"] - r.n_warm) * r.T
     assert crossed < flagged <= crossed + 10e-3
-    for name in ("steady_12ohm", "step_cr_100_to_12", "drift_l80_c70"):
+    # steady_200ohm: light load, where the MPC runs off first in 98 % of periods (the monitor
+    # read on-first periods alone before, and closed no window there)
+    for name in ("steady_12ohm", "steady_200ohm", "step_cr_100_to_12", "drift_l80_c70"):
         ctl = MonitoredMPC(comp)
         run(spec, spec.scenario(name), ctl)
         assert ctl.health.estimates and not ctl.health.first_flag, name
