@@ -9,6 +9,7 @@
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from . import design
@@ -268,3 +269,19 @@ def identifier_hash(spec: Spec) -> str:
     s = spec.pinn.identifier
     text = f"{training_hash(spec)}|{s.samples_per_period}|{list(s.hidden)}|{s.physics}" if s else ""
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# --- the capacitor health monitor (pinn/health.py; its C: codegen/health_codegen.py) -------
+HEALTH_I_MIN = 0.05       # A: a diode current below this carries no ESR step (DCM)
+HEALTH_Z_FLAG = 4.0       # a flag's threshold lies this many sigmas from the nominal value
+HEALTH_PRIOR_B = 0.3      # relative sigma of the prior on 1/C (the PINN's drift range C x[0.7, 1.1])
+
+
+def adc_sigma(spec: Spec) -> tuple[float, float]:
+    """rms noise of an i_L and a v_o sample: the spec's Gaussian noise plus quantisation."""
+    adc = spec.plant.adc
+    out = []
+    for lo, hi in (adc.i_L_range, adc.v_C_range):
+        lsb = (hi - lo) / 2 ** adc.bits
+        out.append(math.sqrt((adc.noise_lsb * lsb) ** 2 + lsb ** 2 / 12))
+    return out[0], out[1]

@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import emit, harden, ir, model, ranges, rates
+from . import emit, harden, health_codegen, ir, model, ranges, rates
 from .identifier_codegen import CompiledIdentifier, compile_identifier
 from .pinn_codegen import CompiledPinn, compile_pinn
 from .spec import Spec
@@ -21,6 +21,7 @@ class Compiled:
     step_graph: ir.Graph | None = None    # what <spec>_step() computes: the graph, or with rates.update_every > 1
                                           # its fast part, the slow part attached as .update (codegen.rates)
     identifier: CompiledIdentifier | None = None   # the windowed identifier's network (pinn.identifier)
+    health: health_codegen.HealthFormats | None = None   # the capacitor health monitor (health:)
 
     @property
     def c_graph(self) -> ir.Graph:
@@ -45,7 +46,12 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
             and spec.pinn.identifier.enabled):
         ident = compile_identifier(spec)
         files.update(ident.files)
-    return Compiled(spec, prog, graph, emit.with_runtime(files), pinn, step, ident)
+    health = None
+    if health_codegen.applies(spec):
+        q = {f.name: f.q for f in emit.interface(step or graph)[0]}
+        health = health_codegen.formats(spec, q["i_L"], q["v_C"])
+        files.update(health_codegen.render(spec, health))
+    return Compiled(spec, prog, graph, emit.with_runtime(files), pinn, step, ident, health)
 
 
 def generated_files(comp: Compiled) -> tuple[dict[str, str], str | None]:

@@ -49,9 +49,9 @@ from sim.controllers import GeneratedMPC
 
 from .identifiability import adc_sigma
 
-I_MIN = 0.05          # A: a diode current below this carries no ESR step (DCM)
-Z_FLAG = 4.0          # a flag's threshold lies this many sigmas from the nominal value
-PRIOR_B = 0.3         # relative sigma of the prior on 1/C (the PINN's drift range C x[0.7, 1.1])
+I_MIN = contract.HEALTH_I_MIN        # A: a diode current below this carries no ESR step (DCM)
+Z_FLAG = contract.HEALTH_Z_FLAG      # a flag's threshold lies this many sigmas from the nominal value
+PRIOR_B = contract.HEALTH_PRIOR_B    # relative sigma of the prior on 1/C (the drift range C x[0.7, 1.1])
 STEADY = 0.05         # a window whose two halves' mean i_L differ by more than this share is a transient
 
 

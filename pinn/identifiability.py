@@ -235,13 +235,8 @@ def simulate(p: np.ndarray, win: Window, V_in: float, T_s: float,
 
 
 def adc_sigma(spec: Spec) -> np.ndarray:
-    """rms noise of an i_L and a v_o sample: the spec's Gaussian noise plus quantisation."""
-    adc = spec.plant.adc
-    out = []
-    for lo, hi in (adc.i_L_range, adc.v_C_range):
-        lsb = (hi - lo) / 2 ** adc.bits
-        out.append(np.sqrt((adc.noise_lsb * lsb) ** 2 + lsb ** 2 / 12))
-    return np.array(out)
+    """rms noise of an i_L and a v_o sample (codegen.contract.adc_sigma), as an array."""
+    return np.array(contract.adc_sigma(spec))
 
 
 def d_ss(spec: Spec) -> float:

@@ -26,7 +26,8 @@ def test_cppcheck_all_checks_clean(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("source", ["pmlkboostevm.c", "pmlkboostevm_pinn.c", "pmlkboostevm_identifier.c"])
+@pytest.mark.parametrize("source", ["pmlkboostevm.c", "pmlkboostevm_pinn.c", "pmlkboostevm_identifier.c",
+                                    "pmlkboostevm_health.c"])
 def test_gcc_analyzer_clean(source, tmp_path):
     res = subprocess.run(["gcc", "-std=c99", "-fanalyzer", "-Wall", "-Wextra", "-c", str(GEN / source),
                           "-o", str(tmp_path / "x.o")], capture_output=True, text=True, timeout=900)
