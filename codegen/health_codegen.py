@@ -17,6 +17,7 @@ rounding (tests/test_health_codegen.py).
 """
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
 
@@ -179,6 +180,9 @@ def formats(spec: Spec, q_i: int, q_v: int) -> HealthFormats:
     if q_i < qi or q_v < qv:
         raise PecgenError("health: the step's i_L or v_C input format is coarser than the monitor's grid; "
                           "fix: narrow envelope.i_L or envelope.v_C")
+    if N >= 2 ** (XBITS - 1):
+        raise PecgenError(f"health: a PWM period of {N} EPWMCLK ticks is beyond the monitor's {XBITS}-bit "
+                          "regressors; fix: raise sampling.f_s or lower target.pwm_clock")
     col1 = i_max * 2 ** qi * N                      # (i_a + i_b) tau, on the qi grid, in ticks
     s1 = max(0, math.ceil(math.log2(col1 + 1)) - (XBITS - 1))
     per_period = 3 * 2 ** XBITS * 36 * 2 ** XBITS   # |sum_k X_ki (12 W X)_kj| < 2^41
@@ -300,6 +304,42 @@ def estimate(f: HealthFormats, s: HealthState) -> dict:
 
 
 # --- the C ---------------------------------------------------------------------------------
+
+class CState(ctypes.Structure):
+    """``<spec>_health_t`` (templates/health.h.j2)."""
+    _fields_ = [("A", ctypes.c_int64 * 6), ("g", ctypes.c_int64 * 3), ("i_half", ctypes.c_int64 * 2),
+                ("n", ctypes.c_int32), ("on_first_prev", ctypes.c_int16), ("C_low", ctypes.c_int16),
+                ("ESR_high", ctypes.c_int16)]
+
+
+class COut(ctypes.Structure):
+    """``<spec>_health_out_t``."""
+    _fields_ = [("ESR_ratio", ctypes.c_int32), ("ESR_sigma", ctypes.c_int32), ("C_ratio", ctypes.c_int32),
+                ("C_sigma", ctypes.c_int32), ("steady", ctypes.c_int16), ("C_low", ctypes.c_int16),
+                ("ESR_high", ctypes.c_int16)]
+
+
+class CMonitor:
+    """The compiled monitor, loaded with ctypes from a library that holds ``<spec>_health.c``."""
+
+    def __init__(self, lib: ctypes.CDLL, name: str):
+        self._observe = getattr(lib, f"{name}_health_observe")
+        self._observe.argtypes = [ctypes.POINTER(CState), ctypes.POINTER(ctypes.c_int32 * 4),
+                                  ctypes.POINTER(ctypes.c_int32 * 4), ctypes.c_int32, ctypes.c_int16,
+                                  ctypes.POINTER(COut)]
+        self._observe.restype = ctypes.c_int16
+        init = getattr(lib, f"{name}_health_init")
+        init.argtypes = [ctypes.POINTER(CState)]
+        self.state, self.out = CState(), COut()
+        init(ctypes.byref(self.state))
+
+    def observe(self, i_L, v_o, n_on: int, u: int) -> dict | None:
+        """One period (ints in the step's IQ formats); the window's outputs where it closed one."""
+        if not self._observe(ctypes.byref(self.state), (ctypes.c_int32 * 4)(*i_L), (ctypes.c_int32 * 4)(*v_o),
+                             n_on, u, ctypes.byref(self.out)):
+            return None
+        return {k: getattr(self.out, k) for k, _ in COut._fields_}
+
 
 def _xf_literal(x: XF) -> str:
     return f"{{ INT32_C({x.m}), {x.e} }}"

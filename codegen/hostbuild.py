@@ -67,8 +67,9 @@ def build_host(comp: Compiled, workdir: Path, extra_cflags: list[str] | None = N
     harness = workdir / f"{name}_host_batch.c"
     harness.write_text(emit.render_host_batch(comp.spec, comp.c_graph))
     sources = [workdir / f"{name}.c", harness]
-    if (workdir / f"{name}_pinn.c").exists():
-        sources.append(workdir / f"{name}_pinn.c")
+    for extra in (f"{name}_pinn.c", f"{name}_health.c"):
+        if (workdir / extra).exists():
+            sources.append(workdir / extra)
     lib_path = compile_c(sources, workdir / f"lib{name}.so", extra_cflags)
     ins, state, outs = emit.interface(comp.c_graph)
     return HostController(ctypes.CDLL(str(lib_path.resolve())), name, len(ins), len(state), len(outs),

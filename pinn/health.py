@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from codegen import contract
+from codegen import contract, health_codegen
 from codegen.spec import Spec
 from sim.controllers import GeneratedMPC
 
@@ -225,21 +225,44 @@ class MonitoredMPC(GeneratedMPC):
     def __init__(self, comp, **kw):
         super().__init__(comp, adaptive=False, **kw)
         self.spec = comp.spec
+        self.formats = comp.health          # the compiled monitor (codegen/health_codegen.py) runs beside it
 
     def reset(self, v_o: float) -> None:
         super().reset(v_o)
         self.health = HealthMonitor(self.spec)
+        self.c_health = None if self.formats is None else health_codegen.CMonitor(self.lib, self.spec.c_prefix)
+        self.c_windows: list[dict] = []
+        self.c_first_flag: dict[str, int] = {}
         self._period = 0
 
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
         self._period += 1
         self.health.observe(samples, d, self._period, u)
+        if self.c_health is not None:
+            f = self.formats
+            if samples is not None:         # the samples in the step's IQ formats, as the ISR scales them
+                i = [int(np.floor(a * 2.0 ** f.q_i + 0.5)) for a, _ in samples]
+                v = [int(np.floor(b * 2.0 ** f.q_v + 0.5)) for _, b in samples]
+                n_on = round(d * f.ticks)
+            else:                           # n_on = 0: the C leaves the period out (its pattern still counts)
+                i, v, n_on = [0] * 4, [0] * 4, 0
+            out = self.c_health.observe(i, v, n_on, u)
+            if out is not None:
+                self.c_windows.append(out)
+                for flag in ("ESR_high", "C_low"):
+                    if out[flag]:
+                        self.c_first_flag.setdefault(flag, self._period)
 
     def summary(self) -> dict:
         """The monitor's last estimate and its flags, for ``pecgen simulate``."""
         h, e = self.health, (self.health.estimates[-1] if self.health.estimates else None)
+        c = self.c_windows[-1] if self.c_windows else None
+        q = 2.0 ** health_codegen.Q_OUT
         return {"windows": len(h.estimates), "C_low": h.C_low, "ESR_high": h.ESR_high,
                 "first_flag_period": dict(h.first_flag),
+                "compiled": None if self.c_health is None else {
+                    "windows": len(self.c_windows), "first_flag_period": dict(self.c_first_flag),
+                    "last": None if c is None else {k: c[k] / q for k in ("C_ratio", "C_sigma", "ESR_ratio", "ESR_sigma")}},
                 "last": None if e is None else {"C_ratio": e.C_ratio, "C_sigma": e.C_sigma,
                                                 "ESR_ratio": e.ESR_ratio, "ESR_sigma": e.ESR_sigma}}
 

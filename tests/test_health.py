@@ -80,6 +80,12 @@ def test_ageing_capacitor_trips_the_esr_flag_within_10_ms_and_nothing_else_does(
     r = run(spec, sc, ctl)
     flagged = (ctl.health.first_flag["ESR_high"] - r.n_warm) * r.T
     assert crossed < flagged <= crossed + 10e-3
+    # the compiled monitor (codegen/health_codegen.py) beside it, on the same samples: the same
+    # windows, the same flag in the same period, every ESR estimate within 0.05 sigma
+    assert ctl.c_first_flag == ctl.health.first_flag
+    assert len(ctl.c_windows) == len(ctl.health.estimates)
+    for c, e in zip(ctl.c_windows, ctl.health.estimates):
+        assert abs(c["ESR_ratio"] / 2 ** 20 - e.ESR_ratio) <= 0.05 * e.ESR_sigma
     # steady_200ohm: light load, where the MPC runs off first in 98 % of periods (the monitor
     # read on-first periods alone before, and closed no window there)
     for name in ("steady_12ohm", "steady_200ohm", "step_cr_100_to_12", "drift_l80_c70"):

@@ -22,18 +22,6 @@ WINDOW = 128
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-pedantic", "-Werror"]
 
 
-class State(ctypes.Structure):
-    _fields_ = [("A", ctypes.c_int64 * 6), ("g", ctypes.c_int64 * 3), ("i_half", ctypes.c_int64 * 2),
-                ("n", ctypes.c_int32), ("on_first_prev", ctypes.c_int16), ("C_low", ctypes.c_int16),
-                ("ESR_high", ctypes.c_int16)]
-
-
-class Out(ctypes.Structure):
-    _fields_ = [("ESR_ratio", ctypes.c_int32), ("ESR_sigma", ctypes.c_int32), ("C_ratio", ctypes.c_int32),
-                ("C_sigma", ctypes.c_int32), ("steady", ctypes.c_int16), ("C_low", ctypes.c_int16),
-                ("ESR_high", ctypes.c_int16)]
-
-
 @pytest.fixture(scope="module")
 def monitor(spec, tmp_path_factory):
     """(spec with a short window, its formats, the C library built from the generated files)."""
@@ -45,14 +33,7 @@ def monitor(spec, tmp_path_factory):
     lib = d / "libhealth.so"
     subprocess.run(["gcc", *STRICT, "-O2", "-shared", "-fPIC", "-fsanitize=undefined", "-fno-sanitize-recover=all",
                     "-o", str(lib), f"{spec.name}_health.c"], cwd=d, check=True, capture_output=True)
-    c = ctypes.CDLL(str(lib))
-    obs = getattr(c, f"{spec.name}_health_observe")
-    obs.argtypes = [ctypes.POINTER(State), ctypes.POINTER(ctypes.c_int32 * 4), ctypes.POINTER(ctypes.c_int32 * 4),
-                    ctypes.c_int32, ctypes.c_int16, ctypes.POINTER(Out)]
-    obs.restype = ctypes.c_int16
-    init = getattr(c, f"{spec.name}_health_init")
-    init.argtypes = [ctypes.POINTER(State)]
-    return spec, comp.health, obs, init
+    return spec, comp.health, ctypes.CDLL(str(lib))
 
 
 def _periods(spec, R, d, rng, periods, R_C=1.0, C=1.0, pattern=None):
@@ -76,14 +57,10 @@ def _periods(spec, R, d, rng, periods, R_C=1.0, C=1.0, pattern=None):
 
 
 def _run_c(monitor, periods):
-    _, _, obs, init = monitor
-    s, o = State(), Out()
-    init(ctypes.byref(s))
-    got = []
-    for i, v, n_on, u in periods:
-        if obs(ctypes.byref(s), (ctypes.c_int32 * 4)(*i), (ctypes.c_int32 * 4)(*v), n_on, u, ctypes.byref(o)):
-            got.append({k: getattr(o, k) for k, _ in Out._fields_})
-    return got, s
+    spec, _, lib = monitor
+    c = HC.CMonitor(lib, spec.c_prefix)
+    got = [out for out in (c.observe(i, v, n_on, u) for i, v, n_on, u in periods) if out is not None]
+    return got, c.state
 
 
 def _run_emulator(f, periods):
@@ -107,7 +84,7 @@ CASES = [(24.0, 0.55, 1.0, 1.0), (24.0, 0.55, 2.5, 0.7), (12.0, 0.55, 1.0, 1.0),
 def test_c_equals_its_emulator_bit_for_bit(monitor, R, d, R_C, C):
     """Random switch patterns, CCM and DCM, a healthy and an aged capacitor: every closed
     window's outputs and the running sums after the run are the emulator's, bit for bit."""
-    spec, f, _, _ = monitor
+    spec, f, _ = monitor
     periods, _, _ = _periods(spec, R, d, np.random.default_rng(int(R)), 3 * WINDOW + 17, R_C, C)
     got_c, s_c = _run_c(monitor, periods)
     got_e, s_e = _run_emulator(f, periods)
@@ -121,7 +98,7 @@ def test_agrees_with_the_float_monitor(monitor, R, d, R_C, C):
     0.05 of the estimate's sigma (measured: at most 0.012 sigma; the differences come from the
     integer grids, the solve agrees with float64 to ~5e-7), the sigmas within 0.5 %, and the
     same steady verdicts and flags."""
-    spec, f, _, _ = monitor
+    spec, f, _ = monitor
     periods, q, N = _periods(spec, R, d, np.random.default_rng(7 + int(R)), 2 * WINDOW, R_C, C)
     got, _ = _run_emulator(f, periods)
     mon = H.HealthMonitor(spec)
@@ -139,7 +116,7 @@ def test_agrees_with_the_float_monitor(monitor, R, d, R_C, C):
 def test_aged_capacitor_raises_the_esr_flag_in_c(monitor):
     """ESR at 2.5x, 24 ohm, every period on first: the C's window reads about 2.5 and latches
     ESR_high; a healthy capacitor's does not."""
-    spec, *_ = monitor
+    spec, _, _ = monitor
     aged, _, _ = _periods(spec, 24.0, 0.55, np.random.default_rng(3), 2 * WINDOW, 2.5, 1.0, pattern=1)
     healthy, _, _ = _periods(spec, 24.0, 0.55, np.random.default_rng(3), 2 * WINDOW, 1.0, 1.0, pattern=1)
     got_aged, s_aged = _run_c(monitor, aged)
@@ -154,7 +131,7 @@ def test_extreme_inputs_stay_defined_and_bit_exact(monitor):
     envelope the monitor saturates them to), duties at the ends, both patterns: the sanitized
     C traps nothing and equals the emulator (a window with no ESR step saturates its sigma
     instead of dividing by zero)."""
-    spec, f, _, _ = monitor
+    spec, f, _ = monitor
     rng = np.random.default_rng(11)
     i_lo, i_hi = -2 ** 31, 2 ** 31 - 1
     v_lo, v_hi = -2 ** 31, 2 ** 31 - 1

@@ -114,11 +114,13 @@ int16_t pmlkboostevm_health_observe(pmlkboostevm_health_t *h, const int32_t i_L[
         const int32_t t0 = first / 2;
         const int32_t t1 = first - t0;
         const int32_t t2 = (167 - first) / 2;
-        int64_t I[4];
-        int64_t r[3];
-        int64_t X[3][3];
-        int64_t WX[3][3];
-        int64_t c0;
+        /* |I|, |X|, |r| < 2^20 and |WX| < 36 2^20 (codegen/health_codegen.py): int32,
+         * and each product of the sums one 32 x 32 -> 64-bit multiply */
+        int32_t I[4];
+        int32_t r[3];
+        int32_t X[3][3];
+        int32_t WX[3][3];
+        int32_t c0;
         int32_t mask;
         int k;
         int j;
@@ -129,10 +131,10 @@ int16_t pmlkboostevm_health_observe(pmlkboostevm_health_t *h, const int32_t i_L[
                               : ((i_L[k] > INT32_C(1073741824)) ? INT32_C(1073741824) : i_L[k]);
             v[k] = (v_o[k] < INT32_C(0)) ? INT32_C(0)
                  : ((v_o[k] > INT32_C(1677721600)) ? INT32_C(1677721600) : v_o[k]);
-            I[k] = round_shr(i_k, 14);   /* IQ26 -> the 2^-12 A grid */
+            I[k] = (int32_t)round_shr(i_k, 14);   /* IQ26 -> the 2^-12 A grid */
         }
         for (k = 0; k < 3; ++k) {
-            r[k] = round_shr(v[k + 1] - v[k], 12);   /* IQ25 -> 2^-13 V */
+            r[k] = (int32_t)round_shr(v[k + 1] - v[k], 12);   /* IQ25 -> 2^-13 V */
         }
         c0 = ((after_on_first != 0) && (I[0] >= 205)) ? I[0] : 0;
         if (u != 0) {             /* on first: switch, switch, diode */
@@ -143,15 +145,15 @@ int16_t pmlkboostevm_health_observe(pmlkboostevm_health_t *h, const int32_t i_L[
             X[1][1] = 0;
             X[1][2] = -t1;
             X[2][0] = I[3];
-            X[2][1] = round_shr((I[2] + I[3]) * t2, 6);
+            X[2][1] = (int32_t)round_shr((int64_t)(I[2] + I[3]) * t2, 6);
             X[2][2] = -t2;
             mask = (I[3] >= 205) ? INT32_C(7) : INT32_C(3);
         } else {                  /* off first: diode, diode, switch */
             X[0][0] = I[1] - c0;
-            X[0][1] = round_shr((I[0] + I[1]) * t0, 6);
+            X[0][1] = (int32_t)round_shr((int64_t)(I[0] + I[1]) * t0, 6);
             X[0][2] = -t0;
             X[1][0] = I[2] - I[1];
-            X[1][1] = round_shr((I[1] + I[2]) * t1, 6);
+            X[1][1] = (int32_t)round_shr((int64_t)(I[1] + I[2]) * t1, 6);
             X[1][2] = -t1;
             X[2][0] = (I[2] >= 205) ? -I[2] : 0;
             X[2][1] = 0;
@@ -168,20 +170,20 @@ int16_t pmlkboostevm_health_observe(pmlkboostevm_health_t *h, const int32_t i_L[
             for (j = 0; j < 3; ++j) {
                 WX[k][j] = 0;
                 for (l = 0; l < 3; ++l) {
-                    WX[k][j] += (int64_t)W12[mask][k][l] * X[l][j];
+                    WX[k][j] += W12[mask][k][l] * X[l][j];
                 }
             }
         }
         for (k = 0; k < 3; ++k) {
-            h->A[0] += X[k][0] * WX[k][0];
-            h->A[1] += X[k][0] * WX[k][1];
-            h->A[2] += X[k][0] * WX[k][2];
-            h->A[3] += X[k][1] * WX[k][1];
-            h->A[4] += X[k][1] * WX[k][2];
-            h->A[5] += X[k][2] * WX[k][2];
-            h->g[0] += WX[k][0] * r[k];
-            h->g[1] += WX[k][1] * r[k];
-            h->g[2] += WX[k][2] * r[k];
+            h->A[0] += (int64_t)X[k][0] * WX[k][0];
+            h->A[1] += (int64_t)X[k][0] * WX[k][1];
+            h->A[2] += (int64_t)X[k][0] * WX[k][2];
+            h->A[3] += (int64_t)X[k][1] * WX[k][1];
+            h->A[4] += (int64_t)X[k][1] * WX[k][2];
+            h->A[5] += (int64_t)X[k][2] * WX[k][2];
+            h->g[0] += (int64_t)WX[k][0] * r[k];
+            h->g[1] += (int64_t)WX[k][1] * r[k];
+            h->g[2] += (int64_t)WX[k][2] * r[k];
         }
         h->i_half[((2 * h->n) >= 1024) ? 1 : 0] += I[0];
         h->n += 1;
