@@ -415,12 +415,12 @@ def health_section(spec: Spec, comp, out: Path) -> list[str]:
     from pinn.plots import plot_health
     from sim.loop import run
     h = spec.health
-    lines = ["", "## Capacitor health (SIL; not compiled to C)", "",
+    lines = ["", "## Capacitor health (SIL; compiled to C, not yet called by the firmware)", "",
              f"Flags at C < {h.C_min:g} C_0 and ESR > {h.ESR_max:g} ESR_0, each estimate over {h.window_periods} "
              "periods of four samples, on first or off first (pinn/health.py). `bench/bench_health.py` checks that no other "
              "scenario raises a flag.", "",
              "| scenario | criterion | plant crosses | flag trips | latency | last estimate |", "|---|---|---|---|---|---|"]
-    pictures = []
+    pictures, compiled = [], []
     for sc in ageing:
         ctl = MonitoredMPC(comp)
         r = run(spec, sc, ctl)
@@ -437,7 +437,11 @@ def health_section(spec: Spec, comp, out: Path) -> list[str]:
         plot_health(ctl.health, sc, r.T, r.n_warm, {"ESR_high": h.ESR_max, "C_low": h.C_min}, out / png,
                     f"{spec.name}: {sc.name}, capacitor health in SIL")
         pictures.append(f"![capacitor health, {sc.name}]({png})")
-    return lines + ["", "C needs a transient: on steady windows its sigma stays near its prior's, and its flag "
+        if ctl.c_health is not None:
+            same = ctl.c_first_flag == ctl.health.first_flag and len(ctl.c_windows) == len(ctl.health.estimates)
+            compiled.append(f"{sc.name}: `{spec.c_prefix}_health.c` beside it closed {len(ctl.c_windows)} windows and "
+                            f"raised {'the same flags in the same periods' if same else 'DIFFERENT flags or windows'}.")
+    return lines + [""] + compiled + ["", "C needs a transient: on steady windows its sigma stays near its prior's, and its flag "
                     "cannot trip without a false alarm.", ""] + pictures
 
 
