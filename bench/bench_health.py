@@ -101,7 +101,7 @@ def main() -> int:
     def human(res):
         h = res["health"]
         print(f"{res['spec']}: flags at C < {h['C_min']:g} C_0, ESR > {h['ESR_max']:g} ESR_0; "
-              f"{h['window_periods']} periods (on first or off first) per estimate")
+              f"{h['window_periods']} periods (on first or off first, one in {h['every']}) per estimate")
         for r in res["rows"]:
             esr = ", ".join(f"{m:.3f}+-{s:.3f}" for m, s in r["ESR"][-3:]) or "no window"
             c_sig = np.median([s for _, s in r["C"]]) if r["C"] else float("nan")

@@ -260,6 +260,7 @@ class Health:
     C_min: float = 0.8              # flag when C falls below this fraction of converter.C
     ESR_max: float = 2.0            # flag when the ESR rises above this multiple of converter.R_C
     window_periods: int = 1024      # periods per estimate (on first or off first)
+    every: int = 1                  # the monitor reads one period in this many (the C28x's budget: docs/pinn.md)
 
 
 @dataclass(frozen=True)
@@ -335,7 +336,7 @@ SCHEMA = {
                        "physics": None, "hidden": None, "epochs": "", "windows": "", "seed": ""},
     },
     "rates": {"update_every": ""},
-    "health": {"C_min": "", "ESR_max": "", "window_periods": ""},
+    "health": {"C_min": "", "ESR_max": "", "window_periods": "", "every": ""},
     "ratings": {"i_L_peak": "A", "v_o_max": "V", "v_C_max": "V", "uvlo": "V", "retry_after": "s", "frozen_after": ""},
     "scenarios": None,
 }
@@ -996,7 +997,10 @@ def _health(data: dict) -> Health:
     n = _quantity(h, "window_periods", "", w, default=Health.window_periods)
     if n != int(n) or not 16 <= n <= 1_000_000:
         raise SpecError(w + "window_periods", f"{n:g} is not a window", "give a whole number of periods, 16 to 1000000")
-    return Health(C_min=c_min, ESR_max=esr_max, window_periods=int(n))
+    every = _quantity(h, "every", "", w, default=Health.every)
+    if every != int(every) or not 1 <= every <= 1000:
+        raise SpecError(w + "every", f"{every:g} is not a decimation", "give a whole number of periods, 1 to 1000")
+    return Health(C_min=c_min, ESR_max=esr_max, window_periods=int(n), every=int(every))
 
 
 def _metrics(data: dict) -> Metrics:

@@ -237,6 +237,8 @@ class MonitoredMPC(GeneratedMPC):
 
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
         self._period += 1
+        if self._period % self.spec.health.every:      # health.every: read one period in so many
+            samples = None                              # (its pattern still counts for the next)
         self.health.observe(samples, d, self._period, u)
         if self.c_health is not None:
             f = self.formats

@@ -126,15 +126,19 @@ plant:
     seed: 1
 
 # The output capacitor's end of life (pinn/health.py, `pecgen simulate --controller
-# mpc-monitored`): C below 80 % or ESR above 2x of the converter section's values, the usual
-# criteria for aluminium-polymer capacitors. Each estimate takes 1,024 periods of the four
-# ePWM-triggered samples (start, mid-on, turn-off, mid-off; off first: start, mid-off, turn-on,
-# mid-on): ESR from its steps at the switching instants, to 1.6 to 3 % (1 sigma) at 12 to 24 ohm. C needs a transient: steady
-# windows leave it near its prior (sigma 15 to 30 %), and its flag is then never raised.
+# mpc-monitored`; in C, <spec>_health.c): C below 80 % or ESR above 2x of the converter
+# section's values, the usual criteria for aluminium-polymer capacitors. The monitor reads the
+# four ePWM-triggered samples (start, mid-on, turn-off, mid-off; off first: start, mid-off,
+# turn-on, mid-on) of one period in 16: every period would cost the C28x ~500 cycles at
+# 600 kHz, 1.5 cores; one in 16 is ~9 % of CPU2 (docs/pinn.md). Each estimate takes 64 of
+# them (1.7 ms): ESR from its steps at the switching instants, to 11 % (1 sigma) at 24 ohm,
+# and the flag trips 3.7 ms after the crossing. C needs a transient: steady windows leave it
+# near its prior (sigma 30 %), and its flag is then never raised.
 health:
   C_min: 0.8
   ESR_max: 2.0
-  window_periods: 1024
+  every: 16
+  window_periods: 64
 
 # The paper's baseline: a voltage-mode PI on v_o. 'auto' (issue 10): the best PI the tuner
 # finds that is stable with at least this phase margin at every load of the envelope, on

@@ -91,6 +91,7 @@ CASES = {
     "health_C_min": (_mutate("health.C_min", 80), "health.C_min", "not a fraction of the nominal C"),
     "health_ESR_max": (_mutate("health.ESR_max", 0.5), "health.ESR_max", "not above the nominal ESR"),
     "health_window": (_mutate("health.window_periods", 10.5), "health.window_periods", "not a window"),
+    "health_every": (_mutate("health.every", 0), "health.every", "not a decimation"),
     "scenario_ramp_key": (_mutate("scenarios.steady_12ohm.plant_ramp", {"Q": [["1 ms", 1]]}),
                           "scenarios.steady_12ohm.plant_ramp", "bad plant_ramp"),
     "scenario_ramp_and_scale": (_mutate("scenarios.drift_l80_c70.plant_ramp", {"C": [["1 ms", 1], ["2 ms", 0.7]]}),
