@@ -118,7 +118,7 @@ def main() -> int:
         print(f"  compiled monitor (C, beside it): the same flags in {sum(c['same_flags'] for c in comp_rows)} of "
               f"{len(comp_rows)} scenarios, the same windows in "
               f"{sum(c['windows'] == r['windows'] for c, r in zip(comp_rows, res['rows']))}; ESR within "
-              f"{max(c['max_esr_dev_sigma'] for c in comp_rows):.4f} sigma of the float monitor's")
+              f"{max(c['max_esr_dev_sigma'] for c in comp_rows):.1e} sigma of the float monitor's")
         c = res["calibration"]
         print(f"  healthy ESR/ESR_0 within 2 sigma of 1: {c['within_2_sigma']} of {c['estimates']}; beyond: "
               + (", ".join(f"{n} {x:+.1f} sigma{'' if st else ' (not steady)'}" for n, x, st in c["beyond_2_sigma"])

@@ -219,7 +219,6 @@ class HealthState:
     g: list
     i_half: list
     n: int = 0
-    on_first_prev: int = 0
     C_low: int = 0
     ESR_high: int = 0
 
@@ -234,10 +233,12 @@ def _round_shr(x: int, s: int) -> int:
     return (x + (1 << (s - 1))) >> s if s > 0 else x
 
 
-def observe(f: HealthFormats, s: HealthState, i_L, v_o, n_on: int, u: int):
+def observe(f: HealthFormats, s: HealthState, i_L, v_o, n_on: int, u: int, u_prev: int):
     """One period (the C's <spec>_health_observe): i_L, v_o the four samples as ints in the
-    step's IQ formats. Returns the window's outputs where it closed one, else None."""
-    after_on_first, s.on_first_prev = s.on_first_prev, int(u != 0)
+    step's IQ formats, u its pattern and u_prev the pattern of the period before it (1: on
+    first, so it ended with the switch off). Returns the window's outputs where it closed one,
+    else None."""
+    after_on_first = u_prev != 0
     if not 0 < n_on < f.ticks:
         return None
     N = f.ticks
@@ -308,7 +309,7 @@ def estimate(f: HealthFormats, s: HealthState) -> dict:
 class CState(ctypes.Structure):
     """``<spec>_health_t`` (templates/health.h.j2)."""
     _fields_ = [("A", ctypes.c_int64 * 6), ("g", ctypes.c_int64 * 3), ("i_half", ctypes.c_int64 * 2),
-                ("n", ctypes.c_int32), ("on_first_prev", ctypes.c_int16), ("C_low", ctypes.c_int16),
+                ("n", ctypes.c_int32), ("C_low", ctypes.c_int16),
                 ("ESR_high", ctypes.c_int16)]
 
 
@@ -326,17 +327,17 @@ class CMonitor:
         self._observe = getattr(lib, f"{name}_health_observe")
         self._observe.argtypes = [ctypes.POINTER(CState), ctypes.POINTER(ctypes.c_int32 * 4),
                                   ctypes.POINTER(ctypes.c_int32 * 4), ctypes.c_int32, ctypes.c_int16,
-                                  ctypes.POINTER(COut)]
+                                  ctypes.c_int16, ctypes.POINTER(COut)]
         self._observe.restype = ctypes.c_int16
         init = getattr(lib, f"{name}_health_init")
         init.argtypes = [ctypes.POINTER(CState)]
         self.state, self.out = CState(), COut()
         init(ctypes.byref(self.state))
 
-    def observe(self, i_L, v_o, n_on: int, u: int) -> dict | None:
+    def observe(self, i_L, v_o, n_on: int, u: int, u_prev: int) -> dict | None:
         """One period (ints in the step's IQ formats); the window's outputs where it closed one."""
         if not self._observe(ctypes.byref(self.state), (ctypes.c_int32 * 4)(*i_L), (ctypes.c_int32 * 4)(*v_o),
-                             n_on, u, ctypes.byref(self.out)):
+                             n_on, u, u_prev, ctypes.byref(self.out)):
             return None
         return {k: getattr(self.out, k) for k, _ in COut._fields_}
 

@@ -234,21 +234,19 @@ class MonitoredMPC(GeneratedMPC):
         self.c_windows: list[dict] = []
         self.c_first_flag: dict[str, int] = {}
         self._period = 0
+        self._u_prev = 0                    # the period before the first: off, as the loop starts
 
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
         self._period += 1
+        u_prev, self._u_prev = self._u_prev, u
         if self._period % self.spec.health.every:      # health.every: read one period in so many
             samples = None                              # (its pattern still counts for the next)
         self.health.observe(samples, d, self._period, u)
-        if self.c_health is not None:
-            f = self.formats
-            if samples is not None:         # the samples in the step's IQ formats, as the ISR scales them
-                i = [int(np.floor(a * 2.0 ** f.q_i + 0.5)) for a, _ in samples]
-                v = [int(np.floor(b * 2.0 ** f.q_v + 0.5)) for _, b in samples]
-                n_on = round(d * f.ticks)
-            else:                           # n_on = 0: the C leaves the period out (its pattern still counts)
-                i, v, n_on = [0] * 4, [0] * 4, 0
-            out = self.c_health.observe(i, v, n_on, u)
+        if self.c_health is not None and samples is not None:
+            f = self.formats                # the samples in the step's IQ formats, as the ISR scales them
+            i = [int(np.floor(a * 2.0 ** f.q_i + 0.5)) for a, _ in samples]
+            v = [int(np.floor(b * 2.0 ** f.q_v + 0.5)) for _, b in samples]
+            out = self.c_health.observe(i, v, round(d * f.ticks), u, u_prev)
             if out is not None:
                 self.c_windows.append(out)
                 for flag in ("ESR_high", "C_low"):

@@ -59,14 +59,21 @@ def _periods(spec, R, d, rng, periods, R_C=1.0, C=1.0, pattern=None):
 def _run_c(monitor, periods):
     spec, _, lib = monitor
     c = HC.CMonitor(lib, spec.c_prefix)
-    got = [out for out in (c.observe(i, v, n_on, u) for i, v, n_on, u in periods) if out is not None]
+    got = [out for out in (c.observe(i, v, n_on, u, u_prev) for i, v, n_on, u, u_prev in _with_prev(periods))
+           if out is not None]
     return got, c.state
+
+
+def _with_prev(periods):
+    """Each period with the pattern of the one before it (before the first: off)."""
+    prev = [0] + [u for *_, u in periods[:-1]]
+    return [(*p, q) for p, q in zip(periods, prev)]
 
 
 def _run_emulator(f, periods):
     s, got = HC.HealthState.new(), []
-    for i, v, n_on, u in periods:
-        out = HC.observe(f, s, i, v, n_on, u)
+    for i, v, n_on, u, u_prev in _with_prev(periods):
+        out = HC.observe(f, s, i, v, n_on, u, u_prev)
         if out is not None:
             got.append(out)
     return got, s

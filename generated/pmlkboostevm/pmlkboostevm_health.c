@@ -30,7 +30,6 @@ static void pmlkboostevm_health_init_window(pmlkboostevm_health_t *h)
 void pmlkboostevm_health_init(pmlkboostevm_health_t *h)
 {
     pmlkboostevm_health_init_window(h);
-    h->on_first_prev = 0;
     h->C_low = 0;
     h->ESR_high = 0;
 }
@@ -101,13 +100,11 @@ static void health_estimate(pmlkboostevm_health_t *h, pmlkboostevm_health_out_t 
 }
 
 int16_t pmlkboostevm_health_observe(pmlkboostevm_health_t *h, const int32_t i_L[4], const int32_t v_o[4], int32_t n_on,
-                            int16_t u, pmlkboostevm_health_out_t *out)
+                            int16_t u, int16_t u_prev, pmlkboostevm_health_out_t *out)
 {
     /* 12 times the inverse covariance of each kept subset of the three v_o differences */
     static const int32_t W12[8][3][3] = { { { 0, 0, 0 }, { 0, 0, 0 }, { 0, 0, 0 } }, { { 6, 0, 0 }, { 0, 0, 0 }, { 0, 0, 0 } }, { { 0, 0, 0 }, { 0, 6, 0 }, { 0, 0, 0 } }, { { 8, 4, 0 }, { 4, 8, 0 }, { 0, 0, 0 } }, { { 0, 0, 0 }, { 0, 0, 0 }, { 0, 0, 6 } }, { { 6, 0, 0 }, { 0, 0, 0 }, { 0, 0, 6 } }, { { 0, 0, 0 }, { 0, 8, 4 }, { 0, 4, 8 } }, { { 9, 6, 3 }, { 6, 12, 6 }, { 3, 6, 9 } } };
-    const int16_t after_on_first = h->on_first_prev;
     int16_t closed = 0;
-    h->on_first_prev = (u != 0) ? (int16_t)1 : (int16_t)0;
     /* a period without a switching instant is not the model's: left out */
     if ((n_on > 0) && (n_on < 167)) {
         const int32_t first = (u != 0) ? n_on : (167 - n_on);
@@ -116,8 +113,8 @@ int16_t pmlkboostevm_health_observe(pmlkboostevm_health_t *h, const int32_t i_L[
         const int32_t t2 = (167 - first) / 2;
         /* |I|, |X|, |r| < 2^20 and |WX| < 36 2^20 (codegen/health_codegen.py): int32,
          * and each product of the sums one 32 x 32 -> 64-bit multiply */
-        int32_t I[4];
-        int32_t r[3];
+        int32_t I[4] = { 0, 0, 0, 0 };
+        int32_t r[3] = { 0, 0, 0 };
         int32_t X[3][3];
         int32_t WX[3][3];
         int32_t c0;
@@ -125,7 +122,7 @@ int16_t pmlkboostevm_health_observe(pmlkboostevm_health_t *h, const int32_t i_L[
         int k;
         int j;
         int l;
-        int64_t v[4];
+        int64_t v[4] = { 0, 0, 0, 0 };
         for (k = 0; k < 4; ++k) {   /* saturated to the envelope, as the step's inputs are */
             const int64_t i_k = (i_L[k] < INT32_C(-134217728)) ? INT32_C(-134217728)
                               : ((i_L[k] > INT32_C(1073741824)) ? INT32_C(1073741824) : i_L[k]);
@@ -136,7 +133,7 @@ int16_t pmlkboostevm_health_observe(pmlkboostevm_health_t *h, const int32_t i_L[
         for (k = 0; k < 3; ++k) {
             r[k] = (int32_t)round_shr(v[k + 1] - v[k], 12);   /* IQ25 -> 2^-13 V */
         }
-        c0 = ((after_on_first != 0) && (I[0] >= 205)) ? I[0] : 0;
+        c0 = ((u_prev != 0) && (I[0] >= 205)) ? I[0] : 0;   /* the start carries R_C i_start */
         if (u != 0) {             /* on first: switch, switch, diode */
             X[0][0] = -c0;
             X[0][1] = 0;

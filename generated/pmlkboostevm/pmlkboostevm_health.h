@@ -5,8 +5,7 @@
  * Call pmlkboostevm_health_observe() once per PWM period with that period's four ADC samples
  * (start, middle of the first interval, the switching instant, middle of the second), in the
  * step's IQ formats: i_L in IQ26, v_o in IQ25.
- * health.every = 16: pass the samples of one period in 16, and n_on = 0 in the
- * others (the monitor leaves them out, but their switch pattern still counts).
+ * health.every = 16: call it for one period in 16 only.
  * Every 64 periods it reads (health.window_periods) it solves the window's least
  * squares and fills the estimate: ESR/ESR_0 and C/C_0 with their sigmas in IQ20 (C:
  * INT32_MAX where the window left 1/C non-positive), and the latched end-of-life flags (C below
@@ -30,7 +29,6 @@ typedef struct {
     int64_t g[3];
     int64_t i_half[2];     /* the start samples' i_L summed over each half of the window */
     int32_t n;             /* periods in the window so far */
-    int16_t on_first_prev; /* the last period ran on first (it ended with the switch off) */
     int16_t C_low;         /* latched flags */
     int16_t ESR_high;
 } pmlkboostevm_health_t;
@@ -47,10 +45,12 @@ typedef struct {
 
 void pmlkboostevm_health_init(pmlkboostevm_health_t *h);
 
-/* one period: n_on the switch's on-time in EPWMCLK ticks (of 167), u 1 on first, 0
- * off first. Returns 1 where the period closed a window (out is then filled), else 0. */
+/* one period: n_on the switch's on-time in EPWMCLK ticks (of 167; 0 or 167: the
+ * period is left out), u 1 on first, 0 off first, u_prev the same for the period before it (on
+ * first, it ended with the diode conducting). Returns 1 where the period closed a window (out
+ * is then filled), else 0. */
 int16_t pmlkboostevm_health_observe(pmlkboostevm_health_t *h, const int32_t i_L[4], const int32_t v_o[4], int32_t n_on,
-                            int16_t u, pmlkboostevm_health_out_t *out);
+                            int16_t u, int16_t u_prev, pmlkboostevm_health_out_t *out);
 
 #ifdef __cplusplus
 }
