@@ -1,9 +1,10 @@
 """The output capacitor's health monitor (issue 12 item 6a, pinn/health.py) as C for the
-firmware: ``<spec>_health_observe()`` once per period, ``<spec>_health_t`` its window.
+firmware: ``<spec>_health_observe()`` once per period it reads (one in ``health.every``),
+``<spec>_health_t`` its window.
 
 Per period (pinn/health.py's physics, both switch patterns) the four (i_L, v_o) samples, in
-the step's IQ formats, become integers on fixed grids: currents on a 2^-qi A grid, the v_o differences
-in QV, the interval times in EPWMCLK ticks. The regressors X (3 x 3) and the differences r (3)
+the step's IQ formats, become integers on fixed grids: currents on 2^-qi A, the v_o
+differences on 2^-qv V, the interval times in EPWMCLK ticks. The regressors X (3 x 3) and the differences r (3)
 are then exact integers of at most ``XBITS`` bits, and 12 times each inverse covariance is an
 integer matrix, so the normal equations accumulate *exactly* in int64:
 A += X' (12 W) X, g += X' (12 W) r. Over at most ``max_window`` periods they cannot overflow.
@@ -30,12 +31,12 @@ from .spec import Spec
 XBITS = 20                 # |X|, |r| < 2^XBITS: a period adds < 3 * 2^XBITS * 36 * 2^XBITS < 2^47
 QI_MAX = 12                # currents on a 2^-12 A grid at most (0.24 mA: a 12-bit i_L ADC's LSB is ~6 mA)
 Q_OUT = 20                 # ESR/ESR_0, C/C_0 and their sigmas in IQ20
-M_BITS = 31                # xf mantissas: 2^30 <= |m| <= 2^31 (or 0)
+
 
 def _w12() -> np.ndarray:
     """12 times the inverse covariance of each kept subset of a period's three v_o differences
-    (sigma_v^2 tridiag(-1, 2, -1); bit k of the index: difference k kept), zero-padded: all
-    integers (pinn.health._inverse_covariances times 12, a test)."""
+    (sigma_v^2 tridiag(-1, 2, -1): neighbours share a sample; bit k of the index: difference k
+    kept), zero-padded: all integers. pinn/health.py's float monitor weighs by W12 / 12."""
     T = np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]])
     out = np.zeros((8, 3, 3), dtype=int)
     for mask in range(1, 8):
@@ -185,7 +186,7 @@ def formats(spec: Spec, q_i: int, q_v: int) -> HealthFormats:
                           "regressors; fix: raise sampling.f_s or lower target.pwm_clock")
     col1 = i_max * 2 ** qi * N                      # (i_a + i_b) tau, on the qi grid, in ticks
     s1 = max(0, math.ceil(math.log2(col1 + 1)) - (XBITS - 1))
-    per_period = 3 * 2 ** XBITS * 36 * 2 ** XBITS   # |sum_k X_ki (12 W X)_kj| < 2^41
+    per_period = 3 * 2 ** XBITS * 36 * 2 ** XBITS   # |sum_k X_ki (12 W X)_kj| < 2^47
     max_window = (2 ** 63 - 1) // per_period
     if h.window_periods > max_window:
         raise PecgenError(f"health.window_periods: {h.window_periods} periods could overflow the monitor's "
@@ -205,8 +206,9 @@ def formats(spec: Spec, q_i: int, q_v: int) -> HealthFormats:
         "ESR_max": h.ESR_max, "ESR_margin": (h.ESR_max - 1.0) / contract.HEALTH_Z_FLAG,
         "C_min": h.C_min, "C_margin": (1.0 - h.C_min) / contract.HEALTH_Z_FLAG,
     }
-    return HealthFormats(spec.c_prefix, q_i, q_v, qi, qv, s1, N, round(contract.HEALTH_I_MIN * 2 ** qi), h.window_periods,
-                         max_window, (math.ceil(i_lo * 2 ** q_i), math.floor(i_hi * 2 ** q_i)),
+    i_min = round(contract.HEALTH_I_MIN * 2 ** qi)
+    return HealthFormats(spec.c_prefix, q_i, q_v, qi, qv, s1, N, i_min, h.window_periods, max_window,
+                         (math.ceil(i_lo * 2 ** q_i), math.floor(i_hi * 2 ** q_i)),
                          (math.ceil(v_lo * 2 ** q_v), math.floor(v_hi * 2 ** q_v)),
                          {k: xf_const(v) for k, v in consts.items()})
 

@@ -131,19 +131,9 @@ class HealthMonitor:
                                              self.ESR_high))
 
 
-def _inverse_covariances() -> np.ndarray:
-    """Per subset of a period's three v_o differences (bit k set: difference k is kept), the
-    inverse of their covariance (sigma_v^2 tridiag(-1, 2, -1): neighbours share a sample),
-    zero-padded to 3 x 3, in units of 1 / sigma_v^2."""
-    T = np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]])
-    out = np.zeros((8, 3, 3))
-    for mask in range(1, 8):
-        keep = [k for k in range(3) if mask >> k & 1]
-        out[mask][np.ix_(keep, keep)] = np.linalg.inv(T[np.ix_(keep, keep)])
-    return out
-
-
-_W = _inverse_covariances()
+# per subset of a period's three v_o differences kept (bit k: difference k), the inverse of
+# their covariance in units of 1 / sigma_v^2, zero-padded (the compiled monitor's, times 12)
+_W = health_codegen.W12 / 12.0
 
 
 def normal_equations(y: np.ndarray, tau0: np.ndarray, tau1: np.ndarray, tau2: np.ndarray, sigma_v: float,
@@ -234,11 +224,10 @@ class MonitoredMPC(GeneratedMPC):
         self.c_windows: list[dict] = []
         self.c_first_flag: dict[str, int] = {}
         self._period = 0
-        self._u_prev = 0                    # the period before the first: off, as the loop starts
 
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
         self._period += 1
-        u_prev, self._u_prev = self._u_prev, u
+        u_prev = int(self.health._on_first)     # the period before this one ran on first
         if self._period % self.spec.health.every:      # health.every: read one period in so many
             samples = None                              # (its pattern still counts for the next)
         self.health.observe(samples, d, self._period, u)

@@ -79,8 +79,15 @@ def _run_emulator(f, periods):
     return got, s
 
 
-def test_the_integer_weights_are_twelve_times_the_monitors():
-    assert np.array_equal(HC.W12, np.rint(12 * H._W)) and np.allclose(HC.W12, 12 * H._W)
+def test_the_integer_weights_are_twelve_times_the_inverse_covariances():
+    """For each subset of a period's three v_o differences (neighbours share a sample: covariance
+    sigma_v^2 tridiag(-1, 2, -1)), 12 times the inverse of the kept block is an integer matrix."""
+    T = np.diag([2.0] * 3) - np.diag([1.0] * 2, 1) - np.diag([1.0] * 2, -1)
+    for mask in range(1, 8):
+        keep = [k for k in range(3) if mask >> k & 1]
+        inv = np.zeros((3, 3))
+        inv[np.ix_(keep, keep)] = np.linalg.inv(T[np.ix_(keep, keep)])
+        assert np.allclose(HC.W12[mask], 12 * inv, atol=1e-12), mask
 
 
 CASES = [(24.0, 0.55, 1.0, 1.0), (24.0, 0.55, 2.5, 0.7), (12.0, 0.55, 1.0, 1.0), (100.0, 0.30, 1.0, 1.0),
