@@ -40,12 +40,6 @@ def _spec(path: Path, baseline: dict | None = None, esr: bool | None = None):
     return parse_spec(data, path.stem, path.read_bytes(), str(path.parent))
 
 
-def _seeded(spec, k: int):
-    """The spec with the ADC noise seed moved by k (the controllers stay those of the spec:
-    the PINN's training hash covers the seed)."""
-    return with_adc_seed(spec, k)
-
-
 def _worst(spec) -> dict:
     t = tune_pi(spec)
     rows = pi_margins(spec, t.k_p, t.k_i)
@@ -78,7 +72,7 @@ def main() -> int:
         for k in range(a.seeds):
             for who, s in runs:
                 ctl = make_controller(s, "mpc" if who in comps else "pi", comp=comps.get(who))
-                noisy = _seeded(s, k)
+                noisy = with_adc_seed(s, k)   # the controllers stay the spec's: the PINN's hash covers the seed
                 m = metrics(noisy, run(noisy, noisy.scenario(name), ctl))
                 acc[who]["iae"].append(m["iae_v_s"])
                 acc[who]["ripple"].append(m["ripple_pp_v"])

@@ -79,11 +79,7 @@ def main() -> int:
                "steady": [e.steady for e in h.estimates],
                "C": [(round(e.C_ratio, 4), round(e.C_sigma, 4)) for e in h.estimates]}
         row["crossed_s"] = {k: t for k, (t, _) in times.items() if t is not None}
-        # the compiled monitor (codegen/health_codegen.py) on the same samples
-        q = 2.0 ** 20
-        row["compiled"] = {"windows": len(ctl.c_windows), "same_flags": ctl.c_first_flag == h.first_flag,
-                           "max_esr_dev_sigma": max((abs(c["ESR_ratio"] / q - e.ESR_ratio) / e.ESR_sigma
-                                                     for c, e in zip(ctl.c_windows, h.estimates)), default=0.0)}
+        row["compiled"] = ctl.compiled_agreement()      # codegen/health_codegen.py on the same samples
         row["latency_s"] = {k: row["flags_s"][k] - t for k, t in row["crossed_s"].items() if k in row["flags_s"]}
         rows.append(row)
         print(f"  {sc.name}: done", file=sys.stderr)
@@ -117,7 +113,7 @@ def main() -> int:
         comp_rows = [r["compiled"] for r in res["rows"]]
         print(f"  compiled monitor (C, beside it): the same flags in {sum(c['same_flags'] for c in comp_rows)} of "
               f"{len(comp_rows)} scenarios, the same windows in "
-              f"{sum(c['windows'] == r['windows'] for c, r in zip(comp_rows, res['rows']))}; ESR within "
+              f"{sum(c['same_windows'] for c in comp_rows)}; ESR within "
               f"{max(c['max_esr_dev_sigma'] for c in comp_rows):.1e} sigma of the float monitor's")
         c = res["calibration"]
         print(f"  healthy ESR/ESR_0 within 2 sigma of 1: {c['within_2_sigma']} of {c['estimates']}; beyond: "

@@ -438,7 +438,8 @@ def health_section(spec: Spec, comp, out: Path) -> list[str]:
                     f"{spec.name}: {sc.name}, capacitor health in SIL")
         pictures.append(f"![capacitor health, {sc.name}]({png})")
         if ctl.c_health is not None:
-            same = ctl.c_first_flag == ctl.health.first_flag and len(ctl.c_windows) == len(ctl.health.estimates)
+            agree = ctl.compiled_agreement()
+            same = agree["same_flags"] and agree["same_windows"]
             compiled.append(f"{sc.name}: `{spec.c_prefix}_health.c` beside it closed {len(ctl.c_windows)} windows and "
                             f"raised {'the same flags in the same periods' if same else 'DIFFERENT flags or windows'}.")
     return lines + [""] + compiled + ["", "C needs a transient: on steady windows its sigma stays near its prior's, and its flag "

@@ -144,7 +144,7 @@ def normal_equations(y: np.ndarray, tau0: np.ndarray, tau1: np.ndarray, tau2: np
     them; ``sigma_v`` the v_o noise; ``start_conducting`` (n) whether the diode conducted
     just before the start sample (the previous period ended off); ``on_first`` (n; default
     all) each period's pattern. The three differences share their noise
-    (``_inverse_covariances``); one over which the diode stopped is left out."""
+    (``_W``); one over which the diode stopped is left out."""
     n = len(y)
     on_first = np.ones(n, dtype=bool) if on_first is None else np.asarray(on_first, dtype=bool)
     i0, i1, i2, i3 = (y[:, k, 0] for k in range(4))
@@ -241,6 +241,16 @@ class MonitoredMPC(GeneratedMPC):
                 for flag in ("ESR_high", "C_low"):
                     if out[flag]:
                         self.c_first_flag.setdefault(flag, self._period)
+
+    def compiled_agreement(self) -> dict:
+        """The compiled monitor against the float one over the run: its windows, whether its
+        flags tripped in the same periods, and its largest ESR difference in the float sigmas."""
+        q = 2.0 ** health_codegen.Q_OUT
+        return {"windows": len(self.c_windows),
+                "same_windows": len(self.c_windows) == len(self.health.estimates),
+                "same_flags": self.c_first_flag == self.health.first_flag,
+                "max_esr_dev_sigma": max((abs(c["ESR_ratio"] / q - e.ESR_ratio) / e.ESR_sigma
+                                          for c, e in zip(self.c_windows, self.health.estimates)), default=0.0)}
 
     def summary(self) -> dict:
         """The monitor's last estimate and its flags, for ``pecgen simulate``."""
