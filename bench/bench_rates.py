@@ -4,8 +4,9 @@ scenario of the spec, the generated C in the loop (SIL), over several ADC noise 
 One run of an FCS-MPC is a dither pattern that any perturbation reshuffles: the single-rate
 controller itself moves its IAE by ~+-17 % and its ripple by ~+-20 % between ADC noise
 seeds. So each metric is the mean over the seeds, and it is within when the means differ
-by <= 2 %, or by no more than half the single-rate controller's own spread over the seeds,
-or by less than the metric's floor (the run's resolution)."""
+by <= 2 %, or by no more than twice the standard error of that difference (the seeds'
+own scatter, which shrinks as 1/sqrt(seeds): more seeds, a tighter test), or by less than
+the metric's floor (the run's resolution). Both rates run on the same seeds."""
 from __future__ import annotations
 
 import sys
@@ -63,10 +64,12 @@ def main() -> int:
         for k in KEYS:
             v1, vN = np.array([x[k] for x in m[1]]), np.array([x[k] for x in m[args.N]])
             a, b = float(np.mean(v1)), float(np.mean(vN))
-            spread = float(np.max(v1) - np.min(v1))
-            within = abs(b - a) <= max(TOL * abs(a), spread / 2, FLOOR[k]) or (a != a and b != b)
+            n = len(v1)
+            se = float(np.sqrt((np.var(v1, ddof=1) + np.var(vN, ddof=1)) / n)) if n > 1 else 0.0
+            within = abs(b - a) <= max(TOL * abs(a), 2 * se, FLOOR[k]) or (a != a and b != b)
             ok &= within
-            row[k] = {"N1": a, f"N{args.N}": b, "N1_spread": spread, "within": bool(within)}
+            row[k] = {"N1": a, f"N{args.N}": b, "se_of_difference": se, "within": bool(within),
+                      "N1_runs": [float(x) for x in v1], f"N{args.N}_runs": [float(x) for x in vN]}
         row["within"] = bool(ok)
         rows.append(row)
         print(f"  {name}: {'within' if ok else 'OUTSIDE'}", file=sys.stderr)
@@ -76,7 +79,7 @@ def main() -> int:
 
     def human(r):
         print(f"{r['spec']}: closed loop, rates.update_every = {r['N']} against 1, means over {r['seeds']} ADC seeds "
-              f"(within: {TOL:.0%}, half the N = 1 seed spread, or the floor; ! marks outside)")
+              f"(within: {TOL:.0%}, two standard errors of the difference, or the floor; ! marks outside)")
         key = f"N{r['N']}"
         for row in r["scenarios"]:
             cells = "  ".join(f"{k.split('_')[0]} {_cell(row[k]['N1'])}->{_cell(row[k][key])}"

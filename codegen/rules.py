@@ -179,7 +179,47 @@ def _firmware(spec: Spec) -> list[Finding]:
     return out
 
 
-RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware)
+def short_circuit_current(spec: Spec, R: float, V_in: float) -> float:
+    """i_L at DC with the switch held off and the output loaded by R: (V_in - V_F) / (R_L + R_D
+    + R), the rectifier's forward drop and resistance from the plant (synchronous: its R_on and
+    body diode). Where R is so low that this current's R drop stays below V_in, the diode
+    conducts from the input: the current is the circuit's, whatever the gate does."""
+    p, c = spec.plant, spec.converter
+    V_F, R_D = (p.V_F, p.R_on if p.rectifier == "synchronous" else p.R_D) if p is not None else (0.0, 0.0)
+    return max(0.0, V_in - V_F) / (c.R_L + R_D + R)
+
+
+def scenario_short_circuit(spec: Spec, sc) -> tuple[float, float] | None:
+    """(R, i_L at DC) where scenario ``sc`` loads the output with an R so low that the diode's
+    current from the input alone exceeds ratings.i_L_peak; None where it does not."""
+    if spec.ratings is None or sc.load != "cr":
+        return None
+    R = min([sc.value] + [v for _, v in sc.steps])
+    V_in = max([spec.converter.V_in] + [v for _, v in sc.vin_steps])
+    i_dc = short_circuit_current(spec, R, V_in)
+    return (R, i_dc) if i_dc > spec.ratings.i_L_peak and i_dc * R < V_in else None
+
+
+def _ratings(spec: Spec) -> list[Finding]:
+    """A resistive scenario load so low that the boost cannot limit its current: with the
+    switch off the input still drives the inductor, through the diode, into the load. No
+    controller can hold that within ratings.i_L_peak; the board needs protection on its input."""
+    out = []
+    for sc in spec.scenarios:
+        short = scenario_short_circuit(spec, sc)
+        if short is not None:
+            R, i_dc = short
+            out.append(Finding("warning", f"scenarios.{sc.name}",
+                               f"at {R:g} ohm the output sits below V_in, and the diode carries (V_in - V_F)/(R_L + R_D "
+                               f"+ R) = {i_dc:.0f} A whatever the gate does, above ratings.i_L_peak = "
+                               f"{spec.ratings.i_L_peak:g} A: no controller can hold it (a boost has no switch in "
+                               "that path), so its acceptance fails on the ratings",
+                               "put an input fuse or a hot-swap disconnect on V_in, or rate the inductor and the diode "
+                               f"for {i_dc:.0f} A"))
+    return out
+
+
+RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware, _ratings)
 
 
 def check(spec: Spec) -> list[Finding]:

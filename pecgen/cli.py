@@ -181,7 +181,11 @@ def cmd_check(a) -> int:
     if n_err == 0:                      # a design that can work: does what pecgen generates fit the period?
         from codegen.audit import audit
         from codegen.pipeline import compile_spec
-        findings += rules.audit_findings(audit(compile_spec(spec, with_pinn=False), spec.target.name))
+        try:        # the ISR as `pecgen audit` prices it: with the PINN's window where its model is trained
+            comp = compile_spec(spec)
+        except PecgenError:   # no model for this design yet (pecgen train): the step alone
+            comp = compile_spec(spec, with_pinn=False)
+        findings += rules.audit_findings(audit(comp, spec.target.name))
     figs["design_rules"] = [f.as_dict() for f in findings]
 
     def show(f):

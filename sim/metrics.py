@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from codegen.rules import scenario_short_circuit
 from codegen.spec import Spec
 
 from .loop import RunResult
@@ -81,6 +82,12 @@ def metrics(spec: Spec, r: RunResult) -> dict:
     }
 
 
+def _shorted(spec: Spec, sc) -> bool:
+    """The scenario loads the output so hard that the boost cannot limit i_L (codegen.rules: the
+    design rule on scenarios.<name>)."""
+    return scenario_short_circuit(spec, sc) is not None
+
+
 def acceptance(spec: Spec, scenario_name: str, m: dict) -> list[str]:
     """Why a run fails its scenario's acceptance (empty: it passes). 'regulate': settled,
     steady-state error within the settling band, no limit cycle (the period-averaged v_o's
@@ -104,5 +111,7 @@ def acceptance(spec: Spec, scenario_name: str, m: dict) -> list[str]:
         over = [f"i_L {m['i_L_peak_a']:.1f} A > {r.i_L_peak:g} A" if m["i_L_peak_a"] > r.i_L_peak else "",
                 f"v_o {m['v_o_peak_v']:.1f} V > {r.v_o_max:g} V" if m["v_o_peak_v"] > r.v_o_max else "",
                 f"v_C {m['v_C_peak_v']:.1f} V > {r.v_C_max:g} V" if m["v_C_peak_v"] > r.v_C_max else ""]
-        why.append("beyond the ratings: " + ", ".join(x for x in over if x))
+        why.append("beyond the ratings: " + ", ".join(x for x in over if x)
+                   + (" (the input's, through the diode: no gate pattern limits it; see `pecgen check`)"
+                      if m["i_L_peak_a"] > r.i_L_peak and _shorted(spec, sc) else ""))
     return why

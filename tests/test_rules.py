@@ -175,3 +175,22 @@ def test_check_warns_when_the_audit_does_not_fit(capsys):
     out = json.loads(capsys.readouterr().out)
     w = [f for f in out["design_rules"] if f["level"] == "warning" and "the audit puts" in f["reason"]]
     assert w and "_isr" in w[0]["reason"] and "pecgen audit" in w[0]["fix"]
+
+
+def test_a_short_that_no_controller_can_limit_is_named_with_its_current():
+    """A resistive scenario load below what the diode path allows: with the switch off the
+    input still drives (V_in - V_F)/(R_L + R_D + R) through the inductor. `check` warns on the
+    scenario, with the current (the shipped short's 128 A is what sim/ measures: 128.7 A), and
+    the scenario's acceptance failure points there."""
+    from sim.metrics import acceptance
+    spec = load_spec(SPEC)
+    f = [x for x in rules.check(spec) if x.field == "scenarios.fault_output_short"]
+    assert len(f) == 1 and f[0].level == "warning" and "= 128 A" in f[0].reason and "input fuse" in f[0].fix
+    assert [x.field for x in rules.check(spec) if x.field.startswith("scenarios.")] == ["scenarios.fault_output_short"]
+    # 5 ohm: 2.3 A with the switch off; the controller's to hold, no warning
+    mild = _spec(scenarios__fault_output_short__steps=[["1 ms", "5 ohm"], ["3 ms", "100 ohm"]])
+    assert "scenarios.fault_output_short" not in _fields(mild, "warning")
+    m = {"settled": True, "settling_band_v": 0.024, "steady_state_error_v": 0.0, "avg_pp_v": 0.0,
+         "within_ratings": False, "i_L_peak_a": 128.7, "v_o_peak_v": 24.1, "v_C_peak_v": 24.1}
+    assert "no gate pattern limits it" in acceptance(spec, "fault_output_short", m)[0]
+    assert "no gate pattern" not in acceptance(mild, "fault_output_short", m)[0]
