@@ -17,7 +17,7 @@ from importlib import resources
 
 import yaml
 
-from . import branches, contract, emit, ops
+from . import branches, contract, emit, health_codegen, ops
 from .errors import SpecError
 from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
 
@@ -215,6 +215,17 @@ def straight_cost(model: TargetModel, g: Graph, name: str, n_outputs: int) -> Fu
     return fc
 
 
+def _inventory_cost(model: TargetModel, name: str, blocks) -> FunctionCost:
+    """A function priced from its worst path as blocks of cost classes, each with its passes
+    (the health monitor's C, which is a template, not IR: codegen.health_codegen): the cycles
+    count every pass, the code words each block once."""
+    fc = FunctionCost(name)
+    for counts, passes in blocks:
+        for cls, n in sorted(counts.items()):
+            fc.add(model, cls, n * passes, code_times=n)
+    return fc
+
+
 def f_s_max(audit_result: dict, isr_cycles: float, margin: float = 1.0) -> float:
     """The highest sampling frequency whose period holds ``isr_cycles`` after the ADC's
     latency, with the ISR at most ``margin`` of what is left (0.8: a 20 % margin)."""
@@ -341,6 +352,18 @@ def audit(comp, target: str = "c28x") -> dict:
         fns[fc.name] = _task_row(model, fc, every * period_cycles, f_pwm / every, core)
         costs.append(fc)
         load[core] = load.get(core, 0.0) + fc.cycles / (every * period_cycles)
+    if comp.health is not None and "health" in model.placement:
+        # the capacitor health monitor (not yet called by the firmware: docs/pinn.md): one
+        # observed period in health.every, its solve once per window of those
+        every, window = spec.health.every, spec.health.window_periods
+        core = model.placement["health"].get("core", "CPU2")
+        c_text = comp.files[f"{name}_health.c"]
+        for fc, n in ((_inventory_cost(model, f"{name}_health_observe", health_codegen.observe_inventory()), every),
+                      (_inventory_cost(model, f"{name}_health_estimate", health_codegen.estimate_inventory(c_text)),
+                       every * window)):
+            fns[fc.name] = dict(_task_row(model, fc, n * period_cycles, f_pwm / n, core), called_by_firmware=False)
+            costs.append(fc)
+            load[core] = load.get(core, 0.0) + fc.cycles / (n * period_cycles)
     for v in fns.values():
         v["fits"] = bool(v["cycles"] <= v["budget_cycles"])
     # CPU1 holds the step; the PINN's code, constants and weight tables live with CPU2 (DESIGN §8)
@@ -352,8 +375,8 @@ def audit(comp, target: str = "c28x") -> dict:
     def block(key: str, words: float) -> dict:
         return {"words": words, "capacity_words": mem.get(key, {}).get("words"), "block": mem.get(key, {}).get("block")}
     memory = {"code": block("code", code_words), "data": block("data", data_words + stack_words)}
-    if comp.pinn is not None or comp.identifier is not None:
-        cpu2 = costs[1:]          # the update (a rate split), the PINN and the identifier share CPU2
+    if len(costs) > 1:
+        cpu2 = costs[1:]          # the update (a rate split), the PINN, the identifier and the monitor share CPU2
         pinn_code = sum(fc.words for fc in cpu2)
         pinn_data = _pinn_data_words(comp) + max(fc.stack_words for fc in cpu2)
         memory.update(pinn_code=block("pinn_code", pinn_code), pinn_data=block("pinn_data", pinn_data))

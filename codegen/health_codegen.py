@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -304,6 +305,70 @@ def estimate(f: HealthFormats, s: HealthState) -> dict:
             "C_ratio": xf_to_iq(c_ratio, Q_OUT) if positive else big,
             "C_sigma": xf_to_iq(c_sigma, Q_OUT) if positive else big,
             "steady": steady, "C_low": s.C_low, "ESR_high": s.ESR_high}
+
+
+# --- what it costs (pecgen audit) ---------------------------------------------------------
+# Worst paths as counts of the target's cost classes (codegen/targets/c28x.yaml), read off the
+# C of templates/health.c.j2 and pecgen_xf.h.j2; tests/test_health_codegen.py checks the
+# structure these counts assume against the rendered C. A cost is a list of blocks (the
+# classes of one pass, the passes on the worst path): the cycles count every pass, the code
+# words each block once. Loops are priced as loops; an xf primitive, with its loops, is
+# priced as a called function: its code once, a call per call site.
+
+Cost = list  # [(Counter, passes), ...]
+
+
+def _c(passes: int = 1, **counts: float) -> Cost:
+    return [(Counter({k.replace("__", "."): v for k, v in counts.items()}), passes)]
+
+
+# pec_xf_norm: its search by halves, 6 tests and a shift right, or 5 and a doubling (exclusive)
+XF_NORM = _c(compare__int64=3, store=2) + _c(7, norm_step=1)
+XF_COST: dict[str, Cost] = {"norm": XF_NORM}
+XF_COST["mul"] = _c(compare=2, mul__int64=1, add=1) + XF_NORM
+XF_COST["add"] = _c(compare=2, select=1, add=2, shift__int64=2, add__int64=1) + XF_NORM
+XF_COST["neg"] = _c(add__int64=1) + XF_NORM
+XF_COST["sub"] = XF_COST["neg"] + XF_COST["add"]
+XF_COST["div"] = _c(compare=2, shift__int64=1, div__int64=1, add=2) + XF_NORM
+XF_COST["sqrt"] = _c(compare=2, shift__int64=2, add=1, store=1) + _c(31, isqrt_step=1) + XF_NORM
+XF_COST["gt"] = XF_COST["sub"] + _c(compare=1)
+XF_COST["to_iq"] = _c(add=1, compare=2, mul__int64=1, compare__int64=2, select=1)
+
+
+def _function_text(c_text: str, signature: str) -> str:
+    start = c_text.index(signature)
+    return c_text[start:c_text.index("\n}\n", start)]
+
+
+def xf_calls(c_text: str) -> Counter:
+    """The software-float operations ``health_estimate`` calls, counted in its C (both arms of
+    its one if: the worst path takes the C ratio's)."""
+    body = _function_text(c_text, "static void health_estimate(")
+    return Counter({op: body.count(f"pec_xf_{op}(") for op in XF_COST if body.count(f"pec_xf_{op}(")})
+
+
+def observe_inventory() -> Cost:
+    """``<spec>_health_observe`` on a period that does not close its window, worst path (off
+    first: two trapezoid columns and the two diode tests)."""
+    return (_c(call=1, compare=2)                                   # the call; 0 < n_on < N
+            + _c(select=1, shift=2, add=3)                          # first, t0, t1, t2
+            + _c(4, loop_iteration=1, sat=2, add__int64=1, shift__int64=1, store=2)   # 4 samples: clamp, grid
+            + _c(3, loop_iteration=1, add__int64=2, shift__int64=1, store=1)          # 3 differences r
+            + _c(compare=2, select=1, branch=1)                      # c0; the pattern's if
+            + _c(add=4, mul__int64=2, add__int64=2, shift__int64=2, neg=4, select=1, store=9)   # X, off first
+            + _c(compare=4, add=2)                                   # the kept differences' mask
+            + _c(table_load=27, mul__int32=27, add=18, store=9)      # WX = (12 W) X, written out
+            + _c(mac__int64=27)                                      # A += X' WX, g += WX' r
+            + _c(compare=2, add__int64=1, shift=1, add=1))           # i_half, n, the window's end
+
+
+def estimate_inventory(c_text: str) -> Cost:
+    """The window's end: ``health_estimate`` (its software float, counted in the C, plus the
+    steady test and the outputs) and the sums' reset."""
+    out = _c(call=1, compare__int64=6, add__int64=3, mul__int64=1, select=3, compare=5, store=7)
+    for op, n in sorted(xf_calls(c_text).items()):   # each a call (the compiler keeps the loops out of line)
+        out += _c(call=n) + [(body, passes * n) for body, passes in XF_COST[op]]
+    return out + _c(9, loop_iteration=1, store=2) + _c(store=2)     # the window's sums to 0
 
 
 # --- the C ---------------------------------------------------------------------------------

@@ -137,7 +137,9 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
             f"ADC sampling + conversion {a['adc_latency_cycles']:g}, ISR budget {a['isr_budget_cycles']:g} cycles")
     rows = [(k, f"{v['cycles']:,.0f}", f"{v['budget_cycles']:,.0f}", f"{v['rate_hz'] / 1e3:.3g} kHz", v["core"],
              "yes" if v["fits"] else (f"NO ({v['cycles'] / v['budget_cycles']:.1f}x)" if v["budget_cycles"] > 0
-                                      else "NO (no budget left)")) for k, v in fn.items()]
+                                      else "NO (no budget left)"))
+            + (("not yet called by the firmware",) if v.get("called_by_firmware") is False else ("",))
+            for k, v in fn.items()]
     loads = ", ".join(f"{k} {100 * v:.1f} %" for k, v in a["cpu_load"].items())
     mem = a["memory"]
 
@@ -149,13 +151,14 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
             f"CPU1: code {a['code_words']:,.0f} words {where(mem['code'])}; data {a['data_words']:,} + stack "
             f"{a['stack_words']:,} words {where(mem['data'])}"]
     if "pinn_code" in mem:
-        tail += [f"CPU2 (PINN): code {mem['pinn_code']['words']:,.0f} words {where(mem['pinn_code'])}; data "
+        tail += [f"CPU2 (slow tasks): code {mem['pinn_code']['words']:,.0f} words {where(mem['pinn_code'])}; data "
                  f"{mem['pinn_data']['words']:,} words {where(mem['pinn_data'])}"]
     tail += [f"audit: {'FITS' if a['fits'] else 'DOES NOT FIT'}"]
     step = next(v for k, v in fn.items() if k.endswith("_step"))
     top = step["breakdown"][:8]
     if markdown:
-        out = [head, "", "| function | cycles (worst path) | budget | rate | core | fits |", "|---|---|---|---|---|---|"]
+        out = [head, "", "| function | cycles (worst path) | budget | rate | core | fits | note |",
+               "|---|---|---|---|---|---|---|"]
         out += ["| " + " | ".join(r) + " |" for r in rows]
         out += [""] + [f"- {t}" for t in tail]
         out += ["", "Where the step's cycles go:", "", "| operation class | count | cycles | basis |", "|---|---|---|---|"]
@@ -165,7 +168,8 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
                 "the composition is checked against simavr with the AVR cost model (`bench/bench_audit.py`). "
                 "Full figures: `audit.json`."]
         return out
-    out = [head] + [f"  {r[0]:<32} {r[1]:>9} cycles / {r[2]:>8}  {r[3]:>9} {r[4]}  fits: {r[5]}" for r in rows]
+    out = [head] + [f"  {r[0]:<32} {r[1]:>9} cycles / {r[2]:>8}  {r[3]:>9} {r[4]}  fits: {r[5]}"
+                    + (f"  ({r[6]})" if r[6] else "") for r in rows]
     out += [f"  {t}" for t in tail]
     out += ["  step, where the cycles go: " + ", ".join(f"{r['class']} {r['cycles']:,.0f}" for r in top)]
     return out

@@ -129,8 +129,8 @@ plant:
 # mpc-monitored`; in C, <spec>_health.c): C below 80 % or ESR above 2x of the converter
 # section's values, the usual criteria for aluminium-polymer capacitors. The monitor reads the
 # four ePWM-triggered samples (start, mid-on, turn-off, mid-off; off first: start, mid-off,
-# turn-on, mid-on) of one period in 16: every period would cost the C28x ~500 cycles at
-# 600 kHz, 1.5 cores; one in 16 is ~9 % of CPU2 (docs/pinn.md). Each estimate takes 64 of
+# turn-on, mid-on) of one period in 16: every period would cost the C28x 944 cycles at
+# 600 kHz, 2.8 cores; one in 16 is 23 % of CPU2 (pecgen audit, docs/pinn.md). Each estimate takes 64 of
 # them (1.7 ms): ESR from its steps at the switching instants, to 11 % (1 sigma) at 24 ohm,
 # and the flag trips 3.7 ms after the crossing. C needs a transient: steady windows leave it
 # near its prior (sigma 30 %), and its flag is then never raised.

@@ -166,3 +166,61 @@ def test_a_window_that_could_overflow_is_refused(spec):
     spec = dataclasses.replace(spec, health=Health(window_periods=10 ** 6))
     with pytest.raises(PecgenError, match="health.window_periods"):
         compile_spec(spec, with_pinn=False)
+
+
+def test_the_normalisation_by_halves_equals_one_place_at_a_time(monitor, tmp_path):
+    """pec_xf_norm finds its shift by halves (7 tests on the worst path, not 32); it must give
+    the emulator's m and e, which shifts one place at a time, at every boundary of both searches
+    and on random p over |p| < 2^63."""
+    spec, _, _ = monitor
+    comp = compile_spec(spec, with_pinn=False)
+    (tmp_path / "pecgen_xf.h").write_text(comp.files["pecgen_xf.h"])
+    (tmp_path / "norm.c").write_text(
+        '#include "pecgen_xf.h"\n'
+        "void norm(const int64_t *p, int32_t n, int32_t *m, int32_t *e) {\n"
+        "    int32_t k;\n"
+        "    for (k = 0; k < n; ++k) { pec_xf_t r = pec_xf_norm(p[k], 3); m[k] = r.m; e[k] = r.e; }\n"
+        "}\n")
+    lib = tmp_path / "libnorm.so"
+    subprocess.run(["gcc", *STRICT, "-O2", "-shared", "-fPIC", "-fsanitize=undefined", "-fno-sanitize-recover=all",
+                    "-o", str(lib), "norm.c"], cwd=tmp_path, check=True, capture_output=True)
+    edges = [s * (2 ** b + o) for b in range(63) for o in (-1, 0, 1) for s in (1, -1)]
+    rng = np.random.default_rng(5)
+    rand = [int(x) >> int(k) for x, k in zip(rng.integers(-2 ** 63 + 1, 2 ** 63 - 1, 4000, dtype=np.int64),
+                                             rng.integers(0, 63, 4000))]
+    p = [x for x in edges + rand + [0, 1, -1] if -2 ** 63 < x < 2 ** 63]
+    n = len(p)
+    m, e = (ctypes.c_int32 * n)(), (ctypes.c_int32 * n)()
+    ctypes.CDLL(str(lib)).norm((ctypes.c_int64 * n)(*p), n, m, e)
+    want = [HC.xf_norm(x, 3) for x in p]
+    assert [(a, b) for a, b in zip(m, e)] == [(w.m, w.e) for w in want]
+
+
+def test_the_audit_prices_the_monitor_from_its_c(monitor):
+    """`pecgen audit` prices <spec>_health_observe and the window's solve on CPU2 (not yet
+    called by the firmware). The estimate's software-float calls are counted in the C; the
+    observe inventory assumes the C written out, without loops: checked here."""
+    from codegen.audit import audit
+    spec, _, _ = monitor
+    spec = dataclasses.replace(spec, health=dataclasses.replace(spec.health, every=16))
+    comp = compile_spec(spec, with_pinn=False)
+    c = comp.files[f"{spec.name}_health.c"]
+    observe = HC._function_text(c, f"int16_t {spec.name}_health_observe(")
+    assert observe.count("for (") == 2                 # the four samples and the three differences
+    assert observe.count("+= (int64_t)") == 27 and observe.count("W12[mask]") == 27
+    calls = HC.xf_calls(c)
+    assert calls["mul"] >= 20 and calls["div"] >= 4 and calls["sqrt"] == 2
+    a = audit(comp)
+    fns = a["functions"]
+    obs, est = fns[f"{spec.name}_health_observe"], fns[f"{spec.name}_health_estimate"]
+    assert obs["core"] == est["core"] == "CPU2" and obs["called_by_firmware"] is False
+    assert obs["budget_cycles"] == spec.health.every * a["period_cycles"]
+    assert est["budget_cycles"] == spec.health.every * spec.health.window_periods * a["period_cycles"]
+    assert 500 < obs["cycles"] < 2000 and est["cycles"] > obs["cycles"]
+    # reading every period instead costs the core accordingly
+    every1 = dataclasses.replace(spec, health=dataclasses.replace(spec.health, every=1))
+    a1 = audit(compile_spec(every1, with_pinn=False))
+    assert a1["cpu_load"]["CPU2"] > a["cpu_load"]["CPU2"]
+    assert a1["functions"][f"{spec.name}_health_observe"]["fits"] is (obs["cycles"] <= a["period_cycles"]) is False
+    assert a1["cpu_load"]["CPU2"] - a["cpu_load"]["CPU2"] == pytest.approx(
+        (obs["cycles"] * (1 - 1 / 16) + est["cycles"] * (1 - 1 / 16) / WINDOW) / a["period_cycles"])

@@ -4,7 +4,7 @@
  * A value is m * 2^e with 2^30 <= |m| <= 2^31 (or m = 0). Products are formed in int64_t,
  * every rounding is a floor (an arithmetic right shift), a quotient is truncated as C99
  * divides, and every loop is bounded. codegen/health_codegen.py emulates each function
- * operation for operation, so the two agree bit for bit. Right shifts of negative values are
+ * (its xf_norm one place at a time, to the same m and e), so the two agree bit for bit. Right shifts of negative values are
  * arithmetic (the typedef in pecgen_iq.h's manner refuses to compile where they are not).
  */
 #ifndef PECGEN_XF_H
@@ -24,21 +24,39 @@ typedef struct {
 } pec_xf_t;
 
 /* p * 2^e (|p| < 2^63) normalised: shifted right (floor) until it fits, scaled up until
- * |m| >= 2^30 */
+ * |m| >= 2^30. The shift is found by halves (32, 16, ..., 1 places: floor shifts compose),
+ * so the worst path is 7 tests, not the 32 of one place at a time: the same m and e. */
 static inline pec_xf_t pec_xf_norm(int64_t p, int32_t e)
 {
     pec_xf_t r = { 0, 0 };
     int64_t m = p;
     int32_t x = e;
     if (m != 0) {
-        int k;
-        for (k = 0; (k < 64) && ((m >= INT64_C(2147483648)) || (m < -INT64_C(2147483648))); ++k) {
+        int32_t s;
+        if ((m >= INT64_C(2147483648)) || (m < -INT64_C(2147483648))) {
+            /* the largest total shift that still leaves m out of int32's range, then one more */
+            for (s = 32; s > 0; s /= 2) {
+                const int64_t q = m >> s;
+                if ((q >= INT64_C(2147483648)) || (q < -INT64_C(2147483648))) {
+                    m = q;
+                    x += s;
+                }
+            }
             m >>= 1;
             x += 1;
-        }
-        for (k = 0; (k < 32) && (m > -INT64_C(1073741824)) && (m < INT64_C(1073741824)); ++k) {
-            m *= 2;
-            x -= 1;
+        } else {
+            /* the largest scaling that keeps |m| below 2^30, then one more doubling */
+            for (s = 16; s > 0; s /= 2) {
+                const int64_t q = m * (INT64_C(1) << s);
+                if ((q > -INT64_C(1073741824)) && (q < INT64_C(1073741824))) {
+                    m = q;
+                    x -= s;
+                }
+            }
+            if ((m > -INT64_C(1073741824)) && (m < INT64_C(1073741824))) {
+                m *= 2;
+                x -= 1;
+            }
         }
         r.m = (int32_t)m;
         r.e = x;
