@@ -140,7 +140,7 @@ def run(spec_path, k: int) -> dict:
             f"fixed_{other_mode}_instructions_per_step": round(per_other, 1),
             f"ratio_{other_mode}_over_float": round(per_other / per_float, 4),
             "casadi_float_instructions_per_step": round(per_float, 1),
-            "ratio_fixed_over_float": round(per_fixed / per_float, 4), "target_ratio": 1.0}
+            "ratio_fixed_over_float": round(per_fixed / per_float, 4), "target_ratio": 0.3}   # issue 9
 
 
 def main() -> int:
