@@ -243,6 +243,8 @@ def isr_features(comp) -> set[str]:
         out.add("ratings")
     if comp.step_graph is not None:
         out.add("split")
+    if comp.health is not None:
+        out.add("health")
     return out
 
 
@@ -353,15 +355,15 @@ def audit(comp, target: str = "c28x") -> dict:
         costs.append(fc)
         load[core] = load.get(core, 0.0) + fc.cycles / (every * period_cycles)
     if comp.health is not None and "health" in model.placement:
-        # the capacitor health monitor (not yet called by the firmware: docs/pinn.md): one
-        # observed period in health.every, its solve once per window of those
+        # the capacitor health monitor, CPU2's task on the periods the ISR hands it (docs/pinn.md):
+        # one observed period in health.every, its solve once per window of those
         every, window = spec.health.every, spec.health.window_periods
         core = model.placement["health"].get("core", "CPU2")
         c_text = comp.files[f"{name}_health.c"]
         for fc, n in ((_inventory_cost(model, f"{name}_health_observe", health_codegen.observe_inventory()), every),
                       (_inventory_cost(model, f"{name}_health_estimate", health_codegen.estimate_inventory(c_text)),
                        every * window)):
-            fns[fc.name] = dict(_task_row(model, fc, n * period_cycles, f_pwm / n, core), called_by_firmware=False)
+            fns[fc.name] = _task_row(model, fc, n * period_cycles, f_pwm / n, core)
             costs.append(fc)
             load[core] = load.get(core, 0.0) + fc.cycles / (n * period_cycles)
     for v in fns.values():

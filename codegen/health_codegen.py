@@ -165,6 +165,33 @@ class HealthFormats:
     i_clamp: tuple[int, int]   # the envelope in the inputs' IQ formats: samples are saturated to it,
     v_clamp: tuple[int, int]   # as the step saturates its own, so the bounds above hold
     consts: dict               # name -> XF
+    soc_ticks: int = 0         # one conversion's ePWM ticks (:func:`soc_ticks`); 0: no ADC front end
+
+
+def soc_ticks(spec: Spec) -> int:
+    """The ePWM ticks one of the monitor's conversions takes: the sample window and the
+    conversion of the slower of the i_L and v_C channels (f28379d; 290 ns for the shipped
+    front ends). A module converts its SOCs one after another, so a period's four instants
+    must lie at least this far apart, and the last this far before the next period's start
+    (:func:`observable`). 0 where the spec has no ADC front ends (sensors:)."""
+    from . import f28379d
+    sensors = spec.plant.sensors if spec.plant is not None else None
+    if sensors is None:
+        return 0
+    clk = spec.target.clock_hz
+    latency = max(f28379d.adc_latency(f28379d.acqps(sensors[ch].source_impedance, clk), clk) for ch in ("i_L", "v_C"))
+    return math.ceil(latency * spec.target.pwm_clock_hz - 1e-9)
+
+
+def observable(f: "HealthFormats", u: int, n_on: int) -> bool:
+    """Whether the ADC can take a period's four samples on time: its instants are 0,
+    first // 2, first and first + second // 2 ticks (first: the on interval where u = 1, the
+    off interval where u = 0), so both halves must hold a conversion. The firmware pushes only
+    such periods to the monitor, and sim/ (pinn.health.MonitoredMPC) leaves out the others."""
+    if not 0 < n_on < f.ticks:
+        return False
+    first = n_on if u else f.ticks - n_on
+    return first // 2 >= f.soc_ticks and (f.ticks - first) // 2 >= f.soc_ticks
 
 
 def formats(spec: Spec, q_i: int, q_v: int) -> HealthFormats:
@@ -211,7 +238,7 @@ def formats(spec: Spec, q_i: int, q_v: int) -> HealthFormats:
     return HealthFormats(spec.c_prefix, q_i, q_v, qi, qv, s1, N, i_min, h.window_periods, max_window,
                          (math.ceil(i_lo * 2 ** q_i), math.floor(i_hi * 2 ** q_i)),
                          (math.ceil(v_lo * 2 ** q_v), math.floor(v_hi * 2 ** q_v)),
-                         {k: xf_const(v) for k, v in consts.items()})
+                         {k: xf_const(v) for k, v in consts.items()}, soc_ticks(spec))
 
 
 # --- the emulator ------------------------------------------------------------------------

@@ -137,9 +137,7 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
             f"ADC sampling + conversion {a['adc_latency_cycles']:g}, ISR budget {a['isr_budget_cycles']:g} cycles")
     rows = [(k, f"{v['cycles']:,.0f}", f"{v['budget_cycles']:,.0f}", f"{v['rate_hz'] / 1e3:.3g} kHz", v["core"],
              "yes" if v["fits"] else (f"NO ({v['cycles'] / v['budget_cycles']:.1f}x)" if v["budget_cycles"] > 0
-                                      else "NO (no budget left)"))
-            + (("not yet called by the firmware",) if v.get("called_by_firmware") is False else ("",))
-            for k, v in fn.items()]
+                                      else "NO (no budget left)")) for k, v in fn.items()]
     loads = ", ".join(f"{k} {100 * v:.1f} %" for k, v in a["cpu_load"].items())
     mem = a["memory"]
 
@@ -157,8 +155,7 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
     step = next(v for k, v in fn.items() if k.endswith("_step"))
     top = step["breakdown"][:8]
     if markdown:
-        out = [head, "", "| function | cycles (worst path) | budget | rate | core | fits | note |",
-               "|---|---|---|---|---|---|---|"]
+        out = [head, "", "| function | cycles (worst path) | budget | rate | core | fits |", "|---|---|---|---|---|---|"]
         out += ["| " + " | ".join(r) + " |" for r in rows]
         out += [""] + [f"- {t}" for t in tail]
         out += ["", "Where the step's cycles go:", "", "| operation class | count | cycles | basis |", "|---|---|---|---|"]
@@ -168,8 +165,7 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
                 "the composition is checked against simavr with the AVR cost model (`bench/bench_audit.py`). "
                 "Full figures: `audit.json`."]
         return out
-    out = [head] + [f"  {r[0]:<32} {r[1]:>9} cycles / {r[2]:>8}  {r[3]:>9} {r[4]}  fits: {r[5]}"
-                    + (f"  ({r[6]})" if r[6] else "") for r in rows]
+    out = [head] + [f"  {r[0]:<32} {r[1]:>9} cycles / {r[2]:>8}  {r[3]:>9} {r[4]}  fits: {r[5]}" for r in rows]
     out += [f"  {t}" for t in tail]
     out += ["  step, where the cycles go: " + ", ".join(f"{r['class']} {r['cycles']:,.0f}" for r in top)]
     return out
@@ -419,10 +415,11 @@ def health_section(spec: Spec, comp, out: Path) -> list[str]:
     from pinn.plots import plot_health
     from sim.loop import run
     h = spec.health
-    lines = ["", "## Capacitor health (SIL; compiled to C, not yet called by the firmware)", "",
+    lines = ["", "## Capacitor health (SIL; in the firmware, CPU2 runs the same C)", "",
              f"Flags at C < {h.C_min:g} C_0 and ESR > {h.ESR_max:g} ESR_0, each estimate over {h.window_periods} "
-             "periods of four samples, on first or off first (pinn/health.py). `bench/bench_health.py` checks that no other "
-             "scenario raises a flag.", "",
+             f"read periods of four samples (one period in {h.every}, where the ADC can convert the four instants), on "
+             "first or off first (pinn/health.py). `bench/bench_health.py` checks that no other scenario raises a flag; "
+             "`tests/test_health.py` that the firmware's monitor on CPU2 closes the same windows, bit for bit.", "",
              "| scenario | criterion | plant crosses | flag trips | latency | last estimate |", "|---|---|---|---|---|---|"]
     pictures, compiled = [], []
     for sc in ageing:

@@ -207,13 +207,18 @@ def flag_times(spec: Spec, sc, health: "HealthMonitor", r) -> dict[str, tuple[fl
 
 class MonitoredMPC(GeneratedMPC):
     """The generated step (nominal model) with the health monitor beside it, reading the four
-    samples of each period as the firmware's extra SOCs would (``sim.loop``)."""
+    samples of each period as the firmware does (``sim.loop``): the start is the step's own
+    sample (SOC0), the other three the extra SOCs' codes, scaled as the firmware scales them;
+    a period whose instants the ADC cannot convert in turn is left out
+    (codegen.health_codegen.observable), as the firmware leaves it out."""
     name = "mpc-monitored"
     observes_instants = True
     observes_off_first = True
+    observes_codes = True
 
-    def __init__(self, comp, **kw):
-        super().__init__(comp, adaptive=False, **kw)
+    def __init__(self, comp, adaptive: bool = False, **kw):
+        """``adaptive``: the PINN updates the step, as in the firmware (default: the nominal model)."""
+        super().__init__(comp, adaptive=adaptive, **kw)
         self.spec = comp.spec
         self.formats = comp.health          # the compiled monitor (codegen/health_codegen.py) runs beside it
 
@@ -225,17 +230,37 @@ class MonitoredMPC(GeneratedMPC):
         self.c_first_flag: dict[str, int] = {}
         self._period = 0
 
+    def _step_iq(self, i_L: int, v_C: int, v_in: int):
+        self._start = (i_L, v_C)            # this period's SOC0 sample, the monitor's start
+        return super()._step_iq(i_L, v_C, v_in)
+
+    def _as_iq(self, samples) -> tuple[list[int], list[int]]:
+        """The four samples in the step's IQ formats: the start the step's, the others from
+        their codes (or, the ADC model off, their exact values rounded)."""
+        f = self.formats
+        if self.scales and isinstance(samples[1][0], int):
+            rest = [(self.scales[0].iq(a), self.scales[1].iq(b)) for a, b in samples[1:]]
+        else:
+            rest = [(int(np.floor(a * 2.0 ** f.q_i + 0.5)), int(np.floor(b * 2.0 ** f.q_v + 0.5))) for a, b in samples[1:]]
+        pairs = [self._start] + rest
+        return [a for a, _ in pairs], [b for _, b in pairs]
+
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
         self._period += 1
         u_prev = int(self.health._on_first)     # the period before this one ran on first
+        f = self.formats                                # None: not a diode stage, nothing sampled
+        n_on = 0 if f is None else round(d * f.ticks)
         if self._period % self.spec.health.every:      # health.every: read one period in so many
             samples = None                              # (its pattern still counts for the next)
+        elif f is None or (samples is not None and not health_codegen.observable(f, u, n_on)):
+            samples = None                              # instants closer than the ADC converts
+        i = v = None
+        if samples is not None:
+            i, v = self._as_iq(samples)
+            samples = [(a / 2.0 ** f.q_i, b / 2.0 ** f.q_v) for a, b in zip(i, v)]   # what the C reads, in SI
         self.health.observe(samples, d, self._period, u)
-        if self.c_health is not None and samples is not None:
-            f = self.formats                # the samples in the step's IQ formats, as the ISR scales them
-            i = [int(np.floor(a * 2.0 ** f.q_i + 0.5)) for a, _ in samples]
-            v = [int(np.floor(b * 2.0 ** f.q_v + 0.5)) for _, b in samples]
-            out = self.c_health.observe(i, v, round(d * f.ticks), u, u_prev)
+        if self.c_health is not None and i is not None:
+            out = self.c_health.observe(i, v, n_on, u, u_prev)
             if out is not None:
                 self.c_windows.append(out)
                 for flag in ("ESR_high", "C_low"):

@@ -159,6 +159,11 @@ class GeneratedMPC:
         self.prev = now
         return dec
 
+    def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
+        """A period's samples at the ADC instants, where a run asks the plant for them
+        (``observes_instants``, e.g. to run beside the firmware's health monitor): the step
+        itself reads only the period's start."""
+
     def _feature(self, name: str, value: int) -> int:
         """A step integer in the PINN input's IQ format (codegen.firmware.window_features):
         u as 0 or 2^q, the others shifted right."""

@@ -35,8 +35,9 @@ def build_firmware(comp: Compiled, workdir: Path) -> ctypes.CDLL:
         (workdir / name).write_text(text)
     p = comp.spec.c_prefix
     sources = [workdir / f"{p}.c", *(workdir / fw.FIRMWARE_DIR / s for s in fw.HOST_SOURCES), FAKE_DIR / "fake_driverlib.c"]
-    if (workdir / f"{p}_pinn.c").exists():
-        sources.append(workdir / f"{p}_pinn.c")
+    for extra in (f"{p}_pinn.c", f"{p}_health.c"):
+        if (workdir / extra).exists():
+            sources.append(workdir / extra)
     lib = compile_c(sources, workdir / f"lib{p}_firmware.so",
                     ["-I", str(workdir), "-I", str(workdir / fw.FIRMWARE_DIR), "-I", str(FAKE_DIR)])
     return ctypes.CDLL(str(lib.resolve()))
@@ -85,6 +86,17 @@ class FirmwareMPC:
         self.cpu1 = cpu1.in_dll(L, f"{p}_cpu1")
         self.trips: list[int] = []            # periods since reset (warm-up included) at which a hardware trip began
         self.isr_cycles = isr_cycles
+        self.health = comp.health is not None      # the capacitor health monitor, on CPU2
+        if self.health:
+            # the loop samples each period at the monitor's four instants and hands their codes to
+            # observe(), which puts them in the fake's SOC1-3 results for the next ISR to read
+            self.observes_instants = self.observes_off_first = self.observes_codes = True
+            L.fake_soc_tick.restype = ctypes.c_uint16
+            L.fake_soc_tick.argtypes = [ctypes.c_uint16, ctypes.c_uint16]
+            L.fake_set_soc_result.argtypes = [ctypes.c_uint16] * 3
+            self._health_modules = [MODULES.index(comp.spec.plant.sensors[ch].module) for ch in ("i_L", "v_C")]
+            self._from_cpu2 = self._from_cpu2_struct().in_dll(L, f"{p}_from_cpu2")
+            self.instant_mismatches = 0
         if isr_cycles is not None:
             from codegen.audit import cycles_per_period, load_target, sensed_adc_latency
             model = load_target("c28x")
@@ -102,6 +114,46 @@ class FirmwareMPC:
         return [("mpc", state), ("started", ctypes.c_int16), ("applied_u", ctypes.c_int16),
                 ("applied_d", ctypes.c_int32), ("protect", ctypes.c_int16), ("gate", ctypes.c_uint16)]
 
+    def _from_cpu2_struct(self):
+        """<spec>_from_cpu2_t (shared.h), as far as the health monitor's fields at its end."""
+        from codegen import emit
+        from codegen.health_codegen import COut
+
+        from .controllers import _struct
+        fields = [("params", _struct(emit.param_fields(self.comp.c_graph)) * 2)] if emit.param_fields(self.comp.c_graph) else []
+        fields += [("active", ctypes.c_uint16), ("updates", ctypes.c_uint32), ("update_count", ctypes.c_uint32),
+                   ("health_tail", ctypes.c_uint16), ("health_windows", ctypes.c_uint32), ("health", COut)]
+        return type("FromCpu2", (ctypes.Structure,), {"_fields_": fields})
+
+    def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
+        """The period's instants (ADC codes of i_L and v_C; None: not sampled) into the SOC1-3
+        results of the modules that convert them, where the firmware's compare values fired
+        them; each SOC's tick must be the plant's instant (first // 2, first, first + second //
+        2), else ``instant_mismatches`` counts it."""
+        if samples is None:
+            return
+        N = self._period_ticks()
+        n_on = round(d * N)
+        first = n_on if u else N - n_on
+        want = (first // 2, first, first + (N - first) // 2)
+        for n in (1, 2, 3):
+            for m, code in zip(self._health_modules, samples[n]):
+                tick = int(self.lib.fake_soc_tick(m, n))
+                if tick == 0xFFFF:
+                    continue
+                if tick != want[n - 1]:
+                    self.instant_mismatches += 1
+                self.lib.fake_set_soc_result(m, n, int(code))
+
+    def _period_ticks(self) -> int:
+        from codegen import contract
+        return contract.pwm_period_ticks(self.spec)
+
+    def health_state(self) -> dict:
+        """What CPU2's monitor has published: its windows and the last one's outputs."""
+        f = self._from_cpu2
+        return {"windows": int(f.health_windows), **{k: getattr(f.health, k) for k, _ in f.health._fields_}}
+
     def reset(self, v_o: float) -> None:
         self.lib.fake_reset(self.sensors.comparator_reference)
         self._cpu2_boot()                      # CPU2 first: CPU1's boot waits for its ready flag
@@ -113,6 +165,7 @@ class FirmwareMPC:
         self._pending = None               # (isr_cycles) (period, CMPA, AQCTLA): an ISR's writes, when they land
         self.tripped = False
         self.protect = 0
+        self.health_windows: list[dict] = []          # CPU2's monitor: each window's outputs, as it closed
 
     @property
     def selftest_failures(self) -> int:
@@ -133,6 +186,8 @@ class FirmwareMPC:
             return None
         self._cpu2_poll()
         self._background()
+        if self.health and int(self._from_cpu2.health_windows) > len(self.health_windows):
+            self.health_windows.append(dict(self.health_state(), period=self.k))
         self.protect = int(self.cpu1.protect)
         k, M = int(self.cpu1.gate), len(self.duties)
         if k >= 2 * M:                         # held off: a trip, or (a rate split) the first period
@@ -201,6 +256,9 @@ def compare_with_sil(comp: Compiled, scenarios=None) -> list[dict]:
     from .loop import run
     spec = comp.spec
     f, g = FirmwareMPC(comp), GeneratedMPC(comp)
+    # with the health monitor the plant is sampled at its instants, which splits each period there
+    # (a saturating inductor's L is then held over other chunks): the SIL's plant is split the same way
+    g.observes_instants = g.observes_off_first = f.health
     rows = []
     for sc in (spec.scenarios if scenarios is None else scenarios):
         rf, rc = run(spec, sc, f), run(spec, sc, g)

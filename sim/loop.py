@@ -39,10 +39,11 @@ class ADC:
         code = min(max(round((x - lo) / lsb + noise), 0), self.levels)
         return lo + code * lsb, code
 
-    def instants(self, samples, noise) -> list[tuple[float, float]]:
-        """The SI values the i_L and v_C channels read for true (i_L, v_o) pairs, with
-        ``noise`` (one row of two LSB values per pair): the extra SOCs of an identifier."""
-        return [tuple(self.reading(ch, x, nz)[0] for ch, x, nz in zip(("i_L", "v_C"), pair, row))
+    def instants(self, samples, noise, codes: bool = False) -> list[tuple[float, float]]:
+        """The SI values (``codes``: the ADC codes) the i_L and v_C channels read for true
+        (i_L, v_o) pairs, with ``noise`` (one row of two LSB values per pair): the extra SOCs
+        of an identifier or of the health monitor."""
+        return [tuple(self.reading(ch, x, nz)[int(codes)] for ch, x, nz in zip(("i_L", "v_C"), pair, row))
                 for pair, row in zip(samples, noise)]
 
     def sample(self, i_L: float, v_o: float, v_in: float) -> tuple[float, float, float]:
@@ -179,7 +180,7 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
             samples = None
             if plant.samples is not None:
                 noise = instant_noise.standard_normal((len(plant.samples), 2)) * spec.plant.adc.noise_lsb
-                samples = adc.instants(plant.samples, noise)
+                samples = adc.instants(plant.samples, noise, codes=(by_codes or firmware) and getattr(controller, "observes_codes", False))
             controller.observe(samples, n_on / N, meas[2], u_on)
         if firmware:
             controller.after_period(plant.i_peak, vmax)

@@ -20,7 +20,8 @@ from sim.loop import run
 from .conftest import ROOT, edited_spec
 
 GEN = ROOT / "generated" / "pmlkboostevm"
-EPWM1_BASE, ADC_BASES = 0x4000, {"A": 0x7400, "B": 0x7480, "C": 0x7500, "D": 0x7580}
+EPWM1_BASE, EPWM2_BASE, EPWM3_BASE = 0x4000, 0x4100, 0x4200
+ADC_BASES = {"A": 0x7400, "B": 0x7480, "C": 0x7500, "D": 0x7580}
 CMPSS_BASE = {n: 0x5C80 + 0x20 * (n - 1) for n in range(1, 9)}
 
 
@@ -53,18 +54,26 @@ def test_configuration_is_what_the_spec_says(fw, spec):
 
     def args(name):
         return [a for n, a in log if n == name]
-    # ePWM1: up-count, TBPRD = EPWMCLK / f_s - 1 = 100 MHz / 600 kHz - 1, SOCA at zero
-    assert args("EPWM_setTimeBasePeriod") == [(EPWM1_BASE, round(100e6 / 600e3) - 1)]
-    assert args("EPWM_setTimeBaseCounterMode") == [(EPWM1_BASE, 0)]
-    assert args("EPWM_setADCTriggerSource") == [(EPWM1_BASE, 0, 1)]
+    # ePWM1: up-count, TBPRD = EPWMCLK / f_s - 1 = 100 MHz / 600 kHz - 1, SOCA at zero; ePWM2 and
+    # ePWM3 count with it for the health monitor's instants: SOCA at CMPC (8), ePWM2's SOCB at CMPD (10)
+    assert args("EPWM_setTimeBasePeriod") == [(b, round(100e6 / 600e3) - 1) for b in (EPWM1_BASE, EPWM2_BASE, EPWM3_BASE)]
+    assert args("EPWM_setTimeBaseCounterMode") == [(b, 0) for b in (EPWM1_BASE, EPWM2_BASE, EPWM3_BASE)]
+    assert args("EPWM_setADCTriggerSource") == [(EPWM1_BASE, 0, 1), (EPWM2_BASE, 0, 8), (EPWM2_BASE, 1, 10),
+                                                (EPWM3_BASE, 0, 8)]
     assert (EPWM1_BASE, 0, 0) in args("EPWM_setCounterCompareShadowLoadMode")       # CMPA loads at zero
     assert (EPWM1_BASE, 0, 0) in args("EPWM_setActionQualifierShadowLoadMode")      # AQCTLA too
     # one SOC0 per module, triggered by EPWM1 SOCA (5), the pin's input, ACQPS from the source
     # impedance: 100 ohm -> tau = 525 ohm * 14.5 pF + 100 ohm * 5 pF = 8.1 ns, x ln(2^14) = 78.7 ns,
     # 16 SYSCLK cycles at 200 MHz -> ACQPS 15
-    socs = {a[0]: a[1:] for a in args("ADC_setupSOC")}
+    socs = {(a[0], a[1]): a[1:] for a in args("ADC_setupSOC")}
     for s in spec.plant.sensors.channels:
-        assert socs[ADC_BASES[s.module]] == (0, 5, s.input, 15)
+        assert socs[ADC_BASES[s.module], 0] == (0, 5, s.input, 15)
+    # the health monitor's SOC1-3 on the i_L and v_C modules: ePWM2 SOCA (7), ePWM3 SOCA (9), ePWM2 SOCB (8)
+    for ch in ("i_L", "v_C"):
+        s = spec.plant.sensors[ch]
+        assert [socs[ADC_BASES[s.module], n] for n in (1, 2, 3)] == [(1, 7, s.input, 15), (2, 9, s.input, 15),
+                                                                     (3, 8, s.input, 15)]
+    assert len(socs) == 3 + 6
     # CMPSS trips: i_L above 1.2 x 14 A = 16.8 A -> 0.12 * 16.8 + 0.6 = 2.616 V of 3.3 V -> 3247;
     # v_C above 1.05 x 30 V = 31.5 V -> 0.05 * 31.5 = 1.575 V -> 1955
     dacs = dict(args("CMPSS_setDACValueHigh"))

@@ -126,3 +126,35 @@ def test_only_a_window_that_held_its_operating_point_may_flag(spec):
     held, stepped = run_window((24.0, 24.0)), run_window((24.0, 12.0))
     assert held.estimates[-1].steady and held.ESR_high
     assert not stepped.estimates[-1].steady and stepped.estimates[-1].ESR_ratio > 2.0 and not stepped.ESR_high
+
+
+def test_the_firmware_runs_the_monitor_on_cpu2_from_its_own_socs(spec, comp):
+    """The generated firmware wires the monitor (issue 12 item 6a: the firmware gets the flags):
+    ePWM2/ePWM3 compare values from the gate tables fire SOC1-3 at the plant's instants (the fake
+    checks every tick), the ISR hands one period in health.every to CPU2 in raw codes, and CPU2's
+    monitor closes the same windows, bit for bit, as the SIL monitor beside the same step on the
+    same samples; its latched ESR flag trips within 10 ms of the crossing."""
+    from codegen import health_codegen
+    from sim.firmware import FirmwareMPC
+    sc = spec.scenario("capacitor_ageing")
+    fw = FirmwareMPC(comp)
+    rf = run(spec, sc, fw)
+    sil = MonitoredMPC(comp, adaptive=True)          # the firmware runs the PINN: so does its twin
+    rs = run(spec, sc, sil)
+    assert (rf.decision == rs.decision).all()
+    assert fw.instant_mismatches == 0
+    got = [{k: v for k, v in w.items() if k in dict(health_codegen.COut._fields_)} for w in fw.health_windows]
+    assert len(got) == len(sil.c_windows) >= 10 and got == sil.c_windows
+    first = next(k for k, w in enumerate(got) if w["ESR_high"])
+    assert all(w["ESR_high"] for w in got[first:]) and not any(w["C_low"] for w in got)
+    flagged = (fw.health_windows[first]["period"] - rf.n_warm) * rf.T
+    crossed = crossing_time(sc, "R_C", spec.health.ESR_max)
+    assert crossed < flagged <= crossed + 10e-3
+    # a gate whose instants lie closer than the ADC converts (290 ns = 29 ticks) is never read, and
+    # its compare values lie above TBPRD, so its SOCs never fire: the shipped D reads d = 0.42 to 0.58
+    from codegen import contract, firmware
+    gates = firmware.health_gates(comp)
+    tbprd = contract.tbprd(spec)
+    assert comp.health.soc_ticks == 29
+    assert [g["on"] for g in gates if g["observable"]] == [70, 84, 97] * 2          # u = 0, then u = 1
+    assert all(min(g["mid1"], g["switch"], g["mid2"]) > tbprd for g in gates if not g["observable"])

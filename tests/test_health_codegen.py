@@ -197,9 +197,9 @@ def test_the_normalisation_by_halves_equals_one_place_at_a_time(monitor, tmp_pat
 
 
 def test_the_audit_prices_the_monitor_from_its_c(monitor):
-    """`pecgen audit` prices <spec>_health_observe and the window's solve on CPU2 (not yet
-    called by the firmware). The estimate's software-float calls are counted in the C; the
-    observe inventory assumes the C written out, without loops: checked here."""
+    """`pecgen audit` prices <spec>_health_observe and the window's solve on CPU2, where the
+    firmware runs them. The estimate's software-float calls are counted in the C; the observe
+    inventory assumes the C written out, without loops: checked here."""
     from codegen.audit import audit
     spec, _, _ = monitor
     spec = dataclasses.replace(spec, health=dataclasses.replace(spec.health, every=16))
@@ -213,7 +213,7 @@ def test_the_audit_prices_the_monitor_from_its_c(monitor):
     a = audit(comp)
     fns = a["functions"]
     obs, est = fns[f"{spec.name}_health_observe"], fns[f"{spec.name}_health_estimate"]
-    assert obs["core"] == est["core"] == "CPU2" and obs["called_by_firmware"] is False
+    assert obs["core"] == est["core"] == "CPU2"
     assert obs["budget_cycles"] == spec.health.every * a["period_cycles"]
     assert est["budget_cycles"] == spec.health.every * spec.health.window_periods * a["period_cycles"]
     assert 500 < obs["cycles"] < 2000 and est["cycles"] > obs["cycles"]

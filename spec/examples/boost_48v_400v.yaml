@@ -1,24 +1,24 @@
 # boost_48v_400v: a starting spec written by `pecgen new` from V_in = 48.0 V, V_o = 400.0 V,
-# P = 500.0 W and f_s = 65.0 kHz. Every value below is derived from those four
+# P = 500.0 W and f_s = 64.0 kHz. Every value below is derived from those four
 # (codegen/newspec.py); check the passives and the parasitics against the parts you buy.
 name: boost_48v_400v
 description: >-
-  48.0 V -> 400.0 V boost, 500.0 W, 65.0 kHz (pecgen new).
+  48.0 V -> 400.0 V boost, 500.0 W, 64.0 kHz (pecgen new).
 
 converter:
   V_in: 48.0 V
   V_o_ref: 400.0 V
   # L = V_in D T / (0.3 I_in): 30 % ripple of the 10.4 A input current
   L: 210.0 uH
-  # C = the larger of 0.5 % output ripple (8.46 uF) and a 1 % deviation for a full-load step at the 0.433 kHz outer loop (115 uF)
-  C: 110.0 uF
+  # C = the larger of 0.5 % output ripple (8.59 uF) and a 1 % deviation for a full-load step at the 0.427 kHz outer loop (117 uF)
+  C: 120.0 uF
   R_load: 320.0 ohm   # rated load: V_o^2 / P
   # assumed parasitics: measure or take them from the datasheets
   R_L: 23.0 mohm   # a DCR that loses 0.5 % of the rated power
   R_C: 5.0 mohm   # 5 mohm, or 0.5 % of the rated load
 
 sampling:
-  f_s: 65.0 kHz        # one control period per switching period
+  f_s: 64.0 kHz        # one control period per switching period
 
 controller:
   model: pwm
@@ -34,19 +34,19 @@ controller:
   # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/newspec.py)
   # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/newspec.py)
   # lambda_di = w_i / 2: damps the period-to-period alternation of the current in CCM (docs/simulation.md)
-  weights: {w_v: 0.0131, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02, lambda_di: 0.25}
+  weights: {w_v: 0.0143, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02, lambda_di: 0.25}
   load_estimator:
-    beta: 0.015385         # T_s / 1 ms: the load estimate averages over about 1 ms
+    beta: 0.015625         # T_s / 1 ms: the load estimate averages over about 1 ms
     current: diode_average
   voltage_loop:         # gains derived for this C and duty, around the fast MPC current loop
-    crossover: 0.433 kHz   # f_s / 150
+    crossover: 0.427 kHz   # f_s / 150
     phase_margin: 60 deg
     i_ref_max: 25.9 A    # 0.7 of the envelope's i_L high: room for the ripple under the trip
 
 # operating envelope (range analysis, the current limit, the ratings): V_in +-20 %, loads from
 # 5.0 % to 125.0 % of the rated power, i_L up to twice the input current at the heaviest
 # load and lowest V_in plus one period's rise, v_C up to 2 V_o. Nominal duty 0.88; the CCM/DCM
-# boundary load at nominal V_in is 2154.356 ohm
+# boundary load at nominal V_in is 2121.212 ohm
 envelope:
   V_in: [38.4 V, 57.6 V]
   i_L: [-3.7 A, 37.0 A]
@@ -81,18 +81,18 @@ ratings:
 # twentieth, then above it, each with a margin from 85 deg down to 45, then 88 and 89.5 (tuned by
 # pecgen new; well below the resonance the plant's phase nears 0 and only a margin near 90 is left)
 baseline_pi:
-  crossover: 41.9 Hz
+  crossover: 40.1 Hz
   phase_margin: 85 deg
 
 scenarios:              # loads per unit of the rated load
   # each run lasts 8 time constants of the slower loop (outer loop or PI), at least 5 ms, after
   # its start or its load step at 1 ms: the plant's steady state is not quite the controller's
-  steady_full: {load: cr, value: 1 pu, duration: 32.0 ms}
-  steady_light: {load: cr, value: 0.1 pu, duration: 32.0 ms}
-  step_down: {load: cr, value: 1 pu, steps: [[1 ms, 0.2 pu]], duration: 32.0 ms}
-  step_up: {load: cr, value: 0.2 pu, steps: [[1 ms, 1 pu]], duration: 32.0 ms}
+  steady_full: {load: cr, value: 1 pu, duration: 33.0 ms}
+  steady_light: {load: cr, value: 0.1 pu, duration: 33.0 ms}
+  step_down: {load: cr, value: 1 pu, steps: [[1 ms, 0.2 pu]], duration: 33.0 ms}
+  step_up: {load: cr, value: 0.2 pu, steps: [[1 ms, 1 pu]], duration: 33.0 ms}
   # start-up: twice the time to charge C from V_in to V_o at the current limit, plus 3 ms
-  startup: {load: cr, value: 1 pu, start: precharged, duration: 27.0 ms}
+  startup: {load: cr, value: 1 pu, start: precharged, duration: 29.0 ms}
 
 # The PINN (parameter estimator) needs a trained model: set pinn.enabled: true and run
 # `pecgen train SPEC`; without it the step uses the nominal L and C above.

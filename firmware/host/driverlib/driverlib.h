@@ -16,6 +16,8 @@
 
 /* --- hw_memmap.h / hw_ints.h ------------------------------------------------------------ */
 #define EPWM1_BASE          0x00004000U
+#define EPWM2_BASE          0x00004100U
+#define EPWM3_BASE          0x00004200U
 #define ADCA_BASE           0x00007400U
 #define ADCB_BASE           0x00007480U
 #define ADCC_BASE           0x00007500U
@@ -59,7 +61,8 @@ typedef enum {
 } EPWM_ActionQualifierEventAction;
 typedef enum { EPWM_SOC_A = 0, EPWM_SOC_B = 1 } EPWM_ADCStartOfConversionType;
 typedef enum { EPWM_SOC_DCxEVT1 = 0, EPWM_SOC_TBCTR_ZERO = 1, EPWM_SOC_TBCTR_PERIOD = 2,
-               EPWM_SOC_TBCTR_ZERO_OR_PERIOD = 3, EPWM_SOC_TBCTR_U_CMPA = 4 } EPWM_ADCStartOfConversionSource;
+               EPWM_SOC_TBCTR_ZERO_OR_PERIOD = 3, EPWM_SOC_TBCTR_U_CMPA = 4, EPWM_SOC_TBCTR_U_CMPC = 8,
+               EPWM_SOC_TBCTR_U_CMPD = 10 } EPWM_ADCStartOfConversionSource;
 typedef enum { EPWM_TZ_ACTION_EVENT_TZA = 0, EPWM_TZ_ACTION_EVENT_TZB = 2 } EPWM_TripZoneEvent;
 typedef enum { EPWM_TZ_ACTION_HIGH_Z = 0, EPWM_TZ_ACTION_HIGH = 1, EPWM_TZ_ACTION_LOW = 2,
                EPWM_TZ_ACTION_DISABLE = 3 } EPWM_TripZoneAction;
@@ -114,7 +117,8 @@ typedef enum { ADC_RESOLUTION_12BIT = 0x00U, ADC_RESOLUTION_16BIT = 0x40U } ADC_
 typedef enum { ADC_MODE_SINGLE_ENDED = 0x00U, ADC_MODE_DIFFERENTIAL = 0x80U } ADC_SignalMode;
 typedef enum { ADC_PULSE_END_OF_ACQ_WIN = 0x00U, ADC_PULSE_END_OF_CONV = 0x04U } ADC_PulseMode;
 typedef enum { ADC_SOC_NUMBER0 = 0U, ADC_SOC_NUMBER1 = 1U, ADC_SOC_NUMBER2 = 2U, ADC_SOC_NUMBER3 = 3U } ADC_SOCNumber;
-typedef enum { ADC_TRIGGER_SW_ONLY = 0U, ADC_TRIGGER_EPWM1_SOCA = 5U, ADC_TRIGGER_EPWM1_SOCB = 6U } ADC_Trigger;
+typedef enum { ADC_TRIGGER_SW_ONLY = 0U, ADC_TRIGGER_EPWM1_SOCA = 5U, ADC_TRIGGER_EPWM1_SOCB = 6U,
+               ADC_TRIGGER_EPWM2_SOCA = 7U, ADC_TRIGGER_EPWM2_SOCB = 8U, ADC_TRIGGER_EPWM3_SOCA = 9U } ADC_Trigger;
 typedef enum { ADC_CH_ADCIN0 = 0U, ADC_CH_ADCIN1 = 1U, ADC_CH_ADCIN2 = 2U, ADC_CH_ADCIN3 = 3U, ADC_CH_ADCIN4 = 4U,
                ADC_CH_ADCIN5 = 5U, ADC_CH_ADCIN14 = 14U, ADC_CH_ADCIN15 = 15U } ADC_Channel;
 typedef enum { ADC_INT_NUMBER1 = 0U, ADC_INT_NUMBER2 = 1U, ADC_INT_NUMBER3 = 2U, ADC_INT_NUMBER4 = 3U } ADC_IntNumber;

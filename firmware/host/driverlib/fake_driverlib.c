@@ -15,12 +15,19 @@ typedef struct {
     uint16_t cmpa, cmpa_shadow, cmpa_shadow_on_zero;
     uint16_t aq, aq_shadow, aq_shadow_on_zero;
     uint16_t soca_source, soca_enabled, soca_prescale;
+    uint16_t socb_source, socb_enabled, socb_prescale;
+    uint16_t cmpc, cmpc_shadow, cmpc_shadow_on_zero;
+    uint16_t cmpd, cmpd_shadow, cmpd_shadow_on_zero;
     uint16_t tz_action_a, tz_flags, tzsel, dcah_input, dca1_condition;
 } Epwm;
+
+#define N_XSOC 4                  /* SOC1..3: the health monitor's instants (index 0 unused) */
 
 typedef struct {
     uint16_t soc_trigger, soc_channel, soc_acqps, soc_configured;
     uint16_t result;
+    uint16_t xsoc_trigger[N_XSOC], xsoc_channel[N_XSOC], xsoc_acqps[N_XSOC], xsoc_configured[N_XSOC];
+    uint16_t xresult[N_XSOC];
     uint16_t int_source, int_enabled, int_flag, powered;
 } Adc;
 
@@ -31,6 +38,7 @@ typedef struct {
 static struct {
     double vdda;
     Epwm epwm;
+    Epwm aux[2];                 /* ePWM2, ePWM3: time bases counting with ePWM1's (TBCLKSYNC), no output */
     Adc adc[N_ADC];
     Cmpss cmpss[N_CMPSS];
     uint16_t input_code[N_ADC][16];
@@ -88,7 +96,82 @@ static int cmpss_index(uint32_t base)
 
 static Epwm *epwm(uint32_t base)
 {
-    return base == EPWM1_BASE ? &F.epwm : NULL;
+    switch (base) {
+    case EPWM1_BASE: return &F.epwm;
+    case EPWM2_BASE: return &F.aux[0];
+    case EPWM3_BASE: return &F.aux[1];
+    default: return NULL;
+    }
+}
+
+static void shadow_loads(Epwm *e)
+{
+    if (e->cmpa_shadow_on_zero) {
+        e->cmpa = e->cmpa_shadow;
+    }
+    if (e->aq_shadow_on_zero) {
+        e->aq = e->aq_shadow;
+    }
+    if (e->cmpc_shadow_on_zero) {
+        e->cmpc = e->cmpc_shadow;
+    }
+    if (e->cmpd_shadow_on_zero) {
+        e->cmpd = e->cmpd_shadow;
+    }
+}
+
+/* the tick of this period at which an ePWM's SOC (0: A, 1: B) fires, 0xFFFF for never: a
+ * compare event in up-count fires when TBCTR reaches the value, so never above TBPRD */
+static uint16_t soc_tick(const Epwm *e, int which)
+{
+    const uint16_t src = which ? e->socb_source : e->soca_source;
+    const uint16_t on = which ? e->socb_enabled : e->soca_enabled;
+    const uint16_t pre = which ? e->socb_prescale : e->soca_prescale;
+    uint16_t t = 0xFFFFU;
+    if (!on || pre != 1U || !F.epwm.running || e->counter_mode != (uint16_t)EPWM_COUNTER_MODE_UP
+            || e->tbprd != F.epwm.tbprd) {
+        return 0xFFFFU;
+    }
+    switch (src) {
+    case EPWM_SOC_TBCTR_ZERO: t = 0U; break;
+    case EPWM_SOC_TBCTR_U_CMPA: t = e->cmpa; break;
+    case EPWM_SOC_TBCTR_U_CMPC: t = e->cmpc; break;
+    case EPWM_SOC_TBCTR_U_CMPD: t = e->cmpd; break;
+    default: break;
+    }
+    return (t <= e->tbprd) ? t : 0xFFFFU;
+}
+
+uint16_t fake_soc_tick(uint16_t module, uint16_t soc)
+{
+    const Adc *a;
+    if (module >= N_ADC || soc == 0U || soc >= N_XSOC) {
+        return 0xFFFFU;
+    }
+    a = &F.adc[module];
+    if (!a->powered || !a->xsoc_configured[soc]) {
+        return 0xFFFFU;
+    }
+    switch (a->xsoc_trigger[soc]) {
+    case ADC_TRIGGER_EPWM1_SOCA: return soc_tick(&F.epwm, 0);
+    case ADC_TRIGGER_EPWM1_SOCB: return soc_tick(&F.epwm, 1);
+    case ADC_TRIGGER_EPWM2_SOCA: return soc_tick(&F.aux[0], 0);
+    case ADC_TRIGGER_EPWM2_SOCB: return soc_tick(&F.aux[0], 1);
+    case ADC_TRIGGER_EPWM3_SOCA: return soc_tick(&F.aux[1], 0);
+    default: return 0xFFFFU;
+    }
+}
+
+uint16_t fake_soc_channel(uint16_t module, uint16_t soc)
+{
+    return (module < N_ADC && soc > 0U && soc < N_XSOC) ? F.adc[module].xsoc_channel[soc] : 0xFFFFU;
+}
+
+void fake_set_soc_result(uint16_t module, uint16_t soc, uint16_t code)
+{
+    if (module < N_ADC && soc > 0U && soc < N_XSOC) {
+        F.adc[module].xresult[soc] = code;
+    }
 }
 
 /* ---- the test bench's side ---------------------------------------------------------------- */
@@ -144,12 +227,9 @@ int16_t fake_period_start(void)
     if (!F.epwm.running || F.epwm.counter_mode != (uint16_t)EPWM_COUNTER_MODE_UP) {
         return 0;
     }
-    if (F.epwm.cmpa_shadow_on_zero) {
-        F.epwm.cmpa = F.epwm.cmpa_shadow;
-    }
-    if (F.epwm.aq_shadow_on_zero) {
-        F.epwm.aq = F.epwm.aq_shadow;
-    }
+    shadow_loads(&F.epwm);
+    shadow_loads(&F.aux[0]);
+    shadow_loads(&F.aux[1]);
     if (!(F.epwm.soca_enabled && F.epwm.soca_source == (uint16_t)EPWM_SOC_TBCTR_ZERO && F.epwm.soca_prescale == 1U)) {
         return 0;
     }
@@ -237,8 +317,11 @@ void EPWM_setCounterCompareShadowLoadMode(uint32_t base, EPWM_CounterCompareModu
                                           EPWM_CounterCompareLoadMode loadMode)
 {
     log_call("EPWM_setCounterCompareShadowLoadMode", 3, base, (uint32_t)compModule, (uint32_t)loadMode);
-    if (epwm(base) && compModule == EPWM_COUNTER_COMPARE_A) {
-        epwm(base)->cmpa_shadow_on_zero = (uint16_t)(loadMode == EPWM_COMP_LOAD_ON_CNTR_ZERO);
+    if (epwm(base)) {
+        const uint16_t on_zero = (uint16_t)(loadMode == EPWM_COMP_LOAD_ON_CNTR_ZERO);
+        if (compModule == EPWM_COUNTER_COMPARE_A) { epwm(base)->cmpa_shadow_on_zero = on_zero; }
+        if (compModule == EPWM_COUNTER_COMPARE_C) { epwm(base)->cmpc_shadow_on_zero = on_zero; }
+        if (compModule == EPWM_COUNTER_COMPARE_D) { epwm(base)->cmpd_shadow_on_zero = on_zero; }
     }
 }
 void EPWM_setActionQualifierShadowLoadMode(uint32_t base, EPWM_ActionQualifierModule aqModule,
@@ -256,6 +339,14 @@ void EPWM_setCounterCompareValue(uint32_t base, EPWM_CounterCompareModule compMo
         e->cmpa_shadow = compCount;
         if (!e->cmpa_shadow_on_zero) { e->cmpa = compCount; }
     }
+    if (e && compModule == EPWM_COUNTER_COMPARE_C) {
+        e->cmpc_shadow = compCount;
+        if (!e->cmpc_shadow_on_zero) { e->cmpc = compCount; }
+    }
+    if (e && compModule == EPWM_COUNTER_COMPARE_D) {
+        e->cmpd_shadow = compCount;
+        if (!e->cmpd_shadow_on_zero) { e->cmpd = compCount; }
+    }
 }
 void EPWM_setActionQualifierActionComplete(uint32_t base, EPWM_ActionQualifierOutputModule epwmOutput,
                                            uint16_t action)
@@ -271,16 +362,19 @@ void EPWM_setADCTriggerSource(uint32_t base, EPWM_ADCStartOfConversionType adcSO
 {
     log_call("EPWM_setADCTriggerSource", 3, base, (uint32_t)adcSOCType, (uint32_t)socSource);
     if (epwm(base) && adcSOCType == EPWM_SOC_A) { epwm(base)->soca_source = (uint16_t)socSource; }
+    if (epwm(base) && adcSOCType == EPWM_SOC_B) { epwm(base)->socb_source = (uint16_t)socSource; }
 }
 void EPWM_setADCTriggerEventPrescale(uint32_t base, EPWM_ADCStartOfConversionType adcSOCType, uint16_t preScaleCount)
 {
     log_call("EPWM_setADCTriggerEventPrescale", 3, base, (uint32_t)adcSOCType, (uint32_t)preScaleCount);
     if (epwm(base) && adcSOCType == EPWM_SOC_A) { epwm(base)->soca_prescale = preScaleCount; }
+    if (epwm(base) && adcSOCType == EPWM_SOC_B) { epwm(base)->socb_prescale = preScaleCount; }
 }
 void EPWM_enableADCTrigger(uint32_t base, EPWM_ADCStartOfConversionType adcSOCType)
 {
     log_call("EPWM_enableADCTrigger", 2, base, (uint32_t)adcSOCType);
     if (epwm(base) && adcSOCType == EPWM_SOC_A) { epwm(base)->soca_enabled = 1; }
+    if (epwm(base) && adcSOCType == EPWM_SOC_B) { epwm(base)->socb_enabled = 1; }
 }
 void EPWM_setTripZoneAction(uint32_t base, EPWM_TripZoneEvent tzEvent, EPWM_TripZoneAction tzAction)
 {
@@ -352,6 +446,12 @@ void ADC_setupSOC(uint32_t base, ADC_SOCNumber socNumber, ADC_Trigger trigger, A
         a->soc_channel = (uint16_t)((uint16_t)channel & 15U);
         a->soc_acqps = (uint16_t)sampleWindow;
         a->soc_configured = 1;
+    } else if (adc_index(base) >= 0 && (uint32_t)socNumber < N_XSOC) {
+        Adc *a = &F.adc[adc_index(base)];
+        a->xsoc_trigger[socNumber] = (uint16_t)trigger;
+        a->xsoc_channel[socNumber] = (uint16_t)((uint16_t)channel & 15U);
+        a->xsoc_acqps[socNumber] = (uint16_t)sampleWindow;
+        a->xsoc_configured[socNumber] = 1;
     }
 }
 void ADC_setInterruptSource(uint32_t base, ADC_IntNumber adcIntNum, uint16_t intTrigger)
@@ -371,7 +471,10 @@ void ADC_clearInterruptStatus(uint32_t base, ADC_IntNumber adcIntNum)
 uint16_t ADC_readResult(uint32_t resultBase, ADC_SOCNumber socNumber)
 {
     const int m = adc_index(resultBase);
-    return (m >= 0 && socNumber == ADC_SOC_NUMBER0) ? F.adc[m].result : 0U;
+    if (m >= 0 && socNumber == ADC_SOC_NUMBER0) {
+        return F.adc[m].result;
+    }
+    return (m >= 0 && (uint32_t)socNumber < N_XSOC) ? F.adc[m].xresult[socNumber] : 0U;
 }
 
 void CMPSS_enableModule(uint32_t base)

@@ -49,6 +49,24 @@ const uint16_t pmlkboostevm_gate_aq[PMLKBOOSTEVM_N_GATES] = {
     (uint16_t)EPWM_AQ_OUTPUT_HIGH_ZERO | (uint16_t)EPWM_AQ_OUTPUT_LOW_UP_CMPA,
     (uint16_t)EPWM_AQ_OUTPUT_LOW_ZERO,
 };
+const uint16_t pmlkboostevm_gate_mid1[PMLKBOOSTEVM_N_GATES] = {
+    167u, 167u, 167u, 167u, 48u, 41u, 35u, 167u, 167u, 167u, 167u, 167u, 167u, 167u, 35u, 42u, 48u, 167u, 167u, 167u, 167u
+};
+const uint16_t pmlkboostevm_gate_switch[PMLKBOOSTEVM_N_GATES] = {
+    167u, 167u, 167u, 167u, 97u, 83u, 70u, 167u, 167u, 167u, 167u, 167u, 167u, 167u, 70u, 84u, 97u, 167u, 167u, 167u, 167u
+};
+const uint16_t pmlkboostevm_gate_mid2[PMLKBOOSTEVM_N_GATES] = {
+    167u, 167u, 167u, 167u, 132u, 125u, 118u, 167u, 167u, 167u, 167u, 167u, 167u, 167u, 118u, 125u, 132u, 167u, 167u, 167u, 167u
+};
+const uint16_t pmlkboostevm_gate_on[PMLKBOOSTEVM_N_GATES] = {
+    17u, 30u, 43u, 57u, 70u, 84u, 97u, 110u, 124u, 137u, 17u, 30u, 43u, 57u, 70u, 84u, 97u, 110u, 124u, 137u, 0u
+};
+const int16_t pmlkboostevm_gate_u[PMLKBOOSTEVM_N_GATES] = {
+    0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 0
+};
+const uint16_t pmlkboostevm_gate_observable[PMLKBOOSTEVM_N_GATES] = {
+    0u, 0u, 0u, 0u, 1u, 1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 1u, 1u, 1u, 0u, 0u, 0u, 0u
+};
 
 static void pmlkboostevm_epwm_init(void)
 {
@@ -76,6 +94,29 @@ static void pmlkboostevm_epwm_init(void)
     EPWM_enableTripZoneSignals(PMLKBOOSTEVM_EPWM_BASE, EPWM_TZ_SIGNAL_DCAEVT1);
 }
 
+/* a time base that counts with ePWM1's (same clock and period; TBCLKSYNC starts them together)
+ * and drives no pin: its CMPC (and CMPD) trigger the health monitor's in-period SOCs */
+static void pmlkboostevm_health_timer_init(uint32_t base, uint16_t with_cmpd)
+{
+    EPWM_setClockPrescaler(base, EPWM_CLOCK_DIVIDER_1, EPWM_HSCLOCK_DIVIDER_1);
+    EPWM_setTimeBaseCounterMode(base, EPWM_COUNTER_MODE_UP);
+    EPWM_setTimeBasePeriod(base, 166u);
+    EPWM_setTimeBaseCounter(base, 0u);
+    EPWM_disablePhaseShiftLoad(base);
+    EPWM_setCounterCompareShadowLoadMode(base, EPWM_COUNTER_COMPARE_C, EPWM_COMP_LOAD_ON_CNTR_ZERO);
+    EPWM_setCounterCompareValue(base, EPWM_COUNTER_COMPARE_C, 167u);
+    EPWM_setADCTriggerSource(base, EPWM_SOC_A, EPWM_SOC_TBCTR_U_CMPC);
+    EPWM_setADCTriggerEventPrescale(base, EPWM_SOC_A, 1u);
+    EPWM_enableADCTrigger(base, EPWM_SOC_A);
+    if (with_cmpd != 0u) {
+        EPWM_setCounterCompareShadowLoadMode(base, EPWM_COUNTER_COMPARE_D, EPWM_COMP_LOAD_ON_CNTR_ZERO);
+        EPWM_setCounterCompareValue(base, EPWM_COUNTER_COMPARE_D, 167u);
+        EPWM_setADCTriggerSource(base, EPWM_SOC_B, EPWM_SOC_TBCTR_U_CMPD);
+        EPWM_setADCTriggerEventPrescale(base, EPWM_SOC_B, 1u);
+        EPWM_enableADCTrigger(base, EPWM_SOC_B);
+    }
+}
+
 static void pmlkboostevm_adc_init(void)
 {
     /* i_L: ADCINA2, source 100 ohm -> S+H 80 ns */
@@ -96,6 +137,14 @@ static void pmlkboostevm_adc_init(void)
     ADC_setInterruptPulseMode(ADCC_BASE, ADC_PULSE_END_OF_CONV);
     ADC_enableConverter(ADCC_BASE);
     ADC_setupSOC(ADCC_BASE, ADC_SOC_NUMBER0, ADC_TRIGGER_EPWM1_SOCA, ADC_CH_ADCIN2, 15u);
+    /* i_L's three more instants for the health monitor: SOC1, SOC2, SOC3 (board.h) */
+    ADC_setupSOC(ADCA_BASE, ADC_SOC_NUMBER1, ADC_TRIGGER_EPWM2_SOCA, ADC_CH_ADCIN2, 15u);
+    ADC_setupSOC(ADCA_BASE, ADC_SOC_NUMBER2, ADC_TRIGGER_EPWM3_SOCA, ADC_CH_ADCIN2, 15u);
+    ADC_setupSOC(ADCA_BASE, ADC_SOC_NUMBER3, ADC_TRIGGER_EPWM2_SOCB, ADC_CH_ADCIN2, 15u);
+    /* v_C's three more instants for the health monitor: SOC1, SOC2, SOC3 (board.h) */
+    ADC_setupSOC(ADCB_BASE, ADC_SOC_NUMBER1, ADC_TRIGGER_EPWM2_SOCA, ADC_CH_ADCIN2, 15u);
+    ADC_setupSOC(ADCB_BASE, ADC_SOC_NUMBER2, ADC_TRIGGER_EPWM3_SOCA, ADC_CH_ADCIN2, 15u);
+    ADC_setupSOC(ADCB_BASE, ADC_SOC_NUMBER3, ADC_TRIGGER_EPWM2_SOCB, ADC_CH_ADCIN2, 15u);
     DEVICE_DELAY_US(1000u);                               /* the ADCs' power-up time */
     ADC_setInterruptSource(PMLKBOOSTEVM_ADC_INT_BASE, ADC_INT_NUMBER1, (uint16_t)ADC_SOC_NUMBER0);
     ADC_enableInterrupt(PMLKBOOSTEVM_ADC_INT_BASE, ADC_INT_NUMBER1);
@@ -129,6 +178,8 @@ void pmlkboostevm_board_init(void)
     SysCtl_setEPWMClockDivider(SYSCTL_EPWMCLK_DIV_2);     /* EPWMCLK = 200 MHz / 2 = 100 MHz */
     SysCtl_disablePeripheral(SYSCTL_PERIPH_CLK_TBCLKSYNC);
     pmlkboostevm_epwm_init();
+    pmlkboostevm_health_timer_init(PMLKBOOSTEVM_HEALTH_EPWM_BASE, 1u);
+    pmlkboostevm_health_timer_init(PMLKBOOSTEVM_SWITCH_EPWM_BASE, 0u);
     pmlkboostevm_adc_init();
     pmlkboostevm_trip_init();
     GPIO_setPadConfig(PMLKBOOSTEVM_SELFTEST_GPIO, GPIO_PIN_TYPE_STD);

@@ -14,6 +14,12 @@
  *   v_in  ADCINC2 (ADCC SOC0, LaunchPad J3-27): 0.1 V/V, offset 0 V,
  *         source 100 ohm -> ACQPS 15 (80 ns), result after 290 ns
  *   The ISR runs on ADCAINT1 (the last module to finish).
+ * The capacitor health monitor's three more instants per period (docs/pinn.md), on i_L and v_C:
+ *   SOC1 at the first interval's middle (ePWM2 CMPC, SOCA), SOC2 at the switching instant
+ *   (ePWM3 CMPC, SOCA) and SOC3 at the second interval's middle (ePWM2 CMPD, SOCB). ePWM2 and
+ *   ePWM3 count with ePWM1 (same clock and period, started together by TBCLKSYNC) and drive
+ *   no pin. Their compare values come per gate from the tables below, shadowed like CMPA; a
+ *   gate whose instants lie closer than the ADC converts gets 167 (> TBPRD): no trigger.
  * Hardware trip (one-shot, independent of the software), ePWM X-BAR TRIP4 -> DCAEVT1 -> TZA low:
  *   CMPSS1 on i_L: above 16.8 A (2.616 V at the pin, DAC 3247 of 3.3 V)
  *   CMPSS3 on v_C: above 31.5 V (1.575 V at the pin, DAC 1955 of 3.3 V)
@@ -42,6 +48,16 @@
 /* CMPA and AQCTLA per decision k = u M + d_index; the last entry holds the switch off. */
 extern const uint16_t pmlkboostevm_gate_cmpa[PMLKBOOSTEVM_N_GATES];
 extern const uint16_t pmlkboostevm_gate_aq[PMLKBOOSTEVM_N_GATES];
+/* the health monitor's instants per gate (ticks; 167: none), its on-time, its pattern and
+ * whether the monitor reads it */
+extern const uint16_t pmlkboostevm_gate_mid1[PMLKBOOSTEVM_N_GATES];
+extern const uint16_t pmlkboostevm_gate_switch[PMLKBOOSTEVM_N_GATES];
+extern const uint16_t pmlkboostevm_gate_mid2[PMLKBOOSTEVM_N_GATES];
+extern const uint16_t pmlkboostevm_gate_on[PMLKBOOSTEVM_N_GATES];
+extern const int16_t pmlkboostevm_gate_u[PMLKBOOSTEVM_N_GATES];
+extern const uint16_t pmlkboostevm_gate_observable[PMLKBOOSTEVM_N_GATES];
+#define PMLKBOOSTEVM_HEALTH_EPWM_BASE   EPWM2_BASE   /* CMPC: the first interval's middle, CMPD: the second's */
+#define PMLKBOOSTEVM_SWITCH_EPWM_BASE   EPWM3_BASE   /* CMPC: the switching instant */
 
 void pmlkboostevm_board_init(void);   /* clocks gated, ePWM (held off by a forced trip), ADCs, CMPSS, X-BAR */
 void pmlkboostevm_pwm_start(void);    /* clear the forced trip and start the time base */

@@ -27,12 +27,20 @@ void pmlkboostevm_cpu1_reset(void)
     pmlkboostevm_cpu1.updates_skipped = 0u;
     pmlkboostevm_cpu1.hw_trips = 0u;
     pmlkboostevm_cpu1.hw_trip_periods = 0u;
+    pmlkboostevm_cpu1.health_n = 1u;   /* the first ISR's period is the run's first: sim counts it 1 */
+    pmlkboostevm_cpu1.health_gate = PMLKBOOSTEVM_HELD;
+    pmlkboostevm_cpu1.health_u_prev = 0;
+    pmlkboostevm_cpu1.health_i0 = 0u;
+    pmlkboostevm_cpu1.health_v0 = 0u;
+    pmlkboostevm_cpu1.health_pushed = 0u;
+    pmlkboostevm_cpu1.health_skipped = 0u;
+    pmlkboostevm_to_cpu2.health_head = 0u;
     pmlkboostevm_profile.min = UINT32_MAX;
     pmlkboostevm_profile.max = 0u;
     pmlkboostevm_profile.sum_lo = 0u;
     pmlkboostevm_profile.sum_hi = 0u;
     pmlkboostevm_profile.count = 0u;
-    pmlkboostevm_profile.audit_estimate = 4795u;
+    pmlkboostevm_profile.audit_estimate = 4851u;
 }
 
 /* this period's sample (i_L, v_C, u, d, v_in) into the ISR's half of the window ring */
@@ -76,6 +84,44 @@ static void pmlkboostevm_window_handover(void)
     }
 }
 
+/* the period that just ended, for the capacitor health monitor on CPU2: one period in 16,
+ * where its gate's instants could be converted (board.h): its start (the last ISR's SOC0
+ * codes), its three instants (SOC1-3, converted during it), its on-time and patterns */
+static void pmlkboostevm_health_push(uint16_t i_code, uint16_t v_code)
+{
+    pmlkboostevm_cpu1_t *c = &pmlkboostevm_cpu1;
+    const uint16_t g = c->health_gate;
+    if ((c->started != 0) && (c->health_n == 0u) && (pmlkboostevm_gate_observable[g] != 0u)) {
+        const uint16_t head = pmlkboostevm_to_cpu2.health_head;
+        const uint16_t next = ((head + 1u) < 8u) ? (uint16_t)(head + 1u) : 0u;
+        if (next == pmlkboostevm_from_cpu2.health_tail) {
+            c->health_skipped++;                       /* CPU2 has not emptied the ring: this one is lost */
+        } else {
+            volatile pmlkboostevm_health_sample_t *x = &pmlkboostevm_to_cpu2.health[head];
+            x->i_code[0] = c->health_i0;
+            x->v_code[0] = c->health_v0;
+            x->i_code[1] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER1);
+            x->i_code[2] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER2);
+            x->i_code[3] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER3);
+            x->v_code[1] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER1);
+            x->v_code[2] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER2);
+            x->v_code[3] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER3);
+            x->on_ticks = pmlkboostevm_gate_on[g];
+            x->u = pmlkboostevm_gate_u[g];
+            x->u_prev = c->health_u_prev;
+            pmlkboostevm_to_cpu2.health_head = next;     /* after the entry: CPU2 reads up to here */
+            c->health_pushed++;
+        }
+    }
+    if (c->started != 0) {
+        c->health_n = ((c->health_n + 1u) < 16u) ? (uint16_t)(c->health_n + 1u) : 0u;
+    }
+    c->health_u_prev = pmlkboostevm_gate_u[g];
+    c->health_gate = c->gate;                          /* the gate that runs in the period now under way */
+    c->health_i0 = i_code;
+    c->health_v0 = v_code;
+}
+
 static void pmlkboostevm_profile_add(uint32_t cycles)
 {
     pmlkboostevm_isr_profile_t *p = &pmlkboostevm_profile;
@@ -95,6 +141,9 @@ static void pmlkboostevm_finish(uint16_t k, uint32_t t0)
     c->gate = k;
     EPWM_setCounterCompareValue(PMLKBOOSTEVM_EPWM_BASE, EPWM_COUNTER_COMPARE_A, pmlkboostevm_gate_cmpa[k]);
     EPWM_setActionQualifierActionComplete(PMLKBOOSTEVM_EPWM_BASE, EPWM_AQ_OUTPUT_A, pmlkboostevm_gate_aq[k]);
+    EPWM_setCounterCompareValue(PMLKBOOSTEVM_HEALTH_EPWM_BASE, EPWM_COUNTER_COMPARE_C, pmlkboostevm_gate_mid1[k]);
+    EPWM_setCounterCompareValue(PMLKBOOSTEVM_HEALTH_EPWM_BASE, EPWM_COUNTER_COMPARE_D, pmlkboostevm_gate_mid2[k]);
+    EPWM_setCounterCompareValue(PMLKBOOSTEVM_SWITCH_EPWM_BASE, EPWM_COUNTER_COMPARE_C, pmlkboostevm_gate_switch[k]);
     /* a hardware trip (CMPSS, one-shot) holds the switch off; retry after 600 periods, like the
      * step's own trip (ratings.retry_after); a fault still present trips it again at once */
     if ((EPWM_getTripZoneFlagStatus(PMLKBOOSTEVM_EPWM_BASE) & EPWM_TZ_FLAG_OST) != 0u) {
@@ -140,9 +189,10 @@ PMLKBOOSTEVM_ISR void pmlkboostevm_control_isr(void)
     const uint32_t t0 = CPUTimer_getTimerCount(CPUTIMER1_BASE);
     pmlkboostevm_cpu1_t *c = &pmlkboostevm_cpu1;
     pmlkboostevm_in_t in;
-    pmlkboostevm_in_from_adc(ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER0),
-                             ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER0),
-                             ADC_readResult(ADCCRESULT_BASE, ADC_SOC_NUMBER0), &in);
+    const uint16_t code_i = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER0);
+    const uint16_t code_v = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER0);
+    pmlkboostevm_in_from_adc(code_i, code_v, ADC_readResult(ADCCRESULT_BASE, ADC_SOC_NUMBER0), &in);
+    pmlkboostevm_health_push(code_i, code_v);           /* the period that just ended, before this one's gate */
     if (c->started == 0) {
         pmlkboostevm_init(&c->mpc, in.v_C);        /* the first sample: no step in the load estimate */
         c->started = 1;

@@ -4,11 +4,37 @@
  */
 #include "driverlib.h"
 #include "shared.h"
+#include "sensors.h"
 
 #if defined(__TMS320C28XX__)
 #pragma CODE_SECTION(pmlkboostevm_cpu2_poll, ".TI.ramfunc")
 #endif
 static pmlkboostevm_params_t pmlkboostevm_cpu2_params;   /* CPU2's own copy: what it publishes */
+static pmlkboostevm_health_t pmlkboostevm_cpu2_health;   /* the monitor's window sums and latched flags */
+
+/* the periods CPU1 has put in the ring (at most 7): scaled as the ISR scales its samples, and
+ * into the monitor; a closed window's estimate and flags go to pmlkboostevm_from_cpu2.health */
+static void pmlkboostevm_cpu2_health_poll(void)
+{
+    uint16_t n;
+    for (n = 0u; (n < 8u) && (pmlkboostevm_from_cpu2.health_tail != pmlkboostevm_to_cpu2.health_head); ++n) {
+        const uint16_t t = pmlkboostevm_from_cpu2.health_tail;
+        const volatile pmlkboostevm_health_sample_t *x = &pmlkboostevm_to_cpu2.health[t];
+        int32_t i_L[4];
+        int32_t v_o[4];
+        pmlkboostevm_health_out_t out;
+        uint16_t j;
+        for (j = 0u; j < 4u; ++j) {
+            i_L[j] = pmlkboostevm_scale_i_L(x->i_code[j]);
+            v_o[j] = pmlkboostevm_scale_v_C(x->v_code[j]);
+        }
+        if (pmlkboostevm_health_observe(&pmlkboostevm_cpu2_health, i_L, v_o, (int32_t)x->on_ticks, x->u, x->u_prev, &out) != 0) {
+            pmlkboostevm_from_cpu2.health = out;
+            pmlkboostevm_from_cpu2.health_windows++;
+        }
+        pmlkboostevm_from_cpu2.health_tail = ((t + 1u) < 8u) ? (uint16_t)(t + 1u) : 0u;
+    }
+}
 
 void pmlkboostevm_cpu2_boot(void)
 {
@@ -18,6 +44,9 @@ void pmlkboostevm_cpu2_boot(void)
     pmlkboostevm_from_cpu2.active = 0u;
     pmlkboostevm_from_cpu2.updates = 0u;
     pmlkboostevm_from_cpu2.update_count = 0u;
+    pmlkboostevm_health_init(&pmlkboostevm_cpu2_health);
+    pmlkboostevm_from_cpu2.health_tail = 0u;
+    pmlkboostevm_from_cpu2.health_windows = 0u;
     IPC_setFlagLtoR(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_READY);
 }
 
@@ -27,6 +56,7 @@ int16_t pmlkboostevm_cpu2_poll(void)
 {
     int16_t published;
     int16_t estimated = 0;             /* the PINN ran */
+    pmlkboostevm_cpu2_health_poll();
     if (IPC_isFlagBusyRtoL(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_WINDOW)) {
         int32_t window[PMLKBOOSTEVM_N_WINDOW];
         int32_t estimate[PMLKBOOSTEVM_PINN_N_OUT];

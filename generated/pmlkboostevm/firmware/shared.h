@@ -11,6 +11,9 @@
  *   fills the other buffer again only after the next window, 100 periods later. The ISR reads
  *   active once, at its start, so a step never sees a half-written buffer.
  * IPC_FLAG1: CPU2 sets it once, when both buffers hold the nominal parameters.
+ * The health monitor's ring of 8 periods: CPU1 writes an entry, then moves
+ *   pmlkboostevm_to_cpu2.health_head past it; CPU2 reads the entries up to the head, then moves
+ *   pmlkboostevm_from_cpu2.health_tail. Each index has one writer. A full ring loses the period.
  */
 #ifndef PMLKBOOSTEVM_SHARED_H
 #define PMLKBOOSTEVM_SHARED_H
@@ -18,17 +21,27 @@
 #include <stdint.h>
 #include "pmlkboostevm.h"
 #include "pmlkboostevm_pinn.h"
+#include "pmlkboostevm_health.h"
 
 #define PMLKBOOSTEVM_IPC_WINDOW   IPC_FLAG0
 #define PMLKBOOSTEVM_IPC_READY    IPC_FLAG1
 #define PMLKBOOSTEVM_IPC_UPDATE   IPC_FLAG2
 #define PMLKBOOSTEVM_N_WINDOW     20u
+typedef struct {                       /* one period for the health monitor: raw ADC codes */
+    uint16_t i_code[4];                /* i_L at the start, mid-first, the switching instant, mid-second */
+    uint16_t v_code[4];                /* v_o at the same instants */
+    uint16_t on_ticks;                 /* its on-time in EPWMCLK ticks */
+    int16_t u;                         /* its pattern: 1 on first */
+    int16_t u_prev;                    /* the pattern of the period before it */
+} pmlkboostevm_health_sample_t;
 
 typedef struct {
     int32_t sample[2][4][5];   /* (i_L, v_C, u, d, v_in) per sample, IQ formats of pmlkboostevm_pinn_q_in */
     uint16_t ready_half;               /* the half CPU2 may read, with IPC_FLAG0 */
     uint16_t ready_head;               /* its oldest sample's slot */
     uint32_t seq;                      /* windows handed over so far */
+    pmlkboostevm_health_sample_t health[8];   /* the health monitor's ring */
+    uint16_t health_head;              /* the next entry CPU1 writes */
 } pmlkboostevm_to_cpu2_t;
 
 typedef struct {
@@ -36,6 +49,9 @@ typedef struct {
     volatile uint16_t active;          /* the buffer the ISR reads */
     uint32_t updates;                  /* PINN estimates published */
     uint32_t update_count;             /* pmlkboostevm_update() results published (a rate split) */
+    uint16_t health_tail;              /* the next entry of the ring CPU2 reads */
+    uint32_t health_windows;           /* the monitor's windows closed so far */
+    pmlkboostevm_health_out_t health;    /* the last window's ESR/ESR_0, C/C_0 (IQ20), sigmas and latched flags */
 } pmlkboostevm_from_cpu2_t;
 
 extern volatile pmlkboostevm_to_cpu2_t pmlkboostevm_to_cpu2;
