@@ -246,19 +246,26 @@ class FirmwareMPC:
         return {}
 
 
+def sil_twin(f: FirmwareMPC):
+    """The SIL step (`--impl c`) that the firmware ``f`` must equal: with the health monitor the
+    plant is sampled at its instants, which splits each period there (a saturating inductor's L
+    is then held over other chunks), so the twin's plant is split the same way."""
+    from .controllers import GeneratedMPC
+    g = GeneratedMPC(f.comp)
+    g.observes_instants = g.observes_off_first = f.health
+    return g
+
+
 def compare_with_sil(comp: Compiled, scenarios=None) -> list[dict]:
     """Every scenario with the firmware in the loop and with the SIL step (`--impl c`), the
     same ADC codes in: the decisions must be identical in every period up to the first
     hardware (CMPSS) trip, which the SIL does not model. One row per scenario."""
     import numpy as np
 
-    from .controllers import GeneratedMPC
     from .loop import run
     spec = comp.spec
-    f, g = FirmwareMPC(comp), GeneratedMPC(comp)
-    # with the health monitor the plant is sampled at its instants, which splits each period there
-    # (a saturating inductor's L is then held over other chunks): the SIL's plant is split the same way
-    g.observes_instants = g.observes_off_first = f.health
+    f = FirmwareMPC(comp)
+    g = sil_twin(f)
     rows = []
     for sc in (spec.scenarios if scenarios is None else scenarios):
         rf, rc = run(spec, sc, f), run(spec, sc, g)

@@ -180,7 +180,8 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
             samples = None
             if plant.samples is not None:
                 noise = instant_noise.standard_normal((len(plant.samples), 2)) * spec.plant.adc.noise_lsb
-                samples = adc.instants(plant.samples, noise, codes=(by_codes or firmware) and getattr(controller, "observes_codes", False))
+                as_codes = (by_codes or firmware) and getattr(controller, "observes_codes", False)
+                samples = adc.instants(plant.samples, noise, codes=as_codes)
             controller.observe(samples, n_on / N, meas[2], u_on)
         if firmware:
             controller.after_period(plant.i_peak, vmax)

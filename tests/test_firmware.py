@@ -13,8 +13,7 @@ from codegen.audit import load_target
 from codegen.errors import SpecError
 from codegen.hostbuild import CFLAGS
 from codegen.pipeline import compile_spec
-from sim.controllers import GeneratedMPC
-from sim.firmware import FAKE_DIR, FirmwareMPC
+from sim.firmware import FAKE_DIR, FirmwareMPC, sil_twin
 from sim.loop import run
 
 from .conftest import ROOT, edited_spec
@@ -93,7 +92,8 @@ def test_gate_table_decodes_back_to_every_candidate(spec):
 
 
 def _equal_runs(spec, comp, scenarios):
-    f, g = FirmwareMPC(comp), GeneratedMPC(comp)
+    f = FirmwareMPC(comp)
+    g = sil_twin(f)
     out = {}
     for sc in scenarios:
         rf, rc = run(spec, sc, f), run(spec, sc, g)
@@ -162,7 +162,7 @@ def test_a_second_spec_regenerates_its_firmware_with_nothing_edited():
     c2 = compile_spec(s2)
     base = firmware.render_firmware(compile_spec(_spec(pinn__enabled=False)))
     f2 = firmware.render_firmware(c2)
-    assert "EPWM_setTimeBasePeriod(PMLKBOOSTEVM_EPWM_BASE, 249u)" in f2["firmware/board.c"]
+    assert "EPWM_setTimeBasePeriod(base, 249u)" in f2["firmware/board.c"]       # ePWM1, 2 and 3
     assert f2["firmware/sensors.h"] != base["firmware/sensors.h"]
     dac = round((0.1 * 16.8 + 0.6) / 3.3 * 4096)
     assert f"CMPSS_setDACValueHigh(CMPSS1_BASE, {dac}u)" in f2["firmware/board.c"]

@@ -68,14 +68,20 @@ const uint16_t pmlkboostevm_gate_observable[PMLKBOOSTEVM_N_GATES] = {
     0u, 0u, 0u, 0u, 1u, 1u, 1u, 0u, 0u, 0u, 0u, 0u, 0u, 0u, 1u, 1u, 1u, 0u, 0u, 0u, 0u
 };
 
+/* up-count from 0 to TBPRD at EPWMCLK, no phase load: the PWM period */
+static void pmlkboostevm_time_base_init(uint32_t base)
+{
+    EPWM_setClockPrescaler(base, EPWM_CLOCK_DIVIDER_1, EPWM_HSCLOCK_DIVIDER_1);
+    EPWM_setTimeBaseCounterMode(base, EPWM_COUNTER_MODE_UP);
+    EPWM_setTimeBasePeriod(base, 166u);
+    EPWM_setTimeBaseCounter(base, 0u);
+    EPWM_disablePhaseShiftLoad(base);
+}
+
 static void pmlkboostevm_epwm_init(void)
 {
     GPIO_setPinConfig(GPIO_0_EPWM1A);
-    EPWM_setClockPrescaler(PMLKBOOSTEVM_EPWM_BASE, EPWM_CLOCK_DIVIDER_1, EPWM_HSCLOCK_DIVIDER_1);
-    EPWM_setTimeBaseCounterMode(PMLKBOOSTEVM_EPWM_BASE, EPWM_COUNTER_MODE_UP);
-    EPWM_setTimeBasePeriod(PMLKBOOSTEVM_EPWM_BASE, 166u);
-    EPWM_setTimeBaseCounter(PMLKBOOSTEVM_EPWM_BASE, 0u);
-    EPWM_disablePhaseShiftLoad(PMLKBOOSTEVM_EPWM_BASE);
+    pmlkboostevm_time_base_init(PMLKBOOSTEVM_EPWM_BASE);
     EPWM_setCounterCompareShadowLoadMode(PMLKBOOSTEVM_EPWM_BASE, EPWM_COUNTER_COMPARE_A, EPWM_COMP_LOAD_ON_CNTR_ZERO);
     EPWM_setActionQualifierShadowLoadMode(PMLKBOOSTEVM_EPWM_BASE, EPWM_ACTION_QUALIFIER_A, EPWM_AQ_LOAD_ON_CNTR_ZERO);
     EPWM_setCounterCompareValue(PMLKBOOSTEVM_EPWM_BASE, EPWM_COUNTER_COMPARE_A, pmlkboostevm_gate_cmpa[PMLKBOOSTEVM_HELD]);
@@ -98,11 +104,7 @@ static void pmlkboostevm_epwm_init(void)
  * and drives no pin: its CMPC (and CMPD) trigger the health monitor's in-period SOCs */
 static void pmlkboostevm_health_timer_init(uint32_t base, uint16_t with_cmpd)
 {
-    EPWM_setClockPrescaler(base, EPWM_CLOCK_DIVIDER_1, EPWM_HSCLOCK_DIVIDER_1);
-    EPWM_setTimeBaseCounterMode(base, EPWM_COUNTER_MODE_UP);
-    EPWM_setTimeBasePeriod(base, 166u);
-    EPWM_setTimeBaseCounter(base, 0u);
-    EPWM_disablePhaseShiftLoad(base);
+    pmlkboostevm_time_base_init(base);
     EPWM_setCounterCompareShadowLoadMode(base, EPWM_COUNTER_COMPARE_C, EPWM_COMP_LOAD_ON_CNTR_ZERO);
     EPWM_setCounterCompareValue(base, EPWM_COUNTER_COMPARE_C, 167u);
     EPWM_setADCTriggerSource(base, EPWM_SOC_A, EPWM_SOC_TBCTR_U_CMPC);
