@@ -188,10 +188,15 @@ def observable(f: "HealthFormats", u: int, n_on: int) -> bool:
     first // 2, first and first + second // 2 ticks (first: the on interval where u = 1, the
     off interval where u = 0), so both halves must hold a conversion. The firmware pushes only
     such periods to the monitor, and sim/ (pinn.health.MonitoredMPC) leaves out the others."""
-    if not 0 < n_on < f.ticks:
+    return convertible(f.ticks, f.soc_ticks, u, n_on)
+
+
+def convertible(ticks: int, soc: int, u: int, n_on: int) -> bool:
+    """:func:`observable` for a period of ``ticks`` and conversions of ``soc`` ticks."""
+    if not 0 < n_on < ticks:
         return False
-    first = n_on if u else f.ticks - n_on
-    return first // 2 >= f.soc_ticks and (f.ticks - first) // 2 >= f.soc_ticks
+    first = n_on if u else ticks - n_on
+    return first // 2 >= soc and (ticks - first) // 2 >= soc
 
 
 def formats(spec: Spec, q_i: int, q_v: int) -> HealthFormats:

@@ -219,7 +219,27 @@ def _ratings(spec: Spec) -> list[Finding]:
     return out
 
 
-RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware, _ratings)
+def _health(spec: Spec) -> list[Finding]:
+    """The capacitor health monitor reads a period only where the ADC can convert its four
+    samples in turn (codegen.health_codegen.observable): a design none of whose duties allows
+    that never closes a window."""
+    from . import contract, health_codegen
+    if not health_codegen.applies(spec):
+        return []
+    soc = health_codegen.soc_ticks(spec)
+    N = contract.pwm_period_ticks(spec)
+    if soc == 0 or any(health_codegen.convertible(N, soc, u, n_on) for u in (0, 1)
+                       for n_on in contract.cmpa_table(spec, spec.controller.duty_set)):
+        return []
+    tick = 1.0 / spec.target.pwm_clock_hz
+    return [Finding("warning", "health",
+                    f"no duty of controller.duty_set leaves both halves of the period {soc * tick * 1e9:.0f} ns for one "
+                    f"ADC conversion (the period is {N * tick * 1e9:.0f} ns): the monitor's four samples never fit, "
+                    "and it never closes a window",
+                    "buffer the i_L and v_C front ends (a shorter sample window), or lower f_s")]
+
+
+RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware, _ratings, _health)
 
 
 def check(spec: Spec) -> list[Finding]:

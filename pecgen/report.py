@@ -104,8 +104,8 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
            "timing_audit": _over_budget(aud)}
     if fw_ok is not None:
         checks["firmware_in_loop"] = fw_ok
-        why["firmware_in_loop"] = ("the firmware's decisions differ from the SIL's, an ISR went missing or the boot "
-                                   "self-test failed (## Firmware in the loop)")
+        why["firmware_in_loop"] = ("the firmware's decisions differ from the SIL's, an ISR went missing, the boot "
+                                   "self-test failed, or CPU2's health monitor differs from the SIL's (## Firmware in the loop)")
     if sim_results:
         accept_lines, failing_scenarios = acceptance_section(spec, sim_results)
         lines += accept_lines
@@ -191,7 +191,37 @@ def firmware_section(comp, no_firmware: str | None) -> tuple[list[str], bool | N
                      f"{r['v_o_peak_v']:.2f} / {r['v_o_peak_sil_v']:.2f} |")
     lines += ["", "Periods after a hardware (CMPSS) trip are not compared: the SIL step has no comparator."]
     ok = all(r["mismatches"] == 0 and r["isr_missing"] == 0 and r["boot"] == 0 for r in rows)
-    lines += timed_firmware_lines(comp)
+    health_lines, health_ok = firmware_health_lines(comp)
+    lines += health_lines + timed_firmware_lines(comp)
+    return lines, ok and health_ok
+
+
+def firmware_health_lines(comp) -> tuple[list[str], bool]:
+    """On each scenario whose capacitor ages: CPU2's health monitor in the firmware against the
+    SIL monitor beside the same (PINN-adapted) step, window by window, and the fake's check that
+    every SOC fired at the plant's instant. (True, no lines) where the spec has no such scenario."""
+    spec = comp.spec
+    ageing = [sc for sc in spec.scenarios if {"C", "R_C"} & set(dict(sc.plant_ramp))]
+    if comp.health is None or not ageing:
+        return [], True
+    from codegen.health_codegen import COut
+    from pinn.health import MonitoredMPC
+    from sim.firmware import FirmwareMPC
+    from sim.loop import run
+    keys = dict(COut._fields_)
+    lines, ok = ["", "The capacitor health monitor, run by CPU2 on the periods the ISR hands it (SOC1-3 fired by ePWM2/3):", "",
+                 "| scenario | windows (firmware / SIL) | equal, bit for bit | SOCs off their instant | ESR flag |",
+                 "|---|---|---|---|---|"], True
+    for sc in ageing:
+        fw, sil = FirmwareMPC(comp), MonitoredMPC(comp, adaptive=True)
+        r = run(spec, sc, fw)
+        run(spec, sc, sil)
+        got = [{k: v for k, v in w.items() if k in keys} for w in fw.health_windows]
+        same = got == sil.c_windows
+        ok &= same and fw.instant_mismatches == 0
+        flag = next(((w["period"] - r.n_warm) * r.T for w in fw.health_windows if w["ESR_high"]), None)
+        lines.append(f"| {sc.name} | {len(got)} / {len(sil.c_windows)} | {'yes' if same else '**no**'} | "
+                     f"{fw.instant_mismatches} | {'never' if flag is None else f'trips at {flag * 1e3:.2f} ms'} |")
     return lines, ok
 
 

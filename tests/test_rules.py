@@ -194,3 +194,12 @@ def test_a_short_that_no_controller_can_limit_is_named_with_its_current():
          "within_ratings": False, "i_L_peak_a": 128.7, "v_o_peak_v": 24.1, "v_C_peak_v": 24.1}
     assert "no gate pattern limits it" in acceptance(spec, "fault_output_short", m)[0]
     assert "no gate pattern" not in acceptance(mild, "fault_output_short", m)[0]
+
+
+def test_a_design_whose_monitor_can_never_read_a_period_is_warned():
+    """The health monitor's four samples need a conversion (290 ns for the shipped front ends)
+    in each half of the period: at 1 MHz no duty allows that, so `check` warns on health."""
+    assert "health" not in _fields(load_spec(SPEC), "warning")
+    fast = _spec(sampling__f_s="1 MHz")
+    f = [x for x in rules.check(fast) if x.field == "health"]
+    assert len(f) == 1 and f[0].level == "warning" and "290 ns" in f[0].reason and "1000 ns" in f[0].reason
