@@ -126,22 +126,23 @@ class FirmwareMPC:
         return type("FromCpu2", (ctypes.Structure,), {"_fields_": fields})
 
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
-        """The period's instants (ADC codes of i_L and v_C; None: not sampled) into the SOC1-3
-        results of the modules that convert them, where the firmware's compare values fired
-        them; each SOC's tick must be the plant's instant (first // 2, first, first + second //
-        2), else ``instant_mismatches`` counts it."""
+        """The period's instants (ADC codes of i_L and v_C; None: not sampled) into the results
+        of the SOCs that the firmware's compare values fired (SOC1-3 or SOC4-6, alternate
+        periods); each SOC's tick must be the plant's instant (first // 2, first, first +
+        second // 2), else ``instant_mismatches`` counts it."""
         if samples is None:
             return
         N = self._period_ticks()
         n_on = round(d * N)
         first = n_on if u else N - n_on
         want = (first // 2, first, first + (N - first) // 2)
-        for n in (1, 2, 3):
-            for m, code in zip(self._health_modules, samples[n]):
+        for n in range(1, 7):                 # SOC1-3 and SOC4-6: the firmware alternates the two sets
+            k = (n - 1) % 3 + 1               # the instant: the first interval's middle, the switch, the second's
+            for m, code in zip(self._health_modules, samples[k]):
                 tick = int(self.lib.fake_soc_tick(m, n))
                 if tick == 0xFFFF:
                     continue
-                if tick != want[n - 1]:
+                if tick != want[k - 1]:
                     self.instant_mismatches += 1
                 self.lib.fake_set_soc_result(m, n, int(code))
 

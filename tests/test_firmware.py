@@ -19,7 +19,7 @@ from sim.loop import run
 from .conftest import ROOT, edited_spec
 
 GEN = ROOT / "generated" / "pmlkboostevm"
-EPWM1_BASE, EPWM2_BASE, EPWM3_BASE = 0x4000, 0x4100, 0x4200
+EPWM1_BASE, EPWM2_BASE, EPWM3_BASE, EPWM4_BASE, EPWM5_BASE = 0x4000, 0x4100, 0x4200, 0x4300, 0x4400
 ADC_BASES = {"A": 0x7400, "B": 0x7480, "C": 0x7500, "D": 0x7580}
 CMPSS_BASE = {n: 0x5C80 + 0x20 * (n - 1) for n in range(1, 9)}
 
@@ -53,12 +53,14 @@ def test_configuration_is_what_the_spec_says(fw, spec):
 
     def args(name):
         return [a for n, a in log if n == name]
-    # ePWM1: up-count, TBPRD = EPWMCLK / f_s - 1 = 100 MHz / 600 kHz - 1, SOCA at zero; ePWM2 and
-    # ePWM3 count with it for the health monitor's instants: SOCA at CMPC (8), ePWM2's SOCB at CMPD (10)
-    assert args("EPWM_setTimeBasePeriod") == [(b, round(100e6 / 600e3) - 1) for b in (EPWM1_BASE, EPWM2_BASE, EPWM3_BASE)]
-    assert args("EPWM_setTimeBaseCounterMode") == [(b, 0) for b in (EPWM1_BASE, EPWM2_BASE, EPWM3_BASE)]
+    # ePWM1: up-count, TBPRD = EPWMCLK / f_s - 1 = 100 MHz / 600 kHz - 1, SOCA at zero; ePWM2-5
+    # count with it for the health monitor's instants, two sets: SOCA at CMPC (8), SOCB at CMPD (10)
+    bases = (EPWM1_BASE, EPWM2_BASE, EPWM3_BASE, EPWM4_BASE, EPWM5_BASE)
+    assert args("EPWM_setTimeBasePeriod") == [(b, round(100e6 / 600e3) - 1) for b in bases]
+    assert args("EPWM_setTimeBaseCounterMode") == [(b, 0) for b in bases]
     assert args("EPWM_setADCTriggerSource") == [(EPWM1_BASE, 0, 1), (EPWM2_BASE, 0, 8), (EPWM2_BASE, 1, 10),
-                                                (EPWM3_BASE, 0, 8)]
+                                                (EPWM3_BASE, 0, 8), (EPWM4_BASE, 0, 8), (EPWM4_BASE, 1, 10),
+                                                (EPWM5_BASE, 0, 8)]
     assert (EPWM1_BASE, 0, 0) in args("EPWM_setCounterCompareShadowLoadMode")       # CMPA loads at zero
     assert (EPWM1_BASE, 0, 0) in args("EPWM_setActionQualifierShadowLoadMode")      # AQCTLA too
     # one SOC0 per module, triggered by EPWM1 SOCA (5), the pin's input, ACQPS from the source
@@ -67,12 +69,13 @@ def test_configuration_is_what_the_spec_says(fw, spec):
     socs = {(a[0], a[1]): a[1:] for a in args("ADC_setupSOC")}
     for s in spec.plant.sensors.channels:
         assert socs[ADC_BASES[s.module], 0] == (0, 5, s.input, 15)
-    # the health monitor's SOC1-3 on the i_L and v_C modules: ePWM2 SOCA (7), ePWM3 SOCA (9), ePWM2 SOCB (8)
+    # the health monitor's SOC1-3 and SOC4-6 on the i_L and v_C modules: ePWM2 SOCA (7), ePWM3 SOCA
+    # (9), ePWM2 SOCB (8); ePWM4 SOCA (11), ePWM5 SOCA (13), ePWM4 SOCB (12)
     for ch in ("i_L", "v_C"):
         s = spec.plant.sensors[ch]
-        assert [socs[ADC_BASES[s.module], n] for n in (1, 2, 3)] == [(1, 7, s.input, 15), (2, 9, s.input, 15),
-                                                                     (3, 8, s.input, 15)]
-    assert len(socs) == 3 + 6
+        assert [socs[ADC_BASES[s.module], n][1] for n in range(1, 7)] == [7, 9, 8, 11, 13, 12]
+        assert all(socs[ADC_BASES[s.module], n][2:] == (s.input, 15) for n in range(1, 7))
+    assert len(socs) == 3 + 12
     # CMPSS trips: i_L above 1.2 x 14 A = 16.8 A -> 0.12 * 16.8 + 0.6 = 2.616 V of 3.3 V -> 3247;
     # v_C above 1.05 x 30 V = 31.5 V -> 0.05 * 31.5 = 1.575 V -> 1955
     dacs = dict(args("CMPSS_setDACValueHigh"))

@@ -20,7 +20,7 @@ void fake_gate(uint16_t *cmpa, uint16_t *aq, int16_t *tripped);
 void fake_shadow(uint16_t *cmpa, uint16_t *aq);
 void fake_set_shadow(uint16_t cmpa, uint16_t aq);
 uint16_t fake_tz_flags(void);
-/* SOC n (1..3) of ADC module: the tick of this period at which its trigger fired (CMPC or CMPD
+/* SOC n (1..6) of ADC module: the tick of this period at which its trigger fired (CMPC or CMPD
  * of the ePWM that triggers it, as loaded at TBCTR = 0), or 0xFFFF when it did not fire; and
  * its conversion result, which the bench sets from the plant's sample at that tick */
 uint16_t fake_soc_tick(uint16_t module, uint16_t soc);

@@ -21,7 +21,7 @@ typedef struct {
     uint16_t tz_action_a, tz_flags, tzsel, dcah_input, dca1_condition;
 } Epwm;
 
-#define N_XSOC 4                  /* SOC1..3: the health monitor's instants (index 0 unused) */
+#define N_XSOC 7                  /* SOC1..6: the health monitor's instants (index 0 unused) */
 
 typedef struct {
     uint16_t soc_trigger, soc_channel, soc_acqps, soc_configured;
@@ -38,7 +38,7 @@ typedef struct {
 static struct {
     double vdda;
     Epwm epwm;
-    Epwm aux[2];                 /* ePWM2, ePWM3: time bases counting with ePWM1's (TBCLKSYNC), no output */
+    Epwm aux[4];                 /* ePWM2-5: time bases counting with ePWM1's (TBCLKSYNC), no output */
     Adc adc[N_ADC];
     Cmpss cmpss[N_CMPSS];
     uint16_t input_code[N_ADC][16];
@@ -100,6 +100,8 @@ static Epwm *epwm(uint32_t base)
     case EPWM1_BASE: return &F.epwm;
     case EPWM2_BASE: return &F.aux[0];
     case EPWM3_BASE: return &F.aux[1];
+    case EPWM4_BASE: return &F.aux[2];
+    case EPWM5_BASE: return &F.aux[3];
     default: return NULL;
     }
 }
@@ -158,6 +160,9 @@ uint16_t fake_soc_tick(uint16_t module, uint16_t soc)
     case ADC_TRIGGER_EPWM2_SOCA: return soc_tick(&F.aux[0], 0);
     case ADC_TRIGGER_EPWM2_SOCB: return soc_tick(&F.aux[0], 1);
     case ADC_TRIGGER_EPWM3_SOCA: return soc_tick(&F.aux[1], 0);
+    case ADC_TRIGGER_EPWM4_SOCA: return soc_tick(&F.aux[2], 0);
+    case ADC_TRIGGER_EPWM4_SOCB: return soc_tick(&F.aux[2], 1);
+    case ADC_TRIGGER_EPWM5_SOCA: return soc_tick(&F.aux[3], 0);
     default: return 0xFFFFU;
     }
 }
@@ -228,8 +233,9 @@ int16_t fake_period_start(void)
         return 0;
     }
     shadow_loads(&F.epwm);
-    shadow_loads(&F.aux[0]);
-    shadow_loads(&F.aux[1]);
+    for (m = 0; m < 4; ++m) {
+        shadow_loads(&F.aux[m]);
+    }
     if (!(F.epwm.soca_enabled && F.epwm.soca_source == (uint16_t)EPWM_SOC_TBCTR_ZERO && F.epwm.soca_prescale == 1U)) {
         return 0;
     }

@@ -139,14 +139,20 @@ static void pmlkboostevm_adc_init(void)
     ADC_setInterruptPulseMode(ADCC_BASE, ADC_PULSE_END_OF_CONV);
     ADC_enableConverter(ADCC_BASE);
     ADC_setupSOC(ADCC_BASE, ADC_SOC_NUMBER0, ADC_TRIGGER_EPWM1_SOCA, ADC_CH_ADCIN2, 15u);
-    /* i_L's three more instants for the health monitor: SOC1, SOC2, SOC3 (board.h) */
+    /* i_L's three more instants for the health monitor, two sets (board.h) */
     ADC_setupSOC(ADCA_BASE, ADC_SOC_NUMBER1, ADC_TRIGGER_EPWM2_SOCA, ADC_CH_ADCIN2, 15u);
     ADC_setupSOC(ADCA_BASE, ADC_SOC_NUMBER2, ADC_TRIGGER_EPWM3_SOCA, ADC_CH_ADCIN2, 15u);
     ADC_setupSOC(ADCA_BASE, ADC_SOC_NUMBER3, ADC_TRIGGER_EPWM2_SOCB, ADC_CH_ADCIN2, 15u);
-    /* v_C's three more instants for the health monitor: SOC1, SOC2, SOC3 (board.h) */
+    ADC_setupSOC(ADCA_BASE, ADC_SOC_NUMBER4, ADC_TRIGGER_EPWM4_SOCA, ADC_CH_ADCIN2, 15u);
+    ADC_setupSOC(ADCA_BASE, ADC_SOC_NUMBER5, ADC_TRIGGER_EPWM5_SOCA, ADC_CH_ADCIN2, 15u);
+    ADC_setupSOC(ADCA_BASE, ADC_SOC_NUMBER6, ADC_TRIGGER_EPWM4_SOCB, ADC_CH_ADCIN2, 15u);
+    /* v_C's three more instants for the health monitor, two sets (board.h) */
     ADC_setupSOC(ADCB_BASE, ADC_SOC_NUMBER1, ADC_TRIGGER_EPWM2_SOCA, ADC_CH_ADCIN2, 15u);
     ADC_setupSOC(ADCB_BASE, ADC_SOC_NUMBER2, ADC_TRIGGER_EPWM3_SOCA, ADC_CH_ADCIN2, 15u);
     ADC_setupSOC(ADCB_BASE, ADC_SOC_NUMBER3, ADC_TRIGGER_EPWM2_SOCB, ADC_CH_ADCIN2, 15u);
+    ADC_setupSOC(ADCB_BASE, ADC_SOC_NUMBER4, ADC_TRIGGER_EPWM4_SOCA, ADC_CH_ADCIN2, 15u);
+    ADC_setupSOC(ADCB_BASE, ADC_SOC_NUMBER5, ADC_TRIGGER_EPWM5_SOCA, ADC_CH_ADCIN2, 15u);
+    ADC_setupSOC(ADCB_BASE, ADC_SOC_NUMBER6, ADC_TRIGGER_EPWM4_SOCB, ADC_CH_ADCIN2, 15u);
     DEVICE_DELAY_US(1000u);                               /* the ADCs' power-up time */
     ADC_setInterruptSource(PMLKBOOSTEVM_ADC_INT_BASE, ADC_INT_NUMBER1, (uint16_t)ADC_SOC_NUMBER0);
     ADC_enableInterrupt(PMLKBOOSTEVM_ADC_INT_BASE, ADC_INT_NUMBER1);
@@ -180,8 +186,10 @@ void pmlkboostevm_board_init(void)
     SysCtl_setEPWMClockDivider(SYSCTL_EPWMCLK_DIV_2);     /* EPWMCLK = 200 MHz / 2 = 100 MHz */
     SysCtl_disablePeripheral(SYSCTL_PERIPH_CLK_TBCLKSYNC);
     pmlkboostevm_epwm_init();
-    pmlkboostevm_health_timer_init(PMLKBOOSTEVM_HEALTH_EPWM_BASE, 1u);
-    pmlkboostevm_health_timer_init(PMLKBOOSTEVM_SWITCH_EPWM_BASE, 0u);
+    pmlkboostevm_health_timer_init(PMLKBOOSTEVM_HEALTH_EPWM_BASE_0, 1u);
+    pmlkboostevm_health_timer_init(PMLKBOOSTEVM_SWITCH_EPWM_BASE_0, 0u);
+    pmlkboostevm_health_timer_init(PMLKBOOSTEVM_HEALTH_EPWM_BASE_1, 1u);
+    pmlkboostevm_health_timer_init(PMLKBOOSTEVM_SWITCH_EPWM_BASE_1, 0u);
     pmlkboostevm_adc_init();
     pmlkboostevm_trip_init();
     GPIO_setPadConfig(PMLKBOOSTEVM_SELFTEST_GPIO, GPIO_PIN_TYPE_STD);

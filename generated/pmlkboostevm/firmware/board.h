@@ -15,11 +15,13 @@
  *         source 100 ohm -> ACQPS 15 (80 ns), result after 290 ns
  *   The ISR runs on ADCAINT1 (the last module to finish).
  * The capacitor health monitor's three more instants per period (docs/pinn.md), on i_L and v_C:
- *   SOC1 at the first interval's middle (ePWM2 CMPC, SOCA), SOC2 at the switching instant
- *   (ePWM3 CMPC, SOCA) and SOC3 at the second interval's middle (ePWM2 CMPD, SOCB). ePWM2 and
- *   ePWM3 count with ePWM1 (same clock and period, started together by TBCLKSYNC) and drive
- *   no pin. Their compare values come per gate from the tables below, shadowed like CMPA; a
- *   gate whose instants lie closer than the ADC converts gets 167 (> TBPRD): no trigger.
+ *   the first interval's middle (CMPC, SOCA of ePWM2 or ePWM4), the switching instant (CMPC,
+ *   SOCA of ePWM3 or ePWM5) and the second interval's middle (CMPD, SOCB of ePWM2 or ePWM4),
+ *   converted by SOC1-3 in one period and SOC4-6 in the next: the ISR reads a period's results
+ *   after the next period has begun, whose conversions then land in the other three. ePWM2-5
+ *   count with ePWM1 (same clock and period, started together by TBCLKSYNC) and drive no pin.
+ *   Their compare values come per gate from the tables below, shadowed like CMPA; the idle set,
+ *   and a gate whose instants lie closer than the ADC converts, get 167 (> TBPRD): no trigger.
  * Hardware trip (one-shot, independent of the software), ePWM X-BAR TRIP4 -> DCAEVT1 -> TZA low:
  *   CMPSS1 on i_L: above 16.8 A (2.616 V at the pin, DAC 3247 of 3.3 V)
  *   CMPSS3 on v_C: above 31.5 V (1.575 V at the pin, DAC 1955 of 3.3 V)
@@ -56,8 +58,12 @@ extern const uint16_t pmlkboostevm_gate_mid2[PMLKBOOSTEVM_N_GATES];
 extern const uint16_t pmlkboostevm_gate_on[PMLKBOOSTEVM_N_GATES];
 extern const int16_t pmlkboostevm_gate_u[PMLKBOOSTEVM_N_GATES];
 extern const uint16_t pmlkboostevm_gate_observable[PMLKBOOSTEVM_N_GATES];
-#define PMLKBOOSTEVM_HEALTH_EPWM_BASE   EPWM2_BASE   /* CMPC: the first interval's middle, CMPD: the second's */
-#define PMLKBOOSTEVM_SWITCH_EPWM_BASE   EPWM3_BASE   /* CMPC: the switching instant */
+/* the two sets of the monitor's time bases: CMPC the first interval's middle, CMPD the second's;
+ * and CMPC the switching instant */
+#define PMLKBOOSTEVM_HEALTH_EPWM_BASE_0   EPWM2_BASE
+#define PMLKBOOSTEVM_SWITCH_EPWM_BASE_0   EPWM3_BASE
+#define PMLKBOOSTEVM_HEALTH_EPWM_BASE_1   EPWM4_BASE
+#define PMLKBOOSTEVM_SWITCH_EPWM_BASE_1   EPWM5_BASE
 
 void pmlkboostevm_board_init(void);   /* clocks gated, ePWM (held off by a forced trip), ADCs, CMPSS, X-BAR */
 void pmlkboostevm_pwm_start(void);    /* clear the forced trip and start the time base */

@@ -11,7 +11,7 @@
 /* The ISR's cycles, from CPU timer 1 (SYSCLK, counting down) read at its entry and exit:
  * add the entry latency and the context save/restore (~50 cycles) for the full cost. Read
  * it with a debugger (Expressions: pmlkboostevm_profile) or print it from the idle loop.
- * The audit (`pecgen audit`) estimates 4851 cycles for the whole ISR against a
+ * The audit (`pecgen audit`) estimates 4873 cycles for the whole ISR against a
  * budget of 275 (333 per period, less the ADC's latency): it does NOT fit. */
 typedef struct {
     uint32_t min;
@@ -19,7 +19,7 @@ typedef struct {
     uint32_t sum_lo;                   /* sum of cycles, low and high words (no 64-bit add in the ISR) */
     uint32_t sum_hi;
     uint32_t count;
-    uint32_t audit_estimate;           /* 4851: the audit's worst case, for comparison */
+    uint32_t audit_estimate;           /* 4873: the audit's worst case, for comparison */
 } pmlkboostevm_isr_profile_t;
 
 typedef struct {
@@ -40,6 +40,7 @@ typedef struct {
     uint32_t hw_trip_periods;          /* periods the present hardware trip has held the switch off */
     uint16_t health_n;                 /* periods since the health monitor last read one, modulo 16 */
     uint16_t health_gate;              /* the gate running in this period (the last ISR's decision) */
+    uint16_t health_set;               /* the SOC set (0: SOC1-3, 1: SOC4-6) this ISR reads and arms */
     int16_t health_u_prev;             /* the pattern of the period before it */
     uint16_t health_i0;                /* this period's SOC0 codes: the monitor's start samples */
     uint16_t health_v0;

@@ -29,6 +29,7 @@ void pmlkboostevm_cpu1_reset(void)
     pmlkboostevm_cpu1.hw_trip_periods = 0u;
     pmlkboostevm_cpu1.health_n = 1u;   /* the first ISR's period is the run's first: sim counts it 1 */
     pmlkboostevm_cpu1.health_gate = PMLKBOOSTEVM_HELD;
+    pmlkboostevm_cpu1.health_set = 0u;
     pmlkboostevm_cpu1.health_u_prev = 0;
     pmlkboostevm_cpu1.health_i0 = 0u;
     pmlkboostevm_cpu1.health_v0 = 0u;
@@ -40,7 +41,7 @@ void pmlkboostevm_cpu1_reset(void)
     pmlkboostevm_profile.sum_lo = 0u;
     pmlkboostevm_profile.sum_hi = 0u;
     pmlkboostevm_profile.count = 0u;
-    pmlkboostevm_profile.audit_estimate = 4851u;
+    pmlkboostevm_profile.audit_estimate = 4873u;
 }
 
 /* this period's sample (i_L, v_C, u, d, v_in) into the ISR's half of the window ring */
@@ -86,7 +87,8 @@ static void pmlkboostevm_window_handover(void)
 
 /* the period that just ended, for the capacitor health monitor on CPU2: one period in 16,
  * where its gate's instants could be converted (board.h): its start (the last ISR's SOC0
- * codes), its three instants (SOC1-3, converted during it), its on-time and patterns */
+ * codes), its three instants (converted during it by the SOC set this ISR reads: the period
+ * now under way converts into the other), its on-time and patterns */
 static void pmlkboostevm_health_push(uint16_t i_code, uint16_t v_code)
 {
     pmlkboostevm_cpu1_t *c = &pmlkboostevm_cpu1;
@@ -100,12 +102,21 @@ static void pmlkboostevm_health_push(uint16_t i_code, uint16_t v_code)
             volatile pmlkboostevm_health_sample_t *x = &pmlkboostevm_to_cpu2.health[head];
             x->i_code[0] = c->health_i0;
             x->v_code[0] = c->health_v0;
-            x->i_code[1] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER1);
-            x->i_code[2] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER2);
-            x->i_code[3] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER3);
-            x->v_code[1] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER1);
-            x->v_code[2] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER2);
-            x->v_code[3] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER3);
+            if (c->health_set == 0u) {
+                x->i_code[1] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER1);
+                x->v_code[1] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER1);
+                x->i_code[2] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER2);
+                x->v_code[2] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER2);
+                x->i_code[3] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER3);
+                x->v_code[3] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER3);
+            } else {
+                x->i_code[1] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER4);
+                x->v_code[1] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER4);
+                x->i_code[2] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER5);
+                x->v_code[2] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER5);
+                x->i_code[3] = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER6);
+                x->v_code[3] = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER6);
+            }
             x->on_ticks = pmlkboostevm_gate_on[g];
             x->u = pmlkboostevm_gate_u[g];
             x->u_prev = c->health_u_prev;
@@ -120,6 +131,14 @@ static void pmlkboostevm_health_push(uint16_t i_code, uint16_t v_code)
     c->health_gate = c->gate;                          /* the gate that runs in the period now under way */
     c->health_i0 = i_code;
     c->health_v0 = v_code;
+}
+
+/* one set of the monitor's time bases: the instants of gate k (HELD: none) */
+static void pmlkboostevm_health_arm(uint32_t mid_base, uint32_t switch_base, uint16_t k)
+{
+    EPWM_setCounterCompareValue(mid_base, EPWM_COUNTER_COMPARE_C, pmlkboostevm_gate_mid1[k]);
+    EPWM_setCounterCompareValue(mid_base, EPWM_COUNTER_COMPARE_D, pmlkboostevm_gate_mid2[k]);
+    EPWM_setCounterCompareValue(switch_base, EPWM_COUNTER_COMPARE_C, pmlkboostevm_gate_switch[k]);
 }
 
 static void pmlkboostevm_profile_add(uint32_t cycles)
@@ -141,9 +160,15 @@ static void pmlkboostevm_finish(uint16_t k, uint32_t t0)
     c->gate = k;
     EPWM_setCounterCompareValue(PMLKBOOSTEVM_EPWM_BASE, EPWM_COUNTER_COMPARE_A, pmlkboostevm_gate_cmpa[k]);
     EPWM_setActionQualifierActionComplete(PMLKBOOSTEVM_EPWM_BASE, EPWM_AQ_OUTPUT_A, pmlkboostevm_gate_aq[k]);
-    EPWM_setCounterCompareValue(PMLKBOOSTEVM_HEALTH_EPWM_BASE, EPWM_COUNTER_COMPARE_C, pmlkboostevm_gate_mid1[k]);
-    EPWM_setCounterCompareValue(PMLKBOOSTEVM_HEALTH_EPWM_BASE, EPWM_COUNTER_COMPARE_D, pmlkboostevm_gate_mid2[k]);
-    EPWM_setCounterCompareValue(PMLKBOOSTEVM_SWITCH_EPWM_BASE, EPWM_COUNTER_COMPARE_C, pmlkboostevm_gate_switch[k]);
+    /* the monitor's instants of the next period, in the set this ISR read (free until then); the other idle */
+    if (c->health_set == 0u) {
+        pmlkboostevm_health_arm(PMLKBOOSTEVM_HEALTH_EPWM_BASE_0, PMLKBOOSTEVM_SWITCH_EPWM_BASE_0, k);
+        pmlkboostevm_health_arm(PMLKBOOSTEVM_HEALTH_EPWM_BASE_1, PMLKBOOSTEVM_SWITCH_EPWM_BASE_1, PMLKBOOSTEVM_HELD);
+    } else {
+        pmlkboostevm_health_arm(PMLKBOOSTEVM_HEALTH_EPWM_BASE_1, PMLKBOOSTEVM_SWITCH_EPWM_BASE_1, k);
+        pmlkboostevm_health_arm(PMLKBOOSTEVM_HEALTH_EPWM_BASE_0, PMLKBOOSTEVM_SWITCH_EPWM_BASE_0, PMLKBOOSTEVM_HELD);
+    }
+    c->health_set = (uint16_t)(1u - c->health_set);
     /* a hardware trip (CMPSS, one-shot) holds the switch off; retry after 600 periods, like the
      * step's own trip (ratings.retry_after); a fault still present trips it again at once */
     if ((EPWM_getTripZoneFlagStatus(PMLKBOOSTEVM_EPWM_BASE) & EPWM_TZ_FLAG_OST) != 0u) {
