@@ -117,24 +117,26 @@ HEALTH_RING = 8                   # periods CPU1 may hand the health monitor bef
 
 def health_gates(comp: Compiled) -> list[dict]:
     """Per gate-table entry, the capacitor health monitor's three in-period instants (docs/pinn.md):
-    ``mid1`` = first // 2 (ePWM2's CMPC, SOC1), ``switch`` = first (ePWM3's CMPC, SOC2) and
-    ``mid2`` = first + second // 2 (ePWM2's CMPD, SOC3) ticks after the period's start, where
-    first is the on interval (on first) or the off interval (off first), as sim's plant
-    samples them; ``on`` its on-time in ticks, ``u`` its pattern, and ``observable`` whether
+    ``mid1``, ``switch`` and ``mid2`` (codegen.health_codegen.instants: CMPC and CMPD of ePWM2
+    or ePWM4, CMPC of ePWM3 or ePWM5); ``on`` its on-time in ticks, ``u`` its pattern, and ``observable`` whether
     the ADC can convert the four in turn (codegen.health_codegen.observable). An entry that
     is not observable gets compare values above TBPRD, which never fire: no conversion of
     its spills into the next period's SOC0."""
-    from .health_codegen import observable
+    from .health_codegen import instants, observable
     spec, f = comp.spec, comp.health
-    N, never = contract.pwm_period_ticks(spec), min(contract.tbprd(spec) + 1, 0xFFFF)
+    N, never = contract.pwm_period_ticks(spec), health_never(spec)
     out = []
     for cmpa, aq, _ in gate_table(spec, comp.c_graph.duty_set):
         u, n_on = decode_gate(spec, cmpa, aq)
         obs = observable(f, u, n_on)
-        first = n_on if u else N - n_on
-        out.append({"mid1": first // 2 if obs else never, "switch": first if obs else never,
-                    "mid2": first + (N - first) // 2 if obs else never, "on": n_on, "u": u, "observable": int(obs)})
+        mid1, switch, mid2 = instants(N, u, n_on) if obs else (never, never, never)
+        out.append({"mid1": mid1, "switch": switch, "mid2": mid2, "on": n_on, "u": u, "observable": int(obs)})
     return out
+
+
+def health_never(spec: Spec) -> int:
+    """A compare value the up-counting time base never reaches: TBPRD + 1 (no trigger)."""
+    return min(contract.tbprd(spec) + 1, 0xFFFF)
 
 
 @dataclass(frozen=True)
@@ -231,7 +233,7 @@ def context(comp: Compiled) -> dict:
     health_soc = [x for x in soc if x["channel"] in ("i_L", "v_C")] if health else []
     return dict(base, health=health, health_gates=health_gates(comp) if health else [],
                 health_every=spec.health.every if health else 0, health_ring=HEALTH_RING, health_soc=health_soc,
-                health_never=min(contract.tbprd(spec) + 1, 0xFFFF), scales=adc_scales(comp), soc=soc, trips=trips, gates=[
+                health_never=health_never(spec), scales=adc_scales(comp), soc=soc, trips=trips, gates=[
         {"cmpa": c, "aq": aq_expr(a), "doc": doc} for c, a, doc in gate_table(spec, g.duty_set)],
         n_gates=2 * len(g.duty_set) + 1, has_params=bool(params), pinn=pinn, features=features,
         n_in=contract.PINN_N_IN, n_out=contract.PINN_N_OUT, n_feat=len(contract.PINN_FEATURES),

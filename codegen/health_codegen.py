@@ -191,12 +191,22 @@ def observable(f: "HealthFormats", u: int, n_on: int) -> bool:
     return convertible(f.ticks, f.soc_ticks, u, n_on)
 
 
+def instants(ticks: int, u: int, n_on: int) -> tuple[int, int, int]:
+    """The ticks after a period's start of its three in-period samples: the middle of the first
+    interval, the switching instant, the middle of the second (first: the on interval where
+    u = 1, the off interval where u = 0), as sim's plant takes them (``Plant._sampled``)."""
+    first = n_on if u else ticks - n_on
+    return first // 2, first, first + (ticks - first) // 2
+
+
 def convertible(ticks: int, soc: int, u: int, n_on: int) -> bool:
-    """:func:`observable` for a period of ``ticks`` and conversions of ``soc`` ticks."""
+    """:func:`observable` for a period of ``ticks`` and conversions of ``soc`` ticks: each of
+    the four samples (0 and :func:`instants`) ``soc`` after the last, and before the next
+    period's start."""
     if not 0 < n_on < ticks:
         return False
-    first = n_on if u else ticks - n_on
-    return first // 2 >= soc and (ticks - first) // 2 >= soc
+    mid1, switch, mid2 = instants(ticks, u, n_on)
+    return min(mid1, switch - mid1, mid2 - switch, ticks - mid2) >= soc
 
 
 def formats(spec: Spec, q_i: int, q_v: int) -> HealthFormats:

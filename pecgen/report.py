@@ -201,7 +201,7 @@ def firmware_health_lines(comp) -> tuple[list[str], bool]:
     SIL monitor beside the same (PINN-adapted) step, window by window, and the fake's check that
     every SOC fired at the plant's instant. (True, no lines) where the spec has no such scenario."""
     spec = comp.spec
-    ageing = [sc for sc in spec.scenarios if {"C", "R_C"} & set(dict(sc.plant_ramp))]
+    ageing = ageing_scenarios(spec)
     if comp.health is None or not ageing:
         return [], True
     from codegen.health_codegen import COut
@@ -209,7 +209,7 @@ def firmware_health_lines(comp) -> tuple[list[str], bool]:
     from sim.firmware import FirmwareMPC
     from sim.loop import run
     keys = dict(COut._fields_)
-    lines, ok = ["", "The capacitor health monitor, run by CPU2 on the periods the ISR hands it (SOC1-3 fired by ePWM2/3):", "",
+    lines, ok = ["", "The capacitor health monitor, run by CPU2 on the periods the ISR hands it (SOC1-6 fired by ePWM2-5):", "",
                  "| scenario | windows (firmware / SIL) | equal, bit for bit | SOCs off their instant | ESR flag |",
                  "|---|---|---|---|---|"], True
     for sc in ageing:
@@ -434,11 +434,16 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     return lines
 
 
+def ageing_scenarios(spec: Spec) -> list:
+    """The scenarios whose capacitor ages during the run (a plant_ramp on C or R_C)."""
+    return [sc for sc in spec.scenarios if {"C", "R_C"} & set(dict(sc.plant_ramp))]
+
+
 def health_section(spec: Spec, comp, out: Path) -> list[str]:
     """Capacitor health (pinn/health.py, SIL): on each scenario whose capacitor ages (a
     plant_ramp on C or R_C), when each parameter crossed its end-of-life threshold, when the
     monitor's flag tripped, and its last estimates (not part of the verdict)."""
-    ageing = [sc for sc in spec.scenarios if {"C", "R_C"} & set(dict(sc.plant_ramp))]
+    ageing = ageing_scenarios(spec)
     if not ageing:
         return []
     from pinn.health import MonitoredMPC, flag_times

@@ -15,6 +15,7 @@ import tempfile
 from pathlib import Path
 
 from codegen import firmware as fw
+from codegen.health_codegen import instants
 from codegen.hostbuild import compile_c
 from codegen.pipeline import Compiled
 
@@ -129,13 +130,11 @@ class FirmwareMPC:
         """The period's instants (ADC codes of i_L and v_C; None: not sampled) into the results
         of the SOCs that the firmware's compare values fired (SOC1-3 or SOC4-6, alternate
         periods); each SOC's tick must be the plant's instant (first // 2, first, first +
-        second // 2), else ``instant_mismatches`` counts it."""
+        second // 2: codegen.health_codegen.instants), else ``instant_mismatches`` counts it."""
         if samples is None:
             return
         N = self._period_ticks()
-        n_on = round(d * N)
-        first = n_on if u else N - n_on
-        want = (first // 2, first, first + (N - first) // 2)
+        want = instants(N, u, round(d * N))
         for n in range(1, 7):                 # SOC1-3 and SOC4-6: the firmware alternates the two sets
             k = (n - 1) % 3 + 1               # the instant: the first interval's middle, the switch, the second's
             for m, code in zip(self._health_modules, samples[k]):
