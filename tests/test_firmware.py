@@ -274,11 +274,13 @@ def _documented_misra() -> set[str]:
 
 
 @pytest.mark.slow
-def test_misra_findings_in_the_firmware_are_only_the_documented_deviations():
+def test_misra_findings_in_the_firmware_are_only_the_documented_deviations(tmp_path):
     if shutil.which("cppcheck") is None:
         pytest.skip("cppcheck is installed by `make test`")
+    # a copy: the addon writes a .dump beside each source, which must never land in generated/
+    shutil.copytree(GEN / "firmware", tmp_path / "firmware")
     res = subprocess.run(["cppcheck", "--addon=misra", "--std=c99", "--quiet", f"-I{GEN}", f"-I{FAKE_DIR}",
-                          str(GEN / "firmware")], capture_output=True, text=True, timeout=900)
+                          str(tmp_path / "firmware")], capture_output=True, text=True, timeout=900)
     ours = [line for line in res.stderr.splitlines() if "[misra-c2012-" in line and str(FAKE_DIR) not in line]
     found = {re.search(r"\[misra-c2012-(\d+\.\d+)\]", line).group(1) for line in ours}
     assert found, "the addon ran and reported nothing: check that it is installed"
