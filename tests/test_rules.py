@@ -203,3 +203,13 @@ def test_a_design_whose_monitor_can_never_read_a_period_is_warned():
     fast = _spec(sampling__f_s="1 MHz")
     f = [x for x in rules.check(fast) if x.field == "health"]
     assert len(f) == 1 and f[0].level == "warning" and "290 ns" in f[0].reason and "1000 ns" in f[0].reason
+
+
+def test_check_lists_the_warnings_and_exits_0(capsys):
+    """The two warnings above as `pecgen check` prints them: one line each, naming the field and
+    the fix, and exit 0 (a warning does not stop the commands)."""
+    assert main(["check", str(SPEC)]) == 0
+    lines = [x.strip() for x in capsys.readouterr().out.splitlines() if x.strip().startswith("warning:")]
+    short = [x for x in lines if x.startswith("warning: scenarios.fault_output_short:")]
+    assert len(short) == 1 and "= 128 A" in short[0] and "fix: put an input fuse" in short[0]
+    assert not [x for x in lines if x.startswith("warning: health:")]
