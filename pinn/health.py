@@ -236,9 +236,10 @@ class MonitoredMPC(GeneratedMPC):
 
     def _as_iq(self, samples) -> tuple[list[int], list[int]]:
         """The four samples in the step's IQ formats: the start the step's, the others from
-        their codes (or, the ADC model off, their exact values rounded)."""
+        their codes (sim.loop passes codes where the ADC model is on; off, their exact values,
+        rounded)."""
         f = self.formats
-        if self.scales and isinstance(samples[1][0], int):
+        if self.spec.plant.adc.enabled:
             rest = [(self.scales[0].iq(a), self.scales[1].iq(b)) for a, b in samples[1:]]
         else:
             rest = [(int(np.floor(a * 2.0 ** f.q_i + 0.5)), int(np.floor(b * 2.0 ** f.q_v + 0.5))) for a, b in samples[1:]]

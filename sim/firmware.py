@@ -97,6 +97,7 @@ class FirmwareMPC:
             L.fake_set_soc_result.argtypes = [ctypes.c_uint16] * 3
             self._health_modules = [MODULES.index(comp.spec.plant.sensors[ch].module) for ch in ("i_L", "v_C")]
             self._from_cpu2 = self._from_cpu2_struct().in_dll(L, f"{p}_from_cpu2")
+            self._ticks = comp.health.ticks                  # the PWM period in EPWMCLK ticks
             self.instant_mismatches = 0
         if isr_cycles is not None:
             from codegen.audit import cycles_per_period, load_target, sensed_adc_latency
@@ -121,7 +122,8 @@ class FirmwareMPC:
         from codegen.health_codegen import COut
 
         from .controllers import _struct
-        fields = [("params", _struct(emit.param_fields(self.comp.c_graph)) * 2)] if emit.param_fields(self.comp.c_graph) else []
+        params = emit.param_fields(self.comp.c_graph)
+        fields = [("params", _struct(params) * 2)] if params else []
         fields += [("active", ctypes.c_uint16), ("updates", ctypes.c_uint32), ("update_count", ctypes.c_uint32),
                    ("health_tail", ctypes.c_uint16), ("health_windows", ctypes.c_uint32), ("health", COut)]
         return type("FromCpu2", (ctypes.Structure,), {"_fields_": fields})
@@ -133,7 +135,7 @@ class FirmwareMPC:
         second // 2: codegen.health_codegen.instants), else ``instant_mismatches`` counts it."""
         if samples is None:
             return
-        N = self._period_ticks()
+        N = self._ticks
         want = instants(N, u, round(d * N))
         for n in range(1, 7):                 # SOC1-3 and SOC4-6: the firmware alternates the two sets
             k = (n - 1) % 3 + 1               # the instant: the first interval's middle, the switch, the second's
@@ -144,10 +146,6 @@ class FirmwareMPC:
                 if tick != want[k - 1]:
                     self.instant_mismatches += 1
                 self.lib.fake_set_soc_result(m, n, int(code))
-
-    def _period_ticks(self) -> int:
-        from codegen import contract
-        return contract.pwm_period_ticks(self.spec)
 
     def health_state(self) -> dict:
         """What CPU2's monitor has published: its windows and the last one's outputs."""
