@@ -28,6 +28,8 @@ import numpy as np
 from . import __version__, contract, emit
 from .errors import PecgenError
 from .spec import Spec
+from . import xf
+from .xf import XF_COST, Cost, _c, xf_add, xf_const, xf_div, xf_gt, xf_mul, xf_norm, xf_sqrt, xf_sub, xf_to_iq
 
 XBITS = 20                 # |X|, |r| < 2^XBITS: a period adds < 3 * 2^XBITS * 36 * 2^XBITS < 2^47
 QI_MAX = 12                # currents on a 2^-12 A grid at most (0.24 mA: a 12-bit i_L ADC's LSB is ~6 mA)
@@ -47,99 +49,6 @@ def _w12() -> np.ndarray:
 
 
 W12 = _w12()
-
-
-# --- the software floating point of pecgen_xf.h ------------------------------------------
-
-@dataclass(frozen=True)
-class XF:
-    """m * 2^e with 2^30 <= |m| <= 2^31, or m = 0 (e = 0)."""
-    m: int
-    e: int
-
-
-def xf_norm(p: int, e: int) -> XF:
-    """An integer p * 2^e (|p| < 2^63) as an XF: shifted right (floor) or scaled up."""
-    if p == 0:
-        return XF(0, 0)
-    while p >= 2 ** 31 or p < -(2 ** 31):
-        p >>= 1
-        e += 1
-    while -(2 ** 30) < p < 2 ** 30:
-        p *= 2
-        e -= 1
-    return XF(p, e)
-
-
-def xf_mul(a: XF, b: XF) -> XF:
-    return xf_norm(a.m * b.m, a.e + b.e) if a.m and b.m else XF(0, 0)
-
-
-def _shr(x: int, s: int) -> int:
-    return x >> min(s, 62)
-
-
-def xf_add(a: XF, b: XF) -> XF:
-    if a.m == 0:
-        return b
-    if b.m == 0:
-        return a
-    e = max(a.e, b.e)
-    return xf_norm(_shr(a.m, e - a.e) + _shr(b.m, e - b.e), e)
-
-
-def xf_neg(a: XF) -> XF:
-    return xf_norm(-a.m, a.e)
-
-
-def xf_sub(a: XF, b: XF) -> XF:
-    return xf_add(a, xf_neg(b))
-
-
-def _div_trunc(n: int, d: int) -> int:
-    """C99's integer division: the quotient truncated toward zero."""
-    q = abs(n) // abs(d)
-    return q if (n < 0) == (d < 0) else -q
-
-
-def xf_div(a: XF, b: XF) -> XF:
-    """a / b: (a.m 2^31) / b.m, truncated as C divides (0 where either is 0)."""
-    if a.m == 0 or b.m == 0:
-        return XF(0, 0)
-    return xf_norm(_div_trunc(a.m * 2 ** 31, b.m), a.e - b.e - 31)
-
-
-def xf_sqrt(a: XF) -> XF:
-    """sqrt(a) for a >= 0 (floor of the integer square root of the mantissa's 62 bits)."""
-    if a.m <= 0:
-        return XF(0, 0)
-    m, e = a.m, a.e
-    if e % 2:
-        m, e = 2 * m, e - 1
-    return xf_norm(math.isqrt(m * 2 ** 30), (e - 30) // 2)
-
-
-def xf_gt(a: XF, b: XF) -> bool:
-    return xf_sub(a, b).m > 0
-
-
-def xf_to_iq(a: XF, q: int) -> int:
-    """a in IQq, floor, saturated to int32."""
-    s = a.e + q
-    if a.m == 0:
-        return 0
-    if s >= 0:
-        return max(-(2 ** 31), min(2 ** 31 - 1, a.m * 2 ** min(s, 2)))   # |m| >= 2^30: s >= 1 saturates
-    return a.m >> min(-s, 62)
-
-
-def xf_const(x: float) -> XF:
-    """The XF nearest x (generation time)."""
-    if x == 0:
-        return XF(0, 0)
-    f, e = math.frexp(x)                  # x = f 2^e, 0.5 <= |f| < 1
-    m = round(f * 2 ** 31)
-    return xf_norm(m, e - 31)
 
 
 # --- formats, from the spec -------------------------------------------------------------
@@ -272,9 +181,9 @@ class HealthState:
         return HealthState([0] * 6, [0] * 3, [0, 0])
 
 
-def _round_shr(x: int, s: int) -> int:
+def round_shr(x: int, s: int) -> int:
     """x / 2^s to the nearest integer (halves up): a floor would bias every sample by half a
-    step of the grid, and the differences with it."""
+    step of the grid, and the differences with it (the identifier's features' grids too)."""
     return (x + (1 << (s - 1))) >> s if s > 0 else x
 
 
@@ -289,16 +198,16 @@ def observe(f: HealthFormats, s: HealthState, i_L, v_o, n_on: int, u: int, u_pre
     N = f.ticks
     first, second = (n_on, N - n_on) if u else (N - n_on, n_on)
     t0, t1, t2 = first // 2, first - first // 2, second // 2
-    I = [_round_shr(min(max(x, f.i_clamp[0]), f.i_clamp[1]), f.q_i - f.qi) for x in i_L]
+    I = [round_shr(min(max(x, f.i_clamp[0]), f.i_clamp[1]), f.q_i - f.qi) for x in i_L]
     v = [min(max(x, f.v_clamp[0]), f.v_clamp[1]) for x in v_o]
-    r = [_round_shr(v[k + 1] - v[k], f.q_v - f.qv) for k in range(3)]
+    r = [round_shr(v[k + 1] - v[k], f.q_v - f.qv) for k in range(3)]
     c0 = I[0] if (after_on_first and I[0] >= f.i_min) else 0
     if u:
-        X = [[-c0, 0, -t0], [0, 0, -t1], [I[3], _round_shr((I[2] + I[3]) * t2, f.s1), -t2]]
+        X = [[-c0, 0, -t0], [0, 0, -t1], [I[3], round_shr((I[2] + I[3]) * t2, f.s1), -t2]]
         keep = (True, True, I[3] >= f.i_min)
     else:
-        X = [[I[1] - c0, _round_shr((I[0] + I[1]) * t0, f.s1), -t0],
-             [I[2] - I[1], _round_shr((I[1] + I[2]) * t1, f.s1), -t1],
+        X = [[I[1] - c0, round_shr((I[0] + I[1]) * t0, f.s1), -t0],
+             [I[2] - I[1], round_shr((I[1] + I[2]) * t1, f.s1), -t1],
              [-(I[2] if I[2] >= f.i_min else 0), 0, -t2]]
         keep = (I[1] >= f.i_min or I[0] < f.i_min, I[2] >= f.i_min or I[1] < f.i_min, True)
     W = W12[keep[0] + 2 * keep[1] + 4 * keep[2]]
@@ -356,26 +265,6 @@ def estimate(f: HealthFormats, s: HealthState) -> dict:
 # classes of one pass, the passes on the worst path): the cycles count every pass, the code
 # words each block once. Loops are priced as loops; an xf primitive, with its loops, is
 # priced as a called function: its code once, a call per call site.
-
-Cost = list  # [(Counter, passes), ...]
-
-
-def _c(passes: int = 1, **counts: float) -> Cost:
-    return [(Counter({k.replace("__", "."): v for k, v in counts.items()}), passes)]
-
-
-# pec_xf_norm: its search by halves, 6 tests and a shift right, or 5 and a doubling (exclusive)
-XF_NORM = _c(compare__int64=3, store=2) + _c(7, norm_step=1)
-XF_COST: dict[str, Cost] = {"norm": XF_NORM}
-XF_COST["mul"] = _c(compare=2, mul__int64=1, add=1) + XF_NORM
-XF_COST["add"] = _c(compare=2, select=1, add=2, shift__int64=2, add__int64=1) + XF_NORM
-XF_COST["neg"] = _c(add__int64=1) + XF_NORM
-XF_COST["sub"] = XF_COST["neg"] + XF_COST["add"]
-XF_COST["div"] = _c(compare=2, shift__int64=1, div__int64=1, add=2) + XF_NORM
-XF_COST["sqrt"] = _c(compare=2, shift__int64=2, add=1, store=1) + _c(31, isqrt_step=1) + XF_NORM
-XF_COST["gt"] = XF_COST["sub"] + _c(compare=1)
-XF_COST["to_iq"] = _c(add=1, compare=2, mul__int64=1, compare__int64=2, select=1)
-
 
 def _function_text(c_text: str, signature: str) -> str:
     start = c_text.index(signature)
@@ -451,10 +340,6 @@ class CMonitor:
         return {k: getattr(self.out, k) for k, _ in COut._fields_}
 
 
-def _xf_literal(x: XF) -> str:
-    return f"{{ INT32_C({x.m}), {x.e} }}"
-
-
 def render(spec: Spec, f: HealthFormats) -> dict[str, str]:
     """``<spec>_health.c/.h`` and the runtime kernel ``pecgen_xf.h``."""
     env = emit.template_env()
@@ -462,7 +347,7 @@ def render(spec: Spec, f: HealthFormats) -> dict[str, str]:
                     for m in W12)
     ctx = dict(name=f.name, NAME=f.name.upper(), version=__version__, spec_sha=spec.source_sha256[:16], f=f,
                Q_OUT=Q_OUT, XBITS=XBITS, w12=w12, i_shift=f.q_i - f.qi, v_shift=f.q_v - f.qv,
-               consts={k: _xf_literal(v) for k, v in f.consts.items()}, h=spec.health)
+               consts={k: xf.literal(v) for k, v in f.consts.items()}, h=spec.health)
     return {f"{f.name}_health.h": env.get_template("health.h.j2").render(**ctx),
             f"{f.name}_health.c": env.get_template("health.c.j2").render(**ctx),
-            "pecgen_xf.h": env.get_template("pecgen_xf.h.j2").render(version=__version__)}
+            "pecgen_xf.h": xf.render_header()}
