@@ -17,7 +17,7 @@ from importlib import resources
 
 import yaml
 
-from . import branches, contract, emit, health_codegen, ops
+from . import branches, contract, emit, health_codegen, identifier_features, ops
 from .errors import SpecError
 from .ir import LEAF_OPS, Graph, loop_body, prologue_nodes
 
@@ -348,12 +348,23 @@ def audit(comp, target: str = "c28x") -> dict:
         costs += parts
         load[core] = load.get(core, 0.0) + sum(fc.cycles for fc in parts) / slow_budget
     if comp.identifier is not None:   # once per identifier window of on-first periods, on the PINN's core
-        every = spec.pinn.identifier.window_periods
+        read = spec.pinn.identifier.every            # it reads an on-first period one period in this many
+        every = read * spec.pinn.identifier.window_periods
         core = model.placement.get("pinn", {}).get("core", "CPU2")
         fc = straight_cost(model, comp.identifier.graph, f"{name}_identifier", len(contract.IDENTIFIER_OUTPUTS))
-        fns[fc.name] = _task_row(model, fc, every * period_cycles, f_pwm / every, core)
-        costs.append(fc)
-        load[core] = load.get(core, 0.0) + fc.cycles / (every * period_cycles)
+        parts = [(fc, every)]
+        if comp.identifier.features is not None and "ident_features" in model.placement:
+            # its features (codegen/identifier_features.py, a template priced by its inventory, as the
+            # health monitor): a read per on-first period it reads, so one in pinn.identifier.every at
+            # worst, and the features once per window, before the network
+            c_text = comp.files[f"{name}_ident_features.c"]
+            parts += [(_inventory_cost(model, f"{name}_ident_observe", identifier_features.observe_inventory()), read),
+                      (_inventory_cost(model, f"{name}_ident_features",
+                                       identifier_features.features_inventory(c_text)), every)]
+        for fc, n in parts:
+            fns[fc.name] = _task_row(model, fc, n * period_cycles, f_pwm / n, core)
+            costs.append(fc)
+            load[core] = load.get(core, 0.0) + fc.cycles / (n * period_cycles)
     if comp.health is not None and "health" in model.placement:
         # the capacitor health monitor, CPU2's task on the periods the ISR hands it (docs/pinn.md):
         # one observed period in health.every, its solve once per window of those

@@ -5,7 +5,7 @@ Input: the window's features (its ONNX metadata names them and gives each one's 
 the training windows; the C saturates each feature to that range, so range analysis holds).
 Output: ln(theta / theta_0) and ln sigma for L, C, R, R_L, R_C (contract.IDENTIFIER_OUTPUTS).
 The features themselves (means, slopes, the physics guesses: divisions, a square root and
-logarithms) are formed in Python by pinn/identifier.features; they are not compiled yet."""
+logarithms) are compiled by codegen/identifier_features.py, from the window's sums."""
 from __future__ import annotations
 
 import hashlib
@@ -17,6 +17,7 @@ import numpy as np
 
 from . import __version__, contract, emit
 from .errors import PecgenError
+from .identifier_features import FeatureFormats
 from .ir import LEAF_OPS, Graph
 from .onnx_import import Network, read_onnx
 from .pinn_codegen import emulate, network_graph, outputs_q, quantise_inputs
@@ -32,6 +33,13 @@ class CompiledIdentifier:
     files: dict[str, str]
     feature_names: tuple[str, ...]
     bounds: dict[str, tuple[float, float]]
+    features: "FeatureFormats | None" = None   # its features' C (codegen/identifier_features.py), once the step's
+                                               # input formats are known (codegen.pipeline)
+
+    def input_q(self) -> dict[str, int]:
+        """Each input, in order, with its IQ format."""
+        q = {n.name: n.q for n in self.graph.nodes if n.op == "input"}
+        return {n: q[n] for n in self.feature_names}
 
 
 def feature_bounds(net: Network, path: Path) -> dict[str, tuple[float, float]]:

@@ -1,10 +1,11 @@
 """The compiler's stages joined: spec -> step program -> IR (passes) -> C files."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import emit, harden, health_codegen, ir, model, ranges, rates
+from . import emit, harden, health_codegen, identifier_features, ir, model, ranges, rates
 from .identifier_codegen import CompiledIdentifier, compile_identifier
 from .pinn_codegen import CompiledPinn, compile_pinn
 from .spec import Spec
@@ -41,15 +42,17 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
         param_q = {f.name: f.q for f in emit.param_fields(step or graph)}
         pinn = compile_pinn(spec, param_q=param_q or None)
         files.update(pinn.files)
+    q_in = {f.name: f.q for f in emit.interface(step or graph)[0]}   # the step's input formats
     ident = None
     if (with_pinn and spec.pinn is not None and spec.pinn.enabled and spec.pinn.identifier is not None
             and spec.pinn.identifier.enabled):
         ident = compile_identifier(spec)
+        ident = dataclasses.replace(ident, features=identifier_features.formats(spec, q_in, ident.input_q()))
         files.update(ident.files)
+        files.update(identifier_features.render(spec, ident.features))
     health = None
     if health_codegen.applies(spec):
-        q = {f.name: f.q for f in emit.interface(step or graph)[0]}
-        health = health_codegen.formats(spec, q["i_L"], q["v_C"])
+        health = health_codegen.formats(spec, q_in["i_L"], q_in["v_C"])
         files.update(health_codegen.render(spec, health))
     return Compiled(spec, prog, graph, emit.with_runtime(files), pinn, step, ident, health)
 

@@ -27,7 +27,8 @@ def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x
     assert c28x["target"] == "c28x" and c28x["clock_hz"] == 200e6 and c28x["period_cycles"] == 333
     fns = c28x["functions"]
     assert set(fns) == {"pmlkboostevm_isr", "pmlkboostevm_step", "pmlkboostevm_pinn", "pmlkboostevm_params_from_pinn",
-                        "pmlkboostevm_identifier", "pmlkboostevm_health_observe", "pmlkboostevm_health_estimate"}
+                        "pmlkboostevm_identifier", "pmlkboostevm_ident_observe", "pmlkboostevm_ident_features",
+                        "pmlkboostevm_health_observe", "pmlkboostevm_health_estimate"}
     for v in fns.values():
         assert {"cycles", "budget_cycles", "rate_hz", "core", "fits"} <= set(v)
         assert v["fits"] == (v["cycles"] <= v["budget_cycles"])

@@ -37,8 +37,9 @@ ops:
   branch:   {cycles: 12, words: 6, basis: modelled, source: SPRU430, sequence: "if/else on a flag (codegen/branches.py): MOVL ACC,@c (1) ; SB else,EQ (7 taken, 4 not) ; the then arm ; SB end,UNC (7): the then path's 12 is the worse"}
   argmin:   {cycles: 18, words: 20, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@J ; CMPL ACC,@best_J ; SB (4 not taken) ; the update taken (worst): best_J, u, j, 3 payloads"}
   loop_iteration: {cycles: 11, words: 8, basis: modelled, source: SPRU430, sequence: "d = D[j] (2) ; ADDB AL,#1 ; CMPB AL,#M ; SB taken (7)"}
-  # the capacitor health monitor's 64-bit integer sums and its software float (pecgen_xf.h;
-  # codegen/health_codegen.py, cost_inventory): no IR operation uses these
+  # the capacitor health monitor's and the identifier's features' 64-bit integer sums and their
+  # software float (pecgen_xf.h; codegen/health_codegen.py, codegen/identifier_features.py): no IR
+  # operation uses these
   mac.int64: {cycles: 9, words: 9, basis: modelled, source: SPRU430, sequence: "MOVL XT,@a ; IMPYL P,XT,@b ; QMPYL ACC,XT,@b (4) ; ADDUL P,@s ; ADDCL ACC,@s+2 ; MOVL @s,P ; MOVL @s+2,ACC: a 32 x 32 -> 64-bit product into an int64 sum"}
   mul.int64: {cycles: 7, words: 7, basis: modelled, source: SPRU430, sequence: "MOVL XT,@a ; IMPYL P,XT,@b ; QMPYL ACC,XT,@b (4) ; MOVL @r,P ; MOVL @r+2,ACC"}
   add.int64: {cycles: 6, words: 6, basis: modelled, source: SPRU430, sequence: "MOVL P,@a ; MOVL ACC,@a+2 ; ADDUL P,@b ; ADDCL ACC,@b+2 ; MOVL @r,P ; MOVL @r+2,ACC"}
@@ -46,6 +47,7 @@ ops:
   compare.int64: {cycles: 9, words: 8, basis: modelled, source: SPRU430, sequence: "MOVL P,@x ; MOVL ACC,@x+2 ; CMP64 ACC:P (after SUBUL P / SUBBL ACC of y) ; SB (4 not taken, 7 taken)"}
   norm_step: {cycles: 18, words: 14, basis: modelled, source: SPRU430, sequence: "one test of pec_xf_norm's search by halves: the shift by s (MOV T,@s ; ASR64 ACC:P,T, or the product by 2^s), the two 64-bit bound tests (SUBUL/SUBBL, SB), the conditional move and the exponent, the loop's counter and branch (7)"}
   isqrt_step: {cycles: 30, words: 22, basis: modelled, source: SPRU430, sequence: "one pass of pec_xf_isqrt: root + bit (add.int64), the compare, the subtract, root / 2 and bit / 4 (ASR64), the loop's counter and branch"}
+  mul.int64x64: {cycles: 36, words: 6, basis: modelled, source: SPRU430, sequence: "int64 x int64, low 64 bits (the identifier's exact moments, n s_dy - s_d s_y): the run-time library's LL$$MPY, three 32 x 32 partial products (IMPYL and QMPYL, about 4 each) and their 64-bit sums, with the call (16)"}
   div.int64: {cycles: 420, words: 6, basis: modelled, source: SPRU430, sequence: "int64 / int64: the run-time library's LL$$DIV, a 64-step shift-and-subtract (about 6 cycles a step) with the sign fix and the call"}
   call:     {cycles: 16, words: 8, basis: modelled, source: SPRU430, sequence: "LCR (4) + LRETR (4), frame ADDB/SUBB SP, save/restore XAR1-XAR3"}
 isr:
@@ -80,6 +82,7 @@ placement:
   params_from_pinn: {core: CPU2, rate: update_every}
   update: {core: CPU2, rate: rates.update_every}
   health: {core: CPU2, rate: health.every}
+  ident_features: {core: CPU2, rate: "each on-first period read; the features per pinn.identifier.window_periods"}
 memory:
   code: {block: "LS0-LS5 RAM (.TI.ramfunc, copied from flash at boot)", words: 12288}
   data: {block: "D0-D1 RAM (locals, stack, constants)", words: 4096}
