@@ -248,6 +248,17 @@ def check(spec: Spec) -> list[Finding]:
     return sorted(out, key=lambda f: f.level != "error")
 
 
+# CPU2's tasks: the rate field that spaces each out, by its function's name (codegen.audit)
+_TASK_RATES = (("_ident_observe", "pinn.identifier.every"), ("_ident_features", "pinn.identifier.every"),
+               ("_identifier", "pinn.identifier.every"), ("_health_observe", "health.every"),
+               ("_health_estimate", "health.every"), ("_params_from_pinn", "pinn.update_every"),
+               ("_pinn", "pinn.update_every"), ("_update", "rates.update_every"))
+
+
+def _rate_field(name: str) -> str | None:
+    return next((field for suffix, field in _TASK_RATES if name.endswith(suffix)), None)
+
+
 def audit_findings(audit: dict) -> list[Finding]:
     """The timing and memory audit (``codegen.audit.audit``) as design-rule warnings: a
     function over its budget, a core over 100 %, a RAM block over its size. (Warnings, so
@@ -255,18 +266,31 @@ def audit_findings(audit: dict) -> list[Finding]:
     out = []
     for name, f in audit["functions"].items():
         if not f["fits"] and not name.endswith("_step"):     # the ISR line covers the step
-            fix = "lower f_s or M, or see `pecgen audit SPEC` for where the cycles go"
+            where, fix = "sampling.f_s", "lower f_s or M, or see `pecgen audit SPEC` for where the cycles go"
             if name.endswith("_isr"):        # the ISR fits a period of its cycles plus the ADC's latency
                 f_max = f_s_max(audit, f["cycles"])
                 fix = (f"lower f_s to at most {f_max / 1e3:.1f} kHz ({f_max * 0.8 / 1e3:.1f} kHz with 20 % margin), "
                        "or M, or see `pecgen audit SPEC` for where the cycles go")
-            out.append(Finding("warning", "sampling.f_s",
+            elif _rate_field(name):          # a slow task: run it less often
+                where = _rate_field(name)
+                fix = (f"raise {where} to at least {math.ceil(f['cycles'] / audit['period_cycles'])} periods "
+                       f"for it alone, or see `pecgen audit SPEC` for the core's other tasks")
+            out.append(Finding("warning", where,
                                f"the audit puts {name} at {f['cycles']:,.0f} cycles against its {f['budget_cycles']:,.0f} "
                                f"({f['cycles'] / f['budget_cycles']:.1f}x)", fix))
+    for core, load in sorted(audit["cpu_load"].items()):
+        if load > 1.0 and core != "CPU1":    # CPU1 is the ISR's: its line above says it
+            fields = sorted({_rate_field(n) for n, f in audit["functions"].items()
+                             if f["core"] == core and _rate_field(n)})
+            out.append(Finding("warning", "target", f"{core} carries {100 * load:.0f} % of its cycles (its tasks "
+                               "at their rates)", f"raise {', '.join(fields)}: each task's share is in "
+                               "`pecgen audit SPEC`"))
     for block, m in audit["memory"].items():
         if not m["fits"]:
+            fix = ("a smaller network (pinn.hidden, pinn.identifier.hidden), or fewer of CPU2's tasks"
+                   if block.startswith("pinn_") else "set target.unroll: false, or lower M")
             out.append(Finding("warning", "target", f"{m['words']:,.0f} words of {block} exceed the "
-                               f"{m['capacity_words']:,} of {m['block']}", "set target.unroll: false, or lower M"))
+                               f"{m['capacity_words']:,} of {m['block']}", fix))
     return out
 
 
