@@ -12,6 +12,7 @@ finite-control-set loop's IAE moves by a few % with the realisation. Also the id
 estimates and what its gate took (the last seed's run).
 
     python bench/bench_drift.py [SPEC] [--scenario NAME] [--json] [--no-identifier] [--train] [--seeds N]
+                                [--every N] [--compiled]
 
 The oracle's coefficients, like every estimate's, are saturated to the PINN's drift ranges
 (pinn.L_range, ...): the step's Q formats are proven for those, so an L below 0.8 L_0 (in
@@ -92,10 +93,16 @@ def main() -> int:
     ap.add_argument("--train", action="store_true",
                     help="train the identifier (~3 min) even where the spec's model (pecgen train --identifier) exists")
     ap.add_argument("--window", type=int, default=256, help="the identifier's window, on-first periods")
+    ap.add_argument("--compiled", action="store_true",
+                    help="the identifier's features and network as their generated C (pinn.online.CompiledChain)")
+    ap.add_argument("--every", type=int, default=None,
+                    help="the identifier reads one period in this many (default: the spec's pinn.identifier.every)")
     ap.add_argument("--seeds", type=int, default=3, help="ADC noise realisations the IAE is averaged over")
     ap.add_argument("--scenario", default=SCENARIO, help=f"the scenario (default {SCENARIO}; saturation_100_to_15: "
                     "a saturating inductor)")
     a = ap.parse_args()
+    if a.compiled and (a.train or a.no_identifier):
+        ap.error("--compiled runs the committed identifier's generated C: drop --train and --no-identifier")
     spec = load_spec(a.spec)
     comp = compile_spec(spec)
     sc = spec.scenario(a.scenario)
@@ -107,7 +114,7 @@ def main() -> int:
             ident = ID.OnnxIdentifier(spec)           # the committed model, through onnxruntime
         else:
             ident = ID.train(spec, ID.IdentifierConfig(physics="plant"), progress=not a.json)
-        ctls.append(IdentifiedMPC(comp, ident, a.window))
+        ctls.append(IdentifiedMPC(comp, ident, a.window, every=a.every, compiled=a.compiled))
     # the IAE of a finite-control-set loop moves by a few % with the noise realisation: mean over ADC seeds
     per_seed = []
     for k in range(a.seeds):
@@ -126,10 +133,11 @@ def main() -> int:
                    identified_over_oracle_per_seed=[round(s["mpc-identified"] / s["mpc-oracle"], 3) for s in per_seed],
                    identified_over_nominal=round(iae["mpc-identified"] / iae["mpc-nominal"], 3), target=1.02,
                    windows=len(idc.estimates), taken=dict(zip(ID.PARAMS, map(int, idc.gate.taken))),
-                   L_last=float(idc.estimates[-1][0][0]) if idc.estimates else None, L_true=true["L"][-1] if idc.estimates else None,
-                   L_error_mean=float(np.mean([e[0][0] / L - 1 for e, L in zip(idc.estimates, true["L"])])),
-                   L_error_worst=float(max((e[0][0] / L - 1 for e, L in zip(idc.estimates, true["L"])), key=abs)),
                    C_held=float(idc.gate.value[1]), C_true=true["C"])
+        err = [e[0][0] / L - 1 for e, L in zip(idc.estimates, true["L"])]
+        res.update(L_last=float(idc.estimates[-1][0][0]) if err else None, L_true=true["L"][-1] if err else None,
+                   L_error_mean=float(np.mean(err)) if err else None,
+                   L_error_worst=float(max(err, key=abs)) if err else None)
     if a.json:
         print(json.dumps(res, indent=2))
     else:
@@ -140,10 +148,14 @@ def main() -> int:
             print(f"  identified / oracle = {res['identified_over_oracle']} (target <= {res['target']}; per seed "
                   f"{res['identified_over_oracle_per_seed']}), "
                   f"identified / nominal = {res['identified_over_nominal']}")
-            print(f"  identifier (last seed): {res['windows']} windows, taken {res['taken']}; last L {res['L_last'] * 1e6:.4f} uH "
-                  f"(true {res['L_true'] * 1e6:.4f}; over the windows mean {100 * res['L_error_mean']:+.2f} %, worst "
-                  f"{100 * res['L_error_worst']:+.2f} %); C held at {res['C_held'] * 1e6:.0f} uF (true "
-                  f"{res['C_true'] * 1e6:.0f}: not observable in these windows)")
+            if res["L_last"] is None:
+                print(f"  identifier (last seed): no window closed, taken {res['taken']}; C held at "
+                      f"{res['C_held'] * 1e6:.0f} uF")
+            else:
+                print(f"  identifier (last seed): {res['windows']} windows, taken {res['taken']}; last L "
+                      f"{res['L_last'] * 1e6:.4f} uH (true {res['L_true'] * 1e6:.4f}; over the windows mean "
+                      f"{100 * res['L_error_mean']:+.2f} %, worst {100 * res['L_error_worst']:+.2f} %); C held at "
+                      f"{res['C_held'] * 1e6:.0f} uF (true {res['C_true'] * 1e6:.0f}: not observable in these windows)")
     return 0
 
 

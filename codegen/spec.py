@@ -225,16 +225,19 @@ class PinnSpec:
 class IdentifierSpec:
     """The windowed identifier (issue 12, ``pinn/identifier.py``): four ADC samples per
     period, window accumulators, an estimate and a sigma per parameter, a gate. Its network
-    is compiled to C (codegen/identifier_codegen.py); its features are formed in Python."""
+    is compiled to C (codegen/identifier_codegen.py), and so are its features, from the window's
+    sums (codegen/identifier_features.py)."""
     enabled: bool
     model: str                  # ONNX path, relative to the spec file
     samples_per_period: int     # 4: start, mid-on, turn-off, mid-off (ePWM-triggered SOCs)
-    window_periods: int         # on-first periods per estimate
+    window_periods: int         # on-first periods read per estimate
     physics: str                # "plant": trained with sim/'s losses and tick grid; "model": the CRLB's circuit
     hidden: tuple[int, ...]
     epochs: int
     windows: int                # training windows (400 per operating point)
     seed: int
+    every: int = 1              # it reads an on-first period only where the period counter is a multiple of this
+                                # (CPU2's budget: docs/pinn.md)
 
 
 @dataclass(frozen=True)
@@ -332,7 +335,7 @@ SCHEMA = {
         "batch_size": "", "patience": "", "learning_rate": "", "w_d": "", "w_f": "", "w_u": "",
         "synthetic_backward": None, "update_every": "", "L_range": "", "C_range": "", "R_L_range": "",
         "R_C_range": "", "V_in_range": "V", "R_range": "ohm", "I_cc_range": "A", "cc_fraction": "",
-        "identifier": {"enabled": None, "model": None, "samples_per_period": "", "window_periods": "",
+        "identifier": {"enabled": None, "model": None, "samples_per_period": "", "window_periods": "", "every": "",
                        "physics": None, "hidden": None, "epochs": "", "windows": "", "seed": ""},
     },
     "rates": {"update_every": ""},
@@ -817,7 +820,7 @@ def _identifier(p: dict, name: str) -> IdentifierSpec:
                           model=str(d.get("model", f"{name}.identifier.onnx")), samples_per_period=spp,
                           window_periods=integer("window_periods", 256, 16), physics=physics, hidden=hidden,
                           epochs=integer("epochs", 500), windows=integer("windows", 40000, 400),
-                          seed=integer("seed", 0, 0))
+                          seed=integer("seed", 0, 0), every=integer("every", 1))
 
 
 def _plant_ramp(raw, field: str, scale: dict) -> tuple[tuple[str, tuple[tuple[float, float], ...]], ...]:

@@ -391,7 +391,8 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     s = spec.pinn.identifier
     if s is None or not s.enabled:
         return []
-    lines = ["", "## Windowed identifier (SIL; its network is compiled to C, its features not yet)", ""]
+    lines = ["", "## Windowed identifier (SIL: its features and its network as generated C; the firmware does not "
+                 "call them yet)", ""]
     path = spec.pinn.identifier_path
     if not path.exists():
         return lines + [f"No model at `{path}`: `pecgen train SPEC --identifier` trains it."]
@@ -406,7 +407,8 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
         f = json.loads(figures.read_text())
         lines += [f"Model `{path}`: {f['windows']} training windows ({f['physics']} physics), {f['epochs']} epochs, "
                   f"data {f['seconds']['data']} s + training {f['seconds']['training']} s; "
-                  f"{s.samples_per_period} samples per period, {s.window_periods}-period windows. Held-out RMS error: "
+                  f"{s.samples_per_period} samples per period, windows of {s.window_periods} reads, one period in "
+                  f"{s.every} read. Held-out RMS error: "
                   + ", ".join(f"{k} {f['val']['rms_pct'][k]:.3g} %" for k in ID.PARAMS) + ".", ""]
     ident = ID.OnnxIdentifier(spec)
     drifting = [sc for sc in spec.scenarios if dict(sc.plant_scale)]
@@ -418,12 +420,13 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     pictures = []
     for sc in drifting:
         scale = dict(sc.plant_scale)
-        ctl = IdentifiedMPC(comp, ident, s.window_periods)
+        ctl = IdentifiedMPC(comp, ident, s.window_periods, compiled=True)   # what the C computes (pinn/online.py)
         m = metrics(spec, run(spec, sc, ctl))
         m0 = metrics(spec, run(spec, sc, GeneratedMPC(comp, adaptive=False)))
         true = {"L": c.L * scale.get("L", 1.0), "C": c.C * scale.get("C", 1.0)}
-        last = ctl.estimates[-1][0][0] if ctl.estimates else float("nan")
-        lines.append(f"| {sc.name} | {true['L'] * 1e6:.3f} uH | {last * 1e6:.3f} uH ({100 * (last / true['L'] - 1):+.2f} %)"
+        last = (f"{ctl.estimates[-1][0][0] * 1e6:.3f} uH ({100 * (ctl.estimates[-1][0][0] / true['L'] - 1):+.2f} %)"
+                if ctl.estimates else "no window closed")
+        lines.append(f"| {sc.name} | {true['L'] * 1e6:.3f} uH | {last}"
                      f" | {len(ctl.estimates)} ({int(ctl.gate.taken[0])}) | {ctl.gate.value[1] * 1e6:.0f} / "
                      f"{true['C'] * 1e6:.0f} uF | {m['iae_v_s'] / m0['iae_v_s']:.3f} |")
         png = f"identifier_{sc.name}.png"

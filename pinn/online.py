@@ -3,11 +3,17 @@ coefficients come from ``pinn.identifier`` through its gate.
 
 Every on-first period the loop hands over the four ADC samples (``sim.loop``: start, mid-on,
 turn-off, mid-off, through the ADC model); after ``window`` of them the identifier (in float:
-onnxruntime or torch; its network's fixed-point C is not used here, and its features are not
-compiled yet) estimates L, C, R, R_L and R_C with a sigma each, the gate
+onnxruntime or torch; or, ``compiled``, the generated fixed-point C of its features and its
+network, codegen/identifier_features.py and codegen/identifier_codegen.py, as the firmware
+would run them: ``CompiledChain``) estimates L, C, R, R_L and R_C with a sigma each, the gate
 takes the informative ones and holds the others, and the step's parameters (T_s/L, T_s/C,
 C/T_s, R_L, R_C, as ``<prefix>_params_from_pinn`` sets them on the chip) follow the gate.
 The compiled PINN is not used (``adaptive=False``).
+
+With ``pinn.identifier.every`` = n > 1 it reads only the periods whose count is a multiple of
+n (as firmware on a core that cannot take every period would), and a window of ``window``
+reads spans about n times as many periods. Its k counts those periods (the period over n), so
+that the features see the spacing they trained on.
 
 Where the MPC also applies off-first periods (``controller.patterns: both``), those are not
 sampled at these instants, and a window of the on-first ones is incomplete: each of its
@@ -16,13 +22,16 @@ drift that C, R_L and R_C would need) runs over every period. In an incomplete w
 may pass the gate, and in any window only what ``trust`` names (default ``TRUSTED``)."""
 from __future__ import annotations
 
+import ctypes
+
 import numpy as np
 
 from codegen import fixed as F
+from codegen.errors import PecgenError
 from codegen.pipeline import Compiled
 from sim.controllers import GeneratedMPC
 
-from .identifier import PARAMS, Circuit, Gate, OnnxIdentifier, TrainedIdentifier, accumulate, features
+from .identifier import PARAMS, Circuit, Gate, OnnxIdentifier, TrainedIdentifier, _estimates, accumulate, features
 
 # What the loop takes from the identifier: L. Its sigma is calibrated on open-loop windows; in
 # closed loop the MPC picks each duty from the period's start state, which the training
@@ -39,15 +48,20 @@ class IdentifiedMPC(GeneratedMPC):
     observes_instants = True          # sim.loop samples the four instants and calls observe()
 
     def __init__(self, comp: Compiled, ident: TrainedIdentifier | OnnxIdentifier, window: int = 256,
-                 trust: tuple[str, ...] = TRUSTED):
+                 trust: tuple[str, ...] = TRUSTED, every: int | None = None, compiled: bool = False):
         super().__init__(comp, adaptive=False)
+        self.chain = CompiledChain(comp) if compiled else None   # the generated C of its features and network
         self.ident, self.window_periods, self.trust = ident, window, trust
+        s = comp.spec.pinn.identifier if comp.spec.pinn is not None else None
+        self.every = every or (s.every if s is not None else 1)   # it reads one period in this many
         self.spec = comp.spec
         self.T = Circuit.of(comp.spec, ident.config.physics).T
 
     def reset(self, v_o: float) -> None:
         super().reset(v_o)
         self.gate = Gate(self.ident.nominal)
+        if self.chain is not None:
+            self.chain.features.reset()
         self._y: list = []
         self._d: list = []
         self._v_in: list = []
@@ -62,20 +76,29 @@ class IdentifiedMPC(GeneratedMPC):
         """One period: an on-first period's four samples [(i_L, v_o)] in SI (None for an
         off-first period, or ``u`` 0), its duty and V_in's sample."""
         self._period += 1
+        if self._period % self.every:     # not a period it reads (pinn.identifier.every)
+            return
         if samples is None or u == 0:
             if self._y:                   # inside the window: it is no longer every period
                 self._complete = False
             return
+        closed = (self.chain.observe(samples, d, v_in, self._period // self.every, self.ident.nominal)
+                  if self.chain is not None else None)
         self._y.append(samples)
-        self._k.append(self._period)
+        self._k.append(self._period // self.every)   # k counts the periods it could read, as in training
         self._d.append(d)
         self._v_in.append(v_in)
         if len(self._y) < self.window_periods:
             return
-        y, dd = np.array(self._y)[None], np.array(self._d)
-        k = np.array(self._k) - self._k[0]
-        X = features(self.spec, accumulate(y, dd, k), float(np.mean(self._v_in)), self.T)
-        theta, sigma = self.ident.predict(X)
+        if self.chain is None:
+            y, dd = np.array(self._y)[None], np.array(self._d)
+            k = np.array(self._k) - self._k[0]
+            X = features(self.spec, accumulate(y, dd, k), float(np.mean(self._v_in)), self.T)
+            theta, sigma = self.ident.predict(X)
+        elif closed is None:
+            raise RuntimeError("the compiled features did not close the window the loop closed")
+        else:
+            theta, sigma = closed
         allowed = set(self.trust) if self._complete else set(self.trust) & {"L"}
         sigma = np.where(np.isin(np.array(PARAMS), sorted(allowed)), sigma, np.inf)   # inf: never taken
         held = self.gate.update(theta[0], sigma[0])
@@ -109,10 +132,58 @@ class IdentifiedMPC(GeneratedMPC):
 def factory(spec, comp: Compiled, impl: str) -> IdentifiedMPC:
     """``pecgen simulate --controller mpc-identified``: the spec's committed identifier
     (``pecgen train --identifier``), run with onnxruntime."""
-    from codegen.errors import PecgenError
     if impl != "c":
         raise PecgenError("--controller mpc-identified runs the generated step: drop --impl")
     if spec.pinn.identifier is None:
         raise PecgenError("--controller mpc-identified needs a pinn.identifier section; fix: add 'identifier: {}' "
                           "under 'pinn:' and run pecgen train SPEC --identifier")
     return IdentifiedMPC(comp, OnnxIdentifier(spec), spec.pinn.identifier.window_periods)
+
+
+class CompiledChain:
+    """The identifier as the firmware would run it: ``<spec>_ident_observe`` (its features,
+    codegen/identifier_features.py) and ``<spec>_identifier`` (its network,
+    codegen/identifier_codegen.py), the generated C loaded with ctypes, on the samples in the
+    step's IQ formats. ``observe`` returns (theta SI, sigma relative) where a read closed a
+    window, as the float chain's ``predict`` does."""
+
+    def __init__(self, comp: Compiled):
+        import tempfile
+        from pathlib import Path
+
+        from codegen.hostbuild import compile_c
+        from codegen.identifier_codegen import output_q
+        from codegen.identifier_features import CFeatures
+        ci = comp.identifier
+        if ci is None or ci.features is None:
+            raise PecgenError("the spec compiles no identifier; fix: add pinn.identifier and pecgen train SPEC "
+                              "--identifier")
+        name = comp.spec.c_prefix
+        self._dir = Path(tempfile.mkdtemp(prefix="pecgen-ident-"))
+        for file, text in comp.files.items():
+            if "/" not in file:
+                (self._dir / file).write_text(text)
+        lib = ctypes.CDLL(str(compile_c([self._dir / f"{name}_ident_features.c", self._dir / f"{name}_identifier.c"],
+                                        self._dir / "libidentchain.so")))
+        n_in, n_out = len(ci.feature_names), 2 * len(PARAMS)
+        self.features = CFeatures(lib, name, n_in)
+        self._net = getattr(lib, f"{name}_identifier")
+        self._net.argtypes = [ctypes.POINTER(ctypes.c_int32 * n_in), ctypes.POINTER(ctypes.c_int32 * n_out)]
+        self._out = (ctypes.c_int32 * n_out)()
+        self._scale = 2.0 ** -output_q(ci).astype(float)
+        self._q = ci.features.q_in
+        self._ticks = ci.features.ticks
+
+    def _iq(self, x: float, ch: int) -> int:
+        return int(np.floor(x * 2.0 ** self._q[ch] + 0.5))
+
+    def observe(self, samples, d: float, v_in: float, period: int, nominal: np.ndarray):
+        """One read: the four (i_L, v_o) samples in SI, the duty, V_in's sample, the read's period
+        count. (theta, sigma), each (1, 5), against ``nominal`` theta_0, where it closed a window,
+        else None."""
+        feats = self.features.observe([self._iq(i, 0) for i, _ in samples], [self._iq(v, 1) for _, v in samples],
+                                      self._iq(v_in, 2), int(round(d * self._ticks)), period)
+        if feats is None:
+            return None
+        self._net(ctypes.byref((ctypes.c_int32 * len(feats))(*feats)), ctypes.byref(self._out))
+        return _estimates((np.array(list(self._out), dtype=float) * self._scale)[None], nominal)

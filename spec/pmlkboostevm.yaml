@@ -242,11 +242,13 @@ pinn:
   # The windowed identifier (issue 12, docs/pinn.md): four ADC samples per period, window
   # accumulators, an estimate and a sigma per parameter, a gate that holds the uninformed
   # ones. `pecgen train --identifier` trains it; `pecgen simulate --controller
-  # mpc-identified` runs it in SIL. Its network is compiled to C (<spec>_identifier); its
-  # features, formed from the window's accumulators, are not yet.
+  # mpc-identified` runs it in SIL. Its network is compiled to C (<spec>_identifier), and so
+  # are its features, from the window's accumulators (<spec>_ident_features).
   identifier:
     samples_per_period: 4       # ePWM-triggered SOCs: start, mid-on, turn-off, mid-off
     window_periods: 256         # on-first periods per estimate (427 us)
+    # One period in `every` is read (CPU2: pecgen audit gives 242 % at 1, 90 % at 4; docs/pinn.md).
+    every: 1
     physics: plant              # trained with sim/'s R_on, R_D, V_F and the ePWM tick grid
     hidden: [64, 64]
     epochs: 500

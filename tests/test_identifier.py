@@ -164,6 +164,54 @@ def test_an_off_first_period_makes_the_window_incomplete(spec, comp, small_plant
     assert np.isfinite(default.estimates[-1][1][0]) and np.all(np.isinf(default.estimates[-1][1][1:]))
 
 
+def test_with_every_it_reads_one_period_in_n_and_counts_k_in_reads(spec, comp, small_plant):
+    """pinn.identifier.every = 3: only periods 3, 6, 9, ... are read (an off-first one among
+    them leaves its slot empty), so a window of 4 reads closes at period 15; k counts the
+    periods it could read (period / 3), the spacing the features trained on."""
+    from pinn.online import IdentifiedMPC
+    ctl = IdentifiedMPC(comp, small_plant, 4, every=3)
+    ctl.reset(24.0)
+    on = [(0.0, 24.0), (0.5, 24.0), (1.0, 24.0), (0.5, 24.0)]
+    for period in range(1, 16):
+        ctl.observe(None if period == 9 else on, 0.5, 12.0)
+        if period == 14:
+            assert ctl._k == [1, 2, 4] and not ctl.estimates
+    assert ctl.at == [15] and ctl.since == [1]
+    assert IdentifiedMPC(comp, small_plant, 4).every == spec.pinn.identifier.every == 1
+
+
+def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
+    """The committed identifier on drift_l80_c70 in SIL, in float (numpy features,
+    onnxruntime), its reads recorded; the same reads through the generated C of its features
+    and its network (CompiledChain, as the firmware would run them) give each window's
+    estimates within the network's proven bounds (ln L 8.2e-6, ln R 4.8e-4: docs/pinn.md) and
+    the same gate decisions; and run in the loop, the compiled chain takes L to the plant's."""
+    from pinn.online import IdentifiedMPC
+    from sim.loop import run
+    ident = ID.OnnxIdentifier(spec)
+    ref, reads = IdentifiedMPC(comp, ident, 256), []
+    observe = ref.observe
+
+    def recorded(samples, d, v_in, u=1):
+        reads.append((samples, d, v_in, u))
+        observe(samples, d, v_in, u)
+    ref.observe = recorded
+    sc = spec.scenario("drift_l80_c70")
+    run(spec, sc, ref)
+    c = IdentifiedMPC(comp, ident, 256, compiled=True)
+    c.reset(24.0)
+    for r in reads:
+        c.observe(*r)
+    assert len(c.estimates) == len(ref.estimates) >= 10
+    for (t_f, s_f, held_f), (t_c, s_c, held_c) in zip(ref.estimates, c.estimates):
+        assert abs(np.log(t_c[0] / t_f[0])) < 1e-5 and abs(np.log(t_c[2] / t_f[2])) < 5e-4
+        assert abs(np.log(s_c[0] / s_f[0])) < 1e-4 and np.allclose(held_c, held_f, rtol=1e-5, atol=0)
+    assert list(c.gate.taken) == list(ref.gate.taken)
+    loop = IdentifiedMPC(comp, ident, 256, compiled=True)
+    run(spec, sc, loop)
+    assert len(loop.estimates) >= 10 and abs(loop.gate.value[0] / (0.8 * spec.converter.L) - 1) < 0.005
+
+
 def test_train_identifier_cli_writes_a_stamped_onnx_the_loop_reads(tmp_path, capsys, spec):
     """`pecgen train --identifier` writes the ONNX and its figures (all or none), stamped with
     the design; OnnxIdentifier (onnxruntime) reads it back and predicts as the trained
@@ -201,6 +249,7 @@ def test_train_identifier_cli_writes_a_stamped_onnx_the_loop_reads(tmp_path, cap
     ("samples_per_period", 1, "carries nothing"),
     ("physics", "spice", "use 'plant'"),
     ("window_periods", 4, ">= 16"),
+    ("every", 0, ">= 1"),
 ])
 def test_identifier_spec_fields_are_checked(field, value, says):
     from codegen.errors import SpecError
