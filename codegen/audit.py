@@ -390,9 +390,14 @@ def audit(comp, target: str = "c28x") -> dict:
     memory = {"code": block("code", code_words), "data": block("data", data_words + stack_words)}
     if len(costs) > 1:
         cpu2 = costs[1:]          # the update (a rate split), the PINN, the identifier and the monitor share CPU2
-        pinn_code = sum(fc.words for fc in cpu2)
+        ident = {f"{name}_identifier", f"{name}_ident_observe", f"{name}_ident_features"}
+        pinn_code = sum(fc.words for fc in cpu2 if fc.name not in ident)
         pinn_data = _pinn_data_words(comp) + max(fc.stack_words for fc in cpu2)
         memory.update(pinn_code=block("pinn_code", pinn_code), pinn_data=block("pinn_data", pinn_data))
+        if any(fc.name in ident for fc in cpu2):   # the identifier's code: a block of its own (c28x.yaml)
+            key = "ident_code" if "ident_code" in mem else "pinn_code"
+            words = sum(fc.words for fc in cpu2 if fc.name in ident)
+            memory[key] = block(key, words + (memory[key]["words"] if key in memory else 0))
     for m in memory.values():
         m["fits"] = m["capacity_words"] is None or m["words"] <= m["capacity_words"]
     fits = all(v["fits"] for v in fns.values()) and all(x <= 1.0 for x in load.values()) \

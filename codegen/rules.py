@@ -288,7 +288,7 @@ def audit_findings(audit: dict) -> list[Finding]:
     for block, m in audit["memory"].items():
         if not m["fits"]:
             fix = ("a smaller network (pinn.hidden, pinn.identifier.hidden), or fewer of CPU2's tasks"
-                   if block.startswith("pinn_") else "set target.unroll: false, or lower M")
+                   if block.startswith(("pinn_", "ident_")) else "set target.unroll: false, or lower M")
             out.append(Finding("warning", "target", f"{m['words']:,.0f} words of {block} exceed the "
                                f"{m['capacity_words']:,} of {m['block']}", fix))
     return out

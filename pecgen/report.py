@@ -151,6 +151,8 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
     if "pinn_code" in mem:
         tail += [f"CPU2 (slow tasks): code {mem['pinn_code']['words']:,.0f} words {where(mem['pinn_code'])}; data "
                  f"{mem['pinn_data']['words']:,} words {where(mem['pinn_data'])}"]
+    if "ident_code" in mem:
+        tail += [f"CPU2 (the identifier): code {mem['ident_code']['words']:,.0f} words {where(mem['ident_code'])}"]
     tail += [f"audit: {'FITS' if a['fits'] else 'DOES NOT FIT'}"]
     step = next(v for k, v in fn.items() if k.endswith("_step"))
     top = step["breakdown"][:8]

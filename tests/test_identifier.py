@@ -128,14 +128,15 @@ def test_plant_physics_identifies_the_drifted_switching_plant(spec, small_plant)
 
 def test_identified_mpc_follows_the_drifted_L_in_closed_loop(spec, comp, small_plant):
     """drift_l80_c70 in SIL: the generated step against the switching plant, its L from the
-    identifier (four samples per on-first period, 256-period windows) through the gate. L
-    converges to the plant's 8 uH; the shipped spec also applies off-first periods, so its
-    windows are incomplete and only L may be taken; the step's T_s/L follows the estimate."""
+    identifier (four samples per on-first period read, one period in pinn.identifier.every = 4,
+    windows of 256 reads: 4,200 periods close 4 or 5) through the gate. L converges to the
+    plant's 8 uH; the shipped spec also applies off-first periods, so its windows are incomplete
+    and only L may be taken; the step's T_s/L follows the estimate."""
     from pinn.online import IdentifiedMPC
     from sim.loop import run
     ctl = IdentifiedMPC(comp, small_plant, 256)
     run(spec, spec.scenario("drift_l80_c70"), ctl)
-    assert len(ctl.estimates) >= 10
+    assert ctl.every == 4 and len(ctl.estimates) >= 4
     L_true = 0.8 * spec.converter.L
     assert abs(ctl.gate.value[0] / L_true - 1) < 0.005
     assert list(ctl.gate.taken[1:]) == [0, 0, 0, 0]
@@ -146,7 +147,7 @@ def test_an_off_first_period_makes_the_window_incomplete(spec, comp, small_plant
     """With every parameter trusted: a window with an off-first period in it gates L only, a
     complete one all five; by default (TRUSTED) the loop takes L alone."""
     from pinn.online import TRUSTED, IdentifiedMPC
-    ctl = IdentifiedMPC(comp, small_plant, 4, trust=ID.PARAMS)
+    ctl = IdentifiedMPC(comp, small_plant, 4, trust=ID.PARAMS, every=1)
     ctl.reset(24.0)
     on = [(0.0, 24.0), (0.5, 24.0), (1.0, 24.0), (0.5, 24.0)]
     for samples in (on, None, on, on, on):
@@ -157,7 +158,7 @@ def test_an_off_first_period_makes_the_window_incomplete(spec, comp, small_plant
         ctl.observe(on, 0.5, 12.0)
     assert np.all(np.isfinite(ctl.estimates[-1][1]))
     assert TRUSTED == ("L",)
-    default = IdentifiedMPC(comp, small_plant, 4)
+    default = IdentifiedMPC(comp, small_plant, 4, every=1)
     default.reset(24.0)
     for _ in range(4):
         default.observe(on, 0.5, 12.0)
@@ -177,7 +178,7 @@ def test_with_every_it_reads_one_period_in_n_and_counts_k_in_reads(spec, comp, s
         if period == 14:
             assert ctl._k == [1, 2, 4] and not ctl.estimates
     assert ctl.at == [15] and ctl.since == [1]
-    assert IdentifiedMPC(comp, small_plant, 4).every == spec.pinn.identifier.every == 1
+    assert IdentifiedMPC(comp, small_plant, 4).every == spec.pinn.identifier.every == 4   # the shipped spec's
 
 
 def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
@@ -185,11 +186,12 @@ def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
     onnxruntime), its reads recorded; the same reads through the generated C of its features
     and its network (CompiledChain, as the firmware would run them) give each window's
     estimates within the network's proven bounds (ln L 8.2e-6, ln R 4.8e-4: docs/pinn.md) and
-    the same gate decisions; and run in the loop, the compiled chain takes L to the plant's."""
+    the same gate decisions; and run in the loop at the shipped pinn.identifier.every, the compiled
+    chain takes L to the plant's."""
     from pinn.online import IdentifiedMPC
     from sim.loop import run
     ident = ID.OnnxIdentifier(spec)
-    ref, reads = IdentifiedMPC(comp, ident, 256), []
+    ref, reads = IdentifiedMPC(comp, ident, 256, every=1), []   # every period: the most windows to compare
     observe = ref.observe
 
     def recorded(samples, d, v_in, u=1):
@@ -198,7 +200,7 @@ def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
     ref.observe = recorded
     sc = spec.scenario("drift_l80_c70")
     run(spec, sc, ref)
-    c = IdentifiedMPC(comp, ident, 256, compiled=True)
+    c = IdentifiedMPC(comp, ident, 256, compiled=True, every=1)
     c.reset(24.0)
     for r in reads:
         c.observe(*r)
@@ -209,7 +211,7 @@ def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
     assert list(c.gate.taken) == list(ref.gate.taken)
     loop = IdentifiedMPC(comp, ident, 256, compiled=True)
     run(spec, sc, loop)
-    assert len(loop.estimates) >= 10 and abs(loop.gate.value[0] / (0.8 * spec.converter.L) - 1) < 0.005
+    assert len(loop.estimates) >= 4 and abs(loop.gate.value[0] / (0.8 * spec.converter.L) - 1) < 0.005
 
 
 def test_train_identifier_cli_writes_a_stamped_onnx_the_loop_reads(tmp_path, capsys, spec):

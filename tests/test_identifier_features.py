@@ -182,8 +182,9 @@ def test_a_window_the_moments_cannot_hold_is_refused(spec, periods, match):
 
 
 def test_the_audit_prices_the_features_from_their_c(built):
-    """`pecgen audit` prices the read every period (the loop reads every on-first period) and
-    the features once per window, on the identifier's core, from the C's own calls."""
+    """`pecgen audit` prices the read once per pinn.identifier.every periods (the loop reads an
+    on-first period one in that many) and the features once per window of reads, on the
+    identifier's core, from the C's own calls."""
     from codegen.audit import audit
     comp, f, _ = built
     name = comp.spec.c_prefix
@@ -192,8 +193,9 @@ def test_the_audit_prices_the_features_from_their_c(built):
     assert calls["ln"] == 3 and calls["sqrt"] == 1 and calls["div"] == 8 and calls["to_iq"] == len(f.order)
     a = audit(comp)
     obs, feat = a["functions"][f"{name}_ident_observe"], a["functions"][f"{name}_ident_features"]
-    assert obs["budget_cycles"] == a["period_cycles"]
-    assert feat["budget_cycles"] == f.window * a["period_cycles"]
+    every = comp.spec.pinn.identifier.every
+    assert obs["budget_cycles"] == every * a["period_cycles"]
+    assert feat["budget_cycles"] == every * f.window * a["period_cycles"]
     assert obs["core"] == feat["core"] == a["functions"][f"{name}_identifier"]["core"]
     assert 100 < obs["cycles"] < feat["cycles"]
     q = {x.name: x.q for x in emit.interface(comp.c_graph)[0]}
@@ -201,14 +203,15 @@ def test_the_audit_prices_the_features_from_their_c(built):
 
 
 def test_a_sparser_read_divides_the_features_cpu_load(built):
-    """pinn.identifier.every = 4: the read's budget is 4 periods and the window's (the features
-    and the network) 4 windows of periods; each of the three loads falls by 4."""
+    """pinn.identifier.every = 4 against 1: the read's budget is 4 periods and the window's
+    (the features and the network) 4 windows of periods; each of the three loads falls by 4."""
     from codegen.audit import audit
     comp, f, _ = built
     name = comp.spec.c_prefix
-    s = dataclasses.replace(comp.spec, pinn=dataclasses.replace(
-        comp.spec.pinn, identifier=dataclasses.replace(comp.spec.pinn.identifier, every=4)))
-    a1, a4 = audit(comp)["functions"], audit(compile_spec(s))["functions"]
+    def every(n):
+        return compile_spec(dataclasses.replace(comp.spec, pinn=dataclasses.replace(
+            comp.spec.pinn, identifier=dataclasses.replace(comp.spec.pinn.identifier, every=n))))
+    a1, a4 = audit(every(1))["functions"], audit(every(4))["functions"]
     for fn, periods in (("ident_observe", 1), ("ident_features", f.window), ("identifier", f.window)):
         one, four = a1[f"{name}_{fn}"], a4[f"{name}_{fn}"]
         assert (one["budget_cycles"], four["budget_cycles"]) == (periods * 333, 4 * periods * 333)

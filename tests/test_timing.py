@@ -36,14 +36,26 @@ def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x
     assert isr["budget_cycles"] == 333 - c28x["adc_latency_cycles"]
     assert isr["cycles"] == pytest.approx(step["cycles"] + isr["overhead_cycles"])
     assert fns["pmlkboostevm_pinn"]["core"] == "CPU2" and fns["pmlkboostevm_pinn"]["budget_cycles"] == 100 * 333
-    ident = fns["pmlkboostevm_identifier"]       # once per window of 256 periods, on CPU2 with the PINN
-    assert ident["core"] == "CPU2" and ident["budget_cycles"] == 256 * 333
+    ident = fns["pmlkboostevm_identifier"]       # once per window of 256 reads, one in 4 periods, on CPU2
+    assert ident["core"] == "CPU2" and ident["budget_cycles"] == 4 * 256 * 333
     assert c28x["cpu_load"]["CPU2"] == pytest.approx(sum(v["cycles"] / v["budget_cycles"] for v in fns.values()
                                                          if v["core"] == "CPU2"))
     assert c28x["cpu_load"]["CPU1"] == pytest.approx(isr["cycles"] / 333)
     assert c28x["fits"] == (all(v["fits"] for v in fns.values()) and all(x <= 1 for x in c28x["cpu_load"].values())
                             and all(m["fits"] for m in c28x["memory"].values()))
 
+
+
+def test_cpu2_code_goes_to_its_blocks_the_identifier_apart(c28x):
+    """CPU2's LS0-LS5 holds the tasks cpu2_ram.cmd puts in .TI.ramfunc (the PINN, its
+    hand-over, the health monitor); the identifier's network and features count against GS10-
+    GS15. Each block's words are its functions' code words, no more and no fewer."""
+    fns, mem = c28x["functions"], c28x["memory"]
+    ident = {f"pmlkboostevm_{n}" for n in ("identifier", "ident_observe", "ident_features")}
+    cpu2 = {n: v["code_words"] for n, v in fns.items() if v["core"] == "CPU2"}
+    assert mem["ident_code"]["words"] == sum(w for n, w in cpu2.items() if n in ident)
+    assert mem["pinn_code"]["words"] == sum(w for n, w in cpu2.items() if n not in ident)
+    assert mem["ident_code"]["capacity_words"] == 6 * 4096 and mem["pinn_code"]["capacity_words"] == 6 * 2048
 
 def _enumerating(spec, **target):
     """The shipped spec with the enumerating solver (and target overrides)."""

@@ -86,7 +86,10 @@ placement:
 memory:
   code: {block: "LS0-LS5 RAM (.TI.ramfunc, copied from flash at boot)", words: 12288}
   data: {block: "D0-D1 RAM (locals, stack, constants)", words: 4096}
-  pinn_code: {block: "CPU2's LS0-LS5 RAM", words: 12288}
+  pinn_code: {block: "CPU2's LS0-LS5 RAM (the PINN, the slow task, the health monitor: .TI.ramfunc)", words: 12288}
+  # the windowed identifier's network and features: GS10-GS15, which CPU1 would assign to CPU2
+  # (the firmware does not run the identifier yet: docs/pinn.md)
+  ident_code: {block: "GS10-GS15 RAM for CPU2 (the identifier's network and features)", words: 24576}
   pinn_data: {block: "GS2-GS9 RAM assigned to CPU2 (weight tables, constants, stack; GS0-GS1: the hand-over)", words: 32768}
   registers_int32: 4      # 32-bit values the compiler keeps in registers (ACC, P, XT, XAR): the rest spill to the stack
   stack_context_words: 24 # the ISR's saved registers
