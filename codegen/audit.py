@@ -245,6 +245,9 @@ def isr_features(comp) -> set[str]:
         out.add("split")
     if comp.health is not None:
         out.add("health")
+    from .firmware import identifier_runs
+    if identifier_runs(comp):
+        out.add("ident")
     return out
 
 

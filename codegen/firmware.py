@@ -231,7 +231,11 @@ def context(comp: Compiled) -> dict:
     init_shift = init_shift_of(comp)
     health = comp.health is not None
     health_soc = [x for x in soc if x["channel"] in ("i_L", "v_C")] if health else []
+    ident = identifier_runs(comp)
     return dict(base, health=health, health_gates=health_gates(comp) if health else [],
+                ident=ident, ident_every=spec.pinn.identifier.every if ident else 0,
+                ident_n_feat=len(comp.identifier.feature_names) if ident else 0,
+                ident_n_out=len(contract.IDENTIFIER_OUTPUTS) if ident else 0,
                 health_every=spec.health.every if health else 0, health_ring=HEALTH_RING, health_soc=health_soc,
                 health_never=health_never(spec), scales=adc_scales(comp), soc=soc, trips=trips, gates=[
         {"cmpa": c, "aq": aq_expr(a), "doc": doc} for c, a, doc in gate_table(spec, g.duty_set)],
@@ -245,6 +249,13 @@ def context(comp: Compiled) -> dict:
         reference=f"{s.reference:g}", comparator_reference=f"{s.comparator_reference:g}",
         selftest_n=SELFTEST_VECTORS, int_module=int_module, init_shift=init_shift, hw_ov_margin=f"{HW_OV_MARGIN:g}",
         hw_retry=(contract.retry_periods(spec) or 0) if spec.ratings is not None else 0, hw_oc_margin=f"{HW_OC_MARGIN:g}", audit=_audit_note(comp))
+
+
+def identifier_runs(comp: Compiled) -> bool:
+    """Whether CPU2 runs the windowed identifier (its features and its network): it reads the
+    health monitor's four instants, so it needs the monitor (docs/pinn.md). Its estimates are
+    published in <spec>_from_cpu2.ident; they do not yet move the step's parameters."""
+    return comp.identifier is not None and comp.identifier.features is not None and comp.health is not None
 
 
 def window_features(comp: Compiled) -> list[dict]:

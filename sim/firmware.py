@@ -11,9 +11,11 @@ CMPSS comparators see the period's peak pin voltages. CPU2's task runs after eac
 from __future__ import annotations
 
 import ctypes
+import math
 import tempfile
 from pathlib import Path
 
+from codegen import contract
 from codegen import firmware as fw
 from codegen.health_codegen import instants
 from codegen.hostbuild import compile_c
@@ -36,7 +38,7 @@ def build_firmware(comp: Compiled, workdir: Path) -> ctypes.CDLL:
         (workdir / name).write_text(text)
     p = comp.spec.c_prefix
     sources = [workdir / f"{p}.c", *(workdir / fw.FIRMWARE_DIR / s for s in fw.HOST_SOURCES), FAKE_DIR / "fake_driverlib.c"]
-    for extra in (f"{p}_pinn.c", f"{p}_health.c"):
+    for extra in (f"{p}_pinn.c", f"{p}_health.c", f"{p}_ident_features.c", f"{p}_identifier.c"):
         if (workdir / extra).exists():
             sources.append(workdir / extra)
     lib = compile_c(sources, workdir / f"lib{p}_firmware.so",
@@ -88,6 +90,7 @@ class FirmwareMPC:
         self.trips: list[int] = []            # periods since reset (warm-up included) at which a hardware trip began
         self.isr_cycles = isr_cycles
         self.health = comp.health is not None      # the capacitor health monitor, on CPU2
+        self.ident = fw.identifier_runs(comp)      # the windowed identifier, on CPU2, from the monitor's ring
         if self.health:
             # the loop samples each period at the monitor's four instants and hands their codes to
             # observe(), which puts them in the fake's SOC1-3 results for the next ISR to read
@@ -126,6 +129,8 @@ class FirmwareMPC:
         fields = [("params", _struct(params) * 2)] if params else []
         fields += [("active", ctypes.c_uint16), ("updates", ctypes.c_uint32), ("update_count", ctypes.c_uint32),
                    ("health_tail", ctypes.c_uint16), ("health_windows", ctypes.c_uint32), ("health", COut)]
+        if self.ident:
+            fields += [("ident_windows", ctypes.c_uint32), ("ident", ctypes.c_int32 * len(contract.IDENTIFIER_OUTPUTS))]
         return type("FromCpu2", (ctypes.Structure,), {"_fields_": fields})
 
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
@@ -152,6 +157,18 @@ class FirmwareMPC:
         f = self._from_cpu2
         return {"windows": int(f.health_windows), **{k: getattr(f.health, k) for k, _ in f.health._fields_}}
 
+    def ident_state(self) -> dict:
+        """What CPU2's identifier has published: its windows, and the last one's estimate of
+        each parameter (SI: the converter section's value times e^(ln theta/theta_0)) and its
+        sigma (relative), from the network's IQ outputs."""
+        from codegen.identifier_codegen import output_q
+        f, c = self._from_cpu2, self.spec.converter
+        out = dict(zip(contract.IDENTIFIER_OUTPUTS, [int(v) * 2.0 ** -int(q) for v, q in
+                                                     zip(f.ident, output_q(self.comp.identifier))]))
+        nominal = {"L": c.L, "C": c.C, "R": c.R_load, "R_L": c.R_L, "R_C": c.R_C}   # theta_0 (pinn.identifiability)
+        return {"windows": int(f.ident_windows), **{p: nominal[p] * math.exp(out[f"ln_{p}"]) for p in contract.PINN_PARAMS},
+                **{f"sigma_{p}": math.exp(out[f"ln_sigma_{p}"]) for p in contract.PINN_PARAMS}}
+
     def reset(self, v_o: float) -> None:
         self.lib.fake_reset(self.sensors.comparator_reference)
         self._cpu2_boot()                      # CPU2 first: CPU1's boot waits for its ready flag
@@ -164,6 +181,7 @@ class FirmwareMPC:
         self.tripped = False
         self.protect = 0
         self.health_windows: list[dict] = []          # CPU2's monitor: each window's outputs, as it closed
+        self.ident_windows: list[dict] = []           # CPU2's identifier: each window's estimate, as it closed
 
     @property
     def selftest_failures(self) -> int:
@@ -186,6 +204,8 @@ class FirmwareMPC:
         self._background()
         if self.health and int(self._from_cpu2.health_windows) > len(self.health_windows):
             self.health_windows.append(dict(self.health_state(), period=self.k))
+        if self.ident and int(self._from_cpu2.ident_windows) > len(self.ident_windows):
+            self.ident_windows.append(dict(self.ident_state(), period=self.k))
         self.protect = int(self.cpu1.protect)
         k, M = int(self.cpu1.gate), len(self.duties)
         if k >= 2 * M:                         # held off: a trip, or (a rate split) the first period

@@ -268,6 +268,27 @@ def test_a_rate_split_runs_its_slow_task_on_cpu2(edits):
         assert r["selftest_failures"] == 0 and r["boot"] == 0, r
 
 
+def test_cpu2_runs_the_identifier_on_the_monitors_samples(spec, comp):
+    """The shipped firmware's CPU2 runs <spec>_ident_observe and <spec>_identifier on the
+    health ring's entries that the ISR marks as the identifier's (on first, observable, one
+    period in pinn.identifier.every), from the GS10-GS15 that CPU1 gives it. On drift_l80_c70
+    (the plant's L at 8 uH) its windows close, each about window_periods reads of 4 periods
+    apart, and each takes L within 0.5 % of the plant's with sigma_L below 1 %. The estimates
+    move no parameter: the firmware-loop test above keeps its decisions equal to the SIL's."""
+    files = firmware.render_firmware(comp)
+    assert "pmlkboostevm_identifier(features, estimate);" in files["firmware/cpu2_task.c"]
+    assert "RAMGS1015" in files["firmware/cpu2_ram.cmd"] and "MEMCFG_SECT_GS15" in files["firmware/cpu1_boot.c"]
+    f = FirmwareMPC(comp)
+    run(spec, spec.scenario("drift_l80_c70"), f)
+    w = f.ident_windows
+    assert len(w) >= 4 and [x["windows"] for x in w] == list(range(1, len(w) + 1))
+    every, reads = spec.pinn.identifier.every, spec.pinn.identifier.window_periods
+    assert all(b["period"] - a["period"] >= every * reads for a, b in zip(w, w[1:]))
+    L_true = 0.8 * spec.converter.L
+    for x in w:
+        assert abs(x["L"] / L_true - 1) < 0.005 and x["sigma_L"] < 0.01, x
+
+
 def _documented_misra() -> set[str]:
     text = (ROOT / "docs" / "misra-deviations.md").read_text()
     return set(re.findall(r"^\| (\d+\.\d+) \| (?:Required|Advisory) \|", text, flags=re.M))

@@ -66,6 +66,7 @@ isr:
   handover: {cycles: 22, when: pinn, calls: [IPC_isFlagBusyLtoR, IPC_setFlagLtoR], basis: modelled, source: SPRU430, sequence: "worst path, once every pinn.update_every periods: counter (5), IPC flag test (4), half and head to GS0, seq++ (6), IPC set (3), switch half (4)"}
   update_handover: {cycles: 46, when: split, calls: [IPC_isFlagBusyLtoR, IPC_setFlagLtoR], basis: modelled, source: SPRU430, sequence: "worst path, at a window's end (rates.update_every): update_due test (3), IPC flag test (4), the state struct to GS0 (18 MOVL pairs, 36), IPC set (3)"}
   health_push: {cycles: 48, when: health, calls: [ADC_readResult], basis: modelled, source: SPRU430, sequence: "the capacitor health monitor's period (control_isr.c): worst path, one period in health.every: gate tests and ring indices (10), the SOC set's test (4), 6 ADC result reads and 8 code stores (20), on-time, patterns and head (8); every period: counter, pattern, gate and the two SOC0 codes (6)"}
+  ident_push: {cycles: 16, when: ident, basis: modelled, source: SPRU430, sequence: "the windowed identifier's share of the monitor's push (control_isr.c): its test, on first and one period in pinn.identifier.every (6), the entry's V_in code, use and 32-bit period (4), its counter and the period's (5), the V_in code kept (1)"}
   health_cmp: {cycles: 30, when: health, calls: [EPWM_setCounterCompareValue], basis: modelled, source: TRM, sequence: "the next period's three instants in one set of time bases (ePWM2/3 or ePWM4/5), the other set idle: the set test and toggle (6), 3 table loads and 6 MOV @CMPC/CMPD,AL (24), shadowed, load at zero"}
   hw_trip:  {cycles: 12, when: ratings, calls: [EPWM_getTripZoneFlagStatus, EPWM_clearTripZoneFlag], basis: modelled, source: TRM, sequence: "TZFLG read and test (4), the retry counter and clear (8, worst path)"}
   adc_flag: {cycles: 2, calls: [ADC_clearInterruptStatus], basis: modelled, source: TRM, sequence: "ADCINTFLGCLR write"}
@@ -87,8 +88,8 @@ memory:
   code: {block: "LS0-LS5 RAM (.TI.ramfunc, copied from flash at boot)", words: 12288}
   data: {block: "D0-D1 RAM (locals, stack, constants)", words: 4096}
   pinn_code: {block: "CPU2's LS0-LS5 RAM (the PINN, the slow task, the health monitor: .TI.ramfunc)", words: 12288}
-  # the windowed identifier's network and features: GS10-GS15, which CPU1 would assign to CPU2
-  # (the firmware does not run the identifier yet: docs/pinn.md)
+  # the windowed identifier's network and features: GS10-GS15, which CPU1's boot assigns to CPU2
+  # (cpu2_ram.cmd runs them there)
   ident_code: {block: "GS10-GS15 RAM for CPU2 (the identifier's network and features)", words: 24576}
   pinn_data: {block: "GS2-GS9 RAM assigned to CPU2 (weight tables, constants, stack; GS0-GS1: the hand-over)", words: 32768}
   registers_int32: 4      # 32-bit values the compiler keeps in registers (ACC, P, XT, XAR): the rest spill to the stack

@@ -195,6 +195,12 @@ void GPIO_writePin(uint32_t pin, uint32_t outVal);
 #define MEMCFG_SECT_GS7    0x04000080U
 #define MEMCFG_SECT_GS8    0x04000100U
 #define MEMCFG_SECT_GS9    0x04000200U
+#define MEMCFG_SECT_GS10   0x04000400U
+#define MEMCFG_SECT_GS11   0x04000800U
+#define MEMCFG_SECT_GS12   0x04001000U
+#define MEMCFG_SECT_GS13   0x04002000U
+#define MEMCFG_SECT_GS14   0x04004000U
+#define MEMCFG_SECT_GS15   0x04008000U
 typedef enum { MEMCFG_GSRAMMASTER_CPU1 = 0, MEMCFG_GSRAMMASTER_CPU2 = 1 } MemCfg_GSRAMMasterSel;
 void MemCfg_setGSRAMMasterSel(uint32_t ramSections, MemCfg_GSRAMMasterSel masterSel);
 

@@ -38,7 +38,7 @@ target_link_options(pmlkboostevm_cpu1 PRIVATE -z --stack_size=0x300 --heap_size=
 # slow task of a rate split, the health monitor, or nothing)
 add_executable(pmlkboostevm_cpu2
   cpu2_task.c main_cpu2.c shared.c
-  ${GEN}/pmlkboostevm.c ${GEN}/pmlkboostevm_pinn.c ${GEN}/pmlkboostevm_health.c ${DRIVERLIB_SOURCES} ${DEVICE_SOURCES})
+  ${GEN}/pmlkboostevm.c ${GEN}/pmlkboostevm_pinn.c ${GEN}/pmlkboostevm_health.c ${GEN}/pmlkboostevm_ident_features.c ${GEN}/pmlkboostevm_identifier.c ${DRIVERLIB_SOURCES} ${DEVICE_SOURCES})
 target_include_directories(pmlkboostevm_cpu2 PRIVATE ${C28_INCLUDES})
 target_compile_options(pmlkboostevm_cpu2 PRIVATE ${C28_FLAGS} --define=CPU2)
 target_link_options(pmlkboostevm_cpu2 PRIVATE -z --stack_size=0x300 --heap_size=0 --rom_model

@@ -11,7 +11,7 @@
 /* The ISR's cycles, from CPU timer 1 (SYSCLK, counting down) read at its entry and exit:
  * add the entry latency and the context save/restore (~50 cycles) for the full cost. Read
  * it with a debugger (Expressions: pmlkboostevm_profile) or print it from the idle loop.
- * The audit (`pecgen audit`) estimates 4873 cycles for the whole ISR against a
+ * The audit (`pecgen audit`) estimates 4889 cycles for the whole ISR against a
  * budget of 275 (333 per period, less the ADC's latency): it does NOT fit. */
 typedef struct {
     uint32_t min;
@@ -19,7 +19,7 @@ typedef struct {
     uint32_t sum_lo;                   /* sum of cycles, low and high words (no 64-bit add in the ISR) */
     uint32_t sum_hi;
     uint32_t count;
-    uint32_t audit_estimate;           /* 4873: the audit's worst case, for comparison */
+    uint32_t audit_estimate;           /* 4889: the audit's worst case, for comparison */
 } pmlkboostevm_isr_profile_t;
 
 typedef struct {
@@ -46,6 +46,9 @@ typedef struct {
     uint16_t health_v0;
     uint32_t health_pushed;            /* periods handed to CPU2's monitor */
     uint32_t health_skipped;           /* periods due while CPU2's ring was full */
+    uint16_t ident_n;                  /* periods since the identifier last could read one, modulo 4 */
+    uint16_t health_vin0;              /* this period's SOC0 V_in code: the identifier's */
+    uint32_t period;                   /* the period under way, counted from the first ISR's (1) */
 } pmlkboostevm_cpu1_t;
 
 extern pmlkboostevm_cpu1_t pmlkboostevm_cpu1;

@@ -36,12 +36,15 @@ void pmlkboostevm_cpu1_reset(void)
     pmlkboostevm_cpu1.health_pushed = 0u;
     pmlkboostevm_cpu1.health_skipped = 0u;
     pmlkboostevm_to_cpu2.health_head = 0u;
+    pmlkboostevm_cpu1.ident_n = 1u;   /* counted as health_n: the first period is 1 */
+    pmlkboostevm_cpu1.health_vin0 = 0u;
+    pmlkboostevm_cpu1.period = 1u;
     pmlkboostevm_profile.min = UINT32_MAX;
     pmlkboostevm_profile.max = 0u;
     pmlkboostevm_profile.sum_lo = 0u;
     pmlkboostevm_profile.sum_hi = 0u;
     pmlkboostevm_profile.count = 0u;
-    pmlkboostevm_profile.audit_estimate = 4873u;
+    pmlkboostevm_profile.audit_estimate = 4889u;
 }
 
 /* this period's sample (i_L, v_C, u, d, v_in) into the ISR's half of the window ring */
@@ -86,14 +89,22 @@ static void pmlkboostevm_window_handover(void)
 }
 
 /* the period that just ended, for the capacitor health monitor on CPU2: one period in 16,
+ * and for the windowed identifier an on-first one in 4 (pinn.identifier.every),
  * where its gate's instants could be converted (board.h): its start (the last ISR's SOC0
  * codes), its three instants (converted during it by the SOC set this ISR reads: the period
  * now under way converts into the other), its on-time and patterns */
-static void pmlkboostevm_health_push(uint16_t i_code, uint16_t v_code)
+static void pmlkboostevm_health_push(uint16_t i_code, uint16_t v_code, uint16_t vin_code)
 {
     pmlkboostevm_cpu1_t *c = &pmlkboostevm_cpu1;
     const uint16_t g = c->health_gate;
-    if ((c->started != 0) && (c->health_n == 0u) && (pmlkboostevm_gate_observable[g] != 0u)) {
+    uint16_t use = 0u;                                 /* 1: the monitor's period, 2: the identifier's, 3: both */
+    if ((c->ident_n == 0u) && (pmlkboostevm_gate_u[g] != 0)) {   /* on first, and one in 4 */
+        use = 2u;
+    }
+    if (c->health_n == 0u) {
+        use |= 1u;
+    }
+    if ((c->started != 0) && (use != 0u) && (pmlkboostevm_gate_observable[g] != 0u)) {
         const uint16_t head = pmlkboostevm_to_cpu2.health_head;
         const uint16_t next = ((head + 1u) < 8u) ? (uint16_t)(head + 1u) : 0u;
         if (next == pmlkboostevm_from_cpu2.health_tail) {
@@ -120,17 +131,23 @@ static void pmlkboostevm_health_push(uint16_t i_code, uint16_t v_code)
             x->on_ticks = pmlkboostevm_gate_on[g];
             x->u = pmlkboostevm_gate_u[g];
             x->u_prev = c->health_u_prev;
+            x->v_in_code = c->health_vin0;
+            x->use = use;
+            x->period = c->period;
             pmlkboostevm_to_cpu2.health_head = next;     /* after the entry: CPU2 reads up to here */
             c->health_pushed++;
         }
     }
     if (c->started != 0) {
         c->health_n = ((c->health_n + 1u) < 16u) ? (uint16_t)(c->health_n + 1u) : 0u;
+        c->ident_n = ((c->ident_n + 1u) < 4u) ? (uint16_t)(c->ident_n + 1u) : 0u;
+        c->period++;
     }
     c->health_u_prev = pmlkboostevm_gate_u[g];
     c->health_gate = c->gate;                          /* the gate that runs in the period now under way */
     c->health_i0 = i_code;
     c->health_v0 = v_code;
+    c->health_vin0 = vin_code;
 }
 
 /* one set of the monitor's time bases: the instants of gate k (HELD: none) */
@@ -216,8 +233,9 @@ PMLKBOOSTEVM_ISR void pmlkboostevm_control_isr(void)
     pmlkboostevm_in_t in;
     const uint16_t code_i = ADC_readResult(ADCARESULT_BASE, ADC_SOC_NUMBER0);
     const uint16_t code_v = ADC_readResult(ADCBRESULT_BASE, ADC_SOC_NUMBER0);
-    pmlkboostevm_in_from_adc(code_i, code_v, ADC_readResult(ADCCRESULT_BASE, ADC_SOC_NUMBER0), &in);
-    pmlkboostevm_health_push(code_i, code_v);           /* the period that just ended, before this one's gate */
+    const uint16_t code_vin = ADC_readResult(ADCCRESULT_BASE, ADC_SOC_NUMBER0);
+    pmlkboostevm_in_from_adc(code_i, code_v, code_vin, &in);
+    pmlkboostevm_health_push(code_i, code_v, code_vin);   /* the period that just ended, before this one's gate */
     if (c->started == 0) {
         pmlkboostevm_init(&c->mpc, in.v_C);        /* the first sample: no step in the load estimate */
         c->started = 1;

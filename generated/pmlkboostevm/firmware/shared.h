@@ -14,6 +14,9 @@
  * The health monitor's ring of 8 periods: CPU1 writes an entry, then moves
  *   pmlkboostevm_to_cpu2.health_head past it; CPU2 reads the entries up to the head, then moves
  *   pmlkboostevm_from_cpu2.health_tail. Each index has one writer. A full ring loses the period.
+ *   The windowed identifier reads the same ring: an entry's `use` says whether it is the
+ *   monitor's period (one in 16), the identifier's (an on-first period, one in 4) or both.
+ *   Its estimates go to pmlkboostevm_from_cpu2.ident; they do not move the step's parameters.
  */
 #ifndef PMLKBOOSTEVM_SHARED_H
 #define PMLKBOOSTEVM_SHARED_H
@@ -22,6 +25,8 @@
 #include "pmlkboostevm.h"
 #include "pmlkboostevm_pinn.h"
 #include "pmlkboostevm_health.h"
+#include "pmlkboostevm_ident_features.h"
+#include "pmlkboostevm_identifier.h"
 
 #define PMLKBOOSTEVM_IPC_WINDOW   IPC_FLAG0
 #define PMLKBOOSTEVM_IPC_READY    IPC_FLAG1
@@ -33,6 +38,9 @@ typedef struct {                       /* one period for the health monitor: raw
     uint16_t on_ticks;                 /* its on-time in EPWMCLK ticks */
     int16_t u;                         /* its pattern: 1 on first */
     int16_t u_prev;                    /* the pattern of the period before it */
+    uint16_t v_in_code;                /* V_in at its start (the identifier's) */
+    uint16_t use;                      /* who reads it: 1 the health monitor, 2 the identifier */
+    uint32_t period;                   /* its number since the first ISR (the identifier's k) */
 } pmlkboostevm_health_sample_t;
 
 typedef struct {
@@ -52,6 +60,8 @@ typedef struct {
     uint16_t health_tail;              /* the next entry of the ring CPU2 reads */
     uint32_t health_windows;           /* the monitor's windows closed so far */
     pmlkboostevm_health_out_t health;    /* the last window's ESR/ESR_0, C/C_0 (IQ20), sigmas and latched flags */
+    uint32_t ident_windows;            /* the identifier's windows closed so far */
+    int32_t ident[10];               /* the last one's ln(theta/theta_0) and ln sigma (pmlkboostevm_identifier.h's formats) */
 } pmlkboostevm_from_cpu2_t;
 
 extern volatile pmlkboostevm_to_cpu2_t pmlkboostevm_to_cpu2;
