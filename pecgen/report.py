@@ -417,8 +417,10 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     if not drifting:
         return lines + ["No scenario drifts the plant's parameters."]
     lines += ["| scenario | true L | last L estimate | windows (L taken) | C held / true | IAE identified / "
-              "nominal |", "|---|---|---|---|---|---|"]
+              "nominal | firmware's CPU2: windows, last L |", "|---|---|---|---|---|---|---|"]
     c = spec.converter
+    from codegen import firmware as fw
+    on_chip = fw.supported(spec) is None and fw.identifier_runs(comp)
     pictures = []
     for sc in drifting:
         scale = dict(sc.plant_scale)
@@ -430,13 +432,27 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
                 if ctl.estimates else "no window closed")
         lines.append(f"| {sc.name} | {true['L'] * 1e6:.3f} uH | {last}"
                      f" | {len(ctl.estimates)} ({int(ctl.gate.taken[0])}) | {ctl.gate.value[1] * 1e6:.0f} / "
-                     f"{true['C'] * 1e6:.0f} uF | {m['iae_v_s'] / m0['iae_v_s']:.3f} |")
+                     f"{true['C'] * 1e6:.0f} uF | {m['iae_v_s'] / m0['iae_v_s']:.3f} | "
+                     f"{_firmware_identifier(comp, sc, true['L']) if on_chip else 'not run'} |")
         png = f"identifier_{sc.name}.png"
         plot_estimates(ctl, spec.T_s, true, out / png, f"{spec.name}: {sc.name}, identifier in SIL")
         pictures.append(f"![identifier estimates, {sc.name}]({png})")
     lines += ["", "C needs a transient inside the window (the CRLB above); where it is not shown, the gate holds "
               "the prior.", ""] + pictures
     return lines
+
+
+def _firmware_identifier(comp, sc, L_true: float) -> str:
+    """The generated firmware in the loop on ``sc``: CPU2's identifier's windows and its last L
+    (published, not handed to the step: docs/pinn.md)."""
+    from sim.firmware import FirmwareMPC
+    from sim.loop import run
+    f = FirmwareMPC(comp)
+    run(comp.spec, sc, f)
+    if not f.ident_windows:
+        return "0, no window closed"
+    L = f.ident_windows[-1]["L"]
+    return f"{len(f.ident_windows)}, {L * 1e6:.3f} uH ({100 * (L / L_true - 1):+.2f} %)"
 
 
 def ageing_scenarios(spec: Spec) -> list:
