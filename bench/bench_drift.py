@@ -97,6 +97,8 @@ def main() -> int:
                     help="the identifier's features and network as their generated C (pinn.online.CompiledChain)")
     ap.add_argument("--every", type=int, default=None,
                     help="the identifier reads one period in this many (default: the spec's pinn.identifier.every)")
+    ap.add_argument("--firmware-reads", action="store_true",
+                    help="the identifier reads only the periods the firmware can sample (observable duties)")
     ap.add_argument("--seeds", type=int, default=3, help="ADC noise realisations the IAE is averaged over")
     ap.add_argument("--scenario", default=SCENARIO, help=f"the scenario (default {SCENARIO}; saturation_100_to_15: "
                     "a saturating inductor)")
@@ -114,7 +116,8 @@ def main() -> int:
             ident = ID.OnnxIdentifier(spec)           # the committed model, through onnxruntime
         else:
             ident = ID.train(spec, ID.IdentifierConfig(physics="plant"), progress=not a.json)
-        ctls.append(IdentifiedMPC(comp, ident, a.window, every=a.every, compiled=a.compiled))
+        ctls.append(IdentifiedMPC(comp, ident, a.window, every=a.every, compiled=a.compiled,
+                                  firmware_reads=a.firmware_reads))
     # the IAE of a finite-control-set loop moves by a few % with the noise realisation: mean over ADC seeds
     per_seed = []
     for k in range(a.seeds):

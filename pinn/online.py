@@ -10,6 +10,9 @@ takes the informative ones and holds the others, and the step's parameters (T_s/
 C/T_s, R_L, R_C, as ``<prefix>_params_from_pinn`` sets them on the chip) follow the gate.
 The compiled PINN is not used (``adaptive=False``).
 
+With ``firmware_reads`` it also leaves out the periods whose duty the ADC cannot sample at
+the four instants (``codegen.health_codegen.observable``), as the firmware's ISR does.
+
 With ``pinn.identifier.every`` = n > 1 it reads only the periods whose count is a multiple of
 n (as firmware on a core that cannot take every period would), and a window of ``window``
 reads spans about n times as many periods. Its k counts those periods (the period over n), so
@@ -27,6 +30,7 @@ import ctypes
 import numpy as np
 
 from codegen import fixed as F
+from codegen.health_codegen import observable
 from codegen.errors import PecgenError
 from codegen.pipeline import Compiled
 from sim.controllers import GeneratedMPC
@@ -48,8 +52,13 @@ class IdentifiedMPC(GeneratedMPC):
     observes_instants = True          # sim.loop samples the four instants and calls observe()
 
     def __init__(self, comp: Compiled, ident: TrainedIdentifier | OnnxIdentifier, window: int = 256,
-                 trust: tuple[str, ...] = TRUSTED, every: int | None = None, compiled: bool = False):
+                 trust: tuple[str, ...] = TRUSTED, every: int | None = None, compiled: bool = False,
+                 firmware_reads: bool = False):
         super().__init__(comp, adaptive=False)
+        if firmware_reads and comp.health is None:
+            raise PecgenError("firmware_reads: the firmware's identifier reads the health monitor's instants; "
+                              "fix: add a health section")
+        self.health = comp.health if firmware_reads else None   # read only what the firmware can (observable)
         self.chain = CompiledChain(comp) if compiled else None   # the generated C of its features and network
         self.ident, self.window_periods, self.trust = ident, window, trust
         s = comp.spec.pinn.identifier if comp.spec.pinn is not None else None
@@ -82,6 +91,8 @@ class IdentifiedMPC(GeneratedMPC):
             if self._y:                   # inside the window: it is no longer every period
                 self._complete = False
             return
+        if self.health is not None and not observable(self.health, 1, round(d * self.health.ticks)):
+            return                        # the ADC cannot convert its four instants: the firmware never reads it
         closed = (self.chain.observe(samples, d, v_in, self._period // self.every, self.ident.nominal)
                   if self.chain is not None else None)
         self._y.append(samples)

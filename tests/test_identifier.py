@@ -181,6 +181,26 @@ def test_with_every_it_reads_one_period_in_n_and_counts_k_in_reads(spec, comp, s
     assert IdentifiedMPC(comp, small_plant, 4).every == spec.pinn.identifier.every == 4   # the shipped spec's
 
 
+def test_firmware_reads_leave_out_the_duties_the_adc_cannot_sample(spec, comp, small_plant):
+    """firmware_reads: as the firmware's ISR, the identifier skips an on-first period whose
+    four instants the ADC cannot convert in turn (d = 0.10 on the shipped spec), without
+    making the window incomplete; the observable ones (d = 0.50) fill it."""
+    from codegen.health_codegen import observable
+    from pinn.online import IdentifiedMPC
+    ticks = comp.health.ticks
+    assert not observable(comp.health, 1, round(0.10 * ticks)) and observable(comp.health, 1, round(0.50 * ticks))
+    on = [(0.0, 24.0), (0.5, 24.0), (1.0, 24.0), (0.5, 24.0)]
+    fw = IdentifiedMPC(comp, small_plant, 4, every=1, firmware_reads=True, trust=ID.PARAMS)
+    sil = IdentifiedMPC(comp, small_plant, 4, every=1, trust=ID.PARAMS)
+    for c in (fw, sil):
+        c.reset(24.0)
+        for d in (0.5, 0.1, 0.5, 0.1, 0.5):
+            c.observe(on, d, 12.0)
+    assert len(sil.estimates) == 1 and not fw.estimates and fw._k == [1, 3, 5]
+    fw.observe(on, 0.5, 12.0)
+    assert fw.at == [6] and np.all(np.isfinite(fw.estimates[-1][1]))     # complete: every parameter may pass
+
+
 def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
     """The committed identifier on drift_l80_c70 in SIL, in float (numpy features,
     onnxruntime), its reads recorded; the same reads through the generated C of its features
