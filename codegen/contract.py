@@ -220,6 +220,13 @@ PINN_ESTIMATES_USED = ("L", "C", "R_L", "R_C")      # what params_from_pinn turn
 IDENTIFIER_OUTPUTS = tuple(f"ln_{p}" for p in PINN_PARAMS) + tuple(f"ln_sigma_{p}" for p in PINN_PARAMS)
 
 
+def nominal_theta(spec: Spec) -> tuple[float, ...]:
+    """theta_0, in PINN_PARAMS order: the converter section's L, C, R_load, R_L and R_C (the
+    identifier's outputs are ln(theta / theta_0))."""
+    c = spec.converter
+    return c.L, c.C, c.R_load, c.R_L, c.R_C
+
+
 def pinn_window_names() -> list[str]:
     """The network's inputs in order: ``i_L_0, v_C_0, ..., v_in_3`` (sample 0 the oldest)."""
     return [f"{f}_{j}" for j in range(PINN_WINDOW) for f in PINN_FEATURES]

@@ -316,9 +316,7 @@ def periodic_orbit(spec: Spec, p: np.ndarray, d: float, before: bool) -> np.ndar
 def nominal_parameters(spec: Spec) -> np.ndarray:
     """p at the nominal design: theta, then the window's start on the d_ss orbit, then R_before
     (the load before a step: twice the nominal, so the step halves it)."""
-    c = spec.converter
-    p = np.array([c.L, c.C, c.R_load, c.R_L, c.R_C, 0.0, 0.0, 2 * c.R_load])
-    return p
+    return np.array([*contract.nominal_theta(spec), 0.0, 0.0, 2 * spec.converter.R_load])
 
 
 def fisher_per_period(spec: Spec, kind: str, periods: int) -> tuple[np.ndarray, np.ndarray]:

@@ -162,10 +162,10 @@ class FirmwareMPC:
         each parameter (SI: the converter section's value times e^(ln theta/theta_0)) and its
         sigma (relative), from the network's IQ outputs."""
         from codegen.identifier_codegen import output_q
-        f, c = self._from_cpu2, self.spec.converter
+        f = self._from_cpu2
         out = dict(zip(contract.IDENTIFIER_OUTPUTS, [int(v) * 2.0 ** -int(q) for v, q in
                                                      zip(f.ident, output_q(self.comp.identifier))]))
-        nominal = {"L": c.L, "C": c.C, "R": c.R_load, "R_L": c.R_L, "R_C": c.R_C}   # theta_0 (pinn.identifiability)
+        nominal = dict(zip(contract.PINN_PARAMS, contract.nominal_theta(self.spec)))
         return {"windows": int(f.ident_windows), **{p: nominal[p] * math.exp(out[f"ln_{p}"]) for p in contract.PINN_PARAMS},
                 **{f"sigma_{p}": math.exp(out[f"ln_sigma_{p}"]) for p in contract.PINN_PARAMS}}
 
