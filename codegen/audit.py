@@ -364,6 +364,8 @@ def audit(comp, target: str = "c28x") -> dict:
             parts += [(_inventory_cost(model, f"{name}_ident_observe", identifier_features.observe_inventory()), read),
                       (_inventory_cost(model, f"{name}_ident_features",
                                        identifier_features.features_inventory(c_text)), every)]
+        if comp.identifier.take is not None:       # the gate and the hand-over of L, after the network
+            parts.append((straight_cost(model, comp.identifier.take, f"{name}_ident_take", 1), every))
         for fc, n in parts:
             fns[fc.name] = _task_row(model, fc, n * period_cycles, f_pwm / n, core)
             costs.append(fc)
@@ -393,7 +395,7 @@ def audit(comp, target: str = "c28x") -> dict:
     memory = {"code": block("code", code_words), "data": block("data", data_words + stack_words)}
     if len(costs) > 1:
         cpu2 = costs[1:]          # the update (a rate split), the PINN, the identifier and the monitor share CPU2
-        ident = {f"{name}_identifier", f"{name}_ident_observe", f"{name}_ident_features"}
+        ident = {f"{name}_identifier", f"{name}_ident_observe", f"{name}_ident_features", f"{name}_ident_take"}
         pinn_code = sum(fc.words for fc in cpu2 if fc.name not in ident)
         pinn_data = _pinn_data_words(comp) + max(fc.stack_words for fc in cpu2)
         memory.update(pinn_code=block("pinn_code", pinn_code), pinn_data=block("pinn_data", pinn_data))

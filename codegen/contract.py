@@ -218,6 +218,9 @@ PINN_N_OUT = len(PINN_OUTPUTS)
 PINN_ESTIMATES_USED = ("L", "C", "R_L", "R_C")      # what params_from_pinn turns into MODEL_PARAMS
 # the windowed identifier's network (pinn/identifier.py): ln(theta / theta_0), then ln sigma
 IDENTIFIER_OUTPUTS = tuple(f"ln_{p}" for p in PINN_PARAMS) + tuple(f"ln_sigma_{p}" for p in PINN_PARAMS)
+# its gate (issue 12, item 3): an estimate is taken where its sigma is at most this (the issue's
+# absolute targets), else the last taken value is held
+IDENTIFIER_GATE = {"L": 0.01, "C": 0.01, "R": 0.02, "R_L": 0.10, "R_C": 0.10}
 
 
 def nominal_theta(spec: Spec) -> tuple[float, ...]:

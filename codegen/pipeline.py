@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import emit, harden, health_codegen, identifier_features, ir, model, ranges, rates
-from .identifier_codegen import CompiledIdentifier, compile_identifier
+from .identifier_codegen import CompiledIdentifier, compile_identifier, with_take
 from .pinn_codegen import CompiledPinn, compile_pinn
 from .spec import Spec
 from .staging import staged_folder
@@ -48,6 +48,8 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
             and spec.pinn.identifier.enabled):
         ident = compile_identifier(spec)
         ident = dataclasses.replace(ident, features=identifier_features.formats(spec, q_in, ident.input_q()))
+        ident = with_take(spec, ident, Path(spec.pinn.identifier_path),
+                          {f.name: f.q for f in emit.param_fields(step or graph)})
         files.update(ident.files)
         files.update(identifier_features.render(spec, ident.features))
     health = None

@@ -60,7 +60,7 @@ PERIODS = (64, 4096)                     # training windows, log-uniform
 EXCITATIONS = ("steady", "dither", "mpc")  # in turn over the operating points
 TRANSIENT_FRACTION = 0.3                 # windows that start off the orbit
 # the absolute targets: an estimate is taken where its sigma is below these
-THRESHOLDS = {"L": 0.01, "C": 0.01, "R": 0.02, "R_L": 0.10, "R_C": 0.10}
+THRESHOLDS = contract.IDENTIFIER_GATE
 LIMIT = np.array([THRESHOLDS[p] for p in PARAMS])
 
 

@@ -216,3 +216,48 @@ def test_a_sparser_read_divides_the_features_cpu_load(built):
         one, four = a1[f"{name}_{fn}"], a4[f"{name}_{fn}"]
         assert (one["budget_cycles"], four["budget_cycles"]) == (periods * 333, 4 * periods * 333)
         assert four["cycles"] == one["cycles"]
+
+
+# --- the gate and the hand-over of L: <spec>_ident_take (codegen/identifier_codegen.py) ---------
+
+def test_the_hand_over_in_c_equals_its_emulator_and_ts_over_l(built, tmp_path):
+    """<spec>_ident_take, built strict under UBSan, against its emulator bit for bit on the
+    network's full int32 range; where it takes (ln sigma_L at most ln 0.01, the gate), T_s/L
+    from L_0 e^(ln L/L_0), the estimate saturated to the drift range, within the series' bound,
+    the proven rounding and one LSB of params.TsL; elsewhere *TsL is left as it was."""
+    from codegen import identifier_codegen as IC
+    comp, _, _ = built
+    ci, spec = comp.identifier, comp.spec
+    assert ci.take is not None and ci.exp_error < 1e-10
+    name = spec.c_prefix
+    lib = _build(comp.files, tmp_path, f"{name}_identifier.c", "libtake.so")
+    take = getattr(lib, f"{name}_ident_take")
+    take.restype = ctypes.c_int16
+    n = len(IC.OUTPUTS)
+    q = {k: ci.graph.nodes[ci.graph.prologue_out[k]].q for k in IC.TAKE_INPUTS}
+    rng = np.random.default_rng(3)
+    wide = rng.integers(-2 ** 31, 2 ** 31, size=(3000, n), dtype=np.int64)
+    near = wide.copy()                       # about the drift range and the gate
+    near[:, 0] = np.round(rng.uniform(-0.4, 0.4, 3000) * 2.0 ** q["ln_L"])
+    near[:, 5] = np.round(np.log(0.01) * 2.0 ** q["ln_sigma_L"]) + rng.integers(-3, 4, 3000)
+    est = np.concatenate([wide, near])
+    taken, TsL, err = IC.run_take(ci, est)
+    sentinel = 12345
+    for row, t, v in zip(est, taken, TsL):
+        out = ctypes.c_int32(sentinel)
+        k = take(ctypes.byref(out), (ctypes.c_int32 * n)(*(int(x) for x in row)))
+        assert k == t and out.value == (v if t else sentinel), (row[[0, 5]], k, t, out.value, v)
+    q_gate = next(nd.q for nd in ci.take.nodes if nd.op == "input" and nd.name == "ln_sigma_L")
+    q_c = next(nd.q for nd in ci.take.nodes if nd.op == "const" and nd.label == "ln sigma_L gate")
+    gate = round(math.log(0.01) * 2.0 ** q_c) >> (q_c - q_gate)   # the threshold, aligned to the compare
+    assert np.array_equal(taken == 1, IC.take_inputs(ci, est)[:, 1] <= gate)
+    assert 0 < taken.sum() < len(taken)
+    lo, hi = spec.pinn.L_range
+    L = spec.converter.L * np.exp(np.clip(est[:, 0] * 2.0 ** -q["ln_L"], np.log(lo), np.log(hi)))
+    exact = spec.T_s / L
+    lsb = 2.0 ** -ci.take_q
+    got = TsL * lsb
+    bound = err + ci.exp_error * exact + lsb
+    on = taken == 1
+    assert np.all(np.abs(got - exact)[on] <= bound[on])
+    assert np.max(np.abs(got - exact)[on]) > 0.25 * lsb      # it rounds: the bound is not vacuous

@@ -28,7 +28,7 @@ def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x
     fns = c28x["functions"]
     assert set(fns) == {"pmlkboostevm_isr", "pmlkboostevm_step", "pmlkboostevm_pinn", "pmlkboostevm_params_from_pinn",
                         "pmlkboostevm_identifier", "pmlkboostevm_ident_observe", "pmlkboostevm_ident_features",
-                        "pmlkboostevm_health_observe", "pmlkboostevm_health_estimate"}
+                        "pmlkboostevm_ident_take", "pmlkboostevm_health_observe", "pmlkboostevm_health_estimate"}
     for v in fns.values():
         assert {"cycles", "budget_cycles", "rate_hz", "core", "fits"} <= set(v)
         assert v["fits"] == (v["cycles"] <= v["budget_cycles"])
@@ -48,10 +48,11 @@ def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x
 
 def test_cpu2_code_goes_to_its_blocks_the_identifier_apart(c28x):
     """CPU2's LS0-LS5 holds the tasks cpu2_ram.cmd puts in .TI.ramfunc (the PINN, its
-    hand-over, the health monitor); the identifier's network and features count against GS10-
-    GS15. Each block's words are its functions' code words, no more and no fewer."""
+    hand-over, the health monitor); the identifier's network, features and gate (the objects
+    cpu2_ram.cmd runs there) count against GS10-GS15. Each block's words are its functions'
+    code words, no more and no fewer."""
     fns, mem = c28x["functions"], c28x["memory"]
-    ident = {f"pmlkboostevm_{n}" for n in ("identifier", "ident_observe", "ident_features")}
+    ident = {f"pmlkboostevm_{n}" for n in ("identifier", "ident_observe", "ident_features", "ident_take")}
     cpu2 = {n: v["code_words"] for n, v in fns.items() if v["core"] == "CPU2"}
     assert mem["ident_code"]["words"] == sum(w for n, w in cpu2.items() if n in ident)
     assert mem["pinn_code"]["words"] == sum(w for n, w in cpu2.items() if n not in ident)

@@ -1763,3 +1763,39 @@ void pmlkboostevm_identifier(const int32_t features[30], int32_t estimate[10])
     estimate[8] = add6_8;   /* ln_sigma_R_L, IQ28 */
     estimate[9] = add6_9;   /* ln_sigma_R_C, IQ28 */
 }
+
+/* the gate and the hand-over of L (issue 12): where sigma_L <= 0.01, T_s/L from the estimate
+ * (saturated to the drift range) into *TsL, IQ33, and 1; else *TsL is left as it is, and 0.
+ * |*TsL - T_s/L| <= its series' 5.9e-12 of T_s/L plus the proven rounding (codegen/identifier_codegen.py) */
+int16_t pmlkboostevm_ident_take(int32_t *TsL, const int32_t estimate[10])
+{
+    int16_t taken = 0;
+    const int32_t est_ln_L = estimate[0];
+    const int32_t est_ln_sigma_L = estimate[5];
+    const int32_t take = (INT32_C(-618095480) >= est_ln_sigma_L) ? INT32_C(536870912) : INT32_C(0);   /* [0, 1] IQ29; ln sigma_L gate = -4.60517 */
+    const int32_t ln_L_sat = pec_sat(est_ln_L, INT32_C(-958394255), INT32_C(783065123));   /* [-0.223144, 0.182322] IQ32 */
+    const int32_t minus_ln_L = -ln_L_sat;   /* [-0.182322, 0.223144] IQ32 */
+    const int32_t TsL_t1 = pec_mpy_hi(INT32_C(1745256552), minus_ln_L, 35);   /* [-4.52186e-06, 5.53431e-06] IQ43; 1/8! = 2.48016e-05 */
+    const int32_t TsL_t2 = TsL_t1 + INT32_C(1745256552);   /* [0.000193891, 0.000203947] IQ43; 1/7! = 0.000198413 */
+    const int32_t TsL_t3 = pec_mpy_hi(TsL_t2, minus_ln_L, 35);   /* [-3.71839e-05, 4.55095e-05] IQ40 */
+    const int32_t TsL_t4 = TsL_t3 + INT32_C(1527099483);   /* [0.0013517, 0.0014344] IQ40; 1/6! = 0.00138889 */
+    const int32_t TsL_t5 = pec_mpy_hi(TsL_t4, minus_ln_L, 35);   /* [-0.000261522, 0.000320077] IQ37 */
+    const int32_t TsL_t6 = TsL_t5 + INT32_C(1145324612);   /* [0.00807181, 0.00865341] IQ37; 1/5! = 0.00833333 */
+    const int32_t TsL_t7 = pec_mpy_hi(TsL_t6, minus_ln_L, 34);   /* [-0.0015777, 0.00193095] IQ35 */
+    const int32_t TsL_t8 = TsL_t7 + INT32_C(1431655765);   /* [0.040089, 0.0435976] IQ35; 1/4! = 0.0416667 */
+    const int32_t TsL_t9 = pec_mpy_hi(TsL_t8, minus_ln_L, 34);   /* [-0.00794879, 0.00972853] IQ33 */
+    const int32_t TsL_t10 = TsL_t9 + INT32_C(1431655765);   /* [0.158718, 0.176395] IQ33; 1/3! = 0.166667 */
+    const int32_t TsL_t11 = pec_mpy_hi(TsL_t10, minus_ln_L, 34);   /* [-0.0321606, 0.0393615] IQ31 */
+    const int32_t TsL_t12 = TsL_t11 + INT32_C(1073741824);   /* [0.467839, 0.539361] IQ31; 1/2! = 0.5 */
+    const int32_t TsL_t13 = pec_mpy_hi(TsL_t12, minus_ln_L, 33);   /* [-0.0983372, 0.120355] IQ30 */
+    const int32_t TsL_t14 = TsL_t13 + INT32_C(1073741824);   /* [0.901663, 1.12036] IQ30; 1/1! = 1 */
+    const int32_t TsL_t15 = pec_mpy_hi(TsL_t14, minus_ln_L, 32);   /* [-0.204265, 0.25] IQ30 */
+    const int32_t TsL_t16 = TsL_t15 + INT32_C(1073741824);   /* [0.795735, 1.25] IQ30; 1/0! = 1 */
+    const int32_t TsL_series = pec_mpy(INT32_C(1431655765), TsL_t16, 30);   /* [0.132623, 0.208333] IQ33; T_s/L_0 = 0.166667 */
+    const int32_t TsL_ident = pec_sat(TsL_series, INT32_C(1193046472), INT32_C(1789569706));   /* [0.138889, 0.208333] IQ33; sat to [0.138889, 0.208333] */
+    if (take != 0) {
+        *TsL = TsL_ident;   /* IQ33 */
+        taken = 1;
+    }
+    return taken;
+}

@@ -56,6 +56,10 @@ extern const int16_t pmlkboostevm_identifier_q_out[10];
 
 void pmlkboostevm_identifier(const int32_t features[30], int32_t estimate[10]);
 
+/* the gate and the hand-over of L: 1 and T_s/L (IQ33, the step's params.TsL) into *TsL
+ * where the estimate's sigma_L is at most 0.01; else 0, *TsL untouched */
+int16_t pmlkboostevm_ident_take(int32_t *TsL, const int32_t estimate[10]);
+
 #ifdef __cplusplus
 }
 #endif
