@@ -25,8 +25,6 @@ drift that C, R_L and R_C would need) runs over every period. In an incomplete w
 may pass the gate, and in any window only what ``trust`` names (default ``TRUSTED``)."""
 from __future__ import annotations
 
-import ctypes
-
 import numpy as np
 
 from codegen import fixed as F
@@ -154,33 +152,16 @@ def factory(spec, comp: Compiled, impl: str) -> IdentifiedMPC:
 class CompiledChain:
     """The identifier as the firmware would run it: ``<spec>_ident_observe`` (its features,
     codegen/identifier_features.py) and ``<spec>_identifier`` (its network,
-    codegen/identifier_codegen.py), the generated C loaded with ctypes, on the samples in the
-    step's IQ formats. ``observe`` returns (theta SI, sigma relative) where a read closed a
-    window, as the float chain's ``predict`` does."""
+    codegen/identifier_codegen.py), the generated C loaded with ctypes
+    (``codegen.identifier_codegen.HostIdentifier``), on the samples in the step's IQ formats.
+    ``observe`` returns (theta SI, sigma relative) where a read closed a window, as the float
+    chain's ``predict`` does."""
 
     def __init__(self, comp: Compiled):
-        import tempfile
-        from pathlib import Path
-
-        from codegen.hostbuild import compile_c
-        from codegen.identifier_codegen import output_q
-        from codegen.identifier_features import CFeatures
+        from codegen.identifier_codegen import HostIdentifier, output_q
+        self.host = HostIdentifier(comp)
+        self.features = self.host.features
         ci = comp.identifier
-        if ci is None or ci.features is None:
-            raise PecgenError("the spec compiles no identifier; fix: add pinn.identifier and pecgen train SPEC "
-                              "--identifier")
-        name = comp.spec.c_prefix
-        self._dir = Path(tempfile.mkdtemp(prefix="pecgen-ident-"))
-        for file, text in comp.files.items():
-            if "/" not in file:
-                (self._dir / file).write_text(text)
-        lib = ctypes.CDLL(str(compile_c([self._dir / f"{name}_ident_features.c", self._dir / f"{name}_identifier.c"],
-                                        self._dir / "libidentchain.so")))
-        n_in, n_out = len(ci.feature_names), 2 * len(PARAMS)
-        self.features = CFeatures(lib, name, n_in)
-        self._net = getattr(lib, f"{name}_identifier")
-        self._net.argtypes = [ctypes.POINTER(ctypes.c_int32 * n_in), ctypes.POINTER(ctypes.c_int32 * n_out)]
-        self._out = (ctypes.c_int32 * n_out)()
         self._scale = 2.0 ** -output_q(ci).astype(float)
         self._q = ci.features.q_in
         self._ticks = ci.features.ticks
@@ -192,9 +173,8 @@ class CompiledChain:
         """One read: the four (i_L, v_o) samples in SI, the duty, V_in's sample, the read's period
         count. (theta, sigma), each (1, 5), against ``nominal`` theta_0, where it closed a window,
         else None."""
-        feats = self.features.observe([self._iq(i, 0) for i, _ in samples], [self._iq(v, 1) for _, v in samples],
-                                      self._iq(v_in, 2), int(round(d * self._ticks)), period)
-        if feats is None:
+        out = self.host.observe([self._iq(i, 0) for i, _ in samples], [self._iq(v, 1) for _, v in samples],
+                                self._iq(v_in, 2), int(round(d * self._ticks)), period)
+        if out is None:
             return None
-        self._net(ctypes.byref((ctypes.c_int32 * len(feats))(*feats)), ctypes.byref(self._out))
-        return _estimates((np.array(list(self._out), dtype=float) * self._scale)[None], nominal)
+        return _estimates((np.array(out, dtype=float) * self._scale)[None], nominal)
