@@ -234,6 +234,7 @@ def context(comp: Compiled) -> dict:
     ident = identifier_runs(comp)
     return dict(base, health=health, health_gates=health_gates(comp) if health else [],
                 ident=ident, ident_every=spec.pinn.identifier.every if ident else 0,
+                ident_take=ident and comp.identifier.take is not None,
                 ident_n_feat=len(comp.identifier.feature_names) if ident else 0,
                 ident_n_out=len(contract.IDENTIFIER_OUTPUTS) if ident else 0,
                 health_every=spec.health.every if health else 0, health_ring=HEALTH_RING, health_soc=health_soc,
@@ -254,7 +255,8 @@ def context(comp: Compiled) -> dict:
 def identifier_runs(comp: Compiled) -> bool:
     """Whether CPU2 runs the windowed identifier (its features and its network): it reads the
     health monitor's four instants, so it needs the monitor (docs/pinn.md). Its estimates are
-    published in <spec>_from_cpu2.ident; they do not yet move the step's parameters."""
+    published in <spec>_from_cpu2.ident; where the step takes T_s/L as a parameter,
+    <spec>_ident_take hands a window's L over when its sigma passes the gate."""
     return comp.identifier is not None and comp.identifier.features is not None and comp.health is not None
 
 

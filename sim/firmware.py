@@ -17,11 +17,11 @@ from pathlib import Path
 
 from codegen import contract
 from codegen import firmware as fw
-from codegen.health_codegen import instants
+from codegen.health_codegen import instants, observable
 from codegen.hostbuild import compile_c
 from codegen.pipeline import Compiled
 
-from .controllers import Decision
+from .controllers import Decision, GeneratedMPC
 
 ROOT = Path(__file__).resolve().parent.parent
 FAKE_DIR = ROOT / "firmware" / "host" / "driverlib"
@@ -131,6 +131,8 @@ class FirmwareMPC:
                    ("health_tail", ctypes.c_uint16), ("health_windows", ctypes.c_uint32), ("health", COut)]
         if self.ident:
             fields += [("ident_windows", ctypes.c_uint32), ("ident", ctypes.c_int32 * len(contract.IDENTIFIER_OUTPUTS))]
+            if self.comp.identifier.take is not None:
+                fields += [("ident_taken", ctypes.c_uint32), ("pinn", ctypes.c_int32 * contract.PINN_N_OUT)]
         return type("FromCpu2", (ctypes.Structure,), {"_fields_": fields})
 
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
@@ -264,11 +266,64 @@ class FirmwareMPC:
         return {}
 
 
+class IdentifierTwin(GeneratedMPC):
+    """The SIL step of firmware whose CPU2 hands the identifier's L to the step: the step with
+    the spec's nominal coefficients (the PINN runs on CPU2, but its estimate is not applied:
+    docs/pinn.md), and the identifier's generated C (its features, network and
+    ``<spec>_ident_take``: codegen.identifier_codegen.HostIdentifier) on the periods the ISR
+    hands CPU2 (on first, one in ``pinn.identifier.every``, where the ADC can convert the
+    instants: codegen.health_codegen.observable), from the same codes, scaled as CPU2 scales
+    them. A period's reads reach CPU2 after the next ISR, so a T_s/L taken from period k is the
+    step's from period k + 2, and is held until the next one."""
+    observes_instants = observes_off_first = observes_codes = True
+
+    def __init__(self, comp: Compiled):
+        from codegen.identifier_codegen import HostIdentifier
+        super().__init__(comp, adaptive=False)
+        self.host = HostIdentifier(comp)
+        self.formats = comp.health
+        self.read_every = comp.spec.pinn.identifier.every
+
+    def reset(self, v_o: float) -> None:
+        super().reset(v_o)
+        self.host.features.reset()
+        self._period = 0
+        self._start = (0, 0, 0)
+        self._pending: int | None = None   # taken from the period just observed: in after the next step
+        self.taken: list[int] = []         # the period of each window whose L was taken
+
+    def _step_iq(self, i_L: int, v_C: int, v_in: int):
+        self._start = (i_L, v_C, v_in)      # this period's SOC0 sample: the identifier's start and V_in
+        dec = super()._step_iq(i_L, v_C, v_in)
+        if self._pending is not None:      # CPU2 after this ISR: the last period's window closed
+            self.P.TsL, self._pending = self._pending, None
+        return dec
+
+    def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
+        self._period += 1
+        if self._period % self.read_every or samples is None or u == 0:
+            return
+        n_on = round(d * self.formats.ticks)
+        if not observable(self.formats, 1, n_on):
+            return
+        i0, v0, vin0 = self._start
+        i = [i0] + [self.scales[0].iq(a) for a, _ in samples[1:]]
+        v = [v0] + [self.scales[1].iq(b) for _, b in samples[1:]]
+        out = self.host.observe(i, v, vin0, n_on, self._period // self.read_every)
+        if out is not None:
+            took, TsL = self.host.take(out, int(self.P.TsL))
+            if took:
+                self._pending = TsL
+                self.taken.append(self._period)
+
+
 def sil_twin(f: FirmwareMPC):
     """The SIL step (`--impl c`) that the firmware ``f`` must equal: with the health monitor the
     plant is sampled at its instants, which splits each period there (a saturating inductor's L
-    is then held over other chunks), so the twin's plant is split the same way."""
-    from .controllers import GeneratedMPC
+    is then held over other chunks), so the twin's plant is split the same way; where CPU2 hands
+    the identifier's L to the step, :class:`IdentifierTwin`."""
+    if f.ident and f.comp.identifier.take is not None:
+        return IdentifierTwin(f.comp)
     g = GeneratedMPC(f.comp)
     g.observes_instants = g.observes_off_first = f.health
     return g

@@ -13,6 +13,7 @@ from codegen.audit import load_target
 from codegen.errors import SpecError
 from codegen.hostbuild import CFLAGS
 from codegen.pipeline import compile_spec
+from sim.controllers import GeneratedMPC
 from sim.firmware import FAKE_DIR, FirmwareMPC, sil_twin
 from sim.loop import run
 
@@ -268,18 +269,26 @@ def test_a_rate_split_runs_its_slow_task_on_cpu2(edits):
         assert r["selftest_failures"] == 0 and r["boot"] == 0, r
 
 
-def test_cpu2_runs_the_identifier_on_the_monitors_samples(spec, comp):
+def test_cpu2_runs_the_identifier_on_the_monitors_samples_and_hands_over_l(spec, comp):
     """The shipped firmware's CPU2 runs <spec>_ident_observe and <spec>_identifier on the
     health ring's entries that the ISR marks as the identifier's (on first, observable, one
     period in pinn.identifier.every), from the GS10-GS15 that CPU1 gives it. On drift_l80_c70
     (the plant's L at 8 uH) its windows close, each about window_periods reads of 4 periods
-    apart, and each takes L within 0.5 % of the plant's with sigma_L below 1 %. The estimates
-    move no parameter: the firmware-loop test above keeps its decisions equal to the SIL's."""
+    apart, and each takes L within 0.5 % of the plant's with sigma_L below 1 %. Each such
+    window's T_s/L goes to the step (<spec>_ident_take; the PINN's estimate is published, not
+    applied): the parameters CPU2 publishes carry it, and the SIL twin that runs the same C on
+    the same codes (sim.firmware.IdentifierTwin) makes the same decision in every period, which
+    the nominal model does not."""
+    from codegen.identifier_codegen import run_take
     files = firmware.render_firmware(comp)
     assert "pmlkboostevm_identifier(features, estimate);" in files["firmware/cpu2_task.c"]
+    assert "pmlkboostevm_ident_take(&pmlkboostevm_cpu2_params.TsL, estimate)" in files["firmware/cpu2_task.c"]
+    assert "params_from_pinn" not in files["firmware/cpu2_task.c"]     # the PINN's estimate is not applied
     assert "RAMGS1015" in files["firmware/cpu2_ram.cmd"] and "MEMCFG_SECT_GS15" in files["firmware/cpu1_boot.c"]
     f = FirmwareMPC(comp)
-    run(spec, spec.scenario("drift_l80_c70"), f)
+    twin = sil_twin(f)
+    sc = spec.scenario("drift_l80_c70")
+    rf, rt = run(spec, sc, f), run(spec, sc, twin)
     w = f.ident_windows
     assert len(w) >= 4 and [x["windows"] for x in w] == list(range(1, len(w) + 1))
     every, reads = spec.pinn.identifier.every, spec.pinn.identifier.window_periods
@@ -287,6 +296,16 @@ def test_cpu2_runs_the_identifier_on_the_monitors_samples(spec, comp):
     L_true = 0.8 * spec.converter.L
     for x in w:
         assert abs(x["L"] / L_true - 1) < 0.005 and x["sigma_L"] < 0.01, x
+    # every window passed the gate: handed over, and the step's T_s/L is the last one's
+    last = np.array([list(f._from_cpu2.ident)], dtype=np.int64)
+    taken, TsL, _ = run_take(comp.identifier, last)
+    params = f._from_cpu2.params[f._from_cpu2.active]
+    assert int(f._from_cpu2.ident_taken) == len(w) and taken[0] == 1 and params.TsL == TsL[0]
+    assert len(twin.taken) == len(w) and twin.P.TsL == params.TsL
+    assert np.array_equal(rf.decision, rt.decision)
+    nominal = GeneratedMPC(comp, adaptive=False)
+    nominal.observes_instants = nominal.observes_off_first = True      # the same plant chunks as the twin's
+    assert not np.array_equal(rf.decision, run(spec, sc, nominal).decision)
 
 
 def _documented_misra() -> set[str]:

@@ -15,11 +15,13 @@ static pmlkboostevm_health_t pmlkboostevm_cpu2_health;   /* the monitor's window
 static pmlkboostevm_ident_acc_t pmlkboostevm_cpu2_ident;    /* the identifier's window sums */
 
 /* an on-first period for the windowed identifier: at its window's end, its features and its
- * network; the estimate (ln theta/theta_0, ln sigma) to pmlkboostevm_from_cpu2.ident */
-static void pmlkboostevm_cpu2_ident_read(const int32_t i_L[4], const int32_t v_o[4],
-                                      const volatile pmlkboostevm_health_sample_t *x)
+ * network; the estimate (ln theta/theta_0, ln sigma) to pmlkboostevm_from_cpu2.ident; where
+ * sigma_L passes the gate, T_s/L to the step (returns 1), else the last taken one is held */
+static int16_t pmlkboostevm_cpu2_ident_read(const int32_t i_L[4], const int32_t v_o[4],
+                                         const volatile pmlkboostevm_health_sample_t *x)
 {
     int32_t features[30];
+    int16_t took = 0;
     if (pmlkboostevm_ident_observe(&pmlkboostevm_cpu2_ident, i_L, v_o, pmlkboostevm_scale_v_in(x->v_in_code), (int32_t)x->on_ticks,
                                  x->period / 4u, features) != 0) {
         int32_t estimate[10];
@@ -29,14 +31,21 @@ static void pmlkboostevm_cpu2_ident_read(const int32_t i_L[4], const int32_t v_o
             pmlkboostevm_from_cpu2.ident[j] = estimate[j];
         }
         pmlkboostevm_from_cpu2.ident_windows++;
+        if (pmlkboostevm_ident_take(&pmlkboostevm_cpu2_params.TsL, estimate) != 0) {   /* else T_s/L is held */
+            pmlkboostevm_from_cpu2.ident_taken++;
+            took = 1;
+        }
     }
+    return took;
 }
 
 /* the periods CPU1 has put in the ring (at most 7): scaled as the ISR scales its samples, and
- * into the monitor; a closed window's estimate and flags go to pmlkboostevm_from_cpu2.health */
-static void pmlkboostevm_cpu2_health_poll(void)
+ * into the monitor; a closed window's estimate and flags go to pmlkboostevm_from_cpu2.health;
+ * returns 1 where the identifier handed over a new T_s/L */
+static int16_t pmlkboostevm_cpu2_health_poll(void)
 {
     uint16_t n;
+    int16_t took = 0;
     for (n = 0u; (n < 8u) && (pmlkboostevm_from_cpu2.health_tail != pmlkboostevm_to_cpu2.health_head); ++n) {
         const uint16_t t = pmlkboostevm_from_cpu2.health_tail;
         const volatile pmlkboostevm_health_sample_t *x = &pmlkboostevm_to_cpu2.health[t];
@@ -49,7 +58,9 @@ static void pmlkboostevm_cpu2_health_poll(void)
             v_o[j] = pmlkboostevm_scale_v_C(x->v_code[j]);
         }
         if ((x->use & 2u) != 0u) {
-            pmlkboostevm_cpu2_ident_read(i_L, v_o, x);
+            if (pmlkboostevm_cpu2_ident_read(i_L, v_o, x) != 0) {
+                took = 1;
+            }
         }
         if (((x->use & 1u) != 0u)
             && (pmlkboostevm_health_observe(&pmlkboostevm_cpu2_health, i_L, v_o, (int32_t)x->on_ticks, x->u, x->u_prev, &out) != 0)) {
@@ -58,6 +69,7 @@ static void pmlkboostevm_cpu2_health_poll(void)
         }
         pmlkboostevm_from_cpu2.health_tail = ((t + 1u) < 8u) ? (uint16_t)(t + 1u) : 0u;
     }
+    return took;
 }
 
 void pmlkboostevm_cpu2_boot(void)
@@ -73,6 +85,7 @@ void pmlkboostevm_cpu2_boot(void)
     pmlkboostevm_from_cpu2.health_windows = 0u;
     pmlkboostevm_ident_init(&pmlkboostevm_cpu2_ident);
     pmlkboostevm_from_cpu2.ident_windows = 0u;
+    pmlkboostevm_from_cpu2.ident_taken = 0u;
     IPC_setFlagLtoR(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_READY);
 }
 
@@ -81,8 +94,7 @@ void pmlkboostevm_cpu2_boot(void)
 int16_t pmlkboostevm_cpu2_poll(void)
 {
     int16_t published;
-    int16_t estimated = 0;             /* the PINN ran */
-    pmlkboostevm_cpu2_health_poll();
+    const int16_t took = pmlkboostevm_cpu2_health_poll();   /* the identifier handed over T_s/L */
     if (IPC_isFlagBusyRtoL(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_WINDOW)) {
         int32_t window[PMLKBOOSTEVM_N_WINDOW];
         int32_t estimate[PMLKBOOSTEVM_PINN_N_OUT];
@@ -100,11 +112,12 @@ int16_t pmlkboostevm_cpu2_poll(void)
         }
         IPC_ackFlagRtoL(IPC_CPU2_L_CPU1_R, PMLKBOOSTEVM_IPC_WINDOW);     /* CPU1 may fill the next window */
         pmlkboostevm_pinn(window, estimate);
-        pmlkboostevm_params_from_pinn(&pmlkboostevm_cpu2_params, estimate);
+        for (j = 0u; j < 8u; ++j) {   /* published, not applied: the identifier's gate moves the step */
+            pmlkboostevm_from_cpu2.pinn[j] = estimate[j];
+        }
         pmlkboostevm_from_cpu2.updates++;
-        estimated = 1;
     }
-    if (estimated == 0) {
+    if (took == 0) {
         published = 0;
     } else {
         const uint16_t next = (uint16_t)(1u - pmlkboostevm_from_cpu2.active);

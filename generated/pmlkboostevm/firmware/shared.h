@@ -16,7 +16,9 @@
  *   pmlkboostevm_from_cpu2.health_tail. Each index has one writer. A full ring loses the period.
  *   The windowed identifier reads the same ring: an entry's `use` says whether it is the
  *   monitor's period (one in 16), the identifier's (an on-first period, one in 4) or both.
- *   Its estimates go to pmlkboostevm_from_cpu2.ident; they do not move the step's parameters.
+ *   Its estimates go to pmlkboostevm_from_cpu2.ident; where a window's sigma_L passes the gate, its
+ *   T_s/L goes into the parameters CPU2 publishes, and is held until the next one. The identifier's gate
+ *   alone moves them: the PINN's estimate is published in pmlkboostevm_from_cpu2.pinn, not applied.
  */
 #ifndef PMLKBOOSTEVM_SHARED_H
 #define PMLKBOOSTEVM_SHARED_H
@@ -62,6 +64,8 @@ typedef struct {
     pmlkboostevm_health_out_t health;    /* the last window's ESR/ESR_0, C/C_0 (IQ20), sigmas and latched flags */
     uint32_t ident_windows;            /* the identifier's windows closed so far */
     int32_t ident[10];               /* the last one's ln(theta/theta_0) and ln sigma (pmlkboostevm_identifier.h's formats) */
+    uint32_t ident_taken;              /* the windows whose L was handed to the step (pmlkboostevm_ident_take) */
+    int32_t pinn[8];                 /* the PINN's last estimate (pmlkboostevm_pinn.h's formats): not applied */
 } pmlkboostevm_from_cpu2_t;
 
 extern volatile pmlkboostevm_to_cpu2_t pmlkboostevm_to_cpu2;
