@@ -12,7 +12,11 @@ finite-control-set loop's IAE moves by a few % with the realisation. Also the id
 estimates and what its gate took (the last seed's run).
 
     python bench/bench_drift.py [SPEC] [--scenario NAME] [--json] [--no-identifier] [--train] [--seeds N]
-                                [--every N] [--compiled]
+                                [--every N] [--compiled] [--firmware]
+
+``--firmware`` adds the generated F28379D firmware in the loop (sim.firmware.FirmwareMPC): its
+CPU2 runs the PINN, the identifier's generated C and its gate, and hands the taken L to the step
+(<spec>_ident_take), as on the chip.
 
 The oracle's coefficients, like every estimate's, are saturated to the PINN's drift ranges
 (pinn.L_range, ...): the step's Q formats are proven for those, so an L below 0.8 L_0 (in
@@ -99,6 +103,8 @@ def main() -> int:
                     help="the identifier reads one period in this many (default: the spec's pinn.identifier.every)")
     ap.add_argument("--firmware-reads", action="store_true",
                     help="the identifier reads only the periods the firmware can sample (observable duties)")
+    ap.add_argument("--firmware", action="store_true",
+                    help="also the generated firmware, whose CPU2 hands the identifier's L to the step")
     ap.add_argument("--seeds", type=int, default=3, help="ADC noise realisations the IAE is averaged over")
     ap.add_argument("--scenario", default=SCENARIO, help=f"the scenario (default {SCENARIO}; saturation_100_to_15: "
                     "a saturating inductor)")
@@ -110,6 +116,9 @@ def main() -> int:
     sc = spec.scenario(a.scenario)
     ctls = [GeneratedMPC(comp, adaptive=True), GeneratedMPC(comp, adaptive=False), OracleMPC(comp, sc)]
     ctls[1].name = "mpc-nominal"
+    if a.firmware:
+        from sim.firmware import FirmwareMPC
+        ctls.append(FirmwareMPC(comp))
     if not a.no_identifier:
         path = spec.pinn.identifier_path
         if path is not None and path.exists() and not a.train:
@@ -128,6 +137,12 @@ def main() -> int:
     res = {"scenario": sc.name, "seeds": a.seeds, "iae_v_s": iae, "iae_v_s_per_seed": per_seed,
            "pinn_over_nominal": round(iae["mpc"] / iae["mpc-nominal"], 3),
            "oracle_over_nominal": round(iae["mpc-oracle"] / iae["mpc-nominal"], 3)}
+    if a.firmware:
+        fw = ctls[3]
+        res.update(firmware_over_oracle=round(iae[fw.name] / iae["mpc-oracle"], 3),
+                   firmware_over_oracle_per_seed=[round(s[fw.name] / s["mpc-oracle"], 3) for s in per_seed],
+                   firmware_taken=int(fw._from_cpu2.ident_taken), firmware_windows=len(fw.ident_windows),
+                   firmware_L_last=fw.ident_windows[-1]["L"] if fw.ident_windows else None)
     if not a.no_identifier:
         idc = ctls[-1]
         true = {"L": true_L(ctls[2].plant, runs[idc.name], idc),
@@ -147,6 +162,9 @@ def main() -> int:
         for k, v in iae.items():
             print(f"  {k:<15} IAE {v * 1e6:8.3f} uV s (mean of {a.seeds} ADC seeds)")
         print(f"  PINN / nominal = {res['pinn_over_nominal']}   oracle / nominal = {res['oracle_over_nominal']}")
+        if "firmware_over_oracle" in res:
+            print(f"  firmware / oracle = {res['firmware_over_oracle']} (per seed {res['firmware_over_oracle_per_seed']}); "
+                  f"CPU2 (last seed): {res['firmware_windows']} windows, {res['firmware_taken']} taken")
         if "identified_over_oracle" in res:
             print(f"  identified / oracle = {res['identified_over_oracle']} (target <= {res['target']}; per seed "
                   f"{res['identified_over_oracle_per_seed']}), "

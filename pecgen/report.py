@@ -393,8 +393,8 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     s = spec.pinn.identifier
     if s is None or not s.enabled:
         return []
-    lines = ["", "## Windowed identifier (SIL: its features and its network as generated C; the firmware does not "
-                 "call them yet)", ""]
+    lines = ["", "## Windowed identifier (SIL: its features, network and hand-over as generated C; in the firmware, "
+                 "CPU2 runs the same C)", ""]
     path = spec.pinn.identifier_path
     if not path.exists():
         return lines + [f"No model at `{path}`: `pecgen train SPEC --identifier` trains it."]
@@ -417,7 +417,7 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     if not drifting:
         return lines + ["No scenario drifts the plant's parameters."]
     lines += ["| scenario | true L | last L estimate | windows (L taken) | C held / true | IAE identified / "
-              "nominal | firmware's CPU2: windows, last L |", "|---|---|---|---|---|---|---|"]
+              "nominal | firmware's CPU2: windows (handed to the step), last L |", "|---|---|---|---|---|---|---|"]
     c = spec.converter
     from codegen import firmware as fw
     on_chip = fw.supported(spec) is None and fw.identifier_runs(comp)
@@ -443,8 +443,8 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
 
 
 def _firmware_identifier(comp, sc, L_true: float) -> str:
-    """The generated firmware in the loop on ``sc``: CPU2's identifier's windows and its last L
-    (published, not handed to the step: docs/pinn.md)."""
+    """The generated firmware in the loop on ``sc``: CPU2's identifier's windows, how many it
+    handed to the step (<spec>_ident_take), and its last L."""
     from sim.firmware import FirmwareMPC
     from sim.loop import run
     f = FirmwareMPC(comp)
@@ -452,7 +452,8 @@ def _firmware_identifier(comp, sc, L_true: float) -> str:
     if not f.ident_windows:
         return "0, no window closed"
     L = f.ident_windows[-1]["L"]
-    return f"{len(f.ident_windows)}, {L * 1e6:.3f} uH ({100 * (L / L_true - 1):+.2f} %)"
+    taken = int(getattr(f._from_cpu2, "ident_taken", 0))
+    return f"{len(f.ident_windows)} ({taken} handed over), {L * 1e6:.3f} uH ({100 * (L / L_true - 1):+.2f} %)"
 
 
 def ageing_scenarios(spec: Spec) -> list:
