@@ -393,8 +393,8 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     s = spec.pinn.identifier
     if s is None or not s.enabled:
         return []
-    lines = ["", "## Windowed identifier (SIL: its features, network and hand-over as generated C; in the firmware, "
-                 "CPU2 runs the same C)", ""]
+    lines = ["", "## Windowed identifier (SIL: its features and its network as generated C; in the firmware, CPU2 "
+                 "runs them and hands L to the step)", ""]
     path = spec.pinn.identifier_path
     if not path.exists():
         return lines + [f"No model at `{path}`: `pecgen train SPEC --identifier` trains it."]
@@ -417,7 +417,7 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     if not drifting:
         return lines + ["No scenario drifts the plant's parameters."]
     lines += ["| scenario | true L | last L estimate | windows (L taken) | C held / true | IAE identified / "
-              "nominal | firmware's CPU2: windows (handed to the step), last L |", "|---|---|---|---|---|---|---|"]
+              "nominal | firmware's CPU2: windows (handed to the step), last L; IAE / nominal |", "|---|---|---|---|---|---|---|"]
     c = spec.converter
     from codegen import firmware as fw
     on_chip = fw.supported(spec) is None and fw.identifier_runs(comp)
@@ -433,7 +433,7 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
         lines.append(f"| {sc.name} | {true['L'] * 1e6:.3f} uH | {last}"
                      f" | {len(ctl.estimates)} ({int(ctl.gate.taken[0])}) | {ctl.gate.value[1] * 1e6:.0f} / "
                      f"{true['C'] * 1e6:.0f} uF | {m['iae_v_s'] / m0['iae_v_s']:.3f} | "
-                     f"{_firmware_identifier(comp, sc, true['L']) if on_chip else 'not run'} |")
+                     f"{_firmware_identifier(comp, sc, true['L'], m0['iae_v_s']) if on_chip else 'not run'} |")
         png = f"identifier_{sc.name}.png"
         plot_estimates(ctl, spec.T_s, true, out / png, f"{spec.name}: {sc.name}, identifier in SIL")
         pictures.append(f"![identifier estimates, {sc.name}]({png})")
@@ -442,18 +442,21 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     return lines
 
 
-def _firmware_identifier(comp, sc, L_true: float) -> str:
+def _firmware_identifier(comp, sc, L_true: float, iae_nominal: float) -> str:
     """The generated firmware in the loop on ``sc``: CPU2's identifier's windows, how many it
-    handed to the step (<spec>_ident_take), and its last L."""
+    handed to the step (<spec>_ident_take), its last L, and the loop's IAE over the nominal
+    model's."""
     from sim.firmware import FirmwareMPC
     from sim.loop import run
+    from sim.metrics import metrics
     f = FirmwareMPC(comp)
-    run(comp.spec, sc, f)
+    iae = metrics(comp.spec, run(comp.spec, sc, f))["iae_v_s"] / iae_nominal
     if not f.ident_windows:
-        return "0, no window closed"
+        return f"0, no window closed; IAE / nominal {iae:.3f}"
     L = f.ident_windows[-1]["L"]
     taken = int(getattr(f._from_cpu2, "ident_taken", 0))
-    return f"{len(f.ident_windows)} ({taken} handed over), {L * 1e6:.3f} uH ({100 * (L / L_true - 1):+.2f} %)"
+    return (f"{len(f.ident_windows)} ({taken} handed over), {L * 1e6:.3f} uH ({100 * (L / L_true - 1):+.2f} %); "
+            f"IAE / nominal {iae:.3f}")
 
 
 def ageing_scenarios(spec: Spec) -> list:
