@@ -243,7 +243,8 @@ pinn:
   # accumulators, an estimate and a sigma per parameter, a gate that holds the uninformed
   # ones. `pecgen train --identifier` trains it; `pecgen simulate --controller
   # mpc-identified` runs it in SIL. Its network is compiled to C (<spec>_identifier), and so
-  # are its features, from the window's accumulators (<spec>_ident_features).
+  # are its features, from the window's accumulators (<spec>_ident_features). In the firmware,
+  # CPU2 runs both and hands L to the step where its sigma passes the gate (<spec>_ident_take).
   identifier:
     samples_per_period: 4       # ePWM-triggered SOCs: start, mid-on, turn-off, mid-off
     window_periods: 256         # on-first periods per estimate (427 us)
