@@ -23,7 +23,7 @@ from .errors import PecgenError
 from .identifier_features import FeatureFormats
 from .ir import LEAF_OPS, Graph, Node, _Builder, hoist
 from .onnx_import import Network, read_onnx
-from .pinn_codegen import emulate, network_graph, outputs_q, quantise_inputs
+from .pinn_codegen import emulate, network_graph, outputs_q, quantise_inputs, reader_of_estimate
 from .ranges import analyse
 from .spec import Spec
 
@@ -168,13 +168,7 @@ def with_take(spec: Spec, ci: CompiledIdentifier, path: Path, param_q: dict[str,
 def _take_lines(net: Graph, ci: CompiledIdentifier) -> list[str]:
     """The statements of <name>_ident_take(TsL, estimate)."""
     g = ci.take
-    pr = emit.CPrinter(g, inputs={k: f"est_{k}" for k in TAKE_INPUTS})
-    lines = []
-    for k in TAKE_INPUTS:
-        leaf = next(n for n in g.nodes if n.op == "input" and n.name == k)
-        src = net.nodes[net.prologue_out[k]]
-        lines.append(f"const int32_t est_{k} = {pr.aligned(f'estimate[{OUTPUTS.index(k)}]', src.q, leaf.q)};")
-    lines += pr.block([i for i, n in enumerate(g.nodes) if n.op not in LEAF_OPS], header=False)
+    pr, lines = reader_of_estimate(net, g, TAKE_INPUTS, OUTPUTS)
     t = g.nodes[g.prologue_out["TsL"]]
     lines += [f"if ({pr.ref(g.prologue_out['take'])} != 0) {{",
               f"    *TsL = {pr.aligned(pr.ref(g.prologue_out['TsL']), t.q, ci.take_q)};   /* IQ{ci.take_q} */",

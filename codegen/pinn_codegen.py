@@ -78,15 +78,23 @@ def params_graph(spec: Spec, estimate_intervals: dict[str, tuple[float, float]])
     return harden.apply(analyse(hoist(g)))
 
 
+def reader_of_estimate(net: Graph, g: Graph, names, outputs) -> tuple[emit.CPrinter, list[str]]:
+    """A graph ``g`` whose inputs ``names`` are outputs of the network ``net`` (``estimate[k]``,
+    k their index in ``outputs``): its printer, and the C statements that read each into
+    ``est_<name>`` aligned to its leaf's format, then ``g``'s own statements."""
+    pr = emit.CPrinter(g, inputs={k: f"est_{k}" for k in names})
+    lines = []
+    for k in names:
+        leaf = next(n for n in g.nodes if n.op == "input" and n.name == k)
+        src = net.nodes[net.prologue_out[k]]
+        lines.append(f"const int32_t est_{k} = {pr.aligned(f'estimate[{list(outputs).index(k)}]', src.q, leaf.q)};")
+    lines += pr.block([i for i, n in enumerate(g.nodes) if n.op not in LEAF_OPS], header=False)
+    return pr, lines
+
+
 def render_params_from_pinn(spec: Spec, pinn: Graph, conv: Graph, param_q: dict[str, int]) -> list[str]:
     """C statements of <name>_params_from_pinn(p, estimate)."""
-    pr = emit.CPrinter(conv, inputs={k: f"est_{k}" for k in PSI})
-    lines = []
-    for k in PSI:
-        leaf = next(n for n in conv.nodes if n.op == "input" and n.name == k)
-        src = pinn.nodes[pinn.prologue_out[k]]
-        lines.append(f"const int32_t est_{k} = {pr.aligned(f'estimate[{OUTPUTS.index(k)}]', src.q, leaf.q)};")
-    lines += pr.block([i for i, n in enumerate(conv.nodes) if n.op not in LEAF_OPS], header=False)
+    pr, lines = reader_of_estimate(pinn, conv, PSI, OUTPUTS)
     for name, idx in conv.prologue_out.items():
         lines.append(f"p->{name} = {pr.aligned(pr.ref(idx), conv.nodes[idx].q, param_q[name])};")
     return lines
