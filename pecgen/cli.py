@@ -387,6 +387,12 @@ def cmd_simulate(a) -> int:
                        f"+- {last['ESR_sigma']:.3f}") if last else "no window closed"
                 flags = [k for k in ("C_low", "ESR_high") if h[k]]
                 print(f"  capacitor health: {h['windows']} windows, {est}; flags: {', '.join(flags) or 'none'}")
+            ident = m.get("cpu2", {}).get("identifier")
+            if ident:
+                last = (f"last L {ident['last_L_H'] * 1e6:.3f} uH +- {100 * ident['last_sigma_L']:.2f} %"
+                        if ident["windows"] else "no window closed")
+                print(f"  CPU2's identifier: {ident['windows']} windows, {ident['handed_over']} handed to the step, "
+                      f"{last}; the step's L {ident['step_L_H'] * 1e6:.3f} uH")
         if "plot" in r:
             print(f"plot: {r['plot']}")
     _emit(res, a.json, show)

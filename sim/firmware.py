@@ -15,7 +15,7 @@ import math
 import tempfile
 from pathlib import Path
 
-from codegen import contract
+from codegen import contract, emit
 from codegen import firmware as fw
 from codegen.health_codegen import instants, observable
 from codegen.hostbuild import compile_c
@@ -114,14 +114,12 @@ class FirmwareMPC:
     def _cpu1_fields(self):
         """The head of <spec>_cpu1_t after the step state: what the tests read back."""
         from .controllers import _struct
-        from codegen import emit
         state = _struct(emit.interface(self.comp.c_graph)[1])
         return [("mpc", state), ("started", ctypes.c_int16), ("applied_u", ctypes.c_int16),
                 ("applied_d", ctypes.c_int32), ("protect", ctypes.c_int16), ("gate", ctypes.c_uint16)]
 
     def _from_cpu2_struct(self):
         """<spec>_from_cpu2_t (shared.h), as far as the health monitor's fields at its end."""
-        from codegen import emit
         from codegen.health_codegen import COut
 
         from .controllers import _struct
@@ -170,6 +168,24 @@ class FirmwareMPC:
         nominal = dict(zip(contract.PINN_PARAMS, contract.nominal_theta(self.spec)))
         return {"windows": int(f.ident_windows), **{p: nominal[p] * math.exp(out[f"ln_{p}"]) for p in contract.PINN_PARAMS},
                 **{f"sigma_{p}": math.exp(out[f"ln_sigma_{p}"]) for p in contract.PINN_PARAMS}}
+
+    def cpu2_summary(self) -> dict:
+        """What CPU2 published over the run (``pecgen simulate --impl firmware``): the health
+        monitor's windows; the identifier's windows, how many handed L to the step, the last
+        one's L and sigma_L, and the L the step's T_s/L now stands for."""
+        out: dict = {}
+        if self.health:
+            out["health_windows"] = len(self.health_windows)
+        if self.ident:
+            last = self.ident_windows[-1] if self.ident_windows else None
+            f = self._from_cpu2
+            params = f.params[f.active]
+            q = next(x.q for x in emit.param_fields(self.comp.c_graph) if x.name == "TsL")
+            out["identifier"] = {"windows": len(self.ident_windows),
+                                 "handed_over": int(getattr(f, "ident_taken", 0)),
+                                 "last_L_H": last["L"] if last else None, "last_sigma_L": last["sigma_L"] if last else None,
+                                 "step_L_H": self.spec.T_s / (params.TsL * 2.0 ** -q)}
+        return out
 
     def reset(self, v_o: float) -> None:
         self.lib.fake_reset(self.sensors.comparator_reference)

@@ -66,6 +66,8 @@ def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c",
         out.append(metrics(spec, r))
         if hasattr(ctl, "summary"):            # a monitor beside the step (mpc-monitored): its estimates and flags
             out[-1]["health"] = ctl.summary()
+        if hasattr(ctl, "cpu2_summary"):       # the firmware: what its CPU2 published
+            out[-1]["cpu2"] = ctl.cpu2_summary()
     if plot is not None:
         plot_runs(runs, plant_params(spec, sc.scale_at(0.0), saturation=sc.L_saturation), spec.converter.V_o_ref, step_time(spec, scenario),
                   plot, f"{spec.name}: {scenario}" + (f" ({sc.description})" if sc.description else ""),

@@ -302,6 +302,10 @@ def test_cpu2_runs_the_identifier_on_the_monitors_samples_and_hands_over_l(spec,
     params = f._from_cpu2.params[f._from_cpu2.active]
     assert int(f._from_cpu2.ident_taken) == len(w) and taken[0] == 1 and params.TsL == TsL[0]
     assert len(twin.taken) == len(w) and twin.P.TsL == params.TsL
+    summary = f.cpu2_summary()["identifier"]          # what `pecgen simulate --impl firmware` prints
+    assert summary["windows"] == summary["handed_over"] == len(w) and summary["last_L_H"] == w[-1]["L"]
+    lo, hi = (k * spec.converter.L for k in spec.pinn.L_range)          # the last L, saturated to the drift range
+    assert summary["step_L_H"] == pytest.approx(min(max(w[-1]["L"], lo), hi), rel=1e-6)
     assert np.array_equal(rf.decision, rt.decision)
     nominal = GeneratedMPC(comp, adaptive=False)
     nominal.observes_instants = nominal.observes_off_first = True      # the same plant chunks as the twin's
