@@ -87,11 +87,17 @@ TAKE_INPUTS = ("ln_L", "ln_sigma_L")     # what the hand-over reads of the netwo
 EXP_TRUNCATION = 2.0 ** -32              # the exponential's series is cut where its remainder is below this
 
 
+def series_remainder(r: float, n: int) -> float:
+    """A bound on |e^y - sum_{k<=n} y^k/k!| / e^y over |y| <= r: the Lagrange remainder
+    r^(n+1)/(n+1)! e^r, relative to e^-r at the worst."""
+    return r ** (n + 1) / math.factorial(n + 1) * math.exp(2 * r)
+
+
 def exp_terms(r: float) -> int:
-    """The degree n of the Taylor series of e^y that keeps |e^y - sum_{k<=n} y^k/k!| <= 2^-32 e^y
-    over |y| <= r: the Lagrange remainder r^(n+1)/(n+1)! e^r, relative to e^-r at the worst."""
+    """The degree n of the Taylor series of e^y whose relative remainder over |y| <= r is at
+    most 2^-32 (:func:`series_remainder`)."""
     n = 1
-    while r ** (n + 1) / math.factorial(n + 1) * math.exp(2 * r) > EXP_TRUNCATION:
+    while series_remainder(r, n) > EXP_TRUNCATION:
         n += 1
     return n
 
@@ -107,7 +113,8 @@ def take_graph(spec: Spec, net: Graph) -> tuple[Graph, float]:
     c = spec.converter
     lo, hi = contract.drift_ranges(spec)["L"]
     x_lo, x_hi = math.log(lo / c.L), math.log(hi / c.L)
-    n = exp_terms(max(abs(x_lo), abs(x_hi)))
+    r = max(abs(x_lo), abs(x_hi))
+    n = exp_terms(r)
     b = _Builder()
     leaf = {k: b.add(Node("input", name=k)) for k in TAKE_INPUTS}
     b.binding = "take"
@@ -127,8 +134,7 @@ def take_graph(spec: Spec, net: Graph) -> tuple[Graph, float]:
     docs = {"take": f"the gate: sigma_L at most {contract.IDENTIFIER_GATE['L']:g} (issue 12)",
             "TsL": f"T_s/L = (T_s/L_0) e^-(ln L/L_0), ln L/L_0 saturated to the drift range; its series to degree {n}"}
     g = Graph(tuple(b.nodes), {"take": take, "TsL": TsL}, {}, (), {}, intervals, docs)
-    bound = max(abs(x_lo), abs(x_hi)) ** (n + 1) / math.factorial(n + 1) * math.exp(2 * max(abs(x_lo), abs(x_hi)))
-    return harden.apply(analyse(hoist(g))), bound
+    return harden.apply(analyse(hoist(g))), series_remainder(r, n)
 
 
 def take_inputs(ci: CompiledIdentifier, estimate: np.ndarray) -> np.ndarray:
@@ -237,7 +243,6 @@ class HostIdentifier:
                 (d / file).write_text(text)
         lib = ctypes.CDLL(str(compile_c([d / f"{name}_ident_features.c", d / f"{name}_identifier.c"],
                                         d / "libidentchain.so")))
-        self.ci = ci
         self.features = CFeatures(lib, name, len(ci.feature_names))
         n_out = len(OUTPUTS)
         self._net = getattr(lib, f"{name}_identifier")

@@ -391,8 +391,9 @@ def cmd_simulate(a) -> int:
             if ident:
                 last = (f"last L {ident['last_L_H'] * 1e6:.3f} uH +- {100 * ident['last_sigma_L']:.2f} %"
                         if ident["windows"] else "no window closed")
+                step = f"the step's L {ident['step_L_H'] * 1e6:.3f} uH" if ident["step_L_H"] else "not handed over"
                 print(f"  CPU2's identifier: {ident['windows']} windows, {ident['handed_over']} handed to the step, "
-                      f"{last}; the step's L {ident['step_L_H'] * 1e6:.3f} uH")
+                      f"{last}; {step}")
         if "plot" in r:
             print(f"plot: {r['plot']}")
     _emit(res, a.json, show)

@@ -179,12 +179,12 @@ class FirmwareMPC:
         if self.ident:
             last = self.ident_windows[-1] if self.ident_windows else None
             f = self._from_cpu2
-            params = f.params[f.active]
-            q = next(x.q for x in emit.param_fields(self.comp.c_graph) if x.name == "TsL")
-            out["identifier"] = {"windows": len(self.ident_windows),
-                                 "handed_over": int(getattr(f, "ident_taken", 0)),
+            out["identifier"] = {"windows": len(self.ident_windows), "handed_over": int(getattr(f, "ident_taken", 0)),
                                  "last_L_H": last["L"] if last else None, "last_sigma_L": last["sigma_L"] if last else None,
-                                 "step_L_H": self.spec.T_s / (params.TsL * 2.0 ** -q)}
+                                 "step_L_H": None}
+            if self.comp.identifier.take is not None:      # the step's T_s/L, which the hand-over writes
+                q = next(x.q for x in emit.param_fields(self.comp.c_graph) if x.name == "TsL")
+                out["identifier"]["step_L_H"] = self.spec.T_s / (f.params[f.active].TsL * 2.0 ** -q)
         return out
 
     def reset(self, v_o: float) -> None:
