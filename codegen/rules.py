@@ -250,7 +250,8 @@ def check(spec: Spec) -> list[Finding]:
 
 # CPU2's tasks: the rate field that spaces each out, by its function's name (codegen.audit)
 _TASK_RATES = (("_ident_observe", "pinn.identifier.every"), ("_ident_features", "pinn.identifier.every"),
-               ("_identifier", "pinn.identifier.every"), ("_health_observe", "health.every"),
+               ("_identifier", "pinn.identifier.every"), ("_ident_take", "pinn.identifier.every"),
+               ("_health_observe", "health.every"),
                ("_health_estimate", "health.every"), ("_params_from_pinn", "pinn.update_every"),
                ("_pinn", "pinn.update_every"), ("_update", "rates.update_every"))
 
@@ -271,10 +272,13 @@ def audit_findings(audit: dict) -> list[Finding]:
                 f_max = f_s_max(audit, f["cycles"])
                 fix = (f"lower f_s to at most {f_max / 1e3:.1f} kHz ({f_max * 0.8 / 1e3:.1f} kHz with 20 % margin), "
                        "or M, or see `pecgen audit SPEC` for where the cycles go")
-            elif _rate_field(name):          # a slow task: run it less often
+            elif _rate_field(name):          # a slow task: run it less often, by its over-budget factor at least
                 where = _rate_field(name)
-                fix = (f"raise {where} to at least {math.ceil(f['cycles'] / audit['period_cycles'])} periods "
-                       f"for it alone, or see `pecgen audit SPEC` for the core's other tasks")
+                runs_every = round(f["budget_cycles"] / audit["period_cycles"])
+                needs = math.ceil(f["cycles"] / audit["period_cycles"])
+                fix = (f"raise {where} {f['cycles'] / f['budget_cycles']:.2f}x or more: it gets {runs_every:,} "
+                       f"period{'s' if runs_every != 1 else ''} and needs {needs:,} on its own; "
+                       "`pecgen audit SPEC` gives the core's other tasks")
             out.append(Finding("warning", where,
                                f"the audit puts {name} at {f['cycles']:,.0f} cycles against its {f['budget_cycles']:,.0f} "
                                f"({f['cycles'] / f['budget_cycles']:.1f}x)", fix))

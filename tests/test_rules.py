@@ -213,3 +213,25 @@ def test_check_lists_the_warnings_and_exits_0(capsys):
     short = [x for x in lines if x.startswith("warning: scenarios.fault_output_short:")]
     assert len(short) == 1 and "= 128 A" in short[0] and "fix: put an input fuse" in short[0]
     assert not [x for x in lines if x.startswith("warning: health:")]
+
+
+def test_the_audit_names_the_rate_field_of_a_slow_task_over_budget_and_an_overloaded_cpu2():
+    """pinn.identifier.every: 1 (the shipped 4 read every on-first period): the read of a
+    period, 457 cycles, no longer fits its one period, and CPU2 carries more than 100 %. Each
+    finding names the field to raise, by how much, and the rate fields of CPU2's tasks."""
+    from codegen.audit import audit
+    from codegen.pipeline import compile_spec
+    comp = compile_spec(_spec(pinn__identifier__every=1))
+    a = audit(comp, "c28x")
+    found = rules.audit_findings(a)
+    read = a["functions"]["pmlkboostevm_ident_observe"]
+    over = [f for f in found if f.field == "pinn.identifier.every"]
+    assert not read["fits"] and len(over) == 1, found
+    assert "ident_observe" in over[0].reason
+    assert f"{read['cycles'] / read['budget_cycles']:.2f}x or more" in over[0].fix and "gets 1 period and needs 2" in over[0].fix
+    load = [f for f in found if f.field == "target" and "CPU2 carries" in f.reason]
+    assert len(load) == 1 and a["cpu_load"]["CPU2"] > 1.0
+    for field in ("pinn.identifier.every", "health.every", "pinn.update_every"):
+        assert field in load[0].fix
+    shipped = rules.audit_findings(audit(compile_spec(_spec()), "c28x"))
+    assert not [f for f in shipped if f.field != "sampling.f_s"]      # only the ISR's line
