@@ -207,7 +207,7 @@ def firmware_health_lines(comp) -> tuple[list[str], bool]:
     if comp.health is None or not ageing:
         return [], True
     from codegen.health_codegen import COut
-    from pinn.health import MonitoredMPC
+    from pinn.health import firmware_twin
     from sim.firmware import FirmwareMPC
     from sim.loop import run
     keys = dict(COut._fields_)
@@ -215,7 +215,7 @@ def firmware_health_lines(comp) -> tuple[list[str], bool]:
                  "| scenario | windows (firmware / SIL) | equal, bit for bit | SOCs off their instant | ESR flag |",
                  "|---|---|---|---|---|"], True
     for sc in ageing:
-        fw, sil = FirmwareMPC(comp), MonitoredMPC(comp, adaptive=True)
+        fw, sil = FirmwareMPC(comp), firmware_twin(comp)
         r = run(spec, sc, fw)
         run(spec, sc, sil)
         got = [{k: v for k, v in w.items() if k in keys} for w in fw.health_windows]

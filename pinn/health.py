@@ -247,6 +247,7 @@ class MonitoredMPC(GeneratedMPC):
         return [a for a, _ in pairs], [b for _, b in pairs]
 
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
+        super().observe(samples, d, v_in, u)            # another observer of the same samples (firmware_twin)
         self._period += 1
         u_prev = int(self.health._on_first)     # the period before this one ran on first
         f = self.formats                                # None: not a diode stage, nothing sampled
@@ -296,6 +297,21 @@ class MonitoredMPC(GeneratedMPC):
         out["C_low"] = float(self.health.C_low)
         out["ESR_high"] = float(self.health.ESR_high)
         return out
+
+
+def firmware_twin(comp) -> MonitoredMPC:
+    """The SIL monitor beside the step that the generated firmware runs: the PINN applied
+    (``MonitoredMPC(adaptive=True)``), or, where CPU2 hands the identifier's L to the step,
+    that hand-over (sim.firmware.IdentifierTwin) under the monitor. Its decisions and its
+    compiled monitor's windows must equal the firmware's."""
+    from codegen import firmware as fw
+    from sim.firmware import IdentifierTwin
+    if not (fw.identifier_runs(comp) and comp.identifier.take is not None):
+        return MonitoredMPC(comp, adaptive=True)
+
+    class MonitoredIdentifierTwin(MonitoredMPC, IdentifierTwin):
+        name = "mpc-monitored-identified"
+    return MonitoredIdentifierTwin(comp)
 
 
 def factory(spec, comp, impl: str) -> MonitoredMPC:

@@ -290,47 +290,52 @@ class IdentifierTwin(GeneratedMPC):
     hands CPU2 (on first, one in ``pinn.identifier.every``, where the ADC can convert the
     instants: codegen.health_codegen.observable), from the same codes, scaled as CPU2 scales
     them. A period's reads reach CPU2 after the next ISR, so a T_s/L taken from period k is the
-    step's from period k + 2, and is held until the next one."""
+    step's from period k + 2, and is held until the next one. It cooperates with another
+    observer of the same samples (pinn.health.firmware_twin puts the health monitor beside it):
+    its own state is named ``_ident_*``, and ``observe`` passes the samples on."""
     observes_instants = observes_off_first = observes_codes = True
 
-    def __init__(self, comp: Compiled):
+    def __init__(self, comp: Compiled, **kw):
         from codegen.identifier_codegen import HostIdentifier
-        super().__init__(comp, adaptive=False)
+        if kw.pop("adaptive", False):
+            raise ValueError("IdentifierTwin: the firmware that hands over L does not apply the PINN's estimate")
+        super().__init__(comp, adaptive=False, **kw)
         self.host = HostIdentifier(comp)
-        self.formats = comp.health
-        self.read_every = comp.spec.pinn.identifier.every
+        self._ident_instants = comp.health          # the ADC's instants (codegen.health_codegen.observable)
+        self._ident_every = comp.spec.pinn.identifier.every
 
     def reset(self, v_o: float) -> None:
         super().reset(v_o)
         self.host.features.reset()
-        self._period = 0
-        self._start = (0, 0, 0)
+        self._ident_period = 0
+        self._ident_start = (0, 0, 0)
         self._pending: int | None = None   # taken from the period just observed: in after the next step
         self.taken: list[int] = []         # the period of each window whose L was taken
 
     def _step_iq(self, i_L: int, v_C: int, v_in: int):
-        self._start = (i_L, v_C, v_in)      # this period's SOC0 sample: the identifier's start and V_in
+        self._ident_start = (i_L, v_C, v_in)      # this period's SOC0 sample: the identifier's start and V_in
         dec = super()._step_iq(i_L, v_C, v_in)
         if self._pending is not None:      # CPU2 after this ISR: the last period's window closed
             self.P.TsL, self._pending = self._pending, None
         return dec
 
     def observe(self, samples, d: float, v_in: float, u: int = 1) -> None:
-        self._period += 1
-        if self._period % self.read_every or samples is None or u == 0:
+        super().observe(samples, d, v_in, u)
+        self._ident_period += 1
+        if self._ident_period % self._ident_every or samples is None or u == 0:
             return
-        n_on = round(d * self.formats.ticks)
-        if not observable(self.formats, 1, n_on):
+        n_on = round(d * self._ident_instants.ticks)
+        if not observable(self._ident_instants, 1, n_on):
             return
-        i0, v0, vin0 = self._start
+        i0, v0, vin0 = self._ident_start
         i = [i0] + [self.scales[0].iq(a) for a, _ in samples[1:]]
         v = [v0] + [self.scales[1].iq(b) for _, b in samples[1:]]
-        out = self.host.observe(i, v, vin0, n_on, self._period // self.read_every)
+        out = self.host.observe(i, v, vin0, n_on, self._ident_period // self._ident_every)
         if out is not None:
             took, TsL = self.host.take(out, int(self.P.TsL))
             if took:
                 self._pending = TsL
-                self.taken.append(self._period)
+                self.taken.append(self._ident_period)
 
 
 def sil_twin(f: FirmwareMPC):

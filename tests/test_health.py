@@ -5,7 +5,7 @@ import dataclasses
 import pytest
 
 from codegen.spec import Health
-from pinn.health import HealthMonitor, MonitoredMPC, crossing_time
+from pinn.health import HealthMonitor, MonitoredMPC, crossing_time, firmware_twin
 from sim.loop import run
 from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params
@@ -139,7 +139,7 @@ def test_the_firmware_runs_the_monitor_on_cpu2_from_its_own_socs(spec, comp):
     sc = spec.scenario("capacitor_ageing")
     fw = FirmwareMPC(comp)
     rf = run(spec, sc, fw)
-    sil = MonitoredMPC(comp, adaptive=True)          # the firmware runs the PINN: so does its twin
+    sil = firmware_twin(comp)          # the monitor beside the firmware's step: the identifier's L handed over
     rs = run(spec, sc, sil)
     assert (rf.decision == rs.decision).all()
     assert fw.instant_mismatches == 0
