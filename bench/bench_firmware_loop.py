@@ -1,6 +1,7 @@
 """The generated firmware in the loop (issue 13): periods per second with the real ISR,
-board set-up and CPU2 task against the driverlib fake, beside the SIL step (`--impl c`) on
-the same scenarios in the same run, and whether the two decided alike in every period.
+board set-up and CPU2 task against the driverlib fake, beside its SIL twin (the step at
+`--impl c`, with what CPU2 hands it: sim.firmware.sil_twin) on the same scenarios in the same
+run, and whether the two decided alike in every period.
 
     python bench/bench_firmware_loop.py [SPEC] [--json]
 """
@@ -12,8 +13,7 @@ import common  # noqa: E402  (puts the repository on sys.path)
 
 from codegen.pipeline import compile_spec  # noqa: E402
 from codegen.spec import load_spec  # noqa: E402
-from sim.controllers import GeneratedMPC  # noqa: E402
-from sim.firmware import FirmwareMPC  # noqa: E402
+from sim.firmware import FirmwareMPC, sil_twin  # noqa: E402
 from sim.loop import run  # noqa: E402
 
 SCENARIOS = ("step_cr_200_to_500", "steady_12ohm", "startup", "fault_output_short")
@@ -23,7 +23,8 @@ def main() -> int:
     a = common.parser(__doc__).parse_args()
     spec = load_spec(a.spec)
     comp = compile_spec(spec)
-    fw, sil = FirmwareMPC(comp), GeneratedMPC(comp)
+    fw = FirmwareMPC(comp)
+    sil = sil_twin(fw)          # the SIL step the firmware must equal (the identifier's hand-over, the split plant)
     rows = []
     for name in SCENARIOS:
         sc = spec.scenario(name)
