@@ -28,23 +28,29 @@ class ADC:
         self.spec = spec
         self.levels = 2 ** spec.bits - 1
         self.ranges = {"i_L": spec.i_L_range, "v_C": spec.v_C_range, "v_in": spec.v_in_range}
+        self._lsb = {ch: (lo, (hi - lo) / self.levels) for ch, (lo, hi) in self.ranges.items()}   # (offset, LSB)
         rng = np.random.default_rng(spec.seed)
         self.noise = (rng.standard_normal((n_samples + 1, 3)) * spec.noise_lsb).tolist()
         self.k = 0
 
     def reading(self, channel: str, x: float, noise: float = 0.0) -> tuple[float, int]:
         """(value, code) the channel reads for x, with ``noise`` LSB added before rounding."""
-        lo, hi = self.ranges[channel]
-        lsb = (hi - lo) / self.levels
+        lo, lsb = self._lsb[channel]
         code = min(max(round((x - lo) / lsb + noise), 0), self.levels)
         return lo + code * lsb, code
 
     def instants(self, samples, noise, codes: bool = False) -> list[tuple[float, float]]:
         """The SI values (``codes``: the ADC codes) the i_L and v_C channels read for true
         (i_L, v_o) pairs, with ``noise`` (one row of two LSB values per pair): the extra SOCs
-        of an identifier or of the health monitor."""
-        return [tuple(self.reading(ch, x, nz)[int(codes)] for ch, x, nz in zip(("i_L", "v_C"), pair, row))
-                for pair, row in zip(samples, noise)]
+        of an identifier or of the health monitor (:meth:`reading`, written out: every period
+        of such a run converts eight of them)."""
+        (lo_i, lsb_i), (lo_v, lsb_v), top = self._lsb["i_L"], self._lsb["v_C"], self.levels
+        out = []
+        for (i, v), (n_i, n_v) in zip(samples, noise.tolist() if hasattr(noise, "tolist") else noise):
+            c_i = min(max(round((i - lo_i) / lsb_i + n_i), 0), top)
+            c_v = min(max(round((v - lo_v) / lsb_v + n_v), 0), top)
+            out.append((c_i, c_v) if codes else (lo_i + c_i * lsb_i, lo_v + c_v * lsb_v))
+        return out
 
     def sample(self, i_L: float, v_o: float, v_in: float) -> tuple[float, float, float]:
         """The three samples in SI units; ``self.codes`` holds the ADC codes they came from
