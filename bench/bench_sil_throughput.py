@@ -4,7 +4,10 @@ with the generated C in the loop (target >= 20,000), per scenario and overall.
     python bench/bench_sil_throughput.py [SPEC] [--json]
 
 Beside it, the same runs with the plant alone (open loop) and with the PI baseline, so the
-cost of the ctypes call to the generated step shows as a ratio measured in the same run.
+cost of the ctypes call to the generated step shows as a ratio measured in the same run; and
+``pecgen simulate``'s ``mpc``, which, where CPU2 hands the identifier's L to the step, samples
+the plant at four instants per period and runs the identifier's C beside the step
+(sim.firmware.IdentifierTwin).
 """
 from __future__ import annotations
 
@@ -29,8 +32,9 @@ def main() -> int:
     ap = common.parser(__doc__)
     a = ap.parse_args()
     spec = load_spec(a.spec)
-    mpc = GeneratedMPC(compile_spec(spec))
-    ctls = {"mpc (generated C)": mpc, "pi": make_controller(spec, "pi"), "open-loop (plant only)": OpenLoop(0.5)}
+    comp = compile_spec(spec)
+    ctls = {"mpc (generated C)": GeneratedMPC(comp), "mpc (as simulate runs it)": make_controller(spec, "mpc", comp=comp),
+            "pi": make_controller(spec, "pi"), "open-loop (plant only)": OpenLoop(0.5)}
     rows = []
     for name in SCENARIOS:
         sc = spec.scenario(name)
@@ -43,7 +47,8 @@ def main() -> int:
         rows.append(row)
     overall = {label: min(row[label] for row in rows) for label in ctls}
     res = {"rows": rows, "min_periods_per_s": overall, "target_periods_per_s": 20000,
-           "mpc_over_plant_only": round(overall["mpc (generated C)"] / overall["open-loop (plant only)"], 3)}
+           "mpc_over_plant_only": round(overall["mpc (generated C)"] / overall["open-loop (plant only)"], 3),
+           "simulate_mpc_over_step_alone": round(overall["mpc (as simulate runs it)"] / overall["mpc (generated C)"], 3)}
     if a.json:
         print(json.dumps(res, indent=2))
     else:
@@ -52,7 +57,8 @@ def main() -> int:
         for row in rows:
             print(f"  {row['scenario']:<22}" + "".join(f"{row[label]:>24,}" for label in ctls))
         print(f"  {'slowest':<22}" + "".join(f"{overall[label]:>24,}" for label in ctls))
-        print(f"  target >= 20,000 with the generated C; mpc / plant-only = {res['mpc_over_plant_only']}")
+        print(f"  target >= 20,000 with the generated C; mpc / plant-only = {res['mpc_over_plant_only']}; "
+              f"simulate's mpc / the step alone = {res['simulate_mpc_over_step_alone']}")
     return 0
 
 

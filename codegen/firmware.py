@@ -234,7 +234,7 @@ def context(comp: Compiled) -> dict:
     ident = identifier_runs(comp)
     return dict(base, health=health, health_gates=health_gates(comp) if health else [],
                 ident=ident, ident_every=spec.pinn.identifier.every if ident else 0,
-                ident_take=ident and comp.identifier.take is not None,
+                ident_take=identifier_hands_over(comp),
                 ident_n_feat=len(comp.identifier.feature_names) if ident else 0,
                 ident_n_out=len(contract.IDENTIFIER_OUTPUTS) if ident else 0,
                 health_every=spec.health.every if health else 0, health_ring=HEALTH_RING, health_soc=health_soc,
@@ -258,6 +258,13 @@ def identifier_runs(comp: Compiled) -> bool:
     published in <spec>_from_cpu2.ident; where the step takes T_s/L as a parameter,
     <spec>_ident_take hands a window's L over when its sigma passes the gate."""
     return comp.identifier is not None and comp.identifier.features is not None and comp.health is not None
+
+
+def identifier_hands_over(comp: Compiled) -> bool:
+    """Whether CPU2 hands the identifier's L to the step (<spec>_ident_take): it runs the
+    identifier, and the step takes T_s/L as a parameter. Then only the identifier moves the
+    step's parameters; the PINN's estimate is published, not applied (docs/pinn.md)."""
+    return identifier_runs(comp) and comp.identifier.take is not None
 
 
 def window_features(comp: Compiled) -> list[dict]:

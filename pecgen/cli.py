@@ -511,7 +511,8 @@ def parser() -> argparse.ArgumentParser:
     sm = add("simulate", cmd_simulate, "closed loop against the switching-level plant (sim/): metrics, plot")
     sm.add_argument("--scenario", help="scenario name from the spec (see --list)")
     sm.add_argument("--controller", default="mpc",
-                    help="mpc (generated C in the loop), mpc-nominal, mpc-identified (its coefficients from the "
+                    help="mpc (generated C in the loop, its parameters as the firmware moves them: the identifier's "
+                         "L where CPU2 hands it over, else the PINN's), mpc-nominal, mpc-identified (its coefficients from the "
                          "windowed identifier: pecgen train --identifier), mpc-monitored (mpc-nominal with the "
                          "capacitor-health monitor: C/C_0, ESR/ESR_0 and flags, spec section health), pi, open-loop; "
                          "several: mpc,pi")

@@ -306,7 +306,7 @@ def firmware_twin(comp) -> MonitoredMPC:
     compiled monitor's windows must equal the firmware's."""
     from codegen import firmware as fw
     from sim.firmware import IdentifierTwin
-    if not (fw.identifier_runs(comp) and comp.identifier.take is not None):
+    if not fw.identifier_hands_over(comp):
         return MonitoredMPC(comp, adaptive=True)
 
     class MonitoredIdentifierTwin(MonitoredMPC, IdentifierTwin):

@@ -343,7 +343,7 @@ def sil_twin(f: FirmwareMPC):
     plant is sampled at its instants, which splits each period there (a saturating inductor's L
     is then held over other chunks), so the twin's plant is split the same way; where CPU2 hands
     the identifier's L to the step, :class:`IdentifierTwin`."""
-    if f.ident and f.comp.identifier.take is not None:
+    if fw.identifier_hands_over(f.comp):
         return IdentifierTwin(f.comp)
     g = GeneratedMPC(f.comp)
     g.observes_instants = g.observes_off_first = f.health

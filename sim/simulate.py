@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from codegen import firmware
 from codegen.errors import PecgenError
 from codegen.pipeline import compile_spec
 from codegen.spec import Spec
@@ -21,7 +22,9 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
                     isr_timing: str = "none", factories: dict | None = None):
     """A controller by name. ``factories``: controllers of the layers above sim/ (the
     ``mpc-identified`` of pinn/online.py and the ``mpc-monitored`` of pinn/health.py, which the
-    command line passes), name -> f(spec, compiled step, impl)."""
+    command line passes), name -> f(spec, compiled step, impl). ``mpc`` is the step with its
+    parameters as the firmware moves them: the identifier's L where CPU2 hands it over
+    (codegen.firmware.identifier_hands_over; sim.firmware.IdentifierTwin), else the PINN's."""
     if name in ("mpc", "mpc-nominal"):
         comp = comp or compile_spec(spec, with_pinn=name == "mpc")
         if impl == "firmware":
@@ -33,7 +36,13 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
                 from codegen.audit import audit
                 isr = audit(comp)["functions"][f"{spec.c_prefix}_isr"]["cycles"]
             return FirmwareMPC(comp, isr_cycles=isr)
-        ctl = ReferenceMPC(comp) if impl == "reference" else GeneratedMPC(comp, adaptive=name == "mpc")
+        if impl == "reference":
+            ctl = ReferenceMPC(comp)
+        elif name == "mpc" and firmware.identifier_hands_over(comp):
+            from .firmware import IdentifierTwin       # the step as the firmware runs it: the identifier's L
+            ctl = IdentifierTwin(comp)
+        else:
+            ctl = GeneratedMPC(comp, adaptive=name == "mpc")
         ctl.name = name if impl == "c" else f"{name}-reference"
         return ctl
     if name in (factories or {}):
