@@ -84,16 +84,23 @@ class FunctionCost:
     in_code: Counter = field(default_factory=Counter)      # cost class -> occurrences in the code (both arms of an if)
 
     class_cycles: Counter = field(default_factory=Counter)
+    stage_cycles: Counter = field(default_factory=Counter)   # stage -> cycles on the path (the step: model.STAGES)
 
     def add(self, model: TargetModel, cls: str, times: float = 1, code_times: float | None = None,
-            param: int | None = None) -> None:
+            param: int | None = None, stage: str | None = None) -> None:
         c = model.ops[cls]
         cycles = c.cycles_at(param) * times
         self.cycles += cycles
+        if stage is not None:
+            self.stage_cycles[stage] += cycles
         self.words += c.words * (times if code_times is None else code_times)
         self.classes[cls] += times
         self.in_code[cls] += times if code_times is None else code_times
         self.class_cycles[cls] += cycles
+
+    def stages(self) -> list[dict]:
+        """Cycles by stage on the worst path, the most first (the step: where the time goes)."""
+        return [{"stage": k, "cycles": v} for k, v in sorted(self.stage_cycles.items(), key=lambda kv: (-kv[1], kv[0]))]
 
     def breakdown(self, model: TargetModel) -> list[dict]:
         rows = [{"class": k, "count": v, "in_code": self.in_code[k], "cycles": self.class_cycles[k],
@@ -125,10 +132,12 @@ def node_classes(g: Graph, i: int, compile_time: set[int]) -> list[tuple[str, in
 
 
 def _cost_nodes(fc: FunctionCost, model: TargetModel, g: Graph, nodes, compile_time: set[int], times: float,
-                code_times: float) -> None:
+                code_times: float, stage=None) -> None:
+    """Add the nodes' classes; ``stage``: a stage name, or a function of the node's index."""
     for i in nodes:
+        st = stage(i) if callable(stage) else stage
         for cls, param in node_classes(g, i, compile_time):
-            fc.add(model, cls, times, code_times, param)
+            fc.add(model, cls, times, code_times, param, st)
 
 
 def cycles_of(model: TargetModel, g: Graph, nodes, compile_time: set[int]) -> float:
@@ -163,23 +172,34 @@ def _stack_words(model: TargetModel, live: int) -> int:
     return 2 * max(0, live - int(model.memory.get("registers_int32", 4)))
 
 
-def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> FunctionCost:
+HOISTED = "candidates (once per u)"    # a candidate's terms that do not depend on d, computed once per u
+
+
+def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool,
+              stages: dict[str, str] | None = None) -> FunctionCost:
     """``<spec>_step``: prologue, the candidates (2M, or the structured solver's windows),
-    arg-min, outputs and state update."""
+    arg-min, outputs and state update. ``stages`` (the program's binding -> stage) splits the
+    prologue's cycles by stage (``stage_cycles``)."""
     fc = FunctionCost(name)
+    stages = stages or {}
     loopvar = {i for i, n in enumerate(g.nodes) if n.op == "loopvar"}
     consts = {i for i, n in enumerate(g.nodes) if n.op == "const"}
-    fc.add(model, "call")
+
+    def stage(i: int) -> str:
+        return stages.get(g.nodes[i].binding or "", HOISTED)
+
+    fc.add(model, "call", stage="call and stores")
     order = list(prologue_nodes(g, branches.outputs(g)))
     found = branches.find(g, order)
     in_arms = set().union(*(b.members() for b in found)) if found else set()
-    _cost_nodes(fc, model, g, [i for i in order if i not in in_arms], consts, 1, 1)
+    _cost_nodes(fc, model, g, [i for i in order if i not in in_arms], consts, 1, 1, stage)
     for b in found:                 # an if/else: the longer arm's cycles, both arms' code
         arms = sorted((cycles_of(model, g, arm, consts), k, arm) for k, arm in enumerate((b.then, b.other)))
+        where = stage(b.selects[0]) if b.selects else HOISTED
         for times, (_, _, arm) in zip((0, 1), arms):
-            _cost_nodes(fc, model, g, arm, consts, times, 1)
-            fc.add(model, "store", times * len(b.selects), len(b.selects))   # each select assigned in the arm
-        fc.add(model, "branch")
+            _cost_nodes(fc, model, g, arm, consts, times, 1, stage)
+            fc.add(model, "store", times * len(b.selects), len(b.selects), stage=where)   # each select assigned in the arm
+        fc.add(model, "branch", stage=where)
     for u_ in sorted(g.candidate_out):
         body = loop_body(g, u_)
         tables = [i for i in body if g.nodes[i].table]
@@ -187,16 +207,17 @@ def step_cost(model: TargetModel, g: Graph, name: str, unroll: bool) -> Function
         compile_time = consts | ((loopvar | set(tables)) if unroll else set())
         n_iter = len(g.candidate_indices(u_))        # M, or the structured solver's window
         code = n_iter if unroll else 1
-        _cost_nodes(fc, model, g, computed, compile_time, n_iter, code)
-        fc.add(model, "immediate" if unroll else "table_load", n_iter * len(tables), code * len(tables))
-        fc.add(model, "argmin", n_iter, code)
+        _cost_nodes(fc, model, g, computed, compile_time, n_iter, code, "candidates")
+        fc.add(model, "immediate" if unroll else "table_load", n_iter * len(tables), code * len(tables),
+               stage="candidates")
+        fc.add(model, "argmin", n_iter, code, stage="arg-min")
         if not unroll:
-            fc.add(model, "loop_iteration", n_iter, 1)
+            fc.add(model, "loop_iteration", n_iter, 1, stage="candidates")
         order += body
     n_out = (len(contract.STEP_OUTPUTS) + len(g.state_update) + (1 if "protect" in g.prologue_out else 0)
              + (1 if "update_due" in g.prologue_out else 0))
-    fc.add(model, "store", n_out, n_out)
-    fc.add(model, "table_load", 2, 2)              # out->d, out->cmpa from the duty and CMPA tables
+    fc.add(model, "store", n_out, n_out, stage="call and stores")
+    fc.add(model, "table_load", 2, 2, stage="call and stores")   # out->d, out->cmpa from the duty and CMPA tables
     fc.stack_words = _stack_words(model, _max_live(g, order))
     return fc
 
@@ -317,7 +338,7 @@ def audit(comp, target: str = "c28x") -> dict:
     name = spec.c_prefix
     period_cycles = cycles_per_period(model, spec)
     f_pwm = contract.pwm_frequency_hz(spec)
-    step = step_cost(model, g, f"{name}_step", emit.unrolled(spec, g))
+    step = step_cost(model, g, f"{name}_step", emit.unrolled(spec, g), comp.program.stages)
     over, over_rows = isr_overhead(model, isr_features(comp))
     adc_latency = sensed_adc_latency(model, spec)
     isr_budget = period_cycles - adc_latency
@@ -326,7 +347,7 @@ def audit(comp, target: str = "c28x") -> dict:
                         "overhead_cycles": over},
         f"{name}_step": {"cycles": step.cycles, "budget_cycles": isr_budget - over, "rate_hz": f_pwm, "core": "CPU1",
                          "code_words": step.words, "stack_words": step.stack_words,
-                         "breakdown": step.breakdown(model)},
+                         "breakdown": step.breakdown(model), "stages": step.stages()},
     }
     costs = [step]
     load = {"CPU1": (step.cycles + over) / period_cycles}

@@ -173,6 +173,7 @@ class StepProgram:
     slow_state: tuple[str, ...] = ()        # state the slow task reads (the window's snapshot, G_hat)
     update_owned: tuple[str, ...] = ()      # state the slow task writes (applied when a window ends)
     solver_window: int = 0                  # controller.solver 'structured': K (0: enumerate all of D)
+    stages: dict[str, str] = field(default_factory=dict)   # prologue binding -> its stage (STAGES; the audit's breakdown)
 
     def all_bindings(self):
         yield from self.prologue
@@ -372,14 +373,23 @@ def prediction_functions(spec: Spec) -> dict:
     return out
 
 
+# The step's stages, in the order it runs them (DESIGN §3): the audit says what each costs.
+STAGES = ("protection", "conditioning", "load estimator", "references", "model coefficients",
+          "delay compensation", "locator")
+
+
 class _Prologue:
-    """The prologue being built: ``let`` appends a binding and returns its symbol."""
+    """The prologue being built: ``let`` appends a binding and returns its symbol, and records
+    the stage it belongs to (``stage``, one of STAGES)."""
 
     def __init__(self):
         self.bindings: list[Binding] = []
+        self.stage = STAGES[0]
+        self.stages: dict[str, str] = {}
 
     def let(self, name, expr, doc):
         self.bindings.append(Binding(name, expr, doc))
+        self.stages[name] = self.stage
         return _S(name)
 
 
@@ -812,25 +822,33 @@ def build_step(spec: Spec) -> StepProgram:
     pro = _Prologue()
     if spec.ratings is not None:
         _protection(pro.let, spec, x_in)
+    pro.stage = "conditioning"
     iL, vC, vin = _conditioning(pro.let, spec, x_in)
     if esr_state:
         pro.let("off_last_next", _ended_off(spec, x_in), "1: the period under way ends with the switch off")
     vC_mpc = _observer(pro.let, x_in, vC) if observer else vC      # the estimator keeps the sample
+    pro.stage = "load estimator"
     if N == 1:
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, _estimator_current(spec, x_in, iL), vC)
+        pro.stage = "references"
         d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f)
+        pro.stage = "model coefficients"
         coeffs = _coefficients(pro.let, vin, k_R, g_t)
     else:                    # the rate split (codegen.rates) moves what reads only the snapshot to <spec>_update()
         _window(pro.let, N, x_in, _estimator_current(spec, x_in, iL), vC, vin)
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, x_in["i_D_win"], x_in["v_C_win"], N)
+        pro.stage = "references"
         d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, vin_slow=x_in["v_in_win"])
+        pro.stage = "model coefficients"
         coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t)
+    pro.stage = "delay compensation"
     x0, i_off = (iL, vC_mpc), sp.Max(iL, 0)    # without the delay compensation: the sample's current
     if ctl.delay_compensation:
         x0, i_off = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
     if ctl.lambda_di:
         _current_change_weight(pro.let, i_off)
     structured = ctl.solver == "structured"
+    pro.stage = "locator"
     if structured:
         for u_ in ctl.patterns:
             _locate(pro.let, ctl, u_, x0, coeffs, i_ref, d_ss, x_in["d_prev"])
@@ -854,5 +872,6 @@ def build_step(spec: Spec) -> StepProgram:
         slow_state=("G_hat", "i_D_win", "v_C_win", "v_C_prev", "v_in_win") if N > 1 else (),
         update_owned=("G_hat",) if N > 1 else (),
         solver_window=ctl.solver_window if structured else 0,
+        stages=pro.stages,
     )
     return _with_runtime_coefficients(prog, spec) if _adaptive(spec) else prog

@@ -162,6 +162,10 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
         out += [""] + [f"- {t}" for t in tail]
         out += ["", "Where the step's cycles go:", "", "| operation class | count | cycles | basis |", "|---|---|---|---|"]
         out += [f"| {r['class']} | {r['count']:g} | {r['cycles']:,.0f} | {r['basis']} |" for r in step["breakdown"]]
+        out += ["", "By stage of the step (DESIGN §3; 'candidates (once per u)': their terms that do not depend on d):",
+                "", "| stage | cycles | share |", "|---|---|---|"]
+        out += [f"| {r['stage']} | {r['cycles']:,.0f} | {100 * r['cycles'] / step['cycles']:.0f} % |"
+                for r in step.get("stages", [])]
         out += ["", "`sourced`: a figure TI documents (IQmath cycle table, datasheet); `modelled`: composed from "
                 "SPRU430's per-instruction cycles. No cycle-accurate C28x simulator exists: the figures are estimates; "
                 "the composition is checked against simavr with the AVR cost model (`bench/bench_audit.py`). "
@@ -170,6 +174,8 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
     out = [head] + [f"  {r[0]:<32} {r[1]:>9} cycles / {r[2]:>8}  {r[3]:>9} {r[4]}  fits: {r[5]}" for r in rows]
     out += [f"  {t}" for t in tail]
     out += ["  step, where the cycles go: " + ", ".join(f"{r['class']} {r['cycles']:,.0f}" for r in top)]
+    if step.get("stages"):
+        out += ["  step, by stage: " + ", ".join(f"{r['stage']} {r['cycles']:,.0f}" for r in step["stages"])]
     return out
 
 

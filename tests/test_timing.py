@@ -58,6 +58,24 @@ def test_cpu2_code_goes_to_its_blocks_the_identifier_apart(c28x):
     assert mem["pinn_code"]["words"] == sum(w for n, w in cpu2.items() if n not in ident)
     assert mem["ident_code"]["capacity_words"] == 6 * 4096 and mem["pinn_code"]["capacity_words"] == 6 * 2048
 
+def test_the_step_by_stage_adds_up_to_its_cycles(c28x, spec):
+    """The stages split the step's worst path: they add up to it, each is a stage of the model
+    (or the candidates', the arg-min's, the call's), and the locator exists only where the
+    structured solver runs."""
+    from codegen.audit import HOISTED
+    from codegen.model import STAGES
+    step = c28x["functions"]["pmlkboostevm_step"]
+    rows = {r["stage"]: r["cycles"] for r in step["stages"]}
+    assert sum(rows.values()) == pytest.approx(step["cycles"])
+    assert set(rows) <= set(STAGES) | {"candidates", "arg-min", "call and stores", HOISTED}
+    assert {"locator", "candidates", "delay compensation", "protection"} <= set(rows)
+    assert rows["arg-min"] == 6 * load_target("c28x").ops["argmin"].cycles       # 2 windows of K = 3
+    enum = audit(compile_spec(_enumerating(spec)), "c28x")["functions"]["pmlkboostevm_step"]
+    e_rows = {r["stage"]: r["cycles"] for r in enum["stages"]}
+    assert "locator" not in e_rows and sum(e_rows.values()) == pytest.approx(enum["cycles"])
+    assert e_rows["candidates"] > 2 * rows["candidates"]       # 20 candidates, not 6
+
+
 def _enumerating(spec, **target):
     """The shipped spec with the enumerating solver (and target overrides)."""
     return dataclasses.replace(spec, controller=dataclasses.replace(spec.controller, solver="enumerate"),
