@@ -199,6 +199,7 @@ G_min, G_max, d_min, d_max = sp.symbols("G_min G_max d_min d_max", positive=True
 i_lo, i_hi, vC_lo, vC_hi, Vin_lo, Vin_hi = sp.symbols("i_L_lo i_L_hi v_C_lo v_C_hi V_in_lo V_in_hi", real=True)
 v_floor, eps_tau, dv_max = sp.symbols("v_C_floor epsilon_tau dv_max", positive=True)
 K_obs = sp.Symbol("K_obs", positive=True)      # controller.observer_gain
+e_fine, k_pf, k_if = sp.symbols("e_fine k_p_fine k_i_fine", positive=True)   # voltage_loop.fine_band
 d_hold = sp.Symbol("d_hold", positive=True)   # a d_prev below it was a period held off (_dyadic_below)
 i_pk, v_ov, uv_off, uv_on = sp.symbols("i_L_peak v_o_max V_uvlo_off V_uvlo_on", positive=True)
 
@@ -514,17 +515,22 @@ def _window(let, N: int, x_in, i_now, vC, vin):
     let("v_in_win_next", select(end, vin, x_in["v_in_win"]), "V_in at the window end, for the slow task")
 
 
-def _references(let, x_in, vC, vin, G_f, vin_slow=None):
+def _references(let, x_in, vC, vin, G_f, vin_slow=None, fine: bool = False):
     """3.-4. Steady-state duty (Eq. 26), and the references with the outer voltage loop."""
     d_ss = let("d_ss", clamp(steady_state_duty(vin if vin_slow is None else vin_slow, V_o, 1 / G_f), d_min, d_max),
                "steady-state duty d_ss(R^{k+1}) (Eq. 26), clamped to [d_min, d_max]")
     e_v = let("e_v", V_o - vC, "voltage error v_C,ref - v_C with v_C,ref = V_o,ref (Eq. 27)")
-    integ = let("integ_next", clamp(x_in["integ"] + k_i * T_s * e_v, -I_int, I_int), "PI integrator, clamped")
+    p_v, i_v = k_p * e_v, k_i * T_s * e_v
+    if fine:                 # voltage_loop.fine_band: the fine PI inside the band, continuous at its edge
+        e_in = let("e_v_fine", clamp(e_v, -e_fine, e_fine), "the error's part inside the fine band (voltage_loop.fine_band)")
+        p_v = k_p * e_v - (k_p - k_pf) * e_in
+        i_v = k_i * T_s * e_v - (k_i - k_if) * T_s * e_in
+    integ = let("integ_next", clamp(x_in["integ"] + i_v, -I_int, I_int), "PI integrator, clamped")
     if vin_slow is None:
         i_ff = V_o ** 2 * G_f / vin
     else:                    # rates.update_every > 1: the feed-forward from the slow task's sample
         i_ff = let("i_L_ff", V_o ** 2 * G_f / vin_slow, "power-balance feed-forward V_o^2/(R V_in)")
-    i_ref = let("i_L_ref", clamp(i_ff + k_p * e_v + integ, 0, i_ref_max),
+    i_ref = let("i_L_ref", clamp(i_ff + p_v + integ, 0, i_ref_max),
                 "i_L,ref: power balance V_o^2/(R V_in) plus PI correction")
     return d_ss, i_ref
 
@@ -751,6 +757,7 @@ def _parameter_values(spec: Spec) -> dict[sp.Symbol, float]:
         L: conv.L, C: conv.C, R_L: conv.R_L, R_C: conv.R_C, T_s: spec.T_s, V_o: conv.V_o_ref,
         beta: ctl.beta, w_v: ctl.w_v, w_i: ctl.w_i, lam_u: ctl.lambda_u, lam_d: ctl.lambda_d, lam_dd: ctl.lambda_dd,
         lam_di: ctl.lambda_di, K_obs: ctl.observer_gain,
+        e_fine: ctl.fine_band, k_pf: ctl.k_p_fine, k_if: ctl.k_i_fine,
         k_p: ctl.k_p, k_i: ctl.k_i, I_int: ctl.integrator_limit, i_ref_max: ctl.i_ref_max,
         G_min: G_lo, G_max: G_hi, d_min: ctl.d_min, d_max: ctl.d_max,
         i_lo: env.i_L[0], i_hi: env.i_L[1], vC_lo: env.v_C[0], vC_hi: env.v_C[1],
@@ -827,18 +834,19 @@ def build_step(spec: Spec) -> StepProgram:
     if esr_state:
         pro.let("off_last_next", _ended_off(spec, x_in), "1: the period under way ends with the switch off")
     vC_mpc = _observer(pro.let, x_in, vC) if observer else vC      # the estimator keeps the sample
+    fine = ctl.fine_band > 0
     pro.stage = "load estimator"
     if N == 1:
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, _estimator_current(spec, x_in, iL), vC)
         pro.stage = "references"
-        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f)
+        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, fine=fine)
         pro.stage = "model coefficients"
         coeffs = _coefficients(pro.let, vin, k_R, g_t)
     else:                    # the rate split (codegen.rates) moves what reads only the snapshot to <spec>_update()
         _window(pro.let, N, x_in, _estimator_current(spec, x_in, iL), vC, vin)
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, x_in["i_D_win"], x_in["v_C_win"], N)
         pro.stage = "references"
-        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, vin_slow=x_in["v_in_win"])
+        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, vin_slow=x_in["v_in_win"], fine=fine)
         pro.stage = "model coefficients"
         coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t)
     pro.stage = "delay compensation"

@@ -69,6 +69,9 @@ class Controller:
     patterns: tuple[int, ...] = (0, 1)   # the switch states u a period may start in: (0, 1) both, (1,) on-first only
     esr_compensation: bool = False   # v_C^k: the v_o sample less R_C i_L where the diode conducted at the sample
     observer_gain: float = 1.0  # v_C the MPC starts from: prior + K (sample - prior); 1: the sample itself
+    fine_band: float = 0.0      # V: within +-fine_band of V_o,ref the outer loop is the fine PI (0: none)
+    k_p_fine: float = 0.0       # A/V, the outer loop's proportional gain inside the fine band
+    k_i_fine: float = 0.0       # A/(V s), its integral gain there
 
 
 @dataclass(frozen=True)
@@ -312,7 +315,7 @@ SCHEMA = {
                     "lambda_di": "1/A^2"},
         "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
         "voltage_loop": {"k_p": "A/V", "k_i": "A/(V*s)", "crossover": "Hz", "phase_margin": "deg",
-                         "integrator_limit": "A", "i_ref_max": "A"},
+                         "integrator_limit": "A", "i_ref_max": "A", "fine_band": "V", "fine_crossover": "Hz"},
         "d_min": "", "d_max": "", "M": "", "solver": None, "solver_window": "", "patterns": None,
         "observer_gain": "",
     },
@@ -660,6 +663,34 @@ def _loop_gains(vl: dict, vl_: str, conv: Converter, T_s: float) -> tuple[float,
     return design.outer_loop_gains(f_c, pm, conv.C, 1 - conv.V_in / conv.V_o_ref)
 
 
+def _fine_band(vl: dict, vl_: str, conv: Converter, gains: tuple[float, float]) -> dict:
+    """``voltage_loop.fine_band`` and ``fine_crossover``: inside +-fine_band of V_o,ref the outer
+    loop is the PI of the fine crossover (same phase margin), outside it the main PI's slope,
+    continuous at the band's edge (docs/simulation.md): a v_C sample's LSB steps then move
+    i_L,ref by the slow loop's gain, a transient by the fast one's."""
+    given = [k for k in ("fine_band", "fine_crossover") if k in vl]
+    if not given:
+        return {}
+    if len(given) == 1:
+        missing = "fine_crossover" if given[0] == "fine_band" else "fine_band"
+        raise SpecError(vl_ + given[0], f"given without {missing}", "give both fine_band (V) and fine_crossover (Hz)")
+    if "crossover" not in vl:
+        raise SpecError(vl_ + "fine_band", "needs the loop given by crossover and phase_margin",
+                        "give crossover and phase_margin, not absolute k_p/k_i, with a fine band")
+    band = _positive(_quantity(vl, "fine_band", "V", vl_), vl_ + "fine_band", "V")
+    f_fine = _positive(_quantity(vl, "fine_crossover", "Hz", vl_), vl_ + "fine_crossover", "Hz")
+    f_c = _quantity(vl, "crossover", "Hz", vl_)
+    if f_fine >= f_c:
+        raise SpecError(vl_ + "fine_crossover", f"{f_fine:g} Hz is not below the crossover, {f_c:g} Hz",
+                        "give a fine crossover below voltage_loop.crossover (e.g. a quarter of it)")
+    if band >= 0.5 * conv.V_o_ref:
+        raise SpecError(vl_ + "fine_band", f"{band:g} V is not small against V_o,ref = {conv.V_o_ref:g} V",
+                        "give a band of a few ADC LSBs, e.g. 30 mV")
+    pm = _quantity(vl, "phase_margin", "deg", vl_, default=60.0)
+    k_p_f, k_i_f = design.outer_loop_gains(f_fine, pm, conv.C, 1 - conv.V_in / conv.V_o_ref)
+    return {"fine_band": band, "k_p_fine": k_p_f, "k_i_fine": k_i_f}
+
+
 def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Converter, T_s: float) -> Controller:
     ctl_ = "controller."
     wt = _section(ctl, "weights", ctl_)
@@ -685,6 +716,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
     if not 0.0 <= d_min <= d_max <= 1.0:
         raise SpecError(ctl_ + "d_min", f"need 0 <= d_min <= d_max <= 1, got {d_min:g}, {d_max:g}", "fix d_min/d_max")
     gains = _loop_gains(vl, vl_, conv, T_s)
+    fine = _fine_band(vl, vl_, conv, gains)
     current_term = ctl.get("current_term", "average")
     if current_term not in ("average", "sample"):
         raise SpecError(ctl_ + "current_term", f"unknown value {current_term!r}", "use 'average' or 'sample'")
@@ -697,7 +729,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
         i_ref_max=_quantity(vl, "i_ref_max", "A", vl_, default=0.8 * env.i_L[1]),
         d_min=d_min, d_max=d_max, **_solver(ctl, duty_set), patterns=_patterns(ctl),
         esr_compensation=_flag(ctl, "esr_compensation", ctl_, default=False),
-        observer_gain=_observer_gain(ctl, ctl_),
+        observer_gain=_observer_gain(ctl, ctl_), **fine,
     )
     if controller.esr_compensation and not 0 < min(duty_set) <= max(duty_set) < 1:
         raise SpecError(ctl_ + "esr_compensation", "needs every duty of D strictly between 0 and 1 (a period's "
