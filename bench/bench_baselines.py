@@ -8,7 +8,11 @@ at every load of the envelope) and a nominal design (--nominal, default 250 Hz /
 the nominal load, the paper's style), with each one's worst margin over the envelope. A
 second MPC is the spec's with ``controller.esr_compensation`` the other way (the v_o sample
 corrected for its ESR drop, or not): ``mpc_esr`` or ``mpc_raw``. Each scenario also counts the
-runs that meet its acceptance (settled, in band, no limit cycle, within ratings)."""
+runs that meet its acceptance (settled, in band, no limit cycle, within ratings).
+
+The start-up's figures come with the least IAE that any controller within the current rating
+can reach (codegen.design.startup_iae_bound), so a ratio target on it can be checked against
+physics."""
 from __future__ import annotations
 
 import math
@@ -20,6 +24,7 @@ import yaml
 
 from common import finish, parser
 
+from codegen import design
 from codegen.pipeline import compile_spec
 from codegen.spec import parse_spec
 from sim.loop import run, with_adc_seed
@@ -83,7 +88,27 @@ def main() -> int:
             row[f"{mpc}/{who}"] = {m: row[mpc][m] / row[who][m] if row[who][m] > 0 else math.inf
                                    for m in ("iae", "ripple")}
         res["scenarios"][name] = row
+    if "startup" in res["scenarios"]:
+        res["startup_bound"] = _startup_bound(spec, res["scenarios"]["startup"])
     return finish(res, a.json, _human)
+
+
+def _startup_bound(spec, row: dict) -> dict:
+    """The least start-up IAE any controller can reach within the current rating
+    (codegen.design.startup_iae_bound: lossless, period-average i_L at the limit), at the
+    trip level i_L_peak and at the MPC's own i_ref_max, against the measured IAEs."""
+    sc = spec.scenario("startup")
+    conv = spec.converter
+    v0 = max(0.0, conv.V_in - spec.plant.V_F) if sc.start == "precharged" else 0.0
+    out = {}
+    for key, I_max in (("i_L_peak", spec.ratings.i_L_peak if spec.ratings else None),
+                       ("i_ref_max", spec.controller.i_ref_max)):
+        if I_max is None:
+            continue
+        b = design.startup_iae_bound(conv.V_in, v0, conv.V_o_ref, conv.C, sc.value, I_max)
+        out[key] = {"I_max_a": I_max, "iae_bound": b, "mpc/bound": row["mpc"]["iae"] / b,
+                    "pi/bound": row["pi"]["iae"] / b, "least_mpc/pi": b / row["pi"]["iae"]}
+    return out
 
 
 def _human(res: dict) -> None:
@@ -99,6 +124,10 @@ def _human(res: dict) -> None:
               f"{r['mpc/pi']['iae']:7.3f} {r['mpc/pi_nominal']['iae']:9.3f} | {r['mpc']['ripple'] * 1e3:14.2f} "
               f"{r['pi']['ripple'] * 1e3:7.2f} {r['pi_nominal']['ripple'] * 1e3:7.2f} {r['mpc/pi']['ripple']:6.2f} "
               f"{r['mpc/pi_nominal']['ripple']:9.2f}")
+    for key, b in res.get("startup_bound", {}).items():
+        print(f"start-up bound at {key} = {b['I_max_a']:g} A (lossless, i_L at the limit): IAE >= "
+              f"{b['iae_bound'] * 1e6:.0f} uV s; mpc {b['mpc/bound']:.3f}x, pi {b['pi/bound']:.3f}x of it; "
+              f"no controller within it gets below {b['least_mpc/pi']:.3f}x the pi's")
     alt = res["other_mpc"]
     print(f"{alt}: controller.esr_compensation {'on' if alt == 'mpc_esr' else 'off'}; accepted: the share of runs "
           "meeting the scenario's acceptance")

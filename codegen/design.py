@@ -69,3 +69,19 @@ def outer_loop_gains(crossover_hz: float, phase_margin_deg: float, C: float, D: 
 def boost_resonance(V_in: float, V_o: float, L: float, C: float) -> float:
     """The CCM output filter's resonance, f0 = (1 - D) / (2 pi sqrt(L C)), D = 1 - V_in/V_o."""
     return (V_in / V_o) / (2 * math.pi * math.sqrt(L * C))
+
+
+def startup_iae_bound(V_in: float, v_start: float, V_o: float, C: float, R: float, I_max: float,
+                      dt: float = 1e-7) -> float:
+    """The least IAE (V s) of a start-up from ``v_start`` to ``V_o`` into ``R`` for any
+    controller whose period-average inductor current stays at or below ``I_max``: lossless,
+    the input power is at most V_in I_max, so C dv/dt <= V_in I_max / v - v / R; the fastest
+    rise follows that bound, and IAE = the integral of V_o - v until v reaches V_o. (The
+    switch, the diode and the DCR only slow it.)"""
+    if V_in * I_max <= V_o * V_o / R:
+        return math.inf              # the rated current cannot carry the load at V_o
+    v, iae = v_start, 0.0
+    while v < V_o:
+        iae += (V_o - v) * dt
+        v += (V_in * I_max / v - v / R) / C * dt
+    return iae

@@ -126,6 +126,33 @@ def test_start_up_peak_deviation_is_the_overshoot_not_the_initial_distance(spec)
     assert runs["pi"]["peak_deviation_v"] < initial - 1e-3
 
 
+def test_the_start_up_iae_bound_is_the_closed_form_without_load():
+    """Without load, C dv/dt = P / v gives v^2 = v_0^2 + 2 P t / C, and the IAE up to V_o is
+    V_o T - (C / 3P)(V_o^3 - v_0^3) with T = C (V_o^2 - v_0^2) / 2P."""
+    from codegen.design import startup_iae_bound
+    C, V_in, I, v0, V = 1030e-6, 12.0, 12.0, 11.55, 24.0
+    P = V_in * I
+    T = C * (V * V - v0 * v0) / (2 * P)
+    exact = V * T - C / (3 * P) * (V ** 3 - v0 ** 3)
+    assert startup_iae_bound(V_in, v0, V, C, 1e15, I, dt=1e-8) == pytest.approx(exact, rel=1e-4)
+    assert startup_iae_bound(V_in, v0, V, C, 1.0, I) == float("inf")      # 576 W of load from 144 W
+
+
+def test_no_start_up_beats_the_bound_of_its_current_rating(spec):
+    """Both controllers keep i_L within ratings.i_L_peak, so neither start-up's IAE can fall
+    below the lossless bound at that current (codegen.design.startup_iae_bound; the MPC
+    comes within ~10 % of the bound at its own i_ref_max, bench/bench_baselines.py)."""
+    from codegen.design import startup_iae_bound
+    from sim.simulate import simulate
+    conv = spec.converter
+    sc = spec.scenario("startup")
+    bound = startup_iae_bound(conv.V_in, conv.V_in - spec.plant.V_F, conv.V_o_ref, conv.C, sc.value,
+                              spec.ratings.i_L_peak)
+    for run_ in simulate(spec, "startup", ["mpc-nominal", "pi"])["runs"]:
+        assert run_["i_L_peak_a"] <= spec.ratings.i_L_peak
+        assert bound < run_["iae_v_s"] < 1.5 * bound, run_["controller"]
+
+
 def test_the_pi_baseline_respects_the_current_rating_at_start_up(spec):
     """Issue 10: the start-up PI reached ~200 A in the inductor, then, with a limit on the
     sample alone, 16.9 A against the 14 A rating. Its duty is now capped so that the current
