@@ -41,7 +41,7 @@ from pinn import identifier as ID  # noqa: E402
 from pinn.online import IdentifiedMPC  # noqa: E402
 from sim.controllers import GeneratedMPC  # noqa: E402
 from sim.loop import run, with_adc_seed  # noqa: E402
-from sim.metrics import metrics  # noqa: E402
+from sim.metrics import metrics, mid_ripple_current  # noqa: E402
 from sim.tuning import plant_params  # noqa: E402
 
 SCENARIO = "drift_l80_c70"
@@ -82,13 +82,14 @@ class OracleMPC(GeneratedMPC):
 
 def true_L(plant, r, idc) -> list[float]:
     """The plant's L over each identifier window: the scaled nominal L, or, for a saturating
-    inductor, its incremental L at the window's mean current (the ripple's slope is the small
-    signal about that bias). Windows are counted in periods from the run's start, the warm-up
-    included; in the warm-up (not recorded) the current is the initial state's."""
+    inductor, its incremental L at the window's mean mid-ripple current
+    (sim.metrics.mid_ripple_current; the ripple's slope is the small signal about that bias).
+    Windows are counted in periods from the run's start, the warm-up included; a window that
+    began in the warm-up (not recorded) counts from the first recorded period."""
     if not plant.L_saturation:
         return [plant.L] * len(idc.at)
-    i_L = np.concatenate([np.full(r.n_warm, r.i_L[0]), r.i_L])
-    return [plant.L_at(float(np.mean(i_L[k0 - 1:k1]))) for k0, k1 in zip(idc.since, idc.at)]
+    return [plant.L_at(mid_ripple_current(r, max(0, k0 - 1 - r.n_warm), max(1, k1 - r.n_warm)))
+            for k0, k1 in zip(idc.since, idc.at)]
 
 
 def main() -> int:

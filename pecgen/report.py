@@ -419,9 +419,9 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
                   f"{s.every} read. Held-out RMS error: "
                   + ", ".join(f"{k} {f['val']['rms_pct'][k]:.3g} %" for k in ID.PARAMS) + ".", ""]
     ident = ID.OnnxIdentifier(spec)
-    drifting = [sc for sc in spec.scenarios if dict(sc.plant_scale)]
+    drifting = [sc for sc in spec.scenarios if dict(sc.plant_scale) or sc.L_saturation]
     if not drifting:
-        return lines + ["No scenario drifts the plant's parameters."]
+        return lines + ["No scenario drifts the plant's parameters or saturates its inductor."]
     lines += ["| scenario | true L | last L estimate | windows (L taken) | C held / true | IAE identified / "
               "nominal | firmware's CPU2: windows (handed to the step), last L; IAE / nominal |", "|---|---|---|---|---|---|---|"]
     c = spec.converter
@@ -431,9 +431,10 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     for sc in drifting:
         scale = dict(sc.plant_scale)
         ctl = IdentifiedMPC(comp, ident, s.window_periods, compiled=True)   # what the C computes (pinn/online.py)
-        m = metrics(spec, run(spec, sc, ctl))
+        r = run(spec, sc, ctl)
+        m = metrics(spec, r)
         m0 = metrics(spec, run(spec, sc, GeneratedMPC(comp, adaptive=False)))
-        true = {"L": c.L * scale.get("L", 1.0), "C": c.C * scale.get("C", 1.0)}
+        true = {"L": _true_L(spec, sc, r), "C": c.C * scale.get("C", 1.0)}
         last = (f"{ctl.estimates[-1][0][0] * 1e6:.3f} uH ({100 * (ctl.estimates[-1][0][0] / true['L'] - 1):+.2f} %)"
                 if ctl.estimates else "no window closed")
         lines.append(f"| {sc.name} | {true['L'] * 1e6:.3f} uH | {last}"
@@ -444,8 +445,21 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
         plot_estimates(ctl, spec.T_s, true, out / png, f"{spec.name}: {sc.name}, identifier in SIL")
         pictures.append(f"![identifier estimates, {sc.name}]({png})")
     lines += ["", "C needs a transient inside the window (the CRLB above); where it is not shown, the gate holds "
-              "the prior.", ""] + pictures
+              "the prior. A saturating inductor's true L is the table's at the steady window's mean mid-ripple i_L (on-first periods: (start + peak) / 2).", ""] + pictures
     return lines
+
+
+def _true_L(spec: Spec, sc, r) -> float:
+    """The plant's L at the end of a run: the drift's scale, or for ``L_saturation`` the
+    table's incremental L at the steady window's mean mid-ripple current
+    (sim.metrics.mid_ripple_current: the on-first periods the identifier reads)."""
+    if not sc.L_saturation:
+        return spec.converter.L * dict(sc.plant_scale).get("L", 1.0)
+    from sim.metrics import mid_ripple_current
+    from sim.tuning import plant_params
+    n = max(1, int(round(spec.metrics.steady_window / r.T)))
+    i_mid = mid_ripple_current(r, len(r.i_L) - n, len(r.i_L))
+    return plant_params(spec, dict(sc.plant_scale), saturation=sc.L_saturation).L_at(i_mid)
 
 
 def _firmware_identifier(comp, sc, L_true: float, iae_nominal: float) -> str:

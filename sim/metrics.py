@@ -115,3 +115,14 @@ def acceptance(spec: Spec, scenario_name: str, m: dict) -> list[str]:
                    + (" (the input's, through the diode: no gate pattern limits it; see `pecgen check`)"
                       if m["i_L_peak_a"] > r.i_L_peak and _shorted(spec, sc) else ""))
     return why
+
+
+def mid_ripple_current(r: RunResult, k0: int, k1: int) -> float:
+    """The mean i_L at mid-ripple over recorded periods [k0, k1): (start + peak) / 2 of the
+    on-first periods, whose start is the ripple's valley (the periods an identifier reads; an
+    off-first period starts at its peak). All periods where none is on-first. A saturating
+    inductor's incremental L at this current is the one the ripple's slopes see."""
+    start, peak, u = (np.asarray(a[k0:k1], dtype=float) for a in (r.i_L, r.i_L_peak, r.u))
+    mid = 0.5 * (start + peak)
+    on_first = u == 1
+    return float(np.mean(mid[on_first] if on_first.any() else mid))

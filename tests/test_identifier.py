@@ -307,3 +307,21 @@ def test_coefficients_are_saturated_to_the_drift_ranges(spec, comp, small_plant)
     assert ctl.P.TsL == F.quantise(spec.T_s / (cfg.L_range[1] * c.L), ctl.q_param["TsL"])
     assert ctl.P.CTs == F.quantise(cfg.C_range[0] * c.C / spec.T_s, ctl.q_param["CTs"])
     assert ctl.P.R_L_hat == F.quantise(cfg.R_L_range[1] * c.R_L, ctl.q_param["R_L_hat"])
+
+
+def test_the_reports_true_L_follows_the_saturation_table(spec):
+    """The report's identifier table compares a saturating inductor's estimate with the
+    table's L at the steady window's mean mid-ripple current of its on-first periods (linear
+    between the table's points; off-first periods do not count), and a drifted plant's with its
+    scaled L."""
+    from types import SimpleNamespace
+
+    from pecgen.report import _true_L
+    n = int(round(spec.metrics.steady_window / spec.T_s))
+    start = np.concatenate([np.full(500, 0.5), np.full(n, 2.5)])
+    u = np.ones(500 + n)
+    u[-10:] = 0                                  # off first: its start is the peak, not the valley
+    r = SimpleNamespace(T=spec.T_s, i_L=start, i_L_peak=np.where(u == 1, start + 1.0, 9.0), u=u)
+    sat = spec.scenario("saturation_100_to_15")
+    assert _true_L(spec, sat, r) == pytest.approx(9.0e-6 + (8.2e-6 - 9.0e-6) * (3.0 - 2.0) / 2.0, rel=1e-9)
+    assert _true_L(spec, spec.scenario("drift_l80_c70"), r) == pytest.approx(0.8 * spec.converter.L)
