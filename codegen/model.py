@@ -648,7 +648,9 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
     """The structured solver's locator (controller.solver, issue 9): a bisection on D for the
     duty where the cost stops falling, and from it the first index of the window of
     K = solver_window duties that the candidate loop evaluates. Branch-free: log2(M) levels
-    of select(); no division.
+    of select(); no division. An odd K is centred on the located index j*; an even K takes
+    one more test, of the slope at d_j* itself: falling there, the window reaches right of
+    j* (K = 2: j*, j* + 1), else left (j* - 1, j*).
 
     Each level tests the sign of dJ/dd (Eq. 27) half a step below the tried duty d_t, on a
     first-order model of the period from its start (Euler slopes, per period): m = T_s (V_in
@@ -735,7 +737,14 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
         b >>= 1
         level += 1
     K = ctl.solver_window
-    let(window_start_name(u_), clamp(lo - (K - 1) // 2, 0, M - K),
+    if K % 2:                # odd K: the window is centred on the located index
+        start = lo - (K - 1) // 2
+    else:                    # even K: one more test, at the located duty itself, says on which side
+        d_lo = let(f"d_lo_u{u_}", D[0] + step * lo, "locator: the located duty")   # the cost's minimum over d lies
+        g = let(f"dJ_lo_u{u_}", select(ge(horner(polys[0], d_lo), 0), horner(polys[1], d_lo), horner(polys[2], d_lo)),
+                "locator: dJ/dd at the located duty (DCM: times s^2 or 2 s)")
+        start = lo - K // 2 + 1 - ge(g, 0)       # still falling there: the window reaches right of it
+    let(window_start_name(u_), clamp(start, 0, M - K),
         f"first index of the {K} duties evaluated around the located minimiser")
 
 

@@ -605,7 +605,9 @@ def _patterns(ctl: dict) -> tuple[int, ...]:
 def _solver(ctl: dict, duty_set: tuple[float, ...]) -> dict:
     """``controller.solver``: 'structured' locates each u's minimiser on D by a bisection on
     the slope of a first-order model of the cost and evaluates ``solver_window`` duties
-    around it (DESIGN §3, issue 9); 'enumerate' evaluates all 2M candidates. Structured needs
+    around it (DESIGN §3, issue 9; an even window is placed by one more test of the slope, at
+    the located duty: K = 2 is that duty and the neighbour the cost still falls to);
+    'enumerate' evaluates all 2M candidates. Structured needs
     the pwm model, the delay compensation, and an ascending D, uniform to 1 % of its step (the
     bisection computes d_j = d_0 + j Delta; the candidates read D itself), with more duties
     than the window.
