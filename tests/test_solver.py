@@ -59,6 +59,27 @@ def test_a_window_too_small_for_the_locator_is_caught_by_verify():
     assert r["vs_enumeration"]["mismatch"] > 0 and not r["passed"]
 
 
+def test_an_even_window_is_placed_by_the_slope_at_the_located_duty():
+    """solver_window: 2 tests dJ/dd once more, at the located duty, and evaluates it with the
+    neighbour on the side the cost still falls to: a window inside K = 3's, on both sides
+    (each occurs), that decides as the enumeration does."""
+    import numpy as np
+    from codegen import emulator
+    even, odd = (compile_spec(spec_with(solver="structured", solver_window=K), with_pinn=False) for K in (2, 3))
+    w2 = emulator.run(even.graph, verify.make_vectors(even, 20_000, seed=11).ints).evaluated
+    w3 = emulator.run(odd.graph, verify.make_vectors(odd, 20_000, seed=11).ints).evaluated
+    M = len(even.graph.duty_set)
+    for u_ in (0, 1):
+        a, b = w2[:, u_ * M:(u_ + 1) * M], w3[:, u_ * M:(u_ + 1) * M]
+        assert np.all(a.sum(1) == 2) and np.all(b.sum(1) == 3)
+        assert np.all(~a | b)                            # K = 2's duties are among K = 3's
+        shift = a.argmax(1) - b.argmax(1)                # 0: the left pair, 1: the right pair
+        assert set(np.unique(shift)) == {0, 1}
+    r = verify.verify(even, n=20_000, seed=5)
+    assert r["mismatch_vs_emulator"] == 0 and r["vs_enumeration"]["mismatch"] == 0 and r["passed"]
+    assert "dJ_lo_u0" in even.files[f"{even.spec.name}.c"]
+
+
 def test_structured_evaluates_fewer_candidates_and_costs_fewer_cycles(enumerating, structured):
     a_enum, a_str = audit.audit(enumerating), audit.audit(structured)
     K = structured.spec.controller.solver_window
@@ -121,8 +142,10 @@ def test_structured_c_runs_the_enumerations_closed_loop(enumerating, structured)
 def test_on_first_patterns_halve_the_candidates_and_verify(solver):
     """controller.patterns: on_first (trailing-edge PWM only) compiles the u = 1 program
     alone: the C is bit-exact with the emulator, its decisions are the float enumeration's
-    over the same M candidates, every decision not held off is u = 1, and the audit's ISR
-    is at most 0.7x that of both patterns."""
+    over the same M candidates, every decision not held off is u = 1, and the audit counts
+    half the candidates and at most 0.65x the solver's cycles (the candidates, the locator and
+    the arg-min; measured 0.61 with the shipped window: u = 1's candidates carry the on
+    interval and the DCM ratio, the dearer part; the prologue's other stages are shared)."""
     both = compile_spec(spec_with(solver=solver), with_pinn=False)
     on = compile_spec(spec_with(solver=solver, patterns="on_first"), with_pinn=False)
     assert sorted(on.graph.candidate_out) == [1] and sorted(both.graph.candidate_out) == [0, 1]
@@ -134,8 +157,12 @@ def test_on_first_patterns_halve_the_candidates_and_verify(solver):
     r = emulator.run(on.graph, vec.ints, with_errors=False)
     held = r.outputs["protect"] != 0
     assert (r.u[~held] == 1).all() and (~held).sum() > 1000
-    isr = {k: audit.audit(c)["functions"]["pmlkboostevm_isr"]["cycles"] for k, c in (("both", both), ("on", on))}
-    assert isr["on"] <= 0.7 * isr["both"], isr
+    a = {k: audit.audit(c) for k, c in (("both", both), ("on", on))}
+    assert 2 * a["on"]["candidates_per_step"] == a["both"]["candidates_per_step"]
+    solver_ = {k: sum(r["cycles"] for r in x["functions"]["pmlkboostevm_step"]["stages"]
+                      if r["stage"] in ("candidates", "locator", "arg-min")) for k, x in a.items()}
+    assert 0 < solver_["on"] <= 0.65 * solver_["both"], solver_
+    assert a["on"]["functions"]["pmlkboostevm_isr"]["cycles"] < a["both"]["functions"]["pmlkboostevm_isr"]["cycles"]
 
 
 def test_an_unknown_pattern_is_a_spec_error():

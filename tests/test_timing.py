@@ -69,7 +69,8 @@ def test_the_step_by_stage_adds_up_to_its_cycles(c28x, spec):
     assert sum(rows.values()) == pytest.approx(step["cycles"])
     assert set(rows) <= set(STAGES) | {"candidates", "arg-min", "call and stores", HOISTED}
     assert {"locator", "candidates", "delay compensation", "protection"} <= set(rows)
-    assert rows["arg-min"] == 6 * load_target("c28x").ops["argmin"].cycles       # 2 windows of K = 3
+    K = spec.controller.solver_window
+    assert rows["arg-min"] == 2 * K * load_target("c28x").ops["argmin"].cycles       # 2 windows of K
     enum = audit(compile_spec(_enumerating(spec)), "c28x")["functions"]["pmlkboostevm_step"]
     e_rows = {r["stage"]: r["cycles"] for r in enum["stages"]}
     assert "locator" not in e_rows and sum(e_rows.values()) == pytest.approx(enum["cycles"])
