@@ -37,6 +37,21 @@ def edited_spec(**edits):
     return parse_spec(data, spec_dir=str(SPEC.parent))
 
 
+def mean_ripple(comp, scenario: str, seeds=(0, 1)) -> float:
+    """The generated step's v_o ripple (pp, V) on ``scenario``, non-adaptive, the mean over
+    ADC noise seeds (one FCS-MPC run is one dither pattern)."""
+    import numpy as np
+
+    from sim.controllers import GeneratedMPC
+    from sim.loop import run, with_adc_seed
+    from sim.metrics import metrics
+    out = []
+    for k in seeds:
+        s = with_adc_seed(comp.spec, k)
+        out.append(metrics(s, run(s, s.scenario(scenario), GeneratedMPC(comp, adaptive=False)))["ripple_pp_v"])
+    return float(np.mean(out))
+
+
 def c_network(spec, files: dict, name: str, n_out: int, workdir: Path):
     """A generated network function ``<spec>_<name>(const int32_t in[], int32_t out[n_out])``
     compiled with the project's warning set, loaded, and wrapped: rows of ints in, ints out."""

@@ -10,11 +10,8 @@ from codegen.model import nominal_model_params
 from codegen.pipeline import compile_spec
 from codegen.reference import build_reference
 from codegen.verify import verify
-from sim.controllers import GeneratedMPC
-from sim.loop import run, with_adc_seed
-from sim.metrics import metrics
 
-from .conftest import edited_spec
+from .conftest import edited_spec, mean_ripple
 
 FINE = {"controller__voltage_loop__fine_band": "10 mV", "controller__voltage_loop__fine_crossover": "1 kHz"}
 
@@ -77,18 +74,10 @@ def test_the_c_is_bit_exact_and_decides_as_the_enumeration(pair):
     assert r["passed"] and r["mismatch_vs_emulator"] == 0
 
 
-def _ripple(comp, scenario: str, seeds=(0, 1)) -> float:
-    out = []
-    for k in seeds:
-        s = with_adc_seed(comp.spec, k)
-        out.append(metrics(s, run(s, s.scenario(scenario), GeneratedMPC(comp, adaptive=False)))["ripple_pp_v"])
-    return float(np.mean(out))
-
-
 def test_it_lowers_the_light_load_ripple(pair):
     """At 200 ohm the 4 kHz loop turns the sample's noise into ~11 mV of ripple; the 1 kHz fine
     loop inside 10 mV of the reference lowers it (docs/simulation.md: 11.2 to 6.3 mV, seed 1)."""
-    without, with_fine = (_ripple(c, "steady_200ohm") for c in pair)
+    without, with_fine = (mean_ripple(c, "steady_200ohm") for c in pair)
     print(f"200 ohm ripple: {without * 1e3:.1f} mV without the fine band, {with_fine * 1e3:.1f} mV with it")
     assert with_fine < 0.8 * without
 

@@ -9,12 +9,11 @@ from codegen.model import nominal_model_params
 from codegen.pipeline import compile_spec
 from codegen.reference import build_reference
 from codegen.verify import leaf_formats, quantised, run_c
-from sim.controllers import GeneratedMPC
-from sim.loop import run, with_adc_seed
+from sim.loop import run
 from sim.metrics import metrics
 from sim.simulate import make_controller
 
-from .conftest import edited_spec
+from .conftest import edited_spec, mean_ripple
 
 
 @pytest.fixture(scope="module")
@@ -90,19 +89,11 @@ def test_the_observer_needs_the_delay_compensation():
     assert edited_spec(controller__delay_compensation=False, controller__observer_gain=1.0).controller.observer_gain == 1
 
 
-def _ripple(comp, scenario: str, seeds=(0, 1)) -> float:
-    out = []
-    for k in seeds:
-        s = with_adc_seed(comp.spec, k)
-        out.append(metrics(s, run(s, s.scenario(scenario), GeneratedMPC(comp, adaptive=False)))["ripple_pp_v"])
-    return float(np.mean(out))
-
-
 def test_it_lowers_the_light_load_ripple(pair):
     """At 500 ohm each code the v_C sample flips by moved i_L,ref by 0.65 A, 13 times the load
     current; with K = 0.25 the MPC's ripple falls (11.0 to 7.9 mV over these 2 seeds,
     docs/simulation.md)."""
-    with_obs, without = (_ripple(c, "steady_500ohm") for c in pair)
+    with_obs, without = (mean_ripple(c, "steady_500ohm") for c in pair)
     print(f"500 ohm ripple: {with_obs * 1e3:.1f} mV with the observer, {without * 1e3:.1f} mV without")
     assert with_obs < 0.85 * without
 
