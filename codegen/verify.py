@@ -203,6 +203,10 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
         errs[k] = float(np.max(np.abs(fixed_val - ref[k])))
     static = {k: float(max(g.nodes[p[k]].err for p in g.candidate_out.values())) for k in ("J", "i_L_pred", "v_C_pred")}
     vs_enum = vs_enumeration(J_f, J_bound, k_c, ref["k_opt_enumerate"], held)
+    ctl = comp.spec.controller
+    if ctl.solver == "structured" and vs_enum["mismatch"]:     # the window missed the arg-min: say how to widen it
+        vs_enum["fix"] = (f"controller.solver_window: {ctl.solver_window} duties missed the enumeration's arg-min; "
+                          f"raise it to {ctl.solver_window + 1} or more, or use controller.solver: enumerate")
     return {
         "spec": comp.spec.name,
         "vectors": n,

@@ -239,6 +239,8 @@ def cmd_verify(a) -> int:
             e = r["vs_enumeration"]
             print(f"  vs enumerate:  {e['mismatch']} decision mismatches, {e['near_ties']} near-ties (within 0.1 %) "
                   f"of {e['vectors']} running vectors")
+            if "fix" in e:
+                print(f"  fix: {e['fix']}")
         for k, v in r["max_abs_error"].items():
             print(f"  max |C - float| {k:<10} {v:.3g}")
         print("PASS" if r["passed"] else "FAIL")

@@ -100,7 +100,8 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
         fw_lines, fw_ok = firmware_section(comp, no_firmware)
         lines += fw_lines
     checks = {"verification": bool(ver["passed"]), "timing_audit": bool(aud["fits"])}
-    why = {"verification": "the C differs from the emulator or the reference (## Verification)",
+    why = {"verification": ver["vs_enumeration"].get("fix")
+           or "the C differs from the emulator or the reference (## Verification)",
            "timing_audit": _over_budget(aud)}
     if fw_ok is not None:
         checks["firmware_in_loop"] = fw_ok

@@ -57,6 +57,7 @@ def test_a_window_too_small_for_the_locator_is_caught_by_verify():
     r = verify.verify(compile_spec(spec_with(solver="structured", solver_window=1)), n=20_000, seed=5)
     assert r["mismatch_vs_emulator"] == 0
     assert r["vs_enumeration"]["mismatch"] > 0 and not r["passed"]
+    assert "raise it to 2 or more" in r["vs_enumeration"]["fix"] and "controller.solver_window" in r["vs_enumeration"]["fix"]
 
 
 def test_an_even_window_is_placed_by_the_slope_at_the_located_duty():
