@@ -122,8 +122,11 @@ def test_headers_tell_the_truth_about_loops(spec):
             assert loops == 0 and "unrolled: straight-line code, no loops" in h
         else:
             assert loops == 2 and "run in two loops of M = 10 iterations" in h
-    # structured (the shipped default): one bounded loop per u over the located window
+    # structured (the shipped default): one bounded loop per u over the located window, of the
+    # spec's solver_window duties (the shipped spec's 2)
     files = _compile(BASE).files
     h, c = files["pmlkboostevm.h"], files["pmlkboostevm.c"]
-    assert len(re.findall(r"for \(j = j_lo; j < \(j_lo \+ 3\); \+\+j\)", c)) == 2
-    assert "a loop evaluates the 3 duties around it" in h
+    K = BASE["controller"]["solver_window"]
+    assert K == 2
+    assert len(re.findall(rf"for \(j = j_lo; j < \(j_lo \+ {K}\); \+\+j\)", c)) == 2
+    assert f"a loop evaluates the {K} duties around it" in h
