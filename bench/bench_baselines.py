@@ -88,7 +88,7 @@ def main() -> int:
             row[f"{mpc}/{who}"] = {m: row[mpc][m] / row[who][m] if row[who][m] > 0 else math.inf
                                    for m in ("iae", "ripple")}
         res["scenarios"][name] = row
-    if "startup" in res["scenarios"]:
+    if "startup" in res["scenarios"] and spec.scenario("startup").load == "cr":   # the bound is for a resistor
         res["startup_bound"] = _startup_bound(spec, res["scenarios"]["startup"])
     return finish(res, a.json, _human)
 

@@ -740,7 +740,7 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
     if K % 2:                # odd K: the window is centred on the located index
         start = lo - (K - 1) // 2
     else:                    # even K: one more test, at the located duty itself, says on which side
-        d_lo = let(f"d_lo_u{u_}", D[0] + step * lo, "locator: the located duty")   # the cost's minimum over d lies
+        d_lo = let(f"d_lo_u{u_}", D[0] + step * lo, "locator: the located duty")
         g = let(f"dJ_lo_u{u_}", select(ge(horner(polys[0], d_lo), 0), horner(polys[1], d_lo), horner(polys[2], d_lo)),
                 "locator: dJ/dd at the located duty (DCM: times s^2 or 2 s)")
         start = lo - K // 2 + 1 - ge(g, 0)       # still falling there: the window reaches right of it
