@@ -76,7 +76,8 @@ def test_the_c_is_bit_exact_and_decides_as_the_enumeration(pair):
 
 def test_it_lowers_the_light_load_ripple(pair):
     """At 200 ohm the 4 kHz loop turns the sample's noise into ~11 mV of ripple; the 1 kHz fine
-    loop inside 10 mV of the reference lowers it (docs/simulation.md: 11.2 to 6.3 mV, seed 1)."""
+    loop inside 10 mV of the reference lowers it (10.6 to 6.6 mV over these 2 seeds; 3 seeds in
+    docs/simulation.md)."""
     without, with_fine = (mean_ripple(c, "steady_200ohm") for c in pair)
     print(f"200 ohm ripple: {without * 1e3:.1f} mV without the fine band, {with_fine * 1e3:.1f} mV with it")
     assert with_fine < 0.8 * without
