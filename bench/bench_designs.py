@@ -21,7 +21,7 @@ from pecgen.cli import main as pecgen
 from sim.metrics import acceptance
 
 
-def design(tmp: Path, v_in: float, ratio: float, power: float, f_s: float) -> dict:
+def design(tmp: Path, v_in: float, ratio: float, power: float, f_s: float, vectors: int = 100_000) -> dict:
     name = f"d_{v_in:g}v_{ratio:g}x_{power:g}w".replace(".", "p")
     spec = tmp / f"{name}.yaml"
     out = io.StringIO()
@@ -34,7 +34,7 @@ def design(tmp: Path, v_in: float, ratio: float, power: float, f_s: float) -> di
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
         pecgen(["build", str(spec), "-o", str(tmp / f"b_{name}"), "--generated", str(tmp / f"g_{name}"),
-                "--vectors", "10000", "--json"])
+                "--vectors", str(vectors), "--json"])
     res = json.loads(out.getvalue())
     isr = next(f for k, f in res["audit"]["functions"].items() if k.endswith("_isr"))
     s = load_spec(spec)
@@ -50,6 +50,8 @@ def main() -> int:
     ap.add_argument("--ratio", type=float, action="append", help="V_o / V_in (default 1.5, 2.5, 4)")
     ap.add_argument("--power", type=float, action="append", help="rated powers, W (default 5, 200)")
     ap.add_argument("--fsw", type=float, default=50e3, help="switching frequency, Hz (default 50 kHz)")
+    ap.add_argument("--vectors", type=int, default=100_000,
+                    help="verification vectors per design (default 100,000, pecgen build's own)")
     a = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory(prefix="pecgen-designs-") as tmp:
@@ -57,7 +59,7 @@ def main() -> int:
         for v_in in dict.fromkeys(a.vin or (3.3, 12.0, 48.0)):
             for ratio in dict.fromkeys(a.ratio or (1.5, 2.5, 4.0)):
                 for power in dict.fromkeys(a.power or (5.0, 200.0)):
-                    rows.append(design(Path(tmp), v_in, ratio, power, a.fsw))
+                    rows.append(design(Path(tmp), v_in, ratio, power, a.fsw, a.vectors))
                     print(f"  {rows[-1]['design']}: {'PASS' if rows[-1]['passed'] else 'FAIL'}", file=sys.stderr)
     result = {"designs": rows, "passed": sum(r["passed"] for r in rows), "total": len(rows)}
 

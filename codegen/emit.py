@@ -387,15 +387,21 @@ def _held_literal(field: str) -> str:
     return {"d": "INT32_C(0)", "cmpa": "0u"}.get(field, str(v))
 
 
-def _init_lines(spec: Spec, state: list[Field]) -> list[str]:
+def _init_lines(spec: Spec, state: list[Field], q_in: int) -> list[str]:
     """``<spec>_init``: the contract's initial state, quantised to each field's Q; the sample
-    ``v_C_now`` saturated to the envelope first, as the step's own conditioning does."""
+    ``v_C_now`` (in the v_C input's IQ ``q_in``, as the ISR has it) saturated to the envelope
+    first, as the step's own conditioning does, then moved to each field's Q (a field holds
+    the envelope, so a left shift of the saturated sample fits)."""
     init = contract.initial_state(spec, v_C_now=0.0)
+    lo, hi = (F.quantise(v, q_in) for v in spec.envelope.v_C)
+    sat = f"pec_sat(v_C_now, INT32_C({lo}), INT32_C({hi}))"
     lines = []
     for f in state:
         if f.name in contract.V_C_NOW_STATE:
-            lo, hi = (F.quantise(v, f.q) for v in spec.envelope.v_C)
-            lines.append(f"s->{f.name} = pec_sat(v_C_now, INT32_C({lo}), INT32_C({hi}));   /* to the envelope */")
+            k = f.q - q_in
+            moved = sat if k == 0 else f"pec_shl({sat}, {k})" if k > 0 else f"({sat} >> {-k})"
+            note = "to the envelope" + (f", IQ{q_in} -> IQ{f.q}" if k else "")
+            lines.append(f"s->{f.name} = {moved};   /* {note} */")
         elif f.q is None:
             lines.append(f"s->{f.name} = {int(init[f.name])};")
         else:
@@ -449,12 +455,12 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "in_fields": [f.as_dict(_width(ins)) for f in ins],
         "state_fields": [f.as_dict(_width(state)) for f in state],
         "out_fields": [f.as_dict(_width(outs)) for f in outs],
-        "q_v_C_prev": next(f.q for f in state if f.name == "v_C_prev"),
+        "q_v_C_now": next(f.q for f in ins if f.name == "v_C"),
         "q_d": next(n.q for n in g.nodes if n.op == "loopvar"),
         "duty_table": ", ".join(f"INT32_C({v})" for v in pr.d_ints),
         "duty_values": ", ".join(f"{dv:g}" for dv in g.duty_set),
         "cmpa_table": ", ".join(f"{c}u" for c in contract.cmpa_table(spec, g.duty_set)),
-        "init_lines": _init_lines(spec, state),
+        "init_lines": _init_lines(spec, state, next(f.q for f in ins if f.name == "v_C")),
         "prologue": pr.branched_block(prologue_nodes(g, branches.outputs(g))),
         "best_decl": ["int32_t best_J = INT32_MAX;", "int16_t best_u = 0;", "int16_t best_j = 0;"]
                      + [f"int32_t best_{k} = 0;" for k in contract.names(contract.PAYLOAD) if k != "J"],

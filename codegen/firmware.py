@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from . import __version__, contract, emit, f28379d
-from .errors import PecgenError, SpecError
+from .errors import SpecError
 from .pipeline import Compiled
 from .selftest import render_selftest_header
 from .spec import Spec
@@ -228,7 +228,6 @@ def context(comp: Compiled) -> dict:
     features = window_features(comp) if pinn else []
     last, latency = f28379d.slowest(s, clk)      # the ISR waits for the last conversion
     int_module = last.module
-    init_shift = init_shift_of(comp)
     health = comp.health is not None
     health_soc = [x for x in soc if x["channel"] in ("i_L", "v_C")] if health else []
     ident = identifier_runs(comp)
@@ -248,7 +247,7 @@ def context(comp: Compiled) -> dict:
         clock_mhz=f"{clk / 1e6:g}", pwm_mhz=f"{spec.target.pwm_clock_hz / 1e6:g}",
         f_pwm_khz=f"{contract.pwm_frequency_hz(spec) / 1e3:.2f}", adc_latency_ns=f"{latency * 1e9:.0f}",
         reference=f"{s.reference:g}", comparator_reference=f"{s.comparator_reference:g}",
-        selftest_n=SELFTEST_VECTORS, int_module=int_module, init_shift=init_shift, hw_ov_margin=f"{HW_OV_MARGIN:g}",
+        selftest_n=SELFTEST_VECTORS, int_module=int_module, hw_ov_margin=f"{HW_OV_MARGIN:g}",
         hw_retry=(contract.retry_periods(spec) or 0) if spec.ratings is not None else 0, hw_oc_margin=f"{HW_OC_MARGIN:g}", audit=_audit_note(comp))
 
 
@@ -284,18 +283,6 @@ def window_features(comp: Compiled) -> list[dict]:
                             "regenerate the PINN (pecgen train)")
         out.append({"name": f, "src": src, "shift": shift})
     return out
-
-
-def init_shift_of(comp: Compiled) -> int:
-    """<spec>_init() takes v_C in v_C_prev's IQ format; the ISR has the sample in the input's:
-    the right shift between them (the state's range lies inside the input's, so its format is
-    never finer)."""
-    ins, state, _ = emit.interface(comp.c_graph)
-    q_in = next(f.q for f in ins if f.name == "v_C")
-    q_prev = next(f.q for f in state if f.name == "v_C_prev")
-    if q_prev > q_in:
-        raise PecgenError(f"internal: v_C_prev (IQ{q_prev}) is finer than the v_C sample (IQ{q_in})")
-    return q_in - q_prev
 
 
 def pinn_q_in(comp: Compiled) -> list[int]:

@@ -277,15 +277,19 @@ def run(comp: Compiled, n: int = 1_000_000, seed: int = 0, chains: int = 200, st
 
 
 def init_state_ints(comp: Compiled, v_C_now: np.ndarray) -> dict[str, np.ndarray]:
-    """What ``<spec>_init(s, v_C_now)`` must leave in the state (ints), from the contract."""
-    _, state, _ = emit.interface(comp.graph)
+    """What ``<spec>_init(s, v_C_now)`` must leave in the state (ints), from the contract:
+    ``v_C_now`` in the v_C input's IQ format, saturated to the envelope there, then in each
+    field's."""
+    ins, state, _ = emit.interface(comp.graph)
     q = {f.name: f.q for f in state}
+    q_in = next(f.q for f in ins if f.name == "v_C")
     init = contract.initial_state(comp.spec, 0.0)
     out = {}
     for f in state:
         if f.name in contract.V_C_NOW_STATE:
-            lo, hi = (F.quantise(x, f.q) for x in comp.spec.envelope.v_C)
-            out[f.name] = np.clip(v_C_now, lo, hi)
+            lo, hi = (F.quantise(x, q_in) for x in comp.spec.envelope.v_C)
+            sat = np.clip(np.asarray(v_C_now, dtype=np.int64), lo, hi)
+            out[f.name] = sat << (f.q - q_in) if f.q >= q_in else sat >> (q_in - f.q)
         else:
             out[f.name] = np.full(len(v_C_now), int(init[f.name]) if q[f.name] is None else F.quantise(init[f.name], q[f.name]))
     return out

@@ -67,7 +67,6 @@ class GeneratedMPC:
         self.duties = comp.spec.controller.duty_set
         self.d_iq = list((ctypes.c_int32 * len(self.duties)).in_dll(self.lib, f"{p}_duty_table"))
         self.scales = firmware.adc_scales(comp) if comp.spec.plant is not None else []
-        self._init_shift = firmware.init_shift_of(comp)
         self.T_s = comp.spec.T_s
         self.s, self.x, self.o = self.State(), self.In(), self.Out()
         self._ps, self._px, self._po = ctypes.pointer(self.s), ctypes.pointer(self.x), ctypes.pointer(self.o)
@@ -103,7 +102,7 @@ class GeneratedMPC:
 
     def reset(self, v_o: float) -> None:
         self._started = False           # step_codes: initialised from the first sample, as the firmware is
-        self._init(self._ps, int(round(v_o * 2.0 ** self.q_state["v_C_prev"])))
+        self._init(self._ps, int(round(v_o * 2.0 ** self.q_in["v_C"])))      # in the v_C input's IQ format
         if self.has_params:
             self._nominal(self._pp)
         if self.split:
@@ -122,7 +121,7 @@ class GeneratedMPC:
         (codegen.firmware.AdcScale); the first sample initialises the step, as there."""
         x = [s.iq(c) for s, c in zip(self.scales, codes)]
         if not self._started:
-            self._init(self._ps, x[1] >> self._init_shift)        # in v_C_prev's IQ format, as the ISR passes it
+            self._init(self._ps, x[1])        # the sample in the v_C input's IQ format, as the ISR passes it
             self._started = True
             if self.split:
                 # the firmware's first period: the state from this sample, the slow task's first run

@@ -13,6 +13,7 @@ from codegen.audit import load_target
 from codegen.errors import SpecError
 from codegen.hostbuild import CFLAGS
 from codegen.pipeline import compile_spec
+from codegen.spec import load_spec
 from sim.controllers import GeneratedMPC
 from sim.firmware import FAKE_DIR, FirmwareMPC, sil_twin
 from sim.loop import run
@@ -367,18 +368,32 @@ def test_the_audited_isr_time_delays_the_decisions_and_drops_samples(spec, comp)
             assert round(slow.duty[k + 3] * period) == round(spec.controller.duty_set[j % M] * period)
 
 
-@pytest.mark.parametrize("edits", [{}, {"rates__update_every": 10}])
-def test_the_first_sample_initialises_v_C_prev_in_its_own_format(edits):
-    """<spec>_init() takes v_C in v_C_prev's IQ format, which a rate split makes coarser than
-    the sample's: the ISR (and the SIL) shift it; the state then holds the sample's volts."""
+def _narrow_envelope_design(tmp):
+    """`pecgen new`'s 3.3 V -> 13.2 V, 5 W design: its v_C envelope is narrower than its ADC's
+    range, so v_C_prev's IQ format is finer than the sample's (IQ26 against IQ25)."""
+    from pecgen.cli import main as pecgen
+    path = tmp / "narrow.yaml"
+    assert pecgen(["new", "--vin", "3.3V", "--vout", "13.2V", "--power", "5W", "--fsw", "50kHz", "-o", str(path)]) == 0
+    return load_spec(path)
+
+
+@pytest.mark.parametrize("edits", [{}, {"rates__update_every": 10}, "narrow"])
+def test_the_first_sample_initialises_v_C_prev_in_its_own_format(edits, tmp_path):
+    """<spec>_init() takes v_C in the sample's IQ format and moves it into each field's, which a
+    rate split makes coarser than the sample's and a narrow envelope finer (that design was an
+    internal error: "v_C_prev (IQ26) is finer than the v_C sample (IQ25)"); the state then
+    holds the sample's volts."""
     from codegen import emit
-    s = _spec(**edits)
+    s = _narrow_envelope_design(tmp_path) if edits == "narrow" else _spec(**edits)
     c = compile_spec(s)
+    if edits == "narrow":
+        ins, state, _ = emit.interface(c.c_graph)
+        assert next(x.q for x in state if x.name == "v_C_prev") > next(x.q for x in ins if x.name == "v_C")
     f = FirmwareMPC(c)
     f.reset(0.0)
     sen = s.plant.sensors
     zero_amps = round(sen["i_L"].offset / sen.reference * 2 ** sen.bits)
-    code_v = round(24.0 / sen.lsb("v_C"))
-    f.step_codes([zero_amps, code_v, round(12.0 / sen.lsb("v_in"))])
+    code_v = round(s.converter.V_o_ref / sen.lsb("v_C"))
+    f.step_codes([zero_amps, code_v, round(s.converter.V_in / sen.lsb("v_in"))])
     q = next(x.q for x in emit.interface(c.c_graph)[1] if x.name == "v_C_prev")
     assert abs(f.cpu1.mpc.v_C_prev * 2.0 ** -q - code_v * sen.lsb("v_C")) < 2 * 2.0 ** -q + 1e-9

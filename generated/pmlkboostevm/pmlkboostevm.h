@@ -103,7 +103,7 @@ void pmlkboostevm_params_nominal(pmlkboostevm_params_t *p);
 extern const int32_t pmlkboostevm_duty_table[PMLKBOOSTEVM_M];    /* D = { 0.1, 0.18, 0.26, 0.34, 0.42, 0.5, 0.58, 0.66, 0.74, 0.82 }, IQ30 */
 extern const uint16_t pmlkboostevm_cmpa_table[PMLKBOOSTEVM_M];
 
-/* v_C_now: the present output-voltage sample (IQ25), so the first load estimate sees no step. */
+/* v_C_now: the present output-voltage sample, as the step's input v_C (IQ25), so the first load estimate sees no step. */
 void pmlkboostevm_init(pmlkboostevm_state_t *s, int32_t v_C_now);
 void pmlkboostevm_step(pmlkboostevm_state_t *s, const pmlkboostevm_params_t *p, const pmlkboostevm_in_t *in, pmlkboostevm_out_t *out);
 
