@@ -4,7 +4,9 @@ acceptance). Prints each design's verdict, its ISR cycles against the budget, an
 scenarios whose acceptance fails (the MPC's: the verdict's).
 
 Default grid: V_in 3.3, 12 and 48 V; V_o 1.5, 2.5 and 4 times V_in; 5 and 200 W; 50 kHz
-(18 designs, about 4 minutes on 2 cores)."""
+(18 designs, about 10 minutes on 2 cores with pecgen build's 100,000 verification vectors;
+--vectors 10000 took about 4, and missed the 3 decisions of 133,116 in which a design's
+solver window of 3 leaves the enumeration's arg-min)."""
 from __future__ import annotations
 
 import contextlib
