@@ -398,10 +398,8 @@ def _init_lines(spec: Spec, state: list[Field], q_in: int) -> list[str]:
     lines = []
     for f in state:
         if f.name in contract.V_C_NOW_STATE:
-            k = f.q - q_in
-            moved = sat if k == 0 else f"pec_shl({sat}, {k})" if k > 0 else f"({sat} >> {-k})"
-            note = "to the envelope" + (f", IQ{q_in} -> IQ{f.q}" if k else "")
-            lines.append(f"s->{f.name} = {moved};   /* {note} */")
+            note = "to the envelope" + (f", IQ{q_in} -> IQ{f.q}" if f.q != q_in else "")
+            lines.append(f"s->{f.name} = {CPrinter.aligned(sat, q_in, f.q)};   /* {note} */")
         elif f.q is None:
             lines.append(f"s->{f.name} = {int(init[f.name])};")
         else:

@@ -288,8 +288,7 @@ def init_state_ints(comp: Compiled, v_C_now: np.ndarray) -> dict[str, np.ndarray
     for f in state:
         if f.name in contract.V_C_NOW_STATE:
             lo, hi = (F.quantise(x, q_in) for x in comp.spec.envelope.v_C)
-            sat = np.clip(np.asarray(v_C_now, dtype=np.int64), lo, hi)
-            out[f.name] = sat << (f.q - q_in) if f.q >= q_in else sat >> (q_in - f.q)
+            out[f.name] = F.align(np.clip(np.asarray(v_C_now, dtype=np.int64), lo, hi), q_in, f.q)
         else:
             out[f.name] = np.full(len(v_C_now), int(init[f.name]) if q[f.name] is None else F.quantise(init[f.name], q[f.name]))
     return out

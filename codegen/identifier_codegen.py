@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, contract, emit, harden
+from . import fixed as F
 from .errors import PecgenError
 from .identifier_features import FeatureFormats
 from .ir import LEAF_OPS, Graph, Node, _Builder, hoist
@@ -156,7 +157,7 @@ def run_take(ci: CompiledIdentifier, estimate: np.ndarray) -> tuple[np.ndarray, 
     T_s/L in the step's IQ format where taken, its running error bound in SI)."""
     vals, errs = emulate(ci.take, TAKE_INPUTS, ("take", "TsL"), take_inputs(ci, estimate))
     q = ci.take.nodes[ci.take.prologue_out["TsL"]].q
-    TsL = vals[:, 1] >> (q - ci.take_q) if q >= ci.take_q else vals[:, 1] << (ci.take_q - q)
+    TsL = F.align(vals[:, 1], q, ci.take_q)
     return (vals[:, 0] != 0).astype(int), TsL, errs[:, 1]
 
 
