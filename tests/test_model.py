@@ -212,3 +212,23 @@ def test_one_period_prediction_matches_the_exact_piecewise_linear_period(spec):
     assert np.all(err[:, 0] <= np.maximum(2e-3, 1e-3 * np.abs(want[:, 0])))
     assert np.all(err[:, 1] <= 1e-3 * np.abs(want[:, 1]))
     assert np.all(err[:, 2] <= np.maximum(2e-3, 1e-3 * np.abs(want[:, 2])))
+
+
+def test_the_reference_on_rows_equals_its_scalar_functions(comp):
+    """From reference.VECTORISE_FROM vectors on, evaluate() runs the MX row functions; below,
+    the SX scalar functions by map. Both are the same lowering: every value agrees to rounding
+    (SX folds some constants as it builds) and every decision is the same."""
+    from codegen import reference as R
+    from codegen.verify import make_vectors
+    vec = make_vectors(comp, R.VECTORISE_FROM, seed=5)
+    ref = build_reference(comp.program)
+    rows = ref.evaluate(vec.si)
+    scalar = build_reference(comp.program)
+    scalar.graph = None                            # no rows: the map path
+    one = scalar.evaluate(vec.si)
+    assert sorted(rows) == sorted(one)
+    for k in rows:
+        a, b = np.asarray(rows[k], dtype=float), np.asarray(one[k], dtype=float)
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9, err_msg=k)
+    assert np.array_equal(rows["k_opt_enumerate"], one["k_opt_enumerate"])
+    assert np.array_equal(rows["k_opt"], one["k_opt"])
