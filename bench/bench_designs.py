@@ -4,9 +4,8 @@ acceptance). Prints each design's verdict, its ISR cycles against the budget, an
 scenarios whose acceptance fails (the MPC's: the verdict's).
 
 Default grid: V_in 3.3, 12 and 48 V; V_o 1.5, 2.5 and 4 times V_in; 5 and 200 W; 50 kHz
-(18 designs, about 10 minutes on 2 cores with pecgen build's 100,000 verification vectors;
---vectors 10000 took about 4, and missed the 3 decisions of 133,116 in which a design's
-solver window of 3 leaves the enumeration's arg-min)."""
+(18 designs, about 12 minutes on 2 cores with pecgen build's 100,000 verification vectors).
+`pecgen new` sizes each design's solver window on those same vectors; the table gives it."""
 from __future__ import annotations
 
 import contextlib
@@ -43,6 +42,7 @@ def design(tmp: Path, v_in: float, ratio: float, power: float, f_s: float, vecto
     scen = [f"{name} ({'; '.join(why)})" for name, runs in (res.get("simulation") or {}).items()
             for m in runs if m["controller"] == "mpc" for why in [acceptance(s, name, m)] if why]
     return {**row, "passed": res["passed"], "failing": res["failing"], "isr_cycles": isr["cycles"],
+            "solver_window": s.controller.solver_window if s.controller.solver == "structured" else None,
             "isr_budget": isr["budget_cycles"], "failing_scenarios": scen}
 
 
@@ -68,7 +68,8 @@ def main() -> int:
     def human(r):
         print(f"pecgen new + pecgen build: {r['passed']} of {r['total']} designs pass")
         for d in r["designs"]:
-            isr = f"ISR {d['isr_cycles']:,.0f} / {d['isr_budget']:,.0f}" if "isr_cycles" in d else ""
+            isr = (f"window {d['solver_window'] or '-'}  ISR {d['isr_cycles']:,.0f} / {d['isr_budget']:,.0f}"
+                   if "isr_cycles" in d else "")
             why = "" if d["passed"] else "  fails: " + ", ".join(d.get("failing_scenarios") or d["failing"])
             print(f"  {d['design']:36s} {'PASS' if d['passed'] else 'FAIL'}  {isr}{why}")
     return finish(result, a.json, human)

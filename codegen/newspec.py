@@ -171,13 +171,56 @@ def step_duration(d: Design, baseline: tuple[float, float]) -> float:
     return 1e-3 + max(5e-3, math.ceil(8 / (2 * math.pi * f_slow) * 1e3) / 1e3)
 
 
-def render(d: Design, baseline: tuple[float, float] | None = None) -> str:
+WINDOW_VECTORS = 100_000   # pecgen verify's (and build's) default: the window is sized on the vectors build checks
+WINDOW_MAX = 7             # the largest window tried before the spec falls back to enumerating D
+
+
+@dataclass(frozen=True)
+class Window:
+    """controller.solver_window as sized by :func:`size_window`: ``K`` the smallest window whose
+    decisions equal the enumeration's (None: none up to K_max did), ``tried`` what each
+    smaller one missed, one line each for the spec's comment."""
+    K: int | None
+    K_max: int
+    vectors: int
+    tried: tuple[str, ...]
+
+
+def size_window(data: dict, name: str, progress=None, n: int = WINDOW_VECTORS) -> Window:
+    """The smallest controller.solver_window, from 2 up, whose decisions equal the float
+    enumeration's (near-ties within 0.1 % allowed) on verify's ``n`` vectors, by
+    :func:`codegen.verify.window_check` on the spec ``data`` (issue 9: a window of 2 is the
+    cheapest; the locator's first-order model can miss by more on another design). The same
+    vectors as `pecgen verify`'s and `pecgen build`'s defaults: a spec written with this
+    window passes their decision check."""
+    import copy
+
+    from .pipeline import compile_spec
+    from .spec import parse_spec
+    from .verify import window_check
+    M = int(data["controller"].get("M", 10))
+    notes = []
+    for K in range(2, min(WINDOW_MAX, M - 1) + 1):
+        trial = copy.deepcopy(data)
+        trial["controller"]["solver_window"] = K
+        res = window_check(compile_spec(parse_spec(trial, default_name=name), with_pinn=False), n=n)
+        if progress is not None:
+            progress(K, res)
+        if res["mismatch"] == 0:
+            return Window(K, WINDOW_MAX, n, tuple(notes))
+        notes.append(f"a window of {K} missed {res['mismatch']} of {res['vectors']:,} decisions, "
+                     f"the worst {100 * res['worst_excess']:.2g} % above the best cost")
+    return Window(None, min(WINDOW_MAX, M - 1), n, tuple(notes))
+
+
+def render(d: Design, baseline: tuple[float, float] | None = None, window: Window | None = None) -> str:
+    """The spec's text; ``window`` None leaves controller.solver_window to its default."""
     from .emit import template_env
     env = envelope(d)
     baseline = baseline or baseline_candidates(d)[0]
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
     return template_env().get_template("new_spec.yaml.j2").render(
-        d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
+        window=window, d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
         t_startup=startup_duration(d, env), t_step=step_duration(d, baseline), baseline=baseline,
         weights=cost_weights(d), lambda_d=duty_weight(d), lambda_di=LAMBDA_DI_SHARE * W_I, parasitics=parasitics(d), plant_r=plant_resistances(d),
         i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),

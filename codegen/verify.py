@@ -174,12 +174,8 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
     ref = build_reference(comp.program).evaluate(vec.si)
     g = comp.graph
     J_fix = np.hstack([r.J_all[:, :M] * 2.0 ** -r.J_all_q[0], r.J_all[:, M:] * 2.0 ** -r.J_all_q[1]])
-    J_f = ref["J_all"]
-    J_bound = r.J_err + FLOAT_SLACK * (1 + np.abs(J_f))
+    J_f, J_bound, held, k_c = _decisions(c, r, M, ref)
     bound_violations = int(np.count_nonzero((np.abs(J_fix - J_f) > J_bound) & r.evaluated))
-    held = c["protect"] != 0 if "protect" in c else np.zeros(n, dtype=bool)
-    # held off, the decision is the switch off; its arg-min (bit-exact: the emulator's) is still compared
-    k_c = np.where(held, r.u * M + r.d_index, c["u"] * M + c["d_index"])
     # the float arg-min over the candidates the C evaluated (structured: its window)
     k_f = np.argmin(np.where(r.evaluated, J_f, np.inf), axis=1)
     rows = np.arange(n)
@@ -230,6 +226,30 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
                        and bound_violations + pred_bound_violations == 0 and near.sum() <= 0.001 * n
                        and vs_enum["mismatch"] == 0),
     }
+
+
+def _decisions(out: dict, r, M: int, ref: dict):
+    """The float costs of every candidate, their fixed-point error bounds (plus the float's
+    slack), the vectors held off by the protection and the decision k = u M + j of ``out``
+    (the C's or the emulator's outputs, bit-exact with each other)."""
+    J_f = ref["J_all"]
+    J_bound = r.J_err + FLOAT_SLACK * (1 + np.abs(J_f))
+    held = out["protect"] != 0 if "protect" in out else np.zeros(len(J_f), dtype=bool)
+    # held off, the decision is the switch off; its arg-min (bit-exact: the emulator's) is still compared
+    k = np.where(held, r.u * M + r.d_index, out["u"] * M + out["d_index"])
+    return J_f, J_bound, held, k
+
+
+def window_check(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
+    """The solver's decisions against the float enumeration on verify's vectors (the same n
+    and seed give the same vectors), from the emulator alone: verify's ``vs_enumeration``
+    without compiling the C, which is bit-exact with the emulator (verify checks that).
+    ``pecgen new`` sizes controller.solver_window with it."""
+    vec = make_vectors(comp, n, seed)
+    e, r, M = emulate(comp, vec)
+    ref = build_reference(comp.program).evaluate(vec.si)
+    J_f, J_bound, held, k = _decisions(e, r, M, ref)
+    return vs_enumeration(J_f, J_bound, k, ref["k_opt_enumerate"], held)
 
 
 ENUMERATION_TIE = 1e-3   # structured vs enumerate: a different decision within 0.1 % of the best cost (issue 9)

@@ -125,7 +125,7 @@ def cmd_new(a) -> int:
     import yaml
 
     from codegen import rules
-    from codegen.newspec import baseline_candidates, derive, render
+    from codegen.newspec import WINDOW_VECTORS, baseline_candidates, derive, render, size_window
     from codegen.spec import parse_spec
     from codegen.units import parse_quantity
     from sim.tuning import tune_pi
@@ -150,6 +150,14 @@ def cmd_new(a) -> int:
     errs = rules.errors(rules.check(spec))
     if errs:
         raise PecgenError(f"internal: pecgen new wrote a spec that fails a design rule: {errs[0].line()}")
+
+    def progress(K, res):
+        print(f"  solver_window {K}: {res['mismatch']} of {res['vectors']:,} decisions differ from the enumeration's"
+              + ("" if res["mismatch"] else " (beyond 0.1 % near-ties): taken"), file=sys.stderr, flush=True)
+    print(f"sizing controller.solver_window on pecgen verify's {WINDOW_VECTORS:,} vectors", file=sys.stderr, flush=True)
+    window = size_window(yaml.safe_load(text), name, progress)
+    text = render(d, baseline, window)
+    spec = parse_spec(yaml.safe_load(text), default_name=name)
     if out is None:
         print(text, end="")
         return 0
@@ -161,10 +169,12 @@ def cmd_new(a) -> int:
     f_max = f_s_max(a_, isr["cycles"])
     _emit({"spec": str(out), "name": name, "L_H": spec.converter.L, "C_F": spec.converter.C,
            "duty_set": list(spec.controller.duty_set), "k_p": spec.controller.k_p, "k_i": spec.controller.k_i,
+           "solver": spec.controller.solver, "solver_window": window.K,
            "isr_cycles": isr["cycles"], "isr_budget_cycles": isr["budget_cycles"], "fits": isr["fits"],
            "f_s_max_hz": f_max},
           a.json, lambda r: print(f"wrote {r['spec']} (L {r['L_H'] * 1e6:.3g} uH, C {r['C_F'] * 1e6:.3g} uF, "
-                                  f"M = {len(r['duty_set'])}, k_p {r['k_p']:.3g} A/V); the audit puts the ISR at "
+                                  f"M = {len(r['duty_set'])}, window {r['solver_window'] or 'none: enumerate'}, "
+                                  f"k_p {r['k_p']:.3g} A/V); the audit puts the ISR at "
                                   f"{r['isr_cycles']:,.0f} of its {r['isr_budget_cycles']:,.0f} cycles "
                                   f"({'fits' if r['fits'] else 'does not fit'}; f_s up to {r['f_s_max_hz'] / 1e3:.1f} kHz "
                                   f"fits); next: pecgen check {r['spec']}"))

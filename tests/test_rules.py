@@ -146,6 +146,27 @@ def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_p
     assert "only steps up" in capsys.readouterr().err
 
 
+@pytest.mark.slow
+def test_pecgen_new_sizes_the_solver_window_so_that_verify_passes(tmp_path, capsys):
+    """3.3 V -> 13.2 V, 200 W: the locator's first-order model leaves the enumeration's arg-min
+    outside windows of 2, 3 and 4 duties on a few of verify's vectors (the default of 3 failed
+    pecgen build). pecgen new tries windows from 2 up on verify's own vectors and writes the
+    smallest that misses none: pecgen verify, on the C, then passes its decision check."""
+    out = tmp_path / "b200.yaml"
+    assert main(["new", "--vin", "3.3V", "--vout", "13.2V", "--power", "200W", "--fsw", "100kHz", "-o", str(out),
+                 "--json"]) == 0
+    cap = capsys.readouterr()
+    K = json.loads(cap.out)["solver_window"]
+    assert K > 3 and load_spec(out).controller.solver_window == K
+    tried = [ln for ln in cap.err.splitlines() if ln.startswith("  solver_window ")]
+    assert [int(ln.split()[1].rstrip(":")) for ln in tried] == list(range(2, K + 1))
+    assert all(not ln.split(": ")[1].startswith("0 of") for ln in tried[:-1]) and "taken" in tried[-1]
+    assert f"(a window of {K - 1} missed" in out.read_text()        # the spec says why not smaller
+    assert main(["verify", str(out), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["passed"] and res["vs_enumeration"]["mismatch"] == 0 and res["vectors"] == 100_000
+
+
 @pytest.mark.parametrize("vin, vout, fsw, field, words", [
     ("12V", "13V", "50kHz", "--vout", "within the envelope's input range"),     # V_in + 20 % reaches V_o
     ("3.3V", "400V", "50kHz", "--vout", "needs a duty of 0.993"),               # beyond one boost stage

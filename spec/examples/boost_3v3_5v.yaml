@@ -27,6 +27,10 @@ controller:
   # trailing-edge PWM only (the ePWM's set at zero, clear at CMPA): M candidates, not the
   # paper's 2M with off-first periods too; about two thirds of the ISR's cycles ('both': 2M)
   patterns: on_first
+  # Eq. 28's arg-min: the structured solver evaluates 2 duties of D around the minimiser
+  # its locator finds: the smallest window whose decisions equal the enumeration's (within
+  # 0.1 % near-ties) on `pecgen verify`'s 100,000 vectors
+  solver_window: 2
   # the v_o sample at a period's start carries the ESR drop R_C i_L of the diode's current
   # (the period before ended off): the step corrects it to v_C (docs/simulation.md)
   esr_compensation: true
