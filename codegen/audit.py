@@ -269,17 +269,27 @@ def isr_features(comp) -> set[str]:
     from .firmware import identifier_runs
     if identifier_runs(comp):
         out.add("ident")
+    if extra_conversions(comp.spec):
+        out.add("summed")
     return out
 
 
-def isr_overhead(model: TargetModel, features: set[str] | None = None) -> tuple[float, list[dict]]:
+def extra_conversions(spec) -> int:
+    """The ADC conversions the ISR adds to their channel's (sensors.<ch>.pin as a list)."""
+    sensors = spec.plant.sensors if spec.plant is not None else None
+    return sum(len(x.extra_pins) for x in sensors.channels) if sensors is not None else 0
+
+
+def isr_overhead(model: TargetModel, features: set[str] | None = None,
+                 counts: dict[str, int] | None = None) -> tuple[float, list[dict]]:
     """The ISR's cost around the step; items with a 'when' count only where ``features``
-    (:func:`isr_features`) has it (``None``: every item)."""
+    (:func:`isr_features`) has it (``None``: every item); ``counts`` overrides an item's count
+    (adc_sum: one per extra conversion)."""
     rows = []
     for k, v in model.isr.items():
         if features is not None and v.get("when") is not None and v["when"] not in features:
             continue
-        count = int(v.get("count", 1))
+        count = int((counts or {}).get(k, v.get("count", 1)))
         rows.append({"item": k, "cycles": float(v["cycles"]) * count, "count": count, "basis": v.get("basis", ""),
                      "source": v.get("source", ""), "sequence": v.get("sequence", "")})
     return sum(r["cycles"] for r in rows), rows
@@ -339,7 +349,7 @@ def audit(comp, target: str = "c28x") -> dict:
     period_cycles = cycles_per_period(model, spec)
     f_pwm = contract.pwm_frequency_hz(spec)
     step = step_cost(model, g, f"{name}_step", emit.unrolled(spec, g), comp.program.stages)
-    over, over_rows = isr_overhead(model, isr_features(comp))
+    over, over_rows = isr_overhead(model, isr_features(comp), {"adc_sum": extra_conversions(spec)})
     adc_latency = sensed_adc_latency(model, spec)
     isr_budget = period_cycles - adc_latency
     fns = {

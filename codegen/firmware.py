@@ -44,23 +44,28 @@ class AdcScale:
     shift: int
     code_lo: int
     code_hi: int
+    conversions: int = 1        # the code is the sum of this many modules' conversions
 
     def iq(self, code: int) -> int:
         code = min(max(int(code), self.code_lo), self.code_hi)
         return (code * self.k + self.b) >> self.shift
 
 
-def adc_scales(comp: Compiled) -> list[AdcScale]:
-    """The three channels' scalings. ``k`` stays below 2^31 (a 32 x 32 -> 64-bit multiply on
-    the C28x); codes whose value would leave int32 are clamped away (proven here)."""
+def adc_scales(comp: Compiled, summed: bool = False) -> list[AdcScale]:
+    """The three channels' scalings of one conversion's code (``summed``: of the sum of the
+    codes of every module that converts the channel, sensors.<ch>.pin as a list: the step's
+    input, one count of the sum 1/n of a conversion's). ``k`` stays below 2^31 (a 32 x 32 ->
+    64-bit multiply on the C28x); codes whose value would leave int32 are clamped away
+    (proven here)."""
     spec = comp.spec
     sensors = spec.plant.sensors
     q_in = {f.name: f.q for f in emit.interface(comp.c_graph)[0]}
-    top = 2 ** sensors.bits - 1
     out = []
     for ch in ("i_L", "v_C", "v_in"):
+        n = sensors[ch].conversions if summed else 1
+        top = n * (2 ** sensors.bits - 1)
         q = q_in[ch]
-        lsb = sensors.lsb(ch)
+        lsb = sensors.lsb(ch) / n
         lo = sensors.full_scale(ch)[0]
         shift = max(s for s in range(SCALE_SHIFT_MAX + 1) if round(lsb * 2.0 ** (q + s)) < 2 ** 31)
         k = round(lsb * 2.0 ** (q + shift))
@@ -69,7 +74,20 @@ def adc_scales(comp: Compiled) -> list[AdcScale]:
             raise SpecError(f"sensors.{ch}.gain", f"one ADC count is below one LSB of the step's IQ{q} input",
                             "lower the gain (a count must be a representable step of the input)")
         fits = [c for c in range(top + 1) if -2 ** 31 <= (c * k + b) >> shift < 2 ** 31]
-        out.append(AdcScale(ch, q, k, b, shift, min(fits), max(fits)))
+        out.append(AdcScale(ch, q, k, b, shift, min(fits), max(fits), n))
+    return out
+
+
+def channel_sums(sensors, codes) -> list[int]:
+    """The step's three input codes from a sample's conversions (sim.loop.ADC's order: i_L,
+    v_C, v_in from each channel's ``pin``, then every channel's extra pins in that order):
+    each channel's codes added, as the ISR adds them."""
+    out = [int(c) for c in codes[:3]]
+    k = 3
+    for j, sen in enumerate(sensors.channels):
+        for _ in sen.extra_pins:
+            out[j] += int(codes[k])
+            k += 1
     return out
 
 
@@ -210,14 +228,17 @@ def context(comp: Compiled) -> dict:
     base = emit.context(spec, g)
     s = spec.plant.sensors
     clk = spec.target.clock_hz
-    soc = []
-    for sen in s.channels:
+    soc = []              # SOC0 of each module: the three channels' pins, then their extra pins
+    for sen, pin in [(x, x.pin) for x in s.channels] + [(x, p) for x in s.channels for p in x.extra_pins]:
         acq = f28379d.acqps(sen.source_impedance, clk)
-        soc.append({"channel": sen.channel, "module": sen.module, "input": sen.input, "pin": sen.pin,
+        soc.append({"channel": sen.channel, "module": pin[0], "input": int(pin[1:]), "pin": pin,
                     "acqps": acq, "window_ns": f"{(acq + 1) / clk * 1e9:.0f}",
                     "latency_ns": f"{f28379d.adc_latency(acq, clk) * 1e9:.0f}", "gain": f"{sen.gain:g}",
                     "offset": f"{sen.offset:g}", "zs": f"{sen.source_impedance:g}",
-                    "unit": "V/A" if sen.channel == "i_L" else "V/V", "header": f28379d.launchpad_pin(sen.pin)})
+                    "unit": "V/A" if sen.channel == "i_L" else "V/V", "header": f28379d.launchpad_pin(pin)})
+    # the ISR adds an extra pin's code to its channel's (sensors.<ch>.pin as a list)
+    adc_extra = {x.channel: " + ".join(f"ADC_readResult(ADC{p[0]}RESULT_BASE, ADC_SOC_NUMBER0)" for p in x.extra_pins)
+                 for x in s.channels}
     trips = []
     for t in trip_levels(spec):
         mux, cfg = f28379d.xbar_mux_of_cmpss(t.cmpss)
@@ -229,7 +250,7 @@ def context(comp: Compiled) -> dict:
     last, latency = f28379d.slowest(s, clk)      # the ISR waits for the last conversion
     int_module = last.module
     health = comp.health is not None
-    health_soc = [x for x in soc if x["channel"] in ("i_L", "v_C")] if health else []
+    health_soc = [x for x in soc[:3] if x["channel"] in ("i_L", "v_C")] if health else []
     ident = identifier_runs(comp)
     return dict(base, health=health, health_gates=health_gates(comp) if health else [],
                 ident=ident, ident_every=spec.pinn.identifier.every if ident else 0,
@@ -237,7 +258,7 @@ def context(comp: Compiled) -> dict:
                 ident_n_feat=len(comp.identifier.feature_names) if ident else 0,
                 ident_n_out=len(contract.IDENTIFIER_OUTPUTS) if ident else 0,
                 health_every=spec.health.every if health else 0, health_ring=HEALTH_RING, health_soc=health_soc,
-                health_never=health_never(spec), scales=adc_scales(comp), soc=soc, trips=trips, gates=[
+                health_never=health_never(spec), scales=adc_scales(comp), step_scales=adc_scales(comp, summed=True), soc=soc, adc_extra=adc_extra, trips=trips, gates=[
         {"cmpa": c, "aq": aq_expr(a), "doc": doc} for c, a, doc in gate_table(spec, g.duty_set)],
         n_gates=2 * len(g.duty_set) + 1, has_params=bool(params), pinn=pinn, features=features,
         n_in=contract.PINN_N_IN, n_out=contract.PINN_N_OUT, n_feat=len(contract.PINN_FEATURES),

@@ -103,10 +103,24 @@ class Sensor:
     gain: float                 # V at the pin per A (i_L) or per V (v_C, v_in)
     offset: float               # V at the pin for x = 0
     source_impedance: float     # ohm: the front end's output impedance (sets the ADC's ACQPS)
+    # further ADC inputs the same front end is wired to, each on its own module: they convert
+    # at the same instant as ``pin`` and the ISR adds their codes, so each conversion's noise
+    # averages out (by 1/sqrt(n) for n conversions). ``pin`` alone carries the comparator trip
+    # and the health monitor's and identifier's extra samples.
+    extra_pins: tuple[str, ...] = ()
 
     @property
     def module(self) -> str:
         return self.pin[0]
+
+    @property
+    def conversions(self) -> int:
+        """How many ADC modules convert this channel at the sampling instant."""
+        return 1 + len(self.extra_pins)
+
+    @property
+    def pins(self) -> tuple[str, ...]:
+        return (self.pin,) + self.extra_pins
 
     @property
     def input(self) -> int:
@@ -966,13 +980,22 @@ def _sensors(data: dict, bits: int) -> Sensors:
             raise SpecError(w + ch, "missing channel", "give pin, gain and offset for i_L, v_C and v_in")
         c = _section(sec, ch, w)
         cw = f"{w}{ch}."
-        pin = str(c.get("pin", ""))
-        if pin.upper().startswith("ADCIN"):
-            pin = pin[5:]
-        if not pin or pin[0] not in f28379d.ADC_MODULES or not pin[1:].isdigit() \
-                or int(pin[1:]) not in f28379d.ADC_INPUTS[pin[0]]:
-            raise SpecError(cw + "pin", f"{c.get('pin')!r} is not an ADC input of the F28379D",
-                            "write the module and input, e.g. 'A2' for ADCINA2 (A0-A5, B0-B5, C2-C5, D0-D5, or 14, 15)")
+        given = c.get("pin", "")
+        if isinstance(given, list) and not 1 <= len(given) <= len(f28379d.ADC_MODULES):
+            raise SpecError(cw + "pin", f"{len(given)} pins: give one, or a list of up to "
+                            f"{len(f28379d.ADC_MODULES)} (one per ADC module)",
+                            "write the pin, e.g. 'B2', or the pins the front end is wired to, e.g. [B2, D2]")
+        pins = []
+        for raw in (given if isinstance(given, list) else [given]):
+            pin = str(raw)
+            if pin.upper().startswith("ADCIN"):
+                pin = pin[5:]
+            if not pin or pin[0] not in f28379d.ADC_MODULES or not pin[1:].isdigit() \
+                    or int(pin[1:]) not in f28379d.ADC_INPUTS[pin[0]]:
+                raise SpecError(cw + "pin", f"{raw!r} is not an ADC input of the F28379D",
+                                "write the module and input, e.g. 'A2' for ADCINA2 (A0-A5, B0-B5, C2-C5, D0-D5, "
+                                "or 14, 15); a list, e.g. [B2, D2], converts the channel on each module at once")
+            pins.append(pin)
         gain = _positive(_quantity(c, "gain", SENSOR_UNITS[ch], cw), cw + "gain", SENSOR_UNITS[ch] or "V/V")
         offset = _quantity(c, "offset", "V", cw, default=0.0)
         if not 0 <= offset < ref:
@@ -981,13 +1004,18 @@ def _sensors(data: dict, bits: int) -> Sensors:
         zs = _quantity(c, "source_impedance", "ohm", cw, default=DEFAULT_SOURCE_IMPEDANCE)
         if zs < 0:
             raise SpecError(cw + "source_impedance", "must not be negative", "give the front end's output impedance")
-        out.append(Sensor(channel=ch, pin=pin, gain=gain, offset=offset, source_impedance=zs))
-    for a_, b_ in ((0, 1), (0, 2), (1, 2)):
-        if out[a_].module == out[b_].module:
-            raise SpecError(f"{w}{out[b_].channel}.pin",
-                            f"shares ADC {out[b_].module} with {out[a_].channel}: the two samples would be taken "
-                            "one conversion (~300 ns) apart",
-                            "put each channel on its own ADC module (A, B, C or D), sampled at the same instant")
+        out.append(Sensor(channel=ch, pin=pins[0], gain=gain, offset=offset, source_impedance=zs,
+                          extra_pins=tuple(pins[1:])))
+    taken: dict[str, str] = {}              # ADC module -> the channel whose pin it converts
+    for sen, pin in [(x, x.pin) for x in out] + [(x, p) for x in out for p in x.extra_pins]:   # extra pins last
+        if pin[0] in taken:
+            other = taken[pin[0]]
+            raise SpecError(f"{w}{sen.channel}.pin",
+                            f"{pin} shares ADC {pin[0]} with "
+                            f"{'another of its pins' if other == sen.channel else other}: the two samples would "
+                            "be taken one conversion (~300 ns) apart",
+                            "put each pin on its own ADC module (A, B, C or D), sampled at the same instant")
+        taken[pin[0]] = sen.channel
     return Sensors(reference=ref, comparator_reference=cref, bits=bits, channels=tuple(out))
 
 

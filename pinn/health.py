@@ -231,7 +231,8 @@ class MonitoredMPC(GeneratedMPC):
         self._period = 0
 
     def _step_iq(self, i_L: int, v_C: int, v_in: int):
-        self._start = (i_L, v_C)            # this period's SOC0 sample, the monitor's start
+        # this period's SOC0 sample, the monitor's start: the first pin's where v_C has several
+        self._start = (i_L, v_C) if self.first_iq is None else self.first_iq[:2]
         return super()._step_iq(i_L, v_C, v_in)
 
     def _as_iq(self, samples) -> tuple[list[int], list[int]]:

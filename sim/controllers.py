@@ -66,7 +66,14 @@ class GeneratedMPC:
         self._init.restype = None
         self.duties = comp.spec.controller.duty_set
         self.d_iq = list((ctypes.c_int32 * len(self.duties)).in_dll(self.lib, f"{p}_duty_table"))
+        # one conversion's scaling per channel (the monitors' instants), and the step's, of the
+        # sum of a channel's conversions where several modules convert it (sensors.<ch>.pin as a list)
         self.scales = firmware.adc_scales(comp) if comp.spec.plant is not None else []
+        self.step_scales = firmware.adc_scales(comp, summed=True) if comp.spec.plant is not None else []
+        self.sensors = comp.spec.plant.sensors if comp.spec.plant is not None else None
+        # this period's SOC0 sample of each channel's first pin, in IQ (what the firmware's health
+        # monitor and identifier read); None: the step's own input
+        self.first_iq: tuple[int, int, int] | None = None
         self.T_s = comp.spec.T_s
         self.s, self.x, self.o = self.State(), self.In(), self.Out()
         self._ps, self._px, self._po = ctypes.pointer(self.s), ctypes.pointer(self.x), ctypes.pointer(self.o)
@@ -119,7 +126,9 @@ class GeneratedMPC:
     def step_codes(self, codes) -> Decision:
         """One period from the ADC codes, scaled as the firmware's ISR scales them
         (codegen.firmware.AdcScale); the first sample initialises the step, as there."""
-        x = [s.iq(c) for s, c in zip(self.scales, codes)]
+        x = [s.iq(c) for s, c in zip(self.step_scales, firmware.channel_sums(self.sensors, codes))]
+        if len(codes) > 3:
+            self.first_iq = tuple(s.iq(c) for s, c in zip(self.scales, codes[:3]))
         if not self._started:
             self._init(self._ps, x[1])        # the sample in the v_C input's IQ format, as the ISR passes it
             self._started = True

@@ -82,7 +82,9 @@ class FirmwareMPC:
         self._background = getattr(L, f"{p}_cpu1_background")
         self._selftest = ctypes.c_int16.in_dll(L, f"{p}_selftest_failures")
         self.sensors = comp.spec.plant.sensors
-        self.channels = [(MODULES.index(s.module), s.input) for s in self.sensors.channels]
+        # (module, ADCIN) of each conversion, in the ADC model's order of codes (sim.loop.ADC)
+        self.channels = ([(MODULES.index(s.module), s.input) for s in self.sensors.channels]
+                         + [(MODULES.index(p[0]), int(p[1:])) for s in self.sensors.channels for p in s.extra_pins])
         self.duties = comp.spec.controller.duty_set
         self._cmpa, self._aq, self._trip = ctypes.c_uint16(), ctypes.c_uint16(), ctypes.c_int16()
         cpu1 = type("C1", (ctypes.Structure,), {"_fields_": self._cpu1_fields()})
@@ -313,7 +315,8 @@ class IdentifierTwin(GeneratedMPC):
         self.taken: list[int] = []         # the period of each window whose L was taken
 
     def _step_iq(self, i_L: int, v_C: int, v_in: int):
-        self._ident_start = (i_L, v_C, v_in)      # this period's SOC0 sample: the identifier's start and V_in
+        # this period's SOC0 sample (each channel's first pin): the identifier's start and V_in
+        self._ident_start = (i_L, v_C, v_in) if self.first_iq is None else self.first_iq
         dec = super()._step_iq(i_L, v_C, v_in)
         if self._pending is not None:      # CPU2 after this ISR: the last period's window closed
             self.P.TsL, self._pending = self._pending, None

@@ -21,17 +21,35 @@ WARMUP_S = 10e-3     # closed-loop settling before a "steady" scenario starts (n
 RAMP_EVERY = 16      # a scenario's plant_ramp is applied in steps of this many periods
 
 
-class ADC:
-    """Uniform quantiser with seeded Gaussian noise (in LSB, rms), full scale per channel."""
+EXTRA_SEED = 3   # the extra conversions' noise (sensors.<ch>.pin as a list) is drawn from the seed + this
 
-    def __init__(self, spec: ADCSpec, n_samples: int):
+
+class ADC:
+    """Uniform quantiser with seeded Gaussian noise (in LSB, rms), full scale per channel.
+    ``conversions`` (per channel, i_L, v_C, v_in): how many ADC modules convert it at the
+    sampling instant (sensors.<ch>.pin as a list), each with its own noise; the reading is
+    their mean, and ``codes`` lists the first pin's code of each channel, then the extra pins'."""
+
+    def __init__(self, spec: ADCSpec, n_samples: int, conversions: tuple[int, int, int] = (1, 1, 1)):
         self.spec = spec
         self.levels = 2 ** spec.bits - 1
         self.ranges = {"i_L": spec.i_L_range, "v_C": spec.v_C_range, "v_in": spec.v_in_range}
         self._lsb = {ch: (lo, (hi - lo) / self.levels) for ch, (lo, hi) in self.ranges.items()}   # (offset, LSB)
         rng = np.random.default_rng(spec.seed)
         self.noise = (rng.standard_normal((n_samples + 1, 3)) * spec.noise_lsb).tolist()
+        self.conversions = tuple(conversions)
+        n_extra = sum(self.conversions) - 3
+        self.extra_noise = (np.random.default_rng(spec.seed + EXTRA_SEED).standard_normal((n_samples + 1, n_extra))
+                            * spec.noise_lsb).tolist() if n_extra else None
         self.k = 0
+
+    def extra_slots(self, channel: str) -> list[int]:
+        """Where ``codes`` holds the channel's extra pins' codes."""
+        k, out = 3, []
+        for ch, n in zip(self.ranges, self.conversions):
+            out += list(range(k, k + n - 1)) if ch == channel else []
+            k += n - 1
+        return out
 
     def reading(self, channel: str, x: float, noise: float = 0.0) -> tuple[float, int]:
         """(value, code) the channel reads for x, with ``noise`` LSB added before rounding."""
@@ -56,12 +74,24 @@ class ADC:
         """The three samples in SI units; ``self.codes`` holds the ADC codes they came from
         (without noise and exact values when the ADC model is off)."""
         enabled = self.spec.enabled
-        nz = self.noise[min(self.k, len(self.noise) - 1)] if enabled else (0.0, 0.0, 0.0)
+        row = min(self.k, len(self.noise) - 1)
+        nz = self.noise[row] if enabled else (0.0, 0.0, 0.0)
         self.k += 1
-        out, self.codes = zip(*(self.reading(ch, x, n) for ch, x, n in zip(self.ranges, (i_L, v_o, v_in), nz)))
-        if not enabled:
-            return i_L, v_o, v_in
-        return out[0], out[1], out[2]
+        x = (i_L, v_o, v_in)
+        out, self.codes = zip(*(self.reading(ch, x_, n) for ch, x_, n in zip(self.ranges, x, nz)))
+        if self.extra_noise is None:
+            return (out[0], out[1], out[2]) if enabled else x
+        extra = self.extra_noise[row] if enabled else [0.0] * len(self.extra_noise[0])
+        out, codes, j = list(out), list(self.codes), 0
+        for c, (ch, n) in enumerate(zip(self.ranges, self.conversions)):
+            more = [self.reading(ch, x[c], extra[j + m])[1] for m in range(n - 1)]
+            j += n - 1
+            if more:                    # the mean of the channel's conversions
+                lo, lsb = self._lsb[ch]
+                out[c] = lo + (codes[c] + sum(more)) * lsb / n
+            codes += more
+        self.codes = tuple(codes)
+        return (out[0], out[1], out[2]) if enabled else x
 
 
 @dataclass
@@ -125,7 +155,8 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
     n_warm = int(round(WARMUP_S / T)) if sc.start == "steady" else 0
     i0, v0, d0 = initial_state(spec, sc)
     plant = Plant(p, Load(sc.load, sc.value), i0, v0)
-    adc = ADC(spec.plant.adc, n_warm + n_rec)
+    sensors = spec.plant.sensors
+    adc = ADC(spec.plant.adc, n_warm + n_rec, tuple(x.conversions for x in sensors.channels) if sensors else (1, 1, 1))
     delay = spec.plant.computation_delay
     controller.reset(v0)
     if d0 is not None and hasattr(controller, "preset"):
@@ -167,9 +198,13 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
         meas = adc.sample(i_s, v_o_now, vin_k)
         codes = list(adc.codes)
         if sc.v_C_stuck is not None and k >= 0 and t >= sc.v_C_stuck:     # a frozen v_C sensor
+            slots = [1] + adc.extra_slots("v_C")      # every module converting v_C repeats its code
             if stuck is None:
-                stuck = (meas[1], codes[1]) if sc.v_C_stuck_value is None else adc.reading("v_C", sc.v_C_stuck_value)
-            meas, codes[1] = (meas[0], stuck[0], meas[2]), stuck[1]
+                stuck = ((meas[1], [codes[k_] for k_ in slots]) if sc.v_C_stuck_value is None else
+                         (lambda r: (r[0], [r[1]] * len(slots)))(adc.reading("v_C", sc.v_C_stuck_value)))
+            meas = (meas[0], stuck[0], meas[2])
+            for k_, c_ in zip(slots, stuck[1]):
+                codes[k_] = c_
         dec = controller.step_codes(codes) if by_codes or firmware else controller.step(*meas)
         if firmware:
             u_on, n_on = controller.gate()

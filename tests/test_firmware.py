@@ -397,3 +397,84 @@ def test_the_first_sample_initialises_v_C_prev_in_its_own_format(edits, tmp_path
     f.step_codes([zero_amps, code_v, round(s.converter.V_in / sen.lsb("v_in"))])
     q = next(x.q for x in emit.interface(c.c_graph)[1] if x.name == "v_C_prev")
     assert abs(f.cpu1.mpc.v_C_prev * 2.0 ** -q - code_v * sen.lsb("v_C")) < 2 * 2.0 ** -q + 1e-9
+
+
+# --- a channel converted by two ADC modules at once (sensors.<ch>.pin as a list) -------------
+@pytest.fixture(scope="module")
+def dual():
+    """The shipped design with v_C's front end wired to ADCINB2 and ADCIND2."""
+    return compile_spec(_spec(sensors__v_C__pin=["B2", "D2"]))
+
+
+def test_a_pin_list_converts_the_channel_on_each_module():
+    s = _spec(sensors__v_C__pin=["B2", "D2"]).plant.sensors["v_C"]
+    assert (s.pin, s.extra_pins, s.conversions, s.module) == ("B2", ("D2",), 2, "B")
+    with pytest.raises(SpecError, match=r"sensors\.v_C\.pin.*B3 shares ADC B with another of its pins"):
+        _spec(sensors__v_C__pin=["B2", "B3"])
+    with pytest.raises(SpecError, match=r"sensors\.v_C\.pin.*C3 shares ADC C with v_in"):
+        _spec(sensors__v_C__pin=["B2", "C3"])
+    with pytest.raises(SpecError, match=r"sensors\.v_C\.pin.*0 pins"):
+        _spec(sensors__v_C__pin=[])
+
+
+def test_the_isr_adds_the_second_modules_code_and_scales_the_sum(dual, tmp_path):
+    """The ISR passes the step code_v + ADCD's result; <spec>_scale_v_C_sum gives each sum the
+    value of the two conversions' mean, as the SIL's scaling does; the health monitor's
+    scaling of one conversion is unchanged."""
+    files = firmware.render_firmware(dual)
+    isr = files["firmware/control_isr.c"]
+    assert "(uint16_t)(code_v + ADC_readResult(ADCDRESULT_BASE, ADC_SOC_NUMBER0))" in isr
+    assert "health_push(code_i, code_v, code_vin)" in isr            # one conversion, as before
+    board = files["firmware/board.c"]
+    assert "ADC_setupSOC(ADCD_BASE, ADC_SOC_NUMBER0, ADC_TRIGGER_EPWM1_SOCA, ADC_CH_ADCIN2" in board
+    (tmp_path / "sensors.h").write_text(files["firmware/sensors.h"])
+    for name, text in dual.files.items():
+        (tmp_path / name).write_text(text)
+    (tmp_path / "main.c").write_text(
+        '#include <stdio.h>\n#include "sensors.h"\nint main(void) {\n    unsigned c;\n'
+        '    for (c = 0u; c < 8200u; ++c) {\n'
+        '        printf("%ld\\n", (long)pmlkboostevm_scale_v_C_sum((uint16_t)c));\n    }\n    return 0;\n}\n')
+    subprocess.run(["gcc", *CFLAGS, "-o", str(tmp_path / "s"), str(tmp_path / "main.c")], check=True)
+    got = [int(v) for v in subprocess.run([str(tmp_path / "s")], capture_output=True, text=True,
+                                          check=True).stdout.split()]
+    summed = firmware.adc_scales(dual, summed=True)[1]
+    assert summed.conversions == 2 and summed.code_hi == 8190
+    assert got == [summed.iq(c) for c in range(8200)]
+    sen = dual.spec.plant.sensors
+    lsb, lo = sen.lsb("v_C"), sen.full_scale("v_C")[0]
+    for c in range(0, 8191, 7):                          # the mean's value, to half an IQ LSB and K's rounding
+        assert abs(got[c] - (lo + c * lsb / 2) * 2.0 ** summed.q) <= 0.5 + 8190 * 0.5 / 2 ** summed.shift + 1e-6
+    assert firmware.adc_scales(dual)[1] == firmware.adc_scales(compile_spec(_spec()))[1]
+
+
+def test_two_conversions_halve_the_v_C_samples_noise_power():
+    """sim's ADC model: each module converts with its own noise and the reading is their
+    mean, so its error's rms falls by about 1/sqrt(2) (the quantiser's share too, dithered
+    by the 0.5 LSB of noise)."""
+    from sim.loop import ADC
+    spec = _spec()
+    n = 20000
+    rng = np.random.default_rng(4)
+    v = rng.uniform(5, 45, n)
+    err = {}
+    for conv in ((1, 1, 1), (1, 2, 1)):
+        adc = ADC(spec.plant.adc, n, conv)
+        err[conv] = np.array([adc.sample(1.0, x, 12.0)[1] - x for x in v])
+        assert len(adc.codes) == 2 + conv[1]
+    lsb = spec.plant.sensors.lsb("v_C")
+    rms1, rms2 = (float(np.sqrt(np.mean(err[c] ** 2))) / lsb for c in ((1, 1, 1), (1, 2, 1)))
+    assert rms1 == pytest.approx(np.sqrt(0.5 ** 2 + 1 / 12), rel=0.05)      # noise and quantiser
+    assert 0.65 < rms2 / rms1 < 0.76                                         # 1/sqrt(2) = 0.707
+
+
+def test_the_firmware_with_two_v_C_conversions_decides_as_the_sil(dual):
+    """The firmware (each module's code set in the fake, the ISR's sum) against the SIL twin
+    (the step from the sum's scaling, the monitor and the identifier from the first pin's
+    code), the same codes in: identical decisions in every period, also with a stuck sensor.
+    The audit charges the extra read."""
+    from codegen.audit import audit
+    from sim.firmware import compare_with_sil
+    rows = compare_with_sil(dual, [dual.spec.scenario(n) for n in ("step_cc_1a_to_0a2", "fault_stuck_v_C")])
+    assert all(r["mismatches"] == 0 and r["compared_periods"] > 1000 and r["selftest_failures"] == 0 for r in rows), rows
+    isr = lambda c: next(f["overhead_cycles"] for k, f in audit(c)["functions"].items() if k.endswith("_isr"))  # noqa: E731
+    assert isr(dual) == isr(compile_spec(_spec())) + load_target("c28x").isr["adc_sum"]["cycles"]

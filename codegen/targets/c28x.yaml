@@ -57,6 +57,7 @@ isr:
   latency:  {cycles: 14, basis: sourced, source: DS, sequence: "interrupt latency, at least 14 SYSCLK cycles (with the automatic context save)"}
   context:  {cycles: 24, basis: modelled, source: SPRU430, sequence: "compiler ISR prologue/epilogue: PUSH/POP of XAR4-XAR7, XT, RPC, AR1H:AR0H (12+12)"}
   adc_read: {cycles: 3, count: 3, calls: [ADC_readResult], basis: modelled, source: TRM, sequence: "ADC_readResult (static inline): MOV AL,@ADCxRESULT0 per channel (i_L, v_C, v_in)"}
+  adc_sum:  {cycles: 4, when: summed, calls: [ADC_readResult], basis: modelled, source: SPRU430, sequence: "per extra pin of a channel (sensors.<ch>.pin as a list): ADC_readResult (MOV AL,@ADCxRESULT0, 3) and ADD AL to its channel's code (1)"}
   scale:    {cycles: 14, count: 3, basis: modelled, source: SPRU430, sequence: "counts -> IQ: CMP/SB clamp (4), IMPYL/QMPYL 32x32->64 (4), ADDUL/ADDCL of the 64-bit B (3), ASR64 (3)"}
   params_copy: {cycles: 12, when: params, basis: modelled, source: SPRU430, sequence: "read active (2), 5 MOVL pairs from the GS1 buffer to the stack (10)"}
   gate_index: {cycles: 8, basis: modelled, source: SPRU430, sequence: "protect test (3), u*M + j (3), clamp to HELD (2)"}
