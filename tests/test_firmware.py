@@ -402,8 +402,14 @@ def test_the_first_sample_initialises_v_C_prev_in_its_own_format(edits, tmp_path
 # --- a channel converted by two ADC modules at once (sensors.<ch>.pin as a list) -------------
 @pytest.fixture(scope="module")
 def dual():
-    """The shipped design with v_C's front end wired to ADCINB2 and ADCIND2."""
+    """v_C's front end wired to ADCINB2 and ADCIND2 (as the shipped spec has it)."""
     return compile_spec(_spec(sensors__v_C__pin=["B2", "D2"]))
+
+
+@pytest.fixture(scope="module")
+def single():
+    """The same design with v_C on ADCINB2 alone."""
+    return compile_spec(_spec(sensors__v_C__pin="B2"))
 
 
 def test_a_pin_list_converts_the_channel_on_each_module():
@@ -417,7 +423,7 @@ def test_a_pin_list_converts_the_channel_on_each_module():
         _spec(sensors__v_C__pin=[])
 
 
-def test_the_isr_adds_the_second_modules_code_and_scales_the_sum(dual, tmp_path):
+def test_the_isr_adds_the_second_modules_code_and_scales_the_sum(dual, single, tmp_path):
     """The ISR passes the step code_v + ADCD's result; <spec>_scale_v_C_sum gives each sum the
     value of the two conversions' mean, as the SIL's scaling does; the health monitor's
     scaling of one conversion is unchanged."""
@@ -444,7 +450,8 @@ def test_the_isr_adds_the_second_modules_code_and_scales_the_sum(dual, tmp_path)
     lsb, lo = sen.lsb("v_C"), sen.full_scale("v_C")[0]
     for c in range(0, 8191, 7):                          # the mean's value, to half an IQ LSB and K's rounding
         assert abs(got[c] - (lo + c * lsb / 2) * 2.0 ** summed.q) <= 0.5 + 8190 * 0.5 / 2 ** summed.shift + 1e-6
-    assert firmware.adc_scales(dual)[1] == firmware.adc_scales(compile_spec(_spec()))[1]
+    assert firmware.adc_scales(dual)[1] == firmware.adc_scales(single)[1]
+    assert "_sum" not in firmware.render_firmware(single)["firmware/sensors.h"]
 
 
 def test_two_conversions_halve_the_v_C_samples_noise_power():
@@ -467,7 +474,7 @@ def test_two_conversions_halve_the_v_C_samples_noise_power():
     assert 0.65 < rms2 / rms1 < 0.76                                         # 1/sqrt(2) = 0.707
 
 
-def test_the_firmware_with_two_v_C_conversions_decides_as_the_sil(dual):
+def test_the_firmware_with_two_v_C_conversions_decides_as_the_sil(dual, single):
     """The firmware (each module's code set in the fake, the ISR's sum) against the SIL twin
     (the step from the sum's scaling, the monitor and the identifier from the first pin's
     code), the same codes in: identical decisions in every period, also with a stuck sensor.
@@ -477,4 +484,4 @@ def test_the_firmware_with_two_v_C_conversions_decides_as_the_sil(dual):
     rows = compare_with_sil(dual, [dual.spec.scenario(n) for n in ("step_cc_1a_to_0a2", "fault_stuck_v_C")])
     assert all(r["mismatches"] == 0 and r["compared_periods"] > 1000 and r["selftest_failures"] == 0 for r in rows), rows
     isr = lambda c: next(f["overhead_cycles"] for k, f in audit(c)["functions"].items() if k.endswith("_isr"))  # noqa: E731
-    assert isr(dual) == isr(compile_spec(_spec())) + load_target("c28x").isr["adc_sum"]["cycles"]
+    assert isr(dual) == isr(single) + load_target("c28x").isr["adc_sum"]["cycles"]
