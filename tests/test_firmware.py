@@ -176,24 +176,30 @@ def test_a_second_spec_regenerates_its_firmware_with_nothing_edited():
         assert np.array_equal(rf.decision, rc.decision), sc.name
 
 
-def test_sensor_scaling_in_c_equals_the_python_model_for_every_code(comp, tmp_path):
+def _scaled_codes(comp, tmp_path, functions, n):
+    """sensors.h's ``functions`` (e.g. 'scale_i_L') of every code 0..n-1, compiled with gcc:
+    one row of values per code."""
     files = firmware.render_firmware(comp)
     (tmp_path / "sensors.h").write_text(files["firmware/sensors.h"])
     for name, text in comp.files.items():
         (tmp_path / name).write_text(text)
+    calls = ", ".join(f"(long)pmlkboostevm_{f}((uint16_t)c)" for f in functions)
     (tmp_path / "main.c").write_text(
         '#include <stdio.h>\n#include "sensors.h"\nint main(void) {\n    unsigned c;\n'
-        '    for (c = 0u; c < 4100u; ++c) {\n'
-        '        printf("%ld %ld %ld\\n", (long)pmlkboostevm_scale_i_L((uint16_t)c), '
-        '(long)pmlkboostevm_scale_v_C((uint16_t)c), (long)pmlkboostevm_scale_v_in((uint16_t)c));\n    }\n'
+        f'    for (c = 0u; c < {n}u; ++c) {{\n'
+        f'        printf("{" ".join(["%ld"] * len(functions))}\\n", {calls});\n    }}\n'
         '    return 0;\n}\n')
     subprocess.run(["gcc", *CFLAGS, "-o", str(tmp_path / "s"), str(tmp_path / "main.c")], check=True)
-    rows = subprocess.run([str(tmp_path / "s")], capture_output=True, text=True, check=True).stdout.split("\n")
+    out = subprocess.run([str(tmp_path / "s")], capture_output=True, text=True, check=True).stdout
+    return [[int(v) for v in row.split()] for row in out.splitlines()]
+
+
+def test_sensor_scaling_in_c_equals_the_python_model_for_every_code(comp, tmp_path):
+    rows = _scaled_codes(comp, tmp_path, ("scale_i_L", "scale_v_C", "scale_v_in"), 4100)
     scales = firmware.adc_scales(comp)
     lsb = [comp.spec.plant.sensors.lsb(s.channel) for s in scales]
     lo = [comp.spec.plant.sensors.full_scale(s.channel)[0] for s in scales]
-    for code, row in enumerate(rows[:4100]):
-        got = [int(v) for v in row.split()]
+    for code, got in enumerate(rows):
         assert got == [s.iq(code) for s in scales]
         for s, g, lb, l0 in zip(scales, got, lsb, lo):      # within half an IQ LSB plus the K rounding
             x = l0 + min(code, 4095) * lb
@@ -433,16 +439,7 @@ def test_the_isr_adds_the_second_modules_code_and_scales_the_sum(dual, single, t
     assert "health_push(code_i, code_v, code_vin)" in isr            # one conversion, as before
     board = files["firmware/board.c"]
     assert "ADC_setupSOC(ADCD_BASE, ADC_SOC_NUMBER0, ADC_TRIGGER_EPWM1_SOCA, ADC_CH_ADCIN2" in board
-    (tmp_path / "sensors.h").write_text(files["firmware/sensors.h"])
-    for name, text in dual.files.items():
-        (tmp_path / name).write_text(text)
-    (tmp_path / "main.c").write_text(
-        '#include <stdio.h>\n#include "sensors.h"\nint main(void) {\n    unsigned c;\n'
-        '    for (c = 0u; c < 8200u; ++c) {\n'
-        '        printf("%ld\\n", (long)pmlkboostevm_scale_v_C_sum((uint16_t)c));\n    }\n    return 0;\n}\n')
-    subprocess.run(["gcc", *CFLAGS, "-o", str(tmp_path / "s"), str(tmp_path / "main.c")], check=True)
-    got = [int(v) for v in subprocess.run([str(tmp_path / "s")], capture_output=True, text=True,
-                                          check=True).stdout.split()]
+    got = [row[0] for row in _scaled_codes(dual, tmp_path, ("scale_v_C_sum",), 8200)]
     summed = firmware.adc_scales(dual, summed=True)[1]
     assert summed.conversions == 2 and summed.code_hi == 8190
     assert got == [summed.iq(c) for c in range(8200)]
