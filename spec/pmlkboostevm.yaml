@@ -108,15 +108,14 @@ ratings:
 # The generated firmware scales the counts with these numbers, sets each SOC's acquisition
 # window (ACQPS) from the source impedance, and sets the CMPSS hardware trips on the i_L
 # and v_C pins; sim/'s ADC model takes the same numbers.
-# v_C's divider is wired to ADCINB2 and ADCIND2 (the fourth module is free): both convert it at
-# the sampling instant and the ISR adds the codes, so the step sees half the sample's noise
-# power for 4 cycles. Measured (bench/bench_baselines.py, 3 seeds), against one conversion:
-# every IAE falls (the paper's steps 11.4 -> 9.4, 10.6 -> 9.2, 7.1 -> 5.4 uV s) and the
-# steady ripple at 200 and 12 ohm by 12 and 6 % (docs/simulation.md).
+# 'pin: [B2, D2]' would convert v_C on the free fourth module too and add the codes (half the
+# noise power, 4 cycles): every IAE falls 10-30 %, but the MPC then holds off-first periods at
+# light load (0.1 % on first in drift_l80_c70, against 16 %), and the identifier, which reads
+# on-first periods, closes no window there (docs/simulation.md). One conversion is kept.
 sensors:
   reference: 3.0 V
   i_L:  {pin: A2, gain: 0.12 V/A, offset: 0.6 V, source_impedance: 100 ohm}   # shunt amplifier, [-5, 20) A; CMPSS1
-  v_C:  {pin: [B2, D2], gain: 0.05, offset: 0 V, source_impedance: 100 ohm}   # 1:20 divider, buffered, [0, 60) V; CMPSS3 on B2
+  v_C:  {pin: B2, gain: 0.05, offset: 0 V, source_impedance: 100 ohm}         # 1:20 divider, buffered, [0, 60) V; CMPSS3
   v_in: {pin: C2, gain: 0.1, offset: 0 V, source_impedance: 100 ohm}          # 1:10 divider, buffered, [0, 30) V
 
 # The plant the closed-loop simulations run against (sim/): non-idealities the
