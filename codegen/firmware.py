@@ -78,6 +78,16 @@ def adc_scales(comp: Compiled, summed: bool = False) -> list[AdcScale]:
     return out
 
 
+def check_codes(sensors, codes) -> None:
+    """A sample's conversions must be one code per pin, in sim.loop.ADC's order: a missing
+    extra pin's code would be read as the result register's 0 and halve the channel."""
+    want = 3 + sum(len(x.extra_pins) for x in sensors.channels)
+    if len(codes) != want:
+        pins = ", ".join(f"{x.channel} {'/'.join(x.pins)}" for x in sensors.channels)
+        raise ValueError(f"{len(codes)} ADC codes for {want} conversions ({pins}): give i_L, v_C and v_in's "
+                         "first pins' codes, then every channel's extra pins' in that order")
+
+
 def channel_sums(sensors, codes) -> list[int]:
     """The step's three input codes from a sample's conversions (sim.loop.ADC's order: i_L,
     v_C, v_in from each channel's ``pin``, then every channel's extra pins in that order):

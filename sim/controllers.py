@@ -126,6 +126,7 @@ class GeneratedMPC:
     def step_codes(self, codes) -> Decision:
         """One period from the ADC codes, scaled as the firmware's ISR scales them
         (codegen.firmware.AdcScale); the first sample initialises the step, as there."""
+        firmware.check_codes(self.sensors, codes)
         x = [s.iq(c) for s, c in zip(self.step_scales, firmware.channel_sums(self.sensors, codes))]
         if len(codes) > 3:
             self.first_iq = tuple(s.iq(c) for s, c in zip(self.scales, codes[:3]))

@@ -408,7 +408,7 @@ def test_the_first_sample_initialises_v_C_prev_in_its_own_format(edits, tmp_path
 # --- a channel converted by two ADC modules at once (sensors.<ch>.pin as a list) -------------
 @pytest.fixture(scope="module")
 def dual():
-    """v_C's front end wired to ADCINB2 and ADCIND2 (as the shipped spec has it)."""
+    """v_C's front end wired to ADCINB2 and ADCIND2 (docs/simulation.md: measured, not shipped)."""
     return compile_spec(_spec(sensors__v_C__pin=["B2", "D2"]))
 
 
@@ -469,6 +469,20 @@ def test_two_conversions_halve_the_v_C_samples_noise_power():
     rms1, rms2 = (float(np.sqrt(np.mean(err[c] ** 2))) / lsb for c in ((1, 1, 1), (1, 2, 1)))
     assert rms1 == pytest.approx(np.sqrt(0.5 ** 2 + 1 / 12), rel=0.05)      # noise and quantiser
     assert 0.65 < rms2 / rms1 < 0.76                                         # 1/sqrt(2) = 0.707
+
+
+def test_a_sample_without_the_extra_pins_codes_is_refused(dual):
+    """Three codes for a spec that converts v_C twice: the fake's ADCD result would stay 0 and
+    the step would read half the voltage, so the firmware model and the SIL step refuse it,
+    naming the pins."""
+    from sim.controllers import GeneratedMPC
+    from sim.firmware import FirmwareMPC
+    codes = [205, 1638, 410]
+    for model in (FirmwareMPC(dual), GeneratedMPC(dual)):
+        model.reset(24.0)
+        with pytest.raises(ValueError, match=r"3 ADC codes for 4 conversions \(i_L A2, v_C B2/D2, v_in C2\)"):
+            model.step_codes(codes)
+        assert model.step_codes(codes + [1638]) is not None
 
 
 def test_the_firmware_with_two_v_C_conversions_decides_as_the_sil(dual, single):
