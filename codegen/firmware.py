@@ -78,14 +78,17 @@ def adc_scales(comp: Compiled, summed: bool = False) -> list[AdcScale]:
     return out
 
 
-def check_codes(sensors, codes) -> None:
-    """A sample's conversions must be one code per pin, in sim.loop.ADC's order: a missing
-    extra pin's code would be read as the result register's 0 and halve the channel."""
-    want = 3 + sum(len(x.extra_pins) for x in sensors.channels)
-    if len(codes) != want:
-        pins = ", ".join(f"{x.channel} {'/'.join(x.pins)}" for x in sensors.channels)
-        raise ValueError(f"{len(codes)} ADC codes for {want} conversions ({pins}): give i_L, v_C and v_in's "
-                         "first pins' codes, then every channel's extra pins' in that order")
+def n_codes(sensors) -> int:
+    """The codes of one sample: a conversion per pin (sensors.<ch>.pin as a list)."""
+    return 3 + sum(len(x.extra_pins) for x in sensors.channels)
+
+
+def codes_error(sensors, given: int) -> ValueError:
+    """A sample of ``given`` codes where :func:`n_codes` are due: a missing extra pin's code
+    would be read as the result register's 0 and halve the channel."""
+    pins = ", ".join(f"{x.channel} {'/'.join(x.pins)}" for x in sensors.channels)
+    return ValueError(f"{given} ADC codes for {n_codes(sensors)} conversions ({pins}): give i_L, v_C and v_in's "
+                      "first pins' codes, then every channel's extra pins' in that order")
 
 
 def channel_sums(sensors, codes) -> list[int]:

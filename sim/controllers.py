@@ -71,6 +71,7 @@ class GeneratedMPC:
         self.scales = firmware.adc_scales(comp) if comp.spec.plant is not None else []
         self.step_scales = firmware.adc_scales(comp, summed=True) if comp.spec.plant is not None else []
         self.sensors = comp.spec.plant.sensors if comp.spec.plant is not None else None
+        self.n_codes = firmware.n_codes(self.sensors) if self.sensors is not None else 3
         # this period's SOC0 sample of each channel's first pin, in IQ (what the firmware's health
         # monitor and identifier read); None: the step's own input
         self.first_iq: tuple[int, int, int] | None = None
@@ -126,7 +127,8 @@ class GeneratedMPC:
     def step_codes(self, codes) -> Decision:
         """One period from the ADC codes, scaled as the firmware's ISR scales them
         (codegen.firmware.AdcScale); the first sample initialises the step, as there."""
-        firmware.check_codes(self.sensors, codes)
+        if len(codes) != self.n_codes:
+            raise firmware.codes_error(self.sensors, len(codes))
         x = [s.iq(c) for s, c in zip(self.step_scales, firmware.channel_sums(self.sensors, codes))]
         if len(codes) > 3:
             self.first_iq = tuple(s.iq(c) for s, c in zip(self.scales, codes[:3]))

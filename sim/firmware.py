@@ -210,7 +210,8 @@ class FirmwareMPC:
     def step_codes(self, codes) -> Decision | None:
         """One period: TBCTR = 0 (shadow load, SOC), the ISR, CPU2 and CPU1's idle work.
         Returns the ISR's decision (None when no interrupt fired)."""
-        fw.check_codes(self.sensors, codes)
+        if len(codes) != len(self.channels):
+            raise fw.codes_error(self.sensors, len(codes))
         for (m, ch), c in zip(self.channels, codes):
             self.lib.fake_set_input_code(m, ch, int(c))
         k = self.k
