@@ -263,6 +263,7 @@ class HostIdentifier:
         feats = self.features.observe(i_L, v_o, v_in, n_on, period)
         if feats is None:
             return None
+        self.last_features = feats           # the network's inputs, in their IQ formats (input_q)
         self._net(ctypes.byref((ctypes.c_int32 * len(feats))(*feats)), ctypes.byref(self._out))
         return list(self._out)
 

@@ -423,8 +423,9 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
     drifting = [sc for sc in spec.scenarios if dict(sc.plant_scale) or sc.L_saturation]
     if not drifting:
         return lines + ["No scenario drifts the plant's parameters or saturates its inductor."]
-    lines += ["| scenario | true L | last L estimate | windows (L taken) | C held / true | IAE identified / "
-              "nominal | firmware's CPU2: windows (handed to the step), last L; IAE / nominal |", "|---|---|---|---|---|---|---|"]
+    lines += ["| scenario | true L | last L estimate | windows (L taken) | outside the training range | C held / true | "
+              "IAE identified / nominal | firmware's CPU2: windows (handed to the step), last L; IAE / nominal |",
+              "|---|---|---|---|---|---|---|---|"]
     c = spec.converter
     from codegen import firmware as fw
     on_chip = fw.supported(spec) is None and fw.identifier_runs(comp)
@@ -439,14 +440,16 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
         last = (f"{ctl.estimates[-1][0][0] * 1e6:.3f} uH ({100 * (ctl.estimates[-1][0][0] / true['L'] - 1):+.2f} %)"
                 if ctl.estimates else "no window closed")
         lines.append(f"| {sc.name} | {true['L'] * 1e6:.3f} uH | {last}"
-                     f" | {len(ctl.estimates)} ({int(ctl.gate.taken[0])}) | {ctl.gate.value[1] * 1e6:.0f} / "
+                     f" | {len(ctl.estimates)} ({int(ctl.gate.taken[0])}) | {sum(ctl.outside)} | {ctl.gate.value[1] * 1e6:.0f} / "
                      f"{true['C'] * 1e6:.0f} uF | {m['iae_v_s'] / m0['iae_v_s']:.3f} | "
                      f"{_firmware_identifier(comp, sc, true['L'], m0['iae_v_s']) if on_chip else 'not run'} |")
         png = f"identifier_{sc.name}.png"
         plot_estimates(ctl, spec.T_s, true, out / png, f"{spec.name}: {sc.name}, identifier in SIL")
         pictures.append(f"![identifier estimates, {sc.name}]({png})")
     lines += ["", "C needs a transient inside the window (the CRLB above); where it is not shown, the gate holds "
-              "the prior. A saturating inductor's true L is the table's at the steady window's mean mid-ripple i_L (on-first periods: (start + peak) / 2).", ""] + pictures
+              "the prior. A window outside the training range (a feature beyond the padded range the network's inputs "
+              "are saturated to, such as a load step's duty change) is an extrapolation; the gate still takes it on its "
+              "sigma (docs/pinn.md). A saturating inductor's true L is the table's at the steady window's mean mid-ripple i_L (on-first periods: (start + peak) / 2).", ""] + pictures
     return lines
 
 

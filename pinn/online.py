@@ -22,7 +22,13 @@ Where the MPC also applies off-first periods (``controller.patterns: both``), th
 sampled at these instants, and a window of the on-first ones is incomplete: each of its
 periods still shows L in its on-interval rise, but the power balance that gives R (and the
 drift that C, R_L and R_C would need) runs over every period. In an incomplete window only L
-may pass the gate, and in any window only what ``trust`` names (default ``TRUSTED``)."""
+may pass the gate, and in any window only what ``trust`` names (default ``TRUSTED``).
+
+Each window also records whether its features left the range the compiled network's inputs
+are saturated to (the training range, padded: ``codegen.identifier_codegen.feature_bounds``):
+there the network extrapolates, and the firmware's estimate is the clipped one's. The gate
+still takes such a window on its sigma (docs/pinn.md: gating them cost the saturation
+scenario more than it saved); ``outside`` says which they were."""
 from __future__ import annotations
 
 import numpy as np
@@ -63,6 +69,8 @@ class IdentifiedMPC(GeneratedMPC):
         self.every = every or (s.every if s is not None else 1)   # it reads one period in this many
         self.spec = comp.spec
         self.T = Circuit.of(comp.spec, ident.config.physics).T
+        ci = comp.identifier
+        self.bounds = np.array(list(ci.bounds.values())) if ci is not None else None   # (features, [lo, hi])
 
     def reset(self, v_o: float) -> None:
         super().reset(v_o)
@@ -75,6 +83,7 @@ class IdentifiedMPC(GeneratedMPC):
         self._k: list = []
         self._complete = True
         self.estimates: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # (theta, sigma, held) per window
+        self.outside: list[bool] = []      # per window: a feature outside the compiled network's input range
         self.at: list[int] = []            # the period (from the run's start, warm-up included) of each
         self.since: list[int] = []         # and the period its window began
         self._period = 0
@@ -104,10 +113,14 @@ class IdentifiedMPC(GeneratedMPC):
             k = np.array(self._k) - self._k[0]
             X = features(self.spec, accumulate(y, dd, k), float(np.mean(self._v_in)), self.T)
             theta, sigma = self.ident.predict(X)
+            x = X[0]
         elif closed is None:
             raise RuntimeError("the compiled features did not close the window the loop closed")
         else:
             theta, sigma = closed
+            x = self.chain.last_features
+        if self.bounds is not None:
+            self.outside.append(bool(np.any((x < self.bounds[:, 0]) | (x > self.bounds[:, 1]))))
         allowed = set(self.trust) if self._complete else set(self.trust) & {"L"}
         sigma = np.where(np.isin(np.array(PARAMS), sorted(allowed)), sigma, np.inf)   # inf: never taken
         held = self.gate.update(theta[0], sigma[0])
@@ -165,6 +178,8 @@ class CompiledChain:
         self._scale = 2.0 ** -output_q(ci).astype(float)
         self._q = ci.features.q_in
         self._ticks = ci.features.ticks
+        self._feature_scale = 2.0 ** -np.array(list(ci.input_q().values()), dtype=float)
+        self.last_features: np.ndarray | None = None   # the C's features of the last closed window, SI
 
     def _iq(self, x: float, ch: int) -> int:
         return int(np.floor(x * 2.0 ** self._q[ch] + 0.5))
@@ -177,4 +192,5 @@ class CompiledChain:
                                 self._iq(v_in, 2), int(round(d * self._ticks)), period)
         if out is None:
             return None
+        self.last_features = np.array(self.host.last_features, dtype=float) * self._feature_scale
         return _estimates((np.array(out, dtype=float) * self._scale)[None], nominal)

@@ -234,6 +234,34 @@ def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
     assert len(loop.estimates) >= 4 and abs(loop.gate.value[0] / (0.8 * spec.converter.L) - 1) < 0.005
 
 
+def test_windows_outside_the_training_range_are_flagged_alike_in_both_chains(spec, comp):
+    """saturation_100_to_15's first window holds the load step, whose duty change lies outside
+    the identifier's (padded) training range: the float chain (numpy features) and the compiled
+    one (the C's features) flag the same windows, at least that one; where no feature is
+    outside, their L agree within the network's proven bound on the same reads, and where one
+    is, the C's saturated inputs give another estimate (docs/pinn.md)."""
+    from pinn.online import IdentifiedMPC
+    from sim.loop import run
+    f, reads = IdentifiedMPC(comp, ID.OnnxIdentifier(spec), 256), []
+    observe = f.observe
+
+    def recorded(*a):
+        reads.append(a)
+        observe(*a)
+    f.observe = recorded
+    run(spec, spec.scenario("saturation_100_to_15"), f)
+    c = IdentifiedMPC(comp, ID.OnnxIdentifier(spec), 256, compiled=True)     # the same reads, through the C
+    c.reset(24.0)
+    for r in reads:
+        c.observe(*r)
+    assert len(f.outside) == len(f.estimates) >= 3 and c.outside == f.outside and f.outside[0]
+    for out, (t_f, s_f, _), (t_c, s_c, _) in zip(f.outside, f.estimates, c.estimates):
+        if not out:
+            assert abs(np.log(t_c[0] / t_f[0])) < 1e-5 and abs(np.log(s_c[0] / s_f[0])) < 1e-4
+        else:
+            assert abs(np.log(s_c[0] / s_f[0])) > 1e-3        # the clipped network's sigma
+
+
 def test_train_identifier_cli_writes_a_stamped_onnx_the_loop_reads(tmp_path, capsys, spec):
     """`pecgen train --identifier` writes the ONNX and its figures (all or none), stamped with
     the design; OnnxIdentifier (onnxruntime) reads it back and predicts as the trained
