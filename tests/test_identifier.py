@@ -201,6 +201,27 @@ def test_firmware_reads_leave_out_the_duties_the_adc_cannot_sample(spec, comp, s
     assert fw.at == [6] and np.all(np.isfinite(fw.estimates[-1][1]))     # complete: every parameter may pass
 
 
+def _float_and_compiled(spec, comp, sc, every=None):
+    """The committed identifier in SIL on ``sc`` in float (numpy features, onnxruntime), its
+    reads recorded, and a compiled chain (the generated C) fed the same reads."""
+    from pinn.online import IdentifiedMPC
+    from sim.loop import run
+    ident = ID.OnnxIdentifier(spec)
+    ref, reads = IdentifiedMPC(comp, ident, 256, every=every), []
+    observe = ref.observe
+
+    def recorded(*a):
+        reads.append(a)
+        observe(*a)
+    ref.observe = recorded
+    run(spec, sc, ref)
+    c = IdentifiedMPC(comp, ident, 256, compiled=True, every=every)
+    c.reset(24.0)
+    for r in reads:
+        c.observe(*r)
+    return ref, c
+
+
 def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
     """The committed identifier on drift_l80_c70 in SIL, in float (numpy features,
     onnxruntime), its reads recorded; the same reads through the generated C of its features
@@ -210,20 +231,9 @@ def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
     chain takes L to the plant's."""
     from pinn.online import IdentifiedMPC
     from sim.loop import run
-    ident = ID.OnnxIdentifier(spec)
-    ref, reads = IdentifiedMPC(comp, ident, 256, every=1), []   # every period: the most windows to compare
-    observe = ref.observe
-
-    def recorded(samples, d, v_in, u=1):
-        reads.append((samples, d, v_in, u))
-        observe(samples, d, v_in, u)
-    ref.observe = recorded
     sc = spec.scenario("drift_l80_c70")
-    run(spec, sc, ref)
-    c = IdentifiedMPC(comp, ident, 256, compiled=True, every=1)
-    c.reset(24.0)
-    for r in reads:
-        c.observe(*r)
+    ref, c = _float_and_compiled(spec, comp, sc, every=1)     # every period: the most windows to compare
+    ident = ref.ident
     assert len(c.estimates) == len(ref.estimates) >= 10
     for (t_f, s_f, held_f), (t_c, s_c, held_c) in zip(ref.estimates, c.estimates):
         assert abs(np.log(t_c[0] / t_f[0])) < 1e-5 and abs(np.log(t_c[2] / t_f[2])) < 5e-4
@@ -240,20 +250,7 @@ def test_windows_outside_the_training_range_are_flagged_alike_in_both_chains(spe
     one (the C's features) flag the same windows, at least that one; where no feature is
     outside, their L agree within the network's proven bound on the same reads, and where one
     is, the C's saturated inputs give another estimate (docs/pinn.md)."""
-    from pinn.online import IdentifiedMPC
-    from sim.loop import run
-    f, reads = IdentifiedMPC(comp, ID.OnnxIdentifier(spec), 256), []
-    observe = f.observe
-
-    def recorded(*a):
-        reads.append(a)
-        observe(*a)
-    f.observe = recorded
-    run(spec, spec.scenario("saturation_100_to_15"), f)
-    c = IdentifiedMPC(comp, ID.OnnxIdentifier(spec), 256, compiled=True)     # the same reads, through the C
-    c.reset(24.0)
-    for r in reads:
-        c.observe(*r)
+    f, c = _float_and_compiled(spec, comp, spec.scenario("saturation_100_to_15"))
     assert len(f.outside) == len(f.estimates) >= 3 and c.outside == f.outside and f.outside[0]
     for out, (t_f, s_f, _), (t_c, s_c, _) in zip(f.outside, f.estimates, c.estimates):
         if not out:
