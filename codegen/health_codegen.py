@@ -54,8 +54,10 @@ W12 = _w12()
 # --- formats, from the spec -------------------------------------------------------------
 
 def applies(spec: Spec) -> bool:
-    """The monitor's physics is the diode stage's, and its noise model the plant's ADC."""
-    return spec.plant is not None and spec.plant.rectifier == "diode"
+    """The monitor's physics is the diode stage's, and its noise model the plant's ADC. It reports
+    the ESR as a multiple of converter.R_C, so a design without one (R_C = 0) has no monitor
+    (codegen.rules warns)."""
+    return spec.plant is not None and spec.plant.rectifier == "diode" and spec.converter.R_C > 0
 
 
 @dataclass(frozen=True)

@@ -224,6 +224,11 @@ def _health(spec: Spec) -> list[Finding]:
     samples in turn (codegen.health_codegen.observable): a design none of whose duties allows
     that never closes a window."""
     from . import contract, health_codegen
+    if spec.plant is not None and spec.plant.rectifier == "diode" and spec.converter.R_C == 0:
+        return [Finding("warning", "converter.R_C",
+                        "is 0 ohm (or left out): the capacitor health monitor, which flags the ESR as a multiple of "
+                        "it, is left out of the generated C and the firmware",
+                        "give the output capacitor's ESR from its datasheet, e.g. 'R_C: 5 mohm'")]
     if not health_codegen.applies(spec):
         return []
     soc = health_codegen.soc_ticks(spec)

@@ -524,7 +524,7 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
                 source_sha256=hashlib.sha256(source).hexdigest(),
                 plant=_plant(data, env, conv), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
                 scenarios=_scenarios(data, conv), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s),
-                update_every=_update_every(data), health=_health(data))
+                update_every=_update_every(data), health=_health(data, conv))
 
 
 MAX_UPDATE_EVERY = 1000
@@ -795,7 +795,7 @@ def _envelope(data: dict, conv: Converter, T_s: float) -> Envelope:
 def _target(data: dict) -> Target:
     t = _section(data, "target", "")
     tname = t.get("name", "c28x")
-    if tname not in TARGETS:
+    if not isinstance(tname, str) or tname not in TARGETS:
         raise SpecError("target.name", f"unknown target {tname!r}", f"use one of: {', '.join(TARGETS)}")
     defaults = TARGETS[tname]
     return Target(
@@ -1047,10 +1047,14 @@ def _baseline_pi(data: dict) -> BaselinePI:
     return BaselinePI(fc, pm)
 
 
-def _health(data: dict) -> Health:
+def _health(data: dict, conv: Converter) -> Health:
     """``health:`` (optional): the capacitor's end-of-life thresholds and the estimate's window."""
     h = _section(data, "health", "", required=False)
     w = "health."
+    if "health" in data and conv.R_C == 0:
+        raise SpecError("converter.R_C", "is 0 ohm (or left out), but the health: section flags the ESR against it "
+                                         "(ESR/ESR_0 above health.ESR_max)",
+                        "give the output capacitor's ESR from its datasheet, e.g. 'R_C: 5 mohm', or remove health:")
     c_min = _quantity(h, "C_min", "", w, default=Health.C_min)
     if not 0 < c_min < 1:
         raise SpecError(w + "C_min", f"{c_min:g} is not a fraction of the nominal C",

@@ -320,4 +320,7 @@ def factory(spec, comp, impl: str) -> MonitoredMPC:
     from codegen.errors import PecgenError
     if impl != "c":
         raise PecgenError("--controller mpc-monitored runs the generated step: drop --impl")
+    if comp.health is None:
+        raise PecgenError("--controller mpc-monitored: this design has no capacitor health monitor (it needs "
+                          "plant.rectifier: diode and converter.R_C > 0); fix: give both, or run --controller mpc")
     return MonitoredMPC(comp)

@@ -256,3 +256,17 @@ def test_the_audit_names_the_rate_field_of_a_slow_task_over_budget_and_an_overlo
         assert field in load[0].fix
     shipped = rules.audit_findings(audit(compile_spec(_spec()), "c28x"))
     assert not [f for f in shipped if f.field != "sampling.f_s"]      # only the ISR's line
+
+
+def test_a_design_without_an_esr_has_no_health_monitor():
+    """The monitor flags ESR/ESR_0, so converter.R_C = 0 (or left out) leaves it no ESR_0: with a
+    health: section that is an error on R_C; without one the monitor is left out, with a
+    warning, and the step still compiles (it was a ZeroDivisionError)."""
+    from codegen.pipeline import compile_spec
+    with pytest.raises(SpecError, match="converter.R_C"):
+        _spec(converter__R_C=None)
+    s = _spec(converter__R_C=None, health=None, pinn__enabled=False)
+    assert "converter.R_C" in _fields(s, "warning")
+    comp = compile_spec(s)
+    assert comp.health is None and not any("health" in name for name in comp.files)
+    assert rules.errors(rules.check(_spec(converter__R_C="5 mohm", health=None))) == []

@@ -71,6 +71,7 @@ CASES = {
     "envelope_load_nonpositive": (_mutate("envelope.R_load", ["-1 ohm", "1000 ohm"]), "envelope.R_load",
                                   "must be positive"),
     "unknown_target": (_mutate("target.name", "arm"), "target.name", "unknown target"),
+    "target_name_a_list": (_mutate("target.name", ["c28x"]), "target.name", "unknown target"),
     "zero_clock": (_mutate("target.clock", "0 Hz"), "target.clock", "must be positive"),
     # plant
     "unknown_rectifier": (_mutate("plant.rectifier", "bridge"), "plant.rectifier", "unknown rectifier"),
