@@ -62,7 +62,11 @@ def staged_folder(target: Path):
     stage = target.parent / f".{target.name}.partial-{os.getpid()}"
     try:
         shutil.rmtree(stage, ignore_errors=True)
-        stage.mkdir()
+        try:
+            stage.mkdir()
+        except OSError as exc:           # the folder pecgen writes beside is not writable (e.g. /proc)
+            raise SpecError(str(target), f"cannot write there ({exc.strerror or type(exc).__name__})",
+                            "choose an output folder you can write to") from None
         yield stage
         _check_targets(stage, target)
         with _DeferInterrupt():

@@ -125,6 +125,15 @@ def test_generate_refuses_a_folder_where_a_file_goes_and_writes_nothing(tmp_path
     assert not list(tmp_path.glob(".gen.partial-*"))
 
 
+def test_an_output_folder_that_cannot_be_written_names_it_not_the_staging_folder(capsys):
+    """/proc takes no new folders: the error names the -o folder, not pecgen's hidden stage
+    beside it (it read "/proc/.x.partial-6477: No such file or directory")."""
+    assert main(["generate", str(SPEC), "-o", "/proc/pecgen-out"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pecgen: error: /proc/pecgen-out: cannot write there")
+    assert "partial" not in err[0]
+
+
 @pytest.mark.slow
 def test_an_interrupted_build_leaves_the_previous_output_intact(tmp_path):
     """SIGINT at a random moment, 20 times: the build folder and generated/ are always the
