@@ -491,6 +491,11 @@ def load_spec(path: str | Path) -> Spec:
         raise SpecError(str(path), "is a folder, not a spec file", "give the path of a spec YAML, e.g. spec/pmlkboostevm.yaml")
     raw = path.read_bytes()
     try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SpecError(str(path), "is not a text file (not UTF-8): a spec is YAML text",
+                        "give the path of a spec YAML, e.g. spec/pmlkboostevm.yaml") from None
+    try:
         data = yaml.safe_load(raw)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)

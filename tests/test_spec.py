@@ -190,6 +190,13 @@ def test_bad_yaml_is_one_line(tmp_path, capsys):
     assert len(err) == 1 and "YAML" in err[0]
 
 
+def test_a_binary_file_given_as_the_spec_is_one_line(capsys):
+    """The model beside the spec, given by mistake: not 'fix the indentation or quoting'."""
+    assert main(["check", str(SPEC.parent / "pmlkboostevm.pinn.onnx")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a text file" in err[0] and "give the path of a spec YAML" in err[0]
+
+
 def test_scenario_loads_per_unit_of_the_rated_load():
     """Issue 10, item 2: `0.5 pu` is half the rated power (R = R_load / 0.5, I = 0.5 V_o / R_load)."""
     data = yaml.safe_load(SPEC.read_text())
