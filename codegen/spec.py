@@ -876,6 +876,14 @@ def _identifier(p: dict, name: str) -> IdentifierSpec:
                           seed=integer("seed", 0, 0), every=integer("every", 1))
 
 
+def _drift_factor(raw, field: str) -> float:
+    """A plant drift factor against the nominal value: a positive number (0.8: 80 %)."""
+    f = parse_quantity(raw, "", field)
+    if not (f > 0 and math.isfinite(f)):
+        raise SpecError(field, f"{raw!r} is not a drift factor", "give a positive factor against the nominal value, e.g. 0.8")
+    return f
+
+
 def _plant_ramp(raw, field: str, scale: dict) -> tuple[tuple[str, tuple[tuple[float, float], ...]], ...]:
     """``plant_ramp: {C: [[2 ms, 1.0], [22 ms, 0.6]], ...}``: drift factors against time."""
     fix = "write e.g. {C: [[2 ms, 1.0], [22 ms, 0.6]], R_C: [[2 ms, 1.0], [22 ms, 3.0]]}: factors against time"
@@ -891,11 +899,9 @@ def _plant_ramp(raw, field: str, scale: dict) -> tuple[tuple[str, tuple[tuple[fl
         if not isinstance(points, list) or not points or not all(isinstance(x, (list, tuple)) and len(x) == 2
                                                                  for x in points):
             raise SpecError(w, f"expected a list of [time, factor] pairs, got {points!r}", fix)
-        pts = tuple((parse_quantity(t, "s", w), parse_quantity(f, "", w)) for t, f in points)
+        pts = tuple((parse_quantity(t, "s", w), _drift_factor(f, w)) for t, f in points)
         if any(b[0] <= a[0] for a, b in zip(pts, pts[1:])):
             raise SpecError(w, "the times must increase", fix)
-        if any(f <= 0 for _, f in pts):
-            raise SpecError(w, "drift factors must be positive", fix)
         out.append((str(name), pts))
     return tuple(sorted(out))
 
@@ -1183,6 +1189,7 @@ def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:
         scale = sc.get("plant_scale", {}) or {}
         if not isinstance(scale, dict) or any(k not in ("L", "C", "R_L", "R_C") for k in scale):
             raise SpecError(w + "plant_scale", f"bad plant_scale {scale!r}", "give factors for L, C, R_L or R_C")
+        scale = {k: _drift_factor(v, f"{w}plant_scale.{k}") for k, v in scale.items()}
         duration = _positive(_quantity(sc, "duration", "s", w), w + "duration", "s")
         accept = sc.get("accept", "regulate")
         if accept not in ACCEPTANCE:
@@ -1199,7 +1206,7 @@ def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:
             saturation = () if saturation in ("none", False) else _saturation_table(saturation, w + "L_saturation", conv)
         out.append(Scenario(name=str(name), load=kind, value=value, steps=steps,
                             vin_steps=_steps(sc.get("vin_steps"), "V", w + "vin_steps"), duration=duration,
-                            start=start, plant_scale=tuple(sorted((k, float(v)) for k, v in scale.items())),
+                            start=start, plant_scale=tuple(sorted(scale.items())),
                             description=str(sc.get("description", "")),
                             v_C_stuck=_quantity(sc, "v_C_stuck", "s", w) if "v_C_stuck" in sc else None,
                             accept=accept, v_C_stuck_value=stuck_value, L_saturation=saturation,

@@ -5,6 +5,7 @@
 """
 from __future__ import annotations
 
+import math
 import re
 from decimal import Decimal
 
@@ -55,11 +56,13 @@ def unit_name(unit: str) -> str:
 def parse_quantity(value: object, unit: str, field: str) -> float:
     """Parse ``value`` (a number in SI units, or a string with a unit) as a quantity in ``unit``."""
     if isinstance(value, bool):
-        raise SpecError(field, f"expected a number in {unit_name(unit)}, got {value!r}",
-                        f"write e.g. '{field.rsplit('.', 1)[-1]}: 1 {unit}'")
+        raise SpecError(field, f"expected a number{f' in {unit_name(unit)}' if unit else ''}, got {value!r}",
+                        f"write e.g. '{field.rsplit('.', 1)[-1]}: 1{f' {unit}' if unit else ''}'")
     if isinstance(value, (int, float)):
-        return float(value)
+        return _finite(float(value), value, field)
     if not isinstance(value, str):
+        if not unit:
+            raise SpecError(field, f"expected a plain number, got {type(value).__name__}", "write a plain number")
         raise SpecError(field, f"expected a number or a string like '10 {unit}', got {type(value).__name__}",
                         f"write a number in {unit_name(unit)} or a string with a unit")
     m = _QUANTITY.match(value)
@@ -68,16 +71,27 @@ def parse_quantity(value: object, unit: str, field: str) -> float:
                         f"write a number followed by a unit, e.g. '10 m{unit}'" if unit else "write a plain number")
     number, token = m.group(1), m.group(2)
     if token == "":
-        return float(number)
+        return _finite(float(number), value, field)
     split = _split_unit(token)
+    if split is None and not unit:
+        raise SpecError(field, f"unknown unit {token!r} in {value!r}: this field is a plain number", "write a plain number")
     if split is None:
         raise SpecError(field, f"unknown unit {token!r} in {value!r}",
                         f"use {unit_name(unit)} ('{unit}') with an SI prefix (p n u m k M G)")
     exponent, found = split
+    if found != unit and not unit:
+        raise SpecError(field, f"{value!r} is in {unit_name(found)}, but this field is a plain number",
+                        f"write a plain number, e.g. '{m.group(1)}'")
     if found != unit:
         raise SpecError(field, f"{value!r} is in {unit_name(found)} but this field needs {unit_name(unit)} ('{unit}')",
                         f"write the value in {unit}, e.g. '{m.group(1)} {_same_prefix(token, found)}{unit}'")
-    return float(Decimal(number).scaleb(exponent))
+    return _finite(float(Decimal(number).scaleb(exponent)), value, field)
+
+
+def _finite(x: float, value: object, field: str) -> float:
+    if not math.isfinite(x):
+        raise SpecError(field, f"{value!r} is not a finite number", "write a finite value")
+    return x
 
 
 def _same_prefix(token: str, found: str) -> str:

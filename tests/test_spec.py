@@ -46,6 +46,8 @@ CASES = {
     "envelope_excludes_nominal": (_mutate("envelope.V_in", ["13 V", "15 V"]), "envelope.V_in", "excludes the nominal"),
     "unit_mistake": (_mutate("converter.L", "10 uF"), "converter.L", "henries"),
     "unknown_unit": (_mutate("converter.L", "10 furlongs"), "converter.L", "unknown unit"),
+    "infinite_L": (_mutate("converter.L", "1e400 uH"), "converter.L", "not a finite number"),
+    "nan_C": (_mutate("converter.C", float("nan")), "converter.C", "not a finite number"),
     "unknown_model": (_mutate("controller.model", "mpc"), "controller.model", "use one of"),
     # top level, sampling, controller, target
     "top_level_not_mapping": ([1, 2], "spec", "must be a mapping"),
@@ -100,7 +102,13 @@ CASES = {
     "scenario_ramp_order": (_mutate("scenarios.steady_12ohm.plant_ramp", {"C": [["2 ms", 1], ["1 ms", 0.7]]}),
                             "scenarios.steady_12ohm.plant_ramp.C", "the times must increase"),
     "scenario_ramp_factor": (_mutate("scenarios.steady_12ohm.plant_ramp", {"C": [["1 ms", 0]]}),
-                             "scenarios.steady_12ohm.plant_ramp.C", "must be positive"),
+                             "scenarios.steady_12ohm.plant_ramp.C", "is not a drift factor"),
+    "scenario_scale_factor": (_mutate("scenarios.drift_l80_c70.plant_scale", {"L": 0.8, "C": -1}),
+                              "scenarios.drift_l80_c70.plant_scale.C", "is not a drift factor"),
+    "scenario_scale_not_a_number": (_mutate("scenarios.drift_l80_c70.plant_scale", {"L": "5 kV"}),
+                                    "scenarios.drift_l80_c70.plant_scale.L", "this field is a plain number"),
+    "scenario_scale_a_list": (_mutate("scenarios.drift_l80_c70.plant_scale", {"L": [1, 2]}),
+                              "scenarios.drift_l80_c70.plant_scale.L", "expected a plain number"),
     "scenario_saturation": (_mutate("scenarios.steady_12ohm.L_saturation", "soft"),
                             "scenarios.steady_12ohm.L_saturation", "list of at least two"),
     # pinn
