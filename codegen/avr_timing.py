@@ -27,6 +27,7 @@ import numpy as np
 import yaml
 
 from . import branches, emit, emulator, ops
+from . import fixed as F
 from .audit import audit, cycles_of, load_target
 from .errors import PecgenError
 from .fixed import align
@@ -71,7 +72,7 @@ def run_avr(workdir: Path, sources: list[Path], bench_h: str, timeout: float = 3
 # ---------------------------------------------------------------------------------------
 # 1. calibration: each cost class alone
 # ---------------------------------------------------------------------------------------
-MUL_SHIFTS = range(0, 63)
+MUL_SHIFTS = range(0, F.MAX_PRODUCT_SHIFT + 1)
 ALIGN_SHIFTS = [k for k in range(-31, 32) if k != 0]
 DIV_SHIFTS = range(-31, 32)
 TANH_SHIFTS = range(0, 27)

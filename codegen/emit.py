@@ -49,7 +49,10 @@ def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     q_out = {"d": leaf_q["d"]}
     q_out.update({s.name: payload_q(g, s.name) for s in contract.PAYLOAD})
     q_out.update({s.name: g.nodes[g.prologue_out[s.name]].q for s in contract.DIAGNOSTICS})
-    outs = [Field(s.name, s.ctype, q_out.get(s.name), s.doc) for s in contract.STEP_OUTPUTS]
+    outs = [Field(s.name, s.ctype, q_out.get(s.name), s.doc + (f" times 2^-{g.cost_shift} (every weight scaled so that"
+                                                                  " J fits 32 bits: the same arg-min)"
+                                                                  if s.name == "J" and g.cost_shift else ""))
+            for s in contract.STEP_OUTPUTS]
     if "protect" in g.prologue_out:
         outs += [Field(s.name, s.ctype, None, s.doc) for s in contract.PROTECTION_OUTPUTS]
     if "update_due" in g.prologue_out:

@@ -15,4 +15,10 @@ class SpecError(PecgenError):
 
 
 class RangeError(PecgenError):
-    """Range analysis could not prove an operation safe (e.g. a denominator that may be zero)."""
+    """Range analysis could not prove an operation safe (e.g. a denominator that may be zero).
+    ``node`` names the node; ``excess_bits``, where its value is too large for any Q format,
+    says by how many bits (codegen.pipeline scales the cost's weights by that much)."""
+
+    def __init__(self, message: str, node: str | None = None, excess_bits: int | None = None):
+        self.node, self.excess_bits = node, excess_bits
+        super().__init__(message)

@@ -25,6 +25,7 @@ INT32_MAX = 2 ** 31 - 1
 INT32_MIN = -(2 ** 31)
 Q_MAX = 48          # no node carries more fractional bits
 Q_RATIO = 30        # ratio01 results are IQ30 in [0, 1]
+MAX_PRODUCT_SHIFT = 62   # a 64-bit product of two int32 shifted right by at most this (pec_mpy_c)
 Q_TANH = 30         # tanh results are IQ30
 TANH_STEP_BITS = 6  # table step h = 2^-6 on |x| in [0, 8]
 TANH_N = 8 << TANH_STEP_BITS

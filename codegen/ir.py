@@ -72,6 +72,7 @@ class Graph:
     update: "Graph | None" = None       # rates.update_every > 1: the slow task's graph (codegen.rates)
     handover: dict[str, str] = field(default_factory=dict)   # params field the update writes -> binding
     window: int = 0                     # controller.solver 'structured': K duties per u from prologue j_lo_u<u>
+    cost_shift: int = 0                 # Eq. 27's weights times 2^-cost_shift (codegen.pipeline)
 
     def candidate_indices(self, u_: int) -> tuple[str | int, ...]:
         """The duty indices the loop for u evaluates, in order: '+k' entries are j_lo_u + k
@@ -229,7 +230,7 @@ def lower(prog: M.StepProgram) -> Graph:
         if nodes[idx].name is None and nodes[idx].op not in LEAF_OPS:
             nodes[idx] = evolve(nodes[idx], name=label)
     return Graph(tuple(nodes), prologue_out, candidate_out, prog.duty_set, prog.state_update,
-                 dict(prog.intervals), docs, window=prog.solver_window)
+                 dict(prog.intervals), docs, window=prog.solver_window, cost_shift=prog.cost_shift)
 
 
 def _const_value(e, prog):

@@ -174,6 +174,7 @@ class StepProgram:
     update_owned: tuple[str, ...] = ()      # state the slow task writes (applied when a window ends)
     solver_window: int = 0                  # controller.solver 'structured': K (0: enumerate all of D)
     stages: dict[str, str] = field(default_factory=dict)   # prologue binding -> its stage (STAGES; the audit's breakdown)
+    cost_shift: int = 0                     # every weight of Eq. 27 times 2^-cost_shift (codegen.pipeline)
 
     def all_bindings(self):
         yield from self.prologue
@@ -758,14 +759,16 @@ def _dyadic_below(x: float) -> float:
     return 2.0 ** math.floor(math.log2(x)) if x > 0 else 0.0
 
 
-def _parameter_values(spec: Spec) -> dict[sp.Symbol, float]:
-    """Every controller parameter symbol's value from the spec."""
+def _parameter_values(spec: Spec, cost_shift: int = 0) -> dict[sp.Symbol, float]:
+    """Every controller parameter symbol's value from the spec; Eq. 27's weights times
+    2^-cost_shift (the arg-min is the same for any common positive factor)."""
     conv, ctl, env = spec.converter, spec.controller, spec.envelope
     G_lo, G_hi = 1.0 / env.R_load[1], 1.0 / env.R_load[0]
+    k = 2.0 ** -cost_shift
     return {
         L: conv.L, C: conv.C, R_L: conv.R_L, R_C: conv.R_C, T_s: spec.T_s, V_o: conv.V_o_ref,
-        beta: ctl.beta, w_v: ctl.w_v, w_i: ctl.w_i, lam_u: ctl.lambda_u, lam_d: ctl.lambda_d, lam_dd: ctl.lambda_dd,
-        lam_di: ctl.lambda_di, K_obs: ctl.observer_gain,
+        beta: ctl.beta, w_v: ctl.w_v * k, w_i: ctl.w_i * k, lam_u: ctl.lambda_u * k, lam_d: ctl.lambda_d * k,
+        lam_dd: ctl.lambda_dd * k, lam_di: ctl.lambda_di * k, K_obs: ctl.observer_gain,
         e_fine: ctl.fine_band, k_pf: ctl.k_p_fine, k_if: ctl.k_i_fine,
         k_p: ctl.k_p, k_i: ctl.k_i, I_int: ctl.integrator_limit, i_ref_max: ctl.i_ref_max,
         G_min: G_lo, G_max: G_hi, d_min: ctl.d_min, d_max: ctl.d_max,
@@ -824,8 +827,9 @@ def _with_runtime_coefficients(prog: StepProgram, spec: Spec) -> StepProgram:
     return prog
 
 
-def build_step(spec: Spec) -> StepProgram:
-    """The controller step of DESIGN §3 for ``spec``, as named bindings."""
+def build_step(spec: Spec, cost_shift: int = 0) -> StepProgram:
+    """The controller step of DESIGN §3 for ``spec``, as named bindings; ``cost_shift`` scales
+    every weight of Eq. 27 by 2^-cost_shift (codegen.pipeline picks it where J would not fit)."""
     ctl = spec.controller
     N = spec.update_every
     frozen = spec.ratings is not None and bool(spec.ratings.frozen_after)
@@ -872,7 +876,7 @@ def build_step(spec: Spec) -> StepProgram:
     candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref) for u_ in ctl.patterns}
     window = {"v_C_prev": "v_C_prev_next", **{n: f"{n}_next" for n in WINDOW_STATE}} if N > 1 else {}
     prog = StepProgram(
-        inputs=INPUTS, state=state, params=_parameter_values(spec), prologue=pro.bindings, candidates=candidates,
+        inputs=INPUTS, state=state, params=_parameter_values(spec, cost_shift), prologue=pro.bindings, candidates=candidates,
         duty_set=ctl.duty_set,
         state_update={"u_prev": "u", "d_prev": "d", "G_hat": "G_f", "v_C_prev": "v_C_k",
                       "i_D_avg": "i_D_avg_dc" if ctl.delay_compensation else "i_D_avg_pred",
@@ -890,5 +894,6 @@ def build_step(spec: Spec) -> StepProgram:
         update_owned=("G_hat",) if N > 1 else (),
         solver_window=ctl.solver_window if structured else 0,
         stages=pro.stages,
+        cost_shift=cost_shift,
     )
     return _with_runtime_coefficients(prog, spec) if _adaptive(spec) else prog

@@ -137,10 +137,10 @@ def _mul_rule(n, a, i, q_forced):
         iv = (lo_abs ** 2, magnitude(x.interval) ** 2)
     ma, mb = magnitude(x.interval) + x.err, magnitude(y.interval) + y.err
     q = min(F.fitq(ma * mb), x.q + y.q)
-    if q_forced is not None:
-        q = min(q, q_forced)
+    if q_forced is not None:        # formed in its consumer's coarser Q (ranges.mul_demotions), as far
+        q = min(q, max(q_forced, x.q + y.q - F.MAX_PRODUCT_SHIFT))   # as a 64-bit product's shift goes
     s = x.q + y.q - q
-    if not 0 <= s <= 62:
+    if not 0 <= s <= F.MAX_PRODUCT_SHIFT:
         raise RangeError(f"{describe(n, i)}: product shift {s} out of range")
     return iv, q, F.err_mul(ma, mb, x.err, y.err, q, s)
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import emit, harden, health_codegen, identifier_features, ir, model, ranges, rates
+from .errors import RangeError
 from .identifier_codegen import CompiledIdentifier, compile_identifier, with_take
 from .pinn_codegen import CompiledPinn, compile_pinn
 from .spec import Spec
@@ -30,11 +31,34 @@ class Compiled:
         return self.step_graph if self.step_graph is not None else self.graph
 
 
+MAX_COST_SHIFT = 40
+
+
+def analysed_step(spec: Spec) -> tuple[model.StepProgram, ir.Graph]:
+    """The step's program and its analysed, hardened graph. Eq. 27's arg-min does not change
+    when every weight is multiplied by the same positive factor. Where the cost, or the
+    locator's slope of it, would not fit 32 bits over the envelope (a design of hundreds of
+    amperes: w_i (i_ref - i_L)^2 times the DCM slope's s^2), every weight is multiplied by
+    2^-k, with k the bits range analysis says are missing. A power of two is exact in every Q
+    format, so each cost node keeps its digits, one Q format finer per bit. k = 0 where the
+    cost fits, so such a spec compiles as before. A node that does not shrink with the weights
+    fails as it would without them."""
+    shift, last = 0, None
+    while True:
+        prog = model.build_step(spec, shift)
+        try:
+            return prog, harden.apply(ranges.analyse(ir.compile_graph(prog)))
+        except RangeError as e:
+            unscaled = last is not None and e.node == last.node and e.excess_bits >= last.excess_bits
+            if e.excess_bits is None or unscaled or shift + e.excess_bits > MAX_COST_SHIFT:
+                raise
+            shift, last = shift + e.excess_bits, e
+
+
 def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
     """The controller step, and (``pinn.enabled``) the PINN estimator from its ONNX model,
     and (``pinn.identifier``) the windowed identifier's network from its own."""
-    prog = model.build_step(spec)
-    graph = harden.apply(ranges.analyse(ir.compile_graph(prog)))
+    prog, graph = analysed_step(spec)
     step = rates.split(graph, prog.slow_state, prog.update_owned).step if prog.update_every > 1 else None
     files = emit.render(spec, step or graph)
     pinn = None

@@ -7,6 +7,7 @@ the fixed-point error) fits an int32, so no intermediate can overflow, and ``err
 """
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 from . import fixed as F
@@ -51,7 +52,8 @@ def analyse(g: Graph) -> Graph:
 def mul_demotions(g: Graph) -> dict[int, int]:
     """Products consumed only by additions/min/max that align them to a coarser Q: forming
     the product at that Q directly is bit-identical (floor(floor(x/2^a)/2^b) = floor(x/2^(a+b)))
-    and saves the shift."""
+    and saves the shift. No further than a 64-bit product's shift goes (F.MAX_PRODUCT_SHIFT):
+    a product many orders below its consumer's LSB is formed finer and aligned there."""
     roots = set(g.roots())
     need: dict[int, int] = {}
     blocked: set[int] = set()
@@ -61,8 +63,13 @@ def mul_demotions(g: Graph) -> dict[int, int]:
                 need[a] = max(need.get(a, -999), n.q)
             else:
                 blocked.add(a)
-    return {i: need[i] for i, n in enumerate(g.nodes)
-            if n.op == "mul" and i in need and i not in blocked and i not in roots and need[i] < n.q}
+    out = {}
+    for i, n in enumerate(g.nodes):
+        if n.op == "mul" and i in need and i not in blocked and i not in roots:
+            q = max(need[i], sum(g.nodes[a].q for a in n.args) - F.MAX_PRODUCT_SHIFT)   # _mul_rule's limit
+            if q < n.q:
+                out[i] = q
+    return out
 
 
 def _analyse_once(g: Graph, leaf_q: dict[str, int], mul_q: dict[int, int]) -> Graph:
@@ -79,7 +86,8 @@ def _analyse_once(g: Graph, leaf_q: dict[str, int], mul_q: dict[int, int]) -> Gr
                 iv, q, err = rule(n, a, i, q - 1)
         fixed_mag = ops.fixed_magnitude(n, iv, err)
         if fixed_mag * 2.0 ** q > F.INT32_MAX:
-            raise RangeError(f"{_describe(n, i)}: |value| <= {fixed_mag:.6g} does not fit IQ{q}")
+            raise RangeError(f"{_describe(n, i)}: |value| <= {fixed_mag:.6g} does not fit IQ{q}", node=_describe(n, i),
+                             excess_bits=math.ceil(math.log2(fixed_mag * 2.0 ** q / F.INT32_MAX)))
         nodes.append(evolve(n, interval=(float(iv[0]), float(iv[1])), q=int(q), err=float(err)))
     return replace(g, nodes=tuple(nodes))
 

@@ -103,7 +103,7 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
         mapping[i] = len(new) - 1
     step = Graph(tuple(new), {k: mapping[v] for k, v in {**step_roots, **{k: g.prologue_out[k] for k in outputs}}.items()},
                  {u: {k: mapping[v] for k, v in p.items()} for u, p in g.candidate_out.items()},
-                 g.duty_set, step_state, g.leaf_intervals, g.docs, window=g.window)
+                 g.duty_set, step_state, g.leaf_intervals, g.docs, window=g.window, cost_shift=g.cost_shift)
     step = dead_code(step)
 
     # the update: the slow nodes, storing the handed-over values and its own state
