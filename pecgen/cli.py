@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import signal
 import sys
 import threading
 from pathlib import Path
-
-import math
-import os
 
 from codegen import __version__
 from codegen.errors import PecgenError, SpecError
@@ -148,6 +147,12 @@ def cmd_new(a) -> int:
         except PecgenError:
             continue
     errs = rules.errors(rules.check(spec))
+    if errs and errs[0].field.endswith(".source_impedance"):     # the period is shorter than the ADC's conversion
+        from codegen import f28379d
+        _, latency = f28379d.slowest(spec.plant.sensors, spec.target.clock_hz)
+        raise ArgumentError("--fsw", f"its {spec.T_s * 1e9:.0f} ns period is shorter than the ADC's sample window and "
+                                     f"conversion, {latency * 1e9:.0f} ns", f"give --fsw below {math.floor(1 / latency / 1e3):d} kHz "
+                                     "(pecgen new then says up to which f_s the ISR fits)")
     if errs:
         raise PecgenError(f"internal: pecgen new wrote a spec that fails a design rule: {errs[0].line()}")
 

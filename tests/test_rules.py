@@ -171,6 +171,7 @@ def test_pecgen_new_sizes_the_solver_window_so_that_verify_passes(tmp_path, caps
     ("12V", "13V", "50kHz", "--vout", "within the envelope's input range"),     # V_in + 20 % reaches V_o
     ("3.3V", "400V", "50kHz", "--vout", "needs a duty of 0.993"),               # beyond one boost stage
     ("5V", "12V", "1kHz", "--fsw", "16-bit TBPRD"),                              # the ePWM's period register
+    ("12V", "24V", "10MHz", "--fsw", "shorter than the ADC's sample window"),   # was an "internal:" error
 ])
 def test_pecgen_new_refuses_what_it_cannot_design(vin, vout, fsw, field, words, tmp_path, capsys):
     out = tmp_path / "x.yaml"
