@@ -24,6 +24,7 @@ import numpy as np
 INT32_MAX = 2 ** 31 - 1
 INT32_MIN = -(2 ** 31)
 Q_MAX = 48          # no node carries more fractional bits
+Q_MIN_SHED = -8     # range analysis gives up fractional bits for the error's headroom down to this Q
 Q_RATIO = 30        # ratio01 results are IQ30 in [0, 1]
 MAX_PRODUCT_SHIFT = 62   # a 64-bit product of two int32 shifted right by at most this (pec_mpy_c)
 Q_TANH = 30         # tanh results are IQ30

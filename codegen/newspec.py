@@ -43,6 +43,9 @@ class Design:
     C_why: str
 
 
+L_FLOOR = 10e-9         # H: about what a power stage's layout adds; no design can rely on less
+
+
 def _round2(x: float) -> float:
     """Two significant digits: what a parts catalogue offers."""
     e = math.floor(math.log10(x))
@@ -73,6 +76,10 @@ def derive(name: str, V_in: float, V_o: float, P: float, f_s: float) -> Design:
     D = 1 - V_in / V_o
     I_in, I_o = P / V_in, P / V_o
     L = _round2(V_in * D * T / (RIPPLE_I * I_in))
+    if L < L_FLOOR:
+        raise SpecError("--power", f"{P:g} W from {V_in:g} V is {I_in:.3g} A of input current, for which the ripple rule "
+                                   f"gives L = {L * 1e9:.2g} nH: below the {L_FLOOR * 1e9:g} nH a board's own wiring adds",
+                        "lower --power or --fsw, or raise --vin")
     f_c = f_s / 150
     C_ripple = I_o * D * T / (RIPPLE_V * V_o)
     C_step = I_o / (2 * math.pi * f_c * STEP_DEV * V_o)

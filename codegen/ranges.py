@@ -82,12 +82,13 @@ def _analyse_once(g: Graph, leaf_q: dict[str, int], mul_q: dict[int, int]) -> Gr
             a = [nodes[j] for j in n.args]
             iv, q, err = rule(n, a, i, mul_q.get(i))
             # headroom for the error bound: where it does not fit, give up fractional bits
-            while not _fits(n, iv, q, err) and q > -8 and ops.op(n.op).sheds_bits:
+            while not _fits(n, iv, q, err) and q > F.Q_MIN_SHED and ops.op(n.op).sheds_bits:
                 iv, q, err = rule(n, a, i, q - 1)
         fixed_mag = ops.fixed_magnitude(n, iv, err)
         if fixed_mag * 2.0 ** q > F.INT32_MAX:
+            q_lowest = F.Q_MIN_SHED if ops.op(n.op).sheds_bits else q     # the coarsest it may shed to
             raise RangeError(f"{_describe(n, i)}: |value| <= {fixed_mag:.6g} does not fit IQ{q}", node=_describe(n, i),
-                             excess_bits=math.ceil(math.log2(fixed_mag * 2.0 ** q / F.INT32_MAX)))
+                             excess_bits=max(1, math.ceil(math.log2(fixed_mag * 2.0 ** q_lowest / F.INT32_MAX))))
         nodes.append(evolve(n, interval=(float(iv[0]), float(iv[1])), q=int(q), err=float(err)))
     return replace(g, nodes=tuple(nodes))
 

@@ -172,10 +172,12 @@ def test_pecgen_new_sizes_the_solver_window_so_that_verify_passes(tmp_path, caps
     ("3.3V", "400V", "50kHz", "--vout", "needs a duty of 0.993"),               # beyond one boost stage
     ("5V", "12V", "1kHz", "--fsw", "16-bit TBPRD"),                              # the ePWM's period register
     ("12V", "24V", "10MHz", "--fsw", "shorter than the ADC's sample window"),   # was an "internal:" error
+    ("1V", "1.3V", "600kHz", "--power", "below the 10 nH"),                      # 10 kA: L rounded to 0 uH
 ])
 def test_pecgen_new_refuses_what_it_cannot_design(vin, vout, fsw, field, words, tmp_path, capsys):
     out = tmp_path / "x.yaml"
-    assert main(["new", "--vin", vin, "--vout", vout, "--power", "10W", "--fsw", fsw, "-o", str(out)]) == 2
+    power = "10kW" if field == "--power" else "10W"
+    assert main(["new", "--vin", vin, "--vout", vout, "--power", power, "--fsw", fsw, "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"pecgen: error: {field}: ") and words in err[0] and "fix: " in err[0]
     assert not out.exists()
