@@ -46,6 +46,12 @@ class Design:
 L_FLOOR = 10e-9         # H: about what a power stage's layout adds; no design can rely on less
 
 
+def _three_places(x: float) -> float:
+    """Three decimals, or three significant digits below 0.01 (a 0.1 W, 400 V design's 0.64 mA
+    current limit rounded to 1 mA, above the envelope's 0.91 mA)."""
+    return round(x, 3) if abs(x) >= 0.01 else float(f"{x:.3g}")
+
+
 def _round2(x: float) -> float:
     """Two significant digits: what a parts catalogue offers."""
     e = math.floor(math.log10(x))
@@ -230,5 +236,5 @@ def render(d: Design, baseline: tuple[float, float] | None = None, window: Windo
         window=window, d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
         t_startup=startup_duration(d, env), t_step=step_duration(d, baseline), baseline=baseline,
         weights=cost_weights(d), lambda_d=duty_weight(d), lambda_di=LAMBDA_DI_SHARE * W_I, parasitics=parasitics(d), plant_r=plant_resistances(d),
-        i_ref_max=round(I_REF_MAX_FRACTION * env.i_L[1], 3), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
+        i_ref_max=_three_places(I_REF_MAX_FRACTION * env.i_L[1]), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
         v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)))

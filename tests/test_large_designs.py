@@ -1,7 +1,8 @@
-"""Designs of hundreds of amperes (a field-by-field fuzz of `pecgen new`): the cost of Eq. 27 and
-the locator's slope of it grow as w_i (i_ref - i_L)^2 times the DCM slope's s^2, beyond 32
-bits; a product far below its consumer's LSB needs a shift beyond 64 bits. Both compiled to
-an internal-looking RangeError ("does not fit IQ-8", "product shift 63 out of range")."""
+"""Designs at the ends of what `pecgen new` takes (found by a random grid of it). Hundreds of
+amperes: the cost of Eq. 27 and the locator's slope of it grow as w_i (i_ref - i_L)^2 times
+the DCM slope's s^2, beyond 32 bits, and a product far below its consumer's LSB needs a shift
+beyond 64 bits; both compiled to an internal-looking RangeError ("does not fit IQ-8",
+"product shift 63 out of range"). Milliwatts: a current limit rounded above its envelope."""
 import numpy as np
 import pytest
 import yaml
@@ -53,3 +54,12 @@ def test_a_design_of_hundreds_of_amperes_compiles_and_is_bit_exact(V_in, V_o, P,
 def test_the_shipped_spec_needs_no_scaling():
     prog, _ = analysed_step(load_spec(SPEC))
     assert prog.cost_shift == 0
+
+
+def test_a_milliwatt_design_loads_and_passes_the_rules():
+    """The other end: 0.1 W at 400 V -> 1.6 kV. pecgen new rounded its 0.64 mA current limit to
+    1 mA, above the envelope's 0.91 mA, and the spec it wrote failed to load."""
+    from codegen import rules
+    spec = _new(400.0, 1600.0, 0.1, 100e3)
+    assert 0 < spec.controller.i_ref_max <= spec.envelope.i_L[1]
+    assert rules.errors(rules.check(spec)) == []
