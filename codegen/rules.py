@@ -244,7 +244,16 @@ def _health(spec: Spec) -> list[Finding]:
                     "buffer the i_L and v_C front ends (a shorter sample window), or lower f_s")]
 
 
-RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware, _ratings, _health)
+def _scenarios(spec: Spec) -> list[Finding]:
+    """pecgen build's closed-loop check needs something to run."""
+    if spec.scenarios:
+        return []
+    return [Finding("warning", "scenarios", "none are given, so pecgen build cannot show that the C regulates the "
+                    "converter, and its verdict is FAIL", "add scenarios: start-up, load steps and steady states "
+                    "(pecgen new writes a set; loads may be per unit of the rated load, e.g. 'value: 0.2 pu')")]
+
+
+RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware, _ratings, _health, _scenarios)
 
 
 def check(spec: Spec) -> list[Finding]:

@@ -112,6 +112,11 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
         lines += accept_lines
         checks["closed_loop"] = not failing_scenarios
         why["closed_loop"] = "missed their acceptance: " + ", ".join(failing_scenarios)
+    else:       # a PASS says the C regulates this converter: without a closed-loop run nothing shows it
+        checks["closed_loop"] = False
+        why["closed_loop"] = ("not run (--no-simulate)" if not simulate else
+                              "the spec has no scenarios, so no run shows that this C regulates the converter; "
+                              "fix: add scenarios (pecgen new writes a set)")
     passed = all(checks.values())
     failing = [k for k, ok in checks.items() if not ok]
     reasons = {k: why[k] for k in failing}

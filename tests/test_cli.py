@@ -60,6 +60,8 @@ def test_build_writes_report(tmp_path):
     # a failing check says why: the shipped ISR is over its budget, by the audit's own figures
     isr = out["audit"]["functions"]["pmlkboostevm_isr"]
     assert not out["checks"]["timing_audit"] and set(out["reasons"]) == set(out["failing"])
+    # without a closed-loop run nothing shows that the C regulates: never a PASS
+    assert out["checks"]["closed_loop"] is False and "not run (--no-simulate)" in out["reasons"]["closed_loop"]
     assert f"pmlkboostevm_isr {isr['cycles']:,.0f} / {isr['budget_cycles']:,.0f} cycles" in out["reasons"]["timing_audit"]
     assert out["reasons"]["timing_audit"] in report
 

@@ -273,3 +273,9 @@ def test_a_design_without_an_esr_has_no_health_monitor():
     comp = compile_spec(s)
     assert comp.health is None and not any("health" in name for name in comp.files)
     assert rules.errors(rules.check(_spec(converter__R_C="5 mohm", health=None))) == []
+
+
+def test_a_spec_without_scenarios_is_warned_that_build_cannot_pass():
+    f = next(x for x in rules.check(_spec(scenarios={})) if x.field == "scenarios")
+    assert f.level == "warning" and "verdict is FAIL" in f.reason
+    assert "scenarios" not in _fields(load_spec(SPEC), "warning")
