@@ -574,7 +574,8 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--vectors", type=count, default=100_000, help="verification vectors (default 100000)")
     b.add_argument("-o", "--output", help="build folder (default build/<spec name>)")
     b.add_argument("--generated", help="where the generated C goes (default generated/<spec name>/)")
-    b.add_argument("--no-simulate", action="store_true", help="skip the closed-loop runs")
+    b.add_argument("--no-simulate", action="store_true",
+                   help="skip the closed-loop runs (the verdict is then FAIL: closed_loop not run)")
     return p
 
 
