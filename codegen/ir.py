@@ -443,7 +443,8 @@ def dump(g: Graph) -> str:
         for i in loop_body(g, u_):
             where[i] = where.get(i, "") + f"loop u={u_} "
     lines = [f"; {len(g.nodes)} nodes; loop variable d over {len(g.duty_set)} duties; "
-             f"{sum(1 for n in g.nodes if n.variant)} loop-variant"]
+             f"{sum(1 for n in g.nodes if n.variant)} loop-variant"
+             + (f"; Eq. 27's weights times 2^-{g.cost_shift} (J fits 32 bits)" if g.cost_shift else "")]
     for i, n in enumerate(g.nodes):
         if n.op == "const":
             rhs = f"const {n.value:.10g}"

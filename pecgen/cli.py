@@ -222,11 +222,11 @@ def cmd_generate(a) -> int:
     out = out_dir(a.output) or default_outdir(spec)
     ir_path = out_file(a.dump_ir, "--dump-ir") if a.dump_ir not in (None, "-") else None
     comp = compile_spec(spec)
-    files, no_firmware = generated_files(comp)
-    paths = write_files(files, out)
-    if a.dump_ir == "-":
+    if a.dump_ir == "-":                # the IR to stdout, instead of the C: nothing is written
         print(dump(comp.graph), end="")
         return 0
+    files, no_firmware = generated_files(comp)
+    paths = write_files(files, out)
     if ir_path is not None:
         ir_path.parent.mkdir(parents=True, exist_ok=True)
         ir_path.write_text(dump(comp.graph))
@@ -516,8 +516,8 @@ def parser() -> argparse.ArgumentParser:
     g = add("generate", cmd_generate, "write the fixed-point C (default generated/<spec name>/)")
     g.add_argument("-o", "--output", help="output folder")
     g.add_argument("--dump-ir", nargs="?", const="-", metavar="PATH",
-                   help="the IR, every node with its interval, Q format and error bound: to PATH, "
-                        "or to stdout (no PATH, or -) instead of the C")
+                   help="the IR, every node with its interval, Q format and error bound: to PATH, beside the "
+                        "C, or to stdout (no PATH, or -) instead of the C, writing nothing")
     v = add("verify", cmd_verify, "generated C (gcc, ctypes) vs bit-exact emulator vs CasADi float reference")
     v.add_argument("--vectors", type=count, default=100_000, help="number of random vectors (default 100000)")
     v.add_argument("--seed", type=int, default=0)

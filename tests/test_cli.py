@@ -42,6 +42,7 @@ def test_vectors_csv_and_header(tmp_path, capsys):
 
 def test_generate_dump_ir(tmp_path, capsys):
     assert main(["generate", str(SPEC), "-o", str(tmp_path), "--dump-ir"]) == 0
+    assert list(tmp_path.iterdir()) == []          # the IR instead of the C: nothing written
     text = capsys.readouterr().out
     assert "loop variable d over 10 duties" in text and "Q" in text
 
