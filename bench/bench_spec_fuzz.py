@@ -5,9 +5,9 @@ result (exit 0), never a traceback. Prints the mutations tried and each finding.
 
     python bench/bench_spec_fuzz.py [SPEC] [--json]
 
-About 50 minutes for the shipped spec's 304 fields (4,149 mutations) on one core: most
+About 50 minutes for the shipped spec's 304 fields (3,541 mutations) on one core: most
 mutations that load compile the step (not in `make bench`). Its first run found 19, in
-converter.R_C, target.name and a scenario's plant_scale."""
+converter.R_C, target.name and a scenario's plant_scale (with two more mutations per field)."""
 from __future__ import annotations
 
 import contextlib
