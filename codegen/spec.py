@@ -427,11 +427,16 @@ def _flag(section: dict, key: str, where: str, default: bool) -> bool:
     return value
 
 
-def _whole(section: dict, key: str, where: str, default: int, lo: int = 1) -> int:
-    """A whole-number field >= lo (a count: samples, epochs, periods)."""
+MAX_COUNT = 10_000_000      # a count above this (samples, epochs, periods) is a typo, and would run for days
+
+
+def _whole(section: dict, key: str, where: str, default: int, lo: int = 1, hi: int = MAX_COUNT) -> int:
+    """A whole-number field in [lo, hi] (a count: samples, epochs, periods)."""
     v = _quantity(section, key, "", where, default=default)
     if v != int(v) or v < lo:
         raise SpecError(where + key, f"expected a whole number >= {lo}, got {v:g}", f"give '{key}: {int(default)}'")
+    if v > hi:
+        raise SpecError(where + key, f"{v:g} is more than the {hi:,} this field takes", f"give '{key}: {int(default)}'")
     return int(v)
 
 
@@ -533,6 +538,7 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
 
 
 MAX_UPDATE_EVERY = 1000
+MAX_SCENARIO_S = 10.0       # s: 6 million periods at 600 kHz, about 5 minutes per controller in SIL
 
 
 def _update_every(data: dict) -> int:
@@ -830,7 +836,7 @@ def _pinn(data: dict, name: str, spec_dir: str) -> PinnSpec:
         return _whole(p, key, w, default, lo)
     out = PinnSpec(
         enabled=_flag(p, "enabled", w, default=False), model=str(p.get("model", f"{name}.pinn.onnx")),
-        hidden=hidden, samples=integer("samples", 3000, 10), seed=integer("seed", 0, 0),
+        hidden=hidden, samples=integer("samples", 3000, 10), seed=_whole(p, "seed", w, 0, 0, 2 ** 32 - 1),
         max_epochs=integer("max_epochs", 5000), batch_size=integer("batch_size", 64), patience=integer("patience", 200),
         learning_rate=_positive(_quantity(p, "learning_rate", "", w, default=2e-3), w + "learning_rate", ""),
         w_d=_quantity(p, "w_d", "", w, default=1.0), w_f=_quantity(p, "w_f", "", w, default=0.1),
@@ -873,7 +879,7 @@ def _identifier(p: dict, name: str) -> IdentifierSpec:
                           model=str(d.get("model", f"{name}.identifier.onnx")), samples_per_period=spp,
                           window_periods=integer("window_periods", 256, 16), physics=physics, hidden=hidden,
                           epochs=integer("epochs", 500), windows=integer("windows", 40000, 400),
-                          seed=integer("seed", 0, 0), every=integer("every", 1))
+                          seed=_whole(d, "seed", w, 0, 0, 2 ** 32 - 1), every=integer("every", 1))
 
 
 def _drift_factor(raw, field: str) -> float:
@@ -1191,6 +1197,10 @@ def _scenarios(data: dict, conv: Converter) -> tuple[Scenario, ...]:
             raise SpecError(w + "plant_scale", f"bad plant_scale {scale!r}", "give factors for L, C, R_L or R_C")
         scale = {k: _drift_factor(v, f"{w}plant_scale.{k}") for k, v in scale.items()}
         duration = _positive(_quantity(sc, "duration", "s", w), w + "duration", "s")
+        if duration > MAX_SCENARIO_S:
+            raise SpecError(w + "duration", f"{duration:g} s is longer than the {MAX_SCENARIO_S:g} s a scenario may run "
+                                            "(the simulator takes about 20,000 periods a second)",
+                            "give a transient's duration, e.g. '7 ms'")
         accept = sc.get("accept", "regulate")
         if accept not in ACCEPTANCE:
             raise SpecError(w + "accept", f"unknown acceptance {accept!r}",

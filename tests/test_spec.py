@@ -47,6 +47,9 @@ CASES = {
     "unit_mistake": (_mutate("converter.L", "10 uF"), "converter.L", "henries"),
     "unknown_unit": (_mutate("converter.L", "10 furlongs"), "converter.L", "unknown unit"),
     "infinite_L": (_mutate("converter.L", "1e400 uH"), "converter.L", "not a finite number"),
+    "scenario_forever": (_mutate("scenarios.steady_12ohm.duration", "1e12 s"), "scenarios.steady_12ohm.duration",
+                         "longer than the 10 s"),
+    "pinn_samples_a_typo": (_mutate("pinn.samples", 1e12), "pinn.samples", "more than the 10,000,000"),
     "nan_C": (_mutate("converter.C", float("nan")), "converter.C", "not a finite number"),
     "unknown_model": (_mutate("controller.model", "mpc"), "controller.model", "use one of"),
     # top level, sampling, controller, target
