@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,10 +50,16 @@ def analysed_step(spec: Spec) -> tuple[model.StepProgram, ir.Graph]:
         try:
             return prog, harden.apply(ranges.analyse(ir.compile_graph(prog)))
         except RangeError as e:
-            unscaled = last is not None and e.node == last.node and e.excess_bits >= last.excess_bits
+            # the same node (its index moves as constants fold) just as far out: it does not scale
+            unscaled = last is not None and _label(e.node) == _label(last.node) and e.excess_bits >= last.excess_bits
             if e.excess_bits is None or unscaled or shift + e.excess_bits > MAX_COST_SHIFT:
                 raise
             shift, last = shift + e.excess_bits, e
+
+
+def _label(node: str | None) -> str | None:
+    """'node %392 (dJ_u1_0)' -> 'node (dJ_u1_0)'."""
+    return re.sub(r"%\d+ ", "", node) if node else node
 
 
 def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:

@@ -63,3 +63,20 @@ def test_a_milliwatt_design_loads_and_passes_the_rules():
     spec = _new(400.0, 1600.0, 0.1, 100e3)
     assert 0 < spec.controller.i_ref_max <= spec.envelope.i_L[1]
     assert rules.errors(rules.check(spec)) == []
+
+
+def test_a_node_that_does_not_shrink_with_the_weights_fails_after_one_retry(monkeypatch):
+    """The scaling retries only while it helps: a node as far out after the shift as before
+    (its index moved) is not the cost's, and its error is raised, not retried up to the limit."""
+    from codegen import pipeline
+    from codegen.errors import RangeError
+    calls = []
+
+    def failing(g):
+        calls.append(1)
+        raise RangeError(f"node %{100 + len(calls)} (v_far): does not fit", node=f"node %{100 + len(calls)} (v_far)",
+                         excess_bits=3)
+    monkeypatch.setattr(pipeline.ranges, "analyse", failing)
+    with pytest.raises(RangeError, match="v_far"):
+        analysed_step(load_spec(SPEC))
+    assert len(calls) == 2
