@@ -135,8 +135,11 @@ def _plausible(spec: Spec) -> list[Finding]:
     for field, (lo, hi, prefix, scale) in PLAUSIBLE.items():
         v = getattr(c, field.split(".")[1])
         if not lo <= v <= hi:
-            out.append(Finding("warning", field, f"{v:g} (SI units) is implausible for a boost converter",
-                               f"did you mean {v:g} {prefix}? write the unit, e.g. '{v:g} {prefix}'"))
+            unit = prefix[1:]
+            fix = (f"if it was written without a unit, did you mean {v:g} {prefix}? write the unit, e.g. "
+                   f"'{v:g} {prefix}'; if not, check the design" if v > hi else "check the design")
+            out.append(Finding("warning", field, f"{v:g} {unit} is implausible for a boost converter (it takes "
+                               f"{lo:g} to {hi:g} {unit})", fix + " (pecgen new sizes L and C from V_in, V_o, P, f_s)"))
     return out
 
 

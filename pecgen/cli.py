@@ -172,7 +172,8 @@ def cmd_new(a) -> int:
     a_ = audit(compile_spec(spec, with_pinn=False))
     isr = a_["functions"][f"{spec.c_prefix}_isr"]
     f_max = f_s_max(a_, isr["cycles"])
-    _emit({"spec": str(out), "name": name, "L_H": spec.converter.L, "C_F": spec.converter.C,
+    warnings = [f.line() for f in rules.check(spec) if f.level == "warning" and f.field != "sampling.f_s"]
+    _emit({"spec": str(out), "name": name, "L_H": spec.converter.L, "C_F": spec.converter.C, "warnings": warnings,
            "duty_set": list(spec.controller.duty_set), "k_p": spec.controller.k_p, "k_i": spec.controller.k_i,
            "solver": spec.controller.solver, "solver_window": window.K,
            "isr_cycles": isr["cycles"], "isr_budget_cycles": isr["budget_cycles"], "fits": isr["fits"],
@@ -182,7 +183,8 @@ def cmd_new(a) -> int:
                                   f"k_p {r['k_p']:.3g} A/V); the audit puts the ISR at "
                                   f"{r['isr_cycles']:,.0f} of its {r['isr_budget_cycles']:,.0f} cycles "
                                   f"({'fits' if r['fits'] else 'does not fit'}; f_s up to {r['f_s_max_hz'] / 1e3:.1f} kHz "
-                                  f"fits); next: pecgen check {r['spec']}"))
+                                  f"fits); next: pecgen check {r['spec']}"
+                                  + "".join(f"\n  {w}" for w in r["warnings"])))
     return 0
 
 

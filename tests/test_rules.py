@@ -46,6 +46,8 @@ def test_a_48v_to_400v_design_with_the_shipped_settings_is_refused():
 def test_a_value_without_its_prefix_is_flagged():
     f = next(x for x in rules.check(_spec(converter__L=10)) if x.field == "converter.L")
     assert f.level == "warning" and "did you mean 10 uH?" in f.fix
+    f = next(x for x in rules.check(_spec(converter__C="1 nF")) if x.field == "converter.C")
+    assert "1e-09 F is implausible" in f.reason and "did you mean" not in f.fix   # too small: no prefix fixes it
 
 
 def test_huge_duty_sets_and_a_16_bit_overflow_are_caught():
