@@ -53,11 +53,19 @@ W12 = _w12()
 
 # --- formats, from the spec -------------------------------------------------------------
 
+def _diode_stage(spec: Spec) -> bool:
+    return spec.plant is not None and spec.plant.rectifier == "diode"
+
+
 def applies(spec: Spec) -> bool:
     """The monitor's physics is the diode stage's, and its noise model the plant's ADC. It reports
-    the ESR as a multiple of converter.R_C, so a design without one (R_C = 0) has no monitor
-    (codegen.rules warns)."""
-    return spec.plant is not None and spec.plant.rectifier == "diode" and spec.converter.R_C > 0
+    the ESR as a multiple of converter.R_C, so a design without one has no monitor."""
+    return _diode_stage(spec) and spec.converter.R_C > 0
+
+
+def left_out_for_esr(spec: Spec) -> bool:
+    """A diode stage whose converter.R_C is 0 (or left out): no monitor (codegen.rules warns)."""
+    return _diode_stage(spec) and spec.converter.R_C == 0
 
 
 @dataclass(frozen=True)

@@ -227,7 +227,7 @@ def _health(spec: Spec) -> list[Finding]:
     samples in turn (codegen.health_codegen.observable): a design none of whose duties allows
     that never closes a window."""
     from . import contract, health_codegen
-    if spec.plant is not None and spec.plant.rectifier == "diode" and spec.converter.R_C == 0:
+    if health_codegen.left_out_for_esr(spec):
         return [Finding("warning", "converter.R_C",
                         "is 0 ohm (or left out): the capacitor health monitor, which flags the ESR as a multiple of "
                         "it, is left out of the generated C and the firmware",

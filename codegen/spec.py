@@ -884,8 +884,8 @@ def _identifier(p: dict, name: str) -> IdentifierSpec:
 
 def _drift_factor(raw, field: str) -> float:
     """A plant drift factor against the nominal value: a positive number (0.8: 80 %)."""
-    f = parse_quantity(raw, "", field)
-    if not (f > 0 and math.isfinite(f)):
+    f = parse_quantity(raw, "", field)       # finite, or a SpecError
+    if not f > 0:
         raise SpecError(field, f"{raw!r} is not a drift factor", "give a positive factor against the nominal value, e.g. 0.8")
     return f
 
