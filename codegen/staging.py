@@ -53,6 +53,12 @@ def _check_targets(stage: Path, target: Path) -> None:
                 raise SpecError(str(parent), "is a file where pecgen needs a folder", "remove or rename that file")
 
 
+def _unwritable(target: Path, exc: OSError) -> SpecError:
+    """The error for an output folder pecgen cannot write: it names the folder, not the stage."""
+    return SpecError(str(target), f"cannot write there ({exc.strerror or type(exc).__name__})",
+                     "choose an output folder you can write to")
+
+
 @contextmanager
 def staged_folder(target: Path):
     """``with staged_folder(out) as stage:`` write into ``stage``; on success each file moves
@@ -65,8 +71,7 @@ def staged_folder(target: Path):
         try:
             stage.mkdir()
         except OSError as exc:           # the folder pecgen writes beside is not writable (e.g. /proc)
-            raise SpecError(str(target), f"cannot write there ({exc.strerror or type(exc).__name__})",
-                            "choose an output folder you can write to") from None
+            raise _unwritable(target, exc) from None
         yield stage
         _check_targets(stage, target)
         with _DeferInterrupt():
@@ -74,8 +79,11 @@ def staged_folder(target: Path):
                 dest = target / rel
                 if dest.is_file() and dest.read_bytes() == (stage / rel).read_bytes():
                     continue               # unchanged: not touched (make and editors see no change)
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(stage / rel, dest)
+                try:
+                    dest.parent.mkdir(parents=True, exist_ok=True)
+                    os.replace(stage / rel, dest)
+                except OSError as exc:   # e.g. a folder on another file system than its parent (/proc)
+                    raise _unwritable(target, exc) from None
     finally:
         # the files left in the stage (the unchanged ones) go with Ctrl-C deferred too: an
         # interrupt inside rmtree would leave the temporary folder behind

@@ -132,6 +132,10 @@ def test_an_output_folder_that_cannot_be_written_names_it_not_the_staging_folder
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("pecgen: error: /proc/pecgen-out: cannot write there")
     assert "partial" not in err[0]
+    # a file in /proc: the stage beside it lands on another file system, and the move fails
+    assert main(["vectors", str(SPEC), "-n", "5", "-o", "/proc/pecgen-vectors.csv"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pecgen: error: /proc: cannot write there") and "partial" not in err[0]
 
 
 @pytest.mark.slow
