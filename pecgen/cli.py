@@ -79,7 +79,15 @@ def _typed(convert, what: str, bad, fix: str):
     return parse
 
 
-count = _typed(int, "a whole number", lambda v: f"must be > 0, got {v}" if v <= 0 else None, "give a count > 0")
+def _count(hi: int, why_hi: str):
+    return _typed(int, "a whole number",
+                  lambda v: f"must be > 0, got {v}" if v <= 0 else (f"{v:,} is more than {hi:,} ({why_hi})" if v > hi
+                                                                    else None),
+                  f"give a count from 1 to {hi:,}")
+
+
+count = _count(10_000_000, "a count this large would run for days")
+vector_count = _count(1_000_000, "about 10 KB of memory each: run batches with --seed")
 duty = _typed(float, "a number", lambda v: None if 0.0 <= v <= 1.0 else f"duty {v:g} is outside [0, 1]",
               "give a duty between 0 and 1")
 ohms = _typed(float, "a number", lambda v: None if v > 0 and math.isfinite(v) else f"load {v:g} ohm is not > 0",
@@ -521,10 +529,10 @@ def parser() -> argparse.ArgumentParser:
                    help="the IR, every node with its interval, Q format and error bound: to PATH, beside the "
                         "C, or to stdout (no PATH, or -) instead of the C, writing nothing")
     v = add("verify", cmd_verify, "generated C (gcc, ctypes) vs bit-exact emulator vs CasADi float reference")
-    v.add_argument("--vectors", type=count, default=100_000, help="number of random vectors (default 100000)")
+    v.add_argument("--vectors", type=vector_count, default=100_000, help="number of random vectors (default 100000)")
     v.add_argument("--seed", type=int, default=0)
     t = add("vectors", cmd_vectors, "write test vectors as CSV (SI units) and as a C header for an on-target self-test")
-    t.add_argument("-n", type=count, default=100, help="number of vectors (default 100)")
+    t.add_argument("-n", type=vector_count, default=100, help="number of vectors (default 100)")
     t.add_argument("-o", "--output", required=True, help="CSV path; the header goes beside it as .h")
     t.add_argument("--seed", type=int, default=0)
     sm = add("simulate", cmd_simulate, "closed loop against the switching-level plant (sim/): metrics, plot")
@@ -573,7 +581,7 @@ def parser() -> argparse.ArgumentParser:
     idf.add_argument("--plot", help="write a PNG of the CRLB against the window length")
     b = add("build", cmd_build, "the main job: check, generate, verify, simulate every scenario (MPC and PI); "
                                 "report in build/<spec name>/")
-    b.add_argument("--vectors", type=count, default=100_000, help="verification vectors (default 100000)")
+    b.add_argument("--vectors", type=vector_count, default=100_000, help="verification vectors (default 100000)")
     b.add_argument("-o", "--output", help="build folder (default build/<spec name>)")
     b.add_argument("--generated", help="where the generated C goes (default generated/<spec name>/)")
     b.add_argument("--no-simulate", action="store_true",

@@ -16,8 +16,8 @@ COMMANDS_WITH = {          # command -> options it takes that have a contract
     "train": ["--samples", "--epochs", "-o"], "audit": ["--target"], "build": ["--vectors", "-o"],
     "identifiability": ["--windows", "--plot"],
 }
-BAD_VALUES = {"--vectors": ["0", "-5", "abc"], "-n": ["0", "-5", "1.5"], "--samples": ["0", "-3"],
-              "--epochs": ["0", "x"], "--periods": ["0", "-1"], "--duty": ["2", "-0.1", "half"],
+BAD_VALUES = {"--vectors": ["0", "-5", "abc", "100000000"], "-n": ["0", "-5", "1.5", "5000000"],
+              "--samples": ["0", "-3", "1000000000"], "--epochs": ["0", "x"], "--periods": ["0", "-1"], "--duty": ["2", "-0.1", "half"],
               "--load-ohm": ["0", "-5", "inf", "x"], "--target": ["arm"], "--windows": ["0", "16,x", "1"]}
 
 
