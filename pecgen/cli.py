@@ -383,10 +383,12 @@ def cmd_simulate(a) -> int:
     spec.scenario(a.scenario)                      # an unknown name fails here, before any work
     plot = out_file(a.plot, "--plot")
     from sim.simulate import CONTROLLERS, simulate
-    controllers = a.controller.split(",")
+    controllers = list(dict.fromkeys(a.controller.split(",")))     # each once, in the order given
     for c in controllers:
         if c not in CONTROLLERS:
             raise ArgumentError("--controller", f"unknown controller {c!r}", f"use one of {', '.join(CONTROLLERS)}")
+    if a.duty is not None and "open-loop" not in controllers:
+        raise ArgumentError("--duty", "applies to --controller open-loop only", "add open-loop to --controller, or drop --duty")
     if "open-loop" in controllers and a.duty is None:
         raise ArgumentError("--duty", "missing for --controller open-loop", "give --duty D with 0 <= D <= 1")
     if a.isr_timing != "none" and a.impl != "firmware":

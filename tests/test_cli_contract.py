@@ -49,6 +49,7 @@ def _cases(tmp_path):
     cases.append(("simulate", ["simulate", str(SPEC), "--scenario", "steady_12ohm", "--controller", "open-loop"],
                   "--duty"))
     cases.append(("simulate", ["simulate", str(SPEC)], "--scenario"))
+    cases.append(("simulate", ["simulate", str(SPEC), "--scenario", "steady_12ohm", "--duty", "0.5"], "--duty"))
     return cases
 
 
