@@ -3,6 +3,7 @@ one-line SpecError, never a traceback (codegen/spec_fuzz.py). A fuzz of `pecgen 
 five: converter.R_C = 0, target.name as a list or a mapping, plant_scale factors that are not
 numbers. This runs the loader and the design rules on every mutation;
 bench/bench_spec_fuzz.py runs the whole of `pecgen check`, the step's compile included."""
+import pytest
 import yaml
 
 from codegen import rules, spec_fuzz
@@ -19,7 +20,11 @@ def test_the_fuzz_reaches_every_section_and_every_field():
     assert ("converter", "R_C") in paths and ("controller", "duty_set", 3) in paths
 
 
-def test_no_field_of_the_wrong_kind_gives_a_traceback():
-    tried, findings = spec_fuzz.fuzz(BASE, lambda d: rules.check(parse_spec(d, spec_dir=str(SPEC.parent))))
-    assert tried > 3000
+@pytest.mark.parametrize("path", [SPEC, *sorted((SPEC.parent / "examples").glob("*.yaml"))], ids=lambda p: p.stem)
+def test_no_field_of_the_wrong_kind_gives_a_traceback(path):
+    """The shipped spec (3,541 mutations) and the examples pecgen new wrote (896 each: their
+    other sections, on-first patterns, the rate split, per-unit loads)."""
+    tried, findings = spec_fuzz.fuzz(yaml.safe_load(path.read_text()),
+                                     lambda d: rules.check(parse_spec(d, spec_dir=str(path.parent))))
+    assert tried > 800
     assert not findings, "\n".join(findings[:20])
