@@ -39,7 +39,8 @@ K_MAX = 1 << 16            # a read this many periods or more after the window's
 # |n s_dy - s_d s_y| < n^2 2^(YBITS + 17) (d <= 2^16 ticks, and k < 2^16 for the k twin): below 2^63
 # for n <= 2^14
 MAX_WINDOW = 1 << 14
-I_START, I_OFF = 0, 4      # y_j: i_L at the period's start and at turn-off
+I_START, I_MID_ON, I_OFF, I_MID_OFF = 0, 2, 4, 6   # y_j: i_L at the period's start, mid-on, turn-off, mid-off
+V_MID_OFF = 7              # y_j: v_o at mid-off
 V_O = (3, 5, 7)            # v_o at mid-on, turn-off, mid-off: pinn.identifier.features' v_o
 
 
@@ -58,6 +59,7 @@ class FeatureFormats:
     clamp: tuple[tuple[int, int], ...]   # the envelope in the inputs' IQ formats: samples are saturated to it
     ticks: int                           # the PWM period in EPWMCLK ticks
     window: int                          # reads per window (pinn.identifier.window_periods)
+    h_shift: int                         # s_h sums (ticks - n_on) >> h_shift: the mid-off instant's offset
     order: tuple[int, ...]               # the FEATURE_NAMES index of each network input
     q_out: tuple[int, ...]               # and its IQ format
     consts: dict = field(default_factory=dict)   # name -> XF
@@ -88,11 +90,16 @@ def formats(spec: Spec, q_step: dict[str, int], net_inputs: dict[str, int]) -> F
     T = ticks / spec.target.pwm_clock_hz if s.physics == "plant" else spec.T_s
     qi, qv, qn = q_grid
     c = spec.converter
+    plant = s.physics == "plant"          # mid-off at (ticks - n_on) // 2 ticks after turn-off; else at half
+    # the losses the L guess accounts for (pinn.identifier.guess_losses)
+    R_on, R_D, V_F = (spec.plant.R_on, spec.plant.R_D, spec.plant.V_F) if plant else (0.0, 0.0, 0.0)
     consts = {"u_i": 2.0 ** -qi, "u_v": 2.0 ** -qv, "u_n": 2.0 ** -qn, "u_v3": 2.0 ** -qv / 3, "T": T,
               "min_rise": 1e-3, "min_dv": 0.1, "min_i": 1e-3, "half_per_T": 0.5 / T, "one": 1.0,
-              "var_min": 1e-12, "inv_L0": 1.0 / c.L, "inv_R0": 1.0 / c.R_load}
+              "var_min": 1e-12, "inv_L0": 1.0 / c.L, "inv_R0": 1.0 / c.R_load,
+              "h_unit": 1.0 if plant else 0.5, "half": 0.5, "three": 3.0, "tenth": 0.1,
+              "R_on": R_on, "R_D": R_D, "V_F": V_F, "R_C0": c.R_C}
     clamp = tuple((math.ceil(lo * 2 ** q), math.floor(hi * 2 ** q)) for (lo, hi), q in zip(ranges, q_in))
-    return FeatureFormats(spec.c_prefix, q_in, q_grid, clamp, ticks, s.window_periods,
+    return FeatureFormats(spec.c_prefix, q_in, q_grid, clamp, ticks, s.window_periods, 1 if plant else 0,
                           tuple(FEATURE_NAMES.index(n) for n in net_inputs), tuple(net_inputs.values()),
                           {k: xf_const(v) for k, v in consts.items()})
 
@@ -110,6 +117,7 @@ class FeatureSums:
     s_k: int = 0
     s_kk: int = 0
     s_vin: int = 0
+    s_h: int = 0
     k0: int = 0
     n: int = 0
 
@@ -144,6 +152,7 @@ def observe(f: FeatureFormats, s: FeatureSums, i_L, v_o, v_in: int, n_on: int, p
     s.s_k += k
     s.s_kk += k * k
     s.s_vin += _sample(f, 2, v_in)
+    s.s_h += (f.ticks - n_on) >> f.h_shift
     s.n += 1
     if s.n < f.window:
         return None
@@ -190,6 +199,22 @@ def feature_values(f: FeatureFormats, s: FeatureSums) -> list[XF]:
     rise = _max(xf_mul(xf_norm(s.s_y[I_OFF] - s.s_y[I_START], 0), unit_n[0]), k["min_rise"])
     v_o = xf_mul(xf_norm(sum(s.s_y[j] for j in V_O), 0), xf_mul(inv_n, k["u_v3"]))
     L = xf_div(xf_mul(xf_mul(V_in, d_mean), k["T"]), rise)          # the on-interval rise: V_in d T / di
+    # the two slopes (pinn.identifier.two_slope_L), where the current flows at mid-off
+    i_mid_on, i_mid_off = mean[I_MID_ON], mean[I_MID_OFF]
+    h_mean = xf_mul(xf_mul(xf_norm(s.s_h, 0), inv_nt), k["h_unit"])
+    fall = xf_sub(i_mid_off, i_off)
+    i_b = xf_mul(xf_add(i_off, i_mid_off), k["half"])
+    v_b = xf_add(mean[V_MID_OFF], xf_mul(k["R_C0"], xf_sub(i_b, i_mid_off)))
+    r1 = xf_sub(V_in, xf_mul(k["R_on"], i_mid_on))
+    r2 = xf_sub(xf_sub(xf_sub(V_in, xf_mul(k["R_D"], i_b)), k["V_F"]), v_b)
+    den = xf_sub(xf_mul(xf_mul(rise, i_b), h_mean), xf_mul(xf_mul(fall, i_mid_on), d_mean))
+    margin = xf_mul(k["three"], slope[I_MID_OFF])
+    floor = xf_mul(k["tenth"], rise)
+    above_lo = xf_gt(xf_sub(i_mid_off, margin), floor)
+    above_hi = xf_gt(xf_add(i_mid_off, margin), floor)
+    den_pos = xf_gt(den, XF(0, 0))
+    if above_lo and above_hi and den_pos:
+        L = xf_div(xf_mul(xf_mul(xf_mul(k["T"], xf_sub(xf_mul(r1, i_b), xf_mul(r2, i_mid_on))), d_mean), h_mean), den)
     dv = xf_sub(v_o, V_in)
     t_fall = _min(xf_div(xf_mul(L, i_off), _max(dv, k["min_dv"])), xf_mul(xf_sub(k["one"], d_mean), k["T"]))
     i_end = _max(xf_sub(i_off, xf_div(xf_mul(dv, t_fall), L)), XF(0, 0))
@@ -235,6 +260,7 @@ def observe_inventory() -> Cost:
             + _c(4, loop_iteration=1, sat=2, shift__int64=2, add__int64=2,         # 4 instants, two samples each:
                  mac__int64=4, store=2)                                             # the grid; y, n_on y, k y summed
             + _c(add__int64=2, mac__int64=2, sat=1, shift__int64=1, store=2)       # d, d^2, k, k^2, V_in
+            + _c(add=1, shift=1, add__int64=1, store=1)                            # the mid-off offset
             + _c(add=1, compare=1))                                                # n, the window's end
 
 
@@ -244,6 +270,7 @@ def features_inventory(c_text: str) -> Cost:
     out = _c(call=1, mul__int64x64=4 * N_SAMPLES + 5, mul__int64=3, add__int64=2 + 2 * N_SAMPLES + 1,
              compare=3 * N_SAMPLES,
              select=2 * N_SAMPLES, store=len(FEATURE_NAMES) * 2, table_load=2 * len(FEATURE_NAMES))
+    out += _c(compare=3)                  # the two-slope L's three tests
     out += _c(N_SAMPLES + len(FEATURE_NAMES), loop_iteration=1)
     for op, n in sorted(xf_calls(c_text).items()):
         out += _c(call=n) + times(XF_COST[op], n)
@@ -257,7 +284,7 @@ class CSums(ctypes.Structure):
     _fields_ = [("s_y", ctypes.c_int64 * N_SAMPLES), ("s_dy", ctypes.c_int64 * N_SAMPLES),
                 ("s_ky", ctypes.c_int64 * N_SAMPLES), ("s_d", ctypes.c_int64), ("s_dd", ctypes.c_int64),
                 ("s_k", ctypes.c_int64), ("s_kk", ctypes.c_int64), ("s_vin", ctypes.c_int64),
-                ("k0", ctypes.c_uint32), ("n", ctypes.c_int32)]
+                ("s_h", ctypes.c_int64), ("k0", ctypes.c_uint32), ("n", ctypes.c_int32)]
 
 
 class CFeatures:
@@ -296,7 +323,7 @@ def render(spec: Spec, f: FeatureFormats) -> dict[str, str]:
                every=spec.pinn.identifier.every,
                consts={k: xf.literal(v) for k, v in f.consts.items()},
                order=", ".join(str(i) for i in f.order), q_out=", ".join(str(q) for q in f.q_out),
-               i_off=I_OFF, i_start=I_START, v_o_sum=" + ".join(f"a->s_y[{j}]" for j in V_O))
+               i_off=I_OFF, i_start=I_START, i_mid_on=I_MID_ON, i_mid_off=I_MID_OFF, v_mid_off=V_MID_OFF, v_o_sum=" + ".join(f"a->s_y[{j}]" for j in V_O))
     return {f"{f.name}_ident_features.h": env.get_template("ident_features.h.j2").render(**ctx),
             f"{f.name}_ident_features.c": env.get_template("ident_features.c.j2").render(**ctx),
             "pecgen_xf.h": xf.render_header()}

@@ -104,19 +104,34 @@ def _closed_loop(rng: np.random.Generator, duties: np.ndarray, d0: float, period
     return d
 
 
-def accumulate(y: np.ndarray, d: np.ndarray, k: np.ndarray | None = None) -> dict[str, np.ndarray]:
+def mid_off_offset(d: np.ndarray, ticks: int | None) -> np.ndarray:
+    """Per period, the time from turn-off to the mid-off sample, as a fraction of the period:
+    half the off-time, or on the ePWM's tick grid (``ticks`` per period) the instant
+    (ticks - n_on) // 2 ticks after turn-off (``Circuit.window``)."""
+    d = np.asarray(d, dtype=float)
+    if ticks is None:
+        return (1.0 - d) / 2
+    return ((ticks - np.round(d * ticks).astype(int)) // 2) / ticks
+
+
+def accumulate(y: np.ndarray, d: np.ndarray, k: np.ndarray | None = None,
+               ticks: int | None = None) -> dict[str, np.ndarray]:
     """The window's running sums, as firmware keeps them: y (n, N, 4, 2) samples, d (N,) and
     each sample's period k from the window's start (default 0 .. N-1; a window that skips
-    periods gives their indices)."""
+    periods gives their indices); ``ticks`` the tick grid of the mid-off instant
+    (``mid_off_offset``)."""
     yy = y.reshape(len(y), len(d), N_SAMPLES)
     k = np.arange(len(d), dtype=float) if k is None else np.asarray(k, dtype=float)
     return {"N": np.float64(len(d)), "s_d": d.sum(), "s_dd": (d * d).sum(), "s_k": k.sum(), "s_kk": (k * k).sum(),
+            "s_h": mid_off_offset(d, ticks).sum(),
             "s_y": yy.sum(1), "s_dy": np.einsum("k,nkj->nj", d, yy), "s_ky": np.einsum("k,nkj->nj", k, yy)}
 
 
-def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float, T: float) -> np.ndarray:
+def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float, T: float,
+             losses: I.Losses | None = None) -> np.ndarray:
     """The network's input (FEATURE_NAMES) from the accumulators of ``accumulate``; T the
-    PWM period."""
+    PWM period, ``losses`` those of the circuit the samples come from (default
+    ``guess_losses``)."""
     N = acc["N"]
     nom = I.nominal_parameters(spec)
     m = acc["s_y"] / N
@@ -128,10 +143,12 @@ def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float, T: float) -> n
     cov_k = acc["s_ky"] / N - k_mean * m
     duty_slope = cov_d / math.sqrt(d_var) if d_var > 1e-12 else np.zeros_like(m)     # per unit spread of d
     change = cov_k / k_var * N if k_var > 0 else np.zeros_like(m)                     # over the window
-    i_start, i_off = m[:, 0], m[:, 4]
+    i_start, i_mid_on, i_off, i_mid_off = m[:, 0], m[:, 2], m[:, 4], m[:, 6]
     v_o = m[:, 3::2].mean(1)
-    # the lossless circuit: the on-interval rise gives L, the diode's mean current gives R
-    L_guess = V_in * d_mean * T / np.maximum(i_off - i_start, 1e-3)
+    rise = np.maximum(i_off - i_start, 1e-3)
+    L_guess = two_slope_L(spec, rise, i_mid_on, i_off, i_mid_off, m[:, 7], duty_slope[:, 6], V_in, d_mean,
+                          acc["s_h"] / N, T, guess_losses(spec) if losses is None else losses)
+    # the R guess: the lossless circuit's diode current
     t_fall = np.minimum(L_guess * i_off / np.maximum(v_o - V_in, 0.1), (1 - d_mean) * T)
     i_end = np.maximum(i_off - (v_o - V_in) * t_fall / L_guess, 0.0)
     i_diode = 0.5 * (i_off + i_end) * t_fall / T
@@ -139,6 +156,37 @@ def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float, T: float) -> n
     one = np.ones((len(m), 1))
     return np.concatenate([m, duty_slope, change, d_mean * one, math.sqrt(d_var) * one, V_in * one,
                            math.log(N) * one, np.log(L_guess / nom[0])[:, None], np.log(R_guess / nom[2])[:, None]], 1)
+
+
+def guess_losses(spec: Spec) -> I.Losses:
+    """The losses the L guess accounts for by default: the plant's where the spec's
+    identifier trains with ``physics: plant``, else none."""
+    s = spec.pinn.identifier
+    return I.Losses.of_plant(spec) if s is not None and s.physics == "plant" else I.Losses()
+
+
+def two_slope_L(spec: Spec, rise, i_mid_on, i_off, i_mid_off, v_mid_off, slope_mid_off, V_in: float, d_mean: float,
+                h_mean: float, T: float, los: I.Losses):
+    """The physics guess of L from the window's means (DCM or CCM).
+
+    Where the current still flows at the mid-off sample in every period (its mean less three
+    times its spread with the duty above a tenth of the rise), the on and off slopes give L
+    and R_L together, so R_L's unknown drop does not bias L:
+    L s_on + R_L i_a = V_in - R_on i_a and L s_off + R_L i_b = V_in - R_D i_b - V_F - v_b,
+    with s_on = rise / (d T), s_off = (i_mid_off - i_off) / (h T), i_a the mid-on current,
+    i_b the mean of the turn-off and mid-off currents and v_b the output there (the mid-off
+    sample plus R_C0 (i_b - i_mid_off)). Elsewhere, the lossless on-interval rise
+    V_in d T / rise."""
+    L_rise = V_in * d_mean * T / rise
+    fall = i_mid_off - i_off
+    i_b = 0.5 * (i_off + i_mid_off)
+    v_b = v_mid_off + spec.converter.R_C * (i_b - i_mid_off)
+    r1 = V_in - los.R_on * i_mid_on
+    r2 = V_in - los.R_D * i_b - los.V_F - v_b
+    den = rise * i_b * h_mean - fall * i_mid_on * d_mean
+    flows = (i_mid_off - 3 * np.abs(slope_mid_off) > 0.1 * rise) & (den > 0)
+    L_two = T * (r1 * i_b - r2 * i_mid_on) * d_mean * h_mean / np.where(flows, den, 1.0)
+    return np.where(flows, L_two, L_rise)
 
 
 @dataclass
@@ -229,7 +277,8 @@ def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: st
     if kind == "mpc":
         keep = rng.random(periods) >= rng.uniform(0.0, 0.6)
         keep[0] = True
-    X = features(spec, accumulate(y[:, keep], win.d[keep], np.flatnonzero(keep)), V_in, circuit.T)
+    X = features(spec, accumulate(y[:, keep], win.d[keep], np.flatnonzero(keep), circuit.ticks), V_in, circuit.T,
+                 circuit.losses)
     return Windows(X, p[:, :5].copy(), y if keep_samples else None, win, p)
 
 
@@ -258,7 +307,8 @@ def plant_windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, ki
             plant.period(1, int(n_on[k]))
             y[w, k] = adc.instants(plant.samples, noise[k])
     theta = np.tile([p.L, p.C, R, p.R_L, p.R_C], (n, 1))
-    X = features(spec, accumulate(y, n_on / p.period_ticks), V_in, p.period_ticks * p.tick)
+    X = features(spec, accumulate(y, n_on / p.period_ticks, ticks=p.period_ticks), V_in, p.period_ticks * p.tick,
+                 I.Losses.of_plant(spec))
     return Windows(X, theta)
 
 

@@ -68,7 +68,8 @@ class IdentifiedMPC(GeneratedMPC):
         s = comp.spec.pinn.identifier if comp.spec.pinn is not None else None
         self.every = every or (s.every if s is not None else 1)   # it reads one period in this many
         self.spec = comp.spec
-        self.T = Circuit.of(comp.spec, ident.config.physics).T
+        self.circuit = Circuit.of(comp.spec, ident.config.physics)
+        self.T = self.circuit.T
         ci = comp.identifier
         self.bounds = np.array(list(ci.bounds.values())) if ci is not None else None   # (features, [lo, hi])
 
@@ -111,7 +112,8 @@ class IdentifiedMPC(GeneratedMPC):
         if self.chain is None:
             y, dd = np.array(self._y)[None], np.array(self._d)
             k = np.array(self._k) - self._k[0]
-            X = features(self.spec, accumulate(y, dd, k), float(np.mean(self._v_in)), self.T)
+            X = features(self.spec, accumulate(y, dd, k, self.circuit.ticks), float(np.mean(self._v_in)), self.T,
+                         self.circuit.losses)
             theta, sigma = self.ident.predict(X)
             x = X[0]
         elif closed is None:

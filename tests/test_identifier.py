@@ -43,15 +43,23 @@ def test_features_from_running_sums_are_the_window_statistics(spec):
     assert np.all(held[:, [col[f"duty_slope_{s}"] for s in ID.SAMPLE_NAMES]] == 0)
 
 
-def test_physics_guess_of_L_from_the_on_interval_rise(spec):
-    """Clean DCM windows: the lossless rise V_in d T / (i_off - i_start) is within 1 % of L
-    (R_L's drop is what the network corrects)."""
+@pytest.mark.parametrize("R, tol", [(12.0, 1e-4), (24.0, 1e-4), (100.0, 1e-4), (500.0, 0.01)])
+def test_physics_guess_of_L(spec, R, tol):
+    """Clean windows over the drift ranges of L, C, R_L and R_C: where the current flows at
+    mid-off (12 to 100 ohm), the two slopes give L within 0.01 %, whatever R_L is; at 500 ohm
+    it stops before mid-off, and the lossless rise V_in d T / (i_off - i_start) is within 1 %
+    (R_L's drop is what the network corrects). The rise alone misses by R_L's drop, up to
+    0.2 % at 100 ohm."""
     rng = np.random.default_rng(0)
-    w = ID.windows(spec, rng, 20, 64, "steady", V_in=12.0, R=100.0, keep_samples=True)
+    w = ID.windows(spec, rng, 20, 64, "steady", V_in=12.0, R=R, keep_samples=True)
     clean, _ = I.simulate(w.p, w.window, 12.0, spec.T_s)
-    X = ID.features(spec, ID.accumulate(clean, w.window.d), 12.0, spec.T_s)
+    X = ID.features(spec, ID.accumulate(clean, w.window.d), 12.0, spec.T_s, I.Losses())
     L_guess = I.nominal_parameters(spec)[0] * np.exp(X[:, ID.GUESS["L"]])
-    np.testing.assert_array_less(np.abs(L_guess / w.theta[:, 0] - 1), 0.01)
+    np.testing.assert_array_less(np.abs(L_guess / w.theta[:, 0] - 1), tol)
+    if R == 100.0:                        # the rise alone, for the record
+        m = clean.mean(1)
+        rise = 12.0 * w.window.d.mean() * spec.T_s / (m[:, 2, 0] - m[:, 0, 0])
+        assert np.max(np.abs(rise / w.theta[:, 0] - 1)) > 10 * tol
 
 
 def test_training_is_deterministic(spec, small):
@@ -225,17 +233,21 @@ def _float_and_compiled(spec, comp, sc, every=None):
 def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
     """The committed identifier on drift_l80_c70 in SIL, in float (numpy features,
     onnxruntime), its reads recorded; the same reads through the generated C of its features
-    and its network (CompiledChain, as the firmware would run them) give each window's
-    estimates within the network's proven bounds (ln L 8.2e-6, ln R 4.8e-4: docs/pinn.md) and
-    the same gate decisions; and run in the loop at the shipped pinn.identifier.every, the compiled
-    chain takes L to the plant's."""
+    and its network (CompiledChain, as the firmware would run them) give each window whose
+    features lie inside the network's input range the same estimates, within the network's
+    proven bounds (ln L 8.2e-6, ln R 4.8e-4: docs/pinn.md), and the same gate decisions; and run
+    in the loop at the shipped pinn.identifier.every, the compiled chain takes L to the plant's.
+    (A window outside the range: the C saturates its inputs, the float chain does not; the next
+    test.)"""
     from pinn.online import IdentifiedMPC
     from sim.loop import run
     sc = spec.scenario("drift_l80_c70")
     ref, c = _float_and_compiled(spec, comp, sc, every=1)     # every period: the most windows to compare
     ident = ref.ident
-    assert len(c.estimates) == len(ref.estimates) >= 10
-    for (t_f, s_f, held_f), (t_c, s_c, held_c) in zip(ref.estimates, c.estimates):
+    assert len(c.estimates) == len(ref.estimates) and c.outside == ref.outside and ref.outside.count(False) >= 10
+    for out, (t_f, s_f, held_f), (t_c, s_c, held_c) in zip(ref.outside, ref.estimates, c.estimates):
+        if out:
+            break                            # the held values part from here
         assert abs(np.log(t_c[0] / t_f[0])) < 1e-5 and abs(np.log(t_c[2] / t_f[2])) < 5e-4
         assert abs(np.log(s_c[0] / s_f[0])) < 1e-4 and np.allclose(held_c, held_f, rtol=1e-5, atol=0)
     assert list(c.gate.taken) == list(ref.gate.taken)

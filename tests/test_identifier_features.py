@@ -113,7 +113,8 @@ def test_the_features_are_the_float_features_of_the_same_samples(built, kind):
         vin = np.mean([IF._sample(f, 2, r[2]) * grid[2] for r in win])
         k = np.array([r[4] - win[0][4] for r in win])
         T = f.ticks / comp.spec.target.pwm_clock_hz
-        want = ID.features(comp.spec, ID.accumulate(y[None], np.array([r[3] for r in win]) / f.ticks, k), vin, T)[0]
+        want = ID.features(comp.spec, ID.accumulate(y[None], np.array([r[3] for r in win]) / f.ticks, k, f.ticks), vin,
+                           T)[0]
         floor = np.array([1.0 if n.startswith("ln_") else 1e-3 for n in IF.FEATURE_NAMES])
         tol = REL * np.maximum(np.abs(want), floor)
         assert np.all(np.abs(got - want) <= tol), \
@@ -190,7 +191,8 @@ def test_the_audit_prices_the_features_from_their_c(built):
     name = comp.spec.c_prefix
     c = comp.files[f"{name}_ident_features.c"]
     calls = IF.xf_calls(c)
-    assert calls["ln"] == 3 and calls["sqrt"] == 1 and calls["div"] == 8 and calls["to_iq"] == len(f.order)
+    # 8 divisions, and the two-slope L guess's
+    assert calls["ln"] == 3 and calls["sqrt"] == 1 and calls["div"] == 9 and calls["to_iq"] == len(f.order)
     a = audit(comp)
     obs, feat = a["functions"][f"{name}_ident_observe"], a["functions"][f"{name}_ident_features"]
     every = comp.spec.pinn.identifier.every

@@ -39,6 +39,7 @@ static void ident_reset(pmlkboostevm_ident_acc_t *a)
     a->s_k = 0;
     a->s_kk = 0;
     a->s_vin = 0;
+    a->s_h = 0;
     a->k0 = 0u;
     a->n = 0;
 }
@@ -64,6 +65,14 @@ static void ident_features(const pmlkboostevm_ident_acc_t *a, int32_t features[3
     static const pec_xf_t K_VAR_MIN = { INT32_C(1180591621), -70 };
     static const pec_xf_t K_INV_L0 = { INT32_C(1638400000), -14 };
     static const pec_xf_t K_INV_R0 = { INT32_C(1374389535), -37 };
+    static const pec_xf_t K_H_UNIT = { INT32_C(1073741824), -30 };
+    static const pec_xf_t K_HALF = { INT32_C(1073741824), -31 };
+    static const pec_xf_t K_THREE = { INT32_C(1610612736), -29 };
+    static const pec_xf_t K_TENTH = { INT32_C(1717986918), -34 };
+    static const pec_xf_t K_R_ON = { INT32_C(2061584302), -37 };
+    static const pec_xf_t K_R_D = { INT32_C(1374389535), -36 };
+    static const pec_xf_t K_V_F = { INT32_C(1932735283), -32 };
+    static const pec_xf_t K_R_C0 = { INT32_C(1374389535), -38 };
     static const int16_t order[30] = { 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29 };
     static const int16_t q_out[30] = { 27, 24, 27, 24, 27, 24, 27, 24, 30, 30, 30, 30, 30, 30, 30, 30, 27, 29, 27, 29, 27, 29, 27, 29, 30, 30, 26, 27, 30, 28 };
     const pec_xf_t zero = { 0, 0 };
@@ -87,6 +96,20 @@ static void ident_features(const pmlkboostevm_ident_acc_t *a, int32_t features[3
     pec_xf_t rise;
     pec_xf_t v_o;
     pec_xf_t L;
+    pec_xf_t i_mid_on;
+    pec_xf_t i_mid_off;
+    pec_xf_t h_mean;
+    pec_xf_t fall;
+    pec_xf_t i_b;
+    pec_xf_t v_b;
+    pec_xf_t r1;
+    pec_xf_t r2;
+    pec_xf_t den;
+    pec_xf_t margin;
+    pec_xf_t floor_i;
+    int16_t above_lo;
+    int16_t above_hi;
+    int16_t den_pos;
     pec_xf_t dv;
     pec_xf_t t_fall;
     pec_xf_t i_end;
@@ -108,6 +131,26 @@ static void ident_features(const pmlkboostevm_ident_acc_t *a, int32_t features[3
     v_o = pec_xf_mul(pec_xf_norm(a->s_y[3] + a->s_y[5] + a->s_y[7], 0), pec_xf_mul(inv_n, K_U_V3));
     /* the lossless circuit: the on-interval rise gives L, the diode's mean current R */
     L = pec_xf_div(pec_xf_mul(pec_xf_mul(V_in, d_mean), K_T), rise);
+    /* the two slopes, where the current flows at mid-off in every period: L and R_L together,
+     * so that R_L's drop does not bias L (pinn.identifier.two_slope_L) */
+    i_mid_on = v[2];
+    i_mid_off = v[6];
+    h_mean = pec_xf_mul(pec_xf_mul(pec_xf_norm(a->s_h, 0), inv_nt), K_H_UNIT);
+    fall = pec_xf_sub(i_mid_off, i_off);
+    i_b = pec_xf_mul(pec_xf_add(i_off, i_mid_off), K_HALF);
+    v_b = pec_xf_add(v[7], pec_xf_mul(K_R_C0, pec_xf_sub(i_b, i_mid_off)));
+    r1 = pec_xf_sub(V_in, pec_xf_mul(K_R_ON, i_mid_on));
+    r2 = pec_xf_sub(pec_xf_sub(pec_xf_sub(V_in, pec_xf_mul(K_R_D, i_b)), K_V_F), v_b);
+    den = pec_xf_sub(pec_xf_mul(pec_xf_mul(rise, i_b), h_mean), pec_xf_mul(pec_xf_mul(fall, i_mid_on), d_mean));
+    margin = pec_xf_mul(K_THREE, v[14]);
+    floor_i = pec_xf_mul(K_TENTH, rise);
+    above_lo = pec_xf_gt(pec_xf_sub(i_mid_off, margin), floor_i);
+    above_hi = pec_xf_gt(pec_xf_add(i_mid_off, margin), floor_i);
+    den_pos = pec_xf_gt(den, zero);
+    if ((above_lo != 0) && (above_hi != 0) && (den_pos != 0)) {
+        L = pec_xf_div(pec_xf_mul(pec_xf_mul(pec_xf_mul(K_T, pec_xf_sub(pec_xf_mul(r1, i_b), pec_xf_mul(r2, i_mid_on))),
+                                              d_mean), h_mean), den);
+    }
     dv = pec_xf_sub(v_o, V_in);
     t_fall = xf_min(pec_xf_div(pec_xf_mul(L, i_off), xf_max(dv, K_MIN_DV)), pec_xf_mul(pec_xf_sub(K_ONE, d_mean), K_T));
     i_end = xf_max(pec_xf_sub(i_off, pec_xf_div(pec_xf_mul(dv, t_fall), L)), zero);
@@ -153,6 +196,7 @@ int16_t pmlkboostevm_ident_observe(pmlkboostevm_ident_acc_t *a, const int32_t i_
         a->s_dd += (int64_t)n_on * (int64_t)n_on;
         a->s_k += (int64_t)kk;
         a->s_kk += (int64_t)kk * (int64_t)kk;
+        a->s_h += (int64_t)((167 - n_on) >> 1);
         a->s_vin += (int64_t)grid(v_in, 603979776, 1006632960, 14);
         a->n += 1;
         if (a->n >= 256) {

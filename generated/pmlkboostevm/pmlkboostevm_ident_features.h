@@ -29,6 +29,7 @@ typedef struct {
     int64_t s_k;
     int64_t s_kk;
     int64_t s_vin;           /* V_in on 2^-12 V */
+    int64_t s_h;             /* the mid-off instants' offsets from turn-off, (ticks - n_on) >> 1 */
     uint32_t k0;             /* the period counter at the window's first read */
     int32_t n;               /* reads in the window so far */
 } pmlkboostevm_ident_acc_t;
