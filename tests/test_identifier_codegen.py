@@ -44,7 +44,7 @@ def test_generated_c_equals_emulator_bit_for_bit(compiled, features, c_identifie
 def test_generated_c_within_its_bound_of_onnxruntime(spec, compiled, features, c_identifier):
     """On what the C reads (its inputs, saturated to the training ranges) the fixed-point
     outputs are within the running error bound of onnxruntime's float64, and ln(L / L_0)
-    within 1e-5: 0.001 % of L, 30x below the identifier's own 0.03 % on a steady window."""
+    within 1e-5: 0.001 % of L, 10x below the identifier's own 0.01 to 0.04 % on a steady window."""
     import onnxruntime as ort
     ints = quantise(compiled, features)
     q_in = np.array([next(n.q for n in compiled.graph.nodes if n.op == "input" and n.name == name)

@@ -243,7 +243,7 @@ def test_check_lists_the_warnings_and_exits_0(capsys):
 
 def test_the_audit_names_the_rate_field_of_a_slow_task_over_budget_and_an_overloaded_cpu2():
     """pinn.identifier.every: 1 (the shipped 4 read every on-first period): the read of a
-    period, 457 cycles, no longer fits its one period, and CPU2 carries more than 100 %. Each
+    period, 469 cycles, no longer fits its one period, and CPU2 carries more than 100 %. Each
     finding names the field to raise, by how much, and the rate fields of CPU2's tasks."""
     from codegen.audit import audit
     from codegen.pipeline import compile_spec
