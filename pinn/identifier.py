@@ -533,17 +533,19 @@ def per(values) -> dict[str, float]:
 
 
 def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int, trials: int, seed: int = 1,
-                  baselines_trials: int = 0, prior_error: float = 0.1) -> dict:
+                  baselines_trials: int = 0, prior_error: float = 0.1, ekf_trials: int = 0) -> dict:
     """At the nominal design, ``trials`` noise realisations of one window (``kind``,
     ``periods``): the identifier's RMS and mean error per parameter, its mean sigma, the share
     of windows the gate takes, and the CRLB of the same window. With ``baselines_trials``,
     the least-squares fit and the EKF (pinn/baselines.py) on the first that many of the same
-    noisy windows."""
+    noisy windows; with ``ekf_trials`` (more), the EKF alone on that many, since a fit takes
+    about 80 s and a filter's pass about a second."""
     from . import baselines
     rng = np.random.default_rng(seed)
     nom = I.nominal_parameters(spec)
+    ekf_trials = max(ekf_trials, baselines_trials)
     w = windows(spec, rng, trials, periods, kind, V_in=spec.converter.V_in, R=spec.converter.R_load,
-                theta=np.repeat(nom[None, :5], trials, 0), transient=False, keep_samples=baselines_trials > 0)
+                theta=np.repeat(nom[None, :5], trials, 0), transient=False, keep_samples=ekf_trials > 0)
     theta, sigma = ident.predict(w.X)
     err = theta / w.theta - 1
     F, p_orbit = I.fisher_per_period(spec, kind, periods)
@@ -552,20 +554,27 @@ def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int,
            "rms_rel": per(np.sqrt(np.mean(err ** 2, 0))), "mean_rel": per(np.mean(err, 0)),
            "sigma_rel": per(np.mean(sigma, 0)), "taken": per(np.mean(sigma <= LIMIT, 0)),
            "rms_over_crlb": per(np.sqrt(np.mean(err ** 2, 0)) / bound)}
-    if baselines_trials:
+    if ekf_trials:
         instants = list(range(len(I.INSTANTS)))
         free = list(range(7))
         ls, ek = [], []
-        for t in range(baselines_trials):
+        for t in range(ekf_trials):
             p0 = w.p[t].copy()
             p0[:5] *= 1 + prior_error * rng.choice([-1.0, 1.0], 5)
-            ls.append(baselines.least_squares(spec, w.window, instants, w.y[t], p0, free).p[:5] / w.theta[t] - 1)
+            if t < baselines_trials:
+                ls.append(baselines.least_squares(spec, w.window, instants, w.y[t], p0, free).p[:5] / w.theta[t] - 1)
             ek.append(baselines.ekf(spec, w.window, instants, w.y[t], p0, prior_error)[:5] / w.theta[t] - 1)
-        sub = err[:baselines_trials]
-        res["baselines_trials"] = baselines_trials
-        res["identifier_rms_rel_same_windows"] = per(np.sqrt(np.mean(sub ** 2, 0)))
-        res["ls_rms_rel"] = per(np.sqrt(np.mean(np.array(ls) ** 2, 0)))
-        res["ekf_rms_rel"] = per(np.sqrt(np.mean(np.array(ek) ** 2, 0)))
+
+        def rms(e):
+            return per(np.sqrt(np.mean(np.asarray(e) ** 2, 0)))
+        if baselines_trials:
+            res["baselines_trials"] = baselines_trials
+            res["identifier_rms_rel_same_windows"] = rms(err[:baselines_trials])
+            res["ls_rms_rel"] = rms(ls)
+            res["ekf_rms_rel"] = rms(ek[:baselines_trials])
+        res["ekf_trials"] = ekf_trials
+        res["identifier_rms_rel_ekf_windows"] = rms(err[:ekf_trials])
+        res["ekf_rms_rel_all"] = rms(ek)
     return res
 
 

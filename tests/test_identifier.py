@@ -79,6 +79,15 @@ def test_identifies_L_and_R_and_holds_C(spec, small):
     assert 0.5 < small.val["z_spread"]["L"] < 1.5         # sigma is calibrated on held-out windows
 
 
+def test_the_ekf_baseline_runs_on_more_windows_than_the_fit(spec, small):
+    """against_limit's ekf_trials: the EKF alone on the first that many of the same windows,
+    the identifier's RMS beside it on the same ones; L within 1 % for both on a steady window
+    of 64 periods."""
+    r = ID.against_limit(spec, small, "steady", 64, 6, ekf_trials=3)
+    assert r["ekf_trials"] == 3 and "ls_rms_rel" not in r
+    assert r["ekf_rms_rel_all"]["L"] < 0.01 and r["identifier_rms_rel_ekf_windows"]["L"] < 0.01
+
+
 def test_gate_holds_uninformed_estimates():
     prior = np.array([10e-6, 1e-3, 100.0, 0.02, 0.005])
     gate = ID.Gate(prior)
