@@ -221,6 +221,11 @@ IDENTIFIER_OUTPUTS = tuple(f"ln_{p}" for p in PINN_PARAMS) + tuple(f"ln_sigma_{p
 # its gate (issue 12, item 3): an estimate is taken where its sigma is at most this (the issue's
 # absolute targets), else the last taken value is held
 IDENTIFIER_GATE = {"L": 0.01, "C": 0.01, "R": 0.02, "R_L": 0.10, "R_C": 0.10}
+# its L guess from the two slopes (pinn.identifier.two_slope_L) applies where the current flows at
+# mid-off in every period: the mid-off mean, less this many times its spread with the duty, above
+# this share of the on-interval rise (the features' C tests the same)
+TWO_SLOPE_SPREADS = 3.0
+TWO_SLOPE_FLOOR = 0.1
 
 
 def nominal_theta(spec: Spec) -> tuple[float, ...]:
@@ -271,13 +276,19 @@ def ccm_boundary(V_in: float, V_o: float, T_s: float, L: float) -> tuple[float, 
     return design.ccm_boundary(V_in, V_o, T_s, L)
 
 
+# the identifier's features as pinn.identifier.features forms them: a network trained on other
+# features reads these wrongly. 2: the L guess from the two slopes (before: the rise alone)
+IDENTIFIER_FEATURES_VERSION = 2
+
+
 def identifier_hash(spec: Spec) -> str:
     """What a windowed identifier's training depends on: the PINN's design hash (converter,
-    sampling, duty set, envelope, plant, drift ranges) and the identifier's own architecture
-    and physics (pinn/identifier.py)."""
+    sampling, duty set, envelope, plant, drift ranges), the identifier's own architecture
+    and physics (pinn/identifier.py) and its features' version."""
     import hashlib
     s = spec.pinn.identifier
-    text = f"{training_hash(spec)}|{s.samples_per_period}|{list(s.hidden)}|{s.physics}" if s else ""
+    text = (f"{training_hash(spec)}|{s.samples_per_period}|{list(s.hidden)}|{s.physics}"
+            f"|features {IDENTIFIER_FEATURES_VERSION}") if s else ""
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -96,7 +96,8 @@ def formats(spec: Spec, q_step: dict[str, int], net_inputs: dict[str, int]) -> F
     consts = {"u_i": 2.0 ** -qi, "u_v": 2.0 ** -qv, "u_n": 2.0 ** -qn, "u_v3": 2.0 ** -qv / 3, "T": T,
               "min_rise": 1e-3, "min_dv": 0.1, "min_i": 1e-3, "half_per_T": 0.5 / T, "one": 1.0,
               "var_min": 1e-12, "inv_L0": 1.0 / c.L, "inv_R0": 1.0 / c.R_load,
-              "h_unit": 1.0 if plant else 0.5, "half": 0.5, "three": 3.0, "tenth": 0.1,
+              "h_unit": 1.0 if plant else 0.5, "half": 0.5, "spreads": contract.TWO_SLOPE_SPREADS,
+              "floor": contract.TWO_SLOPE_FLOOR,
               "R_on": R_on, "R_D": R_D, "V_F": V_F, "R_C0": c.R_C}
     clamp = tuple((math.ceil(lo * 2 ** q), math.floor(hi * 2 ** q)) for (lo, hi), q in zip(ranges, q_in))
     return FeatureFormats(spec.c_prefix, q_in, q_grid, clamp, ticks, s.window_periods, 1 if plant else 0,
@@ -208,8 +209,8 @@ def feature_values(f: FeatureFormats, s: FeatureSums) -> list[XF]:
     r1 = xf_sub(V_in, xf_mul(k["R_on"], i_mid_on))
     r2 = xf_sub(xf_sub(xf_sub(V_in, xf_mul(k["R_D"], i_b)), k["V_F"]), v_b)
     den = xf_sub(xf_mul(xf_mul(rise, i_b), h_mean), xf_mul(xf_mul(fall, i_mid_on), d_mean))
-    margin = xf_mul(k["three"], slope[I_MID_OFF])
-    floor = xf_mul(k["tenth"], rise)
+    margin = xf_mul(k["spreads"], slope[I_MID_OFF])
+    floor = xf_mul(k["floor"], rise)
     above_lo = xf_gt(xf_sub(i_mid_off, margin), floor)
     above_hi = xf_gt(xf_add(i_mid_off, margin), floor)
     den_pos = xf_gt(den, XF(0, 0))

@@ -184,7 +184,8 @@ def two_slope_L(spec: Spec, rise, i_mid_on, i_off, i_mid_off, v_mid_off, slope_m
     r1 = V_in - los.R_on * i_mid_on
     r2 = V_in - los.R_D * i_b - los.V_F - v_b
     den = rise * i_b * h_mean - fall * i_mid_on * d_mean
-    flows = (i_mid_off - 3 * np.abs(slope_mid_off) > 0.1 * rise) & (den > 0)
+    flows = ((i_mid_off - contract.TWO_SLOPE_SPREADS * np.abs(slope_mid_off) > contract.TWO_SLOPE_FLOOR * rise)
+             & (den > 0))
     L_two = T * (r1 * i_b - r2 * i_mid_on) * d_mean * h_mean / np.where(flows, den, 1.0)
     return np.where(flows, L_two, L_rise)
 

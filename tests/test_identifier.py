@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from codegen import contract
+from codegen.errors import PecgenError
 from pinn import identifiability as I
 from pinn import identifier as ID
 from pinn.train import export_onnx
@@ -86,6 +87,16 @@ def test_the_ekf_baseline_runs_on_more_windows_than_the_fit(spec, small):
     r = ID.against_limit(spec, small, "steady", 64, 6, ekf_trials=3)
     assert r["ekf_trials"] == 3 and "ls_rms_rel" not in r
     assert r["ekf_rms_rel_all"]["L"] < 0.01 and r["identifier_rms_rel_ekf_windows"]["L"] < 0.01
+
+
+def test_a_model_trained_on_other_features_is_refused(spec, monkeypatch):
+    """The design hash stamped in the identifier's ONNX covers its features' version
+    (contract.IDENTIFIER_FEATURES_VERSION): the committed model is read, and the same file is
+    refused once the features are another version's, naming the fix."""
+    ID.OnnxIdentifier(spec)
+    monkeypatch.setattr(contract, "IDENTIFIER_FEATURES_VERSION", contract.IDENTIFIER_FEATURES_VERSION - 1)
+    with pytest.raises(PecgenError, match="trained for another design.*pecgen train SPEC --identifier"):
+        ID.OnnxIdentifier(spec)
 
 
 def test_gate_holds_uninformed_estimates():
@@ -286,7 +297,6 @@ def test_train_identifier_cli_writes_a_stamped_onnx_the_loop_reads(tmp_path, cap
     network; another design's model is refused, naming the fix."""
     import json
 
-    from codegen.errors import PecgenError
     from pecgen.cli import main
 
     from .conftest import SPEC, edited_spec

@@ -67,8 +67,8 @@ static void ident_features(const pmlkboostevm_ident_acc_t *a, int32_t features[3
     static const pec_xf_t K_INV_R0 = { INT32_C(1374389535), -37 };
     static const pec_xf_t K_H_UNIT = { INT32_C(1073741824), -30 };
     static const pec_xf_t K_HALF = { INT32_C(1073741824), -31 };
-    static const pec_xf_t K_THREE = { INT32_C(1610612736), -29 };
-    static const pec_xf_t K_TENTH = { INT32_C(1717986918), -34 };
+    static const pec_xf_t K_SPREADS = { INT32_C(1610612736), -29 };
+    static const pec_xf_t K_FLOOR = { INT32_C(1717986918), -34 };
     static const pec_xf_t K_R_ON = { INT32_C(2061584302), -37 };
     static const pec_xf_t K_R_D = { INT32_C(1374389535), -36 };
     static const pec_xf_t K_V_F = { INT32_C(1932735283), -32 };
@@ -142,8 +142,8 @@ static void ident_features(const pmlkboostevm_ident_acc_t *a, int32_t features[3
     r1 = pec_xf_sub(V_in, pec_xf_mul(K_R_ON, i_mid_on));
     r2 = pec_xf_sub(pec_xf_sub(pec_xf_sub(V_in, pec_xf_mul(K_R_D, i_b)), K_V_F), v_b);
     den = pec_xf_sub(pec_xf_mul(pec_xf_mul(rise, i_b), h_mean), pec_xf_mul(pec_xf_mul(fall, i_mid_on), d_mean));
-    margin = pec_xf_mul(K_THREE, v[14]);
-    floor_i = pec_xf_mul(K_TENTH, rise);
+    margin = pec_xf_mul(K_SPREADS, v[14]);
+    floor_i = pec_xf_mul(K_FLOOR, rise);
     above_lo = pec_xf_gt(pec_xf_sub(i_mid_off, margin), floor_i);
     above_hi = pec_xf_gt(pec_xf_add(i_mid_off, margin), floor_i);
     den_pos = pec_xf_gt(den, zero);
