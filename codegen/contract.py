@@ -277,9 +277,8 @@ def ccm_boundary(V_in: float, V_o: float, T_s: float, L: float) -> tuple[float, 
 
 
 # the identifier's features as pinn.identifier.features forms them: a network trained on other
-# features reads these wrongly. 2: the L guess from the two slopes (before: the rise alone); 3:
-# the R guess's diode current falls at the measured off slope where those apply
-IDENTIFIER_FEATURES_VERSION = 3
+# features reads these wrongly. 2: the L guess from the two slopes (before: the rise alone)
+IDENTIFIER_FEATURES_VERSION = 2
 
 
 def identifier_hash(spec: Spec) -> str:

@@ -25,8 +25,7 @@ from . import __version__, contract, emit, xf
 from .errors import PecgenError
 from .health_codegen import round_shr
 from .spec import Spec
-from .xf import (XF, XF_COST, Cost, _c, times, xf_add, xf_const, xf_div, xf_gt, xf_ln, xf_mul, xf_neg, xf_norm,
-                 xf_sqrt, xf_sub, xf_to_iq)
+from .xf import XF, XF_COST, Cost, _c, xf_add, xf_const, xf_div, xf_gt, xf_ln, xf_mul, xf_norm, xf_sqrt, xf_sub, xf_to_iq, times
 
 INSTANTS = ("start", "mid_on", "turn_off", "mid_off")
 SAMPLE_NAMES = [f"{ch}_{inst}" for inst in INSTANTS for ch in ("i_L", "v_o")]   # y_j, j = 2 instant + channel
@@ -98,7 +97,7 @@ def formats(spec: Spec, q_step: dict[str, int], net_inputs: dict[str, int]) -> F
               "min_rise": 1e-3, "min_dv": 0.1, "min_i": 1e-3, "half_per_T": 0.5 / T, "one": 1.0,
               "var_min": 1e-12, "inv_L0": 1.0 / c.L, "inv_R0": 1.0 / c.R_load,
               "h_unit": 1.0 if plant else 0.5, "half": 0.5, "spreads": contract.TWO_SLOPE_SPREADS,
-              "floor": contract.TWO_SLOPE_FLOOR, "min_rate": 1e3,
+              "floor": contract.TWO_SLOPE_FLOOR,
               "R_on": R_on, "R_D": R_D, "V_F": V_F, "R_C0": c.R_C}
     clamp = tuple((math.ceil(lo * 2 ** q), math.floor(hi * 2 ** q)) for (lo, hi), q in zip(ranges, q_in))
     return FeatureFormats(spec.c_prefix, q_in, q_grid, clamp, ticks, s.window_periods, 1 if plant else 0,
@@ -215,17 +214,11 @@ def feature_values(f: FeatureFormats, s: FeatureSums) -> list[XF]:
     above_lo = xf_gt(xf_sub(i_mid_off, margin), floor)
     above_hi = xf_gt(xf_add(i_mid_off, margin), floor)
     den_pos = xf_gt(den, XF(0, 0))
-    flows = above_lo and above_hi and den_pos
-    if flows:
+    if above_lo and above_hi and den_pos:
         L = xf_div(xf_mul(xf_mul(xf_mul(k["T"], xf_sub(xf_mul(r1, i_b), xf_mul(r2, i_mid_on))), d_mean), h_mean), den)
     dv = xf_sub(v_o, V_in)
-    if flows:                                                         # the measured off slope
-        rate = xf_div(xf_neg(fall), xf_mul(h_mean, k["T"]))
-    else:                                                             # the lossless circuit's
-        rate = xf_div(_max(dv, k["min_dv"]), L)
-    rate = _max(rate, k["min_rate"])
-    t_fall = _min(xf_div(i_off, rate), xf_mul(xf_sub(k["one"], d_mean), k["T"]))
-    i_end = _max(xf_sub(i_off, xf_mul(rate, t_fall)), XF(0, 0))
+    t_fall = _min(xf_div(xf_mul(L, i_off), _max(dv, k["min_dv"])), xf_mul(xf_sub(k["one"], d_mean), k["T"]))
+    i_end = _max(xf_sub(i_off, xf_div(xf_mul(dv, t_fall), L)), XF(0, 0))
     i_diode = xf_mul(xf_mul(xf_add(i_off, i_end), k["half_per_T"]), t_fall)
     R = xf_div(v_o, _max(i_diode, k["min_i"]))                        # the power balance on the diode's current
     return (mean + slope + change

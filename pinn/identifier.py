@@ -146,16 +146,11 @@ def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float, T: float,
     i_start, i_mid_on, i_off, i_mid_off = m[:, 0], m[:, 2], m[:, 4], m[:, 6]
     v_o = m[:, 3::2].mean(1)
     rise = np.maximum(i_off - i_start, 1e-3)
-    h_mean = acc["s_h"] / N
-    L_guess, flows = two_slope_L(spec, rise, i_mid_on, i_off, i_mid_off, m[:, 7], duty_slope[:, 6], V_in, d_mean,
-                                 h_mean, T, guess_losses(spec) if losses is None else losses)
-    # the R guess: the power balance on the diode's current, which falls at the measured off
-    # slope where the two slopes apply, else at the lossless circuit's (v_o - V_in) / L
-    fall_rate = np.where(flows, (i_off - i_mid_off) / (h_mean * T),
-                         np.maximum(v_o - V_in, 0.1) / L_guess)
-    fall_rate = np.maximum(fall_rate, 1e3)              # A/s: a current that does not fall is CCM
-    t_fall = np.minimum(i_off / fall_rate, (1 - d_mean) * T)
-    i_end = np.maximum(i_off - fall_rate * t_fall, 0.0)
+    L_guess = two_slope_L(spec, rise, i_mid_on, i_off, i_mid_off, m[:, 7], duty_slope[:, 6], V_in, d_mean,
+                          acc["s_h"] / N, T, guess_losses(spec) if losses is None else losses)
+    # the R guess: the lossless circuit's diode current
+    t_fall = np.minimum(L_guess * i_off / np.maximum(v_o - V_in, 0.1), (1 - d_mean) * T)
+    i_end = np.maximum(i_off - (v_o - V_in) * t_fall / L_guess, 0.0)
     i_diode = 0.5 * (i_off + i_end) * t_fall / T
     R_guess = v_o / np.maximum(i_diode, 1e-3)
     one = np.ones((len(m), 1))
@@ -181,7 +176,7 @@ def two_slope_L(spec: Spec, rise, i_mid_on, i_off, i_mid_off, v_mid_off, slope_m
     with s_on = rise / (d T), s_off = (i_mid_off - i_off) / (h T), i_a the mid-on current,
     i_b the mean of the turn-off and mid-off currents and v_b the output there (the mid-off
     sample plus R_C0 (i_b - i_mid_off)). Elsewhere, the lossless on-interval rise
-    V_in d T / rise. Returns L and where the two slopes applied."""
+    V_in d T / rise."""
     L_rise = V_in * d_mean * T / rise
     fall = i_mid_off - i_off
     i_b = 0.5 * (i_off + i_mid_off)
@@ -192,7 +187,7 @@ def two_slope_L(spec: Spec, rise, i_mid_on, i_off, i_mid_off, v_mid_off, slope_m
     flows = ((i_mid_off - contract.TWO_SLOPE_SPREADS * np.abs(slope_mid_off) > contract.TWO_SLOPE_FLOOR * rise)
              & (den > 0))
     L_two = T * (r1 * i_b - r2 * i_mid_on) * d_mean * h_mean / np.where(flows, den, 1.0)
-    return np.where(flows, L_two, L_rise), flows
+    return np.where(flows, L_two, L_rise)
 
 
 @dataclass

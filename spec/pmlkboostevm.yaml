@@ -256,7 +256,7 @@ pinn:
   identifier:
     samples_per_period: 4       # ePWM-triggered SOCs: start, mid-on, turn-off, mid-off
     window_periods: 256         # on-first periods per estimate (427 us)
-    # One period in `every` is read. CPU2 (pecgen audit): 258 % at 1, 94 % at 4. 4 is the
+    # One period in `every` is read. CPU2 (pecgen audit): 257 % at 1, 94 % at 4. 4 is the
     # sparsest that keeps the drift and saturation scenarios' figures (docs/pinn.md).
     every: 4
     physics: plant              # trained with sim/'s R_on, R_D, V_F and the ePWM tick grid

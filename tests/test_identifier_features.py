@@ -191,8 +191,8 @@ def test_the_audit_prices_the_features_from_their_c(built):
     name = comp.spec.c_prefix
     c = comp.files[f"{name}_ident_features.c"]
     calls = IF.xf_calls(c)
-    # 8 divisions, the two-slope L guess's and the R guess's measured fall rate
-    assert calls["ln"] == 3 and calls["sqrt"] == 1 and calls["div"] == 10 and calls["to_iq"] == len(f.order)
+    # 8 divisions, and the two-slope L guess's
+    assert calls["ln"] == 3 and calls["sqrt"] == 1 and calls["div"] == 9 and calls["to_iq"] == len(f.order)
     a = audit(comp)
     obs, feat = a["functions"][f"{name}_ident_observe"], a["functions"][f"{name}_ident_features"]
     every = comp.spec.pinn.identifier.every
