@@ -87,10 +87,10 @@ def formats(spec: Spec, q_step: dict[str, int], net_inputs: dict[str, int]) -> F
     if unknown:
         raise PecgenError(f"{s.model}: the identifier's inputs {unknown} are not features pecgen forms; "
                           "fix: pecgen train SPEC --identifier --force")
-    T = ticks / spec.target.pwm_clock_hz if s.physics == "plant" else spec.T_s
+    plant = s.physics == "plant"          # the tick grid: mid-off at (ticks - n_on) // 2 ticks after turn-off
+    T = ticks / spec.target.pwm_clock_hz if plant else spec.T_s
     qi, qv, qn = q_grid
     c = spec.converter
-    plant = s.physics == "plant"          # mid-off at (ticks - n_on) // 2 ticks after turn-off; else at half
     # the losses the L guess accounts for (pinn.identifier.guess_losses)
     R_on, R_D, V_F = (spec.plant.R_on, spec.plant.R_D, spec.plant.V_F) if plant else (0.0, 0.0, 0.0)
     consts = {"u_i": 2.0 ** -qi, "u_v": 2.0 ** -qv, "u_n": 2.0 ** -qn, "u_v3": 2.0 ** -qv / 3, "T": T,
@@ -324,7 +324,8 @@ def render(spec: Spec, f: FeatureFormats) -> dict[str, str]:
                every=spec.pinn.identifier.every,
                consts={k: xf.literal(v) for k, v in f.consts.items()},
                order=", ".join(str(i) for i in f.order), q_out=", ".join(str(q) for q in f.q_out),
-               i_off=I_OFF, i_start=I_START, i_mid_on=I_MID_ON, i_mid_off=I_MID_OFF, v_mid_off=V_MID_OFF, v_o_sum=" + ".join(f"a->s_y[{j}]" for j in V_O))
+               i_off=I_OFF, i_start=I_START, i_mid_on=I_MID_ON, i_mid_off=I_MID_OFF, v_mid_off=V_MID_OFF,
+               v_o_sum=" + ".join(f"a->s_y[{j}]" for j in V_O))
     return {f"{f.name}_ident_features.h": env.get_template("ident_features.h.j2").render(**ctx),
             f"{f.name}_ident_features.c": env.get_template("ident_features.c.j2").render(**ctx),
             "pecgen_xf.h": xf.render_header()}
