@@ -228,6 +228,15 @@ TWO_SLOPE_SPREADS = 3.0
 TWO_SLOPE_FLOOR = 0.1
 
 
+def identifier_losses(spec: Spec) -> tuple[float, float, float]:
+    """R_on, R_D and V_F as the identifier's L guess accounts for them: the plant's where its
+    network trains with ``pinn.identifier.physics: plant``, else none."""
+    s = spec.pinn.identifier if spec.pinn is not None else None
+    if s is not None and s.physics == "plant":
+        return spec.plant.R_on, spec.plant.R_D, spec.plant.V_F
+    return 0.0, 0.0, 0.0
+
+
 def nominal_theta(spec: Spec) -> tuple[float, ...]:
     """theta_0, in PINN_PARAMS order: the converter section's L, C, R_load, R_L and R_C (the
     identifier's outputs are ln(theta / theta_0))."""

@@ -91,8 +91,7 @@ def formats(spec: Spec, q_step: dict[str, int], net_inputs: dict[str, int]) -> F
     T = ticks / spec.target.pwm_clock_hz if plant else spec.T_s
     qi, qv, qn = q_grid
     c = spec.converter
-    # the losses the L guess accounts for (pinn.identifier.guess_losses)
-    R_on, R_D, V_F = (spec.plant.R_on, spec.plant.R_D, spec.plant.V_F) if plant else (0.0, 0.0, 0.0)
+    R_on, R_D, V_F = contract.identifier_losses(spec)     # the losses the L guess accounts for
     consts = {"u_i": 2.0 ** -qi, "u_v": 2.0 ** -qv, "u_n": 2.0 ** -qn, "u_v3": 2.0 ** -qv / 3, "T": T,
               "min_rise": 1e-3, "min_dv": 0.1, "min_i": 1e-3, "half_per_T": 0.5 / T, "one": 1.0,
               "var_min": 1e-12, "inv_L0": 1.0 / c.L, "inv_R0": 1.0 / c.R_load,

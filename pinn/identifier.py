@@ -161,8 +161,7 @@ def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float, T: float,
 def guess_losses(spec: Spec) -> I.Losses:
     """The losses the L guess accounts for by default: the plant's where the spec's
     identifier trains with ``physics: plant``, else none."""
-    s = spec.pinn.identifier
-    return I.Losses.of_plant(spec) if s is not None and s.physics == "plant" else I.Losses()
+    return I.Losses(*contract.identifier_losses(spec))
 
 
 def two_slope_L(spec: Spec, rise, i_mid_on, i_off, i_mid_off, v_mid_off, slope_mid_off, V_in: float, d_mean: float,
