@@ -319,10 +319,9 @@ def nominal_parameters(spec: Spec) -> np.ndarray:
     return np.array([*contract.nominal_theta(spec), 0.0, 0.0, 2 * spec.converter.R_load])
 
 
-def fisher_per_period(spec: Spec, kind: str, periods: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per period and instant, the Fisher information contribution J^T Sigma^-1 J for the
-    parameter vector p (8 entries; R_before only counts for a load step). Returns
-    (F (periods, 4, 8, 8), p)."""
+def sensitivities(spec: Spec, kind: str, periods: int) -> tuple[np.ndarray, np.ndarray]:
+    """d y / d p of every sample of the window (``window``) on the nominal periodic orbit, by
+    central differences: (J (8, periods, 4, 2), p). R_before's row is 0 except at a load step."""
     p = nominal_parameters(spec)
     win = window(spec, kind, periods)
     p[5:7] = periodic_orbit(spec, p, win.d[0], bool(win.before[0]))
@@ -333,12 +332,19 @@ def fisher_per_period(spec: Spec, kind: str, periods: int) -> tuple[np.ndarray, 
         rows[2 * j, j] += h[j]
         rows[2 * j + 1, j] -= h[j]
     y, _ = simulate(rows, win, spec.converter.V_in, spec.T_s)
-    J = (y[0::2] - y[1::2]) / h[:, None, None, None]              # (8, periods, 4, 2)
+    J = (y[0::2] - y[1::2]) / (2 * h[:, None, None, None])
     if kind != "load_step":
         J[7] = 0.0                                                  # R_before does not exist
+    return J, p
+
+
+def fisher_per_period(spec: Spec, kind: str, periods: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per period and instant, the Fisher information contribution J^T Sigma^-1 J for the
+    parameter vector p (8 entries; R_before only counts for a load step). Returns
+    (F (periods, 4, 8, 8), p)."""
+    J, p = sensitivities(spec, kind, periods)
     w = 1.0 / adc_sigma(spec) ** 2
-    F = np.einsum("apjc,bpjc,c->pjab", J, J, w)
-    return F, p
+    return np.einsum("apjc,bpjc,c->pjab", J, J, w), p
 
 
 def crlb(F: np.ndarray, p: np.ndarray, kind: str) -> np.ndarray:

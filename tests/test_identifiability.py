@@ -48,6 +48,21 @@ def test_the_esr_shows_in_v_o_while_the_diode_conducts(spec):
     assert moved == pytest.approx(drop, rel=0.05)
 
 
+def test_the_sensitivities_are_the_derivatives(spec):
+    """The Fisher matrix's J is d y / d p: against a one-sided difference of the same window
+    (a J twice too large, as the central difference over h once was, halves every CRLB)."""
+    J, p = I.sensitivities(spec, "load_step", 8)
+    win = I.window(spec, "load_step", 8)
+    y0, _ = I.simulate(p[None], win, spec.converter.V_in, spec.T_s)
+    for j, eps in ((0, 1e-6), (1, 1e-6), (2, 1e-6), (6, 1e-4), (7, 1e-6)):
+        q = p.copy()
+        q[j] += eps * abs(p[j])
+        y1, _ = I.simulate(q[None], win, spec.converter.V_in, spec.T_s)
+        one_sided = (y1[0] - y0[0]) / (eps * abs(p[j]))
+        scale = np.abs(one_sided).max()
+        assert np.abs(J[j] - one_sided).max() < 1e-3 * scale, I.PARAMS[j] if j < 5 else j
+
+
 @pytest.fixture(scope="module")
 def crlb(spec):
     return I.analyse(spec, windows=(16, 64, 256))
