@@ -221,11 +221,17 @@ IDENTIFIER_OUTPUTS = tuple(f"ln_{p}" for p in PINN_PARAMS) + tuple(f"ln_sigma_{p
 # its gate (issue 12, item 3): an estimate is taken where its sigma is at most this (the issue's
 # absolute targets), else the last taken value is held
 IDENTIFIER_GATE = {"L": 0.01, "C": 0.01, "R": 0.02, "R_L": 0.10, "R_C": 0.10}
-# its L guess from the two slopes (pinn.identifier.two_slope_L) applies where the current flows at
-# mid-off in every period: the mid-off mean, less this many times its spread with the duty, above
-# this share of the on-interval rise (the features' C tests the same)
+# its L and R_L guesses from the two slopes (pinn.identifier.two_slope) apply where the current
+# flows at mid-off in every period: the mid-off mean, less this many times its spread with the duty,
+# above this share of the on-interval rise (the features' C tests the same)
 TWO_SLOPE_SPREADS = 3.0
 TWO_SLOPE_FLOOR = 0.1
+# the R_L and R_C guesses, R_L / R_L0 and R_C / R_C0, saturated to these ranges (noise on short
+# windows, and near a small determinant)
+R_L_GUESS_RANGE = (-4.0, 6.0)
+R_C_GUESS_RANGE = (-4.0, 6.0)
+# the R guess's fall (pinn.identifier.diode_R): passes for its mean current's resistive drop
+R_GUESS_PASSES = 2
 
 
 def identifier_losses(spec: Spec) -> tuple[float, float, float]:
@@ -286,8 +292,9 @@ def ccm_boundary(V_in: float, V_o: float, T_s: float, L: float) -> tuple[float, 
 
 
 # the identifier's features as pinn.identifier.features forms them: a network trained on other
-# features reads these wrongly. 2: the L guess from the two slopes (before: the rise alone)
-IDENTIFIER_FEATURES_VERSION = 2
+# features reads these wrongly. 2: the L guess from the two slopes (before: the rise alone);
+# 3: and their R_L guess, the R guess's fall with the losses and the R_C guess
+IDENTIFIER_FEATURES_VERSION = 3
 
 
 def identifier_hash(spec: Spec) -> str:

@@ -32,7 +32,8 @@ SAMPLE_NAMES = [f"{ch}_{inst}" for inst in INSTANTS for ch in ("i_L", "v_o")]   
 N_SAMPLES = len(SAMPLE_NAMES)
 FEATURE_NAMES = ([f"mean_{s}" for s in SAMPLE_NAMES] + [f"duty_slope_{s}" for s in SAMPLE_NAMES]
                  + [f"change_{s}" for s in SAMPLE_NAMES]
-                 + ["d_mean", "d_spread", "V_in", "ln_N", "ln_L_guess", "ln_R_guess"])   # pinn.identifier's
+                 + ["d_mean", "d_spread", "V_in", "ln_N", "ln_L_guess", "ln_R_guess", "R_L_guess",
+                    "R_C_guess"])                                                      # pinn.identifier's
 YBITS = 17                 # |y| < 2^YBITS on its grid
 Q_MAX = 12                 # the finest grid, 2^-12 A or V (below a 12-bit ADC's LSB)
 K_MAX = 1 << 16            # a read this many periods or more after the window's first starts a new window
@@ -40,7 +41,7 @@ K_MAX = 1 << 16            # a read this many periods or more after the window's
 # for n <= 2^14
 MAX_WINDOW = 1 << 14
 I_START, I_MID_ON, I_OFF, I_MID_OFF = 0, 2, 4, 6   # y_j: i_L at the period's start, mid-on, turn-off, mid-off
-V_MID_OFF = 7              # y_j: v_o at mid-off
+V_OFF, V_MID_OFF = 5, 7     # y_j: v_o at turn-off and mid-off
 V_O = (3, 5, 7)            # v_o at mid-on, turn-off, mid-off: pinn.identifier.features' v_o
 
 
@@ -94,10 +95,13 @@ def formats(spec: Spec, q_step: dict[str, int], net_inputs: dict[str, int]) -> F
     R_on, R_D, V_F = contract.identifier_losses(spec)     # the losses the L guess accounts for
     consts = {"u_i": 2.0 ** -qi, "u_v": 2.0 ** -qv, "u_n": 2.0 ** -qn, "u_v3": 2.0 ** -qv / 3, "T": T,
               "min_rise": 1e-3, "min_dv": 0.1, "min_i": 1e-3, "half_per_T": 0.5 / T, "one": 1.0,
-              "var_min": 1e-12, "inv_L0": 1.0 / c.L, "inv_R0": 1.0 / c.R_load,
+              "var_min": 1e-12, "inv_L0": 1.0 / c.L, "inv_R0": 1.0 / c.R_load, "inv_R_L0": 1.0 / c.R_L,
+              "R_L_lo": contract.R_L_GUESS_RANGE[0], "R_L_hi": contract.R_L_GUESS_RANGE[1],
               "h_unit": 1.0 if plant else 0.5, "half": 0.5, "spreads": contract.TWO_SLOPE_SPREADS,
               "floor": contract.TWO_SLOPE_FLOOR,
-              "R_on": R_on, "R_D": R_D, "V_F": V_F, "R_C0": c.R_C}
+              "R_on": R_on, "R_D": R_D, "V_F": V_F, "R_C0": c.R_C, "R_L0": c.R_L, "R_DC": R_D + c.R_C,
+              "T_per_C0": T / c.C, "inv_R_C0": 1.0 / c.R_C, "R_C_lo": contract.R_C_GUESS_RANGE[0],
+              "R_C_hi": contract.R_C_GUESS_RANGE[1]}
     clamp = tuple((math.ceil(lo * 2 ** q), math.floor(hi * 2 ** q)) for (lo, hi), q in zip(ranges, q_in))
     return FeatureFormats(spec.c_prefix, q_in, q_grid, clamp, ticks, s.window_periods, 1 if plant else 0,
                           tuple(FEATURE_NAMES.index(n) for n in net_inputs), tuple(net_inputs.values()),
@@ -199,7 +203,7 @@ def feature_values(f: FeatureFormats, s: FeatureSums) -> list[XF]:
     rise = _max(xf_mul(xf_norm(s.s_y[I_OFF] - s.s_y[I_START], 0), unit_n[0]), k["min_rise"])
     v_o = xf_mul(xf_norm(sum(s.s_y[j] for j in V_O), 0), xf_mul(inv_n, k["u_v3"]))
     L = xf_div(xf_mul(xf_mul(V_in, d_mean), k["T"]), rise)          # the on-interval rise: V_in d T / di
-    # the two slopes (pinn.identifier.two_slope_L), where the current flows at mid-off
+    # the two slopes (pinn.identifier.two_slope), where the current flows at mid-off: L and R_L
     i_mid_on, i_mid_off = mean[I_MID_ON], mean[I_MID_OFF]
     h_mean = xf_mul(xf_mul(xf_norm(s.s_h, 0), inv_nt), k["h_unit"])
     fall = xf_sub(i_mid_off, i_off)
@@ -213,15 +217,35 @@ def feature_values(f: FeatureFormats, s: FeatureSums) -> list[XF]:
     above_lo = xf_gt(xf_sub(i_mid_off, margin), floor)
     above_hi = xf_gt(xf_add(i_mid_off, margin), floor)
     den_pos = xf_gt(den, XF(0, 0))
-    if above_lo and above_hi and den_pos:
+    R_L = k["one"]                                                  # R_L / R_L0: no information
+    flows = above_lo and above_hi and den_pos
+    if flows:
         L = xf_div(xf_mul(xf_mul(xf_mul(k["T"], xf_sub(xf_mul(r1, i_b), xf_mul(r2, i_mid_on))), d_mean), h_mean), den)
-    dv = xf_sub(v_o, V_in)
-    t_fall = _min(xf_div(xf_mul(L, i_off), _max(dv, k["min_dv"])), xf_mul(xf_sub(k["one"], d_mean), k["T"]))
-    i_end = _max(xf_sub(i_off, xf_div(xf_mul(dv, t_fall), L)), XF(0, 0))
+        R_L = xf_mul(xf_div(xf_sub(xf_mul(xf_mul(r2, rise), h_mean), xf_mul(xf_mul(r1, fall), d_mean)), den),
+                     k["inv_R_L0"])
+        R_L = _min(_max(R_L, k["R_L_lo"]), k["R_L_hi"])
+    # the power balance on the diode's current (pinn.identifier.diode_R), its fall with the losses
+    r_fall = xf_add(xf_mul(R_L, k["R_L0"]), k["R_DC"])
+    dv0 = xf_add(xf_sub(v_o, V_in), k["V_F"])
+    t_off = xf_mul(xf_sub(k["one"], d_mean), k["T"])
+    t_off_per_L = xf_div(t_off, L)
+    i_end = XF(0, 0)
+    for _ in range(contract.R_GUESS_PASSES):
+        dv = _max(xf_add(dv0, xf_mul(xf_mul(r_fall, xf_add(i_off, i_end)), k["half"])), k["min_dv"])
+        i_end = _max(xf_sub(i_off, xf_mul(dv, t_off_per_L)), XF(0, 0))      # 0 where the current stops (DCM)
+    t_fall = _min(xf_div(xf_mul(L, i_off), dv), t_off)
     i_diode = xf_mul(xf_mul(xf_add(i_off, i_end), k["half_per_T"]), t_fall)
-    R = xf_div(v_o, _max(i_diode, k["min_i"]))                        # the power balance on the diode's current
+    i_R = _max(i_diode, k["min_i"])
+    R = xf_div(v_o, i_R)
+    # the ESR's step from turn-off to mid-off, less what C0 gained (pinn.identifier.esr_R_C)
+    R_C = k["one"]
+    if flows:
+        v_step = xf_mul(xf_norm(s.s_y[V_MID_OFF] - s.s_y[V_OFF], 0), unit_n[1])
+        gained = xf_mul(xf_mul(xf_sub(xf_mul(xf_add(i_off, i_mid_off), k["half"]), i_R), h_mean), k["T_per_C0"])
+        R_C = xf_mul(xf_div(xf_sub(v_step, gained), i_mid_off), k["inv_R_C0"])
+        R_C = _min(_max(R_C, k["R_C_lo"]), k["R_C_hi"])
     return (mean + slope + change
-            + [d_mean, d_spread, V_in, xf_ln(nx), xf_ln(xf_mul(L, k["inv_L0"])), xf_ln(xf_mul(R, k["inv_R0"]))])
+            + [d_mean, d_spread, V_in, xf_ln(nx), xf_ln(xf_mul(L, k["inv_L0"])), xf_ln(xf_mul(R, k["inv_R0"])), R_L, R_C])
 
 
 def features(f: FeatureFormats, s: FeatureSums) -> list[int]:
@@ -270,7 +294,7 @@ def features_inventory(c_text: str) -> Cost:
     out = _c(call=1, mul__int64x64=4 * N_SAMPLES + 5, mul__int64=3, add__int64=2 + 2 * N_SAMPLES + 1,
              compare=3 * N_SAMPLES,
              select=2 * N_SAMPLES, store=len(FEATURE_NAMES) * 2, table_load=2 * len(FEATURE_NAMES))
-    out += _c(compare=3)                  # the two-slope L's three tests
+    out += _c(compare=4, add__int64=1)    # the two slopes' three tests and the R_C guess's; its v_o step
     out += _c(N_SAMPLES + len(FEATURE_NAMES), loop_iteration=1)
     for op, n in sorted(xf_calls(c_text).items()):
         out += _c(call=n) + times(XF_COST[op], n)
@@ -323,7 +347,8 @@ def render(spec: Spec, f: FeatureFormats) -> dict[str, str]:
                every=spec.pinn.identifier.every,
                consts={k: xf.literal(v) for k, v in f.consts.items()},
                order=", ".join(str(i) for i in f.order), q_out=", ".join(str(q) for q in f.q_out),
-               i_off=I_OFF, i_start=I_START, i_mid_on=I_MID_ON, i_mid_off=I_MID_OFF, v_mid_off=V_MID_OFF,
+               r_guess_passes=contract.R_GUESS_PASSES,
+               i_off=I_OFF, i_start=I_START, i_mid_on=I_MID_ON, i_mid_off=I_MID_OFF, v_off=V_OFF, v_mid_off=V_MID_OFF,
                v_o_sum=" + ".join(f"a->s_y[{j}]" for j in V_O))
     return {f"{f.name}_ident_features.h": env.get_template("ident_features.h.j2").render(**ctx),
             f"{f.name}_ident_features.c": env.get_template("ident_features.c.j2").render(**ctx),

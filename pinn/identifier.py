@@ -54,7 +54,8 @@ N_SAMPLES = len(I.INSTANTS) * 2          # per period: 4 instants x [i_L, v_o]
 SAMPLE_NAMES = [f"{ch}_{inst}" for inst in I.INSTANTS for ch in ("i_L", "v_o")]
 FEATURE_NAMES = ([f"mean_{s}" for s in SAMPLE_NAMES] + [f"duty_slope_{s}" for s in SAMPLE_NAMES]
                  + [f"change_{s}" for s in SAMPLE_NAMES]
-                 + ["d_mean", "d_spread", "V_in", "ln_N", "ln_L_guess", "ln_R_guess"])
+                 + ["d_mean", "d_spread", "V_in", "ln_N", "ln_L_guess", "ln_R_guess", "R_L_guess",
+                    "R_C_guess"])
 GUESS = {"L": FEATURE_NAMES.index("ln_L_guess"), "R": FEATURE_NAMES.index("ln_R_guess")}
 PERIODS = (64, 4096)                     # training windows, log-uniform
 EXCITATIONS = ("steady", "dither", "mpc")  # in turn over the operating points
@@ -66,8 +67,8 @@ LIMIT = np.array([THRESHOLDS[p] for p in PARAMS])
 
 @dataclass(frozen=True)
 class IdentifierConfig:
-    batches: int = 100                   # operating points; each gives `per_batch` windows
-    per_batch: int = 400
+    batches: int = 400                   # operating points; each gives `per_batch` windows
+    per_batch: int = 100                 # (100 x 400 left R at 4,096 periods 0.08 to 0.34 % off)
     hidden: tuple[int, ...] = (64, 64)
     epochs: int = 500
     batch_size: int = 256
@@ -146,16 +147,32 @@ def features(spec: Spec, acc: dict[str, np.ndarray], V_in: float, T: float,
     i_start, i_mid_on, i_off, i_mid_off = m[:, 0], m[:, 2], m[:, 4], m[:, 6]
     v_o = m[:, 3::2].mean(1)
     rise = np.maximum(i_off - i_start, 1e-3)
-    L_guess = two_slope_L(spec, rise, i_mid_on, i_off, i_mid_off, m[:, 7], duty_slope[:, 6], V_in, d_mean,
-                          acc["s_h"] / N, T, guess_losses(spec) if losses is None else losses)
-    # the R guess: the lossless circuit's diode current
-    t_fall = np.minimum(L_guess * i_off / np.maximum(v_o - V_in, 0.1), (1 - d_mean) * T)
-    i_end = np.maximum(i_off - (v_o - V_in) * t_fall / L_guess, 0.0)
-    i_diode = 0.5 * (i_off + i_end) * t_fall / T
-    R_guess = v_o / np.maximum(i_diode, 1e-3)
+    los = guess_losses(spec) if losses is None else losses
+    h_mean = acc["s_h"] / N
+    L_guess, R_L_guess, flows = two_slope(spec, rise, i_mid_on, i_off, i_mid_off, m[:, 7], duty_slope[:, 6], V_in,
+                                          d_mean, h_mean, T, los)
+    R_guess = diode_R(spec, L_guess, R_L_guess, i_off, v_o, V_in, d_mean, T, los)
+    R_C_guess = esr_R_C(spec, i_off, i_mid_off, m[:, 7] - m[:, 5], v_o / R_guess, h_mean, T, flows)
     one = np.ones((len(m), 1))
     return np.concatenate([m, duty_slope, change, d_mean * one, math.sqrt(d_var) * one, V_in * one,
-                           math.log(N) * one, np.log(L_guess / nom[0])[:, None], np.log(R_guess / nom[2])[:, None]], 1)
+                           math.log(N) * one, np.log(L_guess / nom[0])[:, None], np.log(R_guess / nom[2])[:, None],
+                           R_L_guess[:, None], R_C_guess[:, None]], 1)
+
+
+def diode_R(spec: Spec, L, R_L_ratio, i_off, v_o, V_in: float, d_mean: float, T: float, los: I.Losses):
+    """The physics guess of R: the power balance v_o / R = the diode's mean current, a triangle
+    (DCM) or a trapezoid (CCM) falling from i_off at (v_o - V_in + V_F + (R_L + R_D + R_C0) i) / L,
+    with R_L from the two slopes and i the fall's mean current, (i_off + i_end) / 2, found in
+    contract.R_GUESS_PASSES passes from i_end = 0."""
+    r_fall = R_L_ratio * spec.converter.R_L + (los.R_D + spec.converter.R_C)
+    t_off = (1 - d_mean) * T
+    i_end = np.zeros_like(i_off)
+    for _ in range(contract.R_GUESS_PASSES):
+        dv = np.maximum(v_o - V_in + los.V_F + r_fall * 0.5 * (i_off + i_end), 0.1)
+        i_end = np.maximum(i_off - dv * t_off / L, 0.0)          # 0 where the current stops (DCM)
+    t_fall = np.minimum(L * i_off / dv, t_off)
+    i_diode = 0.5 * (i_off + i_end) * t_fall / T
+    return v_o / np.maximum(i_diode, 1e-3)
 
 
 def guess_losses(spec: Spec) -> I.Losses:
@@ -164,9 +181,10 @@ def guess_losses(spec: Spec) -> I.Losses:
     return I.Losses(*contract.identifier_losses(spec))
 
 
-def two_slope_L(spec: Spec, rise, i_mid_on, i_off, i_mid_off, v_mid_off, slope_mid_off, V_in: float, d_mean: float,
-                h_mean: float, T: float, los: I.Losses):
-    """The physics guess of L from the window's means (DCM or CCM).
+def two_slope(spec: Spec, rise, i_mid_on, i_off, i_mid_off, v_mid_off, slope_mid_off, V_in: float, d_mean: float,
+              h_mean: float, T: float, los: I.Losses):
+    """The physics guesses of L and of R_L / R_L0 from the window's means (DCM or CCM), and
+    where the two slopes apply (``flows``).
 
     Where the current still flows at the mid-off sample in every period (its mean less three
     times its spread with the duty above a tenth of the rise), the on and off slopes give L
@@ -175,7 +193,8 @@ def two_slope_L(spec: Spec, rise, i_mid_on, i_off, i_mid_off, v_mid_off, slope_m
     with s_on = rise / (d T), s_off = (i_mid_off - i_off) / (h T), i_a the mid-on current,
     i_b the mean of the turn-off and mid-off currents and v_b the output there (the mid-off
     sample plus R_C0 (i_b - i_mid_off)). Elsewhere, the lossless on-interval rise
-    V_in d T / rise."""
+    V_in d T / rise for L, and 1 for R_L / R_L0 (no information). R_L / R_L0 is saturated to
+    contract.R_L_GUESS_RANGE: near a small determinant it is noise."""
     L_rise = V_in * d_mean * T / rise
     fall = i_mid_off - i_off
     i_b = 0.5 * (i_off + i_mid_off)
@@ -185,8 +204,22 @@ def two_slope_L(spec: Spec, rise, i_mid_on, i_off, i_mid_off, v_mid_off, slope_m
     den = rise * i_b * h_mean - fall * i_mid_on * d_mean
     flows = ((i_mid_off - contract.TWO_SLOPE_SPREADS * np.abs(slope_mid_off) > contract.TWO_SLOPE_FLOOR * rise)
              & (den > 0))
-    L_two = T * (r1 * i_b - r2 * i_mid_on) * d_mean * h_mean / np.where(flows, den, 1.0)
-    return np.where(flows, L_two, L_rise)
+    safe = np.where(flows, den, 1.0)
+    L_two = T * (r1 * i_b - r2 * i_mid_on) * d_mean * h_mean / safe
+    R_L_two = np.clip((r2 * rise * h_mean - r1 * fall * d_mean) / safe / spec.converter.R_L, *contract.R_L_GUESS_RANGE)
+    return np.where(flows, L_two, L_rise), np.where(flows, R_L_two, 1.0), flows
+
+
+def esr_R_C(spec: Spec, i_off, i_mid_off, v_step, i_R, h_mean: float, T: float, flows):
+    """The physics guess of R_C / R_C0: from turn-off (the switch's topology: v_o = k v_C) to
+    mid-off (the diode's: k (v_C + R_C i)), v_o rises by ``v_step`` = R_C i_mid-off plus
+    what the capacitor gained, ((i_off + i_mid-off) / 2 - i_R) h T / C0 (k = R / (R + R_C)
+    taken as 1: 5e-5 at 100 ohm). Where the current does not flow at mid-off in every period
+    (``flows`` false), 1; saturated to contract.R_C_GUESS_RANGE."""
+    c = spec.converter
+    gained = (0.5 * (i_off + i_mid_off) - i_R) * h_mean * T / c.C
+    R_C = (v_step - gained) / np.where(flows, i_mid_off, 1.0) / c.R_C
+    return np.where(flows, np.clip(R_C, *contract.R_C_GUESS_RANGE), 1.0)
 
 
 @dataclass

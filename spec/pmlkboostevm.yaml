@@ -262,5 +262,5 @@ pinn:
     physics: plant              # trained with sim/'s R_on, R_D, V_F and the ePWM tick grid
     hidden: [64, 64]
     epochs: 500
-    windows: 40000              # 100 operating points x 400 windows
+    windows: 40000              # 400 operating points x 100 windows
     seed: 0

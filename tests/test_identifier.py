@@ -44,23 +44,67 @@ def test_features_from_running_sums_are_the_window_statistics(spec):
     assert np.all(held[:, [col[f"duty_slope_{s}"] for s in ID.SAMPLE_NAMES]] == 0)
 
 
-@pytest.mark.parametrize("R, tol", [(12.0, 1e-4), (24.0, 1e-4), (100.0, 1e-4), (500.0, 0.01)])
-def test_physics_guess_of_L(spec, R, tol):
+@pytest.mark.parametrize("R, tol, tol_R_L", [(12.0, 1e-4, 0.01), (24.0, 1e-4, 0.01), (100.0, 1e-4, 0.05),
+                                             (500.0, 0.01, None)])
+def test_physics_guess_of_L(spec, R, tol, tol_R_L):
     """Clean windows over the drift ranges of L, C, R_L and R_C: where the current flows at
-    mid-off (12 to 100 ohm), the two slopes give L within 0.01 %, whatever R_L is; at 500 ohm
-    it stops before mid-off, and the lossless rise V_in d T / (i_off - i_start) is within 1 %
-    (R_L's drop is what the network corrects). The rise alone misses by R_L's drop, up to
-    0.2 % at 100 ohm."""
+    mid-off (12 to 100 ohm), the two slopes give L within 0.01 %, whatever R_L is, and R_L
+    within 1 % (12, 24 ohm) or 5 % (100 ohm: a 10 mV drop); at 500 ohm the current stops
+    before mid-off in most windows, and the lossless rise V_in d T / (i_off - i_start) is
+    within 1 % (R_L's drop is what the network corrects). The rise alone misses by R_L's drop,
+    up to 0.2 % at 100 ohm."""
     rng = np.random.default_rng(0)
     w = ID.windows(spec, rng, 20, 64, "steady", V_in=12.0, R=R, keep_samples=True)
     clean, _ = I.simulate(w.p, w.window, 12.0, spec.T_s)
     X = ID.features(spec, ID.accumulate(clean, w.window.d), 12.0, spec.T_s, I.Losses())
     L_guess = I.nominal_parameters(spec)[0] * np.exp(X[:, ID.GUESS["L"]])
     np.testing.assert_array_less(np.abs(L_guess / w.theta[:, 0] - 1), tol)
+    if tol_R_L is not None:
+        R_L_guess = spec.converter.R_L * X[:, ID.FEATURE_NAMES.index("R_L_guess")]
+        np.testing.assert_array_less(np.abs(R_L_guess / w.theta[:, 3] - 1), tol_R_L)
     if R == 100.0:                        # the rise alone, for the record
         m = clean.mean(1)
         rise = 12.0 * w.window.d.mean() * spec.T_s / (m[:, 2, 0] - m[:, 0, 0])
         assert np.max(np.abs(rise / w.theta[:, 0] - 1)) > 10 * tol
+
+
+@pytest.mark.parametrize("physics", ["model", "plant"])
+@pytest.mark.parametrize("R, tol", [(12.0, 0.0015), (24.0, 0.0015), (100.0, 0.0015), (500.0, 0.005)])
+def test_physics_guess_of_R(spec, physics, R, tol):
+    """Clean windows over the drift ranges: the power balance on the diode's current, falling
+    with the losses (V_F, R_D, R_C0 and the two slopes' R_L), is within 0.15 % of R from 12 to
+    100 ohm and 0.5 % at 500 ohm. With the plant's losses left out it misses by over 1 % at
+    100 ohm (its V_F is 3 % of v_o - V_in)."""
+    circuit = ID.Circuit.of(spec, physics)
+    w = ID.windows(spec, np.random.default_rng(0), 20, 64, "steady", V_in=12.0, R=R, physics=physics)
+    clean, _ = I.simulate(w.p, w.window, 12.0, circuit.T, circuit.losses)
+    X = ID.features(spec, ID.accumulate(clean, w.window.d, ticks=circuit.ticks), 12.0, circuit.T, circuit.losses)
+    R_guess = I.nominal_parameters(spec)[2] * np.exp(X[:, ID.GUESS["R"]])
+    np.testing.assert_array_less(np.abs(R_guess / w.theta[:, 2] - 1), tol)
+    if physics == "plant" and R == 100.0:
+        col = {n: j for j, n in enumerate(ID.FEATURE_NAMES)}
+        L = I.nominal_parameters(spec)[0] * np.exp(X[:, ID.GUESS["L"]])
+        v_o = X[:, [col["mean_v_o_mid_on"], col["mean_v_o_turn_off"], col["mean_v_o_mid_off"]]].mean(1)
+        lossless = ID.diode_R(spec, L, X[:, col["R_L_guess"]], X[:, col["mean_i_L_turn_off"]], v_o, 12.0,
+                              X[0, col["d_mean"]], circuit.T, I.Losses())
+        assert np.min(np.abs(lossless / w.theta[:, 2] - 1)) > 0.01
+
+
+@pytest.mark.parametrize("R", [12.0, 24.0, 100.0, 500.0])
+def test_physics_guess_of_R_C(spec, R):
+    """Clean windows over the drift ranges (C 0.7 to 1.0 C0 among them): where the current
+    flows at mid-off, v_o's step from turn-off to mid-off, less what C0 gained, gives R_C
+    within 6 % (C's drift is most of it); at 500 ohm the current has stopped and the guess
+    says 1, no information."""
+    w = ID.windows(spec, np.random.default_rng(0), 20, 64, "steady", V_in=12.0, R=R, physics="plant")
+    circuit = ID.Circuit.of(spec, "plant")
+    clean, _ = I.simulate(w.p, w.window, 12.0, circuit.T, circuit.losses)
+    X = ID.features(spec, ID.accumulate(clean, w.window.d, ticks=circuit.ticks), 12.0, circuit.T, circuit.losses)
+    ratio = X[:, ID.FEATURE_NAMES.index("R_C_guess")]
+    if R == 500.0:
+        assert np.all(ratio == 1.0)
+    else:
+        np.testing.assert_array_less(np.abs(spec.converter.R_C * ratio / w.theta[:, 4] - 1), 0.06)
 
 
 def test_training_is_deterministic(spec, small):

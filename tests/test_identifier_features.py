@@ -95,7 +95,7 @@ def test_the_features_are_the_float_features_of_the_same_samples(built, kind):
     """The software-float features from the exact moments against pinn.identifier.features in
     float64 on the same samples (on the grids), within REL of each feature, or of 1e-3 where
     it is near 0 (a held duty's slopes are exactly 0 in both); a logarithm within REL absolute,
-    its argument's relative error."""
+    its argument's relative error; the R_L guess within REL times its cancellation."""
     from pinn import identifier as ID
     comp, f, _ = built
     rng = np.random.default_rng(11)
@@ -117,6 +117,9 @@ def test_the_features_are_the_float_features_of_the_same_samples(built, kind):
                            T)[0]
         floor = np.array([1.0 if n.startswith("ln_") else 1e-3 for n in IF.FEATURE_NAMES])
         tol = REL * np.maximum(np.abs(want), floor)
+        # the R_L guess is the difference of two terms up to 1,840x its size (R_L0 times the
+        # determinant) over the training envelope, as measured: its roundings scale so
+        tol[IF.FEATURE_NAMES.index("R_L_guess")] *= 2000
         assert np.all(np.abs(got - want) <= tol), \
             [(n, a, b) for n, a, b, t in zip(IF.FEATURE_NAMES, got, want, tol) if abs(a - b) > t]
 
@@ -191,8 +194,8 @@ def test_the_audit_prices_the_features_from_their_c(built):
     name = comp.spec.c_prefix
     c = comp.files[f"{name}_ident_features.c"]
     calls = IF.xf_calls(c)
-    # 8 divisions, and the two-slope L guess's
-    assert calls["ln"] == 3 and calls["sqrt"] == 1 and calls["div"] == 9 and calls["to_iq"] == len(f.order)
+    # 8 divisions, the two-slope L guess's, its R_L guess's and the R_C guess's
+    assert calls["ln"] == 3 and calls["sqrt"] == 1 and calls["div"] == 11 and calls["to_iq"] == len(f.order)
     a = audit(comp)
     obs, feat = a["functions"][f"{name}_ident_observe"], a["functions"][f"{name}_ident_features"]
     every = comp.spec.pinn.identifier.every
