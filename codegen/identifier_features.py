@@ -8,9 +8,9 @@ ticks and the period its index k since the window's first read. The window's sum
 k y, d, d^2, k, k^2 and V_in, pinn.identifier.accumulate's) are then exact in int64, and so are
 the moments the features need: n s_dy - s_d s_y, n s_dd - s_d^2 and their k twins, with no
 cancellation. At the window's end the features (pinn.identifier.features: means, the slopes
-against the duty and over the window, the duty's spread, ln N, the lossless circuit's L and R)
-are formed in the software floating point of ``pecgen_xf.h`` (codegen/xf.py) and written in
-the network's IQ input formats. The emulator here follows the C operation for operation, so
+against the duty and over the window, the duty's spread, ln N, the physics guesses of L, R,
+R_L and R_C) are formed in the software floating point of ``pecgen_xf.h`` (codegen/xf.py) and
+written in the network's IQ input formats. The emulator here follows the C operation for operation, so
 the two agree bit for bit; against the float64 features of the same samples they agree to
 rounding (tests/test_identifier_features.py).
 """
@@ -245,7 +245,8 @@ def feature_values(f: FeatureFormats, s: FeatureSums) -> list[XF]:
         R_C = xf_mul(xf_div(xf_sub(v_step, gained), i_mid_off), k["inv_R_C0"])
         R_C = _min(_max(R_C, k["R_C_lo"]), k["R_C_hi"])
     return (mean + slope + change
-            + [d_mean, d_spread, V_in, xf_ln(nx), xf_ln(xf_mul(L, k["inv_L0"])), xf_ln(xf_mul(R, k["inv_R0"])), R_L, R_C])
+            + [d_mean, d_spread, V_in, xf_ln(nx), xf_ln(xf_mul(L, k["inv_L0"])), xf_ln(xf_mul(R, k["inv_R0"])),
+               R_L, R_C])
 
 
 def features(f: FeatureFormats, s: FeatureSums) -> list[int]:

@@ -57,7 +57,7 @@ FEATURE_NAMES = ([f"mean_{s}" for s in SAMPLE_NAMES] + [f"duty_slope_{s}" for s 
                  + ["d_mean", "d_spread", "V_in", "ln_N", "ln_L_guess", "ln_R_guess", "R_L_guess",
                     "R_C_guess"])
 GUESS = {"L": FEATURE_NAMES.index("ln_L_guess"), "R": FEATURE_NAMES.index("ln_R_guess")}
-PERIODS = (64, 4096)                     # training windows, log-uniform
+PERIODS = (64, 8192)                     # training windows, log-uniform (to 4,096: R there 0.13 to 0.38 % off)
 EXCITATIONS = ("steady", "dither", "mpc")  # in turn over the operating points
 TRANSIENT_FRACTION = 0.3                 # windows that start off the orbit
 # the absolute targets: an estimate is taken where its sigma is below these

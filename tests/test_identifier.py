@@ -299,7 +299,7 @@ def test_the_compiled_chain_reads_as_the_float_chain(spec, comp):
     onnxruntime), its reads recorded; the same reads through the generated C of its features
     and its network (CompiledChain, as the firmware would run them) give each window whose
     features lie inside the network's input range the same estimates, within the network's
-    proven bounds (ln L 2.0e-6, ln R 4.9e-4: docs/pinn.md) and the features' rounding, and the same gate decisions; and run
+    proven bounds (ln L 2.8e-6, ln R 3.9e-4: docs/pinn.md) and the features' rounding, and the same gate decisions; and run
     in the loop at the shipped pinn.identifier.every, the compiled chain takes L to the plant's.
     (A window outside the range: the C saturates its inputs, the float chain does not; the next
     test.)"""

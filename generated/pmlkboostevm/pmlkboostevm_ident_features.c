@@ -83,7 +83,7 @@ static void ident_features(const pmlkboostevm_ident_acc_t *a, int32_t features[3
     static const pec_xf_t K_R_C_LO = { INT32_C(-1073741824), -28 };
     static const pec_xf_t K_R_C_HI = { INT32_C(1610612736), -28 };
     static const int16_t order[32] = { 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31 };
-    static const int16_t q_out[32] = { 27, 24, 27, 24, 27, 24, 27, 24, 30, 30, 30, 30, 30, 30, 30, 30, 27, 29, 27, 29, 27, 29, 27, 29, 30, 30, 26, 27, 30, 28, 27, 27 };
+    static const int16_t q_out[32] = { 27, 24, 27, 24, 27, 24, 27, 24, 30, 30, 30, 30, 30, 30, 30, 30, 27, 29, 27, 29, 27, 29, 27, 29, 30, 30, 26, 27, 30, 28, 28, 27 };
     const pec_xf_t zero = { 0, 0 };
     const int64_t n = (int64_t)a->n;
     const pec_xf_t nx = pec_xf_norm(n, 0);
