@@ -295,7 +295,7 @@ def features_inventory(c_text: str) -> Cost:
     out = _c(call=1, mul__int64x64=4 * N_SAMPLES + 5, mul__int64=3, add__int64=2 + 2 * N_SAMPLES + 1,
              compare=3 * N_SAMPLES,
              select=2 * N_SAMPLES, store=len(FEATURE_NAMES) * 2, table_load=2 * len(FEATURE_NAMES))
-    out += _c(compare=4, add__int64=1)    # the two slopes' three tests and the R_C guess's; its v_o step
+    out += _c(compare=6, add__int64=1)    # the two slopes' three tests, twice (R_C's); its v_o step
     out += _c(N_SAMPLES + len(FEATURE_NAMES), loop_iteration=1)
     for op, n in sorted(xf_calls(c_text).items()):
         out += _c(call=n) + times(XF_COST[op], n)

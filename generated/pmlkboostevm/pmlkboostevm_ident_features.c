@@ -108,9 +108,6 @@ static void ident_features(const pmlkboostevm_ident_acc_t *a, int32_t features[3
     pec_xf_t R_L;
     pec_xf_t R_C;
     pec_xf_t i_R;
-    pec_xf_t v_step;
-    pec_xf_t gained;
-    int16_t flows;
     pec_xf_t i_mid_on;
     pec_xf_t i_mid_off;
     pec_xf_t h_mean;
@@ -167,8 +164,7 @@ static void ident_features(const pmlkboostevm_ident_acc_t *a, int32_t features[3
     above_hi = pec_xf_gt(pec_xf_add(i_mid_off, margin), floor_i);
     den_pos = pec_xf_gt(den, zero);
     R_L = K_ONE;
-    flows = (int16_t)((above_lo != 0) && (above_hi != 0) && (den_pos != 0));
-    if (flows != 0) {
+    if ((above_lo != 0) && (above_hi != 0) && (den_pos != 0)) {
         L = pec_xf_div(pec_xf_mul(pec_xf_mul(pec_xf_mul(K_T, pec_xf_sub(pec_xf_mul(r1, i_b), pec_xf_mul(r2, i_mid_on))),
                                               d_mean), h_mean), den);
         R_L = pec_xf_mul(pec_xf_div(pec_xf_sub(pec_xf_mul(pec_xf_mul(r2, rise), h_mean),
@@ -192,10 +188,10 @@ static void ident_features(const pmlkboostevm_ident_acc_t *a, int32_t features[3
     R = pec_xf_div(v_o, i_R);
     /* the ESR's step from turn-off to mid-off, less what C0 gained (pinn.identifier.esr_R_C) */
     R_C = K_ONE;
-    if (flows != 0) {
-        v_step = pec_xf_mul(pec_xf_norm(a->s_y[7] - a->s_y[5], 0), unit_n_v);
-        gained = pec_xf_mul(pec_xf_mul(pec_xf_sub(pec_xf_mul(pec_xf_add(i_off, i_mid_off), K_HALF), i_R), h_mean),
-                            K_T_PER_C0);
+    if ((above_lo != 0) && (above_hi != 0) && (den_pos != 0)) {
+        const pec_xf_t v_step = pec_xf_mul(pec_xf_norm(a->s_y[7] - a->s_y[5], 0), unit_n_v);
+        const pec_xf_t gained = pec_xf_mul(pec_xf_mul(pec_xf_sub(pec_xf_mul(pec_xf_add(i_off, i_mid_off), K_HALF), i_R),
+                                                      h_mean), K_T_PER_C0);
         R_C = pec_xf_mul(pec_xf_div(pec_xf_sub(v_step, gained), i_mid_off), K_INV_R_C0);
         R_C = xf_min(xf_max(R_C, K_R_C_LO), K_R_C_HI);
     }
