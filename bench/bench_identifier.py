@@ -31,6 +31,8 @@ def main() -> int:
                     help="of those, how many the least-squares fit and the EKF also see (0: none)")
     ap.add_argument("--ekf-trials", type=int, default=50,
                     help="of those, how many the EKF sees (at least --baseline-trials; its pass takes about a second)")
+    ap.add_argument("--ekf-drift-prior", action="store_true",
+                    help="also the EKF with the identifier's own prior (the drift ranges' centre and spread)")
     ap.add_argument("--baseline-max-periods", type=int, default=1024,
                     help="the baselines only on windows up to this long (a 4096-period fit takes minutes)")
     ap.add_argument("--epochs", type=int, default=ID.IdentifierConfig.epochs)
@@ -50,7 +52,7 @@ def main() -> int:
         for N in a.periods:
             bt, et = (a.baseline_trials, a.ekf_trials) if N <= a.baseline_max_periods else (0, 0)
             res["windows"].append(ID.against_limit(spec, ident, kind, N, a.trials, baselines_trials=bt,
-                                                   ekf_trials=et))
+                                                   ekf_trials=et, ekf_drift_prior=a.ekf_drift_prior))
     with_losses = ID.train(spec, ID.IdentifierConfig(epochs=a.epochs, physics="plant"), progress=not a.json)
     res["plant_seconds"] = with_losses.seconds
     res["plant"] = [ID.on_plant(spec, net, kind, a.plant_periods, a.plant_trials, scale=scale)
@@ -81,6 +83,9 @@ def main() -> int:
                 print(f"  EKF on {w['ekf_trials']} windows: " + ", ".join(
                     f"{p} {pct(w['ekf_rms_rel_all'][p])} (identifier {pct(w['identifier_rms_rel_ekf_windows'][p])})"
                     for p in ID.PARAMS))
+            if "ekf_drift_prior_rms_rel" in w:
+                print(f"  EKF with the identifier's prior, same {w['ekf_trials']} windows: " + ", ".join(
+                    f"{p} {pct(w['ekf_drift_prior_rms_rel'][p])}" for p in ID.PARAMS))
         print(f"\non sim/'s switching plant through the ADC model ({r['plant'][0]['periods']} periods, "
               f"{r['plant'][0]['trials']} windows each): mean error / RMS, * the gate takes it")
         print(f"  {'trained on':<10} {'plant':<15} {'excitation':<10} " + " ".join(f"{p:>17}" for p in ID.PARAMS))

@@ -118,20 +118,40 @@ def monte_carlo(spec: Spec, kind: str, periods: int, samples_per_period: int, tr
                                                              / bound)))} if with_ekf else {})}
 
 
+def drift_prior(spec: Spec, R: float) -> tuple[np.ndarray, np.ndarray]:
+    """The identifier's own prior, as an EKF's: the training distribution's centre and spread
+    per parameter (pinn.identifier.windows draws L and C uniformly over their drift ranges,
+    R_L and R_C as well, and R within exp(+-0.2) of the operating point's R). Returns
+    (mean (5,), sigma (5,)) in absolute units."""
+    cfg, nom = spec.pinn, I.nominal_parameters(spec)
+    mean, sd = np.empty(5), np.empty(5)
+    for j, rng in enumerate((cfg.L_range, cfg.C_range, None, cfg.R_L_range, cfg.R_C_range)):
+        if rng is None:                      # R exp(u), u uniform on (-0.2, 0.2): its moments
+            m1, m2 = np.sinh(0.2) / 0.2, np.sinh(0.4) / 0.4
+            mean[j], sd[j] = R * m1, R * np.sqrt(m2 - m1 ** 2)
+        else:
+            lo, hi = nom[j] * rng[0], nom[j] * rng[1]
+            mean[j], sd[j] = (lo + hi) / 2, (hi - lo) / np.sqrt(12)
+    return mean, sd
+
+
 def ekf(spec: Spec, win: I.Window, instants: list[int], y: np.ndarray, p0: np.ndarray,
-        prior_error: float) -> np.ndarray:
+        prior_error: float, prior_sigma: np.ndarray | None = None) -> np.ndarray:
     """An extended Kalman filter on s = [i_L, v_C, L, C, R, R_L, R_C], one step per period:
     the period's samples (at ``instants``) are the measurement h(s), the next period's start
     f(s), both from the exact simulation, their Jacobians by central differences. The
     parameters are constants (no process noise); at a load step (known, as for the batch fit)
     the load's variance is reset to the prior's. Returns the estimate at the window's end
-    (8 entries, as identifiability.nominal_parameters; the nuisance entries as estimated)."""
+    (8 entries, as identifiability.nominal_parameters; the nuisance entries as estimated).
+    The parameters' prior sigma is twice ``prior_error`` of p0, or ``prior_sigma`` (absolute,
+    5 entries) where given."""
     sigma = I.adc_sigma(spec)
     V_in, T_s = spec.converter.V_in, spec.T_s
     s = np.r_[p0[5:7], p0[:5]]
     scale = np.abs(s) + np.array([0.1, 0.1, 0, 0, 0, 0, 0])
     # the start within 0.1 A and 0.1 V; each parameter's prior sigma twice the prior's error
-    P = np.diag(np.r_[(0.1 ** 2, 0.1 ** 2), (2 * prior_error * np.abs(p0[:5])) ** 2])
+    sd = 2 * prior_error * np.abs(p0[:5]) if prior_sigma is None else np.asarray(prior_sigma, dtype=float)
+    P = np.diag(np.r_[(0.1 ** 2, 0.1 ** 2), sd ** 2])
     Q = np.diag(np.r_[(1e-6, 1e-6), np.zeros(5)]) ** 2
     Rm = np.diag(np.tile(sigma ** 2, len(instants)))
     n = len(s)

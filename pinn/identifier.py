@@ -566,13 +566,15 @@ def per(values) -> dict[str, float]:
 
 
 def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int, trials: int, seed: int = 1,
-                  baselines_trials: int = 0, prior_error: float = 0.1, ekf_trials: int = 0) -> dict:
+                  baselines_trials: int = 0, prior_error: float = 0.1, ekf_trials: int = 0,
+                  ekf_drift_prior: bool = False) -> dict:
     """At the nominal design, ``trials`` noise realisations of one window (``kind``,
     ``periods``): the identifier's RMS and mean error per parameter, its mean sigma, the share
     of windows the gate takes, and the CRLB of the same window. With ``baselines_trials``,
     the least-squares fit and the EKF (pinn/baselines.py) on the first that many of the same
     noisy windows; with ``ekf_trials`` (more), the EKF alone on that many, since a fit takes
-    about 80 s and a filter's pass about a second."""
+    about 80 s and a filter's pass about a second. With ``ekf_drift_prior``, also the EKF with
+    the identifier's own prior (``baselines.drift_prior``) on the same windows."""
     from . import baselines
     rng = np.random.default_rng(seed)
     nom = I.nominal_parameters(spec)
@@ -590,13 +592,19 @@ def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int,
     if ekf_trials:
         instants = list(range(len(I.INSTANTS)))
         free = list(range(7))
-        ls, ek = [], []
+        ls, ek, ek_drift = [], [], []
+        drift_mean, drift_sd = baselines.drift_prior(spec, spec.converter.R_load)
         for t in range(ekf_trials):
             p0 = w.p[t].copy()
             p0[:5] *= 1 + prior_error * rng.choice([-1.0, 1.0], 5)
             if t < baselines_trials:
                 ls.append(baselines.least_squares(spec, w.window, instants, w.y[t], p0, free).p[:5] / w.theta[t] - 1)
             ek.append(baselines.ekf(spec, w.window, instants, w.y[t], p0, prior_error)[:5] / w.theta[t] - 1)
+            if ekf_drift_prior:
+                q0 = w.p[t].copy()
+                q0[:5] = drift_mean
+                ek_drift.append(baselines.ekf(spec, w.window, instants, w.y[t], q0, prior_error, drift_sd)[:5]
+                                / w.theta[t] - 1)
 
         def rms(e):
             return per(np.sqrt(np.mean(np.asarray(e) ** 2, 0)))
@@ -608,6 +616,8 @@ def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int,
         res["ekf_trials"] = ekf_trials
         res["identifier_rms_rel_ekf_windows"] = rms(err[:ekf_trials])
         res["ekf_rms_rel_all"] = rms(ek)
+        if ekf_drift_prior:
+            res["ekf_drift_prior_rms_rel"] = rms(ek_drift)
     return res
 
 

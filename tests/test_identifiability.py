@@ -144,3 +144,15 @@ def test_the_ekf_learns_L_and_R_where_they_are_observable(spec):
     est = baselines.ekf(spec, win, inst, y, p0, prior_error=0.1)
     assert abs(est[0] / p_true[0] - 1) < 0.002          # the CRLB here: 0.015 %
     assert abs(est[2] / p_true[2] - 1) < 0.03           # 0.45 %
+
+
+def test_the_ekf_drift_prior_is_the_identifiers_training_distribution(spec):
+    """baselines.drift_prior, the EKF's prior for the like-for-like comparison, is the centre and
+    spread of the parameters pinn.identifier.windows draws."""
+    from pinn import baselines
+    from pinn import identifier as ID
+    R = spec.converter.R_load
+    theta = ID.windows(spec, np.random.default_rng(5), 20000, 2, "steady", R=R).theta
+    mean, sd = baselines.drift_prior(spec, R)
+    np.testing.assert_allclose(theta.mean(0), mean, rtol=0.01)
+    np.testing.assert_allclose(theta.std(0), sd, rtol=0.03)
