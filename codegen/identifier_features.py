@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import re
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -275,7 +276,8 @@ def xf_calls(c_text: str) -> Counter:
             n += minmax             # each xf_max / xf_min is one pec_xf_gt
         if n:
             calls[op] = n
-    calls["to_iq"] = len(FEATURE_NAMES)   # the output loop: one per feature
+    out_loop = re.search(r"for \(j = 0; j < (\d+); \+\+j\) \{\s+features\[j\] = pec_xf_to_iq", body)
+    calls["to_iq"] = int(out_loop.group(1))   # the output loop: one per network input
     return calls
 
 
@@ -292,12 +294,14 @@ def observe_inventory() -> Cost:
 def features_inventory(c_text: str) -> Cost:
     """The window's end: ``ident_features`` (its software float, counted in the C, and the
     exact moments: 64 x 64-bit products, 4 per sample and 5 more) and the reset of n."""
+    calls = xf_calls(c_text)
+    n_out = calls["to_iq"]                # the network's inputs, written in its order and formats
     out = _c(call=1, mul__int64x64=4 * N_SAMPLES + 5, mul__int64=3, add__int64=2 + 2 * N_SAMPLES + 1,
              compare=3 * N_SAMPLES,
-             select=2 * N_SAMPLES, store=len(FEATURE_NAMES) * 2, table_load=2 * len(FEATURE_NAMES))
+             select=2 * N_SAMPLES, store=len(FEATURE_NAMES) + n_out, table_load=2 * n_out)
     out += _c(compare=6, add__int64=1)    # the two slopes' three tests, twice (R_C's); its v_o step
-    out += _c(N_SAMPLES + len(FEATURE_NAMES), loop_iteration=1)
-    for op, n in sorted(xf_calls(c_text).items()):
+    out += _c(N_SAMPLES + n_out, loop_iteration=1)
+    for op, n in sorted(calls.items()):
         out += _c(call=n) + times(XF_COST[op], n)
     return out
 
