@@ -163,7 +163,8 @@ def diode_R(spec: Spec, L, R_L_ratio, i_off, v_o, V_in: float, d_mean: float, T:
     """The physics guess of R: the power balance v_o / R = the diode's mean current, a triangle
     (DCM) or a trapezoid (CCM) falling from i_off at (v_o - V_in + V_F + (R_L + R_D + R_C0) i) / L,
     with R_L from the two slopes and i the fall's mean current, (i_off + i_end) / 2, found in
-    contract.R_GUESS_PASSES passes from i_end = 0."""
+    contract.R_GUESS_PASSES passes from i_end = 0 (i_end 0 where the current stops within the
+    off time; the drive held at 0.1 V or more)."""
     r_fall = R_L_ratio * spec.converter.R_L + (los.R_D + spec.converter.R_C)
     t_off = (1 - d_mean) * T
     i_end = np.zeros_like(i_off)
@@ -176,8 +177,8 @@ def diode_R(spec: Spec, L, R_L_ratio, i_off, v_o, V_in: float, d_mean: float, T:
 
 
 def guess_losses(spec: Spec) -> I.Losses:
-    """The losses the L guess accounts for by default: the plant's where the spec's
-    identifier trains with ``physics: plant``, else none."""
+    """The losses the physics guesses (L, R_L, R) account for by default: the plant's where
+    the spec's identifier trains with ``physics: plant``, else none."""
     return I.Losses(*contract.identifier_losses(spec))
 
 
