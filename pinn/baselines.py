@@ -120,14 +120,16 @@ def monte_carlo(spec: Spec, kind: str, periods: int, samples_per_period: int, tr
 
 def drift_prior(spec: Spec, R: float) -> tuple[np.ndarray, np.ndarray]:
     """The identifier's own prior, as an EKF's: the training distribution's centre and spread
-    per parameter (pinn.identifier.windows draws L and C uniformly over their drift ranges,
-    R_L and R_C as well, and R within exp(+-0.2) of the operating point's R). Returns
+    per parameter (pinn.identifier.windows draws each uniformly over its drift_ranges, and R
+    as the operating point's times exp(u), u uniform on +-LOAD_SPREAD). Returns
     (mean (5,), sigma (5,)) in absolute units."""
-    cfg, nom = spec.pinn, I.nominal_parameters(spec)
+    from .identifier import LOAD_SPREAD, drift_ranges
+    nom = I.nominal_parameters(spec)
     mean, sd = np.empty(5), np.empty(5)
-    for j, rng in enumerate((cfg.L_range, cfg.C_range, None, cfg.R_L_range, cfg.R_C_range)):
-        if rng is None:                      # R exp(u), u uniform on (-0.2, 0.2): its moments
-            m1, m2 = np.sinh(0.2) / 0.2, np.sinh(0.4) / 0.4
+    for j, rng in enumerate(drift_ranges(spec)):
+        if rng is None:                      # R exp(u), u uniform on +-a: E[e^u] and E[e^2u]
+            a = LOAD_SPREAD
+            m1, m2 = np.sinh(a) / a, np.sinh(2 * a) / (2 * a)
             mean[j], sd[j] = R * m1, R * np.sqrt(m2 - m1 ** 2)
         else:
             lo, hi = nom[j] * rng[0], nom[j] * rng[1]

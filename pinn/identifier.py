@@ -60,6 +60,7 @@ GUESS = {"L": FEATURE_NAMES.index("ln_L_guess"), "R": FEATURE_NAMES.index("ln_R_
 PERIODS = (64, 8192)                     # training windows, log-uniform (to 4,096: R there 0.13 to 0.38 % off)
 EXCITATIONS = ("steady", "dither", "mpc")  # in turn over the operating points
 TRANSIENT_FRACTION = 0.3                 # windows that start off the orbit
+LOAD_SPREAD = 0.2                        # a window's load: R exp(u), u uniform on +-this, R the point's
 # the issue's absolute targets: an estimate is taken where its sigma is below these
 THRESHOLDS = contract.IDENTIFIER_GATE
 LIMIT = np.array([THRESHOLDS[p] for p in PARAMS])
@@ -281,6 +282,13 @@ def _operating_point(spec: Spec, rng: np.random.Generator, periods: int, kind: s
     return V_in, R, d
 
 
+def drift_ranges(spec: Spec) -> tuple:
+    """Per parameter of PARAMS, the drift range the windows draw it from uniformly (factors of
+    the nominal value), None for R (the operating point's, spread by LOAD_SPREAD)."""
+    cfg = spec.pinn
+    return cfg.L_range, cfg.C_range, None, cfg.R_L_range, cfg.R_C_range
+
+
 def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: str, V_in: float | None = None,
             R: float | None = None, theta: np.ndarray | None = None, transient: bool | None = None,
             keep_samples: bool = False, physics: str = "model") -> Windows:
@@ -295,9 +303,9 @@ def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: st
     nom = I.nominal_parameters(spec)
     p = np.zeros((n, 8))
     if theta is None:
-        cfg = spec.pinn
-        for j, (name, drift) in enumerate(zip(PARAMS, (cfg.L_range, cfg.C_range, None, cfg.R_L_range, cfg.R_C_range))):
-            p[:, j] = R * np.exp(rng.uniform(-0.2, 0.2, n)) if name == "R" else nom[j] * rng.uniform(*drift, n)
+        for j, drift in enumerate(drift_ranges(spec)):
+            p[:, j] = (R * np.exp(rng.uniform(-LOAD_SPREAD, LOAD_SPREAD, n)) if drift is None
+                       else nom[j] * rng.uniform(*drift, n))
     else:
         p[:, :5] = theta
     p[:, 7] = p[:, 2]
