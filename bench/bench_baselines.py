@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from common import finish, parser
+from common import add_set_option, apply_sets, finish, parser
 
 from codegen import design
 from codegen.pipeline import compile_spec
@@ -36,8 +36,8 @@ SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500", "st
              "step_cr_100_to_12", "startup", "steady_12ohm", "steady_200ohm", "steady_500ohm")
 
 
-def _spec(path: Path, baseline: dict | None = None, esr: bool | None = None):
-    data = yaml.safe_load(path.read_text())
+def _spec(path: Path, baseline: dict | None = None, esr: bool | None = None, sets: list[str] = ()):
+    data = apply_sets(yaml.safe_load(path.read_text()), list(sets))
     if baseline is not None:
         data["baseline_pi"] = baseline
     if esr is not None:
@@ -58,18 +58,19 @@ def main() -> int:
     ap = parser(__doc__)
     ap.add_argument("--seeds", type=int, default=3, help="ADC noise seeds per figure (default 3)")
     ap.add_argument("--nominal", default="250 Hz,60 deg", help="the nominal PI's crossover,margin")
+    add_set_option(ap)
     a = ap.parse_args()
     path = Path(a.spec)
     fc, pm = a.nominal.split(",")
     nominal = {"crossover": fc.strip(), "phase_margin": pm.strip()}
-    spec = _spec(path)
-    specs = {"pi": spec, "pi_nominal": _spec(path, nominal)}
+    spec = _spec(path, sets=a.sets)
+    specs = {"pi": spec, "pi_nominal": _spec(path, nominal, sets=a.sets)}
     names = [n for n in SCENARIOS if any(sc.name == n for sc in spec.scenarios)]
-    res = {"spec": path.stem, "seeds": a.seeds, "baselines": {k: _worst(s) for k, s in specs.items()},
+    res = {"spec": path.stem, "set": a.sets, "seeds": a.seeds, "baselines": {k: _worst(s) for k, s in specs.items()},
            "scenarios": {}}
     other = not spec.controller.esr_compensation
     alt = res["other_mpc"] = "mpc_esr" if other else "mpc_raw"
-    specs[alt] = _spec(path, esr=other)
+    specs[alt] = _spec(path, esr=other, sets=a.sets)
     comps = {"mpc": compile_spec(spec), alt: compile_spec(specs[alt])}
     runs = (("mpc", spec), (alt, specs[alt]), ("pi", spec), ("pi_nominal", specs["pi_nominal"]))
     for name in names:
@@ -116,6 +117,8 @@ def _human(res: dict) -> None:
         print(f"{who}: k_p {b['k_p']:.4g} /V, k_i {b['k_i']:.4g} /(V s); unstable at {b['unstable_at_ohm'] or 'no load'}"
               f"; least phase margin {b['least_phase_margin_deg']:.1f} deg where stable; lowest crossover "
               f"{b['lowest_crossover_hz']:.4g} Hz")
+    if res["set"]:
+        print("spec changed for this run: " + "; ".join(res["set"]))
     print(f"means over {res['seeds']} ADC seeds; ratios below 1: the MPC is better")
     print(f"{'scenario':20s} {'IAE uV s: mpc':>14s} {'pi':>10s} {'pi_nom':>10s} {'ratio':>7s} {'ratio_nom':>9s} | "
           f"{'ripple mV: mpc':>14s} {'pi':>7s} {'pi_nom':>7s} {'ratio':>6s} {'ratio_nom':>9s}")
