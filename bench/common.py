@@ -23,9 +23,9 @@ def parser(doc: str) -> argparse.ArgumentParser:
 def add_set_option(ap: argparse.ArgumentParser) -> None:
     """``--set KEY=VALUE``: change one field of the spec for this run, e.g. ``--set
     controller.patterns=on_first`` or ``--set "controller.voltage_loop.fine_band=10 mV"``. The
-    value is read as YAML; ``~`` removes the field (``--set pinn=~``)."""
+    value is read as YAML; ``null`` (or a quoted ``~``) removes the field (``--set pinn=null``)."""
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                    help="change one spec field for this run (dotted key; the value is YAML; ~ removes it); "
+                    help="change one spec field for this run (dotted key; the value is YAML; null removes it); "
                          "repeatable")
 
 

@@ -21,11 +21,11 @@ def _common():
     return mod
 
 
-def test_set_changes_nested_fields_reads_yaml_and_removes_with_a_tilde():
+def test_set_changes_nested_fields_reads_yaml_and_removes_with_null():
     apply_sets = _common().apply_sets
     data = apply_sets(yaml.safe_load(SPEC.read_text()),
                       ["sensors.v_C.pin=[B2, D2]", "controller.voltage_loop.fine_band=10 mV", "controller.voltage_loop.fine_crossover=100 Hz",
-                       "controller.load_estimator.beta=0.0005", "pinn=~"])
+                       "controller.load_estimator.beta=0.0005", "pinn=null"])
     assert data["sensors"]["v_C"]["pin"] == ["B2", "D2"]
     assert "pinn" not in data
     spec = parse_spec(data, SPEC.stem, SPEC.read_bytes(), str(SPEC.parent))
