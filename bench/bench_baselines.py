@@ -30,7 +30,8 @@ from codegen.spec import parse_spec
 from sim.loop import run, with_adc_seed
 from sim.metrics import acceptance, metrics
 from sim.simulate import make_controller
-from sim.tuning import pi_margins, tune_pi
+from sim.plant import Load
+from sim.tuning import pi_margins, plant_params, ripple_floor, tune_pi
 
 SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500", "step_cr_12_to_100",
              "step_cr_100_to_12", "startup", "steady_12ohm", "steady_200ohm", "steady_500ohm")
@@ -74,7 +75,7 @@ def main() -> int:
     comps = {"mpc": compile_spec(spec), alt: compile_spec(specs[alt])}
     runs = (("mpc", spec), (alt, specs[alt]), ("pi", spec), ("pi_nominal", specs["pi_nominal"]))
     for name in names:
-        acc = {k: {"iae": [], "ripple": [], "accepted": []} for k, _ in runs}
+        acc = {k: {"iae": [], "ripple": [], "accepted": [], "sse": []} for k, _ in runs}
         for k in range(a.seeds):
             for who, s in runs:
                 ctl = make_controller(s, "mpc" if who in comps else "pi", comp=comps.get(who))
@@ -82,16 +83,29 @@ def main() -> int:
                 m = metrics(noisy, run(noisy, noisy.scenario(name), ctl))
                 acc[who]["iae"].append(m["iae_v_s"])
                 acc[who]["ripple"].append(m["ripple_pp_v"])
+                acc[who]["sse"].append(m["steady_state_error_v"])
                 acc[who]["accepted"].append(float(not acceptance(noisy, name, m)))
         print(f"  {name} done", file=sys.stderr, flush=True)
         row = {k: {m: float(np.mean(v)) for m, v in d.items()} for k, d in acc.items()}
         for mpc, who in (("mpc", "pi"), ("mpc", "pi_nominal"), (alt, "pi"), (alt, "mpc")):
             row[f"{mpc}/{who}"] = {m: row[mpc][m] / row[who][m] if row[who][m] > 0 else math.inf
                                    for m in ("iae", "ripple")}
+        sc = spec.scenario(name)
+        if name.startswith("steady_") and sc.load == "cr":
+            row["floor"] = _floor(spec, sc.value, row)
         res["scenarios"][name] = row
     if "startup" in res["scenarios"] and spec.scenario("startup").load == "cr":   # the bound is for a resistor
         res["startup_bound"] = _startup_bound(spec, res["scenarios"]["startup"])
     return finish(res, a.json, _human)
+
+
+def _floor(spec, R: float, row: dict) -> dict:
+    """The ripple floor of the ePWM's tick at this load (sim.tuning.ripple_floor) against the
+    two controllers' ripple, and whether each held the settling band."""
+    band = spec.metrics.settling_band_pct / 100 * spec.converter.V_o_ref
+    f = ripple_floor(plant_params(spec), Load("cr", R), spec.converter.V_o_ref, band)
+    return {**f.as_dict(), "band_v": band, "mpc/floor": row["mpc"]["ripple"] / f.floor_v,
+            "pi/floor": row["pi"]["ripple"] / f.floor_v}
 
 
 def _startup_bound(spec, row: dict) -> dict:
@@ -131,6 +145,16 @@ def _human(res: dict) -> None:
         print(f"start-up bound at {key} = {b['I_max_a']:g} A (lossless, i_L at the limit): IAE >= "
               f"{b['iae_bound'] * 1e6:.0f} uV s; mpc {b['mpc/bound']:.3f}x, pi {b['pi/bound']:.3f}x of it; "
               f"no controller within it gets below {b['least_mpc/pi']:.3f}x the pi's")
+    floors = {n: r["floor"] for n, r in res["scenarios"].items() if "floor" in r}
+    if floors:
+        print("ripple floor of the ePWM's tick (sim.tuning.ripple_floor): the least ripple of a controller that holds the "
+              "band; the PI's steady-state error beside its ripple")
+        for name, f in floors.items():
+            r = res["scenarios"][name]
+            (nb, eb, _), (na, ea, _) = f["below"], f["above"]
+            print(f"  {name:16s} floor {f['floor_v'] * 1e3:6.2f} mV (tick {na}: v_C {ea * 1e3:+.1f} mV, tick {nb}: "
+                  f"{eb * 1e3:+.1f} mV; band +-{f['band_v'] * 1e3:.0f} mV) | mpc {f['mpc/floor']:.3f}x, pi "
+                  f"{f['pi/floor']:.3f}x | error: mpc {r['mpc']['sse'] * 1e3:.1f} mV, pi {r['pi']['sse'] * 1e3:.1f} mV")
     alt = res["other_mpc"]
     print(f"{alt}: controller.esr_compensation {'on' if alt == 'mpc_esr' else 'off'}; accepted: the share of runs "
           "meeting the scenario's acceptance")

@@ -78,6 +78,60 @@ def duty_for_voltage(p: PlantParams, load: Load, V_ref: float) -> tuple[int, np.
     return (lo, x_lo) if abs(x_lo[1] - V_ref) <= abs(x_hi[1] - V_ref) else (hi, x_hi)
 
 
+def period_span(p: PlantParams, load: Load, x, n_on: int, u: int = 1) -> float:
+    """v_o's span over one period from the state x: max minus min over both sides of every
+    interval boundary, as the ripple metric takes it (sim/metrics.py)."""
+    _, _, lo, hi = Plant(p, load, x[0], x[1]).period(u, n_on)
+    return hi - lo
+
+
+@dataclass(frozen=True)
+class RippleFloor:
+    """The least ripple of any controller that holds the period-averaged v_o within
+    ``band`` of V_ref at this load with whole ePWM ticks (:func:`ripple_floor`)."""
+    n_on: int                 # the lowest on-time whose periodic orbit is not below the band
+    floor_v: float            # its period's span, started from the orbit of one tick less
+    orbit_ripple_v: float     # its own orbit's span
+    below: tuple[int, float, float]    # (on-time, v_C - V_ref, orbit span) of the tick below
+    above: tuple[int, float, float]    # the same for n_on
+    within_band: bool         # n_on's orbit itself lies within the band
+
+    def as_dict(self) -> dict:
+        return self.__dict__.copy()
+
+
+def ripple_floor(p: PlantParams, load: Load, V_ref: float, band: float) -> RippleFloor:
+    """The ripple floor a tick-quantised PWM sets (issue 10, point 5).
+
+    v_C's periodic orbit rises with the on-time, one ePWM tick at a time. Let n be the lowest
+    on-time whose orbit is not below V_ref - band. A controller that uses only shorter ones
+    holds every orbit below the band, so one that meets the band spends some periods at n or
+    longer, and v_o spans at least what such a period spans. In DCM each period starts at
+    i_L = 0, so that is n's orbit span exactly. In CCM the span grows with the start current,
+    and a controller that mixes n - 1 and n starts its n periods between their orbits'
+    currents, so the floor is n's period started from the orbit of n - 1. Where no tick's
+    orbit lies within the band (one tick moves v_o by more than the band), a controller that
+    holds one tick fails the band, and its ripple is no yardstick for one that meets it."""
+    N = p.period_ticks
+    lo, hi = 0, N
+    x_lo = periodic_steady_state(p, load, lo)
+    if x_lo[1] >= V_ref - band:
+        n = 0
+    else:
+        x = x_lo
+        while hi - lo > 1:                  # v_C rises monotonically with the on-time
+            mid = (lo + hi) // 2
+            x = periodic_steady_state(p, load, mid, x0=x)
+            lo, hi = (mid, hi) if x[1] < V_ref - band else (lo, mid)
+        n = hi
+    x_n = periodic_steady_state(p, load, n)
+    x_b = periodic_steady_state(p, load, max(n - 1, 0), x0=x_n)
+    orbit_n = period_span(p, load, x_n, n)
+    return RippleFloor(n_on=n, floor_v=min(orbit_n, period_span(p, load, x_b, n)), orbit_ripple_v=orbit_n,
+                       below=(max(n - 1, 0), float(x_b[1] - V_ref), period_span(p, load, x_b, max(n - 1, 0))),
+                       above=(n, float(x_n[1] - V_ref), orbit_n), within_band=bool(x_n[1] <= V_ref + band))
+
+
 @dataclass(frozen=True)
 class PITuning:
     k_p: float             # duty per volt
