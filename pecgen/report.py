@@ -317,8 +317,11 @@ def comparison_lines(spec: Spec, results: dict) -> list[str]:
     1: the MPC is better). The paper's three load steps first."""
     names = [n for n in PAPER_SCENARIOS if n in results]
     names += [sc.name for sc in spec.scenarios if sc.name not in names and not sc.name.startswith("fault_")]
-    lines = ["", "MPC / PI (below 1: the MPC is better; the paper's load steps first; '-': the PI's figure is 0):",
-             "", "| scenario | IAE ratio | ripple ratio | settling ratio |", "|---|---|---|---|"]
+    lines = ["", "MPC / PI (below 1: the MPC is better; the paper's load steps first; '-': the PI's figure is 0). "
+             "For a steady resistive load, each one's ripple over the ripple floor of the ePWM's tick: the least that "
+             "a controller holding the settling band can have (sim.tuning.ripple_floor, docs/simulation.md); a "
+             "controller outside the band can be below it:",
+             "", "| scenario | IAE ratio | ripple ratio | settling ratio | ripple / floor: MPC, PI |", "|---|---|---|---|---|"]
     for name in names:
         if len(results[name]) < 2:
             return []                     # no PI baseline to compare with
@@ -326,9 +329,22 @@ def comparison_lines(spec: Spec, results: dict) -> list[str]:
         ts_m = m["settling_time_s"] if m["settled"] else None
         ts_p = p["settling_time_s"] if p["settled"] else None
         settle = "MPC not settled" if ts_m is None else ("PI not settled" if ts_p is None else _ratio(ts_m, ts_p))
+        floor = _ripple_floor(spec, spec.scenario(name))
+        over = "-" if floor is None else f"{_ratio(m['ripple_pp_v'], floor)}, {_ratio(p['ripple_pp_v'], floor)}"
         lines.append(f"| {name} | {_ratio(m['iae_v_s'], p['iae_v_s'])} | {_ratio(m['ripple_pp_v'], p['ripple_pp_v'])} "
-                     f"| {settle} |")
+                     f"| {settle} | {over} |")
     return lines
+
+
+def _ripple_floor(spec: Spec, sc) -> float | None:
+    """The tick's ripple floor (V) of a steady scenario on a resistive load; None elsewhere."""
+    if (sc.start != "steady" or sc.load != "cr" or sc.steps or sc.vin_steps or sc.plant_scale or sc.plant_ramp
+            or sc.v_C_stuck is not None or sc.L_saturation is not None):
+        return None
+    from sim.plant import Load
+    from sim.tuning import plant_params, ripple_floor
+    band = spec.metrics.settling_band_pct / 100 * spec.converter.V_o_ref
+    return ripple_floor(plant_params(spec), Load("cr", sc.value), spec.converter.V_o_ref, band).floor_v
 
 
 def acceptance_section(spec: Spec, results: dict) -> tuple[list[str], list[str]]:

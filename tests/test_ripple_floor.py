@@ -55,3 +55,17 @@ def test_where_no_tick_holds_the_band_the_tick_below_has_less_ripple_than_the_fl
     assert span_below < f.floor_v <= span_n
     f = ripple_floor(p, Load("cr", 200.0), V_REF, BAND)
     assert f.within_band and abs(f.above[1]) <= BAND and f.floor_v == f.orbit_ripple_v
+
+
+def test_the_report_gives_each_steady_resistive_scenario_its_ripple_over_the_floor():
+    from pecgen.report import comparison_lines
+
+    def run(ripple):
+        return {"iae_v_s": 1e-6, "ripple_pp_v": ripple, "settling_time_s": 1e-4, "settled": True}
+    rows = {ln.split(" | ")[0][2:]: ln for ln in comparison_lines(SPEC, {sc.name: [run(0.01), run(0.005)]
+                                                                        for sc in SPEC.scenarios})
+            if ln.startswith("| ") and not ln.startswith("| scenario")}
+    floor = ripple_floor(plant_params(SPEC), Load("cr", 200.0), V_REF, BAND).floor_v
+    assert rows["steady_200ohm"].endswith(f"| {0.01 / floor:.2f}, {0.005 / floor:.2f} |")
+    assert rows["step_cr_12_to_100"].endswith("| - |") and rows["steady_cc_0a4"].endswith("| - |")
+    assert rows["drift_l80_c70"].endswith("| - |")
