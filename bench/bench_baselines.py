@@ -30,8 +30,7 @@ from codegen.spec import parse_spec
 from sim.loop import run, with_adc_seed
 from sim.metrics import acceptance, metrics
 from sim.simulate import make_controller
-from sim.plant import Load
-from sim.tuning import pi_margins, plant_params, ripple_floor, tune_pi
+from sim.tuning import pi_margins, scenario_ripple_floor, tune_pi
 
 SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500", "step_cr_12_to_100",
              "step_cr_100_to_12", "startup", "steady_12ohm", "steady_200ohm", "steady_500ohm")
@@ -90,22 +89,14 @@ def main() -> int:
         for mpc, who in (("mpc", "pi"), ("mpc", "pi_nominal"), (alt, "pi"), (alt, "mpc")):
             row[f"{mpc}/{who}"] = {m: row[mpc][m] / row[who][m] if row[who][m] > 0 else math.inf
                                    for m in ("iae", "ripple")}
-        sc = spec.scenario(name)
-        if name.startswith("steady_") and sc.load == "cr":
-            row["floor"] = _floor(spec, sc.value, row)
+        floor = scenario_ripple_floor(spec, spec.scenario(name))
+        if floor is not None:
+            row["floor"] = {**floor.as_dict(), "band_v": spec.metrics.settling_band_pct / 100 * spec.converter.V_o_ref,
+                            "mpc/floor": row["mpc"]["ripple"] / floor.floor_v, "pi/floor": row["pi"]["ripple"] / floor.floor_v}
         res["scenarios"][name] = row
     if "startup" in res["scenarios"] and spec.scenario("startup").load == "cr":   # the bound is for a resistor
         res["startup_bound"] = _startup_bound(spec, res["scenarios"]["startup"])
     return finish(res, a.json, _human)
-
-
-def _floor(spec, R: float, row: dict) -> dict:
-    """The ripple floor of the ePWM's tick at this load (sim.tuning.ripple_floor) against the
-    two controllers' ripple, and whether each held the settling band."""
-    band = spec.metrics.settling_band_pct / 100 * spec.converter.V_o_ref
-    f = ripple_floor(plant_params(spec), Load("cr", R), spec.converter.V_o_ref, band)
-    return {**f.as_dict(), "band_v": band, "mpc/floor": row["mpc"]["ripple"] / f.floor_v,
-            "pi/floor": row["pi"]["ripple"] / f.floor_v}
 
 
 def _startup_bound(spec, row: dict) -> dict:

@@ -338,13 +338,9 @@ def comparison_lines(spec: Spec, results: dict) -> list[str]:
 
 def _ripple_floor(spec: Spec, sc) -> float | None:
     """The tick's ripple floor (V) of a steady scenario on a resistive load; None elsewhere."""
-    if (sc.start != "steady" or sc.load != "cr" or sc.steps or sc.vin_steps or sc.plant_scale or sc.plant_ramp
-            or sc.v_C_stuck is not None or sc.L_saturation is not None):
-        return None
-    from sim.plant import Load
-    from sim.tuning import plant_params, ripple_floor
-    band = spec.metrics.settling_band_pct / 100 * spec.converter.V_o_ref
-    return ripple_floor(plant_params(spec), Load("cr", sc.value), spec.converter.V_o_ref, band).floor_v
+    from sim.tuning import scenario_ripple_floor
+    f = scenario_ripple_floor(spec, sc)
+    return None if f is None else f.floor_v
 
 
 def acceptance_section(spec: Spec, results: dict) -> tuple[list[str], list[str]]:

@@ -62,6 +62,16 @@ def periodic_steady_state(p: PlantParams, load: Load, n_on: int, u: int = 1, x0=
     return x
 
 
+def _bisect_ticks(p: PlantParams, load: Load, v_C: float, lo: int, hi: int, x) -> tuple[int, int]:
+    """Narrow the on-times [lo, hi] to adjacent ones, lo's periodic orbit below v_C and hi's
+    not (v_C rises monotonically with the on-time); ``x`` is lo's orbit, the first Newton start."""
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        x = periodic_steady_state(p, load, mid, x0=x)
+        lo, hi = (mid, hi) if x[1] < v_C else (lo, mid)
+    return lo, hi
+
+
 def duty_for_voltage(p: PlantParams, load: Load, V_ref: float) -> tuple[int, np.ndarray]:
     """The on-time (whole ticks) whose periodic steady state has v_C closest to V_ref."""
     N = p.period_ticks
@@ -69,11 +79,7 @@ def duty_for_voltage(p: PlantParams, load: Load, V_ref: float) -> tuple[int, np.
     x_lo = periodic_steady_state(p, load, lo)
     if x_lo[1] > V_ref:
         return lo, x_lo
-    x = x_lo
-    while hi - lo > 1:                      # v_C rises monotonically with the on-time
-        mid = (lo + hi) // 2
-        x = periodic_steady_state(p, load, mid, x0=x)
-        lo, hi = (mid, hi) if x[1] < V_ref else (lo, mid)
+    lo, hi = _bisect_ticks(p, load, V_ref, lo, hi, x_lo)
     x_lo, x_hi = periodic_steady_state(p, load, lo), periodic_steady_state(p, load, hi)
     return (lo, x_lo) if abs(x_lo[1] - V_ref) <= abs(x_hi[1] - V_ref) else (hi, x_hi)
 
@@ -112,24 +118,25 @@ def ripple_floor(p: PlantParams, load: Load, V_ref: float, band: float) -> Rippl
     currents, so the floor is n's period started from the orbit of n - 1. Where no tick's
     orbit lies within the band (one tick moves v_o by more than the band), a controller that
     holds one tick fails the band, and its ripple is no yardstick for one that meets it."""
-    N = p.period_ticks
-    lo, hi = 0, N
-    x_lo = periodic_steady_state(p, load, lo)
-    if x_lo[1] >= V_ref - band:
-        n = 0
-    else:
-        x = x_lo
-        while hi - lo > 1:                  # v_C rises monotonically with the on-time
-            mid = (lo + hi) // 2
-            x = periodic_steady_state(p, load, mid, x0=x)
-            lo, hi = (mid, hi) if x[1] < V_ref - band else (lo, mid)
-        n = hi
+    x_0 = periodic_steady_state(p, load, 0)
+    n = 0 if x_0[1] >= V_ref - band else _bisect_ticks(p, load, V_ref - band, 0, p.period_ticks, x_0)[1]
     x_n = periodic_steady_state(p, load, n)
     x_b = periodic_steady_state(p, load, max(n - 1, 0), x0=x_n)
     orbit_n = period_span(p, load, x_n, n)
     return RippleFloor(n_on=n, floor_v=min(orbit_n, period_span(p, load, x_b, n)), orbit_ripple_v=orbit_n,
                        below=(max(n - 1, 0), float(x_b[1] - V_ref), period_span(p, load, x_b, max(n - 1, 0))),
                        above=(n, float(x_n[1] - V_ref), orbit_n), within_band=bool(x_n[1] <= V_ref + band))
+
+
+def scenario_ripple_floor(spec: Spec, sc) -> RippleFloor | None:
+    """:func:`ripple_floor` for a scenario that holds one resistive load on the spec's own
+    plant from a settled start, within the settling band (``metrics.settling_band_pct``);
+    None for any other scenario (steps, a constant current, drift, a fault)."""
+    if (sc.start != "steady" or sc.load != "cr" or sc.steps or sc.vin_steps or sc.plant_scale or sc.plant_ramp
+            or sc.v_C_stuck is not None or sc.L_saturation is not None):
+        return None
+    V_ref = spec.converter.V_o_ref
+    return ripple_floor(plant_params(spec), Load("cr", sc.value), V_ref, spec.metrics.settling_band_pct / 100 * V_ref)
 
 
 @dataclass(frozen=True)
