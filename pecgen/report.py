@@ -319,8 +319,8 @@ def comparison_lines(spec: Spec, results: dict) -> list[str]:
     names += [sc.name for sc in spec.scenarios if sc.name not in names and not sc.name.startswith("fault_")]
     lines = ["", "MPC / PI (below 1: the MPC is better; the paper's load steps first; '-': the PI's figure is 0). "
              "For a steady resistive load, each one's ripple over the ripple floor of the ePWM's tick: the least that "
-             "a controller holding the settling band can have (sim.tuning.ripple_floor, docs/simulation.md); a "
-             "controller outside the band can be below it:",
+             "a controller holding the settling band with the ticks around it can have (sim.tuning.ripple_floor, "
+             "docs/simulation.md); a controller outside the band can be below it:",
              "", "| scenario | IAE ratio | ripple ratio | settling ratio | ripple / floor: MPC, PI |", "|---|---|---|---|---|"]
     for name in names:
         if len(results[name]) < 2:

@@ -93,8 +93,9 @@ def period_span(p: PlantParams, load: Load, x, n_on: int, u: int = 1) -> float:
 
 @dataclass(frozen=True)
 class RippleFloor:
-    """The least ripple of any controller that holds the period-averaged v_o within
-    ``band`` of V_ref at this load with whole ePWM ticks (:func:`ripple_floor`)."""
+    """The least ripple of a controller that holds the period-averaged v_o within ``band``
+    of V_ref at this load with whole ePWM ticks (:func:`ripple_floor`: any such controller in
+    DCM, one that mixes the two ticks around the band's edge in CCM)."""
     n_on: int                 # the lowest on-time whose periodic orbit is not below the band
     floor_v: float            # its period's span, started from the orbit of one tick less
     orbit_ripple_v: float     # its own orbit's span
