@@ -91,8 +91,8 @@ def main() -> int:
                                    for m in ("iae", "ripple")}
         floor = scenario_ripple_floor(spec, spec.scenario(name))
         if floor is not None:
-            row["floor"] = {**floor.as_dict(), "band_v": spec.metrics.settling_band_pct / 100 * spec.converter.V_o_ref,
-                            "mpc/floor": row["mpc"]["ripple"] / floor.floor_v, "pi/floor": row["pi"]["ripple"] / floor.floor_v}
+            row["floor"] = {**floor.as_dict(), "mpc/floor": row["mpc"]["ripple"] / floor.floor_v,
+                            "pi/floor": row["pi"]["ripple"] / floor.floor_v}
         res["scenarios"][name] = row
     if "startup" in res["scenarios"] and spec.scenario("startup").load == "cr":   # the bound is for a resistor
         res["startup_bound"] = _startup_bound(spec, res["scenarios"]["startup"])

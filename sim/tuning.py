@@ -102,6 +102,7 @@ class RippleFloor:
     below: tuple[int, float, float]    # (on-time, v_C - V_ref, orbit span) of the tick below
     above: tuple[int, float, float]    # the same for n_on
     within_band: bool         # n_on's orbit itself lies within the band
+    band_v: float             # the band's half-width, V
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -126,7 +127,8 @@ def ripple_floor(p: PlantParams, load: Load, V_ref: float, band: float) -> Rippl
     orbit_n = period_span(p, load, x_n, n)
     return RippleFloor(n_on=n, floor_v=min(orbit_n, period_span(p, load, x_b, n)), orbit_ripple_v=orbit_n,
                        below=(max(n - 1, 0), float(x_b[1] - V_ref), period_span(p, load, x_b, max(n - 1, 0))),
-                       above=(n, float(x_n[1] - V_ref), orbit_n), within_band=bool(x_n[1] <= V_ref + band))
+                       above=(n, float(x_n[1] - V_ref), orbit_n), within_band=bool(x_n[1] <= V_ref + band),
+                       band_v=band)
 
 
 def scenario_ripple_floor(spec: Spec, sc) -> RippleFloor | None:
