@@ -23,9 +23,15 @@ def compile_c(sources: list[Path], out: Path, extra: list[str] | None = None, cc
     cmd = [cc, *CFLAGS, *(extra or []), "-shared", "-fPIC", "-o", str(out), *map(str, sources)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
-        raise PecgenError(f"generated C failed to compile: {res.stderr.strip().splitlines()[0] if res.stderr else ''}\n"
-                          + res.stderr)
+        raise PecgenError(f"generated C failed to compile: {first_diagnostic(res.stderr)}\n" + res.stderr)
     return out
+
+
+def first_diagnostic(stderr: str) -> str:
+    """gcc's first error line (pecgen's errors are one line): not the 'In file included from'
+    context that precedes it."""
+    lines = stderr.strip().splitlines()
+    return next((ln for ln in lines if "error:" in ln), lines[0] if lines else "")
 
 
 @dataclass
