@@ -266,8 +266,9 @@ def drift_ranges(spec: Spec) -> dict[str, Interval]:
 
 # --- the ePWM -----------------------------------------------------------------------------------
 def pwm_period_ticks(spec: Spec) -> int:
-    """TBPRD + 1 in up-count mode: the EPWMCLK ticks of one period, nearest to T_s."""
-    return max(2, round(spec.target.pwm_clock_hz / spec.f_s))
+    """TBPRD + 1 in up-count mode: the EPWMCLK ticks of one switching period, nearest to
+    T_s / sampling.pwm_periods."""
+    return max(2, round(spec.target.pwm_clock_hz / spec.f_sw))
 
 
 def tbprd(spec: Spec) -> int:

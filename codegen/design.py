@@ -56,6 +56,18 @@ def derived_duty_set(d_lo: float, d_hi: float, M: int) -> tuple[float, ...]:
     return tuple(round(lo + k * (hi - lo) / (M - 1), 6) for k in range(M))
 
 
+def tick_duty_set(d_lo: float, d_hi: float, M: int, ticks: int) -> tuple[float, ...]:
+    """:func:`derived_duty_set`'s range on whole ePWM ticks of a ``ticks``-tick period: from
+    its bottom rounded up, M duties a whole number of ticks apart, the top at or above its
+    top (a uniform set, as the structured solver needs)."""
+    lo, hi = derived_duty_set(d_lo, d_hi, 2)
+    n_lo = max(1, math.ceil(lo * ticks - 1e-9))
+    if M == 1:
+        return (n_lo / ticks,)
+    step = max(1, math.ceil((hi * ticks - n_lo) / (M - 1) - 1e-9))
+    return tuple((n_lo + j * step) / ticks for j in range(M))
+
+
 def outer_loop_gains(crossover_hz: float, phase_margin_deg: float, C: float, D: float) -> tuple[float, float]:
     """PI gains of the outer voltage loop around a fast inner current loop: the plant from
     i_L,ref to v_C is (1 - D) / (s C) near crossover, so |L(j w_c)| = 1 and the phase margin

@@ -59,8 +59,9 @@ def _diode_stage(spec: Spec) -> bool:
 
 def applies(spec: Spec) -> bool:
     """The monitor's physics is the diode stage's, and its noise model the plant's ADC. It reports
-    the ESR as a multiple of converter.R_C, so a design without one has no monitor."""
-    return _diode_stage(spec) and spec.converter.R_C > 0
+    the ESR as a multiple of converter.R_C, so a design without one has no monitor. It samples
+    inside one switching period, so a design with sampling.pwm_periods > 1 has none either."""
+    return _diode_stage(spec) and spec.converter.R_C > 0 and spec.pwm_periods == 1
 
 
 def left_out_for_esr(spec: Spec) -> bool:

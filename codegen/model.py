@@ -70,6 +70,15 @@ class select(sp.Function):
         return r"\begin{cases} %s & %s \\ %s & \text{otherwise} \end{cases}" % (a, c, b)
 
 
+def huber(e, c):
+    """e^2 for |e| <= c, else 2 c |e| - c^2: the square continued by its tangent, convex (so
+    the locator's bisection on the slope's sign still finds the minimiser) and growing only
+    linearly where the error lies far out; written as clamp(e)^2 + 2 c (|e| - c)+ so that the
+    range analysis sees that too."""
+    e_c = clamp(e, -c, c)
+    return e_c ** 2 + 2 * c * sp.Max(sp.Max(e, -e) - c, 0)
+
+
 def clamp(x, lo, hi):
     """Saturation, ``_IQsat(x, hi, lo)``. (Unevaluated: sympy would otherwise spend most of
     the model's build time trying to simplify every Min/Max through its assumptions.)"""
@@ -252,8 +261,8 @@ def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str, fixed_start: 
       candidate loop, and t_D = min(h, t*): no division per candidate. (At h = 1 the two
       are one expression, so the pwm model at d in {0, 1} is the switched model exactly.)
 
-    Returns (bindings, i, v, average diode current over the period, i_lin): ``bindings`` are
-    (name, expr, doc) for the caller to bind first, in order."""
+    Returns (bindings, i, v, average diode current over the period, i_lin, v's change):
+    ``bindings`` are (name, expr, doc) for the caller to bind first, in order."""
     i, v = x
     i_pos = sp.Max(i, 0)
     rate = a_ii * i + a_iv * v + b_v                          # di/dt per period while the diode conducts
@@ -278,10 +287,13 @@ def off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v, tau_name: str, fixed_start: 
                       "DCM indicator tau = t_D/h_off (Eq. 20-21), in [0, 1]: the zero of the chord of Heun's parabola"))
         t_D = t * h
     i2 = sp.Max(i_lin, 0)
+    # v2 is v + dv; dv is also kept as its own expression, so that k times it (sampling.pwm_periods)
+    # has the range of the change, not of v's interval minus itself; v2 keeps the form verified before
+    dv = v * (h * a_vv + (h * a_vv) ** 2 / 2) + t_D * a_vi * (i + h / 2 * a_vv * i + t_D / 2 * rate)
     v2 = (v * (1 + h * a_vv + (h * a_vv) ** 2 / 2)
           + t_D * a_vi * (i + h / 2 * a_vv * i + t_D / 2 * rate))
     i_d = t_D * (i_pos + _S("__i_end")) / 2
-    return binds, i2, v2, i_d, i_lin
+    return binds, i2, v2, i_d, i_lin, dv
 
 
 MODEL_PARAMS = contract.names(contract.MODEL_PARAMS)
@@ -314,42 +326,81 @@ def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> 
     off interval ended (0 in CCM)."""
     a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
 
+    steps = {"di": [], "dv": []}    # each interval's change of i_L (continued below 0) and v_C, from its own start
+
     def off(x, h, fixed_start=False):
-        binds, i2, v2, i_d, i_lin = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v,
-                                                 ("t_star" if fixed_start else "tau") + suffix, fixed_start)
+        binds, i2, v2, i_d, i_lin, dv = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v,
+                                                     ("t_star" if fixed_start else "tau") + suffix, fixed_start)
         for name, expr, doc in binds:
             let(name, expr, doc)
         i_end = let("i_L_off" + suffix, i2, "i_L after the off interval (Heun, Eq. 3; 0 where the diode turned off)")
         v_end = let("v_C_off" + suffix, v2, "v_C after the off interval")
+        steps["di"].append(i_lin - x[0])
+        steps["dv"].append(dv)
         # Heun's end below 0 where the diode current ends (DCM), else 0
         return i_end, v_end, i_d.subs(_S("__i_end"), i_end), sp.Min(i_lin, 0)
 
     def on(x, h):
         i1, v1 = on_interval(x, h, a_on_ii, a_vv, b_v)
+        steps["di"].append(i1 - x[0])
+        steps["dv"].append(v1 - x[1])
         return (let("i_L_on" + suffix, i1, "i_L after the on interval (Heun, Eq. 3)"),
                 let("v_C_on" + suffix, v1, "v_C after the on interval"))
 
     i0 = sp.Max(x0[0], 0)
+
+    def changes() -> dict:         # the period's change of i_L (Heun's, continued below 0) and of v_C
+        return {"di_lin": sum(steps["di"]), "dv": sum(steps["dv"])}
     if model == "switched":
         if u_ == 1:
             i_p, v_p = on(x0, 1)
-            return {"i_p": i_p, "v_p": v_p, "i_d": sp.Integer(0), "i_on": (i0 + i_p) / 2, "i_off": i_p}
+            return {"i_p": i_p, "v_p": v_p, "i_d": sp.Integer(0), "i_on": (i0 + i_p) / 2, "i_off": i_p, **changes()}
         i_p, v_p, i_d, _ = off(x0, 1)
-        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": sp.Integer(0), "i_off": i_p}
+        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": sp.Integer(0), "i_off": i_p, **changes()}
     if u_ == 1:                                    # pwm, on-first
         i1, v1 = on(x0, d_)
         i_p, v_p, i_d, short = off((i1, v1), 1 - d_)
-        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i0 + i1) / 2, "i_off": i_p, "i_short": short}
+        return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i0 + i1) / 2, "i_off": i_p, "i_short": short,
+                **changes()}
     i1, v1, i_d, short = off(x0, 1 - d_, fixed_start=d_ == d)   # pwm, off-first (a candidate: t* once per u)
     i_p, v_p = on((i1, v1), d_)
-    return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i1 + i_p) / 2, "i_off": i1, "i_short": short}
+    return {"i_p": i_p, "v_p": v_p, "i_d": i_d, "i_on": d_ * (i1 + i_p) / 2, "i_off": i1, "i_short": short,
+            **changes()}
+
+
+def control_period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs, k: int) -> dict:
+    """The prediction over one control period of ``k`` = sampling.pwm_periods switching
+    periods under the same (u, d) (docs/timing.md, "Above the step's own rate"). The first
+    switching period is :func:`period_prediction`'s (its coefficients are per switching
+    period); the other k - 1 repeat its change of the state (Euler over the control period
+    on the switching-period map): i_L^{k+1} = max(i_0 + k Delta i, 0), v_C^{k+1} = v_0 +
+    k Delta v. The tracked period-average current gains the drift (k - 1)/2 Delta i
+    (``i_drift``, Delta i no lower than -i_0; a current that would reach zero within the
+    control period is continued linearly, so there the average is too low), and Heun's end below
+    zero (``i_short``) is continued the same way, so J's current-change term stays continuous.
+    The changes are summed from each interval's own start, not taken as end minus start, so
+    the range analysis bounds k times the change, not k times the envelope's width. k = 1 is
+    :func:`period_prediction` itself."""
+    pr = period_prediction(let, suffix, x0, u_, d_, model, coeffs)
+    if k == 1:
+        return {**pr, "i_drift": sp.Integer(0)}
+    i0 = sp.Max(x0[0], 0)
+    di = let("di_L_sw" + suffix, pr["di_lin"], "i_L's change over the first switching period, continued below zero")
+    dv = let("dv_C_sw" + suffix, pr["dv"], "v_C's change over the first switching period")
+    i_lin = let("i_L_lin" + suffix, x0[0] + k * di, "i_L after the control period, continued below zero")
+    return {**pr,
+            "i_p": sp.Max(i_lin, 0),
+            "v_p": x0[1] + k * dv,
+            "i_short": sp.Min(i_lin, 0),
+            "i_drift": sp.Rational(k - 1, 2) * sp.Max(di, -i0)}
 
 
 def prediction_functions(spec: Spec) -> dict:
     """The one-period prediction in float (numpy), per u: [f_i, f_v, f_avg] with f(i_L, v_C,
     V_in, G, d) -> i_L, v_C after the period and the period-average i_L, with the spec's L, C, R_L, R_C (bench_prediction.py
-    and tests/test_model.py compare it with the exact piecewise-linear period)."""
-    c, T = spec.converter, spec.T_s
+    and tests/test_model.py compare it with the exact piecewise-linear period). The period is
+    the control period: sampling.pwm_periods switching periods (control_period_prediction)."""
+    c, T = spec.converter, spec.T_pwm
     i, v, vin, G = sp.symbols("i v vin G", real=True)     # d: the candidate duty (off first: t* once per u)
     k_R = 1 / (1 + c.R_C * G)
     coeffs = (-T * c.R_L / c.L, -T * G * k_R / c.C, -T * (c.R_L + c.R_C * k_R) / c.L, -T * k_R / c.L,
@@ -362,10 +413,10 @@ def prediction_functions(spec: Spec) -> dict:
             s = sp.Symbol(name, real=True)
             binds[s] = expr
             return s
-        pr = period_prediction(let, "", (i, v), u_, d, spec.controller.model, coeffs)
+        pr = control_period_prediction(let, "", (i, v), u_, d, spec.controller.model, coeffs, spec.pwm_periods)
         fns = []
         for key in ("i_p", "v_p", "i_avg"):
-            e = sp.sympify(pr["i_on"] + pr["i_d"] if key == "i_avg" else pr[key])
+            e = sp.sympify(pr["i_on"] + pr["i_d"] + pr["i_drift"] if key == "i_avg" else pr[key])
             while e.free_symbols & set(binds):
                 e = e.subs(binds)
             e = e.subs(eps_tau, eps_tau_value(spec)).replace(lambda x: isinstance(x, ratio01),
@@ -536,24 +587,27 @@ def _references(let, x_in, vC, vin, G_f, vin_slow=None, fine: bool = False):
     return d_ss, i_ref
 
 
-def _coefficients(let, vin, k_R, g_t):
-    """The switched model's coefficients (Eq. 19), each times T_s (per period)."""
-    a_on_ii = -T_s * R_L / L
-    a_vv = let("a_vv", -T_s * g_t / C, "T_s A_vv (both modes, Eq. 19)")
-    a_ii = let("a_off_ii", -T_s * (R_L + R_C * k_R) / L, "T_s A_off,ii (Eq. 19)")
-    a_iv = let("a_off_iv", -T_s * k_R / L, "T_s A_off,iv (Eq. 19)")
-    a_vi = let("a_off_vi", T_s * k_R / C, "T_s A_off,vi (Eq. 19)")
-    b_v = let("b_v", T_s * vin / L, "T_s V_in / L (Eq. 19)")
+def _coefficients(let, vin, k_R, g_t, k: int = 1):
+    """The switched model's coefficients (Eq. 19), each times the switching period T_s / k
+    (k = sampling.pwm_periods; 1: the control period, the paper's)."""
+    T = T_s / k
+    a_on_ii = -T * R_L / L
+    a_vv = let("a_vv", -T * g_t / C, "T_s A_vv (both modes, Eq. 19)")
+    a_ii = let("a_off_ii", -T * (R_L + R_C * k_R) / L, "T_s A_off,ii (Eq. 19)")
+    a_iv = let("a_off_iv", -T * k_R / L, "T_s A_off,iv (Eq. 19)")
+    a_vi = let("a_off_vi", T * k_R / C, "T_s A_off,vi (Eq. 19)")
+    b_v = let("b_v", T * vin / L, "T_s V_in / L (Eq. 19)")
     return a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v
 
 
-def _delay_compensation(let, ctl, x_in, x0, coeffs):
+def _delay_compensation(let, ctl, x_in, x0, coeffs, k: int = 1):
     """The decision (u_prev, d_prev) computed last sample is being applied now: predict where
     it takes the state and optimise from there. (u_prev is 0 or 1 and selects one of the
     two predictions, on-first or off-first; saturating to the envelope keeps the candidates' start state inside
     the analysed ranges.) Returns that state and the period's current after its off interval
     (0 where the diode current ended: DCM)."""
-    preds = {u_: period_prediction(let, f"_dc{u_}", x0, u_, x_in["d_prev"], ctl.model, coeffs) for u_ in (0, 1)}
+    preds = {u_: control_period_prediction(let, f"_dc{u_}", x0, u_, x_in["d_prev"], ctl.model, coeffs, k)
+             for u_ in (0, 1)}
     up = x_in["u_prev"]
 
     def blend(key):            # a select: the C computes only the prediction u_prev picks (codegen.branches)
@@ -581,7 +635,7 @@ def _current_change_weight(let, i_off) -> None:
         "lambda_di, less where the period under way nearly ends its diode current, 0 where it does (DCM)")
 
 
-def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref) -> list[Binding]:
+def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref, k: int = 1) -> list[Binding]:
     """5.-6. One switch state's program: the prediction over the period (Eq. 22) and the cost (Eq. 27)."""
     cb: list[Binding] = []
 
@@ -589,16 +643,19 @@ def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref) -> list[Binding]:
         cb.append(Binding(name, expr, doc))
         return _S(name)
 
-    pr = period_prediction(clet, "", x0, u_, d, ctl.model, coeffs)
+    pr = control_period_prediction(clet, "", x0, u_, d, ctl.model, coeffs, k)
     clet("i_L_pred", pr["i_p"], "predicted i_L^{k+1}(u, d) (Eq. 22)")
     clet("v_C_pred", pr["v_p"], "predicted v_C^{k+1}(u, d) (Eq. 22)")
     i_D = clet("i_D_avg_pred", clamp(pr["i_d"], 0, i_hi), "average diode current over the period")
     if ctl.current_term == "average":
-        i_track = clet("i_L_avg_pred", pr["i_on"] + i_D,
+        i_track = clet("i_L_avg_pred", pr["i_on"] + i_D + pr["i_drift"],
                        "predicted period-average i_L: what the power-balance i_L,ref describes")
     else:
         i_track = _S("i_L_pred")
-    J = (w_v * (V_o - _S("v_C_pred")) ** 2 + w_i * (i_ref - i_track) ** 2
+    e_i = i_ref - i_track
+    if k > 1:      # k switching periods' change can reach far past the envelope: saturate the error (below)
+        e_i = clamp(e_i, -i_hi, i_hi)
+    J = (w_v * (V_o - _S("v_C_pred")) ** 2 + w_i * e_i ** 2
          + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2)
     if ctl.lambda_dd:
         J += lam_dd * (d - x_in["d_prev"]) ** 2        # optional duty-change penalty (not in Eq. 27)
@@ -608,7 +665,8 @@ def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref) -> list[Binding]:
         # end (DCM) counts Heun's end below zero too ("i_short"): the CCM formula continued, so
         # J has no kink where the candidate enters DCM (the locator's first-order model of the
         # slope cannot place such a kink exactly).
-        J += _S(LAMBDA_DI_K) * (_S("i_L_pred") + pr.get("i_short", 0) - sp.Max(x0[0], 0)) ** 2
+        e_di = _S("i_L_pred") + pr.get("i_short", 0) - sp.Max(x0[0], 0)
+        J += _S(LAMBDA_DI_K) * (huber(e_di, i_hi) if k > 1 else e_di ** 2)
     clet("J", J, "cost J(u, d) (Eq. 27)")
     return cb
 
@@ -645,7 +703,7 @@ def window_start_name(u_: int) -> str:
     return f"j_lo_u{u_}"
 
 
-def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
+def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev, pwm_periods: int = 1) -> None:
     """The structured solver's locator (controller.solver, issue 9): a bisection on D for the
     duty where the cost stops falling, and from it the first index of the window of
     K = solver_window duties that the candidate loop evaluates. Branch-free: log2(M) levels
@@ -671,7 +729,13 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
     i0 = sp.Max(x0[0], 0)
     m = let(f"m_on_u{u_}", a_on_ii * i0 + b_v, "locator: i_L rise per period, switch on (Euler)")
     s = let(f"s_off_u{u_}", -(a_ii * i0 + a_iv * x0[1] + b_v), "locator: i_L fall per period, switch off (Euler)")
-    e_0 = let(f"e_0_u{u_}", V_o - x0[1] * (1 + a_vv), "locator: V_o - v_C^{k+1} without the diode's charge")
+    # k = sampling.pwm_periods switching periods per control period (control_period_prediction):
+    # v_C^{k+1} = v_0 (1 + k a_vv) + k a_vi Q_off, the tracked average gains (k - 1)/2 (i_end - i_0)
+    # and the current change k (i_end - i_0); k = 1 is the paper's one period
+    k = pwm_periods
+    a_vi_k = a_vi * k
+    e_0 = let(f"e_0_u{u_}", V_o - x0[1] * (1 + k * a_vv), "locator: V_o - v_C^{k+1} without the diode's charge")
+    drift = sp.Rational(k - 1, 2)
     average = ctl.current_term == "average"
 
     def penalty(d_):
@@ -693,16 +757,27 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
         i1 = bind(one * i0 + D_ * m, "i_1 = i_0 + d m")
         ccm = i1 - H * s
         q_off = bind(H * (i1 - H * (s / 2)), "the diode charge in CCM")
-        r, di = ((bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off, "i_ref - i_avg"), H * (m + s))
-                 if average else (bind(one * i_ref - i1 + H * s, "i_ref - i_end"), one * (m + s)))
-        if ctl.lambda_di:                                    # i_end = i_1 - h s, continued below 0 in DCM
+        if k == 1:
+            r, di = ((bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off, "i_ref - i_avg"),
+                      H * (m + s)) if average else (bind(one * i_ref - i1 + H * s, "i_ref - i_end"), one * (m + s)))
+        elif average:
+            r = bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off - (i1 - H * s - one * i0) * drift,
+                     "i_ref - i_avg")
+            di = H * (m + s) + one * (drift * (m + s))
+        else:
+            r, di = bind(one * (i_ref - i0) - (i1 - H * s - one * i0) * k, "i_ref - i_end"), one * (k * (m + s))
+        if ctl.lambda_di and k == 1:                         # i_end = i_1 - h s, continued below 0 in DCM
             di_ccm = bind(i1 - H * s - one * i0, "i_end - i_0") * (lam_k * (m + s))
-        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * (m + s) - i1) * (w_v * a_vi) + pen + di_ccm
-        s_e = bind(one * (s * e_0) - i1 * i1 * (a_vi / 2), "s (V_o - v_C^{k+1}) in DCM")
-        dcm_i = (bind((one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2)) * s - i1 * i1 * sp.Rational(1, 2),
-                      "s (i_ref - i_avg) in DCM") * i1 * (-w_i * (s + m))) if average else _Poly([0])
-        J_dcm = dcm_i - s_e * i1 * (w_v * a_vi * m) + (pen + di_ccm) * s ** 2
+        elif ctl.lambda_di:     # k (i_end - i_0) enters J through huber(): its slope is added at each tried duty
+            e_end = bind((i1 - H * s - one * i0) * k, "k (i_end - i_0), continued below 0 in DCM")
+        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi_k) * (H * (m + s) - i1) * (w_v * a_vi_k) + pen + di_ccm
+        s_e = bind(one * (s * e_0) - i1 * i1 * (a_vi_k / 2), "s (V_o - v_C^{k+1}) in DCM")
+        dcm_i = (bind((one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2)) * s - i1 * i1 * sp.Rational(1, 2)
+                      + one * (drift * s * i0), "s (i_ref - i_avg) in DCM") * i1 * (-w_i * (s + m))
+                 ) if average else _Poly([0])
+        J_dcm = dcm_i - s_e * i1 * (w_v * a_vi_k * m) + (pen + di_ccm) * s ** 2
     else:
+        assert k == 1, "the off-first locator models one switching period (codegen.spec._solver refuses k > 1)"
         ccm = one * i0 - H * s
         q_off = bind(H * (one * i0 - H * (s / 2)), "the diode charge in CCM")
         if average:
@@ -723,6 +798,13 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
             acc = acc * d_ + c_
         return acc
 
+    def slope(d_):                  # dJ/dd at d_ (DCM: scaled), CCM or DCM by the test
+        if k == 1 or not ctl.lambda_di:
+            return select(ge(horner(polys[0], d_), 0), horner(polys[1], d_), horner(polys[2], d_))
+        # huber's slope: lambda_di times the error clamped to +-i_L,hi, times its own slope k (m + s)
+        di_t = clamp(horner(e_end, d_), -i_hi, i_hi) * (lam_k * k * (m + s))
+        return select(ge(horner(polys[0], d_), 0), horner(polys[1], d_) + di_t, horner(polys[2], d_) + di_t * s ** 2)
+
     lo = sp.Integer(0)
     b = 1 << ((M - 1).bit_length() - 1)
     level = 0
@@ -731,8 +813,7 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
              let(f"j_try_u{u_}_{level}", sp.Min(lo + b, M - 1, evaluate=False), "locator: the index this level tries"))
         d_t = let(f"d_try_u{u_}_{level}", D[0] + step * (t - sp.Rational(1, 2)),
                   "locator: half a step below the tried duty")
-        g = let(f"dJ_u{u_}_{level}", select(ge(horner(polys[0], d_t), 0), horner(polys[1], d_t), horner(polys[2], d_t)),
-                "locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner")
+        g = let(f"dJ_u{u_}_{level}", slope(d_t), "locator: dJ/dd there (DCM: times s^2 or 2 s), by Horner")
         lo = let(f"j_best_u{u_}_{level}", select(ge(g, 0), lo, t),
                  "locator: the last index the cost is known to fall to")
         b >>= 1
@@ -742,8 +823,7 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev) -> None:
         start = lo - (K - 1) // 2
     else:                    # even K: one more test, at the located duty itself, says on which side
         d_lo = let(f"d_lo_u{u_}", D[0] + step * lo, "locator: the located duty")
-        g = let(f"dJ_lo_u{u_}", select(ge(horner(polys[0], d_lo), 0), horner(polys[1], d_lo), horner(polys[2], d_lo)),
-                "locator: dJ/dd at the located duty (DCM: times s^2 or 2 s)")
+        g = let(f"dJ_lo_u{u_}", slope(d_lo), "locator: dJ/dd at the located duty (DCM: times s^2 or 2 s)")
         start = lo - K // 2 + 1 - ge(g, 0)       # still falling there: the window reaches right of it
     let(window_start_name(u_), clamp(start, 0, M - K),
         f"first index of the {K} duties evaluated around the located minimiser")
@@ -854,26 +934,26 @@ def build_step(spec: Spec, cost_shift: int = 0) -> StepProgram:
         pro.stage = "references"
         d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, fine=fine)
         pro.stage = "model coefficients"
-        coeffs = _coefficients(pro.let, vin, k_R, g_t)
+        coeffs = _coefficients(pro.let, vin, k_R, g_t, spec.pwm_periods)
     else:                    # the rate split (codegen.rates) moves what reads only the snapshot to <spec>_update()
         _window(pro.let, N, x_in, _estimator_current(spec, x_in, iL), vC, vin)
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, x_in["i_D_win"], x_in["v_C_win"], N)
         pro.stage = "references"
         d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, vin_slow=x_in["v_in_win"], fine=fine)
         pro.stage = "model coefficients"
-        coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t)
+        coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t, spec.pwm_periods)
     pro.stage = "delay compensation"
     x0, i_off = (iL, vC_mpc), sp.Max(iL, 0)    # without the delay compensation: the sample's current
     if ctl.delay_compensation:
-        x0, i_off = _delay_compensation(pro.let, ctl, x_in, x0, coeffs)
+        x0, i_off = _delay_compensation(pro.let, ctl, x_in, x0, coeffs, spec.pwm_periods)
     if ctl.lambda_di:
         _current_change_weight(pro.let, i_off)
     structured = ctl.solver == "structured"
     pro.stage = "locator"
     if structured:
         for u_ in ctl.patterns:
-            _locate(pro.let, ctl, u_, x0, coeffs, i_ref, d_ss, x_in["d_prev"])
-    candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref) for u_ in ctl.patterns}
+            _locate(pro.let, ctl, u_, x0, coeffs, i_ref, d_ss, x_in["d_prev"], spec.pwm_periods)
+    candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref, spec.pwm_periods) for u_ in ctl.patterns}
     window = {"v_C_prev": "v_C_prev_next", **{n: f"{n}_next" for n in WINDOW_STATE}} if N > 1 else {}
     prog = StepProgram(
         inputs=INPUTS, state=state, params=_parameter_values(spec, cost_shift), prologue=pro.bindings, candidates=candidates,

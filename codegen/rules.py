@@ -42,7 +42,7 @@ class Finding:
 def required_duty_range(spec: Spec) -> tuple[float, float]:
     """The duties the spec's envelope needs (:func:`codegen.design.required_duty_range`)."""
     c, env = spec.converter, spec.envelope
-    return design.required_duty_range(env.V_in, c.V_o_ref, env.R_load, c.L, spec.T_s, c.R_L, c.R_C)
+    return design.required_duty_range(env.V_in, c.V_o_ref, env.R_load, c.L, spec.T_pwm, c.R_L, c.R_C)
 
 
 def _duty_set(spec: Spec) -> list[Finding]:
@@ -63,7 +63,7 @@ def _duty_set(spec: Spec) -> list[Finding]:
 
 
 def _envelope(spec: Spec) -> list[Finding]:
-    c, env, T = spec.converter, spec.envelope, spec.T_s
+    c, env, T = spec.converter, spec.envelope, spec.T_pwm
     d = design.steady_state_duty(env.V_in[0], c.V_o_ref, env.R_load[0], c.R_L, c.R_C)
     i_in = c.V_o_ref ** 2 / (env.R_load[0] * env.V_in[0])
     i_pk = i_in + env.V_in[0] * d * T / c.L / 2
@@ -113,7 +113,7 @@ def _target(spec: Spec) -> list[Finding]:
     out = []
     tbprd = contract.tbprd(spec)
     if tbprd > TBPRD_MAX:
-        out.append(Finding("error", "sampling.f_s",
+        out.append(Finding("error", "sampling.f_s" if spec.pwm_periods == 1 else "sampling.f_sw",
                            f"TBPRD = {tbprd} does not fit the ePWM's 16 bits at {spec.target.pwm_clock_hz / 1e6:g} MHz",
                            "raise f_s, or lower target.pwm_clock (the ePWM clock divider)"))
     if math.floor(spec.target.clock_hz * spec.T_s) <= 0:
@@ -256,7 +256,37 @@ def _scenarios(spec: Spec) -> list[Finding]:
                     "(pecgen new writes a set; loads may be per unit of the rated load, e.g. 'value: 0.2 pu')")]
 
 
-RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware, _ratings, _health, _scenarios)
+def _diode_stage_with_esr(spec: Spec) -> bool:
+    return spec.plant is not None and spec.plant.rectifier == "diode" and spec.converter.R_C > 0
+
+
+def _multirate(spec: Spec) -> list[Finding]:
+    """sampling.pwm_periods > 1: the PWM runs k periods per control period. What reads the
+    switching period itself (the PINN's and the identifier's features, the health monitor's
+    instants inside the period) is built for one period per sample, so it is refused."""
+    if spec.pwm_periods == 1:
+        return []
+    out = []
+    fix = "to monitor the capacitor, sampling.pwm_periods: 1 (one control period per switching period)"
+    if spec.pinn is not None and spec.pinn.enabled:
+        out.append(Finding("error", "pinn.enabled", f"the PINN reads one switching period per sample, and "
+                           f"sampling.pwm_periods = {spec.pwm_periods} puts {spec.pwm_periods} in one",
+                           "set pinn.enabled: false (the step then uses the spec's L and C), or "
+                           "sampling.pwm_periods: 1 (one control period per switching period)"))
+    if _diode_stage_with_esr(spec):
+        out.append(Finding("warning", "sampling.pwm_periods",
+                           f"= {spec.pwm_periods}: the capacitor health monitor samples inside one switching period, "
+                           "so it is left out of the generated C and the firmware", fix))
+    if contract.tbprd(spec) + 1 > (TBPRD_MAX + 1) // spec.pwm_periods:
+        out.append(Finding("error", "sampling.pwm_periods",
+                           f"the control time base of {spec.pwm_periods} PWM periods needs "
+                           f"{spec.pwm_periods * (contract.tbprd(spec) + 1)} ePWM ticks, beyond its 16-bit TBPRD",
+                           "give fewer PWM periods per control period, or a higher f_sw"))
+    return out
+
+
+RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware, _ratings, _health, _multirate,
+         _scenarios)
 
 
 def check(spec: Spec) -> list[Finding]:
@@ -288,7 +318,9 @@ def audit_findings(audit: dict) -> list[Finding]:
             if name.endswith("_isr"):        # the ISR fits a period of its cycles plus the ADC's latency
                 f_max = f_s_max(audit, f["cycles"])
                 fix = (f"lower f_s to at most {f_max / 1e3:.1f} kHz ({f_max * 0.8 / 1e3:.1f} kHz with 20 % margin), "
-                       "or M, or see `pecgen audit SPEC` for where the cycles go")
+                       "or M; or keep the switching frequency and decide once in several of its periods "
+                       "(sampling.f_sw and sampling.pwm_periods, docs/timing.md); `pecgen audit SPEC` says where "
+                       "the cycles go")
             elif _rate_field(name):          # a slow task: run it less often, by its over-budget factor at least
                 where = _rate_field(name)
                 runs_every = round(f["budget_cycles"] / audit["period_cycles"])

@@ -301,6 +301,7 @@ class Spec:
     ratings: Ratings | None = None
     update_every: int = 1       # rates.update_every: the slow task's period, in control periods (1: single rate)
     health: Health = Health()
+    pwm_periods: int = 1        # sampling.pwm_periods: PWM (switching) periods per control period (1: the paper's)
 
     def scenario(self, name: str) -> Scenario:
         for sc in self.scenarios:
@@ -315,6 +316,15 @@ class Spec:
         return 1.0 / self.T_s
 
     @property
+    def T_pwm(self) -> float:
+        """One switching period: T_s / sampling.pwm_periods."""
+        return self.T_s / self.pwm_periods
+
+    @property
+    def f_sw(self) -> float:
+        return 1.0 / self.T_pwm
+
+    @property
     def c_prefix(self) -> str:
         return self.name
 
@@ -322,7 +332,7 @@ class Spec:
 SCHEMA = {
     "name": None, "description": None,
     "converter": {"V_in": "V", "V_o_ref": "V", "L": "H", "C": "F", "R_load": "ohm", "R_L": "ohm", "R_C": "ohm"},
-    "sampling": {"f_s": "Hz", "T_s": "s"},
+    "sampling": {"f_s": "Hz", "T_s": "s", "f_sw": "Hz", "pwm_periods": ""},
     "controller": {
         "model": None, "duty_set": None, "current_term": None, "delay_compensation": None, "esr_compensation": None,
         "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": "", "lambda_dd": "",
@@ -518,23 +528,28 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
     if not name.isidentifier():
         raise SpecError("name", f"{name!r} is not a valid C identifier", "use letters, digits and '_' only")
     conv = _converter(data)
-    T_s = _sampling(data)
+    T_s, pwm_periods = _sampling(data)
     ctl = _section(data, "controller", "")
     duty_set = _duty_set(ctl)
-    env = _envelope(data, conv, T_s)
+    T_pwm = T_s / pwm_periods           # what the ripple and the DCM boundary depend on
+    env = _envelope(data, conv, T_pwm)
     if env.V_in[1] >= conv.V_o_ref:
         field = "converter.V_in" if env.derived else "envelope.V_in"
         raise SpecError(field, f"the input reaches {env.V_in[1]:g} V, not below V_o_ref = {conv.V_o_ref:g} V: a boost "
                                "cannot regulate an input at or above its output",
                         "keep the highest input below V_o_ref (a derived envelope spans V_in +-20 %), or raise V_o_ref")
+    target = _target(data)
     if not duty_set:
-        duty_set = _derived_duty_set(ctl, conv, env, T_s)
+        # k switching periods per decision: a duty the ePWM rounds moves i_L k times its error,
+        # so the derived duties lie on its ticks
+        ticks = round(target.pwm_clock_hz * T_pwm) if pwm_periods > 1 else None
+        duty_set = _derived_duty_set(ctl, conv, env, T_pwm, ticks)
     return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
-                controller=_controller(ctl, duty_set, env, conv, T_s), envelope=env, target=_target(data),
+                controller=_controller(ctl, duty_set, env, conv, T_s, pwm_periods), envelope=env, target=target,
                 source_sha256=hashlib.sha256(source).hexdigest(),
                 plant=_plant(data, env, conv), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
                 scenarios=_scenarios(data, conv), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s),
-                update_every=_update_every(data), health=_health(data, conv))
+                update_every=_update_every(data), health=_health(data, conv), pwm_periods=pwm_periods)
 
 
 MAX_UPDATE_EVERY = 1000
@@ -573,13 +588,27 @@ def _converter(data: dict) -> Converter:
     return conv
 
 
-def _sampling(data: dict) -> float:
+MAX_PWM_PERIODS = 64     # sampling.pwm_periods: the control time base's TBPRD stays within 16 bits at 1 MHz
+
+
+def _sampling(data: dict) -> tuple[float, int]:
+    """(T_s, pwm_periods): the control period and the switching periods in it. One of f_s, T_s
+    (the control period) or f_sw (the switching frequency); ``pwm_periods: k`` runs the PWM k
+    times faster than the control (f_sw = k f_s), for a switching frequency the step cannot
+    follow period by period (docs/timing.md)."""
     s = _section(data, "sampling", "")
-    if ("f_s" in s) == ("T_s" in s):
-        raise SpecError("sampling", "give exactly one of f_s and T_s", "write e.g. 'f_s: 600 kHz'")
+    given = [k for k in ("f_s", "T_s", "f_sw") if k in s]
+    if len(given) != 1:
+        raise SpecError("sampling", "give exactly one of f_s, T_s and f_sw", "write e.g. 'f_s: 600 kHz'")
+    k = s.get("pwm_periods", 1)
+    if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= MAX_PWM_PERIODS:
+        raise SpecError("sampling.pwm_periods", f"{k!r} is not a whole number of PWM periods from 1 to {MAX_PWM_PERIODS}",
+                        "give how many switching periods one control period holds, e.g. 'pwm_periods: 15'")
+    if "f_sw" in s:
+        return k / _positive(_quantity(s, "f_sw", "Hz", "sampling."), "sampling.f_sw", "Hz"), k
     if "f_s" in s:
-        return 1.0 / _positive(_quantity(s, "f_s", "Hz", "sampling."), "sampling.f_s", "Hz")
-    return _positive(_quantity(s, "T_s", "s", "sampling."), "sampling.T_s", "s")
+        return 1.0 / _positive(_quantity(s, "f_s", "Hz", "sampling."), "sampling.f_s", "Hz"), k
+    return _positive(_quantity(s, "T_s", "s", "sampling."), "sampling.T_s", "s"), k
 
 
 def _duty_set(ctl: dict) -> tuple[float, ...]:
@@ -603,13 +632,17 @@ def _duty_set(ctl: dict) -> tuple[float, ...]:
     return duty_set
 
 
-def _derived_duty_set(ctl: dict, conv: Converter, env: Envelope, T_s: float) -> tuple[float, ...]:
+def _derived_duty_set(ctl: dict, conv: Converter, env: Envelope, T_pwm: float,
+                      ticks: int | None = None) -> tuple[float, ...]:
     """``duty_set`` omitted: M duties (``controller.M``, default 10) over the range the
-    envelope needs, from the lightest load's duty to above the heaviest load's d_ss."""
+    envelope needs, from the lightest load's duty to above the heaviest load's d_ss; with
+    ``ticks`` (the PWM period's), on whole ticks (:func:`codegen.design.tick_duty_set`)."""
     M = int(_quantity(ctl, "M", "", "controller.", default=10))
     if not 1 <= M <= 1024:
         raise SpecError("controller.M", f"M = {M} duties is outside 1..1024", "give M between 1 and 1024, e.g. 10")
-    d_lo, d_hi = design.required_duty_range(env.V_in, conv.V_o_ref, env.R_load, conv.L, T_s, conv.R_L, conv.R_C)
+    d_lo, d_hi = design.required_duty_range(env.V_in, conv.V_o_ref, env.R_load, conv.L, T_pwm, conv.R_L, conv.R_C)
+    if ticks is not None:
+        return design.tick_duty_set(d_lo, d_hi, M, ticks)
     return design.derived_duty_set(d_lo, d_hi, M)
 
 
@@ -627,7 +660,7 @@ def _patterns(ctl: dict) -> tuple[int, ...]:
     return PATTERNS[value]
 
 
-def _solver(ctl: dict, duty_set: tuple[float, ...]) -> dict:
+def _solver(ctl: dict, duty_set: tuple[float, ...], pwm_periods: int = 1) -> dict:
     """``controller.solver``: 'structured' locates each u's minimiser on D by a bisection on
     the slope of a first-order model of the cost and evaluates ``solver_window`` duties
     around it (DESIGN §3, issue 9; an even window is placed by one more test of the slope, at
@@ -646,7 +679,11 @@ def _solver(ctl: dict, duty_set: tuple[float, ...]) -> dict:
     M = len(duty_set)
     step = (duty_set[-1] - duty_set[0]) / (M - 1) if M > 1 else 0.0
     problems = []
-    if ctl.get("model", "pwm") != "pwm":
+    if pwm_periods > 1 and ctl.get("patterns", "both") != "on_first":
+        # the off-first locator's slopes are those of one switching period's first-order model
+        problems.append(("controller.patterns", f"'structured' with sampling.pwm_periods = {pwm_periods} locates "
+                         "on-first periods only", "use patterns: on_first, or solver: enumerate"))
+    elif ctl.get("model", "pwm") != "pwm":
         problems.append(("controller.solver", "'structured' needs the pwm model (in 'switched' d enters only lambda_d)",
                          "use solver: enumerate, or model: pwm"))
     elif not _flag(ctl, "delay_compensation", ctl_, default=True):
@@ -718,7 +755,8 @@ def _fine_band(vl: dict, vl_: str, conv: Converter, gains: tuple[float, float]) 
     return {"fine_band": band, "k_p_fine": k_p_f, "k_i_fine": k_i_f}
 
 
-def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Converter, T_s: float) -> Controller:
+def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Converter, T_s: float,
+                pwm_periods: int = 1) -> Controller:
     ctl_ = "controller."
     wt = _section(ctl, "weights", ctl_)
     wt_ = ctl_ + "weights."
@@ -754,7 +792,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
         k_p=gains[0], k_i=gains[1],
         integrator_limit=_quantity(vl, "integrator_limit", "A", vl_, default=0.25 * env.i_L[1]),
         i_ref_max=_quantity(vl, "i_ref_max", "A", vl_, default=0.8 * env.i_L[1]),
-        d_min=d_min, d_max=d_max, **_solver(ctl, duty_set), patterns=_patterns(ctl),
+        d_min=d_min, d_max=d_max, **_solver(ctl, duty_set, pwm_periods), patterns=_patterns(ctl),
         esr_compensation=_flag(ctl, "esr_compensation", ctl_, default=False),
         observer_gain=_observer_gain(ctl, ctl_), **fine,
     )
@@ -781,9 +819,9 @@ def _observer_gain(ctl: dict, ctl_: str) -> float:
     return k
 
 
-def _envelope(data: dict, conv: Converter, T_s: float) -> Envelope:
+def _envelope(data: dict, conv: Converter, T_pwm: float) -> Envelope:
     if "envelope" not in data:
-        return derived_envelope(conv, T_s)
+        return derived_envelope(conv, T_pwm)
     e = _section(data, "envelope", "")
     missing = [k for k in SCHEMA["envelope"] if k not in e]
     if missing:

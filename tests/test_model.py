@@ -82,7 +82,8 @@ def test_compiled_intervals_match_heun_of_the_modes(spec):
     ref = M.heun_step(md["on"].A, md["on"].b, x, M.V_in, h * M.T_s)
     assert _zero(sp.simplify(i1 - ref[0])) and _zero(sp.simplify(v1 - ref[1]))
     # off interval with tau = 1 (CCM throughout) is Heun of A_off
-    _, i2, v2, _, _ = M.off_interval((M.i_L, M.v_C), h, a_ii, a_iv, a_vi, a_vv, b_v, "tau")
+    _, i2, v2, _, _, dv = M.off_interval((M.i_L, M.v_C), h, a_ii, a_iv, a_vi, a_vv, b_v, "tau")
+    assert _zero(sp.simplify(dv - (v2 - M.v_C)))      # the change, summed without taking v2 - v (pwm_periods)
     t = sp.Symbol("tau", real=True)
     ref = M.heun_step(md["off"].A, md["off"].b, x, M.V_in, h * M.T_s)
     assert _zero(sp.simplify(v2.subs(t, 1) - ref[1]))
