@@ -19,6 +19,16 @@ from sim.plant import model_circuit_period
 TARGET_A, TARGET_REL = 2e-3, 1e-3
 
 
+def exact(spec, u: int, i: float, v: float, vin: float, G: float, d: float) -> tuple[float, float, float]:
+    """The exact circuit over one control period: sampling.pwm_periods switching periods under
+    (u, d), and the mean of their period-average currents."""
+    k, avg = spec.pwm_periods, 0.0
+    for _ in range(k):
+        i, v, a = model_circuit_period(spec.converter, spec.T_pwm, u, i, v, vin, G, d)
+        avg += a / k
+    return i, v, avg
+
+
 def main() -> int:
     ap = parser(__doc__)
     ap.add_argument("--vectors", type=int, default=50_000)
@@ -32,15 +42,14 @@ def main() -> int:
     vin = rng.uniform(*env.V_in, n)
     G = np.exp(rng.uniform(np.log(1 / env.R_load[1]), np.log(1 / env.R_load[0]), n))
     d = D[rng.integers(0, len(D), n)]
-    u = rng.integers(0, 2, n)
+    u = np.array(spec.controller.patterns)[rng.integers(0, len(spec.controller.patterns), n)]   # the candidates' u
     f = M.prediction_functions(spec)
     got = np.zeros((n, 3))
     for u_ in (0, 1):
         m = u == u_
         for col in range(3):
             got[m, col] = f[u_][col](i0[m], v0[m], vin[m], G[m], d[m])
-    want = np.array([model_circuit_period(spec.converter, spec.T_s, u[k], i0[k], v0[k], vin[k], G[k], d[k])
-                     for k in range(n)])
+    want = np.array([exact(spec, u[k], i0[k], v0[k], vin[k], G[k], d[k]) for k in range(n)])
     res = {"spec": spec.name, "vectors": n, "target_A": TARGET_A, "target_rel": TARGET_REL}
     for col, name in ((0, "i_L"), (1, "v_C"), (2, "i_L_avg")):
         err = np.abs(got[:, col] - want[:, col])

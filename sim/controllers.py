@@ -254,13 +254,19 @@ class VoltagePI:
     from there stays below the limit: d <= (i_limit - that) L / (V_in T_s). A sample at or
     above the limit holds the switch off and the integrator. (A cap on the sample alone let
     the start-up reach 16.9 A against a 14 A rating: the MPC meets the same rating through
-    its i_ref_max and its protection.) ``L``: the design's inductance."""
+    its i_ref_max and its protection.) ``L``: the design's inductance. With ``pwm_periods``
+    k > 1 (sampling.pwm_periods) the duty holds for k switching periods of T_s / k, and the
+    current moves by about k (V_in - (1 - d) v_o) T_s / (k L) over them: the start is the
+    sample plus that under d_prev (where it rises), and the cap keeps the start plus that
+    under d, plus the last switching period's on-time rise, below the limit."""
 
     name = "pi"
 
     def __init__(self, k_p: float, k_i: float, T_s: float, V_ref: float, d_ff: float,
-                 d_min: float = 0.0, d_max: float = 0.9, i_limit: float | None = None, L: float | None = None):
+                 d_min: float = 0.0, d_max: float = 0.9, i_limit: float | None = None, L: float | None = None,
+                 pwm_periods: int = 1):
         self.k_p, self.k_i, self.T_s, self.V_ref, self.d_ff = k_p, k_i, T_s, V_ref, d_ff
+        self.pwm_periods = pwm_periods
         self.d_min, self.d_max = d_min, d_max
         self.i_limit, self.L = i_limit, L
         self.integ = 0.0
@@ -285,7 +291,12 @@ class VoltagePI:
         integ = self.integ + self.k_i * self.T_s * e
         d = self.d_ff + self.k_p * e + integ
         d_cap = self.d_max
-        if self.i_limit is not None and self.L is not None and v_in > 0:
+        if self.i_limit is not None and self.L is not None and v_in > 0 and self.pwm_periods > 1:
+            k, t = self.pwm_periods, self.T_s / self.pwm_periods / self.L    # A per volt per switching period
+            start = i_L + k * max(0.0, (v_in - (1 - self.d_prev) * v_o) * t)
+            # start + k (v_in - v_o + d v_o) t + d v_in t <= i_limit
+            d_cap = min(d_cap, max(0.0, (self.i_limit - start - k * (v_in - v_o) * t) / ((k * v_o + v_in) * t)))
+        elif self.i_limit is not None and self.L is not None and v_in > 0:
             rise = v_in * self.T_s / self.L        # A per unit of duty
             d_cap = min(d_cap, max(0.0, (self.i_limit - (i_L + self.d_prev * rise)) / rise))
         if self.d_min <= d <= d_cap:

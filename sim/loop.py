@@ -1,6 +1,7 @@
-"""Closed-loop runs: plant + ADC + (delayed) controller, per PWM period, for a spec scenario.
+"""Closed-loop runs: plant + ADC + (delayed) controller, per control period, for a spec scenario.
 
-Sampling: at the start of every PWM period the ADC samples i_L, v_o and V_in (12-bit,
+A control period is sampling.pwm_periods PWM periods under one decision (1: the paper's).
+Sampling: at the start of every control period the ADC samples i_L, v_o and V_in (12-bit,
 seeded Gaussian noise); the controller's decision from sample k is applied in period k+1
 when the spec's ``plant.computation_delay`` is on (the ISR runs while period k is under way).
 """
@@ -98,7 +99,7 @@ class ADC:
 class RunResult:
     scenario: str
     controller: str
-    T: float                              # PWM period, s
+    T: float                              # control period, s (sampling.pwm_periods PWM periods)
     t: np.ndarray                         # period start times (0 = scenario start)
     i_L: np.ndarray                       # true inductor current at period start
     v_C: np.ndarray
@@ -146,10 +147,26 @@ def initial_state(spec: Spec, sc: Scenario) -> tuple[float, float, float | None]
     return float(x[0]), float(x[1]), n_on / p.period_ticks
 
 
+def control_period(plant: Plant, u: int, n_on: int, k: int) -> tuple[float, float, float, float, float]:
+    """Advance ``k`` switching periods (sampling.pwm_periods) under one decision. Returns
+    (i_L, v_C, min v_o, max v_o, mean v_o) over them; ``plant.i_peak`` is their largest i_L."""
+    v_lo, v_hi, peak, v_sum = float("inf"), float("-inf"), float("-inf"), 0.0
+    T = plant.p.period_ticks * plant.p.tick
+    for _ in range(k):
+        i0, v0 = plant.x
+        i1, v1, vmin, vmax = plant.period(u, n_on)
+        v_lo, v_hi, peak = min(v_lo, vmin), max(v_hi, vmax), max(peak, plant.i_peak)
+        # the period average of v_o = v_C + R_C i_C, with mean i_C = C dv_C / T
+        v_sum += 0.5 * (v0 + v1) + plant.p.R_C * plant.p.C * (v1 - v0) / T
+    plant.i_peak = peak
+    return i1, v1, v_lo, v_hi, v_sum / k
+
+
 def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> RunResult:
     scale = sc.scale_at(-WARMUP_S)
     p = plant_params(spec, scale, saturation=sc.L_saturation)
-    T = p.period_ticks * p.tick
+    k_pwm = spec.pwm_periods            # switching periods per control period
+    T = k_pwm * p.period_ticks * p.tick
     N = p.period_ticks
     n_rec = int(round(sc.duration / T))
     n_warm = int(round(WARMUP_S / T)) if sc.start == "steady" else 0
@@ -216,7 +233,7 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
             plant.trace = saved_trace                    # record the intervals around the first step
         elif t > trace_to:
             plant.trace = None
-        i1, v1, vmin, vmax = plant.period(u_on, n_on)
+        i1, v1, vmin, vmax, v_o_mean = control_period(plant, u_on, n_on, k_pwm)
         if observer:                     # None: a period not sampled at those instants
             samples = None
             if plant.samples is not None:
@@ -232,8 +249,7 @@ def run(spec: Spec, sc: Scenario, controller, trace_window: float = 20e-6) -> Ru
         cols["t"][k] = t
         cols["i_L"][k] = i_s
         cols["v_C"][k] = v_s
-        # period average of v_o = v_C + R_C i_C, with mean i_C = C dv_C / T
-        cols["v_o_avg"][k] = 0.5 * (v_s + v1) + plant.p.R_C * plant.p.C * (v1 - v_s) / T
+        cols["v_o_avg"][k] = v_o_mean
         cols["v_o_min"][k], cols["v_o_max"][k] = vmin, vmax
         cols["duty"][k] = n_on / N
         cols["u"][k] = u_on

@@ -51,7 +51,8 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
         t = tune_pi(spec)
         return VoltagePI(t.k_p, t.k_i, spec.T_s, spec.converter.V_o_ref, t.d_ff,
                          d_min=0.0, d_max=max(spec.controller.duty_set),
-                         i_limit=spec.ratings.i_L_peak if spec.ratings is not None else None, L=spec.converter.L)
+                         i_limit=spec.ratings.i_L_peak if spec.ratings is not None else None, L=spec.converter.L,
+                         pwm_periods=spec.pwm_periods)
     if name == "open-loop":
         if duty is None:
             raise PecgenError("--controller open-loop needs --duty D (0 <= D <= 1)")

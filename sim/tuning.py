@@ -175,20 +175,31 @@ class _Linearised:
         return g / z if self.delay else g
 
 
-def _linearise(p: PlantParams, load: Load, V_ref: float, delay: bool) -> _Linearised:
+def control_map(p: PlantParams, load: Load, x, u: int, n_on: int, pwm_periods: int = 1) -> tuple[float, float]:
+    """One control period: ``pwm_periods`` switching periods under the same (u, n_on)."""
+    for _ in range(pwm_periods):
+        x = period_map(p, load, x, u, n_on)
+    return x
+
+
+def _linearise(p: PlantParams, load: Load, V_ref: float, delay: bool, pwm_periods: int = 1) -> _Linearised:
+    """The control period's map (sampling.pwm_periods switching periods under one decision),
+    linearised on the switching period's orbit at V_ref."""
     n_on, x = duty_for_voltage(p, load, V_ref)
-    f0 = np.array(period_map(p, load, x, 1, n_on))
+
+    def f(x_, n_):
+        return np.array(control_map(p, load, x_, 1, n_, pwm_periods))
+    f0 = f(x, n_on)
     A = np.zeros((2, 2))
     for k in range(2):
         h = 1e-5 * max(1.0, abs(x[k]))
         xp = x.copy()
         xp[k] += h
-        A[:, k] = (np.array(period_map(p, load, xp, 1, n_on)) - f0) / h
+        A[:, k] = (f(xp, n_on) - f0) / h
     # duty sensitivity from +-1 tick (the ePWM resolution), per unit duty
-    fp = np.array(period_map(p, load, x, 1, n_on + 1))
-    fm = np.array(period_map(p, load, x, 1, max(n_on - 1, 0)))
+    fp, fm = f(x, n_on + 1), f(x, max(n_on - 1, 0))
     B = (fp - fm) / (n_on + 1 - max(n_on - 1, 0)) * p.period_ticks
-    return _Linearised(A, B, n_on, x, p.period_ticks * p.tick, delay)
+    return _Linearised(A, B, n_on, x, pwm_periods * p.period_ticks * p.tick, delay)
 
 
 def _pi_gains(lin: _Linearised, f_c: float, pm_deg: float) -> tuple[float, float]:
@@ -236,7 +247,7 @@ def _envelope_loads(spec: Spec) -> list[float]:
 def _envelope_plants(spec: Spec):
     """(w, [(R, linearised plant, G on the unit circle at w)], the nominal load's plant)."""
     p = plant_params(spec)
-    lins = [(R, _linearise(p, Load("cr", R), spec.converter.V_o_ref, spec.plant.computation_delay))
+    lins = [(R, _linearise(p, Load("cr", R), spec.converter.V_o_ref, spec.plant.computation_delay, spec.pwm_periods))
             for R in _envelope_loads(spec)]
     nominal = next(lin for R, lin in lins if R == spec.converter.R_load)
     w = np.geomspace(2 * math.pi * 1.0 * nominal.T, math.pi * 0.999, 6000)
@@ -300,7 +311,7 @@ def tune_pi(spec: Spec) -> PITuning:
         return tune_pi_envelope(spec)
     p = plant_params(spec)
     load = Load("cr", spec.converter.R_load)
-    lin = _linearise(p, load, spec.converter.V_o_ref, spec.plant.computation_delay)
+    lin = _linearise(p, load, spec.converter.V_o_ref, spec.plant.computation_delay, spec.pwm_periods)
     k_p, k_i = _pi_gains(lin, spec.baseline_pi.crossover_hz, spec.baseline_pi.phase_margin_deg)
     if k_i <= 0 or k_p < 0:
         raise PecgenError(f"baseline_pi: a PI cannot give {spec.baseline_pi.phase_margin_deg:g} deg of phase margin at "
