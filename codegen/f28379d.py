@@ -72,7 +72,7 @@ CMPSS_DAC_BITS = 12
 
 # Where the pins come out on the LAUNCHXL-F28379D's BoosterPack headers (its user's guide,
 # SPRUI77); pins not listed there have no header pin.
-LAUNCHPAD_HEADER = {"GPIO0": "J4-40", "A2": "J3-29", "B2": "J3-28", "C2": "J3-27", "A3": "J3-26", "B3": "J3-25",
+LAUNCHPAD_HEADER = {"GPIO0": "J4-40", "GPIO2": "J4-38", "A2": "J3-29", "B2": "J3-28", "C2": "J3-27", "A3": "J3-26", "B3": "J3-25",
                     "C3": "J3-24", "A14": "J3-23", "B14": "J3-23", "C14": "J3-23", "D14": "J3-23"}
 
 

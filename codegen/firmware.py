@@ -20,6 +20,9 @@ from .spec import Spec
 
 FIRMWARE_DIR = "firmware"
 EPWM = 1                          # ePWM1: EPWM1A on GPIO0 drives the low-side switch
+# sampling.pwm_periods > 1: ePWM1 counts the control period and EPWM2A on GPIO2 drives the
+# switch (on the F2837xD's sync chain ePWM1's SYNCO reaches ePWM2; ePWM1 takes no other sync)
+EPWM_MULTIRATE = 2
 SELFTEST_VECTORS = 16
 # The hardware trips sit above the step's software trips, which act on samples: the
 # comparator sees the instantaneous value, whose ripple peak lies above the sample. They
@@ -277,12 +280,20 @@ def context(comp: Compiled) -> dict:
         n_in=contract.PINN_N_IN, n_out=contract.PINN_N_OUT, n_feat=len(contract.PINN_FEATURES),
         window=contract.PINN_WINDOW, update_every=spec.pinn.update_every if pinn else 0,
         split=comp.step_graph is not None, update_every_rates=spec.update_every,
-        epwm=EPWM, epwm_header=f28379d.launchpad_pin("GPIO0"), tbprd=contract.tbprd(spec),
+        **gate_pwm(spec), tbprd=contract.tbprd(spec), pwm_periods=spec.pwm_periods,
+        control_tbprd=spec.pwm_periods * (contract.tbprd(spec) + 1) - 1,
         clock_mhz=f"{clk / 1e6:g}", pwm_mhz=f"{spec.target.pwm_clock_hz / 1e6:g}",
         f_pwm_khz=f"{contract.pwm_frequency_hz(spec) / 1e3:.2f}", adc_latency_ns=f"{latency * 1e9:.0f}",
         reference=f"{s.reference:g}", comparator_reference=f"{s.comparator_reference:g}",
         selftest_n=SELFTEST_VECTORS, int_module=int_module, hw_ov_margin=f"{HW_OV_MARGIN:g}",
         hw_retry=(contract.retry_periods(spec) or 0) if spec.ratings is not None else 0, hw_oc_margin=f"{HW_OC_MARGIN:g}", audit=_audit_note(comp))
+
+
+def gate_pwm(spec: Spec) -> dict:
+    """The ePWM module whose output A drives the switch, and its pin (board.h says why)."""
+    epwm, gpio = (EPWM, "GPIO0") if spec.pwm_periods == 1 else (EPWM_MULTIRATE, "GPIO2")
+    return {"epwm": epwm, "gate_gpio": gpio, "epwm_header": f28379d.launchpad_pin(gpio),
+            "gate_pin_config": f"GPIO_{gpio[4:]}_EPWM{epwm}A"}
 
 
 def identifier_runs(comp: Compiled) -> bool:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from codegen import contract, emit
 from codegen import firmware as fw
+from codegen.errors import PecgenError
 from codegen.health_codegen import instants, observable
 from codegen.hostbuild import compile_c
 from codegen.pipeline import Compiled
@@ -73,6 +74,7 @@ class FirmwareMPC:
         L.fake_gate.argtypes = [ctypes.POINTER(ctypes.c_uint16), ctypes.POINTER(ctypes.c_uint16),
                                 ctypes.POINTER(ctypes.c_int16)]
         L.fake_tz_flags.restype = ctypes.c_uint16
+        L.fake_pwm_periods.restype = ctypes.c_uint16
         L.fake_log.restype = ctypes.c_char_p
         self._boot = getattr(L, f"{p}_cpu1_boot")
         self._boot.restype = ctypes.c_int16
@@ -193,6 +195,10 @@ class FirmwareMPC:
         self.lib.fake_reset(self.sensors.comparator_reference)
         self._cpu2_boot()                      # CPU2 first: CPU1's boot waits for its ready flag
         self.boot_status = int(self._boot())
+        set_up = int(self.lib.fake_pwm_periods())
+        if set_up != self.spec.pwm_periods:        # the gate's loads would not land where sim/ runs them
+            raise PecgenError(f"internal: the firmware's ePWMs run {set_up} switching periods per control period "
+                              f"(0: a set-up the bench cannot run), the spec's sampling.pwm_periods {self.spec.pwm_periods}")
         self.k = 0
         self.trips = []
         self._was_tripped = True           # held off by the boot's forced trip until the PWM starts

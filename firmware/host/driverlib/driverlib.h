@@ -51,10 +51,14 @@ typedef enum { EPWM_HSCLOCK_DIVIDER_1 = 0, EPWM_HSCLOCK_DIVIDER_2 = 1, EPWM_HSCL
 typedef enum { EPWM_COUNTER_COMPARE_A = 0, EPWM_COUNTER_COMPARE_B = 2, EPWM_COUNTER_COMPARE_C = 5,
                EPWM_COUNTER_COMPARE_D = 7 } EPWM_CounterCompareModule;
 typedef enum { EPWM_COMP_LOAD_ON_CNTR_ZERO = 0, EPWM_COMP_LOAD_ON_CNTR_PERIOD = 1,
-               EPWM_COMP_LOAD_ON_CNTR_ZERO_PERIOD = 2, EPWM_COMP_LOAD_FREEZE = 3 } EPWM_CounterCompareLoadMode;
+               EPWM_COMP_LOAD_ON_CNTR_ZERO_PERIOD = 2, EPWM_COMP_LOAD_FREEZE = 3,
+               EPWM_COMP_LOAD_ON_SYNC_ONLY = 8 } EPWM_CounterCompareLoadMode;
 typedef enum { EPWM_ACTION_QUALIFIER_A = 0, EPWM_ACTION_QUALIFIER_B = 2 } EPWM_ActionQualifierModule;
 typedef enum { EPWM_AQ_LOAD_ON_CNTR_ZERO = 0, EPWM_AQ_LOAD_ON_CNTR_PERIOD = 1,
-               EPWM_AQ_LOAD_ON_CNTR_ZERO_PERIOD = 2, EPWM_AQ_LOAD_FREEZE = 3 } EPWM_ActionQualifierLoadMode;
+               EPWM_AQ_LOAD_ON_CNTR_ZERO_PERIOD = 2, EPWM_AQ_LOAD_FREEZE = 3,
+               EPWM_AQ_LOAD_ON_SYNC_ONLY = 8 } EPWM_ActionQualifierLoadMode;
+typedef enum { EPWM_SYNC_OUT_PULSE_ON_SOFTWARE = 0, EPWM_SYNC_OUT_PULSE_ON_COUNTER_ZERO = 1,
+               EPWM_SYNC_OUT_PULSE_DISABLED = 4 } EPWM_SyncOutPulseMode;
 typedef enum { EPWM_AQ_OUTPUT_A = 0, EPWM_AQ_OUTPUT_B = 2 } EPWM_ActionQualifierOutputModule;
 typedef enum {
     EPWM_AQ_OUTPUT_NO_CHANGE_ZERO = 0x0, EPWM_AQ_OUTPUT_LOW_ZERO = 0x1, EPWM_AQ_OUTPUT_HIGH_ZERO = 0x2,
@@ -90,6 +94,9 @@ void EPWM_setTimeBaseCounterMode(uint32_t base, EPWM_TimeBaseCountMode counterMo
 void EPWM_setTimeBasePeriod(uint32_t base, uint16_t periodCount);
 void EPWM_setTimeBaseCounter(uint32_t base, uint16_t count);
 void EPWM_disablePhaseShiftLoad(uint32_t base);
+void EPWM_enablePhaseShiftLoad(uint32_t base);
+void EPWM_setPhaseShift(uint32_t base, uint16_t phaseCount);
+void EPWM_setSyncOutPulseMode(uint32_t base, EPWM_SyncOutPulseMode mode);
 void EPWM_setCounterCompareShadowLoadMode(uint32_t base, EPWM_CounterCompareModule compModule,
                                           EPWM_CounterCompareLoadMode loadMode);
 void EPWM_setActionQualifierShadowLoadMode(uint32_t base, EPWM_ActionQualifierModule aqModule,
@@ -178,6 +185,7 @@ void SysCtl_disablePeripheral(SysCtl_PeripheralPCLOCKCR peripheral);
 void SysCtl_enablePeripheral(SysCtl_PeripheralPCLOCKCR peripheral);
 
 #define GPIO_0_EPWM1A      0x00060001U
+#define GPIO_2_EPWM2A      0x00060401U
 #define GPIO_PIN_TYPE_STD  0x0000U
 typedef enum { GPIO_DIR_MODE_IN = 0, GPIO_DIR_MODE_OUT = 1 } GPIO_Direction;
 void GPIO_setPinConfig(uint32_t pinConfig);

@@ -20,6 +20,9 @@ void fake_gate(uint16_t *cmpa, uint16_t *aq, int16_t *tripped);
 void fake_shadow(uint16_t *cmpa, uint16_t *aq);
 void fake_set_shadow(uint16_t cmpa, uint16_t aq);
 uint16_t fake_tz_flags(void);
+/* switching periods per control period as the firmware set the ePWMs up (0: a set-up the
+ * bench cannot run; fake_driverlib.c says which) */
+uint16_t fake_pwm_periods(void);
 /* SOC n (1..6) of ADC module: the tick of this period at which its trigger fired (CMPC or CMPD
  * of the ePWM that triggers it, as loaded at TBCTR = 0), or 0xFFFF when it did not fire; and
  * its conversion result, which the bench sets from the plant's sample at that tick */

@@ -19,6 +19,8 @@ typedef struct {
     uint16_t cmpc, cmpc_shadow, cmpc_shadow_on_zero;
     uint16_t cmpd, cmpd_shadow, cmpd_shadow_on_zero;
     uint16_t tz_action_a, tz_flags, tzsel, dcah_input, dca1_condition;
+    uint16_t cmpa_shadow_on_sync, aq_shadow_on_sync;   /* shadow loads on the SYNC event only */
+    uint16_t phase_load, phase, sync_out_zero;        /* SYNCI loads TBPHS; SYNCO at TBCTR = 0 */
 } Epwm;
 
 #define N_XSOC 7                  /* SOC1..6: the health monitor's instants (index 0 unused) */
@@ -38,7 +40,8 @@ typedef struct {
 static struct {
     double vdda;
     Epwm epwm;
-    Epwm aux[4];                 /* ePWM2-5: time bases counting with ePWM1's (TBCLKSYNC), no output */
+    Epwm aux[4];                 /* ePWM2-5: time bases counting with ePWM1's (TBCLKSYNC) */
+    uint32_t gate_pin;           /* the pin mux of the gate: GPIO0 = EPWM1A, or GPIO2 = EPWM2A */
     Adc adc[N_ADC];
     Cmpss cmpss[N_CMPSS];
     uint16_t input_code[N_ADC][16];
@@ -104,6 +107,37 @@ static Epwm *epwm(uint32_t base)
     case EPWM5_BASE: return &F.aux[3];
     default: return NULL;
     }
+}
+
+/* the module that drives the gate: the one the pin mux connects (none: the gate stays low) */
+static Epwm *gate(void)
+{
+    switch (F.gate_pin) {
+    case GPIO_0_EPWM1A: return &F.epwm;
+    case GPIO_2_EPWM2A: return &F.aux[0];
+    default: return NULL;
+    }
+}
+
+/* switching periods per ISR: ePWM1's period (its SOCA at TBCTR = 0 samples, once per
+ * control period) over the gate module's, where the gate is ePWM2 up-counting, phase-loaded
+ * (TBPHS = 0) by ePWM1's SYNCO at zero, its CMPA and AQCTLA loaded on that SYNC only; 1 where
+ * ePWM1 drives the gate itself; 0 where neither holds (the gate's loads would then land inside
+ * a control period, which the bench cannot model) */
+uint16_t fake_pwm_periods(void)
+{
+    const Epwm *g = gate();
+    const uint32_t p1 = (uint32_t)F.epwm.tbprd + 1U;
+    uint32_t pg;
+    if (g == &F.epwm) {
+        return 1U;
+    }
+    if (g == NULL || !g->phase_load || g->phase != 0U || !F.epwm.sync_out_zero || !g->cmpa_shadow_on_sync
+            || !g->aq_shadow_on_sync || g->counter_mode != (uint16_t)EPWM_COUNTER_MODE_UP) {
+        return 0U;
+    }
+    pg = (uint32_t)g->tbprd + 1U;
+    return (uint16_t)((p1 % pg == 0U && p1 / pg > 1U) ? p1 / pg : 0U);
 }
 
 static void shadow_loads(Epwm *e)
@@ -218,9 +252,12 @@ static void comparators(void)
             tripin4 = 1;
         }
     }
-    if (tripin4 && F.epwm.dcah_input == (uint16_t)EPWM_DC_TRIP_TRIPIN4
-            && F.epwm.dca1_condition == (uint16_t)EPWM_TZ_EVENT_DCXH_HIGH && (F.epwm.tzsel & EPWM_TZ_SIGNAL_DCAEVT1)) {
-        F.epwm.tz_flags |= EPWM_TZ_FLAG_OST;
+    for (n = -1; n < 4; ++n) {                      /* every module set to trip on DCAEVT1 */
+        Epwm *e = n < 0 ? &F.epwm : &F.aux[n];
+        if (tripin4 && e->dcah_input == (uint16_t)EPWM_DC_TRIP_TRIPIN4
+                && e->dca1_condition == (uint16_t)EPWM_TZ_EVENT_DCXH_HIGH && (e->tzsel & EPWM_TZ_SIGNAL_DCAEVT1)) {
+            e->tz_flags |= EPWM_TZ_FLAG_OST;
+        }
     }
 }
 
@@ -235,6 +272,10 @@ int16_t fake_period_start(void)
     shadow_loads(&F.epwm);
     for (m = 0; m < 4; ++m) {
         shadow_loads(&F.aux[m]);
+        if (F.epwm.sync_out_zero && F.aux[m].phase_load) {      /* ePWM1's SYNCO at zero reaches it */
+            if (F.aux[m].cmpa_shadow_on_sync) { F.aux[m].cmpa = F.aux[m].cmpa_shadow; }
+            if (F.aux[m].aq_shadow_on_sync) { F.aux[m].aq = F.aux[m].aq_shadow; }
+        }
     }
     if (!(F.epwm.soca_enabled && F.epwm.soca_source == (uint16_t)EPWM_SOC_TBCTR_ZERO && F.epwm.soca_prescale == 1U)) {
         return 0;
@@ -269,27 +310,33 @@ int16_t fake_dispatch(void)
 
 void fake_gate(uint16_t *cmpa, uint16_t *aq, int16_t *tripped)
 {
-    *cmpa = F.epwm.cmpa;
-    *aq = F.epwm.aq;
-    *tripped = (int16_t)(((F.epwm.tz_flags & EPWM_TZ_FLAG_OST) != 0U && F.epwm.tz_action_a == (uint16_t)EPWM_TZ_ACTION_LOW)
-                         || !F.epwm.running);
+    const Epwm *g = gate();
+    *cmpa = g ? g->cmpa : 0U;
+    *aq = g ? g->aq : 0U;
+    *tripped = (int16_t)(g == NULL || ((g->tz_flags & EPWM_TZ_FLAG_OST) != 0U
+                                       && g->tz_action_a == (uint16_t)EPWM_TZ_ACTION_LOW) || !F.epwm.running);
 }
 
 void fake_shadow(uint16_t *cmpa, uint16_t *aq)
 {
-    *cmpa = F.epwm.cmpa_shadow;
-    *aq = F.epwm.aq_shadow;
+    const Epwm *g = gate();
+    *cmpa = g ? g->cmpa_shadow : 0U;
+    *aq = g ? g->aq_shadow : 0U;
 }
 
 void fake_set_shadow(uint16_t cmpa, uint16_t aq)
 {
-    F.epwm.cmpa_shadow = cmpa;
-    F.epwm.aq_shadow = aq;
+    Epwm *g = gate();
+    if (g) {
+        g->cmpa_shadow = cmpa;
+        g->aq_shadow = aq;
+    }
 }
 
 uint16_t fake_tz_flags(void)
 {
-    return F.epwm.tz_flags;
+    const Epwm *g = gate();
+    return g ? g->tz_flags : 0U;
 }
 
 const char *fake_log(void)
@@ -318,14 +365,36 @@ void EPWM_setTimeBasePeriod(uint32_t base, uint16_t periodCount)
     if (epwm(base)) { epwm(base)->tbprd = periodCount; }
 }
 void EPWM_setTimeBaseCounter(uint32_t base, uint16_t count) { log_call("EPWM_setTimeBaseCounter", 2, base, (uint32_t)count); }
-void EPWM_disablePhaseShiftLoad(uint32_t base) { log_call("EPWM_disablePhaseShiftLoad", 1, base); }
+void EPWM_disablePhaseShiftLoad(uint32_t base)
+{
+    log_call("EPWM_disablePhaseShiftLoad", 1, base);
+    if (epwm(base)) { epwm(base)->phase_load = 0; }
+}
+void EPWM_enablePhaseShiftLoad(uint32_t base)
+{
+    log_call("EPWM_enablePhaseShiftLoad", 1, base);
+    if (epwm(base)) { epwm(base)->phase_load = 1; }
+}
+void EPWM_setPhaseShift(uint32_t base, uint16_t phaseCount)
+{
+    log_call("EPWM_setPhaseShift", 2, base, (uint32_t)phaseCount);
+    if (epwm(base)) { epwm(base)->phase = phaseCount; }
+}
+void EPWM_setSyncOutPulseMode(uint32_t base, EPWM_SyncOutPulseMode mode)
+{
+    log_call("EPWM_setSyncOutPulseMode", 2, base, (uint32_t)mode);
+    if (epwm(base)) { epwm(base)->sync_out_zero = (uint16_t)(mode == EPWM_SYNC_OUT_PULSE_ON_COUNTER_ZERO); }
+}
 void EPWM_setCounterCompareShadowLoadMode(uint32_t base, EPWM_CounterCompareModule compModule,
                                           EPWM_CounterCompareLoadMode loadMode)
 {
     log_call("EPWM_setCounterCompareShadowLoadMode", 3, base, (uint32_t)compModule, (uint32_t)loadMode);
     if (epwm(base)) {
         const uint16_t on_zero = (uint16_t)(loadMode == EPWM_COMP_LOAD_ON_CNTR_ZERO);
-        if (compModule == EPWM_COUNTER_COMPARE_A) { epwm(base)->cmpa_shadow_on_zero = on_zero; }
+        if (compModule == EPWM_COUNTER_COMPARE_A) {
+            epwm(base)->cmpa_shadow_on_zero = on_zero;
+            epwm(base)->cmpa_shadow_on_sync = (uint16_t)(loadMode == EPWM_COMP_LOAD_ON_SYNC_ONLY);
+        }
         if (compModule == EPWM_COUNTER_COMPARE_C) { epwm(base)->cmpc_shadow_on_zero = on_zero; }
         if (compModule == EPWM_COUNTER_COMPARE_D) { epwm(base)->cmpd_shadow_on_zero = on_zero; }
     }
@@ -336,6 +405,7 @@ void EPWM_setActionQualifierShadowLoadMode(uint32_t base, EPWM_ActionQualifierMo
     log_call("EPWM_setActionQualifierShadowLoadMode", 3, base, (uint32_t)aqModule, (uint32_t)loadMode);
     if (epwm(base) && aqModule == EPWM_ACTION_QUALIFIER_A) {
         epwm(base)->aq_shadow_on_zero = (uint16_t)(loadMode == EPWM_AQ_LOAD_ON_CNTR_ZERO);
+        epwm(base)->aq_shadow_on_sync = (uint16_t)(loadMode == EPWM_AQ_LOAD_ON_SYNC_ONLY);
     }
 }
 void EPWM_setCounterCompareValue(uint32_t base, EPWM_CounterCompareModule compModule, uint16_t compCount)
@@ -343,7 +413,7 @@ void EPWM_setCounterCompareValue(uint32_t base, EPWM_CounterCompareModule compMo
     Epwm *e = epwm(base);
     if (e && compModule == EPWM_COUNTER_COMPARE_A) {
         e->cmpa_shadow = compCount;
-        if (!e->cmpa_shadow_on_zero) { e->cmpa = compCount; }
+        if (!e->cmpa_shadow_on_zero && !e->cmpa_shadow_on_sync) { e->cmpa = compCount; }
     }
     if (e && compModule == EPWM_COUNTER_COMPARE_C) {
         e->cmpc_shadow = compCount;
@@ -360,7 +430,7 @@ void EPWM_setActionQualifierActionComplete(uint32_t base, EPWM_ActionQualifierOu
     Epwm *e = epwm(base);
     if (e && epwmOutput == EPWM_AQ_OUTPUT_A) {
         e->aq_shadow = action;
-        if (!e->aq_shadow_on_zero) { e->aq = action; }
+        if (!e->aq_shadow_on_zero && !e->aq_shadow_on_sync) { e->aq = action; }
     }
 }
 void EPWM_setADCTriggerSource(uint32_t base, EPWM_ADCStartOfConversionType adcSOCType,
@@ -526,7 +596,11 @@ void SysCtl_enablePeripheral(SysCtl_PeripheralPCLOCKCR peripheral)
     log_call("SysCtl_enablePeripheral", 1, (uint32_t)peripheral);
     if (peripheral == SYSCTL_PERIPH_CLK_TBCLKSYNC) { F.epwm.running = 1; }
 }
-void GPIO_setPinConfig(uint32_t pinConfig) { log_call("GPIO_setPinConfig", 1, pinConfig); }
+void GPIO_setPinConfig(uint32_t pinConfig)
+{
+    log_call("GPIO_setPinConfig", 1, pinConfig);
+    if (pinConfig == GPIO_0_EPWM1A || pinConfig == GPIO_2_EPWM2A) { F.gate_pin = pinConfig; }
+}
 void GPIO_setPadConfig(uint32_t pin, uint32_t pinType) { log_call("GPIO_setPadConfig", 2, pin, pinType); }
 void GPIO_setDirectionMode(uint32_t pin, GPIO_Direction pinIO) { log_call("GPIO_setDirectionMode", 2, pin, (uint32_t)pinIO); }
 void GPIO_writePin(uint32_t pin, uint32_t outVal) { log_call("GPIO_writePin", 2, pin, outVal); }
