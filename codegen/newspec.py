@@ -26,6 +26,12 @@ I_REF_MAX_FRACTION = 0.7    # the outer loop's current limit: 0.7 of i_L's top (
 W_I = 0.5                   # Eq. 27's current weight, 1/A^2 (the shipped design's)
 W_V_MAX = 1.0               # Eq. 27's voltage weight, 1/V^2, where the design allows it (the shipped design's)
 W_RATIO_MARGIN = 10.0       # w_i / w_v at least this many times 2 L / C
+# one decision per switching period up to this frequency: the ISR of pecgen new's designs (about
+# 2,715 cycles, docs/timing.md) fits up to about 72 kHz. Above it the PWM runs sampling.pwm_periods
+# periods per decision, at a control rate of at most F_CONTROL_MAX: that ISR (about 3,500
+# cycles: more duties, a finer locator) fits up to about 56 kHz
+F_SINGLE_RATE_MAX = 70e3
+F_CONTROL_MAX = 50e3
 
 
 @dataclass(frozen=True)
@@ -41,6 +47,12 @@ class Design:
     C: float
     L_why: str
     C_why: str
+    pwm_periods: int = 1     # sampling.pwm_periods: switching periods per control period
+
+    @property
+    def f_ctl(self) -> float:
+        """The control (sampling) rate: f_s / pwm_periods (f_s here is the switching frequency)."""
+        return self.f_s / self.pwm_periods
 
 
 L_FLOOR = 10e-9         # H: about what a power stage's layout adds; no design can rely on less
@@ -58,7 +70,14 @@ def _round2(x: float) -> float:
     return round(x / 10 ** e, 1) * 10 ** e
 
 
-def derive(name: str, V_in: float, V_o: float, P: float, f_s: float) -> Design:
+def control_periods(f_sw: float) -> int:
+    """sampling.pwm_periods for a switching frequency: 1 (one decision per switching period)
+    up to F_SINGLE_RATE_MAX, else the fewest periods that bring the control rate down to
+    F_CONTROL_MAX."""
+    return 1 if f_sw <= F_SINGLE_RATE_MAX else math.ceil(f_sw / F_CONTROL_MAX - 1e-9)
+
+
+def derive(name: str, V_in: float, V_o: float, P: float, f_s: float, pwm_periods: int | None = None) -> Design:
     for field, v in (("--vin", V_in), ("--vout", V_o), ("--power", P), ("--fsw", f_s)):
         if not v > 0:
             raise SpecError(field, f"{v:g} is not positive", "give a positive value with its unit, e.g. 5V")
@@ -86,13 +105,14 @@ def derive(name: str, V_in: float, V_o: float, P: float, f_s: float) -> Design:
         raise SpecError("--power", f"{P:g} W from {V_in:g} V is {I_in:.3g} A of input current, for which the ripple rule "
                                    f"gives L = {L * 1e9:.2g} nH: below the {L_FLOOR * 1e9:g} nH a board's own wiring adds",
                         "lower --power or --fsw, or raise --vin")
-    f_c = f_s / 150
+    k = control_periods(f_s) if pwm_periods is None else pwm_periods
+    f_c = f_s / k / 150
     C_ripple = I_o * D * T / (RIPPLE_V * V_o)
     C_step = I_o / (2 * math.pi * f_c * STEP_DEV * V_o)
     C = _round2(max(C_ripple, C_step))
-    return Design(name, V_in, V_o, P, f_s, V_o ** 2 / P, D, L, C,
+    return Design(name, V_in, V_o, P, f_s, V_o ** 2 / P, D, L, C, pwm_periods=k, L_why=
                   f"V_in D T / ({RIPPLE_I:g} I_in): {RIPPLE_I * 100:g} % ripple of the {I_in:.3g} A input current",
-                  f"the larger of {RIPPLE_V * 100:g} % output ripple ({C_ripple * 1e6:.3g} uF) and a {STEP_DEV * 100:g} % "
+                  C_why=f"the larger of {RIPPLE_V * 100:g} % output ripple ({C_ripple * 1e6:.3g} uF) and a {STEP_DEV * 100:g} % "
                   f"deviation for a full-load step at the {f_c / 1e3:.3g} kHz outer loop ({C_step * 1e6:.3g} uF)")
 
 
@@ -124,6 +144,26 @@ def envelope(d: Design) -> Envelope:
     return derived_envelope(conv, 1 / d.f_s, LOAD_RANGE, derived=False)
 
 
+M_DEFAULT = 10          # the duty set's size at one control period per switching period
+TICKS_PER_DUTY = 2      # ... and with pwm_periods > 1, its step in ePWM ticks (codegen.design.tick_duty_set)
+
+
+def duty_count(d: Design) -> int:
+    """controller.M: 10, or with pwm_periods > 1 one duty every TICKS_PER_DUTY ePWM ticks over
+    the derived duty set's span (the spec then puts them on whole ticks). A step of one duty
+    moves i_L by about V_o dT / L per switching period, and pwm_periods times that over a
+    control period: at 1 MHz, 25 periods and M = 10 (a step of 0.08), 22 A on a 12 V -> 48 V,
+    100 W design, whose start-up then swung between 10 and 30 A and tripped its 31 A limit."""
+    if d.pwm_periods == 1:
+        return M_DEFAULT
+    env = envelope(d)
+    R_L, R_C = parasitics(d)
+    d_lo, d_hi = design.required_duty_range(env.V_in, d.V_o, env.R_load, d.L, 1 / d.f_s, R_L, R_C)
+    lo, hi = design.derived_duty_set(d_lo, d_hi, 2)
+    ticks = round(PWM_CLOCK_HZ / d.f_s)
+    return max(M_DEFAULT, math.ceil((hi - lo) * ticks / TICKS_PER_DUTY) + 1)
+
+
 def cost_weights(d: Design) -> tuple[float, float]:
     """Eq. 27's w_v and w_i for this L and C. A one-period prediction sees the boost's right
     half-plane zero: more duty raises i_L by about V_o dT / 2L and lowers v_C by about
@@ -151,11 +191,21 @@ def duty_weight(d: Design) -> float:
     return float(f"{LAMBDA_D * min(1.0, (I_in / I_BASE) ** 2):.3g}")
 
 
+I_REF_MAX_FRACTION_MULTIRATE = 0.6   # ... with pwm_periods > 1: the current moves k switching periods between decisions
+
+
+def current_limit(d: Design, env: Envelope) -> float:
+    """controller.voltage_loop.i_ref_max: 0.7 of the envelope's i_L top, 0.6 where the PWM runs
+    pwm_periods > 1 periods per decision (the current then moves further between two samples:
+    at 0.7, a 12 V -> 48 V, 100 W, 1 MHz design's start-up reached 33.3 A against its 31 A)."""
+    return (I_REF_MAX_FRACTION if d.pwm_periods == 1 else I_REF_MAX_FRACTION_MULTIRATE) * env.i_L[1]
+
+
 def startup_duration(d: Design, env: Envelope) -> float:
     """The start-up scenario's length, s: the time to charge C from V_in to V_o at the
     outer loop's current limit (input power at that current less the rated load's), twice,
     plus 3 ms to settle; whole milliseconds, at least 8."""
-    i_lim = I_REF_MAX_FRACTION * env.i_L[1]
+    i_lim = current_limit(d, env)
     net = max(d.V_in * i_lim - d.P, 0.1 * d.V_in * i_lim)
     t = 2 * 0.5 * d.C * (d.V_o ** 2 - d.V_in ** 2) / net + 3e-3
     return max(8e-3, math.ceil(t * 1e3) / 1e3)
@@ -180,7 +230,7 @@ def step_duration(d: Design, baseline: tuple[float, float]) -> float:
     """A load-step scenario's length, s: the step at 1 ms, then 8 time constants of the
     slower loop (the MPC's outer loop at f_s / 150, or the PI baseline's crossover), at least
     5 ms; whole milliseconds. (A fixed 6 ms left a 77 Hz PI baseline unsettled.)"""
-    f_slow = min(d.f_s / 150, baseline[0])
+    f_slow = min(d.f_ctl / 150, baseline[0])
     return 1e-3 + max(5e-3, math.ceil(8 / (2 * math.pi * f_slow) * 1e3) / 1e3)
 
 
@@ -233,8 +283,9 @@ def render(d: Design, baseline: tuple[float, float] | None = None, window: Windo
     baseline = baseline or baseline_candidates(d)[0]
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
     return template_env().get_template("new_spec.yaml.j2").render(
-        window=window, d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
+        window=window, d=d, f_single_rate_max=F_SINGLE_RATE_MAX, M=duty_count(d), ticks=round(PWM_CLOCK_HZ / d.f_s), ticks_per_duty=TICKS_PER_DUTY,
+        i_ref_fraction=I_REF_MAX_FRACTION if d.pwm_periods == 1 else I_REF_MAX_FRACTION_MULTIRATE, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
         t_startup=startup_duration(d, env), t_step=step_duration(d, baseline), baseline=baseline,
-        weights=cost_weights(d), lambda_d=duty_weight(d), lambda_di=LAMBDA_DI_SHARE * W_I, parasitics=parasitics(d), plant_r=plant_resistances(d),
-        i_ref_max=_three_places(I_REF_MAX_FRACTION * env.i_L[1]), beta=min(1.0, round((1 / d.f_s) / 1e-3, 6)),
+        weights=cost_weights(d), lambda_d=duty_weight(d), lambda_di=float(f"{LAMBDA_DI_SHARE * W_I / d.pwm_periods:.3g}"), parasitics=parasitics(d), plant_r=plant_resistances(d),
+        i_ref_max=_three_places(current_limit(d, env)), beta=min(1.0, round((1 / d.f_ctl) / 1e-3, 6)),
         v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)))

@@ -184,11 +184,14 @@ def cmd_new(a) -> int:
     _emit({"spec": str(out), "name": name, "L_H": spec.converter.L, "C_F": spec.converter.C, "warnings": warnings,
            "duty_set": list(spec.controller.duty_set), "k_p": spec.controller.k_p, "k_i": spec.controller.k_i,
            "solver": spec.controller.solver, "solver_window": window.K,
+           "pwm_periods": spec.pwm_periods,
            "isr_cycles": isr["cycles"], "isr_budget_cycles": isr["budget_cycles"], "fits": isr["fits"],
            "f_s_max_hz": f_max},
           a.json, lambda r: print(f"wrote {r['spec']} (L {r['L_H'] * 1e6:.3g} uH, C {r['C_F'] * 1e6:.3g} uF, "
                                   f"M = {len(r['duty_set'])}, window {r['solver_window'] or 'none: enumerate'}, "
-                                  f"k_p {r['k_p']:.3g} A/V); the audit puts the ISR at "
+                                  f"k_p {r['k_p']:.3g} A/V"
+                                  + (f", one decision per {r['pwm_periods']} switching periods"
+                                     if r["pwm_periods"] > 1 else "") + "); the audit puts the ISR at "
                                   f"{r['isr_cycles']:,.0f} of its {r['isr_budget_cycles']:,.0f} cycles "
                                   f"({'fits' if r['fits'] else 'does not fit'}; f_s up to {r['f_s_max_hz'] / 1e3:.1f} kHz "
                                   f"fits); next: pecgen check {r['spec']}"
@@ -518,7 +521,8 @@ def parser() -> argparse.ArgumentParser:
     nw.add_argument("--vin", required=True, help="input voltage, e.g. 5V")
     nw.add_argument("--vout", required=True, help="output voltage, e.g. 12V")
     nw.add_argument("--power", required=True, help="rated output power, e.g. 10W")
-    nw.add_argument("--fsw", required=True, help="switching (and sampling) frequency, e.g. 100kHz")
+    nw.add_argument("--fsw", required=True, help="switching frequency, e.g. 100kHz: the sampling frequency too up to "
+                    "70 kHz; above it the step decides once in sampling.pwm_periods switching periods, at 50 kHz at most")
     nw.add_argument("--name", help="spec name, a C identifier (default: the output file's stem)")
     nw.add_argument("-o", "--output", help="spec file to write (default: stdout)")
     nw.add_argument("--force", action="store_true", help="replace an existing file")

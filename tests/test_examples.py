@@ -25,7 +25,7 @@ def test_the_examples_span_the_voltage_range():
 def test_an_example_is_what_pecgen_new_writes_for_its_four_numbers(path, tmp_path, capsys):
     """Only the converter's V_in, V_o, power and the sampling were chosen; everything else
     is derived (a hand edit would show here)."""
-    m = re.search(r"from V_in = (\S+) V, V_o = (\S+) V,\n# P = (\S+) W and f_s = (\S+) kHz", path.read_text())
+    m = re.search(r"from V_in = (\S+) V, V_o = (\S+) V,\n# P = (\S+) W and f_sw? = (\S+) kHz", path.read_text())
     assert m, "the header names the four numbers"
     out = tmp_path / path.name
     assert main(["new", "--vin", m[1] + "V", "--vout", m[2] + "V", "--power", m[3] + "W", "--fsw", m[4] + "kHz",
