@@ -57,15 +57,19 @@ def derived_duty_set(d_lo: float, d_hi: float, M: int) -> tuple[float, ...]:
 
 
 def tick_duty_set(d_lo: float, d_hi: float, M: int, ticks: int) -> tuple[float, ...]:
-    """:func:`derived_duty_set`'s range on whole ePWM ticks of a ``ticks``-tick period: from
-    its bottom rounded up, M duties a whole number of ticks apart, the top at or above its
-    top (a uniform set, as the structured solver needs)."""
+    """:func:`derived_duty_set`'s range on whole ePWM ticks of a ``ticks``-tick period: M duties
+    a whole number of ticks apart (the range over M - 1, rounded), counted down from its top
+    (rounded up to a tick), so the bottom lies within half a step per duty of the range's
+    (which has its margin below the lightest load's duty). Where they would reach below one
+    tick they start at one tick, and the top lies above the range's (`pecgen new` picks an M
+    that fits). A uniform set, as the structured solver needs."""
     lo, hi = derived_duty_set(d_lo, d_hi, 2)
-    n_lo = max(1, math.ceil(lo * ticks - 1e-9))
+    top, bottom = math.ceil(hi * ticks - 1e-9), max(1, math.ceil(lo * ticks - 1e-9))
     if M == 1:
-        return (n_lo / ticks,)
-    step = max(1, math.ceil((hi * ticks - n_lo) / (M - 1) - 1e-9))
-    return tuple((n_lo + j * step) / ticks for j in range(M))
+        return (top / ticks,)
+    step = max(1, round((top - bottom) / (M - 1)))
+    start = max(1, top - (M - 1) * step)
+    return tuple((start + j * step) / ticks for j in range(M))
 
 
 def outer_loop_gains(crossover_hz: float, phase_margin_deg: float, C: float, D: float) -> tuple[float, float]:

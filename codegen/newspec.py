@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from . import design
 from .errors import SpecError
 from .rules import TBPRD_MAX
-from .spec import ENVELOPE_V_IN_MARGIN, TARGETS, Converter, Envelope, derived_envelope
+from .spec import ENVELOPE_V_IN_MARGIN, MAX_PWM_PERIODS, TARGETS, Converter, Envelope, derived_envelope
 
 RIPPLE_I = 0.3          # inductor ripple, peak to peak, as a fraction of the input current
 DCR_LOSS = 0.005        # the assumed inductor DCR loses this fraction of the rated power
@@ -25,6 +25,7 @@ LOAD_RANGE = (0.05, 1.25)   # the envelope's loads, per unit of the rated power:
 I_REF_MAX_FRACTION = 0.7    # the outer loop's current limit: 0.7 of i_L's top (room for the ripple)
 W_I = 0.5                   # Eq. 27's current weight, 1/A^2 (the shipped design's)
 W_V_MAX = 1.0               # Eq. 27's voltage weight, 1/V^2, where the design allows it (the shipped design's)
+W_V_MAX_MULTIRATE = 0.25    # ... and with sampling.pwm_periods > 1 (cost_weights)
 W_RATIO_MARGIN = 10.0       # w_i / w_v at least this many times 2 L / C
 # one decision per switching period up to this frequency: the ISR of pecgen new's designs (about
 # 2,715 cycles, docs/timing.md) fits up to about 72 kHz. Above it the PWM runs sampling.pwm_periods
@@ -106,6 +107,10 @@ def derive(name: str, V_in: float, V_o: float, P: float, f_s: float, pwm_periods
                                    f"gives L = {L * 1e9:.2g} nH: below the {L_FLOOR * 1e9:g} nH a board's own wiring adds",
                         "lower --power or --fsw, or raise --vin")
     k = control_periods(f_s) if pwm_periods is None else pwm_periods
+    if k > MAX_PWM_PERIODS:
+        raise SpecError("--fsw", f"{f_s / 1e6:g} MHz needs {k} switching periods per decision at {F_CONTROL_MAX / 1e3:g} kHz, "
+                                 f"more than the {MAX_PWM_PERIODS} the control time base counts",
+                        f"give --fsw of at most {MAX_PWM_PERIODS * F_CONTROL_MAX / 1e6:g} MHz")
     f_c = f_s / k / 150
     C_ripple = I_o * D * T / (RIPPLE_V * V_o)
     C_step = I_o / (2 * math.pi * f_c * STEP_DEV * V_o)
@@ -144,16 +149,18 @@ def envelope(d: Design) -> Envelope:
     return derived_envelope(conv, 1 / d.f_s, LOAD_RANGE, derived=False)
 
 
-M_DEFAULT = 10          # the duty set's size at one control period per switching period
-TICKS_PER_DUTY = 2      # ... and with pwm_periods > 1, its step in ePWM ticks (codegen.design.tick_duty_set)
+M_DEFAULT = 10          # the duty set's size (at least)
+STEP_RIPPLES = 2.0      # with pwm_periods > 1: one step of duty moves i_L over a control period by about this
+                        # many of the switching period's ripple (codegen.design.tick_duty_set puts them on ticks)
 
 
 def duty_count(d: Design) -> int:
-    """controller.M: 10, or with pwm_periods > 1 one duty every TICKS_PER_DUTY ePWM ticks over
-    the derived duty set's span (the spec then puts them on whole ticks). A step of one duty
-    moves i_L by about V_o dT / L per switching period, and pwm_periods times that over a
-    control period: at 1 MHz, 25 periods and M = 10 (a step of 0.08), 22 A on a 12 V -> 48 V,
-    100 W design, whose start-up then swung between 10 and 30 A and tripped its 31 A limit."""
+    """controller.M: 10, or with pwm_periods = k > 1 enough duties that one step of duty
+    moves i_L over a control period by about STEP_RIPPLES switching ripples: a step of Delta d
+    moves it by about k V_o Delta d T / L, the ripple is V_in D T / L, so Delta d = STEP_RIPPLES
+    V_in D / (k V_o). (At 1 MHz and k = 25, M = 10 moved i_L by 22 A a step, about 11 ripples, on
+    a 12 V -> 48 V, 100 W design, whose start-up swung between 10 and 30 A and tripped its 31 A
+    limit; 16 duties, 5 ripples, missed the light load's band; 24, 3.5 ripples, regulated.)"""
     if d.pwm_periods == 1:
         return M_DEFAULT
     env = envelope(d)
@@ -161,7 +168,9 @@ def duty_count(d: Design) -> int:
     d_lo, d_hi = design.required_duty_range(env.V_in, d.V_o, env.R_load, d.L, 1 / d.f_s, R_L, R_C)
     lo, hi = design.derived_duty_set(d_lo, d_hi, 2)
     ticks = round(PWM_CLOCK_HZ / d.f_s)
-    return max(M_DEFAULT, math.ceil((hi - lo) * ticks / TICKS_PER_DUTY) + 1)
+    step = max(1, round(STEP_RIPPLES * d.V_in * d.D / (d.pwm_periods * d.V_o) * ticks))     # in ticks
+    span = math.ceil(hi * ticks - 1e-9) - max(1, math.ceil(lo * ticks - 1e-9))
+    return max(M_DEFAULT, span // step + 1)         # the most that fit the range at that step
 
 
 def cost_weights(d: Design) -> tuple[float, float]:
@@ -171,8 +180,13 @@ def cost_weights(d: Design) -> tuple[float, float]:
     (a start-up: e_v ~ V_o, e_i ~ i_L) the voltage term pulls the duty down and the current
     never rises, unless w_i / w_v >> 2 L / C. The shipped design has 26x that (10 uH,
     1030 uF); a 48 V -> 400 V, 270 uH / 150 uF design with the same weights has 0.14x and
-    its start-up stalls at 200 V. Keep w_i and take w_v = min(1, w_i C / (W_RATIO_MARGIN 2 L))."""
-    w_v = min(W_V_MAX, W_I * d.C / (W_RATIO_MARGIN * 2 * d.L))
+    its start-up stalls at 200 V. Keep w_i and take w_v = min(1, w_i C / (W_RATIO_MARGIN 2 L)).
+    With pwm_periods > 1 the cap is W_V_MAX_MULTIRATE: the voltage term's range (the
+    envelope's v_C, 0 to 2 V_o) then sets J's Q format, and a finer duty set has closer
+    costs (codegen.verify's near-ties: 0.149 % of the 1 MHz example's vectors at 1, 0.053 %
+    at 0.25, against a limit of 0.1 %)."""
+    cap = W_V_MAX if d.pwm_periods == 1 else W_V_MAX_MULTIRATE
+    w_v = min(cap, W_I * d.C / (W_RATIO_MARGIN * 2 * d.L))
     return float(f"{w_v:.3g}"), W_I
 
 
@@ -283,8 +297,9 @@ def render(d: Design, baseline: tuple[float, float] | None = None, window: Windo
     baseline = baseline or baseline_candidates(d)[0]
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
     return template_env().get_template("new_spec.yaml.j2").render(
-        window=window, d=d, f_single_rate_max=F_SINGLE_RATE_MAX, M=duty_count(d), ticks=round(PWM_CLOCK_HZ / d.f_s), ticks_per_duty=TICKS_PER_DUTY,
-        i_ref_fraction=I_REF_MAX_FRACTION if d.pwm_periods == 1 else I_REF_MAX_FRACTION_MULTIRATE, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
+        window=window, d=d, f_single_rate_max=F_SINGLE_RATE_MAX, M=duty_count(d), ticks=round(PWM_CLOCK_HZ / d.f_s), step_ripples=STEP_RIPPLES,
+        i_ref_fraction=I_REF_MAX_FRACTION if d.pwm_periods == 1 else I_REF_MAX_FRACTION_MULTIRATE,
+        w_v_cap=f"{W_V_MAX if d.pwm_periods == 1 else W_V_MAX_MULTIRATE:g}", env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
         t_startup=startup_duration(d, env), t_step=step_duration(d, baseline), baseline=baseline,
         weights=cost_weights(d), lambda_d=duty_weight(d), lambda_di=float(f"{LAMBDA_DI_SHARE * W_I / d.pwm_periods:.3g}"), parasitics=parasitics(d), plant_r=plant_resistances(d),
         i_ref_max=_three_places(current_limit(d, env)), beta=min(1.0, round((1 / d.f_ctl) / 1e-3, 6)),

@@ -543,6 +543,10 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
         # k switching periods per decision: a duty the ePWM rounds moves i_L k times its error,
         # so the derived duties lie on its ticks
         ticks = round(target.pwm_clock_hz * T_pwm) if pwm_periods > 1 else None
+        if ticks is not None and ticks < 2:
+            raise SpecError("sampling.f_sw", f"{1 / T_pwm:g} Hz leaves {ticks} ticks of the ePWM's "
+                            f"{target.pwm_clock_hz / 1e6:g} MHz clock in a switching period",
+                            "give a switching frequency of at most a tenth of target.pwm_clock")
         duty_set = _derived_duty_set(ctl, conv, env, T_pwm, ticks)
     return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
                 controller=_controller(ctl, duty_set, env, conv, T_s, pwm_periods), envelope=env, target=target,
@@ -642,7 +646,11 @@ def _derived_duty_set(ctl: dict, conv: Converter, env: Envelope, T_pwm: float,
         raise SpecError("controller.M", f"M = {M} duties is outside 1..1024", "give M between 1 and 1024, e.g. 10")
     d_lo, d_hi = design.required_duty_range(env.V_in, conv.V_o_ref, env.R_load, conv.L, T_pwm, conv.R_L, conv.R_C)
     if ticks is not None:
-        return design.tick_duty_set(d_lo, d_hi, M, ticks)
+        duties = design.tick_duty_set(d_lo, d_hi, M, ticks)
+        if duties[-1] > 1 - 1 / ticks:
+            raise SpecError("controller.M", f"{M} duties a tick or more apart do not fit below 100 % on the "
+                            f"{ticks}-tick PWM period", f"give M of at most {max(1, ticks // 2)}, or a lower f_sw")
+        return duties
     return design.derived_duty_set(d_lo, d_hi, M)
 
 

@@ -133,7 +133,7 @@ def cmd_new(a) -> int:
 
     from codegen import rules
     from codegen.newspec import WINDOW_VECTORS, baseline_candidates, derive, render, size_window
-    from codegen.spec import parse_spec
+    from codegen.spec import MAX_PWM_PERIODS, parse_spec
     from codegen.units import parse_quantity
     from sim.tuning import tune_pi
     out = out_file(a.output)
@@ -144,7 +144,10 @@ def cmd_new(a) -> int:
     name = a.name or (out.stem if out is not None else "boost")
     if not name.isidentifier():
         raise ArgumentError("--name", f"{name!r} is not a C identifier", "give --name with letters, digits and '_'")
-    d = derive(name, *values)
+    if a.pwm_periods is not None and not 1 <= a.pwm_periods <= MAX_PWM_PERIODS:
+        raise ArgumentError("--pwm-periods", f"{a.pwm_periods} is not a count of switching periods from 1 to "
+                            f"{MAX_PWM_PERIODS}", "give e.g. --pwm-periods 20, or leave it out (70 kHz and below: 1)")
+    d = derive(name, *values, pwm_periods=a.pwm_periods)
     candidates = baseline_candidates(d)
     for baseline in candidates + [candidates[0]]:  # the first PI baseline the tuner can give on this plant
         text = render(d, baseline)                 # (none: the first; the build report then says why)
@@ -523,6 +526,8 @@ def parser() -> argparse.ArgumentParser:
     nw.add_argument("--power", required=True, help="rated output power, e.g. 10W")
     nw.add_argument("--fsw", required=True, help="switching frequency, e.g. 100kHz: the sampling frequency too up to "
                     "70 kHz; above it the step decides once in sampling.pwm_periods switching periods, at 50 kHz at most")
+    nw.add_argument("--pwm-periods", type=int, metavar="K",
+                    help="switching periods per decision (default: 1 up to 70 kHz, else ceil(fsw / 50 kHz))")
     nw.add_argument("--name", help="spec name, a C identifier (default: the output file's stem)")
     nw.add_argument("-o", "--output", help="spec file to write (default: stdout)")
     nw.add_argument("--force", action="store_true", help="replace an existing file")

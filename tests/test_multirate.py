@@ -132,8 +132,8 @@ def test_the_locator_scaled_to_the_control_period_finds_the_enumerations_duty():
 
 
 def test_the_derived_duties_lie_on_whole_ticks():
-    d = design.tick_duty_set(0.1, 0.8, 40, 100)
-    assert len(d) == 40 and d[0] <= 0.05 + 1e-12 and d[-1] >= 0.8 + 0.1 * 0.2 - 1e-12
+    d = design.tick_duty_set(0.1, 0.8, 40, 100)          # derived_duty_set's range: 0.05 to 0.82
+    assert len(d) == 40 and d[0] <= 0.05 and d[-1] == pytest.approx(0.82)
     steps = np.diff(np.array(d) * 100)
     assert np.allclose(steps, steps[0]) and np.allclose(steps, np.round(steps)) and round(steps[0]) >= 1
     spec = load_spec(EXAMPLE)
@@ -190,3 +190,12 @@ def test_the_firmware_loads_each_decision_at_the_control_periods_start(tmp_path)
     assert ("EPWM_setCounterCompareShadowLoadMode", (EPWM2, 0, 8)) in log      # EPWM_COMP_LOAD_ON_SYNC_ONLY
     assert ("EPWM_setSyncOutPulseMode", (EPWM1, 1)) in log                       # SYNCO at TBCTR = 0
     assert ("EPWM_enableADCTrigger", (EPWM1, 0)) in log                          # the sample: ePWM1's SOCA
+
+
+def test_pecgen_new_refuses_a_count_of_periods_it_cannot_use(tmp_path, capsys):
+    out = tmp_path / "x.yaml"
+    assert main(["new", "--vin", "5V", "--vout", "12V", "--power", "10W", "--fsw", "1MHz", "--pwm-periods", "0",
+                 "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pecgen: error: --pwm-periods: ") and "fix: " in err[0]
+    assert not out.exists()

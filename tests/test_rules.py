@@ -130,8 +130,10 @@ def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_p
     info = json.loads(capsys.readouterr().out)
     s = load_spec(out)
     assert s.name == "b5" and info["name"] == "b5"
-    # it says whether the audit fits, and up to which f_s (the ISR takes a period less the ADC latency)
-    assert info["fits"] == (info["f_s_max_hz"] >= 100e3) and info["isr_cycles"] > 0
+    # it says whether the audit fits, and up to which f_s (the ISR takes a period less the ADC latency);
+    # above 70 kHz it decides once in two switching periods (sampling.pwm_periods)
+    assert info["pwm_periods"] == s.pwm_periods == 2 and s.f_s == pytest.approx(50e3)
+    assert info["fits"] == (info["f_s_max_hz"] >= s.f_s) and info["isr_cycles"] > 0
     assert rules.errors(rules.check(s)) == []
     assert s.converter.R_load == pytest.approx(14.4) and len(s.controller.duty_set) == 10
     assert "uH" in out.read_text() and "# L = " in out.read_text()      # it says how each value was derived
@@ -155,8 +157,8 @@ def test_pecgen_new_sizes_the_solver_window_so_that_verify_passes(tmp_path, caps
     pecgen build). pecgen new tries windows from 2 up on verify's own vectors and writes the
     smallest that misses none: pecgen verify, on the C, then passes its decision check."""
     out = tmp_path / "b200.yaml"
-    assert main(["new", "--vin", "3.3V", "--vout", "13.2V", "--power", "200W", "--fsw", "100kHz", "-o", str(out),
-                 "--json"]) == 0
+    assert main(["new", "--vin", "3.3V", "--vout", "13.2V", "--power", "200W", "--fsw", "100kHz", "--pwm-periods", "1",
+                 "-o", str(out), "--json"]) == 0
     cap = capsys.readouterr()
     K = json.loads(cap.out)["solver_window"]
     assert K > 3 and load_spec(out).controller.solver_window == K
@@ -173,7 +175,7 @@ def test_pecgen_new_sizes_the_solver_window_so_that_verify_passes(tmp_path, caps
     ("12V", "13V", "50kHz", "--vout", "within the envelope's input range"),     # V_in + 20 % reaches V_o
     ("3.3V", "400V", "50kHz", "--vout", "needs a duty of 0.993"),               # beyond one boost stage
     ("5V", "12V", "1kHz", "--fsw", "16-bit TBPRD"),                              # the ePWM's period register
-    ("12V", "24V", "10MHz", "--fsw", "shorter than the ADC's sample window"),   # was an "internal:" error
+    ("12V", "24V", "10MHz", "--fsw", "switching periods per decision"),         # 200 periods; the time base counts 64
     ("1V", "1.3V", "600kHz", "--power", "below the 10 nH"),                      # 10 kA: L rounded to 0 uH
 ])
 def test_pecgen_new_refuses_what_it_cannot_design(vin, vout, fsw, field, words, tmp_path, capsys):

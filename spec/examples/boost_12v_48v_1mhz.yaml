@@ -27,9 +27,9 @@ controller:
   model: pwm
   current_term: average
   # duty_set derived from the operating range (codegen/design.py) on whole ticks of the
-  # 100-tick PWM period, one every 2 ticks: a step of one duty moves i_L by about
-  # V_o dT / L per switching period, 20 times over in one control period
-  M: 40
+  # 100-tick PWM period; a step of one duty moves i_L by V_o dT / L per switching period,
+  # 20 times over in one control period: M duties keep that near 2.0 ripples (codegen/newspec.py)
+  M: 39
   # trailing-edge PWM only (the ePWM's set at zero, clear at CMPA): M candidates, not the
   # paper's 2M with off-first periods too; about two thirds of the ISR's cycles ('both': 2M)
   patterns: on_first
@@ -40,12 +40,12 @@ controller:
   # the v_o sample at a period's start carries the ESR drop R_C i_L of the diode's current
   # (the period before ended off): the step corrects it to v_C (docs/simulation.md)
   esr_compensation: true
-  # w_v = min(1, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
+  # w_v = min(0.25, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
   # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/newspec.py)
   # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/newspec.py)
   # lambda_di = w_i / (2 x 20): damps the alternation of the current from one control period to the
   # next; the change it weighs spans 20 switching periods (docs/timing.md)
-  weights: {w_v: 1.0, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02, lambda_di: 0.0125}
+  weights: {w_v: 0.25, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02, lambda_di: 0.0125}
   load_estimator:
     beta: 0.02         # T_s / 1 ms: the load estimate averages over about 1 ms
     current: diode_average
