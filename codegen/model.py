@@ -370,7 +370,7 @@ def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> 
 
 def control_period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs, k: int) -> dict:
     """The prediction over one control period of ``k`` = sampling.pwm_periods switching
-    periods under the same (u, d) (docs/timing.md, "Above the step's own rate"). The first
+    periods under the same (u, d) (docs/timing.md, "Above the ISR's own rate"). The first
     switching period is :func:`period_prediction`'s (its coefficients are per switching
     period); the other k - 1 repeat its change of the state (Euler over the control period
     on the switching-period map): i_L^{k+1} = max(i_0 + k Delta i, 0), v_C^{k+1} = v_0 +
@@ -653,8 +653,8 @@ def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref, k: int = 1) -> list[
     else:
         i_track = _S("i_L_pred")
     e_i = i_ref - i_track
-    if k > 1:      # k switching periods' change can reach far past the envelope: saturate the error (below)
-        e_i = clamp(e_i, -i_hi, i_hi)
+    if k > 1:      # k switching periods' change reaches far past the envelope: saturated at +-i_L,hi, the
+        e_i = clamp(e_i, -i_hi, i_hi)      # error keeps J's range (and its Q format) that of the envelope
     J = (w_v * (V_o - _S("v_C_pred")) ** 2 + w_i * e_i ** 2
          + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2)
     if ctl.lambda_dd:

@@ -262,8 +262,9 @@ def _diode_stage_with_esr(spec: Spec) -> bool:
 
 def _multirate(spec: Spec) -> list[Finding]:
     """sampling.pwm_periods > 1: the PWM runs k periods per control period. What reads the
-    switching period itself (the PINN's and the identifier's features, the health monitor's
-    instants inside the period) is built for one period per sample, so it is refused."""
+    switching period itself is built for one period per sample: the PINN (and the identifier
+    on it) is refused, the health monitor (its instants inside the period) left out. The
+    control time base, ePWM1, counts k switching periods in its 16-bit TBPRD."""
     if spec.pwm_periods == 1:
         return []
     out = []
