@@ -3,7 +3,9 @@ tau for DCM: codegen.model.period_prediction) against the exact piecewise-linear
 of the same circuit (matrix exponentials per interval and the exact diode turn-off instant,
 sim.plant.Affine2), over the envelope: i_L in [0, i_L,max], v_C in [V_in,min, v_C,max], V_in,
 R (log-uniform), u and d in D: the end state and the period-average i_L (what the cost
-tracks). Issue 9's target: within 2 mA or 0.1 % at the 99.9th percentile."""
+tracks). Issue 9's target: within 2 mA or 0.1 % at the 99.9th percentile. With
+sampling.pwm_periods > 1 the period is the control period, against as many exact switching
+periods (docs/timing.md)."""
 from __future__ import annotations
 
 import sys
@@ -14,19 +16,9 @@ from common import finish, parser
 
 from codegen import model as M
 from codegen.spec import load_spec
-from sim.plant import model_circuit_period
+from sim.plant import model_circuit_control_period
 
 TARGET_A, TARGET_REL = 2e-3, 1e-3
-
-
-def exact(spec, u: int, i: float, v: float, vin: float, G: float, d: float) -> tuple[float, float, float]:
-    """The exact circuit over one control period: sampling.pwm_periods switching periods under
-    (u, d), and the mean of their period-average currents."""
-    k, avg = spec.pwm_periods, 0.0
-    for _ in range(k):
-        i, v, a = model_circuit_period(spec.converter, spec.T_pwm, u, i, v, vin, G, d)
-        avg += a / k
-    return i, v, avg
 
 
 def main() -> int:
@@ -49,7 +41,8 @@ def main() -> int:
         m = u == u_
         for col in range(3):
             got[m, col] = f[u_][col](i0[m], v0[m], vin[m], G[m], d[m])
-    want = np.array([exact(spec, u[k], i0[k], v0[k], vin[k], G[k], d[k]) for k in range(n)])
+    want = np.array([model_circuit_control_period(spec.converter, spec.T_pwm, spec.pwm_periods, u[k], i0[k], v0[k],
+                                                  vin[k], G[k], d[k]) for k in range(n)])
     res = {"spec": spec.name, "vectors": n, "target_A": TARGET_A, "target_rel": TARGET_REL}
     for col, name in ((0, "i_L"), (1, "v_C"), (2, "i_L_avg")):
         err = np.abs(got[:, col] - want[:, col])

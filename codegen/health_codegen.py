@@ -64,6 +64,11 @@ def applies(spec: Spec) -> bool:
     return _diode_stage(spec) and spec.converter.R_C > 0 and spec.pwm_periods == 1
 
 
+def left_out_for_pwm_periods(spec: Spec) -> bool:
+    """A design the monitor would watch but for sampling.pwm_periods > 1 (codegen.rules warns)."""
+    return _diode_stage(spec) and spec.converter.R_C > 0 and spec.pwm_periods > 1
+
+
 def left_out_for_esr(spec: Spec) -> bool:
     """A diode stage whose converter.R_C is 0 (or left out): no monitor (codegen.rules warns)."""
     return _diode_stage(spec) and spec.converter.R_C == 0

@@ -256,10 +256,6 @@ def _scenarios(spec: Spec) -> list[Finding]:
                     "(pecgen new writes a set; loads may be per unit of the rated load, e.g. 'value: 0.2 pu')")]
 
 
-def _diode_stage_with_esr(spec: Spec) -> bool:
-    return spec.plant is not None and spec.plant.rectifier == "diode" and spec.converter.R_C > 0
-
-
 def _multirate(spec: Spec) -> list[Finding]:
     """sampling.pwm_periods > 1: the PWM runs k periods per control period. What reads the
     switching period itself is built for one period per sample: the PINN (and the identifier
@@ -267,6 +263,7 @@ def _multirate(spec: Spec) -> list[Finding]:
     control time base, ePWM1, counts k switching periods in its 16-bit TBPRD."""
     if spec.pwm_periods == 1:
         return []
+    from . import health_codegen
     out = []
     fix = "to monitor the capacitor, sampling.pwm_periods: 1 (one control period per switching period)"
     if spec.pinn is not None and spec.pinn.enabled:
@@ -274,7 +271,7 @@ def _multirate(spec: Spec) -> list[Finding]:
                            f"sampling.pwm_periods = {spec.pwm_periods} puts {spec.pwm_periods} in one",
                            "set pinn.enabled: false (the step then uses the spec's L and C), or "
                            "sampling.pwm_periods: 1 (one control period per switching period)"))
-    if _diode_stage_with_esr(spec):
+    if health_codegen.left_out_for_pwm_periods(spec):
         out.append(Finding("warning", "sampling.pwm_periods",
                            f"= {spec.pwm_periods}: the capacitor health monitor samples inside one switching period, "
                            "so it is left out of the generated C and the firmware", fix))

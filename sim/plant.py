@@ -439,3 +439,14 @@ def model_circuit_period(conv, T_s: float, u: int, i0: float, v0: float, V_in: f
     x = (i0, v0)
     x = off_for(on_for(x, d * T_s), (1 - d) * T_s) if u == 1 else on_for(off_for(x, (1 - d) * T_s), d * T_s)
     return x[0], x[1], charge[0] / T_s
+
+
+def model_circuit_control_period(conv, T_pwm: float, pwm_periods: int, u: int, i0: float, v0: float, V_in: float,
+                                 G: float, d: float):
+    """:func:`model_circuit_period` over one control period: ``pwm_periods`` switching periods of
+    ``T_pwm`` under (u, d). Returns the end state and the mean of their period-average currents."""
+    i, v, avg = i0, v0, 0.0
+    for _ in range(pwm_periods):
+        i, v, a = model_circuit_period(conv, T_pwm, u, i, v, V_in, G, d)
+        avg += a / pwm_periods
+    return i, v, avg

@@ -16,7 +16,7 @@ from codegen.spec import load_spec, parse_spec
 from codegen.verify import window_check
 from pecgen.cli import main
 from sim.loop import control_period
-from sim.plant import Load, Plant, model_circuit_period
+from sim.plant import Load, Plant, model_circuit_control_period, model_circuit_period
 from sim.tuning import plant_params
 
 from .conftest import ROOT
@@ -94,14 +94,6 @@ def test_one_pwm_period_is_the_papers_prediction_exactly():
     assert abs(f[1][0](*x) - want[0]) < 1e-3 and abs(f[1][1](*x) - want[1]) < 1e-4
 
 
-def _exact(spec, i, v, vin, G, d):
-    avg = 0.0
-    for _ in range(spec.pwm_periods):
-        i, v, a = model_circuit_period(spec.converter, spec.T_pwm, 1, i, v, vin, G, d)
-        avg += a / spec.pwm_periods
-    return i, v, avg
-
-
 def test_the_control_period_prediction_tracks_the_exact_switching_periods_in_ccm():
     """Near the operating point and d_ss, where the current stays above zero for the whole
     control period: within 0.75 A, 30 mV and 0.25 A of the exact circuit's 20 switching
@@ -117,7 +109,7 @@ def test_the_control_period_prediction_tracks_the_exact_switching_periods_in_ccm
         d = design.steady_state_duty(vin, c.V_o_ref, R, c.R_L, c.R_C) + rng.uniform(-0.03, 0.03)
         i0 = c.V_o_ref ** 2 / (R * vin) * rng.uniform(0.8, 1.2)
         v0 = c.V_o_ref * rng.uniform(0.99, 1.01)
-        want = _exact(spec, i0, v0, vin, 1 / R, d)
+        want = model_circuit_control_period(c, spec.T_pwm, spec.pwm_periods, 1, i0, v0, vin, 1 / R, d)
         if want[0] <= 0.1:
             continue
         got = [f[1][col](i0, v0, vin, 1 / R, d) for col in range(3)]
