@@ -296,11 +296,14 @@ def render(d: Design, baseline: tuple[float, float] | None = None, window: Windo
     env = envelope(d)
     baseline = baseline or baseline_candidates(d)[0]
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
+    single = d.pwm_periods == 1
     return template_env().get_template("new_spec.yaml.j2").render(
-        window=window, d=d, f_single_rate_max=F_SINGLE_RATE_MAX, M=duty_count(d), ticks=round(PWM_CLOCK_HZ / d.f_s), step_ripples=STEP_RIPPLES,
-        i_ref_fraction=I_REF_MAX_FRACTION if d.pwm_periods == 1 else I_REF_MAX_FRACTION_MULTIRATE,
-        w_v_cap=f"{W_V_MAX if d.pwm_periods == 1 else W_V_MAX_MULTIRATE:g}", env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
+        window=window, d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
+        f_single_rate_max=F_SINGLE_RATE_MAX, M=duty_count(d), ticks=round(PWM_CLOCK_HZ / d.f_s),
+        step_ripples=STEP_RIPPLES, i_ref_fraction=I_REF_MAX_FRACTION if single else I_REF_MAX_FRACTION_MULTIRATE,
+        w_v_cap=f"{W_V_MAX if single else W_V_MAX_MULTIRATE:g}",
         t_startup=startup_duration(d, env), t_step=step_duration(d, baseline), baseline=baseline,
-        weights=cost_weights(d), lambda_d=duty_weight(d), lambda_di=float(f"{LAMBDA_DI_SHARE * W_I / d.pwm_periods:.3g}"), parasitics=parasitics(d), plant_r=plant_resistances(d),
+        weights=cost_weights(d), lambda_d=duty_weight(d), parasitics=parasitics(d), plant_r=plant_resistances(d),
+        lambda_di=float(f"{LAMBDA_DI_SHARE * W_I / d.pwm_periods:.3g}"),    # w_i / 2 per switching period of a decision
         i_ref_max=_three_places(current_limit(d, env)), beta=min(1.0, round((1 / d.f_ctl) / 1e-3, 6)),
         v_ov=round(1.25 * d.V_o, 3), v_cmax=round(1.5 * d.V_o, 3), uvlo=(round(0.7 * d.V_in, 3), round(0.75 * d.V_in, 3)))
