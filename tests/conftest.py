@@ -37,6 +37,16 @@ def edited_spec(**edits):
     return parse_spec(data, spec_dir=str(SPEC.parent))
 
 
+def pecgen_new(out: Path, capsys, *flags: str):
+    """`pecgen new --vin 5V --vout 12V --power 10W <flags> -o out --json`: its JSON line and the
+    spec it wrote, loaded."""
+    import json
+
+    from pecgen.cli import main
+    assert main(["new", "--vin", "5V", "--vout", "12V", "--power", "10W", *flags, "-o", str(out), "--json"]) == 0
+    return json.loads(capsys.readouterr().out), load_spec(out)
+
+
 def mean_ripple(comp, scenario: str, seeds=(0, 1)) -> float:
     """The generated step's v_o ripple (pp, V) on ``scenario``, non-adaptive, the mean over
     ADC noise seeds (one FCS-MPC run is one dither pattern)."""

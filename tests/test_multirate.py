@@ -1,7 +1,6 @@
 """sampling.pwm_periods (issue 10: the examples up to 1 MHz): the PWM runs k switching periods
 per control period, the step predicts over all k, and the firmware loads each decision at the
 control period's start. docs/timing.md, "Above the ISR's own rate"."""
-import json
 
 import numpy as np
 import pytest
@@ -19,7 +18,7 @@ from sim.loop import control_period
 from sim.plant import Load, Plant, model_circuit_control_period, model_circuit_period
 from sim.tuning import plant_params
 
-from .conftest import ROOT
+from .conftest import ROOT, pecgen_new
 
 EXAMPLE = ROOT / "spec" / "examples" / "boost_12v_48v_1mhz.yaml"
 
@@ -155,16 +154,10 @@ def test_the_audit_prices_the_isr_at_the_control_rate():
 
 
 def test_pecgen_new_decides_every_few_periods_above_70_khz(tmp_path, capsys):
-    out = tmp_path / "s.yaml"
-    assert main(["new", "--vin", "5V", "--vout", "12V", "--power", "10W", "--fsw", "500kHz", "-o", str(out),
-                 "--json"]) == 0
-    r = json.loads(capsys.readouterr().out)
-    spec = load_spec(out)
+    r, spec = pecgen_new(tmp_path / "s.yaml", capsys, "--fsw", "500kHz")
     assert r["pwm_periods"] == spec.pwm_periods == 10 and spec.f_s == pytest.approx(50e3)
     assert r["fits"] and r["solver"] == "structured"
-    assert main(["new", "--vin", "5V", "--vout", "12V", "--power", "10W", "--fsw", "60kHz", "-o",
-                 str(tmp_path / "t.yaml"), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["pwm_periods"] == 1
+    assert pecgen_new(tmp_path / "t.yaml", capsys, "--fsw", "60kHz")[0]["pwm_periods"] == 1
 
 
 def test_the_firmware_loads_each_decision_at_the_control_periods_start(tmp_path):

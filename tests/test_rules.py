@@ -10,7 +10,7 @@ from codegen.errors import SpecError
 from codegen.spec import load_spec, parse_spec
 from pecgen.cli import main
 
-from .conftest import ROOT, edited_spec
+from .conftest import ROOT, edited_spec, pecgen_new
 
 SPEC = ROOT / "spec" / "pmlkboostevm.yaml"
 
@@ -125,10 +125,7 @@ def test_an_omitted_duty_set_is_derived_from_the_operating_range():
 
 def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_path, capsys):
     out = tmp_path / "b5.yaml"
-    assert main(["new", "--vin", "5V", "--vout", "12V", "--power", "10W", "--fsw", "100kHz", "-o", str(out),
-                 "--json"]) == 0
-    info = json.loads(capsys.readouterr().out)
-    s = load_spec(out)
+    info, s = pecgen_new(out, capsys, "--fsw", "100kHz")
     assert s.name == "b5" and info["name"] == "b5"
     # it says whether the audit fits, and up to which f_s (the ISR takes a period less the ADC latency);
     # above 70 kHz it decides once in two switching periods (sampling.pwm_periods)
