@@ -271,6 +271,12 @@ def pwm_period_ticks(spec: Spec) -> int:
     return max(2, round(spec.target.pwm_clock_hz / spec.f_sw))
 
 
+def control_tbprd(spec: Spec) -> int:
+    """The control time base's period register (sampling.pwm_periods > 1: ePWM1 counts
+    pwm_periods switching periods, codegen.firmware)."""
+    return spec.pwm_periods * pwm_period_ticks(spec) - 1
+
+
 def tbprd(spec: Spec) -> int:
     """The ePWM period register: f_pwm = EPWMCLK / (TBPRD + 1)."""
     return pwm_period_ticks(spec) - 1

@@ -281,7 +281,7 @@ def context(comp: Compiled) -> dict:
         window=contract.PINN_WINDOW, update_every=spec.pinn.update_every if pinn else 0,
         split=comp.step_graph is not None, update_every_rates=spec.update_every,
         **gate_pwm(spec), tbprd=contract.tbprd(spec), pwm_periods=spec.pwm_periods,
-        control_tbprd=spec.pwm_periods * (contract.tbprd(spec) + 1) - 1,
+        control_tbprd=contract.control_tbprd(spec),
         clock_mhz=f"{clk / 1e6:g}", pwm_mhz=f"{spec.target.pwm_clock_hz / 1e6:g}",
         f_pwm_khz=f"{contract.pwm_frequency_hz(spec) / 1e3:.2f}", adc_latency_ns=f"{latency * 1e9:.0f}",
         reference=f"{s.reference:g}", comparator_reference=f"{s.comparator_reference:g}",

@@ -57,16 +57,21 @@ def _diode_stage(spec: Spec) -> bool:
     return spec.plant is not None and spec.plant.rectifier == "diode"
 
 
-def applies(spec: Spec) -> bool:
+def _watchable(spec: Spec) -> bool:
     """The monitor's physics is the diode stage's, and its noise model the plant's ADC. It reports
-    the ESR as a multiple of converter.R_C, so a design without one has no monitor. It samples
-    inside one switching period, so a design with sampling.pwm_periods > 1 has none either."""
-    return _diode_stage(spec) and spec.converter.R_C > 0 and spec.pwm_periods == 1
+    the ESR as a multiple of converter.R_C, so a design without one has no monitor."""
+    return _diode_stage(spec) and spec.converter.R_C > 0
+
+
+def applies(spec: Spec) -> bool:
+    """:func:`_watchable`, and one switching period per sample: the monitor samples inside the
+    period, so a design with sampling.pwm_periods > 1 has none."""
+    return _watchable(spec) and spec.pwm_periods == 1
 
 
 def left_out_for_pwm_periods(spec: Spec) -> bool:
     """A design the monitor would watch but for sampling.pwm_periods > 1 (codegen.rules warns)."""
-    return _diode_stage(spec) and spec.converter.R_C > 0 and spec.pwm_periods > 1
+    return _watchable(spec) and spec.pwm_periods > 1
 
 
 def left_out_for_esr(spec: Spec) -> bool:

@@ -275,10 +275,10 @@ def _multirate(spec: Spec) -> list[Finding]:
         out.append(Finding("warning", "sampling.pwm_periods",
                            f"= {spec.pwm_periods}: the capacitor health monitor samples inside one switching period, "
                            "so it is left out of the generated C and the firmware", fix))
-    if contract.tbprd(spec) + 1 > (TBPRD_MAX + 1) // spec.pwm_periods:
+    if contract.control_tbprd(spec) > TBPRD_MAX:
         out.append(Finding("error", "sampling.pwm_periods",
                            f"the control time base of {spec.pwm_periods} PWM periods needs "
-                           f"{spec.pwm_periods * (contract.tbprd(spec) + 1)} ePWM ticks, beyond its 16-bit TBPRD",
+                           f"{contract.control_tbprd(spec) + 1} ePWM ticks, beyond its 16-bit TBPRD",
                            "give fewer PWM periods per control period, or a higher f_sw"))
     return out
 

@@ -291,14 +291,15 @@ class VoltagePI:
         integ = self.integ + self.k_i * self.T_s * e
         d = self.d_ff + self.k_p * e + integ
         d_cap = self.d_max
-        if self.i_limit is not None and self.L is not None and v_in > 0 and self.pwm_periods > 1:
-            k, t = self.pwm_periods, self.T_s / self.pwm_periods / self.L    # A per volt per switching period
-            start = i_L + k * max(0.0, (v_in - (1 - self.d_prev) * v_o) * t)
-            # start + k (v_in - v_o + d v_o) t + d v_in t <= i_limit
-            d_cap = min(d_cap, max(0.0, (self.i_limit - start - k * (v_in - v_o) * t) / ((k * v_o + v_in) * t)))
-        elif self.i_limit is not None and self.L is not None and v_in > 0:
-            rise = v_in * self.T_s / self.L        # A per unit of duty
-            d_cap = min(d_cap, max(0.0, (self.i_limit - (i_L + self.d_prev * rise)) / rise))
+        if self.i_limit is not None and self.L is not None and v_in > 0:
+            if self.pwm_periods > 1:
+                k, t = self.pwm_periods, self.T_s / self.pwm_periods / self.L    # A per volt per switching period
+                start = i_L + k * max(0.0, (v_in - (1 - self.d_prev) * v_o) * t)
+                # start + k (v_in - v_o + d v_o) t + d v_in t <= i_limit
+                d_cap = min(d_cap, max(0.0, (self.i_limit - start - k * (v_in - v_o) * t) / ((k * v_o + v_in) * t)))
+            else:
+                rise = v_in * self.T_s / self.L        # A per unit of duty
+                d_cap = min(d_cap, max(0.0, (self.i_limit - (i_L + self.d_prev * rise)) / rise))
         if self.d_min <= d <= d_cap:
             self.integ = integ                     # anti-windup: integrate only when unsaturated
         self.d_prev = min(max(d, self.d_min), d_cap) if d_cap >= self.d_min else d_cap
