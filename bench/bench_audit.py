@@ -15,10 +15,10 @@ from pathlib import Path
 
 import common  # noqa: E402  (puts the repository on sys.path)
 
-from codegen import avr_timing  # noqa: E402
-from codegen.audit import audit  # noqa: E402
 from codegen.pipeline import compile_spec  # noqa: E402
-from codegen.spec import load_spec  # noqa: E402
+from codegen.spec.parse import load_spec  # noqa: E402
+from codegen.targets.avr import simavr as avr_timing  # noqa: E402
+from codegen.timing.audit import audit  # noqa: E402
 from pecgen.report import audit_lines  # noqa: E402
 
 ROOT = common.ROOT

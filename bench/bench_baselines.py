@@ -21,12 +21,11 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-
 from common import add_set_option, apply_sets, finish, parser
 
-from codegen import design
 from codegen.pipeline import compile_spec
-from codegen.spec import parse_spec
+from codegen.spec import formulas as design
+from codegen.spec.parse import parse_spec
 from sim.loop import run, with_adc_seed
 from sim.metrics import acceptance, metrics
 from sim.simulate import make_controller

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from common import finish, parser
 
-from codegen.spec import load_spec
+from codegen.spec.parse import load_spec
 from pecgen.cli import main as pecgen
 from sim.metrics import acceptance
 

@@ -27,16 +27,15 @@ from __future__ import annotations
 import json
 import sys
 
-import numpy as np
-
 import common  # noqa: E402  (puts the repository on sys.path)
+import numpy as np
 
 ROOT = common.ROOT
 
-from codegen import fixed as F  # noqa: E402
-from codegen.model import nominal_model_params  # noqa: E402
+from codegen.core.model import nominal_model_params  # noqa: E402
+from codegen.fxp import fixed as F  # noqa: E402
 from codegen.pipeline import compile_spec  # noqa: E402
-from codegen.spec import load_spec  # noqa: E402
+from codegen.spec.parse import load_spec  # noqa: E402
 from pinn import identifier as ID  # noqa: E402
 from pinn.online import IdentifiedMPC  # noqa: E402
 from sim.controllers import GeneratedMPC  # noqa: E402

@@ -12,7 +12,7 @@ import time
 import common  # noqa: E402  (puts the repository on sys.path)
 
 from codegen.pipeline import compile_spec  # noqa: E402
-from codegen.spec import load_spec  # noqa: E402
+from codegen.spec.parse import load_spec  # noqa: E402
 from sim.firmware import FirmwareMPC, sil_twin  # noqa: E402
 from sim.loop import run  # noqa: E402
 

@@ -13,9 +13,9 @@ import time
 
 import common  # noqa: E402  (puts the repository on sys.path)
 
-from codegen import fuzz  # noqa: E402
+from codegen.check import fuzz  # noqa: E402
 from codegen.pipeline import compile_spec  # noqa: E402
-from codegen.spec import load_spec  # noqa: E402
+from codegen.spec.parse import load_spec  # noqa: E402
 
 
 def main() -> int:

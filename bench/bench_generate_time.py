@@ -33,7 +33,7 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=5)
     a = ap.parse_args()
     from codegen.pipeline import compile_spec
-    from codegen.spec import load_spec
+    from codegen.spec.parse import load_spec
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "pecgen", "generate", a.spec, "-o", tmp]
         full = [timed(cmd) for _ in range(a.runs)]

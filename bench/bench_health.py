@@ -17,11 +17,10 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-
 from common import finish, parser
 
 from codegen.pipeline import compile_spec
-from codegen.spec import load_spec
+from codegen.spec.parse import load_spec
 from pinn.health import MonitoredMPC, estimate, flag_times, normal_equations
 from sim.loop import run
 

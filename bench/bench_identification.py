@@ -10,7 +10,7 @@ import sys
 
 from common import finish, parser
 
-from codegen.spec import load_spec
+from codegen.spec.parse import load_spec
 from pinn import baselines, identifiability
 
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 from common import finish, parser
 
-from codegen import contract
-from codegen.spec import load_spec
+from codegen.core import contract
+from codegen.spec.parse import load_spec
 from pinn import identifier as ID
 from pinn.train import export_onnx
 

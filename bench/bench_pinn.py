@@ -13,14 +13,13 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 import common  # noqa: E402  (puts the repository on sys.path)
+import numpy as np
 
 ROOT = common.ROOT
 
-from codegen.pinn_codegen import compile_pinn, quantise_window  # noqa: E402
-from codegen.spec import load_spec  # noqa: E402
+from codegen.estimators.pinn import compile_pinn, quantise_window  # noqa: E402
+from codegen.spec.parse import load_spec  # noqa: E402
 from pinn.data import generate  # noqa: E402
 
 MAIN = r"""
@@ -66,8 +65,9 @@ def main() -> int:
     spec = load_spec(a.spec)
     res = {"inference": instructions(spec)}
     if not a.skip_training:
-        from pinn.train import train
         import torch
+
+        from pinn.train import train
         with tempfile.TemporaryDirectory() as tmp:
             r = train(spec, out=Path(tmp), progress=False)
         res["training"] = {"samples": spec.pinn.samples, "epochs": r.epochs, "train_seconds": r.train_seconds,

@@ -11,11 +11,10 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-
 from common import finish, parser
 
-from codegen import model as M
-from codegen.spec import load_spec
+from codegen.core import model as M
+from codegen.spec.parse import load_spec
 from sim.plant import model_circuit_control_period
 
 TARGET_A, TARGET_REL = 2e-3, 1e-3

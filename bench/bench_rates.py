@@ -14,11 +14,10 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-
 from common import finish, parser
 
 from codegen.pipeline import compile_spec
-from codegen.spec import parse_spec
+from codegen.spec.parse import parse_spec
 from sim.controllers import GeneratedMPC
 from sim.loop import run
 from sim.metrics import metrics

@@ -20,7 +20,7 @@ import common  # noqa: E402  (puts the repository on sys.path)
 ROOT = common.ROOT
 
 from codegen.pipeline import compile_spec  # noqa: E402
-from codegen.spec import load_spec  # noqa: E402
+from codegen.spec.parse import load_spec  # noqa: E402
 from sim.controllers import GeneratedMPC, OpenLoop  # noqa: E402
 from sim.loop import run  # noqa: E402
 from sim.simulate import make_controller  # noqa: E402

@@ -14,12 +14,12 @@ import sys
 from pathlib import Path
 
 import yaml
-
 from common import finish, parser
 
-from codegen import audit, verify
+from codegen.check import verify
 from codegen.pipeline import compile_spec
-from codegen.spec import parse_spec
+from codegen.spec.parse import parse_spec
+from codegen.timing import audit
 from sim.controllers import GeneratedMPC
 from sim.loop import run
 from sim.metrics import metrics

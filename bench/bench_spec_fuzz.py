@@ -18,11 +18,10 @@ import tempfile
 from pathlib import Path
 
 import yaml
+from common import finish, parser
 from tqdm import tqdm
 
-from common import finish, parser
-
-from codegen import spec_fuzz
+from codegen.check import spec_fuzz
 from pecgen.cli import main as pecgen
 
 

@@ -18,17 +18,16 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
-
 import common  # noqa: E402  (puts the repository on sys.path)
+import numpy as np
 
 ROOT = common.ROOT
 
-from codegen import emit  # noqa: E402
+from codegen.check.verify import make_vectors  # noqa: E402
+from codegen.core.reference import build_reference  # noqa: E402
+from codegen.emit import printer as emit  # noqa: E402
 from codegen.pipeline import compile_spec  # noqa: E402
-from codegen.reference import build_reference  # noqa: E402
-from codegen.spec import load_spec  # noqa: E402
-from codegen.verify import make_vectors  # noqa: E402
+from codegen.spec.parse import load_spec  # noqa: E402
 
 FIXED_MAIN = r"""
 #include <stdio.h>

@@ -6,12 +6,20 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import emit, harden, health_codegen, identifier_features, ir, model, ranges, rates
-from .errors import RangeError
-from .identifier_codegen import CompiledIdentifier, compile_identifier, with_take
-from .pinn_codegen import CompiledPinn, compile_pinn
-from .spec import Spec
-from .staging import staged_folder
+from codegen.core import ir, model, rates
+from codegen.emit import printer as emit
+from codegen.emit.staging import staged_folder
+from codegen.errors import RangeError
+from codegen.estimators import health as health_codegen
+from codegen.estimators import identifier_features
+from codegen.estimators.identifier import (
+    CompiledIdentifier,
+    compile_identifier,
+    with_take,
+)
+from codegen.estimators.pinn import CompiledPinn, compile_pinn
+from codegen.fxp import harden, ranges
+from codegen.spec.parse import Spec
 
 
 @dataclass(frozen=True)
@@ -30,6 +38,21 @@ class Compiled:
     def c_graph(self) -> ir.Graph:
         """The graph whose leaves are the C interface (structs, harnesses, audit)."""
         return self.step_graph if self.step_graph is not None else self.graph
+
+
+def identifier_runs(comp: Compiled) -> bool:
+    """Whether CPU2 runs the windowed identifier (its features and its network): it reads the
+    health monitor's four instants, so it needs the monitor (docs/pinn.md). Its estimates are
+    published in <spec>_from_cpu2.ident; where the step takes T_s/L as a parameter,
+    <spec>_ident_take hands a window's L over when its sigma passes the gate."""
+    return comp.identifier is not None and comp.identifier.features is not None and comp.health is not None
+
+
+def identifier_hands_over(comp: Compiled) -> bool:
+    """Whether CPU2 hands the identifier's L to the step (<spec>_ident_take): it runs the
+    identifier, and the step takes T_s/L as a parameter. Then only the identifier moves the
+    step's parameters; the PINN's estimate is published, not applied (docs/pinn.md)."""
+    return identifier_runs(comp) and comp.identifier.take is not None
 
 
 MAX_COST_SHIFT = 40
@@ -88,17 +111,6 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
         health = health_codegen.formats(spec, q_in["i_L"], q_in["v_C"])
         files.update(health_codegen.render(spec, health))
     return Compiled(spec, prog, graph, emit.with_runtime(files), pinn, step, ident, health)
-
-
-def generated_files(comp: Compiled) -> tuple[dict[str, str], str | None]:
-    """What `pecgen generate` writes: the step (and PINN) sources, and the F28379D firmware
-    tree under firmware/ where the spec supports it; the second item says why not otherwise."""
-    from . import firmware
-    why = firmware.supported(comp.spec)
-    files = dict(comp.files)
-    if why is None:
-        files.update(firmware.render_firmware(comp))
-    return files, why
 
 
 def default_outdir(spec: Spec) -> Path:

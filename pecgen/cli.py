@@ -17,7 +17,7 @@ from pathlib import Path
 
 from codegen import __version__
 from codegen.errors import PecgenError, SpecError
-from codegen.spec import load_spec
+from codegen.spec.parse import load_spec
 
 
 def _spec(path: str, rules_stop: bool = True):
@@ -25,7 +25,7 @@ def _spec(path: str, rules_stop: bool = True):
     lists every finding)."""
     spec = load_spec(path)
     if rules_stop:
-        from codegen import rules
+        from codegen.design import rules
         errs = rules.errors(rules.check(spec))
         if errs:
             more = f" ({len(errs) - 1} more: pecgen check {path})" if len(errs) > 1 else ""
@@ -131,10 +131,16 @@ def cmd_new(a) -> int:
     """A complete starting spec from V_in, V_o, P and f_s (codegen/newspec.py)."""
     import yaml
 
-    from codegen import rules
-    from codegen.newspec import WINDOW_VECTORS, baseline_candidates, derive, render, size_window
-    from codegen.spec import MAX_PWM_PERIODS, parse_spec
-    from codegen.units import parse_quantity
+    from codegen.design import rules
+    from codegen.design.new import (
+        WINDOW_VECTORS,
+        baseline_candidates,
+        derive,
+        render,
+        size_window,
+    )
+    from codegen.spec.parse import MAX_PWM_PERIODS, parse_spec
+    from codegen.spec.units import parse_quantity
     from sim.tuning import tune_pi
     out = out_file(a.output)
     if out is not None and out.exists() and not a.force:
@@ -159,8 +165,7 @@ def cmd_new(a) -> int:
             continue
     errs = rules.errors(rules.check(spec))
     if errs and errs[0].field.endswith(".source_impedance"):     # the period is shorter than the ADC's conversion
-        from codegen import f28379d
-        _, latency = f28379d.slowest(spec.plant.sensors, spec.target.clock_hz)
+        _, latency = spec.target.device.adc.slowest(spec.plant.sensors, spec.target.clock_hz)
         raise ArgumentError("--fsw", f"its {spec.T_s * 1e9:.0f} ns period is shorter than the ADC's sample window and "
                                      f"conversion, {latency * 1e9:.0f} ns", f"give --fsw below {math.floor(1 / latency / 1e3):d} kHz "
                                      "(pecgen new then says up to which f_s the ISR fits)")
@@ -178,8 +183,8 @@ def cmd_new(a) -> int:
         print(text, end="")
         return 0
     out.write_text(text)
-    from codegen.audit import audit, f_s_max
     from codegen.pipeline import compile_spec
+    from codegen.timing.audit import audit, f_s_max
     a_ = audit(compile_spec(spec, with_pinn=False))
     isr = a_["functions"][f"{spec.c_prefix}_isr"]
     f_max = f_s_max(a_, isr["cycles"])
@@ -203,15 +208,15 @@ def cmd_new(a) -> int:
 
 
 def cmd_check(a) -> int:
-    from codegen import rules
-    from codegen.figures import derived_figures
+    from codegen.core.figures import derived_figures
+    from codegen.design import rules
     spec = _spec(a.spec, rules_stop=False)
     findings = rules.check(spec)
     figs = derived_figures(spec)
     n_err = len(rules.errors(findings))
     if n_err == 0:                      # a design that can work: does what pecgen generates fit the period?
-        from codegen.audit import audit
         from codegen.pipeline import compile_spec
+        from codegen.timing.audit import audit
         try:        # the ISR as `pecgen audit` prices it: with the PINN's window where its model is trained
             comp = compile_spec(spec)
         except PecgenError:   # no model for this design yet (pecgen train): the step alone
@@ -232,8 +237,9 @@ def cmd_check(a) -> int:
 
 
 def cmd_generate(a) -> int:
-    from codegen.ir import dump
-    from codegen.pipeline import compile_spec, default_outdir, generated_files, write_files
+    from codegen.core.ir import dump
+    from codegen.pipeline import compile_spec, default_outdir, write_files
+    from codegen.targets.backends import generated_files
     spec = _spec(a.spec)
     out = out_dir(a.output) or default_outdir(spec)
     ir_path = out_file(a.dump_ir, "--dump-ir") if a.dump_ir not in (None, "-") else None
@@ -255,8 +261,8 @@ def cmd_generate(a) -> int:
 
 
 def cmd_verify(a) -> int:
+    from codegen.check.verify import verify
     from codegen.pipeline import compile_spec
-    from codegen.verify import verify
     comp = compile_spec(_spec(a.spec))
     res = verify(comp, n=a.vectors, seed=a.seed)
 
@@ -280,10 +286,10 @@ def cmd_verify(a) -> int:
 
 
 def cmd_vectors(a) -> int:
+    from codegen.check.selftest import write_selftest_header
+    from codegen.check.verify import write_vectors_csv
+    from codegen.emit.staging import staged_folder
     from codegen.pipeline import compile_spec
-    from codegen.selftest import write_selftest_header
-    from codegen.verify import write_vectors_csv
-    from codegen.staging import staged_folder
     out = out_file(a.output)
     header = out_file(str(out.with_suffix(".h")))
     comp = compile_spec(_spec(a.spec))
@@ -296,8 +302,9 @@ def cmd_vectors(a) -> int:
 
 
 def cmd_audit(a) -> int:
-    from codegen.audit import audit
     from codegen.pipeline import compile_spec
+    from codegen.timing.audit import audit
+
     from .report import audit_lines
     res = audit(compile_spec(_spec(a.spec)), target=a.target)
     _emit(res, a.json, lambda r: print("\n".join(audit_lines(r, markdown=False))))
@@ -451,7 +458,7 @@ def cmd_netlist(a) -> int:
 
 
 def cmd_train(a) -> int:
-    from codegen.staging import staged_folder
+    from codegen.emit.staging import staged_folder
     spec = _spec(a.spec)
     final = out_dir(a.output) or spec.pinn.model_path.parent
     if a.identifier:
@@ -480,7 +487,7 @@ def cmd_train(a) -> int:
 def _train_identifier(a, spec, final: Path) -> int:
     """`pecgen train --identifier`: the windowed identifier (pinn/identifier.py), its ONNX and
     figures beside the spec (or in -o), all or none."""
-    from codegen.staging import staged_folder
+    from codegen.emit.staging import staged_folder
     from pinn import identifier as ID
     cfg = ID.IdentifierConfig.of(spec, windows=a.samples, epochs=a.epochs)
     name = spec.pinn.identifier.model

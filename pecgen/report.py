@@ -5,15 +5,16 @@ import json
 import shutil
 from pathlib import Path
 
-from codegen import rules
+from codegen.check.verify import verify
+from codegen.core.figures import derived_figures
+from codegen.core.ir import LEAF_OPS, dump
+from codegen.design import rules
+from codegen.emit.staging import staged_folder
 from codegen.errors import PecgenError
-from codegen.audit import audit
-from codegen.figures import derived_figures
-from codegen.ir import LEAF_OPS, dump
-from codegen.pipeline import compile_spec, default_outdir, generated_files, write_files
-from codegen.spec import Spec
-from codegen.staging import staged_folder
-from codegen.verify import verify
+from codegen.pipeline import compile_spec, default_outdir, identifier_runs, write_files
+from codegen.spec.parse import Spec
+from codegen.targets.backends import firmware_of, generated_files
+from codegen.timing.audit import audit
 from sim.metrics import acceptance
 from sim.simulate import simulate
 from sim.tuning import pi_margins, tune_pi
@@ -218,7 +219,7 @@ def firmware_health_lines(comp) -> tuple[list[str], bool]:
     ageing = ageing_scenarios(spec)
     if comp.health is None or not ageing:
         return [], True
-    from codegen.health_codegen import COut
+    from codegen.estimators.health import COut
     from pinn.health import firmware_twin
     from sim.firmware import FirmwareMPC
     from sim.loop import run
@@ -243,7 +244,7 @@ def timed_firmware_lines(comp) -> list[str]:
     """The same firmware with the ISR running as long as the audit says (`--isr-timing
     audit`): what the chip would do with this code at this f_s. Informational: the timing
     audit is the check."""
-    from codegen.audit import audit
+    from codegen.timing.audit import audit
     from sim.firmware import FirmwareMPC
     from sim.loop import run
     from sim.metrics import metrics
@@ -444,8 +445,8 @@ def identifier_section(spec: Spec, comp, out: Path) -> list[str]:
               "IAE identified / nominal | firmware's CPU2: windows (handed to the step), last L; IAE / nominal |",
               "|---|---|---|---|---|---|---|---|"]
     c = spec.converter
-    from codegen import firmware as fw
-    on_chip = fw.supported(spec) is None and fw.identifier_runs(comp)
+    fw = firmware_of(spec)
+    on_chip = fw is not None and fw.supported(spec) is None and identifier_runs(comp)
     pictures = []
     for sc in drifting:
         scale = dict(sc.plant_scale)

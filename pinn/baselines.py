@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.spec import Spec
+from codegen.spec.parse import Spec
 
 from . import identifiability as I
 
@@ -116,25 +116,6 @@ def monte_carlo(spec: Spec, kind: str, periods: int, samples_per_period: int, tr
             **({"ekf_rms_rel": dict(zip(I.PARAMS, map(float, np.sqrt(np.mean(np.array(errs_ekf) ** 2, axis=0))))),
                 "ekf_rms_over_crlb": dict(zip(I.PARAMS, map(float, np.sqrt(np.mean(np.array(errs_ekf) ** 2, axis=0))
                                                              / bound)))} if with_ekf else {})}
-
-
-def drift_prior(spec: Spec, R: float) -> tuple[np.ndarray, np.ndarray]:
-    """The identifier's own prior, as an EKF's: the training distribution's centre and spread
-    per parameter (pinn.identifier.windows draws each uniformly over its drift_ranges, and R
-    as the operating point's times exp(u), u uniform on +-LOAD_SPREAD). Returns
-    (mean (5,), sigma (5,)) in absolute units."""
-    from .identifier import LOAD_SPREAD, drift_ranges
-    nom = I.nominal_parameters(spec)
-    mean, sd = np.empty(5), np.empty(5)
-    for j, rng in enumerate(drift_ranges(spec)):
-        if rng is None:                      # R exp(u), u uniform on +-a: E[e^u] and E[e^2u]
-            a = LOAD_SPREAD
-            m1, m2 = np.sinh(a) / a, np.sinh(2 * a) / (2 * a)
-            mean[j], sd[j] = R * m1, R * np.sqrt(m2 - m1 ** 2)
-        else:
-            lo, hi = nom[j] * rng[0], nom[j] * rng[1]
-            mean[j], sd[j] = (lo + hi) / 2, (hi - lo) / np.sqrt(12)
-    return mean, sd
 
 
 def ekf(spec: Spec, win: I.Window, instants: list[int], y: np.ndarray, p0: np.ndarray,

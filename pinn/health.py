@@ -43,8 +43,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from codegen import contract, health_codegen
-from codegen.spec import Spec
+from codegen.core import contract
+from codegen.estimators import health as health_codegen
+from codegen.pipeline import identifier_hands_over
+from codegen.spec.parse import Spec
 from sim.controllers import GeneratedMPC
 
 from .identifiability import adc_sigma
@@ -305,9 +307,8 @@ def firmware_twin(comp) -> MonitoredMPC:
     (``MonitoredMPC(adaptive=True)``), or, where CPU2 hands the identifier's L to the step,
     that hand-over (sim.firmware.IdentifierTwin) under the monitor. Its decisions and its
     compiled monitor's windows must equal the firmware's."""
-    from codegen import firmware as fw
     from sim.firmware import IdentifierTwin
-    if not fw.identifier_hands_over(comp):
+    if not identifier_hands_over(comp):
         return MonitoredMPC(comp, adaptive=True)
 
     class MonitoredIdentifierTwin(MonitoredMPC, IdentifierTwin):

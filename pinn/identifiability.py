@@ -27,9 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from codegen import contract, design
-from codegen import model as M
-from codegen.spec import Spec
+from codegen.core import contract
+from codegen.core import model as M
+from codegen.spec import formulas as design
+from codegen.spec.parse import Spec
 
 PARAMS = contract.PINN_PARAMS             # L, C, R, R_L, R_C
 NUISANCE = ("i_L0", "v_C0", "R_before")

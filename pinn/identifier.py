@@ -40,13 +40,15 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from codegen import contract, design
+from codegen.core import contract
 from codegen.errors import PecgenError
-from codegen.spec import Spec
+from codegen.spec import formulas as design
+from codegen.spec.parse import Spec
 from sim.loop import ADC
 from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params
 
+from . import baselines
 from . import identifiability as I
 
 PARAMS = I.PARAMS
@@ -289,6 +291,24 @@ def drift_ranges(spec: Spec) -> tuple:
     return cfg.L_range, cfg.C_range, None, cfg.R_L_range, cfg.R_C_range
 
 
+def drift_prior(spec: Spec, R: float) -> tuple[np.ndarray, np.ndarray]:
+    """The identifier's own prior, as an EKF's: the training distribution's centre and spread
+    per parameter (pinn.identifier.windows draws each uniformly over its drift_ranges, and R
+    as the operating point's times exp(u), u uniform on +-LOAD_SPREAD). Returns
+    (mean (5,), sigma (5,)) in absolute units."""
+    nom = I.nominal_parameters(spec)
+    mean, sd = np.empty(5), np.empty(5)
+    for j, rng in enumerate(drift_ranges(spec)):
+        if rng is None:                      # R exp(u), u uniform on +-a: E[e^u] and E[e^2u]
+            a = LOAD_SPREAD
+            m1, m2 = np.sinh(a) / a, np.sinh(2 * a) / (2 * a)
+            mean[j], sd[j] = R * m1, R * np.sqrt(m2 - m1 ** 2)
+        else:
+            lo, hi = nom[j] * rng[0], nom[j] * rng[1]
+            mean[j], sd[j] = (lo + hi) / 2, (hi - lo) / np.sqrt(12)
+    return mean, sd
+
+
 def windows(spec: Spec, rng: np.random.Generator, n: int, periods: int, kind: str, V_in: float | None = None,
             R: float | None = None, theta: np.ndarray | None = None, transient: bool | None = None,
             keep_samples: bool = False, physics: str = "model") -> Windows:
@@ -471,9 +491,10 @@ class OnnxIdentifier:
     loop uses: ``pecgen simulate --controller mpc-identified``)."""
 
     def __init__(self, spec: Spec, path=None):
+        from pathlib import Path
+
         import onnx
         import onnxruntime as ort
-        from pathlib import Path
         path = Path(path or spec.pinn.identifier_path)
         if not path.exists():
             raise PecgenError(f"{path}: no identifier model; fix: pecgen train SPEC --identifier")
@@ -583,8 +604,7 @@ def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int,
     the least-squares fit and the EKF (pinn/baselines.py) on the first that many of the same
     noisy windows; with ``ekf_trials`` (more), the EKF alone on that many, since a fit takes
     about 80 s and a filter's pass about a second. With ``ekf_drift_prior``, also the EKF with
-    the identifier's own prior (``baselines.drift_prior``) on the same windows."""
-    from . import baselines
+    the identifier's own prior (:func:`drift_prior`) on the same windows."""
     rng = np.random.default_rng(seed)
     nom = I.nominal_parameters(spec)
     ekf_trials = max(ekf_trials, baselines_trials)
@@ -602,7 +622,7 @@ def against_limit(spec: Spec, ident: TrainedIdentifier, kind: str, periods: int,
         instants = list(range(len(I.INSTANTS)))
         free = list(range(7))
         ls, ek, ek_drift = [], [], []
-        drift_mean, drift_sd = baselines.drift_prior(spec, spec.converter.R_load)
+        drift_mean, drift_sd = drift_prior(spec, spec.converter.R_load)
         for t in range(ekf_trials):
             p0 = w.p[t].copy()
             p0[:5] *= 1 + prior_error * rng.choice([-1.0, 1.0], 5)

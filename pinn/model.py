@@ -15,8 +15,8 @@ import sympy as sp
 import torch
 from torch import nn
 
-from codegen import contract
-from codegen import model as M
+from codegen.core import contract
+from codegen.core import model as M
 
 from .data import FEATURES, WINDOW
 

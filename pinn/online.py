@@ -33,13 +33,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from codegen import fixed as F
-from codegen.health_codegen import observable
 from codegen.errors import PecgenError
+from codegen.estimators.health import observable
+from codegen.fxp import fixed as F
 from codegen.pipeline import Compiled
 from sim.controllers import GeneratedMPC
 
-from .identifier import PARAMS, Circuit, Gate, OnnxIdentifier, TrainedIdentifier, _estimates, accumulate, features
+from .identifier import (
+    PARAMS,
+    Circuit,
+    Gate,
+    OnnxIdentifier,
+    TrainedIdentifier,
+    _estimates,
+    accumulate,
+    features,
+)
 
 # What the loop takes from the identifier: L. Its sigma is calibrated on open-loop windows; in
 # closed loop the MPC picks each duty from the period's start state, which the training
@@ -173,7 +182,7 @@ class CompiledChain:
     chain's ``predict`` does."""
 
     def __init__(self, comp: Compiled):
-        from codegen.identifier_codegen import HostIdentifier, output_q
+        from codegen.estimators.identifier import HostIdentifier, output_q
         self.host = HostIdentifier(comp)
         self.features = self.host.features
         ci = comp.identifier

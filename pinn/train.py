@@ -19,8 +19,8 @@ import onnxruntime as ort
 import torch
 from tqdm import tqdm
 
-from codegen import contract
-from codegen.spec import Spec
+from codegen.core import contract
+from codegen.spec.parse import Spec
 
 from .data import PARAMS, Dataset, generate
 from .model import F_MATRIX, LAST, MLP, OUTPUTS, Physics, Scaling, folded, targets

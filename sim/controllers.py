@@ -14,11 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import contract, emit, firmware
-from codegen.hostbuild import build_host
-from codegen.model import nominal_model_params
+from codegen import sampling
+from codegen.check.hostbuild import build_host
+from codegen.core import contract
+from codegen.core.model import nominal_model_params
+from codegen.core.reference import build_reference
+from codegen.emit import printer as emit
 from codegen.pipeline import Compiled
-from codegen.reference import build_reference
 
 N_IN, N_OUT = contract.PINN_N_IN, contract.PINN_N_OUT
 
@@ -68,10 +70,10 @@ class GeneratedMPC:
         self.d_iq = list((ctypes.c_int32 * len(self.duties)).in_dll(self.lib, f"{p}_duty_table"))
         # one conversion's scaling per channel (the monitors' instants), and the step's, of the
         # sum of a channel's conversions where several modules convert it (sensors.<ch>.pin as a list)
-        self.scales = firmware.adc_scales(comp) if comp.spec.plant is not None else []
-        self.step_scales = firmware.adc_scales(comp, summed=True) if comp.spec.plant is not None else []
+        self.scales = sampling.adc_scales(comp) if comp.spec.plant is not None else []
+        self.step_scales = sampling.adc_scales(comp, summed=True) if comp.spec.plant is not None else []
         self.sensors = comp.spec.plant.sensors if comp.spec.plant is not None else None
-        self.n_codes = firmware.n_codes(self.sensors) if self.sensors is not None else 3
+        self.n_codes = sampling.n_codes(self.sensors) if self.sensors is not None else 3
         # this period's SOC0 sample of each channel's first pin, in IQ (what the firmware's health
         # monitor and identifier read); None: the step's own input
         self.first_iq: tuple[int, int, int] | None = None
@@ -99,7 +101,7 @@ class GeneratedMPC:
             self._update.restype = None
         if self.adaptive:
             # the window's features in the PINN's IQ formats, as the firmware's ISR forms them
-            self.shift = {f["name"]: f["shift"] for f in firmware.window_features(comp)}
+            self.shift = {f["name"]: f["shift"] for f in sampling.window_features(comp)}
             self.every = comp.spec.pinn.update_every
             self._pinn = getattr(self.lib, f"{p}_pinn")
             self._pinn.argtypes = [ctypes.POINTER(ctypes.c_int32 * N_IN), ctypes.POINTER(ctypes.c_int32 * N_OUT)]
@@ -126,10 +128,10 @@ class GeneratedMPC:
 
     def step_codes(self, codes) -> Decision:
         """One period from the ADC codes, scaled as the firmware's ISR scales them
-        (codegen.firmware.AdcScale); the first sample initialises the step, as there."""
+        (codegen.sampling.AdcScale); the first sample initialises the step, as there."""
         if len(codes) != self.n_codes:
-            raise firmware.codes_error(self.sensors, len(codes))
-        x = [s.iq(c) for s, c in zip(self.step_scales, firmware.channel_sums(self.sensors, codes))]
+            raise sampling.codes_error(self.sensors, len(codes))
+        x = [s.iq(c) for s, c in zip(self.step_scales, sampling.channel_sums(self.sensors, codes))]
         if len(codes) > 3:
             self.first_iq = tuple(s.iq(c) for s, c in zip(self.scales, codes[:3]))
         if not self._started:
@@ -176,7 +178,7 @@ class GeneratedMPC:
         itself reads only the period's start."""
 
     def _feature(self, name: str, value: int) -> int:
-        """A step integer in the PINN input's IQ format (codegen.firmware.window_features):
+        """A step integer in the PINN input's IQ format (codegen.sampling.window_features):
         u as 0 or 2^q, the others shifted right."""
         if name == "u":
             return (1 << -self.shift["u"]) if value else 0

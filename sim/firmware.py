@@ -15,12 +15,15 @@ import math
 import tempfile
 from pathlib import Path
 
-from codegen import contract, emit
-from codegen import firmware as fw
+from codegen.core import contract
+from codegen.emit import printer as emit
+from codegen.emit.gcc import compile_c
 from codegen.errors import PecgenError
-from codegen.health_codegen import instants, observable
-from codegen.hostbuild import compile_c
-from codegen.pipeline import Compiled
+from codegen.estimators.health import instants, observable
+from codegen.pipeline import Compiled, identifier_hands_over, identifier_runs
+from codegen.sampling import codes_error
+from codegen.targets.backends import firmware_of
+from codegen.timing.audit import cycles_per_period, sensed_adc_latency
 
 from .controllers import Decision, GeneratedMPC
 
@@ -29,9 +32,19 @@ FAKE_DIR = ROOT / "firmware" / "host" / "driverlib"
 MODULES = "ABCD"
 
 
+def generator(spec):
+    """The firmware generator of the spec's target (codegen.targets.backends); the host
+    build needs one."""
+    fw = firmware_of(spec)
+    if fw is None:
+        raise PecgenError(f"target {spec.target.name} has no firmware generator: run the step alone (--impl c)")
+    return fw
+
+
 def build_firmware(comp: Compiled, workdir: Path) -> ctypes.CDLL:
     """Write the step, the PINN and the firmware tree into ``workdir``; compile the host
     sources with the project's strict flags and the fake driverlib; load the library."""
+    fw = generator(comp.spec)
     files = dict(comp.files)
     files.update(fw.render_firmware(comp))
     for name, text in files.items():
@@ -57,7 +70,8 @@ class FirmwareMPC:
         """``isr_cycles``: run the ISR as long as that many CPU cycles (e.g. the audit's figure):
         its CMPA and AQCTLA writes land when it would end, and the samples that come in while it
         runs raise no interrupt of their own. None: the ISR takes no time."""
-        fw.check(comp.spec)
+        self.fw = generator(comp.spec)
+        self.fw.check(comp.spec)
         self._tmp = None
         if workdir is None:
             self._tmp = tempfile.TemporaryDirectory(prefix="pecgen-fw-")
@@ -94,7 +108,7 @@ class FirmwareMPC:
         self.trips: list[int] = []            # periods since reset (warm-up included) at which a hardware trip began
         self.isr_cycles = isr_cycles
         self.health = comp.health is not None      # the capacitor health monitor, on CPU2
-        self.ident = fw.identifier_runs(comp)      # the windowed identifier, on CPU2, from the monitor's ring
+        self.ident = identifier_runs(comp)      # the windowed identifier, on CPU2, from the monitor's ring
         if self.health:
             # the loop samples each period at the monitor's four instants and hands their codes to
             # observe(), which puts them in the fake's SOC1-3 results for the next ISR to read
@@ -107,8 +121,7 @@ class FirmwareMPC:
             self._ticks = comp.health.ticks                  # the PWM period in EPWMCLK ticks
             self.instant_mismatches = 0
         if isr_cycles is not None:
-            from codegen.audit import cycles_per_period, load_target, sensed_adc_latency
-            model = load_target("c28x")
+            model = comp.spec.target.device.cost_model
             self._period_cycles = cycles_per_period(model, comp.spec)
             self._latency = sensed_adc_latency(model, comp.spec)
             L.fake_shadow.argtypes = [ctypes.POINTER(ctypes.c_uint16), ctypes.POINTER(ctypes.c_uint16)]
@@ -124,7 +137,7 @@ class FirmwareMPC:
 
     def _from_cpu2_struct(self):
         """<spec>_from_cpu2_t (shared.h), as far as the health monitor's fields at its end."""
-        from codegen.health_codegen import COut
+        from codegen.estimators.health import COut
 
         from .controllers import _struct
         params = emit.param_fields(self.comp.c_graph)
@@ -165,7 +178,7 @@ class FirmwareMPC:
         """What CPU2's identifier has published: its windows, and the last one's estimate of
         each parameter (SI: the converter section's value times e^(ln theta/theta_0)) and its
         sigma (relative), from the network's IQ outputs."""
-        from codegen.identifier_codegen import output_q
+        from codegen.estimators.identifier import output_q
         f = self._from_cpu2
         out = dict(zip(contract.IDENTIFIER_OUTPUTS, [int(v) * 2.0 ** -int(q) for v, q in
                                                      zip(f.ident, output_q(self.comp.identifier))]))
@@ -217,7 +230,7 @@ class FirmwareMPC:
         """One period: TBCTR = 0 (shadow load, SOC), the ISR, CPU2 and CPU1's idle work.
         Returns the ISR's decision (None when no interrupt fired)."""
         if len(codes) != len(self.channels):
-            raise fw.codes_error(self.sensors, len(codes))
+            raise codes_error(self.sensors, len(codes))
         for (m, ch), c in zip(self.channels, codes):
             self.lib.fake_set_input_code(m, ch, int(c))
         k = self.k
@@ -273,7 +286,7 @@ class FirmwareMPC:
         self.tripped = tripped
         if tripped:
             return 0, 0
-        return fw.decode_gate(self.spec, self._cmpa.value, self._aq.value)
+        return self.fw.decode_gate(self.spec, self._cmpa.value, self._aq.value)
 
     def after_period(self, i_L_peak: float, v_o_peak: float) -> None:
         """The period's peaks on the analog pins, for the CMPSS comparators."""
@@ -306,7 +319,7 @@ class IdentifierTwin(GeneratedMPC):
     observes_instants = observes_off_first = observes_codes = True
 
     def __init__(self, comp: Compiled, **kw):
-        from codegen.identifier_codegen import HostIdentifier
+        from codegen.estimators.identifier import HostIdentifier
         if kw.pop("adaptive", False):
             raise ValueError("IdentifierTwin: the firmware that hands over L does not apply the PINN's estimate")
         super().__init__(comp, adaptive=False, **kw)
@@ -354,7 +367,7 @@ def sil_twin(f: FirmwareMPC):
     plant is sampled at its instants, which splits each period there (a saturating inductor's L
     is then held over other chunks), so the twin's plant is split the same way; where CPU2 hands
     the identifier's L to the step, :class:`IdentifierTwin`."""
-    if fw.identifier_hands_over(f.comp):
+    if identifier_hands_over(f.comp):
         return IdentifierTwin(f.comp)
     g = GeneratedMPC(f.comp)
     g.observes_instants = g.observes_off_first = f.health

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from codegen.rules import scenario_short_circuit
-from codegen.spec import Spec
+from codegen.design.rules import scenario_short_circuit
+from codegen.spec.parse import Spec
 
 from .loop import RunResult
 

@@ -3,10 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from codegen import firmware
 from codegen.errors import PecgenError
-from codegen.pipeline import compile_spec
-from codegen.spec import Spec
+from codegen.pipeline import compile_spec, identifier_hands_over
+from codegen.spec.parse import Spec
 
 from .controllers import GeneratedMPC, OpenLoop, ReferenceMPC, VoltagePI
 from .loop import run
@@ -24,7 +23,7 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
     ``mpc-identified`` of pinn/online.py and the ``mpc-monitored`` of pinn/health.py, which the
     command line passes), name -> f(spec, compiled step, impl). ``mpc`` is the step with its
     parameters as the firmware moves them: the identifier's L where CPU2 hands it over
-    (codegen.firmware.identifier_hands_over; sim.firmware.IdentifierTwin), else the PINN's."""
+    (codegen.pipeline.identifier_hands_over; sim.firmware.IdentifierTwin), else the PINN's."""
     if name in ("mpc", "mpc-nominal"):
         comp = comp or compile_spec(spec, with_pinn=name == "mpc")
         if impl == "firmware":
@@ -33,13 +32,15 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
             from .firmware import FirmwareMPC
             isr = None
             if isr_timing == "audit":
-                from codegen.audit import audit
+                from codegen.timing.audit import audit
                 isr = audit(comp)["functions"][f"{spec.c_prefix}_isr"]["cycles"]
             return FirmwareMPC(comp, isr_cycles=isr)
         if impl == "reference":
             ctl = ReferenceMPC(comp)
-        elif name == "mpc" and firmware.identifier_hands_over(comp):
-            from .firmware import IdentifierTwin       # the step as the firmware runs it: the identifier's L
+        elif name == "mpc" and identifier_hands_over(comp):
+            from .firmware import (
+                IdentifierTwin,  # the step as the firmware runs it: the identifier's L
+            )
             ctl = IdentifierTwin(comp)
         else:
             ctl = GeneratedMPC(comp, adaptive=name == "mpc")

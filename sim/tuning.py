@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen import contract
+from codegen.core import contract
 from codegen.errors import PecgenError
-from codegen.spec import Spec
+from codegen.spec.parse import Spec
 
 from .plant import Load, Plant, PlantParams
 

@@ -1,11 +1,10 @@
 from pathlib import Path
 
 import pytest
-
 import yaml
 
 from codegen.pipeline import compile_spec
-from codegen.spec import load_spec, parse_spec
+from codegen.spec.parse import load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "spec" / "pmlkboostevm.yaml"
@@ -69,7 +68,7 @@ def c_network(spec, files: dict, name: str, n_out: int, workdir: Path):
 
     import numpy as np
 
-    from codegen.hostbuild import compile_c
+    from codegen.emit.gcc import compile_c
     files = dict(files)
     files["pecgen_iq.h"] = (ROOT / "generated" / spec.name / "pecgen_iq.h").read_text()
     for k, v in files.items():

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from codegen.spec import parse_spec
+from codegen.spec.parse import parse_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "spec" / "pmlkboostevm.yaml"

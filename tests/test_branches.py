@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import re
 
-from codegen import audit, branches
-from codegen.ir import prologue_nodes
+from codegen.core import branches
+from codegen.core.ir import prologue_nodes
+from codegen.timing import audit
 
 
 def _uses(g):

@@ -5,9 +5,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from codegen import emit
-from codegen.hostbuild import CFLAGS
-from codegen.verify import emulate, make_vectors, run_c
+from codegen.check.verify import emulate, make_vectors, run_c
+from codegen.emit import printer as emit
+from codegen.emit.gcc import CFLAGS
 
 from .conftest import ROOT
 

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from codegen.spec.parse import Scenario
 from pecgen.cli import main
-from codegen.spec import Scenario
 from sim.controllers import GeneratedMPC
 from sim.loop import run
 from sim.metrics import metrics
@@ -129,7 +129,7 @@ def test_start_up_peak_deviation_is_the_overshoot_not_the_initial_distance(spec)
 def test_the_start_up_iae_bound_is_the_closed_form_without_load():
     """Without load, C dv/dt = P / v gives v^2 = v_0^2 + 2 P t / C, and the IAE up to V_o is
     V_o T - (C / 3P)(V_o^3 - v_0^3) with T = C (V_o^2 - v_0^2) / 2P."""
-    from codegen.design import startup_iae_bound
+    from codegen.spec.formulas import startup_iae_bound
     C, V_in, I, v0, V = 1030e-6, 12.0, 12.0, 11.55, 24.0
     P = V_in * I
     T = C * (V * V - v0 * v0) / (2 * P)
@@ -142,7 +142,7 @@ def test_no_start_up_beats_the_bound_of_its_current_rating(spec):
     """Both controllers keep i_L within ratings.i_L_peak, so neither start-up's IAE can fall
     below the lossless bound at that current (codegen.design.startup_iae_bound; the MPC
     comes within ~10 % of the bound at its own i_ref_max, bench/bench_baselines.py)."""
-    from codegen.design import startup_iae_bound
+    from codegen.spec.formulas import startup_iae_bound
     from sim.simulate import simulate
     conv = spec.converter
     sc = spec.scenario("startup")

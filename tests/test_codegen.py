@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from codegen.hostbuild import CFLAGS
-from codegen.selftest import write_selftest_header
+from codegen.check.selftest import write_selftest_header
+from codegen.emit.gcc import CFLAGS
 
 from .conftest import ROOT, SPEC
 
@@ -71,9 +71,9 @@ def test_loop_emission_is_warning_free_and_bit_exact(spec, comp, tmp_path):
     """The other emission mode (two bounded loops over D) from the same IR."""
     import dataclasses
 
-    from codegen import emit
+    from codegen.check.verify import verify
+    from codegen.emit import printer as emit
     from codegen.pipeline import Compiled
-    from codegen.verify import verify
     looped = dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=not spec.target.unroll))
     files = emit.with_runtime(emit.render(looped, comp.graph))
     c = files["pmlkboostevm.c"]
@@ -119,7 +119,7 @@ def test_selftest_header_passes_on_host(comp, tmp_path):
 
 
 def test_docs_are_rendered_from_the_model(spec):
-    from codegen.docs import render_model_md
+    from codegen.emit.docs import render_model_md
     assert (ROOT / "docs" / "model.md").read_text() == render_model_md(spec), "run `make docs` and commit"
 
 
@@ -127,9 +127,9 @@ def test_optional_duty_change_penalty_compiles_and_verifies(tmp_path):
     """controller.weights.lambda_dd (off in the shipped spec) adds lambda_dd (d - d_prev)^2."""
     import yaml
 
+    from codegen.check.verify import verify
     from codegen.pipeline import compile_spec
-    from codegen.spec import parse_spec
-    from codegen.verify import verify
+    from codegen.spec.parse import parse_spec
     data = yaml.safe_load(SPEC.read_text())
     data["controller"]["weights"]["lambda_dd"] = 0.5
     spec = parse_spec(data, spec_dir=str(SPEC.parent))

@@ -24,7 +24,7 @@ def test_the_shipped_cost_carries_the_term_for_both_patterns(spec):
 def test_without_the_pwm_prediction_of_the_period_under_way_it_still_verifies(edit):
     """The weight reads the sample's current without the delay compensation, and the switched
     model's period end."""
-    from codegen.verify import verify
+    from codegen.check.verify import verify
     comp = compile_spec(edited_spec(**edit), with_pinn=False)
     assert comp.spec.controller.solver == "enumerate"      # the structured solver needs both
     assert comp.spec.controller.lambda_di > 0

@@ -4,11 +4,12 @@ period's average diode current), in the IR, bit-exact in C and emulator, and in 
 import numpy as np
 import pytest
 
-from codegen import contract, verify
+from codegen.check import verify
+from codegen.check.verify import emulate, leaf_formats, quantised, run_c
+from codegen.core import contract
+from codegen.core.model import nominal_model_params
 from codegen.errors import SpecError
-from codegen.model import nominal_model_params
 from codegen.pipeline import compile_spec
-from codegen.verify import emulate, leaf_formats, quantised, run_c
 from sim.controllers import GeneratedMPC
 from sim.loop import run
 from sim.metrics import acceptance, metrics

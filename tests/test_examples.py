@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from codegen.spec.parse import load_spec
 from pecgen.cli import main
-from codegen.spec import load_spec
 
 EXAMPLES = sorted((Path(__file__).resolve().parent.parent / "spec" / "examples").glob("*.yaml"))
 
@@ -58,7 +58,7 @@ def test_a_design_whose_pi_baseline_cannot_be_tuned_still_gets_its_mpc_verdict(t
     import yaml
 
     from codegen.errors import PecgenError
-    from codegen.spec import parse_spec
+    from codegen.spec.parse import parse_spec
     from pecgen.report import simulation_section
     from sim.tuning import tune_pi
     path = EXAMPLES[0]

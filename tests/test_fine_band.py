@@ -4,12 +4,12 @@ band's edge (docs/simulation.md)."""
 import numpy as np
 import pytest
 
-from codegen import design
+from codegen.check.verify import verify
+from codegen.core.model import nominal_model_params
+from codegen.core.reference import build_reference
 from codegen.errors import SpecError
-from codegen.model import nominal_model_params
 from codegen.pipeline import compile_spec
-from codegen.reference import build_reference
-from codegen.verify import verify
+from codegen.spec import formulas as design
 
 from .conftest import edited_spec, mean_ripple
 

@@ -8,12 +8,14 @@ import subprocess
 
 import numpy as np
 import pytest
-from codegen import f28379d, firmware
-from codegen.audit import load_target
+
+from codegen import sampling
+from codegen.emit.gcc import CFLAGS
 from codegen.errors import SpecError
-from codegen.hostbuild import CFLAGS
 from codegen.pipeline import compile_spec
-from codegen.spec import load_spec
+from codegen.spec.parse import load_spec
+from codegen.targets.c28x import f28379d, firmware
+from codegen.timing.audit import load_target
 from sim.controllers import GeneratedMPC
 from sim.firmware import FAKE_DIR, FirmwareMPC, sil_twin
 from sim.loop import run
@@ -196,7 +198,7 @@ def _scaled_codes(comp, tmp_path, functions, n):
 
 def test_sensor_scaling_in_c_equals_the_python_model_for_every_code(comp, tmp_path):
     rows = _scaled_codes(comp, tmp_path, ("scale_i_L", "scale_v_C", "scale_v_in"), 4100)
-    scales = firmware.adc_scales(comp)
+    scales = sampling.adc_scales(comp)
     lsb = [comp.spec.plant.sensors.lsb(s.channel) for s in scales]
     lo = [comp.spec.plant.sensors.full_scale(s.channel)[0] for s in scales]
     for code, got in enumerate(rows):
@@ -247,7 +249,7 @@ def test_sensors_validation_names_the_field():
 
 
 def test_a_sensor_whose_full_scale_misses_the_envelope_is_a_design_error():
-    from codegen import rules
+    from codegen.design import rules
     s = _spec(sensors__i_L__gain="0.2 V/A")            # full scale [-3, 12) A: the envelope needs 16 A
     f = next(x for x in rules.check(s) if x.field == "sensors.i_L.gain")
     assert f.level == "error" and "does not cover" in f.reason and "gain <=" in f.fix
@@ -286,7 +288,7 @@ def test_cpu2_runs_the_identifier_on_the_monitors_samples_and_hands_over_l(spec,
     applied): the parameters CPU2 publishes carry it, and the SIL twin that runs the same C on
     the same codes (sim.firmware.IdentifierTwin) makes the same decision in every period, which
     the nominal model does not."""
-    from codegen.identifier_codegen import run_take
+    from codegen.estimators.identifier import run_take
     files = firmware.render_firmware(comp)
     assert "pmlkboostevm_identifier(features, estimate);" in files["firmware/cpu2_task.c"]
     assert "pmlkboostevm_ident_take(&pmlkboostevm_cpu2_params.TsL, estimate)" in files["firmware/cpu2_task.c"]
@@ -343,7 +345,7 @@ def test_check_names_what_the_firmware_needs():
     """`pecgen check`: an ADC window that fills the period is an error on the sensor's source
     impedance; a trip channel without a comparator is a warning (the step is generated, the
     firmware tree is not)."""
-    from codegen import rules
+    from codegen.design import rules
     slow = {f.field: f for f in rules.check(_spec(sensors__v_C__source_impedance="100 kohm"))}
     f = slow["sensors.v_C.source_impedance"]
     assert f.level == "error" and "period" in f.reason and "buffer" in f.fix
@@ -389,7 +391,7 @@ def test_the_first_sample_initialises_v_C_prev_in_its_own_format(edits, tmp_path
     rate split makes coarser than the sample's and a narrow envelope finer (that design was an
     internal error: "v_C_prev (IQ26) is finer than the v_C sample (IQ25)"); the state then
     holds the sample's volts."""
-    from codegen import emit
+    from codegen.emit import printer as emit
     s = _narrow_envelope_design(tmp_path) if edits == "narrow" else _spec(**edits)
     c = compile_spec(s)
     if edits == "narrow":
@@ -440,14 +442,14 @@ def test_the_isr_adds_the_second_modules_code_and_scales_the_sum(dual, single, t
     board = files["firmware/board.c"]
     assert "ADC_setupSOC(ADCD_BASE, ADC_SOC_NUMBER0, ADC_TRIGGER_EPWM1_SOCA, ADC_CH_ADCIN2" in board
     got = [row[0] for row in _scaled_codes(dual, tmp_path, ("scale_v_C_sum",), 8200)]
-    summed = firmware.adc_scales(dual, summed=True)[1]
+    summed = sampling.adc_scales(dual, summed=True)[1]
     assert summed.conversions == 2 and summed.code_hi == 8190
     assert got == [summed.iq(c) for c in range(8200)]
     sen = dual.spec.plant.sensors
     lsb, lo = sen.lsb("v_C"), sen.full_scale("v_C")[0]
     for c in range(0, 8191, 7):                          # the mean's value, to half an IQ LSB and K's rounding
         assert abs(got[c] - (lo + c * lsb / 2) * 2.0 ** summed.q) <= 0.5 + 8190 * 0.5 / 2 ** summed.shift + 1e-6
-    assert firmware.adc_scales(dual)[1] == firmware.adc_scales(single)[1]
+    assert sampling.adc_scales(dual)[1] == sampling.adc_scales(single)[1]
     assert "_sum" not in firmware.render_firmware(single)["firmware/sensors.h"]
 
 
@@ -490,7 +492,7 @@ def test_the_firmware_with_two_v_C_conversions_decides_as_the_sil(dual, single):
     (the step from the sum's scaling, the monitor and the identifier from the first pin's
     code), the same codes in: identical decisions in every period, also with a stuck sensor.
     The audit charges the extra read."""
-    from codegen.audit import audit
+    from codegen.timing.audit import audit
     from sim.firmware import compare_with_sil
     rows = compare_with_sil(dual, [dual.spec.scenario(n) for n in ("step_cc_1a_to_0a2", "fault_stuck_v_C")])
     assert all(r["mismatches"] == 0 and r["compared_periods"] > 1000 and r["selftest_failures"] == 0 for r in rows), rows

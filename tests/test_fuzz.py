@@ -7,11 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from codegen import emulator, fuzz, harden, ir, model, ops, ranges
+from codegen.check import fuzz
+from codegen.check.verify import make_vectors
+from codegen.core import ir, model, ops
 from codegen.errors import RangeError
+from codegen.fxp import emulator, harden, ranges
 from codegen.pipeline import compile_spec
-from codegen.spec import load_spec
-from codegen.verify import make_vectors
+from codegen.spec.parse import load_spec
 
 SHIPPED = "spec/pmlkboostevm.yaml"
 SMALL = "tests/data/boost_5v_12v.yaml"

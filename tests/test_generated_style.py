@@ -9,9 +9,9 @@ import re
 import pytest
 import yaml
 
-from codegen import emit
+from codegen.emit import printer as emit
 from codegen.pipeline import compile_spec
-from codegen.spec import parse_spec
+from codegen.spec.parse import parse_spec
 
 from .conftest import SPEC
 

@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 
-from codegen.spec import Health
+from codegen.spec.parse import Health
 from pinn.health import HealthMonitor, MonitoredMPC, crossing_time, firmware_twin
 from sim.loop import run
 from sim.plant import Load, Plant
@@ -134,7 +134,7 @@ def test_the_firmware_runs_the_monitor_on_cpu2_from_its_own_socs(spec, comp):
     checks every tick), the ISR hands one period in health.every to CPU2 in raw codes, and CPU2's
     monitor closes the same windows, bit for bit, as the SIL monitor beside the same step on the
     same samples; its latched ESR flag trips within 10 ms of the crossing."""
-    from codegen import health_codegen
+    from codegen.estimators import health as health_codegen
     from sim.firmware import FirmwareMPC
     sc = spec.scenario("capacitor_ageing")
     fw = FirmwareMPC(comp)
@@ -152,7 +152,8 @@ def test_the_firmware_runs_the_monitor_on_cpu2_from_its_own_socs(spec, comp):
     assert crossed < flagged <= crossed + 10e-3
     # a gate whose instants lie closer than the ADC converts (290 ns = 29 ticks) is never read, and
     # its compare values lie above TBPRD, so its SOCs never fire: the shipped D reads d = 0.42 to 0.58
-    from codegen import contract, firmware
+    from codegen.core import contract
+    from codegen.targets.c28x import firmware
     gates = firmware.health_gates(comp)
     tbprd = contract.tbprd(spec)
     assert comp.health.soc_ticks == 29

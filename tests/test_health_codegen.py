@@ -9,11 +9,11 @@ import subprocess
 import numpy as np
 import pytest
 
-from codegen import emit
-from codegen import health_codegen as HC
+from codegen.emit import printer as emit
 from codegen.errors import PecgenError
+from codegen.estimators import health as HC
 from codegen.pipeline import compile_spec
-from codegen.spec import Health
+from codegen.spec.parse import Health
 from pinn import health as H
 from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params
@@ -200,7 +200,7 @@ def test_the_audit_prices_the_monitor_from_its_c(monitor):
     """`pecgen audit` prices <spec>_health_observe and the window's solve on CPU2, where the
     firmware runs them. The estimate's software-float calls are counted in the C; the observe
     inventory assumes the C written out, without loops: checked here."""
-    from codegen.audit import audit
+    from codegen.timing.audit import audit
     spec, _, _ = monitor
     spec = dataclasses.replace(spec, health=dataclasses.replace(spec.health, every=16))
     comp = compile_spec(spec, with_pinn=False)

@@ -147,12 +147,11 @@ def test_the_ekf_learns_L_and_R_where_they_are_observable(spec):
 
 
 def test_the_ekf_drift_prior_is_the_identifiers_training_distribution(spec):
-    """baselines.drift_prior, the EKF's prior for the like-for-like comparison, is the centre and
+    """pinn.identifier.drift_prior, the EKF's prior for the like-for-like comparison, is the centre and
     spread of the parameters pinn.identifier.windows draws."""
-    from pinn import baselines
     from pinn import identifier as ID
     R = spec.converter.R_load
     theta = ID.windows(spec, np.random.default_rng(5), 20000, 2, "steady", R=R).theta
-    mean, sd = baselines.drift_prior(spec, R)
+    mean, sd = ID.drift_prior(spec, R)
     np.testing.assert_allclose(theta.mean(0), mean, rtol=0.01)
     np.testing.assert_allclose(theta.std(0), sd, rtol=0.03)

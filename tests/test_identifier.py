@@ -7,7 +7,7 @@ import onnx
 import pytest
 import torch
 
-from codegen import contract
+from codegen.core import contract
 from codegen.errors import PecgenError
 from pinn import identifiability as I
 from pinn import identifier as ID
@@ -257,7 +257,7 @@ def test_firmware_reads_leave_out_the_duties_the_adc_cannot_sample(spec, comp, s
     """firmware_reads: as the firmware's ISR, the identifier skips an on-first period whose
     four instants the ADC cannot convert in turn (d = 0.10 on the shipped spec), without
     making the window incomplete; the observable ones (d = 0.50) fill it."""
-    from codegen.health_codegen import observable
+    from codegen.estimators.health import observable
     from pinn.online import IdentifiedMPC
     ticks = comp.health.ticks
     assert not observable(comp.health, 1, round(0.10 * ticks)) and observable(comp.health, 1, round(0.50 * ticks))
@@ -355,7 +355,7 @@ def test_train_identifier_cli_writes_a_stamped_onnx_the_loop_reads(tmp_path, cap
     theta, sigma = ident.predict(X)
     assert theta.shape == (4, 5) and np.all(sigma > 0)
     # it carries its features' training ranges, and compiles to fixed point
-    from codegen.identifier_codegen import compile_identifier
+    from codegen.estimators.identifier import compile_identifier
     ci = compile_identifier(spec, path)
     assert ci.feature_names == tuple(ID.FEATURE_NAMES)
     assert all(lo < hi for lo, hi in ci.bounds.values())
@@ -398,7 +398,7 @@ def test_simulate_mpc_identified_runs_the_shipped_identifier(capsys):
 def test_coefficients_are_saturated_to_the_drift_ranges(spec, comp, small_plant):
     """An estimate outside the PINN's drift ranges reaches the step saturated (its Q formats
     hold those ranges), never as an overflow."""
-    from codegen import fixed as F
+    from codegen.fxp import fixed as F
     from pinn.online import IdentifiedMPC
     ctl = IdentifiedMPC(comp, small_plant, 4)
     ctl.reset(24.0)

@@ -4,9 +4,15 @@ import numpy as np
 import onnx
 import pytest
 
-from codegen import contract
+from codegen.core import contract
 from codegen.errors import PecgenError
-from codegen.identifier_codegen import OUTPUTS, compile_identifier, output_q, quantise, run_emulator
+from codegen.estimators.identifier import (
+    OUTPUTS,
+    compile_identifier,
+    output_q,
+    quantise,
+    run_emulator,
+)
 
 from .conftest import c_network
 

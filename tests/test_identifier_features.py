@@ -9,9 +9,10 @@ import subprocess
 import numpy as np
 import pytest
 
-from codegen import emit, xf
-from codegen import identifier_features as IF
+from codegen.emit import printer as emit
+from codegen.emit import xf
 from codegen.errors import PecgenError
+from codegen.estimators import identifier_features as IF
 from codegen.pipeline import compile_spec
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-pedantic", "-Werror"]
@@ -189,7 +190,7 @@ def test_the_audit_prices_the_features_from_their_c(built):
     """`pecgen audit` prices the read once per pinn.identifier.every periods (the loop reads an
     on-first period one in that many) and the features once per window of reads, on the
     identifier's core, from the C's own calls."""
-    from codegen.audit import audit
+    from codegen.timing.audit import audit
     comp, f, _ = built
     name = comp.spec.c_prefix
     c = comp.files[f"{name}_ident_features.c"]
@@ -210,7 +211,7 @@ def test_the_audit_prices_the_features_from_their_c(built):
 def test_a_sparser_read_divides_the_features_cpu_load(built):
     """pinn.identifier.every = 4 against 1: the read's budget is 4 periods and the window's
     (the features and the network) 4 windows of periods; each of the three loads falls by 4."""
-    from codegen.audit import audit
+    from codegen.timing.audit import audit
     comp, f, _ = built
     name = comp.spec.c_prefix
     def every(n):
@@ -230,7 +231,7 @@ def test_the_hand_over_in_c_equals_its_emulator_and_ts_over_l(built, tmp_path):
     network's full int32 range; where it takes (ln sigma_L at most ln 0.01, the gate), T_s/L
     from L_0 e^(ln L/L_0), the estimate saturated to the drift range, within the series' bound,
     the proven rounding and one LSB of params.TsL; elsewhere *TsL is left as it was."""
-    from codegen import identifier_codegen as IC
+    from codegen.estimators import identifier as IC
     comp, _, _ = built
     ci, spec = comp.identifier, comp.spec
     assert ci.take is not None and ci.exp_error < 1e-10

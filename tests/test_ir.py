@@ -3,8 +3,9 @@ from dataclasses import replace
 
 import pytest
 
-from codegen import ir, ops, ranges
+from codegen.core import ir, ops
 from codegen.errors import RangeError
+from codegen.fxp import ranges
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +119,7 @@ def test_a_binding_a_zero_weight_leaves_unread_is_not_emitted(tmp_path):
     """w_v: 0 folds the voltage term out of the locator's slope: the diode-charge coefficients
     it alone read are named bindings no output reads. They are not emitted (they were, and
     gcc -Werror refused the unused variables), and the step still compiles and loads."""
-    from codegen.hostbuild import build_host
+    from codegen.check.hostbuild import build_host
     from codegen.pipeline import compile_spec
     from tests.conftest import edited_spec
     comp = compile_spec(edited_spec(controller__weights__w_v=0.0), with_pinn=False)

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 import yaml
 
-from codegen import harden, ir, model, ranges
-from codegen.newspec import baseline_candidates, derive, render
+from codegen.check.verify import emulate, make_vectors, verify
+from codegen.core import ir, model
+from codegen.design.new import baseline_candidates, derive, render
+from codegen.fxp import harden, ranges
 from codegen.pipeline import Compiled, analysed_step, compile_spec
-from codegen.spec import load_spec, parse_spec
-from codegen.verify import emulate, make_vectors, verify
+from codegen.spec.parse import load_spec, parse_spec
 
 from .conftest import SPEC
 
@@ -59,7 +60,7 @@ def test_the_shipped_spec_needs_no_scaling():
 def test_a_milliwatt_design_loads_and_passes_the_rules():
     """The other end: 0.1 W at 400 V -> 1.6 kV. pecgen new rounded its 0.64 mA current limit to
     1 mA, above the envelope's 0.91 mA, and the spec it wrote failed to load."""
-    from codegen import rules
+    from codegen.design import rules
     spec = _new(400.0, 1600.0, 0.1, 100e3)
     assert 0 < spec.controller.i_ref_max <= spec.envelope.i_L[1]
     assert rules.errors(rules.check(spec)) == []

@@ -5,11 +5,11 @@ import numpy as np
 import sympy as sp
 import yaml
 
-from codegen import model as M
-from codegen.contract import ccm_boundary
+from codegen.core import model as M
+from codegen.core.contract import ccm_boundary
+from codegen.core.reference import build_reference
 from codegen.pipeline import compile_spec
-from codegen.reference import build_reference
-from codegen.spec import parse_spec
+from codegen.spec.parse import parse_spec
 
 from .conftest import SPEC
 
@@ -219,8 +219,8 @@ def test_the_reference_on_rows_equals_its_scalar_functions(comp):
     """From reference.VECTORISE_FROM vectors on, evaluate() runs the MX row functions; below,
     the SX scalar functions by map. Both are the same lowering: every value agrees to rounding
     (SX folds some constants as it builds) and every decision is the same."""
-    from codegen import reference as R
-    from codegen.verify import make_vectors
+    from codegen.check.verify import make_vectors
+    from codegen.core import reference as R
     vec = make_vectors(comp, R.VECTORISE_FROM, seed=5)
     ref = build_reference(comp.program)
     rows = ref.evaluate(vec.si)

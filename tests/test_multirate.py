@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import yaml
 
-from codegen import design, rules
-from codegen import model as M
-from codegen.audit import audit
+from codegen.check.verify import window_check
+from codegen.core import model as M
+from codegen.design import rules
 from codegen.errors import SpecError
 from codegen.pipeline import compile_spec
-from codegen.spec import load_spec, parse_spec
-from codegen.verify import window_check
+from codegen.spec import formulas as design
+from codegen.spec.parse import load_spec, parse_spec
+from codegen.timing.audit import audit
 from pecgen.cli import main
 from sim.loop import control_period
 from sim.plant import Load, Plant, model_circuit_control_period, model_circuit_period

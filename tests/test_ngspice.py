@@ -60,6 +60,7 @@ def test_ngspice_agrees_with_sim(spec, tmp_path, R, n_on, mode):
 
 def test_netlist_command_writes_a_netlist(tmp_path, capsys):
     from pecgen.cli import main
+
     from .conftest import SPEC
     out = tmp_path / "x.cir"
     assert main(["netlist", str(SPEC), "--duty", "0.4", "--load-ohm", "50", "-o", str(out)]) == 0

@@ -4,11 +4,11 @@ the last step's prediction of this sample plus K times the sample's innovation
 import numpy as np
 import pytest
 
+from codegen.check.verify import leaf_formats, quantised, run_c
+from codegen.core.model import nominal_model_params
+from codegen.core.reference import build_reference
 from codegen.errors import SpecError
-from codegen.model import nominal_model_params
 from codegen.pipeline import compile_spec
-from codegen.reference import build_reference
-from codegen.verify import leaf_formats, quantised, run_c
 from sim.loop import run
 from sim.metrics import metrics
 from sim.simulate import make_controller

@@ -10,11 +10,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from codegen import emit, ops
-from codegen.emulator import run_straight
-from codegen.hostbuild import CFLAGS
-from codegen.ir import Graph, Node, hoist
-from codegen.ranges import analyse
+from codegen.core import ops
+from codegen.core.ir import Graph, Node, hoist
+from codegen.emit import printer as emit
+from codegen.emit.gcc import CFLAGS
+from codegen.fxp.emulator import run_straight
+from codegen.fxp.ranges import analyse
 
 WIDE = (-3.0, 5.0)
 # op -> (operand intervals, extra node fields, constant operand value or None)

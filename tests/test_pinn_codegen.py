@@ -8,11 +8,17 @@ import onnx
 import pytest
 from onnx import TensorProto, helper
 
-from codegen import fixed as F
+from codegen.emit.gcc import CFLAGS
 from codegen.errors import PecgenError
-from codegen.hostbuild import CFLAGS
-from codegen.onnx_import import read_onnx
-from codegen.pinn_codegen import compile_pinn, output_q, quantise_window, run_emulator, window_bounds
+from codegen.estimators.onnx_import import read_onnx
+from codegen.estimators.pinn import (
+    compile_pinn,
+    output_q,
+    quantise_window,
+    run_emulator,
+    window_bounds,
+)
+from codegen.fxp import fixed as F
 
 from .conftest import c_network
 
@@ -81,7 +87,7 @@ def test_missing_model_says_how_to_fix(spec, tmp_path):
 
 
 def test_tanh_kernel_in_c_matches_the_emulator_and_its_bound(tmp_path):
-    from codegen import emit
+    from codegen.emit import printer as emit
     (tmp_path / "pecgen_tanh.h").write_text(emit.render_tanh())
     (tmp_path / "t.c").write_text('#include "pecgen_tanh.h"\nint32_t t(int32_t x, uint16_t s) { return pec_tanh(x, s); }\n')
     subprocess.run(["gcc", *CFLAGS, "-shared", "-fPIC", "-o", str(tmp_path / "t.so"), str(tmp_path / "t.c")], check=True)
@@ -112,8 +118,9 @@ def test_the_network_is_weight_tables_and_one_mac_kernel(spec, compiled):
 def test_the_dot_kernel_has_the_semantics_of_rpt_qmacl(tmp_path):
     """pec_dot on full-range operands: each product's high word (floor), accumulated modulo
     2^32, as RPT || QMACL does; the emulator's dot evaluates the same."""
-    from codegen import emit, ops
-    from codegen.ir import Node
+    from codegen.core import ops
+    from codegen.core.ir import Node
+    from codegen.emit import printer as emit
     (tmp_path / "pecgen_iq.h").write_text(emit.render_runtime(emit.used_helpers(["pec_dot(w, x, n)"])))
     (tmp_path / "d.c").write_text('#include "pecgen_iq.h"\n'
                                   "int32_t d(const int32_t *w, const int32_t *x, uint16_t n);\n"
@@ -143,7 +150,8 @@ def test_the_dot_kernel_has_the_semantics_of_rpt_qmacl(tmp_path):
 def test_a_model_trained_for_another_design_is_refused(spec, tmp_path):
     """Issue 10, item 4: the ONNX records the hash of the design it was trained for."""
     import dataclasses
-    from codegen import contract
+
+    from codegen.core import contract
     assert dict(read_onnx(spec.pinn.model_path).metadata)[contract.SPEC_HASH_KEY] == contract.training_hash(spec)
     other = dataclasses.replace(spec, converter=dataclasses.replace(spec.converter, L=22e-6, C=470e-6))
     with pytest.raises(PecgenError, match="trained for another design.*fix: pecgen train"):

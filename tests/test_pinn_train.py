@@ -71,9 +71,9 @@ def test_train_cli_json(tmp_path, capsys):
     assert set(out["param_error_pct"]) == {"L", "C", "R", "R_L", "R_C"}
     assert (tmp_path / "pmlkboostevm.pinn.onnx").exists() and (tmp_path / "pmlkboostevm.pinn.png").exists()
     # the model is stamped with its design, and is not overwritten without --force
-    from codegen import contract
-    from codegen.onnx_import import read_onnx
-    from codegen.spec import load_spec
+    from codegen.core import contract
+    from codegen.estimators.onnx_import import read_onnx
+    from codegen.spec.parse import load_spec
     meta = dict(read_onnx(tmp_path / "pmlkboostevm.pinn.onnx").metadata)
     assert meta[contract.SPEC_HASH_KEY] == contract.training_hash(load_spec(SPEC))
     before = (tmp_path / "pmlkboostevm.pinn.onnx").read_bytes()

@@ -5,9 +5,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from codegen import emit
-from codegen import fixed as F
-from codegen.hostbuild import CFLAGS
+from codegen.emit import printer as emit
+from codegen.emit.gcc import CFLAGS
+from codegen.fxp import fixed as F
 
 WRAPPERS = r"""
 #include "pecgen_iq.h"

@@ -6,12 +6,12 @@ import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen import emulator
-from codegen import fixed as F
-from codegen import model as M
+from codegen.check.verify import quantised
+from codegen.core import model as M
+from codegen.core.reference import build_reference
+from codegen.fxp import emulator
+from codegen.fxp import fixed as F
 from codegen.pipeline import compile_spec
-from codegen.reference import build_reference
-from codegen.verify import quantised
 
 from .conftest import edited_spec
 

@@ -4,16 +4,15 @@ import numpy as np
 import pytest
 import yaml
 
-from codegen import contract
+from codegen.check.verify import Vectors, emulate, leaf_formats, quantised, run_c
+from codegen.core import contract
+from codegen.core.model import nominal_model_params
 from codegen.errors import SpecError
-from codegen.model import nominal_model_params
 from codegen.pipeline import compile_spec
-from codegen.spec import load_spec, parse_spec
-from codegen.verify import Vectors, emulate, leaf_formats, quantised, run_c
-from sim.simulate import simulate
-
+from codegen.spec.parse import load_spec, parse_spec
 from sim.controllers import GeneratedMPC
 from sim.loop import run
+from sim.simulate import simulate
 
 from .conftest import ROOT, edited_spec
 

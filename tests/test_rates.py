@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 import yaml
 
-from codegen import audit, ops, verify
+from codegen.check import verify
+from codegen.core import ops
+from codegen.core.ir import LEAF_OPS
 from codegen.errors import SpecError
-from codegen.ir import LEAF_OPS
 from codegen.pipeline import compile_spec
-from codegen.spec import parse_spec
+from codegen.spec.parse import parse_spec
+from codegen.timing import audit
 from sim.controllers import GeneratedMPC, ReferenceMPC
 from sim.loop import run
 from sim.metrics import acceptance, metrics

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.spec import load_spec
+from codegen.spec.parse import load_spec
 from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params, ripple_floor
 

@@ -5,9 +5,9 @@ import json
 import pytest
 import yaml
 
-from codegen import rules
+from codegen.design import rules
 from codegen.errors import SpecError
-from codegen.spec import load_spec, parse_spec
+from codegen.spec.parse import load_spec, parse_spec
 from pecgen.cli import main
 
 from .conftest import ROOT, edited_spec, pecgen_new
@@ -92,7 +92,7 @@ def _without(*paths):
 
 
 def test_outer_loop_gains_follow_crossover_and_phase_margin():
-    from codegen import design
+    from codegen.spec import formulas as design
     k_p, k_i = design.outer_loop_gains(4e3, 60.0, 1030e-6, 0.5)     # the shipped spec's derivation
     assert k_p == pytest.approx(44.8, rel=1e-2) and k_i == pytest.approx(6.5e5, rel=1e-2)
     data = yaml.safe_load(SPEC.read_text())
@@ -137,7 +137,7 @@ def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_p
     assert s.scenario("step_down").steps[0][1] == pytest.approx(14.4 / 0.2)
     assert main(["generate", str(out), "-o", str(tmp_path / "gen")]) == 0
     assert (tmp_path / "gen" / "b5.c").exists()
-    from sim.simulate import simulate            # it regulates, and its PI baseline can be tuned
+    from sim.simulate import simulate  # it regulates, and its PI baseline can be tuned
     for m in simulate(s, "step_up", ["mpc", "pi"])["runs"]:
         assert m["settled"] and m["within_ratings"], m
     capsys.readouterr()
@@ -244,8 +244,8 @@ def test_the_audit_names_the_rate_field_of_a_slow_task_over_budget_and_an_overlo
     """pinn.identifier.every: 1 (the shipped 4 read every on-first period): the read of a
     period, 469 cycles, no longer fits its one period, and CPU2 carries more than 100 %. Each
     finding names the field to raise, by how much, and the rate fields of CPU2's tasks."""
-    from codegen.audit import audit
     from codegen.pipeline import compile_spec
+    from codegen.timing.audit import audit
     comp = compile_spec(_spec(pinn__identifier__every=1))
     a = audit(comp, "c28x")
     found = rules.audit_findings(a)

@@ -7,10 +7,11 @@ import re
 import pytest
 import yaml
 
-from codegen import audit, verify
+from codegen.check import verify
 from codegen.errors import SpecError
 from codegen.pipeline import compile_spec
-from codegen.spec import parse_spec
+from codegen.spec.parse import parse_spec
+from codegen.timing import audit
 from sim.controllers import GeneratedMPC
 from sim.loop import run
 from sim.metrics import metrics
@@ -65,7 +66,8 @@ def test_an_even_window_is_placed_by_the_slope_at_the_located_duty():
     neighbour on the side the cost still falls to: a window inside K = 3's, on both sides
     (each occurs), that decides as the enumeration does."""
     import numpy as np
-    from codegen import emulator
+
+    from codegen.fxp import emulator
     even, odd = (compile_spec(spec_with(solver="structured", solver_window=K), with_pinn=False) for K in (2, 3))
     w2 = emulator.run(even.graph, verify.make_vectors(even, 20_000, seed=11).ints).evaluated
     w3 = emulator.run(odd.graph, verify.make_vectors(odd, 20_000, seed=11).ints).evaluated
@@ -153,7 +155,7 @@ def test_on_first_patterns_halve_the_candidates_and_verify(solver):
     assert "J_u0" not in on.files["pmlkboostevm.c"] and "J_u1" in on.files["pmlkboostevm.c"]
     v = verify.verify(on, n=20000, seed=3)
     assert v["mismatch_vs_emulator"] == 0 and v["passed"], v
-    from codegen import emulator
+    from codegen.fxp import emulator
     vec = verify.make_vectors(on, 2000, seed=4)
     r = emulator.run(on.graph, vec.ints, with_errors=False)
     held = r.outputs["protect"] != 0

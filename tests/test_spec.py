@@ -4,8 +4,8 @@ import copy
 import pytest
 import yaml
 
+from codegen.spec.parse import load_spec, parse_spec
 from pecgen.cli import main
-from codegen.spec import load_spec, parse_spec
 
 from .conftest import SPEC
 

@@ -6,8 +6,9 @@ bench/bench_spec_fuzz.py runs the whole of `pecgen check`, the step's compile in
 import pytest
 import yaml
 
-from codegen import rules, spec_fuzz
-from codegen.spec import parse_spec
+from codegen.check import spec_fuzz
+from codegen.design import rules
+from codegen.spec.parse import parse_spec
 
 from .conftest import SPEC
 

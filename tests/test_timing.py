@@ -7,10 +7,10 @@ import re
 import numpy as np
 import pytest
 
-from codegen.audit import audit, load_target, node_classes
 from codegen.errors import PecgenError
 from codegen.pipeline import compile_spec
-from codegen.spec import load_spec
+from codegen.spec.parse import load_spec
+from codegen.timing.audit import audit, load_target, node_classes
 from pecgen.cli import main
 
 from .conftest import SPEC
@@ -62,8 +62,8 @@ def test_the_step_by_stage_adds_up_to_its_cycles(c28x, spec):
     """The stages split the step's worst path: they add up to it, each is a stage of the model
     (or the candidates', the arg-min's, the call's), and the locator exists only where the
     structured solver runs."""
-    from codegen.audit import HOISTED
-    from codegen.model import STAGES
+    from codegen.core.model import STAGES
+    from codegen.timing.audit import HOISTED
     step = c28x["functions"]["pmlkboostevm_step"]
     rows = {r["stage"]: r["cycles"] for r in step["stages"]}
     assert sum(rows.values()) == pytest.approx(step["cycles"])
@@ -170,7 +170,7 @@ OTHER = SPEC.parent.parent / "tests" / "data" / "boost_5v_12v.yaml"
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["shipped", "enumerate_unrolled", "enumerate_loops", "other_design", "pinn"])
 def test_audit_predicts_simavr_cycles_within_15_percent(case, spec, comp, tmp_path):
-    from codegen import avr_timing
+    from codegen.targets.avr import simavr as avr_timing
     if not avr_timing.have_tools():
         pytest.skip("avr-gcc and simavr are installed by `make test`")
     if case.startswith("enumerate"):

@@ -1,7 +1,7 @@
 """Equivalence on every CI run: C vs emulator bit for bit, C vs float within proven bounds."""
 import pytest
 
-from codegen.verify import verify
+from codegen.check.verify import verify
 
 N = 100_000
 

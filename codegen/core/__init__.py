@@ -1,0 +1,1 @@
+"""The compiler's core, independent of any number format: the interfaces (contract), the converter and controller in sympy (model), the operation table (ops), the IR and its passes (rates, branches), the CasADi float reference and the derived figures."""

@@ -1,0 +1,32 @@
+"""The figures ``pecgen check`` derives from a spec (DESIGN §6)."""
+from __future__ import annotations
+
+from codegen.core import contract, model
+from codegen.spec.parse import Spec
+
+
+def derived_figures(spec: Spec) -> dict:
+    conv, T_s = spec.converter, spec.T_s
+    d_ss = model.steady_state_duty(conv.V_in, conv.V_o_ref, conv.R_load, conv.R_L, conv.R_C)
+    K_crit, R_crit = contract.ccm_boundary(conv.V_in, conv.V_o_ref, T_s, conv.L)
+    D = 1 - conv.V_in / conv.V_o_ref
+    K = 2 * conv.L / (conv.R_load * T_s)
+    period = contract.pwm_period_ticks(spec)
+    return {
+        "T_s_us": round(T_s * 1e6, 6),
+        "d_ss_nominal": round(float(d_ss), 6),
+        "ideal_duty": round(D, 6),
+        "ccm_dcm_boundary_load_ohm": round(float(R_crit), 3),
+        "nominal_mode": "CCM" if K > K_crit else "DCM",
+        "K_nominal": round(K, 6),
+        "K_crit": round(K_crit, 6),
+        "inductor_ripple_pp_A": round(conv.V_in * D * T_s / conv.L, 6),
+        "duty_set_size_M": len(spec.controller.duty_set),
+        "candidates_per_period": len(spec.controller.patterns) * len(spec.controller.duty_set),
+        "pwm_tbprd": period - 1,
+        "pwm_frequency_hz": round(contract.pwm_frequency_hz(spec), 3),
+        "pwm_frequency_error_pct": round(100 * (spec.target.pwm_clock_hz / period * T_s - 1), 4),
+        "cycle_budget_per_period": int(spec.target.clock_hz * T_s),
+        "envelope": {"derived": spec.envelope.derived, "V_in": spec.envelope.V_in, "i_L": spec.envelope.i_L,
+                     "v_C": spec.envelope.v_C, "R_load": spec.envelope.R_load},
+    }

@@ -1,0 +1,1 @@
+"""Printing: the C sources through the Jinja2 templates (printer), the software-float helper header (xf), the host gcc invocation, the model docs, and the all-or-nothing writing of files (staging)."""

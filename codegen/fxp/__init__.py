@@ -1,0 +1,1 @@
+"""The Q-format fixed-point number format (IQmath semantics): the arithmetic, the range analysis that assigns Q formats with proven error bounds, the hardening pass, and the bit-exact numpy emulator."""
