@@ -55,7 +55,7 @@ bench: install
 	$(PY) bench/bench_baselines.py
 
 docs: install
-	$(PY) -c "from codegen.docs import write_docs; from codegen.spec import load_spec; write_docs(load_spec('$(SPEC)'))"
+	$(PY) -c "from codegen.emit.docs import write_docs; from codegen.spec.parse import load_spec; write_docs(load_spec('$(SPEC)'))"
 
 regen: install
 	for s in spec/*.yaml; do $(VENV)/bin/pecgen generate $$s; done

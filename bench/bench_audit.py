@@ -4,7 +4,7 @@ Prints `pecgen audit` for the shipped spec on the C28x (per function, CPU load, 
 step's cycles go), then the same audit with the AVR cost model against the cycles simavr
 measures for the same generated functions built with avr-gcc: the shipped step (structured
 solver), the enumerating step unrolled and in loops, another design's step, and the PINN. Target: every call within +-15 %.
-`--calibrate` first re-times each cost class alone and rewrites codegen/targets/avr.yaml.
+`--calibrate` first re-times each cost class alone and rewrites codegen/targets/avr/cost.yaml.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import common  # noqa: E402  (puts the repository on sys.path)
 
 from codegen.pipeline import compile_spec  # noqa: E402
 from codegen.spec.parse import load_spec  # noqa: E402
-from codegen.targets.avr import simavr as avr_timing  # noqa: E402
+from codegen.targets.avr import measure as avr_timing  # noqa: E402
 from codegen.timing.audit import audit  # noqa: E402
 from pecgen.report import audit_lines  # noqa: E402
 
@@ -26,7 +26,7 @@ ROOT = common.ROOT
 
 def main() -> int:
     ap = common.parser(__doc__)
-    ap.add_argument("--calibrate", action="store_true", help="re-time the cost classes, rewrite targets/avr.yaml")
+    ap.add_argument("--calibrate", action="store_true", help="re-time the cost classes, rewrite targets/avr/cost.yaml")
     ap.add_argument("--vectors", type=int, default=24, help="step vectors timed per spec (default 24)")
     a = ap.parse_args()
     spec = load_spec(a.spec)
@@ -35,7 +35,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         if a.calibrate:
             costs = avr_timing.calibrate(Path(tmp) / "calibrate")
-            avr_timing.write_avr_model(costs, ROOT / "codegen" / "targets" / "avr.yaml")
+            avr_timing.write_avr_model(costs, ROOT / "codegen" / "targets" / "avr" / "cost.yaml")
         def enumerating(unroll):
             return compile_spec(dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=unroll),
                                                     controller=dataclasses.replace(spec.controller, solver="enumerate")))

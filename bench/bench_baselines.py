@@ -11,7 +11,7 @@ corrected for its ESR drop, or not): ``mpc_esr`` or ``mpc_raw``. Each scenario a
 runs that meet its acceptance (settled, in band, no limit cycle, within ratings).
 
 The start-up's figures come with the least IAE that any controller within the current rating
-can reach (codegen.design.startup_iae_bound), so a ratio target on it can be checked against
+can reach (codegen.spec.formulas.startup_iae_bound), so a ratio target on it can be checked against
 physics."""
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ def main() -> int:
 
 def _startup_bound(spec, row: dict) -> dict:
     """The least start-up IAE any controller can reach within the current rating
-    (codegen.design.startup_iae_bound: lossless, period-average i_L at the limit), at the
+    (codegen.spec.formulas.startup_iae_bound: lossless, period-average i_L at the limit), at the
     trip level i_L_peak and at the MPC's own i_ref_max, against the measured IAEs."""
     sc = spec.scenario("startup")
     conv = spec.converter

@@ -78,7 +78,7 @@ def main() -> int:
                "steady": [e.steady for e in h.estimates],
                "C": [(round(e.C_ratio, 4), round(e.C_sigma, 4)) for e in h.estimates]}
         row["crossed_s"] = {k: t for k, (t, _) in times.items() if t is not None}
-        row["compiled"] = ctl.compiled_agreement()      # codegen/health_codegen.py on the same samples
+        row["compiled"] = ctl.compiled_agreement()      # codegen/estimators/health.py on the same samples
         row["latency_s"] = {k: row["flags_s"][k] - t for k, t in row["crossed_s"].items() if k in row["flags_s"]}
         rows.append(row)
         print(f"  {sc.name}: done", file=sys.stderr)

@@ -1,5 +1,5 @@
 """One-period prediction of the controller's model (Heun per interval, the guarded-ratio
-tau for DCM: codegen.model.period_prediction) against the exact piecewise-linear solution
+tau for DCM: codegen.core.model.period_prediction) against the exact piecewise-linear solution
 of the same circuit (matrix exponentials per interval and the exact diode turn-off instant,
 sim.plant.Affine2), over the envelope: i_L in [0, i_L,max], v_C in [V_in,min, v_C,max], V_in,
 R (log-uniform), u and d in D: the end state and the period-average i_L (what the cost

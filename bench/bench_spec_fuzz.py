@@ -1,4 +1,4 @@
-"""Bad input, field by field (codegen/spec_fuzz.py): every field of a spec replaced in turn by
+"""Bad input, field by field (codegen/check/spec_fuzz.py): every field of a spec replaced in turn by
 a value of the wrong kind, or left out, and `pecgen check` run on it: the loader, the design
 rules and the step's compile. Every answer must be pecgen's one-line error (exit 2) or a
 result (exit 0), never a traceback. Prints the mutations tried and each finding.

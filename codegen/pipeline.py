@@ -30,7 +30,7 @@ class Compiled:
     files: dict[str, str]    # firmware sources, name -> text
     pinn: CompiledPinn | None = None      # the PINN estimator, where the spec enables it
     step_graph: ir.Graph | None = None    # what <spec>_step() computes: the graph, or with rates.update_every > 1
-                                          # its fast part, the slow part attached as .update (codegen.rates)
+                                          # its fast part, the slow part attached as .update (codegen.core.rates)
     identifier: CompiledIdentifier | None = None   # the windowed identifier's network (pinn.identifier)
     health: health_codegen.HealthFormats | None = None   # the capacitor health monitor (health:)
 
@@ -118,7 +118,7 @@ def default_outdir(spec: Spec) -> Path:
 
 
 def write_files(files: dict[str, str], outdir: Path) -> list[Path]:
-    """Write the files all or nothing (codegen.staging); a file whose bytes are unchanged is
+    """Write the files all or nothing (codegen.emit.staging); a file whose bytes are unchanged is
     not touched."""
     with staged_folder(outdir) as stage:
         for name in sorted(files):

@@ -15,7 +15,7 @@ import sys
 import threading
 from pathlib import Path
 
-from codegen import __version__
+from codegen import __version__, targets
 from codegen.errors import PecgenError, SpecError
 from codegen.spec.parse import load_spec
 
@@ -128,7 +128,7 @@ def out_file(path: str | None, field: str = "--output") -> Path | None:
 
 
 def cmd_new(a) -> int:
-    """A complete starting spec from V_in, V_o, P and f_s (codegen/newspec.py)."""
+    """A complete starting spec from V_in, V_o, P and f_s (codegen/design/new.py)."""
     import yaml
 
     from codegen.design import rules
@@ -298,6 +298,32 @@ def cmd_vectors(a) -> int:
         write_selftest_header(comp, a.n, stage / header.name, seed=a.seed)
     _emit({"csv": str(out), "header": str(header), "vectors": a.n}, a.json,
           lambda i: print(f"wrote {i['csv']} and {i['header']} ({i['vectors']} vectors)"))
+    return 0
+
+
+def target_rows() -> list[dict]:
+    """The registry (codegen.targets), a row per target, for `pecgen targets`."""
+    from codegen.targets.backends import firmware_for
+    rows = []
+    for t in targets.REGISTRY.values():
+        rows.append({"name": t.name, "chip": t.chip, "clock_hz": t.clock_hz, "pwm_clock_hz": t.pwm_clock_hz,
+                     "number_formats": list(t.number_formats), "deployable": t.deployable,
+                     "firmware": firmware_for(t.name) is not None, "adc_model": t.adc is not None,
+                     "cost_model": f"{t.package.replace('.', '/')}/cost.yaml", "summary": t.summary})
+    return rows
+
+
+def cmd_targets(a) -> int:
+    rows = target_rows()
+
+    def text(rs):
+        for r in rs:
+            pwm = f", PWM {r['pwm_clock_hz'] / 1e6:g} MHz" if r["pwm_clock_hz"] else ""
+            print(f"{r['name']:6s} {r['chip']}: {r['clock_hz'] / 1e6:g} MHz{pwm}; formats {', '.join(r['number_formats'])}; "
+                  f"{'a spec may name it' if r['deployable'] else 'audit only'}; "
+                  f"firmware {'yes' if r['firmware'] else 'no'}; {r['cost_model']}")
+            print(f"       {r['summary']}")
+    _emit(rows, a.json, text)
     return 0
 
 
@@ -524,6 +550,10 @@ def parser() -> argparse.ArgumentParser:
         sp.set_defaults(fn=fn)
         return sp
 
+    tg = sub.add_parser("targets", help="list the targets: chip, clocks, number formats, firmware, cost model",
+                        description="list the targets a spec (target: name:) or the audit (--target) can name")
+    tg.add_argument("--json", action="store_true", help="print JSON (for CI pipelines)")
+    tg.set_defaults(fn=cmd_targets)
     nw = sub.add_parser("new", help="write a complete starting spec from V_in, V_o, power and switching frequency",
                         description="write a complete starting spec from V_in, V_o, power and switching frequency "
                                     "(L, C, envelope, duty set, loop gains, ratings and scenarios derived; "
@@ -587,9 +617,10 @@ def parser() -> argparse.ArgumentParser:
                          "PINN; --samples then counts windows")
     au = add("audit", cmd_audit, "static timing and memory audit of the generated functions on the target "
                                  "(cycles per function against its period, CPU load per core, code/data/stack)")
-    au.add_argument("--target", default="c28x",
-                    help="cost model: c28x (TMS320F28379D, the deployment target) or avr (ATmega2560, measurable "
-                         "in simavr: the check of the method)")
+    au.add_argument("--target", default=None, metavar="NAME",
+                    help="the target whose cost model prices the code (default: the spec's target.name): "
+                         + "; ".join(f"{t.name} ({t.summary})" for t in targets.REGISTRY.values())
+                         + " (`pecgen targets` lists them)")
     au.add_argument("--fail-over-budget", action="store_true", help="exit 1 when anything does not fit (for CI gates)")
     idf = add("identifiability", cmd_identifiability,
               "Cramer-Rao lower bound on L, C, R, R_L, R_C from the ADC's samples, per excitation (steady state, "

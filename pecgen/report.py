@@ -82,7 +82,7 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
         sb = ver["error_bound_static"].get(k)
         rb = ver["error_bound_running_max"].get(k)
         lines.append(f"| {k} | {v:.3g} | {'' if sb is None else f'{sb:.3g}'} | {'' if rb is None else f'{rb:.3g}'} |")
-    aud = audit(comp, "c28x")
+    aud = audit(comp)
     (out / "audit.json").write_text(json.dumps(aud, indent=2, sort_keys=True))
     lines += ["", "## Timing and memory audit (TMS320F28379D, static)", ""] + audit_lines(aud)
     if spec.pinn is not None and spec.pinn.enabled:

@@ -212,7 +212,7 @@ class MonitoredMPC(GeneratedMPC):
     samples of each period as the firmware does (``sim.loop``): the start is the step's own
     sample (SOC0), the other three the extra SOCs' codes, scaled as the firmware scales them;
     a period whose instants the ADC cannot convert in turn is left out
-    (codegen.health_codegen.observable), as the firmware leaves it out."""
+    (codegen.estimators.health.observable), as the firmware leaves it out."""
     name = "mpc-monitored"
     observes_instants = True
     observes_off_first = True
@@ -222,7 +222,7 @@ class MonitoredMPC(GeneratedMPC):
         """``adaptive``: the PINN updates the step, as in the firmware (default: the nominal model)."""
         super().__init__(comp, adaptive=adaptive, **kw)
         self.spec = comp.spec
-        self.formats = comp.health          # the compiled monitor (codegen/health_codegen.py) runs beside it
+        self.formats = comp.health          # the compiled monitor (codegen/estimators/health.py) runs beside it
 
     def reset(self, v_o: float) -> None:
         super().reset(v_o)

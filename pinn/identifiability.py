@@ -2,7 +2,7 @@
 bound (CRLB) on the standard deviation of L, C, R, R_L and R_C that any unbiased estimator
 can reach from the ADC's samples.
 
-* The model is the switched circuit of the sympy model (``codegen.model.modes``: the on,
+* The model is the switched circuit of the sympy model (``codegen.core.model.modes``: the on,
   off and DCM modes with R_L and R_C, an ideal switch and diode), propagated exactly:
   matrix exponentials per interval, and the diode's turn-off by Newton on the exact current.
 * The measurements are i_L and v_o = c x (the capacitor voltage plus the ESR drop while the
@@ -236,7 +236,7 @@ def simulate(p: np.ndarray, win: Window, V_in: float, T_s: float,
 
 
 def adc_sigma(spec: Spec) -> np.ndarray:
-    """rms noise of an i_L and a v_o sample (codegen.contract.adc_sigma), as an array."""
+    """rms noise of an i_L and a v_o sample (codegen.core.contract.adc_sigma), as an array."""
     return np.array(contract.adc_sigma(spec))
 
 

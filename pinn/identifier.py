@@ -464,12 +464,12 @@ def _estimates(out: np.ndarray, nominal: np.ndarray) -> tuple[np.ndarray, np.nda
     return nominal * np.exp(out[:, :k]), np.exp(out[:, k:])
 
 
-identifier_hash = contract.identifier_hash       # the model's tie to its design (codegen.contract)
+identifier_hash = contract.identifier_hash       # the model's tie to its design (codegen.core.contract)
 
 
 def export(spec: Spec, ident: "TrainedIdentifier", path) -> float:
     """Write the ONNX (stamped with ``identifier_hash`` and the features' training ranges,
-    which the fixed-point C saturates to: codegen/identifier_codegen.py), check it with
+    which the fixed-point C saturates to: codegen/estimators/identifier.py), check it with
     onnxruntime, return max |onnxruntime - torch|."""
     import json
 

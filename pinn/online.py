@@ -4,14 +4,14 @@ coefficients come from ``pinn.identifier`` through its gate.
 Every on-first period the loop hands over the four ADC samples (``sim.loop``: start, mid-on,
 turn-off, mid-off, through the ADC model); after ``window`` of them the identifier (in float:
 onnxruntime or torch; or, ``compiled``, the generated fixed-point C of its features and its
-network, codegen/identifier_features.py and codegen/identifier_codegen.py, as the firmware
+network, codegen/estimators/identifier_features.py and codegen/estimators/identifier.py, as the firmware
 would run them: ``CompiledChain``) estimates L, C, R, R_L and R_C with a sigma each, the gate
 takes the informative ones and holds the others, and the step's parameters (T_s/L, T_s/C,
 C/T_s, R_L, R_C, as ``<prefix>_params_from_pinn`` sets them on the chip) follow the gate.
 The compiled PINN is not used (``adaptive=False``).
 
 With ``firmware_reads`` it also leaves out the periods whose duty the ADC cannot sample at
-the four instants (``codegen.health_codegen.observable``), as the firmware's ISR does.
+the four instants (``codegen.estimators.health.observable``), as the firmware's ISR does.
 
 With ``pinn.identifier.every`` = n > 1 it reads only the periods whose count is a multiple of
 n (as firmware on a core that cannot take every period would), and a window of ``window``
@@ -25,7 +25,7 @@ drift that C, R_L and R_C would need) runs over every period. In an incomplete w
 may pass the gate, and in any window only what ``trust`` names (default ``TRUSTED``).
 
 Each window also records whether its features left the range the compiled network's inputs
-are saturated to (the training range, padded: ``codegen.identifier_codegen.feature_bounds``):
+are saturated to (the training range, padded: ``codegen.estimators.identifier.feature_bounds``):
 there the network extrapolates, and the firmware's estimate is the clipped one's. The gate
 still takes such a window on its sigma (docs/pinn.md: gating them cost the saturation
 scenario more than it saved); ``outside`` says which they were."""
@@ -175,9 +175,9 @@ def factory(spec, comp: Compiled, impl: str) -> IdentifiedMPC:
 
 class CompiledChain:
     """The identifier as the firmware would run it: ``<spec>_ident_observe`` (its features,
-    codegen/identifier_features.py) and ``<spec>_identifier`` (its network,
-    codegen/identifier_codegen.py), the generated C loaded with ctypes
-    (``codegen.identifier_codegen.HostIdentifier``), on the samples in the step's IQ formats.
+    codegen/estimators/identifier_features.py) and ``<spec>_identifier`` (its network,
+    codegen/estimators/identifier.py), the generated C loaded with ctypes
+    (``codegen.estimators.identifier.HostIdentifier``), on the samples in the step's IQ formats.
     ``observe`` returns (theta SI, sigma relative) where a read closed a window, as the float
     chain's ``predict`` does."""
 

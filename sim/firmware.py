@@ -154,7 +154,7 @@ class FirmwareMPC:
         """The period's instants (ADC codes of i_L and v_C; None: not sampled) into the results
         of the SOCs that the firmware's compare values fired (SOC1-3 or SOC4-6, alternate
         periods); each SOC's tick must be the plant's instant (first // 2, first, first +
-        second // 2: codegen.health_codegen.instants), else ``instant_mismatches`` counts it."""
+        second // 2: codegen.estimators.health.instants), else ``instant_mismatches`` counts it."""
         if samples is None:
             return
         N = self._ticks
@@ -309,9 +309,9 @@ class IdentifierTwin(GeneratedMPC):
     """The SIL step of firmware whose CPU2 hands the identifier's L to the step: the step with
     the spec's nominal coefficients (the PINN runs on CPU2, but its estimate is not applied:
     docs/pinn.md), and the identifier's generated C (its features, network and
-    ``<spec>_ident_take``: codegen.identifier_codegen.HostIdentifier) on the periods the ISR
+    ``<spec>_ident_take``: codegen.estimators.identifier.HostIdentifier) on the periods the ISR
     hands CPU2 (on first, one in ``pinn.identifier.every``, where the ADC can convert the
-    instants: codegen.health_codegen.observable), from the same codes, scaled as CPU2 scales
+    instants: codegen.estimators.health.observable), from the same codes, scaled as CPU2 scales
     them. A period's reads reach CPU2 after the next ISR, so a T_s/L taken from period k is the
     step's from period k + 2, and is held until the next one. It cooperates with another
     observer of the same samples (pinn.health.firmware_twin puts the health monitor beside it):
@@ -324,7 +324,7 @@ class IdentifierTwin(GeneratedMPC):
             raise ValueError("IdentifierTwin: the firmware that hands over L does not apply the PINN's estimate")
         super().__init__(comp, adaptive=False, **kw)
         self.host = HostIdentifier(comp)
-        self._ident_instants = comp.health          # the ADC's instants (codegen.health_codegen.observable)
+        self._ident_instants = comp.health          # the ADC's instants (codegen.estimators.health.observable)
         self._ident_every = comp.spec.pinn.identifier.every
 
     def reset(self, v_o: float) -> None:

@@ -83,7 +83,7 @@ def metrics(spec: Spec, r: RunResult) -> dict:
 
 
 def _shorted(spec: Spec, sc) -> bool:
-    """The scenario loads the output so hard that the boost cannot limit i_L (codegen.rules: the
+    """The scenario loads the output so hard that the boost cannot limit i_L (codegen.design.rules: the
     design rule on scenarios.<name>)."""
     return scenario_short_circuit(spec, sc) is not None
 

@@ -1,4 +1,4 @@
-"""codegen.branches: a flag's selects whose arms are whole subgraphs become an if/else."""
+"""codegen.core.branches: a flag's selects whose arms are whole subgraphs become an if/else."""
 from __future__ import annotations
 
 import re

@@ -140,7 +140,7 @@ def test_the_start_up_iae_bound_is_the_closed_form_without_load():
 
 def test_no_start_up_beats_the_bound_of_its_current_rating(spec):
     """Both controllers keep i_L within ratings.i_L_peak, so neither start-up's IAE can fall
-    below the lossless bound at that current (codegen.design.startup_iae_bound; the MPC
+    below the lossless bound at that current (codegen.spec.formulas.startup_iae_bound; the MPC
     comes within ~10 % of the bound at its own i_ref_max, bench/bench_baselines.py)."""
     from codegen.spec.formulas import startup_iae_bound
     from sim.simulate import simulate

@@ -1,6 +1,6 @@
 """The generated C under attack (issue 11, item 3): sanitizers on, bit patterns far outside
 the envelope, sensor faults, chained fault runs, init() with arbitrary first samples; and
-the hardening pass that makes it so (codegen/harden.py). The full count is in
+the hardening pass that makes it so (codegen/fxp/harden.py). The full count is in
 bench/bench_fuzz.py."""
 import dataclasses
 
@@ -9,9 +9,9 @@ import pytest
 
 from codegen.check import fuzz
 from codegen.check.verify import make_vectors
-from codegen.core import ir, model, ops
+from codegen.core import ir, model
 from codegen.errors import RangeError
-from codegen.fxp import emulator, harden, ranges
+from codegen.fxp import emulator, harden, qformat, ranges
 from codegen.pipeline import compile_spec
 from codegen.spec.parse import load_spec
 
@@ -67,7 +67,7 @@ def test_state_and_parameter_arithmetic_wraps_and_denominators_are_guarded(shipp
         if n.op in ("add", "sub", "neg") and not n.wraps:
             # the exact result over every operand value the RAM can hold stays in int32: no
             # overflow without the wrap (a sum may reach INT32_MIN or INT32_MAX exactly)
-            p = ops.plan(n, [g.nodes[a] for a in n.args])
+            p = qformat.plan(n, [g.nodes[a] for a in n.args])
             x = [harden._align(b[a], qf, qt) for a, (qf, qt) in zip(n.args, p["align"])]
             exact = {"add": (x[0][0] + x[1][0], x[0][1] + x[1][1]) if len(x) == 2 else None,
                      "sub": (x[0][0] - x[1][1], x[0][1] - x[1][0]) if len(x) == 2 else None,
@@ -81,7 +81,7 @@ def test_a_guard_that_would_bind_on_a_valid_value_is_refused(shipped):
     gd, x = g.nodes[i], g.nodes[g.nodes[i].args[0]]
     tight = dataclasses.replace(gd, lo=x.interval[0] + 0.1 * (x.interval[1] - x.interval[0]))
     with pytest.raises(RangeError, match="must not bind"):
-        harden.ops.op("guard").rule(tight, [x], i, None)
+        qformat.lowering("guard").rule(tight, [x], i, None)
 
 
 def test_init_saturates_a_bad_first_sample(shipped):

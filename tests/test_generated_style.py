@@ -62,7 +62,7 @@ def test_one_weight_changed_gives_a_small_diff(solver):
     assert [s[0] for s in _statements("\n".join(old))] == [s[0] for s in _statements("\n".join(new))]
     for ln in changed_code:
         m = STATEMENT.search(ln)
-        arm = re.match(r"[+-]\s*(?:int32_t )?((?:J_|dJ_|loc)\w*)(?: = |;)", ln)   # an if's result (codegen.branches)
+        arm = re.match(r"[+-]\s*(?:int32_t )?((?:J_|dJ_|loc)\w*)(?: = |;)", ln)   # an if's result (codegen.core.branches)
         assert "sha256" in ln or (m and m.group(1).startswith(("J_", "dJ_", "loc"))) or arm, ln
 
 

@@ -80,7 +80,7 @@ def test_ageing_capacitor_trips_the_esr_flag_within_10_ms_and_nothing_else_does(
     r = run(spec, sc, ctl)
     flagged = (ctl.health.first_flag["ESR_high"] - r.n_warm) * r.T
     assert crossed < flagged <= crossed + 10e-3
-    # the compiled monitor (codegen/health_codegen.py) beside it, on the same samples: the same
+    # the compiled monitor (codegen/estimators/health.py) beside it, on the same samples: the same
     # windows, the same flag in the same period, every ESR estimate within 0.05 sigma
     assert ctl.c_first_flag == ctl.health.first_flag
     assert len(ctl.c_windows) == len(ctl.health.estimates)

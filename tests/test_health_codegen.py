@@ -1,4 +1,4 @@
-"""The capacitor health monitor compiled to C (codegen/health_codegen.py): the C, built with
+"""The capacitor health monitor compiled to C (codegen/estimators/health.py): the C, built with
 gcc's strict warnings as errors and the undefined-behaviour sanitizer, equals its emulator
 bit for bit on every window, and agrees with pinn/health.py's float64 monitor to a small
 fraction of the estimate's own sigma."""

@@ -1,4 +1,4 @@
-"""The windowed identifier's features in C (issue 12, item 5; codegen/identifier_features.py):
+"""The windowed identifier's features in C (issue 12, item 5; codegen/estimators/identifier_features.py):
 the generated C against its emulator (bit for bit), the emulator against pinn.identifier's
 float64 features of the same samples, the network's inputs they make, ln, refusals, the audit."""
 import ctypes
@@ -152,7 +152,7 @@ def test_the_c_writes_the_networks_inputs_in_its_order_and_formats(built):
 
 
 def test_ln_in_c_equals_its_emulator_and_log(built, tmp_path):
-    """pec_xf_ln against codegen.xf.xf_ln bit for bit, at the range split's edges and over
+    """pec_xf_ln against codegen.emit.xf.xf_ln bit for bit, at the range split's edges and over
     e^-40 .. e^40, and within 2e-9 (absolute, or relative above 1) of math.log."""
     comp, _, _ = built
     lib = _build({"pecgen_xf.h": comp.files["pecgen_xf.h"], "ln.c":
@@ -224,7 +224,7 @@ def test_a_sparser_read_divides_the_features_cpu_load(built):
         assert four["cycles"] == one["cycles"]
 
 
-# --- the gate and the hand-over of L: <spec>_ident_take (codegen/identifier_codegen.py) ---------
+# --- the gate and the hand-over of L: <spec>_ident_take (codegen/estimators/identifier.py) ---------
 
 def test_the_hand_over_in_c_equals_its_emulator_and_ts_over_l(built, tmp_path):
     """<spec>_ident_take, built strict under UBSan, against its emulator bit for bit on the

@@ -3,9 +3,9 @@ from dataclasses import replace
 
 import pytest
 
-from codegen.core import ir, ops
+from codegen.core import ir
 from codegen.errors import RangeError
-from codegen.fxp import ranges
+from codegen.fxp import qformat, ranges
 
 
 @pytest.fixture(scope="module")
@@ -72,16 +72,16 @@ def test_hoisting_keeps_only_candidate_dependent_work_in_the_loops(comp):
 def test_every_node_has_an_interval_that_fits_its_q(comp):
     for n in comp.graph.nodes:
         assert n.q is not None and n.interval is not None and n.err is not None
-        assert ops.fixed_magnitude(n, n.interval, n.err) * 2 ** n.q <= 2 ** 31 - 1
+        assert qformat.fixed_magnitude(n, n.interval, n.err) * 2 ** n.q <= 2 ** 31 - 1
 
 
 def test_fixed_magnitude_uses_the_bounds_by_construction():
     """ratio01 and tanh lie in [0, 1] / [-1, 1]; sat within its bounds; others: |interval| + err."""
-    assert ops.fixed_magnitude(ir.Node("ratio01", (0, 1)), (0.0, 1.0), 0.5) == 1.0
-    assert ops.fixed_magnitude(ir.Node("tanh", (0,)), (-1.0, 1.0), 0.1) == 1.0
-    assert ops.fixed_magnitude(ir.Node("sat", (0,), lo=-2.0, hi=3.0), (-2.0, 3.0), 0.5) == 3.0
-    assert ops.fixed_magnitude(ir.Node("sat", (0,), lo=-20.0, hi=30.0), (-2.0, 3.0), 0.5) == 3.5
-    assert ops.fixed_magnitude(ir.Node("add", (0, 1)), (-4.0, 3.0), 0.25) == 4.25
+    assert qformat.fixed_magnitude(ir.Node("ratio01", (0, 1)), (0.0, 1.0), 0.5) == 1.0
+    assert qformat.fixed_magnitude(ir.Node("tanh", (0,)), (-1.0, 1.0), 0.1) == 1.0
+    assert qformat.fixed_magnitude(ir.Node("sat", (0,), lo=-2.0, hi=3.0), (-2.0, 3.0), 0.5) == 3.0
+    assert qformat.fixed_magnitude(ir.Node("sat", (0,), lo=-20.0, hi=30.0), (-2.0, 3.0), 0.5) == 3.5
+    assert qformat.fixed_magnitude(ir.Node("add", (0, 1)), (-4.0, 3.0), 0.25) == 4.25
 
 
 def test_range_analysis_refuses_a_possible_division_by_zero(comp):

@@ -2,7 +2,7 @@
 operation, a one-node graph is analysed, printed to C, compiled with -Werror, loaded and
 compared with the emulator bit for bit; the emulator is compared with the real-valued
 ``fold`` within the running and the static error bounds; the CasADi lowering with ``fold``.
-Adding an operation to codegen/ops.py without a case here fails test_every_operation_has_a_case."""
+Adding an operation to codegen/core/ops.py without a case here fails test_every_operation_has_a_case."""
 import ctypes
 import subprocess
 
@@ -14,6 +14,7 @@ from codegen.core import ops
 from codegen.core.ir import Graph, Node, hoist
 from codegen.emit import printer as emit
 from codegen.emit.gcc import CFLAGS
+from codegen.fxp import qformat
 from codegen.fxp.emulator import run_straight
 from codegen.fxp.ranges import analyse
 
@@ -127,7 +128,7 @@ def test_operation_with_a_constant_operand(tag, tmp_path):
     g = _graph(op, (WIDE,), {}, value)
     _check(g, tmp_path, tag.replace(".", "_"))
     if value == 4.0:          # a power of two: a shift, no multiply
-        assert "pow2" in ops.plan(g.nodes[-1], [g.nodes[a] for a in g.nodes[-1].args])
+        assert "pow2" in qformat.plan(g.nodes[-1], [g.nodes[a] for a in g.nodes[-1].args])
 
 
 def test_a_comparison_of_exact_operands_is_exact(tmp_path):

@@ -47,7 +47,7 @@ def test_data_is_seeded_and_inside_the_envelope(spec):
 
 
 def test_physics_residual_comes_from_the_sympy_modes():
-    """The averaged rate is d A_on + (1 - d) A_off of codegen.model: check one point by hand."""
+    """The averaged rate is d A_on + (1 - d) A_off of codegen.core.model: check one point by hand."""
     fi, fv = averaged_rate()
     i, v, d, vin, L, C, R, RL, RC = 2.0, 24.0, 0.5, 12.0, 10e-6, 1e-3, 100.0, 0.02, 0.005
     Rt = R + RC

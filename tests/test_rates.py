@@ -9,9 +9,9 @@ import pytest
 import yaml
 
 from codegen.check import verify
-from codegen.core import ops
 from codegen.core.ir import LEAF_OPS
 from codegen.errors import SpecError
+from codegen.fxp import qformat
 from codegen.pipeline import compile_spec
 from codegen.spec.parse import parse_spec
 from codegen.timing import audit
@@ -52,7 +52,7 @@ def test_bad_update_every_names_the_field(value):
 def test_the_split_moves_nodes_without_duplicating_them(split):
     g, step, upd = split.graph, split.step_graph, split.step_graph.update
     work = lambda gr: [n for n in gr.nodes if n.op not in LEAF_OPS]           # noqa: E731
-    copies = [n for n in work(step) if ops.is_copy(n, [step.nodes[a] for a in n.args])]
+    copies = [n for n in work(step) if qformat.is_copy(n, [step.nodes[a] for a in n.args])]
     # every operation of the single graph runs in exactly one function (copies are free moves)
     assert len(work(step)) + len(work(upd)) - len(copies) <= len(work(g))
     assert len(work(upd)) > 20

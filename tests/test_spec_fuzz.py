@@ -1,5 +1,5 @@
 """Every field of the shipped spec, replaced in turn by a value of the wrong kind, gives a
-one-line SpecError, never a traceback (codegen/spec_fuzz.py). A fuzz of `pecgen check` found
+one-line SpecError, never a traceback (codegen/check/spec_fuzz.py). A fuzz of `pecgen check` found
 five: converter.R_C = 0, target.name as a list or a mapping, plant_scale factors that are not
 numbers. This runs the loader and the design rules on every mutation;
 bench/bench_spec_fuzz.py runs the whole of `pecgen check`, the step's compile included."""

@@ -86,7 +86,7 @@ def _enumerating(spec, **target):
 def test_the_step_breakdown_counts_what_the_generated_c_contains(spec):
     """Enumerating and unrolled, every statement of the step is in the C once: the audit's
     operation counts in the code must be the generated C's call counts, and on the worst
-    path only an if's shorter arm is left out (codegen.branches)."""
+    path only an if's shorter arm is left out (codegen.core.branches)."""
     comp = compile_spec(_enumerating(spec))
     c28x = audit(comp, "c28x")
     assert comp.spec.target.unroll
@@ -170,7 +170,7 @@ OTHER = SPEC.parent.parent / "tests" / "data" / "boost_5v_12v.yaml"
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["shipped", "enumerate_unrolled", "enumerate_loops", "other_design", "pinn"])
 def test_audit_predicts_simavr_cycles_within_15_percent(case, spec, comp, tmp_path):
-    from codegen.targets.avr import simavr as avr_timing
+    from codegen.targets.avr import measure as avr_timing
     if not avr_timing.have_tools():
         pytest.skip("avr-gcc and simavr are installed by `make test`")
     if case.startswith("enumerate"):
@@ -184,5 +184,5 @@ def test_audit_predicts_simavr_cycles_within_15_percent(case, spec, comp, tmp_pa
     # the audit's worst path against the heaviest call: the composition prices single calls
     # up to 5 % low (the 5 V -> 12 V design: 0.952..1.002 per call), so its worst path is an
     # estimate of the heaviest call, not a bound: 0.9986 of it there since the if/else of
-    # codegen.branches stopped charging both arms (it had been 1.003 with both)
+    # codegen.core.branches stopped charging both arms (it had been 1.003 with both)
     assert check.worst_case >= 0.95 * check.measured.max()

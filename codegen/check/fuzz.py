@@ -32,7 +32,7 @@ from codegen.core import contract
 from codegen.emit import printer as emit
 from codegen.emit.gcc import CFLAGS
 from codegen.errors import PecgenError
-from codegen.fxp import emulator
+from codegen.fxp import emulator, qformat
 from codegen.fxp import fixed as F
 from codegen.pipeline import Compiled
 
@@ -123,7 +123,7 @@ class Driver:
 def _random_bits(names, n, rng) -> dict[str, np.ndarray]:
     out = {}
     for k in names:
-        lo, hi = contract.value_range(k)
+        lo, hi = qformat.Q.value_range(contract.kind_of(k))
         out[k] = rng.integers(lo, hi, n, endpoint=True, dtype=np.int64)
     return out
 

@@ -3,7 +3,7 @@
 * C vs emulator must agree bit for bit on every output and state field.
 * C vs float: the same (u, d) decision, except at *near-ties*: vectors where the float
   costs of the two decisions differ by no more than the sum of their proven fixed-point
-  error bounds (per-vector running error analysis, :func:`codegen.fixed.running_error`).
+  error bounds (per-vector running error analysis, :func:`codegen.fxp.fixed.running_error`).
   Every candidate's |J_fixed - J_float| is also checked against its bound.
 """
 from __future__ import annotations

@@ -12,110 +12,108 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from codegen.core.numformat import FLAG, INDEX, REGISTER, VALUE
 from codegen.spec import formulas as design
 from codegen.spec.parse import Interval, Spec
 
 
 @dataclass(frozen=True)
 class Signal:
-    """One field of a generated struct: its name, its C type, and what it holds."""
+    """One field of a generated struct: its name, its kind (codegen.core.numformat: a value in
+    the number format, a flag, an index or a register; the format gives its C type), and what
+    it holds."""
     name: str
-    ctype: str
+    kind: str
     doc: str
 
 
 # --- the step: <spec>_step(state, [params,] in, out) ---------------------------------------
 STEP_INPUTS = (
-    Signal("i_L", "int32_t", "inductor current, A"),
-    Signal("v_C", "int32_t", "output (capacitor) voltage, V"),
-    Signal("v_in", "int32_t", "input voltage, V"),
+    Signal("i_L", VALUE, "inductor current, A"),
+    Signal("v_C", VALUE, "output (capacitor) voltage, V"),
+    Signal("v_in", VALUE, "input voltage, V"),
 )
 STEP_STATE = (
-    Signal("u_prev", "int16_t", "switch state decided last period (0/1)"),
-    Signal("d_prev", "int32_t", "duty decided last period"),
-    Signal("G_hat", "int32_t", "filtered load conductance 1/R, S (Eq. 25)"),
-    Signal("v_C_prev", "int32_t", "v_C at the estimator's previous sample, V (Eq. 23)"),
-    Signal("i_D_avg", "int32_t", "model's average diode current over the last period, A"),
-    Signal("integ", "int32_t", "outer voltage-loop integrator, A"),
+    Signal("u_prev", FLAG, "switch state decided last period (0/1)"),
+    Signal("d_prev", VALUE, "duty decided last period"),
+    Signal("G_hat", VALUE, "filtered load conductance 1/R, S (Eq. 25)"),
+    Signal("v_C_prev", VALUE, "v_C at the estimator's previous sample, V (Eq. 23)"),
+    Signal("i_D_avg", VALUE, "model's average diode current over the last period, A"),
+    Signal("integ", VALUE, "outer voltage-loop integrator, A"),
 )
 # with ``controller.esr_compensation`` and the delay compensation: whether the period that ended
 # at this sample (decided two samples back) ended with the switch off, the diode then conducting
 ESR_STATE = (
-    Signal("off_last", "int32_t", "1: the period that ended at this sample ended with the switch off"),
+    Signal("off_last", VALUE, "1: the period that ended at this sample ended with the switch off"),
 )
 # with ``controller.observer_gain`` < 1: the observer's prior, v_C at this sample as the last
 # step predicted it (the delay compensation's v_C^{k+1})
 OBSERVER_STATE = (
-    Signal("v_C_prior", "int32_t", "v_C at this sample as the last step predicted it, V (the observer's prior)"),
+    Signal("v_C_prior", VALUE, "v_C at this sample as the last step predicted it, V (the observer's prior)"),
 )
 # with ``ratings:`` (issue 11): the protection's state, and why the switch is held off
 PROTECTION_STATE = (
-    Signal("trip", "int32_t", "periods the switch stays off after an over-current/over-voltage trip"),
-    Signal("uvlo", "int32_t", "under-voltage lockout engaged (1) or not (0)"),
+    Signal("trip", VALUE, "periods the switch stays off after an over-current/over-voltage trip"),
+    Signal("uvlo", VALUE, "under-voltage lockout engaged (1) or not (0)"),
 )
 # with ``ratings.frozen_after``: the frozen-sensor detector's count
 FROZEN_STATE = (
-    Signal("frozen", "int32_t", "consecutive periods v_C's sample equalled the last one (frozen-sensor detector)"),
-    Signal("v_C_seen", "int32_t", "the last period's v_C sample, saturated (the detector's, with a rate split)"),
+    Signal("frozen", VALUE, "consecutive periods v_C's sample equalled the last one (frozen-sensor detector)"),
+    Signal("v_C_seen", VALUE, "the last period's v_C sample, saturated (the detector's, with a rate split)"),
 )
 # with ``rates.update_every`` N > 1 (issue 9): the ISR's window accumulators, which
 # <spec>_update() reads, and the flag that tells the caller a window has ended
 WINDOW_STATE = (
-    Signal("n_win", "int32_t", "periods into the update window"),
-    Signal("i_D_sum", "int32_t", "sum of the average diode current over the window so far, A"),
-    Signal("i_D_win", "int32_t", "the last complete window's sum of the average diode current, A"),
-    Signal("v_C_win", "int32_t", "v_C at the last window end, V"),
-    Signal("v_in_win", "int32_t", "V_in at the last window end, V"),
+    Signal("n_win", VALUE, "periods into the update window"),
+    Signal("i_D_sum", VALUE, "sum of the average diode current over the window so far, A"),
+    Signal("i_D_win", VALUE, "the last complete window's sum of the average diode current, A"),
+    Signal("v_C_win", VALUE, "v_C at the last window end, V"),
+    Signal("v_in_win", VALUE, "V_in at the last window end, V"),
 )
 # every state field a step may keep, in the state struct's order (a spec keeps those its graph uses)
 ALL_STATE = STEP_STATE + ESR_STATE + OBSERVER_STATE + PROTECTION_STATE + FROZEN_STATE + WINDOW_STATE
 RATE_OUTPUTS = (
-    Signal("update_due", "int16_t", "1: a window ended this period, run <spec>_update() (its result is used from "
+    Signal("update_due", FLAG, "1: a window ended this period, run <spec>_update() (its result is used from "
            "the next period)"),
 )
 PROTECTION_OUTPUTS = (
-    Signal("protect", "int16_t", "why the switch is held off: 1 over-current, 2 over-voltage, 4 UVLO, 8 latched, 16 frozen v_C sensor; 0 none"),
+    Signal("protect", FLAG, "why the switch is held off: 1 over-current, 2 over-voltage, 4 UVLO, 8 latched, 16 frozen v_C sensor; 0 none"),
 )
 HELD_OFF = {"u": 0, "d_index": -1, "d": 0.0, "cmpa": 0}     # the decision while protect != 0
 PROTECT_BITS = {"over_current": 1, "over_voltage": 2, "uvlo": 4, "latched": 8, "frozen_sensor": 16}
 # the arg-min's payload: what each candidate yields and the chosen one's values are output
 PAYLOAD = (
-    Signal("J", "int32_t", "cost of the chosen candidate (Eq. 27)"),
-    Signal("i_L_pred", "int32_t", "predicted i_L^{k+1}, A (Eq. 22)"),
-    Signal("v_C_pred", "int32_t", "predicted v_C^{k+1}, V (Eq. 22)"),
-    Signal("i_D_avg_pred", "int32_t", "predicted average diode current, A"),
+    Signal("J", VALUE, "cost of the chosen candidate (Eq. 27)"),
+    Signal("i_L_pred", VALUE, "predicted i_L^{k+1}, A (Eq. 22)"),
+    Signal("v_C_pred", VALUE, "predicted v_C^{k+1}, V (Eq. 22)"),
+    Signal("i_D_avg_pred", VALUE, "predicted average diode current, A"),
 )
 DECISION = (
-    Signal("u", "int16_t", "optimal switch state u^{k,opt} (Eq. 28)"),
-    Signal("d_index", "int16_t", "index of d^{k,opt} in D"),
-    Signal("d", "int32_t", "optimal duty d^{k,opt}"),
-    Signal("cmpa", "uint16_t", "ePWM CMPA for d^{k,opt}"),
+    Signal("u", FLAG, "optimal switch state u^{k,opt} (Eq. 28)"),
+    Signal("d_index", INDEX, "index of d^{k,opt} in D"),
+    Signal("d", VALUE, "optimal duty d^{k,opt}"),
+    Signal("cmpa", REGISTER, "ePWM CMPA for d^{k,opt}"),
 )
 # prologue values the step also outputs, for logging and the report
 DIAGNOSTICS = (
-    Signal("d_ss", "int32_t", "steady-state duty d_ss (Eq. 26)"),
-    Signal("i_L_ref", "int32_t", "inductor-current reference, A"),
-    Signal("G_f", "int32_t", "load conductance used this period, S"),
+    Signal("d_ss", VALUE, "steady-state duty d_ss (Eq. 26)"),
+    Signal("i_L_ref", VALUE, "inductor-current reference, A"),
+    Signal("G_f", VALUE, "load conductance used this period, S"),
 )
 STEP_OUTPUTS = DECISION + PAYLOAD + DIAGNOSTICS
 # the model coefficients the step reads at run time (the PINN's estimates, converted)
 MODEL_PARAMS = (
-    Signal("TsL", "int32_t", "T_s / L, A per V per period"),
-    Signal("TsC", "int32_t", "T_s / C, V per A per period"),
-    Signal("CTs", "int32_t", "C / T_s, A per V"),
-    Signal("R_L_hat", "int32_t", "inductor DCR R_L, ohm"),
-    Signal("R_C_hat", "int32_t", "capacitor ESR R_C, ohm"),
+    Signal("TsL", VALUE, "T_s / L, A per V per period"),
+    Signal("TsC", VALUE, "T_s / C, V per A per period"),
+    Signal("CTs", VALUE, "C / T_s, A per V"),
+    Signal("R_L_hat", VALUE, "inductor DCR R_L, ohm"),
+    Signal("R_C_hat", VALUE, "capacitor ESR R_C, ohm"),
 )
 
 
-_CTYPE_RANGE = {"int16_t": (-(2 ** 15), 2 ** 15 - 1), "uint16_t": (0, 2 ** 16 - 1), "int32_t": (-(2 ** 31), 2 ** 31 - 1)}
-
-
-def value_range(name: str) -> tuple[int, int]:
-    """The integers a step input, state or parameter field can hold: its C type's range
-    (what corrupted RAM or a bad sample can put there)."""
-    ctypes = {s.name: s.ctype for s in STEP_INPUTS + ALL_STATE + MODEL_PARAMS}
-    return _CTYPE_RANGE[ctypes.get(name, "int32_t")]
+def kind_of(name: str) -> str:
+    """The kind of a step input, state or parameter field (a value where none is declared)."""
+    return {s.name: s.kind for s in STEP_INPUTS + ALL_STATE + MODEL_PARAMS}.get(name, VALUE)
 
 
 def names(signals) -> tuple[str, ...]:
@@ -273,7 +271,7 @@ def pwm_period_ticks(spec: Spec) -> int:
 
 def control_tbprd(spec: Spec) -> int:
     """The control time base's period register (sampling.pwm_periods > 1: ePWM1 counts
-    pwm_periods switching periods, codegen.firmware)."""
+    pwm_periods switching periods, codegen.targets.c28x.firmware)."""
     return spec.pwm_periods * pwm_period_ticks(spec) - 1
 
 
@@ -294,7 +292,7 @@ def cmpa_table(spec: Spec, duties) -> list[int]:
 
 # --- the CCM/DCM boundary ---------------------------------------------------------------------
 def ccm_boundary(V_in: float, V_o: float, T_s: float, L: float) -> tuple[float, float]:
-    """(K_crit, R_crit) of the ideal boost (:func:`codegen.design.ccm_boundary`)."""
+    """(K_crit, R_crit) of the ideal boost (:func:`codegen.spec.formulas.ccm_boundary`)."""
     return design.ccm_boundary(V_in, V_o, T_s, L)
 
 
@@ -315,7 +313,7 @@ def identifier_hash(spec: Spec) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-# --- the capacitor health monitor (pinn/health.py; its C: codegen/health_codegen.py) -------
+# --- the capacitor health monitor (pinn/health.py; its C: codegen/estimators/health.py) -------
 HEALTH_I_MIN = 0.05       # A: a diode current below this carries no ESR step (DCM)
 HEALTH_Z_FLAG = 4.0       # a flag's threshold lies this many sigmas from the nominal value
 HEALTH_PRIOR_B = 0.3      # relative sigma of the prior on 1/C (the PINN's drift range C x[0.7, 1.1])

@@ -9,7 +9,7 @@ Graph to Graph:
 -> ``ranges.analyse``
 
 Node ops: the leaves ``input state param const loopvar`` and the operations of the table in
-:mod:`codegen.ops` (``add sub neg mul div ratio01 min max sat ge select guard dot tanh``), which also says what
+:mod:`codegen.core.ops` (``add sub neg mul div ratio01 min max sat ge select guard dot tanh``), which also says what
 each one means in folding, range analysis, fixed point, C and CasADi.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from codegen.core import model as M
 from codegen.core import ops
 from codegen.errors import PecgenError
 
-# the operations and their meaning: codegen/ops.py (one table)
+# the operations and their meaning: codegen/core/ops.py (one table)
 LEAF_OPS = ops.LEAF_OPS
 OPS = ops.ALL_OPS
 
@@ -69,10 +69,11 @@ class Graph:
     state_update: dict[str, str]
     leaf_intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
     docs: dict[str, str] = field(default_factory=dict)   # binding -> its doc (paper equation)
-    update: "Graph | None" = None       # rates.update_every > 1: the slow task's graph (codegen.rates)
+    update: "Graph | None" = None       # rates.update_every > 1: the slow task's graph (codegen.core.rates)
     handover: dict[str, str] = field(default_factory=dict)   # params field the update writes -> binding
     window: int = 0                     # controller.solver 'structured': K duties per u from prologue j_lo_u<u>
     cost_shift: int = 0                 # Eq. 27's weights times 2^-cost_shift (codegen.pipeline)
+    number_format: object = None        # the NumberFormat range analysis lowered it to (codegen.core.numformat)
 
     def candidate_indices(self, u_: int) -> tuple[str | int, ...]:
         """The duty indices the loop for u evaluates, in order: '+k' entries are j_lo_u + k
@@ -417,7 +418,7 @@ def loop_body(g: Graph, u_: int) -> list[int]:
 
 
 def prologue_nodes(g: Graph, outputs: set[int] | None = None) -> list[int]:
-    """The prologue's statements in order; with ``outputs`` (codegen.branches.outputs), only
+    """The prologue's statements in order; with ``outputs`` (codegen.core.branches.outputs), only
     those the outputs read. A named binding that a zero weight has folded out of every use
     (w_v: 0 leaves the locator's diode-charge coefficients unread) is then not emitted."""
     if outputs is None:

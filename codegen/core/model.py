@@ -147,7 +147,7 @@ def tau_star_time(x: sp.Matrix, V, h, R_=R):
 
 
 def steady_state_duty(V_in_, V_o_, R_, R_L_=R_L, R_C_=R_C):
-    """d_ss(R) (Eq. 26), symbolic by default (codegen.design states it)."""
+    """d_ss(R) (Eq. 26), symbolic by default (codegen.spec.formulas states it)."""
     return design.steady_state_duty(V_in_, V_o_, R_, R_L_, R_C_)
 
 
@@ -611,7 +611,7 @@ def _delay_compensation(let, ctl, x_in, x0, coeffs, k: int = 1):
              for u_ in (0, 1)}
     up = x_in["u_prev"]
 
-    def blend(key):            # a select: the C computes only the prediction u_prev picks (codegen.branches)
+    def blend(key):            # a select: the C computes only the prediction u_prev picks (codegen.core.branches)
         return select(up, preds[1][key], preds[0][key])
     x_dc = (let("i_L_dc", clamp(blend("i_p"), i_lo, i_hi),
                 "i_L^{k+1} under the decision being applied (delay compensation), saturated"),
@@ -778,7 +778,7 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev, pwm_periods: int
                  ) if average else _Poly([0])
         J_dcm = dcm_i - s_e * i1 * (w_v * a_vi_k * m) + (pen + di_ccm) * s ** 2
     else:
-        assert k == 1, "the off-first locator models one switching period (codegen.spec._solver refuses k > 1)"
+        assert k == 1, "the off-first locator models one switching period (codegen.spec.parse._solver refuses k > 1)"
         ccm = one * i0 - H * s
         q_off = bind(H * (one * i0 - H * (s / 2)), "the diode charge in CCM")
         if average:
@@ -936,7 +936,7 @@ def build_step(spec: Spec, cost_shift: int = 0) -> StepProgram:
         d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, fine=fine)
         pro.stage = "model coefficients"
         coeffs = _coefficients(pro.let, vin, k_R, g_t, spec.pwm_periods)
-    else:                    # the rate split (codegen.rates) moves what reads only the snapshot to <spec>_update()
+    else:                    # the rate split (codegen.core.rates) moves what reads only the snapshot to <spec>_update()
         _window(pro.let, N, x_in, _estimator_current(spec, x_in, iL), vC, vin)
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, x_in["i_D_win"], x_in["v_C_win"], N)
         pro.stage = "references"

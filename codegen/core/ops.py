@@ -1,21 +1,19 @@
 """The operation table: what every IR operation means, in one place.
 
 One :class:`Op` per operation, in the habit of CasADi's ``calculus.hpp`` (one enum, and
-per operation its function, derivative and printer). Each entry holds:
+per operation its function, derivative and printer). Each entry holds what the operation
+means, independent of any number format:
 
-* ``fold``      the real-valued result (constant folding);
-* ``rule``      the interval rule of range analysis: interval, Q format, error bound;
-* ``plan``      the integer recipe the C and the emulator share (shifts, alignments);
-* ``evaluate``  the exact fixed-point evaluation (numpy int64, bit for bit the C);
-* ``error``     the per-vector running error bound;
-* ``c``         the C expression;
+* ``fold``      the real-valued result (constant folding, the exact reference);
 * ``casadi``    the CasADi lowering of the float reference;
-* ``cost_class`` the name of the instruction sequence a target's cost model prices
-  (``codegen/targets/*.yaml``).
+* ``commutative`` whether CSE may sort its operands.
 
-Adding an operation means adding one entry here and its tests. The primitives the entries
-compose (``mpy``, ``div``, ``ratio01``, ``tanh``, the error rules) are in
-:mod:`codegen.fixed`, mirrored in C by ``pecgen_iq.h``.
+How a number format computes it is that format's lowering of the same name
+(:class:`codegen.core.numformat.NumberFormat`): today Q-format fixed point with IQmath
+semantics, :mod:`codegen.fxp.qformat` (its interval rule, integer plan, bit-exact
+evaluation, error bound, C expression and cost class). Adding an operation means adding one
+entry here, one lowering per format, and their tests (tests/test_ops.py fails on an
+operation a format does not lower).
 """
 from __future__ import annotations
 
@@ -24,9 +22,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-
-from codegen.errors import RangeError
-from codegen.fxp import fixed as F
 
 LEAF_OPS = ("input", "state", "param", "const", "loopvar")
 
@@ -40,396 +35,23 @@ def describe(n, i) -> str:
     return f"node %{i} ({n.name or n.op})"
 
 
-def _q_cap(q_forced):
-    return 99 if q_forced is None else q_forced
-
-
 @dataclass(frozen=True)
 class Op:
+    """What an operation means, whatever number format computes it."""
     name: str
     arity: int                            # operands (-1: any number, e.g. dot)
     doc: str
     fold: Callable                        # (node, real operands) -> real
-    rule: Callable                        # (node, analysed operands, index, q_forced) -> (interval, q, err)
-    plan: Callable                        # (node, analysed operands) -> dict
-    evaluate: Callable                    # (node, operand values, plan) -> int64 array
-    error: Callable                       # (node, operands, values, errors) -> per-vector bound
-    c: Callable                           # (printer, node index, node, plan) -> C expression
     casadi: Callable                      # (node, CasADi operands) -> SX
-    cost_class: Callable                  # (node, plan) -> name priced by the target's cost model
     commutative: bool = False             # CSE sorts the operands
-    aligns_operands: bool = False         # operands are shifted to the result's Q (mul demotion)
-    sheds_bits: bool = False              # range analysis may give up fraction bits for headroom
-    bounded: Callable | None = None       # (node, interval, err) -> |fixed value| bound by construction
-
-
-# --- add, sub, neg, min, max: align the operands to the result's Q, then one integer op ---
-def _align_plan(n, args) -> dict:
-    return {"align": [(a.q, n.q) for a in args]}
-
-
-def _aligned_vals(vals, p):
-    return [F.align(v, qf, qt) for v, (qf, qt) in zip(vals, p["align"])]
-
-
-def _aligned_c(pr, n, p) -> list[str]:
-    return [pr.operand(a, qt) for a, (_, qt) in zip(n.args, p["align"])]
-
-
-def _addsub_rule(sign: int):
-    def rule(n, a, i, q_forced):
-        x, y = a
-        if sign > 0:
-            iv = (x.interval[0] + y.interval[0], x.interval[1] + y.interval[1])
-        else:
-            iv = (x.interval[0] - y.interval[1], x.interval[1] - y.interval[0])
-        q = min(F.fitq(magnitude(iv) + x.err + y.err), F.fitq(magnitude(x.interval) + x.err),
-                F.fitq(magnitude(y.interval) + y.err), max(x.q, y.q), _q_cap(q_forced))
-        err = x.err + y.err + F.shift_loss(x.q, q) + F.shift_loss(y.q, q)
-        return iv, q, err
-    return rule
-
-
-def _addsub_error(n, args, vals, errs):
-    return errs[0] + errs[1] + F.shift_loss(args[0].q, n.q) + F.shift_loss(args[1].q, n.q)
-
-
-def _minmax_rule(fn):
-    def rule(n, a, i, q_forced):
-        x, y = a
-        iv = (fn(x.interval[0], y.interval[0]), fn(x.interval[1], y.interval[1]))
-        q = min(x.q, y.q)
-        err = max(x.err + F.shift_loss(x.q, q), y.err + F.shift_loss(y.q, q))
-        return iv, q, err
-    return rule
-
-
-def _minmax_error(n, args, vals, errs):
-    return np.maximum(errs[0] + F.shift_loss(args[0].q, n.q), errs[1] + F.shift_loss(args[1].q, n.q))
-
-
-def _binary_c(sym: str, wrapping: str):
-    def c(pr, i, n, p):
-        xs = _aligned_c(pr, n, p)
-        return f"{wrapping}({xs[0]}, {xs[1]})" if n.wraps else f"{xs[0]} {sym} {xs[1]}"
-    return c
-
-
-def _neg_c(pr, i, n, p):
-    x = _aligned_c(pr, n, p)[0]
-    return f"pec_neg_w({x})" if n.wraps else f"-{x}"
-
-
-def _call_c(fn: str):
-    def c(pr, i, n, p):
-        xs = _aligned_c(pr, n, p)
-        return f"{fn}({xs[0]}, {xs[1]})"
-    return c
-
-
-# --- mul: _IQNmpy with N = qa + qb - q; a power-of-two constant is a shift ---------------
-def _mul_rule(n, a, i, q_forced):
-    x, y = a
-    p = [x.interval[k] * y.interval[m] for k in (0, 1) for m in (0, 1)]
-    iv = (min(p), max(p))
-    if n.args[0] == n.args[1]:      # a square is never negative
-        lo_abs = 0.0 if x.interval[0] <= 0 <= x.interval[1] else min(abs(v) for v in x.interval)
-        iv = (lo_abs ** 2, magnitude(x.interval) ** 2)
-    ma, mb = magnitude(x.interval) + x.err, magnitude(y.interval) + y.err
-    q = min(F.fitq(ma * mb), x.q + y.q)
-    if q_forced is not None:        # formed in its consumer's coarser Q (ranges.mul_demotions), as far
-        q = min(q, max(q_forced, x.q + y.q - F.MAX_PRODUCT_SHIFT))   # as a 64-bit product's shift goes
-    s = x.q + y.q - q
-    if not 0 <= s <= F.MAX_PRODUCT_SHIFT:
-        raise RangeError(f"{describe(n, i)}: product shift {s} out of range")
-    return iv, q, F.err_mul(ma, mb, x.err, y.err, q, s)
-
-
-def _mul_plan(n, args) -> dict:
-    s = args[0].q + args[1].q - n.q
-    for k, a in enumerate(args):
-        # strength reduction: x * 2^p >> s == x >> (s - p) (or << (p - s)), bit for bit
-        c = F.quantise(a.value, a.q) if a.op == "const" else 0
-        if c > 0 and c & (c - 1) == 0:
-            return {"shift": s, "pow2": (1 - k, c.bit_length() - 1)}
-    return {"shift": s}
-
-
-def _mul_evaluate(n, vals, p):
-    if "pow2" in p:
-        k, e = p["pow2"]
-        return F.align(np.asarray(vals[k], dtype=np.int64), p["shift"], e)
-    return F.mpy(vals[0], vals[1], p["shift"])
-
-
-def _mul_error(n, args, vals, errs):
-    ma, mb = (np.abs(v) * 2.0 ** -a.q for v, a in zip(vals, args))
-    return F.err_mul(ma, mb, errs[0], errs[1], n.q, args[0].q + args[1].q - n.q)
-
-
-def _mul_c(pr, i, n, p):
-    if "pow2" in p:        # multiply by 2^e: a shift (x >> (s - e) or x * 2^(e - s))
-        k, e = p["pow2"]
-        return pr.shifted(n.args[k], p["shift"], e)
-    a, b, s = pr.ref(n.args[0]), pr.ref(n.args[1]), p["shift"]
-    if s == 0:
-        return f"pec_mpy32({a}, {b})"
-    if s <= 31:
-        return f"pec_mpy({a}, {b}, {s})"            # _IQNmpy
-    return f"pec_mpy_hi({a}, {b}, {s})"             # high word of the product, then a shift
-
-
-def _mul_cost(n, p):
-    if "pow2" in p:
-        k, e = p["pow2"]
-        return "shift" if p["shift"] != e else "copy"
-    return "mul.iqmpy" if 1 <= p["shift"] <= 31 else ("mul.int32" if p["shift"] == 0 else "mul.wide")
-
-
-def is_copy(n, args) -> bool:
-    """A product by 2^e formed at the Q that makes it the operand's integer: no operation."""
-    if n.op != "mul":
-        return False
-    p = _mul_plan(n, args)
-    return "pow2" in p and p["shift"] == p["pow2"][1]
-
-
-# --- div: trunc((n << s) / m), the denominator proven non-zero -------------------------------
-def _div_rule(n, a, i, q_forced):
-    x, y = a
-    if y.interval[0] - y.err <= 0 <= y.interval[1] + y.err:
-        raise RangeError(f"{describe(n, i)}: cannot prove the denominator "
-                         f"(in [{y.interval[0]:.6g}, {y.interval[1]:.6g}]) is never zero")
-    qs = [x.interval[k] / y.interval[m] for k in (0, 1) for m in (0, 1)]
-    iv = (min(qs), max(qs))
-    den_min = min(abs(y.interval[0]), abs(y.interval[1]))
-    mq = (magnitude(x.interval) + x.err) / (den_min - y.err)
-    q = min(F.fitq(mq), x.q - y.q + F.DIV_SHIFT_MAX, _q_cap(q_forced))
-    s = q + y.q - x.q
-    en = x.err + (F.shift_loss(x.q, x.q + s) if s < 0 else 0.0)
-    return iv, q, F.err_div(mq, den_min, en, y.err, q)
-
-
-def _div_error(n, args, vals, errs):
-    ma, mb = (np.abs(v) * 2.0 ** -a.q for v, a in zip(vals, args))
-    s = n.q + args[1].q - args[0].q
-    en = errs[0] + (F.shift_loss(args[0].q, args[0].q + s) if s < 0 else 0.0)
-    den = np.maximum(mb - errs[1], 1e-300)
-    return F.err_div(ma / np.maximum(mb, 1e-300), den, en, errs[1], n.q)
-
-
-def _div_c(pr, i, n, p):
-    s = p["shift"]
-    a, b = pr.ref(n.args[0]), pr.ref(n.args[1])
-    return f"pec_div_shl({a}, {b}, {s})" if s >= 0 else f"pec_div_shr({a}, {b}, {-s})"
-
-
-# --- ratio01: min(1, n/m) in IQ30, the quotient formed only when n < m (tau, Eq. 20-21) ------
-def _ratio_rule(n, a, i, q_forced):
-    x, y = a
-    if x.interval[0] < 0 or y.interval[0] - y.err <= 0:
-        raise RangeError(f"{describe(n, i)}: ratio01 needs a numerator >= 0 and a denominator > 0 with its proven "
-                         f"error (numerator from {x.interval[0]:.3g}; denominator from {y.interval[0]:.3g}, "
-                         f"error {y.err:.3g})")
-    qc = min(x.q, y.q)
-    en, em = x.err + F.shift_loss(x.q, qc), y.err + F.shift_loss(y.q, qc)
-    e = F.err_div(1.0, y.interval[0], en, em, F.Q_RATIO)
-    return (0.0, 1.0), F.Q_RATIO, min(1.0, e)
-
-
-def _ratio_plan(n, args) -> dict:
-    qc = min(args[0].q, args[1].q)
-    return {"align": [(args[0].q, qc), (args[1].q, qc)]}
-
-
-def _ratio_error(n, args, vals, errs):
-    ma, mb = (np.abs(v) * 2.0 ** -a.q for v, a in zip(vals, args))
-    qc = min(args[0].q, args[1].q)
-    en = errs[0] + F.shift_loss(args[0].q, qc)
-    em = errs[1] + F.shift_loss(args[1].q, qc)
-    den = np.maximum(mb - em, 1e-300)
-    return np.minimum(1.0, F.err_div(np.minimum(ma / np.maximum(mb, 1e-300), 1.0), den, en, em, F.Q_RATIO))
-
-
-# --- sat: _IQsat(x, hi, lo) ---------------------------------------------------------------
-def _sat_rule(n, a, i, q_forced):
-    (x,) = a
-    lo, hi = max(x.interval[0], n.lo), min(x.interval[1], n.hi)
-    if lo > hi:   # the operand lies wholly outside the bounds
-        lo = hi = n.lo if x.interval[1] < n.lo else n.hi
-    return (lo, hi), x.q, x.err + 2.0 ** -x.q
-
-
-def _sat_plan(n, args) -> dict:
-    # a bound beyond the int32 range cannot bind (the operand fits): clip it to the range
-    return {"lo": max(math.ceil(n.lo * 2.0 ** n.q), F.INT32_MIN + 1), "hi": min(math.floor(n.hi * 2.0 ** n.q), F.INT32_MAX)}
-
-
-def _sat_c(pr, i, n, p):
-    return f"pec_sat({pr.ref(n.args[0])}, INT32_C({p['lo']}), INT32_C({p['hi']}))"
 
 
 def _sat_casadi(n, xs):
     return _casadi().fmin(_casadi().fmax(xs[0], n.lo), n.hi)
 
 
-# --- guard: a value read from RAM clamped to where a valid one lies (codegen.harden) ------
-def _guard_rule(n, a, i, q_forced):
-    (x,) = a
-    if n.lo > x.interval[0] - x.err or n.hi < x.interval[1] + x.err:
-        raise RangeError(f"{describe(n, i)}: a guard must not bind on a valid value: its bounds "
-                         f"[{n.lo:.6g}, {n.hi:.6g}] lie inside [{x.interval[0] - x.err:.6g}, {x.interval[1] + x.err:.6g}]")
-    return x.interval, x.q, x.err
-
-
-def _guard_plan(n, args) -> dict:
-    # rounded inward: a valid value v has v * 2^-q >= lo, so v >= ceil(lo * 2^q)
-    q = args[0].q
-    return {"lo": max(math.ceil(n.lo * 2.0 ** q), F.INT32_MIN + 1), "hi": min(math.floor(n.hi * 2.0 ** q), F.INT32_MAX)}
-
-
-# --- ge, select: the protection's logic (ratings) -----------------------------------------
-Q_FLAG = 29                 # a flag is 0 or 1.0 in IQ29: headroom for its error bound of 1
-ONE = 1 << Q_FLAG
-
-
-def _ge_plan(n, args) -> dict:
-    qc = min(args[0].q, args[1].q)
-    return {"align": [(args[0].q, qc), (args[1].q, qc)]}
-
-
-def _ge_rule(n, a, i, q_forced):
-    """A flag: exact where the operands' intervals (widened by their errors) do not overlap,
-    or where both operands are exact (no error, none lost to the alignment: the comparison of
-    the integers is the real one), else it may differ from the real comparison near the
-    threshold (error bound 1)."""
-    x, y = a
-    qc = min(x.q, y.q)
-    ex, ey = x.err + _align_loss(x, qc), y.err + _align_loss(y, qc)
-    if x.interval[0] - ex >= y.interval[1] + ey:
-        return (1.0, 1.0), Q_FLAG, 0.0
-    if x.interval[1] + ex < y.interval[0] - ey:
-        return (0.0, 0.0), Q_FLAG, 0.0
-    return (0.0, 1.0), Q_FLAG, 0.0 if ex == 0 and ey == 0 else 1.0
-
-
-def _align_loss(x, qc: int) -> float:
-    """What aligning ``x`` (a node, or a rule's argument) to IQqc can lose: nothing for an
-    exact constant that IQqc holds exactly (a power-of-two threshold), else the floor's bound."""
-    lo, hi = x.interval
-    if x.err == 0 and lo == hi and (lo * 2.0 ** qc).is_integer():
-        return 0.0
-    return F.shift_loss(x.q, qc)
-
-
-def _ge_error(n, args, vals, errs):
-    p = _ge_plan(n, args)
-    xa, ya = _aligned_vals(vals, p)
-    qc = p["align"][0][1]
-    margin = errs[0] + errs[1] + _align_loss(args[0], qc) + _align_loss(args[1], qc)
-    return np.where((np.abs(xa - ya) * 2.0 ** -qc > margin) | (margin == 0), 0.0, 1.0)   # exact operands: exact
-
-
-def _ge_c(pr, i, n, p):
-    xs = _aligned_c(pr, n, p)
-    return f"({xs[0]} >= {xs[1]}) ? INT32_C({ONE}) : INT32_C(0)"
-
-
-def _select_rule(n, a, i, q_forced):
-    c, x, y = a
-    iv = (min(x.interval[0], y.interval[0]), max(x.interval[1], y.interval[1]))
-    q = min(x.q, y.q, _q_cap(q_forced))
-    err = max(x.err + F.shift_loss(x.q, q), y.err + F.shift_loss(y.q, q))
-    if c.err > 0:                    # the flag may be the other one: the other branch's value
-        err += iv[1] - iv[0]
-    return iv, q, err
-
-
-def _select_plan(n, args) -> dict:
-    return {"align": [(args[0].q, args[0].q), (args[1].q, n.q), (args[2].q, n.q)]}
-
-
-def _select_error(n, args, vals, errs):
-    p = _select_plan(n, args)
-    c, x, y = _aligned_vals(vals, p)
-    q = p["align"][1][1]
-    ex = errs[1] + F.shift_loss(args[1].q, q)
-    ey = errs[2] + F.shift_loss(args[2].q, q)
-    sure = np.where(c != 0, ex, ey)
-    return np.where(errs[0] > 0, np.maximum(ex, ey) + np.abs(x - y) * 2.0 ** -q, sure)
-
-
-def _select_c(pr, i, n, p):
-    c, x, y = _aligned_c(pr, n, p)
-    return f"({c} != INT32_C(0)) ? {x} : {y}"
-
-
 def _select_casadi(n, xs):
     return _casadi().if_else(xs[0] > 0.5, xs[1], xs[2])
-
-
-# --- dot: sum_k w_k x_k with constant weights, the C28x's RPT || QMACL (a network's layer) ----
-def _dot_weight_q(q_x: int, q: int) -> int:
-    """Weight k's Q: every product w_k x_k is formed at Q q + 32, so its high word is at Q q."""
-    return q + 32 - q_x
-
-
-def _dot_rule(n, a, i, q_forced):
-    """Each product's high word (floor) is accumulated in 32 bits (QMACL): all products at one
-    Q, so weight k is quantised at q + 32 - q_k; q leaves room for the sum and every weight."""
-    w = n.weights
-    if w is None or len(w) != len(a):
-        raise RangeError(f"{describe(n, i)}: a dot needs one weight per operand")
-    lo = sum(min(wk * x.interval[0], wk * x.interval[1]) for wk, x in zip(w, a))
-    hi = sum(max(wk * x.interval[0], wk * x.interval[1]) for wk, x in zip(w, a))
-    mags = [magnitude(x.interval) + x.err for x in a]
-    q = min([_q_cap(q_forced), F.fitq(sum(abs(wk) * m for wk, m in zip(w, mags)) * 1.01)]
-            + [F.fitq(abs(wk)) + x.q - 32 for wk, x in zip(w, a) if wk != 0.0])
-    err = _dot_error_bound(w, [x.q for x in a], q, mags, [x.err for x in a])
-    return (lo, hi), q, err
-
-
-def _dot_error_bound(w, qs, q, mags, errs):
-    out = len(w) * 2.0 ** -q                     # each product's floor to Q q
-    for wk, qk, m, e in zip(w, qs, mags, errs):
-        qw = _dot_weight_q(qk, q)
-        dw = abs(wk - F.quantise(wk, qw) * 2.0 ** -qw)
-        out = out + abs(wk) * e + m * dw + e * dw
-    return out
-
-
-def _dot_plan(n, args) -> dict:
-    return {"w": [F.quantise(wk, _dot_weight_q(x.q, n.q)) for wk, x in zip(n.weights, args)]}
-
-
-def _dot_evaluate(n, vals, p):
-    acc = np.int64(0)
-    for wk, x in zip(p["w"], vals):
-        acc = acc + ((np.asarray(x, dtype=np.int64) * wk) >> 32)
-    return acc
-
-
-def _dot_error(n, args, vals, errs):
-    mags = [np.abs(v) * 2.0 ** -a.q for v, a in zip(vals, args)]
-    return _dot_error_bound(n.weights, [a.q for a in args], n.q, mags, errs)
-
-
-def _dot_c(pr, i, n, p):
-    return f"pec_dot({pr.weight_table(i, p['w'])}, {pr.vector(i, n.args)}, {len(n.args)}u)"
-
-
-# --- tanh: interpolated table, IQ30 (pecgen_tanh.h) ------------------------------------------
-def _tanh_rule(n, a, i, q_forced):
-    (x,) = a
-    if x.q < F.TANH_STEP_BITS:
-        raise RangeError(f"{describe(n, i)}: tanh input IQ{x.q} has fewer than {F.TANH_STEP_BITS} fraction bits")
-    return (math.tanh(x.interval[0]), math.tanh(x.interval[1])), F.Q_TANH, x.err + F.TANH_ERR
-
-
-# --- const: an IQ literal -------------------------------------------------------------------
-def _const_rule(n, a, i, q_forced):
-    q = F.fitq(abs(n.value))
-    return (n.value, n.value), q, abs(n.value - F.quantise(n.value, q) * 2.0 ** -q)
 
 
 def _casadi():
@@ -448,103 +70,11 @@ def _ca(fn_name: str):
     return lower
 
 
-def _none_cost(n, p):
-    return "none"
-
-
 OPS: dict[str, Op] = {}
 
 
 def _register(op: Op) -> None:
     OPS[op.name] = op
-
-
-_register(Op(
-    "const", 0, "an IQ literal (real value rounded half away from zero)",
-    fold=lambda n, v: n.value, rule=_const_rule, plan=lambda n, args: {"int": F.quantise(n.value, n.q)},
-    evaluate=lambda n, vals, p: np.int64(p["int"]), error=lambda n, args, vals, errs: n.err,
-    c=lambda pr, i, n, p: f"INT32_C({p['int']})", casadi=lambda n, xs: float(n.value), cost_class=_none_cost))
-_register(Op(
-    "add", 2, "x + y, operands aligned to the result's Q",
-    fold=lambda n, v: v[0] + v[1], rule=_addsub_rule(+1), plan=_align_plan,
-    evaluate=lambda n, vals, p: (lambda x: x[0] + x[1])(_aligned_vals(vals, p)), error=_addsub_error,
-    c=_binary_c("+", "pec_add_w"), casadi=lambda n, xs: xs[0] + xs[1], cost_class=lambda n, p: "add",
-    commutative=True, aligns_operands=True, sheds_bits=True))
-_register(Op(
-    "sub", 2, "x - y, operands aligned to the result's Q",
-    fold=lambda n, v: v[0] - v[1], rule=_addsub_rule(-1), plan=_align_plan,
-    evaluate=lambda n, vals, p: (lambda x: x[0] - x[1])(_aligned_vals(vals, p)), error=_addsub_error,
-    c=_binary_c("-", "pec_sub_w"), casadi=lambda n, xs: xs[0] - xs[1], cost_class=lambda n, p: "add",
-    aligns_operands=True, sheds_bits=True))
-_register(Op(
-    "neg", 1, "-x",
-    fold=lambda n, v: -v[0], rule=lambda n, a, i, qf: ((-a[0].interval[1], -a[0].interval[0]), a[0].q, a[0].err),
-    plan=_align_plan, evaluate=lambda n, vals, p: -_aligned_vals(vals, p)[0],
-    error=lambda n, args, vals, errs: errs[0], c=_neg_c,
-    casadi=lambda n, xs: -xs[0], cost_class=lambda n, p: "neg", aligns_operands=True))
-_register(Op(
-    "mul", 2, "x * y: _IQNmpy with N = q_x + q_y - q (floor, wrap); by 2^e a shift",
-    fold=lambda n, v: v[0] * v[1], rule=_mul_rule, plan=_mul_plan, evaluate=_mul_evaluate, error=_mul_error,
-    c=_mul_c, casadi=lambda n, xs: xs[0] * xs[1], cost_class=_mul_cost, commutative=True, sheds_bits=True))
-_register(Op(
-    "div", 2, "x / y: trunc((x << s) / y), y proven non-zero",
-    fold=lambda n, v: v[0] / v[1], rule=_div_rule, plan=lambda n, args: {"shift": n.q + args[1].q - args[0].q},
-    evaluate=lambda n, vals, p: F.div(vals[0], vals[1], p["shift"]), error=_div_error, c=_div_c,
-    casadi=lambda n, xs: xs[0] / xs[1], cost_class=lambda n, p: "div", sheds_bits=True))
-_register(Op(
-    "ratio01", 2, "min(1, n / m) in IQ30 for n >= 0, m > 0 (tau, Eq. 20-21)",
-    fold=lambda n, v: min(1.0, v[0] / v[1]), rule=_ratio_rule, plan=_ratio_plan,
-    evaluate=lambda n, vals, p: F.ratio01(*_aligned_vals(vals, p)), error=_ratio_error,
-    c=_call_c("pec_ratio01"), casadi=_ratio_casadi,
-    cost_class=lambda n, p: "ratio01", bounded=lambda n, iv, err: 1.0))
-for _name, _fn, _np in (("min", min, np.minimum), ("max", max, np.maximum)):
-    _register(Op(
-        _name, 2, f"{_name}(x, y), operands aligned to the result's Q",
-        fold=lambda n, v, fn=_fn: fn(v), rule=_minmax_rule(_fn), plan=_align_plan,
-        evaluate=lambda n, vals, p, f=_np: f(*_aligned_vals(vals, p)), error=_minmax_error,
-        c=_call_c(f"pec_{_name}"), casadi=_ca(f"f{_name}"), cost_class=lambda n, p: "minmax", commutative=True,
-        aligns_operands=True))
-_register(Op(
-    "sat", 1, "_IQsat(x, hi, lo): x clamped to constant bounds",
-    fold=lambda n, v: min(max(v[0], n.lo), n.hi), rule=_sat_rule, plan=_sat_plan,
-    evaluate=lambda n, vals, p: np.clip(vals[0], p["lo"], p["hi"]),
-    error=lambda n, args, vals, errs: errs[0] + 2.0 ** -n.q, c=_sat_c, casadi=_sat_casadi,
-    cost_class=lambda n, p: "sat",
-    bounded=lambda n, iv, err: min(magnitude(iv) + err, max(abs(n.lo), abs(n.hi)))))
-_register(Op(
-    "ge", 2, "1 if x >= y else 0, a flag in IQ29 (the protection's trips)",
-    fold=lambda n, v: 1.0 if v[0] >= v[1] else 0.0, rule=_ge_rule, plan=_ge_plan,
-    evaluate=lambda n, vals, p: (lambda x: np.where(x[0] >= x[1], ONE, 0))(_aligned_vals(vals, p)),
-    error=_ge_error, c=_ge_c, casadi=lambda n, xs: _casadi().if_else(xs[0] >= xs[1], 1.0, 0.0),
-    cost_class=lambda n, p: "compare", bounded=lambda n, iv, err: 1.0))
-_register(Op(
-    "select", 3, "x if the flag c is set else y (the protection's latch and lockout)",
-    fold=lambda n, v: v[1] if v[0] > 0.5 else v[2], rule=_select_rule, plan=_select_plan,
-    evaluate=lambda n, vals, p: (lambda x: np.where(x[0] != 0, x[1], x[2]))(_aligned_vals(vals, p)),
-    error=_select_error, c=_select_c, casadi=_select_casadi, cost_class=lambda n, p: "select", sheds_bits=True))
-_register(Op(
-    "dot", -1, "sum_k w_k x_k, constant weights: RPT || QMACL, each product's high word accumulated",
-    fold=lambda n, v: float(sum(wk * x for wk, x in zip(n.weights, v))), rule=_dot_rule, plan=_dot_plan,
-    evaluate=_dot_evaluate, error=_dot_error, c=_dot_c,
-    casadi=lambda n, xs: sum((wk * x for wk, x in zip(n.weights, xs)), _casadi().SX(0)),
-    cost_class=lambda n, p: "dot", sheds_bits=True))
-_register(Op(
-    "guard", 1, "x clamped to its proven interval widened by its error bound: the identity on every "
-                "valid value, a bound on a corrupted one (codegen.harden)",
-    fold=lambda n, v: v[0], rule=_guard_rule, plan=_guard_plan,
-    evaluate=lambda n, vals, p: np.clip(vals[0], p["lo"], p["hi"]),
-    error=lambda n, args, vals, errs: errs[0], c=_sat_c, casadi=lambda n, xs: xs[0],
-    cost_class=lambda n, p: "sat"))
-_register(Op(
-    "tanh", 1, "tanh(x), interpolated table (pecgen_tanh.h), IQ30",
-    fold=lambda n, v: math.tanh(v[0]), rule=_tanh_rule, plan=lambda n, args: {"qx": args[0].q},
-    evaluate=lambda n, vals, p: F.tanh(vals[0], p["qx"]),
-    error=lambda n, args, vals, errs: errs[0] + F.TANH_ERR,        # tanh is 1-Lipschitz
-    c=lambda pr, i, n, p: f"pec_tanh({pr.ref(n.args[0])}, {p['qx'] - F.TANH_STEP_BITS})",
-    casadi=_ca("tanh"), cost_class=lambda n, p: "tanh", bounded=lambda n, iv, err: 1.0))
-
-COMPUTED_OPS = tuple(k for k in OPS if k != "const")
-ALL_OPS = LEAF_OPS + COMPUTED_OPS
 
 
 def op(name: str) -> Op:
@@ -554,27 +84,67 @@ def op(name: str) -> Op:
         raise ValueError(f"no operation {name!r} in the operation table") from None
 
 
-# --- the table's entry points, as the passes, the emulator and the printer call them ---------
-def plan(n, args) -> dict:
-    """The integer recipe for node ``n`` (Q formats assigned), shared by the C and the emulator."""
-    return op(n.op).plan(n, args)
+_register(Op(
+    "const", 0, "an IQ literal (real value rounded half away from zero)",
+    fold=lambda n, v: n.value,
+    casadi=lambda n, xs: float(n.value)))
+_register(Op(
+    "add", 2, "x + y, operands aligned to the result's Q",
+    fold=lambda n, v: v[0] + v[1],
+    casadi=lambda n, xs: xs[0] + xs[1],
+    commutative=True))
+_register(Op(
+    "sub", 2, "x - y, operands aligned to the result's Q",
+    fold=lambda n, v: v[0] - v[1],
+    casadi=lambda n, xs: xs[0] - xs[1]))
+_register(Op(
+    "neg", 1, "-x",
+    fold=lambda n, v: -v[0],
+    casadi=lambda n, xs: -xs[0]))
+_register(Op(
+    "mul", 2, "x * y: _IQNmpy with N = q_x + q_y - q (floor, wrap); by 2^e a shift",
+    fold=lambda n, v: v[0] * v[1],
+    casadi=lambda n, xs: xs[0] * xs[1],
+    commutative=True))
+_register(Op(
+    "div", 2, "x / y: trunc((x << s) / y), y proven non-zero",
+    fold=lambda n, v: v[0] / v[1],
+    casadi=lambda n, xs: xs[0] / xs[1]))
+_register(Op(
+    "ratio01", 2, "min(1, n / m) in IQ30 for n >= 0, m > 0 (tau, Eq. 20-21)",
+    fold=lambda n, v: min(1.0, v[0] / v[1]),
+    casadi=_ratio_casadi))
+for _name, _fn, _np in (("min", min, np.minimum), ("max", max, np.maximum)):
+    _register(Op(
+        _name, 2, f"{_name}(x, y), operands aligned to the result's Q",
+        fold=lambda n, v, fn=_fn: fn(v),
+        casadi=_ca(f"f{_name}"),
+        commutative=True))
+_register(Op(
+    "sat", 1, "_IQsat(x, hi, lo): x clamped to constant bounds",
+    fold=lambda n, v: min(max(v[0], n.lo), n.hi),
+    casadi=_sat_casadi))
+_register(Op(
+    "ge", 2, "1 if x >= y else 0, a flag in IQ29 (the protection's trips)",
+    fold=lambda n, v: 1.0 if v[0] >= v[1] else 0.0,
+    casadi=lambda n, xs: _casadi().if_else(xs[0] >= xs[1], 1.0, 0.0)))
+_register(Op(
+    "select", 3, "x if the flag c is set else y (the protection's latch and lockout)",
+    fold=lambda n, v: v[1] if v[0] > 0.5 else v[2],
+    casadi=_select_casadi))
+_register(Op(
+    "dot", -1, "sum_k w_k x_k, constant weights: RPT || QMACL, each product's high word accumulated",
+    fold=lambda n, v: float(sum(wk * x for wk, x in zip(n.weights, v))),
+    casadi=lambda n, xs: sum((wk * x for wk, x in zip(n.weights, xs)), _casadi().SX(0))))
+_register(Op(
+    "guard", 1, "x clamped to its proven interval widened by its error bound: the identity on every "
+                "valid value, a bound on a corrupted one (codegen.fxp.harden)",
+    fold=lambda n, v: v[0],
+    casadi=lambda n, xs: xs[0]))
+_register(Op(
+    "tanh", 1, "tanh(x), interpolated table (pecgen_tanh.h), IQ30",
+    fold=lambda n, v: math.tanh(v[0]),
+    casadi=_ca("tanh")))
 
-
-def evaluate(n, args, vals):
-    """Evaluate node ``n`` on operand values ``vals`` (int64 arrays), as the C does: the
-    result wraps to int32 (on a valid input nothing wraps; see codegen.harden)."""
-    return F.wrap32(op(n.op).evaluate(n, vals, plan(n, args)))
-
-
-def running_error(n, args, vals, errs):
-    """Per-vector bound on |fixed - real| for node ``n`` (running error analysis)."""
-    return op(n.op).error(n, args, vals, errs)
-
-
-def fixed_magnitude(n, iv, err: float) -> float:
-    """Bound on |fixed value|: the real interval widened by the error bound, except where
-    the value is bounded by construction (ratio01, tanh, sat)."""
-    o = OPS.get(n.op)
-    if o is not None and o.bounded is not None:
-        return o.bounded(n, iv, err)
-    return magnitude(iv) + err
+COMPUTED_OPS = tuple(k for k in OPS if k != "const")
+ALL_OPS = LEAF_OPS + COMPUTED_OPS

@@ -3,7 +3,7 @@ slow task's update.
 
 With ``rates.update_every`` N > 1 the model states the load estimator over a window of N
 periods: the ISR accumulates and, at the window's end, leaves a snapshot in the state
-(:func:`codegen.model._window`). This pass then moves every node by what it depends on:
+(:func:`codegen.core.model._window`). This pass then moves every node by what it depends on:
 
 * a node is *slow* when each leaf under it is a parameter, a constant or a state field
   the slow task reads (the snapshot, ``G_hat``); everything else is *fast*;
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from codegen.core import contract, ops
+from codegen.core import contract
 from codegen.core.ir import LEAF_OPS, Graph, Node, dead_code, evolve
 
 
@@ -28,7 +28,7 @@ from codegen.core.ir import LEAF_OPS, Graph, Node, dead_code, evolve
 class Split:
     step: Graph                     # <spec>_step(): the fast nodes; handed-over values are param leaves
     update: Graph                   # <spec>_update(): prologue_out = params field -> node
-                                    # (the params struct's fields: codegen.emit.param_fields)
+                                    # (the params struct's fields: codegen.emit.printer.param_fields)
     handover: dict[str, str]        # params field -> the binding it holds (e.g. k_R, G_hat <- G_f)
 
 
@@ -67,9 +67,9 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
     while todo:
         i = todo.pop()
         n = g.nodes[i]
-        if ops.is_copy(n, [g.nodes[a] for a in n.args]):
+        a = g.number_format.alias_of(n, [g.nodes[a] for a in n.args])
+        if a is not None:
             copies.add(i)
-            a = n.args[ops.plan(n, [g.nodes[a] for a in n.args])["pow2"][0]]
             if g.nodes[a].op not in LEAF_OPS:
                 todo.append(a)
         else:
@@ -103,7 +103,8 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
         mapping[i] = len(new) - 1
     step = Graph(tuple(new), {k: mapping[v] for k, v in {**step_roots, **{k: g.prologue_out[k] for k in outputs}}.items()},
                  {u: {k: mapping[v] for k, v in p.items()} for u, p in g.candidate_out.items()},
-                 g.duty_set, step_state, g.leaf_intervals, g.docs, window=g.window, cost_shift=g.cost_shift)
+                 g.duty_set, step_state, g.leaf_intervals, g.docs, window=g.window, cost_shift=g.cost_shift,
+                 number_format=g.number_format)
     step = dead_code(step)
 
     # the update: the slow nodes, storing the handed-over values and its own state
@@ -122,7 +123,7 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
         if st not in out:
             out[st] = umap[g.prologue_out[src]]
             handover[st] = src
-    update = dead_code(Graph(tuple(upd_nodes), out, {}, (), {}, g.leaf_intervals, g.docs))
+    update = dead_code(Graph(tuple(upd_nodes), out, {}, (), {}, g.leaf_intervals, g.docs, number_format=g.number_format))
     # dead_code keeps every leaf: the update's interface is the leaves it reads
     used = {a for n in update.nodes for a in n.args} | set(update.prologue_out.values())
     keep = [i for i, n in enumerate(update.nodes) if n.op not in LEAF_OPS or i in used]

@@ -2,7 +2,7 @@
 
 No equation is written here: the step program is lowered to the raw IR (:func:`ir.lower`,
 real-valued: no folding, no Q formats) and each node is translated to CasADi SX by its
-operation's ``casadi`` entry in the operation table (:mod:`codegen.ops`). The reference
+operation's ``casadi`` entry in the operation table (:mod:`codegen.core.ops`). The reference
 evaluates every candidate in float64 and takes the arg-min with the same lowest-index tie
 rule as the C. (tests/test_model.py checks it against sympy's own evaluation.)
 """

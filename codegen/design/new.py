@@ -158,7 +158,7 @@ def envelope(d: Design) -> Envelope:
 
 M_DEFAULT = 10          # the duty set's size (at least)
 STEP_RIPPLES = 2.0      # with pwm_periods > 1: one step of duty moves i_L over a control period by about this
-                        # many of the switching period's ripple (codegen.design.tick_duty_set puts them on ticks)
+                        # many of the switching period's ripple (codegen.spec.formulas.tick_duty_set puts them on ticks)
 
 
 def duty_count(d: Design) -> int:
@@ -190,7 +190,7 @@ def cost_weights(d: Design) -> tuple[float, float]:
     its start-up stalls at 200 V. Keep w_i and take w_v = min(1, w_i C / (W_RATIO_MARGIN 2 L)).
     With pwm_periods > 1 the cap is W_V_MAX_MULTIRATE: the voltage term's range (the
     envelope's v_C, 0 to 2 V_o) then sets J's Q format, and a finer duty set has closer
-    costs (codegen.verify's near-ties: 0.149 % of the 1 MHz example's vectors at 1, 0.053 %
+    costs (codegen.check.verify's near-ties: 0.149 % of the 1 MHz example's vectors at 1, 0.053 %
     at 0.25, against a limit of 0.1 %)."""
     cap = W_V_MAX if d.pwm_periods == 1 else W_V_MAX_MULTIRATE
     w_v = min(cap, W_I * d.C / (W_RATIO_MARGIN * 2 * d.L))
@@ -273,7 +273,7 @@ class Window:
 def size_window(data: dict, name: str, progress=None, n: int = WINDOW_VECTORS) -> Window:
     """The smallest controller.solver_window, from 2 up, whose decisions equal the float
     enumeration's (near-ties within 0.1 % allowed) on verify's ``n`` vectors, by
-    :func:`codegen.verify.window_check` on the spec ``data`` (issue 9: a window of 2 is the
+    :func:`codegen.check.verify.window_check` on the spec ``data`` (issue 9: a window of 2 is the
     cheapest; the locator's first-order model can miss by more on another design). The same
     vectors as `pecgen verify`'s and `pecgen build`'s defaults: a spec written with this
     window passes their decision check."""

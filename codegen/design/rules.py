@@ -43,7 +43,7 @@ class Finding:
 
 
 def required_duty_range(spec: Spec) -> tuple[float, float]:
-    """The duties the spec's envelope needs (:func:`codegen.design.required_duty_range`)."""
+    """The duties the spec's envelope needs (:func:`codegen.spec.formulas.required_duty_range`)."""
     c, env = spec.converter, spec.envelope
     return design.required_duty_range(env.V_in, c.V_o_ref, env.R_load, c.L, spec.T_pwm, c.R_L, c.R_C)
 
@@ -229,7 +229,7 @@ def _ratings(spec: Spec) -> list[Finding]:
 
 def _health(spec: Spec) -> list[Finding]:
     """The capacitor health monitor reads a period only where the ADC can convert its four
-    samples in turn (codegen.health_codegen.observable): a design none of whose duties allows
+    samples in turn (codegen.estimators.health.observable): a design none of whose duties allows
     that never closes a window."""
     if health_codegen.left_out_for_esr(spec):
         return [Finding("warning", "converter.R_C",
@@ -296,7 +296,7 @@ def check(spec: Spec) -> list[Finding]:
     return sorted(out, key=lambda f: f.level != "error")
 
 
-# CPU2's tasks: the rate field that spaces each out, by its function's name (codegen.audit)
+# CPU2's tasks: the rate field that spaces each out, by its function's name (codegen.timing.audit)
 _TASK_RATES = (("_ident_observe", "pinn.identifier.every"), ("_ident_features", "pinn.identifier.every"),
                ("_identifier", "pinn.identifier.every"), ("_ident_take", "pinn.identifier.every"),
                ("_health_observe", "health.every"),
@@ -309,7 +309,7 @@ def _rate_field(name: str) -> str | None:
 
 
 def audit_findings(audit: dict) -> list[Finding]:
-    """The timing and memory audit (``codegen.audit.audit``) as design-rule warnings: a
+    """The timing and memory audit (``codegen.timing.audit.audit``) as design-rule warnings: a
     function over its budget, a core over 100 %, a RAM block over its size. (Warnings, so
     that a design under development still generates; the build verdict fails on them.)"""
     out = []

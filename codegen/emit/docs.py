@@ -1,4 +1,4 @@
-"""docs/model.md, rendered from the sympy objects of :mod:`codegen.model` (never by hand)."""
+"""docs/model.md, rendered from the sympy objects of :mod:`codegen.core.model` (never by hand)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,7 +20,7 @@ def render_model_md(spec: Spec) -> str:
     lines = [
         "# The model pecgen compiles",
         "",
-        "Rendered by `make docs` from the sympy objects in `codegen/model.py` for "
+        "Rendered by `make docs` from the sympy objects in `codegen/core/model.py` for "
         f"`spec/{spec.name}.yaml`; do not edit by hand. Equation numbers are the paper's.",
         "",
         "## Plant: three conduction modes (DESIGN §2)",

@@ -1,7 +1,7 @@
 """Emission: the analysed IR -> C statements (a small C printer) -> Jinja2 templates.
 
 The printer turns each node into one ``const int32_t name = expr;`` statement, with the C
-expression of its operation from the operation table (:mod:`codegen.ops`); the templates
+expression of its operation from the operation table (:mod:`codegen.core.ops`); the templates
 only lay the statements out. Names come from the model's bindings (``dv_C``, ``tau_u1``,
 and ``dv_C_t1`` for an intermediate of ``dv_C``), so a small spec change gives a small diff.
 Output is deterministic: no timestamps, no dict-order or hash-seed dependence.
@@ -15,10 +15,12 @@ from importlib import resources
 import jinja2
 
 from codegen import __version__
-from codegen.core import branches, contract, ops
+from codegen.core import branches, contract
 from codegen.core.ir import LEAF_OPS, Graph, loop_body, numeric_label, prologue_nodes
 from codegen.core.model import nominal_model_params, window_start_name
+from codegen.core.numformat import VALUE
 from codegen.fxp import fixed as F
+from codegen.fxp import qformat
 from codegen.fxp.emulator import duty_table, table_values
 from codegen.fxp.ranges import payload_q
 from codegen.spec.parse import Spec
@@ -41,22 +43,23 @@ class Field:
 
 def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     """The in/state/out struct fields, in order (the ctypes harness uses the same order)."""
+    fmt = g.number_format
     leaf_q = {n.name: n.q for n in g.nodes if n.op in ("input", "state", "param", "loopvar")}
-    ins = [Field(s.name, s.ctype, leaf_q[s.name], s.doc) for s in contract.STEP_INPUTS]
-    state = [Field(s.name, s.ctype, None if s.ctype == "int16_t" else leaf_q[s.name], s.doc)
+    ins = [Field(s.name, fmt.c_type(s.kind), leaf_q[s.name], s.doc) for s in contract.STEP_INPUTS]
+    state = [Field(s.name, fmt.c_type(s.kind), None if s.kind != VALUE else leaf_q[s.name], s.doc)
              for s in contract.ALL_STATE
              if s.name in {n.name for n in g.nodes if n.op == "state"}]
     q_out = {"d": leaf_q["d"]}
     q_out.update({s.name: payload_q(g, s.name) for s in contract.PAYLOAD})
     q_out.update({s.name: g.nodes[g.prologue_out[s.name]].q for s in contract.DIAGNOSTICS})
-    outs = [Field(s.name, s.ctype, q_out.get(s.name), s.doc + (f" times 2^-{g.cost_shift} (every weight scaled so that"
+    outs = [Field(s.name, fmt.c_type(s.kind), q_out.get(s.name), s.doc + (f" times 2^-{g.cost_shift} (every weight scaled so that"
                                                                   " J fits 32 bits: the same arg-min)"
                                                                   if s.name == "J" and g.cost_shift else ""))
             for s in contract.STEP_OUTPUTS]
     if "protect" in g.prologue_out:
-        outs += [Field(s.name, s.ctype, None, s.doc) for s in contract.PROTECTION_OUTPUTS]
+        outs += [Field(s.name, fmt.c_type(s.kind), None, s.doc) for s in contract.PROTECTION_OUTPUTS]
     if "update_due" in g.prologue_out:
-        outs += [Field(s.name, s.ctype, None, s.doc) for s in contract.RATE_OUTPUTS]
+        outs += [Field(s.name, fmt.c_type(s.kind), None, s.doc) for s in contract.RATE_OUTPUTS]
     return ins, state, outs
 
 
@@ -64,8 +67,9 @@ def param_fields(g: Graph) -> list[Field]:
     """The params struct: the model coefficients the step reads (empty: compiled in), and
     with a rate split (``g.update``) what <spec>_update() hands the step and its own state."""
     docs = {s.name: s.doc for s in contract.MODEL_PARAMS + contract.STEP_STATE}
+    value_t = g.number_format.c_type(VALUE)
     if g.update is None:
-        return [Field(n.name, "int32_t", n.q, docs[n.name]) for n in g.nodes if n.op == "param"]
+        return [Field(n.name, value_t, n.q, docs[n.name]) for n in g.nodes if n.op == "param"]
     q: dict[str, int] = {}                  # field -> Q, in declaration order: leaves, then what the update stores
     for gr in (g, g.update):
         for n in gr.nodes:
@@ -79,7 +83,7 @@ def param_fields(g: Graph) -> list[Field]:
             return docs[name]
         b = g.handover.get(name, "")
         return f"from {b}: " + g.docs.get(b, "computed by the update") if b else "computed by the update"
-    return [Field(name, "int32_t", qf, doc(name)) for name, qf in q.items()]
+    return [Field(name, value_t, qf, doc(name)) for name, qf in q.items()]
 
 
 def update_lines(g: Graph) -> list[str]:
@@ -127,8 +131,8 @@ class CPrinter:
             if n.op in LEAF_OPS:
                 continue
             args = [self.g.nodes[a] for a in n.args]
-            if ops.is_copy(n, args):           # x * 2^e at the Q that keeps x's integer
-                self.alias[i] = n.args[ops.plan(n, args)["pow2"][0]]
+            if qformat.is_copy(n, args):           # x * 2^e at the Q that keeps x's integer
+                self.alias[i] = n.args[qformat.plan(n, args)["pow2"][0]]
                 continue
             name = _c_name(n.name) if n.name else None
             if name is None or name in used:
@@ -152,7 +156,7 @@ class CPrinter:
         i = self._target(i)
         n = self.g.nodes[i]
         if n.op == "const":
-            return ops.plan(n, [])["int"]
+            return qformat.plan(n, [])["int"]
         if self.j is not None and n.op == "loopvar":
             return self.d_ints[self.j]
         if self.j is not None and n.table:
@@ -164,7 +168,7 @@ class CPrinter:
         n = self.g.nodes[i]
         if n.op == "const":
             self._consts.append(i)
-            return f"INT32_C({ops.plan(n, [])['int']})"
+            return f"INT32_C({qformat.plan(n, [])['int']})"
         if n.op == "input":
             return self.inputs.get(n.name, f"in->{n.name}")
         if n.op == "state":
@@ -199,7 +203,7 @@ class CPrinter:
 
     def expr(self, i: int) -> str:
         n = self.g.nodes[i]
-        return ops.op(n.op).c(self, i, n, ops.plan(n, [self.g.nodes[a] for a in n.args]))
+        return qformat.lowering(n.op).c(self, i, n, qformat.plan(n, [self.g.nodes[a] for a in n.args]))
 
     def weight_table(self, i: int, ints: list[int]) -> str:
         """A dot's weights as a function-local constant table, declared before its statement."""
@@ -247,7 +251,7 @@ class CPrinter:
 
     def branched_block(self, indices) -> list[str]:
         """:meth:`block`, with an ``if``/``else`` where a flag's selects have whole subgraphs
-        as arms (:mod:`codegen.branches`): only the arm the flag picks is computed."""
+        as arms (:mod:`codegen.core.branches`): only the arm the flag picks is computed."""
         order = list(indices)
         found = branches.find(self.g, order)
         lines: list[str] = []

@@ -1,6 +1,6 @@
 """The small software floating point of ``pecgen_xf.h`` (templates/pecgen_xf.h.j2), for what
 fixed point cannot range-prove: a window's least squares (the capacitor health monitor,
-codegen/health_codegen.py) and the windowed identifier's features (codegen/identifier_features.py).
+codegen/estimators/health.py) and the windowed identifier's features (codegen/estimators/identifier_features.py).
 
 A value is m * 2^e with 2^30 <= |m| <= 2^31, or m = 0. Products are formed in int64, every
 rounding is a floor, a quotient is truncated as C99 divides. Each function here follows its C
@@ -142,7 +142,7 @@ def xf_float(a: XF) -> float:
     return math.ldexp(a.m, a.e)
 
 
-# --- what it costs: worst paths as counts of the target's cost classes (codegen/targets/c28x.yaml).
+# --- what it costs: worst paths as counts of the target's cost classes (codegen/targets/c28x/cost.yaml).
 # A cost is a list of blocks (the classes of one pass, the passes on the worst path): the cycles
 # count every pass, the code words each block once.
 

@@ -85,12 +85,12 @@ def applies(spec: Spec) -> bool:
 
 
 def left_out_for_pwm_periods(spec: Spec) -> bool:
-    """A design the monitor would watch but for sampling.pwm_periods > 1 (codegen.rules warns)."""
+    """A design the monitor would watch but for sampling.pwm_periods > 1 (codegen.design.rules warns)."""
     return _watchable(spec) and spec.pwm_periods > 1
 
 
 def left_out_for_esr(spec: Spec) -> bool:
-    """A diode stage whose converter.R_C is 0 (or left out): no monitor (codegen.rules warns)."""
+    """A diode stage whose converter.R_C is 0 (or left out): no monitor (codegen.design.rules warns)."""
     return _diode_stage(spec) and spec.converter.R_C == 0
 
 
@@ -295,7 +295,7 @@ def estimate(f: HealthFormats, s: HealthState) -> dict:
 
 
 # --- what it costs (pecgen audit) ---------------------------------------------------------
-# Worst paths as counts of the target's cost classes (codegen/targets/c28x.yaml), read off the
+# Worst paths as counts of the target's cost classes (codegen/targets/c28x/cost.yaml), read off the
 # C of templates/health.c.j2 and pecgen_xf.h.j2; tests/test_health_codegen.py checks the
 # structure these counts assume against the rendered C. A cost is a list of blocks (the
 # classes of one pass, the passes on the worst path): the cycles count every pass, the code

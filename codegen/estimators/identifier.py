@@ -5,7 +5,7 @@ Input: the window's features (its ONNX metadata names them and gives each one's 
 the training windows; the C saturates each feature to that range, so range analysis holds).
 Output: ln(theta / theta_0) and ln sigma for L, C, R, R_L, R_C (contract.IDENTIFIER_OUTPUTS).
 The features themselves (means, slopes, the physics guesses: divisions, a square root and
-logarithms) are compiled by codegen/identifier_features.py, from the window's sums."""
+logarithms) are compiled by codegen/estimators/identifier_features.py, from the window's sums."""
 from __future__ import annotations
 
 import ctypes
@@ -47,7 +47,7 @@ class CompiledIdentifier:
     files: dict[str, str]
     feature_names: tuple[str, ...]
     bounds: dict[str, tuple[float, float]]
-    features: "FeatureFormats | None" = None   # its features' C (codegen/identifier_features.py), once the step's
+    features: "FeatureFormats | None" = None   # its features' C (codegen/estimators/identifier_features.py), once the step's
                                                # input formats are known (codegen.pipeline)
     take: "Graph | None" = None                # the gate and hand-over <name>_ident_take (:func:`with_take`)
     take_q: int | None = None                  # the IQ format of the step's T_s/L it writes

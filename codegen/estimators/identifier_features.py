@@ -1,6 +1,6 @@
 """The windowed identifier's features (issue 12 item 5, pinn/identifier.py) as C:
 ``<spec>_ident_observe()`` once per on-first period it reads, which at the window's end writes
-the network's inputs for ``<spec>_identifier()`` (codegen/identifier_codegen.py).
+the network's inputs for ``<spec>_identifier()`` (codegen/estimators/identifier.py).
 
 Per period the four (i_L, v_o) samples, in the step's IQ formats, and V_in's sample become
 integers on fixed grids (2^-qi A, 2^-qv V, 2^-qn V, rounded), the duty its on-time in EPWMCLK
@@ -9,7 +9,7 @@ k y, d, d^2, k, k^2 and V_in, pinn.identifier.accumulate's) are then exact in in
 the moments the features need: n s_dy - s_d s_y, n s_dd - s_d^2 and their k twins, with no
 cancellation. At the window's end the features (pinn.identifier.features: means, the slopes
 against the duty and over the window, the duty's spread, ln N, the physics guesses of L, R,
-R_L and R_C) are formed in the software floating point of ``pecgen_xf.h`` (codegen/xf.py) and
+R_L and R_C) are formed in the software floating point of ``pecgen_xf.h`` (codegen/emit/xf.py) and
 written in the network's IQ input formats. The emulator here follows the C operation for operation, so
 the two agree bit for bit; against the float64 features of the same samples they agree to
 rounding (tests/test_identifier_features.py).
@@ -276,7 +276,7 @@ def features(f: FeatureFormats, s: FeatureSums) -> list[int]:
 
 
 # --- what it costs (pecgen audit) ---------------------------------------------------------
-# Worst paths as counts of the target's cost classes (codegen/targets/c28x.yaml), read off
+# Worst paths as counts of the target's cost classes (codegen/targets/c28x/cost.yaml), read off
 # templates/ident_features.c.j2; tests/test_identifier_features.py checks the software-float
 # calls counted here against the rendered C.
 

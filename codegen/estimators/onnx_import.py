@@ -3,7 +3,7 @@
 Reads the model with ONNX's own protobuf schema; accepts Gemm, MatMul, Add, Tanh and Relu (anything else is
 refused with its operator and node name), refuses NaN or infinite weights, and lowers each
 dense layer neuron by neuron to IR multiply-adds (zero weights skipped, unit weights
-folded), tanh to the interpolated-table op (error bound in :mod:`codegen.fixed`).
+folded), tanh to the interpolated-table op (error bound in :mod:`codegen.fxp.fixed`).
 """
 from __future__ import annotations
 

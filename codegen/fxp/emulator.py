@@ -1,7 +1,7 @@
 """Bit-exact emulator: the IR interpreted in numpy int64, vectorised over test vectors.
 
 It computes exactly what the generated C computes (same node order, same integer
-recipes from the operation table, :mod:`codegen.ops`), and alongside each value a per-vector bound on
+recipes from the operation table, :mod:`codegen.core.ops`), and alongside each value a per-vector bound on
 its distance from the real-valued result (running error analysis).
 """
 from __future__ import annotations
@@ -10,10 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.core import ops
 from codegen.core.ir import Graph, loop_body, prologue_nodes
 from codegen.core.model import window_start_name
 from codegen.fxp import fixed as F
+from codegen.fxp import qformat
 from codegen.fxp.ranges import payload_q
 
 
@@ -48,12 +48,12 @@ def table_values(g: Graph) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     M = len(d_q)
     for i, n in enumerate(g.nodes):
         if n.op == "const":
-            vals[i] = np.full(M, ops.plan(n, [])["int"], dtype=np.int64)
+            vals[i] = np.full(M, qformat.plan(n, [])["int"], dtype=np.int64)
             errs[i] = np.full(M, n.err)
         elif n.variant and n.op != "loopvar" and all(a in vals for a in n.args):
             args = [g.nodes[a] for a in n.args]
-            vals[i] = np.broadcast_to(ops.evaluate(n, args, [vals[a] for a in n.args]), (M,)).astype(np.int64)
-            errs[i] = np.broadcast_to(ops.running_error(n, args, [vals[a] for a in n.args], [errs[a] for a in n.args]), (M,))
+            vals[i] = np.broadcast_to(qformat.evaluate(n, args, [vals[a] for a in n.args]), (M,)).astype(np.int64)
+            errs[i] = np.broadcast_to(qformat.running_error(n, args, [vals[a] for a in n.args], [errs[a] for a in n.args]), (M,))
             if n.table:
                 out[i] = (vals[i], errs[i])
     return out
@@ -76,12 +76,12 @@ def run_straight(g: Graph, leaves: dict[str, np.ndarray]) -> tuple[dict[int, np.
             vals[i] = np.asarray(leaves[n.name], dtype=np.int64)
             errs[i] = np.zeros(n_vec)
         elif n.op == "const":
-            vals[i] = np.full(n_vec, ops.plan(n, [])["int"], dtype=np.int64)
+            vals[i] = np.full(n_vec, qformat.plan(n, [])["int"], dtype=np.int64)
             errs[i] = np.full(n_vec, n.err)
         else:
             args = [g.nodes[a] for a in n.args]
-            vals[i] = np.broadcast_to(ops.evaluate(n, args, [vals[a] for a in n.args]), (n_vec,)).astype(np.int64)
-            errs[i] = np.broadcast_to(ops.running_error(n, args, [vals[a] for a in n.args], [errs[a] for a in n.args]),
+            vals[i] = np.broadcast_to(qformat.evaluate(n, args, [vals[a] for a in n.args]), (n_vec,)).astype(np.int64)
+            errs[i] = np.broadcast_to(qformat.running_error(n, args, [vals[a] for a in n.args], [errs[a] for a in n.args]),
                                       (n_vec,))
     return vals, errs
 
@@ -101,7 +101,7 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True, on_ev
         elif n.op == "loopvar":
             loopvar = i
         elif n.op == "const":
-            vals[i] = np.full(n_vec, ops.plan(n, [])["int"], dtype=np.int64)
+            vals[i] = np.full(n_vec, qformat.plan(n, [])["int"], dtype=np.int64)
             errs[i] = np.full(n_vec, n.err)
 
     tables = table_values(g)
@@ -115,10 +115,10 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True, on_ev
         args = [g.nodes[a] for a in n.args]
         if on_eval is not None:
             on_eval(i, n, [vals[a] for a in n.args])
-        v = ops.evaluate(n, args, [vals[a] for a in n.args])
+        v = qformat.evaluate(n, args, [vals[a] for a in n.args])
         vals[i] = np.broadcast_to(v, (n_vec,)).astype(np.int64)
         if with_errors:
-            errs[i] = np.broadcast_to(ops.running_error(n, args, [vals[a] for a in n.args],
+            errs[i] = np.broadcast_to(qformat.running_error(n, args, [vals[a] for a in n.args],
                                                        [errs[a] for a in n.args]), (n_vec,))
 
     for i in prologue_nodes(g):
@@ -167,6 +167,6 @@ def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True, on_ev
                     best_err[name] = np.where(better, e, best_err[name])
     outputs = dict(best)
     for name, idx in g.prologue_out.items():
-        outputs[name] = vals[idx] if idx in vals else np.full(n_vec, ops.plan(g.nodes[idx], [])["int"])
+        outputs[name] = vals[idx] if idx in vals else np.full(n_vec, qformat.plan(g.nodes[idx], [])["int"])
     return StepResult(u=best_k // M, d_index=best_k % M, outputs=outputs, J_all=J_all,
                       J_all_q=tuple(J_q), J_err=J_err, pred_err=best_err, evaluated=evaluated)

@@ -2,7 +2,7 @@
 
 Values are int32 numbers with ``q`` fractional bits (IQ``q``), held in numpy int64 arrays.
 These functions are the bit-exact emulator's primitives and mirror ``templates/pecgen_iq.h.j2``;
-the operation table (:mod:`codegen.ops`) composes them into each IR operation:
+the operation table (:mod:`codegen.core.ops`) composes them into each IR operation:
 
 * ``wrap32(x)``: x mod 2^32 as an int32;
 * ``align(x, qf, qt)``: floor shift right (``x >> n``) or multiply by 2^n, wrapped;
@@ -62,7 +62,7 @@ def quantise(value: float, q: int) -> int:
 def wrap32(x):
     """x mod 2^32 as an int32 (two's complement): what every C operation's result is. On a
     valid input nothing wraps (range analysis); on corrupted RAM the C wraps through uint32_t
-    (codegen.harden) and so does this."""
+    (codegen.fxp.harden) and so does this."""
     return ((np.asarray(x, dtype=np.int64) + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)
 
 

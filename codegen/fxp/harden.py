@@ -1,6 +1,6 @@
 """Hardening: no undefined behaviour in the generated C, whatever its RAM holds.
 
-Range analysis (:mod:`codegen.ranges`) proves every value's interval *given* that the
+Range analysis (:mod:`codegen.fxp.ranges`) proves every value's interval *given* that the
 inputs, the state and the parameters lie in theirs. The step saturates its measurements
 first, but the state and parameter structs are read as they are: a RAM upset, a bad
 first sample or a torn hand-over can put any bit pattern there. This pass, the last on
@@ -26,6 +26,7 @@ from codegen.core import contract, ops
 from codegen.core.ir import Graph, Node, evolve
 from codegen.errors import PecgenError
 from codegen.fxp import fixed as F
+from codegen.fxp import qformat
 
 Bounds = tuple[int, int]
 FULL: Bounds = (F.INT32_MIN, F.INT32_MAX)
@@ -63,12 +64,12 @@ def _quotient(num: Bounds, den: Bounds) -> Bounds | None:
 
 
 def _leaf(n: Node) -> Bounds:
-    return contract.value_range(n.name) if n.op in ("state", "input", "param") else FULL
+    return qformat.Q.value_range(contract.kind_of(n.name)) if n.op in ("state", "input", "param") else FULL
 
 
 def _rule(n: Node, args: list[Node], b: list[Bounds]) -> tuple[Bounds, bool]:
     """(guaranteed bounds of n's int32 value, whether its C must wrap) for operand bounds b."""
-    p = ops.plan(n, args)
+    p = qformat.plan(n, args)
     if n.op in ("sat", "guard"):
         return _clamp(b[0], p["lo"], p["hi"]), False
     if n.op in ("add", "sub", "neg", "min", "max"):
@@ -98,7 +99,7 @@ def _rule(n: Node, args: list[Node], b: list[Bounds]) -> tuple[Bounds, bool]:
     if n.op == "ratio01":
         return (0, 1 << F.Q_RATIO), False
     if n.op == "ge":
-        return (0, ops.ONE), False
+        return (0, qformat.ONE), False
     if n.op == "select":
         x = [_align(bi, qf, qt) for bi, (qf, qt) in zip(b, p["align"])]
         return (min(x[1][0], x[2][0]), max(x[1][1], x[2][1])), False
@@ -114,7 +115,7 @@ def _valid_bounds(n: Node) -> tuple[float, float]:
 
 def _needs_guard(n: Node, args: list[Node], b: list[Bounds]) -> list[int]:
     """Operand positions of n that must be guarded for n's C to be defined."""
-    p = ops.plan(n, args) if n.op in ("div", "ratio01") else None
+    p = qformat.plan(n, args) if n.op in ("div", "ratio01") else None
     if n.op == "ratio01":
         x = [_align(bi, qf, qt) for bi, (qf, qt) in zip(b, p["align"])]
         return [k for k, ok in enumerate((x[0][0] >= 0, x[1][0] > 0)) if not ok]
@@ -150,7 +151,7 @@ def guaranteed(g: Graph) -> list[Bounds]:
 
 def _node_bounds(g: Graph, n: Node, b: list[Bounds]) -> Bounds:
     if n.op == "const":
-        v = ops.plan(n, [])["int"]
+        v = qformat.plan(n, [])["int"]
         return v, v
     if n.op == "loopvar":
         ints = [F.quantise(d, n.q) for d in g.duty_set]
@@ -186,7 +187,7 @@ def apply(g: Graph) -> Graph:
             guarded.add(k)
             x = new[args[k]]
             gd = _guard(x, args[k], n)
-            ops.op("guard").rule(gd, [x], None, None)      # proves the guard never binds on a valid value
+            qformat.lowering("guard").rule(gd, [x], None, None)      # proves the guard never binds on a valid value
             args = args[:k] + (push(gd, _rule(gd, [x], [bounds[args[k]]])[0]),) + args[k + 1:]
             n = evolve(n, args=args)
         nargs = [new[a] for a in args]

@@ -10,12 +10,12 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from codegen.core import ops
 from codegen.core.ir import Graph, Node, evolve
 from codegen.core.ops import describe as _describe
 from codegen.core.ops import magnitude as _mag
 from codegen.errors import RangeError
 from codegen.fxp import fixed as F
+from codegen.fxp import qformat
 
 
 def state_writer_q(g: Graph, name: str) -> int | None:
@@ -59,7 +59,7 @@ def mul_demotions(g: Graph) -> dict[int, int]:
     blocked: set[int] = set()
     for n in g.nodes:
         for a in n.args:
-            if ops.op(n.op).aligns_operands:
+            if qformat.lowering(n.op).aligns_operands:
                 need[a] = max(need.get(a, -999), n.q)
             else:
                 blocked.add(a)
@@ -78,19 +78,19 @@ def _analyse_once(g: Graph, leaf_q: dict[str, int], mul_q: dict[int, int]) -> Gr
         if n.op in ("input", "state", "param", "loopvar"):
             iv, q, err = _leaf_rule(g, n, leaf_q)
         else:
-            rule = ops.op(n.op).rule
+            rule = qformat.lowering(n.op).rule
             a = [nodes[j] for j in n.args]
             iv, q, err = rule(n, a, i, mul_q.get(i))
             # headroom for the error bound: where it does not fit, give up fractional bits
-            while not _fits(n, iv, q, err) and q > F.Q_MIN_SHED and ops.op(n.op).sheds_bits:
+            while not _fits(n, iv, q, err) and q > F.Q_MIN_SHED and qformat.lowering(n.op).sheds_bits:
                 iv, q, err = rule(n, a, i, q - 1)
-        fixed_mag = ops.fixed_magnitude(n, iv, err)
+        fixed_mag = qformat.fixed_magnitude(n, iv, err)
         if fixed_mag * 2.0 ** q > F.INT32_MAX:
-            q_lowest = F.Q_MIN_SHED if ops.op(n.op).sheds_bits else q     # the coarsest it may shed to
+            q_lowest = F.Q_MIN_SHED if qformat.lowering(n.op).sheds_bits else q     # the coarsest it may shed to
             raise RangeError(f"{_describe(n, i)}: |value| <= {fixed_mag:.6g} does not fit IQ{q}", node=_describe(n, i),
                              excess_bits=max(1, math.ceil(math.log2(fixed_mag * 2.0 ** q_lowest / F.INT32_MAX))))
         nodes.append(evolve(n, interval=(float(iv[0]), float(iv[1])), q=int(q), err=float(err)))
-    return replace(g, nodes=tuple(nodes))
+    return replace(g, nodes=tuple(nodes), number_format=qformat.Q)
 
 
 def _leaf_rule(g: Graph, n: Node, leaf_q: dict[str, int]):
@@ -106,7 +106,7 @@ def _leaf_rule(g: Graph, n: Node, leaf_q: dict[str, int]):
 
 
 def _fits(n: Node, iv, q: int, err: float) -> bool:
-    return ops.fixed_magnitude(n, iv, err) * 2.0 ** q <= F.INT32_MAX
+    return qformat.fixed_magnitude(n, iv, err) * 2.0 ** q <= F.INT32_MAX
 
 
 def payload_q(g: Graph, name: str) -> int:

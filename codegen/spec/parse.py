@@ -248,8 +248,8 @@ class PinnSpec:
 class IdentifierSpec:
     """The windowed identifier (issue 12, ``pinn/identifier.py``): four ADC samples per
     period, window accumulators, an estimate and a sigma per parameter, a gate. Its network
-    is compiled to C (codegen/identifier_codegen.py), and so are its features, from the window's
-    sums (codegen/identifier_features.py)."""
+    is compiled to C (codegen/estimators/identifier.py), and so are its features, from the window's
+    sums (codegen/estimators/identifier_features.py)."""
     enabled: bool
     model: str                  # ONNX path, relative to the spec file
     samples_per_period: int     # 4: start, mid-on, turn-off, mid-off (ePWM-triggered SOCs)
@@ -645,7 +645,7 @@ def _derived_duty_set(ctl: dict, conv: Converter, env: Envelope, T_pwm: float,
                       ticks: int | None = None) -> tuple[float, ...]:
     """``duty_set`` omitted: M duties (``controller.M``, default 10) over the range the
     envelope needs, from the lightest load's duty to above the heaviest load's d_ss; with
-    ``ticks`` (the PWM period's), on whole ticks (:func:`codegen.design.tick_duty_set`)."""
+    ``ticks`` (the PWM period's), on whole ticks (:func:`codegen.spec.formulas.tick_duty_set`)."""
     M = int(_quantity(ctl, "M", "", "controller.", default=10))
     if not 1 <= M <= 1024:
         raise SpecError("controller.M", f"M = {M} duties is outside 1..1024", "give M between 1 and 1024, e.g. 10")
@@ -723,7 +723,7 @@ def _solver(ctl: dict, duty_set: tuple[float, ...], pwm_periods: int = 1) -> dic
 
 def _loop_gains(vl: dict, vl_: str, conv: Converter, T_s: float) -> tuple[float, float]:
     """The outer voltage loop's k_p, k_i: given, or derived from crossover and phase margin
-    (default f_s / 150 and 60 deg) for the design's C and nominal duty (codegen.design)."""
+    (default f_s / 150 and 60 deg) for the design's C and nominal duty (codegen.spec.formulas)."""
     given = [k for k in ("k_p", "k_i") if k in vl]
     shaped = [k for k in ("crossover", "phase_margin") if k in vl]
     if given and shaped:

@@ -16,9 +16,14 @@ from codegen.targets.c28x import firmware as _c28x_firmware
 FIRMWARE: dict[str, ModuleType | None] = {"c28x": _c28x_firmware, "avr": None}
 
 
+def firmware_for(target: str) -> ModuleType | None:
+    """The firmware generator of the target called ``target``, or None."""
+    return FIRMWARE.get(target)
+
+
 def firmware_of(spec) -> ModuleType | None:
     """The firmware generator of the spec's target, or None."""
-    return FIRMWARE.get(spec.target.name)
+    return firmware_for(spec.target.name)
 
 
 def generated_files(comp: Compiled) -> tuple[dict[str, str], str | None]:

@@ -1,7 +1,7 @@
 """Timing and memory audit of the generated functions against a target (DESIGN §5, §8).
 
 Static: every IR operation costs what its instruction sequence costs on the target
-(``codegen/targets/<target>.yaml``: cycles and code words per cost class, each with its
+(``codegen/targets/<target>/cost.yaml``: cycles and code words per cost class, each with its
 source), along the worst path (every division taken, every arg-min update taken). Functions
 compose their operations the way the printer emits them: the prologue once, the candidate
 body once per candidate (unrolled) or once per loop iteration, the arg-min and the stores.
@@ -15,12 +15,13 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from codegen import targets
-from codegen.core import branches, contract, ops
+from codegen.core import branches, contract
 from codegen.core.ir import LEAF_OPS, Graph, loop_body, prologue_nodes
 from codegen.emit import printer as emit
 from codegen.errors import SpecError
 from codegen.estimators import health as health_codegen
 from codegen.estimators import identifier_features
+from codegen.fxp import qformat
 from codegen.pipeline import identifier_runs
 from codegen.targets.target import CostModel
 
@@ -73,8 +74,8 @@ def node_classes(g: Graph, i: int, compile_time: set[int]) -> list[tuple[str, in
     operation's, plus the alignment shifts of its run-time operands (positive: right; the
     printer folds a compile-time operand's shift)."""
     n = g.nodes[i]
-    plan = ops.plan(n, [g.nodes[a] for a in n.args])
-    cls = ops.op(n.op).cost_class(n, plan)        # a product by 2^e: "shift", or "copy" (free)
+    plan = qformat.plan(n, [g.nodes[a] for a in n.args])
+    cls = qformat.lowering(n.op).cost_class(n, plan)        # a product by 2^e: "shift", or "copy" (free)
     if "pow2" in plan:
         param = plan["shift"] - plan["pow2"][1]
     elif n.op == "tanh":
@@ -197,7 +198,7 @@ def straight_cost(model: CostModel, g: Graph, name: str, n_outputs: int) -> Func
 
 def _inventory_cost(model: CostModel, name: str, blocks) -> FunctionCost:
     """A function priced from its worst path as blocks of cost classes, each with its passes
-    (the health monitor's C, which is a template, not IR: codegen.health_codegen): the cycles
+    (the health monitor's C, which is a template, not IR: codegen.estimators.health): the cycles
     count every pass, the code words each block once."""
     fc = FunctionCost(name)
     for counts, passes in blocks:
@@ -274,7 +275,7 @@ def _data_words(comp) -> int:
     tables, and the state and params structs (the params struct as the C declares it: with
     a rate split it also holds what <spec>_update() hands over)."""
     g = comp.graph
-    words = 2 * len({ops.plan(n, [])["int"] for n in g.nodes if n.op == "const"})
+    words = 2 * len({qformat.plan(n, [])["int"] for n in g.nodes if n.op == "const"})
     if not emit.unrolled(comp.spec, g):
         words += 2 * len(g.duty_set) * sum(1 for n in g.nodes if n.table)
     words += 3 * len(g.duty_set)
@@ -284,7 +285,7 @@ def _data_words(comp) -> int:
 
 def _network_data_words(g: Graph) -> int:
     """A network's constants and its dot kernels' weight tables (32-bit words each)."""
-    return 2 * len({ops.plan(n, [])["int"] for n in g.nodes if n.op == "const"}) \
+    return 2 * len({qformat.plan(n, [])["int"] for n in g.nodes if n.op == "const"}) \
         + 2 * sum(len(n.weights) for n in g.nodes if n.op == "dot")
 
 
@@ -299,9 +300,10 @@ def _task_row(model: CostModel, fc, budget_cycles: float, rate_hz: float, core: 
             "code_words": fc.words, "stack_words": fc.stack_words, "breakdown": fc.breakdown(model)}
 
 
-def audit(comp, target: str = "c28x") -> dict:
-    """The audit of a compiled spec (codegen.pipeline.Compiled) on ``target``."""
-    model = load_target(target)
+def audit(comp, target: str | None = None) -> dict:
+    """The audit of a compiled spec (codegen.pipeline.Compiled) on ``target`` (default: the
+    spec's own, target.name)."""
+    model = load_target(target or comp.spec.target.name)
     spec, g = comp.spec, comp.c_graph
     name = spec.c_prefix
     period_cycles = cycles_per_period(model, spec)
@@ -346,7 +348,7 @@ def audit(comp, target: str = "c28x") -> dict:
         fc = straight_cost(model, comp.identifier.graph, f"{name}_identifier", len(contract.IDENTIFIER_OUTPUTS))
         parts = [(fc, every)]
         if comp.identifier.features is not None and "ident_features" in model.placement:
-            # its features (codegen/identifier_features.py, a template priced by its inventory, as the
+            # its features (codegen/estimators/identifier_features.py, a template priced by its inventory, as the
             # health monitor): a read per on-first period it reads, so one in pinn.identifier.every at
             # worst, and the features once per window, before the network
             c_text = comp.files[f"{name}_ident_features.c"]
@@ -388,7 +390,7 @@ def audit(comp, target: str = "c28x") -> dict:
         pinn_code = sum(fc.words for fc in cpu2 if fc.name not in ident)
         pinn_data = _pinn_data_words(comp) + max(fc.stack_words for fc in cpu2)
         memory.update(pinn_code=block("pinn_code", pinn_code), pinn_data=block("pinn_data", pinn_data))
-        if any(fc.name in ident for fc in cpu2):   # the identifier's code: a block of its own (c28x.yaml)
+        if any(fc.name in ident for fc in cpu2):   # the identifier's code: a block of its own (c28x/cost.yaml)
             key = "ident_code" if "ident_code" in mem else "pinn_code"
             words = sum(fc.words for fc in cpu2 if fc.name in ident)
             memory[key] = block(key, words + (memory[key]["words"] if key in memory else 0))

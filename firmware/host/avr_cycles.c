@@ -1,12 +1,12 @@
 /* avr_cycles.c: cycle counts of generated functions on an ATmega2560 under simavr
- * (cycle-accurate), for the audit's method check (codegen/avr_timing.py).
+ * (cycle-accurate), for the audit's method check (codegen/targets/avr/measure.py).
  * Timer1 runs at the CPU clock; its overflows are counted in an interrupt, so a reading is
  * a 32-bit cycle count. Each measured call is bracketed by two readings; the cost of the
  * bracket itself (an empty call) is subtracted. Results go out on UART0 as
  * "cycles <name> <cycles>" lines, then "done".
  *
  * Built with -DBENCH_H='"<header>"' naming a header that defines BENCH_RUN(), which times
- * calls with MEASURE(name, call) (codegen/avr_timing.py writes it).
+ * calls with MEASURE(name, call) (codegen/targets/avr/measure.py writes it).
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>

@@ -6,7 +6,7 @@ target: avr
 chip: ATmega2560 (simavr, 16 MHz)
 clock_hz: 16000000.0
 sources:
-  SIMAVR: 'calibrated: each class timed alone in simavr (codegen/avr_timing.py), slowest of 12 operand pairs, avr-gcc -std=gnu99
+  SIMAVR: 'calibrated: each class timed alone in simavr (codegen/targets/avr/measure.py), slowest of 12 operand pairs, avr-gcc -std=gnu99
     -Os -mmcu=atmega2560 -DPEC_SHIFT_SUBTRACT_DIVISION -DPEC_TABLE=__flash -Wall -Wextra'
   AVR: modelled from the AVR instruction set manual's cycle counts
 ops:

@@ -1,10 +1,10 @@
 # Cost model of the generated C on the TMS320F28379D's C28x CPU (200 MHz), per IR operation
-# class (codegen/ops.py: each operation's cost_class) and per fixed cost of the ISR.
+# class (codegen/core/ops.py: each operation's cost_class) and per fixed cost of the ISR.
 # Each entry: cycles (worst path), words (16-bit code words), the instruction sequence the
 # generated C compiles to, its source, and basis: 'sourced' (a figure TI documents) or
 # 'modelled' (composed by us from TI's per-instruction figures). No cycle-accurate C28x
 # simulator exists: these are estimates; the composition method is checked against simavr
-# with targets/avr.yaml (tests/test_timing.py, bench/bench_audit.py).
+# with targets/avr/cost.yaml (tests/test_timing.py, bench/bench_audit.py).
 target: c28x
 chip: TMS320F28379D
 clock_hz: 200.0e6
@@ -34,11 +34,11 @@ ops:
   table_load: {cycles: 2, words: 2, basis: modelled, source: SPRU430, sequence: "looped candidates: MOVL ACC,*+XAR4[AR0] from a d-only table"}
   immediate: {cycles: 1, words: 3, basis: modelled, source: SPRU430, sequence: "unrolled candidates: a d-only value as MOVL ACC,#imm32 (MOV/MOVH pair)"}
   store:    {cycles: 2, words: 3, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@x ; MOVL *+XAR4[k],ACC: one output or state field"}
-  branch:   {cycles: 12, words: 6, basis: modelled, source: SPRU430, sequence: "if/else on a flag (codegen/branches.py): MOVL ACC,@c (1) ; SB else,EQ (7 taken, 4 not) ; the then arm ; SB end,UNC (7): the then path's 12 is the worse"}
+  branch:   {cycles: 12, words: 6, basis: modelled, source: SPRU430, sequence: "if/else on a flag (codegen/core/branches.py): MOVL ACC,@c (1) ; SB else,EQ (7 taken, 4 not) ; the then arm ; SB end,UNC (7): the then path's 12 is the worse"}
   argmin:   {cycles: 18, words: 20, basis: modelled, source: SPRU430, sequence: "MOVL ACC,@J ; CMPL ACC,@best_J ; SB (4 not taken) ; the update taken (worst): best_J, u, j, 3 payloads"}
   loop_iteration: {cycles: 11, words: 8, basis: modelled, source: SPRU430, sequence: "d = D[j] (2) ; ADDB AL,#1 ; CMPB AL,#M ; SB taken (7)"}
   # the capacitor health monitor's and the identifier's features' 64-bit integer sums and their
-  # software float (pecgen_xf.h; codegen/health_codegen.py, codegen/identifier_features.py): no IR
+  # software float (pecgen_xf.h; codegen/estimators/health.py, codegen/estimators/identifier_features.py): no IR
   # operation uses these
   mac.int64: {cycles: 9, words: 9, basis: modelled, source: SPRU430, sequence: "MOVL XT,@a ; IMPYL P,XT,@b ; QMPYL ACC,XT,@b (4) ; ADDUL P,@s ; ADDCL ACC,@s+2 ; MOVL @s,P ; MOVL @s+2,ACC: a 32 x 32 -> 64-bit product into an int64 sum"}
   mul.int64: {cycles: 7, words: 7, basis: modelled, source: SPRU430, sequence: "MOVL XT,@a ; IMPYL P,XT,@b ; QMPYL ACC,XT,@b (4) ; MOVL @r,P ; MOVL @r+2,ACC"}

@@ -84,9 +84,9 @@ HEALTH_RING = 8                   # periods CPU1 may hand the health monitor bef
 
 def health_gates(comp: Compiled) -> list[dict]:
     """Per gate-table entry, the capacitor health monitor's three in-period instants (docs/pinn.md):
-    ``mid1``, ``switch`` and ``mid2`` (codegen.health_codegen.instants: CMPC and CMPD of ePWM2
+    ``mid1``, ``switch`` and ``mid2`` (codegen.estimators.health.instants: CMPC and CMPD of ePWM2
     or ePWM4, CMPC of ePWM3 or ePWM5); ``on`` its on-time in ticks, ``u`` its pattern, and ``observable`` whether
-    the ADC can convert the four in turn (codegen.health_codegen.observable). An entry that
+    the ADC can convert the four in turn (codegen.estimators.health.observable). An entry that
     is not observable gets compare values above TBPRD, which never fire: no conversion of
     its spills into the next period's SOC0."""
     from codegen.estimators.health import instants, observable

@@ -6,7 +6,7 @@ one. Two steps, kept apart so the check is not circular:
 
 1. :func:`calibrate`: each cost class alone (one operation in a small function, the
    generated helpers of pecgen_iq.h, random operands) is timed in simavr; the means become
-   ``codegen/targets/avr.yaml`` (``bench/bench_audit.py --calibrate`` rewrites it).
+   ``codegen/targets/avr/cost.yaml`` (``bench/bench_audit.py --calibrate`` rewrites it).
 2. :func:`measure_step` / :func:`measure_pinn`: the generated functions themselves are timed
    on test vectors, and compared with ``audit(comp, "avr")`` composed from those costs. A
    ratio01 costs its division only where it takes it, so each vector's prediction follows the
@@ -28,17 +28,17 @@ import yaml
 
 from codegen.check.selftest import write_selftest_header
 from codegen.check.verify import make_vectors
-from codegen.core import branches, ops
+from codegen.core import branches
 from codegen.core.ir import prologue_nodes
 from codegen.emit import printer as emit
 from codegen.errors import PecgenError
 from codegen.estimators.pinn import quantise_window, window_bounds
-from codegen.fxp import emulator
+from codegen.fxp import emulator, qformat
 from codegen.fxp import fixed as F
 from codegen.fxp.fixed import align
 from codegen.timing.audit import audit, cycles_of, load_target
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[3]      # the source tree: codegen/targets/avr/ -> the root
 HARNESS = ROOT / "firmware" / "host" / "avr_cycles.c"
 # the weight tables in flash (__flash, a GNU C address space: 8 KB of RAM holds no network)
 AVR_FLAGS = ["-std=gnu99", "-Os", "-mmcu=atmega2560", "-DPEC_SHIFT_SUBTRACT_DIVISION", "-DPEC_TABLE=__flash",
@@ -103,7 +103,7 @@ def _kernels() -> list[tuple[str, str, int | None, str]]:
           ("dot_32", "dot", 32, "volatile uint16_t nn = 32u; r = pec_dot(kernel_w, kernel_x, nn) + 0 * a;"),
           ("compare", "compare", None, "r = (a >= b) ? INT32_C(1073741824) : INT32_C(0);"),
           ("select", "select", None, "r = (a != INT32_C(0)) ? b : a;"),
-          # a flag's if/else as codegen.branches prints it, inside the statement chain (values
+          # a flag's if/else as codegen.core.branches prints it, inside the statement chain (values
           # live across it spill at the join): priced as this kernel less the plain chain
           ("branch_chain", "branch_chain", STATEMENT_CHAIN, _statement_chain(STATEMENT_CHAIN, branch_at=STATEMENT_CHAIN)),
           ("ratio01", "ratio01", None, "r = pec_ratio01(a < 0 ? -(a / 2) : a / 2, (a < 0 ? -a : a) + 1);"),
@@ -127,7 +127,7 @@ def _statement_chain(live: int, n: int = CHAIN_STATEMENTS, branch_at: int | None
     with ``live`` values live at once, so the compiler keeps some in registers and spills the
     rest (the generated step's live set is larger than the AVR's 32 registers hold).
     ``branch_at``: statement k becomes an if/else on a flag (add in one arm, subtract in the
-    other), as :mod:`codegen.branches` prints one."""
+    other), as :mod:`codegen.core.branches` prints one."""
     lines = ["int32_t t0 = a;", "int32_t t1 = b;"]
     for k in range(2, n):
         x, y = f"t{k - 1}", f"t{max(0, k - live)}"
@@ -215,7 +215,7 @@ def calibrate(workdir: Path) -> dict[tuple[str, int | None], float]:
 
 
 def write_avr_model(costs: dict[tuple[str, int | None], float], path: Path) -> None:
-    """targets/avr.yaml from calibrated costs (the classes the C28x model prices, on the AVR)."""
+    """targets/avr/cost.yaml from calibrated costs (the classes the C28x model prices, on the AVR)."""
     by: dict[str, dict] = {}
     for (cls, param), c in sorted(costs.items(), key=lambda kv: (kv[0][0], -999 if kv[0][1] is None else kv[0][1])):
         by.setdefault(cls, {})[param] = round(c, 1)
@@ -258,7 +258,7 @@ def write_avr_model(costs: dict[tuple[str, int | None], float], path: Path) -> N
     model_ops["loop_iteration"]["sequence"] = "the duty load (a table load) and the counter's increment, compare, branch"
     doc = {
         "target": "avr", "chip": "ATmega2560 (simavr, 16 MHz)", "clock_hz": 16.0e6,
-        "sources": {"SIMAVR": "calibrated: each class timed alone in simavr (codegen/avr_timing.py), slowest of "
+        "sources": {"SIMAVR": "calibrated: each class timed alone in simavr (codegen/targets/avr/measure.py), slowest of "
                               f"{SAMPLES} operand pairs, avr-gcc {' '.join(AVR_FLAGS)}",
                     "AVR": "modelled from the AVR instruction set manual's cycle counts"},
         "ops": model_ops, "isr": {}, "adc_latency": {"cycles": 0},
@@ -297,7 +297,7 @@ class Check:
 
 def _path_prediction(comp, vec, model, worst: float) -> np.ndarray:
     """Each vector's cycles on the path it takes, from the audit's worst path: less, per if
-    (codegen.branches) where it runs the shorter arm, the difference of the arms, and per
+    (codegen.core.branches) where it runs the shorter arm, the difference of the arms, and per
     ratio01 on its path that skips the division (n >= m), the division's saving."""
     g = comp.graph
     order = list(prologue_nodes(g, branches.outputs(g)))
@@ -309,7 +309,7 @@ def _path_prediction(comp, vec, model, worst: float) -> np.ndarray:
 
     def on_eval(i, n, vals):
         if n.op == "ratio01":
-            p = ops.plan(n, [g.nodes[a] for a in n.args])
+            p = qformat.plan(n, [g.nodes[a] for a in n.args])
             a, b = (align(v, qf, qt) for v, (qf, qt) in zip(vals, p["align"]))
             skips = np.broadcast_to(a >= b, (n_vec,)).astype(np.int64)     # once per evaluation (a loop's: per candidate)
             ratios[i] = ratios.get(i, 0) + skips
