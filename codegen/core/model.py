@@ -723,10 +723,47 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev, pwm_periods: int
     CCM or DCM is decided by a comparison; the DCM slope is multiplied by s^2 > 0 (u = 1)
     or 2 s (u = 0) to clear the division by s. ``current_term: sample`` tracks the
     period-end current instead."""
+    slope = _locator_slope(let, ctl, u_, x0, coeffs, i_ref, d_ss, d_prev, pwm_periods)
+    lo = _bisect_slope(let, ctl.duty_set, u_, slope)
+    _window_start(let, ctl, u_, lo, slope)
+
+
+class _Binder:
+    """Names each coefficient of a locator polynomial once (``loc<k>_u<u>_d<n>``)."""
+
+    def __init__(self, let, u_: int):
+        self.let, self.u_, self.k = let, u_, 0
+
+    def __call__(self, p: "_Poly", what: str) -> "_Poly":
+        k, self.k = self.k, self.k + 1
+        return _Poly([self.let(f"loc{k}_u{self.u_}_d{n}", c_, f"locator: the d^{n} coefficient of {what}")
+                      for n, c_ in enumerate(p.c)])
+
+
+def _horner(p: "_Poly", d_):
+    acc = p.c[-1]
+    for c_ in reversed(p.c[:-1]):
+        acc = acc * d_ + c_
+    return acc
+
+
+@dataclass(frozen=True)
+class _LocatorTerms:
+    """What the slope polynomials of one pattern are built from (see :func:`_locate`)."""
+    i0: object
+    m: object                 # i_L rise per period, switch on
+    s: object                 # i_L fall per period, switch off
+    e_0: object               # V_o - v_C^{k+1} without the diode's charge
+    i_ref: object
+    pen: "_Poly"              # the duty penalties' slope
+    k: int                    # sampling.pwm_periods
+    average: bool             # controller.current_term: average (else the period-end sample)
+
+
+def _locator_slope(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev, pwm_periods: int):
+    """dJ/dd (Eq. 27) as a function of the tried duty, on the locator's first-order model:
+    the CCM test and the CCM and DCM slope polynomials, bound once, evaluated by Horner."""
     a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
-    D = ctl.duty_set
-    M = len(D)
-    step = (D[-1] - D[0]) / (M - 1)
     i0 = sp.Max(x0[0], 0)
     m = let(f"m_on_u{u_}", a_on_ii * i0 + b_v, "locator: i_L rise per period, switch on (Euler)")
     s = let(f"s_off_u{u_}", -(a_ii * i0 + a_iv * x0[1] + b_v), "locator: i_L fall per period, switch off (Euler)")
@@ -734,78 +771,89 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev, pwm_periods: int
     # v_C^{k+1} = v_0 (1 + k a_vv) + k a_vi Q_off, the tracked average gains (k - 1)/2 (i_end - i_0)
     # and the current change k (i_end - i_0); k = 1 is the paper's one period
     k = pwm_periods
-    a_vi_k = a_vi * k
     e_0 = let(f"e_0_u{u_}", V_o - x0[1] * (1 + k * a_vv), "locator: V_o - v_C^{k+1} without the diode's charge")
-    drift = sp.Rational(k - 1, 2)
-    average = ctl.current_term == "average"
-
-    def penalty(d_):
-        p = lam_d * (d_ - d_ss)
-        return p + lam_dd * (d_ - d_prev) if ctl.lambda_dd else p
-
-    D_, one = _Poly([0, 1]), _Poly([1])
-    H = one - D_                                             # h = 1 - d
-    names = iter(range(1000))
-
-    def bind(p: "_Poly", what: str) -> "_Poly":             # each coefficient once, named
-        k = next(names)
-        return _Poly([let(f"loc{k}_u{u_}_d{n}", c_, f"locator: the d^{n} coefficient of {what}")
-                      for n, c_ in enumerate(p.c)])
+    D_ = _Poly([0, 1])
     pen = (D_ - d_ss) * lam_d + ((D_ - d_prev) * lam_dd if ctl.lambda_dd else _Poly([0]))
-    di_ccm = _Poly([0])                     # lambda_di (i_end - i_0) i_end', i_end continued into DCM as in the cost
-    lam_k = _S(LAMBDA_DI_K)
+    x = _LocatorTerms(i0, m, s, e_0, i_ref, pen, k, ctl.current_term == "average")
+    bind = _Binder(let, u_)
     if u_ == 1:
-        i1 = bind(one * i0 + D_ * m, "i_1 = i_0 + d m")
-        ccm = i1 - H * s
-        q_off = bind(H * (i1 - H * (s / 2)), "the diode charge in CCM")
-        if k == 1:
-            r, di = ((bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off, "i_ref - i_avg"),
-                      H * (m + s)) if average else (bind(one * i_ref - i1 + H * s, "i_ref - i_end"), one * (m + s)))
-        elif average:
-            r = bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off - (i1 - H * s - one * i0) * drift,
-                     "i_ref - i_avg")
-            di = H * (m + s) + one * (drift * (m + s))
-        else:
-            r, di = bind(one * (i_ref - i0) - (i1 - H * s - one * i0) * k, "i_ref - i_end"), one * (k * (m + s))
-        if ctl.lambda_di and k == 1:                         # i_end = i_1 - h s, continued below 0 in DCM
-            di_ccm = bind(i1 - H * s - one * i0, "i_end - i_0") * (lam_k * (m + s))
-        elif ctl.lambda_di:     # k (i_end - i_0) enters J through huber(): its slope is added at each tried duty
-            e_end = bind((i1 - H * s - one * i0) * k, "k (i_end - i_0), continued below 0 in DCM")
-        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi_k) * (H * (m + s) - i1) * (w_v * a_vi_k) + pen + di_ccm
-        s_e = bind(one * (s * e_0) - i1 * i1 * (a_vi_k / 2), "s (V_o - v_C^{k+1}) in DCM")
-        dcm_i = (bind((one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2)) * s - i1 * i1 * sp.Rational(1, 2)
-                      + one * (drift * s * i0), "s (i_ref - i_avg) in DCM") * i1 * (-w_i * (s + m))
-                 ) if average else _Poly([0])
-        J_dcm = dcm_i - s_e * i1 * (w_v * a_vi_k * m) + (pen + di_ccm) * s ** 2
+        ccm, J_ccm, J_dcm, e_end = _on_first_polys(bind, x, a_vi, bool(ctl.lambda_di))
     else:
-        assert k == 1, "the off-first locator models one switching period (codegen.spec.parse._solver refuses k > 1)"
-        ccm = one * i0 - H * s
-        q_off = bind(H * (one * i0 - H * (s / 2)), "the diode charge in CCM")
-        if average:
-            r, di = bind(one * (i_ref - i0 + s / 2) - D_ * D_ * ((s + m) / 2), "i_ref - i_avg"), D_ * (s + m)
-            r_dcm, di_dcm = bind(one * (2 * s * i_ref - i0 ** 2) - D_ * D_ * (s * m), "2 s (i_ref - i_avg) in DCM"), D_ * m
-        else:
-            r, di = bind(one * (i_ref - i0) + H * s - D_ * m, "i_ref - i_end"), one * (s + m)
-            r_dcm, di_dcm = bind(one * (2 * s * i_ref) - D_ * (2 * s * m), "2 s (i_ref - i_end) in DCM"), one * m
-        if ctl.lambda_di:                                    # i_end = i_0 - h s + d m, continued in DCM
-            di_ccm = bind(D_ * m - H * s, "i_end - i_0") * (lam_k * (m + s))
-        J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * s - one * i0) * (w_v * a_vi) + pen + di_ccm
-        J_dcm = r_dcm * di_dcm * (-w_i) + (pen + di_ccm) * (2 * s)    # Q_off = i_0^2/(2 s): no v_C slope
+        ccm, J_ccm, J_dcm, e_end = _off_first_polys(bind, x, a_vi, bool(ctl.lambda_di))
     polys = [bind(ccm, "the CCM test (>= 0: CCM)"), bind(J_ccm, "dJ/dd in CCM"), bind(J_dcm, "dJ/dd in DCM, scaled")]
-
-    def horner(p: "_Poly", d_):
-        acc = p.c[-1]
-        for c_ in reversed(p.c[:-1]):
-            acc = acc * d_ + c_
-        return acc
+    lam_k = _S(LAMBDA_DI_K)
 
     def slope(d_):                  # dJ/dd at d_ (DCM: scaled), CCM or DCM by the test
         if k == 1 or not ctl.lambda_di:
-            return select(ge(horner(polys[0], d_), 0), horner(polys[1], d_), horner(polys[2], d_))
+            return select(ge(_horner(polys[0], d_), 0), _horner(polys[1], d_), _horner(polys[2], d_))
         # huber's slope: lambda_di times the error clamped to +-i_L,hi, times its own slope k (m + s)
-        di_t = clamp(horner(e_end, d_), -i_hi, i_hi) * (lam_k * k * (m + s))
-        return select(ge(horner(polys[0], d_), 0), horner(polys[1], d_) + di_t, horner(polys[2], d_) + di_t * s ** 2)
+        di_t = clamp(_horner(e_end, d_), -i_hi, i_hi) * (lam_k * k * (m + s))
+        return select(ge(_horner(polys[0], d_), 0), _horner(polys[1], d_) + di_t,
+                      _horner(polys[2], d_) + di_t * s ** 2)
+    return slope
 
+
+def _on_first_polys(bind: _Binder, x: _LocatorTerms, a_vi, lambda_di: bool):
+    """u = 1 (on first): i_1 = i_0 + d m, CCM when i_1 >= s h. Returns the CCM test, the CCM
+    and DCM slopes and, with k > 1 and lambda_di, k (i_end - i_0) for huber's slope."""
+    D_, one = _Poly([0, 1]), _Poly([1])
+    H = one - D_                                             # h = 1 - d
+    i0, m, s, e_0, i_ref, k = x.i0, x.m, x.s, x.e_0, x.i_ref, x.k
+    drift = sp.Rational(k - 1, 2)
+    a_vi_k = a_vi * k
+    lam_k = _S(LAMBDA_DI_K)
+    di_ccm, e_end = _Poly([0]), None        # lambda_di (i_end - i_0) i_end', i_end continued into DCM as in the cost
+    i1 = bind(one * i0 + D_ * m, "i_1 = i_0 + d m")
+    ccm = i1 - H * s
+    q_off = bind(H * (i1 - H * (s / 2)), "the diode charge in CCM")
+    if k == 1:
+        r, di = ((bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off, "i_ref - i_avg"),
+                  H * (m + s)) if x.average else (bind(one * i_ref - i1 + H * s, "i_ref - i_end"), one * (m + s)))
+    elif x.average:
+        r = bind(one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2) - q_off - (i1 - H * s - one * i0) * drift,
+                 "i_ref - i_avg")
+        di = H * (m + s) + one * (drift * (m + s))
+    else:
+        r, di = bind(one * (i_ref - i0) - (i1 - H * s - one * i0) * k, "i_ref - i_end"), one * (k * (m + s))
+    if lambda_di and k == 1:                                 # i_end = i_1 - h s, continued below 0 in DCM
+        di_ccm = bind(i1 - H * s - one * i0, "i_end - i_0") * (lam_k * (m + s))
+    elif lambda_di:             # k (i_end - i_0) enters J through huber(): its slope is added at each tried duty
+        e_end = bind((i1 - H * s - one * i0) * k, "k (i_end - i_0), continued below 0 in DCM")
+    J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi_k) * (H * (m + s) - i1) * (w_v * a_vi_k) + x.pen + di_ccm
+    s_e = bind(one * (s * e_0) - i1 * i1 * (a_vi_k / 2), "s (V_o - v_C^{k+1}) in DCM")
+    dcm_i = (bind((one * i_ref - D_ * (i1 + one * i0) * sp.Rational(1, 2)) * s - i1 * i1 * sp.Rational(1, 2)
+                  + one * (drift * s * i0), "s (i_ref - i_avg) in DCM") * i1 * (-w_i * (s + m))
+             ) if x.average else _Poly([0])
+    J_dcm = dcm_i - s_e * i1 * (w_v * a_vi_k * m) + (x.pen + di_ccm) * s ** 2
+    return ccm, J_ccm, J_dcm, e_end
+
+
+def _off_first_polys(bind: _Binder, x: _LocatorTerms, a_vi, lambda_di: bool):
+    """u = 0 (off first): CCM when i_0 >= s h; in DCM Q_off = i_0^2/(2 s) has no slope in d."""
+    assert x.k == 1, "the off-first locator models one switching period (codegen.spec.parse._solver refuses k > 1)"
+    D_, one = _Poly([0, 1]), _Poly([1])
+    H = one - D_
+    i0, m, s, e_0, i_ref = x.i0, x.m, x.s, x.e_0, x.i_ref
+    di_ccm = _Poly([0])
+    ccm = one * i0 - H * s
+    q_off = bind(H * (one * i0 - H * (s / 2)), "the diode charge in CCM")
+    if x.average:
+        r, di = bind(one * (i_ref - i0 + s / 2) - D_ * D_ * ((s + m) / 2), "i_ref - i_avg"), D_ * (s + m)
+        r_dcm, di_dcm = bind(one * (2 * s * i_ref - i0 ** 2) - D_ * D_ * (s * m), "2 s (i_ref - i_avg) in DCM"), D_ * m
+    else:
+        r, di = bind(one * (i_ref - i0) + H * s - D_ * m, "i_ref - i_end"), one * (s + m)
+        r_dcm, di_dcm = bind(one * (2 * s * i_ref) - D_ * (2 * s * m), "2 s (i_ref - i_end) in DCM"), one * m
+    if lambda_di:                                            # i_end = i_0 - h s + d m, continued in DCM
+        di_ccm = bind(D_ * m - H * s, "i_end - i_0") * (_S(LAMBDA_DI_K) * (m + s))
+    J_ccm = r * di * (-w_i) - (one * e_0 - q_off * a_vi) * (H * s - one * i0) * (w_v * a_vi) + x.pen + di_ccm
+    J_dcm = r_dcm * di_dcm * (-w_i) + (x.pen + di_ccm) * (2 * s)
+    return ccm, J_ccm, J_dcm, None
+
+
+def _bisect_slope(let, D, u_: int, slope):
+    """log2(M) levels of select(): the last index the cost is known to fall to."""
+    M = len(D)
+    step = (D[-1] - D[0]) / (M - 1)
     lo = sp.Integer(0)
     b = 1 << ((M - 1).bit_length() - 1)
     level = 0
@@ -819,11 +867,18 @@ def _locate(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev, pwm_periods: int
                  "locator: the last index the cost is known to fall to")
         b >>= 1
         level += 1
+    return lo
+
+
+def _window_start(let, ctl, u_: int, lo, slope) -> None:
+    """The first index of the K = solver_window duties the candidate loop evaluates."""
+    D = ctl.duty_set
+    M = len(D)
     K = ctl.solver_window
     if K % 2:                # odd K: the window is centred on the located index
         start = lo - (K - 1) // 2
     else:                    # even K: one more test, at the located duty itself, says on which side
-        d_lo = let(f"d_lo_u{u_}", D[0] + step * lo, "locator: the located duty")
+        d_lo = let(f"d_lo_u{u_}", D[0] + (D[-1] - D[0]) / (M - 1) * lo, "locator: the located duty")
         g = let(f"dJ_lo_u{u_}", slope(d_lo), "locator: dJ/dd at the located duty (DCM: times s^2 or 2 s)")
         start = lo - K // 2 + 1 - ge(g, 0)       # still falling there: the window reaches right of it
     let(window_start_name(u_), clamp(start, 0, M - K),

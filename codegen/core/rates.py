@@ -50,17 +50,25 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
     """Partition ``g`` (analysed, hardened) into the step and the update (module docstring)."""
     slow = _slow_flags(g, set(slow_state))
     owned = {st: g.state_update[st] for st in update_owned}
-    step_roots = {k: v for k, v in g.prologue_out.items() if not slow[v]}
-    # what the step needs from the slow side: operands of fast nodes, and slow step outputs
+    step_state = {st: src for st, src in g.state_update.items() if st not in owned}
+    outputs = [k for k, v in g.prologue_out.items() if slow[v]
+               and (k in contract.names(contract.DIAGNOSTICS) or k in step_state.values())]
+    cut, copies = _cut(g, slow, outputs)
+    names = _handover_names(g, cut, owned)
+    step = _step_graph(g, slow, owned, step_state, outputs, names, copies)
+    update, handover = _update_graph(g, slow, owned, cut, names)
+    return Split(replace(step, update=update, handover=handover), update, handover)
+
+
+def _cut(g: Graph, slow: list[bool], outputs: list[str]) -> tuple[list[int], set[int]]:
+    """The slow nodes the step reads (operands of fast nodes, and slow step outputs), each
+    handed over; a copy (x * 2^e keeping x's integer, free in the number format) stays in
+    the step over its operand's hand-over. Returns (the cut, the copies)."""
     needed: set[int] = set()
     for i, n in enumerate(g.nodes):
         if not slow[i]:
             needed.update(a for a in n.args if slow[a])
-    step_state = {st: src for st, src in g.state_update.items() if st not in owned}
-    outputs = [k for k, v in g.prologue_out.items() if slow[v]
-               and (k in contract.names(contract.DIAGNOSTICS) or k in step_state.values())]
     needed.update(g.prologue_out[k] for k in outputs)
-    # a copy (x * 2^e keeping x's integer, free) stays in the step over its operand's hand-over
     copies: set[int] = set()
     todo = [i for i in needed if g.nodes[i].op not in LEAF_OPS]
     cut_set: set[int] = set()
@@ -74,9 +82,12 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
                 todo.append(a)
         else:
             cut_set.add(i)
-    cut = sorted(cut_set)
+    return sorted(cut_set), copies
 
-    # the handed-over values' names: the binding a node is the root of, else binding_k
+
+def _handover_names(g: Graph, cut: list[int], owned: dict[str, str]) -> dict[int, str]:
+    """The handed-over values' names: the state the update owns where it is stored at that
+    state's Q, else the binding a node is the root of, else binding_k."""
     root_of = {v: k for k, v in g.prologue_out.items()}
     leaf_q = {n.name: n.q for n in g.nodes if n.op in LEAF_OPS and n.name}
     alias = {g.prologue_out[src]: st for st, src in owned.items()
@@ -85,8 +96,12 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
     for k, i in enumerate(cut):
         n = g.nodes[i]
         names[i] = alias.get(i) or root_of.get(i) or f"{n.binding or 'slow'}_{k}"
+    return names
 
-    # the step: fast nodes; each cut node becomes a param leaf
+
+def _step_graph(g: Graph, slow, owned, step_state, outputs, names, copies) -> Graph:
+    """The step: the fast nodes; each cut node becomes a param leaf."""
+    step_roots = {k: v for k, v in g.prologue_out.items() if not slow[v]}
     new: list[Node] = []
     mapping: dict[int, int] = {}
     for i, n in enumerate(g.nodes):
@@ -105,9 +120,12 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
                  {u: {k: mapping[v] for k, v in p.items()} for u, p in g.candidate_out.items()},
                  g.duty_set, step_state, g.leaf_intervals, g.docs, window=g.window, cost_shift=g.cost_shift,
                  number_format=g.number_format)
-    step = dead_code(step)
+    return dead_code(step)
 
-    # the update: the slow nodes, storing the handed-over values and its own state
+
+def _update_graph(g: Graph, slow, owned, cut, names) -> tuple[Graph, dict[str, str]]:
+    """The update: the slow nodes, storing the handed-over values and its own state. Returns
+    (its graph, params field -> the binding it hands over)."""
     upd_nodes: list[Node] = []
     umap: dict[int, int] = {}
     for i, n in enumerate(g.nodes):
@@ -117,6 +135,7 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
             n = evolve(n, op="param")                 # G_hat: read from and written to the params struct
         upd_nodes.append(evolve(n, args=tuple(umap[a] for a in n.args), variant=False, table=False))
         umap[i] = len(upd_nodes) - 1
+    root_of = {v: k for k, v in g.prologue_out.items()}
     out = {names[i]: umap[i] for i in cut}
     handover = {names[i]: root_of.get(i, g.nodes[i].binding or "") for i in cut}
     for st, src in owned.items():
@@ -130,5 +149,5 @@ def split(g: Graph, slow_state: tuple[str, ...], update_owned: tuple[str, ...]) 
     remap = {old: k for k, old in enumerate(keep)}
     update = update.remap([evolve(update.nodes[i], args=tuple(remap[a] for a in update.nodes[i].args)) for i in keep],
                           remap)
-    return Split(replace(step, update=update, handover=handover), update, handover)
+    return update, handover
 

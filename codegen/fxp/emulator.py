@@ -1,7 +1,7 @@
 """Bit-exact emulator: the IR interpreted in numpy int64, vectorised over test vectors.
 
 It computes exactly what the generated C computes (same node order, same integer
-recipes from the operation table, :mod:`codegen.core.ops`), and alongside each value a per-vector bound on
+recipes as the Q format's lowering of each operation, :mod:`codegen.fxp.qformat`), and alongside each value a per-vector bound on
 its distance from the real-valued result (running error analysis).
 """
 from __future__ import annotations
@@ -86,87 +86,108 @@ def run_straight(g: Graph, leaves: dict[str, np.ndarray]) -> tuple[dict[int, np.
     return vals, errs
 
 
+class _Nodes:
+    """Every node's value (int64, per vector) and running error bound, as the C evaluates
+    them: leaves and constants first, then each node on request (a table node reads its row)."""
+
+    def __init__(self, g: Graph, leaves: dict[str, np.ndarray], with_errors: bool, on_eval):
+        self.g, self.with_errors, self.on_eval = g, with_errors, on_eval
+        self.n_vec = len(next(iter(leaves.values())))
+        self.vals: dict[int, np.ndarray] = {}
+        self.errs: dict[int, np.ndarray] = {}
+        self.loopvar = None
+        for i, n in enumerate(g.nodes):
+            if n.op in ("input", "state", "param"):
+                self.vals[i] = np.asarray(leaves[n.name], dtype=np.int64)
+                self.errs[i] = np.zeros(self.n_vec)
+            elif n.op == "loopvar":
+                self.loopvar = i
+            elif n.op == "const":
+                self.vals[i] = np.full(self.n_vec, qformat.plan(n, [])["int"], dtype=np.int64)
+                self.errs[i] = np.full(self.n_vec, n.err)
+        self.tables = table_values(g)
+
+    def ev(self, i: int, j=0) -> None:
+        n, vals, errs, n_vec = self.g.nodes[i], self.vals, self.errs, self.n_vec
+        if n.table:       # j: one index, or one per vector (the structured solver's window)
+            vals[i] = np.broadcast_to(self.tables[i][0][j], (n_vec,)).astype(np.int64)
+            errs[i] = np.broadcast_to(self.tables[i][1][j], (n_vec,))
+            return
+        args = [self.g.nodes[a] for a in n.args]
+        if self.on_eval is not None:
+            self.on_eval(i, n, [vals[a] for a in n.args])
+        v = qformat.evaluate(n, args, [vals[a] for a in n.args])
+        vals[i] = np.broadcast_to(v, (n_vec,)).astype(np.int64)
+        if self.with_errors:
+            errs[i] = np.broadcast_to(qformat.running_error(n, args, [vals[a] for a in n.args],
+                                                            [errs[a] for a in n.args]), (n_vec,))
+
+
+class _ArgMin:
+    """Eq. 28 as the C's loop keeps it: the best candidate so far and its payloads (each at
+    its payload Q), ties to the lowest index as the enumeration; every candidate's J kept."""
+
+    def __init__(self, g: Graph, n_vec: int, with_errors: bool):
+        M = len(g.duty_set)
+        self.g, self.M, self.with_errors = g, M, with_errors
+        self.names = list(next(iter(g.candidate_out.values())))
+        self.best_q = {k: payload_q(g, k) for k in self.names}
+        self.best = {k: np.zeros(n_vec, dtype=np.int64) for k in self.names}
+        self.best_err = {k: np.zeros(n_vec) for k in self.names}
+        self.best_J = np.full(n_vec, F.INT32_MAX, dtype=np.int64)
+        self.best_k = np.zeros(n_vec, dtype=np.int64)
+        self.J_all = np.full((n_vec, 2 * M), F.INT32_MAX, dtype=np.int64)   # a candidate not evaluated stays at INT32_MAX
+        self.J_err = np.zeros((n_vec, 2 * M))
+        self.J_q = [0, 0]                      # per u; a pattern the spec leaves out keeps 0 (its J stays INT32_MAX)
+        self.rows = np.arange(n_vec)
+        self.evaluated = np.zeros((n_vec, 2 * M), dtype=bool)
+
+    def offer(self, u_: int, j, nodes: _Nodes) -> None:
+        """Candidate k = u M + j, its payloads just evaluated."""
+        g, rows, vals, errs = self.g, self.rows, nodes.vals, nodes.errs
+        out = g.candidate_out[u_]
+        jn = g.nodes[out["J"]]
+        self.J_q[u_] = jn.q
+        k = u_ * self.M + j
+        self.evaluated[rows, k] = True
+        self.J_all[rows, k] = vals[out["J"]]
+        if self.with_errors:
+            self.J_err[rows, k] = errs[out["J"]]
+        J_c = F.align(vals[out["J"]], jn.q, self.best_q["J"])
+        better = (J_c < self.best_J) | ((J_c == self.best_J) & (k < self.best_k))   # ties: the lowest index
+        self.best_J = np.where(better, J_c, self.best_J)
+        self.best_k = np.where(better, k, self.best_k)
+        for name in self.names:
+            node = g.nodes[out[name]]
+            self.best[name] = np.where(better, F.align(vals[out[name]], node.q, self.best_q[name]), self.best[name])
+            if self.with_errors:
+                e = errs[out[name]] + F.shift_loss(node.q, self.best_q[name])
+                self.best_err[name] = np.where(better, e, self.best_err[name])
+
+
 def run(g: Graph, leaves: dict[str, np.ndarray], with_errors: bool = True, on_eval=None) -> StepResult:
     """Evaluate the step for every vector; ``leaves`` maps input/state names to int arrays.
     ``on_eval(i, node, operand values)``, if given, sees every evaluation (e.g. which branch
     a ratio01 takes, for the timing check)."""
-    n_vec = len(next(iter(leaves.values())))
-    vals: dict[int, np.ndarray] = {}
-    errs: dict[int, np.ndarray] = {}
-    loopvar = None
-    for i, n in enumerate(g.nodes):
-        if n.op in ("input", "state", "param"):
-            vals[i] = np.asarray(leaves[n.name], dtype=np.int64)
-            errs[i] = np.zeros(n_vec)
-        elif n.op == "loopvar":
-            loopvar = i
-        elif n.op == "const":
-            vals[i] = np.full(n_vec, qformat.plan(n, [])["int"], dtype=np.int64)
-            errs[i] = np.full(n_vec, n.err)
-
-    tables = table_values(g)
-
-    def ev(i, j=0):
-        n = g.nodes[i]
-        if n.table:       # j: one index, or one per vector (the structured solver's window)
-            vals[i] = np.broadcast_to(tables[i][0][j], (n_vec,)).astype(np.int64)
-            errs[i] = np.broadcast_to(tables[i][1][j], (n_vec,))
-            return
-        args = [g.nodes[a] for a in n.args]
-        if on_eval is not None:
-            on_eval(i, n, [vals[a] for a in n.args])
-        v = qformat.evaluate(n, args, [vals[a] for a in n.args])
-        vals[i] = np.broadcast_to(v, (n_vec,)).astype(np.int64)
-        if with_errors:
-            errs[i] = np.broadcast_to(qformat.running_error(n, args, [vals[a] for a in n.args],
-                                                       [errs[a] for a in n.args]), (n_vec,))
-
+    nodes = _Nodes(g, leaves, with_errors, on_eval)
+    n_vec = nodes.n_vec
     for i in prologue_nodes(g):
-        ev(i)
-
-    M = len(g.duty_set)
-    q_d = g.nodes[loopvar].q
+        nodes.ev(i)
+    q_d = g.nodes[nodes.loopvar].q
     d_table = np.array(duty_table(g), dtype=np.int64)
     d_err = np.abs(np.array(g.duty_set) - d_table * 2.0 ** -q_d)
-    names = list(next(iter(g.candidate_out.values())))
-    best_q = {k: payload_q(g, k) for k in names}
-    best = {k: np.zeros(n_vec, dtype=np.int64) for k in names}
-    best_err = {k: np.zeros(n_vec) for k in names}
-    best_J = np.full(n_vec, F.INT32_MAX, dtype=np.int64)
-    best_k = np.zeros(n_vec, dtype=np.int64)
-    J_all = np.full((n_vec, 2 * M), F.INT32_MAX, dtype=np.int64)     # a candidate not evaluated stays at INT32_MAX
-    J_err = np.zeros((n_vec, 2 * M))
-    J_q = [0, 0]                               # per u; a pattern the spec leaves out keeps 0 (its J stays INT32_MAX)
-    rows = np.arange(n_vec)
-    evaluated = np.zeros((n_vec, 2 * M), dtype=bool)
+    best = _ArgMin(g, n_vec, with_errors)
     for u_ in sorted(g.candidate_out):
         body = loop_body(g, u_)
-        out = g.candidate_out[u_]
-        jn = g.nodes[out["J"]]
-        J_q[u_] = jn.q
         for entry in g.candidate_indices(u_):
-            j = window_index(g, vals, u_) + int(entry) if isinstance(entry, str) else np.full(n_vec, entry)
-            vals[loopvar] = d_table[j]
-            errs[loopvar] = d_err[j]
+            j = window_index(g, nodes.vals, u_) + int(entry) if isinstance(entry, str) else np.full(n_vec, entry)
+            nodes.vals[nodes.loopvar] = d_table[j]
+            nodes.errs[nodes.loopvar] = d_err[j]
             for i in body:
-                ev(i, j)
-            k = u_ * M + j
-            evaluated[rows, k] = True
-            J_all[rows, k] = vals[out["J"]]
-            if with_errors:
-                J_err[rows, k] = errs[out["J"]]
-            J_c = F.align(vals[out["J"]], jn.q, best_q["J"])
-            better = (J_c < best_J) | ((J_c == best_J) & (k < best_k))     # ties: the lowest index, as enumeration
-            best_J = np.where(better, J_c, best_J)
-            best_k = np.where(better, k, best_k)
-            for name in names:
-                node = g.nodes[out[name]]
-                best[name] = np.where(better, F.align(vals[out[name]], node.q, best_q[name]), best[name])
-                if with_errors:
-                    e = errs[out[name]] + F.shift_loss(node.q, best_q[name])
-                    best_err[name] = np.where(better, e, best_err[name])
-    outputs = dict(best)
+                nodes.ev(i, j)
+            best.offer(u_, j, nodes)
+    outputs = dict(best.best)
     for name, idx in g.prologue_out.items():
-        outputs[name] = vals[idx] if idx in vals else np.full(n_vec, qformat.plan(g.nodes[idx], [])["int"])
-    return StepResult(u=best_k // M, d_index=best_k % M, outputs=outputs, J_all=J_all,
-                      J_all_q=tuple(J_q), J_err=J_err, pred_err=best_err, evaluated=evaluated)
+        outputs[name] = nodes.vals[idx] if idx in nodes.vals else np.full(n_vec, qformat.plan(g.nodes[idx], [])["int"])
+    return StepResult(u=best.best_k // best.M, d_index=best.best_k % best.M, outputs=outputs, J_all=best.J_all,
+                      J_all_q=tuple(best.J_q), J_err=best.J_err, pred_err=best.best_err, evaluated=best.evaluated)

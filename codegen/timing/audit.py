@@ -300,67 +300,95 @@ def _task_row(model: CostModel, fc, budget_cycles: float, rate_hz: float, core: 
             "code_words": fc.words, "stack_words": fc.stack_words, "breakdown": fc.breakdown(model)}
 
 
+class _Tasks:
+    """The audit's functions as they are added: each with its budget, rate and core, and the
+    load it puts on that core."""
+
+    def __init__(self, model: CostModel, period_cycles: int, f_pwm: float):
+        self.model, self.period_cycles, self.f_pwm = model, period_cycles, f_pwm
+        self.fns: dict[str, dict] = {}
+        self.costs: list[FunctionCost] = []
+        self.load: dict[str, float] = {}
+
+    def add(self, parts: list[FunctionCost], every: int, core: str) -> None:
+        """Functions that run once in ``every`` control periods on ``core``."""
+        budget = every * self.period_cycles
+        for fc in parts:
+            self.fns[fc.name] = _task_row(self.model, fc, budget, self.f_pwm / every, core)
+        self.costs += parts
+        self.load[core] = self.load.get(core, 0.0) + sum(fc.cycles for fc in parts) / budget
+
+
 def audit(comp, target: str | None = None) -> dict:
     """The audit of a compiled spec (codegen.pipeline.Compiled) on ``target`` (default: the
     spec's own, target.name)."""
     model = load_target(target or comp.spec.target.name)
     spec, g = comp.spec, comp.c_graph
-    name = spec.c_prefix
     period_cycles = cycles_per_period(model, spec)
-    f_pwm = contract.pwm_frequency_hz(spec) / spec.pwm_periods     # the ISR's rate: one per control period
+    tasks = _Tasks(model, period_cycles, contract.pwm_frequency_hz(spec) / spec.pwm_periods)  # one ISR a control period
+    step, over, over_rows, adc_latency = _isr(comp, model, tasks)
+    _slow_tasks(comp, model, tasks)
+    for v in tasks.fns.values():
+        v["fits"] = bool(v["cycles"] <= v["budget_cycles"])
+    # CPU1 holds the step; the PINN's code, constants and weight tables live with CPU2 (DESIGN §8)
+    data_words = _data_words(comp)
+    stack_words = step.stack_words + int(model.memory.get("stack_context_words", 0))
+    memory = _memory(comp, model, tasks.costs, step.words, data_words + stack_words)
+    fits = all(v["fits"] for v in tasks.fns.values()) and all(x <= 1.0 for x in tasks.load.values()) \
+        and all(m["fits"] for m in memory.values())
+    return {
+        "target": model.name, "chip": model.chip, "clock_hz": model.clock_hz, "spec": spec.name,
+        "period_cycles": period_cycles, "adc_latency_cycles": adc_latency,
+        "isr_budget_cycles": period_cycles - adc_latency,
+        "functions": tasks.fns, "isr_overhead": over_rows, "cpu_load": tasks.load,
+        "code_words": step.words, "data_words": data_words, "stack_words": stack_words, "memory": memory,
+        "unroll": emit.unrolled(spec, g), "M": len(g.duty_set), "solver": spec.controller.solver,
+        "candidates_per_step": sum(len(g.candidate_indices(u_)) for u_ in g.candidate_out), "fits": bool(fits),
+        "cost_model": {k: {"cycles": c.cycles, "words": c.words, "basis": c.basis, "source": c.source,
+                           "sequence": c.sequence} for k, c in model.ops.items()},
+        "sources": model.sources,
+    }
+
+
+def _isr(comp, model: CostModel, tasks: _Tasks):
+    """CPU1's ISR and the step inside it, every control period, within the period less the
+    ADC's sampling and conversion. Returns (the step's cost, the ISR's overhead, its rows,
+    the ADC latency)."""
+    spec, g = comp.spec, comp.c_graph
+    name = spec.c_prefix
     step = step_cost(model, g, f"{name}_step", emit.unrolled(spec, g), comp.program.stages)
     over, over_rows = isr_overhead(model, isr_features(comp), {"adc_sum": extra_conversions(spec)})
     adc_latency = sensed_adc_latency(model, spec)
-    isr_budget = period_cycles - adc_latency
-    fns = {
-        f"{name}_isr": {"cycles": step.cycles + over, "budget_cycles": isr_budget, "rate_hz": f_pwm, "core": "CPU1",
-                        "overhead_cycles": over},
-        f"{name}_step": {"cycles": step.cycles, "budget_cycles": isr_budget - over, "rate_hz": f_pwm, "core": "CPU1",
-                         "code_words": step.words, "stack_words": step.stack_words,
-                         "breakdown": step.breakdown(model), "stages": step.stages()},
-    }
-    costs = [step]
-    load = {"CPU1": (step.cycles + over) / period_cycles}
+    isr_budget = tasks.period_cycles - adc_latency
+    f_pwm = tasks.f_pwm
+    tasks.fns[f"{name}_isr"] = {"cycles": step.cycles + over, "budget_cycles": isr_budget, "rate_hz": f_pwm,
+                                "core": "CPU1", "overhead_cycles": over}
+    tasks.fns[f"{name}_step"] = {"cycles": step.cycles, "budget_cycles": isr_budget - over, "rate_hz": f_pwm,
+                                 "core": "CPU1", "code_words": step.words, "stack_words": step.stack_words,
+                                 "breakdown": step.breakdown(model), "stages": step.stages()}
+    tasks.costs.append(step)
+    tasks.load["CPU1"] = (step.cycles + over) / tasks.period_cycles
+    return step, over, over_rows, adc_latency
+
+
+def _slow_tasks(comp, model: CostModel, tasks: _Tasks) -> None:
+    """What runs beside the ISR, each at its own rate on its core (CPU2 on the F28379D): the
+    rate split's update, the PINN, the windowed identifier and the capacitor health monitor."""
+    spec, g = comp.spec, comp.c_graph
+    name = spec.c_prefix
     if g.update is not None:          # the slow task, every N periods; its result is due by the next window end
-        N = spec.update_every
         core = model.placement.get("update", {}).get("core", "CPU2")
-        upd = straight_cost(model, g.update, f"{name}_update", len(g.update.prologue_out))
-        fns[upd.name] = _task_row(model, upd, N * period_cycles, f_pwm / N, core)
-        costs.append(upd)
-        load[core] = load.get(core, 0.0) + upd.cycles / (N * period_cycles)
+        tasks.add([straight_cost(model, g.update, f"{name}_update", len(g.update.prologue_out))], spec.update_every, core)
     if comp.pinn is not None:
-        every = spec.pinn.update_every
-        slow_budget = every * period_cycles
-        pinn_fc = straight_cost(model, comp.pinn.graph, f"{name}_pinn", contract.PINN_N_OUT)
-        parts = [pinn_fc]
+        parts = [straight_cost(model, comp.pinn.graph, f"{name}_pinn", contract.PINN_N_OUT)]
         if comp.pinn.conversion is not None:
             parts.append(straight_cost(model, comp.pinn.conversion, f"{name}_params_from_pinn",
                                        len(comp.pinn.conversion.prologue_out)))
-        core = model.placement.get("pinn", {}).get("core", "CPU2")
-        for fc in parts:
-            fns[fc.name] = _task_row(model, fc, slow_budget, f_pwm / every, core)
-        costs += parts
-        load[core] = load.get(core, 0.0) + sum(fc.cycles for fc in parts) / slow_budget
+        tasks.add(parts, spec.pinn.update_every, model.placement.get("pinn", {}).get("core", "CPU2"))
     if comp.identifier is not None:   # once per identifier window of on-first periods, on the PINN's core
-        read = spec.pinn.identifier.every            # it reads an on-first period one period in this many
-        every = read * spec.pinn.identifier.window_periods
         core = model.placement.get("pinn", {}).get("core", "CPU2")
-        fc = straight_cost(model, comp.identifier.graph, f"{name}_identifier", len(contract.IDENTIFIER_OUTPUTS))
-        parts = [(fc, every)]
-        if comp.identifier.features is not None and "ident_features" in model.placement:
-            # its features (codegen/estimators/identifier_features.py, a template priced by its inventory, as the
-            # health monitor): a read per on-first period it reads, so one in pinn.identifier.every at
-            # worst, and the features once per window, before the network
-            c_text = comp.files[f"{name}_ident_features.c"]
-            parts += [(_inventory_cost(model, f"{name}_ident_observe", identifier_features.observe_inventory()), read),
-                      (_inventory_cost(model, f"{name}_ident_features",
-                                       identifier_features.features_inventory(c_text)), every)]
-        if comp.identifier.take is not None:       # the gate and the hand-over of L, after the network
-            parts.append((straight_cost(model, comp.identifier.take, f"{name}_ident_take", 1), every))
-        for fc, n in parts:
-            fns[fc.name] = _task_row(model, fc, n * period_cycles, f_pwm / n, core)
-            costs.append(fc)
-            load[core] = load.get(core, 0.0) + fc.cycles / (n * period_cycles)
+        for fc, n in _identifier_parts(comp, model):
+            tasks.add([fc], n, core)
     if comp.health is not None and "health" in model.placement:
         # the capacitor health monitor, CPU2's task on the periods the ISR hands it (docs/pinn.md):
         # one observed period in health.every, its solve once per window of those
@@ -370,20 +398,36 @@ def audit(comp, target: str | None = None) -> dict:
         for fc, n in ((_inventory_cost(model, f"{name}_health_observe", health_codegen.observe_inventory()), every),
                       (_inventory_cost(model, f"{name}_health_estimate", health_codegen.estimate_inventory(c_text)),
                        every * window)):
-            fns[fc.name] = _task_row(model, fc, n * period_cycles, f_pwm / n, core)
-            costs.append(fc)
-            load[core] = load.get(core, 0.0) + fc.cycles / (n * period_cycles)
-    for v in fns.values():
-        v["fits"] = bool(v["cycles"] <= v["budget_cycles"])
-    # CPU1 holds the step; the PINN's code, constants and weight tables live with CPU2 (DESIGN §8)
-    code_words = step.words
-    data_words = _data_words(comp)
-    stack_words = step.stack_words + int(model.memory.get("stack_context_words", 0))
-    mem = model.memory
+            tasks.add([fc], n, core)
+
+
+def _identifier_parts(comp, model: CostModel) -> list[tuple[FunctionCost, int]]:
+    """The windowed identifier's functions, each with the control periods it runs once in."""
+    spec, name = comp.spec, comp.spec.c_prefix
+    read = spec.pinn.identifier.every            # it reads an on-first period one period in this many
+    every = read * spec.pinn.identifier.window_periods
+    fc = straight_cost(model, comp.identifier.graph, f"{name}_identifier", len(contract.IDENTIFIER_OUTPUTS))
+    parts = [(fc, every)]
+    if comp.identifier.features is not None and "ident_features" in model.placement:
+        # its features (codegen/estimators/identifier_features.py, a template priced by its inventory, as the
+        # health monitor): a read per on-first period it reads, so one in pinn.identifier.every at
+        # worst, and the features once per window, before the network
+        c_text = comp.files[f"{name}_ident_features.c"]
+        parts += [(_inventory_cost(model, f"{name}_ident_observe", identifier_features.observe_inventory()), read),
+                  (_inventory_cost(model, f"{name}_ident_features",
+                                   identifier_features.features_inventory(c_text)), every)]
+    if comp.identifier.take is not None:       # the gate and the hand-over of L, after the network
+        parts.append((straight_cost(model, comp.identifier.take, f"{name}_ident_take", 1), every))
+    return parts
+
+
+def _memory(comp, model: CostModel, costs: list[FunctionCost], code_words: float, data_words: float) -> dict:
+    """Each memory block the functions use, against its capacity (cost.yaml's memory)."""
+    name, mem = comp.spec.c_prefix, model.memory
 
     def block(key: str, words: float) -> dict:
         return {"words": words, "capacity_words": mem.get(key, {}).get("words"), "block": mem.get(key, {}).get("block")}
-    memory = {"code": block("code", code_words), "data": block("data", data_words + stack_words)}
+    memory = {"code": block("code", code_words), "data": block("data", data_words)}
     if len(costs) > 1:
         cpu2 = costs[1:]          # the update (a rate split), the PINN, the identifier and the monitor share CPU2
         ident = {f"{name}_identifier", f"{name}_ident_observe", f"{name}_ident_features", f"{name}_ident_take"}
@@ -396,16 +440,4 @@ def audit(comp, target: str | None = None) -> dict:
             memory[key] = block(key, words + (memory[key]["words"] if key in memory else 0))
     for m in memory.values():
         m["fits"] = m["capacity_words"] is None or m["words"] <= m["capacity_words"]
-    fits = all(v["fits"] for v in fns.values()) and all(x <= 1.0 for x in load.values()) \
-        and all(m["fits"] for m in memory.values())
-    return {
-        "target": model.name, "chip": model.chip, "clock_hz": model.clock_hz, "spec": spec.name,
-        "period_cycles": period_cycles, "adc_latency_cycles": adc_latency, "isr_budget_cycles": isr_budget,
-        "functions": fns, "isr_overhead": over_rows, "cpu_load": load,
-        "code_words": code_words, "data_words": data_words, "stack_words": stack_words, "memory": memory,
-        "unroll": emit.unrolled(spec, g), "M": len(g.duty_set), "solver": spec.controller.solver,
-        "candidates_per_step": sum(len(g.candidate_indices(u_)) for u_ in g.candidate_out), "fits": bool(fits),
-        "cost_model": {k: {"cycles": c.cycles, "words": c.words, "basis": c.basis, "source": c.source,
-                           "sequence": c.sequence} for k, c in model.ops.items()},
-        "sources": model.sources,
-    }
+    return memory
