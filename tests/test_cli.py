@@ -67,7 +67,7 @@ def test_build_writes_report(tmp_path):
     assert out["reasons"]["timing_audit"] in report
 
 
-COMMANDS = ("new", "check", "generate", "verify", "vectors", "simulate", "netlist", "train", "identifiability", "audit",
+COMMANDS = ("targets", "new", "check", "generate", "verify", "vectors", "simulate", "netlist", "train", "identifiability", "audit",
             "build")
 
 

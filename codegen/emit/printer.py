@@ -131,8 +131,9 @@ class CPrinter:
             if n.op in LEAF_OPS:
                 continue
             args = [self.g.nodes[a] for a in n.args]
-            if qformat.is_copy(n, args):           # x * 2^e at the Q that keeps x's integer
-                self.alias[i] = n.args[qformat.plan(n, args)["pow2"][0]]
+            a = self.g.number_format.alias_of(n, args)     # e.g. x * 2^e at the Q that keeps x's integer
+            if a is not None:
+                self.alias[i] = a
                 continue
             name = _c_name(n.name) if n.name else None
             if name is None or name in used:

@@ -1,6 +1,6 @@
 # boost_12v_48v_1mhz: a starting spec written by `pecgen new` from V_in = 12.0 V, V_o = 48.0 V,
 # P = 100.0 W and f_sw = 1000.0 kHz. Every value below is derived from those four
-# (codegen/newspec.py); check the passives and the parasitics against the parts you buy.
+# (codegen/design/new.py); check the passives and the parasitics against the parts you buy.
 name: boost_12v_48v_1mhz
 description: >-
   12.0 V -> 48.0 V boost, 100.0 W, 1000.0 kHz (pecgen new).
@@ -26,9 +26,9 @@ sampling:
 controller:
   model: pwm
   current_term: average
-  # duty_set derived from the operating range (codegen/design.py) on whole ticks of the
+  # duty_set derived from the operating range (codegen/spec/formulas.py) on whole ticks of the
   # 100-tick PWM period; a step of one duty moves i_L by V_o dT / L per switching period,
-  # 20 times over in one control period: M duties keep that near 2.0 ripples (codegen/newspec.py)
+  # 20 times over in one control period: M duties keep that near 2.0 ripples (codegen/design/new.py)
   M: 39
   # trailing-edge PWM only (the ePWM's set at zero, clear at CMPA): M candidates, not the
   # paper's 2M with off-first periods too; about two thirds of the ISR's cycles ('both': 2M)
@@ -41,8 +41,8 @@ controller:
   # (the period before ended off): the step corrects it to v_C (docs/simulation.md)
   esr_compensation: true
   # w_v = min(0.25, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
-  # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/newspec.py)
-  # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/newspec.py)
+  # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/design/new.py)
+  # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/design/new.py)
   # lambda_di = w_i / (2 x 20): damps the alternation of the current from one control period to the
   # next; the change it weighs spans 20 switching periods (docs/timing.md)
   weights: {w_v: 0.25, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.02, lambda_di: 0.0125}

@@ -1,6 +1,6 @@
 # boost_3v3_5v: a starting spec written by `pecgen new` from V_in = 3.3 V, V_o = 5.0 V,
 # P = 2.0 W and f_s = 50.0 kHz. Every value below is derived from those four
-# (codegen/newspec.py); check the passives and the parasitics against the parts you buy.
+# (codegen/design/new.py); check the passives and the parasitics against the parts you buy.
 name: boost_3v3_5v
 description: >-
   3.3 V -> 5.0 V boost, 2.0 W, 50.0 kHz (pecgen new).
@@ -23,7 +23,7 @@ sampling:
 controller:
   model: pwm
   current_term: average
-  M: 10                 # duty_set derived from the operating range (codegen/design.py)
+  M: 10                 # duty_set derived from the operating range (codegen/spec/formulas.py)
   # trailing-edge PWM only (the ePWM's set at zero, clear at CMPA): M candidates, not the
   # paper's 2M with off-first periods too; about two thirds of the ISR's cycles ('both': 2M)
   patterns: on_first
@@ -35,8 +35,8 @@ controller:
   # (the period before ended off): the step corrects it to v_C (docs/simulation.md)
   esr_compensation: true
   # w_v = min(1, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
-  # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/newspec.py)
-  # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/newspec.py)
+  # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/design/new.py)
+  # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/design/new.py)
   # lambda_di = w_i / 2: damps the period-to-period alternation of the current in CCM (docs/simulation.md)
   weights: {w_v: 0.792, w_i: 0.5, lambda_u: 0.001, lambda_d: 0.00735, lambda_di: 0.25}
   load_estimator:

@@ -46,7 +46,7 @@ controller:
     integrator_limit: 4 A
     i_ref_max: 12 A
 
-# envelope: derived from the converter (codegen/spec.py, derived_envelope)
+# envelope: derived from the converter (codegen/spec/parse.py, derived_envelope)
 
 target:
   name: c28x            # TMS320F28379D, C28x + FPU32 + TMU, 200 MHz
