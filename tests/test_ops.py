@@ -113,7 +113,8 @@ def _check(g: Graph, tmp_path, tag: str, n: int = 3000):
 def test_every_operation_has_a_case():
     assert set(CASES) == set(ops.COMPUTED_OPS)
     for name, o in ops.OPS.items():
-        assert o.name == name and callable(o.c) and callable(o.casadi) and callable(o.cost_class)
+        lo = qformat.lowering(name)          # every operation is lowered to the Q format
+        assert o.name == name and callable(lo.c) and callable(o.casadi) and callable(lo.cost_class)
 
 
 @pytest.mark.parametrize("op", sorted(CASES))
@@ -143,8 +144,9 @@ def test_a_comparison_of_exact_operands_is_exact(tmp_path):
 
 def test_a_wrong_rule_would_be_caught(tmp_path, monkeypatch):
     """The check above is not vacuous: an add whose C adds one LSB too many fails it."""
-    add = ops.OPS["add"]
-    monkeypatch.setitem(ops.OPS, "add", ops.Op(**{**add.__dict__, "c": lambda pr, i, n, p: add.c(pr, i, n, p) + " + 1"}))
+    add = qformat.LOWERING["add"]
+    monkeypatch.setitem(qformat.LOWERING, "add",
+                        qformat.QLowering(**{**add.__dict__, "c": lambda pr, i, n, p: add.c(pr, i, n, p) + " + 1"}))
     intervals, extra, const = CASES["add"]
     with pytest.raises(AssertionError):
         _check(_graph("add", intervals, extra, const), tmp_path, "bad_add")

@@ -118,7 +118,7 @@ def test_the_network_is_weight_tables_and_one_mac_kernel(spec, compiled):
 def test_the_dot_kernel_has_the_semantics_of_rpt_qmacl(tmp_path):
     """pec_dot on full-range operands: each product's high word (floor), accumulated modulo
     2^32, as RPT || QMACL does; the emulator's dot evaluates the same."""
-    from codegen.core import ops
+    from codegen.fxp import qformat
     from codegen.core.ir import Node
     from codegen.emit import printer as emit
     (tmp_path / "pecgen_iq.h").write_text(emit.render_runtime(emit.used_helpers(["pec_dot(w, x, n)"])))
@@ -143,7 +143,7 @@ def test_the_dot_kernel_has_the_semantics_of_rpt_qmacl(tmp_path):
             wa, xa = w.astype(np.int32), x.astype(np.int32)
             assert lib.d(wa.ctypes.data_as(p), xa.ctypes.data_as(p), n) == want
             node = Node("dot", tuple(range(n)), weights=tuple(0.0 for _ in range(n)), q=0)
-            emu = ops.F.wrap32(ops._dot_evaluate(node, [np.array([xk]) for xk in x], {"w": w.tolist()}))
+            emu = qformat.F.wrap32(qformat._dot_evaluate(node, [np.array([xk]) for xk in x], {"w": w.tolist()}))
             assert int(emu[0]) == want
 
 
