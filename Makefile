@@ -7,8 +7,8 @@ SPEC  ?= spec/pmlkboostevm.yaml
 # Debian packages: the C compiler, the 16-bit-int cross check (avr-gcc + simavr),
 # valgrind for the instruction-count benchmarks, ngspice for the netlist check, cppcheck for
 # the static analysis of the generated C.
-APT_PACKAGES := gcc make valgrind gcc-avr avr-libc simavr ngspice cppcheck
-APT_TOOLS    := gcc make valgrind avr-gcc simavr ngspice cppcheck
+APT_PACKAGES := gcc make valgrind gcc-avr avr-libc simavr ngspice cppcheck cmake binutils
+APT_TOOLS    := gcc make valgrind avr-gcc simavr ngspice cppcheck cmake nm
 
 .PHONY: all install demo test bench docs regen apt clean
 

@@ -10,6 +10,7 @@ import argparse
 import json
 import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -692,8 +693,26 @@ def _on_unraisable(hook_args) -> None:
     sys.__unraisablehook__(hook_args)
 
 
+VALUE_OPTIONS = ("--vin", "--vout", "--power", "--fsw")     # pecgen new's quantities: a value may start with '-'
+
+
+def _join_signed_values(argv: list[str]) -> list[str]:
+    """``--power -150W`` as ``--power=-150W``: argparse takes a value that starts with '-' and
+    is not a plain number for an option, and would say "expected one argument" instead of
+    why the value is refused."""
+    out, k = [], 0
+    while k < len(argv):
+        if argv[k] in VALUE_OPTIONS and k + 1 < len(argv) and re.match(r"-[.\d]", argv[k + 1]):
+            out.append(f"{argv[k]}={argv[k + 1]}")
+            k += 2
+        else:
+            out.append(argv[k])
+            k += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+    argv = _join_signed_values(sys.argv[1:] if argv is None else list(argv))
     as_json = "--json" in argv
     _sigint["seen"] = False
     previous_hook = sys.unraisablehook

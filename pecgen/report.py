@@ -131,9 +131,16 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
 
 
 def _over_budget(aud: dict) -> str:
-    """The functions the audit finds over their budget, as 'name cycles / budget'."""
-    over = [f"{k} {v['cycles']:,.0f} / {v['budget_cycles']:,.0f} cycles" for k, v in aud["functions"].items()
-            if v["cycles"] > v["budget_cycles"]]
+    """The functions the audit finds over their budget, as 'name cycles / budget'; a function
+    whose budget the ISR's own work has used up says so (a negative budget means nothing)."""
+    def why(k: str, v: dict) -> str:
+        if v["budget_cycles"] > 0:
+            return f"{k} {v['cycles']:,.0f} / {v['budget_cycles']:,.0f} cycles"
+        isr = next((f for f in aud["functions"].values() if "overhead_cycles" in f), None)
+        left = (f": the ISR's own {isr['overhead_cycles']:,.0f} cycles leave no time for it in its "
+                f"{isr['budget_cycles']:,.0f}") if isr is not None else ": no time is left for it"
+        return f"{k} {v['cycles']:,.0f} cycles{left}"
+    over = [why(k, v) for k, v in aud["functions"].items() if v["cycles"] > v["budget_cycles"]]
     return "over budget: " + ", ".join(over) if over else "memory does not fit (## Timing and memory audit)"
 
 
@@ -145,7 +152,7 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
     rows = [(k, f"{v['cycles']:,.0f}", f"{v['budget_cycles']:,.0f}", f"{v['rate_hz'] / 1e3:.3g} kHz", v["core"],
              "yes" if v["fits"] else (f"NO ({v['cycles'] / v['budget_cycles']:.1f}x)" if v["budget_cycles"] > 0
                                       else "NO (no budget left)")) for k, v in fn.items()]
-    loads = ", ".join(f"{k} {100 * v:.1f} %" for k, v in a["cpu_load"].items())
+    loads = ", ".join(f"{k} {100 * v:.1f} %" for k, v in a["cpu_load_fraction"].items())
     mem = a["memory"]
 
     def where(m) -> str:

@@ -293,7 +293,7 @@ def test_cpu2_runs_the_identifier_on_the_monitors_samples_and_hands_over_l(spec,
     assert "pmlkboostevm_identifier(features, estimate);" in files["firmware/cpu2_task.c"]
     assert "pmlkboostevm_ident_take(&pmlkboostevm_cpu2_params.TsL, estimate)" in files["firmware/cpu2_task.c"]
     assert "params_from_pinn" not in files["firmware/cpu2_task.c"]     # the PINN's estimate is not applied
-    assert "RAMGS1015" in files["firmware/cpu2_ram.cmd"] and "MEMCFG_SECT_GS15" in files["firmware/cpu1_boot.c"]
+    assert "RAMGS1015" in files["firmware/cpu2_flash.cmd"] and "MEMCFG_SECT_GS15" in files["firmware/cpu1_boot.c"]
     f = FirmwareMPC(comp)
     twin = sil_twin(f)
     sc = spec.scenario("drift_l80_c70")

@@ -220,7 +220,7 @@ def test_the_audit_prices_the_monitor_from_its_c(monitor):
     # reading every period instead costs the core accordingly
     every1 = dataclasses.replace(spec, health=dataclasses.replace(spec.health, every=1))
     a1 = audit(compile_spec(every1, with_pinn=False))
-    assert a1["cpu_load"]["CPU2"] > a["cpu_load"]["CPU2"]
+    assert a1["cpu_load_fraction"]["CPU2"] > a["cpu_load_fraction"]["CPU2"]
     assert a1["functions"][f"{spec.name}_health_observe"]["fits"] is (obs["cycles"] <= a["period_cycles"]) is False
-    assert a1["cpu_load"]["CPU2"] - a["cpu_load"]["CPU2"] == pytest.approx(
+    assert a1["cpu_load_fraction"]["CPU2"] - a["cpu_load_fraction"]["CPU2"] == pytest.approx(
         (obs["cycles"] * (1 - 1 / 16) + est["cycles"] * (1 - 1 / 16) / WINDOW) / a["period_cycles"])

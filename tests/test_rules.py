@@ -255,7 +255,7 @@ def test_the_audit_names_the_rate_field_of_a_slow_task_over_budget_and_an_overlo
     assert "ident_observe" in over[0].reason
     assert f"{read['cycles'] / read['budget_cycles']:.2f}x or more" in over[0].fix and "gets 1 period and needs 2" in over[0].fix
     load = [f for f in found if f.field == "target" and "CPU2 carries" in f.reason]
-    assert len(load) == 1 and a["cpu_load"]["CPU2"] > 1.0
+    assert len(load) == 1 and a["cpu_load_fraction"]["CPU2"] > 1.0
     for field in ("pinn.identifier.every", "health.every", "pinn.update_every"):
         assert field in load[0].fix
     shipped = rules.audit_findings(audit(compile_spec(_spec()), "c28x"))

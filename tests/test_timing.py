@@ -22,7 +22,7 @@ def c28x(comp):
 
 
 def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x):
-    for key in ("target", "clock_hz", "functions", "cpu_load", "code_words", "data_words", "stack_words", "fits"):
+    for key in ("target", "clock_hz", "functions", "cpu_load_fraction", "code_words", "data_words", "stack_words", "fits"):
         assert key in c28x
     assert c28x["target"] == "c28x" and c28x["clock_hz"] == 200e6 and c28x["period_cycles"] == 333
     fns = c28x["functions"]
@@ -38,18 +38,18 @@ def test_audit_reports_every_function_with_its_budget_rate_core_and_verdict(c28x
     assert fns["pmlkboostevm_pinn"]["core"] == "CPU2" and fns["pmlkboostevm_pinn"]["budget_cycles"] == 100 * 333
     ident = fns["pmlkboostevm_identifier"]       # once per window of 256 reads, one in 4 periods, on CPU2
     assert ident["core"] == "CPU2" and ident["budget_cycles"] == 4 * 256 * 333
-    assert c28x["cpu_load"]["CPU2"] == pytest.approx(sum(v["cycles"] / v["budget_cycles"] for v in fns.values()
+    assert c28x["cpu_load_fraction"]["CPU2"] == pytest.approx(sum(v["cycles"] / v["budget_cycles"] for v in fns.values()
                                                          if v["core"] == "CPU2"))
-    assert c28x["cpu_load"]["CPU1"] == pytest.approx(isr["cycles"] / 333)
-    assert c28x["fits"] == (all(v["fits"] for v in fns.values()) and all(x <= 1 for x in c28x["cpu_load"].values())
+    assert c28x["cpu_load_fraction"]["CPU1"] == pytest.approx(isr["cycles"] / 333)
+    assert c28x["fits"] == (all(v["fits"] for v in fns.values()) and all(x <= 1 for x in c28x["cpu_load_fraction"].values())
                             and all(m["fits"] for m in c28x["memory"].values()))
 
 
 
 def test_cpu2_code_goes_to_its_blocks_the_identifier_apart(c28x):
-    """CPU2's LS0-LS5 holds the tasks cpu2_ram.cmd puts in .TI.ramfunc (the PINN, its
+    """CPU2's LS0-LS5 holds the tasks cpu2_flash.cmd puts in .TI.ramfunc (the PINN, its
     hand-over, the health monitor); the identifier's network, features and gate (the objects
-    cpu2_ram.cmd runs there) count against GS10-GS15. Each block's words are its functions'
+    cpu2_flash.cmd runs there) count against GS10-GS15. Each block's words are its functions'
     code words, no more and no fewer."""
     fns, mem = c28x["functions"], c28x["memory"]
     ident = {f"pmlkboostevm_{n}" for n in ("identifier", "ident_observe", "ident_features", "ident_take")}

@@ -13,6 +13,7 @@ from codegen import targets
 from codegen.design.rules import TBPRD_MAX
 from codegen.errors import SpecError
 from codegen.spec import formulas as design
+from codegen.spec.formulas import RIPPLE_I, RIPPLE_V, STEP_DEV
 from codegen.spec.parse import (
     ENVELOPE_V_IN_MARGIN,
     MAX_PWM_PERIODS,
@@ -21,13 +22,10 @@ from codegen.spec.parse import (
     derived_envelope,
 )
 
-RIPPLE_I = 0.3          # inductor ripple, peak to peak, as a fraction of the input current
 DCR_LOSS = 0.005        # the assumed inductor DCR loses this fraction of the rated power
 ESR_MAX = 5e-3          # the assumed capacitor ESR, ohm, and at most 0.5 % of the rated load
 MAX_DUTY = 0.94         # the highest ideal d_ss a design may need (at V_in - 20 %): the derived duty set tops at 0.95
 PWM_CLOCK_HZ = targets.get(targets.DEFAULT).pwm_clock_hz   # the default target's PWM clock (the F28379D's ePWM)
-RIPPLE_V = 0.005        # output ripple from the capacitor, as a fraction of V_o
-STEP_DEV = 0.01         # v_o deviation for a full-load step, at the outer loop's crossover
 LOAD_RANGE = (0.05, 1.25)   # the envelope's loads, per unit of the rated power: 5 % to 125 %
 I_REF_MAX_FRACTION = 0.7    # the outer loop's current limit: 0.7 of i_L's top (room for the ripple)
 W_I = 0.5                   # Eq. 27's current weight, 1/A^2 (the shipped design's)
@@ -86,9 +84,10 @@ def control_periods(f_sw: float) -> int:
 
 
 def derive(name: str, V_in: float, V_o: float, P: float, f_s: float, pwm_periods: int | None = None) -> Design:
-    for field, v in (("--vin", V_in), ("--vout", V_o), ("--power", P), ("--fsw", f_s)):
+    for field, v, unit, example in (("--vin", V_in, "V", "5V"), ("--vout", V_o, "V", "12V"), ("--power", P, "W", "10W"),
+                                    ("--fsw", f_s, "Hz", "100kHz")):
         if not v > 0:
-            raise SpecError(field, f"{v:g} is not positive", "give a positive value with its unit, e.g. 5V")
+            raise SpecError(field, f"{v:g} {unit} is not positive", f"give a positive value with its unit, e.g. {example}")
     if V_o <= V_in:
         raise SpecError("--vout", f"{V_o:g} V is not above V_in = {V_in:g} V; a boost only steps up", "raise --vout")
     v_in_hi, v_in_lo = V_in * (1 + ENVELOPE_V_IN_MARGIN), V_in * (1 - ENVELOPE_V_IN_MARGIN)
@@ -105,10 +104,9 @@ def derive(name: str, V_in: float, V_o: float, P: float, f_s: float, pwm_periods
     if f_s < f_lo:
         raise SpecError("--fsw", f"{f_s:g} Hz: the ePWM's 16-bit TBPRD at {PWM_CLOCK_HZ / 1e6:g} MHz reaches "
                                  f"down to {f_lo:.4g} Hz", f"give --fsw of at least {math.ceil(f_lo):d} Hz")
-    T = 1 / f_s
     D = 1 - V_in / V_o
-    I_in, I_o = P / V_in, P / V_o
-    L = _round2(V_in * D * T / (RIPPLE_I * I_in))
+    I_in = P / V_in
+    L = _round2(design.inductor_for_ripple(V_in, V_o, P, f_s))
     if L < L_FLOOR:
         raise SpecError("--power", f"{P:g} W from {V_in:g} V is {I_in:.3g} A of input current, for which the ripple rule "
                                    f"gives L = {L * 1e9:.2g} nH: below the {L_FLOOR * 1e9:g} nH a board's own wiring adds",
@@ -119,8 +117,7 @@ def derive(name: str, V_in: float, V_o: float, P: float, f_s: float, pwm_periods
                                  f"more than the {MAX_PWM_PERIODS} the control time base counts",
                         f"give --fsw of at most {MAX_PWM_PERIODS * F_CONTROL_MAX / 1e6:g} MHz")
     f_c = f_s / k / 150
-    C_ripple = I_o * D * T / (RIPPLE_V * V_o)
-    C_step = I_o / (2 * math.pi * f_c * STEP_DEV * V_o)
+    C_ripple, C_step = design.capacitor_for(V_in, V_o, P, f_s, f_c)
     C = _round2(max(C_ripple, C_step))
     return Design(name, V_in, V_o, P, f_s, V_o ** 2 / P, D, L, C, pwm_periods=k, L_why=
                   f"V_in D T / ({RIPPLE_I:g} I_in): {RIPPLE_I * 100:g} % ripple of the {I_in:.3g} A input current",

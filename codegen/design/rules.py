@@ -286,8 +286,62 @@ def _multirate(spec: Spec) -> list[Finding]:
     return out
 
 
-RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _pinn, _firmware, _ratings, _health, _multirate,
-         _scenarios)
+SIZING_FACTOR = 30.0     # a passive this many times from pecgen new's sizing (either way) is worth a word
+
+
+def _sizing(spec: Spec) -> list[Finding]:
+    """L and C against the sizing rules `pecgen new` designs with (codegen.spec.formulas), at
+    the spec's V_in, V_o_ref, rated power V_o^2 / R_load and switching frequency: a value more
+    than SIZING_FACTOR times off either way (a unit slip, most often) is a warning that says
+    by how much. The shipped paper design's C is 26x its rule, its L 0.14x."""
+    c = spec.converter
+    P = c.V_o_ref ** 2 / c.R_load
+    L_rule = design.inductor_for_ripple(c.V_in, c.V_o_ref, P, spec.f_sw)
+    C_rule = max(design.capacitor_for(c.V_in, c.V_o_ref, P, spec.f_sw, 1 / (150 * spec.T_s)))
+    out = []
+    for field, v, rule, unit, why in (
+            ("converter.L", c.L, L_rule, "H", f"{design.RIPPLE_I * 100:g} % ripple of the {P / c.V_in:.3g} A input "
+                                              f"current at f_sw = {spec.f_sw / 1e3:g} kHz"),
+            ("converter.C", c.C, C_rule, "F", f"{design.RIPPLE_V * 100:g} % output ripple, or a "
+                                              f"{design.STEP_DEV * 100:g} % deviation on a full-load step")):
+        ratio = v / rule
+        lo, hi = PLAUSIBLE[field][:2]
+        if 1 / SIZING_FACTOR <= ratio <= SIZING_FACTOR or not lo <= v <= hi:     # (_plausible says the latter)
+            continue
+        slip = (f"; did you mean {_eng(v / 1e3, unit)}?" if 300 <= ratio <= 3000 else
+                f"; did you mean {_eng(v * 1e3, unit)}?" if 1 / 3000 <= ratio <= 1 / 300 else "")
+        out.append(Finding("warning", field, f"{_eng(v, unit)} is {ratio:.3g}x the {_eng(rule, unit)} that the design "
+                           f"rule gives ({why})",
+                           f"check the value and its unit{slip} (pecgen new sizes L and C from V_in, V_o, P and f_sw)"))
+    return out
+
+
+def _eng(v: float, unit: str) -> str:
+    """A value with an SI prefix, three significant digits: 6.94e-05 H -> '69.4 uH'."""
+    for scale, prefix in ((1.0, ""), (1e-3, "m"), (1e-6, "u"), (1e-9, "n"), (1e-12, "p")):
+        if abs(v) >= scale:
+            return f"{v / scale:.3g} {prefix}{unit}"
+    return f"{v:.3g} {unit}"
+
+
+def _pwm_resolution(spec: Spec) -> list[Finding]:
+    """Duties the PWM cannot tell apart: each duty's compare value is round(d (TBPRD + 1)), so
+    a duty set finer than one EPWMCLK tick puts several duties on one CMPA, and the model
+    then predicts different outcomes for the same gate."""
+    D = spec.controller.duty_set
+    cmpa = contract.cmpa_table(spec, D)
+    distinct = len(set(cmpa))
+    if distinct == len(D):
+        return []
+    ticks = contract.pwm_period_ticks(spec)
+    return [Finding("warning", "controller.duty_set",
+                    f"its {len(D):,} duties fall on {distinct:,} distinct CMPA values of the {ticks}-tick period "
+                    f"({ticks + 1} at most): {len(D) - distinct:,} duplicate another's gate",
+                    f"give at most {distinct} duties (controller.M), at least one tick apart")]
+
+
+RULES = (_duty_set, _envelope, _sensors, _target, _plausible, _sizing, _pwm_resolution, _pinn, _firmware, _ratings,
+         _health, _multirate, _scenarios)
 
 
 def check(spec: Spec) -> list[Finding]:
@@ -332,7 +386,7 @@ def audit_findings(audit: dict) -> list[Finding]:
             out.append(Finding("warning", where,
                                f"the audit puts {name} at {f['cycles']:,.0f} cycles against its {f['budget_cycles']:,.0f} "
                                f"({f['cycles'] / f['budget_cycles']:.1f}x)", fix))
-    for core, load in sorted(audit["cpu_load"].items()):
+    for core, load in sorted(audit["cpu_load_fraction"].items()):
         if load > 1.0 and core != "CPU1":    # CPU1 is the ISR's: its line above says it
             fields = sorted({_rate_field(n) for n, f in audit["functions"].items()
                              if f["core"] == core and _rate_field(n)})

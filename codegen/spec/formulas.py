@@ -101,3 +101,25 @@ def startup_iae_bound(V_in: float, v_start: float, V_o: float, C: float, R: floa
         iae += (V_o - v) * dt
         v += (V_in * I_max / v - v / R) / C * dt
     return iae
+
+
+# --- sizing the passives: pecgen new's rules, and what `pecgen check` compares a spec with ---
+RIPPLE_I = 0.3          # inductor ripple, peak to peak, as a fraction of the input current
+RIPPLE_V = 0.005        # output ripple from the capacitor, as a fraction of V_o
+STEP_DEV = 0.01         # v_o deviation for a full-load step, at the outer loop's crossover
+
+
+def inductor_for_ripple(V_in: float, V_o: float, P: float, f_sw: float, ripple: float = RIPPLE_I) -> float:
+    """L = V_in D T_sw / (ripple I_in): the inductor whose ripple is ``ripple`` of the input
+    current in CCM."""
+    D = 1 - V_in / V_o
+    return V_in * D * (1 / f_sw) / (ripple * (P / V_in))
+
+
+def capacitor_for(V_in: float, V_o: float, P: float, f_sw: float, f_c: float) -> tuple[float, float]:
+    """(C for RIPPLE_V output ripple, C for a STEP_DEV deviation on a full-load step at the
+    outer loop's crossover f_c): I_o D T_sw / (RIPPLE_V V_o) and I_o / (2 pi f_c STEP_DEV V_o)."""
+    D = 1 - V_in / V_o
+    I_o = P / V_o
+    return I_o * D * (1 / f_sw) / (RIPPLE_V * V_o), I_o / (2 * math.pi * f_c * STEP_DEV * V_o)
+

@@ -340,7 +340,7 @@ def audit(comp, target: str | None = None) -> dict:
         "target": model.name, "chip": model.chip, "clock_hz": model.clock_hz, "spec": spec.name,
         "period_cycles": period_cycles, "adc_latency_cycles": adc_latency,
         "isr_budget_cycles": period_cycles - adc_latency,
-        "functions": tasks.fns, "isr_overhead": over_rows, "cpu_load": tasks.load,
+        "functions": tasks.fns, "isr_overhead": over_rows, "cpu_load_fraction": tasks.load,
         "code_words": step.words, "data_words": data_words, "stack_words": stack_words, "memory": memory,
         "unroll": emit.unrolled(spec, g), "M": len(g.duty_set), "solver": spec.controller.solver,
         "candidates_per_step": sum(len(g.candidate_indices(u_)) for u_ in g.candidate_out), "fits": bool(fits),

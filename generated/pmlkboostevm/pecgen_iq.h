@@ -49,7 +49,7 @@ static inline int32_t pec_wrap32(int64_t x)
 
 /* a + b mod 2^32, formed in uint32_t: where the operands come from RAM that range analysis
  * cannot trust (state, parameters), so a corrupted value wraps as the C28x's ADDL does
- * instead of being undefined behaviour (codegen/harden.py); the same instruction */
+ * instead of being undefined behaviour (codegen/fxp/harden.py); the same instruction */
 static inline int32_t pec_add_w(int32_t a, int32_t b)
 {
     return pec_from_u32((uint32_t)a + (uint32_t)b);

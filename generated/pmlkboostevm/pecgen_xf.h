@@ -3,7 +3,7 @@
  *
  * A value is m * 2^e with 2^30 <= |m| <= 2^31 (or m = 0). Products are formed in int64_t,
  * every rounding is a floor (an arithmetic right shift), a quotient is truncated as C99
- * divides, and every loop is bounded. codegen/health_codegen.py emulates each function
+ * divides, and every loop is bounded. codegen/estimators/health.py emulates each function
  * (its xf_norm one place at a time, to the same m and e), so the two agree bit for bit. Right shifts of negative values are
  * arithmetic (the typedef in pecgen_iq.h's manner refuses to compile where they are not).
  */

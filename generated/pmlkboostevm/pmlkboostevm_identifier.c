@@ -1835,7 +1835,7 @@ void pmlkboostevm_identifier(const int32_t features[32], int32_t estimate[10])
 
 /* the gate and the hand-over of L (issue 12): where sigma_L <= 0.01, T_s/L from the estimate
  * (saturated to the drift range) into *TsL, IQ33, and 1; else *TsL is left as it is, and 0.
- * |*TsL - T_s/L| <= its series' 5.9e-12 of T_s/L plus the proven rounding (codegen/identifier_codegen.py) */
+ * |*TsL - T_s/L| <= its series' 5.9e-12 of T_s/L plus the proven rounding (codegen/estimators/identifier.py) */
 int16_t pmlkboostevm_ident_take(int32_t *TsL, const int32_t estimate[10])
 {
     int16_t taken = 0;

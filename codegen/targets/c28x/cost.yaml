@@ -90,7 +90,7 @@ memory:
   data: {block: "D0-D1 RAM (locals, stack, constants)", words: 4096}
   pinn_code: {block: "CPU2's LS0-LS5 RAM (the PINN, the slow task, the health monitor: .TI.ramfunc)", words: 12288}
   # the windowed identifier's network and features: GS10-GS15, which CPU1's boot assigns to CPU2
-  # (cpu2_ram.cmd runs them there)
+  # (cpu2_flash.cmd runs them there)
   ident_code: {block: "GS10-GS15 RAM for CPU2 (the identifier's network and features)", words: 24576}
   pinn_data: {block: "GS2-GS9 RAM assigned to CPU2 (weight tables, constants, stack; GS0-GS1: the hand-over)", words: 32768}
   registers_int32: 4      # 32-bit values the compiler keeps in registers (ACC, P, XT, XAR): the rest spill to the stack

@@ -239,14 +239,30 @@ def _audit_note(comp: Compiled) -> dict:
 
 
 TEMPLATES = ("board.h", "board.c", "sensors.h", "shared.h", "shared.c", "control.h", "control_isr.c", "cpu1_boot.c",
-             "main_cpu1.c", "cpu2_task.c", "main_cpu2.c", "cpu1_flash.cmd", "cpu2_ram.cmd", "CMakeLists.txt",
-             "project.projectspec")
+             "main_cpu1.c", "cpu2_task.c", "main_cpu2.c", "cpu1_flash.cmd", "cpu2_flash.cmd", "CMakeLists.txt",
+             "project.projectspec", "launchxl_f28379d.ccxml")
 HOST_SOURCES = ("board.c", "shared.c", "control_isr.c", "cpu1_boot.c", "cpu2_task.c")   # what the host build links
+
+
+def image_sources(comp: Compiled) -> dict[str, dict]:
+    """Each image's sources, the one list the CCS project and the CMake build both print:
+    ``firmware`` (this folder's), ``generated`` (the step's and the estimators', beside it),
+    and its ``linker`` command file. CPU2 runs the PINN, the slow task of a rate split, the
+    health monitor and the windowed identifier, each where the spec has it."""
+    name = comp.spec.c_prefix
+    cpu2 = [f"{name}.c"]
+    cpu2 += [f"{name}_pinn.c"] if comp.pinn is not None else []
+    cpu2 += [f"{name}_health.c"] if comp.health is not None else []
+    cpu2 += [f"{name}_ident_features.c", f"{name}_identifier.c"] if identifier_runs(comp) else []
+    return {"cpu1": {"firmware": ["board.c", "control_isr.c", "cpu1_boot.c", "main_cpu1.c", "shared.c"],
+                     "generated": [f"{name}.c"], "linker": "cpu1_flash.cmd"},
+            "cpu2": {"firmware": ["cpu2_task.c", "main_cpu2.c", "shared.c"], "generated": cpu2,
+                     "linker": "cpu2_flash.cmd"}}
 
 
 def render_firmware(comp: Compiled) -> dict[str, str]:
     """``firmware/<file>`` -> text for the F28379D firmware tree of ``comp``."""
-    ctx = context(comp)
+    ctx = dict(context(comp), images=image_sources(comp))
     env = emit.template_env()
     name = comp.spec.c_prefix
     out = {}

@@ -21,7 +21,7 @@ int16_t pmlkboostevm_cpu1_boot(void)
     Interrupt_initModule();
     Interrupt_initVectorTable();
     /* GS1: CPU2 writes the parameters; GS2-GS9: CPU2's stack, PINN weights and data; GS10-GS15: the
-     * identifier's code (cpu2_ram.cmd) */
+     * identifier's code (cpu2_flash.cmd) */
     MemCfg_setGSRAMMasterSel(MEMCFG_SECT_GS1 | MEMCFG_SECT_GS2 | MEMCFG_SECT_GS3 | MEMCFG_SECT_GS4 | MEMCFG_SECT_GS5
                              | MEMCFG_SECT_GS6 | MEMCFG_SECT_GS7 | MEMCFG_SECT_GS8 | MEMCFG_SECT_GS9
                              | MEMCFG_SECT_GS10 | MEMCFG_SECT_GS11 | MEMCFG_SECT_GS12 | MEMCFG_SECT_GS13

@@ -4,7 +4,7 @@
  * x_IQ = (code * K + B) >> S: K = one count in IQ(q + S), B = the code-0 value plus half an
  * IQ(q) LSB (round to nearest). The code is clamped to the range whose value fits int32
  * (proven at generation); the step then saturates to the envelope. ADC reference 3 V.
- * sim/ (`pecgen simulate --impl c`) applies the same integers (codegen.firmware.AdcScale).
+ * sim/ (`pecgen simulate --impl c`) applies the same integers (codegen.sampling.AdcScale).
  */
 #ifndef PMLKBOOSTEVM_SENSORS_H
 #define PMLKBOOSTEVM_SENSORS_H
