@@ -422,24 +422,40 @@ def format_window(w: dict, longest: int) -> str:
     return f"{n:,}" + ("*" if w["from"] != "measured" else "")
 
 
+MARKERS = ("o", "s", "^", "D", "v")          # one per parameter: lines that coincide stay apart
+
+
 def plot(res: dict, path) -> None:
+    """sigma / value against the window, a panel per excitation. Each parameter has its colour
+    and marker, each sampling its line style; one legend below the panels, outside them,
+    names both. Coinciding lines (L and R scale alike) stay visible: open markers of
+    different shapes, the later parameters' drawn thinner on top."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
     ex = sorted({c["excitation"] for c in res["cases"]}, key=EXCITATIONS.index)
-    fig, axes = plt.subplots(1, len(ex), figsize=(5 * len(ex), 4), constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(ex), figsize=(5 * len(ex), 4.6), squeeze=False)
+    samplings = sorted({c["samples_per_period"] for c in res["cases"]})
+    styles = {n: ("-", "--", ":")[k % 3] for k, n in enumerate(samplings)}
     for ax, kind in zip(axes[0], ex):
         for case in (c for c in res["cases"] if c["excitation"] == kind):
-            style = "-" if case["samples_per_period"] == 1 else "--"
             for j, name in enumerate(PARAMS):
                 N = [r["periods"] for r in case["rows"]]
                 y = [100 * r["crlb_rel"][name] for r in case["rows"]]
-                ax.loglog(N, y, style, color=f"C{j}", marker=".",
-                          label=f"{name}, {case['samples_per_period']}/period")
-        ax.axhline(100 * res["target"], color="k", lw=0.5, ls=":")
+                ax.loglog(N, y, styles[case["samples_per_period"]], color=f"C{j}", marker=MARKERS[j % len(MARKERS)],
+                          markersize=6 - j, markerfacecolor="none", lw=2.2 - 0.35 * j, zorder=2 + j)
+        ax.axhline(100 * res["target"], color="k", lw=0.8, ls=":")
+        ax.text(ax.get_xlim()[0], 100 * res["target"], f" {100 * res['target']:g} % target", fontsize=7, va="bottom")
         ax.set_title(f"CRLB, {kind.replace('_', ' ')}")
         ax.set_xlabel("window, periods")
         ax.set_ylabel("sigma / value, %")
-        ax.legend(fontsize=6, ncol=2)
+        ax.grid(True, which="major", lw=0.3, alpha=0.5)
+    handles = [Line2D([], [], color=f"C{j}", marker=MARKERS[j % len(MARKERS)], markerfacecolor="none", lw=1.5,
+                      label=name) for j, name in enumerate(PARAMS)]
+    handles += [Line2D([], [], color="0.3", ls=styles[n], lw=1.5, label=f"{n} sample{'s' if n > 1 else ''}/period")
+                for n in samplings]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)

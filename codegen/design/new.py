@@ -294,6 +294,11 @@ def size_window(data: dict, name: str, progress=None, n: int = WINDOW_VECTORS) -
     return Window(None, min(WINDOW_MAX, M - 1), n, tuple(notes))
 
 
+def _hz(f: float) -> str:
+    """A frequency to three significant digits, in Hz below 1 kHz, else kHz (a spec value)."""
+    return f"{f:.3g} Hz" if f < 1e3 else f"{f / 1e3:.3g} kHz"
+
+
 def render(d: Design, baseline: tuple[float, float] | None = None, window: Window | None = None) -> str:
     """The spec's text; ``window`` None leaves controller.solver_window to its default."""
     from codegen.emit.printer import template_env
@@ -302,7 +307,7 @@ def render(d: Design, baseline: tuple[float, float] | None = None, window: Windo
     _, R_crit = design.ccm_boundary(d.V_in, d.V_o, 1 / d.f_s, d.L)
     single = d.pwm_periods == 1
     return template_env().get_template("new_spec.yaml.j2").render(
-        window=window, d=d, env=env, R_crit=R_crit, i_peak=env.i_L[1], load_range=LOAD_RANGE,
+        window=window, d=d, env=env, R_crit=R_crit, crossover=_hz(d.f_ctl / 150), i_peak=env.i_L[1], load_range=LOAD_RANGE,
         f_single_rate_max=F_SINGLE_RATE_MAX, M=duty_count(d), ticks=round(PWM_CLOCK_HZ / d.f_s),
         step_ripples=STEP_RIPPLES, i_ref_fraction=I_REF_MAX_FRACTION if single else I_REF_MAX_FRACTION_MULTIRATE,
         w_v_cap=f"{W_V_MAX if single else W_V_MAX_MULTIRATE:g}",

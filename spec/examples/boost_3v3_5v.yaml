@@ -43,7 +43,7 @@ controller:
     beta: 0.02         # T_s / 1 ms: the load estimate averages over about 1 ms
     current: diode_average
   voltage_loop:         # gains derived for this C and duty, around the fast MPC current loop
-    crossover: 0.333 kHz   # f_s / 150
+    crossover: 333 Hz   # f_s / 150
     phase_margin: 60 deg
     i_ref_max: 1.82 A    # 0.7 of the envelope's i_L high: room for the ripple under the trip
 
