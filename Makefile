@@ -10,7 +10,7 @@ SPEC  ?= spec/pmlkboostevm.yaml
 APT_PACKAGES := gcc make valgrind gcc-avr avr-libc simavr ngspice cppcheck cmake binutils
 APT_TOOLS    := gcc make valgrind avr-gcc simavr ngspice cppcheck cmake nm
 
-.PHONY: all install demo test bench docs regen apt clean
+.PHONY: all install demo test test-slow test-all bench docs regen apt clean
 
 all: test
 
@@ -36,8 +36,17 @@ install: apt $(STAMP)
 demo: install
 	@rc=0; $(VENV)/bin/pecgen build $(SPEC) || rc=$$?; [ $$rc -le 1 ] || exit $$rc
 
+# the test suite on every core (pytest-xdist), less the long runs marked `slow` (sanitizer and
+# static-analysis sweeps, the examples' builds, simavr, the wheel): `make test-slow` runs those,
+# and CI runs both (.ci/run)
+WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
 test: install
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(WORKERS) -m "not slow"
+
+test-slow: install
+	$(PY) -m pytest -n $(WORKERS) -m slow
+
+test-all: test test-slow
 
 bench: install
 	$(PY) bench/bench_step_instructions.py

@@ -7,7 +7,9 @@ evaluation, error bound, C expression and cost class). Today's one format is Q-f
 point with IQmath semantics, :data:`codegen.fxp.qformat.Q`. docs/architecture.md says what a
 new one (IEEE float32, issue 38) provides.
 
-The interfaces (:mod:`codegen.core.contract`) give each struct field a kind, not a C type:
+The interfaces (:mod:`codegen.core.contract`) give each struct field a kind, not a C type;
+the printer asks the graph's format (``Graph.number_format``, stamped by range analysis) for
+the type of each kind and for its literals.
 """
 from __future__ import annotations
 
@@ -35,6 +37,10 @@ class NumberFormat(ABC):
     @abstractmethod
     def c_literal(self, value) -> str:
         """A constant, as the C writes it."""
+
+    @abstractmethod
+    def c_max(self, kind: str) -> str:
+        """The largest value of a field of this kind, as the C writes it (the arg-min's start)."""
 
     @abstractmethod
     def lowering(self, op_name: str):

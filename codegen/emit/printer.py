@@ -1,6 +1,6 @@
 """Emission: the analysed IR -> C statements (a small C printer) -> Jinja2 templates.
 
-The printer turns each node into one ``const int32_t name = expr;`` statement, with the C
+The printer turns each node into one ``const <value type> name = expr;`` statement (the graph's number format gives the type and the literals: ``int32_t`` and ``INT32_C`` in Q format), with the C
 expression of its operation from the operation table (:mod:`codegen.core.ops`); the templates
 only lay the statements out. Names come from the model's bindings (``dv_C``, ``tau_u1``,
 and ``dv_C_t1`` for an intermediate of ``dv_C``), so a small spec change gives a small diff.
@@ -18,7 +18,7 @@ from codegen import __version__
 from codegen.core import branches, contract
 from codegen.core.ir import LEAF_OPS, Graph, loop_body, numeric_label, prologue_nodes
 from codegen.core.model import nominal_model_params, window_start_name
-from codegen.core.numformat import VALUE
+from codegen.core.numformat import FLAG, INDEX, REGISTER, VALUE
 from codegen.fxp import fixed as F
 from codegen.fxp import qformat
 from codegen.fxp.emulator import duty_table, table_values
@@ -112,6 +112,9 @@ class CPrinter:
 
     def __init__(self, g: Graph, inputs: dict[str, str] | None = None):
         self.g = g
+        fmt = g.number_format                   # the C types and literals are the number format's
+        self.lit = fmt.c_literal
+        self.value_t, self.flag_t, self.index_t = fmt.c_type(VALUE), fmt.c_type(FLAG), fmt.c_type(INDEX)
         self.inputs = inputs or {}              # input leaf -> C expression (default in->name)
         self.j: int | None = None               # set while printing an unrolled candidate
         self.pre: list[str] = []                # declarations the next statement needs (dot tables, vectors)
@@ -169,15 +172,15 @@ class CPrinter:
         n = self.g.nodes[i]
         if n.op == "const":
             self._consts.append(i)
-            return f"INT32_C({qformat.plan(n, [])['int']})"
+            return self.lit(qformat.plan(n, [])['int'])
         if n.op == "input":
             return self.inputs.get(n.name, f"in->{n.name}")
         if n.op == "state":
-            return f"(int32_t)s->{n.name}" if n.name == "u_prev" else f"s->{n.name}"
+            return f"({self.value_t})s->{n.name}" if n.name == "u_prev" else f"s->{n.name}"
         if n.op == "param":
             return f"p->{n.name}"
         if n.op == "loopvar":
-            return "d" if self.j is None else f"INT32_C({self.d_ints[self.j]})"
+            return "d" if self.j is None else self.lit(self.d_ints[self.j])
         return self.names[i]
 
     def shifted(self, i: int, qf: int, qt: int) -> str:
@@ -187,7 +190,7 @@ class CPrinter:
         if v is not None:
             if self.g.nodes[self._target(i)].op == "const":
                 self._consts.append(self._target(i))
-            return f"INT32_C({int(F.align(v, qf, qt))})"
+            return self.lit(int(F.align(v, qf, qt)))
         return self.aligned(self.ref(i), qf, qt)
 
     def operand(self, i: int, qt: int) -> str:
@@ -209,8 +212,8 @@ class CPrinter:
     def weight_table(self, i: int, ints: list[int]) -> str:
         """A dot's weights as a function-local constant table, declared before its statement."""
         name = f"w_{self.names[i]}"
-        rows = [", ".join(f"INT32_C({v})" for v in ints[k:k + 6]) for k in range(0, len(ints), 6)]
-        self.pre.append(f"static const PEC_TABLE int32_t {name}[{len(ints)}] = {{\n        " + ",\n        ".join(rows) + " };")
+        rows = [", ".join(self.lit(v) for v in ints[k:k + 6]) for k in range(0, len(ints), 6)]
+        self.pre.append(f"static const PEC_TABLE {self.value_t} {name}[{len(ints)}] = {{\n        " + ",\n        ".join(rows) + " };")
         return name
 
     def vector(self, i: int, args: tuple[int, ...]) -> str:
@@ -218,7 +221,7 @@ class CPrinter:
         if args not in self._vectors:
             stem = (self.g.nodes[i].binding or self.names[i]).rsplit("_", 1)[0]
             self._vectors[args] = f"in_{_c_name(stem)}"
-            self.pre.append(f"const int32_t {self._vectors[args]}[{len(args)}] = {{ "
+            self.pre.append(f"const {self.value_t} {self._vectors[args]}[{len(args)}] = {{ "
                             + ", ".join(self.ref(a) for a in args) + " };")
         return self._vectors[args]
 
@@ -226,7 +229,7 @@ class CPrinter:
         return f"tab_{self.names[i]}"
 
     def statement(self, i: int) -> str | None:
-        """``const int32_t name = expr;`` with the proven interval, the Q format and the real
+        """``const <value type> name = expr;`` with the proven interval, the Q format and the real
         value of every constant it uses; None for a copy (it prints as its operand)."""
         if i in self.alias:
             return None
@@ -234,7 +237,7 @@ class CPrinter:
         lo, hi = n.interval
         self._consts = []
         if n.table:
-            rhs = f"{self.table_name(i)}[j]" if self.j is None else f"INT32_C({int(self.tables[i][0][self.j])})"
+            rhs = f"{self.table_name(i)}[j]" if self.j is None else self.lit(int(self.tables[i][0][self.j]))
         else:
             rhs = self.expr(i)
         notes = [f"[{lo:.6g}, {hi:.6g}] IQ{n.q}"]
@@ -248,7 +251,7 @@ class CPrinter:
                 continue
             seen.add(c)
             notes.append(_const_note(self.g.nodes[c]))
-        return f"const int32_t {self.names[i]} = {rhs};   /* {c_comment('; '.join(notes))} */"
+        return f"const {self.value_t} {self.names[i]} = {rhs};   /* {c_comment('; '.join(notes))} */"
 
     def branched_block(self, indices) -> list[str]:
         """:meth:`block`, with an ``if``/``else`` where a flag's selects have whole subgraphs
@@ -270,9 +273,9 @@ class CPrinter:
         lines = []
         for s in b.selects:
             n = self.g.nodes[s]
-            lines.append(f"int32_t {self.names[s]};   /* [{n.interval[0]:.6g}, {n.interval[1]:.6g}] IQ{n.q}: "
+            lines.append(f"{self.value_t} {self.names[s]};   /* [{n.interval[0]:.6g}, {n.interval[1]:.6g}] IQ{n.q}: "
                          f"{c_comment(n.binding or '')}, assigned in both arms below */")
-        lines.append(f"if ({self.ref(b.cond)} != INT32_C(0)) {{   /* only the arm the flag picks is computed */")
+        lines.append(f"if ({self.ref(b.cond)} != {self.lit(0)}) {{   /* only the arm the flag picks is computed */")
         for arm, pos in ((b.then, 1), (b.other, 2)):
             if pos == 2:
                 lines.append("} else {")
@@ -342,7 +345,7 @@ def _candidate_loops(spec: Spec, g: Graph, pr: CPrinter, unroll: bool) -> list[d
               "unrolled": unrolled, "window": None}
         if g.window:                     # the structured solver: the K duties from the locator's j_lo
             j_lo = g.prologue_out[window_start_name(u_)]
-            lp["window"] = {"n": g.window, "j_lo": f"(int16_t){pr.aligned(pr.ref(j_lo), g.nodes[j_lo].q, 0)}"}
+            lp["window"] = {"n": g.window, "j_lo": f"({pr.index_t}){pr.aligned(pr.ref(j_lo), g.nodes[j_lo].q, 0)}"}
         loops.append(lp)
     return loops
 
@@ -366,14 +369,14 @@ def _epilogue(spec: Spec, g: Graph, pr: CPrinter, state: list[Field]) -> list[st
     epi += [f"out->{k} = best_{k};" for k in best_names if k != "J"]
     epi += [f"out->{k} = {pr.ref(g.prologue_out[k])};" for k in DIAGNOSTICS]
     state_q = {f.name: f.q for f in state}
-    held = [f"out->{k} = {_held_literal(k)};" for k in contract.HELD_OFF]
+    held = [f"out->{k} = {_held_literal(k, pr.lit)};" for k in contract.HELD_OFF]
     for st, src in g.state_update.items():
         if src == "u":
             decision.append(f"s->{st} = best_u;")
             held.append(f"s->{st} = 0;")
         elif src == "d":
             decision.append(f"s->{st} = {pr.aligned(f'{name}_duty_table[best_j]', q_d, state_q[st])};")
-            held.append(f"s->{st} = INT32_C(0);")
+            held.append(f"s->{st} = {pr.lit(0)};")
         elif src in g.prologue_out:
             node = g.nodes[g.prologue_out[src]]
             epi.append(f"s->{st} = {pr.aligned(pr.ref(g.prologue_out[src]), node.q, state_q[st])};")
@@ -381,28 +384,28 @@ def _epilogue(spec: Spec, g: Graph, pr: CPrinter, state: list[Field]) -> list[st
             epi.append(f"s->{st} = {pr.aligned('best_' + src, bq[src], state_q[st])};")
     if "update_due" in g.prologue_out:
         u = g.prologue_out["update_due"]
-        epi.append(f"out->update_due = (int16_t)({pr.aligned(pr.ref(u), g.nodes[u].q, 0)});")
+        epi.append(f"out->update_due = ({pr.flag_t})({pr.aligned(pr.ref(u), g.nodes[u].q, 0)});")
     if "protect" not in g.prologue_out:
         return decision + epi
     p = g.prologue_out["protect"]
-    return ([f"if ({pr.ref(p)} != INT32_C(0)) {{   /* a rating tripped (docs/protection.md): the switch stays off */"]
+    return ([f"if ({pr.ref(p)} != {pr.lit(0)}) {{   /* a rating tripped (docs/protection.md): the switch stays off */"]
             + [f"    {ln}" for ln in held] + ["} else {"] + [f"    {ln}" for ln in decision] + ["}"]
-            + [f"out->protect = (int16_t)({pr.aligned(pr.ref(p), g.nodes[p].q, 0)});"] + epi)
+            + [f"out->protect = ({pr.flag_t})({pr.aligned(pr.ref(p), g.nodes[p].q, 0)});"] + epi)
 
 
-def _held_literal(field: str) -> str:
+def _held_literal(field: str, lit) -> str:
     v = contract.HELD_OFF[field]
-    return {"d": "INT32_C(0)", "cmpa": "0u"}.get(field, str(v))
+    return {"d": lit(0), "cmpa": "0u"}.get(field, str(v))
 
 
-def _init_lines(spec: Spec, state: list[Field], q_in: int) -> list[str]:
+def _init_lines(spec: Spec, state: list[Field], q_in: int, lit) -> list[str]:
     """``<spec>_init``: the contract's initial state, quantised to each field's Q; the sample
     ``v_C_now`` (in the v_C input's IQ ``q_in``, as the ISR has it) saturated to the envelope
     first, as the step's own conditioning does, then moved to each field's Q (a field holds
     the envelope, so a left shift of the saturated sample fits)."""
     init = contract.initial_state(spec, v_C_now=0.0)
     lo, hi = (F.quantise(v, q_in) for v in spec.envelope.v_C)
-    sat = f"pec_sat(v_C_now, INT32_C({lo}), INT32_C({hi}))"
+    sat = f"pec_sat(v_C_now, {lit(lo)}, {lit(hi)})"
     lines = []
     for f in state:
         if f.name in contract.V_C_NOW_STATE:
@@ -412,7 +415,7 @@ def _init_lines(spec: Spec, state: list[Field], q_in: int) -> list[str]:
             lines.append(f"s->{f.name} = {int(init[f.name])};")
         else:
             v = init[f.name]
-            lines.append(f"s->{f.name} = INT32_C({F.quantise(v, f.q)});   /* {v:.6g} */")
+            lines.append(f"s->{f.name} = {lit(F.quantise(v, f.q))};   /* {v:.6g} */")
     return lines
 
 
@@ -438,7 +441,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
     period = contract.pwm_period_ticks(spec)
     nominal = nominal_model_params(spec) if params else {}
     nominal.update({"G_hat": 1.0 / spec.converter.R_load} if g.update is not None else {})
-    tables = [{"name": pr.table_name(i), "entries": ", ".join(f"INT32_C({int(v)})" for v in vals),
+    tables = [{"name": pr.table_name(i), "entries": ", ".join(pr.lit(int(v)) for v in vals),
                "doc": f"{g.nodes[i].name or g.nodes[i].binding}: [{g.nodes[i].interval[0]:.6g}, "
                       f"{g.nodes[i].interval[1]:.6g}] IQ{g.nodes[i].q}"}
               for i, (vals, _) in sorted(pr.tables.items()) if i not in pr.alias]
@@ -453,6 +456,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         structure = (f"The {count} candidate evaluations run in {('one loop', 'two loops')[n_u - 1]} "
                      f"of M = {M} iterations (constant trip count).")
     return {
+        "value_t": pr.value_t, "index_t": pr.index_t, "register_t": g.number_format.c_type(REGISTER),
         "name": name, "NAME": NAME, "guard": f"{NAME}_H", "version": __version__,
         "spec_sha": spec.source_sha256[:16], "T_s_us": f"{spec.T_s * 1e6:.4g}", "M": M,
         "n_candidates": n_u * M, "tbprd": period - 1, "structure": structure,
@@ -463,18 +467,19 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "out_fields": [f.as_dict(_width(outs)) for f in outs],
         "q_v_C_now": next(f.q for f in ins if f.name == "v_C"),
         "q_d": next(n.q for n in g.nodes if n.op == "loopvar"),
-        "duty_table": ", ".join(f"INT32_C({v})" for v in pr.d_ints),
+        "duty_table": ", ".join(pr.lit(v) for v in pr.d_ints),
         "duty_values": ", ".join(f"{dv:g}" for dv in g.duty_set),
         "cmpa_table": ", ".join(f"{c}u" for c in contract.cmpa_table(spec, g.duty_set)),
-        "init_lines": _init_lines(spec, state, next(f.q for f in ins if f.name == "v_C")),
+        "init_lines": _init_lines(spec, state, next(f.q for f in ins if f.name == "v_C"), pr.lit),
         "prologue": pr.branched_block(prologue_nodes(g, branches.outputs(g))),
-        "best_decl": ["int32_t best_J = INT32_MAX;", "int16_t best_u = 0;", "int16_t best_j = 0;"]
-                     + [f"int32_t best_{k} = 0;" for k in contract.names(contract.PAYLOAD) if k != "J"],
+        "best_decl": [f"{pr.value_t} best_J = {g.number_format.c_max(VALUE)};", f"{pr.flag_t} best_u = 0;",
+                      f"{pr.index_t} best_j = 0;"]
+                     + [f"{pr.value_t} best_{k} = 0;" for k in contract.names(contract.PAYLOAD) if k != "J"],
         "loops": _candidate_loops(spec, g, pr, unroll), "epilogue": _epilogue(spec, g, pr, state),
         "tables": [] if unroll else tables,
         "param_fields": [f.as_dict(_width(params)) for f in params] if params else [],
-        "param_init": [f"p->{f.name} = INT32_C({F.quantise(nominal[f.name], f.q)});   /* {nominal[f.name]:.6g} */"
-                       if f.name in nominal else f"p->{f.name} = INT32_C(0);   /* computed by {name}_update() */"
+        "param_init": [f"p->{f.name} = {pr.lit(F.quantise(nominal[f.name], f.q))};   /* {nominal[f.name]:.6g} */"
+                       if f.name in nominal else f"p->{f.name} = {pr.lit(0)};   /* computed by {name}_update() */"
                        for f in params],
         "update": update_lines(g) if g.update is not None else [],
         "update_every": spec.update_every,
@@ -533,7 +538,8 @@ def render_runtime(helpers=RUNTIME_HELPERS) -> str:
 
 def render_tanh() -> str:
     """``pecgen_tanh.h``: the table kernel of the ``tanh`` operation, emitted where it is used."""
-    table = [", ".join(f"INT32_C({v})" for v in F.TANH_TABLE[k:k + 6]) for k in range(0, len(F.TANH_TABLE), 6)]
+    lit = qformat.Q.c_literal                # the table kernel is the Q format's own (IQ30)
+    table = [", ".join(lit(v) for v in F.TANH_TABLE[k:k + 6]) for k in range(0, len(F.TANH_TABLE), 6)]
     return template_env().get_template("pecgen_tanh.h.j2").render(
         version=__version__, n=F.TANH_N, rows=table, frac_bits=F.TANH_FRAC_BITS, tanh_err=f"{F.TANH_ERR:.3g}")
 

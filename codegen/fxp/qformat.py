@@ -591,6 +591,9 @@ class QFormat(NumberFormat):
     def c_literal(self, value: int) -> str:
         return f"INT32_C({int(value)})"
 
+    def c_max(self, kind: str) -> str:
+        return {"int32_t": "INT32_MAX", "int16_t": "INT16_MAX", "uint16_t": "UINT16_MAX"}[self.C_TYPES[kind]]
+
     def lowering(self, op_name: str) -> QLowering:
         return lowering(op_name)
 
