@@ -19,7 +19,7 @@ from codegen.estimators.identifier import (
 )
 from codegen.estimators.pinn import CompiledPinn, compile_pinn
 from codegen.fxp import harden, ranges
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 
 @dataclass(frozen=True)

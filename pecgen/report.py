@@ -12,7 +12,7 @@ from codegen.design import rules
 from codegen.emit.staging import staged_folder
 from codegen.errors import PecgenError
 from codegen.pipeline import compile_spec, default_outdir, identifier_runs, write_files
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 from codegen.targets.backends import firmware_of, generated_files
 from codegen.timing.audit import audit
 from sim.metrics import acceptance

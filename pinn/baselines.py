@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 from . import identifiability as I
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from codegen.core import contract
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 from sim.loop import ADC
 from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params

@@ -46,7 +46,7 @@ import numpy as np
 from codegen.core import contract
 from codegen.estimators import health as health_codegen
 from codegen.pipeline import identifier_hands_over
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 from sim.controllers import GeneratedMPC
 
 from .identifiability import adc_sigma

@@ -30,7 +30,7 @@ import sympy as sp
 from codegen.core import contract
 from codegen.core import model as M
 from codegen.spec import formulas as design
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 PARAMS = contract.PINN_PARAMS             # L, C, R, R_L, R_C
 NUISANCE = ("i_L0", "v_C0", "R_before")

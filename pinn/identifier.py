@@ -43,7 +43,7 @@ from tqdm import tqdm
 from codegen.core import contract
 from codegen.errors import PecgenError
 from codegen.spec import formulas as design
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 from sim.loop import ADC
 from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params

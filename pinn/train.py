@@ -20,7 +20,7 @@ import torch
 from tqdm import tqdm
 
 from codegen.core import contract
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 from .data import PARAMS, Dataset, generate
 from .model import F_MATRIX, LAST, MLP, OUTPUTS, Physics, Scaling, folded, targets

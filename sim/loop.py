@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from codegen.spec.parse import ADCSpec, Scenario, Spec
+from codegen.spec.schema import ADCSpec, Scenario, Spec
 
 from .controllers import Decision
 from .plant import Load, Plant

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from codegen.design.rules import scenario_short_circuit
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 from .loop import RunResult
 

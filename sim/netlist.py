@@ -7,7 +7,7 @@ start at a given state (e.g. the periodic steady state of sim/).
 """
 from __future__ import annotations
 
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 from .tuning import plant_params
 

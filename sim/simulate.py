@@ -5,7 +5,7 @@ from pathlib import Path
 
 from codegen.errors import PecgenError
 from codegen.pipeline import compile_spec, identifier_hands_over
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 from .controllers import GeneratedMPC, OpenLoop, ReferenceMPC, VoltagePI
 from .loop import run

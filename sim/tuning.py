@@ -12,7 +12,7 @@ import numpy as np
 
 from codegen.core import contract
 from codegen.errors import PecgenError
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 from .plant import Load, Plant, PlantParams
 

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from codegen.spec.parse import Scenario
+from codegen.spec.schema import Scenario
 from pecgen.cli import main
 from sim.controllers import GeneratedMPC
 from sim.loop import run

@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 
-from codegen.spec.parse import Health
+from codegen.spec.schema import Health
 from pinn.health import HealthMonitor, MonitoredMPC, crossing_time, firmware_twin
 from sim.loop import run
 from sim.plant import Load, Plant

@@ -13,7 +13,7 @@ from codegen.emit import printer as emit
 from codegen.errors import PecgenError
 from codegen.estimators import health as HC
 from codegen.pipeline import compile_spec
-from codegen.spec.parse import Health
+from codegen.spec.schema import Health
 from pinn import health as H
 from sim.plant import Load, Plant
 from sim.tuning import periodic_steady_state, plant_params

@@ -118,9 +118,9 @@ def test_the_network_is_weight_tables_and_one_mac_kernel(spec, compiled):
 def test_the_dot_kernel_has_the_semantics_of_rpt_qmacl(tmp_path):
     """pec_dot on full-range operands: each product's high word (floor), accumulated modulo
     2^32, as RPT || QMACL does; the emulator's dot evaluates the same."""
-    from codegen.fxp import qformat
     from codegen.core.ir import Node
     from codegen.emit import printer as emit
+    from codegen.fxp import qformat
     (tmp_path / "pecgen_iq.h").write_text(emit.render_runtime(emit.used_helpers(["pec_dot(w, x, n)"])))
     (tmp_path / "d.c").write_text('#include "pecgen_iq.h"\n'
                                   "int32_t d(const int32_t *w, const int32_t *x, uint16_t n);\n"

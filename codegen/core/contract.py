@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from codegen.core.numformat import FLAG, INDEX, REGISTER, VALUE
 from codegen.spec import formulas as design
-from codegen.spec.parse import Interval, Spec
+from codegen.spec.schema import Interval, Spec
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from codegen.core import contract, model
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 
 def derived_figures(spec: Spec) -> dict:

@@ -17,7 +17,7 @@ import sympy as sp
 
 from codegen.core import contract
 from codegen.spec import formulas as design
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 # ---------------------------------------------------------------------------------------
 # Symbols. Names follow the paper and DESIGN.md.

@@ -14,13 +14,8 @@ from codegen.design.rules import TBPRD_MAX
 from codegen.errors import SpecError
 from codegen.spec import formulas as design
 from codegen.spec.formulas import RIPPLE_I, RIPPLE_V, STEP_DEV
-from codegen.spec.parse import (
-    ENVELOPE_V_IN_MARGIN,
-    MAX_PWM_PERIODS,
-    Converter,
-    Envelope,
-    derived_envelope,
-)
+from codegen.spec.parse import ENVELOPE_V_IN_MARGIN, MAX_PWM_PERIODS, derived_envelope
+from codegen.spec.schema import Converter, Envelope
 
 DCR_LOSS = 0.005        # the assumed inductor DCR loses this fraction of the rated power
 ESR_MAX = 5e-3          # the assumed capacitor ESR, ohm, and at most 0.5 % of the rated load

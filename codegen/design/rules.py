@@ -16,7 +16,7 @@ from codegen.core import contract
 from codegen.errors import SpecError
 from codegen.estimators import health as health_codegen
 from codegen.spec import formulas as design
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 from codegen.targets import backends
 from codegen.timing.audit import f_s_max
 

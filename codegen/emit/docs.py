@@ -6,7 +6,7 @@ from pathlib import Path
 import sympy as sp
 
 from codegen.core import model as M
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 
 def _tex(e) -> str:

@@ -23,7 +23,7 @@ from codegen.fxp import fixed as F
 from codegen.fxp import qformat
 from codegen.fxp.emulator import duty_table, table_values
 from codegen.fxp.ranges import payload_q
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 TEMPLATE_PACKAGE = "pecgen_templates"      # the top-level templates/ folder, shipped as package data
 DIAGNOSTICS = contract.names(contract.DIAGNOSTICS)

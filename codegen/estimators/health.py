@@ -44,7 +44,7 @@ from codegen.emit.xf import (
     xf_to_iq,
 )
 from codegen.errors import PecgenError
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 XBITS = 20                 # |X|, |r| < 2^XBITS: a period adds < 3 * 2^XBITS * 36 * 2^XBITS < 2^47
 QI_MAX = 12                # currents on a 2^-12 A grid at most (0.24 mA: a 12-bit i_L ADC's LSB is ~6 mA)

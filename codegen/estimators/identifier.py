@@ -35,7 +35,7 @@ from codegen.estimators.pinn import (
 from codegen.fxp import fixed as F
 from codegen.fxp import harden
 from codegen.fxp.ranges import analyse
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 OUTPUTS = contract.IDENTIFIER_OUTPUTS
 

@@ -45,7 +45,7 @@ from codegen.emit.xf import (
 )
 from codegen.errors import PecgenError
 from codegen.estimators.health import round_shr
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 INSTANTS = ("start", "mid_on", "turn_off", "mid_off")
 SAMPLE_NAMES = [f"{ch}_{inst}" for inst in INSTANTS for ch in ("i_L", "v_o")]   # y_j, j = 2 instant + channel

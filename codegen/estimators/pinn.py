@@ -17,7 +17,7 @@ from codegen.estimators.onnx_import import Network, lower_network, read_onnx
 from codegen.fxp import harden
 from codegen.fxp.emulator import run_straight
 from codegen.fxp.ranges import analyse
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 
 OUTPUTS = contract.PINN_OUTPUTS
 PSI = contract.PINN_ESTIMATES_USED

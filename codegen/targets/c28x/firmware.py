@@ -20,7 +20,7 @@ from codegen.emit import printer as emit
 from codegen.errors import SpecError
 from codegen.pipeline import Compiled, identifier_hands_over, identifier_runs
 from codegen.sampling import adc_scales, window_features
-from codegen.spec.parse import Spec
+from codegen.spec.schema import Spec
 from codegen.targets.c28x import TARGET, f28379d
 
 FIRMWARE_DIR = "firmware"
