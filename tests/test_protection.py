@@ -165,3 +165,16 @@ def test_an_unknown_acceptance_is_refused():
     with pytest.raises(SpecError) as e:
         parse_spec(data, spec_dir=str(SPEC.parent))
     assert e.value.field == "scenarios.steady_200ohm.accept"
+
+
+def test_the_uvlo_fix_gives_an_example_below_the_specs_own_input():
+    """The example in the fix is derived from V_in (70 % / 75 %, as pecgen new writes), not a
+    fixed [8 V, 9 V] that lies above a 5 V design's input (issue 41)."""
+    import re
+    data = yaml.safe_load(SPEC.read_text())
+    data["ratings"]["uvlo"] = ["13 V", "14 V"]
+    with pytest.raises(SpecError) as e:
+        parse_spec(data, spec_dir=str(SPEC.parent))
+    lo, hi = (float(x) for x in re.search(r"e\.g\. \[([\d.]+) V, ([\d.]+) V\]", e.value.fix).groups())
+    V_in = float(str(data["converter"]["V_in"]).split()[0])
+    assert 0 < lo < hi < V_in and lo == pytest.approx(0.7 * V_in, rel=0.01)

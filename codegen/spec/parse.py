@@ -898,7 +898,8 @@ def _ratings(data: dict, conv: Converter, env: Envelope, T_s: float) -> Ratings 
                         "trip within the envelope (or widen envelope.i_L)")
     if not 0 < uvlo[0] < uvlo[1] < conv.V_in:
         raise SpecError(w + "uvlo", f"[{uvlo[0]:g}, {uvlo[1]:g}] V must satisfy 0 < off < on < V_in = {conv.V_in:g} V",
-                        "give [off, on] below the nominal input, e.g. [8 V, 9 V]")
+                        f"give [off, on] below the nominal input, e.g. [{0.7 * conv.V_in:.3g} V, {0.75 * conv.V_in:.3g} V] "
+                        "(70 % / 75 % of V_in, as pecgen new writes)")
     retry = r.get("retry_after", "never")
     if retry == "never":
         retry_s = None
