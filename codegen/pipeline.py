@@ -12,11 +12,7 @@ from codegen.emit.staging import staged_folder
 from codegen.errors import RangeError
 from codegen.estimators import health as health_codegen
 from codegen.estimators import identifier_features
-from codegen.estimators.identifier import (
-    CompiledIdentifier,
-    compile_identifier,
-    with_take,
-)
+from codegen.estimators.identifier import CompiledIdentifier, compile_identifier, with_take
 from codegen.estimators.pinn import CompiledPinn, compile_pinn
 from codegen.fxp import harden, ranges
 from codegen.spec.schema import Spec

@@ -133,13 +133,7 @@ def cmd_new(a) -> int:
     import yaml
 
     from codegen.design import rules
-    from codegen.design.new import (
-        WINDOW_VECTORS,
-        baseline_candidates,
-        derive,
-        render,
-        size_window,
-    )
+    from codegen.design.new import WINDOW_VECTORS, baseline_candidates, derive, render, size_window
     from codegen.spec.parse import MAX_PWM_PERIODS, parse_spec
     from codegen.spec.units import parse_quantity
     from sim.tuning import tune_pi

@@ -39,16 +39,7 @@ from codegen.fxp import fixed as F
 from codegen.pipeline import Compiled
 from sim.controllers import GeneratedMPC
 
-from .identifier import (
-    PARAMS,
-    Circuit,
-    Gate,
-    OnnxIdentifier,
-    TrainedIdentifier,
-    _estimates,
-    accumulate,
-    features,
-)
+from .identifier import PARAMS, Circuit, Gate, OnnxIdentifier, TrainedIdentifier, _estimates, accumulate, features
 
 # What the loop takes from the identifier: L. Its sigma is calibrated on open-loop windows; in
 # closed loop the MPC picks each duty from the period's start state, which the training

@@ -38,9 +38,8 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
         if impl == "reference":
             ctl = ReferenceMPC(comp)
         elif name == "mpc" and identifier_hands_over(comp):
-            from .firmware import (
-                IdentifierTwin,  # the step as the firmware runs it: the identifier's L
-            )
+            # the step as the firmware runs it: the identifier's L
+            from .firmware import IdentifierTwin
             ctl = IdentifierTwin(comp)
         else:
             ctl = GeneratedMPC(comp, adaptive=name == "mpc")

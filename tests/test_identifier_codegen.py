@@ -6,13 +6,7 @@ import pytest
 
 from codegen.core import contract
 from codegen.errors import PecgenError
-from codegen.estimators.identifier import (
-    OUTPUTS,
-    compile_identifier,
-    output_q,
-    quantise,
-    run_emulator,
-)
+from codegen.estimators.identifier import OUTPUTS, compile_identifier, output_q, quantise, run_emulator
 
 from .conftest import c_network
 

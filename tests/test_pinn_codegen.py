@@ -11,13 +11,7 @@ from onnx import TensorProto, helper
 from codegen.emit.gcc import CFLAGS
 from codegen.errors import PecgenError
 from codegen.estimators.onnx_import import read_onnx
-from codegen.estimators.pinn import (
-    compile_pinn,
-    output_q,
-    quantise_window,
-    run_emulator,
-    window_bounds,
-)
+from codegen.estimators.pinn import compile_pinn, output_q, quantise_window, run_emulator, window_bounds
 from codegen.fxp import fixed as F
 
 from .conftest import c_network

@@ -25,13 +25,7 @@ from codegen.emit import printer as emit
 from codegen.errors import PecgenError
 from codegen.estimators.identifier_features import FeatureFormats
 from codegen.estimators.onnx_import import Network, read_onnx
-from codegen.estimators.pinn import (
-    emulate,
-    network_graph,
-    outputs_q,
-    quantise_inputs,
-    reader_of_estimate,
-)
+from codegen.estimators.pinn import emulate, network_graph, outputs_q, quantise_inputs, reader_of_estimate
 from codegen.fxp import fixed as F
 from codegen.fxp import harden
 from codegen.fxp.ranges import analyse
