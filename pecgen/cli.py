@@ -539,12 +539,22 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def add(name, fn, help_):
+        """A command on one spec, with --json."""
         sp = sub.add_parser(name, help=help_, description=help_)
         sp.add_argument("spec", help="spec YAML, e.g. spec/pmlkboostevm.yaml")
         sp.add_argument("--json", action="store_true", help="print JSON (for CI pipelines)")
         sp.set_defaults(fn=fn)
         return sp
 
+    _add_targets_and_new(sub)
+    _add_code_commands(add)
+    _add_simulation_commands(add)
+    _add_analysis_commands(add)
+    return p
+
+
+def _add_targets_and_new(sub) -> None:
+    """The two commands that take no spec: the target registry and a new spec."""
     tg = sub.add_parser("targets", help="list the targets: chip, clocks, number formats, firmware, cost model",
                         description="list the targets a spec (target: name:) or the audit (--target) can name")
     tg.add_argument("--json", action="store_true", help="print JSON (for CI pipelines)")
@@ -565,6 +575,10 @@ def parser() -> argparse.ArgumentParser:
     nw.add_argument("--force", action="store_true", help="replace an existing file")
     nw.add_argument("--json", action="store_true", help="machine-readable output")
     nw.set_defaults(fn=cmd_new)
+
+
+def _add_code_commands(add) -> None:
+    """check, generate, verify, vectors: the C and its proof."""
     add("check", cmd_check, "validate the spec, run the design rules (exit 2 on an error), print derived figures")
     g = add("generate", cmd_generate, "write the fixed-point C (default generated/<spec name>/)")
     g.add_argument("-o", "--output", help="output folder")
@@ -578,6 +592,10 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("-n", type=vector_count, default=100, help="number of vectors (default 100)")
     t.add_argument("-o", "--output", required=True, help="CSV path; the header goes beside it as .h")
     t.add_argument("--seed", type=int, default=0)
+
+
+def _add_simulation_commands(add) -> None:
+    """simulate, netlist, train: the converter in the loop, in SPICE, and the PINN."""
     sm = add("simulate", cmd_simulate, "closed loop against the switching-level plant (sim/): metrics, plot")
     sm.add_argument("--scenario", help="scenario name from the spec (see --list)")
     sm.add_argument("--controller", default="mpc",
@@ -610,6 +628,10 @@ def parser() -> argparse.ArgumentParser:
     tr.add_argument("--identifier", action="store_true",
                     help="train the windowed identifier (pinn.identifier: four samples per period) instead of the "
                          "PINN; --samples then counts windows")
+
+
+def _add_analysis_commands(add) -> None:
+    """audit, identifiability, build."""
     au = add("audit", cmd_audit, "static timing and memory audit of the generated functions on the target "
                                  "(cycles per function against its period, CPU load per core, code/data/stack)")
     au.add_argument("--target", default=None, metavar="NAME",
@@ -630,7 +652,6 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--generated", help="where the generated C goes (default generated/<spec name>/)")
     b.add_argument("--no-simulate", action="store_true",
                    help="skip the closed-loop runs (the verdict is then FAIL: closed_loop not run)")
-    return p
 
 
 def _fail(exc: Exception, as_json: bool) -> int:
