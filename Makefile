@@ -24,6 +24,9 @@ apt:
 
 $(STAMP): pyproject.toml
 	@command -v python3 >/dev/null || { echo "python3 is required"; exit 1; }
+	@python3 -c "import ensurepip" 2>/dev/null || { SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  echo "installing python3-venv (Debian's python3 has no venv without it)"; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-venv >/dev/null; }
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
@@ -39,7 +42,8 @@ demo: install
 # the test suite on every core (pytest-xdist), less the long runs marked `slow` (sanitizer and
 # static-analysis sweeps, the examples' builds, simavr, the wheel): `make test-slow` runs those,
 # and CI runs both (.ci/run)
-WORKERS ?= $(shell nproc 2>/dev/null || echo 2)
+# (at most 4: each worker loads torch and compiles the shipped spec)
+WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
 test: install
 	$(PY) -m pytest -n $(WORKERS) -m "not slow"
 

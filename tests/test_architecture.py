@@ -226,18 +226,28 @@ def test_target_names_match_the_registry():
 
 
 def _target_name_uses(path: Path) -> list[str]:
-    """Where a module outside codegen/targets/ tests a target's name (a string compared, or
-    passed to a call) or imports a target's own folder (f28379d, a target's firmware)."""
+    """Where a module outside codegen/targets/ tests a target's name or imports a target's own
+    folder (f28379d, a target's firmware). A name tests when it is compared (also as a member
+    of a tuple, list or set), passed to a call, used as a subscript or a dict key, or matched
+    in a case; a docstring or help text that mentions one does not."""
     tree = ast.parse(path.read_text())
     out = []
 
-    def named(n):
+    def named(n) -> bool:
+        if isinstance(n, (ast.Tuple, ast.List, ast.Set)):
+            return any(named(x) for x in n.elts)
         return isinstance(n, ast.Constant) and n.value in TARGET_NAMES
     for node in ast.walk(tree):
         if isinstance(node, ast.Compare) and any(named(x) for x in [node.left, *node.comparators]):
             out.append(f"line {node.lineno}: compares a target's name")
         elif isinstance(node, ast.Call) and any(named(x) for x in [*node.args, *(k.value for k in node.keywords)]):
             out.append(f"line {node.lineno}: passes a target's name")
+        elif isinstance(node, ast.Subscript) and named(node.slice):
+            out.append(f"line {node.lineno}: indexes by a target's name")
+        elif isinstance(node, ast.Dict) and any(k is not None and named(k) for k in node.keys):
+            out.append(f"line {node.lineno}: keys a dict by a target's name")
+        elif isinstance(node, ast.MatchValue) and named(node.value):
+            out.append(f"line {node.lineno}: matches a target's name")
         elif isinstance(node, (ast.Import, ast.ImportFrom)):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
                 [f"{node.module}.{a.name}" for a in node.names]
@@ -262,9 +272,14 @@ def test_no_module_outside_targets_names_a_target():
 
 def test_the_target_name_check_would_catch_one(tmp_path):
     f = tmp_path / "m.py"
-    f.write_text("from codegen.targets.c28x import f28379d\ndef g(spec):\n    return spec.target.name != 'c28x'\n"
-                 "def h(a):\n    return a(comp, 'avr')\n")
-    assert len(_target_name_uses(f)) == 3
+    f.write_text("from codegen.targets.c28x import f28379d\n"
+                 "def g(spec):\n    return spec.target.name != 'c28x'\n"
+                 "def h(a):\n    return a(comp, 'avr')\n"
+                 "def i(spec, R):\n    return spec.target.name in ('c28x', 'avr') or R['c28x'] or {'avr': 1}\n"
+                 "def j(name):\n    match name:\n        case 'avr':\n            return 1\n"
+                 "def k():\n    \"\"\"c28x in a docstring is prose\"\"\"\n    return 'the c28x target'\n")
+    assert len(_target_name_uses(f)) == 7
+
 
 
 @pytest.mark.slow

@@ -248,3 +248,18 @@ def test_an_unchained_error_after_ctrl_c_is_an_interrupt(monkeypatch, capsys):
     finally:
         signal.signal(signal.SIGINT, previous)
     assert capsys.readouterr().err.strip() == "pecgen: interrupted"
+
+
+@pytest.mark.parametrize("flag,value,unit", [("--power", "-150W", "W"), ("--vin", "-5V", "V"),
+                                             ("--fsw", "-.5MHz", "Hz")])
+def test_a_negative_quantity_is_refused_for_what_it_is(flag, value, unit, capsys, tmp_path):
+    """`--power -150W` gave argparse's "expected one argument", and `--power=-150W` an example
+    in volts (issue 42)."""
+    args = {"--vin": "5V", "--vout": "20V", "--power": "60W", "--fsw": "250kHz"}
+    args[flag] = value
+    argv = ["new", *[x for k, v in args.items() for x in (k, v)], "-o", str(tmp_path / "x.yaml"), "--json"]
+    assert main(argv) == 2
+    err = json.loads(capsys.readouterr().out)
+    assert err["field"] == flag and f"{unit} is not positive" in err["error"]
+    assert "expected one argument" not in err["error"]
+    assert err["fix"].endswith(("e.g. 10W", "e.g. 5V", "e.g. 100kHz")) and ("5V" in err["fix"]) == (unit == "V")

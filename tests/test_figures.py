@@ -18,7 +18,7 @@ from codegen.spec.parse import parse_spec
 CONVERSIONS = [(2.5, 3.3), (3.3, 5.0), (5.0, 20.0), (12.0, 48.0), (24.0, 60.0), (48.0, 400.0)]
 POWERS = [5.0, 60.0, 1000.0]
 F_SW = [50e3, 100e3, 250e3, 500e3, 1e6]
-PWM_PERIODS = [None, 1, 20]          # None: pecgen new's own choice (ceil(f_sw / 50 kHz) above 70 kHz)
+PWM_PERIODS = [None, 1, 7, 20]       # None: pecgen new's own choice (ceil(f_sw / 50 kHz) above 70 kHz)
 TOL = 0.01
 
 
@@ -43,9 +43,9 @@ def _close(got, want, what):
 def test_each_figure_is_the_textbooks_and_the_specs_comments_agree(v_in, v_o, P, f, k):
     try:
         d, text = _spec_text(v_in, v_o, P, f, k)
-        spec = parse_spec(yaml.safe_load(text), default_name="grid")
     except SpecError as e:      # pecgen new refuses it with a one-line reason (e.g. an L below the wiring's)
         pytest.skip(f"pecgen new refuses this design: {e}")
+    spec = parse_spec(yaml.safe_load(text), default_name="grid")     # what pecgen new wrote must load
     fig = derived_figures(spec)
     c = spec.converter
     K = spec.pwm_periods
@@ -96,6 +96,6 @@ def test_the_grid_covers_what_the_issue_names():
             made.append((v_o, P, f, _spec_text(v_in, v_o, P, f, k)[0].pwm_periods))
         except SpecError:
             pass
-    assert len(made) >= 120
+    assert len(made) >= 160
     assert {3.3, 400.0} <= {x[0] for x in made} and {5.0, 1000.0} <= {x[1] for x in made}
-    assert {50e3, 1e6} <= {x[2] for x in made} and {1, 20} <= {x[3] for x in made}
+    assert {50e3, 1e6} <= {x[2] for x in made} and {1, 7, 20} <= {x[3] for x in made}

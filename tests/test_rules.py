@@ -280,3 +280,41 @@ def test_a_spec_without_scenarios_is_warned_that_build_cannot_pass():
     f = next(x for x in rules.check(_spec(scenarios={})) if x.field == "scenarios")
     assert f.level == "warning" and "verdict is FAIL" in f.reason
     assert "scenarios" not in _fields(load_spec(SPEC), "warning")
+
+
+# --- issue 42: what a new user met ------------------------------------------------------------
+def _field_findings(spec, field):
+    return [f for f in rules.check(spec) if f.field == field]
+
+
+def test_an_inductance_far_from_the_sizing_rule_is_named_with_its_factor():
+    """`L: 10 mH` on the shipped spec (1000x the design's 10 uH) passed without a word."""
+    assert _field_findings(load_spec(ROOT / "spec" / "pmlkboostevm.yaml"), "converter.L") == []
+    (f,) = _field_findings(edited_spec(converter__L="10 mH"), "converter.L")
+    assert f.level == "warning" and "10 mH is 144x the 69.4 uH that the design rule gives" in f.reason
+    # 347x below, a unit slip? (without the saturation scenario, whose L must match converter.L's order)
+    (f,) = _field_findings(edited_spec(converter__L="0.2 uH", scenarios=None), "converter.L")
+    assert "did you mean 200 uH?" in f.fix
+
+
+def test_a_capacitance_far_from_the_sizing_rule_is_named_too():
+    (f,) = _field_findings(edited_spec(converter__C="1 uF"), "converter.C")
+    assert f.level == "warning" and "x the" in f.reason and "uF that the design rule gives" in f.reason
+
+
+def test_duties_that_share_a_compare_value_are_named():
+    """M = 1,000 on the shipped spec's 167-tick period: the PWM tells 103 of them apart."""
+    assert _field_findings(load_spec(ROOT / "spec" / "pmlkboostevm.yaml"), "controller.duty_set") == []
+    spec = edited_spec(controller__duty_set=None, controller__M=1000)
+    (f,) = [x for x in _field_findings(spec, "controller.duty_set") if "CMPA" in x.reason]
+    assert "1,000 duties fall on 103 distinct CMPA values of the 167-tick period" in f.reason
+    assert "at most 103 duties" in f.fix
+
+
+def test_a_step_with_no_time_left_says_so_instead_of_a_negative_budget():
+    from pecgen.report import _over_budget
+    aud = {"functions": {"x_isr": {"cycles": 4376, "budget_cycles": 275, "overhead_cycles": 297},
+                         "x_step": {"cycles": 4079, "budget_cycles": -22}}, "isr_budget_cycles": 275}
+    text = _over_budget(aud)
+    assert "x_isr 4,376 / 275 cycles" in text and "-22" not in text
+    assert "x_step 4,079 cycles: the ISR's own 297 cycles leave no time for it in its 275" in text

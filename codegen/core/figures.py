@@ -1,6 +1,8 @@
 """The figures ``pecgen check`` derives from a spec (DESIGN §6)."""
 from __future__ import annotations
 
+import math
+
 from codegen.core import contract, model
 from codegen.spec.schema import Spec
 
@@ -32,7 +34,7 @@ def derived_figures(spec: Spec) -> dict:
         "duty_set_cmpa_values": len(set(contract.cmpa_table(spec, spec.controller.duty_set))),
         "pwm_frequency_hz": round(contract.pwm_frequency_hz(spec), 3),
         "pwm_frequency_error_pct": round(100 * (spec.target.pwm_clock_hz / period * T_pwm - 1), 4),
-        "cycle_budget_per_period": int(spec.target.clock_hz * T_s),
+        "cycle_budget_per_period": math.floor(spec.target.clock_hz * T_s + 1e-9),   # as the audit counts it
         "envelope": {"derived": spec.envelope.derived, "V_in": spec.envelope.V_in, "i_L": spec.envelope.i_L,
                      "v_C": spec.envelope.v_C, "R_load": spec.envelope.R_load},
     }

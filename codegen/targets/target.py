@@ -6,9 +6,9 @@ A target is one folder under ``codegen/targets/``. Its ``__init__.py`` defines `
 the ISR's fixed costs, the ADC latency, where each generated function runs and the memory
 blocks it may use). Stages that need only these facts (the spec parser, the audit, the
 estimators) ask the registry (:func:`codegen.targets.get`); none of them tests a target's
-name. A target that has firmware or design-rule checks of its own gives them in
-``firmware.py`` and ``checks.py``, which sit above the compiler and are found through
-:mod:`codegen.targets.backends`.
+name. A target that has firmware gives its generator in ``firmware.py`` (its ``check`` also
+feeds the design rules), and a target whose cycles can be measured gives ``measure.py``;
+both sit above the compiler, and ``backends.py`` registers the firmware generators.
 """
 from __future__ import annotations
 

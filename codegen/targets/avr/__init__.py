@@ -1,6 +1,6 @@
 """The ATmega2560 (16 MHz) under simavr: not a deployment target but the audit's
 cycle-accurate check. The same C, built with avr-gcc (16-bit int, like the C28x), runs in
-simavr; ``simavr.py`` measures each cost class alone and writes ``cost.yaml``, and compares
+simavr; ``measure.py`` measures each cost class alone and writes ``cost.yaml``, and compares
 the audit's composed figures with whole functions timed (bench/bench_audit.py)."""
 from codegen.targets.target import Target
 

@@ -1,7 +1,7 @@
 """The TMS320F28379D's C28x CPU1 (200 MHz), in Q-format fixed point with IQmath semantics:
 the deployment target. ``f28379d.py`` holds the chip's facts (ADC, CMPSS, X-BAR, the
-LaunchPad's pins), ``cost.yaml`` the cost model, ``firmware.py`` the firmware generator and
-``checks.py`` the design rules the firmware adds."""
+LaunchPad's pins), ``cost.yaml`` the cost model, and ``firmware.py`` the firmware generator
+(whose ``check`` the design rules report)."""
 from codegen.targets.c28x import f28379d
 from codegen.targets.target import Adc, Target
 
