@@ -14,8 +14,18 @@ from codegen.estimators import health as health_codegen
 from codegen.estimators import identifier_features
 from codegen.estimators.identifier import CompiledIdentifier, compile_identifier, with_take
 from codegen.estimators.pinn import CompiledPinn, compile_pinn
-from codegen.fxp import harden, ranges
+from codegen.f32 import float32
+from codegen.f32 import ranges as f32_ranges
+from codegen.fxp import harden, qformat, ranges
 from codegen.spec.schema import Spec
+
+# the number formats a target may name (codegen.targets.<name>: number_formats), by name
+NUMBER_FORMATS = {"q": qformat.Q, **{f.name: f for f in float32.FORMATS.values()}}
+
+
+def number_format(spec: Spec):
+    """The format the spec's target computes the step in: the first it names."""
+    return NUMBER_FORMATS[spec.target.device.number_formats[0]]
 
 
 @dataclass(frozen=True)
@@ -62,7 +72,14 @@ def analysed_step(spec: Spec) -> tuple[model.StepProgram, ir.Graph]:
     2^-k, with k the bits range analysis says are missing. A power of two is exact in every Q
     format, so each cost node keeps its digits, one Q format finer per bit. k = 0 where the
     cost fits, so such a spec compiles as before. A node that does not shrink with the weights
-    fails as it would without them."""
+    fails as it would without them.
+
+    In float32 (the target's first format) the cost needs no scaling: float32's range analysis
+    (codegen.f32.ranges) proves every node finite."""
+    fmt = number_format(spec)
+    if fmt is not qformat.Q:
+        prog = model.build_step(spec, 0)
+        return prog, f32_ranges.analyse(ir.compile_graph(prog), fmt)
     shift, last = 0, None
     while True:
         prog = model.build_step(spec, shift)
@@ -87,6 +104,10 @@ def compile_spec(spec: Spec, with_pinn: bool = True) -> Compiled:
     prog, graph = analysed_step(spec)
     step = rates.split(graph, prog.slow_state, prog.update_owned).step if prog.update_every > 1 else None
     files = emit.render(spec, step or graph)
+    if not graph.number_format.hosts_estimators:
+        # the estimators' C is Q format on CPU2; handing their results to a float32 step is not
+        # written yet (issue 38): such a step runs on its params (nominal, or what the caller writes)
+        return Compiled(spec, prog, graph, emit.with_runtime(files), None, step, None, None)
     pinn = None
     if with_pinn and spec.pinn is not None and spec.pinn.enabled:
         param_q = {f.name: f.q for f in emit.param_fields(step or graph)}

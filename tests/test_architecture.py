@@ -32,7 +32,7 @@ LAYERS = [
     ("targets", ["codegen.targets."]),
     ("spec", ["codegen.spec."]),
     ("core", ["codegen.core."]),
-    ("fxp", ["codegen.fxp."]),
+    ("formats", ["codegen.fxp.", "codegen.f32."]),     # the number formats: Q format, float32
     ("emit", ["codegen.emit."]),
     ("estimators", ["codegen.estimators."]),
     ("pipeline", ["codegen.pipeline", "codegen.sampling"]),
@@ -44,10 +44,10 @@ LAYERS = [
     ("app", ["pecgen.", "codegen.__main__"]),
 ]
 # bottom first (the "backends" entry is listed early only so that it matches before "targets.")
-ORDER = ["root", "targets", "spec", "core", "fxp", "emit", "estimators", "pipeline", "timing", "check",
+ORDER = ["root", "targets", "spec", "core", "formats", "emit", "estimators", "pipeline", "timing", "check",
          "backends", "design", "sim", "pinn", "app"]
 MAX_MODULES = 16           # per folder
-TARGET_NAMES = ("c28x", "avr")    # the registry's (checked against it below)
+TARGET_NAMES = ("c28x", "c28x_fpu", "cla", "avr")    # the registry's (checked against it below)
 
 
 def _module_name(path: Path) -> str:
@@ -196,7 +196,7 @@ def test_every_module_has_a_layer_and_imports_point_down():
 
 def test_the_layer_check_would_catch_an_upward_import_inside_codegen():
     assert _upward({"codegen.core.model": {"codegen.fxp.ranges"}, "codegen.fxp.ranges": set()}) == [
-        "codegen.core.model (core) imports codegen.fxp.ranges (fxp)"]
+        "codegen.core.model (core) imports codegen.fxp.ranges (formats)"]
     assert _layer("codegen.targets.c28x.f28379d") == "targets"
     assert _layer("codegen.targets.c28x.firmware") == "backends"
     assert _layer("codegen.targets") == "targets"

@@ -21,7 +21,6 @@ from codegen.core.model import model_param_intervals
 from codegen.core.reference import build_reference
 from codegen.emit import printer as emit
 from codegen.fxp import emulator
-from codegen.fxp.fixed import align
 from codegen.fxp.ranges import payload_q
 from codegen.pipeline import Compiled
 
@@ -101,10 +100,11 @@ def quantised(comp: Compiled, si: dict[str, np.ndarray]) -> Vectors:
     """Vectors from SI values of the step's leaves: each rounded onto its Q format (saturated
     to int32), and the SI values the reference sees set to exactly what the C sees."""
     q = leaf_formats(comp)
-    lim = 2.0 ** 31 - 1
-    ints = {k: np.clip(np.round(np.asarray(v, dtype=float) * 2.0 ** q[k]), -lim, lim).astype(np.int64)
-            for k, v in si.items()}
-    return Vectors(ints, {k: ints[k] * 2.0 ** -q[k] for k in ints})
+    fmt = comp.graph.number_format
+    flags = {s.name for s in contract.ALL_STATE if s.kind != contract.VALUE}
+    ints = {k: np.round(np.asarray(v, dtype=float)).astype(np.int64) if k in flags and q[k] is None
+            else fmt.store(v, q[k]) for k, v in si.items()}
+    return Vectors(ints, {k: fmt.real(ints[k], q[k]) for k in ints})
 
 
 def run_c(comp: Compiled, vec: Vectors, workdir: Path | None = None, extra_cflags: list[str] | None = None):
@@ -120,13 +120,28 @@ def run_c(comp: Compiled, vec: Vectors, workdir: Path | None = None, extra_cflag
     params = np.stack([vec.ints.get(k, np.zeros(n, dtype=np.int64)) for k in host.param_names], axis=1) \
         if host.param_names else None
     out, st = host.batch(inputs, state, params)
-    res = {k: out[:, i].astype(np.int64) for i, k in enumerate(host.out_names)}
-    res.update({f"next_{k}": st[:, i].astype(np.int64) for i, k in enumerate(host.state_names)})
+    f_in, f_st, f_out, f_par = host.floats
+    res = {k: _stored(out[:, i], k in f_out) for i, k in enumerate(host.out_names)}
+    res.update({f"next_{k}": _stored(st[:, i], k in f_st) for i, k in enumerate(host.state_names)})
     for st_name in comp.program.update_owned:         # the slow task's own state lives in params
-        res[f"next_{st_name}"] = host.params_out[:, host.param_names.index(st_name)].astype(np.int64)
+        res[f"next_{st_name}"] = _stored(host.params_out[:, host.param_names.index(st_name)], st_name in f_par)
     if tmp is not None:
         tmp.cleanup()
     return res
+
+
+def _stored(col: np.ndarray, is_float: bool) -> np.ndarray:
+    """A column as the C stored it: int64 for integers, float64 for a float32 field's values."""
+    return col.astype(np.float64) if is_float else col.astype(np.int64)
+
+
+def differs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per vector: not the same stored value (for floats, the sign of a zero counts too)."""
+    a, b = np.asarray(a), np.asarray(b)
+    out = a != b
+    if a.dtype.kind == "f" or b.dtype.kind == "f":
+        out |= np.signbit(a.astype(np.float64)) != np.signbit(b.astype(np.float64))
+    return out
 
 
 def emulate(comp: Compiled, vec: Vectors):
@@ -141,6 +156,7 @@ def emulate(comp: Compiled, vec: Vectors):
     _, state_fields, _ = emit.interface(comp.graph)
     st_q = {f.name: f.q for f in state_fields}
     g = comp.graph
+    align = g.number_format.align
     for st, src in g.state_update.items():
         if src == "u":
             out[f"next_{st}"] = r.u
@@ -168,14 +184,15 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
     c = run_c(comp, vec)
     e, r, M = emulate(comp, vec)
     fields = sorted(c)
-    diff = {k: int(np.count_nonzero(c[k] != e[k])) for k in fields}
+    diff = {k: int(np.count_nonzero(differs(c[k], e[k]))) for k in fields}
     mismatch_rows = np.zeros(n, dtype=bool)
     for k in fields:
-        mismatch_rows |= c[k] != e[k]
+        mismatch_rows |= differs(c[k], e[k])
 
     ref = build_reference(comp.program).evaluate(vec.si)
     g = comp.graph
-    J_fix = np.hstack([r.J_all[:, :M] * 2.0 ** -r.J_all_q[0], r.J_all[:, M:] * 2.0 ** -r.J_all_q[1]])
+    fmt = g.number_format
+    J_fix = np.hstack([fmt.real(r.J_all[:, :M], r.J_all_q[0]), fmt.real(r.J_all[:, M:], r.J_all_q[1])])
     J_f, J_bound, held, k_c = _decisions(c, r, M, ref)
     bound_violations = int(np.count_nonzero((np.abs(J_fix - J_f) > J_bound) & r.evaluated))
     # the float arg-min over the candidates the C evaluated (structured: its window)
@@ -190,14 +207,14 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
     pred_bound_violations = 0
     same = ~differ
     for k in ("i_L_pred", "v_C_pred", "J"):
-        fixed_val = c[k] * 2.0 ** -payload_q(g, k)
+        fixed_val = fmt.real(c[k], payload_q(g, k))
         float_val = ref[f"{k}_all"][rows, k_f]
         d_abs = np.abs(fixed_val - float_val)[same]
         errs[k] = float(d_abs.max()) if d_abs.size else 0.0
         bound = r.pred_err[k][same] + FLOAT_SLACK * (1 + np.abs(float_val[same]))
         pred_bound_violations += int(np.count_nonzero(d_abs > bound))
     for k in emit.DIAGNOSTICS:
-        fixed_val = c[k] * 2.0 ** -g.nodes[g.prologue_out[k]].q
+        fixed_val = fmt.real(c[k], g.nodes[g.prologue_out[k]].q)
         errs[k] = float(np.max(np.abs(fixed_val - ref[k])))
     static = {k: float(max(g.nodes[p[k]].err for p in g.candidate_out.values())) for k in ("J", "i_L_pred", "v_C_pred")}
     vs_enum = vs_enumeration(J_f, J_bound, k_c, ref["k_opt_enumerate"], held)

@@ -55,5 +55,73 @@ class NumberFormat(ABC):
         """Node ``n`` on operand values ``vals``, bit for bit as the C computes it."""
 
     @abstractmethod
+    def running_error(self, n, args, vals, errs, v):
+        """Per-vector bound on |computed - real| of node ``n`` whose result is ``v``."""
+
+    @abstractmethod
+    def cost_class(self, n, args) -> str:
+        """The name of the instruction sequence node ``n`` is, as a target's cost model prices it."""
+
+    @abstractmethod
+    def node_costs(self, n, args, compile_time: list[bool]) -> list[tuple[str, int | None]]:
+        """The cost classes node ``n`` executes, each with its parameter; ``compile_time``: per
+        operand, whether it is known when the C is compiled."""
+
+    @abstractmethod
     def alias_of(self, n, args) -> int | None:
         """The operand node ``n`` merely renames (no instruction), or None."""
+
+    # --- how the C says it -------------------------------------------------------------
+    title = ""                            # the header's first line: "fixed point, TI C2000 / C28x"
+    value_doc: tuple[str, str, str] = ("", "", "")   # the headers' sentences on what a value is
+    runtime_header = ""                   # the helpers' header the step includes
+    preamble: tuple[str, ...] = ()
+    hosts_estimators = False              # the estimators (Q format, CPU2) can hand their results to the step        # statements at the top of the step (float: the rounding mode)
+
+    @abstractmethod
+    def c_expr(self, pr, i: int, n, args) -> str:
+        """Node ``n`` (index ``i``) as a C expression, printed by ``pr`` (codegen.emit.printer)."""
+
+    @abstractmethod
+    def c_clamp(self, expr: str, lo: str, hi: str) -> str:
+        """``expr`` clamped to the literals [lo, hi], as C."""
+
+    # --- stored values: what RAM and the C hold, and the real number each one is ---------
+    dtype = None                          # the numpy type the emulator holds values in
+    largest = None                        # the largest stored VALUE (the arg-min's start)
+
+    @abstractmethod
+    def quantise(self, value: float, q):
+        """The stored value of the real ``value`` in a node of format ``q`` (None: no per-node format)."""
+
+    @abstractmethod
+    def store(self, values, q):
+        """Real values (an array) -> what a field of format ``q`` holds (rounded, saturated)."""
+
+    @abstractmethod
+    def stored(self, n):
+        """A constant node's stored value."""
+
+    @abstractmethod
+    def real(self, v, q):
+        """Stored values -> the real numbers they hold (float64)."""
+
+    @abstractmethod
+    def align(self, v, qf, qt):
+        """Stored values of format ``qf`` as the C moves them into format ``qt``."""
+
+    @abstractmethod
+    def align_c(self, expr: str, qf, qt) -> str:
+        """That move, as C."""
+
+    @abstractmethod
+    def align_loss(self, qf, qt) -> float:
+        """The most that move loses (real units)."""
+
+    @abstractmethod
+    def index(self, v, q):
+        """An index held as a value (the structured solver's j_lo) -> int64, as the C casts it."""
+
+    @abstractmethod
+    def note(self, q) -> str:
+        """How a comment names format ``q`` ("IQ24", "f32")."""

@@ -9,7 +9,10 @@ from pathlib import Path
 
 from codegen.errors import PecgenError
 
-CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-pedantic", "-Werror", "-O2"]
+# -ffp-contract=off: no fused multiply-add (the F28379D's float units have none; docs/float32.md),
+# -fexcess-precision=standard: every float operation rounded to float32, as the target rounds it
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-pedantic", "-Werror", "-O2",
+          "-ffp-contract=off", "-fexcess-precision=standard", "-fno-fast-math"]
 
 
 def compile_c(sources: list[Path], out: Path, extra: list[str] | None = None, cc: str = "gcc") -> Path:

@@ -112,7 +112,7 @@ class CPrinter:
 
     def __init__(self, g: Graph, inputs: dict[str, str] | None = None):
         self.g = g
-        fmt = g.number_format                   # the C types and literals are the number format's
+        self.fmt = fmt = g.number_format        # the C types and literals are the number format's
         self.lit = fmt.c_literal
         self.value_t, self.flag_t, self.index_t = fmt.c_type(VALUE), fmt.c_type(FLAG), fmt.c_type(INDEX)
         self.inputs = inputs or {}              # input leaf -> C expression (default in->name)
@@ -154,17 +154,17 @@ class CPrinter:
             i = self.alias[i]
         return i
 
-    def int_value(self, i: int) -> int | None:
-        """The node's integer where it is known at compile time (constants; the duty and
+    def int_value(self, i: int):
+        """The node's stored value where it is known at compile time (constants; the duty and
         the d-only tables inside an unrolled candidate)."""
         i = self._target(i)
         n = self.g.nodes[i]
         if n.op == "const":
-            return qformat.plan(n, [])["int"]
+            return self.fmt.stored(n)
         if self.j is not None and n.op == "loopvar":
             return self.d_ints[self.j]
         if self.j is not None and n.table:
-            return int(self.tables[i][0][self.j])
+            return self.tables[i][0][self.j].item()
         return None
 
     def ref(self, i: int) -> str:
@@ -172,7 +172,7 @@ class CPrinter:
         n = self.g.nodes[i]
         if n.op == "const":
             self._consts.append(i)
-            return self.lit(qformat.plan(n, [])['int'])
+            return self.lit(self.fmt.stored(n))
         if n.op == "input":
             return self.inputs.get(n.name, f"in->{n.name}")
         if n.op == "state":
@@ -190,24 +190,20 @@ class CPrinter:
         if v is not None:
             if self.g.nodes[self._target(i)].op == "const":
                 self._consts.append(self._target(i))
-            return self.lit(int(F.align(v, qf, qt)))
+            return self.lit(self.fmt.align(v, qf, qt))
         return self.aligned(self.ref(i), qf, qt)
 
     def operand(self, i: int, qt: int) -> str:
         """Node i as an operand in IQqt."""
         return self.shifted(i, self.g.nodes[i].q, qt)
 
-    @staticmethod
-    def aligned(expr: str, qf: int, qt: int) -> str:
-        if qf > qt:
-            return f"({expr} >> {qf - qt})"
-        if qf < qt:
-            return f"pec_shl({expr}, {qt - qf})"
-        return expr
+    def aligned(self, expr: str, qf, qt) -> str:
+        """A value of format qf moved to format qt, as C (a shift in Q format; float: itself)."""
+        return self.fmt.align_c(expr, qf, qt)
 
     def expr(self, i: int) -> str:
         n = self.g.nodes[i]
-        return qformat.lowering(n.op).c(self, i, n, qformat.plan(n, [self.g.nodes[a] for a in n.args]))
+        return self.fmt.c_expr(self, i, n, [self.g.nodes[a] for a in n.args])
 
     def weight_table(self, i: int, ints: list[int]) -> str:
         """A dot's weights as a function-local constant table, declared before its statement."""
@@ -237,14 +233,14 @@ class CPrinter:
         lo, hi = n.interval
         self._consts = []
         if n.table:
-            rhs = f"{self.table_name(i)}[j]" if self.j is None else self.lit(int(self.tables[i][0][self.j]))
+            rhs = f"{self.table_name(i)}[j]" if self.j is None else self.lit(self.tables[i][0][self.j].item())
         else:
             rhs = self.expr(i)
-        notes = [f"[{lo:.6g}, {hi:.6g}] IQ{n.q}"]
+        notes = [f"[{lo:.6g}, {hi:.6g}] {self.fmt.note(n.q)}"]
         if n.op == "sat" and (n.lo, n.hi) != (lo, hi):
             notes.append(f"sat to [{n.lo:.6g}, {n.hi:.6g}]")
         if n.table and self.j is not None:
-            notes.append(f"= {int(self.tables[i][0][self.j]) * 2.0 ** -n.q:.6g}")
+            notes.append(f"= {float(self.fmt.real(self.tables[i][0][self.j], n.q)):.6g}")
         seen = set()
         for c in self._consts:
             if c in seen:
@@ -273,7 +269,7 @@ class CPrinter:
         lines = []
         for s in b.selects:
             n = self.g.nodes[s]
-            lines.append(f"{self.value_t} {self.names[s]};   /* [{n.interval[0]:.6g}, {n.interval[1]:.6g}] IQ{n.q}: "
+            lines.append(f"{self.value_t} {self.names[s]};   /* [{n.interval[0]:.6g}, {n.interval[1]:.6g}] {self.fmt.note(n.q)}: "
                          f"{c_comment(n.binding or '')}, assigned in both arms below */")
         lines.append(f"if ({self.ref(b.cond)} != {self.lit(0)}) {{   /* only the arm the flag picks is computed */")
         for arm, pos in ((b.then, 1), (b.other, 2)):
@@ -398,30 +394,33 @@ def _held_literal(field: str, lit) -> str:
     return {"d": lit(0), "cmpa": "0u"}.get(field, str(v))
 
 
-def _init_lines(spec: Spec, state: list[Field], q_in: int, lit) -> list[str]:
+def _init_lines(spec: Spec, state: list[Field], q_in: int, pr: "CPrinter") -> list[str]:
     """``<spec>_init``: the contract's initial state, quantised to each field's Q; the sample
     ``v_C_now`` (in the v_C input's IQ ``q_in``, as the ISR has it) saturated to the envelope
     first, as the step's own conditioning does, then moved to each field's Q (a field holds
     the envelope, so a left shift of the saturated sample fits)."""
     init = contract.initial_state(spec, v_C_now=0.0)
-    lo, hi = (F.quantise(v, q_in) for v in spec.envelope.v_C)
-    sat = f"pec_sat(v_C_now, {lit(lo)}, {lit(hi)})"
+    fmt, lit = pr.fmt, pr.lit
+    lo, hi = (fmt.quantise(v, q_in) for v in spec.envelope.v_C)
+    sat = fmt.c_clamp("v_C_now", lit(lo), lit(hi))
     lines = []
     for f in state:
         if f.name in contract.V_C_NOW_STATE:
             note = "to the envelope" + (f", IQ{q_in} -> IQ{f.q}" if f.q != q_in else "")
-            lines.append(f"s->{f.name} = {CPrinter.aligned(sat, q_in, f.q)};   /* {note} */")
-        elif f.q is None:
+            lines.append(f"s->{f.name} = {pr.aligned(sat, q_in, f.q)};   /* {note} */")
+        elif f.ctype != pr.value_t:
             lines.append(f"s->{f.name} = {int(init[f.name])};")
         else:
             v = init[f.name]
-            lines.append(f"s->{f.name} = {lit(F.quantise(v, f.q))};   /* {v:.6g} */")
+            lines.append(f"s->{f.name} = {lit(fmt.quantise(v, f.q))};   /* {v:.6g} */")
     return lines
 
 
 def _q_macros(NAME: str, groups) -> list[dict]:
     qmacros = [(f"{NAME}_Q_{f.name.upper()}", f.q, f"IQ format of {kind} {f.name}")
                for kind, fields in groups for f in fields if f.q is not None]
+    if not qmacros:
+        return []
     wq = max(len(m[0]) for m in qmacros) + 2
     return [{"name": n_, "value": v, "doc": d_, "pad": wq - len(n_) - len(str(v))} for n_, v, d_ in qmacros]
 
@@ -441,9 +440,10 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
     period = contract.pwm_period_ticks(spec)
     nominal = nominal_model_params(spec) if params else {}
     nominal.update({"G_hat": 1.0 / spec.converter.R_load} if g.update is not None else {})
-    tables = [{"name": pr.table_name(i), "entries": ", ".join(pr.lit(int(v)) for v in vals),
+    fmt = g.number_format
+    tables = [{"name": pr.table_name(i), "entries": ", ".join(pr.lit(v.item()) for v in vals),
                "doc": f"{g.nodes[i].name or g.nodes[i].binding}: [{g.nodes[i].interval[0]:.6g}, "
-                      f"{g.nodes[i].interval[1]:.6g}] IQ{g.nodes[i].q}"}
+                      f"{g.nodes[i].interval[1]:.6g}] {fmt.note(g.nodes[i].q)}"}
               for i, (vals, _) in sorted(pr.tables.items()) if i not in pr.alias]
     n_u = len(g.candidate_out)                 # controller.patterns: both (2M candidates) or on-first only (M)
     count = f"{'2M' if n_u == 2 else 'M'} = {n_u * M}"
@@ -470,7 +470,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "duty_table": ", ".join(pr.lit(v) for v in pr.d_ints),
         "duty_values": ", ".join(f"{dv:g}" for dv in g.duty_set),
         "cmpa_table": ", ".join(f"{c}u" for c in contract.cmpa_table(spec, g.duty_set)),
-        "init_lines": _init_lines(spec, state, next(f.q for f in ins if f.name == "v_C"), pr.lit),
+        "init_lines": _init_lines(spec, state, next(f.q for f in ins if f.name == "v_C"), pr),
         "prologue": pr.branched_block(prologue_nodes(g, branches.outputs(g))),
         "best_decl": [f"{pr.value_t} best_J = {g.number_format.c_max(VALUE)};", f"{pr.flag_t} best_u = 0;",
                       f"{pr.index_t} best_j = 0;"]
@@ -478,7 +478,7 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "loops": _candidate_loops(spec, g, pr, unroll), "epilogue": _epilogue(spec, g, pr, state),
         "tables": [] if unroll else tables,
         "param_fields": [f.as_dict(_width(params)) for f in params] if params else [],
-        "param_init": [f"p->{f.name} = {pr.lit(F.quantise(nominal[f.name], f.q))};   /* {nominal[f.name]:.6g} */"
+        "param_init": [f"p->{f.name} = {pr.lit(fmt.quantise(nominal[f.name], f.q))};   /* {nominal[f.name]:.6g} */"
                        if f.name in nominal else f"p->{f.name} = {pr.lit(0)};   /* computed by {name}_update() */"
                        for f in params],
         "update": update_lines(g) if g.update is not None else [],
@@ -486,6 +486,8 @@ def context(spec: Spec, g: Graph, unroll: bool | None = None) -> dict:
         "step_args": (f"{name}_state_t *s, const {name}_params_t *p, const {name}_in_t *in, {name}_out_t *out"
                       if params else f"{name}_state_t *s, const {name}_in_t *in, {name}_out_t *out"),
         "unroll": unroll, "structured": bool(g.window),
+        "preamble": list(fmt.preamble), "fmt_title": fmt.title, "fmt_value_doc": fmt.value_doc, "d_note": fmt.note(next(n.q for n in g.nodes if n.op == "loopvar")),
+        "v_C_now_note": fmt.note(next(f.q for f in ins if f.name == "v_C")), "runtime_header": fmt.runtime_header,
     }
 
 
@@ -545,13 +547,39 @@ def render_tanh() -> str:
 
 
 def render(spec: Spec, g: Graph) -> dict[str, str]:
-    """File name -> contents of the step's sources (``pecgen_iq.h``: :func:`render_runtime`)."""
+    """File name -> contents of the step's sources (``pecgen_iq.h``: :func:`render_runtime`;
+    a float32 step brings its own helpers, ``pecgen_f32.h``)."""
     env = template_env()
     ctx = context(spec, g)
-    return {
+    files = {
         f"{ctx['name']}.h": env.get_template("controller.h.j2").render(**ctx),
         f"{ctx['name']}.c": env.get_template("controller.c.j2").render(**ctx),
     }
+    if ctx["runtime_header"] == F32_HEADER:
+        files[F32_HEADER] = render_f32_runtime(g.number_format, [files[f"{ctx['name']}.c"]])
+    return files
+
+
+F32_HEADER = "pecgen_f32.h"
+F32_HELPERS = ("pec_fmin", "pec_fmax", "pec_fsat", "pec_finv_est", "pec_fdiv", "pec_fratio01")
+F32_NEEDS = {"pec_fratio01": ("pec_fdiv",), "pec_fdiv": ("pec_finv_est",)}
+
+
+def render_f32_runtime(fmt, sources) -> str:
+    """``pecgen_f32.h`` with the helpers the sources call (the division as the format's)."""
+    found = set()
+    for text in sources:
+        found.update(h for h in re.findall(r"\b(pec_f[a-z0-9_]+)\s*\(", text) if h in F32_HELPERS)
+    stack = list(found)
+    while stack:
+        for dep in F32_NEEDS.get(stack.pop(), ()):
+            if dep == "pec_finv_est" and fmt.division.name != "newton":
+                continue
+            if dep not in found:
+                found.add(dep)
+                stack.append(dep)
+    return template_env().get_template("pecgen_f32.h.j2").render(
+        version=__version__, used=found, division=fmt.division.name, unit=fmt.unit)
 
 
 def with_runtime(files: dict[str, str]) -> dict[str, str]:

@@ -606,6 +606,80 @@ class QFormat(NumberFormat):
     def alias_of(self, n, args) -> int | None:
         return alias_of(n, args)
 
+    def running_error(self, n, args, vals, errs, v=None):
+        return running_error(n, args, vals, errs)
+
+    def cost_class(self, n, args) -> str:
+        return lowering(n.op).cost_class(n, plan(n, args))
+
+    def node_costs(self, n, args, compile_time: list[bool]) -> list[tuple[str, int | None]]:
+        """The operation's cost class with its parameter (a shift count, a dot's length), plus
+        the alignment shifts of its run-time operands (positive: right; the printer folds a
+        compile-time operand's shift)."""
+        p = plan(n, args)
+        cls = lowering(n.op).cost_class(n, p)        # a product by 2^e: "shift", or "copy" (free)
+        if "pow2" in p:
+            param = p["shift"] - p["pow2"][1]
+        elif n.op == "tanh":
+            param = p["qx"] - F.TANH_STEP_BITS
+        elif n.op == "dot":
+            param = len(n.args)
+        else:
+            param = p.get("shift")
+        out = [(cls, None if cls == "copy" else param)]
+        for fixed, (qf, qt) in zip(compile_time, p.get("align", [])):
+            if not fixed and qf != qt:
+                out.append(("shift", qf - qt))
+        return out
+
+    dtype = np.int64
+    largest = F.INT32_MAX
+    title = "fixed point, TI C2000 / C28x"
+    value_doc = ("Every value is an IQ number: int32_t holding round(x * 2^Q) in SI units, Q as below.",
+                 "No division by a value not proven non-zero, no dynamic memory, no floating point.",
+                 "its Q format keeps that interval in an int32.")
+    hosts_estimators = True     # the PINN, identifier and health monitor hand their results to this step
+    runtime_header = "pecgen_iq.h"
+    preamble = ()
+
+    def c_expr(self, pr, i: int, n, args) -> str:
+        return lowering(n.op).c(pr, i, n, plan(n, args))
+
+    def c_clamp(self, expr: str, lo: str, hi: str) -> str:
+        return f"pec_sat({expr}, {lo}, {hi})"
+
+    def quantise(self, value: float, q: int) -> int:
+        return F.quantise(value, q)
+
+    def store(self, values, q: int):
+        lim = 2.0 ** 31 - 1
+        return np.clip(np.round(np.asarray(values, dtype=float) * 2.0 ** q), -lim, lim).astype(np.int64)
+
+    def stored(self, n) -> int:
+        return plan(n, [])["int"]
+
+    def real(self, v, q: int):
+        return np.asarray(v, dtype=np.float64) * 2.0 ** -q
+
+    def align(self, v, qf: int, qt: int):
+        return F.align(v, qf, qt)
+
+    def align_c(self, expr: str, qf: int, qt: int) -> str:
+        if qf > qt:
+            return f"({expr} >> {qf - qt})"
+        if qf < qt:
+            return f"pec_shl({expr}, {qt - qf})"
+        return expr
+
+    def align_loss(self, qf: int, qt: int) -> float:
+        return F.shift_loss(qf, qt)
+
+    def index(self, v, q: int):
+        return np.asarray(v, dtype=np.int64) >> q
+
+    def note(self, q: int) -> str:
+        return f"IQ{q}"
+
 
 Q = QFormat()
 missing = sorted(set(OPS) - set(LOWERING))

@@ -109,9 +109,11 @@ def _fits(n: Node, iv, q: int, err: float) -> bool:
     return qformat.fixed_magnitude(n, iv, err) * 2.0 ** q <= F.INT32_MAX
 
 
-def payload_q(g: Graph, name: str) -> int:
-    """The Q format of an arg-min payload: the coarsest of the candidates' formats."""
-    return min(g.nodes[p[name]].q for p in g.candidate_out.values())
+def payload_q(g: Graph, name: str) -> int | None:
+    """The Q format of an arg-min payload: the coarsest of the candidates' formats (None in a
+    format without one, float32)."""
+    qs = [g.nodes[p[name]].q for p in g.candidate_out.values()]
+    return None if None in qs else min(qs)
 
 
 def payload_err(g: Graph, name: str) -> float:

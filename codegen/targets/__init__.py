@@ -1,4 +1,4 @@
-"""The targets: one folder each (c28x, avr; TEMPLATE says what a new one provides), and the
+"""The targets: one folder each (c28x, c28x_fpu, cla, avr; TEMPLATE says what a new one provides), and the
 registry the rest of the compiler asks (:func:`get`, :func:`names`). A target's firmware
 renderer and its own design-rule checks are in :mod:`codegen.targets.backends`."""
 from __future__ import annotations
@@ -6,9 +6,11 @@ from __future__ import annotations
 from codegen.errors import SpecError
 from codegen.targets.avr import TARGET as _AVR
 from codegen.targets.c28x import TARGET as _C28X
+from codegen.targets.c28x_fpu import TARGET as _C28X_FPU
+from codegen.targets.cla import TARGET as _CLA
 from codegen.targets.target import Adc, Cost, CostModel, Target
 
-REGISTRY: dict[str, Target] = {t.name: t for t in (_C28X, _AVR)}
+REGISTRY: dict[str, Target] = {t.name: t for t in (_C28X, _C28X_FPU, _CLA, _AVR)}
 DEFAULT = _C28X.name          # a spec without target: name:
 
 __all__ = ["Adc", "Cost", "CostModel", "Target", "REGISTRY", "DEFAULT", "get", "names", "deployable"]

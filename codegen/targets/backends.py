@@ -13,7 +13,8 @@ from types import ModuleType
 from codegen.pipeline import Compiled
 from codegen.targets.c28x import firmware as _c28x_firmware
 
-FIRMWARE: dict[str, ModuleType | None] = {"c28x": _c28x_firmware, "avr": None}
+# c28x_fpu and cla: the firmware is issue 38's next step (docs/float32.md)
+FIRMWARE: dict[str, ModuleType | None] = {"c28x": _c28x_firmware, "c28x_fpu": None, "cla": None, "avr": None}
 
 
 def firmware_for(target: str) -> ModuleType | None:

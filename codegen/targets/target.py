@@ -60,7 +60,19 @@ class CostModel:
 
 
 def read_cost_model(text: str) -> CostModel:
+    """A cost.yaml, read. ``inherits: <package>`` takes that target's model first: its ops,
+    ISR items, placement, memory and sources, each overridden entry by entry by this file's
+    (the float targets price CPU2's fixed-point functions with c28x's figures)."""
     d = yaml.safe_load(text)
+    if d.get("inherits"):
+        base = yaml.safe_load((resources.files(d["inherits"]) / "cost.yaml").read_text(encoding="utf-8"))
+        own_isr = d.get("isr") or {}
+        for key in ("ops", "sources", "placement", "memory"):
+            d[key] = {**(base.get(key) or {}), **(d.get(key) or {})}
+        # ISR items: the base's, overridden by this file's; 'isr_own: true' takes only its own
+        # (the CLA's task is not the C28x's ISR)
+        d["isr"] = own_isr if d.get("isr_own") else {**(base.get("isr") or {}), **own_isr}
+        d.setdefault("adc_latency", base.get("adc_latency"))
     costs = {k: Cost(float(v["cycles"]), float(v.get("words", 0)), v.get("basis", "modelled"), v.get("source", ""),
                      v.get("sequence", ""), {int(p): float(c) for p, c in (v.get("by_param") or {}).items()},
                      bool(v.get("per_16_bits", False)), float(v.get("per_param", 0.0))) for k, v in d["ops"].items()}

@@ -21,7 +21,6 @@ from codegen.emit import printer as emit
 from codegen.errors import SpecError
 from codegen.estimators import health as health_codegen
 from codegen.estimators import identifier_features
-from codegen.fxp import qformat
 from codegen.pipeline import identifier_runs
 from codegen.targets.target import CostModel
 
@@ -70,25 +69,12 @@ class FunctionCost:
 
 
 def node_classes(g: Graph, i: int, compile_time: set[int]) -> list[tuple[str, int | None]]:
-    """The cost classes node i executes, each with its parameter (a shift count): its
-    operation's, plus the alignment shifts of its run-time operands (positive: right; the
-    printer folds a compile-time operand's shift)."""
+    """The cost classes node i executes, each with its parameter, as its number format says
+    (Q format: its operation's class plus the alignment shifts of its run-time operands;
+    float32: one instruction class)."""
     n = g.nodes[i]
-    plan = qformat.plan(n, [g.nodes[a] for a in n.args])
-    cls = qformat.lowering(n.op).cost_class(n, plan)        # a product by 2^e: "shift", or "copy" (free)
-    if "pow2" in plan:
-        param = plan["shift"] - plan["pow2"][1]
-    elif n.op == "tanh":
-        param = plan["qx"] - 6
-    elif n.op == "dot":
-        param = len(n.args)
-    else:
-        param = plan.get("shift")
-    out = [(cls, None if cls == "copy" else param)]
-    for a, (qf, qt) in zip(n.args, plan.get("align", [])):
-        if a not in compile_time and qf != qt:
-            out.append(("shift", qf - qt))
-    return out
+    args = [g.nodes[a] for a in n.args]
+    return g.number_format.node_costs(n, args, [a in compile_time for a in n.args])
 
 
 def _cost_nodes(fc: FunctionCost, model: CostModel, g: Graph, nodes, compile_time: set[int], times: float,
@@ -275,7 +261,7 @@ def _data_words(comp) -> int:
     tables, and the state and params structs (the params struct as the C declares it: with
     a rate split it also holds what <spec>_update() hands over)."""
     g = comp.graph
-    words = 2 * len({qformat.plan(n, [])["int"] for n in g.nodes if n.op == "const"})
+    words = 2 * len({g.number_format.stored(n) for n in g.nodes if n.op == "const"})
     if not emit.unrolled(comp.spec, g):
         words += 2 * len(g.duty_set) * sum(1 for n in g.nodes if n.table)
     words += 3 * len(g.duty_set)
@@ -285,7 +271,7 @@ def _data_words(comp) -> int:
 
 def _network_data_words(g: Graph) -> int:
     """A network's constants and its dot kernels' weight tables (32-bit words each)."""
-    return 2 * len({qformat.plan(n, [])["int"] for n in g.nodes if n.op == "const"}) \
+    return 2 * len({g.number_format.stored(n) for n in g.nodes if n.op == "const"}) \
         + 2 * sum(len(n.weights) for n in g.nodes if n.op == "dot")
 
 
