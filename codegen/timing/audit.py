@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from codegen import targets
 from codegen.core import branches, contract
@@ -21,7 +21,7 @@ from codegen.emit import printer as emit
 from codegen.errors import SpecError
 from codegen.estimators import health as health_codegen
 from codegen.estimators import identifier_features
-from codegen.pipeline import identifier_runs
+from codegen.pipeline import compile_spec, identifier_runs, number_format
 from codegen.targets.target import CostModel
 
 
@@ -307,8 +307,13 @@ class _Tasks:
 
 def audit(comp, target: str | None = None) -> dict:
     """The audit of a compiled spec (codegen.pipeline.Compiled) on ``target`` (default: the
-    spec's own, target.name)."""
+    spec's own, target.name). A target that computes in another number format (c28x_fpu and cla:
+    float32) gets the spec compiled for it first."""
     model = load_target(target or comp.spec.target.name)
+    if target is not None and target != comp.spec.target.name:
+        other = replace(comp.spec, target=replace(comp.spec.target, name=target))
+        if number_format(other) is not comp.graph.number_format:
+            comp = compile_spec(other)
     spec, g = comp.spec, comp.c_graph
     period_cycles = cycles_per_period(model, spec)
     tasks = _Tasks(model, period_cycles, contract.pwm_frequency_hz(spec) / spec.pwm_periods)  # one ISR a control period
@@ -347,13 +352,14 @@ def _isr(comp, model: CostModel, tasks: _Tasks):
     adc_latency = sensed_adc_latency(model, spec)
     isr_budget = tasks.period_cycles - adc_latency
     f_pwm = tasks.f_pwm
+    core = model.placement.get("step", {}).get("core", "CPU1")     # the CLA's task, or CPU1's ISR
     tasks.fns[f"{name}_isr"] = {"cycles": step.cycles + over, "budget_cycles": isr_budget, "rate_hz": f_pwm,
-                                "core": "CPU1", "overhead_cycles": over}
+                                "core": core, "overhead_cycles": over}
     tasks.fns[f"{name}_step"] = {"cycles": step.cycles, "budget_cycles": isr_budget - over, "rate_hz": f_pwm,
-                                 "core": "CPU1", "code_words": step.words, "stack_words": step.stack_words,
+                                 "core": core, "code_words": step.words, "stack_words": step.stack_words,
                                  "breakdown": step.breakdown(model), "stages": step.stages()}
     tasks.costs.append(step)
-    tasks.load["CPU1"] = (step.cycles + over) / tasks.period_cycles
+    tasks.load[core] = (step.cycles + over) / tasks.period_cycles
     return step, over, over_rows, adc_latency
 
 
