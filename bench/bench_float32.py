@@ -35,7 +35,8 @@ def main() -> int:
         isr = res["functions"][f"{spec.c_prefix}_isr"]
         step = res["functions"][f"{spec.c_prefix}_step"]
         ops = sum(r["count"] for r in step["breakdown"] if r["class"] not in ("store", "table_load", "call", "argmin",
-                                                                               "loop_iteration", "branch", "copy"))
+                                                                               "loop_iteration", "branch", "copy",
+                                                                               "immediate", "none"))
         rows.append({"target": t, "core": isr["core"], "isr_cycles": isr["cycles"], "budget_cycles": isr["budget_cycles"],
                      "over": isr["cycles"] / isr["budget_cycles"], "fits": res["fits"], "operations": ops,
                      "code_words": res["memory"]["code"]["words"], "data_words": res["memory"]["data"]["words"]})
