@@ -1,7 +1,10 @@
-"""Issue 38's figures: the float32 C against its emulator and against exact arithmetic, and the
-same controller's audit on c28x (Q format), c28x_fpu and cla (float32), side by side.
+"""Issue 38's figures: the float32 C against its emulator and against exact arithmetic, the
+same controller's audit on c28x (Q format), c28x_fpu and cla (float32), side by side, and the
+closed loop (SIL, the generated C on the switching plant) in float against fixed point on the
+paper's scenarios (Fig. 3: the load steps), both with the nominal model (the float targets
+compile no PINN yet).
 
-    python bench/bench_float32.py [--vectors 1000000] [--json]
+    python bench/bench_float32.py [--vectors 1000000] [--sil-only] [--json]
 """
 from __future__ import annotations
 
@@ -17,19 +20,37 @@ from codegen.check.verify import verify  # noqa: E402
 from codegen.pipeline import compile_spec  # noqa: E402
 from codegen.spec.parse import load_spec  # noqa: E402
 from codegen.timing.audit import audit  # noqa: E402
+from sim.simulate import simulate  # noqa: E402
 
 SPEC = "spec/pmlkboostevm.yaml"
 TARGETS = ("c28x", "c28x_fpu", "cla")
+SCENARIOS = ("step_cc_1a_to_0a2", "step_cc_0a2_to_1a", "step_cr_200_to_500", "steady_12ohm", "startup")
+METRICS = ("iae_v_s", "ripple_pp_v", "settling_time_s")
+
+
+def sil(spec) -> list[dict]:
+    """Each paper scenario on c28x (Q format) and cla (float32): the metrics and their ratios."""
+    rows = []
+    cla = dataclasses.replace(spec, target=dataclasses.replace(spec.target, name="cla"))
+    for sc in SCENARIOS:
+        q = simulate(spec, sc, ["mpc-nominal"])
+        f = simulate(cla, sc, ["mpc-nominal"])
+        rows.append({"scenario": sc, **{f"{m}_q": q[m] for m in METRICS}, **{f"{m}_f32": f[m] for m in METRICS},
+                     **{f"{m}_ratio": (f[m] / q[m] if q[m] else (1.0 if f[m] == q[m] else float("inf")))
+                        for m in METRICS}, "settled": (q["settled"], f["settled"])})
+    return rows
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--vectors", type=int, default=1_000_000)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--sil-only", action="store_true", help="only the closed-loop comparison")
     a = ap.parse_args()
     spec = load_spec(SPEC)
     rows, checks = [], {}
-    for t in TARGETS:
+    loops = sil(spec)
+    for t in TARGETS if not a.sil_only else ():
         comp = compile_spec(dataclasses.replace(spec, target=dataclasses.replace(spec.target, name=t)))
         res = audit(comp)
         isr = res["functions"][f"{spec.c_prefix}_isr"]
@@ -46,8 +67,11 @@ def main() -> int:
                                            "near_tie_fraction", "bound_violations", "passed")}
             checks[t]["vs_enumeration"] = v["vs_enumeration"]
     if a.json:
-        print(json.dumps({"audit": rows, "verify": checks}, indent=2))
+        print(json.dumps({"audit": rows, "verify": checks, "sil": loops}, indent=2))
         return 0
+    print(f"{'scenario':<20} " + " ".join(f"{m + ' f32/q':>22}" for m in METRICS))
+    for r in loops:
+        print(f"{r['scenario']:<20} " + " ".join(f"{r[m + '_ratio']:>22.3f}" for m in METRICS) + f"   settled {r['settled']}")
     print(f"spec {spec.name}: {1e-3 / spec.T_s:.0f} kHz, M = {len(spec.controller.duty_set)}")
     print(f"{'target':<10} {'runs on':<8} {'ISR cycles':>10} {'budget':>7} {'x over':>7} {'ops':>5} {'code w':>7} "
           f"{'data w':>7}  fits")

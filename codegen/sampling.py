@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from codegen.core import contract
 from codegen.emit import printer as emit
 from codegen.errors import SpecError
@@ -33,12 +35,28 @@ class AdcScale:
         return (code * self.k + self.b) >> self.shift
 
 
-def adc_scales(comp: Compiled, summed: bool = False) -> list[AdcScale]:
+@dataclass(frozen=True)
+class FloatScale:
+    """x = fl(fl(code * lsb) + lo) in float32: the code (exact as a float) times one count's
+    value, plus the full scale's low end, each rounded to nearest (a float step's ISR or CLA
+    task: MUI16TOF32, MMPYF32, MADDF32)."""
+    channel: str
+    lsb: float                  # float32
+    lo: float                   # float32
+    conversions: int = 1
+
+    def iq(self, code: int) -> float:
+        """The step's input (the name is AdcScale's: the stored value, here a float32)."""
+        p = np.float32(int(code)) * np.float32(self.lsb)
+        return float(np.float32(p + np.float32(self.lo)))
+
+
+def adc_scales(comp: Compiled, summed: bool = False) -> list:
     """The three channels' scalings of one conversion's code (``summed``: of the sum of the
     codes of every module that converts the channel, sensors.<ch>.pin as a list: the step's
-    input, one count of the sum 1/n of a conversion's). ``k`` stays below 2^31 (a 32 x 32 ->
-    64-bit multiply on the C28x); codes whose value would leave int32 are clamped away
-    (proven here)."""
+    input, one count of the sum 1/n of a conversion's). Q format (AdcScale): ``k`` stays below
+    2^31 (a 32 x 32 -> 64-bit multiply on the C28x); codes whose value would leave int32 are
+    clamped away (proven here). A float32 step (FloatScale): a multiply and an add."""
     spec = comp.spec
     sensors = spec.plant.sensors
     q_in = {f.name: f.q for f in emit.interface(comp.c_graph)[0]}
@@ -49,6 +67,9 @@ def adc_scales(comp: Compiled, summed: bool = False) -> list[AdcScale]:
         q = q_in[ch]
         lsb = sensors.lsb(ch) / n
         lo = sensors.full_scale(ch)[0]
+        if q is None:                # no per-input format: float32
+            out.append(FloatScale(ch, float(np.float32(lsb)), float(np.float32(lo)), n))
+            continue
         shift = max(s for s in range(SCALE_SHIFT_MAX + 1) if round(lsb * 2.0 ** (q + s)) < 2 ** 31)
         k = round(lsb * 2.0 ** (q + shift))
         b = round(lo * 2.0 ** (q + shift)) + (1 << shift >> 1)

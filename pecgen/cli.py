@@ -275,7 +275,7 @@ def cmd_verify(a) -> int:
                 print(f"  fix: {e['fix']}")
         for k, v in r["max_abs_error"].items():
             print(f"  max |C - float| {k:<10} {v:.3g}")
-        print("PASS" if r["passed"] else "FAIL")
+        print("PASS" if r["passed"] else "FAIL: " + "; ".join(r["failed_because"]))
     _emit(res, a.json, show)
     return 0 if res["passed"] else 1
 

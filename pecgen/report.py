@@ -33,7 +33,8 @@ def q_table(graph) -> list[str]:
             seen.add(n.name)
             width = n.interval[1] - n.interval[0]
             bound = f"{n.err:.3g}" if n.err <= max(width, abs(n.interval[1])) else f"{n.err:.3g} (uninformative)"
-            rows.append(f"| `{n.name}` | [{n.interval[0]:.6g}, {n.interval[1]:.6g}] | IQ{n.q} | {bound} |")
+            rows.append(f"| `{n.name}` | [{n.interval[0]:.6g}, {n.interval[1]:.6g}] | {graph.number_format.note(n.q)} "
+                        f"| {bound} |")
     return rows
 
 
@@ -66,7 +67,8 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
     lines += [f"| {k} | {v} |" for k, v in figs.items()]
     findings = rules.check(spec)
     lines += ["", "## Design rules", ""] + ([f"- {f.line()}" for f in findings] or ["All pass."])
-    lines += ["", "## Q formats (range analysis over the envelope)", ""] + q_table(comp.graph)
+    fmt_title = "Q formats" if comp.graph.number_format.hosts_estimators else "float32 round-off (docs/float32.md)"
+    lines += ["", f"## {fmt_title} (range analysis over the envelope)", ""] + q_table(comp.graph)
     lines += ["", f"Full IR with every node: `{spec.name}.ir.txt`.", "",
               "## Verification", "",
               f"- vectors: {ver['vectors']} (seed {ver['seed']})",
@@ -85,12 +87,16 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
     aud = audit(comp)
     (out / "audit.json").write_text(json.dumps(aud, indent=2, sort_keys=True))
     lines += ["", "## Timing and memory audit (TMS320F28379D, static)", ""] + audit_lines(aud)
-    if spec.pinn is not None and spec.pinn.enabled:
+    if not comp.graph.number_format.hosts_estimators and spec.pinn is not None and spec.pinn.enabled:
+        lines += ["", "## Estimators", "", "The step is float32 (target " + spec.target.name + "): the PINN, the "
+                  "identifier and the health monitor are not compiled for it yet (docs/float32.md); the step runs "
+                  "on its nominal parameters."]
+    elif spec.pinn is not None and spec.pinn.enabled:
         lines += pinn_section(spec, out)
         lines += identifiability_section(spec, out)
         if simulate:
             lines += identifier_section(spec, comp, out)
-    if simulate:
+    if simulate and comp.graph.number_format.hosts_estimators:
         lines += health_section(spec, comp, out)
     sim_results = {}
     if simulate and spec.scenarios:
@@ -102,7 +108,7 @@ def _build_into(spec: Spec, comp, figs: dict, out: Path, vectors: int, simulate:
         lines += fw_lines
     checks = {"verification": bool(ver["passed"]), "timing_audit": bool(aud["fits"])}
     why = {"verification": ver["vs_enumeration"].get("fix")
-           or "the C differs from the emulator or the reference (## Verification)",
+           or "; ".join(ver["failed_because"]) + " (## Verification)",
            "timing_audit": _over_budget(aud)}
     if fw_ok is not None:
         checks["firmware_in_loop"] = fw_ok

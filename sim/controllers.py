@@ -32,13 +32,17 @@ class Decision:
     j: int | None     # index into D (MPC only)
 
 
+CTYPES = {"int16_t": ctypes.c_int16, "int32_t": ctypes.c_int32, "uint16_t": ctypes.c_uint16, "float": ctypes.c_float}
+
+
 def _struct(fields) -> type:
-    ctypes_of = {"int16_t": ctypes.c_int16, "int32_t": ctypes.c_int32, "uint16_t": ctypes.c_uint16}
-    return type("S", (ctypes.Structure,), {"_fields_": [(f.name, ctypes_of[f.ctype]) for f in fields]})
+    return type("S", (ctypes.Structure,), {"_fields_": [(f.name, CTYPES[f.ctype]) for f in fields]})
 
 
 class GeneratedMPC:
-    """The generated fixed-point C step, compiled for the host and called every period.
+    """The generated C step (Q format or float32: the graph's number format), compiled for the
+    host and called every period (through the harness's <spec>_host_step: a float step in the
+    target's float environment, codegen.check.hostbuild).
 
     With the PINN compiled in (``adaptive``), every ``pinn.update_every`` periods the
     generated network runs on the last four samples and ``<name>_params_from_pinn`` turns
@@ -55,19 +59,21 @@ class GeneratedMPC:
         host = build_host(comp, workdir)
         self.lib = host.lib
         ins, state, outs = emit.interface(comp.c_graph)
+        self.fmt = comp.c_graph.number_format
+        value_t = CTYPES[self.fmt.c_type(contract.VALUE)]
         self.In, self.State, self.Out = _struct(ins), _struct(state), _struct(outs)
         self.q_in = {f.name: f.q for f in ins}
         self.q_out = {f.name: f.q for f in outs}
         self.q_state = {f.name: f.q for f in state}
         p = comp.spec.c_prefix
-        self._step = getattr(self.lib, f"{p}_step")
+        self._step = getattr(self.lib, f"{p}_host_step")
         self._step.argtypes = [ctypes.POINTER(self.State), ctypes.POINTER(self.In), ctypes.POINTER(self.Out)]
         self._step.restype = None
         self._init = getattr(self.lib, f"{p}_init")
-        self._init.argtypes = [ctypes.POINTER(self.State), ctypes.c_int32]
+        self._init.argtypes = [ctypes.POINTER(self.State), value_t]
         self._init.restype = None
         self.duties = comp.spec.controller.duty_set
-        self.d_iq = list((ctypes.c_int32 * len(self.duties)).in_dll(self.lib, f"{p}_duty_table"))
+        self.d_iq = list((value_t * len(self.duties)).in_dll(self.lib, f"{p}_duty_table"))
         # one conversion's scaling per channel (the monitors' instants), and the step's, of the
         # sum of a channel's conversions where several modules convert it (sensors.<ch>.pin as a list)
         self.scales = sampling.adc_scales(comp) if comp.spec.plant is not None else []
@@ -80,7 +86,6 @@ class GeneratedMPC:
         self.T_s = comp.spec.T_s
         self.s, self.x, self.o = self.State(), self.In(), self.Out()
         self._ps, self._px, self._po = ctypes.pointer(self.s), ctypes.pointer(self.x), ctypes.pointer(self.o)
-        self._scale = {k: 2.0 ** q for k, q in self.q_in.items()}
         params = emit.param_fields(comp.c_graph)
         self.has_params = bool(params)
         self.delay = comp.spec.plant.computation_delay
@@ -112,7 +117,7 @@ class GeneratedMPC:
 
     def reset(self, v_o: float) -> None:
         self._started = False           # step_codes: initialised from the first sample, as the firmware is
-        self._init(self._ps, int(round(v_o * 2.0 ** self.q_in["v_C"])))      # in the v_C input's IQ format
+        self._init(self._ps, self._stored("v_C", v_o))      # in the v_C input's format
         if self.has_params:
             self._nominal(self._pp)
         if self.split:
@@ -122,9 +127,12 @@ class GeneratedMPC:
         self.prev = (0, self.d_iq[0])
 
     def step(self, i_L: float, v_o: float, v_in: float) -> Decision:
-        """One period from samples in SI units (the ADC model off): rounded to the IQ inputs."""
-        sc = self._scale
-        return self._step_iq(_iq(i_L * sc["i_L"]), _iq(v_o * sc["v_C"]), _iq(v_in * sc["v_in"]))
+        """One period from samples in SI units (the ADC model off): rounded to the step's inputs."""
+        return self._step_iq(self._stored("i_L", i_L), self._stored("v_C", v_o), self._stored("v_in", v_in))
+
+    def _stored(self, name: str, x: float):
+        """An SI value as the step's input ``name`` holds it (IQ integer, or float32)."""
+        return self.fmt.store(np.array([x]), self.q_in[name])[0].item()
 
     def step_codes(self, codes) -> Decision:
         """One period from the ADC codes, scaled as the firmware's ISR scales them
@@ -192,17 +200,12 @@ class GeneratedMPC:
         self._from(self._pp, ctypes.byref(self._est_c))
 
     def diagnostics(self) -> dict:
-        o, q = self.o, self.q_out
-        d = {"G_f": o.G_f * 2.0 ** -q["G_f"], "d_ss": o.d_ss * 2.0 ** -q["d_ss"],
-             "i_L_ref": o.i_L_ref * 2.0 ** -q["i_L_ref"], "i_L_pred": o.i_L_pred * 2.0 ** -q["i_L_pred"]}
+        o, q, real = self.o, self.q_out, self.fmt.real
+        d = {k: float(real(getattr(o, k), q[k])) for k in ("G_f", "d_ss", "i_L_ref", "i_L_pred")}
         if self.has_params and "TsL" in self.q_param:      # the model coefficients are parameters (PINN)
-            d["L_hat"] = self.T_s / (self.P.TsL * 2.0 ** -self.q_param["TsL"])
-            d["C_hat"] = self.P.CTs * 2.0 ** -self.q_param["CTs"] * self.T_s
+            d["L_hat"] = self.T_s / float(real(self.P.TsL, self.q_param["TsL"]))
+            d["C_hat"] = float(real(self.P.CTs, self.q_param["CTs"])) * self.T_s
         return d
-
-
-def _iq(x: float) -> int:
-    return max(-2147483647, min(2147483647, int(round(x))))
 
 
 class ReferenceMPC:

@@ -133,3 +133,53 @@ def test_the_cla_task_is_cheaper_than_the_fixed_point_isr_but_does_not_fit_yet()
     fixed = audit(compile_spec(spec))["functions"]["pmlkboostevm_isr"]["cycles"]
     cla = audit(compile_spec(_on("cla")))["functions"]["pmlkboostevm_isr"]
     assert cla["cycles"] < fixed / 2 and not cla["cycles"] <= cla["budget_cycles"]
+
+
+def test_verify_says_why_a_float_spec_fails(comp):
+    """0.5 % near-ties against verify's 0.1 %: the float spec fails, and says so by name."""
+    res = V.verify(comp, n=5_000, seed=3)
+    assert not res["passed"] and any("near-ties" in w for w in res["failed_because"])
+    assert all("emulator" not in w for w in res["failed_because"])
+
+
+def test_the_float_scaling_of_the_adc_codes_is_a_rounded_multiply_add():
+    from codegen import sampling
+    comp = compile_spec(_on("cla"))
+    scales = sampling.adc_scales(comp)
+    for sc in scales:
+        for code in (0, 1, 2047, 4095):
+            want = np.float32(np.float32(code) * np.float32(sc.lsb) + np.float32(sc.lo))
+            assert sc.iq(code) == float(want)
+    i_L = scales[0]
+    assert abs(i_L.iq(4095) - (4095 * comp.spec.plant.sensors.lsb("i_L") + comp.spec.plant.sensors.full_scale("i_L")[0])) < 1e-5
+
+
+def test_the_float_step_regulates_in_the_closed_loop():
+    """SIL: the float32 C on the switching plant, the paper's constant-resistance step; against
+    the fixed-point C on the same run (both on the nominal model)."""
+    from sim.simulate import simulate
+    q = simulate(load_spec(SPEC), "step_cr_200_to_500", ["mpc-nominal"])
+    f = simulate(_on("cla"), "step_cr_200_to_500", ["mpc-nominal"])
+    assert f["settled"] and f["within_ratings"]
+    assert abs(f["iae_v_s"] / q["iae_v_s"] - 1) < 0.1 and abs(f["ripple_pp_v"] / q["ripple_pp_v"] - 1) < 0.1
+
+
+def test_the_float_c_has_no_undefined_behaviour_nor_float_trap():
+    """The float step under UBSan with float-divide-by-zero and float-cast-overflow trapping,
+    on verify's vectors: no report."""
+    flags = ["-fsanitize=undefined,float-divide-by-zero,float-cast-overflow", "-fno-sanitize-recover=all",
+             "-fno-omit-frame-pointer"]
+    import os
+    import subprocess
+    import sys
+    code = (f"import numpy as np, dataclasses\n"
+            f"from codegen.check import verify as V\nfrom codegen.pipeline import compile_spec\n"
+            f"from codegen.spec.parse import load_spec\n"
+            f"s = load_spec({SPEC!r}); s = dataclasses.replace(s, target=dataclasses.replace(s.target, name='cla'))\n"
+            f"c = compile_spec(s); v = V.make_vectors(c, 5000, 4)\n"
+            f"r = V.run_c(c, v, extra_cflags={flags!r})\nprint('ran', len(r['u']))\n")
+    asan = subprocess.run(["gcc", "-print-file-name=libubsan.so"], capture_output=True, text=True).stdout.strip()
+    env = {**os.environ, "LD_PRELOAD": asan, "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0 and "ran 5000" in res.stdout, res.stderr[-2000:]
+    assert "runtime error" not in res.stderr

@@ -244,6 +244,14 @@ def verify(comp: Compiled, n: int = 100_000, seed: int = 0) -> dict:
         "passed": bool(mismatch_rows.sum() == 0 and mismatch_float.sum() == 0
                        and bound_violations + pred_bound_violations == 0 and near.sum() <= 0.001 * n
                        and vs_enum["mismatch"] == 0),
+        "failed_because": [why for why, bad in (
+            (f"{int(mismatch_rows.sum())} vectors differ between the C and the emulator", mismatch_rows.sum()),
+            (f"{int(mismatch_float.sum())} decisions differ from exact arithmetic beyond the proven bounds",
+             mismatch_float.sum()),
+            (f"{bound_violations + pred_bound_violations} values outside their proven error bound",
+             bound_violations + pred_bound_violations),
+            (f"near-ties {100 * near.sum() / n:.3f} % of the vectors, above the 0.1 % limit", near.sum() > 0.001 * n),
+            (f"{vs_enum['mismatch']} decisions differ from the enumeration's", vs_enum["mismatch"])) if bad],
     }
 
 
