@@ -586,8 +586,9 @@ def with_runtime(files: dict[str, str]) -> dict[str, str]:
     """Add ``pecgen_iq.h`` holding exactly the helpers the .c files use, where a file includes it
     (a float32 step alone does not)."""
     out = dict(files)
-    if any('#include "pecgen_iq.h"' in t for t in files.values()):
-        out["pecgen_iq.h"] = render_runtime(used_helpers(t for n, t in files.items() if n.endswith(".c")))
+    used = used_helpers(t for n, t in files.items() if n.endswith(".c"))
+    if used or any('#include "pecgen_iq.h"' in t for t in files.values()):
+        out["pecgen_iq.h"] = render_runtime(used)
     return out
 
 
