@@ -1,7 +1,8 @@
-"""Host instructions per controller step (valgrind callgrind): generated fixed-point C vs
-CasADi-generated float C of the same 2M-candidate enumeration, same inputs, one run.
+"""Host instructions per controller step (valgrind callgrind): the generated C (fixed point, or
+float32 with --target cla / c28x_fpu) vs CasADi-generated float C of the same 2M-candidate
+enumeration, same inputs, one run.
 
-    python bench/bench_step_instructions.py [SPEC] [--vectors K] [--json]
+    python bench/bench_step_instructions.py [SPEC] [--vectors K] [--target T] [--json]
 
 Only the step function is counted (--toggle-collect), inclusive of what it calls; both
 builds use gcc -O2. Instruction counts are repeatable on a noisy machine; wall time is not.
@@ -24,6 +25,7 @@ import numpy as np
 ROOT = common.ROOT
 
 from codegen.check.verify import make_vectors  # noqa: E402
+from codegen.core import contract  # noqa: E402
 from codegen.core.reference import build_reference  # noqa: E402
 from codegen.emit import printer as emit  # noqa: E402
 from codegen.pipeline import compile_spec  # noqa: E402
@@ -36,7 +38,7 @@ FIXED_MAIN = r"""
 int main(int argc, char **argv) {{
     FILE *f = fopen(argv[1], "rb"); int32_t n; int32_t k; int64_t acc = 0;
     if (!f || fread(&n, 4, 1, f) != 1) return 1;
-    int32_t *buf = malloc(sizeof(int32_t) * (size_t)n * {K}u);
+    {buf_t} *buf = malloc(sizeof({buf_t}) * (size_t)n * {K}u);
     if (fread(buf, 4, (size_t)n * {K}u, f) != (size_t)n * {K}u) return 1;
     for (k = 0; k < n; ++k) {{
         {name}_in_t x = {{ {in_init} }};
@@ -85,11 +87,14 @@ def callgrind(exe: Path, args: list[str], fn: str, workdir: Path) -> int:
     return int(m.group(1))
 
 
-def run(spec_path, k: int) -> dict:
-    """``spec_path``: a spec file, or a parsed Spec (bench_solver's variants)."""
+def run(spec_path, k: int, target: str | None = None) -> dict:
+    """``spec_path``: a spec file, or a parsed Spec (bench_solver's variants); ``target``: compile
+    for that target instead of the spec's (cla, c28x_fpu: the float32 step)."""
     if shutil.which("valgrind") is None:
         raise SystemExit("valgrind not found (Debian: apt-get install valgrind)")
     spec = load_spec(spec_path) if isinstance(spec_path, (str, Path)) else spec_path
+    if target is not None:
+        spec = dataclasses.replace(spec, target=dataclasses.replace(spec.target, name=target))
     comp = compile_spec(spec, with_pinn=False)      # the step alone (a variant's D is not the PINN's design)
     vec = make_vectors(comp, k, seed=11)
     ins, state, _ = emit.interface(comp.graph)
@@ -112,12 +117,14 @@ def run(spec_path, k: int) -> dict:
         other = dataclasses.replace(spec, target=dataclasses.replace(spec.target, unroll=not spec.target.unroll))
         for name, text in emit.with_runtime(emit.render(other, comp.graph)).items():
             (d / "other" / name).write_text(text)
-        ints = np.stack([vec.ints[o] for o in order], axis=1).astype(np.int32)
+        is_float = comp.graph.number_format.c_type(contract.VALUE) == "float"
+        ints = np.stack([vec.ints[o] for o in order], axis=1).astype(np.float32 if is_float else np.int32)
         (d / "fixed.bin").write_bytes(np.int32(k).tobytes() + ints.tobytes())
         reals = np.stack([vec.si[o] for o in order], axis=1).astype(np.float64)
         (d / "float.bin").write_bytes(np.intc(k).tobytes() + reals.tobytes())
         (d / "fixed_main.c").write_text(FIXED_MAIN.format(name=spec.name, K=K, in_init=in_init, state_init=state_init,
-                                                          param_decl=param_decl, param_arg=param_arg))
+                                                          param_decl=param_decl, param_arg=param_arg,
+                                                          buf_t="float" if is_float else "int32_t"))
         subprocess.run(["gcc", "-O2", "-std=c99", "-o", "fixed", "fixed_main.c", f"{spec.name}.c"], cwd=d, check=True)
         subprocess.run(["gcc", "-O2", "-std=c99", "-Iother", "-o", "fixed_other", "fixed_main.c", f"other/{spec.name}.c"],
                        cwd=d, check=True)
@@ -133,7 +140,7 @@ def run(spec_path, k: int) -> dict:
     per_fixed, per_float, per_other = fixed_ins / k, float_ins / k, other_ins / k
     mode = "unrolled" if spec.target.unroll else "loops"
     other_mode = "loops" if spec.target.unroll else "unrolled"
-    return {"spec": spec.name, "vectors": k, "candidates": 2 * len(spec.controller.duty_set),
+    return {"spec": spec.name, "target": spec.target.name, "vectors": k, "candidates": 2 * len(spec.controller.duty_set),
             "emission": mode,
             "fixed_instructions_per_step": round(per_fixed, 1),
             f"fixed_{other_mode}_instructions_per_step": round(per_other, 1),
@@ -145,18 +152,19 @@ def run(spec_path, k: int) -> dict:
 def main() -> int:
     ap = common.parser(__doc__)
     ap.add_argument("--vectors", type=int, default=2000)
+    ap.add_argument("--target", default=None, help="compile for this target (cla, c28x_fpu: the float32 step)")
     a = ap.parse_args()
-    r = run(a.spec, a.vectors)
+    r = run(a.spec, a.vectors, a.target)
     if a.json:
         print(json.dumps(r, indent=2))
     else:
-        print(f"host instructions per step, {r['candidates']} candidates, {r['vectors']} vectors (callgrind):")
+        print(f"host instructions per step, target {r['target']}, {r['vectors']} vectors (callgrind):")
         other = "loops" if r["emission"] == "unrolled" else "unrolled"
-        print(f"  generated fixed-point C ({r['emission']}, as the spec asks): {r['fixed_instructions_per_step']:>10.1f}")
-        print(f"  generated fixed-point C ({other}): {r[f'fixed_{other}_instructions_per_step']:>10.1f}")
-        print(f"  CasADi float C: {r['casadi_float_instructions_per_step']:>10.1f}")
-        print(f"  ratio fixed / float ({r['emission']}): {r['ratio_fixed_over_float']:.3f}   (target <= {r['target_ratio']})")
-        print(f"  ratio fixed / float ({other}): {r[f'ratio_{other}_over_float']:.3f}")
+        print(f"  generated C ({r['emission']}, as the spec asks): {r['fixed_instructions_per_step']:>10.1f}")
+        print(f"  generated C ({other}): {r[f'fixed_{other}_instructions_per_step']:>10.1f}")
+        print(f"  CasADi float C (all {r['candidates']} candidates): {r['casadi_float_instructions_per_step']:>10.1f}")
+        print(f"  ratio generated / CasADi ({r['emission']}): {r['ratio_fixed_over_float']:.3f}   (target <= {r['target_ratio']})")
+        print(f"  ratio generated / CasADi ({other}): {r[f'ratio_{other}_over_float']:.3f}")
     return 0
 
 
