@@ -222,7 +222,13 @@ def _ratio_rule(fmt, n, a, i, floor=None):
 
 
 def _ratio_error(fmt, n, args, vals, errs, v):
-    return np.minimum(_div_error(fmt, n, args, vals, errs, v), 1.0 + errs[0])
+    """Where n' - m' exceeds both errors the exact n >= m too, so the exact ratio clamps to 1:
+    the error is |v - 1| (0 where the computed one clamps too; CCM, tau = 1). Elsewhere the
+    quotient's bound, at most 1 + e_n."""
+    gap = np.asarray(vals[0], dtype=np.float64) - np.asarray(vals[1], dtype=np.float64)
+    clamped = gap > errs[0] + errs[1]
+    general = np.minimum(_div_error(fmt, n, args, vals, errs, v), 1.0 + errs[0])
+    return np.where(clamped, np.abs(1.0 - np.asarray(v, dtype=np.float64)), general)
 
 
 def _div_c(pr, i, n):
@@ -249,6 +255,17 @@ def _sat_evaluate(fmt, n, vals):
 
 def _sat_c(pr, i, n):
     return f"pec_fsat({pr.ref(n.args[0])}, {pr.lit(f32(n.lo))}, {pr.lit(f32(n.hi))})"
+
+
+def _sat_error(fmt, n, args, vals, errs, v):
+    """Clamping is 1-Lipschitz: the operand's error plus the bounds' own rounding; where the
+    operand lies beyond a bound by more than its error, the real value clamps there too and only
+    that bound's rounding is left (i_L_ref at i_ref_max)."""
+    x = np.asarray(vals[0], dtype=np.float64)
+    lo, hi = f32(n.lo), f32(n.hi)
+    beyond = (x >= hi + errs[0]) & (hi <= n.hi) | (x <= lo - errs[0]) & (lo >= n.lo)
+    clamped = np.where(x >= hi, abs(n.hi - hi), abs(n.lo - lo))
+    return np.where(beyond, clamped, errs[0] + _bound_loss(n))
 
 
 def _guard_rule(fmt, n, a, i):
@@ -376,8 +393,7 @@ _lower("min", FLowering(_minmax_rule(min), lambda fmt, n, v: np.where(v[0] < v[1
 _lower("max", FLowering(_minmax_rule(max), lambda fmt, n, v: np.where(v[0] > v[1], v[0], v[1]).astype(F32),
                         lambda fmt, n, args, vals, errs, v: np.maximum(errs[0], errs[1]),
                         _call_c("pec_fmax"), _cls("f32.minmax")))
-_lower("sat", FLowering(_sat_rule, _sat_evaluate,
-                        lambda fmt, n, args, vals, errs, v: errs[0] + _bound_loss(n), _sat_c, _cls("f32.sat")))
+_lower("sat", FLowering(_sat_rule, _sat_evaluate, _sat_error, _sat_c, _cls("f32.sat")))
 _lower("guard", FLowering(_guard_rule, _sat_evaluate, lambda fmt, n, args, vals, errs, v: errs[0], _sat_c,
                           _cls("f32.sat")))
 _lower("ge", FLowering(
