@@ -78,7 +78,7 @@ def analysed_step(spec: Spec) -> tuple[model.StepProgram, ir.Graph]:
     (codegen.f32.ranges) proves every node finite."""
     fmt = number_format(spec)
     if fmt is not qformat.Q:
-        prog = model.build_step(spec, 0)
+        prog = model.build_step(spec, 0, delta_v=fmt.relative_resolution)
         return prog, f32_ranges.analyse(ir.compile_graph(prog), fmt)
     shift, last = 0, None
     while True:

@@ -636,8 +636,12 @@ def _current_change_weight(let, i_off) -> None:
         "lambda_di, less where the period under way nearly ends its diode current, 0 where it does (DCM)")
 
 
-def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref, k: int = 1) -> list[Binding]:
-    """5.-6. One switch state's program: the prediction over the period (Eq. 22) and the cost (Eq. 27)."""
+def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref, k: int = 1, delta_v: bool = False) -> list[Binding]:
+    """5.-6. One switch state's program: the prediction over the period (Eq. 22) and the cost (Eq. 27).
+    ``delta_v``: Eq. 27's voltage error formed as (V_o - v_C^k) - Delta v_C, the predicted change
+    summed from each interval's own start, instead of V_o - v_C^{k+1}: the same number, but a
+    float's resolution is relative, and Delta v_C (a few mV) keeps it where v_C^{k+1} (24 V) would
+    round to 1.9 uV (docs/float32.md). A Q format's resolution is absolute: it gains nothing."""
     cb: list[Binding] = []
 
     def clet(name, expr, doc):
@@ -656,7 +660,13 @@ def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref, k: int = 1) -> list[
     e_i = i_ref - i_track
     if k > 1:      # k switching periods' change reaches far past the envelope: saturated at +-i_L,hi, the
         e_i = clamp(e_i, -i_hi, i_hi)      # error keeps J's range (and its Q format) that of the envelope
-    J = (w_v * (V_o - _S("v_C_pred")) ** 2 + w_i * e_i ** 2
+    if delta_v:
+        e_0 = clet("e_v_start", V_o - x0[1], "V_o - v_C at the period's start (the prediction's)")
+        dv = clet("dv_C_pred", k * pr["dv"], "predicted change of v_C over the control period")
+        e_v = e_0 - dv
+    else:
+        e_v = V_o - _S("v_C_pred")
+    J = (w_v * e_v ** 2 + w_i * e_i ** 2
          + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2)
     if ctl.lambda_dd:
         J += lam_dd * (d - x_in["d_prev"]) ** 2        # optional duty-change penalty (not in Eq. 27)
@@ -963,9 +973,11 @@ def _with_runtime_coefficients(prog: StepProgram, spec: Spec) -> StepProgram:
     return prog
 
 
-def build_step(spec: Spec, cost_shift: int = 0) -> StepProgram:
+def build_step(spec: Spec, cost_shift: int = 0, delta_v: bool = False) -> StepProgram:
     """The controller step of DESIGN §3 for ``spec``, as named bindings; ``cost_shift`` scales
-    every weight of Eq. 27 by 2^-cost_shift (codegen.pipeline picks it where J would not fit)."""
+    every weight of Eq. 27 by 2^-cost_shift (codegen.pipeline picks it where J would not fit);
+    ``delta_v``: Eq. 27's voltage error from the predicted change of v_C (:func:`_candidate`; the
+    number format asks for it, codegen.pipeline)."""
     ctl = spec.controller
     N = spec.update_every
     frozen = spec.ratings is not None and bool(spec.ratings.frozen_after)
@@ -1009,7 +1021,8 @@ def build_step(spec: Spec, cost_shift: int = 0) -> StepProgram:
     if structured:
         for u_ in ctl.patterns:
             _locate(pro.let, ctl, u_, x0, coeffs, i_ref, d_ss, x_in["d_prev"], spec.pwm_periods)
-    candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref, spec.pwm_periods) for u_ in ctl.patterns}
+    candidates = {u_: _candidate(ctl, x_in, x0, u_, coeffs, d_ss, i_ref, spec.pwm_periods, delta_v)
+                  for u_ in ctl.patterns}
     window = {"v_C_prev": "v_C_prev_next", **{n: f"{n}_next" for n in WINDOW_STATE}} if N > 1 else {}
     prog = StepProgram(
         inputs=INPUTS, state=state, params=_parameter_values(spec, cost_shift), prologue=pro.bindings, candidates=candidates,
