@@ -183,3 +183,32 @@ def test_the_float_c_has_no_undefined_behaviour_nor_float_trap():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0 and "ran 5000" in res.stdout, res.stderr[-2000:]
     assert "runtime error" not in res.stderr
+
+
+def test_the_float_self_test_header_passes_on_the_host(tmp_path):
+    """`pecgen vectors` for a float spec: float32 literals, compared bit for bit; the step built
+    with the project's flags under the target's MXCSR passes all of them, and a header with
+    one expected value nudged by an ulp fails one."""
+    import subprocess
+
+    from codegen.check.selftest import render_selftest_header
+    from codegen.emit.gcc import CFLAGS
+    comp = compile_spec(_on("cla"))
+    for name, text in comp.files.items():
+        (tmp_path / name).write_text(text)
+    header = render_selftest_header(comp, 200, "vec.h", seed=5)
+    assert "static const float pmlkboostevm_vec_out" in header and "INT32_C" not in header
+    main = ('#include <stdio.h>\n#include <xmmintrin.h>\n#include "vec.h"\n'
+            'int main(void) { _mm_setcsr(0x9FC0u); printf("%d\\n", (int)pmlkboostevm_selftest()); return 0; }\n')
+    (tmp_path / "main.c").write_text(main)
+
+    def failures(text: str) -> int:
+        (tmp_path / "vec.h").write_text(text)
+        subprocess.run(["gcc", *[f for f in CFLAGS if f != "-Werror"], "-Wno-unused-function", "-o", str(tmp_path / "st"),
+                        str(tmp_path / "main.c"), str(tmp_path / "pmlkboostevm.c")], check=True, cwd=tmp_path)
+        return int(subprocess.run([str(tmp_path / "st")], capture_output=True, text=True, check=True).stdout)
+    assert failures(header) == 0
+    head, out = header.split("pmlkboostevm_vec_out", 1)
+    first = out.split("{ ", 2)[2].split(",")[4].strip()          # J of the first vector
+    nudged = F.c_literal(np.nextafter(np.float32(float(first[:-1])), np.float32(np.inf)))
+    assert failures(head + "pmlkboostevm_vec_out" + out.replace(f" {first},", f" {nudged},", 1)) == 1

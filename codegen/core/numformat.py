@@ -76,6 +76,7 @@ class NumberFormat(ABC):
     value_doc: tuple[str, str, str] = ("", "", "")   # the headers' sentences on what a value is
     runtime_header = ""                   # the helpers' header the step includes
     preamble: tuple[str, ...] = ()
+    vectors_doc = ""                      # what the self-test vectors hold ({name}: the spec's C prefix)
     relative_resolution = False           # a float: its resolution is relative (the model forms changes, not ends)
     hosts_estimators = False              # the estimators (Q format, CPU2) can hand their results to the step        # statements at the top of the step (float: the rounding mode)
 

@@ -441,6 +441,7 @@ class F32Format(NumberFormat):
     RANGES = {"int16_t": (-(2 ** 15), 2 ** 15 - 1), "uint16_t": (0, 2 ** 16 - 1), "float": (-FLT_MAX, FLT_MAX)}
     dtype = np.float32
     largest = FLT_MAX
+    vectors_doc = "the float32 values the step reads and must write, bit for bit"   # the self-test header's
     relative_resolution = True   # a float resolves relative to the value: the model avoids cancellation (model._candidate)
     hosts_estimators = False     # the PINN, identifier and health monitor hand their results to this step
     runtime_header = "pecgen_f32.h"

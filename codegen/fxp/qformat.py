@@ -638,6 +638,7 @@ class QFormat(NumberFormat):
     value_doc = ("Every value is an IQ number: int32_t holding round(x * 2^Q) in SI units, Q as below.",
                  "No division by a value not proven non-zero, no dynamic memory, no floating point.",
                  "its Q format keeps that interval in an int32.")
+    vectors_doc = "the IQ integers the step reads and must write (Q formats: {name}.h)"   # the self-test header's
     relative_resolution = False   # a Q format resolves the same step everywhere
     hosts_estimators = True     # the PINN, identifier and health monitor hand their results to this step
     runtime_header = "pecgen_iq.h"
