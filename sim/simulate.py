@@ -46,7 +46,12 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
         ctl.name = name if impl == "c" else f"{name}-reference"
         return ctl
     if name in (factories or {}):
-        return factories[name](spec, comp or compile_spec(spec, with_pinn=False), impl)
+        comp = comp or compile_spec(spec, with_pinn=False)
+        if not comp.graph.number_format.hosts_estimators:
+            raise PecgenError(f"--controller {name}: target {spec.target.name} computes the step in float32, and the "
+                              "estimators are not compiled for a float step yet (docs/float32.md); fix: run --controller "
+                              "mpc-nominal, or the spec on target c28x")
+        return factories[name](spec, comp, impl)
     if name == "pi":
         t = tune_pi(spec)
         return VoltagePI(t.k_p, t.k_i, spec.T_s, spec.converter.V_o_ref, t.d_ff,

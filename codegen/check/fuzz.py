@@ -234,6 +234,10 @@ def run(comp: Compiled, n: int = 1_000_000, seed: int = 0, chains: int = 200, st
     if comp.step_graph is not None:
         raise PecgenError("the fuzz drives the single-rate step; fix: fuzz the spec with rates.update_every: 1 "
                           "(its update and step are the same operations, tested bit-exact by verify)")
+    if comp.c_graph.number_format is not qformat.Q:
+        raise PecgenError(f"the fuzz drives the Q-format step (its records are IQ integers); target "
+                          f"{comp.spec.target.name} computes in float32; fix: fuzz the spec on target c28x (the same "
+                          "controller); the float32 C's sanitizer check is tests/test_float32.py (UBSan, float traps)")
     rep = FuzzReport()
     total = n + len(CHAINS) * chains * steps
     with tempfile.TemporaryDirectory(prefix="pecgen-fuzz-") as tmp:
