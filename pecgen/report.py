@@ -165,9 +165,13 @@ def audit_lines(a: dict, markdown: bool = True) -> list[str]:
         if m["capacity_words"] is None:
             return "(no RAM block in this target's model)"
         return f"in {m['block']} ({m['capacity_words']:,} words): {'fits' if m['fits'] else 'DOES NOT FIT'}"
+    unit = next(v["core"] for k, v in fn.items() if k.endswith("_step"))      # CPU1, or the CLA
     tail = [f"CPU load: {loads}",
-            f"CPU1: code {a['code_words']:,.0f} words {where(mem['code'])}; data {a['data_words']:,} + stack "
+            f"{unit}: code {a['code_words']:,.0f} words {where(mem['code'])}; data {a['data_words']:,} + stack "
             f"{a['stack_words']:,} words {where(mem['data'])}"]
+    for key, way in (("msg_to_task", "CPU1 to the task"), ("msg_from_task", "the task to CPU1")):
+        if key in mem:
+            tail += [f"message RAM, {way}: {mem[key]['words']:,.0f} words {where(mem[key])}"]
     if "pinn_code" in mem:
         tail += [f"CPU2 (slow tasks): code {mem['pinn_code']['words']:,.0f} words {where(mem['pinn_code'])}; data "
                  f"{mem['pinn_data']['words']:,} words {where(mem['pinn_data'])}"]

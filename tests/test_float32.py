@@ -124,6 +124,10 @@ def test_the_float_audit_keeps_the_json_shape(target, capsys):
     assert classes and all(c.startswith("f32.") or c in ("branch", "store", "argmin", "table_load", "loop_iteration",
                                                           "call", "immediate") for c in classes)
     assert res["target"] == target and step["core"] == ("CLA" if target == "cla" else "CPU1")
+    if target == "cla":       # the message RAMs, 128 words each way: the params twice and the index in
+        to, back = res["memory"]["msg_to_task"], res["memory"]["msg_from_task"]
+        assert to["capacity_words"] == back["capacity_words"] == 128 and to["fits"] and back["fits"]
+        assert to["words"] == 2 * 2 * 5 + 1
 
 
 def test_the_cla_task_is_cheaper_than_the_fixed_point_isr_but_does_not_fit_yet():

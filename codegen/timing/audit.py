@@ -430,6 +430,20 @@ def _memory(comp, model: CostModel, costs: list[FunctionCost], code_words: float
             key = "ident_code" if "ident_code" in mem else "pinn_code"
             words = sum(fc.words for fc in cpu2 if fc.name in ident)
             memory[key] = block(key, words + (memory[key]["words"] if key in memory else 0))
+    if "msg_to_task" in mem:                # the CLA: what crosses its message RAMs each way (cost.yaml)
+        memory.update(_message_rams(comp, block))
     for m in memory.values():
         m["fits"] = m["capacity_words"] is None or m["words"] <= m["capacity_words"]
     return memory
+
+
+def _message_rams(comp, block) -> dict:
+    """CPU1 -> CLA: the params twice (filled on the side the task is not reading) and the index;
+    CLA -> CPU1: the step's outputs, a heartbeat and an overrun count (32 bits each), and with a
+    rate split the state snapshot the slow task reads. Every value 2 words."""
+    g = comp.c_graph
+    n_params = len(emit.param_fields(g))
+    _, state, outs = emit.interface(g)
+    snapshot = len(state) if g.update is not None else 0
+    return {"msg_to_task": block("msg_to_task", 2 * 2 * n_params + 1),
+            "msg_from_task": block("msg_from_task", 2 * (len(outs) + 2 + snapshot))}

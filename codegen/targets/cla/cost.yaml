@@ -58,5 +58,8 @@ placement:
 memory:
   code: {block: "LS4-LS5 RAM as CLA program (copied from flash at boot)", words: 4096}
   data: {block: "LS0-LS1 RAM as CLA data (constants, tables, scratchpad) and the message RAMs", words: 4096}
+  # the message RAMs, 128 words each way (SPRUHM8, CLA chapter): 64 floats
+  msg_to_task: {block: "CpuToCla1MsgRAM: the params, double-buffered, and the index", words: 128}
+  msg_from_task: {block: "Cla1ToCpuMsgRAM: the outputs, heartbeat, overrun count (and the rate split's snapshot)", words: 128}
   registers_int32: 4      # MR0-MR3
   stack_context_words: 0  # a CLA task saves no context
