@@ -9,9 +9,9 @@ import pytest
 
 from codegen.check import fuzz
 from codegen.check.verify import make_vectors
-from codegen.core import ir, model
+from codegen.core import emulator, ir, model
 from codegen.errors import RangeError
-from codegen.fxp import emulator, harden, qformat, ranges
+from codegen.fxp import harden, qformat, ranges
 from codegen.pipeline import compile_spec
 from codegen.spec.parse import load_spec
 

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from codegen.core import ops
+from codegen.core.emulator import run_straight
 from codegen.core.ir import Graph, Node, hoist
 from codegen.emit import printer as emit
 from codegen.emit.gcc import CFLAGS
 from codegen.fxp import qformat
-from codegen.fxp.emulator import run_straight
 from codegen.fxp.ranges import analyse
 
 WIDE = (-3.0, 5.0)

@@ -7,9 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from codegen.check.verify import quantised
+from codegen.core import emulator
 from codegen.core import model as M
 from codegen.core.reference import build_reference
-from codegen.fxp import emulator
 from codegen.fxp import fixed as F
 from codegen.pipeline import compile_spec
 

@@ -67,7 +67,7 @@ def test_an_even_window_is_placed_by_the_slope_at_the_located_duty():
     (each occurs), that decides as the enumeration does."""
     import numpy as np
 
-    from codegen.fxp import emulator
+    from codegen.core import emulator
     even, odd = (compile_spec(spec_with(solver="structured", solver_window=K), with_pinn=False) for K in (2, 3))
     w2 = emulator.run(even.graph, verify.make_vectors(even, 20_000, seed=11).ints).evaluated
     w3 = emulator.run(odd.graph, verify.make_vectors(odd, 20_000, seed=11).ints).evaluated
@@ -155,7 +155,7 @@ def test_on_first_patterns_halve_the_candidates_and_verify(solver):
     assert "J_u0" not in on.files["pmlkboostevm.c"] and "J_u1" in on.files["pmlkboostevm.c"]
     v = verify.verify(on, n=20000, seed=3)
     assert v["mismatch_vs_emulator"] == 0 and v["passed"], v
-    from codegen.fxp import emulator
+    from codegen.core import emulator
     vec = verify.make_vectors(on, 2000, seed=4)
     r = emulator.run(on.graph, vec.ints, with_errors=False)
     held = r.outputs["protect"] != 0

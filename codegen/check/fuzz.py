@@ -28,12 +28,12 @@ from pathlib import Path
 import numpy as np
 
 from codegen.check.verify import Vectors, emulate, leaf_formats, make_vectors
-from codegen.core import contract
+from codegen.core import contract, emulator
 from codegen.emit import printer as emit
 from codegen.emit.gcc import CFLAGS
 from codegen.errors import PecgenError
-from codegen.fxp import emulator, qformat
 from codegen.fxp import fixed as F
+from codegen.fxp import qformat
 from codegen.pipeline import Compiled
 
 SANITIZE = ["-fsanitize=undefined,address", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g"]

@@ -16,12 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from codegen.check.hostbuild import build_host
-from codegen.core import contract
+from codegen.core import contract, emulator
+from codegen.core.ir import payload_q
 from codegen.core.model import model_param_intervals
 from codegen.core.reference import build_reference
 from codegen.emit import printer as emit
-from codegen.fxp import emulator
-from codegen.fxp.ranges import payload_q
 from codegen.pipeline import Compiled
 
 FLOAT_SLACK = 1e-9   # float64 round-off of the reference itself, relative (far below any LSB here)

@@ -94,6 +94,13 @@ class Graph:
                        candidate_out={u: {k: mapping[v] for k, v in p.items()} for u, p in self.candidate_out.items()})
 
 
+def payload_q(g: Graph, name: str) -> int | None:
+    """The Q format of an arg-min payload: the coarsest of the candidates' formats (None in a
+    format without one, float32)."""
+    qs = [g.nodes[p[name]].q for p in g.candidate_out.values()]
+    return None if None in qs else min(qs)
+
+
 class _Builder:
     def __init__(self):
         self.nodes: list[Node] = []

@@ -16,13 +16,12 @@ import jinja2
 
 from codegen import __version__
 from codegen.core import branches, contract
-from codegen.core.ir import LEAF_OPS, Graph, loop_body, numeric_label, prologue_nodes
+from codegen.core.emulator import duty_table, table_values
+from codegen.core.ir import LEAF_OPS, Graph, loop_body, numeric_label, payload_q, prologue_nodes
 from codegen.core.model import nominal_model_params, window_start_name
 from codegen.core.numformat import FLAG, INDEX, REGISTER, VALUE
 from codegen.fxp import fixed as F
 from codegen.fxp import qformat
-from codegen.fxp.emulator import duty_table, table_values
-from codegen.fxp.ranges import payload_q
 from codegen.spec.schema import Spec
 
 TEMPLATE_PACKAGE = "pecgen_templates"      # the top-level templates/ folder, shipped as package data

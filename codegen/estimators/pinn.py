@@ -10,12 +10,12 @@ import numpy as np
 
 from codegen import __version__
 from codegen.core import contract
+from codegen.core.emulator import run_straight
 from codegen.core.ir import LEAF_OPS, Graph, Node, _Builder, dead_code, evolve, hoist
 from codegen.emit import printer as emit
 from codegen.errors import PecgenError
 from codegen.estimators.onnx_import import Network, lower_network, read_onnx
 from codegen.fxp import harden
-from codegen.fxp.emulator import run_straight
 from codegen.fxp.ranges import analyse
 from codegen.spec.schema import Spec
 

@@ -2,5 +2,5 @@
 
 ``float32.py`` lowers each operation of the table; ``ranges.py`` proves every node's interval,
 its round-off bound and that nothing overflows, divides by zero or turns NaN inside the
-envelope. The emulator and the printer are the format-generic ones (codegen.fxp.emulator,
+envelope. The emulator and the printer are the format-generic ones (codegen.core.emulator,
 codegen.emit.printer), asking the graph's format."""

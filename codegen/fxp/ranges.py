@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from codegen.core.ir import Graph, Node, evolve
+from codegen.core.ir import Graph, Node, evolve, payload_q  # noqa: F401  (payload_q: its home is core.ir)
 from codegen.core.ops import describe as _describe
 from codegen.core.ops import magnitude as _mag
 from codegen.errors import RangeError
@@ -107,13 +107,6 @@ def _leaf_rule(g: Graph, n: Node, leaf_q: dict[str, int]):
 
 def _fits(n: Node, iv, q: int, err: float) -> bool:
     return qformat.fixed_magnitude(n, iv, err) * 2.0 ** q <= F.INT32_MAX
-
-
-def payload_q(g: Graph, name: str) -> int | None:
-    """The Q format of an arg-min payload: the coarsest of the candidates' formats (None in a
-    format without one, float32)."""
-    qs = [g.nodes[p[name]].q for p in g.candidate_out.values()]
-    return None if None in qs else min(qs)
 
 
 def payload_err(g: Graph, name: str) -> float:

@@ -28,13 +28,13 @@ import yaml
 
 from codegen.check.selftest import write_selftest_header
 from codegen.check.verify import make_vectors
-from codegen.core import branches
+from codegen.core import branches, emulator
 from codegen.core.ir import prologue_nodes
 from codegen.emit import printer as emit
 from codegen.errors import PecgenError
 from codegen.estimators.pinn import quantise_window, window_bounds
-from codegen.fxp import emulator, qformat
 from codegen.fxp import fixed as F
+from codegen.fxp import qformat
 from codegen.fxp.fixed import align
 from codegen.timing.audit import audit, cycles_of, load_target
 

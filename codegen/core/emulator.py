@@ -11,9 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.core.ir import Graph, loop_body, prologue_nodes
+from codegen.core.ir import Graph, loop_body, payload_q, prologue_nodes
 from codegen.core.model import window_start_name
-from codegen.fxp.ranges import payload_q
 
 
 @dataclass
