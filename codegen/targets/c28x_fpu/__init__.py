@@ -3,16 +3,13 @@ ISR as ``c28x``, the step in float. ``cost.yaml`` prices each float32 operation 
 figures (SPRU430's FPU chapter, SPRS880 for the TMU); docs/float32.md states the rules the C
 keeps and the compiler flags it needs. The firmware generator is not written yet (issue 38):
 a spec may name the target for the audit and for generated, verified C."""
-from codegen.targets.c28x import f28379d
-from codegen.targets.target import Adc, Target
+from codegen.targets.c28x import ADC
+from codegen.targets.target import Target
 
 TARGET = Target(
     name="c28x_fpu", chip="TMS320F28379D",
     summary="C28x CPU1 at 200 MHz with FPU32 + TMU, IEEE float32 (audit and verified C; no firmware yet)",
     package=__name__, clock_hz=200e6, pwm_clock_hz=100e6, number_formats=("f32/tmu",), deployable=True,
     word_bits=16,
-    adc=Adc(chip="F28379D", modules=f28379d.ADC_MODULES, inputs=f28379d.ADC_INPUTS,
-            pin_help="A0-A5, B0-B5, C2-C5, D0-D5, or 14, 15",
-            slowest=f28379d.slowest,
-            latency=lambda r_s, clk: f28379d.adc_latency(f28379d.acqps(r_s, clk), clk)),
+    adc=ADC,
 )

@@ -4,16 +4,13 @@ itself. ``cost.yaml`` prices each float32 operation with TI's figures (SPRUHM8's
 instruction set, SPRS880); docs/float32.md states the rules the C keeps. The firmware
 generator is not written yet (issue 38, section 4): a spec may name the target for the audit
 and for generated, verified C."""
-from codegen.targets.c28x import f28379d
-from codegen.targets.target import Adc, Target
+from codegen.targets.c28x import ADC
+from codegen.targets.target import Target
 
 TARGET = Target(
     name="cla", chip="TMS320F28379D",
     summary="CPU1's CLA at 200 MHz, IEEE float32, started by the ADC (audit and verified C; no firmware yet)",
     package=__name__, clock_hz=200e6, pwm_clock_hz=100e6, number_formats=("f32/newton",), deployable=True,
     word_bits=16,
-    adc=Adc(chip="F28379D", modules=f28379d.ADC_MODULES, inputs=f28379d.ADC_INPUTS,
-            pin_help="A0-A5, B0-B5, C2-C5, D0-D5, or 14, 15",
-            slowest=f28379d.slowest,
-            latency=lambda r_s, clk: f28379d.adc_latency(f28379d.acqps(r_s, clk), clk)),
+    adc=ADC,
 )
