@@ -131,7 +131,7 @@ def test_the_float_audit_keeps_the_json_shape(target, capsys):
 
 
 def test_the_cla_task_is_cheaper_than_the_fixed_point_isr_but_does_not_fit_yet():
-    """Today's formulation (745 float operations a period): the CLA prices it at ~1,900 cycles
+    """Today's formulation (762 float operations a period): the CLA prices it at 1,973 cycles
     against 275; issue 38's reformulation to <= 150 operations is still open."""
     spec = load_spec(SPEC)
     fixed = audit(compile_spec(spec))["functions"]["pmlkboostevm_isr"]["cycles"]
