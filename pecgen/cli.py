@@ -637,7 +637,8 @@ def _add_analysis_commands(add) -> None:
     au.add_argument("--target", default=None, metavar="NAME",
                     help="the target whose cost model prices the code (default: the spec's target.name): "
                          + "; ".join(f"{t.name} ({t.summary})" for t in targets.REGISTRY.values())
-                         + " (`pecgen targets` lists them)")
+                         + " (`pecgen targets` lists them); a target that computes in another number format "
+                           "gets the spec compiled in it first (c28x_fpu and cla: float32)")
     au.add_argument("--fail-over-budget", action="store_true", help="exit 1 when anything does not fit (for CI gates)")
     idf = add("identifiability", cmd_identifiability,
               "Cramer-Rao lower bound on L, C, R, R_L, R_C from the ADC's samples, per excitation (steady state, "
