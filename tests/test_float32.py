@@ -88,12 +88,12 @@ def test_the_float_step_is_float_c(comp):
 def test_float_c_is_bit_exact_with_the_emulator(comp, tmp_path):
     """The host C (MXCSR: round to nearest, FTZ, DAZ) and the numpy emulator, 20,000 vectors:
     every output and state field the same bits; the decisions equal the exact ones except on
-    near-ties within the proven bounds, which never fail."""
+    near-ties within the proven bounds, and verify passes."""
     res = V.verify(comp, n=20_000, seed=1)
     assert res["mismatch_vs_emulator"] == 0, res["mismatch_vs_emulator_by_field"]
     assert res["mismatch_vs_float"] == 0 and res["bound_violations"] == 0
     assert res["vs_enumeration"]["mismatch"] == 0
-    assert res["near_tie_fraction"] < 0.01        # measured 0.4 %: the bound is loose (docs/float32.md)
+    assert res["near_tie_fraction"] <= 0.001 and res["passed"]     # measured 0 of 100,000 (docs/float32.md)
 
 
 def test_a_wrong_float_rule_would_be_caught(tmp_path, monkeypatch):
@@ -139,11 +139,20 @@ def test_the_cla_task_is_cheaper_than_the_fixed_point_isr_but_does_not_fit_yet()
     assert cla["cycles"] < fixed / 2 and not cla["cycles"] <= cla["budget_cycles"]
 
 
-def test_verify_says_why_a_float_spec_fails(comp):
-    """0.5 % near-ties against verify's 0.1 %: the float spec fails, and says so by name."""
-    res = V.verify(comp, n=5_000, seed=3)
-    assert not res["passed"] and any("near-ties" in w for w in res["failed_because"])
-    assert all("emulator" not in w for w in res["failed_because"])
+def test_the_delta_form_is_what_brings_the_near_ties_down():
+    """Without the delta form (V_o - v_C^{k+1} formed from the 24 V prediction, and w_v (V_o -
+    v_C)^2 kept in J) float32 decides 0.5 % of verify's vectors otherwise than exact arithmetic,
+    and verify fails on it, naming the criterion; with it, none of 20,000."""
+    from codegen.core import model
+    spec = _on("cla")
+    build = model.build_step
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(model, "build_step", lambda s, shift=0, delta_v=False: build(s, shift))
+        plain = V.verify(compile_spec(spec), n=20_000, seed=3)
+    assert not plain["passed"] and any("near-ties" in w for w in plain["failed_because"])
+    assert plain["near_tie_fraction"] > 0.002
+    delta = V.verify(compile_spec(spec), n=20_000, seed=3)
+    assert delta["passed"] and delta["near_tie_fraction"] < 0.0005
 
 
 def test_the_float_scaling_of_the_adc_codes_is_a_rounded_multiply_add():

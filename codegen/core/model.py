@@ -661,12 +661,14 @@ def _candidate(ctl, x_in, x0, u_: int, coeffs, d_ss, i_ref, k: int = 1, delta_v:
     if k > 1:      # k switching periods' change reaches far past the envelope: saturated at +-i_L,hi, the
         e_i = clamp(e_i, -i_hi, i_hi)      # error keeps J's range (and its Q format) that of the envelope
     if delta_v:
+        # w_v (e_0 - dv)^2 = w_v e_0^2 + w_v dv (dv - 2 e_0): the first term is the same for every
+        # candidate (both patterns start from x0) and is left out; J is then the cost less it
         e_0 = clet("e_v_start", V_o - x0[1], "V_o - v_C at the period's start (the prediction's)")
         dv = clet("dv_C_pred", k * pr["dv"], "predicted change of v_C over the control period")
-        e_v = e_0 - dv
+        v_term = w_v * dv * (dv - 2 * e_0)
     else:
-        e_v = V_o - _S("v_C_pred")
-    J = (w_v * e_v ** 2 + w_i * e_i ** 2
+        v_term = w_v * (V_o - _S("v_C_pred")) ** 2
+    J = (v_term + w_i * e_i ** 2
          + lam_u * (u_ - x_in["u_prev"]) ** 2 + lam_d * (d - d_ss) ** 2)
     if ctl.lambda_dd:
         J += lam_dd * (d - x_in["d_prev"]) ** 2        # optional duty-change penalty (not in Eq. 27)

@@ -51,15 +51,22 @@ def interface(g: Graph) -> tuple[list[Field], list[Field], list[Field]]:
     q_out = {"d": leaf_q["d"]}
     q_out.update({s.name: payload_q(g, s.name) for s in contract.PAYLOAD})
     q_out.update({s.name: g.nodes[g.prologue_out[s.name]].q for s in contract.DIAGNOSTICS})
-    outs = [Field(s.name, fmt.c_type(s.kind), q_out.get(s.name), s.doc + (f" times 2^-{g.cost_shift} (every weight scaled so that"
-                                                                  " J fits 32 bits: the same arg-min)"
-                                                                  if s.name == "J" and g.cost_shift else ""))
+    outs = [Field(s.name, fmt.c_type(s.kind), q_out.get(s.name), s.doc + (_J_note(g) if s.name == "J" else ""))
             for s in contract.STEP_OUTPUTS]
     if "protect" in g.prologue_out:
         outs += [Field(s.name, fmt.c_type(s.kind), None, s.doc) for s in contract.PROTECTION_OUTPUTS]
     if "update_due" in g.prologue_out:
         outs += [Field(s.name, fmt.c_type(s.kind), None, s.doc) for s in contract.RATE_OUTPUTS]
     return ins, state, outs
+
+
+def _J_note(g: Graph) -> str:
+    """What the J output holds beyond Eq. 27's cost: the same arg-min either way."""
+    if g.number_format.relative_resolution:      # the delta form (codegen.core.model._candidate)
+        return " less w_v (V_o - v_C)^2, the same for every candidate (the same arg-min; docs/float32.md)"
+    if g.cost_shift:
+        return f" times 2^-{g.cost_shift} (every weight scaled so that J fits 32 bits: the same arg-min)"
+    return ""
 
 
 def param_fields(g: Graph) -> list[Field]:
