@@ -147,8 +147,9 @@ def cmd_new(a) -> int:
         raise ArgumentError("--name", f"{name!r} is not a C identifier", "give --name with letters, digits and '_'")
     if a.pwm_periods is not None and not 1 <= a.pwm_periods <= MAX_PWM_PERIODS:
         raise ArgumentError("--pwm-periods", f"{a.pwm_periods} is not a count of switching periods from 1 to "
-                            f"{MAX_PWM_PERIODS}", "give e.g. --pwm-periods 20, or leave it out (70 kHz and below: 1)")
-    d = derive(name, *values, pwm_periods=a.pwm_periods)
+                            f"{MAX_PWM_PERIODS}", "give e.g. --pwm-periods 20, or leave it out (the target's single-rate "
+                            "limit and below: 1)")
+    d = derive(name, *values, pwm_periods=a.pwm_periods, target=a.target)
     candidates = baseline_candidates(d)
     for baseline in candidates + [candidates[0]]:  # the first PI baseline the tuner can give on this plant
         text = render(d, baseline)                 # (none: the first; the build report then says why)
@@ -567,9 +568,16 @@ def _add_targets_and_new(sub) -> None:
     nw.add_argument("--vout", required=True, help="output voltage, e.g. 12V")
     nw.add_argument("--power", required=True, help="rated output power, e.g. 10W")
     nw.add_argument("--fsw", required=True, help="switching frequency, e.g. 100kHz: the sampling frequency too up to "
-                    "70 kHz; above it the step decides once in sampling.pwm_periods switching periods, at 50 kHz at most")
+                    "the target's single-rate limit (c28x: 70 kHz); above it the step decides once in "
+                    "sampling.pwm_periods switching periods, at the target's control-rate limit at most (c28x: 50 kHz)")
     nw.add_argument("--pwm-periods", type=int, metavar="K",
-                    help="switching periods per decision (default: 1 up to 70 kHz, else ceil(fsw / 50 kHz))")
+                    help="switching periods per decision (default: 1 up to the single-rate limit, else fsw over the "
+                         "control-rate limit, rounded up)")
+    nw.add_argument("--target", default=targets.DEFAULT, metavar="NAME",
+                    help="the target the design is for, and its rate limits: "
+                         + "; ".join(f"{t.name} (one decision per period up to {t.design_rates[0] / 1e3:g} kHz, "
+                                     f"{t.design_rates[1] / 1e3:g} kHz at most above)"
+                                     for t in targets.REGISTRY.values() if t.design_rates))
     nw.add_argument("--name", help="spec name, a C identifier (default: the output file's stem)")
     nw.add_argument("-o", "--output", help="spec file to write (default: stdout)")
     nw.add_argument("--force", action="store_true", help="replace an existing file")

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from codegen.spec.parse import load_spec
+from codegen.targets.backends import firmware_of
 from pecgen.cli import main
 
 EXAMPLES = sorted((Path(__file__).resolve().parent.parent / "spec" / "examples").glob("*.yaml"))
@@ -25,11 +26,13 @@ def test_the_examples_span_the_voltage_range():
 def test_an_example_is_what_pecgen_new_writes_for_its_four_numbers(path, tmp_path, capsys):
     """Only the converter's V_in, V_o, power and the sampling were chosen; everything else
     is derived (a hand edit would show here)."""
-    m = re.search(r"from V_in = (\S+) V, V_o = (\S+) V,\n# P = (\S+) W and f_sw? = (\S+) kHz", path.read_text())
+    m = re.search(r"from V_in = (\S+) V, V_o = (\S+) V,\n# P = (\S+) W and f_sw? = (\S+) kHz( on target (\w+))?\.",
+                  path.read_text())
     assert m, "the header names the four numbers"
     out = tmp_path / path.name
+    target = ["--target", m[6]] if m[6] else []
     assert main(["new", "--vin", m[1] + "V", "--vout", m[2] + "V", "--power", m[3] + "W", "--fsw", m[4] + "kHz",
-                 "--name", path.stem, "-o", str(out)]) == 0
+                 "--name", path.stem, "-o", str(out), *target]) == 0
     capsys.readouterr()
     assert out.read_text() == path.read_text()
 
@@ -40,8 +43,8 @@ def test_an_example_builds_with_pass(path, tmp_path, capsys):
     rc = main(["build", str(path), "-o", str(tmp_path / "build"), "--generated", str(tmp_path / "gen"),
                "--vectors", "20000", "--json"])
     out = json.loads(capsys.readouterr().out)
-    assert out["checks"] == {"verification": True, "timing_audit": True, "firmware_in_loop": True,
-                             "closed_loop": True}, out["failing"]
+    firmware = {"firmware_in_loop": True} if firmware_of(load_spec(path)) is not None else {}   # cla: none yet
+    assert out["checks"] == {"verification": True, "timing_audit": True, **firmware, "closed_loop": True}, out["failing"]
     assert rc == 0 and out["passed"]
     # the report gives the PI baseline's loop at every load of the envelope
     report = (tmp_path / "build" / "report.md").read_text()

@@ -27,12 +27,11 @@ W_I = 0.5                   # Eq. 27's current weight, 1/A^2 (the shipped design
 W_V_MAX = 1.0               # Eq. 27's voltage weight, 1/V^2, where the design allows it (the shipped design's)
 W_V_MAX_MULTIRATE = 0.25    # ... and with sampling.pwm_periods > 1 (cost_weights)
 W_RATIO_MARGIN = 10.0       # w_i / w_v at least this many times 2 L / C
-# one decision per switching period up to this frequency: the ISR of pecgen new's designs (about
-# 2,715 cycles, docs/timing.md) fits up to about 72 kHz. Above it the PWM runs sampling.pwm_periods
-# periods per decision, at a control rate of at most F_CONTROL_MAX: that ISR (about 3,500
-# cycles: more duties, a finer locator) fits up to about 56 kHz
-F_SINGLE_RATE_MAX = 70e3
-F_CONTROL_MAX = 50e3
+# one decision per switching period up to the target's first design rate (Target.design_rates;
+# c28x: pecgen new's ISR of about 2,715 cycles fits up to about 72 kHz: 70 kHz). Above it the PWM
+# runs sampling.pwm_periods periods per decision, at a control rate of at most the second (c28x:
+# that ISR, about 3,500 cycles with more duties and a finer locator, fits up to about 56 kHz: 50 kHz)
+F_SINGLE_RATE_MAX, F_CONTROL_MAX = targets.get(targets.DEFAULT).design_rates
 
 
 @dataclass(frozen=True)
@@ -49,6 +48,7 @@ class Design:
     L_why: str
     C_why: str
     pwm_periods: int = 1     # sampling.pwm_periods: switching periods per control period
+    target: str = targets.DEFAULT   # target.name
 
     @property
     def f_ctl(self) -> float:
@@ -71,14 +71,26 @@ def _round2(x: float) -> float:
     return round(x / 10 ** e, 1) * 10 ** e
 
 
-def control_periods(f_sw: float) -> int:
+def control_periods(f_sw: float, target: str = targets.DEFAULT) -> int:
     """sampling.pwm_periods for a switching frequency: 1 (one decision per switching period)
-    up to F_SINGLE_RATE_MAX, else the fewest periods that bring the control rate down to
-    F_CONTROL_MAX."""
-    return 1 if f_sw <= F_SINGLE_RATE_MAX else math.ceil(f_sw / F_CONTROL_MAX - 1e-9)
+    up to the target's single-rate limit, else the fewest periods that bring the control rate
+    down to its control-rate limit (Target.design_rates)."""
+    single, control = design_rates(target)
+    return 1 if f_sw <= single else math.ceil(f_sw / control - 1e-9)
 
 
-def derive(name: str, V_in: float, V_o: float, P: float, f_s: float, pwm_periods: int | None = None) -> Design:
+def design_rates(target: str) -> tuple[float, float]:
+    """The target's (single-rate, control-rate) limits for pecgen new's designs; a target without
+    them is refused on --target."""
+    rates = targets.get(target).design_rates
+    if rates is None:
+        raise SpecError("--target", f"pecgen new does not design for target {target!r} (an audit-only target)",
+                        f"use one of: {', '.join(n for n in targets.names() if targets.get(n).design_rates)}")
+    return rates
+
+
+def derive(name: str, V_in: float, V_o: float, P: float, f_s: float, pwm_periods: int | None = None,
+           target: str = targets.DEFAULT) -> Design:
     for field, v, unit, example in (("--vin", V_in, "V", "5V"), ("--vout", V_o, "V", "12V"), ("--power", P, "W", "10W"),
                                     ("--fsw", f_s, "Hz", "100kHz")):
         if not v > 0:
@@ -106,15 +118,16 @@ def derive(name: str, V_in: float, V_o: float, P: float, f_s: float, pwm_periods
         raise SpecError("--power", f"{P:g} W from {V_in:g} V is {I_in:.3g} A of input current, for which the ripple rule "
                                    f"gives L = {L * 1e9:.2g} nH: below the {L_FLOOR * 1e9:g} nH a board's own wiring adds",
                         "lower --power or --fsw, or raise --vin")
-    k = control_periods(f_s) if pwm_periods is None else pwm_periods
+    k = control_periods(f_s, target) if pwm_periods is None else pwm_periods
+    f_control = design_rates(target)[1]
     if k > MAX_PWM_PERIODS:
-        raise SpecError("--fsw", f"{f_s / 1e6:g} MHz needs {k} switching periods per decision at {F_CONTROL_MAX / 1e3:g} kHz, "
+        raise SpecError("--fsw", f"{f_s / 1e6:g} MHz needs {k} switching periods per decision at {f_control / 1e3:g} kHz, "
                                  f"more than the {MAX_PWM_PERIODS} the control time base counts",
-                        f"give --fsw of at most {MAX_PWM_PERIODS * F_CONTROL_MAX / 1e6:g} MHz")
+                        f"give --fsw of at most {MAX_PWM_PERIODS * f_control / 1e6:g} MHz")
     f_c = f_s / k / 150
     C_ripple, C_step = design.capacitor_for(V_in, V_o, P, f_s, f_c)
     C = _round2(max(C_ripple, C_step))
-    return Design(name, V_in, V_o, P, f_s, V_o ** 2 / P, D, L, C, pwm_periods=k, L_why=
+    return Design(name, V_in, V_o, P, f_s, V_o ** 2 / P, D, L, C, pwm_periods=k, target=target, L_why=
                   f"V_in D T / ({RIPPLE_I:g} I_in): {RIPPLE_I * 100:g} % ripple of the {I_in:.3g} A input current",
                   C_why=f"the larger of {RIPPLE_V * 100:g} % output ripple ({C_ripple * 1e6:.3g} uF) and a {STEP_DEV * 100:g} % "
                   f"deviation for a full-load step at the {f_c / 1e3:.3g} kHz outer loop ({C_step * 1e6:.3g} uF)")
@@ -303,7 +316,10 @@ def render(d: Design, baseline: tuple[float, float] | None = None, window: Windo
     single = d.pwm_periods == 1
     return template_env().get_template("new_spec.yaml.j2").render(
         window=window, d=d, env=env, R_crit=R_crit, crossover=_hz(d.f_ctl / 150), i_peak=env.i_L[1], load_range=LOAD_RANGE,
-        f_single_rate_max=F_SINGLE_RATE_MAX, M=duty_count(d), ticks=round(PWM_CLOCK_HZ / d.f_s),
+        f_single_rate_max=design_rates(d.target)[0], M=duty_count(d), ticks=round(PWM_CLOCK_HZ / d.f_s),
+        target=targets.get(d.target), default_target=d.target == targets.DEFAULT,
+        slow_core=targets.get(d.target).cost_model.placement["update"]["core"],
+        task="ISR" if targets.get(d.target).cost_model.placement["step"]["core"] == "CPU1" else "CLA task",
         step_ripples=STEP_RIPPLES, i_ref_fraction=I_REF_MAX_FRACTION if single else I_REF_MAX_FRACTION_MULTIRATE,
         w_v_cap=f"{W_V_MAX if single else W_V_MAX_MULTIRATE:g}",
         t_startup=startup_duration(d, env), t_step=step_duration(d, baseline), baseline=baseline,

@@ -110,6 +110,11 @@ class Target:
     deployable: bool                              # a spec may name it; False: an audit-only validation target
     word_bits: int                                # its char (C28x: 16-bit char and int)
     adc: Adc | None = None                        # None: no ADC model (the audit uses cost.yaml's figure)
+    # pecgen new (codegen.design.new): one decision per switching period up to the first rate, and
+    # above it a control rate of at most the second, where its designs' step fits this target (None:
+    # pecgen new does not design for it); and the comment its spec writes beside target.name
+    design_rates: tuple[float, float] | None = None
+    spec_note: str = ""
 
     @functools.cached_property
     def cost_model(self) -> CostModel:

@@ -15,4 +15,7 @@ TARGET = Target(
     name="c28x", chip="TMS320F28379D", summary="C28x CPU1 + CPU2 at 200 MHz, Q-format fixed point (IQmath), ePWM/ADC/CMPSS firmware",
     package=__name__, clock_hz=200e6, pwm_clock_hz=100e6, number_formats=("q",), deployable=True, word_bits=16,
     adc=ADC,
+    # pecgen new's single-rate ISR (about 2,715 cycles) fits up to about 72 kHz, its multi-rate one
+    # (about 3,500: more duties, a finer locator) up to about 56 kHz (docs/timing.md)
+    design_rates=(70e3, 50e3), spec_note="TMS320F28379D, 200 MHz CPU, 100 MHz ePWM clock",
 )

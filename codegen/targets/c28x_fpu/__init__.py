@@ -12,4 +12,7 @@ TARGET = Target(
     package=__name__, clock_hz=200e6, pwm_clock_hz=100e6, number_formats=("f32/tmu",), deployable=True,
     word_bits=16,
     adc=ADC,
+    # pecgen new's single-rate ISR (about 1,470 cycles) fits up to about 131 kHz, its multi-rate one
+    # (about 1,900) up to about 102 kHz
+    design_rates=(120e3, 90e3), spec_note="TMS320F28379D: C28x CPU1 with FPU32 + TMU, float32",
 )

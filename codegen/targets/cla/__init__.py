@@ -13,4 +13,7 @@ TARGET = Target(
     package=__name__, clock_hz=200e6, pwm_clock_hz=100e6, number_formats=("f32/newton",), deployable=True,
     word_bits=16,
     adc=ADC,
+    # pecgen new's single-rate task (about 1,250 cycles) fits up to about 153 kHz, its multi-rate one
+    # (about 1,660) up to about 116 kHz
+    design_rates=(140e3, 100e3), spec_note="TMS320F28379D: the CPU1 CLA, float32, started by the ADC",
 )
