@@ -15,4 +15,6 @@ TARGET = Target(
     deployable=False,                    # True: a spec may name it (False: the audit's check only)
     word_bits=16,                        # the width of its char
     adc=None,                            # a codegen.targets.target.Adc, or None: the audit uses cost.yaml's figure
+    design_rates=None,                   # pecgen new: (one decision per period up to, Hz; decisions at most, Hz), or None
+    spec_note="",                        # the comment pecgen new writes beside target.name
 )
