@@ -3,9 +3,9 @@
 The operation table (:mod:`codegen.core.ops`) says what each operation means; a number
 format says how a target computes it: the C type of each kind of signal, how a constant is
 written, and for every operation a lowering (its range rule, integer or float plan, bit-exact
-evaluation, error bound, C expression and cost class). Today's one format is Q-format fixed
-point with IQmath semantics, :data:`codegen.fxp.qformat.Q`. docs/architecture.md says what a
-new one (IEEE float32, issue 38) provides.
+evaluation, error bound, C expression and cost class). There are two: Q-format fixed point
+with IQmath semantics, :data:`codegen.fxp.qformat.Q`, and IEEE float32 as the F28379D's
+CLA and FPU32 compute it, :mod:`codegen.f32.float32` (docs/float32.md).
 
 The interfaces (:mod:`codegen.core.contract`) give each struct field a kind, not a C type;
 the printer asks the graph's format (``Graph.number_format``, stamped by range analysis) for
@@ -75,10 +75,10 @@ class NumberFormat(ABC):
     title = ""                            # the header's first line: "fixed point, TI C2000 / C28x"
     value_doc: tuple[str, str, str] = ("", "", "")   # the headers' sentences on what a value is
     runtime_header = ""                   # the helpers' header the step includes
-    preamble: tuple[str, ...] = ()
+    preamble: tuple[str, ...] = ()        # statements at the top of the step (float: the rounding mode)
     vectors_doc = ""                      # what the self-test vectors hold ({name}: the spec's C prefix)
     relative_resolution = False           # a float: its resolution is relative (the model forms changes, not ends)
-    hosts_estimators = False              # the estimators (Q format, CPU2) can hand their results to the step        # statements at the top of the step (float: the rounding mode)
+    hosts_estimators = False              # the estimators (Q format, CPU2) can hand their results to the step
 
     @abstractmethod
     def c_expr(self, pr, i: int, n, args) -> str:
