@@ -146,5 +146,62 @@ _register(Op(
     fold=lambda n, v: math.tanh(v[0]),
     casadi=_ca("tanh")))
 
+def _interval_mul(n, a):
+    x, y = a
+    if n.args[0] == n.args[1]:      # a square is never negative
+        lo_abs = 0.0 if x.interval[0] <= 0 <= x.interval[1] else min(abs(v) for v in x.interval)
+        return lo_abs ** 2, magnitude(x.interval) ** 2
+    p = [x.interval[k] * y.interval[m] for k in (0, 1) for m in (0, 1)]
+    return min(p), max(p)
+
+
+def _interval_div(n, a):
+    x, y = a                        # the caller has proven 0 outside y's interval
+    p = [x.interval[k] / y.interval[m] for k in (0, 1) for m in (0, 1)]
+    return min(p), max(p)
+
+
+def _interval_sat(n, a):
+    (x,) = a
+    lo, hi = max(x.interval[0], n.lo), min(x.interval[1], n.hi)
+    if lo > hi:   # the operand lies wholly outside the bounds
+        lo = hi = n.lo if x.interval[1] < n.lo else n.hi
+    return lo, hi
+
+
+def _interval_dot(n, a):
+    lo = sum(min(wk * x.interval[0], wk * x.interval[1]) for wk, x in zip(n.weights, a))
+    hi = sum(max(wk * x.interval[0], wk * x.interval[1]) for wk, x in zip(n.weights, a))
+    return lo, hi
+
+
+INTERVALS: dict[str, Callable] = {
+    "add": lambda n, a: (a[0].interval[0] + a[1].interval[0], a[0].interval[1] + a[1].interval[1]),
+    "sub": lambda n, a: (a[0].interval[0] - a[1].interval[1], a[0].interval[1] - a[1].interval[0]),
+    "neg": lambda n, a: (-a[0].interval[1], -a[0].interval[0]),
+    "mul": _interval_mul,
+    "div": _interval_div,
+    "min": lambda n, a: (min(a[0].interval[0], a[1].interval[0]), min(a[0].interval[1], a[1].interval[1])),
+    "max": lambda n, a: (max(a[0].interval[0], a[1].interval[0]), max(a[0].interval[1], a[1].interval[1])),
+    "sat": _interval_sat,
+    "select": lambda n, a: (min(a[1].interval[0], a[2].interval[0]), max(a[1].interval[1], a[2].interval[1])),
+    "dot": _interval_dot,
+    "tanh": lambda n, a: (math.tanh(a[0].interval[0]), math.tanh(a[0].interval[1])),
+}
+
+
+def interval(n, args) -> tuple[float, float]:
+    """The interval of node ``n``'s real value over its operands' intervals (``args``: nodes with
+    ``interval``), whatever the number format: each format's range rule starts from it and adds
+    its own error bound. (ratio01, ge and guard are bounded by their format's rules.)"""
+    return INTERVALS[n.op](n, args)
+
+
+def guard_binds(n, x) -> bool:
+    """Whether guard ``n``'s bounds would bind on a valid value of ``x`` (its interval widened by
+    its error): a guard must not (codegen.fxp.harden)."""
+    return n.lo > x.interval[0] - x.err or n.hi < x.interval[1] + x.err
+
+
 COMPUTED_OPS = tuple(k for k in OPS if k != "const")
 ALL_OPS = LEAF_OPS + COMPUTED_OPS

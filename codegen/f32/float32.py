@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 
 from codegen.core.numformat import FLAG, INDEX, REGISTER, VALUE, NumberFormat
-from codegen.core.ops import OPS, describe, magnitude
+from codegen.core.ops import INTERVALS, OPS, describe, guard_binds, interval, magnitude
 from codegen.errors import RangeError
 
 F32 = np.float32
@@ -132,16 +132,11 @@ def _fv(v):
 
 
 # --- add, sub, neg, min, max ------------------------------------------------------------
-def _addsub_rule(sign: int):
-    def rule(fmt, n, a, i):
-        x, y = a
-        if sign > 0:
-            iv = (x.interval[0] + y.interval[0], x.interval[1] + y.interval[1])
-        else:
-            iv = (x.interval[0] - y.interval[1], x.interval[1] - y.interval[0])
-        prop = x.err + y.err
-        return iv, prop + _round(magnitude(iv) + prop)
-    return rule
+def _addsub_rule(fmt, n, a, i):
+    x, y = a
+    iv = interval(n, a)
+    prop = x.err + y.err
+    return iv, prop + _round(magnitude(iv) + prop)
 
 
 def _addsub_error(fmt, n, args, vals, errs, v):
@@ -149,11 +144,9 @@ def _addsub_error(fmt, n, args, vals, errs, v):
     return prop + _runround(v, prop)
 
 
-def _minmax_rule(fn):
-    def rule(fmt, n, a, i):
-        x, y = a
-        return (fn(x.interval[0], y.interval[0]), fn(x.interval[1], y.interval[1])), max(x.err, y.err)
-    return rule
+def _minmax_rule(fmt, n, a, i):
+    x, y = a
+    return interval(n, a), max(x.err, y.err)
 
 
 def _binary_c(sym: str):
@@ -167,9 +160,7 @@ def _call_c(fn: str):
 # --- mul ----------------------------------------------------------------------------------
 def _mul_rule(fmt, n, a, i):
     x, y = a
-    c = [x.interval[0] * y.interval[0], x.interval[0] * y.interval[1],
-         x.interval[1] * y.interval[0], x.interval[1] * y.interval[1]]
-    iv = (min(c), max(c))
+    iv = interval(n, a)
     prop = magnitude(x.interval) * y.err + magnitude(y.interval) * x.err + x.err * y.err
     return iv, prop + _round(magnitude(iv) + prop)
 
@@ -198,9 +189,7 @@ def _div_rule(fmt, n, a, i, floor=None):
     """|x'/y' - x/y| <= e_x / |y| + |x'| e_y / (|y| |y'|), both |y| and |y'| >= y_min."""
     x, y = a
     y_min = _divisor_floor(n, i, y, floor)
-    c = [x.interval[0] / y.interval[0], x.interval[0] / y.interval[1],
-         x.interval[1] / y.interval[0], x.interval[1] / y.interval[1]]
-    iv = (min(c), max(c))
+    iv = INTERVALS["div"](n, a)           # the quotient's (ratio01 clamps it after)
     prop = x.err / y_min + (magnitude(x.interval) + x.err) * y.err / (y_min * y_min)
     rel = fmt.division.quotient_rel
     return iv, prop + rel * (magnitude(iv) + prop) * (1 + 2 * rel) + TINY
@@ -242,10 +231,7 @@ def _bound_loss(n) -> float:
 
 def _sat_rule(fmt, n, a, i):
     (x,) = a
-    lo, hi = max(x.interval[0], n.lo), min(x.interval[1], n.hi)
-    if lo > hi:
-        lo = hi = n.lo if x.interval[1] < n.lo else n.hi
-    return (lo, hi), x.err + _bound_loss(n)
+    return interval(n, a), x.err + _bound_loss(n)
 
 
 def _sat_evaluate(fmt, n, vals):
@@ -270,7 +256,7 @@ def _sat_error(fmt, n, args, vals, errs, v):
 
 def _guard_rule(fmt, n, a, i):
     (x,) = a
-    if n.lo > x.interval[0] - x.err or n.hi < x.interval[1] + x.err:
+    if guard_binds(n, x):
         raise RangeError(f"{describe(n, i)}: a guard must not bind on a valid value")
     return x.interval, x.err
 
@@ -293,7 +279,7 @@ def _ge_error(fmt, n, args, vals, errs, v):
 
 def _select_rule(fmt, n, a, i):
     c, x, y = a
-    iv = (min(x.interval[0], y.interval[0]), max(x.interval[1], y.interval[1]))
+    iv = interval(n, a)
     err = max(x.err, y.err)
     if c.err > 0:
         err += iv[1] - iv[0]
@@ -316,17 +302,14 @@ def _dot_evaluate(fmt, n, vals):
 
 
 def _dot_rule(fmt, n, a, i):
-    lo = hi = 0.0
     prop = 0.0
     total = 0.0
     for w, x in zip(n.weights, a):
-        c = (w * x.interval[0], w * x.interval[1])
-        lo, hi = lo + min(c), hi + max(c)
         prop += abs(w) * x.err + abs(w - f32(w)) * (magnitude(x.interval) + x.err)
         total += abs(w) * (magnitude(x.interval) + x.err)
     k = len(a)
     gamma = 2 * k * U / (1 - 2 * k * U)
-    return (lo, hi), prop + gamma * (total + prop) + 2 * k * TINY
+    return interval(n, a), prop + gamma * (total + prop) + 2 * k * TINY
 
 
 def _dot_error(fmt, n, args, vals, errs, v):
@@ -361,12 +344,12 @@ _lower("const", FLowering(
     error=lambda fmt, n, args, vals, errs, v: n.err,
     c=lambda pr, i, n: pr.lit(f32(n.value)),
     cost_class=_cls("none")))
-_lower("add", FLowering(_addsub_rule(+1), lambda fmt, n, v: flush(v[0] + v[1]), _addsub_error,
+_lower("add", FLowering(_addsub_rule, lambda fmt, n, v: flush(v[0] + v[1]), _addsub_error,
                         _binary_c("+"), _cls("f32.add")))
-_lower("sub", FLowering(_addsub_rule(-1), lambda fmt, n, v: flush(v[0] - v[1]), _addsub_error,
+_lower("sub", FLowering(_addsub_rule, lambda fmt, n, v: flush(v[0] - v[1]), _addsub_error,
                         _binary_c("-"), _cls("f32.add")))
 _lower("neg", FLowering(
-    rule=lambda fmt, n, a, i: ((-a[0].interval[1], -a[0].interval[0]), a[0].err),
+    rule=lambda fmt, n, a, i: (interval(n, a), a[0].err),
     evaluate=lambda fmt, n, v: (-np.asarray(v[0], dtype=F32)).astype(F32),
     error=lambda fmt, n, args, vals, errs, v: errs[0],
     c=lambda pr, i, n: f"-{pr.ref(n.args[0])}",
@@ -387,10 +370,10 @@ _lower("ratio01", FLowering(
     c=lambda pr, i, n: f"pec_fratio01({pr.ref(n.args[0])}, {pr.ref(n.args[1])})",
     cost_class=lambda fmt, n: "f32.ratio01",
     divides=True))
-_lower("min", FLowering(_minmax_rule(min), lambda fmt, n, v: np.where(v[0] < v[1], v[0], v[1]).astype(F32),
+_lower("min", FLowering(_minmax_rule, lambda fmt, n, v: np.where(v[0] < v[1], v[0], v[1]).astype(F32),
                         lambda fmt, n, args, vals, errs, v: np.maximum(errs[0], errs[1]),
                         _call_c("pec_fmin"), _cls("f32.minmax")))
-_lower("max", FLowering(_minmax_rule(max), lambda fmt, n, v: np.where(v[0] > v[1], v[0], v[1]).astype(F32),
+_lower("max", FLowering(_minmax_rule, lambda fmt, n, v: np.where(v[0] > v[1], v[0], v[1]).astype(F32),
                         lambda fmt, n, args, vals, errs, v: np.maximum(errs[0], errs[1]),
                         _call_c("pec_fmax"), _cls("f32.minmax")))
 _lower("sat", FLowering(_sat_rule, _sat_evaluate, _sat_error, _sat_c, _cls("f32.sat")))

@@ -23,7 +23,7 @@ from typing import Callable
 import numpy as np
 
 from codegen.core.numformat import FLAG, INDEX, REGISTER, VALUE, NumberFormat
-from codegen.core.ops import OPS, describe, magnitude
+from codegen.core.ops import OPS, describe, guard_binds, interval, magnitude
 from codegen.errors import RangeError
 from codegen.fxp import fixed as F
 
@@ -66,32 +66,24 @@ def _aligned_c(pr, n, p) -> list[str]:
     return [pr.operand(a, qt) for a, (_, qt) in zip(n.args, p["align"])]
 
 
-def _addsub_rule(sign: int):
-    def rule(n, a, i, q_forced):
-        x, y = a
-        if sign > 0:
-            iv = (x.interval[0] + y.interval[0], x.interval[1] + y.interval[1])
-        else:
-            iv = (x.interval[0] - y.interval[1], x.interval[1] - y.interval[0])
-        q = min(F.fitq(magnitude(iv) + x.err + y.err), F.fitq(magnitude(x.interval) + x.err),
-                F.fitq(magnitude(y.interval) + y.err), max(x.q, y.q), _q_cap(q_forced))
-        err = x.err + y.err + F.shift_loss(x.q, q) + F.shift_loss(y.q, q)
-        return iv, q, err
-    return rule
+def _addsub_rule(n, a, i, q_forced):
+    x, y = a
+    iv = interval(n, a)
+    q = min(F.fitq(magnitude(iv) + x.err + y.err), F.fitq(magnitude(x.interval) + x.err),
+            F.fitq(magnitude(y.interval) + y.err), max(x.q, y.q), _q_cap(q_forced))
+    err = x.err + y.err + F.shift_loss(x.q, q) + F.shift_loss(y.q, q)
+    return iv, q, err
 
 
 def _addsub_error(n, args, vals, errs):
     return errs[0] + errs[1] + F.shift_loss(args[0].q, n.q) + F.shift_loss(args[1].q, n.q)
 
 
-def _minmax_rule(fn):
-    def rule(n, a, i, q_forced):
-        x, y = a
-        iv = (fn(x.interval[0], y.interval[0]), fn(x.interval[1], y.interval[1]))
-        q = min(x.q, y.q)
-        err = max(x.err + F.shift_loss(x.q, q), y.err + F.shift_loss(y.q, q))
-        return iv, q, err
-    return rule
+def _minmax_rule(n, a, i, q_forced):
+    x, y = a
+    q = min(x.q, y.q)
+    err = max(x.err + F.shift_loss(x.q, q), y.err + F.shift_loss(y.q, q))
+    return interval(n, a), q, err
 
 
 def _minmax_error(n, args, vals, errs):
@@ -120,11 +112,7 @@ def _call_c(fn: str):
 # --- mul: _IQNmpy with N = qa + qb - q; a power-of-two constant is a shift ---------------
 def _mul_rule(n, a, i, q_forced):
     x, y = a
-    p = [x.interval[k] * y.interval[m] for k in (0, 1) for m in (0, 1)]
-    iv = (min(p), max(p))
-    if n.args[0] == n.args[1]:      # a square is never negative
-        lo_abs = 0.0 if x.interval[0] <= 0 <= x.interval[1] else min(abs(v) for v in x.interval)
-        iv = (lo_abs ** 2, magnitude(x.interval) ** 2)
+    iv = interval(n, a)
     ma, mb = magnitude(x.interval) + x.err, magnitude(y.interval) + y.err
     q = min(F.fitq(ma * mb), x.q + y.q)
     if q_forced is not None:        # formed in its consumer's coarser Q (ranges.mul_demotions), as far
@@ -190,8 +178,7 @@ def _div_rule(n, a, i, q_forced):
     if y.interval[0] - y.err <= 0 <= y.interval[1] + y.err:
         raise RangeError(f"{describe(n, i)}: cannot prove the denominator "
                          f"(in [{y.interval[0]:.6g}, {y.interval[1]:.6g}]) is never zero")
-    qs = [x.interval[k] / y.interval[m] for k in (0, 1) for m in (0, 1)]
-    iv = (min(qs), max(qs))
+    iv = interval(n, a)
     den_min = min(abs(y.interval[0]), abs(y.interval[1]))
     mq = (magnitude(x.interval) + x.err) / (den_min - y.err)
     q = min(F.fitq(mq), x.q - y.q + F.DIV_SHIFT_MAX, _q_cap(q_forced))
@@ -244,10 +231,7 @@ def _ratio_error(n, args, vals, errs):
 # --- sat: _IQsat(x, hi, lo) ---------------------------------------------------------------
 def _sat_rule(n, a, i, q_forced):
     (x,) = a
-    lo, hi = max(x.interval[0], n.lo), min(x.interval[1], n.hi)
-    if lo > hi:   # the operand lies wholly outside the bounds
-        lo = hi = n.lo if x.interval[1] < n.lo else n.hi
-    return (lo, hi), x.q, x.err + 2.0 ** -x.q
+    return interval(n, a), x.q, x.err + 2.0 ** -x.q
 
 
 def _sat_plan(n, args) -> dict:
@@ -262,7 +246,7 @@ def _sat_c(pr, i, n, p):
 # --- guard: a value read from RAM clamped to where a valid one lies (codegen.fxp.harden) ------
 def _guard_rule(n, a, i, q_forced):
     (x,) = a
-    if n.lo > x.interval[0] - x.err or n.hi < x.interval[1] + x.err:
+    if guard_binds(n, x):
         raise RangeError(f"{describe(n, i)}: a guard must not bind on a valid value: its bounds "
                          f"[{n.lo:.6g}, {n.hi:.6g}] lie inside [{x.interval[0] - x.err:.6g}, {x.interval[1] + x.err:.6g}]")
     return x.interval, x.q, x.err
@@ -325,7 +309,7 @@ def _ge_c(pr, i, n, p):
 
 def _select_rule(n, a, i, q_forced):
     c, x, y = a
-    iv = (min(x.interval[0], y.interval[0]), max(x.interval[1], y.interval[1]))
+    iv = interval(n, a)
     q = min(x.q, y.q, _q_cap(q_forced))
     err = max(x.err + F.shift_loss(x.q, q), y.err + F.shift_loss(y.q, q))
     if c.err > 0:                    # the flag may be the other one: the other branch's value
@@ -364,13 +348,11 @@ def _dot_rule(n, a, i, q_forced):
     w = n.weights
     if w is None or len(w) != len(a):
         raise RangeError(f"{describe(n, i)}: a dot needs one weight per operand")
-    lo = sum(min(wk * x.interval[0], wk * x.interval[1]) for wk, x in zip(w, a))
-    hi = sum(max(wk * x.interval[0], wk * x.interval[1]) for wk, x in zip(w, a))
     mags = [magnitude(x.interval) + x.err for x in a]
     q = min([_q_cap(q_forced), F.fitq(sum(abs(wk) * m for wk, m in zip(w, mags)) * 1.01)]
             + [F.fitq(abs(wk)) + x.q - 32 for wk, x in zip(w, a) if wk != 0.0])
     err = _dot_error_bound(w, [x.q for x in a], q, mags, [x.err for x in a])
-    return (lo, hi), q, err
+    return interval(n, a), q, err
 
 
 def _dot_error_bound(w, qs, q, mags, errs):
@@ -407,7 +389,7 @@ def _tanh_rule(n, a, i, q_forced):
     (x,) = a
     if x.q < F.TANH_STEP_BITS:
         raise RangeError(f"{describe(n, i)}: tanh input IQ{x.q} has fewer than {F.TANH_STEP_BITS} fraction bits")
-    return (math.tanh(x.interval[0]), math.tanh(x.interval[1])), F.Q_TANH, x.err + F.TANH_ERR
+    return interval(n, a), F.Q_TANH, x.err + F.TANH_ERR
 
 
 # --- const: an IQ literal -------------------------------------------------------------------
@@ -428,7 +410,7 @@ _lower("const", QLowering(
     c=lambda pr, i, n, p: f"INT32_C({p['int']})",
     cost_class=_none_cost))
 _lower("add", QLowering(
-    rule=_addsub_rule(+1),
+    rule=_addsub_rule,
     plan=_align_plan,
     evaluate=lambda n, vals, p: (lambda x: x[0] + x[1])(_aligned_vals(vals, p)),
     error=_addsub_error,
@@ -437,7 +419,7 @@ _lower("add", QLowering(
     aligns_operands=True,
     sheds_bits=True))
 _lower("sub", QLowering(
-    rule=_addsub_rule(-1),
+    rule=_addsub_rule,
     plan=_align_plan,
     evaluate=lambda n, vals, p: (lambda x: x[0] - x[1])(_aligned_vals(vals, p)),
     error=_addsub_error,
@@ -446,7 +428,7 @@ _lower("sub", QLowering(
     aligns_operands=True,
     sheds_bits=True))
 _lower("neg", QLowering(
-    rule=lambda n, a, i, qf: ((-a[0].interval[1], -a[0].interval[0]), a[0].q, a[0].err),
+    rule=lambda n, a, i, qf: (interval(n, a), a[0].q, a[0].err),
     plan=_align_plan,
     evaluate=lambda n, vals, p: -_aligned_vals(vals, p)[0],
     error=lambda n, args, vals, errs: errs[0],
@@ -477,9 +459,9 @@ _lower("ratio01", QLowering(
     c=_call_c("pec_ratio01"),
     cost_class=lambda n, p: "ratio01",
     bounded=lambda n, iv, err: 1.0))
-for _name, _fn, _np in (("min", min, np.minimum), ("max", max, np.maximum)):
+for _name, _np in (("min", np.minimum), ("max", np.maximum)):
     _lower(_name, QLowering(
-        rule=_minmax_rule(_fn),
+        rule=_minmax_rule,
         plan=_align_plan,
         evaluate=lambda n, vals, p, f=_np: f(*_aligned_vals(vals, p)),
         error=_minmax_error,
