@@ -36,6 +36,9 @@ class ADC:
         self.levels = 2 ** spec.bits - 1
         self.ranges = {"i_L": spec.i_L_range, "v_C": spec.v_C_range, "v_in": spec.v_in_range}
         self._lsb = {ch: (lo, (hi - lo) / self.levels) for ch, (lo, hi) in self.ranges.items()}   # (offset, LSB)
+        # a board's sense chain as built (spec.plant.adc.gains/offsets: a tolerance sample)
+        self._chain = dict(zip(self.ranges, zip(spec.gains, spec.offsets)))
+        self._exact = all(g == 1.0 and o == 0.0 for g, o in self._chain.values())
         rng = np.random.default_rng(spec.seed)
         self.noise = (rng.standard_normal((n_samples + 1, 3)) * spec.noise_lsb).tolist()
         self.conversions = tuple(conversions)
@@ -55,6 +58,9 @@ class ADC:
     def reading(self, channel: str, x: float, noise: float = 0.0) -> tuple[float, int]:
         """(value, code) the channel reads for x, with ``noise`` LSB added before rounding."""
         lo, lsb = self._lsb[channel]
+        if not self._exact:
+            g, o = self._chain[channel]
+            x = g * x + o
         code = min(max(round((x - lo) / lsb + noise), 0), self.levels)
         return lo + code * lsb, code
 
@@ -64,8 +70,11 @@ class ADC:
         of an identifier or of the health monitor (:meth:`reading`, written out: every period
         of such a run converts eight of them)."""
         (lo_i, lsb_i), (lo_v, lsb_v), top = self._lsb["i_L"], self._lsb["v_C"], self.levels
+        (g_i, o_i), (g_v, o_v) = self._chain["i_L"], self._chain["v_C"]
         out = []
         for (i, v), (n_i, n_v) in zip(samples, noise.tolist() if hasattr(noise, "tolist") else noise):
+            if not self._exact:
+                i, v = g_i * i + o_i, g_v * v + o_v
             c_i = min(max(round((i - lo_i) / lsb_i + n_i), 0), top)
             c_v = min(max(round((v - lo_v) / lsb_v + n_v), 0), top)
             out.append((c_i, c_v) if codes else (lo_i + c_i * lsb_i, lo_v + c_v * lsb_v))
@@ -81,7 +90,7 @@ class ADC:
         x = (i_L, v_o, v_in)
         out, self.codes = zip(*(self.reading(ch, x_, n) for ch, x_, n in zip(self.ranges, x, nz)))
         if self.extra_noise is None:
-            return (out[0], out[1], out[2]) if enabled else x
+            return (out[0], out[1], out[2]) if enabled else self._sensed(x)
         extra = self.extra_noise[row] if enabled else [0.0] * len(self.extra_noise[0])
         out, codes, j = list(out), list(self.codes), 0
         for c, (ch, n) in enumerate(zip(self.ranges, self.conversions)):
@@ -92,7 +101,14 @@ class ADC:
                 out[c] = lo + (codes[c] + sum(more)) * lsb / n
             codes += more
         self.codes = tuple(codes)
-        return (out[0], out[1], out[2]) if enabled else x
+        return (out[0], out[1], out[2]) if enabled else self._sensed(x)
+
+    def _sensed(self, x: tuple[float, float, float]) -> tuple[float, float, float]:
+        """Without the quantiser: the values the sense chains give, their errors alone."""
+        if self._exact:
+            return x
+        (g_i, o_i), (g_v, o_v), (g_n, o_n) = self._chain.values()
+        return g_i * x[0] + o_i, g_v * x[1] + o_v, g_n * x[2] + o_n
 
 
 @dataclass

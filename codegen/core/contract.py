@@ -182,6 +182,8 @@ def _plant_fields(spec: Spec) -> dict | None:
         return None
     d = dataclasses.asdict(spec.plant)
     d.pop("sensors", None)
+    for key in ("gains", "offsets"):   # one board's sense chains (a sweep's sample): training sees the nominal
+        d["adc"].pop(key, None)
     if not d["L_saturation"]:          # a linear inductor: the hash of a spec from before the field
         d.pop("L_saturation")
     return d

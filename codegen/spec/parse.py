@@ -34,6 +34,7 @@ from codegen.spec.schema import (
     Spec,
     Target,
 )
+from codegen.spec.tolerances import Tolerances, parse_tolerances
 from codegen.spec.units import parse_quantity
 
 SCHEMA = {
@@ -76,6 +77,7 @@ SCHEMA = {
     "health": {"C_min": "", "ESR_max": "", "window_periods": "", "every": ""},
     "ratings": {"i_L_peak": "A", "v_o_max": "V", "v_C_max": "V", "uvlo": "V", "retry_after": "s", "frozen_after": ""},
     "scenarios": None,
+    "tolerances": None,         # codegen.spec.tolerances validates it
 }
 SCENARIO_KEYS = {"load": None, "value": None, "steps": None, "vin_steps": None, "duration": "s", "start": None,
                  "plant_scale": None, "description": None, "v_C_stuck": "s", "accept": None,
@@ -254,12 +256,22 @@ def parse_spec(data: object, default_name: str = "spec", source: bytes = b"", sp
                             f"{target.pwm_clock_hz / 1e6:g} MHz clock in a switching period",
                             "give a switching frequency of at most a tenth of target.pwm_clock")
         duty_set = _derived_duty_set(ctl, conv, env, T_pwm, ticks)
+    plant = _plant(data, env, conv, target)
     return Spec(name=name, description=str(data.get("description", "")), converter=conv, T_s=T_s,
                 controller=_controller(ctl, duty_set, env, conv, T_s, pwm_periods), envelope=env, target=target,
                 source_sha256=hashlib.sha256(source).hexdigest(),
-                plant=_plant(data, env, conv, target), baseline_pi=_baseline_pi(data), metrics=_metrics(data),
+                plant=plant, baseline_pi=_baseline_pi(data), metrics=_metrics(data),
                 scenarios=_scenarios(data, conv), pinn=_pinn(data, name, spec_dir), ratings=_ratings(data, conv, env, T_s),
-                update_every=_update_every(data), health=_health(data, conv), pwm_periods=pwm_periods)
+                update_every=_update_every(data), health=_health(data, conv), pwm_periods=pwm_periods,
+                tolerances=_tolerances(data, conv, plant, env))
+
+
+def _tolerances(data: dict, conv: Converter, plant: PlantSpec, env: Envelope) -> Tolerances:
+    """``tolerances:`` (optional; codegen.spec.tolerances): the board's spread, for `pecgen sweep`."""
+    nominal = {"L": conv.L, "C": conv.C, "R_C": conv.R_C, "R_L": conv.R_L, "V_in": conv.V_in,
+               "R_on": plant.R_on, "V_F": plant.V_F, "R_D": plant.R_D, "load": 1.0,
+               **{f"gain_{ch}": 1.0 for ch in SENSOR_CHANNELS}, **{f"offset_{ch}": 0.0 for ch in SENSOR_CHANNELS}}
+    return parse_tolerances(data, nominal, {ch: plant.sensors.lsb(ch) for ch in SENSOR_CHANNELS}, env.V_in)
 
 
 MAX_UPDATE_EVERY = 1000

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from codegen import targets
 from codegen.errors import SpecError
+from codegen.spec.tolerances import Tolerances
 
 Interval = tuple[float, float]
 
@@ -89,6 +90,10 @@ class ADCSpec:
     v_in_range: Interval
     noise_lsb: float
     seed: int
+    # the board's sense chains as built (a tolerance sample, sim.tolerance): what each channel
+    # reads is gain * x + offset (offset in the channel's unit); the firmware's scaling is nominal
+    gains: tuple[float, float, float] = (1.0, 1.0, 1.0)       # i_L, v_C, v_in
+    offsets: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -299,6 +304,7 @@ class Spec:
     update_every: int = 1       # rates.update_every: the slow task's period, in control periods (1: single rate)
     health: Health = Health()
     pwm_periods: int = 1        # sampling.pwm_periods: PWM (switching) periods per control period (1: the paper's)
+    tolerances: Tolerances | None = None   # tolerances: the board's spread (codegen.spec.tolerances; `pecgen sweep`)
 
     def scenario(self, name: str) -> Scenario:
         for sc in self.scenarios:
