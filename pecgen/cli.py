@@ -91,6 +91,8 @@ count = _count(10_000_000, "a count this large would run for days")
 vector_count = _count(1_000_000, "about 10 KB of memory each: run batches with --seed")
 duty = _typed(float, "a number", lambda v: None if 0.0 <= v <= 1.0 else f"duty {v:g} is outside [0, 1]",
               "give a duty between 0 and 1")
+sample_index = _typed(int, "a whole number", lambda v: "must be >= 0" if v < 0 else None, "give a sample index >= 0")
+worker_count = _count(256, "more processes than a machine runs well")
 ohms = _typed(float, "a number", lambda v: None if v > 0 and math.isfinite(v) else f"load {v:g} ohm is not > 0",
               "give a load in ohms > 0")
 
@@ -435,8 +437,23 @@ def cmd_simulate(a) -> int:
     if "mpc-monitored" in controllers:
         from pinn.health import factory as monitored
         factories["mpc-monitored"] = monitored
+    sample = None
+    if a.sample is not None:
+        if a.impl == "firmware" or plot is not None:
+            raise ArgumentError("--sample", "runs the SIL as `pecgen sweep` does (no --impl firmware, no --plot)",
+                                "drop --impl firmware / --plot, or --sample")
+        plan = _plan(spec, a)
+        if a.sample >= len(plan):
+            raise ArgumentError("--sample", f"{a.sample} is outside the plan's 0..{len(plan) - 1} ({plan.n_corners} "
+                                "corners, then the drawn boards)", "give a sample the sweep lists (its 'sample' column)")
+        sample = (plan, a.sample)
+    else:
+        given = [flag for flag, on in (("--sampler", a.sampler != "sobol"), ("--samples", a.samples is not None),
+                                       ("--seed", a.seed is not None), ("--no-corners", a.no_corners)) if on]
+        if given:
+            raise ArgumentError(given[0], "applies with --sample only (a board of a sweep)", "add --sample K, or drop it")
     res = simulate(spec, a.scenario, controllers, impl=a.impl, duty=a.duty, plot=plot, isr_timing=a.isr_timing,
-                   factories=factories)
+                   factories=factories, sample=sample)
 
     def show(r):
         for m in r["runs"]:
@@ -461,6 +478,59 @@ def cmd_simulate(a) -> int:
         if "plot" in r:
             print(f"plot: {r['plot']}")
     _emit(res, a.json, show)
+    return 0
+
+
+def _plan(spec, a):
+    """The sweep's numbering of its boards (sim.tolerance.Plan), from --samples, --seed, --sampler."""
+    from sim.tolerance import Plan
+    n = a.samples if a.samples is not None else SWEEP_SAMPLES
+    return Plan(spec.tolerances, n=n, seed=a.seed or 0, sampler=a.sampler, with_corners=not a.no_corners)
+
+
+SWEEP_SAMPLES = 256
+
+
+def cmd_sweep(a) -> int:
+    """Every board the spec's tolerances allow, with the nominal spec's controller, on Dask."""
+    spec = _spec(a.spec)
+    from sim.sweep import SWEEP_CONTROLLERS, SweepSetup, default_scenarios, describe, run_sweep
+    scenarios = list(dict.fromkeys(a.scenarios.split(","))) if a.scenarios else default_scenarios(spec)
+    for name in scenarios:
+        spec.scenario(name)
+    controllers = list(dict.fromkeys(a.controller.split(",")))
+    for c in controllers:
+        if c not in SWEEP_CONTROLLERS:
+            raise ArgumentError("--controller", f"{c!r} is not a controller a sweep runs",
+                                f"use one of {', '.join(SWEEP_CONTROLLERS)}")
+    if a.scheduler and a.workers:
+        raise ArgumentError("--workers", "sizes the local cluster; a --scheduler brings its own workers",
+                            "drop --workers (start as many `dask worker`s as you want), or --scheduler")
+    outdir = out_dir(a.output) or Path("build") / spec.name / "sweep"
+    setup = SweepSetup(spec, _plan(spec, a), tuple(scenarios), tuple(controllers))
+    res = run_sweep(setup, outdir, scheduler=a.scheduler, workers=a.workers, progress=not (a.no_progress or a.json))
+    _emit(res, a.json, lambda r: print(describe(r)))
+    return 0
+
+
+def cmd_explore(a) -> int:
+    """A design-space sweep: each point built, audited and simulated (sim/explore.py)."""
+    spec = _spec(a.spec)
+    from sim.explore import describe, explore, parse_vary
+    from sim.sweep import default_scenarios
+    if not a.vary:
+        raise ArgumentError("--vary", "missing", "give at least one --vary PARAM=LO:HI[:N], e.g. --vary f_s=200kHz:600kHz:3")
+    axes = [parse_vary(v) for v in a.vary]
+    scenarios = list(dict.fromkeys(a.scenarios.split(","))) if a.scenarios else default_scenarios(spec)
+    for name in scenarios:
+        spec.scenario(name)
+    if a.scheduler and a.workers:
+        raise ArgumentError("--workers", "sizes the local cluster; a --scheduler brings its own workers",
+                            "drop --workers, or --scheduler")
+    outdir = out_dir(a.output) or Path("build") / spec.name / "explore"
+    res = explore(Path(a.spec), axes, scenarios, outdir, scheduler=a.scheduler, workers=a.workers,
+                  progress=not (a.no_progress or a.json))
+    _emit(res, a.json, lambda r: print(describe(r)))
     return 0
 
 
@@ -622,6 +692,34 @@ def _add_simulation_commands(add) -> None:
     sm.add_argument("--duty", type=duty, help="duty in [0, 1] for --controller open-loop")
     sm.add_argument("--plot", help="write a PNG of v_o, i_L, duty and the switch node")
     sm.add_argument("--list", action="store_true", help="list the spec's scenarios")
+    sm.add_argument("--sample", type=sample_index, metavar="K",
+                    help="run on board K of `pecgen sweep`'s plan (its seed: --seed; an LHS plan: --sampler lhs "
+                         "--samples N), judged as the sweep judges it")
+    _plan_options(sm)
+    sw = add("sweep", cmd_sweep, "tolerance sweep on Dask: the nominal spec's generated controller on every board the "
+                                 "spec's tolerances allow (corners + Sobol points); yield, failures, sensitivities, "
+                                 "Parquet table and plots")
+    _plan_options(sw, samples_help=f"drawn boards after the corners (default {SWEEP_SAMPLES})")
+    sw.add_argument("--scenarios", help="scenarios to run on each board, comma-separated (default: the spec's load "
+                                        "steps that must regulate)")
+    sw.add_argument("--controller", default="mpc", help="mpc (as it ships), mpc-nominal, pi; several: mpc,pi")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="a running `dask scheduler` (tcp://HOST:8786); default: "
+                                                           "a local cluster")
+    sw.add_argument("--workers", type=worker_count, help="local worker processes (default: one per core)")
+    sw.add_argument("-o", "--output", help="results folder (default build/<spec name>/sweep); a rerun resumes it")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ex = add("explore", cmd_explore, "design-space sweep on Dask: each point of --vary's grid checked, compiled, "
+                                     "audited on its target and simulated (mpc-nominal); the Pareto front of ripple, "
+                                     "IAE, cycles and memory, with a plot")
+    ex.add_argument("--vary", action="append", metavar="PARAM=LO:HI[:N]",
+                    help="a spec field (dotted path, or f_s, M, L, C, w_v, w_i, lambda_u, target) over N linear "
+                         "points (default 3), or PARAM=a,b,c; repeat for a grid")
+    ex.add_argument("--scenarios", help="scenarios per point, comma-separated (default: the load steps that must "
+                                        "regulate)")
+    ex.add_argument("--scheduler", metavar="ADDRESS", help="a running `dask scheduler`; default: a local cluster")
+    ex.add_argument("--workers", type=worker_count, help="local worker processes (default: one per core)")
+    ex.add_argument("-o", "--output", help="results folder (default build/<spec name>/explore); a rerun resumes it")
+    ex.add_argument("--no-progress", action="store_true", help="no progress bar")
     nl = add("netlist", cmd_netlist, "write a SPICE netlist of the converter (open loop, fixed duty) for ngspice")
     nl.add_argument("--duty", type=duty, default=0.5, help="duty in [0, 1] (default 0.5)")
     nl.add_argument("--load-ohm", type=ohms, help="resistive load > 0 (default: the spec's R_load)")
@@ -636,6 +734,14 @@ def _add_simulation_commands(add) -> None:
     tr.add_argument("--identifier", action="store_true",
                     help="train the windowed identifier (pinn.identifier: four samples per period) instead of the "
                          "PINN; --samples then counts windows")
+
+
+def _plan_options(sp, samples_help: str = "the plan's drawn boards (needed for --sampler lhs)") -> None:
+    sp.add_argument("--samples", type=count, help=samples_help)
+    sp.add_argument("--seed", type=int, default=None, help="the sampler's seed (default 0)")
+    sp.add_argument("--sampler", choices=["sobol", "lhs"], default="sobol",
+                    help="scrambled Sobol points (default: sample K is the same board whatever N) or a Latin hypercube")
+    sp.add_argument("--no-corners", action="store_true", help="the drawn boards only (no tolerance corners first)")
 
 
 def _add_analysis_commands(add) -> None:

@@ -68,8 +68,13 @@ def make_controller(spec: Spec, name: str, impl: str = "c", duty: float | None =
 
 
 def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c", duty: float | None = None,
-             plot: Path | None = None, isr_timing: str = "none", factories: dict | None = None) -> dict:
+             plot: Path | None = None, isr_timing: str = "none", factories: dict | None = None,
+             sample: tuple | None = None) -> dict:
+    """``sample``: (sim.tolerance.Plan, k): run on that board of a sweep, judged as the sweep judges
+    it (sim.sweep.judged_run), with the nominal spec's controller."""
     sc = spec.scenario(scenario)
+    if sample is not None:
+        return _simulate_sample(spec, scenario, controllers, impl, duty, sample, factories)
     # the PINN is compiled (and its ONNX model read) only where a controller uses it
     comp = (compile_spec(spec, with_pinn="mpc" in controllers) if any(c.startswith("mpc") for c in controllers)
             else None)
@@ -92,4 +97,23 @@ def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c",
         result.update(out[0])
     if plot is not None:
         result["plot"] = str(plot)
+    return result
+
+
+def _simulate_sample(spec: Spec, scenario: str, controllers: list[str], impl: str, duty: float | None, sample,
+                     factories: dict | None) -> dict:
+    """One scenario on board k of a sweep's plan (``pecgen simulate --sample K --seed S``)."""
+    from .tolerance import judged_run, regulated_setpoint
+    plan, k = sample
+    params = plan.params(k)
+    comp = (compile_spec(spec, with_pinn="mpc" in controllers) if any(c.startswith("mpc") for c in controllers)
+            else None)
+    out = []
+    for name in controllers:
+        m = judged_run(spec, scenario, make_controller(spec, name, impl, duty, comp, "none", factories), params, k)
+        out.append({**m, "controller": name})
+    result = {"spec": spec.name, "scenario": scenario, "runs": out, "sample": k, "kind": plan.kind(k),
+              "seed": plan.seed, "params": params, "setpoint_v": regulated_setpoint(spec, params)}
+    if len(out) == 1:
+        result.update(out[0])
     return result

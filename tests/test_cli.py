@@ -68,7 +68,7 @@ def test_build_writes_report(tmp_path):
 
 
 COMMANDS = ("targets", "new", "check", "generate", "verify", "vectors", "simulate", "netlist", "train", "identifiability", "audit",
-            "build")
+            "build", "sweep", "explore")
 
 
 def test_help_lists_every_command_and_each_has_its_own_help():

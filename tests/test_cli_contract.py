@@ -14,11 +14,13 @@ COMMANDS_WITH = {          # command -> options it takes that have a contract
     "check": [], "generate": ["-o"], "verify": ["--vectors"], "vectors": ["-n", "-o"],
     "simulate": ["--duty", "--plot"], "netlist": ["--duty", "--load-ohm", "--periods", "-o"],
     "train": ["--samples", "--epochs", "-o"], "audit": ["--target"], "build": ["--vectors", "-o"],
-    "identifiability": ["--windows", "--plot"],
+    "identifiability": ["--windows", "--plot"], "sweep": ["--samples", "--workers", "-o"],
+    "explore": ["--workers", "-o"],
 }
 BAD_VALUES = {"--vectors": ["0", "-5", "abc", "100000000"], "-n": ["0", "-5", "1.5", "5000000"],
               "--samples": ["0", "-3", "1000000000"], "--epochs": ["0", "x"], "--periods": ["0", "-1"], "--duty": ["2", "-0.1", "half"],
-              "--load-ohm": ["0", "-5", "inf", "x"], "--target": ["arm"], "--windows": ["0", "16,x", "1"]}
+              "--load-ohm": ["0", "-5", "inf", "x"], "--target": ["arm"], "--windows": ["0", "16,x", "1"],
+              "--workers": ["0", "x", "1000"]}
 
 
 def _cases(tmp_path):
@@ -29,7 +31,8 @@ def _cases(tmp_path):
     cases = []
     for cmd, options in COMMANDS_WITH.items():
         base = [cmd, str(SPEC)] + (["--scenario", "steady_12ohm"] if cmd == "simulate" else []) + \
-               (["-o", str(tmp_path / "v.csv")] if cmd == "vectors" else [])
+               (["-o", str(tmp_path / "v.csv")] if cmd == "vectors" else []) + \
+               (["--vary", "f_s=100kHz:200kHz:2"] if cmd == "explore" else [])
         cases.append((cmd, [str(tmp_path) if x == str(SPEC) else x for x in base], "is a folder"))   # a folder as the spec
         cases.append((cmd, [str(tmp_path / "absent.yaml") if x == str(SPEC) else x for x in base], "not found"))
         cases.append((cmd, base + ["--no-such-option"], "unrecognized"))
@@ -50,6 +53,22 @@ def _cases(tmp_path):
                   "--duty"))
     cases.append(("simulate", ["simulate", str(SPEC)], "--scenario"))
     cases.append(("simulate", ["simulate", str(SPEC), "--scenario", "steady_12ohm", "--duty", "0.5"], "--duty"))
+    sweep = ["sweep", str(SPEC), "-o", str(tmp_path / "sw")]
+    cases += [("sweep", sweep + ["--scenarios", "nope"], "--scenario"),
+              ("sweep", sweep + ["--controller", "pix"], "--controller"),
+              ("sweep", sweep + ["--scheduler", "tcp://127.0.0.1:1", "--workers", "2"], "--workers"),
+              ("sweep", sweep + ["--sampler", "halton"], "--sampler"),
+              ("simulate", ["simulate", str(SPEC), "--scenario", "steady_12ohm", "--sample", "-1"], "--sample"),
+              ("simulate", ["simulate", str(SPEC), "--scenario", "steady_12ohm", "--sample", "100000"], "--sample"),
+              ("simulate", ["simulate", str(SPEC), "--scenario", "steady_12ohm", "--seed", "3"], "--seed")]
+    explore = ["explore", str(SPEC), "-o", str(tmp_path / "ex")]
+    cases += [("explore", explore, "--vary"),
+              ("explore", explore + ["--vary", "f_s"], "--vary"),
+              ("explore", explore + ["--vary", "fs=1:2"], "--vary"),
+              ("explore", explore + ["--vary", "f_s=600kHz:200kHz"], "--vary"),
+              ("explore", explore + ["--vary", "f_s=1A:2A"], "--vary sampling.f_s"),
+              ("explore", explore + ["--vary", "target=arm"], "--vary"),
+              ("explore", explore + ["--vary", "M=2:4", "--vary", "controller.M=3:5"], "--vary")]
     return cases
 
 
