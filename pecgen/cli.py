@@ -439,9 +439,9 @@ def cmd_simulate(a) -> int:
         factories["mpc-monitored"] = monitored
     sample = None
     if a.sample is not None:
-        if a.impl == "firmware" or plot is not None:
-            raise ArgumentError("--sample", "runs the SIL as `pecgen sweep` does (no --impl firmware, no --plot)",
-                                "drop --impl firmware / --plot, or --sample")
+        if a.impl == "firmware":
+            raise ArgumentError("--sample", "runs the SIL as `pecgen sweep` does (not --impl firmware)",
+                                "drop --impl firmware, or --sample")
         plan = _plan(spec, a)
         if a.sample >= len(plan):
             raise ArgumentError("--sample", f"{a.sample} is outside the plan's 0..{len(plan) - 1} ({plan.n_corners} "

@@ -74,7 +74,7 @@ def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c",
     it (sim.sweep.judged_run), with the nominal spec's controller."""
     sc = spec.scenario(scenario)
     if sample is not None:
-        return _simulate_sample(spec, scenario, controllers, impl, duty, sample, factories)
+        return _simulate_sample(spec, scenario, controllers, impl, duty, sample, factories, plot)
     # the PINN is compiled (and its ONNX model read) only where a controller uses it
     comp = (compile_spec(spec, with_pinn="mpc" in controllers) if any(c.startswith("mpc") for c in controllers)
             else None)
@@ -101,19 +101,26 @@ def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c",
 
 
 def _simulate_sample(spec: Spec, scenario: str, controllers: list[str], impl: str, duty: float | None, sample,
-                     factories: dict | None) -> dict:
+                     factories: dict | None, plot: Path | None = None) -> dict:
     """One scenario on board k of a sweep's plan (``pecgen simulate --sample K --seed S``)."""
     from .tolerance import judged_run, regulated_setpoint
     plan, k = sample
     params = plan.params(k)
     comp = (compile_spec(spec, with_pinn="mpc" in controllers) if any(c.startswith("mpc") for c in controllers)
             else None)
-    out = []
+    out, kept = [], []
     for name in controllers:
-        m = judged_run(spec, scenario, make_controller(spec, name, impl, duty, comp, "none", factories), params, k)
+        m = judged_run(spec, scenario, make_controller(spec, name, impl, duty, comp, "none", factories), params, k,
+                       keep=kept)
         out.append({**m, "controller": name})
     result = {"spec": spec.name, "scenario": scenario, "runs": out, "sample": k, "kind": plan.kind(k),
               "seed": plan.seed, "params": params, "setpoint_v": regulated_setpoint(spec, params)}
+    if plot is not None:
+        _, board_spec, board_sc = kept[0]
+        plot_runs([r for r, _, _ in kept], plant_params(board_spec, board_sc.scale_at(0.0), saturation=board_sc.L_saturation),
+                  regulated_setpoint(spec, params), step_time(spec, scenario), plot,
+                  f"{spec.name}: {scenario}, board {k} ({plan.kind(k)}, seed {plan.seed})", ratings=spec.ratings)
+        result["plot"] = str(plot)
     if len(out) == 1:
         result.update(out[0])
     return result

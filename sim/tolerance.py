@@ -165,16 +165,19 @@ def _finite(x):
     return None if isinstance(x, float) and not math.isfinite(x) else x
 
 
-def judged_run(spec: Spec, sc_name: str, ctl, params: dict[str, float], k: int) -> dict:
+def judged_run(spec: Spec, sc_name: str, ctl, params: dict[str, float], k: int, keep: list | None = None) -> dict:
     """One scenario on board k (``params``) with the nominal spec's controller: the figures of
     :func:`sim.metrics.metrics`, judged by the scenario's acceptance around the setpoint the
     board's v_C sense chain puts the output at (:func:`sim.tolerance.regulated_setpoint`), and
-    ``dc_error_v``, that output's distance from V_o,ref (the sense chain's DC error)."""
+    ``dc_error_v``, that output's distance from V_o,ref (the sense chain's DC error).
+    ``keep``: a list the run's (RunResult, board spec, board scenario) is appended to (a plot)."""
     from .loop import run
     from .metrics import acceptance, metrics
     judge = replace(spec, converter=replace(spec.converter, V_o_ref=regulated_setpoint(spec, params)))
     board_spec, sc = board(spec, spec.scenario(sc_name), params, k)
     r = run(board_spec, sc, ctl)
+    if keep is not None:
+        keep.append((r, board_spec, sc))
     m = metrics(judge, r)
     window = r.t >= r.t[-1] + r.T - spec.metrics.steady_window
     why = acceptance(judge, sc_name, m)

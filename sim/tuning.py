@@ -44,12 +44,27 @@ def period_map(p: PlantParams, load: Load, x, u: int, n_on: int) -> tuple[float,
 
 
 def periodic_steady_state(p: PlantParams, load: Load, n_on: int, u: int = 1, x0=None, tol: float = 1e-10):
-    """x* with period_map(x*) = x* (Newton on F(x) = P(x) - x, finite-difference Jacobian)."""
-    x = np.array(x0 if x0 is not None else [0.5, p.V_in / max(1e-3, 1 - n_on / p.period_ticks)], dtype=float)
+    """x* with period_map(x*) = x* (Newton on F(x) = P(x) - x, finite-difference Jacobian),
+    from ``x0`` and, where Newton does not converge from there, from the ideal boost's orbit
+    (a start on the other side of a DCM kink can leave Newton cycling); the closer of the two
+    where neither converges."""
+    default = [0.5, p.V_in / max(1e-3, 1 - n_on / p.period_ticks)]
+    if x0 is None:
+        return _newton_orbit(p, load, n_on, u, default, tol)[0]
+    x, res = _newton_orbit(p, load, n_on, u, x0, tol)
+    if res < tol:
+        return x
+    x2, res2 = _newton_orbit(p, load, n_on, u, default, tol)
+    return x2 if res2 < res else x
+
+
+def _newton_orbit(p: PlantParams, load: Load, n_on: int, u: int, x0, tol: float):
+    """(x, its residual max |P(x) - x|) after at most 50 Newton steps from x0."""
+    x = np.array(x0, dtype=float)
     for _ in range(50):
         f = np.array(period_map(p, load, x, u, n_on)) - x
         if np.max(np.abs(f)) < tol:
-            return x
+            return x, float(np.max(np.abs(f)))
         J = np.zeros((2, 2))
         for k in range(2):
             h = 1e-6 * max(1.0, abs(x[k]))
@@ -59,7 +74,7 @@ def periodic_steady_state(p: PlantParams, load: Load, n_on: int, u: int = 1, x0=
         step = np.linalg.lstsq(J, -f, rcond=None)[0]
         x = x + step
         x[0] = max(x[0], 0.0) if not p.synchronous else x[0]
-    return x
+    return x, float(np.max(np.abs(np.array(period_map(p, load, x, u, n_on)) - x)))
 
 
 def _bisect_ticks(p: PlantParams, load: Load, v_C: float, lo: int, hi: int, x) -> tuple[int, int]:

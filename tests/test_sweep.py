@@ -292,3 +292,13 @@ def test_explore_builds_audits_and_simulates_each_point(tmp_path, capsys):
     assert slow["ripple_pp_v"] > 0 and slow["memory_words"] > 0
     assert set(s["pareto"]) <= {r["sample"] for r in s["results"] if r["fits"] and r["regulates"]}
     assert (tmp_path / "ex" / "pareto.png").stat().st_size > 10_000
+
+
+def test_a_boards_steady_start_is_its_orbit(spec):
+    """Board 81 of seed 0 (a saturating inductor at 8.2 uH, V_in 13.3 V): the bisection's Newton,
+    started from the previous on-time's orbit, cycles across the DCM kink; the orbit is found
+    from the ideal boost's start instead (it once started the run at 162 V, held off by the trip)."""
+    from sim.loop import initial_state
+    bspec, bsc = board(spec, spec.scenario("saturation_100_to_15"), Plan(spec.tolerances, n=64, seed=0).params(81), 81)
+    i0, v0, d0 = initial_state(bspec, bsc)
+    assert abs(v0 - spec.converter.V_o_ref) < 0.1 and 0.3 < d0 < 0.5 and i0 < 1.0
