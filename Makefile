@@ -66,6 +66,7 @@ bench: install
 	$(PY) bench/bench_designs.py
 	$(PY) bench/bench_identifier.py
 	$(PY) bench/bench_baselines.py
+	$(PY) bench/bench_sweep.py
 
 docs: install
 	$(PY) -c "from codegen.emit.docs import write_docs; from codegen.spec.parse import load_spec; write_docs(load_spec('$(SPEC)'))"

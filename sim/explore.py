@@ -181,12 +181,13 @@ def explore(spec_path: Path, axes: list[Axis], scenarios: list[str], outdir: Pat
     import hashlib
     manifest = {"spec_sha256": hashlib.sha256(source).hexdigest(), "vary": [[a.path, list(a.values)] for a in axes],
                 "scenarios": scenarios, "controller": EXPLORE_CONTROLLER}
-    _prepare(outdir, manifest)
+    _prepare(outdir, manifest, write=False)
     jobs = {k: (p, scenarios) for k, p in enumerate(points)}
     n_workers, address, ran = dask_map(run_point, base, jobs, outdir, scheduler=scheduler, workers=workers,
                                        progress=progress, desc="explore",
                                        failed=lambda r: not (r["valid"] and r["fits"] and r["regulates"]),
-                                       key=f"pecgen-explore-{manifest['spec_sha256'][:12]}")
+                                       key=f"pecgen-explore-{manifest['spec_sha256'][:12]}",
+                                       prepare=lambda: _prepare(outdir, manifest))
     results = load_results(outdir, len(points))
     feasible = [r for r in results if r["valid"] and r["fits"] and r["regulates"]]
     front = [feasible[i]["sample"] for i in pareto(feasible)] if feasible else []

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.errors import PecgenError
+from codegen.errors import SpecError
 from codegen.spec.schema import Spec
 
 from .tolerance import Plan, judged_run, regulated_setpoint
@@ -39,8 +39,8 @@ def default_scenarios(spec: Spec) -> list[str]:
     names = [sc.name for sc in spec.scenarios if sc.steps and sc.accept == "regulate" and not sc.name.startswith("fault_")
              and not sc.plant_scale and not sc.plant_ramp]
     if not names:
-        raise PecgenError("--scenarios: the spec has no load-step scenario to sweep; fix: name scenarios with "
-                          "--scenarios a,b (`pecgen simulate SPEC --list`)")
+        raise SpecError("--scenarios", "the spec has no load-step scenario to sweep",
+                        "name scenarios with --scenarios a,b (`pecgen simulate SPEC --list`)")
     return names
 
 
@@ -111,10 +111,12 @@ def _sample_path(outdir: Path, k: int) -> Path:
     return outdir / "samples" / f"{k:06d}.json"
 
 
-def _prepare(outdir: Path, manifest: dict) -> None:
-    """The output folder: new, or holding this very sweep (resume); anything else is refused."""
-    (outdir / "samples").mkdir(parents=True, exist_ok=True)
+def _prepare(outdir: Path, manifest: dict, write: bool = True) -> None:
+    """The output folder: new, or holding this very sweep (resume); anything else is refused.
+    ``write=False`` only checks (nothing is written before the cluster answers)."""
     mf = outdir / MANIFEST
+    if write:
+        (outdir / "samples").mkdir(parents=True, exist_ok=True)
     if mf.exists():
         try:
             old = json.loads(mf.read_text())
@@ -122,13 +124,13 @@ def _prepare(outdir: Path, manifest: dict) -> None:
             old = None
         grown = (old is not None and manifest["sampler"] == "sobol"
                  and {k: v for k, v in old.items() if k != "samples"} == {k: v for k, v in manifest.items() if k != "samples"})
-        if grown:           # more (or fewer) Sobol points of the same sequence: the samples on disk are still these
+        if grown and write:     # more (or fewer) Sobol points of the same sequence: the samples on disk are still these
             _write_atomic(mf, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-        elif old != manifest:
+        elif old != manifest and not grown:
             diff = sorted(k for k in manifest if old is None or old.get(k) != manifest[k])
-            raise PecgenError(f"-o: {outdir} holds another sweep (it differs in {', '.join(diff) or 'its manifest'}); "
-                              "fix: give another -o, or delete that folder to start again")
-    else:
+            raise SpecError("--output", f"{outdir} holds another sweep (it differs in {', '.join(diff) or 'its manifest'})",
+                            "give another -o, or delete that folder to start again")
+    elif write:
         _write_atomic(mf, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
 
 
@@ -140,8 +142,8 @@ def _client(scheduler: str | None, workers: int | None):
         try:
             return Client(scheduler, timeout="20s"), None
         except (OSError, TimeoutError) as exc:
-            raise PecgenError(f"--scheduler: cannot reach {scheduler} ({type(exc).__name__}); fix: start one with "
-                              "`dask scheduler` and give its address (tcp://HOST:8786)") from None
+            raise SpecError("--scheduler", f"cannot reach {scheduler} ({type(exc).__name__})",
+                            "start one with `dask scheduler` and give its address (tcp://HOST:8786)") from None
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=40)
@@ -155,12 +157,13 @@ def run_sweep(setup: SweepSetup, outdir: Path, scheduler: str | None = None, wor
     from codegen.pipeline import compile_spec
     comp = compile_spec(setup.spec, with_pinn="mpc" in setup.controllers)
     digest = files_digest(comp.files)
-    _prepare(outdir, setup.manifest(digest))
+    _prepare(outdir, setup.manifest(digest), write=False)
     jobs = {k: (setup.plan.params(k), list(setup.scenarios), list(setup.controllers)) for k in range(len(setup.plan))}
     n_workers, address, ran = dask_map(run_sample, comp, jobs, outdir, scheduler=scheduler, workers=workers,
                                        progress=progress, desc="sweep", on_result=on_result,
                                        failed=lambda res: not all(r["pass"] for r in res["runs"]),
-                                       key=f"pecgen-sample-{digest[:12]}-{setup.plan.seed}")
+                                       key=f"pecgen-sample-{digest[:12]}-{setup.plan.seed}",
+                                       prepare=lambda: _prepare(outdir, setup.manifest(digest)))
     summary = summarise(setup, outdir)
     summary.update({"workers": n_workers, "scheduler": address, "ran": ran, "resumed": len(setup.plan) - ran})
     _write_atomic(outdir / "summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
@@ -168,16 +171,19 @@ def run_sweep(setup: SweepSetup, outdir: Path, scheduler: str | None = None, wor
 
 
 def dask_map(fn, shared, jobs: dict[int, tuple], outdir: Path, *, scheduler: str | None, workers: int | None,
-             progress: bool, desc: str, failed, key: str, on_result=None) -> tuple[int, str, int]:
+             progress: bool, desc: str, failed, key: str, prepare, on_result=None) -> tuple[int, str, int]:
     """``fn(shared, k, *jobs[k])`` for every k whose ``outdir/samples/<k>.json`` is missing, on
     Dask, each result written atomically as it lands. ``shared`` (the compiled controller) is
-    scattered to every worker once. Returns (workers, scheduler address or 'local', runs)."""
+    scattered to every worker once; ``prepare()`` writes the folder once the cluster answers.
+    Returns (workers, scheduler address or 'local', runs)."""
     from distributed import as_completed
     missing = [k for k in sorted(jobs) if not _sample_path(outdir, k).exists()]
     if not missing:
+        prepare()
         return 0, scheduler or "local", 0
     client, cluster = _client(scheduler, workers)
     try:
+        prepare()
         n_workers = len(client.scheduler_info()["workers"])
         shared_f = client.scatter(shared, broadcast=True)
         futures = [client.submit(fn, shared_f, k, *jobs[k], pure=False, retries=2, key=f"{key}-{k}") for k in missing]
@@ -214,7 +220,7 @@ def load_results(outdir: Path, n: int) -> list[dict]:
     for k in range(n):
         p = _sample_path(outdir, k)
         if not p.exists():
-            raise PecgenError(f"-o: sample {k} is missing from {outdir}; fix: run the sweep again (it resumes)")
+            raise SpecError("--output", f"sample {k} is missing from {outdir}", "run the sweep again (it resumes)")
         out.append(json.loads(p.read_text()))
     return out
 

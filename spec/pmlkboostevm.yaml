@@ -160,6 +160,15 @@ baseline_pi:
   crossover: auto
   phase_margin: 45 deg
 
+# The board's spread, for `pecgen sweep` (docs/sweep.md): each quantity's bounds in its unit or in
+# % of the nominal ('distribution: normal' with 'sigma' for a normal one). A quantity left out
+# keeps its default: R_C -30/+100 %, R_L -10/+40 %, R_on -20/+60 %, diode V_F -20/+10 %,
+# R_D +-20 %, V_in over envelope.V_in, the loads +-10 %, the sense gains +-1 % and offsets
+# +-4 ADC LSB.
+tolerances:
+  L: {bounds: [-20 %, 20 %]}           # the inductor's tolerance
+  C: {bounds: [-20 %, 10 %]}           # the capacitor's tolerance and ageing
+
 metrics:
   settling_band_pct: 0.1  # settled: period-averaged v_o within +-0.1 % (24 mV) of V_o,ref for good
   steady_window: 0.5 ms   # ripple and steady-state error: the last 0.5 ms of a run

@@ -174,7 +174,7 @@ def test_sweep_resumes_and_matches_simulate_sample(spec, tmp_path, capsys):
     assert _table(out) == table                    # 1 worker or 2: the same values
     json.loads((out / "summary.json").read_text())
     assert (out / "sweep.png").stat().st_size > 10_000
-    with pytest.raises(PecgenError, match="holds another sweep"):
+    with pytest.raises(SpecError, match="holds another sweep"):
         run_sweep(_setup(spec, seed=3), out, workers=1, progress=False)
     capsys.readouterr()
     assert main(["simulate", str(SPEC), "--scenario", SHORT[0], "--controller", "mpc-nominal", "--sample", "2",
@@ -224,6 +224,9 @@ def test_started_scheduler_gives_the_local_results(spec, tmp_path):
         procs += [subprocess.Popen([f"{bin_}/dask", "worker", address, "--nthreads", "1", "--no-dashboard"],
                                    env=env, cwd=ROOT, stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
                   for _ in range(2)]
+        from distributed import Client
+        with Client(address, timeout="60s") as c:          # both workers in before the sweep starts
+            c.wait_for_workers(2, timeout=180)
         remote = run_sweep(_setup(spec), tmp_path / "remote", scheduler=address, progress=False)
         assert remote["scheduler"] == address and remote["workers"] == 2
     finally:

@@ -1,0 +1,68 @@
+"""Tolerance sweep scaling: the same sweep (same seed, same boards) on a local Dask cluster of 1
+worker and of 2, side by side in one run (issue 40's target: >= 1.7x with 2 workers on 2 cores).
+
+    python bench/bench_sweep.py [SPEC] [--samples N] [--scenarios a,b] [--json]
+
+Two figures per worker count: the wall time of the whole command (cluster start, the per-worker
+build of the generated C, the samples) and the samples' own throughput once every worker has
+delivered its first sample, to the last (the steady state a long sweep runs in). It checks that both runs gave the same table.
+"""
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import common  # noqa: E402  (puts the repository on sys.path)
+
+from codegen.spec.parse import load_spec  # noqa: E402
+from sim.sweep import SweepSetup, run_sweep  # noqa: E402
+from sim.tolerance import Plan  # noqa: E402
+
+
+def _timed(setup, outdir: Path, workers: int) -> dict:
+    landed = []
+    t0 = time.perf_counter()
+    s = run_sweep(setup, outdir, workers=workers, progress=False, on_result=lambda k, r: landed.append(time.perf_counter()))
+    wall = time.perf_counter() - t0
+    # the steady state: from the moment every worker has delivered one sample (all built and warm)
+    w = min(workers, len(landed) - 1)
+    steady = (len(landed) - w) / (landed[-1] - landed[w - 1]) if len(landed) > w and landed[-1] > landed[w - 1] else None
+    import pyarrow.parquet as pq
+    table = sorted((r["sample"], r["scenario"], r["iae_v_s"]) for r in pq.read_table(outdir / "samples.parquet").to_pylist())
+    return {"workers": workers, "wall_s": wall, "samples_per_s_steady": steady, "samples": s["samples"],
+            "yield": s["yield"]["value"], "table": table}
+
+
+def main() -> int:
+    ap = common.parser(__doc__)
+    ap.add_argument("--samples", type=int, default=24)
+    ap.add_argument("--scenarios", default="step_cr_200_to_500,step_cc_1a_to_0a2")
+    a = ap.parse_args()
+    spec = load_spec(a.spec)
+    setup = SweepSetup(spec, Plan(spec.tolerances, n=a.samples, seed=0, with_corners=False),
+                       tuple(a.scenarios.split(",")), ("mpc",))
+    with tempfile.TemporaryDirectory(prefix="pecgen-bench-sweep-") as tmp:
+        runs = [_timed(setup, Path(tmp) / f"w{w}", w) for w in (1, 2)]
+    same = runs[0]["table"] == runs[1]["table"]
+    for r in runs:
+        r.pop("table")
+    one, two = runs
+    res = {"spec": spec.name, "samples": a.samples, "scenarios": list(setup.scenarios), "runs": runs,
+           "speedup_wall": one["wall_s"] / two["wall_s"],
+           "speedup_steady": (two["samples_per_s_steady"] / one["samples_per_s_steady"]
+                              if one["samples_per_s_steady"] and two["samples_per_s_steady"] else None),
+           "target": 1.7, "same_results": same}
+
+    def show(r):
+        print(f"{r['spec']}: {r['samples']} boards x {', '.join(r['scenarios'])} (mpc), same seed")
+        for x in r["runs"]:
+            print(f"  {x['workers']} worker(s): {x['wall_s']:.1f} s wall, {x['samples_per_s_steady']:.2f} samples/s "
+                  f"once every worker has delivered one")
+        print(f"  2 vs 1 workers: {r['speedup_wall']:.2f}x wall, {r['speedup_steady']:.2f}x steady (target >= 1.7x); "
+              f"identical tables: {r['same_results']}")
+    return common.finish(res, a.json, show)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
