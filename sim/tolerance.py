@@ -94,6 +94,8 @@ class Plan:
         have = self._cache.get("points")
         if have is not None and len(have) >= m:
             return have
+        if d == 0:                                  # every quantity fixed: each board is the nominal one
+            return np.zeros((max(m, self.n), 0))
         from scipy.stats import qmc
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")      # Sobol's balance wants 2^m points; any prefix is still the sequence

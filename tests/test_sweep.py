@@ -96,6 +96,18 @@ def test_sample_k_is_the_same_board_whatever_the_sweep_size(spec):
             assert t.lo <= p[t.name] <= t.hi
     with pytest.raises(PecgenError, match="--sample"):
         small.params(len(small))
+    lhs = Plan(spec.tolerances, n=16, seed=5, sampler="lhs", with_corners=False)
+    assert lhs.params(3) == Plan(spec.tolerances, n=16, seed=5, sampler="lhs", with_corners=False).params(3)
+    u = np.array([lhs.unit(k) for k in range(16)])
+    assert np.all(np.sort(np.floor(u * 16), axis=0) == np.arange(16)[:, None])    # one point per stratum
+
+
+def test_every_quantity_fixed_gives_the_nominal_board():
+    from codegen.spec.tolerances import QUANTITIES
+    s = edited_spec(tolerances={name: {"fixed": True} for name in QUANTITIES})
+    plan = Plan(s.tolerances, n=3, seed=0)
+    assert plan.n_corners == 0 and len(plan) == 3
+    assert plan.params(2) == {t.name: t.nominal for t in s.tolerances.items}
 
 
 def test_a_normal_quantity_follows_its_sigma():
