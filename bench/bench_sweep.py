@@ -4,8 +4,9 @@ worker and of 2, side by side in one run (issue 40's target: >= 1.7x with 2 work
     python bench/bench_sweep.py [SPEC] [--samples N] [--scenarios a,b] [--json]
 
 Two figures per worker count: the wall time of the whole command (cluster start, the per-worker
-build of the generated C, the samples) and the samples' own throughput once every worker has
-delivered its first sample, to the last (the steady state a long sweep runs in). It checks that both runs gave the same table.
+build of the generated C, the samples) and the samples' own throughput: each worker's rate from
+its first sample to its last (built and warm), summed over the workers (the steady state a long
+sweep runs in). It checks that both runs gave the same table.
 """
 from __future__ import annotations
 
@@ -21,29 +22,33 @@ from sim.tolerance import Plan  # noqa: E402
 
 
 def _timed(setup, outdir: Path, workers: int) -> dict:
-    landed = []
+    landed: dict[int, list[float]] = {}          # worker pid -> the times its samples landed
     t0 = time.perf_counter()
-    s = run_sweep(setup, outdir, workers=workers, progress=False, on_result=lambda k, r: landed.append(time.perf_counter()))
+    s = run_sweep(setup, outdir, workers=workers, progress=False,
+                  on_result=lambda k, r: landed.setdefault(r["pid"], []).append(time.perf_counter()))
     wall = time.perf_counter() - t0
-    # the steady state: from the moment every worker has delivered one sample (all built and warm)
-    w = min(workers, len(landed) - 1)
-    steady = (len(landed) - w) / (landed[-1] - landed[w - 1]) if len(landed) > w and landed[-1] > landed[w - 1] else None
+    # the steady state: each worker's rate from its first sample to its last (it is built and warm
+    # by then), summed over the workers
+    rates = [(len(t) - 1) / (t[-1] - t[0]) for t in landed.values() if len(t) > 1 and t[-1] > t[0]]
     import pyarrow.parquet as pq
     table = sorted((r["sample"], r["scenario"], r["iae_v_s"]) for r in pq.read_table(outdir / "samples.parquet").to_pylist())
-    return {"workers": workers, "wall_s": wall, "samples_per_s_steady": steady, "samples": s["samples"],
+    return {"workers": workers, "wall_s": wall, "samples_per_s_steady": sum(rates) if rates else None,
+            "per_worker_samples": sorted(len(t) for t in landed.values()), "samples": s["samples"],
             "yield": s["yield"]["value"], "table": table}
 
 
 def main() -> int:
     ap = common.parser(__doc__)
-    ap.add_argument("--samples", type=int, default=24)
+    ap.add_argument("--samples", type=int, default=48)
     ap.add_argument("--scenarios", default="step_cr_200_to_500,step_cc_1a_to_0a2")
+    ap.add_argument("--reverse", action="store_true", help="run 2 workers first, then 1")
     a = ap.parse_args()
     spec = load_spec(a.spec)
     setup = SweepSetup(spec, Plan(spec.tolerances, n=a.samples, seed=0, with_corners=False),
                        tuple(a.scenarios.split(",")), ("mpc",))
     with tempfile.TemporaryDirectory(prefix="pecgen-bench-sweep-") as tmp:
-        runs = [_timed(setup, Path(tmp) / f"w{w}", w) for w in (1, 2)]
+        order = (2, 1) if a.reverse else (1, 2)      # the order, to see that it does not matter
+        runs = sorted((_timed(setup, Path(tmp) / f"w{w}", w) for w in order), key=lambda r: r["workers"])
     same = runs[0]["table"] == runs[1]["table"]
     for r in runs:
         r.pop("table")
@@ -58,7 +63,7 @@ def main() -> int:
         print(f"{r['spec']}: {r['samples']} boards x {', '.join(r['scenarios'])} (mpc), same seed")
         for x in r["runs"]:
             print(f"  {x['workers']} worker(s): {x['wall_s']:.1f} s wall, {x['samples_per_s_steady']:.2f} samples/s "
-                  f"once every worker has delivered one")
+                  f"summed over the workers, each from its first sample to its last ({x['per_worker_samples']})")
         print(f"  2 vs 1 workers: {r['speedup_wall']:.2f}x wall, {r['speedup_steady']:.2f}x steady (target >= 1.7x); "
               f"identical tables: {r['same_results']}")
     return common.finish(res, a.json, show)
