@@ -507,7 +507,7 @@ def cmd_sweep(a) -> int:
         raise ArgumentError("--workers", "sizes the local cluster; a --scheduler brings its own workers",
                             "drop --workers (start as many `dask worker`s as you want), or --scheduler")
     outdir = out_dir(a.output) or Path("build") / spec.name / "sweep"
-    setup = SweepSetup(spec, _plan(spec, a), tuple(scenarios), tuple(controllers))
+    setup = SweepSetup(spec, _plan(spec, a), tuple(scenarios), tuple(controllers), spec_path=a.spec)
     res = run_sweep(setup, outdir, scheduler=a.scheduler, workers=a.workers, progress=not (a.no_progress or a.json))
     _emit(res, a.json, lambda r: print(describe(r)))
     return 0

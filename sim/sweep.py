@@ -91,6 +91,15 @@ class SweepSetup:
     plan: Plan
     scenarios: tuple[str, ...]
     controllers: tuple[str, ...]
+    spec_path: str = "SPEC"          # as the user gave it: the failures' rerun commands name it
+
+    def rerun(self, k: int, controller: str, scenario: str) -> str:
+        """The command that runs sample k's board alone (``pecgen simulate --sample``)."""
+        plan = self.plan
+        extra = (f" --sampler lhs --samples {plan.n}" if plan.sampler == "lhs" else "") + \
+            ("" if plan.with_corners else " --no-corners")
+        return (f"pecgen simulate {self.spec_path} --scenario {scenario} --controller {controller} --sample {k} "
+                f"--seed {plan.seed}{extra}")
 
     def manifest(self, digest: str) -> dict:
         """What identifies the sweep's results (a resumed sweep must be the same)."""
@@ -270,7 +279,8 @@ def summarise(setup: SweepSetup, outdir: Path) -> dict:
     n = len(results)
     lo, hi = clopper_pearson(sum(passed), n) if n else (0.0, 1.0)
     failures = [{"sample": res["sample"], "seed": setup.plan.seed, "kind": setup.plan.kind(res["sample"]),
-                 "params": res["params"], "controller": r["controller"], "scenario": r["scenario"], "why": r["why"]}
+                 "params": res["params"], "controller": r["controller"], "scenario": r["scenario"], "why": r["why"],
+                 "rerun": setup.rerun(res["sample"], r["controller"], r["scenario"])}
                 for res in results for r in res["runs"] if not r["pass"]]
     per_controller, sens = {}, {}
     for c in setup.controllers:
@@ -347,7 +357,7 @@ def describe(summary: dict) -> str:
     shown = summary["failures"][:10]
     for f in shown:
         lines.append(f"  FAIL sample {f['sample']} ({f['kind']}) {f['controller']} {f['scenario']}: {f['why']}  "
-                     f"[pecgen simulate SPEC --sample {f['sample']} --seed {f['seed']} --scenario {f['scenario']}]")
+                     f"[{f['rerun']}]")
     if len(summary["failures"]) > len(shown):
         lines.append(f"  ... {len(summary['failures']) - len(shown)} more failures in {summary['outputs']['json']}")
     lines.append(f"table {summary['outputs']['parquet']}, plots {', '.join(summary['outputs']['plots'])}")

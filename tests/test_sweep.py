@@ -194,6 +194,9 @@ def test_sweep_resumes_and_matches_simulate_sample(spec, tmp_path, capsys):
     one = json.loads(capsys.readouterr().out)
     row = next(r for r in table if r[0] == 2)
     assert (one["iae_v_s"], one["ripple_pp_v"], one["i_L_peak_a"]) == row[2:]
+    cmd = _setup(spec).rerun(2, "mpc-nominal", SHORT[0])          # what a failure's line prints
+    assert cmd.split()[3:] == ["--scenario", SHORT[0], "--controller", "mpc-nominal", "--sample", "2", "--seed", "2",
+                               "--no-corners"]
 
 
 @pytest.mark.slow
