@@ -71,13 +71,11 @@ def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c",
              plot: Path | None = None, isr_timing: str = "none", factories: dict | None = None,
              sample: tuple | None = None) -> dict:
     """``sample``: (sim.tolerance.Plan, k): run on that board of a sweep, judged as the sweep judges
-    it (sim.sweep.judged_run), with the nominal spec's controller."""
+    it (sim.tolerance.judged_run), with the nominal spec's controller."""
     sc = spec.scenario(scenario)
     if sample is not None:
         return _simulate_sample(spec, scenario, controllers, impl, duty, sample, factories, plot)
-    # the PINN is compiled (and its ONNX model read) only where a controller uses it
-    comp = (compile_spec(spec, with_pinn="mpc" in controllers) if any(c.startswith("mpc") for c in controllers)
-            else None)
+    comp = _compiled_for(spec, controllers)
     runs, out = [], []
     for name in controllers:
         ctl = make_controller(spec, name, impl, duty, comp, isr_timing, factories)
@@ -100,14 +98,21 @@ def simulate(spec: Spec, scenario: str, controllers: list[str], impl: str = "c",
     return result
 
 
+def _compiled_for(spec: Spec, controllers: list[str]):
+    """The step the MPC controllers share; the PINN is compiled (and its ONNX model read) only
+    where a controller uses it. None where no MPC runs."""
+    if not any(c.startswith("mpc") for c in controllers):
+        return None
+    return compile_spec(spec, with_pinn="mpc" in controllers)
+
+
 def _simulate_sample(spec: Spec, scenario: str, controllers: list[str], impl: str, duty: float | None, sample,
                      factories: dict | None, plot: Path | None = None) -> dict:
     """One scenario on board k of a sweep's plan (``pecgen simulate --sample K --seed S``)."""
     from .tolerance import judged_run, regulated_setpoint
     plan, k = sample
     params = plan.params(k)
-    comp = (compile_spec(spec, with_pinn="mpc" in controllers) if any(c.startswith("mpc") for c in controllers)
-            else None)
+    comp = _compiled_for(spec, controllers)
     out, kept = [], []
     for name in controllers:
         m = judged_run(spec, scenario, make_controller(spec, name, impl, duty, comp, "none", factories), params, k,
