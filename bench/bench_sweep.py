@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import common  # noqa: E402  (puts the repository on sys.path)
+import numpy as np
 
 from codegen.spec.parse import load_spec  # noqa: E402
 from sim.sweep import SweepSetup, run_sweep  # noqa: E402
@@ -31,9 +32,12 @@ def _timed(setup, outdir: Path, workers: int) -> dict:
     # by then), summed over the workers
     rates = [(len(t) - 1) / (t[-1] - t[0]) for t in landed.values() if len(t) > 1 and t[-1] > t[0]]
     import pyarrow.parquet as pq
-    table = sorted((r["sample"], r["scenario"], r["iae_v_s"]) for r in pq.read_table(outdir / "samples.parquet").to_pylist())
+    rows = pq.read_table(outdir / "samples.parquet").to_pylist()
+    table = sorted((r["sample"], r["scenario"], r["iae_v_s"]) for r in rows)
+    sil = float(np.median([r["periods_per_s"] for r in rows]))      # each run's own periods/s (warm-up included)
     return {"workers": workers, "wall_s": wall, "samples_per_s_steady": sum(rates) if rates else None,
             "per_worker_samples": sorted(len(t) for t in landed.values()), "samples": s["samples"],
+            "sil_periods_per_s_median": sil,
             "yield": s["yield"]["value"], "table": table}
 
 
@@ -64,6 +68,8 @@ def main() -> int:
         for x in r["runs"]:
             print(f"  {x['workers']} worker(s): {x['wall_s']:.1f} s wall, {x['samples_per_s_steady']:.2f} samples/s "
                   f"summed over the workers, each from its first sample to its last ({x['per_worker_samples']})")
+        print(f"  the SIL in the sweep: median {r['runs'][0]['sil_periods_per_s_median']:,.0f} periods/s per run with 1 "
+              f"worker, {r['runs'][1]['sil_periods_per_s_median']:,.0f} with 2 (issue 40's target: >= 100,000)")
         print(f"  2 vs 1 workers: {r['speedup_wall']:.2f}x wall, {r['speedup_steady']:.2f}x steady (target >= 1.7x); "
               f"identical tables: {r['same_results']}")
     return common.finish(res, a.json, show)

@@ -66,7 +66,8 @@ def _controller(comp, name: str):
 
 
 KEPT = ("controller", "scenario", "pass", "why", "dc_error_v", "iae_v_s", "ripple_pp_v", "i_L_peak_a", "settled",
-        "settling_time_s", "peak_deviation_v", "steady_state_error_v", "v_o_peak_v", "within_ratings", "periods")
+        "settling_time_s", "peak_deviation_v", "steady_state_error_v", "v_o_peak_v", "within_ratings", "periods",
+        "periods_per_s")
 
 
 def run_sample(comp, k: int, params: dict[str, float], scenarios: list[str], controllers: list[str]) -> dict:
