@@ -325,12 +325,12 @@ def period_prediction(let, suffix: str, x0, u_: int, d_, model: str, coeffs) -> 
     current after the off interval ``i_off`` (0 where the diode current ended; the switched
     model's on period: its end) and, for the pwm model, ``i_short``: how far below 0 Heun's
     off interval ended (0 in CCM)."""
-    a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
+    a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v, b_off = coeffs
 
     steps = {"di": [], "dv": []}    # each interval's change of i_L (continued below 0) and v_C, from its own start
 
     def off(x, h, fixed_start=False):
-        binds, i2, v2, i_d, i_lin, dv = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_v,
+        binds, i2, v2, i_d, i_lin, dv = off_interval(x, h, a_ii, a_iv, a_vi, a_vv, b_off,
                                                      ("t_star" if fixed_start else "tau") + suffix, fixed_start)
         for name, expr, doc in binds:
             let(name, expr, doc)
@@ -405,7 +405,7 @@ def prediction_functions(spec: Spec) -> dict:
     i, v, vin, G = sp.symbols("i v vin G", real=True)     # d: the candidate duty (off first: t* once per u)
     k_R = 1 / (1 + c.R_C * G)
     coeffs = (-T * c.R_L / c.L, -T * G * k_R / c.C, -T * (c.R_L + c.R_C * k_R) / c.L, -T * k_R / c.L,
-              T * k_R / c.C, T * vin / c.L)
+              T * k_R / c.C, T * vin / c.L, T * vin / c.L)
     out = {}
     for u_ in (0, 1):
         binds = {}
@@ -568,9 +568,10 @@ def _window(let, N: int, x_in, i_now, vC, vin):
     let("v_in_win_next", select(end, vin, x_in["v_in_win"]), "V_in at the window end, for the slow task")
 
 
-def _references(let, x_in, vC, vin, G_f, vin_slow=None, fine: bool = False):
-    """3.-4. Steady-state duty (Eq. 26), and the references with the outer voltage loop."""
-    d_ss = let("d_ss", clamp(steady_state_duty(vin if vin_slow is None else vin_slow, V_o, 1 / G_f), d_min, d_max),
+def _references(let, x_in, vC, vin, G_f, vin_slow=None, fine: bool = False, V_F=0):
+    """3.-4. Steady-state duty (Eq. 26; with controller.model_diode the diode's drop V_F adds to
+    the output the inductor sees with the switch off), and the references with the outer voltage loop."""
+    d_ss = let("d_ss", clamp(steady_state_duty(vin if vin_slow is None else vin_slow, V_o + V_F, 1 / G_f), d_min, d_max),
                "steady-state duty d_ss(R^{k+1}) (Eq. 26), clamped to [d_min, d_max]")
     e_v = let("e_v", V_o - vC, "voltage error v_C,ref - v_C with v_C,ref = V_o,ref (Eq. 27)")
     p_v, i_v = k_p * e_v, k_i * T_s * e_v
@@ -588,17 +589,30 @@ def _references(let, x_in, vC, vin, G_f, vin_slow=None, fine: bool = False):
     return d_ss, i_ref
 
 
-def _coefficients(let, vin, k_R, g_t, k: int = 1):
+def _coefficients(let, vin, k_R, g_t, k: int = 1, diode: tuple | None = None):
     """The switched model's coefficients (Eq. 19), each times the switching period T_s / k
-    (k = sampling.pwm_periods; 1: the control period, the paper's)."""
+    (k = sampling.pwm_periods; 1: the control period, the paper's). ``diode`` (V_F, R_D, R_on:
+    :func:`model_diode`): the diode's drop and resistance in the off mode's input and damping,
+    the switch's resistance in the on mode's; None: the paper's model (b_off is b_v)."""
     T = T_s / k
-    a_on_ii = -T * R_L / L
+    V_F, R_D, R_on = diode if diode is not None else (0, 0, 0)
+    a_on_ii = -T * (R_L + R_on) / L
     a_vv = let("a_vv", -T * g_t / C, "T_s A_vv (both modes, Eq. 19)")
-    a_ii = let("a_off_ii", -T * (R_L + R_C * k_R) / L, "T_s A_off,ii (Eq. 19)")
+    a_ii = let("a_off_ii", -T * (R_L + R_D + R_C * k_R) / L, "T_s A_off,ii (Eq. 19)")
     a_iv = let("a_off_iv", -T * k_R / L, "T_s A_off,iv (Eq. 19)")
     a_vi = let("a_off_vi", T * k_R / C, "T_s A_off,vi (Eq. 19)")
     b_v = let("b_v", T * vin / L, "T_s V_in / L (Eq. 19)")
-    return a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v
+    b_off = b_v if diode is None else let("b_off", T * (vin - V_F) / L, "T_s (V_in - V_F) / L: the off mode's input")
+    return a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v, b_off
+
+
+def model_diode(spec: Spec) -> tuple | None:
+    """(V_F, R_D, R_on) from the plant section, for the controller's model where
+    ``controller.model_diode`` asks for them; None: the paper's model, which has neither."""
+    if not spec.controller.model_diode or spec.plant is None:
+        return None
+    p = spec.plant
+    return sp.Float(p.V_F), sp.Float(p.R_D), sp.Float(p.R_on)
 
 
 def _delay_compensation(let, ctl, x_in, x0, coeffs, k: int = 1):
@@ -775,10 +789,10 @@ class _LocatorTerms:
 def _locator_slope(let, ctl, u_: int, x0, coeffs, i_ref, d_ss, d_prev, pwm_periods: int):
     """dJ/dd (Eq. 27) as a function of the tried duty, on the locator's first-order model:
     the CCM test and the CCM and DCM slope polynomials, bound once, evaluated by Horner."""
-    a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v = coeffs
+    a_on_ii, a_vv, a_ii, a_iv, a_vi, b_v, b_off = coeffs
     i0 = sp.Max(x0[0], 0)
     m = let(f"m_on_u{u_}", a_on_ii * i0 + b_v, "locator: i_L rise per period, switch on (Euler)")
-    s = let(f"s_off_u{u_}", -(a_ii * i0 + a_iv * x0[1] + b_v), "locator: i_L fall per period, switch off (Euler)")
+    s = let(f"s_off_u{u_}", -(a_ii * i0 + a_iv * x0[1] + b_off), "locator: i_L fall per period, switch off (Euler)")
     # k = sampling.pwm_periods switching periods per control period (control_period_prediction):
     # v_C^{k+1} = v_0 (1 + k a_vv) + k a_vi Q_off, the tracked average gains (k - 1)/2 (i_end - i_0)
     # and the current change k (i_end - i_0); k = 1 is the paper's one period
@@ -993,6 +1007,7 @@ def build_step(spec: Spec, cost_shift: int = 0, delta_v: bool = False) -> StepPr
     if spec.ratings is not None:
         _protection(pro.let, spec, x_in)
     pro.stage = "conditioning"
+    diode = model_diode(spec)
     iL, vC, vin = _conditioning(pro.let, spec, x_in)
     if esr_state:
         pro.let("off_last_next", _ended_off(spec, x_in), "1: the period under way ends with the switch off")
@@ -1002,16 +1017,17 @@ def build_step(spec: Spec, cost_shift: int = 0, delta_v: bool = False) -> StepPr
     if N == 1:
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, _estimator_current(spec, x_in, iL), vC)
         pro.stage = "references"
-        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, fine=fine)
+        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, fine=fine, V_F=diode[0] if diode else 0)
         pro.stage = "model coefficients"
-        coeffs = _coefficients(pro.let, vin, k_R, g_t, spec.pwm_periods)
+        coeffs = _coefficients(pro.let, vin, k_R, g_t, spec.pwm_periods, diode)
     else:                    # the rate split (codegen.core.rates) moves what reads only the snapshot to <spec>_update()
         _window(pro.let, N, x_in, _estimator_current(spec, x_in, iL), vC, vin)
         G_f, k_R, g_t = _load_estimator(pro.let, spec, x_in, x_in["i_D_win"], x_in["v_C_win"], N)
         pro.stage = "references"
-        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, vin_slow=x_in["v_in_win"], fine=fine)
+        d_ss, i_ref = _references(pro.let, x_in, vC_mpc, vin, G_f, vin_slow=x_in["v_in_win"], fine=fine,
+                                  V_F=diode[0] if diode else 0)
         pro.stage = "model coefficients"
-        coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t, spec.pwm_periods)
+        coeffs = _coefficients(pro.let, x_in["v_in_win"], k_R, g_t, spec.pwm_periods, diode)
     pro.stage = "delay compensation"
     x0, i_off = (iL, vC_mpc), sp.Max(iL, 0)    # without the delay compensation: the sample's current
     if ctl.delay_compensation:

@@ -14,7 +14,7 @@ from codegen.design.rules import TBPRD_MAX
 from codegen.errors import SpecError
 from codegen.spec import formulas as design
 from codegen.spec.formulas import RIPPLE_I, RIPPLE_V, STEP_DEV
-from codegen.spec.parse import ENVELOPE_V_IN_MARGIN, MAX_PWM_PERIODS, derived_envelope
+from codegen.spec.parse import DEFAULT_DIODE_V_F, ENVELOPE_V_IN_MARGIN, MAX_PWM_PERIODS, derived_envelope
 from codegen.spec.schema import Converter, Envelope
 
 DCR_LOSS = 0.005        # the assumed inductor DCR loses this fraction of the rated power
@@ -51,11 +51,24 @@ class Design:
     target: str = targets.DEFAULT   # target.name
 
     @property
+    def model_diode(self) -> bool:
+        """controller.model_diode: the diode's drop is a share of V_in the model cannot leave out
+        (at 3.3 V, 0.45 V is 14 %: without it the step over-predicts the off interval's current
+        and the start-up stops short of V_o)."""
+        return self.diode_V_F / self.V_in >= MODEL_DIODE_SHARE
+
+    @property
+    def diode_V_F(self) -> float:
+        """The diode's drop the written spec's plant gets (plant.diode_V_F's default)."""
+        return DEFAULT_DIODE_V_F
+
+    @property
     def f_ctl(self) -> float:
         """The control (sampling) rate: f_s / pwm_periods (f_s here is the switching frequency)."""
         return self.f_s / self.pwm_periods
 
 
+MODEL_DIODE_SHARE = 0.05  # the diode's V_F from this share of V_in up: controller.model_diode
 L_FLOOR = 10e-9         # H: about what a power stage's layout adds; no design can rely on less
 
 

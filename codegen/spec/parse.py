@@ -43,6 +43,7 @@ SCHEMA = {
     "sampling": {"f_s": "Hz", "T_s": "s", "f_sw": "Hz", "pwm_periods": ""},
     "controller": {
         "model": None, "duty_set": None, "current_term": None, "delay_compensation": None, "esr_compensation": None,
+        "model_diode": None,
         "weights": {"w_v": "1/V^2", "w_i": "1/A^2", "lambda_u": "", "lambda_d": "", "lambda_dd": "",
                     "lambda_di": "1/A^2"},
         "load_estimator": {"beta": "", "current": None, "dv_max": "V"},
@@ -520,6 +521,7 @@ def _controller(ctl: dict, duty_set: tuple[float, ...], env: Envelope, conv: Con
         i_ref_max=_quantity(vl, "i_ref_max", "A", vl_, default=0.8 * env.i_L[1]),
         d_min=d_min, d_max=d_max, **_solver(ctl, duty_set, pwm_periods), patterns=_patterns(ctl),
         esr_compensation=_flag(ctl, "esr_compensation", ctl_, default=False),
+        model_diode=_flag(ctl, "model_diode", ctl_, default=False),
         observer_gain=_observer_gain(ctl, ctl_), **fine,
     )
     if controller.esr_compensation and not 0 < min(duty_set) <= max(duty_set) < 1:
@@ -730,7 +732,7 @@ def _plant(data: dict, env: Envelope, conv: Converter, target: Target) -> PlantS
     if adc.noise_lsb < 0:
         raise SpecError(aw + "noise_lsb", "noise must not be negative", "give an rms noise in LSB >= 0")
     values = {k: _quantity(p, key, u, w, default=dflt) for k, key, u, dflt in
-              (("R_on", "R_on", "ohm", 0.015), ("V_F", "diode_V_F", "V", 0.45), ("R_D", "diode_R_D", "ohm", 0.02),
+              (("R_on", "R_on", "ohm", 0.015), ("V_F", "diode_V_F", "V", DEFAULT_DIODE_V_F), ("R_D", "diode_R_D", "ohm", 0.02),
                ("dead_time", "dead_time", "s", 0.0))}
     for k, v in values.items():
         if v < 0:
@@ -739,6 +741,8 @@ def _plant(data: dict, env: Envelope, conv: Converter, target: Target) -> PlantS
     return PlantSpec(rectifier=rect, computation_delay=_flag(p, "computation_delay", w, default=True), adc=adc,
                      sensors=sensors, L_saturation=saturation, **values)
 
+
+DEFAULT_DIODE_V_F = 0.45       # V: plant.diode_V_F where the spec does not give it (a Schottky at a few A)
 
 SENSOR_CHANNELS = ("i_L", "v_C", "v_in")
 SENSOR_UNITS = {"i_L": "V/A", "v_C": "", "v_in": ""}

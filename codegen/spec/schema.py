@@ -61,6 +61,7 @@ class Controller:
     solver_window: int = 3      # structured: K duties around the located minimiser
     patterns: tuple[int, ...] = (0, 1)   # the switch states u a period may start in: (0, 1) both, (1,) on-first only
     esr_compensation: bool = False   # v_C^k: the v_o sample less R_C i_L where the diode conducted at the sample
+    model_diode: bool = False   # the model knows plant.diode_V_F, diode_R_D and R_on (the paper's does not)
     observer_gain: float = 1.0  # v_C the MPC starts from: prior + K (sample - prior); 1: the sample itself
     fine_band: float = 0.0      # V: within +-fine_band of V_o,ref the outer loop is the fine PI (0: none)
     k_p_fine: float = 0.0       # A/V, the outer loop's proportional gain inside the fine band

@@ -34,6 +34,10 @@ controller:
   # the v_o sample at a period's start carries the ESR drop R_C i_L of the diode's current
   # (the period before ended off): the step corrects it to v_C (docs/simulation.md)
   esr_compensation: true
+  # the diode's drop (plant.diode_V_F, 0.45 V) is 13.6 % of V_in: the model carries it, with
+  # the diode's and the switch's resistances (without it the step over-predicts the off interval's
+  # current, and the start-up stops short of V_o)
+  model_diode: true
   # w_v = min(1, w_i C / (20 L)): the current term must outweigh the voltage term's pull on
   # the duty (the boost's right half-plane zero, seen in one period) by 10x (codegen/design/new.py)
   # lambda_d: 0.02 for 1 A of input current or more, less with its square below (codegen/design/new.py)
