@@ -149,23 +149,36 @@ def test_pecgen_new_writes_a_spec_that_loads_passes_the_rules_and_compiles(tmp_p
 
 @pytest.mark.slow
 def test_pecgen_new_sizes_the_solver_window_so_that_verify_passes(tmp_path, capsys):
-    """3.3 V -> 13.2 V, 200 W: the locator's first-order model leaves the enumeration's arg-min
-    outside windows of 2, 3 and 4 duties on a few of verify's vectors (the default of 3 failed
-    pecgen build). pecgen new tries windows from 2 up on verify's own vectors and writes the
-    smallest that misses none: pecgen verify, on the C, then passes its decision check."""
+    """3.3 V -> 13.2 V, 200 W: with the paper's model (no diode drop) the locator's first-order
+    model leaves the enumeration's arg-min outside windows of 2, 3 and 4 duties on a few of
+    verify's vectors (the default of 3 failed pecgen build). pecgen new tries windows from 2 up
+    on verify's own vectors and writes the smallest that misses none: pecgen verify, on the C,
+    then passes its decision check. At 3.3 V pecgen new now writes controller.model_diode, and
+    with the diode in the model a window of 2 holds on the same design."""
+    import yaml
+
+    from codegen.design.new import size_window
     out = tmp_path / "b200.yaml"
     assert main(["new", "--vin", "3.3V", "--vout", "13.2V", "--power", "200W", "--fsw", "100kHz", "--pwm-periods", "1",
                  "-o", str(out), "--json"]) == 0
     cap = capsys.readouterr()
     K = json.loads(cap.out)["solver_window"]
-    assert K > 3 and load_spec(out).controller.solver_window == K
+    assert "model_diode: true" in out.read_text() and K == 2 and load_spec(out).controller.solver_window == K
     tried = [ln for ln in cap.err.splitlines() if ln.startswith("  solver_window ")]
-    assert [int(ln.split()[1].rstrip(":")) for ln in tried] == list(range(2, K + 1))
-    assert all(not ln.split(": ")[1].startswith("0 of") for ln in tried[:-1]) and "taken" in tried[-1]
-    assert f"(a window of {K - 1} missed" in out.read_text()        # the spec says why not smaller
-    assert main(["verify", str(out), "--json"]) == 0
-    res = json.loads(capsys.readouterr().out)
-    assert res["passed"] and res["vs_enumeration"]["mismatch"] == 0 and res["vectors"] == 100_000
+    assert len(tried) == 1 and "taken" in tried[0]
+    # the paper's model on the same design: the search goes past 2, 3 and 4
+    data = yaml.safe_load(out.read_text())
+    data["controller"]["model_diode"] = False
+    w = size_window(data, "b200")
+    assert w.K is not None and w.K > 3 and len(w.tried) == w.K - 2
+    assert all(f"a window of {k} missed" in line for k, line in zip(range(2, w.K), w.tried))
+    data["controller"]["solver_window"] = w.K
+    paper = tmp_path / "paper.yaml"
+    paper.write_text(yaml.safe_dump(data))
+    for spec_path in (out, paper):
+        assert main(["verify", str(spec_path), "--json"]) == 0
+        res = json.loads(capsys.readouterr().out)
+        assert res["passed"] and res["vs_enumeration"]["mismatch"] == 0 and res["vectors"] == 100_000
 
 
 @pytest.mark.parametrize("vin, vout, fsw, field, words", [
