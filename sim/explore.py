@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import hashlib
 import itertools
 import json
 from dataclasses import dataclass
@@ -178,7 +179,6 @@ def explore(spec_path: Path, axes: list[Axis], scenarios: list[str], outdir: Pat
     base = {"data": yaml.safe_load(source), "name": spec_path.stem, "source": source,
             "spec_dir": str(spec_path.resolve().parent)}
     points = grid(axes)
-    import hashlib
     manifest = {"spec_sha256": hashlib.sha256(source).hexdigest(), "vary": [[a.path, list(a.values)] for a in axes],
                 "scenarios": scenarios, "controller": EXPLORE_CONTROLLER}
     _prepare(outdir, manifest, write=False)

@@ -42,6 +42,12 @@ def _within_ratings(spec: Spec, r: RunResult) -> dict:
                                    and np.max(r.v_C) <= rt.v_C_max)}
 
 
+def steady_window(spec: Spec, r: RunResult) -> np.ndarray:
+    """The periods of the run's last ``metrics.steady_window``: where ripple and steady-state
+    error are taken."""
+    return r.t >= r.t[-1] + r.T - spec.metrics.steady_window
+
+
 def metrics(spec: Spec, r: RunResult) -> dict:
     V = spec.converter.V_o_ref
     band = spec.metrics.settling_band_pct / 100 * V
@@ -56,7 +62,7 @@ def metrics(spec: Spec, r: RunResult) -> dict:
     else:
         last = outside[-1]
         settling = (t_after[last] + r.T - t0) if last + 1 < len(t_after) else float("nan")
-    window = r.t >= r.t[-1] + r.T - spec.metrics.steady_window
+    window = steady_window(spec, r)
     avg_window = r.v_o_avg[window]
     return {
         "scenario": r.scenario,

@@ -57,8 +57,10 @@ def files_digest(files: dict[str, str]) -> str:
 _BUILT: dict[tuple[str, str], object] = {}      # (files digest, controller) -> the controller, per process
 
 
-def _controller(comp, name: str):
-    key = (files_digest(comp.files), name)
+def _controller(comp, digest: str, name: str):
+    """The controller ``name`` of the compiled step whose files hash to ``digest`` (the client's
+    files_digest), built on this worker's first sample that asks for it."""
+    key = (digest, name)
     if key not in _BUILT:
         from .simulate import make_controller
         _BUILT[key] = make_controller(comp.spec, name, comp=comp)
@@ -70,12 +72,14 @@ KEPT = ("controller", "scenario", "pass", "why", "dc_error_v", "iae_v_s", "rippl
         "periods_per_s")
 
 
-def run_sample(comp, k: int, params: dict[str, float], scenarios: list[str], controllers: list[str]) -> dict:
+def run_sample(comp, k: int, params: dict[str, float], scenarios: list[str], controllers: list[str],
+               digest: str) -> dict:
     """Sample k on a worker: the board ``params`` through every scenario with every controller
-    (:func:`judged_run`), the controllers built once per worker process."""
+    (:func:`judged_run`), the controllers built once per worker process (``digest``: the
+    compiled files' hash, computed once on the client)."""
     runs = []
     for name in controllers:
-        ctl = _controller(comp, name)
+        ctl = _controller(comp, digest, name)
         for sc_name in scenarios:
             m = judged_run(comp.spec, sc_name, ctl, params, k)
             m["controller"] = name
@@ -168,7 +172,8 @@ def run_sweep(setup: SweepSetup, outdir: Path, scheduler: str | None = None, wor
     comp = compile_spec(setup.spec, with_pinn="mpc" in setup.controllers)
     digest = files_digest(comp.files)
     _prepare(outdir, setup.manifest(digest), write=False)
-    jobs = {k: (setup.plan.params(k), list(setup.scenarios), list(setup.controllers)) for k in range(len(setup.plan))}
+    jobs = {k: (setup.plan.params(k), list(setup.scenarios), list(setup.controllers), digest)
+            for k in range(len(setup.plan))}
     n_workers, address, ran = dask_map(run_sample, comp, jobs, outdir, scheduler=scheduler, workers=workers,
                                        progress=progress, desc="sweep", on_result=on_result,
                                        failed=lambda res: not all(r["pass"] for r in res["runs"]),

@@ -174,14 +174,14 @@ def judged_run(spec: Spec, sc_name: str, ctl, params: dict[str, float], k: int, 
     ``dc_error_v``, that output's distance from V_o,ref (the sense chain's DC error).
     ``keep``: a list the run's (RunResult, board spec, board scenario) is appended to (a plot)."""
     from .loop import run
-    from .metrics import acceptance, metrics
+    from .metrics import acceptance, metrics, steady_window
     judge = replace(spec, converter=replace(spec.converter, V_o_ref=regulated_setpoint(spec, params)))
     board_spec, sc = board(spec, spec.scenario(sc_name), params, k)
     r = run(board_spec, sc, ctl)
     if keep is not None:
         keep.append((r, board_spec, sc))
     m = metrics(judge, r)
-    window = r.t >= r.t[-1] + r.T - spec.metrics.steady_window
+    window = steady_window(spec, r)
     why = acceptance(judge, sc_name, m)
     return {**{key: _finite(v) for key, v in m.items()}, "pass": not why, "why": "; ".join(why),
             "dc_error_v": float(np.mean(r.v_o_avg[window]) - spec.converter.V_o_ref),
